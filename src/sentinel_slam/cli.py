@@ -1,0 +1,81 @@
+"""The `sentinel` command: parse, call the library, map errors to exit codes.
+
+Each subcommand lives in `sentinel_slam.commands.<name>` and provides
+``register(subparsers) -> argparse.ArgumentParser`` and ``run(args) -> int``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import signal
+import sys
+from collections.abc import Sequence
+
+from . import __version__
+from .errors import SentinelError
+
+__all__ = ["main"]
+
+# Order is the order of `sentinel --help`.
+COMMANDS = (
+    "experiment",
+    "simulate",
+    "score",
+    "report",
+    "evaluate",
+    "calibrate",
+    "batch",
+    "live",
+    "replay",
+    "params",
+)
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        # One line, exit 2, like every other bad-input path.
+        self.exit(EXIT_USAGE, f"sentinel: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="sentinel",
+        description="SENTINEL reliability scoring and gating for range-only 2D LiDAR.",
+    )
+    parser.add_argument("--version", action="version", version=f"sentinel-slam {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMANDS:
+        modname = f"sentinel_slam.commands.{name}"
+        if importlib.util.find_spec(modname) is None:
+            continue  # command not built yet
+        mod = importlib.import_module(modname)
+        p = mod.register(sub)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_run", None):
+        parser.print_help(sys.stderr)
+        return EXIT_USAGE
+    try:
+        return int(args._run(args) or 0)
+    except SentinelError as exc:
+        print(f"sentinel: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("sentinel: interrupted", file=sys.stderr)
+        return 128 + signal.SIGINT
+    except BrokenPipeError:
+        # `sentinel params --dump | head`: not an error worth a traceback.
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""One module per `sentinel` subcommand: ``register(subparsers)`` and ``run(args)``."""

@@ -1,0 +1,454 @@
+"""SENTINEL parameters: nested frozen dataclasses with the paper's defaults.
+
+Every number of SPEC §2 lives here, with its unit and where it comes from. One YAML file in
+ROS 2 parameter-file form (``sentinel: {ros__parameters: {...}}``) serves the library, the CLI
+and a ROS 2 launch. Loading never clamps or "fixes" a value: an unknown key, a wrong type or an
+out-of-range value raises :class:`~sentinel_slam.errors.ParameterError` naming the key.
+
+A file may be partial: missing keys take the defaults of the profile the file names
+(``profile: paper`` if it names none).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import ParameterError
+
+__all__ = [
+    "DEFAULT_PROFILE",
+    "PROFILES",
+    "CrossModalParams",
+    "ExtrinsicParams",
+    "FusionParams",
+    "GateParams",
+    "GeometricParams",
+    "LiveParams",
+    "Params",
+    "TopicParams",
+    "WatchdogParams",
+    "dump_params",
+    "get_profile",
+    "load_params",
+    "params_from_dict",
+    "params_from_yaml",
+    "params_to_dict",
+]
+
+NODE_NAME = "sentinel"
+
+
+def _p(
+    default: Any,
+    unit: str = "",
+    source: str = "",
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    choices: tuple[str, ...] | None = None,
+    doc: str = "",
+) -> Any:
+    """A parameter field carrying unit, provenance and its admissible range."""
+    meta = {
+        "unit": unit,
+        "source": source,
+        "lo": lo,
+        "hi": hi,
+        "lo_open": lo_open,
+        "hi_open": hi_open,
+        "choices": choices,
+        "doc": doc,
+    }
+    if isinstance(default, (list, tuple)):
+        value = tuple(default)
+        return field(default=value, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class TopicParams:
+    scan: str = _p("/scan", source="SPEC 4.1", doc="sensor_msgs/LaserScan input (best-effort)")
+    depth: str = _p("/camera/depth/image_rect_raw", source="SPEC 4.1",
+                    doc="sensor_msgs/Image depth input; empty string = LiDAR-only")
+    camera_info: str = _p("/camera/depth/camera_info", source="SPEC 4.1")
+    odometry: str = _p("/odometry/filtered", source="SPEC 4.1")
+    tf: str = _p("/tf", source="SPEC 4.1")
+    tf_static: str = _p("/tf_static", source="SPEC 4.1")
+    scan_adapted: str = _p("/scan_adapted", source="SPEC 4.1")
+    r_geo: str = _p("/sentinel/r_geo", source="SPEC 4.1")
+    r_cross: str = _p("/sentinel/r_cross", source="SPEC 4.1")
+    reliability: str = _p("/sentinel/reliability", source="SPEC 4.1")
+    diagnostics: str = _p("/diagnostics", source="SPEC 4.1")
+
+
+@dataclass(frozen=True)
+class GeometricParams:
+    alpha: float = _p(0.6, "-", "paper eq. 3", lo=0.0, hi=1.0,
+                      doc="weight of the validity ratio v in R_geo")
+    var_max: float = _p(2.0, "m^2", "paper eq. 2", lo=0.0, lo_open=True,
+                        doc="range variance at which the variance score s reaches 0")
+    override_range_limits: bool = _p(False, source="SPEC 2.1",
+                                     doc="use r_min/r_max below instead of the message's")
+    r_min: float = _p(0.0, "m", "SPEC 2.1", lo=0.0, doc="valid iff r_min < b (when overridden)")
+    r_max: float = _p(100.0, "m", "SPEC 2.1", lo=0.0, lo_open=True,
+                      doc="valid iff b < r_max (when overridden)")
+
+
+@dataclass(frozen=True)
+class CrossModalParams:
+    enabled: bool = _p(True, source="SPEC 2.2", doc="false = LiDAR-only mode (R = R_geo)")
+    rate_hz: float = _p(5.0, "Hz", "paper 4.B", lo=0.0, lo_open=True,
+                        doc="maximum rate of R_cross updates")
+    depth_window: int = _p(3, "px", "SPEC 2.2", lo=1, doc="odd side of the median window")
+    agree_threshold: float = _p(0.3, "m", "paper eq. 4", lo=0.0, lo_open=True)
+    n_min: int = _p(10, "beams", "paper eq. 4", lo=0, doc="below this R_cross = 0")
+    min_z: float = _p(0.1, "m", "SPEC 2.2", lo=0.0, doc="points with z <= min_z not comparable")
+    sync_tolerance_s: float = _p(0.1, "s", "SPEC 2.2", lo=0.0,
+                                 doc="max |t_scan - t_depth| for pairing")
+    stale_s: float = _p(1.0, "s", "SPEC 2.2", lo=0.0, lo_open=True,
+                        doc="a held R_cross older than this counts as 0")
+
+
+@dataclass(frozen=True)
+class ExtrinsicParams:
+    source: str = _p("tf_static", source="SPEC 2.2", choices=("tf_static", "parameters"),
+                     doc="where T_cam<-laser comes from")
+    fallback_to_parameters: bool = _p(False, source="issue 4",
+                                      doc="use the values below when /tf_static lacks the chain")
+    laser_frame: str = _p("", doc="empty = the scans' frame_id")
+    camera_frame: str = _p("", doc="empty = the CameraInfo's frame_id")
+    camera_in_laser_xyz: tuple[float, ...] = _p(
+        (0.0, 0.0, 0.0), "m", doc="camera optical frame origin in the laser frame")
+    camera_in_laser_rpy: tuple[float, ...] = _p(
+        (0.0, 0.0, 0.0), "rad", doc="camera optical frame orientation in the laser frame")
+
+
+@dataclass(frozen=True)
+class WatchdogParams:
+    enabled: bool = _p(True, source="paper 4.B")
+    timeout_s: float = _p(1.0, "s", "paper 4.B", lo=0.0, lo_open=True,
+                          doc="no scan for this long -> R_geo = 0, reason timeout")
+    period_s: float = _p(0.0, "s", "SPEC 2.1", lo=0.0,
+                         doc="watchdog emission period; 0 = scan_time, else median spacing")
+
+
+@dataclass(frozen=True)
+class FusionParams:
+    beta: float = _p(0.69, "-", "paper eq. 5 (its corridor table implies 0.5)", lo=0.0, hi=1.0,
+                     doc="weight of R_geo in R")
+
+
+@dataclass(frozen=True)
+class GateParams:
+    pass_above: float = _p(0.6, "-", "paper eq. 6", lo=0.0, hi=1.0)
+    reject_below: float = _p(0.3, "-", "paper eq. 6", lo=0.0, hi=1.0)
+    reject_after: int = _p(5, "frames", "paper 4.B", lo=1,
+                           doc="consecutive R < reject_below frames that enter REJECT")
+    restore_after: int = _p(10, "frames", "paper 4.B", lo=1,
+                            doc="consecutive R > pass_above frames that leave REJECT")
+    noise_sigma: float = _p(0.05, "m", "SPEC 2.4", lo=0.0,
+                            doc="std of the Gaussian noise added in DEGRADED")
+    seed: int = _p(0, "-", doc="seed of the degradation noise generator")
+    reject_output: str = _p("inf", source="SPEC 2.4", choices=("inf", "nan", "drop"),
+                            doc="what REJECT publishes")
+
+
+@dataclass(frozen=True)
+class LiveParams:
+    domain_id: int = _p(0, source="ROS_DOMAIN_ID", lo=0, hi=232)
+    status_period_s: float = _p(5.0, "s", lo=0.0, lo_open=True,
+                                doc="period of the one-line status on stderr")
+    no_publisher_after_s: float = _p(5.0, "s", lo=0.0, lo_open=True,
+                                     doc="warn when no /scan publisher matched after this")
+
+
+@dataclass(frozen=True)
+class Params:
+    profile: str = _p("paper", doc="the profile this file was made from")
+    topics: TopicParams = field(default_factory=TopicParams)
+    geometric: GeometricParams = field(default_factory=GeometricParams)
+    cross_modal: CrossModalParams = field(default_factory=CrossModalParams)
+    extrinsic: ExtrinsicParams = field(default_factory=ExtrinsicParams)
+    watchdog: WatchdogParams = field(default_factory=WatchdogParams)
+    fusion: FusionParams = field(default_factory=FusionParams)
+    gate: GateParams = field(default_factory=GateParams)
+    live: LiveParams = field(default_factory=LiveParams)
+
+    def replace(self, **changes: Any) -> Params:
+        return dataclasses.replace(self, **changes)
+
+    def with_values(self, values: dict[str, Any]) -> Params:
+        """Return a copy with dotted keys overridden, e.g. {"gate.pass_above": 0.7}, validated."""
+        d = params_to_dict(self)
+        for dotted, v in values.items():
+            node = d
+            parts = dotted.split(".")
+            for part in parts[:-1]:
+                if part not in node or not isinstance(node[part], dict):
+                    raise ParameterError(f"unknown parameter '{dotted}'")
+                node = node[part]
+            node[parts[-1]] = v
+        return params_from_dict(d, base=self)
+
+
+PROFILES: dict[str, Params] = {"paper": Params()}
+DEFAULT_PROFILE = "paper"
+
+
+def get_profile(name: str) -> Params:
+    try:
+        return PROFILES[name]
+    except KeyError:
+        known = ", ".join(sorted(PROFILES))
+        raise ParameterError(f"unknown profile '{name}' (known: {known})") from None
+
+
+# --------------------------------------------------------------------------- conversion
+
+
+def params_to_dict(p: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(p):
+        v = getattr(p, f.name)
+        if dataclasses.is_dataclass(v):
+            out[f.name] = params_to_dict(v)
+        elif isinstance(v, tuple):
+            out[f.name] = list(v)
+        else:
+            out[f.name] = v
+    return out
+
+
+_hints_cache: dict[type, dict[str, Any]] = {}
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    if cls not in _hints_cache:
+        _hints_cache[cls] = typing.get_type_hints(cls)
+    return _hints_cache[cls]
+
+
+def _type_name(t: Any) -> str:
+    return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}.get(
+        t, str(t)
+    )
+
+
+def _coerce(key: str, value: Any, hint: Any, meta: Any) -> Any:
+    origin = typing.get_origin(hint)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ParameterError(f"parameter '{key}' must be a list of numbers, got {value!r}")
+        default = meta.get("_default")
+        if default is not None and len(value) != len(default):
+            raise ParameterError(
+                f"parameter '{key}' must have {len(default)} elements, got {len(value)}"
+            )
+        return tuple(_coerce(f"{key}[{i}]", x, float, {}) for i, x in enumerate(value))
+    if isinstance(hint, types.UnionType) or origin is typing.Union:
+        raise TypeError(f"union parameter types are not supported ({key})")
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ParameterError(f"parameter '{key}' must be true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParameterError(f"parameter '{key}' must be an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f"parameter '{key}' must be a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ParameterError(f"parameter '{key}' must be finite, got {value!r}")
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise ParameterError(f"parameter '{key}' must be a string, got {value!r}")
+        return value
+    raise TypeError(f"unsupported parameter type {hint!r} for {key}")
+
+
+def _check_range(key: str, value: Any, meta: Any) -> None:
+    choices = meta.get("choices")
+    if choices is not None and value not in choices:
+        raise ParameterError(
+            f"parameter '{key}' must be one of {', '.join(choices)}, got {value!r}"
+        )
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        lo, hi = meta.get("lo"), meta.get("hi")
+        if lo is not None and (value <= lo if meta.get("lo_open") else value < lo):
+            op = ">" if meta.get("lo_open") else ">="
+            raise ParameterError(f"parameter '{key}' must be {op} {lo}, got {value!r}")
+        if hi is not None and (value >= hi if meta.get("hi_open") else value > hi):
+            op = "<" if meta.get("hi_open") else "<="
+            raise ParameterError(f"parameter '{key}' must be {op} {hi}, got {value!r}")
+
+
+def _build(cls: type, data: Any, base: Any, prefix: str) -> Any:
+    if not isinstance(data, dict):
+        raise ParameterError(f"parameter '{prefix.rstrip('.')}' must be a mapping, got {data!r}")
+    hints = _hints(cls)
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    for k in data:
+        if k not in names:
+            raise ParameterError(f"unknown parameter '{prefix}{k}'")
+    kwargs: dict[str, Any] = {}
+    for name, f in names.items():
+        key = prefix + name
+        hint = hints[name]
+        current = getattr(base, name)
+        if name not in data:
+            kwargs[name] = current
+            continue
+        value = data[name]
+        if dataclasses.is_dataclass(hint):
+            kwargs[name] = _build(hint, value, current, key + ".")
+            continue
+        meta = dict(f.metadata)
+        meta["_default"] = f.default if isinstance(f.default, tuple) else None
+        v = _coerce(key, value, hint, meta)
+        _check_range(key, v, meta)
+        kwargs[name] = v
+    return cls(**kwargs)
+
+
+def _check_cross(p: Params) -> None:
+    if not p.gate.reject_below < p.gate.pass_above:
+        raise ParameterError(
+            f"parameter 'gate.reject_below' ({p.gate.reject_below}) must be below "
+            f"'gate.pass_above' ({p.gate.pass_above})"
+        )
+    g = p.geometric
+    if g.override_range_limits and not g.r_min < g.r_max:
+        raise ParameterError(
+            f"parameter 'geometric.r_min' ({g.r_min}) must be below 'geometric.r_max' ({g.r_max})"
+        )
+    if p.cross_modal.depth_window % 2 != 1:
+        raise ParameterError(
+            f"parameter 'cross_modal.depth_window' must be odd, got {p.cross_modal.depth_window}"
+        )
+
+
+def params_from_dict(data: Any, base: Params | None = None) -> Params:
+    """Build Params from the ``ros__parameters`` mapping. Missing keys come from the profile
+    the mapping names (or from `base` when given and the mapping names none)."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ParameterError("parameters must be a mapping of names to values")
+    if "profile" in data:
+        prof = data["profile"]
+        if not isinstance(prof, str):
+            raise ParameterError(f"parameter 'profile' must be a string, got {prof!r}")
+        start = get_profile(prof)
+    else:
+        start = base if base is not None else get_profile(DEFAULT_PROFILE)
+    p = _build(Params, data, start, "")
+    _check_cross(p)
+    return p
+
+
+def params_from_yaml(text: str, origin: str = "<string>") -> Params:
+    """Parse a ROS 2 parameter file's text."""
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark is not None else ""
+        raise ParameterError(f"{origin}:{where} is not valid YAML") from None
+    if doc is None:
+        return get_profile(DEFAULT_PROFILE)
+    if not isinstance(doc, dict):
+        raise ParameterError(f"{origin}: expected 'sentinel: {{ros__parameters: ...}}'")
+    node_keys = [k for k in doc if k in (NODE_NAME, "/" + NODE_NAME, "/**")]
+    extra = [k for k in doc if k not in node_keys]
+    if extra:
+        raise ParameterError(f"{origin}: unknown top-level key '{extra[0]}' (expected 'sentinel')")
+    merged: dict[str, Any] = {}
+    for k in node_keys:
+        node = doc[k]
+        if not isinstance(node, dict) or set(node) - {"ros__parameters"}:
+            raise ParameterError(f"{origin}: '{k}' must hold exactly 'ros__parameters'")
+        merged.update(node.get("ros__parameters") or {})
+    try:
+        return params_from_dict(merged)
+    except ParameterError as exc:
+        raise ParameterError(f"{origin}: {exc}") from None
+
+
+def load_params(path: str | Path | None) -> Params:
+    """Load a parameter file; None gives the shipping default profile."""
+    if path is None:
+        return get_profile(DEFAULT_PROFILE)
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ParameterError(f"parameter file not found: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"cannot read parameter file {path}: {exc}") from None
+    return params_from_yaml(text, origin=str(path))
+
+
+# --------------------------------------------------------------------------- dumping
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        r = repr(v)
+        # YAML 1.1 (PyYAML, ROS 2) needs a dot to read a float, and ROS 2 types a parameter
+        # from its literal: 2 would be an integer.
+        if "e" in r and "." not in r.split("e")[0]:
+            m, e = r.split("e")
+            r = f"{m}.0e{e}"
+        elif "." not in r and "e" not in r and "inf" not in r and "nan" not in r:
+            r += ".0"
+        return r
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, str):
+        return yaml.safe_dump(v, default_style='"').strip()
+    if isinstance(v, tuple):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    raise TypeError(v)
+
+
+def _dump_lines(obj: Any, indent: int) -> list[str]:
+    lines = []
+    pad = " " * indent
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if dataclasses.is_dataclass(v):
+            lines.append(f"{pad}{f.name}:")
+            lines.extend(_dump_lines(v, indent + 2))
+            continue
+        meta = f.metadata
+        notes = [x for x in (meta.get("unit") and f"[{meta['unit']}]", meta.get("source"),
+                             meta.get("doc")) if x]
+        comment = ("  # " + "; ".join(notes)) if notes else ""
+        lines.append(f"{pad}{f.name}: {_fmt(v)}{comment}")
+    return lines
+
+
+def dump_params(p: Params) -> str:
+    """ROS 2 parameter-file text for `p`, with units and sources as comments."""
+    head = [
+        "# SENTINEL parameters (ROS 2 parameter file).",
+        f"# Profile '{p.profile}'. Load with `sentinel ... --params FILE` or a ROS 2 launch file.",
+        f"{NODE_NAME}:",
+        "  ros__parameters:",
+    ]
+    return "\n".join(head + _dump_lines(p, 4)) + "\n"
