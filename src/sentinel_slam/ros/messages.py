@@ -225,7 +225,7 @@ def msg_to_depth(msg: Any) -> DepthFrame:
     data = np.asarray(msg.data, dtype=np.uint8)
     dtype = {
         "16UC1": ">u2" if msg.is_bigendian else "<u2",
-        "mono16": "<u2",
+        "mono16": ">u2" if msg.is_bigendian else "<u2",
         "32FC1": ">f4" if msg.is_bigendian else "<f4",
     }.get(enc)
     if dtype is None or h * step > data.size or step < w * np.dtype(dtype).itemsize:
