@@ -1,0 +1,232 @@
+"""Offline batch scoring: vectorised R_geo over many scans, then the gate in sequence.
+
+LiDAR-only (R = R_geo, reason "lidar-only"), and value-for-value identical to feeding the same
+scans one by one into a LiDAR-only :class:`~.engine.Engine`, watchdog ticks included: R_geo is
+computed by the same (S, N) kernel, and the watchdog, gate and (optional) degradation noise are
+the engine's own classes stepped in the same order.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from ..params import DEFAULT_PROFILE, Params, get_profile
+from ..types import GateState, Scan, Verdict, VerdictKind
+from .engine import REASON_LIDAR_ONLY, REASON_TIMEOUT
+from .gate import Gate, adapt_ranges
+from .geometric import REASON_RANGES, effective_limits, geometric_rows, scan_problem
+from .watchdog import Watchdog
+
+__all__ = ["BatchResult", "score_batch"]
+
+_CHUNK_ROWS = 512  # bounds the float64 temporaries to a few MB per chunk
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """One row per verdict (scans and watchdog ticks, in time order), as columns.
+
+    `scan_index` is the index of the input scan (-1 for a watchdog tick). `adapted` is None
+    unless requested, else one entry per row (None where nothing is published).
+    """
+
+    stamp_ns: np.ndarray
+    scan_index: np.ndarray
+    r_geo: np.ndarray
+    r_cross: np.ndarray
+    r: np.ndarray
+    validity: np.ndarray
+    variance: np.ndarray
+    n_beams: np.ndarray
+    n_valid: np.ndarray
+    n_compare: np.ndarray
+    n_agree: np.ndarray
+    gate: tuple[GateState, ...]
+    reason: tuple[str, ...]
+    kind: tuple[VerdictKind, ...]
+    adapted: tuple[np.ndarray | None, ...] | None = None
+
+    def __len__(self) -> int:
+        return int(self.stamp_ns.shape[0])
+
+    def verdicts(self, scans: Sequence[Scan] | None = None) -> list[Verdict]:
+        """The rows as Verdict objects (`scans` fills `Verdict.scan` for scan rows)."""
+        out = []
+        for i in range(len(self)):
+            j = int(self.scan_index[i])
+            out.append(
+                Verdict(
+                    stamp_ns=int(self.stamp_ns[i]), r_geo=float(self.r_geo[i]),
+                    r_cross=float(self.r_cross[i]), r=float(self.r[i]),
+                    validity=float(self.validity[i]), variance=float(self.variance[i]),
+                    n_beams=int(self.n_beams[i]), n_valid=int(self.n_valid[i]),
+                    n_compare=int(self.n_compare[i]), n_agree=int(self.n_agree[i]),
+                    gate=self.gate[i], reason=self.reason[i], kind=self.kind[i],
+                    adapted=None if self.adapted is None else self.adapted[i],
+                    scan=scans[j] if scans is not None and j >= 0 else None,
+                )
+            )
+        return out
+
+
+def _scans_from_array(
+    ranges: np.ndarray,
+    stamps_ns: Sequence[int] | np.ndarray | None,
+    angle_min: float,
+    angle_increment: float | None,
+    range_min: float | None,
+    range_max: float | None,
+    scan_time: float,
+) -> list[Scan]:
+    if ranges.ndim != 2:
+        raise InputError(f"score_batch: ranges must be an (S, N) array, got shape {ranges.shape}")
+    s, n = ranges.shape
+    if range_min is None or range_max is None:
+        raise InputError("score_batch: range_min and range_max are needed with an array input")
+    if stamps_ns is None:
+        stamps = np.zeros(s, dtype=np.int64)
+    else:
+        stamps = np.asarray(stamps_ns, dtype=np.int64)
+        if stamps.shape != (s,):
+            raise InputError(f"score_batch: {s} scans but {stamps.size} stamps")
+    inc = angle_increment if angle_increment is not None else (2.0 * math.pi / n if n else 0.0)
+    return [
+        Scan(ranges=ranges[i], angle_min=angle_min, angle_increment=inc, range_min=range_min,
+             range_max=range_max, stamp_ns=int(stamps[i]), scan_time=scan_time)
+        for i in range(s)
+    ]
+
+
+def score_batch(
+    scans_or_ranges: Sequence[Scan] | np.ndarray,
+    params: Params | None = None,
+    *,
+    stamps_ns: Sequence[int] | np.ndarray | None = None,
+    angle_min: float = -math.pi,
+    angle_increment: float | None = None,
+    range_min: float | None = None,
+    range_max: float | None = None,
+    scan_time: float = 0.0,
+    with_adapted: bool = False,
+    end_ns: int | None = None,
+) -> BatchResult:
+    """Score a sequence of scans (LiDAR-only) as a LiDAR-only Engine would, but vectorised.
+
+    Input: a list of Scans (any mix of lengths; scans of equal length are scored together), or
+    an (S, N) array of ranges with the shared metadata given as keywords (`angle_increment`
+    defaults to 2 pi / N; without `stamps_ns` every stamp is 0 and the watchdog never fires).
+    `end_ns` adds the watchdog ticks due up to it, like ``Engine.finish(end_ns)``.
+    `with_adapted` also computes the /scan_adapted ranges (same seeded noise as the engine).
+    """
+    p = params if params is not None else get_profile(DEFAULT_PROFILE)
+    if isinstance(scans_or_ranges, np.ndarray):
+        scans = _scans_from_array(scans_or_ranges, stamps_ns, angle_min, angle_increment,
+                                  range_min, range_max, scan_time)
+    else:
+        scans = list(scans_or_ranges)
+        if stamps_ns is not None:
+            raise InputError("score_batch: stamps_ns is only for an array input")
+    s = len(scans)
+    g = p.geometric
+    r_geo = np.zeros(s)
+    validity = np.zeros(s)
+    variance = np.zeros(s)
+    n_valid = np.zeros(s, dtype=np.int64)
+    n_beams = np.zeros(s, dtype=np.int64)
+    problems = [scan_problem(sc, g) for sc in scans]
+    valid_rows: list[np.ndarray | None] = [None] * s
+
+    groups: dict[int, list[int]] = {}
+    for i, (sc, prob) in enumerate(zip(scans, problems, strict=True)):
+        rng_arr = sc.ranges
+        n_beams[i] = rng_arr.shape[0] if rng_arr.ndim == 1 else rng_arr.size
+        if prob:
+            if with_adapted:
+                valid_rows[i] = np.zeros(int(n_beams[i]), dtype=bool)
+        else:
+            groups.setdefault(int(n_beams[i]), []).append(i)
+    for idx in groups.values():
+        for k in range(0, len(idx), _CHUNK_ROWS):
+            rows = np.asarray(idx[k:k + _CHUNK_ROWS])
+            x = np.stack([scans[i].ranges for i in rows]).astype(np.float64)
+            lims = np.array([effective_limits(scans[i], g) for i in rows])
+            rg, v, var, nv, valid = geometric_rows(
+                x, lims[:, :1], lims[:, 1:], g.alpha, g.var_max
+            )
+            r_geo[rows], validity[rows], variance[rows], n_valid[rows] = rg, v, var, nv
+            if with_adapted:
+                for j, i in enumerate(rows):
+                    valid_rows[i] = valid[j]
+
+    gate = Gate(p.gate)
+    watchdog = Watchdog(p.watchdog)
+    rng = np.random.Generator(np.random.PCG64(p.gate.seed))
+    out_stamp: list[int] = []
+    out_index: list[int] = []
+    out_gate: list[GateState] = []
+    adapted: list[np.ndarray | None] = []
+
+    def tick(t: int) -> None:
+        out_stamp.append(t)
+        out_index.append(-1)
+        out_gate.append(gate.step(0.0))
+        adapted.append(None)
+
+    use_watchdog = stamps_ns is not None or not isinstance(scans_or_ranges, np.ndarray)
+    for i, sc in enumerate(scans):
+        stamp = int(sc.stamp_ns)
+        if use_watchdog:
+            for t in watchdog.due(stamp, inclusive=False):
+                tick(t)
+        state = gate.step(float(r_geo[i]))
+        out_stamp.append(stamp)
+        out_index.append(i)
+        out_gate.append(state)
+        if with_adapted:
+            if problems[i] == REASON_RANGES:
+                adapted.append(None)
+            else:
+                adapted.append(adapt_ranges(state, sc.ranges, valid_rows[i], p.gate, rng))
+        if use_watchdog:
+            watchdog.on_scan(sc)
+    if end_ns is not None and use_watchdog:
+        for t in watchdog.due(int(end_ns), inclusive=True):
+            tick(t)
+
+    index = np.asarray(out_index, dtype=np.int64)
+    is_scan = index >= 0
+    sel = index[is_scan]
+
+    def column(values: np.ndarray) -> np.ndarray:
+        col = np.zeros(index.shape[0], dtype=values.dtype)
+        col[is_scan] = values[sel]
+        return col
+
+    rg_col = column(r_geo)
+    reasons = tuple(
+        REASON_TIMEOUT if j < 0 else "; ".join(r for r in (problems[j], REASON_LIDAR_ONLY) if r)
+        for j in out_index
+    )
+    zeros_i = np.zeros(index.shape[0], dtype=np.int64)
+    return BatchResult(
+        stamp_ns=np.asarray(out_stamp, dtype=np.int64),
+        scan_index=index,
+        r_geo=rg_col,
+        r_cross=np.zeros(index.shape[0]),
+        r=rg_col.copy(),
+        validity=column(validity),
+        variance=column(variance),
+        n_beams=column(n_beams),
+        n_valid=column(n_valid),
+        n_compare=zeros_i,
+        n_agree=zeros_i.copy(),
+        gate=tuple(out_gate),
+        reason=reasons,
+        kind=tuple(VerdictKind.SCAN if j >= 0 else VerdictKind.WATCHDOG for j in out_index),
+        adapted=tuple(adapted) if with_adapted else None,
+    )

@@ -1,0 +1,215 @@
+"""The streaming engine: scans and depth frames in, one Verdict per scan and per watchdog tick out.
+
+Feed everything in time order (by stamp)::
+
+    eng = Engine(params, camera, extrinsic)   # camera/extrinsic None -> LiDAR-only (R = R_geo)
+    eng.feed_depth(frame)                     # may compute and hold R_cross (rate-limited)
+    verdicts = eng.feed_scan(scan)            # watchdog ticks due before the scan, then the scan
+    verdicts = eng.advance(now_ns)            # watchdog ticks due up to now
+    verdicts = eng.finish(end_ns)             # same as advance(end_ns); nothing if None
+
+The pairing and hold rules are in :mod:`.fusion`, the timeout rule in :mod:`.watchdog`, the gate
+in :mod:`.gate`. The engine never raises on data: a malformed scan or frame becomes a verdict
+with a zero score and a reason (reasons of one verdict are joined with "; ").
+
+Reasons: "" normal; "lidar-only"; "no depth yet"; "stale cross"; "timeout"; the geometric ones
+("empty scan", "bad ranges", "bad angle_min", "bad angle_increment", "bad range limits",
+"intensities length mismatch"); and the cross-modal ones held from the last used depth frame
+("few comparable", "unknown encoding", "depth size mismatch", "depth dtype mismatch",
+"bad camera model", "bad extrinsic", "scan unusable").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..params import DEFAULT_PROFILE, Params, get_profile
+from ..types import CameraModel, DepthFrame, GateState, Scan, Transform, Verdict, VerdictKind
+from .cross_modal import REASON_FEW, REASON_SCAN, CrossModalScorer, CrossResult
+from .fusion import REASON_STALE, CrossHold, HeldCross, RateLimiter, ScanBuffer, fuse
+from .gate import Gate, adapt_ranges
+from .geometric import REASON_RANGES, score_geometric
+from .watchdog import Watchdog
+
+__all__ = ["REASON_LIDAR_ONLY", "REASON_TIMEOUT", "Engine", "EngineCounters"]
+
+REASON_LIDAR_ONLY = "lidar-only"
+REASON_TIMEOUT = "timeout"
+
+
+@dataclass
+class EngineCounters:
+    """Running counts for summaries. `gate` counts every verdict (watchdog ticks included)."""
+
+    scans: int = 0
+    watchdog_ticks: int = 0
+    malformed_scans: int = 0
+    stale_scans: int = 0
+    depth_frames: int = 0
+    depth_used: int = 0
+    depth_rate_limited: int = 0
+    depth_unpaired: int = 0
+    depth_unusable: int = 0
+    depth_ignored: int = 0
+    gate: dict[str, int] = field(default_factory=lambda: {s.value: 0 for s in GateState})
+
+    def as_dict(self) -> dict[str, object]:
+        d = dict(self.__dict__)
+        d["gate"] = dict(self.gate)
+        return d
+
+
+def _join(*reasons: str) -> str:
+    return "; ".join(r for r in reasons if r)
+
+
+def timeout_verdict(stamp_ns: int, gate: GateState) -> Verdict:
+    """The verdict of a watchdog tick: every score and count 0, nothing to publish."""
+    return Verdict(
+        stamp_ns=stamp_ns, r_geo=0.0, r_cross=0.0, r=0.0, validity=0.0, variance=0.0,
+        n_beams=0, n_valid=0, n_compare=0, n_agree=0, gate=gate, reason=REASON_TIMEOUT,
+        kind=VerdictKind.WATCHDOG, adapted=None, scan=None,
+    )
+
+
+class Engine:
+    """SENTINEL for one scan stream (and optionally one depth camera)."""
+
+    def __init__(
+        self,
+        params: Params | None = None,
+        camera: CameraModel | None = None,
+        extrinsic: Transform | None = None,
+    ) -> None:
+        self.params = params if params is not None else get_profile(DEFAULT_PROFILE)
+        p = self.params
+        self.rng = np.random.Generator(np.random.PCG64(p.gate.seed))
+        self.gate = Gate(p.gate)
+        self.watchdog = Watchdog(p.watchdog)
+        self.hold = CrossHold(p.cross_modal.stale_s)
+        self.rate = RateLimiter(p.cross_modal.rate_hz)
+        self.buffer = ScanBuffer(p.cross_modal.sync_tolerance_s)
+        self.counters = EngineCounters()
+        self._scorer: CrossModalScorer | None = None
+        if camera is not None or extrinsic is not None:
+            if camera is None or extrinsic is None:
+                raise ConfigError("a camera model needs an extrinsic T_cam<-laser and vice versa")
+            self.set_camera(camera, extrinsic)
+
+    # ------------------------------------------------------------------ configuration
+
+    @property
+    def lidar_only(self) -> bool:
+        """True when R = R_geo: no camera set, or `cross_modal.enabled: false`."""
+        return self._scorer is None or not self.params.cross_modal.enabled
+
+    @property
+    def camera(self) -> CameraModel | None:
+        return self._scorer.camera if self._scorer is not None else None
+
+    @property
+    def extrinsic(self) -> Transform | None:
+        return self._scorer.extrinsic if self._scorer is not None else None
+
+    def set_camera(self, camera: CameraModel, extrinsic: Transform) -> None:
+        """Use `camera` (depth intrinsics) and `extrinsic` (T_cam<-laser) from now on.
+
+        A model that cannot project (non-positive focal length, non-finite values, a non-rigid
+        extrinsic) is accepted and makes every R_cross 0 with a reason. Setting the same model
+        again (CameraInfo arrives with every frame) keeps the per-geometry caches.
+        """
+        s = self._scorer
+        if (
+            s is not None
+            and s.camera.width == camera.width
+            and s.camera.height == camera.height
+            and np.array_equal(s.camera.k, camera.k)
+            and np.array_equal(s.extrinsic.matrix, extrinsic.matrix)
+        ):
+            return
+        self._scorer = CrossModalScorer(self.params.cross_modal, camera, extrinsic)
+
+    # ------------------------------------------------------------------ feeding
+
+    def feed_depth(self, frame: DepthFrame) -> None:
+        """Offer a depth frame; it may update the held R_cross (see :mod:`.fusion`)."""
+        c = self.counters
+        c.depth_frames += 1
+        if self.lidar_only:
+            c.depth_ignored += 1
+            return
+        stamp = int(frame.stamp_ns)
+        if not self.rate.ready(stamp):
+            c.depth_rate_limited += 1
+            return
+        paired = self.buffer.nearest(stamp)
+        if paired is None:
+            c.depth_unpaired += 1
+            return
+        self.rate.mark(stamp)
+        scan, valid, problem = paired
+        if problem or self._scorer is None:
+            result = CrossResult(0.0, 0, 0, REASON_SCAN)
+        else:
+            result = self._scorer.score(scan, valid, frame)
+        c.depth_used += 1
+        if result.reason and result.n_compare == 0 and result.reason != REASON_FEW:
+            c.depth_unusable += 1
+        self.hold.update(
+            HeldCross(result.r_cross, result.n_compare, result.n_agree, stamp, result.reason)
+        )
+
+    def feed_scan(self, scan: Scan) -> list[Verdict]:
+        """Score `scan`: the watchdog verdicts due strictly before its stamp, then its own."""
+        stamp = int(scan.stamp_ns)
+        out = [self._tick(t) for t in self.watchdog.due(stamp, inclusive=False)]
+        p = self.params
+        c = self.counters
+        geo, valid = score_geometric(scan, p.geometric)
+        if geo.reason:
+            c.malformed_scans += 1
+        if self.lidar_only:
+            r_cross, n_compare, n_agree, cross_reason = 0.0, 0, 0, REASON_LIDAR_ONLY
+            r = geo.r_geo
+        else:
+            self.buffer.push(scan, valid, geo.reason)
+            r_cross, n_compare, n_agree, cross_reason = self.hold.lookup(stamp)
+            if cross_reason == REASON_STALE:
+                c.stale_scans += 1
+            r = fuse(geo.r_geo, r_cross, p.fusion.beta)
+        state = self.gate.step(r)
+        if geo.reason == REASON_RANGES:
+            adapted = None  # not a 1-D numeric array: nothing sensible to publish
+        else:
+            adapted = adapt_ranges(state, scan.ranges, valid, p.gate, self.rng)
+        out.append(
+            Verdict(
+                stamp_ns=stamp, r_geo=geo.r_geo, r_cross=r_cross, r=r, validity=geo.validity,
+                variance=geo.variance, n_beams=geo.n_beams, n_valid=geo.n_valid,
+                n_compare=n_compare, n_agree=n_agree, gate=state,
+                reason=_join(geo.reason, cross_reason), kind=VerdictKind.SCAN,
+                adapted=adapted, scan=scan,
+            )
+        )
+        c.scans += 1
+        c.gate[state.value] += 1
+        self.watchdog.on_scan(scan)
+        return out
+
+    def advance(self, now_ns: int) -> list[Verdict]:
+        """The watchdog verdicts due up to and including `now_ns`."""
+        return [self._tick(t) for t in self.watchdog.due(int(now_ns), inclusive=True)]
+
+    def finish(self, end_ns: int | None = None) -> list[Verdict]:
+        """End of stream: the watchdog verdicts due up to `end_ns` (none if None)."""
+        return [] if end_ns is None else self.advance(end_ns)
+
+    def _tick(self, stamp_ns: int) -> Verdict:
+        state = self.gate.step(0.0)
+        c = self.counters
+        c.watchdog_ticks += 1
+        c.gate[state.value] += 1
+        return timeout_verdict(stamp_ns, state)

@@ -1,0 +1,99 @@
+"""Scan-timeout watchdog (SPEC 2.1: USB dropout detection).
+
+Timing rule (all stamps integer nanoseconds, in the clock that drives the engine: bag time
+offline, wall clock live):
+
+- Armed by the first scan. With L the stamp of the last scan, T = timeout_s and P the nominal
+  period, ticks are due at L + T, L + T + P, L + T + 2P, ... until a scan arrives.
+- A tick at t is emitted by ``advance(now)`` when ``t <= now`` (a gap of *at least* timeout_s
+  is a timeout), and by a scan with stamp S when ``t < S`` (a scan arriving exactly at L + T
+  prevents that tick).
+- P is ``watchdog.period_s`` if > 0, else the last scan's ``scan_time`` if finite and > 0, else
+  the median of the positive spacings of the last 16 scan stamps, else (a single scan seen)
+  timeout_s. P is floored at 1 ms so a bogus ``scan_time`` cannot flood the output.
+- A scan whose stamp is before the last one (bag loop, clock reset) is a new arm point: the
+  spacing history restarts and no tick is emitted for the jump.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from ..params import WatchdogParams
+from ..types import Scan
+
+__all__ = ["Watchdog"]
+
+_MIN_PERIOD_NS = 1_000_000
+_HISTORY = 16
+
+
+def _ns(seconds: float) -> int:
+    return round(seconds * 1e9)
+
+
+class Watchdog:
+    """Decides when a missing scan stream produces timeout verdicts."""
+
+    def __init__(self, params: WatchdogParams | None = None) -> None:
+        p = params if params is not None else WatchdogParams()
+        self.enabled = bool(p.enabled)
+        self.timeout_ns = _ns(p.timeout_s)
+        self.fixed_period_ns = _ns(p.period_s) if p.period_s > 0 else 0
+        self._last_scan_ns: int | None = None
+        self._next_tick_ns: int | None = None
+        self._scan_time_ns = 0
+        self._stamps: deque[int] = deque(maxlen=_HISTORY)
+
+    @property
+    def armed(self) -> bool:
+        return self._last_scan_ns is not None
+
+    @property
+    def next_tick_ns(self) -> int | None:
+        """Stamp of the next tick if no scan arrives first (None if unarmed or disabled)."""
+        return self._next_tick_ns if self.enabled else None
+
+    def period_ns(self) -> int:
+        """The nominal scan period used between ticks (see module docstring)."""
+        if self.fixed_period_ns > 0:
+            period = self.fixed_period_ns
+        elif self._scan_time_ns > 0:
+            period = self._scan_time_ns
+        else:
+            spacings = np.diff(np.fromiter(self._stamps, dtype=np.int64, count=len(self._stamps)))
+            spacings = spacings[spacings > 0]
+            period = int(np.median(spacings)) if spacings.size else self.timeout_ns
+        return max(period, _MIN_PERIOD_NS)
+
+    def due(self, until_ns: int, *, inclusive: bool) -> list[int]:
+        """Stamps of the ticks due up to `until_ns`, consuming them."""
+        if not self.enabled or self._next_tick_ns is None:
+            return []
+        ticks: list[int] = []
+        t = self._next_tick_ns
+        if t < until_ns or (inclusive and t == until_ns):
+            period = self.period_ns()
+            while t < until_ns or (inclusive and t == until_ns):
+                ticks.append(t)
+                t += period
+            self._next_tick_ns = t
+        return ticks
+
+    def on_scan(self, scan: Scan) -> None:
+        """Re-arm at `scan`'s stamp (call after emitting the ticks due before it)."""
+        stamp = int(scan.stamp_ns)
+        if self._last_scan_ns is not None and stamp < self._last_scan_ns:
+            self._stamps.clear()  # backwards or repeated stamp: restart the spacing history
+        self._stamps.append(stamp)
+        self._last_scan_ns = stamp
+        self._next_tick_ns = stamp + self.timeout_ns
+        st = scan.scan_time
+        try:
+            st = float(st)
+        except (TypeError, ValueError):
+            st = 0.0
+        self._scan_time_ns = _ns(st) if math.isfinite(st) and st > 0 else 0
