@@ -26,6 +26,7 @@ from .errors import ParameterError
 __all__ = [
     "DEFAULT_PROFILE",
     "PROFILES",
+    "AdaptationParams",
     "CrossModalParams",
     "ExtrinsicParams",
     "FusionParams",
@@ -102,6 +103,16 @@ class GeometricParams:
     r_min: float = _p(0.0, "m", "SPEC 2.1", lo=0.0, doc="valid iff r_min < b (when overridden)")
     r_max: float = _p(100.0, "m", "SPEC 2.1", lo=0.0, lo_open=True,
                       doc="valid iff b < r_max (when overridden)")
+    # Issue 8 (real buildings). The paper's values below leave SPEC 2.1 unchanged.
+    variance_model: str = _p("absolute", source="paper eq. 2 (absolute); issue 8",
+                             choices=("absolute", "log", "relative"),
+                             doc="dispersion in s: absolute = var(b) [m^2] vs var_max; log = "
+                                 "var(ln b), relative = var(b)/mean(b)^2, both vs rel_var_max")
+    rel_var_max: float = _p(3.0, "-", "issue 8: var_max / median clean var x median clean "
+                            "var(ln b) on the paper arena", lo=0.0, lo_open=True,
+                            doc="dimensionless dispersion at which s reaches 0 (log, relative)")
+    validity_floor: float = _p(1.0, "-", "issue 8 (1 = paper)", lo=0.0, lo_open=True, hi=1.0,
+                               doc="validity term = min(1, v / validity_floor)")
 
 
 @dataclass(frozen=True)
@@ -140,6 +151,28 @@ class WatchdogParams:
                           doc="no scan for this long -> R_geo = 0, reason timeout")
     period_s: float = _p(0.0, "s", "SPEC 2.1", lo=0.0,
                          doc="watchdog emission period; 0 = scan_time, else median spacing")
+    timeout_periods: float = _p(0.0, "periods", "issue 8 (0 = paper)", lo=0.0,
+                                doc="timeout = max(timeout_s, timeout_periods x nominal period)")
+
+
+@dataclass(frozen=True)
+class AdaptationParams:
+    """Online baseline of the scan dispersion (issue 8; off in the paper profile)."""
+
+    enabled: bool = _p(False, source="issue 8",
+                       doc="limit of s = max(configured limit, margin x learned baseline)")
+    warmup_s: float = _p(30.0, "s", "issue 8", lo=0.0,
+                         doc="baseline = median dispersion of the accepted scans of warm-up")
+    tau_s: float = _p(0.0, "s", "issue 8", lo=0.0,
+                      doc="after warm-up: time constant of a slow robust baseline; 0 = frozen")
+    margin: float = _p(8.0, "-", "issue 8: paper var_max / median clean arena variance",
+                       lo=0.0, lo_open=True, doc="learned limit = margin x baseline")
+    freeze_below_cross: float = _p(0.6, "-", "issue 8", lo=0.0, hi=1.0,
+                                   doc="no learning while a camera's R_cross is below this")
+    freeze_below_validity: float = _p(0.5, "-", "issue 8", lo=0.0, hi=1.0,
+                                      doc="no learning from scans with validity below this")
+    freeze_when_degraded: bool = _p(True, source="issue 8",
+                                    doc="after warm-up, learn only from scans the gate passed")
 
 
 @dataclass(frozen=True)
@@ -175,14 +208,22 @@ class LiveParams:
 @dataclass(frozen=True)
 class Params:
     profile: str = _p("paper", doc="the profile this file was made from")
+    calibration: str = _p("", source="sentinel calibrate",
+                          doc="empty = the profile's values; else what they were learned from")
     topics: TopicParams = field(default_factory=TopicParams)
     geometric: GeometricParams = field(default_factory=GeometricParams)
     cross_modal: CrossModalParams = field(default_factory=CrossModalParams)
     extrinsic: ExtrinsicParams = field(default_factory=ExtrinsicParams)
     watchdog: WatchdogParams = field(default_factory=WatchdogParams)
+    adaptation: AdaptationParams = field(default_factory=AdaptationParams)
     fusion: FusionParams = field(default_factory=FusionParams)
     gate: GateParams = field(default_factory=GateParams)
     live: LiveParams = field(default_factory=LiveParams)
+
+    @property
+    def profile_label(self) -> str:
+        """The profile name for outputs: ``deployment``, or ``deployment+calibrated``."""
+        return f"{self.profile}+calibrated" if self.calibration else self.profile
 
     def replace(self, **changes: Any) -> Params:
         return dataclasses.replace(self, **changes)
