@@ -1,0 +1,341 @@
+"""The batch itself: discover, skip what is complete, score the rest on Dask, summarise.
+
+`run_batch` reads like the command: plan the jobs, score the ones still to do as Dask tasks
+(largest bags first, so the last task to finish is a short one), follow them as they complete
+with one progress bar for the whole batch, then write the fleet summary.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import socket
+import sys
+import time
+import uuid
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..atomic import atomic_file
+from ..errors import InputError
+from ..params import Params, dump_params
+from .cluster import check_workers, open_client
+from .discover import BagRef, discover_bags
+from .jobs import (
+    ERROR,
+    KIND_CRASH,
+    BagJob,
+    JobResult,
+    config_hash,
+    fingerprint,
+    job_state,
+    one_line,
+    run_job,
+    write_json_atomic,
+)
+from .summary import write_summary
+
+__all__ = ["BAGS_DIR", "BatchResult", "plan_jobs", "run_batch"]
+
+BAGS_DIR = "bags"
+LOCK = ".sentinel-batch.lock"
+
+
+@dataclass
+class BatchResult:
+    """What happened: per-bag outcome counts, the failures, throughput, the summary."""
+
+    total: int
+    skipped: int  # complete from an earlier run
+    skipped_failed: int  # recorded input failure from an earlier run, unchanged
+    scored: int
+    failed: list[tuple[str, str]] = field(default_factory=list)  # (bag, one-line error) this run
+    workers: int = 0
+    scans: int = 0  # scans scored by this run
+    seconds: float = 0.0  # wall time of the scoring phase (cluster start-up excluded)
+    worker_seconds: float = 0.0  # sum over bags of the worker's time for the whole job
+    score_seconds: float = 0.0  # sum over bags of the time inside score_bag
+    summary: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def all_failed(self) -> list[tuple[str, str]]:
+        """Every bag without a good output: failures of this run and recorded ones."""
+        return [(x["bag"], x["error"]) for x in self.summary.get("failed", [])] or self.failed
+
+
+def plan_jobs(
+    bags: Sequence[BagRef],
+    out_dir: Path,
+    params: Params,
+    storage: str | None = None,
+    adapted: bool = True,
+    lidar_only: bool = False,
+) -> list[BagJob]:
+    chash = config_hash(params, storage, lidar_only)
+    return [
+        BagJob(
+            name=b.name,
+            source=str(b.path),
+            out_dir=str(out_dir / BAGS_DIR / b.name),
+            params=params,
+            config_hash=chash,
+            robot=b.robot,
+            storage=storage,
+            adapted=adapted,
+            lidar_only=lidar_only,
+        )
+        for b in bags
+    ]
+
+
+@contextlib.contextmanager
+def _batch_lock(out: Path) -> Iterator[None]:
+    """One batch at a time per output directory (two would score the same bags twice and
+    race on their outputs). A lock left by a killed batch on this host is taken over."""
+    lock = out / LOCK
+    me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                other = json.loads(lock.read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                other = {}
+            if other.get("host") == me["host"] and not _alive(int(other.get("pid", -1))):
+                with contextlib.suppress(FileNotFoundError):
+                    lock.unlink()
+                continue
+            raise InputError(
+                f"another sentinel batch (pid {other.get('pid', '?')} on "
+                f"{other.get('host', '?')}) is writing {out}; if it is dead, remove {lock}"
+            ) from None
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(me, fh)
+        break
+    try:
+        yield
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            lock.unlink()
+
+
+def _alive(pid: int) -> bool:
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _size(job: BagJob) -> int:
+    try:
+        return int(fingerprint(job.source)["size"])
+    except OSError:
+        return 0
+
+
+class _Progress:
+    """One report for the whole batch on stderr: bags done / total, scans per second.
+
+    A tqdm bar on a terminal; in a log (stderr not a terminal: cron, SLURM) one plain line
+    every `LOG_EVERY_S` seconds and at the end.
+    """
+
+    LOG_EVERY_S = 10.0
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total = total
+        self.enabled = enabled
+        self.t0 = time.perf_counter()
+        self.last_log = self.t0
+        self.done = 0
+        self.scans = 0
+        self.failed = 0
+        self.bar = None
+        if enabled and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="bag", desc="sentinel batch", file=sys.stderr,
+                            dynamic_ncols=True, leave=True)
+
+    def _rate(self) -> float:
+        return self.scans / max(time.perf_counter() - self.t0, 1e-9)
+
+    def line(self) -> str:
+        return (f"{self.done}/{self.total} bags, {self.failed} failed, "
+                f"{self._rate():,.0f} scans/s")
+
+    def update(self, res: JobResult) -> None:
+        self.done += 1
+        self.scans += res.scans
+        self.failed += res.status != "ok"
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"{self._rate():,.0f} scans/s, {self.failed} failed",
+                                     refresh=False)
+            self.bar.update(1)
+            if res.status != "ok":
+                self.bar.write(f"sentinel batch: {res.name}: {res.error}", file=sys.stderr)
+            return
+        if res.status != "ok":
+            _note(f"{res.name}: {res.error}")
+        now = time.perf_counter()
+        if now - self.last_log >= self.LOG_EVERY_S or self.done == self.total:
+            self.last_log = now
+            _note(self.line())
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _note(msg: str) -> None:
+    print(f"sentinel batch: {msg}", file=sys.stderr)
+
+
+def run_batch(
+    specs: Sequence[str],
+    out: str | Path,
+    params: Params,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    storage: str | None = None,
+    adapted: bool = True,
+    lidar_only: bool = False,
+    robot_pattern: str | None = None,
+    retry_failed: bool = False,
+    progress: bool = True,
+    figures: bool = True,
+    spatial_options: dict[str, Any] | None = None,
+    client: Any = None,
+) -> BatchResult:
+    """Score every bag `specs` names into `out` (see the module and `jobs` docstrings).
+
+    `client`: an existing `distributed.Client` to use (left open); otherwise one is opened on
+    `scheduler`, or on a LocalCluster of `workers` processes, only if some bag needs scoring.
+    """
+    out_dir = Path(os.path.abspath(out))
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"--out is not a directory: {out}")
+    bags = discover_bags(specs, exclude=out_dir, robot_pattern=robot_pattern)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with _batch_lock(out_dir):
+        jobs = plan_jobs(bags, out_dir, params, storage, adapted, lidar_only)
+        states = {j.name: job_state(j, retry_failed) for j in jobs}
+        todo = sorted((j for j in jobs if states[j.name] == "todo"), key=_size, reverse=True)
+        result = BatchResult(
+            total=len(jobs),
+            skipped=sum(s == "complete" for s in states.values()),
+            skipped_failed=sum(s == "failed" for s in states.values()),
+            scored=0,
+        )
+        # The resolved configuration next to the results (what every manifest's hash names).
+        with atomic_file(out_dir / "params.yaml", force=True) as fh:
+            fh.write(dump_params(params))
+        parts = [f"{result.total} bags"]
+        if result.skipped:
+            parts.append(f"{result.skipped} already complete")
+        if result.skipped_failed:
+            parts.append(f"{result.skipped_failed} failed before and unchanged")
+        if todo:
+            _score_all(todo, out_dir, scheduler, workers, progress, result, parts, client)
+        else:
+            _note(", ".join(parts) + "; nothing to score")
+        spatial = None
+        if spatial_options:
+            from .spatial import spatial_summary
+
+            spatial = spatial_summary(jobs, **spatial_options)
+        meta = {
+            "out": out_dir.as_posix(),
+            "profile": params.profile,
+            "config_hash": jobs[0].config_hash if jobs else None,
+            "run": {
+                "workers": result.workers,
+                "scheduler": scheduler or "local",
+                "scored": result.scored,
+                "skipped": result.skipped,
+                "skipped_failed": result.skipped_failed,
+                "failed": len(result.failed),
+                "scans": result.scans,
+                "seconds": result.seconds,
+                "scans_per_s": result.scans / result.seconds if result.seconds else None,
+            },
+        }
+        result.summary = write_summary(out_dir, jobs, meta, spatial, figures=figures)
+    return result
+
+
+def _score_all(
+    todo: list[BagJob],
+    out_dir: Path,
+    scheduler: str | None,
+    workers: int | None,
+    progress: bool,
+    result: BatchResult,
+    parts: list[str],
+    client: Any = None,
+) -> None:
+    from distributed import as_completed
+
+    opened = contextlib.nullcontext(client) if client is not None else open_client(
+        scheduler, workers)
+    with opened as cl:
+        result.workers = check_workers(cl, str(out_dir))
+        parts.append(f"{len(todo)} to score on {result.workers} worker"
+                     f"{'s' if result.workers != 1 else ''}")
+        _note(", ".join(parts))
+        run_id = uuid.uuid4().hex[:8]
+        by_key = {}
+        futures = []
+        # Submission order is Dask's priority order: largest bags first.
+        for job in todo:
+            fut = cl.submit(run_job, job, key=f"sentinel-score-{job.name}-{run_id}",
+                                pure=False)
+            by_key[fut.key] = job
+            futures.append(fut)
+        bar = _Progress(len(todo), progress)
+        t0 = time.perf_counter()
+        try:
+            for fut in as_completed(futures):
+                job = by_key[fut.key]
+                try:
+                    res = fut.result()
+                except Exception as exc:  # a lost worker, a crash in Dask
+                    res = _record_crash(job, exc)
+                fut.release()
+                bar.update(res)
+                if res.status == "ok":
+                    result.scored += 1
+                    result.scans += res.scans
+                    result.worker_seconds += res.seconds
+                    result.score_seconds += res.score_seconds
+                else:
+                    result.failed.append((res.name, res.error))
+        finally:
+            result.seconds = time.perf_counter() - t0
+            bar.close()
+
+
+def _record_crash(job: BagJob, exc: BaseException) -> JobResult:
+    """A task that died with its worker (killed, out of memory) or failed inside Dask: the
+    bag has no manifest, so a re-run retries it; say why here."""
+    message = one_line(exc)
+    with contextlib.suppress(OSError):
+        Path(job.out_dir).mkdir(parents=True, exist_ok=True)
+        write_json_atomic(Path(job.out_dir) / ERROR, {
+            "format": 1, "name": job.name, "source": job.source, "robot": job.robot,
+            "error": message, "kind": KIND_CRASH, "input": {}, "config_hash": job.config_hash,
+            "host": socket.gethostname(), "finished_at": time.time(),
+        })
+    return JobResult(job.name, "failed", error=message, kind=KIND_CRASH)

@@ -1,0 +1,125 @@
+"""Per-bag statistics from a per-scan CSV (SPEC 4.3 columns).
+
+Computed on the worker right after a bag is scored and stored in its manifest, so the fleet
+summary never re-reads thousands of CSVs; `bag_stats_from_csv` is the single definition both
+paths use.
+
+Definitions (documented in the README's batch section):
+- `verdicts`: CSV rows (scans and watchdog ticks); `timeouts`: rows whose reason is `timeout`;
+  `scans`: the other rows.
+- `states`: share of verdicts per gate state (they sum to 1); `counts`: the same as numbers.
+- `r_mean` / `r_min`: over scans only (a watchdog tick has R = 0 by definition, counted apart).
+- A stretch is a maximal run of consecutive non-pass verdicts: `start` / `end` are the stamps
+  (s) of its first and last verdict, `n` its verdicts, `min_r` the smallest R in it.
+- `unreliability`: share of non-pass verdicts (1 - states.pass).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["GATES", "TOP_STRETCHES", "bag_stats", "bag_stats_from_csv", "stretches"]
+
+GATES = ("pass", "degraded", "reject")
+TOP_STRETCHES = 5
+_NEEDED = ("stamp", "r", "gate", "reason")
+
+
+def _read_columns(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], list[str]]:
+    stamps: list[float] = []
+    rs: list[float] = []
+    gates: list[str] = []
+    reasons: list[str] = []
+    try:
+        with open(path, encoding="utf-8", newline="") as fh:
+            reader = csv.DictReader(fh)
+            missing = [c for c in _NEEDED if c not in (reader.fieldnames or ())]
+            if missing:
+                raise InputError(f"{path}: not a per-scan CSV (missing {', '.join(missing)})")
+            for i, row in enumerate(reader, start=2):
+                try:
+                    stamps.append(float(row["stamp"]))
+                    rs.append(float(row["r"]))
+                except (TypeError, ValueError):
+                    raise InputError(f"{path}:{i}: bad number in stamp or r") from None
+                gate = row["gate"]
+                if gate not in GATES:
+                    raise InputError(f"{path}:{i}: unknown gate state {gate!r}")
+                gates.append(gate)
+                reasons.append(row["reason"] or "")
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
+    return np.asarray(stamps, float), np.asarray(rs, float), gates, reasons
+
+
+def stretches(stamps: np.ndarray, r: np.ndarray, non_pass: np.ndarray) -> list[dict[str, Any]]:
+    """All maximal runs of consecutive non-pass verdicts, worst (longest) first.
+
+    Each is {"start", "end" (s), "duration_s", "n", "min_r"}; ties in duration are broken by
+    the number of verdicts, then by the lower minimum R, then by time.
+    """
+    if non_pass.size == 0:
+        return []
+    edges = np.diff(np.concatenate(([0], non_pass.astype(np.int8), [0])))
+    starts = np.flatnonzero(edges == 1)
+    ends = np.flatnonzero(edges == -1) - 1  # inclusive
+    out = []
+    for s, e in zip(starts.tolist(), ends.tolist(), strict=True):
+        out.append(
+            {
+                "start": float(stamps[s]),
+                "end": float(stamps[e]),
+                "duration_s": float(stamps[e] - stamps[s]),
+                "n": int(e - s + 1),
+                "min_r": float(np.min(r[s : e + 1])),
+            }
+        )
+    out.sort(key=lambda x: (-x["duration_s"], -x["n"], x["min_r"], x["start"]))
+    return out
+
+
+def _is_timeout(reason: str) -> bool:
+    # Reasons of one verdict are joined with "; " by the engine.
+    return reason == "timeout" or "timeout" in reason.split("; ")
+
+
+def bag_stats(
+    stamps: np.ndarray, r: np.ndarray, gates: list[str], reasons: list[str]
+) -> dict[str, Any]:
+    """Statistics of one bag's verdicts (see the module docstring for the definitions)."""
+    n = len(gates)
+    gate_arr = np.asarray(gates, dtype=object)
+    timeout = np.asarray([_is_timeout(x) for x in reasons], dtype=bool)
+    counts = {g: int(np.count_nonzero(gate_arr == g)) for g in GATES}
+    scan_r = r[~timeout]
+    runs = stretches(stamps, r, gate_arr != "pass")
+    reason_counts = Counter(x for x in reasons if x)
+    return {
+        "verdicts": n,
+        "scans": int(n - np.count_nonzero(timeout)),
+        "timeouts": int(np.count_nonzero(timeout)),
+        "counts": counts,
+        "states": {g: (counts[g] / n if n else 0.0) for g in GATES},
+        "unreliability": (1.0 - counts["pass"] / n) if n else 0.0,
+        "r_mean": float(np.mean(scan_r)) if scan_r.size else math.nan,
+        "r_min": float(np.min(scan_r)) if scan_r.size else math.nan,
+        "start": float(stamps[0]) if n else math.nan,
+        "end": float(stamps[-1]) if n else math.nan,
+        "reasons": dict(sorted(reason_counts.items())),
+        "n_stretches": len(runs),
+        "worst_stretches": runs[:TOP_STRETCHES],
+    }
+
+
+def bag_stats_from_csv(path: str | Path) -> dict[str, Any]:
+    """Read one per-scan CSV and return `bag_stats` of it."""
+    stamps, r, gates, reasons = _read_columns(Path(path))
+    return bag_stats(stamps, r, gates, reasons)

@@ -1,0 +1,66 @@
+"""Builders for the fleet tests: small LiDAR-only bags and per-scan CSVs."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from sentinel_slam.records import CSV_COLUMNS
+from sentinel_slam.ros.messages import TYPESTORE, qos_sensor_data, scan_to_msg, serialize
+from sentinel_slam.types import Scan
+
+PERIOD_NS = 100_000_000  # 10 Hz
+
+
+def write_scan_bag(
+    path: Path,
+    n: int = 30,
+    storage: str = "mcap",
+    seed: int = 0,
+    start_ns: int = 1_000_000_000_000,
+    bad: tuple[int, int] | None = None,
+    gap: tuple[int, int] | None = None,
+    robot: str | None = None,
+    beams: int = 360,
+) -> Path:
+    """A ROS 2 bag with /scan only: a room-like scan with small noise; scans [bad) have most
+    beams invalid (glass-like); scans [gap) are missing (a USB dropout)."""
+    rng = np.random.default_rng(seed)
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(path, version=8, storage_plugin=plugin) as w:
+        if robot is not None:
+            w.set_custom_data("robot", robot)
+        c = w.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=TYPESTORE,
+                             offered_qos_profiles=[qos_sensor_data()])
+        for i in range(n):
+            if gap is not None and gap[0] <= i < gap[1]:
+                continue
+            r = (1.5 + 0.05 * rng.standard_normal(beams)).astype(np.float32)
+            if bad is not None and bad[0] <= i < bad[1]:
+                r[rng.random(beams) < 0.8] = np.inf
+            ns = start_ns + i * PERIOD_NS
+            s = Scan(r, -math.pi, 2 * math.pi / beams, 0.15, 12.0, ns, frame="laser",
+                     scan_time=0.1)
+            w.write(c, ns, serialize(scan_to_msg(s)))
+    return path
+
+
+def write_csv(path: Path, rows: list[dict]) -> Path:
+    """A per-scan CSV with the SPEC 4.3 columns (missing fields filled with zeros)."""
+    lines = [",".join(CSV_COLUMNS)]
+    for row in rows:
+        full = {"r_geo": 0.0, "r_cross": 0.0, "validity": 0.0, "variance": 0.0,
+                "n_compare": 0, "n_agree": 0, "reason": "", **row}
+        lines.append(",".join(str(full[c]) for c in CSV_COLUMNS))
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def csv_rows(gates: list[str], r: list[float], reasons: list[str] | None = None,
+             t0: float = 100.0) -> list[dict]:
+    reasons = reasons or [""] * len(gates)
+    return [{"stamp": f"{t0 + 0.1 * i:.9f}", "r": repr(float(ri)), "gate": g, "reason": why}
+            for i, (g, ri, why) in enumerate(zip(gates, r, reasons, strict=True))]
