@@ -25,3 +25,33 @@ def make_scan(ranges, stamp_ns=0, range_min=0.25, range_max=12.0, angle_min=-mat
 @pytest.fixture
 def paper() -> Params:
     return Params()
+
+
+# Laser +x forward, +y left, +z up; optical frame z forward, x right, y down. The camera sits
+# `forward_m` ahead of the laser looking along laser +x.
+R_OPT_FROM_LASER = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+
+
+def forward_extrinsic(forward_m=0.1, up_m=0.0):
+    from sentinel_slam.types import Transform
+
+    m = np.eye(4)
+    m[:3, :3] = R_OPT_FROM_LASER
+    m[:3, 3] = -R_OPT_FROM_LASER @ np.array([forward_m, 0.0, up_m])
+    return Transform(m, "camera_depth_optical_frame", "laser")
+
+
+def small_camera(width=64, height=48, f=40.0):
+    from sentinel_slam.types import CameraModel
+
+    k = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]])
+    return CameraModel(k=k, width=width, height=height)
+
+
+def depth_frame(image, stamp_ns=0, encoding=None):
+    from sentinel_slam.types import DepthFrame
+
+    image = np.asarray(image)
+    if encoding is None:
+        encoding = "16UC1" if image.dtype == np.uint16 else "32FC1"
+    return DepthFrame(image=image, encoding=encoding, stamp_ns=stamp_ns)

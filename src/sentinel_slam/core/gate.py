@@ -91,11 +91,13 @@ def adapt_ranges(
     if state is GateState.PASS:
         return ranges
     if state is GateState.DEGRADED:
-        out = np.array(ranges, dtype=np.float32, copy=True)
-        n_valid = int(np.count_nonzero(valid))
-        if n_valid and params.noise_sigma > 0.0:
-            noise = rng.normal(0.0, params.noise_sigma, size=n_valid)
-            out[valid] = ranges[valid].astype(np.float64) + noise
+        # float64 input beyond the float32 range becomes +-inf in the float32 output.
+        with np.errstate(over="ignore"):
+            out = np.array(ranges, dtype=np.float32, copy=True)
+            n_valid = int(np.count_nonzero(valid))
+            if n_valid and params.noise_sigma > 0.0:
+                noise = rng.normal(0.0, params.noise_sigma, size=n_valid)
+                out[valid] = ranges[valid].astype(np.float64) + noise
         return out
     if params.reject_output == "drop":
         return None
