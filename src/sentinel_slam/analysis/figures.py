@@ -1,0 +1,298 @@
+"""Figures of the experiment: reliability map, time series, scan view.
+
+Every `plot_*` function draws on a matplotlib `Axes` given first and returns it; none calls
+`show()`. `new_figure` builds an Agg-backed Figure without pyplot, so nothing here needs a
+display or touches global pyplot state (safe in worker processes and tests).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch, Polygon
+
+from .aggregate import PASS_ABOVE, REJECT_BELOW, ConditionStats, state_of
+from .tiles import TileMap
+
+__all__ = [
+    "MATERIAL_COLOURS",
+    "STATE_COLOURS",
+    "ScanView",
+    "Wall",
+    "new_figure",
+    "plot_arena_map",
+    "plot_reliability_grid",
+    "plot_scan_view",
+    "plot_timeseries",
+    "save_figure",
+]
+
+STATE_COLOURS = {"pass": "#5cb85c", "noise": "#f0c419", "reject": "#d9534f", None: "#d0d0d0"}
+MATERIAL_COLOURS = {
+    "opaque": "#333333",
+    "cardboard": "#333333",
+    "wall": "#333333",
+    "glass": "#1f9bd1",
+    "acrylic": "#1f9bd1",
+    "mirror": "#8e44ad",
+    "foil": "#e67e22",
+    "shining": "#e67e22",
+}
+BEAM_COLOURS = {
+    "agree": "#2e8b57",
+    "disagree": "#ff7f0e",
+    "uncompared": "#7f7f7f",
+    "invalid": "#d62728",
+}
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A wall segment in the world frame (metres) and its material name."""
+
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+    material: str = "opaque"
+
+
+@dataclass(frozen=True, eq=False)
+class ScanView:
+    """One scan placed in the world for the scan-view figure.
+
+    `laser_xy`/`laser_yaw` is the laser's pose in the world frame; `angles`/`ranges` the beams;
+    `valid` the geometric valid mask; `compared`/`agree` the cross-modal comparison per beam
+    (False where not comparable). Scores are the verdict's.
+    """
+
+    condition: str
+    trial: int
+    tile: str
+    stamp_s: float
+    laser_xy: tuple[float, float]
+    laser_yaw: float
+    angles: np.ndarray
+    ranges: np.ndarray
+    valid: np.ndarray
+    compared: np.ndarray
+    agree: np.ndarray
+    r_geo: float
+    r_cross: float
+    r: float
+    fail_share: float = float("nan")
+
+
+def new_figure(width_in: float, height_in: float, dpi: int = 120) -> Figure:
+    """An Agg-backed figure (no pyplot, no display)."""
+    fig = Figure(figsize=(width_in, height_in), dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def save_figure(fig: Figure, path: str | Path) -> None:
+    fig.savefig(path)
+
+
+def _fmt(v: float | None) -> str:
+    """Two decimals without the leading zero, as the paper prints its table ("–": no scan)."""
+    if v is None:
+        return "–"
+    text = f"{v:.2f}"
+    return text[1:] if text.startswith("0.") else text
+
+
+def plot_reliability_grid(
+    ax,
+    stats: Mapping[str, ConditionStats],
+    tiles: Sequence[str],
+    paper: Mapping[str, Mapping[str, float]] | None = None,
+):
+    """Conditions x tiles, cells coloured by detection state, our R_geo printed (the paper's
+    value underneath in small print when given), like the paper's Fig. 5 grid."""
+    conds = list(stats)
+    for i, cond in enumerate(conds):
+        vals = stats[cond].values()
+        for j, tile in enumerate(tiles):
+            v = vals.get(tile)
+            ax.add_patch(
+                Polygon(
+                    [(j, i), (j + 1, i), (j + 1, i + 1), (j, i + 1)],
+                    closed=True, facecolor=STATE_COLOURS[state_of(v)], edgecolor="white", lw=2,
+                )
+            )
+            ax.text(j + 0.5, i + 0.42, _fmt(v), ha="center", va="center", fontsize=10,
+                    weight="bold")
+            p = (paper or {}).get(cond, {}).get(tile)
+            if p is not None:
+                ax.text(j + 0.5, i + 0.78, f"paper {_fmt(p)}", ha="center", va="center",
+                        fontsize=6.5, color="#333333")
+    ax.set_xlim(0, len(tiles))
+    ax.set_ylim(len(conds), 0)
+    ax.set_xticks(np.arange(len(tiles)) + 0.5, list(tiles))
+    ax.set_yticks(np.arange(len(conds)) + 0.5, conds)
+    ax.tick_params(length=0)
+    for s in ax.spines.values():
+        s.set_visible(False)
+    ax.set_aspect("equal")
+    return ax
+
+
+def state_legend_handles() -> list[Patch]:
+    return [
+        Patch(color=STATE_COLOURS["pass"], label=f"pass (R_geo > {PASS_ABOVE:.2f})"),
+        Patch(color=STATE_COLOURS["noise"],
+              label=f"noise ({REJECT_BELOW:.2f}–{PASS_ABOVE:.2f})"),
+        Patch(color=STATE_COLOURS["reject"], label=f"reject (< {REJECT_BELOW:.2f})"),
+        Patch(color=STATE_COLOURS[None], label="no scan"),
+    ]
+
+
+def _draw_walls(ax, walls: Sequence[Wall], lw: float = 2.5) -> None:
+    for w in walls:
+        ax.plot([w.x0, w.x1], [w.y0, w.y1], color=MATERIAL_COLOURS.get(w.material, "#333333"),
+                lw=lw, solid_capstyle="butt", zorder=3)
+
+
+def plot_arena_map(
+    ax,
+    tilemap: TileMap,
+    walls: Sequence[Wall],
+    stats: ConditionStats,
+    path_xy: np.ndarray | None = None,
+):
+    """One condition on the arena plan: tiles coloured by state with their R_geo and name."""
+    vals = stats.values()
+    for name, poly in zip(tilemap.names, tilemap.polygons, strict=True):
+        v = vals.get(name)
+        ax.add_patch(Polygon(poly, closed=True, facecolor=STATE_COLOURS[state_of(v)],
+                             edgecolor="white", lw=1.5, zorder=1))
+        cx, cy = tilemap.centroid(name)
+        ax.text(cx, cy + 0.08, name, ha="center", va="center", fontsize=7, color="#222222",
+                zorder=4)
+        ax.text(cx, cy - 0.08, _fmt(v), ha="center", va="center", fontsize=9, weight="bold",
+                zorder=4)
+    if path_xy is not None and len(path_xy):
+        ax.plot(path_xy[:, 0], path_xy[:, 1], color="#555555", lw=0.6, ls="--", zorder=2)
+    _draw_walls(ax, walls)
+    ax.set_aspect("equal")
+    ax.set_title(stats.condition, fontsize=10)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    return ax
+
+
+def plot_timeseries(
+    ax,
+    t_s: np.ndarray,
+    r_geo: np.ndarray,
+    r_cross: np.ndarray | None,
+    r: np.ndarray | None,
+    tiles: np.ndarray,
+    watchdog: np.ndarray | None = None,
+    gate_thresholds: tuple[float, float] | None = None,
+    others_r_geo: Sequence[tuple[np.ndarray, np.ndarray]] = (),
+):
+    """R_geo (and R_cross, R) against time with the analysis bands shaded and tile boundaries.
+
+    `tiles` is the tile of each verdict ("" = none); a vertical line marks every change and the
+    tile name is written at the top of its stretch. `others_r_geo` are (t, r_geo) of other
+    trials, drawn faintly behind.
+    """
+    ax.axhspan(PASS_ABOVE, 1.05, color=STATE_COLOURS["pass"], alpha=0.15, lw=0)
+    ax.axhspan(REJECT_BELOW, PASS_ABOVE, color=STATE_COLOURS["noise"], alpha=0.12, lw=0)
+    ax.axhspan(-0.05, REJECT_BELOW, color=STATE_COLOURS["reject"], alpha=0.15, lw=0)
+    for t_o, g_o in others_r_geo:
+        ax.plot(t_o, g_o, color="#1f77b4", lw=0.5, alpha=0.18)
+    if r_cross is not None:
+        ax.plot(t_s, r_cross, color="#ff7f0e", lw=0.9, alpha=0.85, label="R_cross")
+    if r is not None:
+        ax.plot(t_s, r, color="#2ca02c", lw=0.9, alpha=0.9, label="R (fused)")
+    ax.plot(t_s, r_geo, color="#1f77b4", lw=1.4, label="R_geo")
+    if watchdog is not None and np.any(watchdog):
+        ax.plot(t_s[watchdog], np.zeros(np.count_nonzero(watchdog)), "kx", ms=4,
+                label="watchdog (timeout)")
+    if gate_thresholds is not None:
+        for thr in gate_thresholds:
+            ax.axhline(thr, color="#444444", lw=0.7, ls=":")
+    if len(t_s):
+        change = np.flatnonzero(tiles[1:] != tiles[:-1]) + 1
+        starts = np.concatenate([[0], change])
+        ends = np.concatenate([change, [len(t_s)]])
+        for k, (a, b) in enumerate(zip(starts, ends, strict=True)):
+            if k > 0:
+                ax.axvline(t_s[a], color="#555555", lw=0.6, ls="--")
+            if tiles[a]:
+                ax.text((t_s[a] + t_s[b - 1]) / 2, 1.02, str(tiles[a]), ha="center",
+                        va="bottom", fontsize=7, transform=ax.get_xaxis_transform())
+        ax.set_xlim(t_s[0], t_s[-1])
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_xlabel("time since start of run [s]")
+    ax.set_ylabel("score")
+    return ax
+
+
+def plot_scan_view(ax, view: ScanView, walls: Sequence[Wall], invalid_len_m: float = 0.6):
+    """The scan drawn over the world: each beam's end point coloured by what SENTINEL made of it
+    (valid and agreeing with the depth camera, valid but disagreeing, valid but not compared,
+    invalid). Invalid beams have no end point, so a short ray shows their direction."""
+    x0, y0 = view.laser_xy
+    ang = view.laser_yaw + view.angles
+    c, s = np.cos(ang), np.sin(ang)
+    rng = np.asarray(view.ranges, dtype=np.float64)
+    valid = np.asarray(view.valid, dtype=bool)
+    compared = np.asarray(view.compared, dtype=bool) & valid
+    agree = np.asarray(view.agree, dtype=bool) & compared
+    classes = {
+        "invalid": ~valid,
+        "uncompared": valid & ~compared,
+        "disagree": compared & ~agree,
+        "agree": agree,
+    }
+    _draw_walls(ax, walls, lw=3)
+    inv = classes["invalid"]
+    if np.any(inv):
+        segs = np.stack(
+            [np.column_stack([np.full(inv.sum(), x0), np.full(inv.sum(), y0)]),
+             np.column_stack([x0 + invalid_len_m * c[inv], y0 + invalid_len_m * s[inv]])],
+            axis=1,
+        )
+        ax.add_collection(LineCollection(segs, colors=BEAM_COLOURS["invalid"], lw=0.4,
+                                         alpha=0.5, zorder=4))
+    labels = {
+        "agree": "valid, agrees with depth",
+        "disagree": "valid, disagrees with depth",
+        "uncompared": "valid, outside camera view",
+        "invalid": f"invalid (no return; ray drawn {invalid_len_m:.1f} m)",
+    }
+    for name in ("uncompared", "agree", "disagree"):
+        m = classes[name]
+        ax.scatter(x0 + rng[m] * c[m], y0 + rng[m] * s[m], s=3, color=BEAM_COLOURS[name],
+                   label=f"{labels[name]} ({np.count_nonzero(m)})", zorder=5, lw=0)
+    ax.plot([], [], color=BEAM_COLOURS["invalid"], lw=1,
+            label=f"{labels['invalid']} ({np.count_nonzero(inv)})")
+    ax.plot([x0], [y0], marker=(3, 0, np.degrees(view.laser_yaw) - 90), ms=10, color="black",
+            zorder=6, ls="none", label="robot")
+    xs = [w.x0 for w in walls] + [w.x1 for w in walls]
+    ys = [w.y0 for w in walls] + [w.y1 for w in walls]
+    if xs:
+        pad = 0.3
+        ax.set_xlim(min(xs) - pad, max(xs) + pad)
+        ax.set_ylim(min(ys) - pad, max(ys) + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    return ax
+
+
+def material_legend_handles(walls: Sequence[Wall]) -> list[Patch]:
+    seen: dict[str, str] = {}
+    for w in walls:
+        seen.setdefault(w.material, MATERIAL_COLOURS.get(w.material, "#333333"))
+    return [Patch(color=col, label=f"wall: {m}") for m, col in seen.items()]

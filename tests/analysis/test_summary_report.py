@@ -1,0 +1,109 @@
+"""summary.json, pertile.csv, the claims and report.md from synthetic tables."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from sentinel_slam.analysis.aggregate import PAPER_TABLE, condition_stats
+from sentinel_slam.analysis.claims import check_claims
+from sentinel_slam.analysis.report import render_report
+from sentinel_slam.analysis.summary import (
+    PERTILE_COLUMNS,
+    build_summary,
+    write_json,
+    write_pertile_csv,
+)
+from sentinel_slam.analysis.table import concat_tables
+from sentinel_slam.analysis.tiles import PAPER_TILES
+from sentinel_slam.params import Params, params_to_dict
+
+from .conftest import synthetic_run
+
+
+def _paper_as_data():
+    runs = [synthetic_run(c, 0, row["tiles"], per_tile=5, noise=0.0, rng_seed=i)
+            for i, (c, row) in enumerate(PAPER_TABLE.items())]
+    table = concat_tables(runs)
+    stats = {c: condition_stats(table, c) for c in PAPER_TABLE}
+    p = Params()
+    summary = build_summary(stats, config={"seed": 0, "trials": 1, "duration_s": 60.0},
+                            params=params_to_dict(p), profile=p.profile, world="arena",
+                            n_verdicts=len(table))
+    return table, stats, summary
+
+
+def test_summary_keys_and_strict_json(tmp_path):
+    _, stats, summary = _paper_as_data()
+    path = tmp_path / "summary.json"
+    write_json(summary, path)
+    doc = json.loads(path.read_text())
+    for cond in PAPER_TABLE:
+        c = doc["conditions"][cond]
+        assert set(c["tiles"]) == set(PAPER_TILES)
+        for key in ("mean", "min", "failure_zone_mean"):
+            assert isinstance(c[key], float)
+        assert set(c["states"]) == {"pass", "noise", "reject"}
+        assert sorted([n for names in c["states"].values() for n in names]) == sorted(PAPER_TILES)
+        assert set(c["pertile"]["T1"]["gate"]) == {"pass", "degraded", "reject"}
+    assert doc["scans"] == 5 * 10 * 5
+    assert doc["paper"]["glass"]["tiles"]["T5"] == 0.24
+    assert doc["separation"] == pytest.approx(stats["clean"].min / stats["glass"].min)
+    assert doc["params"]["fusion"]["beta"] == 0.69
+
+
+def test_paper_table_as_data_agrees_with_itself():
+    _, _, summary = _paper_as_data()
+    assert summary["comparison"]["state_agreement"] == {"agree": 50, "of": 50}
+    verdicts = {c["claim"]: c["verdict"] for c in check_claims(summary)}
+    r_geo_claims = [k for k in verdicts if "R_cross" not in k and "Corridor" not in k]
+    assert len(r_geo_claims) == 10
+    for k in r_geo_claims:
+        assert verdicts[k] == "reproduced", k
+    assert verdicts["Corridor: scores recover to normal once the acrylic is removed"] == \
+        "not evaluated"
+
+
+def test_claims_fail_on_contrary_data():
+    vals = dict(PAPER_TABLE["glass"]["tiles"])
+    vals.update({"T4": 0.80, "T5": 0.78})  # two failure-zone tiles only in noise
+    table = concat_tables([synthetic_run("glass", 0, vals, noise=0.0),
+                           synthetic_run("clean", 0, PAPER_TABLE["clean"]["tiles"], noise=0.0)])
+    stats = {c: condition_stats(table, c) for c in ("clean", "glass")}
+    summary = build_summary(stats, config={})
+    v = {c["claim"]: c for c in check_claims(summary)}
+    row = v["Glass drives the failure zone (T4–T8) to reject"]
+    assert row["verdict"] == "not reproduced"
+    assert "3 of 5 reject" in row["evidence"]
+    assert v["Mirror: failure zone in the noise band, no reject"]["verdict"] == "not evaluated"
+
+
+def test_pertile_csv(tmp_path, two_conditions):
+    stats = {c: condition_stats(two_conditions, c) for c in ("clean", "glass")}
+    path = tmp_path / "pertile.csv"
+    write_pertile_csv(stats, path)
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == PERTILE_COLUMNS
+    assert len(rows) == 1 + 2 * 10
+    by = {(r[0], r[1]): r for r in rows[1:]}
+    cell = stats["glass"].tiles["T5"]
+    assert float(by[("glass", "T5")][2]) == cell.r_geo
+    assert int(by[("glass", "T5")][3]) == cell.n_scans
+    assert by[("glass", "T5")][4] == "reject"
+
+
+def test_report_mentions_every_part():
+    _, _, summary = _paper_as_data()
+    summary["claims"] = check_claims(summary)
+    text = render_report(summary, figures=["figures/reliability_map.png"])
+    for needle in ("ours beside the paper", "State agreement with the paper: 50 of 50",
+                   "Separation", "The paper's claims, checked", "Reachability",
+                   "Corridor scenario", "Depth camera material behaviour", "Parameter profile",
+                   "![figures/reliability_map.png](figures/reliability_map.png)",
+                   "glass prints R̄ = 0.651 but its tiles average 0.603"):
+        assert needle in text, needle
+    # One row per condition for ours, paper and the difference.
+    assert text.count("| ours |") == 5
