@@ -1,0 +1,64 @@
+"""`sentinel score IN --out OUT`: offline gating of a recorded bag (SPEC 4.3)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..errors import InputError
+from ..params import load_params
+
+
+def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "score",
+        help="score a recorded bag: OUT = IN + /scan_adapted, /sentinel/*, /diagnostics",
+        description=(
+            "Score every scan of a recorded bag (ROS 2 sqlite3 / MCAP, or ROS 1 .bag) and write "
+            "OUT with every message of IN unchanged plus the output topics, and/or a per-scan "
+            "CSV. The summary goes to stderr."
+        ),
+    )
+    p.add_argument("bag", metavar="IN", help="input bag (directory, .mcap, .db3 or .bag)")
+    p.add_argument("--out", metavar="OUT", help="output bag directory")
+    p.add_argument("--params", metavar="FILE", help="parameter file (default: paper profile)")
+    p.add_argument("--csv", metavar="FILE", help="per-scan CSV (SPEC 4.3 columns)")
+    p.add_argument(
+        "--storage", choices=("mcap", "sqlite3"), default=None,
+        help="storage of OUT (default: that of IN; mcap for ROS 1 input)",
+    )
+    p.add_argument("--lidar-only", action="store_true", help="ignore the depth camera (R = R_geo)")
+    p.add_argument("--force", action="store_true", help="replace existing OUT / CSV")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--progress", dest="progress", action="store_true", default=None,
+                   help="always show the progress bar (default: on a terminal, after 2 s)")
+    g.add_argument("--no-progress", dest="progress", action="store_false",
+                   help="never show the progress bar")
+    p.add_argument("--quiet", action="store_true", help="no summary on stderr")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..ros.scoring import score_bag
+
+    if args.out is None and args.csv is None:
+        raise InputError("nothing to write: give --out OUT and/or --csv FILE")
+    params = load_params(args.params)
+
+    def log(msg: str) -> None:
+        print(f"sentinel: {msg}", file=sys.stderr)
+
+    result = score_bag(
+        args.bag,
+        args.out,
+        params,
+        csv_path=args.csv,
+        storage=args.storage,
+        force=args.force,
+        progress=args.progress,
+        lidar_only=args.lidar_only,
+        log=log,
+    )
+    if not args.quiet:
+        print(result.summary(), file=sys.stderr)
+    return 0

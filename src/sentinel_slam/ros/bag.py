@@ -1,0 +1,419 @@
+"""Robust bag I/O for offline scoring: open any recorded bag, stream it in time order, copy it.
+
+Reading goes through rosbags' AnyReader (ROS 2 sqlite3 / MCAP directories or bare files, ROS 1
+``.bag`` files). Every reader failure — a missing path, a truncated file ("File end magic is
+invalid", "database disk image is malformed"), an error half-way through the stream — becomes a
+one-line :class:`~sentinel_slam.errors.BagError` naming the bag. Messages are yielded in
+timestamp order with constant memory (rosbags streams sqlite rows and MCAP chunks).
+
+Writing copies every input connection unchanged (topic, type, serialisation format, offered QoS
+profiles, and the message definition / RIHS01 hash when the input has them), so raw message bytes
+can be written back as they were read; see ``notes/rosbags-and-dds.md`` for the recipe.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Collection, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from rosbags.highlevel import AnyReader
+from rosbags.interfaces import (
+    Connection,
+    ConnectionExtRosbag2,
+    MessageDefinition,
+    MessageDefinitionFormat,
+)
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.metadata import dump_qos_v8
+from rosbags.typesys import Stores, get_typestore
+
+from ..errors import BagError
+from .messages import TYPESTORE, qos_reliable
+
+__all__ = [
+    "STORAGES",
+    "BagReader",
+    "BagWriter",
+    "RawMessage",
+    "bag_storage",
+]
+
+STORAGES = ("mcap", "sqlite3")
+_SUFFIX_STORAGE = {".mcap": "mcap", ".db3": "sqlite3", ".bag": "rosbag1"}
+_ROS1_RENAMES = {"tf/msg/tfMessage": "tf2_msgs/msg/TFMessage"}
+_BAG_VERSION = 8  # Humble's rosbag2 reads version 8 (QoS as a YAML string with integer enums)
+
+
+@dataclass(frozen=True)
+class RawMessage:
+    """One message as stored: its connection, bag timestamp (ns, receive time) and CDR bytes."""
+
+    connection: Connection
+    timestamp_ns: int
+    data: bytes | memoryview
+
+    @property
+    def topic(self) -> str:
+        return self.connection.topic
+
+    @property
+    def msgtype(self) -> str:
+        return self.connection.msgtype
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text.rstrip(".")
+
+
+def bag_storage(path: str | Path) -> str:
+    """Storage of a bag path: ``mcap``, ``sqlite3`` or ``rosbag1`` (unknown -> ``mcap``)."""
+    path = Path(path)
+    if path.is_file():
+        return _SUFFIX_STORAGE.get(path.suffix, "mcap")
+    meta = path / "metadata.yaml"
+    with contextlib.suppress(OSError, yaml.YAMLError, AttributeError, TypeError):
+        info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        ident = str(info["storage_identifier"])
+        if ident in STORAGES:
+            return ident
+    for suffix, storage in _SUFFIX_STORAGE.items():
+        if any(path.glob(f"*{suffix}")):
+            return storage
+    return "mcap"
+
+
+def _resolve_input(path: Path) -> Path:
+    """The path AnyReader should open: the bag itself, or the single storage file of a bag
+    directory that lost its metadata.yaml (a recorder killed before closing)."""
+    if not path.exists():
+        raise BagError(f"bag not found: {path}")
+    if path.is_dir() and not (path / "metadata.yaml").exists():
+        files = [p for s in (".mcap", ".db3") for p in sorted(path.glob(f"*{s}"))]
+        if len(files) == 1:
+            return files[0]
+        raise BagError(f"not a ROS 2 bag (no metadata.yaml): {path}")
+    if path.is_file() and path.suffix not in _SUFFIX_STORAGE:
+        raise BagError(f"not a bag (expected a directory, .mcap, .db3 or .bag): {path}")
+    return path
+
+
+class BagReader:
+    """Read-only access to one recorded bag. Use as a context manager.
+
+    Raises BagError (one line, naming the bag) for anything the reader cannot handle, at open
+    time or in the middle of the stream.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._open_path = _resolve_input(self.path)
+        self.storage = bag_storage(self._open_path)
+        self._reader: AnyReader | None = None
+        self._ros1_store: Any | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def __enter__(self) -> BagReader:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def open(self) -> None:
+        try:
+            reader = AnyReader([self._open_path], default_typestore=TYPESTORE)
+            reader.open()
+        except PermissionError as exc:
+            raise BagError(f"cannot read bag {self.path}: permission denied ({exc.filename})") \
+                from None
+        except Exception as exc:  # rosbags raises several unrelated types for bad files
+            raise BagError(f"cannot read bag {self.path}: {_one_line(exc)}") from None
+        self._reader = reader
+
+    def close(self) -> None:
+        if self._reader is not None:
+            with contextlib.suppress(Exception):
+                self._reader.close()
+            self._reader = None
+
+    @property
+    def reader(self) -> AnyReader:
+        if self._reader is None:
+            raise RuntimeError("BagReader is not open")
+        return self._reader
+
+    # ------------------------------------------------------------------ metadata
+
+    @property
+    def is_ros2(self) -> bool:
+        return bool(self.reader.is2)
+
+    @property
+    def connections(self) -> list[Connection]:
+        return list(self.reader.connections)
+
+    def topics(self) -> dict[str, str]:
+        """Topic -> message type (the first connection's type when a topic has several)."""
+        out: dict[str, str] = {}
+        for c in self.reader.connections:
+            out.setdefault(c.topic, self.cdr_msgtype(c))
+        return out
+
+    def message_counts(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for c in self.reader.connections:
+            out[c.topic] = out.get(c.topic, 0) + int(c.msgcount)
+        return out
+
+    @property
+    def message_count(self) -> int:
+        return int(self.reader.message_count)
+
+    @property
+    def start_ns(self) -> int:
+        return int(self.reader.start_time) if self.message_count else 0
+
+    @property
+    def end_ns(self) -> int:
+        """Timestamp of the last message (inclusive; rosbags' end_time is one past it)."""
+        return int(self.reader.end_time) - 1 if self.message_count else 0
+
+    @property
+    def duration_s(self) -> float:
+        return max(0, self.end_ns - self.start_ns) * 1e-9
+
+    def connections_for(self, topics: Collection[str]) -> list[Connection]:
+        return [c for c in self.reader.connections if c.topic in topics]
+
+    # ------------------------------------------------------------------ streaming
+
+    def messages(self, connections: Sequence[Connection] | None = None) -> Iterator[RawMessage]:
+        """Messages in bag-timestamp order; all connections when `connections` is None.
+
+        An empty list yields nothing (rosbags would read everything)."""
+        if connections is not None and not connections:
+            return
+        it = self.reader.messages(connections=connections or ())
+        while True:
+            try:
+                conn, ts, data = next(it)
+            except StopIteration:
+                return
+            except Exception as exc:
+                raise BagError(f"cannot read bag {self.path}: {_one_line(exc)}") from None
+            yield RawMessage(conn, ts, data)
+
+    def deserialize(self, raw: RawMessage) -> Any:
+        """The message object (ROS 2 field names, also for ROS 1 bags); raises whatever the
+        deserialiser raises on malformed bytes."""
+        reader = self.reader
+        if not reader.is2:
+            msgtype = self.cdr_msgtype(raw.connection)
+            data = self.cdr(raw)
+            if msgtype in TYPESTORE.fielddefs:
+                return TYPESTORE.deserialize_cdr(data, msgtype)
+            return self.ros1_cdr_store().deserialize_cdr(data, msgtype)
+        msgtype = raw.connection.msgtype
+        if msgtype in reader.typestore.fielddefs:
+            return reader.typestore.deserialize_cdr(raw.data, msgtype)
+        # A bag with definitions for some types only: standard types from the Humble store.
+        return TYPESTORE.deserialize_cdr(raw.data, msgtype)
+
+    # ------------------------------------------------------------------ ROS 1
+
+    def cdr_msgtype(self, conn: Connection) -> str:
+        """The ROS 2 name of a connection's type (old ROS 1 tf/tfMessage -> tf2_msgs)."""
+        return _ROS1_RENAMES.get(conn.msgtype, conn.msgtype)
+
+    def ros1_cdr_store(self) -> Any:
+        """The bag's ROS 1 types with a ROS 2 Header: converts ROS 1 bytes to CDR (the recipe
+        of `rosbags-convert`)."""
+        if self._ros1_store is None:
+            header = get_typestore(Stores.ROS2_FOXY).fielddefs["std_msgs/msg/Header"]
+            store = get_typestore(Stores.EMPTY)
+            defs = dict(self.reader.typestore.fielddefs)
+            for old, new in _ROS1_RENAMES.items():
+                if old in defs:
+                    defs[new] = defs.pop(old)
+            defs["std_msgs/msg/Header"] = header
+            store.register(defs)
+            self._ros1_store = store
+        return self._ros1_store
+
+    def cdr(self, raw: RawMessage) -> bytes | memoryview:
+        """The message's CDR bytes: the stored bytes for ROS 2, converted for ROS 1."""
+        if self.reader.is2:
+            return raw.data
+        return self.ros1_cdr_store().ros1_to_cdr(raw.data, self.cdr_msgtype(raw.connection))
+
+
+# ---------------------------------------------------------------------- writing
+
+_STANDARD_STORES = (
+    Stores.ROS2_HUMBLE,
+    Stores.ROS2_JAZZY,
+    Stores.ROS2_IRON,
+    Stores.ROS2_KILTED,
+    Stores.ROS2_FOXY,
+)
+
+
+def _store_with(msgtype: str) -> Any | None:
+    """A rosbags type store that defines `msgtype` (Humble first), or None."""
+    for name in _STANDARD_STORES:
+        store = TYPESTORE if name is Stores.ROS2_HUMBLE else get_typestore(name)
+        if msgtype in store.fielddefs:
+            return store
+    return None
+
+
+class BagWriter:
+    """A ROS 2 bag (version 8) that holds raw copies of input messages plus new topics.
+
+    Use as a context manager; an exception inside aborts the writer (the caller writes to a
+    temporary path, see `sentinel_slam.atomic`).
+    """
+
+    def __init__(self, path: str | Path, storage: str) -> None:
+        if storage not in STORAGES:
+            raise BagError(f"unknown output storage '{storage}' (use one of {', '.join(STORAGES)})")
+        self.path = Path(path)
+        self.storage = storage
+        self._writer = Writer(
+            self.path,
+            version=_BAG_VERSION,
+            storage_plugin=StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3,
+        )
+        self._copied: dict[tuple[int, int], Connection] = {}
+        self._convert: Callable[[RawMessage], bytes | memoryview] | None = None
+        self.messages_written = 0
+
+    def __enter__(self) -> BagWriter:
+        self._writer.open()
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, *rest: object) -> None:
+        self._writer.__exit__(exc_type, *rest)  # close on success, abort on error
+
+    # ------------------------------------------------------------------ connections
+
+    def _find(self, topic: str, msgtype: str, ext: ConnectionExtRosbag2) -> Connection | None:
+        for c in self._writer.connections:
+            if c.topic == topic and c.msgtype == msgtype and c.ext == ext:
+                return c
+        return None
+
+    def copy_connections(self, bag: BagReader) -> None:
+        """Add every connection of `bag` so `write_raw` can copy its messages unchanged."""
+        if not bag.is_ros2:
+            self._copy_ros1_connections(bag)
+            return
+        for conn in bag.connections:
+            ext = conn.ext
+            assert isinstance(ext, ConnectionExtRosbag2)
+            out = self._find(conn.topic, conn.msgtype, ext)
+            if out is None:
+                out = self._add_copy(conn, ext, bag)
+            self._copied[(id(conn.owner), conn.id)] = out
+
+    def _add_copy(self, conn: Connection, ext: ConnectionExtRosbag2, bag: BagReader) -> Connection:
+        w = self._writer
+        kw: dict[str, Any] = {
+            "serialization_format": ext.serialization_format,
+            "offered_qos_profiles": list(ext.offered_qos_profiles),
+        }
+        if conn.msgdef.format is not MessageDefinitionFormat.NONE and conn.msgdef.data:
+            digest = conn.digest
+            if not digest:  # Humble MCAP: schema but no type hash; hash the bag's own definition
+                try:
+                    digest = bag.reader.typestore.hash_rihs01(conn.msgtype)
+                except Exception:
+                    digest = ""
+            if digest:
+                return w.add_connection(
+                    conn.topic, conn.msgtype, msgdef=conn.msgdef.data, rihs01=digest, **kw
+                )
+        store = _store_with(conn.msgtype)
+        if store is not None:
+            return w.add_connection(conn.topic, conn.msgtype, typestore=store, **kw)
+        # No definition anywhere (a custom type in a Humble sqlite bag): copy it as Humble
+        # recorded it, without a definition. Touches Writer internals (rosbags pinned < 0.12).
+        return self._add_without_definition(conn, ext)
+
+    def _add_without_definition(self, conn: Connection, ext: ConnectionExtRosbag2) -> Connection:
+        w = self._writer
+        out = Connection(
+            id=len(w.connections) + 1,
+            topic=conn.topic,
+            msgtype=conn.msgtype,
+            msgdef=MessageDefinition(MessageDefinitionFormat.NONE, ""),
+            digest="",
+            msgcount=0,
+            ext=ConnectionExtRosbag2(ext.serialization_format, list(ext.offered_qos_profiles)),
+            owner=w,
+        )
+        storage = w.storage
+        assert storage is not None
+        if self.storage == "mcap" and conn.msgtype not in w.added_types:
+            # MCAP channels need a schema record; an empty encoding says "no definition".
+            from rosbags.rosbag2.storage_mcap import Schema, write_schema
+
+            schemas = storage.schemas  # type: ignore[attr-defined]
+            schemas.append(Schema(len(schemas) + 1, conn.msgtype, "", ""))
+            write_schema(storage.chunk.bio, schemas[-1])  # type: ignore[attr-defined]
+            w.added_types.add(conn.msgtype)
+        qos = dump_qos_v8(list(ext.offered_qos_profiles))
+        storage.add_connection(out, qos if isinstance(qos, str) else "")
+        w.connections.append(out)
+        w.counts[out.id] = 0
+        return out
+
+    def _copy_ros1_connections(self, bag: BagReader) -> None:
+        # ROS 1 bytes are not CDR: each message is converted (same content, new wire format).
+        # This is the only case where copied bytes differ from the input.
+        from rosbags.convert.converter import LATCH
+
+        store = bag.ros1_cdr_store()
+        for conn in bag.connections:
+            msgtype = bag.cdr_msgtype(conn)
+            latched = bool(getattr(conn.ext, "latching", 0))
+            ext = ConnectionExtRosbag2("cdr", list(LATCH) if latched else [])
+            out = self._find(conn.topic, msgtype, ext)
+            if out is None:
+                out = self._writer.add_connection(
+                    conn.topic, msgtype, typestore=store,
+                    offered_qos_profiles=ext.offered_qos_profiles,
+                )
+            self._copied[(id(conn.owner), conn.id)] = out
+        self._convert = bag.cdr
+
+    def add_topic(self, topic: str, msgtype: str, qos: Any | None = None) -> Connection:
+        """An output topic (Humble definition; reliable QoS unless given). A copied input
+        connection with the same topic, type and QoS is shared rather than duplicated."""
+        profiles = [qos if qos is not None else qos_reliable()]
+        found = self._find(topic, msgtype, ConnectionExtRosbag2("cdr", profiles))
+        if found is not None:
+            return found
+        return self._writer.add_connection(
+            topic, msgtype, typestore=TYPESTORE, offered_qos_profiles=profiles
+        )
+
+    # ------------------------------------------------------------------ writing
+
+    def write_raw(self, raw: RawMessage) -> None:
+        """Copy an input message unchanged (same connection metadata, timestamp and bytes)."""
+        key = (id(raw.connection.owner), raw.connection.id)
+        out = self._copied[key]
+        data = raw.data if self._convert is None else self._convert(raw)
+        self._writer.write(out, raw.timestamp_ns, data)
+        self.messages_written += 1
+
+    def write(self, conn: Connection, timestamp_ns: int, data: bytes | memoryview) -> None:
+        self._writer.write(conn, timestamp_ns, data)
+        self.messages_written += 1
