@@ -14,6 +14,11 @@ numpy reductions and give bit-identical values.
 
 A scan that cannot be interpreted scores R_geo = 0 with a reason and an all-False valid mask;
 nothing here raises on data.
+
+Outside the paper profile (issue 8, :mod:`.scale`): ``geometric.variance_model`` may replace
+var(B_valid) in s by a dimensionless dispersion compared with ``rel_var_max`` (or with a limit
+the online baseline learned), and ``geometric.validity_floor`` f replaces v in R_geo by
+min(1, v / f). With the paper's values (absolute, f = 1) the arithmetic is the one above.
 """
 
 from __future__ import annotations
@@ -25,8 +30,16 @@ import numpy as np
 
 from ..params import GeometricParams
 from ..types import Scan
+from .scale import dispersion_rows, model_limit, validity_term
 
-__all__ = ["GeoResult", "effective_limits", "geometric_rows", "scan_problem", "score_geometric"]
+__all__ = [
+    "GeoResult",
+    "effective_limits",
+    "geometric_rows",
+    "geometric_rows_full",
+    "scan_problem",
+    "score_geometric",
+]
 
 REASON_EMPTY = "empty scan"
 REASON_RANGES = "bad ranges"
@@ -50,6 +63,7 @@ class GeoResult:
     n_valid: int
     n_beams: int
     reason: str = ""
+    dispersion: float = 0.0  # the variance model's statistic (= variance for "absolute")
 
 
 def effective_limits(scan: Scan, params: GeometricParams) -> tuple[float, float]:
@@ -96,12 +110,33 @@ def geometric_rows(
     r_max: float | np.ndarray,
     alpha: float,
     var_max: float,
+    *,
+    variance_model: str = "absolute",
+    validity_floor: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Vectorised R_geo over an (S, N) float64 block, N >= 1.
 
     `r_min` / `r_max` are scalars or (S, 1) columns, finite with r_min < r_max (callers check).
+    `var_max` is the limit in the variance model's units (m^2 for "absolute").
     Returns (r_geo, v, var, n_valid, valid) with shapes (S,), (S,), (S,), (S,), (S, N).
     """
+    return geometric_rows_full(
+        x, r_min, r_max, alpha, var_max,
+        variance_model=variance_model, validity_floor=validity_floor,
+    )[:5]
+
+
+def geometric_rows_full(
+    x: np.ndarray,
+    r_min: float | np.ndarray,
+    r_max: float | np.ndarray,
+    alpha: float,
+    var_max: float | np.ndarray,
+    *,
+    variance_model: str = "absolute",
+    validity_floor: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`geometric_rows` plus the dispersion statistic q (S,) of the variance model."""
     n_beams = x.shape[1]
     # NaN compares False and +-inf fails one side because the limits are finite, so the two
     # strict comparisons already implement "finite and r_min < b < r_max".
@@ -114,29 +149,66 @@ def geometric_rows(
         var = (d * d).sum(axis=1) / n_safe
         var = np.where(np.isnan(var), np.inf, var)  # only reachable by float64 overflow
         v = n_valid / n_beams
-        s = np.where(n_valid >= 2, np.maximum(0.0, 1.0 - var / var_max), 0.0)
-        r_geo = np.minimum(alpha * v + (1.0 - alpha) * s, 1.0)
-    return r_geo, v, var, n_valid, valid
+        q = dispersion_rows(x, valid, var, variance_model)
+        s = np.where(n_valid >= 2, np.maximum(0.0, 1.0 - q / var_max), 0.0)
+        r_geo = np.minimum(alpha * validity_term(v, validity_floor) + (1.0 - alpha) * s, 1.0)
+    return r_geo, v, var, n_valid, valid, q
+
+
+def _geometric_row(
+    x: np.ndarray, r_min: float, r_max: float, alpha: float, var_max: float
+) -> tuple[float, float, float, int, np.ndarray]:
+    """`geometric_rows` for one float64 row (absolute model, validity floor 1), with the scalar
+    tail in Python floats.
+
+    The array reductions are the ones `geometric_rows` runs per row, and the scalar steps are the
+    same IEEE-754 operations in the same order, so the results are bit-identical (tested); this
+    is the streaming hot path, where numpy's per-call overhead on 1-element arrays dominates.
+    """
+    valid = (x > r_min) & (x < r_max)
+    n_valid = int(np.count_nonzero(valid))
+    n_safe = max(n_valid, 1)
+    mean = float(np.where(valid, x, 0.0).sum()) / n_safe
+    d = np.where(valid, x - mean, 0.0)
+    var = float((d * d).sum()) / n_safe
+    if math.isnan(var):
+        var = math.inf
+    v = n_valid / x.shape[0]
+    s = max(0.0, 1.0 - var / var_max) if n_valid >= 2 else 0.0
+    return min(alpha * v + (1.0 - alpha) * s, 1.0), v, var, n_valid, valid
 
 
 def score_geometric(
-    scan: Scan, params: GeometricParams | None = None
+    scan: Scan, params: GeometricParams | None = None, limit: float | None = None
 ) -> tuple[GeoResult, np.ndarray]:
-    """Score one scan. Returns (result, valid mask of shape (N,), all False if malformed)."""
+    """Score one scan. Returns (result, valid mask of shape (N,), all False if malformed).
+
+    `limit` overrides the variance model's configured limit (var_max for the paper's absolute
+    model), as the online baseline of :mod:`.scale` does; None = configured.
+    """
     if params is None:
         params = GeometricParams()
     problem = scan_problem(scan, params)
     if problem:
         n = int(scan.ranges.shape[0]) if scan.ranges.ndim == 1 else int(scan.ranges.size)
         return GeoResult(0.0, 0.0, 0.0, 0, n, problem), np.zeros(n, dtype=bool)
+    lim = model_limit(params) if limit is None else float(limit)
     lo, hi = effective_limits(scan, params)
-    x = scan.ranges.astype(np.float64)[None, :]
-    r_geo, v, var, n_valid, valid = geometric_rows(x, lo, hi, params.alpha, params.var_max)
-    result = GeoResult(
-        r_geo=float(r_geo[0]),
-        validity=float(v[0]),
-        variance=float(var[0]),
-        n_valid=int(n_valid[0]),
-        n_beams=int(x.shape[1]),
-    )
-    return result, valid[0]
+    ranges = scan.ranges
+    x = ranges.astype(np.float64)
+    if params.variance_model != "absolute" or params.validity_floor != 1.0:
+        rg, v, var, nv, valid, q = geometric_rows_full(
+            x[None, :], lo, hi, params.alpha, lim,
+            variance_model=params.variance_model, validity_floor=params.validity_floor,
+        )
+        result = GeoResult(float(rg[0]), float(v[0]), float(var[0]), int(nv[0]),
+                           int(x.shape[0]), dispersion=float(q[0]))
+        return result, valid[0]
+    if ranges.dtype.itemsize > 4:
+        # only wider-than-float32 input can overflow float64 in (x - mean)^2
+        with np.errstate(over="ignore", invalid="ignore"):
+            row = _geometric_row(x, lo, hi, params.alpha, lim)
+    else:
+        row = _geometric_row(x, lo, hi, params.alpha, lim)
+    r_geo, v, var, n_valid, valid = row
+    return GeoResult(r_geo, v, var, n_valid, int(x.shape[0]), dispersion=var), valid
