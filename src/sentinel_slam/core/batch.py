@@ -19,7 +19,8 @@ from ..params import DEFAULT_PROFILE, Params, get_profile
 from ..types import GateState, Scan, Verdict, VerdictKind
 from .engine import REASON_LIDAR_ONLY, REASON_TIMEOUT
 from .gate import Gate, adapt_ranges
-from .geometric import REASON_RANGES, effective_limits, geometric_rows, scan_problem
+from .geometric import REASON_RANGES, effective_limits, geometric_rows_full, scan_problem
+from .scale import DispersionBaseline, may_learn, model_limit, validity_term, variance_score
 from .watchdog import Watchdog
 
 __all__ = ["BatchResult", "score_batch"]
@@ -138,6 +139,8 @@ def score_batch(
     variance = np.zeros(s)
     n_valid = np.zeros(s, dtype=np.int64)
     n_beams = np.zeros(s, dtype=np.int64)
+    dispersion = np.zeros(s)
+    limit = model_limit(g)
     problems = [scan_problem(sc, g) for sc in scans]
     valid_rows: list[np.ndarray | None] = [None] * s
 
@@ -155,16 +158,22 @@ def score_batch(
             rows = np.asarray(idx[k:k + _CHUNK_ROWS])
             x = np.stack([scans[i].ranges for i in rows]).astype(np.float64)
             lims = np.array([effective_limits(scans[i], g) for i in rows])
-            rg, v, var, nv, valid = geometric_rows(
-                x, lims[:, :1], lims[:, 1:], g.alpha, g.var_max
+            rg, v, var, nv, valid, q = geometric_rows_full(
+                x, lims[:, :1], lims[:, 1:], g.alpha, limit,
+                variance_model=g.variance_model, validity_floor=g.validity_floor,
             )
             r_geo[rows], validity[rows], variance[rows], n_valid[rows] = rg, v, var, nv
+            dispersion[rows] = q
             if with_adapted:
                 for j, i in enumerate(rows):
                     valid_rows[i] = valid[j]
 
     gate = Gate(p.gate)
     watchdog = Watchdog(p.watchdog)
+    # The online baseline (issue 8) makes s depend on earlier verdicts: R_geo is then finished
+    # scan by scan with the engine's own expressions on 1-element rows (bit-identical).
+    baseline = DispersionBaseline(p.adaptation, limit)
+    v_term = validity_term(validity, g.validity_floor)
     rng = np.random.Generator(np.random.PCG64(p.gate.seed))
     out_stamp: list[int] = []
     out_index: list[int] = []
@@ -183,7 +192,18 @@ def score_batch(
         if use_watchdog:
             for t in watchdog.due(stamp, inclusive=False):
                 tick(t)
+        if baseline.enabled and not problems[i]:
+            sl = slice(i, i + 1)
+            s_i = variance_score(dispersion[sl], baseline.limit(), n_valid[sl])
+            r_geo[sl] = np.minimum(g.alpha * v_term[sl] + (1.0 - g.alpha) * s_i, 1.0)
         state = gate.step(float(r_geo[i]))
+        if baseline.enabled:
+            learn = may_learn(
+                params=p.adaptation, warming=baseline.warming,
+                usable=not problems[i] and n_valid[i] >= 2, validity=float(validity[i]),
+                gate=state, r_cross=None,
+            )
+            baseline.observe(stamp, float(dispersion[i]), learn=learn)
         out_stamp.append(stamp)
         out_index.append(i)
         out_gate.append(state)

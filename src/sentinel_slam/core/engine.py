@@ -31,7 +31,8 @@ from ..types import CameraModel, DepthFrame, GateState, Scan, Transform, Verdict
 from .cross_modal import REASON_FEW, REASON_SCAN, CrossModalScorer, CrossResult
 from .fusion import REASON_STALE, CrossHold, HeldCross, RateLimiter, ScanBuffer, fuse
 from .gate import Gate, adapt_ranges
-from .geometric import REASON_RANGES, score_geometric
+from .geometric import REASON_RANGES, GeoResult, score_geometric
+from .scale import DispersionBaseline, may_learn, model_limit
 from .watchdog import Watchdog
 
 __all__ = ["REASON_LIDAR_ONLY", "REASON_TIMEOUT", "Engine", "EngineCounters"]
@@ -93,6 +94,8 @@ class Engine:
         self.rate = RateLimiter(p.cross_modal.rate_hz)
         self.buffer = ScanBuffer(p.cross_modal.sync_tolerance_s)
         self.counters = EngineCounters()
+        # Online dispersion baseline (issue 8); inert unless adaptation.enabled.
+        self.baseline = DispersionBaseline(p.adaptation, model_limit(p.geometric))
         self._scorer: CrossModalScorer | None = None
         if camera is not None or extrinsic is not None:
             if camera is None or extrinsic is None:
@@ -168,7 +171,7 @@ class Engine:
         out = [self._tick(t) for t in self.watchdog.due(stamp, inclusive=False)]
         p = self.params
         c = self.counters
-        geo, valid = score_geometric(scan, p.geometric)
+        geo, valid = score_geometric(scan, p.geometric, self.baseline.limit())
         if geo.reason:
             c.malformed_scans += 1
         if self.lidar_only:
@@ -181,6 +184,8 @@ class Engine:
                 c.stale_scans += 1
             r = fuse(geo.r_geo, r_cross, p.fusion.beta)
         state = self.gate.step(r)
+        if self.baseline.enabled:
+            self._learn(stamp, geo, state, None if self.lidar_only else r_cross)
         if geo.reason == REASON_RANGES:
             adapted = None  # not a 1-D numeric array: nothing sensible to publish
         else:
@@ -198,6 +203,14 @@ class Engine:
         c.gate[state.value] += 1
         self.watchdog.on_scan(scan)
         return out
+
+    def _learn(self, stamp: int, geo: GeoResult, state: GateState, r_cross: float | None) -> None:
+        learn = may_learn(
+            params=self.params.adaptation, warming=self.baseline.warming,
+            usable=not geo.reason and geo.n_valid >= 2, validity=geo.validity, gate=state,
+            r_cross=r_cross,
+        )
+        self.baseline.observe(stamp, geo.dispersion, learn=learn)
 
     def advance(self, now_ns: int) -> list[Verdict]:
         """The watchdog verdicts due up to and including `now_ns`."""

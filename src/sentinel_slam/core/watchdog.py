@@ -13,6 +13,11 @@ offline, wall clock live):
   timeout_s. P is floored at 1 ms so a bogus ``scan_time`` cannot flood the output.
 - A scan whose stamp is before the last one (bag loop, clock reset) is a new arm point: the
   spacing history restarts and no tick is emitted for the jump.
+- With ``watchdog.timeout_periods`` k > 0 (issue 8; 0 in the paper profile) T becomes
+  max(timeout_s, k P) once a period is known (a fixed period, a scan_time, or two stamps), so a
+  recording with one scan every 3 s is not a dropout between every pair of scans. A clock that
+  jumps back does not change the sensor's rate: the last period measured before the jump
+  stands in until the restarted history has two stamps.
 """
 
 from __future__ import annotations
@@ -43,6 +48,8 @@ class Watchdog:
         self.enabled = bool(p.enabled)
         self.timeout_ns = _ns(p.timeout_s)
         self.fixed_period_ns = _ns(p.period_s) if p.period_s > 0 else 0
+        self.timeout_periods = float(p.timeout_periods)
+        self._known_period_ns = 0  # last measured period, kept across a backward jump
         self._last_scan_ns: int | None = None
         self._next_tick_ns: int | None = None
         self._scan_time_ns = 0
@@ -69,6 +76,18 @@ class Watchdog:
             period = int(np.median(spacings)) if spacings.size else self.timeout_ns
         return max(period, _MIN_PERIOD_NS)
 
+    def effective_timeout_ns(self) -> int:
+        """T, or max(T, timeout_periods x P) when that is set and a period is known."""
+        if self.timeout_periods <= 0.0:
+            return self.timeout_ns
+        if self.fixed_period_ns > 0 or self._scan_time_ns > 0 or len(self._stamps) >= 2:
+            period = self.period_ns()
+        elif self._known_period_ns > 0:
+            period = self._known_period_ns
+        else:
+            return self.timeout_ns
+        return max(self.timeout_ns, round(self.timeout_periods * period))
+
     def due(self, until_ns: int, *, inclusive: bool) -> list[int]:
         """Stamps of the ticks due up to `until_ns`, consuming them."""
         if not self.enabled or self._next_tick_ns is None:
@@ -87,13 +106,15 @@ class Watchdog:
         """Re-arm at `scan`'s stamp (call after emitting the ticks due before it)."""
         stamp = int(scan.stamp_ns)
         if self._last_scan_ns is not None and stamp < self._last_scan_ns:
+            if self.timeout_periods > 0.0 and len(self._stamps) >= 2:
+                self._known_period_ns = self.period_ns()
             self._stamps.clear()  # backwards or repeated stamp: restart the spacing history
         self._stamps.append(stamp)
         self._last_scan_ns = stamp
-        self._next_tick_ns = stamp + self.timeout_ns
         st = scan.scan_time
         try:
             st = float(st)
         except (TypeError, ValueError):
             st = 0.0
         self._scan_time_ns = _ns(st) if math.isfinite(st) and st > 0 else 0
+        self._next_tick_ns = stamp + self.effective_timeout_ns()
