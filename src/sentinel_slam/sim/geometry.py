@@ -1,0 +1,79 @@
+"""Vectorised 2D ray / segment casting (all rays x all segments in one numpy expression)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = ["cast_all", "cast_nearest", "incidence", "reflect", "segment_arrays"]
+
+_EPS_T = 1e-7  # minimum ray parameter: a continued ray must not re-hit the surface it left
+
+
+def segment_arrays(walls: Sequence) -> tuple[np.ndarray, np.ndarray]:
+    """(S, 4) [x0, y0, x1, y1] and (S, 2) unit normals of wall segments."""
+    segs = np.array([[*w.p0, *w.p1] for w in walls], dtype=np.float64).reshape(-1, 4)
+    e = segs[:, 2:] - segs[:, :2]
+    n = np.stack([-e[:, 1], e[:, 0]], 1)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return segs, n
+
+
+def cast_all(
+    ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, segs: np.ndarray,
+    exclude: np.ndarray | None = None,
+) -> np.ndarray:
+    """Ray parameter t (N, S) at which ray n meets segment s (inf: no hit).
+
+    Rays are o + t d with t > 0 (d need not be unit: t is in units of |d|). Segments hit exactly
+    at an end point count as hit. `exclude` (N,) gives one segment index per ray to ignore (the
+    surface the ray just left), -1 for none.
+    """
+    px, py = segs[:, 0], segs[:, 1]
+    ex, ey = segs[:, 2] - px, segs[:, 3] - py
+    ox, oy = ox[:, None], oy[:, None]
+    dx, dy = dx[:, None], dy[:, None]
+    denom = dx * ey - dy * ex
+    qx, qy = px - ox, py - oy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / denom
+        t = (qx * ey - qy * ex) * inv
+        s = (qx * dy - qy * dx) * inv
+    ok = (s >= 0.0) & (s <= 1.0) & (t > _EPS_T) & np.isfinite(t)
+    t = np.where(ok, t, np.inf)
+    if exclude is not None:
+        rows = np.flatnonzero(exclude >= 0)
+        t[rows, exclude[rows]] = np.inf
+    return t
+
+
+def cast_nearest(
+    ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, segs: np.ndarray,
+    exclude: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest hit per ray: (t (N,), segment index (N,), -1 and inf where nothing is hit)."""
+    if segs.shape[0] == 0:
+        n = np.asarray(ox).shape[0]
+        return np.full(n, np.inf), np.full(n, -1, dtype=np.intp)
+    t = cast_all(ox, oy, dx, dy, segs, exclude)
+    idx = np.argmin(t, axis=1)
+    tmin = t[np.arange(t.shape[0]), idx]
+    idx = np.where(np.isfinite(tmin), idx, -1)
+    return tmin, idx
+
+
+def incidence(dx: np.ndarray, dy: np.ndarray, normals: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Angle of incidence (rad, 0 = normal) of unit directions on segments `idx`."""
+    n = normals[idx]
+    c = np.abs(dx * n[:, 0] + dy * n[:, 1])
+    return np.arccos(np.clip(c, 0.0, 1.0))
+
+
+def reflect(
+    dx: np.ndarray, dy: np.ndarray, normals: np.ndarray, idx: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mirror-law reflection of unit directions on segments `idx`."""
+    n = normals[idx]
+    dot = dx * n[:, 0] + dy * n[:, 1]
+    return dx - 2 * dot * n[:, 0], dy - 2 * dot * n[:, 1]

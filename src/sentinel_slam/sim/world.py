@@ -1,0 +1,655 @@
+"""Simulator worlds (SPEC §4.4): walls with materials, tiles, a robot path, sensors, faults.
+
+A world file is YAML (see `worlds/arena.yaml` for every key, documented). Distances in metres,
+times in seconds, angles in degrees in the file (`_deg` keys) and radians once loaded. Every
+malformed key raises `WorldError` naming the key, so `sentinel simulate --world FILE` fails with
+one line instead of a traceback.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from ..errors import WorldError
+from .materials import MaterialLibrary, load_materials
+
+__all__ = [
+    "BUILTIN_WORLDS",
+    "DepthSetup",
+    "FaultSpec",
+    "LidarSetup",
+    "Mount",
+    "PathSpec",
+    "Phase",
+    "RobotSpec",
+    "Tile",
+    "Wall",
+    "World",
+    "builtin_world",
+    "load_world",
+    "parse_world",
+]
+
+BUILTIN_WORLDS = ("arena", "corridor")
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A vertical slab from `base_m` to `height_m` above the floor along p0 -> p1.
+
+    `group`/`face` name the obstacle and face it belongs to (conditions re-material by them).
+    `active_s` = (on, off) in seconds from the run start: the wall exists only then (time-varying
+    worlds, e.g. handheld sheets); None = always.
+    """
+
+    name: str
+    p0: tuple[float, float]
+    p1: tuple[float, float]
+    height_m: float
+    material: str
+    base_m: float = 0.0
+    group: str = ""
+    face: str = ""
+    active_s: tuple[float, float] | None = None
+
+    def active_at(self, t_s: float) -> bool:
+        return self.active_s is None or self.active_s[0] <= t_s < self.active_s[1]
+
+
+@dataclass(frozen=True)
+class Tile:
+    """A named region of the floor (polygon, counter-clockwise or not)."""
+
+    name: str
+    polygon: np.ndarray  # (n, 2)
+
+    def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Even-odd point-in-polygon test (points on the lower/left edges are inside)."""
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        inside = np.zeros(np.broadcast(x, y).shape, dtype=bool)
+        px, py = self.polygon[:, 0], self.polygon[:, 1]
+        for i in range(len(px)):
+            x0, y0, x1, y1 = px[i - 1], py[i - 1], px[i], py[i]
+            if y0 == y1:
+                continue
+            cond = (y0 <= y) != (y1 <= y)
+            xint = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
+            inside ^= cond & (x < xint)
+        return inside
+
+    @property
+    def centroid(self) -> tuple[float, float]:
+        return float(self.polygon[:, 0].mean()), float(self.polygon[:, 1].mean())
+
+
+@dataclass(frozen=True)
+class Mount:
+    """A sensor pose on its parent frame: translation (m) and roll/pitch/yaw (rad)."""
+
+    xyz: tuple[float, float, float]
+    rpy: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class LidarSetup:
+    preset: str
+    mount: Mount
+    qos: str  # "best_effort" | "reliable": what the driver offers (recorded in the bag)
+    frame: str | None = None
+    rate_hz: float | None = None
+
+
+@dataclass(frozen=True)
+class DepthSetup:
+    preset: str
+    mount: Mount  # camera_link on base_link; the optical frame follows the REP 103 rotation
+    rate_hz: float
+    model: str  # "paper" (mirror/foil measured correctly) | "literature" (ghosts and holes)
+    enabled: bool = True
+
+
+@dataclass(frozen=True)
+class PathSpec:
+    """Waypoints driven in order: stop at each (Nav2 goals) or round the corners.
+
+    `dwell_s` is the pause at each waypoint in stop mode; None ("auto") spreads the time left in
+    the run evenly over the waypoints so the path ends at the run's end.
+    """
+
+    waypoints: np.ndarray  # (n, 2)
+    speed_mps: float
+    accel_mps2: float
+    yaw_rate_rps: float
+    yaw_accel_rps2: float
+    stop_at_waypoints: bool
+    turn_radius_m: float
+    dwell_s: float | None
+    start_yaw: float | None  # None: face the first leg
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    track_m: float
+    wheel_radius_m: float          # true radius
+    wheel_radius_nominal_m: float  # what the odometry node assumes
+    ticks_per_rev: int
+    skid_multiplier: float         # calibrated wheel-separation multiplier used by the odometry
+    yaw_slip: tuple[float, float]  # per-trial extra wheel rotation on turns (uniform range)
+    wheel_noise: float             # relative wheel-speed noise (per 50 ms)
+    wheel_rate_hz: float
+    imu_rate_hz: float
+    imu_bias_sigma_dps: float
+    imu_noise_density_dps_rthz: float
+    imu_resolution_dps: float
+    ekf_rate_hz: float
+    ground_truth_rate_hz: float
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    dropouts: tuple[tuple[float, float], ...] = ()   # (start_s, length_s)
+    stall_rate_per_min: float = 0.0
+    stall_length_s: tuple[float, float] = (0.1, 0.5)
+
+
+@dataclass(frozen=True)
+class Phase:
+    name: str
+    start_s: float
+    end_s: float
+
+
+@dataclass(frozen=True, eq=False)
+class World:
+    """A loaded world with one condition applied (wall materials resolved)."""
+
+    name: str
+    description: str
+    materials: MaterialLibrary
+    walls: tuple[Wall, ...]
+    tiles: tuple[Tile, ...]
+    failure_zone: tuple[str, ...]
+    path: PathSpec
+    lidar: LidarSetup
+    depth: DepthSetup
+    robot: RobotSpec
+    faults: FaultSpec
+    duration_s: float
+    start_stamp_ns: int
+    conditions: dict[str, dict[str, Any]]
+    condition: str
+    phases: tuple[Phase, ...] = ()
+    source: str = ""
+    doc: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    # -- tiles ------------------------------------------------------------------------------
+    @property
+    def tile_names(self) -> list[str]:
+        return [t.name for t in self.tiles]
+
+    def tile_at(self, x: float, y: float) -> str | None:
+        """Name of the first tile containing (x, y), or None."""
+        for t in self.tiles:
+            if bool(t.contains(np.array(x), np.array(y))):
+                return t.name
+        return None
+
+    def tiles_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Tile name per point (object array; '' outside every tile)."""
+        x = np.asarray(x, dtype=np.float64)
+        out = np.full(x.shape, "", dtype=object)
+        free = np.ones(x.shape, dtype=bool)
+        for t in self.tiles:
+            m = free & t.contains(x, y)
+            out[m] = t.name
+            free &= ~m
+        return out
+
+    # -- conditions -------------------------------------------------------------------------
+    def with_condition(self, condition: str) -> World:
+        """The same world with `condition` applied to the base materials."""
+        return parse_world(self.doc, self.source, condition=condition, materials=self.materials)
+
+    def with_sensors(
+        self, *, depth_preset: str | None = None, depth_rate_hz: float | None = None,
+        depth_model: str | None = None, lidar_preset: str | None = None,
+        scan_qos: str | None = None, depth_enabled: bool | None = None,
+    ) -> World:
+        """A copy with sensor settings overridden (validated like the file's)."""
+        depth, lidar = self.depth, self.lidar
+        if depth_preset is not None:
+            _check_preset(depth_preset, "depth", "sensors.depth.preset")
+            depth = replace(depth, preset=depth_preset)
+        if depth_rate_hz is not None:
+            if not (math.isfinite(depth_rate_hz) and 0 < depth_rate_hz <= 90):
+                raise WorldError(f"depth rate must lie in (0, 90] Hz, got {depth_rate_hz}")
+            depth = replace(depth, rate_hz=float(depth_rate_hz))
+        if depth_model is not None:
+            if depth_model not in ("paper", "literature"):
+                raise WorldError(f"depth model must be paper or literature, got {depth_model!r}")
+            depth = replace(depth, model=depth_model)
+        if depth_enabled is not None:
+            depth = replace(depth, enabled=bool(depth_enabled))
+        if lidar_preset is not None:
+            _check_preset(lidar_preset, "lidar", "sensors.lidar.preset")
+            lidar = replace(lidar, preset=lidar_preset)
+        if scan_qos is not None:
+            if scan_qos not in ("best_effort", "reliable"):
+                raise WorldError(f"scan QoS must be best_effort or reliable, got {scan_qos!r}")
+            lidar = replace(lidar, qos=scan_qos)
+        return replace(self, depth=depth, lidar=lidar)
+
+    def with_faults(self, faults: FaultSpec) -> World:
+        return replace(self, faults=faults)
+
+    def with_duration(self, duration_s: float) -> World:
+        if not (math.isfinite(duration_s) and duration_s > 0):
+            raise WorldError(f"duration must be > 0 s, got {duration_s}")
+        return replace(self, duration_s=float(duration_s))
+
+    def failure_wall_mask(self) -> np.ndarray:
+        """Per wall: is its material a failure surface (glass, mirror, foil...)?"""
+        return np.array([self.materials[w.material].failure_surface for w in self.walls], bool)
+
+
+# --- parsing ---------------------------------------------------------------------------------
+
+class _Reader:
+    """Typed access to a YAML mapping with errors that name the full key."""
+
+    def __init__(self, d: Any, key: str, src: str) -> None:
+        if not isinstance(d, dict):
+            raise WorldError(f"{src}: {key or 'world'}: expected a mapping")
+        self.d, self.key, self.src = d, key, src
+        self.used: set[str] = set()
+
+    def k(self, name: str) -> str:
+        return f"{self.key}.{name}" if self.key else name
+
+    def err(self, name: str, msg: str) -> WorldError:
+        return WorldError(f"{self.src}: {self.k(name)}: {msg}")
+
+    def has(self, name: str) -> bool:
+        return name in self.d
+
+    def raw(self, name: str, default: Any = ...) -> Any:
+        self.used.add(name)
+        if name not in self.d:
+            if default is ...:
+                raise self.err(name, "missing")
+            return default
+        return self.d[name]
+
+    def num(self, name: str, default: Any = ..., lo: float | None = None,
+            hi: float | None = None, lo_open: bool = False) -> float:
+        v = self.raw(name, default)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+            raise self.err(name, f"expected a finite number, got {v!r}")
+        v = float(v)
+        if lo is not None and (v < lo or (lo_open and v == lo)):
+            raise self.err(name, f"must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
+        if hi is not None and v > hi:
+            raise self.err(name, f"must be <= {hi:g}, got {v:g}")
+        return v
+
+    def text(self, name: str, default: Any = ..., choices: tuple[str, ...] | None = None) -> str:
+        v = self.raw(name, default)
+        if not isinstance(v, str):
+            raise self.err(name, f"expected a string, got {v!r}")
+        if choices is not None and v not in choices:
+            raise self.err(name, f"must be one of {', '.join(choices)}, got {v!r}")
+        return v
+
+    def flag(self, name: str, default: Any = ...) -> bool:
+        v = self.raw(name, default)
+        if not isinstance(v, bool):
+            raise self.err(name, f"expected true or false, got {v!r}")
+        return v
+
+    def point(self, name: str, n: int = 2, default: Any = ...) -> tuple[float, ...]:
+        v = self.raw(name, default)
+        return _point(v, n, self.src, self.k(name))
+
+    def sub(self, name: str, default: Any = ...) -> _Reader:
+        v = self.raw(name, default)
+        return _Reader(v if v is not None else {}, self.k(name), self.src)
+
+    def items(self, name: str, default: Any = ...) -> list[Any]:
+        v = self.raw(name, default)
+        if not isinstance(v, list):
+            raise self.err(name, "expected a list")
+        return v
+
+    def done(self) -> None:
+        extra = sorted(set(self.d) - self.used)
+        if extra:
+            raise self.err(extra[0], "unknown key")
+
+
+def _point(v: Any, n: int, src: str, key: str) -> tuple[float, ...]:
+    ok = isinstance(v, (list, tuple)) and len(v) == n and all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(float(x))
+        for x in v
+    )
+    if not ok:
+        raise WorldError(f"{src}: {key}: expected a list of {n} finite numbers, got {v!r}")
+    return tuple(float(x) for x in v)
+
+
+def _check_preset(name: str, kind: str, key: str, src: str = "") -> None:
+    if kind == "lidar":
+        from .lidar import LIDAR_PRESETS as presets
+    else:
+        from .depth import DEPTH_PRESETS as presets
+    if name not in presets:
+        prefix = f"{src}: " if src else ""
+        raise WorldError(f"{prefix}{key}: unknown {kind} preset {name!r} "
+                         f"(known: {', '.join(sorted(presets))})")
+
+
+def _mount(r: _Reader) -> Mount:
+    xyz = r.point("xyz", 3)
+    rpy = r.point("rpy_deg", 3, default=[0.0, 0.0, 0.0])
+    r.done()
+    return Mount(xyz, tuple(math.radians(a) for a in rpy))  # type: ignore[arg-type]
+
+
+def _active(r: _Reader, name: str) -> tuple[float, float] | None:
+    if not r.has(name):
+        return None
+    a = r.point(name, 2)
+    if not a[0] < a[1]:
+        raise r.err(name, "need on < off")
+    return a  # type: ignore[return-value]
+
+
+def _parse_walls(r: _Reader, mats: MaterialLibrary, overrides: dict[str, Any]) -> list[Wall]:
+    walls: list[Wall] = []
+    names: set[str] = set()
+    wall_over = overrides.get("walls", {})
+    for i, w in enumerate(r.items("walls")):
+        wr = _Reader(w, f"walls[{i}]", r.src)
+        name = wr.text("name", default=f"wall{i}")
+        if name in names:
+            raise wr.err("name", f"duplicate wall name {name!r}")
+        names.add(name)
+        p0, p1 = wr.point("from"), wr.point("to")
+        if p0 == p1:
+            raise wr.err("to", "zero-length wall")
+        h = wr.num("height", lo=0.0, lo_open=True)
+        base = wr.num("base", default=0.0, lo=0.0)
+        if base >= h:
+            raise wr.err("base", f"must be below height {h:g}")
+        mat = wall_over.get(name, wr.text("material"))
+        mats[mat]
+        walls.append(Wall(name, p0, p1, h, mat, base, "", "", _active(wr, "active_s")))  # type: ignore[arg-type]
+        wr.done()
+    obs_over = overrides.get("obstacles", {})
+    for i, o in enumerate(r.items("obstacles", default=[])):
+        orr = _Reader(o, f"obstacles[{i}]", r.src)
+        name = orr.text("name", default=f"obstacle{i}")
+        h = orr.num("height", lo=0.0, lo_open=True)
+        base = orr.num("base", default=0.0, lo=0.0)
+        active = _active(orr, "active_s")
+        if orr.has("box"):
+            br = orr.sub("box")
+            cx, cy = br.point("center")
+            sx, sy = br.point("size")
+            if sx <= 0 or sy <= 0:
+                raise br.err("size", "must be > 0")
+            yaw = math.radians(br.num("yaw_deg", default=0.0))
+            br.done()
+            corners = np.array([[-sx / 2, -sy / 2], [sx / 2, -sy / 2], [sx / 2, sy / 2],
+                                [-sx / 2, sy / 2]])
+            c, s = math.cos(yaw), math.sin(yaw)
+            corners = corners @ np.array([[c, s], [-s, c]]) + [cx, cy]
+            face_names = ["south", "east", "north", "west"]
+        else:
+            pts = orr.items("polygon")
+            corners = np.array([_point(p, 2, r.src, f"obstacles[{i}].polygon") for p in pts])
+            if len(corners) < 2:
+                raise orr.err("polygon", "need at least 2 points")
+            face_names = [f"edge{j}" for j in range(len(corners))]
+            if not orr.flag("closed", default=True):
+                face_names = face_names[:-1]
+        fr = orr.sub("faces", default={})
+        default_mat = fr.text("all", default=orr.text("material", default="cardboard"))
+        face_mats = {f: fr.text(f, default=default_mat) for f in face_names}
+        fr.done()
+        ov = obs_over.get(name, {})
+        if isinstance(ov, str):
+            ov = {"all": ov}
+        for j, f in enumerate(face_names):
+            mat = ov.get(f, ov.get("all", face_mats[f]))
+            mats[mat]
+            a, b = corners[j], corners[(j + 1) % len(corners)]
+            walls.append(Wall(f"{name}.{f}", (float(a[0]), float(a[1])),
+                              (float(b[0]), float(b[1])), h, mat, base, name, f, active))
+        orr.done()
+    return walls
+
+
+def _parse_conditions(r: _Reader, walls_doc: list[Any], obstacles_doc: list[Any]
+                      ) -> dict[str, dict[str, Any]]:
+    """Conditions: `{name: {obstacles: {obs: material | {face: material}}, walls: {w: mat}}}`."""
+    conds: dict[str, dict[str, Any]] = {}
+    raw = r.raw("conditions", default={"default": {}})
+    if not isinstance(raw, dict) or not raw:
+        raise r.err("conditions", "expected a non-empty mapping of condition name -> changes")
+    obs_names = {o.get("name", f"obstacle{i}") for i, o in enumerate(obstacles_doc)
+                 if isinstance(o, dict)}
+    wall_names = {w.get("name", f"wall{i}") for i, w in enumerate(walls_doc) if isinstance(w, dict)}
+    for cname, spec in raw.items():
+        cr = _Reader(spec if spec is not None else {}, f"conditions.{cname}", r.src)
+        out: dict[str, Any] = {"obstacles": {}, "walls": {}}
+        for oname, m in (cr.raw("obstacles", default={}) or {}).items():
+            if oname not in obs_names:
+                raise cr.err(f"obstacles.{oname}", "no obstacle of that name")
+            if not isinstance(m, (str, dict)):
+                raise cr.err(f"obstacles.{oname}", "expected a material or {face: material}")
+            out["obstacles"][oname] = m
+        for wname, m in (cr.raw("walls", default={}) or {}).items():
+            if wname not in wall_names:
+                raise cr.err(f"walls.{wname}", "no wall of that name")
+            if not isinstance(m, str):
+                raise cr.err(f"walls.{wname}", "expected a material name")
+            out["walls"][wname] = m
+        cr.text("description", default="")
+        cr.done()
+        conds[str(cname)] = out
+    return conds
+
+
+def parse_world(
+    doc: Any, source: str = "world", condition: str | None = None,
+    materials: MaterialLibrary | None = None,
+) -> World:
+    """Build a `World` from a parsed YAML document, applying `condition` (default: the file's)."""
+    src = Path(source).name if source else "world"
+    r = _Reader(doc, "", src)
+    name = r.text("name", default=Path(source).stem if source else "world")
+    description = r.text("description", default="")
+    mat_ref = r.text("materials", default="default")
+    if materials is None:
+        if mat_ref == "default":
+            materials = load_materials()
+        else:
+            mp = Path(mat_ref)
+            if not mp.is_absolute() and source:
+                mp = Path(source).parent / mp
+            materials = load_materials(mp)
+    walls_doc = r.raw("walls")
+    obstacles_doc = r.raw("obstacles", default=[]) or []
+    if not isinstance(walls_doc, list) or not walls_doc:
+        raise r.err("walls", "expected a non-empty list")
+    if not isinstance(obstacles_doc, list):
+        raise r.err("obstacles", "expected a list")
+    conditions = _parse_conditions(r, walls_doc, obstacles_doc)
+    default_cond = r.text("default_condition", default=next(iter(conditions)))
+    if default_cond not in conditions:
+        raise r.err("default_condition", f"no condition {default_cond!r}")
+    cond = condition if condition is not None else default_cond
+    if cond not in conditions:
+        raise WorldError(f"unknown condition {cond!r} (known: {', '.join(conditions)})")
+    walls = _parse_walls(r, materials, conditions[cond])
+
+    tiles: list[Tile] = []
+    for i, t in enumerate(r.items("tiles", default=[])):
+        tr = _Reader(t, f"tiles[{i}]", src)
+        tname = tr.text("name")
+        if tr.has("rect"):
+            x0, y0, x1, y1 = tr.point("rect", 4)
+            if not (x0 < x1 and y0 < y1):
+                raise tr.err("rect", "expected [x_min, y_min, x_max, y_max] with min < max")
+            poly = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+        else:
+            pts = tr.items("polygon")
+            if len(pts) < 3:
+                raise tr.err("polygon", "need at least 3 points")
+            poly = np.array([_point(p, 2, src, f"tiles[{i}].polygon") for p in pts])
+        tr.done()
+        if tname in {x.name for x in tiles}:
+            raise tr.err("name", f"duplicate tile {tname!r}")
+        tiles.append(Tile(tname, poly))
+    fz = r.raw("failure_zone", default=[])
+    if not isinstance(fz, list) or any(z not in {t.name for t in tiles} for z in fz):
+        raise r.err("failure_zone", "expected a list of tile names")
+
+    pr = r.sub("path")
+    wps_raw = pr.items("waypoints")
+    if not wps_raw:
+        raise pr.err("waypoints", "need at least one waypoint")
+    wps = np.array([_point(p, 2, src, f"path.waypoints[{j}]") for j, p in enumerate(wps_raw)])
+    dwell = pr.raw("dwell_s", default="auto")
+    if dwell == "auto":
+        dwell_v: float | None = None
+    else:
+        dwell_v = pr.num("dwell_s", lo=0.0)
+    start_yaw = pr.raw("start_yaw_deg", default=None)
+    path = PathSpec(
+        waypoints=wps,
+        speed_mps=pr.num("speed_mps", lo=0.0, hi=5.0),
+        accel_mps2=pr.num("accel_mps2", default=0.5, lo=0.0, lo_open=True),
+        yaw_rate_rps=math.radians(pr.num("yaw_rate_deg_s", default=45.0, lo=0.0, lo_open=True)),
+        yaw_accel_rps2=math.radians(pr.num("yaw_accel_deg_s2", default=90.0, lo=0.0,
+                                           lo_open=True)),
+        stop_at_waypoints=pr.flag("stop_at_waypoints", default=True),
+        turn_radius_m=pr.num("turn_radius_m", default=0.15, lo=0.0),
+        dwell_s=dwell_v,
+        start_yaw=None if start_yaw is None else math.radians(pr.num("start_yaw_deg")),
+    )
+    pr.done()
+
+    sr = r.sub("sensors")
+    lr = sr.sub("lidar")
+    lpreset = lr.text("preset")
+    _check_preset(lpreset, "lidar", "sensors.lidar.preset", src)
+    lidar = LidarSetup(
+        preset=lpreset, mount=_mount(lr.sub("mount")),
+        qos=lr.text("qos", default="best_effort", choices=("best_effort", "reliable")),
+        frame=lr.text("frame", default=None) if lr.has("frame") else None,
+        rate_hz=lr.num("rate_hz", lo=0.5, hi=50.0) if lr.has("rate_hz") else None,
+    )
+    lr.done()
+    dr = sr.sub("depth")
+    dpreset = dr.text("preset")
+    _check_preset(dpreset, "depth", "sensors.depth.preset", src)
+    depth = DepthSetup(
+        preset=dpreset, mount=_mount(dr.sub("mount")),
+        rate_hz=dr.num("rate_hz", default=5.0, lo=0.0, hi=90.0, lo_open=True),
+        model=dr.text("model", default="paper", choices=("paper", "literature")),
+        enabled=dr.flag("enabled", default=True),
+    )
+    for a in depth.mount.rpy[:2]:
+        if abs(a) > 1e-9:
+            raise dr.err("mount.rpy_deg", "the 2.5D depth renderer needs a level camera "
+                         "(roll = pitch = 0)")
+    dr.done()
+    sr.done()
+
+    rr = r.sub("robot", default={})
+    ir = rr.sub("imu", default={})
+    ys = rr.point("yaw_slip", default=[0.10, 0.30])
+    if not 0 <= ys[0] <= ys[1] < 1:
+        raise rr.err("yaw_slip", "need 0 <= lo <= hi < 1")
+    robot = RobotSpec(
+        track_m=rr.num("track_m", default=0.17, lo=0.01, lo_open=True),
+        wheel_radius_m=rr.num("wheel_radius_m", default=0.039, lo=0.001),
+        wheel_radius_nominal_m=rr.num("wheel_radius_nominal_m", default=0.040, lo=0.001),
+        ticks_per_rev=int(rr.num("ticks_per_rev", default=1800, lo=1)),
+        skid_multiplier=rr.num("skid_multiplier", default=1.5, lo=1.0),
+        yaw_slip=ys,  # type: ignore[arg-type]
+        wheel_noise=rr.num("wheel_noise", default=0.01, lo=0.0, hi=0.5),
+        wheel_rate_hz=rr.num("wheel_rate_hz", default=20.0, lo=1.0, hi=1000.0),
+        imu_rate_hz=ir.num("rate_hz", default=68.0, lo=1.0, hi=1000.0),
+        imu_bias_sigma_dps=ir.num("bias_sigma_dps", default=0.1, lo=0.0),
+        imu_noise_density_dps_rthz=ir.num("noise_density_dps_rthz", default=0.014, lo=0.0),
+        imu_resolution_dps=ir.num("resolution_dps", default=0.0625, lo=0.0),
+        ekf_rate_hz=rr.num("ekf_rate_hz", default=50.0, lo=1.0, hi=1000.0),
+        ground_truth_rate_hz=rr.num("ground_truth_rate_hz", default=50.0, lo=1.0, hi=1000.0),
+    )
+    ir.done()
+    rr.done()
+
+    fr = r.sub("faults", default={})
+    drops = []
+    for j, dd in enumerate(fr.items("dropouts", default=[])):
+        s0, ln = _point(dd, 2, src, f"faults.dropouts[{j}]")
+        if s0 < 0 or ln <= 0:
+            raise fr.err(f"dropouts[{j}]", "need start >= 0 and length > 0")
+        drops.append((s0, ln))
+    sl = fr.point("stall_length_s", default=[0.1, 0.5])
+    if not 0 < sl[0] <= sl[1]:
+        raise fr.err("stall_length_s", "need 0 < lo <= hi")
+    faults = FaultSpec(tuple(drops), fr.num("stall_rate_per_min", default=0.0, lo=0.0),
+                       sl)  # type: ignore[arg-type]
+    fr.done()
+
+    phases = []
+    for j, ph in enumerate(r.items("phases", default=[])):
+        phr = _Reader(ph, f"phases[{j}]", src)
+        a, b = phr.num("start_s", lo=0.0), phr.num("end_s", lo=0.0)
+        if not a < b:
+            raise phr.err("end_s", "must be after start_s")
+        phases.append(Phase(phr.text("name"), a, b))
+        phr.done()
+
+    duration = r.num("duration_s", default=60.0, lo=0.0, lo_open=True, hi=3600.0)
+    start = r.num("start_stamp_s", default=1_700_000_000.0, lo=0.0)
+    r.done()
+    return World(
+        name=name, description=description, materials=materials, walls=tuple(walls),
+        tiles=tuple(tiles), failure_zone=tuple(fz), path=path, lidar=lidar, depth=depth,
+        robot=robot, faults=faults, duration_s=duration, start_stamp_ns=round(start * 1e9),
+        conditions=conditions, condition=cond, phases=tuple(phases), source=str(source), doc=doc,
+    )
+
+
+def load_world(path: str | Path, condition: str | None = None) -> World:
+    """Read a world YAML file (WorldError on unreadable or malformed input)."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise WorldError(f"cannot read world file {p}: {exc.strerror or exc}") from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise WorldError(f"world file {p} is not valid YAML: {str(exc).splitlines()[0]}") from None
+    return parse_world(doc, str(p), condition=condition)
+
+
+def builtin_world(name: str = "arena", condition: str | None = None) -> World:
+    """A world shipped with the package: 'arena' (the paper's, SPEC §3) or 'corridor'."""
+    if name not in BUILTIN_WORLDS:
+        raise WorldError(f"unknown built-in world {name!r} (known: {', '.join(BUILTIN_WORLDS)})")
+    text = resources.files(__package__).joinpath(f"worlds/{name}.yaml").read_text()
+    return parse_world(yaml.safe_load(text), f"worlds/{name}.yaml", condition=condition)
