@@ -38,6 +38,7 @@ __all__ = [
     "condition_stats",
     "distribution",
     "paper_condition",
+    "phase_summary",
     "separation",
     "state_of",
     "zone_distributions",
@@ -295,4 +296,23 @@ def separation(stats: Mapping[str, ConditionStats]) -> dict[str, Any]:
         out["reason"] = "glass Min is 0: the ratio is unbounded"
     else:
         out["value"] = out["clean_min"] / out["glass_min"]
+    return out
+
+
+def phase_summary(table: VerdictTable, phases: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Per phase of a time-varying scenario (rows tagged with the phase in `tile`): scan count,
+    per-scan distributions of R_geo / R_cross / R, and gate shares (the corridor table)."""
+    out: dict[str, dict[str, Any]] = {}
+    scan = table.is_scan
+    for ph in phases:
+        m = scan & (table.tile == ph)
+        n = int(np.count_nonzero(m))
+        gates = table.gate[m]
+        out[ph] = {
+            "n_scans": n,
+            "n_watchdog": int(np.count_nonzero(~scan & (table.tile == ph))),
+            **{k: distribution(getattr(table, k)[m]) for k in ("r_geo", "r_cross", "r")},
+            "gate": {g: (float(np.count_nonzero(gates == g)) / n if n else None)
+                     for g in GATE_STATES},
+        }
     return out

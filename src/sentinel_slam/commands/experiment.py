@@ -1,0 +1,79 @@
+"""`sentinel experiment`: the paper's evaluation on the built-in arena, end to end."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from ..errors import InputError
+
+
+def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    from ..experiment import CONDITIONS
+
+    p = sub.add_parser(
+        "experiment",
+        help="run the paper's experiment on the simulated arena and write the report",
+        description="Five conditions x N trials on the built-in arena (SPEC 3), scored with "
+        "SENTINEL; writes summary.json, pertile.csv, scans.csv, report.md, figures/ and "
+        "params.yaml into --out.",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (must not exist)")
+    p.add_argument("--trials", type=int, default=10, metavar="N", help="trials per condition")
+    p.add_argument("--conditions", default=",".join(CONDITIONS), metavar="LIST",
+                   help=f"comma-separated subset of {','.join(CONDITIONS)}")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="experiment seed")
+    p.add_argument("--jobs", type=int, default=None, metavar="J",
+                   help="worker processes (default: all cores); results do not depend on it")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="seconds per run (default: the world's, 60 s)")
+    p.add_argument("--corridor-trials", type=int, default=1, metavar="N",
+                   help="runs of the corridor scenario (acrylic sheets); 0 to skip")
+    p.add_argument("--bags", action="store_true", help="also keep each run as a bag in DIR/bags/")
+    p.add_argument("--params", metavar="FILE", help="parameter file (default: the paper profile)")
+    p.add_argument("--force", action="store_true", help="replace an existing DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from ..atomic import atomic_dir, check_output
+    from ..experiment import ExperimentConfig, analyse, plan, run_tasks, write_outputs
+    from ..params import load_params
+
+    conditions = tuple(c.strip() for c in args.conditions.split(",") if c.strip())
+    config = ExperimentConfig(
+        conditions=conditions, trials=args.trials, seed=args.seed, duration_s=args.duration,
+        corridor_trials=args.corridor_trials, bags=args.bags,
+    )
+    if args.jobs is not None and args.jobs < 1:
+        raise InputError(f"--jobs must be at least 1, got {args.jobs}")
+    params = load_params(args.params)
+    plan(config, params)  # validate before touching the output
+    check_output(args.out, args.force)
+    t0 = time.perf_counter()
+    with atomic_dir(args.out, force=args.force) as tmp:
+        bag_dir = None
+        if config.bags:
+            bag_dir = tmp / "bags"
+            bag_dir.mkdir()
+        tasks = plan(config, params, bag_dir)
+        with tqdm(total=len(tasks), desc="runs", unit="run", file=sys.stderr,
+                  disable=args.quiet or None, dynamic_ncols=True) as bar:
+            outputs = run_tasks(tasks, args.jobs, progress=lambda o: bar.update(1))
+        result = analyse(outputs, config, params)
+        write_outputs(result, tmp)
+    s = result.summary
+    sep = s["separation"]
+    agree = s["comparison"]["state_agreement"]
+    print(
+        f"sentinel experiment: {len(tasks)} runs, {s['scans']} scans in "
+        f"{time.perf_counter() - t0:.1f} s; state agreement with the paper "
+        f"{agree['agree']}/{agree['of']}; separation "
+        f"{'n/a' if sep is None else f'{sep:.2f}x'} (paper 3.8x); report: {args.out}/report.md",
+        file=sys.stderr,
+    )
+    return 0

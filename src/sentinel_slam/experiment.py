@@ -1,0 +1,436 @@
+"""The paper's experiment end to end: simulate -> score -> analyse -> write.
+
+    tasks   = plan(config)                       # one RunTask per (world, condition, trial)
+    outputs = run_tasks(tasks, jobs)             # simulate + score, spread over processes
+    result  = analyse(outputs, config, params)   # tables, stats, summary document
+    write_outputs(result, out_dir)               # summary.json, pertile.csv, scans.csv, ...
+
+A run's result depends only on its task (world, condition, trial, seed, duration, parameters):
+every run gets a fresh simulator and a fresh Engine, results are put back in task order, so the
+outputs are identical for any `jobs`. Workers return compact numpy columns, not verdict objects.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .analysis.aggregate import ConditionStats, condition_stats, phase_summary
+from .analysis.claims import check_claims
+from .analysis.figures import ScanView
+from .analysis.reachability import reachability_columns
+from .analysis.summary import build_summary
+from .analysis.table import VerdictTable, concat_tables
+from .analysis.tiles import TileMap, interpolate_xy
+from .core import CrossModalScorer, Engine, score_geometric
+from .errors import InputError
+from .params import Params, params_to_dict
+from .types import DepthFrame, Scan, VerdictKind
+
+__all__ = [
+    "CONDITIONS",
+    "ExperimentConfig",
+    "ExperimentResult",
+    "RunOutput",
+    "RunTask",
+    "analyse",
+    "plan",
+    "run_experiment",
+    "run_one",
+    "run_tasks",
+]
+
+CONDITIONS: tuple[str, ...] = ("clean", "glass", "mirror", "shining", "mixed")
+ARENA = "arena"
+CORRIDOR = "corridor"
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """What to run. `duration_s` None = the world's own (60 s for the arena)."""
+
+    conditions: tuple[str, ...] = CONDITIONS
+    trials: int = 10
+    seed: int = 0
+    duration_s: float | None = None
+    corridor_trials: int = 1
+    bags: bool = False
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "conditions": list(self.conditions),
+            "trials": self.trials,
+            "seed": self.seed,
+            "duration_s": self.duration_s,
+            "corridor_trials": self.corridor_trials,
+            "bags": self.bags,
+        }
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One simulated run to score."""
+
+    world: str
+    condition: str
+    trial: int
+    seed: int
+    duration_s: float | None
+    params: Params
+    want_view: bool = False
+    bag_path: str | None = None
+
+    @property
+    def label(self) -> str:
+        return f"{self.world}/{self.condition}/{self.trial}"
+
+
+@dataclass(frozen=True, eq=False)
+class RunOutput:
+    """What a worker sends back: the run's verdict table and a few facts about it."""
+
+    task: RunTask
+    table: VerdictTable
+    view: ScanView | None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+# ------------------------------------------------------------------------------ planning
+
+
+def _check_config(config: ExperimentConfig) -> None:
+    from .sim import builtin_world
+
+    if not config.conditions:
+        raise InputError("no condition given")
+    world = builtin_world(ARENA)
+    known = tuple(world.conditions)
+    for c in config.conditions:
+        if c not in known:
+            raise InputError(f"unknown condition '{c}' (known: {', '.join(known)})")
+    if len(set(config.conditions)) != len(config.conditions):
+        raise InputError("a condition is listed twice")
+    if config.trials < 1:
+        raise InputError(f"--trials must be at least 1, got {config.trials}")
+    if config.corridor_trials < 0:
+        raise InputError(f"--corridor-trials must be >= 0, got {config.corridor_trials}")
+    if config.duration_s is not None and not (
+        math.isfinite(config.duration_s) and config.duration_s > 0
+    ):
+        raise InputError(f"--duration must be > 0 s, got {config.duration_s}")
+
+
+def plan(config: ExperimentConfig, params: Params, bag_dir: Path | None = None) -> list[RunTask]:
+    """The runs of the experiment, in output order. Raises InputError on a bad config."""
+    _check_config(config)
+    tasks = []
+    for cond in config.conditions:
+        for trial in range(config.trials):
+            bag = None if bag_dir is None else str(bag_dir / f"{ARENA}_{cond}_{trial:02d}")
+            tasks.append(RunTask(ARENA, cond, trial, config.seed, config.duration_s, params,
+                                 want_view=trial == 0, bag_path=bag))
+    for trial in range(config.corridor_trials):
+        bag = None if bag_dir is None else str(bag_dir / f"{CORRIDOR}_{trial:02d}")
+        tasks.append(RunTask(CORRIDOR, CORRIDOR, trial, config.seed, config.duration_s, params,
+                             bag_path=bag))
+    return tasks
+
+
+# ------------------------------------------------------------------------------ one run
+
+
+def load_sim_world(name: str, condition: str, duration_s: float | None):
+    from .sim import builtin_world
+
+    world = builtin_world(name, condition=None if name == CORRIDOR else condition)
+    if duration_s is not None:
+        world = world.with_duration(duration_s)
+    return world
+
+
+def tilemap_of(world) -> TileMap:
+    """The world's tiles as a TileMap (same half-open edge rule as `World.tile_at`)."""
+    return TileMap(tuple(t.name for t in world.tiles), tuple(t.polygon for t in world.tiles))
+
+
+def _feed(engine: Engine, run) -> list:
+    """Every event in time order; watchdog ticks driven by message time, as offline."""
+    verdicts: list = []
+    for topic, stamp_ns, value in run.events():
+        if isinstance(value, Scan):
+            verdicts.extend(engine.feed_scan(value))
+        elif isinstance(value, DepthFrame):
+            verdicts.extend(engine.advance(stamp_ns))
+            engine.feed_depth(value)
+        else:
+            verdicts.extend(engine.advance(stamp_ns))
+        del topic
+    verdicts.extend(engine.finish(run.end_ns))
+    return verdicts
+
+
+def _failure_masks(run, world) -> list[np.ndarray]:
+    """Per scan: which beams' first surface is a failure material (glass, mirror, foil)."""
+    fail_wall = np.asarray(world.failure_wall_mask(), dtype=bool)
+    out = []
+    for surf in run.beam_surfaces:
+        s = np.asarray(surf)
+        m = np.zeros(s.shape, dtype=bool)
+        hit = s >= 0
+        m[hit] = fail_wall[s[hit]]
+        out.append(m)
+    return out
+
+
+def _phase_at(world, t_rel_s: np.ndarray) -> np.ndarray:
+    out = np.full(t_rel_s.shape, "", dtype="<U16")
+    for ph in world.phases:
+        out[(t_rel_s >= ph.start_s) & (t_rel_s < ph.end_s)] = ph.name
+    return out
+
+
+def _laser_pose(world, pose) -> tuple[tuple[float, float], float]:
+    mx, my, _ = world.lidar.mount.xyz
+    myaw = world.lidar.mount.rpy[2]
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    return (pose.x + c * mx - s * my, pose.y + s * mx + c * my), pose.yaw + myaw
+
+
+def _scan_view(task: RunTask, run, world, table: VerdictTable, scan_rows: np.ndarray,
+               params: Params) -> ScanView | None:
+    """A typical failure-zone scan (R_geo closest to the run's failure-zone median)."""
+    fz = np.isin(table.tile[scan_rows], list(world.failure_zone))
+    if not np.any(fz):
+        return None
+    rows = scan_rows[fz]
+    med = np.median(table.r_geo[rows])
+    pick = rows[int(np.argmin(np.abs(table.r_geo[rows] - med)))]
+    k = int(np.searchsorted(scan_rows, pick))
+    scan = run.scans[k]
+    _, valid = score_geometric(scan, params.geometric)
+    compared = np.zeros(scan.ranges.shape, bool)
+    agree = np.zeros(scan.ranges.shape, bool)
+    frames = run.depth_frames
+    if frames and run.camera is not None and run.extrinsic is not None:
+        stamps = np.array([f.stamp_ns for f in frames], dtype=np.int64)
+        j = int(np.argmin(np.abs(stamps - scan.stamp_ns)))
+        comp = CrossModalScorer(params.cross_modal, run.camera, run.extrinsic).compare(
+            scan, valid, frames[j])
+        if not isinstance(comp, str):
+            compared[comp.beam] = True
+            agree[comp.beam] = comp.agree
+    xy, yaw = _laser_pose(world, run.scan_poses[k])
+    return ScanView(
+        condition=task.condition, trial=task.trial, tile=str(table.tile[pick]),
+        stamp_s=(scan.stamp_ns - world.start_stamp_ns) * 1e-9, laser_xy=xy, laser_yaw=yaw,
+        angles=scan.angles(), ranges=scan.ranges.astype(np.float64), valid=valid,
+        compared=compared, agree=agree, r_geo=float(table.r_geo[pick]),
+        r_cross=float(table.r_cross[pick]), r=float(table.r[pick]),
+        fail_share=float(table.fail_share[pick]),
+    )
+
+
+def run_one(task: RunTask) -> RunOutput:
+    """Simulate one run, score it with a fresh Engine, tag every verdict with its tile."""
+    from .sim import simulate_run
+
+    t0 = time.perf_counter()
+    world = load_sim_world(task.world, task.condition, task.duration_s)
+    run = simulate_run(world, trial=task.trial, seed=task.seed)
+    t_sim = time.perf_counter() - t0
+    if task.bag_path is not None:
+        from .sim import write_bag
+
+        write_bag(run, task.bag_path)
+    t1 = time.perf_counter()
+    params = task.params
+    engine = Engine(params, run.camera, run.extrinsic)
+    verdicts = _feed(engine, run)
+    stamps = np.fromiter((v.stamp_ns for v in verdicts), np.int64, len(verdicts))
+    is_scan = np.fromiter((v.kind is VerdictKind.SCAN for v in verdicts), bool, len(verdicts))
+    scan_rows = np.flatnonzero(is_scan)
+    if scan_rows.size != len(run.scans):
+        raise RuntimeError(f"{task.label}: {scan_rows.size} scan verdicts for "
+                           f"{len(run.scans)} scans")
+    # Position: ground truth at each scan stamp; watchdog ticks interpolate the ground truth.
+    x = np.empty(len(verdicts))
+    y = np.empty(len(verdicts))
+    x[scan_rows] = [p.x for p in run.scan_poses]
+    y[scan_rows] = [p.y for p in run.scan_poses]
+    wd = np.flatnonzero(~is_scan)
+    if wd.size:
+        gt = run.ground_truth
+        x[wd], y[wd] = interpolate_xy(stamps[wd], gt.stamp_ns, gt.x, gt.y)
+    if task.world == CORRIDOR:
+        tiles = _phase_at(world, (stamps - world.start_stamp_ns) * 1e-9)
+    else:
+        tiles = tilemap_of(world).assign(x, y)
+    reach = reachability_columns(run.scans, _failure_masks(run, world), params.geometric)
+    extras = {}
+    for name, col in reach.items():
+        full = np.full(len(verdicts), np.nan)
+        full[scan_rows] = col
+        extras[name] = full
+    table = VerdictTable.from_verdicts(verdicts, task.condition, task.trial, tiles, **extras)
+    view = _scan_view(task, run, world, table, scan_rows, params) if task.want_view else None
+    info = {
+        "n_scans": int(scan_rows.size),
+        "n_watchdog": int(wd.size),
+        "n_depth": len(run.depth_frames),
+        "sim_s": t_sim,
+        "score_s": time.perf_counter() - t1,
+        "depth_model": getattr(world.depth, "model", None),
+        "counters": engine.counters.as_dict(),
+    }
+    return RunOutput(task=task, table=table, view=view, info=info)
+
+
+# ------------------------------------------------------------------------------ many runs
+
+
+def _cpu_count() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def run_tasks(
+    tasks: Sequence[RunTask],
+    jobs: int | None = None,
+    progress: Callable[[RunOutput], None] | None = None,
+) -> list[RunOutput]:
+    """Run every task, `jobs` processes at a time (None = all cores); results in task order."""
+    jobs = _cpu_count() if jobs is None else int(jobs)
+    if jobs < 1:
+        raise InputError(f"--jobs must be at least 1, got {jobs}")
+    out: list[RunOutput | None] = [None] * len(tasks)
+    if jobs == 1 or len(tasks) <= 1:
+        for i, t in enumerate(tasks):
+            out[i] = run_one(t)
+            if progress:
+                progress(out[i])
+        return out  # type: ignore[return-value]
+    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
+        futures = {pool.submit(run_one, t): i for i, t in enumerate(tasks)}
+        for fut in as_completed(futures):
+            i = futures[fut]
+            out[i] = fut.result()
+            if progress:
+                progress(out[i])
+    return out  # type: ignore[return-value]
+
+
+# ------------------------------------------------------------------------------ analysis
+
+
+@dataclass(frozen=True, eq=False)
+class ExperimentResult:
+    """Everything the writers need."""
+
+    config: ExperimentConfig
+    params: Params
+    table: VerdictTable
+    corridor_table: VerdictTable
+    stats: dict[str, ConditionStats]
+    summary: dict[str, Any]
+    views: dict[str, ScanView]
+    outputs: list[RunOutput]
+
+
+def analyse(outputs: Sequence[RunOutput], config: ExperimentConfig, params: Params
+            ) -> ExperimentResult:
+    """Per-tile statistics, the corridor phases and the summary document."""
+    arena = [o for o in outputs if o.task.world == ARENA]
+    corridor = [o for o in outputs if o.task.world == CORRIDOR]
+    table = concat_tables([o.table for o in arena])
+    ctable = concat_tables([o.table for o in corridor])
+    world = load_sim_world(ARENA, config.conditions[0], config.duration_s)
+    tiles = world.tile_names
+    stats = {c: condition_stats(table, c, tiles, world.failure_zone) for c in config.conditions}
+    corr_doc = None
+    if corridor:
+        cworld = load_sim_world(CORRIDOR, CORRIDOR, config.duration_s)
+        corr_doc = {
+            "world": CORRIDOR,
+            "trials": [o.task.trial for o in corridor],
+            "phases_s": {ph.name: [ph.start_s, ph.end_s] for ph in cworld.phases},
+            "phases": phase_summary(ctable, [ph.name for ph in cworld.phases]),
+            "depth_model": corridor[0].info.get("depth_model"),
+        }
+    models = sorted({str(o.info.get("depth_model")) for o in arena})
+    depth = {
+        "model": ", ".join(models),
+        "meaning": "paper: the D435i measures mirror and foil correctly (the paper's claim); "
+        "literature: ghosts and holes on mirror and foil (librealsense reports); glass is "
+        "seen through (850 nm) in both",
+        "depth_frames_per_run": sorted({o.info.get("n_depth") for o in arena}),
+    }
+    summary = build_summary(
+        stats,
+        config=config.as_dict() | {"duration_s_effective": world.duration_s},
+        params=params_to_dict(params),
+        profile=params.profile,
+        corridor=corr_doc,
+        depth_behaviour=depth,
+        world=ARENA,
+        n_verdicts=len(table),
+    )
+    summary["claims"] = check_claims(summary)
+    views = {o.task.condition: o.view for o in arena if o.view is not None}
+    return ExperimentResult(config, params, table, ctable, stats, summary, views, list(outputs))
+
+
+def run_experiment(
+    config: ExperimentConfig,
+    params: Params,
+    jobs: int | None = None,
+    bag_dir: Path | None = None,
+    progress: Callable[[RunOutput], None] | None = None,
+) -> ExperimentResult:
+    """Plan, run and analyse (nothing written)."""
+    tasks = plan(config, params, bag_dir)
+    outputs = run_tasks(tasks, jobs, progress)
+    return analyse(outputs, config, params)
+
+
+# ------------------------------------------------------------------------------ writing
+
+
+def write_outputs(result: ExperimentResult, out_dir: Path) -> list[str]:
+    """Write every output file into the (existing, empty) directory `out_dir`."""
+    from .analysis.outputs import arena_walls, write_figures
+    from .analysis.report import render_report
+    from .analysis.summary import write_json, write_pertile_csv
+    from .params import dump_params
+
+    out_dir = Path(out_dir)
+    cfg = result.config
+    (out_dir / "params.yaml").write_text(dump_params(result.params), encoding="utf-8")
+    result.table.write_csv(out_dir / "scans.csv")
+    if len(result.corridor_table):
+        result.corridor_table.write_csv(out_dir / "corridor_scans.csv")
+    write_pertile_csv(result.stats, out_dir / "pertile.csv")
+    world = load_sim_world(ARENA, cfg.conditions[0], cfg.duration_s)
+    tm = tilemap_of(world)
+    corridor = None
+    if len(result.corridor_table):
+        cw = load_sim_world(CORRIDOR, CORRIDOR, cfg.duration_s)
+        corridor = (result.corridor_table, {p.name: (p.start_s, p.end_s) for p in cw.phases},
+                    cw.start_stamp_ns)
+    figures = write_figures(
+        out_dir, result.stats, result.table, tm, arena_walls(world, tm), result.views,
+        world.start_stamp_ns, (result.params.gate.pass_above, result.params.gate.reject_below),
+        corridor=corridor, path_xy=np.asarray(world.path.waypoints),
+    )
+    write_json(result.summary, out_dir / "summary.json")
+    (out_dir / "report.md").write_text(render_report(result.summary, figures), encoding="utf-8")
+    return ["summary.json", "pertile.csv", "scans.csv", "report.md", "params.yaml", *figures]
