@@ -1,0 +1,74 @@
+"""`sentinel live`: the online node on a ROS 2 graph (Cyclone DDS, no ROS install needed)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..errors import InputError
+
+
+def _index(text: str) -> int | str:
+    if text == "auto":
+        return text
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("must be 'auto' or an integer") from None
+    if not 0 <= value <= 119:
+        raise argparse.ArgumentTypeError("must be in 0..119")
+    return value
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError("must be > 0")
+    return value
+
+
+def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "live",
+        help="score and gate /scan live on a ROS 2 graph (Cyclone DDS)",
+        description="Subscribe to /scan, the depth camera and /tf_static; publish /scan_adapted, "
+        "the scores and /diagnostics. Speaks ROS 2's DDS conventions without a ROS install.",
+    )
+    p.add_argument("--params", metavar="FILE", help="ROS 2 parameter file (default: paper profile)")
+    p.add_argument("--loopback", action="store_true",
+                   help="talk only to nodes on this machine (interface lo, no multicast)")
+    p.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds")
+    p.add_argument("--domain-id", type=int, metavar="N",
+                   help="DDS domain (default: ROS_DOMAIN_ID, else live.domain_id)")
+    p.add_argument("--participant-index", type=_index, default="auto", metavar="auto|N",
+                   help="Cyclone participant index with --loopback (default auto)")
+    p.add_argument("--write-dds-config", metavar="FILE",
+                   help="write the loopback Cyclone XML for your ROS nodes to FILE and exit")
+    p.add_argument("--force", action="store_true", help="overwrite FILE of --write-dds-config")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..params import load_params
+
+    if args.write_dds_config:
+        from ..ros.dds import write_dds_config
+
+        try:
+            path = write_dds_config(args.write_dds_config, force=args.force,
+                                    participant_index=args.participant_index)
+        except OSError as exc:
+            raise InputError(f"cannot write {args.write_dds_config}: {exc}") from None
+        print(f"wrote {path}\nfor every ROS 2 node on this machine:\n"
+              f"  export RMW_IMPLEMENTATION=rmw_cyclonedds_cpp\n"
+              f"  export CYCLONEDDS_URI=file://{path}", file=sys.stderr)
+        return 0
+    params = load_params(args.params)
+    from ..ros.live import LiveNode
+
+    node = LiveNode(params, domain_id=args.domain_id, loopback=args.loopback,
+                    participant_index=args.participant_index)
+    return node.run(duration_s=args.duration)

@@ -1,0 +1,550 @@
+"""The online node: SENTINEL's Engine between the LiDAR driver and slam_toolbox.
+
+Two layers, so the Cyclone DDS node and the rclpy node share every decision:
+
+- :class:`NodeCore` is transport-agnostic. It takes CDR payloads (the bytes on the wire) of
+  /scan, the depth image, CameraInfo and /tf_static, drives the :class:`~sentinel_slam.core.Engine`
+  in streaming mode, and hands every output payload (/scan_adapted, the three Float32 scores,
+  /diagnostics) to a ``publish(key, payload)`` sink.
+- :class:`LiveNode` is the Cyclone DDS transport: readers and writers with ROS 2's names and
+  QoS (:mod:`.qos`), one wait loop, graph events, signals, the periodic status line.
+
+Time. The watchdog runs on the wall clock, in the scans' stamp domain: the engine's "now" is
+the stamp of the last scan plus the (monotonic) time elapsed since it arrived. With a driver
+that stamps with host time this is the wall clock less the transport latency; with a replayed
+bag (stamps kept from the recording, possibly hours old) or a robot whose clock is not the
+node's, the watchdog still fires exactly `timeout_s` of real time after the last scan arrived.
+
+Order. Samples taken in one wake-up are fed in the order their writers published them (DDS
+source timestamps), which for a replayed bag is the bag's order: the live engine then sees
+what the offline scorer sees, except for samples a best-effort link drops (counted).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..core import Engine
+from ..errors import ConfigError, TransportError
+from ..params import Params
+from ..types import CameraModel, GateState, Transform, Verdict, VerdictKind
+from . import messages as M
+from . import qos as Q
+from .dds_codec import DecodeError, decode, encode
+from .tf import TfTree
+
+__all__ = [
+    "INPUTS",
+    "OUTPUTS",
+    "LiveNode",
+    "NodeCore",
+    "NodeStats",
+    "input_qos",
+    "output_qos",
+    "resolve_domain_id",
+]
+
+# Topic keys (names are in params.topics) -> message type.
+INPUTS: dict[str, str] = {
+    "scan": M.MSGTYPES["scan"],
+    "depth": M.MSGTYPES["image"],
+    "camera_info": M.MSGTYPES["camera_info"],
+    "tf_static": M.MSGTYPES["tf"],
+}
+OUTPUTS: dict[str, str] = {
+    "scan_adapted": M.MSGTYPES["scan"],
+    "r_geo": M.MSGTYPES["float32"],
+    "r_cross": M.MSGTYPES["float32"],
+    "reliability": M.MSGTYPES["float32"],
+    "diagnostics": M.MSGTYPES["diagnostics"],
+}
+
+
+# A scan stamped this far ahead of the watchdog's wall-clock "now" is a clock jump, not a late
+# scan (transport jitter is milliseconds).
+_JUMP_TOLERANCE_NS = 250_000_000
+
+
+def input_qos(key: str) -> Q.QosProfile:
+    """Subscriber QoS per input (see :mod:`.qos` for why)."""
+    if key == "tf_static":
+        return Q.TF_STATIC_SUB
+    return Q.SENSOR_DATA  # best effort matches both best-effort and reliable drivers
+
+
+def output_qos(key: str) -> Q.QosProfile:
+    return Q.OUTPUT_SCAN if key == "scan_adapted" else Q.DEFAULT
+
+
+def resolve_domain_id(cli_value: int | None, params: Params) -> int:
+    """--domain-id, else ROS_DOMAIN_ID (as ROS nodes use it), else `live.domain_id`."""
+    if cli_value is not None:
+        return int(cli_value)
+    env = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if env:
+        try:
+            return int(env)
+        except ValueError:
+            raise ConfigError(f"ROS_DOMAIN_ID must be an integer, got {env!r}") from None
+    return int(params.live.domain_id)
+
+
+def _log_stderr(line: str) -> None:
+    print(f"sentinel live: {line}", file=sys.stderr, flush=True)
+
+
+@dataclass
+class NodeStats:
+    """Counters of one node run (what the status line and the final summary report)."""
+
+    received: dict[str, int] = field(default_factory=lambda: dict.fromkeys(INPUTS, 0))
+    malformed: dict[str, int] = field(default_factory=lambda: dict.fromkeys(INPUTS, 0))
+    published: dict[str, int] = field(default_factory=lambda: dict.fromkeys(OUTPUTS, 0))
+    verdicts: int = 0
+    timeouts: int = 0
+    gate: dict[str, int] = field(default_factory=lambda: {s.value: 0 for s in GateState})
+    proc_ns: deque[int] = field(default_factory=lambda: deque(maxlen=2000))
+
+    def proc_percentiles_ms(self) -> tuple[float, float]:
+        if not self.proc_ns:
+            return math.nan, math.nan
+        a = np.fromiter(self.proc_ns, dtype=np.float64) * 1e-6
+        return float(np.percentile(a, 50)), float(np.percentile(a, 99))
+
+
+class NodeCore:
+    """Engine + TF + camera bookkeeping, payloads in and out (see module docstring).
+
+    `publish(key, payload)` receives outputs keyed as in :data:`OUTPUTS`. `log(line)` receives
+    human-readable events (stderr in the CLI). `mono_ns` is the monotonic clock the watchdog
+    uses; `wall_ns` stamps diagnostics that belong to no scan.
+    """
+
+    def __init__(
+        self,
+        params: Params,
+        publish: Callable[[str, bytes | memoryview], Any],
+        log: Callable[[str], None] = _log_stderr,
+        mono_ns: Callable[[], int] = time.monotonic_ns,
+        wall_ns: Callable[[], int] = time.time_ns,
+    ) -> None:
+        self.params = params
+        self.publish = publish
+        self.log = log
+        self.mono_ns = mono_ns
+        self.wall_ns = wall_ns
+        self.engine = Engine(params)
+        self.tf = TfTree()
+        self.stats = NodeStats()
+        self.topics = {k: getattr(params.topics, k) for k in (*INPUTS, *OUTPUTS)}
+        self.use_camera = bool(params.topics.depth) and params.cross_modal.enabled
+        self.camera: CameraModel | None = None
+        self.extrinsic: Transform | None = None
+        self.extrinsic_source = ""
+        self.laser_frame = params.extrinsic.laser_frame.lstrip("/")
+        self._last_stamp_ns: int | None = None
+        self._last_arrival_ns: int | None = None
+        self._last_verdict: Verdict | None = None
+        self._started_ns = mono_ns()
+        self._publishers: dict[str, int] = dict.fromkeys(INPUTS, 0)
+        self._no_publisher_since_ns: int | None = self._started_ns
+        self._no_publisher_warned = False
+        self._idle_diag_due_ns = self._started_ns
+        self._problems: dict[str, str] = {}
+        self._warned_camera = False
+
+    # ------------------------------------------------------------------ inputs
+
+    def handle(self, key: str, payload: bytes | memoryview) -> None:
+        """One received payload for input `key` (see :data:`INPUTS`)."""
+        t0 = time.perf_counter_ns()
+        self.stats.received[key] += 1
+        try:
+            msg = decode(payload, INPUTS[key])
+        except DecodeError as exc:
+            self.stats.malformed[key] += 1
+            if self.stats.malformed[key] in (1, 10, 100, 1000):
+                self.log(f"dropped malformed message on {self.topics[key]}: {exc} "
+                         f"({self.stats.malformed[key]} so far)")
+            return
+        if key == "scan":
+            self._on_scan(msg, t0)
+        elif key == "depth":
+            self._on_depth(msg)
+        elif key == "camera_info":
+            self._on_camera_info(msg)
+        elif key == "tf_static":
+            self._on_tf_static(msg)
+
+    def _on_scan(self, msg: Any, t0_ns: int) -> None:
+        scan = M.msg_to_scan(msg)
+        if not self.params.extrinsic.laser_frame and scan.frame and scan.frame != self.laser_frame:
+            self.laser_frame = scan.frame.lstrip("/")
+            self._configure_camera()
+        arrival = self.mono_ns()
+        self._skip_catch_up(scan.stamp_ns, arrival)
+        verdicts = self.engine.feed_scan(scan)
+        self._last_stamp_ns = scan.stamp_ns
+        self._last_arrival_ns = arrival
+        self._emit(verdicts, t0_ns)
+
+    def _skip_catch_up(self, stamp_ns: int, arrival_ns: int) -> None:
+        """Drop the watchdog ticks a forward jump of the scan clock would emit at once.
+
+        Offline, a scan stamped S after a gap first emits the ticks due in the gap. Live, those
+        ticks were already emitted on the wall clock while the gap lasted; if S runs further
+        ahead than the real time elapsed (a replay resumed later in the bag, a restamped
+        replay, a driver restarted with another clock), the remaining "ticks" never happened.
+        """
+        now = self.engine_now_ns(arrival_ns)
+        due = self.engine.watchdog.next_tick_ns
+        if now is None or due is None or due >= stamp_ns:
+            return
+        self._emit(self.engine.advance(now), None)
+        if stamp_ns - now > _JUMP_TOLERANCE_NS:
+            skipped = self.engine.watchdog.due(stamp_ns, inclusive=False)
+            if skipped:
+                self.log(f"scan stamps jumped {(stamp_ns - now) * 1e-9:.1f} s ahead of the "
+                         f"time elapsed; {len(skipped)} catch-up timeout verdicts not emitted")
+
+    def _on_depth(self, msg: Any) -> None:
+        if not self.use_camera:
+            return
+        frame = M.msg_to_depth(msg)
+        if self.camera is None and not self._warned_camera and self.stats.received["depth"] > 30:
+            self._warned_camera = True
+            self.log(f"depth frames arrive on {self.topics['depth']} but the camera is not "
+                     f"configured yet ({self._camera_missing()}); R = R_geo meanwhile")
+        self.engine.feed_depth(frame)
+
+    def _on_camera_info(self, msg: Any) -> None:
+        if not self.use_camera:
+            return
+        cam = M.msg_to_camera(msg)
+        c = self.camera
+        if (c is None or c.width != cam.width or c.height != cam.height or c.frame != cam.frame
+                or not np.array_equal(c.k, cam.k)):
+            self.camera = cam
+            self._configure_camera()
+
+    def _on_tf_static(self, msg: Any) -> None:
+        for _stamp, tr in M.tfmsg_to_transforms(msg):
+            self.tf.add(tr, static=True)
+        if self.use_camera and self.extrinsic_source != "/tf_static":
+            self._configure_camera()
+
+    # ------------------------------------------------------------------ camera / extrinsic
+
+    def _camera_frame(self) -> str:
+        return (self.params.extrinsic.camera_frame or
+                (self.camera.frame if self.camera is not None else "")).lstrip("/")
+
+    def _parameter_extrinsic(self) -> Transform:
+        e = self.params.extrinsic
+        # Parameters give the camera optical frame's pose in the laser frame (T_laser<-cam).
+        t_laser_cam = Transform.from_rpy(e.camera_in_laser_xyz, e.camera_in_laser_rpy,
+                                         target=self.laser_frame, source=self._camera_frame())
+        return t_laser_cam.inverse()
+
+    def _camera_missing(self) -> str:
+        if self.camera is None:
+            return f"no CameraInfo on {self.topics['camera_info']}"
+        if not self.laser_frame:
+            return "laser frame unknown until the first scan"
+        return (f"no {self._camera_frame()} <- {self.laser_frame} chain on "
+                f"{self.topics['tf_static']}")
+
+    def _configure_camera(self) -> None:
+        if not self.use_camera or self.camera is None or not self.laser_frame:
+            return
+        e = self.params.extrinsic
+        extrinsic, source = None, ""
+        if e.source == "parameters":
+            extrinsic, source = self._parameter_extrinsic(), "parameters"
+        else:
+            extrinsic = self.tf.lookup(self._camera_frame(), self.laser_frame)
+            source = "/tf_static"
+            if extrinsic is None and e.fallback_to_parameters:
+                extrinsic, source = self._parameter_extrinsic(), "parameters (fallback)"
+        if extrinsic is None:
+            return
+        changed = (self.extrinsic is None or source != self.extrinsic_source
+                   or not np.array_equal(self.extrinsic.matrix, extrinsic.matrix))
+        self.engine.set_camera(self.camera, extrinsic)
+        if changed:
+            self.log(f"camera {self.camera.width}x{self.camera.height} in "
+                     f"{self._camera_frame()}; extrinsic {self._camera_frame()} <- "
+                     f"{self.laser_frame} from {source}")
+        self.extrinsic, self.extrinsic_source = extrinsic, source
+
+    # ------------------------------------------------------------------ clock / events
+
+    def engine_now_ns(self, mono_now_ns: int | None = None) -> int | None:
+        """The watchdog's "now" in the scan stamp domain (None before the first scan)."""
+        if self._last_stamp_ns is None or self._last_arrival_ns is None:
+            return None
+        now = self.mono_ns() if mono_now_ns is None else mono_now_ns
+        return self._last_stamp_ns + max(0, now - self._last_arrival_ns)
+
+    def tick(self) -> None:
+        """Call often (>= 10 Hz): emits due watchdog verdicts and, before the first scan, the
+        periodic "no publisher" diagnostics."""
+        now = self.mono_ns()
+        engine_now = self.engine_now_ns(now)
+        if engine_now is not None:
+            self._emit(self.engine.advance(engine_now), None)
+        elif now >= self._idle_diag_due_ns:
+            self._idle_diag_due_ns = now + 1_000_000_000
+            self._publish_idle_diagnostics()
+        self._check_no_publisher(now)
+
+    def on_publishers(self, key: str, count: int) -> None:
+        """The number of matched publishers of input `key` changed."""
+        before = self._publishers.get(key, 0)
+        self._publishers[key] = count
+        if key == "scan":
+            if count == 0 and before > 0:
+                self._no_publisher_since_ns = self.mono_ns()
+                self._no_publisher_warned = False
+            elif count > 0:
+                self._no_publisher_since_ns = None
+
+    def _check_no_publisher(self, now: int) -> None:
+        since = self._no_publisher_since_ns
+        if since is None or self._no_publisher_warned:
+            return
+        waited = (now - since) * 1e-9
+        if waited >= self.params.live.no_publisher_after_s:
+            self._no_publisher_warned = True
+            text = f"no publisher on {self.topics['scan']} after {waited:.0f} s"
+            self.log(text)
+            self._problems["no_publisher"] = text
+            self._publish_transport(text, level=2)
+
+    def on_problem(self, key: str, text: str) -> None:
+        """A transport problem (incompatible QoS, lost samples): stderr and /diagnostics."""
+        if self._problems.get(key) == text:
+            return
+        self._problems[key] = text
+        self.log(text)
+        self._publish_transport(text, level=1)
+
+    def clear_problem(self, key: str) -> None:
+        self._problems.pop(key, None)
+
+    # ------------------------------------------------------------------ outputs
+
+    def _emit(self, verdicts: list[Verdict], t0_ns: int | None) -> None:
+        pub = self.publish
+        st = self.stats
+        for v in verdicts:
+            adapted = M.adapted_scan_msg(v)
+            if adapted is not None:
+                pub("scan_adapted", encode(adapted, OUTPUTS["scan_adapted"]))
+                st.published["scan_adapted"] += 1
+            proc_ns = None
+            if t0_ns is not None and v.kind is VerdictKind.SCAN:
+                proc_ns = time.perf_counter_ns() - t0_ns
+                st.proc_ns.append(proc_ns)
+            for key, value in (("r_geo", v.r_geo), ("r_cross", v.r_cross),
+                               ("reliability", v.r)):
+                pub(key, encode(M.float32_msg(value), OUTPUTS[key]))
+                st.published[key] += 1
+            extra = [
+                ("kind", v.kind.value),
+                ("n_beams", str(v.n_beams)),
+                ("n_valid", str(v.n_valid)),
+                ("scans_received", str(st.received["scan"])),
+                ("depth_received", str(st.received["depth"])),
+            ]
+            if proc_ns is not None:
+                extra.append(("proc_us", f"{proc_ns / 1000:.1f}"))
+            diag = M.diagnostics_msg(v, hardware_id=self.laser_frame, extra=extra)
+            if v.scan is None:
+                diag.header.frame_id = self.laser_frame
+            pub("diagnostics", encode(diag, OUTPUTS["diagnostics"]))
+            st.published["diagnostics"] += 1
+            st.verdicts += 1
+            st.timeouts += v.kind is VerdictKind.WATCHDOG
+            st.gate[v.gate.value] += 1
+            self._last_verdict = v
+
+    def _diag_array(self, level: int, name: str, message: str, values: list[tuple[str, str]]
+                    ) -> Any:
+        T = M.TYPESTORE.types
+        kv = T["diagnostic_msgs/msg/KeyValue"]
+        status = T["diagnostic_msgs/msg/DiagnosticStatus"](
+            level=level, name=name, message=message, hardware_id=self.laser_frame,
+            values=[kv(key=k, value=v) for k, v in values],
+        )
+        header = T["std_msgs/msg/Header"](stamp=M.ns_to_time(self.wall_ns()),
+                                          frame_id=self.laser_frame)
+        return T[OUTPUTS["diagnostics"]](header=header, status=[status])
+
+    def _publish_idle_diagnostics(self) -> None:
+        n = self._publishers.get("scan", 0)
+        topic = self.topics["scan"]
+        message = (f"no publisher on {topic}" if n == 0 else
+                   f"waiting for the first scan on {topic} ({n} publisher{'s' * (n != 1)})")
+        diag = self._diag_array(3, "sentinel", message, [
+            ("gate", ""), ("reason", "no publisher" if n == 0 else "no scan yet"),
+            ("publishers", str(n)),
+        ])
+        self.publish("diagnostics", encode(diag, OUTPUTS["diagnostics"]))
+        self.stats.published["diagnostics"] += 1
+
+    def _publish_transport(self, text: str, level: int) -> None:
+        diag = self._diag_array(level, "sentinel/transport", text, [
+            (f"publishers {self.topics[k]}", str(n)) for k, n in self._publishers.items()
+        ])
+        self.publish("diagnostics", encode(diag, OUTPUTS["diagnostics"]))
+        self.stats.published["diagnostics"] += 1
+
+    # ------------------------------------------------------------------ status
+
+    def status_line(self, window: dict[str, int] | None = None, period_s: float = 0.0) -> str:
+        """One line: input rates, gate shares over the window, last R, processing time."""
+        st = self.stats
+        rate = ""
+        if window is not None and period_s > 0:
+            rate = (f"{(st.received['scan'] - window.get('scan', 0)) / period_s:.1f} scans/s, "
+                    f"{(st.received['depth'] - window.get('depth', 0)) / period_s:.1f} depth/s | ")
+        gates = {g: st.gate[g] - (window or {}).get("gate_" + g, 0) for g in st.gate}
+        total = sum(gates.values())
+        share = " ".join(f"{g} {100 * n / total:.0f}%" for g, n in gates.items()) if total \
+            else "no verdicts"
+        v = self._last_verdict
+        last = (f"last R {v.r:.3f} {v.gate.value}{' (timeout)' if v.is_timeout else ''}"
+                if v is not None else "no scan yet")
+        p50, p99 = st.proc_percentiles_ms()
+        proc = f" | proc p50 {p50:.2f} ms p99 {p99:.2f} ms" if st.proc_ns else ""
+        pubs = f" | publishers {self.topics['scan']}: {self._publishers.get('scan', 0)}"
+        probs = f" | {'; '.join(self._problems.values())}" if self._problems else ""
+        return f"{rate}{share} | {last}{proc}{pubs}{probs}"
+
+    def window_snapshot(self) -> dict[str, int]:
+        st = self.stats
+        snap = {"scan": st.received["scan"], "depth": st.received["depth"]}
+        snap.update({"gate_" + g: n for g, n in st.gate.items()})
+        return snap
+
+
+class LiveNode:
+    """`sentinel live` on Cyclone DDS: NodeCore behind ROS 2-compatible endpoints."""
+
+    def __init__(
+        self,
+        params: Params,
+        *,
+        domain_id: int | None = None,
+        loopback: bool = False,
+        participant_index: int | str = "auto",
+        log: Callable[[str], None] = _log_stderr,
+    ) -> None:
+        from .dds import DdsGraph
+
+        self.params = params
+        self.log = log
+        self.domain_id = resolve_domain_id(domain_id, params)
+        self.graph = DdsGraph(self.domain_id, loopback=loopback,
+                              participant_index=participant_index)
+        self.writers = {}
+        try:
+            for key, msgtype in OUTPUTS.items():
+                self.writers[key] = self.graph.writer(getattr(params.topics, key), msgtype,
+                                                      output_qos(key))
+            self.core = NodeCore(params, self._publish, log=log)
+            self.readers = {}
+            for key, msgtype in INPUTS.items():
+                if key in ("depth", "camera_info") and not self.core.use_camera:
+                    continue
+                topic = getattr(params.topics, key)
+                self.readers[key] = self.graph.reader(topic, msgtype, input_qos(key))
+        except Exception:
+            self.graph.close()
+            raise
+        self._by_topic = {getattr(params.topics, k): k for k in self.readers}
+        self._write_failures = 0
+        self.stop_event = threading.Event()
+
+    def _publish(self, key: str, payload: bytes | memoryview) -> None:
+        w = self.writers[key]
+        if not w.write(payload) and w.failed in (1, 10, 100, 1000):
+            self.log(f"{w.last_error} ({w.failed} so far)")
+
+    def _drain_events(self) -> None:
+        for ev in self.graph.events():
+            key = self._by_topic.get(ev.topic)
+            if ev.role == "reader" and key is not None and ev.kind in ("matched", "unmatched"):
+                self.core.on_publishers(key, ev.count)
+                self.log(ev.describe())
+            elif ev.kind == "incompatible_qos":
+                self.core.on_problem(f"qos {ev.role} {ev.topic}", ev.describe())
+            elif ev.kind == "sample_lost":
+                self.core.on_problem(f"lost {ev.topic}", ev.describe())
+            elif ev.kind in ("matched", "unmatched"):
+                self.log(ev.describe())
+
+    def step(self, timeout_s: float = 0.05) -> int:
+        """One wake-up: wait, take everything, feed it in publication order, tick."""
+        self.graph.wait(timeout_s)
+        batch = []
+        for key, reader in self.readers.items():
+            for s in reader.take():
+                batch.append((s.source_ns, key, s.data))
+        if len(batch) > 1:
+            batch.sort(key=lambda x: x[0])
+        for _src, key, data in batch:
+            self.core.handle(key, data)
+        self._drain_events()
+        self.core.tick()
+        return len(batch)
+
+    def run(self, duration_s: float | None = None) -> int:
+        """Run until SIGINT/SIGTERM, `stop_event`, or `duration_s`. Returns the exit code."""
+        handlers = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                handlers[sig] = signal.signal(sig, lambda *_: self.stop_event.set())
+        p = self.params
+        topics = ", ".join(f"{getattr(p.topics, k)}" for k in self.readers)
+        self.log(f"domain {self.domain_id}, profile '{p.profile}', subscribed to {topics}"
+                 f"{'' if self.core.use_camera else ' (LiDAR-only)'}")
+        period = p.live.status_period_s
+        start = time.monotonic()
+        next_status = start + period
+        window = self.core.window_snapshot()
+        try:
+            while not self.stop_event.is_set():
+                now = time.monotonic()
+                if duration_s is not None and now - start >= duration_s:
+                    break
+                self.step(0.05)
+                now = time.monotonic()
+                if now >= next_status:
+                    self.log(self.core.status_line(window, period))
+                    window = self.core.window_snapshot()
+                    next_status = now + period
+        except TransportError as exc:
+            self.log(f"transport failure: {exc}")
+            return 1
+        finally:
+            for sig, h in handlers.items():
+                signal.signal(sig, h)
+            self.log("stopping: " + self.core.status_line())
+            self.graph.close()
+        return 0
+
+    def close(self) -> None:
+        self.graph.close()
