@@ -46,7 +46,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="robot name from the bag path: group 'robot', else group 1, else the "
                    "match (default: metadata.yaml custom_data robot, else 'unknown')")
     p.add_argument("--world", metavar="FILE",
-                   help="world file: add a spatial map aggregated over all runs")
+                   help="world file (or a built-in world name such as 'arena'): add a spatial "
+                   "map aggregated over all runs")
     p.add_argument("--pose-topic", metavar="TOPIC", default=None,
                    help="pose in world coordinates for the spatial map (nav_msgs/Odometry, "
                    "geometry_msgs/PoseStamped or PoseWithCovarianceStamped; default: "
@@ -63,10 +64,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
     params = load_params(args.params)
-    spatial = None
-    if args.world:
-        spatial = {"world": args.world, "pose_topic": args.pose_topic}
-    elif args.pose_topic:
+    if args.pose_topic and not args.world:
         raise InputError("--pose-topic needs --world")
     result = run_batch(
         args.bags,
@@ -80,7 +78,8 @@ def run(args: argparse.Namespace) -> int:
         robot_pattern=args.robot_pattern,
         retry_failed=args.retry_failed,
         progress=not args.no_progress,
-        spatial_options=spatial,
+        world=args.world,
+        pose_topic=args.pose_topic,
     )
     f = result.summary["fleet"]
     rate = f" at {result.scans / result.seconds:,.0f} scans/s" if result.seconds else ""

@@ -176,8 +176,6 @@ def write_json_atomic(path: Path, doc: dict[str, Any]) -> None:
         with open(tmp, "w", encoding="utf-8") as fh:
             json.dump(_jsonable(doc), fh, indent=1, sort_keys=True, allow_nan=False)
             fh.write("\n")
-            fh.flush()
-            os.fsync(fh.fileno())
         os.replace(tmp, path)
     finally:
         with contextlib.suppress(FileNotFoundError):
@@ -272,18 +270,14 @@ def _install(src: Path, dst: Path) -> None:
 
 
 def _result_summary(result: Any) -> dict[str, Any]:
-    """The scorer's own summary, if it offers one as a mapping or dataclass."""
-    if result is None:
+    """The scorer's own summary (`ScoreResult.as_dict()`), kept in the manifest."""
+    as_dict = getattr(result, "as_dict", None)
+    if as_dict is None:
         return {}
-    if hasattr(result, "to_dict"):
-        with contextlib.suppress(Exception):
-            return dict(result.to_dict())
-    import dataclasses
-
-    if dataclasses.is_dataclass(result) and not isinstance(result, type):
-        with contextlib.suppress(Exception):
-            return dataclasses.asdict(result)
-    return {}
+    d = dict(as_dict())
+    for k in ("camera", "extrinsic"):  # bulky and not what a fleet summary reads
+        d.pop(k, None)
+    return d
 
 
 def run_job(job: BagJob) -> JobResult:
@@ -337,7 +331,8 @@ def run_job(job: BagJob) -> JobResult:
             "sentinel_version": __version__,
             "outputs": outputs,
             "stats": stats,
-            "score": _result_summary(result),
+            "score": {**_result_summary(result), "csv": str(out / CSV),
+                      "out": str(out / ADAPTED) if job.adapted else None},
             "score_seconds": score_seconds,
             "host": socket.gethostname(),
             "finished_at": time.time(),

@@ -151,7 +151,7 @@ class _Progress:
 
     LOG_EVERY_S = 10.0
 
-    def __init__(self, total: int, enabled: bool) -> None:
+    def __init__(self, total: int, enabled: bool, desc: str = "sentinel batch") -> None:
         self.total = total
         self.enabled = enabled
         self.t0 = time.perf_counter()
@@ -163,7 +163,7 @@ class _Progress:
         if enabled and sys.stderr.isatty():
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, unit="bag", desc="sentinel batch", file=sys.stderr,
+            self.bar = tqdm(total=total, unit="bag", desc=desc, file=sys.stderr,
                             dynamic_ncols=True, leave=True)
 
     def _rate(self) -> float:
@@ -202,6 +202,34 @@ def _note(msg: str) -> None:
     print(f"sentinel batch: {msg}", file=sys.stderr)
 
 
+class _Cluster:
+    """Opens the Dask client on first use only (a batch with nothing to do starts nothing)."""
+
+    def __init__(self, client: Any, scheduler: str | None, workers: int | None,
+                 out_dir: Path) -> None:
+        self._given = client
+        self._args = (scheduler, workers)
+        self._out = out_dir
+        self._stack = contextlib.ExitStack()
+        self.client: Any = None
+        self.workers = 0
+
+    def get(self) -> Any:
+        if self.client is None:
+            if self._given is not None:
+                self.client = self._given
+            else:
+                self.client = self._stack.enter_context(open_client(*self._args))
+            self.workers = check_workers(self.client, str(self._out))
+        return self.client
+
+    def __enter__(self) -> _Cluster:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stack.close()
+
+
 def run_batch(
     specs: Sequence[str],
     out: str | Path,
@@ -216,20 +244,27 @@ def run_batch(
     retry_failed: bool = False,
     progress: bool = True,
     figures: bool = True,
-    spatial_options: dict[str, Any] | None = None,
+    world: str | None = None,
+    pose_topic: str | None = None,
     client: Any = None,
 ) -> BatchResult:
     """Score every bag `specs` names into `out` (see the module and `jobs` docstrings).
 
-    `client`: an existing `distributed.Client` to use (left open); otherwise one is opened on
-    `scheduler`, or on a LocalCluster of `workers` processes, only if some bag needs scoring.
+    `world`: a world file (or built-in world name) for the spatial map, with poses from
+    `pose_topic`. `client`: an existing `distributed.Client` to use (left open); otherwise one
+    is opened on `scheduler`, or on a LocalCluster of `workers` processes, when there is work.
     """
     out_dir = Path(os.path.abspath(out))
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"--out is not a directory: {out}")
     bags = discover_bags(specs, exclude=out_dir, robot_pattern=robot_pattern)
+    spec = None
+    if world is not None:
+        from .spatial import resolve_world
+
+        spec = resolve_world(world, pose_topic)
     out_dir.mkdir(parents=True, exist_ok=True)
-    with _batch_lock(out_dir):
+    with _batch_lock(out_dir), _Cluster(client, scheduler, workers, out_dir) as cluster:
         jobs = plan_jobs(bags, out_dir, params, storage, adapted, lidar_only)
         states = {j.name: job_state(j, retry_failed) for j in jobs}
         todo = sorted((j for j in jobs if states[j.name] == "todo"), key=_size, reverse=True)
@@ -248,14 +283,26 @@ def run_batch(
         if result.skipped_failed:
             parts.append(f"{result.skipped_failed} failed before and unchanged")
         if todo:
-            _score_all(todo, out_dir, scheduler, workers, progress, result, parts, client)
+            cluster.get()
+            result.workers = cluster.workers
+            parts.append(f"{len(todo)} to score on {result.workers} worker"
+                         f"{'s' if result.workers != 1 else ''}")
+            _note(", ".join(parts))
+            t0 = time.perf_counter()
+            for res in _run_tasks(cluster.client, run_job, todo, (), progress, "sentinel batch"):
+                if res.status == "ok":
+                    result.scored += 1
+                    result.scans += res.scans
+                    result.worker_seconds += res.seconds
+                    result.score_seconds += res.score_seconds
+                else:
+                    result.failed.append((res.name, res.error))
+            result.seconds = time.perf_counter() - t0
         else:
             _note(", ".join(parts) + "; nothing to score")
         spatial = None
-        if spatial_options:
-            from .spatial import spatial_summary
-
-            spatial = spatial_summary(jobs, **spatial_options)
+        if spec is not None:
+            spatial = _map(cluster, jobs, spec, progress)
         meta = {
             "out": out_dir.as_posix(),
             "profile": params.profile,
@@ -276,55 +323,59 @@ def run_batch(
     return result
 
 
-def _score_all(
-    todo: list[BagJob],
-    out_dir: Path,
-    scheduler: str | None,
-    workers: int | None,
+def _map(cluster: _Cluster, jobs: list[BagJob], spec: Any, progress: bool) -> dict[str, Any]:
+    """Locate the scored bags not yet located for this world, then sum them into the map."""
+    from .spatial import run_spatial, spatial_state, spatial_summary
+
+    todo = [j for j in jobs if job_state(j) == "complete" and not spatial_state(j, spec)]
+    failed = []
+    if todo:
+        _note(f"placing {len(todo)} bag{'s' if len(todo) != 1 else ''} on {spec.world}")
+        for res in _run_tasks(cluster.get(), run_spatial, todo, (spec,), progress,
+                              "sentinel batch map"):
+            if res.status != "ok":
+                failed.append({"bag": res.name, "error": res.error})
+    doc = spatial_summary(jobs, spec)
+    doc["failed"] = failed
+    return doc
+
+
+def _run_tasks(
+    client: Any,
+    fn: Any,
+    jobs: list[BagJob],
+    extra: tuple[Any, ...],
     progress: bool,
-    result: BatchResult,
-    parts: list[str],
-    client: Any = None,
-) -> None:
+    desc: str,
+) -> Iterator[JobResult]:
+    """Submit `fn(job, *extra)` for every job (in order: Dask's priority order) and yield
+    the results as they complete, with one progress report for all of them."""
     from distributed import as_completed
 
-    opened = contextlib.nullcontext(client) if client is not None else open_client(
-        scheduler, workers)
-    with opened as cl:
-        result.workers = check_workers(cl, str(out_dir))
-        parts.append(f"{len(todo)} to score on {result.workers} worker"
-                     f"{'s' if result.workers != 1 else ''}")
-        _note(", ".join(parts))
-        run_id = uuid.uuid4().hex[:8]
-        by_key = {}
-        futures = []
-        # Submission order is Dask's priority order: largest bags first.
-        for job in todo:
-            fut = cl.submit(run_job, job, key=f"sentinel-score-{job.name}-{run_id}",
-                                pure=False)
-            by_key[fut.key] = job
-            futures.append(fut)
-        bar = _Progress(len(todo), progress)
-        t0 = time.perf_counter()
-        try:
-            for fut in as_completed(futures):
-                job = by_key[fut.key]
-                try:
-                    res = fut.result()
-                except Exception as exc:  # a lost worker, a crash in Dask
-                    res = _record_crash(job, exc)
-                fut.release()
-                bar.update(res)
-                if res.status == "ok":
-                    result.scored += 1
-                    result.scans += res.scans
-                    result.worker_seconds += res.seconds
-                    result.score_seconds += res.score_seconds
-                else:
-                    result.failed.append((res.name, res.error))
-        finally:
-            result.seconds = time.perf_counter() - t0
-            bar.close()
+    run_id = uuid.uuid4().hex[:8]
+    by_key = {}
+    futures = []
+    for job in jobs:
+        fut = client.submit(fn, job, *extra, key=f"{fn.__name__}-{job.name}-{run_id}",
+                            pure=False)
+        by_key[fut.key] = job
+        futures.append(fut)
+    bar = _Progress(len(jobs), progress, desc)
+    try:
+        for fut in as_completed(futures):
+            job = by_key[fut.key]
+            try:
+                res = fut.result()
+            except Exception as exc:  # a lost worker, a crash inside Dask
+                res = _record_crash(job, exc) if fn is run_job else JobResult(
+                    job.name, "failed", error=one_line(exc), kind=KIND_CRASH)
+            fut.release()
+            bar.update(res)
+            yield res
+    finally:
+        bar.close()
+        for fut in futures:  # interrupted: do not leave work queued on a shared scheduler
+            fut.cancel()
 
 
 def _record_crash(job: BagJob, exc: BaseException) -> JobResult:

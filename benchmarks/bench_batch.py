@@ -1,0 +1,205 @@
+"""Throughput of `sentinel batch` (Dask) for 1 and 2 workers next to sequential `sentinel score`.
+
+    .venv/bin/python benchmarks/bench_batch.py [--bags 8] [--duration-s 60] [--depth]
+                                               [--cli] [--workdir DIR] [--keep]
+
+Builds a set of bags (each `--duration-s` of LaserScan at 10 Hz with `--beams` beams; with
+`--depth`, plus 848x480 16UC1 depth at 5 Hz, CameraInfo and /tf_static so the cross-modal path
+runs), then scores the whole set:
+
+1. sequentially in this process: a loop of `score_bag` (what `sentinel score` calls), adapted
+   bag + CSV per bag, no Dask;
+2. optionally (`--cli`) sequentially as subprocesses of the `sentinel score` CLI (adds a Python
+   start-up and imports per bag);
+3. `run_batch` on a LocalCluster of 1 worker, then of 2 workers (fresh output directory each; the
+   cluster start-up is reported apart from the scoring phase).
+
+Reported: scans/s of each, the 2-worker speed-up over 1 worker, and the engine's overhead for
+1 worker: scoring phase wall time over the in-process loop's, split into the worker-side
+bookkeeping (fingerprints, CSV statistics, manifest) and the rest (scheduling, serialisation,
+idle). The machine's load average is printed before and after: on a shared machine the
+2-worker number is only meaningful when the load is well under 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from sentinel_slam.fleet.cluster import open_client
+from sentinel_slam.fleet.run import run_batch
+from sentinel_slam.params import Params
+from sentinel_slam.ros.messages import (
+    TYPESTORE,
+    camera_to_msg,
+    depth_to_msg,
+    qos_reliable,
+    qos_sensor_data,
+    qos_transient_local,
+    scan_to_msg,
+    serialize,
+    transforms_to_tfmsg,
+)
+from sentinel_slam.ros.scoring import score_bag
+from sentinel_slam.types import CameraModel, DepthFrame, Scan, Transform
+
+
+def build_bag(path: Path, duration_s: float, beams: int, depth: bool, seed: int) -> int:
+    """One bag: a robot in a 4 m x 3 m room, scans at 10 Hz (a glass-like stretch in the
+    middle third of every other bag), optionally depth at 5 Hz. Returns the number of scans."""
+    rng = np.random.default_rng(seed)
+    n = round(duration_s * 10)
+    start = 1_700_000_000 * 10**9 + seed * 10**12
+    angles = -math.pi + np.arange(beams) * (2 * math.pi / beams)
+    # Ranges to a 4 x 3 m rectangle from its centre.
+    with np.errstate(divide="ignore"):
+        rx = np.abs(2.0 / np.cos(angles))
+        ry = np.abs(1.5 / np.sin(angles))
+    room = np.minimum(rx, ry).astype(np.float32)
+    cam = CameraModel.from_fov(848, 480, math.radians(87), math.radians(58))
+    # Optical frame (z forward, x right, y down) looking along the laser's x axis.
+    t_laser_cam = Transform.from_rpy((0.05, 0.0, 0.1), (-math.pi / 2, 0.0, -math.pi / 2),
+                                     target="laser", source="camera_depth_optical_frame")
+    plugin = StoragePlugin.MCAP
+    with Writer(path, version=8, storage_plugin=plugin) as w:
+        c_scan = w.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=TYPESTORE,
+                                  offered_qos_profiles=[qos_sensor_data()])
+        if depth:
+            c_tf = w.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=TYPESTORE,
+                                    offered_qos_profiles=[qos_transient_local()])
+            c_info = w.add_connection("/camera/depth/camera_info", "sensor_msgs/msg/CameraInfo",
+                                      typestore=TYPESTORE, offered_qos_profiles=[qos_reliable()])
+            c_depth = w.add_connection("/camera/depth/image_rect_raw", "sensor_msgs/msg/Image",
+                                       typestore=TYPESTORE,
+                                       offered_qos_profiles=[qos_sensor_data()])
+            w.write(c_tf, start, serialize(transforms_to_tfmsg([t_laser_cam], start)))
+            # A wall 2 m ahead (x = 2 in the laser frame = optical z 1.95 m), in millimetres.
+            image = np.full((480, 848), 1950, np.uint16)
+        for i in range(n):
+            ns = start + i * 100_000_000
+            r = room + (0.02 * rng.standard_normal(beams)).astype(np.float32)
+            if seed % 2 and n // 3 <= i < 2 * n // 3:
+                r[rng.random(beams) < 0.7] = np.inf
+            scan = Scan(r, -math.pi, 2 * math.pi / beams, 0.15, 12.0, ns, frame="laser",
+                        scan_time=0.1)
+            w.write(c_scan, ns, serialize(scan_to_msg(scan)))
+            if depth and i % 2 == 0:
+                w.write(c_info, ns + 1, serialize(camera_to_msg(cam, ns + 1)))
+                frame = DepthFrame(image, "16UC1", ns + 1)
+                w.write(c_depth, ns + 1, serialize(depth_to_msg(frame)))
+    return n
+
+
+def load() -> str:
+    one, five, fifteen = os.getloadavg()
+    return f"{one:.2f} / {five:.2f} / {fifteen:.2f}"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--bags", type=int, default=8)
+    ap.add_argument("--duration-s", type=float, default=60.0)
+    ap.add_argument("--beams", type=int, default=1800)
+    ap.add_argument("--depth", action="store_true", help="add 848x480 depth at 5 Hz")
+    ap.add_argument("--cli", action="store_true", help="also time a subprocess CLI loop")
+    ap.add_argument("--workdir", type=Path, default=None)
+    ap.add_argument("--keep", action="store_true", help="keep the work directory")
+    args = ap.parse_args()
+
+    work = args.workdir or Path(tempfile.mkdtemp(prefix="bench_batch."))
+    work.mkdir(parents=True, exist_ok=True)
+    bags_dir = work / "bags"
+    print(f"load average before (1/5/15 min): {load()}; cpus {os.cpu_count()}")
+    try:
+        if not bags_dir.exists():
+            t = time.perf_counter()
+            for i in range(args.bags):
+                build_bag(bags_dir / f"run{i:02d}", args.duration_s, args.beams, args.depth, i)
+            print(f"built {args.bags} bags in {time.perf_counter() - t:.1f} s")
+        bags = sorted(p for p in bags_dir.iterdir() if p.is_dir())
+        size_mb = sum(f.stat().st_size for b in bags for f in b.iterdir()) / 1e6
+        print(f"{len(bags)} bags of {args.duration_s:.0f} s, {args.beams} beams, "
+              f"depth {'848x480 @ 5 Hz' if args.depth else 'none'}; {size_mb:.0f} MB")
+        params = Params()
+        rows = []
+
+        # 1. In-process loop of score_bag.
+        seq = work / "seq"
+        shutil.rmtree(seq, ignore_errors=True)
+        seq.mkdir()
+        t = time.perf_counter()
+        scans = 0
+        for b in bags:
+            res = score_bag(b, seq / b.name, params, csv_path=seq / f"{b.name}.csv")
+            scans += res.scans
+        t_seq = time.perf_counter() - t
+        rows.append(("loop of score_bag (in process)", t_seq, scans))
+
+        # 2. Subprocess loop of the CLI.
+        if args.cli:
+            cli = work / "cli"
+            shutil.rmtree(cli, ignore_errors=True)
+            cli.mkdir()
+            exe = Path(sys.executable).with_name("sentinel")
+            t = time.perf_counter()
+            for b in bags:
+                subprocess.run([str(exe), "score", str(b), "--out", str(cli / b.name), "--csv",
+                                str(cli / f"{b.name}.csv"), "--quiet", "--no-progress"],
+                               check=True)
+            rows.append(("loop of `sentinel score` (subprocesses)", time.perf_counter() - t,
+                         scans))
+
+        # 3. Dask, 1 and 2 workers.
+        batch = {}
+        for n in (1, 2):
+            out = work / f"batch{n}"
+            shutil.rmtree(out, ignore_errors=True)
+            t = time.perf_counter()
+            with open_client(workers=n) as client:
+                t_up = time.perf_counter() - t
+                res = run_batch([str(bags_dir)], out, params, client=client, progress=False,
+                                figures=False)
+            t_all = time.perf_counter() - t
+            assert res.scored == len(bags), res.failed
+            batch[n] = res
+            rows.append((f"sentinel batch, {n} worker{'s' if n > 1 else ''} (scoring phase)",
+                         res.seconds, res.scans))
+            print(f"  {n} worker(s): cluster start-up + warm-up {t_up:.2f} s, whole run "
+                  f"{t_all:.2f} s (summary included)")
+
+        print()
+        print("| configuration | wall (s) | scans/s |")
+        print("|---|---|---|")
+        for name, secs, n_scans in rows:
+            print(f"| {name} | {secs:.2f} | {n_scans / secs:,.0f} |")
+        one, two = batch[1], batch[2]
+        print()
+        print(f"2 workers / 1 worker speed-up: {one.seconds / two.seconds:.2f}x (target >= 1.7x)")
+        overhead = (one.seconds - t_seq) / t_seq
+        bookkeeping = (one.worker_seconds - one.score_seconds) / one.score_seconds
+        rest = (one.seconds - one.worker_seconds) / one.score_seconds
+        per_bag_ms = 1000 * (one.seconds - one.score_seconds) / len(bags)
+        print(f"engine overhead, 1 worker vs in-process loop: {100 * overhead:+.1f}% "
+              f"(target < 5%)")
+        print(f"  per bag: {per_bag_ms:.0f} ms over {1000 * one.score_seconds / len(bags):.0f} "
+              f"ms of scoring; worker bookkeeping {100 * bookkeeping:.1f}%, scheduling and "
+              f"idle {100 * rest:.1f}% of the scoring time")
+        print(f"load average after (1/5/15 min): {load()}")
+    finally:
+        if not args.keep and args.workdir is None:
+            shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

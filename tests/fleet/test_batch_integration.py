@@ -1,0 +1,302 @@
+"""`sentinel batch` end to end on a LocalCluster of two workers over a dozen bags, one corrupt.
+
+Checks: every good bag scored exactly as `sentinel score` scores it (CSV and adapted bag byte for
+byte), the corrupt bag reported with its one-line error, the summary consistent with the per-bag
+CSVs, a second run skips everything, deleting one output re-scores only that bag, a killed batch
+re-run finishes the rest, and the CLI's exit codes.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from sentinel_slam.cli import main
+from sentinel_slam.fleet.run import run_batch
+from sentinel_slam.params import Params
+from sentinel_slam.ros.bag import BagReader
+
+from .conftest import write_scan_bag
+
+distributed = pytest.importorskip("distributed")
+
+pytestmark = pytest.mark.slow
+
+ROBOT_PATTERN = r"/(?P<robot>r\d)/"
+
+
+@pytest.fixture(scope="module")
+def client():
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
+        silence_logs=logging.ERROR,
+    ) as cluster, distributed.Client(cluster) as c:
+        yield c
+
+
+def _build_fleet(root: Path) -> dict[str, Path]:
+    """12 bags of 15 s at 10 Hz: directory bags (MCAP and sqlite3), bare .mcap files, some with
+    a glass-like stretch or a dropout, and one truncated .mcap. Returns name -> path."""
+    bags = {}
+    for i in range(11):
+        robot = f"r{i % 3 + 1}"
+        kw = {"n": 150, "seed": i, "start_ns": 10**12 + i * 10**11}
+        if i % 3 == 1:
+            kw["bad"] = (40 + 5 * i, 80 + 5 * i)
+        if i % 4 == 2:
+            kw["gap"] = (100, 125)
+        d = root / robot
+        if i % 3 == 2:
+            tmp = write_scan_bag(root / ".build" / f"run{i:02d}", **kw)
+            d.mkdir(parents=True, exist_ok=True)
+            path = d / f"run{i:02d}.mcap"
+            shutil.move(tmp / f"run{i:02d}.mcap", path)
+        else:
+            path = write_scan_bag(d / f"run{i:02d}", storage="sqlite3" if i % 2 else "mcap", **kw)
+        bags[f"{robot}__run{i:02d}"] = path
+    shutil.rmtree(root / ".build")
+    good = next(p for p in bags.values() if p.suffix == ".mcap")
+    corrupt = root / "r3" / "corrupt.mcap"
+    data = good.read_bytes()
+    corrupt.write_bytes(data[: len(data) // 2])
+    bags["r3__corrupt"] = corrupt
+    return bags
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory):
+    root = tmp_path_factory.mktemp("fleet")
+    return root, _build_fleet(root)
+
+
+@pytest.fixture(scope="module")
+def reference(fleet, tmp_path_factory):
+    """Each good bag scored by `sentinel score` (the CLI, in process)."""
+    _, bags = fleet
+    ref = tmp_path_factory.mktemp("ref")
+    for name, path in bags.items():
+        if name == "r3__corrupt":
+            continue
+        rc = main(["score", str(path), "--out", str(ref / name), "--csv", str(ref / f"{name}.csv"),
+                   "--quiet", "--no-progress"])
+        assert rc == 0
+    return ref
+
+
+@pytest.fixture(scope="module")
+def first_run(fleet, client, tmp_path_factory):
+    root, _ = fleet
+    out = tmp_path_factory.mktemp("batch") / "out"
+    result = run_batch([str(root)], out, Params(), client=client, robot_pattern=ROBOT_PATTERN,
+                       progress=False)
+    return out, result
+
+
+def _messages(path: Path) -> list[tuple[str, str, int, bytes]]:
+    with BagReader(path) as bag:
+        return [(m.topic, m.msgtype, m.timestamp_ns, bytes(m.data)) for m in bag.messages()]
+
+
+def test_good_bags_scored_exactly_as_sentinel_score(fleet, reference, first_run):
+    _, bags = fleet
+    out, result = first_run
+    assert result.total == 12
+    assert result.scored == 11
+    assert result.workers == 2
+    for name in bags:
+        if name == "r3__corrupt":
+            continue
+        d = out / "bags" / name
+        assert (d / "scans.csv").read_bytes() == (reference / f"{name}.csv").read_bytes(), name
+        assert _messages(d / "adapted") == _messages(reference / name), name
+
+
+def test_corrupt_bag_reported_and_the_batch_went_on(fleet, first_run):
+    _, bags = fleet
+    out, result = first_run
+    assert [n for n, _ in result.failed] == ["r3__corrupt"]
+    err = result.failed[0][1]
+    assert str(bags["r3__corrupt"]) in err
+    assert "\n" not in err
+    rec = json.loads((out / "bags" / "r3__corrupt" / "error.json").read_text())
+    assert rec["error"] == err
+    assert rec["kind"] == "input"
+    assert sorted(p.name for p in (out / "bags" / "r3__corrupt").iterdir()) == ["error.json"]
+    doc = json.loads((out / "fleet.json").read_text())
+    assert doc["failed"] == [{"bag": "r3__corrupt", "path": str(bags["r3__corrupt"]),
+                              "robot": "r3", "error": err}]
+    assert "r3__corrupt" in (out / "fleet.md").read_text()
+
+
+def _csv_reference(path: Path) -> dict:
+    """Plain-loop statistics of one per-scan CSV."""
+    rows = list(csv.DictReader(path.open(newline="")))
+    counts = {"pass": 0, "degraded": 0, "reject": 0}
+    timeouts = 0
+    r_scans = []
+    runs, cur = [], None
+    for row in rows:
+        t, r = float(row["stamp"]), float(row["r"])
+        counts[row["gate"]] += 1
+        if row["reason"] == "timeout":
+            timeouts += 1
+        else:
+            r_scans.append(r)
+        if row["gate"] != "pass":
+            if cur is None:
+                cur = {"start": t, "end": t, "n": 0, "min_r": r}
+            cur["end"], cur["n"], cur["min_r"] = t, cur["n"] + 1, min(cur["min_r"], r)
+        elif cur is not None:
+            runs.append(cur)
+            cur = None
+    if cur is not None:
+        runs.append(cur)
+    runs.sort(key=lambda x: (-(x["end"] - x["start"]), -x["n"], x["min_r"], x["start"]))
+    return {"verdicts": len(rows), "counts": counts, "timeouts": timeouts,
+            "scans": len(rows) - timeouts, "r_min": min(r_scans),
+            "r_sum": sum(r_scans), "runs": runs}
+
+
+def test_summary_consistent_with_the_csvs(fleet, first_run):
+    _, bags = fleet
+    out, _ = first_run
+    doc = json.loads((out / "fleet.json").read_text())
+    robots: dict[str, dict] = {}
+    total = {"pass": 0, "degraded": 0, "reject": 0}
+    for name in bags:
+        if name == "r3__corrupt":
+            continue
+        ref = _csv_reference(out / "bags" / name / "scans.csv")
+        got = doc["bags"][name]
+        assert got["status"] == "ok"
+        assert got["robot"] == name[:2]
+        for key in ("verdicts", "counts", "timeouts", "scans"):
+            assert got[key] == ref[key], (name, key)
+        assert got["r_min"] == ref["r_min"]
+        assert got["r_mean"] == pytest.approx(ref["r_sum"] / ref["scans"], rel=1e-12)
+        assert got["n_stretches"] == len(ref["runs"])
+        worst = [{k: s[k] for k in ("start", "end", "n", "min_r")}
+                 for s in got["worst_stretches"]]
+        assert worst == ref["runs"][:5], name
+        agg = robots.setdefault(name[:2], {"pass": 0, "degraded": 0, "reject": 0, "bags": 0})
+        agg["bags"] += 1
+        for g in total:
+            agg[g] += ref["counts"][g]
+            total[g] += ref["counts"][g]
+    assert doc["fleet"]["counts"] == total
+    for robot, agg in robots.items():
+        assert doc["robots"][robot]["scored"] == agg["bags"]
+        assert doc["robots"][robot]["counts"] == {g: agg[g] for g in total}
+    # The bags with glass-like stretches and dropouts are the least reliable ones.
+    ranked = [x["bag"] for x in doc["ranking"]]
+    assert len(ranked) == 11
+    unrel = [x["unreliability"] for x in doc["ranking"]]
+    assert unrel == sorted(unrel, reverse=True)
+    assert doc["bags"][ranked[0]]["counts"]["reject"] > 0
+    assert doc["bags"]["r1__run06"]["timeouts"] > 0  # run06 has a 2.5 s dropout
+    assert doc["bags"]["r1__run00"]["timeouts"] == 0
+    assert doc["fleet"]["timeouts"] == sum(doc["bags"][n]["timeouts"] for n in ranked)
+
+
+def _manifests(out: Path) -> dict[str, float]:
+    return {p.parent.name: json.loads(p.read_text())["finished_at"]
+            for p in sorted((out / "bags").glob("*/manifest.json"))}
+
+
+def test_second_run_skips_everything_and_deleting_one_output_rescored_only_that_bag(
+        fleet, reference, first_run, client):
+    root, _ = fleet
+    out, _ = first_run
+    before = _manifests(out)
+    assert len(before) == 11
+    again = run_batch([str(root)], out, Params(), client=client, robot_pattern=ROBOT_PATTERN,
+                      progress=False)
+    assert (again.scored, again.skipped, again.skipped_failed) == (0, 11, 1)
+    assert again.workers == 0  # nothing to do: the cluster was not even asked
+    assert _manifests(out) == before
+    assert again.summary["fleet"]["counts"] == first_run[1].summary["fleet"]["counts"]
+
+    (out / "bags" / "r2__run04" / "scans.csv").unlink()
+    shutil.rmtree(out / "bags" / "r1__run06" / "adapted")
+    third = run_batch([str(root)], out, Params(), client=client, robot_pattern=ROBOT_PATTERN,
+                      progress=False)
+    assert (third.scored, third.skipped) == (2, 9)
+    after = _manifests(out)
+    changed = sorted(n for n in after if after[n] != before[n])
+    assert changed == ["r1__run06", "r2__run04"]
+    for name in changed:
+        assert (out / "bags" / name / "scans.csv").read_bytes() == \
+            (reference / f"{name}.csv").read_bytes()
+        assert _messages(out / "bags" / name / "adapted") == _messages(reference / name)
+
+
+def test_changed_parameters_rescore_everything(fleet, client, tmp_path):
+    _, bags = fleet
+    out = tmp_path / "out"
+    some = [str(bags["r1__run00"]), str(bags["r2__run01"])]  # named run00, run01
+    run_batch(some, out, Params(), client=client, progress=False)
+    again = run_batch(some, out, Params().with_values({"gate.pass_above": 0.9999}),
+                      client=client, progress=False)
+    assert again.scored == 2
+    doc = json.loads((out / "fleet.json").read_text())
+    assert doc["bags"]["run00"]["counts"]["pass"] == 0  # R ~ 0.9995 < 0.9999 everywhere now
+
+
+def _sentinel(*args: str, **kw) -> subprocess.Popen:
+    exe = Path(sys.executable).with_name("sentinel")
+    return subprocess.Popen([str(exe), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, **kw)
+
+
+def test_killed_batch_rerun_finishes_the_rest(fleet, reference, tmp_path):
+    root, bags = fleet
+    out = tmp_path / "out"
+    proc = _sentinel("batch", str(root), "--out", str(out), "--workers", "1",
+                     start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(out.glob("bags/*/manifest.json"))) < 2 and time.monotonic() < deadline:
+            if proc.poll() is not None:
+                break
+            time.sleep(0.02)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)  # the batch and its workers, nothing else
+        proc.communicate()
+    done = len(list(out.glob("bags/*/manifest.json")))
+    assert done >= 1
+    proc = _sentinel("batch", str(root), "--out", str(out), "--workers", "1", "--no-progress")
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err  # the corrupt bag
+    doc = json.loads((out / "fleet.json").read_text())
+    assert doc["run"]["skipped"] == done
+    assert doc["run"]["scored"] == 11 - done
+    assert doc["fleet"]["scored"] == 11
+    assert f"failed: r3__corrupt: cannot read bag {bags['r3__corrupt']}" in err
+    assert not list(out.glob("bags/*/.staging-*"))
+    for name in bags:
+        if name != "r3__corrupt":
+            assert (out / "bags" / name / "scans.csv").read_bytes() == \
+                (reference / f"{name}.csv").read_bytes()
+
+
+def test_cli_all_good_exits_0_and_reports(fleet, tmp_path, capsys):
+    _, bags = fleet
+    out = tmp_path / "out"
+    rc = main(["batch", str(bags["r1__run00"]), str(bags["r3__run02"]), "--out", str(out),
+               "--workers", "1", "--csv-only", "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert "2 of 2 bags scored" in err
+    assert not (out / "bags" / "run00" / "adapted").exists()
+    assert (out / "bags" / "run02" / "scans.csv").is_file()
