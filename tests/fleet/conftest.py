@@ -9,8 +9,15 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from sentinel_slam.records import CSV_COLUMNS
-from sentinel_slam.ros.messages import TYPESTORE, qos_sensor_data, scan_to_msg, serialize
-from sentinel_slam.types import Scan
+from sentinel_slam.ros.messages import (
+    TYPESTORE,
+    odometry_msg,
+    qos_reliable,
+    qos_sensor_data,
+    scan_to_msg,
+    serialize,
+)
+from sentinel_slam.types import Pose2D, Scan
 
 PERIOD_NS = 100_000_000  # 10 Hz
 
@@ -25,9 +32,13 @@ def write_scan_bag(
     gap: tuple[int, int] | None = None,
     robot: str | None = None,
     beams: int = 360,
+    path_xy: tuple[tuple[float, float], tuple[float, float]] | None = None,
+    pose_topic: str = "/ground_truth/odom",
 ) -> Path:
-    """A ROS 2 bag with /scan only: a room-like scan with small noise; scans [bad) have most
-    beams invalid (glass-like); scans [gap) are missing (a USB dropout)."""
+    """A ROS 2 bag with /scan: a room-like scan with small noise; scans [bad) have most
+    beams invalid (glass-like); scans [gap) are missing (a USB dropout). With `path_xy`
+    ((x0, y0), (x1, y1)), also an Odometry on `pose_topic` at 20 Hz moving along that segment
+    at constant speed over the run."""
     rng = np.random.default_rng(seed)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=8, storage_plugin=plugin) as w:
@@ -35,6 +46,16 @@ def write_scan_bag(
             w.set_custom_data("robot", robot)
         c = w.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=TYPESTORE,
                              offered_qos_profiles=[qos_sensor_data()])
+        events = []  # (bag time, connection, bytes), written in time order
+        if path_xy is not None:
+            c_pose = w.add_connection(pose_topic, "nav_msgs/msg/Odometry", typestore=TYPESTORE,
+                                      offered_qos_profiles=[qos_reliable()])
+            (x0, y0), (x1, y1) = path_xy
+            for k in range(2 * n):
+                f = k / max(2 * n - 1, 1)
+                ns = start_ns + k * PERIOD_NS // 2
+                pose = Pose2D(x0 + f * (x1 - x0), y0 + f * (y1 - y0), 0.0, ns)
+                events.append((ns, c_pose, serialize(odometry_msg(pose, frame="map"))))
         for i in range(n):
             if gap is not None and gap[0] <= i < gap[1]:
                 continue
@@ -44,7 +65,9 @@ def write_scan_bag(
             ns = start_ns + i * PERIOD_NS
             s = Scan(r, -math.pi, 2 * math.pi / beams, 0.15, 12.0, ns, frame="laser",
                      scan_time=0.1)
-            w.write(c, ns, serialize(scan_to_msg(s)))
+            events.append((ns, c, serialize(scan_to_msg(s))))
+        for ns, conn, data in sorted(events, key=lambda e: (e[0], e[1].id)):
+            w.write(conn, ns, data)
     return path
 
 

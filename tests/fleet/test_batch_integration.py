@@ -300,3 +300,28 @@ def test_cli_all_good_exits_0_and_reports(fleet, tmp_path, capsys):
     assert "2 of 2 bags scored" in err
     assert not (out / "bags" / "run00" / "adapted").exists()
     assert (out / "bags" / "run02" / "scans.csv").is_file()
+
+
+def test_world_map_over_all_runs_and_cached(client, tmp_path):
+    seg = ((0.65, 0.306), (1.80, 0.306))  # T1 -> T2 of the arena
+    for i in range(3):
+        write_scan_bag(tmp_path / "fleet" / f"run{i}", n=100, seed=i, path_xy=seg,
+                       bad=(70, 95) if i == 1 else None)
+    write_scan_bag(tmp_path / "fleet" / "nopose", n=50)
+    out = tmp_path / "out"
+    res = run_batch([str(tmp_path / "fleet")], out, Params(), client=client, world="arena",
+                    progress=False, figures=False)
+    spatial = res.summary["spatial"]
+    assert spatial["bags"] == 3
+    assert spatial["located"] == 300
+    assert [f["bag"] for f in spatial["failed"]] == ["nopose"]
+    assert "no pose topic" in spatial["failed"][0]["error"]
+    assert spatial["tiles"]["T1"]["scans"] + spatial["tiles"]["T2"]["scans"] == 300
+    stamps = {p: p.stat().st_mtime_ns for p in out.glob("bags/*/spatial.json")}
+    assert len(stamps) == 4  # the unplaceable bag is cached as such
+    again = run_batch([str(tmp_path / "fleet")], out, Params(), client=client, world="arena",
+                      progress=False, figures=False)
+    assert again.summary["spatial"]["tiles"] == spatial["tiles"]
+    assert {p: p.stat().st_mtime_ns for p in out.glob("bags/*/spatial.json")} == stamps
+    assert again.workers == 0  # the bag without poses is cached as unplaceable too
+    assert again.summary["spatial"]["failed"] == spatial["failed"]

@@ -327,16 +327,17 @@ def _map(cluster: _Cluster, jobs: list[BagJob], spec: Any, progress: bool) -> di
     """Locate the scored bags not yet located for this world, then sum them into the map."""
     from .spatial import run_spatial, spatial_state, spatial_summary
 
+    by_name = {j.name: j for j in jobs}
     todo = [j for j in jobs if job_state(j) == "complete" and not spatial_state(j, spec)]
-    failed = []
+    crashed = []
     if todo:
         _note(f"placing {len(todo)} bag{'s' if len(todo) != 1 else ''} on {spec.world}")
         for res in _run_tasks(cluster.get(), run_spatial, todo, (spec,), progress,
                               "sentinel batch map"):
-            if res.status != "ok":
-                failed.append({"bag": res.name, "error": res.error})
+            if res.status != "ok" and not spatial_state(by_name[res.name], spec):
+                crashed.append({"bag": res.name, "error": res.error})
     doc = spatial_summary(jobs, spec)
-    doc["failed"] = failed
+    doc["failed"] = doc["failed"] + crashed
     return doc
 
 

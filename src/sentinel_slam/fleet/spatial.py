@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import BagError, InputError, WorldError
+from ..errors import BagError, InputError, SentinelError, WorldError
 from .jobs import CSV, MANIFEST, BagJob, JobResult, read_json, write_json_atomic
 from .stats import GATES
 
@@ -238,11 +238,17 @@ def run_spatial(job: BagJob, spec: SpatialSpec) -> JobResult:
     t0 = time.perf_counter()
     try:
         doc = locate_bag(job, spec)
-        doc["key"] = _key(job, spec)
-        write_json_atomic(Path(job.out_dir) / SPATIAL, doc)
-    except Exception as exc:  # a bad pose track costs that bag's map, not the batch
+    except SentinelError as exc:
+        # The bag cannot be placed (no pose topic...): cached too, until the bag changes.
+        message = f"map: {one_line(exc)}"
+        write_json_atomic(Path(job.out_dir) / SPATIAL, {"key": _key(job, spec), "error": message})
+        return JobResult(job.name, "failed", seconds=time.perf_counter() - t0, error=message,
+                         kind="spatial")
+    except Exception as exc:  # a crash: not cached, retried next time
         return JobResult(job.name, "failed", seconds=time.perf_counter() - t0,
                          error=f"map: {one_line(exc)}", kind="spatial")
+    doc["key"] = _key(job, spec)
+    write_json_atomic(Path(job.out_dir) / SPATIAL, doc)
     return JobResult(job.name, "ok", verdicts=doc["verdicts"],
                      seconds=time.perf_counter() - t0)
 
@@ -263,10 +269,14 @@ def spatial_summary(jobs: list[BagJob], spec: SpatialSpec) -> dict[str, Any]:
     bad = np.zeros(size)
     verdicts = located = bags = 0
     topics = set()
+    failed = []
     for job in jobs:
         if not spatial_state(job, spec):
             continue
         doc = read_json(Path(job.out_dir) / SPATIAL) or {}
+        if "error" in doc:
+            failed.append({"bag": job.name, "error": str(doc["error"])})
+            continue
         bags += 1
         topics.add(doc.get("pose_topic"))
         verdicts += int(doc.get("verdicts", 0))
@@ -303,6 +313,7 @@ def spatial_summary(jobs: list[BagJob], spec: SpatialSpec) -> dict[str, Any]:
         "bags": bags,
         "scans": verdicts,
         "located": located,
+        "failed": failed,
         "tiles": tile_out,
         "grid": {
             "origin": list(spec.origin),
