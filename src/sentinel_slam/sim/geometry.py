@@ -8,7 +8,7 @@ import numpy as np
 
 __all__ = ["cast_all", "cast_nearest", "incidence", "reflect", "segment_arrays"]
 
-_EPS_T = 1e-7  # minimum ray parameter: a continued ray must not re-hit the surface it left
+_EPS_T = 1e-5  # minimum ray parameter (m): a continued ray must not re-hit where it left
 
 
 def segment_arrays(walls: Sequence) -> tuple[np.ndarray, np.ndarray]:
@@ -24,24 +24,43 @@ def cast_all(
     ox: np.ndarray, oy: np.ndarray, dx: np.ndarray, dy: np.ndarray, segs: np.ndarray,
     exclude: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Ray parameter t (N, S) at which ray n meets segment s (inf: no hit).
+    """Ray parameter t (N, S) at which ray n meets segment s (inf: no hit), float32.
 
     Rays are o + t d with t > 0 (d need not be unit: t is in units of |d|). Segments hit exactly
     at an end point count as hit. `exclude` (N,) gives one segment index per ray to ignore (the
-    surface the ray just left), -1 for none.
+    surface the ray just left), -1 for none. Computed in float32 (memory-bound; 0.3 um at 3 m)
+    with coordinates taken relative to the first ray's origin.
     """
-    px, py = segs[:, 0], segs[:, 1]
-    ex, ey = segs[:, 2] - px, segs[:, 3] - py
-    ox, oy = ox[:, None], oy[:, None]
-    dx, dy = dx[:, None], dy[:, None]
-    denom = dx * ey - dy * ex
-    qx, qy = px - ox, py - oy
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / denom
-        t = (qx * ey - qy * ex) * inv
-        s = (qx * dy - qy * dx) * inv
-    ok = (s >= 0.0) & (s <= 1.0) & (t > _EPS_T) & np.isfinite(t)
-    t = np.where(ok, t, np.inf)
+    f = np.float32
+    if ox.size == 0:
+        return np.zeros((0, segs.shape[0]), f)
+    x_ref, y_ref = float(ox[0]), float(oy[0])
+    px = (segs[:, 0] - x_ref).astype(f)
+    py = (segs[:, 1] - y_ref).astype(f)
+    ex = (segs[:, 2] - segs[:, 0]).astype(f)
+    ey = (segs[:, 3] - segs[:, 1]).astype(f)
+    oxc = (ox - x_ref).astype(f)[:, None]
+    oyc = (oy - y_ref).astype(f)[:, None]
+    dxc = dx.astype(f)[:, None]
+    dyc = dy.astype(f)[:, None]
+    qx = px - oxc
+    qy = py - oyc
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        den = dxc * ey
+        den -= dyc * ex
+        inv = np.divide(f(1.0), den, out=den)
+        t = qx * ey
+        t -= qy * ex
+        t *= inv
+        s = qx * dyc
+        qy *= dxc
+        s -= qy
+        s *= inv
+        # NaN and +-inf (parallel rays) fail these comparisons, so they need no separate test.
+        bad = s < 0.0
+        bad |= s > 1.0
+        bad |= ~(t > _EPS_T)
+    t[bad] = np.inf
     if exclude is not None:
         rows = np.flatnonzero(exclude >= 0)
         t[rows, exclude[rows]] = np.inf
@@ -58,7 +77,7 @@ def cast_nearest(
         return np.full(n, np.inf), np.full(n, -1, dtype=np.intp)
     t = cast_all(ox, oy, dx, dy, segs, exclude)
     idx = np.argmin(t, axis=1)
-    tmin = t[np.arange(t.shape[0]), idx]
+    tmin = t[np.arange(t.shape[0]), idx].astype(np.float64)
     idx = np.where(np.isfinite(tmin), idx, -1)
     return tmin, idx
 

@@ -100,11 +100,11 @@ def simulate_scans(
 ) -> ScanBatch:
     """Scans whose laser pose moves linearly from (x0, y0, yaw0) to (x1, y1, yaw1) over a sweep.
 
-    Beam i is measured at fraction i / n of the sweep (the motion distortion of a spinning
+    Beam i is measured at fraction i / (n - 1) of the sweep (the motion distortion of a spinning
     LiDAR); the poses are those of the laser frame in the world.
     """
     m, n = x0.shape[0], spec.n_beams
-    frac = np.arange(n) / n
+    frac = np.arange(n) / max(n - 1, 1)
     dyaw = np.angle(np.exp(1j * (yaw1 - yaw0)))
     ox = (x0[:, None] + (x1 - x0)[:, None] * frac).ravel()
     oy = (y0[:, None] + (y1 - y0)[:, None] * frac).ravel()

@@ -18,7 +18,16 @@ import numpy as np
 from .world import PathSpec, RobotSpec
 
 __all__ = ["ImuTrack", "OdomTrack", "Trajectory", "build_trajectory", "run_ekf",
-           "simulate_imu", "simulate_wheel_odometry"]
+           "simulate_imu", "simulate_wheel_odometry", "stamps_us"]
+
+
+def stamps_us(start_ns: int, t_s: np.ndarray) -> np.ndarray:
+    """Integer-nanosecond stamps rounded to whole microseconds.
+
+    Every simulated stamp is a multiple of 1 us, so the bag writer can order messages of equal
+    stamp by adding a per-topic offset of a few nanoseconds without ever crossing another stamp.
+    """
+    return start_ns + np.rint(np.asarray(t_s, dtype=np.float64) * 1e6).astype(np.int64) * 1000
 
 
 @dataclass(frozen=True, eq=False)
@@ -262,7 +271,7 @@ def simulate_wheel_odometry(
     mid = yaw - dth / 2
     x = np.cumsum(ds * np.cos(mid))
     y = np.cumsum(ds * np.sin(mid))
-    stamps = start_ns + np.rint(t_out * 1e9).astype(np.int64)
+    stamps = stamps_us(start_ns, t_out)
     return OdomTrack(stamps, x, y, np.angle(np.exp(1j * yaw)), ds / dt, dth / dt, "odom",
                      "base_link", (1e-3, 1e-3, 1e-2), (1e-3, 3e-2))
 
@@ -285,7 +294,7 @@ def simulate_imu(
         wz = np.rint(wz / q) * q
     ax = (v2 - v) / 1e-3 + 0.05 * rng.standard_normal(n)
     ay = v * w + 0.05 * rng.standard_normal(n)
-    stamps = start_ns + np.rint(t * 1e9).astype(np.int64)
+    stamps = stamps_us(start_ns, t)
     return ImuTrack(stamps, wz, ax, ay, "imu_link", max(sigma, 1e-6) ** 2 + bias**2, 0.05**2)
 
 
@@ -297,7 +306,7 @@ def run_ekf(
     twist and w from the IMU, publish at `rate_hz` (robot_localization's two_d_mode ekf_node)."""
     period = 1.0 / rate_hz
     n_out = math.floor(duration_s / period + 1e-9)
-    t_out_ns = start_ns + np.rint((np.arange(n_out) + 0.75) * period * 1e9).astype(np.int64)
+    t_out_ns = stamps_us(start_ns, (np.arange(n_out) + 0.75) * period)
     # Merge the streams in time order: (stamp, kind, index).
     kinds = np.concatenate([np.zeros(len(wheel), np.int8), np.ones(len(imu), np.int8),
                             np.full(n_out, 2, np.int8)])
