@@ -36,25 +36,29 @@ def _median(values):
     return (xs[m // 2 - 1] + xs[m // 2]) / 2.0
 
 
-def pixel_depth_m(raw, encoding):
-    """Depth of one pixel in metres, or None if the pixel is invalid."""
+def pixel_depth(raw, encoding):
+    """Depth of one pixel in the image's unit (mm for 16UC1, m for 32FC1), None if invalid."""
     if encoding == "16UC1":
-        return None if int(raw) == 0 else int(raw) / 1000.0
+        return None if int(raw) == 0 else int(raw)
     d = float(raw)
     return d if math.isfinite(d) and d > 0 else None
 
 
 def window_median_loop(image, encoding, row, col, window):
+    """Median in metres of the window's valid pixels (16UC1: median in mm, then / 1000)."""
     h = window // 2
     height, width = image.shape
     vals = []
     for r in range(row - h, row + h + 1):
         for c in range(col - h, col + h + 1):
             if 0 <= r < height and 0 <= c < width:
-                d = pixel_depth_m(image[r, c], encoding)
+                d = pixel_depth(image[r, c], encoding)
                 if d is not None:
                     vals.append(d)
-    return _median(vals) if vals else None
+    if not vals:
+        return None
+    med = _median(vals)
+    return med / 1000.0 if encoding == "16UC1" else med
 
 
 def cross_loop(ranges, angle_min, angle_increment, valid, k, width, height, matrix, image,

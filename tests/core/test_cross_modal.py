@@ -189,8 +189,8 @@ def test_matches_loop_reference(seed, encoding):
     valid = score_geometric(scan)[1]
     scorer = CrossModalScorer(params, cam, ext)
     frame = depth_frame(img, encoding=encoding)
-    res = scorer.score(scan, valid, frame)
-    comp = scorer.compare(scan, valid, frame)
+    res = scorer.score(scan, valid, frame, (0.25, 12.0))
+    comp = scorer.compare(scan, valid, frame, (0.25, 12.0))
     r, nc, na, compared = cross_loop(
         scan.ranges, scan.angle_min, scan.angle_increment, valid, cam.k.tolist(), cam.width,
         cam.height, ext.matrix.tolist(), img, encoding, window=params.depth_window,
@@ -199,16 +199,30 @@ def test_matches_loop_reference(seed, encoding):
     assert (res.n_compare, res.n_agree) == (nc, na)
     assert res.r_cross == r
     # cached geometry gives the same answer on the next frame
-    assert scorer.score(scan, valid, frame) == res
+    assert scorer.score(scan, valid, frame, (0.25, 12.0)) == res
 
 
-def test_scorer_keeps_beams_only_in_front_when_camera_is_behind():
-    # camera 0.3 m *above* the laser looking forward: tz < min_z, so dz <= 0 beams are dropped
-    cam, ext = small_camera(), forward_extrinsic(0.0, 0.3)
-    scan = make_scan(np.full(100, 2.0), angle_min=-math.pi, angle_increment=2 * math.pi / 100)
+def test_geometry_cache_drops_beams_that_cannot_reach_the_image():
+    cam, ext = small_camera(), forward_extrinsic(0.0, 0.3)  # 0.3 m above the laser
+    scan = make_scan(np.full(360, 2.0), angle_min=-math.pi, angle_increment=2 * math.pi / 360)
     scorer = CrossModalScorer(CrossModalParams(), cam, ext)
-    cand = scorer._geometry(100, scan.angle_min, scan.angle_increment)[0]
-    assert np.all(np.abs(scan.angles()[cand]) < math.pi / 2 + 1e-9)
+    cand = scorer._geometry(360, scan.angle_min, scan.angle_increment, 0.25, 12.0)[0]
+    th = np.abs(scan.angles()[cand])
+    assert th.max() < math.radians(45)  # hfov/2 ~ 38.7 deg, plus the parallax margin
+    assert cand.size < 360 / 4
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_reachability_prefilter_is_conservative(seed):
+    rng = np.random.default_rng(500 + seed)
+    scan, cam, ext, img = _random_case(rng, "16UC1")
+    valid = score_geometric(scan)[1]
+    scorer = CrossModalScorer(CrossModalParams(), cam, ext)
+    frame = depth_frame(img)
+    unfiltered = scorer.compare(scan, valid, frame)
+    filtered = scorer.compare(scan, valid, frame, (0.25, 12.0))
+    assert filtered.beam.tolist() == unfiltered.beam.tolist()
+    assert np.array_equal(filtered.d_cam, unfiltered.d_cam)
 
 
 @pytest.mark.parametrize(

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..params import CrossModalParams, GeometricParams
 from ..types import CameraModel, DepthFrame, Scan, Transform
-from .geometric import score_geometric
+from .geometric import effective_limits, scan_problem, score_geometric
 
 __all__ = [
     "Comparison",
@@ -55,6 +55,7 @@ REASON_SCAN = "scan unusable"
 REASON_FEW = "few comparable"
 
 _CACHE_SIZE = 8
+_ANY_RANGE = (0.0, math.inf)
 
 
 @dataclass(frozen=True)
@@ -124,10 +125,61 @@ def depth_problem(depth: DepthFrame, camera: CameraModel) -> str:
     return ""
 
 
-def _offsets(window: int) -> tuple[np.ndarray, np.ndarray]:
+_OFFSETS: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _offsets(window: int, width: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(dr, dc, flat offset dr * width + dc) of a window, row-major, cached."""
+    key = (window, width)
+    off = _OFFSETS.get(key)
+    if off is None:
+        h = window // 2
+        dr, dc = np.meshgrid(np.arange(-h, h + 1), np.arange(-h, h + 1), indexing="ij")
+        off = (dr.ravel(), dc.ravel(), (dr * width + dc).ravel())
+        if len(_OFFSETS) > 64:
+            _OFFSETS.clear()
+        _OFFSETS[key] = off
+    return off
+
+
+def _gather(
+    image: np.ndarray, rows: np.ndarray, cols: np.ndarray, window: int, invalid: float
+) -> np.ndarray:
+    """The (n, window^2) raw pixels of each window; pixels outside the image read `invalid`."""
+    height, width = image.shape
     h = window // 2
-    dr, dc = np.meshgrid(np.arange(-h, h + 1), np.arange(-h, h + 1), indexing="ij")
-    return dr.ravel(), dc.ravel()
+    dr, dc, off = _offsets(window, width)
+    flat_img = image.reshape(-1)
+    if height < window or width < window:
+        # tiny image: clip every pixel and mask the ones outside
+        rr = rows[:, None] + dr
+        cc = cols[:, None] + dc
+        inside = (rr >= 0) & (rr < height) & (cc >= 0) & (cc < width)
+        flat = np.clip(rr, 0, height - 1) * width + np.clip(cc, 0, width - 1)
+        raw = flat_img.take(flat)
+        raw[~inside] = invalid
+        return raw
+    # Shift windows that cross the border inwards so every index is inside the image, then
+    # blank the pixels of a shifted window that are not in the true (clipped) window.
+    rc = np.minimum(np.maximum(rows, h), height - 1 - h)
+    cc = np.minimum(np.maximum(cols, h), width - 1 - h)
+    raw = flat_img.take((rc * width + cc)[:, None] + off)
+    shifted = np.flatnonzero((rc != rows) | (cc != cols))
+    if shifted.size:
+        sr = (rc[shifted] - rows[shifted])[:, None] + dr
+        sc = (cc[shifted] - cols[shifted])[:, None] + dc
+        outside = (np.abs(sr) > h) | (np.abs(sc) > h)
+        sub = raw[shifted]
+        sub[outside] = invalid
+        raw[shifted] = sub
+    return raw
+
+
+def _row_counts(mask: np.ndarray) -> np.ndarray:
+    """Per-row count of an (n, k) bool mask (a small integer matmul beats sum(axis=1) here)."""
+    k = mask.shape[1]
+    dtype = np.uint8 if k < 256 else np.int64
+    return mask.view(np.uint8) @ np.ones(k, dtype=dtype)
 
 
 def window_median(
@@ -135,38 +187,40 @@ def window_median(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Median (m) of the valid pixels in each window; returns (d_cam, has_valid_pixel).
 
-    `image` is a 2-D depth image in `encoding`; `rows`/`cols` are int pixel centres inside it.
+    `image` is a 2-D depth image in `encoding` (16UC1 or 32FC1); `rows`/`cols` are int pixel
+    centres inside it. Rows without a valid pixel get an arbitrary d_cam (check the mask).
+    16UC1 takes the median in millimetres, then converts: (a + b) / 2000 for the two middle
+    values a, b (a == b for odd counts), the correctly rounded value of median_mm / 1000.
     """
-    height, width = image.shape
-    dr, dc = _offsets(window)
-    h = window // 2
-    rr = rows[:, None] + dr
-    cc = cols[:, None] + dc
-    if rows.size and (rows.min() >= h and rows.max() < height - h
-                      and cols.min() >= h and cols.max() < width - h):
-        inside = None  # every window lies fully in the image: no clipping needed
-        flat = rr * width + cc
-    else:
-        inside = (rr >= 0) & (rr < height) & (cc >= 0) & (cc < width)
-        flat = np.clip(rr, 0, height - 1) * width + np.clip(cc, 0, width - 1)
-    raw = image.reshape(-1).take(flat) if image.flags.c_contiguous else image.ravel().take(flat)
+    n = rows.shape[0]
+    w2 = window * window
+    if n == 0:
+        return np.zeros(0), np.zeros(0, dtype=bool)
     if encoding == "16UC1":
-        ok = raw != 0
-        vals = raw / 1000.0
+        raw = _gather(image, rows, cols, window, 0)
+        count = _row_counts(raw != 0)
+        # uint16 wrap-around sends the invalid 0 to 65535, after every valid value (65535 mm
+        # itself becomes 65534): one integer sort orders each window's valid pixels first.
+        key = raw - np.uint16(1)
     else:
-        vals = raw.astype(np.float64)
-        ok = (vals > 0.0) & (vals < np.inf)
-    if inside is not None:
-        ok &= inside
-    vals[~ok] = np.inf
-    vals.sort(axis=1)
-    count = np.count_nonzero(ok, axis=1)
-    lo = np.maximum((count - 1) // 2, 0)[:, None]
-    hi = (count // 2)[:, None]
-    a = np.take_along_axis(vals, lo, axis=1)[:, 0]
-    b = np.take_along_axis(vals, np.minimum(hi, vals.shape[1] - 1), axis=1)[:, 0]
-    med = np.where(count % 2 == 1, a, (a + b) / 2.0)
-    return med, count > 0
+        raw = _gather(image, rows, cols, window, np.nan)
+        ok = raw > 0
+        ok &= raw < np.inf
+        count = _row_counts(ok)
+        key = np.where(ok, raw, np.inf)
+    key.sort(axis=1)
+    count = count.astype(np.intp)
+    base = np.arange(0, n * w2, w2)
+    flat = key.reshape(-1)
+    # the middle of each row's valid count; lo == hi for odd counts, where (a + a) / 2 == a
+    a = flat[base + ((count - 1) >> 1)].astype(np.float64)
+    a += flat[base + (count >> 1)]
+    if encoding == "16UC1":
+        a += 2.0  # undo the -1 of both keys
+        a /= 2000.0
+    else:
+        a /= 2.0
+    return a, count > 0
 
 
 class CrossModalScorer:
@@ -182,81 +236,161 @@ class CrossModalScorer:
         self.camera = camera
         self.extrinsic = extrinsic
         self.problem = camera_problem(camera, extrinsic)
-        self._cache: dict[tuple[int, float, float], tuple[np.ndarray, ...]] = {}
+        self._cache: dict[tuple[int, float, float, float, float], tuple[np.ndarray, ...]] = {}
+        if not self.problem:
+            t = extrinsic.translation
+            self._tz = float(t[2])
+            # u = fx x / z + cx with x = d dx + tx, folded into u = (d (fx dx) + fx tx) / z + cx;
+            # +0.5 then truncation rounds to the nearest pixel for u >= 0.
+            self._bu = camera.fx * float(t[0])
+            self._bv = camera.fy * float(t[1])
+            self._cu = camera.cx + 0.5
+            self._cv = camera.cy + 0.5
 
-    def _geometry(self, n: int, angle_min: float, angle_increment: float) -> tuple[np.ndarray, ...]:
-        key = (n, angle_min, angle_increment)
+    def _geometry(
+        self, n: int, angle_min: float, angle_increment: float, d_lo: float, d_hi: float
+    ) -> tuple[np.ndarray, ...]:
+        """Per-geometry constants over the beams that can ever be comparable.
+
+        A valid beam has d in (d_lo, d_hi). Along a beam, z and the pixel coordinates are
+        Moebius functions of d, monotone wherever z > 0, so the pixels a beam can reach lie in
+        the box spanned by its two end points; beams whose box misses the image (by more than
+        a pixel, for rounding) or that never get z > min_z are dropped once here. The exact
+        test still runs per frame on the survivors.
+        """
+        key = (n, angle_min, angle_increment, d_lo, d_hi)
         geo = self._cache.get(key)
         if geo is None:
             theta = angle_min + np.arange(n) * angle_increment
             c, s = np.cos(theta), np.sin(theta)
             rot = self.extrinsic.rotation
-            t = self.extrinsic.translation
+            cam = self.camera
             dx = rot[0, 0] * c + rot[0, 1] * s
             dy = rot[1, 0] * c + rot[1, 1] * s
             dz = rot[2, 0] * c + rot[2, 1] * s
-            # z = d * dz + tz > min_z > = 0 is impossible for d > 0 when dz <= 0 and tz <= min_z;
-            # those beams (behind the camera) are dropped once here instead of every frame.
-            if t[2] > self.params.min_z:
-                cand = np.arange(n)
-            else:
-                cand = np.flatnonzero(dz > 0)
-            geo = (cand, dx[cand], dy[cand], dz[cand])
+            au, av = cam.fx * dx, cam.fy * dy
+            cand = self._reachable(dz, au, av, max(d_lo, 0.0), min(d_hi, 1e6))
+            geo = (cand, dz[cand], au[cand], av[cand])
             if len(self._cache) >= _CACHE_SIZE:
                 self._cache.clear()
             self._cache[key] = geo
         return geo
 
-    def compare(self, scan: Scan, valid: np.ndarray, depth: DepthFrame) -> Comparison | str:
-        """Per-beam comparison, or the reason it cannot be made."""
+    def _reachable(
+        self, dz: np.ndarray, au: np.ndarray, av: np.ndarray, d_lo: float, d_hi: float
+    ) -> np.ndarray:
+        """Indices of the beams that can project into the image for some d in [d_lo, d_hi]."""
+        min_z, tz = self.params.min_z, self._tz
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            d_z = (min_z - tz) / dz  # where z crosses min_z
+            lo = np.where(dz > 0, np.maximum(d_lo, d_z), d_lo)
+            hi = np.where(dz < 0, np.minimum(d_hi, d_z), d_hi)
+            ok = lo < hi
+            ok &= ~((dz == 0) & (tz <= min_z))
+            ends = []
+            for d in (lo, hi):
+                z = d * dz + tz
+                u = (d * au + self._bu) / z + self._cu
+                v = (d * av + self._bv) / z + self._cv
+                ends.append((u, v))
+        (u1, v1), (u2, v2) = ends
+        w, h = self.camera.width, self.camera.height
+        for a, b, size in ((u1, u2, w), (v1, v2, h)):
+            miss = (np.maximum(a, b) < -1.0) | (np.minimum(a, b) > size + 1.0)
+            ok &= ~miss | np.isnan(a) | np.isnan(b)  # undetermined ends: keep the beam
+        return np.flatnonzero(ok)
+
+    def _project(
+        self, scan: Scan, valid: np.ndarray, d_range: tuple[float, float]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(beam, row, col, z) of the valid beams that land in the image in front of it."""
+        cand, dz, au, av = self._geometry(
+            scan.ranges.shape[0], float(scan.angle_min), float(scan.angle_increment),
+            float(d_range[0]), float(d_range[1]))
+        cam = self.camera
+        d = scan.ranges.take(cand)
+        # invalid beams (inf, NaN) and z <= 0 make garbage here that the mask below drops
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            z = d * dz
+            z += self._tz
+            u = d * au
+            u += self._bu
+            u /= z
+            v = d * av
+            v += self._bv
+            v /= z
+        u += self._cu
+        v += self._cv
+        m = valid.take(cand)
+        m &= z > self.params.min_z
+        m &= u >= 0.0
+        m &= u < cam.width
+        m &= v >= 0.0
+        m &= v < cam.height
+        idx = np.flatnonzero(m)
+        return (cand[idx], v[idx].astype(np.intp), u[idx].astype(np.intp), z[idx])
+
+    def _check(self, scan: Scan, valid: np.ndarray, depth: DepthFrame) -> str:
         if self.problem:
             return self.problem
         problem = depth_problem(depth, self.camera)
         if problem:
             return problem
-        n = scan.ranges.shape[0] if scan.ranges.ndim == 1 else -1
-        if n <= 0 or valid.shape != (n,):
+        ranges = scan.ranges
+        n = ranges.shape[0] if ranges.ndim == 1 else -1
+        if n <= 0 or valid.shape != (n,) or ranges.dtype.kind not in "fiu":
             return REASON_SCAN
-        amin, inc = float(scan.angle_min), float(scan.angle_increment)
-        if not (math.isfinite(amin) and math.isfinite(inc)):
+        if not (math.isfinite(float(scan.angle_min))
+                and math.isfinite(float(scan.angle_increment))):
             return REASON_SCAN
-        cand, dx, dy, dz = self._geometry(n, amin, inc)
-        p = self.params
-        t = self.extrinsic.translation
-        keep = valid[cand]
-        beam = cand[keep]
-        d = scan.ranges[beam].astype(np.float64)
-        z = d * dz[keep] + t[2]
-        front = z > p.min_z
-        if not front.all():
-            beam, d, z = beam[front], d[front], z[front]
-            dxk, dyk = dx[keep][front], dy[keep][front]
-        else:
-            dxk, dyk = dx[keep], dy[keep]
-        x = d * dxk + t[0]
-        y = d * dyk + t[1]
-        cam = self.camera
-        colf = np.floor(cam.fx * x / z + cam.cx + 0.5)
-        rowf = np.floor(cam.fy * y / z + cam.cy + 0.5)
-        inside = (colf >= 0) & (colf < cam.width) & (rowf >= 0) & (rowf < cam.height)
-        beam, z = beam[inside], z[inside]
-        col, row = colf[inside].astype(np.intp), rowf[inside].astype(np.intp)
+        return ""
+
+    def _image(self, depth: DepthFrame) -> np.ndarray:
         img = depth.image
-        if img.ndim == 3:
-            img = img[:, :, 0]
-        d_cam, has = window_median(img, depth.encoding, row, col, p.depth_window)
+        return img[:, :, 0] if img.ndim == 3 else img
+
+    def compare(
+        self,
+        scan: Scan,
+        valid: np.ndarray,
+        depth: DepthFrame,
+        d_range: tuple[float, float] = _ANY_RANGE,
+    ) -> Comparison | str:
+        """Per-beam comparison of the comparable beams, or the reason it cannot be made.
+
+        `d_range` = (r_min, r_max) of the valid beams (the geometric limits) lets the geometry
+        cache drop beams that can never reach the image; any superset is correct.
+        """
+        problem = self._check(scan, valid, depth)
+        if problem:
+            return problem
+        beam, row, col, z = self._project(scan, valid, d_range)
+        d_cam, has = window_median(self._image(depth), depth.encoding, row, col,
+                                   self.params.depth_window)
         if not has.all():
             beam, row, col, z, d_cam = beam[has], row[has], col[has], z[has], d_cam[has]
-        agree = np.abs(z - d_cam) < p.agree_threshold
+        agree = np.abs(z - d_cam) < self.params.agree_threshold
         return Comparison(beam=beam, row=row, col=col, z=z, d_cam=d_cam, agree=agree)
 
-    def score(self, scan: Scan, valid: np.ndarray, depth: DepthFrame) -> CrossResult:
-        """R_cross of `depth` against `scan` (whose geometric valid mask is `valid`)."""
-        comp = self.compare(scan, valid, depth)
-        if isinstance(comp, str):
-            return CrossResult(0.0, 0, 0, comp)
-        n_compare = int(comp.beam.size)
-        n_agree = int(np.count_nonzero(comp.agree))
+    def score(
+        self,
+        scan: Scan,
+        valid: np.ndarray,
+        depth: DepthFrame,
+        d_range: tuple[float, float] = _ANY_RANGE,
+    ) -> CrossResult:
+        """R_cross of `depth` against `scan` (whose geometric valid mask is `valid`; `d_range`
+        as in :meth:`compare`)."""
+        problem = self._check(scan, valid, depth)
+        if problem:
+            return CrossResult(0.0, 0, 0, problem)
+        _, row, col, z = self._project(scan, valid, d_range)
+        d_cam, has = window_median(self._image(depth), depth.encoding, row, col,
+                                   self.params.depth_window)
+        agree = np.abs(z - d_cam) < self.params.agree_threshold
+        agree &= has
+        n_compare = int(np.count_nonzero(has))
+        n_agree = int(np.count_nonzero(agree))
         if n_compare == 0 or n_compare < self.params.n_min:
             return CrossResult(0.0, n_compare, n_agree, REASON_FEW)
         return CrossResult(n_agree / n_compare, n_compare, n_agree)
@@ -276,6 +410,8 @@ def score_cross_modal(
     `valid` is the geometric valid mask; computed from `geometric` (GeometricParams, default
     paper values) when not given.
     """
+    g = geometric if geometric is not None else GeometricParams()
     if valid is None:
-        valid = score_geometric(scan, geometric)[1]
-    return CrossModalScorer(params, camera, extrinsic).score(scan, valid, depth)
+        valid = score_geometric(scan, g)[1]
+    d_range = _ANY_RANGE if scan_problem(scan, g) else effective_limits(scan, g)
+    return CrossModalScorer(params, camera, extrinsic).score(scan, valid, depth, d_range)

@@ -31,7 +31,7 @@ from ..types import CameraModel, DepthFrame, GateState, Scan, Transform, Verdict
 from .cross_modal import REASON_FEW, REASON_SCAN, CrossModalScorer, CrossResult
 from .fusion import REASON_STALE, CrossHold, HeldCross, RateLimiter, ScanBuffer, fuse
 from .gate import Gate, adapt_ranges
-from .geometric import REASON_RANGES, GeoResult, score_geometric
+from .geometric import REASON_RANGES, GeoResult, effective_limits, score_geometric
 from .scale import DispersionBaseline, may_learn, model_limit
 from .watchdog import Watchdog
 
@@ -157,7 +157,8 @@ class Engine:
         if problem or self._scorer is None:
             result = CrossResult(0.0, 0, 0, REASON_SCAN)
         else:
-            result = self._scorer.score(scan, valid, frame)
+            d_range = effective_limits(scan, self.params.geometric)
+            result = self._scorer.score(scan, valid, frame, d_range)
         c.depth_used += 1
         if result.reason and result.n_compare == 0 and result.reason != REASON_FEW:
             c.depth_unusable += 1
