@@ -108,8 +108,8 @@ class GeometricParams:
                              choices=("absolute", "log", "relative"),
                              doc="dispersion in s: absolute = var(b) [m^2] vs var_max; log = "
                                  "var(ln b), relative = var(b)/mean(b)^2, both vs rel_var_max")
-    rel_var_max: float = _p(3.0, "-", "issue 8: var_max / median clean var x median clean "
-                            "var(ln b) on the paper arena", lo=0.0, lo_open=True,
+    rel_var_max: float = _p(3.2, "-", "issue 8: var_max x median var(ln b) / median var(b) "
+                            "of the clean paper arena", lo=0.0, lo_open=True,
                             doc="dimensionless dispersion at which s reaches 0 (log, relative)")
     validity_floor: float = _p(1.0, "-", "issue 8 (1 = paper)", lo=0.0, lo_open=True, hi=1.0,
                                doc="validity term = min(1, v / validity_floor)")
@@ -242,7 +242,26 @@ class Params:
         return params_from_dict(d, base=self)
 
 
-PROFILES: dict[str, Params] = {"paper": Params()}
+def _deployment() -> Params:
+    """Real buildings (issue 8): the paper's method with its arena-bound constants made
+    scale-free; every value not set here is the paper's. See README "Real buildings".
+
+    - s uses var(ln b), which does not change when a room of the same shape is bigger, with
+      rel_var_max = var_max x median var(ln b) / median var(b) over the clean simulated paper
+      arena = 2.0 x 0.390 / 0.246 = 3.17 (benchmarks/bench_real_buildings.py --derive): the
+      paper's var_max expressed in the scan's own scale, so the paper's clean arena keeps the
+      paper's median s.
+    - watchdog timeout = max(1 s, 10 nominal periods): the paper's 1 s at its 10 Hz LiDAR,
+      identical there, and no dropout between every pair of scans of a 3 s recording.
+    """
+    return Params(
+        profile="deployment",
+        geometric=GeometricParams(variance_model="log", rel_var_max=3.2),
+        watchdog=WatchdogParams(timeout_periods=10.0),
+    )
+
+
+PROFILES: dict[str, Params] = {"paper": Params(), "deployment": _deployment()}
 DEFAULT_PROFILE = "paper"
 
 

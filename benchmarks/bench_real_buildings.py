@@ -1,0 +1,157 @@
+"""Real buildings (issue 8): share of clean scans the gate does not pass, per profile and building.
+
+    .venv/bin/python benchmarks/bench_real_buildings.py [--data DIR] [--false-alarm 0.05]
+
+Reads the two clean recordings in ``../shared/data/real`` (or ``$SENTINEL_REAL_DATA``, or
+``--data``): Intel Research Lab (910 scans) and UT Austin ACES (440 scans), LiDAR-only. Every
+number is measured by running the bag through the engine (``score_bag``), never by a replay.
+
+Rows per building:
+
+- ``paper``: SPEC 2 exactly.
+- ``deployment``: the shipping deployment profile, nothing learned from this building.
+- ``calibrated on <other>``: ``sentinel calibrate`` (base deployment) on the other building.
+- ``calibrated on 1st half``: calibrated on the first half of this recording (by time),
+  measured on the second half only.
+- ``calibrated on <other> --no-tighten``: the same, pass_above capped at the base's.
+- ``paper, calibrated on <other>``: the same with the paper profile as the base.
+
+``--derive`` also prints the derivation of the deployment profile's rel_var_max from the clean
+simulated arena (needs the simulator): var_max x median var(ln b) / median var(b).
+
+Columns: not passed = share of clean scans whose gate state is not PASS; split into "score"
+(the scan's own R <= pass_above) and "held" (R passed but the gate was still in REJECT after a
+watchdog dropout, SPEC 2.1's 10-frame restore). The scans' own score is what the profile and
+calibration control; "held" is what the recording's gaps cause.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "src"))
+
+from sentinel_slam.calibrate import collect, learn  # noqa: E402
+from sentinel_slam.params import DEFAULT_PROFILE, Params, get_profile  # noqa: E402
+from sentinel_slam.ros.scoring import score_bag  # noqa: E402
+from sentinel_slam.types import GateState, VerdictKind  # noqa: E402
+
+BUILDINGS = {"intel-lab": "Intel Research Lab", "aces3": "UT Austin ACES"}
+
+
+def data_dir(arg: str | None) -> Path:
+    if arg:
+        return Path(arg)
+    env = os.environ.get("SENTINEL_REAL_DATA")
+    return Path(env) if env else REPO.parent / "shared" / "data" / "real"
+
+
+def measure(bag: Path, params: Params, after_ns: int | None = None) -> dict[str, float]:
+    """Run `bag` through the engine; shares over the scans stamped at or after `after_ns`."""
+    rows: list[tuple[bool, bool]] = []
+
+    def on(v) -> None:
+        if v.kind is VerdictKind.SCAN and (after_ns is None or v.stamp_ns >= after_ns):
+            rows.append((v.gate is not GateState.PASS, v.r <= params.gate.pass_above))
+
+    score_bag(bag, None, params, lidar_only=True, on_verdict=on, progress=False)
+    a = np.array(rows, dtype=bool).reshape(-1, 2)
+    n = a.shape[0]
+    notp, own = a[:, 0], a[:, 1]
+    return {"n": n, "total": notp.mean(), "score": (notp & own).mean(),
+            "held": (notp & ~own).mean()}
+
+
+def first_half_cut_ns(bag: Path) -> int:
+    """Header stamp of the scan at the middle of the recording (by arrival order)."""
+    stamps: list[int] = []
+    score_bag(bag, None, get_profile("paper"), lidar_only=True, progress=False,
+              on_verdict=lambda v: stamps.append(v.stamp_ns) if v.kind is VerdictKind.SCAN
+              else None)
+    return stamps[len(stamps) // 2]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", default=None)
+    ap.add_argument("--false-alarm", type=float, default=0.05)
+    ap.add_argument("--derive", action="store_true", help="also derive rel_var_max (simulator)")
+    ap.add_argument("--trials", type=int, default=3, help="arena trials for --derive")
+    args = ap.parse_args()
+    root = data_dir(args.data)
+    bags = {k: root / k for k in BUILDINGS if (root / k).exists()}
+    if len(bags) < 2:
+        print(f"real recordings not found under {root}", file=sys.stderr)
+        return 1
+    fa = args.false_alarm
+    t0 = time.perf_counter()
+    paper, deploy = get_profile("paper"), get_profile("deployment")
+    stats = {b: {base: collect([p], get_profile(base), lidar_only=True, progress=False)[0]
+                 for base in ("paper", "deployment")} for b, p in bags.items()}
+    rows = []
+    for b, path in bags.items():
+        other = next(o for o in bags if o != b)
+        cal_other = learn([stats[other]["deployment"]], deploy, fa)
+        cal_other_paper = learn([stats[other]["paper"]], paper, fa)
+        first, _rest = stats[b]["deployment"].split(0.5)
+        cal_half = learn([first], deploy, fa)
+        cal_other_loose = learn([stats[other]["deployment"]], deploy, fa, tighten=False)
+        cut = first_half_cut_ns(path)
+        cases = [
+            ("paper", paper, None),
+            ("deployment" + (" (shipping default)" if DEFAULT_PROFILE == "deployment" else ""),
+             deploy, None),
+            (f"deployment, calibrated on {other}", cal_other.params, None),
+            ("deployment, calibrated on 1st half -> 2nd half", cal_half.params, cut),
+            (f"deployment, calibrated on {other} --no-tighten", cal_other_loose.params, None),
+            (f"paper, calibrated on {other}", cal_other_paper.params, None),
+        ]
+        for name, params, after in cases:
+            m = measure(path, params, after)
+            rows.append((BUILDINGS[b], name, m, params))
+    print("| building | profile | scans | not passed | by own score | held after dropout |"
+          " pass_above | limit |")
+    print("|---|---|---|---|---|---|---|---|")
+    for bname, name, m, p in rows:
+        g = p.geometric
+        lim = (f"var_max {g.var_max:.3g}" if g.variance_model == "absolute"
+               else f"rel_var_max {g.rel_var_max:.3g} ({g.variance_model})")
+        print(f"| {bname} | {name} | {m['n']} | {100 * m['total']:.1f}% | "
+              f"{100 * m['score']:.1f}% | {100 * m['held']:.1f}% | {p.gate.pass_above:.3f} | "
+              f"{lim}, floor {g.validity_floor:.3f} |")
+    print(f"\nfalse-alarm target {fa}; {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    if args.derive:
+        derive(args.trials)
+    return 0
+
+
+def derive(trials: int) -> None:
+    """rel_var_max = the paper's var_max expressed in the scale-free statistic: the value that
+    gives the clean paper arena the same median variance score s as the paper profile."""
+    from sentinel_slam.core import score_geometric
+    from sentinel_slam.sim import builtin_world, simulate_run
+
+    g = get_profile("paper").with_values({"geometric.variance_model": "log"}).geometric
+    var, logvar = [], []
+    for trial in range(trials):
+        run = simulate_run(builtin_world("arena", condition="clean"), trial=trial, seed=0)
+        for sc in run.scans:
+            res, _ = score_geometric(sc, g)
+            var.append(res.variance)
+            logvar.append(res.dispersion)
+    mv, ml = float(np.median(var)), float(np.median(logvar))
+    vm = get_profile("paper").geometric.var_max
+    print(f"\nclean arena ({trials} trial(s), {len(var)} scans): median var {mv:.4f} m^2, "
+          f"median var(ln b) {ml:.4f}; var_max / median var = {vm / mv:.2f}; "
+          f"rel_var_max = {vm:g} x {ml:.4f} / {mv:.4f} = {vm * ml / mv:.3f}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

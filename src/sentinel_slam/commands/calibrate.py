@@ -1,0 +1,71 @@
+"""`sentinel calibrate BAG... --out params.yaml`: learn the environment's constants from clean
+recordings (issue 8)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..errors import InputError
+from ..params import DEFAULT_PROFILE, PROFILES, get_profile, load_params
+
+
+def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "calibrate",
+        help="learn validity floor, variance limit and gate thresholds from clean bags",
+        description=(
+            "Score recordings you declare clean (no glass, mirrors or shiny surfaces in view, no "
+            "dropouts you care about) and learn the environment-dependent constants: the "
+            "validity floor, the variance limit and the gate's pass / reject thresholds as "
+            "quantiles of the clean score distribution for a stated false-alarm target. "
+            "Prints what was learned and the expected false-alarm rate; writes a parameter file."
+        ),
+    )
+    p.add_argument("bags", metavar="BAG", nargs="+", help="clean bag(s) (directory, .mcap, .db3)")
+    p.add_argument("--out", metavar="FILE", required=True, help="parameter file to write")
+    p.add_argument(
+        "--false-alarm", type=float, default=0.05, metavar="FA",
+        help="target share of clean scans the gate may fail to pass (default 0.05)",
+    )
+    base = p.add_mutually_exclusive_group()
+    base.add_argument(
+        "--profile", default=None,
+        help=f"base profile ({', '.join(sorted(PROFILES))}; default {DEFAULT_PROFILE})",
+    )
+    base.add_argument("--params", metavar="FILE", help="base parameter file instead of a profile")
+    p.add_argument(
+        "--no-tighten", action="store_true",
+        help="never make the gate stricter than the base profile (pass_above capped at the "
+             "base's): for recordings that may not represent everywhere the robot drives",
+    )
+    p.add_argument("--lidar-only", action="store_true", help="ignore the depth camera (R = R_geo)")
+    p.add_argument("--force", action="store_true", help="replace an existing FILE")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--progress", dest="progress", action="store_true", default=None,
+                   help="always show the progress bars (default: on a terminal, after 2 s)")
+    g.add_argument("--no-progress", dest="progress", action="store_false",
+                   help="never show the progress bars")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..atomic import check_output
+    from ..calibrate import calibrate, write_calibration
+
+    fa = args.false_alarm
+    if not 0.0 < fa < 0.5:
+        raise InputError(f"--false-alarm must be in (0, 0.5), got {fa}")
+    check_output(args.out, args.force)  # refuse before the (slow) scoring, not after
+    base = load_params(args.params) if args.params else get_profile(args.profile or
+                                                                     DEFAULT_PROFILE)
+
+    def log(msg: str) -> None:
+        print(f"sentinel: {msg}", file=sys.stderr)
+
+    cal = calibrate(args.bags, base, fa, tighten=not args.no_tighten,
+                    lidar_only=args.lidar_only, progress=args.progress, log=log)
+    path = write_calibration(cal, args.out, force=args.force)
+    print(cal.report(), file=sys.stderr)
+    print(f"wrote           {path} (profile {cal.params.profile_label})", file=sys.stderr)
+    return 0
