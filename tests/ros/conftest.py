@@ -153,7 +153,7 @@ def standard_entries(
     out: list[Entry] = []
     if tf_static:
         msg = m.transforms_to_tfmsg([TF_BASE_LASER, TF_BASE_CAMLINK, TF_CAMLINK_OPT], T0_NS)
-        out.append(Entry("/tf_static", m.MSGTYPES["tf"], T0_NS - 1, msg))
+        out.append(Entry("/tf_static", m.MSGTYPES["tf"], T0_NS - 1 + header_offset_ns, msg))
     shift = 0
     last = T0_NS
     for i in range(n_scans):

@@ -609,7 +609,7 @@ def _run(
             if offset is not None and not is_scan:
                 # Bag time drives the watchdog; a scan emits the ticks due before it itself
                 # (a scan exactly at last + timeout prevents that tick).
-                emit(engine.advance(now - offset), None, offset)
+                _advance(engine, now - offset, emit, offset)
             if is_scan:
                 reason = ""
                 try:
@@ -655,6 +655,7 @@ def _run(
                 assert setup.extrinsic is not None
                 engine.set_camera(camera, setup.extrinsic)
         if offset is not None:
+            _advance(engine, bag.end_ns - offset, emit, offset)
             emit(engine.finish(bag.end_ns - offset), None, offset)
     finally:
         bar.update(pending)
@@ -669,6 +670,26 @@ def _run(
     res.depth_unusable = c.depth_unusable
     res.gate = dict(c.gate)
     stats.fill(res, cross)
+
+
+_TICKS_PER_STEP = 1024
+
+
+def _advance(
+    engine: Engine, now_ns: int, emit: Callable[[list[Verdict], int | None, int], None],
+    offset: int,
+) -> None:
+    """engine.advance(now_ns) in steps of at most ~1024 ticks, so a long gap in the scans
+    (hours of bag time) costs constant memory; verdicts go to emit(verdicts, None, offset)."""
+    wd = engine.watchdog
+    while True:
+        nxt = wd.next_tick_ns
+        if nxt is None or nxt > now_ns:
+            return
+        step = nxt + _TICKS_PER_STEP * wd.period_ns()
+        emit(engine.advance(min(now_ns, step)), None, offset)
+        if step >= now_ns:
+            return
 
 
 def _counted(it: Iterator[RawMessage], res: ScoreResult) -> Iterator[RawMessage]:
