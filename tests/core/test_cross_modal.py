@@ -131,12 +131,15 @@ def test_window_median_32fc1_invalid_values():
     assert med[0] == 2.5
 
 
-@pytest.mark.parametrize("seed", range(12))
+# image shapes exercising the three gather paths: a padded band of rows, shifted windows over
+# a tall image, per-pixel clipping on an image smaller than the window
+@pytest.mark.parametrize("shape", [(17, 23), (300, 40), (3, 4)])
+@pytest.mark.parametrize("seed", range(8))
 @pytest.mark.parametrize("encoding", ["16UC1", "32FC1"])
 @pytest.mark.parametrize("window", [1, 3, 5])
-def test_window_median_matches_loop(seed, encoding, window):
+def test_window_median_matches_loop(shape, seed, encoding, window):
     rng = np.random.default_rng(seed)
-    h, w = 17, 23
+    h, w = shape
     if encoding == "16UC1":
         img = rng.integers(0, 5000, (h, w)).astype(np.uint16)
         img[rng.random((h, w)) < 0.3] = 0
@@ -289,3 +292,19 @@ def test_32fc1_metres_equivalent_to_16uc1():
     a = _score(_fan(ranges), _flat_depth_mm(1.9))
     b = _score(_fan(ranges), np.full((48, 64), 1.9, np.float32))
     assert (a.n_compare, a.n_agree) == (b.n_compare, b.n_agree) == (30, 20)
+
+
+@pytest.mark.parametrize("encoding", ["16UC1", "32FC1"])
+def test_window_larger_than_band_and_image(encoding):
+    # a 99-pixel window on a 17 x 23 image takes the per-pixel clipping path
+    rng = np.random.default_rng(9)
+    if encoding == "16UC1":
+        img = rng.integers(0, 3000, (17, 23)).astype(np.uint16)
+    else:
+        img = rng.uniform(0, 3, (17, 23)).astype(np.float32)
+    rows, cols = rng.integers(0, 17, 20), rng.integers(0, 23, 20)
+    med, ok = window_median(img, encoding, rows, cols, 99)
+    for i in range(20):
+        ref = window_median_loop(img, encoding, int(rows[i]), int(cols[i]), 99)
+        assert ok[i]
+        assert med[i] == ref

@@ -142,12 +142,26 @@ def _offsets(window: int, width: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return off
 
 
+_BAND_ROWS = 96  # copy a zero-padded band of rows when the windows span at most this many
+
+
 def _gather(
     image: np.ndarray, rows: np.ndarray, cols: np.ndarray, window: int, invalid: float
 ) -> np.ndarray:
     """The (n, window^2) raw pixels of each window; pixels outside the image read `invalid`."""
     height, width = image.shape
     h = window // 2
+    r0, r1 = int(rows.min()), int(rows.max())
+    if r1 - r0 + window <= _BAND_ROWS:
+        # The beams of a level laser land on a thin band of rows: copy it once into a buffer
+        # with an `invalid` border, so no window needs clipping.
+        bw = width + 2 * h
+        band = np.full((r1 - r0 + 1 + 2 * h, bw), invalid, dtype=image.dtype)
+        lo, hi = max(r0 - h, 0), min(r1 + h + 1, height)
+        band[lo - (r0 - h):hi - (r0 - h), h:h + width] = image[lo:hi]
+        _, _, off = _offsets(window, bw)
+        centre = (rows - r0 + h) * bw + cols + h
+        return band.reshape(-1).take(centre[:, None] + off)
     dr, dc, off = _offsets(window, width)
     flat_img = image.reshape(-1)
     if height < window or width < window:
@@ -190,7 +204,7 @@ def window_median(
     `image` is a 2-D depth image in `encoding` (16UC1 or 32FC1); `rows`/`cols` are int pixel
     centres inside it. Rows without a valid pixel get an arbitrary d_cam (check the mask).
     16UC1 takes the median in millimetres, then converts: (a + b) / 2000 for the two middle
-    values a, b (a == b for odd counts), the correctly rounded value of median_mm / 1000.
+    values a, b in mm (a == b for odd counts) is the correctly rounded median_mm / 1000.
     """
     n = rows.shape[0]
     w2 = window * window
@@ -199,27 +213,22 @@ def window_median(
     if encoding == "16UC1":
         raw = _gather(image, rows, cols, window, 0)
         count = _row_counts(raw != 0)
-        # uint16 wrap-around sends the invalid 0 to 65535, after every valid value (65535 mm
-        # itself becomes 65534): one integer sort orders each window's valid pixels first.
-        key = raw - np.uint16(1)
+        key = raw.astype(np.int32)  # invalid 0 sorts before every valid value
     else:
         raw = _gather(image, rows, cols, window, np.nan)
         ok = raw > 0
         ok &= raw < np.inf
         count = _row_counts(ok)
-        key = np.where(ok, raw, np.inf)
-    key.sort(axis=1)
+        key = np.where(ok, raw, -np.inf)  # invalid sorts first
+    key.sort(axis=1, kind="stable")  # timsort beats introsort on these tiny rows
     count = count.astype(np.intp)
-    base = np.arange(0, n * w2, w2)
+    # the valid values are the last `count` of each sorted row; pick the middle one(s)
+    # (rows without a valid pixel read their own last entries: harmless, masked by the caller)
+    first = np.arange(w2, (n + 1) * w2, w2) - np.maximum(count, 1)
     flat = key.reshape(-1)
-    # the middle of each row's valid count; lo == hi for odd counts, where (a + a) / 2 == a
-    a = flat[base + ((count - 1) >> 1)].astype(np.float64)
-    a += flat[base + (count >> 1)]
-    if encoding == "16UC1":
-        a += 2.0  # undo the -1 of both keys
-        a /= 2000.0
-    else:
-        a /= 2.0
+    a = flat[first + ((count - 1) >> 1)].astype(np.float64)
+    a += flat[first + (count >> 1)]  # lo == hi for odd counts, where (a + a) / 2 == a exactly
+    a /= 2000.0 if encoding == "16UC1" else 2.0
     return a, count > 0
 
 
