@@ -27,6 +27,7 @@ from sentinel_slam.params import Params
 from sentinel_slam.ros.bag import BagReader
 
 from .conftest import write_scan_bag
+from .simbags import build_sim_fleet
 
 distributed = pytest.importorskip("distributed")
 
@@ -44,39 +45,12 @@ def client():
         yield c
 
 
-def _build_fleet(root: Path) -> dict[str, Path]:
-    """12 bags of 15 s at 10 Hz: directory bags (MCAP and sqlite3), bare .mcap files, some with
-    a glass-like stretch or a dropout, and one truncated .mcap. Returns name -> path."""
-    bags = {}
-    for i in range(11):
-        robot = f"r{i % 3 + 1}"
-        kw = {"n": 150, "seed": i, "start_ns": 10**12 + i * 10**11}
-        if i % 3 == 1:
-            kw["bad"] = (40 + 5 * i, 80 + 5 * i)
-        if i % 4 == 2:
-            kw["gap"] = (100, 125)
-        d = root / robot
-        if i % 3 == 2:
-            tmp = write_scan_bag(root / ".build" / f"run{i:02d}", **kw)
-            d.mkdir(parents=True, exist_ok=True)
-            path = d / f"run{i:02d}.mcap"
-            shutil.move(tmp / f"run{i:02d}.mcap", path)
-        else:
-            path = write_scan_bag(d / f"run{i:02d}", storage="sqlite3" if i % 2 else "mcap", **kw)
-        bags[f"{robot}__run{i:02d}"] = path
-    shutil.rmtree(root / ".build")
-    good = next(p for p in bags.values() if p.suffix == ".mcap")
-    corrupt = root / "r3" / "corrupt.mcap"
-    data = good.read_bytes()
-    corrupt.write_bytes(data[: len(data) // 2])
-    bags["r3__corrupt"] = corrupt
-    return bags
-
-
 @pytest.fixture(scope="module")
-def fleet(tmp_path_factory):
+def fleet(tmp_path_factory, client):
+    """11 simulated 10 s runs over three robots (directory bags in MCAP and sqlite3, bare .mcap
+    files, all five conditions, one LiDAR-only, two with a USB dropout) and a truncated .mcap."""
     root = tmp_path_factory.mktemp("fleet")
-    return root, _build_fleet(root)
+    return root, build_sim_fleet(root, client)
 
 
 @pytest.fixture(scope="module")
@@ -202,9 +176,9 @@ def test_summary_consistent_with_the_csvs(fleet, first_run):
     assert len(ranked) == 11
     unrel = [x["unreliability"] for x in doc["ranking"]]
     assert unrel == sorted(unrel, reverse=True)
-    assert doc["bags"][ranked[0]]["counts"]["reject"] > 0
-    assert doc["bags"]["r1__run06"]["timeouts"] > 0  # run06 has a 2.5 s dropout
-    assert doc["bags"]["r1__run00"]["timeouts"] == 0
+    assert doc["bags"]["r1__shining_00"]["counts"]["reject"] > 0  # the dropout ends in REJECT
+    assert doc["bags"]["r1__shining_00"]["timeouts"] > 0  # a 2.5 s dropout
+    assert doc["bags"]["r1__clean_00"]["timeouts"] == 0
     assert doc["fleet"]["timeouts"] == sum(doc["bags"][n]["timeouts"] for n in ranked)
 
 
@@ -226,14 +200,14 @@ def test_second_run_skips_everything_and_deleting_one_output_rescored_only_that_
     assert _manifests(out) == before
     assert again.summary["fleet"]["counts"] == first_run[1].summary["fleet"]["counts"]
 
-    (out / "bags" / "r2__run04" / "scans.csv").unlink()
-    shutil.rmtree(out / "bags" / "r1__run06" / "adapted")
+    (out / "bags" / "r2__mixed_00" / "scans.csv").unlink()
+    shutil.rmtree(out / "bags" / "r1__shining_00" / "adapted")
     third = run_batch([str(root)], out, Params(), client=client, robot_pattern=ROBOT_PATTERN,
                       progress=False)
     assert (third.scored, third.skipped) == (2, 9)
     after = _manifests(out)
     changed = sorted(n for n in after if after[n] != before[n])
-    assert changed == ["r1__run06", "r2__run04"]
+    assert changed == ["r1__shining_00", "r2__mixed_00"]
     for name in changed:
         assert (out / "bags" / name / "scans.csv").read_bytes() == \
             (reference / f"{name}.csv").read_bytes()
@@ -243,13 +217,13 @@ def test_second_run_skips_everything_and_deleting_one_output_rescored_only_that_
 def test_changed_parameters_rescore_everything(fleet, client, tmp_path):
     _, bags = fleet
     out = tmp_path / "out"
-    some = [str(bags["r1__run00"]), str(bags["r2__run01"])]  # named run00, run01
-    run_batch(some, out, Params(), client=client, progress=False)
+    some = [str(bags["r1__clean_00"]), str(bags["r2__clean_01"])]  # named clean_00, clean_01
+    run_batch(some, out, Params(), client=client, progress=False, adapted=False)
     again = run_batch(some, out, Params().with_values({"gate.pass_above": 0.9999}),
-                      client=client, progress=False)
+                      client=client, progress=False, adapted=False)
     assert again.scored == 2
     doc = json.loads((out / "fleet.json").read_text())
-    assert doc["bags"]["run00"]["counts"]["pass"] == 0  # R ~ 0.9995 < 0.9999 everywhere now
+    assert doc["bags"]["clean_00"]["counts"]["pass"] == 0  # R < 0.9999 everywhere
 
 
 def _sentinel(*args: str, **kw) -> subprocess.Popen:
@@ -258,10 +232,15 @@ def _sentinel(*args: str, **kw) -> subprocess.Popen:
                             text=True, **kw)
 
 
+KILL_SET = ("r1__clean_00", "r1__glass_00", "r1__mirror_00", "r2__mixed_00", "r3__shining_01",
+            "r3__corrupt")
+
+
 def test_killed_batch_rerun_finishes_the_rest(fleet, reference, tmp_path):
-    root, bags = fleet
+    _, bags = fleet
     out = tmp_path / "out"
-    proc = _sentinel("batch", str(root), "--out", str(out), "--workers", "1",
+    args = [str(bags[n]) for n in KILL_SET]
+    proc = _sentinel("batch", *args, "--out", str(out), "--workers", "1",
                      start_new_session=True)
     try:
         deadline = time.monotonic() + 60
@@ -275,34 +254,35 @@ def test_killed_batch_rerun_finishes_the_rest(fleet, reference, tmp_path):
         proc.communicate()
     done = len(list(out.glob("bags/*/manifest.json")))
     assert done >= 1
-    proc = _sentinel("batch", str(root), "--out", str(out), "--workers", "1", "--no-progress")
+    proc = _sentinel("batch", *args, "--out", str(out), "--workers", "1", "--no-progress")
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 1, err  # the corrupt bag
     doc = json.loads((out / "fleet.json").read_text())
     assert doc["run"]["skipped"] == done
-    assert doc["run"]["scored"] == 11 - done
-    assert doc["fleet"]["scored"] == 11
-    assert f"failed: r3__corrupt: cannot read bag {bags['r3__corrupt']}" in err
+    assert doc["run"]["scored"] == 5 - done
+    assert doc["fleet"]["scored"] == 5
+    assert f"failed: corrupt: cannot read bag {bags['r3__corrupt']}" in err
     assert not list(out.glob("bags/*/.staging-*"))
-    for name in bags:
-        if name != "r3__corrupt":
-            assert (out / "bags" / name / "scans.csv").read_bytes() == \
-                (reference / f"{name}.csv").read_bytes()
+    for name in KILL_SET[:-1]:
+        short = name.split("__")[1]
+        assert (out / "bags" / short / "scans.csv").read_bytes() == \
+            (reference / f"{name}.csv").read_bytes()
+        assert _messages(out / "bags" / short / "adapted") == _messages(reference / name)
 
 
 def test_cli_all_good_exits_0_and_reports(fleet, tmp_path, capsys):
     _, bags = fleet
     out = tmp_path / "out"
-    rc = main(["batch", str(bags["r1__run00"]), str(bags["r3__run02"]), "--out", str(out),
+    rc = main(["batch", str(bags["r1__clean_00"]), str(bags["r3__clean_02"]), "--out", str(out),
                "--workers", "1", "--csv-only", "--no-progress"])
     err = capsys.readouterr().err
     assert rc == 0, err
     assert "2 of 2 bags scored" in err
-    assert not (out / "bags" / "run00" / "adapted").exists()
-    assert (out / "bags" / "run02" / "scans.csv").is_file()
+    assert not (out / "bags" / "clean_00" / "adapted").exists()
+    assert (out / "bags" / "clean_02" / "scans.csv").is_file()
 
 
-def test_world_map_over_all_runs_and_cached(client, tmp_path):
+def test_unplaceable_bag_is_reported_and_cached(client, tmp_path):
     seg = ((0.65, 0.306), (1.80, 0.306))  # T1 -> T2 of the arena
     for i in range(3):
         write_scan_bag(tmp_path / "fleet" / f"run{i}", n=100, seed=i, path_xy=seg,
@@ -325,3 +305,30 @@ def test_world_map_over_all_runs_and_cached(client, tmp_path):
     assert {p: p.stat().st_mtime_ns for p in out.glob("bags/*/spatial.json")} == stamps
     assert again.workers == 0  # the bag without poses is cached as unplaceable too
     assert again.summary["spatial"]["failed"] == spatial["failed"]
+
+
+def test_world_map_over_all_simulated_runs(fleet, first_run, client):
+    root, _ = fleet
+    out, _ = first_run
+    res = run_batch([str(root)], out, Params(), client=client, robot_pattern=ROBOT_PATTERN,
+                    world="arena", progress=False)
+    assert res.scored == 0  # placing bags on the map does not re-score them
+    doc = res.summary
+    spatial = doc["spatial"]
+    assert spatial["failed"] == []
+    assert spatial["bags"] == 11
+    assert spatial["pose_topic"] == "/ground_truth/odom"
+    verdicts = sum(b["verdicts"] for b in doc["bags"].values() if b["status"] == "ok")
+    assert spatial["scans"] == verdicts
+    assert 0.95 * verdicts <= spatial["located"] <= verdicts
+    in_tiles = sum(t["scans"] for t in spatial["tiles"].values())
+    assert 0 < in_tiles <= spatial["located"]
+    assert sum(c[2] for c in spatial["grid"]["cells"]) <= spatial["located"]
+    assert (out / "figures" / "spatial.png").is_file()
+    assert "## Spatial map" in (out / "fleet.md").read_text()
+    stamps = {p: p.stat().st_mtime_ns for p in out.glob("bags/*/spatial.json")}
+    again = run_batch([str(root)], out, Params(), client=client, robot_pattern=ROBOT_PATTERN,
+                      world="arena", progress=False, figures=False)
+    assert again.workers == 0
+    assert {p: p.stat().st_mtime_ns for p in out.glob("bags/*/spatial.json")} == stamps
+    assert again.summary["spatial"]["tiles"] == spatial["tiles"]
