@@ -38,7 +38,7 @@ import numpy as np
 from ..core import Engine
 from ..errors import ConfigError, TransportError
 from ..params import Params
-from ..types import CameraModel, GateState, Transform, Verdict, VerdictKind
+from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
 from . import messages as M
 from . import qos as Q
 from .dds_codec import DecodeError, decode, encode
@@ -193,30 +193,38 @@ class NodeCore:
             self.laser_frame = scan.frame.lstrip("/")
             self._configure_camera()
         arrival = self.mono_ns()
-        self._skip_catch_up(scan.stamp_ns, arrival)
+        self._skip_catch_up(scan, arrival)
         verdicts = self.engine.feed_scan(scan)
         self._last_stamp_ns = scan.stamp_ns
         self._last_arrival_ns = arrival
         self._emit(verdicts, t0_ns)
 
-    def _skip_catch_up(self, stamp_ns: int, arrival_ns: int) -> None:
+    def _skip_catch_up(self, scan: Scan, arrival_ns: int) -> None:
         """Drop the watchdog ticks a forward jump of the scan clock would emit at once.
 
         Offline, a scan stamped S after a gap first emits the ticks due in the gap. Live, those
         ticks were already emitted on the wall clock while the gap lasted; if S runs further
         ahead than the real time elapsed (a replay resumed later in the bag, a restamped
         replay, a driver restarted with another clock), the remaining "ticks" never happened.
+        Re-arming the watchdog at S (what the scan is about to do anyway) skips them without
+        enumerating them (a clock jump of a year would be 3e8 ticks).
         """
+        stamp = int(scan.stamp_ns)
         now = self.engine_now_ns(arrival_ns)
-        due = self.engine.watchdog.next_tick_ns
-        if now is None or due is None or due >= stamp_ns:
+        wd = self.engine.watchdog
+        due = wd.next_tick_ns
+        if now is None or due is None or due >= stamp:
             return
+        if stamp - now <= _JUMP_TOLERANCE_NS:
+            return  # ordinary lateness: the engine emits the few ticks due before the scan
         self._emit(self.engine.advance(now), None)
-        if stamp_ns - now > _JUMP_TOLERANCE_NS:
-            skipped = self.engine.watchdog.due(stamp_ns, inclusive=False)
-            if skipped:
-                self.log(f"scan stamps jumped {(stamp_ns - now) * 1e-9:.1f} s ahead of the "
-                         f"time elapsed; {len(skipped)} catch-up timeout verdicts not emitted")
+        due = wd.next_tick_ns
+        if due is None or due >= stamp:
+            return
+        skipped = (stamp - 1 - due) // wd.period_ns() + 1
+        wd.on_scan(scan)
+        self.log(f"scan stamps jumped {(stamp - now) * 1e-9:.1f} s ahead of the time elapsed; "
+                 f"{skipped} catch-up timeout verdicts not emitted")
 
     def _on_depth(self, msg: Any) -> None:
         if not self.use_camera:

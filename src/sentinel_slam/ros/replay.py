@@ -143,6 +143,13 @@ def replay_bag(
             if scan_w.matched == 0:
                 log(f"no subscriber on {params.topics.scan} after {wait_subscribers_s:g} s; "
                     "publishing anyway")
+            else:
+                # The subscriber's other endpoints (depth, camera_info) are discovered within
+                # milliseconds of its /scan reader; give them a moment so no frame is lost.
+                settle = time.monotonic() + 1.0
+                while (time.monotonic() < settle and not stop_event.is_set()
+                       and any(w.matched == 0 for w in writers.values())):
+                    time.sleep(0.02)
 
         t_bag0 = reader.start_time
         lo = t_bag0 + round(start_at * 1e9)
