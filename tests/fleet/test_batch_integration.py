@@ -270,16 +270,20 @@ def test_killed_batch_rerun_finishes_the_rest(fleet, reference, tmp_path):
         assert _messages(out / "bags" / short / "adapted") == _messages(reference / name)
 
 
-def test_cli_all_good_exits_0_and_reports(fleet, tmp_path, capsys):
+def test_cli_on_a_running_scheduler_all_good_exits_0(fleet, client, tmp_path, capsys):
     _, bags = fleet
     out = tmp_path / "out"
     rc = main(["batch", str(bags["r1__clean_00"]), str(bags["r3__clean_02"]), "--out", str(out),
-               "--workers", "1", "--csv-only", "--no-progress"])
+               "--scheduler", client.scheduler.address, "--csv-only"])
     err = capsys.readouterr().err
     assert rc == 0, err
+    assert "2 bags, 2 to score on 2 workers" in err
+    assert "sentinel batch: 2/2 bags, 0 failed, " in err  # progress (stderr is not a terminal)
+    assert "scans/s" in err
     assert "2 of 2 bags scored" in err
     assert not (out / "bags" / "clean_00" / "adapted").exists()
     assert (out / "bags" / "clean_02" / "scans.csv").is_file()
+    assert len(client.scheduler_info()["workers"]) == 2  # the shared cluster is left running
 
 
 def test_unplaceable_bag_is_reported_and_cached(client, tmp_path):
