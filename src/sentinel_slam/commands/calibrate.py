@@ -7,7 +7,9 @@ import argparse
 import sys
 
 from ..errors import InputError
-from ..params import DEFAULT_PROFILE, PROFILES, get_profile, load_params
+from ..params import PROFILES, get_profile, load_params
+
+CALIBRATION_BASE = "deployment"
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -31,7 +33,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     base = p.add_mutually_exclusive_group()
     base.add_argument(
         "--profile", default=None,
-        help=f"base profile ({', '.join(sorted(PROFILES))}; default {DEFAULT_PROFILE})",
+        help=f"base profile ({', '.join(sorted(PROFILES))}; default {CALIBRATION_BASE}: its "
+             "scale-free variance term transfers between rooms of different size)",
     )
     base.add_argument("--params", metavar="FILE", help="base parameter file instead of a profile")
     p.add_argument(
@@ -58,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--false-alarm must be in (0, 0.5), got {fa}")
     check_output(args.out, args.force)  # refuse before the (slow) scoring, not after
     base = load_params(args.params) if args.params else get_profile(args.profile or
-                                                                     DEFAULT_PROFILE)
+                                                                     CALIBRATION_BASE)
 
     def log(msg: str) -> None:
         print(f"sentinel: {msg}", file=sys.stderr)

@@ -1,0 +1,195 @@
+"""sentinel_slam.calibrate on synthetic clean statistics: the stated rules, the bound, the file."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sentinel_slam.calibrate import (
+    BagStats,
+    _upper_bound,
+    confident_threshold,
+    learn,
+    not_passed_share,
+    replay,
+    scores,
+    write_calibration,
+)
+from sentinel_slam.errors import InputError
+from sentinel_slam.params import get_profile, load_params, params_from_yaml
+from sentinel_slam.types import GateState
+
+
+def _stats(v, q, ticks_after=(), name="bag", r_cross=None):
+    """BagStats of scans with validity v and dispersion q; a watchdog tick after each index in
+    `ticks_after`."""
+    rows = []
+    for i, (vi, qi) in enumerate(zip(v, q, strict=True)):
+        rows.append((False, vi, qi, 180, True, math.nan if r_cross is None else r_cross[i]))
+        if i in ticks_after:
+            rows.append((True, 0.0, 0.0, 0, False, math.nan))
+    a = list(zip(*rows, strict=True))
+    return BagStats(
+        name=name, is_tick=np.array(a[0]), validity=np.array(a[1], dtype=float),
+        dispersion=np.array(a[2], dtype=float), n_valid=np.array(a[3]),
+        usable=np.array(a[4]), r_cross=np.array(a[5], dtype=float),
+        lidar_only=r_cross is None, spacing_s=np.full(len(v) - 1, 3.0),
+    )
+
+
+def _building(n, rng, name="bag"):
+    v = np.clip(1.0 - rng.exponential(0.03, n), 0.6, 1.0)
+    q = rng.lognormal(np.log(0.5), 0.35, n)  # var(ln b)-like dispersion of clean scans
+    return _stats(v, q, name=name)
+
+
+def test_upper_bound_is_clopper_pearson():
+    # no event in n trials: 1 - (1 - c)^(1/n)
+    assert _upper_bound(0, 100) == pytest.approx(1 - 0.05 ** (1 / 100), rel=1e-9)
+    assert _upper_bound(5, 100) > 0.05
+    assert _upper_bound(100, 100) == 1.0
+
+
+def test_confident_threshold_respects_the_bound():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0.0, 1.0, 2000)
+    t, m, bound = confident_threshold(x, 0.05)
+    assert bound <= 0.05
+    assert m == np.count_nonzero(x <= t)
+    # the next order statistic would break the bound: t is as high as allowed
+    assert _upper_bound(m + 1, x.size) > 0.05
+    assert 0.03 < m / x.size < 0.05
+    # a true false-alarm rate at t of about t (uniform) is below the target
+    assert t < 0.05
+
+
+def test_confident_threshold_with_too_few_values():
+    t, m, bound = confident_threshold(np.array([0.8, 0.9, 0.95]), 0.05)
+    assert m == 0
+    assert t == pytest.approx(0.4)  # half the smallest value
+    assert bound > 0.05
+    with pytest.raises(InputError):
+        confident_threshold(np.array([]), 0.05)
+
+
+def test_learn_applies_the_stated_rules():
+    rng = np.random.default_rng(1)
+    st = _building(3000, rng)
+    base = get_profile("deployment")
+    fa = 0.05
+    cal = learn([st], base, fa)
+    g = cal.params.geometric
+    assert g.validity_floor == pytest.approx(np.quantile(st.validity, fa / 2))
+    q = st.dispersion
+    assert g.rel_var_max == pytest.approx(max(8 * np.median(q), np.quantile(q, 1 - fa / 2)))
+    assert g.var_max == base.geometric.var_max  # the log model's limit is rel_var_max
+    r = scores(st, cal.params)
+    share = np.mean(r <= cal.params.gate.pass_above)
+    assert share <= fa
+    assert share > 0.6 * fa  # as strict as the clean data allow, not looser
+    assert cal.params.gate.reject_below <= cal.params.gate.pass_above / 2
+    assert cal.params.watchdog.timeout_periods == 10.0
+    assert cal.training["total"] <= fa
+    assert cal.params.profile == "deployment"
+    assert cal.params.profile_label == "deployment+calibrated"
+    assert "1 clean bag(s)" in cal.params.calibration
+
+
+def test_learn_on_a_paper_base_sets_var_max():
+    rng = np.random.default_rng(2)
+    v = np.ones(500)
+    q = rng.lognormal(np.log(6.0), 0.5, 500)  # absolute variances of a building [m^2]
+    cal = learn([_stats(v, q)], get_profile("paper"), 0.05)
+    assert cal.params.geometric.var_max == pytest.approx(8 * np.median(q), rel=1e-9)
+    assert cal.params.geometric.validity_floor == 1.0
+    assert cal.limit_key == "var_max"
+    assert cal.base_share["total"] > 0.9  # the paper distrusts these scans
+    assert cal.training["total"] <= 0.05
+
+
+def test_no_tighten_caps_pass_above_at_the_base():
+    rng = np.random.default_rng(3)
+    st = _building(2000, rng)
+    base = get_profile("deployment")
+    assert learn([st], base, 0.05).params.gate.pass_above > base.gate.pass_above
+    loose = learn([st], base, 0.05, tighten=False)
+    assert loose.params.gate.pass_above == base.gate.pass_above
+
+
+def test_held_out_estimate_with_two_bags():
+    rng = np.random.default_rng(4)
+    a = _building(800, rng, "a")
+    b_v = np.clip(1.0 - rng.exponential(0.08, 800), 0.5, 1.0)  # more open space: fewer returns
+    b = _stats(b_v, rng.lognormal(np.log(0.5), 0.35, 800), name="b")
+    cal = learn([a, b], get_profile("deployment"), 0.05)
+    assert set(cal.held_out) == {"a", "b"}
+    # learned on `a` alone, `b` loses more scans than the target: the estimate says so
+    assert cal.held_out["b"]["total"] > 0.05
+    assert "held out" in cal.report()
+
+
+def test_dropouts_count_as_held_scans():
+    rng = np.random.default_rng(5)
+    st = _building(300, rng)
+    v, q = st.validity, st.dispersion
+    p = learn([st], get_profile("deployment"), 0.05).params
+    one_tick = _stats(v, q, ticks_after={100})
+    assert not_passed_share(one_tick, p)["hysteresis"] == 0.0
+    # 6 ticks in a row (a long silence): REJECT, then 10 good frames in a row to come back
+    rows = []
+    for i in range(300):
+        rows.append((False, v[i], q[i], 180, True, math.nan))
+        if i == 100:
+            rows.extend([(True, 0.0, 0.0, 0, False, math.nan)] * 6)
+    a = list(zip(*rows, strict=True))
+    silent = BagStats("s", np.array(a[0]), np.array(a[1]), np.array(a[2]), np.array(a[3]),
+                      np.array(a[4]), np.array(a[5]), True, np.ones(1))
+    states = replay(silent, p)
+    assert GateState.REJECT.value in set(states)
+    share = not_passed_share(silent, p)
+    assert share["hysteresis"] >= 9 / 300
+    assert share["total"] == pytest.approx(share["score"] + share["hysteresis"])
+
+
+def test_fused_scores_use_r_cross():
+    v = np.ones(50)
+    q = np.full(50, 0.5)
+    st = _stats(v, q, r_cross=np.full(50, 0.2))
+    p = get_profile("deployment")
+    r = scores(st, p)
+    r_geo = 0.6 + 0.4 * (1 - 0.5 / 3.2)
+    np.testing.assert_allclose(r, 0.69 * r_geo + 0.31 * 0.2)
+
+
+@pytest.mark.parametrize("fa", [0.0, 0.5, -0.1, 1.0])
+def test_bad_false_alarm(fa):
+    rng = np.random.default_rng(6)
+    with pytest.raises(InputError, match="false-alarm"):
+        learn([_building(100, rng)], get_profile("deployment"), fa)
+
+
+def test_split_keeps_time_order():
+    rng = np.random.default_rng(7)
+    st = _building(101, rng)
+    first, rest = st.split(0.5)
+    assert first.scans + rest.scans == 101
+    assert abs(first.scans - rest.scans) <= 1
+    np.testing.assert_array_equal(np.concatenate([first.validity, rest.validity]), st.validity)
+
+
+def test_written_file_loads_back_and_is_atomic(tmp_path):
+    rng = np.random.default_rng(8)
+    cal = learn([_building(500, rng)], get_profile("deployment"), 0.05)
+    out = tmp_path / "params.yaml"
+    write_calibration(cal, out)
+    text = out.read_text()
+    assert text.startswith("# Learned by `sentinel calibrate`")
+    loaded = load_params(out)
+    assert loaded == cal.params
+    assert params_from_yaml(text).profile_label == "deployment+calibrated"
+    with pytest.raises(InputError, match="exists"):
+        write_calibration(cal, out)
+    write_calibration(cal, out, force=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["params.yaml"]

@@ -1,0 +1,104 @@
+"""The two real clean recordings (Intel Research Lab, UT Austin ACES), read in place from
+``../shared/data/real`` (or ``$SENTINEL_REAL_DATA``); skipped when they are not there."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sentinel_slam.calibrate import collect, learn
+from sentinel_slam.cli import main
+from sentinel_slam.params import get_profile, load_params
+from sentinel_slam.ros.scoring import score_bag
+from sentinel_slam.types import GateState, VerdictKind
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _real_dir() -> Path:
+    env = os.environ.get("SENTINEL_REAL_DATA")
+    return Path(env) if env else REPO.parent / "shared" / "data" / "real"
+
+
+def _bag(name: str) -> Path:
+    path = _real_dir() / name
+    if not path.exists():
+        pytest.skip(f"real recording {path} not present (set SENTINEL_REAL_DATA to its folder)")
+    return path
+
+
+@pytest.fixture(scope="module", params=["intel-lab", "aces3"])
+def building(request):
+    return request.param, _bag(request.param)
+
+
+def _run(path, params, after_ns=None):
+    out = []
+
+    def on(v):
+        out.append(v)
+
+    score_bag(path, None, params, lidar_only=True, on_verdict=on, progress=False)
+    scans = [v for v in out if v.kind is VerdictKind.SCAN
+             and (after_ns is None or v.stamp_ns >= after_ns)]
+    notp = np.array([v.gate is not GateState.PASS for v in scans])
+    own = np.array([v.r <= params.gate.pass_above for v in scans])
+    return {"verdicts": out, "scans": scans, "total": notp.mean(), "score": (notp & own).mean()}
+
+
+def test_paper_profile_distrusts_clean_buildings(building):
+    _name, path = building
+    m = _run(path, get_profile("paper"))
+    assert m["score"] > 0.75  # the issue's finding: 80% (Intel) and 98% (ACES)
+
+
+def test_deployment_profile_passes_clean_buildings(building):
+    name, path = building
+    m = _run(path, get_profile("deployment"))
+    assert m["score"] <= 0.10
+    if name == "intel-lab":
+        # ACES additionally has 17 silences of 10-38 s (10-22 local scan periods) that the
+        # watchdog calls dropouts; each ends in REJECT and 10 frames to restore (SPEC 2.1).
+        # That share is measured and reported by benchmarks/bench_real_buildings.py.
+        assert m["total"] <= 0.10
+
+
+def test_backward_stamps_and_slow_scans_are_no_dropout_storm():
+    path = _bag("intel-lab")
+    ticks = [v for v in _run(path, get_profile("deployment"))["verdicts"]
+             if v.kind is VerdictKind.WATCHDOG]
+    # 910 scans ~3 s apart with 4 backward stamps: only the start-up ticks before the
+    # period is known (the paper profile emits over a thousand)
+    assert len(ticks) <= 3
+
+
+def test_calibrated_on_first_half_holds_on_second_half(building):
+    _name, path = building
+    base = get_profile("deployment")
+    stats = collect([path], base, lidar_only=True, progress=False)[0]
+    first, _rest = stats.split(0.5)
+    cal = learn([first], base, 0.05)
+    stamps = [v.stamp_ns for v in _run(path, base)["scans"]]
+    m = _run(path, cal.params, after_ns=stamps[len(stamps) // 2])
+    assert m["score"] <= 0.05
+    assert cal.params.gate.pass_above > base.gate.pass_above  # and it is stricter than before
+
+
+def test_cli_calibrate_writes_a_loadable_file(tmp_path, capsys):
+    path = _bag("intel-lab")
+    out = tmp_path / "params.yaml"
+    assert main(["calibrate", str(path), "--out", str(out), "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "expected" in err
+    assert "pass_above" in err
+    p = load_params(out)
+    assert p.profile_label == "deployment+calibrated"
+    assert p.calibration.startswith("1 clean bag(s) (intel-lab)")
+    # an existing output is refused before anything is scored
+    assert main(["calibrate", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "exists" in err[0]
