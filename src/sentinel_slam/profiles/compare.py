@@ -121,7 +121,7 @@ class ProfileComparison:
                 m = self.rows[p][c]
                 lines.append(
                     f"| {c} | {p} | {f(m['mean'])} | {f(m['min'])} | {f(m['zone_mean'])} | "
-                    f"{f(m['separation'], 1)}x | {f(m['auc'], 3)} | "
+                    f"{f(m['separation'])}x | {f(m['auc'], 3)} | "
                     f"{f(100 * m['zone_not_passed'], 1)}% | "
                     f"{f(100 * m['clean_not_passed'], 1)}% |"
                 )
