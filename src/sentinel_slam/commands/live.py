@@ -48,6 +48,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--write-dds-config", metavar="FILE",
                    help="write the loopback Cyclone XML for your ROS nodes to FILE and exit")
     p.add_argument("--force", action="store_true", help="overwrite FILE of --write-dds-config")
+    p.add_argument("--rclpy", action="store_true",
+                   help="run on rclpy instead of Cyclone DDS (needs a sourced ROS 2 install)")
     return p
 
 
@@ -67,6 +69,10 @@ def run(args: argparse.Namespace) -> int:
               f"  export CYCLONEDDS_URI=file://{path}", file=sys.stderr)
         return 0
     params = load_params(args.params)
+    if args.rclpy:
+        from ..ros.rclpy_node import run as run_rclpy
+
+        return run_rclpy(params)
     from ..ros.live import LiveNode
 
     node = LiveNode(params, domain_id=args.domain_id, loopback=args.loopback,
