@@ -162,3 +162,10 @@ def test_vanished_input_is_an_input_failure(fake, job, tmp_path):
     res = run_job(gone)
     assert res.status == "failed"
     assert "nope" in res.error
+
+
+def test_another_bag_with_the_same_name_is_scored_again(fake, job, tmp_path):
+    run_job(job)
+    twin = write_scan_bag(tmp_path / "other" / "run1", n=3)
+    other = BagJob(**{**job.__dict__, "source": str(twin)})
+    assert job_state(other) == "todo"

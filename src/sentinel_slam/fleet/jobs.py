@@ -7,10 +7,10 @@ Layout under the batch directory, per bag `DIR/bags/<name>/`:
 - `error.json`    instead of a manifest when the bag failed: one line saying why
 
 A bag is *complete* when its manifest exists, was made with the same configuration hash
-(parameters, storage, package version), from an input whose fingerprint (relative path, size and
-mtime of every file of the bag) is unchanged, and every output it lists exists with the recorded
-size. Anything else is scored again, so deleting one output re-scores that bag only, and a batch
-killed at any point loses at most the bags that were in flight.
+(parameters, storage, package version), from the same input path, whose fingerprint (relative
+path, size and mtime of every file of the bag) is unchanged, and every output it lists exists
+with the recorded size. Anything else is scored again, so deleting one output re-scores that bag
+only, and a batch killed at any point loses at most the bags that were in flight.
 
 A failure caused by the input (a `SentinelError`: truncated bag, missing topic...) is
 deterministic: it is recorded and skipped on a re-run until the input or the configuration
@@ -58,7 +58,7 @@ ADAPTED = "adapted"
 CSV = "scans.csv"
 MANIFEST = "manifest.json"
 ERROR = "error.json"
-FORMAT = 1
+FORMAT = 2  # of manifests and statistics: a change re-scores old outputs
 _MAX_ERROR_CHARS = 400
 
 # Failure kinds recorded in error.json.
@@ -214,6 +214,7 @@ def job_state(job: BagJob, retry_failed: bool = False) -> str:
             err is not None
             and err.get("kind") == KIND_INPUT
             and err.get("config_hash") == job.config_hash
+            and err.get("source") == job.source
             and (err.get("input") or {}).get("digest") == fp["digest"]
         ):
             return "failed"
@@ -222,6 +223,8 @@ def job_state(job: BagJob, retry_failed: bool = False) -> str:
 
 def _manifest_valid(job: BagJob, manifest: dict[str, Any], fp: dict[str, Any]) -> bool:
     if manifest.get("format") != FORMAT or manifest.get("config_hash") != job.config_hash:
+        return False
+    if manifest.get("source") != job.source:  # another bag of the same name scored here
         return False
     if (manifest.get("input") or {}).get("digest") != fp["digest"]:
         return False

@@ -26,6 +26,7 @@ from .cluster import check_workers, open_client
 from .discover import BagRef, discover_bags
 from .jobs import (
     ERROR,
+    FORMAT,
     KIND_CRASH,
     BagJob,
     JobResult,
@@ -151,8 +152,10 @@ class _Progress:
 
     LOG_EVERY_S = 10.0
 
-    def __init__(self, total: int, enabled: bool, desc: str = "sentinel batch") -> None:
+    def __init__(self, total: int, enabled: bool, desc: str = "sentinel batch",
+                 rate: bool = True) -> None:
         self.total = total
+        self.show_rate = rate
         self.enabled = enabled
         self.t0 = time.perf_counter()
         self.last_log = self.t0
@@ -170,8 +173,8 @@ class _Progress:
         return self.scans / max(time.perf_counter() - self.t0, 1e-9)
 
     def line(self) -> str:
-        return (f"{self.done}/{self.total} bags, {self.failed} failed, "
-                f"{self._rate():,.0f} scans/s")
+        rate = f", {self._rate():,.0f} scans/s" if self.show_rate else ""
+        return f"{self.done}/{self.total} bags, {self.failed} failed{rate}"
 
     def update(self, res: JobResult) -> None:
         self.done += 1
@@ -180,8 +183,8 @@ class _Progress:
         if not self.enabled:
             return
         if self.bar is not None:
-            self.bar.set_postfix_str(f"{self._rate():,.0f} scans/s, {self.failed} failed",
-                                     refresh=False)
+            rate = f"{self._rate():,.0f} scans/s, " if self.show_rate else ""
+            self.bar.set_postfix_str(f"{rate}{self.failed} failed", refresh=False)
             self.bar.update(1)
             if res.status != "ok":
                 self.bar.write(f"sentinel batch: {res.name}: {res.error}", file=sys.stderr)
@@ -361,7 +364,7 @@ def _run_tasks(
                             pure=False)
         by_key[fut.key] = job
         futures.append(fut)
-    bar = _Progress(len(jobs), progress, desc)
+    bar = _Progress(len(jobs), progress, desc, rate=fn is run_job)
     try:
         for fut in as_completed(futures):
             job = by_key[fut.key]
@@ -386,7 +389,7 @@ def _record_crash(job: BagJob, exc: BaseException) -> JobResult:
     with contextlib.suppress(OSError):
         Path(job.out_dir).mkdir(parents=True, exist_ok=True)
         write_json_atomic(Path(job.out_dir) / ERROR, {
-            "format": 1, "name": job.name, "source": job.source, "robot": job.robot,
+            "format": FORMAT, "name": job.name, "source": job.source, "robot": job.robot,
             "error": message, "kind": KIND_CRASH, "input": {}, "config_hash": job.config_hash,
             "host": socket.gethostname(), "finished_at": time.time(),
         })

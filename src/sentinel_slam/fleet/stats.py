@@ -10,7 +10,8 @@ Definitions (documented in the README's batch section):
 - `states`: share of verdicts per gate state (they sum to 1); `counts`: the same as numbers.
 - `r_mean` / `r_min`: over scans only (a watchdog tick has R = 0 by definition, counted apart).
 - A stretch is a maximal run of consecutive non-pass verdicts: `start` / `end` are the stamps
-  (s) of its first and last verdict, `n` its verdicts, `min_r` the smallest R in it.
+  (s) of its first and last verdict, `offset_s` its start from the bag's first verdict, `n` its
+  verdicts, `min_r` the smallest R in it.
 - `unreliability`: share of non-pass verdicts (1 - states.pass).
 """
 
@@ -63,7 +64,8 @@ def _read_columns(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], list[s
 def stretches(stamps: np.ndarray, r: np.ndarray, non_pass: np.ndarray) -> list[dict[str, Any]]:
     """All maximal runs of consecutive non-pass verdicts, worst (longest) first.
 
-    Each is {"start", "end" (s), "duration_s", "n", "min_r"}; ties in duration are broken by
+    Each is {"start", "end" (stamps, s), "offset_s" (start from the first verdict, s),
+    "duration_s", "n", "min_r"}; ties in duration are broken by
     the number of verdicts, then by the lower minimum R, then by time.
     """
     if non_pass.size == 0:
@@ -77,6 +79,7 @@ def stretches(stamps: np.ndarray, r: np.ndarray, non_pass: np.ndarray) -> list[d
             {
                 "start": float(stamps[s]),
                 "end": float(stamps[e]),
+                "offset_s": float(stamps[s] - stamps[0]),
                 "duration_s": float(stamps[e] - stamps[s]),
                 "n": int(e - s + 1),
                 "min_r": float(np.min(r[s : e + 1])),

@@ -148,14 +148,14 @@ def _num(x: Any, fmt: str = ".3f") -> str:
 
 
 def _stretch_rows(stretches: Sequence[dict[str, Any]], with_bag: bool) -> list[str]:
-    head = "| " + ("bag | robot | " if with_bag else "") + "start (s) | end (s) | duration (s) | " \
-           "verdicts | min R |"
+    head = "| " + ("bag | robot | " if with_bag else "") + "from (s into the bag) | " \
+           "duration (s) | verdicts | min R | stamps (s) |"
     sep = "|" + "---|" * (7 if with_bag else 5)
     rows = [head, sep]
     for s in stretches:
         lead = f"| {s['bag']} | {s['robot']} " if with_bag else ""
-        rows.append(f"{lead}| {s['start']:.3f} | {s['end']:.3f} | {s['duration_s']:.2f} | "
-                    f"{s['n']} | {_num(s['min_r'])} |")
+        rows.append(f"{lead}| {s['offset_s']:.1f} | {s['duration_s']:.1f} | {s['n']} "
+                    f"| {_num(s['min_r'])} | {s['start']:.3f}-{s['end']:.3f} |")
     return rows
 
 
@@ -200,13 +200,14 @@ def render_markdown(doc: dict[str, Any], figures: Sequence[str] = ()) -> str:
         lines += [f"The {MD_MAX_BAGS} least reliable of {len(ranking)} (all in fleet.json).", ""]
     lines += [
         "| rank | bag | robot | scans | pass | degraded | reject | timeouts | mean R | min R | "
-        "worst stretch (s) |",
+        "worst stretch (s into the bag) |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for item in ranking[:MD_MAX_BAGS]:
         b = doc["bags"][item["bag"]]
         worst = b["worst_stretches"][0] if b["worst_stretches"] else None
-        wtxt = f"{worst['start']:.1f}-{worst['end']:.1f}" if worst else "-"
+        wtxt = (f"{worst['offset_s']:.1f}-{worst['offset_s'] + worst['duration_s']:.1f}"
+                if worst else "-")
         lines.append(
             f"| {item['rank']} | {b['name']} | {b['robot']} | {b['scans']} "
             f"| {_pct(b['states']['pass'])} | {_pct(b['states']['degraded'])} "
