@@ -189,6 +189,25 @@ def _gather(
     return raw
 
 
+_TABLES: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _median_tables(window: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lo, hi) position of the middle value(s) in a sorted row by its valid count, and the
+    flat offset of each of n rows. Valid values sort last, so with c of them the middle ones
+    sit at w2 - c + (c - 1) // 2 and w2 - c + c // 2; a row without any (c = 0) reads its own
+    last entry, which the caller masks."""
+    w2 = window * window
+    tables = _TABLES.get(window)
+    if tables is None or tables[2].shape[0] < n:
+        c = np.arange(w2 + 1)
+        first = w2 - np.maximum(c, 1)
+        size = max(n, 4096)
+        tables = (first + (c - 1) // 2 * (c > 0), first + c // 2, np.arange(size) * w2)
+        _TABLES[window] = tables
+    return tables[0], tables[1], tables[2][:n]
+
+
 def _row_counts(mask: np.ndarray) -> np.ndarray:
     """Per-row count of an (n, k) bool mask (a small integer matmul beats sum(axis=1) here)."""
     k = mask.shape[1]
@@ -207,7 +226,6 @@ def window_median(
     values a, b in mm (a == b for odd counts) is the correctly rounded median_mm / 1000.
     """
     n = rows.shape[0]
-    w2 = window * window
     if n == 0:
         return np.zeros(0), np.zeros(0, dtype=bool)
     if encoding == "16UC1":
@@ -221,13 +239,10 @@ def window_median(
         count = _row_counts(ok)
         key = np.where(ok, raw, -np.inf)  # invalid sorts first
     key.sort(axis=1, kind="stable")  # timsort beats introsort on these tiny rows
-    count = count.astype(np.intp)
-    # the valid values are the last `count` of each sorted row; pick the middle one(s)
-    # (rows without a valid pixel read their own last entries: harmless, masked by the caller)
-    first = np.arange(w2, (n + 1) * w2, w2) - np.maximum(count, 1)
+    lo_at, hi_at, row_start = _median_tables(window, n)
     flat = key.reshape(-1)
-    a = flat[first + ((count - 1) >> 1)].astype(np.float64)
-    a += flat[first + (count >> 1)]  # lo == hi for odd counts, where (a + a) / 2 == a exactly
+    a = flat.take(row_start + lo_at.take(count)).astype(np.float64)
+    a += flat.take(row_start + hi_at.take(count))  # lo == hi for odd counts: (a + a) / 2 == a
     a /= 2000.0 if encoding == "16UC1" else 2.0
     return a, count > 0
 
