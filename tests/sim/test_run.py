@@ -155,3 +155,41 @@ def test_mirror_breaks_agreement_where_the_camera_sees_it():
     rc_m = np.array([v.r_cross for v in _score(run, p)])
     rc_c = np.array([v.r_cross for v in _score(clean, p)])
     assert rc_m[10:].min() < rc_c[10:].min() - 0.05
+
+
+def test_x4_preset_reports_no_return_as_zero_in_its_own_frame():
+    w = builtin_world("arena").with_duration(1.0).with_sensors(lidar_preset="ydlidar_x4",
+                                                                depth_enabled=False)
+    run = simulate_run(w, 0, 0)
+    s = run.scans[0]
+    assert s.n_beams == 500
+    assert s.frame == "laser_frame"
+    assert s.range_min == pytest.approx(0.12)
+    assert np.all(np.isfinite(s.ranges))            # 0.0, never inf
+    assert np.any(s.ranges == 0.0)                  # cardboard drops some returns
+    assert run.camera is None
+    assert run.depth_frames == []
+    assert {t.source for t in run.tf_static} == {"laser_frame"}
+
+
+def test_depth_model_switch_selects_the_reflective_optics():
+    w = builtin_world("arena", "mirror")
+    lib = w.materials
+    paper = lib["mirror"].band("ir850", "paper").probabilities(0.3)
+    lit = lib["mirror"].band("ir850", "").probabilities(0.3)
+    assert paper[0] > 0.9
+    assert lit[2] > 0.5
+    assert lib["glass"].band("ir850", "paper") is lib["glass"].band("ir850", "")
+    run = simulate_run(w.with_duration(1.0).with_sensors(depth_model="literature"), 0, 0)
+    assert run.depth_model == "literature"
+    assert run.metadata()["sentinel_sim.depth_model"] == "literature"
+
+
+def test_visible_stereo_sees_glass_that_ir_sees_through():
+    lib = builtin_world("arena").materials
+    assert lib["glass"].band("visible").probabilities(0.5)[0] > 0.5      # a surface
+    assert lib["glass"].band("ir850").probabilities(0.5)[1] > 0.5        # transmitted
+    w = builtin_world("arena", "glass").with_duration(0.5).with_sensors(
+        depth_preset="stereo_visible_640x360")
+    run = simulate_run(w, 0, 0)
+    assert run.depth_frames[0].image.shape == (360, 640)
