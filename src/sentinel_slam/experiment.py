@@ -33,7 +33,7 @@ from .analysis.tiles import TileMap, interpolate_xy
 from .core import CrossModalScorer, Engine, score_geometric
 from .errors import InputError
 from .params import Params, params_to_dict
-from .types import DepthFrame, Scan, VerdictKind
+from .types import VerdictKind
 
 __all__ = [
     "CONDITIONS",
@@ -46,6 +46,7 @@ __all__ = [
     "run_experiment",
     "run_one",
     "run_tasks",
+    "write_outputs",
 ]
 
 CONDITIONS: tuple[str, ...] = ("clean", "glass", "mirror", "shining", "mixed")
@@ -148,10 +149,12 @@ def plan(config: ExperimentConfig, params: Params, bag_dir: Path | None = None) 
 
 
 def load_sim_world(name: str, condition: str, duration_s: float | None):
+    """A built-in world with `condition` applied. `duration_s` shortens arena runs only: the
+    corridor scenario keeps its own timeline (normal, acrylic, recovery phases)."""
     from .sim import builtin_world
 
     world = builtin_world(name, condition=None if name == CORRIDOR else condition)
-    if duration_s is not None:
+    if duration_s is not None and name != CORRIDOR:
         world = world.with_duration(duration_s)
     return world
 
@@ -162,32 +165,25 @@ def tilemap_of(world) -> TileMap:
 
 
 def _feed(engine: Engine, run) -> list:
-    """Every event in time order; watchdog ticks driven by message time, as offline."""
+    """Scans and depth frames in time order (depth first on a tie, as `SimRun.events()`).
+
+    Only scans and depth frames reach the engine; the other topics would only call
+    `advance`, which changes when watchdog ticks are emitted but not their stamps, values or
+    order, since every tick due before a scan is emitted before that scan anyway.
+    """
+    scans, frames = run.scans, run.depth_frames
+    st = np.array([s.stamp_ns for s in scans] + [f.stamp_ns for f in frames], dtype=np.int64)
+    kind = np.concatenate([np.ones(len(scans), np.int8), np.zeros(len(frames), np.int8)])
+    idx = np.concatenate([np.arange(len(scans)), np.arange(len(frames))])
     verdicts: list = []
-    for topic, stamp_ns, value in run.events():
-        if isinstance(value, Scan):
-            verdicts.extend(engine.feed_scan(value))
-        elif isinstance(value, DepthFrame):
-            verdicts.extend(engine.advance(stamp_ns))
-            engine.feed_depth(value)
+    for o in np.lexsort((idx, kind, st)).tolist():
+        if kind[o]:
+            verdicts.extend(engine.feed_scan(scans[idx[o]]))
         else:
-            verdicts.extend(engine.advance(stamp_ns))
-        del topic
+            verdicts.extend(engine.advance(int(st[o])))
+            engine.feed_depth(frames[idx[o]])
     verdicts.extend(engine.finish(run.end_ns))
     return verdicts
-
-
-def _failure_masks(run, world) -> list[np.ndarray]:
-    """Per scan: which beams' first surface is a failure material (glass, mirror, foil)."""
-    fail_wall = np.asarray(world.failure_wall_mask(), dtype=bool)
-    out = []
-    for surf in run.beam_surfaces:
-        s = np.asarray(surf)
-        m = np.zeros(s.shape, dtype=bool)
-        hit = s >= 0
-        m[hit] = fail_wall[s[hit]]
-        out.append(m)
-    return out
 
 
 def _phase_at(world, t_rel_s: np.ndarray) -> np.ndarray:
@@ -197,11 +193,11 @@ def _phase_at(world, t_rel_s: np.ndarray) -> np.ndarray:
     return out
 
 
-def _laser_pose(world, pose) -> tuple[tuple[float, float], float]:
-    mx, my, _ = world.lidar.mount.xyz
-    myaw = world.lidar.mount.rpy[2]
+def _sensor_pose(mount, pose) -> tuple[tuple[float, float], float]:
+    """World (x, y) and yaw of a sensor mounted at `mount` on the base pose `pose`."""
+    mx, my, _ = mount.xyz
     c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-    return (pose.x + c * mx - s * my, pose.y + s * mx + c * my), pose.yaw + myaw
+    return (pose.x + c * mx - s * my, pose.y + s * mx + c * my), pose.yaw + mount.rpy[2]
 
 
 def _scan_view(task: RunTask, run, world, table: VerdictTable, scan_rows: np.ndarray,
@@ -227,14 +223,21 @@ def _scan_view(task: RunTask, run, world, table: VerdictTable, scan_rows: np.nda
         if not isinstance(comp, str):
             compared[comp.beam] = True
             agree[comp.beam] = comp.agree
-    xy, yaw = _laser_pose(world, run.scan_poses[k])
+    pose = run.scan_poses[k]
+    xy, yaw = _sensor_pose(world.lidar.mount, pose)
+    cam_xy, cam_yaw = _sensor_pose(world.depth.mount, pose)
+    hfov = None
+    if run.camera is not None:
+        hfov = 2.0 * math.atan((run.camera.width / 2.0) / run.camera.fx)
     return ScanView(
         condition=task.condition, trial=task.trial, tile=str(table.tile[pick]),
-        stamp_s=(scan.stamp_ns - world.start_stamp_ns) * 1e-9, laser_xy=xy, laser_yaw=yaw,
+        stamp_s=(scan.stamp_ns - run.start_ns) * 1e-9, laser_xy=xy, laser_yaw=yaw,
         angles=scan.angles(), ranges=scan.ranges.astype(np.float64), valid=valid,
         compared=compared, agree=agree, r_geo=float(table.r_geo[pick]),
         r_cross=float(table.r_cross[pick]), r=float(table.r[pick]),
         fail_share=float(table.fail_share[pick]),
+        failure=run.failure_beams()[k], camera_xy=cam_xy, camera_yaw=cam_yaw,
+        camera_hfov_rad=hfov,
     )
 
 
@@ -270,10 +273,10 @@ def run_one(task: RunTask) -> RunOutput:
         gt = run.ground_truth
         x[wd], y[wd] = interpolate_xy(stamps[wd], gt.stamp_ns, gt.x, gt.y)
     if task.world == CORRIDOR:
-        tiles = _phase_at(world, (stamps - world.start_stamp_ns) * 1e-9)
+        tiles = _phase_at(world, (stamps - run.start_ns) * 1e-9)
     else:
         tiles = tilemap_of(world).assign(x, y)
-    reach = reachability_columns(run.scans, _failure_masks(run, world), params.geometric)
+    reach = reachability_columns(run.scans, list(run.failure_beams()), params.geometric)
     extras = {}
     for name, col in reach.items():
         full = np.full(len(verdicts), np.nan)
@@ -287,7 +290,7 @@ def run_one(task: RunTask) -> RunOutput:
         "n_depth": len(run.depth_frames),
         "sim_s": t_sim,
         "score_s": time.perf_counter() - t1,
-        "depth_model": getattr(world.depth, "model", None),
+        "depth_model": run.depth_model,
         "counters": engine.counters.as_dict(),
     }
     return RunOutput(task=task, table=table, view=view, info=info)
@@ -421,13 +424,15 @@ def write_outputs(result: ExperimentResult, out_dir: Path) -> list[str]:
     write_pertile_csv(result.stats, out_dir / "pertile.csv")
     world = load_sim_world(ARENA, cfg.conditions[0], cfg.duration_s)
     tm = tilemap_of(world)
+    walls = {c: arena_walls(load_sim_world(ARENA, c, cfg.duration_s), tm)
+             for c in cfg.conditions}
     corridor = None
     if len(result.corridor_table):
         cw = load_sim_world(CORRIDOR, CORRIDOR, cfg.duration_s)
         corridor = (result.corridor_table, {p.name: (p.start_s, p.end_s) for p in cw.phases},
                     cw.start_stamp_ns)
     figures = write_figures(
-        out_dir, result.stats, result.table, tm, arena_walls(world, tm), result.views,
+        out_dir, result.stats, result.table, tm, walls, result.views,
         world.start_stamp_ns, (result.params.gate.pass_above, result.params.gate.reject_below),
         corridor=corridor, path_xy=np.asarray(world.path.waypoints),
     )

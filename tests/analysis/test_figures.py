@@ -37,7 +37,7 @@ def test_grid_and_map(tmp_path):
     ax = fig.add_subplot(1, 2, 1)
     plot_reliability_grid(ax, {"glass": cs}, PAPER_TILES,
                           paper={"glass": PAPER_TABLE["glass"]["tiles"]})
-    assert len(ax.patches) == 10
+    assert len(ax.patches) == 20  # a cell and a paper-state swatch per tile
     assert any(txt.get_text() == ".24" or txt.get_text().startswith("paper")
                for txt in ax.texts)
     tm = TileMap.from_rects({f"T{i + 1}": (0.62 * (i % 3), 0.62 * (i // 3),
@@ -79,7 +79,7 @@ def test_scan_view(tmp_path):
     ax = fig.add_subplot()
     plot_scan_view(ax, view, WALLS)
     legend = [h.get_label() for h in ax.get_legend_handles_labels()[0]]
-    assert any("(40)" in s for s in legend)   # invalid
-    assert any("(20)" in s for s in legend)   # disagree
+    assert any(s.endswith(": 40") for s in legend)   # invalid
+    assert any(s.endswith(": 20") for s in legend)   # disagree
     save_figure(fig, tmp_path / "scan.png")
     assert _is_png(tmp_path / "scan.png")

@@ -69,7 +69,9 @@ class ScanView:
 
     `laser_xy`/`laser_yaw` is the laser's pose in the world frame; `angles`/`ranges` the beams;
     `valid` the geometric valid mask; `compared`/`agree` the cross-modal comparison per beam
-    (False where not comparable). Scores are the verdict's.
+    (False where not comparable). Scores are the verdict's. `failure` (optional) marks the
+    beams whose first surface was a failure material; `camera_*` place the depth camera's
+    horizontal field of view (None: not drawn).
     """
 
     condition: str
@@ -87,6 +89,10 @@ class ScanView:
     r_cross: float
     r: float
     fail_share: float = float("nan")
+    failure: np.ndarray | None = None  # beam met a failure surface first
+    camera_xy: tuple[float, float] = (0.0, 0.0)
+    camera_yaw: float = 0.0
+    camera_hfov_rad: float | None = None
 
 
 def new_figure(width_in: float, height_in: float, dpi: int = 120) -> Figure:
@@ -105,6 +111,8 @@ def _fmt(v: float | None) -> str:
     if v is None:
         return "–"
     text = f"{v:.2f}"
+    if text in (f"{PASS_ABOVE:.2f}", f"{REJECT_BELOW:.2f}"):
+        text = f"{v:.3f}"  # on a state threshold two decimals would hide which side it is
     return text[1:] if text.startswith("0.") else text
 
 
@@ -131,8 +139,13 @@ def plot_reliability_grid(
                     weight="bold")
             p = (paper or {}).get(cond, {}).get(tile)
             if p is not None:
-                ax.text(j + 0.5, i + 0.78, f"paper {_fmt(p)}", ha="center", va="center",
+                ax.text(j + 0.56, i + 0.78, f"paper {_fmt(p)}", ha="center", va="center",
                         fontsize=6.5, color="#333333")
+                # The paper's state as a small swatch, so disagreements stand out.
+                ax.add_patch(Polygon(
+                    [(j + 0.08, i + 0.72), (j + 0.2, i + 0.72), (j + 0.2, i + 0.84),
+                     (j + 0.08, i + 0.84)], closed=True, facecolor=STATE_COLOURS[state_of(p)],
+                    edgecolor="#333333", lw=0.5))
     ax.set_xlim(0, len(tiles))
     ax.set_ylim(len(conds), 0)
     ax.set_xticks(np.arange(len(tiles)) + 0.5, list(tiles))
@@ -154,10 +167,10 @@ def state_legend_handles() -> list[Patch]:
     ]
 
 
-def _draw_walls(ax, walls: Sequence[Wall], lw: float = 2.5) -> None:
+def _draw_walls(ax, walls: Sequence[Wall], lw: float = 2.5, zorder: int = 3) -> None:
     for w in walls:
         ax.plot([w.x0, w.x1], [w.y0, w.y1], color=MATERIAL_COLOURS.get(w.material, "#333333"),
-                lw=lw, solid_capstyle="butt", zorder=3)
+                lw=lw, solid_capstyle="butt", zorder=zorder)
 
 
 def plot_arena_map(
@@ -179,12 +192,14 @@ def plot_arena_map(
         ax.text(cx, cy - 0.08, _fmt(v), ha="center", va="center", fontsize=9, weight="bold",
                 zorder=4)
     if path_xy is not None and len(path_xy):
-        ax.plot(path_xy[:, 0], path_xy[:, 1], color="#555555", lw=0.6, ls="--", zorder=2)
+        ax.plot(path_xy[:, 0], path_xy[:, 1], color="#ffffff", lw=0.8, ls=":", zorder=2)
     _draw_walls(ax, walls)
     ax.set_aspect("equal")
     ax.set_title(stats.condition, fontsize=10)
     ax.set_xticks([])
     ax.set_yticks([])
+    for s in ax.spines.values():
+        s.set_visible(False)
     return ax
 
 
@@ -240,8 +255,10 @@ def plot_timeseries(
 
 def plot_scan_view(ax, view: ScanView, walls: Sequence[Wall], invalid_len_m: float = 0.6):
     """The scan drawn over the world: each beam's end point coloured by what SENTINEL made of it
-    (valid and agreeing with the depth camera, valid but disagreeing, valid but not compared,
-    invalid). Invalid beams have no end point, so a short ray shows their direction."""
+    (valid and agreeing with the depth camera, valid but disagreeing, valid but outside the
+    camera's view, invalid). Invalid beams have no end point, so a short ray shows their
+    direction. Beams whose first surface was a failure material are ringed; the camera's
+    horizontal field of view is shaded."""
     x0, y0 = view.laser_xy
     ang = view.laser_yaw + view.angles
     c, s = np.cos(ang), np.sin(ang)
@@ -255,7 +272,14 @@ def plot_scan_view(ax, view: ScanView, walls: Sequence[Wall], invalid_len_m: flo
         "disagree": compared & ~agree,
         "agree": agree,
     }
-    _draw_walls(ax, walls, lw=3)
+    _draw_walls(ax, walls, lw=2.0, zorder=2)
+    if view.camera_hfov_rad is not None:
+        half = view.camera_hfov_rad / 2
+        reach = 3.5
+        arc = np.linspace(view.camera_yaw - half, view.camera_yaw + half, 30)
+        cx, cy = view.camera_xy
+        ax.fill(np.r_[cx, cx + reach * np.cos(arc)], np.r_[cy, cy + reach * np.sin(arc)],
+                color="#2e8b57", alpha=0.07, lw=0, zorder=1, label="depth camera view")
     inv = classes["invalid"]
     if np.any(inv):
         segs = np.stack(
@@ -268,21 +292,27 @@ def plot_scan_view(ax, view: ScanView, walls: Sequence[Wall], invalid_len_m: flo
     labels = {
         "agree": "valid, agrees with depth",
         "disagree": "valid, disagrees with depth",
-        "uncompared": "valid, outside camera view",
-        "invalid": f"invalid (no return; ray drawn {invalid_len_m:.1f} m)",
+        "uncompared": "valid, not compared (outside camera view)",
+        "invalid": f"invalid: no return (ray drawn {invalid_len_m:.1f} m)",
     }
     for name in ("uncompared", "agree", "disagree"):
         m = classes[name]
-        ax.scatter(x0 + rng[m] * c[m], y0 + rng[m] * s[m], s=3, color=BEAM_COLOURS[name],
-                   label=f"{labels[name]} ({np.count_nonzero(m)})", zorder=5, lw=0)
+        ax.scatter(x0 + rng[m] * c[m], y0 + rng[m] * s[m], s=4, color=BEAM_COLOURS[name],
+                   label=f"{labels[name]}: {np.count_nonzero(m)}", zorder=5, lw=0)
     ax.plot([], [], color=BEAM_COLOURS["invalid"], lw=1,
-            label=f"{labels['invalid']} ({np.count_nonzero(inv)})")
-    ax.plot([x0], [y0], marker=(3, 0, np.degrees(view.laser_yaw) - 90), ms=10, color="black",
-            zorder=6, ls="none", label="robot")
+            label=f"{labels['invalid']}: {np.count_nonzero(inv)}")
+    if view.failure is not None:
+        f = np.asarray(view.failure, dtype=bool) & valid
+        ax.scatter(x0 + rng[f] * c[f], y0 + rng[f] * s[f], s=14, facecolors="none",
+                   edgecolors="#1f3fbf", lw=0.5, zorder=6,
+                   label=f"beam met a failure surface first: {int(np.sum(view.failure))}")
+    ax.plot([x0], [y0], "o", ms=4, color="black", zorder=7, label="laser")
+    ax.annotate("", xy=(x0 + 0.25 * np.cos(view.laser_yaw), y0 + 0.25 * np.sin(view.laser_yaw)),
+                xytext=(x0, y0), arrowprops={"arrowstyle": "->", "lw": 1.2}, zorder=7)
     xs = [w.x0 for w in walls] + [w.x1 for w in walls]
     ys = [w.y0 for w in walls] + [w.y1 for w in walls]
     if xs:
-        pad = 0.3
+        pad = 0.15
         ax.set_xlim(min(xs) - pad, max(xs) + pad)
         ax.set_ylim(min(ys) - pad, max(ys) + pad)
     ax.set_aspect("equal")

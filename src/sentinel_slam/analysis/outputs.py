@@ -57,19 +57,27 @@ def write_figures(
     stats: Mapping[str, ConditionStats],
     table: VerdictTable,
     tilemap: TileMap,
-    walls: Sequence[Wall],
+    walls: Sequence[Wall] | Mapping[str, Sequence[Wall]],
     views: Mapping[str, ScanView],
     start_ns: int | Mapping[tuple[str, int], int],
     gate_thresholds: tuple[float, float],
     corridor: tuple[VerdictTable, Mapping[str, tuple[float, float]], int] | None = None,
     path_xy: np.ndarray | None = None,
 ) -> list[str]:
-    """Write every figure; `start_ns` is the run start (per (condition, trial) or shared)."""
+    """Write every figure. `walls` are shared or per condition (each condition re-materials the
+    obstacle); `start_ns` is the run start, shared or per (condition, trial)."""
     fig_dir = out_dir / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
     written: list[str] = []
     tiles = list(tilemap.names)
     conds = list(stats)
+
+    def walls_of(cond: str) -> Sequence[Wall]:
+        if isinstance(walls, Mapping):
+            return walls.get(cond, ())
+        return walls
+
+    all_walls = [w for c in conds for w in walls_of(c)]
 
     def start(cond: str, trial: int) -> int:
         if isinstance(start_ns, Mapping):
@@ -81,8 +89,8 @@ def write_figures(
     ax = fig.add_subplot()
     plot_reliability_grid(ax, stats, tiles,
                           paper={c: PAPER_TABLE[c]["tiles"] for c in conds if c in PAPER_TABLE})
-    ax.set_title("Per-tile R_geo by condition (ours; the paper's value in small print)",
-                 fontsize=10)
+    ax.set_title("Per-tile R_geo by condition: ours (colour = our state); small print: the "
+                 "paper's value, swatch = its state", fontsize=10)
     fig.legend(handles=state_legend_handles(), loc="outside lower center", ncol=4, fontsize=8,
                frameon=False)
     save_figure(fig, fig_dir / "reliability_grid.png")
@@ -93,9 +101,9 @@ def write_figures(
     fig = new_figure(2.3 * n + 0.4, 3.6)
     for i, cond in enumerate(conds):
         ax = fig.add_subplot(1, n, i + 1)
-        plot_arena_map(ax, tilemap, walls, stats[cond], path_xy=path_xy)
+        plot_arena_map(ax, tilemap, walls_of(cond), stats[cond], path_xy=path_xy)
     fig.suptitle("Spatial reliability map: per-tile R_geo on the arena plan", fontsize=11)
-    fig.legend(handles=state_legend_handles() + material_legend_handles(walls),
+    fig.legend(handles=state_legend_handles() + material_legend_handles(all_walls),
                loc="outside lower center", ncol=4, fontsize=7.5, frameon=False)
     save_figure(fig, fig_dir / "reliability_map.png")
     written.append("figures/reliability_map.png")
@@ -115,30 +123,32 @@ def write_figures(
         plot_timeseries(ax, t_s, t.r_geo, t.r_cross, t.r, t.tile, t.watchdog,
                         gate_thresholds=gate_thresholds, others_r_geo=others)
         cs = stats[cond]
+        faint = f" (faint: R_geo of the other {len(others)} trials)" if others else ""
         ax.set_title(
-            f"{cond}: trial {trials[0]} (faint: R_geo of the other {len(others)} trials) — "
+            f"{cond}: trial {trials[0]}{faint} — "
             f"R̄ = {_f(cs.mean)}, Min = {_f(cs.min)} ({cs.min_tile}), failure zone "
             f"{_f(cs.failure_zone_mean)}", fontsize=9, pad=14)
-        _band_legend(fig, ax)
+        _band_legend(fig, ax, gate_thresholds)
         save_figure(fig, fig_dir / f"timeseries_{cond}.png")
         written.append(f"figures/timeseries_{cond}.png")
 
     # 4. Scan view: one typical failure-zone scan per condition.
     order = [c for c in conds if c in views]
     if order:
-        fig = new_figure(2.9 * len(order) + 0.4, 4.4)
+        fig = new_figure(3.0 * len(order) + 0.4, 5.4)
         for i, cond in enumerate(order):
             v = views[cond]
             ax = fig.add_subplot(1, len(order), i + 1)
-            plot_scan_view(ax, v, walls)
+            plot_scan_view(ax, v, walls_of(cond))
             ax.set_title(f"{cond}, {v.tile}, t = {v.stamp_s:.1f} s\nR_geo {v.r_geo:.2f}, "
                          f"R_cross {v.r_cross:.2f}, R {v.r:.2f}"
                          + ("" if not np.isfinite(v.fail_share)
                             else f", f = {100 * v.fail_share:.0f} %"), fontsize=8)
-            ax.legend(fontsize=6, loc="upper right", markerscale=3, framealpha=0.85)
-        fig.suptitle("A typical failure-zone scan (R_geo nearest the run's failure-zone median):"
-                     " what each beam did", fontsize=10)
-        fig.legend(handles=material_legend_handles(walls), loc="outside lower center",
+            ax.legend(fontsize=5.5, loc="upper center", bbox_to_anchor=(0.5, -0.13),
+                      markerscale=1.5, frameon=False)
+        fig.suptitle("A typical failure-zone scan per condition (R_geo nearest the run's "
+                     "failure-zone median): what each beam did", fontsize=10)
+        fig.legend(handles=material_legend_handles(all_walls), loc="outside lower center",
                    ncol=5, fontsize=7.5, frameon=False)
         save_figure(fig, fig_dir / "scan_view.png")
         written.append("figures/scan_view.png")
@@ -155,7 +165,7 @@ def write_figures(
                         gate_thresholds=gate_thresholds)
         ax.set_title(f"Corridor (trial {trial}): acrylic sheets around the robot, then removed",
                      fontsize=9, pad=14)
-        _band_legend(fig, ax)
+        _band_legend(fig, ax, gate_thresholds, boundary="phase boundary")
         save_figure(fig, fig_dir / "corridor_timeseries.png")
         written.append("figures/corridor_timeseries.png")
     return written
@@ -165,14 +175,15 @@ def _f(v: float | None) -> str:
     return "–" if v is None else f"{v:.3f}"
 
 
-def _band_legend(fig, ax) -> None:
+def _band_legend(fig, ax, gate_thresholds: tuple[float, float],
+                 boundary: str = "tile boundary") -> None:
     from matplotlib.lines import Line2D
 
     handles, labels = ax.get_legend_handles_labels()
     handles += state_legend_handles()[:3]
     labels += [h.get_label() for h in state_legend_handles()[:3]]
     handles.append(Line2D([], [], color="#444444", lw=0.7, ls=":"))
-    labels.append("gate thresholds")
+    labels.append(f"gate thresholds ({', '.join(f'{t:g}' for t in gate_thresholds)})")
     handles.append(Line2D([], [], color="#555555", lw=0.6, ls="--"))
-    labels.append("tile boundary")
+    labels.append(boundary)
     fig.legend(handles, labels, loc="outside right center", fontsize=7, frameon=False)

@@ -47,12 +47,19 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
     paper = summary.get("paper", {})
     lines: list[str] = ["# SENTINEL experiment report", ""]
 
+    if cfg.get("recorded_bags") is not None:
+        bags = cfg["recorded_bags"]
+        what = (f"{len(bags)} recorded bag(s) "
+                f"({', '.join(sorted({b['pose_topic'] for b in bags}))} for the poses)")
+    else:
+        dur = cfg.get("duration_s_effective", cfg.get("duration_s"))
+        what = (f"{cfg.get('trials', '?')} simulated trial(s) per condition of {dur} s, "
+                f"seed {cfg.get('seed', '?')}")
     lines += [
-        f"World `{summary.get('world')}`; conditions {', '.join(conds) or 'none'}; "
-        f"{cfg.get('trials', '?')} trial(s) each of {cfg.get('duration_s', '?')} s; "
-        f"seed {cfg.get('seed', '?')}; parameter profile `{summary.get('profile')}` "
-        f"(resolved values in `params.yaml`). {summary.get('scans', 0)} scans scored "
-        f"({summary.get('verdicts', 0)} verdicts including watchdog ticks).",
+        f"World `{summary.get('world')}`; conditions {', '.join(conds) or 'none'}; {what}; "
+        f"parameter profile `{summary.get('profile')}` (resolved values in `params.yaml`). "
+        f"{summary.get('scans', 0)} scans scored ({summary.get('verdicts', 0)} verdicts "
+        "including watchdog ticks).",
         "",
         "Nothing in this report was tuned to match the paper: the simulation's material models "
         "and the paper's formulas and parameters produce these numbers, and a claim they do not "
