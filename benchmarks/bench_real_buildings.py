@@ -10,6 +10,7 @@ Rows per building:
 
 - ``paper``: SPEC 2 exactly.
 - ``deployment``: the shipping deployment profile, nothing learned from this building.
+- ``deployment + online adaptation``: the same with ``adaptation.enabled`` (warm-up baseline).
 - ``calibrated on <other>``: ``sentinel calibrate`` (base deployment) on the other building.
 - ``calibrated on 1st half``: calibrated on the first half of this recording (by time),
   measured on the second half only.
@@ -108,6 +109,8 @@ def main() -> int:
             ("paper", paper, None),
             ("deployment" + (" (shipping default)" if DEFAULT_PROFILE == "deployment" else ""),
              deploy, None),
+            ("deployment + online adaptation (warm-up 30 s)",
+             deploy.with_values({"adaptation.enabled": True}), None),
             (f"deployment, calibrated on {other}", cal_other.params, None),
             ("deployment, calibrated on 1st half -> 2nd half", cal_half.params, cut),
             (f"deployment, calibrated on {other} --no-tighten", cal_other_loose.params, None),
