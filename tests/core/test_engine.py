@@ -183,6 +183,13 @@ def test_set_camera_later_switches_mode():
     assert eng.feed_scan(_wall_scan(100 * MS))[0].reason == "no depth yet"
 
 
+def test_unset_camera_returns_to_lidar_only():
+    eng = _cam_engine()
+    eng.set_camera(None, None)
+    assert eng.lidar_only
+    assert eng.feed_scan(_wall_scan(0))[0].reason == "lidar-only"
+
+
 def test_set_same_camera_keeps_scorer():
     eng = _cam_engine()
     scorer = eng._scorer

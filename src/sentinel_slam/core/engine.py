@@ -117,13 +117,17 @@ class Engine:
     def extrinsic(self) -> Transform | None:
         return self._scorer.extrinsic if self._scorer is not None else None
 
-    def set_camera(self, camera: CameraModel, extrinsic: Transform) -> None:
+    def set_camera(self, camera: CameraModel | None, extrinsic: Transform | None) -> None:
         """Use `camera` (depth intrinsics) and `extrinsic` (T_cam<-laser) from now on.
 
         A model that cannot project (non-positive focal length, non-finite values, a non-rigid
         extrinsic) is accepted and makes every R_cross 0 with a reason. Setting the same model
-        again (CameraInfo arrives with every frame) keeps the per-geometry caches.
+        again (CameraInfo arrives with every frame) keeps the per-geometry caches. None for
+        either returns to LiDAR-only mode.
         """
+        if camera is None or extrinsic is None:
+            self._scorer = None
+            return
         s = self._scorer
         if (
             s is not None
