@@ -89,26 +89,37 @@ def test_bag_path_identical_to_in_memory(tmp_path, storage):
     assert res.watchdog == sum(v.kind is VerdictKind.WATCHDOG for v in ref) > 0
 
 
-def test_identity_with_simulator_run(tmp_path):
-    """DESIGN.md: a simulated run fed in memory == the same run written and scored."""
+def _sim_run(condition, dropout):
+    import dataclasses
+
     sim = pytest.importorskip("sentinel_slam.sim")
     if not hasattr(sim, "write_bag"):
         pytest.skip("simulator not available yet")
-    world = sim.builtin_world("arena", condition="glass")
-    run = sim.simulate_run(world, trial=0, seed=0)
+    world = sim.builtin_world("arena", condition=condition)
+    world = dataclasses.replace(world, duration_s=20.0)
+    if dropout is not None:
+        world = dataclasses.replace(
+            world, faults=dataclasses.replace(world.faults, dropouts=(dropout,)))
+    return sim, sim.simulate_run(world, trial=1, seed=3)
+
+
+def _as_recorded(scan):
+    """The Scan a LaserScan message carries (its float fields are float32)."""
+    return m.msg_to_scan(m.deserialize(m.serialize(m.scan_to_msg(scan)), m.MSGTYPES["scan"]))
+
+
+def _sim_identity(tmp_path, condition, dropout, recorded):
+    sim, run = _sim_run(condition, dropout)
     params = get_profile("paper")
     eng = Engine(params, run.camera, run.extrinsic)
     ref = []
-    last = None
-    for topic, stamp, value in run.events():
-        last = stamp
+    for _topic, stamp, value in run.events():
         if isinstance(value, Scan):
-            ref += eng.feed_scan(value)
+            ref += eng.feed_scan(_as_recorded(value) if recorded else value)
         elif isinstance(value, DepthFrame):
             eng.feed_depth(value)
         else:
             ref += eng.advance(stamp)
-        del topic
     bag = tmp_path / "sim"
     try:
         sim.write_bag(run, bag, storage="mcap")
@@ -118,10 +129,38 @@ def test_identity_with_simulator_run(tmp_path):
     res = score_bag(bag, None, params, csv_path=tmp_path / "v.csv", on_verdict=got.append)
     with AnyReader([bag], default_typestore=m.TYPESTORE) as r:
         end = r.end_time - 1
-    ref += eng.finish(max(end, last or end))
+    ref += eng.finish(end)
     assert res.mode == MODE_CROSS
+    assert res.scans == len(run.scans)
+    assert res.depth_used > 0
+    if dropout is not None:
+        assert res.watchdog > 0
+        assert res.gate["reject"] > 0
     assert_same_verdicts(got, ref)
     assert (tmp_path / "v.csv").read_text() == csv_text(ref)
+
+
+@pytest.mark.parametrize(
+    ("condition", "dropout"),
+    [
+        ("glass", None),
+        pytest.param("mixed", (8.0, 2.5), marks=pytest.mark.xfail(
+            strict=False,
+            reason="sim Scans carry float64 scan_time/angles/range_min while a LaserScan "
+                   "carries float32: the watchdog period differs by 1 ns (0.1 vs "
+                   "0.10000000149 s), so tick stamps drift; fix in sentinel_slam.sim",
+        )),
+    ],
+)
+def test_identity_with_simulator_run(tmp_path, condition, dropout):
+    """DESIGN.md: a simulated run fed in memory == the same run written and scored."""
+    _sim_identity(tmp_path, condition, dropout, recorded=False)
+
+
+def test_identity_with_simulator_run_as_recorded(tmp_path):
+    """The bag path reproduces in-memory feeding of exactly what the bag carries, through a
+    dropout (watchdog, REJECT and recovery) and the simulator's per-topic log offsets."""
+    _sim_identity(tmp_path, "mixed", (8.0, 2.5), recorded=True)
 
 
 def test_header_clock_offset_does_not_change_verdicts(tmp_path):

@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import struct
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -51,7 +52,6 @@ from .messages import (
     MSGTYPES,
     adapted_scan_msg,
     diagnostics_msg,
-    float32_msg,
     msg_to_camera,
     msg_to_depth,
     msg_to_scan,
@@ -360,6 +360,15 @@ def prepare(bag: BagReader, params: Params, lidar_only: bool = False) -> ScoreSe
 # --------------------------------------------------------------------------- outputs
 
 
+_CDR_LE = b"\x00\x01\x00\x00"  # CDR encapsulation header, little endian
+_F32 = struct.Struct("<f")
+
+
+def _float32_cdr(x: float) -> bytes:
+    """CDR bytes of std_msgs/Float32 (== serialize(float32_msg(x)), 15x faster)."""
+    return _CDR_LE + _F32.pack(x)
+
+
 class _Outputs:
     """The added topics of the output bag (or nothing when there is no output bag)."""
 
@@ -395,9 +404,9 @@ class _Outputs:
         msg = adapted_scan_msg(v)
         if msg is not None:
             w.write(self.adapted, bag_ns, serialize(msg))
-        w.write(self.r_geo, bag_ns, serialize(float32_msg(v.r_geo)))
-        w.write(self.r_cross, bag_ns, serialize(float32_msg(v.r_cross)))
-        w.write(self.reliability, bag_ns, serialize(float32_msg(v.r)))
+        w.write(self.r_geo, bag_ns, _float32_cdr(v.r_geo))
+        w.write(self.r_cross, bag_ns, _float32_cdr(v.r_cross))
+        w.write(self.reliability, bag_ns, _float32_cdr(v.r))
         w.write(self.diagnostics, bag_ns, serialize(diagnostics_msg(v)))
 
 
@@ -427,14 +436,24 @@ class _Stats:
         res.r_cross_mean = self.r_cross_sum / self.n if cross else math.nan
 
 
+class _NoProgress:
+    def update(self, n: int) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
 def _progress(total: int, enabled: bool | None) -> Any:
     """tqdm on stderr: forced on/off, or (None) shown on a terminal once a run passes 2 s."""
-    from tqdm import tqdm
-
     if enabled is None:
         show, delay = bool(getattr(sys.stderr, "isatty", lambda: False)()), 2.0
     else:
         show, delay = enabled, 0.0
+    if not show:
+        return _NoProgress()  # tqdm builds a multiprocessing lock even when disabled
+    from tqdm import tqdm
+
     return tqdm(
         total=total, unit="msg", unit_scale=True, desc="scoring", file=sys.stderr,
         disable=not show, delay=delay, leave=False, dynamic_ncols=True,

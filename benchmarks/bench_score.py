@@ -1,0 +1,255 @@
+"""Benchmark `sentinel score` against a plain rosbags copy of the same bag (issue 4).
+
+Builds synthetic bags like a real recording — LaserScan 1800 beams at 10 Hz, 848x480 16UC1
+depth + CameraInfo at 5 Hz, /tf_static once — of a 1-minute and a 10-minute length, then for
+each runs, in separate processes and alternating:
+
+* ``copy``:  AnyReader reads every message raw and a rosbags Writer writes it back (the
+  raw-copy recipe of notes/rosbags-and-dds.md; no deserialisation) — the I/O floor;
+* ``score``: ``sentinel score IN --out OUT --csv FILE --no-progress``.
+
+Reported: wall time (best of --repeat), ratio score/copy, real-time factor, and the peak RSS of
+each process (``os.wait4`` rusage, so each child is measured on its own).
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_score.py              # 1 and 10 minutes, mcap
+    .venv/bin/python benchmarks/bench_score.py --minutes 1 --storage sqlite3
+
+Targets (issue 4): score <= 1.5x copy, >= 100x real time, peak RSS independent of length.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "src"))
+
+from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
+
+from sentinel_slam.ros import messages as m  # noqa: E402
+from sentinel_slam.types import CameraModel, DepthFrame, Scan, Transform  # noqa: E402
+
+N_BEAMS = 1800
+SCAN_HZ = 10
+DEPTH_HZ = 5
+W, H = 848, 480
+T0 = 1_700_000_000_000_000_000
+
+COPY_SCRIPT = r"""
+import sys
+from pathlib import Path
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+ts = get_typestore(Stores.ROS2_HUMBLE)
+src, dst, storage = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3]
+plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+with AnyReader([src], default_typestore=ts) as r, \
+        Writer(dst, version=8, storage_plugin=plugin) as w:
+    conns = {}
+    for c in r.connections:
+        kw = dict(serialization_format=c.ext.serialization_format,
+                  offered_qos_profiles=c.ext.offered_qos_profiles)
+        if c.msgdef.data and c.digest:
+            conns[c.id] = w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data,
+                                           rihs01=c.digest, **kw)
+        else:
+            conns[c.id] = w.add_connection(c.topic, c.msgtype, typestore=ts, **kw)
+    n = 0
+    for c, t, d in r.messages():
+        w.write(conns[c.id], t, d)
+        n += 1
+print(n)
+"""
+
+
+def _scene(rng: np.random.Generator):
+    """Scan ranges and a matching depth image: a 6 m x 4 m room seen from off-centre, with a
+    glass-like patch (invalid beams) so every score path does work."""
+    a = -math.pi + np.arange(N_BEAMS) * (2 * math.pi / N_BEAMS)
+    c, s = np.cos(a), np.sin(a)
+    with np.errstate(divide="ignore"):
+        tx = np.where(c > 0, 4.0 / c, np.where(c < 0, -2.0 / c, np.inf))
+        ty = np.where(s > 0, 1.5 / s, np.where(s < 0, -2.5 / s, np.inf))
+    base = np.minimum(tx, ty)
+    cam = CameraModel.from_fov(W, H, math.radians(87), math.radians(58))
+    # Depth: the front wall x = 4 m in the laser frame (z forward in the optical frame).
+    depth_mm = np.full((H, W), 4000, np.uint16)
+    scans = []
+    for _ in range(16):
+        r = (base + rng.normal(0, 0.01, N_BEAMS)).astype(np.float32)
+        glass = rng.random(N_BEAMS) < 0.05
+        r[glass] = np.inf
+        scans.append(r)
+    depths = []
+    for _ in range(4):
+        d = depth_mm.astype(np.int32) + rng.integers(-15, 16, size=(H, W))
+        d[rng.random((H, W)) < 0.02] = 0
+        depths.append(d.astype(np.uint16))
+    return scans, depths, cam
+
+
+def build_bag(path: Path, minutes: float, storage: str) -> dict[str, int]:
+    rng = np.random.default_rng(0)
+    scans, depths, cam = _scene(rng)
+    laser = Transform.from_rpy((0.0, 0.0, 0.2), (0, 0, 0), "base_link", "laser")
+    camlink = Transform.from_rpy((0.0, 0.0, 0.2), (0, 0, 0), "base_link", "camera_link")
+    opt = Transform.from_rpy((0, 0, 0), (-math.pi / 2, 0, -math.pi / 2), "camera_link",
+                             "camera_depth_optical_frame")
+    n_scans = round(minutes * 60 * SCAN_HZ)
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    counts = {"scans": 0, "depth": 0}
+    with Writer(path, version=8, storage_plugin=plugin) as w:
+        c_tf = w.add_connection("/tf_static", m.MSGTYPES["tf"], typestore=m.TYPESTORE,
+                                offered_qos_profiles=[m.qos_transient_local()])
+        c_scan = w.add_connection("/scan", m.MSGTYPES["scan"], typestore=m.TYPESTORE,
+                                  offered_qos_profiles=[m.qos_sensor_data()])
+        c_img = w.add_connection("/camera/depth/image_rect_raw", m.MSGTYPES["image"],
+                                 typestore=m.TYPESTORE, offered_qos_profiles=[m.qos_sensor_data()])
+        c_info = w.add_connection("/camera/depth/camera_info", m.MSGTYPES["camera_info"],
+                                  typestore=m.TYPESTORE,
+                                  offered_qos_profiles=[m.qos_sensor_data()])
+        w.write(c_tf, T0, m.serialize(m.transforms_to_tfmsg([laser, camlink, opt], T0)))
+        period = 1_000_000_000 // SCAN_HZ
+        every = SCAN_HZ // DEPTH_HZ
+        depth_msgs = [None] * len(depths)
+        for i in range(n_scans):
+            t = T0 + 1_000_000 + i * period
+            scan = Scan(scans[i % len(scans)], -math.pi, 2 * math.pi / N_BEAMS, 0.15, 12.0,
+                        stamp_ns=t, scan_time=0.1)
+            w.write(c_scan, t + 2_000_000, m.serialize(m.scan_to_msg(scan)))
+            counts["scans"] += 1
+            if i % every == 0:
+                td = t + 20_000_000
+                k = (i // every) % len(depths)
+                img = m.depth_to_msg(DepthFrame(depths[k], "16UC1", td, cam.frame))
+                w.write(c_img, td + 3_000_000, m.serialize(img))
+                w.write(c_info, td + 3_000_000, m.serialize(m.camera_to_msg(cam, td)))
+                counts["depth"] += 1
+        del depth_msgs
+    return counts
+
+
+def run_measured(cmd: list[str]) -> tuple[float, float, str]:
+    """(wall s, peak RSS MiB, stderr tail) of one child process."""
+    t0 = time.perf_counter()
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    _, status, ru = os.wait4(p.pid, 0)
+    wall = time.perf_counter() - t0
+    out, err = p.stdout.read().decode(), p.stderr.read().decode()
+    p.stdout.close()
+    p.stderr.close()
+    p.returncode = os.waitstatus_to_exitcode(status)
+    if p.returncode != 0:
+        raise RuntimeError(f"{cmd[:3]} failed ({p.returncode}): {err[-2000:]}")
+    return wall, ru.ru_maxrss / 1024.0, (out + err).strip()
+
+
+def _inner_wall(summary: str) -> float:
+    """The scoring time `sentinel score` reports itself (no interpreter start-up)."""
+    for line in summary.splitlines():
+        if line.startswith("time "):
+            return float(line.split()[1])
+    return math.nan
+
+
+def bench(path: Path, storage: str, repeat: int, work: Path) -> dict[str, float]:
+    sentinel = [sys.executable, "-m", "sentinel_slam", "score", str(path), "--no-progress"]
+    keys = ("copy", "score", "score_inner", "csvonly", "csvonly_inner")
+    runs: dict[str, list[float]] = {k: [] for k in keys}
+    rss: dict[str, list[float]] = {k: [] for k in ("copy", "score", "csvonly")}
+    summary = ""
+    for k in range(repeat):
+        for what in ("copy", "score", "csvonly"):
+            out, csv = work / f"{what}_{k}", work / f"{what}_{k}.csv"
+            if what == "copy":
+                cmd = [sys.executable, "-c", COPY_SCRIPT, str(path), str(out), storage]
+            elif what == "score":
+                cmd = [*sentinel, "--out", str(out), "--csv", str(csv)]
+            else:
+                cmd = [*sentinel, "--csv", str(csv)]
+            wall, peak, text = run_measured(cmd)
+            runs[what].append(wall)
+            rss[what].append(peak)
+            if what != "copy":
+                runs[f"{what}_inner"].append(_inner_wall(text))
+            if what == "score":
+                summary = text
+            shutil.rmtree(out, ignore_errors=True)
+            csv.unlink(missing_ok=True)
+    res: dict[str, object] = {f"{k}_s": min(v) for k, v in runs.items()}
+    res.update({f"{k}_rss_mib": max(v) for k, v in rss.items()})
+    res.update({f"{k}_runs": v for k, v in runs.items()})
+    res["summary"] = summary
+    return res
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--minutes", type=float, nargs="+", default=[1.0, 10.0])
+    ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--workdir", type=Path, default=None)
+    ap.add_argument("--json", type=Path, default=None, help="also write the results here")
+    args = ap.parse_args()
+
+    work = Path(tempfile.mkdtemp(prefix="bench_score_", dir=args.workdir))
+    results = []
+    try:
+        for minutes in args.minutes:
+            bag = work / f"bag_{minutes:g}min"
+            t0 = time.perf_counter()
+            counts = build_bag(bag, minutes, args.storage)
+            size = sum(f.stat().st_size for f in bag.iterdir()) / 2**20
+            print(f"built {bag.name}: {counts['scans']} scans, {counts['depth']} depth frames, "
+                  f"{size:.0f} MiB in {time.perf_counter() - t0:.1f} s", flush=True)
+            r = bench(bag, args.storage, args.repeat, work)
+            r.update(minutes=minutes, storage=args.storage, bag_mib=size, **counts)
+            r["ratio"] = r["score_s"] / r["copy_s"]
+            r["realtime_x"] = minutes * 60 / r["score_s"]
+            r["csvonly_realtime_x"] = minutes * 60 / r["csvonly_s"]
+            results.append(r)
+            print(f"  copy          {r['copy_s']:7.2f} s  peak RSS {r['copy_rss_mib']:6.0f} MiB")
+            print(f"  score         {r['score_s']:7.2f} s  peak RSS {r['score_rss_mib']:6.0f} MiB"
+                  f"  {r['ratio']:.2f}x copy, {r['realtime_x']:.0f}x real time"
+                  f" (in-process {r['score_inner_s']:.2f} s)")
+            print(f"  score CSV only{r['csvonly_s']:7.2f} s  peak RSS "
+                  f"{r['csvonly_rss_mib']:6.0f} MiB  {r['csvonly_realtime_x']:.0f}x real time",
+                  flush=True)
+            shutil.rmtree(bag, ignore_errors=True)
+        print()
+        print("| bag | storage | MiB | copy s | score s | score/copy | real time | in-process s "
+              "| CSV-only s (real time) | RSS MiB copy / score / CSV-only |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
+        for r in results:
+            print(f"| {r['minutes']:g} min | {r['storage']} | {r['bag_mib']:.0f} | "
+                  f"{r['copy_s']:.2f} | {r['score_s']:.2f} | {r['ratio']:.2f}x | "
+                  f"{r['realtime_x']:.0f}x | {r['score_inner_s']:.2f} | "
+                  f"{r['csvonly_s']:.2f} ({r['csvonly_realtime_x']:.0f}x) | "
+                  f"{r['copy_rss_mib']:.0f} / {r['score_rss_mib']:.0f} / "
+                  f"{r['csvonly_rss_mib']:.0f} |")
+        if results:
+            print()
+            print(results[-1]["summary"])
+        if args.json:
+            args.json.write_text(json.dumps(results, indent=2))
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
