@@ -14,6 +14,7 @@ Every process is started here with bounded timeouts and killed in teardown.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -233,3 +234,80 @@ def test_dropout_and_recovery(glass_bag, params_file, tmp_path):
     assert [v["gate"] for v in resumed[:9]] == ["reject"] * 9
     assert resumed[9]["gate"] == "pass"
     assert all(float(v["r"]) > 0.6 for v in resumed[:10])
+
+
+@pytest.fixture(scope="module")
+def sim_glass_bag(tmp_path_factory):
+    sim = pytest.importorskip("sentinel_slam.sim")
+    run = sim.simulate_run(sim.builtin_world("arena", condition="glass"), trial=0, seed=0)
+    path = tmp_path_factory.mktemp("sim") / "glass_00"
+    sim.write_bag(run, path, storage="mcap")
+    return path
+
+
+def _bag_scans(path: Path, lo_s: float, hi_s: float) -> dict[int, bytes]:
+    from rosbags.highlevel import AnyReader
+
+    from sentinel_slam.ros import messages as m
+
+    out = {}
+    with AnyReader([path], default_typestore=m.TYPESTORE) as r:
+        t0 = r.start_time
+        conns = [c for c in r.connections if c.topic == "/scan"]
+        for c, t, raw in r.messages(connections=conns):
+            if t0 + lo_s * 1e9 <= t <= t0 + hi_s * 1e9:
+                msg = m.deserialize(raw, c.msgtype)
+                out[m.stamp_ns(msg.header.stamp)] = msg.ranges.tobytes()
+    return out
+
+
+def test_simulated_glass_run_matches_offline(sim_glass_bag, params_file, tmp_path):
+    """A window of a simulated glass run (`sentinel simulate` data) through replay -> live:
+    same R_geo / R_cross / R / gate as `sentinel score` on the whole bag, and /scan_adapted
+    passes PASS scans through bit-identical."""
+    lo, hi = 18.0, 26.0
+    domain = domain_for(3)
+    c = _collector(domain)
+    c.start()
+    try:
+        with processes() as procs:
+            live = Proc(["live", "--loopback", "--domain-id", str(domain), "--params",
+                         str(params_file), "--duration", "60"], tmp_path / "live.log")
+            procs.append(live)
+            assert live.wait_for("subscribed to", 20), live.output()
+            assert _until(lambda: c.readers["adapted"].matched and c.readers["diag"].matched, 10)
+            replay = Proc(["replay", str(sim_glass_bag), "--loopback", "--domain-id",
+                           str(domain), "--start-at", str(lo), "--stop-at", str(hi), "--wait",
+                           "10", "--quiet"], tmp_path / "replay.log")
+            procs.append(replay)
+            assert replay.wait(40) == 0, replay.output()
+            time.sleep(0.3)
+            assert live.terminate(10) == 0, live.output()
+    finally:
+        c.stop()
+        c.graph.close()
+    bag_scans = _bag_scans(sim_glass_bag, lo, hi)
+    offline = []
+    score_bag(sim_glass_bag, None, get_profile("paper"), on_verdict=offline.append)
+    ref = {v.stamp_ns: v for v in offline if v.kind is VerdictKind.SCAN}
+    diags = [d for d in _sentinel(c.decoded("diag")) if diag_values(d)["kind"] == "scan"]
+    assert len(diags) >= 0.95 * len(bag_scans)
+    received_depth = int(diag_values(diags[-1])["depth_received"])
+    stamps = []
+    for i, d in enumerate(diags):
+        vals = diag_values(d)
+        stamp = d.header.stamp.sec * 1_000_000_000 + d.header.stamp.nanosec
+        stamps.append(stamp)
+        v = ref[stamp]
+        assert float(vals["r_geo"]) == v.r_geo
+        assert vals["gate"] == v.gate.value
+        # After the window's first depth frames both hold the same R_cross.
+        if i >= 5 and received_depth > 0:
+            assert float(vals["r_cross"]) == pytest.approx(v.r_cross, abs=1e-12)
+            assert float(vals["r"]) == pytest.approx(v.r, abs=1e-12)
+    adapted = {m_.header.stamp.sec * 1_000_000_000 + m_.header.stamp.nanosec: m_
+               for m_ in c.decoded("adapted")}
+    passed = [s for s, d in zip(stamps, diags, strict=True) if diag_values(d)["gate"] == "pass"]
+    assert passed
+    for s in passed:
+        assert adapted[s].ranges.tobytes() == bag_scans[s]

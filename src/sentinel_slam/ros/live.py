@@ -22,6 +22,7 @@ what the offline scorer sees, except for samples a best-effort link drops (count
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import signal
@@ -530,6 +531,10 @@ class LiveNode:
         self.log(f"domain {self.domain_id}, profile '{p.profile}', subscribed to {topics}"
                  f"{'' if self.core.use_camera else ' (LiDAR-only)'}")
         period = p.live.status_period_s
+        # Everything allocated so far (modules, typestore, endpoints) lives for the whole run:
+        # keep it out of the cyclic collector's full passes, which would stall a scan.
+        gc.collect()
+        gc.freeze()
         start = time.monotonic()
         next_status = start + period
         window = self.core.window_snapshot()

@@ -1,0 +1,252 @@
+"""Benchmark of the live node on loopback: latency, processing time, drops; and the codec.
+
+Three processes, as on a robot: a driver stand-in publishing /scan at 10 Hz (1800 beams,
+best effort, stamped with the host clock like sllidar/ydlidar) plus an 848x480 16UC1 depth image
+and CameraInfo at 30 fps (reliable, like realsense-ros) and /tf_static; `sentinel live
+--loopback`; and a subscriber reading /scan_adapted with slam_toolbox's QoS and /diagnostics.
+
+Measured:
+- end-to-end latency: arrival of a scan's /scan_adapted minus the scan's header stamp (the
+  driver stamps just before publishing), p50 / p99 / max;
+- node-internal processing per scan: from the scan payload's take to its /scan_adapted write,
+  as the node reports it in /diagnostics (``proc_us``);
+- drops: scans published vs scans the node received vs /scan_adapted received;
+- the serialisation paths for one 848x480 depth image and one 1800-beam scan: cyclonedds'
+  Python serializer vs rosbags' CDR codec (the raw path the node uses).
+
+    .venv/bin/python benchmarks/bench_live.py [--scans 1000] [--json out.json]
+
+Targets (issue 6): node-internal p99 < 2 ms, end-to-end p99 < 10 ms, no scan dropped by the node.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sentinel_slam.ros import idl
+from sentinel_slam.ros import messages as m
+from sentinel_slam.ros import qos as Q
+from sentinel_slam.ros.dds import DdsGraph
+from sentinel_slam.types import CameraModel, DepthFrame, Scan, Transform
+
+N_BEAMS = 1800
+ROOM_R = 3.0
+WARMUP_SCANS = 20
+
+
+def _camera(w: int, h: int) -> CameraModel:
+    return CameraModel.from_fov(w, h, math.radians(87.0), math.radians(58.0),
+                                frame="camera_depth_optical_frame")
+
+
+def _depth(cam: CameraModel) -> np.ndarray:
+    x = (np.arange(cam.width) - cam.cx) / cam.fx
+    z = np.round(ROOM_R / np.sqrt(1 + x * x) * 1000).astype(np.uint16)
+    return np.ascontiguousarray(np.broadcast_to(z, (cam.height, cam.width)))
+
+
+def _tf() -> object:
+    base_laser = Transform.from_rpy((0.1, 0.0, 0.2), (0, 0, 0), "base_link", "laser")
+    base_cam = Transform.from_rpy((0.1, 0.0, 0.2), (0, 0, 0), "base_link", "camera_link")
+    cam_opt = Transform.from_rpy((0, 0, 0), (-math.pi / 2, 0, -math.pi / 2), "camera_link",
+                                 "camera_depth_optical_frame")
+    return m.transforms_to_tfmsg([base_laser, base_cam, cam_opt], time.time_ns())
+
+
+def _pct(a: list[float]) -> dict[str, float]:
+    x = np.asarray(a, dtype=float)
+    if x.size == 0:
+        return {"n": 0}
+    return {"n": int(x.size), "p50": float(np.percentile(x, 50)),
+            "p99": float(np.percentile(x, 99)), "max": float(x.max()), "mean": float(x.mean())}
+
+
+# --------------------------------------------------------------------------- codec
+
+
+def bench_codec(width: int, height: int, reps: int = 30) -> dict[str, dict[str, float]]:
+    cam = _camera(width, height)
+    img = _depth(cam)
+    img_msg = m.depth_to_msg(DepthFrame(img, "16UC1", 1, cam.frame))
+    a = -math.pi + np.arange(N_BEAMS) * 2 * math.pi / N_BEAMS
+    scan_msg = m.scan_to_msg(Scan(np.full(N_BEAMS, ROOM_R, np.float32), float(a[0]),
+                                  2 * math.pi / N_BEAMS, 0.15, 12.0, 1, "laser", scan_time=0.1))
+    out: dict[str, dict[str, float]] = {}
+    for name, msg, n in (("image", img_msg, reps), ("scan", scan_msg, 20 * reps)):
+        cls = idl.IDL_TYPES[msg.__msgtype__]
+        native = idl.to_idl(msg)
+        raw = bytes(native.serialize())
+        times: dict[str, list[float]] = {k: [] for k in
+                                         ("cyclone_ser", "cyclone_de", "raw_ser", "raw_de")}
+        for _ in range(n if name == "scan" else max(3, reps // 5)):
+            t0 = time.perf_counter()
+            native.serialize()
+            t1 = time.perf_counter()
+            cls.deserialize(raw)
+            t2 = time.perf_counter()
+            times["cyclone_ser"].append((t1 - t0) * 1e3)
+            times["cyclone_de"].append((t2 - t1) * 1e3)
+        for _ in range(n):
+            t0 = time.perf_counter()
+            b = m.TYPESTORE.serialize_cdr(msg, msg.__msgtype__)
+            t1 = time.perf_counter()
+            m.TYPESTORE.deserialize_cdr(b, msg.__msgtype__)
+            t2 = time.perf_counter()
+            times["raw_ser"].append((t1 - t0) * 1e3)
+            times["raw_de"].append((t2 - t1) * 1e3)
+        assert bytes(b) == raw
+        out[name] = {k: float(np.median(v)) for k, v in times.items()}
+    return out
+
+
+# --------------------------------------------------------------------------- subscriber process
+
+
+def subscriber(domain: int, ready, stop, results) -> None:
+    g = DdsGraph(domain, loopback=True)
+    adapted = g.reader("/scan_adapted", "sensor_msgs/msg/LaserScan", Q.SENSOR_DATA)
+    diag = g.reader("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", Q.DEFAULT)
+    ready.set()
+    latency_ms: dict[int, float] = {}
+    proc_us: dict[int, float] = {}
+    last_received = {"scans": 0, "depth": 0}
+    while not stop.is_set():
+        g.wait(0.01)
+        for s in adapted.take():
+            now = time.time_ns()
+            msg = m.deserialize(s.data, adapted.msgtype)
+            stamp = m.stamp_ns(msg.header.stamp)
+            latency_ms[stamp] = (now - stamp) * 1e-6
+        for s in diag.take():
+            msg = m.deserialize(s.data, diag.msgtype)
+            st = msg.status[0]
+            vals = {kv.key: kv.value for kv in st.values}
+            if st.name == "sentinel" and vals.get("kind") == "scan":
+                proc_us[m.stamp_ns(msg.header.stamp)] = float(vals.get("proc_us", "nan"))
+                last_received = {"scans": int(vals["scans_received"]),
+                                 "depth": int(vals["depth_received"])}
+    g.close()
+    results.put({"latency_ms": latency_ms, "proc_us": proc_us, "received": last_received})
+
+
+# --------------------------------------------------------------------------- driver
+
+
+def run(args: argparse.Namespace) -> dict:
+    domain = args.domain
+    tmp = Path(tempfile.mkdtemp(prefix="bench_live."))
+    params = tmp / "params.yaml"
+    params.write_text("sentinel:\n  ros__parameters:\n    live:\n      status_period_s: 10.0\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("CYCLONEDDS_URI", "ROS_DOMAIN_ID")}
+    node_log = open(tmp / "node.log", "w")  # noqa: SIM115
+    node = subprocess.Popen([sys.executable, "-m", "sentinel_slam", "live", "--loopback",
+                             "--domain-id", str(domain), "--params", str(params)],
+                            stdout=node_log, stderr=subprocess.STDOUT, env=env)
+    ctx = mp.get_context("spawn")
+    ready, stop, results = ctx.Event(), ctx.Event(), ctx.Queue()
+    sub = ctx.Process(target=subscriber, args=(domain, ready, stop, results))
+    sub.start()
+    g = DdsGraph(domain, loopback=True)
+    try:
+        cam = _camera(args.width, args.height)
+        img = _depth(cam)
+        w_scan = g.writer("/scan", "sensor_msgs/msg/LaserScan", Q.SENSOR_DATA)
+        w_depth = g.writer("/camera/depth/image_rect_raw", "sensor_msgs/msg/Image",
+                           Q.SYSTEM_DEFAULT_IMAGE)
+        w_info = g.writer("/camera/depth/camera_info", "sensor_msgs/msg/CameraInfo", Q.DEFAULT)
+        w_tf = g.writer("/tf_static", "tf2_msgs/msg/TFMessage", Q.TF_STATIC_PUB)
+        ready.wait(30)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not (w_scan.matched and w_depth.matched
+                                                   and w_info.matched):
+            time.sleep(0.05)
+        if not w_scan.matched:
+            raise SystemExit("the node did not subscribe to /scan within 30 s")
+        w_tf.publish(_tf())
+        ranges = np.full(N_BEAMS, ROOM_R, np.float32)
+        inc = 2 * math.pi / N_BEAMS
+        n_ticks = args.scans * 3
+        period_ns = round(1e9 / 30)
+        t0 = time.monotonic_ns() + 200_000_000
+        sent_scans = 0
+        late = 0
+        for k in range(n_ticks):
+            target = t0 + k * period_ns
+            while (d := target - time.monotonic_ns()) > 0:
+                time.sleep(min(d * 1e-9, 0.005))
+            if time.monotonic_ns() - target > period_ns:
+                late += 1
+            now = time.time_ns()
+            if k % 3 == 0:
+                scan = Scan(ranges, -math.pi, inc, 0.15, 12.0, now, "laser", scan_time=0.1)
+                w_scan.publish(m.scan_to_msg(scan))
+                sent_scans += 1
+            stamp = time.time_ns()
+            w_depth.publish(m.depth_to_msg(DepthFrame(img, "16UC1", stamp, cam.frame)))
+            w_info.publish(m.camera_to_msg(cam, stamp))
+        time.sleep(1.5)
+        stop.set()
+        res = results.get(timeout=30)
+        sub.join(10)
+    finally:
+        stop.set()
+        g.close()
+        node.send_signal(signal.SIGTERM)
+        try:
+            node.wait(10)
+        except subprocess.TimeoutExpired:
+            node.kill()
+        node_log.close()
+        if sub.is_alive():
+            sub.kill()
+    lat = res["latency_ms"]
+    proc = res["proc_us"]
+    stamps = sorted(lat)[WARMUP_SCANS:]
+    out = {
+        "scans_sent": sent_scans,
+        "depth_sent": n_ticks,
+        "scans_received_by_node": res["received"]["scans"],
+        "depth_received_by_node": res["received"]["depth"],
+        "scan_adapted_received": len(lat),
+        "publisher_late_ticks": late,
+        "e2e_latency_ms": _pct([lat[s] for s in stamps]),
+        "node_proc_ms": _pct([proc[s] / 1000 for s in stamps if s in proc]),
+        "node_log_tail": (tmp / "node.log").read_text().splitlines()[-3:],
+    }
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--scans", type=int, default=1000)
+    ap.add_argument("--width", type=int, default=848)
+    ap.add_argument("--height", type=int, default=480)
+    ap.add_argument("--domain", type=int, default=200 + os.getpid() % 30)
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    load0 = os.getloadavg()
+    codec = bench_codec(args.width, args.height)
+    live = run(args)
+    result = {"codec_ms": codec, "live": live, "loadavg_start": load0,
+              "loadavg_end": os.getloadavg(), "cpus": os.cpu_count(),
+              "python": sys.version.split()[0]}
+    print(json.dumps(result, indent=2))
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
