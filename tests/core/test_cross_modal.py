@@ -239,6 +239,8 @@ def test_reachability_prefilter_is_conservative(seed):
         (np.zeros((48, 64), np.uint16), "", "unknown encoding"),
         (np.zeros((48, 64), np.float32), "16UC1", "depth dtype mismatch"),
         (np.zeros((48, 64), np.uint16), "32FC1", "depth dtype mismatch"),
+        (np.zeros((48, 64), np.float16), "32FC1", "depth dtype mismatch"),
+        (np.zeros((48, 64), np.int16), "16UC1", "depth dtype mismatch"),
     ],
 )
 def test_unusable_depth_frames(image, encoding, reason):
@@ -308,3 +310,17 @@ def test_window_larger_than_band_and_image(encoding):
         ref = window_median_loop(img, encoding, int(rows[i]), int(cols[i]), 99)
         assert ok[i]
         assert med[i] == ref
+
+
+def test_window_median_float64_image_matches_loop():
+    rng = np.random.default_rng(11)
+    img = rng.uniform(0.1, 5, (30, 40))
+    img[rng.random(img.shape) < 0.3] = np.nan
+    img[rng.random(img.shape) < 0.1] = -1.0
+    rows, cols = rng.integers(0, 30, 300), rng.integers(0, 40, 300)
+    med, ok = window_median(img, "32FC1", rows, cols, 3)
+    for i in range(300):
+        ref = window_median_loop(img, "32FC1", int(rows[i]), int(cols[i]), 3)
+        assert ok[i] == (ref is not None)
+        if ref is not None:
+            assert med[i] == ref

@@ -120,7 +120,7 @@ def depth_problem(depth: DepthFrame, camera: CameraModel) -> str:
     kind, size = img.dtype.kind, img.dtype.itemsize
     if depth.encoding == "16UC1" and not (kind == "u" and size == 2):
         return REASON_DTYPE
-    if depth.encoding == "32FC1" and kind != "f":
+    if depth.encoding == "32FC1" and not (kind == "f" and size in (4, 8)):
         return REASON_DTYPE
     return ""
 
@@ -228,21 +228,29 @@ def window_median(
     n = rows.shape[0]
     if n == 0:
         return np.zeros(0), np.zeros(0, dtype=bool)
+    # Sort keys are signed integers (the fastest numpy sort for these tiny, nearly sorted
+    # rows) in which every invalid pixel is 0 and sorts before every valid one.
     if encoding == "16UC1":
         raw = _gather(image, rows, cols, window, 0)
         count = _row_counts(raw != 0)
-        key = raw.astype(np.int32)  # invalid 0 sorts before every valid value
+        key = raw.astype(np.int32)
     else:
         raw = _gather(image, rows, cols, window, np.nan)
         ok = raw > 0
         ok &= raw < np.inf
         count = _row_counts(ok)
-        key = np.where(ok, raw, -np.inf)  # invalid sorts first
-    key.sort(axis=1, kind="stable")  # timsort beats introsort on these tiny rows
+        # the bit patterns of positive IEEE floats order like the floats themselves
+        as_int = np.int32 if raw.dtype.itemsize == 4 else np.int64
+        key = np.where(ok, raw, raw.dtype.type(0)).view(as_int)
+    key.sort(axis=1)
     lo_at, hi_at, row_start = _median_tables(window, n)
     flat = key.reshape(-1)
-    a = flat.take(row_start + lo_at.take(count)).astype(np.float64)
-    a += flat.take(row_start + hi_at.take(count))  # lo == hi for odd counts: (a + a) / 2 == a
+    a = flat.take(row_start + lo_at.take(count))
+    b = flat.take(row_start + hi_at.take(count))
+    if encoding != "16UC1":
+        a, b = a.view(raw.dtype), b.view(raw.dtype)
+    a = a.astype(np.float64)
+    a += b  # lo == hi for odd counts, where (a + a) / 2 == a exactly
     a /= 2000.0 if encoding == "16UC1" else 2.0
     return a, count > 0
 
