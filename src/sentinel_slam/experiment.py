@@ -369,14 +369,11 @@ def analyse(outputs: Sequence[RunOutput], config: ExperimentConfig, params: Para
             "phases": phase_summary(ctable, [ph.name for ph in cworld.phases]),
             "depth_model": corridor[0].info.get("depth_model"),
         }
-    models = sorted({str(o.info.get("depth_model")) for o in arena})
-    depth = {
-        "model": ", ".join(models),
-        "meaning": "paper: the D435i measures mirror and foil correctly (the paper's claim); "
-        "literature: ghosts and holes on mirror and foil (librealsense reports); glass is "
-        "seen through (850 nm) in both",
-        "depth_frames_per_run": sorted({o.info.get("n_depth") for o in arena}),
-    }
+    depth = material_behaviour(
+        [load_sim_world(ARENA, c, config.duration_s) for c in config.conditions]
+        + ([load_sim_world(CORRIDOR, CORRIDOR, None)] if corridor else [])
+    )
+    depth["depth_frames_per_run"] = sorted({o.info.get("n_depth") for o in arena})
     summary = build_summary(
         stats,
         config=config.as_dict() | {"duration_s_effective": world.duration_s},
@@ -390,6 +387,45 @@ def analyse(outputs: Sequence[RunOutput], config: ExperimentConfig, params: Para
     summary["claims"] = check_claims(summary)
     views = {o.task.condition: o.view for o in arena if o.view is not None}
     return ExperimentResult(config, params, table, ctable, stats, summary, views, list(outputs))
+
+
+_INCIDENCE_DEG = (0.0, 30.0, 60.0)
+
+
+def material_behaviour(worlds: Sequence[Any]) -> dict[str, Any]:
+    """Which optics the simulated sensors used for each failure material of `worlds`: outcome
+    probabilities (diffuse, transmit, specular, scatter, drop) at 0, 30 and 60 deg incidence,
+    for the LiDAR band and the depth camera's band in the run's depth model."""
+    from .sim import DEPTH_PRESETS, LIDAR_PRESETS
+    from .sim.materials import OUTCOMES
+
+    models = sorted({w.depth.model for w in worlds})
+    mats: dict[str, Any] = {}
+    for w in worlds:
+        lidar_band = LIDAR_PRESETS[w.lidar.preset].band
+        depth_band = DEPTH_PRESETS[w.depth.preset].band
+        variant = "paper" if w.depth.model == "paper" else ""
+        for wall in w.walls:
+            m = w.materials[wall.material]
+            if not m.failure_surface or m.name in mats:
+                continue
+            theta = np.radians(_INCIDENCE_DEG)
+            entry = {}
+            for sensor, band, var in (("lidar", lidar_band, ""), ("depth", depth_band, variant)):
+                p = m.band(band, var).probabilities(theta)
+                entry[sensor] = {"band": band + (f"@{var}" if var and f"{band}@{var}" in
+                                                 m.variants else ""),
+                                 **{o: [round(float(x), 3) for x in p[:, k]]
+                                    for k, o in enumerate(OUTCOMES)}}
+            mats[m.name] = {"description": m.description, **entry}
+    return {
+        "model": ", ".join(models),
+        "meaning": "paper: the depth camera measures mirror and foil correctly (the paper's "
+        "claim); literature: ghosts and holes on mirror and foil (librealsense reports); glass "
+        "and acrylic are seen through at 850 nm in both",
+        "incidence_deg": list(_INCIDENCE_DEG),
+        "materials": mats,
+    }
 
 
 def run_experiment(

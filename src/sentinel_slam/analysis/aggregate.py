@@ -99,6 +99,7 @@ class TileStats:
     r: float | None
     gate_share: dict[str, float | None]
     fail_share: float | None = None
+    fail_lost: float | None = None
     r_geo_loss: float | None = None
     r_geo_floor: float | None = None
     r_geo_sector: float | None = None
@@ -118,6 +119,7 @@ class TileStats:
             "gate": dict(self.gate_share),
             "reachability": {
                 "fail_share": self.fail_share,
+                "fail_lost": self.fail_lost,
                 "r_geo_if_failure_beams_lost": self.r_geo_loss,
                 "r_geo_floor": self.r_geo_floor,
                 "r_geo_worst_sector": self.r_geo_sector,
@@ -218,6 +220,7 @@ def condition_stats(
                 g: (float(np.count_nonzero(gates == g)) / n if n else None) for g in GATE_STATES
             },
             fail_share=_mean(t.fail_share[m]),
+            fail_lost=_mean(t.fail_lost[m]),
             r_geo_loss=_mean(t.r_geo_loss[m]),
             r_geo_floor=_mean(t.r_geo_floor[m]),
             r_geo_sector=_mean(t.r_geo_sector[m]),

@@ -96,8 +96,8 @@ def check_claims(summary: Mapping[str, Any]) -> list[dict[str, str]]:
         else:
             diffs = {n: g[n] - c[n] for n in both}
             worst = max(both, key=lambda n: abs(diffs[n]))
-            ev = (f"largest difference {diffs[worst]:+.3f} at {worst} "
-                  f"(glass {g[worst]:.3f}, clean {c[worst]:.3f})")
+            ev = (f"largest difference {diffs[worst]:+.4f} at {worst} "
+                  f"(glass {g[worst]:.4f}, clean {c[worst]:.4f})")
             rows.append(_row(claim, crit, ev, abs(diffs[worst]) <= NEAR_CLEAN))
 
     # 3. Reflective conditions in the noise band in the failure zone.

@@ -47,15 +47,19 @@ def reachability_columns(
     params: GeometricParams,
     sectors: int = DEFAULT_SECTORS,
 ) -> dict[str, np.ndarray]:
-    """Per-scan `fail_share`, `r_geo_loss`, `r_geo_floor`, `r_geo_sector` (see module doc).
+    """Per-scan `fail_share`, `fail_lost`, `r_geo_loss`, `r_geo_floor`, `r_geo_sector`.
+
+    `fail_lost` is the share of the failure beams that came back invalid (NaN without failure
+    beams): near 1 when the surface swallows the beams, near 0 when it returns wrong ranges or
+    lets them through to a wall behind. The others: see the module docstring.
 
     `failure[i]` is a boolean mask over the beams of `scans[i]`: the beam met a failure surface.
     Scans are processed in blocks of equal beam count, so a 600-scan run costs a few numpy
     reductions over a (600, N) block.
     """
     n = len(scans)
-    out = {k: np.full(n, np.nan) for k in ("fail_share", "r_geo_loss", "r_geo_floor",
-                                            "r_geo_sector")}
+    out = {k: np.full(n, np.nan) for k in ("fail_share", "fail_lost", "r_geo_loss",
+                                            "r_geo_floor", "r_geo_sector")}
     if n == 0:
         return out
     if len(failure) != n:
@@ -74,6 +78,10 @@ def reachability_columns(
         fail = np.stack([np.asarray(failure[i], dtype=bool) for i in idx])
         lost = np.where(fail, np.inf, x)
         r_loss, v_o, _, _, _ = geometric_rows(lost, lo, hi, params.alpha, params.var_max)
+        valid = (x > lo) & (x < hi)
+        n_fail = fail.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            lost_share = np.where(n_fail > 0, (fail & ~valid).sum(axis=1) / n_fail, np.nan)
         k = max(1, min(sectors, nb))
         bounds = np.linspace(0, nb, k + 1).astype(int)
         worst = np.full(len(idx), np.inf)
@@ -83,6 +91,7 @@ def reachability_columns(
                 worst = np.minimum(worst, r_sec)
         ii = np.asarray(idx)
         out["fail_share"][ii] = fail.mean(axis=1)
+        out["fail_lost"][ii] = lost_share
         out["r_geo_loss"][ii] = r_loss
         out["r_geo_floor"][ii] = params.alpha * v_o
         out["r_geo_sector"][ii] = worst

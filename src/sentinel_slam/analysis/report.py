@@ -168,10 +168,23 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
     lines += ["## Depth camera material behaviour", ""]
     db = summary.get("depth_behaviour")
     if isinstance(db, Mapping):
-        lines += [f"- {k}: {v}" for k, v in db.items()]
+        lines += [f"Depth model used: **{db.get('model')}** — {db.get('meaning', '')}.", ""]
+        mats = db.get("materials") or {}
+        if mats:
+            inc = " / ".join(f"{a:g}°" for a in db.get("incidence_deg", []))
+            outcomes = ("diffuse", "transmit", "specular", "scatter", "drop")
+            rows = []
+            for name, m in mats.items():
+                for sensor in ("lidar", "depth"):
+                    o = m.get(sensor, {})
+                    rows.append([name, f"{sensor} ({o.get('band', '?')})",
+                                 *[" / ".join(f"{x:.2f}" for x in o.get(k, [])) for k in outcomes]])
+            lines += [f"Outcome probabilities of one interaction at {inc} incidence "
+                      "(from the simulator's material library):", ""]
+            lines += [*_table(["material", "sensor (band)", *outcomes], rows), ""]
     else:
-        lines += [str(db)]
-    lines += ["", "## Parameter profile", ""]
+        lines += [str(db), ""]
+    lines += ["## Parameter profile", ""]
     p = summary.get("params") or {}
     if p:
         geo, fus, gate = p.get("geometric", {}), p.get("fusion", {}), p.get("gate", {})
@@ -228,7 +241,7 @@ def _reachability_section(summary: Mapping[str, Any], tiles: Sequence[str]) -> l
         "",
     ]
     paper = summary.get("paper", {})
-    out_of_reach: list[str] = []
+    out_of_reach: list[dict[str, Any]] = []
     for cond, cs in conds.items():
         lines += [f"### {cond}", ""]
         rows = []
@@ -241,30 +254,42 @@ def _reachability_section(summary: Mapping[str, Any], tiles: Sequence[str]) -> l
             if pv is not None and floor is not None:
                 reach = "yes" if pv >= floor else "**no**"
                 if pv < floor:
-                    out_of_reach.append(
-                        f"{cond} {t}: paper {pv:.2f} < floor {floor:.2f} "
-                        f"(f = {rc['fail_share']:.2f}; worst sector {_v(rc['r_geo_worst_sector'])})"
-                    )
-            rows.append([t, _pct(rc["fail_share"]), _v(pt["r_geo"]),
+                    out_of_reach.append({"cond": cond, "tile": t, "paper": pv, **rc})
+            rows.append([t, _pct(rc["fail_share"]), _pct(rc.get("fail_lost")), _v(pt["r_geo"]),
                          _v(rc["r_geo_if_failure_beams_lost"]), _v(floor), _v(pv), reach,
                          _v(rc["r_geo_worst_sector"])])
-        lines += [*_table(["tile", "f (beams on failure surface)", "R_geo measured",
+        lines += [*_table(["tile", "f: beams meeting a failure surface",
+                           "of those, came back invalid", "R_geo measured",
                            "R_loss (all failure beams lost)", "R_floor (any behaviour)",
-                           "paper", "paper reachable", "worst sector R_geo"], rows), ""]
-    if out_of_reach:
-        lines += ["**Paper values out of reach of the formula in this geometry** (no material "
-                  "model can produce them while only a share f of the beams meets the failure "
-                  "surface):", ""]
-        lines += [f"- {x}" for x in out_of_reach]
-        lines += ["", "To detect these tiles the *aggregation* of the score would have to change: "
-                  "R_geo averages over the whole 360° scan, so a failure surface filling a "
-                  "quarter of it can move v by at most about a quarter. A per-sector score (the "
-                  "worst-sector column), a validity term on the sector facing the direction of "
-                  "travel, or a weight on the share of invalid beams (α larger with a steeper "
-                  "mapping) would reach reject; the paper's global formula cannot.", ""]
-    else:
+                           "paper", "paper reachable", "worst-sector R_geo"], rows), ""]
+    if not out_of_reach:
         lines += ["Every paper value is at or above the floor for its tile: the formula can in "
                   "principle produce all of them in this geometry.", ""]
+        return lines
+    lines += ["**Paper values out of reach of the formula in this geometry** (no material "
+              "behaviour can produce them while only a share f of the beams meets the failure "
+              "surface):", ""]
+    lines += [f"- {o['cond']} {o['tile']}: paper {o['paper']:.2f} < floor "
+              f"{o['r_geo_floor']:.2f} (f = {100 * o['fail_share']:.0f} %; even with every "
+              f"failure beam lost R_geo would be {o['r_geo_if_failure_beams_lost']:.2f})"
+              for o in out_of_reach]
+    sectors = [o["r_geo_worst_sector"] for o in out_of_reach
+               if o["r_geo_worst_sector"] is not None]
+    lost = [o["fail_lost"] for o in out_of_reach if o.get("fail_lost") is not None]
+    n_sector_reject = sum(v < REJECT_BELOW for v in sectors)
+    lines += ["", "What would have to change. R_geo averages over the whole 360° scan, so a "
+              "surface meeting a share f of the beams moves v by at most f: the paper's values "
+              "need a different aggregation, one that looks where the failure is."
+              + (f" A per-sector R_geo (worst of {DEFAULT_SECTORS} sectors), which sees only "
+                 f"the beams of one direction, puts {n_sector_reject} of these {len(sectors)} "
+                 f"tiles in reject here (worst-sector means {min(sectors):.2f}–"
+                 f"{max(sectors):.2f})." if sectors else ""), ""]
+    if lost:
+        lines += [f"Of the beams meeting the failure surface in these tiles, "
+                  f"{100 * min(lost):.0f}–{100 * max(lost):.0f} % came back invalid; the rest "
+                  "returned a range (a wall behind a transmitting pane, a folded ghost, a "
+                  "spurious return), which no validity- or spread-based score can tell from a "
+                  "true one without a second opinion (R_cross, or a map).", ""]
     return lines
 
 

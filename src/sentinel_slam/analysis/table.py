@@ -4,7 +4,8 @@ One row per verdict (scan or watchdog tick) in time order per run, tagged with t
 trial and tile. Columns are numpy arrays so that 30,000 rows aggregate in milliseconds and
 travel between processes as a handful of buffers instead of 30,000 Python objects.
 
-Reachability columns (`fail_share`, `r_geo_loss`, `r_geo_floor`, `r_geo_sector`) are optional
+Reachability columns (`fail_share`, `fail_lost`, `r_geo_loss`, `r_geo_floor`, `r_geo_sector`) are
+optional
 analysis extras (NaN where unknown, e.g. watchdog ticks or recorded bags); they are never
 written to `scans.csv`, whose columns are exactly `records.EXPERIMENT_COLUMNS`.
 """
@@ -27,7 +28,7 @@ __all__ = ["REASON_TIMEOUT", "VerdictTable", "concat_tables", "read_scans_csv"]
 REASON_TIMEOUT = "timeout"
 
 _FLOATS = ("r_geo", "r_cross", "r", "validity", "variance")
-_EXTRAS = ("fail_share", "r_geo_loss", "r_geo_floor", "r_geo_sector")
+_EXTRAS = ("fail_share", "fail_lost", "r_geo_loss", "r_geo_floor", "r_geo_sector")
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,6 +54,7 @@ class VerdictTable:
     reason: np.ndarray
     watchdog: np.ndarray
     fail_share: np.ndarray
+    fail_lost: np.ndarray
     r_geo_loss: np.ndarray
     r_geo_floor: np.ndarray
     r_geo_sector: np.ndarray
@@ -106,6 +108,7 @@ class VerdictTable:
             reason=get("reason", np.str_, ""),
             watchdog=get("watchdog", bool, False),
             fail_share=get("fail_share", np.float64, np.nan),
+            fail_lost=get("fail_lost", np.float64, np.nan),
             r_geo_loss=get("r_geo_loss", np.float64, np.nan),
             r_geo_floor=get("r_geo_floor", np.float64, np.nan),
             r_geo_sector=get("r_geo_sector", np.float64, np.nan),
