@@ -263,3 +263,13 @@ def test_bad_ranges_publish_nothing():
     assert v.reason == "bad ranges; lidar-only"
     assert v.adapted is None
     assert v.r == 0.0
+
+
+def test_clock_jump_back_empties_the_pairing_buffer():
+    eng = _cam_engine()
+    eng.feed_scan(_wall_scan(5000 * MS))
+    eng.feed_scan(_wall_scan(100 * MS))  # bag loop
+    eng.feed_depth(_wall_depth(5010 * MS))
+    assert eng.counters.depth_unpaired == 1
+    eng.feed_depth(_wall_depth(110 * MS))
+    assert eng.counters.depth_used == 1

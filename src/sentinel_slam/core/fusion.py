@@ -11,7 +11,7 @@ Causal pairing rule (a live node cannot wait for future frames):
   last used one (bag loop, clock reset) is used and restarts the schedule.
 - It is paired with the nearest *already fed* scan (of the last 32) whose stamp is within
   `sync_tolerance_s` of the frame's; with none, the frame is not used (and does not consume the
-  rate slot).
+  rate slot). A scan stamped before the previous one (clock jump) empties that buffer.
 - The result is held with the depth frame's stamp. A scan uses the held value if
   ``|scan stamp - held stamp| <= stale_s``; else R_cross = 0 (reason "stale cross"); before any
   R_cross, 0 (reason "no depth yet").
@@ -96,7 +96,10 @@ class ScanBuffer:
         self._items: deque[tuple[int, Scan, np.ndarray, str]] = deque(maxlen=size)
 
     def push(self, scan: Scan, valid: np.ndarray, problem: str) -> None:
-        self._items.append((int(scan.stamp_ns), scan, valid, problem))
+        stamp = int(scan.stamp_ns)
+        if self._items and stamp < self._items[-1][0]:
+            self._items.clear()  # the clock jumped back: pre-jump scans pair with nothing
+        self._items.append((stamp, scan, valid, problem))
 
     def clear(self) -> None:
         self._items.clear()
@@ -105,7 +108,10 @@ class ScanBuffer:
         """The buffered scan nearest to `stamp_ns` within tolerance (latest wins a tie)."""
         best = None
         best_dt = self.tolerance_ns + 1
-        for s, scan, valid, problem in reversed(self._items):
+        oldest = stamp_ns - self.tolerance_ns
+        for s, scan, valid, problem in reversed(self._items):  # newest first, stamps ascending
+            if s < oldest:
+                break
             dt = abs(s - stamp_ns)
             if dt < best_dt:
                 best, best_dt = (scan, valid, problem), dt
