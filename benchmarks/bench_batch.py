@@ -1,7 +1,7 @@
 """Throughput of `sentinel batch` (Dask) for 1 and 2 workers next to sequential `sentinel score`.
 
     .venv/bin/python benchmarks/bench_batch.py [--bags 8] [--duration-s 60] [--depth]
-                                               [--cli] [--workdir DIR] [--keep]
+                                               [--cli] [--repeat N] [--workdir DIR] [--keep]
 
 Builds a set of bags (each `--duration-s` of LaserScan at 10 Hz with `--beams` beams; with
 `--depth`, plus 848x480 16UC1 depth at 5 Hz, CameraInfo and /tf_static so the cross-modal path
@@ -14,11 +14,12 @@ runs), then scores the whole set:
 3. `run_batch` on a LocalCluster of 1 worker, then of 2 workers (fresh output directory each; the
    cluster start-up is reported apart from the scoring phase).
 
-Reported: scans/s of each, the 2-worker speed-up over 1 worker, and the engine's overhead for
-1 worker: scoring phase wall time over the in-process loop's, split into the worker-side
-bookkeeping (fingerprints, CSV statistics, manifest) and the rest (scheduling, serialisation,
-idle). The machine's load average is printed before and after: on a shared machine the
-2-worker number is only meaningful when the load is well under 1.
+Reported: scans/s of each, the 2-worker speed-up over 1 worker, and the engine's overhead per
+bag for 1 worker: the scoring phase's wall time not spent inside `score_bag` (measured in the
+same run, so the machine's load mostly cancels), split into the worker-side bookkeeping
+(fingerprints, CSV statistics, manifest) and the rest (scheduling, serialisation, idle). The
+machine's load average is printed before and after: on a shared machine the 2-worker number is
+only meaningful when the load is well under 1.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import argparse
 import math
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -114,6 +116,7 @@ def main() -> int:
     ap.add_argument("--cli", action="store_true", help="also time a subprocess CLI loop")
     ap.add_argument("--workdir", type=Path, default=None)
     ap.add_argument("--keep", action="store_true", help="keep the work directory")
+    ap.add_argument("--repeat", type=int, default=1, help="repeats (medians are reported)")
     args = ap.parse_args()
 
     work = args.workdir or Path(tempfile.mkdtemp(prefix="bench_batch."))
@@ -134,15 +137,19 @@ def main() -> int:
         rows = []
 
         # 1. In-process loop of score_bag.
-        seq = work / "seq"
-        shutil.rmtree(seq, ignore_errors=True)
-        seq.mkdir()
-        t = time.perf_counter()
-        scans = 0
-        for b in bags:
-            res = score_bag(b, seq / b.name, params, csv_path=seq / f"{b.name}.csv")
-            scans += res.scans
-        t_seq = time.perf_counter() - t
+        seq_times = []
+        for rep in range(args.repeat):
+            seq = work / "seq"
+            shutil.rmtree(seq, ignore_errors=True)
+            seq.mkdir()
+            t = time.perf_counter()
+            scans = 0
+            for b in bags:
+                res = score_bag(b, seq / b.name, params, csv_path=seq / f"{b.name}.csv")
+                scans += res.scans
+            seq_times.append(time.perf_counter() - t)
+            print(f"  loop of score_bag, repeat {rep + 1}: {seq_times[-1]:.2f} s")
+        t_seq = statistics.median(seq_times)
         rows.append(("loop of score_bag (in process)", t_seq, scans))
 
         # 2. Subprocess loop of the CLI.
@@ -159,41 +166,48 @@ def main() -> int:
             rows.append(("loop of `sentinel score` (subprocesses)", time.perf_counter() - t,
                          scans))
 
-        # 3. Dask, 1 and 2 workers.
+        # 3. Dask, 1 and 2 workers; one cluster per worker count, a fresh DIR per repeat.
         batch = {}
         for n in (1, 2):
-            out = work / f"batch{n}"
-            shutil.rmtree(out, ignore_errors=True)
             t = time.perf_counter()
             with open_client(workers=n) as client:
                 t_up = time.perf_counter() - t
-                res = run_batch([str(bags_dir)], out, params, client=client, progress=False,
-                                figures=False)
-            t_all = time.perf_counter() - t
-            assert res.scored == len(bags), res.failed
-            batch[n] = res
+                runs = []
+                for rep in range(args.repeat):
+                    out = work / f"batch{n}"
+                    shutil.rmtree(out, ignore_errors=True)
+                    res = run_batch([str(bags_dir)], out, params, client=client,
+                                    progress=False, figures=False)
+                    assert res.scored == len(bags), res.failed
+                    runs.append(res)
+                    print(f"  {n} worker(s), repeat {rep + 1}: scoring phase {res.seconds:.2f} s, "
+                          f"inside score_bag {res.score_seconds:.2f} s")
+            runs.sort(key=lambda r: r.seconds)
+            batch[n] = runs[(len(runs) - 1) // 2]
             rows.append((f"sentinel batch, {n} worker{'s' if n > 1 else ''} (scoring phase)",
-                         res.seconds, res.scans))
-            print(f"  {n} worker(s): cluster start-up + warm-up {t_up:.2f} s, whole run "
-                  f"{t_all:.2f} s (summary included)")
+                         batch[n].seconds, batch[n].scans))
+            print(f"  {n} worker(s): cluster start-up + worker warm-up {t_up:.2f} s")
 
         print()
-        print("| configuration | wall (s) | scans/s |")
+        med = f", median of {args.repeat}" if args.repeat > 1 else ""
+        print(f"| configuration | wall (s{med}) | scans/s |")
         print("|---|---|---|")
         for name, secs, n_scans in rows:
             print(f"| {name} | {secs:.2f} | {n_scans / secs:,.0f} |")
         one, two = batch[1], batch[2]
         print()
         print(f"2 workers / 1 worker speed-up: {one.seconds / two.seconds:.2f}x (target >= 1.7x)")
-        overhead = (one.seconds - t_seq) / t_seq
-        bookkeeping = (one.worker_seconds - one.score_seconds) / one.score_seconds
-        rest = (one.seconds - one.worker_seconds) / one.score_seconds
-        per_bag_ms = 1000 * (one.seconds - one.score_seconds) / len(bags)
-        print(f"engine overhead, 1 worker vs in-process loop: {100 * overhead:+.1f}% "
-              f"(target < 5%)")
-        print(f"  per bag: {per_bag_ms:.0f} ms over {1000 * one.score_seconds / len(bags):.0f} "
-              f"ms of scoring; worker bookkeeping {100 * bookkeeping:.1f}%, scheduling and "
-              f"idle {100 * rest:.1f}% of the scoring time")
+        # The engine's own cost, measured inside the same run (robust to the machine's load):
+        # scoring-phase wall time not spent inside score_bag, per bag.
+        per_bag = (one.seconds - one.score_seconds) / len(bags)
+        scoring = one.score_seconds / len(bags)
+        bookkeeping = (one.worker_seconds - one.score_seconds) / len(bags)
+        print(f"engine overhead per bag, 1 worker: {1000 * per_bag:.0f} ms over "
+              f"{1000 * scoring:.0f} ms of scoring = {100 * per_bag / scoring:.1f}% "
+              f"(target < 5%); of which worker bookkeeping {1000 * bookkeeping:.0f} ms, "
+              f"scheduling / serialisation / idle {1000 * (per_bag - bookkeeping):.0f} ms")
+        print(f"1 worker vs the in-process loop (different moments, load-sensitive): "
+              f"{100 * (one.seconds - t_seq) / t_seq:+.1f}%")
         print(f"load average after (1/5/15 min): {load()}")
     finally:
         if not args.keep and args.workdir is None:
