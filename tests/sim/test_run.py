@@ -193,3 +193,26 @@ def test_visible_stereo_sees_glass_that_ir_sees_through():
         depth_preset="stereo_visible_640x360")
     run = simulate_run(w, 0, 0)
     assert run.depth_frames[0].image.shape == (360, 640)
+
+
+def test_corridor_sheets_appear_and_disappear_in_the_scans():
+    w = builtin_world("corridor").with_sensors(depth_enabled=False)
+    run = simulate_run(w, 0, 0)
+    t = np.array([(s.stamp_ns - run.start_ns) * 1e-9 for s in run.scans])
+    fail = run.failure_beams().mean(axis=1)
+    assert np.all(fail[(t >= 10.0) & (t < 19.9)] == 1.0)   # the sheets surround the robot
+    assert np.all(fail[(t < 9.9) | (t >= 20.0)] == 0.0)
+    transmit = (run.beam_events == BeamEvent.TRANSMIT).mean(axis=1)
+    assert transmit[(t >= 10.0) & (t < 19.9)].mean() > 0.5  # acrylic mostly lets the beam through
+
+
+def test_the_obstacle_covers_a_small_share_of_each_scan():
+    # The geometric fact behind issue 9: from every tile the obstacle is 12-19 % of the scan.
+    w = builtin_world("arena", "glass").with_sensors(depth_enabled=False)
+    run = simulate_run(w, 0, 0)
+    share = run.failure_beams().mean(axis=1)
+    tiles = w.tiles_at(np.array([p.x for p in run.scan_poses]),
+                       np.array([p.y for p in run.scan_poses]))
+    per_tile = [share[tiles == name].mean() for name in w.tile_names]
+    assert min(per_tile) > 0.10
+    assert max(per_tile) < 0.21
