@@ -149,7 +149,8 @@ class DepthRenderer:
             sc = out == _SCATTER
             if sc.any():
                 lo, hi = self._scat_lo[seg[sc]], self._scat_hi[seg[sc]]
-                value[sc] = z[sc] * (lo + (hi - lo) * rng.random(int(sc.sum())))
+                spur = z[sc] * (lo + (hi - lo) * rng.random(int(sc.sum())))
+                value[sc] = np.where(spur >= spec.min_z_m, spur, 0.0)  # nearer than Min-Z: hole
             spc = vis & (out == _SPECULAR)
             if spc.any():
                 value[spc] = -(k + 1)  # resolved after painting, where still visible
@@ -199,7 +200,7 @@ class DepthRenderer:
         unfolded = t0 + tr.path_m
         zv = unfolded * self.cosa[cols]
         ls = np.where(tr.last_surface >= 0, tr.last_surface, 0)
-        has = np.isfinite(zv)
+        has = np.isfinite(zv) & (zv <= self.spec.max_z_m)
         zz = np.where(has, zv, 1.0)
         top = cy + (self.h - self.z_hi[ls]) * fy / zz
         bot = cy + (self.h - self.z_lo[ls]) * fy / zz
