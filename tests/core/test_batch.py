@@ -118,6 +118,6 @@ def test_empty_batch():
 
 def test_large_batch_chunks_consistently():
     # more rows than one chunk; every row identical -> identical scores
-    ranges = np.tile(np.linspace(0.5, 5.0, 64, dtype=np.float32), (1200, 1))
+    ranges = np.tile(np.linspace(0.5, 5.0, 64, dtype=np.float32), (100, 1))
     res = score_batch(ranges, range_min=0.1, range_max=10.0, angle_min=-math.pi)
     assert np.unique(res.r_geo).size == 1

@@ -25,7 +25,9 @@ from .watchdog import Watchdog
 
 __all__ = ["BatchResult", "score_batch"]
 
-_CHUNK_ROWS = 512  # bounds the float64 temporaries to a few MB per chunk
+# Rows per kernel call: the float64 temporaries (~0.5 MB at 1800 beams) stay in cache and are
+# recycled by the allocator; 512-row chunks were 3-4x slower per scan (page faults).
+_CHUNK_ROWS = 32
 
 
 @dataclass(frozen=True, eq=False)
