@@ -112,12 +112,17 @@ def write_entries(
     entries: Sequence[Entry],
     storage: str = "mcap",
     typestore: Any = None,
+    plugins: Any = None,
 ) -> Path:
-    """Write `entries` (any order) as a ROS 2 bag, version 8."""
+    """Write `entries` (any order) as a ROS 2 bag, version 8 (`plugins` replaces the Writer's
+    storage plugin table)."""
     store = typestore if typestore is not None else m.TYPESTORE
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     conns: dict[tuple[str, str], Any] = {}
-    with Writer(path, version=8, storage_plugin=plugin) as w:
+    w = Writer(path, version=8, storage_plugin=plugin)
+    if plugins is not None:
+        w.STORAGE_PLUGINS = plugins
+    with w:
         for e in entries:
             key = (e.topic, e.msgtype)
             if key not in conns:

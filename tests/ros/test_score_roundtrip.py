@@ -171,3 +171,37 @@ def test_added_topics_line_up_with_scans(tmp_path):
         assert [t for t, _ in by_topic[topic]] == diag_t
     r_vals = np.array([x.data for _, x in by_topic["/sentinel/reliability"]])
     assert np.all((r_vals >= 0) & (r_vals <= 1))
+
+
+@pytest.mark.parametrize("x", [0.0, 1.0, 0.1, 0.6823084033749784, 1e-45, float("nan")])
+def test_float32_fast_path_equals_serializer(x):
+    from sentinel_slam.ros.scoring import _float32_cdr
+
+    assert _float32_cdr(x) == m.serialize(m.float32_msg(x))
+
+
+def test_fast_mcap_writer_is_byte_identical_to_rosbags(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from sentinel_slam.ros.bag import _fast_mcap_writer
+    from sentinel_slam.types import DepthFrame
+
+    entries = standard_entries(40, odometry_hz=30)
+    big = np.arange(480 * 848, dtype=np.uint32).astype(np.uint16).reshape(480, 848)
+    for k in range(3):  # > 1 MiB of chunk data: several chunk boundaries, one message per chunk
+        t = entries[10 * k].bag_ns + 3
+        entries.append(Entry("/big", m.MSGTYPES["image"], t,
+                             m.depth_to_msg(DepthFrame(big, "16UC1", t))))
+    entries.sort(key=lambda e: e.bag_ns)
+    # Same bag name: the file name is part of the metadata record.
+    (tmp_path / "stock").mkdir()
+    (tmp_path / "fast").mkdir()
+    write_entries(tmp_path / "stock" / "bag", entries, "mcap")
+    plugins = dict(Writer.STORAGE_PLUGINS)
+    plugins[StoragePlugin.MCAP] = _fast_mcap_writer()
+    write_entries(tmp_path / "fast" / "bag", entries, "mcap", plugins=plugins)
+    stock = (tmp_path / "stock" / "bag" / "bag.mcap").read_bytes()
+    fast = (tmp_path / "fast" / "bag" / "bag.mcap").read_bytes()
+    assert len(stock) > 2 * 2**20
+    assert fast == stock
+    assert read_all(tmp_path / "fast" / "bag") == read_all(tmp_path / "stock" / "bag")

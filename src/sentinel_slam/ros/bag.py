@@ -14,6 +14,8 @@ can be written back as they were read; see ``notes/rosbags-and-dds.md`` for the 
 from __future__ import annotations
 
 import contextlib
+import functools
+import io
 from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -215,15 +217,17 @@ class BagReader:
         reader = self.reader
         if not reader.is2:
             msgtype = self.cdr_msgtype(raw.connection)
-            data = self.cdr(raw)
+            data = memoryview(self.cdr(raw))
             if msgtype in TYPESTORE.fielddefs:
                 return TYPESTORE.deserialize_cdr(data, msgtype)
             return self.ros1_cdr_store().deserialize_cdr(data, msgtype)
         msgtype = raw.connection.msgtype
+        # A memoryview keeps array fields zero-copy (slicing bytes would copy an 800 kB image).
+        data = memoryview(raw.data)
         if msgtype in reader.typestore.fielddefs:
-            return reader.typestore.deserialize_cdr(raw.data, msgtype)
+            return reader.typestore.deserialize_cdr(data, msgtype)
         # A bag with definitions for some types only: standard types from the Humble store.
-        return TYPESTORE.deserialize_cdr(raw.data, msgtype)
+        return TYPESTORE.deserialize_cdr(data, msgtype)
 
     # ------------------------------------------------------------------ ROS 1
 
@@ -273,6 +277,88 @@ def _store_with(msgtype: str) -> Any | None:
     return None
 
 
+@functools.lru_cache(maxsize=1)
+def _fast_mcap_writer() -> type:
+    """rosbags' McapWriter with the same output bytes and fewer copies of each message.
+
+    The stock writer copies a message into a record buffer, the record into the chunk buffer,
+    the chunk into a bytes object and that into a chunk record before it reaches the file
+    (~5 copies of every 800 kB depth image). This subclass writes the record header and the
+    data straight into the chunk buffer and, for uncompressed chunks, the chunk buffer straight
+    to the file. tests/ros/test_score_roundtrip.py checks the files are byte-identical.
+    """
+    import struct
+    from collections import defaultdict
+
+    from rosbags.rosbag2 import storage_mcap as sm
+
+    msg_header = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, times
+    chunk_header = struct.Struct("<BQQQQI")  # opcode, length, start, end, size, crc
+
+    class FastMcapWriter(sm.McapWriter):  # type: ignore[misc]
+        def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+            self.message_start_time = min(timestamp, self.message_start_time)
+            self.message_end_time = max(timestamp, self.message_end_time)
+            self.channel_stats[connection.id] += 1
+            chunk = self.chunk
+            chunk.message_start_time = min(timestamp, chunk.message_start_time)
+            chunk.message_end_time = max(timestamp, chunk.message_end_time)
+            chunk.msgs[connection.id].append((timestamp, chunk.bio.tell()))
+            n = len(data) if not isinstance(data, memoryview) else data.nbytes
+            chunk.bio.write(msg_header.pack(0x05, 22 + n, connection.id, 0, timestamp, timestamp))
+            chunk.bio.write(data)
+            if chunk.bio.tell() > 2**20:
+                self.close_chunk()
+
+        def close_chunk(self) -> None:
+            if self.compression:
+                super().close_chunk()
+                return
+            chunk = self.chunk
+            size = chunk.bio.tell()
+            body = chunk.bio.getbuffer()
+            chunk_start = self.bio.tell()
+            # Chunk record: start, end, uncompressed size, crc 0, compression "", size, records.
+            self.bio.write(chunk_header.pack(0x06, 8 + 8 + 8 + 4 + 4 + 8 + size,
+                                             chunk.message_start_time, chunk.message_end_time,
+                                             size, 0))
+            sm.write_string(self.bio, "")
+            sm.write_uint64(self.bio, size)
+            self.bio.write(body)
+            del body
+            chunk_end = self.bio.tell()
+
+            offsets: list[tuple[int, int]] = []
+            for cid, msgs in chunk.msgs.items():
+                offsets.append((cid, self.bio.tell()))
+                rec = io.BytesIO()
+                sm.write_uint16(rec, cid)
+                sm.write_uint32(rec, len(msgs) * 16)
+                for ts, offset in msgs:
+                    sm.write_uint64(rec, ts)
+                    sm.write_uint64(rec, offset)
+                sm.write_record(self.bio, 0x07, rec)
+
+            rec = io.BytesIO()
+            sm.write_uint64(rec, chunk.message_start_time)
+            sm.write_uint64(rec, chunk.message_end_time)
+            sm.write_uint64(rec, chunk_start)
+            sm.write_uint64(rec, chunk_end - chunk_start)
+            sm.write_uint32(rec, len(offsets) * 10)
+            for cid, offset in offsets:
+                sm.write_uint16(rec, cid)
+                sm.write_uint64(rec, offset)
+            sm.write_uint64(rec, self.bio.tell() - chunk_end)
+            sm.write_string(rec, self.compression)
+            sm.write_uint64(rec, size)
+            sm.write_uint64(rec, size)
+            self.chunks.append(rec)
+
+            self.chunk = sm.PendingChunk(2**63 - 1, 0, io.BytesIO(), defaultdict(list))
+
+    return FastMcapWriter
+
+
 class BagWriter:
     """A ROS 2 bag (version 8) that holds raw copies of input messages plus new topics.
 
@@ -290,6 +376,10 @@ class BagWriter:
             version=_BAG_VERSION,
             storage_plugin=StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3,
         )
+        if storage == "mcap":
+            plugins = dict(Writer.STORAGE_PLUGINS)
+            plugins[StoragePlugin.MCAP] = _fast_mcap_writer()
+            self._writer.STORAGE_PLUGINS = plugins  # this instance only
         self._copied: dict[tuple[int, int], Connection] = {}
         self._convert: Callable[[RawMessage], bytes | memoryview] | None = None
         self.messages_written = 0
