@@ -17,10 +17,11 @@ For each valid beam i (angle theta_i = angle_min + i * angle_increment, range d_
 "few comparable". A depth frame or camera model that cannot be used gives R_cross = 0 with a
 reason; nothing here raises on data.
 
-Speed: the beam directions in the camera frame depend only on (N, angle_min, angle_increment)
-and the extrinsic, so `CrossModalScorer` caches them and keeps only the beams that can ever lie
-in front of the camera; the window median is a gather into an (n, w*w) block with invalid
-pixels as +inf, one sort along the rows, and a pick at the middle of each row's valid count.
+Speed: the beam directions in the camera frame depend only on (N, angle_min, angle_increment),
+the valid range interval and the extrinsic, so `CrossModalScorer` caches them and keeps only the
+beams that can ever reach the image; the window median is a gather into an (n, w*w) block of
+integer sort keys with every invalid pixel 0 (sorting first), one sort along the rows, and a
+pick at the middle of each row's valid count.
 """
 
 from __future__ import annotations
