@@ -9,7 +9,9 @@ Measured:
 - end-to-end latency: arrival of a scan's /scan_adapted minus the scan's header stamp (the
   driver stamps just before publishing), p50 / p99 / max;
 - node-internal processing per scan: from the scan payload's take to its /scan_adapted write,
-  as the node reports it in /diagnostics (``proc_us``);
+  as the node reports it in /diagnostics (``proc_us``); and the way in: DDS source timestamp
+  of the scan to the node starting on it (``transport_us``: loopback, wake-up, and waiting
+  behind depth frames taken in the same wake-up);
 - drops: scans published vs scans the node received vs /scan_adapted received;
 - the serialisation paths for one 848x480 depth image and one 1800-beam scan: cyclonedds'
   Python serializer vs rosbags' CDR codec (the raw path the node uses).
@@ -121,6 +123,7 @@ def subscriber(domain: int, ready, stop, results) -> None:
     ready.set()
     latency_ms: dict[int, float] = {}
     proc_us: dict[int, float] = {}
+    transport_us: dict[int, float] = {}
     last_received = {"scans": 0, "depth": 0}
     while not stop.is_set():
         g.wait(0.01)
@@ -134,11 +137,14 @@ def subscriber(domain: int, ready, stop, results) -> None:
             st = msg.status[0]
             vals = {kv.key: kv.value for kv in st.values}
             if st.name == "sentinel" and vals.get("kind") == "scan":
-                proc_us[m.stamp_ns(msg.header.stamp)] = float(vals.get("proc_us", "nan"))
+                stamp = m.stamp_ns(msg.header.stamp)
+                proc_us[stamp] = float(vals.get("proc_us", "nan"))
+                transport_us[stamp] = float(vals.get("transport_us", "nan"))
                 last_received = {"scans": int(vals["scans_received"]),
                                  "depth": int(vals["depth_received"])}
     g.close()
-    results.put({"latency_ms": latency_ms, "proc_us": proc_us, "received": last_received})
+    results.put({"latency_ms": latency_ms, "proc_us": proc_us, "transport_us": transport_us,
+                 "received": last_received})
 
 
 # --------------------------------------------------------------------------- driver
@@ -148,10 +154,12 @@ def run(args: argparse.Namespace) -> dict:
     domain = args.domain
     tmp = Path(tempfile.mkdtemp(prefix="bench_live."))
     params = tmp / "params.yaml"
-    params.write_text("sentinel:\n  ros__parameters:\n    live:\n      status_period_s: 10.0\n")
+    params.write_text("sentinel:\n  ros__parameters:\n    profile: paper\n"
+                      "    live:\n      status_period_s: 10.0\n")
     env = {k: v for k, v in os.environ.items() if k not in ("CYCLONEDDS_URI", "ROS_DOMAIN_ID")}
     node_log = open(tmp / "node.log", "w")  # noqa: SIM115
-    node = subprocess.Popen([sys.executable, "-m", "sentinel_slam", "live", "--loopback",
+    prefix = ["nice", "-n", str(args.node_nice)] if args.node_nice else []
+    node = subprocess.Popen([*prefix, sys.executable, "-m", "sentinel_slam", "live", "--loopback",
                              "--domain-id", str(domain), "--params", str(params)],
                             stdout=node_log, stderr=subprocess.STDOUT, env=env)
     ctx = mp.get_context("spawn")
@@ -214,7 +222,7 @@ def run(args: argparse.Namespace) -> dict:
     lat = res["latency_ms"]
     proc = res["proc_us"]
     stamps = sorted(lat)[WARMUP_SCANS:]
-    out = {
+    return {
         "scans_sent": sent_scans,
         "depth_sent": n_ticks,
         "scans_received_by_node": res["received"]["scans"],
@@ -223,9 +231,10 @@ def run(args: argparse.Namespace) -> dict:
         "publisher_late_ticks": late,
         "e2e_latency_ms": _pct([lat[s] for s in stamps]),
         "node_proc_ms": _pct([proc[s] / 1000 for s in stamps if s in proc]),
+        "to_node_ms": _pct([res["transport_us"][s] / 1000 for s in stamps
+                            if s in res["transport_us"]]),
         "node_log_tail": (tmp / "node.log").read_text().splitlines()[-3:],
     }
-    return out
 
 
 def main() -> int:
@@ -235,11 +244,15 @@ def main() -> int:
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--domain", type=int, default=200 + os.getpid() % 30)
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--node-nice", type=int, default=0,
+                    help="run the node at this nice value (negative needs root), as a robot "
+                    "would prioritise it; 0 = same priority as everything else")
     args = ap.parse_args()
     load0 = os.getloadavg()
     codec = bench_codec(args.width, args.height)
     live = run(args)
-    result = {"codec_ms": codec, "live": live, "loadavg_start": load0,
+    result = {"codec_ms": codec, "live": live, "node_nice": args.node_nice,
+              "loadavg_start": load0,
               "loadavg_end": os.getloadavg(), "cpus": os.cpu_count(),
               "python": sys.version.split()[0]}
     print(json.dumps(result, indent=2))

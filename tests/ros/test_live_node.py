@@ -41,6 +41,7 @@ pytestmark = [pytest.mark.dds, pytest.mark.slow]
 PARAMS = """\
 sentinel:
   ros__parameters:
+    profile: paper
     live:
       status_period_s: 2.0
 """

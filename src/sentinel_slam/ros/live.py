@@ -164,12 +164,18 @@ class NodeCore:
         self._idle_diag_due_ns = self._started_ns
         self._problems: dict[str, str] = {}
         self._warned_camera = False
+        self._transport_ns: int | None = None
 
     # ------------------------------------------------------------------ inputs
 
-    def handle(self, key: str, payload: bytes | memoryview) -> None:
-        """One received payload for input `key` (see :data:`INPUTS`)."""
+    def handle(self, key: str, payload: bytes | memoryview, source_ns: int | None = None
+               ) -> None:
+        """One received payload for input `key` (see :data:`INPUTS`). `source_ns`, the
+        writer's DDS source timestamp (wall clock) when the transport knows it, gives the
+        ``transport_us`` diagnostic: how long the scan took to reach the node."""
         t0 = time.perf_counter_ns()
+        if key == "scan":
+            self._transport_ns = None if source_ns is None else self.wall_ns() - source_ns
         self.stats.received[key] += 1
         try:
             msg = decode(payload, INPUTS[key])
@@ -379,6 +385,8 @@ class NodeCore:
             ]
             if proc_ns is not None:
                 extra.append(("proc_us", f"{proc_ns / 1000:.1f}"))
+                if self._transport_ns is not None:
+                    extra.append(("transport_us", f"{self._transport_ns / 1000:.1f}"))
             diag = M.diagnostics_msg(v, hardware_id=self.laser_frame, extra=extra)
             if v.scan is None:
                 diag.header.frame_id = self.laser_frame
@@ -514,8 +522,8 @@ class LiveNode:
                 batch.append((s.source_ns, key, s.data))
         if len(batch) > 1:
             batch.sort(key=lambda x: x[0])
-        for _src, key, data in batch:
-            self.core.handle(key, data)
+        for src, key, data in batch:
+            self.core.handle(key, data, src)
         self._drain_events()
         self.core.tick()
         return len(batch)
