@@ -271,3 +271,25 @@ def test_lidar_only_ignores_camera_topics(depth_topic):
     params = get_profile("paper").with_values({"topics.depth": depth_topic})
     core, _c, _s, _l = _core(params)
     assert core.use_camera is bool(depth_topic)
+
+
+def test_depth_without_extrinsic_is_reported_and_scored_lidar_only():
+    core, clock, sink, logs = _core()
+    cam = camera_model(160, 90)
+    for i in range(35):  # no /tf_static at all
+        core.handle("scan", _payload(m.scan_to_msg(_scan(i))))
+        _cross_inputs(core, cam, i)
+        clock.advance(0.1)
+    assert core.extrinsic is None
+    (warning,) = [x for x in logs if "camera is not configured" in x]
+    assert "no camera_depth_optical_frame <- laser chain on /tf_static" in warning
+    assert {_values(d)["reason"] for d in sink.sentinel_diags()} == {"lidar-only"}
+    # The chain arrives late: from then on R_cross is computed.
+    core.handle("tf_static", _payload(m.transforms_to_tfmsg(
+        [TF_BASE_LASER, TF_BASE_CAMLINK, TF_CAMLINK_OPT], T0_NS)))
+    for i in range(35, 40):
+        core.handle("scan", _payload(m.scan_to_msg(_scan(i))))
+        _cross_inputs(core, cam, i)
+        clock.advance(0.1)
+    assert core.extrinsic_source == "/tf_static"
+    assert float(_values(sink.sentinel_diags()[-1])["r_cross"]) == 1.0

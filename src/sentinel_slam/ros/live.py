@@ -237,7 +237,7 @@ class NodeCore:
         if not self.use_camera:
             return
         frame = M.msg_to_depth(msg)
-        if self.camera is None and not self._warned_camera and self.stats.received["depth"] > 30:
+        if self.extrinsic is None and not self._warned_camera and self.stats.received["depth"] > 30:
             self._warned_camera = True
             self.log(f"depth frames arrive on {self.topics['depth']} but the camera is not "
                      f"configured yet ({self._camera_missing()}); R = R_geo meanwhile")
@@ -256,8 +256,8 @@ class NodeCore:
     def _on_tf_static(self, msg: Any) -> None:
         for _stamp, tr in M.tfmsg_to_transforms(msg):
             self.tf.add(tr, static=True)
-        if self.use_camera and self.extrinsic_source != "/tf_static":
-            self._configure_camera()
+        if self.use_camera:
+            self._configure_camera()  # a new broadcaster may complete or change the chain
 
     # ------------------------------------------------------------------ camera / extrinsic
 
