@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -54,6 +55,8 @@ def main() -> int:
                       ("--conditions", a.conditions), ("--corridor-trials", a.corridor_trials)):
         if val is not None:
             cmd += [flag, str(val)]
+    load0 = os.getloadavg()[0]
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd)
     ps = psutil.Process(proc.pid)
@@ -63,6 +66,8 @@ def main() -> int:
         peak_sum, peak_one = max(peak_sum, s), max(peak_one, m)
         time.sleep(0.1)
     wall = time.perf_counter() - t0
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu_user, cpu_sys = ru.ru_utime - ru0.ru_utime, ru.ru_stime - ru0.ru_stime
     if proc.returncode != 0:
         print(f"experiment failed with exit code {proc.returncode}", file=sys.stderr)
         return 1
@@ -72,6 +77,9 @@ def main() -> int:
         "command": " ".join(cmd[1:]),
         "cpus": len(os.sched_getaffinity(0)),
         "wall_s": round(wall, 2),
+        "cpu_user_s": round(cpu_user, 1),
+        "cpu_sys_s": round(cpu_sys, 1),
+        "load_avg_1min_before_after": [round(load0, 2), round(os.getloadavg()[0], 2)],
         "arena_runs": runs,
         "corridor_runs": summary["config"]["corridor_trials"],
         "scans": summary["scans"],

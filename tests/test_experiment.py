@@ -82,7 +82,8 @@ def test_tables_consistent_with_scans_csv(runs):
             assert int(row["n_scans"]) == int(m.sum())
             if m.sum() == 0:
                 assert value is None
-                assert row["r_geo"] == "" and row["state"] == ""
+                assert row["r_geo"] == ""
+                assert row["state"] == ""
                 continue
             covered.append(value)
             assert value == pytest.approx(float(t.r_geo[m].mean()), rel=1e-12)

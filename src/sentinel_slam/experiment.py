@@ -299,7 +299,8 @@ def run_one(task: RunTask) -> RunOutput:
 # ------------------------------------------------------------------------------ many runs
 
 
-def _cpu_count() -> int:
+def cpu_count() -> int:
+    """Cores this process may run on."""
     try:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux
@@ -312,7 +313,7 @@ def run_tasks(
     progress: Callable[[RunOutput], None] | None = None,
 ) -> list[RunOutput]:
     """Run every task, `jobs` processes at a time (None = all cores); results in task order."""
-    jobs = _cpu_count() if jobs is None else int(jobs)
+    jobs = cpu_count() if jobs is None else int(jobs)
     if jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {jobs}")
     out: list[RunOutput | None] = [None] * len(tasks)
@@ -444,8 +445,9 @@ def run_experiment(
 # ------------------------------------------------------------------------------ writing
 
 
-def write_outputs(result: ExperimentResult, out_dir: Path) -> list[str]:
-    """Write every output file into the (existing, empty) directory `out_dir`."""
+def write_outputs(result: ExperimentResult, out_dir: Path, jobs: int = 1) -> list[str]:
+    """Write every output file into the (existing, empty) directory `out_dir`; the figures
+    are rendered `jobs` processes at a time."""
     from .analysis.outputs import arena_walls, write_figures
     from .analysis.report import render_report
     from .analysis.summary import write_json, write_pertile_csv
@@ -453,25 +455,23 @@ def write_outputs(result: ExperimentResult, out_dir: Path) -> list[str]:
 
     out_dir = Path(out_dir)
     cfg = result.config
-    (out_dir / "params.yaml").write_text(dump_params(result.params), encoding="utf-8")
-    result.table.write_csv(out_dir / "scans.csv")
-    if len(result.corridor_table):
-        result.corridor_table.write_csv(out_dir / "corridor_scans.csv")
-    write_pertile_csv(result.stats, out_dir / "pertile.csv")
     world = load_sim_world(ARENA, cfg.conditions[0], cfg.duration_s)
     tm = tilemap_of(world)
     walls = {c: arena_walls(load_sim_world(ARENA, c, cfg.duration_s), tm)
              for c in cfg.conditions}
     corridor = None
     if len(result.corridor_table):
-        cw = load_sim_world(CORRIDOR, CORRIDOR, cfg.duration_s)
-        corridor = (result.corridor_table, {p.name: (p.start_s, p.end_s) for p in cw.phases},
-                    cw.start_stamp_ns)
+        corridor = (result.corridor_table, load_sim_world(CORRIDOR, CORRIDOR, None).start_stamp_ns)
     figures = write_figures(
-        out_dir, result.stats, result.table, tm, walls, result.views,
-        world.start_stamp_ns, (result.params.gate.pass_above, result.params.gate.reject_below),
-        corridor=corridor, path_xy=np.asarray(world.path.waypoints),
+        out_dir, result.stats, result.table, tm, walls, result.views, world.start_stamp_ns,
+        (result.params.gate.pass_above, result.params.gate.reject_below),
+        corridor=corridor, path_xy=np.asarray(world.path.waypoints), jobs=jobs,
     )
+    (out_dir / "params.yaml").write_text(dump_params(result.params), encoding="utf-8")
+    result.table.write_csv(out_dir / "scans.csv")
+    if len(result.corridor_table):
+        result.corridor_table.write_csv(out_dir / "corridor_scans.csv")
+    write_pertile_csv(result.stats, out_dir / "pertile.csv")
     write_json(result.summary, out_dir / "summary.json")
     (out_dir / "report.md").write_text(render_report(result.summary, figures), encoding="utf-8")
     return ["summary.json", "pertile.csv", "scans.csv", "report.md", "params.yaml", *figures]

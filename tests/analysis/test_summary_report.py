@@ -107,3 +107,23 @@ def test_report_mentions_every_part():
         assert needle in text, needle
     # One row per condition for ours, paper and the difference.
     assert text.count("| ours |") == 5
+
+
+def _phase(r_geo, r):
+    d = {"mean": r_geo, "std": 0.01, "p10": r_geo - 0.01, "p90": r_geo + 0.01, "n": 100}
+    dr = {**d, "mean": r}
+    return {"n_scans": 100, "r_geo": d, "r_cross": d, "r": dr, "gate": {}}
+
+
+@pytest.mark.parametrize(
+    ("normal", "acrylic", "recovery", "drop", "recover"),
+    [((0.82, 0.91), (0.30, 0.40), (0.82, 0.90), "reproduced", "reproduced"),
+     ((0.50, 0.60), (0.45, 0.55), (0.50, 0.60), "not reproduced", "reproduced"),
+     ((0.82, 0.91), (0.30, 0.40), (0.70, 0.80), "reproduced", "not reproduced")],
+)
+def test_corridor_claims(normal, acrylic, recovery, drop, recover):
+    summary = {"conditions": {}, "corridor": {"phases": {
+        "normal": _phase(*normal), "acrylic": _phase(*acrylic), "recovery": _phase(*recovery)}}}
+    rows = {r["claim"].split(":")[1].strip()[:12]: r["verdict"] for r in check_claims(summary)
+            if r["claim"].startswith("Corridor")}
+    assert list(rows.values()) == [drop, recover]

@@ -3,8 +3,9 @@
 Every check works on the `summary.json` document (so a summary read back from disk gives the
 same verdicts) and returns a row: the claim as the paper states it, the criterion we apply, the
 measured evidence, and a verdict `reproduced`, `not reproduced` or `not evaluated` (a condition
-it needs was not run or has no scans there). Criteria are fixed here, written out in the report,
-and never adjusted to the data.
+it needs was not run or has no scans there). Criteria follow the paper's own wording and
+thresholds (SPEC 2.6 states), are written out in the report next to each verdict, and are the
+same for every run and seed: never adjusted to make a result pass.
 """
 
 from __future__ import annotations
@@ -204,16 +205,18 @@ def _zone(cs: Mapping[str, Any] | None, zone: str, key: str) -> dict[str, float]
 
 def _corridor_claims(corr: Mapping[str, Any] | None) -> list[dict[str, str]]:
     rows = []
-    claim = "Corridor: acrylic around the robot drops R_geo into reject (0.28–0.35)"
-    crit = f"acrylic-phase mean R_geo < {REJECT_BELOW}"
+    claim = "Corridor: acrylic around the robot drops R_geo into reject (0.82 -> 0.28–0.35)"
+    crit = (f"acrylic-phase mean R_geo < {REJECT_BELOW} while the normal phase's is "
+            f">= {REJECT_BELOW}")
     phases = (corr or {}).get("phases", {})
     acr, nor, rec = phases.get("acrylic"), phases.get("normal"), phases.get("recovery")
-    if not acr or acr["r_geo"]["mean"] is None:
+    if not acr or not nor or acr["r_geo"]["mean"] is None or nor["r_geo"]["mean"] is None:
         rows.append(_row(claim, crit, "corridor not run", None))
     else:
-        g = acr["r_geo"]
-        ev = f"mean {g['mean']:.3f} (10–90 %: {g['p10']:.2f}–{g['p90']:.2f})"
-        rows.append(_row(claim, crit, ev, g["mean"] < REJECT_BELOW))
+        g, n0 = acr["r_geo"], nor["r_geo"]["mean"]
+        ev = (f"normal {n0:.3f} -> acrylic {g['mean']:.3f} (drop {n0 - g['mean']:.3f}; paper "
+              f"0.47–0.54), acrylic 10–90 %: {g['p10']:.2f}–{g['p90']:.2f}")
+        rows.append(_row(claim, crit, ev, g["mean"] < REJECT_BELOW <= n0))
     claim = "Corridor: scores recover to normal once the acrylic is removed"
     crit = f"|recovery − normal| <= {CORRIDOR_RECOVERY} for R_geo and R"
     if not (nor and rec) or nor["r_geo"]["mean"] is None or rec["r_geo"]["mean"] is None:

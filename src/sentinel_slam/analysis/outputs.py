@@ -46,10 +46,87 @@ def arena_walls(world, tilemap: TileMap | None = None, margin_m: float = 0.3) ->
     return [w for w in walls if near(w)]
 
 
-def _run_series(table: VerdictTable, condition: str, trial: int, t0_ns: int):
-    m = (table.condition == condition) & (table.trial == trial)
-    t = table.select(m)
-    return (t.stamp_ns - t0_ns) * 1e-9, t
+def _grid_figure(path: Path, stats: Mapping[str, ConditionStats], tiles: Sequence[str]) -> None:
+    conds = list(stats)
+    fig = new_figure(1.0 + 0.75 * len(tiles), 1.2 + 0.62 * len(conds))
+    ax = fig.add_subplot()
+    plot_reliability_grid(ax, stats, tiles,
+                          paper={c: PAPER_TABLE[c]["tiles"] for c in conds if c in PAPER_TABLE})
+    ax.set_title("Per-tile R_geo by condition: ours (colour = our state); small print: the "
+                 "paper's value, swatch = its state", fontsize=10)
+    fig.legend(handles=state_legend_handles(), loc="outside lower center", ncol=4, fontsize=8,
+               frameon=False)
+    save_figure(fig, path)
+
+
+def _map_figure(path: Path, stats: Mapping[str, ConditionStats], tilemap: TileMap,
+                walls: Mapping[str, Sequence[Wall]], path_xy: np.ndarray | None) -> None:
+    conds = list(stats)
+    n = len(conds)
+    fig = new_figure(2.3 * n + 0.4, 3.6)
+    for i, cond in enumerate(conds):
+        ax = fig.add_subplot(1, n, i + 1)
+        plot_arena_map(ax, tilemap, walls.get(cond, ()), stats[cond], path_xy=path_xy)
+    fig.suptitle("Spatial reliability map: per-tile R_geo on the arena plan", fontsize=11)
+    all_walls = [w for c in conds for w in walls.get(c, ())]
+    fig.legend(handles=state_legend_handles() + material_legend_handles(all_walls),
+               loc="outside lower center", ncol=4, fontsize=7.5, frameon=False)
+    save_figure(fig, path)
+
+
+def _timeseries_figure(path: Path, cond: str, stats: ConditionStats,
+                       runs: Sequence[tuple[int, np.ndarray, VerdictTable]],
+                       gate_thresholds: tuple[float, float]) -> None:
+    """`runs`: (trial, time since run start [s], rows) per trial, the first drawn in full."""
+    trial, t_s, t = runs[0]
+    others = [(ts_o, to.r_geo) for _, ts_o, to in runs[1:]]
+    fig = new_figure(9.0, 3.4)
+    ax = fig.add_subplot()
+    plot_timeseries(ax, t_s, t.r_geo, t.r_cross, t.r, t.tile, t.watchdog,
+                    gate_thresholds=gate_thresholds, others_r_geo=others)
+    faint = f" (faint: R_geo of the other {len(others)} trials)" if others else ""
+    ax.set_title(
+        f"{cond}: trial {trial}{faint} — R̄ = {_f(stats.mean)}, Min = {_f(stats.min)} "
+        f"({stats.min_tile}), failure zone {_f(stats.failure_zone_mean)}", fontsize=9, pad=14)
+    _band_legend(fig, ax, gate_thresholds)
+    save_figure(fig, path)
+
+
+def _scan_view_figure(path: Path, views: Sequence[ScanView],
+                      walls: Mapping[str, Sequence[Wall]]) -> None:
+    fig = new_figure(3.0 * len(views) + 0.4, 5.4)
+    for i, v in enumerate(views):
+        ax = fig.add_subplot(1, len(views), i + 1)
+        plot_scan_view(ax, v, walls.get(v.condition, ()))
+        ax.set_title(f"{v.condition}, {v.tile}, t = {v.stamp_s:.1f} s\nR_geo {v.r_geo:.2f}, "
+                     f"R_cross {v.r_cross:.2f}, R {v.r:.2f}"
+                     + ("" if not np.isfinite(v.fail_share)
+                        else f", f = {100 * v.fail_share:.0f} %"), fontsize=8)
+        ax.legend(fontsize=5.5, loc="upper center", bbox_to_anchor=(0.5, -0.13),
+                  markerscale=1.5, frameon=False)
+    fig.suptitle("A typical failure-zone scan per condition (R_geo nearest the run's "
+                 "failure-zone median): what each beam did", fontsize=10)
+    all_walls = [w for v in views for w in walls.get(v.condition, ())]
+    fig.legend(handles=material_legend_handles(all_walls), loc="outside lower center",
+               ncol=5, fontsize=7.5, frameon=False)
+    save_figure(fig, path)
+
+
+def _corridor_figure(path: Path, trial: int, t_s: np.ndarray, t: VerdictTable,
+                     gate_thresholds: tuple[float, float]) -> None:
+    fig = new_figure(9.0, 3.4)
+    ax = fig.add_subplot()
+    plot_timeseries(ax, t_s, t.r_geo, t.r_cross, t.r, t.tile, t.watchdog,
+                    gate_thresholds=gate_thresholds)
+    ax.set_title(f"Corridor (trial {trial}): acrylic sheets around the robot, then removed",
+                 fontsize=9, pad=14)
+    _band_legend(fig, ax, gate_thresholds, boundary="phase boundary")
+    save_figure(fig, path)
+
+
+def _call(job: tuple) -> None:
+    fn, args = job
+    fn(*args)
 
 
 def write_figures(
@@ -61,114 +138,61 @@ def write_figures(
     views: Mapping[str, ScanView],
     start_ns: int | Mapping[tuple[str, int], int],
     gate_thresholds: tuple[float, float],
-    corridor: tuple[VerdictTable, Mapping[str, tuple[float, float]], int] | None = None,
+    corridor: tuple[VerdictTable, int] | None = None,
     path_xy: np.ndarray | None = None,
+    jobs: int = 1,
 ) -> list[str]:
-    """Write every figure. `walls` are shared or per condition (each condition re-materials the
-    obstacle); `start_ns` is the run start, shared or per (condition, trial)."""
+    """Write every figure, `jobs` processes at a time. `walls` are shared or per condition
+    (each condition re-materials the obstacle); `start_ns` is the run start, shared or per
+    (condition, trial); `corridor` is (its table, its start stamp)."""
     fig_dir = out_dir / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
-    written: list[str] = []
-    tiles = list(tilemap.names)
     conds = list(stats)
-
-    def walls_of(cond: str) -> Sequence[Wall]:
-        if isinstance(walls, Mapping):
-            return walls.get(cond, ())
-        return walls
-
-    all_walls = [w for c in conds for w in walls_of(c)]
+    wall_map = dict(walls) if isinstance(walls, Mapping) else {c: list(walls) for c in conds}
 
     def start(cond: str, trial: int) -> int:
         if isinstance(start_ns, Mapping):
             return int(start_ns.get((cond, trial), 0))
         return int(start_ns)
 
-    # 1. The paper's grid: conditions x tiles.
-    fig = new_figure(1.0 + 0.75 * len(tiles), 1.2 + 0.62 * len(conds))
-    ax = fig.add_subplot()
-    plot_reliability_grid(ax, stats, tiles,
-                          paper={c: PAPER_TABLE[c]["tiles"] for c in conds if c in PAPER_TABLE})
-    ax.set_title("Per-tile R_geo by condition: ours (colour = our state); small print: the "
-                 "paper's value, swatch = its state", fontsize=10)
-    fig.legend(handles=state_legend_handles(), loc="outside lower center", ncol=4, fontsize=8,
-               frameon=False)
-    save_figure(fig, fig_dir / "reliability_grid.png")
-    written.append("figures/reliability_grid.png")
-
-    # 2. The same on the arena plan, one panel per condition.
-    n = len(conds)
-    fig = new_figure(2.3 * n + 0.4, 3.6)
-    for i, cond in enumerate(conds):
-        ax = fig.add_subplot(1, n, i + 1)
-        plot_arena_map(ax, tilemap, walls_of(cond), stats[cond], path_xy=path_xy)
-    fig.suptitle("Spatial reliability map: per-tile R_geo on the arena plan", fontsize=11)
-    fig.legend(handles=state_legend_handles() + material_legend_handles(all_walls),
-               loc="outside lower center", ncol=4, fontsize=7.5, frameon=False)
-    save_figure(fig, fig_dir / "reliability_map.png")
-    written.append("figures/reliability_map.png")
-
-    # 3. One time series per condition: first trial bold, the others faint.
+    jobs_list: list[tuple[str, tuple]] = [
+        ("reliability_grid.png", (_grid_figure, (fig_dir / "reliability_grid.png", dict(stats),
+                                                 list(tilemap.names)))),
+        ("reliability_map.png", (_map_figure, (fig_dir / "reliability_map.png", dict(stats),
+                                               tilemap, wall_map, path_xy))),
+    ]
     for cond in conds:
-        trials = sorted({int(x) for x in np.unique(table.trial[table.condition == cond])})
-        if not trials:
-            continue
-        t_s, t = _run_series(table, cond, trials[0], start(cond, trials[0]))
-        others = []
-        for tr in trials[1:]:
-            ts_o, to = _run_series(table, cond, tr, start(cond, tr))
-            others.append((ts_o, to.r_geo))
-        fig = new_figure(9.0, 3.4)
-        ax = fig.add_subplot()
-        plot_timeseries(ax, t_s, t.r_geo, t.r_cross, t.r, t.tile, t.watchdog,
-                        gate_thresholds=gate_thresholds, others_r_geo=others)
-        cs = stats[cond]
-        faint = f" (faint: R_geo of the other {len(others)} trials)" if others else ""
-        ax.set_title(
-            f"{cond}: trial {trials[0]}{faint} — "
-            f"R̄ = {_f(cs.mean)}, Min = {_f(cs.min)} ({cs.min_tile}), failure zone "
-            f"{_f(cs.failure_zone_mean)}", fontsize=9, pad=14)
-        _band_legend(fig, ax, gate_thresholds)
-        save_figure(fig, fig_dir / f"timeseries_{cond}.png")
-        written.append(f"figures/timeseries_{cond}.png")
-
-    # 4. Scan view: one typical failure-zone scan per condition.
-    order = [c for c in conds if c in views]
-    if order:
-        fig = new_figure(3.0 * len(order) + 0.4, 5.4)
-        for i, cond in enumerate(order):
-            v = views[cond]
-            ax = fig.add_subplot(1, len(order), i + 1)
-            plot_scan_view(ax, v, walls_of(cond))
-            ax.set_title(f"{cond}, {v.tile}, t = {v.stamp_s:.1f} s\nR_geo {v.r_geo:.2f}, "
-                         f"R_cross {v.r_cross:.2f}, R {v.r:.2f}"
-                         + ("" if not np.isfinite(v.fail_share)
-                            else f", f = {100 * v.fail_share:.0f} %"), fontsize=8)
-            ax.legend(fontsize=5.5, loc="upper center", bbox_to_anchor=(0.5, -0.13),
-                      markerscale=1.5, frameon=False)
-        fig.suptitle("A typical failure-zone scan per condition (R_geo nearest the run's "
-                     "failure-zone median): what each beam did", fontsize=10)
-        fig.legend(handles=material_legend_handles(all_walls), loc="outside lower center",
-                   ncol=5, fontsize=7.5, frameon=False)
-        save_figure(fig, fig_dir / "scan_view.png")
-        written.append("figures/scan_view.png")
-
-    # 5. Corridor: every trial's scores against time with the phases marked.
+        m = table.condition == cond
+        trials = sorted({int(x) for x in np.unique(table.trial[m])})
+        runs = []
+        for tr in trials:
+            t = table.select(m & (table.trial == tr))
+            runs.append((tr, (t.stamp_ns - start(cond, tr)) * 1e-9, t))
+        if runs:
+            name = f"timeseries_{cond}.png"
+            jobs_list.append((name, (_timeseries_figure, (fig_dir / name, cond, stats[cond],
+                                                          runs, gate_thresholds))))
+    ordered = [views[c] for c in conds if c in views]
+    if ordered:
+        jobs_list.append(("scan_view.png", (_scan_view_figure, (fig_dir / "scan_view.png",
+                                                                ordered, wall_map))))
     if corridor is not None and len(corridor[0]):
-        ctable, _phases, c_start = corridor
+        ctable, c_start = corridor
         trial = int(ctable.trial[0])
         t = ctable.select(ctable.trial == trial)
-        t_s = (t.stamp_ns - c_start) * 1e-9
-        fig = new_figure(9.0, 3.4)
-        ax = fig.add_subplot()
-        plot_timeseries(ax, t_s, t.r_geo, t.r_cross, t.r, t.tile, t.watchdog,
-                        gate_thresholds=gate_thresholds)
-        ax.set_title(f"Corridor (trial {trial}): acrylic sheets around the robot, then removed",
-                     fontsize=9, pad=14)
-        _band_legend(fig, ax, gate_thresholds, boundary="phase boundary")
-        save_figure(fig, fig_dir / "corridor_timeseries.png")
-        written.append("figures/corridor_timeseries.png")
-    return written
+        jobs_list.append(("corridor_timeseries.png", (_corridor_figure, (
+            fig_dir / "corridor_timeseries.png", trial, (t.stamp_ns - c_start) * 1e-9, t,
+            gate_thresholds))))
+    work = [job for _, job in jobs_list]
+    if jobs > 1 and len(work) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=min(jobs, len(work))) as pool:
+            list(pool.map(_call, work))
+    else:
+        for job in work:
+            _call(job)
+    return [f"figures/{name}" for name, _ in jobs_list]
 
 
 def _f(v: float | None) -> str:

@@ -128,8 +128,8 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
 
     # -- claims --------------------------------------------------------------------------------
     lines += ["## The paper's claims, checked", "",
-              "Each criterion is fixed in `sentinel_slam/analysis/claims.py` before the data are "
-              "seen.", ""]
+              "Each criterion follows the paper's wording and the SPEC 2.6 states; it is fixed in "
+              "`sentinel_slam/analysis/claims.py` and the same for every run and seed.", ""]
     rows = [[c["claim"], c["criterion"], c["evidence"], f"**{c['verdict']}**"]
             for c in summary.get("claims") or check_claims(summary)]
     lines += [*_table(["claim", "criterion", "measured", "verdict"], rows), ""]

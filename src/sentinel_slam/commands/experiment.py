@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from ..atomic import atomic_dir, check_output
-    from ..experiment import ExperimentConfig, analyse, plan, run_tasks, write_outputs
+    from ..experiment import ExperimentConfig, analyse, cpu_count, plan, run_tasks, write_outputs
     from ..params import load_params
 
     conditions = tuple(c.strip() for c in args.conditions.split(",") if c.strip())
@@ -64,14 +64,15 @@ def run(args: argparse.Namespace) -> int:
         with tqdm(total=len(tasks), desc="runs", unit="run", file=sys.stderr,
                   disable=args.quiet or None, dynamic_ncols=True) as bar:
             outputs = run_tasks(tasks, args.jobs, progress=lambda o: bar.update(1))
+        t_runs = time.perf_counter() - t0
         result = analyse(outputs, config, params)
-        write_outputs(result, tmp)
+        write_outputs(result, tmp, jobs=args.jobs or cpu_count())
     s = result.summary
     sep = s["separation"]
     agree = s["comparison"]["state_agreement"]
     print(
         f"sentinel experiment: {len(tasks)} runs, {s['scans']} scans in "
-        f"{time.perf_counter() - t0:.1f} s; state agreement with the paper "
+        f"{time.perf_counter() - t0:.1f} s (runs {t_runs:.1f} s); state agreement with the paper "
         f"{agree['agree']}/{agree['of']}; separation "
         f"{'n/a' if sep is None else f'{sep:.2f}x'} (paper 3.8x); report: {args.out}/report.md",
         file=sys.stderr,
