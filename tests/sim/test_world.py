@@ -110,3 +110,14 @@ def test_material_probabilities_must_sum_to_one():
         "ir850": {"diffuse": 1.0}, "visible": {"diffuse": 1.0}}}}
     with pytest.raises(WorldError, match=r"materials\.x\.lidar785: outcome probabilities sum"):
         parse_materials(bad)
+
+
+def test_unsatisfiable_paths_are_world_errors():
+    d = copy.deepcopy(_doc())
+    d["path"]["speed_mps"] = 0.0
+    with pytest.raises(WorldError, match=r"arena\.yaml: path: speed_mps must be > 0"):
+        parse_world(d, "arena.yaml")
+    d = copy.deepcopy(_doc())
+    d["path"].update(stop_at_waypoints=False, turn_radius_m=5.0)
+    with pytest.raises(WorldError, match="turn_radius_m"):
+        parse_world(d, "arena.yaml")

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import WorldError
 from .world import PathSpec, RobotSpec
 
 __all__ = ["ImuTrack", "OdomTrack", "Trajectory", "build_trajectory", "run_ekf",
@@ -72,7 +73,7 @@ def _trapezoid(dist: float, vmax: float, amax: float) -> tuple[float, float, flo
     if dist <= 0:
         return 0.0, 0.0, 0.0
     if vmax <= 0:
-        raise ValueError("zero speed for a non-zero move")
+        raise WorldError("path: speed_mps must be > 0 when the path has more than one waypoint")
     t_ramp = vmax / amax
     if dist >= vmax * t_ramp:
         return dist / vmax + t_ramp, t_ramp, vmax
@@ -198,7 +199,7 @@ def build_trajectory(path: PathSpec, duration_s: float) -> Trajectory:
     r = path.turn_radius_m
     v0 = path.speed_mps
     if v0 <= 0:
-        raise ValueError("rounded-corner paths need speed_mps > 0")
+        raise WorldError("path: rounded-corner paths need speed_mps > 0")
     trims = [0.0]
     for i in range(1, len(headings)):
         turn = _wrap(headings[i] - headings[i - 1])
@@ -211,7 +212,7 @@ def build_trajectory(path: PathSpec, duration_s: float) -> Trajectory:
     for i, (d, h) in enumerate(zip(legs, headings, strict=False)):
         length = float(np.hypot(*d)) - trims[i] - trims[i + 1]
         if length < -1e-9:
-            raise ValueError("turn_radius_m too large for the path's legs")
+            raise WorldError("path.turn_radius_m: too large for the path's legs")
         if length > 0:
             pieces.append(_Piece("line", t, length / v0, 0.0, v0, x, y, yaw, length))
             t += length / v0

@@ -625,6 +625,12 @@ def parse_world(
     duration = r.num("duration_s", default=60.0, lo=0.0, lo_open=True, hi=3600.0)
     start = r.num("start_stamp_s", default=1_700_000_000.0, lo=0.0)
     r.done()
+    from .robot import build_trajectory  # the path must be drivable (speed, turn radius)
+
+    try:
+        build_trajectory(path, duration)
+    except WorldError as exc:
+        raise WorldError(f"{src}: {exc}") from None
     return World(
         name=name, description=description, materials=materials, walls=tuple(walls),
         tiles=tuple(tiles), failure_zone=tuple(fz), path=path, lidar=lidar, depth=depth,
