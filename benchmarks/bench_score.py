@@ -8,8 +8,11 @@ each runs, in separate processes and alternating:
   raw-copy recipe of notes/rosbags-and-dds.md; no deserialisation) — the I/O floor;
 * ``score``: ``sentinel score IN --out OUT --csv FILE --no-progress``.
 
-Reported: wall time (best of --repeat), ratio score/copy, real-time factor, and the peak RSS of
-each process (``os.wait4`` rusage, so each child is measured on its own).
+Reported: wall time and CPU time (user + system; less sensitive to a busy machine), each the
+best of --repeat, the ratio score/copy, the real-time factor, the scorer's own in-process time
+(without interpreter start-up and CLI imports), and the peak RSS of each process (``os.wait4``
+rusage, so each child is measured on its own). A third variant, ``score --csv`` without an
+output bag, shows the cost of reading and scoring alone.
 
 Usage::
 
@@ -143,8 +146,8 @@ def build_bag(path: Path, minutes: float, storage: str) -> dict[str, int]:
     return counts
 
 
-def run_measured(cmd: list[str]) -> tuple[float, float, str]:
-    """(wall s, peak RSS MiB, stderr tail) of one child process."""
+def run_measured(cmd: list[str]) -> tuple[float, float, float, str]:
+    """(wall s, CPU s = user + system, peak RSS MiB, output) of one child process."""
     t0 = time.perf_counter()
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     _, status, ru = os.wait4(p.pid, 0)
@@ -155,7 +158,7 @@ def run_measured(cmd: list[str]) -> tuple[float, float, str]:
     p.returncode = os.waitstatus_to_exitcode(status)
     if p.returncode != 0:
         raise RuntimeError(f"{cmd[:3]} failed ({p.returncode}): {err[-2000:]}")
-    return wall, ru.ru_maxrss / 1024.0, (out + err).strip()
+    return wall, ru.ru_utime + ru.ru_stime, ru.ru_maxrss / 1024.0, (out + err).strip()
 
 
 def _inner_wall(summary: str) -> float:
@@ -171,6 +174,7 @@ def bench(path: Path, storage: str, repeat: int, work: Path) -> dict[str, float]
     keys = ("copy", "score", "score_inner", "csvonly", "csvonly_inner")
     runs: dict[str, list[float]] = {k: [] for k in keys}
     rss: dict[str, list[float]] = {k: [] for k in ("copy", "score", "csvonly")}
+    cpu: dict[str, list[float]] = {k: [] for k in ("copy", "score", "csvonly")}
     summary = ""
     for k in range(repeat):
         for what in ("copy", "score", "csvonly"):
@@ -181,9 +185,11 @@ def bench(path: Path, storage: str, repeat: int, work: Path) -> dict[str, float]
                 cmd = [*sentinel, "--out", str(out), "--csv", str(csv)]
             else:
                 cmd = [*sentinel, "--csv", str(csv)]
-            wall, peak, text = run_measured(cmd)
+            os.sync()  # start each run with no dirty pages left by the previous one
+            wall, cpu_s, peak, text = run_measured(cmd)
             runs[what].append(wall)
             rss[what].append(peak)
+            cpu[what].append(cpu_s)
             if what != "copy":
                 runs[f"{what}_inner"].append(_inner_wall(text))
             if what == "score":
@@ -192,6 +198,7 @@ def bench(path: Path, storage: str, repeat: int, work: Path) -> dict[str, float]
             csv.unlink(missing_ok=True)
     res: dict[str, object] = {f"{k}_s": min(v) for k, v in runs.items()}
     res.update({f"{k}_rss_mib": max(v) for k, v in rss.items()})
+    res.update({f"{k}_cpu_s": min(v) for k, v in cpu.items()})
     res.update({f"{k}_runs": v for k, v in runs.items()})
     res["summary"] = summary
     return res
@@ -201,7 +208,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--minutes", type=float, nargs="+", default=[1.0, 10.0])
     ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
-    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each; best is reported")
     ap.add_argument("--workdir", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None, help="also write the results here")
     args = ap.parse_args()
@@ -213,6 +220,7 @@ def main() -> int:
             bag = work / f"bag_{minutes:g}min"
             t0 = time.perf_counter()
             counts = build_bag(bag, minutes, args.storage)
+            os.sync()
             size = sum(f.stat().st_size for f in bag.iterdir()) / 2**20
             print(f"built {bag.name}: {counts['scans']} scans, {counts['depth']} depth frames, "
                   f"{size:.0f} MiB in {time.perf_counter() - t0:.1f} s", flush=True)
@@ -221,23 +229,28 @@ def main() -> int:
             r["ratio"] = r["score_s"] / r["copy_s"]
             r["realtime_x"] = minutes * 60 / r["score_s"]
             r["csvonly_realtime_x"] = minutes * 60 / r["csvonly_s"]
+            r["cpu_ratio"] = r["score_cpu_s"] / r["copy_cpu_s"]
             results.append(r)
-            print(f"  copy          {r['copy_s']:7.2f} s  peak RSS {r['copy_rss_mib']:6.0f} MiB")
+            print(f"  copy          {r['copy_s']:7.2f} s  peak RSS {r['copy_rss_mib']:6.0f} MiB"
+                  f"  CPU {r['copy_cpu_s']:.2f} s")
             print(f"  score         {r['score_s']:7.2f} s  peak RSS {r['score_rss_mib']:6.0f} MiB"
                   f"  {r['ratio']:.2f}x copy, {r['realtime_x']:.0f}x real time"
-                  f" (in-process {r['score_inner_s']:.2f} s)")
+                  f" (in-process {r['score_inner_s']:.2f} s); CPU {r['score_cpu_s']:.2f} s ="
+                  f" {r['cpu_ratio']:.2f}x copy")
             print(f"  score CSV only{r['csvonly_s']:7.2f} s  peak RSS "
                   f"{r['csvonly_rss_mib']:6.0f} MiB  {r['csvonly_realtime_x']:.0f}x real time",
                   flush=True)
             shutil.rmtree(bag, ignore_errors=True)
         print()
-        print("| bag | storage | MiB | copy s | score s | score/copy | real time | in-process s "
-              "| CSV-only s (real time) | RSS MiB copy / score / CSV-only |")
-        print("|---|---|---|---|---|---|---|---|---|---|")
+        print("| bag | storage | MiB | copy s | score s | score/copy | real time | CPU s copy / "
+              "score (ratio) | in-process s | CSV-only s (real time) | RSS MiB copy / score / "
+              "CSV-only |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
         for r in results:
             print(f"| {r['minutes']:g} min | {r['storage']} | {r['bag_mib']:.0f} | "
                   f"{r['copy_s']:.2f} | {r['score_s']:.2f} | {r['ratio']:.2f}x | "
-                  f"{r['realtime_x']:.0f}x | {r['score_inner_s']:.2f} | "
+                  f"{r['realtime_x']:.0f}x | {r['copy_cpu_s']:.2f} / {r['score_cpu_s']:.2f} "
+                  f"({r['cpu_ratio']:.2f}x) | {r['score_inner_s']:.2f} | "
                   f"{r['csvonly_s']:.2f} ({r['csvonly_realtime_x']:.0f}x) | "
                   f"{r['copy_rss_mib']:.0f} / {r['score_rss_mib']:.0f} / "
                   f"{r['csvonly_rss_mib']:.0f} |")
