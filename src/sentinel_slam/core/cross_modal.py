@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -59,8 +60,7 @@ _CACHE_SIZE = 8
 _ANY_RANGE = (0.0, math.inf)
 
 
-@dataclass(frozen=True)
-class CrossResult:
+class CrossResult(NamedTuple):
     """R_cross for one (scan, depth frame) pair; `reason` is "" when it was computed normally."""
 
     r_cross: float

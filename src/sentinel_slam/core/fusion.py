@@ -20,7 +20,7 @@ Causal pairing rule (a live node cannot wait for future frames):
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -40,8 +40,7 @@ def fuse(r_geo: float, r_cross: float, beta: float) -> float:
     return min(beta * r_geo + (1.0 - beta) * r_cross, 1.0)
 
 
-@dataclass(frozen=True)
-class HeldCross:
+class HeldCross(NamedTuple):
     """An R_cross value with the stamp of the depth frame it came from."""
 
     r_cross: float

@@ -24,7 +24,7 @@ min(1, v / f). With the paper's values (absolute, f = 1) the arithmetic is the o
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -49,9 +49,8 @@ REASON_LIMITS = "bad range limits"
 REASON_INTENSITIES = "intensities length mismatch"
 
 
-@dataclass(frozen=True)
-class GeoResult:
-    """R_geo and its ingredients for one scan.
+class GeoResult(NamedTuple):
+    """R_geo and its ingredients for one scan (a NamedTuple: built on every scan, cheaply).
 
     `validity` is v, `variance` is var(B_valid) in m^2 (0 with no valid beam; +inf if it
     overflows float64), `reason` is "" for an interpretable scan.
