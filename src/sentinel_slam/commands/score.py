@@ -21,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument("bag", metavar="IN", help="input bag (directory, .mcap, .db3 or .bag)")
     p.add_argument("--out", metavar="OUT", help="output bag directory")
-    p.add_argument("--params", metavar="FILE", help="parameter file (default: paper profile)")
+    p.add_argument("--params", metavar="FILE", help="parameter file (default: the default profile)")
     p.add_argument("--csv", metavar="FILE", help="per-scan CSV (SPEC 4.3 columns)")
     p.add_argument(
         "--storage", choices=("mcap", "sqlite3"), default=None,
