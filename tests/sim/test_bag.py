@@ -119,3 +119,34 @@ def test_cli_writes_a_bag_and_refuses_bad_input(tmp_path, capsys):
     assert "unknown condition 'steam'" in err[0]
     assert not (tmp_path / "x").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no temp leftovers
+
+
+def test_scan_metadata_is_what_a_laserscan_carries(run):
+    s = run.scans[0]
+    back = m.msg_to_scan(m.deserialize(m.serialize(m.scan_to_msg(s)), m.MSGTYPES["scan"]))
+    for f in ("angle_min", "angle_max", "angle_increment", "range_min", "range_max",
+              "time_increment", "scan_time"):
+        assert getattr(back, f) == getattr(s, f), f
+
+
+def test_memory_and_bag_agree_through_a_dropout(tmp_path):
+    from sentinel_slam.sim.world import FaultSpec
+
+    w = builtin_world("arena", "glass").with_duration(6.0)
+    run = simulate_run(w.with_faults(FaultSpec(dropouts=((2.0, 2.0),))), 0, 0)
+    out = tmp_path / "bag"
+    write_bag(run, out)
+    _, msgs = _read(out)
+    conv = []
+    for topic, _, msg in msgs:
+        if topic == "/scan":
+            conv.append((m.stamp_ns(msg.header.stamp), m.msg_to_scan(msg)))
+        elif topic == "/camera/depth/image_rect_raw":
+            conv.append((m.stamp_ns(msg.header.stamp), m.msg_to_depth(msg)))
+        elif topic in ("/tf", "/tf_static"):
+            conv.append((m.tfmsg_to_transforms(msg)[0][0], None))
+        else:
+            conv.append((m.stamp_ns(msg.header.stamp), None))
+    mem = _verdicts([(s, v) for _, s, v in run.events()], run.camera, run.extrinsic)
+    assert any(k.name == "WATCHDOG" for *_, k in mem)
+    assert mem == _verdicts(conv, run.camera, run.extrinsic)

@@ -217,6 +217,10 @@ class SimRun:
                           track.child_frame, track.pose_var, track.twist_var)
 
 
+def _f32(x: float) -> float:
+    return float(np.float32(x))
+
+
 def _planar_tf(p: Pose2D, target: str, source: str) -> Transform:
     return Transform.from_rpy((p.x, p.y, 0.0), (0.0, 0.0, p.yaw), target=target, source=source)
 
@@ -309,14 +313,15 @@ def simulate_run(
             # Map surface indices of the subset back to world wall indices.
             surfaces[rr] = np.where(b.surfaces >= 0, sub[np.maximum(b.surfaces, 0)], -1)
     stamps = stamps_us(start_ns, t_scan)
-    angle_max = lidar.angle_min + (n - 1) * lidar.angle_increment
-    scans = [
-        Scan(ranges=ranges[i], angle_min=lidar.angle_min, angle_increment=lidar.angle_increment,
-             range_min=lidar.range_min, range_max=lidar.range_max, stamp_ns=int(stamps[i]),
-             frame=lidar.frame, angle_max=angle_max, time_increment=scan_time / max(n - 1, 1),
-             scan_time=scan_time)
-        for i in range(t_scan.size)
-    ]
+    # The metadata as a LaserScan carries it (float32), so a scan read back from a bag is
+    # identical to the one in memory (the watchdog's period comes from scan_time).
+    meta = {k: _f32(v) for k, v in {
+        "angle_min": lidar.angle_min, "angle_increment": lidar.angle_increment,
+        "range_min": lidar.range_min, "range_max": lidar.range_max,
+        "angle_max": lidar.angle_min + (n - 1) * lidar.angle_increment,
+        "time_increment": scan_time / max(n - 1, 1), "scan_time": scan_time}.items()}
+    scans = [Scan(ranges=ranges[i], stamp_ns=int(stamps[i]), frame=lidar.frame, **meta)
+             for i in range(t_scan.size)]
     scan_poses = [Pose2D(float(x0[i]), float(y0[i]), float(yaw0[i]), int(stamps[i]))
                   for i in range(t_scan.size)]
 
