@@ -179,8 +179,10 @@ def plot_arena_map(
     walls: Sequence[Wall],
     stats: ConditionStats,
     path_xy: np.ndarray | None = None,
+    highlight: Sequence[str] = (),
 ):
-    """One condition on the arena plan: tiles coloured by state with their R_geo and name."""
+    """One condition on the arena plan: tiles coloured by state with their R_geo and name;
+    the `highlight` tiles (the failure zone) are outlined with a dashed line."""
     vals = stats.values()
     for name, poly in zip(tilemap.names, tilemap.polygons, strict=True):
         v = vals.get(name)
@@ -191,6 +193,10 @@ def plot_arena_map(
                 zorder=4)
         ax.text(cx, cy - 0.08, _fmt(v), ha="center", va="center", fontsize=9, weight="bold",
                 zorder=4)
+        if name in highlight:
+            shrunk = poly + 0.06 * (np.array([cx, cy]) - poly)
+            ax.add_patch(Polygon(shrunk, closed=True, fill=False, edgecolor="#222222", lw=0.9,
+                                 ls="--", zorder=2))
     if path_xy is not None and len(path_xy):
         ax.plot(path_xy[:, 0], path_xy[:, 1], color="#ffffff", lw=0.8, ls=":", zorder=2)
     _draw_walls(ax, walls)

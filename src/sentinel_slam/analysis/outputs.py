@@ -61,16 +61,24 @@ def _grid_figure(path: Path, stats: Mapping[str, ConditionStats], tiles: Sequenc
 
 def _map_figure(path: Path, stats: Mapping[str, ConditionStats], tilemap: TileMap,
                 walls: Mapping[str, Sequence[Wall]], path_xy: np.ndarray | None) -> None:
+    from matplotlib.patches import Patch
+
     conds = list(stats)
     n = len(conds)
-    fig = new_figure(2.3 * n + 0.4, 3.6)
+    fz = next(iter(stats.values())).failure_zone if stats else ()
+    fig = new_figure(2.3 * n + 0.4, 3.7)
     for i, cond in enumerate(conds):
         ax = fig.add_subplot(1, n, i + 1)
-        plot_arena_map(ax, tilemap, walls.get(cond, ()), stats[cond], path_xy=path_xy)
+        plot_arena_map(ax, tilemap, walls.get(cond, ()), stats[cond], path_xy=path_xy,
+                       highlight=fz)
     fig.suptitle("Spatial reliability map: per-tile R_geo on the arena plan", fontsize=11)
     all_walls = [w for c in conds for w in walls.get(c, ())]
-    fig.legend(handles=state_legend_handles() + material_legend_handles(all_walls),
-               loc="outside lower center", ncol=4, fontsize=7.5, frameon=False)
+    extra = []
+    if fz:
+        extra.append(Patch(facecolor="none", edgecolor="#222222", ls="--",
+                           label=f"failure zone ({fz[0]}–{fz[-1]})"))
+    fig.legend(handles=state_legend_handles() + material_legend_handles(all_walls) + extra,
+               loc="outside lower center", ncol=5, fontsize=7.5, frameon=False)
     save_figure(fig, path)
 
 
