@@ -32,6 +32,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="runs of the corridor scenario (acrylic sheets); 0 to skip")
     p.add_argument("--bags", action="store_true", help="also keep each run as a bag in DIR/bags/")
     p.add_argument("--params", metavar="FILE", help="parameter file (default: the paper profile)")
+    p.add_argument("--evaluate", action="store_true",
+                   help="also run the downstream evaluation (sentinel evaluate) on the same "
+                   "runs into DIR/evaluation/ and append its section to the report")
     p.add_argument("--force", action="store_true", help="replace an existing DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
@@ -67,6 +70,11 @@ def run(args: argparse.Namespace) -> int:
         t_runs = time.perf_counter() - t0
         result = analyse(outputs, config, params)
         write_outputs(result, tmp, jobs=args.jobs or cpu_count())
+        if args.evaluate:
+            from ..evaluation.outputs import append_to_experiment
+
+            append_to_experiment(tmp, config.conditions, config.trials, config.seed,
+                                 config.duration_s, params, args.jobs)
     s = result.summary
     sep = s["separation"]
     agree = s["comparison"]["state_agreement"]
