@@ -189,3 +189,31 @@ def test_report_bad_input(tmp_path, capsys):
                  str(out)]) == 2
     assert "world file not found" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_watchdog_ticks_are_placed_by_interpolated_ground_truth(monkeypatch):
+    """A 2 s USB dropout: timeout verdicts get the tile under the interpolated true pose."""
+    from sentinel_slam import experiment as ex
+    from sentinel_slam.sim.world import FaultSpec
+
+    real = ex.load_sim_world
+
+    def with_dropout(name, condition, duration_s):
+        return real(name, condition, duration_s).with_faults(FaultSpec(dropouts=((3.0, 2.0),)))
+
+    monkeypatch.setattr(ex, "load_sim_world", with_dropout)
+    out = ex.run_one(ex.RunTask("arena", "clean", 0, 0, 8.0, get_profile("paper")))
+    t = out.table
+    wd = t.watchdog
+    assert wd.sum() >= 5  # 2 s gap, 1 s timeout, ticks at the 0.1 s scan period
+    assert set(t.reason[wd]) == {"timeout"}
+    assert np.all(t.r_geo[wd] == 0.0)
+    assert np.all(np.diff(t.stamp_ns) >= 0)
+    # Every tick lies inside the run and the arena: it has a tile, like its neighbours.
+    assert np.all(t.tile[wd] != "")
+    k = np.flatnonzero(wd)
+    neighbours = set(t.tile[k[0] - 1:k[-1] + 2])
+    assert set(t.tile[wd]) <= neighbours
+    assert out.info["n_watchdog"] == int(wd.sum())
+    # The gate sees the ticks as frames: a 1 s+ silence ends in REJECT.
+    assert "reject" in set(t.gate[wd])
