@@ -236,22 +236,43 @@ KILL_SET = ("r1__clean_00", "r1__glass_00", "r1__mirror_00", "r2__mixed_00", "r3
             "r3__corrupt")
 
 
-def test_killed_batch_rerun_finishes_the_rest(fleet, reference, tmp_path):
-    _, bags = fleet
-    out = tmp_path / "out"
-    args = [str(bags[n]) for n in KILL_SET]
-    proc = _sentinel("batch", *args, "--out", str(out), "--workers", "1",
-                     start_new_session=True)
+def _stop_after(proc: subprocess.Popen, out: Path, manifests: int, sig: int) -> str:
+    """Send `sig` to the batch (and, for SIGKILL, its workers) once `manifests` bags are done."""
+    deadline = time.monotonic() + 60
     try:
-        deadline = time.monotonic() + 60
-        while len(list(out.glob("bags/*/manifest.json"))) < 2 and time.monotonic() < deadline:
-            if proc.poll() is not None:
-                break
+        while len(list(out.glob("bags/*/manifest.json"))) < manifests \
+                and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.02)
     finally:
         if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)  # the batch and its workers, nothing else
+            if sig == signal.SIGKILL:
+                os.killpg(proc.pid, sig)  # the batch and its workers, nothing else
+            else:
+                proc.send_signal(sig)
+    try:
+        return proc.communicate(timeout=60)[1]
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
         proc.communicate()
+        raise
+
+
+def test_stopped_and_killed_batch_rerun_finishes_the_rest(fleet, reference, tmp_path):
+    _, bags = fleet
+    out = tmp_path / "out"
+    args = [str(bags[n]) for n in KILL_SET]
+    # SIGTERM (a scheduler's time limit): a clean stop.
+    proc = _sentinel("batch", *args, "--out", str(out), "--workers", "1", "--no-progress",
+                     start_new_session=True)
+    err = _stop_after(proc, out, 1, signal.SIGTERM)
+    if proc.returncode != 1:  # 1: it finished before the signal
+        assert proc.returncode == 128 + signal.SIGTERM, err
+        assert "run the same command again to finish" in err
+    assert not (out / ".sentinel-batch.lock").exists()
+    # SIGKILL: no clean-up at all (a stale lock, perhaps a staging directory).
+    proc = _sentinel("batch", *args, "--out", str(out), "--workers", "1",
+                     start_new_session=True)
+    _stop_after(proc, out, len(list(out.glob("bags/*/manifest.json"))) + 1, signal.SIGKILL)
     done = len(list(out.glob("bags/*/manifest.json")))
     assert done >= 1
     proc = _sentinel("batch", *args, "--out", str(out), "--workers", "1", "--no-progress")

@@ -292,14 +292,20 @@ def run_batch(
                          f"{'s' if result.workers != 1 else ''}")
             _note(", ".join(parts))
             t0 = time.perf_counter()
-            for res in _run_tasks(cluster.client, run_job, todo, (), progress, "sentinel batch"):
-                if res.status == "ok":
-                    result.scored += 1
-                    result.scans += res.scans
-                    result.worker_seconds += res.seconds
-                    result.score_seconds += res.score_seconds
-                else:
-                    result.failed.append((res.name, res.error))
+            try:
+                for res in _run_tasks(cluster.client, run_job, todo, (), progress,
+                                      "sentinel batch"):
+                    if res.status == "ok":
+                        result.scored += 1
+                        result.scans += res.scans
+                        result.worker_seconds += res.seconds
+                        result.score_seconds += res.score_seconds
+                    else:
+                        result.failed.append((res.name, res.error))
+            except (KeyboardInterrupt, SystemExit):
+                _note(f"stopped after {result.scored + len(result.failed)} of {len(todo)} bags; "
+                      "the scored ones are kept: run the same command again to finish")
+                raise
             result.seconds = time.perf_counter() - t0
         else:
             _note(", ".join(parts) + "; nothing to score")
