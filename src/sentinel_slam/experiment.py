@@ -201,7 +201,7 @@ def _sensor_pose(mount, pose) -> tuple[tuple[float, float], float]:
 
 
 def _scan_view(task: RunTask, run, world, table: VerdictTable, scan_rows: np.ndarray,
-               params: Params) -> ScanView | None:
+               params: Params, failure: np.ndarray) -> ScanView | None:
     """A typical failure-zone scan (R_geo closest to the run's failure-zone median)."""
     fz = np.isin(table.tile[scan_rows], list(world.failure_zone))
     if not np.any(fz):
@@ -236,7 +236,7 @@ def _scan_view(task: RunTask, run, world, table: VerdictTable, scan_rows: np.nda
         compared=compared, agree=agree, r_geo=float(table.r_geo[pick]),
         r_cross=float(table.r_cross[pick]), r=float(table.r[pick]),
         fail_share=float(table.fail_share[pick]),
-        failure=run.failure_beams()[k], camera_xy=cam_xy, camera_yaw=cam_yaw,
+        failure=failure[k], camera_xy=cam_xy, camera_yaw=cam_yaw,
         camera_hfov_rad=hfov,
     )
 
@@ -276,14 +276,16 @@ def run_one(task: RunTask) -> RunOutput:
         tiles = _phase_at(world, (stamps - run.start_ns) * 1e-9)
     else:
         tiles = tilemap_of(world).assign(x, y)
-    reach = reachability_columns(run.scans, list(run.failure_beams()), params.geometric)
+    failure = run.failure_beams()
+    reach = reachability_columns(run.scans, list(failure), params.geometric)
     extras = {}
     for name, col in reach.items():
         full = np.full(len(verdicts), np.nan)
         full[scan_rows] = col
         extras[name] = full
     table = VerdictTable.from_verdicts(verdicts, task.condition, task.trial, tiles, **extras)
-    view = _scan_view(task, run, world, table, scan_rows, params) if task.want_view else None
+    view = (_scan_view(task, run, world, table, scan_rows, params, failure)
+            if task.want_view else None)
     info = {
         "n_scans": int(scan_rows.size),
         "n_watchdog": int(wd.size),

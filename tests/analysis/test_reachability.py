@@ -30,7 +30,7 @@ def test_against_loop():
     p = GeometricParams()
     scans, fails = [], []
     for k in range(12):
-        n = 360 if k % 3 else 180  # two beam counts: processed in two blocks
+        n = (360, 180, 362)[k % 3]  # three blocks; 362 does not split into equal sectors
         x = rng.uniform(0.3, 2.5, n)
         x[rng.random(n) < 0.05] = np.inf
         fail = np.zeros(n, bool)
@@ -46,7 +46,8 @@ def test_against_loop():
         assert out["fail_share"][i] == pytest.approx(fail.mean())
         assert out["r_geo_loss"][i] == pytest.approx(r_loss, abs=1e-12)
         assert out["r_geo_floor"][i] == pytest.approx(p.alpha * v_o, abs=1e-12)
-        sectors = np.array_split(x, 4)
+        b = np.linspace(0, x.size, 5).astype(int)
+        sectors = [x[b[j]:b[j + 1]] for j in range(4)]
         assert out["r_geo_sector"][i] == pytest.approx(min(_r_geo(s, p)[0] for s in sectors))
 
 

@@ -83,12 +83,18 @@ def reachability_columns(
         with np.errstate(invalid="ignore", divide="ignore"):
             lost_share = np.where(n_fail > 0, (fail & ~valid).sum(axis=1) / n_fail, np.nan)
         k = max(1, min(sectors, nb))
-        bounds = np.linspace(0, nb, k + 1).astype(int)
-        worst = np.full(len(idx), np.inf)
-        for a, b in itertools.pairwise(bounds):
-            if b > a:
-                r_sec, *_ = geometric_rows(x[:, a:b], lo, hi, params.alpha, params.var_max)
-                worst = np.minimum(worst, r_sec)
+        if nb % k == 0:
+            # Equal sectors: one kernel call on the (S * k, N / k) block.
+            r_sec, *_ = geometric_rows(x.reshape(-1, nb // k), lo, hi, params.alpha,
+                                       params.var_max)
+            worst = r_sec.reshape(len(idx), k).min(axis=1)
+        else:
+            bounds = np.linspace(0, nb, k + 1).astype(int)
+            worst = np.full(len(idx), np.inf)
+            for a, b in itertools.pairwise(bounds):
+                if b > a:
+                    r_sec, *_ = geometric_rows(x[:, a:b], lo, hi, params.alpha, params.var_max)
+                    worst = np.minimum(worst, r_sec)
         ii = np.asarray(idx)
         out["fail_share"][ii] = fail.mean(axis=1)
         out["fail_lost"][ii] = lost_share
