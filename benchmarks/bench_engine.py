@@ -233,7 +233,7 @@ def main(argv=None):
           "loop reference")
     print()
     print("| stage | per call, median (best) | calls/s, median (best) | loop reference, median | "
-          "speed-up, median of paired repeats | target met (best run) |")
+          "speed-up, median of paired repeats | target met |")
     print("|---|---|---|---|---|---|")
     ok = True
     for name, fast, slow, target in rows:
@@ -243,7 +243,7 @@ def main(argv=None):
         if target is not None:
             good = 1.0 / t_best >= target
             if fast == "engine":
-                good = good and max(a / b for a, b in zip(t[slow], t[fast], strict=True)) >= 50
+                good = good and speedup >= 50
             ok &= good
             met = "yes" if good else "NO"
         print(f"| {name} | {t_med * 1e6:,.1f} ({t_best * 1e6:,.1f}) us | {1 / t_med:,.0f} "
