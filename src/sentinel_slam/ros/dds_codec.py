@@ -65,6 +65,10 @@ def decode(data: bytes | memoryview, msgtype: str) -> Any:
         raise DecodeError(
             f"{msgtype}: unsupported encapsulation {bytes(data[:2]).hex()} (expected plain CDR)"
         )
+    if not isinstance(data, memoryview):
+        # rosbags slices off the header first: on bytes that copies the whole payload
+        # (0.04-0.4 ms for a depth image), on a memoryview it is free and arrays stay views.
+        data = memoryview(data)
     try:
         return TYPESTORE.deserialize_cdr(data, msgtype)
     except Exception as exc:  # rosbags raises SerdeError, struct.error, ValueError, ...
