@@ -129,7 +129,9 @@ def test_report_has_the_comparison(runs):
      (["--trials", "0"], "--trials"),
      (["--jobs", "0"], "--jobs"),
      (["--duration", "-1"], "--duration"),
-     (["--params", "/nonexistent/params.yaml"], "params.yaml")],
+     (["--params", "/nonexistent/params.yaml"], "params.yaml"),
+     (["--depth-preset", "nope"], "unknown depth preset 'nope'"),
+     (["--depth-model", "nope"], "--depth-model")],
 )
 def test_bad_input_exit_2(tmp_path, capsys, extra, needle):
     out = tmp_path / "out"

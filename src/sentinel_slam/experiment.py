@@ -64,6 +64,8 @@ class ExperimentConfig:
     duration_s: float | None = None
     corridor_trials: int = 1
     bags: bool = False
+    depth_preset: str | None = None  # None = the world's own
+    depth_model: str | None = None   # paper | literature; None = the world's own
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -73,6 +75,8 @@ class ExperimentConfig:
             "duration_s": self.duration_s,
             "corridor_trials": self.corridor_trials,
             "bags": self.bags,
+            "depth_preset": self.depth_preset,
+            "depth_model": self.depth_model,
         }
 
 
@@ -88,6 +92,8 @@ class RunTask:
     params: Params
     want_view: bool = False
     bag_path: str | None = None
+    depth_preset: str | None = None
+    depth_model: str | None = None
 
     @property
     def label(self) -> str:
@@ -119,6 +125,14 @@ def _check_config(config: ExperimentConfig) -> None:
             raise InputError(f"unknown condition '{c}' (known: {', '.join(known)})")
     if len(set(config.conditions)) != len(config.conditions):
         raise InputError("a condition is listed twice")
+    if config.depth_preset is not None:
+        from .sim import DEPTH_PRESETS
+
+        if config.depth_preset not in DEPTH_PRESETS:
+            raise InputError(f"unknown depth preset '{config.depth_preset}' "
+                             f"(known: {', '.join(sorted(DEPTH_PRESETS))})")
+    if config.depth_model not in (None, "paper", "literature"):
+        raise InputError(f"unknown depth model '{config.depth_model}' (paper or literature)")
     if config.trials < 1:
         raise InputError(f"--trials must be at least 1, got {config.trials}")
     if config.corridor_trials < 0:
@@ -137,25 +151,32 @@ def plan(config: ExperimentConfig, params: Params, bag_dir: Path | None = None) 
         for trial in range(config.trials):
             bag = None if bag_dir is None else str(bag_dir / f"{ARENA}_{cond}_{trial:02d}")
             tasks.append(RunTask(ARENA, cond, trial, config.seed, config.duration_s, params,
-                                 want_view=trial == 0, bag_path=bag))
+                                 want_view=trial == 0, bag_path=bag,
+                                 depth_preset=config.depth_preset,
+                                 depth_model=config.depth_model))
     for trial in range(config.corridor_trials):
         bag = None if bag_dir is None else str(bag_dir / f"{CORRIDOR}_{trial:02d}")
         tasks.append(RunTask(CORRIDOR, CORRIDOR, trial, config.seed, config.duration_s, params,
-                             bag_path=bag))
+                             bag_path=bag, depth_preset=config.depth_preset,
+                             depth_model=config.depth_model))
     return tasks
 
 
 # ------------------------------------------------------------------------------ one run
 
 
-def load_sim_world(name: str, condition: str, duration_s: float | None):
+def load_sim_world(name: str, condition: str, duration_s: float | None,
+                   depth_preset: str | None = None, depth_model: str | None = None):
     """A built-in world with `condition` applied. `duration_s` shortens arena runs only: the
-    corridor scenario keeps its own timeline (normal, acrylic, recovery phases)."""
+    corridor scenario keeps its own timeline (normal, acrylic, recovery phases);
+    `depth_preset` / `depth_model` replace the world's depth camera preset / material model."""
     from .sim import builtin_world
 
     world = builtin_world(name, condition=None if name == CORRIDOR else condition)
     if duration_s is not None and name != CORRIDOR:
         world = world.with_duration(duration_s)
+    if depth_preset is not None or depth_model is not None:
+        world = world.with_sensors(depth_preset=depth_preset, depth_model=depth_model)
     return world
 
 
@@ -246,7 +267,8 @@ def run_one(task: RunTask) -> RunOutput:
     from .sim import simulate_run
 
     t0 = time.perf_counter()
-    world = load_sim_world(task.world, task.condition, task.duration_s)
+    world = load_sim_world(task.world, task.condition, task.duration_s, task.depth_preset,
+                           task.depth_model)
     run = simulate_run(world, trial=task.trial, seed=task.seed)
     t_sim = time.perf_counter() - t0
     if task.bag_path is not None:
@@ -373,8 +395,10 @@ def analyse(outputs: Sequence[RunOutput], config: ExperimentConfig, params: Para
             "depth_model": corridor[0].info.get("depth_model"),
         }
     depth = material_behaviour(
-        [load_sim_world(ARENA, c, config.duration_s) for c in config.conditions]
-        + ([load_sim_world(CORRIDOR, CORRIDOR, None)] if corridor else [])
+        [load_sim_world(ARENA, c, config.duration_s, config.depth_preset, config.depth_model)
+         for c in config.conditions]
+        + ([load_sim_world(CORRIDOR, CORRIDOR, None, config.depth_preset, config.depth_model)]
+           if corridor else [])
     )
     depth["depth_frames_per_run"] = sorted({o.info.get("n_depth") for o in arena})
     summary = build_summary(
@@ -421,8 +445,16 @@ def material_behaviour(worlds: Sequence[Any]) -> dict[str, Any]:
                                  **{o: [round(float(x), 3) for x in p[:, k]]
                                     for k, o in enumerate(OUTCOMES)}}
             mats[m.name] = {"description": m.description, **entry}
+    presets = []
+    for w in worlds:
+        d = DEPTH_PRESETS[w.depth.preset]
+        label = (f"{w.name}: {w.depth.preset} ({d.width}x{d.height}, {w.depth.rate_hz:g} Hz "
+                 f"recorded, band {d.band})")
+        if label not in presets:
+            presets.append(label)
     return {
         "model": ", ".join(models),
+        "presets": presets,
         "meaning": "paper: the depth camera measures mirror and foil correctly (the paper's "
         "claim); literature: ghosts and holes on mirror and foil (librealsense reports); glass "
         "and acrylic are seen through at 850 nm in both",

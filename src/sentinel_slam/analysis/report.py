@@ -174,6 +174,8 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
     db = summary.get("depth_behaviour")
     if isinstance(db, Mapping):
         lines += [f"Depth model used: **{db.get('model')}** — {db.get('meaning', '')}.", ""]
+        if db.get("presets"):
+            lines += ["Depth camera: " + "; ".join(db["presets"]) + ".", ""]
         mats = db.get("materials") or {}
         if mats:
             inc = " / ".join(f"{a:g}°" for a in db.get("incidence_deg", []))

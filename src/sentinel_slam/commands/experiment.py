@@ -31,6 +31,12 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--corridor-trials", type=int, default=1, metavar="N",
                    help="runs of the corridor scenario (acrylic sheets); 0 to skip")
     p.add_argument("--bags", action="store_true", help="also keep each run as a bag in DIR/bags/")
+    p.add_argument("--depth-preset", default=None, metavar="NAME",
+                   help="depth camera preset (default: the world's; d435i_848x480 is the "
+                   "paper's resolution)")
+    p.add_argument("--depth-model", default=None, choices=("paper", "literature"),
+                   help="how the depth camera sees mirror and foil: 'paper' (correctly, the "
+                   "paper's claim) or 'literature' (ghosts and holes); default: the world's")
     p.add_argument("--params", metavar="FILE", help="parameter file (default: the paper profile)")
     p.add_argument("--evaluate", action="store_true",
                    help="also run the downstream evaluation (sentinel evaluate) on the same "
@@ -50,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     conditions = tuple(c.strip() for c in args.conditions.split(",") if c.strip())
     config = ExperimentConfig(
         conditions=conditions, trials=args.trials, seed=args.seed, duration_s=args.duration,
-        corridor_trials=args.corridor_trials, bags=args.bags,
+        corridor_trials=args.corridor_trials, bags=args.bags, depth_preset=args.depth_preset,
+        depth_model=args.depth_model,
     )
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
