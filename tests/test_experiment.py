@@ -200,8 +200,8 @@ def test_watchdog_ticks_are_placed_by_interpolated_ground_truth(monkeypatch):
 
     real = ex.load_sim_world
 
-    def with_dropout(name, condition, duration_s):
-        return real(name, condition, duration_s).with_faults(FaultSpec(dropouts=((3.0, 2.0),)))
+    def with_dropout(*args):
+        return real(*args).with_faults(FaultSpec(dropouts=((3.0, 2.0),)))
 
     monkeypatch.setattr(ex, "load_sim_world", with_dropout)
     out = ex.run_one(ex.RunTask("arena", "clean", 0, 0, 8.0, get_profile("paper")))

@@ -132,7 +132,8 @@ def _check_config(config: ExperimentConfig) -> None:
             raise InputError(f"unknown depth preset '{config.depth_preset}' "
                              f"(known: {', '.join(sorted(DEPTH_PRESETS))})")
     if config.depth_model not in (None, "paper", "literature"):
-        raise InputError(f"unknown depth model '{config.depth_model}' (paper or literature)")
+        raise InputError(f"--depth-model must be paper or literature, got "
+                         f"'{config.depth_model}'")
     if config.trials < 1:
         raise InputError(f"--trials must be at least 1, got {config.trials}")
     if config.corridor_trials < 0:

@@ -34,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--depth-preset", default=None, metavar="NAME",
                    help="depth camera preset (default: the world's; d435i_848x480 is the "
                    "paper's resolution)")
-    p.add_argument("--depth-model", default=None, choices=("paper", "literature"),
+    p.add_argument("--depth-model", default=None, metavar="MODEL",
                    help="how the depth camera sees mirror and foil: 'paper' (correctly, the "
                    "paper's claim) or 'literature' (ghosts and holes); default: the world's")
     p.add_argument("--params", metavar="FILE", help="parameter file (default: the paper profile)")
