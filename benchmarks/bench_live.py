@@ -177,8 +177,8 @@ def run(args: argparse.Namespace) -> dict:
         w_tf = g.writer("/tf_static", "tf2_msgs/msg/TFMessage", Q.TF_STATIC_PUB)
         ready.wait(30)
         deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and not (w_scan.matched and w_depth.matched
-                                                   and w_info.matched):
+        while time.monotonic() < deadline and not (
+                w_scan.matched and (args.no_depth or (w_depth.matched and w_info.matched))):
             time.sleep(0.05)
         if not w_scan.matched:
             raise SystemExit("the node did not subscribe to /scan within 30 s")
@@ -201,9 +201,10 @@ def run(args: argparse.Namespace) -> dict:
                 scan = Scan(ranges, -math.pi, inc, 0.15, 12.0, now, "laser", scan_time=0.1)
                 w_scan.publish(m.scan_to_msg(scan))
                 sent_scans += 1
-            stamp = time.time_ns()
-            w_depth.publish(m.depth_to_msg(DepthFrame(img, "16UC1", stamp, cam.frame)))
-            w_info.publish(m.camera_to_msg(cam, stamp))
+            if not args.no_depth:
+                stamp = time.time_ns()
+                w_depth.publish(m.depth_to_msg(DepthFrame(img, "16UC1", stamp, cam.frame)))
+                w_info.publish(m.camera_to_msg(cam, stamp))
         time.sleep(1.5)
         stop.set()
         res = results.get(timeout=30)
@@ -224,7 +225,7 @@ def run(args: argparse.Namespace) -> dict:
     stamps = sorted(lat)[WARMUP_SCANS:]
     return {
         "scans_sent": sent_scans,
-        "depth_sent": n_ticks,
+        "depth_sent": 0 if args.no_depth else n_ticks,
         "scans_received_by_node": res["received"]["scans"],
         "depth_received_by_node": res["received"]["depth"],
         "scan_adapted_received": len(lat),
@@ -244,6 +245,7 @@ def main() -> int:
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--domain", type=int, default=200 + os.getpid() % 30)
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--no-depth", action="store_true", help="scans only (LiDAR-only load)")
     ap.add_argument("--node-nice", type=int, default=0,
                     help="run the node at this nice value (negative needs root), as a robot "
                     "would prioritise it; 0 = same priority as everything else")
@@ -252,6 +254,7 @@ def main() -> int:
     codec = bench_codec(args.width, args.height)
     live = run(args)
     result = {"codec_ms": codec, "live": live, "node_nice": args.node_nice,
+              "depth": not args.no_depth,
               "loadavg_start": load0,
               "loadavg_end": os.getloadavg(), "cpus": os.cpu_count(),
               "python": sys.version.split()[0]}
