@@ -118,5 +118,5 @@ class Watchdog:
             st = float(st)
         except (TypeError, ValueError):
             st = 0.0
-        self._scan_time_ns = max(round(st * 1e6), 1) * 1000 if math.isfinite(st) and st > 0 else 0
+        self._scan_time_ns = round(st * 1e6) * 1000 if math.isfinite(st) and st > 0 else 0
         self._next_tick_ns = stamp + self.effective_timeout_ns()
