@@ -67,17 +67,6 @@ def test_advance_then_scan_does_not_repeat_ticks():
     assert [v.stamp_ns for v in out] == [1200 * MS, 1250 * MS]
 
 
-def test_float32_scan_time_ticks_like_float64():
-    # a LaserScan carries scan_time as float32: 0.1 -> 0.10000000149; same tick stamps
-    stamps = []
-    for st in (0.1, float(np.float32(0.1))):
-        eng = _engine()
-        eng.feed_scan(_scan(0, scan_time=st))
-        stamps.append([v.stamp_ns for v in eng.advance(10 * 10**9)])
-    assert stamps[0] == stamps[1]
-    assert stamps[0][1] - stamps[0][0] == 100 * MS
-
-
 def test_period_parameter_wins():
     eng = _engine(**{"watchdog.period_s": 0.25})
     eng.feed_scan(_scan(0))

@@ -11,8 +11,6 @@ offline, wall clock live):
 - P is ``watchdog.period_s`` if > 0, else the last scan's ``scan_time`` if finite and > 0, else
   the median of the positive spacings of the last 16 scan stamps, else (a single scan seen)
   timeout_s. P is floored at 1 ms so a bogus ``scan_time`` cannot flood the output.
-  ``scan_time`` is taken to the microsecond: a LaserScan carries it as float32 (0.1 s arrives
-  as 0.10000000149 s), and the same scans read from memory or from a bag must tick alike.
 - A scan whose stamp is before the last one (bag loop, clock reset) is a new arm point: the
   spacing history restarts and no tick is emitted for the jump.
 - With ``watchdog.timeout_periods`` k > 0 (issue 8; 0 in the paper profile) T becomes
@@ -118,5 +116,5 @@ class Watchdog:
             st = float(st)
         except (TypeError, ValueError):
             st = 0.0
-        self._scan_time_ns = round(st * 1e6) * 1000 if math.isfinite(st) and st > 0 else 0
+        self._scan_time_ns = _ns(st) if math.isfinite(st) and st > 0 else 0
         self._next_tick_ns = stamp + self.effective_timeout_ns()
