@@ -5,7 +5,7 @@ main process plus the pool workers) every 0.1 s; reports the peak of the tree's 
 the largest single process. Usage:
 
     .venv/bin/python benchmarks/bench_experiment.py [--jobs J] [--trials N] [--duration S]
-        [--conditions LIST] [--corridor-trials N] [--keep DIR]
+        [--conditions LIST] [--corridor-trials N] [--depth-preset NAME] [--keep DIR]
 """
 
 from __future__ import annotations
@@ -45,6 +45,7 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--conditions", default=None)
     ap.add_argument("--corridor-trials", type=int, default=None)
+    ap.add_argument("--depth-preset", default=None)
     ap.add_argument("--keep", default=None, help="write the outputs here instead of a temp dir")
     a = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench_experiment_"))
@@ -52,7 +53,8 @@ def main() -> int:
     exe = Path(sys.executable).with_name("sentinel")
     cmd = [str(exe), "experiment", "--out", str(out), "--quiet", "--force"]
     for flag, val in (("--jobs", a.jobs), ("--trials", a.trials), ("--duration", a.duration),
-                      ("--conditions", a.conditions), ("--corridor-trials", a.corridor_trials)):
+                      ("--conditions", a.conditions), ("--corridor-trials", a.corridor_trials),
+                      ("--depth-preset", a.depth_preset)):
         if val is not None:
             cmd += [flag, str(val)]
     load0 = os.getloadavg()[0]
