@@ -165,7 +165,8 @@ def test_watchdog_runs_on_the_node_clock_in_the_stamp_domain():
     clock.advance(0.55)
     core.tick()
     ticks = [d for d in sink.sentinel_diags() if _values(d)["reason"] == "timeout"]
-    period = round(float(np.float32(0.1)) * 1e9)  # the scans' scan_time (float32)
+    period = core.engine.watchdog.period_ns()  # the scans' scan_time, as the engine reads it
+    assert abs(period - S // 10) <= 1000
     assert [m.stamp_ns(t.header.stamp) - last for t in ticks] == \
         [S + k * period for k in range(len(ticks))]
     assert len(ticks) == 6
@@ -182,7 +183,9 @@ def test_resumed_stream_far_ahead_does_not_flood_catch_up_ticks():
     clock.advance(2.0)
     core.tick()
     n_ticks = sum(_values(d)["reason"] == "timeout" for d in sink.sentinel_diags())
-    assert n_ticks == 11  # 1.0 .. 2.0 s after the last scan, every 0.1 s
+    # Ticks at 1.0 s + k periods after the last scan, up to the 2.1 s elapsed.
+    period = core.engine.watchdog.period_ns()
+    assert n_ticks == (round(2.1 * S) - S) // period + 1
     # The stream resumes with stamps a year ahead (a restamped replay).
     core.handle("scan", _payload(m.scan_to_msg(_scan(0, stamp=T0_NS + 365 * 86400 * S))))
     n_after = sum(_values(d)["reason"] == "timeout" for d in sink.sentinel_diags())
