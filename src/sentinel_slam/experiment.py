@@ -350,11 +350,17 @@ def run_tasks(
         return out  # type: ignore[return-value]
     with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
         futures = {pool.submit(run_one, t): i for i, t in enumerate(tasks)}
-        for fut in as_completed(futures):
-            i = futures[fut]
-            out[i] = fut.result()
-            if progress:
-                progress(out[i])
+        try:
+            for fut in as_completed(futures):
+                i = futures[fut]
+                out[i] = fut.result()
+                if progress:
+                    progress(out[i])
+        except BaseException:
+            # Ctrl-C or a failed run: do not start the queued runs, only wait for the running.
+            for fut in futures:
+                fut.cancel()
+            raise
     return out  # type: ignore[return-value]
 
 
