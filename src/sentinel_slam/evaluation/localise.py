@@ -12,12 +12,17 @@ leaves the pose on odometry alone, as slam_toolbox does when the gate suppresses
 registration that fails its sanity checks (not converged, too little overlap, a jump no
 odometry error could explain) is not trusted either, and the pose stays on the prediction.
 
-Why point-to-point ICP on z = 0 points: small_gicp estimates GICP/plane covariances in 3D, and
-planar scans give degenerate ones (z has zero spread, so every plane normal is +z and the
+Why point-to-plane ICP on a thin extruded target: small_gicp estimates normals and
+covariances in 3D, and a planar (z = 0) cloud gives degenerate ones (every normal +z, so the
 point-to-plane residual vanishes; small_gicp's `RestrictDoFFactor` that would fix this is C++
-only). Extruding the scan into vertical walls makes GICP well-posed but was 3x slower and less
-robust to ghost returns in the arena, so ICP it is. Scans are motion-compensated with the
-odometry's motion over the sweep (constant velocity, as KISS-ICP does).
+only). The walls are vertical, so the map is extruded into a few thin layers (±4 cm): its
+normals then lie in the plane, across the walls, and the z = 0 scan points register
+point-to-plane against them. Point-to-point ICP on the voxel centroids instead stalls up to
+~1 cm / 0.7 deg short of the optimum (the 4 cm spacing along the walls makes local minima),
+and GICP needs the source extruded too at 5x the cost for no gain. z, roll and pitch are
+unobservable this way and dropped (the result is projected to SE(2)). Scans are
+motion-compensated with the odometry's motion over the sweep (constant velocity, as KISS-ICP
+does).
 """
 
 from __future__ import annotations
@@ -65,8 +70,14 @@ class LocaliserConfig:
     """
 
     source_voxel_m: float = 0.02
+    target_layers_m: tuple[float, ...] = (-0.04, -0.02, 0.0, 0.02, 0.04)
+    normal_neighbours: int = 20
     max_correspondence_m: float = 0.10
-    max_iterations: int = 30
+    max_iterations: int = 50
+    # Tighter than small_gicp's defaults (1 mm, 0.1 deg): point-to-point ICP creeps along
+    # walls in small steps and would otherwise stop short by ~0.1-0.8 deg.
+    translation_eps_m: float = 1e-4
+    rotation_eps_rad: float = 1e-4
     min_points: int = 30
     min_inlier_ratio: float = 0.3
     max_jump_m: float = 0.25
@@ -74,10 +85,13 @@ class LocaliserConfig:
     deskew: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("source_voxel_m", "max_correspondence_m", "max_jump_m", "max_jump_rad"):
+        for name in ("source_voxel_m", "max_correspondence_m", "max_jump_m", "max_jump_rad",
+                     "translation_eps_m", "rotation_eps_rad"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"localiser.{name} must be > 0, got {v}")
+        if len(self.target_layers_m) < 2 or self.normal_neighbours < 5:
+            raise ConfigError("localiser needs >= 2 target layers and >= 5 normal neighbours")
         if self.max_iterations < 1 or self.min_points < 3:
             raise ConfigError("localiser needs max_iterations >= 1 and min_points >= 3")
         if not 0.0 <= self.min_inlier_ratio <= 1.0:
@@ -118,8 +132,12 @@ class ScanToMapLocaliser:
             raise ConfigError(f"reference map of '{reference.world}' has only "
                               f"{len(reference.points_xy)} points")
         self._sg = small_gicp
-        self._target = small_gicp.PointCloud(reference.points_xyz())
+        xy = reference.points_xy
+        layers = [np.column_stack([xy, np.full(len(xy), z)]) for z in self.config.target_layers_m]
+        self._target = small_gicp.PointCloud(np.vstack(layers))
         self._tree = small_gicp.KdTree(self._target)
+        small_gicp.estimate_normals(self._target, self._tree,
+                                    num_neighbors=self.config.normal_neighbours)
 
     def register(self, points_xy: np.ndarray, init: np.ndarray) -> tuple[np.ndarray, Status]:
         """Pose of the base (map frame) whose points match the map, starting from `init`."""
@@ -127,14 +145,14 @@ class ScanToMapLocaliser:
         if len(points_xy) < cfg.min_points:
             return init, Status.FEW_POINTS
         src = np.column_stack([points_xy, np.zeros(len(points_xy))])
-        cloud, _ = self._sg.preprocess_points(src, downsampling_resolution=cfg.source_voxel_m,
-                                              num_neighbors=10)
+        cloud = self._sg.voxelgrid_sampling(src, cfg.source_voxel_m)
         if cloud.size() < cfg.min_points:
             return init, Status.FEW_POINTS
         res = self._sg.align(
             self._target, cloud, self._tree, init_T_target_source=pose_to_matrix(init),
-            registration_type="ICP", max_correspondence_distance=cfg.max_correspondence_m,
-            max_iterations=cfg.max_iterations,
+            registration_type="PLANE_ICP", max_correspondence_distance=cfg.max_correspondence_m,
+            max_iterations=cfg.max_iterations, rotation_epsilon=cfg.rotation_eps_rad,
+            translation_epsilon=cfg.translation_eps_m,
         )
         if not res.converged:
             return init, Status.NOT_CONVERGED

@@ -9,8 +9,9 @@ free; cells with fewer passes are unknown (Karto's `MinPassThrough` / `Occupancy
 defaults). Rays are sampled every half cell, so a ray may skip a cell it only clips at a corner.
 
 Ground truth: the world's walls rasterised into the same grid (every cell a wall passes
-through). Only walls the clean reference run sees count (the room around the arena is behind
-opaque walls and never scanned; time-varying walls are not part of a static map).
+through), kept where the clean reference run saw them (`run.truth_map`): the room around the
+arena is behind opaque walls and never scanned, a face the path never turns to is nothing a
+map could lose, and time-varying walls are not part of a static map.
 
 Damage, with a tolerance of `tol_cells` (Chebyshev) for pose error and rasterisation:
 phantom cells = occupied in the built map, no true wall cell within the tolerance (a ghost);
@@ -33,6 +34,7 @@ __all__ = [
     "MapCounts",
     "MapQuality",
     "build_counts",
+    "dilate",
     "map_quality",
     "rasterise_segments",
 ]
@@ -197,7 +199,8 @@ def rasterise_segments(grid: GridSpec, segments: Iterable[Sequence[float]]) -> n
     return out.reshape(grid.shape)
 
 
-def _dilate(mask: np.ndarray, cells: int) -> np.ndarray:
+def dilate(mask: np.ndarray, cells: int) -> np.ndarray:
+    """Cells within `cells` (Chebyshev) of a True cell."""
     if cells <= 0:
         return mask.copy()
     from scipy.ndimage import binary_dilation
@@ -226,8 +229,8 @@ def map_quality(built: np.ndarray, truth: np.ndarray, tol_cells: int = 1) -> Map
     truth = np.asarray(truth, dtype=bool)
     if built.shape != truth.shape:
         raise ValueError(f"map shapes differ: {built.shape} vs {truth.shape}")
-    phantom = built & ~_dilate(truth, tol_cells)
-    lost = truth & ~_dilate(built, tol_cells)
+    phantom = built & ~dilate(truth, tol_cells)
+    lost = truth & ~dilate(built, tol_cells)
     union = int(np.count_nonzero(built | truth))
     inter = int(np.count_nonzero(built & truth))
     return MapQuality(

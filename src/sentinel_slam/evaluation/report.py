@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from matplotlib.patches import Patch, Polygon
 
-from .occupancy import MapCounts, _dilate
+from .occupancy import MapCounts, dilate
 
 __all__ = [
     "STREAM_COLOURS",
@@ -108,8 +108,8 @@ def plot_occupancy(ax, counts: MapCounts, truth: np.ndarray, tol_cells: int = 1,
     img[...] = MAP_COLOURS["unknown"]
     img[free] = MAP_COLOURS["free"]
     img[occ] = MAP_COLOURS["occupied"]
-    img[occ & ~_dilate(truth, tol_cells)] = MAP_COLOURS["phantom"]
-    img[truth & ~_dilate(occ, tol_cells)] = MAP_COLOURS["lost"]
+    img[occ & ~dilate(truth, tol_cells)] = MAP_COLOURS["phantom"]
+    img[truth & ~dilate(occ, tol_cells)] = MAP_COLOURS["lost"]
     ax.imshow(img, origin="lower", extent=counts.grid.extent, interpolation="nearest")
     ax.set_aspect("equal")
     if title:
@@ -243,8 +243,9 @@ def render_markdown(summary: Mapping[str, Any], figures: Sequence[str] = (),
         f"{cfg['trials']} trial(s) each, seed {cfg['seed']}, {duration}; "
         f"parameter profile `{summary['profile']}`.",
         "",
-        "- Localisation: scan-to-map registration with small_gicp (point-to-point ICP on z = 0 "
-        f"points, max correspondence {loc['max_correspondence_m']:g} m) against the clean "
+        "- Localisation: scan-to-map registration with small_gicp (point-to-plane ICP of the "
+        "z = 0 scan points against the map's wall normals, max correspondence "
+        f"{loc['max_correspondence_m']:g} m) against the clean "
         "reference map, `/odometry/filtered` as the motion prior; a scan with nothing usable "
         "(REJECT, nothing published, too few beams) or a failed registration leaves the pose on"
         " odometry. The first pose is the known start pose.",

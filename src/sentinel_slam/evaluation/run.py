@@ -34,6 +34,7 @@ from .occupancy import (
     MapCounts,
     MapQuality,
     build_counts,
+    dilate,
     map_quality,
     rasterise_segments,
 )
@@ -50,6 +51,7 @@ __all__ = [
     "RunEvaluation",
     "StreamResult",
     "evaluate_run",
+    "evaluate_simulated",
     "plan",
     "run_evaluation",
     "run_tasks",
@@ -177,13 +179,20 @@ def load_world(config: EvaluationConfig, condition: str):
 
 def truth_map(world, reference: ReferenceMap, grid: GridSpec | None, resolution_m: float
               ) -> tuple[GridSpec, np.ndarray]:
-    """The ground-truth occupancy of `world`: its walls the clean reference run sees."""
+    """The ground-truth occupancy of `world`: its walls rasterised, where the clean reference
+    run saw them (within a cell of a reference point; a wall the path never faces, or the part
+    of it hidden behind the obstacle, is nothing a map could lose)."""
     seen = set(reference.observed_walls)
     segs = np.array([(*w.p0, *w.p1) for w in world.walls if w.name in seen], dtype=np.float64)
     if segs.size == 0:
         raise InputError(f"the clean run of '{world.name}' sees no wall")
     grid = grid or GridSpec.around(segs, resolution_m)
-    return grid, rasterise_segments(grid, segs)
+    walls = rasterise_segments(grid, segs)
+    pts = reference.points_xy
+    idx = grid.flat_index(pts[:, 0], pts[:, 1])
+    seen_cells = np.zeros(grid.nx * grid.ny, dtype=bool)
+    seen_cells[idx[idx >= 0]] = True
+    return grid, walls & dilate(seen_cells.reshape(grid.shape), 1)
 
 
 def _laser_mount(run) -> np.ndarray:
@@ -210,16 +219,29 @@ def _same_input(a: list | None, b: list | None) -> bool:
 def evaluate_run(task: EvaluationTask, reference: ReferenceMap,
                  keep_maps: bool | None = None) -> RunEvaluation:
     """Simulate one run and put every stream through localisation and mapping."""
-    from ..experiment import tilemap_of
     from ..sim import simulate_run
+
+    t0 = time.perf_counter()
+    world = load_world(task.config, task.condition)
+    run = simulate_run(world, trial=task.trial, seed=task.config.seed)
+    t_sim = time.perf_counter() - t0
+    out = evaluate_simulated(task, run, reference, keep_maps)
+    out.info["sim_s"] = t_sim
+    out.info["total_s"] += t_sim
+    return out
+
+
+def evaluate_simulated(task: EvaluationTask, run, reference: ReferenceMap,
+                       keep_maps: bool | None = None) -> RunEvaluation:
+    """Put every stream of an already simulated run (possibly edited, e.g. with planted
+    faults in its scans) through localisation and mapping."""
+    from ..experiment import tilemap_of
 
     cfg = task.config
     t0 = time.perf_counter()
-    world = load_world(cfg, task.condition)
-    run = simulate_run(world, trial=task.trial, seed=cfg.seed)
+    world = run.world
     if len(run.scans) < 2:
         raise InputError(f"{task.label}: fewer than 2 scans (duration too short)")
-    t_sim = time.perf_counter() - t0
     ctx = StreamContext(run, task.params)
     stamps = np.array([s.stamp_ns for s in run.scans], dtype=np.int64)
     sweep_ns = np.array([round((s.scan_time or 0.0) * 1e9) for s in run.scans], dtype=np.int64)
@@ -271,7 +293,7 @@ def evaluate_run(task: EvaluationTask, reference: ReferenceMap,
         results[name] = StreamResult(name, loc, errors, quality, counts if keep else None,
                                      None, scans_in, changed)
     tiles = tilemap_of(world).assign(truth[:, 0], truth[:, 1])
-    info = {"n_scans": len(run.scans), "sim_s": t_sim, "localise_s": t_loc, "map_s": t_map,
+    info = {"n_scans": len(run.scans), "sim_s": 0.0, "localise_s": t_loc, "map_s": t_map,
             "total_s": time.perf_counter() - t0}
     return RunEvaluation(task, stamps, truth, tiles, gate, results, grid, tmap, info)
 
