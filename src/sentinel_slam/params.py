@@ -27,13 +27,19 @@ __all__ = [
     "DEFAULT_PROFILE",
     "PROFILES",
     "AdaptationParams",
+    "BeamCrossParams",
     "CrossModalParams",
+    "DetectionParams",
     "ExtrinsicParams",
     "FusionParams",
     "GateParams",
     "GeometricParams",
+    "GhostParams",
     "LiveParams",
+    "MapConsistencyParams",
+    "MaskParams",
     "Params",
+    "SectorParams",
     "TopicParams",
     "WatchdogParams",
     "dump_params",
@@ -194,6 +200,97 @@ class GateParams:
     seed: int = _p(0, "-", doc="seed of the degradation noise generator")
     reject_output: str = _p("inf", source="SPEC 2.4", choices=("inf", "nan", "drop"),
                             doc="what REJECT publishes")
+    mode: str = _p("scan", source="SPEC 2.4 (scan); issue 9 (mask)", choices=("scan", "mask"),
+                   doc="scan = the paper's whole-scan outputs; mask = PASS and DEGRADED publish "
+                       "the scan with only the beams of the detection mask set to +inf "
+                       "(needs detection.enabled); REJECT as in scan")
+
+
+@dataclass(frozen=True)
+class SectorParams:
+    """Sector score (issue 9): the scan cut into equal angular sectors, scored one by one."""
+
+    enabled: bool = _p(True, source="issue 9")
+    sectors: int = _p(36, "sectors", "issue 9: 10 deg for a 360 deg scan", lo=1,
+                      doc="equal angular sectors (by beam index)")
+    statistic: str = _p("consistency", source="issue 9", choices=("consistency", "geometric"),
+                        doc="consistency = share of beams valid and within n_sigma of their "
+                            "local median; geometric = the paper's R_geo formula per sector")
+    window: int = _p(2, "beams", "issue 9", lo=1,
+                     doc="half width of the local median (2 = 5 beams)")
+
+
+@dataclass(frozen=True)
+class BeamCrossParams:
+    """Per-beam cross-modal agreement (issue 9): the R_cross comparison kept per beam."""
+
+    enabled: bool = _p(True, source="issue 9")
+    hold_s: float = _p(0.25, "s", "issue 9: 2.5 scan periods at 10 Hz (depth used at 5 Hz)",
+                       lo=0.0, lo_open=True,
+                       doc="the last per-beam comparison applies to later scans for this long "
+                           "(shifted by the yaw change when poses are fed)")
+
+
+@dataclass(frozen=True)
+class MapConsistencyParams:
+    """Measured vs expected ranges in a reference map at the pose estimate (issue 9)."""
+
+    enabled: bool = _p(True, source="issue 9", doc="used only when a reference map is set")
+    pose_sigma_xy_m: float = _p(0.02, "m", "[E] localisation in a mapped room (AMCL / "
+                                "slam_toolbox localisation: 1-3 cm)", lo=0.0, lo_open=True,
+                                doc="pose-estimate uncertainty: prior of the refinement")
+    pose_sigma_yaw_rad: float = _p(0.0175, "rad", "[E] 1 deg, as above", lo=0.0, lo_open=True)
+    map_sigma_m: float = _p(0.01, "m", "[E] wall placement error of a 5 cm-cell map plus what "
+                            "the pose refinement leaves", lo=0.0,
+                            doc="added to the range noise in the residual tolerance")
+    refine: bool = _p(True, source="issue 9",
+                      doc="refine the pose on the map (robust point-to-line Gauss-Newton, "
+                          "warm-started from the previous scan's correction)")
+    max_iterations: int = _p(3, "-", "issue 9", lo=1,
+                             doc="Gauss-Newton steps per scan (stops early when converged)")
+    neighbourhood_beams: int = _p(2, "beams", "issue 9: residual yaw and occlusion edges",
+                                  lo=0, doc="a beam may match the map surface of a neighbour "
+                                            "within this many beams")
+    pose_stale_s: float = _p(0.5, "s", "issue 9", lo=0.0, lo_open=True,
+                             doc="no map scores when the latest pose is older than this")
+
+
+@dataclass(frozen=True)
+class GhostParams:
+    """Mirror ghosts and see-through returns (issue 9): a return behind a known wall."""
+
+    enabled: bool = _p(True, source="issue 9", doc="needs a reference map (its walls are known)")
+
+
+@dataclass(frozen=True)
+class MaskParams:
+    """Which per-beam detectors set a beam unreliable (issue 9); any one suffices."""
+
+    use_cross: bool = _p(True, source="issue 9", doc="the camera contradicts the beam")
+    use_map: bool = _p(True, source="issue 9", doc="the beam is inconsistent with the map")
+    use_ghost: bool = _p(True, source="issue 9", doc="the return lies behind a known wall")
+    use_local: bool = _p(False, source="issue 9",
+                         doc="the beam is off its local median (the sector statistic); off by "
+                             "default: noisy surfaces make whole neighbourhoods disagree")
+
+
+@dataclass(frozen=True)
+class DetectionParams:
+    """In-scan detection (issue 9): where in the scan the failure is. Off in the paper."""
+
+    enabled: bool = _p(False, source="issue 9 (false = paper)",
+                       doc="compute the sector, per-beam cross, map and ghost scores and the mask")
+    range_sigma_m: float = _p(0.01, "m", "RPLidar A2 (mvsim model) [notes/sensors.md]",
+                              lo=0.0, lo_open=True, doc="range noise floor of a diffuse surface")
+    range_sigma_rel: float = _p(0.01, "-", "RPLidar datasheets: < 1 % of range",
+                                lo=0.0, doc="range noise = max(floor, rel x range)")
+    n_sigma: float = _p(3.0, "-", "issue 9: 3 sigma", lo=0.0, lo_open=True,
+                        doc="a residual beyond n_sigma x its noise is a detection")
+    sector: SectorParams = field(default_factory=SectorParams)
+    beam_cross: BeamCrossParams = field(default_factory=BeamCrossParams)
+    map: MapConsistencyParams = field(default_factory=MapConsistencyParams)
+    ghost: GhostParams = field(default_factory=GhostParams)
+    mask: MaskParams = field(default_factory=MaskParams)
 
 
 @dataclass(frozen=True)
@@ -218,6 +315,7 @@ class Params:
     adaptation: AdaptationParams = field(default_factory=AdaptationParams)
     fusion: FusionParams = field(default_factory=FusionParams)
     gate: GateParams = field(default_factory=GateParams)
+    detection: DetectionParams = field(default_factory=DetectionParams)
     live: LiveParams = field(default_factory=LiveParams)
 
     @property
@@ -394,6 +492,8 @@ def _check_cross(p: Params) -> None:
         raise ParameterError(
             f"parameter 'geometric.r_min' ({g.r_min}) must be below 'geometric.r_max' ({g.r_max})"
         )
+    if p.gate.mode == "mask" and not p.detection.enabled:
+        raise ParameterError("parameter 'gate.mode' is 'mask' but 'detection.enabled' is false")
     if p.cross_modal.depth_window % 2 != 1:
         raise ParameterError(
             f"parameter 'cross_modal.depth_window' must be odd, got {p.cross_modal.depth_window}"

@@ -41,6 +41,7 @@ __all__ = [
     "CrossModalScorer",
     "CrossResult",
     "camera_problem",
+    "comparison_result",
     "depth_problem",
     "score_cross_modal",
     "window_median",
@@ -422,11 +423,24 @@ class CrossModalScorer:
                                    self.params.depth_window)
         agree = np.abs(z - d_cam) < self.params.agree_threshold
         agree &= has
-        n_compare = int(np.count_nonzero(has))
-        n_agree = int(np.count_nonzero(agree))
-        if n_compare == 0 or n_compare < self.params.n_min:
-            return CrossResult(0.0, n_compare, n_agree, REASON_FEW)
-        return CrossResult(n_agree / n_compare, n_compare, n_agree)
+        return _result(int(np.count_nonzero(has)), int(np.count_nonzero(agree)),
+                       self.params.n_min)
+
+
+def _result(n_compare: int, n_agree: int, n_min: int) -> CrossResult:
+    """R_cross from the counts: n_agree / n_compare, or 0 with "few comparable" below n_min."""
+    if n_compare == 0 or n_compare < n_min:
+        return CrossResult(0.0, n_compare, n_agree, REASON_FEW)
+    return CrossResult(n_agree / n_compare, n_compare, n_agree)
+
+
+def comparison_result(comp: Comparison | str, params: CrossModalParams) -> CrossResult:
+    """The R_cross of a per-beam comparison (`CrossModalScorer.compare`): identical to
+    `CrossModalScorer.score` on the same scan and frame, so a caller that needs the beams
+    (the per-beam agreement of issue 9) compares once. A string is the reason it failed."""
+    if isinstance(comp, str):
+        return CrossResult(0.0, 0, 0, comp)
+    return _result(int(comp.beam.shape[0]), int(np.count_nonzero(comp.agree)), params.n_min)
 
 
 def score_cross_modal(

@@ -27,11 +27,28 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..params import DEFAULT_PROFILE, Params, get_profile
-from ..types import CameraModel, DepthFrame, GateState, Scan, Transform, Verdict, VerdictKind
-from .cross_modal import REASON_FEW, REASON_SCAN, CrossModalScorer, CrossResult
+from ..types import (
+    CameraModel,
+    DepthFrame,
+    GateState,
+    Pose2D,
+    Scan,
+    Transform,
+    Verdict,
+    VerdictKind,
+)
+from .cross_modal import (
+    REASON_FEW,
+    REASON_SCAN,
+    CrossModalScorer,
+    CrossResult,
+    comparison_result,
+)
 from .fusion import REASON_STALE, CrossHold, HeldCross, RateLimiter, ScanBuffer, fuse
 from .gate import Gate, adapt_ranges
 from .geometric import REASON_RANGES, GeoResult, effective_limits, score_geometric
+from .map_consistency import SegmentMap
+from .mask import Detector, masked_ranges
 from .scale import DispersionBaseline, may_learn, model_limit
 from .watchdog import Watchdog
 
@@ -96,6 +113,8 @@ class Engine:
         self.counters = EngineCounters()
         # Online dispersion baseline (issue 8); inert unless adaptation.enabled.
         self.baseline = DispersionBaseline(p.adaptation, model_limit(p.geometric))
+        # In-scan detection (issue 9); None unless detection.enabled.
+        self.detector = Detector(p) if p.detection.enabled else None
         self._scorer: CrossModalScorer | None = None
         if camera is not None or extrinsic is not None:
             if camera is None or extrinsic is None:
@@ -139,7 +158,19 @@ class Engine:
             return
         self._scorer = CrossModalScorer(self.params.cross_modal, camera, extrinsic)
 
+    def set_map(self, ref_map: SegmentMap | None, laser_in_base: Transform | None = None) -> None:
+        """Reference map for the map and ghost scores (issue 9), `laser_in_base` the LiDAR's
+        mount T_base_link<-laser (identity if None). Ignored unless detection.enabled."""
+        if self.detector is not None:
+            self.detector.set_map(ref_map, laser_in_base)
+
     # ------------------------------------------------------------------ feeding
+
+    def feed_pose(self, pose: Pose2D, v_mps: float = 0.0, w_rps: float = 0.0) -> None:
+        """A map-frame pose estimate of base_link with its body twist, for the map scores
+        (issue 9; e.g. a localiser's output). Ignored unless detection.enabled."""
+        if self.detector is not None:
+            self.detector.feed_pose(pose, v_mps, w_rps)
 
     def feed_depth(self, frame: DepthFrame) -> None:
         """Offer a depth frame; it may update the held R_cross (see :mod:`.fusion`)."""
@@ -160,6 +191,12 @@ class Engine:
         scan, valid, problem = paired
         if problem or self._scorer is None:
             result = CrossResult(0.0, 0, 0, REASON_SCAN)
+        elif self.detector is not None and self.params.detection.beam_cross.enabled:
+            # the same comparison, kept per beam for the mask (identical R_cross)
+            d_range = effective_limits(scan, self.params.geometric)
+            comp = self._scorer.compare(scan, valid, frame, d_range)
+            result = comparison_result(comp, self.params.cross_modal)
+            self.detector.on_comparison(comp, scan)
         else:
             d_range = effective_limits(scan, self.params.geometric)
             result = self._scorer.score(scan, valid, frame, d_range)
@@ -191,8 +228,13 @@ class Engine:
         state = self.gate.step(r)
         if self.baseline.enabled:
             self._learn(stamp, geo, state, None if self.lidar_only else r_cross)
+        mask = detection = None
+        if self.detector is not None:
+            mask, detection = self.detector.scan(scan, valid, geo.reason)
         if geo.reason == REASON_RANGES:
             adapted = None  # not a 1-D numeric array: nothing sensible to publish
+        elif p.gate.mode == "mask" and state is not GateState.REJECT:
+            adapted = masked_ranges(scan.ranges, mask)
         else:
             adapted = adapt_ranges(state, scan.ranges, valid, p.gate, self.rng)
         out.append(
@@ -201,7 +243,7 @@ class Engine:
                 variance=geo.variance, n_beams=geo.n_beams, n_valid=geo.n_valid,
                 n_compare=n_compare, n_agree=n_agree, gate=state,
                 reason=_join(geo.reason, cross_reason), kind=VerdictKind.SCAN,
-                adapted=adapted, scan=scan,
+                adapted=adapted, scan=scan, mask=mask, detection=detection,
             )
         )
         c.scans += 1

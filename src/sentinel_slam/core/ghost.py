@@ -1,0 +1,33 @@
+"""Ghost detection (issue 9): returns that lie behind a known wall.
+
+An opaque wall returns nothing from behind itself. A return farther along a beam than the first
+wall of the reference map in that direction therefore did not come from where the scan puts it:
+a mirror folded the beam and the sensor reports the folded path length (a ghost behind the
+mirror, Koch et al.; slam_toolbox#198's flipped fragments), or a pane let it through to
+whatever lies behind (the glass story). This is the one-sided half of the map test
+(:mod:`.map_consistency`): it flags only returns *behind* their wall, beyond the same tolerance,
+so an unmapped object in front of a wall (a person, a box) is map-inconsistent but not a ghost.
+The mask may use either; a scene that changes favours this one.
+
+Mirror-symmetric structure without a map (a reflected copy of the room in the scan) is not
+detected here: the two tests need the map's walls.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .map_consistency import MapResult
+
+__all__ = ["ghost_flags", "ghost_score"]
+
+
+def ghost_flags(result: MapResult) -> np.ndarray:
+    """(N,) bool: the valid returns behind their expected wall (see :class:`MapResult`)."""
+    return result.behind
+
+
+def ghost_score(flags: np.ndarray) -> float:
+    """1 - share of the scan's beams that are ghosts (1 = none)."""
+    n = flags.shape[0]
+    return 1.0 - float(np.count_nonzero(flags)) / n if n else 1.0
