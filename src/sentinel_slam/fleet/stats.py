@@ -35,30 +35,31 @@ _NEEDED = ("stamp", "r", "gate", "reason")
 
 
 def _read_columns(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], list[str]]:
-    stamps: list[float] = []
-    rs: list[float] = []
-    gates: list[str] = []
-    reasons: list[str] = []
     try:
         with open(path, encoding="utf-8", newline="") as fh:
-            reader = csv.DictReader(fh)
-            missing = [c for c in _NEEDED if c not in (reader.fieldnames or ())]
+            reader = csv.reader(fh)
+            header = next(reader, [])
+            missing = [c for c in _NEEDED if c not in header]
             if missing:
                 raise InputError(f"{path}: not a per-scan CSV (missing {', '.join(missing)})")
-            for i, row in enumerate(reader, start=2):
-                try:
-                    stamps.append(float(row["stamp"]))
-                    rs.append(float(row["r"]))
-                except (TypeError, ValueError):
-                    raise InputError(f"{path}:{i}: bad number in stamp or r") from None
-                gate = row["gate"]
-                if gate not in GATES:
-                    raise InputError(f"{path}:{i}: unknown gate state {gate!r}")
-                gates.append(gate)
-                reasons.append(row["reason"] or "")
+            idx = [header.index(c) for c in _NEEDED]
+            try:
+                cols = [[row[i] for i in idx] for row in reader]
+            except IndexError:
+                raise InputError(f"{path}: a row has too few columns") from None
     except OSError as exc:
         raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
-    return np.asarray(stamps, float), np.asarray(rs, float), gates, reasons
+    columns = zip(*cols, strict=True) if cols else ((), (), (), ())
+    stamp_s, r_s, gates, reasons = (list(c) for c in columns)
+    try:
+        stamps = np.array(stamp_s, dtype=float)
+        r = np.array(r_s, dtype=float)
+    except ValueError:
+        raise InputError(f"{path}: bad number in stamp or r") from None
+    bad = set(gates) - set(GATES)
+    if bad:
+        raise InputError(f"{path}: unknown gate state {sorted(bad)[0]!r}")
+    return stamps, r, gates, reasons
 
 
 def stretches(stamps: np.ndarray, r: np.ndarray, non_pass: np.ndarray) -> list[dict[str, Any]]:
