@@ -14,6 +14,8 @@ runs), then scores the whole set:
 3. `run_batch` on a LocalCluster of 1 worker, then of 2 workers (fresh output directory each; the
    cluster start-up is reported apart from the scoring phase).
 
+`os.sync()` before each timed run, so one run's dirty pages do not slow the next.
+
 Reported: scans/s of each, the 2-worker speed-up over 1 worker, and the engine's overhead per
 bag for 1 worker: the scoring phase's wall time not spent inside `score_bag` (measured in the
 same run, so the machine's load mostly cancels), split into the worker-side bookkeeping
@@ -142,6 +144,7 @@ def main() -> int:
             seq = work / "seq"
             shutil.rmtree(seq, ignore_errors=True)
             seq.mkdir()
+            os.sync()  # the previous run's dirty pages must not slow this one
             t = time.perf_counter()
             scans = 0
             for b in bags:
@@ -158,6 +161,7 @@ def main() -> int:
             shutil.rmtree(cli, ignore_errors=True)
             cli.mkdir()
             exe = Path(sys.executable).with_name("sentinel")
+            os.sync()
             t = time.perf_counter()
             for b in bags:
                 subprocess.run([str(exe), "score", str(b), "--out", str(cli / b.name), "--csv",
@@ -176,6 +180,7 @@ def main() -> int:
                 for rep in range(args.repeat):
                     out = work / f"batch{n}"
                     shutil.rmtree(out, ignore_errors=True)
+                    os.sync()
                     res = run_batch([str(bags_dir)], out, params, client=client,
                                     progress=False, figures=False)
                     assert res.scored == len(bags), res.failed
