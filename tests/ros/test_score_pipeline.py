@@ -144,12 +144,7 @@ def _sim_identity(tmp_path, condition, dropout, recorded):
     ("condition", "dropout"),
     [
         ("glass", None),
-        pytest.param("mixed", (8.0, 2.5), marks=pytest.mark.xfail(
-            strict=False,
-            reason="sim Scans carry float64 scan_time/angles/range_min while a LaserScan "
-                   "carries float32: the watchdog period differs by 1 ns (0.1 vs "
-                   "0.10000000149 s), so tick stamps drift; fix in sentinel_slam.sim",
-        )),
+        ("mixed", (8.0, 2.5)),  # a dropout: watchdog ticks, REJECT and recovery
     ],
 )
 def test_identity_with_simulator_run(tmp_path, condition, dropout):
@@ -158,8 +153,8 @@ def test_identity_with_simulator_run(tmp_path, condition, dropout):
 
 
 def test_identity_with_simulator_run_as_recorded(tmp_path):
-    """The bag path reproduces in-memory feeding of exactly what the bag carries, through a
-    dropout (watchdog, REJECT and recovery) and the simulator's per-topic log offsets."""
+    """The bag path reproduces in-memory feeding of exactly what the bag carries (LaserScan
+    floats as float32), isolating the pipeline from how the simulator rounds its values."""
     _sim_identity(tmp_path, "mixed", (8.0, 2.5), recorded=True)
 
 
