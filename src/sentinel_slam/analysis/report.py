@@ -23,6 +23,14 @@ def _v(x: float | None, nd: int = 2) -> str:
     return "–" if x is None else f"{x:.{nd}f}"
 
 
+def _tv(x: float | None) -> str:
+    """A tile value: two decimals, three when two would sit on a state threshold."""
+    text = _v(x)
+    if text in (f"{PASS_ABOVE:.2f}", f"{REJECT_BELOW:.2f}"):
+        text = _v(x, 3)
+    return text
+
+
 def _pct(x: float | None) -> str:
     return "–" if x is None else f"{100 * x:.0f} %"
 
@@ -82,7 +90,7 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
     header = ["condition", "", *tiles, "mean", "min"]
     rows = []
     for cond, cs in conds.items():
-        ours = [f"{_v(cs['tiles'][t])} {_STATE_MARK[state_of(cs['tiles'][t])]}" for t in tiles]
+        ours = [f"{_tv(cs['tiles'][t])} {_STATE_MARK[state_of(cs['tiles'][t])]}" for t in tiles]
         rows.append([cond, "ours", *ours, _v(cs["mean"], 3), _v(cs["min"])])
         pc = paper.get(cond)
         if pc is None:
