@@ -95,7 +95,7 @@ def _timeseries_figure(path: Path, cond: str, stats: ConditionStats,
     faint = f" (faint: R_geo of the other {len(others)} trials)" if others else ""
     ax.set_title(
         f"{cond}: trial {trial}{faint} — R̄ = {_f(stats.mean)}, Min = {_f(stats.min)} "
-        f"({stats.min_tile}), failure zone {_f(stats.failure_zone_mean)}", fontsize=9, pad=14)
+        f"({stats.min_tile}), failure zone {_f(stats.failure_zone_mean)}", fontsize=9, pad=18)
     _band_legend(fig, ax, gate_thresholds)
     save_figure(fig, path)
 
