@@ -159,6 +159,9 @@ class WatchdogParams:
                          doc="watchdog emission period; 0 = scan_time, else median spacing")
     timeout_periods: float = _p(0.0, "periods", "issue 8 (0 = paper)", lo=0.0,
                                 doc="timeout = max(timeout_s, timeout_periods x nominal period)")
+    max_gap_s: float = _p(3600.0, "s", "engineering: a longer silence is a clock jump", lo=0.0,
+                          lo_open=True,
+                          doc="ticks stop this long after the last scan (bounds a stamp jump)")
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from sentinel_slam.types import GateState, VerdictKind
 from .conftest import make_scan
 
 MS = 1_000_000
+SEC = 1_000_000_000
 GOOD = np.full(360, 2.0, np.float32)
 
 
@@ -160,3 +161,26 @@ def test_timeout_parameter(timeout_s):
     t = round(timeout_s * 1e9)
     assert w.due(t - 1, inclusive=True) == []
     assert w.due(t, inclusive=True) == [t]
+
+
+def test_clock_jump_ahead_is_bounded_by_max_gap():
+    # A scan stamped a day after the previous one is a clock jump: ticks stop max_gap_s after
+    # the last scan instead of filling the day (864,000 verdicts at 10 Hz).
+    eng = _engine(**{"watchdog.max_gap_s": 60.0})
+    eng.feed_scan(_scan(0))
+    out = eng.feed_scan(_scan(86_400 * SEC))
+    ticks = [v for v in out if v.kind is VerdictKind.WATCHDOG]
+    assert len(ticks) == 591  # 1.0 s .. 60.0 s at 0.1 s
+    assert ticks[-1].stamp_ns <= 60 * SEC
+    assert eng.watchdog.truncated_gaps == 1
+    # The watchdog re-arms on the late scan and behaves normally afterwards.
+    more = eng.advance(86_400 * SEC + 2 * SEC)
+    assert [v.stamp_ns - 86_400 * SEC for v in more][:2] == [SEC, SEC + SEC // 10]
+
+
+def test_gap_within_max_gap_keeps_every_tick():
+    eng = _engine()
+    eng.feed_scan(_scan(0))
+    out = eng.feed_scan(_scan(600 * SEC))  # a 10-minute USB outage: all ticks kept
+    assert sum(v.kind is VerdictKind.WATCHDOG for v in out) == 5990  # 1.0 s .. 599.9 s at 0.1 s
+    assert eng.watchdog.truncated_gaps == 0

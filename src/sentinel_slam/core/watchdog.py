@@ -18,6 +18,9 @@ offline, wall clock live):
   recording with one scan every 3 s is not a dropout between every pair of scans. A clock that
   jumps back does not change the sensor's rate: the last period measured before the jump
   stands in until the restarted history has two stamps.
+- Ticks stop ``watchdog.max_gap_s`` after the last scan (default one hour): a scan stamped a
+  day or a year ahead of the previous one is a clock jump, not a dropout, and must not turn into
+  millions of verdicts. `truncated_gaps` counts the gaps cut short.
 """
 
 from __future__ import annotations
@@ -49,6 +52,8 @@ class Watchdog:
         self.timeout_ns = _ns(p.timeout_s)
         self.fixed_period_ns = _ns(p.period_s) if p.period_s > 0 else 0
         self.timeout_periods = float(p.timeout_periods)
+        self.max_gap_ns = _ns(p.max_gap_s)
+        self.truncated_gaps = 0
         self._known_period_ns = 0  # last measured period, kept across a backward jump
         self._last_scan_ns: int | None = None
         self._next_tick_ns: int | None = None
@@ -96,9 +101,15 @@ class Watchdog:
         t = self._next_tick_ns
         if t < until_ns or (inclusive and t == until_ns):
             period = self.period_ns()
-            while t < until_ns or (inclusive and t == until_ns):
+            last = self._last_scan_ns if self._last_scan_ns is not None else t
+            stop = last + self.max_gap_ns
+            while (t < until_ns or (inclusive and t == until_ns)) and t <= stop:
                 ticks.append(t)
                 t += period
+            if t > stop:
+                self.truncated_gaps += 1
+                self._next_tick_ns = None  # silent until the next scan re-arms
+                return ticks
             self._next_tick_ns = t
         return ticks
 
