@@ -430,3 +430,33 @@ def test_no_output_bag_and_lidar_only_constant_scene(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["in"]
     r_geo, _, _ = _formula(room_ranges())
     assert all(v.r_geo == pytest.approx(r_geo, rel=1e-12) for v in got)
+
+
+def test_hour_long_gap_is_streamed_in_bounded_memory(tmp_path):
+    import tracemalloc
+
+    entries = standard_entries(6, depth=False, gap=(3, 3600.0))
+    write_entries(tmp_path / "in", entries, "mcap")
+    scans = [e.value for e in entries if e.topic == "/scan"]
+    last, nxt = scans[2].stamp_ns, scans[3].stamp_ns
+    period = round(float(np.float32(0.1)) * 1e9)
+    first = last + 1_000_000_000
+    expected = (nxt - 1 - first) // period + 1
+    n, prev = 0, -1
+
+    def count(v):
+        nonlocal n, prev
+        assert v.stamp_ns > prev
+        prev = v.stamp_ns
+        if v.kind is VerdictKind.WATCHDOG:
+            assert last < v.stamp_ns < nxt
+            n += 1
+
+    tracemalloc.start()
+    try:
+        res = score_bag(tmp_path / "in", None, on_verdict=count)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert res.watchdog == n == expected > 35_000
+    assert peak < 4 * 2**20  # 1.1 MiB measured; ~10 MiB when ~36k ticks are held at once

@@ -639,6 +639,9 @@ def _run(
                     reason = REASON_UNDECODABLE
                     undecodable(topic)
                 prev_off = offset if offset is not None else now - scan.stamp_ns
+                # The ticks strictly before the scan (integer ns: up to stamp - 1), in bounded
+                # steps; feed_scan would return them all at once.
+                _advance(engine, scan.stamp_ns - 1, emit, prev_off)
                 verdicts = engine.feed_scan(scan)
                 if reason:
                     verdicts[-1] = dataclasses.replace(
