@@ -25,8 +25,8 @@ import numpy as np
 
 from .analysis.aggregate import ConditionStats, condition_stats, phase_summary
 from .analysis.claims import check_claims
-from .analysis.figures import ScanView
 from .analysis.reachability import reachability_columns
+from .analysis.scan_view import ScanView
 from .analysis.summary import build_summary
 from .analysis.table import VerdictTable, concat_tables
 from .analysis.tiles import TileMap, interpolate_xy
