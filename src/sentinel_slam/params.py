@@ -146,8 +146,11 @@ class ExtrinsicParams:
     camera_frame: str = _p("", doc="empty = the CameraInfo's frame_id")
     camera_in_laser_xyz: tuple[float, ...] = _p(
         (0.0, 0.0, 0.0), "m", doc="camera optical frame origin in the laser frame")
+    # Default: the optical frame of a camera at the laser looking along the laser's +x
+    # (REP 103 body -> optical rotation), so a fallback with only xyz set still looks forward.
     camera_in_laser_rpy: tuple[float, ...] = _p(
-        (0.0, 0.0, 0.0), "rad", doc="camera optical frame orientation in the laser frame")
+        (-math.pi / 2, 0.0, -math.pi / 2), "rad",
+        doc="camera optical frame orientation in the laser frame (roll, pitch, yaw)")
 
 
 @dataclass(frozen=True)
@@ -289,6 +292,9 @@ class DetectionParams:
                                 lo=0.0, doc="range noise = max(floor, rel x range)")
     n_sigma: float = _p(3.0, "-", "issue 9: 3 sigma", lo=0.0, lo_open=True,
                         doc="a residual beyond n_sigma x its noise is a detection")
+    min_error_m: float = _p(0.05, "m", "slam_toolbox's default map resolution (one cell)",
+                            lo=0.0, doc="a beam is flagged only when its error also exceeds "
+                                        "this: a smaller one moves no return out of its cell")
     sector: SectorParams = field(default_factory=SectorParams)
     beam_cross: BeamCrossParams = field(default_factory=BeamCrossParams)
     map: MapConsistencyParams = field(default_factory=MapConsistencyParams)
