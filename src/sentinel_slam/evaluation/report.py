@@ -32,6 +32,7 @@ STREAM_COLOURS = {
     "beam_oracle": "#2ca02c",
     "scan_oracle": "#9467bd",
 }
+STREAM_STYLES = {"odometry": "--"}
 _EXTRA = ("#8c564b", "#e377c2", "#bcbd22", "#17becf", "#ff7f0e")
 MAP_COLOURS = {
     "unknown": (0.82, 0.82, 0.82),
@@ -76,7 +77,7 @@ def plot_trajectories(ax, truth: np.ndarray, estimates: Mapping[str, np.ndarray]
             label="ground truth", zorder=4)
     for i, (name, p) in enumerate(estimates.items()):
         ax.plot(p[:, 0], p[:, 1], color=stream_colour(name, i), lw=0.9, zorder=5,
-                label=(labels or {}).get(name, name))
+                ls=STREAM_STYLES.get(name, "-"), label=(labels or {}).get(name, name))
     return ax
 
 
@@ -92,7 +93,8 @@ def plot_error_timeline(ax, t_s: np.ndarray, errors_m: Mapping[str, np.ndarray],
                        zorder=0)
     for i, (name, e) in enumerate(errors_m.items()):
         ax.plot(t_s, 100 * e, color=stream_colour(name, i), lw=0.9,
-                label=(labels or {}).get(name, name))
+                ls=STREAM_STYLES.get(name, "-"), label=(labels or {}).get(name, name),
+                zorder=3 if name == "odometry" else 2)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("APE translation (cm)")
     ax.set_ylim(bottom=0)
