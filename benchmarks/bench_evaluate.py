@@ -38,6 +38,34 @@ def timed(fn, repeats):
     return out, best_wall, best_cpu
 
 
+def bench_condition(cond, ref, params, cfg, repeats) -> None:
+    world = load_world(cfg, cond)
+    run, w, c = timed(lambda: simulate_run(world, 0, 0), repeats)
+    print(f"{cond:9s}  simulate     {w:6.2f}  {c:5.2f}  {len(run.scans)} scans")
+    _, w, c = timed(lambda: scan_verdicts(run, params), repeats)
+    print(f"{cond:9s}  engine       {w:6.2f}  {c:5.2f}")
+    st = np.array([s.stamp_ns for s in run.scans], dtype=np.int64)
+    e = run.odometry_filtered
+    o0 = sample_track(e.stamp_ns, e.x, e.y, e.yaw, st)
+    o1 = sample_track(e.stamp_ns, e.x, e.y, e.yaw, st + 100_000_000)
+    mount = planar_mount(run.tf_static[0])
+    truth = np.array([(p.x, p.y, p.yaw) for p in run.scan_poses])
+    ranges = [s.ranges for s in run.scans]
+    loc = ScanToMapLocaliser(ref)
+    res, w, c = timed(lambda: loc.run(run.scans, ranges, o0, o1, mount, truth[0]),
+                      repeats)
+    print(f"{cond:9s}  localise     {w:6.2f}  {c:5.2f}  "
+          f"{1e3 * c / len(run.scans):.2f} ms CPU a scan")
+    grid, _ = truth_map(world, ref, None, cfg.grid_resolution_m)
+    n_rays = sum(int(np.isfinite(r).sum()) for r in ranges)
+    _, w, c = timed(lambda: build_counts(grid, run.scans, ranges, res.poses,
+                                         relative(o0, o1), mount), repeats)
+    print(f"{cond:9s}  map          {w:6.2f}  {c:5.2f}  {n_rays} rays, "
+          f"{1e9 * c / n_rays:.0f} ns CPU a ray")
+    _, w, c = timed(lambda: trajectory_errors(st, res.poses, truth), repeats)
+    print(f"{cond:9s}  evo metrics  {w:6.2f}  {c:5.2f}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--conditions", default="clean,mirror")
@@ -51,31 +79,7 @@ def main() -> int:
     print(f"reference map: {len(ref.points_xy)} points, wall {w:.2f} s, cpu {c:.2f} s")
     print("condition  stage        wall_s  cpu_s  note")
     for cond in args.conditions.split(","):
-        world = load_world(cfg, cond)
-        run, w, c = timed(lambda: simulate_run(world, 0, 0), args.repeats)
-        print(f"{cond:9s}  simulate     {w:6.2f}  {c:5.2f}  {len(run.scans)} scans")
-        _, w, c = timed(lambda: scan_verdicts(run, params), args.repeats)
-        print(f"{cond:9s}  engine       {w:6.2f}  {c:5.2f}")
-        st = np.array([s.stamp_ns for s in run.scans], dtype=np.int64)
-        e = run.odometry_filtered
-        o0 = sample_track(e.stamp_ns, e.x, e.y, e.yaw, st)
-        o1 = sample_track(e.stamp_ns, e.x, e.y, e.yaw, st + 100_000_000)
-        mount = planar_mount(run.tf_static[0])
-        truth = np.array([(p.x, p.y, p.yaw) for p in run.scan_poses])
-        ranges = [s.ranges for s in run.scans]
-        loc = ScanToMapLocaliser(ref)
-        res, w, c = timed(lambda: loc.run(run.scans, ranges, o0, o1, mount, truth[0]),
-                          args.repeats)
-        print(f"{cond:9s}  localise     {w:6.2f}  {c:5.2f}  "
-              f"{1e3 * c / len(run.scans):.2f} ms CPU a scan")
-        grid, _ = truth_map(world, ref, None, cfg.grid_resolution_m)
-        n_rays = sum(int(np.isfinite(r).sum()) for r in ranges)
-        _, w, c = timed(lambda: build_counts(grid, run.scans, ranges, res.poses,
-                                             relative(o0, o1), mount), args.repeats)
-        print(f"{cond:9s}  map          {w:6.2f}  {c:5.2f}  {n_rays} rays, "
-              f"{1e9 * c / n_rays:.0f} ns CPU a ray")
-        _, w, c = timed(lambda: trajectory_errors(st, res.poses, truth), args.repeats)
-        print(f"{cond:9s}  evo metrics  {w:6.2f}  {c:5.2f}")
+        bench_condition(cond, ref, params, cfg, args.repeats)
     return 0
 
 
