@@ -50,6 +50,7 @@ from .atomic import atomic_file, check_output
 from .core.gate import Gate
 from .core.geometric import score_geometric
 from .core.scale import model_limit
+from .core.watchdog import Watchdog
 from .errors import InputError
 from .params import Params, dump_params
 from .types import GateState, Verdict, VerdictKind
@@ -79,7 +80,9 @@ class BagStats:
 
     Scan rows carry the validity v, the base model's dispersion q, the number of valid beams,
     whether the scan could be scored, and R_cross (NaN in LiDAR-only mode); watchdog rows are
-    marked by `is_tick` (their R is 0 whatever the constants).
+    marked by `is_tick` (their R is 0 whatever the constants). `period_ns` is the nominal scan
+    period the engine's watchdog knew at each row (0 = not yet known), for gates whose counts
+    are given in seconds.
     """
 
     name: str
@@ -91,6 +94,7 @@ class BagStats:
     r_cross: np.ndarray
     lidar_only: bool
     spacing_s: np.ndarray  # positive spacings of consecutive scan stamps
+    period_ns: np.ndarray | None = None
 
     @property
     def scans(self) -> int:
@@ -112,6 +116,7 @@ class BagStats:
                 self, name=f"{self.name}[{tag}]", is_tick=self.is_tick[sl],
                 validity=self.validity[sl], dispersion=self.dispersion[sl],
                 n_valid=self.n_valid[sl], usable=self.usable[sl], r_cross=self.r_cross[sl],
+                period_ns=None if self.period_ns is None else self.period_ns[sl],
             )
 
         return part(slice(0, cut), f":{fraction:g}"), part(slice(cut, None), f"{fraction:g}:")
@@ -122,8 +127,12 @@ class _Collector:
         self.params = params
         self.rows: list[tuple[bool, float, float, int, bool, float]] = []
         self.stamps: list[int] = []
+        self.periods: list[int] = []
+        # The engine's watchdog period rule, replayed on the same scans in the same order.
+        self.watchdog = Watchdog(params.watchdog)
 
     def __call__(self, v: Verdict) -> None:
+        self.periods.append(self.watchdog.nominal_period_ns() or 0)
         if v.kind is VerdictKind.WATCHDOG or v.scan is None:
             self.rows.append((True, 0.0, 0.0, 0, False, math.nan))
             return
@@ -131,6 +140,7 @@ class _Collector:
         usable = not geo.reason and geo.n_valid >= 2
         self.rows.append((False, geo.validity, geo.dispersion, geo.n_valid, usable, v.r_cross))
         self.stamps.append(int(v.stamp_ns))
+        self.watchdog.on_scan(v.scan)
 
 
 def collect(
@@ -167,6 +177,7 @@ def collect(
             r_cross=np.array([r[5] if cross else math.nan for r in rows]),
             lidar_only=not cross,
             spacing_s=d[d > 0],
+            period_ns=np.asarray(col.periods, dtype=np.int64),
         ))
     return out
 
@@ -194,9 +205,17 @@ def scores(stats: BagStats, params: Params) -> np.ndarray:
 
 
 def replay(stats: BagStats, params: Params) -> np.ndarray:
-    """Gate state per row (as GateState values) replaying the gate over the recomputed R."""
+    """Gate state per row (as GateState values) replaying the gate over the recomputed R
+    (with counts in seconds, at the period the engine knew at each row)."""
     gate = Gate(params.gate)
-    return np.array([gate.step(float(r)).value for r in scores(stats, params)])
+    r = scores(stats, params)
+    if not gate.timed or stats.period_ns is None:
+        return np.array([gate.step(float(x)).value for x in r])
+    out = []
+    for x, period in zip(r.tolist(), stats.period_ns.tolist(), strict=True):
+        gate.set_period_ns(period or None)
+        out.append(gate.step(x).value)
+    return np.array(out)
 
 
 def not_passed_share(stats: BagStats, params: Params) -> dict[str, float]:

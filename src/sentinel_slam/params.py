@@ -201,6 +201,14 @@ class GateParams:
                            doc="consecutive R < reject_below frames that enter REJECT")
     restore_after: int = _p(10, "frames", "paper 4.B", lo=1,
                             doc="consecutive R > pass_above frames that leave REJECT")
+    # Issue 8 (slow scanners): the same hysteresis as time constants. 0 = the counts above.
+    reject_after_s: float = _p(0.0, "s", "issue 8 (0 = paper): 5 frames at 10 Hz = 0.5 s", lo=0.0,
+                               doc="if > 0: reject_after = max(min_frames, frames of the nominal "
+                                   "scan period spanning this time)")
+    restore_after_s: float = _p(0.0, "s", "issue 8 (0 = paper): 10 frames at 10 Hz = 1.0 s",
+                                lo=0.0, doc="if > 0: restore_after likewise")
+    min_frames: int = _p(2, "frames", "issue 8: one frame alone never moves the gate", lo=1,
+                         doc="floor of the counts derived from seconds")
     noise_sigma: float = _p(0.05, "m", "SPEC 2.4", lo=0.0,
                             doc="std of the Gaussian noise added in DEGRADED")
     seed: int = _p(0, "-", doc="seed of the degradation noise generator")
@@ -360,11 +368,15 @@ def _deployment() -> Params:
       paper's median s.
     - watchdog timeout = max(1 s, 10 nominal periods): the paper's 1 s at its 10 Hz LiDAR,
       identical there, and no dropout between every pair of scans of a 3 s recording.
+    - gate hysteresis as the paper's time constants, 0.5 s to reject and 1.0 s to restore (its
+      5 and 10 frames at 10 Hz, identical there), at least 2 frames: a 3 s recording needs 2
+      good scans (6 s) to leave REJECT, not 10 (30 s).
     """
     return Params(
         profile="deployment",
         geometric=GeometricParams(variance_model="log", rel_var_max=3.2),
         watchdog=WatchdogParams(timeout_periods=10.0),
+        gate=GateParams(reject_after_s=0.5, restore_after_s=1.0),
     )
 
 

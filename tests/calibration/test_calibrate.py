@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -193,3 +194,38 @@ def test_written_file_loads_back_and_is_atomic(tmp_path):
         write_calibration(cal, out)
     write_calibration(cal, out, force=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["params.yaml"]
+
+
+def test_replay_follows_the_engine_with_counts_in_seconds():
+    """The calibration's gate replay uses the period the engine's watchdog knew at each row,
+    so a slow recording's dropouts are held for as long as the engine holds them."""
+    from sentinel_slam.calibrate import _Collector
+    from sentinel_slam.core import Engine
+    from sentinel_slam.types import Scan
+
+    rng = np.random.default_rng(9)
+    p = get_profile("deployment")
+    eng = Engine(p)
+    col = _Collector(p)
+    verdicts = []
+    t = 0
+    for i in range(120):
+        r = rng.uniform(1.0, 6.0, 180).astype(np.float32)
+        sc = Scan(ranges=r, angle_min=-math.pi / 2, angle_increment=math.pi / 180,
+                  range_min=0.0, range_max=80.0, stamp_ns=t)
+        for v in eng.feed_scan(sc):
+            col(v)
+            verdicts.append(v)
+        t += 3_000_000_000 + (40_000_000_000 if i in (30, 80) else 0)  # two 43 s silences
+    engine_gates = [v.gate.value for v in verdicts]
+    a = list(zip(*col.rows, strict=True))
+    st = BagStats("slow", np.array(a[0]), np.array(a[1], dtype=float),
+                  np.array(a[2], dtype=float), np.array(a[3]), np.array(a[4]),
+                  np.array(a[5], dtype=float), True, np.full(119, 3.0),
+                  period_ns=np.asarray(col.periods, dtype=np.int64))
+    assert replay(st, p).tolist() == engine_gates
+    # ticks at +30, 33, ..., 42 s: REJECT from the 2nd, then 1 more scan held; twice
+    assert engine_gates.count(GateState.REJECT.value) == 2 * (4 + 1)
+    # without the periods the replay falls back to the frame counts: 10 scans held each time
+    untimed = replay(dataclasses.replace(st, period_ns=None), p).tolist()
+    assert untimed.count(GateState.REJECT.value) > engine_gates.count(GateState.REJECT.value)

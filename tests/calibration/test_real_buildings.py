@@ -59,11 +59,14 @@ def test_deployment_profile_passes_clean_buildings(building):
     name, path = building
     m = _run(path, get_profile("deployment"))
     assert m["score"] <= 0.10
-    if name == "intel-lab":
-        # ACES additionally has 17 silences of 10-38 s (10-22 local scan periods) that the
-        # watchdog calls dropouts; each ends in REJECT and 10 frames to restore (SPEC 2.1).
-        # That share is measured and reported by benchmarks/bench_real_buildings.py.
-        assert m["total"] <= 0.10
+    # As gated, dropouts included: ACES has 17 silences of 10-38 s (10-22 local scan periods);
+    # the watchdog calls 11 of them dropouts and 9 end in REJECT. With the paper's hysteresis
+    # as time constants (1 s to restore = 2 frames at 3 s) each holds one scan, not ten.
+    assert m["total"] <= 0.10
+    if name == "aces3":
+        frames = get_profile("deployment").with_values(
+            {"gate.reject_after_s": 0.0, "gate.restore_after_s": 0.0})
+        assert _run(path, frames)["total"] > m["total"]  # 10-frame restore: 14.3%
 
 
 def test_backward_stamps_and_slow_scans_are_no_dropout_storm():

@@ -182,9 +182,13 @@ def score_batch(
     out_gate: list[GateState] = []
     adapted: list[np.ndarray | None] = []
 
+    timed = gate.timed  # counts in seconds follow the watchdog's period, as in the engine
+
     def tick(t: int) -> None:
         out_stamp.append(t)
         out_index.append(-1)
+        if timed:
+            gate.set_period_ns(watchdog.nominal_period_ns())
         out_gate.append(gate.step(0.0))
         adapted.append(None)
 
@@ -198,6 +202,8 @@ def score_batch(
             sl = slice(i, i + 1)
             s_i = variance_score(dispersion[sl], baseline.limit(), n_valid[sl])
             r_geo[sl] = np.minimum(g.alpha * v_term[sl] + (1.0 - g.alpha) * s_i, 1.0)
+        if timed:
+            gate.set_period_ns(watchdog.nominal_period_ns())
         state = gate.step(float(r_geo[i]))
         if baseline.enabled:
             learn = may_learn(
@@ -214,8 +220,8 @@ def score_batch(
                 adapted.append(None)
             else:
                 adapted.append(adapt_ranges(state, sc.ranges, valid_rows[i], p.gate, rng))
-        if use_watchdog:
-            watchdog.on_scan(sc)
+        if use_watchdog or timed:
+            watchdog.on_scan(sc)  # (without stamps only its period is used: no tick is due)
     if end_ns is not None and use_watchdog:
         for t in watchdog.due(int(end_ns), inclusive=True):
             tick(t)

@@ -9,7 +9,8 @@ Feed everything in time order (by stamp)::
     verdicts = eng.finish(end_ns)             # same as advance(end_ns); nothing if None
 
 The pairing and hold rules are in :mod:`.fusion`, the timeout rule in :mod:`.watchdog`, the gate
-in :mod:`.gate`. The engine never raises on data: a malformed scan or frame becomes a verdict
+in :mod:`.gate` (counts given in seconds follow the watchdog's nominal period, set before every
+gate step). The engine never raises on data: a malformed scan or frame becomes a verdict
 with a zero score and a reason (reasons of one verdict are joined with "; ").
 
 Reasons: "" normal; "lidar-only"; "no depth yet"; "stale cross"; "timeout"; the geometric ones
@@ -107,6 +108,8 @@ class Engine:
         self.rng = np.random.Generator(np.random.PCG64(p.gate.seed))
         self.gate = Gate(p.gate)
         self.watchdog = Watchdog(p.watchdog)
+        # Hysteresis in seconds (issue 8): the gate's counts follow the watchdog's period.
+        self._timed_gate = self.gate.timed
         self.hold = CrossHold(p.cross_modal.stale_s)
         self.rate = RateLimiter(p.cross_modal.rate_hz)
         self.buffer = ScanBuffer(p.cross_modal.sync_tolerance_s)
@@ -225,6 +228,8 @@ class Engine:
             if cross_reason == REASON_STALE:
                 c.stale_scans += 1
             r = fuse(geo.r_geo, r_cross, p.fusion.beta)
+        if self._timed_gate:
+            self.gate.set_period_ns(self.watchdog.nominal_period_ns())
         state = self.gate.step(r)
         if self.baseline.enabled:
             self._learn(stamp, geo, state, None if self.lidar_only else r_cross)
@@ -268,6 +273,8 @@ class Engine:
         return [] if end_ns is None else self.advance(end_ns)
 
     def _tick(self, stamp_ns: int) -> Verdict:
+        if self._timed_gate:
+            self.gate.set_period_ns(self.watchdog.nominal_period_ns())
         state = self.gate.step(0.0)
         c = self.counters
         c.watchdog_ticks += 1

@@ -8,6 +8,13 @@ q = reject_below, counts a = reject_after, b = restore_after:
 - in REJECT: stay until the b-th consecutive frame with R > p, which is PASS; any frame with
   R <= p resets that count (and the low count restarts from zero on leaving).
 
+Counts in seconds (issue 8; off in the paper profile): the paper's 5 / 10 frames are 0.5 s /
+1.0 s at its 10 Hz LiDAR. With ``gate.reject_after_s`` (``restore_after_s``) > 0 the count is
+max(``gate.min_frames``, the smallest n with n P >= 0.99 x the time), P the nominal scan period
+the watchdog knows (:meth:`Gate.set_period_ns`, before each step). That is the paper's 5 / 10 at
+10 Hz (the 1 % absorbs a measured period a hair under 100 ms), and a 3 s recording is not held in
+REJECT for 30 s after a dropout. Until a period is known the frame counts apply.
+
 Outputs: PASS publishes the input ranges themselves (bit-identical, NaN payloads included);
 DEGRADED a float32 copy with N(0, noise_sigma^2) added to the valid beams only (noise drawn
 from the caller's seeded Generator, one value per valid beam, so runs are reproducible; the
@@ -24,24 +31,64 @@ import numpy as np
 from ..params import GateParams
 from ..types import GateState
 
-__all__ = ["Gate", "adapt_ranges"]
+__all__ = ["Gate", "adapt_ranges", "frames_for"]
+
+
+def _ns(seconds: float) -> int:
+    return round(seconds * 1e9)
+
+
+def frames_for(seconds_ns: int, period_ns: int, floor: int) -> int:
+    """Frames of `period_ns` that span `seconds_ns` within 1 % (integer arithmetic, so a 10 Hz
+    period gives exactly the paper's counts), at least `floor`."""
+    if period_ns <= 0:
+        raise ValueError("period must be positive")
+    return max(floor, -(-(seconds_ns * 99) // (period_ns * 100)))
 
 
 class Gate:
-    """Hysteresis state machine; `step(r)` returns the state for that frame."""
+    """Hysteresis state machine; `step(r)` returns the state for that frame.
 
-    __slots__ = ("_high", "_low", "pass_above", "reject_after", "reject_below", "restore_after",
+    `reject_after` / `restore_after` are the counts in force (frames); with counts in seconds
+    they follow :meth:`set_period_ns`.
+    """
+
+    __slots__ = ("_frames", "_high", "_low", "_period_ns", "_reject_ns", "_restore_ns",
+                 "min_frames", "pass_above", "reject_after", "reject_below", "restore_after",
                  "state")
 
     def __init__(self, params: GateParams | None = None) -> None:
         p = params if params is not None else GateParams()
         self.pass_above = float(p.pass_above)
         self.reject_below = float(p.reject_below)
-        self.reject_after = int(p.reject_after)
-        self.restore_after = int(p.restore_after)
+        self._frames = (int(p.reject_after), int(p.restore_after))
+        self._reject_ns = _ns(p.reject_after_s)
+        self._restore_ns = _ns(p.restore_after_s)
+        self.min_frames = int(p.min_frames)
+        self._period_ns: int | None = None
+        self.reject_after, self.restore_after = self._frames
         self.state = GateState.PASS
         self._low = 0   # consecutive frames with R < reject_below (outside REJECT)
         self._high = 0  # consecutive frames with R > pass_above (inside REJECT)
+
+    @property
+    def timed(self) -> bool:
+        """True when a count is given in seconds (then it needs the scan period)."""
+        return self._reject_ns > 0 or self._restore_ns > 0
+
+    def set_period_ns(self, period_ns: int | None) -> None:
+        """The nominal scan period from now on (None = unknown: the frame counts apply).
+        A no-op unless a count is given in seconds."""
+        if period_ns == self._period_ns or not self.timed:
+            return
+        self._period_ns = period_ns
+        reject, restore = self._frames
+        if period_ns is not None and period_ns > 0:
+            if self._reject_ns > 0:
+                reject = frames_for(self._reject_ns, period_ns, self.min_frames)
+            if self._restore_ns > 0:
+                restore = frames_for(self._restore_ns, period_ns, self.min_frames)
+        self.reject_after, self.restore_after = reject, restore
 
     def reset(self) -> None:
         self.state = GateState.PASS

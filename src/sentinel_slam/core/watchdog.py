@@ -13,6 +13,8 @@ offline, wall clock live):
   timeout_s. P is floored at 1 ms so a bogus ``scan_time`` cannot flood the output.
 - A scan whose stamp is before the last one (bag loop, clock reset) is a new arm point: the
   spacing history restarts and no tick is emitted for the jump.
+- The nominal period (:meth:`Watchdog.nominal_period_ns`) also sets the gate's counts when
+  they are given in seconds (issue 8, see :mod:`.gate`).
 - With ``watchdog.timeout_periods`` k > 0 (issue 8; 0 in the paper profile) T becomes
   max(timeout_s, k P) once a period is known (a fixed period, a scan_time, or two stamps), so a
   recording with one scan every 3 s is not a dropout between every pair of scans. A clock that
@@ -58,6 +60,7 @@ class Watchdog:
         self._last_scan_ns: int | None = None
         self._next_tick_ns: int | None = None
         self._scan_time_ns = 0
+        self._nominal_ns = 0  # cache of nominal_period_ns(): 0 = stale, -1 = unknown
         self._stamps: deque[int] = deque(maxlen=_HISTORY)
 
     @property
@@ -76,20 +79,35 @@ class Watchdog:
         elif self._scan_time_ns > 0:
             period = self._scan_time_ns
         else:
-            spacings = np.diff(np.fromiter(self._stamps, dtype=np.int64, count=len(self._stamps)))
-            spacings = spacings[spacings > 0]
-            period = int(np.median(spacings)) if spacings.size else self.timeout_ns
+            period = self._median_spacing_ns() or self.timeout_ns
         return max(period, _MIN_PERIOD_NS)
+
+    def _median_spacing_ns(self) -> int:
+        """Median positive spacing of the recent stamps, 0 if there is none."""
+        if len(self._stamps) < 2:
+            return 0
+        spacings = np.diff(np.fromiter(self._stamps, dtype=np.int64, count=len(self._stamps)))
+        spacings = spacings[spacings > 0]
+        return int(np.median(spacings)) if spacings.size else 0
+
+    def nominal_period_ns(self) -> int | None:
+        """The sensor's period as far as the stream has shown it, else None: a fixed period, a
+        scan_time, or two distinct stamps (after a clock jump back, the last period measured
+        before it until the restarted history has two). Cached until the next scan."""
+        if self._nominal_ns == 0:
+            if self.fixed_period_ns > 0 or self._scan_time_ns > 0:
+                self._nominal_ns = self.period_ns()
+            else:
+                measured = self._median_spacing_ns() or self._known_period_ns
+                self._nominal_ns = max(measured, _MIN_PERIOD_NS) if measured > 0 else -1
+        return self._nominal_ns if self._nominal_ns > 0 else None
 
     def effective_timeout_ns(self) -> int:
         """T, or max(T, timeout_periods x P) when that is set and a period is known."""
         if self.timeout_periods <= 0.0:
             return self.timeout_ns
-        if self.fixed_period_ns > 0 or self._scan_time_ns > 0 or len(self._stamps) >= 2:
-            period = self.period_ns()
-        elif self._known_period_ns > 0:
-            period = self._known_period_ns
-        else:
+        period = self.nominal_period_ns()
+        if period is None:
             return self.timeout_ns
         return max(self.timeout_ns, round(self.timeout_periods * period))
 
@@ -117,8 +135,9 @@ class Watchdog:
         """Re-arm at `scan`'s stamp (call after emitting the ticks due before it)."""
         stamp = int(scan.stamp_ns)
         if self._last_scan_ns is not None and stamp < self._last_scan_ns:
-            if self.timeout_periods > 0.0 and len(self._stamps) >= 2:
-                self._known_period_ns = self.period_ns()
+            measured = self.nominal_period_ns()
+            if measured is not None:
+                self._known_period_ns = measured
             self._stamps.clear()  # backwards or repeated stamp: restart the spacing history
         self._stamps.append(stamp)
         self._last_scan_ns = stamp
@@ -128,4 +147,5 @@ class Watchdog:
         except (TypeError, ValueError):
             st = 0.0
         self._scan_time_ns = _ns(st) if math.isfinite(st) and st > 0 else 0
+        self._nominal_ns = 0
         self._next_tick_ns = stamp + self.effective_timeout_ns()
