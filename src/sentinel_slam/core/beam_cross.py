@@ -8,11 +8,18 @@ when it is comparable and |z_lidar - d_cam| >= agree_threshold (0.3 m, the paper
 Only beams inside the camera's view can be judged; the others are "not covered".
 
 Timing. R_cross is computed when a depth frame arrives, against the nearest scan already fed,
-so the verdict of that scan is already out. The per-beam result is therefore held and applied
-to the following scans for at most ``hold_s``: beam i of a later scan looks where beam
-i + round(dyaw / angle_increment) of the compared scan looked when the laser's yaw changed by
-dyaw in between (known when poses are fed; 0 otherwise). The translation in between (2 cm at
-0.2 m/s) is ignored.
+so the verdict of that scan is already out. What is held for the following scans (at most
+``hold_s``) is therefore not that scan's agreement, which says where *that* scan was wrong
+(foil scatters differently in every sweep), but what the camera saw along each beam: the range
+r_cam at which the beam's line meets the camera's surface. A later scan's beam i is then judged
+on its own range against r_cam of the beam that looked the same way: i + round(dyaw /
+angle_increment) when the laser's yaw changed by dyaw in between (known when poses are fed; 0
+otherwise). The translation in between (2 cm at 0.2 m/s) only widens the parallax zones.
+
+Parallax. The camera sits a few centimetres from the laser, so near an occlusion edge the
+beam's point and the pixel it projects to can lie on different surfaces (the far wall beside
+an obstacle is hidden from the camera, or the window straddles the edge). Beams inside such a
+zone (:func:`parallax_zone`, its width from the baseline and the two ranges) are not judged.
 """
 
 from __future__ import annotations
@@ -22,9 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..types import Transform
 from .cross_modal import Comparison
 
-__all__ = ["BeamCross", "BeamCrossHold", "disagreement"]
+__all__ = ["BeamCross", "BeamCrossHold", "disagreement", "parallax_zone"]
 
 REASON_NO_CROSS = "no per-beam cross"
 
@@ -41,19 +49,77 @@ def disagreement(comp: Comparison, n_beams: int) -> tuple[np.ndarray, np.ndarray
 
 @dataclass(frozen=True, eq=False)
 class BeamCross:
-    """The held per-beam comparison as it applies to one scan."""
+    """What the held depth frame says along each beam of a later scan: `r_cam` the range (m)
+    at which the camera saw a surface along the beam (NaN: not covered), `dz` the beam's
+    optical-axis depth per metre of range (z = r dz + tz)."""
 
-    disagree: np.ndarray
-    covered: np.ndarray
+    r_cam: np.ndarray
+    dz: np.ndarray
+    baseline: tuple[float, float] = (0.0, 0.0)  # camera origin in the laser plane (m)
+    moved_m: float = 0.0                        # laser translation since the comparison
+
+    @property
+    def covered(self) -> np.ndarray:
+        return np.isfinite(self.r_cam)
+
+    def disagree(self, ranges: np.ndarray, valid: np.ndarray, threshold_m: float,
+                 angle_min: float, angle_increment: float) -> np.ndarray:
+        """(N,) bool: valid beams whose range the camera contradicts: |z_lidar - d_cam| =
+        |r - r_cam| |dz| >= threshold_m (the R_cross rule, in the camera's depth units),
+        except inside a parallax zone (:func:`parallax_zone`), where the two sensors need not
+        see the same surface."""
+        with np.errstate(invalid="ignore"):
+            err = np.abs(ranges - self.r_cam) * np.abs(self.dz)
+            out = valid & (err >= threshold_m)  # NaN (not covered) compares False
+        if out.any():
+            out &= ~parallax_zone(ranges, valid, threshold_m, self.baseline, self.moved_m,
+                                  angle_min, angle_increment)
+        return out
 
 
-def _shift(a: np.ndarray, k: int, wrap: bool) -> np.ndarray:
-    """out[i] = a[i + k] (wrapping for a full-circle scan, False beyond the ends otherwise)."""
+def parallax_zone(ranges: np.ndarray, valid: np.ndarray, jump_m: float,
+                  baseline: tuple[float, float], moved_m: float, angle_min: float,
+                  angle_increment: float) -> np.ndarray:
+    """(N,) bool: beams near an occlusion edge of the scan that the camera sees elsewhere.
+
+    Two viewpoints a distance b apart (perpendicular to the line of sight) see an occlusion
+    edge between a near surface at r_n and a far one at r_f at bearings up to
+    b (1 / r_n - 1 / r_f) apart, so near an edge the beam and the pixel it projects to can
+    look at different surfaces. b = the camera's offset from the laser across the beam, plus
+    the laser's translation since the depth frame was compared (`moved_m`). An edge is a jump
+    of more than `jump_m` between neighbouring valid beams.
+    """
+    n = ranges.shape[0]
+    zone = np.zeros(n, dtype=bool)
+    if n < 2 or angle_increment == 0.0:
+        return zone
+    r = ranges.astype(np.float64)
+    both = valid[:-1] & valid[1:]
+    with np.errstate(invalid="ignore"):
+        k = np.flatnonzero(both & (np.abs(r[1:] - r[:-1]) > jump_m))
+    if k.size == 0:
+        return zone
+    near = np.minimum(r[k], r[k + 1])
+    far = np.maximum(r[k], r[k + 1])
+    theta = angle_min + (k + 0.5) * angle_increment
+    bx, by = baseline
+    b = np.abs(bx * np.sin(theta) - by * np.cos(theta)) + moved_m
+    w = np.ceil(b * (1.0 / near - 1.0 / far) / abs(angle_increment)).astype(np.intp) + 1
+    lo = np.clip(k + 1 - w, 0, n)
+    hi = np.clip(k + 1 + w, 0, n)
+    mark = np.zeros(n + 1, dtype=np.int32)
+    np.add.at(mark, lo, 1)
+    np.add.at(mark, hi, -1)
+    return np.cumsum(mark[:-1]) > 0
+
+
+def _shift(a: np.ndarray, k: int, wrap: bool, fill: float) -> np.ndarray:
+    """out[i] = a[i + k] (wrapping for a full-circle scan, `fill` beyond the ends otherwise)."""
     if k == 0:
         return a
     if wrap:
         return np.roll(a, -k)
-    out = np.zeros_like(a)
+    out = np.full_like(a, fill)
     n = a.shape[0]
     if abs(k) < n:
         if k > 0:
@@ -64,29 +130,47 @@ def _shift(a: np.ndarray, k: int, wrap: bool) -> np.ndarray:
 
 
 class BeamCrossHold:
-    """The last per-beam comparison, its stamp and the laser yaw of the compared scan."""
+    """The camera's view along the beams of the last compared scan, with its stamp and yaw."""
 
     def __init__(self, hold_s: float) -> None:
         self.hold_ns = round(hold_s * 1e9)
         self._held: tuple[int, int, float, np.ndarray, np.ndarray] | None = None
+        self._baseline = (0.0, 0.0)
+        self._xy = (math.nan, math.nan)
 
     def reset(self) -> None:
         self._held = None
 
-    def update(self, comp: Comparison, n_beams: int, stamp_ns: int, yaw: float) -> None:
-        """Hold `comp` (of a scan with `n_beams` beams stamped `stamp_ns`, laser yaw `yaw` rad,
-        NaN if unknown)."""
-        disagree, covered = disagreement(comp, n_beams)
-        self._held = (int(stamp_ns), int(n_beams), float(yaw), disagree, covered)
+    def update(self, comp: Comparison, ranges: np.ndarray, stamp_ns: int, yaw: float,
+               extrinsic: Transform, xy: tuple[float, float] = (math.nan, math.nan)) -> None:
+        """Hold `comp`, made against a scan with `ranges` stamped `stamp_ns` (laser pose `xy`,
+        `yaw` in the map frame, NaN if unknown) with `extrinsic` T_cam<-laser. Each compared
+        beam j with range d_j projected to optical depth z_j = d_j dz_j + tz, so dz_j =
+        (z_j - tz) / d_j, and the camera's surface lies at range (d_cam_j - tz) / dz_j
+        along it."""
+        tz = float(extrinsic.translation[2])
+        cam = -extrinsic.rotation.T @ extrinsic.translation   # camera origin, laser frame
+        self._baseline = (float(cam[0]), float(cam[1]))
+        self._xy = (float(xy[0]), float(xy[1]))
+        n = int(ranges.shape[0])
+        r_cam = np.full(n, np.nan)
+        dz = np.zeros(n)
+        if comp.beam.size:
+            d = ranges[comp.beam].astype(np.float64)
+            dzj = (comp.z - tz) / d
+            dz[comp.beam] = dzj
+            r_cam[comp.beam] = (comp.d_cam - tz) / dzj
+        self._held = (int(stamp_ns), n, float(yaw), r_cam, dz)
 
-    def lookup(self, stamp_ns: int, n_beams: int, yaw: float, angle_increment: float
-               ) -> BeamCross | None:
-        """The held comparison shifted onto a scan stamped `stamp_ns` (laser yaw `yaw`, NaN if
-        unknown), or None when there is none, it is older than hold_s or has another size."""
+    def lookup(self, stamp_ns: int, n_beams: int, yaw: float, angle_increment: float,
+               xy: tuple[float, float] = (math.nan, math.nan)) -> BeamCross | None:
+        """The held view shifted onto a scan stamped `stamp_ns` (laser pose `xy`, `yaw`, NaN
+        if unknown), or None when there is none, it is older than hold_s or has another
+        size."""
         h = self._held
         if h is None:
             return None
-        t0, n0, yaw0, disagree, covered = h
+        t0, n0, yaw0, r_cam, dz = h
         if n0 != n_beams or abs(int(stamp_ns) - t0) > self.hold_ns:
             return None
         k = 0
@@ -94,4 +178,8 @@ class BeamCrossHold:
             dyaw = math.remainder(yaw - yaw0, 2.0 * math.pi)
             k = round(dyaw / angle_increment)
         wrap = abs(n_beams * angle_increment) >= 2.0 * math.pi - 1.5 * abs(angle_increment)
-        return BeamCross(_shift(disagree, k, wrap), _shift(covered, k, wrap))
+        moved = math.hypot(xy[0] - self._xy[0], xy[1] - self._xy[1])
+        if not math.isfinite(moved):
+            moved = 0.0
+        return BeamCross(_shift(r_cam, k, wrap, math.nan), _shift(dz, k, wrap, 0.0),
+                         self._baseline, moved)

@@ -199,7 +199,7 @@ class Engine:
             d_range = effective_limits(scan, self.params.geometric)
             comp = self._scorer.compare(scan, valid, frame, d_range)
             result = comparison_result(comp, self.params.cross_modal)
-            self.detector.on_comparison(comp, scan)
+            self.detector.on_comparison(comp, scan, self._scorer.extrinsic)
         else:
             d_range = effective_limits(scan, self.params.geometric)
             result = self._scorer.score(scan, valid, frame, d_range)

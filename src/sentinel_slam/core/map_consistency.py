@@ -21,8 +21,9 @@ Per scan (all lengths in metres, angles in radians):
    see-through returns lie far outside the gate and do not pull the pose; noise on foil is
    symmetric and averages out. This is what a localiser does; here it makes the test robust to
    a pose estimate a few centimetres and a degree off.
-4. Tests, at the refined pose, with the tolerance tol_i = n_sigma sqrt(sigma_r(r_i)^2 +
-   map_sigma_m^2) on the distance of the return from its surface, |r_i - t_i| max(|den_i|, 1/3)
+4. Tests, at the refined pose, with the tolerance tol_i = max(n_sigma sqrt(sigma_r(r_i)^2 +
+   map_sigma_m^2), min_error_m) (statistically significant and at least one map cell) on the
+   distance of the return from its surface, |r_i - t_i| max(|den_i|, 1/3)
    (the along-beam error projected on the wall's normal; at grazing incidence, where range
    noise grows as 1 / cos, the projection stops at 1/3 as the noise growth does):
    - inconsistent: a valid return beyond tol_i from its expected wall, or a return where the
@@ -63,6 +64,7 @@ _MIN_INLIERS = 10
 _STEP_DONE_M = 5e-4       # Gauss-Newton converged: translation step below 0.5 mm ...
 _STEP_DONE_RAD = 2e-4     # ... and rotation step below 0.01 deg
 _EPS_T = 1e-6
+_RECAST_M = 1e-3          # a refinement step beyond 1 mm casts again at the refined pose
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,13 +147,15 @@ def _segment_crossings(seg: np.ndarray) -> np.ndarray:
     return a0[ok] + ta[ok, None] * da[ok]
 
 
-def _cast_rays(cos_r: np.ndarray, sin_r: np.ndarray, seg: np.ndarray
+def _cast_rays(cos_r: np.ndarray, sin_r: np.ndarray, seg: np.ndarray,
+               ox: np.ndarray | float = 0.0, oy: np.ndarray | float = 0.0
                ) -> tuple[np.ndarray, np.ndarray]:
-    """Brute force: first segment along each ray from the origin, (t, index) (inf, -1 none).
-    (R, S) arrays: meant for few rays."""
-    ax, ay = seg[:, 0], seg[:, 1]
-    ex, ey = seg[:, 2] - ax, seg[:, 3] - ay
+    """Brute force: first segment along each ray from (ox, oy) (default the origin): (t, index)
+    (inf, -1 none). (R, S) arrays: meant for few rays (and for tests)."""
     cb, sb = cos_r[:, None], sin_r[:, None]
+    ax = seg[:, 0] - np.asarray(ox, dtype=np.float64).reshape(-1, 1)
+    ay = seg[:, 1] - np.asarray(oy, dtype=np.float64).reshape(-1, 1)
+    ex, ey = seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]
     den = cb * ey - sb * ex                    # d x E
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (ax * ey - ay * ex) / den          # (A x E) / (d x E)
@@ -164,46 +168,52 @@ def _cast_rays(cos_r: np.ndarray, sin_r: np.ndarray, seg: np.ndarray
 
 
 def cast_segments(
-    angles: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray, seg_laser: np.ndarray,
-    events: np.ndarray,
+    a0: float, inc: float, cos_b: np.ndarray, sin_b: np.ndarray, seg_laser: np.ndarray,
+    events: np.ndarray, step: tuple[float, float] = (0.0, 0.0),
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """First segment along each ray from the origin: (t (N,), segment index (N,), den (N,)).
+    """First segment along each beam: (t (N,), segment index (N,), den (N,)).
 
-    `angles` (N,) increasing ray angles spanning less than 2 pi, `cos_b`/`sin_b` their unit
-    directions, `seg_laser` (S, 4) segments in the same frame, `events` (K, 2) the segments'
-    end points and crossings in that frame. t = inf and index -1 where nothing is hit; den =
-    n_s . d with n_s the segment direction turned +90 deg (0 where nothing is hit).
+    Beam i leaves from o_i = i step (m; the sweep's translation, laser frame of the first beam)
+    at angle a0 + i inc (`inc` > 0, the sweep's rotation included; N inc <= 2 pi + a few
+    increments); `cos_b`/`sin_b` are its unit direction. `seg_laser` (S, 4) segments and
+    `events` (K, 2) their end points and crossings, in the same frame. t = inf and index -1
+    where nothing is hit; den = n_s . d, n_s the segment direction turned +90 deg.
 
-    Angular sweep: seen from the origin, which segment is nearest can only change at the
-    bearing of an end point or a crossing, so one ray per interval between consecutive event
-    bearings finds the visible segment, and each beam takes its interval's segment with the
-    exact line distance t = c_s / (n_s . d). A ray exactly at an event bearing may take either
-    neighbouring interval; the two agree there up to the corner it passes.
+    Angular sweep: seen from the beams' origin, which segment is nearest can only change where
+    a beam passes an end point or a crossing. The bearing of event P from o_i is, to first
+    order in the (centimetre) sweep translation, b_P + i g_P, so the beam passes it at
+    i* = ((b_P - a0) mod 2 pi) / (inc - g_P). Between consecutive passes every beam sees the
+    same segment: one brute-force ray per run (its middle beam) finds it, and each beam takes
+    that segment's exact line distance t_i = (c_s - n_s . o_i) / (n_s . d_i).
     """
     n = cos_b.shape[0]
     if seg_laser.shape[0] == 0 or n == 0:
         return np.full(n, np.inf), np.full(n, -1, dtype=np.intp), np.zeros(n)
-    a0 = float(angles[0])
-    bear = np.arctan2(events[:, 1], events[:, 0])
-    bear = np.sort(np.mod(bear - a0, 2.0 * math.pi)) + a0     # in [a0, a0 + 2 pi)
-    k = bear.shape[0]
-    nxt = np.empty(k)
-    nxt[:-1] = bear[1:]
-    nxt[-1] = bear[0] + 2.0 * math.pi
-    mid = 0.5 * (bear + nxt)
-    _, vis = _cast_rays(np.cos(mid), np.sin(mid), seg_laser)
-    # interval of each beam: the last event at or before it (wrapping to the last interval)
-    # beams are in increasing angle: the first beam at or after each event bearing splits the
-    # beams into runs of one interval each (beams before the first event belong to the last
-    # interval, which wraps; so do beams of a deskewed sweep past a0 + 2 pi)
-    cut = np.searchsorted(angles, bear, side="left")
-    top = np.searchsorted(angles, bear[0] + 2.0 * math.pi, side="left")
-    bounds = np.concatenate([[0], cut, [top, n]])
-    owner = np.concatenate([[k - 1], np.arange(k), [0]])
-    sid = np.repeat(vis[owner], np.diff(bounds))
-    if top < n:
-        slot = np.searchsorted(bear, angles[top:] - 2.0 * math.pi, side="right") - 1
-        sid[top:] = vis[slot]                                 # slot -1 reads the last one
+    if inc < 0.0:
+        # a clockwise scan is a counter-clockwise one in the mirrored plane (y -> -y)
+        mirror = np.array([1.0, -1.0, 1.0, -1.0])
+        t, sid, _ = cast_segments(-a0, -inc, cos_b, -sin_b, seg_laser * mirror,
+                                  events * mirror[:2], (step[0], -step[1]))
+        hit = sid >= 0
+        e = seg_laser[np.where(hit, sid, 0)]
+        ex, ey = e[:, 2] - e[:, 0], e[:, 3] - e[:, 1]
+        length = np.hypot(ex, ey)
+        den = np.where(hit, (-ey * cos_b + ex * sin_b) / length, 0.0)
+        return t, sid, den
+    sx, sy = step
+    ex_, ey_ = events[:, 0], events[:, 1]
+    b = np.mod(np.arctan2(ey_, ex_) - a0, 2.0 * math.pi)
+    g = (ey_ * sx - ex_ * sy) / np.maximum(ex_ * ex_ + ey_ * ey_, 1e-12)  # d(bearing)/d(beam)
+    rate = inc - g
+    first = b / rate
+    again = first + 2.0 * math.pi / rate                      # a sweep past 2 pi
+    cuts = np.concatenate([first, again])
+    cuts = np.ceil(cuts[(cuts > 0.0) & (cuts < n)]).astype(np.intp)
+    bounds = np.unique(np.concatenate([[0], cuts, [n]]))
+    lo, hi = bounds[:-1], bounds[1:]
+    mid = (lo + hi - 1) // 2
+    _, vis = _cast_rays(cos_b[mid], sin_b[mid], seg_laser, mid * sx, mid * sy)
+    sid = np.repeat(vis, hi - lo)
     hit = sid >= 0
     ax, ay = seg_laser[:, 0], seg_laser[:, 1]
     ex, ey = seg_laser[:, 2] - ax, seg_laser[:, 3] - ay
@@ -211,10 +221,14 @@ def cast_segments(
     snx, sny = -ey / length, ex / length
     sc = snx * ax + sny * ay
     sidc = np.where(hit, sid, 0)
-    den = snx[sidc] * cos_b
-    den += sny[sidc] * sin_b
+    nx, ny = snx[sidc], sny[sidc]
+    den = nx * cos_b
+    den += ny * sin_b
+    num = sc[sidc]
+    if sx != 0.0 or sy != 0.0:
+        num = num - np.arange(n) * (nx * sx + ny * sy)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = sc[sidc] / den
+        t = num / den
     bad = ~hit | ~(t > _EPS_T)
     if bad.any():
         t[bad] = np.inf
@@ -231,6 +245,40 @@ def _to_laser(points: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
     out[:, 0::2] = c * px + s * py
     out[:, 1::2] = -s * px + c * py
     return out
+
+
+@dataclass(frozen=True, eq=False)
+class _Cast:
+    """One ray cast at a pose: segments in the laser frame, per-beam t / segment / den, the
+    returns' signed line residuals e and their Jacobian w.r.t. a pose change."""
+
+    seg: np.ndarray
+    t: np.ndarray
+    sid: np.ndarray
+    den: np.ndarray
+    hit: np.ndarray
+    usable: np.ndarray
+    e: np.ndarray
+    rq: np.ndarray
+    jac: np.ndarray
+
+    def shifted(self, delta: np.ndarray) -> _Cast:
+        """The residuals and expected ranges after a small pose change `delta` (first order;
+        the segment each beam sees kept). `seg` is moved into the new laser frame."""
+        shift = delta @ self.jac
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(self.hit, self.t - shift / self.den, np.inf)
+        e = np.where(self.usable, self.e + shift, 0.0)
+        dx, dy, dyaw = (float(v) for v in delta)
+        return _Cast(_to_laser(self.seg, dx, dy, dyaw), t, self.sid, self.den, self.hit,
+                     self.usable, e, self.rq, self.jac)
+
+
+def _compose(pose: tuple[float, float, float], delta: np.ndarray) -> tuple[float, float, float]:
+    """`pose` (map frame) moved by `delta` (dx, dy, dyaw) expressed in its own frame."""
+    x, y, yaw = pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    return (x + c * delta[0] - s * delta[1], y + s * delta[0] + c * delta[1], yaw + delta[2])
 
 
 class MapConsistency:
@@ -287,14 +335,7 @@ class MapConsistency:
         dt_beam = float(time_increment) if math.isfinite(time_increment) else 0.0
         theta, cos0, sin0, tb = self._geometry(n, float(angle_min), float(angle_increment),
                                                dt_beam)
-        # pose at the first beam: the estimate with the held correction (laser frame)
-        cx, cy, cyaw = self.correction
-        c0, s0 = math.cos(motion.yaw), math.sin(motion.yaw)
-        x0 = motion.x + c0 * cx - s0 * cy
-        y0 = motion.y + s0 * cx + c0 * cy
-        yaw0 = motion.yaw + cyaw
-        seg = _to_laser(self.map.segments, x0, y0, yaw0)
-        events = _to_laser(self.map.events, x0, y0, yaw0)
+
         # deskew: beam i leaves from o_i = v t_i (laser frame of the first beam) at angle
         # theta_i + w t_i (first order in the sweep's motion)
         moving = dt_beam > 0.0 and (motion.w != 0.0 or motion.vx != 0.0 or motion.vy != 0.0)
@@ -302,23 +343,75 @@ class MapConsistency:
             phi = theta + motion.w * tb
             cb, sb = np.cos(phi), np.sin(phi)
         else:
-            phi, cb, sb = theta, cos0, sin0
-        t, sid, den = cast_segments(phi, cb, sb, seg, events)
+            cb, sb = cos0, sin0
+        step = (motion.vx * dt_beam, motion.vy * dt_beam) if moving else (0.0, 0.0)
+        inc_eff = float(angle_increment) + (motion.w * dt_beam if moving else 0.0)
+        if moving:
+            ox, oy = step[0] * np.arange(n), step[1] * np.arange(n)
+        else:
+            ox = oy = 0.0
+        r = ranges.astype(np.float64)
+        beams = (float(angle_min), inc_eff, cb, sb, step, ox, oy)
+        # pose at the first beam: the estimate with the held correction (laser frame)
+        cx, cy, cyaw = self.correction
+        c0, s0 = math.cos(motion.yaw), math.sin(motion.yaw)
+        pose0 = (motion.x + c0 * cx - s0 * cy, motion.y + s0 * cx + c0 * cy, motion.yaw + cyaw)
+        cast = self._cast(pose0, beams, r, valid)
+        sig_r = np.maximum(p.range_sigma_m, p.range_sigma_rel * np.where(valid, r, 0.0))
+        noise2 = sig_r * sig_r + mp.map_sigma_m ** 2
+        delta = np.zeros(3)
+        n_in = 0
+        reason = ""
+        pose = pose0
+        if mp.refine:
+            delta, n_in = self._refine(cast.rq, cast.jac, cast.e, cast.usable, noise2)
+            if n_in < _MIN_INLIERS:
+                reason = REASON_FEW_MATCHES
+                delta = np.zeros(3)
+            else:
+                self.correction = self.correction + delta
+                self.correction_stamp_ns = int(stamp_ns)
+                pose = _compose(pose0, delta)
+                # A step that moves an occlusion edge by more than the neighbourhood covers
+                # (an edge at 0.5 m moves a beam per 1.7 mm) changes which wall some beams
+                # see: cast again at the refined pose. Otherwise the linear update is exact
+                # to first order.
+                if (math.hypot(delta[0], delta[1]) > _RECAST_M
+                        or abs(delta[2]) > 0.5 * abs(float(angle_increment))):
+                    cast = self._cast(pose, beams, r, valid)
+                else:
+                    cast = cast.shifted(delta)
+        t, sid, den, e, hit, usable = cast.t, cast.sid, cast.den, cast.e, cast.hit, cast.usable
+        tol = np.maximum(p.n_sigma * np.sqrt(noise2), p.min_error_m)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # along-beam error r - t = e / den; its projection on the wall normal, capped
+            resid = np.abs(e) * np.maximum(1.0, _COS_CAP / np.abs(den))
+        off = usable & (resid > tol)
+        behind = off & (e * den > 0.0)          # r > t
+        inconsistent = off | (valid & ~hit)
+        w = mp.neighbourhood_beams
+        if w > 0 and off.any():
+            ok = self._edge_fit(off, sid, r, cb, sb, ox, oy, cast.seg, tol, w, n)
+            inconsistent &= ~ok
+            behind &= ~ok
+        lo, hi = limits
+        missing = ~valid & hit & (t > lo) & (t < hi)
+        t_final = t
+        return MapResult(inconsistent, behind, missing, t_final, pose, n_in, reason)
+
+    def _cast(self, pose: tuple[float, float, float], beams: tuple, r: np.ndarray,
+              valid: np.ndarray) -> _Cast:
+        """Expected ranges and residuals of the returns with the laser at `pose`."""
+        a0, inc_eff, cb, sb, step, ox, oy = beams
+        seg = _to_laser(self.map.segments, *pose)
+        events = _to_laser(self.map.events, *pose)
+        t, sid, den = cast_segments(a0, inc_eff, cb, sb, seg, events, step)
         hit = sid >= 0
         sidc = np.where(hit, sid, 0)
         ax, ay = seg[:, 0], seg[:, 1]
         ex, ey = seg[:, 2] - ax, seg[:, 3] - ay
         length = np.hypot(ex, ey)
-        snx, sny = -ey / length, ex / length
-        nx, ny = snx[sidc], sny[sidc]
-        r = ranges.astype(np.float64)
-        if moving:
-            ox, oy = motion.vx * tb, motion.vy * tb
-            # the first wall along the deskewed beam, from its own origin
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = np.where(hit, t - (nx * ox + ny * oy) / den, t)
-        else:
-            ox = oy = 0.0
+        nx, ny = (-ey / length)[sidc], (ex / length)[sidc]
         usable = valid & hit
         with np.errstate(invalid="ignore"):
             e = np.where(usable, (r - t) * den, 0.0)   # signed distance to the expected line
@@ -329,39 +422,7 @@ class MapConsistency:
         qx = rq * cb + ox
         qy = rq * sb + oy
         jac = np.stack([nx, ny, qx * ny - qy * nx])            # (3, N)
-        sig_r = np.maximum(p.range_sigma_m, p.range_sigma_rel * np.where(valid, r, 0.0))
-        noise2 = sig_r * sig_r + mp.map_sigma_m ** 2
-        delta = np.zeros(3)
-        n_in = 0
-        reason = ""
-        if mp.refine:
-            delta, n_in = self._refine(rq, jac, e, usable, noise2)
-            if n_in < _MIN_INLIERS:
-                reason = REASON_FEW_MATCHES
-        if not reason:
-            self.correction = self.correction + delta
-            self.correction_stamp_ns = int(stamp_ns)
-        shift = delta @ jac
-        e = np.where(usable, e + shift, 0.0)
-        tol = p.n_sigma * np.sqrt(noise2)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            # along-beam error r - t = e / den; its projection on the wall normal, capped
-            resid = np.abs(e) * np.maximum(1.0, _COS_CAP / np.abs(den))
-            t_final = np.where(hit, t - shift / den, np.inf)
-        off = usable & (resid > tol)
-        behind = off & (e * den > 0.0)          # r > t
-        inconsistent = off | (valid & ~hit)
-        w = mp.neighbourhood_beams
-        if w > 0 and off.any():
-            ok = self._edge_fit(off, sid, r, cb, sb, ox, oy, seg, delta, tol, w, n)
-            inconsistent &= ~ok
-            behind &= ~ok
-        lo, hi = limits
-        missing = ~valid & hit & (t_final > lo) & (t_final < hi)
-        c1, s1 = math.cos(yaw0), math.sin(yaw0)
-        pose = (x0 + c1 * delta[0] - s1 * delta[1], y0 + s1 * delta[0] + c1 * delta[1],
-                yaw0 + delta[2])
-        return MapResult(inconsistent, behind, missing, t_final, pose, n_in, reason)
+        return _Cast(seg, t, sid, den, hit, usable, e, rq, jac)
 
     def _refine(
         self, rq: np.ndarray, jac: np.ndarray, e: np.ndarray, usable: np.ndarray,
@@ -397,50 +458,37 @@ class MapConsistency:
 
     def _edge_fit(
         self, off: np.ndarray, sid: np.ndarray, r: np.ndarray, cb: np.ndarray, sb: np.ndarray,
-        ox: np.ndarray | float, oy: np.ndarray | float, seg: np.ndarray, delta: np.ndarray,
-        tol: np.ndarray, w: int, n: int,
+        ox: np.ndarray | float, oy: np.ndarray | float, seg: np.ndarray, tol: np.ndarray,
+        w: int, n: int,
     ) -> np.ndarray:
-        """(N,) bool: flagged beams near an occlusion edge that fit a neighbour's wall."""
+        """(N,) bool: flagged beams near an occlusion edge (the hit segment changes within w
+        beams) that fit the wall a neighbour within w beams sees. `seg`: the segments in the
+        laser frame of the final pose."""
         ok = np.zeros(n, dtype=bool)
-        # beams whose hit segment differs from a neighbour's within w beams
-        change = np.zeros(n, dtype=bool)
-        diff = sid[1:] != sid[:-1]
-        near = np.zeros(n + 1, dtype=bool)
-        near[1:n] = diff
-        idx = np.flatnonzero(near)
-        if idx.size == 0:
+        edge = np.flatnonzero(sid[1:] != sid[:-1]) + 1          # beam k differs from k - 1
+        if edge.size == 0:
             return ok
-        span = np.arange(-w, w)
-        cand_edges = (idx[:, None] + span[None, :]).ravel()
-        cand_edges = cand_edges[(cand_edges >= 0) & (cand_edges < n)]
-        change[cand_edges] = True
-        cand = np.flatnonzero(off & change)
+        near = np.zeros(n, dtype=bool)
+        span = (edge[:, None] + np.arange(-w, w)[None, :]).ravel()
+        near[span[(span >= 0) & (span < n)]] = True
+        cand = np.flatnonzero(off & near)
         if cand.size == 0:
             return ok
-        # the refined pose: the segments seen from the laser moved by -delta
-        dx, dy, dyaw = delta
-        c, s = math.cos(dyaw), math.sin(dyaw)
-        pts = seg.copy()
-        px, py = pts[:, 0::2] - dx, pts[:, 1::2] - dy
-        pts[:, 0::2] = c * px + s * py
-        pts[:, 1::2] = -s * px + c * py
-        ax, ay = pts[:, 0], pts[:, 1]
-        ex, ey = pts[:, 2] - ax, pts[:, 3] - ay
+        ax, ay = seg[:, 0], seg[:, 1]
+        ex, ey = seg[:, 2] - ax, seg[:, 3] - ay
         length = np.hypot(ex, ey)
         snx, sny = -ey / length, ex / length
         sc = snx * ax + sny * ay
-        offs = np.arange(-w, w + 1)
-        nb = cand[:, None] + offs[None, :]
-        nb = np.clip(nb, 0, n - 1)
+        nb = np.clip(cand[:, None] + np.arange(-w, w + 1)[None, :], 0, n - 1)
         s_nb = sid[nb]                                          # (M, 2w+1)
-        valid_nb = s_nb >= 0
-        s_nb = np.where(valid_nb, s_nb, 0)
+        has = s_nb >= 0
+        s_nb = np.where(has, s_nb, 0)
         qx = r[cand] * cb[cand] + (ox[cand] if isinstance(ox, np.ndarray) else ox)
         qy = r[cand] * sb[cand] + (oy[cand] if isinstance(oy, np.ndarray) else oy)
         d_line = np.abs(snx[s_nb] * qx[:, None] + sny[s_nb] * qy[:, None] - sc[s_nb])
         den = np.abs(snx[s_nb] * cb[cand][:, None] + sny[s_nb] * sb[cand][:, None])
         with np.errstate(divide="ignore", invalid="ignore"):
-            resid = d_line * np.maximum(1.0, _COS_CAP / np.maximum(den, 1e-12))
-        fits = valid_nb & (resid <= tol[cand][:, None])
+            resid = d_line * np.maximum(1.0, _COS_CAP / den)
+        fits = has & (resid <= tol[cand][:, None])
         ok[cand[fits.any(axis=1)]] = True
         return ok

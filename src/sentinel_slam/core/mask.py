@@ -62,7 +62,9 @@ class Detector:
         self._map: MapConsistency | None = None
         self._mount = (0.0, 0.0, 0.0)  # laser in base_link: x, y (m), yaw (rad)
         self._pose: tuple[int, float, float, float, float, float] | None = None
-        self._yaws: deque[tuple[int, float]] = deque(maxlen=32)
+        self._poses: deque[tuple[int, tuple[float, float, float]]] = deque(maxlen=32)
+        # per-beam flags of each detector for the last scan (diagnostics and analysis)
+        self.last_flags: dict[str, np.ndarray] = {}
 
     # ------------------------------------------------------------------ inputs
 
@@ -105,21 +107,22 @@ class Detector:
         cm, sm = math.cos(myaw), math.sin(myaw)
         return LaserMotion(lx, ly, yaw + myaw, cm * vbx + sm * vby, -sm * vbx + cm * vby, w)
 
-    def on_comparison(self, comp: Comparison | str, paired: Scan) -> None:
-        """The per-beam comparison the engine made for R_cross against `paired`."""
+    def on_comparison(self, comp: Comparison | str, paired: Scan, extrinsic: Transform) -> None:
+        """The per-beam comparison the engine made for R_cross against `paired` with the
+        extrinsic T_cam<-laser."""
         if not self.params.detection.beam_cross.enabled:
             return
         if isinstance(comp, str) or paired.ranges.ndim != 1:
             self.hold.reset()
             return
-        self.hold.update(comp, int(paired.ranges.shape[0]), int(paired.stamp_ns),
-                         self._yaw_at(int(paired.stamp_ns)))
+        x, y, yaw = self._pose_at(int(paired.stamp_ns))
+        self.hold.update(comp, paired.ranges, int(paired.stamp_ns), yaw, extrinsic, (x, y))
 
-    def _yaw_at(self, stamp_ns: int) -> float:
-        for s, yaw in reversed(self._yaws):
+    def _pose_at(self, stamp_ns: int) -> tuple[float, float, float]:
+        for s, pose in reversed(self._poses):
             if s == stamp_ns:
-                return yaw
-        return math.nan
+                return pose
+        return (math.nan, math.nan, math.nan)
 
     # ------------------------------------------------------------------ per scan
 
@@ -137,21 +140,26 @@ class Detector:
         reasons: list[str] = []
         mask = np.zeros(n, dtype=bool)
         kw: dict[str, object] = {}
+        flags: dict[str, np.ndarray] = {}
+        self.last_flags = flags
         if d.sector.enabled:
             lim = effective_limits(scan, self.params.geometric)
             sec = score_sectors(ranges, valid, inc, lim, d, self.params.geometric)
             kw.update(sector=sec.score, sectors=sec.sectors)
+            flags["local"] = sec.inconsistent
             if d.mask.use_local:
                 mask |= sec.inconsistent
         motion = self.laser_motion(stamp)
-        yaw = motion.yaw if motion is not None else math.nan
-        self._yaws.append((stamp, yaw))
+        xyyaw = (motion.x, motion.y, motion.yaw) if motion is not None else (math.nan,) * 3
+        self._poses.append((stamp, xyyaw))
         if d.beam_cross.enabled:
-            held = self.hold.lookup(stamp, n, yaw, inc)
+            held = self.hold.lookup(stamp, n, xyyaw[2], inc, xyyaw[:2])
             if held is None:
                 reasons.append(REASON_NO_CROSS)
             else:
-                dis = held.disagree & valid
+                dis = held.disagree(ranges, valid, self.params.cross_modal.agree_threshold,
+                                    float(scan.angle_min), inc)
+                flags["cross"] = dis
                 n_dis = int(np.count_nonzero(dis))
                 kw.update(beam_cross=1.0 - n_dis / n,
                           n_cross_compared=int(np.count_nonzero(held.covered & valid)),
@@ -173,16 +181,19 @@ class Detector:
                     n_mis = int(np.count_nonzero(res.missing))
                     kw.update(map=1.0 - (n_inc + n_mis) / n, n_map_inconsistent=n_inc,
                               n_map_missing=n_mis)
+                    flags["map"] = res.inconsistent
                     if d.mask.use_map:
                         mask |= res.inconsistent
                 if d.ghost.enabled:
                     g = ghost_flags(res)
+                    flags["ghost"] = g
                     kw.update(ghost=ghost_score(g), n_ghost=int(np.count_nonzero(g)))
                     if d.mask.use_ghost:
                         mask |= g
         elif d.map.enabled or d.ghost.enabled:
             reasons.append(REASON_NO_MAP)
         mask &= valid
+        flags["mask"] = mask
         n_masked = int(np.count_nonzero(mask))
         kw.update(mask=1.0 - n_masked / n, n_masked=n_masked)
         return mask, Detection(reason=_join(*reasons), **kw)  # type: ignore[arg-type]

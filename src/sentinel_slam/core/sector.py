@@ -14,10 +14,10 @@ Two statistics (``detection.sector.statistic``):
   range noise on a diffuse surface, 1 / cos(incidence) its growth on oblique surfaces
   (incidence estimated from the local slope dr/dtheta, the factor capped at 3), and the
   square root adds the sampling noise of a median of 2h+1 values (asymptotic variance
-  pi sigma^2 / (2n)). Invalid beams (no return) and spikes (foil multipath, isolated ghosts,
-  the few returns a glass pane gives amid see-through ones) both lower it; a smooth surface
-  seen in the wrong place (a mirror's folded world) does not, which is what the map and the
-  camera are for.
+  pi sigma^2 / (2n)); the tolerance is at least ``min_error_m`` (one map cell). Invalid beams
+  (no return) and spikes (foil multipath, isolated ghosts, the few returns a glass pane gives
+  amid see-through ones) both lower it; a smooth surface seen in the wrong place (a mirror's
+  folded world) does not, which is what the map and the camera are for.
 - ``geometric``: the paper's formula (SPEC 2.1) applied to each sector's beams: the value the
   analysis calls the worst-sector R_geo.
 
@@ -112,7 +112,7 @@ def local_median(x: np.ndarray, valid: np.ndarray, half: int, wrap: bool) -> np.
 
 def local_inconsistency(
     x: np.ndarray, valid: np.ndarray, angle_increment: float, half: int, n_sigma: float,
-    sigma_m: float, sigma_rel: float,
+    sigma_m: float, sigma_rel: float, min_error_m: float = 0.0,
 ) -> np.ndarray:
     """(N,) bool: valid beams farther from their local median than their noise allows (see the
     module docstring). `x` ranges (m, float32 or float64), `valid` the geometric valid mask."""
@@ -126,7 +126,7 @@ def local_inconsistency(
     dev = np.abs(x - med)  # NaN (no valid neighbour) and invalid beams fail the test below
     # the smallest tolerance any beam can have (normal incidence, noise floor) first; the
     # exact one only for the few candidates left
-    cand = np.flatnonzero((dev > k * sigma_m) & valid)
+    cand = np.flatnonzero((dev > max(k * sigma_m, min_error_m)) & valid)
     if cand.size == 0:
         return out
     pm = _padded(med, 1, wrap)  # pm[i] = med[i - 1], pm[i + 2] = med[i + 1]
@@ -134,7 +134,7 @@ def local_inconsistency(
     # |dr/dtheta| / r = tan(incidence); 1 / cos = sqrt(1 + tan^2), capped at 3
     tan_inc = np.abs(pm[cand + 2] - pm[cand]) / (2.0 * abs(angle_increment) * m)
     inv_cos = np.minimum(np.sqrt(1.0 + tan_inc * tan_inc), 1.0 / _COS_CAP)
-    tol = k * np.maximum(sigma_m, sigma_rel * m) * inv_cos
+    tol = np.maximum(k * np.maximum(sigma_m, sigma_rel * m) * inv_cos, min_error_m)
     out[cand[dev[cand] > tol]] = True  # NaN slope (no neighbour) -> NaN tol -> not flagged
     return out
 
@@ -172,7 +172,7 @@ def score_sectors(
                 for a, b in itertools.pairwise(bounds)])
         return SectorResult(float(sec.min()), sec, np.zeros(n, dtype=bool))
     bad = local_inconsistency(x, valid, angle_increment, sp.window, params.n_sigma,
-                              params.range_sigma_m, params.range_sigma_rel)
+                              params.range_sigma_m, params.range_sigma_rel, params.min_error_m)
     good = valid & ~bad
     sec = _sector_counts(good, bounds)
     return SectorResult(float(sec.min()), sec, bad)

@@ -1,0 +1,660 @@
+"""Detection power (issue 9): how well each score finds the failure inside the scan.
+
+Ground truth comes from the simulator's ray bookkeeping (`SimRun.true_ranges`, the range a
+perfectly opaque world would give, and `beam_surfaces` / `beam_events`, what each ray met):
+
+- A returned beam is **wrong** when its return lies more than ``LABEL_TOL_M`` (5 cm, one cell
+  of slam_toolbox's default 0.05 m map) off the surface it should have come from: |r - t| x
+  max(cos(incidence), 1/3) > 5 cm, t the true range (the along-beam error projected on the
+  wall's normal, the projection capped at 1/3 beyond ~70 deg where the sensor's noise growth
+  stops too), or a return where no surface lies within the measurable range. Its cause is what
+  the ray did at its first surface: transmitted (glass), folded (mirror), scattered (foil
+  multipath), noisy (a true return, but beyond the tolerance), phantom (nothing there).
+- A beam is **dropped** when it has no valid return although a surface lies within the
+  measurable range.
+- A scan's corrupted share = (wrong + dropped) / beams; the scan is **corrupted** when the share
+  is at least ``SCAN_SHARE`` (5 %, the issue's rule).
+
+Evaluation (all numbers from runs through the real `Engine` with ``detection.enabled``):
+
+- Scan level: ROC and AUROC of every score for "scan is corrupted", per failure condition, on
+  the scans of that condition's runs together with the clean runs' scans (every score is
+  reliability-like, low = corrupted; a score a scan does not have counts as 1, nothing found).
+  The paper's R_geo, R_cross and R are the baselines.
+- Beam level: precision and recall of the mask and of each detector's flags against the wrong
+  returned beams, pooled per condition, over all beams and inside the depth camera's field of
+  view (the beams whose true surface point projects into the image). Dropped beams are left out
+  (the mask acts on returns; a beam without one has nothing to remove) and reported apart.
+
+The map scores need a reference map and a pose estimate. The map is the clean world's walls the
+LiDAR sees from the path (what a clean mapping run records; the room walls above the arena never
+reach the LiDAR plane's view); the pose estimate is the ground truth plus a localiser-like error
+(``POSE_ERROR``: Gauss-Markov, 2 cm and 1 deg standard deviation, 1 s correlation time [E],
+typical of AMCL / slam_toolbox localisation in a mapped room), seeded per trial, with the EKF's
+twist for deskewing. The detector is told the same 2 cm / 1 deg (its prior).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..core import Engine
+from ..core.map_consistency import SegmentMap, _cast_rays
+from ..params import Params
+from ..types import Pose2D, VerdictKind
+
+__all__ = [
+    "CAUSES",
+    "DETECTORS",
+    "LABEL_TOL_M",
+    "POSE_ERROR",
+    "SCAN_SHARE",
+    "SCORES",
+    "BeamLabels",
+    "PoseError",
+    "RunDetection",
+    "auroc",
+    "beam_labels",
+    "camera_fov_beams",
+    "detect_run",
+    "detection_params",
+    "localised_poses",
+    "plot_beam_pr",
+    "plot_roc",
+    "reference_map",
+    "report_lines",
+    "roc_curve",
+    "summarise",
+    "write_figures",
+]
+
+LABEL_TOL_M = 0.05   # slam_toolbox's default map resolution: one cell
+SCAN_SHARE = 0.05    # issue 9: a scan with >= 5 % corrupted beams is corrupted
+_COS_CAP = 1.0 / 3.0
+
+# Scan-level scores (reliability-like, low = bad): the paper's three, then the new ones.
+BASELINES = ("r_geo", "r_cross", "r")
+NEW_SCORES = ("sector", "beam_cross", "map", "ghost", "mask")
+SCORES = BASELINES + NEW_SCORES
+# Per-beam flag sets evaluated against the wrong returned beams.
+DETECTORS = ("mask", "cross", "map", "ghost", "local")
+CAUSES = ("transmitted", "folded", "scattered", "noisy", "phantom")
+REGIONS = ("all", "fov")
+FAILURES = ("glass", "mirror", "shining", "mixed")
+
+_CAUSE_OF_EVENT = {2: 0, 3: 1, 4: 2, 1: 3, 0: 4, 6: 4, 5: 4}  # BeamEvent -> CAUSES index
+
+
+@dataclass(frozen=True)
+class PoseError:
+    """Gauss-Markov pose-estimate error: standard deviations and correlation time."""
+
+    sigma_xy_m: float = 0.02
+    sigma_yaw_rad: float = math.radians(1.0)
+    tau_s: float = 1.0
+
+
+POSE_ERROR = PoseError()
+
+
+# ------------------------------------------------------------------------------ ground truth
+
+
+@dataclass(frozen=True, eq=False)
+class BeamLabels:
+    """Per-beam ground truth of one run, (n_scans, n_beams) arrays (see the module docstring).
+
+    `cause` is an index into CAUSES for wrong beams, -1 otherwise."""
+
+    returned: np.ndarray
+    wrong: np.ndarray
+    dropped: np.ndarray
+    cause: np.ndarray
+    fov: np.ndarray
+
+    @property
+    def corrupted_share(self) -> np.ndarray:
+        n = self.wrong.shape[1] if self.wrong.ndim == 2 else 1
+        return (np.count_nonzero(self.wrong, axis=1)
+                + np.count_nonzero(self.dropped, axis=1)) / max(n, 1)
+
+
+def _beam_world_angles(run) -> np.ndarray:
+    """(n_scans, n_beams) world direction of every beam, interpolated over the sweep as the
+    simulator measures it."""
+    scans = run.scans
+    n = scans[0].ranges.shape[0]
+    t0 = np.array([(s.stamp_ns - run.start_ns) * 1e-9 for s in scans])
+    period = scans[0].scan_time
+    _, _, yaw0, _, _ = run.trajectory.sample(t0)
+    _, _, yaw1, _, _ = run.trajectory.sample(t0 + period)
+    myaw = run.world.lidar.mount.rpy[2]
+    dyaw = np.angle(np.exp(1j * (yaw1 - yaw0)))
+    frac = np.arange(n) / max(n - 1, 1)
+    return (yaw0 + myaw)[:, None] + dyaw[:, None] * frac + scans[0].angles()[None, :]
+
+
+def camera_fov_beams(run) -> np.ndarray:
+    """(n_scans, n_beams) bool: the beam's true surface point (its range_max point when nothing
+    is hit) projects into the depth image in front of the camera (z > cross_modal.min_z)."""
+    n_s = len(run.scans)
+    if run.camera is None or run.extrinsic is None or n_s == 0:
+        return np.zeros(run.true_ranges.shape, dtype=bool)
+    th = run.scans[0].angles()
+    t = np.where(np.isfinite(run.true_ranges), run.true_ranges, run.lidar.range_max)
+    t = t.astype(np.float64)
+    rot, tr = run.extrinsic.rotation, run.extrinsic.translation
+    x, y = t * np.cos(th), t * np.sin(th)
+    cx = rot[0, 0] * x + rot[0, 1] * y + tr[0]
+    cy = rot[1, 0] * x + rot[1, 1] * y + tr[1]
+    cz = rot[2, 0] * x + rot[2, 1] * y + tr[2]
+    cam = run.camera
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = cam.fx * cx / cz + cam.cx
+        v = cam.fy * cy / cz + cam.cy
+    return (cz > 0.1) & (u >= -0.5) & (u < cam.width - 0.5) & (v >= -0.5) & (v < cam.height - 0.5)
+
+
+def beam_labels(run, tol_m: float = LABEL_TOL_M) -> BeamLabels:
+    """Ground-truth labels of every beam of `run` (see the module docstring)."""
+    from ..sim.geometry import segment_arrays
+
+    r = np.vstack([s.ranges for s in run.scans]).astype(np.float64)
+    sc = run.scans[0]
+    returned = np.isfinite(r) & (r > sc.range_min) & (r < sc.range_max)
+    t = run.true_ranges.astype(np.float64)
+    measurable = (t >= run.lidar.physical_min_m) & (t <= run.lidar.range_max)
+    _, normals = segment_arrays(run.world.walls)
+    surf = run.beam_surfaces
+    hit = surf >= 0
+    nrm = normals[np.where(hit, surf, 0)]
+    ang = _beam_world_angles(run)
+    cos_i = np.abs(np.cos(ang) * nrm[..., 0] + np.sin(ang) * nrm[..., 1])
+    with np.errstate(invalid="ignore"):
+        off = np.abs(r - t) * np.maximum(cos_i, _COS_CAP) > tol_m
+    wrong = returned & (~measurable | ~hit | off)
+    dropped = ~returned & measurable
+    cause = np.full(r.shape, -1, dtype=np.int8)
+    ev = run.beam_events
+    for e, c in _CAUSE_OF_EVENT.items():
+        cause[wrong & (ev == e)] = c
+    cause[wrong & ~measurable] = CAUSES.index("phantom")
+    return BeamLabels(returned, wrong, dropped, cause, camera_fov_beams(run))
+
+
+# ------------------------------------------------------------------------------ map and poses
+
+
+def reference_map(world, step_m: float = 0.1, n_rays: int = 720) -> SegmentMap:
+    """The clean world's walls in the LiDAR plane that the LiDAR sees from the robot's path
+    (cast from points every `step_m` along the waypoints): what a clean mapping run records."""
+
+    clean = world.with_condition("clean") if "clean" in world.conditions else world
+    h = clean.lidar.mount.xyz[2]
+    walls = [w for w in clean.walls if w.base_m <= h <= w.height_m and w.active_s is None]
+    seg = np.array([[*w.p0, *w.p1] for w in walls], dtype=np.float64).reshape(-1, 4)
+    wps = np.asarray(clean.path.waypoints, dtype=np.float64)
+    pts = [wps[:1]]
+    for a, b in itertools.pairwise(wps):
+        k = max(1, math.ceil(np.hypot(*(b - a)) / step_m))
+        pts.append(a + (b - a) * (np.arange(1, k + 1) / k)[:, None])
+    pts = np.vstack(pts)
+    ang = np.arange(n_rays) * (2.0 * math.pi / n_rays)
+    c, s = np.cos(ang), np.sin(ang)
+    seen = np.zeros(len(walls), dtype=bool)
+    for x, y in pts:
+        local = seg - np.array([x, y, x, y])
+        _, idx = _cast_rays(c, s, local)
+        seen[idx[idx >= 0]] = True
+    return SegmentMap(seg[seen])
+
+
+def localised_poses(run, error: PoseError = POSE_ERROR, seed: int = 0
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                               np.ndarray]:
+    """A localiser-like pose estimate of base_link at the ground-truth stamps (50 Hz):
+    (stamp_ns, x, y, yaw, v, w); ground truth plus Gauss-Markov error, the EKF's twist."""
+    gt = run.ground_truth
+    st = np.asarray(gt.stamp_ns, dtype=np.int64)
+    n = st.size
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(run.trial), 0xD7EC]))
+    dt = np.diff(st, prepend=st[:1]) * 1e-9
+    a = np.exp(-dt / error.tau_s)
+    sig = np.array([error.sigma_xy_m, error.sigma_xy_m, error.sigma_yaw_rad])
+    z = rng.standard_normal((n, 3)) * sig
+    e = np.empty((n, 3))
+    if n:
+        e[0] = z[0]
+    for k in range(1, n):  # AR(1); 3000 steps a run
+        e[k] = a[k] * e[k - 1] + math.sqrt(1.0 - a[k] * a[k]) * z[k]
+    ekf = run.odometry_filtered
+    es = np.asarray(ekf.stamp_ns, dtype=np.float64)
+    v = np.interp(st.astype(np.float64), es, ekf.v)
+    w = np.interp(st.astype(np.float64), es, ekf.w)
+    return (st, gt.x + e[:, 0], gt.y + e[:, 1], gt.yaw + e[:, 2], v, w)
+
+
+def detection_params(params: Params) -> Params:
+    """`params` with the in-scan detectors on (the paper's scores and gate unchanged)."""
+    return params.with_values({"detection.enabled": True})
+
+
+# ------------------------------------------------------------------------------ one run
+
+
+@dataclass(frozen=True, eq=False)
+class RunDetection:
+    """What one run contributes: per-scan scores and labels, pooled per-beam counts.
+
+    `scores[name]` (n_scans,) for SCORES (NaN: the score was not available on that scan);
+    `share` the corrupted share and `positive` = share >= SCAN_SHARE; `counts[(det, region)]`
+    = (tp, fp, fn) over wrong returned beams; `causes[(det, cause, region)]` = (caught,
+    total); `beams` totals (n_beams, returned, wrong, dropped, masked, fov...)."""
+
+    condition: str
+    trial: int
+    scores: dict[str, np.ndarray]
+    share: np.ndarray
+    positive: np.ndarray
+    counts: dict[tuple[str, str], tuple[int, int, int]]
+    causes: dict[tuple[str, str, str], tuple[int, int]]
+    beams: dict[str, int]
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def _feed(engine: Engine, run, poses) -> list:
+    """Scans, depth frames and pose estimates in time order (poses, then depth, then the scan
+    on a tie, as `SimRun.events()` orders odometry, camera and scan). Returns, per scan, its
+    verdict and the detectors' per-beam flags."""
+    st_p, px, py, pyaw, pv, pw = poses
+    scans, frames = run.scans, run.depth_frames
+    stamps = np.concatenate([st_p, [f.stamp_ns for f in frames], [s.stamp_ns for s in scans]])
+    kind = np.concatenate([np.zeros(len(st_p), np.int8), np.ones(len(frames), np.int8),
+                           np.full(len(scans), 2, np.int8)])
+    idx = np.concatenate([np.arange(len(st_p)), np.arange(len(frames)), np.arange(len(scans))])
+    out = []
+    det = engine.detector
+    for o in np.lexsort((idx, kind, stamps)).tolist():
+        k, i = int(kind[o]), int(idx[o])
+        if k == 0:
+            engine.feed_pose(Pose2D(float(px[i]), float(py[i]), float(pyaw[i]), int(st_p[i])),
+                             float(pv[i]), float(pw[i]))
+        elif k == 1:
+            engine.advance(int(stamps[o]))
+            engine.feed_depth(frames[i])
+        else:
+            vs = engine.feed_scan(scans[i])
+            v = vs[-1]
+            assert v.kind is VerdictKind.SCAN
+            out.append((v, dict(det.last_flags) if det is not None else {}))
+    return out
+
+
+def detect_run(run, params: Params, *, ref_map: SegmentMap | None = None,
+               pose_error: PoseError = POSE_ERROR, seed: int = 0,
+               labels: BeamLabels | None = None) -> RunDetection:
+    """Run `run` through a fresh Engine with the detectors on and score every scan and beam.
+
+    `ref_map` None builds :func:`reference_map` of the run's world; pass an empty SegmentMap to
+    evaluate without a map."""
+    p = detection_params(params)
+    engine = Engine(p, run.camera, run.extrinsic)
+    if ref_map is None:
+        ref_map = reference_map(run.world)
+    laser_in_base = run.tf_static[0] if run.tf_static else None
+    if ref_map.n_segments:
+        engine.set_map(ref_map, laser_in_base)
+    poses = localised_poses(run, pose_error, seed)
+    fed = _feed(engine, run, poses)
+    lab = labels if labels is not None else beam_labels(run)
+    n_s, n_b = lab.wrong.shape
+    scores = {k: np.full(n_s, np.nan) for k in SCORES}
+    flags = {d: np.zeros((n_s, n_b), dtype=bool) for d in DETECTORS}
+    for i, (v, fl) in enumerate(fed):
+        scores["r_geo"][i], scores["r_cross"][i], scores["r"][i] = v.r_geo, v.r_cross, v.r
+        det = v.detection
+        if det is not None:
+            for k in NEW_SCORES:
+                scores[k][i] = getattr(det, k)
+        for d in DETECTORS:
+            if d in fl:
+                flags[d][i] = fl[d]
+    wrong = lab.wrong
+    counts: dict[tuple[str, str], tuple[int, int, int]] = {}
+    causes: dict[tuple[str, str, str], tuple[int, int]] = {}
+    regions = {"all": np.ones_like(wrong), "fov": lab.fov}
+    for d in DETECTORS:
+        f = flags[d] & lab.returned
+        for reg, sel in regions.items():
+            tp = int(np.count_nonzero(f & wrong & sel))
+            fp = int(np.count_nonzero(f & ~wrong & sel))
+            fn = int(np.count_nonzero(~f & wrong & sel))
+            counts[(d, reg)] = (tp, fp, fn)
+            for ci, cname in enumerate(CAUSES):
+                m = wrong & sel & (lab.cause == ci)
+                causes[(d, cname, reg)] = (int(np.count_nonzero(f & m)), int(np.count_nonzero(m)))
+    share = lab.corrupted_share
+    beams = {
+        "beams": int(wrong.size),
+        "returned": int(np.count_nonzero(lab.returned)),
+        "wrong": int(np.count_nonzero(wrong)),
+        "dropped": int(np.count_nonzero(lab.dropped)),
+        "masked": int(np.count_nonzero(flags["mask"])),
+        "fov_beams": int(np.count_nonzero(lab.fov)),
+        "fov_masked": int(np.count_nonzero(flags["mask"] & lab.fov)),
+    }
+    info = {"map_segments": ref_map.n_segments}
+    return RunDetection(run.condition, int(run.trial), scores, share, share >= SCAN_SHARE,
+                        counts, causes, beams, info)
+
+
+# ------------------------------------------------------------------------------ ROC
+
+
+def roc_curve(scores: np.ndarray, positive: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(false-positive rate, true-positive rate, threshold) with a scan called positive when its
+    score is <= the threshold (low score = corrupted); NaN scores count as 1.0."""
+    s = np.where(np.isfinite(scores), scores, 1.0)
+    pos = np.asarray(positive, dtype=bool)
+    order = np.argsort(s, kind="stable")
+    s, pos = s[order], pos[order]
+    thr = np.unique(s)
+    tp = np.searchsorted(s, thr, side="right")
+    cum_pos = np.concatenate([[0], np.cumsum(pos)])
+    n_pos, n_neg = int(pos.sum()), int((~pos).sum())
+    tpos = cum_pos[tp]
+    fpos = tp - tpos
+    tpr = np.concatenate([[0.0], tpos / max(n_pos, 1)])
+    fpr = np.concatenate([[0.0], fpos / max(n_neg, 1)])
+    return fpr, tpr, np.concatenate([[-np.inf], thr])
+
+
+def auroc(scores: np.ndarray, positive: np.ndarray) -> float:
+    """P(a corrupted scan scores lower than a clean one) + 0.5 P(tie); NaN without both kinds.
+    NaN scores count as 1.0."""
+    s = np.where(np.isfinite(scores), scores, 1.0)
+    pos = np.asarray(positive, dtype=bool)
+    n_pos, n_neg = int(pos.sum()), int((~pos).sum())
+    if n_pos == 0 or n_neg == 0:
+        return math.nan
+    # Mann-Whitney with average ranks of the negated scores (low score = high rank)
+    order = np.argsort(-s, kind="stable")
+    ranks = np.empty(s.size)
+    sorted_s = -s[order]
+    _, first, cnt = np.unique(sorted_s, return_index=True, return_counts=True)
+    avg = first + (cnt + 1) / 2.0
+    ranks[order] = np.repeat(avg, cnt)
+    return float((ranks[pos].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
+
+
+# ------------------------------------------------------------------------------ summary
+
+
+def _ratio(a: int, b: int) -> float | None:
+    return None if b == 0 else a / b
+
+
+def summarise(runs: Sequence[RunDetection]) -> dict[str, Any]:
+    """The detection document for summary.json (plain JSON types)."""
+    by_cond: dict[str, list[RunDetection]] = {}
+    for rd in runs:
+        by_cond.setdefault(rd.condition, []).append(rd)
+    out: dict[str, Any] = {
+        "label": {"tolerance_m": LABEL_TOL_M, "scan_share": SCAN_SHARE,
+                  "rule": "a returned beam is wrong when |r - t| max(cos(incidence), 1/3) "
+                          "exceeds the tolerance (or nothing is there); a scan is corrupted "
+                          "when (wrong + dropped) / beams >= scan_share"},
+        "pose_error": {"sigma_xy_m": POSE_ERROR.sigma_xy_m,
+                       "sigma_yaw_deg": math.degrees(POSE_ERROR.sigma_yaw_rad),
+                       "tau_s": POSE_ERROR.tau_s},
+        "scores": list(SCORES), "baselines": list(BASELINES), "detectors": list(DETECTORS),
+        "conditions": {},
+    }
+    clean = by_cond.get("clean", [])
+    for cond, rds in by_cond.items():
+        share = np.concatenate([r.share for r in rds])
+        pos = np.concatenate([r.positive for r in rds])
+        beams = {k: int(sum(r.beams[k] for r in rds)) for k in rds[0].beams}
+        doc: dict[str, Any] = {
+            "runs": len(rds), "scans": int(share.size),
+            "corrupted_scans": int(pos.sum()),
+            "corrupted_share_mean": float(share.mean()) if share.size else None,
+            "beams": beams,
+            "mask_removed_share": _ratio(beams["masked"], beams["beams"]),
+            "mask_removed_share_fov": _ratio(beams["fov_masked"], beams["fov_beams"]),
+            "map_segments": rds[0].info.get("map_segments"),
+        }
+        pr: dict[str, Any] = {}
+        for d in DETECTORS:
+            for reg in REGIONS:
+                tp = sum(r.counts[(d, reg)][0] for r in rds)
+                fp = sum(r.counts[(d, reg)][1] for r in rds)
+                fn = sum(r.counts[(d, reg)][2] for r in rds)
+                pr[f"{d}/{reg}"] = {"tp": tp, "fp": fp, "fn": fn,
+                                    "precision": _ratio(tp, tp + fp),
+                                    "recall": _ratio(tp, tp + fn)}
+        doc["beam_pr"] = pr
+        cz: dict[str, Any] = {}
+        for d in ("mask",):
+            for reg in REGIONS:
+                for cname in CAUSES:
+                    caught = sum(r.causes[(d, cname, reg)][0] for r in rds)
+                    total = sum(r.causes[(d, cname, reg)][1] for r in rds)
+                    cz[f"{d}/{cname}/{reg}"] = {"caught": caught, "total": total,
+                                                "recall": _ratio(caught, total)}
+        doc["cause_recall"] = cz
+        if cond != "clean" and clean:
+            au: dict[str, Any] = {}
+            for k in SCORES:
+                s = np.concatenate([r.scores[k] for r in clean + rds])
+                p = np.concatenate([r.positive for r in clean + rds])
+                au[k] = auroc(s, p)
+                au[k] = None if math.isnan(au[k]) else au[k]
+            doc["auroc"] = au
+            new = {k: v for k, v in au.items() if k in NEW_SCORES and v is not None}
+            if new:
+                best = max(new, key=lambda k: new[k])
+                doc["best_new_score"] = {"score": best, "auroc": new[best]}
+        out["conditions"][cond] = doc
+    out["targets"] = _targets(out["conditions"])
+    return out
+
+
+def _targets(conds: Mapping[str, Any]) -> dict[str, Any]:
+    """The issue's targets, each with the measured value and met / missed."""
+    t: dict[str, Any] = {}
+    for c in ("glass", "mirror", "shining"):
+        b = conds.get(c, {}).get("best_new_score")
+        if b is not None:
+            t[f"auroc_best_new/{c}"] = {"target": ">= 0.95", "value": b["auroc"],
+                                        "score": b["score"], "met": b["auroc"] >= 0.95}
+    for c in ("mirror", "shining"):
+        pr = conds.get(c, {}).get("beam_pr", {}).get("mask/fov")
+        if pr is not None and pr["precision"] is not None and pr["recall"] is not None:
+            t[f"mask_fov/{c}"] = {"target": "recall >= 0.9 at precision >= 0.9",
+                                  "precision": pr["precision"], "recall": pr["recall"],
+                                  "met": pr["recall"] >= 0.9 and pr["precision"] >= 0.9}
+    cl = conds.get("clean")
+    if cl is not None and cl.get("mask_removed_share") is not None:
+        v = cl["mask_removed_share"]
+        t["clean_mask_removed"] = {"target": "< 1 % of beams", "value": v, "met": v < 0.01}
+    return t
+
+
+# ------------------------------------------------------------------------------ report
+
+
+def _f(x: float | None, nd: int = 3) -> str:
+    return "–" if x is None else f"{x:.{nd}f}"
+
+
+def _p(x: float | None) -> str:
+    return "–" if x is None else f"{100 * x:.1f} %"
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    return out + ["| " + " | ".join(r) + " |" for r in rows]
+
+
+_SCORE_TEXT = {
+    "r_geo": "R_geo (paper)", "r_cross": "R_cross (paper)", "r": "R (paper)",
+    "sector": "sector (min of sectors)", "beam_cross": "per-beam cross",
+    "map": "map consistency", "ghost": "ghost (behind a wall)", "mask": "mask share",
+}
+
+
+def report_lines(doc: Mapping[str, Any] | None, figures: Sequence[str] = ()) -> list[str]:
+    """The report's detection section (markdown lines) from `summarise`'s document."""
+    if not doc:
+        return []
+    conds: Mapping[str, Any] = doc["conditions"]
+    fail = [c for c in conds if c != "clean"]
+    lab = doc["label"]
+    pe = doc["pose_error"]
+    lines = [
+        "## Detection power: the failure inside the scan (issue 9)", "",
+        f"Labels from the simulator's ray bookkeeping: a returned beam is wrong when it lies "
+        f"more than {lab['tolerance_m'] * 100:g} cm (one 5 cm map cell) off the surface it "
+        f"should have come from ({lab['rule']}); a scan is corrupted with at least "
+        f"{lab['scan_share']:.0%} corrupted beams. AUROC per failure condition: its scans "
+        "together with the clean runs' scans, low score = corrupted. Map scores: the clean "
+        f"walls the LiDAR sees from the path, and a pose estimate = ground truth + Gauss-Markov "
+        f"error ({pe['sigma_xy_m'] * 100:g} cm, {pe['sigma_yaw_deg']:g} deg, "
+        f"{pe['tau_s']:g} s) refined on the map by the detector.", "",
+    ]
+    if fail and "clean" in conds:
+        rows = []
+        for k in doc["scores"]:
+            rows.append([_SCORE_TEXT.get(k, k)]
+                        + [_f(conds[c].get("auroc", {}).get(k)) for c in fail])
+        lines += ["### Scan level: AUROC for \"scan has >= 5 % corrupted beams\"", ""]
+        lines += [*_table(["score", *fail], rows), ""]
+        best = [f"{c}: {conds[c]['best_new_score']['score']} "
+                f"{conds[c]['best_new_score']['auroc']:.3f}"
+                for c in fail if conds[c].get("best_new_score")]
+        if best:
+            lines += ["Best new score per condition: " + "; ".join(best) + ".", ""]
+    elif "clean" not in conds:
+        lines += ["(No clean runs: the scan-level AUROC needs them as the negatives.)", ""]
+    rows = []
+    for c, cd in conds.items():
+        for reg in REGIONS:
+            pr = cd["beam_pr"][f"mask/{reg}"]
+            rows.append([c, "all beams" if reg == "all" else "camera FOV",
+                         str(pr["tp"] + pr["fn"]), _f(pr["precision"]), _f(pr["recall"]),
+                         _p(cd["mask_removed_share"] if reg == "all"
+                            else cd["mask_removed_share_fov"])])
+    lines += ["### Beam level: the mask against the wrong returned beams", ""]
+    lines += [*_table(["condition", "region", "wrong returned beams", "precision", "recall",
+                       "beams removed"], rows), ""]
+    rows = []
+    for c, cd in conds.items():
+        row = [c]
+        for d in DETECTORS:
+            pr = cd["beam_pr"][f"{d}/fov"]
+            row.append(f"{_f(pr['precision'], 2)} / {_f(pr['recall'], 2)}")
+        rows.append(row)
+    lines += ["Each detector's flags inside the camera's view (precision / recall):", ""]
+    lines += [*_table(["condition", *DETECTORS], rows), ""]
+    rows = []
+    for c, cd in conds.items():
+        row = [c]
+        for cname in CAUSES:
+            cr = cd["cause_recall"][f"mask/{cname}/all"]
+            row.append("–" if not cr["total"] else f"{_f(cr['recall'], 2)} of {cr['total']}")
+        rows.append(row)
+    lines += ["Mask recall by cause (all beams):", ""]
+    lines += [*_table(["condition", *CAUSES], rows), ""]
+    tg = doc.get("targets", {})
+    if tg:
+        lines += ["### Targets", ""]
+        rows = []
+        for name, t in tg.items():
+            if "recall" in t:
+                val = f"P {t['precision']:.3f}, R {t['recall']:.3f}"
+            elif name.startswith("auroc"):
+                val = f"{t['value']:.3f} ({t['score']})"
+            else:
+                val = _p(t["value"])
+            rows.append([name, t["target"], val, "met" if t["met"] else "**missed**"])
+        lines += [*_table(["target", "rule", "measured", ""], rows), ""]
+    lines += [f"![{Path(f).stem}]({f})" for f in figures if "detection" in Path(f).name]
+    if figures:
+        lines.append("")
+    return lines
+
+
+# ------------------------------------------------------------------------------ figures
+
+
+def plot_roc(ax, runs: Sequence[RunDetection], condition: str, scores: Sequence[str] = SCORES):
+    """ROC curves of `scores` for `condition` against the clean runs, on `ax`."""
+    clean = [r for r in runs if r.condition == "clean"]
+    cond = [r for r in runs if r.condition == condition]
+    pos = np.concatenate([r.positive for r in clean + cond])
+    for k in scores:
+        s = np.concatenate([r.scores[k] for r in clean + cond])
+        fpr, tpr, _ = roc_curve(s, pos)
+        a = auroc(s, pos)
+        ls = "--" if k in BASELINES else "-"
+        ax.plot(fpr, tpr, ls, label=f"{k} {a:.3f}" if math.isfinite(a) else k, lw=1.2)
+    ax.plot([0, 1], [0, 1], ":", color="#999999", lw=0.8)
+    ax.set_title(f"{condition} vs clean")
+    ax.set_xlabel("false-positive rate")
+    ax.set_ylabel("true-positive rate")
+    ax.legend(fontsize=6, loc="lower right")
+    return ax
+
+
+def plot_beam_pr(ax, doc: Mapping[str, Any], region: str = "fov"):
+    """Per-beam precision and recall of each detector per condition (grouped bars)."""
+    conds = list(doc["conditions"])
+    dets = list(DETECTORS)
+    width = 0.8 / max(len(dets), 1)
+    x = np.arange(len(conds))
+    for j, d in enumerate(dets):
+        pr = [doc["conditions"][c]["beam_pr"][f"{d}/{region}"] for c in conds]
+        prec = [p["precision"] if p["precision"] is not None else 0.0 for p in pr]
+        rec = [p["recall"] if p["recall"] is not None else 0.0 for p in pr]
+        ax.bar(x + j * width - 0.4 + width / 2, rec, width * 0.9, label=f"{d} recall")
+        ax.scatter(x + j * width - 0.4 + width / 2, prec, marker="_", color="k", s=60,
+                   label="precision" if j == 0 else None, zorder=3)
+    ax.axhline(0.9, color="#d9534f", lw=0.8, ls=":")
+    ax.set_xticks(x, conds)
+    ax.set_ylim(0, 1.05)
+    ax.set_title("per-beam recall (bars) and precision (ticks), "
+                 + ("camera FOV" if region == "fov" else "all beams"))
+    ax.legend(fontsize=6, ncol=3)
+    return ax
+
+
+def write_figures(runs: Sequence[RunDetection], doc: Mapping[str, Any], out_dir: str | Path
+                  ) -> list[str]:
+    """detection_roc.png and detection_beams.png under `out_dir`/figures; relative paths."""
+    from .figures import new_figure, save_figure
+
+    out = Path(out_dir) / "figures"
+    out.mkdir(parents=True, exist_ok=True)
+    names = []
+    fail = [c for c in doc["conditions"] if c != "clean"]
+    if fail and "clean" in doc["conditions"]:
+        fig = new_figure(3.2 * len(fail), 3.3)
+        axes = fig.subplots(1, len(fail), squeeze=False)[0]
+        for ax, c in zip(axes, fail, strict=True):
+            plot_roc(ax, runs, c)
+        save_figure(fig, out / "detection_roc.png")
+        names.append("figures/detection_roc.png")
+    fig = new_figure(7.5, 3.2)
+    plot_beam_pr(fig.subplots(), doc)
+    save_figure(fig, out / "detection_beams.png")
+    names.append("figures/detection_beams.png")
+    return names
