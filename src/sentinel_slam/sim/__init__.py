@@ -14,12 +14,22 @@ from .bag import write_bag
 from .depth import DEPTH_PRESETS, DepthSpec
 from .lidar import LIDAR_PRESETS, LidarSpec
 from .materials import BANDS, BeamEvent, Material, MaterialLibrary, load_materials
-from .run import TOPICS, ImuSample, OdomSample, SimRun, simulate_run
-from .world import BUILTIN_WORLDS, Tile, Wall, World, builtin_world, load_world
+from .run import TOPICS, ImuSample, OdomSample, SimRun, simulate_run, trial_trajectory
+from .world import (
+    BUILTIN_WORLDS,
+    DEFAULT_VARIABILITY,
+    PathVariability,
+    Tile,
+    Wall,
+    World,
+    builtin_world,
+    load_world,
+)
 
 __all__ = [
     "BANDS",
     "BUILTIN_WORLDS",
+    "DEFAULT_VARIABILITY",
     "DEPTH_PRESETS",
     "LIDAR_PRESETS",
     "TOPICS",
@@ -30,6 +40,7 @@ __all__ = [
     "Material",
     "MaterialLibrary",
     "OdomSample",
+    "PathVariability",
     "SimRun",
     "Tile",
     "Wall",
@@ -38,5 +49,6 @@ __all__ = [
     "load_materials",
     "load_world",
     "simulate_run",
+    "trial_trajectory",
     "write_bag",
 ]

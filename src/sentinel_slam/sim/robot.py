@@ -18,8 +18,8 @@ import numpy as np
 from ..errors import WorldError
 from .world import PathSpec, RobotSpec
 
-__all__ = ["ImuTrack", "OdomTrack", "Trajectory", "build_trajectory", "run_ekf",
-           "simulate_imu", "simulate_wheel_odometry", "stamps_us"]
+__all__ = ["ImuTrack", "OdomTrack", "Trajectory", "TrialPath", "build_trajectory",
+           "lateral_modes", "run_ekf", "simulate_imu", "simulate_wheel_odometry", "stamps_us"]
 
 
 def stamps_us(start_ns: int, t_s: np.ndarray) -> np.ndarray:
@@ -107,6 +107,7 @@ class _Piece:
     length: float  # metres (line/arc) or radians (turn, signed)
     radius: float = 0.0
     turn_sign: float = 1.0
+    wobble: tuple[float, float] = (0.0, 0.0)  # lateral mode amplitudes of a line (m)
 
 
 class Trajectory:
@@ -133,10 +134,20 @@ class Trajectory:
             if p.kind == "turn":
                 sign = 1.0 if p.length >= 0 else -1.0
                 x[m], y[m], yaw[m], w[m] = p.x, p.y, p.yaw + sign * s, sign * sp
-            elif p.kind == "line":
+            elif p.kind == "line" and p.wobble == (0.0, 0.0):
                 x[m] = p.x + s * math.cos(p.yaw)
                 y[m] = p.y + s * math.sin(p.yaw)
                 yaw[m], v[m] = p.yaw, sp
+            elif p.kind == "line":
+                # Tracking error: offset d(s) to the left of the chord, zero with zero slope at
+                # both ends, so the stops and the turns in place are unchanged.
+                d, dd, d2 = lateral_modes(s / p.length, p.length, *p.wobble)
+                c, sn = math.cos(p.yaw), math.sin(p.yaw)
+                x[m] = p.x + s * c - d * sn
+                y[m] = p.y + s * sn + d * c
+                yaw[m] = p.yaw + np.arctan(dd)
+                v[m] = sp * np.sqrt(1.0 + dd * dd)
+                w[m] = d2 * sp / (1.0 + dd * dd)
             else:  # arc of radius r, turning left (+1) or right (-1)
                 r, sg = p.radius, p.turn_sign
                 phi = s / r
@@ -150,13 +161,69 @@ class Trajectory:
         return x, y, yaw, v, w
 
 
+def lateral_modes(u: np.ndarray, length: float, a1: float, a2: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lateral offset d (m), slope dd/ds and curvature d2/ds2 (1/m) at fractions `u` of a leg.
+
+    Two smooth shapes that vanish with zero slope at both ends: a one-sided bump
+    sin^2(pi u) (RMS 0.612) and an S-curve sin(pi u) sin(2 pi u) (RMS 0.5), orthogonal.
+    """
+    pu = np.pi * np.asarray(u, dtype=np.float64)
+    s1, c1, s2, c2 = np.sin(pu), np.cos(pu), np.sin(2 * pu), np.cos(2 * pu)
+    pi, pi2 = math.pi, math.pi ** 2
+    d = a1 * s1 * s1 + a2 * s1 * s2
+    dd = (a1 * pi * s2 + a2 * (pi * c1 * s2 + 2 * pi * s1 * c2)) / length
+    d2 = (a1 * 2 * pi2 * c2 + a2 * (-5 * pi2 * s1 * s2 + 4 * pi2 * c1 * c2)) / length ** 2
+    return d, dd, d2
+
+
 def _wrap(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
 
-def build_trajectory(path: PathSpec, duration_s: float) -> Trajectory:
-    """Drive the waypoints: stop-and-turn (Nav2 goals) or rounded corners at constant speed."""
-    wps = path.waypoints
+@dataclass(frozen=True, eq=False)
+class TrialPath:
+    """What one trial actually drives: the nominal path with its per-trial spread applied.
+
+    Built by `sim.variability.draw_trial_path`; `TrialPath.nominal(path)` is the path as
+    written (every trial the same), which `build_trajectory` turns into exactly the nominal
+    trajectory.
+    """
+
+    waypoints: np.ndarray       # (n, 2) start pose and the points where the robot stops (m)
+    start_yaw_offset: float     # added to the start heading (rad; stop-and-turn paths)
+    leg_speed: np.ndarray       # (n-1,) cruise speed of each leg (m/s; stop-and-turn paths)
+    turn_rate: np.ndarray       # (n-1,) yaw-rate limit of the turn before each leg (rad/s)
+    accel: float                # linear acceleration (m/s^2)
+    yaw_accel: float            # yaw acceleration (rad/s^2)
+    wobble: np.ndarray          # (n-1, 2) lateral tracking-error mode amplitudes per leg (m)
+    corner_radius: np.ndarray   # (n,) turn radius at each waypoint (rounded-corner paths; m)
+    cruise_speed: float         # the one speed of a rounded-corner path (m/s)
+    start_delay_s: float        # extra wait before the first goal (s)
+    shrink: float = 1.0         # share of the drawn spatial spread kept to hold clearance
+
+    @classmethod
+    def nominal(cls, path: PathSpec) -> TrialPath:
+        n = len(path.waypoints)
+        nl = max(n - 1, 0)
+        return cls(
+            waypoints=path.waypoints, start_yaw_offset=0.0,
+            leg_speed=np.full(nl, path.speed_mps), turn_rate=np.full(nl, path.yaw_rate_rps),
+            accel=path.accel_mps2, yaw_accel=path.yaw_accel_rps2, wobble=np.zeros((nl, 2)),
+            corner_radius=np.full(n, path.turn_radius_m), cruise_speed=path.speed_mps,
+            start_delay_s=0.0,
+        )
+
+
+def build_trajectory(path: PathSpec, duration_s: float, trial: TrialPath | None = None
+                     ) -> Trajectory:
+    """Drive the waypoints: stop-and-turn (Nav2 goals) or rounded corners at constant speed.
+
+    `trial` (default: the nominal path) gives the waypoints actually reached, per-leg speeds,
+    lateral tracking error and start delay of one trial.
+    """
+    tp = trial if trial is not None else TrialPath.nominal(path)
+    wps = tp.waypoints
     legs = np.diff(wps, axis=0)
     headings = [math.atan2(d[1], d[0]) for d in legs]
     yaw0 = path.start_yaw if path.start_yaw is not None else (headings[0] if headings else 0.0)
@@ -165,30 +232,35 @@ def build_trajectory(path: PathSpec, duration_s: float) -> Trajectory:
     x, y, yaw = float(wps[0, 0]), float(wps[0, 1]), yaw0
 
     if path.stop_at_waypoints or len(wps) < 3:
+        if tp.start_yaw_offset:
+            yaw0 = yaw = _wrap(yaw0 + tp.start_yaw_offset)
         # Duration without pauses first, so that "auto" dwell fills the run.
         moves = []
         cur = yaw0
-        for d, h in zip(legs, headings, strict=False):
+        for i, (d, h) in enumerate(zip(legs, headings, strict=False)):
             dyaw = _wrap(h - cur)
-            moves.append((dyaw, float(np.hypot(*d)), h))
+            moves.append((dyaw, float(np.hypot(*d)), h, float(tp.turn_rate[i]),
+                          float(tp.leg_speed[i]), tp.wobble[i]))
             cur = h
-        busy = sum(_trapezoid(abs(a), path.yaw_rate_rps, path.yaw_accel_rps2)[0]
-                   + _trapezoid(L, path.speed_mps, path.accel_mps2)[0] for a, L, _ in moves)
+        busy = sum(_trapezoid(abs(a), rate, tp.yaw_accel)[0]
+                   + _trapezoid(L, speed, tp.accel)[0] for a, L, _, rate, speed, _ in moves)
         n_stops = len(wps)
         dwell = path.dwell_s
         if dwell is None:
-            dwell = max(0.0, (duration_s - busy) / n_stops)
-        for dyaw, length, h in moves:
-            pieces.append(_Piece("dwell", t, dwell, 0, 0, x, y, yaw, 0.0))
-            t += dwell
+            dwell = max(0.0, (duration_s - busy - tp.start_delay_s) / n_stops)
+        for k, (dyaw, length, h, rate, speed, wob) in enumerate(moves):
+            first = dwell + tp.start_delay_s if k == 0 else dwell
+            pieces.append(_Piece("dwell", t, first, 0, 0, x, y, yaw, 0.0))
+            t += first
             if abs(dyaw) > 1e-9:
-                dur, tr, pk = _trapezoid(abs(dyaw), path.yaw_rate_rps, path.yaw_accel_rps2)
+                dur, tr, pk = _trapezoid(abs(dyaw), rate, tp.yaw_accel)
                 pieces.append(_Piece("turn", t, dur, tr, pk, x, y, yaw, dyaw))
                 t += dur
                 yaw = h
             if length > 0:
-                dur, tr, pk = _trapezoid(length, path.speed_mps, path.accel_mps2)
-                pieces.append(_Piece("line", t, dur, tr, pk, x, y, yaw, length))
+                dur, tr, pk = _trapezoid(length, speed, tp.accel)
+                pieces.append(_Piece("line", t, dur, tr, pk, x, y, yaw, length,
+                                     wobble=(float(wob[0]), float(wob[1]))))
                 t += dur
                 x, y = x + length * math.cos(yaw), y + length * math.sin(yaw)
         pieces.append(_Piece("dwell", t, max(duration_s - t, 0.0) + 1e6, 0, 0, x, y, yaw, 0.0))
@@ -196,29 +268,33 @@ def build_trajectory(path: PathSpec, duration_s: float) -> Trajectory:
 
     # Rounded corners: legs shortened by each arc's tangent length, driven at constant speed
     # (no ramps: the robot is already moving when the run starts).
-    r = path.turn_radius_m
-    v0 = path.speed_mps
-    if v0 <= 0:
+    v0 = tp.cruise_speed
+    if path.speed_mps <= 0 or v0 <= 0:
         raise WorldError("path: rounded-corner paths need speed_mps > 0")
+    radius = [float(r) for r in tp.corner_radius]
     trims = [0.0]
     for i in range(1, len(headings)):
         turn = _wrap(headings[i] - headings[i - 1])
-        trims.append(abs(r * math.tan(turn / 2)) if r > 0 else 0.0)
+        trims.append(abs(radius[i] * math.tan(turn / 2)) if radius[i] > 0 else 0.0)
     trims.append(0.0)
-    if path.dwell_s:
-        pieces.append(_Piece("dwell", t, path.dwell_s, 0, 0, x, y, yaw, 0.0))
-        t += path.dwell_s
+    lead = (path.dwell_s or 0.0) + tp.start_delay_s
+    if lead:
+        pieces.append(_Piece("dwell", t, lead, 0, 0, x, y, yaw, 0.0))
+        t += lead
     yaw = headings[0]
     for i, (d, h) in enumerate(zip(legs, headings, strict=False)):
         length = float(np.hypot(*d)) - trims[i] - trims[i + 1]
         if length < -1e-9:
             raise WorldError("path.turn_radius_m: too large for the path's legs")
         if length > 0:
-            pieces.append(_Piece("line", t, length / v0, 0.0, v0, x, y, yaw, length))
+            wob = tp.wobble[i]
+            pieces.append(_Piece("line", t, length / v0, 0.0, v0, x, y, yaw, length,
+                                 wobble=(float(wob[0]), float(wob[1]))))
             t += length / v0
             x, y = x + length * math.cos(yaw), y + length * math.sin(yaw)
         if i + 1 < len(headings):
             turn = _wrap(headings[i + 1] - h)
+            r = radius[i + 1]
             if abs(turn) > 1e-9 and r > 0:
                 arc = abs(turn) * r
                 sg = math.copysign(1.0, turn)

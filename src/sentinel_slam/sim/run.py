@@ -25,15 +25,17 @@ from .robot import (
     ImuTrack,
     OdomTrack,
     Trajectory,
+    TrialPath,
     build_trajectory,
     run_ekf,
     simulate_imu,
     simulate_wheel_odometry,
     stamps_us,
 )
+from .variability import draw_trial_path
 from .world import Mount, World
 
-__all__ = ["TOPICS", "ImuSample", "OdomSample", "SimRun", "simulate_run"]
+__all__ = ["TOPICS", "ImuSample", "OdomSample", "SimRun", "simulate_run", "trial_trajectory"]
 
 # Topic names (SPEC §4.1 inputs plus the simulator's extras) and their order at equal stamps:
 # static TF first, camera_info before its image, the scan last.
@@ -111,6 +113,7 @@ class SimRun:
     start_ns: int
     end_ns: int
     trajectory: Trajectory = field(repr=False, default=None)  # type: ignore[assignment]
+    trial_path: TrialPath | None = field(repr=False, default=None)  # this trial's drive
 
     # -- bookkeeping for reports ------------------------------------------------------------
     @property
@@ -157,6 +160,7 @@ class SimRun:
             "sentinel_sim.scan_qos": self.scan_qos,
             "sentinel_sim.dropouts": ";".join(f"{a:g}:{b:g}" for a, b in self.dropouts),
             "sentinel_sim.duration_s": f"{self.world.duration_s:g}",
+            "sentinel_sim.path_variability": self.world.path.variability.describe(),
         }
 
     # -- the message stream ------------------------------------------------------------------
@@ -246,17 +250,15 @@ def simulate_run(
 ) -> SimRun:
     """Simulate one run of `world` (its condition, sensors, path and faults as loaded).
 
-    Deterministic for (world, trial, seed); trials differ by their random streams. The same
+    Deterministic for (world, trial, seed); trials differ by their random streams, including
+    the path actually driven (`world.path.variability`, drawn once per trial). The same
     (trial, seed) gives the same motion, odometry and timing in every condition of a world.
     """
     if trial < 0 or seed < 0:
         from ..errors import InputError
 
         raise InputError(f"trial and seed must be >= 0, got trial={trial}, seed={seed}")
-    ss = np.random.SeedSequence([int(seed), int(trial), 0x5E47])
-    r_lidar, r_depth, r_wheel, r_imu, r_fault, r_jitter = (
-        np.random.default_rng(s) for s in ss.spawn(6)
-    )
+    r_lidar, r_depth, r_wheel, r_imu, r_fault, r_jitter, r_path = _trial_streams(seed, trial)
     lidar = LIDAR_PRESETS[world.lidar.preset]
     if world.lidar.frame or world.lidar.rate_hz:
         from dataclasses import replace
@@ -265,7 +267,8 @@ def simulate_run(
                         rate_hz=world.lidar.rate_hz or lidar.rate_hz)
     duration = world.duration_s
     start_ns = world.start_stamp_ns
-    traj = build_trajectory(world.path, duration)
+    trial_path = draw_trial_path(world.path, None, world.walls, duration, r_path)
+    traj = build_trajectory(world.path, duration, trial_path)
 
     # -- proprioception ---------------------------------------------------------------------
     rb = world.robot
@@ -349,7 +352,26 @@ def simulate_run(
         beam_events=events, beam_surfaces=surfaces, true_ranges=true_r,
         scan_qos=world.lidar.qos, depth_model=world.depth.model, dropouts=windows,
         start_ns=start_ns, end_ns=start_ns + round(duration * 1e9), trajectory=traj,
+        trial_path=trial_path,
     )
+
+
+def _trial_streams(seed: int, trial: int) -> list[np.random.Generator]:
+    """The run's independent random streams: lidar, depth, wheel, imu, fault, jitter, path.
+
+    The path stream is spawned last, so the other six are those of runs made before path
+    variability existed.
+    """
+    ss = np.random.SeedSequence([int(seed), int(trial), 0x5E47])
+    return [np.random.default_rng(s) for s in ss.spawn(7)]
+
+
+def trial_trajectory(world: World, trial: int = 0, seed: int = 0
+                     ) -> tuple[Trajectory, TrialPath]:
+    """The ground-truth motion `simulate_run(world, trial, seed)` drives, without the sensors."""
+    r_path = _trial_streams(seed, trial)[6]
+    tp = draw_trial_path(world.path, None, world.walls, world.duration_s, r_path)
+    return build_trajectory(world.path, world.duration_s, tp), tp
 
 
 def _active_signatures(world: World, t_rel_s: np.ndarray) -> np.ndarray:

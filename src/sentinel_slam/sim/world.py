@@ -22,11 +22,13 @@ from .materials import MaterialLibrary, load_materials
 
 __all__ = [
     "BUILTIN_WORLDS",
+    "DEFAULT_VARIABILITY",
     "DepthSetup",
     "FaultSpec",
     "LidarSetup",
     "Mount",
     "PathSpec",
+    "PathVariability",
     "Phase",
     "RobotSpec",
     "Tile",
@@ -117,6 +119,55 @@ class DepthSetup:
 
 
 @dataclass(frozen=True)
+class PathVariability:
+    """How one trial's drive differs from the nominal path, as on the real robot.
+
+    Nav2 following goals T1 -> T10 never drives the same path twice: the robot is placed by hand
+    in the start box, the goal checker accepts a stop anywhere within the goal tolerance, the
+    controller (DWB / Regulated Pure Pursuit) tracks a leg with a few cm of lateral error, and
+    the speed profile varies. Every value is drawn once per trial from the trial's seeded
+    generator (the same draw in every condition, so conditions stay paired by trial); Gaussian
+    draws are truncated at 3 sigma. All zero reproduces the nominal path exactly. Lengths in
+    metres, angles in radians, fractions relative to the path's nominal value.
+    """
+
+    goal_sigma_m: float = 0.0        # per-axis offset of where the robot stops at each goal
+    goal_tolerance_m: float = 0.25   # hard cap on a goal offset (Nav2 xy_goal_tolerance)
+    lateral_sigma_m: float = 0.0     # RMS lateral tracking error along a leg (zero at its ends)
+    speed_sigma_frac: float = 0.0    # per leg cruise speed and per turn yaw rate
+    accel_sigma_frac: float = 0.0    # per trial linear and yaw acceleration
+    start_sigma_m: float = 0.0       # per-axis offset of the start pose in the start box
+    start_yaw_sigma: float = 0.0     # start heading offset (rad)
+    start_delay_max_s: float = 0.0   # the first goal is sent uniformly in [0, max] after start
+    corner_radius_sigma_frac: float = 0.0  # per corner turn radius (rounded-corner paths only)
+    clearance_m: float = 0.18        # robot centre to any wall or obstacle face, at least
+
+    @property
+    def is_zero(self) -> bool:
+        return not any((self.goal_sigma_m, self.lateral_sigma_m, self.speed_sigma_frac,
+                        self.accel_sigma_frac, self.start_sigma_m, self.start_yaw_sigma,
+                        self.start_delay_max_s, self.corner_radius_sigma_frac))
+
+    def describe(self) -> str:
+        """One line for provenance (bag custom_data)."""
+        if self.is_zero:
+            return "off"
+        return (f"goal={self.goal_sigma_m:g}m lateral={self.lateral_sigma_m:g}m "
+                f"speed={self.speed_sigma_frac:g} accel={self.accel_sigma_frac:g} "
+                f"start={self.start_sigma_m:g}m yaw={math.degrees(self.start_yaw_sigma):g}deg "
+                f"delay<={self.start_delay_max_s:g}s corner={self.corner_radius_sigma_frac:g} "
+                f"clearance={self.clearance_m:g}m")
+
+
+# What a world file gets when `path.variability` is absent (see arena.yaml for the reasons).
+DEFAULT_VARIABILITY = PathVariability(
+    goal_sigma_m=0.03, goal_tolerance_m=0.25, lateral_sigma_m=0.01, speed_sigma_frac=0.05,
+    accel_sigma_frac=0.10, start_sigma_m=0.03, start_yaw_sigma=math.radians(3.0),
+    start_delay_max_s=1.0, corner_radius_sigma_frac=0.2, clearance_m=0.18,
+)
+
+
+@dataclass(frozen=True)
 class PathSpec:
     """Waypoints driven in order: stop at each (Nav2 goals) or round the corners.
 
@@ -133,6 +184,7 @@ class PathSpec:
     turn_radius_m: float
     dwell_s: float | None
     start_yaw: float | None  # None: face the first leg
+    variability: PathVariability = PathVariability()  # per-trial spread (default: none)
 
 
 @dataclass(frozen=True)
@@ -246,6 +298,11 @@ class World:
                 raise WorldError(f"scan QoS must be best_effort or reliable, got {scan_qos!r}")
             lidar = replace(lidar, qos=scan_qos)
         return replace(self, depth=depth, lidar=lidar)
+
+    def with_variability(self, variability: PathVariability | None) -> World:
+        """A copy whose trials drive with `variability` (None: the nominal path every trial)."""
+        return replace(self, path=replace(self.path,
+                                          variability=variability or PathVariability()))
 
     def with_faults(self, faults: FaultSpec) -> World:
         return replace(self, faults=faults)
@@ -369,6 +426,38 @@ def _active(r: _Reader, name: str) -> tuple[float, float] | None:
     if not a[0] < a[1]:
         raise r.err(name, "need on < off")
     return a  # type: ignore[return-value]
+
+
+def _variability(pr: _Reader) -> PathVariability:
+    """`path.variability`: a mapping (missing keys take DEFAULT_VARIABILITY), or false / off."""
+    raw = pr.raw("variability", default=None)
+    if raw is None:
+        return DEFAULT_VARIABILITY
+    if raw is False or raw == "off":
+        return PathVariability(clearance_m=DEFAULT_VARIABILITY.clearance_m)
+    vr = pr.sub("variability")
+    d = DEFAULT_VARIABILITY
+
+    def frac(name: str, default: float, hi: float) -> float:
+        return vr.num(name, default=default, lo=0.0, hi=hi)
+
+    v = PathVariability(
+        goal_sigma_m=frac("goal_sigma_m", d.goal_sigma_m, 0.1),
+        goal_tolerance_m=vr.num("goal_tolerance_m", default=d.goal_tolerance_m, lo=0.0,
+                                lo_open=True, hi=2.0),
+        lateral_sigma_m=frac("lateral_sigma_m", d.lateral_sigma_m, 0.1),
+        speed_sigma_frac=frac("speed_sigma_frac", d.speed_sigma_frac, 0.2),
+        accel_sigma_frac=frac("accel_sigma_frac", d.accel_sigma_frac, 0.3),
+        start_sigma_m=frac("start_sigma_m", d.start_sigma_m, 0.1),
+        start_yaw_sigma=math.radians(frac("start_yaw_sigma_deg",
+                                          math.degrees(d.start_yaw_sigma), 15.0)),
+        start_delay_max_s=frac("start_delay_max_s", d.start_delay_max_s, 10.0),
+        corner_radius_sigma_frac=frac("corner_radius_sigma_frac", d.corner_radius_sigma_frac,
+                                      0.3),
+        clearance_m=vr.num("clearance_m", default=d.clearance_m, lo=0.0, hi=2.0),
+    )
+    vr.done()
+    return v
 
 
 def _parse_walls(r: _Reader, mats: MaterialLibrary, overrides: dict[str, Any]) -> list[Wall]:
@@ -545,6 +634,7 @@ def parse_world(
         turn_radius_m=pr.num("turn_radius_m", default=0.15, lo=0.0),
         dwell_s=dwell_v,
         start_yaw=None if start_yaw is None else math.radians(pr.num("start_yaw_deg")),
+        variability=_variability(pr),
     )
     pr.done()
 

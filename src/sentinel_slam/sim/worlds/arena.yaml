@@ -77,6 +77,32 @@ path:
   stop_at_waypoints: true
   dwell_s: auto
   start_yaw_deg: 0.0
+  # Trial-to-trial spread of the drive [E]: each trial's values are drawn once from its own seed
+  # (the same draw in every condition, so conditions stay paired by trial), Gaussians truncated
+  # at 3 sigma, then shrunk where needed so base_link keeps `clearance_m` from every wall and
+  # obstacle face (the ring's corridors are ~0.62 m wide, so the robot has ~0.12 m each side).
+  # `variability: off` drives the nominal path every trial. The paper gives none of these.
+  variability:
+    # Where the robot stops around each goal (per axis). Nav2's goal checker accepts anything
+    # within xy_goal_tolerance (0.25 m by default): an upper bound, not a typical error; a
+    # tuned robot in a 0.6 m cell stops within a few cm [E].
+    goal_sigma_m: 0.03
+    goal_tolerance_m: 0.25
+    # Lateral tracking error along a leg (RMS; zero at the stops): DWB / Regulated Pure
+    # Pursuit on a localised robot track a straight line to about 1-2 cm [E].
+    lateral_sigma_m: 0.01
+    # Cruise speed per leg and yaw rate per turn (relative), acceleration per trial: velocity
+    # smoothing and wheel response differ a little from run to run [E].
+    speed_sigma_frac: 0.05
+    accel_sigma_frac: 0.10
+    # Placing the robot by hand in the start box (per axis, heading), and sending the first
+    # goal up to 1 s after the recording starts [E].
+    start_sigma_m: 0.03
+    start_yaw_sigma_deg: 3.0
+    start_delay_max_s: 1.0
+    corner_radius_sigma_frac: 0.2   # rounded-corner paths only (stop_at_waypoints: false)
+    # Robot centre to any wall or face, at least [E]: half the ~0.2 m footprint plus margin.
+    clearance_m: 0.18
 
 sensors:
   lidar:

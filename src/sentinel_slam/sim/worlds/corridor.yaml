@@ -39,6 +39,8 @@ path:
   waypoints: [[0.0, 0.0]]
   speed_mps: 0.0
   start_yaw_deg: 0.0
+  # The robot stands still: only where it was placed differs per trial [E] (see arena.yaml).
+  variability: {start_sigma_m: 0.03, start_yaw_sigma_deg: 3.0, clearance_m: 0.18}
 
 sensors:
   lidar:
