@@ -61,10 +61,9 @@ REASON_FEW_MATCHES = "few map matches"
 
 _COS_CAP = 1.0 / 3.0
 _MIN_INLIERS = 10
-_STEP_DONE_M = 5e-4       # Gauss-Newton converged: translation step below 0.5 mm ...
-_STEP_DONE_RAD = 2e-4     # ... and rotation step below 0.01 deg
+_STEP_DONE_M = 1e-3       # Gauss-Newton converged: translation step below 1 mm ...
+_STEP_DONE_RAD = 5e-4     # ... and rotation step below 0.03 deg (tolerances are centimetres)
 _EPS_T = 1e-6
-_RECAST_M = 1e-3          # a refinement step beyond 1 mm casts again at the refined pose
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,6 +94,62 @@ class SegmentMap:
     @property
     def n_segments(self) -> int:
         return int(self.segments.shape[0])
+
+    def nearest_grid(self) -> NearestGrid:
+        """The nearest-wall lookup grid (built on first use, then cached)."""
+        g = self.__dict__.get("_grid")
+        if g is None:
+            g = NearestGrid.build(self.segments)
+            object.__setattr__(self, "_grid", g)
+        return g
+
+
+@dataclass(frozen=True, eq=False)
+class NearestGrid:
+    """Index of the nearest wall segment for every cell of a square grid over the map (and a
+    margin of `margin_m`): a point is matched to a wall by one lookup (the likelihood-field
+    association AMCL uses), which is what the pose refinement needs. Cells are `cell_m` (2 cm),
+    coarser if the map would need more than `max_cells`; near a corner a cell may name the
+    other wall, whose line passes within a cell or two there, so the residual stays small."""
+
+    origin: tuple[float, float]
+    cell_m: float
+    ids: np.ndarray            # (ny, nx) int32, -1 without segments
+
+    @classmethod
+    def build(cls, seg: np.ndarray, cell_m: float = 0.02, margin_m: float = 1.0,
+              max_cells: int = 4_000_000) -> NearestGrid:
+        if seg.shape[0] == 0:
+            return cls((0.0, 0.0), 1.0, np.full((1, 1), -1, dtype=np.int32))
+        lo = np.minimum(seg[:, :2], seg[:, 2:]).min(axis=0) - margin_m
+        hi = np.maximum(seg[:, :2], seg[:, 2:]).max(axis=0) + margin_m
+        span = hi - lo
+        cell = max(cell_m, math.sqrt(float(span[0] * span[1]) / max_cells))
+        nx, ny = (math.ceil(v / cell) for v in span)
+        xs = lo[0] + (np.arange(nx) + 0.5) * cell
+        ids = np.empty((ny, nx), dtype=np.int32)
+        a, e = seg[:, :2], seg[:, 2:] - seg[:, :2]
+        ee = np.maximum((e * e).sum(axis=1), 1e-18)
+        rows = max(1, 200_000 // max(nx * seg.shape[0], 1))
+        for r0 in range(0, ny, rows):                         # chunks bound the memory
+            ys = lo[1] + (np.arange(r0, min(ny, r0 + rows)) + 0.5) * cell
+            px = np.broadcast_to(xs[None, :], (ys.size, nx))[..., None]
+            py = np.broadcast_to(ys[:, None], (ys.size, nx))[..., None]
+            u = np.clip(((px - a[:, 0]) * e[:, 0] + (py - a[:, 1]) * e[:, 1]) / ee, 0.0, 1.0)
+            dx = px - (a[:, 0] + u * e[:, 0])
+            dy = py - (a[:, 1] + u * e[:, 1])
+            ids[r0:r0 + ys.size] = np.argmin(dx * dx + dy * dy, axis=-1)
+        ids.flags.writeable = False
+        return cls((float(lo[0]), float(lo[1])), float(cell), ids)
+
+    def lookup(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Nearest segment index of map-frame points (-1 outside the grid)."""
+        ny, nx = self.ids.shape
+        ix = np.floor((x - self.origin[0]) / self.cell_m)
+        iy = np.floor((y - self.origin[1]) / self.cell_m)
+        inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+        flat = np.where(inside, iy * nx + ix, 0).astype(np.intp)
+        return np.where(inside, self.ids.reshape(-1)[flat], -1)
 
 
 @dataclass(frozen=True)
@@ -237,6 +292,20 @@ def cast_segments(
     return t, sid, den
 
 
+def _solve3(h: tuple[tuple[float, ...], ...], g: tuple[float, ...]
+            ) -> tuple[float, float, float] | None:
+    """x with h x = g for a symmetric positive-definite 3x3 `h` (Cramer's rule in floats: a
+    numpy solve costs more than the whole arithmetic at this size); None if singular."""
+    (a, b, c), (_, d, e), (_, _, f) = h
+    det = a * (d * f - e * e) - b * (b * f - c * e) + c * (b * e - c * d)
+    if not (abs(det) > 0.0 and math.isfinite(det)):
+        return None
+    x0 = (g[0] * (d * f - e * e) - b * (g[1] * f - e * g[2]) + c * (g[1] * e - d * g[2])) / det
+    x1 = (a * (g[1] * f - e * g[2]) - g[0] * (b * f - c * e) + c * (b * g[2] - g[1] * c)) / det
+    x2 = (a * (d * g[2] - g[1] * e) - b * (b * g[2] - g[1] * c) + g[0] * (b * e - c * d)) / det
+    return x0, x1, x2
+
+
 def _to_laser(points: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
     """(K, 2m) map-frame coordinates (x, y pairs) in the laser frame at (x, y, yaw)."""
     c, s = math.cos(yaw), math.sin(yaw)
@@ -249,8 +318,8 @@ def _to_laser(points: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class _Cast:
-    """One ray cast at a pose: segments in the laser frame, per-beam t / segment / den, the
-    returns' signed line residuals e and their Jacobian w.r.t. a pose change."""
+    """One ray cast at a pose: segments in the laser frame, per-beam t / segment / den and the
+    returns' signed line residuals e = (r - t) den."""
 
     seg: np.ndarray
     t: np.ndarray
@@ -259,26 +328,6 @@ class _Cast:
     hit: np.ndarray
     usable: np.ndarray
     e: np.ndarray
-    rq: np.ndarray
-    jac: np.ndarray
-
-    def shifted(self, delta: np.ndarray) -> _Cast:
-        """The residuals and expected ranges after a small pose change `delta` (first order;
-        the segment each beam sees kept). `seg` is moved into the new laser frame."""
-        shift = delta @ self.jac
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(self.hit, self.t - shift / self.den, np.inf)
-        e = np.where(self.usable, self.e + shift, 0.0)
-        dx, dy, dyaw = (float(v) for v in delta)
-        return _Cast(_to_laser(self.seg, dx, dy, dyaw), t, self.sid, self.den, self.hit,
-                     self.usable, e, self.rq, self.jac)
-
-
-def _compose(pose: tuple[float, float, float], delta: np.ndarray) -> tuple[float, float, float]:
-    """`pose` (map frame) moved by `delta` (dx, dy, dyaw) expressed in its own frame."""
-    x, y, yaw = pose
-    c, s = math.cos(yaw), math.sin(yaw)
-    return (x + c * delta[0] - s * delta[1], y + s * delta[0] + c * delta[1], yaw + delta[2])
 
 
 class MapConsistency:
@@ -288,8 +337,13 @@ class MapConsistency:
         self.params = params
         self.map = ref_map
         self._geo: dict[tuple[int, float, float, float], tuple[np.ndarray, ...]] = {}
-        self.correction = np.zeros(3)  # laser-frame (dx, dy, dyaw) found on the last scan
+        self.correction = np.zeros(3)  # map-frame (dx, dy, dyaw) found on the last scan
         self.correction_stamp_ns: int | None = None
+        seg = ref_map.segments
+        e = seg[:, 2:] - seg[:, :2]
+        length = np.maximum(np.hypot(e[:, 0], e[:, 1]), 1e-12)
+        self._nx, self._ny = -e[:, 1] / length, e[:, 0] / length
+        self._c = self._nx * seg[:, 0] + self._ny * seg[:, 1]
 
     def reset(self) -> None:
         self.correction = np.zeros(3)
@@ -352,35 +406,23 @@ class MapConsistency:
             ox = oy = 0.0
         r = ranges.astype(np.float64)
         beams = (float(angle_min), inc_eff, cb, sb, step, ox, oy)
-        # pose at the first beam: the estimate with the held correction (laser frame)
+        # pose at the first beam: the estimate with the held correction (map frame)
         cx, cy, cyaw = self.correction
-        c0, s0 = math.cos(motion.yaw), math.sin(motion.yaw)
-        pose0 = (motion.x + c0 * cx - s0 * cy, motion.y + s0 * cx + c0 * cy, motion.yaw + cyaw)
-        cast = self._cast(pose0, beams, r, valid)
+        pose = (motion.x + cx, motion.y + cy, motion.yaw + cyaw)
         sig_r = np.maximum(p.range_sigma_m, p.range_sigma_rel * np.where(valid, r, 0.0))
         noise2 = sig_r * sig_r + mp.map_sigma_m ** 2
-        delta = np.zeros(3)
         n_in = 0
         reason = ""
-        pose = pose0
         if mp.refine:
-            delta, n_in = self._refine(cast.rq, cast.jac, cast.e, cast.usable, noise2)
-            if n_in < _MIN_INLIERS:
+            refined, n_in = self._refine(pose, r, valid, cb, sb, ox, oy, noise2)
+            if refined is None:
                 reason = REASON_FEW_MATCHES
-                delta = np.zeros(3)
             else:
-                self.correction = self.correction + delta
+                pose = refined
+                self.correction = np.array([pose[0] - motion.x, pose[1] - motion.y,
+                                            pose[2] - motion.yaw])
                 self.correction_stamp_ns = int(stamp_ns)
-                pose = _compose(pose0, delta)
-                # A step that moves an occlusion edge by more than the neighbourhood covers
-                # (an edge at 0.5 m moves a beam per 1.7 mm) changes which wall some beams
-                # see: cast again at the refined pose. Otherwise the linear update is exact
-                # to first order.
-                if (math.hypot(delta[0], delta[1]) > _RECAST_M
-                        or abs(delta[2]) > 0.5 * abs(float(angle_increment))):
-                    cast = self._cast(pose, beams, r, valid)
-                else:
-                    cast = cast.shifted(delta)
+        cast = self._cast(pose, beams, r, valid)
         t, sid, den, e, hit, usable = cast.t, cast.sid, cast.den, cast.e, cast.hit, cast.usable
         tol = np.maximum(p.n_sigma * np.sqrt(noise2), p.min_error_m)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -396,99 +438,125 @@ class MapConsistency:
             behind &= ~ok
         lo, hi = limits
         missing = ~valid & hit & (t > lo) & (t < hi)
-        t_final = t
-        return MapResult(inconsistent, behind, missing, t_final, pose, n_in, reason)
+        return MapResult(inconsistent, behind, missing, t, pose, n_in, reason)
 
     def _cast(self, pose: tuple[float, float, float], beams: tuple, r: np.ndarray,
               valid: np.ndarray) -> _Cast:
         """Expected ranges and residuals of the returns with the laser at `pose`."""
-        a0, inc_eff, cb, sb, step, ox, oy = beams
+        a0, inc_eff, cb, sb, step, _, _ = beams
         seg = _to_laser(self.map.segments, *pose)
         events = _to_laser(self.map.events, *pose)
         t, sid, den = cast_segments(a0, inc_eff, cb, sb, seg, events, step)
         hit = sid >= 0
-        sidc = np.where(hit, sid, 0)
-        ax, ay = seg[:, 0], seg[:, 1]
-        ex, ey = seg[:, 2] - ax, seg[:, 3] - ay
-        length = np.hypot(ex, ey)
-        nx, ny = (-ey / length)[sidc], (ex / length)[sidc]
         usable = valid & hit
         with np.errstate(invalid="ignore"):
             e = np.where(usable, (r - t) * den, 0.0)   # signed distance to the expected line
-        # A pose change (dx, dy, dyaw) in the laser frame moves a point q by
-        # (dx, dy) + dyaw perp(q): the residual of a return, and the expected range of any
-        # beam (q its expected point), change by jac . (dx, dy, dyaw).
-        rq = np.where(usable, r, np.where(hit, t, 0.0))
-        qx = rq * cb + ox
-        qy = rq * sb + oy
-        jac = np.stack([nx, ny, qx * ny - qy * nx])            # (3, N)
-        return _Cast(seg, t, sid, den, hit, usable, e, rq, jac)
+        return _Cast(seg, t, sid, den, hit, usable, e)
 
     def _refine(
-        self, rq: np.ndarray, jac: np.ndarray, e: np.ndarray, usable: np.ndarray,
+        self, pose: tuple[float, float, float], r: np.ndarray, valid: np.ndarray,
+        cb: np.ndarray, sb: np.ndarray, ox: np.ndarray | float, oy: np.ndarray | float,
         noise2: np.ndarray,
-    ) -> tuple[np.ndarray, int]:
-        """Gauss-Newton on the point-to-line residuals `e`; returns (step, inliers used)."""
+    ) -> tuple[tuple[float, float, float] | None, int]:
+        """Gauss-Newton on point-to-line residuals; returns (refined pose or None, inliers).
+
+        Each return is matched to its nearest wall (:class:`NearestGrid`) at the current pose
+        and the signed distance e = n . p - c to that wall's line is minimised over the pose,
+        with the returns within the gate (n_sigma x their noise plus what the pose prior
+        allows) and a Gaussian prior on the total correction. A return matched to the wall
+        behind a pane, or a ghost that happens to lie on a wall, is where that wall is: it
+        does not bias the pose. At most ~600 returns are used (every k-th): the pose of a
+        scan of 1 cm noise is settled to a fraction of a millimetre long before that.
+        """
         p = self.params
         mp = p.map
+        idx = np.flatnonzero(valid)
+        if idx.size > 600:
+            idx = idx[:: idx.size // 600]
+        if idx.size < _MIN_INLIERS:
+            return None, int(idx.size)
+        rr = r[idx]
+        qx = rr * cb[idx] + (ox[idx] if isinstance(ox, np.ndarray) else ox)  # laser frame
+        qy = rr * sb[idx] + (oy[idx] if isinstance(oy, np.ndarray) else oy)
+        w_all = 1.0 / noise2[idx]
+        gate2 = p.n_sigma ** 2 * (noise2[idx] + mp.pose_sigma_xy_m ** 2
+                                  + (rr * mp.pose_sigma_yaw_rad) ** 2)
         prior = np.array([mp.pose_sigma_xy_m, mp.pose_sigma_xy_m, mp.pose_sigma_yaw_rad])
         p_inv = 1.0 / (prior * prior)
-        # the gate admits what a pose this far off could do to a return, and no more
-        gate2 = p.n_sigma ** 2 * (noise2 + mp.pose_sigma_xy_m ** 2
-                                  + (rq * mp.pose_sigma_yaw_rad) ** 2)
-        w_all = 1.0 / noise2
-        delta = np.zeros(3)
+        grid = self.map.nearest_grid()
+        x, y, yaw = pose
+        x_est, y_est, yaw_est = x - self.correction[0], y - self.correction[1], \
+            yaw - self.correction[2]
         n_in = 0
-        res = e
         for _ in range(mp.max_iterations):
-            inl = usable & (res * res < gate2)
+            c, s = math.cos(yaw), math.sin(yaw)
+            dxw = c * qx - s * qy                               # R q (map frame offsets)
+            dyw = s * qx + c * qy
+            px, py = x + dxw, y + dyw
+            sid = grid.lookup(px, py)
+            ok = sid >= 0
+            sidc = np.where(ok, sid, 0)
+            nx, ny = self._nx[sidc], self._ny[sidc]
+            e = nx * px + ny * py - self._c[sidc]
+            inl = ok & (e * e < gate2)
             n_in = int(np.count_nonzero(inl))
             if n_in < _MIN_INLIERS:
-                return np.zeros(3), n_in
-            jw = jac * np.where(inl, w_all, 0.0)
-            h = jw @ jac.T
-            h[np.diag_indices(3)] += p_inv
-            g = jw @ res + p_inv * (self.correction + delta)
-            step = -np.linalg.solve(h, g)
-            delta = delta + step
-            res = e + delta @ jac
+                return None, n_in
+            jc = ny * dxw - nx * dyw                            # d e / d yaw
+            wi = np.where(inl, w_all, 0.0)
+            wa, wb, wc = wi * nx, wi * ny, wi * jc
+            h = ((float(wa @ nx) + p_inv[0], float(wa @ ny), float(wa @ jc)),
+                 (float(wa @ ny), float(wb @ ny) + p_inv[1], float(wb @ jc)),
+                 (float(wa @ jc), float(wb @ jc), float(wc @ jc) + p_inv[2]))
+            g = (float(wa @ e) + p_inv[0] * (x - x_est), float(wb @ e) + p_inv[1] * (y - y_est),
+                 float(wc @ e) + p_inv[2] * (yaw - yaw_est))
+            step = _solve3(h, g)
+            if step is None:
+                return None, n_in
+            x, y, yaw = x - step[0], y - step[1], yaw - step[2]
             if math.hypot(step[0], step[1]) < _STEP_DONE_M and abs(step[2]) < _STEP_DONE_RAD:
                 break
-        return delta, n_in
+        return (x, y, yaw), n_in
 
     def _edge_fit(
         self, off: np.ndarray, sid: np.ndarray, r: np.ndarray, cb: np.ndarray, sb: np.ndarray,
         ox: np.ndarray | float, oy: np.ndarray | float, seg: np.ndarray, tol: np.ndarray,
         w: int, n: int,
     ) -> np.ndarray:
-        """(N,) bool: flagged beams near an occlusion edge (the hit segment changes within w
-        beams) that fit the wall a neighbour within w beams sees. `seg`: the segments in the
-        laser frame of the final pose."""
+        """(N,) bool: flagged beams within `w` beams of an occlusion edge (where the hit
+        segment changes) that fit the wall a neighbour within `w` beams sees. `seg`: the
+        segments in the laser frame of the pose of the cast."""
         ok = np.zeros(n, dtype=bool)
         edge = np.flatnonzero(sid[1:] != sid[:-1]) + 1          # beam k differs from k - 1
         if edge.size == 0:
             return ok
-        near = np.zeros(n, dtype=bool)
-        span = (edge[:, None] + np.arange(-w, w)[None, :]).ravel()
-        near[span[(span >= 0) & (span < n)]] = True
-        cand = np.flatnonzero(off & near)
+        reach = np.zeros(n + 1, dtype=np.int32)                 # beams within w of an edge
+        np.add.at(reach, np.clip(edge - w, 0, n), 1)
+        np.add.at(reach, np.clip(edge + w, 0, n), -1)
+        cand = np.flatnonzero(off & (np.cumsum(reach[:-1]) > 0))
         if cand.size == 0:
             return ok
+        wmax = w
         ax, ay = seg[:, 0], seg[:, 1]
         ex, ey = seg[:, 2] - ax, seg[:, 3] - ay
         length = np.hypot(ex, ey)
         snx, sny = -ey / length, ex / length
         sc = snx * ax + sny * ay
-        nb = np.clip(cand[:, None] + np.arange(-w, w + 1)[None, :], 0, n - 1)
-        s_nb = sid[nb]                                          # (M, 2w+1)
+        nb = np.clip(cand[:, None] + np.arange(-wmax, wmax + 1)[None, :], 0, n - 1)
+        s_nb = sid[nb]                                          # (M, 2 wmax + 1)
         has = s_nb >= 0
         s_nb = np.where(has, s_nb, 0)
         qx = r[cand] * cb[cand] + (ox[cand] if isinstance(ox, np.ndarray) else ox)
         qy = r[cand] * sb[cand] + (oy[cand] if isinstance(oy, np.ndarray) else oy)
         d_line = np.abs(snx[s_nb] * qx[:, None] + sny[s_nb] * qy[:, None] - sc[s_nb])
         den = np.abs(snx[s_nb] * cb[cand][:, None] + sny[s_nb] * sb[cand][:, None])
+        # the foot of the return on the wall must lie on the wall, not on its extension (a
+        # ghost behind one face of a box sits near the extended line of the next face)
+        u = ((qx[:, None] - ax[s_nb]) * ex[s_nb] + (qy[:, None] - ay[s_nb]) * ey[s_nb]) \
+            / (length[s_nb] * length[s_nb])
+        slack = tol[cand][:, None] / length[s_nb]
         with np.errstate(divide="ignore", invalid="ignore"):
             resid = d_line * np.maximum(1.0, _COS_CAP / den)
-        fits = has & (resid <= tol[cand][:, None])
+        fits = has & (resid <= tol[cand][:, None]) & (u >= -slack) & (u <= 1.0 + slack)
         ok[cand[fits.any(axis=1)]] = True
         return ok
