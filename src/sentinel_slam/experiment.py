@@ -30,9 +30,9 @@ from .analysis.scan_view import ScanView
 from .analysis.summary import build_summary
 from .analysis.table import VerdictTable, concat_tables
 from .analysis.tiles import TileMap, interpolate_xy
-from .core import CrossModalScorer, Engine, score_geometric
+from .core import CrossModalScorer, Engine, score_batch, score_geometric
 from .errors import InputError
-from .params import Params, params_to_dict
+from .params import Params, get_profile, params_to_dict
 from .types import VerdictKind
 
 __all__ = [
@@ -66,6 +66,9 @@ class ExperimentConfig:
     bags: bool = False
     depth_preset: str | None = None  # None = the world's own
     depth_model: str | None = None   # paper | literature; None = the world's own
+    # Issue 8: profiles whose R_geo is also computed on the same simulated scans and shown side
+    # by side in the report (those equal to the experiment's own parameters are skipped).
+    compare_profiles: tuple[str, ...] = ("paper", "deployment")
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -77,6 +80,7 @@ class ExperimentConfig:
             "bags": self.bags,
             "depth_preset": self.depth_preset,
             "depth_model": self.depth_model,
+            "compare_profiles": list(self.compare_profiles),
         }
 
 
@@ -94,6 +98,7 @@ class RunTask:
     bag_path: str | None = None
     depth_preset: str | None = None
     depth_model: str | None = None
+    compare: tuple[Params, ...] = ()  # other profiles: R_geo of the same scans (arena runs)
 
     @property
     def label(self) -> str:
@@ -108,6 +113,8 @@ class RunOutput:
     table: VerdictTable
     view: ScanView | None
     info: dict[str, Any] = field(default_factory=dict)
+    # R_geo of each scan row of `table` (in order) under each of `task.compare`
+    compare_r_geo: tuple[np.ndarray, ...] = ()
 
 
 # ------------------------------------------------------------------------------ planning
@@ -138,6 +145,8 @@ def _check_config(config: ExperimentConfig) -> None:
         raise InputError(f"--trials must be at least 1, got {config.trials}")
     if config.corridor_trials < 0:
         raise InputError(f"--corridor-trials must be >= 0, got {config.corridor_trials}")
+    for name in config.compare_profiles:
+        get_profile(name)  # an unknown name is a ParameterError naming the known ones
     if config.duration_s is not None and not (
         math.isfinite(config.duration_s) and config.duration_s > 0
     ):
@@ -147,6 +156,7 @@ def _check_config(config: ExperimentConfig) -> None:
 def plan(config: ExperimentConfig, params: Params, bag_dir: Path | None = None) -> list[RunTask]:
     """The runs of the experiment, in output order. Raises InputError on a bad config."""
     _check_config(config)
+    compare = compare_params(config, params)
     tasks = []
     for cond in config.conditions:
         for trial in range(config.trials):
@@ -154,13 +164,23 @@ def plan(config: ExperimentConfig, params: Params, bag_dir: Path | None = None) 
             tasks.append(RunTask(ARENA, cond, trial, config.seed, config.duration_s, params,
                                  want_view=trial == 0, bag_path=bag,
                                  depth_preset=config.depth_preset,
-                                 depth_model=config.depth_model))
+                                 depth_model=config.depth_model, compare=compare))
     for trial in range(config.corridor_trials):
         bag = None if bag_dir is None else str(bag_dir / f"{CORRIDOR}_{trial:02d}")
         tasks.append(RunTask(CORRIDOR, CORRIDOR, trial, config.seed, config.duration_s, params,
                              bag_path=bag, depth_preset=config.depth_preset,
                              depth_model=config.depth_model))
     return tasks
+
+
+def compare_params(config: ExperimentConfig, params: Params) -> tuple[Params, ...]:
+    """The profiles of `config.compare_profiles` that differ from `params` (and each other)."""
+    out: list[Params] = []
+    for name in config.compare_profiles:
+        q = get_profile(name)
+        if q != params and q not in out:
+            out.append(q)
+    return tuple(out)
 
 
 # ------------------------------------------------------------------------------ one run
@@ -309,16 +329,26 @@ def run_one(task: RunTask) -> RunOutput:
     table = VerdictTable.from_verdicts(verdicts, task.condition, task.trial, tiles, **extras)
     view = (_scan_view(task, run, world, table, scan_rows, params, failure)
             if task.want_view else None)
+    # Other profiles' R_geo on the same scans: one vectorised LiDAR-only pass each (R_geo does
+    # not use the camera; only online adaptation would, and its cross freeze is not modelled).
+    t2 = time.perf_counter()
+    compare_r_geo = []
+    for q in task.compare:
+        res = score_batch(run.scans, q)
+        compare_r_geo.append(res.r_geo[res.scan_index >= 0])
+    t_compare = time.perf_counter() - t2
     info = {
         "n_scans": int(scan_rows.size),
         "n_watchdog": int(wd.size),
         "n_depth": len(run.depth_frames),
         "sim_s": t_sim,
-        "score_s": time.perf_counter() - t1,
+        "score_s": time.perf_counter() - t1 - t_compare,
+        "compare_s": t_compare,
         "depth_model": run.depth_model,
         "counters": engine.counters.as_dict(),
     }
-    return RunOutput(task=task, table=table, view=view, info=info)
+    return RunOutput(task=task, table=table, view=view, info=info,
+                     compare_r_geo=tuple(compare_r_geo))
 
 
 # ------------------------------------------------------------------------------ many runs
@@ -412,15 +442,46 @@ def analyse(outputs: Sequence[RunOutput], config: ExperimentConfig, params: Para
         stats,
         config=config.as_dict() | {"duration_s_effective": world.duration_s},
         params=params_to_dict(params),
-        profile=params.profile,
+        profile=params.profile_label,
         corridor=corr_doc,
         depth_behaviour=depth,
         world=ARENA,
         n_verdicts=len(table),
     )
     summary["claims"] = check_claims(summary)
+    summary["profiles"] = profiles_side_by_side(arena, params, world.failure_zone)
     views = {o.task.condition: o.view for o in arena if o.view is not None}
     return ExperimentResult(config, params, table, ctable, stats, summary, views, list(outputs))
+
+
+def profiles_side_by_side(arena: Sequence[RunOutput], params: Params,
+                          failure_zone: Sequence[str]) -> dict[str, Any] | None:
+    """The separation measures of the experiment's profile beside those of the compared ones,
+    on the same scans (see :func:`sentinel_slam.profiles.separation_metrics`); None when
+    nothing is compared or the clean condition is missing."""
+    from .profiles import profile_labels, separation_metrics
+
+    if not arena or not arena[0].task.compare:
+        return None
+    conditions = list(dict.fromkeys(o.task.condition for o in arena))
+    if "clean" not in conditions:
+        return None
+    profiles = [params, *arena[0].task.compare]
+    labels = profile_labels(profiles)
+    results: dict[str, Any] = {}
+    for k, label in enumerate(labels):
+        cols = {}
+        for c in conditions:
+            sel = [o for o in arena if o.task.condition == c]
+            tiles, r_geo = [], []
+            for o in sel:
+                rows = ~o.table.watchdog
+                tiles.append(o.table.tile[rows])
+                r_geo.append(o.table.r_geo[rows] if k == 0 else o.compare_r_geo[k - 1])
+            cols[c] = {"tile": np.concatenate(tiles), "r_geo": np.concatenate(r_geo)}
+        results[label] = separation_metrics(cols, failure_zone)
+    return {"profiles": labels, "main": labels[0], "conditions": conditions,
+            "failure_zone": list(failure_zone), "results": results}
 
 
 _INCIDENCE_DEG = (0.0, 30.0, 60.0)

@@ -24,7 +24,7 @@ def test_auc_matches_pairwise_loop():
 
 def test_side_by_side_on_a_short_arena_run():
     res = compare_profiles_on_arena(("paper", "deployment"), trials=1,
-                                    conditions=("clean", "glass"), duration_s=12.0, jobs=1)
+                                    conditions=("clean", "glass"), jobs=1)
     assert res.profiles == ["paper", "deployment"]
     for p in res.profiles:
         clean, glass = res.rows[p]["clean"], res.rows[p]["glass"]

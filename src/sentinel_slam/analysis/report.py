@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from ..profiles.compare import render_side_by_side
 from .aggregate import PAPER_CORRIDOR, PAPER_SEPARATION, PASS_ABOVE, REJECT_BELOW, state_of
 from .claims import check_claims
 from .reachability import DEFAULT_SECTORS
@@ -176,6 +177,7 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
 
     lines += _reachability_section(summary, tiles)
     lines += _corridor_section(summary.get("corridor"))
+    lines += render_side_by_side(summary.get("profiles"))  # issue 8
 
     # -- depth camera and parameters -----------------------------------------------------------
     lines += ["## Depth camera material behaviour", ""]

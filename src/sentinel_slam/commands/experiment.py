@@ -8,6 +8,9 @@ import time
 
 from ..errors import InputError
 
+# The paper's experiment runs the paper's parameters unless told otherwise (issue 8).
+EXPERIMENT_PROFILE = "paper"
+
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     from ..experiment import CONDITIONS
@@ -37,7 +40,15 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--depth-model", default=None, metavar="MODEL",
                    help="how the depth camera sees mirror and foil: 'paper' (correctly, the "
                    "paper's claim) or 'literature' (ghosts and holes); default: the world's")
-    p.add_argument("--params", metavar="FILE", help="parameter file (default: the paper profile)")
+    base = p.add_mutually_exclusive_group()
+    base.add_argument("--profile", default=None, metavar="NAME",
+                      help=f"parameter profile (default {EXPERIMENT_PROFILE}: the paper's "
+                      "experiment, whatever the shipping default)")
+    base.add_argument("--params", metavar="FILE", help="parameter file instead of a profile")
+    p.add_argument("--compare-profiles", default="paper,deployment", metavar="LIST",
+                   help="profiles also scored on the same simulated scans and shown side by "
+                   "side in the report (those equal to the run's parameters are skipped; "
+                   "'none' for no comparison)")
     p.add_argument("--evaluate", action="store_true",
                    help="also run the downstream evaluation (sentinel evaluate) on the same "
                    "runs into DIR/evaluation/ and append its section to the report")
@@ -51,17 +62,22 @@ def run(args: argparse.Namespace) -> int:
 
     from ..atomic import atomic_dir, check_output
     from ..experiment import ExperimentConfig, analyse, cpu_count, plan, run_tasks, write_outputs
-    from ..params import load_params
+    from ..params import get_profile, load_params
 
     conditions = tuple(c.strip() for c in args.conditions.split(",") if c.strip())
+    compare = tuple(c.strip() for c in args.compare_profiles.split(",") if c.strip())
     config = ExperimentConfig(
         conditions=conditions, trials=args.trials, seed=args.seed, duration_s=args.duration,
         corridor_trials=args.corridor_trials, bags=args.bags, depth_preset=args.depth_preset,
         depth_model=args.depth_model,
+        compare_profiles=() if compare == ("none",) else compare,
     )
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
-    params = load_params(args.params)
+    if args.params:
+        params = load_params(args.params)
+    else:
+        params = get_profile(args.profile or EXPERIMENT_PROFILE)
     plan(config, params)  # validate before touching the output
     check_output(args.out, args.force)
     t0 = time.perf_counter()

@@ -4,6 +4,14 @@ The profiles themselves are registered in :data:`sentinel_slam.params.PROFILES` 
 SPEC 2 exactly; ``deployment`` = real buildings); this package holds what compares them.
 """
 
-from .compare import ProfileComparison, auc_lower, compare_profiles_on_arena
+from .compare import (
+    ProfileComparison,
+    auc_lower,
+    compare_profiles_on_arena,
+    profile_labels,
+    render_side_by_side,
+    separation_metrics,
+)
 
-__all__ = ["ProfileComparison", "auc_lower", "compare_profiles_on_arena"]
+__all__ = ["ProfileComparison", "auc_lower", "compare_profiles_on_arena", "profile_labels",
+           "render_side_by_side", "separation_metrics"]

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
@@ -34,7 +34,8 @@ from ..errors import InputError
 from ..params import Params, get_profile
 from ..types import DepthFrame, GateState, Scan, VerdictKind
 
-__all__ = ["ProfileComparison", "auc_lower", "compare_profiles_on_arena"]
+__all__ = ["ProfileComparison", "auc_lower", "compare_profiles_on_arena", "profile_labels",
+           "render_side_by_side", "separation_metrics"]
 
 CONDITIONS = ("clean", "glass", "mirror", "shining", "mixed")
 FAILURE_ZONE = ("T4", "T5", "T6", "T7", "T8")
@@ -128,16 +129,82 @@ class ProfileComparison:
         return "\n".join(lines)
 
 
-def _resolve(profiles: Sequence[str | Params]) -> tuple[list[str], list[Params]]:
-    names, params = [], []
-    for p in profiles:
-        q = get_profile(p) if isinstance(p, str) else p
+def profile_labels(profiles: Sequence[Params]) -> list[str]:
+    """`profile_label` of each, made unique (``paper#1`` for a second, different paper)."""
+    names: list[str] = []
+    for q in profiles:
         label = q.profile_label
         if label in names:
             label = f"{label}#{len(names)}"
         names.append(label)
-        params.append(q)
-    return names, params
+    return names
+
+
+def _resolve(profiles: Sequence[str | Params]) -> tuple[list[str], list[Params]]:
+    params = [get_profile(p) if isinstance(p, str) else p for p in profiles]
+    return profile_labels(params), params
+
+
+def render_side_by_side(doc: Mapping[str, Any] | None) -> list[str]:
+    """Markdown lines of the experiment report's profile section (`doc` from
+    :func:`sentinel_slam.experiment.profiles_side_by_side`; nothing when None)."""
+    if not doc:
+        return []
+    labels: list[str] = list(doc["profiles"])
+    res = doc["results"]
+    failures = [c for c in doc["conditions"] if c != "clean"]
+    zone = doc.get("failure_zone") or list(FAILURE_ZONE)
+    zone_txt = f"{zone[0]}–{zone[-1]}" if zone else "failure zone"
+
+    def f(x: Any, nd: int) -> str:
+        return "n/a" if x is None else f"{x:.{nd}f}"
+
+    lines = [
+        "## Profiles side by side", "",
+        f"The same simulated scans scored by each profile (`{doc['main']}` is this report's; the "
+        "others' R_geo is one more vectorised pass over the recorded scans, nothing "
+        "re-simulated). Separation measures: the SPEC's clean Min / condition Min over the "
+        f"per-tile means (higher = the condition's worst tile sits further below clean's), "
+        f"and AUC = P(a {zone_txt} scan of the condition scores a lower R_geo than a "
+        f"{zone_txt} scan of clean; ties count half): rank-based, so it compares profiles "
+        "whose formulas put their numbers in different places (1 = perfectly ordered, "
+        "0.5 = no separation).", "",
+        "| condition | profile | mean R_geo | Min | " + zone_txt + " mean | clean Min / Min | "
+        "AUC vs clean |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for c in doc["conditions"]:
+        for label in labels:
+            m = res[label][c]
+            lines.append(
+                f"| {c} | {label} | {f(m['mean'], 3)} | {f(m['min'], 3)} | "
+                f"{f(m['zone_mean'], 3)} | {f(m['separation'], 3)}× | "
+                f"{'–' if c == 'clean' else f(m['auc'], 3)} |"
+            )
+    lines.append("")
+    ref = "paper" if "paper" in labels else labels[0]
+    for label in labels:
+        if label == ref or not failures:
+            continue
+        parts = []
+        for key, name in (("auc", "AUC"), ("separation", "clean Min / Min")):
+            worse = [c for c in failures if _lower(res[label][c][key], res[ref][c][key])]
+            verdict = (f"at least as high as `{ref}`'s in all {len(failures)} failure "
+                       "conditions" if not worse else
+                       f"at least as high in {len(failures) - len(worse)} of {len(failures)}, "
+                       "lower on " + ", ".join(
+                           f"{c} ({f(res[label][c][key], 3)} vs {f(res[ref][c][key], 3)})"
+                           for c in worse))
+            parts.append(f"{name} {verdict}")
+        lines += [f"`{label}` against `{ref}`: " + "; ".join(parts) + ".", ""]
+    return lines
+
+
+def _lower(a: float | None, b: float | None) -> bool:
+    """True when `a` is measurably below `b` (at the three decimals the table shows)."""
+    if a is None or b is None:
+        return a is None and b is not None
+    return round(a, 3) < round(b, 3)
 
 
 def compare_profiles_on_arena(
@@ -165,34 +232,53 @@ def compare_profiles_on_arena(
             runs = list(pool.map(_score_run, tasks))
     result = ProfileComparison(names, conditions, trials, seed)
     for k, name in enumerate(names):
-        per: dict[str, dict[str, Any]] = {}
         cols: dict[str, dict[str, np.ndarray]] = {}
         for c in conditions:
             sel = [r for r in runs if r["condition"] == c]
-            tile = np.concatenate([r["tile"] for r in sel])
-            r_geo = np.concatenate([r["scores"][k][0] for r in sel])
-            passed = np.concatenate([r["scores"][k][2] for r in sel])
-            cols[c] = {"tile": tile, "r_geo": r_geo, "passed": passed}
-        clean = cols["clean"]
-        clean_zone = clean["r_geo"][np.isin(clean["tile"], FAILURE_ZONE)]
-        for c in conditions:
-            d = cols[c]
-            names_t = sorted({t for t in d["tile"] if t}, key=lambda s: int(s[1:]))
-            tiles = {t: float(d["r_geo"][d["tile"] == t].mean()) for t in names_t}
-            zone = np.isin(d["tile"], FAILURE_ZONE)
-            per[c] = {
-                "tiles": tiles,
-                "mean": float(np.mean(list(tiles.values()))) if tiles else None,
-                "min": min(tiles.values()) if tiles else None,
-                "zone_mean": float(np.mean([v for t, v in tiles.items() if t in FAILURE_ZONE]))
-                if any(t in FAILURE_ZONE for t in tiles) else None,
-                "auc": auc_lower(d["r_geo"][zone], clean_zone) if c != "clean" else None,
-                "zone_not_passed": float(np.mean(~d["passed"][zone])) if zone.any() else None,
-                "clean_not_passed": float(np.mean(~clean["passed"])),
+            cols[c] = {
+                "tile": np.concatenate([r["tile"] for r in sel]),
+                "r_geo": np.concatenate([r["scores"][k][0] for r in sel]),
+                "passed": np.concatenate([r["scores"][k][2] for r in sel]),
             }
-        cmin = per["clean"]["min"]
-        for c in conditions:
-            m = per[c]["min"]
-            per[c]["separation"] = cmin / m if cmin is not None and m else None
-        result.rows[name] = per
+        result.rows[name] = separation_metrics(cols)
     return result
+
+
+def separation_metrics(
+    cols: Mapping[str, Mapping[str, np.ndarray]], failure_zone: Sequence[str] = FAILURE_ZONE
+) -> dict[str, dict[str, Any]]:
+    """Per condition, from per-scan columns ``tile`` (tile name, "" outside) and ``r_geo``
+    (optional ``passed``: the gate passed the scan): tile means, mean, Min, failure-zone mean,
+    AUC against clean's failure-zone scans, separation clean Min / Min and, with ``passed``,
+    the shares not passed. `cols` must hold "clean"."""
+    if "clean" not in cols:
+        raise InputError("the comparison needs the clean condition")
+    zone_tiles = list(failure_zone)
+    clean = cols["clean"]
+    clean_zone = clean["r_geo"][np.isin(clean["tile"], zone_tiles)]
+    per: dict[str, dict[str, Any]] = {}
+    for c, d in cols.items():
+        names_t = sorted({str(t) for t in d["tile"] if t}, key=_tile_key)
+        tiles = {t: float(d["r_geo"][d["tile"] == t].mean()) for t in names_t}
+        zone = np.isin(d["tile"], zone_tiles)
+        m: dict[str, Any] = {
+            "tiles": tiles,
+            "mean": float(np.mean(list(tiles.values()))) if tiles else None,
+            "min": min(tiles.values()) if tiles else None,
+            "zone_mean": float(np.mean([v for t, v in tiles.items() if t in zone_tiles]))
+            if any(t in zone_tiles for t in tiles) else None,
+            "auc": auc_lower(d["r_geo"][zone], clean_zone) if c != "clean" else None,
+        }
+        if "passed" in d and "passed" in clean:
+            m["zone_not_passed"] = float(np.mean(~d["passed"][zone])) if zone.any() else None
+            m["clean_not_passed"] = float(np.mean(~clean["passed"]))
+        per[c] = m
+    cmin = per["clean"]["min"]
+    for m in per.values():
+        m["separation"] = cmin / m["min"] if cmin is not None and m["min"] else None
+    return per
+
+
+def _tile_key(name: str) -> tuple[int, str]:
+    digits = "".join(ch for ch in name if ch.isdigit())
+    return (int(digits) if digits else 0, name)
