@@ -69,6 +69,7 @@ class ExperimentConfig:
     # Issue 8: profiles whose R_geo is also computed on the same simulated scans and shown side
     # by side in the report (those equal to the experiment's own parameters are skipped).
     compare_profiles: tuple[str, ...] = ("paper", "deployment")
+    detection: bool = True  # issue 9: in-scan detection scores per arena run (a second engine)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -81,6 +82,7 @@ class ExperimentConfig:
             "depth_preset": self.depth_preset,
             "depth_model": self.depth_model,
             "compare_profiles": list(self.compare_profiles),
+            "detection": self.detection,
         }
 
 
@@ -99,6 +101,7 @@ class RunTask:
     depth_preset: str | None = None
     depth_model: str | None = None
     compare: tuple[Params, ...] = ()  # other profiles: R_geo of the same scans (arena runs)
+    detection: bool = False  # issue 9: also run the in-scan detectors (analysis.detection)
 
     @property
     def label(self) -> str:
@@ -164,7 +167,8 @@ def plan(config: ExperimentConfig, params: Params, bag_dir: Path | None = None) 
             tasks.append(RunTask(ARENA, cond, trial, config.seed, config.duration_s, params,
                                  want_view=trial == 0, bag_path=bag,
                                  depth_preset=config.depth_preset,
-                                 depth_model=config.depth_model, compare=compare))
+                                 depth_model=config.depth_model, compare=compare,
+                                 detection=config.detection))
     for trial in range(config.corridor_trials):
         bag = None if bag_dir is None else str(bag_dir / f"{CORRIDOR}_{trial:02d}")
         tasks.append(RunTask(CORRIDOR, CORRIDOR, trial, config.seed, config.duration_s, params,
@@ -347,6 +351,10 @@ def run_one(task: RunTask) -> RunOutput:
         "depth_model": run.depth_model,
         "counters": engine.counters.as_dict(),
     }
+    if task.detection:  # issue 9: a fresh engine with the detectors on, against the sim's labels
+        from .analysis.detection import detect_run
+
+        info["detection"] = detect_run(run, params, seed=task.seed)
     return RunOutput(task=task, table=table, view=view, info=info,
                      compare_r_geo=tuple(compare_r_geo))
 
@@ -450,6 +458,11 @@ def analyse(outputs: Sequence[RunOutput], config: ExperimentConfig, params: Para
     )
     summary["claims"] = check_claims(summary)
     summary["profiles"] = profiles_side_by_side(arena, params, world.failure_zone)
+    det = [o.info["detection"] for o in arena if "detection" in o.info]
+    if det:  # issue 9
+        from .analysis.detection import summarise as detection_summary
+
+        summary["detection"] = detection_summary(det)
     views = {o.task.condition: o.view for o in arena if o.view is not None}
     return ExperimentResult(config, params, table, ctable, stats, summary, views, list(outputs))
 
@@ -569,6 +582,11 @@ def write_outputs(result: ExperimentResult, out_dir: Path, jobs: int = 1) -> lis
         (result.params.gate.pass_above, result.params.gate.reject_below),
         corridor=corridor, path_xy=np.asarray(world.path.waypoints), jobs=jobs,
     )
+    det = [o.info["detection"] for o in result.outputs if "detection" in o.info]
+    if det and result.summary.get("detection"):  # issue 9
+        from .analysis.detection import write_figures as detection_figures
+
+        figures = [*figures, *detection_figures(det, result.summary["detection"], out_dir)]
     (out_dir / "params.yaml").write_text(dump_params(result.params), encoding="utf-8")
     result.table.write_csv(out_dir / "scans.csv")
     if len(result.corridor_table):

@@ -522,14 +522,21 @@ def report_lines(doc: Mapping[str, Any] | None, figures: Sequence[str] = ()) -> 
     pe = doc["pose_error"]
     lines = [
         "## Detection power: the failure inside the scan (issue 9)", "",
-        f"Labels from the simulator's ray bookkeeping: a returned beam is wrong when it lies "
-        f"more than {lab['tolerance_m'] * 100:g} cm (one 5 cm map cell) off the surface it "
-        f"should have come from ({lab['rule']}); a scan is corrupted with at least "
-        f"{lab['scan_share']:.0%} corrupted beams. AUROC per failure condition: its scans "
-        "together with the clean runs' scans, low score = corrupted. Map scores: the clean "
-        f"walls the LiDAR sees from the path, and a pose estimate = ground truth + Gauss-Markov "
-        f"error ({pe['sigma_xy_m'] * 100:g} cm, {pe['sigma_yaw_deg']:g} deg, "
-        f"{pe['tau_s']:g} s) refined on the map by the detector.", "",
+        f"Labels from the simulator's ray bookkeeping. A returned beam is *wrong* when it lies "
+        f"more than {lab['tolerance_m'] * 100:g} cm (one cell of slam_toolbox's default map) "
+        "off the surface it should have come from (|r - t| max(cos(incidence), 1/3), t the "
+        "opaque-world range), or returns where nothing is; a beam is *dropped* when nothing "
+        "comes back from a measurable surface. A scan is corrupted when wrong + dropped beams "
+        f"reach {lab['scan_share']:.0%}. AUROC per failure condition: its scans together with "
+        "the clean runs' scans, a low score meaning corrupted (a score a scan lacks counts as "
+        "1). Per-beam precision / recall: the mask's beams against the wrong returned beams "
+        "(dropped beams carry no range to remove). Map and ghost scores use the clean walls the "
+        "LiDAR sees from the path as the reference map and a localiser-like pose estimate: "
+        f"ground truth + Gauss-Markov error ({pe['sigma_xy_m'] * 100:g} cm, "
+        f"{pe['sigma_yaw_deg']:g} deg, {pe['tau_s']:g} s correlation), which the detector "
+        "refines on the map. Thresholds: 3 sigma of the datasheet range noise (1 cm, 1 % of "
+        "range), at least one map cell (5 cm); the camera's 0.3 m (the paper's agreement "
+        "threshold); nothing is fitted to these runs.", "",
     ]
     if fail and "clean" in conds:
         rows = []

@@ -13,6 +13,7 @@ from typing import Any
 from ..profiles.compare import render_side_by_side
 from .aggregate import PAPER_CORRIDOR, PAPER_SEPARATION, PASS_ABOVE, REJECT_BELOW, state_of
 from .claims import check_claims
+from .detection import report_lines as detection_report_lines
 from .reachability import DEFAULT_SECTORS
 
 __all__ = ["render_report"]
@@ -178,6 +179,7 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
     lines += _reachability_section(summary, tiles)
     lines += _corridor_section(summary.get("corridor"))
     lines += render_side_by_side(summary.get("profiles"))  # issue 8
+    lines += detection_report_lines(summary.get("detection"), figures)  # issue 9
 
     # -- depth camera and parameters -----------------------------------------------------------
     lines += ["## Depth camera material behaviour", ""]

@@ -52,6 +52,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--evaluate", action="store_true",
                    help="also run the downstream evaluation (sentinel evaluate) on the same "
                    "runs into DIR/evaluation/ and append its section to the report")
+    p.add_argument("--no-detection", action="store_true",
+                   help="skip the in-scan detection scores (issue 9; they add a second engine "
+                   "per arena run)")
     p.add_argument("--force", action="store_true", help="replace an existing DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
@@ -71,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         corridor_trials=args.corridor_trials, bags=args.bags, depth_preset=args.depth_preset,
         depth_model=args.depth_model,
         compare_profiles=() if compare == ("none",) else compare,
+        detection=not args.no_detection,
     )
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,8 +106,8 @@ def local_median(x: np.ndarray, valid: np.ndarray, half: int, wrap: bool) -> np.
     if half == 2:
         return _median5(p, n)
     win = np.lib.stride_tricks.sliding_window_view(p, 2 * half + 1)
-    with np.errstate(all="ignore"), np.testing.suppress_warnings() as sup:
-        sup.filter(RuntimeWarning)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows give NaN
         return np.nanmedian(win, axis=1)
 
 
