@@ -628,7 +628,8 @@ def dump_params(p: Params) -> str:
     """ROS 2 parameter-file text for `p`, with units and sources as comments."""
     head = [
         "# SENTINEL parameters (ROS 2 parameter file).",
-        f"# Profile '{p.profile}'. Load with `sentinel ... --params FILE` or a ROS 2 launch file.",
+        f"# Profile '{p.profile_label}'. Load with `sentinel ... --params FILE` or a ROS 2 launch "
+        "file.",
         f"{NODE_NAME}:",
         "  ros__parameters:",
     ]

@@ -152,7 +152,7 @@ def score_recorded(
         config={"recorded_bags": notes, "trials": max(s.trial for s in specs) + 1,
                 "duration_s": None, "seed": None, "origin": list(origin)},
         params=params_to_dict(params),
-        profile=params.profile,
+        profile=params.profile_label,
         depth_behaviour="recorded: whatever the real depth camera measured",
         world=world_name,
         n_verdicts=len(table),

@@ -330,7 +330,7 @@ def run_job(job: BagJob) -> JobResult:
             "robot": job.robot,
             "input": fp,
             "config_hash": job.config_hash,
-            "profile": job.params.profile,
+            "profile": job.params.profile_label,
             "sentinel_version": __version__,
             "outputs": outputs,
             "stats": stats,

@@ -314,7 +314,7 @@ def run_batch(
             spatial = _map(cluster, jobs, spec, progress)
         meta = {
             "out": out_dir.as_posix(),
-            "profile": params.profile,
+            "profile": params.profile_label,
             "config_hash": jobs[0].config_hash if jobs else None,
             "run": {
                 "workers": result.workers,

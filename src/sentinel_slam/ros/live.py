@@ -154,6 +154,7 @@ class NodeCore:
         self.extrinsic: Transform | None = None
         self.extrinsic_source = ""
         self.laser_frame = params.extrinsic.laser_frame.lstrip("/")
+        self.profile = params.profile_label  # named in every diagnostic and status line
         self._last_stamp_ns: int | None = None
         self._last_arrival_ns: int | None = None
         self._last_verdict: Verdict | None = None
@@ -382,6 +383,7 @@ class NodeCore:
                 ("n_valid", str(v.n_valid)),
                 ("scans_received", str(st.received["scan"])),
                 ("depth_received", str(st.received["depth"])),
+                ("profile", self.profile),
             ]
             if proc_ns is not None:
                 extra.append(("proc_us", f"{proc_ns / 1000:.1f}"))
@@ -416,7 +418,7 @@ class NodeCore:
                    f"waiting for the first scan on {topic} ({n} publisher{'s' * (n != 1)})")
         diag = self._diag_array(3, "sentinel", message, [
             ("gate", ""), ("reason", "no publisher" if n == 0 else "no scan yet"),
-            ("publishers", str(n)),
+            ("publishers", str(n)), ("profile", self.profile),
         ])
         self.publish("diagnostics", encode(diag, OUTPUTS["diagnostics"]))
         self.stats.published["diagnostics"] += 1
@@ -448,7 +450,7 @@ class NodeCore:
         proc = f" | proc p50 {p50:.2f} ms p99 {p99:.2f} ms" if st.proc_ns else ""
         pubs = f" | publishers {self.topics['scan']}: {self._publishers.get('scan', 0)}"
         probs = f" | {'; '.join(self._problems.values())}" if self._problems else ""
-        return f"{rate}{share} | {last}{proc}{pubs}{probs}"
+        return f"{rate}{share} | {last}{proc}{pubs} | profile {self.profile}{probs}"
 
     def window_snapshot(self) -> dict[str, int]:
         st = self.stats
@@ -536,7 +538,7 @@ class LiveNode:
                 handlers[sig] = signal.signal(sig, lambda *_: self.stop_event.set())
         p = self.params
         topics = ", ".join(f"{getattr(p.topics, k)}" for k in self.readers)
-        self.log(f"domain {self.domain_id}, profile '{p.profile}', subscribed to {topics}"
+        self.log(f"domain {self.domain_id}, profile '{p.profile_label}', subscribed to {topics}"
                  f"{'' if self.core.use_camera else ' (LiDAR-only)'}")
         period = p.live.status_period_s
         # Everything allocated so far (modules, typestore, endpoints) lives for the whole run:

@@ -547,7 +547,7 @@ def score_bag(
         out_storage = storage or (bag.storage if bag.storage in STORAGES else "mcap")
         res = ScoreResult(
             bag=in_path, out=out, csv=csv, storage=out_storage if out else None,
-            profile=params.profile, mode=setup.mode, mode_reason=setup.mode_reason,
+            profile=params.profile_label, mode=setup.mode, mode_reason=setup.mode_reason,
             scan_topic=setup.scan_topic, depth_topic=setup.depth_topic,
             extrinsic_source=setup.extrinsic_source, camera=setup.camera,
             extrinsic=setup.extrinsic, bag_duration_s=bag.duration_s,
