@@ -66,6 +66,7 @@ __all__ = [
     "detect_run",
     "detection_params",
     "localised_poses",
+    "mask_stream",
     "plot_beam_pr",
     "plot_roc",
     "reference_map",
@@ -353,6 +354,20 @@ def detect_run(run, params: Params, *, ref_map: SegmentMap | None = None,
     info = {"map_segments": ref_map.n_segments}
     return RunDetection(run.condition, int(run.trial), scores, share, share >= SCAN_SHARE,
                         counts, causes, beams, info)
+
+
+def mask_stream(run, params: Params, *, with_map: bool = True, pose_error: PoseError = POSE_ERROR,
+                seed: int | None = None) -> list[np.ndarray | None]:
+    """`/scan_adapted` of `run` with ``gate.mode: mask`` (the downstream evaluation's `mask`
+    stream): per scan the published ranges (None: nothing published). With `with_map` the
+    engine has the reference map and the localiser-like poses of :func:`detect_run`; without,
+    only the camera (and the sector statistic, if the mask uses it) can mask beams."""
+    p = params.with_values({"detection.enabled": True, "gate.mode": "mask"})
+    engine = Engine(p, run.camera, run.extrinsic)
+    if with_map:
+        engine.set_map(reference_map(run.world), run.tf_static[0] if run.tf_static else None)
+    poses = localised_poses(run, pose_error, run.seed if seed is None else seed)
+    return [v.adapted for v, _ in _feed(engine, run, poses)]
 
 
 # ------------------------------------------------------------------------------ ROC

@@ -175,7 +175,32 @@ for _s in (
 ):
     register_stream(_s)
 
-DEFAULT_STREAMS: tuple[str, ...] = ("raw", "gated", "odometry", "beam_oracle", "scan_oracle")
+
+
+def _mask(ctx: StreamContext) -> Ranges:  # issue 9: SENTINEL's per-beam mask
+    from ..analysis.detection import mask_stream
+
+    return mask_stream(ctx.run, ctx.params)
+
+
+def _mask_nomap(ctx: StreamContext) -> Ranges:
+    from ..analysis.detection import mask_stream
+
+    return mask_stream(ctx.run, ctx.params, with_map=False)
+
+
+register_stream(Stream(
+    "mask", "SENTINEL beam mask", "observed",
+    "/scan_adapted with gate.mode mask: beams the in-scan detectors find unreliable set to "
+    "+inf (reference map + localiser-like pose, per-beam camera agreement), whole-scan REJECT "
+    "as gated", _mask))
+register_stream(Stream(
+    "mask_nomap", "SENTINEL beam mask, no map", "observed",
+    "gate.mode mask without a reference map: only the camera's per-beam agreement masks",
+    _mask_nomap))
+
+DEFAULT_STREAMS: tuple[str, ...] = ("raw", "gated", "mask", "odometry", "beam_oracle",
+                                    "scan_oracle")
 
 
 def resolve_streams(names: str | tuple[str, ...] | list[str] | None) -> tuple[str, ...]:
