@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import math
+import platform
 from dataclasses import replace
 
 import numpy as np
@@ -81,6 +82,13 @@ def _doc():
 
 # --- off = the committed behaviour ------------------------------------------------------------
 
+# Transcendental functions may differ in the last ulp across numpy builds and CPUs, so the
+# digests are only comparable where they were recorded.
+_GOLDEN_PLATFORM = (np.__version__.startswith("2.4."), platform.machine() == "x86_64")
+
+
+@pytest.mark.skipif(not all(_GOLDEN_PLATFORM),
+                    reason="golden digests were recorded with numpy 2.4 on x86-64")
 def test_variability_off_reproduces_the_committed_simulator_bit_for_bit(arena):
     off = builtin_world("arena", "glass").with_duration(8.0).with_variability(None)
     assert _run_digest(simulate_run(off, 1, 2)) == GOLDEN_RUN
