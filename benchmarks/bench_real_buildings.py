@@ -9,7 +9,9 @@ number is measured by running the bag through the engine (``score_bag``), never 
 Rows per building:
 
 - ``paper``: SPEC 2 exactly.
-- ``deployment``: the shipping deployment profile, nothing learned from this building.
+- ``deployment``: the deployment profile, nothing learned from this building.
+- ``deployment, hysteresis in frames``: the same with the gate's 5 / 10 frames instead of the
+  paper's time constants 0.5 s / 1.0 s (the profile before the gate took seconds).
 - ``deployment + online adaptation``: the same with ``adaptation.enabled`` (warm-up baseline).
 - ``calibrated on <other>``: ``sentinel calibrate`` (base deployment) on the other building.
 - ``calibrated on 1st half``: calibrated on the first half of this recording (by time),
@@ -22,8 +24,9 @@ simulated arena (needs the simulator): var_max x median var(ln b) / median var(b
 
 Columns: not passed = share of clean scans whose gate state is not PASS; split into "score"
 (the scan's own R <= pass_above) and "held" (R passed but the gate was still in REJECT after a
-watchdog dropout, SPEC 2.1's 10-frame restore). The scans' own score is what the profile and
-calibration control; "held" is what the recording's gaps cause.
+watchdog dropout: 10 frames to restore with the paper's counts, 1 s = 2 frames at 3 s per scan
+with the deployment profile's). The scans' own score is what the profile and calibration
+control; "held" is what the recording's gaps cause.
 """
 
 from __future__ import annotations
@@ -109,6 +112,9 @@ def main() -> int:
             ("paper", paper, None),
             ("deployment" + (" (shipping default)" if DEFAULT_PROFILE == "deployment" else ""),
              deploy, None),
+            ("deployment, hysteresis in frames (5 / 10)",
+             deploy.with_values({"gate.reject_after_s": 0.0, "gate.restore_after_s": 0.0}),
+             None),
             ("deployment + online adaptation (warm-up 30 s)",
              deploy.with_values({"adaptation.enabled": True}), None),
             (f"deployment, calibrated on {other}", cal_other.params, None),
