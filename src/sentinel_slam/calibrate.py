@@ -443,7 +443,8 @@ def learn(
     if cal.training and cal.training["hysteresis"] > false_alarm / 2:
         cal.warnings.append(
             "many clean scans are held in REJECT after watchdog dropouts: if the recordings "
-            "were decimated, raise watchdog.timeout_periods"
+            "were decimated, raise watchdog.timeout_periods, and give the gate's hysteresis "
+            "in seconds (gate.reject_after_s / restore_after_s, as the deployment profile)"
         )
     return cal
 

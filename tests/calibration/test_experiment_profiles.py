@@ -95,7 +95,10 @@ def test_cli_profile_options(tmp_path, capsys):
     s = json.loads((out / "summary.json").read_text())
     assert s["profile"] == "deployment"
     assert s["profiles"]["profiles"] == ["deployment", "paper"]
-    assert "## Profiles side by side" in (out / "report.md").read_text()
+    report = (out / "report.md").read_text()
+    assert "## Profiles side by side" in report
+    assert "reject < 0.3 after 0.5 s (in scan periods, at least 2 frames), restore after 1 s" \
+        in report
     none = tmp_path / "none"
     assert main(["experiment", "--out", str(none), "--compare-profiles", "none", *SHORT]) == 0
     s = json.loads((none / "summary.json").read_text())

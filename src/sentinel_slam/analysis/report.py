@@ -213,9 +213,10 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
             f"{geo.get('var_max')} m², beta = {fus.get('beta')}, agree threshold = "
             f"{cm.get('agree_threshold')} m, n_min = {cm.get('n_min')}, R_cross rate "
             f"{cm.get('rate_hz')} Hz, gate pass > {gate.get('pass_above')} / reject < "
-            f"{gate.get('reject_below')} after {gate.get('reject_after')} frames, restore "
-            f"after {gate.get('restore_after')}. Analysis states: pass > {PASS_ABOVE}, reject < "
-            f"{REJECT_BELOW} (SPEC 2.6). The full resolved file is `params.yaml`.",
+            f"{gate.get('reject_below')} after {_hysteresis(gate, 'reject_after')}, restore "
+            f"after {_hysteresis(gate, 'restore_after')}. Analysis states: pass > "
+            f"{PASS_ABOVE}, reject < {REJECT_BELOW} (SPEC 2.6). The full resolved file is "
+            "`params.yaml`.",
             "",
         ]
     if figures:
@@ -223,6 +224,14 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
         lines += [f"![{f}]({f})" for f in figures]
         lines += [""]
     return "\n".join(lines)
+
+
+def _hysteresis(gate: Mapping[str, Any], key: str) -> str:
+    """'5 frames', or '0.5 s (in scan periods, at least 2 frames)' when given in seconds."""
+    seconds = gate.get(key + "_s") or 0.0
+    if seconds > 0:
+        return f"{seconds:g} s (in scan periods, at least {gate.get('min_frames')} frames)"
+    return f"{gate.get(key)} frames"
 
 
 def _reachability_section(summary: Mapping[str, Any], tiles: Sequence[str]) -> list[str]:
