@@ -73,6 +73,7 @@ __all__ = [
     "report_lines",
     "roc_curve",
     "summarise",
+    "tracking",
     "write_figures",
 ]
 
@@ -413,6 +414,26 @@ def auroc(scores: np.ndarray, positive: np.ndarray) -> float:
 # ------------------------------------------------------------------------------ summary
 
 
+def _ranks(x: np.ndarray) -> np.ndarray:
+    order = np.argsort(x, kind="stable")
+    _, first, cnt = np.unique(x[order], return_index=True, return_counts=True)
+    r = np.empty(x.size)
+    r[order] = np.repeat(first + (cnt - 1) / 2.0, cnt)
+    return r
+
+
+def tracking(scores: np.ndarray, share: np.ndarray) -> float | None:
+    """Spearman rank correlation between -score and the corrupted share over scans (1: the
+    score orders scans exactly by how much of them is corrupted); None if either is constant.
+    NaN scores count as 1."""
+    s = np.where(np.isfinite(scores), scores, 1.0)
+    if s.size < 3 or np.ptp(s) == 0 or np.ptp(share) == 0:
+        return None
+    a, b = _ranks(-s), _ranks(np.asarray(share, dtype=np.float64))
+    a, b = a - a.mean(), b - b.mean()
+    return float((a * b).sum() / math.sqrt((a * a).sum() * (b * b).sum()))
+
+
 def _ratio(a: int, b: int) -> float | None:
     return None if b == 0 else a / b
 
@@ -466,6 +487,8 @@ def summarise(runs: Sequence[RunDetection]) -> dict[str, Any]:
                     cz[f"{d}/{cname}/{reg}"] = {"caught": caught, "total": total,
                                                 "recall": _ratio(caught, total)}
         doc["cause_recall"] = cz
+        doc["tracking"] = {k: tracking(np.concatenate([r.scores[k] for r in rds]), share)
+                           for k in SCORES}
         if cond != "clean" and clean:
             au: dict[str, Any] = {}
             for k in SCORES:
@@ -559,6 +582,13 @@ def report_lines(doc: Mapping[str, Any] | None, figures: Sequence[str] = ()) -> 
             rows.append([_SCORE_TEXT.get(k, k)]
                         + [_f(conds[c].get("auroc", {}).get(k)) for c in fail])
         lines += ["### Scan level: AUROC for \"scan has >= 5 % corrupted beams\"", ""]
+        lines += [*_table(["score", *fail], rows), ""]
+        rows = [[_SCORE_TEXT.get(k, k)]
+                + [_f(conds[c].get("tracking", {}).get(k), 2) for c in fail] for k in doc["scores"]]
+        lines += ["Within each failure condition every scan is corrupted (the obstacle is always "
+                  "in view), so the AUROC separates conditions. Whether a score follows *how "
+                  "much* of a scan is corrupted: Spearman correlation of -score with the "
+                  "corrupted share over the condition's scans (1 = same order):", ""]
         lines += [*_table(["score", *fail], rows), ""]
         best = [f"{c}: {conds[c]['best_new_score']['score']} "
                 f"{conds[c]['best_new_score']['auroc']:.3f}"

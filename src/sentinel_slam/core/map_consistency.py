@@ -264,7 +264,8 @@ def cast_segments(
     again = first + 2.0 * math.pi / rate                      # a sweep past 2 pi
     cuts = np.concatenate([first, again])
     cuts = np.ceil(cuts[(cuts > 0.0) & (cuts < n)]).astype(np.intp)
-    bounds = np.unique(np.concatenate([[0], cuts, [n]]))
+    bounds = np.sort(np.concatenate([[0], cuts, [n]]))
+    bounds = bounds[np.concatenate([[True], bounds[1:] != bounds[:-1]])]
     lo, hi = bounds[:-1], bounds[1:]
     mid = (lo + hi - 1) // 2
     _, vis = _cast_rays(cos_b[mid], sin_b[mid], seg_laser, mid * sx, mid * sy)
@@ -344,6 +345,9 @@ class MapConsistency:
         length = np.maximum(np.hypot(e[:, 0], e[:, 1]), 1e-12)
         self._nx, self._ny = -e[:, 1] / length, e[:, 0] / length
         self._c = self._nx * seg[:, 0] + self._ny * seg[:, 1]
+        # rows nx, ny, c, known; the extra last column answers index -1 (outside the grid)
+        self._table = np.vstack([np.append(self._nx, 0.0), np.append(self._ny, 0.0),
+                                 np.append(self._c, 0.0), np.append(np.ones(seg.shape[0]), 0.0)])
 
     def reset(self) -> None:
         self.correction = np.zeros(3)
@@ -484,6 +488,7 @@ class MapConsistency:
         prior = np.array([mp.pose_sigma_xy_m, mp.pose_sigma_xy_m, mp.pose_sigma_yaw_rad])
         p_inv = 1.0 / (prior * prior)
         grid = self.map.nearest_grid()
+        table = self._table
         x, y, yaw = pose
         x_est, y_est, yaw_est = x - self.correction[0], y - self.correction[1], \
             yaw - self.correction[2]
@@ -493,12 +498,10 @@ class MapConsistency:
             dxw = c * qx - s * qy                               # R q (map frame offsets)
             dyw = s * qx + c * qy
             px, py = x + dxw, y + dyw
-            sid = grid.lookup(px, py)
-            ok = sid >= 0
-            sidc = np.where(ok, sid, 0)
-            nx, ny = self._nx[sidc], self._ny[sidc]
-            e = nx * px + ny * py - self._c[sidc]
-            inl = ok & (e * e < gate2)
+            sid = grid.lookup(px, py)                           # -1 outside: table's last row
+            nx, ny, cc, ok = table[:, sid]
+            e = nx * px + ny * py - cc
+            inl = (e * e < gate2) & (ok > 0.0)
             n_in = int(np.count_nonzero(inl))
             if n_in < _MIN_INLIERS:
                 return None, n_in
