@@ -17,6 +17,9 @@ from .engine import Engine, EngineCounters
 from .fusion import fuse
 from .gate import Gate, adapt_ranges
 from .geometric import GeoResult, scan_problem, score_geometric
+from .map_consistency import LaserMotion, MapConsistency, MapResult, SegmentMap
+from .mask import Detector, masked_ranges
+from .sector import SectorResult, score_sectors
 from .watchdog import Watchdog
 
 __all__ = [
@@ -24,18 +27,26 @@ __all__ = [
     "Comparison",
     "CrossModalScorer",
     "CrossResult",
+    "Detector",
     "Engine",
     "EngineCounters",
     "Gate",
     "GeoResult",
+    "LaserMotion",
+    "MapConsistency",
+    "MapResult",
+    "SectorResult",
+    "SegmentMap",
     "Watchdog",
     "adapt_ranges",
     "camera_problem",
     "depth_problem",
     "fuse",
+    "masked_ranges",
     "scan_problem",
     "score_batch",
     "score_cross_modal",
     "score_geometric",
+    "score_sectors",
     "window_median",
 ]
