@@ -118,7 +118,8 @@ def _shift(a: np.ndarray, k: int, wrap: bool, fill: float) -> np.ndarray:
     if k == 0:
         return a
     if wrap:
-        return np.roll(a, -k)
+        k %= a.shape[0]
+        return np.concatenate([a[k:], a[:k]])  # np.roll(a, -k), without its overhead
     out = np.full_like(a, fill)
     n = a.shape[0]
     if abs(k) < n:
