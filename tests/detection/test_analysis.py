@@ -44,9 +44,11 @@ def test_auroc_is_the_pairwise_probability(seed):
     s[rng.random(80) < 0.1] = np.nan
     pos = rng.random(80) < 0.4
     assert D.auroc(s, pos) == pytest.approx(auroc_pairs(s, pos))
-    fpr, tpr, thr = D.roc_curve(s, pos)
-    assert fpr[0] == tpr[0] == 0.0 and fpr[-1] == tpr[-1] == 1.0
-    assert np.all(np.diff(fpr) >= 0) and np.all(np.diff(tpr) >= 0)
+    fpr, tpr, _thr = D.roc_curve(s, pos)
+    assert fpr[0] == tpr[0] == 0.0
+    assert fpr[-1] == tpr[-1] == 1.0
+    assert np.all(np.diff(fpr) >= 0)
+    assert np.all(np.diff(tpr) >= 0)
     area = float(np.sum(np.diff(fpr) * (tpr[1:] + tpr[:-1]) / 2))
     assert area == pytest.approx(D.auroc(s, pos))
     assert np.isnan(D.auroc(s, np.zeros(80, bool)))
@@ -58,12 +60,14 @@ def test_labels_follow_the_ray_bookkeeping(runs):
     assert np.array_equal(clean.dropped, ~clean.returned)  # every beam sees a wall
     mirror = D.beam_labels(runs["mirror"])
     folded = mirror.returned & (runs["mirror"].beam_events == BeamEvent.SPECULAR)
-    assert folded.sum() > 1000 and mirror.wrong[folded].mean() > 0.99
+    assert folded.sum() > 1000
+    assert mirror.wrong[folded].mean() > 0.99
     assert np.all(mirror.cause[mirror.wrong & folded] == D.CAUSES.index("folded"))
     diffuse = mirror.returned & (runs["mirror"].beam_events == BeamEvent.DIFFUSE)
     assert mirror.wrong[diffuse].mean() < 0.001
     share = mirror.corrupted_share
-    assert share.shape == (len(runs["mirror"].scans),) and np.all(share >= 0.05)
+    assert share.shape == (len(runs["mirror"].scans),)
+    assert np.all(share >= 0.05)
     assert 0.15 < mirror.fov.mean() < 0.3              # 87 deg of 360
 
 
@@ -75,7 +79,7 @@ def test_reference_map_is_the_clean_walls_the_lidar_sees(runs):
 
 def test_localised_poses_have_the_stated_error(runs):
     run = runs["clean"]
-    st, x, y, yaw, v, w = D.localised_poses(run, seed=3)
+    st, x, y, _yaw, _v, _w = D.localised_poses(run, seed=3)
     gt = run.ground_truth
     assert np.array_equal(st, gt.stamp_ns)
     ex = np.concatenate([x - gt.x, y - gt.y])
@@ -90,8 +94,10 @@ def test_short_runs_end_to_end(detections):
     cl, mi = doc["conditions"]["clean"], doc["conditions"]["mirror"]
     assert cl["mask_removed_share"] < 0.01
     pr = mi["beam_pr"]["mask/fov"]
-    assert pr["precision"] >= 0.9 and pr["recall"] >= 0.9
-    assert mi["auroc"]["map"] > 0.95 and mi["auroc"]["sector"] > 0.95
+    assert pr["precision"] >= 0.9
+    assert pr["recall"] >= 0.9
+    assert mi["auroc"]["map"] > 0.95
+    assert mi["auroc"]["sector"] > 0.95
     for k in D.SCORES:
         assert k in mi["auroc"]
     assert "mask_fov/mirror" in doc["targets"]
@@ -104,5 +110,7 @@ def test_report_section_and_figures(detections, tmp_path):
     for f in figs:
         assert (tmp_path / f).stat().st_size > 1000
     text = "\n".join(D.report_lines(doc, figs))
-    assert "AUROC" in text and "mirror" in text and "figures/detection_roc.png" in text
+    assert "AUROC" in text
+    assert "mirror" in text
+    assert "figures/detection_roc.png" in text
     assert D.report_lines(None) == []

@@ -64,10 +64,14 @@ def test_detection_leaves_every_paper_output_bit_identical(mirror_run):
         for f in _PAPER_FIELDS:
             assert getattr(a, f) == getattr(b, f), f
         assert a.adapted.tobytes() == b.adapted.tobytes()
-        assert a.mask is None and a.detection is None
-        assert b.mask is not None and b.mask.shape == b.scan.ranges.shape
+        assert a.mask is None
+        assert a.detection is None
+        assert b.mask is not None
+        assert b.mask.shape == b.scan.ranges.shape
     d = withdet[-1].detection
-    assert 0.0 <= d.sector <= 1.0 and 0.0 <= d.map <= 1.0 and d.reason in ("",)
+    assert 0.0 <= d.sector <= 1.0
+    assert 0.0 <= d.map <= 1.0
+    assert d.reason in ("",)
     # the mirror is in view of the camera and of the map: both find ghosts
     assert sum(v.detection.n_ghost for v in withdet) > 1000
     assert sum(v.detection.n_cross_disagree for v in withdet) > 50
@@ -96,7 +100,8 @@ def test_gate_mode_mask_publishes_only_the_masked_beams_as_inf(mirror_run):
     for v in vs:
         assert v.gate is not GateState.REJECT
         r, a, m = v.scan.ranges, v.adapted, v.mask
-        assert a.dtype == r.dtype and a.shape == r.shape
+        assert a.dtype == r.dtype
+        assert a.shape == r.shape
         assert np.all(np.isposinf(a[m]))
         assert a[~m].tobytes() == r[~m].tobytes()          # the rest bit-identical
         n_masked += int(m.sum())
@@ -124,7 +129,9 @@ def test_masked_ranges_keeps_nan_payloads_and_returns_the_input_when_empty():
     r.view(np.uint32)[1] = 0x7FC00ABC
     assert masked_ranges(r, np.zeros(4, bool)) is r
     out = masked_ranges(r, np.array([False, False, True, False]))
-    assert out.view(np.uint32)[1] == 0x7FC00ABC and np.isposinf(out[2]) and out[3] == 3.0
+    assert out.view(np.uint32)[1] == 0x7FC00ABC
+    assert np.isposinf(out[2])
+    assert out[3] == 3.0
 
 
 def test_hold_shifts_by_the_yaw_change_and_expires():
@@ -158,7 +165,9 @@ def test_parallax_zone_width_follows_baseline_and_ranges():
     zone = parallax_zone(r, valid, 0.3, (0.1, 0.0), 0.0, -math.pi, inc)
     b = abs(0.1 * math.sin(th[300]))
     w = math.ceil(b * (1 / 0.5 - 1 / 2.0) / inc) + 1
-    assert zone[300 - w:300 + w].all() and not zone[300 - w - 2] and not zone[350]
+    assert zone[300 - w:300 + w].all()
+    assert not zone[300 - w - 2]
+    assert not zone[350]
     assert not parallax_zone(r, valid, 0.3, (0.0, 0.0), 0.0, -math.pi, inc)[290]
 
 
@@ -166,7 +175,8 @@ def test_detector_reasons_without_map_or_pose(det_params):
     eng = Engine(det_params)
     scan, _ = room_scan(1.0, 1.0, 0.0)
     v = eng.feed_scan(scan)[-1]
-    assert math.isnan(v.detection.map) and "no map" in v.detection.reason
+    assert math.isnan(v.detection.map)
+    assert "no map" in v.detection.reason
     assert not v.mask.any()
     from sentinel_slam.core.map_consistency import SegmentMap
 
@@ -176,19 +186,21 @@ def test_detector_reasons_without_map_or_pose(det_params):
     assert "no pose" in v.detection.reason
     eng.feed_pose(Pose2D(1.0, 1.0, 0.0, 150_000_000))
     v = eng.feed_scan(room_scan(1.0, 1.0, 0.0, stamp_ns=200_000_000)[0])[-1]
-    assert v.detection.map == 1.0 and v.detection.reason == "no per-beam cross"
+    assert v.detection.map == 1.0
+    assert v.detection.reason == "no per-beam cross"
     v = eng.feed_scan(room_scan(1.0, 1.0, 0.0, stamp_ns=900_000_000)[0])[-1]
     assert "no pose" in v.detection.reason          # the pose is 0.75 s old
 
 
 def test_mask_mode_needs_detection(tmp_path, capsys):
-    with pytest.raises(ParameterError, match="gate.mode"):
+    with pytest.raises(ParameterError, match=r"gate\.mode"):
         Params().with_values({"gate.mode": "mask"})
     f = tmp_path / "p.yaml"
     f.write_text(yaml.safe_dump({"sentinel": {"ros__parameters": {"gate": {"mode": "mask"}}}}))
     assert main(["params", "--check", str(f)]) == 2
     err = capsys.readouterr().err
-    assert "gate.mode" in err and err.count("\n") == 1
+    assert "gate.mode" in err
+    assert err.count("\n") == 1
     f.write_text(yaml.safe_dump({"sentinel": {"ros__parameters": {
         "detection": {"enabled": True, "sector": {"statistic": "median"}}}}}))
     assert main(["params", "--check", str(f)]) == 2

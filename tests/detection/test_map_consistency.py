@@ -86,7 +86,8 @@ def test_segment_map_drops_degenerate_segments_and_lists_crossings():
 def test_nearest_grid_names_the_nearest_wall():
     m = SegmentMap(ROOM)
     g = m.nearest_grid()
-    assert isinstance(g, NearestGrid) and m.nearest_grid() is g
+    assert isinstance(g, NearestGrid)
+    assert m.nearest_grid() is g
     rng = np.random.default_rng(8)
     x, y = rng.uniform(-0.5, 4.5, 400), rng.uniform(-0.5, 3.5, 400)
     ids = g.lookup(x, y)
@@ -104,13 +105,15 @@ def test_a_perfect_scan_is_consistent(det_params, room):
     scan, _ = room_scan(1.0, 1.2, 0.4, noise=0.01, rng=np.random.default_rng(9))
     res = _check(mc, scan, LaserMotion(1.0, 1.2, 0.4))
     assert res.reason == ""
-    assert not res.inconsistent.any() and not res.behind.any() and not res.missing.any()
+    assert not res.inconsistent.any()
+    assert not res.behind.any()
+    assert not res.missing.any()
     assert ghost_score(ghost_flags(res)) == 1.0
 
 
 def test_ghosts_short_returns_and_holes(det_params, room):
     mc = MapConsistency(det_params.detection, room)
-    scan, t = room_scan(1.0, 1.2, 0.4, noise=0.01, rng=np.random.default_rng(10))
+    scan, _t = room_scan(1.0, 1.2, 0.4, noise=0.01, rng=np.random.default_rng(10))
     r = scan.ranges.copy()
     ghosts = np.arange(300, 330)
     short = np.arange(500, 510)
@@ -136,7 +139,8 @@ def test_pose_error_of_centimetres_is_refined_away(det_params, room, err):
         res = _check(mc, scan, LaserMotion(1.4 + err[0], 0.8 + err[1], -0.7 + err[2]))
         assert not res.inconsistent.any(), k
     x, y, yaw = res.pose
-    assert math.hypot(x - 1.4, y - 0.8) < 0.003 and abs(yaw + 0.7) < math.radians(0.1)
+    assert math.hypot(x - 1.4, y - 0.8) < 0.003
+    assert abs(yaw + 0.7) < math.radians(0.1)
 
 
 def test_without_refinement_the_same_error_floods_the_flags(det_params, room):
@@ -174,7 +178,8 @@ def test_unusable_inputs_give_a_reason_not_an_exception(det_params, room):
     assert _check(empty, scan, LaserMotion(1.0, 1.0, 0.0)).reason == "empty map"
     mc = MapConsistency(det_params.detection, room)
     res = _check(mc, scan, LaserMotion(math.nan, 1.0, 0.0))
-    assert res.reason == "bad pose" and not res.inconsistent.any()
+    assert res.reason == "bad pose"
+    assert not res.inconsistent.any()
     # far outside the map: nothing matches, every return is a phantom, no exception
     res = _check(mc, scan, LaserMotion(50.0, 50.0, 0.0))
     assert res.reason == "few map matches"

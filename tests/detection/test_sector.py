@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -86,7 +87,7 @@ def test_sector_scores_match_a_loop_reference(det_params):
                               d.range_sigma_m, d.range_sigma_rel, d.min_error_m)
     bounds = sector_bounds(r.size, d.sector.sectors)
     ref = [np.mean([valid[i] and not bad[i] for i in range(a, b)])
-           for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+           for a, b in itertools.pairwise(bounds)]
     np.testing.assert_allclose(res.sectors, ref)
     assert res.score == min(ref)
     worst = int(np.argmin(res.sectors))
@@ -101,7 +102,8 @@ def test_unequal_sectors_and_geometric_statistic(det_params):
     res = score_sectors(r, valid_of(scan), scan.angle_increment, (0.05, 12.0), p.detection,
                         p.geometric)
     b = sector_bounds(r.size, 7)
-    assert res.sectors.shape == (7,) and np.diff(b).min() < np.diff(b).max()
+    assert res.sectors.shape == (7,)
+    assert np.diff(b).min() < np.diff(b).max()
     for k in range(7):
         ref = geometric_rows(r[None, b[k]:b[k + 1]], 0.05, 12.0, 0.6, 2.0)[0][0]
         assert res.sectors[k] == ref

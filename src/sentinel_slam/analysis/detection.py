@@ -675,8 +675,10 @@ def plot_beam_pr(ax, doc: Mapping[str, Any], region: str = "fov"):
     x = np.arange(len(conds))
     for j, d in enumerate(dets):
         pr = [doc["conditions"][c]["beam_pr"][f"{d}/{region}"] for c in conds]
-        prec = [p["precision"] if p["precision"] is not None else 0.0 for p in pr]
-        rec = [p["recall"] if p["recall"] is not None else 0.0 for p in pr]
+        # nothing to find (clean): neither is defined, nothing is drawn
+        prec = [np.nan if p["precision"] is None or p["tp"] + p["fn"] == 0 else p["precision"]
+                for p in pr]
+        rec = [np.nan if p["recall"] is None else p["recall"] for p in pr]
         ax.bar(x + j * width - 0.4 + width / 2, rec, width * 0.9, label=f"{d} recall")
         ax.scatter(x + j * width - 0.4 + width / 2, prec, marker="_", color="k", s=60,
                    label="precision" if j == 0 else None, zorder=3)
