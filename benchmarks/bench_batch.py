@@ -14,7 +14,9 @@ runs), then scores the whole set:
 3. `run_batch` on a LocalCluster of 1 worker, then of 2 workers (fresh output directory each; the
    cluster start-up is reported apart from the scoring phase).
 
-`os.sync()` before each timed run, so one run's dirty pages do not slow the next.
+`os.sync()` before each timed run, so one run's dirty pages do not slow the next. Each
+configuration runs `--repeat` times and the best (shortest) run is reported: on a machine shared
+with other work, the best run is the one least disturbed.
 
 Reported: scans/s of each, the 2-worker speed-up over 1 worker, and the engine's overhead per
 bag for 1 worker: the scoring phase's wall time not spent inside `score_bag` (measured in the
@@ -30,7 +32,6 @@ import argparse
 import math
 import os
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -118,7 +119,8 @@ def main() -> int:
     ap.add_argument("--cli", action="store_true", help="also time a subprocess CLI loop")
     ap.add_argument("--workdir", type=Path, default=None)
     ap.add_argument("--keep", action="store_true", help="keep the work directory")
-    ap.add_argument("--repeat", type=int, default=1, help="repeats (medians are reported)")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="repeats; the best (shortest) run of each configuration is reported")
     args = ap.parse_args()
 
     work = args.workdir or Path(tempfile.mkdtemp(prefix="bench_batch."))
@@ -152,7 +154,7 @@ def main() -> int:
                 scans += res.scans
             seq_times.append(time.perf_counter() - t)
             print(f"  loop of score_bag, repeat {rep + 1}: {seq_times[-1]:.2f} s")
-        t_seq = statistics.median(seq_times)
+        t_seq = min(seq_times)
         rows.append(("loop of score_bag (in process)", t_seq, scans))
 
         # 2. Subprocess loop of the CLI.
@@ -187,14 +189,13 @@ def main() -> int:
                     runs.append(res)
                     print(f"  {n} worker(s), repeat {rep + 1}: scoring phase {res.seconds:.2f} s, "
                           f"inside score_bag {res.score_seconds:.2f} s")
-            runs.sort(key=lambda r: r.seconds)
-            batch[n] = runs[(len(runs) - 1) // 2]
+            batch[n] = min(runs, key=lambda r: r.seconds)
             rows.append((f"sentinel batch, {n} worker{'s' if n > 1 else ''} (scoring phase)",
                          batch[n].seconds, batch[n].scans))
             print(f"  {n} worker(s): cluster start-up + worker warm-up {t_up:.2f} s")
 
         print()
-        med = f", median of {args.repeat}" if args.repeat > 1 else ""
+        med = f", best of {args.repeat}" if args.repeat > 1 else ""
         print(f"| configuration | wall (s{med}) | scans/s |")
         print("|---|---|---|")
         for name, secs, n_scans in rows:

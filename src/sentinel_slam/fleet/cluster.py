@@ -67,14 +67,19 @@ def open_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     n = default_workers() if workers is None else workers
     if n < 1:
         raise ConfigError(f"--workers must be at least 1, got {n}")
-    cluster = distributed.LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        # A free port, not 8787: several batches (or other Dask users) may share a machine.
-        dashboard_address="127.0.0.1:0",
-        silence_logs=logging.ERROR,
-    )
+    import dask
+
+    # The workers' statistical profiler samples the scoring thread every 10 ms; nobody reads
+    # those profiles here, and scoring is CPU-bound Python.
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = distributed.LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            # A free port, not 8787: several batches (or other Dask users) may share a machine.
+            dashboard_address="127.0.0.1:0",
+            silence_logs=logging.ERROR,
+        )
     try:
         client = distributed.Client(cluster)
         try:
