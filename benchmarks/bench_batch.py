@@ -9,14 +9,16 @@ runs), then scores the whole set:
 
 1. sequentially in this process: a loop of `score_bag` (what `sentinel score` calls), adapted
    bag + CSV per bag, no Dask;
-2. optionally (`--cli`) sequentially as subprocesses of the `sentinel score` CLI (adds a Python
-   start-up and imports per bag);
-3. `run_batch` on a LocalCluster of 1 worker, then of 2 workers (fresh output directory each; the
-   cluster start-up is reported apart from the scoring phase).
+2. `run_batch` on a LocalCluster of 1 worker and on one of 2 workers (a fresh output directory
+   each time; the cluster start-up is reported apart from the scoring phase);
+3. optionally (`--cli`), once, sequentially as subprocesses of the `sentinel score` CLI (adds a
+   Python start-up and imports per bag).
 
-`os.sync()` before each timed run, so one run's dirty pages do not slow the next. Each
-configuration runs `--repeat` times and the best (shortest) run is reported: on a machine shared
-with other work, the best run is the one least disturbed.
+The configurations 1 and 2 take turns in each of `--repeat` rounds.
+
+`os.sync()` before each timed run, so one run's dirty pages do not slow the next. The best
+(shortest) run of each configuration is reported: on a machine shared with other work, the best
+run is the one least disturbed.
 
 Reported: scans/s of each, the 2-worker speed-up over 1 worker, and the engine's overhead per
 bag for 1 worker: the scoring phase's wall time not spent inside `score_bag` (measured in the
@@ -29,6 +31,7 @@ only meaningful when the load is well under 1.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import shutil
@@ -140,24 +143,53 @@ def main() -> int:
         params = Params()
         rows = []
 
-        # 1. In-process loop of score_bag.
-        seq_times = []
-        for rep in range(args.repeat):
+        def loop() -> tuple[float, int]:
             seq = work / "seq"
             shutil.rmtree(seq, ignore_errors=True)
             seq.mkdir()
             os.sync()  # the previous run's dirty pages must not slow this one
             t = time.perf_counter()
-            scans = 0
+            n_scans = 0
             for b in bags:
                 res = score_bag(b, seq / b.name, params, csv_path=seq / f"{b.name}.csv")
-                scans += res.scans
-            seq_times.append(time.perf_counter() - t)
-            print(f"  loop of score_bag, repeat {rep + 1}: {seq_times[-1]:.2f} s")
+                n_scans += res.scans
+            return time.perf_counter() - t, n_scans
+
+        # The configurations take turns in every repeat, so a slow moment of the shared machine
+        # does not fall on one of them only. Both clusters stay up (idle) throughout.
+        with contextlib.ExitStack() as stack:
+            clients, t_up = {}, {}
+            for n in (1, 2):
+                t = time.perf_counter()
+                clients[n] = stack.enter_context(open_client(workers=n))
+                t_up[n] = time.perf_counter() - t
+            seq_times: list[float] = []
+            runs: dict[int, list] = {1: [], 2: []}
+            for rep in range(args.repeat):
+                t_loop, scans = loop()
+                seq_times.append(t_loop)
+                line = [f"  repeat {rep + 1}: loop of score_bag {t_loop:.2f} s"]
+                for n in (1, 2):
+                    out = work / f"batch{n}"
+                    shutil.rmtree(out, ignore_errors=True)
+                    os.sync()
+                    res = run_batch([str(bags_dir)], out, params, client=clients[n],
+                                    progress=False, figures=False)
+                    assert res.scored == len(bags), res.failed
+                    runs[n].append(res)
+                    line.append(f"{n} worker(s) {res.seconds:.2f} s (inside score_bag "
+                                f"{res.score_seconds:.2f} s)")
+                print("; ".join(line), flush=True)
+        for n in (1, 2):
+            print(f"  {n} worker(s): cluster start-up + worker warm-up {t_up[n]:.2f} s")
         t_seq = min(seq_times)
         rows.append(("loop of score_bag (in process)", t_seq, scans))
+        batch = {n: min(runs[n], key=lambda r: r.seconds) for n in (1, 2)}
+        for n in (1, 2):
+            rows.append((f"sentinel batch, {n} worker{'s' if n > 1 else ''} (scoring phase)",
+                         batch[n].seconds, batch[n].scans))
 
-        # 2. Subprocess loop of the CLI.
+        # A subprocess loop of the CLI, once (it adds a start-up per bag).
         if args.cli:
             cli = work / "cli"
             shutil.rmtree(cli, ignore_errors=True)
@@ -169,30 +201,8 @@ def main() -> int:
                 subprocess.run([str(exe), "score", str(b), "--out", str(cli / b.name), "--csv",
                                 str(cli / f"{b.name}.csv"), "--quiet", "--no-progress"],
                                check=True)
-            rows.append(("loop of `sentinel score` (subprocesses)", time.perf_counter() - t,
-                         scans))
-
-        # 3. Dask, 1 and 2 workers; one cluster per worker count, a fresh DIR per repeat.
-        batch = {}
-        for n in (1, 2):
-            t = time.perf_counter()
-            with open_client(workers=n) as client:
-                t_up = time.perf_counter() - t
-                runs = []
-                for rep in range(args.repeat):
-                    out = work / f"batch{n}"
-                    shutil.rmtree(out, ignore_errors=True)
-                    os.sync()
-                    res = run_batch([str(bags_dir)], out, params, client=client,
-                                    progress=False, figures=False)
-                    assert res.scored == len(bags), res.failed
-                    runs.append(res)
-                    print(f"  {n} worker(s), repeat {rep + 1}: scoring phase {res.seconds:.2f} s, "
-                          f"inside score_bag {res.score_seconds:.2f} s")
-            batch[n] = min(runs, key=lambda r: r.seconds)
-            rows.append((f"sentinel batch, {n} worker{'s' if n > 1 else ''} (scoring phase)",
-                         batch[n].seconds, batch[n].scans))
-            print(f"  {n} worker(s): cluster start-up + worker warm-up {t_up:.2f} s")
+            rows.insert(1, ("loop of `sentinel score` (subprocesses, once)",
+                            time.perf_counter() - t, scans))
 
         print()
         med = f", best of {args.repeat}" if args.repeat > 1 else ""
@@ -212,7 +222,7 @@ def main() -> int:
               f"{1000 * scoring:.0f} ms of scoring = {100 * per_bag / scoring:.1f}% "
               f"(target < 5%); of which worker bookkeeping {1000 * bookkeeping:.0f} ms, "
               f"scheduling / serialisation / idle {1000 * (per_bag - bookkeeping):.0f} ms")
-        print(f"1 worker vs the in-process loop (different moments, load-sensitive): "
+        print(f"1 worker vs the in-process loop (best runs): "
               f"{100 * (one.seconds - t_seq) / t_seq:+.1f}%")
         print(f"load average after (1/5/15 min): {load()}")
     finally:

@@ -78,7 +78,9 @@ def open_client(scheduler: str | None = None, workers: int | None = None) -> Ite
             processes=True,
             # A free port, not 8787: several batches (or other Dask users) may share a machine.
             dashboard_address="127.0.0.1:0",
-            silence_logs=logging.ERROR,
+            # Dask logs its own shutdown races (heartbeats to a closing scheduler) at ERROR;
+            # a bag's failures reach the user through its error record instead.
+            silence_logs=logging.CRITICAL,
         )
     try:
         client = distributed.Client(cluster)
