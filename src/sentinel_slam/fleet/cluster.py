@@ -69,9 +69,18 @@ def open_client(scheduler: str | None = None, workers: int | None = None) -> Ite
         raise ConfigError(f"--workers must be at least 1, got {n}")
     import dask
 
-    # The workers' statistical profiler samples the scoring thread every 10 ms; nobody reads
-    # those profiles here, and scoring is CPU-bound Python.
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
+    local_config = {
+        # The workers' statistical profiler samples the scoring thread every 10 ms; nobody
+        # reads those profiles here, and scoring is CPU-bound Python.
+        "distributed.worker.profile.enabled": False,
+        # Dask starts workers with MALLOC_TRIM_THRESHOLD_=65536, which also freezes glibc's
+        # mmap threshold at 128 KiB: every depth image (814 KB) and its temporaries is then
+        # mmap'ed and unmapped, 5x the page faults of a plain process (measured: +0.5-1 s of
+        # system time per minute of 848x480 depth). Scoring streams in ~100 MB, so glibc's
+        # default (dynamic) behaviour is what we want; a value set in the environment wins.
+        "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    }
+    with dask.config.set(local_config):
         cluster = distributed.LocalCluster(
             n_workers=n,
             threads_per_worker=1,
