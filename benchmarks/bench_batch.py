@@ -213,15 +213,19 @@ def main() -> int:
         one, two = batch[1], batch[2]
         print()
         print(f"2 workers / 1 worker speed-up: {one.seconds / two.seconds:.2f}x (target >= 1.7x)")
-        # The engine's own cost, measured inside the same run (robust to the machine's load):
-        # scoring-phase wall time not spent inside score_bag, per bag.
-        per_bag = (one.seconds - one.score_seconds) / len(bags)
-        scoring = one.score_seconds / len(bags)
-        bookkeeping = (one.worker_seconds - one.score_seconds) / len(bags)
-        print(f"engine overhead per bag, 1 worker: {1000 * per_bag:.0f} ms over "
-              f"{1000 * scoring:.0f} ms of scoring = {100 * per_bag / scoring:.1f}% "
-              f"(target < 5%); of which worker bookkeeping {1000 * bookkeeping:.0f} ms, "
-              f"scheduling / serialisation / idle {1000 * (per_bag - bookkeeping):.0f} ms")
+        # The engine's own cost, measured inside each run (robust to the machine's load): the
+        # scoring phase's wall time not spent inside score_bag, per bag; median over the repeats.
+        def median(xs: list[float]) -> float:
+            return sorted(xs)[(len(xs) - 1) // 2]
+
+        per_bag = median([(r.seconds - r.score_seconds) / len(bags) for r in runs[1]])
+        scoring = median([r.score_seconds / len(bags) for r in runs[1]])
+        bookkeeping = median([(r.worker_seconds - r.score_seconds) / len(bags) for r in runs[1]])
+        print(f"engine overhead per bag, 1 worker (median of {len(runs[1])}): "
+              f"{1000 * per_bag:.0f} ms over {1000 * scoring:.0f} ms of scoring = "
+              f"{100 * per_bag / scoring:.1f}% (target < 5%); of which worker bookkeeping "
+              f"{1000 * bookkeeping:.0f} ms, scheduling / serialisation / idle "
+              f"{1000 * (per_bag - bookkeeping):.0f} ms")
         print(f"1 worker vs the in-process loop (best runs): "
               f"{100 * (one.seconds - t_seq) / t_seq:+.1f}%")
         print(f"load average after (1/5/15 min): {load()}")
