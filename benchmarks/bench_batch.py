@@ -212,7 +212,10 @@ def main() -> int:
             print(f"| {name} | {secs:.2f} | {n_scans / secs:,.0f} |")
         one, two = batch[1], batch[2]
         print()
-        print(f"2 workers / 1 worker speed-up: {one.seconds / two.seconds:.2f}x (target >= 1.7x)")
+        ratios = sorted(a.seconds / b.seconds for a, b in zip(runs[1], runs[2], strict=True))
+        print(f"2 workers / 1 worker speed-up: {one.seconds / two.seconds:.2f}x best runs; per "
+              f"round median {ratios[(len(ratios) - 1) // 2]:.2f}x (range {ratios[0]:.2f}-"
+              f"{ratios[-1]:.2f}x) (target >= 1.7x)")
         # The engine's own cost, measured inside each run (robust to the machine's load): the
         # scoring phase's wall time not spent inside score_bag, per bag; median over the repeats.
         def median(xs: list[float]) -> float:
