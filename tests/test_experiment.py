@@ -131,7 +131,8 @@ def test_report_has_the_comparison(runs):
      (["--duration", "-1"], "--duration"),
      (["--params", "/nonexistent/params.yaml"], "params.yaml"),
      (["--depth-preset", "nope"], "unknown depth preset 'nope'"),
-     (["--depth-model", "nope"], "--depth-model")],
+     (["--depth-model", "nope"], "--depth-model"),
+     (["--detection-trials", "-1"], "--detection-trials")],
 )
 def test_bad_input_exit_2(tmp_path, capsys, extra, needle):
     out = tmp_path / "out"
@@ -219,3 +220,16 @@ def test_watchdog_ticks_are_placed_by_interpolated_ground_truth(monkeypatch):
     assert out.info["n_watchdog"] == int(wd.sum())
     # The gate sees the ticks as frames: a 1 s+ silence ends in REJECT.
     assert "reject" in set(t.gate[wd])
+
+
+def test_detection_runs_on_the_first_detection_trials():
+    from sentinel_slam.experiment import ExperimentConfig, plan
+
+    params = get_profile("paper")
+    tasks = plan(ExperimentConfig(conditions=("clean", "glass"), trials=4, corridor_trials=0,
+                                  detection_trials=2), params)
+    assert [(t.condition, t.trial) for t in tasks if t.detection] == [
+        ("clean", 0), ("clean", 1), ("glass", 0), ("glass", 1)]
+    every = plan(ExperimentConfig(conditions=("clean",), trials=4, corridor_trials=0,
+                                  detection_trials=None), params)
+    assert all(t.detection for t in every)

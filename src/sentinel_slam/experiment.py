@@ -70,6 +70,10 @@ class ExperimentConfig:
     # by side in the report (those equal to the experiment's own parameters are skipped).
     compare_profiles: tuple[str, ...] = ("paper", "deployment")
     detection: bool = True  # issue 9: in-scan detection scores per arena run (a second engine)
+    # The detectors cost about as much CPU as the simulation itself (the map check's ray cast),
+    # so by default they are evaluated on the first 3 trials of each condition (1,800 scans per
+    # condition), which keeps the full experiment inside its one-minute budget. None = all.
+    detection_trials: int | None = 3
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -83,6 +87,7 @@ class ExperimentConfig:
             "depth_model": self.depth_model,
             "compare_profiles": list(self.compare_profiles),
             "detection": self.detection,
+            "detection_trials": self.detection_trials,
         }
 
 
@@ -150,6 +155,10 @@ def _check_config(config: ExperimentConfig) -> None:
         raise InputError(f"--corridor-trials must be >= 0, got {config.corridor_trials}")
     for name in config.compare_profiles:
         get_profile(name)  # an unknown name is a ParameterError naming the known ones
+    if config.detection_trials is not None and config.detection_trials < 1:
+        raise InputError(
+            f"--detection-trials must be >= 0 (0 = all trials), got {config.detection_trials}"
+        )
     if config.duration_s is not None and not (
         math.isfinite(config.duration_s) and config.duration_s > 0
     ):
@@ -168,7 +177,9 @@ def plan(config: ExperimentConfig, params: Params, bag_dir: Path | None = None) 
                                  want_view=trial == 0, bag_path=bag,
                                  depth_preset=config.depth_preset,
                                  depth_model=config.depth_model, compare=compare,
-                                 detection=config.detection))
+                                 detection=config.detection and (
+                                     config.detection_trials is None
+                                     or trial < config.detection_trials)))
     for trial in range(config.corridor_trials):
         bag = None if bag_dir is None else str(bag_dir / f"{CORRIDOR}_{trial:02d}")
         tasks.append(RunTask(CORRIDOR, CORRIDOR, trial, config.seed, config.duration_s, params,

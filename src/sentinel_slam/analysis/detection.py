@@ -565,7 +565,9 @@ def report_lines(doc: Mapping[str, Any] | None, figures: Sequence[str] = ()) -> 
         "off the surface it should have come from (|r - t| max(cos(incidence), 1/3), t the "
         "opaque-world range), or returns where nothing is; a beam is *dropped* when nothing "
         "comes back from a measurable surface. A scan is corrupted when wrong + dropped beams "
-        f"reach {lab['scan_share']:.0%}. AUROC per failure condition: its scans together with "
+        f"reach {lab['scan_share']:.0%}. Runs evaluated per condition: "
+        + ", ".join(f"{c} {conds[c]['runs']}" for c in conds)
+        + ". AUROC per failure condition: its scans together with "
         "the clean runs' scans, a low score meaning corrupted (a score a scan lacks counts as "
         "1). Per-beam precision / recall: the mask's beams against the wrong returned beams "
         "(dropped beams carry no range to remove). Map and ghost scores use the clean walls the "

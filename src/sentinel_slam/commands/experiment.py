@@ -52,6 +52,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--evaluate", action="store_true",
                    help="also run the downstream evaluation (sentinel evaluate) on the same "
                    "runs into DIR/evaluation/ and append its section to the report")
+    p.add_argument("--detection-trials", type=int, default=3, metavar="N",
+                   help="evaluate the in-scan detectors on the first N trials of each condition "
+                        "(default 3; 0 = all trials)")
     p.add_argument("--no-detection", action="store_true",
                    help="skip the in-scan detection scores (issue 9; they add a second engine "
                    "per arena run)")
@@ -75,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
         depth_model=args.depth_model,
         compare_profiles=() if compare == ("none",) else compare,
         detection=not args.no_detection,
+        detection_trials=args.detection_trials or None,
     )
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
