@@ -72,6 +72,13 @@ OUTPUTS: dict[str, str] = {
 }
 
 
+# Full cyclic-GC passes are scheduled by the node loop (LiveNode.run): this gen2 threshold
+# never triggers one on its own; one pass every _FULL_GC_PERIOD_S keeps reference cycles
+# collected, the first after _WARMUP_FULL_GC_S of running.
+_NO_AUTO_FULL_GC = 1_000_000_000
+_FULL_GC_PERIOD_S = 5.0
+_WARMUP_FULL_GC_S = 3.0
+
 # A scan stamped this far ahead of the watchdog's wall-clock "now" is a clock jump, not a late
 # scan (transport jitter is milliseconds).
 _JUMP_TOLERANCE_NS = 250_000_000
@@ -545,6 +552,14 @@ class LiveNode:
         # keep it out of the cyclic collector's full passes, which would stall a scan.
         gc.collect()
         gc.freeze()
+        # Automatic full (gen2) passes fire whenever the allocator counts say so, which can be
+        # in the middle of a depth frame just ahead of a scan (20-35 ms measured, bench_live).
+        # Young generations stay automatic (sub-ms); full passes run here, just after a
+        # scan's outputs are written, when the next scan is a whole scan period away.
+        thresholds = gc.get_threshold()
+        gc.set_threshold(thresholds[0], thresholds[1], _NO_AUTO_FULL_GC)
+        next_full_gc = time.monotonic() + _WARMUP_FULL_GC_S
+        refreeze = True
         start = time.monotonic()
         next_status = start + period
         window = self.core.window_snapshot()
@@ -553,8 +568,20 @@ class LiveNode:
                 now = time.monotonic()
                 if duration_s is not None and now - start >= duration_s:
                     break
+                scans = self.core.stats.received["scan"]
                 self.step(0.05)
                 now = time.monotonic()
+                scanned = self.core.stats.received["scan"] != scans
+                if now >= next_full_gc and (scanned or now >= next_full_gc + _FULL_GC_PERIOD_S):
+                    # (without scans, e.g. no driver yet, a pass is due anyway a period later)
+                    gc.collect()
+                    if refreeze:
+                        # what survived the first scans (lazily built codecs, engine state)
+                        # is as long-lived as the start-up objects: freeze it too
+                        gc.freeze()
+                        refreeze = False
+                    now = time.monotonic()
+                    next_full_gc = now + _FULL_GC_PERIOD_S
                 if now >= next_status:
                     self.log(self.core.status_line(window, period))
                     window = self.core.window_snapshot()
@@ -563,6 +590,7 @@ class LiveNode:
             self.log(f"transport failure: {exc}")
             return 1
         finally:
+            gc.set_threshold(*thresholds)
             for sig, h in handlers.items():
                 signal.signal(sig, h)
             self.log("stopping: " + self.core.status_line())
