@@ -11,7 +11,7 @@ from ..errors import InputError
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     from ..evaluation.run import CONDITIONS
-    from ..evaluation.streams import DEFAULT_STREAMS
+    from ..evaluation.streams import DEFAULT_STREAMS, STREAMS
 
     p = sub.add_parser(
         "evaluate",
@@ -30,8 +30,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="seconds per run (default: the world's, 60 s)")
     p.add_argument("--streams", default=",".join(DEFAULT_STREAMS), metavar="LIST",
-                   help="input streams to compare (registered: raw, gated, odometry, "
-                   "beam_oracle, scan_oracle)")
+                   help=f"input streams to compare (registered: {', '.join(STREAMS)})")
     p.add_argument("--params", metavar="FILE", help="parameter file (default: the paper profile)")
     p.add_argument("--jobs", type=int, default=None, metavar="J",
                    help="worker processes (default: all cores); results do not depend on it")
