@@ -10,12 +10,13 @@ import contextlib
 import os
 import shutil
 import tempfile
+import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
 from .errors import InputError
 
-__all__ = ["atomic_dir", "atomic_file", "atomic_path", "check_output"]
+__all__ = ["atomic_dir", "atomic_file", "atomic_path", "check_output", "remove_path", "swap_into"]
 
 
 def check_output(path: str | Path, force: bool) -> Path:
@@ -29,7 +30,8 @@ def check_output(path: str | Path, force: bool) -> Path:
     return path
 
 
-def _remove(p: Path) -> None:
+def remove_path(p: Path) -> None:
+    """Remove a file, link or directory tree; a missing path is fine."""
     if p.is_dir() and not p.is_symlink():
         shutil.rmtree(p, ignore_errors=True)
     else:
@@ -38,16 +40,21 @@ def _remove(p: Path) -> None:
 
 
 def _replace(tmp: Path, final: Path, force: bool) -> None:
-    if final.exists():
-        if not force:
-            raise InputError(f"output exists: {final} (use --force to replace it)")
-        # Move the old output aside first so the swap is as close to atomic as a directory allows.
-        old = final.with_name(f".{final.name}.old-{os.getpid()}")
-        os.replace(final, old)
-        os.replace(tmp, final)
-        _remove(old)
+    if final.exists() and not force:
+        raise InputError(f"output exists: {final} (use --force to replace it)")
+    swap_into(tmp, final)
+
+
+def swap_into(src: Path, dst: Path) -> None:
+    """Move `src` to `dst`, replacing an existing `dst`. The old one is moved aside first so
+    the swap is as close to atomic as a directory allows."""
+    if dst.exists() or dst.is_symlink():
+        old = dst.with_name(f".{dst.name}.old-{uuid.uuid4().hex[:8]}")
+        os.replace(dst, old)
+        os.replace(src, dst)
+        remove_path(old)
     else:
-        os.replace(tmp, final)
+        os.replace(src, dst)
 
 
 @contextlib.contextmanager

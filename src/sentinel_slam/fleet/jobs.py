@@ -24,7 +24,6 @@ import hashlib
 import json
 import math
 import os
-import shutil
 import socket
 import time
 import uuid
@@ -34,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__
+from ..atomic import remove_path, swap_into
 from ..errors import BagError, SentinelError
 from ..params import Params, params_to_dict
 from .stats import bag_stats_from_csv
@@ -253,25 +253,6 @@ def _scorer() -> Callable[..., Any]:
     return score_bag
 
 
-def _remove(p: Path) -> None:
-    if p.is_dir() and not p.is_symlink():
-        shutil.rmtree(p, ignore_errors=True)
-    else:
-        with contextlib.suppress(FileNotFoundError):
-            p.unlink()
-
-
-def _install(src: Path, dst: Path) -> None:
-    """Move a finished output into place, replacing an older one."""
-    if dst.exists() or dst.is_symlink():
-        old = dst.with_name(f".{dst.name}.old-{uuid.uuid4().hex[:8]}")
-        os.replace(dst, old)
-        os.replace(src, dst)
-        _remove(old)
-    else:
-        os.replace(src, dst)
-
-
 def _result_summary(result: Any) -> dict[str, Any]:
     """The scorer's own summary (`ScoreResult.as_dict()`), kept in the manifest."""
     as_dict = getattr(result, "as_dict", None)
@@ -294,10 +275,10 @@ def run_job(job: BagJob) -> JobResult:
         out.mkdir(parents=True, exist_ok=True)
         # The old commit point goes first: from here until the new manifest, the bag is
         # incomplete whatever happens to this process.
-        _remove(out / MANIFEST)
-        _remove(out / ERROR)
+        remove_path(out / MANIFEST)
+        remove_path(out / ERROR)
         for stale in out.glob(".staging-*"):  # left by a killed worker (one job per bag runs)
-            _remove(stale)
+            remove_path(stale)
         fp = fingerprint(job.source)
         staging = out / f".staging-{uuid.uuid4().hex[:12]}"
         staging.mkdir()
@@ -319,10 +300,10 @@ def run_job(job: BagJob) -> JobResult:
         stats = bag_stats_from_csv(csv_tmp)
         outputs = {}
         for name in _required_outputs(job):
-            _install(staging / name, out / name)
+            swap_into(staging / name, out / name)
             outputs[name] = _output_size(out / name)
         if not job.adapted:
-            _remove(out / ADAPTED)  # a stale bag from an earlier full run is not ours any more
+            remove_path(out / ADAPTED)  # a stale bag from an earlier full run is not ours any more
         manifest = {
             "format": FORMAT,
             "name": job.name,
@@ -347,7 +328,7 @@ def run_job(job: BagJob) -> JobResult:
         kind = KIND_INPUT if isinstance(exc, SentinelError) else KIND_CRASH
         message = one_line(exc)
         for name in (ADAPTED, CSV):
-            _remove(out / name)
+            remove_path(out / name)
         with contextlib.suppress(OSError):
             write_json_atomic(out / ERROR, {
                 "format": FORMAT,
@@ -365,4 +346,4 @@ def run_job(job: BagJob) -> JobResult:
                          error=message, kind=kind)
     finally:
         if staging is not None:
-            _remove(staging)
+            remove_path(staging)
