@@ -1,0 +1,21 @@
+"""In-scan detectors as plugins of one protocol (see :mod:`.base`)."""
+
+from .base import (
+    REGISTRY,
+    Detector,
+    DetectorResult,
+    ScanContext,
+    build_detectors,
+    detector_columns,
+    register,
+)
+
+__all__ = [
+    "REGISTRY",
+    "Detector",
+    "DetectorResult",
+    "ScanContext",
+    "build_detectors",
+    "detector_columns",
+    "register",
+]

@@ -1,0 +1,151 @@
+"""The detector protocol: one file per detector, one small interface, registered by name.
+
+A detector looks at one scan in its context (the scan, its valid beams, the laser's pose in the
+map and odom frames when known, the reference map when set) and returns per-beam flags and a
+scan score. The engine builds the enabled detectors from the registry, calls them in registry
+order, combines the flags of those configured to mask into the per-beam mask, and carries every
+result in ``Verdict.detection`` (a mapping by detector name). The CSV columns, /diagnostics
+key-values, analysis tables and the report read the registry, so adding a detector is one file
+here, its parameter block, and its tests (the laser_filters model: configure once, update per
+scan).
+
+    @register
+    class Flicker:
+        name = "flicker"                      # registry key, CSV column of `score`
+        columns = ("n_flicker",)              # further per-scan columns (keys of `values`)
+        def __init__(self, params: Params) -> None: ...   # reads params.detection.flicker
+        masks: bool                           # True = its flags join the mask
+        def reset(self) -> None: ...
+        def score(self, ctx: ScanContext) -> DetectorResult: ...
+
+Optional hooks a detector may define (the engine calls them when present):
+``on_comparison(comparison, paired_scan, extrinsic)`` with the engine's per-beam depth
+comparison (see :mod:`..cross_modal`), and ``set_map(ref_map)`` when the reference map changes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from ...params import Params
+    from ...types import Pose2D, Scan
+
+__all__ = [
+    "REGISTRY",
+    "Detector",
+    "DetectorResult",
+    "ScanContext",
+    "build_detectors",
+    "detector_columns",
+    "register",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class ScanContext:
+    """What a detector may use for one scan. Poses are of the laser (not base_link), at the
+    scan's first beam; None when unknown (no map pose / no odometry yet).
+
+    `laser_in_map` is a :class:`..map_consistency.LaserMotion` (pose and sweep velocity) in the
+    reference map's frame; `laser_in_odom` the same in the odom frame (drifts slowly, locally
+    consistent: what map-less evidence accumulates in). `ref_map` is the reference map when set
+    (any map type the map detectors accept). `limits` are the effective (r_min, r_max) of the
+    validity rule. `problem` is the geometric reason of a scan that cannot be interpreted
+    (detectors are not called for those)."""
+
+    scan: Scan
+    valid: np.ndarray
+    limits: tuple[float, float]
+    laser_in_map: Any = None
+    laser_in_odom: Any = None
+    ref_map: Any = None
+    base_in_odom: Pose2D | None = None
+    extras: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def stamp_ns(self) -> int:
+        return int(self.scan.stamp_ns)
+
+    @property
+    def n_beams(self) -> int:
+        return int(self.scan.ranges.shape[0])
+
+
+@dataclass(frozen=True, eq=False)
+class DetectorResult:
+    """One detector's result for one scan.
+
+    `flags` (N,) bool, True = this detector distrusts the beam (None: it flags no beams);
+    `beam_score` (N,) float in [0, 1], 1 = trusted (None: derived from flags);
+    `score` in [0, 1], 1 = nothing found (NaN = could not run, say why in `reason`);
+    `values` the detector's further per-scan outputs, keyed by its `columns`."""
+
+    score: float = math.nan
+    flags: np.ndarray | None = None
+    beam_score: np.ndarray | None = None
+    values: Mapping[str, float] = field(default_factory=dict)
+    reason: str = ""
+
+    @property
+    def n_flagged(self) -> int:
+        return 0 if self.flags is None else int(np.count_nonzero(self.flags))
+
+
+@runtime_checkable
+class Detector(Protocol):
+    """What the engine needs of a detector (see the module docstring)."""
+
+    name: ClassVar[str]
+    columns: ClassVar[tuple[str, ...]]
+    masks: bool
+
+    def reset(self) -> None: ...
+
+    def score(self, ctx: ScanContext) -> DetectorResult: ...
+
+
+@dataclass(frozen=True)
+class _Entry:
+    cls: type
+    enabled: Callable[[Params], bool]
+
+
+REGISTRY: dict[str, _Entry] = {}
+
+
+def register(
+    enabled: Callable[[Params], bool],
+) -> Callable[[type], type]:
+    """Class decorator: register a detector under its `name`; `enabled(params)` says whether
+    a parameter set switches it on (normally ``params.detection.<name>.enabled``)."""
+
+    def deco(cls: type) -> type:
+        name = cls.name  # type: ignore[attr-defined]
+        if name in REGISTRY and REGISTRY[name].cls is not cls:
+            raise ValueError(f"detector {name!r} registered twice")
+        REGISTRY[name] = _Entry(cls, enabled)
+        return cls
+
+    return deco
+
+
+def build_detectors(params: Params) -> list[Detector]:
+    """The detectors `params` enables, in registry order (the engine calls them so)."""
+    return [e.cls(params) for e in REGISTRY.values() if e.enabled(params)]
+
+
+def detector_columns(params: Params | None = None) -> list[str]:
+    """Per-scan columns the detectors add (each detector's name, then its `columns`), for the
+    enabled ones of `params`, or every registered one when None; registry order."""
+    out: list[str] = []
+    for name, e in REGISTRY.items():
+        if params is None or e.enabled(params):
+            out.append(name)
+            out.extend(e.cls.columns)  # type: ignore[attr-defined]
+    return out
