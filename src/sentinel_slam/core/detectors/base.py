@@ -9,7 +9,7 @@ key-values, analysis tables and the report read the registry, so adding a detect
 here, its parameter block, and its tests (the laser_filters model: configure once, update per
 scan).
 
-    @register
+    @register(lambda p: p.detection.flicker.enabled)
     class Flicker:
         name = "flicker"                      # registry key, CSV column of `score`
         columns = ("n_flicker",)              # further per-scan columns (keys of `values`)
