@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 
+import numpy as np
 import pytest
 
 from sentinel_slam.analysis.aggregate import PAPER_TABLE, condition_stats
@@ -109,21 +111,76 @@ def test_report_mentions_every_part():
     assert text.count("| ours |") == 5
 
 
-def _phase(r_geo, r):
+def _phase(r_geo, r, passed=0.0):
     d = {"mean": r_geo, "std": 0.01, "p10": r_geo - 0.01, "p90": r_geo + 0.01, "n": 100}
     dr = {**d, "mean": r}
-    return {"n_scans": 100, "r_geo": d, "r_cross": d, "r": dr, "gate": {}}
+    return {"n_scans": 100, "r_geo": d, "r_cross": d, "r": dr,
+            "gate": {"pass": passed, "degraded": 1.0 - passed, "reject": 0.0}}
+
+
+def _corridor_verdicts(normal, acrylic, recovery):
+    summary = {"conditions": {}, "corridor": {"phases": {
+        "normal": _phase(*normal), "acrylic": _phase(*acrylic), "recovery": _phase(*recovery)}}}
+    return [r["verdict"] for r in check_claims(summary) if r["claim"].startswith("Corridor")]
 
 
 @pytest.mark.parametrize(
     ("normal", "acrylic", "recovery", "drop", "recover"),
-    [((0.82, 0.91), (0.30, 0.40), (0.82, 0.90), "reproduced", "reproduced"),
-     ((0.50, 0.60), (0.45, 0.55), (0.50, 0.60), "not reproduced", "reproduced"),
-     ((0.82, 0.91), (0.30, 0.40), (0.70, 0.80), "reproduced", "not reproduced")],
+    [((0.82, 0.91, 1.0), (0.30, 0.40, 0.0), (0.82, 0.90, 1.0), "reproduced", "reproduced"),
+     ((0.50, 0.60, 1.0), (0.45, 0.55, 0.0), (0.50, 0.60, 1.0), "not reproduced", "reproduced"),
+     ((0.82, 0.91, 1.0), (0.30, 0.40, 0.0), (0.70, 0.80, 1.0), "reproduced", "not reproduced"),
+     # scores recover but the gate does not pass again
+     ((0.82, 0.91, 1.0), (0.30, 0.40, 0.0), (0.82, 0.91, 0.5), "reproduced", "not reproduced")],
 )
 def test_corridor_claims(normal, acrylic, recovery, drop, recover):
-    summary = {"conditions": {}, "corridor": {"phases": {
-        "normal": _phase(*normal), "acrylic": _phase(*acrylic), "recovery": _phase(*recovery)}}}
-    rows = {r["claim"].split(":")[1].strip()[:12]: r["verdict"] for r in check_claims(summary)
-            if r["claim"].startswith("Corridor")}
-    assert list(rows.values()) == [drop, recover]
+    assert _corridor_verdicts(normal, acrylic, recovery) == [drop, recover]
+
+
+def test_corridor_tiny_drop_is_not_reject():
+    # Below the analysis reject line (0.55) but only 0.04 below normal, every scan passed:
+    # not what "drops R_geo into reject (0.82 -> 0.28-0.35)" says.
+    assert _corridor_verdicts((0.574, 0.70, 1.0), (0.533, 0.64, 1.0),
+                              (0.574, 0.70, 1.0))[0] == "not reproduced"
+    # A large enough drop with the gate passing every acrylic scan is not it either.
+    assert _corridor_verdicts((0.82, 0.91, 1.0), (0.30, 0.70, 1.0),
+                              (0.82, 0.91, 1.0))[0] == "not reproduced"
+    # The paper's own numbers are.
+    assert _corridor_verdicts((0.82, 0.91, 1.0), (0.31, 0.40, 0.1),
+                              (0.82, 0.91, 1.0))[0] == "reproduced"
+
+
+def _summary_of(runs):
+    table = concat_tables(runs)
+    conds = list(dict.fromkeys(str(c) for c in table.condition))
+    return build_summary({c: condition_stats(table, c) for c in conds}, config={})
+
+
+def test_glass_reject_needs_the_gate():
+    # Tile values the paper's, but every glass scan passed by the gate: not "driven to reject".
+    glass = synthetic_run("glass", 0, PAPER_TABLE["glass"]["tiles"], noise=0.0)
+    glass = dataclasses.replace(glass, gate=np.full(len(glass), "pass"))
+    summary = _summary_of([synthetic_run("clean", 0, PAPER_TABLE["clean"]["tiles"], noise=0.0),
+                           glass])
+    row = next(r for r in check_claims(summary) if r["short"] == "glass rejects")
+    assert row["verdict"] == "not reproduced"
+    assert "gate did not pass 0%" in row["evidence"]
+
+
+def test_small_reflective_drop_is_not_noise_band():
+    # Failure-zone tiles just under 0.90 (a drop of ~0.05 from clean's): in the noise band by
+    # the letter, but far from the paper's drop of ~0.18.
+    vals = dict(PAPER_TABLE["clean"]["tiles"])
+    vals.update(dict.fromkeys(("T4", "T5", "T6", "T7", "T8"), 0.89))
+    summary = _summary_of([synthetic_run("clean", 0, PAPER_TABLE["clean"]["tiles"], noise=0.0),
+                           synthetic_run("mirror", 0, vals, noise=0.0)])
+    rows = {r["short"]: r for r in check_claims(summary)}
+    assert rows["mirror noise band"]["verdict"] == "not reproduced"
+    assert "% of the paper's" in rows["mirror noise band"]["evidence"]
+    # Noise tiles outside the failure zone do not count as the paper's noise tiles.
+    vals = dict(PAPER_TABLE["mirror"]["tiles"])
+    vals.update({"T4": 0.95, "T5": 0.95, "T2": 0.85, "T10": 0.85})
+    summary = _summary_of([synthetic_run("clean", 0, PAPER_TABLE["clean"]["tiles"], noise=0.0),
+                           synthetic_run("mirror", 0, vals, noise=0.0)])
+    row = {r["short"]: r for r in check_claims(summary)}["reflective 40–50 % noise tiles"]
+    assert row["verdict"] == "not reproduced"
+    assert "T2, T10 outside the failure zone" in row["evidence"]

@@ -12,11 +12,11 @@ from typing import Any
 
 from ..profiles.compare import render_side_by_side
 from .aggregate import PAPER_CORRIDOR, PAPER_SEPARATION, PASS_ABOVE, REJECT_BELOW, state_of
-from .claims import check_claims
+from .claims import DROP_SHARE, GATE_SHARE, check_claims, claim_counts
 from .detection import report_lines as detection_report_lines
 from .reachability import DEFAULT_SECTORS
 
-__all__ = ["render_report"]
+__all__ = ["render_report", "summary_lines"]
 
 _STATE_MARK = {"pass": "P", "noise": "N", "reject": "R", None: "–"}
 
@@ -54,6 +54,45 @@ def _tiles_of(summary: Mapping[str, Any]) -> list[str]:
     return []
 
 
+def summary_lines(summary: Mapping[str, Any]) -> list[str]:
+    """The report's opening summary: five lines of what reproduced and what did not, built from
+    the claim verdicts and the headline numbers, then a blank line."""
+    claims = summary.get("claims") or check_claims(summary)
+    n = claim_counts(claims)
+
+    def names(verdict: str) -> str:
+        return ", ".join(c.get("short", c["claim"]) for c in claims
+                         if c["verdict"] == verdict) or "none"
+
+    agree = (summary.get("comparison") or {}).get("state_agreement") or {"agree": 0, "of": 0}
+    sep = summary.get("separation")
+    gate = (summary.get("params") or {}).get("gate") or {}
+    sens = summary.get("sensitivity") or {}
+    sens_txt = ""
+    if sens.get("headline"):
+        sens_txt = f" Sensitivity: {sens['headline']}"
+    not_eval = (f"; not evaluated ({n['not evaluated']}): {names('not evaluated')}"
+                if n["not evaluated"] else "")
+    return [
+        "## Summary", "",
+        f"- **{n['reproduced']} of {len(claims)} claims reproduced**, "
+        f"{n['not reproduced']} not reproduced, {n['not evaluated']} not evaluated (each "
+        "criterion is written next to its claim below).",
+        f"- Reproduced: {names('reproduced')}.",
+        f"- Not reproduced: {names('not reproduced')}{not_eval}.",
+        f"- Per-tile states agree with the paper's in {agree['agree']} of {agree['of']} tiles; "
+        "separation (clean Min / glass Min) "
+        + ("not computable" if sep is None else f"{sep:.2f}×")
+        + f" against the paper's {PAPER_SEPARATION}×.{sens_txt}",
+        f"- The analysis states (pass > {PASS_ABOVE:.2f}, reject < {REJECT_BELOW:.2f}, on "
+        "per-tile mean R_geo) and the gate thresholds (pass > "
+        f"{gate.get('pass_above', '?')}, reject < {gate.get('reject_below', '?')}, on each "
+        "scan's fused R) differ on purpose, as in the paper: the first grade where a "
+        "condition's tiles land, the second decide what the scan stream passes on to SLAM.",
+        "",
+    ]
+
+
 def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> str:
     """Markdown text of the report. `figures` are paths relative to the report's directory."""
     conds: Mapping[str, Any] = summary["conditions"]
@@ -81,6 +120,7 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
         "reproduce is reported as such.",
         "",
     ]
+    lines += summary_lines(summary)
 
     # -- per-tile table beside the paper -------------------------------------------------------
     comp = summary.get("comparison", {})
@@ -143,8 +183,11 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
 
     # -- claims --------------------------------------------------------------------------------
     lines += ["## The paper's claims, checked", "",
-              "Each criterion follows the paper's wording and the SPEC 2.6 states; it is fixed in "
-              "`sentinel_slam/analysis/claims.py` and the same for every run and seed.", ""]
+              "Each criterion tests what its claim says: a claimed drop must reach at least "
+              f"{DROP_SHARE:.0%} of the paper's own drop, and a claimed reject must also show "
+              f"the gate not passing at least {GATE_SHARE:.0%} of the scans concerned. Criteria "
+              "are fixed in `sentinel_slam/analysis/claims.py` and the same for every run and "
+              "seed.", ""]
     rows = [[c["claim"], c["criterion"], c["evidence"], f"**{c['verdict']}**"]
             for c in summary.get("claims") or check_claims(summary)]
     lines += [*_table(["claim", "criterion", "measured", "verdict"], rows), ""]
@@ -215,7 +258,8 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
             f"{cm.get('rate_hz')} Hz, gate pass > {gate.get('pass_above')} / reject < "
             f"{gate.get('reject_below')} after {_hysteresis(gate, 'reject_after')}, restore "
             f"after {_hysteresis(gate, 'restore_after')}. Analysis states: pass > "
-            f"{PASS_ABOVE}, reject < {REJECT_BELOW} (SPEC 2.6). The full resolved file is "
+            f"{PASS_ABOVE}, reject < {REJECT_BELOW} on per-tile R_geo (the paper's evaluation "
+            "bands, not the gate's thresholds). The full resolved file is "
             "`params.yaml`.",
             "",
         ]
