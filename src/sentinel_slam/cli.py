@@ -13,7 +13,7 @@ import signal
 import sys
 from collections.abc import Sequence
 
-from . import __version__
+from . import __version__, extras, outpaths
 from .errors import SentinelError
 
 __all__ = ["main"]
@@ -65,6 +65,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
     try:
+        # Before any work: refuse outputs over inputs, and say which extra is missing.
+        outpaths.check_args(args.command, args)
+        extras.check_args(args.command, args)
         return int(args._run(args) or 0)
     except SentinelError as exc:
         print(f"sentinel: error: {exc}", file=sys.stderr)

@@ -164,7 +164,8 @@ def test_output_over_input_refused_even_with_force(tmp_path, cli, where):
     out = bag.path if where == "same" else bag.path / "sub"
     code, _, err = cli("score", bag.path, "--out", out, "--force")
     assert code == 2
-    assert "would overwrite the input bag" in err
+    assert "the input bag" in err
+    assert str(bag.path.resolve()) in err
     assert tree_digest(bag.path) == before
 
 

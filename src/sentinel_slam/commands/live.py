@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     from ..params import load_params
 
     if args.write_dds_config:
-        from ..ros.dds import write_dds_config
+        from ..ros.dds_config import write_dds_config
 
         try:
             path = write_dds_config(args.write_dds_config, force=args.force,

@@ -21,6 +21,7 @@ from typing import Any
 
 from ..atomic import atomic_file
 from ..errors import InputError
+from ..outpaths import check_paths
 from ..params import Params, dump_params
 from .cluster import check_workers, open_client
 from .discover import BagRef, discover_bags
@@ -258,6 +259,8 @@ def run_batch(
     is opened on `scheduler`, or on a LocalCluster of `workers` processes, when there is work.
     """
     out_dir = Path(os.path.abspath(out))
+    # Before discovery (which skips out_dir): `--out DIR` for `batch DIR` is refused as such.
+    check_paths([], [("--out", out)], specs)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError(f"--out is not a directory: {out}")
     bags = discover_bags(specs, exclude=out_dir, robot_pattern=robot_pattern)

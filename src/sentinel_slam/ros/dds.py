@@ -27,11 +27,11 @@ import contextlib
 import threading
 import time
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from ..errors import TransportError
 from . import idl
+from .dds_config import loopback_config, write_dds_config
 from .messages import TYPESTORE
 from .qos import QosProfile, policy_name
 
@@ -47,61 +47,6 @@ __all__ = [
 ]
 
 MAX_DOMAIN_ID = 232  # Cyclone's port mapping: 7400 + 250 * domain must stay below 65536
-
-
-def loopback_config(participant_index: int | str = "auto", max_participants: int = 32) -> str:
-    """Cyclone XML for single-machine operation: interface ``lo``, no multicast, unicast
-    discovery to 127.0.0.1, an explicit participant index (``auto`` or a number).
-
-    Large UDP datagrams on loopback (MTU 65536) cut an 848x480 depth image from ~600 fragments
-    to 13, and a 4 MB receive buffer (the kernel's rmem_max permitting) absorbs bursts.
-    The same file serves the user's ROS 2 nodes (``CYCLONEDDS_URI=file://...``).
-    """
-    if isinstance(participant_index, str):
-        if participant_index != "auto":
-            raise ValueError("participant index must be 'auto' or an integer")
-    elif not 0 <= int(participant_index) <= 119:
-        raise ValueError("participant index must be in 0..119")
-    if not 1 <= int(max_participants) <= 119:
-        raise ValueError("max participants must be in 1..119")
-    return (
-        '<?xml version="1.0" encoding="UTF-8"?>\n'
-        "<!-- SENTINEL loopback-only Cyclone DDS configuration.\n"
-        "     Use it for every ROS 2 node on this machine:\n"
-        "       export RMW_IMPLEMENTATION=rmw_cyclonedds_cpp\n"
-        "       export CYCLONEDDS_URI=file://$PWD/THIS_FILE -->\n"
-        '<CycloneDDS xmlns="https://cdds.io/config">\n'
-        '  <Domain Id="any">\n'
-        "    <General>\n"
-        "      <Interfaces>\n"
-        '        <NetworkInterface name="lo"/>\n'
-        "      </Interfaces>\n"
-        "      <AllowMulticast>false</AllowMulticast>\n"
-        "      <MaxMessageSize>65500B</MaxMessageSize>\n"
-        "    </General>\n"
-        "    <Discovery>\n"
-        f"      <ParticipantIndex>{participant_index}</ParticipantIndex>\n"
-        f"      <MaxAutoParticipantIndex>{int(max_participants)}</MaxAutoParticipantIndex>\n"
-        "      <Peers>\n"
-        '        <Peer address="127.0.0.1"/>\n'
-        "      </Peers>\n"
-        "    </Discovery>\n"
-        "    <Internal>\n"
-        '      <SocketReceiveBufferSize min="default" max="4MB"/>\n'
-        "    </Internal>\n"
-        "  </Domain>\n"
-        "</CycloneDDS>\n"
-    )
-
-
-def write_dds_config(path: str | Path, force: bool = False, **kwargs: Any) -> Path:
-    """Write :func:`loopback_config` to `path` atomically; returns the absolute path."""
-    from ..atomic import atomic_file
-
-    path = Path(path)
-    with atomic_file(path, force=force) as fh:
-        fh.write(loopback_config(**kwargs))
-    return path.resolve()
 
 
 def typehash_userdata(msgtype: str) -> bytes:

@@ -43,6 +43,7 @@ from ..atomic import atomic_file, atomic_path, check_output
 from ..core import Engine
 from ..core.cross_modal import camera_problem
 from ..errors import BagError, ConfigError, InputError
+from ..outpaths import check_paths
 from ..params import DEFAULT_PROFILE, Params, get_profile
 from ..records import CsvSink
 from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
@@ -460,23 +461,12 @@ def _progress(total: int, enabled: bool | None) -> Any:
     )
 
 
-def _same_or_inside(a: Path, b: Path) -> bool:
-    """True when path `a` is `b` or lies inside `b` (resolved)."""
-    try:
-        a, b = a.resolve(), b.resolve()
-    except OSError:
-        return False
-    return a == b or b in a.parents
-
-
 def _check_paths(bag: Path, out: Path | None, csv: Path | None, force: bool) -> None:
-    for p, what in ((out, "output bag"), (csv, "CSV")):
-        if p is None:
-            continue
-        if _same_or_inside(p, bag) or (bag.exists() and _same_or_inside(bag, p)):
-            raise InputError(f"{what} {p} would overwrite the input bag {bag}")
+    outs = [(what, p) for p, what in ((out, "output bag"), (csv, "CSV")) if p is not None]
+    check_paths([bag], outs)
+    for _what, p in outs:
         check_output(p, force)
-    if out is not None and csv is not None and _same_or_inside(csv, out):
+    if out is not None and csv is not None and csv.resolve().is_relative_to(out.resolve()):
         raise InputError(f"CSV {csv} must not be inside the output bag {out}")
 
 
