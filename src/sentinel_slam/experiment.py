@@ -74,6 +74,11 @@ class ExperimentConfig:
     # so by default they are evaluated on the first 3 trials of each condition (1,800 scans per
     # condition), which keeps the full experiment inside its one-minute budget. None = all.
     detection_trials: int | None = 3
+    # Sensitivity of the results to alpha, the variance limit, beta and the gate thresholds:
+    # one vectorised pass over the verdicts (about a second), plus real building recordings
+    # (a folder of bags, LiDAR-only) for the false-alarm share when given.
+    sensitivity: bool = True
+    real_data: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -88,6 +93,8 @@ class ExperimentConfig:
             "compare_profiles": list(self.compare_profiles),
             "detection": self.detection,
             "detection_trials": self.detection_trials,
+            "sensitivity": self.sensitivity,
+            "real_data": None if self.real_data is None else Path(self.real_data).name,
         }
 
 
@@ -107,6 +114,7 @@ class RunTask:
     depth_model: str | None = None
     compare: tuple[Params, ...] = ()  # other profiles: R_geo of the same scans (arena runs)
     detection: bool = False  # issue 9: also run the in-scan detectors (analysis.detection)
+    sweep: tuple[Params, ...] = ()  # families of the sensitivity sweep (their per-row inputs)
 
     @property
     def label(self) -> str:
@@ -159,6 +167,8 @@ def _check_config(config: ExperimentConfig) -> None:
         raise InputError(
             f"--detection-trials must be >= 0 (0 = all trials), got {config.detection_trials}"
         )
+    if config.real_data is not None and not Path(config.real_data).exists():
+        raise InputError(f"real-data folder not found: {config.real_data}")
     if config.duration_s is not None and not (
         math.isfinite(config.duration_s) and config.duration_s > 0
     ):
@@ -169,6 +179,7 @@ def plan(config: ExperimentConfig, params: Params, bag_dir: Path | None = None) 
     """The runs of the experiment, in output order. Raises InputError on a bad config."""
     _check_config(config)
     compare = compare_params(config, params)
+    sweep = sweep_families(params) if config.sensitivity else ()
     tasks = []
     for cond in config.conditions:
         for trial in range(config.trials):
@@ -179,13 +190,28 @@ def plan(config: ExperimentConfig, params: Params, bag_dir: Path | None = None) 
                                  depth_model=config.depth_model, compare=compare,
                                  detection=config.detection and (
                                      config.detection_trials is None
-                                     or trial < config.detection_trials)))
+                                     or trial < config.detection_trials),
+                                 sweep=sweep))
     for trial in range(config.corridor_trials):
         bag = None if bag_dir is None else str(bag_dir / f"{CORRIDOR}_{trial:02d}")
         tasks.append(RunTask(CORRIDOR, CORRIDOR, trial, config.seed, config.duration_s, params,
                              bag_path=bag, depth_preset=config.depth_preset,
                              depth_model=config.depth_model))
     return tasks
+
+
+def sweep_families(params: Params) -> tuple[Params, ...]:
+    """The profiles the sensitivity sweep varies: the experiment's own and the shipped ones
+    (paper, deployment), each once; a profile with an online baseline or a validity floor is
+    left out, since its R_geo is not closed-form in one scan's statistics."""
+    from .analysis.sensitivity import FAMILIES
+
+    out: list[Params] = []
+    for q in (params, *(get_profile(n) for n in FAMILIES)):
+        closed_form = not q.adaptation.enabled and q.geometric.validity_floor == 1.0
+        if closed_form and q not in out:
+            out.append(q)
+    return tuple(out)
 
 
 def compare_params(config: ExperimentConfig, params: Params) -> tuple[Params, ...]:
@@ -366,6 +392,10 @@ def run_one(task: RunTask) -> RunOutput:
         from .analysis.detection import detect_run
 
         info["detection"] = detect_run(run, params, seed=task.seed)
+    if task.sweep:
+        from .analysis.sensitivity import sim_columns
+
+        info["sweep"] = sim_columns(verdicts, task.sweep)
     return RunOutput(task=task, table=table, view=view, info=info,
                      compare_r_geo=tuple(compare_r_geo))
 
@@ -474,6 +504,8 @@ def analyse(outputs: Sequence[RunOutput], config: ExperimentConfig, params: Para
         from .analysis.detection import summarise as detection_summary
 
         summary["detection"] = detection_summary(det)
+    if config.sensitivity and arena and arena[0].task.sweep:
+        summary["sensitivity"] = sensitivity_of(arena, params, config.real_data)
     views = {o.task.condition: o.view for o in arena if o.view is not None}
     return ExperimentResult(config, params, table, ctable, stats, summary, views, list(outputs))
 
@@ -506,6 +538,39 @@ def profiles_side_by_side(arena: Sequence[RunOutput], params: Params,
         results[label] = separation_metrics(cols, failure_zone)
     return {"profiles": labels, "main": labels[0], "conditions": conditions,
             "failure_zone": list(failure_zone), "results": results}
+
+
+def sensitivity_of(arena: Sequence[RunOutput], params: Params, real_data: str | None
+                   ) -> dict[str, Any]:
+    """The sensitivity sweep over the arena runs' verdicts (and the real recordings under
+    `real_data`, LiDAR-only), one family per profile of the runs' `sweep`."""
+    from .analysis import sensitivity as sens
+    from .profiles import profile_labels
+
+    table = concat_tables([o.table for o in arena])
+    compared = {q.profile_label: k for k, q in enumerate(arena[0].task.compare)}
+    labels = profile_labels(arena[0].task.sweep)
+    real_paths = sens.real_recordings(real_data) if real_data else {}
+    families = {}
+    for label, q in zip(labels, arena[0].task.sweep, strict=True):
+        cols = {key: np.concatenate([o.info["sweep"][q.profile_label][key] for o in arena])
+                for key in ("q", "n_valid", "counts")}
+        ref = None
+        if q != params and q.profile_label in compared:
+            k = compared[q.profile_label]
+            ref = np.full(len(table), np.nan)
+            ref[~table.watchdog] = np.concatenate([o.compare_r_geo[k] for o in arena])
+        rows = sens.rows_from_experiment(table, cols, q, engine_r_geo=ref, own_run=q == params)
+        real = {b: sens.rows_from_bag(path, q, b) for b, path in real_paths.items()}
+        families[label] = (q, rows, real)
+    doc = sens.sweep(families)
+    if not real_data:
+        doc["real_note"] = ("No real building recordings were given (--real-data DIR, or the "
+                            "SENTINEL_REAL_DATA environment variable): the false-alarm share is "
+                            "not computed.")
+    elif not real_paths:
+        doc["real_note"] = f"No recording found in the real-data folder '{Path(real_data).name}'."
+    return doc
 
 
 _INCIDENCE_DEG = (0.0, 30.0, 60.0)
@@ -598,6 +663,10 @@ def write_outputs(result: ExperimentResult, out_dir: Path, jobs: int = 1) -> lis
         from .analysis.detection import write_figures as detection_figures
 
         figures = [*figures, *detection_figures(det, result.summary["detection"], out_dir)]
+    if result.summary.get("sensitivity"):
+        from .analysis.sensitivity import write_figure as sensitivity_figure
+
+        figures = [*figures, sensitivity_figure(result.summary["sensitivity"], out_dir)]
     (out_dir / "params.yaml").write_text(dump_params(result.params), encoding="utf-8")
     result.table.write_csv(out_dir / "scans.csv")
     if len(result.corridor_table):

@@ -15,6 +15,7 @@ from .aggregate import PAPER_CORRIDOR, PAPER_SEPARATION, PASS_ABOVE, REJECT_BELO
 from .claims import DROP_SHARE, GATE_SHARE, check_claims, claim_counts
 from .detection import report_lines as detection_report_lines
 from .reachability import DEFAULT_SECTORS
+from .sensitivity import report_lines as sensitivity_report_lines
 
 __all__ = ["render_report", "summary_lines"]
 
@@ -223,6 +224,9 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
     lines += _corridor_section(summary.get("corridor"))
     lines += render_side_by_side(summary.get("profiles"))  # issue 8
     lines += detection_report_lines(summary.get("detection"), figures)  # issue 9
+    if summary.get("sensitivity"):
+        lines += sensitivity_report_lines(
+            summary["sensitivity"], next((f for f in figures if "sensitivity" in f), None))
 
     # -- depth camera and parameters -----------------------------------------------------------
     lines += ["## Depth camera material behaviour", ""]

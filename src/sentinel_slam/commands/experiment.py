@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -58,6 +59,13 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--no-detection", action="store_true",
                    help="skip the in-scan detection scores (issue 9; they add a second engine "
                    "per arena run)")
+    p.add_argument("--no-sensitivity", action="store_true",
+                   help="skip the sensitivity sweep of alpha, the variance limit, beta and the "
+                   "gate thresholds (one vectorised pass over the verdicts)")
+    p.add_argument("--real-data", default=None, metavar="DIR",
+                   help="folder of real, clean building recordings (one bag per building) for "
+                   "the sweep's false-alarm share, scored LiDAR-only (default: "
+                   "$SENTINEL_REAL_DATA when set, else none)")
     p.add_argument("--force", action="store_true", help="replace an existing DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
@@ -79,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
         compare_profiles=() if compare == ("none",) else compare,
         detection=not args.no_detection,
         detection_trials=args.detection_trials or None,
+        sensitivity=not args.no_sensitivity,
+        real_data=args.real_data or os.environ.get("SENTINEL_REAL_DATA") or None,
     )
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
