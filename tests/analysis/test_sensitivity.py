@@ -108,14 +108,15 @@ def test_sweep_document_and_outputs(glass_run, tmp_path):
     fams = {}
     for name in sens.FAMILIES:
         p = get_profile(name)
-        table, rows = _table_and_rows(world, run, p)
+        _, rows = _table_and_rows(world, run, p)
         fams[name] = (p, rows, {})
     doc = sens.sweep(fams)
     json.dumps(doc, allow_nan=False)  # strict JSON
-    for name, fam in doc["families"].items():
+    for fam in doc["families"].values():
         ax = fam["axes"]
         own = fam["own"]
-        assert own["alpha"] in ax["alpha"] and own["limit"] in ax["limit"]
+        assert own["alpha"] in ax["alpha"]
+        assert own["limit"] in ax["limit"]
         # the engine agrees with the closed form at the family's own point
         assert fam["checks"]["sim_r_geo_max_abs_diff"] <= 1e-12
         assert fam["checks"]["sim_r_max_abs_diff"] <= 1e-12
@@ -172,11 +173,10 @@ def test_real_recording_grid_point_matches_score_bag():
         rows = sens.rows_from_bag(bag, base, "aces3")
         point = base.with_values({"geometric.alpha": 0.8, "gate.pass_above": 0.7,
                                      "gate.reject_below": 0.2})
-        want = []
-        score_bag(bag, None, point, lidar_only=True, progress=False,
-                  on_verdict=lambda v: want.append((v.r_geo, _CODE[v.gate])))
-        want_rg = np.array([w[0] for w in want])
-        want_gate = np.array([w[1] for w in want])
+        want: list = []
+        score_bag(bag, None, point, lidar_only=True, progress=False, on_verdict=want.append)
+        want_rg = np.array([v.r_geo for v in want])
+        want_gate = np.array([_CODE[v.gate] for v in want])
         limit = np.array([base.geometric.var_max if name == "paper"
                           else base.geometric.rel_var_max])
         rg = sens.r_geo_grid(rows, np.array([0.8]), limit)[0, 0]
