@@ -13,8 +13,10 @@ pre-rendered and cycled so caches of the *data* cannot help (the per-geometry ca
 directions is meant to help: the geometry is fixed per sensor).
 
 Measured in one run: per-call cost and calls/s of R_geo, R_cross and the full engine (scans at
-10 Hz and depth at 30 Hz fed in time order, R_cross rate-limited to 5 Hz), next to the plain
-per-beam loop references from tests/core/reference.py. Timings are the median over repeats.
+10 Hz and depth at 30 Hz fed in time order, R_cross rate-limited to 5 Hz), on the compiled
+kernels and on the numpy path (``kernels.use``), next to the plain per-beam loop references from
+tests/core/reference.py. Every repeat times all of them back to back, so the ratios are taken
+under the same machine load. Timings are the median (and best) over repeats.
 
     .venv/bin/python benchmarks/bench_engine.py [--quick]
 """
@@ -33,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sentinel_slam.core import CrossModalScorer, Engine, score_batch, score_geometric
+from sentinel_slam.core import CrossModalScorer, Engine, kernels, score_batch, score_geometric
 from sentinel_slam.params import Params
 from sentinel_slam.types import CameraModel, DepthFrame, Scan, Transform
 
@@ -45,7 +47,10 @@ FLOOR_Z, CEIL_Z = -0.25, 2.4  # relative to the laser plane
 CAM_IN_LASER = np.array([0.10, 0.0, 0.05])
 R_OPT_FROM_LASER = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
 
-TARGETS = {"r_geo": 20_000, "r_cross": 2_000, "engine": 10_000}
+# per call, seconds: R_geo <= 3 us per 1800-beam scan, the engine <= 20 us per scan and at
+# least 200x its loop reference
+TARGETS = {"r_geo": 3e-6, "engine": 20e-6}
+ENGINE_SPEEDUP = 200
 
 
 def _load_reference():
@@ -201,56 +206,64 @@ def main(argv=None):
 
     # Each repeat times every stage and its loop reference back to back, so a speed-up is a
     # ratio of two timings taken under the same machine load.
-    keys = ("geo", "cross", "engine", "batch", "geo_loop", "cross_loop")
-    t = {k: [] for k in keys}
+    stages = (("geo", geo, 2000), ("cross", cross, 300), ("engine", engine, 1),
+              ("batch", batch, 1))
+    per = {"geo": 1, "cross": 1, "engine": n_scans, "batch": batch_ranges.shape[0]}
+    t = {f"{k}{sfx}": [] for k, _, _ in stages for sfx in ("", "_np")}
+    t.update(geo_loop=[], cross_loop=[])
+    with kernels.use("numpy"):
+        engine(1)  # warm the numpy path's caches as the compiled one's
     for _ in range(reps):
-        t["geo"].append(per_call(geo, 2000))
+        for key, fn, calls in stages:
+            t[key].append(per_call(fn, calls) / per[key])
+            with kernels.use("numpy"):
+                t[key + "_np"].append(per_call(fn, calls) / per[key])
         t["geo_loop"].append(per_call(geo_loop, 10))
-        t["cross"].append(per_call(cross, 300))
         t["cross_loop"].append(per_call(cross_loop, 3))
-        t["engine"].append(per_call(engine, 1) / n_scans)
-        t["batch"].append(per_call(batch, 1) / batch_ranges.shape[0])
     used_per_scan = counters["depth_used"] / counters["scans"]
     # naive engine: loop R_geo per scan + loop R_cross per used frame (the gate is the same code)
     t["engine_loop"] = [g + used_per_scan * c for g, c in zip(t["geo_loop"], t["cross_loop"],
                                                               strict=True)]
+    t["batch_loop"] = t["geo_loop"]
 
     def ratio(slow, fast):
         return statistics.median(a / b for a, b in zip(t[slow], t[fast], strict=True))
 
     rows = [
-        ("R_geo (score_geometric)", "geo", "geo_loop", TARGETS["r_geo"]),
-        ("R_cross (CrossModalScorer.score)", "cross", "cross_loop", TARGETS["r_cross"]),
-        ("full engine (10 Hz scan + 30 Hz depth)", "engine", "engine_loop", TARGETS["engine"]),
-        ("score_batch, LiDAR-only (per scan)", "batch", "geo_loop", None),
+        ("R_geo (score_geometric)", "geo"),
+        ("R_cross (CrossModalScorer.score)", "cross"),
+        ("full engine (10 Hz scan + 30 Hz depth, R_cross at 5 Hz)", "engine"),
+        ("score_batch, LiDAR-only (per scan)", "batch"),
     ]
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs "
-          f"visible, Python {sys.version.split()[0]}, numpy {np.__version__}, "
-          f"load average {os.getloadavg()[0]:.1f}, {reps} repeats")
+          f"visible, Python {sys.version.split()[0]}, numpy {np.__version__}, kernels "
+          f"{kernels.backend()}, load average {os.getloadavg()[0]:.1f}, {reps} repeats")
     print(f"engine run: {n_scans} scans, {counters['depth_frames']} depth frames, "
           f"{counters['depth_used']} used for R_cross ({used_per_scan:.2f} per scan)")
-    print("targets: R_geo >= 20,000/s, R_cross >= 2,000/s, engine >= 10,000/s and >= 50x its "
-          "loop reference")
+    print(f"targets: R_geo <= {TARGETS['r_geo'] * 1e6:.0f} us, engine <= "
+          f"{TARGETS['engine'] * 1e6:.0f} us per scan and >= {ENGINE_SPEEDUP}x its loop "
+          "reference")
     print()
-    print("| stage | per call, median (best) | calls/s, median (best) | loop reference, median | "
-          "speed-up, median of paired repeats | target met |")
-    print("|---|---|---|---|---|---|")
+    print("| stage | compiled, median (best) | numpy path, median (best) | loop reference, "
+          "median | compiled vs numpy | compiled vs loop | target met |")
+    print("|---|---|---|---|---|---|---|")
     ok = True
-    for name, fast, slow, target in rows:
-        t_med, t_best = summary(t[fast])
-        speedup = ratio(slow, fast)
+    for name, key in rows:
+        t_med, t_best = summary(t[key])
+        n_med, n_best = summary(t[key + "_np"])
+        speedup = ratio(key + "_loop", key)
         met = "-"
+        target = TARGETS.get("r_geo" if key == "geo" else key)
         if target is not None:
-            good = 1.0 / t_best >= target
-            if fast == "engine":
-                good = good and speedup >= 50
+            good = t_best <= target
+            if key == "engine":
+                good = good and speedup >= ENGINE_SPEEDUP
             ok &= good
             met = "yes" if good else "NO"
-        print(f"| {name} | {t_med * 1e6:,.1f} ({t_best * 1e6:,.1f}) us | {1 / t_med:,.0f} "
-              f"({1 / t_best:,.0f}) | {statistics.median(t[slow]) * 1e3:,.2f} ms | "
-              f"{speedup:,.0f}x | {met} |")
+        print(f"| {name} | {t_med * 1e6:,.1f} ({t_best * 1e6:,.1f}) us | {n_med * 1e6:,.1f} "
+              f"({n_best * 1e6:,.1f}) us | {statistics.median(t[key + '_loop']) * 1e3:,.2f} ms "
+              f"| {ratio(key + '_np', key):,.1f}x | {speedup:,.0f}x | {met} |")
     return 0 if ok else 1
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -55,3 +55,21 @@ def depth_frame(image, stamp_ns=0, encoding=None):
     if encoding is None:
         encoding = "16UC1" if image.dtype == np.uint16 else "32FC1"
     return DepthFrame(image=image, encoding=encoding, stamp_ns=stamp_ns)
+
+
+def _numba_missing() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("numba") is None
+
+
+@pytest.fixture(params=["numba", "numpy"])
+def kernel_backend(request):
+    """Run a test once on the compiled kernels and once on the numpy path (modules opt in with
+    ``pytestmark = pytest.mark.usefixtures("kernel_backend")``)."""
+    from sentinel_slam.core import kernels
+
+    if request.param == "numba" and _numba_missing():
+        pytest.skip("numba is not installed: only the numpy path exists here")
+    with kernels.use(request.param):
+        yield request.param

@@ -14,6 +14,9 @@ from sentinel_slam.types import CameraModel, Transform
 from .conftest import depth_frame, forward_extrinsic, make_scan, small_camera
 from .reference import cross_loop, window_median_loop
 
+# every test here runs on the compiled kernels and on the numpy path
+pytestmark = pytest.mark.usefixtures("kernel_backend")
+
 
 def _fan(ranges, inc=0.01):
     """Beams centred on laser +x, `inc` rad apart."""

@@ -14,6 +14,9 @@ from sentinel_slam.params import GeometricParams, Params
 from .conftest import make_scan
 from .reference import geometric_loop
 
+# every test here runs on the compiled kernels and on the numpy path
+pytestmark = pytest.mark.usefixtures("kernel_backend")
+
 
 def test_hand_computed_mixed_scan():
     # valid: 1, 2, 3; invalid: inf, nan, == r_min, == r_max, negative

@@ -35,6 +35,7 @@ import numpy as np
 from ..params import CrossModalParams, GeometricParams
 from ..types import CameraModel, DepthFrame, Scan, Transform
 from .geometric import effective_limits, scan_problem, score_geometric
+from .kernels import compiled
 
 __all__ = [
     "Comparison",
@@ -58,6 +59,9 @@ REASON_SCAN = "scan unusable"
 REASON_FEW = "few comparable"
 
 _CACHE_SIZE = 8
+# native-endian dtypes the compiled kernels take; anything else runs on the numpy path
+_KERNEL_RANGES = (np.dtype(np.float32), np.dtype(np.float64))
+_KERNEL_PIXELS = (np.dtype(np.uint16), np.dtype(np.float32), np.dtype(np.float64))
 _ANY_RANGE = (0.0, math.inf)
 
 
@@ -364,6 +368,28 @@ class CrossModalScorer:
         idx = np.flatnonzero(m)
         return (cand[idx], v[idx].astype(np.intp), u[idx].astype(np.intp), z[idx])
 
+    def _kernel_args(
+        self, scan: Scan, valid: np.ndarray, depth: DepthFrame, d_range: tuple[float, float]
+    ) -> tuple[object, tuple[object, ...]] | None:
+        """The compiled kernel module and its arguments for this pair, or None to use numpy
+        (no compiler, or dtypes the kernels are not built for)."""
+        kern = compiled()
+        if kern is None:
+            return None
+        ranges, img = scan.ranges, self._image(depth)
+        if ranges.dtype not in _KERNEL_RANGES or img.dtype not in _KERNEL_PIXELS:
+            return None
+        if valid.dtype != np.bool_:
+            return None
+        cand, dz, au, av = self._geometry(
+            ranges.shape[0], float(scan.angle_min), float(scan.angle_increment),
+            float(d_range[0]), float(d_range[1]))
+        cam, p = self.camera, self.params
+        args = (ranges, valid, cand, dz, au, av, self._tz, self._bu, self._bv, self._cu,
+                self._cv, float(p.min_z), int(cam.width), int(cam.height), img,
+                int(p.depth_window), depth.encoding == "16UC1", float(p.agree_threshold))
+        return kern, args
+
     def _check(self, scan: Scan, valid: np.ndarray, depth: DepthFrame) -> str:
         if self.problem:
             return self.problem
@@ -398,6 +424,11 @@ class CrossModalScorer:
         problem = self._check(scan, valid, depth)
         if problem:
             return problem
+        kern = self._kernel_args(scan, valid, depth, d_range)
+        if kern is not None:
+            fn, args = kern
+            beam, row, col, z, d_cam, agree = fn.cross_detail(*args)
+            return Comparison(beam=beam, row=row, col=col, z=z, d_cam=d_cam, agree=agree)
         beam, row, col, z = self._project(scan, valid, d_range)
         d_cam, has = window_median(self._image(depth), depth.encoding, row, col,
                                    self.params.depth_window)
@@ -418,6 +449,11 @@ class CrossModalScorer:
         problem = self._check(scan, valid, depth)
         if problem:
             return CrossResult(0.0, 0, 0, problem)
+        kern = self._kernel_args(scan, valid, depth, d_range)
+        if kern is not None:
+            fn, args = kern
+            n_compare, n_agree = fn.cross_counts(*args)
+            return _result(n_compare, n_agree, self.params.n_min)
         _, row, col, z = self._project(scan, valid, d_range)
         d_cam, has = window_median(self._image(depth), depth.encoding, row, col,
                                    self.params.depth_window)

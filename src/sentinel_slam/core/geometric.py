@@ -30,6 +30,7 @@ import numpy as np
 
 from ..params import GeometricParams
 from ..types import Scan
+from .kernels import compiled
 from .scale import dispersion_rows, model_limit, validity_term
 
 __all__ = [
@@ -40,6 +41,9 @@ __all__ = [
     "scan_problem",
     "score_geometric",
 ]
+
+# native-endian floats go to the compiled kernel (same arithmetic); anything else to numpy
+_KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 REASON_EMPTY = "empty scan"
 REASON_RANGES = "bad ranges"
@@ -194,6 +198,11 @@ def score_geometric(
     lim = model_limit(params) if limit is None else float(limit)
     lo, hi = effective_limits(scan, params)
     ranges = scan.ranges
+    absolute = params.variance_model == "absolute" and params.validity_floor == 1.0
+    kern = compiled() if absolute else None
+    if kern is not None and ranges.dtype in _KERNEL_DTYPES:
+        r_geo, v, var, n_valid, valid = kern.geo_row(ranges, lo, hi, params.alpha, lim)
+        return GeoResult(r_geo, v, var, n_valid, int(ranges.shape[0]), dispersion=var), valid
     x = ranges.astype(np.float64)
     if params.variance_model != "absolute" or params.validity_floor != 1.0:
         rg, v, var, nv, valid, q = geometric_rows_full(

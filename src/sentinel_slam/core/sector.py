@@ -36,10 +36,12 @@ import numpy as np
 
 from ..params import DetectionParams, GeometricParams
 from .geometric import geometric_rows
+from .kernels import compiled
 
 __all__ = ["SectorResult", "local_inconsistency", "range_sigma", "score_sectors", "sector_bounds"]
 
 _COS_CAP = 1.0 / 3.0  # oblique-incidence noise growth capped at 3x (beyond ~70 deg)
+_KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,8 +124,15 @@ def local_inconsistency(
     if n < 2 * half + 1:
         return out
     wrap = _is_full_circle(n, angle_increment)
-    med = local_median(x, valid, half, wrap)
     k = n_sigma * math.sqrt(1.0 + math.pi / (2.0 * (2 * half + 1)))
+    kern = compiled()
+    if kern is not None and half == 2 and x.dtype in _KERNEL_DTYPES and valid.dtype == np.bool_:
+        # the floor is compared in the ranges' dtype, as numpy compares with a Python float
+        floor = float(x.dtype.type(max(k * sigma_m, min_error_m)))
+        return kern.median5_inconsistent(x, valid, wrap, k, float(sigma_m), float(sigma_rel),
+                                         float(min_error_m), abs(float(angle_increment)),
+                                         _COS_CAP, floor)
+    med = local_median(x, valid, half, wrap)
     dev = np.abs(x - med)  # NaN (no valid neighbour) and invalid beams fail the test below
     # the smallest tolerance any beam can have (normal incidence, noise floor) first; the
     # exact one only for the few candidates left

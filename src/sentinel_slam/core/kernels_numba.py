@@ -1,0 +1,332 @@
+"""The compiled kernels (numba, compiled on first use and cached on disk).
+
+Import this module only through :mod:`.kernels`, which decides whether numba is used at all.
+Every kernel performs the same IEEE-754 operations in the same order as the numpy path it
+replaces, so the results are bit-identical (the tests run both paths against the loop
+references and against each other):
+
+- sums follow numpy's pairwise summation (blocks of at most 128 values summed with 8
+  accumulators, halves split at a multiple of 8), so mean and variance are numpy's to the bit;
+- no fast-math: LLVM neither reassociates nor contracts a * b + c into one fused multiply-add;
+- float32 ranges are widened to float64 exactly before any arithmetic.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["cross_counts", "cross_detail", "geo_row", "median5_inconsistent"]
+
+_PW_BLOCK = 128  # numpy's PW_BLOCKSIZE
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _block(a, start, n):
+    """numpy's pairwise sum of one block of n <= 128 terms."""
+    if n < 8:
+        res = 0.0
+        for i in range(start, start + n):
+            res += a[i]
+        return res
+    r0 = a[start]
+    r1 = a[start + 1]
+    r2 = a[start + 2]
+    r3 = a[start + 3]
+    r4 = a[start + 4]
+    r5 = a[start + 5]
+    r6 = a[start + 6]
+    r7 = a[start + 7]
+    i = 8
+    stop = n - n % 8
+    while i < stop:
+        j = start + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[start + i]
+        i += 1
+    return res
+
+
+@njit(cache=True, nogil=True)
+def _pairwise(a, n):
+    """numpy's pairwise sum of a[:n].
+
+    numpy recurses: sum(a, n) = sum(a, n2) + sum(a + n2, n - n2) with n2 = n // 2 rounded
+    down to a multiple of 8, down to blocks of at most 128. The same tree walked with an
+    explicit stack (numba's on-disk cache does not handle recursive functions).
+    """
+    if n <= _PW_BLOCK:
+        return _block(a, 0, n)
+    st_start = np.empty(64, dtype=np.int64)
+    st_n = np.empty(64, dtype=np.int64)
+    st_left = np.empty(64, dtype=np.float64)
+    st_done = np.zeros(64, dtype=np.bool_)  # left half summed, right half pending
+    sp = 1
+    st_start[0] = 0
+    st_n[0] = n
+    while True:
+        s0 = st_start[sp - 1]
+        m = st_n[sp - 1]
+        if m > _PW_BLOCK:
+            h = m // 2
+            h -= h % 8
+            st_start[sp] = s0
+            st_n[sp] = h
+            st_done[sp] = False
+            sp += 1
+            continue
+        val = _block(a, s0, m)
+        sp -= 1
+        while sp > 0:
+            if not st_done[sp - 1]:
+                # the left half is val: descend into the right half
+                st_done[sp - 1] = True
+                st_left[sp - 1] = val
+                ps = st_start[sp - 1]
+                pm = st_n[sp - 1]
+                h = pm // 2
+                h -= h % 8
+                st_start[sp] = ps + h
+                st_n[sp] = pm - h
+                st_done[sp] = False
+                sp += 1
+                break
+            val = st_left[sp - 1] + val
+            sp -= 1
+        if sp == 0:
+            return val
+
+
+@njit(cache=True, nogil=True)
+def geo_row(x, r_min, r_max, alpha, var_max):
+    """R_geo of one scan (absolute variance, validity floor 1) and its valid mask.
+
+    Returns (r_geo, v, var, n_valid, valid); `x` float32 or float64 ranges, N >= 1.
+    """
+    n = x.shape[0]
+    valid = np.empty(n, dtype=np.bool_)
+    t = np.empty(n, dtype=np.float64)  # the masked terms, 0 where not valid (numpy's where)
+    n_valid = 0
+    for i in range(n):
+        b = np.float64(x[i])
+        ok = b > r_min and b < r_max
+        valid[i] = ok
+        t[i] = b if ok else 0.0
+        n_valid += ok
+    n_safe = max(n_valid, 1)
+    mean = _pairwise(t, n) / n_safe
+    for i in range(n):
+        d = t[i] - mean if valid[i] else 0.0
+        t[i] = d * d
+    var = _pairwise(t, n) / n_safe
+    if math.isnan(var):
+        var = math.inf  # only reachable by float64 overflow
+    v = n_valid / n
+    s = max(0.0, 1.0 - var / var_max) if n_valid >= 2 else 0.0
+    return min(alpha * v + (1.0 - alpha) * s, 1.0), v, var, n_valid, valid
+
+
+@njit(cache=True, nogil=True)
+def _project(ranges, cand, dz, au, av, tz, bu, bv, cu, cv):
+    """z, u, v of every candidate beam: the numpy path's operations in its order, in one
+    branch-free loop (so LLVM vectorises the divisions; IEEE division is exact either way)."""
+    m = cand.shape[0]
+    z = np.empty(m, dtype=np.float64)
+    u = np.empty(m, dtype=np.float64)
+    v = np.empty(m, dtype=np.float64)
+    for k in range(m):
+        d = np.float64(ranges[cand[k]])
+        zk = d * dz[k]
+        zk += tz
+        uk = d * au[k]
+        uk += bu
+        uk /= zk
+        vk = d * av[k]
+        vk += bv
+        vk /= zk
+        z[k] = zk
+        u[k] = uk + cu
+        v[k] = vk + cv
+    return z, u, v
+
+
+@njit(cache=True, nogil=True)
+def _window_medians(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width,
+                    height, image, window, mm):
+    """(k, row, col, z, d_cam) of the comparable candidates, k their index in `cand`.
+
+    Three passes, so the image reads do not wait on one another: project every candidate,
+    gather the raw windows of the ones inside the image into one block (pixels outside the
+    image read as invalid), then sort each window's valid values and take the middle.
+    16UC1 (`mm`): median in millimetres, (a + b) / 2000 in float64 as the numpy path;
+    32FC1: valid = finite and > 0, (a + b) / 2 in float64 of the two middle values.
+    """
+    z, u, v = _project(ranges, cand, dz, au, av, tz, bu, bv, cu, cv)
+    m = cand.shape[0]
+    keep = np.empty(m, dtype=np.intp)
+    rows = np.empty(m, dtype=np.intp)
+    cols = np.empty(m, dtype=np.intp)
+    n = 0
+    for k in range(m):
+        uk, vk = u[k], v[k]
+        if (valid[cand[k]] and z[k] > min_z and uk >= 0.0 and uk < width and vk >= 0.0
+                and vk < height):
+            keep[n] = k
+            rows[n] = int(vk)  # truncation of a non-negative value: floor
+            cols[n] = int(uk)
+            n += 1
+    half = window // 2
+    side = 2 * half + 1
+    w2 = side * side
+    raw = np.empty((n, w2), dtype=image.dtype)
+    for j in range(n):
+        r0, c0 = rows[j] - half, cols[j] - half
+        inside = r0 >= 0 and c0 >= 0 and r0 + side <= height and c0 + side <= width
+        t = 0
+        for dr in range(side):
+            for dc in range(side):
+                if inside:
+                    raw[j, t] = image[r0 + dr, c0 + dc]
+                else:
+                    r, c = r0 + dr, c0 + dc
+                    if r >= 0 and r < height and c >= 0 and c < width:
+                        raw[j, t] = image[r, c]
+                    else:
+                        raw[j, t] = 0  # invalid in both encodings
+                t += 1
+    d_cam = np.empty(n, dtype=np.float64)
+    out = 0
+    for j in range(n):
+        c = 0
+        for t in range(w2):
+            p = raw[j, t]
+            if mm:
+                ok = p != 0
+            else:
+                ok = p > 0 and p < np.inf
+            if ok:
+                # insertion sort into the front of the row (positions < t are done)
+                q = c
+                while q > 0 and raw[j, q - 1] > p:
+                    raw[j, q] = raw[j, q - 1]
+                    q -= 1
+                raw[j, q] = p
+                c += 1
+        if c == 0:
+            continue
+        a = np.float64(raw[j, (c - 1) // 2])
+        a += np.float64(raw[j, c // 2])
+        keep[out] = keep[j]
+        rows[out] = rows[j]
+        cols[out] = cols[j]
+        d_cam[out] = a / 2000.0 if mm else a / 2.0
+        out += 1
+    ks = keep[:out]
+    return ks, rows[:out], cols[:out], z[ks], d_cam[:out]
+
+
+@njit(cache=True, nogil=True)
+def cross_detail(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width, height,
+                 image, window, mm, threshold):
+    """Per-beam comparison of the comparable beams: (beam, row, col, z, d_cam, agree).
+
+    A beam is comparable when it is valid, z > min_z, its rounded pixel is inside the image
+    and the window around it holds a valid pixel.
+    """
+    ks, rows, cols, z, d_cam = _window_medians(ranges, valid, cand, dz, au, av, tz, bu, bv,
+                                               cu, cv, min_z, width, height, image, window, mm)
+    agree = np.empty(ks.shape[0], dtype=np.bool_)
+    for j in range(ks.shape[0]):
+        agree[j] = abs(z[j] - d_cam[j]) < threshold
+    return cand[ks], rows, cols, z, d_cam, agree
+
+
+@njit(cache=True, nogil=True)
+def cross_counts(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width, height,
+                 image, window, mm, threshold):
+    """(n_compare, n_agree) of R_cross over the candidate beams `cand` (as `cross_detail`)."""
+    ks, _, _, z, d_cam = _window_medians(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv,
+                                         min_z, width, height, image, window, mm)
+    n_agree = 0
+    for j in range(ks.shape[0]):
+        if abs(z[j] - d_cam[j]) < threshold:
+            n_agree += 1
+    return ks.shape[0], n_agree
+
+
+@njit(cache=True, nogil=True)
+def median5_inconsistent(x, valid, wrap, k, sigma_m, sigma_rel, min_error_m, inc_abs, cos_cap,
+                         floor):
+    """`sector.local_inconsistency` for half = 2 (see there): the same min/max network and the
+    same tolerance arithmetic per beam; `floor` is the smallest tolerance, already rounded to
+    the ranges' dtype."""
+    n = x.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    # in the ranges' own dtype, as numpy computes dev = |x - med| and the slope
+    med = np.empty(n, dtype=x.dtype)
+    p = np.empty(n + 4, dtype=x.dtype)
+    for i in range(n):
+        p[i + 2] = x[i] if valid[i] else math.nan
+    if wrap and n > 2:
+        p[0], p[1] = p[n], p[n + 1]
+        p[n + 2], p[n + 3] = p[2], p[3]
+    else:
+        p[0] = p[1] = p[2]
+        p[n + 2] = p[n + 3] = p[n + 1]
+    for i in range(n):
+        a, b, c, d, e = p[i], p[i + 1], p[i + 2], p[i + 3], p[i + 4]
+        lo = _fmax(_fmin(a, b), _fmin(c, d))
+        hi = _fmin(_fmax(a, b), _fmax(c, d))
+        med[i] = _fmax(_fmin(lo, hi), _fmin(_fmax(lo, hi), e))
+    for i in range(n):
+        if not valid[i]:
+            continue
+        dev = abs(x[i] - med[i])
+        if not dev > floor:
+            continue
+        if wrap and n > 1:
+            before = med[i - 1] if i > 0 else med[n - 1]
+            after = med[i + 1] if i < n - 1 else med[0]
+        else:
+            before = med[i - 1] if i > 0 else med[0]
+            after = med[i + 1] if i < n - 1 else med[n - 1]
+        m = np.float64(med[i])
+        tan_inc = abs(after - before) / (2.0 * inc_abs * m)
+        if math.isnan(tan_inc):
+            continue  # no valid neighbour: numpy's NaN tolerance flags nothing
+        inv_cos = min(math.sqrt(1.0 + tan_inc * tan_inc), 1.0 / cos_cap)
+        tol = max(k * max(sigma_m, sigma_rel * m) * inv_cos, min_error_m)
+        if dev > tol:
+            out[i] = True
+    return out
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _fmin(a, b):
+    # numpy.fmin: a NaN operand yields the other one
+    if math.isnan(a):
+        return b
+    if math.isnan(b):
+        return a
+    return a if a <= b else b
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _fmax(a, b):
+    if math.isnan(a):
+        return b
+    if math.isnan(b):
+        return a
+    return a if a >= b else b

@@ -1,0 +1,236 @@
+"""The compiled kernels against the numpy path (bit for bit) and the loop references."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from dataclasses import fields, replace
+
+import numpy as np
+import pytest
+
+from sentinel_slam.core import CrossModalScorer, Engine, kernels, score_geometric
+from sentinel_slam.core.sector import local_inconsistency
+from sentinel_slam.params import CrossModalParams, GeometricParams, Params
+
+from .conftest import _numba_missing, depth_frame, forward_extrinsic, make_scan, small_camera
+from .reference import cross_loop, geometric_loop
+
+needs_numba = pytest.mark.skipif(_numba_missing(), reason="numba is not installed")
+
+
+def _both(fn):
+    """fn() on the compiled kernels and on the numpy path."""
+    with kernels.use("numba"):
+        fast = fn()
+    with kernels.use("numpy"):
+        slow = fn()
+    return fast, slow
+
+
+def _random_ranges(rng, n, dtype):
+    r = rng.uniform(0.0, 14.0, n).astype(dtype)
+    pick = rng.random(n)
+    r[pick < 0.05] = np.inf
+    r[(pick >= 0.05) & (pick < 0.08)] = np.nan
+    r[(pick >= 0.08) & (pick < 0.1)] = -1.0
+    return r
+
+
+def test_use_selects_backend():
+    with kernels.use("numpy"):
+        assert kernels.backend() == "numpy"
+        assert kernels.compiled() is None
+    with pytest.raises(ValueError, match="unknown kernel backend"), kernels.use("fortran"):
+        pass
+
+
+@needs_numba
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("seed", range(12))
+def test_geometric_bit_identical(seed, dtype):
+    rng = np.random.default_rng(seed)
+    n = int(rng.choice([1, 2, 7, 8, 9, 127, 128, 129, 360, 1081, 1800, 4000]))
+    scan = replace(make_scan(np.ones(n)), ranges=_random_ranges(rng, n, dtype))
+    params = GeometricParams()
+    (fast, fv), (slow, sv) = _both(lambda: score_geometric(scan, params))
+    assert fast == slow  # every field, bit for bit (NamedTuple equality of floats)
+    assert np.array_equal(fv, sv)
+    r, v, var, k = geometric_loop(scan.ranges, scan.range_min, scan.range_max)
+    assert fast.n_valid == k
+    assert fast.validity == v
+    # the loop sums left to right, numpy pairwise: a few ulp apart at most
+    assert fast.variance == pytest.approx(var, rel=1e-12, abs=1e-15)
+    assert fast.r_geo == pytest.approx(r, rel=1e-12)
+
+
+@needs_numba
+def test_geometric_float64_overflow_is_infinite_variance():
+    scan = replace(make_scan([1.0, 2.0, 3.0]), ranges=np.array([1e200, -1e200, 3e200]),
+                   range_min=-1e308, range_max=1e308)
+    (fast, _), (slow, _) = _both(lambda: score_geometric(scan, GeometricParams()))
+    assert fast == slow
+    assert fast.variance == math.inf
+
+
+def _room_case(rng, encoding):
+    """A camera 0.1 m ahead of the laser facing a wall 1.5-4 m away, with pixel noise."""
+    cam = small_camera(width=160, height=120, f=100.0)
+    ext = forward_extrinsic(0.1, 0.05)
+    n = 720
+    theta = -math.pi + np.arange(n) * (2 * math.pi / n)
+    wall = float(rng.uniform(1.5, 4.0))
+    with np.errstate(divide="ignore"):
+        d = np.where(np.cos(theta) > 0.05, np.minimum(wall / np.cos(theta), 1.3 * wall), wall)
+    ranges = (d + rng.normal(0, 0.02, n)).astype(np.float32)
+    ranges[rng.random(n) < 0.05] = np.inf
+    scan = make_scan(ranges, angle_min=-math.pi, angle_increment=2 * math.pi / n)
+    z_mm = (wall - 0.1) * 1000.0 + rng.normal(0, 40.0, (cam.height, cam.width))
+    if encoding == "16UC1":
+        img = np.clip(np.round(z_mm), 0, 65535).astype(np.uint16)
+        img[rng.random(img.shape) < 0.1] = 0
+    else:
+        img = (z_mm / 1000.0).astype(np.float32)
+        img[rng.random(img.shape) < 0.1] = np.nan
+    return scan, cam, ext, img
+
+
+@needs_numba
+@pytest.mark.parametrize("encoding", ["16UC1", "32FC1"])
+@pytest.mark.parametrize("window", [1, 3, 5])
+@pytest.mark.parametrize("seed", range(4))
+def test_cross_bit_identical(seed, window, encoding):
+    rng = np.random.default_rng(50 + seed)
+    scan, cam, ext, img = _room_case(rng, encoding)
+    params = CrossModalParams(depth_window=window)
+    valid = score_geometric(scan)[1]
+    frame = depth_frame(img, encoding=encoding)
+
+    def run():
+        scorer = CrossModalScorer(params, cam, ext)
+        return scorer.score(scan, valid, frame, (0.25, 12.0)), scorer.compare(
+            scan, valid, frame, (0.25, 12.0))
+
+    (res_f, comp_f), (res_s, comp_s) = _both(run)
+    assert res_f == res_s
+    for name in ("beam", "row", "col", "z", "d_cam", "agree"):
+        assert np.array_equal(getattr(comp_f, name), getattr(comp_s, name)), name
+    r, nc, na, compared = cross_loop(
+        scan.ranges, scan.angle_min, scan.angle_increment, valid, cam.k.tolist(), cam.width,
+        cam.height, ext.matrix.tolist(), img, encoding, window=window)
+    assert comp_f.beam.tolist() == compared
+    assert (res_f.n_compare, res_f.n_agree, res_f.r_cross) == (nc, na, r)
+    assert nc > 50  # the case really compares beams
+
+
+@needs_numba
+def test_cross_float64_image_and_3d_single_channel():
+    rng = np.random.default_rng(7)
+    scan, cam, ext, img = _room_case(rng, "32FC1")
+    valid = score_geometric(scan)[1]
+    for image in (img.astype(np.float64), img[:, :, None]):
+        frame = depth_frame(image, encoding="32FC1")
+        fast, slow = _both(lambda f=frame: CrossModalScorer(None, cam, ext).score(
+            scan, valid, f, (0.25, 12.0)))
+        assert fast == slow
+        assert fast.n_compare > 50
+
+
+@needs_numba
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("full_circle", [True, False])
+@pytest.mark.parametrize("seed", range(6))
+def test_sector_inconsistency_bit_identical(seed, full_circle, dtype):
+    rng = np.random.default_rng(seed)
+    n = int(rng.choice([5, 6, 17, 360, 1800]))
+    base = 2.0 + np.sin(np.arange(n) * 0.05) + rng.normal(0, 0.02, n)
+    x = base.astype(dtype)
+    spikes = rng.random(n) < 0.05
+    x[spikes] += dtype(rng.uniform(-1.0, 1.0, int(spikes.sum())))
+    valid = (x > 0.15) & (x < 12.0) & (rng.random(n) > 0.1)
+    inc = 2 * math.pi / n if full_circle else 0.004
+    fast, slow = _both(lambda: local_inconsistency(x, valid, inc, 2, 3.0, 0.01, 0.01, 0.03))
+    assert fast.dtype == slow.dtype == np.bool_
+    assert np.array_equal(fast, slow)
+
+
+def _engine_stream(seed, n_scans=200):
+    rng = np.random.default_rng(seed)
+    cases = [_room_case(rng, "16UC1") for _ in range(4)]
+    events = []
+    for i in range(n_scans):
+        scan, _, _, img = cases[i % 4]
+        t = i * 100_000_000
+        events.append(("depth", depth_frame(img, stamp_ns=t + 5_000_000)))
+        ranges = scan.ranges.copy()
+        if 80 <= i < 120:  # a failure stretch: the gate degrades and rejects
+            ranges[: len(ranges) * 3 // 4] = np.inf
+        events.append(("scan", make_scan(ranges, stamp_ns=t, angle_min=scan.angle_min,
+                                         angle_increment=scan.angle_increment,
+                                         scan_time=0.1)))
+    return cases[0][1], cases[0][2], events
+
+
+@needs_numba
+@pytest.mark.parametrize("detection", [False, True])
+def test_engine_verdicts_identical(detection):
+    cam, ext, events = _engine_stream(3)
+    params = Params()
+    if detection:
+        params = replace(params, detection=replace(params.detection, enabled=True))
+
+    def run():
+        eng = Engine(params, cam, ext)
+        out = []
+        for kind, value in events:
+            if kind == "scan":
+                out.extend(eng.feed_scan(value))
+            else:
+                eng.feed_depth(value)
+        return out
+
+    fast, slow = _both(run)
+    assert len(fast) == len(slow) == 200
+    states = set()
+    for a, b in zip(fast, slow, strict=True):
+        for name in ("r_geo", "r_cross", "r", "validity", "variance", "n_valid", "n_compare",
+                     "n_agree", "gate", "reason"):
+            assert getattr(a, name) == getattr(b, name), name
+        if detection:
+            for f in fields(a.detection):
+                x, y = getattr(a.detection, f.name), getattr(b.detection, f.name)
+                if isinstance(x, np.ndarray):
+                    assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), f.name
+                else:
+                    assert x == y or (math.isnan(x) and math.isnan(y)), f.name
+            assert np.array_equal(a.mask, b.mask)
+        assert np.array_equal(a.adapted, b.adapted, equal_nan=True)
+        states.add(a.gate.value)
+    assert len(states) >= 2  # the stream moves the gate
+
+
+def test_numpy_path_without_numba(tmp_path):
+    """Where numba cannot be imported the package runs on numpy (a fresh process in which the
+    import of numba fails)."""
+    code = (
+        "import sys; sys.modules['numba'] = None\n"
+        "from sentinel_slam.core import kernels, score_geometric\n"
+        "from sentinel_slam.types import Scan\n"
+        "import numpy as np\n"
+        "s = Scan(ranges=np.array([1.0, 2.0, 3.0], np.float32), angle_min=0.0,"
+        " angle_increment=0.1, range_min=0.1, range_max=10.0, stamp_ns=0)\n"
+        "print(kernels.backend(), score_geometric(s)[0].n_valid)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=tmp_path)
+    assert out.stdout.split() == ["numpy", "3"]
+
+
+def test_environment_forces_numpy(tmp_path):
+    code = "from sentinel_slam.core import kernels; print(kernels.backend())"
+    env = {"SENTINEL_KERNELS": "numpy", "PATH": ""}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=tmp_path, env=env)
+    assert out.stdout.strip() == "numpy"
+
