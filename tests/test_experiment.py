@@ -188,7 +188,9 @@ def test_report_bad_input(tmp_path, capsys):
     assert main(["report", str(tmp_path / "missing"), "--world", "arena", "--out",
                  str(out)]) == 2
     assert "bag not found" in capsys.readouterr().err
-    assert main(["report", str(tmp_path), "--world", str(tmp_path / "w.yaml"), "--out",
+    bags = tmp_path / "bags"  # an input folder beside the output (never around it)
+    bags.mkdir()
+    assert main(["report", str(bags), "--world", str(tmp_path / "w.yaml"), "--out",
                  str(out)]) == 2
     assert "world file not found" in capsys.readouterr().err
     assert not out.exists()
