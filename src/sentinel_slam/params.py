@@ -36,6 +36,7 @@ __all__ = [
     "GeometricParams",
     "GhostParams",
     "LiveParams",
+    "LocalizabilityParams",
     "MapConsistencyParams",
     "MaskParams",
     "Params",
@@ -289,6 +290,32 @@ class MaskParams:
 
 
 @dataclass(frozen=True)
+class LocalizabilityParams:
+    """Localizability: whether a valid scan fixes every direction of the 2D pose. Off in the
+    paper; the range noise and n_sigma are the detection block's."""
+
+    enabled: bool = _p(False, source="false = paper",
+                       doc="score how well each scan constrains x, y and yaw for scan matching")
+    tolerance_m: float = _p(0.05, "m", "slam_toolbox's default map resolution (one cell)",
+                            lo=0.0, lo_open=True,
+                            doc="a direction is fixed when the pose std along it implied by the "
+                                "scan and the range noise is at most this (yaw: metres of arc "
+                                "at the scan's RMS range)")
+    normal_span_m: float = _p(0.2, "m", "[E] resolves a 0.25 m door jamb; a 1 cm-noise fit "
+                              "over 0.2 m gives a normal to a few degrees", lo=0.0, lo_open=True,
+                              doc="length of the surface patch each normal is fitted over")
+    min_normal_points: int = _p(4, "beams", "[E] two more than a line's two unknowns", lo=3,
+                                doc="returns a patch needs to give a normal")
+    false_alarm: float = _p(0.01, "-", "[E] 1 % of degenerate scans", lo=0.0, hi=1.0,
+                            lo_open=True, hi_open=True,
+                            doc="share of degenerate scans that normal noise may make look "
+                                "constrained (sets the per-normal significance bound)")
+    degrade: bool = _p(False, source="false: a degenerate scan is not wrong",
+                       doc="a scan that does not fix its pose is at most DEGRADED, so the robot "
+                           "leans on odometry; needs enabled")
+
+
+@dataclass(frozen=True)
 class DetectionParams:
     """In-scan detection (issue 9): where in the scan the failure is. Off in the paper."""
 
@@ -308,6 +335,7 @@ class DetectionParams:
     map: MapConsistencyParams = field(default_factory=MapConsistencyParams)
     ghost: GhostParams = field(default_factory=GhostParams)
     mask: MaskParams = field(default_factory=MaskParams)
+    localizability: LocalizabilityParams = field(default_factory=LocalizabilityParams)
 
 
 @dataclass(frozen=True)
@@ -513,6 +541,9 @@ def _check_cross(p: Params) -> None:
         raise ParameterError(
             f"parameter 'geometric.r_min' ({g.r_min}) must be below 'geometric.r_max' ({g.r_max})"
         )
+    if p.detection.localizability.degrade and not p.detection.localizability.enabled:
+        raise ParameterError("parameter 'detection.localizability.degrade' is true but "
+                             "'detection.localizability.enabled' is false")
     if p.gate.mode == "mask" and not p.detection.enabled:
         raise ParameterError("parameter 'gate.mode' is 'mask' but 'detection.enabled' is false")
     if p.cross_modal.depth_window % 2 != 1:

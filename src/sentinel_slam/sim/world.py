@@ -39,7 +39,7 @@ __all__ = [
     "parse_world",
 ]
 
-BUILTIN_WORLDS = ("arena", "corridor")
+BUILTIN_WORLDS = ("arena", "corridor", "corridor_long", "corridor_doors", "round_room")
 
 
 @dataclass(frozen=True)
@@ -744,7 +744,9 @@ def load_world(path: str | Path, condition: str | None = None) -> World:
 
 
 def builtin_world(name: str = "arena", condition: str | None = None) -> World:
-    """A world shipped with the package: 'arena' (the paper's, SPEC §3) or 'corridor'."""
+    """A world shipped with the package (one of `BUILTIN_WORLDS`): 'arena' (the paper's), 'corridor'
+    (its acrylic-sheet validation), and the localizability worlds 'corridor_long',
+    'corridor_doors' and 'round_room'."""
     if name not in BUILTIN_WORLDS:
         raise WorldError(f"unknown built-in world {name!r} (known: {', '.join(BUILTIN_WORLDS)})")
     text = resources.files(__package__).joinpath(f"worlds/{name}.yaml").read_text()

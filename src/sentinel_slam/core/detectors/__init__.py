@@ -19,3 +19,5 @@ __all__ = [
     "detector_columns",
     "register",
 ]
+
+from . import localizability as _localizability  # noqa: F401  (registers the detector)

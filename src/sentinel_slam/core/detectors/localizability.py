@@ -1,0 +1,274 @@
+"""Localizability: does this scan fix the pose, or can it slide along some direction?
+
+A scan can be perfectly valid and still leave a direction of the 2D pose (x, y, yaw)
+unconstrained for scan matching: a long featureless corridor fixes the pose across the corridor
+and in heading but not along it; a round room fixes the position but not the heading. This
+detector measures it from the scan alone (no map, no previous scan needed), the way a
+point-to-line ICP sees it.
+
+Method (the degeneracy analysis of Zhang, Kaess & Singh, ICRA 2016, with the per-direction,
+noise-filtered contributions of X-ICP, Tuna et al., T-RO 2023):
+
+1. Normals. Every valid return gets a local line fit over a surface patch of about
+   ``normal_span_m`` (a beam window of ceil(span / (r * angle_increment)) beams), once on each
+   side of the point; the side with the smaller fit residual wins, so a point next to a corner
+   still gets the normal of its own surface. A fit with fewer than ``min_normal_points``
+   returns, or whose residual exceeds ``n_sigma`` times the range noise (a corner, an occlusion
+   edge, clutter), gives no normal. The normal's own noise follows from the least-squares line
+   fit: sigma_n = sigma_r / sqrt(m * var_along), m points, var_along their spread along the line.
+2. Information. The point-to-line residual of point p with normal n under a small pose change
+   (tx, ty, theta) is n.(tx, ty) + theta * (p x n): Jacobian J = (n_x, n_y, (p x n) / L), yaw
+   expressed as the arc it moves points at the lever L (the scan's RMS range), so the three
+   directions share one unit (metres). Each point weighs 1 / sigma_res^2 with sigma_res =
+   sqrt(2) x sigma_r(r): matching one scan against another, both carry the sensor's range noise
+   sigma_r(r) = max(range_sigma_m, range_sigma_rel x r) (the datasheet's, shared with the other
+   detectors). The eigenvectors of H = sum J^T J / sigma_res^2 are the directions examined.
+3. Filtered strength per direction v (X-ICP): only points whose alignment a = J.v exceeds what
+   their normal's noise could produce count, |a| > z x sigma_a with sigma_a = sigma_n x |J_perp.v|
+   (J_perp: the change of J when the normal turns). Without that filter the noise of estimated
+   normals alone "constrains" a corridor along its axis. z is the Bonferroni bound for a
+   ``false_alarm`` share of degenerate scans wrongly called constrained, over the scan's
+   independent normal windows (sum of 1/m). Lambda(v) = sum of the surviving a^2 / sigma_res^2.
+4. Decision against a stated tolerance, not a fitted threshold: the pose standard deviation
+   along v implied by that information is 1 / sqrt(Lambda(v)) (Cramér-Rao, metres; for yaw
+   metres of arc at L, i.e. tolerance / L radians). A direction is constrained when that is at
+   most ``tolerance_m`` (default one 5 cm map cell: a pose error smaller than a cell does not
+   show in the map). Strength of a direction = min(1, tolerance / std); the score is the
+   weakest eigen-direction's strength (1 = every direction constrained; < 1 = degenerate).
+
+Outputs: the score (column ``localizability``); ``loc_x``, ``loc_y``, ``loc_yaw``, the
+strengths along the scan frame's axes and heading (each with the other two held); and
+``degenerate_dir_deg``, the weak direction's axis in the scan frame in degrees, [-90, 90), when
+the scan is degenerate in translation (NaN when constrained or when the weak direction is the
+heading, then ``loc_yaw`` < 1 says so).
+"""
+
+from __future__ import annotations
+
+import math
+from statistics import NormalDist
+from typing import TYPE_CHECKING, ClassVar
+
+import numpy as np
+
+from .base import DetectorResult, ScanContext, register
+
+if TYPE_CHECKING:
+    from ...params import Params
+
+__all__ = ["Localizability", "LocalizabilityResult", "localizability"]
+
+REASON_FEW = "too few surfaces"
+_COLUMNS = ("loc_x", "loc_y", "loc_yaw", "degenerate_dir_deg")
+_MIN_SURFACE_POINTS = 3  # fewer normals than pose dimensions cannot fix a 2D pose
+
+
+class LocalizabilityResult:
+    """Per-scan localizability (see the module docstring). Plain attributes, no arrays kept."""
+
+    __slots__ = ("degenerate_dir_deg", "loc_x", "loc_y", "loc_yaw", "n_normals", "score",
+                 "yaw_weak")
+
+    def __init__(self, score: float, loc_x: float, loc_y: float, loc_yaw: float,
+                 degenerate_dir_deg: float, yaw_weak: bool, n_normals: int) -> None:
+        self.score = score
+        self.loc_x = loc_x
+        self.loc_y = loc_y
+        self.loc_yaw = loc_yaw
+        self.degenerate_dir_deg = degenerate_dir_deg
+        self.yaw_weak = yaw_weak
+        self.n_normals = n_normals
+
+    @property
+    def degenerate(self) -> bool:
+        return self.score < 1.0
+
+
+_NONE = LocalizabilityResult(0.0, 0.0, 0.0, 0.0, math.nan, False, 0)
+_HALF_PI = 0.5 * math.pi
+_EYE3 = np.eye(3)
+_trig_cache: dict[tuple[int, float, float], tuple[np.ndarray, ...]] = {}
+
+
+def _trig(n: int, angle_min: float, inc: float) -> tuple[np.ndarray, ...]:
+    """cos, sin, cos^2, sin^2, cos sin of the beam angles (cached per scan geometry)."""
+    key = (n, angle_min, inc)
+    hit = _trig_cache.get(key)
+    if hit is None:
+        a = angle_min + np.arange(n) * inc
+        c, s = np.cos(a), np.sin(a)
+        if len(_trig_cache) > 16:
+            _trig_cache.clear()
+        hit = _trig_cache[key] = (c, s, c * c, s * s, c * s)
+    return hit
+
+
+def block_beams(mean_range_m: float, angle_increment: float, n: int, normal_span_m: float,
+                min_normal_points: int, range_sigma_m: float, range_sigma_rel: float) -> int:
+    """Beams per surface patch: those spanning, at the scan's mean range, `normal_span_m` or
+    eight range sigmas if longer (a patch must spread along its line by twice its noise to be
+    oriented: length >= 2 sqrt(12) sigma), at least `min_normal_points`, at most a third of the
+    scan."""
+    sigma = max(range_sigma_m, range_sigma_rel * mean_range_m)
+    span = max(normal_span_m, 8.0 * sigma) / max(mean_range_m * abs(angle_increment), 1e-9)
+    return int(max(min_normal_points, min(math.ceil(span), max(n // 3, 1))))
+
+
+def _candidate_directions(h: np.ndarray) -> np.ndarray:
+    """Unit directions (rows, scaled pose space) whose filtered information is examined: the
+    eigenvectors of the 3x3 information, those of its translation block alone (yaw held), and
+    the x, y and yaw axes (last three, in that order). Normal noise tilts the 3x3 eigenvectors
+    towards the well-constrained heading, so the pure-translation ones are needed to find a
+    corridor's axis."""
+    _, vecs = np.linalg.eigh(h)
+    t = 0.5 * math.atan2(2.0 * h[0, 1], h[0, 0] - h[1, 1])  # strong translation axis
+    ct, st = math.cos(t), math.sin(t)
+    trans = np.array(((ct, st, 0.0), (-st, ct, 0.0)))
+    return np.concatenate((vecs.T, trans, _EYE3))
+
+
+def localizability(
+    ranges: np.ndarray,
+    valid: np.ndarray,
+    angle_min: float,
+    angle_increment: float,
+    *,
+    range_sigma_m: float,
+    range_sigma_rel: float,
+    tolerance_m: float,
+    normal_span_m: float,
+    min_normal_points: int,
+    n_sigma: float,
+    false_alarm: float,
+) -> LocalizabilityResult:
+    """Localizability of one scan (vectorised; the module docstring gives the method).
+
+    Args:
+        ranges: (N,) ranges in metres as received.
+        valid: (N,) bool, the geometric validity of each beam.
+        angle_min: angle of beam 0 in radians.
+        angle_increment: angle between beams in radians.
+        range_sigma_m: range noise floor (m).
+        range_sigma_rel: range noise as a share of the range.
+        tolerance_m: the pose standard deviation (m; metres of arc for yaw) still "fixed".
+        normal_span_m: length of the surface patch fitted for each normal (m).
+        min_normal_points: returns a patch needs to give a normal.
+        n_sigma: a patch whose fit residual exceeds n_sigma x the range noise is no surface.
+        false_alarm: share of degenerate scans the normal-noise filter may call constrained.
+
+    Returns:
+        The score, per-axis strengths and the degenerate direction.
+    """
+    n = int(ranges.shape[0])
+    if n < _MIN_SURFACE_POINTS or not (math.isfinite(angle_increment) and angle_increment):
+        return _NONE
+    c, s, cc, ss, cs = _trig(n, float(angle_min), float(angle_increment))
+    v = np.asarray(valid, dtype=bool)
+    r = np.where(v, ranges, 0.0)
+    n_valid = int(np.count_nonzero(v))
+    if n_valid < min_normal_points:
+        return _NONE
+    b = block_beams(float(r.sum()) / n_valid, angle_increment, n, normal_span_m,
+                    min_normal_points, range_sigma_m, range_sigma_rel)
+    nb = -(-n // b)
+    # One row per sum of the patch line fit; invalid beams have r = 0 and add nothing.
+    buf = np.zeros((6, nb * b))
+    buf[0, :n] = v
+    np.multiply(r, c, out=buf[1, :n])
+    np.multiply(r, s, out=buf[2, :n])
+    r2 = r * r
+    np.multiply(r2, cc, out=buf[3, :n])
+    np.multiply(r2, ss, out=buf[4, :n])
+    np.multiply(r2, cs, out=buf[5, :n])
+    sums = buf.reshape(6, nb, b).sum(axis=2)
+    sums = sums[:, sums[0] >= min_normal_points]
+    m = sums[0]
+    mx, my = sums[1] / m, sums[2] / m
+    cxx = sums[3] / m - mx * mx
+    cyy = sums[4] / m - my * my
+    cxy = sums[5] / m - mx * my
+    half_tr = 0.5 * (cxx + cyy)
+    root = np.sqrt(0.25 * (cxx - cyy) ** 2 + cxy * cxy)
+    lam_s = half_tr - root           # variance across the fitted line (fit residual)
+    lam_b = half_tr + root           # spread along it
+    dist = np.hypot(mx, my)
+    sig = np.maximum(range_sigma_m, range_sigma_rel * dist)
+    # Normal = eigenvector of the smaller eigenvalue; of its two algebraic forms take the
+    # better conditioned one.
+    ax, ay = cxy, lam_s - cxx
+    bx, by = lam_s - cyy, cxy
+    pick_a = ax * ax + ay * ay >= bx * bx + by * by
+    nx = np.where(pick_a, ax, bx)
+    ny = np.where(pick_a, ay, by)
+    norm = np.hypot(nx, ny)
+    # A patch is a surface when it fits a line within the noise, and long enough to orient
+    # one: spread along it less than twice its noise gives a normal at random.
+    var_r = sig * sig
+    ok = (lam_s <= n_sigma * n_sigma * var_r) & (lam_b >= 4.0 * var_r) & (norm > 0.0)
+    if int(np.count_nonzero(ok)) < _MIN_SURFACE_POINTS:
+        return _NONE
+    norm, m, lam_b, sig = norm[ok], m[ok], lam_b[ok], sig[ok]
+    nx, ny, mx, my = nx[ok] / norm, ny[ok] / norm, mx[ok], my[ok]
+    # Slope error of the fit, with the errors-in-variables inflation of a total least-squares
+    # line whose noise is not small against its spread.
+    sig_n = sig / (np.sqrt(m * lam_b) * (1.0 - sig * sig / lam_b))
+    w = m * 0.5 / (sig * sig)  # m points of 1 / sigma_res^2, sigma_res^2 = 2 sigma_r^2
+    lever = math.sqrt(float(np.dot(m, mx * mx + my * my)) / float(m.sum()))
+    jac = np.stack((nx, ny, (mx * ny - my * nx) / lever))         # (3, K)
+    jac_perp = np.stack((-ny, nx, (mx * nx + my * ny) / lever))   # d jac / d normal angle
+    h = (jac * w) @ jac.T
+    dirs = _candidate_directions(h)
+    a = dirs @ jac
+    a_perp = dirs @ jac_perp
+    z = NormalDist().inv_cdf(1.0 - false_alarm / (2.0 * m.shape[0]))
+    bound = z * sig_n
+    # |a| beyond what a normal turned by z sigma_n can produce from a zero alignment.
+    strong = np.abs(a) > np.tan(np.minimum(bound, _HALF_PI)) * np.abs(a_perp)
+    strong &= bound < _HALF_PI
+    lam = (np.where(strong, a * a, 0.0)) @ w
+    strength = np.minimum(1.0, tolerance_m * np.sqrt(lam))
+    weak = int(np.argmin(strength))
+    score = float(strength[weak])
+    wv = dirs[weak]
+    yaw_weak = bool(wv[2] * wv[2] > 0.5)
+    deg = math.nan
+    if score < 1.0 and not yaw_weak:
+        deg = (math.degrees(math.atan2(wv[1], wv[0])) + 90.0) % 180.0 - 90.0
+    return LocalizabilityResult(score, float(strength[-3]), float(strength[-2]),
+                                float(strength[-1]), deg, yaw_weak and score < 1.0,
+                                int(m.shape[0]))
+
+
+@register(lambda p: p.detection.localizability.enabled)
+class Localizability:
+    """Detector plugin: geometric localizability of each scan (flags no beams, never masks)."""
+
+    name: ClassVar[str] = "localizability"
+    columns: ClassVar[tuple[str, ...]] = _COLUMNS
+    masks = False
+
+    def __init__(self, params: Params) -> None:
+        d = params.detection
+        lp = d.localizability
+        self._kw = {
+            "range_sigma_m": d.range_sigma_m, "range_sigma_rel": d.range_sigma_rel,
+            "tolerance_m": lp.tolerance_m, "normal_span_m": lp.normal_span_m,
+            "min_normal_points": lp.min_normal_points, "n_sigma": d.n_sigma,
+            "false_alarm": lp.false_alarm,
+        }
+
+    def reset(self) -> None:
+        """Stateless: every scan is judged on its own."""
+
+    def evaluate(self, ctx: ScanContext) -> LocalizabilityResult:
+        s = ctx.scan
+        return localizability(s.ranges, ctx.valid, s.angle_min, s.angle_increment, **self._kw)
+
+    def score(self, ctx: ScanContext) -> DetectorResult:
+        res = self.evaluate(ctx)
+        return DetectorResult(
+            score=res.score,
+            values={"loc_x": res.loc_x, "loc_y": res.loc_y, "loc_yaw": res.loc_yaw,
+                    "degenerate_dir_deg": res.degenerate_dir_deg},
+            reason=REASON_FEW if res.n_normals < _MIN_SURFACE_POINTS else "",
+        )
