@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from sentinel_slam.analysis.aggregate import PAPER_TABLE, condition_stats
 from sentinel_slam.analysis.figures import (
@@ -12,12 +13,16 @@ from sentinel_slam.analysis.figures import (
     Wall,
     new_figure,
     plot_arena_map,
+    plot_gate_series,
+    plot_r_geo_series,
     plot_reliability_grid,
     plot_scan_view,
-    plot_timeseries,
     save_figure,
+    spans_of,
+    threshold_label,
+    zoom_limits,
 )
-from sentinel_slam.analysis.tiles import PAPER_TILES, TileMap
+from sentinel_slam.analysis.tiles import FAILURE_ZONE, PAPER_TILES, TileMap
 
 from .conftest import synthetic_run
 
@@ -53,14 +58,55 @@ def test_grid_and_map(tmp_path):
 def test_timeseries(tmp_path):
     t = synthetic_run("glass", 0, PAPER_TABLE["glass"]["tiles"], watchdog_in="T6")
     ts = (t.stamp_ns - t.stamp_ns[0]) * 1e-9
-    fig = new_figure(8, 3)
-    ax = fig.add_subplot()
-    plot_timeseries(ax, ts, t.r_geo, t.r_cross, t.r, t.tile, t.watchdog, (0.6, 0.3),
-                    others_r_geo=[(ts, t.r_geo * 0.9)])
-    labels = [txt.get_text() for txt in ax.texts]
-    assert labels == list(PAPER_TILES)
+    fig = new_figure(8, 5)
+    ax_geo, ax_gate = fig.subplots(2, 1, sharex=True)
+    plot_r_geo_series(ax_geo, ts, t.r_geo, t.tile, t.watchdog, failure_zone=FAILURE_ZONE,
+                      others_r_geo=[(ts, t.r_geo * 0.9)])
+    plot_gate_series(ax_gate, ts, t.r, t.r_cross, t.tile, (0.6, 0.3), t.watchdog,
+                     failure_zone=FAILURE_ZONE)
+    assert [txt.get_text() for txt in ax_geo.texts] == list(PAPER_TILES)
+    # one threshold set per axis, each labelled as what it is
+    geo_labels = ax_geo.get_legend_handles_labels()[1]
+    gate_labels = ax_gate.get_legend_handles_labels()[1]
+    assert [x for x in geo_labels if x.startswith(("analysis", "gate"))] == [
+        "analysis: pass > 0.9", "analysis: reject < 0.55"]
+    assert [x.split(" (")[0] for x in gate_labels if x.startswith(("analysis", "gate"))] == [
+        "gate: pass > 0.6", "gate: reject < 0.3"]
+    assert "failure zone" in geo_labels
     save_figure(fig, tmp_path / "ts.png")
     assert _is_png(tmp_path / "ts.png")
+
+
+def test_zoom_limits_follow_the_data():
+    rng = np.random.default_rng(0)
+    high = rng.uniform(0.88, 0.92, 600)
+    lo, hi = zoom_limits(high)
+    assert 0.8 < lo < 0.88  # zoomed in to the data (at least 0.1 wide), not the whole 0..1
+    assert 0.92 < hi < 0.97
+    # a flat series still gets a readable window, inside the bounds
+    lo, hi = zoom_limits(np.full(50, 1.0))
+    assert hi == 1.02
+    assert hi - lo == pytest.approx(0.1)
+    # one start-up value at 0 does not flatten the rest (it is marked at the edge instead) ...
+    lo, _ = zoom_limits(np.r_[0.0, high])
+    assert lo > 0.8
+    # ... but a real stretch of low values is shown
+    lo, _ = zoom_limits(np.r_[np.full(30, 0.2), high])
+    assert lo < 0.2
+    assert zoom_limits(np.array([np.nan])) == (-0.02, 1.02)
+
+
+def test_failure_zone_spans_and_threshold_labels():
+    t = np.arange(8, dtype=float)
+    tiles = np.array(["T3", "T4", "T5", "T9", "T9", "T4", "T4", "T1"])
+    assert spans_of(t, tiles, FAILURE_ZONE) == [(1.0, 3.0), (5.0, 7.0)]
+    assert spans_of(t, tiles, ("T7",)) == []
+    assert spans_of(t[:2], np.array(["T4", "T4"]), FAILURE_ZONE) == [(0.0, 1.0)]
+    assert threshold_label("gate", "reject", 0.3, (0.5, 1.0)) == \
+        "gate: reject < 0.3 (below the view)"
+    assert threshold_label("analysis", "pass", 0.9, (0.5, 0.8)) == \
+        "analysis: pass > 0.9 (above the view)"
+    assert threshold_label("gate", "pass", 0.6, (0.5, 1.0)) == "gate: pass > 0.6"
 
 
 def test_scan_view(tmp_path):

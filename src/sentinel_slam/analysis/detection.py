@@ -660,12 +660,15 @@ def plot_roc(ax, runs: Sequence[RunDetection], condition: str, scores: Sequence[
         fpr, tpr, _ = roc_curve(s, pos)
         a = auroc(s, pos)
         ls = "--" if k in BASELINES else "-"
-        ax.plot(fpr, tpr, ls, label=f"{k} {a:.3f}" if math.isfinite(a) else k, lw=1.2)
-    ax.plot([0, 1], [0, 1], ":", color="#999999", lw=0.8)
+        ax.plot(fpr, tpr, ls, lw=1.2,
+                label=f"{k}: AUROC {a:.3f}" if math.isfinite(a) else f"{k}: AUROC n/a")
+    ax.plot([0, 1], [0, 1], ":", color="#999999", lw=0.8, label="chance: AUROC 0.5")
     ax.set_title(f"{condition} vs clean")
     ax.set_xlabel("false-positive rate")
     ax.set_ylabel("true-positive rate")
-    ax.legend(fontsize=6, loc="lower right")
+    # below the axes: the curves fill the square, so no corner inside is free for certain
+    ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2,
+              frameon=False)
     return ax
 
 
@@ -684,12 +687,18 @@ def plot_beam_pr(ax, doc: Mapping[str, Any], region: str = "fov"):
         ax.bar(x + j * width - 0.4 + width / 2, rec, width * 0.9, label=f"{d} recall")
         ax.scatter(x + j * width - 0.4 + width / 2, prec, marker="_", color="k", s=60,
                    label="precision" if j == 0 else None, zorder=3)
-    ax.axhline(0.9, color="#d9534f", lw=0.8, ls=":")
+    for i, c in enumerate(conds):
+        if all(doc["conditions"][c]["beam_pr"][f"{d}/{region}"]["tp"]
+               + doc["conditions"][c]["beam_pr"][f"{d}/{region}"]["fn"] == 0 for d in dets):
+            # an empty group says why instead of leaving a blank
+            ax.text(i, 0.5, "no corrupted beam\nto find", ha="center", va="center",
+                    fontsize=7, color="#555555")
+    ax.axhline(0.9, color="#d9534f", lw=0.8, ls=":", label="0.9 target")
     ax.set_xticks(x, conds)
     ax.set_ylim(0, 1.05)
     ax.set_title("per-beam recall (bars) and precision (ticks), "
                  + ("camera FOV" if region == "fov" else "all beams"))
-    ax.legend(fontsize=6, ncol=3)
+    ax.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
     return ax
 
 
@@ -703,13 +712,13 @@ def write_figures(runs: Sequence[RunDetection], doc: Mapping[str, Any], out_dir:
     names = []
     fail = [c for c in doc["conditions"] if c != "clean"]
     if fail and "clean" in doc["conditions"]:
-        fig = new_figure(3.2 * len(fail), 3.3)
+        fig = new_figure(3.2 * len(fail), 4.4)
         axes = fig.subplots(1, len(fail), squeeze=False)[0]
         for ax, c in zip(axes, fail, strict=True):
             plot_roc(ax, runs, c)
         save_figure(fig, out / "detection_roc.png")
         names.append("figures/detection_roc.png")
-    fig = new_figure(7.5, 3.2)
+    fig = new_figure(8.5, 3.2)
     plot_beam_pr(fig.subplots(), doc)
     save_figure(fig, out / "detection_beams.png")
     names.append("figures/detection_beams.png")

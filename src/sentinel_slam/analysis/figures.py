@@ -28,10 +28,14 @@ __all__ = [
     "Wall",
     "new_figure",
     "plot_arena_map",
+    "plot_gate_series",
+    "plot_r_geo_series",
     "plot_reliability_grid",
     "plot_scan_view",
-    "plot_timeseries",
     "save_figure",
+    "spans_of",
+    "threshold_label",
+    "zoom_limits",
 ]
 
 STATE_COLOURS = {"pass": "#5cb85c", "noise": "#f0c419", "reject": "#d9534f", None: "#d0d0d0"}
@@ -128,10 +132,10 @@ def plot_reliability_grid(
 
 def state_legend_handles() -> list[Patch]:
     return [
-        Patch(color=STATE_COLOURS["pass"], label=f"pass (R_geo > {PASS_ABOVE:.2f})"),
+        Patch(color=STATE_COLOURS["pass"], label=f"analysis pass (R_geo > {PASS_ABOVE:.2f})"),
         Patch(color=STATE_COLOURS["noise"],
-              label=f"noise ({REJECT_BELOW:.2f}–{PASS_ABOVE:.2f})"),
-        Patch(color=STATE_COLOURS["reject"], label=f"reject (< {REJECT_BELOW:.2f})"),
+              label=f"analysis noise ({REJECT_BELOW:.2f}–{PASS_ABOVE:.2f})"),
+        Patch(color=STATE_COLOURS["reject"], label=f"analysis reject (< {REJECT_BELOW:.2f})"),
         Patch(color=STATE_COLOURS[None], label="no scan"),
     ]
 
@@ -178,53 +182,157 @@ def plot_arena_map(
     return ax
 
 
-def plot_timeseries(
+def zoom_limits(*series: np.ndarray | None, pad_frac: float = 0.12, min_span: float = 0.1,
+                bounds: tuple[float, float] = (-0.02, 1.02),
+                outlier_share: float = 0.005) -> tuple[float, float]:
+    """y-limits that show the data, not the whole [0, 1] score range.
+
+    The window spans the finite values of all `series` from the `outlier_share` quantile to the
+    1 - `outlier_share` quantile (so a handful of isolated values, such as the first scan's
+    R_cross before any depth frame, cannot flatten everything else; the plots mark values left
+    out at the window's edge), padded by `pad_frac` of the span, at least `min_span` wide and
+    within `bounds`. `bounds` itself when there is no finite value.
+    """
+    vals = [np.asarray(x, dtype=np.float64).ravel() for x in series if x is not None]
+    v = np.concatenate(vals) if vals else np.zeros(0)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return bounds
+    lo, hi = (float(x) for x in np.quantile(v, [outlier_share, 1.0 - outlier_share]))
+    pad = max(pad_frac * (hi - lo), (min_span - (hi - lo)) / 2.0, 0.0)
+    lo, hi = lo - pad, hi + pad
+    # Against a bound, keep the span by shifting the window rather than cutting it.
+    if lo < bounds[0]:
+        hi, lo = min(bounds[1], hi + bounds[0] - lo), bounds[0]
+    if hi > bounds[1]:
+        lo, hi = max(bounds[0], lo - (hi - bounds[1])), bounds[1]
+    return lo, hi
+
+
+def _outside_marks(ax, t_s: np.ndarray, ys: Sequence[np.ndarray | None],
+                   ylim: tuple[float, float]) -> None:
+    """Values outside the zoomed window as small triangles on its edge, counted in the legend."""
+    t = np.asarray(t_s, dtype=np.float64)
+    below = np.zeros(t.shape, bool)
+    above = np.zeros(t.shape, bool)
+    for y in ys:
+        if y is None:
+            continue
+        y = np.asarray(y, dtype=np.float64)
+        below |= y < ylim[0]
+        above |= y > ylim[1]
+    span = ylim[1] - ylim[0]
+    for mask, y0, marker, word in ((below, ylim[0] + 0.03 * span, "v", "below"),
+                                   (above, ylim[1] - 0.03 * span, "^", "above")):
+        if mask.any():
+            ax.plot(t[mask], np.full(mask.sum(), y0), marker, color="#222222", ms=3.5, ls="",
+                    label=f"{int(mask.sum())} value(s) {word} the view", zorder=5)
+
+
+def spans_of(t_s: np.ndarray, tiles: np.ndarray, names: Sequence[str]) -> list[tuple[float, float]]:
+    """(start, end) times of the stretches whose tile (or phase) is one of `names`; a stretch
+    ends at the next verdict's time (at the last verdict's for the final one)."""
+    inside = np.isin(np.asarray(tiles).astype(str), list(names))
+    if not inside.any():
+        return []
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(np.int8), [0]])))
+    t = np.asarray(t_s, dtype=np.float64)
+    return [(float(t[a]), float(t[min(b, t.size - 1)])) for a, b in zip(edges[::2], edges[1::2],
+                                                                         strict=True)]
+
+
+def threshold_label(kind: str, name: str, value: float, ylim: tuple[float, float]) -> str:
+    """Legend text of one threshold line, saying when the zoomed view leaves it out."""
+    where = (" (below the view)" if value < ylim[0] else " (above the view)" if value > ylim[1]
+             else "")
+    op = ">" if name == "pass" else "<"
+    return f"{kind}: {name} {op} {value:g}{where}"
+
+
+def _tile_marks(ax, t_s: np.ndarray, tiles: np.ndarray, names: bool) -> None:
+    """A dashed line at every tile change; the tile names over their stretches when `names`."""
+    if not len(t_s):
+        return
+    change = np.flatnonzero(tiles[1:] != tiles[:-1]) + 1
+    starts = np.concatenate([[0], change])
+    ends = np.concatenate([change, [len(t_s)]])
+    for k, (a, b) in enumerate(zip(starts, ends, strict=True)):
+        if k > 0:
+            ax.axvline(t_s[a], color="#555555", lw=0.6, ls="--", zorder=1)
+        if names and tiles[a]:
+            ax.text((t_s[a] + t_s[b - 1]) / 2, 1.02, str(tiles[a]), ha="center",
+                    va="bottom", fontsize=7, transform=ax.get_xaxis_transform())
+    ax.set_xlim(t_s[0], t_s[-1])
+
+
+def _shade(ax, spans: Sequence[tuple[float, float]], label: str) -> None:
+    for k, (a, b) in enumerate(spans):
+        ax.axvspan(a, b, color="#9e9e9e", alpha=0.16, lw=0, zorder=0,
+                   label=label if k == 0 else None)
+
+
+def plot_r_geo_series(
     ax,
     t_s: np.ndarray,
     r_geo: np.ndarray,
-    r_cross: np.ndarray | None,
-    r: np.ndarray | None,
     tiles: np.ndarray,
     watchdog: np.ndarray | None = None,
-    gate_thresholds: tuple[float, float] | None = None,
+    failure_zone: Sequence[str] = (),
     others_r_geo: Sequence[tuple[np.ndarray, np.ndarray]] = (),
+    zone_label: str = "failure zone",
 ):
-    """R_geo (and R_cross, R) against time with the analysis bands shaded and tile boundaries.
-
-    `tiles` is the tile of each verdict ("" = none); a vertical line marks every change and the
-    tile name is written at the top of its stretch. `others_r_geo` are (t, r_geo) of other
-    trials, drawn faintly behind.
-    """
-    ax.axhspan(PASS_ABOVE, 1.05, color=STATE_COLOURS["pass"], alpha=0.15, lw=0)
-    ax.axhspan(REJECT_BELOW, PASS_ABOVE, color=STATE_COLOURS["noise"], alpha=0.12, lw=0)
-    ax.axhspan(-0.05, REJECT_BELOW, color=STATE_COLOURS["reject"], alpha=0.15, lw=0)
+    """R_geo against time with the *analysis* states (pass > 0.90, reject < 0.55) as the one
+    threshold set of this axis, zoomed to the data; the failure zone's stretches shaded, tile
+    boundaries dashed and tile names on top. `others_r_geo` are (t, r_geo) of other trials,
+    drawn faintly behind (and counted in the zoom)."""
+    lo, hi = zoom_limits(r_geo, *[g for _, g in others_r_geo])
+    _shade(ax, spans_of(t_s, tiles, failure_zone), zone_label)
     for t_o, g_o in others_r_geo:
         ax.plot(t_o, g_o, color="#1f77b4", lw=0.5, alpha=0.18)
+    ax.plot(t_s, r_geo, color="#1f77b4", lw=1.3, label="R_geo")
+    if watchdog is not None and np.any(watchdog):
+        ax.plot(t_s[watchdog], np.clip(np.zeros(np.count_nonzero(watchdog)), lo, hi), "kx",
+                ms=4, label="watchdog (timeout)")
+    _outside_marks(ax, t_s, [r_geo], (lo, hi))
+    for name, thr, col in (("pass", PASS_ABOVE, STATE_COLOURS["pass"]),
+                           ("reject", REJECT_BELOW, STATE_COLOURS["reject"])):
+        ax.axhline(thr, color=col, lw=1.0, ls="-.",
+                   label=threshold_label("analysis", name, thr, (lo, hi)))
+    _tile_marks(ax, t_s, tiles, names=True)
+    ax.set_ylim(lo, hi)
+    ax.set_ylabel("R_geo")
+    return ax
+
+
+def plot_gate_series(
+    ax,
+    t_s: np.ndarray,
+    r: np.ndarray,
+    r_cross: np.ndarray | None,
+    tiles: np.ndarray,
+    gate_thresholds: tuple[float, float],
+    watchdog: np.ndarray | None = None,
+    failure_zone: Sequence[str] = (),
+    zone_label: str = "failure zone",
+):
+    """Fused R (and R_cross) against time with the *gate* thresholds (pass above, reject
+    below) as the one threshold set of this axis, zoomed to the data; the failure zone shaded."""
+    lo, hi = zoom_limits(r, r_cross)
+    _shade(ax, spans_of(t_s, tiles, failure_zone), zone_label)
     if r_cross is not None:
         ax.plot(t_s, r_cross, color="#ff7f0e", lw=0.9, alpha=0.85, label="R_cross")
-    if r is not None:
-        ax.plot(t_s, r, color="#2ca02c", lw=0.9, alpha=0.9, label="R (fused)")
-    ax.plot(t_s, r_geo, color="#1f77b4", lw=1.4, label="R_geo")
+    ax.plot(t_s, r, color="#2ca02c", lw=1.1, label="R (fused; what the gate sees)")
     if watchdog is not None and np.any(watchdog):
-        ax.plot(t_s[watchdog], np.zeros(np.count_nonzero(watchdog)), "kx", ms=4,
+        ax.plot(t_s[watchdog], np.clip(r[watchdog], lo, hi), "kx", ms=4,
                 label="watchdog (timeout)")
-    if gate_thresholds is not None:
-        for thr in gate_thresholds:
-            ax.axhline(thr, color="#444444", lw=0.7, ls=":")
-    if len(t_s):
-        change = np.flatnonzero(tiles[1:] != tiles[:-1]) + 1
-        starts = np.concatenate([[0], change])
-        ends = np.concatenate([change, [len(t_s)]])
-        for k, (a, b) in enumerate(zip(starts, ends, strict=True)):
-            if k > 0:
-                ax.axvline(t_s[a], color="#555555", lw=0.6, ls="--")
-            if tiles[a]:
-                ax.text((t_s[a] + t_s[b - 1]) / 2, 1.02, str(tiles[a]), ha="center",
-                        va="bottom", fontsize=7, transform=ax.get_xaxis_transform())
-        ax.set_xlim(t_s[0], t_s[-1])
-    ax.set_ylim(-0.05, 1.05)
+    _outside_marks(ax, t_s, [r, r_cross], (lo, hi))
+    for name, thr in zip(("pass", "reject"), gate_thresholds, strict=True):
+        ax.axhline(thr, color="#444444", lw=0.9, ls=":" if name == "pass" else "--",
+                   label=threshold_label("gate", name, thr, (lo, hi)))
+    _tile_marks(ax, t_s, tiles, names=False)
+    ax.set_ylim(lo, hi)
     ax.set_xlabel("time since start of run [s]")
-    ax.set_ylabel("score")
+    ax.set_ylabel("R, R_cross")
     return ax
 
 

@@ -19,9 +19,10 @@ from .figures import (
     material_legend_handles,
     new_figure,
     plot_arena_map,
+    plot_gate_series,
+    plot_r_geo_series,
     plot_reliability_grid,
     plot_scan_view,
-    plot_timeseries,
     save_figure,
     state_legend_handles,
 )
@@ -82,22 +83,43 @@ def _map_figure(path: Path, stats: Mapping[str, ConditionStats], tilemap: TileMa
     save_figure(fig, path)
 
 
+def _series_figure(path: Path, title: str, t_s: np.ndarray, t: VerdictTable,
+                   gate_thresholds: tuple[float, float], zone: Sequence[str], zone_label: str,
+                   others: Sequence[tuple[np.ndarray, np.ndarray]] = (),
+                   boundary: str = "tile boundary") -> None:
+    """Two axes sharing time: R_geo with the analysis states, R with the gate thresholds."""
+    from matplotlib.lines import Line2D
+
+    fig = new_figure(9.5, 4.8)
+    ax_geo, ax_gate = fig.subplots(2, 1, sharex=True)
+    plot_r_geo_series(ax_geo, t_s, t.r_geo, t.tile, t.watchdog, failure_zone=zone,
+                      others_r_geo=others, zone_label=zone_label)
+    plot_gate_series(ax_gate, t_s, t.r, t.r_cross, t.tile, gate_thresholds, t.watchdog,
+                     failure_zone=zone, zone_label=zone_label)
+    ax_geo.set_title(title, fontsize=9, pad=16)
+    boundary_handle = Line2D([], [], color="#555555", lw=0.6, ls="--")
+    for ax in (ax_geo, ax_gate):
+        h, lab = ax.get_legend_handles_labels()
+        if ax is ax_geo:
+            h, lab = [*h, boundary_handle], [*lab, boundary]
+        # outside the axes: a legend never covers data
+        ax.legend(h, lab, loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=7,
+                  frameon=False)
+    save_figure(fig, path)
+
+
 def _timeseries_figure(path: Path, cond: str, stats: ConditionStats,
                        runs: Sequence[tuple[int, np.ndarray, VerdictTable]],
                        gate_thresholds: tuple[float, float]) -> None:
     """`runs`: (trial, time since run start [s], rows) per trial, the first drawn in full."""
     trial, t_s, t = runs[0]
     others = [(ts_o, to.r_geo) for _, ts_o, to in runs[1:]]
-    fig = new_figure(9.0, 3.4)
-    ax = fig.add_subplot()
-    plot_timeseries(ax, t_s, t.r_geo, t.r_cross, t.r, t.tile, t.watchdog,
-                    gate_thresholds=gate_thresholds, others_r_geo=others)
     faint = f" (faint: R_geo of the other {len(others)} trials)" if others else ""
-    ax.set_title(
-        f"{cond}: trial {trial}{faint} — R̄ = {_f(stats.mean)}, Min = {_f(stats.min)} "
-        f"({stats.min_tile}), failure zone {_f(stats.failure_zone_mean)}", fontsize=9, pad=18)
-    _band_legend(fig, ax, gate_thresholds)
-    save_figure(fig, path)
+    fz = stats.failure_zone
+    title = (f"{cond}: trial {trial}{faint} — R̄ = {_f(stats.mean)}, Min = {_f(stats.min)} "
+             f"({stats.min_tile}), failure zone {_f(stats.failure_zone_mean)}")
+    _series_figure(path, title, t_s, t, gate_thresholds, fz,
+                   f"failure zone ({fz[0]}–{fz[-1]})" if fz else "failure zone", others)
 
 
 def _scan_view_figure(path: Path, views: Sequence[ScanView],
@@ -122,14 +144,9 @@ def _scan_view_figure(path: Path, views: Sequence[ScanView],
 
 def _corridor_figure(path: Path, trial: int, t_s: np.ndarray, t: VerdictTable,
                      gate_thresholds: tuple[float, float]) -> None:
-    fig = new_figure(9.0, 3.4)
-    ax = fig.add_subplot()
-    plot_timeseries(ax, t_s, t.r_geo, t.r_cross, t.r, t.tile, t.watchdog,
-                    gate_thresholds=gate_thresholds)
-    ax.set_title(f"Corridor (trial {trial}): acrylic sheets around the robot, then removed",
-                 fontsize=9, pad=14)
-    _band_legend(fig, ax, gate_thresholds, boundary="phase boundary")
-    save_figure(fig, path)
+    _series_figure(path, f"Corridor (trial {trial}): acrylic sheets around the robot, then "
+                   "removed", t_s, t, gate_thresholds, ("acrylic",), "acrylic phase",
+                   boundary="phase boundary")
 
 
 def _call(job: tuple) -> None:
@@ -205,17 +222,3 @@ def write_figures(
 
 def _f(v: float | None) -> str:
     return "–" if v is None else f"{v:.3f}"
-
-
-def _band_legend(fig, ax, gate_thresholds: tuple[float, float],
-                 boundary: str = "tile boundary") -> None:
-    from matplotlib.lines import Line2D
-
-    handles, labels = ax.get_legend_handles_labels()
-    handles += state_legend_handles()[:3]
-    labels += [h.get_label() for h in state_legend_handles()[:3]]
-    handles.append(Line2D([], [], color="#444444", lw=0.7, ls=":"))
-    labels.append(f"gate thresholds ({', '.join(f'{t:g}' for t in gate_thresholds)})")
-    handles.append(Line2D([], [], color="#555555", lw=0.6, ls="--"))
-    labels.append(boundary)
-    fig.legend(handles, labels, loc="outside right center", fontsize=7, frameon=False)
