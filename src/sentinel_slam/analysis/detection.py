@@ -695,6 +695,7 @@ def plot_beam_pr(ax, doc: Mapping[str, Any], region: str = "fov"):
                     fontsize=7, color="#555555")
     ax.axhline(0.9, color="#d9534f", lw=0.8, ls=":", label="0.9 target")
     ax.set_xticks(x, conds)
+    ax.set_xlim(-0.5, len(conds) - 0.5)
     ax.set_ylim(0, 1.05)
     ax.set_title("per-beam recall (bars) and precision (ticks), "
                  + ("camera FOV" if region == "fov" else "all beams"))
