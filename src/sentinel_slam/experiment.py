@@ -395,7 +395,9 @@ def run_one(task: RunTask) -> RunOutput:
     if task.sweep:
         from .analysis.sensitivity import sim_columns
 
+        t3 = time.perf_counter()
         info["sweep"] = sim_columns(verdicts, task.sweep)
+        info["sweep_s"] = time.perf_counter() - t3
     return RunOutput(task=task, table=table, view=view, info=info,
                      compare_r_geo=tuple(compare_r_geo))
 

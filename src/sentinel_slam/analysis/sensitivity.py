@@ -189,23 +189,26 @@ _PROBLEMS = (REASON_EMPTY, REASON_RANGES, REASON_ANGLE_MIN, REASON_INCREMENT, RE
 
 
 def sim_columns(verdicts: Sequence[Any], families: Sequence[Params]) -> dict[str, Any]:
-    """What the sweep needs from one simulated run beyond its verdict table, per family (by
-    profile label): the dispersion q and valid-beam count per verdict row, and the gate counts
-    in force. Cheap next to the run: one vectorised pass over the scans per variance model."""
+    """What the sweep needs from one run beyond its verdict table, per family (by profile
+    label): the dispersion q and valid-beam count per verdict row, and the gate counts in
+    force. The absolute model's q is the verdicts' own variance; another model costs one
+    vectorised pass over the scans."""
     scans = [v.scan if v.kind is VerdictKind.SCAN else None for v in verdicts]
     is_scan = np.array([sc is not None for sc in scans], dtype=bool)
-    scan_list = [sc for sc in scans if sc is not None]
+    nv = np.array([v.n_valid if sc is not None else 0 for v, sc in zip(verdicts, scans,
+                                                                      strict=True)],
+                  dtype=np.int64)
     out: dict[str, Any] = {}
-    by_model: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    by_model: dict[str, np.ndarray] = {
+        "absolute": np.where(is_scan, [v.variance for v in verdicts], np.inf)}
+    scan_list = [sc for sc in scans if sc is not None]
     for params in families:
         model = params.geometric.variance_model
         if model not in by_model:
-            by_model[model] = scan_dispersion(scan_list, model, params)
-        q_s, nv_s = by_model[model]
-        q = np.full(len(scans), np.inf)
-        nv = np.zeros(len(scans), dtype=np.int64)
-        q[is_scan], nv[is_scan] = q_s, nv_s
-        out[params.profile_label] = {"q": q, "n_valid": nv,
+            q = np.full(len(scans), np.inf)
+            q[is_scan] = scan_dispersion(scan_list, model, params)[0]
+            by_model[model] = np.where(np.isnan(q), np.inf, q)
+        out[params.profile_label] = {"q": by_model[model], "n_valid": nv,
                                      "counts": gate_counts(scans, params)}
     return out
 
@@ -261,7 +264,7 @@ def rows_from_bag(path: str | Path, params: Params, label: str) -> SweepRows:
     return SweepRows(
         group=np.zeros(n, dtype=np.int64), is_scan=is_scan,
         v=np.array([v.validity for v in verdicts], dtype=np.float64),
-        q=np.where(np.isnan(cols["q"]), np.inf, cols["q"]), two=cols["n_valid"] >= 2,
+        q=cols["q"], two=cols["n_valid"] >= 2,
         ok=_ok(is_scan, reason), r_cross=np.zeros(n), camera=False,
         condition=np.full(n, label), tile=np.full(n, ""), counts=cols["counts"],
         engine_r_geo=np.array([v.r_geo for v in verdicts], dtype=np.float64),
