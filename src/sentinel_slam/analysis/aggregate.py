@@ -37,7 +37,6 @@ __all__ = [
     "TileStats",
     "condition_stats",
     "distribution",
-    "paper_condition",
     "phase_summary",
     "separation",
     "state_of",
@@ -263,18 +262,6 @@ def zone_distributions(
         m = m_cond & np.isin(table.tile, list(names))
         out[zone] = {k: distribution(getattr(table, k)[m]) for k in ("r_geo", "r_cross", "r")}
     return out
-
-
-def paper_condition(condition: str) -> ConditionStats | None:
-    """The paper's row as a ConditionStats (tile values only), None if the paper has none."""
-    row = PAPER_TABLE.get(condition)
-    if row is None:
-        return None
-    empty_gate = dict.fromkeys(GATE_STATES)
-    cells = {
-        n: TileStats(n, 0, 0, v, None, None, dict(empty_gate)) for n, v in row["tiles"].items()
-    }
-    return ConditionStats(condition=condition, tiles=cells)
 
 
 def separation(stats: Mapping[str, ConditionStats]) -> dict[str, Any]:

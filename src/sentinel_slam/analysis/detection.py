@@ -89,7 +89,6 @@ SCORES = BASELINES + NEW_SCORES
 DETECTORS = ("mask", "cross", "map", "ghost", "local")
 CAUSES = ("transmitted", "folded", "scattered", "noisy", "phantom")
 REGIONS = ("all", "fov")
-FAILURES = ("glass", "mirror", "shining", "mixed")
 
 _CAUSE_OF_EVENT = {2: 0, 3: 1, 4: 2, 1: 3, 0: 4, 6: 4, 5: 4}  # BeamEvent -> CAUSES index
 

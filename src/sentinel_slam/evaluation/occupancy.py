@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..types import Scan
-from .poses import compose, deskewed_points, relative
+from .poses import compose, deskewed_points
 
 __all__ = [
     "GridSpec",
@@ -238,8 +238,3 @@ def map_quality(built: np.ndarray, truth: np.ndarray, tol_cells: int = 1) -> Map
         phantom_cells=int(phantom.sum()), lost_cells=int(lost.sum()),
         iou=inter / union if union else 1.0, tol_cells=int(tol_cells),
     )
-
-
-def sweeps_from_odometry(odom_start: np.ndarray, odom_end: np.ndarray) -> np.ndarray:
-    """Base motion over each sweep (start^-1 ∘ end), the deskew input of `build_counts`."""
-    return relative(odom_start, odom_end)
