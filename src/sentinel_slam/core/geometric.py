@@ -195,14 +195,18 @@ def score_geometric(
     if problem:
         n = int(scan.ranges.shape[0]) if scan.ranges.ndim == 1 else int(scan.ranges.size)
         return GeoResult(0.0, 0.0, 0.0, 0, n, problem), np.zeros(n, dtype=bool)
-    lim = model_limit(params) if limit is None else float(limit)
-    lo, hi = effective_limits(scan, params)
     ranges = scan.ranges
-    absolute = params.variance_model == "absolute" and params.validity_floor == 1.0
-    kern = compiled() if absolute else None
-    if kern is not None and ranges.dtype in _KERNEL_DTYPES:
+    if params.override_range_limits:
+        lo, hi = float(params.r_min), float(params.r_max)
+    else:
+        lo, hi = float(scan.range_min), float(scan.range_max)
+    kern = compiled()
+    if (kern is not None and params.variance_model == "absolute"
+            and params.validity_floor == 1.0 and ranges.dtype in _KERNEL_DTYPES):
+        lim = float(params.var_max) if limit is None else float(limit)
         r_geo, v, var, n_valid, valid = kern.geo_row(ranges, lo, hi, params.alpha, lim)
-        return GeoResult(r_geo, v, var, n_valid, int(ranges.shape[0]), dispersion=var), valid
+        return GeoResult(r_geo, v, var, n_valid, ranges.shape[0], "", var), valid
+    lim = model_limit(params) if limit is None else float(limit)
     x = ranges.astype(np.float64)
     if params.variance_model != "absolute" or params.validity_floor != 1.0:
         rg, v, var, nv, valid, q = geometric_rows_full(

@@ -24,33 +24,39 @@ __all__ = ["BACKENDS", "backend", "compiled", "use"]
 BACKENDS = ("auto", "numba", "numpy")
 _ENV = "SENTINEL_KERNELS"
 
-_state: dict[str, object] = {"choice": None, "module": None, "loaded": False}
+_UNSET = object()
+_module: object = _UNSET  # the kernels module, None (numpy path) or _UNSET (not decided yet)
+_forced: str | None = None  # set by use()
 
 
 def _choice() -> str:
-    choice = _state["choice"]
-    if choice is None:
-        choice = os.environ.get(_ENV, "auto").strip().lower() or "auto"
-        if choice not in BACKENDS:
-            choice = "auto"
-        _state["choice"] = choice
-    return str(choice)
+    if _forced is not None:
+        return _forced
+    choice = os.environ.get(_ENV, "auto").strip().lower() or "auto"
+    return choice if choice in BACKENDS else "auto"
 
 
 def compiled() -> ModuleType | None:
-    """The compiled kernels module, or None when the numpy path is to be used."""
-    if _state["loaded"]:
-        return _state["module"]  # type: ignore[return-value]
+    """The compiled kernels module, or None when the numpy path is to be used (cheap: called
+    on every scan)."""
+    module = _module
+    if module is _UNSET:
+        module = _load()
+    return module  # type: ignore[return-value]
+
+
+def _load() -> ModuleType | None:
+    global _module
     module = None
-    if _choice() != "numpy":
+    choice = _choice()
+    if choice != "numpy":
         try:
-            from . import kernels_numba as module
+            from . import kernels_numba as module  # lazy: numba takes ~0.3 s to import
         except ImportError:
-            if _choice() == "numba":
+            if choice == "numba":
                 raise
             module = None
-    _state["module"] = module
-    _state["loaded"] = True
+    _module = module
     return module
 
 
@@ -65,10 +71,10 @@ def use(choice: str) -> Iterator[None]:
     benchmarks that compare the two paths in one process."""
     if choice not in BACKENDS:
         raise ValueError(f"unknown kernel backend {choice!r}; expected one of {BACKENDS}")
-    saved = dict(_state)
-    _state.update(choice=choice, module=None, loaded=False)
+    global _forced, _module
+    saved = (_forced, _module)
+    _forced, _module = choice, _UNSET
     try:
         yield
     finally:
-        _state.clear()
-        _state.update(saved)
+        _forced, _module = saved

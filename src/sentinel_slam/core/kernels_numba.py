@@ -59,51 +59,49 @@ def _block(a, start, n):
     return res
 
 
+_STACK = 64  # pairwise tree depth bound (n < 2^63)
+
+
 @njit(cache=True, nogil=True)
-def _pairwise(a, n):
-    """numpy's pairwise sum of a[:n].
+def _pairwise(a, n, st):
+    """numpy's pairwise sum of a[:n]; `st` is scratch of at least 3 * _STACK floats.
 
     numpy recurses: sum(a, n) = sum(a, n2) + sum(a + n2, n - n2) with n2 = n // 2 rounded
     down to a multiple of 8, down to blocks of at most 128. The same tree walked with an
-    explicit stack (numba's on-disk cache does not handle recursive functions).
+    explicit stack (numba's on-disk cache does not handle recursive functions), held in the
+    caller's scratch so the walk allocates nothing. Entry j: st[3j] start, st[3j + 1] length
+    (negated once the left half is summed), st[3j + 2] that left half's sum.
     """
     if n <= _PW_BLOCK:
         return _block(a, 0, n)
-    st_start = np.empty(64, dtype=np.int64)
-    st_n = np.empty(64, dtype=np.int64)
-    st_left = np.empty(64, dtype=np.float64)
-    st_done = np.zeros(64, dtype=np.bool_)  # left half summed, right half pending
     sp = 1
-    st_start[0] = 0
-    st_n[0] = n
+    st[0] = 0.0
+    st[1] = n
     while True:
-        s0 = st_start[sp - 1]
-        m = st_n[sp - 1]
+        s0 = np.int64(st[3 * sp - 3])
+        m = np.int64(st[3 * sp - 2])
         if m > _PW_BLOCK:
             h = m // 2
             h -= h % 8
-            st_start[sp] = s0
-            st_n[sp] = h
-            st_done[sp] = False
+            st[3 * sp] = s0
+            st[3 * sp + 1] = h
             sp += 1
             continue
         val = _block(a, s0, m)
         sp -= 1
         while sp > 0:
-            if not st_done[sp - 1]:
+            pm = np.int64(st[3 * sp - 2])
+            if pm > 0:
                 # the left half is val: descend into the right half
-                st_done[sp - 1] = True
-                st_left[sp - 1] = val
-                ps = st_start[sp - 1]
-                pm = st_n[sp - 1]
+                st[3 * sp - 2] = -pm
+                st[3 * sp - 1] = val
                 h = pm // 2
                 h -= h % 8
-                st_start[sp] = ps + h
-                st_n[sp] = pm - h
-                st_done[sp] = False
+                st[3 * sp] = np.int64(st[3 * sp - 3]) + h
+                st[3 * sp + 1] = pm - h
                 sp += 1
                 break
-            val = st_left[sp - 1] + val
+            val = st[3 * sp - 1] + val
             sp -= 1
         if sp == 0:
             return val
@@ -117,20 +115,25 @@ def geo_row(x, r_min, r_max, alpha, var_max):
     """
     n = x.shape[0]
     valid = np.empty(n, dtype=np.bool_)
-    t = np.empty(n, dtype=np.float64)  # the masked terms, 0 where not valid (numpy's where)
+    # the masked terms, 0 where not valid (numpy's where), then the pairwise walk's scratch
+    buf = np.empty(n + 3 * _STACK, dtype=np.float64)
+    t = buf[:n]
+    st = buf[n:]
     n_valid = 0
+    # branch-free bodies (`&`, selects) so that LLVM vectorises both passes
     for i in range(n):
         b = np.float64(x[i])
-        ok = b > r_min and b < r_max
+        ok = (b > r_min) & (b < r_max)
         valid[i] = ok
         t[i] = b if ok else 0.0
-        n_valid += ok
+        n_valid += np.int64(ok)
     n_safe = max(n_valid, 1)
-    mean = _pairwise(t, n) / n_safe
+    mean = _pairwise(t, n, st) / n_safe
     for i in range(n):
-        d = t[i] - mean if valid[i] else 0.0
+        d = t[i] - mean
+        d = d if valid[i] else 0.0
         t[i] = d * d
-    var = _pairwise(t, n) / n_safe
+    var = _pairwise(t, n, st) / n_safe
     if math.isnan(var):
         var = math.inf  # only reachable by float64 overflow
     v = n_valid / n
