@@ -46,7 +46,7 @@ def compiled() -> ModuleType | None:
 
 
 def _load() -> ModuleType | None:
-    global _module
+    global _module  # noqa: PLW0603 (a module-level cache read on every scan)
     module = None
     choice = _choice()
     if choice != "numpy":
