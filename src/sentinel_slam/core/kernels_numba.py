@@ -8,7 +8,8 @@ references and against each other):
 - sums follow numpy's pairwise summation (blocks of at most 128 values summed with 8
   accumulators, halves split at a multiple of 8), so mean and variance are numpy's to the bit;
 - no fast-math: LLVM neither reassociates nor contracts a * b + c into one fused multiply-add;
-- float32 ranges are widened to float64 exactly before any arithmetic.
+- float32 ranges are widened to float64 exactly before any arithmetic;
+- numpy's error model: a division by zero gives inf or NaN as in numpy, it does not raise.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ __all__ = ["cross_counts", "cross_detail", "geo_row", "median5_inconsistent"]
 _PW_BLOCK = 128  # numpy's PW_BLOCKSIZE
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _block(a, start, n):
     """numpy's pairwise sum of one block of n <= 128 terms."""
     if n < 8:
@@ -62,7 +63,7 @@ def _block(a, start, n):
 _STACK = 64  # pairwise tree depth bound (n < 2^63)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _pairwise(a, n, st):
     """numpy's pairwise sum of a[:n]; `st` is scratch of at least 3 * _STACK floats.
 
@@ -107,7 +108,7 @@ def _pairwise(a, n, st):
             return val
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def geo_row(x, r_min, r_max, alpha, var_max):
     """R_geo of one scan (absolute variance, validity floor 1) and its valid mask.
 
@@ -141,7 +142,7 @@ def geo_row(x, r_min, r_max, alpha, var_max):
     return min(alpha * v + (1.0 - alpha) * s, 1.0), v, var, n_valid, valid
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _project(ranges, cand, dz, au, av, tz, bu, bv, cu, cv):
     """z, u, v of every candidate beam: the numpy path's operations in its order, in one
     branch-free loop (so LLVM vectorises the divisions; IEEE division is exact either way)."""
@@ -165,7 +166,7 @@ def _project(ranges, cand, dz, au, av, tz, bu, bv, cu, cv):
     return z, u, v
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _window_medians(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width,
                     height, image, window, mm):
     """(k, row, col, z, d_cam) of the comparable candidates, k their index in `cand`.
@@ -240,7 +241,7 @@ def _window_medians(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, 
     return ks, rows[:out], cols[:out], z[ks], d_cam[:out]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def cross_detail(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width, height,
                  image, window, mm, threshold):
     """Per-beam comparison of the comparable beams: (beam, row, col, z, d_cam, agree).
@@ -256,7 +257,7 @@ def cross_detail(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, wid
     return cand[ks], rows, cols, z, d_cam, agree
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def cross_counts(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width, height,
                  image, window, mm, threshold):
     """(n_compare, n_agree) of R_cross over the candidate beams `cand` (as `cross_detail`)."""
@@ -269,7 +270,7 @@ def cross_counts(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, wid
     return ks.shape[0], n_agree
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def median5_inconsistent(x, valid, wrap, k, sigma_m, sigma_rel, min_error_m, inc_abs, cos_cap,
                          floor):
     """`sector.local_inconsistency` for half = 2 (see there): the same min/max network and the
@@ -316,7 +317,7 @@ def median5_inconsistent(x, valid, wrap, k, sigma_m, sigma_rel, min_error_m, inc
     return out
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _fmin(a, b):
     # numpy.fmin: a NaN operand yields the other one
     if math.isnan(a):
@@ -326,10 +327,76 @@ def _fmin(a, b):
     return a if a <= b else b
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _fmax(a, b):
     if math.isnan(a):
         return b
     if math.isnan(b):
         return a
     return a if a >= b else b
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def paint_columns(img, value, top, bot, r0, r1):
+    """img[r, c] = value[c] for the rows r0 <= r < r1 with top[c] <= r <= bot[c]: numpy's
+    ``copyto(img[r0:r1], value[None, :], where=(rows >= top) & (rows <= bot))`` in one pass."""
+    w = img.shape[1]
+    for r in range(r0, r1):
+        for c in range(w):
+            if top[c] <= r <= bot[c]:
+                img[r, c] = value[c]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def depth_mm(img, noise, fac, use_fac):
+    """uint16 millimetres of a metre image with its noise: the float32 operations of the numpy
+    expression ``clip(img * img * noise [* fac] + img * 1000 + 0.5, 0, 65535)`` in its order,
+    truncated to uint16, in one pass (no temporaries)."""
+    h, w = img.shape
+    out = np.empty((h, w), dtype=np.uint16)
+    k = np.float32(1000.0)
+    half = np.float32(0.5)
+    lo = np.float32(0.0)
+    hi = np.float32(65535.0)
+    for r in range(h):
+        for c in range(w):
+            z = img[r, c]
+            mm = z * z
+            mm *= noise[r, c]
+            if use_fac:
+                mm *= fac[r, c]
+            mm += z * k
+            mm += half
+            # numpy.clip then the cast; a NaN (never rendered) would become 0 either way
+            mm = mm if mm > lo else lo
+            mm = mm if mm < hi else hi
+            out[r, c] = np.uint16(mm)
+    return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def cast_all(oxc, oyc, dxc, dyc, px, py, ex, ey, eps_t):
+    """`sim.geometry.cast_all`'s (N, S) float32 ray parameters: the same float32 operations in
+    the same order per (ray, segment) pair, without the (N, S) temporaries. Inputs are the
+    float32 columns it builds (origins relative to the first ray's, segment starts and edge
+    vectors); `eps_t` is its minimum ray parameter rounded to float32."""
+    n, m = oxc.shape[0], px.shape[0]
+    out = np.empty((n, m), dtype=np.float32)
+    one = np.float32(1.0)
+    for i in range(n):
+        ox, oy, dx, dy = oxc[i], oyc[i], dxc[i], dyc[i]
+        for j in range(m):
+            qx = px[j] - ox
+            qy = py[j] - oy
+            den = dx * ey[j]
+            den -= dy * ex[j]
+            inv = one / den
+            t = qx * ey[j]
+            t -= qy * ex[j]
+            t *= inv
+            s = qx * dy
+            s -= qy * dx
+            s *= inv
+            ok = (s >= 0.0) & (s <= 1.0) & (t > eps_t)
+            out[i, j] = t if ok else np.inf
+    return out

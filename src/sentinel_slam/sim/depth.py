@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.kernels import compiled
 from ..types import CameraModel
 from .geometry import cast_all, incidence, reflect
 from .trace import trace_rays
@@ -165,14 +166,12 @@ class DepthRenderer:
             r1 = int(bot_i[vis].max()) + 1
             if r0 >= r1:
                 continue
-            top, bot = top_i, bot_i
-            rows = self.rows[r0:r1]
-            mask = (rows >= top) & (rows <= bot)
-            np.copyto(img[r0:r1], value.astype(np.float32)[None, :], where=mask)
-            if fac is not None or np.any(np.abs(sfac[vis] - 1.0) > 1e-6):
-                if fac is None:
-                    fac = np.ones((hgt, w), dtype=np.float32)
-                np.copyto(fac[r0:r1], sfac.astype(np.float32)[None, :], where=mask)
+            use_fac = fac is not None or np.any(np.abs(sfac[vis] - 1.0) > 1e-6)
+            if use_fac and fac is None:
+                fac = np.ones((hgt, w), dtype=np.float32)
+            self._paint(img, value.astype(np.float32), top_i, bot_i, r0, r1)
+            if use_fac:
+                self._paint(fac, sfac.astype(np.float32), top_i, bot_i, r0, r1)
         if spec_cols:
             self._resolve_specular(img, spec_cols, ts, order, x, y, dx, dy, rng)
         return self._finish(img, fac, rng)
@@ -211,11 +210,25 @@ class DepthRenderer:
         val = np.where(on_wall | (v > bot[i]) | ~has[i], val, 0.0)
         img[vv, uu] = val.astype(np.float32)
 
+    def _paint(self, img: np.ndarray, value: np.ndarray, top: np.ndarray, bot: np.ndarray,
+               r0: int, r1: int) -> None:
+        """img[v, u] = value[u] on the rows r0 <= v < r1 with top[u] <= v <= bot[u]."""
+        kern = compiled()
+        if kern is not None:
+            kern.paint_columns(img, value, top, bot, r0, r1)
+            return
+        rows = self.rows[r0:r1]
+        np.copyto(img[r0:r1], value[None, :], where=(rows >= top) & (rows <= bot))
+
     def _finish(self, img: np.ndarray, fac: np.ndarray | None, rng: np.random.Generator
                 ) -> np.ndarray:
         n = img.size
         off = int(rng.integers(0, self.bank.size - n + 1))
         noise = self.bank[off:off + n].reshape(img.shape)
+        kern = compiled()
+        if kern is not None:
+            # the same float32 operations in the same order, one pass (bit-identical)
+            return kern.depth_mm(img, noise, img if fac is None else fac, fac is not None)
         # img is 0 where invalid, so the expression stays 0 there (0 + 0 + 0.5 truncates to 0).
         mm = img * img
         mm *= noise

@@ -6,6 +6,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ..core.kernels import compiled
+
 __all__ = ["cast_all", "cast_nearest", "incidence", "reflect", "segment_arrays"]
 
 _EPS_T = 1e-5  # minimum ray parameter (m): a continued ray must not re-hit where it left
@@ -43,6 +45,12 @@ def cast_all(
     oyc = (oy - y_ref).astype(f)[:, None]
     dxc = dx.astype(f)[:, None]
     dyc = dy.astype(f)[:, None]
+    kern = compiled()
+    if kern is not None:
+        # the same float32 arithmetic per pair, compiled (bit-identical)
+        t = kern.cast_all(oxc[:, 0], oyc[:, 0], dxc[:, 0], dyc[:, 0], px, py, ex, ey,
+                          float(f(_EPS_T)))
+        return _excluded(t, exclude)
     qx = px - oxc
     qy = py - oyc
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -61,6 +69,10 @@ def cast_all(
         bad |= s > 1.0
         bad |= ~(t > _EPS_T)
     t[bad] = np.inf
+    return _excluded(t, exclude)
+
+
+def _excluded(t: np.ndarray, exclude: np.ndarray | None) -> np.ndarray:
     if exclude is not None:
         rows = np.flatnonzero(exclude >= 0)
         t[rows, exclude[rows]] = np.inf
