@@ -23,6 +23,19 @@ from sentinel_slam.types import Scan
 
 from .conftest import room_scan, valid_of
 
+
+@pytest.fixture(params=["numba", "numpy"])
+def backend(request):
+    """The compiled loops and the numpy path, each against the same reference."""
+    import importlib.util
+
+    from sentinel_slam.core import kernels
+
+    if request.param == "numba" and importlib.util.find_spec("numba") is None:
+        pytest.skip("numba is not installed: only the numpy path exists here")
+    with kernels.use(request.param):
+        yield request.param
+
 KW = {"range_sigma_m": 0.01, "range_sigma_rel": 0.01, "tolerance_m": 0.05,
       "normal_span_m": 0.2, "min_normal_points": 4, "n_sigma": 3.0, "false_alarm": 0.01}
 N = 1800
@@ -124,7 +137,7 @@ def reference(ranges, valid, angle_min, inc, *, range_sigma_m, range_sigma_rel, 
     (circle(), (0.5, -0.3, 0.0)), (circle(2.0, 60), (0.0, 0.0, 1.0)),
 ])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_matches_plain_loop_reference(segments, pose, seed):
+def test_matches_plain_loop_reference(segments, pose, seed, backend):
     scan = noisy_scan(segments, *pose, seed=seed)
     fast = run(scan)
     ref = reference(scan.ranges, valid_of(scan), scan.angle_min, scan.angle_increment, **KW)
@@ -138,7 +151,7 @@ def test_matches_plain_loop_reference(segments, pose, seed):
         assert abs(((fast.degenerate_dir_deg - ref[4]) + 90) % 180 - 90) < 1e-3
 
 
-def test_reference_on_a_sparse_half_plane_scan():
+def test_reference_on_a_sparse_half_plane_scan(backend):
     # 180 beams over the front half-plane at 1 deg, as the SICK recordings
     n = 181
     inc = math.radians(1.0)
@@ -158,7 +171,7 @@ def test_reference_on_a_sparse_half_plane_scan():
 
 
 @pytest.mark.parametrize("yaw", [0.0, 0.5, -1.2, 2.0])
-def test_corridor_is_degenerate_along_its_axis(yaw):
+def test_corridor_is_degenerate_along_its_axis(yaw, backend):
     flags, errs = [], []
     for seed in range(20):
         res = run(noisy_scan(CORRIDOR, 0.0, 0.3, yaw, seed=seed))
@@ -185,7 +198,7 @@ def test_end_wall_in_range_fixes_the_axis():
         assert math.isnan(res.degenerate_dir_deg)
 
 
-def test_round_room_is_degenerate_in_heading():
+def test_round_room_is_degenerate_in_heading(backend):
     for pose in [(0.0, 0.0), (0.8, -0.5), (-1.0, 1.0)]:
         res = run(noisy_scan(circle(), *pose, seed=4))
         assert res.degenerate
@@ -198,7 +211,7 @@ def test_round_room_is_degenerate_in_heading():
     assert run(noisy_scan(circle(), 1.0, 1.0, seed=4)).loc_yaw == 1.0
 
 
-def test_box_room_constrains_everything():
+def test_box_room_constrains_everything(backend):
     for seed in range(20):
         res = run(noisy_scan(BOX, 1.3, 1.7, 0.4 * seed, seed=seed))
         assert res.score == 1.0
@@ -221,7 +234,7 @@ def test_noisier_sensor_needs_more_evidence():
     assert b.loc_x < a.loc_x or b.loc_x < 1.0
 
 
-def test_empty_and_invalid_scans_score_zero():
+def test_empty_and_invalid_scans_score_zero(backend):
     r = np.full(N, np.inf, np.float32)
     res = localizability(r, np.zeros(N, bool), -math.pi, 2 * math.pi / N, **KW)
     assert res.score == 0.0
@@ -297,3 +310,16 @@ def test_degrade_needs_enabled():
 def test_out_of_range_parameters_are_rejected(key, value):
     with pytest.raises(ParameterError, match=key):
         lp_params(**{key: value})
+
+
+def test_backends_agree_on_float64_ranges():
+    from sentinel_slam.core import kernels
+
+    scan = noisy_scan(BOX, 1.1, 0.9, 0.7, seed=5)
+    r64 = scan.ranges.astype(np.float64)
+    out = []
+    for be in ("numba", "numpy"):
+        with kernels.use(be):
+            res = localizability(r64, valid_of(scan), scan.angle_min, scan.angle_increment, **KW)
+            out.append((res.score, res.loc_x, res.loc_y, res.loc_yaw, res.n_normals))
+    np.testing.assert_allclose(out[0], out[1], rtol=1e-9)

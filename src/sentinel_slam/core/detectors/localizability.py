@@ -127,6 +127,87 @@ def _candidate_directions(h: np.ndarray) -> np.ndarray:
     return np.concatenate((vecs.T, trans, _EYE3))
 
 
+def kernels():
+    """The compiled loops when the package's kernel switch allows numba, else None."""
+    from ..kernels import compiled
+
+    if compiled() is None:
+        return None
+    from . import localizability_numba
+
+    return localizability_numba
+
+
+def _patches_numpy(ranges, valid, cos_a, sin_a, cc, ss, cs, b, sigma_m, sigma_rel, n_sigma,
+                   min_points) -> tuple[int, np.ndarray]:
+    """Line fit of every block of `b` beams (see :func:`.localizability_numba.patches`)."""
+    n = int(ranges.shape[0])
+    nb = -(-n // b)
+    r = np.where(valid, ranges, 0.0)
+    # One row per sum of the patch line fit; invalid beams have r = 0 and add nothing.
+    buf = np.zeros((6, nb * b))
+    buf[0, :n] = valid
+    np.multiply(r, cos_a, out=buf[1, :n])
+    np.multiply(r, sin_a, out=buf[2, :n])
+    r2 = r * r
+    np.multiply(r2, cc, out=buf[3, :n])
+    np.multiply(r2, ss, out=buf[4, :n])
+    np.multiply(r2, cs, out=buf[5, :n])
+    sums = buf.reshape(6, nb, b).sum(axis=2)
+    sums = sums[:, sums[0] >= min_points]
+    m = sums[0]
+    mx, my = sums[1] / m, sums[2] / m
+    cxx = sums[3] / m - mx * mx
+    cyy = sums[4] / m - my * my
+    cxy = sums[5] / m - mx * my
+    half_tr = 0.5 * (cxx + cyy)
+    root = np.sqrt(0.25 * (cxx - cyy) ** 2 + cxy * cxy)
+    lam_s = half_tr - root           # variance across the fitted line (fit residual)
+    lam_b = half_tr + root           # spread along it
+    sig = np.maximum(sigma_m, sigma_rel * np.hypot(mx, my))
+    var_r = sig * sig
+    # Normal = eigenvector of the smaller eigenvalue; of its two algebraic forms take the
+    # better conditioned one.
+    ax, ay = cxy, lam_s - cxx
+    bx, by = lam_s - cyy, cxy
+    pick_a = ax * ax + ay * ay >= bx * bx + by * by
+    nx = np.where(pick_a, ax, bx)
+    ny = np.where(pick_a, ay, by)
+    norm = np.hypot(nx, ny)
+    # A patch is a surface when it fits a line within the noise, and long enough to orient
+    # one: spread along it less than twice its noise gives a normal at random.
+    ok = (lam_s <= n_sigma * n_sigma * var_r) & (lam_b >= 4.0 * var_r) & (norm > 0.0)
+    norm, lam_b, sig = norm[ok], lam_b[ok], sig[ok]
+    # Slope error of the fit, with the errors-in-variables inflation of a total least-squares
+    # line whose noise is not small against its spread.
+    sig_n = sig / (np.sqrt(m[ok] * lam_b) * (1.0 - sig * sig / lam_b))
+    out = np.stack((m[ok], mx[ok], my[ok], nx[ok] / norm, ny[ok] / norm, sig, sig_n))
+    return int(out.shape[1]), out
+
+
+def _information_numpy(pat: np.ndarray):
+    """Jacobians, their normal-angle derivatives, weights and the 3x3 information of the
+    patches: J = (n_x, n_y, (p x n) / L), yaw as the arc at the lever L = the RMS range."""
+    m, mx, my, nx, ny, sig = pat[:6]
+    w = m * 0.5 / (sig * sig)  # m points of 1 / sigma_res^2, sigma_res^2 = 2 sigma_r^2
+    lever = math.sqrt(float(np.dot(m, mx * mx + my * my)) / float(m.sum()))
+    jac = np.stack((nx, ny, (mx * ny - my * nx) / lever))
+    jac_perp = np.stack((-ny, nx, (mx * nx + my * ny) / lever))  # d jac / d normal angle
+    return jac, jac_perp, w, (jac * w) @ jac.T
+
+
+def _strengths_numpy(jac, jac_perp, w, sig_n, dirs, z, tolerance_m) -> np.ndarray:
+    """Filtered information along each row of `dirs` -> min(1, tolerance sqrt(lambda))."""
+    a = dirs @ jac
+    a_perp = dirs @ jac_perp
+    bound = z * sig_n
+    # |a| beyond what a normal turned by z sigma_n can produce from a zero alignment.
+    strong = np.abs(a) > np.tan(np.minimum(bound, _HALF_PI)) * np.abs(a_perp)
+    strong &= bound < _HALF_PI
+    lam = np.where(strong, a * a, 0.0) @ w
+    return np.minimum(1.0, tolerance_m * np.sqrt(lam))
+
+
 def localizability(
     ranges: np.ndarray,
     valid: np.ndarray,
@@ -162,71 +243,36 @@ def localizability(
     n = int(ranges.shape[0])
     if n < _MIN_SURFACE_POINTS or not (math.isfinite(angle_increment) and angle_increment):
         return _NONE
-    c, s, cc, ss, cs = _trig(n, float(angle_min), float(angle_increment))
     v = np.asarray(valid, dtype=bool)
-    r = np.where(v, ranges, 0.0)
     n_valid = int(np.count_nonzero(v))
     if n_valid < min_normal_points:
         return _NONE
-    b = block_beams(float(r.sum()) / n_valid, angle_increment, n, normal_span_m,
-                    min_normal_points, range_sigma_m, range_sigma_rel)
-    nb = -(-n // b)
-    # One row per sum of the patch line fit; invalid beams have r = 0 and add nothing.
-    buf = np.zeros((6, nb * b))
-    buf[0, :n] = v
-    np.multiply(r, c, out=buf[1, :n])
-    np.multiply(r, s, out=buf[2, :n])
-    r2 = r * r
-    np.multiply(r2, cc, out=buf[3, :n])
-    np.multiply(r2, ss, out=buf[4, :n])
-    np.multiply(r2, cs, out=buf[5, :n])
-    sums = buf.reshape(6, nb, b).sum(axis=2)
-    sums = sums[:, sums[0] >= min_normal_points]
-    m = sums[0]
-    mx, my = sums[1] / m, sums[2] / m
-    cxx = sums[3] / m - mx * mx
-    cyy = sums[4] / m - my * my
-    cxy = sums[5] / m - mx * my
-    half_tr = 0.5 * (cxx + cyy)
-    root = np.sqrt(0.25 * (cxx - cyy) ** 2 + cxy * cxy)
-    lam_s = half_tr - root           # variance across the fitted line (fit residual)
-    lam_b = half_tr + root           # spread along it
-    dist = np.hypot(mx, my)
-    sig = np.maximum(range_sigma_m, range_sigma_rel * dist)
-    # Normal = eigenvector of the smaller eigenvalue; of its two algebraic forms take the
-    # better conditioned one.
-    ax, ay = cxy, lam_s - cxx
-    bx, by = lam_s - cyy, cxy
-    pick_a = ax * ax + ay * ay >= bx * bx + by * by
-    nx = np.where(pick_a, ax, bx)
-    ny = np.where(pick_a, ay, by)
-    norm = np.hypot(nx, ny)
-    # A patch is a surface when it fits a line within the noise, and long enough to orient
-    # one: spread along it less than twice its noise gives a normal at random.
-    var_r = sig * sig
-    ok = (lam_s <= n_sigma * n_sigma * var_r) & (lam_b >= 4.0 * var_r) & (norm > 0.0)
-    if int(np.count_nonzero(ok)) < _MIN_SURFACE_POINTS:
-        return _NONE
-    norm, m, lam_b, sig = norm[ok], m[ok], lam_b[ok], sig[ok]
-    nx, ny, mx, my = nx[ok] / norm, ny[ok] / norm, mx[ok], my[ok]
-    # Slope error of the fit, with the errors-in-variables inflation of a total least-squares
-    # line whose noise is not small against its spread.
-    sig_n = sig / (np.sqrt(m * lam_b) * (1.0 - sig * sig / lam_b))
-    w = m * 0.5 / (sig * sig)  # m points of 1 / sigma_res^2, sigma_res^2 = 2 sigma_r^2
-    lever = math.sqrt(float(np.dot(m, mx * mx + my * my)) / float(m.sum()))
-    jac = np.stack((nx, ny, (mx * ny - my * nx) / lever))         # (3, K)
-    jac_perp = np.stack((-ny, nx, (mx * nx + my * ny) / lever))   # d jac / d normal angle
-    h = (jac * w) @ jac.T
+    c, s, cc, ss, cs = _trig(n, float(angle_min), float(angle_increment))
+    mean_r = float(np.dot(np.where(v, ranges, 0.0), np.ones(n))) / n_valid
+    b = block_beams(mean_r, angle_increment, n, normal_span_m, min_normal_points,
+                    range_sigma_m, range_sigma_rel)
+    kern = kernels()
+    if kern is not None and ranges.dtype in (np.float32, np.float64):
+        k, pat = kern.patches(ranges, v, c, s, b, range_sigma_m, range_sigma_rel, n_sigma,
+                              min_normal_points)
+        if k < _MIN_SURFACE_POINTS:
+            return _NONE
+        jac, jac_perp, w, h = kern.information(k, pat)
+        sig_n = pat[6, :k]
+    else:
+        kern = None
+        k, pat = _patches_numpy(ranges, v, c, s, cc, ss, cs, b, range_sigma_m,
+                                range_sigma_rel, n_sigma, min_normal_points)
+        if k < _MIN_SURFACE_POINTS:
+            return _NONE
+        jac, jac_perp, w, h = _information_numpy(pat)
+        sig_n = pat[6]
     dirs = _candidate_directions(h)
-    a = dirs @ jac
-    a_perp = dirs @ jac_perp
-    z = NormalDist().inv_cdf(1.0 - false_alarm / (2.0 * m.shape[0]))
-    bound = z * sig_n
-    # |a| beyond what a normal turned by z sigma_n can produce from a zero alignment.
-    strong = np.abs(a) > np.tan(np.minimum(bound, _HALF_PI)) * np.abs(a_perp)
-    strong &= bound < _HALF_PI
-    lam = (np.where(strong, a * a, 0.0)) @ w
-    strength = np.minimum(1.0, tolerance_m * np.sqrt(lam))
+    z = NormalDist().inv_cdf(1.0 - false_alarm / (2.0 * k))
+    if kern is not None:
+        strength = kern.strengths(jac, jac_perp, w, sig_n, dirs, z, tolerance_m)
+    else:
+        strength = _strengths_numpy(jac, jac_perp, w, sig_n, dirs, z, tolerance_m)
     weak = int(np.argmin(strength))
     score = float(strength[weak])
     wv = dirs[weak]
@@ -235,8 +281,7 @@ def localizability(
     if score < 1.0 and not yaw_weak:
         deg = (math.degrees(math.atan2(wv[1], wv[0])) + 90.0) % 180.0 - 90.0
     return LocalizabilityResult(score, float(strength[-3]), float(strength[-2]),
-                                float(strength[-1]), deg, yaw_weak and score < 1.0,
-                                int(m.shape[0]))
+                                float(strength[-1]), deg, yaw_weak and score < 1.0, k)
 
 
 @register(lambda p: p.detection.localizability.enabled)
