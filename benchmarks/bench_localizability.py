@@ -46,7 +46,7 @@ SIM_WORLDS = ("corridor_long", "corridor_doors", "round_room", "arena", "office"
 
 
 def load() -> str:
-    return " ".join(os.getloadavg().__repr__().strip("()").split(", ")[:3])
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def detector_params() -> Params:
@@ -342,13 +342,14 @@ def time_calls(det, ctx, repeat: int) -> float:
 
 
 def run_cost(root: Path, repeat: int) -> None:
+    from sentinel_slam.core import kernels
     from sentinel_slam.sim import builtin_world, simulate_run
 
     params = detector_params()
     det = Localizability(params)
     print("\n### Cost per scan\n")
-    print("| scan | beams | median us per scan | load (1/5/15 min) |")
-    print("|---|---|---|---|")
+    print("| scan | beams | median us per scan, compiled | numpy path | load (1/5/15 min) |")
+    print("|---|---|---|---|---|")
     run = simulate_run(builtin_world("corridor_long"), trial=0, seed=0)
     cases = [("corridor_long (simulated A2M12)", run.scans[len(run.scans) // 2]),
              ("arena (simulated A2M12)", simulate_run(builtin_world("arena")).scans[100])]
@@ -356,8 +357,13 @@ def run_cost(root: Path, repeat: int) -> None:
     if bag.exists():
         cases.append(("Intel Research Lab (SICK)", read_recording(bag)[100][0]))
     for label, scan in cases:
-        us = time_calls(det, context(scan, params), repeat)
-        print(f"| {label} | {scan.n_beams} | {us:.0f} | {load()} |")
+        ctx = context(scan, params)
+        us = {}
+        for be in ("numba", "numpy"):
+            with kernels.use(be):
+                us[be] = time_calls(det, ctx, repeat)
+        print(f"| {label} | {scan.n_beams} | {us['numba']:.0f} ({kernels.backend()}) | "
+              f"{us['numpy']:.0f} | {load()} |")
 
 
 def main() -> int:
