@@ -388,6 +388,9 @@ def run_one(task: RunTask) -> RunOutput:
         "depth_model": run.depth_model,
         "counters": engine.counters.as_dict(),
     }
+    from .analysis.localizability import run_columns as localizability_columns
+
+    info["localizability"] = localizability_columns(run.scans, params)
     if task.detection:  # issue 9: a fresh engine with the detectors on, against the sim's labels
         from .analysis.detection import detect_run
 
@@ -506,6 +509,12 @@ def analyse(outputs: Sequence[RunOutput], config: ExperimentConfig, params: Para
         from .analysis.detection import summarise as detection_summary
 
         summary["detection"] = detection_summary(det)
+    from .analysis.localizability import summarise as localizability_summary
+
+    summary["localizability"] = localizability_summary(
+        [(o.task.condition, o.info["localizability"], o.table.r_geo[~o.table.watchdog])
+         for o in arena if "localizability" in o.info],
+        params.detection.localizability.tolerance_m)
     if config.sensitivity and arena and arena[0].task.sweep:
         summary["sensitivity"] = sensitivity_of(arena, params, config.real_data)
     views = {o.task.condition: o.view for o in arena if o.view is not None}

@@ -14,6 +14,7 @@ from ..profiles.compare import render_side_by_side
 from .aggregate import PAPER_CORRIDOR, PAPER_SEPARATION, PASS_ABOVE, REJECT_BELOW, state_of
 from .claims import DROP_SHARE, GATE_SHARE, check_claims, claim_counts
 from .detection import report_lines as detection_report_lines
+from .localizability import report_lines as localizability_report_lines
 from .reachability import DEFAULT_SECTORS
 from .sensitivity import report_lines as sensitivity_report_lines
 
@@ -224,6 +225,7 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
     lines += _corridor_section(summary.get("corridor"))
     lines += render_side_by_side(summary.get("profiles"))  # issue 8
     lines += detection_report_lines(summary.get("detection"), figures)  # issue 9
+    lines += localizability_report_lines(summary.get("localizability"))
     if summary.get("sensitivity"):
         lines += sensitivity_report_lines(
             summary["sensitivity"], next((f for f in figures if "sensitivity" in f), None))
