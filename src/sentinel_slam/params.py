@@ -30,7 +30,9 @@ __all__ = [
     "BeamCrossParams",
     "CrossModalParams",
     "DetectionParams",
+    "EvidenceParams",
     "ExtrinsicParams",
+    "FlickerParams",
     "FusionParams",
     "GateParams",
     "GeometricParams",
@@ -39,6 +41,7 @@ __all__ = [
     "LocalizabilityParams",
     "MapConsistencyParams",
     "MaskParams",
+    "MirrorParams",
     "Params",
     "SectorParams",
     "TopicParams",
@@ -316,6 +319,76 @@ class LocalizabilityParams:
 
 
 @dataclass(frozen=True)
+class EvidenceParams:
+    """Map-less glass and see-through detection: an angle-binned hit evidence grid in the odom
+    frame, kept over a rolling time window (off until enabled; off in the paper)."""
+
+    enabled: bool = _p(False, source="map-less detection is opt-in until its false-alarm "
+                       "targets hold on real recordings", doc="run the evidence-grid detector")
+    masks: bool = _p(True, source="a beam through a surface seen from elsewhere is not to be "
+                     "mapped", doc="its flags join the per-beam mask")
+    cell_m: float = _p(0.05, "m", "slam_toolbox's default map resolution (one cell)",
+                       lo=0.0, lo_open=True, doc="grid cell size")
+    size_m: float = _p(24.0, "m", "[E] twice the RPLidar A2's 12 m range: bounded memory",
+                       lo=1.0, doc="side of the square odom-frame window held in memory")
+    window_s: float = _p(10.0, "s", "[E] EKF drift ~1 cm per 10 s in simulation, well under a "
+                         "cell, so older evidence is dropped before drift matters",
+                         lo=0.0, lo_open=True, doc="evidence older than this is forgotten")
+    direction_bins: int = _p(36, "bins", "[E] 10 deg: glass returns within ~4 deg of normal "
+                             "fill most of one bin, so its returns outweigh its pass-throughs "
+                             "there", lo=3, hi=64, doc="viewing-direction bins per cell")
+    min_hits: int = _p(2, "returns", "[E] one stray return is not a surface",
+                       lo=1, doc="returns from one direction bin that make a cell a surface")
+    hit_share: float = _p(0.3, "-", "[E] a surface stops most beams from its direction; a "
+                          "phantom (a fold seen now and then) does not", lo=0.0, hi=1.0,
+                          doc="returns / (returns + pass-throughs) of a surface bin")
+    margin_m: float = _p(0.10, "m", "two cells: the endpoint's own cell and noise / drift",
+                         lo=0.0, doc="crossings this close before the endpoint are ignored")
+    max_range_m: float = _p(8.0, "m", "[E] beyond ~8 m a 0.5 deg heading error moves a point "
+                            "more than a cell", lo=0.0, lo_open=True,
+                            doc="crossings beyond this range are not tested")
+    free_cells: int = _p(2, "cells", "[E] 10 cm: a beam grazing the wall it ends on stays "
+                         "in that wall's cells", lo=0,
+                         doc="free cells a flagged beam must pass behind the crossed surface")
+    min_passes: int = _p(3, "beams", "[E] a pane is seen through from several directions",
+                         lo=1, doc="oblique pass-throughs that make a hit cell probable glass")
+
+
+@dataclass(frozen=True)
+class MirrorParams:
+    """Map-less mirror ghosts: a return behind a surface the robot has seen that matches the
+    scene mirrored about that surface (off until enabled; off in the paper)."""
+
+    enabled: bool = _p(False, source="map-less detection is opt-in until its false-alarm "
+                       "targets hold on real recordings", doc="run the mirror-symmetry detector")
+    masks: bool = _p(True, source="a folded return draws a phantom room behind the mirror",
+                     doc="its flags join the per-beam mask")
+    match_m: float = _p(0.10, "m", "[E] two cells: the reflected point's cell or its "
+                        "neighbour (normal known to ~2 deg)", lo=0.0, lo_open=True,
+                        doc="the mirrored endpoint must land this close to a seen surface")
+
+
+@dataclass(frozen=True)
+class FlickerParams:
+    """Map-less multi-view range consistency (metallic foil): the beam's range against the
+    ranges recent scans measured along the same bearing (off until enabled; off in the paper)."""
+
+    enabled: bool = _p(False, source="map-less detection is opt-in until its false-alarm "
+                       "targets hold on real recordings", doc="run the flicker detector")
+    masks: bool = _p(True, source="a range off the surface every other view agrees on",
+                     doc="its flags join the per-beam mask")
+    window_s: float = _p(1.0, "s", "[E] 10 scans at 10 Hz; odometry drift over 1 s is mm",
+                         lo=0.0, lo_open=True, doc="earlier scans compared with this one")
+    min_views: int = _p(4, "scans", "[E] a median needs a few views to outvote one flicker",
+                        lo=1, doc="earlier returns along the bearing needed to judge a beam")
+    agree_share: float = _p(0.6, "-", "[E] most views agree: not an occlusion edge",
+                            lo=0.0, hi=1.0, doc="share of views within tolerance of their "
+                                                "median needed for a consensus")
+    neighbour_beams: int = _p(1, "beams", "[E] one beam either side: sweep and pose jitter",
+                              lo=0, doc="views are pooled over this many beams either side")
+
+
+@dataclass(frozen=True)
 class DetectionParams:
     """In-scan detection (issue 9): where in the scan the failure is. Off in the paper."""
 
@@ -336,6 +409,9 @@ class DetectionParams:
     ghost: GhostParams = field(default_factory=GhostParams)
     mask: MaskParams = field(default_factory=MaskParams)
     localizability: LocalizabilityParams = field(default_factory=LocalizabilityParams)
+    evidence: EvidenceParams = field(default_factory=EvidenceParams)
+    mirror: MirrorParams = field(default_factory=MirrorParams)
+    flicker: FlickerParams = field(default_factory=FlickerParams)
 
 
 @dataclass(frozen=True)

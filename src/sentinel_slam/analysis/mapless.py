@@ -1,0 +1,247 @@
+"""Map-less detection: how well the robot's own evidence over time finds glass, mirrors, foil.
+
+The detectors (`evidence`, `mirror`, `flicker` in :mod:`..core.detectors`) see only the scans
+and the laser's pose in the odom frame (the EKF's odometry composed with the laser mount, the
+twist for deskewing), never a map or the ground truth. Labels come from the simulator's beam
+bookkeeping exactly as :mod:`.detection` makes them (a returned beam more than one 5 cm map cell
+off the surface it should have come from is wrong; its cause is what the ray did first).
+
+Measured here, per run and pooled by world and condition:
+
+- per-beam precision / recall of each detector's flags and of their union (the map-less mask)
+  against the wrong returned beams, and recall by cause (transmitted = glass, folded = mirror,
+  scattered / noisy = foil);
+- scan-level AUROC of the union's flagged share for "scan has >= 5 % corrupted beams", on runs
+  where failure surfaces are in view for part of the path only (the office world);
+- time to first detection: from the first scan whose wrong beams reach the scan share rule
+  after a stretch without, to the first flagged wrong beam;
+- the false-alarm share: flagged beams / beams (and / valid beams) on clean runs.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..core.detectors import build_detectors
+from ..core.detectors.base import ScanContext
+from ..core.map_consistency import LaserMotion
+from ..params import Params
+from .detection import CAUSES, SCAN_SHARE, BeamLabels, auroc, beam_labels
+
+__all__ = [
+    "MAPLESS",
+    "MaplessRun",
+    "laser_motion",
+    "mapless_params",
+    "run_contexts",
+    "run_detectors",
+    "score_run",
+    "summarise_mapless",
+]
+
+MAPLESS = ("evidence", "mirror", "flicker")
+
+
+def mapless_params(params: Params, which: Sequence[str] = MAPLESS) -> Params:
+    """`params` with the named map-less detectors switched on."""
+    return params.with_values({f"detection.{k}.enabled": True for k in which})
+
+
+def laser_motion(x: float, y: float, yaw: float, v: float, w: float,
+                 mount: tuple[float, float, float]) -> LaserMotion:
+    """The laser's pose and sweep twist (laser frame) from base_link's pose and body twist
+    (forward speed `v`, yaw rate `w`) and the laser mount (x, y, yaw on base_link)."""
+    mx, my, myaw = mount
+    c, s = math.cos(yaw), math.sin(yaw)
+    bvx, bvy = v - w * my, w * mx           # velocity of the mount point, base frame
+    cm, sm = math.cos(myaw), math.sin(myaw)
+    return LaserMotion(x + c * mx - s * my, y + s * mx + c * my, yaw + myaw,
+                       cm * bvx + sm * bvy, -sm * bvx + cm * bvy, w)
+
+
+def _mount(run) -> tuple[float, float, float]:
+    tf = run.tf_static[0] if run.tf_static else None
+    if tf is None:
+        return (0.0, 0.0, 0.0)
+    m = tf.matrix
+    return (float(m[0, 3]), float(m[1, 3]), math.atan2(float(m[1, 0]), float(m[0, 0])))
+
+
+def run_contexts(run, params: Params) -> Iterator[ScanContext]:
+    """One ScanContext per scan of a simulated run with the laser's pose in the odom frame
+    from the EKF (interpolated at the scan's stamp: the first beam)."""
+    from ..core.geometric import effective_limits
+
+    ekf = run.odometry_filtered
+    st = ekf.stamp_ns.astype(np.float64)
+    yaw_u = np.unwrap(ekf.yaw)
+    mount = _mount(run)
+    for sc in run.scans:
+        t = float(sc.stamp_ns)
+        x, y = float(np.interp(t, st, ekf.x)), float(np.interp(t, st, ekf.y))
+        yaw = float(np.interp(t, st, yaw_u))
+        v, w = float(np.interp(t, st, ekf.v)), float(np.interp(t, st, ekf.w))
+        limits = effective_limits(sc, params.geometric)
+        r = sc.ranges
+        with np.errstate(invalid="ignore"):
+            valid = np.isfinite(r) & (r > limits[0]) & (r < limits[1])
+        yield ScanContext(scan=sc, valid=valid, limits=limits,
+                          laser_in_odom=laser_motion(x, y, yaw, v, w, mount))
+
+
+def run_detectors(contexts, params: Params, n_beams: int | None = None
+                  ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], np.ndarray]:
+    """Feed `contexts` to the enabled map-less detectors of `params` in order.
+
+    Returns per detector the (n_scans, n_beams) flags and the (n_scans,) scores, and the
+    per-scan wall-clock cost of all detectors together (s)."""
+    dets = [d for d in build_detectors(params) if d.name in MAPLESS]
+    flags: dict[str, list[np.ndarray]] = {d.name: [] for d in dets}
+    scores: dict[str, list[float]] = {d.name: [] for d in dets}
+    cost: list[float] = []
+    for ctx in contexts:
+        t0 = time.perf_counter()
+        res = [(d.name, d.score(ctx)) for d in dets]
+        cost.append(time.perf_counter() - t0)
+        for name, r in res:
+            f = r.flags if r.flags is not None else np.zeros(ctx.n_beams, dtype=bool)
+            flags[name].append(f)
+            scores[name].append(r.score)
+    out_f = {k: (np.vstack(v) if v else np.zeros((0, n_beams or 0), bool))
+             for k, v in flags.items()}
+    return out_f, {k: np.asarray(v) for k, v in scores.items()}, np.asarray(cost)
+
+
+@dataclass(frozen=True, eq=False)
+class MaplessRun:
+    """One run's map-less detection outcome (see the module docstring)."""
+
+    world: str
+    condition: str
+    trial: int
+    counts: dict[str, tuple[int, int, int]]           # detector -> (tp, fp, fn)
+    causes: dict[tuple[str, str], tuple[int, int]]    # (detector, cause) -> (caught, total)
+    flagged_share: np.ndarray                         # (n_scans,) union flags / beams
+    positive: np.ndarray                              # (n_scans,) scan is corrupted
+    first_detection_s: list[float]                    # per onset of a corrupted stretch
+    beams: dict[str, int]
+    cost_s: np.ndarray
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def _onsets(positive: np.ndarray, quiet: int) -> list[int]:
+    """Scan indices where a corrupted stretch starts after at least `quiet` clean scans (the
+    run's first scan counts as an onset when it is already corrupted)."""
+    out, calm = [], quiet
+    for i, p in enumerate(positive.tolist()):
+        if p and calm >= quiet:
+            out.append(i)
+        calm = 0 if p else calm + 1
+    return out
+
+
+def score_run(run, params: Params, *, world: str = "", labels: BeamLabels | None = None,
+              quiet_s: float = 2.0, horizon_s: float = 10.0) -> MaplessRun:
+    """Run the map-less detectors over `run` and compare with its labels."""
+    p = mapless_params(params) if not any(
+        getattr(params.detection, k).enabled for k in MAPLESS) else params
+    lab = labels if labels is not None else beam_labels(run)
+    flags, _, cost = run_detectors(run_contexts(run, p), p, lab.wrong.shape[1])
+    union = np.zeros_like(lab.wrong)
+    for f in flags.values():
+        union |= f
+    flags = {**flags, "mapless": union}
+    counts, causes = {}, {}
+    wrong, ret = lab.wrong, lab.returned
+    for name, f in flags.items():
+        f = f & ret
+        counts[name] = (int(np.count_nonzero(f & wrong)), int(np.count_nonzero(f & ~wrong)),
+                        int(np.count_nonzero(~f & wrong)))
+        for ci, cname in enumerate(CAUSES):
+            m = wrong & (lab.cause == ci)
+            causes[(name, cname)] = (int(np.count_nonzero(f & m)), int(np.count_nonzero(m)))
+    n_b = max(wrong.shape[1], 1)
+    positive = lab.corrupted_share >= SCAN_SHARE
+    stamps = np.array([s.stamp_ns for s in run.scans], dtype=np.float64) * 1e-9
+    period = float(np.median(np.diff(stamps))) if stamps.size > 1 else 0.1
+    caught = np.any(union & wrong, axis=1)
+    firsts = []
+    for i in _onsets(positive, max(1, int(round(quiet_s / period)))):
+        later = np.flatnonzero(caught[i:])
+        dt = stamps[i + later[0]] - stamps[i] if later.size else math.inf
+        firsts.append(float(dt) if dt <= horizon_s else math.inf)
+    beams = {"beams": int(wrong.size), "returned": int(np.count_nonzero(ret)),
+             "wrong": int(np.count_nonzero(wrong)),
+             **{f"flagged_{k}": int(np.count_nonzero(f & ret)) for k, f in flags.items()}}
+    return MaplessRun(world or run.world.name, run.condition, int(run.trial), counts, causes,
+                      np.count_nonzero(union, axis=1) / n_b, positive, firsts, beams, cost)
+
+
+def _ratio(a: float, b: float) -> float | None:
+    return None if b == 0 else a / b
+
+
+def summarise_mapless(runs: Sequence[MaplessRun]) -> dict[str, Any]:
+    """Pooled numbers per (world, condition): JSON types."""
+    groups: dict[str, list[MaplessRun]] = {}
+    for r in runs:
+        groups.setdefault(f"{r.world}/{r.condition}", []).append(r)
+    out: dict[str, Any] = {}
+    for key, rs in groups.items():
+        doc: dict[str, Any] = {"runs": len(rs)}
+        beams = {k: sum(r.beams[k] for r in rs) for k in rs[0].beams}
+        doc["beams"] = beams
+        doc["flagged_share"] = {k[len("flagged_"):]: _ratio(v, beams["beams"])
+                                for k, v in beams.items() if k.startswith("flagged_")}
+        doc["flagged_share_of_valid"] = {k[len("flagged_"):]: _ratio(v, beams["returned"])
+                                         for k, v in beams.items() if k.startswith("flagged_")}
+        pr = {}
+        for name in rs[0].counts:
+            tp, fp, fn = (sum(r.counts[name][j] for r in rs) for j in range(3))
+            pr[name] = {"tp": tp, "fp": fp, "fn": fn, "precision": _ratio(tp, tp + fp),
+                        "recall": _ratio(tp, tp + fn)}
+        doc["beam_pr"] = pr
+        doc["cause_recall"] = {
+            f"{name}/{c}": {"caught": sum(r.causes[(name, c)][0] for r in rs),
+                            "total": sum(r.causes[(name, c)][1] for r in rs),
+                            "recall": _ratio(sum(r.causes[(name, c)][0] for r in rs),
+                                             sum(r.causes[(name, c)][1] for r in rs))}
+            for name in rs[0].counts for c in CAUSES}
+        share = np.concatenate([r.flagged_share for r in rs])
+        pos = np.concatenate([r.positive for r in rs])
+        a = auroc(-share, pos)
+        doc["scan_auroc"] = None if not math.isfinite(a) else float(a)
+        doc["corrupted_scans"] = int(pos.sum())
+        doc["scans"] = int(pos.size)
+        fd = [f for r in rs for f in r.first_detection_s]
+        doc["first_detection_s"] = {
+            "onsets": len(fd),
+            "detected": int(sum(math.isfinite(f) for f in fd)),
+            "median": float(np.median(fd)) if fd else None,
+            "max_finite": max((f for f in fd if math.isfinite(f)), default=None)}
+        cost = np.concatenate([r.cost_s for r in rs])
+        doc["cost_ms"] = {"p50": float(np.percentile(cost, 50) * 1e3),
+                          "p95": float(np.percentile(cost, 95) * 1e3)}
+        out[key] = doc
+    return out
+
+
+def pr_table(doc: Mapping[str, Any]) -> list[str]:
+    """Markdown rows: world/condition, detector, precision, recall, flagged share."""
+    rows = ["| run set | detector | precision | recall | flagged / beams |",
+            "|---|---|---|---|---|"]
+
+    def f(x):
+        return "–" if x is None else f"{x:.3f}"
+
+    for key, d in doc.items():
+        for name, pr in d["beam_pr"].items():
+            rows.append(f"| {key} | {name} | {f(pr['precision'])} | {f(pr['recall'])} | "
+                        f"{f(d['flagged_share'][name])} |")
+    return rows

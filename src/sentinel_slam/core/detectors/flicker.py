@@ -1,0 +1,188 @@
+"""Map-less multi-view range consistency: the flicker of metallic foil.
+
+Crumpled metallic foil returns a range-only LiDAR's beam noisily, partly mirror-like and with
+multipath ranges in front of it: ranges from the same world point change from scan to scan far
+more than on a matte surface, and by less than a depth camera's 0.3 m agreement threshold. The
+robot's odometry is accurate over a second (millimetres), so the returns of the last
+`window_s` of scans, re-projected into the current scan's beams, say what range each beam
+should have: their median along the beam's bearing (pooled over `neighbour_beams` either side;
+the nearest return per earlier scan and beam, as a z-buffer keeps the visible surface).
+
+A beam is flagged when at least `min_views` earlier returns fall on its bearing, most of them
+(`agree_share`) agree with their median within the tolerance (a consensus: not an occlusion
+edge or a moving object), and the beam lies off that median by more than the tolerance. The
+tolerance is the engine's range-residual rule (n_sigma x the range noise, at least one map cell)
+along the surface normal, so it widens along the beam as 1 / cos(incidence) (capped at 3x, 70
+deg), the incidence taken from how fast the consensus range changes from beam to beam.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .base import DetectorResult, ScanContext, register
+from .evidence import beam_rays
+
+if TYPE_CHECKING:
+    from ...params import Params
+
+__all__ = ["Flicker", "consensus", "reproject"]
+
+_COS_CAP = 1.0 / 3.0
+
+
+def _all_beam_poses(ctx: ScanContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Laser position and yaw at every beam's firing time (odom frame)."""
+    lm = ctx.laser_in_odom
+    sc = ctx.scan
+    n = sc.ranges.shape[0]
+    if sc.time_increment > 0:
+        dt = float(sc.time_increment)
+    elif sc.scan_time > 0 and n > 1:
+        dt = float(sc.scan_time) / (n - 1)
+    else:
+        dt = 0.0
+    t = np.arange(n) * dt
+    mid = lm.yaw + 0.5 * lm.w * t
+    cm, sm = np.cos(mid), np.sin(mid)
+    return (lm.x + t * (cm * lm.vx - sm * lm.vy), lm.y + t * (sm * lm.vx + cm * lm.vy),
+            lm.yaw + lm.w * t)
+
+
+def reproject(px: np.ndarray, py: np.ndarray, ox: np.ndarray, oy: np.ndarray,
+              yaw: np.ndarray, angle_min: float, inc: float, full_turn: bool
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Beam index and range at which the current scan (beam origins `ox, oy`, yaws `yaw`)
+    sees odom points `px, py`; index -1 outside the scan's field of view. Two passes: the
+    first beam's origin picks a beam, that beam's own origin and yaw refine it."""
+    n = ox.shape[0]
+    i = np.zeros(px.shape, dtype=np.int64)
+    for _ in range(2):
+        a = np.arctan2(py - oy[i], px - ox[i]) - yaw[i] - angle_min
+        if full_turn:
+            a = np.mod(a, 2.0 * math.pi)
+        else:
+            a = np.mod(a + math.pi, 2.0 * math.pi) - math.pi
+        j = np.rint(a / inc).astype(np.int64)
+        if full_turn:
+            j = np.mod(j, n)
+        ok = (j >= 0) & (j < n)
+        i = np.where(ok, j, 0)
+    rng = np.hypot(px - ox[i], py - oy[i])
+    return np.where(ok, i, -1), rng
+
+
+def consensus(views: np.ndarray, tol_m: np.ndarray, agree_share: float, min_views: int
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Median of each beam's earlier views (NaN = none) and whether it is a consensus: at
+    least `min_views` views and `agree_share` of them within `tol_m` of the median."""
+    cnt = np.count_nonzero(np.isfinite(views), axis=1)
+    med = np.full(views.shape[0], np.nan)
+    some = cnt > 0
+    if np.any(some):
+        med[some] = np.nanmedian(views[some], axis=1)
+    with np.errstate(invalid="ignore"):
+        near = np.abs(views - med[:, None]) <= tol_m[:, None]
+    agree = np.count_nonzero(near, axis=1)
+    ok = (cnt >= min_views) & (agree >= agree_share * np.maximum(cnt, 1))
+    return med, ok
+
+
+@register(lambda p: p.detection.flicker.enabled)
+class Flicker:
+    """The multi-view range-consistency detector (see the module docstring).
+
+    Per scan: `flicker` = 1 - flagged share of valid beams (NaN without an odom pose),
+    `n_flicker` flagged beams, `flicker_judged` beams that had a consensus to be judged by."""
+
+    name = "flicker"
+    columns = ("n_flicker", "flicker_judged")
+
+    def __init__(self, params: Params) -> None:
+        self.p = params.detection.flicker
+        d = params.detection
+        self.sigma_m, self.sigma_rel = d.range_sigma_m, d.range_sigma_rel
+        self.n_sigma, self.min_error_m = d.n_sigma, d.min_error_m
+        self.masks = bool(self.p.masks)
+        self._past: deque[tuple[int, np.ndarray, np.ndarray]] = deque()
+
+    def reset(self) -> None:
+        self._past.clear()
+
+    def tolerance(self, r: np.ndarray) -> np.ndarray:
+        """Range-residual tolerance along the surface normal (m) at ranges `r`."""
+        return np.maximum(self.n_sigma * np.maximum(self.sigma_m, self.sigma_rel * r),
+                          self.min_error_m)
+
+    def score(self, ctx: ScanContext) -> DetectorResult:
+        rays = beam_rays(ctx)
+        if rays is None:
+            return DetectorResult(reason="no odom pose")
+        sc = ctx.scan
+        n = sc.ranges.shape[0]
+        st = ctx.stamp_ns
+        if self._past and st < self._past[-1][0]:
+            self._past.clear()
+        win = int(self.p.window_s * 1e9)
+        while self._past and self._past[0][0] < st - win:
+            self._past.popleft()
+        flags = np.zeros(n, dtype=bool)
+        judged = 0
+        if self._past:
+            ox, oy, yaw = _all_beam_poses(ctx)
+            span = abs(sc.angle_increment) * n
+            full = span >= 2.0 * math.pi - 1.5 * abs(sc.angle_increment)
+            k = len(self._past)
+            w = int(self.p.neighbour_beams)
+            views = np.full((k, n), np.inf)
+            for j, (_, px, py) in enumerate(self._past):
+                i, rng = reproject(px, py, ox, oy, yaw, sc.angle_min, sc.angle_increment, full)
+                ok = i >= 0
+                np.minimum.at(views[j], i[ok], rng[ok])
+            views[np.isinf(views)] = np.nan
+            cols = [views]
+            for s in range(1, w + 1):
+                for sh in (s, -s):
+                    v = np.full_like(views, np.nan)
+                    if full:  # beam i takes the views of beam i + sh, around the turn
+                        v = np.concatenate([views[:, sh:], views[:, :sh]], axis=1)
+                    elif sh > 0:
+                        v[:, :-sh] = views[:, sh:]
+                    else:
+                        v[:, -sh:] = views[:, :sh]
+                    cols.append(v)
+            pool = np.concatenate(cols, axis=0).T           # (n, k * (2w + 1))
+            r_all = sc.ranges.astype(np.float64)
+            med0 = np.nanmedian(np.where(np.isfinite(pool), pool, np.nan), axis=1) \
+                if pool.shape[1] else np.full(n, np.nan)
+            tol = self.tolerance(np.where(np.isfinite(med0), med0, 0.0))
+            tol_along = tol / np.maximum(_cos_incidence(med0, sc.angle_increment, full),
+                                         _COS_CAP)
+            med, ok = consensus(pool, tol_along, self.p.agree_share, self.p.min_views)
+            sel = ctx.valid & ok
+            judged = int(np.count_nonzero(sel))
+            with np.errstate(invalid="ignore"):
+                flags = sel & (np.abs(r_all - med) > tol_along)
+        self._past.append((st, rays.ex, rays.ey))
+        nf = int(np.count_nonzero(flags))
+        nv = max(int(rays.index.size), 1)
+        return DetectorResult(score=1.0 - nf / nv, flags=flags,
+                              values={"n_flicker": float(nf), "flicker_judged": float(judged)})
+
+
+def _cos_incidence(r: np.ndarray, inc: float, full: bool) -> np.ndarray:
+    """|cos| of the incidence angle from the range gradient across beams: a surface at
+    incidence i changes range by r tan(i) per radian of bearing. NaN ranges give 1."""
+    if full:
+        nxt, prv = np.roll(r, -1), np.roll(r, 1)
+    else:
+        nxt = np.concatenate([r[1:], r[-1:]])
+        prv = np.concatenate([r[:1], r[:-1]])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tan_i = np.abs(nxt - prv) / (2.0 * np.abs(inc) * r)
+        c = 1.0 / np.sqrt(1.0 + tan_i * tan_i)
+    return np.where(np.isfinite(c), c, 1.0)

@@ -1,0 +1,96 @@
+"""Map-less mirror ghosts: returns behind a seen surface that match the scene mirrored about it.
+
+A planar mirror folds a beam that meets it away from normal incidence; the LiDAR reports the
+folded path length, a point behind the mirror. Near normal incidence the mirror returns the
+beam itself, so over a few seconds of motion the robot has seen the mirror's line (as the
+evidence grid records it: cells with returns from one narrow band of directions, whose mean
+return direction is the mirror's normal). A ghost is then a beam that crosses such a cell
+before its endpoint *and* whose endpoint, reflected about the line through the crossing with
+that normal, lands on a surface the robot has seen directly (within `match_m`): the virtual
+scene is the real one folded. Glass differs: a transmitted beam's far end, folded back, lands
+in free space.
+
+The crossing test is the evidence grid's with one return enough to mark a surface (the
+symmetry check supplies the confidence a single return lacks).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .base import DetectorResult, ScanContext, register
+from .evidence import OdomGrid, beam_rays, crossings
+
+if TYPE_CHECKING:
+    from ...params import Params
+
+__all__ = ["Mirror", "fold"]
+
+
+def fold(ex: np.ndarray, ey: np.ndarray, cx: np.ndarray, cy: np.ndarray, normal: np.ndarray
+         ) -> tuple[np.ndarray, np.ndarray]:
+    """Reflect points (ex, ey) about the lines through (cx, cy) with normal angle `normal`."""
+    nx, ny = np.cos(normal), np.sin(normal)
+    d = (ex - cx) * nx + (ey - cy) * ny
+    return ex - 2.0 * d * nx, ey - 2.0 * d * ny
+
+
+@register(lambda p: p.detection.mirror.enabled)
+class Mirror:
+    """The mirror-symmetry ghost detector (see the module docstring).
+
+    Per scan: `mirror` = 1 - flagged share of valid beams (NaN without an odom pose),
+    `n_mirror` flagged beams."""
+
+    name = "mirror"
+    columns = ("n_mirror",)
+
+    def __init__(self, params: Params) -> None:
+        ev = params.detection.evidence
+        self.ev = ev
+        self.p = params.detection.mirror
+        self.masks = bool(self.p.masks)
+        self.grid = OdomGrid(ev.cell_m, ev.size_m, ev.direction_bins, ev.window_s, 1,
+                            ev.hit_share)
+        self._reach = max(1, int(math.ceil(self.p.match_m / ev.cell_m)))
+
+    def reset(self) -> None:
+        self.grid.reset()
+
+    def score(self, ctx: ScanContext) -> DetectorResult:
+        n = ctx.n_beams
+        rays = beam_rays(ctx)
+        if rays is None:
+            return DetectorResult(reason="no odom pose")
+        lm = ctx.laser_in_odom
+        g = self.grid
+        g.advance(ctx.stamp_ns, lm.x, lm.y)
+        entry = g.add_returns(ctx.stamp_ns, rays.ex, rays.ey, rays.phi)
+        cr = crossings(g, rays, self.ev.margin_m, self.ev.max_range_m, self.ev.free_cells)
+        flags = np.zeros(n, dtype=bool)
+        sel = np.flatnonzero(cr.flagged)
+        if sel.size:
+            d = cr.first_d[sel]
+            phi = rays.phi[sel]
+            cx = rays.ox[sel] + d * np.cos(phi)
+            cy = rays.oy[sel] + d * np.sin(phi)
+            fx, fy = fold(rays.ex[sel], rays.ey[sel], cx, cy, g.normal(cr.first_loc[sel]))
+            gx, gy = g.cells(fx, fy)
+            seen = np.zeros(sel.size, dtype=bool)
+            k = self._reach
+            for ddx in range(-k, k + 1):
+                for ddy in range(-k, k + 1):
+                    loc = g.local(gx + ddx, gy + ddy)
+                    ok = loc >= 0
+                    seen[ok] |= g.any_mask[loc[ok]] != 0
+            # the folded point must lie in front of the line, on the laser's side
+            nx, ny = np.cos(phi), np.sin(phi)
+            front = (fx - cx) * nx + (fy - cy) * ny < 0
+            flags[rays.index[sel[seen & front]]] = True
+        g.add_passes(entry, cr.pass_gx, cr.pass_gy, cr.pass_bin)
+        nf = int(np.count_nonzero(flags))
+        nv = max(int(rays.index.size), 1)
+        return DetectorResult(score=1.0 - nf / nv, flags=flags, values={"n_mirror": float(nf)})
