@@ -339,8 +339,9 @@ class EvidenceParams:
                              "there", lo=3, hi=64, doc="viewing-direction bins per cell")
     min_hits: int = _p(2, "returns", "[E] one stray return is not a surface",
                        lo=1, doc="returns from one direction bin that make a cell a surface")
-    hit_share: float = _p(0.3, "-", "[E] a surface stops most beams from its direction; a "
-                          "phantom (a fold seen now and then) does not", lo=0.0, hi=1.0,
+    hit_share: float = _p(0.3, "-", "[E] a pane measured ~0.5 in the 10 deg bins straddling "
+                          "its normal (returns within ~4 deg, pass-throughs beyond); a phantom "
+                          "from folds seen now and then stays lower", lo=0.0, hi=1.0,
                           doc="returns / (returns + pass-throughs) of a surface bin")
     margin_m: float = _p(0.10, "m", "two cells: the endpoint's own cell and noise / drift",
                          lo=0.0, doc="crossings this close before the endpoint are ignored")

@@ -172,7 +172,7 @@ def score_run(run, params: Params, *, world: str = "", labels: BeamLabels | None
     period = float(np.median(np.diff(stamps))) if stamps.size > 1 else 0.1
     caught = np.any(union & wrong, axis=1)
     firsts = []
-    for i in _onsets(positive, max(1, int(round(quiet_s / period)))):
+    for i in _onsets(positive, max(1, round(quiet_s / period))):
         later = np.flatnonzero(caught[i:])
         dt = stamps[i + later[0]] - stamps[i] if later.size else math.inf
         firsts.append(float(dt) if dt <= horizon_s else math.inf)
@@ -245,3 +245,59 @@ def pr_table(doc: Mapping[str, Any]) -> list[str]:
             rows.append(f"| {key} | {name} | {f(pr['precision'])} | {f(pr['recall'])} | "
                         f"{f(d['flagged_share'][name])} |")
     return rows
+
+
+def _planar(m: np.ndarray) -> tuple[float, float, float]:
+    return float(m[0, 3]), float(m[1, 3]), math.atan2(float(m[1, 0]), float(m[0, 0]))
+
+
+def bag_contexts(path, params: Params, scan_topic: str = "/scan", odom_frame: str = "odom"
+                 ) -> Iterator[ScanContext]:
+    """ScanContexts of a recorded bag with the laser's pose in `odom_frame` from its TF
+    (odom -> base_link, dynamic, interpolated at each scan's stamp; base_link -> laser from
+    /tf_static). The twist for deskewing comes from consecutive odom poses. Scans before the
+    first or after the last odom transform get no pose (the detectors then say so)."""
+    from ..core.geometric import effective_limits
+    from ..ros.bag import BagReader
+    from ..ros.messages import msg_to_scan, tfmsg_to_transforms
+    from ..ros.tf import TfTree
+
+    static = TfTree()
+    odom_t: list[int] = []
+    odom_p: list[tuple[float, float, float]] = []
+    base = None
+    with BagReader(path) as bag:
+        for raw in bag.messages(bag.connections_for(["/tf", "/tf_static"])):
+            for st, tr in tfmsg_to_transforms(bag.deserialize(raw)):
+                if raw.connection.topic == "/tf_static":
+                    static.add(tr, static=True)
+                elif tr.target == odom_frame:
+                    base = tr.source
+                    odom_t.append(st)
+                    odom_p.append(_planar(tr.matrix))
+        order = np.argsort(np.asarray(odom_t, np.int64), kind="stable")
+        ot = np.asarray(odom_t, np.float64)[order]
+        op = np.asarray(odom_p, np.float64).reshape(-1, 3)[order]
+        if op.size:
+            op[:, 2] = np.unwrap(op[:, 2])
+        for raw in bag.messages(bag.connections_for([scan_topic])):
+            sc = msg_to_scan(bag.deserialize(raw))
+            limits = effective_limits(sc, params.geometric)
+            r = sc.ranges
+            with np.errstate(invalid="ignore"):
+                valid = np.isfinite(r) & (r > limits[0]) & (r < limits[1])
+            lm = None
+            t = float(sc.stamp_ns)
+            mount_tf = static.lookup(base, sc.frame) if base else None
+            if ot.size >= 2 and ot[0] <= t <= ot[-1] and mount_tf is not None:
+                x, y, yaw = (float(np.interp(t, ot, op[:, k])) for k in range(3))
+                j = int(np.clip(np.searchsorted(ot, t), 1, ot.size - 1))
+                dt = (ot[j] - ot[j - 1]) * 1e-9
+                if dt > 0:
+                    dx, dy = op[j, 0] - op[j - 1, 0], op[j, 1] - op[j - 1, 1]
+                    v = (math.cos(yaw) * dx + math.sin(yaw) * dy) / dt
+                    w = (op[j, 2] - op[j - 1, 2]) / dt
+                else:
+                    v = w = 0.0
+                lm = laser_motion(x, y, yaw, v, w, _planar(mount_tf.matrix))
+            yield ScanContext(scan=sc, valid=valid, limits=limits, laser_in_odom=lm)

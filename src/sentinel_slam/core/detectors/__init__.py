@@ -23,4 +23,3 @@ __all__ = [
 from . import localizability as _localizability  # noqa: F401  (registers the detector)
 
 # The map-less detectors register themselves on import (registry order = import order).
-from . import evidence, flicker, mirror  # noqa: F401

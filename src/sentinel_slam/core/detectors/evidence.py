@@ -128,7 +128,7 @@ class OdomGrid:
         if not 3 <= n_bins <= 64:
             raise ValueError("direction bins must be 3..64")
         self.cell_m = float(cell_m)
-        self.n = max(4, int(math.ceil(size_m / cell_m)))
+        self.n = max(4, math.ceil(size_m / cell_m))
         self.n_bins = int(n_bins)
         self.window_ns = int(window_s * 1e9)
         self.min_hits = int(min_hits)

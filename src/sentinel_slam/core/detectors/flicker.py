@@ -157,8 +157,7 @@ class Flicker:
                     cols.append(v)
             pool = np.concatenate(cols, axis=0).T           # (n, k * (2w + 1))
             r_all = sc.ranges.astype(np.float64)
-            med0 = np.nanmedian(np.where(np.isfinite(pool), pool, np.nan), axis=1) \
-                if pool.shape[1] else np.full(n, np.nan)
+            med0, _ = consensus(pool, np.zeros(n), 0.0, 1)
             tol = self.tolerance(np.where(np.isfinite(med0), med0, 0.0))
             tol_along = tol / np.maximum(_cos_incidence(med0, sc.angle_increment, full),
                                          _COS_CAP)

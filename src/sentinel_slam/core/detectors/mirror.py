@@ -55,7 +55,7 @@ class Mirror:
         self.masks = bool(self.p.masks)
         self.grid = OdomGrid(ev.cell_m, ev.size_m, ev.direction_bins, ev.window_s, 1,
                             ev.hit_share)
-        self._reach = max(1, int(math.ceil(self.p.match_m / ev.cell_m)))
+        self._reach = max(1, math.ceil(self.p.match_m / ev.cell_m))
 
     def reset(self) -> None:
         self.grid.reset()

@@ -1,0 +1,379 @@
+"""Map-less detectors (evidence grid, mirror symmetry, flicker): loop references, synthetic
+glass / mirror / foil scenes cast here from first principles, and the real recordings."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sentinel_slam.core.detectors import REGISTRY, build_detectors
+from sentinel_slam.core.detectors.base import ScanContext
+from sentinel_slam.core.detectors.evidence import (
+    Evidence,
+    OdomGrid,
+    Rays,
+    beam_rays,
+    crossings,
+    direction_bin,
+    near_bits,
+)
+from sentinel_slam.core.detectors.flicker import Flicker, consensus, reproject
+from sentinel_slam.core.detectors.mirror import Mirror, fold
+from sentinel_slam.core.map_consistency import LaserMotion
+from sentinel_slam.params import Params, get_profile
+from sentinel_slam.types import Scan
+
+N = 720
+INC = 2 * math.pi / N
+WALLS = np.array([[0.0, 0.0, 6.0, 0.0], [6.0, 0.0, 6.0, 4.0], [6.0, 4.0, 0.0, 4.0],
+                  [0.0, 4.0, 0.0, 0.0]])
+PANE = np.array([2.0, 1.0, 2.0, 3.0])   # a vertical pane / mirror at x = 2, y in [1, 3]
+
+
+def _hit(ox, oy, dx, dy, seg):
+    """Ray parameter t of rays (o, d) against segments (S, 4); inf when missed: (R, S)."""
+    ax, ay, bx, by = (seg[:, k][None, :] for k in range(4))
+    ex, ey = bx - ax, by - ay
+    den = dx[:, None] * ey - dy[:, None] * ex
+    qx, qy = ax - ox[:, None], ay - oy[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (qx * ey - qy * ex) / den
+        u = (qx * dy[:, None] - qy * dx[:, None]) / den
+    ok = (np.abs(den) > 1e-12) & (t > 1e-9) & (u >= 0) & (u <= 1)
+    return np.where(ok, t, np.inf)
+
+
+def cast(x, y, yaw, kind, rng=None, noise=0.0):
+    """Ranges from laser pose (x, y, yaw) in the box room with the pane made of `kind`:
+    'opaque', 'glass' (returns within 4 deg of normal, else transmits) or 'mirror' (returns
+    within 2 deg, else folds: the folded path length along the beam). Returns (ranges,
+    wrong) where wrong marks returns off the opaque-world range."""
+    th = -math.pi + np.arange(N) * INC
+    dx, dy = np.cos(th + yaw), np.sin(th + yaw)
+    ox, oy = np.full(N, x), np.full(N, y)
+    t_wall = _hit(ox, oy, dx, dy, WALLS).min(axis=1)
+    t_pane = _hit(ox, oy, dx, dy, PANE[None, :])[:, 0]
+    on_pane = t_pane < t_wall
+    r = np.where(on_pane, t_pane, t_wall)
+    truth = r.copy()
+    if kind != "opaque":
+        inc_deg = np.degrees(np.arccos(np.abs(dx)))  # pane normal is the x axis
+        band = 4.0 if kind == "glass" else 2.0
+        through = on_pane & (inc_deg > band)
+        t_pane = np.where(on_pane, t_pane, 0.0)
+        if kind == "glass":
+            r = np.where(through, t_wall, r)
+        else:
+            px, py = ox + t_pane * dx, oy + t_pane * dy
+            fx, fy = -dx, dy
+            t2 = _hit(px, py, fx, fy, WALLS).min(axis=1)
+            r = np.where(through, t_pane + t2, r)
+    if noise:
+        r = r + rng.normal(0.0, noise, N)
+    return r.astype(np.float32), np.abs(r - truth) > 0.05
+
+
+def drive(kind, n_scans=60, speed=0.2, x0=1.0, y0=0.6, noise=0.0, seed=0, yaw=0.0):
+    """Contexts and wrong-beam labels of a robot driving north at x0 (laser yaw `yaw`)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n_scans):
+        y = y0 + speed * 0.1 * k
+        r, wrong = cast(x0, y, yaw, kind, rng, noise)
+        sc = Scan(ranges=r, angle_min=-math.pi, angle_increment=INC, range_min=0.05,
+                  range_max=12.0, stamp_ns=1_000_000_000 + k * 100_000_000)
+        valid = np.isfinite(r) & (r > 0.05) & (r < 12.0)
+        lm = LaserMotion(x0, y, yaw, 0.0, 0.0, 0.0)   # scans are cast at one pose: no sweep
+        out.append((ScanContext(scan=sc, valid=valid, limits=(0.05, 12.0), laser_in_odom=lm),
+                    wrong))
+    return out
+
+
+def _params(**kv) -> Params:
+    base = {"detection.evidence.enabled": True, "detection.mirror.enabled": True,
+            "detection.flicker.enabled": True}
+    return Params().with_values({**base, **kv})
+
+
+# ---------------------------------------------------------------------------- registry
+
+
+def test_detectors_are_registered_and_off_in_the_paper_profile():
+    for name in ("evidence", "mirror", "flicker"):
+        assert name in REGISTRY
+    for prof in ("paper", "deployment"):
+        names = [d.name for d in build_detectors(get_profile(prof))]
+        assert not {"evidence", "mirror", "flicker"} & set(names)
+    names = [d.name for d in build_detectors(_params())]
+    assert {"evidence", "mirror", "flicker"} <= set(names)
+
+
+def test_no_odom_pose_is_reported_not_guessed():
+    ctx, _ = drive("opaque", 1)[0]
+    bare = ScanContext(scan=ctx.scan, valid=ctx.valid, limits=ctx.limits)
+    for cls in (Evidence, Mirror, Flicker):
+        res = cls(_params()).score(bare)
+        assert math.isnan(res.score)
+        assert res.reason == "no odom pose"
+        assert res.flags is None
+
+
+# ---------------------------------------------------------------------------- evidence grid
+
+
+def _loop_crossings(grid: OdomGrid, rays: Rays, margin_m, max_range_m, free_cells):
+    """Plain-loop reference of `crossings` (one ray, one sample at a time)."""
+    nb = grid.n_bins
+    flagged = np.zeros(rays.r.size, dtype=bool)
+    first_d = np.full(rays.r.size, np.nan)
+    for i in range(rays.r.size):
+        reach = min(rays.r[i] - margin_m, max_range_m)
+        c = math.floor((rays.phi[i] % (2 * math.pi)) * nb / (2 * math.pi)) % nb
+        near = {c, (c + 1) % nb, (c - 1) % nb}
+        samples = []
+        j = 0
+        while (j + 0.5) * grid.cell_m < reach:
+            d = (j + 0.5) * grid.cell_m
+            gx = math.floor((rays.ox[i] + d * math.cos(rays.phi[i])) / grid.cell_m)
+            gy = math.floor((rays.oy[i] + d * math.sin(rays.phi[i])) / grid.cell_m)
+            lx, ly = gx - grid.origin[0], gy - grid.origin[1]
+            samples.append((d, ly * grid.n + lx if 0 <= lx < grid.n and 0 <= ly < grid.n
+                            else -1))
+            j += 1
+        for s, (d, loc) in enumerate(samples):
+            if loc < 0:
+                continue
+            surf = [b for b in range(nb) if grid.hit_mask[loc] >> np.uint64(b) & np.uint64(1)]
+            if not surf or not grid.narrow_cell[loc]:
+                continue
+            if any(b in near for b in surf) or not any(b not in near for b in surf):
+                continue
+            behind = samples[s + 1: s + 1 + free_cells]
+            if len(behind) < free_cells or any(
+                    lb < 0 or grid.any_mask[lb] != 0 for _, lb in behind):
+                continue
+            flagged[i] = True
+            first_d[i] = d
+            break
+    return flagged, first_d
+
+
+def test_crossings_match_a_loop_reference():
+    p = _params()
+    ev = Evidence(p)
+    seq = drive("glass", 60)
+    for ctx, _ in seq[:55]:
+        ev.score(ctx)
+    ctx = seq[55][0]
+    rays = beam_rays(ctx)
+    e = ev.p
+    cr = crossings(ev.grid, rays, e.margin_m, e.max_range_m, e.free_cells)
+    ref_f, ref_d = _loop_crossings(ev.grid, rays, e.margin_m, e.max_range_m, e.free_cells)
+    assert cr.flagged.sum() > 20          # the scene has something to find
+    np.testing.assert_array_equal(cr.flagged, ref_f)
+    np.testing.assert_allclose(cr.first_d[ref_f], ref_d[ref_f], atol=1e-12)
+
+
+def test_grid_counts_match_a_loop_over_the_window_and_survive_recentring():
+    # a 4 m window re-centres twice on a 2.4 m drive; the counts must stay those of a plain
+    # recount of the retained scans
+    p = _params(**{"detection.evidence.size_m": 4.0, "detection.evidence.window_s": 1.5})
+    ev = Evidence(p)
+    seq = drive("opaque", 60, speed=0.4)
+    kept: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+    origins = set()
+    for ctx, _ in seq:
+        ev.score(ctx)
+        rays = beam_rays(ctx)
+        kept.append((ctx.stamp_ns, rays.ex, rays.ey, rays.phi))
+        origins.add(ev.grid.origin)
+    g = ev.grid
+    assert len(origins) >= 3
+    now = seq[-1][0].stamp_ns
+    ref: dict[tuple[int, int], int] = {}
+    for st, ex, ey, phi in kept:
+        if st < now - g.window_ns:
+            continue
+        for x, y, a in zip(ex, ey, phi, strict=True):
+            gx, gy = math.floor(x / g.cell_m), math.floor(y / g.cell_m)
+            lx, ly = gx - g.origin[0], gy - g.origin[1]
+            if 0 <= lx < g.n and 0 <= ly < g.n:
+                b = direction_bin(np.array([a]), g.n_bins)[0]
+                key = (ly * g.n + lx, int(b))
+                ref[key] = ref.get(key, 0) + 1
+    hits = g.hits.reshape(-1, g.n_bins)
+    got = {(int(c), int(b)): int(hits[c, b]) for c, b in zip(*np.nonzero(hits), strict=True)}
+    assert got == ref
+
+
+def test_glass_pane_is_found_and_clean_room_is_not_flagged():
+    p = _params()
+    ev = Evidence(p)
+    tp = fp = fn = 0
+    for ctx, wrong in drive("glass", 60):
+        f = ev.score(ctx).flags
+        tp += int(np.count_nonzero(f & wrong))
+        fp += int(np.count_nonzero(f & ~wrong))
+        fn += int(np.count_nonzero(~f & wrong))
+    # every flag is a see-through beam but those passing within one cell of the pane's end
+    # (the cell holds the end's returns: the grid's resolution)
+    assert tp > 0
+    assert tp / (tp + fp) > 0.9
+    # findable: beams crossing the part of the pane swept near-normally within the window, at
+    # least two direction bins (~15 deg) off its normal: about a tenth of them on this drive
+    assert tp / (tp + fn) > 0.08
+    assert len(ev.grid.glass_cells(p.detection.evidence.min_passes)) > 0
+    ev = Evidence(p)
+    rng_flags = [ev.score(ctx).n_flagged for ctx, _ in drive("opaque", 60, noise=0.01)]
+    assert sum(rng_flags) <= 0.001 * 60 * N
+
+
+def test_evidence_is_forgotten_after_the_window():
+    p = _params(**{"detection.evidence.window_s": 0.5})
+    ev = Evidence(p)
+    seq = drive("glass", 40)
+    for ctx, _ in seq:
+        ev.score(ctx)
+    assert ev.grid.n_scans <= 6           # 0.5 s at 10 Hz, plus the current scan
+    assert int(ev.grid.hits.sum()) <= 6 * N
+
+
+def test_time_going_backwards_starts_afresh():
+    ev = Evidence(_params())
+    seq = drive("glass", 10)
+    for ctx, _ in seq:
+        ev.score(ctx)
+    ev.score(seq[0][0])
+    assert ev.grid.n_scans == 1
+
+
+def test_near_bits_are_circular():
+    b = near_bits(np.array([0, 5, 35]), 36)
+    assert int(b[0]) == (1 | 2 | 1 << 35)
+    assert int(b[1]) == (1 << 4 | 1 << 5 | 1 << 6)
+    assert int(b[2]) == (1 | 1 << 34 | 1 << 35)
+
+
+# ---------------------------------------------------------------------------- mirror
+
+
+def test_fold_is_a_reflection():
+    ex, ey = np.array([3.0, 2.5]), np.array([1.0, -4.0])
+    fx, fy = fold(ex, ey, np.array([2.0, 2.0]), np.array([0.0, 0.0]), np.array([0.0, math.pi]))
+    np.testing.assert_allclose(fx, [1.0, 1.5])
+    np.testing.assert_allclose(fy, [1.0, -4.0])
+    gx, gy = fold(fx, fy, np.array([2.0, 2.0]), np.array([0.0, 0.0]), np.array([0.3, 0.3]))
+    hx, hy = fold(gx, gy, np.array([2.0, 2.0]), np.array([0.0, 0.0]), np.array([0.3, 0.3]))
+    np.testing.assert_allclose(np.c_[hx, hy], np.c_[fx, fy], atol=1e-12)
+
+
+def test_mirror_ghosts_are_found_and_glass_is_told_apart():
+    out = {}
+    for kind in ("mirror", "glass"):
+        m = Mirror(_params())
+        tp = fp = fn = 0
+        for ctx, wrong in drive(kind, 60):
+            f = m.score(ctx).flags
+            tp += int(np.count_nonzero(f & wrong))
+            fp += int(np.count_nonzero(f & ~wrong))
+            fn += int(np.count_nonzero(~f & wrong))
+        out[kind] = (tp, fp, fn)
+    tp, fp, fn = out["mirror"]
+    assert tp > 0
+    assert tp / (tp + fp) > 0.95
+    assert tp / (tp + fn) > 0.1
+    tp_g = out["glass"][0]
+    assert tp_g < 0.2 * tp      # a transmitted far end, folded back, lands in free space
+
+
+# ---------------------------------------------------------------------------- flicker
+
+
+def test_reproject_matches_a_loop_over_beams():
+    rng = np.random.default_rng(3)
+    n = 360
+    inc = 2 * math.pi / n
+    ox = 1.0 + 0.001 * np.arange(n)
+    oy = 2.0 + 0.0005 * np.arange(n)
+    yaw = 0.3 + 0.0002 * np.arange(n)
+    px, py = rng.uniform(-3, 5, 200), rng.uniform(-2, 6, 200)
+    idx, rng_m = reproject(px, py, ox, oy, yaw, -math.pi, inc, True)
+    for k in range(px.size):
+        i = 0
+        for _ in range(2):
+            a = math.atan2(py[k] - oy[i], px[k] - ox[i]) - yaw[i] + math.pi
+            i = round((a % (2 * math.pi)) / inc) % n
+        assert idx[k] == i
+        assert rng_m[k] == pytest.approx(math.hypot(px[k] - ox[i], py[k] - oy[i]), abs=1e-12)
+
+
+def test_consensus_matches_a_loop():
+    rng = np.random.default_rng(5)
+    v = rng.normal(2.0, 0.03, (50, 9))
+    v[rng.random(v.shape) < 0.3] = np.nan
+    v[:5] = np.nan
+    v[10, :5] = 4.0
+    tol = np.full(50, 0.05)
+    med, ok = consensus(v, tol, 0.6, 4)
+    for i in range(50):
+        xs = [x for x in v[i] if np.isfinite(x)]
+        if not xs:
+            assert math.isnan(med[i])
+            assert not ok[i]
+            continue
+        m = float(np.median(xs))
+        assert med[i] == pytest.approx(m)
+        agree = sum(abs(x - m) <= 0.05 for x in xs)
+        assert ok[i] == (len(xs) >= 4 and agree >= 0.6 * len(xs))
+
+
+def test_flicker_flags_a_range_off_the_consensus_and_nothing_on_matte_walls():
+    p = _params()
+    fl = Flicker(p)
+    seq = drive("opaque", 30, noise=0.01, seed=2)
+    flags = [fl.score(ctx).flags for ctx, _ in seq[:20]]
+    assert sum(int(f.sum()) for f in flags) <= 0.002 * 20 * N
+    ctx = seq[20][0]
+    r = np.array(ctx.scan.ranges)
+    bad = [100, 300, 500]
+    r[bad] = r[bad] - np.array([0.3, 0.15, 0.5], dtype=np.float32)   # multipath: in front
+    sc = Scan(ranges=r, angle_min=ctx.scan.angle_min, angle_increment=INC, range_min=0.05,
+              range_max=12.0, stamp_ns=ctx.stamp_ns)
+    res = fl.score(ScanContext(scan=sc, valid=ctx.valid, limits=ctx.limits,
+                               laser_in_odom=ctx.laser_in_odom))
+    assert set(bad) <= set(np.flatnonzero(res.flags).tolist())
+    assert res.n_flagged <= len(bad) + 3
+    assert res.values["flicker_judged"] > 0.9 * N
+
+
+# ---------------------------------------------------------------------------- real recordings
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _real(name: str) -> Path:
+    env = os.environ.get("SENTINEL_REAL_DATA")
+    path = (Path(env) if env else REPO.parent / "shared" / "data" / "real") / name
+    if not path.exists():
+        pytest.skip(f"real recording {path} not present (set SENTINEL_REAL_DATA)")
+    return path
+
+
+@pytest.mark.parametrize("name", ["intel-lab", "aces3"])
+def test_real_recordings_false_alarms_stay_under_one_percent(name):
+    from sentinel_slam.analysis.mapless import bag_contexts, run_detectors
+
+    p = _params()
+    ctxs = list(bag_contexts(_real(name), p))
+    assert all(c.laser_in_odom is not None for c in ctxs)   # odom TF at every scan
+    valid = np.vstack([c.valid for c in ctxs])
+    flags, scores, _ = run_detectors(ctxs, p)
+    union = np.zeros_like(valid)
+    for k in ("evidence", "mirror", "flicker"):
+        assert np.all(np.isfinite(scores[k]))
+        union |= flags[k]
+    assert np.count_nonzero(union & valid) / np.count_nonzero(valid) <= 0.01
