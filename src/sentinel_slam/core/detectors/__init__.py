@@ -20,6 +20,6 @@ __all__ = [
     "register",
 ]
 
-from . import localizability as _localizability  # noqa: F401  (registers the detector)
-
 # The map-less detectors register themselves on import (registry order = import order).
+from . import evidence, flicker, mirror  # noqa: F401
+from . import localizability as _localizability  # noqa: F401  (registers the detector)
