@@ -66,10 +66,10 @@ class ExperimentConfig:
     bags: bool = False
     depth_preset: str | None = None  # None = the world's own
     depth_model: str | None = None   # paper | literature; None = the world's own
-    # Issue 8: profiles whose R_geo is also computed on the same simulated scans and shown side
+    # Profiles whose R_geo is also computed on the same simulated scans and shown side
     # by side in the report (those equal to the experiment's own parameters are skipped).
     compare_profiles: tuple[str, ...] = ("paper", "deployment")
-    detection: bool = True  # issue 9: in-scan detection scores per arena run (a second engine)
+    detection: bool = True  # in-scan detection scores per arena run (a second engine)
     # The detectors cost about as much CPU as the simulation itself (the map check's ray cast),
     # so by default they are evaluated on the first 3 trials of each condition (1,800 scans per
     # condition), which keeps the full experiment inside its one-minute budget. None = all.
@@ -113,7 +113,7 @@ class RunTask:
     depth_preset: str | None = None
     depth_model: str | None = None
     compare: tuple[Params, ...] = ()  # other profiles: R_geo of the same scans (arena runs)
-    detection: bool = False  # issue 9: also run the in-scan detectors (analysis.detection)
+    detection: bool = False  # also run the in-scan detectors (analysis.detection)
     sweep: tuple[Params, ...] = ()  # families of the sensitivity sweep (their per-row inputs)
 
     @property
@@ -391,7 +391,7 @@ def run_one(task: RunTask) -> RunOutput:
     from .analysis.localizability import run_columns as localizability_columns
 
     info["localizability"] = localizability_columns(run.scans, params)
-    if task.detection:  # issue 9: a fresh engine with the detectors on, against the sim's labels
+    if task.detection:  # a fresh engine with the detectors on, against the sim's labels
         from .analysis.detection import detect_run
 
         info["detection"] = detect_run(run, params, seed=task.seed)
@@ -505,7 +505,7 @@ def analyse(outputs: Sequence[RunOutput], config: ExperimentConfig, params: Para
     summary["claims"] = check_claims(summary)
     summary["profiles"] = profiles_side_by_side(arena, params, world.failure_zone)
     det = [o.info["detection"] for o in arena if "detection" in o.info]
-    if det:  # issue 9
+    if det:
         from .analysis.detection import summarise as detection_summary
 
         summary["detection"] = detection_summary(det)
@@ -670,7 +670,7 @@ def write_outputs(result: ExperimentResult, out_dir: Path, jobs: int = 1) -> lis
         corridor=corridor, path_xy=np.asarray(world.path.waypoints), jobs=jobs,
     )
     det = [o.info["detection"] for o in result.outputs if "detection" in o.info]
-    if det and result.summary.get("detection"):  # issue 9
+    if det and result.summary.get("detection"):
         from .analysis.detection import write_figures as detection_figures
 
         figures = [*figures, *detection_figures(det, result.summary["detection"], out_dir)]

@@ -1,6 +1,6 @@
-"""Per-tile and per-condition numbers of SPEC 2.6, and the paper's reference table (SPEC 3).
+"""Per-tile and per-condition numbers of the paper's evaluation, and its reference table.
 
-Definitions (SPEC 2.6):
+Definitions (the paper's evaluation quantities):
 - per-tile R_geo = mean of R_geo over the *scans* in the tile, over all trials of a condition
   (watchdog ticks are not scans: they are counted per tile as `n_watchdog` but not averaged);
 - R-bar = mean of the tile values, Min = the smallest, failure-zone mean = mean over T4..T8;
@@ -49,7 +49,7 @@ REJECT_BELOW = 0.55
 STATES: tuple[str, ...] = ("pass", "noise", "reject")
 GATE_STATES: tuple[str, ...] = ("pass", "degraded", "reject")
 
-# SPEC 3: the paper's per-tile R_geo (Table IV), means and minima as printed.
+# The paper's per-tile R_geo (its Table IV), means and minima as printed.
 _PAPER_ROWS = {
     "clean": ((0.97, 0.97, 0.95, 0.96, 0.95, 0.96, 0.96, 0.91, 0.93, 0.95), 0.951, 0.91),
     "glass": ((0.95, 0.94, 0.94, 0.34, 0.24, 0.26, 0.28, 0.27, 0.89, 0.92), 0.651, 0.24),
@@ -62,7 +62,7 @@ PAPER_TABLE: dict[str, dict[str, Any]] = {
     for cond, (vals, mean, mn) in _PAPER_ROWS.items()
 }
 PAPER_SEPARATION = 3.8
-# SPEC 3 / paper Table III: (low, high) per phase.
+# The paper's corridor validation (its Table III): (low, high) per phase.
 PAPER_CORRIDOR: dict[str, dict[str, tuple[float, float]]] = {
     "normal": {"r_geo": (0.82, 0.82), "r_cross": (1.00, 1.00), "r": (0.91, 0.91)},
     "acrylic": {"r_geo": (0.28, 0.35), "r_cross": (0.25, 0.67), "r": (0.34, 0.45)},
@@ -71,7 +71,7 @@ PAPER_CORRIDOR: dict[str, dict[str, tuple[float, float]]] = {
 
 
 def state_of(r_geo: float | None) -> str | None:
-    """Detection state of a tile value (SPEC 2.6); None for a tile without scans."""
+    """Analysis state of a tile value (the paper's evaluation bands); None without scans."""
     if r_geo is None or not math.isfinite(r_geo):
         return None
     if r_geo > PASS_ABOVE:
@@ -128,7 +128,7 @@ class TileStats:
 
 @dataclass(frozen=True)
 class ConditionStats:
-    """All tiles of one condition plus the SPEC 2.6 aggregates."""
+    """All tiles of one condition plus the aggregates (mean, Min, failure-zone mean)."""
 
     condition: str
     tiles: dict[str, TileStats]

@@ -1,4 +1,4 @@
-"""Detection power (issue 9): how well each score finds the failure inside the scan.
+"""Detection power: how well each score finds the failure inside the scan.
 
 Ground truth comes from the simulator's ray bookkeeping (`SimRun.true_ranges`, the range a
 perfectly opaque world would give, and `beam_surfaces` / `beam_events`, what each ray met):
@@ -13,7 +13,7 @@ perfectly opaque world would give, and `beam_surfaces` / `beam_events`, what eac
 - A beam is **dropped** when it has no valid return although a surface lies within the
   measurable range.
 - A scan's corrupted share = (wrong + dropped) / beams; the scan is **corrupted** when the share
-  is at least ``SCAN_SHARE`` (5 %, the issue's rule).
+  is at least ``SCAN_SHARE`` (5 %: a twentieth of the beams wrong already bends a scan match).
 
 Evaluation (all numbers from runs through the real `Engine` with ``detection.enabled``):
 
@@ -78,7 +78,7 @@ __all__ = [
 ]
 
 LABEL_TOL_M = 0.05   # slam_toolbox's default map resolution: one cell
-SCAN_SHARE = 0.05    # issue 9: a scan with >= 5 % corrupted beams is corrupted
+SCAN_SHARE = 0.05    # a scan with >= 5 % corrupted beams counts as corrupted
 _COS_CAP = 1.0 / 3.0
 
 # Scan-level scores (reliability-like, low = bad): the paper's three, then the new ones.
@@ -558,7 +558,7 @@ def report_lines(doc: Mapping[str, Any] | None, figures: Sequence[str] = ()) -> 
     lab = doc["label"]
     pe = doc["pose_error"]
     lines = [
-        "## Detection power: the failure inside the scan (issue 9)", "",
+        "## Detection power: the failure inside the scan", "",
         f"Labels from the simulator's ray bookkeeping. A returned beam is *wrong* when it lies "
         f"more than {lab['tolerance_m'] * 100:g} cm (one cell of slam_toolbox's default map) "
         "off the surface it should have come from (|r - t| max(cos(incidence), 1/3), t the "

@@ -3,8 +3,8 @@
 The simulator knows what every ray met, so for each scan we know the share f of beams that hit a
 failure surface (glass, mirror, foil). Everything else the scan contains is ordinary geometry.
 Let N be the number of beams, O the other beams, V_O of them valid, s_O the variance score of
-those V_O valid ranges (SPEC 2.1). Whatever a failure surface does to its beams — loses them, or
-returns any wrong range inside (r_min, r_max) — it cannot touch O, so:
+those V_O valid ranges (population variance, as in R_geo). Whatever a failure surface does to
+its beams — loses them, or returns any wrong range inside (r_min, r_max) — it cannot touch O, so:
 
 1. Every failure beam lost (pure transmission, the glass story): v = V_O / N and s = s_O,
    hence ``R_loss = alpha * V_O / N + (1 - alpha) * s_O``; with no other invalid beam,

@@ -223,8 +223,8 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
 
     lines += _reachability_section(summary, tiles)
     lines += _corridor_section(summary.get("corridor"))
-    lines += render_side_by_side(summary.get("profiles"))  # issue 8
-    lines += detection_report_lines(summary.get("detection"), figures)  # issue 9
+    lines += render_side_by_side(summary.get("profiles"))
+    lines += detection_report_lines(summary.get("detection"), figures)
     lines += localizability_report_lines(summary.get("localizability"))
     if summary.get("sensitivity"):
         lines += sensitivity_report_lines(

@@ -1,6 +1,6 @@
-"""`summary.json` and `pertile.csv` (SPEC 4.3) from per-condition statistics.
+"""`summary.json` and `pertile.csv` from per-condition statistics.
 
-`summary.json` layout (keys of SPEC 4.3 first, then additions):
+`summary.json` layout (the fixed, documented keys first, then additions):
 
 - `conditions.<cond>.tiles.<T1..T10>`: per-tile R_geo (null for a tile without scans);
   `.mean`, `.min`, `.failure_zone_mean`; `.states.{pass,noise,reject}`: *lists of tile names*
@@ -11,7 +11,7 @@
   minima, their tiles, the paper's 3.8 and the `reason` when it is null.
 - `scans`: number of scan verdicts over all conditions (watchdog ticks excluded; `verdicts`
   counts every row of scans.csv).
-- `paper`: the paper's table (SPEC 3): `<cond>.tiles.<T>`, `.mean`, `.min`.
+- `paper`: the paper's published table: `<cond>.tiles.<T>`, `.mean`, `.min`.
 - `comparison`: per condition and tile ours vs paper, difference, both states, agreement;
   `state_agreement.{agree,of}` over every (condition, tile) present in both.
 - `corridor`, `depth_behaviour`, `world`, `config` (seed, trials, duration_s, conditions),

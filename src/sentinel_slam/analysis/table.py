@@ -1,4 +1,4 @@
-"""The per-verdict table as columns of numpy arrays, and its CSV form (SPEC 4.3).
+"""The per-verdict table as columns of numpy arrays, and its CSV form (the experiment's scans.csv).
 
 One row per verdict (scan or watchdog tick) in time order per run, tagged with the condition,
 trial and tile. Columns are numpy arrays so that 30,000 rows aggregate in milliseconds and

@@ -1,4 +1,4 @@
-"""Tile assignment (SPEC 2.6): each verdict goes to the tile holding the robot at its time.
+"""Tile assignment: each verdict goes to the tile holding the robot at its time.
 
 Scans take the ground-truth pose at the scan stamp (simulation) or the pose topic interpolated
 at the stamp (recorded bags). Watchdog ticks have no scan but the robot keeps moving, so they

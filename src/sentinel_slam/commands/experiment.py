@@ -9,7 +9,8 @@ import time
 
 from ..errors import InputError
 
-# The paper's experiment runs the paper's parameters unless told otherwise (issue 8).
+# The paper's experiment runs the paper's parameters unless told otherwise, whatever the
+# shipping default: it reproduces the paper.
 EXPERIMENT_PROFILE = "paper"
 
 
@@ -19,8 +20,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser(
         "experiment",
         help="run the paper's experiment on the simulated arena and write the report",
-        description="Five conditions x N trials on the built-in arena (SPEC 3), scored with "
-        "SENTINEL; writes summary.json, pertile.csv, scans.csv, report.md, figures/ and "
+        description="Five conditions x N trials on the built-in arena (the paper's setup), scored "
+        "with SENTINEL; writes summary.json, pertile.csv, scans.csv, report.md, figures/ and "
         "params.yaml into --out.",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (must not exist)")
@@ -57,7 +58,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="evaluate the in-scan detectors on the first N trials of each condition "
                         "(default 3; 0 = all trials)")
     p.add_argument("--no-detection", action="store_true",
-                   help="skip the in-scan detection scores (issue 9; they add a second engine "
+                   help="skip the in-scan detection scores (they add a second engine "
                    "per arena run)")
     p.add_argument("--no-sensitivity", action="store_true",
                    help="skip the sensitivity sweep of alpha, the variance limit, beta and the "

@@ -1,12 +1,12 @@
-"""Side-by-side profiles on the simulated paper arena (issue 8).
+"""Side-by-side profiles on the simulated paper arena.
 
 The deployment profile must separate the failure conditions from clean at least as well as the
 paper profile where the paper's assumptions hold. :func:`compare_profiles_on_arena` simulates
 each (condition, trial) once and scores the same scans with every profile, so differences come
 from the profiles alone. Per profile and condition it reports:
 
-- the SPEC 2.6 quantities: per-tile mean R_geo, the mean and Min over tiles, the failure-zone
-  (T4..T8) mean, and the separation clean Min / condition Min (the paper's 3.8x for glass);
+- the paper's evaluation quantities: per-tile mean R_geo, the mean and Min over tiles, the
+  failure-zone (T4..T8) mean, and the separation clean Min / condition Min (paper: 3.8x, glass);
 - AUC: the probability that a failure-zone scan of the condition scores a lower R_geo than a
   clean scan in the same tiles (ties count half). It does not depend on where a profile puts
   its numbers, so it compares profiles whose formulas differ;
@@ -163,7 +163,7 @@ def render_side_by_side(doc: Mapping[str, Any] | None) -> list[str]:
         "## Profiles side by side", "",
         f"The same simulated scans scored by each profile (`{doc['main']}` is this report's; the "
         "others' R_geo is one more vectorised pass over the recorded scans, nothing "
-        "re-simulated). Separation measures: the SPEC's clean Min / condition Min over the "
+        "re-simulated). Separation measures: the paper's clean Min / condition Min over the "
         f"per-tile means (higher = the condition's worst tile sits further below clean's), "
         f"and AUC = P(a {zone_txt} scan of the condition scores a lower R_geo than a "
         f"{zone_txt} scan of clean; ties count half): rank-based, so it compares profiles "
