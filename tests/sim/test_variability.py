@@ -4,10 +4,11 @@ conditions, clearance kept, tiles still visited, and `off` is the committed beha
 from __future__ import annotations
 
 import copy
-import hashlib
+import json
 import math
-import platform
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -33,33 +34,83 @@ from sentinel_slam.sim.world import parse_world
 
 TILES = [f"T{i}" for i in range(1, 11)]
 
-# sha256 of runs made by the simulator as committed before path variability existed
-# (a84216f^, numpy 2.4, x86-64). `variability: off` must reproduce them bit for bit; if the
-# simulator's output is changed on purpose, recompute them with `_run_digest` / `_traj_digest`.
-GOLDEN_RUN = "b1d691d9f5363b591381cb504fd744d54c94d5f5decac04fa3eefa9ddc40a6ec"
-GOLDEN_STOP = "139019d497a14da1febf8802cb4d8a597edbc17e26ac2524857d9f581451d52d"
-GOLDEN_ROUND = "cd791ec3b4996462282c6c8a4853ccb3046410c3a6385f7387ba1708b705e17d"
+# Reference *values* of runs made by the simulator as committed before path variability existed
+# (a84216f^; recorded on x86-64 with numpy 2.4, where the current simulator with `variability:
+# off` gives byte-identical arrays). `variability: off` must reproduce them within float
+# precision on any machine. If the simulator's output is changed on purpose, regenerate the file
+# with `python tests/sim/test_variability.py --write-reference`.
+REFERENCE = Path(__file__).with_name("data") / "variability_off_reference.json"
+_BEAMS = (0, 150, 300, 450, 600, 750, 900, 1050, 1200, 1350, 1500, 1650, 1799)
+_SCANS = (0, 20, 40, 60, 79)
+_TRACK_ROWS = (0, 1, 50, 100, 150, 200, 250, 300, 350, 399)
+_TIMES_S = (0.0, 0.5, 1.0, 2.5, 5.0, 7.5, 10.0, 15.0, 20.0, 25.0, 30.0, 35.0, 39.99)
 
 
-def _run_digest(run) -> str:
-    h = hashlib.sha256()
-    for s in run.scans:
-        h.update(np.int64(s.stamp_ns).tobytes())
-        h.update(s.ranges.tobytes())
-    for f in run.depth_frames:
-        h.update(f.image.tobytes())
-    for tr in (run.ground_truth, run.odometry_filtered, run.wheel_odometry):
-        for a in (tr.stamp_ns, tr.x, tr.y, tr.yaw, tr.v, tr.w):
-            h.update(np.ascontiguousarray(a).tobytes())
-    h.update(run.imu.wz.tobytes())
-    return h.hexdigest()
+def _finite_or_none(a) -> list:
+    return [float(x) if math.isfinite(x) else None for x in np.asarray(a, np.float64)]
 
 
-def _traj_digest(tr, t) -> str:
-    h = hashlib.sha256()
-    for a in tr.sample(t):
-        h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()
+def _run_reference(run) -> dict:
+    """Values that pin a simulated run: exact integers (stamps, counts = the simulator's
+    decisions) and floats sampled from every output array."""
+    ranges = [s.ranges.astype(np.float64) for s in run.scans]
+    tracks = {}
+    for name, tr in (("ground_truth", run.ground_truth), ("odometry_filtered",
+                     run.odometry_filtered), ("wheel_odometry", run.wheel_odometry)):
+        rows = [k for k in _TRACK_ROWS if k < len(tr.x)]
+        tracks[name] = {"stamp_ns": [int(tr.stamp_ns[k]) for k in rows],
+                        **{f: _finite_or_none(getattr(tr, f)[rows])
+                           for f in ("x", "y", "yaw", "v", "w")}}
+    valid = [f.image > 0 for f in run.depth_frames]
+    return {
+        "scan_stamp_ns": [int(s.stamp_ns) for s in run.scans],
+        "scan_finite": [int(np.isfinite(r).sum()) for r in ranges],
+        "scan_finite_sum_m": [float(r[np.isfinite(r)].sum()) for r in ranges],
+        "scan_samples_m": [_finite_or_none(ranges[k][list(_BEAMS)]) for k in _SCANS],
+        "depth_valid": [int(v.sum()) for v in valid],
+        "depth_valid_mean_mm": [float(f.image[v].mean()) if v.any() else None
+                                for f, v in zip(run.depth_frames, valid, strict=True)],
+        "tracks": tracks,
+        "imu_wz": _finite_or_none(run.imu.wz[[k for k in _TRACK_ROWS if k < len(run.imu.wz)]]),
+        "imu_wz_sum": float(run.imu.wz.sum()),
+    }
+
+
+def _traj_reference(tr) -> list:
+    return [_finite_or_none(a) for a in tr.sample(np.array(_TIMES_S))]
+
+
+def _references(arena) -> dict:
+    off = builtin_world("arena", "glass").with_duration(8.0).with_variability(None)
+    rounded = replace(arena.path, stop_at_waypoints=False, turn_radius_m=0.15, dwell_s=0.0)
+    return {
+        "run": _run_reference(simulate_run(off, 1, 2)),
+        "stop_path": _traj_reference(build_trajectory(arena.path, 60.0)),
+        "rounded_path": _traj_reference(build_trajectory(rounded, 40.0)),
+    }
+
+
+# float32 ranges: a last-ulp difference in a transcendental function moves a range by one
+# float32 ulp (relative 6e-8); 1e-6 relative leaves margin for sums over 1800 beams. float64
+# trajectories and IMU: 1e-9 relative / 1e-12 absolute. Depth is whole millimetres: a last-ulp
+# difference may flip the rounding of an isolated pixel, hence 0.01 mm on a frame's mean.
+_RTOL_F32, _RTOL_F64, _ATOL_F64, _ATOL_MM = 1e-6, 1e-9, 1e-12, 0.01
+
+
+def _close(got, want, rtol: float, atol: float, where: str) -> None:
+    if isinstance(want, dict):
+        assert set(got) == set(want), where
+        for k in want:
+            _close(got[k], want[k], rtol, atol, f"{where}.{k}")
+    elif isinstance(want, list):
+        assert len(got) == len(want), where
+        for i, (g, w) in enumerate(zip(got, want, strict=True)):
+            _close(g, w, rtol, atol, f"{where}[{i}]")
+    elif want is None or isinstance(want, int):
+        assert got == want, (where, got, want)  # exact: stamps, counts, no-return beams
+    else:
+        assert got is not None, where
+        assert math.isclose(got, want, rel_tol=rtol, abs_tol=atol), (where, got, want)
 
 
 @pytest.fixture(scope="module")
@@ -82,23 +133,35 @@ def _doc():
 
 # --- off = the committed behaviour ------------------------------------------------------------
 
-# Transcendental functions may differ in the last ulp across numpy builds and CPUs, so the
-# digests are only comparable where they were recorded.
-_GOLDEN_PLATFORM = (np.__version__.startswith("2.4."), platform.machine() == "x86_64")
-
-
-@pytest.mark.skipif(not all(_GOLDEN_PLATFORM),
-                    reason="golden digests were recorded with numpy 2.4 on x86-64")
-def test_variability_off_reproduces_the_committed_simulator_bit_for_bit(arena):
-    off = builtin_world("arena", "glass").with_duration(8.0).with_variability(None)
-    assert _run_digest(simulate_run(off, 1, 2)) == GOLDEN_RUN
-    t = np.arange(0, 60, 0.01)
-    assert _traj_digest(build_trajectory(arena.path, 60.0), t) == GOLDEN_STOP
-    rounded = replace(arena.path, stop_at_waypoints=False, turn_radius_m=0.15, dwell_s=0.0)
-    assert _traj_digest(build_trajectory(rounded, 40.0), t) == GOLDEN_ROUND
+def test_variability_off_reproduces_the_committed_simulator(arena):
+    want = json.loads(REFERENCE.read_text(encoding="utf-8"))
+    got = _references(arena)
+    run_got, run_want = got["run"], want["run"]
+    for key in ("scan_stamp_ns", "scan_finite", "depth_valid"):
+        _close(run_got[key], run_want[key], 0.0, 0.0, key)
+    for key in ("scan_finite_sum_m", "scan_samples_m"):
+        _close(run_got[key], run_want[key], _RTOL_F32, 0.0, key)
+    _close(run_got["depth_valid_mean_mm"], run_want["depth_valid_mean_mm"], 0.0, _ATOL_MM,
+           "depth_valid_mean_mm")
+    for key in ("tracks", "imu_wz", "imu_wz_sum"):
+        _close(run_got[key], run_want[key], _RTOL_F64, _ATOL_F64, key)
+    for key in ("stop_path", "rounded_path"):
+        _close(got[key], want[key], _RTOL_F64, _ATOL_F64, key)
     # ... and the default arena does not (the trials now differ in the path driven).
-    on = builtin_world("arena", "glass").with_duration(8.0)
-    assert _run_digest(simulate_run(on, 1, 2)) != GOLDEN_RUN
+    on = _run_reference(simulate_run(builtin_world("arena", "glass").with_duration(8.0), 1, 2))
+    gt_on, gt_off = on["tracks"]["ground_truth"], want["run"]["tracks"]["ground_truth"]
+    assert max(abs(a - b) for a, b in zip(gt_on["y"][1:], gt_off["y"][1:], strict=True)) > 0.01
+
+
+def test_reference_comparison_can_fail():
+    # The tolerance check is not vacuous: a millimetre off, a count off, a None are all caught.
+    with pytest.raises(AssertionError):
+        _close([1.0], [1.001], _RTOL_F32, 0.0, "x")
+    with pytest.raises(AssertionError):
+        _close([1755], [1754], 0.0, 0.0, "n")
+    with pytest.raises(AssertionError):
+        _close([None], [1.0], _RTOL_F32, 0.0, "inf")
+    _close([1.0 + 1e-8], [1.0], _RTOL_F32, 0.0, "ulp")
 
 
 def test_off_in_the_world_file_and_all_zero_values_are_the_nominal_path(arena):
@@ -330,3 +393,10 @@ def test_absent_keys_take_the_documented_defaults():
     v = parse_world(d, "arena.yaml").path.variability
     assert v.goal_sigma_m == 0.05
     assert v.lateral_sigma_m == builtin_world("arena").path.variability.lateral_sigma_m
+
+
+if __name__ == "__main__" and "--write-reference" in sys.argv:
+    REFERENCE.parent.mkdir(exist_ok=True)
+    REFERENCE.write_text(json.dumps(_references(builtin_world("arena")), indent=1) + "\n",
+                         encoding="utf-8")
+    print(f"wrote {REFERENCE}")
