@@ -251,7 +251,7 @@ def _feed(engine: Engine, run) -> list:
     """Scans and depth frames in time order (depth first on a tie, as `SimRun.events()`).
 
     Only scans and depth frames reach the engine; the other topics would only call
-    `advance`, which changes when watchdog ticks are emitted but not their stamps, values or
+    `pace`, which changes when watchdog ticks are emitted but not their stamps, values or
     order, since every tick due before a scan is emitted before that scan anyway.
     """
     scans, frames = run.scans, run.depth_frames
@@ -263,7 +263,7 @@ def _feed(engine: Engine, run) -> list:
         if kind[o]:
             verdicts.extend(engine.feed_scan(scans[idx[o]]))
         else:
-            verdicts.extend(engine.advance(int(st[o])))
+            verdicts.extend(engine.pace(int(st[o])))
             engine.feed_depth(frames[idx[o]])
     verdicts.extend(engine.finish(run.end_ns))
     return verdicts

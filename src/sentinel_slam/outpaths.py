@@ -95,6 +95,14 @@ def _is_bag_file(p: Path) -> bool:
     return p.is_file() and p.suffix.lower() in BAG_SUFFIXES
 
 
+def _holds_bag_files(p: Path) -> bool:
+    """A directory with storage files directly in it (a bag whose metadata.yaml is lost)."""
+    try:
+        return p.is_dir() and any(c.suffix.lower() in (".mcap", ".db3") for c in p.iterdir())
+    except OSError:
+        return False
+
+
 def bag_root(path: str | Path) -> Path:
     """The resolved bag `path` stands for: a storage file inside a bag directory is that
     directory (its other files, metadata.yaml included, belong to the same recording)."""
@@ -126,8 +134,12 @@ def _relation(out: Path, inp: Path, searched: bool) -> tuple[str, Path] | None:
         return "contains", inp
     if not _inside(out, inp):
         return None
-    if not searched or _is_bag_dir(inp) or _is_bag_file(inp):
+    if _is_bag_dir(inp):
         return "lies inside", inp
+    if not searched:
+        # A bag directory whose metadata.yaml is missing still holds the recording; any other
+        # directory is not a bag (the command itself says so).
+        return ("lies inside", inp) if _holds_bag_files(inp) else None
     # Inside a searched directory: fine, unless it is, or lies inside, a bag found there.
     p = out
     while p != inp:

@@ -422,6 +422,21 @@ class LiveParams:
                                 doc="period of the one-line status on stderr")
     no_publisher_after_s: float = _p(5.0, "s", lo=0.0, lo_open=True,
                                      doc="warn when no /scan publisher matched after this")
+    # Bounds on what one received message may make the node allocate: anything larger is
+    # dropped before decoding (counted, warned once per kind), so a misbehaving or hostile
+    # participant cannot exhaust memory or stall the scan path.
+    max_message_bytes: int = _p(
+        16 * 1024 * 1024, "B", lo=65536,
+        doc="received messages larger than this are dropped before decoding; the largest "
+            "input it must admit is a 1280x720 32FC1 depth image (3.7 MB)")
+    max_beams: int = _p(
+        20000, lo=1,
+        doc="scans with more beams are dropped; 360-degree 2D LiDARs give 360-3200 beams per "
+            "revolution (a 32 kHz sensor at 5 Hz: 6400)")
+    max_image_pixels: int = _p(
+        1920 * 1080, lo=1,
+        doc="depth images with more pixels (width x height) are dropped; a RealSense D435i "
+            "gives at most 1280x720")
 
 
 @dataclass(frozen=True)

@@ -115,17 +115,20 @@ def test_corrupt_bag_reported_and_the_batch_went_on(fleet, first_run):
 def _csv_reference(path: Path) -> dict:
     """Plain-loop statistics of one per-scan CSV."""
     rows = list(csv.DictReader(path.open(newline="")))
-    counts = {"pass": 0, "degraded": 0, "reject": 0}
+    counts = {"pass": 0, "degraded": 0, "reject": 0}  # scans: shares are of scans
+    timeout_counts = {"pass": 0, "degraded": 0, "reject": 0}  # watchdog ticks, apart
     timeouts = 0
     r_scans = []
     runs, cur = [], None
     for row in rows:
         t, r = float(row["stamp"]), float(row["r"])
-        counts[row["gate"]] += 1
         if row["reason"] == "timeout":
             timeouts += 1
+            timeout_counts[row["gate"]] += 1
         else:
-            r_scans.append(r)
+            counts[row["gate"]] += 1
+            if "no depth yet" not in row["reason"].split("; "):
+                r_scans.append(r)  # with a camera: R over the scans after the first frame
         if row["gate"] != "pass":
             if cur is None:
                 cur = {"start": t, "end": t, "n": 0, "min_r": r}
@@ -137,8 +140,9 @@ def _csv_reference(path: Path) -> dict:
         runs.append(cur)
     runs.sort(key=lambda x: (-(x["end"] - x["start"]), -x["n"], x["min_r"], x["start"]))
     return {"verdicts": len(rows), "counts": counts, "timeouts": timeouts,
+            "timeout_counts": timeout_counts,
             "scans": len(rows) - timeouts, "r_min": min(r_scans),
-            "r_sum": sum(r_scans), "runs": runs}
+            "r_sum": sum(r_scans), "r_scans": len(r_scans), "runs": runs}
 
 
 def test_summary_consistent_with_the_csvs(fleet, first_run):
@@ -154,10 +158,11 @@ def test_summary_consistent_with_the_csvs(fleet, first_run):
         got = doc["bags"][name]
         assert got["status"] == "ok"
         assert got["robot"] == name[:2]
-        for key in ("verdicts", "counts", "timeouts", "scans"):
+        for key in ("verdicts", "counts", "timeouts", "timeout_counts", "scans"):
             assert got[key] == ref[key], (name, key)
         assert got["r_min"] == ref["r_min"]
-        assert got["r_mean"] == pytest.approx(ref["r_sum"] / ref["scans"], rel=1e-12)
+        assert got["r_scans"] == ref["r_scans"]
+        assert got["r_mean"] == pytest.approx(ref["r_sum"] / ref["r_scans"], rel=1e-12)
         assert got["n_stretches"] == len(ref["runs"])
         worst = [{k: s[k] for k in ("start", "end", "n", "min_r")}
                  for s in got["worst_stretches"]]

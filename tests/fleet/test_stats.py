@@ -59,9 +59,11 @@ def test_stats_of_a_known_sequence(tmp_path):
     assert s["verdicts"] == 10
     assert s["timeouts"] == 2
     assert s["scans"] == 8
-    assert s["counts"] == {"pass": 6, "degraded": 2, "reject": 2}
-    assert s["states"] == pytest.approx({"pass": 0.6, "degraded": 0.2, "reject": 0.2})
-    assert s["unreliability"] == pytest.approx(0.4)
+    # Shares are of the 8 scans; the two watchdog ticks (both in REJECT) are counted apart.
+    assert s["counts"] == {"pass": 6, "degraded": 2, "reject": 0}
+    assert s["timeout_counts"] == {"pass": 0, "degraded": 0, "reject": 2}
+    assert s["states"] == pytest.approx({"pass": 0.75, "degraded": 0.25, "reject": 0.0})
+    assert s["unreliability"] == pytest.approx(0.25)
     scan_r = [x for x, why in zip(r, reasons, strict=True) if why != "timeout"]
     assert s["r_mean"] == pytest.approx(np.mean(scan_r))
     assert s["r_min"] == pytest.approx(0.4)

@@ -119,7 +119,7 @@ def _sim_identity(tmp_path, condition, dropout, recorded):
         elif isinstance(value, DepthFrame):
             eng.feed_depth(value)
         else:
-            ref += eng.advance(stamp)
+            ref += eng.pace(stamp)
     bag = tmp_path / "sim"
     try:
         sim.write_bag(run, bag, storage="mcap")
@@ -253,7 +253,7 @@ def test_two_second_gap_gives_timeout_verdicts_in_the_gap(tmp_path, cli):
     after = [r["gate"] for r in rows if float(r["stamp"]) >= first_after - 1e-9]
     assert after[:9] == ["reject"] * 9
     assert after[9] == "pass"
-    assert "10 timeout verdicts" in err
+    assert "10 watchdog ticks" in err
 
 
 def test_advance_frequency_does_not_change_verdicts(tmp_path):
@@ -370,7 +370,8 @@ def test_summary_and_result(tmp_path, cli):
     d = res.as_dict()
     assert d["scans"] == 25
     assert d["verdicts"] == res.scans + res.watchdog
-    assert sum(d["gate"].values()) == res.verdicts
+    assert sum(d["gate"].values()) == res.scans  # shares of scans; ticks counted apart
+    assert sum(d["watchdog_gate"].values()) == res.watchdog
     assert math.isclose(sum(res.share(s) for s in GateState), 1.0)
     assert 0.0 <= d["r_min"] <= d["r_mean"] <= 1.0
 

@@ -43,16 +43,20 @@ def make_scans(stamps: Sequence[int], seed: int = 0, beams: int = 180) -> list[S
     for ns in stamps:
         r = (1.5 + 0.05 * rng.standard_normal(beams)).astype(np.float32)
         r[rng.random(beams) < 0.3 * rng.random()] = np.inf
-        out.append(Scan(r, -math.pi / 2, math.pi / beams, 0.15, 12.0, int(ns), frame="laser",
-                        scan_time=0.1))
+        # Float fields as a LaserScan (float32) carries them, so the in-memory scans equal
+        # those read back from a bag.
+        out.append(Scan(r, float(np.float32(-math.pi / 2)), float(np.float32(math.pi / beams)),
+                        float(np.float32(0.15)), 12.0, int(ns), frame="laser",
+                        scan_time=float(np.float32(0.1))))
     return out
 
 
 def write_scans_bag(path: Path, scans: Sequence[Scan], storage: str = "mcap",
-                    extra_at: Sequence[tuple[str, int]] = ()) -> Path:
-    """A bag of `scans` on /scan (bag time = header stamp), plus one message per
-    (topic, bag time) in `extra_at` on /tf (TFMessage), /odom (Odometry) or /unknown (a type the
-    scorer does not use). On a tie the extra message is written first."""
+                    extra_at: Sequence[tuple[str, int]] = (),
+                    latency_ns: Sequence[int] | None = None) -> Path:
+    """A bag of `scans` on /scan (bag time = header stamp + `latency_ns[i]`, default 0), plus
+    one message per (topic, bag time) in `extra_at` on /tf (TFMessage), /odom (Odometry) or
+    /unknown (a type the scorer does not use). On a tie the extra message is written first."""
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(path, version=8, storage_plugin=plugin) as w:
         c_scan = w.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=TYPESTORE,
@@ -66,7 +70,9 @@ def write_scans_bag(path: Path, scans: Sequence[Scan], storage: str = "mcap",
                                          typestore=TYPESTORE,
                                          offered_qos_profiles=[qos_reliable()]),
         } if extra_at else {}
-        events = [(int(s.stamp_ns), 1, c_scan, serialize(scan_to_msg(s))) for s in scans]
+        lat = list(latency_ns) if latency_ns is not None else [0] * len(scans)
+        events = [(int(s.stamp_ns) + lat[i], 1, c_scan, serialize(scan_to_msg(s)))
+                  for i, s in enumerate(scans)]
         for topic, ns in extra_at:
             if topic == "/tf":
                 tr = Transform.from_rpy((0.1 * ns / 1e12, 0.0, 0.0), (0.0, 0.0, 0.0),

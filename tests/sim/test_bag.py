@@ -77,10 +77,10 @@ def _verdicts(stream, camera, extrinsic):
         if isinstance(value, Scan):
             out.extend(eng.feed_scan(value))
         elif isinstance(value, DepthFrame):
-            out.extend(eng.advance(stamp))
+            out.extend(eng.pace(stamp))
             eng.feed_depth(value)
         else:
-            out.extend(eng.advance(stamp))
+            out.extend(eng.pace(stamp))
     out.extend(eng.finish())
     return [(v.stamp_ns, v.r_geo, v.r_cross, v.r, v.gate, v.kind) for v in out]
 

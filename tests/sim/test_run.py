@@ -129,10 +129,10 @@ def _score(run, params):
         if isinstance(value, Scan):
             out.extend(eng.feed_scan(value))
         elif isinstance(value, DepthFrame):
-            out.extend(eng.advance(stamp))
+            out.extend(eng.pace(stamp))
             eng.feed_depth(value)
         else:
-            out.extend(eng.advance(stamp))
+            out.extend(eng.pace(stamp))
     return [v for v in out if v.kind is VerdictKind.SCAN]
 
 

@@ -288,7 +288,7 @@ def _feed(engine: Engine, run, poses) -> list:
             engine.feed_pose(Pose2D(float(px[i]), float(py[i]), float(pyaw[i]), int(st_p[i])),
                              float(pv[i]), float(pw[i]))
         elif k == 1:
-            engine.advance(int(stamps[o]))
+            engine.pace(int(stamps[o]))
             engine.feed_depth(frames[i])
         else:
             vs = engine.feed_scan(scans[i])

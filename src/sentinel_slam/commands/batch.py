@@ -99,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
         f"sentinel batch: {f['scored']} of {f['bags']} bags scored ({result.scored} this run"
         f"{rate}, {result.skipped} already complete); {f['failed']} failed; "
         f"pass {100 * f['states']['pass']:.1f}%, degraded {100 * f['states']['degraded']:.1f}%, "
-        f"reject {100 * f['states']['reject']:.1f}%, {f['timeouts']} timeouts; "
+        f"reject {100 * f['states']['reject']:.1f}% of {f['scans']} scans, {f['timeouts']} "
+        f"watchdog ticks apart; "
         f"summary in {args.out}/fleet.md",
         file=sys.stderr,
     )

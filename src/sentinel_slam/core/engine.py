@@ -5,8 +5,16 @@ Feed everything in time order (by stamp)::
     eng = Engine(params, camera, extrinsic)   # camera/extrinsic None -> LiDAR-only (R = R_geo)
     eng.feed_depth(frame)                     # may compute and hold R_cross (rate-limited)
     verdicts = eng.feed_scan(scan)            # watchdog ticks due before the scan, then the scan
-    verdicts = eng.advance(now_ns)            # watchdog ticks due up to now
+    verdicts = eng.pace(stamp_ns)             # another message in time order: ticks before it
+    verdicts = eng.advance(now_ns)            # a clock (live): watchdog ticks due up to now
     verdicts = eng.finish(end_ns)             # same as advance(end_ns); nothing if None
+
+Which watchdog ticks exist is decided by the scan stamps and the tick schedule only, never by
+which other topics a recording carries: a tick at t is emitted by the first scan stamped after
+t, by ``finish(end)`` when t <= end, or earlier by ``pace(stamp)`` when t < stamp (a message
+in time order stamped after t means no scan at or before t is still to come). Offline paths
+call ``pace`` for non-scan messages, or nothing; only a clock (the live node's wall clock,
+where a gap of at least timeout_s is a timeout now) calls the inclusive ``advance``.
 
 The pairing and hold rules are in :mod:`.fusion`, the timeout rule in :mod:`.watchdog`, the gate
 in :mod:`.gate` (counts given in seconds follow the watchdog's nominal period, set before every
@@ -264,8 +272,18 @@ class Engine:
         )
         self.baseline.observe(stamp, geo.dispersion, learn=learn)
 
+    def pace(self, stamp_ns: int) -> list[Verdict]:
+        """The watchdog verdicts due strictly before `stamp_ns`, the stamp of a non-scan message
+        (depth, TF, odometry, anything) fed in time order in the scans' clock.
+
+        These are exactly the ticks the next scan (stamped at or after `stamp_ns`) would emit
+        before itself, only emitted earlier: pacing by other topics never changes which ticks
+        exist. A scan stamped exactly at a tick's time prevents it, whatever came first.
+        """
+        return [self._tick(t) for t in self.watchdog.due(int(stamp_ns), inclusive=False)]
+
     def advance(self, now_ns: int) -> list[Verdict]:
-        """The watchdog verdicts due up to and including `now_ns`."""
+        """The watchdog verdicts due up to and including `now_ns` (a clock's now: live)."""
         return [self._tick(t) for t in self.watchdog.due(int(now_ns), inclusive=True)]
 
     def finish(self, end_ns: int | None = None) -> list[Verdict]:

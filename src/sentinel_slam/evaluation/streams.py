@@ -64,7 +64,7 @@ def scan_verdicts(run, params: Params) -> list[Verdict]:
         if topic == scan_topic:
             out.extend(eng.feed_scan(value))
         elif topic == depth_topic:
-            out.extend(eng.advance(stamp))
+            out.extend(eng.pace(stamp))
             eng.feed_depth(value)
     out.extend(eng.finish(run.end_ns))
     scans = [v for v in out if v.kind is VerdictKind.SCAN]

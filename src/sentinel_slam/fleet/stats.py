@@ -4,15 +4,19 @@ Computed on the worker right after a bag is scored and stored in its manifest, s
 summary never re-reads thousands of CSVs; `bag_stats_from_csv` is the single definition both
 paths use.
 
-Definitions (documented in the README's batch section):
-- `verdicts`: CSV rows (scans and watchdog ticks); `timeouts`: rows whose reason is `timeout`;
-  `scans`: the other rows.
-- `states`: share of verdicts per gate state (they sum to 1); `counts`: the same as numbers.
-- `r_mean` / `r_min`: over scans only (a watchdog tick has R = 0 by definition, counted apart).
-- A stretch is a maximal run of consecutive non-pass verdicts: `start` / `end` are the stamps
-  (s) of its first and last verdict, `offset_s` its start from the bag's first verdict, `n` its
-  verdicts, `min_r` the smallest R in it.
-- `unreliability`: share of non-pass verdicts (1 - states.pass).
+Definitions (documented in the batch docs page):
+- `verdicts`: CSV rows (scans and watchdog ticks); `timeouts`: rows whose reason is `timeout`
+  (watchdog ticks: no scan arrived); `scans`: the other rows.
+- `states`: share of *scans* per gate state (they sum to 1 over the scans); `counts`: the same
+  as numbers. Watchdog ticks are counted apart: `timeouts`, and `timeout_counts` per gate state.
+- `r_mean` / `r_min`: over the scans `r_over` names: with a depth camera configured, the scans
+  after the first depth frame (before it R_cross is 0 by rule, reason "no depth yet", which
+  says nothing about the scan); LiDAR-only, all scans. `r_scans` is how many those are.
+- A stretch is a maximal run of consecutive non-pass verdicts (ticks included: a dropout is
+  unreliable time): `start` / `end` are the stamps (s) of its first and last verdict,
+  `offset_s` its start from the bag's first verdict, `n` its verdicts, `min_r` the smallest R
+  in it.
+- `unreliability`: share of scans not passed (1 - states.pass).
 """
 
 from __future__ import annotations
@@ -27,7 +31,15 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["GATES", "TOP_STRETCHES", "bag_stats", "bag_stats_from_csv", "stretches"]
+__all__ = [
+    "GATES",
+    "R_OVER_ALL",
+    "R_OVER_DEPTH",
+    "TOP_STRETCHES",
+    "bag_stats",
+    "bag_stats_from_csv",
+    "stretches",
+]
 
 GATES = ("pass", "degraded", "reject")
 TOP_STRETCHES = 5
@@ -90,9 +102,17 @@ def stretches(stamps: np.ndarray, r: np.ndarray, non_pass: np.ndarray) -> list[d
     return out
 
 
-def _is_timeout(reason: str) -> bool:
+R_OVER_DEPTH = "scans after the first depth frame"
+R_OVER_ALL = "all scans"
+
+
+def _has(reason: str, part: str) -> bool:
     # Reasons of one verdict are joined with "; " by the engine.
-    return reason == "timeout" or "timeout" in reason.split("; ")
+    return reason == part or part in reason.split("; ")
+
+
+def _is_timeout(reason: str) -> bool:
+    return _has(reason, "timeout")
 
 
 def bag_stats(
@@ -102,19 +122,31 @@ def bag_stats(
     n = len(gates)
     gate_arr = np.asarray(gates, dtype=object)
     timeout = np.asarray([_is_timeout(x) for x in reasons], dtype=bool)
-    counts = {g: int(np.count_nonzero(gate_arr == g)) for g in GATES}
-    scan_r = r[~timeout]
+    scan_gates = gate_arr[~timeout]
+    tick_gates = gate_arr[timeout]
+    n_scans = int(scan_gates.size)
+    counts = {g: int(np.count_nonzero(scan_gates == g)) for g in GATES}
+    timeout_counts = {g: int(np.count_nonzero(tick_gates == g)) for g in GATES}
+    lidar_only = n_scans > 0 and all(_has(x, "lidar-only") for x, t in
+                                     zip(reasons, timeout, strict=True) if not t)
+    scored = ~timeout
+    if not lidar_only:
+        scored &= ~np.asarray([_has(x, "no depth yet") for x in reasons], dtype=bool)
+    scan_r = r[scored]
     runs = stretches(stamps, r, gate_arr != "pass")
     reason_counts = Counter(x for x in reasons if x)
     return {
         "verdicts": n,
-        "scans": int(n - np.count_nonzero(timeout)),
+        "scans": n_scans,
         "timeouts": int(np.count_nonzero(timeout)),
         "counts": counts,
-        "states": {g: (counts[g] / n if n else 0.0) for g in GATES},
-        "unreliability": (1.0 - counts["pass"] / n) if n else 0.0,
+        "timeout_counts": timeout_counts,
+        "states": {g: (counts[g] / n_scans if n_scans else 0.0) for g in GATES},
+        "unreliability": (1.0 - counts["pass"] / n_scans) if n_scans else 0.0,
         "r_mean": float(np.mean(scan_r)) if scan_r.size else math.nan,
         "r_min": float(np.min(scan_r)) if scan_r.size else math.nan,
+        "r_over": R_OVER_ALL if lidar_only else R_OVER_DEPTH,
+        "r_scans": int(scan_r.size),
         "start": float(stamps[0]) if n else math.nan,
         "end": float(stamps[-1]) if n else math.nan,
         "reasons": dict(sorted(reason_counts.items())),

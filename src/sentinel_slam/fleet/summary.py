@@ -2,8 +2,10 @@
 
 Built from the bags' manifests (their statistics come from their CSVs, see `stats.py`) and
 error records, so it describes exactly the outputs on disk, whichever run produced them.
-Shares are over verdicts (scans and watchdog ticks); per-robot and fleet figures pool the
-verdicts of their bags (a long run weighs more than a short one).
+Shares are of scans; watchdog ticks (no scan arrived) are their own count, per gate state
+too. Per-robot and fleet figures pool the scans of their bags (a long run weighs more than a
+short one). "min R" / "mean R" are over each bag's scans after its first depth frame (LiDAR-
+only bags: all scans), as `stats.py` defines.
 """
 
 from __future__ import annotations
@@ -16,8 +18,8 @@ from typing import Any
 
 from .. import __version__
 from ..atomic import atomic_file
-from .jobs import ERROR, MANIFEST, BagJob, job_state, read_json, write_json_atomic
-from .stats import GATES, TOP_STRETCHES
+from .jobs import CSV, ERROR, MANIFEST, BagJob, job_state, read_json, write_json_atomic
+from .stats import GATES, R_OVER_ALL, R_OVER_DEPTH, TOP_STRETCHES, bag_stats_from_csv
 
 __all__ = ["FLEET_JSON", "FLEET_MD", "aggregate", "collect", "summarize", "write_summary"]
 
@@ -41,7 +43,11 @@ def collect(jobs: Sequence[BagJob]) -> list[dict[str, Any]]:
         if job_state(job) == "complete":
             manifest = read_json(out / MANIFEST) or {}
             rec["status"] = "ok"
-            rec.update(manifest.get("stats") or {})
+            stats = manifest.get("stats") or {}
+            if "timeout_counts" not in stats and (out / CSV).is_file():
+                # Written by a version whose shares pooled scans and ticks: recount.
+                stats = bag_stats_from_csv(out / CSV)
+            rec.update(stats)
         elif error is not None and error.get("config_hash") == job.config_hash:
             rec["status"] = "failed"
             rec["error"] = str(error.get("error", ""))
@@ -53,17 +59,22 @@ def collect(jobs: Sequence[BagJob]) -> list[dict[str, Any]]:
 
 
 def aggregate(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Pooled statistics of scored bags (verdict-weighted shares, scan-weighted mean R)."""
+    """Pooled statistics of scored bags (scan-weighted shares and mean R; ticks apart)."""
     ok = [r for r in records if r["status"] == "ok"]
     counts = {g: sum(r["counts"][g] for r in ok) for g in GATES}
+    timeout_counts = {g: sum(r.get("timeout_counts", {}).get(g, 0) for r in ok) for g in GATES}
     verdicts = sum(r["verdicts"] for r in ok)
     scans = sum(r["scans"] for r in ok)
-    r_sum = sum(r["r_mean"] * r["scans"] for r in ok if r["scans"] and r["r_mean"] is not None)
+    r_scans = sum(r.get("r_scans", r["scans"]) for r in ok)
+    r_sum = sum(r["r_mean"] * r.get("r_scans", r["scans"]) for r in ok
+                if r.get("r_scans", r["scans"]) and r["r_mean"] is not None)
     r_mins = [r["r_min"] for r in ok if r["scans"] and r["r_min"] is not None]
+    overs = {r.get("r_over") for r in ok if r["scans"]} - {None}
     stretches = [
         {"bag": r["name"], "robot": r["robot"], **s} for r in ok for s in r["worst_stretches"]
     ]
     stretches.sort(key=lambda x: (-x["duration_s"], -x["n"], x["min_r"], x["bag"], x["start"]))
+    scanned = sum(counts.values())
     return {
         "bags": len(records),
         "scored": len(ok),
@@ -73,13 +84,19 @@ def aggregate(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "scans": scans,
         "timeouts": sum(r["timeouts"] for r in ok),
         "counts": counts,
-        "states": {g: (counts[g] / verdicts if verdicts else 0.0) for g in GATES},
-        "unreliability": (1.0 - counts["pass"] / verdicts) if verdicts else 0.0,
-        "r_mean": (r_sum / scans) if scans else math.nan,
+        "timeout_counts": timeout_counts,
+        "states": {g: (counts[g] / scanned if scanned else 0.0) for g in GATES},
+        "unreliability": (1.0 - counts["pass"] / scanned) if scanned else 0.0,
+        "r_mean": (r_sum / r_scans) if r_scans else math.nan,
         "r_min": min(r_mins) if r_mins else math.nan,
+        "r_over": overs.pop() if len(overs) == 1 else _R_OVER_MIXED,
+        "r_scans": r_scans,
         "n_stretches": sum(r["n_stretches"] for r in ok),
         "worst_stretches": stretches[:TOP_FLEET_STRETCHES],
     }
+
+
+_R_OVER_MIXED = f"{R_OVER_DEPTH} (bags with a camera), {R_OVER_ALL} (LiDAR-only bags)"
 
 
 def _rank_key(r: dict[str, Any]) -> tuple[Any, ...]:
@@ -166,14 +183,17 @@ def render_markdown(doc: dict[str, Any], figures: Sequence[str] = ()) -> str:
         "",
         f"{f['bags']} bags: {f['scored']} scored, {f['failed']} failed"
         + (f", {f['missing']} not scored yet" if f["missing"] else "")
-        + f". {f['scans']} scans, {f['verdicts']} verdicts, {f['timeouts']} timeouts; "
-        f"pass {_pct(f['states']['pass'])}, degraded {_pct(f['states']['degraded'])}, "
-        f"reject {_pct(f['states']['reject'])}; mean R {_num(f['r_mean'])}, "
-        f"min R {_num(f['r_min'])}.",
+        + f". {f['scans']} scans: pass {_pct(f['states']['pass'])}, degraded "
+        f"{_pct(f['states']['degraded'])}, reject {_pct(f['states']['reject'])}; "
+        f"{f['timeouts']} watchdog ticks (timeouts, no scan) apart; mean R {_num(f['r_mean'])}, "
+        f"min R {_num(f['r_min'])} over {f['r_over'] if f['scans'] else 'no scans'}.",
         "",
         f"Profile `{doc.get('profile', '?')}`, configuration `{doc.get('config_hash', '?')}`, "
-        f"sentinel-slam {doc['sentinel_version']}. Unreliability = share of verdicts not in "
-        "PASS; a stretch is a run of consecutive non-pass verdicts.",
+        f"sentinel-slam {doc['sentinel_version']}. pass / degraded / reject are shares of scans "
+        "and unreliability is the share of scans not passed; timeouts count the watchdog ticks "
+        "(no scan arrived), which are not scans; mean / min R are over each bag's scans after "
+        "its first depth frame (LiDAR-only bags: all scans); a stretch is a run of consecutive "
+        "non-pass verdicts, ticks included.",
         "",
     ]
     if doc["failed"]:
@@ -269,7 +289,7 @@ def _stacked(
     ax.set_yticklabels(labels, fontsize=7)
     ax.invert_yaxis()
     ax.set_xlim(0, 1)
-    ax.set_xlabel("share of verdicts")
+    ax.set_xlabel("share of scans")
     ax.set_title(title)
     ax.legend(loc="lower right", fontsize=7)
 
@@ -291,7 +311,7 @@ def plot_figures(doc: dict[str, Any], fig_dir: Path) -> list[Path]:
                  "Bags ranked by unreliability")
         written.append(_save(fig, fig_dir / "ranking.png"))
         plt.close(fig)
-    robots = [(k, v) for k, v in doc["robots"].items() if v["verdicts"]]
+    robots = [(k, v) for k, v in doc["robots"].items() if v["scans"]]
     if robots:
         robots.sort(key=lambda kv: -kv[1]["unreliability"])
         fig, ax = plt.subplots(figsize=(7, 1.2 + 0.3 * len(robots)))

@@ -80,10 +80,10 @@ def _score_run(args: tuple[str, int, int, float | None, tuple[Params, ...]]) -> 
             if isinstance(value, Scan):
                 keep(eng.feed_scan(value))
             elif isinstance(value, DepthFrame):
-                eng.advance(stamp_ns)
+                eng.pace(stamp_ns)
                 eng.feed_depth(value)
             else:
-                eng.advance(stamp_ns)
+                eng.pace(stamp_ns)
         out["scores"].append((np.array(r_geo), np.array(r), np.array(gate, dtype=bool)))
     return out
 

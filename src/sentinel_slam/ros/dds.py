@@ -270,7 +270,8 @@ class DdsGraph:
     """
 
     def __init__(self, domain_id: int = 0, *, loopback: bool = False,
-                 config: str | None = None, participant_index: int | str = "auto") -> None:
+                 config: str | None = None, participant_index: int | str = "auto",
+                 max_sample_bytes: int | None = None) -> None:
         if not 0 <= int(domain_id) <= MAX_DOMAIN_ID:
             raise TransportError(f"DDS domain id must be in 0..{MAX_DOMAIN_ID}, got {domain_id}")
         try:
@@ -281,7 +282,7 @@ class DdsGraph:
                 "the live node needs cyclonedds: pip install 'sentinel-slam[live]'"
             ) from None
         if loopback and config is None:
-            config = loopback_config(participant_index)
+            config = loopback_config(participant_index, max_sample_bytes=max_sample_bytes)
         self.domain_id = int(domain_id)
         _domain(self.domain_id, config)
         try:

@@ -13,13 +13,18 @@ from typing import Any
 __all__ = ["loopback_config", "write_dds_config"]
 
 
-def loopback_config(participant_index: int | str = "auto", max_participants: int = 32) -> str:
+def loopback_config(participant_index: int | str = "auto", max_participants: int = 32,
+                    max_sample_bytes: int | None = None) -> str:
     """Cyclone XML for single-machine operation: interface ``lo``, no multicast, unicast
     discovery to 127.0.0.1, an explicit participant index (``auto`` or a number).
 
     Large UDP datagrams on loopback (MTU 65536) cut an 848x480 depth image from ~600 fragments
     to 13, and a 4 MB receive buffer (the kernel's rmem_max permitting) absorbs bursts.
     The same file serves the user's ROS 2 nodes (``CYCLONEDDS_URI=file://...``).
+
+    `max_sample_bytes` (the node's own participant only, never the written file: it would
+    limit the user's nodes too) makes Cyclone discard larger samples before they reach the
+    node, so a 100 MB message is never reassembled into the node's memory.
     """
     if isinstance(participant_index, str):
         if participant_index != "auto":
@@ -52,7 +57,9 @@ def loopback_config(participant_index: int | str = "auto", max_participants: int
         "    </Discovery>\n"
         "    <Internal>\n"
         '      <SocketReceiveBufferSize min="default" max="4MB"/>\n'
-        "    </Internal>\n"
+        + (f"      <MaxSampleSize>{int(max_sample_bytes)}B</MaxSampleSize>\n"
+           if max_sample_bytes is not None else "")
+        + "    </Internal>\n"
         "  </Domain>\n"
         "</CycloneDDS>\n"
     )

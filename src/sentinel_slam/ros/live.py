@@ -118,6 +118,8 @@ class NodeStats:
 
     received: dict[str, int] = field(default_factory=lambda: dict.fromkeys(INPUTS, 0))
     malformed: dict[str, int] = field(default_factory=lambda: dict.fromkeys(INPUTS, 0))
+    # Dropped inputs per kind (malformed CDR, oversized, too many beams, ...), all topics.
+    dropped: dict[str, int] = field(default_factory=dict)
     published: dict[str, int] = field(default_factory=lambda: dict.fromkeys(OUTPUTS, 0))
     verdicts: int = 0
     timeouts: int = 0
@@ -129,6 +131,28 @@ class NodeStats:
             return math.nan, math.nan
         a = np.fromiter(self.proc_ns, dtype=np.float64) * 1e-6
         return float(np.percentile(a, 50)), float(np.percentile(a, 99))
+
+
+def _input_problem(key: str, msg: Any, live: Any) -> tuple[str, str] | None:
+    """(kind, detail) when a decoded message exceeds a bound or contradicts its own header,
+    else None. Checked on the zero-copy views, before anything is allocated for it."""
+    if key == "scan":
+        n = len(msg.ranges)
+        if n > live.max_beams:
+            return "scan with too many beams", f"{n} beams > live.max_beams {live.max_beams}"
+    elif key == "depth":
+        h, w, step = int(msg.height), int(msg.width), int(msg.step)
+        if h * w > live.max_image_pixels:
+            return ("oversized depth image",
+                    f"{w}x{h} > live.max_image_pixels {live.max_image_pixels}")
+        item = {"16UC1": 2, "mono16": 2, "32FC1": 4}.get(str(msg.encoding), 1)
+        if step < w * item or len(msg.data) < h * step:
+            return ("depth image whose data disagrees with its header",
+                    f"{len(msg.data)} bytes for {w}x{h} {msg.encoding} with step {step}")
+    elif key == "camera_info" and int(msg.width) * int(msg.height) > live.max_image_pixels:
+        return ("oversized camera model", f"{msg.width}x{msg.height} > "
+                f"live.max_image_pixels {live.max_image_pixels}")
+    return None
 
 
 class NodeCore:
@@ -182,18 +206,25 @@ class NodeCore:
         writer's DDS source timestamp (wall clock) when the transport knows it, gives the
         ``transport_us`` diagnostic: how long the scan took to reach the node."""
         t0 = time.perf_counter_ns()
-        if key == "scan":
-            self._transport_ns = None if source_ns is None else self.wall_ns() - source_ns
         self.stats.received[key] += 1
+        live = self.params.live
+        size = len(payload)
+        if size > live.max_message_bytes:
+            self._drop(key, "oversized message",
+                       f"{size} bytes > live.max_message_bytes {live.max_message_bytes}")
+            return
         try:
             msg = decode(payload, INPUTS[key])
         except DecodeError as exc:
             self.stats.malformed[key] += 1
-            if self.stats.malformed[key] in (1, 10, 100, 1000):
-                self.log(f"dropped malformed message on {self.topics[key]}: {exc} "
-                         f"({self.stats.malformed[key]} so far)")
+            self._drop(key, "malformed message", str(exc))
+            return
+        problem = _input_problem(key, msg, live)
+        if problem:
+            self._drop(key, *problem)
             return
         if key == "scan":
+            self._transport_ns = None if source_ns is None else self.wall_ns() - source_ns
             self._on_scan(msg, t0)
         elif key == "depth":
             self._on_depth(msg)
@@ -201,6 +232,15 @@ class NodeCore:
             self._on_camera_info(msg)
         elif key == "tf_static":
             self._on_tf_static(msg)
+
+    def _drop(self, key: str, kind: str, detail: str) -> None:
+        """Count a dropped input; the first of each kind is logged, the rest are counted (the
+        status line shows the totals)."""
+        d = self.stats.dropped
+        d[kind] = d.get(kind, 0) + 1
+        if d[kind] == 1:
+            self.log(f"dropped {kind} on {self.topics[key]}: {detail} (further ones are "
+                     f"counted in the status line)")
 
     def _on_scan(self, msg: Any, t0_ns: int) -> None:
         scan = M.msg_to_scan(msg)
@@ -457,7 +497,9 @@ class NodeCore:
         proc = f" | proc p50 {p50:.2f} ms p99 {p99:.2f} ms" if st.proc_ns else ""
         pubs = f" | publishers {self.topics['scan']}: {self._publishers.get('scan', 0)}"
         probs = f" | {'; '.join(self._problems.values())}" if self._problems else ""
-        return f"{rate}{share} | {last}{proc}{pubs} | profile {self.profile}{probs}"
+        dropped = (" | dropped " + ", ".join(f"{n} {k}" for k, n in sorted(st.dropped.items()))
+                   if st.dropped else "")
+        return f"{rate}{share} | {last}{proc}{pubs} | profile {self.profile}{probs}{dropped}"
 
     def window_snapshot(self) -> dict[str, int]:
         st = self.stats
@@ -483,8 +525,11 @@ class LiveNode:
         self.params = params
         self.log = log
         self.domain_id = resolve_domain_id(domain_id, params)
+        # On loopback Cyclone itself discards samples over the bound (never reassembled here);
+        # otherwise NodeCore drops them before decoding.
         self.graph = DdsGraph(self.domain_id, loopback=loopback,
-                              participant_index=participant_index)
+                              participant_index=participant_index,
+                              max_sample_bytes=params.live.max_message_bytes)
         self.writers = {}
         try:
             for key, msgtype in OUTPUTS.items():

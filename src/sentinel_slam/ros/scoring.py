@@ -12,11 +12,15 @@ reports. It streams the bag once in bag-timestamp order (constant memory):
    plus one CSV row.
 
 Timing. The engine runs in the scans' header clock (verdict stamps, CSV ``stamp`` and the
-diagnostics header are header stamps). The watchdog is driven by bag time: before each message,
-``engine.advance(t_bag - offset)`` where ``offset`` is the last scan's (bag time - header stamp),
-so a gap in ``/scan`` yields timeout verdicts in the gap even when the driver's clock is offset
-from the recorder's. Output messages are written at bag time: a scan's verdict at its scan's bag
-timestamp, a watchdog verdict at its tick time mapped back to bag time.
+diagnostics header are header stamps). Which watchdog ticks exist follows from the scan stamps
+alone: the ticks of a gap in ``/scan`` are emitted by the scan that ends it (in bounded steps,
+so an hour-long gap costs constant memory), and those after the last scan up to the end of the
+recording (its end in bag time mapped to the scans' clock with the last scan's offset = bag
+time - header stamp). Other topics never advance the watchdog: mapped through an offset that
+jitters from scan to scan, a /tf or odometry message could otherwise emit a tick that the next
+scan would have prevented, and the verdicts would depend on which topics were recorded. Output
+messages are written at bag time: a scan's verdict at its scan's bag timestamp, a watchdog
+verdict at its tick time mapped back to bag time with the offset of the scan before the gap.
 
 Bad input. Problems with the bag or the configuration raise a SentinelError (one line, CLI exit
 2) before anything is written. Inside a good bag, a scan that cannot be decoded is scored as a
@@ -42,6 +46,7 @@ import numpy as np
 from ..atomic import atomic_file, atomic_path, check_output
 from ..core import Engine
 from ..core.cross_modal import camera_problem
+from ..core.fusion import REASON_NO_DEPTH
 from ..errors import BagError, ConfigError, InputError
 from ..outpaths import check_paths
 from ..params import DEFAULT_PROFILE, Params, get_profile
@@ -84,10 +89,14 @@ Log = Callable[[str], None]
 
 @dataclass
 class ScoreResult:
-    """What a scoring run did. Counts cover the whole bag; R statistics cover scan verdicts.
+    """What a scoring run did. Counts cover the whole bag.
 
-    `gate` counts every verdict (watchdog ticks are gate frames too); `malformed` counts scans
-    the engine scored as uninterpretable (undecodable ones included); `undecodable` counts, per
+    Scans and watchdog ticks are counted apart: `gate` counts scans per gate state (the shares
+    of :meth:`share` are of scans), `watchdog_gate` counts the ticks (timeout verdicts: no scan
+    arrived; frames for the gate all the same) per state. R statistics are over `r_scans` scans,
+    the ones `r_over` names: in cross-modal mode the scans after the first depth frame (before
+    it R_cross is 0 by rule, "no depth yet"), LiDAR-only all scans. `malformed` counts scans the
+    engine scored as uninterpretable (undecodable ones included); `undecodable` counts, per
     topic, messages that failed to deserialise.
     """
 
@@ -114,6 +123,10 @@ class ScoreResult:
     bad_encodings: dict[str, int] = field(default_factory=dict)
     undecodable: dict[str, int] = field(default_factory=dict)
     gate: dict[str, int] = field(default_factory=lambda: {s.value: 0 for s in GateState})
+    watchdog_gate: dict[str, int] = field(
+        default_factory=lambda: {s.value: 0 for s in GateState})
+    r_over: str = ""
+    r_scans: int = 0
     r_min: float = math.nan
     r_mean: float = math.nan
     r_geo_mean: float = math.nan
@@ -127,9 +140,9 @@ class ScoreResult:
         return self.scans + self.watchdog
 
     def share(self, state: GateState | str) -> float:
-        """Fraction of all verdicts in gate `state` (0 when there were none)."""
+        """Fraction of the scans in gate `state` (0 when there were none); ticks apart."""
         key = state.value if isinstance(state, GateState) else str(state)
-        return self.gate.get(key, 0) / self.verdicts if self.verdicts else 0.0
+        return self.gate.get(key, 0) / self.scans if self.scans else 0.0
 
     @property
     def realtime_factor(self) -> float:
@@ -167,11 +180,14 @@ class ScoreResult:
             f"bag      {self.bag}  ({self.bag_duration_s:.1f} s, {self.messages_in} messages)",
             f"mode     {self.mode}" + (f" ({self.mode_reason})" if self.mode_reason else "")
             + f", profile {self.profile}",
-            f"scans    {self.scans} on {self.scan_topic}; {self.watchdog} timeout verdicts; "
-            f"{self.malformed} malformed",
+            f"scans    {self.scans} on {self.scan_topic}, {self.malformed} malformed; "
+            f"{self.watchdog} watchdog ticks (timeout verdicts, no scan)",
             f"gate     {pct(GateState.PASS)}, {pct(GateState.DEGRADED)}, "
-            f"{pct(GateState.REJECT)} of {self.verdicts} verdicts",
-            f"R        min {num(self.r_min)}, mean {num(self.r_mean)}  "
+            f"{pct(GateState.REJECT)} of {self.scans} scans"
+            + (f"; ticks: {ticks}" if (ticks := ", ".join(
+                f"{n} {k}" for k, n in self.watchdog_gate.items() if n)) else ""),
+            f"R        min {num(self.r_min)}, mean {num(self.r_mean)} over {self.r_scans} "
+            f"{self.r_over or 'scans'}  "
             f"(R_geo mean {num(self.r_geo_mean)}, R_cross mean {num(self.r_cross_mean)})",
         ]
         if self.mode == MODE_CROSS:
@@ -411,8 +427,17 @@ class _Outputs:
         w.write(self.diagnostics, bag_ns, serialize(diagnostics_msg(v)))
 
 
+R_OVER_DEPTH = "scans after the first depth frame"
+R_OVER_ALL = "scans (all: LiDAR-only)"
+
+
 class _Stats:
-    def __init__(self) -> None:
+    """Gate counts of scans and ticks apart; R statistics over the scans `r_over` names."""
+
+    def __init__(self, cross: bool) -> None:
+        self.cross = cross
+        self.gate = {s.value: 0 for s in GateState}
+        self.ticks = {s.value: 0 for s in GateState}
         self.n = 0
         self.r_sum = 0.0
         self.r_geo_sum = 0.0
@@ -421,7 +446,11 @@ class _Stats:
 
     def add(self, v: Verdict) -> None:
         if v.kind is not VerdictKind.SCAN:
+            self.ticks[v.gate.value] += 1
             return
+        self.gate[v.gate.value] += 1
+        if self.cross and REASON_NO_DEPTH in v.reason.split("; "):
+            return  # R_cross 0 by rule before the first depth frame: not the scan's quality
         self.n += 1
         self.r_sum += v.r
         self.r_geo_sum += v.r_geo
@@ -429,6 +458,10 @@ class _Stats:
         self.r_min = min(self.r_min, v.r)
 
     def fill(self, res: ScoreResult, cross: bool) -> None:
+        res.gate = dict(self.gate)
+        res.watchdog_gate = dict(self.ticks)
+        res.r_over = R_OVER_DEPTH if cross else R_OVER_ALL
+        res.r_scans = self.n
         if not self.n:
             return
         res.r_min = self.r_min
@@ -580,7 +613,7 @@ def _run(
     cross = setup.mode == MODE_CROSS
     engine = Engine(params, setup.camera, setup.extrinsic) if cross else Engine(params)
     outputs = _Outputs(writer, params, bag)
-    stats = _Stats()
+    stats = _Stats(cross)
     scan_type, image_type, info_type = MSGTYPES["scan"], MSGTYPES["image"], MSGTYPES["camera_info"]
     scan_topic, depth_topic, info_topic = setup.scan_topic, setup.depth_topic, \
         setup.camera_info_topic
@@ -615,10 +648,7 @@ def _run(
             topic = raw.connection.topic
             now = raw.timestamp_ns
             is_scan = topic == scan_topic and bag.cdr_msgtype(raw.connection) == scan_type
-            if offset is not None and not is_scan:
-                # Bag time drives the watchdog; a scan emits the ticks due before it itself
-                # (a scan exactly at last + timeout prevents that tick).
-                _advance(engine, now - offset, emit, offset)
+            # No pacing by other topics (see the module docstring): ticks come with scans.
             if is_scan:
                 reason = ""
                 try:
@@ -630,7 +660,8 @@ def _run(
                     undecodable(topic)
                 prev_off = offset if offset is not None else now - scan.stamp_ns
                 # The ticks strictly before the scan (integer ns: up to stamp - 1), in bounded
-                # steps; feed_scan would return them all at once.
+                # steps; feed_scan would return them all at once. A scan exactly at a tick's
+                # time prevents it.
                 _advance(engine, scan.stamp_ns - 1, emit, prev_off)
                 verdicts = engine.feed_scan(scan)
                 if reason:
@@ -680,7 +711,6 @@ def _run(
     res.depth_frames = c.depth_frames
     res.depth_used = c.depth_used
     res.depth_unusable = c.depth_unusable
-    res.gate = dict(c.gate)
     stats.fill(res, cross)
 
 
