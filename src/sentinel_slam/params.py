@@ -100,6 +100,10 @@ class TopicParams:
     r_cross: str = _p("/sentinel/r_cross", source="SPEC 4.1")
     reliability: str = _p("/sentinel/reliability", source="SPEC 4.1")
     diagnostics: str = _p("/diagnostics", source="SPEC 4.1")
+    localizability: str = _p("/sentinel/localizability", source="fixed output name",
+                             doc="std_msgs/Float32 per scored scan, in [0, 1] (1 = the scan "
+                                 "fixes every direction of the pose); only with "
+                                 "detection.localizability.enabled")
 
 
 @dataclass(frozen=True)

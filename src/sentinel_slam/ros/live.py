@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from ..core import Engine
+from ..core.detectors.localizability import result_of
 from ..errors import ConfigError, TransportError
 from ..params import Params
 from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
@@ -53,6 +54,7 @@ __all__ = [
     "NodeStats",
     "input_qos",
     "output_qos",
+    "outputs_for",
     "resolve_domain_id",
 ]
 
@@ -69,7 +71,16 @@ OUTPUTS: dict[str, str] = {
     "r_cross": M.MSGTYPES["float32"],
     "reliability": M.MSGTYPES["float32"],
     "diagnostics": M.MSGTYPES["diagnostics"],
+    "localizability": M.MSGTYPES["float32"],
 }
+# Outputs that exist only when their detector is enabled.
+_OPTIONAL_OUTPUTS = {"localizability": lambda p: p.detection.localizability.enabled}
+
+
+def outputs_for(params: Params) -> dict[str, str]:
+    """The outputs a node with `params` publishes (key -> message type)."""
+    return {k: t for k, t in OUTPUTS.items()
+            if k not in _OPTIONAL_OUTPUTS or _OPTIONAL_OUTPUTS[k](params)}
 
 
 # Full cyclic-GC passes are scheduled by the node loop (LiveNode.run): this gen2 threshold
@@ -441,6 +452,11 @@ class NodeCore:
                 diag.header.frame_id = self.laser_frame
             pub("diagnostics", encode(diag, OUTPUTS["diagnostics"]))
             st.published["diagnostics"] += 1
+            loc = result_of(v.detection)
+            if loc is not None:
+                pub("localizability", encode(M.float32_msg(loc.score),
+                                             OUTPUTS["localizability"]))
+                st.published["localizability"] += 1
             st.verdicts += 1
             st.timeouts += v.kind is VerdictKind.WATCHDOG
             st.gate[v.gate.value] += 1
@@ -532,7 +548,7 @@ class LiveNode:
                               max_sample_bytes=params.live.max_message_bytes)
         self.writers = {}
         try:
-            for key, msgtype in OUTPUTS.items():
+            for key, msgtype in outputs_for(params).items():
                 self.writers[key] = self.graph.writer(getattr(params.topics, key), msgtype,
                                                       output_qos(key))
             self.core = NodeCore(params, self._publish, log=log)

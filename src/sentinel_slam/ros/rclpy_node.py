@@ -19,7 +19,7 @@ from typing import Any
 from ..errors import ParameterError, TransportError
 from ..params import NODE_NAME, Params, load_params, params_from_dict
 from . import qos as Q
-from .live import INPUTS, OUTPUTS, NodeCore, input_qos, output_qos
+from .live import INPUTS, NodeCore, input_qos, output_qos, outputs_for
 
 __all__ = ["SentinelRclpyNode", "main", "params_from_ros", "run"]
 
@@ -83,7 +83,7 @@ class SentinelRclpyNode:
         self.core = NodeCore(params, self._publish, log=log.info)
         ev = _event_module()
         self.publishers = {}
-        for key, msgtype in OUTPUTS.items():
+        for key, msgtype in outputs_for(params).items():
             topic = getattr(params.topics, key)
             cb = ev.PublisherEventCallbacks(incompatible_qos=self._incompatible(topic, "writer"))
             self.publishers[key] = self.node.create_publisher(

@@ -46,6 +46,7 @@ import numpy as np
 from ..atomic import atomic_file, atomic_path, check_output
 from ..core import Engine
 from ..core.cross_modal import camera_problem
+from ..core.detectors.localizability import result_of
 from ..core.fusion import REASON_NO_DEPTH
 from ..errors import BagError, ConfigError, InputError
 from ..outpaths import check_paths
@@ -413,6 +414,12 @@ class _Outputs:
         self.r_cross = writer.add_topic(t.r_cross, MSGTYPES["float32"])
         self.reliability = writer.add_topic(t.reliability, MSGTYPES["float32"])
         self.diagnostics = writer.add_topic(t.diagnostics, MSGTYPES["diagnostics"])
+        self.localizability = None
+        if params.detection.localizability.enabled:
+            if t.localizability in existing:
+                raise BagError(f"{bag.path} already contains {t.localizability} (a scored "
+                               f"bag?): score the original recording")
+            self.localizability = writer.add_topic(t.localizability, MSGTYPES["float32"])
 
     def write(self, v: Verdict, bag_ns: int) -> None:
         w = self.writer
@@ -425,6 +432,9 @@ class _Outputs:
         w.write(self.r_cross, bag_ns, _float32_cdr(v.r_cross))
         w.write(self.reliability, bag_ns, _float32_cdr(v.r))
         w.write(self.diagnostics, bag_ns, serialize(diagnostics_msg(v)))
+        loc = result_of(v.detection) if self.localizability is not None else None
+        if loc is not None:
+            w.write(self.localizability, bag_ns, _float32_cdr(loc.score))
 
 
 R_OVER_DEPTH = "scans after the first depth frame"

@@ -46,8 +46,9 @@ heading, then ``loc_yaw`` < 1 says so).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from statistics import NormalDist
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -56,8 +57,10 @@ from .base import DetectorResult, ScanContext, register
 if TYPE_CHECKING:
     from ...params import Params
 
-__all__ = ["Localizability", "LocalizabilityResult", "localizability"]
+__all__ = ["NAME", "Localizability", "LocalizabilityResult", "degrades", "localizability",
+           "result_of"]
 
+NAME = "localizability"
 REASON_FEW = "too few surfaces"
 _COLUMNS = ("loc_x", "loc_y", "loc_yaw", "degenerate_dir_deg")
 _MIN_SURFACE_POINTS = 3  # fewer normals than pose dimensions cannot fix a 2D pose
@@ -288,7 +291,7 @@ def localizability(
 class Localizability:
     """Detector plugin: geometric localizability of each scan (flags no beams, never masks)."""
 
-    name: ClassVar[str] = "localizability"
+    name: ClassVar[str] = NAME
     columns: ClassVar[tuple[str, ...]] = _COLUMNS
     masks = False
 
@@ -317,3 +320,14 @@ class Localizability:
                     "degenerate_dir_deg": res.degenerate_dir_deg},
             reason=REASON_FEW if res.n_normals < _MIN_SURFACE_POINTS else "",
         )
+
+
+def result_of(detection: Any) -> DetectorResult | None:
+    """The localizability result among a verdict's detector results (None: not computed)."""
+    return detection.get(NAME) if isinstance(detection, Mapping) else None
+
+
+def degrades(detection: Any) -> bool:
+    """True when the scan was scored and does not fix its pose (the gate option)."""
+    res = result_of(detection)
+    return res is not None and res.score < 1.0
