@@ -172,7 +172,8 @@ def test_report_from_bags_matches_experiment(tmp_path):
                  "--duration", "6", "--corridor-trials", "0", "--bags", "--quiet"]) == 0
     bags = sorted((exp / "bags").iterdir())
     assert [b.name for b in bags] == ["arena_glass_00"]
-    assert main(["report", str(bags[0]), "--world", "arena", "--out", str(rep), "--quiet"]) == 0
+    assert main(["report", str(bags[0]), "--world", "arena", "--out", str(rep), "--quiet",
+                 "--profile", "paper"]) == 0  # the experiment's profile
     # Simulated in memory or read back from the bag: the same verdicts, the same tiles.
     assert (exp / "scans.csv").read_bytes() == (rep / "scans.csv").read_bytes()
     a = json.loads((exp / "summary.json").read_text())

@@ -10,6 +10,7 @@ import yaml
 from sentinel_slam.cli import main
 from sentinel_slam.errors import ParameterError
 from sentinel_slam.params import (
+    DEFAULT_PROFILE,
     PROFILES,
     Params,
     dump_params,
@@ -62,18 +63,27 @@ def test_dump_types_survive_yaml():
 
 
 def test_partial_file_keeps_other_defaults():
+    # A file naming no profile starts from the shipping default.
     p = params_from_yaml(_yaml({"gate": {"pass_above": 0.7}}))
+    default = get_profile(DEFAULT_PROFILE)
+    assert p.profile == DEFAULT_PROFILE == "deployment"
     assert p.gate.pass_above == 0.7
-    assert dataclasses.replace(p.gate, pass_above=0.6) == Params().gate
-    assert p.geometric == Params().geometric
+    assert dataclasses.replace(p.gate, pass_above=0.6) == default.gate
+    assert p.geometric == default.geometric
+    # ... and one naming the paper profile from the paper's values
+    q = params_from_yaml(_yaml({"profile": "paper", "gate": {"pass_above": 0.7}}))
+    assert dataclasses.replace(q.gate, pass_above=0.6) == Params().gate
+    assert q.geometric == Params().geometric
 
 
 def test_empty_file_and_none_path_give_defaults(tmp_path):
     f = tmp_path / "empty.yaml"
     f.write_text("")
-    assert load_params(f) == Params()
-    assert load_params(None) == Params()
-    assert params_from_yaml(_yaml({})) == Params()
+    default = get_profile(DEFAULT_PROFILE)
+    assert load_params(f) == default
+    assert load_params(None) == default
+    assert params_from_yaml(_yaml({})) == default
+    assert default != Params()  # Params() is the paper profile, not the shipping default
 
 
 def test_integer_accepted_for_float():
@@ -189,8 +199,10 @@ def test_params_are_frozen_and_dicts_round_trip():
 def test_cli_dump(capsys):
     assert main(["params", "--dump"]) == 0
     out = capsys.readouterr().out
-    assert params_from_yaml(out) == get_profile("paper")
+    assert params_from_yaml(out) == get_profile(DEFAULT_PROFILE)
     assert "# " in out  # units and sources as comments
+    assert main(["params", "--dump", "--profile", "paper"]) == 0
+    assert params_from_yaml(capsys.readouterr().out) == get_profile("paper") == Params()
 
 
 def test_cli_dump_profile(capsys):

@@ -1,4 +1,4 @@
-"""Learn the environment-dependent constants from recordings the user declares clean (issue 8).
+"""Learn the environment-dependent constants from recordings the user declares clean.
 
 The paper set var_max = 2 m^2 and the gate thresholds in a 1.85 m x 2.45 m arena. In another
 environment the same scans score differently by geometry alone, so ``sentinel calibrate`` reads
@@ -15,12 +15,13 @@ target FA (the share of clean scans the gate may fail to pass):
    the paper's clean scans sat; the quantile keeps s > 0 for 1 - FA/2 of them.
 3. ``gate.pass_above`` t = the highest threshold for which the one-sided 95% Clopper-Pearson
    upper bound of P(R <= t) on the clean scores stays <= FA (the midpoint between the two
-   order statistics around the allowed count). The gate is as strict as the clean data allow,
-   and the target holds with 95% confidence for scans like the training ones. With
-   ``tighten=False`` (``--no-tighten``) t is capped at the base profile's pass_above: use it
-   when the clean recordings may not represent every place the robot will drive (a threshold
-   fitted to one building is too strict for a building with more open space, see
-   benchmarks/README.md).
+   order statistics around the allowed count), capped at the base profile's pass_above. The
+   cap is the default because a threshold fitted to one building's clean scores is too strict
+   for the next building (measured on the two real recordings: tightened on one building, the
+   other lost 3.6-12.4% of its clean scans; capped, 0-2%). The calibration may loosen the
+   gate where the clean data need it, never tighten it. With ``tighten=True``
+   (``--tighten``) t is not capped: the gate is as strict as the clean data allow, and the
+   target holds with 95% confidence for scans like the training ones, in that building only.
 4. ``gate.reject_below`` = min(t / 2, the same bound at FA / 10): the paper's ratio (0.3 / 0.6)
    unless clean scores reach that low.
 5. ``watchdog.timeout_periods`` = at least 10, the paper's 1 s timeout at its 10 Hz scan rate
@@ -33,7 +34,9 @@ and the gate is replayed frame by frame with the watchdog ticks where they fell.
 expected false-alarm rate is the share of clean scans the gate does not pass when the training
 bags are run through the engine with the learned file; with several bags it is also estimated
 leave-one-bag-out (learn on the others, measure on the one left out), which is what a new
-recording should expect.
+recording should expect. With bags from different buildings that is the cross-building
+rate; the report prints it next to the in-building (training) one. A calibrated file belongs to
+the building it was learned in.
 """
 
 from __future__ import annotations
@@ -294,9 +297,17 @@ class Calibration:
     training: dict[str, float] = field(default_factory=dict)
     held_out: dict[str, dict[str, float]] = field(default_factory=dict)
     base_share: dict[str, float] = field(default_factory=dict)
+    tightened: bool = False
     median_spacing_s: float = math.nan
     watchdog_ticks: int = 0
     warnings: list[str] = field(default_factory=list)
+
+    @property
+    def held_out_mean(self) -> float:
+        """Mean leave-one-bag-out share of clean scans not passed (NaN with one bag)."""
+        if not self.held_out:
+            return math.nan
+        return float(np.mean([v["total"] for v in self.held_out.values()]))
 
     def report(self) -> str:
         """The human-readable summary printed by ``sentinel calibrate``."""
@@ -315,7 +326,9 @@ class Calibration:
             f"the {100 * (1 - fa / 2):.1f}% quantile {self.dispersion_q:.4g}; base "
             f"{model_limit(g):g})",
             f"pass_above      {self.pass_above:.4f}  (95% upper bound of clean R <= it: "
-            f"{100 * self.pass_bound:.2f}%; base {self.base.gate.pass_above:g})",
+            f"{100 * self.pass_bound:.2f}%; base {self.base.gate.pass_above:g}; "
+            + ("learned freely, --tighten)" if self.tightened
+               else "never above the base without --tighten)"),
             f"reject_below    {self.reject_below:.4f}  (base {self.base.gate.reject_below:g})",
         ]
         if self.base_share:
@@ -332,9 +345,16 @@ class Calibration:
             )
         if self.held_out:
             parts = [f"{k} {100 * v['total']:.1f}%" for k, v in self.held_out.items()]
-            mean = float(np.mean([v["total"] for v in self.held_out.values()]))
-            lines.append(f"held out        {100 * mean:.1f}% mean, leave-one-bag-out: "
-                         + ", ".join(parts))
+            lines.append(
+                f"other building  {100 * self.held_out_mean:.1f}% of clean scans not passed, "
+                "mean leave-one-bag-out (learned on the other bags, measured on the one left "
+                "out; bags from different buildings make this the cross-building rate): "
+                + ", ".join(parts))
+        else:
+            lines.append("other building  not estimated from one bag: give bags from two or "
+                         "more buildings to see how the file transfers")
+        lines.append("note            this file belongs to the building it was learned in; "
+                     "elsewhere use the base profile or calibrate there")
         if math.isfinite(self.median_spacing_s):
             lines.append(
                 f"scan spacing    median {self.median_spacing_s:.3g} s; "
@@ -346,11 +366,13 @@ class Calibration:
     def to_yaml(self) -> str:
         """The parameter file: the learned profile with the report as a comment header."""
         head = "".join(f"# {line}\n" for line in self.report().splitlines())
-        return "# Learned by `sentinel calibrate` (issue 8).\n" + head + dump_params(self.params)
+        return ("# Learned by `sentinel calibrate`. This file belongs to the building it was "
+                "learned in:\n# use the base profile, or calibrate again, elsewhere.\n"
+                + head + dump_params(self.params))
 
 
 def _learn_params(
-    stats: Sequence[BagStats], base: Params, false_alarm: float, tighten: bool = True
+    stats: Sequence[BagStats], base: Params, false_alarm: float, tighten: bool = False
 ) -> tuple[Params, dict[str, float]]:
     g = base.geometric
     v = np.concatenate([s.validity[s.scan_rows() & s.usable] for s in stats])
@@ -394,9 +416,10 @@ def learn(
     base: Params,
     false_alarm: float = 0.05,
     *,
-    tighten: bool = True,
+    tighten: bool = False,
 ) -> Calibration:
-    """Learn the constants from the clean `stats` (see the module docstring)."""
+    """Learn the constants from the clean `stats` (see the module docstring; `tighten` lets
+    pass_above rise above the base profile's)."""
     if not 0.0 < false_alarm < 0.5:
         raise InputError(f"--false-alarm must be in (0, 0.5), got {false_alarm}")
     if not stats:
@@ -414,7 +437,7 @@ def learn(
         limit_key="var_max" if g.variance_model == "absolute" else "rel_var_max",
         pass_above=info["pass_above"], reject_below=info["reject_below"],
         pass_bound=info["pass_bound"], dispersion_median=info["q_med"],
-        dispersion_q=info["q_hi"], validity_q=info["v_q"],
+        dispersion_q=info["q_hi"], validity_q=info["v_q"], tightened=tighten,
     )
     cal.training = _pooled_share(stats, learned)
     cal.base_share = _pooled_share(stats, base)
@@ -463,7 +486,7 @@ def calibrate(
     base: Params,
     false_alarm: float = 0.05,
     *,
-    tighten: bool = True,
+    tighten: bool = False,
     lidar_only: bool = False,
     progress: bool | None = None,
     log: Log | None = None,

@@ -1,12 +1,12 @@
 """SENTINEL parameters: nested frozen dataclasses with the paper's defaults.
 
-Every number of SPEC §2 lives here, with its unit and where it comes from. One YAML file in
+Every number of the method lives here, with its unit and where it comes from. One YAML file in
 ROS 2 parameter-file form (``sentinel: {ros__parameters: {...}}``) serves the library, the CLI
 and a ROS 2 launch. Loading never clamps or "fixes" a value: an unknown key, a wrong type or an
 out-of-range value raises :class:`~sentinel_slam.errors.ParameterError` naming the key.
 
 A file may be partial: missing keys take the defaults of the profile the file names
-(``profile: paper`` if it names none).
+(the shipping default, ``deployment``, if it names none).
 """
 
 from __future__ import annotations
@@ -88,18 +88,22 @@ def _p(
 
 @dataclass(frozen=True)
 class TopicParams:
-    scan: str = _p("/scan", source="SPEC 4.1", doc="sensor_msgs/LaserScan input (best-effort)")
-    depth: str = _p("/camera/depth/image_rect_raw", source="SPEC 4.1",
+    scan: str = _p("/scan", source="LiDAR drivers' default topic",
+                   doc="sensor_msgs/LaserScan input (best-effort)")
+    depth: str = _p("/camera/depth/image_rect_raw", source="realsense-ros 4.54 and earlier",
                     doc="sensor_msgs/Image depth input; empty string = LiDAR-only")
-    camera_info: str = _p("/camera/depth/camera_info", source="SPEC 4.1")
-    odometry: str = _p("/odometry/filtered", source="SPEC 4.1")
-    tf: str = _p("/tf", source="SPEC 4.1")
-    tf_static: str = _p("/tf_static", source="SPEC 4.1")
-    scan_adapted: str = _p("/scan_adapted", source="SPEC 4.1")
-    r_geo: str = _p("/sentinel/r_geo", source="SPEC 4.1")
-    r_cross: str = _p("/sentinel/r_cross", source="SPEC 4.1")
-    reliability: str = _p("/sentinel/reliability", source="SPEC 4.1")
-    diagnostics: str = _p("/diagnostics", source="SPEC 4.1")
+    camera_info: str = _p("/camera/depth/camera_info", source="realsense-ros 4.54 and earlier",
+                        doc="sensor_msgs/CameraInfo of the depth image (intrinsics)")
+    odometry: str = _p("/odometry/filtered", source="robot_localization EKF output")
+    tf: str = _p("/tf", source="tf2 convention")
+    tf_static: str = _p("/tf_static", source="tf2 convention",
+                         doc="laser -> camera extrinsic")
+    scan_adapted: str = _p("/scan_adapted", source="the gated scan for SLAM",
+                            doc="remap slam_toolbox's scan topic here")
+    r_geo: str = _p("/sentinel/r_geo", doc="std_msgs/Float32 per scan")
+    r_cross: str = _p("/sentinel/r_cross", doc="std_msgs/Float32 per scan")
+    reliability: str = _p("/sentinel/reliability", doc="std_msgs/Float32 R per scan")
+    diagnostics: str = _p("/diagnostics", source="diagnostic_msgs convention")
     localizability: str = _p("/sentinel/localizability", source="fixed output name",
                              doc="std_msgs/Float32 per scored scan, in [0, 1] (1 = the scan "
                                  "fixes every direction of the pose); only with "
@@ -112,43 +116,53 @@ class GeometricParams:
                       doc="weight of the validity ratio v in R_geo")
     var_max: float = _p(2.0, "m^2", "paper eq. 2", lo=0.0, lo_open=True,
                         doc="range variance at which the variance score s reaches 0")
-    override_range_limits: bool = _p(False, source="SPEC 2.1",
+    override_range_limits: bool = _p(False, source="paper: validity from the message's limits",
                                      doc="use r_min/r_max below instead of the message's")
-    r_min: float = _p(0.0, "m", "SPEC 2.1", lo=0.0, doc="valid iff r_min < b (when overridden)")
-    r_max: float = _p(100.0, "m", "SPEC 2.1", lo=0.0, lo_open=True,
+    r_min: float = _p(0.0, "m", "sensor datasheet", lo=0.0,
+                      doc="valid iff r_min < b (when overridden)")
+    r_max: float = _p(100.0, "m", "sensor datasheet", lo=0.0, lo_open=True,
                       doc="valid iff b < r_max (when overridden)")
-    # Issue 8 (real buildings). The paper's values below leave SPEC 2.1 unchanged.
-    variance_model: str = _p("absolute", source="paper eq. 2 (absolute); issue 8",
+    # For real buildings; the paper's values below leave the paper's R_geo unchanged.
+    variance_model: str = _p("absolute",
+                             source="paper eq. 2 (absolute); log and relative are scale-free "
+                                    "for rooms larger than the paper's arena",
                              choices=("absolute", "log", "relative"),
                              doc="dispersion in s: absolute = var(b) [m^2] vs var_max; log = "
                                  "var(ln b), relative = var(b)/mean(b)^2, both vs rel_var_max")
-    rel_var_max: float = _p(3.2, "-", "issue 8: var_max x median var(ln b) / median var(b) "
-                            "of the clean paper arena", lo=0.0, lo_open=True,
-                            doc="dimensionless dispersion at which s reaches 0 (log, relative)")
-    validity_floor: float = _p(1.0, "-", "issue 8 (1 = paper)", lo=0.0, lo_open=True, hi=1.0,
+    rel_var_max: float = _p(3.2, "-", "the paper's var_max in the scan's own scale: var_max x "
+                            "median var(ln b) / median var(b) of the clean simulated arena",
+                            lo=0.0, lo_open=True,
+                            doc="dimensionless dispersion at which s reaches 0 (log, relative); "
+                                "today's simulator gives 2 x 0.397 / 0.261 = 3.05, 3.2 keeps 5 % "
+                                "of margin for buildings not seen")
+    validity_floor: float = _p(1.0, "-", "1 = paper; lower credits beams lost to open space",
+                               lo=0.0, lo_open=True, hi=1.0,
                                doc="validity term = min(1, v / validity_floor)")
 
 
 @dataclass(frozen=True)
 class CrossModalParams:
-    enabled: bool = _p(True, source="SPEC 2.2", doc="false = LiDAR-only mode (R = R_geo)")
+    enabled: bool = _p(True, source="paper 4.B", doc="false = LiDAR-only mode (R = R_geo)")
     rate_hz: float = _p(5.0, "Hz", "paper 4.B", lo=0.0, lo_open=True,
                         doc="maximum rate of R_cross updates")
-    depth_window: int = _p(3, "px", "SPEC 2.2", lo=1, doc="odd side of the median window")
+    depth_window: int = _p(3, "px", "median against depth speckle and holes", lo=1,
+                           doc="odd side of the median window")
     agree_threshold: float = _p(0.3, "m", "paper eq. 4", lo=0.0, lo_open=True)
     n_min: int = _p(10, "beams", "paper eq. 4", lo=0, doc="below this R_cross = 0")
-    min_z: float = _p(0.1, "m", "SPEC 2.2", lo=0.0, doc="points with z <= min_z not comparable")
-    sync_tolerance_s: float = _p(0.1, "s", "SPEC 2.2", lo=0.0,
+    min_z: float = _p(0.1, "m", "depth camera minimum range", lo=0.0,
+                       doc="points with z <= min_z not comparable")
+    sync_tolerance_s: float = _p(0.1, "s", "one scan period at 10 Hz", lo=0.0,
                                  doc="max |t_scan - t_depth| for pairing")
-    stale_s: float = _p(1.0, "s", "SPEC 2.2", lo=0.0, lo_open=True,
+    stale_s: float = _p(1.0, "s", "the paper's 1 s timeout", lo=0.0, lo_open=True,
                         doc="a held R_cross older than this counts as 0")
 
 
 @dataclass(frozen=True)
 class ExtrinsicParams:
-    source: str = _p("tf_static", source="SPEC 2.2", choices=("tf_static", "parameters"),
+    source: str = _p("tf_static", source="tf2: drivers publish the mount",
+                     choices=("tf_static", "parameters"),
                      doc="where T_cam<-laser comes from")
-    fallback_to_parameters: bool = _p(False, source="issue 4",
+    fallback_to_parameters: bool = _p(False, source="bags recorded without /tf_static",
                                       doc="use the values below when /tf_static lacks the chain")
     laser_frame: str = _p("", doc="empty = the scans' frame_id")
     camera_frame: str = _p("", doc="empty = the CameraInfo's frame_id")
@@ -166,9 +180,10 @@ class WatchdogParams:
     enabled: bool = _p(True, source="paper 4.B")
     timeout_s: float = _p(1.0, "s", "paper 4.B", lo=0.0, lo_open=True,
                           doc="no scan for this long -> R_geo = 0, reason timeout")
-    period_s: float = _p(0.0, "s", "SPEC 2.1", lo=0.0,
+    period_s: float = _p(0.0, "s", "the scans' own period", lo=0.0,
                          doc="watchdog emission period; 0 = scan_time, else median spacing")
-    timeout_periods: float = _p(0.0, "periods", "issue 8 (0 = paper)", lo=0.0,
+    timeout_periods: float = _p(0.0, "periods",
+                                "0 = paper; slow scanners and decimated logs need more", lo=0.0,
                                 doc="timeout = max(timeout_s, timeout_periods x nominal period)")
     max_gap_s: float = _p(3600.0, "s", "engineering: a longer silence is a clock jump", lo=0.0,
                           lo_open=True,
@@ -177,21 +192,21 @@ class WatchdogParams:
 
 @dataclass(frozen=True)
 class AdaptationParams:
-    """Online baseline of the scan dispersion (issue 8; off in the paper profile)."""
+    """Online baseline of the scan dispersion (off in the paper profile)."""
 
-    enabled: bool = _p(False, source="issue 8",
+    enabled: bool = _p(False, source="learns the building's normal dispersion on line",
                        doc="limit of s = max(configured limit, margin x learned baseline)")
-    warmup_s: float = _p(30.0, "s", "issue 8", lo=0.0,
+    warmup_s: float = _p(30.0, "s", "a few hundred scans at 10 Hz", lo=0.0,
                          doc="baseline = median dispersion of the accepted scans of warm-up")
-    tau_s: float = _p(0.0, "s", "issue 8", lo=0.0,
+    tau_s: float = _p(0.0, "s", "0 = frozen after warm-up", lo=0.0,
                       doc="after warm-up: time constant of a slow robust baseline; 0 = frozen")
-    margin: float = _p(8.0, "-", "issue 8: paper var_max / median clean arena variance",
+    margin: float = _p(8.0, "-", "paper var_max / median variance of the clean arena",
                        lo=0.0, lo_open=True, doc="learned limit = margin x baseline")
-    freeze_below_cross: float = _p(0.6, "-", "issue 8", lo=0.0, hi=1.0,
+    freeze_below_cross: float = _p(0.6, "-", "the gate's pass threshold", lo=0.0, hi=1.0,
                                    doc="no learning while a camera's R_cross is below this")
-    freeze_below_validity: float = _p(0.5, "-", "issue 8", lo=0.0, hi=1.0,
-                                      doc="no learning from scans with validity below this")
-    freeze_when_degraded: bool = _p(True, source="issue 8",
+    freeze_below_validity: float = _p(0.5, "-", "half the beams lost is not normal", lo=0.0,
+                                      hi=1.0, doc="no learning from scans with validity below this")
+    freeze_when_degraded: bool = _p(True, source="never learn a failure as normal",
                                     doc="after warm-up, learn only from scans the gate passed")
 
 
@@ -209,20 +224,22 @@ class GateParams:
                            doc="consecutive R < reject_below frames that enter REJECT")
     restore_after: int = _p(10, "frames", "paper 4.B", lo=1,
                             doc="consecutive R > pass_above frames that leave REJECT")
-    # Issue 8 (slow scanners): the same hysteresis as time constants. 0 = the counts above.
-    reject_after_s: float = _p(0.0, "s", "issue 8 (0 = paper): 5 frames at 10 Hz = 0.5 s", lo=0.0,
+    # Slow scanners: the same hysteresis as time constants. 0 = the counts above.
+    reject_after_s: float = _p(0.0, "s", "0 = paper; its 5 frames at 10 Hz = 0.5 s", lo=0.0,
                                doc="if > 0: reject_after = max(min_frames, frames of the nominal "
                                    "scan period spanning this time)")
-    restore_after_s: float = _p(0.0, "s", "issue 8 (0 = paper): 10 frames at 10 Hz = 1.0 s",
+    restore_after_s: float = _p(0.0, "s", "0 = paper; its 10 frames at 10 Hz = 1.0 s",
                                 lo=0.0, doc="if > 0: restore_after likewise")
-    min_frames: int = _p(2, "frames", "issue 8: one frame alone never moves the gate", lo=1,
+    min_frames: int = _p(2, "frames", "one frame alone never moves the gate", lo=1,
                          doc="floor of the counts derived from seconds")
-    noise_sigma: float = _p(0.05, "m", "SPEC 2.4", lo=0.0,
+    noise_sigma: float = _p(0.05, "m", "paper 4.B", lo=0.0,
                             doc="std of the Gaussian noise added in DEGRADED")
     seed: int = _p(0, "-", doc="seed of the degradation noise generator")
-    reject_output: str = _p("inf", source="SPEC 2.4", choices=("inf", "nan", "drop"),
+    reject_output: str = _p("inf", source="REP 117: +inf = no return",
+                            choices=("inf", "nan", "drop"),
                             doc="what REJECT publishes")
-    mode: str = _p("scan", source="SPEC 2.4 (scan); issue 9 (mask)", choices=("scan", "mask"),
+    mode: str = _p("scan", source="paper (scan); mask keeps the good beams",
+                   choices=("scan", "mask"),
                    doc="scan = the paper's whole-scan outputs; mask = PASS and DEGRADED publish "
                        "the scan with only the beams of the detection mask set to +inf "
                        "(needs detection.enabled); REJECT as in scan")
@@ -230,24 +247,25 @@ class GateParams:
 
 @dataclass(frozen=True)
 class SectorParams:
-    """Sector score (issue 9): the scan cut into equal angular sectors, scored one by one."""
+    """Sector score: the scan cut into equal angular sectors, scored one by one."""
 
-    enabled: bool = _p(True, source="issue 9")
-    sectors: int = _p(36, "sectors", "issue 9: 10 deg for a 360 deg scan", lo=1,
+    enabled: bool = _p(True, source="where in the scan the failure is")
+    sectors: int = _p(36, "sectors", "10 deg for a 360 deg scan", lo=1,
                       doc="equal angular sectors (by beam index)")
-    statistic: str = _p("consistency", source="issue 9", choices=("consistency", "geometric"),
+    statistic: str = _p("consistency", source="robust to room size",
+                        choices=("consistency", "geometric"),
                         doc="consistency = share of beams valid and within n_sigma of their "
                             "local median; geometric = the paper's R_geo formula per sector")
-    window: int = _p(2, "beams", "issue 9", lo=1,
+    window: int = _p(2, "beams", "smallest robust median (5 beams)", lo=1,
                      doc="half width of the local median (2 = 5 beams)")
 
 
 @dataclass(frozen=True)
 class BeamCrossParams:
-    """Per-beam cross-modal agreement (issue 9): the R_cross comparison kept per beam."""
+    """Per-beam cross-modal agreement: the R_cross comparison kept per beam."""
 
-    enabled: bool = _p(True, source="issue 9")
-    hold_s: float = _p(0.25, "s", "issue 9: 2.5 scan periods at 10 Hz (depth used at 5 Hz)",
+    enabled: bool = _p(True, source="paper eq. 4, kept per beam")
+    hold_s: float = _p(0.25, "s", "2.5 scan periods at 10 Hz (depth used at 5 Hz)",
                        lo=0.0, lo_open=True,
                        doc="the last per-beam comparison applies to later scans for this long "
                            "(shifted by the yaw change when poses are fed)")
@@ -255,43 +273,47 @@ class BeamCrossParams:
 
 @dataclass(frozen=True)
 class MapConsistencyParams:
-    """Measured vs expected ranges in a reference map at the pose estimate (issue 9)."""
+    """Measured vs expected ranges in a reference map at the pose estimate."""
 
-    enabled: bool = _p(True, source="issue 9", doc="used only when a reference map is set")
-    pose_sigma_xy_m: float = _p(0.02, "m", "[E] localisation in a mapped room (AMCL / "
+    enabled: bool = _p(True, source="a mapped building",
+                       doc="used only when a reference map is set")
+    pose_sigma_xy_m: float = _p(0.02, "m", "estimate: localisation in a mapped room (AMCL / "
                                 "slam_toolbox localisation: 1-3 cm)", lo=0.0, lo_open=True,
                                 doc="pose-estimate uncertainty: prior of the refinement")
-    pose_sigma_yaw_rad: float = _p(0.0175, "rad", "[E] 1 deg, as above", lo=0.0, lo_open=True)
-    map_sigma_m: float = _p(0.01, "m", "[E] wall placement error of a 5 cm-cell map plus what "
-                            "the pose refinement leaves", lo=0.0,
+    pose_sigma_yaw_rad: float = _p(0.0175, "rad", "estimate: 1 deg, as above", lo=0.0, lo_open=True)
+    map_sigma_m: float = _p(0.01, "m", "estimate: wall placement error of a 5 cm-cell map plus "
+                            "what the pose refinement leaves", lo=0.0,
                             doc="added to the range noise in the residual tolerance")
-    refine: bool = _p(True, source="issue 9",
+    refine: bool = _p(True, source="localisers leave cm-level pose error",
                       doc="refine the pose on the map (robust point-to-line Gauss-Newton, "
                           "warm-started from the previous scan's correction)")
-    max_iterations: int = _p(3, "-", "issue 9", lo=1,
+    max_iterations: int = _p(3, "-", "converges in 2-3 steps from a close pose", lo=1,
                              doc="Gauss-Newton steps per scan (stops early when converged)")
-    neighbourhood_beams: int = _p(2, "beams", "issue 9: residual yaw and occlusion edges",
+    neighbourhood_beams: int = _p(2, "beams", "residual yaw and occlusion edges",
                                   lo=0, doc="a beam may match the map surface of a neighbour "
                                             "within this many beams")
-    pose_stale_s: float = _p(0.5, "s", "issue 9", lo=0.0, lo_open=True,
+    pose_stale_s: float = _p(0.5, "s", "5 scan periods at 10 Hz", lo=0.0, lo_open=True,
                              doc="no map scores when the latest pose is older than this")
 
 
 @dataclass(frozen=True)
 class GhostParams:
-    """Mirror ghosts and see-through returns (issue 9): a return behind a known wall."""
+    """Mirror ghosts and see-through returns: a return behind a known wall."""
 
-    enabled: bool = _p(True, source="issue 9", doc="needs a reference map (its walls are known)")
+    enabled: bool = _p(True, source="mirror ghosts lie behind the mirror",
+                       doc="needs a reference map (its walls are known)")
 
 
 @dataclass(frozen=True)
 class MaskParams:
-    """Which per-beam detectors set a beam unreliable (issue 9); any one suffices."""
+    """Which per-beam detectors set a beam unreliable; any one suffices."""
 
-    use_cross: bool = _p(True, source="issue 9", doc="the camera contradicts the beam")
-    use_map: bool = _p(True, source="issue 9", doc="the beam is inconsistent with the map")
-    use_ghost: bool = _p(True, source="issue 9", doc="the return lies behind a known wall")
-    use_local: bool = _p(False, source="issue 9",
+    use_cross: bool = _p(True, source="the camera sees what the laser misses",
+                         doc="the camera contradicts the beam")
+    use_map: bool = _p(True, source="a known building", doc="the beam is inconsistent with the map")
+    use_ghost: bool = _p(True, source="no return lies behind a wall",
+                         doc="the return lies behind a known wall")
+    use_local: bool = _p(False, source="noisy surfaces",
                          doc="the beam is off its local median (the sector statistic); off by "
                              "default: noisy surfaces make whole neighbourhoods disagree")
 
@@ -395,15 +417,15 @@ class FlickerParams:
 
 @dataclass(frozen=True)
 class DetectionParams:
-    """In-scan detection (issue 9): where in the scan the failure is. Off in the paper."""
+    """In-scan detection: where in the scan the failure is. Off in the paper."""
 
-    enabled: bool = _p(False, source="issue 9 (false = paper)",
+    enabled: bool = _p(False, source="false = paper (whole-scan score only)",
                        doc="compute the sector, per-beam cross, map and ghost scores and the mask")
-    range_sigma_m: float = _p(0.01, "m", "RPLidar A2 (mvsim model) [notes/sensors.md]",
+    range_sigma_m: float = _p(0.01, "m", "RPLidar A2 (1 cm, as the mvsim simulator models it)",
                               lo=0.0, lo_open=True, doc="range noise floor of a diffuse surface")
     range_sigma_rel: float = _p(0.01, "-", "RPLidar datasheets: < 1 % of range",
                                 lo=0.0, doc="range noise = max(floor, rel x range)")
-    n_sigma: float = _p(3.0, "-", "issue 9: 3 sigma", lo=0.0, lo_open=True,
+    n_sigma: float = _p(3.0, "-", "3 sigma", lo=0.0, lo_open=True,
                         doc="a residual beyond n_sigma x its noise is a detection")
     min_error_m: float = _p(0.05, "m", "slam_toolbox's default map resolution (one cell)",
                             lo=0.0, doc="a beam is flagged only when its error also exceeds "
@@ -482,14 +504,16 @@ class Params:
 
 
 def _deployment() -> Params:
-    """Real buildings (issue 8): the paper's method with its arena-bound constants made
-    scale-free; every value not set here is the paper's. See README "Real buildings".
+    """Real buildings: the paper's method with its arena-bound constants made
+    scale-free; every value not set here is the paper's. The shipping default.
 
     - s uses var(ln b), which does not change when a room of the same shape is bigger, with
       rel_var_max = var_max x median var(ln b) / median var(b) over the clean simulated paper
-      arena = 2.0 x 0.390 / 0.246 = 3.17 (benchmarks/bench_real_buildings.py --derive): the
-      paper's var_max expressed in the scan's own scale, so the paper's clean arena keeps the
-      paper's median s.
+      arena = 2.0 x 0.390 / 0.246 = 3.17 when the profile was made, 2.0 x 0.397 / 0.261 = 3.05
+      with today's simulator (benchmarks/bench_real_buildings.py --derive): the paper's var_max
+      expressed in the scan's own scale, so the paper's clean arena keeps the paper's median s.
+      3.2 stays: 5 % above today's value, the larger limit is the safer side for buildings
+      nobody has measured (every scan's s is a little higher, so fewer clean scans fail).
     - watchdog timeout = max(1 s, 10 nominal periods): the paper's 1 s at its 10 Hz LiDAR,
       identical there, and no dropout between every pair of scans of a 3 s recording.
     - gate hysteresis as the paper's time constants, 0.5 s to reject and 1.0 s to restore (its
@@ -505,7 +529,7 @@ def _deployment() -> Params:
 
 
 PROFILES: dict[str, Params] = {"paper": Params(), "deployment": _deployment()}
-DEFAULT_PROFILE = "paper"
+DEFAULT_PROFILE = "deployment"
 
 
 def get_profile(name: str) -> Params:
@@ -540,11 +564,6 @@ def _hints(cls: type) -> dict[str, Any]:
         _hints_cache[cls] = typing.get_type_hints(cls)
     return _hints_cache[cls]
 
-
-def _type_name(t: Any) -> str:
-    return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}.get(
-        t, str(t)
-    )
 
 
 def _coerce(key: str, value: Any, hint: Any, meta: Any) -> Any:
@@ -744,7 +763,12 @@ def _dump_lines(obj: Any, indent: int) -> list[str]:
             lines.extend(_dump_lines(v, indent + 2))
             continue
         meta = f.metadata
-        notes = [x for x in (meta.get("unit") and f"[{meta['unit']}]", meta.get("source"),
+        source = meta.get("source")
+        if source and f.default is not dataclasses.MISSING and v != f.default:
+            # The source explains the field's default (the paper profile's value); say so when
+            # this file differs from it.
+            source = f"paper {_fmt(f.default)}: {source}"
+        notes = [x for x in (meta.get("unit") and f"[{meta['unit']}]", source,
                              meta.get("doc")) if x]
         comment = ("  # " + "; ".join(notes)) if notes else ""
         lines.append(f"{pad}{f.name}: {_fmt(v)}{comment}")

@@ -80,7 +80,7 @@ def test_learn_applies_the_stated_rules():
     st = _building(3000, rng)
     base = get_profile("deployment")
     fa = 0.05
-    cal = learn([st], base, fa)
+    cal = learn([st], base, fa, tighten=True)
     g = cal.params.geometric
     assert g.validity_floor == pytest.approx(np.quantile(st.validity, fa / 2))
     q = st.dispersion
@@ -110,13 +110,30 @@ def test_learn_on_a_paper_base_sets_var_max():
     assert cal.training["total"] <= 0.05
 
 
-def test_no_tighten_caps_pass_above_at_the_base():
+def test_pass_above_capped_at_the_base_unless_tighten():
     rng = np.random.default_rng(3)
     st = _building(2000, rng)
     base = get_profile("deployment")
-    assert learn([st], base, 0.05).params.gate.pass_above > base.gate.pass_above
-    loose = learn([st], base, 0.05, tighten=False)
-    assert loose.params.gate.pass_above == base.gate.pass_above
+    tight = learn([st], base, 0.05, tighten=True)
+    assert tight.params.gate.pass_above > base.gate.pass_above
+    assert tight.tightened
+    default = learn([st], base, 0.05)
+    assert default.params.gate.pass_above == base.gate.pass_above
+    assert not default.tightened
+    assert "without --tighten" in default.report()
+    assert "--tighten" in tight.report()
+
+
+def test_default_may_loosen_the_gate():
+    # A building whose clean scans mostly score below the base's 0.6: the cap only stops
+    # tightening, the threshold still comes down to meet the target.
+    rng = np.random.default_rng(9)
+    v = np.clip(rng.normal(0.45, 0.05, 2000), 0.05, 1.0)
+    st = _stats(v, rng.lognormal(np.log(0.5), 0.3, 2000))
+    base = get_profile("deployment").with_values({"adaptation.margin": 1.0})
+    cal = learn([st], base, 0.05)
+    assert cal.params.gate.pass_above <= base.gate.pass_above
+    assert np.mean(scores(st, cal.params) <= cal.params.gate.pass_above) <= 0.05
 
 
 def test_held_out_estimate_with_two_bags():
@@ -124,11 +141,25 @@ def test_held_out_estimate_with_two_bags():
     a = _building(800, rng, "a")
     b_v = np.clip(1.0 - rng.exponential(0.08, 800), 0.5, 1.0)  # more open space: fewer returns
     b = _stats(b_v, rng.lognormal(np.log(0.5), 0.35, 800), name="b")
-    cal = learn([a, b], get_profile("deployment"), 0.05)
+    cal = learn([a, b], get_profile("deployment"), 0.05, tighten=True)
     assert set(cal.held_out) == {"a", "b"}
-    # learned on `a` alone, `b` loses more scans than the target: the estimate says so
+    # tightened on `a` alone, `b` loses more scans than the target: the estimate says so
     assert cal.held_out["b"]["total"] > 0.05
-    assert "held out" in cal.report()
+    assert cal.held_out_mean == pytest.approx(np.mean([x["total"]
+                                                       for x in cal.held_out.values()]))
+    assert "other building" in cal.report()
+    # the default (never tighter than the base) transfers better
+    default = learn([a, b], get_profile("deployment"), 0.05)
+    assert default.held_out["b"]["total"] < cal.held_out["b"]["total"]
+
+
+def test_one_bag_says_the_transfer_is_not_estimated():
+    rng = np.random.default_rng(10)
+    cal = learn([_building(400, rng)], get_profile("deployment"), 0.05)
+    assert not cal.held_out
+    assert math.isnan(cal.held_out_mean)
+    assert "not estimated from one bag" in cal.report()
+    assert "belongs to the building" in cal.report()
 
 
 def test_dropouts_count_as_held_scans():
@@ -187,6 +218,7 @@ def test_written_file_loads_back_and_is_atomic(tmp_path):
     write_calibration(cal, out)
     text = out.read_text()
     assert text.startswith("# Learned by `sentinel calibrate`")
+    assert "belongs to the building it was learned in" in text.splitlines()[0]
     loaded = load_params(out)
     assert loaded == cal.params
     assert params_from_yaml(text).profile_label == "deployment+calibrated"

@@ -83,11 +83,44 @@ def test_calibrated_on_first_half_holds_on_second_half(building):
     base = get_profile("deployment")
     stats = collect([path], base, lidar_only=True, progress=False)[0]
     first, _rest = stats.split(0.5)
-    cal = learn([first], base, 0.05)
+    cal = learn([first], base, 0.05, tighten=True)
     stamps = [v.stamp_ns for v in _run(path, base)["scans"]]
     m = _run(path, cal.params, after_ns=stamps[len(stamps) // 2])
     assert m["score"] <= 0.05
     assert cal.params.gate.pass_above > base.gate.pass_above  # and it is stricter than before
+
+
+def test_leave_one_building_out():
+    """Calibrated on one building, measured through the engine on the other: the default
+    (gate never stricter than the base) transfers; tightening fits the first building only."""
+    paths = {name: _bag(name) for name in ("intel-lab", "aces3")}
+    base = get_profile("deployment")
+    stats = {n: collect([p], base, lidar_only=True, progress=False)[0] for n, p in paths.items()}
+    for held, path in paths.items():
+        (train,) = [s for n, s in stats.items() if n != held]
+        default = _run(path, learn([train], base, 0.05).params)
+        tight = _run(path, learn([train], base, 0.05, tighten=True).params)
+        untouched = _run(path, base)
+        # measured: 0.0% (Intel) and 2.0% (ACES), the untouched profile's own rates
+        assert default["total"] <= 0.05, held
+        assert default["total"] <= untouched["total"] + 0.01, held
+        # measured: 12.4% (Intel, from ACES) and 3.6% (ACES, from Intel)
+        assert tight["total"] > default["total"], held
+    # both at once: the report's cross-building estimate is the leave-one-out of the above
+    both = learn(list(stats.values()), base, 0.05)
+    assert set(both.held_out) == {"intel-lab", "aces3"}
+    assert both.held_out_mean <= 0.05
+
+
+def test_cli_calibrate_two_buildings_reports_cross_building(tmp_path, capsys):
+    out = tmp_path / "params.yaml"
+    assert main(["calibrate", str(_bag("intel-lab")), str(_bag("aces3")), "--out", str(out),
+                 "--no-progress", "--lidar-only"]) == 0
+    err = capsys.readouterr().err
+    assert "expected " in err
+    assert "other building " in err
+    assert "belongs to the building" in err
+    assert load_params(out).gate.pass_above == get_profile("deployment").gate.pass_above
 
 
 def test_cli_calibrate_writes_a_loadable_file(tmp_path, capsys):

@@ -9,7 +9,7 @@ import pytest
 
 from sentinel_slam.core import Engine, score_batch
 from sentinel_slam.errors import InputError
-from sentinel_slam.params import Params
+from sentinel_slam.params import DEFAULT_PROFILE, Params, get_profile
 from sentinel_slam.types import VerdictKind
 
 from .conftest import make_scan
@@ -75,7 +75,7 @@ def test_array_input_matches_scans():
     res = score_batch(ranges, stamps_ns=stamps, range_min=0.15, range_max=12.0, scan_time=0.1)
     scans = [make_scan(ranges[i], stamp_ns=int(stamps[i]), range_min=0.15, range_max=12.0,
                        scan_time=0.1) for i in range(50)]
-    ref = _engine_verdicts(scans, Params())
+    ref = _engine_verdicts(scans, get_profile(DEFAULT_PROFILE))  # score_batch's default
     assert len(res) == len(ref)
     for f in FIELDS:
         got = getattr(res, f)

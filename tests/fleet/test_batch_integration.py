@@ -62,7 +62,7 @@ def reference(fleet, tmp_path_factory):
         if name == "r3__corrupt":
             continue
         rc = main(["score", str(path), "--out", str(ref / name), "--csv", str(ref / f"{name}.csv"),
-                   "--quiet", "--no-progress"])
+                   "--quiet", "--no-progress", "--profile", "paper"])  # = Params() below
         assert rc == 0
     return ref
 

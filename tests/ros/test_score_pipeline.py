@@ -13,7 +13,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from sentinel_slam.core import Engine
-from sentinel_slam.params import get_profile
+from sentinel_slam.params import DEFAULT_PROFILE, get_profile
 from sentinel_slam.records import CsvSink
 from sentinel_slam.ros import messages as m
 from sentinel_slam.ros.scoring import MODE_CROSS, MODE_LIDAR, score_bag
@@ -79,7 +79,8 @@ def test_bag_path_identical_to_in_memory(tmp_path, storage):
                                odometry_hz=50, gap=(45, 1.6))
     write_entries(tmp_path / "in", entries, storage)
     got = []
-    res = score_bag(tmp_path / "in", None, csv_path=tmp_path / "v.csv", on_verdict=got.append)
+    res = score_bag(tmp_path / "in", None, get_profile("paper"), csv_path=tmp_path / "v.csv",
+                    on_verdict=got.append)
     ref = in_memory(entries)
     assert_same_verdicts(got, ref)
     assert (tmp_path / "v.csv").read_text() == csv_text(ref)  # same R to the last bit
@@ -215,7 +216,8 @@ def test_known_validity_and_variance_give_formula_r_geo(tmp_path, cli):
         entries.append(Entry("/scan", m.MSGTYPES["scan"], scan.stamp_ns, m.scan_to_msg(scan),
                              scan))
     write_entries(tmp_path / "in", entries, "sqlite3")
-    code, _, err = cli("score", tmp_path / "in", "--csv", tmp_path / "v.csv", "--no-progress")
+    code, _, err = cli("score", tmp_path / "in", "--csv", tmp_path / "v.csv", "--no-progress",
+                       "--profile", "paper")  # the paper's formula below
     assert code == 0, err
     rows = read_csv(tmp_path / "v.csv")
     assert len(rows) == len(cases)
@@ -363,7 +365,7 @@ def test_summary_and_result(tmp_path, cli):
     assert code == 0, err
     assert len(err.strip().splitlines()) <= 12
     for text in ("scans    25 on /scan", "timeout verdicts", "pass ", "degraded ", "reject ",
-                 "R        min", "mean", "mode     cross-modal", "profile paper",
+                 "R        min", "mean", "mode     cross-modal", f"profile {DEFAULT_PROFILE}",
                  "extrinsic from tf_static", "(sqlite3,"):
         assert text in err
     res = score_bag(bag.path, None)
@@ -424,7 +426,7 @@ def test_ros1_bag_scores_like_ros2(tmp_path):
 def test_no_output_bag_and_lidar_only_constant_scene(tmp_path):
     bag = make_bag(tmp_path / "in", "mcap", n_scans=15, depth=False)
     got = []
-    res = score_bag(bag.path, None, on_verdict=got.append)
+    res = score_bag(bag.path, None, get_profile("paper"), on_verdict=got.append)
     assert res.out is None
     assert res.messages_out == 0
     assert res.mode == MODE_LIDAR

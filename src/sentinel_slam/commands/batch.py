@@ -14,7 +14,7 @@ import sys
 import threading
 
 from ..errors import InputError
-from ..params import load_params
+from .options import add_params_options, params_from_args
 
 EXIT_SOME_FAILED = 1
 
@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="bag directories, .mcap/.db3 files, globs (quote them: 'fleet/**/*.mcap') "
                    "or directories searched for bags")
     p.add_argument("--out", required=True, metavar="DIR", help="batch output directory")
-    p.add_argument("--params", metavar="FILE", help="parameter file (as for sentinel score)")
+    add_params_options(p, presets=True)
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default=None,
                    help="storage of the adapted bags (default: that of each input)")
     p.add_argument("--lidar-only", action="store_true",
@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
-    params = load_params(args.params)
+    params = params_from_args(args)
     if args.pose_topic and not args.world:
         raise InputError("--pose-topic needs --world")
     result = run_batch(
@@ -104,6 +104,10 @@ def run(args: argparse.Namespace) -> int:
         f"summary in {args.out}/fleet.md",
         file=sys.stderr,
     )
+    for bag in result.summary.get("bags", {}).values():
+        if bag.get("diagnosis"):
+            print(f"sentinel batch: warning: {bag['name']}: " + "; ".join(bag["diagnosis"]),
+                  file=sys.stderr)
     failed = result.all_failed
     if failed:
         for name, err in failed:

@@ -1,5 +1,5 @@
 """`sentinel calibrate BAG... --out params.yaml`: learn the environment's constants from clean
-recordings (issue 8)."""
+recordings of one building."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ import argparse
 import sys
 
 from ..errors import InputError
-from ..params import PROFILES, get_profile, load_params
+from .options import add_params_options, params_from_args
 
+# The base whose scale-free variance term transfers between rooms of different size.
 CALIBRATION_BASE = "deployment"
 
 
@@ -21,7 +22,12 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
             "dropouts you care about) and learn the environment-dependent constants: the "
             "validity floor, the variance limit and the gate's pass / reject thresholds as "
             "quantiles of the clean score distribution for a stated false-alarm target. "
-            "Prints what was learned and the expected false-alarm rate; writes a parameter file."
+            "Prints what was learned and the expected false-alarm rate, in the recordings' "
+            "building and (with bags from two or more buildings, leave-one-bag-out) in another; "
+            "writes a parameter file. A calibrated file belongs to the building it was learned "
+            "in: elsewhere use the base profile or calibrate there. By default the gate is "
+            "never made stricter than the base profile's (a threshold fitted to one building "
+            "fails clean scans of the next); --tighten lifts that cap."
         ),
     )
     p.add_argument("bags", metavar="BAG", nargs="+", help="clean bag(s) (directory, .mcap, .db3)")
@@ -30,18 +36,16 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         "--false-alarm", type=float, default=0.05, metavar="FA",
         help="target share of clean scans the gate may fail to pass (default 0.05)",
     )
-    base = p.add_mutually_exclusive_group()
-    base.add_argument(
-        "--profile", default=None,
-        help=f"base profile ({', '.join(sorted(PROFILES))}; default {CALIBRATION_BASE}: its "
-             "scale-free variance term transfers between rooms of different size)",
-    )
-    base.add_argument("--params", metavar="FILE", help="base parameter file instead of a profile")
+    add_params_options(p, default_profile=CALIBRATION_BASE, presets=True,
+                       why_default="its scale-free variance term transfers between rooms of "
+                       "different size")
     p.add_argument(
-        "--no-tighten", action="store_true",
-        help="never make the gate stricter than the base profile (pass_above capped at the "
-             "base's): for recordings that may not represent everywhere the robot drives",
+        "--tighten", action="store_true",
+        help="let pass_above rise above the base profile's to meet the target exactly on these "
+             "recordings (only when they cover everywhere the robot drives in this building)",
     )
+    # The old opt-out, now the default; accepted so existing scripts keep working.
+    p.add_argument("--no-tighten", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--lidar-only", action="store_true", help="ignore the depth camera (R = R_geo)")
     p.add_argument("--force", action="store_true", help="replace an existing FILE")
     g = p.add_mutually_exclusive_group()
@@ -60,13 +64,14 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 < fa < 0.5:
         raise InputError(f"--false-alarm must be in (0, 0.5), got {fa}")
     check_output(args.out, args.force)  # refuse before the (slow) scoring, not after
-    base = load_params(args.params) if args.params else get_profile(args.profile or
-                                                                     CALIBRATION_BASE)
+    if args.tighten and args.no_tighten:
+        raise InputError("--tighten and --no-tighten contradict each other")
+    base = params_from_args(args)
 
     def log(msg: str) -> None:
         print(f"sentinel: {msg}", file=sys.stderr)
 
-    cal = calibrate(args.bags, base, fa, tighten=not args.no_tighten,
+    cal = calibrate(args.bags, base, fa, tighten=args.tighten,
                     lidar_only=args.lidar_only, progress=args.progress, log=log)
     path = write_calibration(cal, args.out, force=args.force)
     print(cal.report(), file=sys.stderr)

@@ -7,6 +7,11 @@ import sys
 import time
 
 from ..errors import InputError
+from .options import add_params_options, params_from_args
+
+# The evaluation runs the paper's simulated arena, so it scores with the paper's parameters
+# unless told otherwise, like `sentinel experiment`.
+EVALUATE_PROFILE = "paper"
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -31,7 +36,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="seconds per run (default: the world's, 60 s)")
     p.add_argument("--streams", default=",".join(DEFAULT_STREAMS), metavar="LIST",
                    help=f"input streams to compare (registered: {', '.join(STREAMS)})")
-    p.add_argument("--params", metavar="FILE", help="parameter file (default: the paper profile)")
+    add_params_options(p, default_profile=EVALUATE_PROFILE,
+                       why_default="the paper's arena runs, whatever the shipping default")
     p.add_argument("--jobs", type=int, default=None, metavar="J",
                    help="worker processes (default: all cores); results do not depend on it")
     p.add_argument("--force", action="store_true", help="replace an existing DIR")
@@ -48,14 +54,13 @@ def run(args: argparse.Namespace) -> int:
     from ..evaluation.run import EvaluationConfig, EvaluationResult, plan, run_tasks
     from ..evaluation.streams import resolve_streams
     from ..evaluation.summary import summarise
-    from ..params import load_params
 
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
     conditions = tuple(c.strip() for c in args.conditions.split(",") if c.strip())
     config = EvaluationConfig(conditions=conditions, trials=args.trials, seed=args.seed,
                               duration_s=args.duration, streams=resolve_streams(args.streams))
-    params = load_params(args.params)
+    params = params_from_args(args)
     tasks = plan(config, params)  # validates before touching the output
     check_output(args.out, args.force)
     t0 = time.perf_counter()

@@ -8,6 +8,7 @@ import sys
 import time
 
 from ..errors import InputError
+from .options import add_params_options, params_from_args
 
 # The paper's experiment runs the paper's parameters unless told otherwise, whatever the
 # shipping default: it reproduces the paper.
@@ -42,11 +43,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--depth-model", default=None, metavar="MODEL",
                    help="how the depth camera sees mirror and foil: 'paper' (correctly, the "
                    "paper's claim) or 'literature' (ghosts and holes); default: the world's")
-    base = p.add_mutually_exclusive_group()
-    base.add_argument("--profile", default=None, metavar="NAME",
-                      help=f"parameter profile (default {EXPERIMENT_PROFILE}: the paper's "
-                      "experiment, whatever the shipping default)")
-    base.add_argument("--params", metavar="FILE", help="parameter file instead of a profile")
+    add_params_options(p, default_profile=EXPERIMENT_PROFILE,
+                       why_default="the paper's experiment, whatever the shipping default")
     p.add_argument("--compare-profiles", default="paper,deployment", metavar="LIST",
                    help="profiles also scored on the same simulated scans and shown side by "
                    "side in the report (those equal to the run's parameters are skipped; "
@@ -77,7 +75,6 @@ def run(args: argparse.Namespace) -> int:
 
     from ..atomic import atomic_dir, check_output
     from ..experiment import ExperimentConfig, analyse, cpu_count, plan, run_tasks, write_outputs
-    from ..params import get_profile, load_params
 
     conditions = tuple(c.strip() for c in args.conditions.split(",") if c.strip())
     compare = tuple(c.strip() for c in args.compare_profiles.split(",") if c.strip())
@@ -93,10 +90,7 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
-    if args.params:
-        params = load_params(args.params)
-    else:
-        params = get_profile(args.profile or EXPERIMENT_PROFILE)
+    params = params_from_args(args)
     plan(config, params)  # validate before touching the output
     check_output(args.out, args.force)
     t0 = time.perf_counter()

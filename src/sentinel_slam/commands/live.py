@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from ..errors import InputError
+from .options import add_params_options, params_from_args
 
 
 def _index(text: str) -> int | str:
@@ -37,7 +38,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         description="Subscribe to /scan, the depth camera and /tf_static; publish /scan_adapted, "
         "the scores and /diagnostics. Speaks ROS 2's DDS conventions without a ROS install.",
     )
-    p.add_argument("--params", metavar="FILE", help="ROS 2 parameter file (default: paper profile)")
+    add_params_options(p, presets=True)
     p.add_argument("--loopback", action="store_true",
                    help="talk only to nodes on this machine (interface lo, no multicast)")
     p.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds")
@@ -54,8 +55,6 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..params import load_params
-
     if args.write_dds_config:
         from ..ros.dds_config import write_dds_config
 
@@ -68,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
               f"  export RMW_IMPLEMENTATION=rmw_cyclonedds_cpp\n"
               f"  export CYCLONEDDS_URI=file://{path}", file=sys.stderr)
         return 0
-    params = load_params(args.params)
+    params = params_from_args(args)
     if args.rclpy:
         from ..ros.rclpy_node import run as run_rclpy
 

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
+from .options import add_params_options, params_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -24,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--world", required=True, metavar="FILE",
                    help="world YAML with the tiles (or the name of a built-in world)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("--params", metavar="FILE", help="parameter file (default profile if absent)")
+    add_params_options(p, presets=True)
     p.add_argument("--pose-topic", action="append", metavar="TOPIC",
                    help="nav_msgs/Odometry topic giving the robot's position (repeatable, first "
                    "present wins; default /ground_truth/odom then /odometry/filtered)")
@@ -65,9 +66,9 @@ def run(args: argparse.Namespace) -> int:
     from ..analysis.summary import write_json, write_pertile_csv
     from ..analysis.tiles import TileMap
     from ..atomic import atomic_dir, check_output
-    from ..params import dump_params, load_params
+    from ..params import dump_params
 
-    params = load_params(args.params)
+    params = params_from_args(args)
     origin = _origin(args.origin)
     specs = parse_bag_args(args.bags)
     world = _world(args.world)

@@ -1,4 +1,4 @@
-"""`sentinel score IN --out OUT`: offline gating of a recorded bag (SPEC 4.3)."""
+"""`sentinel score IN --out OUT`: offline gating of a recorded bag."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from ..errors import InputError
-from ..params import load_params
+from .options import add_params_options, params_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -21,8 +21,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument("bag", metavar="IN", help="input bag (directory, .mcap, .db3 or .bag)")
     p.add_argument("--out", metavar="OUT", help="output bag directory")
-    p.add_argument("--params", metavar="FILE", help="parameter file (default: the default profile)")
-    p.add_argument("--csv", metavar="FILE", help="per-scan CSV (SPEC 4.3 columns)")
+    add_params_options(p, presets=True)
+    p.add_argument("--csv", metavar="FILE",
+                   help="per-scan CSV (one row per verdict: stamp, scores, gate, reason)")
     p.add_argument(
         "--storage", choices=("mcap", "sqlite3"), default=None,
         help="storage of OUT (default: that of IN; mcap for ROS 1 input)",
@@ -43,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.out is None and args.csv is None:
         raise InputError("nothing to write: give --out OUT and/or --csv FILE")
-    params = load_params(args.params)
+    params = params_from_args(args)
 
     def log(msg: str) -> None:
         print(f"sentinel: {msg}", file=sys.stderr)

@@ -15,7 +15,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         "simulate",
         help="simulate one run of a world and write it as a ROS 2 bag",
         description="Simulate one run (material-aware LiDAR, 2.5D depth camera, wheel odometry, "
-                    "IMU, EKF) and write it as a ROS 2 bag with the SPEC 4.1 topics plus "
+                    "IMU, EKF) and write it as a ROS 2 bag with the LiDAR, depth, camera_info, "
+                    "odometry and TF topics plus "
                     "/ground_truth/odom, /wheel/odometry and /imu/data.",
     )
     src = p.add_mutually_exclusive_group()

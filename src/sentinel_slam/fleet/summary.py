@@ -48,6 +48,7 @@ def collect(jobs: Sequence[BagJob]) -> list[dict[str, Any]]:
                 # Written by a version whose shares pooled scans and ticks: recount.
                 stats = bag_stats_from_csv(out / CSV)
             rec.update(stats)
+            rec["diagnosis"] = list((manifest.get("score") or {}).get("diagnosis") or ())
         elif error is not None and error.get("config_hash") == job.config_hash:
             rec["status"] = "failed"
             rec["error"] = str(error.get("error", ""))
@@ -200,6 +201,11 @@ def render_markdown(doc: dict[str, Any], figures: Sequence[str] = ()) -> str:
         lines += ["## Failed bags", "", "| bag | robot | error |", "|---|---|---|"]
         lines += [f"| {x['bag']} | {x['robot']} | {x['error'].replace('|', '/')} |"
                   for x in doc["failed"]]
+        lines.append("")
+    warned = [b for b in doc["bags"].values() if b.get("diagnosis")]
+    if warned:
+        lines += ["## Bags mostly not passed", ""]
+        lines += [f"- {b['name']}: " + "; ".join(b["diagnosis"]) for b in warned]
         lines.append("")
     lines += [
         "## Robots",

@@ -48,6 +48,7 @@ from ..core import Engine
 from ..core.cross_modal import camera_problem
 from ..core.detectors.localizability import result_of
 from ..core.fusion import REASON_NO_DEPTH
+from ..diagnose import Diagnoser
 from ..errors import BagError, ConfigError, InputError
 from ..outpaths import check_paths
 from ..params import DEFAULT_PROFILE, Params, get_profile
@@ -135,6 +136,8 @@ class ScoreResult:
     bag_duration_s: float = 0.0
     wall_s: float = 0.0
     notes: list[str] = field(default_factory=list)
+    # Why most scans were not passed, when they were not (see sentinel_slam.diagnose).
+    diagnosis: tuple[str, ...] = ()
 
     @property
     def verdicts(self) -> int:
@@ -209,6 +212,8 @@ class ScoreResult:
             outs.append(f"{self.csv}")
         if outs:
             lines.append("wrote    " + "; ".join(outs))
+        lines.extend(("warning  " if i == 0 else "cause    ") + line
+                     for i, line in enumerate(self.diagnosis))
         rt = self.realtime_factor
         lines.append(
             f"time     {self.wall_s:.2f} s wall"
@@ -601,12 +606,28 @@ def score_bag(
             sink = None
             if csv is not None:
                 sink = CsvSink(stack.enter_context(atomic_file(csv, force)))
-            _run(bag, params, setup, writer, sink, res, on_verdict, say, progress)
+            diag = Diagnoser(params)
+            _run(bag, params, setup, writer, sink, res, _also(diag.add, on_verdict), say,
+                 progress)
+            res.diagnosis = diag.result().lines
             if writer is not None:
                 res.messages_out = writer.messages_written
             # Leaving the stack closes the writer, then renames OUT / CSV into place.
     res.wall_s = time.perf_counter() - t0
     return res
+
+
+def _also(
+    first: Callable[[Verdict], None], then: Callable[[Verdict], None] | None
+) -> Callable[[Verdict], None]:
+    if then is None:
+        return first
+
+    def both(v: Verdict) -> None:
+        first(v)
+        then(v)
+
+    return both
 
 
 def _run(
