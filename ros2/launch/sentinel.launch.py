@@ -1,7 +1,11 @@
 """Start SENTINEL between the LiDAR driver and slam_toolbox.
 
-    ros2 launch sentinel_slam_ros sentinel.launch.py [params_file:=...] [slam:=true|false]
-        [slam_params_file:=...] [use_sim_time:=false]
+    ros2 launch sentinel_slam_ros sentinel.launch.py [preset:=NAME | params_file:=...]
+        [slam:=true|false] [slam_params_file:=...] [use_sim_time:=false]
+
+preset:=NAME starts SENTINEL with a robot preset shipped in the sentinel_slam Python package
+(`sentinel params --presets` lists them, e.g. rplidar_a2m12_d435i or turtlebot4); it takes
+precedence over params_file. Without either, config/params.yaml (the shipping default profile).
 
 SENTINEL reads /scan (best effort: works with ydlidar_ros2_driver and sllidar_ros2), the depth
 camera and /tf_static, and publishes /scan_adapted; slam_toolbox is started with its scan topic
@@ -12,26 +16,37 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
 
-def generate_launch_description():
-    share = get_package_share_directory("sentinel_slam_ros")
-    params_file = LaunchConfiguration("params_file")
-    slam = LaunchConfiguration("slam")
-    slam_params_file = LaunchConfiguration("slam_params_file")
-    use_sim_time = LaunchConfiguration("use_sim_time")
+def _sentinel_node(context):
+    preset = LaunchConfiguration("preset").perform(context)
+    if preset:
+        # The presets ship with the Python package; an unknown name fails the launch with the
+        # list of known ones.
+        from sentinel_slam.presets import preset_path
 
-    sentinel = Node(
+        params = preset_path(preset)
+    else:
+        params = LaunchConfiguration("params_file").perform(context)
+    return [Node(
         package="sentinel_slam_ros",
         executable="sentinel",
         name="sentinel",  # the node name the parameter file is keyed by
         output="screen",
-        parameters=[params_file, {"use_sim_time": use_sim_time}],
-    )
+        parameters=[params, {"use_sim_time": LaunchConfiguration("use_sim_time")}],
+    )]
+
+
+def generate_launch_description():
+    share = get_package_share_directory("sentinel_slam_ros")
+    slam = LaunchConfiguration("slam")
+    slam_params_file = LaunchConfiguration("slam_params_file")
+    use_sim_time = LaunchConfiguration("use_sim_time")
+
     slam_params = [{"scan_topic": "/scan_adapted", "use_sim_time": use_sim_time}]
     slam_toolbox = Node(
         package="slam_toolbox",
@@ -54,6 +69,9 @@ def generate_launch_description():
                                                 slam_params_file, "' == ''"])),
     )
     return LaunchDescription([
+        DeclareLaunchArgument("preset", default_value="",
+                              description="robot preset (sentinel params --presets); "
+                              "overrides params_file"),
         DeclareLaunchArgument("params_file",
                               default_value=os.path.join(share, "config", "params.yaml"),
                               description="SENTINEL parameter file (sentinel params --dump)"),
@@ -62,7 +80,7 @@ def generate_launch_description():
         DeclareLaunchArgument("slam_params_file", default_value="",
                               description="slam_toolbox parameter file (default: its defaults)"),
         DeclareLaunchArgument("use_sim_time", default_value="false"),
-        sentinel,
+        OpaqueFunction(function=_sentinel_node),
         slam_toolbox,
         slam_toolbox_defaults,
     ])

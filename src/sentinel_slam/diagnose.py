@@ -202,10 +202,12 @@ class Diagnoser:
                     "(rotation or offset), depth in the wrong unit, or clocks out of step; glass "
                     "and mirrors do this only where they are")
         if key == "hysteresis":
+            after = (f"after {self.ticks} timeout verdicts" if self.ticks
+                     else "in REJECT after a run of low scores")
             return (f"{self._share(key)} of them passed on their own score but the gate was "
-                    f"still held after {self.ticks} timeout verdicts: give the gate's hysteresis "
-                    "in seconds (as the deployment profile does), or raise "
-                    "watchdog.timeout_periods for a slow or decimated recording")
+                    f"still held {after}: the gate needs gate.restore_after good frames to leave "
+                    "REJECT; give its hysteresis in seconds (as the deployment profile does), or "
+                    "raise watchdog.timeout_periods for a slow or decimated recording")
         if key == "malformed":
             reason, _n = self.reasons.most_common(1)[0] if self.reasons else ("", 0)
             return (f"{self._share(key)} of them could not be interpreted"

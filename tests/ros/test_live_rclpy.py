@@ -58,9 +58,9 @@ ROS2 = Path(__file__).resolve().parents[2] / "ros2"
 def test_colcon_package_files_are_consistent():
     import xml.etree.ElementTree as ET
 
-    from sentinel_slam.params import load_params
+    from sentinel_slam.params import DEFAULT_PROFILE, load_params
 
-    assert load_params(ROS2 / "config" / "params.yaml").profile == "paper"
+    assert load_params(ROS2 / "config" / "params.yaml").profile == DEFAULT_PROFILE
     pkg = ET.parse(ROS2 / "package.xml").getroot()
     assert pkg.findtext("name") == "sentinel_slam_ros"
     assert pkg.find("export/build_type").text == "ament_python"
