@@ -1,4 +1,4 @@
-"""Real buildings (issue 8): share of clean scans the gate does not pass, per profile and building.
+"""Real buildings: share of clean scans the gate does not pass, per profile and building.
 
     .venv/bin/python benchmarks/bench_real_buildings.py [--data DIR] [--false-alarm 0.05]
 
@@ -8,16 +8,17 @@ number is measured by running the bag through the engine (``score_bag``), never 
 
 Rows per building:
 
-- ``paper``: SPEC 2 exactly.
+- ``paper``: the paper's method exactly.
 - ``deployment``: the deployment profile, nothing learned from this building.
 - ``deployment, hysteresis in frames``: the same with the gate's 5 / 10 frames instead of the
   paper's time constants 0.5 s / 1.0 s (the profile before the gate took seconds).
 - ``deployment + online adaptation``: the same with ``adaptation.enabled`` (warm-up baseline).
-- ``calibrated on <other>``: ``sentinel calibrate`` (base deployment) on the other building.
-- ``calibrated on 1st half``: calibrated on the first half of this recording (by time),
-  measured on the second half only.
-- ``calibrated on <other> --no-tighten``: the same, pass_above capped at the base's.
-- ``paper, calibrated on <other>``: the same with the paper profile as the base.
+- ``calibrated on <other>``: ``sentinel calibrate`` (base deployment, its default: pass_above
+  never above the base's) on the other building: leave one building out.
+- ``calibrated on <other> --tighten``: the same with pass_above learned freely.
+- ``calibrated on 1st half --tighten``: calibrated (freely) on the first half of this
+  recording (by time), measured on the second half only.
+- ``paper, calibrated on <other> --tighten``: the same with the paper profile as the base.
 
 ``--derive`` also prints the derivation of the deployment profile's rel_var_max from the clean
 simulated arena (needs the simulator): var_max x median var(ln b) / median var(b).
@@ -102,11 +103,11 @@ def main() -> int:
     rows = []
     for b, path in bags.items():
         other = next(o for o in bags if o != b)
-        cal_other = learn([stats[other]["deployment"]], deploy, fa)
-        cal_other_paper = learn([stats[other]["paper"]], paper, fa)
+        cal_other = learn([stats[other]["deployment"]], deploy, fa, tighten=True)
+        cal_other_paper = learn([stats[other]["paper"]], paper, fa, tighten=True)
         first, _rest = stats[b]["deployment"].split(0.5)
-        cal_half = learn([first], deploy, fa)
-        cal_other_loose = learn([stats[other]["deployment"]], deploy, fa, tighten=False)
+        cal_half = learn([first], deploy, fa, tighten=True)
+        cal_other_default = learn([stats[other]["deployment"]], deploy, fa)
         cut = first_half_cut_ns(path)
         cases = [
             ("paper", paper, None),
@@ -117,10 +118,10 @@ def main() -> int:
              None),
             ("deployment + online adaptation (warm-up 30 s)",
              deploy.with_values({"adaptation.enabled": True}), None),
-            (f"deployment, calibrated on {other}", cal_other.params, None),
-            ("deployment, calibrated on 1st half -> 2nd half", cal_half.params, cut),
-            (f"deployment, calibrated on {other} --no-tighten", cal_other_loose.params, None),
-            (f"paper, calibrated on {other}", cal_other_paper.params, None),
+            (f"deployment, calibrated on {other} (default)", cal_other_default.params, None),
+            (f"deployment, calibrated on {other} --tighten", cal_other.params, None),
+            ("deployment, calibrated on 1st half -> 2nd half --tighten", cal_half.params, cut),
+            (f"paper, calibrated on {other} --tighten", cal_other_paper.params, None),
         ]
         for name, params, after in cases:
             m = measure(path, params, after)

@@ -101,6 +101,13 @@ sentinel:
         use_map: true  # a known building; the beam is inconsistent with the map
         use_ghost: true  # no return lies behind a wall; the return lies behind a known wall
         use_local: false  # noisy surfaces; the beam is off its local median (the sector statistic); off by default: noisy surfaces make whole neighbourhoods disagree
+      localizability:
+        enabled: false  # false = paper; score how well each scan constrains x, y and yaw for scan matching
+        tolerance_m: 0.05  # [m]; slam_toolbox's default map resolution (one cell); a direction is fixed when the pose std along it implied by the scan and the range noise is at most this (yaw: metres of arc at the scan's RMS range)
+        normal_span_m: 0.2  # [m]; [E] resolves a 0.25 m door jamb; a 1 cm-noise fit over 0.2 m gives a normal to a few degrees; length of the surface patch each normal is fitted over
+        min_normal_points: 4  # [beams]; [E] two more than a line's two unknowns; returns a patch needs to give a normal
+        false_alarm: 0.01  # [-]; [E] 1 % of degenerate scans; share of degenerate scans that normal noise may make look constrained (sets the per-normal significance bound)
+        degrade: false  # false: a degenerate scan is not wrong; a scan that does not fix its pose is at most DEGRADED, so the robot leans on odometry; needs enabled
     live:
       domain_id: 0  # ROS_DOMAIN_ID
       status_period_s: 5.0  # [s]; period of the one-line status on stderr

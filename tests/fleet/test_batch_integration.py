@@ -265,7 +265,8 @@ def _stop_after(proc: subprocess.Popen, out: Path, manifests: int, sig: int) -> 
 def test_stopped_and_killed_batch_rerun_finishes_the_rest(fleet, reference, tmp_path):
     _, bags = fleet
     out = tmp_path / "out"
-    args = [str(bags[n]) for n in KILL_SET]
+    # the reference's profile, named
+    args = [str(bags[n]) for n in KILL_SET] + ["--profile", "paper"]
     # SIGTERM (a scheduler's time limit): a clean stop.
     proc = _sentinel("batch", *args, "--out", str(out), "--workers", "1", "--no-progress",
                      start_new_session=True)

@@ -1,7 +1,8 @@
-"""Parameter profiles beyond the paper's (issue 8) and tools to compare them.
+"""Tools to compare parameter profiles on the simulated paper arena.
 
 The profiles themselves are registered in :data:`sentinel_slam.params.PROFILES` (``paper`` =
-SPEC 2 exactly; ``deployment`` = real buildings); this package holds what compares them.
+the paper's method exactly; ``deployment`` = real buildings, the shipping default); this
+package holds what compares them.
 """
 
 from .compare import (
