@@ -108,6 +108,30 @@ sentinel:
         min_normal_points: 4  # [beams]; [E] two more than a line's two unknowns; returns a patch needs to give a normal
         false_alarm: 0.01  # [-]; [E] 1 % of degenerate scans; share of degenerate scans that normal noise may make look constrained (sets the per-normal significance bound)
         degrade: false  # false: a degenerate scan is not wrong; a scan that does not fix its pose is at most DEGRADED, so the robot leans on odometry; needs enabled
+      evidence:
+        enabled: false  # map-less detection is opt-in until its false-alarm targets hold on real recordings; run the evidence-grid detector
+        masks: true  # a beam through a surface seen from elsewhere is not to be mapped; its flags join the per-beam mask
+        cell_m: 0.05  # [m]; slam_toolbox's default map resolution (one cell); grid cell size
+        size_m: 24.0  # [m]; [E] twice the RPLidar A2's 12 m range: bounded memory; side of the square odom-frame window held in memory
+        window_s: 10.0  # [s]; [E] EKF drift ~1 cm per 10 s in simulation, well under a cell, so older evidence is dropped before drift matters; evidence older than this is forgotten
+        direction_bins: 36  # [bins]; [E] 10 deg: glass returns within ~4 deg of normal fill most of one bin, so its returns outweigh its pass-throughs there; viewing-direction bins per cell
+        min_hits: 2  # [returns]; [E] one stray return is not a surface; returns from one direction bin that make a cell a surface
+        hit_share: 0.3  # [-]; [E] a pane measured ~0.5 in the 10 deg bins straddling its normal (returns within ~4 deg, pass-throughs beyond); a phantom from folds seen now and then stays lower; returns / (returns + pass-throughs) of a surface bin
+        margin_m: 0.1  # [m]; two cells: the endpoint's own cell and noise / drift; crossings this close before the endpoint are ignored
+        max_range_m: 8.0  # [m]; [E] beyond ~8 m a 0.5 deg heading error moves a point more than a cell; crossings beyond this range are not tested
+        free_cells: 2  # [cells]; [E] 10 cm: a beam grazing the wall it ends on stays in that wall's cells; free cells a flagged beam must pass behind the crossed surface
+        min_passes: 3  # [beams]; [E] a pane is seen through from several directions; oblique pass-throughs that make a hit cell probable glass
+      mirror:
+        enabled: false  # map-less detection is opt-in until its false-alarm targets hold on real recordings; run the mirror-symmetry detector
+        masks: true  # a folded return draws a phantom room behind the mirror; its flags join the per-beam mask
+        match_m: 0.1  # [m]; [E] two cells: the reflected point's cell or its neighbour (normal known to ~2 deg); the mirrored endpoint must land this close to a seen surface
+      flicker:
+        enabled: false  # map-less detection is opt-in until its false-alarm targets hold on real recordings; run the flicker detector
+        masks: true  # a range off the surface every other view agrees on; its flags join the per-beam mask
+        window_s: 1.0  # [s]; [E] 10 scans at 10 Hz; odometry drift over 1 s is mm; earlier scans compared with this one
+        min_views: 4  # [scans]; [E] a median needs a few views to outvote one flicker; earlier returns along the bearing needed to judge a beam
+        agree_share: 0.6  # [-]; [E] most views agree: not an occlusion edge; share of views within tolerance of their median needed for a consensus
+        neighbour_beams: 1  # [beams]; [E] one beam either side: sweep and pose jitter; views are pooled over this many beams either side
     live:
       domain_id: 0  # ROS_DOMAIN_ID
       status_period_s: 5.0  # [s]; period of the one-line status on stderr
