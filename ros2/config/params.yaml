@@ -136,3 +136,6 @@ sentinel:
       domain_id: 0  # ROS_DOMAIN_ID
       status_period_s: 5.0  # [s]; period of the one-line status on stderr
       no_publisher_after_s: 5.0  # [s]; warn when no /scan publisher matched after this
+      max_message_bytes: 16777216  # [B]; received messages larger than this are dropped before decoding; the largest input it must admit is a 1280x720 32FC1 depth image (3.7 MB)
+      max_beams: 20000  # scans with more beams are dropped; 360-degree 2D LiDARs give 360-3200 beams per revolution (a 32 kHz sensor at 5 Hz: 6400)
+      max_image_pixels: 2073600  # depth images with more pixels (width x height) are dropped; a RealSense D435i gives at most 1280x720
