@@ -18,6 +18,7 @@ sentinel:
       r_cross: "/sentinel/r_cross"  # std_msgs/Float32 per scan
       reliability: "/sentinel/reliability"  # std_msgs/Float32 R per scan
       diagnostics: "/diagnostics"  # diagnostic_msgs convention
+      localizability: "/sentinel/localizability"  # fixed output name; std_msgs/Float32 per scored scan, in [0, 1] (1 = the scan fixes every direction of the pose); only with detection.localizability.enabled
     geometric:
       alpha: 0.6  # [-]; paper eq. 3; weight of the validity ratio v in R_geo
       var_max: 2.0  # [m^2]; paper eq. 2; range variance at which the variance score s reaches 0
