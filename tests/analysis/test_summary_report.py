@@ -184,3 +184,29 @@ def test_small_reflective_drop_is_not_noise_band():
     row = {r["short"]: r for r in check_claims(summary)}["reflective 40–50 % noise tiles"]
     assert row["verdict"] == "not reproduced"
     assert "T2, T10 outside the failure zone" in row["evidence"]
+
+
+def test_report_opens_with_a_generated_summary():
+    _, _, summary = _paper_as_data()
+    summary["claims"] = check_claims(summary)
+    text = render_report(summary)
+    head = text[text.index("## Summary"):text.index("## Per-tile R_geo")]
+    bullets = [x for x in head.splitlines() if x.startswith("- ")]
+    assert len(bullets) == 5
+    rows = summary["claims"]
+    n_ok = sum(r["verdict"] == "reproduced" for r in rows)
+    assert bullets[0].startswith(f"- **{n_ok} of {len(rows)} claims reproduced**")
+    # every claim is named in the line of its verdict
+    for r in rows:
+        line = {"reproduced": bullets[1], "not reproduced": bullets[2],
+                "not evaluated": bullets[2]}[r["verdict"]]
+        assert r["short"] in line, r["short"]
+    assert "50 of 50 tiles" in bullets[3]
+    assert "(pass > 0.90, reject < 0.55" in bullets[4]
+    assert "(pass > 0.6, reject < 0.3" in bullets[4]
+    assert "differ on purpose" in bullets[4]
+    # the numbers drive it: a summary with no glass run says so
+    summary2 = dict(summary, claims=None, separation=None)
+    summary2["conditions"] = {"clean": summary["conditions"]["clean"]}
+    head2 = render_report(summary2)
+    assert "separation (clean Min / glass Min) not computable" in head2
