@@ -65,8 +65,8 @@ def main() -> int:
 
     def families(tbl, outputs, repeat):
         doc = {}
-        for q in fams:
-            cols = {k: np.concatenate([o.info["sweep"][q.profile_label][k] for o in outputs]
+        for i, q in enumerate(fams):
+            cols = {k: np.concatenate([o.info["sweep"][i][k] for o in outputs]
                                       * repeat) for k in ("q", "n_valid", "counts")}
             rows = sens.rows_from_experiment(tbl, cols, q, own_run=q == params)
             doc[q.profile_label] = (q, rows, {})

@@ -132,7 +132,8 @@ def test_report_has_the_comparison(runs):
      (["--params", "/nonexistent/params.yaml"], "params.yaml"),
      (["--depth-preset", "nope"], "unknown depth preset 'nope'"),
      (["--depth-model", "nope"], "--depth-model"),
-     (["--detection-trials", "-1"], "--detection-trials")],
+     (["--detection-trials", "-1"], "--detection-trials"),
+     (["--real-data", "/nonexistent/recordings"], "real-data folder not found")],
 )
 def test_bad_input_exit_2(tmp_path, capsys, extra, needle):
     out = tmp_path / "out"
@@ -236,3 +237,24 @@ def test_detection_runs_on_the_first_detection_trials():
     every = plan(ExperimentConfig(conditions=("clean",), trials=4, corridor_trials=0,
                                   detection_trials=None), params)
     assert all(t.detection for t in every)
+
+
+def test_sensitivity_section(runs):
+    out, _ = runs
+    s = json.loads((out / "summary.json").read_text())
+    sens = s["sensitivity"]
+    assert set(sens["families"]) == {"paper", "deployment"}
+    paper = sens["families"]["paper"]
+    # the closed form reproduces the engine's R_geo and R at the profile's own point
+    assert paper["checks"]["sim_r_geo_max_abs_diff"] <= 1e-12
+    assert paper["checks"]["sim_r_max_abs_diff"] <= 1e-12
+    assert sens["families"]["deployment"]["checks"]["sim_r_geo_max_abs_diff"] <= 1e-12
+    ax = paper["axes"]
+    assert len(paper["separation"]) == len(ax["alpha"])
+    # 8 s runs never reach the failure zone: no AUROC to compute, none made up
+    assert paper["auroc"] == {}
+    assert sens.get("real_note") or sens["families"]["paper"]["false_alarm"]
+    text = (out / "report.md").read_text()
+    assert "## Sensitivity of the hand-set weights and thresholds" in text
+    assert "figures/sensitivity.png" in text
+    assert (out / "figures" / "sensitivity.png").stat().st_size > 10_000

@@ -559,16 +559,16 @@ def sensitivity_of(arena: Sequence[RunOutput], params: Params, real_data: str | 
     from .profiles import profile_labels
 
     table = concat_tables([o.table for o in arena])
-    compared = {q.profile_label: k for k, q in enumerate(arena[0].task.compare)}
     labels = profile_labels(arena[0].task.sweep)
     real_paths = sens.real_recordings(real_data) if real_data else {}
     families = {}
-    for label, q in zip(labels, arena[0].task.sweep, strict=True):
-        cols = {key: np.concatenate([o.info["sweep"][q.profile_label][key] for o in arena])
+    compare = arena[0].task.compare
+    for i, (label, q) in enumerate(zip(labels, arena[0].task.sweep, strict=True)):
+        cols = {key: np.concatenate([o.info["sweep"][i][key] for o in arena])
                 for key in ("q", "n_valid", "counts")}
         ref = None
-        if q != params and q.profile_label in compared:
-            k = compared[q.profile_label]
+        if q != params and q in compare:
+            k = compare.index(q)
             ref = np.full(len(table), np.nan)
             ref[~table.watchdog] = np.concatenate([o.compare_r_geo[k] for o in arena])
         rows = sens.rows_from_experiment(table, cols, q, engine_r_geo=ref, own_run=q == params)

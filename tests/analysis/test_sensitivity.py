@@ -69,7 +69,7 @@ def _table_and_rows(world, run, family):
     x[np.flatnonzero(scan)], y[np.flatnonzero(scan)] = xy[:, 0], xy[:, 1]
     tiles = tilemap_of(world).assign(x, y)
     table = VerdictTable.from_verdicts(verdicts, "glass", 0, tiles)
-    cols = sens.sim_columns(verdicts, [family])[family.profile_label]
+    cols = sens.sim_columns(verdicts, [family])[0]
     return table, sens.rows_from_experiment(table, cols, family)
 
 

@@ -188,9 +188,9 @@ _PROBLEMS = (REASON_EMPTY, REASON_RANGES, REASON_ANGLE_MIN, REASON_INCREMENT, RE
              REASON_INTENSITIES)
 
 
-def sim_columns(verdicts: Sequence[Any], families: Sequence[Params]) -> dict[str, Any]:
-    """What the sweep needs from one run beyond its verdict table, per family (by profile
-    label): the dispersion q and valid-beam count per verdict row, and the gate counts in
+def sim_columns(verdicts: Sequence[Any], families: Sequence[Params]) -> list[dict[str, Any]]:
+    """What the sweep needs from one run beyond its verdict table, per family (in the order of
+    `families`): the dispersion q and valid-beam count per verdict row, and the gate counts in
     force. The absolute model's q is the verdicts' own variance; another model costs one
     vectorised pass over the scans."""
     scans = [v.scan if v.kind is VerdictKind.SCAN else None for v in verdicts]
@@ -198,7 +198,7 @@ def sim_columns(verdicts: Sequence[Any], families: Sequence[Params]) -> dict[str
     nv = np.array([v.n_valid if sc is not None else 0 for v, sc in zip(verdicts, scans,
                                                                       strict=True)],
                   dtype=np.int64)
-    out: dict[str, Any] = {}
+    out: list[dict[str, Any]] = []
     by_model: dict[str, np.ndarray] = {
         "absolute": np.where(is_scan, [v.variance for v in verdicts], np.inf)}
     scan_list = [sc for sc in scans if sc is not None]
@@ -208,8 +208,7 @@ def sim_columns(verdicts: Sequence[Any], families: Sequence[Params]) -> dict[str
             q = np.full(len(scans), np.inf)
             q[is_scan] = scan_dispersion(scan_list, model, params)[0]
             by_model[model] = np.where(np.isnan(q), np.inf, q)
-        out[params.profile_label] = {"q": by_model[model], "n_valid": nv,
-                                     "counts": gate_counts(scans, params)}
+        out.append({"q": by_model[model], "n_valid": nv, "counts": gate_counts(scans, params)})
     return out
 
 
@@ -257,7 +256,7 @@ def rows_from_bag(path: str | Path, params: Params, label: str) -> SweepRows:
 
     verdicts: list = []
     score_bag(path, None, params, lidar_only=True, on_verdict=verdicts.append, progress=False)
-    cols = sim_columns(verdicts, [params])[params.profile_label]
+    cols = sim_columns(verdicts, [params])[0]
     n = len(verdicts)
     is_scan = np.array([v.kind is VerdictKind.SCAN for v in verdicts], dtype=bool)
     reason = np.array([v.reason for v in verdicts], dtype=str)
