@@ -120,24 +120,31 @@ def run_detectors(contexts, params: Params, n_beams: int | None = None
 
 @dataclass(frozen=True, eq=False)
 class MaplessRun:
-    """One run's map-less detection outcome (see the module docstring)."""
+    """One run's map-less detection outcome (see the module docstring).
+
+    `counts[det]` = (tp, fp, fn) over returned beams; `materials[(det, material)]` = (tp, fp,
+    fn) over the returned beams whose first surface is of that failure material;
+    `causes[(det, cause)]` = (caught, total); `positive` marks scans whose failure-surface
+    share (wrong beams first met on a failure material / beams) reaches SCAN_SHARE."""
 
     world: str
     condition: str
     trial: int
-    counts: dict[str, tuple[int, int, int]]           # detector -> (tp, fp, fn)
-    causes: dict[tuple[str, str], tuple[int, int]]    # (detector, cause) -> (caught, total)
+    counts: dict[str, tuple[int, int, int]]
+    materials: dict[tuple[str, str], tuple[int, int, int]]
+    causes: dict[tuple[str, str], tuple[int, int]]
     flagged_share: np.ndarray                         # (n_scans,) union flags / beams
-    positive: np.ndarray                              # (n_scans,) scan is corrupted
-    first_detection_s: list[float]                    # per onset of a corrupted stretch
+    positive: np.ndarray                              # (n_scans,)
+    first_detection_s: list[float]                    # per onset of a failure stretch
     beams: dict[str, int]
     cost_s: np.ndarray
+    flags: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     info: dict[str, Any] = field(default_factory=dict)
 
 
 def _onsets(positive: np.ndarray, quiet: int) -> list[int]:
-    """Scan indices where a corrupted stretch starts after at least `quiet` clean scans (the
-    run's first scan counts as an onset when it is already corrupted)."""
+    """Scan indices where a positive stretch starts after at least `quiet` negative scans
+    (the run's first scan counts as an onset when it is already positive)."""
     out, calm = [], quiet
     for i, p in enumerate(positive.tolist()):
         if p and calm >= quiet:
@@ -146,31 +153,58 @@ def _onsets(positive: np.ndarray, quiet: int) -> list[int]:
     return out
 
 
+def _surface_materials(run) -> tuple[np.ndarray, list[str]]:
+    """(n_scans, n_beams) index into the returned list of failure materials of each beam's
+    first surface (-1: none or not a failure material)."""
+    walls = run.world.walls
+    fail = run.world.failure_wall_mask()
+    names = sorted({w.material for w, f in zip(walls, fail, strict=True) if f})
+    lut = np.array([names.index(w.material) if f else -1
+                    for w, f in zip(walls, fail, strict=True)] + [-1], dtype=np.int64)
+    surf = run.beam_surfaces.astype(np.int64)
+    return lut[np.where(surf >= 0, surf, len(walls))], names
+
+
 def score_run(run, params: Params, *, world: str = "", labels: BeamLabels | None = None,
-              quiet_s: float = 2.0, horizon_s: float = 10.0) -> MaplessRun:
-    """Run the map-less detectors over `run` and compare with its labels."""
-    p = mapless_params(params) if not any(
-        getattr(params.detection, k).enabled for k in MAPLESS) else params
+              quiet_s: float = 2.0, horizon_s: float = 10.0, keep_flags: bool = False
+              ) -> MaplessRun:
+    """Run the map-less detectors over `run` and compare with its labels.
+
+    The scan-level positive is the failure-surface share, not detection.py's all-causes
+    share: at building scale a painted wall 10 m away returns with ~5 cm noise, so by the
+    all-causes rule almost every scan of the office is "corrupted" whether a failure surface
+    is in view or not. Time to first detection runs from each onset of a positive stretch
+    (after `quiet_s` without) to the first flagged wrong beam on a failure surface, capped at
+    `horizon_s` (inf = not within it)."""
+    p = params if any(getattr(params.detection, k).enabled for k in MAPLESS) \
+        else mapless_params(params)
     lab = labels if labels is not None else beam_labels(run)
     flags, _, cost = run_detectors(run_contexts(run, p), p, lab.wrong.shape[1])
     union = np.zeros_like(lab.wrong)
     for f in flags.values():
         union |= f
     flags = {**flags, "mapless": union}
-    counts, causes = {}, {}
+    mat, mat_names = _surface_materials(run)
     wrong, ret = lab.wrong, lab.returned
+    counts, materials, causes = {}, {}, {}
     for name, f in flags.items():
         f = f & ret
         counts[name] = (int(np.count_nonzero(f & wrong)), int(np.count_nonzero(f & ~wrong)),
-                        int(np.count_nonzero(~f & wrong)))
+                        int(np.count_nonzero(~f & wrong & ret)))
+        for mi, mname in enumerate(mat_names):
+            on = ret & (mat == mi)
+            materials[(name, mname)] = (int(np.count_nonzero(f & wrong & on)),
+                                        int(np.count_nonzero(f & ~wrong & on)),
+                                        int(np.count_nonzero(~f & wrong & on)))
         for ci, cname in enumerate(CAUSES):
             m = wrong & (lab.cause == ci)
             causes[(name, cname)] = (int(np.count_nonzero(f & m)), int(np.count_nonzero(m)))
     n_b = max(wrong.shape[1], 1)
-    positive = lab.corrupted_share >= SCAN_SHARE
+    fail_wrong = wrong & (mat >= 0)
+    positive = np.count_nonzero(fail_wrong, axis=1) / n_b >= SCAN_SHARE
     stamps = np.array([s.stamp_ns for s in run.scans], dtype=np.float64) * 1e-9
     period = float(np.median(np.diff(stamps))) if stamps.size > 1 else 0.1
-    caught = np.any(union & wrong, axis=1)
+    caught = np.any(union & fail_wrong, axis=1)
     firsts = []
     for i in _onsets(positive, max(1, round(quiet_s / period))):
         later = np.flatnonzero(caught[i:])
@@ -178,9 +212,11 @@ def score_run(run, params: Params, *, world: str = "", labels: BeamLabels | None
         firsts.append(float(dt) if dt <= horizon_s else math.inf)
     beams = {"beams": int(wrong.size), "returned": int(np.count_nonzero(ret)),
              "wrong": int(np.count_nonzero(wrong)),
+             "wrong_on_failure_surfaces": int(np.count_nonzero(fail_wrong)),
              **{f"flagged_{k}": int(np.count_nonzero(f & ret)) for k, f in flags.items()}}
-    return MaplessRun(world or run.world.name, run.condition, int(run.trial), counts, causes,
-                      np.count_nonzero(union, axis=1) / n_b, positive, firsts, beams, cost)
+    return MaplessRun(world or run.world.name, run.condition, int(run.trial), counts,
+                      materials, causes, np.count_nonzero(union, axis=1) / n_b, positive,
+                      firsts, beams, cost, flags if keep_flags else {})
 
 
 def _ratio(a: float, b: float) -> float | None:
@@ -207,6 +243,15 @@ def summarise_mapless(runs: Sequence[MaplessRun]) -> dict[str, Any]:
             pr[name] = {"tp": tp, "fp": fp, "fn": fn, "precision": _ratio(tp, tp + fp),
                         "recall": _ratio(tp, tp + fn)}
         doc["beam_pr"] = pr
+        mats = sorted({m for r in rs for (_, m) in r.materials})
+        doc["material_pr"] = {}
+        for name in rs[0].counts:
+            for m in mats:
+                tp, fp, fn = (sum(r.materials.get((name, m), (0, 0, 0))[j] for r in rs)
+                              for j in range(3))
+                doc["material_pr"][f"{name}/{m}"] = {
+                    "tp": tp, "fp": fp, "fn": fn, "precision": _ratio(tp, tp + fp),
+                    "recall": _ratio(tp, tp + fn)}
         doc["cause_recall"] = {
             f"{name}/{c}": {"caught": sum(r.causes[(name, c)][0] for r in rs),
                             "total": sum(r.causes[(name, c)][1] for r in rs),
@@ -301,3 +346,18 @@ def bag_contexts(path, params: Params, scan_topic: str = "/scan", odom_frame: st
                     v = w = 0.0
                 lm = laser_motion(x, y, yaw, v, w, _planar(mount_tf.matrix))
             yield ScanContext(scan=sc, valid=valid, limits=limits, laser_in_odom=lm)
+
+
+def mask_mapless_stream(run, params: Params) -> list[np.ndarray]:
+    """The scans with the map-less detectors' flagged beams set to +inf (no return) and
+    nothing else changed: what SLAM receives from a map-less per-beam mask."""
+    p = params if any(getattr(params.detection, k).enabled for k in MAPLESS) \
+        else mapless_params(params)
+    flags, _, _ = run_detectors(run_contexts(run, p), p, run.scans[0].n_beams if run.scans else 0)
+    out = []
+    for i, s in enumerate(run.scans):
+        r = np.array(s.ranges, dtype=np.float32)  # a copy: scans stay read-only
+        for f in flags.values():
+            r[f[i]] = np.inf
+        out.append(r)
+    return out

@@ -22,8 +22,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     src = p.add_mutually_exclusive_group()
     src.add_argument("--world", metavar="FILE", help="world YAML file (default: built-in arena)")
     src.add_argument("--builtin", metavar="NAME", default=None,
-                     help="built-in world: arena (default), corridor, or the localizability "
-                          "worlds corridor_long, corridor_doors, round_room")
+                     help="built-in world: arena (default), corridor, the localizability "
+                          "worlds corridor_long, corridor_doors, round_room, or office (map-less "
+                          "detection: glass wall and door, wall mirror, foil cabinets)")
     p.add_argument("--condition", metavar="C", default=None,
                    help="condition of the world (arena: clean, glass, mirror, shining, mixed)")
     p.add_argument("--trial", type=int, default=0, help="trial number (default 0)")

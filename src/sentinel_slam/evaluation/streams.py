@@ -199,6 +199,17 @@ register_stream(Stream(
     "gate.mode mask without a reference map: only the camera's per-beam agreement masks",
     _mask_nomap))
 
+def _mask_mapless(ctx: StreamContext) -> Ranges:
+    from ..analysis.mapless import mask_mapless_stream
+
+    return mask_mapless_stream(ctx.run, ctx.params)
+
+
+register_stream(Stream(
+    "mask_mapless", "map-less beam mask", "observed",
+    "/scan with the beams the map-less detectors flag (evidence grid, mirror symmetry, "
+    "flicker; odometry only, no map, no camera) set to +inf", _mask_mapless))
+
 DEFAULT_STREAMS: tuple[str, ...] = ("raw", "gated", "mask", "odometry", "beam_oracle",
                                     "scan_oracle")
 

@@ -39,7 +39,7 @@ __all__ = [
     "parse_world",
 ]
 
-BUILTIN_WORLDS = ("arena", "corridor", "corridor_long", "corridor_doors", "round_room")
+BUILTIN_WORLDS = ("arena", "corridor", "corridor_long", "corridor_doors", "round_room", "office")
 
 
 @dataclass(frozen=True)

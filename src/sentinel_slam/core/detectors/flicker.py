@@ -30,7 +30,7 @@ from .evidence import beam_rays
 if TYPE_CHECKING:
     from ...params import Params
 
-__all__ = ["Flicker", "consensus", "reproject"]
+__all__ = ["Flicker", "agreement", "consensus", "nan_median_rows", "reproject"]
 
 _COS_CAP = 1.0 / 3.0
 
@@ -76,20 +76,33 @@ def reproject(px: np.ndarray, py: np.ndarray, ox: np.ndarray, oy: np.ndarray,
     return np.where(ok, i, -1), rng
 
 
+def nan_median_rows(views: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Median of the finite values of each row (NaN where none) and their count; one sort
+    (NaN sorts last), as np.nanmedian but without its per-row masked-array cost."""
+    srt = np.sort(views, axis=1)
+    cnt = np.count_nonzero(np.isfinite(srt), axis=1)
+    lo = np.maximum((cnt - 1) // 2, 0)[:, None]
+    hi = np.maximum(cnt // 2, 0)[:, None]
+    med = 0.5 * (np.take_along_axis(srt, lo, axis=1)[:, 0]
+                 + np.take_along_axis(srt, hi, axis=1)[:, 0])
+    return np.where(cnt > 0, med, np.nan), cnt
+
+
+def agreement(views: np.ndarray, med: np.ndarray, cnt: np.ndarray, tol_m: np.ndarray,
+              agree_share: float, min_views: int) -> np.ndarray:
+    """A consensus: at least `min_views` views and `agree_share` of them within `tol_m` of
+    their median."""
+    with np.errstate(invalid="ignore"):
+        agree = np.count_nonzero(np.abs(views - med[:, None]) <= tol_m[:, None], axis=1)
+    return (cnt >= min_views) & (agree >= agree_share * np.maximum(cnt, 1))
+
+
 def consensus(views: np.ndarray, tol_m: np.ndarray, agree_share: float, min_views: int
               ) -> tuple[np.ndarray, np.ndarray]:
-    """Median of each beam's earlier views (NaN = none) and whether it is a consensus: at
-    least `min_views` views and `agree_share` of them within `tol_m` of the median."""
-    cnt = np.count_nonzero(np.isfinite(views), axis=1)
-    med = np.full(views.shape[0], np.nan)
-    some = cnt > 0
-    if np.any(some):
-        med[some] = np.nanmedian(views[some], axis=1)
-    with np.errstate(invalid="ignore"):
-        near = np.abs(views - med[:, None]) <= tol_m[:, None]
-    agree = np.count_nonzero(near, axis=1)
-    ok = (cnt >= min_views) & (agree >= agree_share * np.maximum(cnt, 1))
-    return med, ok
+    """Median of each beam's earlier views (NaN = none) and whether it is a consensus
+    (:func:`agreement`)."""
+    med, cnt = nan_median_rows(views)
+    return med, agreement(views, med, cnt, tol_m, agree_share, min_views)
 
 
 @register(lambda p: p.detection.flicker.enabled)
@@ -138,11 +151,15 @@ class Flicker:
             full = span >= 2.0 * math.pi - 1.5 * abs(sc.angle_increment)
             k = len(self._past)
             w = int(self.p.neighbour_beams)
-            views = np.full((k, n), np.inf)
-            for j, (_, px, py) in enumerate(self._past):
-                i, rng = reproject(px, py, ox, oy, yaw, sc.angle_min, sc.angle_increment, full)
-                ok = i >= 0
-                np.minimum.at(views[j], i[ok], rng[ok])
+            views = np.full(k * n, np.inf)
+            px = np.concatenate([e[1] for e in self._past])
+            py = np.concatenate([e[2] for e in self._past])
+            j = np.repeat(np.arange(k), [e[1].size for e in self._past])
+            i, rng = reproject(px, py, ox, oy, yaw, sc.angle_min, sc.angle_increment, full)
+            ok = i >= 0
+            # the nearest return per earlier scan and beam: the surface that scan saw there
+            np.minimum.at(views, j[ok] * n + i[ok], rng[ok])
+            views = views.reshape(k, n)
             views[np.isinf(views)] = np.nan
             cols = [views]
             for s in range(1, w + 1):
@@ -157,11 +174,11 @@ class Flicker:
                     cols.append(v)
             pool = np.concatenate(cols, axis=0).T           # (n, k * (2w + 1))
             r_all = sc.ranges.astype(np.float64)
-            med0, _ = consensus(pool, np.zeros(n), 0.0, 1)
-            tol = self.tolerance(np.where(np.isfinite(med0), med0, 0.0))
-            tol_along = tol / np.maximum(_cos_incidence(med0, sc.angle_increment, full),
+            med, cnt = nan_median_rows(pool)
+            tol = self.tolerance(np.where(np.isfinite(med), med, 0.0))
+            tol_along = tol / np.maximum(_cos_incidence(med, sc.angle_increment, full),
                                          _COS_CAP)
-            med, ok = consensus(pool, tol_along, self.p.agree_share, self.p.min_views)
+            ok = agreement(pool, med, cnt, tol_along, self.p.agree_share, self.p.min_views)
             sel = ctx.valid & ok
             judged = int(np.count_nonzero(sel))
             with np.errstate(invalid="ignore"):

@@ -1,0 +1,208 @@
+"""Map-less detection (evidence grid, mirror symmetry, flicker): detection power, false alarms,
+time to first detection, per-scan cost, and the visible-light camera on glass.
+
+Parts, each printed as markdown for benchmarks/README.md:
+
+1. Simulated runs, LiDAR only (no depth camera: the detectors never read it), `--trials` per
+   condition: the paper arena (clean, glass, mirror, shining, mixed; 60 s) and the office floor
+   (office, clean; ~85 s, trials vary the path). Per-beam precision / recall of each detector
+   and of their union against the simulator's labels, by failure material; scan-level AUROC on
+   the office; time to first detection; the flagged share on clean runs; per-scan cost of the
+   three detectors together (1800 beams).
+2. The two real recordings (odom TF only): flagged share of valid beams per detector, and what
+   is flagged (ranges, how many scans).
+3. `--visible`: the arena's glass and clean runs with the depth camera swapped for the passive
+   visible-light stereo preset vs the D435i: R_cross, per-beam cross precision / recall on
+   glass inside the camera's view (the engine's in-scan detectors, no map).
+
+    .venv/bin/python benchmarks/bench_mapless.py [--trials N] [--quick] [--visible] [--json F]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sentinel_slam.analysis.mapless import (
+    MAPLESS,
+    bag_contexts,
+    mapless_params,
+    run_detectors,
+    score_run,
+    summarise_mapless,
+)
+from sentinel_slam.params import get_profile
+from sentinel_slam.sim import simulate_run
+from sentinel_slam.sim.world import builtin_world
+
+ARENA = ("clean", "glass", "mirror", "shining", "mixed")
+OFFICE = ("office", "clean")
+DETS = (*MAPLESS, "mapless")
+
+
+def _real_dir() -> Path:
+    env = os.environ.get("SENTINEL_REAL_DATA")
+    return Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+
+
+def _f(x, nd=3):
+    return "–" if x is None else f"{x:.{nd}f}"
+
+
+def simulated(trials: int, quick: bool) -> dict:
+    p = mapless_params(get_profile("paper"))
+    runs = []
+    sets = [("arena", c) for c in (("clean", "glass") if quick else ARENA)]
+    sets += [("office", c) for c in OFFICE]
+    for world, cond in sets:
+        w = builtin_world(world, cond).with_sensors(depth_enabled=False)
+        for t in range(trials):
+            t0 = time.perf_counter()
+            run = simulate_run(w, t, 0)
+            runs.append(score_run(run, p, world=world))
+            print(f"  {world}/{cond}/{t}: {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return summarise_mapless(runs)
+
+
+def print_simulated(doc: dict) -> None:
+    print("| run set | detector | precision | recall | flagged / beams |")
+    print("|---|---|---|---|---|")
+    for key, d in doc.items():
+        for name in DETS:
+            pr = d["beam_pr"][name]
+            print(f"| {key} | {name} | {_f(pr['precision'])} | {_f(pr['recall'])} | "
+                  f"{100 * d['flagged_share'][name]:.2f} % |")
+    print()
+    print("By failure material (beams whose first surface is of it), union of the detectors:")
+    print()
+    print("| run set | material | wrong beams | precision | recall |")
+    print("|---|---|---|---|---|")
+    for key, d in doc.items():
+        for k, pr in d["material_pr"].items():
+            if k.startswith("mapless/") and pr["tp"] + pr["fn"]:
+                print(f"| {key} | {k.split('/', 1)[1]} | {pr['tp'] + pr['fn']} | "
+                      f"{_f(pr['precision'])} | {_f(pr['recall'])} |")
+    print()
+    print("| run set | scans | positive scans | scan AUROC | onsets | detected <= 10 s | "
+          "median first detection | cost p50 / p95 |")
+    print("|---|---|---|---|---|---|---|---|")
+    for key, d in doc.items():
+        fd = d["first_detection_s"]
+        med = fd["median"]
+        print(f"| {key} | {d['scans']} | {d['corrupted_scans']} | {_f(d['scan_auroc'])} | "
+              f"{fd['onsets']} | {fd['detected']} | "
+              f"{'–' if med is None else ('inf' if math.isinf(med) else f'{med:.2f} s')} | "
+              f"{d['cost_ms']['p50']:.1f} / {d['cost_ms']['p95']:.1f} ms |")
+    print()
+
+
+def real() -> dict:
+    out = {}
+    p = mapless_params(get_profile("paper"))
+    for name in ("intel-lab", "aces3"):
+        path = _real_dir() / name
+        if not path.exists():
+            print(f"  {name}: not present, skipped", file=sys.stderr)
+            continue
+        ctxs = list(bag_contexts(path, p))
+        valid = np.vstack([c.valid for c in ctxs])
+        r = np.vstack([np.asarray(c.scan.ranges, dtype=np.float64) for c in ctxs])
+        flags, _, cost = run_detectors(ctxs, p)
+        union = np.zeros_like(valid)
+        for f in flags.values():
+            union |= f
+        flags["mapless"] = union
+        nv = int(valid.sum())
+        doc = {"scans": len(ctxs), "valid_beams": nv,
+               "flagged_share_of_valid": {k: float((f & valid).sum() / nv)
+                                          for k, f in flags.items()},
+               "scans_with_flags": int(np.any(union, axis=1).sum()),
+               "flagged_range_m_quartiles": [float(q) for q in np.percentile(
+                   r[union & valid], [25, 50, 75])] if np.any(union & valid) else None,
+               "valid_range_m_median": float(np.median(r[valid])),
+               "cost_ms_p50": float(np.percentile(cost, 50) * 1e3)}
+        out[name] = doc
+    return out
+
+
+def print_real(doc: dict) -> None:
+    print("| recording | scans | valid beams | evidence | mirror | flicker | union | "
+          "scans with a flag | flagged ranges (quartiles) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, d in doc.items():
+        s = d["flagged_share_of_valid"]
+        q = d["flagged_range_m_quartiles"]
+        print(f"| {name} | {d['scans']} | {d['valid_beams']} | "
+              + " | ".join(f"{100 * s[k]:.2f} %" for k in DETS)
+              + f" | {d['scans_with_flags']} | "
+              + ("–" if q is None else " / ".join(f"{x:.1f}" for x in q) + " m") + " |")
+    print()
+
+
+def visible(trials: int) -> dict:
+    from sentinel_slam.analysis.detection import detect_run, summarise
+    from sentinel_slam.core.map_consistency import SegmentMap
+
+    out = {}
+    empty = SegmentMap(np.zeros((0, 4)))
+    for preset in ("d435i_424x240", "stereo_visible_640x360"):
+        rds = []
+        for cond in ("clean", "glass"):
+            w = builtin_world("arena", cond).with_sensors(depth_preset=preset)
+            for t in range(trials):
+                run = simulate_run(w, t, 0)
+                rds.append(detect_run(run, get_profile("paper"), ref_map=empty))
+                print(f"  visible {preset} {cond}/{t}", file=sys.stderr)
+        doc = summarise(rds)
+        g = doc["conditions"]["glass"]
+        rc = {c: float(np.nanmean(np.concatenate([r.scores["r_cross"] for r in rds
+                                                  if r.condition == c])))
+              for c in ("clean", "glass")}
+        out[preset] = {"r_cross_mean": rc, "auroc_r_cross": g["auroc"]["r_cross"],
+                       "cross_fov": g["beam_pr"]["cross/fov"],
+                       "cross_all": g["beam_pr"]["cross/all"]}
+    return out
+
+
+def print_visible(doc: dict) -> None:
+    print("| camera | R_cross clean | R_cross glass | AUROC R_cross | per-beam cross in FOV "
+          "(P / R) | all beams (P / R) |")
+    print("|---|---|---|---|---|---|")
+    for preset, d in doc.items():
+        f, a = d["cross_fov"], d["cross_all"]
+        print(f"| {preset} | {d['r_cross_mean']['clean']:.3f} | "
+              f"{d['r_cross_mean']['glass']:.3f} | {_f(d['auroc_r_cross'])} | "
+              f"{_f(f['precision'])} / {_f(f['recall'])} | "
+              f"{_f(a['precision'])} / {_f(a['recall'])} |")
+    print()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--trials", type=int, default=2)
+    ap.add_argument("--quick", action="store_true", help="arena clean and glass only")
+    ap.add_argument("--visible", action="store_true", help="also the visible-light camera")
+    ap.add_argument("--json", help="write the numbers to this JSON file")
+    a = ap.parse_args()
+    print(f"load before: {os.getloadavg()[0]:.2f} (1 min), cores {os.cpu_count()}")
+    doc: dict = {"simulated": simulated(a.trials, a.quick), "real": real()}
+    if a.visible:
+        doc["visible"] = visible(a.trials)
+    print(f"load after: {os.getloadavg()[0]:.2f} (1 min)\n")
+    print_simulated(doc["simulated"])
+    print_real(doc["real"])
+    if "visible" in doc:
+        print_visible(doc["visible"])
+    if a.json:
+        Path(a.json).write_text(json.dumps(doc, indent=1))
+
+
+if __name__ == "__main__":
+    main()
