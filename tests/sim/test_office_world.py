@@ -25,7 +25,8 @@ def test_trials_drive_different_paths_that_keep_clear_of_walls():
         tr, _ = trial_trajectory(w, t, 0)
         ts = np.arange(0.0, w.duration_s, 0.5)
         x, y, *_ = tr.sample(ts)
-        assert x.min() > 0.3 and x.max() < 23.7 and y.min() > 0.3 and y.max() < 13.7
+        assert 0.3 < x.min() < x.max() < 23.7
+        assert 0.3 < y.min() < y.max() < 13.7
         ends.append((x[40], y[40]))
     assert len({(round(a, 3), round(b, 3)) for a, b in ends}) == 3
 
