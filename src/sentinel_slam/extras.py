@@ -41,7 +41,8 @@ EXTRAS: dict[str, Extra] = {
 
 def _live(args: argparse.Namespace) -> tuple[str, ...]:
     # Writing the XML profile and running on rclpy need no Cyclone DDS Python binding.
-    if getattr(args, "write_dds_config", None) or getattr(args, "rclpy", False):
+    if (getattr(args, "write_dds_config", None) or getattr(args, "write_fastdds_profile", None)
+            or getattr(args, "rclpy", False)):
         return ()
     return ("live",)
 

@@ -77,7 +77,7 @@ WRITERS: dict[str, Writer] = {
                        example="simulate --world {file} --out {out}"),
     "experiment": Writer(("out",), ("params",), example="experiment --params {file} --out {out}"),
     "evaluate": Writer(("out",), ("params",), example="evaluate --params {file} --out {out}"),
-    "live": Writer(("write_dds_config",), ("params",),
+    "live": Writer(("write_dds_config", "write_fastdds_profile"), ("params",),
                    example="live --params {file} --write-dds-config {out}"),
     "map": Writer(("out",), ("bag", "params"), example="map {bag} --out {out}"),
 }

@@ -217,7 +217,8 @@ def test_every_command_with_an_output_is_registered():
         if parser is None:
             continue
         dests = {a.dest for a in parser._actions}
-        writes = bool(dests & {"out", "force", "csv", "write_dds_config"})
+        writes = bool(dests & {"out", "force", "csv", "write_dds_config",
+                               "write_fastdds_profile"})
         assert writes == (name in outpaths.WRITERS), name
         if name in outpaths.WRITERS:
             spec = outpaths.WRITERS[name]

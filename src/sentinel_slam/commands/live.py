@@ -48,7 +48,11 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="Cyclone participant index with --loopback (default auto)")
     p.add_argument("--write-dds-config", metavar="FILE",
                    help="write the loopback Cyclone XML for your ROS nodes to FILE and exit")
-    p.add_argument("--force", action="store_true", help="overwrite FILE of --write-dds-config")
+    p.add_argument("--write-fastdds-profile", metavar="FILE",
+                   help="write the Fast DDS XML profile for ROS 2 nodes on the default RMW "
+                   "(rmw_fastrtps_cpp) on this machine to FILE and exit")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite FILE of --write-dds-config / --write-fastdds-profile")
     p.add_argument("--rclpy", action="store_true",
                    help="run on rclpy instead of Cyclone DDS (needs a sourced ROS 2 install)")
     return p
@@ -66,6 +70,18 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {path}\nfor every ROS 2 node on this machine:\n"
               f"  export RMW_IMPLEMENTATION=rmw_cyclonedds_cpp\n"
               f"  export CYCLONEDDS_URI=file://{path}", file=sys.stderr)
+        return 0
+    if args.write_fastdds_profile:
+        from ..ros.dds_config import write_fastdds_profile
+
+        try:
+            path = write_fastdds_profile(args.write_fastdds_profile, force=args.force)
+        except OSError as exc:
+            raise InputError(f"cannot write {args.write_fastdds_profile}: {exc}") from None
+        print(f"wrote {path}\nfor every ROS 2 node on this machine (run this node with "
+              f"--loopback):\n"
+              f"  export RMW_IMPLEMENTATION=rmw_fastrtps_cpp\n"
+              f"  export FASTRTPS_DEFAULT_PROFILES_FILE={path}", file=sys.stderr)
         return 0
     params = params_from_args(args)
     if args.rclpy:

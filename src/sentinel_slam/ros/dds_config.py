@@ -10,7 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-__all__ = ["loopback_config", "write_dds_config"]
+__all__ = ["fastdds_loopback_profile", "loopback_config", "write_dds_config",
+           "write_fastdds_profile"]
 
 
 def loopback_config(participant_index: int | str = "auto", max_participants: int = 32,
@@ -73,3 +74,55 @@ def write_dds_config(path: str | Path, force: bool = False, **kwargs: Any) -> Pa
     with atomic_file(path, force=force) as fh:
         fh.write(loopback_config(**kwargs))
     return path.resolve()
+
+
+def fastdds_loopback_profile() -> str:
+    """Fast DDS XML profile for ROS 2 nodes on the default RMW (rmw_fastrtps_cpp) on the same
+    machine as ``sentinel live --loopback``: UDPv4 on 127.0.0.1 only, no shared memory, and
+    127.0.0.1 as an initial unicast peer.
+
+    The peer is what makes it work: the loopback Cyclone node sends no multicast, so a Fast DDS
+    participant whose discovery relies on multicast (its default, and a localhost-only
+    transport alone) never finds it; with 127.0.0.1 as an initial peer each side announces
+    itself by unicast on the well-known ports. Verified with a Fast DDS 2.9 participant
+    publishing /scan and 848x480 depth to the node (the Fast DDS interop test).
+    """
+    return (
+        '<?xml version="1.0" encoding="UTF-8" ?>\n'
+        "<!-- SENTINEL: Fast DDS profile for ROS 2 nodes on this machine talking to\n"
+        "     `sentinel live --loopback`. Use it for every ROS 2 node on this machine:\n"
+        "       export RMW_IMPLEMENTATION=rmw_fastrtps_cpp\n"
+        "       export FASTRTPS_DEFAULT_PROFILES_FILE=$PWD/THIS_FILE -->\n"
+        '<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">\n'
+        "  <transport_descriptors>\n"
+        "    <transport_descriptor>\n"
+        "      <transport_id>sentinel_udp_localhost</transport_id>\n"
+        "      <type>UDPv4</type>\n"
+        "      <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>\n"
+        "    </transport_descriptor>\n"
+        "  </transport_descriptors>\n"
+        '  <participant profile_name="sentinel_localhost" is_default_profile="true">\n'
+        "    <rtps>\n"
+        "      <userTransports><transport_id>sentinel_udp_localhost</transport_id>"
+        "</userTransports>\n"
+        "      <useBuiltinTransports>false</useBuiltinTransports>\n"
+        "      <builtin>\n"
+        "        <initialPeersList>\n"
+        "          <locator><udpv4><address>127.0.0.1</address></udpv4></locator>\n"
+        "        </initialPeersList>\n"
+        "      </builtin>\n"
+        "    </rtps>\n"
+        "  </participant>\n"
+        "</profiles>\n"
+    )
+
+
+def write_fastdds_profile(path: str | Path, force: bool = False) -> Path:
+    """Write :func:`fastdds_loopback_profile` to `path` atomically; returns the absolute path."""
+    from ..atomic import atomic_file
+
+    path = Path(path)
+    with atomic_file(path, force=force) as fh:
+        fh.write(fastdds_loopback_profile())
+    return path.resolve()
+
