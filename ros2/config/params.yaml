@@ -140,3 +140,4 @@ sentinel:
       max_message_bytes: 16777216  # [B]; received messages larger than this are dropped before decoding; the largest input it must admit is a 1280x720 32FC1 depth image (3.7 MB)
       max_beams: 20000  # scans with more beams are dropped; 360-degree 2D LiDARs give 360-3200 beams per revolution (a 32 kHz sensor at 5 Hz: 6400)
       max_image_pixels: 2073600  # depth images with more pixels (width x height) are dropped; a RealSense D435i gives at most 1280x720
+      max_transforms: 1000  # /tf_static messages with more transforms are dropped (each costs a Python-level insert); a robot_state_publisher of a large robot sends a few hundred

@@ -463,6 +463,10 @@ class LiveParams:
         1920 * 1080, lo=1,
         doc="depth images with more pixels (width x height) are dropped; a RealSense D435i "
             "gives at most 1280x720")
+    max_transforms: int = _p(
+        1000, lo=1,
+        doc="/tf_static messages with more transforms are dropped (each costs a Python-level "
+            "insert); a robot_state_publisher of a large robot sends a few hundred")
 
 
 @dataclass(frozen=True)

@@ -73,6 +73,12 @@ def _hostile(kind: str, i: int) -> tuple[str, bytes]:
         return "depth", b"\x00\x01\x00\x00" + bytes(100 * 1024 * 1024)
     if kind == "depth image whose data disagrees with its header":
         return "depth", _short_depth_payload(i)
+    if kind == "tf message with too many transforms":
+        from sentinel_slam.types import Transform
+
+        tr = Transform.from_rpy((0.1, 0.0, 0.2), (0.0, 0.0, 0.0), "base_link", "laser")
+        return "tf_static", bytes(encode(m.transforms_to_tfmsg([tr] * 100_000, T0),
+                                         "tf2_msgs/msg/TFMessage"))
     if kind == "oversized depth image":
         msg = _depth_msg(i, w=8, h=8)
         msg.width, msg.height, msg.step = 100_000, 100_000, 200_000
@@ -81,7 +87,8 @@ def _hostile(kind: str, i: int) -> tuple[str, bytes]:
 
 
 KINDS = ("malformed message", "malformed string", "scan with too many beams", "oversized message",
-         "depth image whose data disagrees with its header", "oversized depth image")
+         "depth image whose data disagrees with its header", "oversized depth image",
+         "tf message with too many transforms")
 
 
 class _Sink:
@@ -134,7 +141,7 @@ def test_the_bounds_are_parameters_with_reasons():
     from sentinel_slam.params import LiveParams
 
     docs = {f.name: f.metadata.get("doc", "") for f in fields(LiveParams)}
-    for name in ("max_message_bytes", "max_beams", "max_image_pixels"):
+    for name in ("max_message_bytes", "max_beams", "max_image_pixels", "max_transforms"):
         assert len(docs[name]) > 40, name  # says why the default is what it is
     p = get_profile("paper").live
     assert p.max_message_bytes >= 848 * 480 * 4  # admits a D435i depth image, even 32FC1

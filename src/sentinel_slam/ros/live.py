@@ -26,6 +26,7 @@ import gc
 import math
 import os
 import signal
+import struct
 import sys
 import threading
 import time
@@ -144,6 +145,26 @@ class NodeStats:
         return float(np.percentile(a, 50)), float(np.percentile(a, 99))
 
 
+def _too_many_transforms(n: int, live: Any) -> tuple[str, str]:
+    return ("tf message with too many transforms",
+            f"{n} > live.max_transforms {live.max_transforms}")
+
+
+def _payload_problem(key: str, payload: bytes | memoryview, live: Any) -> tuple[str, str] | None:
+    """Bounds checked on the raw bytes, before decoding: size, and the transform count of a
+    TFMessage (its first field; decoding a sequence of structs costs Python time per element,
+    seconds for 10^5 of them)."""
+    size = len(payload)
+    if size > live.max_message_bytes:
+        return ("oversized message",
+                f"{size} bytes > live.max_message_bytes {live.max_message_bytes}")
+    if key == "tf_static" and size >= 8 and bytes(payload[:2]) in (b"\x00\x00", b"\x00\x01"):
+        (n,) = struct.unpack_from("<I" if payload[1] == 1 else ">I", payload, 4)
+        if n > live.max_transforms:
+            return _too_many_transforms(n, live)
+    return None
+
+
 def _input_problem(key: str, msg: Any, live: Any) -> tuple[str, str] | None:
     """(kind, detail) when a decoded message exceeds a bound or contradicts its own header,
     else None. Checked on the zero-copy views, before anything is allocated for it."""
@@ -163,6 +184,8 @@ def _input_problem(key: str, msg: Any, live: Any) -> tuple[str, str] | None:
     elif key == "camera_info" and int(msg.width) * int(msg.height) > live.max_image_pixels:
         return ("oversized camera model", f"{msg.width}x{msg.height} > "
                 f"live.max_image_pixels {live.max_image_pixels}")
+    elif key == "tf_static" and len(msg.transforms) > live.max_transforms:
+        return _too_many_transforms(len(msg.transforms), live)
     return None
 
 
@@ -219,10 +242,9 @@ class NodeCore:
         t0 = time.perf_counter_ns()
         self.stats.received[key] += 1
         live = self.params.live
-        size = len(payload)
-        if size > live.max_message_bytes:
-            self._drop(key, "oversized message",
-                       f"{size} bytes > live.max_message_bytes {live.max_message_bytes}")
+        problem = _payload_problem(key, payload, live)
+        if problem:
+            self._drop(key, *problem)
             return
         try:
             msg = decode(payload, INPUTS[key])
