@@ -234,3 +234,15 @@ def test_environment_forces_numpy(tmp_path):
                          check=True, cwd=tmp_path, env=env)
     assert out.stdout.strip() == "numpy"
 
+
+
+def test_warm_loads_the_scoring_kernels():
+    with kernels.use("numpy"):
+        assert kernels.warm() == "numpy"
+    if not _numba_missing():
+        with kernels.use("numba"):
+            assert kernels.warm() == "numba"
+            mod = kernels.compiled()
+            # every kernel the scoring path calls has a signature ready
+            for name in ("geo_row", "cross_counts", "cross_detail", "median5_inconsistent"):
+                assert getattr(mod, name).signatures, name

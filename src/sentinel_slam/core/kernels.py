@@ -78,3 +78,41 @@ def use(choice: str) -> Iterator[None]:
         yield
     finally:
         _forced, _module = saved
+
+
+def warm() -> str:
+    """Load the compiled kernels the scoring path uses (from the on-disk cache, compiling them
+    on a machine's first run), so that the first real scan does not wait for it. A long-lived
+    process (the live node) calls this at start-up; returns the backend in use.
+
+    Covers the signatures real inputs have: float32 ranges and 16UC1 / 32FC1 depth images,
+    both writable and read-only (messages deserialised from a buffer are read-only).
+    """
+    if compiled() is None:
+        return "numpy"
+    import numpy as np
+
+    from ..types import CameraModel, DepthFrame, Scan, Transform
+    from .cross_modal import CrossModalScorer
+    from .geometric import score_geometric
+    from .sector import local_inconsistency
+
+    cam = CameraModel(k=np.array([[4.0, 0, 3.5], [0, 4.0, 2.5], [0, 0, 1]]), width=8, height=6)
+    opt = np.eye(4)
+    opt[:3, :3] = [[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]]
+    scorer = CrossModalScorer(None, cam, Transform(opt, "camera", "laser"))
+    for readonly in (False, True):
+        ranges = np.full(16, 2.0, dtype=np.float32)
+        images = (np.full((6, 8), 2000, np.uint16), np.full((6, 8), 2.0, np.float32))
+        if readonly:
+            for a in (ranges, *images):
+                a.flags.writeable = False
+        scan = Scan(ranges=ranges, angle_min=-0.4, angle_increment=0.05, range_min=0.1,
+                    range_max=10.0, stamp_ns=0)
+        valid = score_geometric(scan)[1]
+        local_inconsistency(ranges, valid, 0.05, 2, 3.0, 0.01, 0.01, 0.03)
+        for image, encoding in zip(images, ("16UC1", "32FC1"), strict=True):
+            frame = DepthFrame(image=image, encoding=encoding, stamp_ns=0)
+            scorer.score(scan, valid, frame)
+            scorer.compare(scan, valid, frame)
+    return "numba"
