@@ -284,8 +284,10 @@ def _fast_mcap_writer() -> type:
     The stock writer copies a message into a record buffer, the record into the chunk buffer,
     the chunk into a bytes object and that into a chunk record before it reaches the file
     (~5 copies of every 800 kB depth image). This subclass writes the record header and the
-    data straight into the chunk buffer and, for uncompressed chunks, the chunk buffer straight
-    to the file. tests/ros/test_score_roundtrip.py checks the files are byte-identical.
+    data straight into the chunk and, for uncompressed chunks, the chunk straight into the
+    file: a placeholder chunk header goes first and is filled in when the chunk closes (its
+    size is fixed), so every message is copied once, from its buffer to the operating system.
+    tests/ros/test_score_roundtrip.py checks the files are byte-identical to rosbags' own.
     """
     import struct
     from collections import defaultdict
@@ -293,9 +295,37 @@ def _fast_mcap_writer() -> type:
     from rosbags.rosbag2 import storage_mcap as sm
 
     msg_header = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, times
-    chunk_header = struct.Struct("<BQQQQI")  # opcode, length, start, end, size, crc
+    # opcode, length, start, end, uncompressed size, crc, compression "" (length 0), size
+    chunk_header = struct.Struct("<BQQQQIIQ")
+
+    class FileChunk:
+        """An uncompressed chunk's records written straight into the file, after room for
+        the chunk header; `tell` counts from the first record, as rosbags' buffer does."""
+
+        def __init__(self, f: Any) -> None:
+            self.f = f
+            self.start = -1  # file offset of the chunk record; -1 until the first write
+            self.size = 0
+
+        def write(self, data: bytes | memoryview) -> int:
+            if self.start < 0:
+                self.start = self.f.tell()
+                self.f.write(bytes(chunk_header.size))
+            n = self.f.write(data)
+            self.size += n
+            return n
+
+        def tell(self) -> int:
+            return self.size
 
     class FastMcapWriter(sm.McapWriter):  # type: ignore[misc]
+        def __init__(self, path: Path, compression: Any) -> None:
+            super().__init__(path, compression)
+            if not self.compression:
+                self.chunk = self._new_chunk()
+
+        def _new_chunk(self) -> Any:
+            return sm.PendingChunk(2**63 - 1, 0, FileChunk(self.bio), defaultdict(list))
         def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
             self.message_start_time = min(timestamp, self.message_start_time)
             self.message_end_time = max(timestamp, self.message_end_time)
@@ -316,17 +346,14 @@ def _fast_mcap_writer() -> type:
                 return
             chunk = self.chunk
             size = chunk.bio.tell()
-            body = chunk.bio.getbuffer()
-            chunk_start = self.bio.tell()
+            chunk_start = chunk.bio.start
+            chunk_end = self.bio.tell()
             # Chunk record: start, end, uncompressed size, crc 0, compression "", size, records.
+            self.bio.seek(chunk_start)
             self.bio.write(chunk_header.pack(0x06, 8 + 8 + 8 + 4 + 4 + 8 + size,
                                              chunk.message_start_time, chunk.message_end_time,
-                                             size, 0))
-            sm.write_string(self.bio, "")
-            sm.write_uint64(self.bio, size)
-            self.bio.write(body)
-            del body
-            chunk_end = self.bio.tell()
+                                             size, 0, 0, size))
+            self.bio.seek(chunk_end)
 
             offsets: list[tuple[int, int]] = []
             for cid, msgs in chunk.msgs.items():
@@ -353,8 +380,7 @@ def _fast_mcap_writer() -> type:
             sm.write_uint64(rec, size)
             sm.write_uint64(rec, size)
             self.chunks.append(rec)
-
-            self.chunk = sm.PendingChunk(2**63 - 1, 0, io.BytesIO(), defaultdict(list))
+            self.chunk = self._new_chunk()
 
     return FastMcapWriter
 
