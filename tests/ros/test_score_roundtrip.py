@@ -205,3 +205,50 @@ def test_fast_mcap_writer_is_byte_identical_to_rosbags(tmp_path):
     assert len(stock) > 2 * 2**20
     assert fast == stock
     assert read_all(tmp_path / "fast" / "bag") == read_all(tmp_path / "stock" / "bag")
+
+
+@pytest.mark.parametrize("compression", ["none", "zstd"])
+def test_zero_copy_mcap_reader_yields_what_rosbags_yields(tmp_path, compression):
+    """BagReader's MCAP path (messages as slices of their chunk) against rosbags' own reader:
+    same messages, order, connections and bytes, over chunk boundaries, overlapping chunks and
+    a time window."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+    from sentinel_slam.types import DepthFrame
+
+    entries = standard_entries(60, odometry_hz=30)
+    big = np.arange(480 * 848, dtype=np.uint32).astype(np.uint16).reshape(480, 848)
+    for k in range(4):
+        t = entries[12 * k].bag_ns  # equal timestamps across topics and chunks
+        entries.append(Entry("/big", m.MSGTYPES["image"], t,
+                             m.depth_to_msg(DepthFrame(big + k, "16UC1", t))))
+    entries.sort(key=lambda e: e.bag_ns)
+    path = tmp_path / "bag"
+    if compression == "zstd":
+        w = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP)
+        w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        with w:
+            conns = {}
+            for e in entries:
+                if e.topic not in conns:
+                    conns[e.topic] = w.add_connection(e.topic, e.msgtype, typestore=m.TYPESTORE)
+                data = e.msg if isinstance(e.msg, (bytes, bytearray, memoryview)) else \
+                    bytes(m.TYPESTORE.serialize_cdr(e.msg, e.msgtype))
+                w.write(conns[e.topic], e.bag_ns, data)
+    else:
+        write_entries(path, entries, "mcap")
+    with AnyReader([path], default_typestore=m.TYPESTORE) as r:
+        stock = [(c.topic, t, bytes(d)) for c, t, d in r.messages()]
+        t0, t1 = r.start_time + 10**8, r.start_time + 10**9
+        stock_window = [(c.topic, t, bytes(d)) for c, t, d in r.messages(start=t0, stop=t1)]
+    with BagReader(path) as b:
+        fast = [(x.topic, x.timestamp_ns, bytes(x.data)) for x in b.messages()]
+        window = [(c.topic, t, bytes(d)) for c, t, d in b.reader.messages(start=t0, stop=t1)]
+        some = b.connections_for({"/big", "/scan"})
+        only = [(x.topic, x.timestamp_ns) for x in b.messages(some)]
+        if compression == "none":
+            assert any(isinstance(x.data, memoryview) for x in b.messages())
+    assert len(stock) > 100
+    assert fast == stock
+    assert window == stock_window and 0 < len(window) < len(stock)
+    assert only == [(t, ts) for t, ts, _ in stock if t in {"/big", "/scan"}]

@@ -81,7 +81,9 @@ def _traj_reference(tr) -> list:
 
 
 def _references(arena) -> dict:
-    off = builtin_world("arena", "glass").with_duration(8.0).with_variability(None)
+    # recorded with the 424x240 depth preset (the arena's default then)
+    off = builtin_world("arena", "glass").with_duration(8.0).with_variability(None) \
+        .with_sensors(depth_preset="d435i_424x240")
     rounded = replace(arena.path, stop_at_waypoints=False, turn_radius_m=0.15, dwell_s=0.0)
     return {
         "run": _run_reference(simulate_run(off, 1, 2)),

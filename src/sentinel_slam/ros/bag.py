@@ -16,6 +16,8 @@ from __future__ import annotations
 import contextlib
 import functools
 import io
+import itertools
+import struct
 from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -131,6 +133,7 @@ class BagReader:
         try:
             reader = AnyReader([self._open_path], default_typestore=TYPESTORE)
             reader.open()
+            _zero_copy_mcap(reader)
         except PermissionError as exc:
             raise BagError(f"cannot read bag {self.path}: permission denied ({exc.filename})") \
                 from None
@@ -257,6 +260,92 @@ class BagReader:
         return self.ros1_cdr_store().ros1_to_cdr(raw.data, self.cdr_msgtype(raw.connection))
 
 
+# ---------------------------------------------------------------------- zero-copy MCAP reading
+
+
+def _zero_copy_mcap(reader: AnyReader) -> None:
+    """Make rosbags' MCAP storages of `reader` yield messages as memoryviews of their chunk.
+
+    rosbags copies every message three times on the way out of an uncompressed chunk (the
+    record, a BytesIO over it, the payload); here each chunk is read once and its messages are
+    slices of it. Order, filtering and checks are rosbags' (same merge of the per-chunk,
+    time-sorted lists); compressed chunks and unindexed files keep rosbags' own path. Touches
+    the storage objects of rosbags < 0.12 (pinned); anything unexpected leaves them as they are.
+    """
+    from rosbags.rosbag2.storage_mcap import McapReader
+
+    for bag in getattr(reader, "readers", ()):
+        for storage in getattr(getattr(bag, "storage", None), "storages", ()):
+            if type(storage) is McapReader and getattr(storage, "chunks", None):
+                storage.messages = functools.partial(_mcap_messages, storage)
+
+
+def _mcap_messages(
+    storage: Any, connections: Collection[Connection], start: int | None = None,
+    stop: int | None = None,
+) -> Iterator[tuple[Connection, int, memoryview | bytes]]:
+    """rosbags' `McapReader.messages` for an indexed file, zero-copy for uncompressed chunks."""
+    import heapq
+
+    channel_map = {conn.id: conn for conn in connections}
+    chunks = [
+        _chunk_messages(storage, x, channel_map,
+                        x.message_start_time if start is None else start,
+                        x.message_end_time + 1 if stop is None else stop)
+        for x in storage.chunks
+        if (start is None or start < x.message_end_time + 1)
+        and (stop is None or x.message_start_time < stop)
+        and any(x.channel_count.get(cid, 0) for cid in channel_map)
+    ]
+    # (timestamp, chunk offset) decides every comparison rosbags' tuple merge makes: two heads
+    # never come from the same chunk, and different chunks have different offsets.
+    for timestamp, offset, connection, data in heapq.merge(*chunks, key=lambda m: m[:2]):
+        if offset:
+            yield connection, timestamp, data
+
+
+_MSG_RECORD = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
+
+
+def _chunk_messages(
+    storage: Any, chunk: Any, channel_map: dict[int, Connection], start: int, stop: int
+) -> Iterator[tuple[int, int, Connection | None, memoryview | bytes | None]]:
+    from rosbags.rosbag2 import storage_mcap as sm
+
+    # the chunk is read only when the merge reaches its first timestamp
+    yield (chunk.message_start_time, 0, None, None)
+    if chunk.compression:
+        yield from itertools.islice(sm.msgsrc(chunk, channel_map, start, stop, storage.bio), 1,
+                                    None)
+        return
+    bio = storage.bio
+    bio.seek(chunk.chunk_start_offset + 9 + 24)
+    crc = sm.deserialize_uint32(sm.read_exact(bio, 4))[0]
+    bio.seek(chunk.chunk_start_offset + 9 + 40)
+    raw = sm.decompress(sm.read_exact(bio, chunk.compressed_size), "", chunk.uncompressed_size,
+                        crc)
+    view = memoryview(raw)
+    offset = chunk.chunk_start_offset
+    messages = []
+    pos, end = 0, len(raw)
+    while pos < end:
+        op, size = _RECORD_HEAD.unpack_from(raw, pos)
+        body = pos + 9
+        if op == 0x05:
+            if size < 22:
+                raise sm.ReaderError(f"Invalid message record length {size}.")
+            channel_id, _, log_time, _ = _MSG_RECORD.unpack_from(raw, body)
+            if start <= log_time < stop and channel_id in channel_map:
+                messages.append((log_time, offset, channel_map[channel_id],
+                                 view[body + 22:body + size]))
+        pos = body + size
+    if pos != end:
+        raise sm.ReaderError("Chunk record exceeds its chunk.")
+    messages.sort(key=lambda m: m[0])
+    yield from messages
+
+
 # ---------------------------------------------------------------------- writing
 
 _STANDARD_STORES = (
@@ -289,7 +378,6 @@ def _fast_mcap_writer() -> type:
     size is fixed), so every message is copied once, from its buffer to the operating system.
     tests/ros/test_score_roundtrip.py checks the files are byte-identical to rosbags' own.
     """
-    import struct
     from collections import defaultdict
 
     from rosbags.rosbag2 import storage_mcap as sm

@@ -110,9 +110,9 @@ sensors:
     mount: {xyz: [0.0, 0.0, 0.18], rpy_deg: [0, 0, 0]}   # [E] on top of the robot
     qos: best_effort     # the paper: the driver published best-effort (Sec. 2)
   depth:
-    # The paper recorded 848x480; 424x240 (a D435i mode too) keeps the 50-run experiment inside
-    # its 60 s budget. `sentinel simulate --depth-preset d435i_848x480` gives the paper's.
-    preset: d435i_424x240
+    # The paper recorded 848x480 (compiled rendering keeps the 50-run experiment near its 60 s
+    # budget on 2 cores); `--depth-preset d435i_424x240` halves the depth cost again.
+    preset: d435i_848x480
     mount: {xyz: [0.09, 0.0, 0.14], rpy_deg: [0, 0, 0]}  # camera_link [E], level
     rate_hz: 5.0            # recorded rate (the camera runs at 30 fps)
     model: paper            # paper: D435i measures mirror/foil correctly; literature: ghosts, holes
