@@ -250,5 +250,6 @@ def test_zero_copy_mcap_reader_yields_what_rosbags_yields(tmp_path, compression)
             assert any(isinstance(x.data, memoryview) for x in b.messages())
     assert len(stock) > 100
     assert fast == stock
-    assert window == stock_window and 0 < len(window) < len(stock)
+    assert window == stock_window
+    assert 0 < len(window) < len(stock)
     assert only == [(t, ts) for t, ts, _ in stock if t in {"/big", "/scan"}]
