@@ -246,3 +246,20 @@ def test_warm_loads_the_scoring_kernels():
             # every kernel the scoring path calls has a signature ready
             for name in ("geo_row", "cross_counts", "cross_detail", "median5_inconsistent"):
                 assert getattr(mod, name).signatures, name
+
+
+def test_set_default_and_environment(tmp_path):
+    code = ("from sentinel_slam.core import kernels\n"
+            "kernels.set_default('numpy')\n"
+            "print(kernels.backend())\n")
+    env = {"PATH": ""}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=tmp_path, env=env)
+    assert out.stdout.strip() == "numpy"
+    if not _numba_missing():
+        env["SENTINEL_KERNELS"] = "numba"  # the environment overrides a command's default
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             check=True, cwd=tmp_path, env=env)
+        assert out.stdout.strip() == "numba"
+    with pytest.raises(ValueError, match="unknown kernel backend"):
+        kernels.set_default("gpu")

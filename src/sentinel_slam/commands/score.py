@@ -40,7 +40,11 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..core import kernels
     from ..ros.scoring import score_bag
+
+    # reading and writing the bag dominate; numba's start-up would not pay back (same numbers)
+    kernels.set_default("numpy")
 
     if args.out is None and args.csv is None:
         raise InputError("nothing to write: give --out OUT and/or --csv FILE")

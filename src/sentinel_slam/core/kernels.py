@@ -9,7 +9,9 @@ numbers.
 
 numba is imported on the first scan, never at package import, so ``sentinel --help`` does not
 pay for it; each kernel is compiled once per machine and cached on disk (numba's
-``cache=True``: next to the package when writable, else in the user's cache directory).
+``cache=True``: next to the package when writable, else in the user's cache directory). Loading
+the cached kernels still costs ~0.6 CPU-s and ~120 MB once per process, so commands whose
+per-scan work is small next to their I/O keep the numpy path (:func:`set_default`).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import ModuleType
 
-__all__ = ["BACKENDS", "backend", "compiled", "use"]
+__all__ = ["BACKENDS", "backend", "compiled", "set_default", "use", "warm"]
 
 BACKENDS = ("auto", "numba", "numpy")
 _ENV = "SENTINEL_KERNELS"
@@ -27,13 +29,27 @@ _ENV = "SENTINEL_KERNELS"
 _UNSET = object()
 _module: object = _UNSET  # the kernels module, None (numpy path) or _UNSET (not decided yet)
 _forced: str | None = None  # set by use()
+_default = "auto"  # what "auto" means in this process (set_default)
 
 
 def _choice() -> str:
     if _forced is not None:
         return _forced
     choice = os.environ.get(_ENV, "auto").strip().lower() or "auto"
-    return choice if choice in BACKENDS else "auto"
+    choice = choice if choice in BACKENDS else "auto"
+    return _default if choice == "auto" else choice
+
+
+def set_default(choice: str) -> None:
+    """What "auto" (no ``SENTINEL_KERNELS`` in the environment) means from now on; call it
+    before the first scan. A command whose per-scan work is small next to its I/O (bag
+    scoring: ~0.2 CPU-s per minute of bag saved against ~0.6 CPU-s and ~120 MB of numba
+    start-up) sets "numpy"; the environment variable still overrides it."""
+    global _default, _module  # noqa: PLW0603 (process-wide policy, like the cache above)
+    if choice not in BACKENDS:
+        raise ValueError(f"unknown kernel backend {choice!r}; expected one of {BACKENDS}")
+    _default = choice
+    _module = _UNSET
 
 
 def compiled() -> ModuleType | None:
