@@ -111,10 +111,16 @@ def sensors():
     return cam, Transform(m, "camera_depth_optical_frame", "laser")
 
 
+# The machine is shared: thread CPU time does not count the time this thread waits for a core
+# (equal to wall time on an idle machine for this single-threaded work). --clock wall for wall.
+CLOCK = {"cpu": time.thread_time, "wall": time.perf_counter}
+_clock = CLOCK["cpu"]
+
+
 def per_call(fn, calls):
-    t0 = time.perf_counter()
+    t0 = _clock()
     fn(calls)
-    return (time.perf_counter() - t0) / calls
+    return (_clock() - t0) / calls
 
 
 def summary(times):
@@ -145,7 +151,11 @@ def engine_events(scene, seconds):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats (smoke run)")
+    ap.add_argument("--clock", choices=tuple(CLOCK), default="cpu",
+                    help="thread CPU time (default; robust on a shared machine) or wall time")
     args = ap.parse_args(argv)
+    global _clock  # noqa: PLW0603 (a benchmark script's one setting)
+    _clock = CLOCK[args.clock]
     reps = 3 if args.quick else 7
     ref = _load_reference()
     rng = np.random.default_rng(0)
@@ -237,7 +247,8 @@ def main(argv=None):
     ]
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs "
           f"visible, Python {sys.version.split()[0]}, numpy {np.__version__}, kernels "
-          f"{kernels.backend()}, load average {os.getloadavg()[0]:.1f}, {reps} repeats")
+          f"{kernels.backend()}, load average {os.getloadavg()[0]:.1f}, {reps} repeats, "
+          f"clock {args.clock}")
     print(f"engine run: {n_scans} scans, {counters['depth_frames']} depth frames, "
           f"{counters['depth_used']} used for R_cross ({used_per_scan:.2f} per scan)")
     print(f"targets: R_geo <= {TARGETS['r_geo'] * 1e6:.0f} us, engine <= "
