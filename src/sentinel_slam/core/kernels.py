@@ -131,4 +131,7 @@ def warm() -> str:
             frame = DepthFrame(image=image, encoding=encoding, stamp_ns=0)
             scorer.score(scan, valid, frame)
             scorer.compare(scan, valid, frame)
+    from .detectors.localizability import warm as warm_localizability
+
+    warm_localizability()
     return "numba"

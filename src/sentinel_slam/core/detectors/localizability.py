@@ -58,7 +58,7 @@ if TYPE_CHECKING:
     from ...params import Params
 
 __all__ = ["NAME", "Localizability", "LocalizabilityResult", "degrades", "localizability",
-           "result_of"]
+           "result_of", "warm"]
 
 NAME = "localizability"
 REASON_FEW = "too few surfaces"
@@ -331,3 +331,21 @@ def degrades(detection: Any) -> bool:
     """True when the scan was scored and does not fix its pose (the gate option)."""
     res = result_of(detection)
     return res is not None and res.score < 1.0
+
+
+def warm() -> None:
+    """Compile (or load from the disk cache) the compiled loops for the signatures real scans
+    have (float32 ranges, writable or read-only), so the first scan does not wait."""
+    if kernels() is None:
+        return
+    inc = 2.0 * math.pi / 64
+    a = np.arange(64) * inc
+    # a 2 m x 1 m box around the sensor: enough surfaces for every stage to run
+    with np.errstate(divide="ignore"):
+        r = np.minimum(np.abs(1.0 / np.cos(a)), np.abs(0.5 / np.sin(a)))
+    for readonly in (False, True):
+        ranges = r.astype(np.float32)
+        ranges.flags.writeable = not readonly
+        localizability(ranges, np.isfinite(ranges), 0.0, inc, range_sigma_m=0.01,
+                       range_sigma_rel=0.01, tolerance_m=0.05, normal_span_m=0.05,
+                       min_normal_points=3, n_sigma=3.0, false_alarm=0.01)
