@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from sentinel_slam.core import Engine, score_geometric
+from sentinel_slam.core.detectors.sector import score_sectors
 from sentinel_slam.core.map_consistency import LaserMotion, MapConsistency, SegmentMap
-from sentinel_slam.core.sector import score_sectors
 from sentinel_slam.params import Params
 from sentinel_slam.types import Pose2D
 
@@ -144,7 +144,7 @@ def cost(reps: int) -> tuple[list[tuple[str, tuple[float, float]]], dict]:
     ]
     v = last["v"].detection
     info = {"scans": n_scans, "depth_used": counters.get("depth_used"),
-            "map_score_last": v.map, "sector_last": v.sector}
+            "map_score_last": v["map"].score, "sector_last": v["sector"].score}
     return rows, info
 
 

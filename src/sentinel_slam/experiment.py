@@ -247,28 +247,6 @@ def tilemap_of(world) -> TileMap:
     return TileMap(tuple(t.name for t in world.tiles), tuple(t.polygon for t in world.tiles))
 
 
-def _feed(engine: Engine, run) -> list:
-    """Scans and depth frames in time order (depth first on a tie, as `SimRun.events()`).
-
-    Only scans and depth frames reach the engine; the other topics would only call
-    `pace`, which changes when watchdog ticks are emitted but not their stamps, values or
-    order, since every tick due before a scan is emitted before that scan anyway.
-    """
-    scans, frames = run.scans, run.depth_frames
-    st = np.array([s.stamp_ns for s in scans] + [f.stamp_ns for f in frames], dtype=np.int64)
-    kind = np.concatenate([np.ones(len(scans), np.int8), np.zeros(len(frames), np.int8)])
-    idx = np.concatenate([np.arange(len(scans)), np.arange(len(frames))])
-    verdicts: list = []
-    for o in np.lexsort((idx, kind, st)).tolist():
-        if kind[o]:
-            verdicts.extend(engine.feed_scan(scans[idx[o]]))
-        else:
-            verdicts.extend(engine.pace(int(st[o])))
-            engine.feed_depth(frames[idx[o]])
-    verdicts.extend(engine.finish(run.end_ns))
-    return verdicts
-
-
 def _phase_at(world, t_rel_s: np.ndarray) -> np.ndarray:
     out = np.full(t_rel_s.shape, "", dtype="<U16")
     for ph in world.phases:
@@ -340,7 +318,7 @@ def run_one(task: RunTask) -> RunOutput:
     t1 = time.perf_counter()
     params = task.params
     engine = Engine(params, run.camera, run.extrinsic)
-    verdicts = _feed(engine, run)
+    verdicts = run.drive(engine)
     stamps = np.fromiter((v.stamp_ns for v in verdicts), np.int64, len(verdicts))
     is_scan = np.fromiter((v.kind is VerdictKind.SCAN for v in verdicts), bool, len(verdicts))
     scan_rows = np.flatnonzero(is_scan)

@@ -40,7 +40,6 @@ __all__ = [
     "LiveParams",
     "LocalizabilityParams",
     "MapConsistencyParams",
-    "MaskParams",
     "MirrorParams",
     "Params",
     "SectorParams",
@@ -250,6 +249,8 @@ class SectorParams:
     """Sector score: the scan cut into equal angular sectors, scored one by one."""
 
     enabled: bool = _p(True, source="where in the scan the failure is")
+    mask: bool = _p(False, source="noisy surfaces make whole neighbourhoods disagree",
+                    doc="the beams off their local median join the mask")
     sectors: int = _p(36, "sectors", "10 deg for a 360 deg scan", lo=1,
                       doc="equal angular sectors (by beam index)")
     statistic: str = _p("consistency", source="robust to room size",
@@ -265,6 +266,8 @@ class BeamCrossParams:
     """Per-beam cross-modal agreement: the R_cross comparison kept per beam."""
 
     enabled: bool = _p(True, source="paper eq. 4, kept per beam")
+    mask: bool = _p(True, source="the camera sees what the laser misses",
+                    doc="the beams the camera contradicts join the mask")
     hold_s: float = _p(0.25, "s", "2.5 scan periods at 10 Hz (depth used at 5 Hz)",
                        lo=0.0, lo_open=True,
                        doc="the last per-beam comparison applies to later scans for this long "
@@ -277,6 +280,8 @@ class MapConsistencyParams:
 
     enabled: bool = _p(True, source="a mapped building",
                        doc="used only when a reference map is set")
+    mask: bool = _p(True, source="a known building",
+                    doc="the beams inconsistent with the map join the mask")
     pose_sigma_xy_m: float = _p(0.02, "m", "estimate: localisation in a mapped room (AMCL / "
                                 "slam_toolbox localisation: 1-3 cm)", lo=0.0, lo_open=True,
                                 doc="pose-estimate uncertainty: prior of the refinement")
@@ -302,20 +307,8 @@ class GhostParams:
 
     enabled: bool = _p(True, source="mirror ghosts lie behind the mirror",
                        doc="needs a reference map (its walls are known)")
-
-
-@dataclass(frozen=True)
-class MaskParams:
-    """Which per-beam detectors set a beam unreliable; any one suffices."""
-
-    use_cross: bool = _p(True, source="the camera sees what the laser misses",
-                         doc="the camera contradicts the beam")
-    use_map: bool = _p(True, source="a known building", doc="the beam is inconsistent with the map")
-    use_ghost: bool = _p(True, source="no return lies behind a wall",
-                         doc="the return lies behind a known wall")
-    use_local: bool = _p(False, source="noisy surfaces",
-                         doc="the beam is off its local median (the sector statistic); off by "
-                             "default: noisy surfaces make whole neighbourhoods disagree")
+    mask: bool = _p(True, source="no return lies behind a wall",
+                    doc="the returns behind a known wall join the mask")
 
 
 @dataclass(frozen=True)
@@ -351,7 +344,7 @@ class EvidenceParams:
 
     enabled: bool = _p(False, source="map-less detection is opt-in until its false-alarm "
                        "targets hold on real recordings", doc="run the evidence-grid detector")
-    masks: bool = _p(True, source="a beam through a surface seen from elsewhere is not to be "
+    mask: bool = _p(True, source="a beam through a surface seen from elsewhere is not to be "
                      "mapped", doc="its flags join the per-beam mask")
     cell_m: float = _p(0.05, "m", "slam_toolbox's default map resolution (one cell)",
                        lo=0.0, lo_open=True, doc="grid cell size")
@@ -388,7 +381,7 @@ class MirrorParams:
 
     enabled: bool = _p(False, source="map-less detection is opt-in until its false-alarm "
                        "targets hold on real recordings", doc="run the mirror-symmetry detector")
-    masks: bool = _p(True, source="a folded return draws a phantom room behind the mirror",
+    mask: bool = _p(True, source="a folded return draws a phantom room behind the mirror",
                      doc="its flags join the per-beam mask")
     match_m: float = _p(0.10, "m", "[E] two cells: the reflected point's cell or its "
                         "neighbour (normal known to ~2 deg)", lo=0.0, lo_open=True,
@@ -402,7 +395,7 @@ class FlickerParams:
 
     enabled: bool = _p(False, source="map-less detection is opt-in until its false-alarm "
                        "targets hold on real recordings", doc="run the flicker detector")
-    masks: bool = _p(True, source="a range off the surface every other view agrees on",
+    mask: bool = _p(True, source="a range off the surface every other view agrees on",
                      doc="its flags join the per-beam mask")
     window_s: float = _p(1.0, "s", "[E] 10 scans at 10 Hz; odometry drift over 1 s is mm",
                          lo=0.0, lo_open=True, doc="earlier scans compared with this one")
@@ -420,7 +413,8 @@ class DetectionParams:
     """In-scan detection: where in the scan the failure is. Off in the paper."""
 
     enabled: bool = _p(False, source="false = paper (whole-scan score only)",
-                       doc="compute the sector, per-beam cross, map and ghost scores and the mask")
+                       doc="master switch of the per-beam detectors (sector, beam_cross, map, "
+                           "ghost; each also has its own enabled) and of the mask")
     range_sigma_m: float = _p(0.01, "m", "RPLidar A2 (1 cm, as the mvsim simulator models it)",
                               lo=0.0, lo_open=True, doc="range noise floor of a diffuse surface")
     range_sigma_rel: float = _p(0.01, "-", "RPLidar datasheets: < 1 % of range",
@@ -434,7 +428,6 @@ class DetectionParams:
     beam_cross: BeamCrossParams = field(default_factory=BeamCrossParams)
     map: MapConsistencyParams = field(default_factory=MapConsistencyParams)
     ghost: GhostParams = field(default_factory=GhostParams)
-    mask: MaskParams = field(default_factory=MaskParams)
     localizability: LocalizabilityParams = field(default_factory=LocalizabilityParams)
     evidence: EvidenceParams = field(default_factory=EvidenceParams)
     mirror: MirrorParams = field(default_factory=MirrorParams)

@@ -9,14 +9,18 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .core.detectors.base import DetectorResult
 
 __all__ = [
     "CameraModel",
     "DepthFrame",
-    "Detection",
     "GateState",
     "Pose2D",
     "Scan",
@@ -300,37 +304,6 @@ class VerdictKind(str, enum.Enum):
 
 
 @dataclass(frozen=True, eq=False)
-class Detection:
-    """The in-scan detectors' results for one scan (issue 9); NaN = not computed.
-
-    Every score is reliability-like in [0, 1] (1 = nothing found): `sector` the minimum sector
-    score and `sectors` the per-sector scores (angular order, starting at angle_min);
-    `beam_cross` = 1 - share of the scan's beams the depth camera contradicts; `map` = 1 - share
-    of beams inconsistent with the reference map (wrong return or missing where the map expects
-    a measurable surface); `ghost` = 1 - share of returns behind a known wall; `mask` = 1 - share
-    of beams the mask sets unreliable. `reason` says why a detector could not run ("" if all ran).
-    """
-
-    sector: float = math.nan
-    sectors: np.ndarray | None = None
-    beam_cross: float = math.nan
-    n_cross_compared: int = 0
-    n_cross_disagree: int = 0
-    map: float = math.nan
-    n_map_inconsistent: int = 0
-    n_map_missing: int = 0
-    ghost: float = math.nan
-    n_ghost: int = 0
-    mask: float = math.nan
-    n_masked: int = 0
-    reason: str = ""
-
-    def __post_init__(self) -> None:
-        if self.sectors is not None:
-            object.__setattr__(self, "sectors", _readonly(self.sectors))
-
-
-@dataclass(frozen=True, eq=False)
 class Verdict:
     """The immutable result for one scan or one watchdog tick.
 
@@ -338,8 +311,9 @@ class Verdict:
     or None when nothing is to be published (watchdog ticks, `reject_output: drop`).
     `reason` is empty for a normal scan; otherwise a short machine-readable phrase
     (e.g. "timeout", "empty scan", "lidar-only", "stale cross", "depth size mismatch").
-    With `detection.enabled` (issue 9), `mask` flags the beams found unreliable and
-    `detection` holds the in-scan scores.
+    With `detection.enabled`, `mask` flags the beams found unreliable ((N,) bool, the valid
+    beams some masking detector flagged; None for a scan that cannot be interpreted) and
+    `detection` maps each enabled detector's name to its result (read-only).
     """
 
     stamp_ns: int
@@ -357,9 +331,9 @@ class Verdict:
     kind: VerdictKind = VerdictKind.SCAN
     adapted: np.ndarray | None = None
     scan: Scan | None = None
-    # issue 9 (None unless detection.enabled): per-beam mask (True = unreliable) and scores
+    # None unless detection.enabled: per-beam mask (True = unreliable) and detector results
     mask: np.ndarray | None = None
-    detection: Detection | None = None
+    detection: Mapping[str, DetectorResult] | None = None
 
     def __post_init__(self) -> None:
         if self.adapted is not None:
@@ -374,3 +348,8 @@ class Verdict:
     @property
     def is_timeout(self) -> bool:
         return self.kind is VerdictKind.WATCHDOG
+
+    @property
+    def n_masked(self) -> int:
+        """Beams the mask set unreliable (0 without a mask)."""
+        return 0 if self.mask is None else int(np.count_nonzero(self.mask))

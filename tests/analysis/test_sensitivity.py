@@ -12,7 +12,7 @@ from sentinel_slam.analysis import sensitivity as sens
 from sentinel_slam.analysis.table import VerdictTable
 from sentinel_slam.core import Engine
 from sentinel_slam.core.gate import Gate
-from sentinel_slam.experiment import ARENA, _feed, load_sim_world, tilemap_of
+from sentinel_slam.experiment import ARENA, load_sim_world, tilemap_of
 from sentinel_slam.params import GateParams, get_profile
 from sentinel_slam.types import GateState, VerdictKind
 
@@ -61,7 +61,7 @@ def glass_run():
 def _table_and_rows(world, run, family):
     """The experiment's path: the family's engine -> verdict table -> sweep rows."""
     engine = Engine(family, run.camera, run.extrinsic)
-    verdicts = _feed(engine, run)
+    verdicts = run.drive(engine)
     scan = [v.kind is VerdictKind.SCAN for v in verdicts]
     xy = np.array([(p.x, p.y) for p in run.scan_poses])
     x = np.zeros(len(verdicts))

@@ -37,7 +37,7 @@ def test_second_profile_r_geo_is_the_engine_s(result):
 
     run = simulate_run(world, trial=0, seed=0)
     eng = Engine(get_profile("deployment"), run.camera, run.extrinsic)
-    ref = np.array([v.r_geo for v in ex._feed(eng, run) if v.kind is VerdictKind.SCAN])
+    ref = np.array([v.r_geo for v in run.drive(eng) if v.kind is VerdictKind.SCAN])
     np.testing.assert_array_equal(o.compare_r_geo[0], ref)
     assert not np.array_equal(o.compare_r_geo[0], o.table.r_geo[~o.table.watchdog])
 

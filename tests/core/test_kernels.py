@@ -5,13 +5,13 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
-from dataclasses import fields, replace
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from sentinel_slam.core import CrossModalScorer, Engine, kernels, score_geometric
-from sentinel_slam.core.sector import local_inconsistency
+from sentinel_slam.core.detectors.sector import local_inconsistency
 from sentinel_slam.params import CrossModalParams, GeometricParams, Params
 
 from .conftest import _numba_missing, depth_frame, forward_extrinsic, make_scan, small_camera
@@ -198,12 +198,17 @@ def test_engine_verdicts_identical(detection):
                      "n_agree", "gate", "reason"):
             assert getattr(a, name) == getattr(b, name), name
         if detection:
-            for f in fields(a.detection):
-                x, y = getattr(a.detection, f.name), getattr(b.detection, f.name)
-                if isinstance(x, np.ndarray):
-                    assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), f.name
-                else:
-                    assert x == y or (math.isnan(x) and math.isnan(y)), f.name
+            assert list(a.detection) == list(b.detection)
+            for name, ra in a.detection.items():
+                rb = b.detection[name]
+                assert ra.score == rb.score or (math.isnan(ra.score) and math.isnan(rb.score))
+                assert ra.reason == rb.reason, name
+                assert dict(ra.values) == dict(rb.values), name
+                for x, y in ((ra.flags, rb.flags), (ra.detail, rb.detail)):
+                    if isinstance(x, np.ndarray):
+                        assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), name
+                    else:
+                        assert (x is None) == (y is None), name
             assert np.array_equal(a.mask, b.mask)
         assert np.array_equal(a.adapted, b.adapted, equal_nan=True)
         states.add(a.gate.value)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sentinel_slam.core.map_consistency import SegmentMap, _cast_rays
+from sentinel_slam.core.map_consistency import SegmentMap, cast_rays
 from sentinel_slam.params import Params
 from sentinel_slam.types import Scan
 
@@ -36,7 +36,7 @@ def room_scan(x, y, yaw, n=N_BEAMS, noise=0.0, rng=None, stamp_ns=0, segments=RO
     inc = 2 * math.pi / n
     th = -math.pi + np.arange(n) * inc
     local = segments - np.array([x, y, x, y])
-    t, _ = _cast_rays(np.cos(th + yaw), np.sin(th + yaw), local)
+    t, _ = cast_rays(np.cos(th + yaw), np.sin(th + yaw), local)
     r = t.copy()
     if noise:
         r = r + (rng or np.random.default_rng(0)).normal(0.0, noise, n)

@@ -11,9 +11,9 @@ import yaml
 
 from sentinel_slam.cli import main
 from sentinel_slam.core import Engine
-from sentinel_slam.core.beam_cross import BeamCrossHold, parallax_zone
 from sentinel_slam.core.cross_modal import Comparison, CrossModalScorer, comparison_result
-from sentinel_slam.core.mask import masked_ranges
+from sentinel_slam.core.detectors.beam_cross import BeamCrossHold, parallax_zone
+from sentinel_slam.core.gate import masked_ranges
 from sentinel_slam.errors import ParameterError
 from sentinel_slam.params import Params
 from sentinel_slam.types import GateState, Pose2D, Scan, Transform, VerdictKind
@@ -69,12 +69,24 @@ def test_detection_leaves_every_paper_output_bit_identical(mirror_run):
         assert b.mask is not None
         assert b.mask.shape == b.scan.ranges.shape
     d = withdet[-1].detection
-    assert 0.0 <= d.sector <= 1.0
-    assert 0.0 <= d.map <= 1.0
-    assert d.reason in ("",)
+    assert set(d) == {"sector", "beam_cross", "map", "ghost"}
+    assert 0.0 <= d["sector"].score <= 1.0
+    assert 0.0 <= d["map"].score <= 1.0
+    assert d["map"].reason == ""
+    assert d["ghost"].reason == ""
     # the mirror is in view of the camera and of the map: both find ghosts
-    assert sum(v.detection.n_ghost for v in withdet) > 1000
-    assert sum(v.detection.n_cross_disagree for v in withdet) > 50
+    assert sum(v.detection["ghost"].values["n_ghost"] for v in withdet) > 1000
+    assert sum(v.detection["beam_cross"].values.get("n_cross_disagree", 0)
+               for v in withdet) > 50
+    # the mask is the OR of the masking detectors' flags over the valid beams
+    for v in withdet[::25]:
+        want = np.zeros(v.n_beams, bool)
+        for name in ("beam_cross", "map", "ghost"):
+            if v.detection[name].flags is not None:
+                want |= v.detection[name].flags
+        valid = np.isfinite(v.scan.ranges) & (v.scan.ranges > v.scan.range_min) \
+            & (v.scan.ranges < v.scan.range_max)
+        assert np.array_equal(v.mask, want & valid)
 
 
 def test_comparison_result_is_score(mirror_run):
@@ -105,7 +117,7 @@ def test_gate_mode_mask_publishes_only_the_masked_beams_as_inf(mirror_run):
         assert np.all(np.isposinf(a[m]))
         assert a[~m].tobytes() == r[~m].tobytes()          # the rest bit-identical
         n_masked += int(m.sum())
-        assert v.detection.n_masked == int(m.sum())
+        assert v.n_masked == int(m.sum())
     assert n_masked > 1000
 
 
@@ -175,21 +187,23 @@ def test_detector_reasons_without_map_or_pose(det_params):
     eng = Engine(det_params)
     scan, _ = room_scan(1.0, 1.0, 0.0)
     v = eng.feed_scan(scan)[-1]
-    assert math.isnan(v.detection.map)
-    assert "no map" in v.detection.reason
+    assert math.isnan(v.detection["map"].score)
+    assert v.detection["map"].reason == "no map"
+    assert v.detection["ghost"].reason == "no map"
     assert not v.mask.any()
     from sentinel_slam.core.map_consistency import SegmentMap
 
     from .conftest import ROOM
     eng.set_map(SegmentMap(ROOM))
     v = eng.feed_scan(room_scan(1.0, 1.0, 0.0, stamp_ns=100_000_000)[0])[-1]
-    assert "no pose" in v.detection.reason
+    assert v.detection["map"].reason == "no pose"
     eng.feed_pose(Pose2D(1.0, 1.0, 0.0, 150_000_000))
     v = eng.feed_scan(room_scan(1.0, 1.0, 0.0, stamp_ns=200_000_000)[0])[-1]
-    assert v.detection.map == 1.0
-    assert v.detection.reason == "no per-beam cross"
+    assert v.detection["map"].score == 1.0
+    assert v.detection["map"].reason == ""
+    assert v.detection["beam_cross"].reason == "no per-beam cross"
     v = eng.feed_scan(room_scan(1.0, 1.0, 0.0, stamp_ns=900_000_000)[0])[-1]
-    assert "no pose" in v.detection.reason          # the pose is 0.75 s old
+    assert v.detection["map"].reason == "no pose"          # the pose is 0.75 s old
 
 
 def test_mask_mode_needs_detection(tmp_path, capsys):

@@ -16,7 +16,7 @@ from sentinel_slam.core.detectors.localizability import (
     block_beams,
     localizability,
 )
-from sentinel_slam.core.map_consistency import _cast_rays
+from sentinel_slam.core.map_consistency import cast_rays
 from sentinel_slam.errors import ParameterError
 from sentinel_slam.params import Params
 from sentinel_slam.types import Scan
@@ -158,7 +158,7 @@ def test_reference_on_a_sparse_half_plane_scan(backend):
     angle_min = -math.pi / 2
     th = angle_min + np.arange(n) * inc
     local = BOX - np.array([1.0, 1.2, 1.0, 1.2])
-    t, _ = _cast_rays(np.cos(th), np.sin(th), local)
+    t, _ = cast_rays(np.cos(th), np.sin(th), local)
     r = (t + np.random.default_rng(3).normal(0, 0.01, n)).astype(np.float32)
     valid = np.isfinite(r)
     fast = localizability(r, valid, angle_min, inc, **KW)

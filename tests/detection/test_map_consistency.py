@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from sentinel_slam.core.ghost import ghost_flags, ghost_score
+from sentinel_slam.core.detectors.ghost import ghost_flags, ghost_score
 from sentinel_slam.core.map_consistency import (
     LaserMotion,
     MapConsistency,
     NearestGrid,
     SegmentMap,
-    _cast_rays,
+    cast_rays,
     cast_segments,
 )
 
@@ -160,7 +160,7 @@ def test_a_rotating_sweep_is_deskewed(det_params, room):
     th = -math.pi + np.arange(n) * inc
     x, y, yaw = 1.0, 1.2, 0.2
     local = ROOM - np.array([x, y, x, y])
-    t, _ = _cast_rays(np.cos(th + yaw + w * dt * np.arange(n)),
+    t, _ = cast_rays(np.cos(th + yaw + w * dt * np.arange(n)),
                       np.sin(th + yaw + w * dt * np.arange(n)), local)
     scan = type(room_scan(0, 0, 0)[0])(ranges=t.astype(np.float32), angle_min=-math.pi,
                                         angle_increment=inc, range_min=0.05, range_max=12.0,

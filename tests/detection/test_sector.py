@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from sentinel_slam.core.geometric import geometric_rows
-from sentinel_slam.core.sector import (
+from sentinel_slam.core.detectors.sector import (
     local_inconsistency,
     local_median,
     score_sectors,
     sector_bounds,
 )
+from sentinel_slam.core.geometric import geometric_rows
 
 from .conftest import median_loop, room_scan, valid_of
 

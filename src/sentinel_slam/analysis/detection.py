@@ -45,10 +45,11 @@ from typing import Any
 
 import numpy as np
 
-from ..core import Engine
-from ..core.map_consistency import SegmentMap, _cast_rays
+from ..core import Engine, detector_names
+from ..core.detectors import REGISTRY
+from ..core.map_consistency import SegmentMap, cast_rays
 from ..params import Params
-from ..types import Pose2D, VerdictKind
+from ..types import VerdictKind
 
 __all__ = [
     "CAUSES",
@@ -81,12 +82,16 @@ LABEL_TOL_M = 0.05   # slam_toolbox's default map resolution: one cell
 SCAN_SHARE = 0.05    # a scan with >= 5 % corrupted beams counts as corrupted
 _COS_CAP = 1.0 / 3.0
 
-# Scan-level scores (reliability-like, low = bad): the paper's three, then the new ones.
+# Scan-level scores (reliability-like, low = bad): the paper's three, then every registered
+# detector's score and the mask's (1 - masked share). Per-beam flag sets evaluated against the
+# wrong returned beams: the mask's and every detector's. A run carries those of the detectors
+# its parameters enable; these constants name those of the defaults with detection on.
 BASELINES = ("r_geo", "r_cross", "r")
-NEW_SCORES = ("sector", "beam_cross", "map", "ghost", "mask")
+MASK = "mask"
+_DEFAULT_DETECTORS = tuple(detector_names(Params().with_values({"detection.enabled": True})))
+NEW_SCORES = (*_DEFAULT_DETECTORS, MASK)
 SCORES = BASELINES + NEW_SCORES
-# Per-beam flag sets evaluated against the wrong returned beams.
-DETECTORS = ("mask", "cross", "map", "ghost", "local")
+DETECTORS = (MASK, *_DEFAULT_DETECTORS)
 CAUSES = ("transmitted", "folded", "scattered", "noisy", "phantom")
 REGIONS = ("all", "fov")
 
@@ -212,7 +217,7 @@ def reference_map(world, step_m: float = 0.1, n_rays: int = 720) -> SegmentMap:
     seen = np.zeros(len(walls), dtype=bool)
     for x, y in pts:
         local = seg - np.array([x, y, x, y])
-        _, idx = _cast_rays(c, s, local)
+        _, idx = cast_rays(c, s, local)
         seen[idx[idx >= 0]] = True
     return SegmentMap(seg[seen])
 
@@ -270,32 +275,9 @@ class RunDetection:
     info: dict[str, Any] = field(default_factory=dict)
 
 
-def _feed(engine: Engine, run, poses) -> list:
-    """Scans, depth frames and pose estimates in time order (poses, then depth, then the scan
-    on a tie, as `SimRun.events()` orders odometry, camera and scan). Returns, per scan, its
-    verdict and the detectors' per-beam flags."""
-    st_p, px, py, pyaw, pv, pw = poses
-    scans, frames = run.scans, run.depth_frames
-    stamps = np.concatenate([st_p, [f.stamp_ns for f in frames], [s.stamp_ns for s in scans]])
-    kind = np.concatenate([np.zeros(len(st_p), np.int8), np.ones(len(frames), np.int8),
-                           np.full(len(scans), 2, np.int8)])
-    idx = np.concatenate([np.arange(len(st_p)), np.arange(len(frames)), np.arange(len(scans))])
-    out = []
-    det = engine.detector
-    for o in np.lexsort((idx, kind, stamps)).tolist():
-        k, i = int(kind[o]), int(idx[o])
-        if k == 0:
-            engine.feed_pose(Pose2D(float(px[i]), float(py[i]), float(pyaw[i]), int(st_p[i])),
-                             float(pv[i]), float(pw[i]))
-        elif k == 1:
-            engine.pace(int(stamps[o]))
-            engine.feed_depth(frames[i])
-        else:
-            vs = engine.feed_scan(scans[i])
-            v = vs[-1]
-            assert v.kind is VerdictKind.SCAN
-            out.append((v, dict(det.last_flags) if det is not None else {}))
-    return out
+def _scan_verdicts(engine: Engine, run, poses) -> list:
+    """The scans' verdicts of `run` with the pose estimates `poses` (driven as every path)."""
+    return [v for v in run.drive(engine, poses, end=False) if v.kind is VerdictKind.SCAN]
 
 
 def detect_run(run, params: Params, *, ref_map: SegmentMap | None = None,
@@ -313,26 +295,27 @@ def detect_run(run, params: Params, *, ref_map: SegmentMap | None = None,
     if ref_map.n_segments:
         engine.set_map(ref_map, laser_in_base)
     poses = localised_poses(run, pose_error, seed)
-    fed = _feed(engine, run, poses)
+    fed = _scan_verdicts(engine, run, poses)
     lab = labels if labels is not None else beam_labels(run)
     n_s, n_b = lab.wrong.shape
-    scores = {k: np.full(n_s, np.nan) for k in SCORES}
-    flags = {d: np.zeros((n_s, n_b), dtype=bool) for d in DETECTORS}
-    for i, (v, fl) in enumerate(fed):
+    names = detector_names(p)
+    scores = {k: np.full(n_s, np.nan) for k in (*BASELINES, *names, MASK)}
+    flags = {d: np.zeros((n_s, n_b), dtype=bool) for d in (MASK, *names)}
+    for i, v in enumerate(fed):
         scores["r_geo"][i], scores["r_cross"][i], scores["r"][i] = v.r_geo, v.r_cross, v.r
-        det = v.detection
-        if det is not None:
-            for k in NEW_SCORES:
-                scores[k][i] = getattr(det, k)
-        for d in DETECTORS:
-            if d in fl:
-                flags[d][i] = fl[d]
+        if v.mask is not None:
+            flags[MASK][i] = v.mask
+            scores[MASK][i] = 1.0 - v.n_masked / v.n_beams
+        for name, res in (v.detection or {}).items():
+            scores[name][i] = res.score
+            if res.flags is not None:
+                flags[name][i] = res.flags
     wrong = lab.wrong
     counts: dict[tuple[str, str], tuple[int, int, int]] = {}
     causes: dict[tuple[str, str, str], tuple[int, int]] = {}
     regions = {"all": np.ones_like(wrong), "fov": lab.fov}
-    for d in DETECTORS:
-        f = flags[d] & lab.returned
+    for d, fl in flags.items():
+        f = fl & lab.returned
         for reg, sel in regions.items():
             tp = int(np.count_nonzero(f & wrong & sel))
             fp = int(np.count_nonzero(f & ~wrong & sel))
@@ -367,7 +350,7 @@ def mask_stream(run, params: Params, *, with_map: bool = True, pose_error: PoseE
     if with_map:
         engine.set_map(reference_map(run.world), run.tf_static[0] if run.tf_static else None)
     poses = localised_poses(run, pose_error, run.seed if seed is None else seed)
-    return [v.adapted for v, _ in _feed(engine, run, poses)]
+    return [v.adapted for v in _scan_verdicts(engine, run, poses)]
 
 
 # ------------------------------------------------------------------------------ ROC
@@ -442,6 +425,10 @@ def summarise(runs: Sequence[RunDetection]) -> dict[str, Any]:
     by_cond: dict[str, list[RunDetection]] = {}
     for rd in runs:
         by_cond.setdefault(rd.condition, []).append(rd)
+    # the scores and flag sets the runs carry (those of the detectors their parameters enable)
+    scores = list(runs[0].scores) if runs else list(SCORES)
+    dets = list(dict.fromkeys(d for d, _ in runs[0].counts)) if runs else list(DETECTORS)
+    new_scores = [k for k in scores if k not in BASELINES]
     out: dict[str, Any] = {
         "label": {"tolerance_m": LABEL_TOL_M, "scan_share": SCAN_SHARE,
                   "rule": "a returned beam is wrong when |r - t| max(cos(incidence), 1/3) "
@@ -450,7 +437,7 @@ def summarise(runs: Sequence[RunDetection]) -> dict[str, Any]:
         "pose_error": {"sigma_xy_m": POSE_ERROR.sigma_xy_m,
                        "sigma_yaw_deg": math.degrees(POSE_ERROR.sigma_yaw_rad),
                        "tau_s": POSE_ERROR.tau_s},
-        "scores": list(SCORES), "baselines": list(BASELINES), "detectors": list(DETECTORS),
+        "scores": scores, "baselines": list(BASELINES), "detectors": dets,
         "conditions": {},
     }
     clean = by_cond.get("clean", [])
@@ -468,7 +455,7 @@ def summarise(runs: Sequence[RunDetection]) -> dict[str, Any]:
             "map_segments": rds[0].info.get("map_segments"),
         }
         pr: dict[str, Any] = {}
-        for d in DETECTORS:
+        for d in dets:
             for reg in REGIONS:
                 tp = sum(r.counts[(d, reg)][0] for r in rds)
                 fp = sum(r.counts[(d, reg)][1] for r in rds)
@@ -487,16 +474,16 @@ def summarise(runs: Sequence[RunDetection]) -> dict[str, Any]:
                                                 "recall": _ratio(caught, total)}
         doc["cause_recall"] = cz
         doc["tracking"] = {k: tracking(np.concatenate([r.scores[k] for r in rds]), share)
-                           for k in SCORES}
+                           for k in scores}
         if cond != "clean" and clean:
             au: dict[str, Any] = {}
-            for k in SCORES:
+            for k in scores:
                 s = np.concatenate([r.scores[k] for r in clean + rds])
                 p = np.concatenate([r.positive for r in clean + rds])
                 au[k] = auroc(s, p)
                 au[k] = None if math.isnan(au[k]) else au[k]
             doc["auroc"] = au
-            new = {k: v for k, v in au.items() if k in NEW_SCORES and v is not None}
+            new = {k: v for k, v in au.items() if k in new_scores and v is not None}
             if new:
                 best = max(new, key=lambda k: new[k])
                 doc["best_new_score"] = {"score": best, "auroc": new[best]}
@@ -544,9 +531,16 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
 
 _SCORE_TEXT = {
     "r_geo": "R_geo (paper)", "r_cross": "R_cross (paper)", "r": "R (paper)",
-    "sector": "sector (min of sectors)", "beam_cross": "per-beam cross",
-    "map": "map consistency", "ghost": "ghost (behind a wall)", "mask": "mask share",
+    MASK: "mask share",
 }
+
+
+def _score_text(name: str) -> str:
+    """A score's label in the report: a detector's own `label`, else its name."""
+    if name in _SCORE_TEXT:
+        return _SCORE_TEXT[name]
+    entry = REGISTRY.get(name)
+    return str(getattr(entry.cls, "label", name)) if entry is not None else name
 
 
 def report_lines(doc: Mapping[str, Any] | None, figures: Sequence[str] = ()) -> list[str]:
@@ -580,11 +574,11 @@ def report_lines(doc: Mapping[str, Any] | None, figures: Sequence[str] = ()) -> 
     if fail and "clean" in conds:
         rows = []
         for k in doc["scores"]:
-            rows.append([_SCORE_TEXT.get(k, k)]
+            rows.append([_score_text(k)]
                         + [_f(conds[c].get("auroc", {}).get(k)) for c in fail])
         lines += ["### Scan level: AUROC for \"scan has >= 5 % corrupted beams\"", ""]
         lines += [*_table(["score", *fail], rows), ""]
-        rows = [[_SCORE_TEXT.get(k, k)]
+        rows = [[_score_text(k)]
                 + [_f(conds[c].get("tracking", {}).get(k), 2) for c in fail] for k in doc["scores"]]
         lines += ["Within each failure condition every scan is corrupted (the obstacle is always "
                   "in view), so the AUROC separates conditions. Whether a score follows *how "
@@ -612,12 +606,12 @@ def report_lines(doc: Mapping[str, Any] | None, figures: Sequence[str] = ()) -> 
     rows = []
     for c, cd in conds.items():
         row = [c]
-        for d in DETECTORS:
+        for d in doc["detectors"]:
             pr = cd["beam_pr"][f"{d}/fov"]
             row.append(f"{_f(pr['precision'], 2)} / {_f(pr['recall'], 2)}")
         rows.append(row)
     lines += ["Each detector's flags inside the camera's view (precision / recall):", ""]
-    lines += [*_table(["condition", *DETECTORS], rows), ""]
+    lines += [*_table(["condition", *doc["detectors"]], rows), ""]
     rows = []
     for c, cd in conds.items():
         row = [c]
@@ -649,8 +643,12 @@ def report_lines(doc: Mapping[str, Any] | None, figures: Sequence[str] = ()) -> 
 # ------------------------------------------------------------------------------ figures
 
 
-def plot_roc(ax, runs: Sequence[RunDetection], condition: str, scores: Sequence[str] = SCORES):
-    """ROC curves of `scores` for `condition` against the clean runs, on `ax`."""
+def plot_roc(ax, runs: Sequence[RunDetection], condition: str,
+             scores: Sequence[str] | None = None):
+    """ROC curves of `scores` (default: every score the runs carry) for `condition` against
+    the clean runs, on `ax`."""
+    if scores is None:
+        scores = list(runs[0].scores) if runs else list(SCORES)
     clean = [r for r in runs if r.condition == "clean"]
     cond = [r for r in runs if r.condition == condition]
     pos = np.concatenate([r.positive for r in clean + cond])
@@ -674,7 +672,7 @@ def plot_roc(ax, runs: Sequence[RunDetection], condition: str, scores: Sequence[
 def plot_beam_pr(ax, doc: Mapping[str, Any], region: str = "fov"):
     """Per-beam precision and recall of each detector per condition (grouped bars)."""
     conds = list(doc["conditions"])
-    dets = list(DETECTORS)
+    dets = list(doc["detectors"])
     width = 0.8 / max(len(dets), 1)
     x = np.arange(len(conds))
     for j, d in enumerate(dets):

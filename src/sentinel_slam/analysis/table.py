@@ -7,12 +7,12 @@ travel between processes as a handful of buffers instead of 30,000 Python object
 Reachability columns (`fail_share`, `fail_lost`, `r_geo_loss`, `r_geo_floor`, `r_geo_sector`) are
 optional
 analysis extras (NaN where unknown, e.g. watchdog ticks or recorded bags); they are never
-written to `scans.csv`, whose columns are exactly `records.EXPERIMENT_COLUMNS`.
+written to `scans.csv`, whose columns are exactly `records.EXPERIMENT_COLUMNS` (the file format
+belongs to :mod:`..records`: its formatters and its reader are used here).
 """
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..records import EXPERIMENT_COLUMNS
+from ..records import EXPERIMENT_COLUMNS, parse_stamp_ns, read_scan_csv, write_columns
 from ..types import Verdict, VerdictKind
 
 __all__ = ["REASON_TIMEOUT", "VerdictTable", "concat_tables", "read_scans_csv"]
@@ -28,6 +28,7 @@ __all__ = ["REASON_TIMEOUT", "VerdictTable", "concat_tables", "read_scans_csv"]
 REASON_TIMEOUT = "timeout"
 
 _FLOATS = ("r_geo", "r_cross", "r", "validity", "variance")
+_INTS = ("n_compare", "n_agree", "n_beams", "n_valid", "n_masked")
 _EXTRAS = ("fail_share", "fail_lost", "r_geo_loss", "r_geo_floor", "r_geo_sector")
 
 
@@ -50,6 +51,9 @@ class VerdictTable:
     variance: np.ndarray
     n_compare: np.ndarray
     n_agree: np.ndarray
+    n_beams: np.ndarray
+    n_valid: np.ndarray
+    n_masked: np.ndarray
     gate: np.ndarray
     reason: np.ndarray
     watchdog: np.ndarray
@@ -104,6 +108,9 @@ class VerdictTable:
             variance=get("variance", np.float64, 0.0),
             n_compare=get("n_compare", np.int32, 0),
             n_agree=get("n_agree", np.int32, 0),
+            n_beams=get("n_beams", np.int32, 0),
+            n_valid=get("n_valid", np.int32, 0),
+            n_masked=get("n_masked", np.int32, 0),
             gate=get("gate", np.str_, "pass"),
             reason=get("reason", np.str_, ""),
             watchdog=get("watchdog", bool, False),
@@ -133,6 +140,9 @@ class VerdictTable:
             "stamp_ns": np.fromiter((v.stamp_ns for v in verdicts), np.int64, len(verdicts)),
             "n_compare": [v.n_compare for v in verdicts],
             "n_agree": [v.n_agree for v in verdicts],
+            "n_beams": [v.n_beams for v in verdicts],
+            "n_valid": [v.n_valid for v in verdicts],
+            "n_masked": [v.n_masked for v in verdicts],
             "gate": np.asarray([v.gate.value for v in verdicts] or np.zeros(0, np.str_)),
             "reason": np.asarray([v.reason for v in verdicts] or np.zeros(0, np.str_)),
             "watchdog": [v.kind is VerdictKind.WATCHDOG for v in verdicts],
@@ -146,30 +156,31 @@ class VerdictTable:
 
     # -- CSV ---------------------------------------------------------------------------------
 
-    def csv_rows(self) -> Iterable[list[str]]:
-        """Rows in `EXPERIMENT_COLUMNS` order, formatted exactly as `records.verdict_row`."""
+    def csv_columns(self) -> dict[str, list[str]]:
+        """`EXPERIMENT_COLUMNS` as text, formatted exactly as `records.verdict_row`."""
         sec, nsec = np.divmod(self.stamp_ns, 1_000_000_000)
-        floats = [getattr(self, n).tolist() for n in _FLOATS]
-        ints = (self.n_compare.tolist(), self.n_agree.tolist())
-        for i, (c, t, tile, s, ns, g, why) in enumerate(
-            zip(
-                self.condition.tolist(), self.trial.tolist(), self.tile.tolist(),
-                sec.tolist(), nsec.tolist(), self.gate.tolist(), self.reason.tolist(),
-                strict=True,
-            )
-        ):
-            yield [
-                c, str(t), tile, f"{s}.{ns:09d}",
-                *(repr(col[i]) for col in floats),
-                str(ints[0][i]), str(ints[1][i]), g, why,
-            ]
+        cols: dict[str, list[str]] = {
+            "condition": self.condition.tolist(),
+            "trial": [str(t) for t in self.trial.tolist()],
+            "tile": self.tile.tolist(),
+            "stamp": [f"{s}.{ns:09d}" for s, ns in zip(sec.tolist(), nsec.tolist(),
+                                                        strict=True)],
+        }
+        cols.update({n: [repr(x) for x in getattr(self, n).tolist()] for n in _FLOATS})
+        cols.update({n: [str(x) for x in getattr(self, n).tolist()] for n in _INTS[:2]})
+        cols["gate"] = self.gate.tolist()
+        cols["reason"] = self.reason.tolist()
+        cols.update({n: [str(x) for x in getattr(self, n).tolist()] for n in _INTS[2:]})
+        return {n: cols[n] for n in EXPERIMENT_COLUMNS}
+
+    def csv_rows(self) -> Iterable[list[str]]:
+        """Rows in `EXPERIMENT_COLUMNS` order (see :meth:`csv_columns`)."""
+        cols = self.csv_columns()
+        return (list(r) for r in zip(*cols.values(), strict=True))
 
     def write_csv(self, path: str | Path) -> None:
         """Write `EXPERIMENT_COLUMNS` (header included) to `path`."""
-        with open(path, "w", encoding="utf-8", newline="") as fh:
-            w = csv.writer(fh, lineterminator="\n")
-            w.writerow(EXPERIMENT_COLUMNS)
-            w.writerows(self.csv_rows())
+        write_columns(path, self.csv_columns())
 
 
 def concat_tables(tables: Sequence[VerdictTable]) -> VerdictTable:
@@ -184,35 +195,21 @@ def concat_tables(tables: Sequence[VerdictTable]) -> VerdictTable:
     )
 
 
-def _stamp_to_ns(text: str) -> int:
-    sec, _, frac = text.strip().partition(".")
-    return int(sec or "0") * 1_000_000_000 + int((frac + "000000000")[:9] or "0")
-
-
 def read_scans_csv(path: str | Path) -> VerdictTable:
-    """Read a `scans.csv` written by `VerdictTable.write_csv` (reachability extras are NaN)."""
-    try:
-        with open(path, encoding="utf-8", newline="") as fh:
-            reader = csv.reader(fh)
-            header = next(reader, None)
-            if header is None or tuple(header) != EXPERIMENT_COLUMNS:
-                raise InputError(f"{path}: not a per-scan table (header {header})")
-            rows = list(reader)
-    except OSError as exc:
-        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
-    cols = list(zip(*rows, strict=True)) if rows else [()] * len(EXPERIMENT_COLUMNS)
-    by = dict(zip(EXPERIMENT_COLUMNS, cols, strict=True))
+    """Read a `scans.csv` written by `VerdictTable.write_csv` (reachability extras are NaN;
+    count columns a file lacks are 0)."""
+    need = [c for c in EXPERIMENT_COLUMNS if c not in _INTS[2:]]
+    by = read_scan_csv(path, need=need)
     try:
         return VerdictTable.from_columns(
-            condition=list(by["condition"]),
+            condition=by["condition"],
             trial=[int(x) for x in by["trial"]],
-            tile=list(by["tile"]),
-            stamp_ns=[_stamp_to_ns(x) for x in by["stamp"]],
+            tile=by["tile"],
+            stamp_ns=[parse_stamp_ns(x) for x in by["stamp"]],
             **{n: [float(x) for x in by[n]] for n in _FLOATS},
-            n_compare=[int(x) for x in by["n_compare"]],
-            n_agree=[int(x) for x in by["n_agree"]],
-            gate=list(by["gate"]),
-            reason=list(by["reason"]),
+            **{n: [int(x) for x in by[n]] for n in _INTS if n in by},
+            gate=by["gate"],
+            reason=by["reason"],
             watchdog=[x == REASON_TIMEOUT for x in by["reason"]],
         )
     except ValueError as exc:

@@ -13,36 +13,73 @@ from .cross_modal import (
     score_cross_modal,
     window_median,
 )
+from .detectors import (
+    Detector,
+    DetectorResult,
+    ScanContext,
+    build_detectors,
+    detector_columns,
+    detector_names,
+    register,
+)
+from .detectors.sector import SectorResult, score_sectors
+from .driver import (
+    CameraEvent,
+    ClockEvent,
+    DepthEvent,
+    Driver,
+    Event,
+    MapEvent,
+    PoseEvent,
+    ScanEvent,
+    TransformEvent,
+)
 from .engine import Engine, EngineCounters
 from .fusion import fuse
-from .gate import Gate, adapt_ranges
+from .gate import Gate, adapt_ranges, masked_ranges
 from .geometric import GeoResult, scan_problem, score_geometric
 from .map_consistency import LaserMotion, MapConsistency, MapResult, SegmentMap
-from .mask import Detector, masked_ranges
-from .sector import SectorResult, score_sectors
+from .poses import FedPoses, PoseProvider
 from .watchdog import Watchdog
 
 __all__ = [
     "BatchResult",
+    "CameraEvent",
+    "ClockEvent",
     "Comparison",
     "CrossModalScorer",
     "CrossResult",
+    "DepthEvent",
     "Detector",
+    "DetectorResult",
+    "Driver",
     "Engine",
     "EngineCounters",
+    "Event",
+    "FedPoses",
     "Gate",
     "GeoResult",
     "LaserMotion",
     "MapConsistency",
+    "MapEvent",
     "MapResult",
+    "PoseEvent",
+    "PoseProvider",
+    "ScanContext",
+    "ScanEvent",
     "SectorResult",
     "SegmentMap",
+    "TransformEvent",
     "Watchdog",
     "adapt_ranges",
+    "build_detectors",
     "camera_problem",
     "depth_problem",
+    "detector_columns",
+    "detector_names",
     "fuse",
     "masked_ranges",
+    "register",
     "scan_problem",
     "score_batch",
     "score_cross_modal",

@@ -30,7 +30,10 @@ Reasons: "" normal; "lidar-only"; "no depth yet"; "stale cross"; "timeout"; the 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 
@@ -53,11 +56,12 @@ from .cross_modal import (
     CrossResult,
     comparison_result,
 )
+from .detectors import DetectorResult, ScanContext, build_detectors
 from .fusion import REASON_STALE, CrossHold, HeldCross, RateLimiter, ScanBuffer, fuse
-from .gate import Gate, adapt_ranges
+from .gate import Gate, adapt_ranges, masked_ranges
 from .geometric import REASON_RANGES, GeoResult, effective_limits, score_geometric
-from .map_consistency import SegmentMap
-from .mask import Detector, masked_ranges
+from .map_consistency import LaserMotion, MapConsistency, MapResult, SegmentMap
+from .poses import FRAME_MAP, FRAME_ODOM, FedPoses, PoseProvider
 from .scale import DispersionBaseline, may_learn, model_limit
 from .watchdog import Watchdog
 
@@ -116,16 +120,24 @@ class Engine:
         self.rng = np.random.Generator(np.random.PCG64(p.gate.seed))
         self.gate = Gate(p.gate)
         self.watchdog = Watchdog(p.watchdog)
-        # Hysteresis in seconds (issue 8): the gate's counts follow the watchdog's period.
+        # Hysteresis in seconds: the gate's counts follow the watchdog's period.
         self._timed_gate = self.gate.timed
         self.hold = CrossHold(p.cross_modal.stale_s)
         self.rate = RateLimiter(p.cross_modal.rate_hz)
         self.buffer = ScanBuffer(p.cross_modal.sync_tolerance_s)
         self.counters = EngineCounters()
-        # Online dispersion baseline (issue 8); inert unless adaptation.enabled.
+        # Online dispersion baseline; inert unless adaptation.enabled.
         self.baseline = DispersionBaseline(p.adaptation, model_limit(p.geometric))
-        # In-scan detection (issue 9); None unless detection.enabled.
-        self.detector = Detector(p) if p.detection.enabled else None
+        # In-scan detectors (plugins, registry order) and what they look at; inert unless
+        # detection.enabled.
+        self.detectors = build_detectors(p)
+        self.detecting = bool(p.detection.enabled) or bool(self.detectors)
+        self._comparison_hooks = [d.on_comparison for d in self.detectors  # type: ignore[attr-defined]
+                                  if hasattr(d, "on_comparison")]
+        self._fed_poses = FedPoses(p.detection.map.pose_stale_s)
+        self.poses: PoseProvider = self._fed_poses
+        self.ref_map: Any = None
+        self._matcher: MapConsistency | None = None
         self._scorer: CrossModalScorer | None = None
         if camera is not None or extrinsic is not None:
             if camera is None or extrinsic is None:
@@ -169,19 +181,41 @@ class Engine:
             return
         self._scorer = CrossModalScorer(self.params.cross_modal, camera, extrinsic)
 
-    def set_map(self, ref_map: SegmentMap | None, laser_in_base: Transform | None = None) -> None:
-        """Reference map for the map and ghost scores (issue 9), `laser_in_base` the LiDAR's
-        mount T_base_link<-laser (identity if None). Ignored unless detection.enabled."""
-        if self.detector is not None:
-            self.detector.set_map(ref_map, laser_in_base)
+    def set_map(self, ref_map: Any, laser_in_base: Transform | None = None) -> None:
+        """Reference map (map frame) for the map-based detectors from now on; None switches
+        them off ("no map"). `laser_in_base`, when given, is the LiDAR's mount
+        T_base_link<-laser (see :meth:`set_mount`). Detectors with a ``set_map`` hook are
+        told."""
+        if laser_in_base is not None:
+            self.set_mount(laser_in_base)
+        self.ref_map = ref_map
+        self._matcher = None
+        if isinstance(ref_map, SegmentMap):
+            self._matcher = MapConsistency(self.params.detection, ref_map)
+        elif ref_map is not None and hasattr(ref_map, "matcher"):
+            # another map type brings its own test with MapConsistency's check() signature
+            self._matcher = ref_map.matcher(self.params.detection)
+        for d in self.detectors:
+            hook = getattr(d, "set_map", None)
+            if hook is not None:
+                hook(ref_map)
+
+    def set_mount(self, laser_in_base: Transform | None) -> None:
+        """The LiDAR's mount T_base_link<-laser, for poses fed as base_link (identity if
+        None)."""
+        self._fed_poses.set_mount(laser_in_base)
+
+    def set_pose_provider(self, provider: PoseProvider | None) -> None:
+        """Ask `provider` for the laser's map / odom pose from now on (None: the fed poses)."""
+        self.poses = provider if provider is not None else self._fed_poses
 
     # ------------------------------------------------------------------ feeding
 
-    def feed_pose(self, pose: Pose2D, v_mps: float = 0.0, w_rps: float = 0.0) -> None:
-        """A map-frame pose estimate of base_link with its body twist, for the map scores
-        (issue 9; e.g. a localiser's output). Ignored unless detection.enabled."""
-        if self.detector is not None:
-            self.detector.feed_pose(pose, v_mps, w_rps)
+    def feed_pose(self, pose: Pose2D, v_mps: float = 0.0, w_rps: float = 0.0,
+                  frame: str = FRAME_MAP) -> None:
+        """A pose estimate of base_link in `frame` ("map": a localiser's output; "odom":
+        odometry) with its body twist, for the detectors. Feed in time order."""
+        self._fed_poses.feed(pose, v_mps, w_rps, frame)
 
     def feed_depth(self, frame: DepthFrame) -> None:
         """Offer a depth frame; it may update the held R_cross (see :mod:`.fusion`)."""
@@ -202,12 +236,13 @@ class Engine:
         scan, valid, problem = paired
         if problem or self._scorer is None:
             result = CrossResult(0.0, 0, 0, REASON_SCAN)
-        elif self.detector is not None and self.params.detection.beam_cross.enabled:
-            # the same comparison, kept per beam for the mask (identical R_cross)
+        elif self._comparison_hooks:
+            # the same comparison, kept per beam for the detectors (identical R_cross)
             d_range = effective_limits(scan, self.params.geometric)
             comp = self._scorer.compare(scan, valid, frame, d_range)
             result = comparison_result(comp, self.params.cross_modal)
-            self.detector.on_comparison(comp, scan, self._scorer.extrinsic)
+            for hook in self._comparison_hooks:
+                hook(comp, scan, self._scorer.extrinsic)
         else:
             d_range = effective_limits(scan, self.params.geometric)
             result = self._scorer.score(scan, valid, frame, d_range)
@@ -242,8 +277,8 @@ class Engine:
         if self.baseline.enabled:
             self._learn(stamp, geo, state, None if self.lidar_only else r_cross)
         mask = detection = None
-        if self.detector is not None:
-            mask, detection = self.detector.scan(scan, valid, geo.reason)
+        if self.detecting:
+            mask, detection = self._detect(scan, valid, geo.reason)
         if geo.reason == REASON_RANGES:
             adapted = None  # not a 1-D numeric array: nothing sensible to publish
         elif p.gate.mode == "mask" and state is not GateState.REJECT:
@@ -264,6 +299,48 @@ class Engine:
         self.watchdog.on_scan(scan)
         return out
 
+    def _detect(self, scan: Scan, valid: np.ndarray, problem: str
+                ) -> tuple[np.ndarray | None, Mapping[str, DetectorResult]]:
+        """Every detector on `scan` in registry order; the mask ORs the flags of the masking
+        ones over the valid beams (None for a scan that cannot be interpreted: the
+        detectors are not called and each says why)."""
+        if problem:
+            return None, MappingProxyType(
+                {d.name: DetectorResult(reason=problem) for d in self.detectors})
+        stamp = int(scan.stamp_ns)
+        limits = effective_limits(scan, self.params.geometric)
+        in_map = self.poses.laser_in(FRAME_MAP, stamp)
+        in_odom = self.poses.laser_in(FRAME_ODOM, stamp)
+        ctx = ScanContext(scan=scan, valid=valid, limits=limits, laser_in_map=in_map,
+                          laser_in_odom=in_odom, ref_map=self.ref_map,
+                          map_check=self._map_check(scan, valid, limits, in_map))
+        mask = np.zeros(scan.ranges.shape[0], dtype=bool)
+        results: dict[str, DetectorResult] = {}
+        for d in self.detectors:
+            res = d.score(ctx)
+            results[d.name] = res
+            if d.masks and res.flags is not None:
+                mask |= res.flags
+        mask &= valid
+        return mask, MappingProxyType(results)
+
+    def _map_check(self, scan: Scan, valid: np.ndarray, limits: tuple[float, float],
+                   motion: LaserMotion | None) -> Any:
+        """The scan's map test, made on the first call only (detectors share it)."""
+        matcher = self._matcher
+        if matcher is None or motion is None:
+            return None
+        memo: list[MapResult] = []
+
+        def check() -> MapResult:
+            if not memo:
+                memo.append(matcher.check(
+                    scan.ranges, valid, float(scan.angle_min), float(scan.angle_increment),
+                    float(scan.time_increment), limits, motion, int(scan.stamp_ns)))
+            return memo[0]
+
+        return check
+
     def _learn(self, stamp: int, geo: GeoResult, state: GateState, r_cross: float | None) -> None:
         learn = may_learn(
             params=self.params.adaptation, warming=self.baseline.warming,
@@ -271,6 +348,29 @@ class Engine:
             r_cross=r_cross,
         )
         self.baseline.observe(stamp, geo.dispersion, learn=learn)
+
+    # ------------------------------------------------------------------ the watchdog's clock
+
+    @property
+    def next_tick_ns(self) -> int | None:
+        """Stamp of the next watchdog verdict if no scan arrives first (None: not armed)."""
+        return self.watchdog.next_tick_ns
+
+    def tick_period_ns(self) -> int:
+        """Spacing of the watchdog verdicts (the scans' nominal period)."""
+        return self.watchdog.period_ns()
+
+    def skip_ticks(self, scan: Scan) -> int:
+        """Re-arm the watchdog at `scan` without emitting the ticks due before it (a live clock
+        jump: those ticks never happened); returns how many were skipped. The scan itself is
+        still to be fed."""
+        due = self.watchdog.next_tick_ns
+        stamp = int(scan.stamp_ns)
+        if due is None or due >= stamp:
+            return 0
+        skipped = (stamp - 1 - due) // self.watchdog.period_ns() + 1
+        self.watchdog.on_scan(scan)
+        return int(skipped)
 
     def pace(self, stamp_ns: int) -> list[Verdict]:
         """The watchdog verdicts due strictly before `stamp_ns`, the stamp of a non-scan message

@@ -31,7 +31,7 @@ import numpy as np
 from ..params import GateParams
 from ..types import GateState
 
-__all__ = ["Gate", "adapt_ranges", "frames_for"]
+__all__ = ["Gate", "adapt_ranges", "frames_for", "masked_ranges"]
 
 
 def _ns(seconds: float) -> int:
@@ -150,3 +150,13 @@ def adapt_ranges(
         return None
     fill = np.nan if params.reject_output == "nan" else np.inf
     return np.full(ranges.shape, fill, dtype=np.float32)
+
+
+def masked_ranges(ranges: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
+    """`ranges` with the masked beams set to +inf; every other value bit-identical (the input
+    itself when nothing is masked)."""
+    if mask is None or not mask.any():
+        return ranges
+    out = np.array(ranges, copy=True)
+    out[mask] = np.inf
+    return out

@@ -202,7 +202,7 @@ def _segment_crossings(seg: np.ndarray) -> np.ndarray:
     return a0[ok] + ta[ok, None] * da[ok]
 
 
-def _cast_rays(cos_r: np.ndarray, sin_r: np.ndarray, seg: np.ndarray,
+def cast_rays(cos_r: np.ndarray, sin_r: np.ndarray, seg: np.ndarray,
                ox: np.ndarray | float = 0.0, oy: np.ndarray | float = 0.0
                ) -> tuple[np.ndarray, np.ndarray]:
     """Brute force: first segment along each ray from (ox, oy) (default the origin): (t, index)
@@ -268,7 +268,7 @@ def cast_segments(
     bounds = bounds[np.concatenate([[True], bounds[1:] != bounds[:-1]])]
     lo, hi = bounds[:-1], bounds[1:]
     mid = (lo + hi - 1) // 2
-    _, vis = _cast_rays(cos_b[mid], sin_b[mid], seg_laser, mid * sx, mid * sy)
+    _, vis = cast_rays(cos_b[mid], sin_b[mid], seg_laser, mid * sx, mid * sy)
     sid = np.repeat(vis, hi - lo)
     hit = sid >= 0
     ax, ay = seg_laser[:, 0], seg_laser[:, 1]

@@ -52,21 +52,12 @@ ORACLE_TOL_M = 0.05
 def scan_verdicts(run, params: Params) -> list[Verdict]:
     """One fresh Engine over the run's scans and depth frames; the scans' verdicts, in order.
 
-    Fed in `SimRun.events()` order (depth before the scan on a tie); the other topics only
-    pace the watchdog, whose ticks carry no scan and are dropped here.
+    Driven as every path is (`SimRun.drive`); the watchdog ticks carry no scan and are
+    dropped here.
     """
     from ..core import Engine
 
-    eng = Engine(params, run.camera, run.extrinsic)
-    scan_topic, depth_topic = "/scan", "/camera/depth/image_rect_raw"
-    out: list[Verdict] = []
-    for topic, stamp, value in run.events():
-        if topic == scan_topic:
-            out.extend(eng.feed_scan(value))
-        elif topic == depth_topic:
-            out.extend(eng.pace(stamp))
-            eng.feed_depth(value)
-    out.extend(eng.finish(run.end_ns))
+    out = run.drive(Engine(params, run.camera, run.extrinsic))
     scans = [v for v in out if v.kind is VerdictKind.SCAN]
     if len(scans) != len(run.scans):
         raise RuntimeError(f"{len(scans)} scan verdicts for {len(run.scans)} scans")

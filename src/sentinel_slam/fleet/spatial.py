@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import BagError, InputError, SentinelError, WorldError
+from ..records import read_scan_csv
 from .jobs import CSV, MANIFEST, BagJob, JobResult, read_json, write_json_atomic
 from .stats import GATES
 
@@ -146,17 +147,9 @@ def _pose_track(source: str, topic: str | None, default_odom: str) -> tuple[str,
 
 
 def _read_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    import csv
-
-    stamps, r, r_geo, gates = [], [], [], []
-    with open(path, encoding="utf-8", newline="") as fh:
-        for row in csv.DictReader(fh):
-            stamps.append(float(row["stamp"]))
-            r.append(float(row["r"]))
-            r_geo.append(float(row["r_geo"]))
-            gates.append(row["gate"])
-    return (np.asarray(stamps, float), np.asarray(r, float), np.asarray(r_geo, float),
-            np.asarray(gates, dtype=object))
+    by = read_scan_csv(path, need=("stamp", "r", "r_geo", "gate"))
+    return (np.asarray(by["stamp"], float), np.asarray(by["r"], float),
+            np.asarray(by["r_geo"], float), np.asarray(by["gate"], dtype=object))
 
 
 def _interpolate(track: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -21,7 +21,6 @@ Definitions (documented in the batch docs page):
 
 from __future__ import annotations
 
-import csv
 import math
 from collections import Counter
 from pathlib import Path
@@ -30,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ..records import read_scan_csv
 
 __all__ = [
     "GATES",
@@ -47,22 +47,8 @@ _NEEDED = ("stamp", "r", "gate", "reason")
 
 
 def _read_columns(path: Path) -> tuple[np.ndarray, np.ndarray, list[str], list[str]]:
-    try:
-        with open(path, encoding="utf-8", newline="") as fh:
-            reader = csv.reader(fh)
-            header = next(reader, [])
-            missing = [c for c in _NEEDED if c not in header]
-            if missing:
-                raise InputError(f"{path}: not a per-scan CSV (missing {', '.join(missing)})")
-            idx = [header.index(c) for c in _NEEDED]
-            try:
-                cols = [[row[i] for i in idx] for row in reader]
-            except IndexError:
-                raise InputError(f"{path}: a row has too few columns") from None
-    except OSError as exc:
-        raise InputError(f"cannot read {path}: {exc.strerror or exc}") from None
-    columns = zip(*cols, strict=True) if cols else ((), (), (), ())
-    stamp_s, r_s, gates, reasons = (list(c) for c in columns)
+    by = read_scan_csv(path, need=_NEEDED)
+    stamp_s, r_s, gates, reasons = (by[c] for c in _NEEDED)
     try:
         stamps = np.array(stamp_s, dtype=float)
         r = np.array(r_s, dtype=float)

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..params import Params, get_profile
-from ..types import DepthFrame, GateState, Scan, VerdictKind
+from ..types import GateState, VerdictKind
 
 __all__ = ["ProfileComparison", "auc_lower", "compare_profiles_on_arena", "profile_labels",
            "render_side_by_side", "separation_metrics"]
@@ -63,27 +63,13 @@ def _score_run(args: tuple[str, int, int, float | None, tuple[Params, ...]]) -> 
         world = world.with_duration(duration_s)
     run = simulate_run(world, trial=trial, seed=seed)
     tiles = np.array([world.tile_at(p.x, p.y) or "" for p in run.scan_poses])
-    events = list(run.events())
     out: dict[str, Any] = {"condition": condition, "trial": trial, "tile": tiles, "scores": []}
     for params in profiles:
-        eng = Engine(params, run.camera, run.extrinsic)
-        r_geo, r, gate = [], [], []
-
-        def keep(verdicts: list, r_geo=r_geo, r=r, gate=gate) -> None:
-            for v in verdicts:
-                if v.kind is VerdictKind.SCAN:
-                    r_geo.append(v.r_geo)
-                    r.append(v.r)
-                    gate.append(v.gate is GateState.PASS)
-
-        for _topic, stamp_ns, value in events:
-            if isinstance(value, Scan):
-                keep(eng.feed_scan(value))
-            elif isinstance(value, DepthFrame):
-                eng.pace(stamp_ns)
-                eng.feed_depth(value)
-            else:
-                eng.pace(stamp_ns)
+        scans = [v for v in run.drive(Engine(params, run.camera, run.extrinsic))
+                 if v.kind is VerdictKind.SCAN]
+        r_geo = [v.r_geo for v in scans]
+        r = [v.r for v in scans]
+        gate = [v.gate is GateState.PASS for v in scans]
         out["scores"].append((np.array(r_geo), np.array(r), np.array(gate, dtype=bool)))
     return out
 

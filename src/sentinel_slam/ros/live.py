@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core import Engine
+from ..core import CameraEvent, ClockEvent, DepthEvent, Driver, Engine, ScanEvent, TransformEvent
 from ..core.detectors.localizability import result_of
 from ..errors import ConfigError, TransportError
 from ..params import Params
@@ -212,13 +212,11 @@ class NodeCore:
         self.wall_ns = wall_ns
         self.engine = Engine(params)
         self.tf = TfTree()
+        self.driver = Driver(self.engine, transforms=self.tf, tf_source=params.topics.tf_static,
+                             log=log)
         self.stats = NodeStats()
         self.topics = {k: getattr(params.topics, k) for k in (*INPUTS, *OUTPUTS)}
         self.use_camera = bool(params.topics.depth) and params.cross_modal.enabled
-        self.camera: CameraModel | None = None
-        self.extrinsic: Transform | None = None
-        self.extrinsic_source = ""
-        self.laser_frame = params.extrinsic.laser_frame.lstrip("/")
         self.profile = params.profile_label  # named in every diagnostic and status line
         self._last_stamp_ns: int | None = None
         self._last_arrival_ns: int | None = None
@@ -277,12 +275,9 @@ class NodeCore:
 
     def _on_scan(self, msg: Any, t0_ns: int) -> None:
         scan = M.msg_to_scan(msg)
-        if not self.params.extrinsic.laser_frame and scan.frame and scan.frame != self.laser_frame:
-            self.laser_frame = scan.frame.lstrip("/")
-            self._configure_camera()
         arrival = self.mono_ns()
         self._skip_catch_up(scan, arrival)
-        verdicts = self.engine.feed_scan(scan)
+        verdicts = self.driver.feed(ScanEvent(scan))
         self._last_stamp_ns = scan.stamp_ns
         self._last_arrival_ns = arrival
         self._emit(verdicts, t0_ns)
@@ -299,20 +294,16 @@ class NodeCore:
         """
         stamp = int(scan.stamp_ns)
         now = self.engine_now_ns(arrival_ns)
-        wd = self.engine.watchdog
-        due = wd.next_tick_ns
+        due = self.engine.next_tick_ns
         if now is None or due is None or due >= stamp:
             return
         if stamp - now <= _JUMP_TOLERANCE_NS:
             return  # ordinary lateness: the engine emits the few ticks due before the scan
-        self._emit(self.engine.advance(now), None)
-        due = wd.next_tick_ns
-        if due is None or due >= stamp:
-            return
-        skipped = (stamp - 1 - due) // wd.period_ns() + 1
-        wd.on_scan(scan)
-        self.log(f"scan stamps jumped {(stamp - now) * 1e-9:.1f} s ahead of the time elapsed; "
-                 f"{skipped} catch-up timeout verdicts not emitted")
+        self._emit(self.driver.feed(ClockEvent(now)), None)
+        skipped = self.engine.skip_ticks(scan)
+        if skipped:
+            self.log(f"scan stamps jumped {(stamp - now) * 1e-9:.1f} s ahead of the time "
+                     f"elapsed; {skipped} catch-up timeout verdicts not emitted")
 
     def _on_depth(self, msg: Any) -> None:
         if not self.use_camera:
@@ -322,67 +313,42 @@ class NodeCore:
             self._warned_camera = True
             self.log(f"depth frames arrive on {self.topics['depth']} but the camera is not "
                      f"configured yet ({self._camera_missing()}); R = R_geo meanwhile")
-        self.engine.feed_depth(frame)
+        self.driver.feed(DepthEvent(frame))
 
     def _on_camera_info(self, msg: Any) -> None:
-        if not self.use_camera:
-            return
-        cam = M.msg_to_camera(msg)
-        c = self.camera
-        if (c is None or c.width != cam.width or c.height != cam.height or c.frame != cam.frame
-                or not np.array_equal(c.k, cam.k)):
-            self.camera = cam
-            self._configure_camera()
+        if self.use_camera:
+            self.driver.feed(CameraEvent(M.msg_to_camera(msg)))
 
     def _on_tf_static(self, msg: Any) -> None:
-        for _stamp, tr in M.tfmsg_to_transforms(msg):
-            self.tf.add(tr, static=True)
-        if self.use_camera:
-            self._configure_camera()  # a new broadcaster may complete or change the chain
+        # a new broadcaster may complete or change the chain; the driver re-resolves
+        transforms = tuple(tr for _stamp, tr in M.tfmsg_to_transforms(msg))
+        self.driver.feed(TransformEvent(transforms, static=True))
 
     # ------------------------------------------------------------------ camera / extrinsic
 
-    def _camera_frame(self) -> str:
-        return (self.params.extrinsic.camera_frame or
-                (self.camera.frame if self.camera is not None else "")).lstrip("/")
+    @property
+    def camera(self) -> CameraModel | None:
+        return self.driver.camera
 
-    def _parameter_extrinsic(self) -> Transform:
-        e = self.params.extrinsic
-        # Parameters give the camera optical frame's pose in the laser frame (T_laser<-cam).
-        t_laser_cam = Transform.from_rpy(e.camera_in_laser_xyz, e.camera_in_laser_rpy,
-                                         target=self.laser_frame, source=self._camera_frame())
-        return t_laser_cam.inverse()
+    @property
+    def extrinsic(self) -> Transform | None:
+        return self.driver.extrinsic
+
+    @property
+    def extrinsic_source(self) -> str:
+        return self.driver.extrinsic_source
+
+    @property
+    def laser_frame(self) -> str:
+        return self.driver.laser_frame
 
     def _camera_missing(self) -> str:
         if self.camera is None:
             return f"no CameraInfo on {self.topics['camera_info']}"
         if not self.laser_frame:
             return "laser frame unknown until the first scan"
-        return (f"no {self._camera_frame()} <- {self.laser_frame} chain on "
+        return (f"no {self.driver.camera_frame} <- {self.laser_frame} chain on "
                 f"{self.topics['tf_static']}")
-
-    def _configure_camera(self) -> None:
-        if not self.use_camera or self.camera is None or not self.laser_frame:
-            return
-        e = self.params.extrinsic
-        extrinsic, source = None, ""
-        if e.source == "parameters":
-            extrinsic, source = self._parameter_extrinsic(), "parameters"
-        else:
-            extrinsic = self.tf.lookup(self._camera_frame(), self.laser_frame)
-            source = "/tf_static"
-            if extrinsic is None and e.fallback_to_parameters:
-                extrinsic, source = self._parameter_extrinsic(), "parameters (fallback)"
-        if extrinsic is None:
-            return
-        changed = (self.extrinsic is None or source != self.extrinsic_source
-                   or not np.array_equal(self.extrinsic.matrix, extrinsic.matrix))
-        self.engine.set_camera(self.camera, extrinsic)
-        if changed:
-            self.log(f"camera {self.camera.width}x{self.camera.height} in "
-                     f"{self._camera_frame()}; extrinsic {self._camera_frame()} <- "
-                     f"{self.laser_frame} from {source}")
-        self.extrinsic, self.extrinsic_source = extrinsic, source
 
     # ------------------------------------------------------------------ clock / events
 
@@ -399,7 +365,7 @@ class NodeCore:
         now = self.mono_ns()
         engine_now = self.engine_now_ns(now)
         if engine_now is not None:
-            self._emit(self.engine.advance(engine_now), None)
+            self._emit(self.driver.feed(ClockEvent(engine_now)), None)
         elif now >= self._idle_diag_due_ns:
             self._idle_diag_due_ns = now + 1_000_000_000
             self._publish_idle_diagnostics()

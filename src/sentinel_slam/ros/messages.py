@@ -22,6 +22,7 @@ from rosbags.rosbag2.metadata import (
 )
 from rosbags.typesys import Stores, get_typestore
 
+from ..records import detection_items
 from ..types import CameraModel, DepthFrame, GateState, Pose2D, Scan, Transform, Verdict
 
 __all__ = [
@@ -414,7 +415,10 @@ def diagnostics_msg(
     extra: Sequence[tuple[str, str]] = (),
     message: str | None = None,
 ) -> Any:
-    """DiagnosticArray with one status `sentinel` for a verdict, stamped with the scan's stamp."""
+    """DiagnosticArray with one status `sentinel` for a verdict, stamped with the scan's stamp.
+
+    Key-values: the scores and counts, `gate`, `reason`, `n_masked`, each detector's score
+    (its name) and columns when the verdict carries them, then `extra`."""
     kv = _T["diagnostic_msgs/msg/KeyValue"]
     values = [
         ("r_geo", _g(verdict.r_geo)),
@@ -426,6 +430,8 @@ def diagnostics_msg(
         ("n_agree", str(verdict.n_agree)),
         ("gate", verdict.gate.value),
         ("reason", verdict.reason),
+        ("n_masked", str(verdict.n_masked)),
+        *detection_items(verdict),  # every enabled detector's score and columns, by name
         *extra,
     ]
     if message is None:

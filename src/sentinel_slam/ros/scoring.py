@@ -12,7 +12,8 @@ reports. It streams the bag once in bag-timestamp order (constant memory):
    plus one CSV row.
 
 Timing. The engine runs in the scans' header clock (verdict stamps, CSV ``stamp`` and the
-diagnostics header are header stamps). Which watchdog ticks exist follows from the scan stamps
+diagnostics header are header stamps), fed through the one :class:`~..core.Driver` every
+path uses. Which watchdog ticks exist follows from the scan stamps
 alone: the ticks of a gap in ``/scan`` are emitted by the scan that ends it (in bounded steps,
 so an hour-long gap costs constant memory), and those after the last scan up to the end of the
 recording (its end in bag time mapped to the scans' clock with the last scan's offset = bag
@@ -44,9 +45,10 @@ from typing import Any
 import numpy as np
 
 from ..atomic import atomic_file, atomic_path, check_output
-from ..core import Engine
+from ..core import CameraEvent, ClockEvent, DepthEvent, Driver, Engine, ScanEvent
 from ..core.cross_modal import camera_problem
 from ..core.detectors.localizability import result_of
+from ..core.extrinsic import SOURCE_TF, extrinsic_from_params, resolve_extrinsic
 from ..core.fusion import REASON_NO_DEPTH
 from ..diagnose import Diagnoser
 from ..errors import BagError, ConfigError, InputError
@@ -241,17 +243,6 @@ class ScoreSetup:
     notes: list[str] = field(default_factory=list)
 
 
-def extrinsic_from_params(params: Params, laser_frame: str, camera_frame: str) -> Transform:
-    """T_cam<-laser from ``extrinsic.camera_in_laser_xyz/rpy`` (the camera optical frame's pose
-    in the laser frame, metres / radians)."""
-    e = params.extrinsic
-    pose = Transform.from_rpy(
-        tuple(e.camera_in_laser_xyz), tuple(e.camera_in_laser_rpy),
-        target=laser_frame, source=camera_frame,
-    )
-    return pose.inverse()
-
-
 def _first(bag: BagReader, topic: str, msgtype: str) -> tuple[RawMessage, Any] | None:
     """First decodable message on `topic` with type `msgtype`."""
     conns = [c for c in bag.connections_for([topic]) if bag.cdr_msgtype(c) == msgtype]
@@ -347,22 +338,16 @@ def prepare(bag: BagReader, params: Params, lidar_only: bool = False) -> ScoreSe
     )
 
     e = params.extrinsic
-    extrinsic: Transform | None = None
-    source = ""
-    if e.source == "tf_static":
-        extrinsic = _tf_static_tree(bag, t.tf_static).lookup(camera_frame, laser_frame)
-        source = "tf_static"
+    tree = _tf_static_tree(bag, t.tf_static) if e.source == SOURCE_TF else None
+    extrinsic, source = resolve_extrinsic(params, tree.lookup if tree else None, laser_frame,
+                                          camera_frame)
     if extrinsic is None:
-        if e.source == "parameters" or e.fallback_to_parameters:
-            extrinsic = extrinsic_from_params(params, laser_frame, camera_frame)
-            source = "parameters"
-        else:
-            raise ConfigError(
-                f"no transform from laser frame '{laser_frame}' to camera frame "
-                f"'{camera_frame}' in {t.tf_static} of {bag.path}: set "
-                f"extrinsic.source: parameters (or extrinsic.fallback_to_parameters: true) "
-                f"with extrinsic.camera_in_laser_xyz/rpy, or use --lidar-only"
-            )
+        raise ConfigError(
+            f"no transform from laser frame '{laser_frame}' to camera frame "
+            f"'{camera_frame}' in {t.tf_static} of {bag.path}: set "
+            f"extrinsic.source: parameters (or extrinsic.fallback_to_parameters: true) "
+            f"with extrinsic.camera_in_laser_xyz/rpy, or use --lidar-only"
+        )
     problem = camera_problem(camera, extrinsic)
     if problem:
         where = f"CameraInfo on {t.camera_info}" if "camera" in problem else f"extrinsic ({source})"
@@ -397,6 +382,7 @@ class _Outputs:
 
     def __init__(self, writer: BagWriter | None, params: Params, bag: BagReader) -> None:
         self.writer = writer
+        self.extra = (("profile", params.profile_label),)
         if writer is None:
             return
         t = params.topics
@@ -436,7 +422,7 @@ class _Outputs:
         w.write(self.r_geo, bag_ns, _float32_cdr(v.r_geo))
         w.write(self.r_cross, bag_ns, _float32_cdr(v.r_cross))
         w.write(self.reliability, bag_ns, _float32_cdr(v.r))
-        w.write(self.diagnostics, bag_ns, serialize(diagnostics_msg(v)))
+        w.write(self.diagnostics, bag_ns, serialize(diagnostics_msg(v, extra=self.extra)))
         loc = result_of(v.detection) if self.localizability is not None else None
         if loc is not None:
             w.write(self.localizability, bag_ns, _float32_cdr(loc.score))
@@ -605,7 +591,7 @@ def score_bag(
                 writer.copy_connections(bag)
             sink = None
             if csv is not None:
-                sink = CsvSink(stack.enter_context(atomic_file(csv, force)))
+                sink = CsvSink(stack.enter_context(atomic_file(csv, force)), params=params)
             diag = Diagnoser(params)
             _run(bag, params, setup, writer, sink, res, _also(diag.add, on_verdict), say,
                  progress)
@@ -643,6 +629,7 @@ def _run(
 ) -> None:
     cross = setup.mode == MODE_CROSS
     engine = Engine(params, setup.camera, setup.extrinsic) if cross else Engine(params)
+    driver = Driver(engine)
     outputs = _Outputs(writer, params, bag)
     stats = _Stats(cross)
     scan_type, image_type, info_type = MSGTYPES["scan"], MSGTYPES["image"], MSGTYPES["camera_info"]
@@ -678,9 +665,7 @@ def _run(
                 writer.write_raw(raw)
             topic = raw.connection.topic
             now = raw.timestamp_ns
-            is_scan = topic == scan_topic and bag.cdr_msgtype(raw.connection) == scan_type
-            # No pacing by other topics (see the module docstring): ticks come with scans.
-            if is_scan:
+            if topic == scan_topic and bag.cdr_msgtype(raw.connection) == scan_type:
                 reason = ""
                 try:
                     scan = msg_to_scan(bag.deserialize(raw))
@@ -690,11 +675,12 @@ def _run(
                     reason = REASON_UNDECODABLE
                     undecodable(topic)
                 prev_off = offset if offset is not None else now - scan.stamp_ns
-                # The ticks strictly before the scan (integer ns: up to stamp - 1), in bounded
-                # steps; feed_scan would return them all at once. A scan exactly at a tick's
-                # time prevents it.
-                _advance(engine, scan.stamp_ns - 1, emit, prev_off)
-                verdicts = engine.feed_scan(scan)
+                # The ticks strictly before the scan in bounded chunks (the driver); a scan
+                # exactly at a tick's time prevents it.
+                verdicts: list[Verdict] = []
+                for chunk in driver.feed_iter(ScanEvent(scan)):  # the scan's comes last
+                    emit(verdicts, None, prev_off)
+                    verdicts = chunk
                 if reason:
                     verdicts[-1] = dataclasses.replace(
                         verdicts[-1], reason=verdicts[-1].reason.replace(_EMPTY_SCAN, reason, 1)
@@ -719,18 +705,17 @@ def _run(
                                 f"supported (16UC1, 32FC1): scored with R_cross 0")
                         res.notes.append(note)
                         say(note)
-                engine.feed_depth(frame)
+                driver.feed(DepthEvent(frame))
             elif cross and topic == info_topic and bag.cdr_msgtype(raw.connection) == info_type:
                 try:
                     camera = msg_to_camera(bag.deserialize(raw))
                 except Exception:
                     undecodable(topic)
                     continue
-                assert setup.extrinsic is not None
-                engine.set_camera(camera, setup.extrinsic)
+                driver.feed(CameraEvent(camera))
         if offset is not None:
-            _advance(engine, bag.end_ns - offset, emit, offset)
-            emit(engine.finish(bag.end_ns - offset), None, offset)
+            for ticks in driver.feed_iter(ClockEvent(bag.end_ns - offset)):
+                emit(ticks, None, offset)
     finally:
         bar.update(pending)
         bar.close()
@@ -743,26 +728,6 @@ def _run(
     res.depth_used = c.depth_used
     res.depth_unusable = c.depth_unusable
     stats.fill(res, cross)
-
-
-_TICKS_PER_STEP = 1024
-
-
-def _advance(
-    engine: Engine, now_ns: int, emit: Callable[[list[Verdict], int | None, int], None],
-    offset: int,
-) -> None:
-    """engine.advance(now_ns) in steps of at most ~1024 ticks, so a long gap in the scans
-    (hours of bag time) costs constant memory; verdicts go to emit(verdicts, None, offset)."""
-    wd = engine.watchdog
-    while True:
-        nxt = wd.next_tick_ns
-        if nxt is None or nxt > now_ns:
-            return
-        step = nxt + _TICKS_PER_STEP * wd.period_ns()
-        emit(engine.advance(min(now_ns, step)), None, offset)
-        if step >= now_ns:
-            return
 
 
 def _counted(it: Iterator[RawMessage], res: ScoreResult) -> Iterator[RawMessage]:

@@ -15,7 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from ..types import CameraModel, DepthFrame, Pose2D, Scan, Transform
+from ..core.driver import ClockEvent, DepthEvent, Driver, Event, PoseEvent, ScanEvent
+from ..core.engine import Engine
+from ..types import CameraModel, DepthFrame, Pose2D, Scan, Transform, Verdict
 from .depth import DEPTH_PRESETS, DepthRenderer, DepthSpec
 from .faults import dropout_windows, scans_kept
 from .geometry import segment_arrays
@@ -164,6 +166,45 @@ class SimRun:
         }
 
     # -- the message stream ------------------------------------------------------------------
+    def engine_events(self, poses: tuple[np.ndarray, ...] | None = None,
+                      end: bool = True) -> Iterator[Event]:
+        """What the engine is fed, as driver events in time order: the base_link pose
+        estimates `poses` ((stamp_ns, x, y, yaw, v, w) arrays, map frame; none when None),
+        the depth frames and the scans (that order on a tie, as :meth:`events` orders them),
+        then (`end`) the clock at the run's end. The other topics would not change a
+        verdict: only scans and the clock move the watchdog."""
+        st_p = np.zeros(0, np.int64) if poses is None else np.asarray(poses[0], np.int64)
+        scans, frames = self.scans, self.depth_frames
+        stamps = np.concatenate([st_p, np.array([f.stamp_ns for f in frames], np.int64),
+                                 np.array([s.stamp_ns for s in scans], np.int64)])
+        kind = np.concatenate([np.zeros(len(st_p), np.int8), np.ones(len(frames), np.int8),
+                               np.full(len(scans), 2, np.int8)])
+        idx = np.concatenate([np.arange(len(st_p)), np.arange(len(frames)),
+                              np.arange(len(scans))])
+        for o in np.lexsort((idx, kind, stamps)).tolist():
+            k, i = int(kind[o]), int(idx[o])
+            if k == 2:
+                yield ScanEvent(scans[i])
+            elif k == 1:
+                yield DepthEvent(frames[i])
+            else:
+                assert poses is not None
+                _, px, py, pyaw, pv, pw = poses
+                yield PoseEvent(Pose2D(float(px[i]), float(py[i]), float(pyaw[i]), int(st_p[i])),
+                                float(pv[i]), float(pw[i]))
+        if end:
+            yield ClockEvent(self.end_ns)
+
+    def drive(self, engine: Engine, poses: tuple[np.ndarray, ...] | None = None,
+              end: bool = True) -> list[Verdict]:
+        """Every verdict of `engine` over this run (:meth:`engine_events` through one
+        :class:`~..core.driver.Driver`), watchdog ticks included, in time order."""
+        drv = Driver(engine)
+        out: list[Verdict] = []
+        for ev in self.engine_events(poses, end):
+            out.extend(drv.feed(ev))
+        return out
+
     def events(self) -> Iterator[tuple[str, int, Any]]:
         """Every message as (topic, stamp_ns, value) in one deterministic time order.
 

@@ -1,5 +1,21 @@
-"""In-scan detectors as plugins of one protocol (see :mod:`.base`)."""
+"""In-scan detectors as plugins of one protocol (see :mod:`.base`).
 
+Importing this package registers the built-in detectors; the registry's order (the engine's
+calling order, the order of the CSV columns) is the order of the imports below. A detector is
+added by its own module here and one import line; a detector defined outside the package
+registers itself when its module is imported (after these).
+"""
+
+from . import (  # noqa: F401  (importing registers them, in this order)
+    beam_cross,
+    evidence,
+    flicker,
+    ghost,
+    localizability,
+    map,
+    mirror,
+    sector,
+)
 from .base import (
     REGISTRY,
     Detector,
@@ -7,6 +23,7 @@ from .base import (
     ScanContext,
     build_detectors,
     detector_columns,
+    detector_names,
     register,
 )
 
@@ -17,9 +34,6 @@ __all__ = [
     "ScanContext",
     "build_detectors",
     "detector_columns",
+    "detector_names",
     "register",
 ]
-
-# The map-less detectors register themselves on import (registry order = import order).
-from . import evidence, flicker, mirror  # noqa: F401
-from . import localizability as _localizability  # noqa: F401  (registers the detector)

@@ -43,6 +43,7 @@ __all__ = [
     "ScanContext",
     "build_detectors",
     "detector_columns",
+    "detector_names",
     "register",
 ]
 
@@ -56,8 +57,11 @@ class ScanContext:
     reference map's frame; `laser_in_odom` the same in the odom frame (drifts slowly, locally
     consistent: what map-less evidence accumulates in). `ref_map` is the reference map when set
     (any map type the map detectors accept). `limits` are the effective (r_min, r_max) of the
-    validity rule. `problem` is the geometric reason of a scan that cannot be interpreted
-    (detectors are not called for those)."""
+    validity rule. Detectors are not called for a scan that cannot be interpreted.
+
+    `map_check()` is the reference map test of this scan at `laser_in_map` (a
+    :class:`..map_consistency.MapResult`, with the pose refinement the stream carries), made
+    once per scan however many detectors ask; None without a map or a map pose."""
 
     scan: Scan
     valid: np.ndarray
@@ -67,6 +71,7 @@ class ScanContext:
     ref_map: Any = None
     base_in_odom: Pose2D | None = None
     extras: Mapping[str, Any] = field(default_factory=dict)
+    map_check: Callable[[], Any] | None = None
 
     @property
     def stamp_ns(self) -> int:
@@ -84,13 +89,15 @@ class DetectorResult:
     `flags` (N,) bool, True = this detector distrusts the beam (None: it flags no beams);
     `beam_score` (N,) float in [0, 1], 1 = trusted (None: derived from flags);
     `score` in [0, 1], 1 = nothing found (NaN = could not run, say why in `reason`);
-    `values` the detector's further per-scan outputs, keyed by its `columns`."""
+    `values` the detector's further per-scan outputs, keyed by its `columns`; `detail` any
+    richer output for analysis (e.g. the per-sector scores), never written to a table."""
 
     score: float = math.nan
     flags: np.ndarray | None = None
     beam_score: np.ndarray | None = None
     values: Mapping[str, float] = field(default_factory=dict)
     reason: str = ""
+    detail: Any = None
 
     @property
     def n_flagged(self) -> int:
@@ -135,9 +142,22 @@ def register(
     return deco
 
 
+def _on(params: Params, e: _Entry) -> bool:
+    return bool(e.enabled(params))
+
+
 def build_detectors(params: Params) -> list[Detector]:
-    """The detectors `params` enables, in registry order (the engine calls them so)."""
-    return [e.cls(params) for e in REGISTRY.values() if e.enabled(params)]
+    """The detectors `params` enables, in registry order (the engine calls them so). The
+    per-beam detection suite (sector, beam_cross, map, ghost) also needs the master switch
+    ``detection.enabled``, which its `enabled` rules include; a detector that flags no beams
+    may be switched on by its own block alone (localizability)."""
+    return [e.cls(params) for e in REGISTRY.values() if _on(params, e)]
+
+
+def detector_names(params: Params | None = None) -> list[str]:
+    """Names of the detectors `params` enables (every registered one when None), registry
+    order."""
+    return [n for n, e in REGISTRY.items() if params is None or _on(params, e)]
 
 
 def detector_columns(params: Params | None = None) -> list[str]:
@@ -145,7 +165,7 @@ def detector_columns(params: Params | None = None) -> list[str]:
     enabled ones of `params`, or every registered one when None; registry order."""
     out: list[str] = []
     for name, e in REGISTRY.items():
-        if params is None or e.enabled(params):
+        if params is None or _on(params, e):
             out.append(name)
             out.extend(e.cls.columns)  # type: ignore[attr-defined]
     return out

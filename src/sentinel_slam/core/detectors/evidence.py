@@ -365,7 +365,7 @@ class Evidence:
     def __init__(self, params: Params) -> None:
         p = params.detection.evidence
         self.p = p
-        self.masks = bool(p.masks)
+        self.masks = bool(p.mask)
         self.grid = OdomGrid(p.cell_m, p.size_m, p.direction_bins, p.window_s, p.min_hits,
                              p.hit_share)
 

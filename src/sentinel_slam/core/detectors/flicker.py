@@ -120,7 +120,7 @@ class Flicker:
         d = params.detection
         self.sigma_m, self.sigma_rel = d.range_sigma_m, d.range_sigma_rel
         self.n_sigma, self.min_error_m = d.n_sigma, d.min_error_m
-        self.masks = bool(self.p.masks)
+        self.masks = bool(self.p.mask)
         self._past: deque[tuple[int, np.ndarray, np.ndarray]] = deque()
 
     def reset(self) -> None:

@@ -52,7 +52,7 @@ class Mirror:
         ev = params.detection.evidence
         self.ev = ev
         self.p = params.detection.mirror
-        self.masks = bool(self.p.masks)
+        self.masks = bool(self.p.mask)
         self.grid = OdomGrid(ev.cell_m, ev.size_m, ev.direction_bins, ev.window_s, 1,
                             ev.hit_share)
         self._reach = max(1, math.ceil(self.p.match_m / ev.cell_m))

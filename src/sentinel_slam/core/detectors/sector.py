@@ -34,11 +34,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..params import DetectionParams, GeometricParams
-from .geometric import geometric_rows
-from .kernels import compiled
+from ...params import DetectionParams, GeometricParams, Params
+from ..geometric import geometric_rows
+from ..kernels import compiled
+from .base import DetectorResult, ScanContext, register
 
-__all__ = ["SectorResult", "local_inconsistency", "range_sigma", "score_sectors", "sector_bounds"]
+__all__ = [
+    "SectorDetector",
+    "SectorResult",
+    "local_inconsistency",
+    "score_sectors",
+    "sector_bounds",
+]
 
 _COS_CAP = 1.0 / 3.0  # oblique-incidence noise growth capped at 3x (beyond ~70 deg)
 _KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
@@ -52,11 +59,6 @@ class SectorResult:
     score: float
     sectors: np.ndarray
     inconsistent: np.ndarray
-
-
-def range_sigma(r: np.ndarray, sigma_m: float, sigma_rel: float) -> np.ndarray:
-    """Range noise (m) of a diffuse surface at range `r` (m): max(sigma_m, sigma_rel r)."""
-    return np.maximum(sigma_m, sigma_rel * r)
 
 
 _BOUNDS: dict[tuple[int, int], np.ndarray] = {}
@@ -186,3 +188,27 @@ def score_sectors(
     good = valid & ~bad
     sec = _sector_counts(good, bounds)
     return SectorResult(float(sec.min()), sec, bad)
+
+
+@register(lambda p: p.detection.enabled and p.detection.sector.enabled)
+class SectorDetector:
+    """The sector score as a detector: scan score = worst sector, flags = the beams off their
+    local median (they join the mask only with ``detection.sector.mask``; noisy surfaces make
+    whole neighbourhoods disagree), `detail` = the per-sector scores (angular order)."""
+
+    name = "sector"
+    label = "sector (min of sectors)"  # in reports
+    columns: tuple[str, ...] = ()
+
+    def __init__(self, params: Params) -> None:
+        self.params = params
+        self.masks = bool(params.detection.sector.mask)
+
+    def reset(self) -> None:
+        pass
+
+    def score(self, ctx: ScanContext) -> DetectorResult:
+        p = self.params
+        sec = score_sectors(ctx.scan.ranges, ctx.valid, float(ctx.scan.angle_increment),
+                            ctx.limits, p.detection, p.geometric)
+        return DetectorResult(score=sec.score, flags=sec.inconsistent, detail=sec.sectors)

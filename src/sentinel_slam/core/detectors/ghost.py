@@ -17,9 +17,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .map_consistency import MapResult
+from ...params import Params
+from ..map_consistency import MapResult
+from .base import DetectorResult, ScanContext, register
+from .map import map_result
 
-__all__ = ["ghost_flags", "ghost_score"]
+__all__ = ["GhostDetector", "ghost_flags", "ghost_score"]
 
 
 def ghost_flags(result: MapResult) -> np.ndarray:
@@ -31,3 +34,26 @@ def ghost_score(flags: np.ndarray) -> float:
     """1 - share of the scan's beams that are ghosts (1 = none)."""
     n = flags.shape[0]
     return 1.0 - float(np.count_nonzero(flags)) / n if n else 1.0
+
+
+@register(lambda p: p.detection.enabled and p.detection.ghost.enabled)
+class GhostDetector:
+    """Returns behind a known wall as a detector (needs a reference map and a map pose)."""
+
+    name = "ghost"
+    label = "ghost (behind a wall)"  # in reports
+    columns = ("n_ghost",)
+
+    def __init__(self, params: Params) -> None:
+        self.masks = bool(params.detection.ghost.mask)
+
+    def reset(self) -> None:
+        pass
+
+    def score(self, ctx: ScanContext) -> DetectorResult:
+        res = map_result(ctx)
+        if isinstance(res, str):
+            return DetectorResult(reason=res)
+        g = ghost_flags(res)
+        return DetectorResult(score=ghost_score(g), flags=g,
+                              values={"n_ghost": int(np.count_nonzero(g))}, reason=res.reason)

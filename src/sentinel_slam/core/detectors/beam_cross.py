@@ -25,26 +25,19 @@ zone (:func:`parallax_zone`, its width from the baseline and the two ranges) are
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..types import Transform
-from .cross_modal import Comparison
+from ...params import Params
+from ...types import Scan, Transform
+from ..cross_modal import Comparison
+from .base import DetectorResult, ScanContext, register
 
-__all__ = ["BeamCross", "BeamCrossHold", "disagreement", "parallax_zone"]
+__all__ = ["BeamCross", "BeamCrossDetector", "BeamCrossHold", "parallax_zone"]
 
 REASON_NO_CROSS = "no per-beam cross"
-
-
-def disagreement(comp: Comparison, n_beams: int) -> tuple[np.ndarray, np.ndarray]:
-    """(disagree, covered), (N,) bool each: the beams the camera contradicts, and the beams it
-    could judge at all."""
-    covered = np.zeros(n_beams, dtype=bool)
-    disagree = np.zeros(n_beams, dtype=bool)
-    covered[comp.beam] = True
-    disagree[comp.beam[~comp.agree]] = True
-    return disagree, covered
 
 
 @dataclass(frozen=True, eq=False)
@@ -184,3 +177,60 @@ class BeamCrossHold:
             moved = 0.0
         return BeamCross(_shift(r_cam, k, wrap, math.nan), _shift(dz, k, wrap, 0.0),
                          self._baseline, moved)
+
+
+_NO_POSE = (math.nan, math.nan, math.nan)
+
+
+@register(lambda p: p.detection.enabled and p.detection.beam_cross.enabled)
+class BeamCrossDetector:
+    """Per-beam cross-modal agreement as a detector: flags = the valid beams the held depth
+    view contradicts; score = 1 - their share of the scan's beams. Needs the engine's depth
+    comparison (the `on_comparison` hook); without one held, reason "no per-beam cross"."""
+
+    name = "beam_cross"
+    label = "per-beam cross"  # in reports
+    columns = ("n_cross_compared", "n_cross_disagree")
+
+    def __init__(self, params: Params) -> None:
+        self.params = params
+        self.masks = bool(params.detection.beam_cross.mask)
+        self.hold = BeamCrossHold(params.detection.beam_cross.hold_s)
+        # the laser's map pose at recent scans: the comparison arrives for an earlier scan
+        self._poses: deque[tuple[int, tuple[float, float, float]]] = deque(maxlen=32)
+
+    def reset(self) -> None:
+        self.hold.reset()
+        self._poses.clear()
+
+    def _pose_at(self, stamp_ns: int) -> tuple[float, float, float]:
+        for s, pose in reversed(self._poses):
+            if s == stamp_ns:
+                return pose
+        return _NO_POSE
+
+    def on_comparison(self, comp: Comparison | str, paired: Scan, extrinsic: Transform) -> None:
+        """The per-beam comparison the engine made for R_cross against `paired` with the
+        extrinsic T_cam<-laser (a string: the comparison could not be made)."""
+        if isinstance(comp, str) or paired.ranges.ndim != 1:
+            self.hold.reset()
+            return
+        x, y, yaw = self._pose_at(int(paired.stamp_ns))
+        self.hold.update(comp, paired.ranges, int(paired.stamp_ns), yaw, extrinsic, (x, y))
+
+    def score(self, ctx: ScanContext) -> DetectorResult:
+        scan = ctx.scan
+        m = ctx.laser_in_map
+        xyyaw = (m.x, m.y, m.yaw) if m is not None else _NO_POSE
+        self._poses.append((ctx.stamp_ns, xyyaw))
+        n = ctx.n_beams
+        inc = float(scan.angle_increment)
+        held = self.hold.lookup(ctx.stamp_ns, n, xyyaw[2], inc, xyyaw[:2])
+        if held is None:
+            return DetectorResult(reason=REASON_NO_CROSS)
+        dis = held.disagree(scan.ranges, ctx.valid, self.params.cross_modal.agree_threshold,
+                            float(scan.angle_min), inc)
+        n_dis = int(np.count_nonzero(dis))
+        values = {"n_cross_compared": int(np.count_nonzero(held.covered & ctx.valid)),
+                  "n_cross_disagree": n_dis}
+        return DetectorResult(score=1.0 - n_dis / n, flags=dis, values=values)
