@@ -73,21 +73,24 @@ sentinel:
       reject_output: "inf"  # REP 117: +inf = no return; what REJECT publishes
       mode: "scan"  # paper (scan); mask keeps the good beams; scan = the paper's whole-scan outputs; mask = PASS and DEGRADED publish the scan with only the beams of the detection mask set to +inf (needs detection.enabled); REJECT as in scan
     detection:
-      enabled: false  # false = paper (whole-scan score only); compute the sector, per-beam cross, map and ghost scores and the mask
+      enabled: false  # false = paper (whole-scan score only); master switch of the per-beam detectors (sector, beam_cross, map, ghost; each also has its own enabled) and of the mask
       range_sigma_m: 0.01  # [m]; RPLidar A2 (1 cm, as the mvsim simulator models it); range noise floor of a diffuse surface
       range_sigma_rel: 0.01  # [-]; RPLidar datasheets: < 1 % of range; range noise = max(floor, rel x range)
       n_sigma: 3.0  # [-]; 3 sigma; a residual beyond n_sigma x its noise is a detection
       min_error_m: 0.05  # [m]; slam_toolbox's default map resolution (one cell); a beam is flagged only when its error also exceeds this: a smaller one moves no return out of its cell
       sector:
         enabled: true  # where in the scan the failure is
+        mask: false  # noisy surfaces make whole neighbourhoods disagree; the beams off their local median join the mask
         sectors: 36  # [sectors]; 10 deg for a 360 deg scan; equal angular sectors (by beam index)
         statistic: "consistency"  # robust to room size; consistency = share of beams valid and within n_sigma of their local median; geometric = the paper's R_geo formula per sector
         window: 2  # [beams]; smallest robust median (5 beams); half width of the local median (2 = 5 beams)
       beam_cross:
         enabled: true  # paper eq. 4, kept per beam
+        mask: true  # the camera sees what the laser misses; the beams the camera contradicts join the mask
         hold_s: 0.25  # [s]; 2.5 scan periods at 10 Hz (depth used at 5 Hz); the last per-beam comparison applies to later scans for this long (shifted by the yaw change when poses are fed)
       map:
         enabled: true  # a mapped building; used only when a reference map is set
+        mask: true  # a known building; the beams inconsistent with the map join the mask
         pose_sigma_xy_m: 0.02  # [m]; estimate: localisation in a mapped room (AMCL / slam_toolbox localisation: 1-3 cm); pose-estimate uncertainty: prior of the refinement
         pose_sigma_yaw_rad: 0.0175  # [rad]; estimate: 1 deg, as above
         map_sigma_m: 0.01  # [m]; estimate: wall placement error of a 5 cm-cell map plus what the pose refinement leaves; added to the range noise in the residual tolerance
@@ -97,11 +100,7 @@ sentinel:
         pose_stale_s: 0.5  # [s]; 5 scan periods at 10 Hz; no map scores when the latest pose is older than this
       ghost:
         enabled: true  # mirror ghosts lie behind the mirror; needs a reference map (its walls are known)
-      mask:
-        use_cross: true  # the camera sees what the laser misses; the camera contradicts the beam
-        use_map: true  # a known building; the beam is inconsistent with the map
-        use_ghost: true  # no return lies behind a wall; the return lies behind a known wall
-        use_local: false  # noisy surfaces; the beam is off its local median (the sector statistic); off by default: noisy surfaces make whole neighbourhoods disagree
+        mask: true  # no return lies behind a wall; the returns behind a known wall join the mask
       localizability:
         enabled: false  # false = paper; score how well each scan constrains x, y and yaw for scan matching
         tolerance_m: 0.05  # [m]; slam_toolbox's default map resolution (one cell); a direction is fixed when the pose std along it implied by the scan and the range noise is at most this (yaw: metres of arc at the scan's RMS range)
@@ -111,7 +110,7 @@ sentinel:
         degrade: false  # false: a degenerate scan is not wrong; a scan that does not fix its pose is at most DEGRADED, so the robot leans on odometry; needs enabled
       evidence:
         enabled: false  # map-less detection is opt-in until its false-alarm targets hold on real recordings; run the evidence-grid detector
-        masks: true  # a beam through a surface seen from elsewhere is not to be mapped; its flags join the per-beam mask
+        mask: true  # a beam through a surface seen from elsewhere is not to be mapped; its flags join the per-beam mask
         cell_m: 0.05  # [m]; slam_toolbox's default map resolution (one cell); grid cell size
         size_m: 24.0  # [m]; [E] twice the RPLidar A2's 12 m range: bounded memory; side of the square odom-frame window held in memory
         window_s: 10.0  # [s]; [E] EKF drift ~1 cm per 10 s in simulation, well under a cell, so older evidence is dropped before drift matters; evidence older than this is forgotten
@@ -124,11 +123,11 @@ sentinel:
         min_passes: 3  # [beams]; [E] a pane is seen through from several directions; oblique pass-throughs that make a hit cell probable glass
       mirror:
         enabled: false  # map-less detection is opt-in until its false-alarm targets hold on real recordings; run the mirror-symmetry detector
-        masks: true  # a folded return draws a phantom room behind the mirror; its flags join the per-beam mask
+        mask: true  # a folded return draws a phantom room behind the mirror; its flags join the per-beam mask
         match_m: 0.1  # [m]; [E] two cells: the reflected point's cell or its neighbour (normal known to ~2 deg); the mirrored endpoint must land this close to a seen surface
       flicker:
         enabled: false  # map-less detection is opt-in until its false-alarm targets hold on real recordings; run the flicker detector
-        masks: true  # a range off the surface every other view agrees on; its flags join the per-beam mask
+        mask: true  # a range off the surface every other view agrees on; its flags join the per-beam mask
         window_s: 1.0  # [s]; [E] 10 scans at 10 Hz; odometry drift over 1 s is mm; earlier scans compared with this one
         min_views: 4  # [scans]; [E] a median needs a few views to outvote one flicker; earlier returns along the bearing needed to judge a beam
         agree_share: 0.6  # [-]; [E] most views agree: not an occlusion edge; share of views within tolerance of their median needed for a consensus
