@@ -94,6 +94,11 @@ def test_preset_where_offered(cmd, args, default, capsys):
         capsys.readouterr()
 
 
+def test_replay_takes_a_preset_for_its_topic_names():
+    p = params_from_args(_parse(["replay", "bag", "--preset", "turtlebot4"]))
+    assert p.topics.depth == "/oakd/stereo/image_raw"
+
+
 def test_resolve_params_rules(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with pytest.raises(ParameterError, match="did you mean --preset turtlebot4"):

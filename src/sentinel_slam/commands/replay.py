@@ -7,6 +7,7 @@ import signal
 import threading
 
 from .live import _index, _positive
+from .options import add_params_options, params_from_args
 
 
 def _nonneg(text: str) -> float:
@@ -40,7 +41,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="shift all header stamps so the first message is stamped now")
     p.add_argument("--wait", type=_nonneg, default=0.0, metavar="S",
                    help="wait up to S seconds for a /scan subscriber before starting")
-    p.add_argument("--params", metavar="FILE", help="parameter file (topic names)")
+    # Only the topic names and the domain are read from the parameters.
+    add_params_options(p, presets=True)
     p.add_argument("--loopback", action="store_true", help="talk only to nodes on this machine")
     p.add_argument("--domain-id", type=int, metavar="N",
                    help="DDS domain (default: ROS_DOMAIN_ID, else live.domain_id)")
@@ -50,11 +52,10 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..params import load_params
     from ..ros.live import resolve_domain_id
     from ..ros.replay import replay_bag
 
-    params = load_params(args.params)
+    params = params_from_args(args)
     stop = threading.Event()
     old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
