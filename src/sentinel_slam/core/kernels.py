@@ -110,8 +110,8 @@ def warm() -> str:
 
     from ..types import CameraModel, DepthFrame, Scan, Transform
     from .cross_modal import CrossModalScorer
+    from .detectors.sector import local_inconsistency
     from .geometric import score_geometric
-    from .sector import local_inconsistency
 
     cam = CameraModel(k=np.array([[4.0, 0, 3.5], [0, 4.0, 2.5], [0, 0, 1]]), width=8, height=6)
     opt = np.eye(4)
