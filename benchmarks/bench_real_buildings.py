@@ -20,6 +20,11 @@ Rows per building:
   recording (by time), measured on the second half only.
 - ``paper, calibrated on <other> --tighten``: the same with the paper profile as the base.
 
+``--worlds`` also scores the simulator's other clean worlds (buildings the profile was not
+derived from: long corridors, a corridor with doorways, a round room, an office; one run each,
+LiDAR-only) with the paper profile, the deployment profile and the deployment profile with
+today's derived rel_var_max (3.05), to check the shipped 3.2 where nobody tuned it.
+
 ``--derive`` also prints the derivation of the deployment profile's rel_var_max from the clean
 simulated arena (needs the simulator): var_max x median var(ln b) / median var(b).
 
@@ -89,6 +94,8 @@ def main() -> int:
     ap.add_argument("--false-alarm", type=float, default=0.05)
     ap.add_argument("--derive", action="store_true", help="also derive rel_var_max (simulator)")
     ap.add_argument("--trials", type=int, default=3, help="arena trials for --derive")
+    ap.add_argument("--worlds", action="store_true",
+                    help="also score the simulator's other clean worlds (unseen buildings)")
     args = ap.parse_args()
     root = data_dir(args.data)
     bags = {k: root / k for k in BUILDINGS if (root / k).exists()}
@@ -139,7 +146,38 @@ def main() -> int:
     print(f"\nfalse-alarm target {fa}; {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     if args.derive:
         derive(args.trials)
+    if args.worlds:
+        unseen_worlds()
     return 0
+
+
+UNSEEN = (("corridor_long", "plain"), ("corridor_doors", "plain"), ("round_room", "plain"),
+          ("office", "clean"))
+
+
+def unseen_worlds() -> None:
+    """Share of clean simulated scans not passed in worlds nobody tuned the profile on."""
+    from sentinel_slam.core import score_batch
+    from sentinel_slam.sim import builtin_world, simulate_run
+    from sentinel_slam.types import GateState, VerdictKind
+
+    deploy = get_profile("deployment")
+    cases = [("paper", get_profile("paper")), ("deployment (rel_var_max 3.2)", deploy),
+             ("deployment, rel_var_max 3.05", deploy.with_values(
+                 {"geometric.rel_var_max": 3.05}))]
+    print("\n| world (clean) | profile | scans | not passed | by own score | median R_geo |")
+    print("|---|---|---|---|---|---|")
+    for name, cond in UNSEEN:
+        world = builtin_world(name, condition=cond).with_sensors(depth_enabled=False)
+        run = simulate_run(world, trial=0, seed=0)
+        for label, params in cases:
+            res = score_batch(run.scans, params)
+            scan = np.array([k is VerdictKind.SCAN for k in res.kind])
+            notp = float(np.mean([g is not GateState.PASS
+                                  for g, s in zip(res.gate, scan, strict=True) if s]))
+            own = float(np.mean(np.asarray(res.r)[scan] <= params.gate.pass_above))
+            print(f"| {name} ({cond}) | {label} | {int(scan.sum())} | {100 * notp:.1f}% | "
+                  f"{100 * own:.1f}% | {float(np.median(np.asarray(res.r_geo)[scan])):.3f} |")
 
 
 def derive(trials: int) -> None:
