@@ -6,6 +6,7 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sentinel_slam.cli import main
@@ -179,3 +180,22 @@ def test_batch_per_bag_report_carries_the_diagnosis(tmp_path):
     assert "- glassy: " in md
     assert "few valid beams" in md
     assert "- fine: " not in md
+
+
+@pytest.mark.slow
+def test_simulated_office_default_passes_paper_warns():
+    """A building the profiles were not tuned on (the simulator's clean office, LiDAR-only):
+    the shipping default passes it with no flags; the paper profile does not, and says why."""
+    from sentinel_slam.core import score_batch
+    from sentinel_slam.sim import builtin_world, simulate_run
+
+    world = builtin_world("office", condition="clean").with_sensors(depth_enabled=False)
+    run = simulate_run(world, trial=0, seed=0)
+    default = score_batch(run.scans, get_profile("deployment")).verdicts()
+    scans = [v for v in default if v.kind is VerdictKind.SCAN]
+    assert np.mean([v.gate is GateState.PASS for v in scans]) >= 0.99  # measured: 100%
+    assert diagnose(default, DEPLOY).lines == ()
+    paper = score_batch(run.scans, PAPER).verdicts()
+    d = diagnose(paper, PAPER)
+    assert d.share_not_passed > 0.9  # measured: 96.4%
+    assert "var_max = 2 m^2 is the cause" in d.causes[0]
