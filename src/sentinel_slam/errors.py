@@ -6,6 +6,7 @@ __all__ = [
     "BagError",
     "ConfigError",
     "InputError",
+    "MapError",
     "ParameterError",
     "SentinelError",
     "TransportError",
@@ -31,6 +32,10 @@ class InputError(SentinelError):
 
 class BagError(InputError):
     """A ROS 2 bag is missing, unreadable, truncated, or lacks a required topic."""
+
+
+class MapError(InputError):
+    """A reference map (map file, image or OccupancyGrid) is missing or malformed."""
 
 
 class WorldError(InputError):

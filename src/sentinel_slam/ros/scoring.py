@@ -50,6 +50,7 @@ from ..core.cross_modal import camera_problem
 from ..core.detectors.localizability import result_of
 from ..core.extrinsic import SOURCE_TF, extrinsic_from_params, resolve_extrinsic
 from ..core.fusion import REASON_NO_DEPTH
+from ..core.grid_map import GridMap
 from ..diagnose import Diagnoser
 from ..errors import BagError, ConfigError, InputError
 from ..outpaths import check_paths
@@ -57,6 +58,9 @@ from ..params import DEFAULT_PROFILE, Params, get_profile
 from ..records import CsvSink
 from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
 from .bag import STORAGES, BagReader, BagWriter, RawMessage
+from .beams import BEAMS_TOPIC, beams_msg
+from .map_aware import MapAware
+from .maps import OCCUPANCY_GRID, grid_from_msg, is_map_topic, load_map_file
 from .messages import (
     DEPTH_ENCODINGS,
     MSGTYPES,
@@ -65,6 +69,7 @@ from .messages import (
     msg_to_camera,
     msg_to_depth,
     msg_to_scan,
+    odometry_to_pose,
     serialize,
     tfmsg_to_transforms,
 )
@@ -140,6 +145,12 @@ class ScoreResult:
     notes: list[str] = field(default_factory=list)
     # Why most scans were not passed, when they were not (see sentinel_slam.diagnose).
     diagnosis: tuple[str, ...] = ()
+    # per-beam totals over the scan verdicts, and the map inputs (None: scored without a map)
+    beams: int = 0
+    beams_valid: int = 0
+    beams_masked: int = 0
+    map_source: str | None = None
+    map_counts: dict[str, int] = field(default_factory=dict)
 
     @property
     def verdicts(self) -> int:
@@ -196,6 +207,15 @@ class ScoreResult:
             f"{self.r_over or 'scans'}  "
             f"(R_geo mean {num(self.r_geo_mean)}, R_cross mean {num(self.r_cross_mean)})",
         ]
+        masked = (f"{self.beams_masked} of {self.beams_valid} valid beams "
+                  f"({100.0 * self.beams_masked / self.beams_valid:.2f}%)"
+                  if self.beams_valid else "0 beams")
+        if self.map_source is not None:
+            mc = self.map_counts
+            lines.append(f"map      {self.map_source}: {mc.get('scans_with_map', 0)} scans "
+                         f"tested against it, {mc.get('scans_without_pose', 0)} without a pose, "
+                         f"{mc.get('scans_without_map', 0)} before the map")
+        lines.append(f"mask     {masked} masked")
         if self.mode == MODE_CROSS:
             lines.append(
                 f"depth    {self.depth_frames} frames on {self.depth_topic}, {self.depth_used} "
@@ -241,6 +261,8 @@ class ScoreSetup:
     extrinsic: Transform | None = None
     extrinsic_source: str | None = None
     notes: list[str] = field(default_factory=list)
+    # reference map: (GridMap or None, map topic or None, pose topic or None)
+    map: tuple[Any, str | None, str | None] = (None, None, None)
 
 
 def _first(bag: BagReader, topic: str, msgtype: str) -> tuple[RawMessage, Any] | None:
@@ -387,7 +409,7 @@ class _Outputs:
             return
         t = params.topics
         existing = bag.topics()
-        for topic in (t.scan_adapted, t.r_geo, t.r_cross, t.reliability):
+        for topic in (t.scan_adapted, t.r_geo, t.r_cross, t.reliability, BEAMS_TOPIC):
             if topic in existing:
                 raise BagError(
                     f"{bag.path} already contains {topic} (a scored bag?): score the original "
@@ -411,6 +433,8 @@ class _Outputs:
                 raise BagError(f"{bag.path} already contains {t.localizability} (a scored "
                                f"bag?): score the original recording")
             self.localizability = writer.add_topic(t.localizability, MSGTYPES["float32"])
+        self.beams = writer.add_topic(BEAMS_TOPIC, MSGTYPES["scan"])
+        self.params = params
 
     def write(self, v: Verdict, bag_ns: int) -> None:
         w = self.writer
@@ -426,6 +450,9 @@ class _Outputs:
         loc = result_of(v.detection) if self.localizability is not None else None
         if loc is not None:
             w.write(self.localizability, bag_ns, _float32_cdr(loc.score))
+        beams = beams_msg(v, self.params)
+        if beams is not None:
+            w.write(self.beams, bag_ns, serialize(beams))
 
 
 R_OVER_DEPTH = "scans after the first depth frame"
@@ -444,12 +471,19 @@ class _Stats:
         self.r_geo_sum = 0.0
         self.r_cross_sum = 0.0
         self.r_min = math.inf
+        self.beams = 0
+        self.valid = 0
+        self.masked = 0
 
     def add(self, v: Verdict) -> None:
         if v.kind is not VerdictKind.SCAN:
             self.ticks[v.gate.value] += 1
             return
         self.gate[v.gate.value] += 1
+        self.beams += v.n_beams
+        self.valid += v.n_valid
+        if v.mask is not None:
+            self.masked += int(np.count_nonzero(v.mask))
         if self.cross and REASON_NO_DEPTH in v.reason.split("; "):
             return  # R_cross 0 by rule before the first depth frame: not the scan's quality
         self.n += 1
@@ -463,6 +497,7 @@ class _Stats:
         res.watchdog_gate = dict(self.ticks)
         res.r_over = R_OVER_DEPTH if cross else R_OVER_ALL
         res.r_scans = self.n
+        res.beams, res.beams_valid, res.beams_masked = self.beams, self.valid, self.masked
         if not self.n:
             return
         res.r_min = self.r_min
@@ -533,6 +568,8 @@ def score_bag(
     lidar_only: bool = False,
     on_verdict: Callable[[Verdict], None] | None = None,
     log: Log | None = None,
+    map_spec: str | Path | GridMap | None = None,
+    pose_topic: str | None = None,
 ) -> ScoreResult:
     """Score the bag at `in_path`.
 
@@ -548,6 +585,11 @@ def score_bag(
         lidar_only: ignore the depth camera (R = R_geo).
         on_verdict: called with every verdict in time order (watchdog ticks included).
         log: receives one-line notes (LiDAR-only fallback, unsupported encodings...).
+        map_spec: reference map for the map detector: a map_server YAML file, a GridMap, or a
+            topic in the bag carrying nav_msgs/OccupancyGrid ("/map"); None = no map. A map
+            switches ``detection.enabled`` on.
+        pose_topic: the scan's pose from this topic (PoseWithCovarianceStamped or Odometry
+            in the map frame) instead of the TF chain map -> scan frame.
 
     Returns:
         ScoreResult with counts and R statistics.
@@ -565,16 +607,24 @@ def score_bag(
         raise InputError(f"unknown storage '{storage}' (use one of {', '.join(STORAGES)})")
     _check_paths(in_path, out, csv, force)
     say: Log = log if log is not None else (lambda _msg: None)
+    grid, map_topic, map_source = _resolve_map(map_spec)
+    if map_source is not None and not params.detection.enabled:
+        params = params.with_values({"detection.enabled": True})
 
     with BagReader(in_path) as bag:
         setup = prepare(bag, params, lidar_only=lidar_only)
+        if map_topic is not None:
+            _check_map_topic(bag, map_topic)
+        if pose_topic is not None:
+            _check_pose_topic(bag, pose_topic)
+        setup.map = (grid, map_topic, pose_topic)
         out_storage = storage or (bag.storage if bag.storage in STORAGES else "mcap")
         res = ScoreResult(
             bag=in_path, out=out, csv=csv, storage=out_storage if out else None,
             profile=params.profile_label, mode=setup.mode, mode_reason=setup.mode_reason,
             scan_topic=setup.scan_topic, depth_topic=setup.depth_topic,
             extrinsic_source=setup.extrinsic_source, camera=setup.camera,
-            extrinsic=setup.extrinsic, bag_duration_s=bag.duration_s,
+            extrinsic=setup.extrinsic, bag_duration_s=bag.duration_s, map_source=map_source,
         )
         for note in setup.notes:
             res.notes.append(note)
@@ -630,6 +680,11 @@ def _run(
     cross = setup.mode == MODE_CROSS
     engine = Engine(params, setup.camera, setup.extrinsic) if cross else Engine(params)
     driver = Driver(engine)
+    grid, map_topic, pose_topic = setup.map
+    aware = None
+    if grid is not None or map_topic is not None:
+        aware = MapAware(engine, grid=grid, map_topic=map_topic, pose_topic=pose_topic)
+    tf_type, tf_topics = MSGTYPES["tf"], {params.topics.tf: False, params.topics.tf_static: True}
     outputs = _Outputs(writer, params, bag)
     stats = _Stats(cross)
     scan_type, image_type, info_type = MSGTYPES["scan"], MSGTYPES["image"], MSGTYPES["camera_info"]
@@ -665,7 +720,11 @@ def _run(
                 writer.write_raw(raw)
             topic = raw.connection.topic
             now = raw.timestamp_ns
-            if topic == scan_topic and bag.cdr_msgtype(raw.connection) == scan_type:
+            is_scan = topic == scan_topic and bag.cdr_msgtype(raw.connection) == scan_type
+            if aware is not None and not is_scan and _feed_map_input(aware, bag, raw, topic,
+                                                                     tf_topics, tf_type):
+                continue
+            if is_scan:
                 reason = ""
                 try:
                     scan = msg_to_scan(bag.deserialize(raw))
@@ -677,10 +736,15 @@ def _run(
                 prev_off = offset if offset is not None else now - scan.stamp_ns
                 # The ticks strictly before the scan in bounded chunks (the driver); a scan
                 # exactly at a tick's time prevents it.
+                map_note = aware.before_scan(scan) if aware is not None and not reason else ""
                 verdicts: list[Verdict] = []
                 for chunk in driver.feed_iter(ScanEvent(scan)):  # the scan's comes last
                     emit(verdicts, None, prev_off)
                     verdicts = chunk
+                if map_note:
+                    v = verdicts[-1]
+                    verdicts[-1] = dataclasses.replace(v, reason="; ".join(
+                        r for r in (v.reason, map_note) if r))
                 if reason:
                     verdicts[-1] = dataclasses.replace(
                         verdicts[-1], reason=verdicts[-1].reason.replace(_EMPTY_SCAN, reason, 1)
@@ -728,6 +792,75 @@ def _run(
     res.depth_used = c.depth_used
     res.depth_unusable = c.depth_unusable
     stats.fill(res, cross)
+    if aware is not None:
+        res.map_counts = aware.counts.as_dict()
+
+
+_POSE_TYPES = ("geometry_msgs/msg/PoseWithCovarianceStamped", MSGTYPES["odometry"])
+
+
+def _resolve_map(spec: str | Path | GridMap | None
+                 ) -> tuple[GridMap | None, str | None, str | None]:
+    """(grid, topic, description) of a map argument; MapError for a bad map file."""
+    if spec is None:
+        return None, None, None
+    if isinstance(spec, GridMap):
+        return spec, None, f"a {spec.width}x{spec.height} grid"
+    text = str(spec)
+    if is_map_topic(text):
+        return None, text, f"topic {text}"
+    grid = load_map_file(text)
+    return grid, None, f"{text} ({grid.width}x{grid.height} cells at {grid.resolution_m:g} m)"
+
+
+def _check_map_topic(bag: BagReader, topic: str) -> None:
+    have = bag.topics().get(topic)
+    if have is None:
+        grids = sorted(k for k, v in bag.topics().items() if v == OCCUPANCY_GRID)
+        hint = f" (OccupancyGrid topics: {', '.join(grids)})" if grids else \
+            " (the bag has no OccupancyGrid topic; give a map file instead)"
+        raise BagError(f"map topic {topic} not found in {bag.path}{hint}")
+    if have != OCCUPANCY_GRID:
+        raise BagError(f"map topic {topic} in {bag.path} has type {have}, expected "
+                       f"{OCCUPANCY_GRID}")
+
+
+def _check_pose_topic(bag: BagReader, topic: str) -> None:
+    have = bag.topics().get(topic)
+    if have is None:
+        raise BagError(f"pose topic {topic} not found in {bag.path}")
+    if have not in _POSE_TYPES:
+        raise BagError(f"pose topic {topic} in {bag.path} has type {have}, expected "
+                       f"{' or '.join(_POSE_TYPES)}")
+
+
+def _feed_map_input(aware: MapAware, bag: BagReader, raw: RawMessage, topic: str,
+                    tf_topics: dict[str, bool], tf_type: str) -> bool:
+    """Hand a /tf, /tf_static, map or pose message to `aware`; True if it was one (a bad
+    message of these is skipped: the scans it would have served say so in their reason)."""
+    msgtype = bag.cdr_msgtype(raw.connection)
+    if topic in tf_topics and msgtype == tf_type:
+        try:
+            aware.on_tf(tfmsg_to_transforms(bag.deserialize(raw)), static=tf_topics[topic])
+        except Exception:
+            return True
+        return True
+    if topic == aware.map_topic and msgtype == OCCUPANCY_GRID:
+        try:
+            aware.on_map(grid_from_msg(bag.deserialize(raw)))
+        except Exception:
+            return True
+        return True
+    if topic == aware.pose_topic and msgtype in _POSE_TYPES:
+        try:
+            msg = bag.deserialize(raw)
+            pose = odometry_to_pose(msg)
+            child = getattr(msg, "child_frame_id", None)
+            aware.on_pose(pose, str(msg.header.frame_id), str(child) if child else None)
+        except Exception:
+            return True
+        return True
+    return False
 
 
 def _counted(it: Iterator[RawMessage], res: ScoreResult) -> Iterator[RawMessage]:

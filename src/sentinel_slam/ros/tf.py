@@ -1,16 +1,21 @@
-"""A minimal TF buffer: static and latest dynamic transforms, chain lookup between frames.
+"""TF without tf2: a static tree for the extrinsic, and a time-stamped buffer for poses.
 
-Enough for the extrinsic T_cam<-laser (a chain through base_link) without tf2. Frames are
-compared without a leading slash.
+`TfTree` (static and latest transforms) gives the extrinsic T_cam<-laser, a chain through
+base_link. `TfBuffer` keeps /tf and /tf_static with their stamps and looks a chain up at a time
+(the laser's pose in the map at a scan's stamp). Frames are compared without a leading slash.
 """
 
 from __future__ import annotations
 
+import bisect
+import math
 from collections import deque
+
+import numpy as np
 
 from ..types import Transform
 
-__all__ = ["TfTree"]
+__all__ = ["TfBuffer", "TfTree"]
 
 
 class TfTree:
@@ -82,3 +87,171 @@ class TfTree:
         for tr in chain[1:]:
             out = Transform(out.matrix @ tr.matrix, out.target, tr.source)
         return Transform(out.matrix, target, source)
+
+
+# --------------------------------------------------------------------------- time-stamped buffer
+
+
+def _slerp(q0: np.ndarray, q1: np.ndarray, u: float) -> np.ndarray:
+    """Spherical interpolation of unit quaternions (x, y, z, w), shortest path."""
+    d = float(q0 @ q1)
+    if d < 0.0:
+        q1, d = -q1, -d
+    if d > 0.9995:  # nearly equal: normalised linear interpolation is exact to ~1e-8
+        q = q0 + u * (q1 - q0)
+        return q / np.linalg.norm(q)
+    th = math.acos(d)
+    s = math.sin(th)
+    return (math.sin((1.0 - u) * th) * q0 + math.sin(u * th) * q1) / s
+
+
+class _Series:
+    """One dynamic edge child -> parent: samples sorted by stamp, bounded in time and count."""
+
+    __slots__ = ("parent", "quat", "stamps", "xyz")
+
+    def __init__(self, parent: str) -> None:
+        self.parent = parent
+        self.stamps: list[int] = []
+        self.xyz: list[np.ndarray] = []
+        self.quat: list[np.ndarray] = []
+
+    def add(self, stamp_ns: int, tr: Transform, cache_ns: int, max_samples: int) -> None:
+        i = bisect.bisect_right(self.stamps, stamp_ns)
+        if i > 0 and self.stamps[i - 1] == stamp_ns:  # a repeated stamp replaces the sample
+            i -= 1
+            del self.stamps[i], self.xyz[i], self.quat[i]
+        self.stamps.insert(i, stamp_ns)
+        self.xyz.insert(i, np.array(tr.translation, dtype=np.float64))
+        self.quat.insert(i, np.array(tr.quaternion(), dtype=np.float64))
+        newest = self.stamps[-1]
+        cut = bisect.bisect_left(self.stamps, newest - cache_ns)
+        cut = max(cut, len(self.stamps) - max_samples)
+        if cut > 0:
+            del self.stamps[:cut], self.xyz[:cut], self.quat[:cut]
+
+    def at(self, stamp_ns: int, child: str) -> Transform | None:
+        """The edge at `stamp_ns`, interpolated between its samples (None outside them)."""
+        st = self.stamps
+        if not st or stamp_ns < st[0] or stamp_ns > st[-1]:
+            return None
+        i = bisect.bisect_left(st, stamp_ns)
+        if st[i] == stamp_ns:
+            return Transform.from_quat(self.xyz[i], self.quat[i], self.parent, child)
+        u = (stamp_ns - st[i - 1]) / (st[i] - st[i - 1])
+        xyz = self.xyz[i - 1] + u * (self.xyz[i] - self.xyz[i - 1])
+        return Transform.from_quat(xyz, _slerp(self.quat[i - 1], self.quat[i], u), self.parent,
+                                   child)
+
+    def before(self, stamp_ns: int) -> int | None:
+        """The newest sample stamp strictly before `stamp_ns`."""
+        i = bisect.bisect_left(self.stamps, stamp_ns)
+        return self.stamps[i - 1] if i > 0 else None
+
+
+class TfBuffer:
+    """/tf_static and /tf: chain lookups between frames at a time.
+
+    Each frame has one parent (the latest message naming it as child wins, as in tf2). Static
+    edges hold at every time; a dynamic edge is known from its oldest to its newest sample
+    (linear interpolation of the translation, slerp of the rotation) and not outside them:
+    lookups never extrapolate (tf2's rule), and a caller that must act before the next sample
+    arrives asks :meth:`latest_ns` for the newest time the whole chain is known. Memory is
+    bounded: a dynamic edge keeps the last `cache_s` seconds (tf2's default 10 s), at most
+    `max_samples` samples. Frames are compared without a leading slash.
+    """
+
+    def __init__(self, cache_s: float = 10.0, max_samples: int = 10_000) -> None:
+        self._static: dict[str, Transform] = {}
+        self._dynamic: dict[str, _Series] = {}
+        self._cache_ns = int(cache_s * 1e9)
+        self._max = int(max_samples)
+
+    def add(self, tr: Transform, stamp_ns: int, static: bool = False) -> None:
+        child, parent = tr.source.lstrip("/"), tr.target.lstrip("/")
+        if not child or not parent or child == parent:
+            return
+        if static:
+            self._static[child] = Transform(tr.matrix, parent, child)
+            self._dynamic.pop(child, None)
+            return
+        if child in self._static:
+            return  # a dynamic message must not override a static edge
+        s = self._dynamic.get(child)
+        if s is None or s.parent != parent:
+            s = self._dynamic[child] = _Series(parent)
+        s.add(int(stamp_ns), tr, self._cache_ns, self._max)
+
+    def parent(self, frame: str) -> tuple[str, bool] | None:
+        """(parent frame, static?) of `frame`, or None for a root / unknown frame."""
+        frame = frame.lstrip("/")
+        if frame in self._static:
+            return self._static[frame].target, True
+        if frame in self._dynamic:
+            return self._dynamic[frame].parent, False
+        return None
+
+    def _up(self, frame: str) -> list[str]:
+        path, seen = [frame], {frame}
+        while True:
+            p = self.parent(path[-1])
+            if p is None or p[0] in seen:
+                return path
+            path.append(p[0])
+            seen.add(p[0])
+
+    def _edges(self, target: str, source: str) -> tuple[list[str], list[str]] | None:
+        """Frames from source up to the common ancestor, and from target up to it."""
+        up_s, up_t = self._up(source), self._up(target)
+        common = set(up_t)
+        for i, f in enumerate(up_s):
+            if f in common:
+                return up_s[: i + 1], up_t[: up_t.index(f) + 1]
+        return None
+
+    def _edge(self, child: str, stamp_ns: int) -> Transform | None:
+        if child in self._static:
+            return self._static[child]
+        s = self._dynamic.get(child)
+        return None if s is None else s.at(stamp_ns, child)
+
+    def _to_ancestor(self, frames: list[str], stamp_ns: int) -> np.ndarray | None:
+        m = np.eye(4)
+        for child in frames[:-1]:
+            e = self._edge(child, stamp_ns)
+            if e is None:
+                return None
+            m = e.matrix @ m
+        return m
+
+    def lookup(self, target: str, source: str, stamp_ns: int) -> Transform | None:
+        """T_target<-source at `stamp_ns`, or None (no chain, or a dynamic edge not known
+        then)."""
+        target, source = target.lstrip("/"), source.lstrip("/")
+        if target == source:
+            return Transform.identity(target, source)
+        e = self._edges(target, source)
+        if e is None:
+            return None
+        a = self._to_ancestor(e[0], stamp_ns)   # T_anc<-source
+        b = self._to_ancestor(e[1], stamp_ns)   # T_anc<-target
+        if a is None or b is None:
+            return None
+        return Transform(np.linalg.inv(b) @ a, target, source)
+
+    def latest_ns(self, target: str, source: str) -> int | None:
+        """The newest stamp at which the chain target <- source is known (the oldest of its
+        dynamic edges' newest samples); None without a chain or without dynamic edges."""
+        e = self._edges(target.lstrip("/"), source.lstrip("/"))
+        if e is None:
+            return None
+        newest = [self._dynamic[c].stamps[-1] for c in e[0][:-1] + e[1][:-1]
+                  if c in self._dynamic and self._dynamic[c].stamps]
+        if any(c not in self._static and c not in self._dynamic for c in e[0][:-1] + e[1][:-1]):
+            return None
+        return min(newest) if newest else None
+
+    def sample_before(self, child: str, stamp_ns: int) -> int | None:
+        """The newest sample of `child`'s dynamic edge strictly before `stamp_ns`."""
+        s = self._dynamic.get(child.lstrip("/"))
+        return None if s is None else s.before(stamp_ns)
