@@ -29,6 +29,7 @@ COMMANDS = (
     "batch",
     "live",
     "replay",
+    "map",
     "params",
 )
 

@@ -27,7 +27,7 @@ from .conftest import (
 )
 
 ADDED = {"/scan_adapted", "/sentinel/r_geo", "/sentinel/r_cross", "/sentinel/reliability",
-         "/diagnostics"}
+         "/diagnostics", "/sentinel/beams"}
 
 
 def read_all(path: Path, skip: set[str] = frozenset()):
@@ -65,8 +65,9 @@ def test_messages_in_equal_messages_out_minus_added(tmp_path, src, dst):
 
     n_added = res.messages_out - res.messages_in
     assert res.messages_in == len(msgs_in)
-    # 4 Float32/diagnostic topics per verdict and one /scan_adapted per scan verdict.
-    assert n_added == 4 * res.verdicts + res.scans
+    # 4 Float32/diagnostic topics per verdict, one /scan_adapted and one /sentinel/beams per
+    # scan verdict.
+    assert n_added == 4 * res.verdicts + 2 * res.scans
     with AnyReader([tmp_path / "out"], default_typestore=m.TYPESTORE) as r:
         added = {c.topic: c for c in r.connections if c.topic in ADDED}
         assert set(added) == ADDED

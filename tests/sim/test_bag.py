@@ -40,11 +40,13 @@ def test_bag_round_trip(run, tmp_path, storage):
                 "/odometry/filtered": (m.MSGTYPES["odometry"], 150), "/tf": (m.MSGTYPES["tf"], 150),
                 "/tf_static": (m.MSGTYPES["tf"], 1), "/ground_truth/odom":
                 (m.MSGTYPES["odometry"], 150), "/wheel/odometry": (m.MSGTYPES["odometry"], 60),
-                "/imu/data": (m.MSGTYPES["imu"], 204)}
+                "/imu/data": (m.MSGTYPES["imu"], 204),
+                "/map": ("nav_msgs/msg/OccupancyGrid", 1)}
     assert {t: (c.msgtype, c.msgcount) for t, c in conns.items()} == expected
     q = {t: c.ext.offered_qos_profiles[0] for t, c in conns.items()}
     assert q["/scan"].reliability == QosReliability.BEST_EFFORT
     assert q["/tf_static"].durability == QosDurability.TRANSIENT_LOCAL
+    assert q["/map"].durability == QosDurability.TRANSIENT_LOCAL
     assert q["/odometry/filtered"].reliability == QosReliability.RELIABLE
     scans = [m.msg_to_scan(x) for t, _, x in msgs if t == "/scan"]
     assert all(np.array_equal(a.ranges, b.ranges, equal_nan=True) and a.stamp_ns == b.stamp_ns
@@ -57,8 +59,13 @@ def test_bag_round_trip(run, tmp_path, storage):
     static = m.tfmsg_to_transforms(next(x for t, _, x in msgs if t == "/tf_static"))
     assert {(tr.target, tr.source) for _, tr in static} == {
         (t.target, t.source) for t in run.tf_static}
-    # Log-time order equals the in-memory event order.
-    assert [t for t, _, _ in msgs] == [t for t, _, _ in run.events()]
+    # /tf: the localiser's map -> odom beside the EKF's odom -> base_link
+    tf = [m.tfmsg_to_transforms(x) for t, _, x in msgs if t == "/tf"]
+    assert all({(tr.target, tr.source) for _, tr in x} == {("map", "odom"), ("odom", "base_link")}
+               for x in tf)
+    # Log-time order equals the in-memory event order (the map first, once).
+    assert msgs[0][0] == "/map"
+    assert [t for t, _, _ in msgs[1:]] == [t for t, _, _ in run.events()]
 
 
 def test_provenance_in_custom_data(run, tmp_path):

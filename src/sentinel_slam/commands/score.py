@@ -29,6 +29,14 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         help="storage of OUT (default: that of IN; mcap for ROS 1 input)",
     )
     p.add_argument("--lidar-only", action="store_true", help="ignore the depth camera (R = R_geo)")
+    p.add_argument("--map", metavar="MAP", default=None,
+                   help="reference map for the map detector: a map_server YAML file, or a topic "
+                        "in the bag carrying nav_msgs/OccupancyGrid (e.g. /map); turns the "
+                        "in-scan detectors on")
+    p.add_argument("--pose-topic", metavar="TOPIC", default=None,
+                   help="the scan's pose from this topic (PoseWithCovarianceStamped as AMCL "
+                        "publishes it, or Odometry in the map frame) instead of the TF chain "
+                        "map -> scan frame")
     p.add_argument("--force", action="store_true", help="replace existing OUT / CSV")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--progress", dest="progress", action="store_true", default=None,
@@ -49,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
     if args.out is None and args.csv is None:
         raise InputError("nothing to write: give --out OUT and/or --csv FILE")
     params = params_from_args(args)
+    if args.pose_topic is not None and args.map is None:
+        raise InputError("--pose-topic needs --map MAP (the map the pose is in)")
 
     def log(msg: str) -> None:
         print(f"sentinel: {msg}", file=sys.stderr)
@@ -63,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
         progress=args.progress,
         lidar_only=args.lidar_only,
         log=log,
+        map_spec=args.map,
+        pose_topic=args.pose_topic,
     )
     if not args.quiet:
         print(result.summary(), file=sys.stderr)

@@ -144,6 +144,9 @@ class GridSegmentMap(SegmentMap):
     given_events: np.ndarray | None = field(default=None, repr=False)
     nearest: NearestGrid | None = field(default=None, repr=False)
     grid: GridMap | None = field(default=None, repr=False)
+    # where a wall ends or turns is known only to its cell: the map test lets a beam that
+    # passes within half a cell of an occluding edge fit the wall its neighbours see
+    edge_tolerance_m: float = 0.0
 
     def __post_init__(self) -> None:
         seg = np.ascontiguousarray(np.asarray(self.segments, dtype=np.float64).reshape(-1, 4))
@@ -261,7 +264,8 @@ def _vectorise(g: GridMap, occupied_min: int) -> GridSegmentMap:
     ex, ey = g.to_map(ev[:, 0], ev[:, 1]) if ev.size else (np.zeros(0), np.zeros(0))
     events = np.column_stack([ex, ey])
     nearest = _distance_field(g, b, cell_seg) if seg.shape[0] and g.origin[2] == 0.0 else None
-    return GridSegmentMap(seg, frame=g.frame, given_events=events, nearest=nearest, grid=g)
+    return GridSegmentMap(seg, frame=g.frame, given_events=events, nearest=nearest, grid=g,
+                          edge_tolerance_m=0.5 * g.resolution_m)
 
 
 def _distance_field(g: GridMap, b: np.ndarray, cell_seg: np.ndarray) -> NearestGrid:

@@ -64,6 +64,7 @@ _MIN_INLIERS = 10
 _STEP_DONE_M = 1e-3       # Gauss-Newton converged: translation step below 1 mm ...
 _STEP_DONE_RAD = 5e-4     # ... and rotation step below 0.03 deg (tolerances are centimetres)
 _EPS_T = 1e-6
+_EDGE_BEAMS_MAX = 32      # widest occlusion-edge window of a grid map (beams)
 
 
 @dataclass(frozen=True, eq=False)
@@ -437,7 +438,8 @@ class MapConsistency:
         inconsistent = off | (valid & ~hit)
         w = mp.neighbourhood_beams
         if w > 0 and off.any():
-            ok = self._edge_fit(off, sid, r, cb, sb, ox, oy, cast.seg, tol, w, n)
+            ok = self._edge_fit(off, sid, r, cb, sb, ox, oy, cast.seg, tol, w, n,
+                                self._edge_windows(sid, t, inc_eff, w))
             inconsistent &= ~ok
             behind &= ~ok
         lo, hi = limits
@@ -521,25 +523,47 @@ class MapConsistency:
                 break
         return (x, y, yaw), n_in
 
+    def _edge_windows(self, sid: np.ndarray, t: np.ndarray, inc: float, w: int
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """Occlusion edges (beam k's hit segment differs from beam k - 1's) and the window of
+        beams around each: `w`, or for a map whose wall ends are known only to a cell
+        (``edge_tolerance_m`` of a grid map) the beams within that distance at the nearer
+        side's range, at most _EDGE_BEAMS_MAX."""
+        edge = np.flatnonzero(sid[1:] != sid[:-1]) + 1
+        wins = np.full(edge.size, w, dtype=np.intp)
+        tol_m = float(getattr(self.map, "edge_tolerance_m", 0.0))
+        if tol_m > 0.0 and edge.size and inc != 0.0:
+            near = np.minimum(t[edge - 1], t[edge])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                k = np.ceil(tol_m / (near * abs(inc)))
+            k = np.where(np.isfinite(k), k, w)
+            wins = np.maximum(wins, np.minimum(k, _EDGE_BEAMS_MAX).astype(np.intp))
+        return edge, wins
+
     def _edge_fit(
         self, off: np.ndarray, sid: np.ndarray, r: np.ndarray, cb: np.ndarray, sb: np.ndarray,
         ox: np.ndarray | float, oy: np.ndarray | float, seg: np.ndarray, tol: np.ndarray,
-        w: int, n: int,
+        w: int, n: int, edges: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
-        """(N,) bool: flagged beams within `w` beams of an occlusion edge (where the hit
-        segment changes) that fit the wall a neighbour within `w` beams sees. `seg`: the
-        segments in the laser frame of the pose of the cast."""
+        """(N,) bool: flagged beams within an edge's window (`w` beams unless `edges` gives
+        (edge beams, windows)) of an occlusion edge (where the hit segment changes) that fit
+        the wall a neighbour within that window sees. `seg`: the segments in the laser frame
+        of the pose of the cast."""
         ok = np.zeros(n, dtype=bool)
-        edge = np.flatnonzero(sid[1:] != sid[:-1]) + 1          # beam k differs from k - 1
+        if edges is None:
+            edge = np.flatnonzero(sid[1:] != sid[:-1]) + 1      # beam k differs from k - 1
+            wins = np.full(edge.size, w, dtype=np.intp)
+        else:
+            edge, wins = edges
         if edge.size == 0:
             return ok
-        reach = np.zeros(n + 1, dtype=np.int32)                 # beams within w of an edge
-        np.add.at(reach, np.clip(edge - w, 0, n), 1)
-        np.add.at(reach, np.clip(edge + w, 0, n), -1)
+        reach = np.zeros(n + 1, dtype=np.int32)                 # beams within a window
+        np.add.at(reach, np.clip(edge - wins, 0, n), 1)
+        np.add.at(reach, np.clip(edge + wins, 0, n), -1)
         cand = np.flatnonzero(off & (np.cumsum(reach[:-1]) > 0))
         if cand.size == 0:
             return ok
-        wmax = w
+        wmax = int(wins.max())
         ax, ay = seg[:, 0], seg[:, 1]
         ex, ey = seg[:, 2] - ax, seg[:, 3] - ay
         length = np.hypot(ex, ey)

@@ -1,0 +1,179 @@
+"""Map-aware detection through the bag path: `sentinel simulate` -> `sentinel score --map /map`.
+
+    .venv/bin/python benchmarks/bench_map_aware.py [--trials 1] [--duration-s 60]
+        [--conditions clean,glass,mirror,shining] [--pose-error] [--real DIR ...]
+
+1. Simulated bags (the paper arena): each run is written as a bag (with /map, map -> odom and
+   odom -> base_link in /tf, as a localised robot records them) and scored by `score_bag` with
+   ``map_spec="/map"`` (pose from the bag's TF, not ground truth). The masks (/sentinel/beams
+   intensity 0 on a valid beam) are compared with the simulator's per-beam ground truth (the
+   detection analysis' labels: a returned beam more than 5 cm off its true surface is wrong):
+   per-beam precision and recall over all 360 deg per failure condition, share of valid beams
+   masked on clean runs.
+2. `--pose-error`: the same on glass and clean with an extra constant pose error added to
+   map -> odom (0, 2, 5, 10 cm along x and 0, 1, 2, 3 deg of yaw), to find how much pose error
+   the pose refinement tolerates.
+3. `--real DIR`: for each real recording (a bag with /scan and /tf map -> odom -> base_link ->
+   laser), a map from the first half (`sentinel map --until`), the second half scored with it:
+   the share of valid beams masked and of scans not passed.
+
+Prints one table per part and the machine's load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sentinel_slam.analysis.detection import beam_labels
+from sentinel_slam.params import get_profile
+from sentinel_slam.ros.scoring import score_bag
+from sentinel_slam.sim import bag as simbag
+from sentinel_slam.sim.run import simulate_run
+from sentinel_slam.sim.world import builtin_world
+from sentinel_slam.types import Transform, VerdictKind
+
+
+def _masks(bag: Path, params, **kw) -> tuple[list, object]:
+    masks: list[np.ndarray | None] = []
+
+    def on(v) -> None:
+        if v.kind is VerdictKind.SCAN:
+            masks.append(None if v.mask is None else np.array(v.mask))
+
+    res = score_bag(bag, None, params, csv_path=bag.parent / (bag.name + ".csv"), force=True,
+                    on_verdict=on, **kw)
+    return masks, res
+
+
+def _sim_counts(run, masks) -> dict[str, int]:
+    lab = beam_labels(run)
+    m = np.vstack([np.zeros(lab.wrong.shape[1], bool) if x is None else x for x in masks])
+    f = m & lab.returned
+    return {"tp": int((f & lab.wrong).sum()), "fp": int((f & ~lab.wrong).sum()),
+            "fn": int((~f & lab.wrong & lab.returned).sum()),
+            "valid": int(lab.returned.sum()), "masked": int(f.sum())}
+
+
+def _simulated(conditions, trials, duration, params, work: Path, offset=(0.0, 0.0)) -> dict:
+    out: dict[str, dict[str, int]] = {}
+    for cond in conditions:
+        tot = {"tp": 0, "fp": 0, "fn": 0, "valid": 0, "masked": 0}
+        for trial in range(trials):
+            run = simulate_run(builtin_world("arena", cond).with_duration(duration), trial, 0)
+            path = work / f"{cond}_{trial}"
+            if offset != (0.0, 0.0):
+                _write_with_offset(run, path, offset)
+            else:
+                simbag.write_bag(run, path, force=True)
+            masks, _ = _masks(path, params, map_spec="/map")
+            for k, v in _sim_counts(run, masks).items():
+                tot[k] += v
+            shutil.rmtree(path, ignore_errors=True)
+        out[cond] = tot
+    return out
+
+
+def _write_with_offset(run, path: Path, offset: tuple[float, float]) -> None:
+    """The bag with map -> odom shifted by `offset` (dx m, dyaw rad) at every stamp."""
+    orig = simbag.map_to_odom
+    dx, dyaw = offset
+
+    def shifted(r, seed=None):
+        bias = Transform.from_rpy((dx, 0.0, 0.0), (0.0, 0.0, dyaw), "map", "map")
+        return {k: Transform(bias.matrix @ v.matrix, v.target, v.source)
+                for k, v in orig(r, seed).items()}
+
+    simbag.map_to_odom = shifted
+    try:
+        simbag.write_bag(run, path, force=True)
+    finally:
+        simbag.map_to_odom = orig
+
+
+def _pr(c: dict[str, int]) -> tuple[float, float, float]:
+    p = c["tp"] / (c["tp"] + c["fp"]) if c["tp"] + c["fp"] else math.nan
+    r = c["tp"] / (c["tp"] + c["fn"]) if c["tp"] + c["fn"] else math.nan
+    share = c["masked"] / c["valid"] if c["valid"] else math.nan
+    return p, r, share
+
+
+def _real(dirs, params, work: Path) -> list[tuple]:
+    from sentinel_slam.ros.bag import BagReader
+    from sentinel_slam.ros.mapping import build_map
+
+    rows = []
+    for d in dirs:
+        d = Path(d)
+        with BagReader(d) as b:
+            start, end = b.start_ns, b.end_ns
+        half = (start + end) // 2
+        mdir = work / f"map_{d.name}"
+        yaml_path, _ = build_map(d, mdir, until_ns=half, params=params, force=True)
+        stats = {"scans": 0, "not_pass": 0, "valid": 0, "masked": 0, "no_pose": 0}
+
+        def on(v, half=half, stats=stats) -> None:
+            if v.kind is not VerdictKind.SCAN or v.stamp_ns < half:
+                return
+            stats["scans"] += 1
+            stats["not_pass"] += v.gate.value != "pass"
+            stats["valid"] += v.n_valid
+            stats["masked"] += 0 if v.mask is None else int(v.mask.sum())
+            stats["no_pose"] += "no map pose" in v.reason
+
+        score_bag(d, None, params, csv_path=work / f"{d.name}.csv", force=True, on_verdict=on,
+                  map_spec=yaml_path)
+        rows.append((d.name, stats))
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--trials", type=int, default=1)
+    ap.add_argument("--duration-s", type=float, default=60.0)
+    ap.add_argument("--conditions", default="clean,glass,mirror,shining")
+    ap.add_argument("--profile", default="deployment")
+    ap.add_argument("--pose-error", action="store_true")
+    ap.add_argument("--real", nargs="*", default=[])
+    a = ap.parse_args(argv)
+    params = get_profile(a.profile).with_values({"detection.enabled": True})
+    print(f"load before: {os.getloadavg()}")
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="bench_map_aware.") as tmp:
+        work = Path(tmp)
+        conds = [c for c in a.conditions.split(",") if c]
+        res = _simulated(conds, a.trials, a.duration_s, params, work)
+        print("\ncondition  precision  recall  masked/valid  (tp fp fn)")
+        for c, v in res.items():
+            p, r, s = _pr(v)
+            print(f"{c:9s}  {p:9.3f}  {r:6.3f}  {100 * s:10.3f}%  ({v['tp']} {v['fp']} {v['fn']})")
+        if a.pose_error:
+            print("\npose error  condition  precision  recall  masked/valid")
+            for dx, ddeg in ((0.0, 0.0), (0.02, 0.0), (0.05, 0.0), (0.10, 0.0), (0.0, 1.0),
+                             (0.0, 2.0), (0.0, 3.0), (0.05, 2.0)):
+                r2 = _simulated(["glass", "clean"], a.trials, a.duration_s, params, work,
+                                (dx, math.radians(ddeg)))
+                for c, v in r2.items():
+                    p, r, s = _pr(v)
+                    print(f"{100 * dx:4.0f} cm {ddeg:3.0f} deg  {c:9s}  {p:9.3f}  {r:6.3f}  "
+                          f"{100 * s:8.3f}%")
+        if a.real:
+            print("\nbuilding  scans(2nd half)  not passed  masked/valid  no pose")
+            for name, s in _real(a.real, params, work):
+                n = max(s["scans"], 1)
+                print(f"{name:10s}  {s['scans']:5d}  {100 * s['not_pass'] / n:8.1f}%  "
+                      f"{100 * s['masked'] / max(s['valid'], 1):8.2f}%  {s['no_pose']}")
+    print(f"\nwall {time.perf_counter() - t0:.0f} s; load after: {os.getloadavg()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,72 @@
+"""`sentinel map BAG --out DIR [--until T]`: a map_server map from a bag's scans and TF."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..errors import InputError
+from ..params import load_params
+
+
+def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "map",
+        help="build a map_server map (YAML + PGM) from a bag's scans and TF",
+        description=(
+            "Project every scan with the laser's pose in the map (the TF chain map -> ... -> "
+            "the scan's frame from /tf and /tf_static) and count, per 5 cm cell, the returns "
+            "that end there and the beams that pass through it (as slam_toolbox does). Writes "
+            "DIR/map.yaml and DIR/map.pgm, loadable by nav2's map_server and by "
+            "`sentinel score --map DIR/map.yaml`."
+        ),
+    )
+    p.add_argument("bag", metavar="BAG", help="input bag (directory, .mcap, .db3 or .bag)")
+    p.add_argument("--out", metavar="DIR", required=True, help="output directory")
+    p.add_argument("--until", metavar="T", type=float, default=None,
+                   help="use the scans up to T seconds after the first scan (default: all)")
+    p.add_argument("--resolution", metavar="M", type=float, default=0.05,
+                   help="cell size in metres (default 0.05)")
+    p.add_argument("--params", metavar="FILE",
+                   help="parameter file (its topics: scan, tf, tf_static)")
+    p.add_argument("--force", action="store_true", help="replace an existing map in DIR")
+    p.add_argument("--quiet", action="store_true", help="no summary on stderr")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..ros.bag import BagReader
+    from ..ros.mapping import build_map
+
+    if args.until is not None and not args.until > 0.0:
+        raise InputError(f"--until must be positive seconds, got {args.until:g}")
+    if not args.resolution > 0.0:
+        raise InputError(f"--resolution must be positive, got {args.resolution:g}")
+    params = load_params(args.params)
+    until_ns = None
+    if args.until is not None:
+        with BagReader(args.bag) as bag:
+            first = _first_scan_stamp(bag, params.topics.scan)
+        until_ns = first + round(args.until * 1e9)
+    path, info = build_map(args.bag, args.out, until_ns=until_ns, resolution_m=args.resolution,
+                           params=params, force=args.force)
+    if not args.quiet:
+        print(f"map      {path} ({info.width}x{info.height} cells at {args.resolution:g} m, "
+              f"{info.occupied} occupied, {info.free} free)\n"
+              f"scans    {info.scans} used, {info.scans_without_pose} without a pose in the map",
+              file=sys.stderr)
+    return 0
+
+
+def _first_scan_stamp(bag, topic: str) -> int:
+    from ..errors import BagError
+    from ..ros.messages import MSGTYPES, msg_to_scan
+
+    for raw in bag.messages(bag.connections_for([topic])):
+        if bag.cdr_msgtype(raw.connection) != MSGTYPES["scan"]:
+            continue
+        try:
+            return msg_to_scan(bag.deserialize(raw)).stamp_ns
+        except Exception:
+            continue
+    raise BagError(f"no decodable scan on {topic} in {bag.path}")
