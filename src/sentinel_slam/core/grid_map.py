@@ -157,6 +157,18 @@ class GridSegmentMap(SegmentMap):
         ev.flags.writeable = False
         object.__setattr__(self, "events", ev)
 
+    def unknown_at(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """(K,) bool: the map-frame points lie in cells the map never observed (unknown, or
+        outside the grid): a return there contradicts nothing the map knows."""
+        g = self.grid
+        if g is None:
+            return np.zeros(np.shape(x), dtype=bool)
+        col, row = g.to_grid(x, y)
+        col, row = np.floor(col), np.floor(row)
+        inside = (col >= 0) & (col < g.width) & (row >= 0) & (row < g.height)
+        flat = np.where(inside, row * g.width + col, 0).astype(np.intp)
+        return ~inside | (g.data.reshape(-1)[flat] < 0)
+
     def nearest_grid(self) -> NearestGrid:
         if self.nearest is not None:
             return self.nearest

@@ -436,6 +436,18 @@ class MapConsistency:
         off = usable & (resid > tol)
         behind = off & (e * den > 0.0)          # r > t
         inconsistent = off | (valid & ~hit)
+        unknown_at = getattr(self.map, "unknown_at", None)
+        if unknown_at is not None:
+            # an occupancy grid also knows where it has not looked: a return short of its
+            # expected wall (or with none expected) that lands in an unobserved cell
+            # contradicts nothing; a return behind a known wall still does
+            cand = np.flatnonzero(inconsistent & ~behind)
+            if cand.size:
+                c, s = math.cos(pose[2]), math.sin(pose[2])
+                qx = r[cand] * cb[cand] + (ox[cand] if isinstance(ox, np.ndarray) else ox)
+                qy = r[cand] * sb[cand] + (oy[cand] if isinstance(oy, np.ndarray) else oy)
+                u = unknown_at(pose[0] + c * qx - s * qy, pose[1] + s * qx + c * qy)
+                inconsistent[cand[u]] = False
         w = mp.neighbourhood_beams
         if w > 0 and off.any():
             ok = self._edge_fit(off, sid, r, cb, sb, ox, oy, cast.seg, tol, w, n,

@@ -102,6 +102,7 @@ def _beam_points(scan: Scan, pose: tuple[float, float, float], params: Params
 def build_map(
     bag_path: str | Path, out_dir: str | Path, *, until_ns: int | None = None,
     resolution_m: float = 0.05, occupied_ratio: float = 0.1, min_seen: int = 2,
+    min_hits: int = 1,
     max_range_m: float = 30.0, params: Params | None = None, force: bool = False,
 ) -> tuple[Path, MapBuild]:
     """Write ``map.yaml`` + ``map.pgm`` in `out_dir` from the bag's scans up to `until_ns`
@@ -168,7 +169,7 @@ def build_map(
     ratio = np.divide(hits, seen, out=np.zeros(seen.shape), where=seen > 0)
     data = np.full(nx * ny, -1, np.int8)
     known = seen >= min_seen
-    occ = known & (ratio > occupied_ratio)
+    occ = known & (ratio > occupied_ratio) & (hits >= min_hits)
     data[known] = 0
     data[occ] = 100
     grid = GridMap(data.reshape(ny, nx), res, (float(origin[0]), float(origin[1]), 0.0))

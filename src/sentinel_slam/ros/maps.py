@@ -256,7 +256,9 @@ def load_map_file(path: str | Path, frame: str = "map") -> GridMap:
 def write_map_file(grid: GridMap, directory: str | Path, name: str = "map",
                    force: bool = False) -> Path:
     """Write `grid` as map_server writes a trinary map: ``name.pgm`` (occupied 0, free 254,
-    unknown 205) and ``name.yaml`` (thresholds 0.65 / 0.25) in `directory`; returns the YAML."""
+    unknown 205) and ``name.yaml`` in `directory`; returns the YAML. The thresholds are
+    map_saver's 0.65 / 0.196, with which the unknown grey (occ = 1 - 205/255 = 0.196, not
+    below 0.196) loads back as unknown; with nav2's 0.25 it would load as free."""
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     px = np.full(grid.data.shape, 205, np.uint8)
@@ -270,7 +272,7 @@ def write_map_file(grid: GridMap, directory: str | Path, name: str = "map",
         "origin": [float(v) for v in grid.origin],
         "negate": 0,
         "occupied_thresh": 0.65,
-        "free_thresh": 0.25,
+        "free_thresh": 0.196,
     }
     out = d / f"{name}.yaml"
     with atomic_file(out, force) as f:
