@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sentinel_slam.core.grid_map import GridMap, march_ray
-from sentinel_slam.core.map_consistency import _cast_rays, cast_segments
+from sentinel_slam.core.map_consistency import cast_rays, cast_segments
 
 RES = 0.05
 BOX = np.array([[0, 0, 4, 0], [4, 0, 4, 3], [4, 3, 0, 3], [0, 3, 0, 0],
@@ -42,7 +42,7 @@ def test_axis_aligned_cast_equals_distance_to_cell_centres(x, y):
     sm = g.to_segment_map()
     angles = np.arange(720) * (2 * math.pi / 720)
     t, _, _ = _cast(sm, x, y, angles)
-    t_true, _ = _cast_rays(np.cos(angles), np.sin(angles), BOX - np.array([x, y, x, y]))
+    t_true, _ = cast_rays(np.cos(angles), np.sin(angles), BOX - np.array([x, y, x, y]))
     # away from corners (where the rasterised corner fills the cell) the two agree exactly
     assert np.median(np.abs(t - t_true)) < 1e-9
     assert np.mean(np.abs(t - t_true) < 1e-6) > 0.97
@@ -60,7 +60,7 @@ def test_cast_agrees_with_a_plain_cell_march(seed):
     sm = g.to_segment_map()
     x, y = rng.uniform(0.3, 1.2), rng.uniform(0.3, 2.7)
     angles = np.sort(rng.uniform(0, 2 * math.pi, 40))
-    t, _ = _cast_rays(np.cos(angles), np.sin(angles), sm.segments - np.array([x, y, x, y]))
+    t, _ = cast_rays(np.cos(angles), np.sin(angles), sm.segments - np.array([x, y, x, y]))
     ref = np.array([march_ray(g, x, y, a, 6.0) for a in angles])
     assert np.all(np.isfinite(ref))
     assert np.all(np.isfinite(t))
@@ -91,7 +91,7 @@ def test_slanted_wall_within_half_a_cell_of_the_occupied_cells():
     n = np.array([-1.3, 2.0]) / math.hypot(1.3, 2.0)
     for u in np.linspace(0.2, 1.8, 9):
         x0, y0 = u, 0.65 * u - 0.5
-        t, _ = _cast_rays(np.array([0.0]), np.array([1.0]), sm.segments - [x0, y0, x0, y0])
+        t, _ = cast_rays(np.array([0.0]), np.array([1.0]), sm.segments - [x0, y0, x0, y0])
         hx, hy = x0, y0 + t[0]
         assert abs(n @ np.array([hx, hy])) < RES
 

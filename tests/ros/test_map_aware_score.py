@@ -67,8 +67,10 @@ def test_bag_path_masks_equal_the_in_memory_path(glass):
     assert len(got) == len(mem) == len(run.scans)
     for (mb, db, _), (mm, dm, _) in zip(got, mem, strict=True):
         assert np.array_equal(mb, mm)
-        assert db.n_map_inconsistent == dm.n_map_inconsistent
-        assert np.array_equal([db.map, db.ghost], [dm.map, dm.ghost], equal_nan=True)
+        assert set(db) == set(dm)
+        for name in db:
+            assert db[name].n_flagged == dm[name].n_flagged
+            assert np.array_equal([db[name].score], [dm[name].score], equal_nan=True)
     # the map did work: the glass obstacle's see-through returns are masked
     assert res.beams_masked > 0.05 * res.beams_valid
     assert res.map_counts["scans_with_map"] >= len(run.scans) - 1
