@@ -57,6 +57,7 @@ from .cross_modal import (
     comparison_result,
 )
 from .detectors import DetectorResult, ScanContext, build_detectors
+from .detectors.localizability import degrades
 from .fusion import REASON_STALE, CrossHold, HeldCross, RateLimiter, ScanBuffer, fuse
 from .gate import Gate, adapt_ranges, masked_ranges
 from .geometric import REASON_RANGES, GeoResult, effective_limits, score_geometric
@@ -132,6 +133,8 @@ class Engine:
         # detection.enabled.
         self.detectors = build_detectors(p)
         self.detecting = bool(p.detection.enabled) or bool(self.detectors)
+        # Optional: a scan that does not fix its pose is published at most DEGRADED.
+        self._degrade_degenerate = bool(p.detection.localizability.degrade)
         self._comparison_hooks = [d.on_comparison for d in self.detectors  # type: ignore[attr-defined]
                                   if hasattr(d, "on_comparison")]
         self._fed_poses = FedPoses(p.detection.map.pose_stale_s)
@@ -279,6 +282,8 @@ class Engine:
         mask = detection = None
         if self.detecting:
             mask, detection = self._detect(scan, valid, geo.reason)
+        if self._degrade_degenerate and state is GateState.PASS and degrades(detection):
+            state = GateState.DEGRADED  # what is published; the hysteresis is not changed
         if geo.reason == REASON_RANGES:
             adapted = None  # not a 1-D numeric array: nothing sensible to publish
         elif p.gate.mode == "mask" and state is not GateState.REJECT:
