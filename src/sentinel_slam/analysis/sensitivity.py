@@ -564,13 +564,23 @@ def report_lines(doc: Mapping[str, Any] | None, figure: str | None = None) -> li
         lines += [""]
         checks = fam.get("checks") or {}
         if checks:
-            lines += ["Check against the engine at the family's own point: " + ", ".join(
-                f"{k.replace('_', ' ')} {v:.1e}" if isinstance(v, float) else
-                f"{k.replace('_', ' ')} {v}" for k, v in checks.items() if v is not None)
-                + ".", ""]
+            lines += ["Check against the engine at the family's own point: "
+                      + "; ".join(_check_text(k, v) for k, v in checks.items() if v is not None)
+                      + ".", ""]
     if figure:
         lines += [f"![sensitivity]({figure})", ""]
     return lines
+
+
+def _check_text(key: str, value: float | int) -> str:
+    """'R_geo on intel-lab: largest difference 0.0e+00' / 'gate states on aces3: 0 differ'."""
+    sep = next(x for x in ("_r_geo_", "_r_max_", "_gate_") if x in key)
+    where = key.partition(sep)[0]
+    where = "the simulated arena" if where == "sim" else where
+    if key.endswith("gate_mismatches"):
+        return f"gate states on {where}: {value} differ"
+    score = "R" if sep == "_r_max_" else "R_geo"
+    return f"{score} on {where}: largest difference {value:.1e}"
 
 
 def _fmt(x: float | None, unit: str = "") -> str:
