@@ -159,6 +159,10 @@ def run(args: argparse.Namespace) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("CYCLONEDDS_URI", "ROS_DOMAIN_ID")}
     node_log = open(tmp / "node.log", "w")  # noqa: SIM115
     prefix = ["nice", "-n", str(args.node_nice)] if args.node_nice else []
+    if args.pin_node is not None:
+        # taskset keeps the node on one core; a core of its own also needs the other
+        # processes kept off it (isolcpus / a cpuset), which this script cannot do
+        prefix = ["taskset", "-c", str(args.pin_node), *prefix]
     node = subprocess.Popen([*prefix, sys.executable, "-m", "sentinel_slam", "live", "--loopback",
                              "--domain-id", str(domain), "--params", str(params)],
                             stdout=node_log, stderr=subprocess.STDOUT, env=env)
@@ -249,11 +253,14 @@ def main() -> int:
     ap.add_argument("--node-nice", type=int, default=0,
                     help="run the node at this nice value (negative needs root), as a robot "
                     "would prioritise it; 0 = same priority as everything else")
+    ap.add_argument("--pin-node", type=int, default=None, metavar="CPU",
+                    help="run the node pinned to this CPU with taskset (default: unpinned)")
     args = ap.parse_args()
     load0 = os.getloadavg()
     codec = bench_codec(args.width, args.height)
     live = run(args)
     result = {"codec_ms": codec, "live": live, "node_nice": args.node_nice,
+              "pin_node": args.pin_node,
               "depth": not args.no_depth,
               "loadavg_start": load0,
               "loadavg_end": os.getloadavg(), "cpus": os.cpu_count(),

@@ -84,6 +84,9 @@ def run(args: argparse.Namespace) -> int:
               f"  export FASTRTPS_DEFAULT_PROFILES_FILE={path}", file=sys.stderr)
         return 0
     params = params_from_args(args)
+    from ..core import kernels
+
+    kernels.warm()  # load the compiled kernels now, not on the first scan
     if args.rclpy:
         from ..ros.rclpy_node import run as run_rclpy
 
