@@ -10,7 +10,7 @@ import pytest
 
 from sentinel_slam.cli import main
 from sentinel_slam.core import Engine
-from sentinel_slam.params import get_profile
+from sentinel_slam.params import DEFAULT_PROFILE, get_profile
 from sentinel_slam.ros import messages as m
 from sentinel_slam.ros.map_aware import MapAware
 from sentinel_slam.ros.maps import write_map_file
@@ -171,3 +171,19 @@ def test_foxglove_layout_names_the_topics():
     text = json.dumps(layout)
     for topic in ("/scan", "/sentinel/beams", "/diagnostics", "/sentinel/reliability", "/map"):
         assert topic in text
+
+
+def test_batch_with_the_bags_map_reports_mask_totals(glass, tmp_path, capsys):
+    pytest.importorskip("distributed")
+    _, path = glass
+    bags = tmp_path / "bags"
+    bags.mkdir()
+    import shutil
+
+    shutil.copytree(path, bags / "glass")
+    assert main(["batch", str(bags), "--out", str(tmp_path / "fleet"), "--map", "/map",
+                 "--workers", "1", "--no-progress", "--csv-only"]) == 0
+    err = capsys.readouterr().err
+    assert "valid beams masked" in err
+    single = score_bag(path, None, get_profile(DEFAULT_PROFILE), map_spec="/map")
+    assert f"{single.beams_masked} of {single.beams_valid} valid beams masked" in err

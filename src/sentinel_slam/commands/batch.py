@@ -55,6 +55,10 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="pose in world coordinates for the spatial map (nav_msgs/Odometry, "
                    "geometry_msgs/PoseStamped or PoseWithCovarianceStamped; default: "
                    "/ground_truth/odom when the bag has it, else the odometry topic)")
+    p.add_argument("--map", metavar="MAP", default=None,
+                   help="reference map for the map detector in every bag: a map_server YAML "
+                   "file, or a topic each bag carries (nav_msgs/OccupancyGrid, e.g. /map); the "
+                   "scan's pose comes from each bag's TF (map -> ... -> the scan's frame)")
     p.add_argument("--retry-failed", action="store_true",
                    help="score again bags whose earlier failure was recorded")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -92,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         world=args.world,
         pose_topic=args.pose_topic,
+        map_spec=args.map,
     )
     f = result.summary["fleet"]
     rate = f" at {result.scans / result.seconds:,.0f} scans/s" if result.seconds else ""
@@ -101,6 +106,10 @@ def run(args: argparse.Namespace) -> int:
         f"pass {100 * f['states']['pass']:.1f}%, degraded {100 * f['states']['degraded']:.1f}%, "
         f"reject {100 * f['states']['reject']:.1f}% of {f['scans']} scans, {f['timeouts']} "
         f"watchdog ticks apart; "
+        + (f"{f['beams_masked']} of {f['beams_valid']} valid beams masked "
+           f"({100 * f['beams_masked'] / f['beams_valid']:.2f}%); " if f.get("beams_valid")
+           else "")
+        + f"profile {params.profile_label}; "
         f"summary in {args.out}/fleet.md",
         file=sys.stderr,
     )

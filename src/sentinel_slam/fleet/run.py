@@ -8,6 +8,7 @@ with one progress bar for the whole batch, then write the fleet summary.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import socket
@@ -75,8 +76,11 @@ def plan_jobs(
     storage: str | None = None,
     adapted: bool = True,
     lidar_only: bool = False,
+    map_spec: str | None = None,
 ) -> list[BagJob]:
-    chash = config_hash(params, storage, lidar_only)
+    # a reference map (a map file or a topic in each bag) changes every bag's outputs
+    options = {"map_spec": map_spec} if map_spec else {}
+    chash = config_hash(params, storage, lidar_only, extra=_map_identity(map_spec))
     return [
         BagJob(
             name=b.name,
@@ -88,9 +92,25 @@ def plan_jobs(
             storage=storage,
             adapted=adapted,
             lidar_only=lidar_only,
+            score_options=dict(options),
         )
         for b in bags
     ]
+
+
+def _map_identity(map_spec: str | None) -> dict[str, str] | None:
+    """What of the map enters the configuration hash: the topic, or the file's path and the
+    digest of its YAML and image (an edited map scores again)."""
+    if not map_spec:
+        return None
+    from ..ros.maps import is_map_topic, load_map_file
+
+    if is_map_topic(map_spec):
+        return {"map_topic": map_spec}
+    grid = load_map_file(map_spec)   # bad map: one line before any work
+    digest = hashlib.sha256(grid.data.tobytes() + repr((grid.resolution_m, grid.origin))
+                            .encode()).hexdigest()[:16]
+    return {"map_file": str(Path(map_spec).resolve()), "map_digest": digest}
 
 
 @contextlib.contextmanager
@@ -251,6 +271,7 @@ def run_batch(
     world: str | None = None,
     pose_topic: str | None = None,
     client: Any = None,
+    map_spec: str | None = None,
 ) -> BatchResult:
     """Score every bag `specs` names into `out` (see the module and `jobs` docstrings).
 
@@ -271,7 +292,9 @@ def run_batch(
         spec = resolve_world(world, pose_topic)
     out_dir.mkdir(parents=True, exist_ok=True)
     with _batch_lock(out_dir), _Cluster(client, scheduler, workers, out_dir) as cluster:
-        jobs = plan_jobs(bags, out_dir, params, storage, adapted, lidar_only)
+        jobs = plan_jobs(bags, out_dir, params, storage, adapted, lidar_only,
+                         str(Path(map_spec).resolve()) if map_spec and not map_spec.startswith("/")
+                         else map_spec)
         states = {j.name: job_state(j, retry_failed) for j in jobs}
         todo = sorted((j for j in jobs if states[j.name] == "todo"), key=_size, reverse=True)
         result = BatchResult(

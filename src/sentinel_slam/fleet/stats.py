@@ -142,6 +142,15 @@ def bag_stats(
 
 
 def bag_stats_from_csv(path: str | Path) -> dict[str, Any]:
-    """Read one per-scan CSV and return `bag_stats` of it."""
+    """Read one per-scan CSV and return `bag_stats` of it, with the beam totals
+    (`beams_valid`, `beams_masked`) when the CSV has the count columns."""
     stamps, r, gates, reasons = _read_columns(Path(path))
-    return bag_stats(stamps, r, gates, reasons)
+    out = bag_stats(stamps, r, gates, reasons)
+    by = read_scan_csv(Path(path), need=())
+    if "n_valid" in by and "n_masked" in by:
+        try:
+            out["beams_valid"] = int(sum(int(x) for x in by["n_valid"]))
+            out["beams_masked"] = int(sum(int(x) for x in by["n_masked"]))
+        except ValueError:
+            raise InputError(f"{path}: bad number in n_valid or n_masked") from None
+    return out

@@ -93,6 +93,9 @@ def aggregate(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "r_over": overs.pop() if len(overs) == 1 else _R_OVER_MIXED,
         "r_scans": r_scans,
         "n_stretches": sum(r["n_stretches"] for r in ok),
+        # per-beam mask totals (bags scored before the count columns existed add nothing)
+        "beams_valid": sum(r.get("beams_valid", 0) for r in ok),
+        "beams_masked": sum(r.get("beams_masked", 0) for r in ok),
         "worst_stretches": stretches[:TOP_FLEET_STRETCHES],
     }
 
