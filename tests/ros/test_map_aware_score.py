@@ -167,7 +167,7 @@ def test_beams_topic_and_foxglove_readers_decode_every_message(glass, tmp_path):
 def test_foxglove_layout_names_the_topics():
     import json
 
-    layout = json.loads((Path(__file__).parents[2] / "docs" / "foxglove_layout.json").read_text())
+    layout = json.loads((Path(__file__).parents[2] / "docs" / "foxglove-layout.json").read_text())
     text = json.dumps(layout)
     for topic in ("/scan", "/sentinel/beams", "/diagnostics", "/sentinel/reliability", "/map"):
         assert topic in text
