@@ -55,6 +55,7 @@ from ..core.geometric import (
 from ..core.watchdog import Watchdog
 from ..params import Params, get_profile
 from ..types import GateState, Scan, VerdictKind
+from .tiles import FAILURE_ZONE
 
 __all__ = [
     "FAMILIES",
@@ -74,8 +75,6 @@ __all__ = [
 ]
 
 FAMILIES: tuple[str, ...] = ("paper", "deployment")
-FAILURES: tuple[str, ...] = ("glass", "mirror", "shining", "mixed")
-FAILURE_ZONE: tuple[str, ...] = ("T4", "T5", "T6", "T7", "T8")
 # Gate states as small integers for the vectorised replay.
 _PASS, _DEGRADED, _REJECT = 0, 1, 2
 
@@ -413,7 +412,7 @@ def sweep(families: Mapping[str, tuple[Params, SweepRows | None, Mapping[str, Sw
             zone = sim.is_scan & np.isin(sim.tile, FAILURE_ZONE)
             clean_z = zone & (sim.condition == "clean")
             aucs = {}
-            for cond in FAILURES:
+            for cond in dict.fromkeys(sim.condition[sim.condition != "clean"].tolist()):
                 f = zone & (sim.condition == cond)
                 if not f.any() or not clean_z.any():
                     continue
