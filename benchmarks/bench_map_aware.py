@@ -10,9 +10,9 @@
    detection analysis' labels: a returned beam more than 5 cm off its true surface is wrong):
    per-beam precision and recall over all 360 deg per failure condition, share of valid beams
    masked on clean runs.
-2. `--pose-error`: the same on glass and clean with an extra constant pose error added to
-   map -> odom (0, 2, 5, 10 cm along x and 0, 1, 2, 3 deg of yaw), to find how much pose error
-   the pose refinement tolerates.
+2. `--pose-error`: the same on glass and clean with an extra localisation error in
+   map -> odom (Gauss-Markov, 1 s correlation time, standard deviation 0, 2, 5, 10 cm per axis
+   and 0, 1, 2, 3 deg of yaw), to find how much pose error the pose refinement tolerates.
 3. `--real DIR`: for each real recording (a bag with /scan and /tf map -> odom -> base_link ->
    laser), a map from the first half (`sentinel map --until`), the second half scored with it:
    the share of valid beams masked and of scans not passed.
@@ -39,7 +39,7 @@ from sentinel_slam.ros.scoring import score_bag
 from sentinel_slam.sim import bag as simbag
 from sentinel_slam.sim.run import simulate_run
 from sentinel_slam.sim.world import builtin_world
-from sentinel_slam.types import Transform, VerdictKind
+from sentinel_slam.types import VerdictKind
 
 
 def _masks(bag: Path, params, **kw) -> tuple[list, object]:
@@ -83,20 +83,31 @@ def _simulated(conditions, trials, duration, params, work: Path, offset=(0.0, 0.
 
 
 def _write_with_offset(run, path: Path, offset: tuple[float, float]) -> None:
-    """The bag with map -> odom shifted by `offset` (dx m, dyaw rad) at every stamp."""
-    orig = simbag.map_to_odom
-    dx, dyaw = offset
+    """The bag with an extra localisation error in map -> odom: a Gauss-Markov error of the
+    base's estimated pose (standard deviations `offset` = (xy m, yaw rad) per axis, 1 s
+    correlation time, seeded by the trial) on top of the localiser-like one every bag has."""
+    from sentinel_slam.analysis import detection as det
 
-    def shifted(r, seed=None):
-        bias = Transform.from_rpy((dx, 0.0, 0.0), (0.0, 0.0, dyaw), "map", "map")
-        return {k: Transform(bias.matrix @ v.matrix, v.target, v.source)
-                for k, v in orig(r, seed).items()}
+    orig = det.localised_poses
+    sxy, syaw = offset
 
-    simbag.map_to_odom = shifted
+    def worse(r, error=det.POSE_ERROR, seed=0):
+        st, x, y, yaw, v, w = orig(r, error, seed)
+        rng = np.random.default_rng([int(seed), int(r.trial), 0xB0E5])
+        dt = np.diff(st, prepend=st[:1]) * 1e-9
+        a = np.exp(-dt / 1.0)
+        z = rng.standard_normal((st.size, 3)) * np.array([sxy, sxy, syaw])
+        e = np.empty_like(z)
+        e[0] = z[0]
+        for k in range(1, st.size):
+            e[k] = a[k] * e[k - 1] + math.sqrt(1.0 - a[k] * a[k]) * z[k]
+        return st, x + e[:, 0], y + e[:, 1], yaw + e[:, 2], v, w
+
+    det.localised_poses = worse
     try:
         simbag.write_bag(run, path, force=True)
     finally:
-        simbag.map_to_odom = orig
+        det.localised_poses = orig
 
 
 def _pr(c: dict[str, int]) -> tuple[float, float, float]:
@@ -156,8 +167,8 @@ def main(argv: list[str] | None = None) -> int:
             p, r, s = _pr(v)
             print(f"{c:9s}  {p:9.3f}  {r:6.3f}  {100 * s:10.3f}%  ({v['tp']} {v['fp']} {v['fn']})")
         if a.pose_error:
-            print("\npose error  condition  precision  recall  masked/valid")
-            for dx, ddeg in ((0.0, 0.0), (0.02, 0.0), (0.05, 0.0), (0.10, 0.0), (0.0, 1.0),
+            print("\nextra pose error (sigma)  condition  precision  recall  masked/valid")
+            for dx, ddeg in ((0.02, 0.0), (0.05, 0.0), (0.10, 0.0), (0.0, 1.0),
                              (0.0, 2.0), (0.0, 3.0), (0.05, 2.0)):
                 r2 = _simulated(["glass", "clean"], a.trials, a.duration_s, params, work,
                                 (dx, math.radians(ddeg)))
