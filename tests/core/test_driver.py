@@ -11,12 +11,15 @@ from sentinel_slam.core import (
     CameraEvent,
     ClockEvent,
     DepthEvent,
+    DetectorResult,
     Driver,
     Engine,
     MapEvent,
     PoseEvent,
+    ScanContext,
     ScanEvent,
     TransformEvent,
+    register,
 )
 from sentinel_slam.core.driver import TICKS_PER_CHUNK
 from sentinel_slam.core.extrinsic import extrinsic_from_params
@@ -191,3 +194,52 @@ def test_pose_map_and_mount_events_reach_the_detectors():
 def test_unknown_event_is_a_type_error():
     with pytest.raises(TypeError):
         Driver(Engine(Params())).feed(object())  # type: ignore[arg-type]
+
+
+def test_sim_odom_poses_give_the_detectors_the_laser_in_odom(dropout_run):
+    """With `odom`, the simulator's EKF poses reach the engine: every scan's context has the
+    laser's odom pose, within a millimetre of the EKF interpolated at the scan (the provider
+    extrapolates the latest 50 Hz sample with its twist)."""
+    from sentinel_slam.analysis.mapless import run_contexts
+    from sentinel_slam.core.detectors import REGISTRY
+
+    seen: list = []
+
+    @register(lambda p: p.detection.enabled)
+    class Probe:
+        name = "test_probe"
+        columns: tuple[str, ...] = ()
+        masks = False
+
+        def __init__(self, params) -> None:
+            pass
+
+        def reset(self) -> None:
+            pass
+
+        def score(self, ctx: ScanContext) -> DetectorResult:
+            seen.append(ctx.laser_in_odom)
+            return DetectorResult(score=1.0)
+
+    try:
+        run = dropout_run
+        p = Params().with_values({"detection.enabled": True})
+        plain = run.drive(Engine(p, run.camera, run.extrinsic))
+        with_odom = run.drive(Engine(p, run.camera, run.extrinsic), odom=True)
+    finally:
+        REGISTRY.pop("test_probe")
+    n = len(run.scans)
+    assert all(m is None for m in seen[:n])                  # no odom poses fed
+    ref = list(run_contexts(run, p))
+    got = seen[n:]
+    assert len(got) == len(ref) == n
+    first_odom = int(run.odometry_filtered.stamp_ns[0])
+    for m, c in zip(got, ref, strict=True):
+        if c.scan.stamp_ns < first_odom:
+            assert m is None                                   # no odometry yet
+            continue
+        assert m is not None
+        assert math.hypot(m.x - c.laser_in_odom.x, m.y - c.laser_in_odom.y) < 1e-3
+        assert abs(math.remainder(m.yaw - c.laser_in_odom.yaw, 2 * math.pi)) < 1e-3
+    # the odom poses change no verdict
+    assert [_fields(v) for v in plain] == [_fields(v) for v in with_odom]

@@ -277,7 +277,9 @@ class RunDetection:
 
 def _scan_verdicts(engine: Engine, run, poses) -> list:
     """The scans' verdicts of `run` with the pose estimates `poses` (driven as every path)."""
-    return [v for v in run.drive(engine, poses, end=False) if v.kind is VerdictKind.SCAN]
+    # the EKF's odom poses too: map-less detectors, when enabled, accumulate in that frame
+    return [v for v in run.drive(engine, poses, end=False, odom=True)
+            if v.kind is VerdictKind.SCAN]
 
 
 def detect_run(run, params: Params, *, ref_map: SegmentMap | None = None,

@@ -167,12 +167,16 @@ class SimRun:
 
     # -- the message stream ------------------------------------------------------------------
     def engine_events(self, poses: tuple[np.ndarray, ...] | None = None,
-                      end: bool = True) -> Iterator[Event]:
+                      end: bool = True, odom: bool = False) -> Iterator[Event]:
         """What the engine is fed, as driver events in time order: the base_link pose
         estimates `poses` ((stamp_ns, x, y, yaw, v, w) arrays, map frame; none when None),
+        with `odom` the EKF's odom-frame poses too (what map-less detectors accumulate in),
         the depth frames and the scans (that order on a tie, as :meth:`events` orders them),
         then (`end`) the clock at the run's end. The other topics would not change a
         verdict: only scans and the clock move the watchdog."""
+        if odom:
+            yield from self._with_odom(self.engine_events(poses, end))
+            return
         st_p = np.zeros(0, np.int64) if poses is None else np.asarray(poses[0], np.int64)
         scans, frames = self.scans, self.depth_frames
         stamps = np.concatenate([st_p, np.array([f.stamp_ns for f in frames], np.int64),
@@ -195,13 +199,27 @@ class SimRun:
         if end:
             yield ClockEvent(self.end_ns)
 
+    def _with_odom(self, events: Iterator[Event]) -> Iterator[Event]:
+        """`events` with the EKF's odom-frame poses merged in, each before the first event
+        stamped at or after it."""
+        ekf = self.odometry_filtered
+        st = np.asarray(ekf.stamp_ns, np.int64)
+        k = 0
+        for ev in events:
+            t = _event_stamp(ev)
+            while k < st.size and (t is None or st[k] <= t):
+                yield PoseEvent(Pose2D(float(ekf.x[k]), float(ekf.y[k]), float(ekf.yaw[k]),
+                                       int(st[k])), float(ekf.v[k]), float(ekf.w[k]), "odom")
+                k += 1
+            yield ev
+
     def drive(self, engine: Engine, poses: tuple[np.ndarray, ...] | None = None,
-              end: bool = True) -> list[Verdict]:
+              end: bool = True, odom: bool = False) -> list[Verdict]:
         """Every verdict of `engine` over this run (:meth:`engine_events` through one
         :class:`~..core.driver.Driver`), watchdog ticks included, in time order."""
         drv = Driver(engine)
         out: list[Verdict] = []
-        for ev in self.engine_events(poses, end):
+        for ev in self.engine_events(poses, end, odom):
             out.extend(drv.feed(ev))
         return out
 
@@ -462,3 +480,14 @@ def _render_depth(
                               None if always else sig[i])
         frames.append(DepthFrame(img, "16UC1", int(fstamps[i]), spec.frame))
     return frames
+
+
+def _event_stamp(ev: Event) -> int | None:
+    """The stamp an engine event is ordered by (None: the end-of-run clock, after all)."""
+    if isinstance(ev, ScanEvent):
+        return int(ev.scan.stamp_ns)
+    if isinstance(ev, DepthEvent):
+        return int(ev.frame.stamp_ns)
+    if isinstance(ev, PoseEvent):
+        return int(ev.pose.stamp_ns)
+    return None
