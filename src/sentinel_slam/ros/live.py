@@ -22,6 +22,7 @@ what the offline scorer sees, except for samples a best-effort link drops (count
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import math
 import os
@@ -44,6 +45,7 @@ from ..params import Params
 from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
 from . import messages as M
 from . import qos as Q
+from .beams import BEAMS_TOPIC, beams_msg
 from .dds_codec import DecodeError, decode, encode
 from .tf import TfTree
 
@@ -65,6 +67,8 @@ INPUTS: dict[str, str] = {
     "depth": M.MSGTYPES["image"],
     "camera_info": M.MSGTYPES["camera_info"],
     "tf_static": M.MSGTYPES["tf"],
+    # dynamic TF: subscribed only with a reference map (the pose map -> ... -> laser)
+    "tf": M.MSGTYPES["tf"],
 }
 OUTPUTS: dict[str, str] = {
     "scan_adapted": M.MSGTYPES["scan"],
@@ -158,7 +162,8 @@ def _payload_problem(key: str, payload: bytes | memoryview, live: Any) -> tuple[
     if size > live.max_message_bytes:
         return ("oversized message",
                 f"{size} bytes > live.max_message_bytes {live.max_message_bytes}")
-    if key == "tf_static" and size >= 8 and bytes(payload[:2]) in (b"\x00\x00", b"\x00\x01"):
+    tf = key in ("tf_static", "tf")
+    if tf and size >= 8 and bytes(payload[:2]) in (b"\x00\x00", b"\x00\x01"):
         (n,) = struct.unpack_from("<I" if payload[1] == 1 else ">I", payload, 4)
         if n > live.max_transforms:
             return _too_many_transforms(n, live)
@@ -184,7 +189,7 @@ def _input_problem(key: str, msg: Any, live: Any) -> tuple[str, str] | None:
     elif key == "camera_info" and int(msg.width) * int(msg.height) > live.max_image_pixels:
         return ("oversized camera model", f"{msg.width}x{msg.height} > "
                 f"live.max_image_pixels {live.max_image_pixels}")
-    elif key == "tf_static" and len(msg.transforms) > live.max_transforms:
+    elif key in ("tf_static", "tf") and len(msg.transforms) > live.max_transforms:
         return _too_many_transforms(len(msg.transforms), live)
     return None
 
@@ -204,7 +209,10 @@ class NodeCore:
         log: Callable[[str], None] = _log_stderr,
         mono_ns: Callable[[], int] = time.monotonic_ns,
         wall_ns: Callable[[], int] = time.time_ns,
+        ref_map: Any = None,
     ) -> None:
+        if ref_map is not None and not params.detection.enabled:
+            params = params.with_values({"detection.enabled": True})
         self.params = params
         self.publish = publish
         self.log = log
@@ -229,6 +237,13 @@ class NodeCore:
         self._problems: dict[str, str] = {}
         self._warned_camera = False
         self._transport_ns: int | None = None
+        # map-aware detection (a GridMap): the map and the pose from /tf + /tf_static
+        self.aware = None
+        self.beams_valid = self.beams_masked = 0
+        if ref_map is not None:
+            from .map_aware import MapAware
+
+            self.aware = MapAware(self.engine, grid=ref_map)
 
     # ------------------------------------------------------------------ inputs
 
@@ -263,6 +278,8 @@ class NodeCore:
             self._on_camera_info(msg)
         elif key == "tf_static":
             self._on_tf_static(msg)
+        elif key == "tf" and self.aware is not None:
+            self.aware.on_tf(M.tfmsg_to_transforms(msg))
 
     def _drop(self, key: str, kind: str, detail: str) -> None:
         """Count a dropped input; the first of each kind is logged, the rest are counted (the
@@ -277,7 +294,12 @@ class NodeCore:
         scan = M.msg_to_scan(msg)
         arrival = self.mono_ns()
         self._skip_catch_up(scan, arrival)
+        note = self.aware.before_scan(scan) if self.aware is not None else ""
         verdicts = self.driver.feed(ScanEvent(scan))
+        if note and verdicts:
+            v = verdicts[-1]
+            verdicts[-1] = dataclasses.replace(
+                v, reason="; ".join(r for r in (v.reason, note) if r))
         self._last_stamp_ns = scan.stamp_ns
         self._last_arrival_ns = arrival
         self._emit(verdicts, t0_ns)
@@ -321,8 +343,11 @@ class NodeCore:
 
     def _on_tf_static(self, msg: Any) -> None:
         # a new broadcaster may complete or change the chain; the driver re-resolves
-        transforms = tuple(tr for _stamp, tr in M.tfmsg_to_transforms(msg))
+        stamped = M.tfmsg_to_transforms(msg)
+        transforms = tuple(tr for _stamp, tr in stamped)
         self.driver.feed(TransformEvent(transforms, static=True))
+        if self.aware is not None:
+            self.aware.on_tf(stamped, static=True)
 
     # ------------------------------------------------------------------ camera / extrinsic
 
@@ -440,6 +465,13 @@ class NodeCore:
                 diag.header.frame_id = self.laser_frame
             pub("diagnostics", encode(diag, OUTPUTS["diagnostics"]))
             st.published["diagnostics"] += 1
+            if self.aware is not None and v.kind is VerdictKind.SCAN:
+                self.beams_valid += v.n_valid
+                self.beams_masked += v.n_masked
+                beams = beams_msg(v, self.params)
+                if beams is not None:
+                    pub("beams", encode(beams, M.MSGTYPES["scan"]))
+                    st.published["beams"] = st.published.get("beams", 0) + 1
             loc = result_of(v.detection)
             if loc is not None:
                 pub("localizability", encode(M.float32_msg(loc.score),
@@ -503,7 +535,15 @@ class NodeCore:
         probs = f" | {'; '.join(self._problems.values())}" if self._problems else ""
         dropped = (" | dropped " + ", ".join(f"{n} {k}" for k, n in sorted(st.dropped.items()))
                    if st.dropped else "")
-        return f"{rate}{share} | {last}{proc}{pubs} | profile {self.profile}{probs}{dropped}"
+        mode = "cross-modal" if self.extrinsic is not None and self.use_camera else "lidar-only"
+        mask = ""
+        if self.aware is not None:
+            share_m = (100.0 * self.beams_masked / self.beams_valid) if self.beams_valid else 0.0
+            mask = (f" | mask {self.beams_masked} of {self.beams_valid} valid beams "
+                    f"({share_m:.2f}%), {self.aware.counts.scans_without_pose} scans without "
+                    f"a map pose")
+        return (f"{rate}{share} | {last}{proc}{pubs} | {mode}, profile {self.profile}{mask}"
+                f"{probs}{dropped}")
 
     def window_snapshot(self) -> dict[str, int]:
         st = self.stats
@@ -523,6 +563,7 @@ class LiveNode:
         loopback: bool = False,
         participant_index: int | str = "auto",
         log: Callable[[str], None] = _log_stderr,
+        ref_map: Any = None,
     ) -> None:
         from .dds import DdsGraph
 
@@ -539,10 +580,15 @@ class LiveNode:
             for key, msgtype in outputs_for(params).items():
                 self.writers[key] = self.graph.writer(getattr(params.topics, key), msgtype,
                                                       output_qos(key))
-            self.core = NodeCore(params, self._publish, log=log)
+            self.core = NodeCore(params, self._publish, log=log, ref_map=ref_map)
+            if self.core.aware is not None:
+                self.writers["beams"] = self.graph.writer(BEAMS_TOPIC, M.MSGTYPES["scan"],
+                                                          output_qos("beams"))
             self.readers = {}
             for key, msgtype in INPUTS.items():
                 if key in ("depth", "camera_info") and not self.core.use_camera:
+                    continue
+                if key == "tf" and self.core.aware is None:
                     continue
                 topic = getattr(params.topics, key)
                 self.readers[key] = self.graph.reader(topic, msgtype, input_qos(key))

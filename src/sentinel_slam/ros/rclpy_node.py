@@ -92,6 +92,8 @@ class SentinelRclpyNode:
         for key, msgtype in INPUTS.items():
             if key in ("depth", "camera_info") and not self.core.use_camera:
                 continue
+            if key == "tf" and self.core.aware is None:
+                continue  # dynamic TF serves only the map detector's pose
             topic = getattr(params.topics, key)
             cb = ev.SubscriptionEventCallbacks(
                 incompatible_qos=self._incompatible(topic, "reader"))
