@@ -73,3 +73,4 @@ def kernel_backend(request):
         pytest.skip("numba is not installed: only the numpy path exists here")
     with kernels.use(request.param):
         yield request.param
+

@@ -14,19 +14,16 @@ from sentinel_slam.core import CrossModalScorer, Engine, kernels, score_geometri
 from sentinel_slam.core.detectors.sector import local_inconsistency
 from sentinel_slam.params import CrossModalParams, GeometricParams, Params
 
-from .conftest import _numba_missing, depth_frame, forward_extrinsic, make_scan, small_camera
+from .conftest import (
+    _numba_missing,
+    depth_frame,
+    forward_extrinsic,
+    make_scan,
+    small_camera,
+)
 from .reference import cross_loop, geometric_loop
 
 needs_numba = pytest.mark.skipif(_numba_missing(), reason="numba is not installed")
-
-
-def _both(fn):
-    """fn() on the compiled kernels and on the numpy path."""
-    with kernels.use("numba"):
-        fast = fn()
-    with kernels.use("numpy"):
-        slow = fn()
-    return fast, slow
 
 
 def _random_ranges(rng, n, dtype):
@@ -54,7 +51,7 @@ def test_geometric_bit_identical(seed, dtype):
     n = int(rng.choice([1, 2, 7, 8, 9, 127, 128, 129, 360, 1081, 1800, 4000]))
     scan = replace(make_scan(np.ones(n)), ranges=_random_ranges(rng, n, dtype))
     params = GeometricParams()
-    (fast, fv), (slow, sv) = _both(lambda: score_geometric(scan, params))
+    (fast, fv), (slow, sv) = kernels.on_both(lambda: score_geometric(scan, params))
     assert fast == slow  # every field, bit for bit (NamedTuple equality of floats)
     assert np.array_equal(fv, sv)
     r, v, var, k = geometric_loop(scan.ranges, scan.range_min, scan.range_max)
@@ -69,7 +66,7 @@ def test_geometric_bit_identical(seed, dtype):
 def test_geometric_float64_overflow_is_infinite_variance():
     scan = replace(make_scan([1.0, 2.0, 3.0]), ranges=np.array([1e200, -1e200, 3e200]),
                    range_min=-1e308, range_max=1e308)
-    (fast, _), (slow, _) = _both(lambda: score_geometric(scan, GeometricParams()))
+    (fast, _), (slow, _) = kernels.on_both(lambda: score_geometric(scan, GeometricParams()))
     assert fast == slow
     assert fast.variance == math.inf
 
@@ -112,7 +109,7 @@ def test_cross_bit_identical(seed, window, encoding):
         return scorer.score(scan, valid, frame, (0.25, 12.0)), scorer.compare(
             scan, valid, frame, (0.25, 12.0))
 
-    (res_f, comp_f), (res_s, comp_s) = _both(run)
+    (res_f, comp_f), (res_s, comp_s) = kernels.on_both(run)
     assert res_f == res_s
     for name in ("beam", "row", "col", "z", "d_cam", "agree"):
         assert np.array_equal(getattr(comp_f, name), getattr(comp_s, name)), name
@@ -131,7 +128,7 @@ def test_cross_float64_image_and_3d_single_channel():
     valid = score_geometric(scan)[1]
     for image in (img.astype(np.float64), img[:, :, None]):
         frame = depth_frame(image, encoding="32FC1")
-        fast, slow = _both(lambda f=frame: CrossModalScorer(None, cam, ext).score(
+        fast, slow = kernels.on_both(lambda f=frame: CrossModalScorer(None, cam, ext).score(
             scan, valid, f, (0.25, 12.0)))
         assert fast == slow
         assert fast.n_compare > 50
@@ -150,7 +147,8 @@ def test_sector_inconsistency_bit_identical(seed, full_circle, dtype):
     x[spikes] += dtype(rng.uniform(-1.0, 1.0, int(spikes.sum())))
     valid = (x > 0.15) & (x < 12.0) & (rng.random(n) > 0.1)
     inc = 2 * math.pi / n if full_circle else 0.004
-    fast, slow = _both(lambda: local_inconsistency(x, valid, inc, 2, 3.0, 0.01, 0.01, 0.03))
+    fast, slow = kernels.on_both(
+        lambda: local_inconsistency(x, valid, inc, 2, 3.0, 0.01, 0.01, 0.03))
     assert fast.dtype == slow.dtype == np.bool_
     assert np.array_equal(fast, slow)
 
@@ -190,7 +188,7 @@ def test_engine_verdicts_identical(detection):
                 eng.feed_depth(value)
         return out
 
-    fast, slow = _both(run)
+    fast, slow = kernels.on_both(run)
     assert len(fast) == len(slow) == 200
     states = set()
     for a, b in zip(fast, slow, strict=True):

@@ -15,14 +15,6 @@ pytestmark = pytest.mark.skipif(importlib.util.find_spec("numba") is None,
                                 reason="numba is not installed: only the numpy path exists")
 
 
-def _both(fn):
-    with kernels.use("numba"):
-        fast = fn()
-    with kernels.use("numpy"):
-        slow = fn()
-    return fast, slow
-
-
 @pytest.mark.parametrize("seed", range(5))
 def test_cast_all_bit_identical(seed):
     rng = np.random.default_rng(seed)
@@ -39,7 +31,7 @@ def test_cast_all_bit_identical(seed):
     segs[:, [1, 3]] -= 5.0
     exclude = rng.integers(-1, m, n)
     for ex in (None, exclude):
-        fast, slow = _both(lambda ex=ex: cast_all(ox, oy, dx, dy, segs, ex))
+        fast, slow = kernels.on_both(lambda ex=ex: cast_all(ox, oy, dx, dy, segs, ex))
         assert fast.dtype == slow.dtype == np.float32
         assert np.array_equal(fast, slow)
         assert np.isfinite(fast).sum() > n  # rays do hit segments
@@ -52,7 +44,7 @@ def test_paper_resolution_run_identical(condition):
     (the RNG stream is consumed in the same order, so the noise draws are the same)."""
     world = builtin_world("arena", condition).with_sensors(depth_preset="d435i_848x480")
     world = world.with_duration(6.0)
-    fast, slow = _both(lambda: simulate_run(world, 1, 3))
+    fast, slow = kernels.on_both(lambda: simulate_run(world, 1, 3))
     assert len(fast.depth_frames) == len(slow.depth_frames) > 20
     for a, b in zip(fast.depth_frames, slow.depth_frames, strict=True):
         assert a.image.shape == (480, 848)

@@ -17,11 +17,14 @@ per-scan work is small next to their I/O keep the numpy path (:func:`set_default
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import ModuleType
+from typing import TypeVar
 
-__all__ = ["BACKENDS", "backend", "compiled", "set_default", "use", "warm"]
+__all__ = ["BACKENDS", "backend", "compiled", "on_both", "set_default", "use", "warm"]
+
+T = TypeVar("T")
 
 BACKENDS = ("auto", "numba", "numpy")
 _ENV = "SENTINEL_KERNELS"
@@ -94,6 +97,16 @@ def use(choice: str) -> Iterator[None]:
         yield
     finally:
         _forced, _module = saved
+
+
+def on_both(fn: Callable[[], T]) -> tuple[T, T]:
+    """(fn() on the compiled kernels, fn() on the numpy path): to check on a machine that the
+    two give the same results (tests, benchmarks). Needs numba."""
+    with use("numba"):
+        fast = fn()
+    with use("numpy"):
+        slow = fn()
+    return fast, slow
 
 
 def warm() -> str:
