@@ -265,11 +265,13 @@ class Engine:
         geo, valid = score_geometric(scan, p.geometric, self.baseline.limit())
         if geo.reason:
             c.malformed_scans += 1
+        # buffered in LiDAR-only mode too: a camera configured later (live: its first CameraInfo
+        # after the first scans) pairs its first frame with them, as it would offline
+        self.buffer.push(scan, valid, geo.reason)
         if self.lidar_only:
             r_cross, n_compare, n_agree, cross_reason = 0.0, 0, 0, REASON_LIDAR_ONLY
             r = geo.r_geo
         else:
-            self.buffer.push(scan, valid, geo.reason)
             r_cross, n_compare, n_agree, cross_reason = self.hold.lookup(stamp)
             if cross_reason == REASON_STALE:
                 c.stale_scans += 1
