@@ -52,7 +52,7 @@ def test_replay_gate_matches_the_gate_class():
 
 @pytest.fixture(scope="module")
 def glass_run():
-    world = load_sim_world(ARENA, "glass", 6.0)
+    world = load_sim_world(ARENA, "glass", 22.0)  # reaches the failure zone (T4 from ~18 s)
     from sentinel_slam.sim import simulate_run
 
     return world, simulate_run(world, trial=0, seed=1)
@@ -86,12 +86,12 @@ def test_grid_points_match_a_direct_engine_run(glass_run, family, override):
     base = get_profile(family)
     limit_key = ("geometric.var_max" if base.geometric.variance_model == "absolute"
                  else "geometric.rel_var_max")
-    point = base.with_values({**override, limit_key: 1.0})
+    point = base.with_values({**override, limit_key: 0.5})
     _, rows = _table_and_rows(world, run, base)
     # The engine itself at the grid point, on the same simulated run.
     direct, _ = _table_and_rows(world, run, point)
     alpha = np.array([0.6, override["geometric.alpha"]])
-    limit = np.array([1.0, 2.0])
+    limit = np.array([0.5, 2.0])
     rg = sens.r_geo_grid(rows, alpha, limit)[1, 0]
     np.testing.assert_allclose(rg, direct.r_geo, rtol=0, atol=1e-12)
     r = sens.r_grid(rows, rg, np.array([override["fusion.beta"]]))[0]
@@ -101,6 +101,15 @@ def test_grid_points_match_a_direct_engine_run(glass_run, family, override):
                               rows.group)[0]
     want = np.array([{"pass": 0, "degraded": 1, "reject": 2}[str(g)] for g in direct.gate])
     assert np.array_equal(states, want)
+    # the stacked per-run replay gives the same failure-zone share as the engine's gate
+    shares, mism = sens.zone_not_passed(
+        rows, r[None, None, :], np.array([override["gate.pass_above"]]),
+        np.array([override["gate.reject_below"]]), np.zeros((1, 4), dtype=np.int64))
+    zone = ~direct.watchdog & np.isin(direct.tile, ["T4", "T5", "T6", "T7", "T8"])
+    assert mism is None
+    assert zone.any()
+    assert shares["glass"][0] == pytest.approx(np.mean(direct.gate[zone] != "pass"),
+                                                   abs=1e-12)
 
 
 def test_sweep_document_and_outputs(glass_run, tmp_path):
@@ -120,6 +129,7 @@ def test_sweep_document_and_outputs(glass_run, tmp_path):
         # the engine agrees with the closed form at the family's own point
         assert fam["checks"]["sim_r_geo_max_abs_diff"] <= 1e-12
         assert fam["checks"]["sim_r_max_abs_diff"] <= 1e-12
+        assert fam["checks"]["sim_gate_mismatches"] == 0
         # only glass ran: no clean reference, so no separation or AUROC to show
         assert fam["auroc"] == {}
     lines = sens.report_lines(doc, "figures/sensitivity.png")

@@ -313,8 +313,9 @@ def replay_gate(r: np.ndarray, pass_above: np.ndarray, reject_below: np.ndarray,
     """The gate's hysteresis for many settings at once.
 
     `r` is (S, T): each setting's R sequence; `pass_above` / `reject_below` are (S,);
-    `counts` (T, 2) the reject_after / restore_after in force at each step; `group` (T,) restarts
-    the gate where it changes. Returns (S, T) int8 states (0 pass, 1 degraded, 2 reject), step
+    `counts` (T, 2) the reject_after / restore_after in force at each step, or (K, T, 2) for
+    K different runs side by side (sequence i uses counts[i % K]); `group` (T,) restarts the
+    gate where it changes. Returns (S, T) int8 states (0 pass, 1 degraded, 2 reject), step
     for step the rules of :class:`sentinel_slam.core.gate.Gate`.
     """
     r = np.where(np.isfinite(r), r, 0.0)
@@ -331,7 +332,11 @@ def replay_gate(r: np.ndarray, pass_above: np.ndarray, reject_below: np.ndarray,
             low[:] = 0
             high[:] = 0
         x = r[:, t]
-        rej_after, rest_after = counts[t]
+        if counts.ndim == 2:
+            rej_after, rest_after = counts[t]
+        else:
+            rej_after = np.tile(counts[:, t, 0], s_n // counts.shape[0])
+            rest_after = np.tile(counts[:, t, 1], s_n // counts.shape[0])
         in_rej = state == _REJECT
         hi = x > pass_above
         lo = x < reject_below
@@ -346,6 +351,48 @@ def replay_gate(r: np.ndarray, pass_above: np.ndarray, reject_below: np.ndarray,
         high = np.where(leave | enter, 0, high)
         out[:, t] = state
     return out
+
+
+def zone_not_passed(rows: SweepRows, r_own_beta: np.ndarray, pass_above: np.ndarray,
+                    reject_below: np.ndarray, settings: np.ndarray, own: int | None = None,
+                    chunk: int = 8) -> tuple[dict[str, np.ndarray], int | None]:
+    """Share of each failure condition's failure-zone scans the gate did not pass, per setting.
+
+    `r_own_beta` is (A, L, T) R at one beta; `settings` (S, 4) indices (alpha, limit, pass,
+    reject). Every run (group) restarts the gate; `chunk` runs are replayed side by side for all
+    settings at once. With `own` (the row of `settings` that is the family's own point) the
+    replayed states there are compared with the engine's: the count of differing states, or
+    None when the engine's states are not known.
+    """
+    zone = rows.is_scan & np.isin(rows.tile, FAILURE_ZONE)
+    conds = list(dict.fromkeys(rows.condition[zone & (rows.condition != "clean")].tolist()))
+    num = {c: np.zeros(len(settings)) for c in conds}
+    den = dict.fromkeys(conds, 0)
+    mismatches = 0 if own is not None and (rows.engine_gate >= 0).any() else None
+    groups = np.unique(rows.group)
+    pa, rb = pass_above[settings[:, 2]], reject_below[settings[:, 3]]
+    for start in range(0, groups.size, chunk):
+        idx = [np.flatnonzero(rows.group == g) for g in groups[start:start + chunk]]
+        k_n, t_n = len(idx), max(ix.size for ix in idx)
+        r = np.ones((len(settings), k_n, t_n))  # padding after a run's end is never read
+        counts = np.empty((k_n, t_n, 2), dtype=np.int64)
+        for k, ix in enumerate(idx):
+            r[:, k, :ix.size] = r_own_beta[settings[:, 0], settings[:, 1]][:, ix]
+            counts[k, :ix.size] = rows.counts[ix]
+            counts[k, ix.size:] = rows.counts[ix[-1]]
+        states = replay_gate(r.reshape(-1, t_n), np.repeat(pa, k_n), np.repeat(rb, k_n),
+                             counts).reshape(len(settings), k_n, t_n)
+        for k, ix in enumerate(idx):
+            st = states[:, k, :ix.size]
+            if mismatches is not None:
+                known = rows.engine_gate[ix] >= 0
+                mismatches += int(np.count_nonzero(st[own][known] != rows.engine_gate[ix][known]))
+            z = zone[ix]
+            cond = str(rows.condition[ix[0]])
+            if cond in num and z.any():
+                num[cond] += (st[:, z] != _PASS).sum(axis=1)
+                den[cond] += int(z.sum())
+    return {c: num[c] / den[c] for c in conds if den[c]}, mismatches
 
 
 def _auc_lower(failure: np.ndarray, clean: np.ndarray) -> np.ndarray:
@@ -420,6 +467,16 @@ def sweep(families: Mapping[str, tuple[Params, SweepRows | None, Mapping[str, Sw
                 aucs[cond] = _nan_list(_auc_lower(flat[:, f], flat[:, clean_z])
                                        .reshape(rr.shape[:3]))
             fam["auroc"] = aucs
+            settings = _settings(alpha.size, limit.size, pa, rb)
+            own_row = int(np.flatnonzero((settings == [idx["alpha"], idx["limit"],
+                                                       idx["pass_above"],
+                                                       idx["reject_below"]]).all(axis=1))[0])
+            shares, mism = zone_not_passed(sim, rr[:, :, idx["beta"]], pa, rb, settings, own_row)
+            fam["zone_not_passed"] = {c: _nan_list(_full(v, settings, alpha.size, limit.size,
+                                                         pa.size, rb.size))
+                                      for c, v in shares.items()}
+            if mism is not None:
+                fam["checks"]["sim_gate_mismatches"] = mism
             own_rg = rg[idx["alpha"], idx["limit"]]
             known = np.isfinite(sim.engine_r_geo)
             fam["checks"]["sim_r_geo_max_abs_diff"] = _maxdiff(own_rg, sim.engine_r_geo, known)
@@ -430,15 +487,12 @@ def sweep(families: Mapping[str, tuple[Params, SweepRows | None, Mapping[str, Sw
         for building, rows in real.items():
             rg = r_geo_grid(rows, alpha, limit)                   # (A, L, T); LiDAR-only: R
             a_n, l_n, t_n = rg.shape
-            settings = np.array([(a, li, p, j) for a in range(a_n) for li in range(l_n)
-                                 for p in range(pa.size) for j in range(rb.size)
-                                 if rb[j] < pa[p]])
+            settings = _settings(a_n, l_n, pa, rb)
             r_seq = rg[settings[:, 0], settings[:, 1]]
             states = replay_gate(r_seq, pa[settings[:, 2]], rb[settings[:, 3]], rows.counts,
                                  rows.group)
             share = (states[:, rows.is_scan] != _PASS).mean(axis=1)
-            full = np.full((a_n, l_n, pa.size, rb.size), np.nan)
-            full[settings[:, 0], settings[:, 1], settings[:, 2], settings[:, 3]] = share
+            full = _full(share, settings, a_n, l_n, pa.size, rb.size)
             fa[building] = {"scans": int(rows.is_scan.sum()), "not_passed": _nan_list(full)}
             at = np.flatnonzero((settings == [idx["alpha"], idx["limit"], idx["pass_above"],
                                               idx["reject_below"]]).all(axis=1))[0]
@@ -450,6 +504,20 @@ def sweep(families: Mapping[str, tuple[Params, SweepRows | None, Mapping[str, Sw
         doc["families"][name] = fam
     doc["headline"] = headline(doc)
     return doc
+
+
+def _settings(a_n: int, l_n: int, pa: np.ndarray, rb: np.ndarray) -> np.ndarray:
+    """(S, 4) index rows (alpha, limit, pass_above, reject_below) of the valid gate settings
+    (reject_below below pass_above)."""
+    return np.array([(a, li, p, j) for a in range(a_n) for li in range(l_n)
+                     for p in range(pa.size) for j in range(rb.size) if rb[j] < pa[p]],
+                    dtype=np.int64)
+
+
+def _full(values: np.ndarray, settings: np.ndarray, *shape: int) -> np.ndarray:
+    out = np.full(shape, np.nan)
+    out[settings[:, 0], settings[:, 1], settings[:, 2], settings[:, 3]] = values
+    return out
 
 
 def _maxdiff(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float | None:
@@ -493,6 +561,11 @@ def one_at_a_time(fam: Mapping[str, Any]) -> list[dict[str, Any]]:
                 "not_passed": {b: (_at(d["not_passed"], ix["alpha"], ix["limit"],
                                        ix["pass_above"], ix["reject_below"]) if ok else None)
                                for b, d in (fam.get("false_alarm") or {}).items()},
+                # the sweep replays the simulated gate at the family's own beta only
+                "zone_not_passed": {c: (_at(d, ix["alpha"], ix["limit"], ix["pass_above"],
+                                            ix["reject_below"])
+                                        if ok and ix["beta"] == base["beta"] else None)
+                                    for c, d in (fam.get("zone_not_passed") or {}).items()},
             })
     return rows
 
@@ -540,8 +613,10 @@ def report_lines(doc: Mapping[str, Any] | None, figure: str | None = None) -> li
         "varies one parameter at a time around the family's own point (**bold**); the figure "
         "shows alpha against the variance limit. Separation = clean Min / glass Min of the "
         "per-tile R_geo (paper 3.8×); AUROC = P(a failure-zone scan of the condition has a "
-        "lower R than one of clean); not passed = share of a real building's clean scans the "
-        "gate did not pass.", ""]
+        "lower R than one of clean); failure zone not passed = share of a condition's "
+        "failure-zone scans the gate did not pass (what the gate catches; at the family's beta); "
+        "not passed = share of a real building's clean scans the gate did not pass (its false "
+        "alarms).", ""]
     if doc.get("real_note"):
         lines += [str(doc["real_note"]), ""]
     for name, fam in doc["families"].items():
@@ -549,7 +624,9 @@ def report_lines(doc: Mapping[str, Any] | None, figure: str | None = None) -> li
         blds = list(fam.get("false_alarm") or {})
         lines += [f"### Family `{name}` ({fam['variance_model']} variance model, limit "
                   f"{fam['limit_name']})", ""]
+        zconds = list(fam.get("zone_not_passed") or {})
         header = ["parameter", "value", "separation", *[f"AUROC {c}" for c in conds],
+                  *([f"failure zone not passed ({' / '.join(zconds)})"] if zconds else []),
                   *[f"not passed {b}" for b in blds]]
         rows = []
         for r in one_at_a_time(fam):
@@ -557,6 +634,8 @@ def report_lines(doc: Mapping[str, Any] | None, figure: str | None = None) -> li
             rows.append([r["parameter"], f"**{val}**" if r["own"] else val,
                          _fmt(r["separation"], "×"),
                          *[_fmt(r["auroc"].get(c)) for c in conds],
+                         *([_shares([r["zone_not_passed"].get(c) for c in zconds])]
+                           if zconds else []),
                          *[_pct(r["not_passed"].get(b)) for b in blds]])
         lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         lines += ["| " + " | ".join(r) + " |" for r in rows]
@@ -584,6 +663,13 @@ def _check_text(key: str, value: float | int) -> str:
 
 def _fmt(x: float | None, unit: str = "") -> str:
     return "–" if x is None else f"{x:.3f}{unit}"
+
+
+def _shares(xs: Sequence[float | None]) -> str:
+    """'0 / 3 / 12 / 40 %' ('–' where a value is not computed)."""
+    if all(x is None for x in xs):
+        return "–"
+    return " / ".join("–" if x is None else f"{100 * x:.0f}" for x in xs) + " %"
 
 
 def _pct(x: float | None) -> str:
