@@ -59,8 +59,8 @@ def main() -> int:
         task = RunTask(ARENA, cond, 0, 0, None, params, sweep=fams)
         out = run_one(task)
         outs.append(out)
-        # run_one already built the columns; time them again on their own
-        t_cols.append(out.info["sweep_s"])
+        # run_one timed the columns it built: wall clock and this process's CPU time
+        t_cols.append((out.info["sweep_s"], out.info["sweep_cpu_s"]))
     table = concat_tables([o.table for o in outs])
 
     def families(tbl, outputs, repeat):
@@ -72,34 +72,34 @@ def main() -> int:
             doc[q.profile_label] = (q, rows, {})
         return doc
 
-    t0 = time.perf_counter()
-    sens.sweep(families(table, outs, 1))
-    t_small = time.perf_counter() - t0
+    def timed(fn):
+        t0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        return time.perf_counter() - t0, time.process_time() - c0
+
+    t_small = timed(lambda: sens.sweep(families(table, outs, 1)))
     big = concat_tables([dataclasses.replace(
         table, trial=table.trial + 100 * k) for k in range(args.repeat)])
-    t0 = time.perf_counter()
-    sens.sweep(families(big, outs, args.repeat))
-    t_big = time.perf_counter() - t0
+    t_big = timed(lambda: sens.sweep(families(big, outs, args.repeat)))
     root = data_dir(args.data)
     t_real = None
     if root.is_dir():
-        t0 = time.perf_counter()
-        for q in fams:
-            for b, path in sens.real_recordings(root).items():
-                sens.rows_from_bag(path, q, b)
-        t_real = time.perf_counter() - t0
-    per_run = float(np.mean(t_cols))
-    print(f"load: {os.getloadavg()[0]:.2f}")
-    print(f"sim_columns per 60 s run: {1e3 * per_run:.0f} ms (x 50 runs = "
-          f"{50 * per_run:.1f} s of worker time)")
-    print(f"sweep over {len(table)} verdicts: {t_small:.2f} s; over {len(big)}: {t_big:.2f} s")
+        t_real = timed(lambda: [sens.rows_from_bag(path, q, b) for q in fams
+                                for b, path in sens.real_recordings(root).items()])
+    per_run = np.mean(np.array(t_cols), axis=0)
+    cores = max(1, len(os.sched_getaffinity(0)))
+    print(f"load: {os.getloadavg()[0]:.2f}   (times: wall clock / CPU time of this process)")
+    print(f"sim_columns per 60 s run: {1e3 * per_run[0]:.0f} / {1e3 * per_run[1]:.0f} ms "
+          f"(x 50 runs: {50 * per_run[1]:.1f} s CPU)")
+    print(f"sweep over {len(table)} verdicts: {t_small[0]:.2f} / {t_small[1]:.2f} s; over "
+          f"{len(big)}: {t_big[0]:.2f} / {t_big[1]:.2f} s")
     if t_real is None:
         print(f"real recordings: not found under {root}")
     else:
-        print(f"real recordings, both families: {t_real:.2f} s")
-    total = 50 * per_run / max(1, len(os.sched_getaffinity(0))) + t_big + (t_real or 0.0)
-    print(f"estimate for the default experiment on {len(os.sched_getaffinity(0))} cores: "
-          f"{total:.1f} s")
+        print(f"real recordings, both families: {t_real[0]:.2f} / {t_real[1]:.2f} s")
+    for k, what in ((0, "wall clock at this load"), (1, "CPU time (an idle machine)")):
+        total = 50 * per_run[k] / cores + t_big[k] + (0.0 if t_real is None else t_real[k])
+        print(f"added to the default experiment on {cores} cores, {what}: {total:.1f} s")
     return 0
 
 

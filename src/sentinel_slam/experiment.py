@@ -376,9 +376,10 @@ def run_one(task: RunTask) -> RunOutput:
     if task.sweep:
         from .analysis.sensitivity import sim_columns
 
-        t3 = time.perf_counter()
+        t3, c3 = time.perf_counter(), time.process_time()
         info["sweep"] = sim_columns(verdicts, task.sweep)
         info["sweep_s"] = time.perf_counter() - t3
+        info["sweep_cpu_s"] = time.process_time() - c3
     return RunOutput(task=task, table=table, view=view, info=info,
                      compare_r_geo=tuple(compare_r_geo))
 

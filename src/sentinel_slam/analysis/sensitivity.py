@@ -75,6 +75,7 @@ __all__ = [
 ]
 
 FAMILIES: tuple[str, ...] = ("paper", "deployment")
+_CHUNK_ROWS = 32
 # Gate states as small integers for the vectorised replay.
 _PASS, _DEGRADED, _REJECT = 0, 1, 2
 
@@ -157,12 +158,14 @@ def scan_dispersion(scans: Sequence[Scan], model: str, params: Params | None = N
         if not scan_problem(sc, g):
             groups.setdefault(int(sc.ranges.shape[0]), []).append(i)
     for idx in groups.values():
-        rows = np.asarray(idx)
-        x = np.stack([scans[i].ranges for i in rows]).astype(np.float64)
-        lims = np.array([effective_limits(scans[i], g) for i in rows])
-        out = geometric_rows_full(x, lims[:, :1], lims[:, 1:], g.alpha, 1.0,
-                                  variance_model=model)
-        q[rows], nv[rows] = out[5], out[3]
+        # blocks of the batch scorer's size keep the float64 temporaries in cache
+        for k in range(0, len(idx), _CHUNK_ROWS):
+            rows = np.asarray(idx[k:k + _CHUNK_ROWS])
+            x = np.stack([scans[i].ranges for i in rows]).astype(np.float64)
+            lims = np.array([effective_limits(scans[i], g) for i in rows])
+            out = geometric_rows_full(x, lims[:, :1], lims[:, 1:], g.alpha, 1.0,
+                                      variance_model=model)
+            q[rows], nv[rows] = out[5], out[3]
     return q, nv
 
 
@@ -318,39 +321,44 @@ def replay_gate(r: np.ndarray, pass_above: np.ndarray, reject_below: np.ndarray,
     gate where it changes. Returns (S, T) int8 states (0 pass, 1 degraded, 2 reject), step
     for step the rules of :class:`sentinel_slam.core.gate.Gate`.
     """
-    r = np.where(np.isfinite(r), r, 0.0)
-    s_n, t_n = r.shape
-    out = np.empty((s_n, t_n), dtype=np.int8)
+    # time-major copies: each step reads and writes one contiguous row, not a strided column
+    r = np.ascontiguousarray(np.where(np.isfinite(r), r, 0.0).T)
+    t_n, s_n = r.shape
+    out = np.empty((t_n, s_n), dtype=np.int8)
     state = np.zeros(s_n, dtype=np.int8)
     low = np.zeros(s_n, dtype=np.int64)
     high = np.zeros(s_n, dtype=np.int64)
     restart = (np.concatenate([[False], group[1:] != group[:-1]]) if group is not None
                else np.zeros(t_n, bool))
+    if counts.ndim == 3:  # per run: spread to every sequence once, time-major
+        reps = s_n // counts.shape[0]
+        rej_all = np.tile(counts[:, :, 0].T.astype(np.int32), (1, reps))
+        rest_all = np.tile(counts[:, :, 1].T.astype(np.int32), (1, reps))
     for t in range(t_n):
         if restart[t]:
             state[:] = _PASS
             low[:] = 0
             high[:] = 0
-        x = r[:, t]
+        x = r[t]
         if counts.ndim == 2:
             rej_after, rest_after = counts[t]
         else:
-            rej_after = np.tile(counts[:, t, 0], s_n // counts.shape[0])
-            rest_after = np.tile(counts[:, t, 1], s_n // counts.shape[0])
+            rej_after, rest_after = rej_all[t], rest_all[t]
+        # Invariants of the Gate: `low` is 0 while in REJECT (reset on entering, untouched
+        # inside), `high` is 0 outside REJECT (reset on leaving and on entering).
         in_rej = state == _REJECT
         hi = x > pass_above
         lo = x < reject_below
-        high = np.where(in_rej, np.where(hi, high + 1, 0), high)
-        leave = in_rej & (high >= rest_after)
-        low_new = np.where(lo, low + 1, 0)
-        enter = ~in_rej & (low_new >= rej_after)
-        free = np.where(lo, _DEGRADED, np.where(hi, _PASS, _DEGRADED))
+        high = np.where(in_rej & hi, high + 1, 0)
+        leave = high >= rest_after
+        low = np.where(lo & ~in_rej, low + 1, 0)
+        enter = low >= rej_after
         state = np.where(in_rej, np.where(leave, _PASS, _REJECT),
-                         np.where(enter, _REJECT, free)).astype(np.int8)
-        low = np.where(in_rej, np.where(leave, 0, low), np.where(enter, 0, low_new))
-        high = np.where(leave | enter, 0, high)
-        out[:, t] = state
-    return out
+                         np.where(enter, _REJECT, np.where(hi, _PASS, _DEGRADED))).astype(np.int8)
+        low[enter] = 0
+        high[leave] = 0
+        out[t] = state
+    return out.T
 
 
 def zone_not_passed(rows: SweepRows, r_own_beta: np.ndarray, pass_above: np.ndarray,
@@ -377,7 +385,7 @@ def zone_not_passed(rows: SweepRows, r_own_beta: np.ndarray, pass_above: np.ndar
         r = np.ones((len(settings), k_n, t_n))  # padding after a run's end is never read
         counts = np.empty((k_n, t_n, 2), dtype=np.int64)
         for k, ix in enumerate(idx):
-            r[:, k, :ix.size] = r_own_beta[settings[:, 0], settings[:, 1]][:, ix]
+            r[:, k, :ix.size] = r_own_beta[:, :, ix][settings[:, 0], settings[:, 1]]
             counts[k, :ix.size] = rows.counts[ix]
             counts[k, ix.size:] = rows.counts[ix[-1]]
         states = replay_gate(r.reshape(-1, t_n), np.repeat(pa, k_n), np.repeat(rb, k_n),
@@ -467,10 +475,16 @@ def sweep(families: Mapping[str, tuple[Params, SweepRows | None, Mapping[str, Sw
                 aucs[cond] = _nan_list(_auc_lower(flat[:, f], flat[:, clean_z])
                                        .reshape(rr.shape[:3]))
             fam["auroc"] = aucs
+            # The gate replay over every run costs most of the sweep, so it covers the settings
+            # the report shows: every gate setting at the own alpha and limit, and every alpha
+            # and limit at the own gate (others stay NaN in the grid).
             settings = _settings(alpha.size, limit.size, pa, rb)
-            own_row = int(np.flatnonzero((settings == [idx["alpha"], idx["limit"],
-                                                       idx["pass_above"],
-                                                       idx["reject_below"]]).all(axis=1))[0])
+            own_ix = np.array([idx["alpha"], idx["limit"], idx["pass_above"],
+                               idx["reject_below"]])
+            shown = ((settings[:, :2] == own_ix[:2]).all(axis=1)
+                     | (settings[:, 2:] == own_ix[2:]).all(axis=1))
+            settings = settings[shown]
+            own_row = int(np.flatnonzero((settings == own_ix).all(axis=1))[0])
             shares, mism = zone_not_passed(sim, rr[:, :, idx["beta"]], pa, rb, settings, own_row)
             fam["zone_not_passed"] = {c: _nan_list(_full(v, settings, alpha.size, limit.size,
                                                          pa.size, rb.size))
