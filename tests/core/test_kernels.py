@@ -247,7 +247,8 @@ def test_warm_loads_the_scoring_kernels():
             assert kernels.warm() == "numba"
             mod = kernels.compiled()
             # every kernel the scoring path calls has a signature ready
-            for name in ("geo_row", "cross_counts", "cross_detail", "median5_inconsistent"):
+            for name in ("geo_row", "cross_counts", "cross_detail", "median5_inconsistent",
+                         "degrade"):
                 assert getattr(mod, name).signatures, name
 
 
@@ -266,3 +267,31 @@ def test_set_default_and_environment(tmp_path):
         assert out.stdout.strip() == "numba"
     with pytest.raises(ValueError, match="unknown kernel backend"):
         kernels.set_default("gpu")
+
+
+@needs_numba
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("seed", range(4))
+def test_degraded_output_bit_identical(seed, dtype):
+    from sentinel_slam.core.gate import adapt_ranges
+    from sentinel_slam.params import GateParams
+    from sentinel_slam.types import GateState
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.choice([1, 7, 360, 1800]))
+    ranges = _random_ranges(rng, n, dtype)
+    if dtype is np.float64:
+        ranges[: n // 10] = 1e300  # beyond float32: +inf in the output
+    valid = score_geometric(replace(make_scan(np.ones(n)), ranges=ranges))[1]
+    params = GateParams()
+
+    def run():
+        gen = np.random.default_rng(99)
+        out = adapt_ranges(GateState.DEGRADED, ranges, valid, params, gen)
+        return out, gen.random()  # the generator advanced by the same draws
+
+    (fast, after_f), (slow, after_s) = kernels.on_both(run)
+    assert fast.dtype == slow.dtype == np.float32
+    assert fast.tobytes() == slow.tobytes()  # NaN payloads included
+    assert after_f == after_s
+    assert not np.array_equal(fast[valid], ranges[valid].astype(np.float32)) or not valid.any()

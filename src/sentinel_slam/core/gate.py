@@ -30,6 +30,10 @@ import numpy as np
 
 from ..params import GateParams
 from ..types import GateState
+from .kernels import compiled
+
+# native-endian floats go to the compiled kernel; anything else to numpy
+_KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 
 __all__ = ["Gate", "adapt_ranges", "frames_for", "masked_ranges"]
 
@@ -138,6 +142,15 @@ def adapt_ranges(
     if state is GateState.PASS:
         return ranges
     if state is GateState.DEGRADED:
+        kern = compiled()
+        if (kern is not None and params.noise_sigma > 0.0 and ranges.ndim == 1
+                and ranges.dtype in _KERNEL_DTYPES and valid.dtype == np.bool_
+                and valid.shape == ranges.shape):
+            n_valid = int(np.count_nonzero(valid))
+            if n_valid:
+                # the same draws and the same float32 rounding, in one pass
+                noise = rng.normal(0.0, params.noise_sigma, size=n_valid)
+                return kern.degrade(ranges, valid, noise)
         # float64 input beyond the float32 range becomes +-inf in the float32 output.
         with np.errstate(over="ignore"):
             out = np.array(ranges, dtype=np.float32, copy=True)

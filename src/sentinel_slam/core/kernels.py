@@ -121,9 +121,11 @@ def warm() -> str:
         return "numpy"
     import numpy as np
 
-    from ..types import CameraModel, DepthFrame, Scan, Transform
+    from ..params import GateParams
+    from ..types import CameraModel, DepthFrame, GateState, Scan, Transform
     from .cross_modal import CrossModalScorer
     from .detectors.sector import local_inconsistency
+    from .gate import adapt_ranges
     from .geometric import score_geometric
 
     cam = CameraModel(k=np.array([[4.0, 0, 3.5], [0, 4.0, 2.5], [0, 0, 1]]), width=8, height=6)
@@ -140,6 +142,7 @@ def warm() -> str:
                     range_max=10.0, stamp_ns=0)
         valid = score_geometric(scan)[1]
         local_inconsistency(ranges, valid, 0.05, 2, 3.0, 0.01, 0.01, 0.03)
+        adapt_ranges(GateState.DEGRADED, ranges, valid, GateParams(), np.random.default_rng(0))
         for image, encoding in zip(images, ("16UC1", "32FC1"), strict=True):
             frame = DepthFrame(image=image, encoding=encoding, stamp_ns=0)
             scorer.score(scan, valid, frame)

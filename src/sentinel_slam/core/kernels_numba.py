@@ -400,3 +400,20 @@ def cast_all(oxc, oyc, dxc, dyc, px, py, ex, ey, eps_t):
             ok = (s >= 0.0) & (s <= 1.0) & (t > eps_t)
             out[i, j] = t if ok else np.inf
     return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def degrade(ranges, valid, noise):
+    """The gate's DEGRADED output: a float32 copy of `ranges` with noise[j] added to the j-th
+    valid beam, in float64 and rounded to float32 once (numpy's
+    ``out[valid] = ranges[valid].astype(float64) + noise`` in one pass)."""
+    n = ranges.shape[0]
+    out = np.empty(n, dtype=np.float32)
+    j = 0
+    for i in range(n):
+        if valid[i]:
+            out[i] = np.float32(np.float64(ranges[i]) + noise[j])
+            j += 1
+        else:
+            out[i] = np.float32(ranges[i])
+    return out
