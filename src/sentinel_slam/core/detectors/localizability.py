@@ -9,32 +9,35 @@ point-to-line ICP sees it.
 Method (the degeneracy analysis of Zhang, Kaess & Singh, ICRA 2016, with the per-direction,
 noise-filtered contributions of X-ICP, Tuna et al., T-RO 2023):
 
-1. Normals. Every valid return gets a local line fit over a surface patch of about
-   ``normal_span_m`` (a beam window of ceil(span / (r * angle_increment)) beams), once on each
-   side of the point; the side with the smaller fit residual wins, so a point next to a corner
-   still gets the normal of its own surface. A fit with fewer than ``min_normal_points``
-   returns, or whose residual exceeds ``n_sigma`` times the range noise (a corner, an occlusion
-   edge, clutter), gives no normal. The normal's own noise follows from the least-squares line
-   fit: sigma_n = sigma_r / sqrt(m * var_along), m points, var_along their spread along the line.
-2. Information. The point-to-line residual of point p with normal n under a small pose change
-   (tx, ty, theta) is n.(tx, ty) + theta * (p x n): Jacobian J = (n_x, n_y, (p x n) / L), yaw
-   expressed as the arc it moves points at the lever L (the scan's RMS range), so the three
-   directions share one unit (metres). Each point weighs 1 / sigma_res^2 with sigma_res =
-   sqrt(2) x sigma_r(r): matching one scan against another, both carry the sensor's range noise
-   sigma_r(r) = max(range_sigma_m, range_sigma_rel x r) (the datasheet's, shared with the other
-   detectors). The eigenvectors of H = sum J^T J / sigma_res^2 are the directions examined.
-3. Filtered strength per direction v (X-ICP): only points whose alignment a = J.v exceeds what
-   their normal's noise could produce count, |a| > z x sigma_a with sigma_a = sigma_n x |J_perp.v|
-   (J_perp: the change of J when the normal turns). Without that filter the noise of estimated
-   normals alone "constrains" a corridor along its axis. z is the Bonferroni bound for a
-   ``false_alarm`` share of degenerate scans wrongly called constrained, over the scan's
-   independent normal windows (sum of 1/m). Lambda(v) = sum of the surviving a^2 / sigma_res^2.
+1. Surface patches. The scan is cut into blocks of beams spanning ``normal_span_m`` at the
+   scan's mean range, or eight range sigmas if longer (a patch must spread along its line by
+   twice its noise, length >= 2 sqrt(12) sigma, to have an orientation at all). Each block gets
+   a total-least-squares line fit; it is a surface when it holds ``min_normal_points`` returns
+   and its fit residual is within ``n_sigma`` range sigmas (a corner, an occlusion edge or
+   clutter is not). Its normal's own noise follows from the fit: sigma_n = sigma_r /
+   (sqrt(m var_along) (1 - sigma_r^2 / var_along)), the slope error of a line fit with the
+   errors-in-variables inflation of a short patch.
+2. Information. The point-to-line residual of a patch with centroid p and normal n under a
+   small pose change (tx, ty, theta) is n.(tx, ty) + theta (p x n): J = (n_x, n_y, (p x n) / L),
+   yaw expressed as the arc it moves points at the lever L (the scan's RMS range), so the three
+   directions share one unit (metres). A patch of m returns weighs m / sigma_res^2 with
+   sigma_res^2 = 2 sigma_r^2: matching one scan against another, both carry the sensor's range
+   noise sigma_r = max(range_sigma_m, range_sigma_rel x range) (the datasheet's, shared with the
+   other detectors). H = sum of w J J^T.
+3. Filtered strength per direction v (X-ICP): only patches whose alignment a = J.v is larger
+   than what their normal's noise could produce from a zero alignment count, |a| > tan(z
+   sigma_n) |J_perp.v| (J_perp: the change of J when the normal turns). Without that filter
+   the noise of estimated normals alone "constrains" a corridor along its axis. z is the
+   Bonferroni bound for a ``false_alarm`` share of degenerate scans wrongly called constrained,
+   over the scan's independent patches. Lambda(v) = sum of the surviving w a^2. The directions
+   examined: the eigenvectors of H, those of its translation block alone (normal noise tilts
+   the 3x3 ones towards the heading), and the x, y and yaw axes.
 4. Decision against a stated tolerance, not a fitted threshold: the pose standard deviation
    along v implied by that information is 1 / sqrt(Lambda(v)) (Cramér-Rao, metres; for yaw
    metres of arc at L, i.e. tolerance / L radians). A direction is constrained when that is at
    most ``tolerance_m`` (default one 5 cm map cell: a pose error smaller than a cell does not
    show in the map). Strength of a direction = min(1, tolerance / std); the score is the
-   weakest eigen-direction's strength (1 = every direction constrained; < 1 = degenerate).
+   weakest direction's strength (1 = every direction constrained; < 1 = degenerate).
 
 Outputs: the score (column ``localizability``); ``loc_x``, ``loc_y``, ``loc_yaw``, the
 strengths along the scan frame's axes and heading (each with the other two held); and
