@@ -313,13 +313,18 @@ def test_out_of_range_parameters_are_rejected(key, value):
 
 
 def test_backends_agree_on_float64_ranges():
+    import importlib.util
+
     from sentinel_slam.core import kernels
 
+    if importlib.util.find_spec("numba") is None:
+        pytest.skip("numba is not installed: only the numpy path exists here")
     scan = noisy_scan(BOX, 1.1, 0.9, 0.7, seed=5)
     r64 = scan.ranges.astype(np.float64)
-    out = []
-    for be in ("numba", "numpy"):
-        with kernels.use(be):
-            res = localizability(r64, valid_of(scan), scan.angle_min, scan.angle_increment, **KW)
-            out.append((res.score, res.loc_x, res.loc_y, res.loc_yaw, res.n_normals))
-    np.testing.assert_allclose(out[0], out[1], rtol=1e-9)
+
+    def evaluate():
+        res = localizability(r64, valid_of(scan), scan.angle_min, scan.angle_increment, **KW)
+        return res.score, res.loc_x, res.loc_y, res.loc_yaw, res.n_normals
+
+    fast, slow = kernels.on_both(evaluate)
+    np.testing.assert_allclose(fast, slow, rtol=1e-9)
