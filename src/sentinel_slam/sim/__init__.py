@@ -14,11 +14,10 @@ from .bag import write_bag
 from .depth import DEPTH_PRESETS, DepthSpec
 from .lidar import LIDAR_PRESETS, LidarSpec
 from .materials import BANDS, BeamEvent, Material, MaterialLibrary, load_materials
+from .robot import DEFAULT_VARIABILITY, PathVariability
 from .run import TOPICS, ImuSample, OdomSample, SimRun, simulate_run, trial_trajectory
 from .world import (
     BUILTIN_WORLDS,
-    DEFAULT_VARIABILITY,
-    PathVariability,
     Tile,
     Wall,
     World,

@@ -1,4 +1,5 @@
-"""Robot motion and proprioception: path following, wheel odometry from encoder ticks, IMU, EKF.
+"""Robot motion and proprioception: the path and robot a world file describes, path following,
+wheel odometry from encoder ticks, IMU, EKF.
 
 The trajectory is analytic (piecewise: dwell, turn in place, straight line, arc, each with a
 trapezoidal speed profile), so ground truth can be sampled at any time. Wheel odometry integrates
@@ -16,11 +17,98 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import WorldError
-from .world import PathSpec, RobotSpec
 
-__all__ = ["ImuTrack", "OdomTrack", "Trajectory", "TrialPath", "build_trajectory",
-           "lateral_modes", "run_ekf", "simulate_imu", "simulate_wheel_odometry", "stamps_us"]
+__all__ = ["DEFAULT_VARIABILITY", "ImuTrack", "OdomTrack", "PathSpec", "PathVariability",
+           "RobotSpec", "Trajectory", "TrialPath", "build_trajectory", "lateral_modes", "run_ekf",
+           "simulate_imu", "simulate_wheel_odometry", "stamps_us"]
 
+
+
+@dataclass(frozen=True)
+class PathVariability:
+    """How one trial's drive differs from the nominal path, as on the real robot.
+
+    Nav2 following goals T1 -> T10 never drives the same path twice: the robot is placed by hand
+    in the start box, the goal checker accepts a stop anywhere within the goal tolerance, the
+    controller (DWB / Regulated Pure Pursuit) tracks a leg with a few cm of lateral error, and
+    the speed profile varies. Every value is drawn once per trial from the trial's seeded
+    generator (the same draw in every condition, so conditions stay paired by trial); Gaussian
+    draws are truncated at 3 sigma. All zero reproduces the nominal path exactly. Lengths in
+    metres, angles in radians, fractions relative to the path's nominal value.
+    """
+
+    goal_sigma_m: float = 0.0        # per-axis offset of where the robot stops at each goal
+    goal_tolerance_m: float = 0.25   # hard cap on a goal offset (Nav2 xy_goal_tolerance)
+    lateral_sigma_m: float = 0.0     # RMS lateral tracking error along a leg (zero at its ends)
+    speed_sigma_frac: float = 0.0    # per leg cruise speed and per turn yaw rate
+    accel_sigma_frac: float = 0.0    # per trial linear and yaw acceleration
+    start_sigma_m: float = 0.0       # per-axis offset of the start pose in the start box
+    start_yaw_sigma: float = 0.0     # start heading offset (rad)
+    start_delay_max_s: float = 0.0   # the first goal is sent uniformly in [0, max] after start
+    corner_radius_sigma_frac: float = 0.0  # per corner turn radius (rounded-corner paths only)
+    clearance_m: float = 0.18        # robot centre to any wall or obstacle face, at least
+
+    @property
+    def is_zero(self) -> bool:
+        return not any((self.goal_sigma_m, self.lateral_sigma_m, self.speed_sigma_frac,
+                        self.accel_sigma_frac, self.start_sigma_m, self.start_yaw_sigma,
+                        self.start_delay_max_s, self.corner_radius_sigma_frac))
+
+    def describe(self) -> str:
+        """One line for provenance (bag custom_data)."""
+        if self.is_zero:
+            return "off"
+        return (f"goal={self.goal_sigma_m:g}m lateral={self.lateral_sigma_m:g}m "
+                f"speed={self.speed_sigma_frac:g} accel={self.accel_sigma_frac:g} "
+                f"start={self.start_sigma_m:g}m yaw={math.degrees(self.start_yaw_sigma):g}deg "
+                f"delay<={self.start_delay_max_s:g}s corner={self.corner_radius_sigma_frac:g} "
+                f"clearance={self.clearance_m:g}m")
+
+
+# What a world file gets when `path.variability` is absent (see arena.yaml for the reasons).
+DEFAULT_VARIABILITY = PathVariability(
+    goal_sigma_m=0.03, goal_tolerance_m=0.25, lateral_sigma_m=0.01, speed_sigma_frac=0.05,
+    accel_sigma_frac=0.10, start_sigma_m=0.03, start_yaw_sigma=math.radians(3.0),
+    start_delay_max_s=1.0, corner_radius_sigma_frac=0.2, clearance_m=0.18,
+)
+
+
+@dataclass(frozen=True)
+class PathSpec:
+    """Waypoints driven in order: stop at each (Nav2 goals) or round the corners.
+
+    `dwell_s` is the pause at each waypoint in stop mode; None ("auto") spreads the time left in
+    the run evenly over the waypoints so the path ends at the run's end.
+    """
+
+    waypoints: np.ndarray  # (n, 2)
+    speed_mps: float
+    accel_mps2: float
+    yaw_rate_rps: float
+    yaw_accel_rps2: float
+    stop_at_waypoints: bool
+    turn_radius_m: float
+    dwell_s: float | None
+    start_yaw: float | None  # None: face the first leg
+    variability: PathVariability = PathVariability()  # per-trial spread (default: none)
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    track_m: float
+    wheel_radius_m: float          # true radius
+    wheel_radius_nominal_m: float  # what the odometry node assumes
+    ticks_per_rev: int
+    skid_multiplier: float         # calibrated wheel-separation multiplier used by the odometry
+    yaw_slip: tuple[float, float]  # per-trial extra wheel rotation on turns (uniform range)
+    wheel_noise: float             # relative wheel-speed noise (per 50 ms)
+    wheel_rate_hz: float
+    imu_rate_hz: float
+    imu_bias_sigma_dps: float
+    imu_noise_density_dps_rthz: float
+    imu_resolution_dps: float
+    ekf_rate_hz: float
+    ground_truth_rate_hz: float
 
 def stamps_us(start_ns: int, t_s: np.ndarray) -> np.ndarray:
     """Integer-nanosecond stamps rounded to whole microseconds.

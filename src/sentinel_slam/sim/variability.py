@@ -17,8 +17,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .robot import Trajectory, TrialPath, build_trajectory, lateral_modes
-from .world import PathSpec, PathVariability, Wall
+from .robot import PathSpec, PathVariability, Trajectory, TrialPath, build_trajectory, lateral_modes
+from .world import Wall
 
 __all__ = ["SHRINK_STEPS", "TRUNCATE_SIGMA", "clearance", "draw_trial_path", "lateral_sigmas",
            "path_clearance"]
