@@ -47,7 +47,7 @@ class FakeScorer:
 @pytest.fixture
 def fake(monkeypatch):
     f = FakeScorer()
-    monkeypatch.setattr(jobs, "_scorer", lambda: f)
+    monkeypatch.setattr(jobs, "load_scorer", lambda: f)
     return f
 
 

@@ -34,7 +34,7 @@ def batch(tmp_path, monkeypatch):
         _, gates, r = BAGS[name]
         write_csv(Path(csv_path), csv_rows(gates, r))
 
-    monkeypatch.setattr(jobs, "_scorer", lambda: scorer)
+    monkeypatch.setattr(jobs, "load_scorer", lambda: scorer)
     params = Params()
     chash = config_hash(params, None)
     out = tmp_path / "out"

@@ -9,7 +9,7 @@ from ..errors import InputError
 from .options import add_params_options, params_from_args
 
 
-def _index(text: str) -> int | str:
+def participant_index(text: str) -> int | str:
     if text == "auto":
         return text
     try:
@@ -21,7 +21,7 @@ def _index(text: str) -> int | str:
     return value
 
 
-def _positive(text: str) -> float:
+def positive_float(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
@@ -41,10 +41,10 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     add_params_options(p, presets=True)
     p.add_argument("--loopback", action="store_true",
                    help="talk only to nodes on this machine (interface lo, no multicast)")
-    p.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds")
+    p.add_argument("--duration", type=positive_float, metavar="S", help="stop after S seconds")
     p.add_argument("--domain-id", type=int, metavar="N",
                    help="DDS domain (default: ROS_DOMAIN_ID, else live.domain_id)")
-    p.add_argument("--participant-index", type=_index, default="auto", metavar="auto|N",
+    p.add_argument("--participant-index", type=participant_index, default="auto", metavar="auto|N",
                    help="Cyclone participant index with --loopback (default auto)")
     p.add_argument("--write-dds-config", metavar="FILE",
                    help="write the loopback Cyclone XML for your ROS nodes to FILE and exit")

@@ -6,7 +6,7 @@ import argparse
 import signal
 import threading
 
-from .live import _index, _positive
+from .live import participant_index, positive_float
 from .options import add_params_options, params_from_args
 
 
@@ -28,14 +28,14 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         "Header stamps are kept unless --restamp.",
     )
     p.add_argument("bag", metavar="BAG", help="ROS 2 bag directory (sqlite3 or mcap)")
-    p.add_argument("--rate", type=_positive, default=1.0, metavar="R",
+    p.add_argument("--rate", type=positive_float, default=1.0, metavar="R",
                    help="playback speed factor (default 1)")
     p.add_argument("--qos", choices=("best_effort", "reliable"), default="best_effort",
                    help="/scan reliability: best_effort as ydlidar_ros2_driver (default), "
                    "reliable as sllidar_ros2")
     p.add_argument("--start-at", type=_nonneg, default=0.0, metavar="T",
                    help="skip the first T seconds of the bag (/tf_static is still sent)")
-    p.add_argument("--stop-at", type=_positive, metavar="T",
+    p.add_argument("--stop-at", type=positive_float, metavar="T",
                    help="stop T seconds after the bag's start")
     p.add_argument("--restamp", action="store_true",
                    help="shift all header stamps so the first message is stamped now")
@@ -46,7 +46,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--loopback", action="store_true", help="talk only to nodes on this machine")
     p.add_argument("--domain-id", type=int, metavar="N",
                    help="DDS domain (default: ROS_DOMAIN_ID, else live.domain_id)")
-    p.add_argument("--participant-index", type=_index, default="auto", metavar="auto|N")
+    p.add_argument("--participant-index", type=participant_index, default="auto", metavar="auto|N")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 

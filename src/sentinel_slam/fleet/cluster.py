@@ -109,7 +109,7 @@ def _probe(out_dir: str) -> dict[str, Any]:
     try:
         from . import jobs
 
-        jobs._scorer()  # imports rosbags and the scorer now, not during the first bag
+        jobs.load_scorer()  # imports rosbags and the scorer now, not during the first bag
     except Exception as exc:  # reported to the client as one line
         info["error"] = " ".join(str(exc).split()) or type(exc).__name__
     info["sees_out"] = os.path.isdir(out_dir)

@@ -246,7 +246,7 @@ def _manifest_valid(job: BagJob, manifest: dict[str, Any], fp: dict[str, Any]) -
 # --------------------------------------------------------------------------- scoring
 
 
-def _scorer() -> Callable[..., Any]:
+def load_scorer() -> Callable[..., Any]:
     """The offline scorer (`sentinel score`'s library function), imported on the worker."""
     from ..ros.scoring import score_bag
 
@@ -290,7 +290,7 @@ def run_job(job: BagJob) -> JobResult:
         if job.lidar_only:
             kwargs["lidar_only"] = True
         t_score = time.perf_counter()
-        result = _scorer()(job.source, adapted_tmp, job.params, csv_path=csv_tmp,
+        result = load_scorer()(job.source, adapted_tmp, job.params, csv_path=csv_tmp,
                            progress=False, **kwargs)
         score_seconds = time.perf_counter() - t_score
         if fingerprint(job.source)["digest"] != fp["digest"]:
