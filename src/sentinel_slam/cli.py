@@ -42,7 +42,12 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"sentinel: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The `sentinel` parser with every subcommand, or with just `only` when it names one.
+
+    Registering a command imports its module, and some import heavy libraries (the paper's
+    experiment for its condition names): a robot running `sentinel live` builds only `live`.
+    """
     parser = _Parser(
         prog="sentinel",
         description="SENTINEL reliability scoring and gating for range-only 2D LiDAR.",
@@ -50,6 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"sentinel-slam {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMANDS:
+        if only in COMMANDS and name != only:
+            continue
         modname = f"sentinel_slam.commands.{name}"
         if importlib.util.find_spec(modname) is None:
             continue  # command not built yet
@@ -60,8 +67,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    # the first word that is no option names the command (the top level has only -h, --version)
+    parser = build_parser(only=next((w for w in words if not w.startswith("-")), None))
+    args = parser.parse_args(words)
     if not getattr(args, "_run", None):
         parser.print_help(sys.stderr)
         return EXIT_USAGE
