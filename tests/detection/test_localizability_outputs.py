@@ -94,7 +94,10 @@ def test_score_writes_topic_csv_and_diagnostics(corridor_bag, tmp_path):
 
     bag, n_scans = corridor_bag
     params = get_profile("deployment").with_values({"detection.localizability.enabled": True})
-    score_bag(bag, tmp_path / "out", params, csv_path=tmp_path / "scans.csv")
+    res = score_bag(bag, tmp_path / "out", params, csv_path=tmp_path / "scans.csv")
+    assert res.loc_scans == n_scans
+    assert res.loc_degenerate >= 0.9 * n_scans
+    assert f"{res.loc_degenerate} of {n_scans} scans do not fix the pose" in res.summary()
     with AnyReader([tmp_path / "out"], default_typestore=m.TYPESTORE) as r:
         conns = [c for c in r.connections if c.topic == "/sentinel/localizability"]
         assert len(conns) == 1
@@ -121,7 +124,9 @@ def test_score_without_the_detector_adds_no_topic(corridor_bag, tmp_path):
     from sentinel_slam.ros.scoring import score_bag
 
     bag, _ = corridor_bag
-    score_bag(bag, tmp_path / "out", get_profile("deployment"))
+    res = score_bag(bag, tmp_path / "out", get_profile("deployment"))
+    assert res.loc_scans == 0
+    assert "fix the pose" not in res.summary()
     with AnyReader([tmp_path / "out"], default_typestore=m.TYPESTORE) as r:
         assert "/sentinel/localizability" not in {c.topic for c in r.connections}
 
@@ -141,3 +146,6 @@ def test_live_core_publishes_localizability():
     assert len(got) == 2
     assert got[0] < 1.0
     assert got[1] == 1.0
+    assert "localizability 1.00 |" in core.status_line()
+    core.handle("scan", m.serialize(m.scan_to_msg(stamped(noisy_scan(CORRIDOR, 0, 0.3, 0), 2))))
+    assert "free along " in core.status_line()

@@ -240,6 +240,7 @@ class NodeCore:
         # map-aware detection (a GridMap): the map and the pose from /tf + /tf_static
         self.aware = None
         self.beams_valid = self.beams_masked = 0
+        self._last_loc = None  # the last scan's localizability result (when enabled)
         if ref_map is not None:
             from .map_aware import MapAware
 
@@ -477,6 +478,7 @@ class NodeCore:
                 pub("localizability", encode(M.float32_msg(loc.score),
                                              OUTPUTS["localizability"]))
                 st.published["localizability"] += 1
+                self._last_loc = loc
             st.verdicts += 1
             st.timeouts += v.kind is VerdictKind.WATCHDOG
             st.gate[v.gate.value] += 1
@@ -542,8 +544,15 @@ class NodeCore:
             mask = (f" | mask {self.beams_masked} of {self.beams_valid} valid beams "
                     f"({share_m:.2f}%), {self.aware.counts.scans_without_pose} scans without "
                     f"a map pose")
-        return (f"{rate}{share} | {last}{proc}{pubs} | {mode}, profile {self.profile}{mask}"
-                f"{probs}{dropped}")
+        loc = ""
+        if self._last_loc is not None:
+            lr = self._last_loc
+            free = lr.values.get("degenerate_dir_deg", math.nan)
+            loc = f" | localizability {lr.score:.2f}" + (
+                "" if lr.score >= 1.0 else
+                f" (free along {free:.0f} deg)" if math.isfinite(free) else " (heading free)")
+        return (f"{rate}{share} | {last}{loc}{proc}{pubs} | {mode}, profile {self.profile}"
+                f"{mask}{probs}{dropped}")
 
     def window_snapshot(self) -> dict[str, int]:
         st = self.stats

@@ -151,6 +151,9 @@ class ScoreResult:
     beams_masked: int = 0
     map_source: str | None = None
     map_counts: dict[str, int] = field(default_factory=dict)
+    # scans the localizability detector scored, and those that do not fix the pose
+    loc_scans: int = 0
+    loc_degenerate: int = 0
 
     @property
     def verdicts(self) -> int:
@@ -216,6 +219,10 @@ class ScoreResult:
                          f"tested against it, {mc.get('scans_without_pose', 0)} without a pose, "
                          f"{mc.get('scans_without_map', 0)} before the map")
         lines.append(f"mask     {masked} masked")
+        if self.loc_scans:
+            lines.append(f"pose     {self.loc_degenerate} of {self.loc_scans} scans do not fix "
+                         f"the pose ({100.0 * self.loc_degenerate / self.loc_scans:.1f}%, "
+                         f"localizability < 1)")
         if self.mode == MODE_CROSS:
             lines.append(
                 f"depth    {self.depth_frames} frames on {self.depth_topic}, {self.depth_used} "
@@ -474,6 +481,8 @@ class _Stats:
         self.beams = 0
         self.valid = 0
         self.masked = 0
+        self.loc_n = 0
+        self.loc_degenerate = 0
 
     def add(self, v: Verdict) -> None:
         if v.kind is not VerdictKind.SCAN:
@@ -484,6 +493,10 @@ class _Stats:
         self.valid += v.n_valid
         if v.mask is not None:
             self.masked += int(np.count_nonzero(v.mask))
+        loc = result_of(v.detection)
+        if loc is not None and not math.isnan(loc.score):
+            self.loc_n += 1
+            self.loc_degenerate += loc.score < 1.0
         if self.cross and REASON_NO_DEPTH in v.reason.split("; "):
             return  # R_cross 0 by rule before the first depth frame: not the scan's quality
         self.n += 1
@@ -498,6 +511,7 @@ class _Stats:
         res.r_over = R_OVER_DEPTH if cross else R_OVER_ALL
         res.r_scans = self.n
         res.beams, res.beams_valid, res.beams_masked = self.beams, self.valid, self.masked
+        res.loc_scans, res.loc_degenerate = self.loc_n, self.loc_degenerate
         if not self.n:
             return
         res.r_min = self.r_min
