@@ -81,7 +81,7 @@ def test_live_node_masks_with_the_map_and_publishes_beams():
     assert core.beams_masked == 10 * 40
     line = core.status_line()
     assert "mask 400 of" in line
-    assert "lidar-only, profile paper" in line
+    assert "| profile paper, lidar-only" in line
 
     # offline: the same scans, map and transforms through MapAware and a fresh engine
     eng = Engine(params.with_values({"detection.enabled": True}))

@@ -551,7 +551,7 @@ class NodeCore:
             loc = f" | localizability {lr.score:.2f}" + (
                 "" if lr.score >= 1.0 else
                 f" (free along {free:.0f} deg)" if math.isfinite(free) else " (heading free)")
-        return (f"{rate}{share} | {last}{loc}{proc}{pubs} | {mode}, profile {self.profile}"
+        return (f"{rate}{share} | {last}{loc}{proc}{pubs} | profile {self.profile}, {mode}"
                 f"{mask}{probs}{dropped}")
 
     def window_snapshot(self) -> dict[str, int]:
