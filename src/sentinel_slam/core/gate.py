@@ -1,4 +1,4 @@
-"""The adapter in front of SLAM: a hysteresis gate on R and the ranges it publishes (SPEC 2.4).
+"""The adapter in front of SLAM: a hysteresis gate on R and the ranges it publishes.
 
 State machine, one step per frame (scan or watchdog tick), thresholds p = pass_above,
 q = reject_below, counts a = reject_after, b = restore_after:
@@ -8,7 +8,7 @@ q = reject_below, counts a = reject_after, b = restore_after:
 - in REJECT: stay until the b-th consecutive frame with R > p, which is PASS; any frame with
   R <= p resets that count (and the low count restarts from zero on leaving).
 
-Counts in seconds (issue 8; off in the paper profile): the paper's 5 / 10 frames are 0.5 s /
+Counts in seconds (off in the paper profile): the paper's 5 / 10 frames are 0.5 s /
 1.0 s at its 10 Hz LiDAR. With ``gate.reject_after_s`` (``restore_after_s``) > 0 the count is
 max(``gate.min_frames``, the smallest n with n P >= 0.99 x the time), P the nominal scan period
 the watchdog knows (:meth:`Gate.set_period_ns`, before each step). That is the paper's 5 / 10 at

@@ -1,4 +1,4 @@
-"""Map consistency (issue 9): measured ranges against a reference map at the pose estimate.
+"""Map consistency: measured ranges against a reference map at the pose estimate.
 
 The paper ran slam_toolbox in localisation mode on a map made in the clean arena. With such a
 map and a pose estimate, every beam has an expected range: the distance to the first map wall

@@ -39,7 +39,7 @@ from .world import Mount, World
 
 __all__ = ["TOPICS", "ImuSample", "OdomSample", "SimRun", "simulate_run", "trial_trajectory"]
 
-# Topic names (SPEC §4.1 inputs plus the simulator's extras) and their order at equal stamps:
+# Topic names (the ROS inputs plus the simulator's extras) and their order at equal stamps:
 # static TF first, camera_info before its image, the scan last.
 TOPICS = {
     "tf_static": "/tf_static",

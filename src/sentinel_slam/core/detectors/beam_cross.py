@@ -1,6 +1,6 @@
-"""Per-beam cross-modal agreement (issue 9): the R_cross comparison kept beam by beam.
+"""Per-beam cross-modal agreement: the R_cross comparison kept beam by beam.
 
-R_cross (SPEC 2.2) counts how many of the comparable beams agree with the depth camera. The
+R_cross counts how many of the comparable beams agree with the depth camera. The
 comparison itself is per beam (`CrossModalScorer.compare`, the very projection and window
 median R_cross uses; the engine derives R_cross from it with `comparison_result`, so it
 compares once), so it also says *which* beams the camera contradicts: a beam disagrees

@@ -1,4 +1,4 @@
-"""Ghost detection (issue 9): returns that lie behind a known wall.
+"""Ghost detection: returns that lie behind a known wall.
 
 An opaque wall returns nothing from behind itself. A return farther along a beam than the first
 wall of the reference map in that direction therefore did not come from where the scan puts it:

@@ -1,4 +1,4 @@
-"""Sector score (issue 9): look at the scan one angular sector at a time.
+"""Sector score: look at the scan one angular sector at a time.
 
 R_geo averages over the whole scan, so a failure surface that fills a sixth of it moves the
 average by at most a sixth. Cut the scan into `sectors` equal sectors (by beam index, starting at
@@ -18,7 +18,7 @@ Two statistics (``detection.sector.statistic``):
   (no return) and spikes (foil multipath, isolated ghosts, the few returns a glass pane gives
   amid see-through ones) both lower it; a smooth surface seen in the wrong place (a mirror's
   folded world) does not, which is what the map and the camera are for.
-- ``geometric``: the paper's formula (SPEC 2.1) applied to each sector's beams: the value the
+- ``geometric``: the paper's R_geo formula applied to each sector's beams: the value the
   analysis calls the worst-sector R_geo.
 
 Invalid beams inside the median window are missing values (see `_median5`). A 360 deg scan
