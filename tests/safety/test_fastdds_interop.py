@@ -43,7 +43,9 @@ def _install() -> str | None:
         return "Fast DDS packages are installed with apt-get on Linux only"
     if os.geteuid() != 0 or not shutil.which("apt-get"):
         return "libfastrtps-dev / fastddsgen missing and apt-get is not usable (not root)"
-    r = subprocess.run(["apt-get", "install", "-y", "-q", "libfastrtps-dev", "fastddsgen", "g++"],
+    # Short network timeouts: offline, the test is skipped in seconds, not minutes.
+    r = subprocess.run(["apt-get", "install", "-y", "-q", "-o", "Acquire::Retries=0",
+                        "-o", "Acquire::http::Timeout=20", "libfastrtps-dev", "fastddsgen", "g++"],
                        capture_output=True, text=True, timeout=900, check=False,
                        env={**os.environ, "DEBIAN_FRONTEND": "noninteractive"})
     if r.returncode != 0 or not _have():
