@@ -14,8 +14,11 @@ Parts, each printed as markdown for benchmarks/README.md:
 3. `--visible`: the arena's glass and clean runs with the depth camera swapped for the passive
    visible-light stereo preset vs the D435i: R_cross, per-beam cross precision / recall on
    glass inside the camera's view (the engine's in-scan detectors, no map).
+4. Cost: each detector alone and the three together per scan (wall p50 / p95 and mean CPU
+   time), on the first 20 s of an arena glass run and an office run.
 
     .venv/bin/python benchmarks/bench_mapless.py [--trials N] [--quick] [--visible] [--json F]
+    .venv/bin/python benchmarks/bench_mapless.py --cost-only 20     # the cost table alone
 """
 
 from __future__ import annotations
@@ -171,6 +174,39 @@ def visible(trials: int) -> dict:
     return out
 
 
+def cost(seconds: float) -> dict:
+    """Per-scan cost of each detector alone and of the three together (ms, wall), on the
+    first `seconds` of an arena glass run and an office run (1800 beams)."""
+    from sentinel_slam.analysis.mapless import run_contexts
+
+    out = {}
+    for world, cond in (("arena", "glass"), ("office", "office")):
+        w = builtin_world(world, cond).with_sensors(depth_enabled=False).with_duration(seconds)
+        run = simulate_run(w, 0, 0)
+        doc = {}
+        for which in (*[(d,) for d in MAPLESS], MAPLESS):
+            p = mapless_params(get_profile("paper"), which)
+            ctxs = list(run_contexts(run, p))
+            t0 = time.process_time()
+            _, _, c = run_detectors(ctxs, p)
+            cpu = (time.process_time() - t0) / max(len(ctxs), 1)
+            doc["+".join(which)] = {"p50_ms": float(np.percentile(c, 50) * 1e3),
+                                    "p95_ms": float(np.percentile(c, 95) * 1e3),
+                                    "cpu_ms_mean": cpu * 1e3}
+        out[f"{world}/{cond}"] = doc
+    return out
+
+
+def print_cost(doc: dict) -> None:
+    print("| scene | detectors | wall p50 | wall p95 | CPU mean |")
+    print("|---|---|---|---|---|")
+    for scene, d in doc.items():
+        for k, c in d.items():
+            print(f"| {scene} | {k} | {c['p50_ms']:.1f} ms | {c['p95_ms']:.1f} ms | "
+                  f"{c['cpu_ms_mean']:.1f} ms |")
+    print()
+
+
 def print_visible(doc: dict) -> None:
     print("| camera | R_cross clean | R_cross glass | AUROC R_cross | per-beam cross in FOV "
           "(P / R) | all beams (P / R) |")
@@ -190,14 +226,23 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="arena clean and glass only")
     ap.add_argument("--visible", action="store_true", help="also the visible-light camera")
     ap.add_argument("--json", help="write the numbers to this JSON file")
+    ap.add_argument("--cost-only", type=float, metavar="S",
+                    help="only the per-detector cost on the first S seconds of two runs")
     a = ap.parse_args()
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min), cores {os.cpu_count()}")
-    doc: dict = {"simulated": simulated(a.trials, a.quick), "real": real()}
+    if a.cost_only:
+        c = cost(a.cost_only)
+        print(f"load after: {os.getloadavg()[0]:.2f} (1 min)\n")
+        print_cost(c)
+        return
+    doc: dict = {"simulated": simulated(a.trials, a.quick), "real": real(),
+                 "cost": cost(20.0)}
     if a.visible:
         doc["visible"] = visible(a.trials)
     print(f"load after: {os.getloadavg()[0]:.2f} (1 min)\n")
     print_simulated(doc["simulated"])
     print_real(doc["real"])
+    print_cost(doc["cost"])
     if "visible" in doc:
         print_visible(doc["visible"])
     if a.json:

@@ -102,14 +102,26 @@ def _params(**kv) -> Params:
 # ---------------------------------------------------------------------------- registry
 
 
-def test_detectors_are_registered_and_off_in_the_paper_profile():
+def test_detectors_are_registered_off_in_paper_and_on_in_deployment():
     for name in ("evidence", "mirror", "flicker"):
         assert name in REGISTRY
-    for prof in ("paper", "deployment"):
-        names = [d.name for d in build_detectors(get_profile(prof))]
-        assert not {"evidence", "mirror", "flicker"} & set(names)
-    names = [d.name for d in build_detectors(_params())]
-    assert {"evidence", "mirror", "flicker"} <= set(names)
+    mapless = {"evidence", "mirror", "flicker"}
+    assert not mapless & {d.name for d in build_detectors(get_profile("paper"))}
+    assert mapless <= {d.name for d in build_detectors(get_profile("deployment"))}
+    assert mapless <= {d.name for d in build_detectors(_params())}
+
+
+def test_with_a_reference_map_they_step_aside_unless_asked():
+    ctx, _ = drive("glass", 1)[0]
+    mapped = ScanContext(scan=ctx.scan, valid=ctx.valid, limits=ctx.limits,
+                         laser_in_odom=ctx.laser_in_odom, ref_map=object())
+    for cls, key in ((Evidence, "evidence"), (Mirror, "mirror"), (Flicker, "flicker")):
+        res = cls(_params()).score(mapped)
+        assert res.reason == "map given"
+        assert res.flags is None
+        res = cls(_params(**{f"detection.{key}.when_map": True})).score(mapped)
+        assert res.reason == ""
+        assert res.flags is not None
 
 
 def test_no_odom_pose_is_reported_not_guessed():

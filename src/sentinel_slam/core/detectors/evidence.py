@@ -374,6 +374,8 @@ class Evidence:
 
     def score(self, ctx: ScanContext) -> DetectorResult:
         n = ctx.n_beams
+        if ctx.ref_map is not None and not self.p.when_map:
+            return DetectorResult(reason="map given")
         rays = beam_rays(ctx)
         if rays is None:
             return DetectorResult(reason="no odom pose")

@@ -132,6 +132,8 @@ class Flicker:
                           self.min_error_m)
 
     def score(self, ctx: ScanContext) -> DetectorResult:
+        if ctx.ref_map is not None and not self.p.when_map:
+            return DetectorResult(reason="map given")
         rays = beam_rays(ctx)
         if rays is None:
             return DetectorResult(reason="no odom pose")
