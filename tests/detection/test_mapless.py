@@ -389,3 +389,17 @@ def test_real_recordings_false_alarms_stay_under_one_percent(name):
         assert np.all(np.isfinite(scores[k]))
         union |= flags[k]
     assert np.count_nonzero(union & valid) / np.count_nonzero(valid) <= 0.01
+
+
+def test_evaluate_takes_the_office_world_and_rejects_an_unknown_one(tmp_path, capsys):
+    from sentinel_slam.cli import main
+    from sentinel_slam.evaluation.run import EvaluationConfig, plan
+
+    tasks = plan(EvaluationConfig(conditions=("office", "clean"), trials=1, world="office",
+                                  streams=("raw", "mask_mapless")), get_profile("paper"))
+    assert [t.condition for t in tasks] == ["office", "clean"]
+    assert main(["evaluate", "--out", str(tmp_path / "o"), "--world", "nowhere"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown world 'nowhere'" in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "o").exists()

@@ -31,6 +31,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--conditions", default=",".join(CONDITIONS), metavar="LIST",
                    help=f"comma-separated subset of {','.join(CONDITIONS)}")
     p.add_argument("--trials", type=int, default=3, metavar="N", help="trials per condition")
+    p.add_argument("--world", default="arena", metavar="NAME",
+                   help="built-in world (default arena; office, with --conditions office,clean, "
+                        "is the building-scale floor of the map-less detection evaluation)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="simulation seed")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="seconds per run (default: the world's, 60 s)")
@@ -59,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
     conditions = tuple(c.strip() for c in args.conditions.split(",") if c.strip())
     config = EvaluationConfig(conditions=conditions, trials=args.trials, seed=args.seed,
-                              duration_s=args.duration, streams=resolve_streams(args.streams))
+                              duration_s=args.duration, streams=resolve_streams(args.streams),
+                              world=args.world)
     params = params_from_args(args)
     tasks = plan(config, params)  # validates before touching the output
     check_output(args.out, args.force)
