@@ -37,7 +37,8 @@ from .base import DetectorResult, ScanContext, register
 if TYPE_CHECKING:
     from ...params import Params
 
-__all__ = ["Crossings", "Evidence", "OdomGrid", "Rays", "beam_rays", "crossings", "near_bits"]
+__all__ = ["Crossings", "Evidence", "OdomGrid", "Rays", "beam_period_s", "beam_rays", "crossings",
+           "near_bits"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,6 +57,17 @@ class Rays:
     ey: np.ndarray
 
 
+def beam_period_s(scan) -> float:
+    """Time between consecutive beams: the driver's time_increment, else the sweep time
+    spread over the beams, else 0 (no deskew)."""
+    n = scan.ranges.shape[0]
+    if scan.time_increment > 0:
+        return float(scan.time_increment)
+    if scan.scan_time > 0 and n > 1:
+        return float(scan.scan_time) / (n - 1)
+    return 0.0
+
+
 def beam_rays(ctx: ScanContext) -> Rays | None:
     """The scan's valid beams in the odom frame, or None without an odom pose.
 
@@ -66,16 +78,9 @@ def beam_rays(ctx: ScanContext) -> Rays | None:
     if lm is None or not lm.is_finite():
         return None
     sc = ctx.scan
-    n = sc.ranges.shape[0]
     idx = np.flatnonzero(ctx.valid)
     r = sc.ranges[idx].astype(np.float64)
-    if sc.time_increment > 0:
-        dt = float(sc.time_increment)
-    elif sc.scan_time > 0 and n > 1:
-        dt = float(sc.scan_time) / (n - 1)
-    else:
-        dt = 0.0
-    t = idx * dt
+    t = idx * beam_period_s(sc)
     yaw = lm.yaw + lm.w * t
     mid = lm.yaw + 0.5 * lm.w * t
     cm, sm = np.cos(mid), np.sin(mid)

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .base import DetectorResult, ScanContext, register
-from .evidence import beam_rays
+from .evidence import beam_period_s, beam_rays
 
 if TYPE_CHECKING:
     from ...params import Params
@@ -38,15 +38,7 @@ _COS_CAP = 1.0 / 3.0
 def _all_beam_poses(ctx: ScanContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Laser position and yaw at every beam's firing time (odom frame)."""
     lm = ctx.laser_in_odom
-    sc = ctx.scan
-    n = sc.ranges.shape[0]
-    if sc.time_increment > 0:
-        dt = float(sc.time_increment)
-    elif sc.scan_time > 0 and n > 1:
-        dt = float(sc.scan_time) / (n - 1)
-    else:
-        dt = 0.0
-    t = np.arange(n) * dt
+    t = np.arange(ctx.scan.ranges.shape[0]) * beam_period_s(ctx.scan)
     mid = lm.yaw + 0.5 * lm.w * t
     cm, sm = np.cos(mid), np.sin(mid)
     return (lm.x + t * (cm * lm.vx - sm * lm.vy), lm.y + t * (sm * lm.vx + cm * lm.vy),
