@@ -403,3 +403,28 @@ def test_evaluate_takes_the_office_world_and_rejects_an_unknown_one(tmp_path, ca
     assert "unknown world 'nowhere'" in err
     assert "Traceback" not in err
     assert not (tmp_path / "o").exists()
+
+
+def test_score_without_a_map_runs_them_on_the_bags_odometry(tmp_path):
+    """`sentinel score` with the shipping default: the detectors get the odom pose from the
+    bag's /tf and flag beams on the glass-walled corridor; the same bag with the detectors
+    off gives identical paper scores."""
+    from sentinel_slam.ros.scoring import score_bag
+    from sentinel_slam.sim import simulate_run, write_bag
+    from sentinel_slam.sim.world import builtin_world
+
+    run = simulate_run(builtin_world("office").with_sensors(depth_enabled=False)
+                       .with_duration(6.0), 0, 0)
+    bag = write_bag(run, tmp_path / "office")
+    got: list = []
+    score_bag(bag, None, get_profile("deployment"), on_verdict=got.append, progress=False)
+    scans = [v for v in got if v.scan is not None]
+    assert len(scans) == len(run.scans)
+    ev = [v.detection["evidence"] for v in scans]
+    assert all(r.reason == "" for r in ev[1:])             # an odom pose for every scan
+    assert sum(r.n_flagged for r in ev) > 0
+    off = get_profile("deployment").with_values(
+        {f"detection.{k}.enabled": False for k in ("evidence", "mirror", "flicker")})
+    ref: list = []
+    score_bag(bag, None, off, on_verdict=ref.append, progress=False)
+    assert [v.r for v in ref] == [v.r for v in got]

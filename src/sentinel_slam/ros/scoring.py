@@ -73,6 +73,7 @@ from .messages import (
     serialize,
     tfmsg_to_transforms,
 )
+from .odom_feed import OdomFeed, wants_odometry
 from .tf import TfTree
 
 __all__ = [
@@ -698,6 +699,8 @@ def _run(
     aware = None
     if grid is not None or map_topic is not None:
         aware = MapAware(engine, grid=grid, map_topic=map_topic, pose_topic=pose_topic)
+    # without a map, the map-less detectors read the odom pose from the bag's TF
+    odom = OdomFeed(engine) if aware is None and wants_odometry(params) else None
     tf_type, tf_topics = MSGTYPES["tf"], {params.topics.tf: False, params.topics.tf_static: True}
     outputs = _Outputs(writer, params, bag)
     stats = _Stats(cross)
@@ -738,6 +741,12 @@ def _run(
             if aware is not None and not is_scan and _feed_map_input(aware, bag, raw, topic,
                                                                      tf_topics, tf_type):
                 continue
+            if odom is not None and topic in tf_topics \
+                    and bag.cdr_msgtype(raw.connection) == tf_type:
+                # a broken TF message is skipped: the scans it would have served say so
+                with contextlib.suppress(Exception):
+                    odom.on_tf(tfmsg_to_transforms(bag.deserialize(raw)),
+                               static=tf_topics[topic])
             if is_scan:
                 reason = ""
                 try:

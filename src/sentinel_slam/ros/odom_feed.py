@@ -1,0 +1,79 @@
+"""The odometry pose the map-less detectors need, from a stream's TF (bag or live).
+
+The map-less detectors accumulate evidence in the odom frame, so each scan needs the laser's
+pose there: the dynamic ``odom -> base_link`` transform (what robot_localization or a driver's
+odometry publishes on /tf) with the base's twist from its last two samples, and the static
+``base_link -> laser`` mount from /tf_static. This turns those TF messages into the engine's
+odom-frame pose feed::
+
+    feed = OdomFeed(engine)              # only when a map-less detector is enabled
+    feed.on_tf(transforms, static=...)   # every /tf and /tf_static message, in bag order
+
+A scan without a recent odom transform (older than the detectors' pose staleness) is scored
+without, and its detectors say "no odom pose".
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..core.poses import FRAME_ODOM
+from ..types import Pose2D, Transform
+
+__all__ = ["MAPLESS_DETECTORS", "OdomFeed", "wants_odometry"]
+
+MAPLESS_DETECTORS = ("evidence", "mirror", "flicker")
+_TWIST_MAX_DT_NS = 1_000_000_000  # samples further apart give no twist
+
+
+def wants_odometry(params) -> bool:
+    """Whether `params` enables a detector that reads the odom-frame pose."""
+    return any(getattr(params.detection, k).enabled for k in MAPLESS_DETECTORS)
+
+
+class OdomFeed:
+    """Feeds `engine` the base's pose in the odom frame from TF messages (module docstring)."""
+
+    def __init__(self, engine, odom_frame: str = FRAME_ODOM) -> None:
+        self.engine = engine
+        self.odom = odom_frame.lstrip("/")
+        self._last: tuple[int, float, float, float] | None = None
+        self._base: str | None = None
+        self._mounts: dict[str, Transform] = {}
+        self._mounted = False
+        self.poses = 0
+
+    def on_tf(self, transforms: list[tuple[int, Transform]], static: bool = False) -> None:
+        for stamp, tr in transforms:
+            parent, child = tr.target.lstrip("/"), tr.source.lstrip("/")
+            if static:
+                self._mounts[parent] = tr   # base -> sensor edges, by parent
+                self._mount()
+                continue
+            if parent != self.odom or (self._base is not None and child != self._base):
+                continue
+            self._base = child
+            self._mount()
+            m = tr.matrix
+            x, y = float(m[0, 3]), float(m[1, 3])
+            yaw = math.atan2(float(m[1, 0]), float(m[0, 0]))
+            v = w = 0.0
+            last = self._last
+            if last is not None and 0 < stamp - last[0] <= _TWIST_MAX_DT_NS:
+                dt = (stamp - last[0]) * 1e-9
+                dyaw = math.atan2(math.sin(yaw - last[3]), math.cos(yaw - last[3]))
+                v = (math.cos(yaw) * (x - last[1]) + math.sin(yaw) * (y - last[2])) / dt
+                w = dyaw / dt
+            if last is not None and stamp < last[0]:
+                continue  # out of order: keep the newest
+            self._last = (int(stamp), x, y, yaw)
+            self.engine.feed_pose(Pose2D(x, y, yaw, int(stamp)), v, w, FRAME_ODOM)
+            self.poses += 1
+
+    def _mount(self) -> None:
+        if self._mounted or self._base is None:
+            return
+        tr = self._mounts.get(self._base)
+        if tr is not None:
+            self.engine.set_mount(tr)
+            self._mounted = True
