@@ -244,6 +244,18 @@ def test_glass_pane_is_found_and_clean_room_is_not_flagged():
     assert sum(rng_flags) <= 0.001 * 60 * N
 
 
+def test_the_grid_is_allocated_only_once_a_pose_arrives():
+    ev = Evidence(_params())
+    assert ev.grid.hits.size == 0
+    ctx, _ = drive("glass", 1)[0]
+    ev.score(ScanContext(scan=ctx.scan, valid=ctx.valid, limits=ctx.limits))
+    assert ev.grid.hits.size == 0
+    ev.score(ctx)
+    assert ev.grid.hits.size == ev.grid.n * ev.grid.n * ev.grid.n_bins
+    ev.reset()
+    assert int(ev.grid.hits.sum()) == 0
+
+
 def test_evidence_is_forgotten_after_the_window():
     p = _params(**{"detection.evidence.window_s": 0.5})
     ev = Evidence(p)

@@ -142,7 +142,19 @@ class OdomGrid:
         self.reset()
 
     def reset(self) -> None:
-        nn = self.n * self.n
+        """Forget everything. The arrays (tens of MB at the defaults) are allocated on the
+        first scan with a pose, so a stream without odometry never pays for them."""
+        if getattr(self, "hits", None) is not None and self.hits.size:
+            for a in (self.hits, self.passes, self.dir_c, self.dir_s, self.any_mask,
+                      self.hit_mask, self.narrow_cell):
+                a.fill(0)
+        else:
+            self._allocate(0)
+        self.origin: tuple[int, int] | None = None       # global cell of local (0, 0)
+        self._scans: deque[dict[str, Any]] = deque()
+        self._last_ns: int | None = None
+
+    def _allocate(self, nn: int) -> None:
         self.hits = np.zeros(nn * self.n_bins, dtype=np.uint16)
         self.passes = np.zeros(nn * self.n_bins, dtype=np.uint16)
         self.dir_c = np.zeros(nn, dtype=np.float32)
@@ -150,9 +162,6 @@ class OdomGrid:
         self.any_mask = np.zeros(nn, dtype=np.uint64)    # bins with >= 1 return
         self.hit_mask = np.zeros(nn, dtype=np.uint64)    # surface bins
         self.narrow_cell = np.zeros(nn, dtype=bool)      # surface bins in a narrow band
-        self.origin: tuple[int, int] | None = None       # global cell of local (0, 0)
-        self._scans: deque[dict[str, Any]] = deque()
-        self._last_ns: int | None = None
 
     # -- addressing ----------------------------------------------------------------------------
     def cells(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -174,6 +183,8 @@ class OdomGrid:
         """Forget evidence older than the window; re-centre on the laser at (x, y) when it
         has left the middle half of the window. Time going backwards starts afresh (the
         order of the evidence is lost)."""
+        if not self.hits.size:
+            self._allocate(self.n * self.n)
         if self._last_ns is not None and stamp_ns < self._last_ns:
             self.reset()
         self._last_ns = stamp_ns
