@@ -62,7 +62,7 @@ def test_live_diagnostics_and_status_line_name_the_label():
     assert sentinel
     values = {kv.key: kv.value for kv in sentinel[-1].status[0].values}
     assert values["profile"] == LABEL
-    assert f", profile {LABEL}" in core.status_line()  # "| <mode>, profile <label>"
+    assert f"| profile {LABEL}" in core.status_line()
 
 
 @pytest.mark.parametrize("name", ["paper", "deployment"])
