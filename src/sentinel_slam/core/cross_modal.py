@@ -1,4 +1,4 @@
-"""Cross-modal reliability R_cross: agreement of the scan with a depth image (SPEC 2.2).
+"""Cross-modal reliability R_cross: agreement of the scan with a depth image.
 
 For each valid beam i (angle theta_i = angle_min + i * angle_increment, range d_i):
 
@@ -473,7 +473,7 @@ def _result(n_compare: int, n_agree: int, n_min: int) -> CrossResult:
 def comparison_result(comp: Comparison | str, params: CrossModalParams) -> CrossResult:
     """The R_cross of a per-beam comparison (`CrossModalScorer.compare`): identical to
     `CrossModalScorer.score` on the same scan and frame, so a caller that needs the beams
-    (the per-beam agreement of issue 9) compares once. A string is the reason it failed."""
+    (the per-beam agreement detector) compares once. A string is the reason it failed."""
     if isinstance(comp, str):
         return CrossResult(0.0, 0, 0, comp)
     return _result(int(comp.beam.shape[0]), int(np.count_nonzero(comp.agree)), params.n_min)

@@ -1,4 +1,4 @@
-"""Fusion of R_geo and R_cross, and the causal pairing / zero-order hold of R_cross (SPEC 2.2-2.3).
+"""Fusion of R_geo and R_cross, and the causal pairing / zero-order hold of R_cross.
 
 ``R = beta * R_geo + (1 - beta) * R_cross`` (beta = 0.69, the paper's eq. 5; its corridor table
 and limitations paragraph imply 0.5). In LiDAR-only mode R = R_geo exactly.

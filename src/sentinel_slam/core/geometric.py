@@ -1,4 +1,4 @@
-"""Geometric reliability R_geo from a scan's own statistics (SPEC 2.1).
+"""Geometric reliability R_geo from a scan's own statistics.
 
 A beam is valid iff it is finite and ``r_min < b < r_max`` (strict). With N beams and the valid
 set B_valid::
@@ -15,7 +15,7 @@ numpy reductions and give bit-identical values.
 A scan that cannot be interpreted scores R_geo = 0 with a reason and an all-False valid mask;
 nothing here raises on data.
 
-Outside the paper profile (issue 8, :mod:`.scale`): ``geometric.variance_model`` may replace
+Outside the paper profile (real buildings, :mod:`.scale`): ``geometric.variance_model`` may replace
 var(B_valid) in s by a dimensionless dispersion compared with ``rel_var_max`` (or with a limit
 the online baseline learned), and ``geometric.validity_floor`` f replaces v in R_geo by
 min(1, v / f). With the paper's values (absolute, f = 1) the arithmetic is the one above.

@@ -1,9 +1,9 @@
-"""Scale-aware variance term and online dispersion baseline (issue 8: real buildings).
+"""Scale-aware variance term and online dispersion baseline for real buildings.
 
 The paper's variance score ``s = max(0, 1 - var(B_valid) / var_max)`` uses ``var_max = 2 m^2``,
 set in a 1.85 m x 2.45 m arena whose clean scans have var ~0.2 m^2. A corridor or a hall has
 var 5-60 m^2 by geometry alone, so s = 0 on nearly every clean scan. Two remedies, both off in
-the ``paper`` profile (which stays SPEC 2.1 bit for bit):
+the ``paper`` profile (which stays the paper's formula bit for bit):
 
 Dispersion models (``geometric.variance_model``), the statistic q compared with a limit:
 
@@ -97,7 +97,7 @@ def dispersion_rows(
 
 
 def variance_score(q: np.ndarray, limit: float | np.ndarray, n_valid: np.ndarray) -> np.ndarray:
-    """s = max(0, 1 - q / limit), and 0 with fewer than two valid beams (SPEC 2.1's form)."""
+    """s = max(0, 1 - q / limit), and 0 with fewer than two valid beams (the paper's form)."""
     with np.errstate(over="ignore", invalid="ignore"):
         return np.where(n_valid >= 2, np.maximum(0.0, 1.0 - q / limit), 0.0)
 

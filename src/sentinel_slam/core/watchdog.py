@@ -1,4 +1,4 @@
-"""Scan-timeout watchdog (SPEC 2.1: USB dropout detection).
+"""Scan-timeout watchdog (USB dropout detection).
 
 Timing rule (all stamps integer nanoseconds, in the clock that drives the engine: bag time
 offline, wall clock live):
@@ -14,8 +14,8 @@ offline, wall clock live):
 - A scan whose stamp is before the last one (bag loop, clock reset) is a new arm point: the
   spacing history restarts and no tick is emitted for the jump.
 - The nominal period (:meth:`Watchdog.nominal_period_ns`) also sets the gate's counts when
-  they are given in seconds (issue 8, see :mod:`.gate`).
-- With ``watchdog.timeout_periods`` k > 0 (issue 8; 0 in the paper profile) T becomes
+  they are given in seconds (slow scanners, see :mod:`.gate`).
+- With ``watchdog.timeout_periods`` k > 0 (slow scanners; 0 in the paper profile) T becomes
   max(timeout_s, k P) once a period is known (a fixed period, a scan_time, or two stamps), so a
   recording with one scan every 3 s is not a dropout between every pair of scans. A clock that
   jumps back does not change the sensor's rate: the last period measured before the jump

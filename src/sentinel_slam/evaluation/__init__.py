@@ -1,2 +1,2 @@
-"""Downstream evaluation (issue 7): localisation and map quality for raw, gated and
+"""Downstream evaluation: localisation and map quality for raw, gated and
 odometry-only input, against the simulator's ground truth."""

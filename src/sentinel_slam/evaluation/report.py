@@ -264,7 +264,7 @@ def render_markdown(summary: Mapping[str, Any], figures: Sequence[str] = (),
     ]
     tg = summary.get("targets") or []
     if tg:
-        lines += [f"{h}# Checks and targets (issue 7)", ""]
+        lines += [f"{h}# Checks and targets", ""]
         rows = []
         for t in tg:
             if "scans_changed" in t:

@@ -44,7 +44,7 @@ __all__ = [
 
 Ranges = list  # list[np.ndarray | None], one entry per scan
 
-# Share of wrong beams from which the scan oracle suppresses a scan (issue 9's label).
+# Share of wrong beams from which the scan oracle suppresses a scan (the detection analysis's label).
 ORACLE_SCAN_SHARE = 0.05
 ORACLE_TOL_M = 0.05
 
@@ -168,7 +168,7 @@ for _s in (
 
 
 
-def _mask(ctx: StreamContext) -> Ranges:  # issue 9: SENTINEL's per-beam mask
+def _mask(ctx: StreamContext) -> Ranges:  # SENTINEL's per-beam mask
     from ..analysis.detection import mask_stream
 
     return mask_stream(ctx.run, ctx.params)

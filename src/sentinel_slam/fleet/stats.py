@@ -1,4 +1,4 @@
-"""Per-bag statistics from a per-scan CSV (SPEC 4.3 columns).
+"""Per-bag statistics from a per-scan CSV.
 
 Computed on the worker right after a bag is scored and stored in its manifest, so the fleet
 summary never re-reads thousands of CSVs; `bag_stats_from_csv` is the single definition both

@@ -67,7 +67,7 @@ MSGTYPES = {
     "diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
 
-# Encodings the cross-modal score understands (SPEC 2.2).
+# Encodings the cross-modal score understands (16UC1 mm, 32FC1 m).
 DEPTH_ENCODINGS = ("16UC1", "32FC1", "mono16")
 
 _Time = _T["builtin_interfaces/msg/Time"]
@@ -400,7 +400,7 @@ _STALE = 3
 
 
 def diagnostic_level(verdict: Verdict) -> int:
-    """OK / WARN / ERROR / STALE for PASS / DEGRADED / REJECT / timeout (SPEC 4.1)."""
+    """OK / WARN / ERROR / STALE for PASS / DEGRADED / REJECT / timeout."""
     return _STALE if verdict.is_timeout else _LEVEL[verdict.gate]
 
 

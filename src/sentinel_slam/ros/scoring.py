@@ -593,7 +593,7 @@ def score_bag(
         out_path: output bag directory (every input message plus the output topics), or None to
             write no bag.
         params: parameters (default: the default profile).
-        csv_path: per-scan CSV (SPEC 4.3), or None.
+        csv_path: per-scan CSV, or None.
         storage: ``mcap`` or ``sqlite3`` for OUT; None follows IN (ROS 1 input -> mcap).
         force: replace existing outputs.
         progress: True / False to force the progress bar on / off; None = on a terminal after 2 s.

@@ -18,7 +18,7 @@ def dropout_windows(
     """All dropout windows (start_s, length_s) of a run: the explicit ones, then random stalls.
 
     Stalls arrive as a Poisson process of `stall_rate_per_min`, lengths uniform in
-    `stall_length_s` (USB bus contention; notes/sensors.md [E]).
+    `stall_length_s` (USB bus contention [E]).
     """
     windows = [(float(a), float(b)) for a, b in faults.dropouts]
     if faults.stall_rate_per_min > 0:

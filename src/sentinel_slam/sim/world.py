@@ -1,4 +1,4 @@
-"""Simulator worlds (SPEC §4.4): walls with materials, tiles, a robot path, sensors, faults.
+"""Simulator worlds: walls with materials, tiles, a robot path, sensors, faults.
 
 A world file is YAML (see `worlds/arena.yaml` for every key, documented). Distances in metres,
 times in seconds, angles in degrees in the file (`_deg` keys) and radians once loaded. Every

@@ -19,7 +19,7 @@
 # `paper` (the paper's claim that the D435i measures mirror and shiny surfaces correctly); the plain
 # `ir850` entry is the literature behaviour (ghosts and holes) used with depth model `literature`.
 #
-# Source tags: [S] sourced (see /shared/notes/sensors.md), [E] engineering estimate,
+# Source tags: [S] sourced (datasheets, papers and driver issues named in the entry), [E] engineering estimate,
 # [C] chosen to express a behaviour the paper reports (material-level only: nothing here is per
 # tile, per run or per condition).
 
@@ -32,7 +32,7 @@ materials:
       diffuse: [0.99, 0.99, 0.80]
       drop: [0.01, 0.01, 0.20]
       sigma_scale: 1.0
-      source: "[E] notes/sensors.md table: 0.99 true return, 0.8 past 75 deg grazing; white
+      source: "[E] 0.99 true return, 0.8 past 75 deg grazing; white
         surfaces reach the A2M12's 12 m [S datasheet], so no range fade inside the arena"
     ir850:
       angles_deg: [0, 75, 90]
@@ -40,7 +40,7 @@ materials:
       diffuse: [0.98, 0.98, 0.70]
       drop: [0.02, 0.02, 0.30]
       sigma_scale: 1.0
-      source: "[E] notes/sensors.md table: 0.98 valid depth, 0.3 holes at grazing angles"
+      source: "[E] 0.98 valid depth, 0.3 holes at grazing angles"
     visible:
       angles_deg: [0, 75, 90]
       sigma_cos_power: 0
@@ -81,7 +81,7 @@ materials:
       specular: [0.00, 0.00, 0.05, 0.05, 0.30, 0.30]
       drop: [0.20, 0.20, 0.07, 0.07, 0.07, 0.07]
       sigma_scale: 1.0
-      source: "[S/E] notes/sensors.md table after Koch et al. 2017 (surface point near normal,
+      source: "[S/E] after Koch et al. 2017 (surface point near normal,
         point behind otherwise, reflected ghost rising with Fresnel reflectance past ~70 deg);
         Tibebu et al. 2021 (glass largely invisible). Knots at 4/6 deg and 65/75 deg smooth the
         table's 5 and 70 deg steps"
@@ -103,7 +103,7 @@ materials:
       transmit: [0.20, 0.20]
       drop: [0.10, 0.10]
       source: "[E] visible stereo matches dust, edges and reflections on the pane, so it mostly
-        reports the pane itself (issue 3: the sensor-independence test case)"
+        reports the pane itself (the sensor-independence test case)"
 
   acrylic:
     description: clear acrylic (PMMA) sheet, 2-3 mm (the paper's corridor validation)
@@ -142,7 +142,7 @@ materials:
       specular: [0.00, 0.00, 0.85, 0.85]
       drop: [0.50, 0.50, 0.15, 0.15]
       sigma_scale: 1.0
-      source: "[S/E] notes/sensors.md table: near normal incidence the beam comes straight back
+      source: "[S/E] near normal incidence the beam comes straight back
         (true range half the time, else saturated: no return); otherwise it folds and the sensor
         reports the folded path (Koch et al.; Li/Zhao/Schwertfeger 2024 ghost points;
         slam_toolbox#198 flipped reflected fragments)"
@@ -182,7 +182,7 @@ materials:
       drop: [0.20, 0.20]
       sigma_scale: 3.0
       scatter_range: [0.0, 1.0]
-      source: "[S/E] notes/sensors.md table: crumpled foil returns noisily (3 cm), partly
+      source: "[S/E] crumpled foil returns noisily (3 cm), partly
         mirror-like, with multipath spurious ranges in front of it (ifm3d#232, ouster-sdk#61) and
         many no-returns on low-return spots (rplidar_ros#13)"
     ir850:

@@ -1,4 +1,4 @@
-# The paper's arena (SPEC §3; paper Sec. 5.A). Units: metres, seconds, degrees.
+# The paper's arena (paper Sec. 5.A). Units: metres, seconds, degrees.
 #
 # x along the 1.85 m side, y along the 2.45 m side, origin at the south-west corner (frame `map`).
 # 3 columns x 4 rows of ~0.62 m cells; the 0.61 m obstacle sits at the centre and blocks the middle
@@ -123,7 +123,7 @@ robot:
   wheel_radius_nominal_m: 0.040  # what the odometry assumes
   ticks_per_rev: 1800
   skid_multiplier: 1.5           # odometry's wheel-separation multiplier (Jackal value) [S]
-  yaw_slip: [0.10, 0.30]         # extra wheel rotation on turns per trial [E notes/sensors.md]
+  yaw_slip: [0.10, 0.30]         # extra wheel rotation on turns per trial [E]
   wheel_noise: 0.01
   wheel_rate_hz: 20.0
   imu: {rate_hz: 68.0, bias_sigma_dps: 0.1, noise_density_dps_rthz: 0.014, resolution_dps: 0.0625}
