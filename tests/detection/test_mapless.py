@@ -102,12 +102,12 @@ def _params(**kv) -> Params:
 # ---------------------------------------------------------------------------- registry
 
 
-def test_detectors_are_registered_off_in_paper_and_on_in_deployment():
+def test_detectors_are_registered_and_off_in_every_shipped_profile():
     for name in ("evidence", "mirror", "flicker"):
         assert name in REGISTRY
     mapless = {"evidence", "mirror", "flicker"}
     assert not mapless & {d.name for d in build_detectors(get_profile("paper"))}
-    assert mapless <= {d.name for d in build_detectors(get_profile("deployment"))}
+    assert not mapless & {d.name for d in build_detectors(get_profile("deployment"))}
     assert mapless <= {d.name for d in build_detectors(_params())}
 
 
@@ -418,9 +418,9 @@ def test_evaluate_takes_the_office_world_and_rejects_an_unknown_one(tmp_path, ca
 
 
 def test_score_without_a_map_runs_them_on_the_bags_odometry(tmp_path):
-    """`sentinel score` with the shipping default: the detectors get the odom pose from the
-    bag's /tf and flag beams on the glass-walled corridor; the same bag with the detectors
-    off gives identical paper scores."""
+    """`sentinel score` with the map-less detectors switched on: they get the odom pose from
+    the bag's /tf and flag beams on the glass-walled corridor; the same bag with the detectors
+    off (the shipping default) gives identical paper scores."""
     from sentinel_slam.ros.scoring import score_bag
     from sentinel_slam.sim import simulate_run, write_bag
     from sentinel_slam.sim.world import builtin_world
@@ -429,14 +429,15 @@ def test_score_without_a_map_runs_them_on_the_bags_odometry(tmp_path):
                        .with_duration(6.0), 0, 0)
     bag = write_bag(run, tmp_path / "office")
     got: list = []
-    score_bag(bag, None, get_profile("deployment"), on_verdict=got.append, progress=False)
+    on = get_profile("deployment").with_values(
+        {f"detection.{k}.enabled": True for k in ("evidence", "mirror", "flicker")})
+    score_bag(bag, None, on, on_verdict=got.append, progress=False)
     scans = [v for v in got if v.scan is not None]
     assert len(scans) == len(run.scans)
     ev = [v.detection["evidence"] for v in scans]
     assert all(r.reason == "" for r in ev[1:])             # an odom pose for every scan
     assert sum(r.n_flagged for r in ev) > 0
-    off = get_profile("deployment").with_values(
-        {f"detection.{k}.enabled": False for k in ("evidence", "mirror", "flicker")})
+    off = get_profile("deployment")
     ref: list = []
     score_bag(bag, None, off, on_verdict=ref.append, progress=False)
     assert [v.r for v in ref] == [v.r for v in got]
