@@ -6,14 +6,14 @@ Dask is imported only when a batch actually runs (the `fleet` extra).
 from .cluster import check_workers, default_workers, open_client
 from .discover import BagRef, discover_bags
 from .jobs import BagJob, JobResult, config_hash, fingerprint, job_state, run_job
-from .run import BatchResult, plan_jobs, run_batch
+from .run import BatchRun, plan_jobs, run_batch
 from .stats import bag_stats, bag_stats_from_csv
 from .summary import collect, summarize, write_summary
 
 __all__ = [
     "BagJob",
     "BagRef",
-    "BatchResult",
+    "BatchRun",
     "JobResult",
     "bag_stats",
     "bag_stats_from_csv",

@@ -41,15 +41,17 @@ from .jobs import (
 )
 from .summary import write_summary
 
-__all__ = ["BAGS_DIR", "BatchResult", "plan_jobs", "run_batch"]
+__all__ = ["BAGS_DIR", "BatchRun", "plan_jobs", "run_batch"]
 
 BAGS_DIR = "bags"
 LOCK = ".sentinel-batch.lock"
 
 
 @dataclass
-class BatchResult:
-    """What happened: per-bag outcome counts, the failures, throughput, the summary."""
+class BatchRun:
+    """What a batch run did: per-bag outcome counts, the failures, throughput, the summary.
+
+    Not a verdict table: each bag's verdicts are in its per-scan CSV (`records`)."""
 
     total: int
     skipped: int  # complete from an earlier run
@@ -272,7 +274,7 @@ def run_batch(
     pose_topic: str | None = None,
     client: Any = None,
     map_spec: str | None = None,
-) -> BatchResult:
+) -> BatchRun:
     """Score every bag `specs` names into `out` (see the module and `jobs` docstrings).
 
     `world`: a world file (or built-in world name) for the spatial map, with poses from
@@ -297,7 +299,7 @@ def run_batch(
                          else map_spec)
         states = {j.name: job_state(j, retry_failed) for j in jobs}
         todo = sorted((j for j in jobs if states[j.name] == "todo"), key=_size, reverse=True)
-        result = BatchResult(
+        result = BatchRun(
             total=len(jobs),
             skipped=sum(s == "complete" for s in states.values()),
             skipped_failed=sum(s == "failed" for s in states.values()),
