@@ -67,17 +67,18 @@ class Writer:
 
 # Every command that writes. A new one is one line here (its test follows from it).
 WRITERS: dict[str, Writer] = {
-    "score": Writer(("out", "csv"), ("bag", "params"), example="score {bag} --out {out}"),
+    "score": Writer(("out", "csv"), ("bag", "params", "map"),
+                    example="score {bag} --out {out}"),
     "calibrate": Writer(("out",), ("bags", "params"), example="calibrate {bag} --out {out}"),
     "report": Writer(("out",), ("bags", "params", "world"),
                      example="report clean={bag} --world arena --out {out}"),
-    "batch": Writer(("out",), ("params", "world"), search=("bags",),
+    "batch": Writer(("out",), ("params", "world", "map"), search=("bags",),
                     example="batch {bag} --out {out} --no-progress"),
     "simulate": Writer(("out",), ("world",),
                        example="simulate --world {file} --out {out}"),
     "experiment": Writer(("out",), ("params",), example="experiment --params {file} --out {out}"),
     "evaluate": Writer(("out",), ("params",), example="evaluate --params {file} --out {out}"),
-    "live": Writer(("write_dds_config", "write_fastdds_profile"), ("params",),
+    "live": Writer(("write_dds_config", "write_fastdds_profile"), ("params", "map"),
                    example="live --params {file} --write-dds-config {out}"),
     "map": Writer(("out",), ("bag", "params"), example="map {bag} --out {out}"),
 }
@@ -228,4 +229,25 @@ def check_args(command: str | None, args: argparse.Namespace) -> None:
                for name in spec.outputs for value in _values(args, (name,))]
     if not outputs:
         return
-    check_paths(_values(args, spec.inputs), outputs, _values(args, spec.search))
+    inputs = _values(args, spec.inputs)
+    check_paths([*inputs, *_map_images(inputs)], outputs, _values(args, spec.search))
+
+
+def _map_images(paths: Iterable[str]) -> list[str]:
+    """The image files that map_server map files among `paths` name (a map is its YAML and
+    its PGM/PNG: overwriting either loses it). Anything unreadable is left to the command."""
+    import yaml
+
+    out: list[str] = []
+    for raw in paths:
+        p = Path(os.path.expanduser(raw))
+        if p.suffix.lower() not in (".yaml", ".yml") or not p.is_file():
+            continue
+        try:
+            doc = yaml.safe_load(p.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, yaml.YAMLError):
+            continue
+        image = doc.get("image") if isinstance(doc, dict) else None
+        if isinstance(image, str) and image:
+            out.append(str(p.parent / os.path.expanduser(image)))
+    return out

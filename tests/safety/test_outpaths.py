@@ -240,3 +240,28 @@ def test_cleanup_of_links_does_not_follow_them(tmp_path):
     assert snap["l"][0].startswith("link:")
     assert "l/f" not in snap
     shutil.rmtree(target)
+
+
+def _map_files(root: Path) -> Path:
+    (root / "floor.pgm").write_bytes(b"P5\n2 2\n255\n" + bytes([0, 254, 254, 0]))
+    yml = root / "floor.yaml"
+    yml.write_text("image: floor.pgm\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\nnegate: 0\n"
+                   "occupied_thresh: 0.65\nfree_thresh: 0.25\n", encoding="utf-8")
+    return yml
+
+
+@pytest.mark.parametrize(("flag", "target"), [("--out", "floor.yaml"), ("--csv", "floor.yaml"),
+                                              ("--csv", "floor.pgm"), ("--out", ".")])
+def test_a_map_file_and_its_image_are_inputs_too(tmp_path, monkeypatch, cli, flag, target):
+    """`--map map.yaml` is read: no output may replace the YAML, the image it names, or the
+    directory holding them."""
+    monkeypatch.chdir(tmp_path)
+    root = tmp_path / "maps"
+    root.mkdir()
+    yml = _map_files(root)
+    bag = make_bag_kind(tmp_path, "mcap")
+    out = root / target
+    argv = ["score", str(bag), "--map", str(yml)]
+    argv += [flag, str(out)] if flag == "--out" else ["--out", str(tmp_path / "o"), flag, str(out)]
+    inp = root / ("floor.pgm" if target == "floor.pgm" else "floor.yaml")
+    _check_refused(cli, argv, True, out, inp, tmp_path)
