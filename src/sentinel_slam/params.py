@@ -344,7 +344,8 @@ class EvidenceParams:
 
     enabled: bool = _p(False, source="off in every shipped profile: through sentinel score "
                        "on a clean simulated arena run the three map-less detectors masked "
-                       "1.4 % of valid beams (target under 1 %) at ~10x the scoring time", doc="run the evidence-grid detector")
+                       "1.4 % of valid beams (target under 1 %) at ~10x the scoring time",
+                       doc="run the evidence-grid detector")
     when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
                         doc="also run when a reference map is set")
     mask: bool = _p(True, source="a beam through a surface seen from elsewhere is not to be "
@@ -384,7 +385,8 @@ class MirrorParams:
 
     enabled: bool = _p(False, source="off in every shipped profile: through sentinel score "
                        "on a clean simulated arena run the three map-less detectors masked "
-                       "1.4 % of valid beams (target under 1 %) at ~10x the scoring time", doc="run the mirror-symmetry detector")
+                       "1.4 % of valid beams (target under 1 %) at ~10x the scoring time",
+                       doc="run the mirror-symmetry detector")
     when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
                         doc="also run when a reference map is set")
     mask: bool = _p(True, source="a folded return draws a phantom room behind the mirror",
@@ -401,7 +403,8 @@ class FlickerParams:
 
     enabled: bool = _p(False, source="off in every shipped profile: through sentinel score "
                        "on a clean simulated arena run the three map-less detectors masked "
-                       "1.4 % of valid beams (target under 1 %) at ~10x the scoring time", doc="run the flicker detector")
+                       "1.4 % of valid beams (target under 1 %) at ~10x the scoring time",
+                       doc="run the flicker detector")
     when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
                         doc="also run when a reference map is set")
     mask: bool = _p(True, source="a range off the surface every other view agrees on",

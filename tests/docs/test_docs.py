@@ -10,11 +10,13 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-PAGES = sorted([ROOT / "README.md", *(ROOT / "docs").glob("*.md"), ROOT / "benchmarks" / "README.md"])
+PAGES = sorted([ROOT / "README.md", *(ROOT / "docs").glob("*.md"),
+                ROOT / "benchmarks" / "README.md"])
 LINK = re.compile(r"(?<!!)\[[^\]]*\]\(([^)\s]+)\)|!\[[^\]]*\]\(([^)\s]+)\)")
 # What a user of the repository cannot look up: the project's private specification, its issue
 # tracker, or files outside the repository.
-CITATION = re.compile(r"SPEC ?§|SPEC [0-9]|\bissue [0-9]+|\bissues? #[0-9]+|notes/sensors\.md|\.\./shared")
+CITATION = re.compile(
+    r"SPEC ?§|SPEC [0-9]|\bissue [0-9]+|\bissues? #[0-9]+|notes/sensors\.md|\.\./shared")
 
 
 def _anchor(title: str) -> str:
@@ -73,14 +75,17 @@ def test_user_facing_text_cites_nothing_a_user_cannot_look_up() -> None:
         for n, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
             if CITATION.search(line):
                 hits.append(f"{p.relative_to(ROOT)}:{n}: {line.strip()[:90]}")
-    assert not hits, "cites a private spec, an issue or a file outside the repo:\n" + "\n".join(hits[:40])
+    assert not hits, ("cites a private spec, an issue or a file outside the repo:\n"
+                      + "\n".join(hits[:40]))
 
 
 def test_readme_starts_with_the_two_set_up_commands_and_stays_short() -> None:
     lines = (ROOT / "README.md").read_text(encoding="utf-8").splitlines()
     assert lines[0] == "```bash"
-    assert "sentinel experiment" in lines[1] and "pip install -e ." in lines[1]
-    assert "pytest" in lines[2] and "[test]" in lines[2]
+    assert "sentinel experiment" in lines[1]
+    assert "pip install -e ." in lines[1]
+    assert "pytest" in lines[2]
+    assert "[test]" in lines[2]
     assert lines[3] == "```"
     assert len(lines) < 200
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")

@@ -172,8 +172,9 @@ def score_batch(
 
     gate = Gate(p.gate)
     watchdog = Watchdog(p.watchdog)
-    # The online baseline (for real buildings) makes s depend on earlier verdicts: R_geo is then finished
-    # scan by scan with the engine's own expressions on 1-element rows (bit-identical).
+    # The online baseline (for real buildings) makes s depend on earlier verdicts: R_geo is
+    # then finished scan by scan with the engine's own expressions on 1-element rows
+    # (bit-identical).
     baseline = DispersionBaseline(p.adaptation, limit)
     v_term = validity_term(validity, g.validity_floor)
     rng = np.random.Generator(np.random.PCG64(p.gate.seed))

@@ -44,7 +44,8 @@ __all__ = [
 
 Ranges = list  # list[np.ndarray | None], one entry per scan
 
-# Share of wrong beams from which the scan oracle suppresses a scan (the detection analysis's label).
+# Share of wrong beams from which the scan oracle suppresses a scan (the detection analysis's
+# label).
 ORACLE_SCAN_SHARE = 0.05
 ORACLE_TOL_M = 0.05
 
