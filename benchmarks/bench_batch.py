@@ -44,8 +44,9 @@ from pathlib import Path
 import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from sentinel_slam.fleet.cluster import open_client
-from sentinel_slam.fleet.run import run_batch
+from sentinel_slam.apps.fleet.cluster import open_client
+from sentinel_slam.apps.fleet.run import run_batch
+from sentinel_slam.apps.scoring import score_bag
 from sentinel_slam.params import Params
 from sentinel_slam.ros.messages import (
     TYPESTORE,
@@ -58,7 +59,6 @@ from sentinel_slam.ros.messages import (
     serialize,
     transforms_to_tfmsg,
 )
-from sentinel_slam.ros.scoring import score_bag
 from sentinel_slam.types import CameraModel, DepthFrame, Scan, Transform
 
 

@@ -150,7 +150,7 @@ def cost(reps: int) -> tuple[list[tuple[str, tuple[float, float]]], dict]:
 
 def _one(args):
     cond, trial, seed = args
-    from sentinel_slam.analysis.detection import beam_labels, detect_run
+    from sentinel_slam.paper.analysis.detection import beam_labels, detect_run
     from sentinel_slam.sim import builtin_world, simulate_run
 
     t0 = time.perf_counter()
@@ -165,7 +165,7 @@ def _one(args):
 
 
 def power(trials: int, jobs: int, seed: int):
-    from sentinel_slam.analysis.detection import summarise
+    from sentinel_slam.paper.analysis.detection import summarise
 
     tasks = [(c, t, seed) for c in CONDITIONS for t in range(trials)]
     if jobs > 1:

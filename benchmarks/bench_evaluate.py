@@ -16,13 +16,13 @@ import time
 
 import numpy as np
 
-from sentinel_slam.evaluation.localise import ScanToMapLocaliser
-from sentinel_slam.evaluation.occupancy import build_counts
-from sentinel_slam.evaluation.poses import planar_mount, relative, sample_track
-from sentinel_slam.evaluation.reference import build_reference
-from sentinel_slam.evaluation.run import EvaluationConfig, load_world, truth_map
-from sentinel_slam.evaluation.streams import scan_verdicts
-from sentinel_slam.evaluation.trajectory import trajectory_errors
+from sentinel_slam.paper.evaluation.localise import ScanToMapLocaliser
+from sentinel_slam.paper.evaluation.occupancy import build_counts
+from sentinel_slam.paper.evaluation.poses import planar_mount, relative, sample_track
+from sentinel_slam.paper.evaluation.reference import build_reference
+from sentinel_slam.paper.evaluation.run import EvaluationConfig, load_world, truth_map
+from sentinel_slam.paper.evaluation.streams import scan_verdicts
+from sentinel_slam.paper.evaluation.trajectory import trajectory_errors
 from sentinel_slam.params import get_profile
 from sentinel_slam.sim import simulate_run
 

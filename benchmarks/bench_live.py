@@ -37,10 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
-from sentinel_slam.ros import idl
 from sentinel_slam.ros import messages as m
-from sentinel_slam.ros import qos as Q
-from sentinel_slam.ros.dds import DdsGraph
+from sentinel_slam.transport import idl
+from sentinel_slam.transport import qos as Q
+from sentinel_slam.transport.dds import DdsGraph
 from sentinel_slam.types import CameraModel, DepthFrame, Scan, Transform
 
 N_BEAMS = 1800

@@ -33,9 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sentinel_slam.analysis.detection import beam_labels
+from sentinel_slam.apps.scoring import score_bag
+from sentinel_slam.paper.analysis.detection import beam_labels
 from sentinel_slam.params import get_profile
-from sentinel_slam.ros.scoring import score_bag
 from sentinel_slam.sim import bag as simbag
 from sentinel_slam.sim.run import simulate_run
 from sentinel_slam.sim.world import builtin_world
@@ -86,7 +86,7 @@ def _write_with_offset(run, path: Path, offset: tuple[float, float]) -> None:
     """The bag with an extra localisation error in map -> odom: a Gauss-Markov error of the
     base's estimated pose (standard deviations `offset` = (xy m, yaw rad) per axis, 1 s
     correlation time, seeded by the trial) on top of the localiser-like one every bag has."""
-    from sentinel_slam.analysis import detection as det
+    from sentinel_slam.paper.analysis import detection as det
 
     orig = det.localised_poses
     sxy, syaw = offset
@@ -118,8 +118,8 @@ def _pr(c: dict[str, int]) -> tuple[float, float, float]:
 
 
 def _real(dirs, params, work: Path) -> list[tuple]:
+    from sentinel_slam.apps.mapping import build_map
     from sentinel_slam.ros.bag import BagReader
-    from sentinel_slam.ros.mapping import build_map
 
     rows = []
     for d in dirs:

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sentinel_slam.analysis.mapless import (
+from sentinel_slam.paper.analysis.mapless import (
     MAPLESS,
     bag_contexts,
     mapless_params,
@@ -150,8 +150,8 @@ def print_real(doc: dict) -> None:
 
 
 def visible(trials: int) -> dict:
-    from sentinel_slam.analysis.detection import detect_run, summarise
     from sentinel_slam.core.map_consistency import SegmentMap
+    from sentinel_slam.paper.analysis.detection import detect_run, summarise
 
     out = {}
     empty = SegmentMap(np.zeros((0, 4)))
@@ -177,7 +177,7 @@ def visible(trials: int) -> dict:
 def cost(seconds: float) -> dict:
     """Per-scan cost of each detector alone and of the three together (ms, wall), on the
     first `seconds` of an arena glass run and an office run (1800 beams)."""
-    from sentinel_slam.analysis.mapless import run_contexts
+    from sentinel_slam.paper.analysis.mapless import run_contexts
 
     out = {}
     for world, cond in (("arena", "glass"), ("office", "office")):

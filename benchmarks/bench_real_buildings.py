@@ -48,9 +48,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
 
-from sentinel_slam.calibrate import collect, learn  # noqa: E402
+from sentinel_slam.apps.calibrate import collect, learn  # noqa: E402
+from sentinel_slam.apps.scoring import score_bag  # noqa: E402
 from sentinel_slam.params import DEFAULT_PROFILE, Params, get_profile  # noqa: E402
-from sentinel_slam.ros.scoring import score_bag  # noqa: E402
 from sentinel_slam.types import GateState, VerdictKind  # noqa: E402
 
 BUILDINGS = {"intel-lab": "Intel Research Lab", "aces3": "UT Austin ACES"}

@@ -28,9 +28,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
 
-from sentinel_slam.analysis import sensitivity as sens  # noqa: E402
-from sentinel_slam.analysis.table import concat_tables  # noqa: E402
-from sentinel_slam.experiment import (  # noqa: E402
+from sentinel_slam.paper.analysis import sensitivity as sens  # noqa: E402
+from sentinel_slam.paper.analysis.table import concat_tables  # noqa: E402
+from sentinel_slam.paper.experiment import (  # noqa: E402
     ARENA,
     CONDITIONS,
     RunTask,

@@ -35,8 +35,8 @@ import numpy as np
 
 from bench_live import _camera, _depth, _pct, _tf
 from sentinel_slam.ros import messages as m
-from sentinel_slam.ros import qos as Q
-from sentinel_slam.ros.dds import DdsGraph
+from sentinel_slam.transport import qos as Q
+from sentinel_slam.transport.dds import DdsGraph
 from sentinel_slam.types import DepthFrame, Scan
 
 N_BEAMS = 720  # an RPLidar A2 at 10 Hz gives ~720-1600

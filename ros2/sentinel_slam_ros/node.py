@@ -5,8 +5,8 @@ import sys
 
 def main(argv=None):
     try:
+        from sentinel_slam.apps.rclpy_node import main as node_main
         from sentinel_slam.errors import SentinelError
-        from sentinel_slam.ros.rclpy_node import main as node_main
     except ImportError as exc:
         print(f"sentinel: cannot import sentinel_slam ({exc}); pip install 'sentinel-slam' in "
               "the Python environment ROS 2 uses", file=sys.stderr)

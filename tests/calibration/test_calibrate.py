@@ -1,4 +1,5 @@
-"""sentinel_slam.calibrate on synthetic clean statistics: the stated rules, the bound, the file."""
+"""sentinel_slam.apps.calibrate on synthetic clean statistics: the stated rules, the bound, the
+file."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from sentinel_slam.calibrate import (
+from sentinel_slam.apps.calibrate import (
     BagStats,
     _upper_bound,
     confident_threshold,
@@ -231,7 +232,7 @@ def test_written_file_loads_back_and_is_atomic(tmp_path):
 def test_replay_follows_the_engine_with_counts_in_seconds():
     """The calibration's gate replay uses the period the engine's watchdog knew at each row,
     so a slow recording's dropouts are held for as long as the engine holds them."""
-    from sentinel_slam.calibrate import _Collector
+    from sentinel_slam.apps.calibrate import _Collector
     from sentinel_slam.core import Engine
     from sentinel_slam.types import Scan
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sentinel_slam.errors import InputError
-from sentinel_slam.profiles import auc_lower, compare_profiles_on_arena
+from sentinel_slam.paper.profiles import auc_lower, compare_profiles_on_arena
 
 
 def test_auc_matches_pairwise_loop():

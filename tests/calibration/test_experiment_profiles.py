@@ -8,12 +8,12 @@ import json
 import numpy as np
 import pytest
 
-from sentinel_slam import experiment as ex
-from sentinel_slam.analysis.report import render_report
 from sentinel_slam.cli import main
 from sentinel_slam.core import Engine
+from sentinel_slam.paper import experiment as ex
+from sentinel_slam.paper.analysis.report import render_report
+from sentinel_slam.paper.profiles import auc_lower
 from sentinel_slam.params import get_profile
-from sentinel_slam.profiles import auc_lower
 from sentinel_slam.types import VerdictKind
 
 SHORT = ["--conditions", "clean,glass", "--trials", "1", "--duration", "6",
@@ -75,7 +75,7 @@ def test_report_section_and_its_sentence(result):
 
 
 def _json(doc):
-    from sentinel_slam.analysis.summary import _clean
+    from sentinel_slam.paper.analysis.summary import _clean
 
     return _clean(doc)
 

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from sentinel_slam import experiment as ex
+from sentinel_slam.apps.live import OUTPUTS, NodeCore
+from sentinel_slam.paper import experiment as ex
 from sentinel_slam.params import dump_params, get_profile, params_from_yaml
 from sentinel_slam.ros import messages as m
-from sentinel_slam.ros.live import OUTPUTS, NodeCore
 from sentinel_slam.types import Scan
 
 S = 1_000_000_000
@@ -25,7 +25,7 @@ def test_parameter_file_names_the_label():
 
 
 def test_score_result_names_the_label(tmp_path):
-    from sentinel_slam.ros.scoring import score_bag
+    from sentinel_slam.apps.scoring import score_bag
     from sentinel_slam.sim import builtin_world, simulate_run, write_bag
 
     run = simulate_run(builtin_world("arena", condition="clean").with_duration(3.0), trial=0,
@@ -43,7 +43,7 @@ def test_experiment_summary_names_the_label():
     outputs = [ex.run_one(t) for t in ex.plan(config, CALIBRATED)]
     res = ex.analyse(outputs, config, CALIBRATED)
     assert res.summary["profile"] == LABEL
-    from sentinel_slam.analysis.report import render_report
+    from sentinel_slam.paper.analysis.report import render_report
 
     assert f"Profile `{LABEL}`" in render_report(res.summary)
 

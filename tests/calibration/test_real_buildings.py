@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sentinel_slam.calibrate import collect, learn
+from sentinel_slam.apps.calibrate import collect, learn
+from sentinel_slam.apps.scoring import score_bag
 from sentinel_slam.cli import main
 from sentinel_slam.params import get_profile, load_params
-from sentinel_slam.ros.scoring import score_bag
 from sentinel_slam.types import GateState, VerdictKind
 
 REPO = Path(__file__).resolve().parents[2]

@@ -200,8 +200,8 @@ def test_sim_odom_poses_give_the_detectors_the_laser_in_odom(dropout_run):
     """With `odom`, the simulator's EKF poses reach the engine: every scan's context has the
     laser's odom pose, within a millimetre of the EKF interpolated at the scan (the provider
     extrapolates the latest 50 Hz sample with its twist)."""
-    from sentinel_slam.analysis.mapless import run_contexts
     from sentinel_slam.core.detectors import REGISTRY
+    from sentinel_slam.paper.analysis.mapless import run_contexts
 
     seen: list = []
 

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sentinel_slam.apps.diagnose import Diagnoser, diagnose
+from sentinel_slam.apps.scoring import score_bag
 from sentinel_slam.cli import main
-from sentinel_slam.diagnose import Diagnoser, diagnose
 from sentinel_slam.params import get_profile
-from sentinel_slam.ros.scoring import score_bag
 from sentinel_slam.types import GateState, Verdict, VerdictKind
 
 REPO = Path(__file__).resolve().parents[2]
@@ -118,7 +118,7 @@ def test_two_causes_named_when_both_are_common():
 
 
 def test_memory_is_bounded():
-    from sentinel_slam import diagnose as mod
+    from sentinel_slam.apps import diagnose as mod
 
     dg = Diagnoser(PAPER)
     for _ in range(mod.RESERVOIR + 500):
@@ -159,10 +159,10 @@ def test_cli_score_prints_the_warning(capsys, tmp_path):
 
 
 def test_batch_per_bag_report_carries_the_diagnosis(tmp_path):
-    from tests.fleet.conftest import write_scan_bag
+    from tests.apps.fleet.conftest import write_scan_bag
 
-    from sentinel_slam.fleet.jobs import BagJob, config_hash, run_job
-    from sentinel_slam.fleet.summary import collect, render_markdown, summarize
+    from sentinel_slam.apps.fleet.jobs import BagJob, config_hash, run_job
+    from sentinel_slam.apps.fleet.summary import collect, render_markdown, summarize
 
     bad = write_scan_bag(tmp_path / "glassy", n=40, bad=(0, 40))
     good = write_scan_bag(tmp_path / "fine", n=40)

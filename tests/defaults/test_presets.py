@@ -109,7 +109,7 @@ def test_preset_file_is_shipped_as_package_data():
 
 
 def test_score_with_a_preset(tmp_path, capsys):
-    from tests.fleet.conftest import write_scan_bag
+    from tests.apps.fleet.conftest import write_scan_bag
 
     bag = write_scan_bag(tmp_path / "in", n=15)
     assert main(["score", str(bag), "--csv", str(tmp_path / "v.csv"), "--no-progress",

@@ -117,7 +117,7 @@ def test_resolve_params_rules(tmp_path, monkeypatch):
 
 
 def test_score_runs_with_the_named_profile(tmp_path, capsys):
-    from tests.fleet.conftest import write_scan_bag
+    from tests.apps.fleet.conftest import write_scan_bag
 
     bag = write_scan_bag(tmp_path / "in", n=20)
     for name in ("paper", "deployment"):

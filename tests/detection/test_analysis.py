@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from sentinel_slam.analysis import detection as D
+from sentinel_slam.paper.analysis import detection as D
 from sentinel_slam.params import Params
 from sentinel_slam.sim.materials import BeamEvent
 

@@ -55,7 +55,7 @@ def test_detection_leaves_every_paper_output_bit_identical(mirror_run):
     paper = _feed(Engine(Params(), mirror_run.camera, mirror_run.extrinsic), mirror_run)
     det = Params().with_values({"detection.enabled": True})
     eng = Engine(det, mirror_run.camera, mirror_run.extrinsic)
-    from sentinel_slam.analysis.detection import reference_map
+    from sentinel_slam.paper.analysis.detection import reference_map
 
     eng.set_map(reference_map(mirror_run.world), mirror_run.tf_static[0])
     withdet = _feed(eng, mirror_run, poses=True)
@@ -104,7 +104,7 @@ def test_comparison_result_is_score(mirror_run):
 def test_gate_mode_mask_publishes_only_the_masked_beams_as_inf(mirror_run):
     p = Params().with_values({"detection.enabled": True, "gate.mode": "mask"})
     eng = Engine(p, mirror_run.camera, mirror_run.extrinsic)
-    from sentinel_slam.analysis.detection import reference_map
+    from sentinel_slam.paper.analysis.detection import reference_map
 
     eng.set_map(reference_map(mirror_run.world), mirror_run.tf_static[0])
     vs = _feed(eng, mirror_run, poses=True)

@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
+from sentinel_slam.apps.live import OUTPUTS, NodeCore, outputs_for
 from sentinel_slam.core import Engine
 from sentinel_slam.params import get_profile
 from sentinel_slam.ros import messages as m
-from sentinel_slam.ros.live import OUTPUTS, NodeCore, outputs_for
 from sentinel_slam.types import GateState
 
 from .test_localizability import BOX, CORRIDOR, noisy_scan
@@ -90,7 +90,7 @@ def corridor_bag(tmp_path_factory):
 def test_score_writes_topic_csv_and_diagnostics(corridor_bag, tmp_path):
     from rosbags.highlevel import AnyReader
 
-    from sentinel_slam.ros.scoring import score_bag
+    from sentinel_slam.apps.scoring import score_bag
 
     bag, n_scans = corridor_bag
     params = get_profile("deployment").with_values({"detection.localizability.enabled": True})
@@ -121,7 +121,7 @@ def test_score_writes_topic_csv_and_diagnostics(corridor_bag, tmp_path):
 def test_score_without_the_detector_adds_no_topic(corridor_bag, tmp_path):
     from rosbags.highlevel import AnyReader
 
-    from sentinel_slam.ros.scoring import score_bag
+    from sentinel_slam.apps.scoring import score_bag
 
     bag, _ = corridor_bag
     res = score_bag(bag, tmp_path / "out", get_profile("deployment"))

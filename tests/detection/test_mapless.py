@@ -389,7 +389,7 @@ def _real(name: str) -> Path:
 
 @pytest.mark.parametrize("name", ["intel-lab", "aces3"])
 def test_real_recordings_false_alarms_stay_under_one_percent(name):
-    from sentinel_slam.analysis.mapless import bag_contexts, run_detectors
+    from sentinel_slam.paper.analysis.mapless import bag_contexts, run_detectors
 
     p = _params()
     ctxs = list(bag_contexts(_real(name), p))
@@ -405,7 +405,7 @@ def test_real_recordings_false_alarms_stay_under_one_percent(name):
 
 def test_evaluate_takes_the_office_world_and_rejects_an_unknown_one(tmp_path, capsys):
     from sentinel_slam.cli import main
-    from sentinel_slam.evaluation.run import EvaluationConfig, plan
+    from sentinel_slam.paper.evaluation.run import EvaluationConfig, plan
 
     tasks = plan(EvaluationConfig(conditions=("office", "clean"), trials=1, world="office",
                                   streams=("raw", "mask_mapless")), get_profile("paper"))
@@ -421,7 +421,7 @@ def test_score_without_a_map_runs_them_on_the_bags_odometry(tmp_path):
     """`sentinel score` with the map-less detectors switched on: they get the odom pose from
     the bag's /tf and flag beams on the glass-walled corridor; the same bag with the detectors
     off (the shipping default) gives identical paper scores."""
-    from sentinel_slam.ros.scoring import score_bag
+    from sentinel_slam.apps.scoring import score_bag
     from sentinel_slam.sim import simulate_run, write_bag
     from sentinel_slam.sim.world import builtin_world
 

@@ -88,9 +88,9 @@ sentinel:
 
 def _run(publisher: Path, tmp_path: Path, domain: int, profile: Path | None, seconds: float,
          match_wait_s: float):
-    from ros.live_support import Collector, Proc, diag_values, processes
-    from sentinel_slam.ros import qos as Q
-    from sentinel_slam.ros.dds import DdsGraph
+    from apps.live_support import Collector, Proc, diag_values, processes
+    from sentinel_slam.transport import qos as Q
+    from sentinel_slam.transport.dds import DdsGraph
 
     params = tmp_path / "params.yaml"
     params.write_text(PARAMS)
@@ -122,8 +122,8 @@ def _run(publisher: Path, tmp_path: Path, domain: int, profile: Path | None, sec
 
 
 def test_fast_dds_publisher_reaches_the_live_node(publisher, tmp_path):
-    from ros.live_support import domain_for
-    from sentinel_slam.ros.dds_config import write_fastdds_profile
+    from apps.live_support import domain_for
+    from sentinel_slam.transport.dds_config import write_fastdds_profile
 
     profile = write_fastdds_profile(tmp_path / "fastdds.xml")
     pub, out, adapted, diags = _run(publisher, tmp_path, domain_for(81), profile, 8.0, 20.0)
@@ -149,7 +149,7 @@ def test_fast_dds_publisher_reaches_the_live_node(publisher, tmp_path):
 def test_without_the_profile_fast_dds_does_not_find_the_loopback_node(publisher, tmp_path):
     # The recipe is needed: Fast DDS' defaults discover by multicast, which the loopback node
     # neither sends nor hears.
-    from ros.live_support import domain_for
+    from apps.live_support import domain_for
 
     pub, _out, adapted, _diags = _run(publisher, tmp_path, domain_for(82), None, 1.0, 6.0)
     assert pub.returncode == 0, pub.stdout + pub.stderr

@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sentinel_slam.apps.live import NodeCore
 from sentinel_slam.params import get_profile
 from sentinel_slam.ros import messages as m
-from sentinel_slam.ros.dds_codec import encode
-from sentinel_slam.ros.live import NodeCore
+from sentinel_slam.transport.dds_codec import encode
 from sentinel_slam.types import CameraModel, DepthFrame, Scan
 
 F32 = np.float32
@@ -166,9 +166,9 @@ sentinel:
 def test_live_node_survives_hostile_participants(tmp_path: Path):
     pytest.importorskip("cyclonedds")
     # The process helpers of the live-node tests (tests/ is on sys.path under pytest).
-    from ros.live_support import Collector, Proc, domain_for, processes
-    from sentinel_slam.ros import qos as Q
-    from sentinel_slam.ros.dds import DdsGraph
+    from apps.live_support import Collector, Proc, domain_for, processes
+    from sentinel_slam.transport import qos as Q
+    from sentinel_slam.transport.dds import DdsGraph
 
     domain = domain_for(71)
     params = tmp_path / "params.yaml"

@@ -198,8 +198,8 @@ def test_score_csv_over_the_input_is_refused(tmp_path, cli):
 
 
 def test_the_library_entry_points_guard_too(tmp_path):
-    from sentinel_slam.fleet.run import run_batch
-    from sentinel_slam.ros.scoring import score_bag
+    from sentinel_slam.apps.fleet.run import run_batch
+    from sentinel_slam.apps.scoring import score_bag
 
     bag = make_bag_kind(tmp_path, "dir")
     before = snapshot(tmp_path)

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from sentinel_slam.fleet.stats import R_OVER_ALL, R_OVER_DEPTH, bag_stats_from_csv
-from sentinel_slam.fleet.summary import aggregate, render_markdown, summarize
+from sentinel_slam.apps.fleet.stats import R_OVER_ALL, R_OVER_DEPTH, bag_stats_from_csv
+from sentinel_slam.apps.fleet.summary import aggregate, render_markdown, summarize
+from sentinel_slam.apps.scoring import score_bag
 from sentinel_slam.params import get_profile
-from sentinel_slam.ros.scoring import score_bag
 from sentinel_slam.sim import builtin_world, simulate_run, write_bag
 from sentinel_slam.sim.world import FaultSpec
 from sentinel_slam.types import VerdictKind
@@ -138,7 +138,7 @@ def test_fleet_summary_pools_scans_and_names_the_r_set(sim_bag, tmp_path):
 
 def test_old_manifests_are_recounted(tmp_path, monkeypatch):
     # A bag scored by a version whose shares pooled scans and ticks is recounted from its CSV.
-    from sentinel_slam.fleet.summary import collect
+    from sentinel_slam.apps.fleet.summary import collect
 
     class Job:
         name, source, robot = "old", "old", "r"
@@ -150,7 +150,7 @@ def test_old_manifests_are_recounted(tmp_path, monkeypatch):
         "1.0,0.9,0,0.9,1,0,0,0,pass,lidar-only\n"
         "2.0,0,0,0,0,0,0,0,degraded,timeout\n", encoding="utf-8")
     (tmp_path / "manifest.json").write_text(json.dumps({"stats": {"verdicts": 2, "scans": 1}}))
-    from sentinel_slam.fleet import summary as summary_mod
+    from sentinel_slam.apps.fleet import summary as summary_mod
 
     monkeypatch.setattr(summary_mod, "job_state", lambda job, *a: "complete")
     (rec,) = collect([Job()])

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sentinel_slam.apps.scoring import score_bag
 from sentinel_slam.core import Engine
 from sentinel_slam.params import get_profile
-from sentinel_slam.ros.scoring import score_bag
 from sentinel_slam.types import VerdictKind
 
 from .conftest import EXTRA_TOPICS, PERIOD_NS, START_NS, make_scans, write_scans_bag
@@ -116,7 +116,7 @@ def test_a_scan_exactly_at_a_tick_prevents_it_whatever_came_first(tmp_path):
 
 def test_batch_path_agrees(tmp_path):
     pytest.importorskip("distributed")
-    from sentinel_slam.fleet.run import run_batch
+    from sentinel_slam.apps.fleet.run import run_batch
 
     scans = make_scans(_stamps())
     bag_times = [int(s.stamp_ns) for s in scans]

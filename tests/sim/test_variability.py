@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from sentinel_slam.errors import WorldError
-from sentinel_slam.experiment import tilemap_of
+from sentinel_slam.paper.experiment import tilemap_of
 from sentinel_slam.sim import (
     PathVariability,
     builtin_world,

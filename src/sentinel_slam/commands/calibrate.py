@@ -57,8 +57,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..apps.calibrate import calibrate, write_calibration
     from ..atomic import check_output
-    from ..calibrate import calibrate, write_calibration
 
     fa = args.false_alarm
     if not 0.0 < fa < 0.5:

@@ -15,8 +15,8 @@ EVALUATE_PROFILE = "paper"
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    from ..evaluation.run import CONDITIONS
-    from ..evaluation.streams import DEFAULT_STREAMS, STREAMS
+    from ..paper.evaluation.run import CONDITIONS
+    from ..paper.evaluation.streams import DEFAULT_STREAMS, STREAMS
 
     p = sub.add_parser(
         "evaluate",
@@ -52,11 +52,11 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from ..atomic import atomic_dir, check_output
-    from ..evaluation.outputs import write_outputs
-    from ..evaluation.reference import build_reference
-    from ..evaluation.run import EvaluationConfig, EvaluationResult, plan, run_tasks
-    from ..evaluation.streams import resolve_streams
-    from ..evaluation.summary import summarise
+    from ..paper.evaluation.outputs import write_outputs
+    from ..paper.evaluation.reference import build_reference
+    from ..paper.evaluation.run import EvaluationConfig, EvaluationResult, plan, run_tasks
+    from ..paper.evaluation.streams import resolve_streams
+    from ..paper.evaluation.summary import summarise
 
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")

@@ -16,7 +16,7 @@ EXPERIMENT_PROFILE = "paper"
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    from ..experiment import CONDITIONS
+    from ..paper.experiment import CONDITIONS
 
     p = sub.add_parser(
         "experiment",
@@ -74,7 +74,14 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from ..atomic import atomic_dir, check_output
-    from ..experiment import ExperimentConfig, analyse, cpu_count, plan, run_tasks, write_outputs
+    from ..paper.experiment import (
+        ExperimentConfig,
+        analyse,
+        cpu_count,
+        plan,
+        run_tasks,
+        write_outputs,
+    )
 
     conditions = tuple(c.strip() for c in args.conditions.split(",") if c.strip())
     compare = tuple(c.strip() for c in args.compare_profiles.split(",") if c.strip())
@@ -107,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         result = analyse(outputs, config, params)
         write_outputs(result, tmp, jobs=args.jobs or cpu_count())
         if args.evaluate:
-            from ..evaluation.outputs import append_to_experiment
+            from ..paper.evaluation.outputs import append_to_experiment
 
             append_to_experiment(tmp, config.conditions, config.trials, config.seed,
                                  config.duration_s, params, args.jobs)

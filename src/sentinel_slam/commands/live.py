@@ -65,7 +65,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     if args.write_dds_config:
-        from ..ros.dds_config import write_dds_config
+        from ..transport.dds_config import write_dds_config
 
         try:
             path = write_dds_config(args.write_dds_config, force=args.force,
@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
               f"  export CYCLONEDDS_URI=file://{path}", file=sys.stderr)
         return 0
     if args.write_fastdds_profile:
-        from ..ros.dds_config import write_fastdds_profile
+        from ..transport.dds_config import write_fastdds_profile
 
         try:
             path = write_fastdds_profile(args.write_fastdds_profile, force=args.force)
@@ -104,10 +104,10 @@ def run(args: argparse.Namespace) -> int:
 
     kernels.warm()  # load the compiled kernels now, not on the first scan
     if args.rclpy:
-        from ..ros.rclpy_node import run as run_rclpy
+        from ..apps.rclpy_node import run as run_rclpy
 
         return run_rclpy(params)
-    from ..ros.live import LiveNode
+    from ..apps.live import LiveNode
 
     node = LiveNode(params, domain_id=args.domain_id, loopback=args.loopback,
                     participant_index=args.participant_index, ref_map=ref_map)

@@ -35,8 +35,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..apps.mapping import build_map
     from ..ros.bag import BagReader
-    from ..ros.mapping import build_map
 
     if args.until is not None and not args.until > 0.0:
         raise InputError(f"--until must be positive seconds, got {args.until:g}")

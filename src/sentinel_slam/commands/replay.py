@@ -52,8 +52,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..ros.live import resolve_domain_id
-    from ..ros.replay import replay_bag
+    from ..apps.live import resolve_domain_id
+    from ..apps.replay import replay_bag
 
     params = params_from_args(args)
     stop = threading.Event()

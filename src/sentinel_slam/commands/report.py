@@ -60,12 +60,12 @@ def _world(spec: str):
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from ..analysis.outputs import arena_walls, write_figures
-    from ..analysis.recorded import POSE_TOPICS, parse_bag_args, score_recorded
-    from ..analysis.report import render_report
-    from ..analysis.summary import write_json, write_pertile_csv
-    from ..analysis.tiles import TileMap
     from ..atomic import atomic_dir, check_output
+    from ..paper.analysis.outputs import arena_walls, write_figures
+    from ..paper.analysis.recorded import POSE_TOPICS, parse_bag_args, score_recorded
+    from ..paper.analysis.report import render_report
+    from ..paper.analysis.summary import write_json, write_pertile_csv
+    from ..paper.analysis.tiles import TileMap
     from ..params import dump_params
 
     params = params_from_args(args)

@@ -48,8 +48,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..apps.scoring import score_bag
     from ..core import kernels
-    from ..ros.scoring import score_bag
 
     # reading and writing the bag dominate; numba's start-up would not pay back (same numbers)
     kernels.set_default("numpy")

@@ -376,7 +376,7 @@ def _fast_mcap_writer() -> type:
     data straight into the chunk and, for uncompressed chunks, the chunk straight into the
     file: a placeholder chunk header goes first and is filled in when the chunk closes (its
     size is fixed), so every message is copied once, from its buffer to the operating system.
-    tests/ros/test_score_roundtrip.py checks the files are byte-identical to rosbags' own.
+    tests/apps/test_score_roundtrip.py checks the files are byte-identical to rosbags' own.
     """
     from collections import defaultdict
 

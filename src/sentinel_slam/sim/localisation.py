@@ -26,7 +26,7 @@ MAP_RESOLUTION_M = 0.05  # slam_toolbox's and nav2's default map resolution
 
 def rasterised_map(world, resolution_m: float = MAP_RESOLUTION_M, stamp_ns: int = 0) -> GridMap:
     """The clean world's walls seen from the path, as a 5 cm occupancy grid (frame map)."""
-    from ..analysis.detection import reference_map
+    from ..paper.analysis.detection import reference_map
 
     return GridMap.from_segments(reference_map(world).segments, resolution_m, stamp_ns=stamp_ns)
 
@@ -34,7 +34,7 @@ def rasterised_map(world, resolution_m: float = MAP_RESOLUTION_M, stamp_ns: int 
 def map_to_odom(run, seed: int | None = None) -> dict[int, Transform]:
     """T_map<-odom at every EKF stamp of `run` (keyed by stamp_ns); `seed` of the pose error
     (default the run's seed, as the detection analysis draws it)."""
-    from ..analysis.detection import POSE_ERROR, localised_poses
+    from ..paper.analysis.detection import POSE_ERROR, localised_poses
 
     st, x, y, yaw, _, _ = localised_poses(run, POSE_ERROR, run.seed if seed is None else seed)
     ekf = run.odometry_filtered

@@ -1,0 +1,172 @@
+"""The same node on rclpy, for machines with a ROS 2 installation (imported lazily).
+
+A thin transport over :class:`~sentinel_slam.apps.live.NodeCore`: raw (serialised) subscriptions
+feed it the very CDR bytes the DDS node gets, and it publishes the bytes NodeCore produces, so
+both transports make identical decisions with identical code. Parameters come from the node's
+ROS parameters (``ros2 run ... --ros-args --params-file params.yaml`` or a launch file, the same
+file ``sentinel live --params`` reads), or from a ``params_file`` parameter naming such a file.
+
+This module cannot be exercised without ROS 2 (rclpy is not on PyPI); only its parameter
+handling is tested here. See the README.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from typing import Any
+
+from ..errors import ParameterError, TransportError
+from ..params import NODE_NAME, Params, load_params, params_from_dict
+from ..transport import qos as Q
+from .live import INPUTS, NodeCore, input_qos, output_qos, outputs_for
+
+__all__ = ["SentinelRclpyNode", "main", "params_from_ros", "run"]
+
+_IGNORED = {"use_sim_time", "params_file", "start_type_description_service"}
+
+
+def params_from_ros(flat: dict[str, Any]) -> Params:
+    """Params from ROS parameters as rclpy holds them (dotted names, e.g. ``topics.scan``)."""
+    nested: dict[str, Any] = {}
+    for name, value in flat.items():
+        if name in _IGNORED or name.startswith("qos_overrides."):
+            continue
+        node = nested
+        parts = name.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ParameterError(f"parameter '{name}' conflicts with a scalar parameter")
+        node[parts[-1]] = list(value) if isinstance(value, tuple) else value
+    return params_from_dict(nested)
+
+
+def _msg_class(msgtype: str) -> Any:
+    pkg, _kind, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def _rclpy_qos(profile: Q.QosProfile) -> Any:
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=profile.depth,
+        reliability=ReliabilityPolicy.RELIABLE if profile.reliability == Q.RELIABLE
+        else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if profile.durability == Q.TRANSIENT_LOCAL
+        else DurabilityPolicy.VOLATILE,
+    )
+
+
+def _event_module() -> Any:
+    try:  # Iron and later
+        return importlib.import_module("rclpy.event_handler")
+    except ImportError:  # Humble
+        return importlib.import_module("rclpy.qos_event")
+
+
+class SentinelRclpyNode:
+    """NodeCore behind rclpy publishers and raw subscriptions."""
+
+    def __init__(self, params: Params | None = None) -> None:
+        from rclpy.node import Node
+
+        self.node = Node(NODE_NAME, automatically_declare_parameters_from_overrides=True)
+        log = self.node.get_logger()
+        if params is None:
+            flat = {n: p.value for n, p in self.node.get_parameters_by_prefix("").items()}
+            path = flat.get("params_file")
+            params = load_params(path) if path else params_from_ros(flat)
+        self.params = params
+        self.core = NodeCore(params, self._publish, log=log.info)
+        ev = _event_module()
+        self.publishers = {}
+        for key, msgtype in outputs_for(params).items():
+            topic = getattr(params.topics, key)
+            cb = ev.PublisherEventCallbacks(incompatible_qos=self._incompatible(topic, "writer"))
+            self.publishers[key] = self.node.create_publisher(
+                _msg_class(msgtype), topic, _rclpy_qos(output_qos(key)), event_callbacks=cb)
+        self.subscriptions = {}
+        for key, msgtype in INPUTS.items():
+            if key in ("depth", "camera_info") and not self.core.use_camera:
+                continue
+            if key == "tf" and self.core.aware is None:
+                continue  # dynamic TF serves only the map detector's pose
+            topic = getattr(params.topics, key)
+            cb = ev.SubscriptionEventCallbacks(
+                incompatible_qos=self._incompatible(topic, "reader"))
+            self.subscriptions[key] = self.node.create_subscription(
+                _msg_class(msgtype), topic, self._handler(key), _rclpy_qos(input_qos(key)),
+                event_callbacks=cb, raw=True)
+        self._counts = dict.fromkeys(self.subscriptions, 0)
+        self._window = self.core.window_snapshot()
+        self.node.create_timer(0.05, self._tick)
+        self.node.create_timer(params.live.status_period_s, self._status)
+
+    def _handler(self, key: str):
+        return lambda data: self.core.handle(key, data)
+
+    def _incompatible(self, topic: str, role: str):
+        def cb(info: Any) -> None:
+            kind = getattr(info, "last_policy_kind", None)
+            name = getattr(kind, "name", str(kind)).lower()
+            self.core.on_problem(f"qos {role} {topic}", f"incompatible QoS on {topic}: {name}")
+        return cb
+
+    def _publish(self, key: str, payload: bytes | memoryview) -> None:
+        self.publishers[key].publish(bytes(payload))  # rclpy publishes serialised bytes as is
+
+    def _tick(self) -> None:
+        for key in self.subscriptions:
+            topic = getattr(self.params.topics, key)
+            n = self.node.count_publishers(topic)
+            if n != self._counts[key]:
+                peer = "matched" if n > self._counts[key] else "left"
+                self._counts[key] = n
+                self.core.on_publishers(key, n)
+                self.core.log(f"publisher on {topic} {peer} ({n} now)")
+        self.core.tick()
+
+    def _status(self) -> None:
+        self.core.log(self.core.status_line(self._window, self.params.live.status_period_s))
+        self._window = self.core.window_snapshot()
+
+    def destroy(self) -> None:
+        self.node.destroy_node()
+
+
+def run(params: Params | None = None, args: list[str] | None = None) -> int:
+    """Spin the node until Ctrl-C / SIGTERM (rclpy installs its own signal handlers)."""
+    try:
+        import rclpy
+    except ImportError:
+        raise TransportError(
+            "rclpy is not importable: source a ROS 2 installation first, or run "
+            "`sentinel live` (Cyclone DDS, no ROS needed)"
+        ) from None
+    rclpy.init(args=args)
+    node = SentinelRclpyNode(params)
+    try:
+        rclpy.spin(node.node)
+    except KeyboardInterrupt:
+        pass
+    except Exception as exc:
+        if type(exc).__name__ != "ExternalShutdownException":  # rclpy's SIGTERM path
+            raise
+    finally:
+        node.core.log("stopping: " + node.core.status_line())
+        node.destroy()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point of the colcon package (``ros2 run sentinel_slam_ros sentinel``)."""
+    return run(None, sys.argv if argv is None else argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Tests of sentinel batch (sentinel_slam.apps.fleet)."""

@@ -1,1 +1,0 @@
-"""Tests of sentinel batch (sentinel_slam.fleet)."""
