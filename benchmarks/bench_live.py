@@ -48,18 +48,18 @@ ROOM_R = 3.0
 WARMUP_SCANS = 20
 
 
-def _camera(w: int, h: int) -> CameraModel:
+def camera(w: int, h: int) -> CameraModel:
     return CameraModel.from_fov(w, h, math.radians(87.0), math.radians(58.0),
                                 frame="camera_depth_optical_frame")
 
 
-def _depth(cam: CameraModel) -> np.ndarray:
+def depth_image(cam: CameraModel) -> np.ndarray:
     x = (np.arange(cam.width) - cam.cx) / cam.fx
     z = np.round(ROOM_R / np.sqrt(1 + x * x) * 1000).astype(np.uint16)
     return np.ascontiguousarray(np.broadcast_to(z, (cam.height, cam.width)))
 
 
-def _tf() -> object:
+def static_tf() -> object:
     base_laser = Transform.from_rpy((0.1, 0.0, 0.2), (0, 0, 0), "base_link", "laser")
     base_cam = Transform.from_rpy((0.1, 0.0, 0.2), (0, 0, 0), "base_link", "camera_link")
     cam_opt = Transform.from_rpy((0, 0, 0), (-math.pi / 2, 0, -math.pi / 2), "camera_link",
@@ -67,7 +67,7 @@ def _tf() -> object:
     return m.transforms_to_tfmsg([base_laser, base_cam, cam_opt], time.time_ns())
 
 
-def _pct(a: list[float]) -> dict[str, float]:
+def percentiles(a: list[float]) -> dict[str, float]:
     x = np.asarray(a, dtype=float)
     if x.size == 0:
         return {"n": 0}
@@ -75,12 +75,27 @@ def _pct(a: list[float]) -> dict[str, float]:
             "p99": float(np.percentile(x, 99)), "max": float(x.max()), "mean": float(x.mean())}
 
 
+def stop_all(stop, graph, node, node_log, sub, node_wait_s: float) -> None:
+    """End a run's three processes in order: the subscriber's stop event, this process's DDS
+    graph, then the node (SIGTERM, killed after `node_wait_s`), and the subscriber."""
+    stop.set()
+    graph.close()
+    node.send_signal(signal.SIGTERM)
+    try:
+        node.wait(node_wait_s)
+    except subprocess.TimeoutExpired:
+        node.kill()
+    node_log.close()
+    if sub.is_alive():
+        sub.kill()
+
+
 # --------------------------------------------------------------------------- codec
 
 
 def bench_codec(width: int, height: int, reps: int = 30) -> dict[str, dict[str, float]]:
-    cam = _camera(width, height)
-    img = _depth(cam)
+    cam = camera(width, height)
+    img = depth_image(cam)
     img_msg = m.depth_to_msg(DepthFrame(img, "16UC1", 1, cam.frame))
     a = -math.pi + np.arange(N_BEAMS) * 2 * math.pi / N_BEAMS
     scan_msg = m.scan_to_msg(Scan(np.full(N_BEAMS, ROOM_R, np.float32), float(a[0]),
@@ -172,8 +187,8 @@ def run(args: argparse.Namespace) -> dict:
     sub.start()
     g = DdsGraph(domain, loopback=True)
     try:
-        cam = _camera(args.width, args.height)
-        img = _depth(cam)
+        cam = camera(args.width, args.height)
+        img = depth_image(cam)
         w_scan = g.writer("/scan", "sensor_msgs/msg/LaserScan", Q.SENSOR_DATA)
         w_depth = g.writer("/camera/depth/image_rect_raw", "sensor_msgs/msg/Image",
                            Q.SYSTEM_DEFAULT_IMAGE)
@@ -186,7 +201,7 @@ def run(args: argparse.Namespace) -> dict:
             time.sleep(0.05)
         if not w_scan.matched:
             raise SystemExit("the node did not subscribe to /scan within 30 s")
-        w_tf.publish(_tf())
+        w_tf.publish(static_tf())
         ranges = np.full(N_BEAMS, ROOM_R, np.float32)
         inc = 2 * math.pi / N_BEAMS
         n_ticks = args.scans * 3
@@ -214,16 +229,7 @@ def run(args: argparse.Namespace) -> dict:
         res = results.get(timeout=30)
         sub.join(10)
     finally:
-        stop.set()
-        g.close()
-        node.send_signal(signal.SIGTERM)
-        try:
-            node.wait(10)
-        except subprocess.TimeoutExpired:
-            node.kill()
-        node_log.close()
-        if sub.is_alive():
-            sub.kill()
+        stop_all(stop, g, node, node_log, sub, node_wait_s=10)
     lat = res["latency_ms"]
     proc = res["proc_us"]
     stamps = sorted(lat)[WARMUP_SCANS:]
@@ -234,9 +240,9 @@ def run(args: argparse.Namespace) -> dict:
         "depth_received_by_node": res["received"]["depth"],
         "scan_adapted_received": len(lat),
         "publisher_late_ticks": late,
-        "e2e_latency_ms": _pct([lat[s] for s in stamps]),
-        "node_proc_ms": _pct([proc[s] / 1000 for s in stamps if s in proc]),
-        "to_node_ms": _pct([res["transport_us"][s] / 1000 for s in stamps
+        "e2e_latency_ms": percentiles([lat[s] for s in stamps]),
+        "node_proc_ms": percentiles([proc[s] / 1000 for s in stamps if s in proc]),
+        "to_node_ms": percentiles([res["transport_us"][s] / 1000 for s in stamps
                             if s in res["transport_us"]]),
         "node_log_tail": (tmp / "node.log").read_text().splitlines()[-3:],
     }

@@ -24,7 +24,6 @@ import json
 import math
 import multiprocessing as mp
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -33,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench_live import _camera, _depth, _pct, _tf
+from bench_live import camera, depth_image, percentiles, static_tf, stop_all
 from sentinel_slam.ros import messages as m
 from sentinel_slam.transport import qos as Q
 from sentinel_slam.transport.dds import DdsGraph
@@ -102,8 +101,8 @@ def run(args: argparse.Namespace) -> dict:
     sent: dict[int, int] = {}
     late = 0
     try:
-        cam = _camera(848, 480)
-        img = _depth(cam)
+        cam = camera(848, 480)
+        img = depth_image(cam)
         w_scan = g.writer("/scan", "sensor_msgs/msg/LaserScan", Q.SENSOR_DATA)
         w_depth = g.writer("/camera/depth/image_rect_raw", "sensor_msgs/msg/Image",
                            Q.SYSTEM_DEFAULT_IMAGE)
@@ -115,7 +114,7 @@ def run(args: argparse.Namespace) -> dict:
             time.sleep(0.05)
         if not w_scan.matched:
             raise SystemExit("the node did not subscribe to /scan within 60 s")
-        w_tf.publish(_tf())
+        w_tf.publish(static_tf())
         rng = np.random.default_rng(0)
         inc = 2 * math.pi / N_BEAMS
         period_ns = round(1e9 / 30)
@@ -151,16 +150,7 @@ def run(args: argparse.Namespace) -> dict:
         res = results.get(timeout=60)
         sub.join(10)
     finally:
-        stop.set()
-        g.close()
-        node.send_signal(signal.SIGTERM)
-        try:
-            node.wait(15)
-        except subprocess.TimeoutExpired:
-            node.kill()
-        node_log.close()
-        if sub.is_alive():
-            sub.kill()
+        stop_all(stop, g, node, node_log, sub, node_wait_s=15)
     return _summarise(args, sent, rss, res, late, (tmp / "node.log").read_text())
 
 
@@ -177,9 +167,9 @@ def _summarise(args, sent, rss, res, late, node_log) -> dict:
             "node_received": received - prev_received,
             "adapted_received": len(e2e),
             "rss_mb": (max(in_minute) / 1024) if in_minute else None,
-            "proc_p50_ms": _pct(proc).get("p50"),
-            "proc_p99_ms": _pct(proc).get("p99"),
-            "e2e_p99_ms": _pct(e2e).get("p99"),
+            "proc_p50_ms": percentiles(proc).get("p50"),
+            "proc_p99_ms": percentiles(proc).get("p99"),
+            "e2e_p99_ms": percentiles(e2e).get("p99"),
         })
         prev_received = received
     after = [kb for t, kb in rss if t >= args.warmup_min * 60]
@@ -199,8 +189,8 @@ def _summarise(args, sent, rss, res, late, node_log) -> dict:
         "rss_end_mb": after[-1] / 1024 if after else None,
         "rss_growth_mb": (after[-1] - after[0]) / 1024 if after else None,
         "rss_max_excursion_mb": (max(after) - after[0]) / 1024 if after else None,
-        "proc_ms": _pct(all_proc),
-        "e2e_ms": _pct(all_e2e),
+        "proc_ms": percentiles(all_proc),
+        "e2e_ms": percentiles(all_e2e),
         "publisher_late_ticks": late,
         "per_minute": minutes,
         "node_log_tail": node_log.splitlines()[-2:],
