@@ -760,6 +760,8 @@ def _run(
                 # The ticks strictly before the scan in bounded chunks (the driver); a scan
                 # exactly at a tick's time prevents it.
                 map_note = aware.before_scan(scan) if aware is not None and not reason else ""
+                if odom is not None and not reason:
+                    odom.set_laser_frame(scan.frame)  # the mount is base -> the scan's frame
                 verdicts: list[Verdict] = []
                 for chunk in driver.feed_iter(ScanEvent(scan)):  # the scan's comes last
                     emit(verdicts, None, prev_off)

@@ -8,6 +8,12 @@ odom-frame pose feed::
 
     feed = OdomFeed(engine)              # only when a map-less detector is enabled
     feed.on_tf(transforms, static=...)   # every /tf and /tf_static message, in bag order
+    feed.set_laser_frame(scan.frame)     # before each scan (cheap when unchanged)
+
+The mount is the static chain from the odometry's child frame to the scan's frame. Until the
+scan's frame is known it is taken only when the base has a single static child: a base_link
+carrying a laser and a camera must not place the laser where the camera is (that put the
+laser 9 cm forward in the simulator's bags and made turning scans disagree with each other).
 
 A scan without a recent odom transform (older than the detectors' pose staleness) is scored
 without, and its detectors say "no odom pose".
@@ -19,6 +25,7 @@ import math
 
 from ..core.poses import FRAME_ODOM
 from ..types import Pose2D, Transform
+from .tf import TfTree
 
 __all__ = ["MAPLESS_DETECTORS", "OdomFeed", "wants_odometry"]
 
@@ -39,15 +46,27 @@ class OdomFeed:
         self.odom = odom_frame.lstrip("/")
         self._last: tuple[int, float, float, float] | None = None
         self._base: str | None = None
-        self._mounts: dict[str, Transform] = {}
+        self._laser: str | None = None
+        self._static = TfTree()
+        self._children: dict[str, set[str]] = {}
         self._mounted = False
         self.poses = 0
+
+    def set_laser_frame(self, frame: str) -> None:
+        """The scans' frame (`header.frame_id`): the mount is base -> this frame."""
+        frame = frame.lstrip("/")
+        if frame and frame != self._laser:
+            self._laser = frame
+            self._mounted = False
+            self._mount()
 
     def on_tf(self, transforms: list[tuple[int, Transform]], static: bool = False) -> None:
         for stamp, tr in transforms:
             parent, child = tr.target.lstrip("/"), tr.source.lstrip("/")
             if static:
-                self._mounts[parent] = tr   # base -> sensor edges, by parent
+                self._static.add(tr, static=True)
+                self._children.setdefault(parent, set()).add(child)
+                self._mounted = False
                 self._mount()
                 continue
             if parent != self.odom or (self._base is not None and child != self._base):
@@ -73,7 +92,13 @@ class OdomFeed:
     def _mount(self) -> None:
         if self._mounted or self._base is None:
             return
-        tr = self._mounts.get(self._base)
+        laser = self._laser
+        if laser is None:
+            children = self._children.get(self._base, set())
+            if len(children) != 1:
+                return  # which child is the laser is not known yet
+            laser = next(iter(children))
+        tr = self._static.lookup(self._base, laser)
         if tr is not None:
             self.engine.set_mount(tr)
             self._mounted = True
