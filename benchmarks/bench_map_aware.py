@@ -86,7 +86,7 @@ def _write_with_offset(run, path: Path, offset: tuple[float, float]) -> None:
     """The bag with an extra localisation error in map -> odom: a Gauss-Markov error of the
     base's estimated pose (standard deviations `offset` = (xy m, yaw rad) per axis, 1 s
     correlation time, seeded by the trial) on top of the localiser-like one every bag has."""
-    from sentinel_slam.paper.analysis import detection as det
+    from sentinel_slam.sim import localisation as det
 
     orig = det.localised_poses
     sxy, syaw = offset

@@ -42,10 +42,9 @@ def offenders(paths: list[Path], forbidden: tuple[str, ...]) -> list[str]:
 
 
 def robot_sources() -> list[Path]:
-    """Every source file except the paper subpackage, the commands that run it and the
-    simulator (a development tool: its simulated localisation reuses the paper's analysis)."""
+    """Every source file except the paper subpackage and the commands that run it."""
     return [p for p in sorted(PKG.rglob("*.py"))
-            if p.relative_to(PKG).parts[0] not in ("paper", "sim")
+            if p.relative_to(PKG).parts[0] != "paper"
             and not (p.parent.name == "commands" and p.stem in PAPER_COMMANDS)]
 
 
@@ -70,6 +69,15 @@ def test_the_robots_paths_never_import_the_paper():
     names = {p.relative_to(PKG).as_posix() for p in robot}
     assert {"apps/live.py", "apps/scoring.py", "commands/score.py", "core/engine.py"} <= names
     assert offenders(robot, ("sentinel_slam.paper",)) == []
+
+
+def test_the_simulator_never_imports_the_paper():
+    # the simulator sits below the paper's reproduction: the analysis may use the simulated
+    # localisation (reference map, pose estimate), never the other way round
+    sim = sources("sim")
+    assert PKG / "sim" / "localisation.py" in sim
+    assert offenders(sim, ("sentinel_slam.paper", "sentinel_slam.commands",
+                           "sentinel_slam.apps")) == []
 
 
 def test_the_engine_imports_no_io_ros_dds_or_plotting():

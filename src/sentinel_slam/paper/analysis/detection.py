@@ -31,12 +31,13 @@ LiDAR sees from the path (what a clean mapping run records; the room walls above
 reach the LiDAR plane's view); the pose estimate is the ground truth plus a localiser-like error
 (``POSE_ERROR``: Gauss-Markov, 2 cm and 1 deg standard deviation, 1 s correlation time [E],
 typical of AMCL / slam_toolbox localisation in a mapped room), seeded per trial, with the EKF's
-twist for deskewing. The detector is told the same 2 cm / 1 deg (its prior).
+twist for deskewing. The detector is told the same 2 cm / 1 deg (its prior). Both come from
+the simulator (:mod:`...sim.localisation`), which writes the same map and map -> odom into a
+run's bag.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -47,8 +48,9 @@ import numpy as np
 
 from ...core import Engine, detector_names
 from ...core.detectors import REGISTRY
-from ...core.map_consistency import SegmentMap, cast_rays
+from ...core.map_consistency import SegmentMap
 from ...params import Params
+from ...sim.localisation import POSE_ERROR, PoseError, localised_poses, reference_map
 from ...types import VerdictKind
 
 __all__ = [
@@ -96,18 +98,6 @@ CAUSES = ("transmitted", "folded", "scattered", "noisy", "phantom")
 REGIONS = ("all", "fov")
 
 _CAUSE_OF_EVENT = {2: 0, 3: 1, 4: 2, 1: 3, 0: 4, 6: 4, 5: 4}  # BeamEvent -> CAUSES index
-
-
-@dataclass(frozen=True)
-class PoseError:
-    """Gauss-Markov pose-estimate error: standard deviations and correlation time."""
-
-    sigma_xy_m: float = 0.02
-    sigma_yaw_rad: float = math.radians(1.0)
-    tau_s: float = 1.0
-
-
-POSE_ERROR = PoseError()
 
 
 # ------------------------------------------------------------------------------ ground truth
@@ -193,58 +183,6 @@ def beam_labels(run, tol_m: float = LABEL_TOL_M) -> BeamLabels:
         cause[wrong & (ev == e)] = c
     cause[wrong & ~measurable] = CAUSES.index("phantom")
     return BeamLabels(returned, wrong, dropped, cause, camera_fov_beams(run))
-
-
-# ------------------------------------------------------------------------------ map and poses
-
-
-def reference_map(world, step_m: float = 0.1, n_rays: int = 720) -> SegmentMap:
-    """The clean world's walls in the LiDAR plane that the LiDAR sees from the robot's path
-    (cast from points every `step_m` along the waypoints): what a clean mapping run records."""
-
-    clean = world.with_condition("clean") if "clean" in world.conditions else world
-    h = clean.lidar.mount.xyz[2]
-    walls = [w for w in clean.walls if w.base_m <= h <= w.height_m and w.active_s is None]
-    seg = np.array([[*w.p0, *w.p1] for w in walls], dtype=np.float64).reshape(-1, 4)
-    wps = np.asarray(clean.path.waypoints, dtype=np.float64)
-    pts = [wps[:1]]
-    for a, b in itertools.pairwise(wps):
-        k = max(1, math.ceil(np.hypot(*(b - a)) / step_m))
-        pts.append(a + (b - a) * (np.arange(1, k + 1) / k)[:, None])
-    pts = np.vstack(pts)
-    ang = np.arange(n_rays) * (2.0 * math.pi / n_rays)
-    c, s = np.cos(ang), np.sin(ang)
-    seen = np.zeros(len(walls), dtype=bool)
-    for x, y in pts:
-        local = seg - np.array([x, y, x, y])
-        _, idx = cast_rays(c, s, local)
-        seen[idx[idx >= 0]] = True
-    return SegmentMap(seg[seen])
-
-
-def localised_poses(run, error: PoseError = POSE_ERROR, seed: int = 0
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                               np.ndarray]:
-    """A localiser-like pose estimate of base_link at the ground-truth stamps (50 Hz):
-    (stamp_ns, x, y, yaw, v, w); ground truth plus Gauss-Markov error, the EKF's twist."""
-    gt = run.ground_truth
-    st = np.asarray(gt.stamp_ns, dtype=np.int64)
-    n = st.size
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(run.trial), 0xD7EC]))
-    dt = np.diff(st, prepend=st[:1]) * 1e-9
-    a = np.exp(-dt / error.tau_s)
-    sig = np.array([error.sigma_xy_m, error.sigma_xy_m, error.sigma_yaw_rad])
-    z = rng.standard_normal((n, 3)) * sig
-    e = np.empty((n, 3))
-    if n:
-        e[0] = z[0]
-    for k in range(1, n):  # AR(1); 3000 steps a run
-        e[k] = a[k] * e[k - 1] + math.sqrt(1.0 - a[k] * a[k]) * z[k]
-    ekf = run.odometry_filtered
-    es = np.asarray(ekf.stamp_ns, dtype=np.float64)
-    v = np.interp(st.astype(np.float64), es, ekf.v)
-    w = np.interp(st.astype(np.float64), es, ekf.w)
-    return (st, gt.x + e[:, 0], gt.y + e[:, 1], gt.yaw + e[:, 2], v, w)
 
 
 def detection_params(params: Params) -> Params:
