@@ -1,6 +1,6 @@
-"""Import hygiene of the package, read from the source (AST): no private names imported across
-modules, no import cycles outside the engine, and the robot's command line never loading the
-paper reproduction."""
+"""Import hygiene of the package, read from the source (AST): no import cycles outside the
+engine, and the robot's command line never loading the paper reproduction (private names across
+modules: tests/test_layout.py)."""
 
 from __future__ import annotations
 
@@ -45,27 +45,6 @@ def imports_of(source: str, package: str) -> list[tuple[str, str | None, int]]:
 
 SOURCES = sorted(PKG.rglob("*.py"))
 MODULES = {module_of(p): p for p in SOURCES}
-
-
-def private_imports(source: str, package: str) -> list[str]:
-    return [f"{mod}.{name} (line {line})" for mod, name, line in imports_of(source, package)
-            if mod.startswith("sentinel_slam") and name and name.startswith("_")
-            and not name.startswith("__")]
-
-
-def test_the_private_import_check_catches_one():
-    src = "from .live import _index, positive\nfrom ..errors import InputError\n"
-    assert private_imports(src, "sentinel_slam.commands") == [
-        "sentinel_slam.commands.live._index (line 1)"]
-
-
-def test_no_private_names_imported_across_modules():
-    assert len(SOURCES) > 50
-    offenders = []
-    for path in SOURCES:
-        offenders += [f"{path.relative_to(SRC)}: {o}"
-                      for o in private_imports(path.read_text(), package_of(path))]
-    assert offenders == []
 
 
 def import_graph() -> dict[str, set[str]]:

@@ -8,6 +8,7 @@ included) and checked once at run time in a fresh interpreter.
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
 import textwrap
@@ -18,6 +19,9 @@ import pytest
 from test_imports import SRC, imports_of, module_of, package_of
 
 PKG = SRC / "sentinel_slam"
+ROOT = SRC.parent
+TESTS = ROOT / "tests"
+BENCHMARKS = ROOT / "benchmarks"
 # commands that run the paper's reproduction; every other command is a robot's
 PAPER_COMMANDS = {"experiment", "evaluate", "report"}
 
@@ -127,3 +131,132 @@ def test_the_public_entry_points_stay():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=120).stdout
     assert out.strip() == "ok"
+
+
+# ------------------------------------------------------------------ private names across modules
+
+
+def dotted_module(path: Path) -> str:
+    """The module a file is, by its place: `sentinel_slam.x.y` under src, `tests.x.y` for a test
+    (or a test helper such as a conftest), `benchmarks.x` for a benchmark script."""
+    root = SRC if path.is_relative_to(SRC) else ROOT
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def checked_files() -> list[Path]:
+    return [*sorted(PKG.rglob("*.py")), *sorted(TESTS.rglob("*.py")),
+            *sorted(BENCHMARKS.rglob("*.py"))]
+
+
+OWN = ("sentinel_slam", "tests", "benchmarks")
+KNOWN_MODULES = {dotted_module(p) for p in checked_files()}
+
+
+def _is_private(name: str) -> bool:
+    return name.startswith("_") and not name.startswith("__")
+
+
+def _dotted(node: ast.expr) -> str | None:
+    if isinstance(node, ast.Name):
+        return node.id
+    if isinstance(node, ast.Attribute):
+        base = _dotted(node.value)
+        return None if base is None else f"{base}.{node.attr}"
+    return None
+
+
+def private_uses(source: str, module: str, is_package: bool = False) -> list[str]:
+    """Private names of another of the project's modules that `source` (the module `module`)
+    reaches: `from m import _x`, `m._x` on an imported module, `setattr(m, "_x", ...)`
+    (monkeypatch included) and `monkeypatch.setattr("pkg.m._x", ...)`; (target, line) as text."""
+    package = module if is_package else module.rpartition(".")[0]
+    found: list[str] = []
+    aliases: dict[str, str] = {}  # local name -> the project module it is bound to
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith(OWN):
+                    local = a.asname or a.name.split(".")[0]
+                    aliases[local] = a.name if a.asname else local
+        elif isinstance(node, ast.ImportFrom):
+            mod = imports_of(ast.unparse(node), package)[0][0]
+            if not mod.startswith(OWN):
+                continue
+            for a in node.names:
+                if _is_private(a.name) and mod != module:
+                    found.append(f"{mod}.{a.name} (line {node.lineno})")
+                elif f"{mod}.{a.name}" in KNOWN_MODULES:
+                    aliases[a.asname or a.name] = f"{mod}.{a.name}"
+
+    def module_named(expr: ast.expr) -> str | None:
+        dotted = _dotted(expr)
+        if dotted is None:
+            return None
+        head, _, rest = dotted.partition(".")
+        if head not in aliases:
+            return None
+        full = aliases[head] + ("." + rest if rest else "")
+        return full if full in KNOWN_MODULES and full != module else None
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and _is_private(node.attr):
+            target = module_named(node.value)
+            if target:
+                found.append(f"{target}.{node.attr} (line {node.lineno})")
+        elif (isinstance(node, ast.Call)
+              and _dotted(node.func) in ("setattr", "monkeypatch.setattr")):
+            args = node.args
+            if (len(args) >= 2 and isinstance(args[1], ast.Constant)
+                    and isinstance(args[1].value, str) and _is_private(args[1].value)):
+                target = module_named(args[0])
+                if target:
+                    found.append(f"{target}.{args[1].value} (line {node.lineno})")
+            elif args and isinstance(args[0], ast.Constant) and isinstance(args[0].value, str):
+                parts = args[0].value.split(".")
+                if parts[0] in OWN and any(_is_private(x) for x in parts):
+                    found.append(f"{args[0].value} (line {node.lineno})")
+    return sorted(set(found), key=lambda x: int(x.rsplit("line ", 1)[1].rstrip(")")))
+
+
+def test_the_private_name_check_catches_each_form():
+    src = textwrap.dedent("""
+        from .live import _index, positive
+        from ..errors import InputError
+        from sentinel_slam.ros import messages as m
+        import sentinel_slam.apps.scoring as sc
+        from sentinel_slam.apps.fleet import cluster
+
+        def test(monkeypatch, obj):
+            m._header(0, "")
+            sc.float32_cdr(1.0)
+            monkeypatch.setattr(cluster, "_CONNECT_TIMEOUT_S", 1.0)
+            monkeypatch.setattr("sentinel_slam.ros.bag._fast_mcap_writer", None)
+            obj._private  # an object's own attribute is not a module's name
+            m.__name__
+    """)
+    assert private_uses(src, "sentinel_slam.commands.fake") == [
+        "sentinel_slam.commands.live._index (line 2)",
+        "sentinel_slam.ros.messages._header (line 9)",
+        "sentinel_slam.apps.fleet.cluster._CONNECT_TIMEOUT_S (line 11)",
+        "sentinel_slam.ros.bag._fast_mcap_writer (line 12)",
+    ]
+    # a test helper module's private name, from a test beside it
+    assert private_uses("from .conftest import _numba_missing\n", "tests.core.test_kernels") == [
+        "tests.core.conftest._numba_missing (line 1)"]
+    # a module using its own private names is fine
+    assert private_uses("def _a():\n    pass\n_a()\n", "sentinel_slam.core.gate") == []
+
+
+def test_no_private_names_used_across_modules_in_src_tests_or_benchmarks():
+    files = checked_files()
+    assert len(files) > 200
+    assert "tests.core.conftest" in KNOWN_MODULES
+    assert "sentinel_slam.ros.bag" in KNOWN_MODULES
+    offenders = []
+    for path in files:
+        mod = dotted_module(path)
+        offenders += [f"{path.relative_to(ROOT)}: {o}"
+                      for o in private_uses(path.read_text(), mod, path.name == "__init__.py")]
+    assert offenders == []

@@ -134,9 +134,10 @@ def test_bare_mcap_file_input_and_lost_metadata(tmp_path):
 def test_existing_diagnostics_topic_is_kept_and_joined(tmp_path):
     """Robots publish /diagnostics already: those messages stay, ours are added."""
     entries = standard_entries(n_scans=10, depth=False)
-    other = m._T["diagnostic_msgs/msg/DiagnosticStatus"](
+    other = m.TYPESTORE.types["diagnostic_msgs/msg/DiagnosticStatus"](
         level=0, name="battery", message="ok", hardware_id="bms", values=[])
-    arr = m._T["diagnostic_msgs/msg/DiagnosticArray"](header=m._header(0, ""), status=[other])
+    arr = m.TYPESTORE.types["diagnostic_msgs/msg/DiagnosticArray"](
+        header=m.header_msg(0, ""), status=[other])
     entries += [Entry("/diagnostics", m.MSGTYPES["diagnostics"], entries[0].bag_ns + 5, arr)]
     entries.sort(key=lambda e: e.bag_ns)
     src = write_entries(tmp_path / "in", entries, "mcap")
@@ -176,16 +177,16 @@ def test_added_topics_line_up_with_scans(tmp_path):
 
 @pytest.mark.parametrize("x", [0.0, 1.0, 0.1, 0.6823084033749784, 1e-45, float("nan")])
 def test_float32_fast_path_equals_serializer(x):
-    from sentinel_slam.apps.scoring import _float32_cdr
-
-    assert _float32_cdr(x) == m.serialize(m.float32_msg(x))
+    assert m.float32_cdr(x) == m.serialize(m.float32_msg(x))
 
 
 def test_fast_mcap_writer_is_byte_identical_to_rosbags(tmp_path):
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
-    from sentinel_slam.ros.bag import _fast_mcap_writer
+    """BagWriter's MCAP path (its own chunk writer, one copy per message) writes the bytes
+    rosbags' stock writer writes for the same connections and messages."""
+    from sentinel_slam.ros.bag import BagWriter
     from sentinel_slam.types import DepthFrame
+
+    from .conftest import QOS
 
     entries = standard_entries(40, odometry_hz=30)
     big = np.arange(480 * 848, dtype=np.uint32).astype(np.uint16).reshape(480, 848)
@@ -198,9 +199,13 @@ def test_fast_mcap_writer_is_byte_identical_to_rosbags(tmp_path):
     (tmp_path / "stock").mkdir()
     (tmp_path / "fast").mkdir()
     write_entries(tmp_path / "stock" / "bag", entries, "mcap")
-    plugins = dict(Writer.STORAGE_PLUGINS)
-    plugins[StoragePlugin.MCAP] = _fast_mcap_writer()
-    write_entries(tmp_path / "fast" / "bag", entries, "mcap", plugins=plugins)
+    with BagWriter(tmp_path / "fast" / "bag", "mcap") as w:
+        conns = {}
+        for e in entries:  # connections in first-use order, as write_entries adds them
+            key = (e.topic, e.msgtype)
+            if key not in conns:
+                conns[key] = w.add_topic(e.topic, e.msgtype, QOS.get(e.topic, m.qos_reliable()))
+            w.write(conns[key], e.bag_ns, bytes(m.TYPESTORE.serialize_cdr(e.msg, e.msgtype)))
     stock = (tmp_path / "stock" / "bag" / "bag.mcap").read_bytes()
     fast = (tmp_path / "fast" / "bag" / "bag.mcap").read_bytes()
     assert len(stock) > 2 * 2**20

@@ -11,12 +11,12 @@ import pytest
 
 from sentinel_slam.apps.calibrate import (
     BagStats,
-    _upper_bound,
     confident_threshold,
     learn,
     not_passed_share,
     replay,
     scores,
+    upper_bound,
     write_calibration,
 )
 from sentinel_slam.errors import InputError
@@ -49,9 +49,9 @@ def _building(n, rng, name="bag"):
 
 def test_upper_bound_is_clopper_pearson():
     # no event in n trials: 1 - (1 - c)^(1/n)
-    assert _upper_bound(0, 100) == pytest.approx(1 - 0.05 ** (1 / 100), rel=1e-9)
-    assert _upper_bound(5, 100) > 0.05
-    assert _upper_bound(100, 100) == 1.0
+    assert upper_bound(0, 100) == pytest.approx(1 - 0.05 ** (1 / 100), rel=1e-9)
+    assert upper_bound(5, 100) > 0.05
+    assert upper_bound(100, 100) == 1.0
 
 
 def test_confident_threshold_respects_the_bound():
@@ -61,7 +61,7 @@ def test_confident_threshold_respects_the_bound():
     assert bound <= 0.05
     assert m == np.count_nonzero(x <= t)
     # the next order statistic would break the bound: t is as high as allowed
-    assert _upper_bound(m + 1, x.size) > 0.05
+    assert upper_bound(m + 1, x.size) > 0.05
     assert 0.03 < m / x.size < 0.05
     # a true false-alarm rate at t of about t (uniform) is below the target
     assert t < 0.05
@@ -232,14 +232,14 @@ def test_written_file_loads_back_and_is_atomic(tmp_path):
 def test_replay_follows_the_engine_with_counts_in_seconds():
     """The calibration's gate replay uses the period the engine's watchdog knew at each row,
     so a slow recording's dropouts are held for as long as the engine holds them."""
-    from sentinel_slam.apps.calibrate import _Collector
+    from sentinel_slam.apps.calibrate import VerdictCollector
     from sentinel_slam.core import Engine
     from sentinel_slam.types import Scan
 
     rng = np.random.default_rng(9)
     p = get_profile("deployment")
     eng = Engine(p)
-    col = _Collector(p)
+    col = VerdictCollector(p)
     verdicts = []
     t = 0
     for i in range(120):

@@ -75,9 +75,9 @@ def test_report_section_and_its_sentence(result):
 
 
 def _json(doc):
-    from sentinel_slam.paper.analysis.summary import _clean
+    from sentinel_slam.paper.analysis.summary import json_ready
 
-    return _clean(doc)
+    return json_ready(doc)
 
 
 def test_no_comparison_when_profiles_equal_or_none():

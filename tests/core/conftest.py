@@ -57,7 +57,8 @@ def depth_frame(image, stamp_ns=0, encoding=None):
     return DepthFrame(image=image, encoding=encoding, stamp_ns=stamp_ns)
 
 
-def _numba_missing() -> bool:
+def numba_missing() -> bool:
+    """True when numba is not installed (the compiled-kernel tests skip)."""
     import importlib.util
 
     return importlib.util.find_spec("numba") is None
@@ -69,7 +70,7 @@ def kernel_backend(request):
     ``pytestmark = pytest.mark.usefixtures("kernel_backend")``)."""
     from sentinel_slam.core import kernels
 
-    if request.param == "numba" and _numba_missing():
+    if request.param == "numba" and numba_missing():
         pytest.skip("numba is not installed: only the numpy path exists here")
     with kernels.use(request.param):
         yield request.param

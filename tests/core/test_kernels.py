@@ -15,15 +15,15 @@ from sentinel_slam.core.detectors.sector import local_inconsistency
 from sentinel_slam.params import CrossModalParams, GeometricParams, Params
 
 from .conftest import (
-    _numba_missing,
     depth_frame,
     forward_extrinsic,
     make_scan,
+    numba_missing,
     small_camera,
 )
 from .reference import cross_loop, geometric_loop
 
-needs_numba = pytest.mark.skipif(_numba_missing(), reason="numba is not installed")
+needs_numba = pytest.mark.skipif(numba_missing(), reason="numba is not installed")
 
 
 def _random_ranges(rng, n, dtype):
@@ -242,7 +242,7 @@ def test_environment_forces_numpy(tmp_path):
 def test_warm_loads_the_scoring_kernels():
     with kernels.use("numpy"):
         assert kernels.warm() == "numpy"
-    if not _numba_missing():
+    if not numba_missing():
         with kernels.use("numba"):
             assert kernels.warm() == "numba"
             mod = kernels.compiled()
@@ -260,7 +260,7 @@ def test_set_default_and_environment(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=tmp_path, env=env)
     assert out.stdout.strip() == "numpy"
-    if not _numba_missing():
+    if not numba_missing():
         env["SENTINEL_KERNELS"] = "numba"  # the environment overrides a command's default
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                              check=True, cwd=tmp_path, env=env)

@@ -125,9 +125,10 @@ def test_ns_to_time_normalised(ns, sec, nsec):
 
 
 def test_stamp_ns_tolerates_unnormalised_nanosec():
-    t = m._Time(sec=10, nanosec=2_500_000_000)
+    t = m.TYPESTORE.types["builtin_interfaces/msg/Time"](sec=10, nanosec=2_500_000_000)
     assert m.stamp_ns(t) == 12_500_000_000
-    assert m.stamp_ns(_trip(m._Header(stamp=t, frame_id="x")).stamp) == 12_500_000_000
+    header = m.TYPESTORE.types["std_msgs/msg/Header"](stamp=t, frame_id="x")
+    assert m.stamp_ns(_trip(header).stamp) == 12_500_000_000
 
 
 def test_negative_stamp_survives_serialisation():
@@ -139,8 +140,8 @@ def test_negative_stamp_survives_serialisation():
 
 
 def _image_msg(img_bytes, h, w, step, encoding, bigendian, stamp_ns=5):
-    return m._T["sensor_msgs/msg/Image"](
-        header=m._header(stamp_ns, "cam"),
+    return m.TYPESTORE.types["sensor_msgs/msg/Image"](
+        header=m.header_msg(stamp_ns, "cam"),
         height=h,
         width=w,
         encoding=encoding,

@@ -61,12 +61,14 @@ from ..types import GateState, Verdict, VerdictKind
 __all__ = [
     "BagStats",
     "Calibration",
+    "VerdictCollector",
     "calibrate",
     "collect",
     "confident_threshold",
     "learn",
     "not_passed_share",
     "replay",
+    "upper_bound",
     "write_calibration",
 ]
 
@@ -125,7 +127,11 @@ class BagStats:
         return part(slice(0, cut), f":{fraction:g}"), part(slice(cut, None), f"{fraction:g}:")
 
 
-class _Collector:
+class VerdictCollector:
+    """Collects, per verdict of a LiDAR-only engine run, what the calibration replays: the
+    geometric terms of each scan (validity, dispersion, valid beams), its stamp, and the
+    watchdog period the engine knew at that row (a callable to hand each verdict to)."""
+
     def __init__(self, params: Params) -> None:
         self.params = params
         self.rows: list[tuple[bool, float, float, int, bool, float]] = []
@@ -161,7 +167,7 @@ def collect(
     base = params.with_values({"adaptation.enabled": False})
     out = []
     for bag in bags:
-        col = _Collector(base)
+        col = VerdictCollector(base)
         res = score_bag(bag, None, base, lidar_only=lidar_only, progress=progress,
                         on_verdict=col, log=log)
         if res.scans == 0:
@@ -244,8 +250,9 @@ def not_passed_share(stats: BagStats, params: Params) -> dict[str, float]:
 # --------------------------------------------------------------------------- learning
 
 
-def _upper_bound(m: int, n: int, confidence: float = CONFIDENCE) -> float:
-    """One-sided Clopper-Pearson upper bound of a rate seen m times in n trials."""
+def upper_bound(m: int, n: int, confidence: float = CONFIDENCE) -> float:
+    """One-sided Clopper-Pearson upper bound of a rate seen `m` times in `n` trials (the
+    false-alarm bound a calibrated threshold is held to)."""
     from scipy.stats import beta
 
     if m >= n:
@@ -266,14 +273,14 @@ def confident_threshold(
     if n == 0:
         raise InputError("no clean scans to calibrate from")
     m = 0
-    while m + 1 < n and _upper_bound(m + 1, n, confidence) <= target:
+    while m + 1 < n and upper_bound(m + 1, n, confidence) <= target:
         m += 1
     # ties: all values equal to x[m] would fall at or below a threshold placed on them
     lo = x[m - 1] if m > 0 else 0.0
     hi = x[m]
     t = 0.5 * (lo + hi)
     m_eff = int(np.count_nonzero(x <= t))
-    return float(t), m_eff, _upper_bound(m_eff, n, confidence)
+    return float(t), m_eff, upper_bound(m_eff, n, confidence)
 
 
 @dataclass
@@ -399,7 +406,7 @@ def _learn_params(
     t_rej, _mr, _br = confident_threshold(r_all, false_alarm / 10.0)
     if not tighten and t > base.gate.pass_above:
         t = base.gate.pass_above
-        bound = _upper_bound(int(np.count_nonzero(r_all <= t)), r_all.size)
+        bound = upper_bound(int(np.count_nonzero(r_all <= t)), r_all.size)
     reject = min(REJECT_RATIO * t, t_rej)
     learned = shaped.with_values({
         "gate.pass_above": t, "gate.reject_below": reject,

@@ -34,7 +34,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
-import struct
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -64,6 +63,7 @@ from ..ros.messages import (
     MSGTYPES,
     adapted_scan_msg,
     diagnostics_msg,
+    float32_cdr,
     msg_to_camera,
     msg_to_depth,
     msg_to_scan,
@@ -398,15 +398,6 @@ def prepare(bag: BagReader, params: Params, lidar_only: bool = False) -> ScoreSe
 # --------------------------------------------------------------------------- outputs
 
 
-_CDR_LE = b"\x00\x01\x00\x00"  # CDR encapsulation header, little endian
-_F32 = struct.Struct("<f")
-
-
-def _float32_cdr(x: float) -> bytes:
-    """CDR bytes of std_msgs/Float32 (== serialize(float32_msg(x)), 15x faster)."""
-    return _CDR_LE + _F32.pack(x)
-
-
 class _Outputs:
     """The added topics of the output bag (or nothing when there is no output bag)."""
 
@@ -451,13 +442,13 @@ class _Outputs:
         msg = adapted_scan_msg(v)
         if msg is not None:
             w.write(self.adapted, bag_ns, serialize(msg))
-        w.write(self.r_geo, bag_ns, _float32_cdr(v.r_geo))
-        w.write(self.r_cross, bag_ns, _float32_cdr(v.r_cross))
-        w.write(self.reliability, bag_ns, _float32_cdr(v.r))
+        w.write(self.r_geo, bag_ns, float32_cdr(v.r_geo))
+        w.write(self.r_cross, bag_ns, float32_cdr(v.r_cross))
+        w.write(self.reliability, bag_ns, float32_cdr(v.r))
         w.write(self.diagnostics, bag_ns, serialize(diagnostics_msg(v, extra=self.extra)))
         loc = result_of(v.detection) if self.localizability is not None else None
         if loc is not None:
-            w.write(self.localizability, bag_ns, _float32_cdr(loc.score))
+            w.write(self.localizability, bag_ns, float32_cdr(loc.score))
         beams = beams_msg(v, self.params)
         if beams is not None:
             w.write(self.beams, bag_ns, serialize(beams))

@@ -8,6 +8,7 @@ CDR bytes identical to what a ROS 2 node puts on the wire.
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -35,7 +36,9 @@ __all__ = [
     "deserialize",
     "diagnostic_level",
     "diagnostics_msg",
+    "float32_cdr",
     "float32_msg",
+    "header_msg",
     "imu_msg",
     "msg_to_camera",
     "msg_to_depth",
@@ -97,7 +100,8 @@ def stamp_ns(stamp: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def _header(ns: int, frame: str) -> Any:
+def header_msg(ns: int, frame: str) -> Any:
+    """A std_msgs/Header stamped `ns` (integer nanoseconds) in `frame`."""
     return _Header(stamp=ns_to_time(ns), frame_id=frame)
 
 
@@ -150,7 +154,7 @@ def scan_to_msg(scan: Scan, ranges: np.ndarray | None = None) -> Any:
     if not math.isfinite(angle_max):
         angle_max = scan.angle_min + (n - 1) * scan.angle_increment if n else scan.angle_min
     return _T[MSGTYPES["scan"]](
-        header=_header(scan.stamp_ns, scan.frame),
+        header=header_msg(scan.stamp_ns, scan.frame),
         angle_min=float(scan.angle_min),
         angle_max=float(angle_max),
         angle_increment=float(scan.angle_increment),
@@ -208,7 +212,7 @@ def depth_to_msg(frame: DepthFrame) -> Any:
     else:
         img = np.ascontiguousarray(img)
     return _T[MSGTYPES["image"]](
-        header=_header(frame.stamp_ns, frame.frame),
+        header=header_msg(frame.stamp_ns, frame.frame),
         height=h,
         width=w,
         encoding=frame.encoding,
@@ -254,7 +258,7 @@ def camera_to_msg(cam: CameraModel, ns: int) -> Any:
     p = np.zeros((3, 4))
     p[:3, :3] = cam.k
     return _T[MSGTYPES["camera_info"]](
-        header=_header(ns, cam.frame),
+        header=header_msg(ns, cam.frame),
         height=int(cam.height),
         width=int(cam.width),
         distortion_model="plumb_bob",
@@ -293,7 +297,7 @@ def transforms_to_tfmsg(transforms: Iterable[Transform], ns: int) -> Any:
         tx, ty, tz = (float(v) for v in tr.translation)
         out.append(
             _T["geometry_msgs/msg/TransformStamped"](
-                header=_header(ns, tr.target),
+                header=header_msg(ns, tr.target),
                 child_frame_id=tr.source,
                 transform=geo(
                     translation=vec(x=tx, y=ty, z=tz), rotation=quat(x=qx, y=qy, z=qz, w=qw)
@@ -350,7 +354,7 @@ def odometry_msg(
         angular=g["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=float(wz)),
     )
     return g[MSGTYPES["odometry"]](
-        header=_header(pose.stamp_ns, frame),
+        header=header_msg(pose.stamp_ns, frame),
         child_frame_id=child_frame,
         pose=g["geometry_msgs/msg/PoseWithCovariance"](
             pose=pose_msg, covariance=np.diag(np.asarray(pose_cov_diag, float)).reshape(-1)
@@ -378,7 +382,7 @@ def imu_msg(
     cov_unknown = np.zeros(9)
     cov_unknown[0] = -1.0  # REP 145: orientation not provided
     return g["sensor_msgs/msg/Imu"](
-        header=_header(ns, frame),
+        header=header_msg(ns, frame),
         orientation=g["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
         orientation_covariance=cov_unknown,
         angular_velocity=g["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=float(yaw_rate)),
@@ -393,6 +397,16 @@ def imu_msg(
 
 def float32_msg(x: float) -> Any:
     return _T[MSGTYPES["float32"]](data=float(x))
+
+
+_CDR_LE = b"\x00\x01\x00\x00"  # CDR encapsulation header, little endian
+_F32 = struct.Struct("<f")
+
+
+def float32_cdr(x: float) -> bytes:
+    """CDR bytes of std_msgs/Float32, equal to ``serialize(float32_msg(x))`` but ~15x faster
+    (the bag writer publishes three of them per scan)."""
+    return _CDR_LE + _F32.pack(x)
 
 
 _LEVEL = {GateState.PASS: 0, GateState.DEGRADED: 1, GateState.REJECT: 2}
@@ -446,4 +460,4 @@ def diagnostics_msg(
         values=[kv(key=k, value=v) for k, v in values],
     )
     frame = verdict.scan.frame if verdict.scan is not None else ""
-    return _T[MSGTYPES["diagnostics"]](header=_header(verdict.stamp_ns, frame), status=[status])
+    return _T[MSGTYPES["diagnostics"]](header=header_msg(verdict.stamp_ns, frame), status=[status])

@@ -82,7 +82,7 @@ def test_a_running_batch_holds_the_directory(capsys, tmp_path, bag):
 
 
 def test_unreachable_scheduler(capsys, tmp_path, bag, monkeypatch):
-    monkeypatch.setattr(cluster, "_CONNECT_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 1.0)
     with socket.socket() as s:  # a port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]

@@ -16,9 +16,10 @@ from typing import Any
 
 from ...errors import ConfigError, TransportError
 
-__all__ = ["check_workers", "default_workers", "open_client"]
+__all__ = ["CONNECT_TIMEOUT_S", "check_workers", "default_workers", "open_client"]
 
-_CONNECT_TIMEOUT_S = 20.0
+# How long open_client waits for a scheduler to answer (tests shorten it).
+CONNECT_TIMEOUT_S = 20.0
 _WAIT_WORKERS_S = 60.0
 
 
@@ -48,7 +49,7 @@ def open_client(scheduler: str | None = None, workers: int | None = None) -> Ite
     distributed = _distributed()
     if scheduler:
         try:
-            client = distributed.Client(scheduler, timeout=_CONNECT_TIMEOUT_S)
+            client = distributed.Client(scheduler, timeout=CONNECT_TIMEOUT_S)
         except (OSError, TimeoutError, ValueError) as exc:
             raise TransportError(f"cannot reach the Dask scheduler at {scheduler}: "
                                  f"{' '.join(str(exc).split()) or type(exc).__name__}") from None

@@ -36,7 +36,14 @@ from .aggregate import (
     state_of,
 )
 
-__all__ = ["PERTILE_COLUMNS", "build_summary", "comparison", "write_json", "write_pertile_csv"]
+__all__ = [
+    "PERTILE_COLUMNS",
+    "build_summary",
+    "comparison",
+    "json_ready",
+    "write_json",
+    "write_pertile_csv",
+]
 
 PERTILE_COLUMNS: tuple[str, ...] = ("condition", "tile", "r_geo", "n_scans", "state")
 
@@ -101,7 +108,7 @@ def build_summary(
     """The summary.json document (plain JSON types; NaN never appears)."""
     sep = separation(stats)
     scans = sum(cs.n_scans + cs.n_unassigned for cs in stats.values())
-    return _clean(
+    return json_ready(
         {
             "conditions": {c: cs.as_dict() for c, cs in stats.items()},
             "separation": sep["value"],
@@ -122,12 +129,13 @@ def build_summary(
     )
 
 
-def _clean(obj: Any) -> Any:
-    """Tuples -> lists, non-finite floats -> None, numpy scalars -> Python (strict JSON)."""
+def json_ready(obj: Any) -> Any:
+    """`obj` as strict JSON can hold it: tuples -> lists, non-finite floats -> None, numpy
+    scalars -> Python (what `summary.json` holds, so a report re-rendered from it matches)."""
     if isinstance(obj, Mapping):
-        return {str(k): _clean(v) for k, v in obj.items()}
+        return {str(k): json_ready(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
+        return [json_ready(v) for v in obj]
     if hasattr(obj, "item") and not isinstance(obj, (str, bytes)):
         obj = obj.item()
     if isinstance(obj, float) and not math.isfinite(obj):
@@ -137,7 +145,7 @@ def _clean(obj: Any) -> Any:
 
 def write_json(doc: Any, path: str | Path) -> None:
     with open(path, "w", encoding="utf-8") as fh:
-        json.dump(_clean(doc), fh, indent=2, allow_nan=False)
+        json.dump(json_ready(doc), fh, indent=2, allow_nan=False)
         fh.write("\n")
 
 
