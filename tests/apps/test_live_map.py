@@ -116,3 +116,286 @@ def test_live_node_without_a_pose_says_so_and_without_a_map_ignores_tf():
     assert plain.aware is None
     plain.handle("tf", _messages(1)[1][1])               # accepted and ignored
     assert "mask" not in plain.status_line()
+
+
+# --------------------------------------------------------------------------- the map topic
+
+CABINET = np.array([[3.5, 0.8, 3.5, 1.6]])  # in front of the x = 4 wall, in view of the laser
+
+
+def _room_ranges(segments: np.ndarray) -> np.ndarray:
+    from sentinel_slam.core.map_consistency import cast_rays
+
+    x, y, yaw = POSE
+    a = yaw + np.arange(N) * INC
+    t, _ = cast_rays(np.cos(a), np.sin(a), segments - np.array([x, y, x, y]))
+    return t.astype(np.float32)
+
+
+def _scan_messages(i0: int, n: int, ranges: np.ndarray):
+    """Per scan i0..i0+n-1: the /tf at its stamp (map -> odom -> base_link), then the scan."""
+    out = []
+    for i in range(i0, i0 + n):
+        st = T0 + i * S // 10
+        tfs = [_tf(*MAP_ODOM, "map", "odom"), _tf(*ODOM_BASE, "odom", "base_link")]
+        out.append(("tf", m.serialize(m.transforms_to_tfmsg(tfs, st))))
+        out.append(("scan", m.serialize(m.scan_to_msg(_scan(i, ranges)))))
+    return out
+
+
+def _static():
+    return ("tf_static", m.serialize(m.transforms_to_tfmsg(
+        [_tf(0, 0, 0, "base_link", "laser")], T0)))
+
+
+def _map_payload(grid) -> bytes:
+    from sentinel_slam.ros.maps import grid_to_msg
+    from sentinel_slam.transport.dds_codec import encode
+
+    return bytes(encode(grid_to_msg(grid, T0)))
+
+
+def _beams(out):
+    return np.array([m.deserialize(p, m.MSGTYPES["scan"]).intensities
+                     for k, p in out if k == "beams"])
+
+
+def _cabinet_beams() -> np.ndarray:
+    """The beams the cabinet shortens (vs the bare room)."""
+    return _room_ranges(np.vstack([ROOM, CABINET])) < _room_ranges(ROOM) - 0.05
+
+
+def test_map_topic_masks_and_a_newer_map_replaces_it():
+    """The world has a cabinet the first map lacks: its beams are masked; the map republished
+    with the cabinet (as slam_toolbox would) unmasks them; the same map again changes nothing."""
+    room = GridMap.from_segments(ROOM, 0.05)
+    furnished = GridMap.from_segments(np.vstack([ROOM, CABINET]), 0.05)
+    world = _room_ranges(np.vstack([ROOM, CABINET]))
+    cab = _cabinet_beams()
+    assert 20 < cab.sum() < 200
+    out, logs = [], []
+    params = get_profile("paper").with_values({"topics.depth": ""})
+    core = NodeCore(params, lambda k, p: out.append((k, bytes(p))), log=logs.append,
+                    mono_ns=lambda: 0, wall_ns=lambda: 0, map_topic="/map",
+                    background_maps=False)
+    assert core.params.detection.enabled          # the map switches detection on
+    core.handle(*_static())
+    for key, payload in _scan_messages(0, 3, world):
+        core.handle(key, payload)
+    diag = [m.deserialize(p, m.MSGTYPES["diagnostics"]) for k, p in out if k == "diagnostics"]
+    assert "no map yet" in {kv.key: kv.value for kv in diag[-1].status[0].values}["reason"]
+    assert "3 scans before a map on /map" in core.status_line()
+
+    core.handle("map", _map_payload(room))
+    size = f"{room.width}x{room.height}"
+    assert any(f"map {size} in use" in x for x in logs)
+    out.clear()
+    for key, payload in _scan_messages(3, 5, world):
+        core.handle(key, payload)
+    rel = _beams(out)
+    assert rel.shape == (5, N)
+    assert np.all(rel[:, cab] == 0.0)               # the cabinet is not in this map
+    assert np.mean(rel[:, ~cab] == 1.0) > 0.98
+
+    core.handle("map", _map_payload(furnished))
+    assert any("replacing the previous one" in x for x in logs)
+    out.clear()
+    for key, payload in _scan_messages(8, 5, world):
+        core.handle(key, payload)
+    rel = _beams(out)
+    assert np.mean(rel[:, cab] == 1.0) > 0.9        # now it is
+    assert np.mean(rel == 1.0) > 0.98
+
+    n_logs = len(logs)
+    core.handle("map", _map_payload(furnished))     # republished unchanged
+    assert core.maps.unchanged == 1
+    assert core.maps.offered == 2
+    assert len(logs) == n_logs
+    assert f"map {size} from /map (3 received)" in core.status_line()
+
+
+def test_live_map_topic_equals_map_aware_with_the_same_grid():
+    """The topic path and the file path give the same masks for the same grid."""
+    grid = GridMap.from_segments(ROOM, 0.05)
+    world = _room_ranges(np.vstack([ROOM, CABINET]))
+    params = get_profile("paper").with_values({"topics.depth": ""})
+    results = []
+    for kw in ({"ref_map": grid}, {"map_topic": "/map", "background_maps": False}):
+        out = []
+        core = NodeCore(params, lambda k, p, o=out: o.append((k, bytes(p))),
+                        log=lambda _: None, mono_ns=lambda: 0, wall_ns=lambda: 0, **kw)
+        core.handle(*_static())
+        if "map_topic" in kw:
+            core.handle("map", _map_payload(grid))
+        for key, payload in _scan_messages(0, 6, world):
+            core.handle(key, payload)
+        results.append(_beams(out))
+    assert results[0].shape == (6, N)
+    assert np.array_equal(results[0], results[1])
+
+
+def test_bad_maps_are_dropped_counted_and_warned_once():
+    from sentinel_slam.ros.maps import grid_to_msg
+    from sentinel_slam.transport.dds_codec import encode
+
+    logs = []
+    params = get_profile("paper").with_values({"topics.depth": "",
+                                               "live.max_message_bytes": 65536})
+    core = NodeCore(params, lambda k, p: None, log=logs.append, mono_ns=lambda: 0,
+                    wall_ns=lambda: 0, map_topic="/map", background_maps=False)
+    msg = grid_to_msg(GridMap.from_segments(ROOM, 0.05), T0)
+    msg.info.width += 1                              # header and cells disagree
+    core.handle("map", bytes(encode(msg)))
+    core.handle("map", bytes(encode(msg)))
+    msg.info.width, msg.info.resolution = msg.info.width - 1, 0.0   # no resolution
+    core.handle("map", bytes(encode(msg)))
+    core.handle("map", b"\x00\x01\x00\x00garbage")   # not an OccupancyGrid
+    big = GridMap(np.zeros((300, 300), np.int8), 0.05)   # 90000 cells > 65536 bytes
+    core.handle("map", bytes(encode(grid_to_msg(big, T0))))
+    assert core.stats.dropped == {"malformed map": 3, "malformed message": 1,
+                                  "oversized message": 1}
+    assert core.stats.malformed["map"] == 1
+    assert sum("dropped malformed map on /map" in x for x in logs) == 1
+    assert sum("dropped oversized message on /map" in x for x in logs) == 1
+    assert core.aware.grid is None
+    assert core.maps.offered == 0
+
+
+def test_map_inbox_prepares_off_the_caller_and_keeps_only_the_newest():
+    import threading
+
+    from sentinel_slam.apps.live_map import MapInbox
+
+    gate, prepared = threading.Event(), []
+
+    def prepare(g):
+        gate.wait(10)
+        if g.resolution_m == 0.5:
+            raise ValueError("unusable")
+        prepared.append(g)
+
+    inbox = MapInbox(prepare)
+    a, b, c = (GridMap(np.full((4, 4), v, np.int8), 0.05) for v in (0, 50, 100))
+    assert inbox.offer(a)                            # returns at once: the worker blocks
+    assert inbox.offer(b)
+    assert inbox.offer(c)
+    assert not inbox.offer(GridMap(c.data.copy(), 0.05))   # equal to the last one offered
+    assert inbox.take() is None
+    gate.set()
+    assert inbox.wait_idle(10)
+    assert prepared == [a, c]
+    assert inbox.take() is c
+    assert inbox.take() is None
+    assert (inbox.offered, inbox.superseded, inbox.unchanged) == (3, 2, 1)
+    assert inbox.offer(GridMap(a.data, 0.5))
+    assert inbox.wait_idle(10)
+    assert inbox.failed == 1
+    assert "unusable" in inbox.last_error
+    assert inbox.take() is None
+
+
+def test_background_map_reaches_the_node_without_blocking_handle():
+    grid = GridMap.from_segments(ROOM, 0.05)
+    world = _room_ranges(np.vstack([ROOM, CABINET]))
+    out = []
+    params = get_profile("paper").with_values({"topics.depth": ""})
+    core = NodeCore(params, lambda k, p: out.append((k, bytes(p))), log=lambda _: None,
+                    mono_ns=lambda: 0, wall_ns=lambda: 0, map_topic="/map")
+    core.handle(*_static())
+    core.handle("map", _map_payload(grid))
+    assert core.maps.wait_idle(30)
+    core.tick()                                      # the node loop installs it
+    assert core.aware.grid is not None
+    assert np.array_equal(core.aware.grid.data, grid.data)
+    for key, payload in _scan_messages(0, 2, world):
+        core.handle(key, payload)
+    assert np.all(_beams(out)[:, _cabinet_beams()] == 0.0)
+
+
+# --------------------------------------------------------------------------- map-less poses
+
+MAPLESS = {"topics.depth": "", "detection.enabled": True, "detection.evidence.enabled": True,
+           "detection.mirror.enabled": True, "detection.flicker.enabled": True}
+
+
+def _detection(verdicts):
+    # as text, so a NaN score ("could not run") equals a NaN score
+    return [{k: repr((r.score, r.reason, sorted(r.values.items()))) for k, r in
+             v.detection.items()} for v in verdicts]
+
+
+def test_mapless_detectors_get_the_odom_pose_live_as_offline():
+    """Without a map the node subscribes to /tf and feeds the map-less detectors the odom
+    pose exactly as bag scoring does (OdomFeed on the same TF messages)."""
+    from sentinel_slam.apps.live import subscribed_inputs
+    from sentinel_slam.ros.odom_feed import OdomFeed
+
+    params = get_profile("paper").with_values(MAPLESS)
+    world = _room_ranges(np.vstack([ROOM, CABINET]))
+    msgs = [_static(), *_scan_messages(0, 12, world)]
+    core = NodeCore(params, lambda k, p: None, log=lambda _: None, mono_ns=lambda: 0,
+                    wall_ns=lambda: 0)
+    assert core.wants_tf
+    assert core.aware is None
+    assert subscribed_inputs(core) == ["scan", "tf_static", "tf"]
+    live = []
+    core.driver.feed = _recording(core.driver.feed, live)
+    for key, payload in msgs:
+        core.handle(key, payload)
+    assert core.odom.poses == 12
+    live_scans = [v for v in live if v.kind is VerdictKind.SCAN]
+    assert len(live_scans) == 12
+    for res in live_scans[-1].detection.values():
+        assert res.reason != "no odom pose"
+    for name in ("evidence", "mirror", "flicker"):
+        assert math.isfinite(live_scans[-1].detection[name].score)
+
+    eng = Engine(params)
+    feed = OdomFeed(eng)
+    offline = []
+    for key, payload in msgs:
+        msg = m.deserialize(payload, m.MSGTYPES["scan" if key == "scan" else "tf"])
+        if key == "scan":
+            offline.extend(eng.feed_scan(m.msg_to_scan(msg)))
+        else:
+            feed.on_tf(m.tfmsg_to_transforms(msg), static=key == "tf_static")
+    assert _detection(live_scans) == _detection(offline)
+
+    # without /tf the same detectors say so (what the node reported before it subscribed)
+    blind = NodeCore(params, lambda k, p: None, log=lambda _: None, mono_ns=lambda: 0,
+                     wall_ns=lambda: 0)
+    got = []
+    blind.driver.feed = _recording(blind.driver.feed, got)
+    for key, payload in msgs:
+        if key == "scan":
+            blind.handle(key, payload)
+    assert got[-1].detection["evidence"].reason == "no odom pose"
+
+
+def _recording(feed, sink):
+    def wrapped(event):
+        vs = feed(event)
+        sink.extend(vs)
+        return vs
+    return wrapped
+
+
+def test_subscriptions_follow_what_the_detectors_need():
+    from sentinel_slam.apps.live import input_qos, subscribed_inputs
+    from sentinel_slam.transport import qos as Q
+
+    params = get_profile("paper").with_values({"topics.depth": ""})
+
+    def core(**kw):
+        return NodeCore(params, lambda k, p: None, log=lambda _: None, **kw)
+
+    assert subscribed_inputs(core()) == ["scan", "tf_static"]
+    assert subscribed_inputs(core(ref_map=GridMap.from_segments(ROOM, 0.05))) == \
+        ["scan", "tf_static", "tf"]
+    assert subscribed_inputs(core(map_topic="/map")) == ["scan", "tf_static", "tf", "map"]
+    assert core(map_topic="/map").topics["map"] == "/map"
+    # map_server / slam_toolbox: reliable, transient local, keep last 1
+    assert input_qos("map") == Q.MAP == Q.QosProfile(Q.RELIABLE, Q.TRANSIENT_LOCAL, 1)
+    assert Q.incompatibilities(Q.MAP, input_qos("map")) == []
+    # a volatile map publisher cannot give a late joiner its map: DDS refuses the match
+    assert Q.incompatibilities(Q.DEFAULT, input_qos("map")) == ["durability"]

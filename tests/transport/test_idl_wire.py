@@ -32,6 +32,7 @@ TOP_LEVEL = [
     "std_msgs/msg/Float32",
     "diagnostic_msgs/msg/DiagnosticArray",
     "nav_msgs/msg/Odometry",
+    "nav_msgs/msg/OccupancyGrid",
 ]
 
 _NUMPY = {

@@ -3,9 +3,9 @@
 Two layers, so the Cyclone DDS node and the rclpy node share every decision:
 
 - :class:`NodeCore` is transport-agnostic. It takes CDR payloads (the bytes on the wire) of
-  /scan, the depth image, CameraInfo and /tf_static, drives the :class:`~sentinel_slam.core.Engine`
-  in streaming mode, and hands every output payload (/scan_adapted, the three Float32 scores,
-  /diagnostics) to a ``publish(key, payload)`` sink.
+  /scan, the depth image, CameraInfo, /tf_static, /tf and the map topic, drives the
+  :class:`~sentinel_slam.core.Engine` in streaming mode, and hands every output payload
+  (/scan_adapted, the three Float32 scores, /diagnostics) to a ``publish(key, payload)`` sink.
 - :class:`LiveNode` is the Cyclone DDS transport: readers and writers with ROS 2's names and
   QoS (:mod:`.qos`), one wait loop, graph events, signals, the periodic status line.
 
@@ -40,10 +40,12 @@ import numpy as np
 
 from ..core import CameraEvent, ClockEvent, DepthEvent, Driver, Engine, ScanEvent, TransformEvent
 from ..core.detectors.localizability import result_of
-from ..errors import ConfigError, TransportError
+from ..errors import ConfigError, MapError, TransportError
 from ..params import Params
 from ..ros import messages as M
 from ..ros.beams import BEAMS_TOPIC, beams_msg
+from ..ros.maps import OCCUPANCY_GRID, grid_from_msg
+from ..ros.odom_feed import OdomFeed, wants_odometry
 from ..ros.tf import TfTree
 from ..transport import qos as Q
 from ..transport.dds_codec import DecodeError, decode, encode
@@ -59,6 +61,7 @@ __all__ = [
     "output_qos",
     "outputs_for",
     "resolve_domain_id",
+    "subscribed_inputs",
 ]
 
 # Topic keys (names are in params.topics) -> message type.
@@ -67,8 +70,11 @@ INPUTS: dict[str, str] = {
     "depth": M.MSGTYPES["image"],
     "camera_info": M.MSGTYPES["camera_info"],
     "tf_static": M.MSGTYPES["tf"],
-    # dynamic TF: subscribed only with a reference map (the pose map -> ... -> laser)
+    # dynamic TF: subscribed when a detector needs a pose (the map detector's map -> ... ->
+    # laser, the map-less detectors' odom -> base_link)
     "tf": M.MSGTYPES["tf"],
+    # an OccupancyGrid topic (`--map /map`): its name comes from the command line
+    "map": OCCUPANCY_GRID,
 }
 OUTPUTS: dict[str, str] = {
     "scan_adapted": M.MSGTYPES["scan"],
@@ -104,7 +110,22 @@ def input_qos(key: str) -> Q.QosProfile:
     """Subscriber QoS per input (see :mod:`.qos` for why)."""
     if key == "tf_static":
         return Q.TF_STATIC_SUB
+    if key == "map":
+        return Q.MAP  # transient local: the map published before the node started arrives
     return Q.SENSOR_DATA  # best effort matches both best-effort and reliable drivers
+
+
+def subscribed_inputs(core: NodeCore) -> list[str]:
+    """The inputs a node subscribes to (both transports): the camera's only when cross-modal
+    scoring is on, /tf only when a detector needs a pose, the map topic only when given."""
+    out = []
+    for key in INPUTS:
+        if key in ("depth", "camera_info") and not core.use_camera:
+            continue
+        if (key == "tf" and not core.wants_tf) or (key == "map" and core.maps is None):
+            continue
+        out.append(key)
+    return out
 
 
 def output_qos(key: str) -> Q.QosProfile:
@@ -200,6 +221,12 @@ class NodeCore:
     `publish(key, payload)` receives outputs keyed as in :data:`OUTPUTS`. `log(line)` receives
     human-readable events (stderr in the CLI). `mono_ns` is the monotonic clock the watchdog
     uses; `wall_ns` stamps diagnostics that belong to no scan.
+
+    The map detector runs with `ref_map` (a GridMap, e.g. from a map_server YAML file) or
+    `map_topic` (an OccupancyGrid topic: each map received replaces the one in use once it is
+    prepared, see :mod:`.live_map`; `background_maps` False prepares it in :meth:`handle`).
+    The pose comes from /tf and /tf_static; without a map, enabled map-less detectors get the
+    odom pose from the same messages (:class:`~sentinel_slam.ros.odom_feed.OdomFeed`).
     """
 
     def __init__(
@@ -210,8 +237,12 @@ class NodeCore:
         mono_ns: Callable[[], int] = time.monotonic_ns,
         wall_ns: Callable[[], int] = time.time_ns,
         ref_map: Any = None,
+        map_topic: str | None = None,
+        background_maps: bool = True,
     ) -> None:
-        if ref_map is not None and not params.detection.enabled:
+        if ref_map is not None and map_topic is not None:
+            raise ConfigError("give the node a map file or a map topic, not both")
+        if (ref_map is not None or map_topic) and not params.detection.enabled:
             params = params.with_values({"detection.enabled": True})
         self.params = params
         self.publish = publish
@@ -223,7 +254,8 @@ class NodeCore:
         self.driver = Driver(self.engine, transforms=self.tf, tf_source=params.topics.tf_static,
                              log=log)
         self.stats = NodeStats()
-        self.topics = {k: getattr(params.topics, k) for k in (*INPUTS, *OUTPUTS)}
+        self.topics = {k: getattr(params.topics, k) for k in (*INPUTS, *OUTPUTS) if k != "map"}
+        self.topics["map"] = map_topic or ""
         self.use_camera = bool(params.topics.depth) and params.cross_modal.enabled
         self.profile = params.profile_label  # named in every diagnostic and status line
         self._last_stamp_ns: int | None = None
@@ -239,12 +271,21 @@ class NodeCore:
         self._transport_ns: int | None = None
         # map-aware detection (a GridMap): the map and the pose from /tf + /tf_static
         self.aware = None
+        self.maps = None  # the map topic's inbox
         self.beams_valid = self.beams_masked = 0
         self._last_loc = None  # the last scan's localizability result (when enabled)
-        if ref_map is not None:
+        self._map_failures = 0
+        if ref_map is not None or map_topic:
             from ..ros.map_aware import MapAware
+            from .live_map import MapInbox
 
-            self.aware = MapAware(self.engine, grid=ref_map)
+            self.aware = MapAware(self.engine, grid=ref_map, map_topic=map_topic or None,
+                                  driver=self.driver)
+            if map_topic:
+                self.maps = MapInbox(lambda g: g.to_segment_map(), background=background_maps)
+        # without a map, the map-less detectors read the odom pose from the same TF messages
+        self.odom = OdomFeed(self.engine) if self.aware is None and wants_odometry(params) \
+            else None
 
     # ------------------------------------------------------------------ inputs
 
@@ -279,8 +320,55 @@ class NodeCore:
             self._on_camera_info(msg)
         elif key == "tf_static":
             self._on_tf_static(msg)
-        elif key == "tf" and self.aware is not None:
-            self.aware.on_tf(M.tfmsg_to_transforms(msg))
+        elif key == "tf":
+            self._on_tf(msg)
+        elif key == "map":
+            self._on_map(msg)
+
+    @property
+    def wants_tf(self) -> bool:
+        """Whether an enabled detector needs dynamic /tf (the map's or the odom pose)."""
+        return self.aware is not None or self.odom is not None
+
+    def _on_tf(self, msg: Any) -> None:
+        if not self.wants_tf:
+            return
+        stamped = M.tfmsg_to_transforms(msg)
+        if self.aware is not None:
+            self.aware.on_tf(stamped)
+        if self.odom is not None:
+            self.odom.on_tf(stamped)
+
+    def _on_map(self, msg: Any) -> None:
+        if self.maps is None:
+            return
+        try:
+            grid = grid_from_msg(msg)
+        except MapError as exc:
+            self._drop("map", "malformed map", str(exc))
+            return
+        if self.maps.offer(grid):
+            self.log(f"map {grid.width}x{grid.height} cells of {grid.resolution_m:g} m in "
+                     f"{grid.frame} on {self.topics['map']}: preparing it (the previous map, "
+                     f"if any, is used meanwhile)")
+        self._take_map()
+
+    def _take_map(self) -> None:
+        """Install the newest prepared map (the worker's result) before a scan or a tick."""
+        inbox = self.maps
+        if inbox is None:
+            return
+        if inbox.failed != self._map_failures:
+            self._map_failures = inbox.failed
+            self._drop("map", "unusable map", inbox.last_error)
+        grid = inbox.take()
+        if grid is None:
+            return
+        assert self.aware is not None
+        first = self.aware.grid is None
+        self.aware.on_map(grid)
+        self.log(f"map {grid.width}x{grid.height} in use"
+                 f"{'' if first else ', replacing the previous one'}")
 
     def _drop(self, key: str, kind: str, detail: str) -> None:
         """Count a dropped input; the first of each kind is logged, the rest are counted (the
@@ -292,6 +380,7 @@ class NodeCore:
                      f"counted in the status line)")
 
     def _on_scan(self, msg: Any, t0_ns: int) -> None:
+        self._take_map()
         scan = M.msg_to_scan(msg)
         arrival = self.mono_ns()
         self._skip_catch_up(scan, arrival)
@@ -349,6 +438,8 @@ class NodeCore:
         self.driver.feed(TransformEvent(transforms, static=True))
         if self.aware is not None:
             self.aware.on_tf(stamped, static=True)
+        if self.odom is not None:
+            self.odom.on_tf(stamped, static=True)
 
     # ------------------------------------------------------------------ camera / extrinsic
 
@@ -388,6 +479,7 @@ class NodeCore:
     def tick(self) -> None:
         """Call often (>= 10 Hz): emits due watchdog verdicts and, before the first scan, the
         periodic "no publisher" diagnostics."""
+        self._take_map()
         now = self.mono_ns()
         engine_now = self.engine_now_ns(now)
         if engine_now is not None:
@@ -544,6 +636,12 @@ class NodeCore:
             mask = (f" | mask {self.beams_masked} of {self.beams_valid} valid beams "
                     f"({share_m:.2f}%), {self.aware.counts.scans_without_pose} scans without "
                     f"a map pose")
+            if self.maps is not None:
+                g, topic = self.aware.grid, self.topics["map"]
+                mask += (f", {self.aware.counts.scans_without_map} scans before a map on "
+                         f"{topic}" if g is None else
+                         f", map {g.width}x{g.height} from {topic} "
+                         f"({self.stats.received['map']} received)")
         loc = ""
         if self._last_loc is not None:
             lr = self._last_loc
@@ -573,6 +671,7 @@ class LiveNode:
         participant_index: int | str = "auto",
         log: Callable[[str], None] = _log_stderr,
         ref_map: Any = None,
+        map_topic: str | None = None,
     ) -> None:
         from ..transport.dds import DdsGraph
 
@@ -589,22 +688,19 @@ class LiveNode:
             for key, msgtype in outputs_for(params).items():
                 self.writers[key] = self.graph.writer(getattr(params.topics, key), msgtype,
                                                       output_qos(key))
-            self.core = NodeCore(params, self._publish, log=log, ref_map=ref_map)
+            self.core = NodeCore(params, self._publish, log=log, ref_map=ref_map,
+                                 map_topic=map_topic)
             if self.core.aware is not None:
                 self.writers["beams"] = self.graph.writer(BEAMS_TOPIC, M.MSGTYPES["scan"],
                                                           output_qos("beams"))
             self.readers = {}
-            for key, msgtype in INPUTS.items():
-                if key in ("depth", "camera_info") and not self.core.use_camera:
-                    continue
-                if key == "tf" and self.core.aware is None:
-                    continue
-                topic = getattr(params.topics, key)
-                self.readers[key] = self.graph.reader(topic, msgtype, input_qos(key))
+            for key in subscribed_inputs(self.core):
+                self.readers[key] = self.graph.reader(self.core.topics[key], INPUTS[key],
+                                                      input_qos(key))
         except Exception:
             self.graph.close()
             raise
-        self._by_topic = {getattr(params.topics, k): k for k in self.readers}
+        self._by_topic = {self.core.topics[k]: k for k in self.readers}
         self._write_failures = 0
         self.stop_event = threading.Event()
 
@@ -648,7 +744,7 @@ class LiveNode:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 handlers[sig] = signal.signal(sig, lambda *_: self.stop_event.set())
         p = self.params
-        topics = ", ".join(f"{getattr(p.topics, k)}" for k in self.readers)
+        topics = ", ".join(self.core.topics[k] for k in self.readers)
         self.log(f"domain {self.domain_id}, profile '{p.profile_label}', subscribed to {topics}"
                  f"{'' if self.core.use_camera else ' (LiDAR-only)'}")
         period = p.live.status_period_s

@@ -5,9 +5,13 @@ feed it the very CDR bytes the DDS node gets, and it publishes the bytes NodeCor
 both transports make identical decisions with identical code. Parameters come from the node's
 ROS parameters (``ros2 run ... --ros-args --params-file params.yaml`` or a launch file, the same
 file ``sentinel live --params`` reads), or from a ``params_file`` parameter naming such a file.
+The reference map is ``--map`` on the command line, or a ``map`` parameter under ``ros2 run``
+(a map_server YAML file, or an OccupancyGrid topic subscribed transient local); which inputs
+are subscribed, with which QoS, is decided by the same functions as for the DDS node.
 
-This module cannot be exercised without ROS 2 (rclpy is not on PyPI); only its parameter
-handling is tested here. See the README.
+rclpy is not on PyPI: the tests drive this glue against stand-in rclpy modules that record
+every subscription and publication (``tests/apps/test_live_rclpy.py``); the decisions behind
+it are NodeCore's, tested end to end over real DDS.
 """
 
 from __future__ import annotations
@@ -18,12 +22,15 @@ from typing import Any
 
 from ..errors import ParameterError, TransportError
 from ..params import NODE_NAME, Params, load_params, params_from_dict
+from ..ros.beams import BEAMS_TOPIC
+from ..ros.messages import MSGTYPES
 from ..transport import qos as Q
-from .live import INPUTS, NodeCore, input_qos, output_qos, outputs_for
+from .live import INPUTS, NodeCore, input_qos, output_qos, outputs_for, subscribed_inputs
+from .live_map import resolve_map
 
 __all__ = ["SentinelRclpyNode", "main", "params_from_ros", "run"]
 
-_IGNORED = {"use_sim_time", "params_file", "start_type_description_service"}
+_IGNORED = {"use_sim_time", "params_file", "map", "start_type_description_service"}
 
 
 def params_from_ros(flat: dict[str, Any]) -> Params:
@@ -70,7 +77,8 @@ def _event_module() -> Any:
 class SentinelRclpyNode:
     """NodeCore behind rclpy publishers and raw subscriptions."""
 
-    def __init__(self, params: Params | None = None) -> None:
+    def __init__(self, params: Params | None = None, ref_map: Any = None,
+                 map_topic: str | None = None) -> None:
         from rclpy.node import Node
 
         self.node = Node(NODE_NAME, automatically_declare_parameters_from_overrides=True)
@@ -79,26 +87,27 @@ class SentinelRclpyNode:
             flat = {n: p.value for n, p in self.node.get_parameters_by_prefix("").items()}
             path = flat.get("params_file")
             params = load_params(path) if path else params_from_ros(flat)
+            if ref_map is None and map_topic is None:
+                ref_map, map_topic = resolve_map(str(flat.get("map") or ""))
         self.params = params
-        self.core = NodeCore(params, self._publish, log=log.info)
+        self.core = NodeCore(params, self._publish, log=log.info, ref_map=ref_map,
+                             map_topic=map_topic)
         ev = _event_module()
         self.publishers = {}
-        for key, msgtype in outputs_for(params).items():
-            topic = getattr(params.topics, key)
+        outputs = {k: (getattr(params.topics, k), t) for k, t in outputs_for(params).items()}
+        if self.core.aware is not None:
+            outputs["beams"] = (BEAMS_TOPIC, MSGTYPES["scan"])
+        for key, (topic, msgtype) in outputs.items():
             cb = ev.PublisherEventCallbacks(incompatible_qos=self._incompatible(topic, "writer"))
             self.publishers[key] = self.node.create_publisher(
                 _msg_class(msgtype), topic, _rclpy_qos(output_qos(key)), event_callbacks=cb)
         self.subscriptions = {}
-        for key, msgtype in INPUTS.items():
-            if key in ("depth", "camera_info") and not self.core.use_camera:
-                continue
-            if key == "tf" and self.core.aware is None:
-                continue  # dynamic TF serves only the map detector's pose
-            topic = getattr(params.topics, key)
+        for key in subscribed_inputs(self.core):
+            topic = self.core.topics[key]
             cb = ev.SubscriptionEventCallbacks(
                 incompatible_qos=self._incompatible(topic, "reader"))
             self.subscriptions[key] = self.node.create_subscription(
-                _msg_class(msgtype), topic, self._handler(key), _rclpy_qos(input_qos(key)),
+                _msg_class(INPUTS[key]), topic, self._handler(key), _rclpy_qos(input_qos(key)),
                 event_callbacks=cb, raw=True)
         self._counts = dict.fromkeys(self.subscriptions, 0)
         self._window = self.core.window_snapshot()
@@ -120,7 +129,7 @@ class SentinelRclpyNode:
 
     def _tick(self) -> None:
         for key in self.subscriptions:
-            topic = getattr(self.params.topics, key)
+            topic = self.core.topics[key]
             n = self.node.count_publishers(topic)
             if n != self._counts[key]:
                 peer = "matched" if n > self._counts[key] else "left"
@@ -137,7 +146,8 @@ class SentinelRclpyNode:
         self.node.destroy_node()
 
 
-def run(params: Params | None = None, args: list[str] | None = None) -> int:
+def run(params: Params | None = None, args: list[str] | None = None, *, ref_map: Any = None,
+        map_topic: str | None = None) -> int:
     """Spin the node until Ctrl-C / SIGTERM (rclpy installs its own signal handlers)."""
     try:
         import rclpy
@@ -147,7 +157,7 @@ def run(params: Params | None = None, args: list[str] | None = None) -> int:
             "`sentinel live` (Cyclone DDS, no ROS needed)"
         ) from None
     rclpy.init(args=args)
-    node = SentinelRclpyNode(params)
+    node = SentinelRclpyNode(params, ref_map=ref_map, map_topic=map_topic)
     try:
         rclpy.spin(node.node)
     except KeyboardInterrupt:

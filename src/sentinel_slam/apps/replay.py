@@ -2,7 +2,9 @@
 
 Each topic gets the QoS its real publisher uses (:func:`topic_qos`): /scan best effort like
 ydlidar_ros2_driver (``--qos reliable`` for sllidar_ros2), depth images as realsense-ros,
-/tf_static latched (transient local, sent once at start, before any ``--start-at`` skip).
+/tf_static latched (transient local, sent once at start, before any ``--start-at`` skip), and
+an OccupancyGrid topic (the simulator's /map) latched as map_server publishes it (reliable,
+transient local, keep last 1; the maps recorded before ``--start-at`` are sent at start too).
 Payloads go out exactly as recorded (no decoding), paced by the bag's receive times.
 
 Stamps. By default the header stamps are the recorded ones and only the *pacing* follows the
@@ -25,6 +27,7 @@ from typing import Any
 
 from ..errors import BagError, InputError
 from ..params import Params
+from ..ros.maps import OCCUPANCY_GRID
 from ..ros.messages import MSGTYPES, TYPESTORE
 from ..transport import idl
 from ..transport import qos as Q
@@ -54,6 +57,8 @@ def topic_qos(topic: str, msgtype: str, params: Params, scan_qos: str = Q.BEST_E
         return Q.TF
     if msgtype == MSGTYPES["image"]:
         return Q.SYSTEM_DEFAULT_IMAGE
+    if msgtype == OCCUPANCY_GRID:
+        return Q.MAP  # latched like map_server's: a node started later still gets the map
     return Q.DEFAULT
 
 
@@ -181,6 +186,13 @@ def replay_bag(
             offset_ns = time.time_ns() - lo
         static_conns = [c for c in conns if c.topic == tf_static]
         for c, _t, data in reader.messages(connections=static_conns):
+            send(c.topic, c.msgtype, data)
+        # Maps recorded before --start-at too: map_server published its map when it started,
+        # and the one-sample latched history keeps the newest (later ones follow in time).
+        map_conns = [c for c in conns if c.msgtype == OCCUPANCY_GRID]
+        for c, t, data in reader.messages(connections=map_conns):
+            if t >= lo:
+                break
             send(c.topic, c.msgtype, data)
 
         span_s = ((reader.end_time if hi is None else min(hi, reader.end_time)) - lo) * 1e-9

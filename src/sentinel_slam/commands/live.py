@@ -54,10 +54,11 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="overwrite FILE of --write-dds-config / --write-fastdds-profile")
     p.add_argument("--map", metavar="MAP", default=None,
-                   help="reference map for the map detector: a map_server YAML file (the pose "
-                   "from /tf and /tf_static: map -> ... -> the scan's frame); publishes "
-                   "/sentinel/beams. A map topic is not subscribed yet: save it with nav2's "
-                   "map_saver_cli and give the file")
+                   help="reference map for the map detector: a map_server YAML file, or an "
+                   "OccupancyGrid topic such as /map (subscribed transient local, as "
+                   "map_server and slam_toolbox publish it; a newer map replaces the old one). "
+                   "The pose comes from /tf and /tf_static (map -> ... -> the scan's frame); "
+                   "publishes /sentinel/beams")
     p.add_argument("--rclpy", action="store_true",
                    help="run on rclpy instead of Cyclone DDS (needs a sourced ROS 2 install)")
     return p
@@ -89,26 +90,19 @@ def run(args: argparse.Namespace) -> int:
               f"  export FASTRTPS_DEFAULT_PROFILES_FILE={path}", file=sys.stderr)
         return 0
     params = params_from_args(args)
-    ref_map = None
-    if args.map is not None:
-        from ..ros.maps import is_map_topic, load_map_file
+    from ..apps.live_map import resolve_map
 
-        if is_map_topic(args.map):
-            raise InputError(f"--map {args.map}: live takes a map file for now (subscribing "
-                             f"to a map topic is not implemented); save the map with nav2's "
-                             f"map_saver_cli and pass the YAML")
-        if args.rclpy:
-            raise InputError("--map is not supported with --rclpy yet")
-        ref_map = load_map_file(args.map)
+    ref_map, map_topic = resolve_map(args.map)
     from ..core import kernels
 
     kernels.warm()  # load the compiled kernels now, not on the first scan
     if args.rclpy:
         from ..apps.rclpy_node import run as run_rclpy
 
-        return run_rclpy(params)
+        return run_rclpy(params, ref_map=ref_map, map_topic=map_topic)
     from ..apps.live import LiveNode
 
     node = LiveNode(params, domain_id=args.domain_id, loopback=args.loopback,
-                    participant_index=args.participant_index, ref_map=ref_map)
+                    participant_index=args.participant_index, ref_map=ref_map,
+                    map_topic=map_topic)
     return node.run(duration_s=args.duration)

@@ -22,7 +22,17 @@ from typing import Any
 
 import numpy as np
 from cyclonedds.idl import IdlStruct
-from cyclonedds.idl.types import array, byte, float32, float64, int32, sequence, uint8, uint32
+from cyclonedds.idl.types import (
+    array,
+    byte,
+    float32,
+    float64,
+    int8,
+    int32,
+    sequence,
+    uint8,
+    uint32,
+)
 
 __all__ = [
     "IDL_TYPES",
@@ -35,6 +45,8 @@ __all__ = [
     "Imu",
     "KeyValue",
     "LaserScan",
+    "MapMetaData",
+    "OccupancyGrid",
     "Odometry",
     "RegionOfInterest",
     "TFMessage",
@@ -222,6 +234,26 @@ class Imu(IdlStruct, typename="sensor_msgs::msg::dds_::Imu_"):
     linear_acceleration_covariance: array[float64, 9] = field(default_factory=lambda: [0.0] * 9)
 
 
+# --------------------------------------------------------------------------- nav_msgs maps
+
+
+@dataclass
+class MapMetaData(IdlStruct, typename="nav_msgs::msg::dds_::MapMetaData_"):
+    map_load_time: Time = field(default_factory=Time)
+    resolution: float32 = 0.0
+    width: uint32 = 0
+    height: uint32 = 0
+    origin: Pose = field(default_factory=Pose)
+
+
+@dataclass
+class OccupancyGrid(IdlStruct, typename="nav_msgs::msg::dds_::OccupancyGrid_"):
+    # map_server and slam_toolbox publish it reliable, transient local, keep last 1
+    header: Header = field(default_factory=Header)
+    info: MapMetaData = field(default_factory=MapMetaData)
+    data: sequence[int8] = field(default_factory=list)  # rosidl: .msg int8 -> IDL int8
+
+
 # --------------------------------------------------------------------------- diagnostics
 
 
@@ -252,6 +284,7 @@ _ALL: tuple[type[IdlStruct], ...] = (
     Time, Header, Float32, LaserScan, Image, RegionOfInterest, CameraInfo, Vector3, Point,
     Quaternion, Transform, TransformStamped, TFMessage, Pose, PoseWithCovariance, Twist,
     TwistWithCovariance, Odometry, Imu, KeyValue, DiagnosticStatus, DiagnosticArray,
+    MapMetaData, OccupancyGrid,
 )
 
 

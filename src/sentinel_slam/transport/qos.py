@@ -10,6 +10,10 @@ Who publishes and subscribes with what (read from the sources; see the README):
   writer default, reliable) and camera_info with ``DEFAULT`` (reliable, keep last 10); a user
   may switch either to ``SENSOR_DATA``. A best-effort volatile reader matches all of these.
 - tf2_ros: static transforms are latched (reliable, transient local; listener depth 100).
+- nav2_map_server and slam_toolbox publish the map reliable, transient local, keep last 1 (a
+  ROS 1 latched topic): a subscriber that joins later gets the last map only if it requests
+  transient local too, and a republished map (map_server's load_map, slam_toolbox's updates)
+  replaces it in the one-sample history.
 - slam_toolbox subscribes to its scan topic with ``rmw_qos_profile_sensor_data`` (best effort);
   rviz2 displays default to reliable, keep last 5. A reliable writer matches both, so the
   outputs are published reliable (a best-effort writer would leave rviz with nothing).
@@ -25,6 +29,7 @@ from dataclasses import dataclass, replace
 __all__ = [
     "BEST_EFFORT",
     "DEFAULT",
+    "MAP",
     "OUTPUT_SCAN",
     "POLICY_NAMES",
     "RELIABLE",
@@ -125,6 +130,10 @@ TF_STATIC_SUB = QosProfile(RELIABLE, TRANSIENT_LOCAL, 100)
 
 TF_STATIC_PUB = QosProfile(RELIABLE, TRANSIENT_LOCAL, 1)
 """tf2_ros StaticTransformBroadcaster (one message carrying all static transforms)."""
+
+MAP = QosProfile(RELIABLE, TRANSIENT_LOCAL, 1)
+"""An OccupancyGrid topic, as nav2_map_server and slam_toolbox publish it and nav2's costmap
+subscribes to it (the last map reaches a late joiner)."""
 
 
 # DDS QosPolicyId_t values as Cyclone reports them in incompatible-QoS statuses.
