@@ -132,6 +132,9 @@ def _room_ranges(segments: np.ndarray) -> np.ndarray:
     return t.astype(np.float32)
 
 
+WORLD_WITH_CABINET = _room_ranges(np.vstack([ROOM, CABINET]))
+
+
 def _scan_messages(i0: int, n: int, ranges: np.ndarray):
     """Per scan i0..i0+n-1: the /tf at its stamp (map -> odom -> base_link), then the scan."""
     out = []

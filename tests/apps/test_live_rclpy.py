@@ -4,6 +4,7 @@ clean error when rclpy is missing."""
 from __future__ import annotations
 
 import importlib.util
+import typing
 from pathlib import Path
 
 import pytest
@@ -72,3 +73,169 @@ def test_colcon_package_files_are_consistent():
     setup = (ROS2 / "setup.py").read_text()
     assert "sentinel = sentinel_slam_ros.node:main" in setup
     compile((ROS2 / "sentinel_slam_ros" / "node.py").read_text(), "node.py", "exec")
+
+
+# --------------------------------------------------------------------------- the rclpy glue
+#
+# rclpy cannot be installed here, so stand-in modules record what SentinelRclpyNode asks of
+# rclpy (publishers, raw subscriptions, QoS, timers) and hand its callbacks serialised bytes,
+# as rclpy does for a raw subscription. The decisions behind the glue are NodeCore's.
+
+
+class _Enum:
+    def __init__(self, *names):
+        for n in names:
+            setattr(self, n, n)
+
+
+class _QoSProfile:
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+
+class _Endpoint:
+    def __init__(self, cls, topic, qos, callback=None, raw=False):
+        self.cls, self.topic, self.qos, self.callback, self.raw = cls, topic, qos, callback, raw
+        self.sent: list[bytes] = []
+
+    def publish(self, data):
+        self.sent.append(data)
+
+
+class _Logger:
+    def __init__(self, lines):
+        self.info = lines.append
+
+
+class _FakeNode:
+    overrides: typing.ClassVar[dict] = {}
+
+    def __init__(self, name, automatically_declare_parameters_from_overrides=False):
+        self.name = name
+        self.lines: list[str] = []
+        self.pubs: dict[str, _Endpoint] = {}
+        self.subs: dict[str, _Endpoint] = {}
+        self.timers: list = []
+
+    def get_logger(self):
+        return _Logger(self.lines)
+
+    def get_parameters_by_prefix(self, prefix):
+        from types import SimpleNamespace
+
+        return {k: SimpleNamespace(value=v) for k, v in self.overrides.items()}
+
+    def create_publisher(self, cls, topic, qos, event_callbacks=None):
+        self.pubs[topic] = _Endpoint(cls, topic, qos)
+        return self.pubs[topic]
+
+    def create_subscription(self, cls, topic, callback, qos, event_callbacks=None, raw=False):
+        self.subs[topic] = _Endpoint(cls, topic, qos, callback, raw)
+        return self.subs[topic]
+
+    def create_timer(self, period_s, callback):
+        self.timers.append((period_s, callback))
+
+    def count_publishers(self, topic):
+        return 1
+
+    def destroy_node(self):
+        pass
+
+
+@pytest.fixture
+def fake_rclpy(monkeypatch):
+    import sys
+    import types
+
+    def module(name, **attrs):
+        mod = types.ModuleType(name)
+        mod.__dict__.update(attrs)
+        monkeypatch.setitem(sys.modules, name, mod)
+        return mod
+
+    module("rclpy")
+    module("rclpy.node", Node=_FakeNode)
+    module("rclpy.qos", QoSProfile=_QoSProfile, HistoryPolicy=_Enum("KEEP_LAST"),
+           ReliabilityPolicy=_Enum("RELIABLE", "BEST_EFFORT"),
+           DurabilityPolicy=_Enum("TRANSIENT_LOCAL", "VOLATILE"))
+    module("rclpy.event_handler", PublisherEventCallbacks=_QoSProfile,
+           SubscriptionEventCallbacks=_QoSProfile)
+    for pkg in ("sensor_msgs", "std_msgs", "diagnostic_msgs", "tf2_msgs", "nav_msgs"):
+        msg = module(f"{pkg}.msg")
+        msg.__getattr__ = lambda name, pkg=pkg: f"{pkg}/msg/{name}"  # the class rclpy imports
+    _FakeNode.overrides = {}
+    return _FakeNode
+
+
+def test_rclpy_node_subscribes_the_map_latched_and_publishes_beams(fake_rclpy):
+    import numpy as np
+
+    from sentinel_slam.apps.rclpy_node import SentinelRclpyNode
+    from sentinel_slam.core.grid_map import GridMap
+    from sentinel_slam.ros import messages as m
+
+    from .test_live_map import ROOM, _cabinet_beams, _map_payload, _scan_messages, _static
+
+    params = get_profile("paper").with_values({"topics.depth": ""})
+    node = SentinelRclpyNode(params, map_topic="/map")
+    subs = node.node.subs
+    assert sorted(subs) == ["/map", "/scan", "/tf", "/tf_static"]
+    assert all(s.raw for s in subs.values())
+    latched = subs["/map"]
+    assert latched.cls == "nav_msgs/msg/OccupancyGrid"
+    assert (latched.qos.reliability, latched.qos.durability, latched.qos.depth) == \
+        ("RELIABLE", "TRANSIENT_LOCAL", 1)                   # as map_server publishes it
+    assert subs["/scan"].qos.reliability == "BEST_EFFORT"
+    assert "/sentinel/beams" in node.node.pubs
+
+    subs["/tf_static"].callback(_static()[1])
+    subs["/map"].callback(_map_payload(GridMap.from_segments(ROOM, 0.05)))
+    assert node.core.maps.wait_idle(30)
+    tick = next(cb for period, cb in node.node.timers if period == 0.05)
+    tick()                                                   # the timer installs the map
+    assert any("in use" in x for x in node.node.lines)
+    from .test_live_map import WORLD_WITH_CABINET
+
+    for key, payload in _scan_messages(0, 3, WORLD_WITH_CABINET):
+        subs["/" + key].callback(payload)
+    beams = [m.deserialize(b, m.MSGTYPES["scan"]) for b in node.node.pubs["/sentinel/beams"].sent]
+    assert len(beams) == 3
+    assert np.all(np.array([b.intensities for b in beams])[:, _cabinet_beams()] == 0.0)
+
+
+def test_rclpy_node_takes_the_map_from_a_ros_parameter(fake_rclpy, tmp_path):
+    from sentinel_slam.apps.rclpy_node import SentinelRclpyNode
+
+    fake_rclpy.overrides = {"map": "/floor_map", "topics.depth": "", "use_sim_time": False}
+    node = SentinelRclpyNode()
+    assert node.core.topics["map"] == "/floor_map"
+    assert "/floor_map" in node.node.subs
+    fake_rclpy.overrides = {"topics.depth": "", "detection.enabled": True,
+                            "detection.evidence.enabled": True}
+    node = SentinelRclpyNode()                       # no map: /tf only for the odom pose
+    assert sorted(node.node.subs) == ["/scan", "/tf", "/tf_static"]
+    assert node.core.odom is not None
+    assert "/sentinel/beams" not in node.node.pubs
+
+
+def test_cli_rclpy_with_a_bad_map_file_is_one_line(tmp_path, capsys):
+    from sentinel_slam.cli import main
+
+    assert main(["live", "--rclpy", "--map", str(tmp_path / "missing.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "cannot read map file" in err
+
+
+def test_map_argument_is_a_topic_only_when_it_is_a_ros_name(tmp_path):
+    from sentinel_slam.apps.live_map import resolve_map
+    from sentinel_slam.errors import InputError, MapError
+
+    assert resolve_map("/map") == (None, "/map")
+    assert resolve_map("/robot1/map") == (None, "/robot1/map")
+    assert resolve_map(None) == (None, None)
+    with pytest.raises(MapError, match="cannot read map file"):
+        resolve_map(str(tmp_path / "floor-2.yaml"))
+    with pytest.raises(InputError, match="neither a map file nor a topic"):
+        resolve_map("/")

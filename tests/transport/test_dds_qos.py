@@ -131,3 +131,15 @@ def test_cli_write_dds_config(tmp_path, capsys):
     assert f"CYCLONEDDS_URI=file://{out.resolve()}" in err
     assert main(["live", "--write-dds-config", str(out)]) == 2
     assert "exists" in capsys.readouterr().err
+
+
+def test_replay_latches_maps_as_map_server_does():
+    """The simulator's /map goes out reliable, transient local, keep last 1: a node (or nav2's
+    costmap) that subscribes later still gets it."""
+    p = get_profile("paper")
+    q = topic_qos("/map", "nav_msgs/msg/OccupancyGrid", p)
+    assert q == Q.MAP
+    assert Q.incompatibilities(q, input_qos("map")) == []
+    cq = q.to_cyclone()
+    assert Policy.Durability.TransientLocal in cq
+    assert cq[Policy.History] == Policy.History.KeepLast(1)

@@ -1,0 +1,266 @@
+"""`sentinel live` with detectors that need a pose, over real DDS on loopback.
+
+- `--map /map`: a participant here publishes an OccupancyGrid latched (reliable, transient
+  local, keep last 1, as map_server does) *before* the node starts, then /tf and a scan stream;
+  the node's /sentinel/beams masks the beams of a cabinet the map lacks; the map republished
+  with the cabinet (as slam_toolbox republishes) unmasks them.
+- `sentinel replay` of a bag with /map (the simulator's layout) feeds `sentinel live --map
+  /map`, even when the replay starts after the map's recording time.
+- Without a map, the switched-on map-less detectors get the odom pose from /tf live: their
+  scores in /diagnostics are numbers, not "could not run".
+
+Every process is started here with bounded timeouts and killed in teardown.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cyclonedds")
+
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from sentinel_slam.core.grid_map import GridMap
+from sentinel_slam.ros import messages as m
+from sentinel_slam.ros.maps import OCCUPANCY_GRID, grid_to_msg
+from sentinel_slam.transport import qos as Q
+from sentinel_slam.transport.dds import DdsGraph
+
+from .live_support import Collector, Proc, diag_values, domain_for, processes
+from .test_live_map import (
+    CABINET,
+    INC,
+    MAP_ODOM,
+    ODOM_BASE,
+    ROOM,
+    N,
+    _cabinet_beams,
+    _room_ranges,
+    _tf,
+)
+
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+
+SCAN, TF = m.MSGTYPES["scan"], m.MSGTYPES["tf"]
+WORLD = _room_ranges(np.vstack([ROOM, CABINET]))
+
+
+def _until(pred, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(0.05)
+    return pred()
+
+
+def _params(tmp_path, extra: str = "") -> str:
+    p = tmp_path / "params.yaml"
+    p.write_text("sentinel:\n  ros__parameters:\n    profile: paper\n    topics:\n"
+                 "      depth: ''\n    live:\n      status_period_s: 1.0\n" + extra)
+    return str(p)
+
+
+def _scan_msg(stamp_ns: int):
+    from sentinel_slam.types import Scan
+
+    return m.scan_to_msg(Scan(WORLD, 0.0, INC, 0.1, 12.0, stamp_ns, "laser", scan_time=0.1))
+
+
+def _odom_tf(stamp_ns: int, with_map: bool):
+    tfs = [_tf(*ODOM_BASE, "odom", "base_link")]
+    if with_map:
+        tfs.insert(0, _tf(*MAP_ODOM, "map", "odom"))
+    return m.transforms_to_tfmsg(tfs, stamp_ns)
+
+
+class _Robot:
+    """The robot side in this process: /tf_static latched, then /tf + /scan at 10 Hz."""
+
+    def __init__(self, graph: DdsGraph, with_map: bool) -> None:
+        self.with_map = with_map
+        self.static = graph.writer("/tf_static", TF, Q.TF_STATIC_PUB)
+        self.tf = graph.writer("/tf", TF, Q.TF)
+        self.scan = graph.writer("/scan", SCAN, Q.SENSOR_DATA)
+        self.static.publish(m.transforms_to_tfmsg([_tf(0, 0, 0, "base_link", "laser")],
+                                                  time.time_ns()))
+
+    def drive(self, n: int) -> list[int]:
+        stamps = []
+        for _ in range(n):
+            st = time.time_ns()
+            self.tf.publish(_odom_tf(st, self.with_map))
+            self.scan.publish(_scan_msg(st))
+            stamps.append(st)
+            time.sleep(0.1)
+        return stamps
+
+
+def _beams_by_stamp(c: Collector) -> dict[int, np.ndarray]:
+    return {m.stamp_ns(b.header.stamp): np.asarray(b.intensities) for b in c.decoded("beams")}
+
+
+def test_latched_map_before_the_node_masks_and_a_republished_map_replaces_it(tmp_path):
+    domain = domain_for(21)
+    room = GridMap.from_segments(ROOM, 0.05)
+    furnished = GridMap.from_segments(np.vstack([ROOM, CABINET]), 0.05)
+    cab = _cabinet_beams()
+    pub = DdsGraph(domain, loopback=True)
+    sub = DdsGraph(domain, loopback=True)
+    c = Collector(sub)
+    c.add("beams", "/sentinel/beams", SCAN, Q.DEFAULT)
+    c.start()
+    try:
+        # map_server's publisher, before any node exists: only transient local brings it over
+        map_w = pub.writer("/map", OCCUPANCY_GRID, Q.MAP)
+        map_w.publish(grid_to_msg(room, time.time_ns()))
+        robot = _Robot(pub, with_map=True)
+        with processes() as procs:
+            live = Proc(["live", "--loopback", "--domain-id", str(domain), "--params",
+                         _params(tmp_path), "--map", "/map", "--duration", "90"],
+                        tmp_path / "live.log")
+            procs.append(live)
+            size = f"{room.width}x{room.height}"
+            assert live.wait_for(f"map {size} in use", 40), live.output()
+            assert _until(lambda: robot.scan.matched and robot.tf.matched
+                          and c.readers["beams"].matched, 20), live.output()
+            first = robot.drive(20)
+            assert _until(lambda: len(_beams_by_stamp(c)) >= 15, 10), live.output()
+            map_w.publish(grid_to_msg(furnished, time.time_ns()))
+            assert live.wait_for("replacing the previous one", 30), live.output()
+            second = robot.drive(20)
+            assert _until(lambda: sum(s in _beams_by_stamp(c) for s in second) >= 15, 10)
+            assert live.terminate(10) == 0, live.output()
+    finally:
+        c.stop()
+        sub.close()
+        pub.close()
+    beams = _beams_by_stamp(c)
+    before = np.array([beams[s] for s in first if s in beams])
+    after = np.array([beams[s] for s in second if s in beams])
+    assert before.shape[1] == N
+    assert len(before) >= 15
+    assert len(after) >= 15
+    assert np.all(before[:, cab] == 0.0)            # the cabinet is not in the first map
+    assert np.mean(before[:, ~cab] == 1.0) > 0.98
+    assert np.mean(after[:, cab] == 1.0) > 0.9      # the republished map has it
+    assert "mask " in live.output()                 # the status line's mask totals
+
+
+def _write_bag(path, t0: int, seconds: float) -> None:
+    room = GridMap.from_segments(ROOM, 0.05)
+    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {
+            "/map": w.add_connection("/map", OCCUPANCY_GRID, typestore=m.TYPESTORE,
+                                     offered_qos_profiles=[m.qos_transient_local(1)]),
+            "/tf_static": w.add_connection("/tf_static", TF, typestore=m.TYPESTORE,
+                                           offered_qos_profiles=[m.qos_transient_local()]),
+            "/tf": w.add_connection("/tf", TF, typestore=m.TYPESTORE,
+                                    offered_qos_profiles=[m.qos_reliable()]),
+            "/scan": w.add_connection("/scan", SCAN, typestore=m.TYPESTORE,
+                                      offered_qos_profiles=[m.qos_sensor_data()]),
+        }
+        w.write(conns["/map"], t0, m.serialize(grid_to_msg(room, t0)))
+        w.write(conns["/tf_static"], t0, m.serialize(m.transforms_to_tfmsg(
+            [_tf(0, 0, 0, "base_link", "laser")], t0)))
+        for i in range(round(seconds * 10)):
+            st = t0 + 100_000_000 * (i + 1)
+            w.write(conns["/tf"], st, m.serialize(_odom_tf(st, with_map=True)))
+            w.write(conns["/scan"], st, m.serialize(_scan_msg(st)))
+
+
+def test_replayed_bag_map_reaches_the_node_even_after_start_at(tmp_path):
+    domain = domain_for(22)
+    t0 = 1_700_000_000_000_000_000
+    bag = tmp_path / "mapped"
+    _write_bag(bag, t0, seconds=4.0)
+    sub = DdsGraph(domain, loopback=True)
+    c = Collector(sub)
+    c.add("beams", "/sentinel/beams", SCAN, Q.DEFAULT)
+    c.start()
+    try:
+        with processes() as procs:
+            live = Proc(["live", "--loopback", "--domain-id", str(domain), "--params",
+                         _params(tmp_path), "--map", "/map", "--duration", "60"],
+                        tmp_path / "live.log")
+            procs.append(live)
+            assert live.wait_for("subscribed to", 30), live.output()
+            assert _until(lambda: c.readers["beams"].matched, 20), live.output()
+            replay = Proc(["replay", str(bag), "--loopback", "--domain-id", str(domain),
+                           "--wait", "20", "--start-at", "1.0", "--quiet"],
+                          tmp_path / "replay.log")
+            procs.append(replay)
+            assert replay.wait(60) == 0, replay.output()
+            assert "skipping /map" not in replay.output()
+            assert _until(lambda: len(c.decoded("beams")) >= 20, 10), live.output()
+            assert live.terminate(10) == 0, live.output()
+    finally:
+        c.stop()
+        sub.close()
+    assert "in use" in live.output()
+    rel = np.array([b.intensities for b in c.decoded("beams")])
+    cab = _cabinet_beams()
+    # the scans before the map was installed carry no mask; the rest mask the cabinet
+    masked = rel[np.all(rel[:, cab] == 0.0, axis=1)]
+    assert len(masked) >= 15, f"{len(masked)} of {len(rel)} scans masked the cabinet"
+    assert np.mean(masked[:, ~cab] == 1.0) > 0.98
+
+
+MAPLESS = """\
+    detection:
+      enabled: true
+      evidence:
+        enabled: true
+      mirror:
+        enabled: true
+      flicker:
+        enabled: true
+"""
+
+
+def test_mapless_detectors_get_the_odom_pose_from_live_tf(tmp_path):
+    domain = domain_for(23)
+    pub = DdsGraph(domain, loopback=True)
+    sub = DdsGraph(domain, loopback=True)
+    c = Collector(sub)
+    c.add("diag", "/diagnostics", m.MSGTYPES["diagnostics"], Q.DEFAULT)
+    c.start()
+    try:
+        robot = _Robot(pub, with_map=False)
+        with processes() as procs:
+            live = Proc(["live", "--loopback", "--domain-id", str(domain), "--params",
+                         _params(tmp_path, MAPLESS), "--duration", "60"],
+                        tmp_path / "live.log")
+            procs.append(live)
+            assert live.wait_for("subscribed to", 30), live.output()
+            assert "subscribed to /scan, /tf_static, /tf " in live.output()
+            assert _until(lambda: robot.scan.matched and robot.tf.matched
+                          and c.readers["diag"].matched, 20), live.output()
+            stamps = robot.drive(25)
+            assert _until(lambda: len(_scan_diags(c)) >= 20, 10), live.output()
+            assert live.terminate(10) == 0, live.output()
+    finally:
+        c.stop()
+        sub.close()
+        pub.close()
+    diags = _scan_diags(c)
+    assert set(diags) <= set(stamps)                 # every verdict is for a sent scan
+    late = [diags[s] for s in sorted(diags)[5:]]
+    assert len(late) >= 15
+    for vals in late:
+        for name in ("evidence", "mirror", "flicker"):
+            assert math.isfinite(float(vals[name])), (name, vals)
+        assert float(vals["flicker_judged"]) > 0
+
+
+def _scan_diags(c: Collector) -> dict[int, dict[str, str]]:
+    out = {}
+    for d in c.decoded("diag"):
+        vals = diag_values(d)
+        if d.status[0].name == "sentinel" and vals.get("kind") == "scan":
+            out[m.stamp_ns(d.header.stamp)] = vals
+    return out
