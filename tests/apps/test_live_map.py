@@ -39,12 +39,12 @@ def _scan(i: int, ranges: np.ndarray) -> Scan:
     return Scan(ranges, 0.0, INC, 0.1, 12.0, T0 + i * S // 10, "laser", scan_time=0.1)
 
 
-def _tf(x, y, yaw, parent, child):
+def tf_edge(x, y, yaw, parent, child):
     return Transform.from_rpy((x, y, 0.0), (0.0, 0.0, yaw), parent, child)
 
 
 def _compose():
-    mo = _tf(*MAP_ODOM, "", "").matrix @ _tf(*ODOM_BASE, "", "").matrix
+    mo = tf_edge(*MAP_ODOM, "", "").matrix @ tf_edge(*ODOM_BASE, "", "").matrix
     return float(mo[0, 3]), float(mo[1, 3]), math.atan2(mo[1, 0], mo[0, 0])
 
 
@@ -54,11 +54,11 @@ POSE = _compose()               # base_link in the map (both yaws add up to 0.3 
 def _messages(n: int = 20):
     """(key, payload) in arrival order: /tf_static once, then per scan the /tf at its stamp
     (map -> odom, odom -> base_link), then the scan; scans 10.. have a phantom sector."""
-    out = [("tf_static", m.serialize(m.transforms_to_tfmsg([_tf(0, 0, 0, "base_link", "laser")],
+    out = [("tf_static", m.serialize(m.transforms_to_tfmsg([tf_edge(0, 0, 0, "base_link", "laser")],
                                                            T0)))]
     for i in range(n):
         st = T0 + i * S // 10
-        tfs = [_tf(*MAP_ODOM, "map", "odom"), _tf(*ODOM_BASE, "odom", "base_link")]
+        tfs = [tf_edge(*MAP_ODOM, "map", "odom"), tf_edge(*ODOM_BASE, "odom", "base_link")]
         out.append(("tf", m.serialize(m.transforms_to_tfmsg(tfs, st))))
         out.append(("scan", m.serialize(m.scan_to_msg(
             _scan(i, _ranges(slice(100, 140) if i >= 10 else None))))))
@@ -123,7 +123,7 @@ def test_live_node_without_a_pose_says_so_and_without_a_map_ignores_tf():
 CABINET = np.array([[3.5, 0.8, 3.5, 1.6]])  # in front of the x = 4 wall, in view of the laser
 
 
-def _room_ranges(segments: np.ndarray) -> np.ndarray:
+def room_ranges(segments: np.ndarray) -> np.ndarray:
     from sentinel_slam.core.map_consistency import cast_rays
 
     x, y, yaw = POSE
@@ -132,26 +132,26 @@ def _room_ranges(segments: np.ndarray) -> np.ndarray:
     return t.astype(np.float32)
 
 
-WORLD_WITH_CABINET = _room_ranges(np.vstack([ROOM, CABINET]))
+WORLD_WITH_CABINET = room_ranges(np.vstack([ROOM, CABINET]))
 
 
-def _scan_messages(i0: int, n: int, ranges: np.ndarray):
+def scan_messages(i0: int, n: int, ranges: np.ndarray):
     """Per scan i0..i0+n-1: the /tf at its stamp (map -> odom -> base_link), then the scan."""
     out = []
     for i in range(i0, i0 + n):
         st = T0 + i * S // 10
-        tfs = [_tf(*MAP_ODOM, "map", "odom"), _tf(*ODOM_BASE, "odom", "base_link")]
+        tfs = [tf_edge(*MAP_ODOM, "map", "odom"), tf_edge(*ODOM_BASE, "odom", "base_link")]
         out.append(("tf", m.serialize(m.transforms_to_tfmsg(tfs, st))))
         out.append(("scan", m.serialize(m.scan_to_msg(_scan(i, ranges)))))
     return out
 
 
-def _static():
+def static_tf():
     return ("tf_static", m.serialize(m.transforms_to_tfmsg(
-        [_tf(0, 0, 0, "base_link", "laser")], T0)))
+        [tf_edge(0, 0, 0, "base_link", "laser")], T0)))
 
 
-def _map_payload(grid) -> bytes:
+def map_payload(grid) -> bytes:
     from sentinel_slam.ros.maps import grid_to_msg
     from sentinel_slam.transport.dds_codec import encode
 
@@ -163,9 +163,9 @@ def _beams(out):
                      for k, p in out if k == "beams"])
 
 
-def _cabinet_beams() -> np.ndarray:
+def cabinet_beams() -> np.ndarray:
     """The beams the cabinet shortens (vs the bare room)."""
-    return _room_ranges(np.vstack([ROOM, CABINET])) < _room_ranges(ROOM) - 0.05
+    return room_ranges(np.vstack([ROOM, CABINET])) < room_ranges(ROOM) - 0.05
 
 
 def test_map_topic_masks_and_a_newer_map_replaces_it():
@@ -173,8 +173,8 @@ def test_map_topic_masks_and_a_newer_map_replaces_it():
     with the cabinet (as slam_toolbox would) unmasks them; the same map again changes nothing."""
     room = GridMap.from_segments(ROOM, 0.05)
     furnished = GridMap.from_segments(np.vstack([ROOM, CABINET]), 0.05)
-    world = _room_ranges(np.vstack([ROOM, CABINET]))
-    cab = _cabinet_beams()
+    world = room_ranges(np.vstack([ROOM, CABINET]))
+    cab = cabinet_beams()
     assert 20 < cab.sum() < 200
     out, logs = [], []
     params = get_profile("paper").with_values({"topics.depth": ""})
@@ -182,35 +182,35 @@ def test_map_topic_masks_and_a_newer_map_replaces_it():
                     mono_ns=lambda: 0, wall_ns=lambda: 0, map_topic="/map",
                     background_maps=False)
     assert core.params.detection.enabled          # the map switches detection on
-    core.handle(*_static())
-    for key, payload in _scan_messages(0, 3, world):
+    core.handle(*static_tf())
+    for key, payload in scan_messages(0, 3, world):
         core.handle(key, payload)
     diag = [m.deserialize(p, m.MSGTYPES["diagnostics"]) for k, p in out if k == "diagnostics"]
     assert "no map yet" in {kv.key: kv.value for kv in diag[-1].status[0].values}["reason"]
     assert "3 scans before a map on /map" in core.status_line()
 
-    core.handle("map", _map_payload(room))
+    core.handle("map", map_payload(room))
     size = f"{room.width}x{room.height}"
     assert any(f"map {size} in use" in x for x in logs)
     out.clear()
-    for key, payload in _scan_messages(3, 5, world):
+    for key, payload in scan_messages(3, 5, world):
         core.handle(key, payload)
     rel = _beams(out)
     assert rel.shape == (5, N)
     assert np.all(rel[:, cab] == 0.0)               # the cabinet is not in this map
     assert np.mean(rel[:, ~cab] == 1.0) > 0.98
 
-    core.handle("map", _map_payload(furnished))
+    core.handle("map", map_payload(furnished))
     assert any("replacing the previous one" in x for x in logs)
     out.clear()
-    for key, payload in _scan_messages(8, 5, world):
+    for key, payload in scan_messages(8, 5, world):
         core.handle(key, payload)
     rel = _beams(out)
     assert np.mean(rel[:, cab] == 1.0) > 0.9        # now it is
     assert np.mean(rel == 1.0) > 0.98
 
     n_logs = len(logs)
-    core.handle("map", _map_payload(furnished))     # republished unchanged
+    core.handle("map", map_payload(furnished))     # republished unchanged
     assert core.maps.unchanged == 1
     assert core.maps.offered == 2
     assert len(logs) == n_logs
@@ -220,17 +220,17 @@ def test_map_topic_masks_and_a_newer_map_replaces_it():
 def test_live_map_topic_equals_map_aware_with_the_same_grid():
     """The topic path and the file path give the same masks for the same grid."""
     grid = GridMap.from_segments(ROOM, 0.05)
-    world = _room_ranges(np.vstack([ROOM, CABINET]))
+    world = room_ranges(np.vstack([ROOM, CABINET]))
     params = get_profile("paper").with_values({"topics.depth": ""})
     results = []
     for kw in ({"ref_map": grid}, {"map_topic": "/map", "background_maps": False}):
         out = []
         core = NodeCore(params, lambda k, p, o=out: o.append((k, bytes(p))),
                         log=lambda _: None, mono_ns=lambda: 0, wall_ns=lambda: 0, **kw)
-        core.handle(*_static())
+        core.handle(*static_tf())
         if "map_topic" in kw:
-            core.handle("map", _map_payload(grid))
-        for key, payload in _scan_messages(0, 6, world):
+            core.handle("map", map_payload(grid))
+        for key, payload in scan_messages(0, 6, world):
             core.handle(key, payload)
         results.append(_beams(out))
     assert results[0].shape == (6, N)
@@ -299,20 +299,20 @@ def test_map_inbox_prepares_off_the_caller_and_keeps_only_the_newest():
 
 def test_background_map_reaches_the_node_without_blocking_handle():
     grid = GridMap.from_segments(ROOM, 0.05)
-    world = _room_ranges(np.vstack([ROOM, CABINET]))
+    world = room_ranges(np.vstack([ROOM, CABINET]))
     out = []
     params = get_profile("paper").with_values({"topics.depth": ""})
     core = NodeCore(params, lambda k, p: out.append((k, bytes(p))), log=lambda _: None,
                     mono_ns=lambda: 0, wall_ns=lambda: 0, map_topic="/map")
-    core.handle(*_static())
-    core.handle("map", _map_payload(grid))
+    core.handle(*static_tf())
+    core.handle("map", map_payload(grid))
     assert core.maps.wait_idle(30)
     core.tick()                                      # the node loop installs it
     assert core.aware.grid is not None
     assert np.array_equal(core.aware.grid.data, grid.data)
-    for key, payload in _scan_messages(0, 2, world):
+    for key, payload in scan_messages(0, 2, world):
         core.handle(key, payload)
-    assert np.all(_beams(out)[:, _cabinet_beams()] == 0.0)
+    assert np.all(_beams(out)[:, cabinet_beams()] == 0.0)
 
 
 # --------------------------------------------------------------------------- map-less poses
@@ -334,8 +334,8 @@ def test_mapless_detectors_get_the_odom_pose_live_as_offline():
     from sentinel_slam.ros.odom_feed import OdomFeed
 
     params = get_profile("paper").with_values(MAPLESS)
-    world = _room_ranges(np.vstack([ROOM, CABINET]))
-    msgs = [_static(), *_scan_messages(0, 12, world)]
+    world = room_ranges(np.vstack([ROOM, CABINET]))
+    msgs = [static_tf(), *scan_messages(0, 12, world)]
     core = NodeCore(params, lambda k, p: None, log=lambda _: None, mono_ns=lambda: 0,
                     wall_ns=lambda: 0)
     assert core.wants_tf
@@ -359,7 +359,9 @@ def test_mapless_detectors_get_the_odom_pose_live_as_offline():
     for key, payload in msgs:
         msg = m.deserialize(payload, m.MSGTYPES["scan" if key == "scan" else "tf"])
         if key == "scan":
-            offline.extend(eng.feed_scan(m.msg_to_scan(msg)))
+            scan = m.msg_to_scan(msg)
+            feed.set_laser_frame(scan.frame)         # as bag scoring does
+            offline.extend(eng.feed_scan(scan))
         else:
             feed.on_tf(m.tfmsg_to_transforms(msg), static=key == "tf_static")
     assert _detection(live_scans) == _detection(offline)

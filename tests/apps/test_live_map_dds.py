@@ -38,15 +38,15 @@ from .test_live_map import (
     ODOM_BASE,
     ROOM,
     N,
-    _cabinet_beams,
-    _room_ranges,
-    _tf,
+    cabinet_beams,
+    room_ranges,
+    tf_edge,
 )
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 
 SCAN, TF = m.MSGTYPES["scan"], m.MSGTYPES["tf"]
-WORLD = _room_ranges(np.vstack([ROOM, CABINET]))
+WORLD = room_ranges(np.vstack([ROOM, CABINET]))
 
 
 def _until(pred, timeout_s: float) -> bool:
@@ -72,9 +72,9 @@ def _scan_msg(stamp_ns: int):
 
 
 def _odom_tf(stamp_ns: int, with_map: bool):
-    tfs = [_tf(*ODOM_BASE, "odom", "base_link")]
+    tfs = [tf_edge(*ODOM_BASE, "odom", "base_link")]
     if with_map:
-        tfs.insert(0, _tf(*MAP_ODOM, "map", "odom"))
+        tfs.insert(0, tf_edge(*MAP_ODOM, "map", "odom"))
     return m.transforms_to_tfmsg(tfs, stamp_ns)
 
 
@@ -86,7 +86,7 @@ class _Robot:
         self.static = graph.writer("/tf_static", TF, Q.TF_STATIC_PUB)
         self.tf = graph.writer("/tf", TF, Q.TF)
         self.scan = graph.writer("/scan", SCAN, Q.SENSOR_DATA)
-        self.static.publish(m.transforms_to_tfmsg([_tf(0, 0, 0, "base_link", "laser")],
+        self.static.publish(m.transforms_to_tfmsg([tf_edge(0, 0, 0, "base_link", "laser")],
                                                   time.time_ns()))
 
     def drive(self, n: int) -> list[int]:
@@ -108,7 +108,7 @@ def test_latched_map_before_the_node_masks_and_a_republished_map_replaces_it(tmp
     domain = domain_for(21)
     room = GridMap.from_segments(ROOM, 0.05)
     furnished = GridMap.from_segments(np.vstack([ROOM, CABINET]), 0.05)
-    cab = _cabinet_beams()
+    cab = cabinet_beams()
     pub = DdsGraph(domain, loopback=True)
     sub = DdsGraph(domain, loopback=True)
     c = Collector(sub)
@@ -166,7 +166,7 @@ def _write_bag(path, t0: int, seconds: float) -> None:
         }
         w.write(conns["/map"], t0, m.serialize(grid_to_msg(room, t0)))
         w.write(conns["/tf_static"], t0, m.serialize(m.transforms_to_tfmsg(
-            [_tf(0, 0, 0, "base_link", "laser")], t0)))
+            [tf_edge(0, 0, 0, "base_link", "laser")], t0)))
         for i in range(round(seconds * 10)):
             st = t0 + 100_000_000 * (i + 1)
             w.write(conns["/tf"], st, m.serialize(_odom_tf(st, with_map=True)))
@@ -203,7 +203,7 @@ def test_replayed_bag_map_reaches_the_node_even_after_start_at(tmp_path):
         sub.close()
     assert "in use" in live.output()
     rel = np.array([b.intensities for b in c.decoded("beams")])
-    cab = _cabinet_beams()
+    cab = cabinet_beams()
     # the scans before the map was installed carry no mask; the rest mask the cabinet
     masked = rel[np.all(rel[:, cab] == 0.0, axis=1)]
     assert len(masked) >= 15, f"{len(masked)} of {len(rel)} scans masked the cabinet"

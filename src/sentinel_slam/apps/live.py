@@ -385,6 +385,8 @@ class NodeCore:
         arrival = self.mono_ns()
         self._skip_catch_up(scan, arrival)
         note = self.aware.before_scan(scan) if self.aware is not None else ""
+        if self.odom is not None:
+            self.odom.set_laser_frame(scan.frame)  # the mount is base -> the scan's frame
         verdicts = self.driver.feed(ScanEvent(scan))
         if note and verdicts:
             v = verdicts[-1]
