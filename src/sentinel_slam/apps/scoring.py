@@ -641,16 +641,20 @@ def score_bag(
             say(note)
         with contextlib.ExitStack() as stack:
             writer = None
+            copy_each = False  # True: the writer copies the input message by message
             if out is not None:
                 tmp = stack.enter_context(atomic_path(out, force))
                 writer = stack.enter_context(BagWriter(tmp, out_storage))
-                writer.copy_connections(bag)
+                # an MCAP input's chunks are copied as they are; otherwise every message
+                copy_each = not writer.copy_whole(bag)
+                if copy_each:
+                    writer.copy_connections(bag)
             sink = None
             if csv is not None:
                 sink = CsvSink(stack.enter_context(atomic_file(csv, force)), params=params)
             diag = Diagnoser(params)
             _run(bag, params, setup, writer, sink, res, _also(diag.add, on_verdict), say,
-                 progress)
+                 progress, copy_each)
             res.diagnosis = diag.result().lines
             if writer is not None:
                 res.messages_out = writer.messages_written
@@ -682,6 +686,7 @@ def _run(
     on_verdict: Callable[[Verdict], None] | None,
     say: Log,
     progress: bool | None,
+    copy_each: bool = False,
 ) -> None:
     cross = setup.mode == MODE_CROSS
     engine = Engine(params, setup.camera, setup.extrinsic) if cross else Engine(params)
@@ -716,16 +721,29 @@ def _run(
     def undecodable(topic: str) -> None:
         res.undecodable[topic] = res.undecodable.get(topic, 0) + 1
 
-    bar = _progress(bag.message_count, progress)
+    # Only the messages the run reads, unless each one is to be copied: the others would be
+    # read for nothing (an MCAP input's chunks are copied as they are, see BagWriter).
+    wanted = None
+    if not copy_each:
+        topics = {scan_topic}
+        if cross:
+            topics |= {depth_topic, info_topic}
+        if aware is not None or odom is not None:
+            topics |= set(tf_topics)
+        if aware is not None:
+            topics |= {aware.map_topic, aware.pose_topic}
+        wanted = bag.connections_for(topics)
+    bar = _progress(bag.message_count if wanted is None else sum(c.msgcount for c in wanted),
+                    progress)
     pending = 0
     try:
-        for raw in _counted(bag.messages(), res):
+        for raw in _counted(bag.messages(wanted), res):
             pending += 1
             if pending >= 512:
                 bar.update(pending)
                 pending = 0
-            if writer is not None:
-                writer.write_raw(raw)
+            if copy_each:
+                writer.write_raw(raw)  # type: ignore[union-attr]
             topic = raw.connection.topic
             now = raw.timestamp_ns
             is_scan = topic == scan_topic and bag.cdr_msgtype(raw.connection) == scan_type
@@ -796,6 +814,8 @@ def _run(
         if offset is not None:
             for ticks in driver.feed_iter(ClockEvent(bag.end_ns - offset)):
                 emit(ticks, None, offset)
+        if wanted is not None:
+            res.messages_in = bag.message_count  # every message, read or not
     finally:
         bar.update(pending)
         bar.close()

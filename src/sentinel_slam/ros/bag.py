@@ -409,11 +409,41 @@ def _fast_mcap_writer() -> type:
     class FastMcapWriter(sm.McapWriter):  # type: ignore[misc]
         def __init__(self, path: Path, compression: Any) -> None:
             super().__init__(path, compression)
+            self.copier: Any = None
             if not self.compression:
                 self.chunk = self._new_chunk()
 
         def _new_chunk(self) -> Any:
             return sm.PendingChunk(2**63 - 1, 0, FileChunk(self.bio), defaultdict(list))
+
+        def adopt(self, copy: Any) -> None:
+            """Start the file with the data section `copy` names (a ChunkCopy) and its index;
+            the bytes are copied in the background, new messages go after them."""
+            if self.schemas or self.channels or self.chunks or self.compression:
+                raise RuntimeError("adopt() must come first, on an uncompressed writer")
+            from .mcap_copy import Copier, chunk_index_records
+
+            self.bio.flush()
+            here = self.bio.tell()
+            self.schemas.extend(copy.schemas)
+            self.channels.extend(copy.channels)
+            self.channel_stats.update(copy.counts)
+            self.chunks.extend(chunk_index_records(copy.chunks, here - copy.start))
+            self.message_start_time = min(self.message_start_time, copy.start_ns)
+            self.message_end_time = max(self.message_end_time, copy.end_ns)
+            self.bio.seek(here + copy.end - copy.start)
+            self.copier = Copier(copy.path, copy.start, copy.end, self.bio.fileno(), here)
+
+        def close(self, version: int, metadata: str) -> None:
+            if self.copier is not None:
+                self.copier.finish()
+            super().close(version, metadata)
+
+        def abort(self) -> None:
+            if self.copier is not None:
+                self.copier.cancel()
+            super().abort()
+
         def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
             self.message_start_time = min(timestamp, self.message_start_time)
             self.message_end_time = max(timestamp, self.message_end_time)
@@ -473,6 +503,40 @@ def _fast_mcap_writer() -> type:
     return FastMcapWriter
 
 
+def _bag_digest(conn: Connection, bag: BagReader) -> str:
+    """The connection's type hash; for a Humble MCAP (a schema but no hash) the hash of the
+    bag's own definition; '' when there is none."""
+    if conn.digest or conn.msgdef.format is MessageDefinitionFormat.NONE \
+            or not conn.msgdef.data:
+        return conn.digest
+    try:
+        return str(bag.reader.typestore.hash_rihs01(conn.msgtype))
+    except Exception:
+        return ""
+
+
+def _single_mcap(bag: BagReader) -> Any | None:
+    """rosbags' storage object of `bag` when it is one uncompressed-mode MCAP file."""
+    from rosbags.rosbag2.storage_mcap import McapReader
+
+    readers = getattr(bag.reader, "readers", ())
+    if not bag.is_ros2 or len(readers) != 1:
+        return None
+    storage = getattr(readers[0], "storage", None)
+    if type(storage) is not McapReader:
+        if getattr(getattr(storage, "metadata", None), "compression_mode", None):
+            return None  # whole-file or per-message zstd: the stored bytes are not the file's
+        storages = getattr(storage, "storages", ())
+        storage = storages[0] if len(storages) == 1 else None
+    return storage if type(storage) is McapReader else None
+
+
+def _channel_ext(channel: Any) -> ConnectionExtRosbag2:
+    from rosbags.rosbag2.storage_mcap import get_qos
+
+    return ConnectionExtRosbag2(channel.message_encoding, get_qos(channel.metadata))
+
+
 class BagWriter:
     """A ROS 2 bag (version 8) that holds raw copies of input messages plus new topics.
 
@@ -497,6 +561,7 @@ class BagWriter:
         self._copied: dict[tuple[int, int], Connection] = {}
         self._convert: Callable[[RawMessage], bytes | memoryview] | None = None
         self.messages_written = 0
+        self.copy_note = ""  # why copy_whole() declined, when it did
 
     def __enter__(self) -> BagWriter:
         self._writer.open()
@@ -526,6 +591,52 @@ class BagWriter:
                 out = self._add_copy(conn, ext, bag)
             self._copied[(id(conn.owner), conn.id)] = out
 
+    def copy_whole(self, bag: BagReader) -> bool:
+        """Copy every message of `bag` as stored, chunk by chunk (see `mcap_copy`), when `bag`
+        is one indexed MCAP file and this writer writes MCAP; call it first, before any
+        connection is added. False: nothing was done, copy message by message instead
+        (`copy_connections` and `write_raw`); `copy_note` says why."""
+        from . import mcap_copy
+
+        storage = _single_mcap(bag) if self.storage == "mcap" else None
+        w = self._writer
+        if storage is None or w.connections or self.messages_written:
+            self.copy_note = "not one ROS 2 MCAP file into an MCAP bag"
+            return False
+        plan = mcap_copy.plan(storage)
+        if isinstance(plan, str):
+            self.copy_note = plan
+            return False
+        # the bag's connections (with the bag's type hashes) for the file's channels, 1 to 1
+        by_channel: dict[int, Connection] = {}
+        for conn in bag.connections:
+            found = [c for c in plan.channels if c.topic == conn.topic
+                     and c.schema == conn.msgtype and _channel_ext(c) == conn.ext]
+            if len(found) != 1 or found[0].id in by_channel:
+                self.copy_note = f"connection {conn.topic} does not match one channel"
+                return False
+            by_channel[found[0].id] = conn
+        if len(by_channel) != len(plan.channels):
+            self.copy_note = "a channel without a connection"
+            return False
+        for ch in plan.channels:
+            conn = by_channel[ch.id]
+            digest = _bag_digest(conn, bag)
+            if not digest and (store := _store_with(conn.msgtype)) is not None:
+                digest = store.hash_rihs01(conn.msgtype)
+            w.connections.append(Connection(
+                id=ch.id, topic=conn.topic, msgtype=conn.msgtype, msgdef=conn.msgdef,
+                digest=digest, msgcount=0, ext=conn.ext, owner=w,
+            ))
+            w.counts[ch.id] = plan.counts[ch.id]
+        w.added_types.update(s.name for s in plan.schemas)
+        if plan.message_count:
+            w.min_timestamp = min(w.min_timestamp, plan.start_ns)
+            w.max_timestamp = max(w.max_timestamp, plan.end_ns)
+        w.storage.adopt(plan)  # type: ignore[union-attr]
+        self.messages_written += plan.message_count
+        return True
+
     def _add_copy(self, conn: Connection, ext: ConnectionExtRosbag2, bag: BagReader) -> Connection:
         w = self._writer
         kw: dict[str, Any] = {
@@ -533,12 +644,7 @@ class BagWriter:
             "offered_qos_profiles": list(ext.offered_qos_profiles),
         }
         if conn.msgdef.format is not MessageDefinitionFormat.NONE and conn.msgdef.data:
-            digest = conn.digest
-            if not digest:  # Humble MCAP: schema but no type hash; hash the bag's own definition
-                try:
-                    digest = bag.reader.typestore.hash_rihs01(conn.msgtype)
-                except Exception:
-                    digest = ""
+            digest = _bag_digest(conn, bag)
             if digest:
                 return w.add_connection(
                     conn.topic, conn.msgtype, msgdef=conn.msgdef.data, rihs01=digest, **kw
