@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -169,3 +172,28 @@ def test_another_bag_with_the_same_name_is_scored_again(fake, job, tmp_path):
     twin = write_scan_bag(tmp_path / "other" / "run1", n=3)
     other = BagJob(**{**job.__dict__, "source": str(twin)})
     assert job_state(other) == "todo"
+
+
+_WORKER = """
+import pickle, sys
+from sentinel_slam.apps.fleet.jobs import run_job
+from sentinel_slam.core import kernels
+res = run_job(pickle.load(open(sys.argv[1], "rb")))
+print(res.status, kernels.backend(), "numba" in sys.modules)
+"""
+
+
+@pytest.mark.parametrize("env", [None, "numba"])
+def test_batch_worker_follows_the_score_kernel_policy(job, tmp_path, env):
+    """A batch worker scores on the numpy path (numba is not even imported), as `sentinel
+    score` does; SENTINEL_KERNELS still overrides it."""
+    if env == "numba":
+        pytest.importorskip("numba")
+    (tmp_path / "job.pkl").write_bytes(pickle.dumps(job))
+    environ = {k: v for k, v in os.environ.items() if k != "SENTINEL_KERNELS"}
+    if env is not None:
+        environ["SENTINEL_KERNELS"] = env
+    out = subprocess.run([sys.executable, "-c", _WORKER, str(tmp_path / "job.pkl")],
+                         capture_output=True, text=True, check=True, env=environ)
+    assert out.stdout.split() == (["ok", "numpy", "False"] if env is None
+                                  else ["ok", "numba", "True"])

@@ -247,8 +247,13 @@ def _manifest_valid(job: BagJob, manifest: dict[str, Any], fp: dict[str, Any]) -
 
 
 def load_scorer() -> Callable[..., Any]:
-    """The offline scorer (`sentinel score`'s library function), imported on the worker."""
+    """The offline scorer (`sentinel score`'s library function), imported on the worker, with
+    `sentinel score`'s kernel policy: the numpy path unless ``SENTINEL_KERNELS`` says otherwise
+    (bag I/O dominates; numba's import and kernel loading would not pay back)."""
+    from ...core import kernels
     from ..scoring import score_bag
+
+    kernels.set_default("numpy")
 
     return score_bag
 
