@@ -174,9 +174,12 @@ def visible(trials: int) -> dict:
     return out
 
 
-def cost(seconds: float) -> dict:
-    """Per-scan cost of each detector alone and of the three together (ms, wall), on the
-    first `seconds` of an arena glass run and an office run (1800 beams)."""
+def cost(seconds: float, backends: tuple[str, ...] = ("numba", "numpy")) -> dict:
+    """Per-scan cost of each detector alone and of the three together (ms, wall p50 / p95 and
+    mean CPU), on the first `seconds` of an arena glass run and an office run (1800 beams),
+    on each kernel backend. Each timing follows an untimed pass over the first scans, so the
+    compiled kernels' one-off loading is not in it."""
+    from sentinel_slam.core import kernels
     from sentinel_slam.paper.analysis.mapless import run_contexts
 
     out = {}
@@ -184,21 +187,25 @@ def cost(seconds: float) -> dict:
         w = builtin_world(world, cond).with_sensors(depth_enabled=False).with_duration(seconds)
         run = simulate_run(w, 0, 0)
         doc = {}
-        for which in (*[(d,) for d in MAPLESS], MAPLESS):
-            p = mapless_params(get_profile("paper"), which)
-            ctxs = list(run_contexts(run, p))
-            t0 = time.process_time()
-            _, _, c = run_detectors(ctxs, p)
-            cpu = (time.process_time() - t0) / max(len(ctxs), 1)
-            doc["+".join(which)] = {"p50_ms": float(np.percentile(c, 50) * 1e3),
-                                    "p95_ms": float(np.percentile(c, 95) * 1e3),
-                                    "cpu_ms_mean": cpu * 1e3}
+        for backend in backends:
+            with kernels.use(backend):
+                for which in (*[(d,) for d in MAPLESS], MAPLESS):
+                    p = mapless_params(get_profile("paper"), which)
+                    ctxs = list(run_contexts(run, p))
+                    run_detectors(ctxs[:5], p)
+                    t0 = time.process_time()
+                    _, _, c = run_detectors(ctxs, p)
+                    cpu = (time.process_time() - t0) / max(len(ctxs), 1)
+                    doc[f"{backend}/" + "+".join(which)] = {
+                        "p50_ms": float(np.percentile(c, 50) * 1e3),
+                        "p95_ms": float(np.percentile(c, 95) * 1e3),
+                        "cpu_ms_mean": cpu * 1e3}
         out[f"{world}/{cond}"] = doc
     return out
 
 
 def print_cost(doc: dict) -> None:
-    print("| scene | detectors | wall p50 | wall p95 | CPU mean |")
+    print("| scene | backend / detectors | wall p50 | wall p95 | CPU mean |")
     print("|---|---|---|---|---|")
     for scene, d in doc.items():
         for k, c in d.items():

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sentinel_slam.core import kernels
 from sentinel_slam.core.detectors import REGISTRY, build_detectors
 from sentinel_slam.core.detectors.base import ScanContext
 from sentinel_slam.core.detectors.evidence import (
@@ -137,7 +138,22 @@ def test_no_odom_pose_is_reported_not_guessed():
 # ---------------------------------------------------------------------------- evidence grid
 
 
-def _loop_crossings(grid: OdomGrid, rays: Rays, margin_m, max_range_m, free_cells):
+def _loop_surface(grid: OdomGrid, loc: int, min_hits: int) -> list[int]:
+    """Surface bins of a cell, from its counts, one bin at a time."""
+    out = []
+    for b in range(grid.n_bins):
+        h, q = int(grid.hits[loc, b]), int(grid.passes[loc, b])
+        if h >= min_hits and h >= grid.hit_share * (h + q):
+            out.append(b)
+    return out
+
+
+def _loop_narrow(surf: list[int], nb: int) -> bool:
+    return len(surf) == 1 or (len(surf) == 2 and (surf[1] - surf[0]) % nb in (1, nb - 1))
+
+
+def _loop_crossings(grid: OdomGrid, rays: Rays, margin_m, max_range_m, free_cells,
+                    min_hits):
     """Plain-loop reference of `crossings` (one ray, one sample at a time)."""
     nb = grid.n_bins
     flagged = np.zeros(rays.r.size, dtype=bool)
@@ -159,8 +175,8 @@ def _loop_crossings(grid: OdomGrid, rays: Rays, margin_m, max_range_m, free_cell
         for s, (d, loc) in enumerate(samples):
             if loc < 0:
                 continue
-            surf = [b for b in range(nb) if grid.hit_mask[loc] >> np.uint64(b) & np.uint64(1)]
-            if not surf or not grid.narrow_cell[loc]:
+            surf = _loop_surface(grid, loc, min_hits)
+            if not surf or not _loop_narrow(surf, nb):
                 continue
             if any(b in near for b in surf) or not any(b not in near for b in surf):
                 continue
@@ -174,20 +190,63 @@ def _loop_crossings(grid: OdomGrid, rays: Rays, margin_m, max_range_m, free_cell
     return flagged, first_d
 
 
-def test_crossings_match_a_loop_reference():
-    p = _params()
-    ev = Evidence(p)
-    seq = drive("glass", 60)
-    for ctx, _ in seq[:55]:
-        ev.score(ctx)
-    ctx = seq[55][0]
-    rays = beam_rays(ctx)
-    e = ev.p
-    cr = crossings(ev.grid, rays, e.margin_m, e.max_range_m, e.free_cells)
-    ref_f, ref_d = _loop_crossings(ev.grid, rays, e.margin_m, e.max_range_m, e.free_cells)
-    assert cr.flagged.sum() > 20          # the scene has something to find
-    np.testing.assert_array_equal(cr.flagged, ref_f)
-    np.testing.assert_allclose(cr.first_d[ref_f], ref_d[ref_f], atol=1e-12)
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_crossings_match_a_loop_reference(backend):
+    """Both surface thresholds (the evidence test's two returns, the mirror's one) from one
+    sampling pass, on each kernel backend, against the loop; the pass-through evidence is
+    every sample on a cell with returns."""
+    if backend == "numba":
+        pytest.importorskip("numba")
+    with kernels.use(backend):
+        p = _params()
+        ev = Evidence(p)
+        seq = drive("glass", 60)
+        for ctx, _ in seq[:55]:
+            ev.score(ctx)
+        ctx = seq[55][0]
+        rays = beam_rays(ctx)
+        e = ev.p
+        g = ev.grid
+        crs, passes = crossings(g, rays, e.margin_m, e.max_range_m, e.free_cells, (1, 2))
+    for cr, t in zip(crs, (1, 2), strict=True):
+        ref_f, ref_d = _loop_crossings(g, rays, e.margin_m, e.max_range_m, e.free_cells, t)
+        assert cr.flagged.sum() > 20          # the scene has something to find
+        np.testing.assert_array_equal(cr.flagged, ref_f)
+        np.testing.assert_allclose(cr.first_d[ref_f], ref_d[ref_f], atol=1e-12)
+    assert passes.gx.size > 0
+    assert np.all(g.any_mask[g.local(passes.gx, passes.gy)] != 0)
+
+
+def test_both_backends_give_the_same_grid_and_flags():
+    pytest.importorskip("numba")
+
+    def run():
+        dets = build_detectors(_params())
+        out = []
+        for ctx, _ in drive("mirror", 50, noise=0.01):
+            res = {d.name: d.score(ctx) for d in dets}
+            out.append(np.concatenate([res[k].flags for k in ("evidence", "mirror", "flicker")]))
+        g = next(d for d in dets if d.name == "evidence").grid
+        return np.vstack(out), g.hits.copy(), g.passes.copy(), g.dir_c.copy(), g.any_mask.copy()
+
+    fast, slow = kernels.on_both(run)
+    assert fast[0].sum() > 0
+    for a, b in zip(fast, slow, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_evidence_and_mirror_share_one_grid_sampled_once():
+    dets = build_detectors(_params())
+    ev = next(d for d in dets if d.name == "evidence")
+    mi = next(d for d in dets if d.name == "mirror")
+    assert ev.odom is mi.odom
+    assert ev.odom.thresholds == (1, 2)
+    alone_ev, alone_mi = Evidence(_params()), Mirror(_params())
+    for ctx, _ in drive("mirror", 40):
+        np.testing.assert_array_equal(ev.score(ctx).flags, alone_ev.score(ctx).flags)
+        np.testing.assert_array_equal(mi.score(ctx).flags, alone_mi.score(ctx).flags)
+    assert ev.grid.n_scans == alone_ev.grid.n_scans == 40
+    np.testing.assert_array_equal(ev.grid.passes, alone_ev.grid.passes)
 
 
 def test_grid_counts_match_a_loop_over_the_window_and_survive_recentring():
@@ -238,7 +297,8 @@ def test_glass_pane_is_found_and_clean_room_is_not_flagged():
     # findable: beams crossing the part of the pane swept near-normally within the window, at
     # least two direction bins (~15 deg) off its normal: about a tenth of them on this drive
     assert tp / (tp + fn) > 0.08
-    assert len(ev.grid.glass_cells(p.detection.evidence.min_passes)) > 0
+    assert len(ev.grid.glass_cells(p.detection.evidence.min_hits,
+                                   p.detection.evidence.min_passes)) > 0
     ev = Evidence(p)
     rng_flags = [ev.score(ctx).n_flagged for ctx, _ in drive("opaque", 60, noise=0.01)]
     assert sum(rng_flags) <= 0.001 * 60 * N

@@ -417,3 +417,120 @@ def degrade(ranges, valid, noise):
         else:
             out[i] = np.float32(ranges[i])
     return out
+
+
+# --- map-less odom evidence grid (core/odom_grid.py) -----------------------------------------
+# The grid's update (a scan's returns and pass-throughs added or forgotten) and the sampling of
+# every beam every cell length against it. Same operations as the numpy path in odom_grid.py:
+# the float32 direction sums add each value in index order (np.add.at's order; a float32 sum
+# computed in float64 and rounded is the correctly rounded float32 sum), sample positions are
+# ox + d * cos(phi) with numpy's own cos / sin passed in, cells floor(x * (1 / cell)).
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def odom_apply(hits, passes, dir_c, dir_s, any_mask, ox0, oy0, n, gx, gy, bins, c, s,
+               px, py, pbin, sign):
+    """Add (sign +1) or forget (-1) one scan's returns and pass-throughs (global cells)."""
+    one = np.uint64(1)
+    for i in range(gx.shape[0]):
+        lx = gx[i] - ox0
+        ly = gy[i] - oy0
+        if lx < 0 or lx >= n or ly < 0 or ly >= n:
+            continue
+        cell = ly * n + lx
+        b = bins[i]
+        if sign > 0:
+            hits[cell, b] += 1
+            any_mask[cell] |= one << np.uint64(b)
+        else:
+            hits[cell, b] -= 1
+            if hits[cell, b] == 0:
+                any_mask[cell] &= ~(one << np.uint64(b))
+        dir_c[cell] += sign * c[i]
+        dir_s[cell] += sign * s[i]
+    for i in range(px.shape[0]):
+        lx = px[i] - ox0
+        ly = py[i] - oy0
+        if lx < 0 or lx >= n or ly < 0 or ly >= n:
+            continue
+        if sign > 0:
+            passes[ly * n + lx, pbin[i]] += 1
+        else:
+            passes[ly * n + lx, pbin[i]] -= 1
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _odom_cell(ox, oy, cphi, sphi, d, inv, ox0, oy0, n):
+    gx = np.int64(math.floor((ox + d * cphi) * inv))
+    gy = np.int64(math.floor((oy + d * sphi) * inv))
+    lx = gx - ox0
+    ly = gy - oy0
+    if lx < 0 or lx >= n or ly < 0 or ly >= n:
+        return gx, gy, np.int64(-1)
+    return gx, gy, ly * n + lx
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def odom_crossings(ox, oy, cphi, sphi, n_s, bins, cell_m, ox0, oy0, n, nb, full, hits, passes,
+                   any_mask, thr, hit_share, free_cells, flagged, first_loc, first_d,
+                   pgx, pgy, pbin):
+    """Sample each ray every cell length (n_s[i] samples at (j + 0.5) cell_m); per surface
+    threshold thr[t], flag the rays crossing a narrow-band surface cell away from their own
+    direction and none near it, followed by `free_cells` cells without returns (see
+    odom_grid.crossings). Writes the pass-throughs of cells with returns into pgx, pgy, pbin
+    and returns their count."""
+    inv = 1.0 / cell_m
+    one = np.uint64(1)
+    nbu = np.uint64(nb)
+    zero = np.uint64(0)
+    nt = thr.shape[0]
+    m = 0
+    for i in range(ox.shape[0]):
+        b = bins[i]
+        near = (one << np.uint64(b)) | (one << np.uint64((b + 1) % nb)) \
+            | (one << np.uint64((b + nb - 1) % nb))
+        done = 0
+        for j in range(n_s[i]):
+            d = (j + 0.5) * cell_m
+            gx, gy, cell = _odom_cell(ox[i], oy[i], cphi[i], sphi[i], d, inv, ox0, oy0, n)
+            if cell < 0 or any_mask[cell] == zero:
+                continue
+            pgx[m] = gx
+            pgy[m] = gy
+            pbin[m] = b
+            m += 1
+            if done == nt:
+                continue
+            out = True
+            for k in range(1, free_cells + 1):
+                if j + k >= n_s[i]:
+                    out = False
+                    break
+                d2 = (j + k + 0.5) * cell_m
+                _, _, c2 = _odom_cell(ox[i], oy[i], cphi[i], sphi[i], d2, inv, ox0, oy0, n)
+                if c2 < 0 or any_mask[c2] != zero:
+                    out = False
+                    break
+            if not out:
+                continue
+            for t in range(nt):
+                if flagged[t, i]:
+                    continue
+                hm = zero
+                for k in range(nb):
+                    h = hits[cell, k]
+                    if h >= thr[t] and h >= hit_share * (h + passes[cell, k]):
+                        hm |= one << np.uint64(k)
+                pc = 0
+                x = hm
+                while x != zero:
+                    x &= x - one
+                    pc += 1
+                rot = ((hm << one) | (hm >> (nbu - one))) & full
+                narrow = pc == 1 or (pc == 2 and (hm & rot) != zero)
+                if narrow and (hm & ~near) != zero and (hm & near) == zero:
+                    flagged[t, i] = True
+                    first_loc[t, i] = cell
+                    first_d[t, i] = d
+                    done += 1
+    return m

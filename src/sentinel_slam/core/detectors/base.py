@@ -20,7 +20,10 @@ scan).
 
 Optional hooks a detector may define (the engine calls them when present):
 ``on_comparison(comparison, paired_scan, extrinsic)`` with the engine's per-beam depth
-comparison (see :mod:`..cross_modal`), and ``set_map(ref_map)`` when the reference map changes.
+comparison (see :mod:`..cross_modal`), ``set_map(ref_map)`` when the reference map changes, and
+``share(shared)``, called once by :func:`build_detectors` with a dict common to the detectors of
+one stream, so that detectors reading the same evidence keep one copy of it (the map-less
+detectors' odom grid).
 """
 
 from __future__ import annotations
@@ -151,7 +154,13 @@ def build_detectors(params: Params) -> list[Detector]:
     per-beam detection suite (sector, beam_cross, map, ghost) also needs the master switch
     ``detection.enabled``, which its `enabled` rules include; a detector that flags no beams
     may be switched on by its own block alone (localizability)."""
-    return [e.cls(params) for e in REGISTRY.values() if _on(params, e)]
+    dets = [e.cls(params) for e in REGISTRY.values() if _on(params, e)]
+    shared: dict[str, Any] = {}
+    for d in dets:
+        hook = getattr(d, "share", None)
+        if hook is not None:
+            hook(shared)
+    return dets
 
 
 def detector_names(params: Params | None = None) -> list[str]:

@@ -24,8 +24,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..odom_grid import beam_period_s, beam_rays
 from .base import DetectorResult, ScanContext, register
-from .evidence import beam_period_s, beam_rays
 
 if TYPE_CHECKING:
     from ...params import Params

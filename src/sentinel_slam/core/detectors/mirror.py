@@ -11,18 +11,19 @@ scene is the real one folded. Glass differs: a transmitted beam's far end, folde
 in free space.
 
 The crossing test is the evidence grid's with one return enough to mark a surface (the
-symmetry check supplies the confidence a single return lacks).
+symmetry check supplies the confidence a single return lacks), on the same grid: the two
+detectors share one odom grid and one sampling pass per scan.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .base import DetectorResult, ScanContext, register
-from .evidence import OdomGrid, beam_rays, crossings
+from .evidence import shared_evidence
 
 if TYPE_CHECKING:
     from ...params import Params
@@ -50,28 +51,30 @@ class Mirror:
 
     def __init__(self, params: Params) -> None:
         ev = params.detection.evidence
+        self.params = params
         self.ev = ev
         self.p = params.detection.mirror
         self.masks = bool(self.p.mask)
-        self.grid = OdomGrid(ev.cell_m, ev.size_m, ev.direction_bins, ev.window_s, 1,
-                            ev.hit_share)
         self._reach = max(1, math.ceil(self.p.match_m / ev.cell_m))
+        self.share(None)
+
+    def share(self, shared: dict[str, Any] | None) -> None:
+        """Use the odom grid in `shared` (one per stream; None: a private one)."""
+        self.odom = shared_evidence(self.params, shared)
+        self.odom.want(1)
 
     def reset(self) -> None:
-        self.grid.reset()
+        self.odom.reset()
 
     def score(self, ctx: ScanContext) -> DetectorResult:
         n = ctx.n_beams
         if ctx.ref_map is not None and not self.p.when_map:
             return DetectorResult(reason="map given")
-        rays = beam_rays(ctx)
-        if rays is None:
+        obs = self.odom.observe(ctx)
+        if obs is None:
             return DetectorResult(reason="no odom pose")
-        lm = ctx.laser_in_odom
-        g = self.grid
-        g.advance(ctx.stamp_ns, lm.x, lm.y)
-        entry = g.add_returns(ctx.stamp_ns, rays.ex, rays.ey, rays.phi)
-        cr = crossings(g, rays, self.ev.margin_m, self.ev.max_range_m, self.ev.free_cells)
+        rays, cr = obs.rays, obs.crossings[1]
+        g = self.odom.grid
         flags = np.zeros(n, dtype=bool)
         sel = np.flatnonzero(cr.flagged)
         if sel.size:
@@ -92,7 +95,6 @@ class Mirror:
             nx, ny = np.cos(phi), np.sin(phi)
             front = (fx - cx) * nx + (fy - cy) * ny < 0
             flags[rays.index[sel[seen & front]]] = True
-        g.add_passes(entry, cr.pass_gx, cr.pass_gy, cr.pass_bin)
         nf = int(np.count_nonzero(flags))
         nv = max(int(rays.index.size), 1)
         return DetectorResult(score=1.0 - nf / nv, flags=flags, values={"n_mirror": float(nf)})

@@ -1,0 +1,468 @@
+"""The robot's own evidence in the odom frame: one angle-binned hit / pass grid per stream.
+
+The map-less detectors (:mod:`.detectors.evidence` for see-through surfaces,
+:mod:`.detectors.mirror` for mirror ghosts) read the same evidence: per 5 cm cell and per
+viewing-direction bin, how many returns ended there and how many beams passed through it over
+a rolling time window, and the returns' mean direction. The odometry is locally consistent, so
+evidence a few seconds old is still in the right cell, and older evidence is forgotten before
+drift could turn it into false alarms. Memory is bounded: a square window of `size_m` around
+the laser, re-centred (rebuilt from the retained scans) when the laser leaves its middle.
+
+The grid keeps counts only. What makes a direction bin a *surface* (at least `min_hits`
+returns, and returns at least `hit_share` of what that bin saw of the cell) is decided when a
+beam is tested, so detectors that need different confidence (the evidence test two returns,
+the mirror test one, its symmetry check supplying the rest) share one grid, updated once per
+scan, and one sampling pass over the scan's beams (:class:`OdomEvidence`).
+
+The per-scan work (adding and forgetting a scan's returns and pass-throughs, sampling every
+beam every cell length) runs in compiled kernels when numba is available (see
+:mod:`.kernels`); the numpy path gives the same counts and flags.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import kernels
+
+__all__ = ["Crossings", "OdomEvidence", "OdomGrid", "Rays", "ScanEvidence", "beam_period_s",
+           "beam_rays", "crossings", "direction_bin", "narrow_bits", "near_bits"]
+
+
+@dataclass(frozen=True, eq=False)
+class Rays:
+    """The valid beams of one scan in the odom frame, deskewed with the sweep's twist.
+
+    `index` are the beam indices; `ox, oy` the laser position when the beam fired, `phi` the
+    beam's direction (rad), `r` its range (m), `ex, ey` its endpoint."""
+
+    index: np.ndarray
+    ox: np.ndarray
+    oy: np.ndarray
+    phi: np.ndarray
+    r: np.ndarray
+    ex: np.ndarray
+    ey: np.ndarray
+
+
+def beam_period_s(scan) -> float:
+    """Time between consecutive beams: the driver's time_increment, else the sweep time
+    spread over the beams, else 0 (no deskew)."""
+    n = scan.ranges.shape[0]
+    if scan.time_increment > 0:
+        return float(scan.time_increment)
+    if scan.scan_time > 0 and n > 1:
+        return float(scan.scan_time) / (n - 1)
+    return 0.0
+
+
+def beam_rays(ctx) -> Rays | None:
+    """The scan's valid beams in the odom frame, or None without an odom pose.
+
+    The laser's pose moves during the sweep (0.1 s at 10 Hz: 4.5 deg while turning at 45
+    deg/s), so each beam uses the pose at its own firing time under the constant twist of
+    `ctx.laser_in_odom` (first-order, as a driver-side deskew does)."""
+    lm = ctx.laser_in_odom
+    if lm is None or not lm.is_finite():
+        return None
+    sc = ctx.scan
+    idx = np.flatnonzero(ctx.valid)
+    r = sc.ranges[idx].astype(np.float64)
+    t = idx * beam_period_s(sc)
+    yaw = lm.yaw + lm.w * t
+    mid = lm.yaw + 0.5 * lm.w * t
+    cm, sm = np.cos(mid), np.sin(mid)
+    ox = lm.x + t * (cm * lm.vx - sm * lm.vy)
+    oy = lm.y + t * (sm * lm.vx + cm * lm.vy)
+    phi = yaw + sc.angle_min + idx * sc.angle_increment
+    return Rays(idx, ox, oy, phi, r, ox + r * np.cos(phi), oy + r * np.sin(phi))
+
+
+def direction_bin(phi: np.ndarray, n_bins: int) -> np.ndarray:
+    """Viewing-direction bin of beam directions `phi` (rad), 0..n_bins-1."""
+    b = np.floor(np.mod(phi, 2.0 * math.pi) * (n_bins / (2.0 * math.pi))).astype(np.int64)
+    return np.minimum(b, n_bins - 1)
+
+
+def near_bits(bins: np.ndarray, n_bins: int) -> np.ndarray:
+    """Bit mask of each bin and its two neighbours (circular), as uint64."""
+    b = bins.astype(np.uint64)
+    nb = np.uint64(n_bins)
+    one = np.uint64(1)
+    return (one << b) | (one << ((b + one) % nb)) | (one << ((b + nb - one) % nb))
+
+
+def _rotl(m: np.ndarray, n_bins: int) -> np.ndarray:
+    nb, one = np.uint64(n_bins), np.uint64(1)
+    return ((m << one) | (m >> (nb - one))) & np.uint64((1 << n_bins) - 1)
+
+
+def _dilate(m: np.ndarray, n_bins: int) -> np.ndarray:
+    """Bit masks widened by one bin either side (circular)."""
+    nb, one = np.uint64(n_bins), np.uint64(1)
+    full = np.uint64((1 << n_bins) - 1)
+    return m | _rotl(m, n_bins) | (((m >> one) | (m << (nb - one))) & full)
+
+
+_POP8 = np.array([bin(i).count("1") for i in range(256)], dtype=np.int64)
+
+
+def _popcount(m: np.ndarray) -> np.ndarray:
+    """Set bits of each uint64 (byte lookup)."""
+    b = np.ascontiguousarray(m, dtype=np.uint64).view(np.uint8).reshape(-1, 8)
+    return _POP8[b].sum(axis=1).reshape(np.shape(m))
+
+
+def narrow_bits(m: np.ndarray, n_bins: int) -> np.ndarray:
+    """True where surface-bin masks `m` are one bin or two adjacent ones (a narrow band)."""
+    pc = _popcount(m)
+    return (pc == 1) | ((pc == 2) & ((m & _rotl(m, n_bins)) != 0))
+
+
+class OdomGrid:
+    """Rolling odom-frame evidence counts: per cell and viewing-direction bin, returns and
+    pass-throughs, and the returns' mean direction, over the last `window_s` (see the module
+    docstring). Pass-throughs are counted only on cells with returns (the only ones a test
+    reads), which keeps the update sparse.
+
+    Cells are addressed by global integer coordinates (floor(x / cell_m)); the dense arrays
+    cover `size_m` around the laser."""
+
+    def __init__(self, cell_m: float, size_m: float, n_bins: int, window_s: float,
+                 hit_share: float = 0.5) -> None:
+        if not 3 <= n_bins <= 64:
+            raise ValueError("direction bins must be 3..64")
+        self.cell_m = float(cell_m)
+        self.n = max(4, math.ceil(size_m / cell_m))
+        self.n_bins = int(n_bins)
+        self.window_ns = int(window_s * 1e9)
+        self.hit_share = float(hit_share)
+        self._bitval = np.uint64(1) << np.arange(self.n_bins, dtype=np.uint64)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything. The arrays (tens of MB at the defaults) are allocated on the
+        first scan with a pose, so a stream without odometry never pays for them."""
+        if getattr(self, "hits", None) is not None and self.hits.size:
+            for a in (self.hits, self.passes, self.dir_c, self.dir_s, self.any_mask):
+                a.fill(0)
+        else:
+            self._allocate(0)
+        self.origin: tuple[int, int] | None = None       # global cell of local (0, 0)
+        self._scans: deque[dict[str, Any]] = deque()
+        self._last_ns: int | None = None
+
+    def _allocate(self, nn: int) -> None:
+        self.hits = np.zeros((nn, self.n_bins), dtype=np.uint16)
+        self.passes = np.zeros((nn, self.n_bins), dtype=np.uint16)
+        self.dir_c = np.zeros(nn, dtype=np.float32)
+        self.dir_s = np.zeros(nn, dtype=np.float32)
+        self.any_mask = np.zeros(nn, dtype=np.uint64)    # bins with >= 1 return
+
+    # -- addressing ----------------------------------------------------------------------------
+    def cells(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Global integer cell coordinates of points (m)."""
+        inv = 1.0 / self.cell_m
+        return (np.floor(x * inv).astype(np.int64), np.floor(y * inv).astype(np.int64))
+
+    def local(self, gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+        """Flat local index of global cells, -1 outside the window."""
+        if self.origin is None:
+            return np.full(np.shape(gx), -1, dtype=np.int64)
+        lx = gx - self.origin[0]
+        ly = gy - self.origin[1]
+        inside = (lx >= 0) & (lx < self.n) & (ly >= 0) & (ly < self.n)
+        return np.where(inside, ly * self.n + lx, -1)
+
+    # -- window --------------------------------------------------------------------------------
+    def advance(self, stamp_ns: int, x: float, y: float) -> None:
+        """Forget evidence older than the window; re-centre on the laser at (x, y) when it
+        has left the middle half of the window. Time going backwards starts afresh (the
+        order of the evidence is lost)."""
+        if not self.hits.size:
+            self._allocate(self.n * self.n)
+        if self._last_ns is not None and stamp_ns < self._last_ns:
+            self.reset()
+        self._last_ns = stamp_ns
+        while self._scans and self._scans[0]["stamp_ns"] < stamp_ns - self.window_ns:
+            self._apply(self._scans.popleft(), -1)
+        gx, gy = (int(v[0]) for v in self.cells(np.array([x]), np.array([y])))
+        half = self.n // 2
+        if self.origin is None:
+            self.origin = (gx - half, gy - half)
+            return
+        cx, cy = self.origin[0] + half, self.origin[1] + half
+        if abs(gx - cx) > self.n // 4 or abs(gy - cy) > self.n // 4:
+            kept = list(self._scans)
+            self.reset()
+            self._last_ns = stamp_ns
+            self.origin = (gx - half, gy - half)
+            for e in kept:
+                self._apply(e, +1)
+                self._scans.append(e)
+
+    def add_returns(self, stamp_ns: int, x: np.ndarray, y: np.ndarray, phi: np.ndarray
+                    ) -> dict[str, Any]:
+        """Add one scan's returns (endpoints, beam directions); returns its window entry."""
+        gx, gy = self.cells(x, y)
+        e = {"stamp_ns": int(stamp_ns), "gx": gx, "gy": gy,
+             "bin": direction_bin(phi, self.n_bins),
+             "c": np.cos(phi).astype(np.float32), "s": np.sin(phi).astype(np.float32),
+             "px": np.zeros(0, np.int64), "py": np.zeros(0, np.int64),
+             "pbin": np.zeros(0, np.int64)}
+        self._apply(e, +1)
+        self._scans.append(e)
+        return e
+
+    def add_passes(self, entry: dict[str, Any], gx: np.ndarray, gy: np.ndarray,
+                   bins: np.ndarray) -> None:
+        """Record a scan's pass-throughs of cells with returns (global cells, direction
+        bins) with that scan's window entry."""
+        e = {"gx": np.zeros(0, np.int64), "gy": np.zeros(0, np.int64),
+             "bin": np.zeros(0, np.int64), "c": np.zeros(0, np.float32),
+             "s": np.zeros(0, np.float32), "px": gx, "py": gy, "pbin": bins}
+        self._apply(e, +1)
+        entry["px"], entry["py"], entry["pbin"] = gx, gy, bins
+
+    def _apply(self, e: dict[str, Any], sign: int) -> None:
+        k = kernels.compiled()
+        if k is not None:
+            k.odom_apply(self.hits, self.passes, self.dir_c, self.dir_s, self.any_mask,
+                         self.origin[0], self.origin[1], self.n, e["gx"], e["gy"], e["bin"],
+                         e["c"], e["s"], e["px"], e["py"], e["pbin"], sign)
+            return
+        loc = self.local(e["gx"], e["gy"])
+        ok = loc >= 0
+        cell = loc[ok]
+        if cell.size:
+            b = e["bin"][ok]
+            (np.add if sign > 0 else np.subtract).at(self.hits, (cell, b), 1)
+            np.add.at(self.dir_c, cell, sign * e["c"][ok])
+            np.add.at(self.dir_s, cell, sign * e["s"][ok])
+            if sign > 0:
+                np.bitwise_or.at(self.any_mask, cell, self._bitval[b])
+            else:
+                cells = np.unique(cell)
+                self.any_mask[cells] = ((self.hits[cells] > 0) * self._bitval).sum(
+                    axis=1, dtype=np.uint64)
+        if e["px"].size:
+            pl = self.local(e["px"], e["py"])
+            pok = pl >= 0
+            (np.add if sign > 0 else np.subtract).at(self.passes, (pl[pok], e["pbin"][pok]), 1)
+
+    # -- reading -------------------------------------------------------------------------------
+    def surface(self, loc: np.ndarray, min_hits: int) -> np.ndarray:
+        """Surface-bin masks (uint64) of local cells `loc`: bins with at least `min_hits`
+        returns that are at least `hit_share` of what the bin saw of the cell (a phantom that
+        appears now and then where beams of the same direction usually pass is not a
+        surface)."""
+        h = self.hits[loc].astype(np.int64)
+        q = self.passes[loc].astype(np.int64)
+        surf = (h >= min_hits) & (h >= self.hit_share * (h + q))
+        return (surf * self._bitval).sum(axis=1, dtype=np.uint64)
+
+    def normal(self, loc: np.ndarray) -> np.ndarray:
+        """Mean return direction (rad) of local cells `loc` (the normal of a pane)."""
+        return np.arctan2(self.dir_s[loc], self.dir_c[loc]).astype(np.float64)
+
+    def narrow(self, loc: np.ndarray, min_hits: int) -> np.ndarray:
+        """True where a cell's surface bins are one bin or two adjacent ones."""
+        return narrow_bits(self.surface(loc, min_hits), self.n_bins)
+
+    def oblique_passes(self, loc: np.ndarray, min_hits: int) -> np.ndarray:
+        """Pass-throughs of cells `loc` from bins more than one bin from their surface bins."""
+        away = ~_dilate(self.surface(loc, min_hits), self.n_bins)
+        bits = (away[:, None] & self._bitval[None, :]) != 0
+        return (self.passes[loc] * bits).sum(axis=1)
+
+    def glass_cells(self, min_hits: int, min_passes: int) -> np.ndarray:
+        """(K, 2) centres (m, odom frame) of the window's probable glass cells: surface bins
+        in a narrow band, seen through from the other directions."""
+        if self.origin is None:
+            return np.zeros((0, 2))
+        loc = np.flatnonzero(self.any_mask != 0)
+        loc = loc[self.narrow(loc, min_hits) & (self.surface(loc, min_hits) != 0)]
+        loc = loc[self.oblique_passes(loc, min_hits) >= min_passes]
+        ly, lx = np.divmod(loc, self.n)
+        return np.column_stack([(lx + self.origin[0] + 0.5) * self.cell_m,
+                                (ly + self.origin[1] + 0.5) * self.cell_m])
+
+    @property
+    def n_scans(self) -> int:
+        return len(self._scans)
+
+
+@dataclass(frozen=True, eq=False)
+class Crossings:
+    """Per ray (of a :class:`Rays`): flagged, the first crossed cell's local index (-1 none)
+    and the along-beam distance of that crossing (m)."""
+
+    flagged: np.ndarray
+    first_loc: np.ndarray
+    first_d: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _Passes:
+    gx: np.ndarray
+    gy: np.ndarray
+    bin: np.ndarray
+
+
+def _samples_per_ray(grid: OdomGrid, rays: Rays, margin_m: float, max_range_m: float
+                     ) -> np.ndarray:
+    reach = np.minimum(rays.r - margin_m, max_range_m)
+    return np.maximum(np.ceil(reach / grid.cell_m - 0.5), 0).astype(np.int64)
+
+
+def crossings(grid: OdomGrid, rays: Rays, margin_m: float, max_range_m: float,
+              free_cells: int, min_hits: tuple[int, ...]) -> tuple[list[Crossings], _Passes]:
+    """For each surface threshold in `min_hits`: which rays cross, before their endpoint, a
+    cell whose surface bins lie in a narrow band away from the ray's own direction and none
+    near it (more than one bin apart), and then pass `free_cells` cells without any return:
+    something there stops beams from elsewhere but not this one, and the beam came out on
+    the other side (a beam grazing the wall it ends on never does). Also the pass-through
+    evidence: the global cells and direction bins of every sample that passed a cell with
+    returns. One sampling pass (every cell length along each ray up to min(r - margin,
+    max_range)) serves every threshold."""
+    nr = rays.r.size
+    n_s = _samples_per_ray(grid, rays, margin_m, max_range_m)
+    total = int(n_s.sum())
+    thr = np.asarray(min_hits, dtype=np.int64)
+    bins = direction_bin(rays.phi, grid.n_bins)
+    if total == 0 or grid.origin is None:
+        e = np.zeros(0, np.int64)
+        return ([Crossings(np.zeros(nr, bool), np.full(nr, -1, np.int64), np.full(nr, np.nan))
+                 for _ in thr], _Passes(e, e, e))
+    k = kernels.compiled()
+    cos_phi, sin_phi = np.cos(rays.phi), np.sin(rays.phi)
+    if k is not None:
+        flagged = np.zeros((thr.size, nr), dtype=np.bool_)
+        first_loc = np.full((thr.size, nr), -1, np.int64)
+        first_d = np.full((thr.size, nr), np.nan)
+        pgx = np.empty(total, np.int64)
+        pgy = np.empty(total, np.int64)
+        pbin = np.empty(total, np.int64)
+        m = k.odom_crossings(rays.ox, rays.oy, cos_phi, sin_phi, n_s, bins, grid.cell_m,
+                             grid.origin[0], grid.origin[1], grid.n, grid.n_bins,
+                             np.uint64((1 << grid.n_bins) - 1), grid.hits,
+                             grid.passes, grid.any_mask, thr, grid.hit_share, free_cells,
+                             flagged, first_loc, first_d, pgx, pgy, pbin)
+        return ([Crossings(flagged[i], first_loc[i], first_d[i]) for i in range(thr.size)],
+                _Passes(pgx[:m], pgy[:m], pbin[:m]))
+    # the rays' samples one after another (ray-major), so a ray's samples are contiguous
+    ray = np.repeat(np.arange(nr), n_s)
+    start = np.cumsum(n_s) - n_s
+    j = np.arange(total) - np.repeat(start, n_s)
+    d = (j + 0.5) * grid.cell_m
+    gx, gy = grid.cells(rays.ox[ray] + d * cos_phi[ray], rays.oy[ray] + d * sin_phi[ray])
+    loc = grid.local(gx, gy)
+    inside = loc >= 0
+    locs = np.where(inside, loc, 0)
+    am = grid.any_mask[locs]
+    zero = np.uint64(0)
+    occupied = np.flatnonzero(inside & (am != zero))
+    # ... and the beam comes out into free space behind it
+    free = inside & (am == zero)
+    out_ok = np.ones(total, dtype=bool)
+    for s in range(1, free_cells + 1):
+        ok = np.zeros(total, dtype=bool)
+        ok[:-s] = free[s:] & (ray[s:] == ray[:-s])
+        out_ok &= ok
+    cand = occupied[out_ok[occupied]]
+    cells, inv = np.unique(locs[cand], return_inverse=True)
+    near = near_bits(bins, grid.n_bins)[ray[cand]]
+    out = []
+    for t in thr:
+        hm_c = grid.surface(cells, int(t))
+        hm = hm_c[inv]
+        cross = narrow_bits(hm_c, grid.n_bins)[inv] & ((hm & ~near) != zero) \
+            & ((hm & near) == zero)
+        hit = cand[cross]
+        flagged = np.zeros(nr, dtype=bool)
+        first_loc = np.full(nr, -1, np.int64)
+        first_d = np.full(nr, np.nan)
+        if hit.size:
+            fr, first = np.unique(ray[hit], return_index=True)
+            flagged[fr] = True
+            first_loc[fr] = locs[hit[first]]
+            first_d[fr] = d[hit[first]]
+        out.append(Crossings(flagged, first_loc, first_d))
+    return out, _Passes(gx[occupied], gy[occupied], bins[ray[occupied]])
+
+
+@dataclass(frozen=True, eq=False)
+class ScanEvidence:
+    """What one scan made of the shared grid: its rays and, per surface threshold asked
+    for, the crossings (computed before this scan's pass-throughs were added)."""
+
+    rays: Rays
+    crossings: dict[int, Crossings]
+
+
+class OdomEvidence:
+    """One odom grid for a stream's map-less detectors, updated and sampled once per scan.
+
+    Each detector declares the surface threshold it tests with (:meth:`want`) at configure
+    time; :meth:`observe` is called by every detector with the scan's context and does the
+    work on the first call for that context (the engine passes one context object to all its
+    detectors), returning the same :class:`ScanEvidence` to the others."""
+
+    def __init__(self, cell_m: float, size_m: float, n_bins: int, window_s: float,
+                 hit_share: float, margin_m: float, max_range_m: float, free_cells: int) -> None:
+        self.grid = OdomGrid(cell_m, size_m, n_bins, window_s, hit_share)
+        self.margin_m = float(margin_m)
+        self.max_range_m = float(max_range_m)
+        self.free_cells = int(free_cells)
+        self.thresholds: tuple[int, ...] = ()
+        self._ctx: Any = None
+        self._out: ScanEvidence | None = None
+        self._pending: tuple[dict[str, Any], _Passes] | None = None
+
+    @classmethod
+    def from_params(cls, ev) -> OdomEvidence:
+        """From the `detection.evidence` parameter block (the grid's geometry and window)."""
+        return cls(ev.cell_m, ev.size_m, ev.direction_bins, ev.window_s, ev.hit_share,
+                   ev.margin_m, ev.max_range_m, ev.free_cells)
+
+    def want(self, min_hits: int) -> None:
+        """Also test crossings with surface bins of at least `min_hits` returns."""
+        self.thresholds = tuple(sorted({*self.thresholds, int(min_hits)}))
+
+    def reset(self) -> None:
+        self.grid.reset()
+        self._ctx = self._out = self._pending = None
+
+    def observe(self, ctx) -> ScanEvidence | None:
+        """This scan's rays and crossings (None without an odom pose); the first call per
+        context updates the grid."""
+        if ctx is self._ctx:
+            return self._out
+        self._flush()
+        self._ctx = ctx
+        rays = beam_rays(ctx)
+        if rays is None:
+            self._out = None
+            return None
+        lm = ctx.laser_in_odom
+        g = self.grid
+        g.advance(ctx.stamp_ns, lm.x, lm.y)
+        entry = g.add_returns(ctx.stamp_ns, rays.ex, rays.ey, rays.phi)
+        crs, passes = crossings(g, rays, self.margin_m, self.max_range_m, self.free_cells,
+                                self.thresholds)
+        # the pass-throughs join the grid before the next scan, after every detector has
+        # read this one's evidence
+        self._pending = (entry, passes)
+        self._out = ScanEvidence(rays, dict(zip(self.thresholds, crs, strict=True)))
+        return self._out
+
+    def _flush(self) -> None:
+        if self._pending is not None:
+            entry, p = self._pending
+            self._pending = None
+            self.grid.add_passes(entry, p.gx, p.gy, p.bin)
