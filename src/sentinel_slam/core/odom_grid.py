@@ -443,7 +443,7 @@ class OdomEvidence:
         context updates the grid."""
         if ctx is self._ctx:
             return self._out
-        self._flush()
+        self.settle()
         self._ctx = ctx
         rays = beam_rays(ctx)
         if rays is None:
@@ -461,7 +461,8 @@ class OdomEvidence:
         self._out = ScanEvidence(rays, dict(zip(self.thresholds, crs, strict=True)))
         return self._out
 
-    def _flush(self) -> None:
+    def settle(self) -> None:
+        """Add the last scan's pass-throughs now (they join the grid before the next scan)."""
         if self._pending is not None:
             entry, p = self._pending
             self._pending = None

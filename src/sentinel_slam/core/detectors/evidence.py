@@ -82,7 +82,7 @@ class Evidence:
     @property
     def grid(self) -> OdomGrid:
         """The odom grid, with every scored scan's evidence in it."""
-        self.odom._flush()
+        self.odom.settle()
         return self.odom.grid
 
     def reset(self) -> None:
