@@ -266,12 +266,11 @@ def test_copier_copies_the_byte_range(tmp_path, monkeypatch, kernel):
         def refuse(*_a, **_k):
             raise OSError(errno.EXDEV, "cross-device")
         monkeypatch.setattr(os, "copy_file_range", refuse, raising=False)
-    monkeypatch.setattr(mcap_copy, "_PIECE", 2**20)
     dst = tmp_path / "dst"
     with open(dst, "wb") as f:
         f.write(b"head")
         f.flush()
-        mcap_copy.Copier(src, 100, len(data) - 5, f.fileno(), 4).finish()
+        mcap_copy.Copier(src, 100, len(data) - 5, f.fileno(), 4, piece_bytes=2**20).finish()
     assert dst.read_bytes() == b"head" + data[100:-5]
 
 

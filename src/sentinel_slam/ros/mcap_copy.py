@@ -28,12 +28,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ChunkCopy", "Copier", "chunk_index_records", "plan"]
+__all__ = ["PIECE_BYTES", "ChunkCopy", "Copier", "chunk_index_records", "plan"]
 
 _HEAD = struct.Struct("<BQ")  # record opcode, length
 _BETWEEN_CHUNKS = {0x03, 0x04}  # schema, channel: copied with the chunks around them
 _AFTER_CHUNKS = {0x03, 0x04, 0x0C, 0x0F}  # + metadata (the writer writes its own), data end
-_PIECE = 1 << 26  # bytes per copy call: the copy can be stopped between pieces
+PIECE_BYTES = 1 << 26  # bytes per copy call: the copy can be stopped between pieces
 
 
 @dataclass(frozen=True)
@@ -137,8 +137,10 @@ class Copier:
     file systems allow, otherwise pread / pwrite in large pieces. `finish` waits and raises
     what the copy raised; `cancel` stops it at the next piece."""
 
-    def __init__(self, src: Path, start: int, end: int, dst_fd: int, dst_offset: int) -> None:
+    def __init__(self, src: Path, start: int, end: int, dst_fd: int, dst_offset: int,
+                 piece_bytes: int = PIECE_BYTES) -> None:
         self._src, self._start, self._end = src, start, end
+        self._piece = piece_bytes
         self._dst, self._dst_offset = dst_fd, dst_offset
         self._stop = threading.Event()
         self._error: BaseException | None = None
@@ -158,7 +160,7 @@ class Copier:
     def _copy(self, fd: int) -> None:
         pos, kernel = self._start, hasattr(os, "copy_file_range")
         while pos < self._end and not self._stop.is_set():
-            n = min(_PIECE, self._end - pos)
+            n = min(self._piece, self._end - pos)
             dst = self._dst_offset + pos - self._start
             done = 0
             if kernel:
