@@ -159,7 +159,7 @@ def unseen_worlds() -> None:
     """Share of clean simulated scans not passed in worlds nobody tuned the profile on."""
     from sentinel_slam.core import score_batch
     from sentinel_slam.sim import builtin_world, simulate_run
-    from sentinel_slam.types import GateState, VerdictKind
+    from sentinel_slam.types import GateState
 
     deploy = get_profile("deployment")
     cases = [("paper", get_profile("paper")), ("deployment (rel_var_max 3.2)", deploy),
@@ -172,12 +172,11 @@ def unseen_worlds() -> None:
         run = simulate_run(world, trial=0, seed=0)
         for label, params in cases:
             res = score_batch(run.scans, params)
-            scan = np.array([k is VerdictKind.SCAN for k in res.kind])
-            notp = float(np.mean([g is not GateState.PASS
-                                  for g, s in zip(res.gate, scan, strict=True) if s]))
-            own = float(np.mean(np.asarray(res.r)[scan] <= params.gate.pass_above))
+            scan = res.is_scan
+            notp = float(np.mean(res.gate[scan] != GateState.PASS.value))
+            own = float(np.mean(res.r[scan] <= params.gate.pass_above))
             print(f"| {name} ({cond}) | {label} | {int(scan.sum())} | {100 * notp:.1f}% | "
-                  f"{100 * own:.1f}% | {float(np.median(np.asarray(res.r_geo)[scan])):.3f} |")
+                  f"{100 * own:.1f}% | {float(np.median(res.r_geo[scan])):.3f} |")
 
 
 def derive(trials: int) -> None:

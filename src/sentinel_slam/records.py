@@ -29,6 +29,7 @@ from .errors import InputError
 from .types import Verdict
 
 if TYPE_CHECKING:
+    from .core.verdict_table import VerdictTable
     from .params import Params
 
 __all__ = [
@@ -42,7 +43,9 @@ __all__ = [
     "format_stamp",
     "parse_stamp_ns",
     "read_scan_csv",
+    "read_table_csv",
     "scan_columns",
+    "table_columns",
     "verdict_row",
     "write_columns",
 ]
@@ -164,6 +167,47 @@ def write_columns(path: str | Path, columns: Mapping[str, Sequence[str]]) -> Non
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(names)
         w.writerows(zip(*(columns[n] for n in names), strict=True))
+
+
+def table_columns(table: VerdictTable, keys: Mapping[str, Sequence[str]] | None = None
+                  ) -> dict[str, list[str]]:
+    """A verdict table's per-scan CSV columns as text, formatted exactly as :func:`verdict_row`:
+    `keys` (already text, e.g. the experiment's condition, trial, tile) first, then the ten and
+    the counts (:func:`scan_columns`). For :func:`write_columns`."""
+    cols: dict[str, list[str]] = {k: list(v) for k, v in (keys or {}).items()}
+    cols["stamp"] = [format_stamp(t) for t in table.stamp_ns.tolist()]
+    for name in (*CSV_COLUMNS[1:], *COUNT_COLUMNS):
+        if name in ("gate", "reason"):
+            cols[name] = getattr(table, name).tolist()
+        else:  # Python scalars: repr(float) is format_float, str(int) the count
+            values = getattr(table, name).tolist()
+            cols[name] = [repr(x) if isinstance(x, float) else str(x) for x in values]
+    return {n: cols[n] for n in scan_columns(prefix=tuple(keys or ()))}
+
+
+def read_table_csv(path: str | Path, keys: Sequence[str] = ()
+                   ) -> tuple[VerdictTable, dict[str, list[str]]]:
+    """The verdict table of a per-scan CSV (counts a file lacks are 0; a row whose reason is
+    the watchdog's is a watchdog tick) and its `keys` columns as text.
+
+    Raises InputError for a missing column or a malformed value."""
+    from .core.engine import REASON_TIMEOUT
+    from .core.verdict_table import COUNT_FIELDS, SCORE_FIELDS, VerdictTable
+
+    by = read_scan_csv(path, need=[*keys, *CSV_COLUMNS])
+    try:
+        table = VerdictTable.from_columns(
+            stamp_ns=np.fromiter((parse_stamp_ns(x) for x in by["stamp"]), np.int64,
+                                 len(by["stamp"])),
+            **{n: [float(x) for x in by[n]] for n in SCORE_FIELDS},
+            **{n: [int(x) for x in by[n]] for n in COUNT_FIELDS if n in by},
+            gate=by["gate"],
+            reason=by["reason"],
+            watchdog=[x == REASON_TIMEOUT for x in by["reason"]],
+        )
+    except ValueError as exc:
+        raise InputError(f"{path}: malformed value ({exc})") from None
+    return table, {k: by[k] for k in keys}
 
 
 def read_scan_csv(path: str | Path, need: Sequence[str] = ("stamp", "r", "gate", "reason")

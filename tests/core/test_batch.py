@@ -77,9 +77,12 @@ def test_array_input_matches_scans():
                        scan_time=0.1) for i in range(50)]
     ref = _engine_verdicts(scans, get_profile(DEFAULT_PROFILE))  # score_batch's default
     assert len(res) == len(ref)
-    for f in FIELDS:
+    for f in FIELDS[:-1]:  # the columns; a verdict's kind is the watchdog column
         got = getattr(res, f)
-        assert list(got) == [getattr(v, f) for v in ref], f
+        assert got.tolist() == [getattr(v, f) for v in ref], f
+    assert res.watchdog.tolist() == [v.kind is VerdictKind.WATCHDOG for v in ref]
+    assert res.watchdog.any()
+    assert res.scan_index[res.is_scan].tolist() == list(range(50))
 
 
 def test_array_input_without_stamps_has_no_watchdog():
@@ -89,7 +92,7 @@ def test_array_input_without_stamps_has_no_watchdog():
     assert (res.stamp_ns == 0).all()
     assert res.r.tolist() == [1.0] * 10
     assert res.adapted is None
-    assert res.reason == ("lidar-only",) * 10
+    assert res.reason.tolist() == ["lidar-only"] * 10
 
 
 def test_array_input_errors():

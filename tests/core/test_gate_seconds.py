@@ -213,4 +213,4 @@ def test_batch_array_input_without_stamps_uses_scan_time():
     scans = [make_scan(r, stamp_ns=0, scan_time=3.0) for r in ranges]
     ref = _feed(Engine(p), scans)
     assert list(res.gate) == [v.gate for v in ref]
-    assert res.gate[10:14] == (D, X, X, P)
+    assert res.gate[10:14].tolist() == [D, X, X, P]

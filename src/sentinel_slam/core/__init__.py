@@ -3,7 +3,7 @@
 No ROS, bag, DDS, plotting or file I/O here: plain typed values in, immutable Verdicts out.
 """
 
-from .batch import BatchResult, score_batch
+from .batch import score_batch
 from .cross_modal import (
     Comparison,
     CrossModalScorer,
@@ -40,10 +40,10 @@ from .gate import Gate, adapt_ranges, masked_ranges
 from .geometric import GeoResult, scan_problem, score_geometric
 from .map_consistency import LaserMotion, MapConsistency, MapResult, SegmentMap
 from .poses import FedPoses, PoseProvider
+from .verdict_table import VerdictTable
 from .watchdog import Watchdog
 
 __all__ = [
-    "BatchResult",
     "CameraEvent",
     "ClockEvent",
     "Comparison",
@@ -70,6 +70,7 @@ __all__ = [
     "SectorResult",
     "SegmentMap",
     "TransformEvent",
+    "VerdictTable",
     "Watchdog",
     "adapt_ranges",
     "build_detectors",

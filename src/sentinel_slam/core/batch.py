@@ -10,71 +10,24 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import InputError
 from ..params import DEFAULT_PROFILE, Params, get_profile
-from ..types import GateState, Scan, Verdict, VerdictKind
+from ..types import GateState, Scan
 from .engine import REASON_LIDAR_ONLY, REASON_TIMEOUT
 from .gate import Gate, adapt_ranges
 from .geometric import REASON_RANGES, effective_limits, geometric_rows_full, scan_problem
 from .scale import DispersionBaseline, may_learn, model_limit, validity_term, variance_score
+from .verdict_table import VerdictTable
 from .watchdog import Watchdog
 
-__all__ = ["BatchResult", "score_batch"]
+__all__ = ["score_batch"]
 
 # Rows per kernel call: the float64 temporaries (~0.5 MB at 1800 beams) stay in cache and are
 # recycled by the allocator; 512-row chunks were 3-4x slower per scan (page faults).
 _CHUNK_ROWS = 32
-
-
-@dataclass(frozen=True, eq=False)
-class BatchResult:
-    """One row per verdict (scans and watchdog ticks, in time order), as columns.
-
-    `scan_index` is the index of the input scan (-1 for a watchdog tick). `adapted` is None
-    unless requested, else one entry per row (None where nothing is published).
-    """
-
-    stamp_ns: np.ndarray
-    scan_index: np.ndarray
-    r_geo: np.ndarray
-    r_cross: np.ndarray
-    r: np.ndarray
-    validity: np.ndarray
-    variance: np.ndarray
-    n_beams: np.ndarray
-    n_valid: np.ndarray
-    n_compare: np.ndarray
-    n_agree: np.ndarray
-    gate: tuple[GateState, ...]
-    reason: tuple[str, ...]
-    kind: tuple[VerdictKind, ...]
-    adapted: tuple[np.ndarray | None, ...] | None = None
-
-    def __len__(self) -> int:
-        return int(self.stamp_ns.shape[0])
-
-    def verdicts(self, scans: Sequence[Scan] | None = None) -> list[Verdict]:
-        """The rows as Verdict objects (`scans` fills `Verdict.scan` for scan rows)."""
-        out = []
-        for i in range(len(self)):
-            j = int(self.scan_index[i])
-            out.append(
-                Verdict(
-                    stamp_ns=int(self.stamp_ns[i]), r_geo=float(self.r_geo[i]),
-                    r_cross=float(self.r_cross[i]), r=float(self.r[i]),
-                    validity=float(self.validity[i]), variance=float(self.variance[i]),
-                    n_beams=int(self.n_beams[i]), n_valid=int(self.n_valid[i]),
-                    n_compare=int(self.n_compare[i]), n_agree=int(self.n_agree[i]),
-                    gate=self.gate[i], reason=self.reason[i], kind=self.kind[i],
-                    adapted=None if self.adapted is None else self.adapted[i],
-                    scan=scans[j] if scans is not None and j >= 0 else None,
-                )
-            )
-        return out
 
 
 def _scans_from_array(
@@ -117,7 +70,7 @@ def score_batch(
     scan_time: float = 0.0,
     with_adapted: bool = False,
     end_ns: int | None = None,
-) -> BatchResult:
+) -> VerdictTable:
     """Score a sequence of scans (LiDAR-only) as a LiDAR-only Engine would, but vectorised.
 
     Input: a list of Scans (any mix of lengths; scans of equal length are scored together), or
@@ -125,6 +78,8 @@ def score_batch(
     defaults to 2 pi / N; without `stamps_ns` every stamp is 0 and the watchdog never fires).
     `end_ns` adds the watchdog ticks due up to it, like ``Engine.finish(end_ns)``.
     `with_adapted` also computes the /scan_adapted ranges (same seeded noise as the engine).
+    Returns one row per verdict (scans and watchdog ticks, in time order); a scan row's
+    :attr:`~.verdict_table.VerdictTable.scan_index` is the index of its input scan.
     """
     p = params if params is not None else get_profile(DEFAULT_PROFILE)
     if isinstance(scans_or_ranges, np.ndarray):
@@ -241,10 +196,8 @@ def score_batch(
         REASON_TIMEOUT if j < 0 else "; ".join(r for r in (problems[j], REASON_LIDAR_ONLY) if r)
         for j in out_index
     )
-    zeros_i = np.zeros(index.shape[0], dtype=np.int64)
-    return BatchResult(
+    return VerdictTable.from_columns(
         stamp_ns=np.asarray(out_stamp, dtype=np.int64),
-        scan_index=index,
         r_geo=rg_col,
         r_cross=np.zeros(index.shape[0]),
         r=rg_col.copy(),
@@ -252,10 +205,8 @@ def score_batch(
         variance=column(variance),
         n_beams=column(n_beams),
         n_valid=column(n_valid),
-        n_compare=zeros_i,
-        n_agree=zeros_i.copy(),
-        gate=tuple(out_gate),
-        reason=reasons,
-        kind=tuple(VerdictKind.SCAN if j >= 0 else VerdictKind.WATCHDOG for j in out_index),
-        adapted=tuple(adapted) if with_adapted else None,
+        gate=np.asarray([g.value for g in out_gate] or np.zeros(0, np.str_)),
+        reason=np.asarray(reasons or np.zeros(0, np.str_)),
+        watchdog=~is_scan,
+        adapted=adapted if with_adapted else None,
     )

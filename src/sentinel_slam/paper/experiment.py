@@ -32,7 +32,7 @@ from .analysis.claims import check_claims
 from .analysis.reachability import reachability_columns
 from .analysis.scan_view import ScanView
 from .analysis.summary import build_summary
-from .analysis.table import VerdictTable, concat_tables
+from .analysis.table import TaggedTable, concat_tables
 from .analysis.tiles import TileMap, interpolate_xy
 
 __all__ = [
@@ -126,7 +126,7 @@ class RunOutput:
     """What a worker sends back: the run's verdict table and a few facts about it."""
 
     task: RunTask
-    table: VerdictTable
+    table: TaggedTable
     view: ScanView | None
     info: dict[str, Any] = field(default_factory=dict)
     # R_geo of each scan row of `table` (in order) under each of `task.compare`
@@ -261,7 +261,7 @@ def _sensor_pose(mount, pose) -> tuple[tuple[float, float], float]:
     return (pose.x + c * mx - s * my, pose.y + s * mx + c * my), pose.yaw + mount.rpy[2]
 
 
-def _scan_view(task: RunTask, run, world, table: VerdictTable, scan_rows: np.ndarray,
+def _scan_view(task: RunTask, run, world, table: TaggedTable, scan_rows: np.ndarray,
                params: Params, failure: np.ndarray) -> ScanView | None:
     """A typical failure-zone scan (R_geo closest to the run's failure-zone median)."""
     fz = np.isin(table.tile[scan_rows], list(world.failure_zone))
@@ -345,7 +345,7 @@ def run_one(task: RunTask) -> RunOutput:
         full = np.full(len(verdicts), np.nan)
         full[scan_rows] = col
         extras[name] = full
-    table = VerdictTable.from_verdicts(verdicts, task.condition, task.trial, tiles, **extras)
+    table = TaggedTable.from_verdicts(verdicts, task.condition, task.trial, tiles, **extras)
     view = (_scan_view(task, run, world, table, scan_rows, params, failure)
             if task.want_view else None)
     # Other profiles' R_geo on the same scans: one vectorised LiDAR-only pass each (R_geo does
@@ -354,7 +354,7 @@ def run_one(task: RunTask) -> RunOutput:
     compare_r_geo = []
     for q in task.compare:
         res = score_batch(run.scans, q)
-        compare_r_geo.append(res.r_geo[res.scan_index >= 0])
+        compare_r_geo.append(res.r_geo[res.is_scan])
     t_compare = time.perf_counter() - t2
     info = {
         "n_scans": int(scan_rows.size),
@@ -436,8 +436,8 @@ class ExperimentResult:
 
     config: ExperimentConfig
     params: Params
-    table: VerdictTable
-    corridor_table: VerdictTable
+    table: TaggedTable
+    corridor_table: TaggedTable
     stats: dict[str, ConditionStats]
     summary: dict[str, Any]
     views: dict[str, ScanView]

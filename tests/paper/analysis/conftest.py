@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sentinel_slam.paper.analysis.table import VerdictTable, concat_tables
+from sentinel_slam.paper.analysis.table import TaggedTable, concat_tables
 from sentinel_slam.paper.analysis.tiles import PAPER_TILES
 
 
 def synthetic_run(condition: str, trial: int, tile_values: dict[str, float], per_tile: int = 20,
                   rng_seed: int = 0, watchdog_in: str | None = None,
-                  noise: float = 0.02) -> VerdictTable:
+                  noise: float = 0.02) -> TaggedTable:
     """`per_tile` scans in each tile in T1..T10 order, R_geo drawn around `tile_values`."""
     rng = np.random.default_rng(rng_seed)
     tiles, r_geo = [], []
@@ -34,7 +34,7 @@ def synthetic_run(condition: str, trial: int, tile_values: dict[str, float], per
         r_cross[k:k + 3] = 0.0
         r[k:k + 3] = 0.0
         reason[k:k + 3] = "timeout"
-    return VerdictTable.from_columns(
+    return TaggedTable.from_columns(
         condition=np.full(n, condition), trial=np.full(n, trial), tile=tiles,
         stamp_ns=np.arange(n, dtype=np.int64) * 100_000_000 + 1_700_000_000_123_456_789,
         r_geo=r_geo, r_cross=r_cross, r=r, validity=np.clip(r_geo + 0.05, 0, 1),
@@ -52,7 +52,7 @@ GLASS = dict(zip(PAPER_TILES, [0.95, 0.94, 0.94, 0.34, 0.24, 0.26, 0.28, 0.27, 0
 
 
 @pytest.fixture
-def two_conditions() -> VerdictTable:
+def two_conditions() -> TaggedTable:
     return concat_tables([
         synthetic_run("clean", 0, CLEAN, rng_seed=1),
         synthetic_run("clean", 1, CLEAN, rng_seed=2, watchdog_in="T3"),

@@ -11,7 +11,7 @@ import pytest
 from sentinel_slam.core import Engine
 from sentinel_slam.core.gate import Gate
 from sentinel_slam.paper.analysis import sensitivity as sens
-from sentinel_slam.paper.analysis.table import VerdictTable
+from sentinel_slam.paper.analysis.table import TaggedTable
 from sentinel_slam.paper.experiment import ARENA, load_sim_world, tilemap_of
 from sentinel_slam.params import GateParams, get_profile
 from sentinel_slam.types import GateState, VerdictKind
@@ -68,7 +68,7 @@ def _table_and_rows(world, run, family):
     y = np.zeros(len(verdicts))
     x[np.flatnonzero(scan)], y[np.flatnonzero(scan)] = xy[:, 0], xy[:, 1]
     tiles = tilemap_of(world).assign(x, y)
-    table = VerdictTable.from_verdicts(verdicts, "glass", 0, tiles)
+    table = TaggedTable.from_verdicts(verdicts, "glass", 0, tiles)
     cols = sens.sim_columns(verdicts, [family])[0]
     return table, sens.rows_from_experiment(table, cols, family)
 

@@ -158,7 +158,8 @@ def _summary_of(runs):
 def test_glass_reject_needs_the_gate():
     # Tile values the paper's, but every glass scan passed by the gate: not "driven to reject".
     glass = synthetic_run("glass", 0, PAPER_TABLE["glass"]["tiles"], noise=0.0)
-    glass = dataclasses.replace(glass, gate=np.full(len(glass), "pass"))
+    glass = dataclasses.replace(glass, verdicts=dataclasses.replace(
+        glass.verdicts, gate=np.full(len(glass), "pass")))
     summary = _summary_of([synthetic_run("clean", 0, PAPER_TABLE["clean"]["tiles"], noise=0.0),
                            glass])
     row = next(r for r in check_claims(summary) if r["short"] == "glass rejects")

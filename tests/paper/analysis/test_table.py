@@ -1,12 +1,14 @@
-"""The per-verdict table: CSV form identical to records.verdict_row, exact round trip."""
+"""The experiment's tagged verdict table: CSV form identical to records.verdict_row, exact round
+trip, the core table inside."""
 
 from __future__ import annotations
 
 import csv
 
 import numpy as np
+import pytest
 
-from sentinel_slam.paper.analysis.table import VerdictTable, concat_tables, read_scans_csv
+from sentinel_slam.paper.analysis.table import TaggedTable, concat_tables, read_scans_csv
 from sentinel_slam.records import EXPERIMENT_COLUMNS, verdict_row
 from sentinel_slam.types import GateState, Verdict, VerdictKind
 
@@ -27,7 +29,7 @@ def _verdicts():
 
 def test_csv_rows_match_verdict_row():
     vs = _verdicts()
-    t = VerdictTable.from_verdicts(vs, "glass", 3, ["T4", "", "T10"])
+    t = TaggedTable.from_verdicts(vs, "glass", 3, ["T4", "", "T10"])
     rows = list(t.csv_rows())
     for v, row, tile in zip(vs, rows, ["T4", "", "T10"], strict=True):
         expected = {"condition": "glass", "trial": "3", "tile": tile, **verdict_row(v)}
@@ -36,7 +38,7 @@ def test_csv_rows_match_verdict_row():
 
 
 def test_write_read_round_trip(tmp_path):
-    t = VerdictTable.from_verdicts(_verdicts(), "clean", 0, ["T1", "T1", "T2"])
+    t = TaggedTable.from_verdicts(_verdicts(), "clean", 0, ["T1", "T1", "T2"])
     path = tmp_path / "scans.csv"
     t.write_csv(path)
     with open(path, newline="") as fh:
@@ -48,11 +50,38 @@ def test_write_read_round_trip(tmp_path):
 
 
 def test_select_and_concat_keep_order():
-    a = VerdictTable.from_verdicts(_verdicts(), "clean", 0, ["T1", "T2", "T3"])
-    b = VerdictTable.from_verdicts(_verdicts()[:1], "glass", 1, ["T9"])
+    a = TaggedTable.from_verdicts(_verdicts(), "clean", 0, ["T1", "T2", "T3"])
+    b = TaggedTable.from_verdicts(_verdicts()[:1], "glass", 1, ["T9"])
     c = concat_tables([a, b])
     assert len(c) == 4
     assert c.tile.tolist() == ["T1", "T2", "T3", "T9"]
     assert c.select(c.condition == "glass").trial.tolist() == [1]
     assert len(concat_tables([])) == 0
     assert np.isnan(c.fail_share).all()
+
+
+def test_the_tagged_table_contains_the_core_table():
+    from sentinel_slam.core import VerdictTable
+
+    vs = _verdicts()
+    t = TaggedTable.from_verdicts(vs, "glass", 3, ["T4", "", "T10"])
+    core = VerdictTable.from_verdicts(vs)
+    assert isinstance(t.verdicts, VerdictTable)
+    for name in ("stamp_ns", "r_geo", "gate", "reason", "watchdog", "n_masked"):
+        assert np.array_equal(getattr(t, name), getattr(core, name)), name
+    assert t.condition.tolist() == ["glass"] * 3  # a scalar tag keeps its whole text
+    assert t.trial.tolist() == [3] * 3
+    assert t.is_scan.tolist() == [True, False, True]
+    with pytest.raises(AttributeError):
+        t.no_such_column  # noqa: B018
+
+
+def test_the_tagged_table_travels_between_processes():
+    import pickle
+
+    t = TaggedTable.from_verdicts(_verdicts(), "mirror", 1, ["T1", "T2", "T3"],
+                                  fail_share=np.array([0.1, np.nan, 0.3]))
+    back = pickle.loads(pickle.dumps(t))
+    assert back.tile.tolist() == ["T1", "T2", "T3"]
+    assert np.array_equal(back.r_geo, t.r_geo)
+    assert np.array_equal(back.fail_share, t.fail_share, equal_nan=True)

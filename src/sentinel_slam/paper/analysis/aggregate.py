@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .table import VerdictTable
+from .table import TaggedTable
 from .tiles import FAILURE_ZONE, PAPER_TILES
 
 __all__ = [
@@ -193,7 +193,7 @@ class ConditionStats:
 
 
 def condition_stats(
-    table: VerdictTable,
+    table: TaggedTable,
     condition: str,
     tiles: Sequence[str] = PAPER_TILES,
     failure_zone: Sequence[str] = FAILURE_ZONE,
@@ -253,7 +253,7 @@ def distribution(values: np.ndarray) -> dict[str, float | None]:
 
 
 def zone_distributions(
-    table: VerdictTable, condition: str, zones: Mapping[str, Sequence[str]]
+    table: TaggedTable, condition: str, zones: Mapping[str, Sequence[str]]
 ) -> dict[str, dict[str, dict[str, float | None]]]:
     """Per named group of tiles, the per-scan distribution of R_geo, R_cross and R."""
     m_cond = (table.condition == condition) & table.is_scan
@@ -289,7 +289,7 @@ def separation(stats: Mapping[str, ConditionStats]) -> dict[str, Any]:
     return out
 
 
-def phase_summary(table: VerdictTable, phases: Sequence[str]) -> dict[str, dict[str, Any]]:
+def phase_summary(table: TaggedTable, phases: Sequence[str]) -> dict[str, dict[str, Any]]:
     """Per phase of a time-varying scenario (rows tagged with the phase in `tile`): scan count,
     per-scan distributions of R_geo / R_cross / R, and gate shares (the corridor table)."""
     out: dict[str, dict[str, Any]] = {}

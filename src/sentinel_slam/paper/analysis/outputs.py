@@ -26,7 +26,7 @@ from .figures import (
     save_figure,
     state_legend_handles,
 )
-from .table import VerdictTable
+from .table import TaggedTable
 from .tiles import TileMap
 
 __all__ = ["arena_walls", "write_figures"]
@@ -83,7 +83,7 @@ def _map_figure(path: Path, stats: Mapping[str, ConditionStats], tilemap: TileMa
     save_figure(fig, path)
 
 
-def _series_figure(path: Path, title: str, t_s: np.ndarray, t: VerdictTable,
+def _series_figure(path: Path, title: str, t_s: np.ndarray, t: TaggedTable,
                    gate_thresholds: tuple[float, float], zone: Sequence[str], zone_label: str,
                    others: Sequence[tuple[np.ndarray, np.ndarray]] = (),
                    boundary: str = "tile boundary") -> None:
@@ -109,7 +109,7 @@ def _series_figure(path: Path, title: str, t_s: np.ndarray, t: VerdictTable,
 
 
 def _timeseries_figure(path: Path, cond: str, stats: ConditionStats,
-                       runs: Sequence[tuple[int, np.ndarray, VerdictTable]],
+                       runs: Sequence[tuple[int, np.ndarray, TaggedTable]],
                        gate_thresholds: tuple[float, float]) -> None:
     """`runs`: (trial, time since run start [s], rows) per trial, the first drawn in full."""
     trial, t_s, t = runs[0]
@@ -142,7 +142,7 @@ def _scan_view_figure(path: Path, views: Sequence[ScanView],
     save_figure(fig, path)
 
 
-def _corridor_figure(path: Path, trial: int, t_s: np.ndarray, t: VerdictTable,
+def _corridor_figure(path: Path, trial: int, t_s: np.ndarray, t: TaggedTable,
                      gate_thresholds: tuple[float, float]) -> None:
     _series_figure(path, f"Corridor (trial {trial}): acrylic sheets around the robot, then "
                    "removed", t_s, t, gate_thresholds, ("acrylic",), "acrylic phase",
@@ -157,13 +157,13 @@ def _call(job: tuple) -> None:
 def write_figures(
     out_dir: Path,
     stats: Mapping[str, ConditionStats],
-    table: VerdictTable,
+    table: TaggedTable,
     tilemap: TileMap,
     walls: Sequence[Wall] | Mapping[str, Sequence[Wall]],
     views: Mapping[str, ScanView],
     start_ns: int | Mapping[tuple[str, int], int],
     gate_thresholds: tuple[float, float],
-    corridor: tuple[VerdictTable, int] | None = None,
+    corridor: tuple[TaggedTable, int] | None = None,
     path_xy: np.ndarray | None = None,
     jobs: int = 1,
 ) -> list[str]:

@@ -36,9 +36,11 @@ from ...core.geometric import effective_limits, geometric_rows
 from ...params import GeometricParams
 from ...types import Scan
 
-__all__ = ["DEFAULT_SECTORS", "reachability_columns"]
+__all__ = ["DEFAULT_SECTORS", "REACHABILITY_COLUMNS", "reachability_columns"]
 
 DEFAULT_SECTORS = 8
+REACHABILITY_COLUMNS: tuple[str, ...] = (
+    "fail_share", "fail_lost", "r_geo_loss", "r_geo_floor", "r_geo_sector")
 
 
 def reachability_columns(
@@ -58,8 +60,7 @@ def reachability_columns(
     reductions over a (600, N) block.
     """
     n = len(scans)
-    out = {k: np.full(n, np.nan) for k in ("fail_share", "fail_lost", "r_geo_loss",
-                                            "r_geo_floor", "r_geo_sector")}
+    out = {k: np.full(n, np.nan) for k in REACHABILITY_COLUMNS}
     if n == 0:
         return out
     if len(failure) != n:

@@ -28,7 +28,7 @@ from ...types import Verdict
 from .aggregate import ConditionStats, condition_stats
 from .claims import check_claims
 from .summary import build_summary
-from .table import VerdictTable, concat_tables
+from .table import TaggedTable, concat_tables
 from .tiles import FAILURE_ZONE, TileMap, interpolate_xy
 
 __all__ = ["POSE_TOPICS", "BagSpec", "parse_bag_args", "read_poses", "score_recorded"]
@@ -42,7 +42,7 @@ ODOMETRY = "nav_msgs/msg/Odometry"
 class RecordedResult:
     """`starts` is the first pose stamp of each (condition, trial): time zero of its plots."""
 
-    table: VerdictTable
+    table: TaggedTable
     stats: dict[str, ConditionStats]
     summary: dict[str, Any]
     starts: dict[tuple[str, int], int]
@@ -137,7 +137,7 @@ def score_recorded(
         stamps = np.fromiter((v.stamp_ns for v in verdicts), np.int64, len(verdicts))
         x, y = interpolate_xy(stamps, pt, wx, wy)
         tiles = tilemap.assign(x, y)
-        tables.append(VerdictTable.from_verdicts(verdicts, spec.condition, spec.trial, tiles))
+        tables.append(TaggedTable.from_verdicts(verdicts, spec.condition, spec.trial, tiles))
         starts[(spec.condition, spec.trial)] = int(pt[0]) if pt.size else 0
         notes.append({"bag": str(spec.path), "condition": spec.condition, "trial": spec.trial,
                       "pose_topic": topic, "mode": res.mode, "scans": res.scans,
