@@ -17,8 +17,16 @@ Measured:
   Python serializer vs rosbags' CDR codec (the raw path the node uses).
 
     .venv/bin/python benchmarks/bench_live.py [--scans 1000] [--json out.json]
+    .venv/bin/python benchmarks/bench_live.py --map [--floor-m 30] [--scans 300]
+
+With ``--map`` the node runs the map detector (``sentinel live --map /map``): this process
+publishes an OccupancyGrid of the room (inside a floor of ``--floor-m`` with walls every 5 m)
+latched on /map before the node starts, as map_server does, and /tf (map -> odom -> base_link)
+with every scan; the result adds the masked beams and the time the node took to prepare the
+map off the scan path.
 
 Targets (issue 6): node-internal p99 < 2 ms, end-to-end p99 < 10 ms, no scan dropped by the node.
+With the map detector on: node p50 < 2 ms per 1800-beam scan, no scan dropped.
 """
 
 from __future__ import annotations
@@ -65,6 +73,43 @@ def static_tf() -> object:
     cam_opt = Transform.from_rpy((0, 0, 0), (-math.pi / 2, 0, -math.pi / 2), "camera_link",
                                  "camera_depth_optical_frame")
     return m.transforms_to_tfmsg([base_laser, base_cam, cam_opt], time.time_ns())
+
+
+def room_segments(radius_m: float = ROOM_R, n: int = 180) -> np.ndarray:
+    """The round room as a polygon of `n` walls around the laser (at the map's origin)."""
+    a = np.linspace(0.0, 2 * math.pi, n + 1)
+    x, y = radius_m * np.cos(a), radius_m * np.sin(a)
+    return np.stack([x[:-1], y[:-1], x[1:], y[1:]], axis=1)
+
+
+def floor_map(floor_m: float):
+    """GridMap (5 cm) of the room inside a square floor of `floor_m` with walls every 5 m."""
+    from sentinel_slam.core.grid_map import GridMap
+
+    segs = [room_segments()]
+    if floor_m > 0:
+        half = floor_m / 2
+        for v in np.arange(-half, half + 1e-9, 5.0):
+            if abs(v) > ROOM_R + 1.0:  # outside the room: occluded by its wall
+                segs.append(np.array([[v, -half, v, half], [-half, v, half, v]]))
+    return GridMap.from_segments(np.vstack(segs), 0.05)
+
+
+def map_tf(stamp_ns: int) -> object:
+    """map -> odom (identity) and odom -> base_link, with the laser at the map's origin."""
+    return m.transforms_to_tfmsg([
+        Transform.from_rpy((0, 0, 0), (0, 0, 0), "map", "odom"),
+        Transform.from_rpy((-0.1, 0, 0), (0, 0, 0), "odom", "base_link"),
+    ], stamp_ns)
+
+
+def wait_for_log(path: Path, text: str, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if text in path.read_text():
+            return True
+        time.sleep(0.1)
+    return False
 
 
 def percentiles(a: list[float]) -> dict[str, float]:
@@ -140,6 +185,8 @@ def subscriber(domain: int, ready, stop, results) -> None:
     proc_us: dict[int, float] = {}
     transport_us: dict[int, float] = {}
     last_received = {"scans": 0, "depth": 0}
+    masked: dict[int, int] = {}
+    reasons: dict[str, int] = {}
     while not stop.is_set():
         g.wait(0.01)
         for s in adapted.take():
@@ -155,11 +202,13 @@ def subscriber(domain: int, ready, stop, results) -> None:
                 stamp = m.stamp_ns(msg.header.stamp)
                 proc_us[stamp] = float(vals.get("proc_us", "nan"))
                 transport_us[stamp] = float(vals.get("transport_us", "nan"))
+                masked[stamp] = int(vals.get("n_masked", "0"))
+                reasons[vals.get("reason", "")] = reasons.get(vals.get("reason", ""), 0) + 1
                 last_received = {"scans": int(vals["scans_received"]),
                                  "depth": int(vals["depth_received"])}
     g.close()
     results.put({"latency_ms": latency_ms, "proc_us": proc_us, "transport_us": transport_us,
-                 "received": last_received})
+                 "received": last_received, "masked": masked, "reasons": reasons})
 
 
 # --------------------------------------------------------------------------- driver
@@ -178,14 +227,25 @@ def run(args: argparse.Namespace) -> dict:
         # taskset keeps the node on one core; a core of its own also needs the other
         # processes kept off it (isolcpus / a cpuset), which this script cannot do
         prefix = ["taskset", "-c", str(args.pin_node), *prefix]
+    g = DdsGraph(domain, loopback=True)
+    map_args: list[str] = []
+    grid = None
+    if args.map:
+        # latched before the node exists, as map_server publishes it at activation
+        from sentinel_slam.ros.maps import OCCUPANCY_GRID, grid_to_msg
+
+        grid = floor_map(args.floor_m)
+        w_map = g.writer("/map", OCCUPANCY_GRID, Q.MAP)
+        w_map.publish(grid_to_msg(grid, time.time_ns()))
+        map_args = ["--map", "/map"]
     node = subprocess.Popen([*prefix, sys.executable, "-m", "sentinel_slam", "live", "--loopback",
-                             "--domain-id", str(domain), "--params", str(params)],
+                             "--domain-id", str(domain), "--params", str(params), *map_args],
                             stdout=node_log, stderr=subprocess.STDOUT, env=env)
     ctx = mp.get_context("spawn")
     ready, stop, results = ctx.Event(), ctx.Event(), ctx.Queue()
     sub = ctx.Process(target=subscriber, args=(domain, ready, stop, results))
     sub.start()
-    g = DdsGraph(domain, loopback=True)
+    map_ready_s = math.nan
     try:
         cam = camera(args.width, args.height)
         img = depth_image(cam)
@@ -194,6 +254,7 @@ def run(args: argparse.Namespace) -> dict:
                            Q.SYSTEM_DEFAULT_IMAGE)
         w_info = g.writer("/camera/depth/camera_info", "sensor_msgs/msg/CameraInfo", Q.DEFAULT)
         w_tf = g.writer("/tf_static", "tf2_msgs/msg/TFMessage", Q.TF_STATIC_PUB)
+        w_dyn = g.writer("/tf", "tf2_msgs/msg/TFMessage", Q.TF) if args.map else None
         ready.wait(30)
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and not (
@@ -202,6 +263,12 @@ def run(args: argparse.Namespace) -> dict:
         if not w_scan.matched:
             raise SystemExit("the node did not subscribe to /scan within 30 s")
         w_tf.publish(static_tf())
+        if grid is not None:
+            # the node prepares the map on a worker thread: time it, then stream
+            t_map = time.monotonic()
+            if not wait_for_log(tmp / "node.log", f"map {grid.width}x{grid.height} in use", 120):
+                raise SystemExit("the node did not install the map within 120 s")
+            map_ready_s = time.monotonic() - t_map
         ranges = np.full(N_BEAMS, ROOM_R, np.float32)
         inc = 2 * math.pi / N_BEAMS
         n_ticks = args.scans * 3
@@ -218,6 +285,8 @@ def run(args: argparse.Namespace) -> dict:
             now = time.time_ns()
             if k % 3 == 0:
                 scan = Scan(ranges, -math.pi, inc, 0.15, 12.0, now, "laser", scan_time=0.1)
+                if w_dyn is not None:
+                    w_dyn.publish(map_tf(now))
                 w_scan.publish(m.scan_to_msg(scan))
                 sent_scans += 1
             if not args.no_depth:
@@ -245,6 +314,11 @@ def run(args: argparse.Namespace) -> dict:
         "to_node_ms": percentiles([res["transport_us"][s] / 1000 for s in stamps
                             if s in res["transport_us"]]),
         "node_log_tail": (tmp / "node.log").read_text().splitlines()[-3:],
+        **({"map": {"cells": [grid.width, grid.height], "floor_m": args.floor_m,
+                    "map_ready_s": map_ready_s,
+                    "masked_beams_per_scan": percentiles([res["masked"][s] for s in stamps
+                                                          if s in res["masked"]]),
+                    "reasons": res["reasons"]}} if grid is not None else {}),
     }
 
 
@@ -261,6 +335,10 @@ def main() -> int:
                     "would prioritise it; 0 = same priority as everything else")
     ap.add_argument("--pin-node", type=int, default=None, metavar="CPU",
                     help="run the node pinned to this CPU with taskset (default: unpinned)")
+    ap.add_argument("--map", action="store_true",
+                    help="run the map detector: `sentinel live --map /map` with a latched map")
+    ap.add_argument("--floor-m", type=float, default=30.0,
+                    help="with --map: side of the square floor around the room (m)")
     args = ap.parse_args()
     load0 = os.getloadavg()
     codec = bench_codec(args.width, args.height)
