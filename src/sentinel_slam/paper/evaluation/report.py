@@ -205,6 +205,22 @@ def findings(summary: Mapping[str, Any]) -> list[str]:
             f"gate {gate.get('pass', 0)} pass / {gate.get('degraded', 0)} degraded / "
             f"{gate.get('reject', 0)} reject; {st.get('few_points', 0) + st.get('no_scan', 0)}"
             " gated scans left the pose on odometry.")
+    # The four ways to feed SLAM side by side: raw, the paper's gate, the per-beam mask with a
+    # reference map, the per-beam mask from the robot's own evidence (no map).
+    side = {"raw": "raw", "gated": "paper gate", "mask": "map-aware mask",
+            "mask_mapless": "map-less mask"}
+    for c, cd in conds.items():
+        s = cd["streams"]
+        have = [k for k in side if k in s]
+        if len(have) < 3 or "raw" not in have:
+            continue
+        cells = {key: " / ".join(_f(s[k]["map"][key], 1) if s[k]["map"] else "–"
+                                 for k in have) for key in ("phantom_cells", "lost_cells")}
+        out.append(
+            f"**{c}, side by side** ({' / '.join(side[k] for k in have)}): APE RMSE "
+            + " / ".join(_cm(s[k]["ape_trans_m"]["rmse"]) for k in have)
+            + f" cm, phantom cells {cells['phantom_cells']}, lost wall cells "
+            + f"{cells['lost_cells']}.")
     # What the oracle streams say a better gate could do.
     for c, cd in conds.items():
         s = cd["streams"]

@@ -202,8 +202,8 @@ register_stream(Stream(
     "/scan with the beams the map-less detectors flag (evidence grid, mirror symmetry, "
     "flicker; odometry only, no map, no camera) set to +inf", _mask_mapless))
 
-DEFAULT_STREAMS: tuple[str, ...] = ("raw", "gated", "mask", "odometry", "beam_oracle",
-                                    "scan_oracle")
+DEFAULT_STREAMS: tuple[str, ...] = ("raw", "gated", "mask", "mask_mapless", "odometry",
+                                    "beam_oracle", "scan_oracle")
 
 
 def resolve_streams(names: str | tuple[str, ...] | list[str] | None) -> tuple[str, ...]:
