@@ -153,3 +153,36 @@ def test_bad_grids_are_refused():
         GridMap(np.zeros(4, np.int8), 0.05)
     with pytest.raises(ValueError):
         GridMap(np.zeros((2, 2), np.int8), 0.05, (math.nan, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_cast_agrees_with_a_plain_cell_march(seed, kernel_backend):
+    """The map test's cast as the detector runs it (compiled cell march through the grid's
+    wall index, or the numpy sweep), against the plain march: the rule of the test above."""
+    from sentinel_slam.core.map_kernels import cast_compiled
+
+    rng = np.random.default_rng(seed)
+    g = GridMap.from_segments(np.vstack([BOX, [[0.5, 0.5, 1.2, 2.6], [3.0, 0.3, 3.7, 2.2]]]), RES)
+    sm = g.to_segment_map()
+    x, y, yaw = rng.uniform(0.3, 1.2), rng.uniform(0.3, 2.7), rng.uniform(-3, 3)
+    n = 1800
+    inc = 2 * math.pi / n
+    th = -math.pi + np.arange(n) * inc
+    cb, sb = np.cos(th), np.sin(th)
+    fast = cast_compiled(sm, (x, y, yaw), -math.pi, inc, cb, sb, (0.0, 0.0), 1e-6)
+    if kernel_backend == "numpy":
+        assert fast is None
+        t, _, _ = _cast(sm, x, y, th + yaw)
+    else:
+        assert sm.n_segments > 48   # the cell march, not the test of every wall
+        t = fast[1]
+    pick = np.sort(rng.choice(n, 40, replace=False))
+    a = th[pick] + yaw
+    ref = np.array([march_ray(g, x, y, ai, 6.0) for ai in a])
+    d = t[pick] - ref
+    assert np.all(np.isfinite(ref))
+    # a staircase link of a slanted wall cuts the corner between two diagonal cells: a ray may
+    # meet it up to half a cell's diagonal before it enters an occupied cell
+    assert np.all(d > -RES / math.sqrt(2) / np.maximum(np.abs(np.cos(a)), np.abs(np.sin(a))))
+    near = np.abs(d) < RES / np.maximum(np.abs(np.cos(a)), np.abs(np.sin(a))) + 1e-6
+    assert near.mean() >= 0.85

@@ -148,6 +148,8 @@ def warm() -> str:
             scorer.score(scan, valid, frame)
             scorer.compare(scan, valid, frame)
     from .detectors.localizability import warm as warm_localizability
+    from .map_kernels import warm as warm_map
 
     warm_localizability()
+    warm_map()
     return "numba"

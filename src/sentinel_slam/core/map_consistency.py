@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..params import DetectionParams
+from .map_kernels import cast_compiled, refine_compiled
 
 __all__ = [
     "LaserMotion",
@@ -462,9 +463,13 @@ class MapConsistency:
               valid: np.ndarray) -> _Cast:
         """Expected ranges and residuals of the returns with the laser at `pose`."""
         a0, inc_eff, cb, sb, step, _, _ = beams
-        seg = _to_laser(self.map.segments, *pose)
-        events = _to_laser(self.map.events, *pose)
-        t, sid, den = cast_segments(a0, inc_eff, cb, sb, seg, events, step)
+        fast = cast_compiled(self.map, pose, a0, inc_eff, cb, sb, step, _EPS_T)
+        if fast is not None:
+            seg, t, sid, den = fast
+        else:
+            seg = _to_laser(self.map.segments, *pose)
+            events = _to_laser(self.map.events, *pose)
+            t, sid, den = cast_segments(a0, inc_eff, cb, sb, seg, events, step)
         hit = sid >= 0
         usable = valid & hit
         with np.errstate(invalid="ignore"):
@@ -488,6 +493,11 @@ class MapConsistency:
         """
         p = self.params
         mp = p.map
+        fast = refine_compiled(pose, self.correction, r, valid, cb, sb, ox, oy, noise2,
+                               self.map.nearest_grid(), self._table, p.n_sigma, mp, 600,
+                               _MIN_INLIERS, _STEP_DONE_M, _STEP_DONE_RAD)
+        if fast is not None:
+            return fast
         idx = np.flatnonzero(valid)
         if idx.size > 600:
             idx = idx[:: idx.size // 600]

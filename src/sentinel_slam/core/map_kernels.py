@@ -1,0 +1,136 @@
+"""The map test's compiled paths: its ray cast and its pose refinement in one call each.
+
+:mod:`.map_consistency` asks these functions first; they return None where the numpy path is to
+run (``SENTINEL_KERNELS=numpy``, numba absent, a clockwise scan, an empty map or scan). What
+the compiled path changes, and what it does not:
+
+- The ray cast (the angular sweep of ``cast_segments``: run boundaries where a beam passes an
+  event, one first-hit search per run, each beam's exact line distance) performs the numpy
+  path's operations in its order with one exception: the events' bearings come from libm's
+  atan2, while numpy's arctan2 is its own SIMD routine on x86-64, and the two differ in the
+  last bit for a few per cent of arguments. A run boundary (ceil of bearing / rate) can move
+  only where an event lies within ~1e-15 rad of a beam's direction; there one beam may name
+  the other of the two walls meeting at that event. Everywhere else t, the wall index and den
+  are bit-identical (tested).
+- The first-hit search walks the cells a ray crosses (a cell march through an index of which
+  walls meet which cell, built once per map) instead of testing every wall, when the map has
+  more than a few dozen walls, as an occupancy grid's centre lines do (thousands in a
+  building): it returns the wall testing every wall returns (the lowest index among equal
+  nearest hits), because every wall is listed in every cell it comes within a micrometre of
+  and the march goes on until the best hit lies a micrometre before the current cell's exit.
+- The refinement's nine sums (the normal equations) run left to right; numpy's dot products
+  use BLAS's blocked order, so the refined pose agrees to rounding (a few 1e-16 relative per
+  sum; tested within 1e-9 m and 1e-9 rad), not to the bit.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from . import kernels
+
+__all__ = ["INDEX_MIN_SEGMENTS", "cast_compiled", "refine_compiled"]
+
+INDEX_MIN_SEGMENTS = 48   # below this many walls a ray tests them all (cheaper than a march)
+_EPS_M = 1e-6             # index cells widened by this; the march's stopping margin
+_MAX_CELLS = 4_000_000    # bound on the index's cells (memory), coarser cells beyond
+
+
+def cast_compiled(ref_map, pose: tuple[float, float, float], a0: float, inc: float,
+                  cos_b: np.ndarray, sin_b: np.ndarray, step: tuple[float, float],
+                  eps_t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """(walls in the laser frame, t, wall index, den) as ``_to_laser`` + ``cast_segments``
+    give them for the laser at `pose` (map frame), or None: run the numpy path."""
+    k = kernels.compiled()
+    seg = ref_map.segments
+    if k is None or not inc > 0.0 or seg.shape[0] == 0 or cos_b.shape[0] == 0:
+        return None
+    start, items, ox, oy, h, nx, ny = _cell_index(ref_map, k)
+    return k.map_cast(seg, ref_map.events, float(pose[0]), float(pose[1]), float(pose[2]),
+                      float(a0), float(inc), cos_b, sin_b, float(step[0]), float(step[1]),
+                      eps_t, start, items, ox, oy, h, nx, ny, _EPS_M)
+
+
+def refine_compiled(
+    pose: tuple[float, float, float], correction: np.ndarray, r: np.ndarray,
+    valid: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray, ox: np.ndarray | float,
+    oy: np.ndarray | float, noise2: np.ndarray, nearest, table: np.ndarray, n_sigma: float,
+    map_params, max_points: int, min_inliers: int, done_m: float, done_rad: float,
+) -> tuple[tuple[float, float, float] | None, int] | None:
+    """``MapConsistency._refine``'s result ((refined pose or None, inliers)) from the compiled
+    kernel, or None: run the numpy path. `nearest` is the map's NearestGrid."""
+    k = kernels.compiled()
+    if k is None:
+        return None
+    mp = map_params
+    moving = isinstance(ox, np.ndarray)
+    zero = np.zeros(1)
+    prior = np.array([mp.pose_sigma_xy_m, mp.pose_sigma_xy_m, mp.pose_sigma_yaw_rad])
+    p_inv = 1.0 / (prior * prior)
+    x, y, yaw = pose
+    status, x, y, yaw, n_in = k.map_refine(
+        r, valid, cos_b, sin_b, ox if moving else zero, oy if moving else zero, moving, noise2,
+        n_sigma ** 2, mp.pose_sigma_xy_m ** 2, float(mp.pose_sigma_yaw_rad), max_points,
+        nearest.ids, float(nearest.origin[0]), float(nearest.origin[1]), float(nearest.cell_m),
+        table, float(x), float(y), float(yaw), float(x - correction[0]),
+        float(y - correction[1]), float(yaw - correction[2]), float(p_inv[0]),
+        float(p_inv[1]), float(p_inv[2]), int(mp.max_iterations), min_inliers, done_m,
+        done_rad)
+    return ((x, y, yaw) if status == 3 else None), int(n_in)
+
+
+def _cell_index(ref_map, k) -> tuple:
+    """The map's wall-per-cell index for the cell march (built on first use, then cached on
+    the map); empty arrays for a map with few walls (every ray tests them all)."""
+    cached = ref_map.__dict__.get("_cell_index")
+    if cached is not None:
+        return cached
+    seg = ref_map.segments
+    if seg.shape[0] < INDEX_MIN_SEGMENTS:
+        out = (np.zeros(1, np.int64), np.zeros(0, np.int32), 0.0, 0.0, 1.0, 0, 0)
+    else:
+        lo = np.minimum(seg[:, :2], seg[:, 2:]).min(axis=0)
+        hi = np.maximum(seg[:, :2], seg[:, 2:]).max(axis=0)
+        span = hi - lo
+        grid = getattr(ref_map, "grid", None)
+        if grid is not None:
+            h = float(grid.resolution_m)   # one index cell per map cell
+        else:
+            # about a wall's length per cell: a few walls listed in each
+            length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+            h = float(max(length.mean(), span.max() / 2048.0, 1e-3))
+        h = max(h, math.sqrt(float((span[0] + 2 * h) * (span[1] + 2 * h)) / _MAX_CELLS))
+        ox, oy = float(lo[0] - h), float(lo[1] - h)
+        nx, ny = (math.ceil(v / h) + 2 for v in span)
+        start, items = k.segment_cells(seg, ox, oy, h, nx, ny, _EPS_M)
+        out = (start, items, ox, oy, h, nx, ny)
+    object.__setattr__(ref_map, "_cell_index", out)
+    return out
+
+
+def warm() -> None:
+    """Load the map kernels (compiling them on a machine's first run): one check of a small
+    room and of a room with enough walls for the cell index, with the argument types a real
+    scan gives (float32 ranges widened to float64, a writable or read-only validity mask)."""
+    from ..params import Params
+    from .map_consistency import LaserMotion, MapConsistency, SegmentMap
+
+    n = 64
+    inc = 2.0 * math.pi / n
+    walls = [[0.0, 0.0, 4.0, 0.0], [4.0, 0.0, 4.0, 3.0], [4.0, 3.0, 0.0, 3.0], [0.0, 3.0, 0.0, 0.0]]
+    # the same room with each wall cut into pieces: over INDEX_MIN_SEGMENTS walls
+    u = np.linspace(0.0, 1.0, INDEX_MIN_SEGMENTS // 4 + 2)
+    pieces = [[x0 + (x1 - x0) * a, y0 + (y1 - y0) * a, x0 + (x1 - x0) * b, y0 + (y1 - y0) * b]
+              for x0, y0, x1, y1 in walls for a, b in itertools.pairwise(u)]
+    params = Params().with_values({"detection.enabled": True}).detection
+    ranges = np.full(n, 1.5, dtype=np.float32)
+    for segments in (walls, pieces):
+        mc = MapConsistency(params, SegmentMap(np.array(segments)))
+        for readonly in (False, True):
+            valid = np.ones(n, dtype=bool)
+            valid.flags.writeable = not readonly
+            for motion in (LaserMotion(2.0, 1.5, 0.1), LaserMotion(2.0, 1.5, 0.1, 0.2, 0.0, 0.3)):
+                mc.check(ranges, valid, -math.pi, inc, 1e-4, (0.1, 10.0), motion, 0)

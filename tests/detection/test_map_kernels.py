@@ -1,0 +1,316 @@
+"""The map test's compiled ray cast and pose refinement against the numpy path and the loop
+references: bit for bit where the operations are the same, within the stated bounds where
+they are not (the event bearings' atan2, the normal equations' summation order)."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+
+import numpy as np
+import pytest
+
+from sentinel_slam.core import kernels
+from sentinel_slam.core.grid_map import GridMap
+from sentinel_slam.core.map_consistency import (
+    LaserMotion,
+    MapConsistency,
+    SegmentMap,
+    cast_segments,
+)
+from sentinel_slam.core.map_kernels import INDEX_MIN_SEGMENTS, cast_compiled
+
+from .conftest import ROOM, room_scan, valid_of
+from .test_map_consistency import cast_loop
+
+
+def _numba_missing() -> bool:
+    return importlib.util.find_spec("numba") is None
+
+
+needs_numba = pytest.mark.skipif(_numba_missing(), reason="numba is not installed")
+EPS_T = 1e-6
+POSE_TOL = 1e-9   # m and rad: the refinement's bound between the two summation orders
+
+
+def _to_laser(points, x, y, yaw):
+    """(K, 2m) map-frame x, y pairs in the laser frame at (x, y, yaw), as the map test
+    computes them."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    px, py = points[:, 0::2] - x, points[:, 1::2] - y
+    out = np.empty_like(points)
+    out[:, 0::2] = c * px + s * py
+    out[:, 1::2] = -s * px + c * py
+    return out
+
+
+def numpy_cast(m: SegmentMap, pose, a0, inc, cb, sb, step=(0.0, 0.0)):
+    seg = _to_laser(m.segments, *pose)
+    return cast_segments(a0, inc, cb, sb, seg, _to_laser(m.events, *pose), step)
+
+
+def near_cut_beams(m: SegmentMap, pose, a0, inc, n, step=(0.0, 0.0), tol=1e-9):
+    """Beams next to a run boundary that lies within `tol` of a whole beam index: where a
+    1-ulp bearing difference (libm's atan2 against numpy's) can move the boundary."""
+    ev = _to_laser(m.events, *pose)
+    b = np.mod(np.arctan2(ev[:, 1], ev[:, 0]) - a0, 2 * math.pi)
+    g = (ev[:, 1] * step[0] - ev[:, 0] * step[1]) / np.maximum((ev * ev).sum(axis=1), 1e-12)
+    rate = inc - g
+    cuts = np.concatenate([b / rate, b / rate + 2 * math.pi / rate])
+    close = cuts[np.abs(cuts - np.round(cuts)) < tol]
+    k = np.round(close).astype(np.intp)
+    out = np.zeros(n, dtype=bool)
+    for d in (-1, 0):
+        i = k + d
+        out[i[(i >= 0) & (i < n)]] = True
+    return out
+
+
+def random_walls(rng, k):
+    """k random walls in a 6 m x 5 m area, some crossing each other."""
+    a = rng.uniform([0, 0], [6, 5], (k, 2))
+    d = rng.normal(0.0, 1.0, (k, 2))
+    d *= rng.uniform(0.2, 2.0, (k, 1)) / np.linalg.norm(d, axis=1, keepdims=True)
+    return SegmentMap(np.hstack([a, a + d]))
+
+
+def assert_same_cast(fast, slow, excused):
+    _, t, sid, den = fast
+    t0, sid0, den0 = slow
+    same = sid == sid0
+    assert np.all(same | excused)
+    np.testing.assert_array_equal(t[same], t0[same])
+    np.testing.assert_array_equal(den[same], den0[same])
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", range(10))
+@pytest.mark.parametrize("walls", [6, 80])
+def test_compiled_cast_equals_numpy_and_the_loop(seed, walls):
+    """Few walls: every ray tests them all; 80 walls: the cell march (INDEX_MIN_SEGMENTS)."""
+    assert (walls >= INDEX_MIN_SEGMENTS) == (walls == 80)
+    rng = np.random.default_rng(seed)
+    m = random_walls(rng, walls)
+    n = int(rng.choice([180, 360, 1800]))
+    inc = 2 * math.pi / n * rng.uniform(0.5, 1.0)
+    a0 = rng.uniform(-math.pi, math.pi)
+    pose = (rng.uniform(1, 5), rng.uniform(1, 4), rng.uniform(-math.pi, math.pi))
+    th = a0 + np.arange(n) * inc
+    cb, sb = np.cos(th), np.sin(th)
+    with kernels.use("numba"):
+        fast = cast_compiled(m, pose, a0, inc, cb, sb, (0.0, 0.0), EPS_T)
+    assert fast is not None
+    np.testing.assert_array_equal(fast[0], _to_laser(m.segments, *pose))
+    assert_same_cast(fast, numpy_cast(m, pose, a0, inc, cb, sb),
+                     near_cut_beams(m, pose, a0, inc, n))
+    ref = cast_loop(a0 + pose[2], inc, n, m.segments - np.array(pose[:2] * 2))
+    t = fast[1]
+    np.testing.assert_array_equal(np.isfinite(t), np.isfinite(ref))
+    np.testing.assert_allclose(t[np.isfinite(t)], ref[np.isfinite(ref)], rtol=1e-9)
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", range(6))
+def test_cell_march_finds_what_testing_every_wall_finds(seed):
+    """The same kernel with and without the wall-per-cell index: identical to the bit,
+    including rays from outside the walls' box, rays along the cell lines and walls through
+    cell corners (axis-aligned walls on multiples of the cell size)."""
+    rng = np.random.default_rng(100 + seed)
+    grid_walls = np.array([[x, 0.0, x, 4.0] for x in np.arange(0.0, 4.01, 0.5)]
+                          + [[0.0, y, 4.0, y] for y in np.arange(0.0, 4.01, 0.5)])
+    n = 720
+    th = -math.pi + np.arange(n) * (2 * math.pi / n)
+    h = 0.25
+    with kernels.use("numba"):
+        k = kernels.compiled()
+        for m in (random_walls(rng, 120), SegmentMap(grid_walls)):
+            seg = m.segments
+            ox, oy = float(seg[:, [0, 2]].min()) - h, float(seg[:, [1, 3]].min()) - h
+            nx = int(np.ceil((seg[:, [0, 2]].max() - ox) / h)) + 2
+            ny = int(np.ceil((seg[:, [1, 3]].max() - oy) / h)) + 2
+            start, items = k.segment_cells(seg, ox, oy, h, nx, ny, 1e-6)
+            for pose in ((2.0, 2.0, 0.3), (-3.0, 1.0, 0.0), (1.0, 1.0, 0.0), (2.25, 2.25, 0.0)):
+                args = (seg, m.events, *pose, -math.pi, 2 * math.pi / n, np.cos(th),
+                        np.sin(th), 0.0, 0.0, EPS_T)
+                marched = k.map_cast(*args, start, items, ox, oy, h, nx, ny, 1e-6)
+                brute = k.map_cast(*args, np.zeros(1, np.int64), np.zeros(0, np.int32), 0.0,
+                                   0.0, 1.0, 0, 0, 1e-6)
+                assert np.isfinite(brute[1]).mean() > 0.1  # rays hit walls, also from outside
+                for a, b in zip(marched, brute, strict=True):
+                    np.testing.assert_array_equal(a, b)
+
+
+@needs_numba
+def test_compiled_cast_with_sweep_translation_and_turn():
+    """The deskewed sweep (per-beam origins, turning directions) on both paths and against
+    the per-beam loop (first order at the edges, as the numpy path)."""
+    n = 720
+    step = (0.2 * 0.1 / n, 0.05 * 0.1 / n)
+    inc = 2 * math.pi / n + 0.8 * 0.1 / n
+    m = SegmentMap(ROOM)
+    pose = (1.3, 1.2, 0.2)
+    th = -math.pi + np.arange(n) * inc
+    cb, sb = np.cos(th), np.sin(th)
+    with kernels.use("numba"):
+        fast = cast_compiled(m, pose, -math.pi, inc, cb, sb, step, EPS_T)
+    slow = numpy_cast(m, pose, -math.pi, inc, cb, sb, step)
+    assert_same_cast(fast, slow, near_cut_beams(m, pose, -math.pi, inc, n, step))
+    local = _to_laser(m.segments, *pose)
+    ref = cast_loop(-math.pi, inc, n, local, step)
+    assert np.count_nonzero(~np.isclose(fast[1], ref, rtol=1e-9)) <= 2
+
+
+def test_clockwise_scans_and_empty_inputs_take_the_numpy_path():
+    m = SegmentMap(ROOM)
+    th = math.pi - np.arange(8) * 0.1
+    with kernels.use("numba" if not _numba_missing() else "numpy"):
+        assert cast_compiled(m, (1, 1, 0), math.pi, -0.1, np.cos(th), np.sin(th), (0, 0),
+                             EPS_T) is None
+        assert cast_compiled(SegmentMap(np.zeros((0, 4))), (1, 1, 0), 0.0, 0.1, np.cos(th),
+                             np.sin(th), (0, 0), EPS_T) is None
+    with kernels.use("numpy"):
+        assert cast_compiled(m, (1, 1, 0), 0.0, 0.1, np.cos(th), np.sin(th), (0, 0),
+                             EPS_T) is None
+
+
+def _checks(mc_args, scans, motions):
+    mc = MapConsistency(*mc_args)
+    return [mc.check(s.ranges, valid_of(s), s.angle_min, s.angle_increment, s.time_increment,
+                     (s.range_min, s.range_max), mo, s.stamp_ns)
+            for s, mo in zip(scans, motions, strict=True)]
+
+
+def assert_same_results(fast, slow):
+    for f, s in zip(fast, slow, strict=True):
+        assert f.reason == s.reason
+        assert f.n_inliers == s.n_inliers
+        if s.reason == "":
+            assert max(abs(a - b) for a, b in zip(f.pose, s.pose, strict=True)) < POSE_TOL
+        np.testing.assert_array_equal(f.inconsistent, s.inconsistent)
+        np.testing.assert_array_equal(f.behind, s.behind)
+        np.testing.assert_array_equal(f.missing, s.missing)
+        fin = np.isfinite(s.expected)
+        np.testing.assert_array_equal(np.isfinite(f.expected), fin)
+        np.testing.assert_allclose(f.expected[fin], s.expected[fin], rtol=0, atol=1e-9)
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", range(4))
+def test_map_check_on_both_paths(det_params, seed):
+    """Whole checks, warm-started from scan to scan, with pose errors, ghosts behind walls,
+    short returns and holes, standing and driving: the same flags and inliers, the refined
+    pose within POSE_TOL."""
+    rng = np.random.default_rng(200 + seed)
+    room = SegmentMap(ROOM)
+    scans, motions = [], []
+    for k in range(6):
+        x, y, yaw = rng.uniform(0.7, 2.0), rng.uniform(0.6, 2.4), rng.uniform(-3, 3)
+        scan, _ = room_scan(x, y, yaw, noise=0.01, rng=rng, stamp_ns=k * 100_000_000)
+        r = scan.ranges.copy()
+        i = rng.integers(0, r.size, 40)
+        r[i[:15]] += 0.5
+        r[i[15:30]] -= 0.3
+        r[i[30:]] = np.inf
+        scans.append(type(scan)(ranges=r, angle_min=scan.angle_min,
+                                angle_increment=scan.angle_increment,
+                                range_min=scan.range_min, range_max=scan.range_max,
+                                stamp_ns=scan.stamp_ns, time_increment=1e-4))
+        e = rng.normal(0.0, [0.02, 0.02, 0.015])
+        moving = k % 2 == 1
+        motions.append(LaserMotion(x + e[0], y + e[1], yaw + e[2], 0.3 if moving else 0.0,
+                                   0.0, 0.5 if moving else 0.0))
+    fast, slow = kernels.on_both(lambda: _checks((det_params.detection, room), scans, motions))
+    assert_same_results(fast, slow)
+    assert sum(f.inconsistent.sum() for f in fast) > 0
+
+
+@needs_numba
+def test_map_check_failure_reasons_on_both_paths(det_params):
+    room = SegmentMap(ROOM)
+    scan, _ = room_scan(1.0, 1.0, 0.0)
+    motions = [LaserMotion(50.0, 50.0, 0.0), LaserMotion(1.0, 1.0, 0.0)]
+    fast, slow = kernels.on_both(lambda: _checks((det_params.detection, room), [scan] * 2,
+                                                 motions))
+    assert fast[0].reason == slow[0].reason == "few map matches"
+    assert_same_results(fast, slow)
+
+
+def random_grid(rng) -> GridMap:
+    """An occupancy grid with rooms' outlines, slanted walls, specks and unknown patches."""
+    data = np.zeros((90, 120), np.int8)
+    for _ in range(4):
+        r0, c0 = rng.integers(2, 60), rng.integers(2, 90)
+        h, w = rng.integers(8, 28), rng.integers(8, 28)
+        data[r0, c0:c0 + w] = data[r0 + h, c0:c0 + w] = 100
+        data[r0:r0 + h + 1, c0] = data[r0:r0 + h + 1, c0 + w] = 100
+    for _ in range(3):
+        r0, c0, k = rng.integers(5, 60), rng.integers(5, 80), rng.integers(10, 30)
+        slope = rng.uniform(-2, 2)
+        for i in range(k):
+            data[int(r0 + slope * i) % 90, c0 + i] = 100
+    data[rng.integers(0, 90, 30), rng.integers(0, 120, 30)] = 100
+    data[rng.integers(0, 80):, :rng.integers(1, 20)] = -1
+    return GridMap(data, 0.05, (rng.uniform(-2, 2), rng.uniform(-2, 2), 0.0))
+
+
+def grid_scans(rng, sm: SegmentMap, grid: GridMap, k: int, n: int = 1800):
+    """Scans cast against the grid's walls from free cells, with noise, ghosts and holes,
+    and their poses a little off."""
+    free_r, free_c = np.nonzero(grid.data == 0)
+    scans, motions = [], []
+    for i in range(k):
+        j = rng.integers(0, free_r.size)
+        x, y = grid.to_map(np.array([free_c[j] + 0.5]), np.array([free_r[j] + 0.5]))
+        x, y, yaw = float(x[0]), float(y[0]), rng.uniform(-3, 3)
+        scan, _ = room_scan(x, y, yaw, n=n, noise=0.01, rng=rng, stamp_ns=i * 100_000_000,
+                            segments=sm.segments)
+        r = scan.ranges.copy()
+        idx = rng.integers(0, n, 60)
+        r[idx[:20]] += 0.4
+        r[idx[20:40]] = np.inf
+        scans.append(type(scan)(ranges=r, angle_min=scan.angle_min,
+                                angle_increment=scan.angle_increment, range_min=0.05,
+                                range_max=12.0, stamp_ns=scan.stamp_ns, time_increment=5e-5))
+        e = rng.normal(0.0, [0.01, 0.01, 0.01])
+        motions.append(LaserMotion(x + e[0], y + e[1], yaw + e[2], 0.2 * (i % 2), 0.0,
+                                   0.4 * (i % 2)))
+    return scans, motions
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", range(4))
+def test_random_grids_on_both_paths(det_params, seed):
+    """Occupancy grids' centre-line walls (hundreds, so the compiled path marches cells): the
+    cast bit for bit apart from the stated atan2 boundary beams, and whole checks alike."""
+    rng = np.random.default_rng(300 + seed)
+    grid = random_grid(rng)
+    sm = grid.to_segment_map()
+    assert sm.n_segments >= INDEX_MIN_SEGMENTS
+    n = 1800
+    inc = 2 * math.pi / n
+    th = -math.pi + np.arange(n) * inc
+    scans, motions = grid_scans(rng, sm, grid, 4, n)
+    for mo in motions:
+        pose = (mo.x, mo.y, mo.yaw)
+        with kernels.use("numba"):
+            fast = cast_compiled(sm, pose, -math.pi, inc, np.cos(th), np.sin(th), (0.0, 0.0),
+                                 EPS_T)
+        assert_same_cast(fast, numpy_cast(sm, pose, -math.pi, inc, np.cos(th), np.sin(th)),
+                         near_cut_beams(sm, pose, -math.pi, inc, n))
+    fast, slow = kernels.on_both(lambda: _checks((det_params.detection, sm), scans, motions))
+    assert_same_results(fast, slow)
+
+
+@needs_numba
+def test_the_simulators_map_on_both_paths(det_params):
+    """The map the simulated bags carry (the paper arena's walls at 5 cm)."""
+    from sentinel_slam.sim import builtin_world
+    from sentinel_slam.sim.localisation import rasterised_map
+
+    grid = rasterised_map(builtin_world("arena", condition="glass"))
+    sm = grid.to_segment_map()
+    rng = np.random.default_rng(400)
+    scans, motions = grid_scans(rng, sm, grid, 6)
+    fast, slow = kernels.on_both(lambda: _checks((det_params.detection, sm), scans, motions))
+    assert_same_results(fast, slow)
+    assert sum(f.inconsistent.sum() for f in fast) > 0
