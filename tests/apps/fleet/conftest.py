@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from sentinel_slam.records import CSV_COLUMNS
+from sentinel_slam.records import COUNT_COLUMNS, CSV_COLUMNS
 from sentinel_slam.ros.messages import (
     TYPESTORE,
     odometry_msg,
@@ -71,13 +71,16 @@ def write_scan_bag(
     return path
 
 
-def write_csv(path: Path, rows: list[dict]) -> Path:
-    """A per-scan CSV with the SPEC 4.3 columns (missing fields filled with zeros)."""
-    lines = [",".join(CSV_COLUMNS)]
+def write_csv(path: Path, rows: list[dict], counts: bool = False) -> Path:
+    """A per-scan CSV with the paper's ten columns, and the beam counts with `counts`
+    (missing fields filled with zeros)."""
+    columns = (*CSV_COLUMNS, *COUNT_COLUMNS) if counts else CSV_COLUMNS
+    lines = [",".join(columns)]
     for row in rows:
         full = {"r_geo": 0.0, "r_cross": 0.0, "validity": 0.0, "variance": 0.0,
-                "n_compare": 0, "n_agree": 0, "reason": "", **row}
-        lines.append(",".join(str(full[c]) for c in CSV_COLUMNS))
+                "n_compare": 0, "n_agree": 0, "reason": "", "n_beams": 0, "n_valid": 0,
+                "n_masked": 0, **row}
+        lines.append(",".join(str(full[c]) for c in columns))
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
 

@@ -5,13 +5,16 @@ error records, so it describes exactly the outputs on disk, whichever run produc
 Shares are of scans; watchdog ticks (no scan arrived) are their own count, per gate state
 too. Per-robot and fleet figures pool the scans of their bags (a long run weighs more than a
 short one). "min R" / "mean R" are over each bag's scans after its first depth frame (LiDAR-
-only bags: all scans), as `stats.py` defines.
+only bags: all scans), as `stats.py` defines. Each bag's scoring mode (cross-modal or
+LiDAR-only) and profile come from its manifest; the mask totals (beams the detectors masked, of
+the valid beams) add up the bags' CSV count columns per robot and over the fleet.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -48,7 +51,10 @@ def collect(jobs: Sequence[BagJob]) -> list[dict[str, Any]]:
                 # Written by a version whose shares pooled scans and ticks: recount.
                 stats = bag_stats_from_csv(out / CSV)
             rec.update(stats)
-            rec["diagnosis"] = list((manifest.get("score") or {}).get("diagnosis") or ())
+            score = manifest.get("score") or {}
+            rec["diagnosis"] = list(score.get("diagnosis") or ())
+            rec["mode"] = score.get("mode")  # None in a manifest that did not record it
+            rec["profile"] = manifest.get("profile")
         elif error is not None and error.get("config_hash") == job.config_hash:
             rec["status"] = "failed"
             rec["error"] = str(error.get("error", ""))
@@ -96,6 +102,9 @@ def aggregate(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
         # per-beam mask totals (bags scored before the count columns existed add nothing)
         "beams_valid": sum(r.get("beams_valid", 0) for r in ok),
         "beams_masked": sum(r.get("beams_masked", 0) for r in ok),
+        # bags per scoring mode and the profiles they were scored with
+        "modes": dict(sorted(Counter(r["mode"] for r in ok if r.get("mode")).items())),
+        "profiles": sorted({r["profile"] for r in ok if r.get("profile")}),
         "worst_stretches": stretches[:TOP_FLEET_STRETCHES],
     }
 
@@ -168,6 +177,20 @@ def _num(x: Any, fmt: str = ".3f") -> str:
     return format(x, fmt)
 
 
+def _modes(modes: dict[str, int]) -> str:
+    if not modes:
+        return "-"
+    return ", ".join(f"{m} ({n} bag{'s' if n != 1 else ''})" for m, n in modes.items())
+
+
+def _masked(x: dict[str, Any]) -> str:
+    """Beams masked of the valid beams, with the share ("-" when the CSVs had no counts)."""
+    valid, masked = x.get("beams_valid", 0), x.get("beams_masked", 0)
+    if not valid:
+        return "-"
+    return f"{masked} / {valid} ({100.0 * masked / valid:.2f}%)"
+
+
 def _stretch_rows(stretches: Sequence[dict[str, Any]], with_bag: bool) -> list[str]:
     head = "| " + ("bag | robot | " if with_bag else "") + "from (s into the bag) | " \
            "duration (s) | verdicts | min R | stamps (s) |"
@@ -192,7 +215,11 @@ def render_markdown(doc: dict[str, Any], figures: Sequence[str] = ()) -> str:
         f"{f['timeouts']} watchdog ticks (timeouts, no scan) apart; mean R {_num(f['r_mean'])}, "
         f"min R {_num(f['r_min'])} over {f['r_over'] if f['scans'] else 'no scans'}.",
         "",
-        f"Profile `{doc.get('profile', '?')}`, configuration `{doc.get('config_hash', '?')}`, "
+        f"Mode: {_modes(f['modes'])}. Beams masked by the detectors / valid beams: "
+        f"{_masked(f)}.",
+        "",
+        f"Profile `{doc.get('profile') or ', '.join(f['profiles']) or '?'}`, "
+        f"configuration `{doc.get('config_hash', '?')}`, "
         f"sentinel-slam {doc['sentinel_version']}. pass / degraded / reject are shares of scans "
         "and unreliability is the share of scans not passed; timeouts count the watchdog ticks "
         "(no scan arrived), which are not scans; mean / min R are over each bag's scans after "
@@ -214,14 +241,15 @@ def render_markdown(doc: dict[str, Any], figures: Sequence[str] = ()) -> str:
         "## Robots",
         "",
         "| robot | bags | failed | scans | pass | degraded | reject | timeouts | mean R | "
-        "min R | worst bag |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "min R | worst bag | mode | profile | masked / valid beams |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in doc["robots"].items():
         lines.append(
             f"| {name} | {r['bags']} | {r['failed']} | {r['scans']} | {_pct(r['states']['pass'])} "
             f"| {_pct(r['states']['degraded'])} | {_pct(r['states']['reject'])} | {r['timeouts']} "
-            f"| {_num(r['r_mean'])} | {_num(r['r_min'])} | {r['worst_bag'] or '-'} |"
+            f"| {_num(r['r_mean'])} | {_num(r['r_min'])} | {r['worst_bag'] or '-'} "
+            f"| {_modes(r['modes'])} | {', '.join(r['profiles']) or '-'} | {_masked(r)} |"
         )
     lines += ["", "## Bags ranked by unreliability", ""]
     ranking = doc["ranking"]
@@ -229,8 +257,8 @@ def render_markdown(doc: dict[str, Any], figures: Sequence[str] = ()) -> str:
         lines += [f"The {MD_MAX_BAGS} least reliable of {len(ranking)} (all in fleet.json).", ""]
     lines += [
         "| rank | bag | robot | scans | pass | degraded | reject | timeouts | mean R | min R | "
-        "worst stretch (s into the bag) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "worst stretch (s into the bag) | mode | masked / valid beams |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for item in ranking[:MD_MAX_BAGS]:
         b = doc["bags"][item["bag"]]
@@ -241,7 +269,7 @@ def render_markdown(doc: dict[str, Any], figures: Sequence[str] = ()) -> str:
             f"| {item['rank']} | {b['name']} | {b['robot']} | {b['scans']} "
             f"| {_pct(b['states']['pass'])} | {_pct(b['states']['degraded'])} "
             f"| {_pct(b['states']['reject'])} | {b['timeouts']} | {_num(b['r_mean'])} "
-            f"| {_num(b['r_min'])} | {wtxt} |"
+            f"| {_num(b['r_min'])} | {wtxt} | {b.get('mode') or '-'} | {_masked(b)} |"
         )
     lines += ["", "## Worst stretches", ""]
     if f["worst_stretches"]:
