@@ -15,10 +15,13 @@ Parts, each printed as markdown for benchmarks/README.md:
    visible-light stereo preset vs the D435i: R_cross, per-beam cross precision / recall on
    glass inside the camera's view (the engine's in-scan detectors, no map).
 4. Cost: each detector alone and the three together per scan (wall p50 / p95 and mean CPU
-   time), on the first 20 s of an arena glass run and an office run.
+   time), on the first 20 s of an arena glass run and an office run, on each kernel backend.
+5. `--score-path`: the false alarms through `sentinel score` (clean simulated bags, arena and
+   office, and the real recordings), the path whose numbers decide the default.
 
     .venv/bin/python benchmarks/bench_mapless.py [--trials N] [--quick] [--visible] [--json F]
     .venv/bin/python benchmarks/bench_mapless.py --cost-only 20     # the cost table alone
+    .venv/bin/python benchmarks/bench_mapless.py --score-path --trials 2
 """
 
 from __future__ import annotations
@@ -214,6 +217,56 @@ def print_cost(doc: dict) -> None:
     print()
 
 
+def score_path(trials: int) -> dict:
+    """False alarms through the user's path: simulated clean runs written as bags (arena and
+    office, with the depth camera as `sentinel simulate` writes them) and the real recordings,
+    each scored as `sentinel score` does with the shipping profile plus the three detectors:
+    masked share of valid beams, per detector and in all (n_masked)."""
+    import tempfile
+
+    from sentinel_slam.apps.scoring import score_bag
+    from sentinel_slam.sim import write_bag
+
+    p = mapless_params(get_profile("deployment"))
+    out = {}
+    jobs: list[tuple[str, object]] = []
+    for world in ("arena", "office"):
+        for t in range(trials):
+            jobs.append((f"{world} clean/{t}", (world, t)))
+    for name in ("intel-lab", "aces3"):
+        if (_real_dir() / name).exists():
+            jobs.append((name, _real_dir() / name))
+    with tempfile.TemporaryDirectory() as tmp:
+        for key, src in jobs:
+            if isinstance(src, tuple):
+                run = simulate_run(builtin_world(src[0], "clean"), src[1], 0)
+                src = write_bag(run, Path(tmp) / key.replace(" ", "_").replace("/", "_"))
+            got: list = []
+            t0 = time.process_time()
+            score_bag(src, None, p, on_verdict=got.append, progress=False)
+            cpu = time.process_time() - t0
+            scans = [v for v in got if v.scan is not None and v.detection]
+            nv = sum(v.n_valid for v in scans)
+            doc = {k: sum(v.detection[k].n_flagged for v in scans) / nv for k in MAPLESS}
+            doc["masked"] = sum(v.n_masked for v in scans) / nv
+            doc["scans"] = len(scans)
+            doc["cpu_s"] = cpu
+            out[key] = doc
+            print(f"  score path {key}: {100 * doc['masked']:.2f} %", file=sys.stderr)
+    return out
+
+
+def print_score_path(doc: dict) -> None:
+    print("| bag (sentinel score, deployment + the three) | scans | evidence | mirror | flicker "
+          "| masked / valid beams | scoring CPU |")
+    print("|---|---|---|---|---|---|---|")
+    for key, d in doc.items():
+        print(f"| {key} | {d['scans']} | "
+              + " | ".join(f"{100 * d[k]:.2f} %" for k in (*MAPLESS, "masked"))
+              + f" | {d['cpu_s']:.1f} s |")
+    print()
+
+
 def print_visible(doc: dict) -> None:
     print("| camera | R_cross clean | R_cross glass | AUROC R_cross | per-beam cross in FOV "
           "(P / R) | all beams (P / R) |")
@@ -235,8 +288,15 @@ def main() -> None:
     ap.add_argument("--json", help="write the numbers to this JSON file")
     ap.add_argument("--cost-only", type=float, metavar="S",
                     help="only the per-detector cost on the first S seconds of two runs")
+    ap.add_argument("--score-path", action="store_true",
+                    help="only the false alarms through sentinel score (clean bags, real ones)")
     a = ap.parse_args()
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min), cores {os.cpu_count()}")
+    if a.score_path:
+        c = score_path(a.trials)
+        print(f"load after: {os.getloadavg()[0]:.2f} (1 min)\n")
+        print_score_path(c)
+        return
     if a.cost_only:
         c = cost(a.cost_only)
         print(f"load after: {os.getloadavg()[0]:.2f} (1 min)\n")

@@ -109,7 +109,7 @@ sentinel:
         false_alarm: 0.01  # [-]; [E] 1 % of degenerate scans; share of degenerate scans that normal noise may make look constrained (sets the per-normal significance bound)
         degrade: false  # false: a degenerate scan is not wrong; a scan that does not fix its pose is at most DEGRADED, so the robot leans on odometry; needs enabled
       evidence:
-        enabled: false  # off in every shipped profile: through sentinel score on a clean simulated arena run the three map-less detectors masked 1.4 % of valid beams (target under 1 %) at ~10x the scoring time; run the evidence-grid detector
+        enabled: false  # off in every shipped profile: through sentinel score on a clean simulated office run the three map-less detectors masked 1.37 % of valid beams (target under 1 %); run the evidence-grid detector
         when_map: false  # with a reference map the map-aware detectors decide; also run when a reference map is set
         mask: true  # a beam through a surface seen from elsewhere is not to be mapped; its flags join the per-beam mask
         cell_m: 0.05  # [m]; slam_toolbox's default map resolution (one cell); grid cell size
@@ -123,12 +123,12 @@ sentinel:
         free_cells: 2  # [cells]; [E] 10 cm: a beam grazing the wall it ends on stays in that wall's cells; free cells a flagged beam must pass behind the crossed surface
         min_passes: 3  # [beams]; [E] a pane is seen through from several directions; oblique pass-throughs that make a hit cell probable glass
       mirror:
-        enabled: false  # off in every shipped profile: through sentinel score on a clean simulated arena run the three map-less detectors masked 1.4 % of valid beams (target under 1 %) at ~10x the scoring time; run the mirror-symmetry detector
+        enabled: false  # off in every shipped profile: through sentinel score on a clean simulated office run the three map-less detectors masked 1.37 % of valid beams (target under 1 %); run the mirror-symmetry detector
         when_map: false  # with a reference map the map-aware detectors decide; also run when a reference map is set
         mask: true  # a folded return draws a phantom room behind the mirror; its flags join the per-beam mask
         match_m: 0.1  # [m]; [E] two cells: the reflected point's cell or its neighbour (normal known to ~2 deg); the mirrored endpoint must land this close to a seen surface
       flicker:
-        enabled: false  # off in every shipped profile: through sentinel score on a clean simulated arena run the three map-less detectors masked 1.4 % of valid beams (target under 1 %) at ~10x the scoring time; run the flicker detector
+        enabled: false  # off in every shipped profile: through sentinel score on a clean simulated office run the three map-less detectors masked 1.37 % of valid beams (target under 1 %); run the flicker detector
         when_map: false  # with a reference map the map-aware detectors decide; also run when a reference map is set
         mask: true  # a range off the surface every other view agrees on; its flags join the per-beam mask
         window_s: 1.0  # [s]; [E] 10 scans at 10 Hz; odometry drift over 1 s is mm; earlier scans compared with this one

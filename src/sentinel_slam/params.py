@@ -343,8 +343,8 @@ class EvidenceParams:
     frame, kept over a rolling time window (off until enabled; off in the paper)."""
 
     enabled: bool = _p(False, source="off in every shipped profile: through sentinel score "
-                       "on a clean simulated arena run the three map-less detectors masked "
-                       "1.4 % of valid beams (target under 1 %) at ~10x the scoring time",
+                       "on a clean simulated office run the three map-less detectors masked "
+                       "1.37 % of valid beams (target under 1 %)",
                        doc="run the evidence-grid detector")
     when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
                         doc="also run when a reference map is set")
@@ -384,8 +384,8 @@ class MirrorParams:
     scene mirrored about that surface (off until enabled; off in the paper)."""
 
     enabled: bool = _p(False, source="off in every shipped profile: through sentinel score "
-                       "on a clean simulated arena run the three map-less detectors masked "
-                       "1.4 % of valid beams (target under 1 %) at ~10x the scoring time",
+                       "on a clean simulated office run the three map-less detectors masked "
+                       "1.37 % of valid beams (target under 1 %)",
                        doc="run the mirror-symmetry detector")
     when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
                         doc="also run when a reference map is set")
@@ -402,8 +402,8 @@ class FlickerParams:
     ranges recent scans measured along the same bearing (off until enabled; off in the paper)."""
 
     enabled: bool = _p(False, source="off in every shipped profile: through sentinel score "
-                       "on a clean simulated arena run the three map-less detectors masked "
-                       "1.4 % of valid beams (target under 1 %) at ~10x the scoring time",
+                       "on a clean simulated office run the three map-less detectors masked "
+                       "1.37 % of valid beams (target under 1 %)",
                        doc="run the flicker detector")
     when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
                         doc="also run when a reference map is set")

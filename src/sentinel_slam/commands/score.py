@@ -50,13 +50,15 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     from ..apps.scoring import score_bag
     from ..core import kernels
-
-    # reading and writing the bag dominate; numba's start-up would not pay back (same numbers)
-    kernels.set_default("numpy")
+    from ..ros.odom_feed import wants_odometry
 
     if args.out is None and args.csv is None:
         raise InputError("nothing to write: give --out OUT and/or --csv FILE")
     params = params_from_args(args)
+    # reading and writing the bag dominate; numba's start-up would not pay back (same
+    # numbers), unless the map-less detectors run: their grid work is 3-5x faster compiled
+    if not wants_odometry(params):
+        kernels.set_default("numpy")
     if args.pose_topic is not None and args.map is None:
         raise InputError("--pose-topic needs --map MAP (the map the pose is in)")
 
