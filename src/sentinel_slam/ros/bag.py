@@ -17,7 +17,10 @@ import contextlib
 import functools
 import io
 import itertools
+import mmap
+import os
 import struct
+import zlib
 from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -267,10 +270,11 @@ def _zero_copy_mcap(reader: AnyReader) -> None:
     """Make rosbags' MCAP storages of `reader` yield messages as memoryviews of their chunk.
 
     rosbags copies every message three times on the way out of an uncompressed chunk (the
-    record, a BytesIO over it, the payload); here each chunk is read once and its messages are
-    slices of it. Order, filtering and checks are rosbags' (same merge of the per-chunk,
-    time-sorted lists); compressed chunks and unindexed files keep rosbags' own path. Touches
-    the storage objects of rosbags < 0.12 (pinned); anything unexpected leaves them as they are.
+    record, a BytesIO over it, the payload); here each chunk is mapped into memory (nothing is
+    copied, and only the pages a reader touches are read) and its messages are slices of it.
+    Order, filtering and checks are rosbags' (same merge of the per-chunk, time-sorted lists);
+    compressed chunks and unindexed files keep rosbags' own path. Touches the storage objects
+    of rosbags < 0.12 (pinned); anything unexpected leaves them as they are.
     """
     from rosbags.rosbag2.storage_mcap import McapReader
 
@@ -308,6 +312,20 @@ _MSG_RECORD = struct.Struct("<HIQQ")  # channel, sequence, log time, publish tim
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
 
 
+def _mapped(bio: Any, offset: int, size: int) -> memoryview:
+    """Bytes [offset, offset + size) of the open file `bio`, mapped rather than read: only
+    the pages a message's reader touches are brought in (a depth image's few rows the scorer
+    samples, not its 800 kB). Unmapped when the last view of it goes."""
+    if offset + size > os.fstat(bio.fileno()).st_size:
+        raise BagError(f"truncated record at offset {offset}: the file ends before its chunk")
+    if size == 0:
+        return memoryview(b"")
+    base = offset - offset % mmap.ALLOCATIONGRANULARITY
+    mapped = mmap.mmap(bio.fileno(), offset + size - base, access=mmap.ACCESS_READ,
+                       offset=base)
+    return memoryview(mapped)[offset - base:]
+
+
 def _chunk_messages(
     storage: Any, chunk: Any, channel_map: dict[int, Connection], start: int, stop: int
 ) -> Iterator[tuple[int, int, Connection | None, memoryview | bytes | None]]:
@@ -322,10 +340,11 @@ def _chunk_messages(
     bio = storage.bio
     bio.seek(chunk.chunk_start_offset + 9 + 24)
     crc = sm.deserialize_uint32(sm.read_exact(bio, 4))[0]
-    bio.seek(chunk.chunk_start_offset + 9 + 40)
-    raw = sm.decompress(sm.read_exact(bio, chunk.compressed_size), "", chunk.uncompressed_size,
-                        crc)
-    view = memoryview(raw)
+    if chunk.compressed_size != chunk.uncompressed_size:
+        raise sm.ReaderError("Chunk size mismatch.")
+    raw = view = _mapped(bio, chunk.chunk_start_offset + 9 + 40, chunk.uncompressed_size)
+    if crc and zlib.crc32(raw) != crc:
+        raise sm.ReaderError("Chunk checksum mismatch.")
     offset = chunk.chunk_start_offset
     messages = []
     pos, end = 0, len(raw)
@@ -414,7 +433,10 @@ def _fast_mcap_writer() -> type:
                 self.chunk = self._new_chunk()
 
         def _new_chunk(self) -> Any:
-            return sm.PendingChunk(2**63 - 1, 0, FileChunk(self.bio), defaultdict(list))
+            # While a copy fills the file, each chunk goes out in one write: many small writes
+            # would each wait for the file the copy is writing to.
+            bio = FileChunk(self.bio) if self.copier is None else io.BytesIO()
+            return sm.PendingChunk(2**63 - 1, 0, bio, defaultdict(list))
 
         def adopt(self, copy: Any) -> None:
             """Start the file with the data section `copy` names (a ChunkCopy) and its index;
@@ -433,6 +455,7 @@ def _fast_mcap_writer() -> type:
             self.message_end_time = max(self.message_end_time, copy.end_ns)
             self.bio.seek(here + copy.end - copy.start)
             self.copier = Copier(copy.path, copy.start, copy.end, self.bio.fileno(), here)
+            self.chunk = self._new_chunk()
 
         def close(self, version: int, metadata: str) -> None:
             if self.copier is not None:
@@ -459,7 +482,7 @@ def _fast_mcap_writer() -> type:
                 self.close_chunk()
 
         def close_chunk(self) -> None:
-            if self.compression:
+            if self.compression or not isinstance(self.chunk.bio, FileChunk):
                 super().close_chunk()
                 return
             chunk = self.chunk
