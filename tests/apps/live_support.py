@@ -252,6 +252,16 @@ def diag_values(msg: Any) -> dict[str, str]:
     return {kv.key: kv.value for kv in status.values}
 
 
+def until(pred, timeout_s: float) -> bool:
+    """Poll `pred` every 50 ms until it holds or `timeout_s` passed; its last value."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(0.05)
+    return pred()
+
+
 def domain_for(test_index: int) -> int:
     """A DDS domain per test and per pytest process, away from 0 and from other runs."""
     return 100 + (os.getpid() * 7 + test_index * 13) % 120

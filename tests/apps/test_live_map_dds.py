@@ -30,7 +30,7 @@ from sentinel_slam.ros.maps import OCCUPANCY_GRID, grid_to_msg
 from sentinel_slam.transport import qos as Q
 from sentinel_slam.transport.dds import DdsGraph
 
-from .live_support import Collector, Proc, diag_values, domain_for, processes
+from .live_support import Collector, Proc, diag_values, domain_for, processes, until
 from .test_live_map import (
     CABINET,
     INC,
@@ -48,14 +48,6 @@ pytestmark = [pytest.mark.dds, pytest.mark.slow]
 SCAN, TF = m.MSGTYPES["scan"], m.MSGTYPES["tf"]
 WORLD = room_ranges(np.vstack([ROOM, CABINET]))
 
-
-def _until(pred, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(0.05)
-    return pred()
 
 
 def _params(tmp_path, extra: str = "") -> str:
@@ -126,14 +118,14 @@ def test_latched_map_before_the_node_masks_and_a_republished_map_replaces_it(tmp
             procs.append(live)
             size = f"{room.width}x{room.height}"
             assert live.wait_for(f"map {size} in use", 40), live.output()
-            assert _until(lambda: robot.scan.matched and robot.tf.matched
+            assert until(lambda: robot.scan.matched and robot.tf.matched
                           and c.readers["beams"].matched, 20), live.output()
             first = robot.drive(20)
-            assert _until(lambda: len(_beams_by_stamp(c)) >= 15, 10), live.output()
+            assert until(lambda: len(_beams_by_stamp(c)) >= 15, 10), live.output()
             map_w.publish(grid_to_msg(furnished, time.time_ns()))
             assert live.wait_for("replacing the previous one", 30), live.output()
             second = robot.drive(20)
-            assert _until(lambda: sum(s in _beams_by_stamp(c) for s in second) >= 15, 10)
+            assert until(lambda: sum(s in _beams_by_stamp(c) for s in second) >= 15, 10)
             assert live.terminate(10) == 0, live.output()
     finally:
         c.stop()
@@ -189,14 +181,14 @@ def test_replayed_bag_map_reaches_the_node_even_after_start_at(tmp_path):
                         tmp_path / "live.log")
             procs.append(live)
             assert live.wait_for("subscribed to", 30), live.output()
-            assert _until(lambda: c.readers["beams"].matched, 20), live.output()
+            assert until(lambda: c.readers["beams"].matched, 20), live.output()
             replay = Proc(["replay", str(bag), "--loopback", "--domain-id", str(domain),
                            "--wait", "20", "--start-at", "1.0", "--quiet"],
                           tmp_path / "replay.log")
             procs.append(replay)
             assert replay.wait(60) == 0, replay.output()
             assert "skipping /map" not in replay.output()
-            assert _until(lambda: len(c.decoded("beams")) >= 20, 10), live.output()
+            assert until(lambda: len(c.decoded("beams")) >= 20, 10), live.output()
             assert live.terminate(10) == 0, live.output()
     finally:
         c.stop()
@@ -238,10 +230,10 @@ def test_mapless_detectors_get_the_odom_pose_from_live_tf(tmp_path):
             procs.append(live)
             assert live.wait_for("subscribed to", 30), live.output()
             assert "subscribed to /scan, /tf_static, /tf " in live.output()
-            assert _until(lambda: robot.scan.matched and robot.tf.matched
+            assert until(lambda: robot.scan.matched and robot.tf.matched
                           and c.readers["diag"].matched, 20), live.output()
             stamps = robot.drive(25)
-            assert _until(lambda: len(_scan_diags(c)) >= 20, 10), live.output()
+            assert until(lambda: len(_scan_diags(c)) >= 20, 10), live.output()
             assert live.terminate(10) == 0, live.output()
     finally:
         c.stop()

@@ -33,6 +33,7 @@ from .live_support import (
     diag_values,
     domain_for,
     processes,
+    until,
     write_glass_run,
 )
 
@@ -59,14 +60,6 @@ def params_file(tmp_path):
     p.write_text(PARAMS)
     return p
 
-
-def _until(pred, timeout_s):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(0.05)
-    return pred()
 
 
 def _collector(domain: int) -> Collector:
@@ -95,14 +88,14 @@ def test_replay_live_pipeline_matches_offline(glass_bag, params_file, tmp_path):
                          str(params_file), "--duration", "60"], tmp_path / "live.log")
             procs.append(live)
             assert live.wait_for("subscribed to", 20), live.output()
-            assert _until(lambda: all(c.readers[k].matched for k in ("adapted", "diag", "r")),
+            assert until(lambda: all(c.readers[k].matched for k in ("adapted", "diag", "r")),
                           10), live.output()
             replay = Proc(["replay", str(glass_bag.path), "--loopback", "--domain-id",
                            str(domain), "--wait", "10", "--quiet"], tmp_path / "replay.log")
             procs.append(replay)
             assert replay.wait(40) == 0, replay.output()
             # The stream stopped: the watchdog must speak within timeout + one period.
-            assert _until(lambda: any(diag_values(d)["reason"] == "timeout"
+            assert until(lambda: any(diag_values(d)["reason"] == "timeout"
                                       for d in _sentinel(c.decoded("diag"))), 3.0)
             assert live.terminate(10) == 0, live.output()
     finally:
@@ -181,7 +174,7 @@ def test_dropout_and_recovery(glass_bag, params_file, tmp_path):
                          str(params_file), "--duration", "60"], tmp_path / "live.log")
             procs.append(live)
             assert live.wait_for("subscribed to", 20), live.output()
-            assert _until(lambda: c.readers["diag"].matched, 10)
+            assert until(lambda: c.readers["diag"].matched, 10)
             a = Proc(["replay", str(glass_bag.path), "--loopback", "--domain-id", str(domain),
                       "--stop-at", "3.9", "--wait", "10", "--quiet"], tmp_path / "a.log")
             procs.append(a)
@@ -191,7 +184,7 @@ def test_dropout_and_recovery(glass_bag, params_file, tmp_path):
                 return [(t, d) for t, d in c.timed("diag") if d.status[0].name == "sentinel"
                         and diag_values(d).get("reason") == "timeout"]
 
-            assert _until(lambda: len(timeouts()) >= 8, 5.0), live.output()
+            assert until(lambda: len(timeouts()) >= 8, 5.0), live.output()
             b = Proc(["replay", str(glass_bag.path), "--loopback", "--domain-id", str(domain),
                       "--start-at", "9.0", "--stop-at", "12.0", "--wait", "10", "--quiet"],
                      tmp_path / "b.log")
@@ -276,7 +269,7 @@ def test_simulated_glass_run_matches_offline(sim_glass_bag, params_file, tmp_pat
                          str(params_file), "--duration", "60"], tmp_path / "live.log")
             procs.append(live)
             assert live.wait_for("subscribed to", 20), live.output()
-            assert _until(lambda: c.readers["adapted"].matched and c.readers["diag"].matched, 10)
+            assert until(lambda: c.readers["adapted"].matched and c.readers["diag"].matched, 10)
             replay = Proc(["replay", str(sim_glass_bag), "--loopback", "--domain-id",
                            str(domain), "--start-at", str(lo), "--stop-at", str(hi), "--wait",
                            "10", "--quiet"], tmp_path / "replay.log")
