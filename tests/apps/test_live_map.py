@@ -340,6 +340,7 @@ def test_mapless_detectors_get_the_odom_pose_live_as_offline():
                     wall_ns=lambda: 0)
     assert core.wants_tf
     assert core.aware is None
+    assert core.publishes_beams                      # the map-less masks go to /sentinel/beams
     assert subscribed_inputs(core) == ["scan", "tf_static", "tf"]
     live = []
     core.driver.feed = _recording(core.driver.feed, live)

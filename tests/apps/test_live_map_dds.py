@@ -239,6 +239,7 @@ def test_mapless_detectors_get_the_odom_pose_from_live_tf(tmp_path):
         c.stop()
         sub.close()
         pub.close()
+    assert "| mask " in live.output()                  # the map-less mask totals
     diags = _scan_diags(c)
     assert set(diags) <= set(stamps)                 # every verdict is for a sent scan
     late = [diags[s] for s in sorted(diags)[5:]]

@@ -286,6 +286,8 @@ class NodeCore:
         # without a map, the map-less detectors read the odom pose from the same TF messages
         self.odom = OdomFeed(self.engine) if self.aware is None and wants_odometry(params) \
             else None
+        # per-beam masks exist whenever a detector runs: /sentinel/beams and the mask totals
+        self.publishes_beams = self.aware is not None or self.engine.detecting
 
     # ------------------------------------------------------------------ inputs
 
@@ -560,7 +562,7 @@ class NodeCore:
                 diag.header.frame_id = self.laser_frame
             pub("diagnostics", encode(diag, OUTPUTS["diagnostics"]))
             st.published["diagnostics"] += 1
-            if self.aware is not None and v.kind is VerdictKind.SCAN:
+            if self.publishes_beams and v.kind is VerdictKind.SCAN:
                 self.beams_valid += v.n_valid
                 self.beams_masked += v.n_masked
                 beams = beams_msg(v, self.params)
@@ -633,11 +635,12 @@ class NodeCore:
                    if st.dropped else "")
         mode = "cross-modal" if self.extrinsic is not None and self.use_camera else "lidar-only"
         mask = ""
-        if self.aware is not None:
+        if self.publishes_beams:
             share_m = (100.0 * self.beams_masked / self.beams_valid) if self.beams_valid else 0.0
             mask = (f" | mask {self.beams_masked} of {self.beams_valid} valid beams "
-                    f"({share_m:.2f}%), {self.aware.counts.scans_without_pose} scans without "
-                    f"a map pose")
+                    f"({share_m:.2f}%)")
+        if self.aware is not None:
+            mask += f", {self.aware.counts.scans_without_pose} scans without a map pose"
             if self.maps is not None:
                 g, topic = self.aware.grid, self.topics["map"]
                 mask += (f", {self.aware.counts.scans_without_map} scans before a map on "
@@ -692,7 +695,7 @@ class LiveNode:
                                                       output_qos(key))
             self.core = NodeCore(params, self._publish, log=log, ref_map=ref_map,
                                  map_topic=map_topic)
-            if self.core.aware is not None:
+            if self.core.publishes_beams:
                 self.writers["beams"] = self.graph.writer(BEAMS_TOPIC, M.MSGTYPES["scan"],
                                                           output_qos("beams"))
             self.readers = {}

@@ -95,7 +95,7 @@ class SentinelRclpyNode:
         ev = _event_module()
         self.publishers = {}
         outputs = {k: (getattr(params.topics, k), t) for k, t in outputs_for(params).items()}
-        if self.core.aware is not None:
+        if self.core.publishes_beams:
             outputs["beams"] = (BEAMS_TOPIC, MSGTYPES["scan"])
         for key, (topic, msgtype) in outputs.items():
             cb = ev.PublisherEventCallbacks(incompatible_qos=self._incompatible(topic, "writer"))
