@@ -257,3 +257,58 @@ def _scan_diags(c: Collector) -> dict[int, dict[str, str]]:
         if d.status[0].name == "sentinel" and vals.get("kind") == "scan":
             out[m.stamp_ns(d.header.stamp)] = vals
     return out
+
+
+def test_simulated_run_through_replay_masks_as_score_with_the_bag_map(tmp_path):
+    """`sentinel simulate` -> `sentinel replay` -> `sentinel live --map /map`: the simulator's
+    latched /map and its /tf reach the node, and every scan scored with the map masks the same
+    beams as `sentinel score BAG --map /map` does offline."""
+    sim = pytest.importorskip("sentinel_slam.sim")
+    from sentinel_slam.apps.scoring import score_bag
+    from sentinel_slam.params import get_profile
+    from sentinel_slam.ros.beams import beam_reliability
+    from sentinel_slam.types import VerdictKind
+
+    run = sim.simulate_run(sim.builtin_world("arena", condition="glass"), trial=0, seed=0)
+    bag = tmp_path / "glass_00"
+    sim.write_bag(run, bag, storage="mcap")
+    lo, hi = 18.0, 24.0
+    domain = domain_for(24)
+    sub = DdsGraph(domain, loopback=True)
+    c = Collector(sub)
+    c.add("beams", "/sentinel/beams", SCAN, Q.DEFAULT)
+    c.add("diag", "/diagnostics", m.MSGTYPES["diagnostics"], Q.DEFAULT)
+    c.start()
+    try:
+        with processes() as procs:
+            live = Proc(["live", "--loopback", "--domain-id", str(domain), "--params",
+                         _params(tmp_path), "--map", "/map", "--duration", "90"],
+                        tmp_path / "live.log")
+            procs.append(live)
+            assert live.wait_for("subscribed to", 30), live.output()
+            assert until(lambda: c.readers["beams"].matched, 20), live.output()
+            replay = Proc(["replay", str(bag), "--loopback", "--domain-id", str(domain),
+                           "--start-at", str(lo), "--stop-at", str(hi), "--wait", "20",
+                           "--quiet"], tmp_path / "replay.log")
+            procs.append(replay)
+            assert replay.wait(60) == 0, replay.output()
+            time.sleep(0.5)
+            assert live.terminate(10) == 0, live.output()
+    finally:
+        c.stop()
+        sub.close()
+    params = get_profile("paper").with_values({"topics.depth": ""})
+    offline = []
+    score_bag(bag, None, params, lidar_only=True, map_spec="/map", on_verdict=offline.append)
+    ref = {v.stamp_ns: v for v in offline if v.kind is VerdictKind.SCAN}
+    with_map = {s for s, vals in _scan_diags(c).items() if "no map" not in vals["reason"]}
+    beams = {m.stamp_ns(b.header.stamp): np.asarray(b.intensities)
+             for b in c.decoded("beams")}
+    compared = sorted(with_map & set(beams))
+    assert len(compared) >= 0.8 * (hi - lo) * 10, live.output()
+    masked = 0
+    for s in compared:
+        expected = beam_reliability(ref[s], params)
+        assert np.array_equal(beams[s], expected), s
+        masked += int(ref[s].n_masked)
+    assert masked > 0                                    # the glass is in view
