@@ -28,17 +28,24 @@ import statistics
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from sentinel_slam.core import Engine, score_geometric
+from sentinel_slam.core import Engine, kernels, score_geometric
 from sentinel_slam.core.detectors.sector import score_sectors
-from sentinel_slam.core.map_consistency import LaserMotion, MapConsistency, SegmentMap
+from sentinel_slam.core.map_consistency import (
+    LaserMotion,
+    MapConsistency,
+    SegmentMap,
+    cast_rays,
+)
 from sentinel_slam.params import Params
 from sentinel_slam.types import Pose2D
 
 CONDITIONS = ("clean", "glass", "mirror", "shining", "mixed")
+TARGET_S = 100e-6  # every detector including the map, per 1800-beam scan (>= 1000x 10 Hz)
 
 
 def _bench_engine():
@@ -54,16 +61,103 @@ def scene_poses(n):
     return [(1.5 + 0.4 * k % 3, 1.2 + 0.3 * (k % 5), 0.3 * k) for k in range(n)]
 
 
+# The machine is shared: thread CPU time does not count the time this thread waits for a core
+# (equal to wall time on an idle machine for this single-threaded work). --clock wall for wall.
+CLOCK = {"cpu": time.thread_time, "wall": time.perf_counter}
+_clock = CLOCK["cpu"]
+
+
 def timed(fn, calls, repeats):
     per = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = _clock()
         fn(calls)
-        per.append((time.perf_counter() - t0) / calls)
+        per.append((_clock() - t0) / calls)
     return statistics.median(per), min(per)
 
 
-def cost(reps: int) -> tuple[list[tuple[str, tuple[float, float]]], dict]:
+def both(fn, calls, repeats):
+    """(compiled, numpy path) per-call times, median and best; the two paths alternate inside
+    every repeat, so their ratio is taken under the same machine load."""
+    fast, slow = [], []
+    for _ in range(repeats):
+        for out, choice in ((fast, "numba"), (slow, "numpy")):
+            with kernels.use(choice):
+                t0 = _clock()
+                fn(calls)
+                out.append((_clock() - t0) / calls)
+    return ((statistics.median(fast), min(fast)), (statistics.median(slow), min(slow)),
+            statistics.median(b / a for a, b in zip(fast, slow, strict=True)))
+
+
+def map_checker(det, ref_map, scans, motions):
+    """fn(calls): MapConsistency.check on the scans in turn, a fresh matcher per backend (the
+    held pose correction belongs to one stream)."""
+    matchers = {}
+    valids = [score_geometric(s)[1] for s in scans]
+
+    def run(calls):
+        mc = matchers.setdefault(kernels.backend(), MapConsistency(det, ref_map))
+        for i in range(calls):
+            j = i % len(scans)
+            s = scans[j]
+            mc.check(s.ranges, valids[j], s.angle_min, s.angle_increment, s.time_increment,
+                     (s.range_min, s.range_max), motions[j], s.stamp_ns)
+    return run
+
+
+def round_room_grid(n_poses, n_beams, rng):
+    """The round room (120 panels on a 3 m circle) as the 5 cm occupancy grid a mapping run
+    makes, and 1800-beam scans of the true walls (1 cm noise, 3 % dropouts) from poses inside,
+    the pose estimates 1 cm / 0.5 deg off: a grid whose centre lines are hundreds of
+    staircase walls, as real buildings' are."""
+    from sentinel_slam.sim import builtin_world
+    from sentinel_slam.sim.localisation import rasterised_map
+    from sentinel_slam.types import Scan
+
+    world = builtin_world("round_room")
+    grid = rasterised_map(world).to_segment_map()
+    true_walls = np.array([[*w.p0, *w.p1] for w in world.walls])
+    inc = 2 * math.pi / n_beams
+    th = -math.pi + np.arange(n_beams) * inc
+    scans, motions = [], []
+    for k in range(n_poses):
+        x, y, yaw = rng.uniform(-1.5, 1.5), rng.uniform(-1.5, 1.5), rng.uniform(-3, 3)
+        t, _ = cast_rays(np.cos(th + yaw), np.sin(th + yaw), true_walls - [x, y, x, y])
+        r = t + rng.normal(0.0, 0.01, n_beams)
+        r[rng.random(n_beams) < 0.03] = np.inf
+        scans.append(Scan(ranges=r.astype(np.float32), angle_min=-math.pi,
+                          angle_increment=inc, range_min=0.15, range_max=12.0,
+                          stamp_ns=k * 100_000_000))
+        e = rng.normal(0.0, [0.01, 0.01, math.radians(0.5)])
+        motions.append(LaserMotion(x + e[0], y + e[1], yaw + e[2]))
+    return grid, scans, motions
+
+
+def real_building(bag_dir: Path, det):
+    """A real recording's map from its first half (`sentinel map --until`), the second half's
+    scans at their TF poses: (grid walls, scans, motions, label)."""
+    import tempfile
+
+    from sentinel_slam.apps.mapping import build_map, scans_with_poses
+    from sentinel_slam.params import get_profile
+    from sentinel_slam.ros.bag import BagReader
+    from sentinel_slam.ros.maps import load_map_file
+
+    params = get_profile("deployment")
+    bag = next(bag_dir.glob("*.mcap"))
+    with BagReader(bag) as b:
+        items = [(s, p) for s, p in scans_with_poses(b, params) if p is not None]
+    mid = sorted(s.stamp_ns for s, _ in items)[len(items) // 2]
+    with tempfile.TemporaryDirectory() as tmp:
+        path, _ = build_map(bag, tmp, until_ns=mid, params=params)
+        grid = load_map_file(path).to_segment_map()
+    later = [(s, p) for s, p in items if s.stamp_ns > mid][:200]
+    return (grid, [s for s, _ in later], [LaserMotion(*p) for _, p in later],
+            f"{bag_dir.name}: {later[0][0].ranges.size} beams")
+
+
+def cost(reps: int, real: list[Path]) -> tuple[list, dict]:
     be = _bench_engine()
     rng = np.random.default_rng(0)
     scene = be.make_scene(12, rng)
@@ -120,28 +214,33 @@ def cost(reps: int) -> tuple[list[tuple[str, tuple[float, float]]], dict]:
             score_sectors(s.ranges, valids[i % len(scans)], s.angle_increment,
                           (s.range_min, s.range_max), d, det.geometric)
 
-    mc = MapConsistency(d, room)
-
-    def map_check(calls):
-        for i in range(calls):
-            j = i % len(scans)
-            s = scans[j]
-            x, y, yaw = poses[j]
-            mc.check(s.ranges, valids[j], s.angle_min, s.angle_increment, s.time_increment,
-                     (s.range_min, s.range_max), LaserMotion(x + 0.01, y - 0.01, yaw + 0.01),
-                     i * 100_000_000)
-
-    t_paper = tuple(t / n_scans for t in timed(engine(paper, False), 1, reps))
-    t_nomap = tuple(t / n_scans for t in timed(engine(det, False), 1, reps))
-    t_det = tuple(t / n_scans for t in timed(engine(det, True), 1, reps))
-    rows = [
-        ("engine, paper scores (bench_engine's run)", t_paper),
-        ("engine + sector, per-beam cross, mask (no reference map)", t_nomap),
-        ("engine + every detector (sector, per-beam cross, map, ghost, mask)", t_det),
-        ("  sector score (score_sectors)", timed(sector, 500, reps)),
-        ("  map consistency + ghosts (MapConsistency.check, refinement included)",
-         timed(map_check, 200, reps)),
+    motions = [LaserMotion(x + 0.01, y - 0.01, yaw + 0.01) for x, y, yaw in poses]
+    stamped = [replace(s, stamp_ns=k * 100_000_000) for k, s in enumerate(scans)]
+    round_grid, round_scans, round_motions = round_room_grid(12, be.N_BEAMS, rng)
+    stages = [
+        ("engine, paper scores (bench_engine's run)", engine(paper, False), 1, n_scans),
+        ("engine + sector, per-beam cross, mask (no reference map)", engine(det, False), 1,
+         n_scans),
+        ("engine + every detector (sector, per-beam cross, map, ghost, mask)",
+         engine(det, True), 1, n_scans),
+        ("  sector score (score_sectors)", sector, 500, 1),
+        ("  map consistency + ghosts (MapConsistency.check, refinement included), box room's "
+         "4 walls", map_checker(d, room, stamped, motions), 200, 1),
+        (f"  the same, round room's 5 cm occupancy grid ({round_grid.n_segments} centre-line "
+         "walls)", map_checker(d, round_grid, round_scans, round_motions), 100, 1),
     ]
+    for bag_dir in real:
+        g, sc, mo, label = real_building(bag_dir, d)
+        stages.append((f"  the same, {label}, map from the first half ({g.n_segments} walls)",
+                       map_checker(d, g, sc, mo), len(sc), 1))
+    for _, fn, _, _ in stages:       # compile / load kernels, fill caches, on both paths
+        for choice in ("numba", "numpy"):
+            with kernels.use(choice):
+                fn(1)
+    rows = []
+    for name, fn, calls, per in stages:
+        fast, slow, ratio = both(fn, calls, reps)
+        rows.append((name, tuple(v / per for v in fast), tuple(v / per for v in slow), ratio))
     v = last["v"].detection
     info = {"scans": n_scans, "depth_used": counters.get("depth_used"),
             "map_score_last": v["map"].score, "sector_last": v["sector"].score}
@@ -187,12 +286,22 @@ def main(argv=None):
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-power", action="store_true", help="cost only")
+    ap.add_argument("--clock", choices=tuple(CLOCK), default="cpu",
+                    help="thread CPU time (default; robust on a shared machine) or wall time")
+    ap.add_argument("--real", action="append", default=[], metavar="DIR",
+                    help="also time the map test on a real recording (a folder with one MCAP "
+                         "bag with /scan and map -> laser TF); repeatable")
     args = ap.parse_args(argv)
     reps = 3 if args.quick else 7
+    global _clock  # noqa: PLW0603 (a benchmark script's one setting)
+    _clock = CLOCK[args.clock]
+    load0 = os.getloadavg()
+    rows, info = cost(reps, [Path(p) for p in args.real])
+    load1 = os.getloadavg()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs "
-          f"visible, Python {sys.version.split()[0]}, numpy {np.__version__}, "
-          f"load average {os.getloadavg()[0]:.1f}")
-    rows, info = cost(reps)
+          f"visible, Python {sys.version.split()[0]}, numpy {np.__version__}, {reps} repeats, "
+          f"clock {args.clock}, load average (1/5/15 min) {load0[0]:.1f}/{load0[1]:.1f}/"
+          f"{load0[2]:.1f} before, {load1[0]:.1f}/{load1[1]:.1f}/{load1[2]:.1f} after")
     print(f"engine run: {info['scans']} scans (10 Hz), {info['depth_used']} depth frames used; "
           f"last scan: map score {info['map_score_last']:.3f} (its 3 % dropped beams), sector "
           f"{info['sector_last']:.3f}. The scene's poses jump between scans (12 unrelated "
@@ -200,13 +309,16 @@ def main(argv=None):
           "never fits the next scan: costs are those of a moving robot or worse, the mask "
           "counts of this scene mean nothing")
     print()
-    print("| stage | per scan / call, median (best) | scans / calls per s, median (best) | "
-          "x the 10 Hz rate, median (best) |")
-    print("|---|---|---|---|")
-    for name, (med, best) in rows:
+    print("| stage | compiled, per scan / call, median (best) | numpy path, median (best) | "
+          "numpy / compiled | compiled: x the 10 Hz rate, median (best) |")
+    print("|---|---|---|---|---|")
+    for name, (med, best), (nmed, nbest), ratio in rows:
         rate = "" if name.startswith("  ") else f"{0.1 / med:,.0f}x ({0.1 / best:,.0f}x)"
-        print(f"| {name} | {med * 1e6:,.1f} ({best * 1e6:,.1f}) us | {1 / med:,.0f} "
-              f"({1 / best:,.0f}) | {rate} |")
+        print(f"| {name} | {med * 1e6:,.1f} ({best * 1e6:,.1f}) us | {nmed * 1e6:,.1f} "
+              f"({nbest * 1e6:,.1f}) us | {ratio:.1f}x | {rate} |")
+    target = rows[2][1][0]
+    print(f"\ntarget: every detector including the map <= {TARGET_S * 1e6:.0f} us per scan: "
+          + ("met" if target <= TARGET_S else f"NO ({target * 1e6:,.0f} us)"))
     if args.no_power:
         return 0
     trials = 1 if args.quick else args.trials

@@ -37,6 +37,7 @@ __all__ = ["INDEX_MIN_SEGMENTS", "cast_compiled", "refine_compiled"]
 INDEX_MIN_SEGMENTS = 48   # below this many walls a ray tests them all (cheaper than a march)
 _EPS_M = 1e-6             # index cells widened by this; the march's stopping margin
 _MAX_CELLS = 4_000_000    # bound on the index's cells (memory), coarser cells beyond
+_ZERO = np.zeros(1)       # the per-beam origins' stand-in when the laser does not move
 
 
 def cast_compiled(ref_map, pose: tuple[float, float, float], a0: float, inc: float,
@@ -67,18 +68,17 @@ def refine_compiled(
         return None
     mp = map_params
     moving = isinstance(ox, np.ndarray)
-    zero = np.zeros(1)
-    prior = np.array([mp.pose_sigma_xy_m, mp.pose_sigma_xy_m, mp.pose_sigma_yaw_rad])
-    p_inv = 1.0 / (prior * prior)
+    sxy, syaw = float(mp.pose_sigma_xy_m), float(mp.pose_sigma_yaw_rad)
+    # the prior's inverse variances: numpy's 1 / (prior * prior), the same two float operations
+    inv_xy, inv_yaw = 1.0 / (sxy * sxy), 1.0 / (syaw * syaw)
     x, y, yaw = pose
     status, x, y, yaw, n_in = k.map_refine(
-        r, valid, cos_b, sin_b, ox if moving else zero, oy if moving else zero, moving, noise2,
-        n_sigma ** 2, mp.pose_sigma_xy_m ** 2, float(mp.pose_sigma_yaw_rad), max_points,
-        nearest.ids, float(nearest.origin[0]), float(nearest.origin[1]), float(nearest.cell_m),
-        table, float(x), float(y), float(yaw), float(x - correction[0]),
-        float(y - correction[1]), float(yaw - correction[2]), float(p_inv[0]),
-        float(p_inv[1]), float(p_inv[2]), int(mp.max_iterations), min_inliers, done_m,
-        done_rad)
+        r, valid, cos_b, sin_b, ox if moving else _ZERO, oy if moving else _ZERO, moving,
+        noise2, n_sigma ** 2, sxy ** 2, syaw, max_points, nearest.ids,
+        float(nearest.origin[0]), float(nearest.origin[1]), float(nearest.cell_m), table,
+        float(x), float(y), float(yaw), float(x - correction[0]), float(y - correction[1]),
+        float(yaw - correction[2]), inv_xy, inv_xy, inv_yaw, int(mp.max_iterations),
+        min_inliers, done_m, done_rad)
     return ((x, y, yaw) if status == 3 else None), int(n_in)
 
 
