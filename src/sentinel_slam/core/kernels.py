@@ -117,7 +117,8 @@ def warm() -> str:
     Covers the signatures real inputs have: float32 ranges and 16UC1 / 32FC1 depth images,
     both writable and read-only (messages deserialised from a buffer are read-only).
     """
-    if compiled() is None:
+    k = compiled()
+    if k is None:
         return "numpy"
     import numpy as np
 
@@ -143,6 +144,8 @@ def warm() -> str:
         valid = score_geometric(scan)[1]
         local_inconsistency(ranges, valid, 0.05, 2, 3.0, 0.01, 0.01, 0.03)
         adapt_ranges(GateState.DEGRADED, ranges, valid, GateParams(), np.random.default_rng(0))
+        k.beam_disagree(ranges, valid, np.full(16, 1.0), np.full(16, 0.5), 0.3, 0.1, 0.0, 0.0,
+                        -0.4, 0.05)
         for image, encoding in zip(images, ("16UC1", "32FC1"), strict=True):
             frame = DepthFrame(image=image, encoding=encoding, stamp_ns=0)
             scorer.score(scan, valid, frame)

@@ -32,6 +32,7 @@ import numpy as np
 
 from ...params import Params
 from ...types import Scan, Transform
+from .. import kernels
 from ..cross_modal import Comparison
 from .base import DetectorResult, ScanContext, register
 
@@ -228,9 +229,15 @@ class BeamCrossDetector:
         held = self.hold.lookup(ctx.stamp_ns, n, xyyaw[2], inc, xyyaw[:2])
         if held is None:
             return DetectorResult(reason=REASON_NO_CROSS)
-        dis = held.disagree(scan.ranges, ctx.valid, self.params.cross_modal.agree_threshold,
-                            float(scan.angle_min), inc)
-        n_dis = int(np.count_nonzero(dis))
-        values = {"n_cross_compared": int(np.count_nonzero(held.covered & ctx.valid)),
-                  "n_cross_disagree": n_dis}
+        threshold = self.params.cross_modal.agree_threshold
+        fast = kernels.compiled()
+        if fast is not None:   # the same flags and counts in one compiled pass
+            dis, n_dis, n_cmp = fast.beam_disagree(
+                scan.ranges, ctx.valid, held.r_cam, held.dz, threshold, held.baseline[0],
+                held.baseline[1], held.moved_m, float(scan.angle_min), inc)
+        else:
+            dis = held.disagree(scan.ranges, ctx.valid, threshold, float(scan.angle_min), inc)
+            n_dis = int(np.count_nonzero(dis))
+            n_cmp = int(np.count_nonzero(held.covered & ctx.valid))
+        values = {"n_cross_compared": int(n_cmp), "n_cross_disagree": int(n_dis)}
         return DetectorResult(score=1.0 - n_dis / n, flags=dis, values=values)
