@@ -1,7 +1,7 @@
 """Start SENTINEL between the LiDAR driver and slam_toolbox.
 
     ros2 launch sentinel_slam_ros sentinel.launch.py [preset:=NAME | params_file:=...]
-        [slam:=true|false] [slam_params_file:=...] [use_sim_time:=false]
+        [slam:=true|false] [slam_params_file:=...] [use_sim_time:=false] [map:=/map|FILE]
 
 preset:=NAME starts SENTINEL with a robot preset shipped in the sentinel_slam Python package
 (`sentinel params --presets` lists them, e.g. rplidar_a2m12_d435i or turtlebot4); it takes
@@ -9,7 +9,10 @@ precedence over params_file. Without either, config/params.yaml (the shipping de
 
 SENTINEL reads /scan (best effort: works with ydlidar_ros2_driver and sllidar_ros2), the depth
 camera and /tf_static, and publishes /scan_adapted; slam_toolbox is started with its scan topic
-remapped to /scan_adapted, so rejected scans never reach the map.
+remapped to /scan_adapted, so rejected scans never reach the map. map:= switches the map
+detector on: an OccupancyGrid topic (/map from map_server or slam_toolbox, subscribed transient
+local) or a map_server YAML file; the pose then comes from /tf, and /sentinel/beams shows the
+masked beams.
 """
 
 import os
@@ -37,7 +40,8 @@ def _sentinel_node(context):
         executable="sentinel",
         name="sentinel",  # the node name the parameter file is keyed by
         output="screen",
-        parameters=[params, {"use_sim_time": LaunchConfiguration("use_sim_time")}],
+        parameters=[params, {"use_sim_time": LaunchConfiguration("use_sim_time"),
+                             "map": LaunchConfiguration("map")}],
     )]
 
 
@@ -80,6 +84,9 @@ def generate_launch_description():
         DeclareLaunchArgument("slam_params_file", default_value="",
                               description="slam_toolbox parameter file (default: its defaults)"),
         DeclareLaunchArgument("use_sim_time", default_value="false"),
+        DeclareLaunchArgument("map", default_value="",
+                              description="reference map for the map detector: an "
+                              "OccupancyGrid topic (/map) or a map_server YAML file"),
         OpaqueFunction(function=_sentinel_node),
         slam_toolbox,
         slam_toolbox_defaults,

@@ -70,6 +70,9 @@ def test_colcon_package_files_are_consistent():
     compile(launch, "sentinel.launch.py", "exec")
     assert '("/scan", "/scan_adapted")' in launch  # slam_toolbox reads the gated scans
     assert 'name="sentinel"' in launch  # the key of the parameter file
+    # map:= reaches the node's `map` parameter (what SentinelRclpyNode reads under ros2 run)
+    assert 'DeclareLaunchArgument("map"' in launch
+    assert '"map": LaunchConfiguration("map")' in launch
     setup = (ROS2 / "setup.py").read_text()
     assert "sentinel = sentinel_slam_ros.node:main" in setup
     compile((ROS2 / "sentinel_slam_ros" / "node.py").read_text(), "node.py", "exec")

@@ -35,8 +35,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = sub.add_parser(
         "live",
         help="score and gate /scan live on a ROS 2 graph (Cyclone DDS)",
-        description="Subscribe to /scan, the depth camera and /tf_static; publish /scan_adapted, "
-        "the scores and /diagnostics. Speaks ROS 2's DDS conventions without a ROS install.",
+        description="Subscribe to /scan, the depth camera and /tf_static (and /tf and a map "
+        "topic when a detector needs a pose); publish /scan_adapted, the scores and "
+        "/diagnostics. Speaks ROS 2's DDS conventions without a ROS install.",
     )
     add_params_options(p, presets=True)
     p.add_argument("--loopback", action="store_true",
