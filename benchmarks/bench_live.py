@@ -23,7 +23,8 @@ With ``--map`` the node runs the map detector (``sentinel live --map /map``): th
 publishes an OccupancyGrid of the room (inside a floor of ``--floor-m`` with walls every 5 m)
 latched on /map before the node starts, as map_server does, and /tf (map -> odom -> base_link)
 with every scan; the result adds the masked beams and the time the node took to prepare the
-map off the scan path.
+map off the scan path, and (in this process) what handing the node a 100 m floor's map while
+it scores costs the scans.
 
 Targets (issue 6): node-internal p99 < 2 ms, end-to-end p99 < 10 ms, no scan dropped by the node.
 With the map detector on: node p50 < 2 ms per 1800-beam scan, no scan dropped.
@@ -171,6 +172,55 @@ def bench_codec(width: int, height: int, reps: int = 30) -> dict[str, dict[str, 
         assert bytes(b) == raw
         out[name] = {k: float(np.median(v)) for k, v in times.items()}
     return out
+
+
+# --------------------------------------------------------------------------- map swap
+
+
+def bench_map_swap(floor_m: float, big_floor_m: float = 100.0, scans: int = 30) -> dict:
+    """In this process: a NodeCore scoring 1800-beam scans with the `floor_m` map is handed a
+    `big_floor_m` map; the cost of handing it over in the node loop, how long the worker takes,
+    and the scans' processing time before and while it prepares it."""
+    from sentinel_slam.apps.live import NodeCore
+    from sentinel_slam.core import kernels
+    from sentinel_slam.params import get_profile
+    from sentinel_slam.ros.maps import grid_to_msg
+    from sentinel_slam.transport.dds_codec import encode
+
+    kernels.warm()
+    core = NodeCore(get_profile("paper").with_values({"topics.depth": ""}), lambda k, p: None,
+                    log=lambda _: None, map_topic="/map")
+    core.handle("tf_static", bytes(encode(static_tf())))
+    core.handle("map", bytes(encode(grid_to_msg(floor_map(floor_m), 1))))
+    core.maps.wait_idle(120)
+    core.tick()
+    ranges = np.full(N_BEAMS, ROOM_R, np.float32)
+
+    def scan_ms() -> float:
+        st = time.time_ns()
+        core.handle("tf", bytes(encode(map_tf(st))))
+        payload = bytes(encode(m.scan_to_msg(Scan(ranges, -math.pi, 2 * math.pi / N_BEAMS, 0.15,
+                                                  12.0, st, "laser", scan_time=0.1))))
+        t = time.perf_counter()
+        core.handle("scan", payload)
+        return (time.perf_counter() - t) * 1e3
+
+    for _ in range(WARMUP_SCANS):
+        scan_ms()
+    before = [scan_ms() for _ in range(scans)]
+    big = floor_map(big_floor_m)
+    payload = bytes(encode(grid_to_msg(big, 2)))
+    t0 = time.perf_counter()
+    core.handle("map", payload)
+    handover_ms = (time.perf_counter() - t0) * 1e3
+    during = []
+    while not core.maps.wait_idle(0.0):
+        during.append(scan_ms())
+        time.sleep(0.05)
+    prepared_s = time.perf_counter() - t0
+    return {"big_map_cells": [big.width, big.height], "handover_ms": handover_ms,
+            "prepared_s": prepared_s, "scan_ms_before": percentiles(before),
+            "scan_ms_while_preparing": percentiles(during), "backend": kernels.backend()}
 
 
 # --------------------------------------------------------------------------- subscriber process
@@ -343,7 +393,8 @@ def main() -> int:
     load0 = os.getloadavg()
     codec = bench_codec(args.width, args.height)
     live = run(args)
-    result = {"codec_ms": codec, "live": live, "node_nice": args.node_nice,
+    swap = bench_map_swap(args.floor_m) if args.map else None
+    result = {"codec_ms": codec, "live": live, "map_swap": swap, "node_nice": args.node_nice,
               "pin_node": args.pin_node,
               "depth": not args.no_depth,
               "loadavg_start": load0,
