@@ -18,6 +18,7 @@ Measured:
 
     .venv/bin/python benchmarks/bench_live.py [--scans 1000] [--json out.json]
     .venv/bin/python benchmarks/bench_live.py --map [--floor-m 30] [--scans 300]
+    .venv/bin/python benchmarks/bench_live.py --mapless [--scans 300]
 
 With ``--map`` the node runs the map detector (``sentinel live --map /map``): this process
 publishes an OccupancyGrid of the room (inside a floor of ``--floor-m`` with walls every 5 m)
@@ -27,7 +28,8 @@ map off the scan path, and (in this process) what handing the node a 100 m floor
 it scores costs the scans.
 
 Targets (issue 6): node-internal p99 < 2 ms, end-to-end p99 < 10 ms, no scan dropped by the node.
-With the map detector on: node p50 < 2 ms per 1800-beam scan, no scan dropped.
+With the map detector on: node p50 < 2 ms per 1800-beam scan, no scan dropped. With the
+map-less detectors on (``--mapless``: the node reads their odom pose from /tf): node p50 < 3 ms.
 """
 
 from __future__ import annotations
@@ -102,6 +104,12 @@ def map_tf(stamp_ns: int) -> object:
         Transform.from_rpy((0, 0, 0), (0, 0, 0), "map", "odom"),
         Transform.from_rpy((-0.1, 0, 0), (0, 0, 0), "odom", "base_link"),
     ], stamp_ns)
+
+
+# the map-less detectors (evidence grid, mirror symmetry, flicker) switched on
+MAPLESS_SCORES = ("evidence", "mirror", "flicker")
+MAPLESS = ("    detection:\n      enabled: true\n" + "".join(
+    f"      {d}:\n        enabled: true\n" for d in MAPLESS_SCORES))
 
 
 def wait_for_log(path: Path, text: str, timeout_s: float) -> bool:
@@ -236,6 +244,7 @@ def subscriber(domain: int, ready, stop, results) -> None:
     transport_us: dict[int, float] = {}
     last_received = {"scans": 0, "depth": 0}
     masked: dict[int, int] = {}
+    posed: dict[int, bool] = {}
     reasons: dict[str, int] = {}
     while not stop.is_set():
         g.wait(0.01)
@@ -253,12 +262,16 @@ def subscriber(domain: int, ready, stop, results) -> None:
                 proc_us[stamp] = float(vals.get("proc_us", "nan"))
                 transport_us[stamp] = float(vals.get("transport_us", "nan"))
                 masked[stamp] = int(vals.get("n_masked", "0"))
+                # the map-less detectors ran with a pose: their scores are numbers
+                if all(k in vals for k in MAPLESS_SCORES):
+                    posed[stamp] = all(vals[k] != "nan" for k in MAPLESS_SCORES)
                 reasons[vals.get("reason", "")] = reasons.get(vals.get("reason", ""), 0) + 1
                 last_received = {"scans": int(vals["scans_received"]),
                                  "depth": int(vals["depth_received"])}
     g.close()
     results.put({"latency_ms": latency_ms, "proc_us": proc_us, "transport_us": transport_us,
-                 "received": last_received, "masked": masked, "reasons": reasons})
+                 "received": last_received, "masked": masked, "reasons": reasons,
+                 "posed": posed})
 
 
 # --------------------------------------------------------------------------- driver
@@ -269,7 +282,8 @@ def run(args: argparse.Namespace) -> dict:
     tmp = Path(tempfile.mkdtemp(prefix="bench_live."))
     params = tmp / "params.yaml"
     params.write_text("sentinel:\n  ros__parameters:\n    profile: paper\n"
-                      "    live:\n      status_period_s: 10.0\n")
+                      "    live:\n      status_period_s: 10.0\n"
+                      + (MAPLESS if args.mapless else ""))
     env = {k: v for k, v in os.environ.items() if k not in ("CYCLONEDDS_URI", "ROS_DOMAIN_ID")}
     node_log = open(tmp / "node.log", "w")  # noqa: SIM115
     prefix = ["nice", "-n", str(args.node_nice)] if args.node_nice else []
@@ -304,7 +318,8 @@ def run(args: argparse.Namespace) -> dict:
                            Q.SYSTEM_DEFAULT_IMAGE)
         w_info = g.writer("/camera/depth/camera_info", "sensor_msgs/msg/CameraInfo", Q.DEFAULT)
         w_tf = g.writer("/tf_static", "tf2_msgs/msg/TFMessage", Q.TF_STATIC_PUB)
-        w_dyn = g.writer("/tf", "tf2_msgs/msg/TFMessage", Q.TF) if args.map else None
+        w_dyn = g.writer("/tf", "tf2_msgs/msg/TFMessage", Q.TF) \
+            if args.map or args.mapless else None
         ready.wait(30)
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and not (
@@ -369,6 +384,12 @@ def run(args: argparse.Namespace) -> dict:
                     "masked_beams_per_scan": percentiles([res["masked"][s] for s in stamps
                                                           if s in res["masked"]]),
                     "reasons": res["reasons"]}} if grid is not None else {}),
+        **({"mapless": {"scans_with_pose": sum(res["posed"][s] for s in stamps
+                                               if s in res["posed"]),
+                        "scans_judged": sum(s in res["posed"] for s in stamps),
+                        "masked_beams_per_scan": percentiles([res["masked"][s] for s in stamps
+                                                              if s in res["masked"]])}}
+           if args.mapless else {}),
     }
 
 
@@ -387,6 +408,9 @@ def main() -> int:
                     help="run the node pinned to this CPU with taskset (default: unpinned)")
     ap.add_argument("--map", action="store_true",
                     help="run the map detector: `sentinel live --map /map` with a latched map")
+    ap.add_argument("--mapless", action="store_true",
+                    help="switch the map-less detectors on (their odom pose from /tf, published "
+                    "with every scan)")
     ap.add_argument("--floor-m", type=float, default=30.0,
                     help="with --map: side of the square floor around the room (m)")
     args = ap.parse_args()
