@@ -56,6 +56,7 @@ from ..params import DEFAULT_PROFILE, Params, get_profile
 from ..records import CsvSink
 from ..ros.bag import STORAGES, BagReader, BagWriter, RawMessage
 from ..ros.beams import BEAMS_TOPIC, beams_msg
+from ..ros.cdr_out import serialize_fast
 from ..ros.map_aware import MapAware
 from ..ros.maps import OCCUPANCY_GRID, grid_from_msg, is_map_topic, load_map_file
 from ..ros.messages import (
@@ -68,7 +69,6 @@ from ..ros.messages import (
     msg_to_depth,
     msg_to_scan,
     odometry_to_pose,
-    serialize,
     tfmsg_to_transforms,
 )
 from ..ros.odom_feed import OdomFeed, wants_odometry
@@ -441,17 +441,18 @@ class _Outputs:
             return
         msg = adapted_scan_msg(v)
         if msg is not None:
-            w.write(self.adapted, bag_ns, serialize(msg))
+            w.write(self.adapted, bag_ns, serialize_fast(msg))
         w.write(self.r_geo, bag_ns, float32_cdr(v.r_geo))
         w.write(self.r_cross, bag_ns, float32_cdr(v.r_cross))
         w.write(self.reliability, bag_ns, float32_cdr(v.r))
-        w.write(self.diagnostics, bag_ns, serialize(diagnostics_msg(v, extra=self.extra)))
+        w.write(self.diagnostics, bag_ns,
+                serialize_fast(diagnostics_msg(v, extra=self.extra)))
         loc = result_of(v.detection) if self.localizability is not None else None
         if loc is not None:
             w.write(self.localizability, bag_ns, float32_cdr(loc.score))
         beams = beams_msg(v, self.params)
         if beams is not None:
-            w.write(self.beams, bag_ns, serialize(beams))
+            w.write(self.beams, bag_ns, serialize_fast(beams))
 
 
 R_OVER_DEPTH = "scans after the first depth frame"

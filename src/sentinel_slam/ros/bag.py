@@ -748,5 +748,12 @@ class BagWriter:
         self.messages_written += 1
 
     def write(self, conn: Connection, timestamp_ns: int, data: bytes | memoryview) -> None:
-        self._writer.write(conn, timestamp_ns, data)
+        """Write a message on a connection this writer returned (`add_topic`)."""
+        # rosbags' Writer.write without its search of the connection list on every message
+        # (several per scan); this writer never compresses per message.
+        w = self._writer
+        w.storage.write(conn, timestamp_ns, data)  # type: ignore[union-attr]
+        w.counts[conn.id] += 1
+        w.min_timestamp = min(w.min_timestamp, timestamp_ns)
+        w.max_timestamp = max(w.max_timestamp, timestamp_ns)
         self.messages_written += 1
