@@ -313,3 +313,64 @@ def test_plan_refuses_records_outside_chunks(tmp_path):
 @pytest.mark.parametrize("name", ["aces3", "intel-lab"])
 def test_real_recording_copied_whole(monkeypatch, tmp_path, name):
     _check_against_old_path(monkeypatch, tmp_path, REAL / name, lidar_only=True)
+
+
+def test_channel_ids_with_gaps_and_topics_without_messages(monkeypatch, tmp_path):
+    """A recorder writes channels only for topics it saw messages on (ids then have gaps) and
+    lists every topic in metadata.yaml: new channels take ids after the largest, and a topic
+    without a channel is added as the message-by-message copy adds it."""
+    pytest.importorskip("mcap.writer")
+    from mcap.writer import Writer as McapWriter
+
+    entries = _entries(20)
+    d = tmp_path / "in"
+    d.mkdir()
+    path = d / "in_0.mcap"
+    ids: dict[str, int] = {}
+    with open(path, "wb") as f:
+        w = McapWriter(f)
+        w.start(profile="ros2", library="test")
+        schemas: dict[str, int] = {}
+        for e in entries:
+            if e.topic in ids:
+                continue
+            if e.msgtype not in schemas:
+                text, _ = m.TYPESTORE.generate_msgdef(e.msgtype, ros_version=2)
+                schemas[e.msgtype] = w.register_schema(e.msgtype, "ros2msg", text.encode())
+            ids[e.topic] = w.register_channel(e.topic, "cdr", schemas[e.msgtype], {
+                "offered_qos_profiles": dump_qos_v8([QOS.get(e.topic, m.qos_reliable())])})
+            # a channel the summary will not list: the ids the file lists have a gap
+            w.register_channel(f"{e.topic}/unused", "cdr", schemas[e.msgtype], {})
+        for e in entries:
+            w.add_message(ids[e.topic], e.bag_ns,
+                          bytes(m.TYPESTORE.serialize_cdr(e.msg, e.msgtype)), e.bag_ns)
+        channels = w._Writer__channels  # Foxglove's writer keeps them by id
+        for cid in [k for k, c in channels.items() if c.topic.endswith("/unused")]:
+            del channels[cid]
+        w.finish()
+    # metadata.yaml as a recorder writes it, with one more topic that got no message
+    with BagReader(path) as b:
+        conns = b.connections
+    topics = [{"topic_metadata": {"name": c.topic, "type": c.msgtype,
+                                  "serialization_format": "cdr",
+                                  "offered_qos_profiles": dump_qos_v8(c.ext.offered_qos_profiles),
+                                  "type_description_hash": ""},
+               "message_count": c.msgcount} for c in conns]
+    topics.append({"topic_metadata": {"name": "/quiet", "type": m.MSGTYPES["odometry"],
+                                      "serialization_format": "cdr", "offered_qos_profiles": "",
+                                      "type_description_hash": ""}, "message_count": 0})
+    n = sum(c.msgcount for c in conns)
+    t0, t1 = min(e.bag_ns for e in entries), max(e.bag_ns for e in entries)
+    info = {"version": 8, "storage_identifier": "mcap", "relative_file_paths": [path.name],
+            "duration": {"nanoseconds": t1 - t0},
+            "starting_time": {"nanoseconds_since_epoch": t0}, "message_count": n,
+            "topics_with_message_count": topics, "compression_format": "",
+            "compression_mode": "", "files": [], "custom_data": None, "ros_distro": "humble"}
+    (d / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}))
+    with open(path, "rb") as f:
+        from mcap.reader import make_reader
+
+        listed = sorted(make_reader(f).get_summary().channels)
+    assert listed != list(range(1, len(listed) + 1))  # the gaps are there
+    _check_against_old_path(monkeypatch, tmp_path, d)
+    assert ("/quiet", m.MSGTYPES["odometry"]) in _topics_meta(tmp_path / "new")

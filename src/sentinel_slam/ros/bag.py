@@ -429,6 +429,7 @@ def _fast_mcap_writer() -> type:
         def __init__(self, path: Path, compression: Any) -> None:
             super().__init__(path, compression)
             self.copier: Any = None
+            self.channel_offset = 0  # storage channel id - writer connection id (new ones)
             if not self.compression:
                 self.chunk = self._new_chunk()
 
@@ -456,6 +457,23 @@ def _fast_mcap_writer() -> type:
             self.bio.seek(here + copy.end - copy.start)
             self.copier = Copier(copy.path, copy.start, copy.end, self.bio.fileno(), here)
             self.chunk = self._new_chunk()
+            # The writer numbers connections 1, 2, ... after the copied ones; their channels
+            # take the ids after the file's largest (a recorder leaves gaps for topics
+            # without messages).
+            self.channel_offset = max((c.id for c in copy.channels), default=0) \
+                - len(copy.channels)
+
+        def add_msgtype(self, connection: Connection) -> None:
+            # rosbags numbers schemas 1..n by count; after copied ones the next free id
+            self.schemas.append(sm.Schema(
+                max((x.id for x in self.schemas), default=0) + 1, connection.msgtype,
+                "ros2msg" if connection.msgdef.format == MessageDefinitionFormat.MSG
+                else "ros2idl", connection.msgdef.data))
+            sm.write_schema(self.chunk.bio, self.schemas[-1])
+
+        def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+            super().add_connection(connection._replace(id=connection.id + self.channel_offset),
+                                   offered_qos_profiles)
 
         def close(self, version: int, metadata: str) -> None:
             if self.copier is not None:
@@ -468,15 +486,16 @@ def _fast_mcap_writer() -> type:
             super().abort()
 
         def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+            cid = connection.id + self.channel_offset
             self.message_start_time = min(timestamp, self.message_start_time)
             self.message_end_time = max(timestamp, self.message_end_time)
-            self.channel_stats[connection.id] += 1
+            self.channel_stats[cid] += 1
             chunk = self.chunk
             chunk.message_start_time = min(timestamp, chunk.message_start_time)
             chunk.message_end_time = max(timestamp, chunk.message_end_time)
-            chunk.msgs[connection.id].append((timestamp, chunk.bio.tell()))
+            chunk.msgs[cid].append((timestamp, chunk.bio.tell()))
             n = len(data) if not isinstance(data, memoryview) else data.nbytes
-            chunk.bio.write(msg_header.pack(0x05, 22 + n, connection.id, 0, timestamp, timestamp))
+            chunk.bio.write(msg_header.pack(0x05, 22 + n, cid, 0, timestamp, timestamp))
             chunk.bio.write(data)
             if chunk.bio.tell() > 2**20:
                 self.close_chunk()
@@ -630,11 +649,16 @@ class BagWriter:
         if isinstance(plan, str):
             self.copy_note = plan
             return False
-        # the bag's connections (with the bag's type hashes) for the file's channels, 1 to 1
+        # the bag's connections (with the bag's type hashes) for the file's channels, 1 to 1;
+        # a topic the recorder saw no message on may have no channel in the file
         by_channel: dict[int, Connection] = {}
+        empty: list[Connection] = []
         for conn in bag.connections:
             found = [c for c in plan.channels if c.topic == conn.topic
                      and c.schema == conn.msgtype and _channel_ext(c) == conn.ext]
+            if not found and not conn.msgcount:
+                empty.append(conn)
+                continue
             if len(found) != 1 or found[0].id in by_channel:
                 self.copy_note = f"connection {conn.topic} does not match one channel"
                 return False
@@ -642,22 +666,26 @@ class BagWriter:
         if len(by_channel) != len(plan.channels):
             self.copy_note = "a channel without a connection"
             return False
-        for ch in plan.channels:
+        for i, ch in enumerate(plan.channels, 1):  # writer ids 1..n, as add_connection counts
             conn = by_channel[ch.id]
             digest = _bag_digest(conn, bag)
             if not digest and (store := _store_with(conn.msgtype)) is not None:
                 digest = store.hash_rihs01(conn.msgtype)
             w.connections.append(Connection(
-                id=ch.id, topic=conn.topic, msgtype=conn.msgtype, msgdef=conn.msgdef,
+                id=i, topic=conn.topic, msgtype=conn.msgtype, msgdef=conn.msgdef,
                 digest=digest, msgcount=0, ext=conn.ext, owner=w,
             ))
-            w.counts[ch.id] = plan.counts[ch.id]
+            w.counts[i] = plan.counts[ch.id]
         w.added_types.update(s.name for s in plan.schemas)
         if plan.message_count:
             w.min_timestamp = min(w.min_timestamp, plan.start_ns)
             w.max_timestamp = max(w.max_timestamp, plan.end_ns)
         w.storage.adopt(plan)  # type: ignore[union-attr]
         self.messages_written += plan.message_count
+        for conn in empty:  # as the message-by-message copy adds them: a channel, 0 messages
+            assert isinstance(conn.ext, ConnectionExtRosbag2)
+            if self._find(conn.topic, conn.msgtype, conn.ext) is None:
+                self._add_copy(conn, conn.ext, bag)
         return True
 
     def _add_copy(self, conn: Connection, ext: ConnectionExtRosbag2, bag: BagReader) -> Connection:

@@ -10,9 +10,9 @@ their ids (the copied message records refer to them), the copied chunks at their
 and the new chunks, and statistics over both; the input's own metadata records are not copied
 (the writer writes its own).
 
-`plan` says when this is possible: one indexed file, schema and channel ids numbered 1..n
-(the new topics take the next ids), unique schema names, and a data section of nothing but
-chunks, their message indexes and schema / channel records. Anything else is copied message by
+`plan` says when this is possible: one indexed file, unique schema names, and a data section
+of nothing but chunks, their message indexes and schema / channel records. The new topics take
+channel and schema ids after the file's largest. Anything else is copied message by
 message instead (see `BagWriter`).
 """
 
@@ -44,8 +44,8 @@ class ChunkCopy:
     start: int  # first byte after the header record
     end: int  # one past the last chunk's message indexes
     chunks: tuple[Any, ...]  # rosbags' ChunkInfo of every chunk, in file order
-    schemas: tuple[Any, ...]  # rosbags' Schema, ids 1..n in order
-    channels: tuple[Any, ...]  # rosbags' Channel, ids 1..n in order
+    schemas: tuple[Any, ...]  # rosbags' Schema, by id
+    channels: tuple[Any, ...]  # rosbags' Channel, by id
     counts: dict[int, int]  # messages per channel id
     start_ns: int
     end_ns: int
@@ -75,9 +75,6 @@ def plan(storage: Any) -> ChunkCopy | str:
         return "not an indexed MCAP file"
     schemas = [storage.schemas[k] for k in sorted(storage.schemas)]
     channels = [storage.channels[k] for k in sorted(storage.channels)]
-    if [s.id for s in schemas] != list(range(1, len(schemas) + 1)) \
-            or [c.id for c in channels] != list(range(1, len(channels) + 1)):
-        return "schema or channel ids are not numbered 1..n"
     names = {s.name for s in schemas}
     if len(names) != len(schemas) or any(c.schema not in names for c in channels):
         return "schema names are not unique, or a channel has no schema"
