@@ -19,7 +19,10 @@ Usage::
     .venv/bin/python benchmarks/bench_score.py              # 1 and 10 minutes, mcap
     .venv/bin/python benchmarks/bench_score.py --minutes 1 --storage sqlite3
 
-Targets (issue 4): score <= 1.5x copy, >= 100x real time, peak RSS independent of length.
+Targets (issue 4): score <= 1.5x copy, >= 100x real time, peak RSS independent of length;
+(issue 18, 10-minute bag): score <= 1.2x copy and >= 150x real time, whole processes. An MCAP
+input is copied chunk by chunk into the output (ros/mcap_copy.py); ``--storage sqlite3``
+measures the message-by-message path.
 """
 
 from __future__ import annotations
