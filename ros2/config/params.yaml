@@ -122,6 +122,7 @@ sentinel:
         max_range_m: 8.0  # [m]; [E] beyond ~8 m a 0.5 deg heading error moves a point more than a cell; crossings beyond this range are not tested
         free_cells: 2  # [cells]; [E] 10 cm: a beam grazing the wall it ends on stays in that wall's cells; free cells a flagged beam must pass behind the crossed surface
         min_passes: 3  # [beams]; [E] a pane is seen through from several directions; oblique pass-throughs that make a hit cell probable glass
+        extent_margin_m: 0.01  # [m]; [E] the range noise of the returns (RPLidar ~1 cm) and the odometry's drift within the window; a crossing beam must meet the surface's line within the extent of the cell's returns plus this
       mirror:
         enabled: false  # off in every shipped profile: through sentinel score on a clean simulated office run the three map-less detectors masked 1.37 % of valid beams (target under 1 %); run the mirror-symmetry detector
         when_map: false  # with a reference map the map-aware detectors decide; also run when a reference map is set

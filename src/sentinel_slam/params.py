@@ -376,6 +376,10 @@ class EvidenceParams:
                          doc="free cells a flagged beam must pass behind the crossed surface")
     min_passes: int = _p(3, "beams", "[E] a pane is seen through from several directions",
                          lo=1, doc="oblique pass-throughs that make a hit cell probable glass")
+    extent_margin_m: float = _p(0.01, "m", "[E] the range noise of the returns (RPLidar ~1 cm) "
+                                "and the odometry's drift within the window", lo=0.0,
+                                doc="a crossing beam must meet the surface's line within the "
+                                "extent of the cell's returns plus this")
 
 
 @dataclass(frozen=True)

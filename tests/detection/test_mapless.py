@@ -152,8 +152,46 @@ def _loop_narrow(surf: list[int], nb: int) -> bool:
     return len(surf) == 1 or (len(surf) == 2 and (surf[1] - surf[0]) % nb in (1, nb - 1))
 
 
+def _loop_moments(grid: OdomGrid, hits) -> dict[int, list[float]]:
+    """Per local cell: count, sums of u, v, u^2, v^2, u v of the returns (x, y) in `hits`, in
+    the cell's own coordinates, one return at a time."""
+    mom: dict[int, list[float]] = {}
+    inv = 1.0 / grid.cell_m
+    for x, y in hits:
+        gx, gy = math.floor(x * inv), math.floor(y * inv)
+        lx, ly = gx - grid.origin[0], gy - grid.origin[1]
+        if not (0 <= lx < grid.n and 0 <= ly < grid.n):
+            continue
+        u, v = x - gx * grid.cell_m, y - gy * grid.cell_m
+        m = mom.setdefault(ly * grid.n + lx, [0.0] * 6)
+        for j, val in enumerate((1.0, u, v, u * u, v * v, u * v)):
+            m[j] += val
+    return mom
+
+
+def _loop_through(grid, mom, loc, gx, gy, ox, oy, phi, margin):
+    """The extent test for one sample, written out."""
+    k, su, sv, suu, svv, suv = mom[loc]
+    mu, mv = su / k, sv / k
+    dc, ds = float(grid.dir_c[loc]), float(grid.dir_s[loc])
+    norm = math.sqrt(dc * dc + ds * ds)
+    nx, ny = dc / norm, ds / norm
+    tx, ty = -ny, nx
+    var_t = tx * tx * (suu / k - mu * mu) + ty * ty * (svv / k - mv * mv) \
+        + 2.0 * tx * ty * (suv / k - mu * mv)
+    ext = math.sqrt(max(var_t, 0.0) * 3.0)
+    c, s = np.cos(phi), np.sin(phi)
+    ou, ov = ox - gx * grid.cell_m, oy - gy * grid.cell_m
+    un = c * nx + s * ny
+    if abs(un) <= 1e-6:
+        return False
+    t = ((mu - ou) * nx + (mv - ov) * ny) / un
+    tau = (ou + t * c - mu) * tx + (ov + t * s - mv) * ty
+    return abs(tau) <= ext + margin
+
+
 def _loop_crossings(grid: OdomGrid, rays: Rays, margin_m, max_range_m, free_cells,
-                    min_hits):
+                    min_hits, mom=None, extent_margin_m=math.inf):
     """Plain-loop reference of `crossings` (one ray, one sample at a time)."""
     nb = grid.n_bins
     flagged = np.zeros(rays.r.size, dtype=bool)
@@ -170,9 +208,9 @@ def _loop_crossings(grid: OdomGrid, rays: Rays, margin_m, max_range_m, free_cell
             gy = math.floor((rays.oy[i] + d * math.sin(rays.phi[i])) / grid.cell_m)
             lx, ly = gx - grid.origin[0], gy - grid.origin[1]
             samples.append((d, ly * grid.n + lx if 0 <= lx < grid.n and 0 <= ly < grid.n
-                            else -1))
+                            else -1, gx, gy))
             j += 1
-        for s, (d, loc) in enumerate(samples):
+        for s, (d, loc, gx, gy) in enumerate(samples):
             if loc < 0:
                 continue
             surf = _loop_surface(grid, loc, min_hits)
@@ -182,7 +220,11 @@ def _loop_crossings(grid: OdomGrid, rays: Rays, margin_m, max_range_m, free_cell
                 continue
             behind = samples[s + 1: s + 1 + free_cells]
             if len(behind) < free_cells or any(
-                    lb < 0 or grid.any_mask[lb] != 0 for _, lb in behind):
+                    lb < 0 or grid.any_mask[lb] != 0 for _, lb, _, _ in behind):
+                continue
+            if mom is not None and not _loop_through(grid, mom, loc, gx, gy, rays.ox[i],
+                                                     rays.oy[i], rays.phi[i],
+                                                     extent_margin_m):
                 continue
             flagged[i] = True
             first_d[i] = d
@@ -193,26 +235,39 @@ def _loop_crossings(grid: OdomGrid, rays: Rays, margin_m, max_range_m, free_cell
 @pytest.mark.parametrize("backend", ["numpy", "numba"])
 def test_crossings_match_a_loop_reference(backend):
     """Both surface thresholds (the evidence test's two returns, the mirror's one) from one
-    sampling pass, on each kernel backend, against the loop; the pass-through evidence is
-    every sample on a cell with returns."""
+    sampling pass, on each kernel backend, against the loop, without and with the extent
+    test; the pass-through evidence is every sample on a cell with returns."""
     if backend == "numba":
         pytest.importorskip("numba")
     with kernels.use(backend):
         p = _params()
         ev = Evidence(p)
         seq = drive("glass", 60)
+        hits = []
         for ctx, _ in seq[:55]:
             ev.score(ctx)
+            r = beam_rays(ctx)
+            hits += list(zip(r.ex, r.ey, strict=True))
         ctx = seq[55][0]
         rays = beam_rays(ctx)
         e = ev.p
         g = ev.grid
         crs, passes = crossings(g, rays, e.margin_m, e.max_range_m, e.free_cells, (1, 2))
-    for cr, t in zip(crs, (1, 2), strict=True):
+        ext, _ = crossings(g, rays, e.margin_m, e.max_range_m, e.free_cells, (1, 2),
+                           e.extent_margin_m)
+    mom = _loop_moments(g, hits)
+    for cell, m in mom.items():
+        np.testing.assert_allclose(g.mom[cell], m, rtol=1e-12, atol=1e-15)
+    for cr, cx, t in zip(crs, ext, (1, 2), strict=True):
         ref_f, ref_d = _loop_crossings(g, rays, e.margin_m, e.max_range_m, e.free_cells, t)
         assert cr.flagged.sum() > 20          # the scene has something to find
         np.testing.assert_array_equal(cr.flagged, ref_f)
         np.testing.assert_allclose(cr.first_d[ref_f], ref_d[ref_f], atol=1e-12)
+        ref_f, ref_d = _loop_crossings(g, rays, e.margin_m, e.max_range_m, e.free_cells, t,
+                                       mom, e.extent_margin_m)
+        assert 0 < cx.flagged.sum() < cr.flagged.sum()
+        np.testing.assert_array_equal(cx.flagged, ref_f)
+        np.testing.assert_allclose(cx.first_d[ref_f], ref_d[ref_f], atol=1e-12)
     assert passes.gx.size > 0
     assert np.all(g.any_mask[g.local(passes.gx, passes.gy)] != 0)
 
@@ -227,7 +282,8 @@ def test_both_backends_give_the_same_grid_and_flags():
             res = {d.name: d.score(ctx) for d in dets}
             out.append(np.concatenate([res[k].flags for k in ("evidence", "mirror", "flicker")]))
         g = next(d for d in dets if d.name == "evidence").grid
-        return np.vstack(out), g.hits.copy(), g.passes.copy(), g.dir_c.copy(), g.any_mask.copy()
+        return (np.vstack(out), g.hits.copy(), g.passes.copy(), g.dir_c.copy(),
+                g.any_mask.copy(), g.mom.copy())
 
     fast, slow = kernels.on_both(run)
     assert fast[0].sum() > 0

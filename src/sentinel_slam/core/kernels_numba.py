@@ -428,8 +428,8 @@ def degrade(ranges, valid, noise):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def odom_apply(hits, passes, dir_c, dir_s, any_mask, ox0, oy0, n, gx, gy, bins, c, s,
-               px, py, pbin, sign):
+def odom_apply(hits, passes, dir_c, dir_s, any_mask, mom, ox0, oy0, n, gx, gy, bins, c, s,
+               m, px, py, pbin, sign):
     """Add (sign +1) or forget (-1) one scan's returns and pass-throughs (global cells)."""
     one = np.uint64(1)
     for i in range(gx.shape[0]):
@@ -448,6 +448,8 @@ def odom_apply(hits, passes, dir_c, dir_s, any_mask, ox0, oy0, n, gx, gy, bins, 
                 any_mask[cell] &= ~(one << np.uint64(b))
         dir_c[cell] += sign * c[i]
         dir_s[cell] += sign * s[i]
+        for j in range(6):
+            mom[cell, j] += sign * m[i, j]
     for i in range(px.shape[0]):
         lx = px[i] - ox0
         ly = py[i] - oy0
@@ -470,10 +472,38 @@ def _odom_cell(ox, oy, cphi, sphi, d, inv, ox0, oy0, n):
     return gx, gy, ly * n + lx
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _through_extent(mom, dir_c, dir_s, cell, gx, gy, ox, oy, c, s, cell_m, margin):
+    """odom_grid.through_extent for one sample (the same expressions)."""
+    k = mom[cell, 0]
+    mu = mom[cell, 1] / k
+    mv = mom[cell, 2] / k
+    vuu = mom[cell, 3] / k - mu * mu
+    vvv = mom[cell, 4] / k - mv * mv
+    vuv = mom[cell, 5] / k - mu * mv
+    dc = np.float64(dir_c[cell])
+    ds = np.float64(dir_s[cell])
+    norm = math.sqrt(dc * dc + ds * ds)
+    nx = dc / norm
+    ny = ds / norm
+    tx = -ny
+    ty = nx
+    var_t = tx * tx * vuu + ty * ty * vvv + 2.0 * tx * ty * vuv
+    ext = math.sqrt(max(var_t, 0.0) * 3.0)
+    ou = ox - gx * cell_m
+    ov = oy - gy * cell_m
+    un = c * nx + s * ny
+    t = ((mu - ou) * nx + (mv - ov) * ny) / un
+    qu = ou + t * c
+    qv = ov + t * s
+    tau = (qu - mu) * tx + (qv - mv) * ty
+    return abs(un) > 1e-6 and abs(tau) <= ext + margin
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def odom_crossings(ox, oy, cphi, sphi, n_s, bins, cell_m, ox0, oy0, n, nb, full, hits, passes,
-                   any_mask, thr, hit_share, free_cells, flagged, first_loc, first_d,
-                   pgx, pgy, pbin):
+                   any_mask, dir_c, dir_s, mom, extent_margin, thr, hit_share, free_cells,
+                   flagged, first_loc, first_d, pgx, pgy, pbin):
     """Sample each ray every cell length (n_s[i] samples at (j + 0.5) cell_m); per surface
     threshold thr[t], flag the rays crossing a narrow-band surface cell away from their own
     direction and none near it, followed by `free_cells` cells without returns (see
@@ -512,6 +542,10 @@ def odom_crossings(ox, oy, cphi, sphi, n_s, bins, cell_m, ox0, oy0, n, nb, full,
                     out = False
                     break
             if not out:
+                continue
+            if extent_margin < math.inf and not _through_extent(
+                    mom, dir_c, dir_s, cell, gx, gy, ox[i], oy[i], cphi[i], sphi[i], cell_m,
+                    extent_margin):
                 continue
             for t in range(nt):
                 if flagged[t, i]:

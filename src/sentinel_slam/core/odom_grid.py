@@ -31,7 +31,8 @@ import numpy as np
 from . import kernels
 
 __all__ = ["Crossings", "OdomEvidence", "OdomGrid", "Rays", "ScanEvidence", "beam_period_s",
-           "beam_rays", "crossings", "direction_bin", "narrow_bits", "near_bits"]
+           "beam_rays", "crossings", "direction_bin", "narrow_bits", "near_bits",
+           "through_extent"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -149,7 +150,7 @@ class OdomGrid:
         """Forget everything. The arrays (tens of MB at the defaults) are allocated on the
         first scan with a pose, so a stream without odometry never pays for them."""
         if getattr(self, "hits", None) is not None and self.hits.size:
-            for a in (self.hits, self.passes, self.dir_c, self.dir_s, self.any_mask):
+            for a in (self.hits, self.passes, self.dir_c, self.dir_s, self.any_mask, self.mom):
                 a.fill(0)
         else:
             self._allocate(0)
@@ -163,6 +164,9 @@ class OdomGrid:
         self.dir_c = np.zeros(nn, dtype=np.float32)
         self.dir_s = np.zeros(nn, dtype=np.float32)
         self.any_mask = np.zeros(nn, dtype=np.uint64)    # bins with >= 1 return
+        # the returns' moments in the cell's own coordinates (from its lower-left corner):
+        # count, sum u, sum v, sum u^2, sum v^2, sum u v: where in the cell the surface is
+        self.mom = np.zeros((nn, 6), dtype=np.float64)
 
     # -- addressing ----------------------------------------------------------------------------
     def cells(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -210,7 +214,9 @@ class OdomGrid:
                     ) -> dict[str, Any]:
         """Add one scan's returns (endpoints, beam directions); returns its window entry."""
         gx, gy = self.cells(x, y)
+        u, v = x - gx * self.cell_m, y - gy * self.cell_m
         e = {"stamp_ns": int(stamp_ns), "gx": gx, "gy": gy,
+             "m": np.column_stack([np.ones_like(u), u, v, u * u, v * v, u * v]),
              "bin": direction_bin(phi, self.n_bins),
              "c": np.cos(phi).astype(np.float32), "s": np.sin(phi).astype(np.float32),
              "px": np.zeros(0, np.int64), "py": np.zeros(0, np.int64),
@@ -224,7 +230,7 @@ class OdomGrid:
         """Record a scan's pass-throughs of cells with returns (global cells, direction
         bins) with that scan's window entry."""
         e = {"gx": np.zeros(0, np.int64), "gy": np.zeros(0, np.int64),
-             "bin": np.zeros(0, np.int64), "c": np.zeros(0, np.float32),
+             "m": np.zeros((0, 6)), "bin": np.zeros(0, np.int64), "c": np.zeros(0, np.float32),
              "s": np.zeros(0, np.float32), "px": gx, "py": gy, "pbin": bins}
         self._apply(e, +1)
         entry["px"], entry["py"], entry["pbin"] = gx, gy, bins
@@ -233,8 +239,8 @@ class OdomGrid:
         k = kernels.compiled()
         if k is not None:
             k.odom_apply(self.hits, self.passes, self.dir_c, self.dir_s, self.any_mask,
-                         self.origin[0], self.origin[1], self.n, e["gx"], e["gy"], e["bin"],
-                         e["c"], e["s"], e["px"], e["py"], e["pbin"], sign)
+                         self.mom, self.origin[0], self.origin[1], self.n, e["gx"], e["gy"],
+                         e["bin"], e["c"], e["s"], e["m"], e["px"], e["py"], e["pbin"], sign)
             return
         loc = self.local(e["gx"], e["gy"])
         ok = loc >= 0
@@ -244,6 +250,9 @@ class OdomGrid:
             (np.add if sign > 0 else np.subtract).at(self.hits, (cell, b), 1)
             np.add.at(self.dir_c, cell, sign * e["c"][ok])
             np.add.at(self.dir_s, cell, sign * e["s"][ok])
+            mom = sign * e["m"][ok]
+            for j in range(6):
+                np.add.at(self.mom[:, j], cell, mom[:, j])
             if sign > 0:
                 np.bitwise_or.at(self.any_mask, cell, self._bitval[b])
             else:
@@ -321,12 +330,17 @@ def _samples_per_ray(grid: OdomGrid, rays: Rays, margin_m: float, max_range_m: f
 
 
 def crossings(grid: OdomGrid, rays: Rays, margin_m: float, max_range_m: float,
-              free_cells: int, min_hits: tuple[int, ...]) -> tuple[list[Crossings], _Passes]:
+              free_cells: int, min_hits: tuple[int, ...], extent_margin_m: float = math.inf
+              ) -> tuple[list[Crossings], _Passes]:
     """For each surface threshold in `min_hits`: which rays cross, before their endpoint, a
     cell whose surface bins lie in a narrow band away from the ray's own direction and none
     near it (more than one bin apart), and then pass `free_cells` cells without any return:
     something there stops beams from elsewhere but not this one, and the beam came out on
-    the other side (a beam grazing the wall it ends on never does). Also the pass-through
+    the other side (a beam grazing the wall it ends on never does); and the beam meets the
+    line of the cell's returns (through their centroid, along the normal their mean direction
+    gives) within the returns' extent along it plus `extent_margin_m`: a beam passing the
+    empty corner of a cell whose surface ends inside it, or a thin object's edge, did not go
+    through that surface (:func:`through_extent`). Also the pass-through
     evidence: the global cells and direction bins of every sample that passed a cell with
     returns. One sampling pass (every cell length along each ray up to min(r - margin,
     max_range)) serves every threshold."""
@@ -351,7 +365,8 @@ def crossings(grid: OdomGrid, rays: Rays, margin_m: float, max_range_m: float,
         m = k.odom_crossings(rays.ox, rays.oy, cos_phi, sin_phi, n_s, bins, grid.cell_m,
                              grid.origin[0], grid.origin[1], grid.n, grid.n_bins,
                              np.uint64((1 << grid.n_bins) - 1), grid.hits,
-                             grid.passes, grid.any_mask, thr, grid.hit_share, free_cells,
+                             grid.passes, grid.any_mask, grid.dir_c, grid.dir_s, grid.mom,
+                             float(extent_margin_m), thr, grid.hit_share, free_cells,
                              flagged, first_loc, first_d, pgx, pgy, pbin)
         return ([Crossings(flagged[i], first_loc[i], first_d[i]) for i in range(thr.size)],
                 _Passes(pgx[:m], pgy[:m], pbin[:m]))
@@ -375,6 +390,10 @@ def crossings(grid: OdomGrid, rays: Rays, margin_m: float, max_range_m: float,
         ok[:-s] = free[s:] & (ray[s:] == ray[:-s])
         out_ok &= ok
     cand = occupied[out_ok[occupied]]
+    if math.isfinite(extent_margin_m) and cand.size:
+        rc = ray[cand]
+        cand = cand[through_extent(grid, locs[cand], gx[cand], gy[cand], rays.ox[rc],
+                                   rays.oy[rc], cos_phi[rc], sin_phi[rc], extent_margin_m)]
     cells, inv = np.unique(locs[cand], return_inverse=True)
     near = near_bits(bins, grid.n_bins)[ray[cand]]
     out = []
@@ -396,6 +415,36 @@ def crossings(grid: OdomGrid, rays: Rays, margin_m: float, max_range_m: float,
     return out, _Passes(gx[occupied], gy[occupied], bins[ray[occupied]])
 
 
+def through_extent(grid: OdomGrid, loc: np.ndarray, gx: np.ndarray, gy: np.ndarray,
+                   ox: np.ndarray, oy: np.ndarray, c: np.ndarray, s: np.ndarray,
+                   margin_m: float) -> np.ndarray:
+    """Whether rays (origin ox, oy; direction cos c, sin s) meet the line of the returns in
+    cells `loc` (global gx, gy) within their extent: the line runs through the returns'
+    centroid across their mean direction; the extent is sqrt(3) times their spread along it
+    (half the length of a uniformly hit segment), plus `margin_m`. A ray parallel to the line
+    never meets it. The compiled kernel computes the same expressions."""
+    m = grid.mom[loc]
+    n = m[:, 0]
+    mu, mv = m[:, 1] / n, m[:, 2] / n
+    vuu = m[:, 3] / n - mu * mu
+    vvv = m[:, 4] / n - mv * mv
+    vuv = m[:, 5] / n - mu * mv
+    dc = grid.dir_c[loc].astype(np.float64)
+    ds = grid.dir_s[loc].astype(np.float64)
+    norm = np.sqrt(dc * dc + ds * ds)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nx, ny = dc / norm, ds / norm
+        tx, ty = -ny, nx
+        var_t = tx * tx * vuu + ty * ty * vvv + 2.0 * tx * ty * vuv
+        ext = np.sqrt(np.maximum(var_t, 0.0) * 3.0)
+        ou, ov = ox - gx * grid.cell_m, oy - gy * grid.cell_m
+        un = c * nx + s * ny
+        t = ((mu - ou) * nx + (mv - ov) * ny) / un
+        qu, qv = ou + t * c, ov + t * s
+        tau = (qu - mu) * tx + (qv - mv) * ty
+        return (np.abs(un) > 1e-6) & (np.abs(tau) <= ext + margin_m)
+
+
 @dataclass(frozen=True, eq=False)
 class ScanEvidence:
     """What one scan made of the shared grid: its rays and, per surface threshold asked
@@ -414,8 +463,10 @@ class OdomEvidence:
     detectors), returning the same :class:`ScanEvidence` to the others."""
 
     def __init__(self, cell_m: float, size_m: float, n_bins: int, window_s: float,
-                 hit_share: float, margin_m: float, max_range_m: float, free_cells: int) -> None:
+                 hit_share: float, margin_m: float, max_range_m: float, free_cells: int,
+                 extent_margin_m: float = math.inf) -> None:
         self.grid = OdomGrid(cell_m, size_m, n_bins, window_s, hit_share)
+        self.extent_margin_m = float(extent_margin_m)
         self.margin_m = float(margin_m)
         self.max_range_m = float(max_range_m)
         self.free_cells = int(free_cells)
@@ -428,7 +479,7 @@ class OdomEvidence:
     def from_params(cls, ev) -> OdomEvidence:
         """From the `detection.evidence` parameter block (the grid's geometry and window)."""
         return cls(ev.cell_m, ev.size_m, ev.direction_bins, ev.window_s, ev.hit_share,
-                   ev.margin_m, ev.max_range_m, ev.free_cells)
+                   ev.margin_m, ev.max_range_m, ev.free_cells, ev.extent_margin_m)
 
     def want(self, min_hits: int) -> None:
         """Also test crossings with surface bins of at least `min_hits` returns."""
@@ -454,7 +505,7 @@ class OdomEvidence:
         g.advance(ctx.stamp_ns, lm.x, lm.y)
         entry = g.add_returns(ctx.stamp_ns, rays.ex, rays.ey, rays.phi)
         crs, passes = crossings(g, rays, self.margin_m, self.max_range_m, self.free_cells,
-                                self.thresholds)
+                                self.thresholds, self.extent_margin_m)
         # the pass-throughs join the grid before the next scan, after every detector has
         # read this one's evidence
         self._pending = (entry, passes)

@@ -14,7 +14,10 @@ A beam is flagged when, before its endpoint, it crosses a cell whose surface bin
 the beam's own direction (more than one bin apart) and none near it, and behind it passes
 `free_cells` cells with no return at all: something there stops beams from elsewhere but not
 this one, and the beam came out on the other side (a beam grazing the wall it ends on never
-does). Its reported far end is then behind a see-through surface. Cells so crossed whose
+does), and it meets the line of that cell's returns within their extent (plus
+`extent_margin_m`): a beam through the empty corner of a cell whose wall ends inside it, or past
+a thin object's edge, did not go through a surface. Its reported far end is then behind a
+see-through surface. Cells so crossed whose
 returns all come from at most two adjacent bins, seen through at least `min_passes` times
 from elsewhere, are *probable glass*.
 
