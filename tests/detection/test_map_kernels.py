@@ -314,3 +314,32 @@ def test_the_simulators_map_on_both_paths(det_params):
     fast, slow = kernels.on_both(lambda: _checks((det_params.detection, sm), scans, motions))
     assert_same_results(fast, slow)
     assert sum(f.inconsistent.sum() for f in fast) > 0
+
+
+@pytest.mark.parametrize(("extra", "expected"), [([], "numpy"), (["--map", "/map"], "numba")])
+def test_score_keeps_the_compiled_map_test(monkeypatch, tmp_path, extra, expected):
+    """`sentinel score` runs the numpy path (bag I/O dominates) unless a reference map is set:
+    the map test against a building's map is the one part of bag scoring numba pays for."""
+    if expected == "numba" and _numba_missing():
+        pytest.skip("numba is not installed")
+    from sentinel_slam.apps import scoring
+    from sentinel_slam.cli import main
+
+    seen = {}
+
+    class _Stop(Exception):
+        pass
+
+    def fake_score_bag(*args, **kwargs):
+        seen["backend"] = kernels.backend()
+        raise _Stop
+
+    monkeypatch.delenv("SENTINEL_KERNELS", raising=False)
+    monkeypatch.setattr(scoring, "score_bag", fake_score_bag)
+    try:
+        with pytest.raises(_Stop):
+            main(["score", str(tmp_path / "in.mcap"), "--csv", str(tmp_path / "out.csv"),
+                  "--quiet", *extra])
+    finally:
+        kernels.set_default("auto")
+    assert seen["backend"] == expected
