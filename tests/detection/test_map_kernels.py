@@ -92,7 +92,7 @@ def test_compiled_cast_equals_numpy_and_the_loop(seed, walls):
     rng = np.random.default_rng(seed)
     m = random_walls(rng, walls)
     n = int(rng.choice([180, 360, 1800]))
-    inc = 2 * math.pi / n * rng.uniform(0.5, 1.0)
+    inc = 2 * math.pi / n * rng.uniform(0.2, 1.0)   # a 72-360 deg sweep
     a0 = rng.uniform(-math.pi, math.pi)
     pose = (rng.uniform(1, 5), rng.uniform(1, 4), rng.uniform(-math.pi, math.pi))
     th = a0 + np.arange(n) * inc
@@ -343,3 +343,25 @@ def test_score_keeps_the_compiled_map_test(monkeypatch, tmp_path, extra, expecte
     finally:
         kernels.set_default("auto")
     assert seen["backend"] == expected
+
+
+@needs_numba
+@pytest.mark.parametrize("fov_deg", [90.0, 180.0, 270.0, 359.0])
+def test_partial_sweeps_skip_only_events_outside_them(fov_deg):
+    """A scanner short of a full turn (SICK 180 deg, Hokuyo 270 deg): events behind it cannot
+    cut its sweep and are skipped; the result stays the numpy path's, also with the laser
+    standing exactly on an event (a wall's end point) and walls ending on the sweep's edges."""
+    rng = np.random.default_rng(int(fov_deg))
+    walls = random_walls(rng, 60).segments
+    ends = np.array([[2.0, 2.0, 3.0, 2.5], [2.0, 2.0, 2.0, 4.0], [1.0, 2.0, 3.0, 2.0]])
+    m = SegmentMap(np.vstack([walls, ends]))
+    n = 541
+    inc = math.radians(fov_deg) / n
+    for pose in ((2.0, 2.0, 0.0), (2.0, 2.0, 1.0), (3.1, 1.7, -2.0)):
+        a0 = -math.radians(fov_deg) / 2
+        th = a0 + np.arange(n) * inc
+        cb, sb = np.cos(th), np.sin(th)
+        with kernels.use("numba"):
+            fast = cast_compiled(m, pose, a0, inc, cb, sb, (0.0, 0.0), EPS_T)
+        assert_same_cast(fast, numpy_cast(m, pose, a0, inc, cb, sb),
+                         near_cut_beams(m, pose, a0, inc, n))

@@ -761,10 +761,26 @@ def map_cast(seg_map, ev_map, x, y, yaw, a0, inc, cb, sb, sx, sy, eps_t, start, 
     bound[n] = True
     moving = sx != 0.0 or sy != 0.0
     again_still = _TWO_PI / inc
+    # a standing sweep short of a full turn passes only the events within its wedge (bearing
+    # b in (0, n inc), no second pass): skip those clearly outside it, 1e-6 rad to spare, by
+    # two cross products instead of an atan2 (half the events of a 180 deg scanner)
+    width = n * inc + 2e-6
+    wedge = not moving and width < _TWO_PI
+    u0x, u0y = math.cos(a0 - 1e-6), math.sin(a0 - 1e-6)
+    u1x, u1y = math.cos(a0 + width - 1e-6), math.sin(a0 + width - 1e-6)
     for k in range(ev_map.shape[0]):
         px, py = ev_map[k, 0] - x, ev_map[k, 1] - y
         ex_ = c * px + s * py
         ey_ = -s * px + c * py
+        if wedge:
+            # strictly outside only (an event at the laser's origin is never skipped)
+            before_start = u0x * ey_ - u0y * ex_ < 0.0     # clockwise of the start
+            after_end = u1x * ey_ - u1y * ex_ > 0.0        # counter-clockwise of the end
+            if width <= math.pi:
+                if before_start or after_end:
+                    continue
+            elif before_start and after_end:
+                continue
         b = _mod_2pi(math.atan2(ey_, ex_) - a0)
         if moving:
             g = (ey_ * sx - ex_ * sy) / _fmax(ex_ * ex_ + ey_ * ey_, 1e-12)
