@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
 from sentinel_slam.ros import messages as m
 from sentinel_slam.types import CameraModel, DepthFrame, Pose2D, Scan, Transform
@@ -113,15 +113,18 @@ def write_entries(
     storage: str = "mcap",
     typestore: Any = None,
     plugins: Any = None,
+    zstd: bool = False,
 ) -> Path:
     """Write `entries` (any order) as a ROS 2 bag, version 8 (`plugins` replaces the Writer's
-    storage plugin table)."""
+    storage plugin table; `zstd`: MCAP chunks compressed)."""
     store = typestore if typestore is not None else m.TYPESTORE
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     conns: dict[tuple[str, str], Any] = {}
     w = Writer(path, version=8, storage_plugin=plugin)
     if plugins is not None:
         w.STORAGE_PLUGINS = plugins
+    if zstd:
+        w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     with w:
         for e in entries:
             key = (e.topic, e.msgtype)

@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 import yaml
 from rosbags.highlevel import AnyReader
-from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v8
 
 from sentinel_slam.apps.scoring import score_bag
@@ -160,18 +159,7 @@ def test_chunk_copy_equals_the_message_by_message_path(monkeypatch, tmp_path, li
 
 
 def test_storage_compressed_input_copies_its_zstd_chunks(monkeypatch, tmp_path):
-    entries = _entries(40)
-    src = tmp_path / "in"
-    w = Writer(src, version=8, storage_plugin=StoragePlugin.MCAP)
-    w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-    with w:
-        conns = {}
-        for e in entries:
-            if e.topic not in conns:
-                conns[e.topic] = w.add_connection(
-                    e.topic, e.msgtype, typestore=m.TYPESTORE,
-                    offered_qos_profiles=[QOS.get(e.topic, m.qos_reliable())])
-            w.write(conns[e.topic], e.bag_ns, bytes(m.TYPESTORE.serialize_cdr(e.msg, e.msgtype)))
+    src = write_entries(tmp_path / "in", _entries(40), "mcap", zstd=True)
     _check_against_old_path(monkeypatch, tmp_path, src)
     (mcap,) = (tmp_path / "new").glob("*.mcap")
     with open(mcap, "rb") as f:

@@ -218,7 +218,6 @@ def test_zero_copy_mcap_reader_yields_what_rosbags_yields(tmp_path, compression)
     """BagReader's MCAP path (messages as slices of their chunk) against rosbags' own reader:
     same messages, order, connections and bytes, over chunk boundaries, overlapping chunks and
     a time window."""
-    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 
     from sentinel_slam.types import DepthFrame
 
@@ -229,20 +228,7 @@ def test_zero_copy_mcap_reader_yields_what_rosbags_yields(tmp_path, compression)
         entries.append(Entry("/big", m.MSGTYPES["image"], t,
                              m.depth_to_msg(DepthFrame(big + k, "16UC1", t))))
     entries.sort(key=lambda e: e.bag_ns)
-    path = tmp_path / "bag"
-    if compression == "zstd":
-        w = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP)
-        w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        with w:
-            conns = {}
-            for e in entries:
-                if e.topic not in conns:
-                    conns[e.topic] = w.add_connection(e.topic, e.msgtype, typestore=m.TYPESTORE)
-                data = e.msg if isinstance(e.msg, (bytes, bytearray, memoryview)) else \
-                    bytes(m.TYPESTORE.serialize_cdr(e.msg, e.msgtype))
-                w.write(conns[e.topic], e.bag_ns, data)
-    else:
-        write_entries(path, entries, "mcap")
+    path = write_entries(tmp_path / "bag", entries, "mcap", zstd=compression == "zstd")
     with AnyReader([path], default_typestore=m.TYPESTORE) as r:
         stock = [(c.topic, t, bytes(d)) for c, t, d in r.messages()]
         t0, t1 = r.start_time + 10**8, r.start_time + 10**9
