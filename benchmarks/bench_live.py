@@ -226,8 +226,11 @@ def bench_map_swap(floor_m: float, big_floor_m: float = 100.0, scans: int = 30) 
         during.append(scan_ms())
         time.sleep(0.05)
     prepared_s = time.perf_counter() - t0
+    first_after_ms = scan_ms()  # installs the new map: the engine's map test is rebuilt
     return {"big_map_cells": [big.width, big.height], "handover_ms": handover_ms,
-            "prepared_s": prepared_s, "scan_ms_before": percentiles(before),
+            "prepared_s": prepared_s, "first_scan_with_new_map_ms": first_after_ms,
+            "scan_ms_after": percentiles([scan_ms() for _ in range(scans)]),
+            "scan_ms_before": percentiles(before),
             "scan_ms_while_preparing": percentiles(during), "backend": kernels.backend()}
 
 

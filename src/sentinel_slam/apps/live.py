@@ -215,6 +215,14 @@ def _input_problem(key: str, msg: Any, live: Any) -> tuple[str, str] | None:
     return None
 
 
+def _prepare_map(grid: Any) -> None:
+    """Everything the map detector computes once per map (its walls, nearest-wall grid and
+    the compiled cast's index, all cached on the map): run on the map worker thread."""
+    from ..core.map_kernels import index_map
+
+    index_map(grid.to_segment_map())
+
+
 class NodeCore:
     """Engine + TF + camera bookkeeping, payloads in and out (see module docstring).
 
@@ -282,7 +290,7 @@ class NodeCore:
             self.aware = MapAware(self.engine, grid=ref_map, map_topic=map_topic or None,
                                   driver=self.driver)
             if map_topic:
-                self.maps = MapInbox(lambda g: g.to_segment_map(), background=background_maps)
+                self.maps = MapInbox(_prepare_map, background=background_maps)
         # without a map, the map-less detectors read the odom pose from the same TF messages
         self.odom = OdomFeed(self.engine) if self.aware is None and wants_odometry(params) \
             else None

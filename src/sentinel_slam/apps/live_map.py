@@ -2,9 +2,9 @@
 
 map_server publishes the map once when it activates (and again on ``load_map``); slam_toolbox
 republishes it as it updates it. Every arrival replaces the map the node uses, but turning a
-grid into the map detector's segments costs 0.2-0.8 s for a 30 m x 30 m floor at 5 cm and
-2-3 s for 100 m x 100 m (``benchmarks/bench_live.py --map`` measures it), far longer than a scan
-period. So the node loop only hands the decoded grid to a :class:`MapInbox`, a worker thread
+grid into the map detector's walls and indexes costs 0.2-0.8 s for a 30 m x 30 m floor at 5 cm
+and 2-3 s for 100 m x 100 m (``benchmarks/bench_live.py --map`` measures it), far longer than a
+scan period. So the node loop only hands the decoded grid to a :class:`MapInbox`, a worker thread
 prepares it, and the loop picks the prepared grid up at its next scan or tick, installing it in
 one cheap step. Scans keep the previous map (or none) until then.
 

@@ -32,7 +32,7 @@ import numpy as np
 
 from . import kernels
 
-__all__ = ["INDEX_MIN_SEGMENTS", "cast_compiled", "refine_compiled"]
+__all__ = ["INDEX_MIN_SEGMENTS", "cast_compiled", "index_map", "refine_compiled"]
 
 INDEX_MIN_SEGMENTS = 48   # below this many walls a ray tests them all (cheaper than a march)
 _EPS_M = 1e-6             # index cells widened by this; the march's stopping margin
@@ -134,3 +134,16 @@ def warm() -> None:
             valid.flags.writeable = not readonly
             for motion in (LaserMotion(2.0, 1.5, 0.1), LaserMotion(2.0, 1.5, 0.1, 0.2, 0.0, 0.3)):
                 mc.check(ranges, valid, -math.pi, inc, 1e-4, (0.1, 10.0), motion, 0)
+
+
+# --------------------------------------------------------------------------- ahead of use
+
+
+def index_map(ref_map) -> None:
+    """Build the compiled cast's wall-per-cell index of `ref_map` now (it is cached on the map),
+    so a long-lived process can do it off its scan path: the live node's map worker, for a map
+    received while scans stream (0.1-0.3 s for a 100 m floor at 5 cm). Nothing on the numpy
+    path."""
+    k = kernels.compiled()
+    if k is not None and ref_map.segments.shape[0] > 0:
+        _cell_index(ref_map, k)
