@@ -164,3 +164,58 @@ def test_input_ranges_not_modified():
     before = r.tobytes()
     score_geometric(make_scan(r))
     assert r.tobytes() == before
+
+
+def _scans_for_scorer():
+    """Scans the engine's fast path takes and every kind it hands back to score_geometric."""
+    from dataclasses import replace
+
+    rng = np.random.default_rng(7)
+    r = rng.uniform(-1, 15, 1800).astype(np.float32)
+    r[rng.random(1800) < 0.1] = np.inf
+    r[rng.random(1800) < 0.05] = np.nan
+    base = make_scan(r)
+    yield base
+    yield replace(base, ranges=r.astype(np.float64))
+    yield replace(base, ranges=r.astype(">f4"))  # non-native byte order
+    yield replace(base, ranges=np.asarray(r)[::2])  # strided view
+    yield replace(base, range_min=np.float32(0.25), range_max=12)  # not plain floats
+    yield replace(base, intensities=np.ones(1800, np.float32))
+    yield make_scan(r[:5], intensities=[1.0, 2.0, 3.0])
+    yield make_scan([])
+    for field, bad in (("angle_increment", 0.0), ("angle_increment", math.inf),
+                       ("angle_min", math.nan), ("range_min", 12.0), ("range_max", math.nan),
+                       ("range_min", -math.inf)):
+        yield replace(base, **{field: bad})
+
+
+@pytest.mark.parametrize("override", [False, True])
+@pytest.mark.parametrize("limit", [None, 0.5, 3.0])
+def test_scorer_equals_score_geometric(override, limit):
+    from sentinel_slam.core.geometric import GeometricScorer
+
+    p = Params().with_values({"geometric.override_range_limits": override,
+                              "geometric.r_min": 0.5, "geometric.r_max": 10.0}).geometric
+    scorer = GeometricScorer(p)
+    for scan in _scans_for_scorer():
+        fast, fv = scorer.score(scan, limit)
+        slow, sv = score_geometric(scan, p, limit)
+        assert fast == slow  # every field, bit for bit
+        assert type(fast) is type(slow)
+        assert np.array_equal(fv, sv)
+        assert fv.dtype == np.bool_
+
+
+def test_scorer_follows_the_scan_length():
+    from sentinel_slam.core.geometric import GeometricScorer
+
+    scorer = GeometricScorer()
+    rng = np.random.default_rng(3)
+    for n in (1800, 7, 1800, 129, 4000, 1):
+        scan = make_scan(rng.uniform(0.0, 14.0, n))
+        assert scorer.score(scan)[0] == score_geometric(scan)[0]
+        res = scorer.score(scan)[0]
+        r, v, var, k = geometric_loop(scan.ranges, scan.range_min, scan.range_max)
+        assert (res.n_valid, res.validity) == (k, v)
+        assert res.variance == pytest.approx(var, rel=1e-12, abs=1e-15)
+        assert res.r_geo == pytest.approx(r, rel=1e-12, abs=1e-15)

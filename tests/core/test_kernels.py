@@ -45,10 +45,13 @@ def test_use_selects_backend():
 
 @needs_numba
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
-@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("seed", range(18))
 def test_geometric_bit_identical(seed, dtype):
+    # every size class of numpy's pairwise summation: below one 8-lane group, one block,
+    # block edges, trees of several depths with remainders
     rng = np.random.default_rng(seed)
-    n = int(rng.choice([1, 2, 7, 8, 9, 127, 128, 129, 360, 1081, 1800, 4000]))
+    n = [1, 2, 7, 8, 9, 127, 128, 129, 136, 255, 256, 257, 360, 1081, 1800, 4000, 100_003,
+         int(rng.integers(1, 5000))][seed]
     scan = replace(make_scan(np.ones(n)), ranges=_random_ranges(rng, n, dtype))
     params = GeometricParams()
     (fast, fv), (slow, sv) = kernels.on_both(lambda: score_geometric(scan, params))

@@ -60,7 +60,7 @@ from .detectors import DetectorResult, ScanContext, build_detectors
 from .detectors.localizability import degrades
 from .fusion import REASON_STALE, CrossHold, HeldCross, RateLimiter, ScanBuffer, fuse
 from .gate import Gate, adapt_ranges, masked_ranges
-from .geometric import REASON_RANGES, GeoResult, effective_limits, score_geometric
+from .geometric import REASON_RANGES, GeometricScorer, GeoResult, effective_limits
 from .map_consistency import LaserMotion, MapConsistency, MapResult, SegmentMap
 from .poses import FRAME_MAP, FRAME_ODOM, FedPoses, PoseProvider
 from .scale import DispersionBaseline, may_learn, model_limit
@@ -127,6 +127,7 @@ class Engine:
         self.rate = RateLimiter(p.cross_modal.rate_hz)
         self.buffer = ScanBuffer(p.cross_modal.sync_tolerance_s)
         self.counters = EngineCounters()
+        self._geo = GeometricScorer(p.geometric)
         # Online dispersion baseline; inert unless adaptation.enabled.
         self.baseline = DispersionBaseline(p.adaptation, model_limit(p.geometric))
         # In-scan detectors (plugins, registry order) and what they look at; inert unless
@@ -262,7 +263,7 @@ class Engine:
         out = [self._tick(t) for t in self.watchdog.due(stamp, inclusive=False)]
         p = self.params
         c = self.counters
-        geo, valid = score_geometric(scan, p.geometric, self.baseline.limit())
+        geo, valid = self._geo.score(scan, self.baseline.limit())
         if geo.reason:
             c.malformed_scans += 1
         # buffered in LiDAR-only mode too: a camera configured later (live: its first CameraInfo

@@ -35,6 +35,7 @@ from .scale import dispersion_rows, model_limit, validity_term
 
 __all__ = [
     "GeoResult",
+    "GeometricScorer",
     "effective_limits",
     "geometric_rows",
     "geometric_rows_full",
@@ -44,6 +45,8 @@ __all__ = [
 
 # native-endian floats go to the compiled kernel (same arithmetic); anything else to numpy
 _KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+_F32, _F64 = _KERNEL_DTYPES
+_INF = math.inf
 
 REASON_EMPTY = "empty scan"
 REASON_RANGES = "bad ranges"
@@ -204,8 +207,10 @@ def score_geometric(
     if (kern is not None and params.variance_model == "absolute"
             and params.validity_floor == 1.0 and ranges.dtype in _KERNEL_DTYPES):
         lim = float(params.var_max) if limit is None else float(limit)
-        r_geo, v, var, n_valid, valid = kern.geo_row(ranges, lo, hi, params.alpha, lim)
-        return GeoResult(r_geo, v, var, n_valid, ranges.shape[0], "", var), valid
+        n = ranges.shape[0]
+        r_geo, v, var, n_valid, valid = kern.geo_row(ranges, lo, hi, float(params.alpha), lim,
+                                                     kern.pairwise_plan(n))
+        return _new_result(GeoResult, (r_geo, v, var, n_valid, n, "", var)), valid
     lim = model_limit(params) if limit is None else float(limit)
     x = ranges.astype(np.float64)
     if params.variance_model != "absolute" or params.validity_floor != 1.0:
@@ -224,3 +229,59 @@ def score_geometric(
         row = _geometric_row(x, lo, hi, params.alpha, lim)
     r_geo, v, var, n_valid, valid = row
     return GeoResult(r_geo, v, var, n_valid, int(x.shape[0]), dispersion=var), valid
+
+
+_new_result = tuple.__new__  # GeoResult without its Python-level __new__ (the hot path)
+
+
+class GeometricScorer:
+    """:func:`score_geometric` for one parameter set, its constants resolved once: the
+    streaming engine's per-scan path.
+
+    On the compiled kernels, a scan whose fields are plain floats and whose ranges are a 1-D
+    native float array is checked with a few comparisons here and scored by one kernel call;
+    every other scan (and the numpy path) goes through :func:`score_geometric`, which finds
+    the reason a malformed scan cannot be interpreted. Both give the same result.
+    """
+
+    __slots__ = ("_alpha", "_hi", "_lo", "_n", "_override", "_plain", "_plan", "_var_max",
+                 "params")
+
+    def __init__(self, params: GeometricParams | None = None) -> None:
+        p = params if params is not None else GeometricParams()
+        self.params = p
+        self._plain = p.variance_model == "absolute" and p.validity_floor == 1.0
+        self._override = bool(p.override_range_limits)
+        self._lo, self._hi = float(p.r_min), float(p.r_max)
+        self._alpha = float(p.alpha)
+        self._var_max = float(p.var_max)
+        self._n = -1
+        self._plan: np.ndarray | None = None
+
+    def score(self, scan: Scan, limit: float | None = None) -> tuple[GeoResult, np.ndarray]:
+        """As ``score_geometric(scan, params, limit)``."""
+        kern = compiled() if self._plain else None
+        if kern is not None:
+            ranges = scan.ranges
+            dt = ranges.dtype
+            ai, am = scan.angle_increment, scan.angle_min
+            if self._override:
+                lo, hi = self._lo, self._hi
+            else:
+                lo, hi = scan.range_min, scan.range_max
+            # scan_problem's checks for the common case: plain finite floats, lo < hi, a
+            # non-zero increment, intensities empty or one per beam
+            if ((dt is _F32 or dt is _F64) and ranges.ndim == 1 and type(ai) is float
+                    and type(am) is float and type(lo) is float and type(hi) is float
+                    and -_INF < lo < hi < _INF and -_INF < ai < _INF and ai != 0.0
+                    and -_INF < am < _INF):
+                n = ranges.shape[0]
+                m = scan.intensities.size
+                if n and m in (0, n):
+                    if n != self._n:
+                        self._plan, self._n = kern.pairwise_plan(n), n
+                    lim = self._var_max if limit is None else float(limit)
+                    r_geo, v, var, n_valid, valid = kern.geo_row(ranges, lo, hi, self._alpha,
+                                                                 lim, self._plan)
+                    return _new_result(GeoResult, (r_geo, v, var, n_valid, n, "", var)), valid
+        return score_geometric(scan, self.params, limit)

@@ -17,109 +17,138 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
-__all__ = ["cross_counts", "cross_detail", "geo_row", "median5_inconsistent"]
+__all__ = ["cross_counts", "cross_detail", "geo_row", "median5_inconsistent", "pairwise_plan"]
 
 _PW_BLOCK = 128  # numpy's PW_BLOCKSIZE
 
 
+@intrinsic
+def _lanes8(typingctx, a, start, stop):
+    """numpy's 8-accumulator loop over a[start:stop] (stop - start a positive multiple of 8)
+    on one <8 x double> vector: lane k adds a[start + k], a[start + 8 + k], ... in order,
+    then the lanes combine as ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)).
+
+    A vector add is eight IEEE additions lane by lane, so this is numpy's arithmetic to the
+    bit; numba's scalar code for the same loop (eight named accumulators) is not vectorised
+    by LLVM and takes about 6x as long. On machines with narrower vectors LLVM splits the
+    vector into 2 x 4 or 4 x 2 lanes, which changes nothing in the result.
+    """
+    if not (isinstance(a, types.Array) and a.dtype == types.float64 and a.layout == "C"
+            and a.ndim == 1):
+        return None
+    sig = types.float64(a, types.intp, types.intp)
+
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        lo, hi = args[1], args[2]
+        vty = ir.VectorType(ir.DoubleType(), 8)
+
+        def load(idx):
+            ptr = builder.bitcast(builder.gep(data, [idx]), vty.as_pointer())
+            return builder.load(ptr, align=8)
+
+        acc = cgutils.alloca_once_value(builder, load(lo))
+        eight = ir.Constant(lo.type, 8)
+        with cgutils.for_range_slice(builder, builder.add(lo, eight), hi, eight) as (idx, _):
+            builder.store(builder.fadd(builder.load(acc), load(idx)), acc)
+        v = builder.load(acc)
+        r = [builder.extract_element(v, ir.Constant(ir.IntType(32), k)) for k in range(8)]
+        return builder.fadd(builder.fadd(builder.fadd(r[0], r[1]), builder.fadd(r[2], r[3])),
+                            builder.fadd(builder.fadd(r[4], r[5]), builder.fadd(r[6], r[7])))
+
+    return sig, codegen
+
+
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _block(a, start, n):
-    """numpy's pairwise sum of one block of n <= 128 terms."""
+    """numpy's pairwise sum of the n <= 128 terms a[start:start + n] (`a` C-contiguous
+    float64)."""
     if n < 8:
         res = 0.0
         for i in range(start, start + n):
             res += a[i]
         return res
-    r0 = a[start]
-    r1 = a[start + 1]
-    r2 = a[start + 2]
-    r3 = a[start + 3]
-    r4 = a[start + 4]
-    r5 = a[start + 5]
-    r6 = a[start + 6]
-    r7 = a[start + 7]
-    i = 8
-    stop = n - n % 8
-    while i < stop:
-        j = start + i
-        r0 += a[j]
-        r1 += a[j + 1]
-        r2 += a[j + 2]
-        r3 += a[j + 3]
-        r4 += a[j + 4]
-        r5 += a[j + 5]
-        r6 += a[j + 6]
-        r7 += a[j + 7]
-        i += 8
-    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        res += a[start + i]
-        i += 1
+    stop = start + n - n % 8
+    res = _lanes8(a, start, stop)
+    for i in range(stop, start + n):
+        res += a[i]
     return res
 
 
-_STACK = 64  # pairwise tree depth bound (n < 2^63)
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _pairwise(a, n, st):
-    """numpy's pairwise sum of a[:n]; `st` is scratch of at least 3 * _STACK floats.
+def pairwise_plan(n: int) -> np.ndarray:
+    """The leaves of numpy's pairwise summation tree over n terms, left to right, as an
+    (L, 3) int64 array of (start, length, depth).
 
     numpy recurses: sum(a, n) = sum(a, n2) + sum(a + n2, n - n2) with n2 = n // 2 rounded
-    down to a multiple of 8, down to blocks of at most 128. The same tree walked with an
-    explicit stack (numba's on-disk cache does not handle recursive functions), held in the
-    caller's scratch so the walk allocates nothing. Entry j: st[3j] start, st[3j + 1] length
-    (negated once the left half is summed), st[3j + 2] that left half's sum.
+    down to a multiple of 8, down to blocks of at most 128. The tree depends on n only, so
+    the caller builds it once per scan length (cached here) and the kernel walks the leaves
+    (:func:`_pairwise`).
     """
-    if n <= _PW_BLOCK:
-        return _block(a, 0, n)
-    sp = 1
-    st[0] = 0.0
-    st[1] = n
-    while True:
-        s0 = np.int64(st[3 * sp - 3])
-        m = np.int64(st[3 * sp - 2])
-        if m > _PW_BLOCK:
+    plan = _PLANS.get(n)
+    if plan is None:
+        leaves: list[tuple[int, int, int]] = []
+        todo = [(0, n, 0)]
+        while todo:
+            s, m, d = todo.pop()
+            if m <= _PW_BLOCK:
+                leaves.append((s, m, d))
+                continue
             h = m // 2
             h -= h % 8
-            st[3 * sp] = s0
-            st[3 * sp + 1] = h
-            sp += 1
-            continue
-        val = _block(a, s0, m)
-        sp -= 1
-        while sp > 0:
-            pm = np.int64(st[3 * sp - 2])
-            if pm > 0:
-                # the left half is val: descend into the right half
-                st[3 * sp - 2] = -pm
-                st[3 * sp - 1] = val
-                h = pm // 2
-                h -= h % 8
-                st[3 * sp] = np.int64(st[3 * sp - 3]) + h
-                st[3 * sp + 1] = pm - h
-                sp += 1
-                break
-            val = st[3 * sp - 1] + val
-            sp -= 1
-        if sp == 0:
-            return val
+            todo.append((s + h, m - h, d + 1))  # popped after the left half
+            todo.append((s, h, d + 1))
+        plan = np.array(leaves, dtype=np.int64).reshape(-1, 3)
+        plan.flags.writeable = False
+        if len(_PLANS) >= 64:
+            _PLANS.clear()
+        _PLANS[n] = plan
+    return plan
+
+
+_PLANS: dict[int, np.ndarray] = {}
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def geo_row(x, r_min, r_max, alpha, var_max):
+def _pairwise(a, plan, vals, depths):
+    """numpy's pairwise sum of `a` along its tree `plan` (:func:`pairwise_plan`);
+    `vals` / `depths` are float64 / int64 scratch of at least the tree's depth + 1.
+
+    The leaves are summed left to right; a finished subtree at depth d whose left sibling
+    (the stack top, also at depth d) is done merges with it as left + right, exactly the
+    additions of numpy's recursion.
+    """
+    sp = 0
+    for j in range(plan.shape[0]):
+        val = _block(a, plan[j, 0], plan[j, 1])
+        d = plan[j, 2]
+        while sp > 0 and depths[sp - 1] == d:
+            sp -= 1
+            val = vals[sp] + val
+            d -= 1
+        vals[sp] = val
+        depths[sp] = d
+        sp += 1
+    return vals[0]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def geo_row(x, r_min, r_max, alpha, var_max, plan):
     """R_geo of one scan (absolute variance, validity floor 1) and its valid mask.
 
-    Returns (r_geo, v, var, n_valid, valid); `x` float32 or float64 ranges, N >= 1.
+    Returns (r_geo, v, var, n_valid, valid); `x` float32 or float64 ranges, N >= 1, `plan`
+    its summation tree (``pairwise_plan(N)``).
     """
     n = x.shape[0]
     valid = np.empty(n, dtype=np.bool_)
     # the masked terms, 0 where not valid (numpy's where), then the pairwise walk's scratch
-    buf = np.empty(n + 3 * _STACK, dtype=np.float64)
-    t = buf[:n]
-    st = buf[n:]
+    t = np.empty(n, dtype=np.float64)
+    vals = np.empty(64, dtype=np.float64)  # tree depth < 64 for any n < 2^63
+    depths = np.empty(64, dtype=np.int64)
     n_valid = 0
     # branch-free bodies (`&`, selects) so that LLVM vectorises both passes
     for i in range(n):
@@ -129,12 +158,15 @@ def geo_row(x, r_min, r_max, alpha, var_max):
         t[i] = b if ok else 0.0
         n_valid += np.int64(ok)
     n_safe = max(n_valid, 1)
-    mean = _pairwise(t, n, st) / n_safe
+    mean = _pairwise(t, plan, vals, depths) / n_safe
     for i in range(n):
-        d = t[i] - mean
-        d = d if valid[i] else 0.0
-        t[i] = d * d
-    var = _pairwise(t, n, st) / n_safe
+        # the same comparison again rather than a load of valid[i]: it keeps the body
+        # free of byte loads, and the result is the same mask
+        b = np.float64(x[i])
+        ok = (b > r_min) & (b < r_max)
+        d = b - mean
+        t[i] = d * d if ok else 0.0
+    var = _pairwise(t, plan, vals, depths) / n_safe
     if math.isnan(var):
         var = math.inf  # only reachable by float64 overflow
     v = n_valid / n
