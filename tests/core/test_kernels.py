@@ -74,9 +74,10 @@ def test_geometric_float64_overflow_is_infinite_variance():
     assert fast.variance == math.inf
 
 
-def _room_case(rng, encoding):
-    """A camera 0.1 m ahead of the laser facing a wall 1.5-4 m away, with pixel noise."""
-    cam = small_camera(width=160, height=120, f=100.0)
+def _room_case(rng, encoding, invalid=0.1, size=(160, 120)):
+    """A camera 0.1 m ahead of the laser facing a wall 1.5-4 m away, with pixel noise and a
+    share `invalid` of invalid pixels."""
+    cam = small_camera(width=size[0], height=size[1], f=100.0 * size[0] / 160)
     ext = forward_extrinsic(0.1, 0.05)
     n = 720
     theta = -math.pi + np.arange(n) * (2 * math.pi / n)
@@ -89,10 +90,14 @@ def _room_case(rng, encoding):
     z_mm = (wall - 0.1) * 1000.0 + rng.normal(0, 40.0, (cam.height, cam.width))
     if encoding == "16UC1":
         img = np.clip(np.round(z_mm), 0, 65535).astype(np.uint16)
-        img[rng.random(img.shape) < 0.1] = 0
+        img[rng.random(img.shape) < invalid] = 0
     else:
         img = (z_mm / 1000.0).astype(np.float32)
-        img[rng.random(img.shape) < 0.1] = np.nan
+        pick = rng.random(img.shape)
+        img[pick < invalid] = np.nan
+        img[pick < invalid * 0.5] = -1.0  # negative, infinite and zero depths are invalid too
+        img[pick < invalid * 0.3] = np.inf
+        img[pick < invalid * 0.1] = 0.0
     return scan, cam, ext, img
 
 
@@ -122,6 +127,33 @@ def test_cross_bit_identical(seed, window, encoding):
     assert comp_f.beam.tolist() == compared
     assert (res_f.n_compare, res_f.n_agree, res_f.r_cross) == (nc, na, r)
     assert nc > 50  # the case really compares beams
+
+
+@needs_numba
+@pytest.mark.parametrize("encoding", ["16UC1", "32FC1"])
+@pytest.mark.parametrize("size", [(160, 120), (7, 5), (2, 2)])
+@pytest.mark.parametrize("invalid", [0.5, 0.9])
+def test_cross_window_counts_and_borders(invalid, size, encoding):
+    # every count of valid pixels in a 3x3 window (0..9) and windows clipped at the border
+    rng = np.random.default_rng(int(invalid * 10) + size[0])
+    scan, cam, ext, img = _room_case(rng, encoding, invalid=invalid, size=size)
+    valid = score_geometric(scan)[1]
+    frame = depth_frame(img, encoding=encoding)
+
+    def run():
+        scorer = CrossModalScorer(None, cam, ext)
+        return scorer.score(scan, valid, frame), scorer.compare(scan, valid, frame)
+
+    (res_f, comp_f), (res_s, comp_s) = kernels.on_both(run)
+    assert res_f == res_s
+    for name in ("beam", "row", "col", "z", "d_cam", "agree"):
+        assert np.array_equal(getattr(comp_f, name), getattr(comp_s, name)), name
+    r, nc, na, compared = cross_loop(
+        scan.ranges, scan.angle_min, scan.angle_increment, valid, cam.k.tolist(), cam.width,
+        cam.height, ext.matrix.tolist(), img, encoding, window=3)
+    assert comp_f.beam.tolist() == compared
+    assert (res_f.n_compare, res_f.n_agree, res_f.r_cross) == (nc, na, r)
+    assert nc > 0 or size == (2, 2)  # four pixels may all be invalid
 
 
 @needs_numba

@@ -274,6 +274,118 @@ def _window_medians(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, 
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width, height,
+              image, mm):
+    """`_window_medians` for the 3x3 window, one beam at a time.
+
+    The numpy path's arithmetic: invalid pixels as 0, all nine sorted, the two middle ones
+    of the c valid values at 9 - c + (c - 1) // 2 and 9 - c + c // 2, averaged in float64
+    (16UC1 in millimetres, / 2000). The sort is a 25-comparator network of min / max on
+    local values (it sorts every 0-1 input, hence every input; the tests compare it with
+    numpy's sort on windows of every valid count): no data-dependent branches and no memory
+    traffic, where an insertion sort mispredicts on nearly every pixel. (Kept in one
+    function: numba's inlining of it as a helper made the loop 1.6x slower.)
+    """
+    z, u, v = _project(ranges, cand, dz, au, av, tz, bu, bv, cu, cv)
+    m = cand.shape[0]
+    keep = np.empty(m, dtype=np.intp)
+    rows = np.empty(m, dtype=np.intp)
+    cols = np.empty(m, dtype=np.intp)
+    d_cam = np.empty(m, dtype=np.float64)
+    buf = np.zeros(9, dtype=image.dtype)
+    zero = buf[0] * 0  # 0 as int64 (16UC1) or float64 (32FC1): every pixel value exactly
+    out = 0
+    for k in range(m):
+        uk, vk = u[k], v[k]
+        if not (valid[cand[k]] and z[k] > min_z and uk >= 0.0 and uk < width and vk >= 0.0
+                and vk < height):
+            continue
+        row = int(vk)  # truncation of a non-negative value: floor
+        col = int(uk)
+        r0 = row - 1
+        c0 = col - 1
+        if r0 >= 0 and c0 >= 0 and r0 + 3 <= height and c0 + 3 <= width:
+            p0 = image[r0, c0]
+            p1 = image[r0, c0 + 1]
+            p2 = image[r0, c0 + 2]
+            p3 = image[r0 + 1, c0]
+            p4 = image[r0 + 1, c0 + 1]
+            p5 = image[r0 + 1, c0 + 2]
+            p6 = image[r0 + 2, c0]
+            p7 = image[r0 + 2, c0 + 1]
+            p8 = image[r0 + 2, c0 + 2]
+        else:
+            t = 0
+            for dr in range(3):
+                for dc in range(3):
+                    r = r0 + dr
+                    c = c0 + dc
+                    if r >= 0 and r < height and c >= 0 and c < width:
+                        buf[t] = image[r, c]
+                    else:
+                        buf[t] = zero  # outside the image: invalid
+                    t += 1
+            p0, p1, p2, p3, p4 = buf[0], buf[1], buf[2], buf[3], buf[4]
+            p5, p6, p7, p8 = buf[5], buf[6], buf[7], buf[8]
+        if not mm:
+            # invalid pixels become 0, which sorts before every valid one (16UC1: 0 is the
+            # invalid value already; 32FC1: valid = finite and > 0, so no NaN is compared)
+            p0 = p0 if (p0 > 0) & (p0 < np.inf) else zero
+            p1 = p1 if (p1 > 0) & (p1 < np.inf) else zero
+            p2 = p2 if (p2 > 0) & (p2 < np.inf) else zero
+            p3 = p3 if (p3 > 0) & (p3 < np.inf) else zero
+            p4 = p4 if (p4 > 0) & (p4 < np.inf) else zero
+            p5 = p5 if (p5 > 0) & (p5 < np.inf) else zero
+            p6 = p6 if (p6 > 0) & (p6 < np.inf) else zero
+            p7 = p7 if (p7 > 0) & (p7 < np.inf) else zero
+            p8 = p8 if (p8 > 0) & (p8 < np.inf) else zero
+        n = ((p0 != zero) + (p1 != zero) + (p2 != zero) + (p3 != zero) + (p4 != zero)
+             + (p5 != zero) + (p6 != zero) + (p7 != zero) + (p8 != zero))
+        if n == 0:
+            continue
+        p0, p3 = min(p0, p3), max(p0, p3)
+        p1, p7 = min(p1, p7), max(p1, p7)
+        p2, p5 = min(p2, p5), max(p2, p5)
+        p4, p8 = min(p4, p8), max(p4, p8)
+        p0, p7 = min(p0, p7), max(p0, p7)
+        p2, p4 = min(p2, p4), max(p2, p4)
+        p3, p8 = min(p3, p8), max(p3, p8)
+        p5, p6 = min(p5, p6), max(p5, p6)
+        p0, p2 = min(p0, p2), max(p0, p2)
+        p1, p3 = min(p1, p3), max(p1, p3)
+        p4, p5 = min(p4, p5), max(p4, p5)
+        p7, p8 = min(p7, p8), max(p7, p8)
+        p1, p4 = min(p1, p4), max(p1, p4)
+        p3, p6 = min(p3, p6), max(p3, p6)
+        p5, p7 = min(p5, p7), max(p5, p7)
+        p0, p1 = min(p0, p1), max(p0, p1)
+        p2, p4 = min(p2, p4), max(p2, p4)
+        p3, p5 = min(p3, p5), max(p3, p5)
+        p6, p8 = min(p6, p8), max(p6, p8)
+        p2, p3 = min(p2, p3), max(p2, p3)
+        p4, p5 = min(p4, p5), max(p4, p5)
+        p6, p7 = min(p6, p7), max(p6, p7)
+        p1, p2 = min(p1, p2), max(p1, p2)
+        p3, p4 = min(p3, p4), max(p3, p4)
+        p5, p6 = min(p5, p6), max(p5, p6)
+        if n == 9:
+            a = np.float64(p4)
+            a += np.float64(p4)
+        else:
+            buf[0], buf[1], buf[2], buf[3], buf[4] = p0, p1, p2, p3, p4
+            buf[5], buf[6], buf[7], buf[8] = p5, p6, p7, p8
+            a = np.float64(buf[9 - n + (n - 1) // 2])
+            a += np.float64(buf[9 - n + n // 2])
+        keep[out] = k
+        rows[out] = row
+        cols[out] = col
+        d_cam[out] = a / 2000.0 if mm else a / 2.0
+        out += 1
+    ks = keep[:out]
+    return ks, rows[:out], cols[:out], z[ks], d_cam[:out]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def cross_detail(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width, height,
                  image, window, mm, threshold):
     """Per-beam comparison of the comparable beams: (beam, row, col, z, d_cam, agree).
@@ -281,8 +393,13 @@ def cross_detail(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, wid
     A beam is comparable when it is valid, z > min_z, its rounded pixel is inside the image
     and the window around it holds a valid pixel.
     """
-    ks, rows, cols, z, d_cam = _window_medians(ranges, valid, cand, dz, au, av, tz, bu, bv,
-                                               cu, cv, min_z, width, height, image, window, mm)
+    if window == 3:
+        ks, rows, cols, z, d_cam = _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv, cu,
+                                             cv, min_z, width, height, image, mm)
+    else:
+        ks, rows, cols, z, d_cam = _window_medians(ranges, valid, cand, dz, au, av, tz, bu,
+                                                   bv, cu, cv, min_z, width, height, image,
+                                                   window, mm)
     agree = np.empty(ks.shape[0], dtype=np.bool_)
     for j in range(ks.shape[0]):
         agree[j] = abs(z[j] - d_cam[j]) < threshold
@@ -293,8 +410,12 @@ def cross_detail(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, wid
 def cross_counts(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width, height,
                  image, window, mm, threshold):
     """(n_compare, n_agree) of R_cross over the candidate beams `cand` (as `cross_detail`)."""
-    ks, _, _, z, d_cam = _window_medians(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv,
-                                         min_z, width, height, image, window, mm)
+    if window == 3:
+        ks, _, _, z, d_cam = _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv,
+                                       min_z, width, height, image, mm)
+    else:
+        ks, _, _, z, d_cam = _window_medians(ranges, valid, cand, dz, au, av, tz, bu, bv, cu,
+                                             cv, min_z, width, height, image, window, mm)
     n_agree = 0
     for j in range(ks.shape[0]):
         if abs(z[j] - d_cam[j]) < threshold:
