@@ -94,8 +94,19 @@ class EngineCounters:
         return d
 
 
-def _join(*reasons: str) -> str:
-    return "; ".join(r for r in reasons if r)
+_verdict = Verdict.from_fields
+_PASS, _DEGRADED, _REJECT = GateState.PASS, GateState.DEGRADED, GateState.REJECT
+_SCAN = VerdictKind.SCAN
+
+
+def _count(gates: dict[str, int], state: GateState) -> None:
+    # by identity: an enum's .value and hash are Python-level calls, slow on a per-scan path
+    if state is _PASS:
+        gates["pass"] += 1
+    elif state is _DEGRADED:
+        gates["degraded"] += 1
+    else:
+        gates["reject"] += 1
 
 
 def timeout_verdict(stamp_ns: int, gate: GateState) -> Verdict:
@@ -127,9 +138,15 @@ class Engine:
         self.rate = RateLimiter(p.cross_modal.rate_hz)
         self.buffer = ScanBuffer(p.cross_modal.sync_tolerance_s)
         self.counters = EngineCounters()
+        # per-scan constants of the configuration
         self._geo = GeometricScorer(p.geometric)
+        self._cross_enabled = bool(p.cross_modal.enabled)
+        self._beta = float(p.fusion.beta)
+        self._mask_mode = p.gate.mode == "mask"
+        self._gate_params = p.gate
         # Online dispersion baseline; inert unless adaptation.enabled.
         self.baseline = DispersionBaseline(p.adaptation, model_limit(p.geometric))
+        self._adaptive = self.baseline.enabled
         # In-scan detectors (plugins, registry order) and what they look at; inert unless
         # detection.enabled.
         self.detectors = build_detectors(p)
@@ -153,7 +170,7 @@ class Engine:
     @property
     def lidar_only(self) -> bool:
         """True when R = R_geo: no camera set, or `cross_modal.enabled: false`."""
-        return self._scorer is None or not self.params.cross_modal.enabled
+        return self._scorer is None or not self._cross_enabled
 
     @property
     def camera(self) -> CameraModel | None:
@@ -259,51 +276,59 @@ class Engine:
 
     def feed_scan(self, scan: Scan) -> list[Verdict]:
         """Score `scan`: the watchdog verdicts due strictly before its stamp, then its own."""
+        # The per-scan path, written for speed (a 10 Hz scan costs a few microseconds here):
+        # configuration read once at construction, enum members bound at module level, the
+        # verdict built from a dict (see Verdict.from_fields).
         stamp = int(scan.stamp_ns)
-        out = [self._tick(t) for t in self.watchdog.due(stamp, inclusive=False)]
-        p = self.params
+        ticks = self.watchdog.due(stamp, inclusive=False)
+        out = [self._tick(t) for t in ticks] if ticks else []
         c = self.counters
-        geo, valid = self._geo.score(scan, self.baseline.limit())
-        if geo.reason:
+        geo, valid = self._geo.score(scan, self.baseline.limit() if self._adaptive else None)
+        problem = geo.reason
+        if problem:
             c.malformed_scans += 1
         # buffered in LiDAR-only mode too: a camera configured later (live: its first CameraInfo
         # after the first scans) pairs its first frame with them, as it would offline
-        self.buffer.push(scan, valid, geo.reason)
-        if self.lidar_only:
+        self.buffer.push(scan, valid, problem)
+        if self._scorer is None or not self._cross_enabled:
             r_cross, n_compare, n_agree, cross_reason = 0.0, 0, 0, REASON_LIDAR_ONLY
             r = geo.r_geo
         else:
             r_cross, n_compare, n_agree, cross_reason = self.hold.lookup(stamp)
             if cross_reason == REASON_STALE:
                 c.stale_scans += 1
-            r = fuse(geo.r_geo, r_cross, p.fusion.beta)
+            r = fuse(geo.r_geo, r_cross, self._beta)
         if self._timed_gate:
             self.gate.set_period_ns(self.watchdog.nominal_period_ns())
         state = self.gate.step(r)
-        if self.baseline.enabled:
+        if self._adaptive:
             self._learn(stamp, geo, state, None if self.lidar_only else r_cross)
         mask = detection = None
         if self.detecting:
-            mask, detection = self._detect(scan, valid, geo.reason)
-        if self._degrade_degenerate and state is GateState.PASS and degrades(detection):
-            state = GateState.DEGRADED  # what is published; the hysteresis is not changed
-        if geo.reason == REASON_RANGES:
+            mask, detection = self._detect(scan, valid, problem)
+        if self._degrade_degenerate and state is _PASS and degrades(detection):
+            state = _DEGRADED  # what is published; the hysteresis is not changed
+        if problem == REASON_RANGES:
             adapted = None  # not a 1-D numeric array: nothing sensible to publish
-        elif p.gate.mode == "mask" and state is not GateState.REJECT:
+        elif self._mask_mode and state is not _REJECT:
             adapted = masked_ranges(scan.ranges, mask)
         else:
-            adapted = adapt_ranges(state, scan.ranges, valid, p.gate, self.rng)
-        out.append(
-            Verdict(
-                stamp_ns=stamp, r_geo=geo.r_geo, r_cross=r_cross, r=r, validity=geo.validity,
-                variance=geo.variance, n_beams=geo.n_beams, n_valid=geo.n_valid,
-                n_compare=n_compare, n_agree=n_agree, gate=state,
-                reason=_join(geo.reason, cross_reason), kind=VerdictKind.SCAN,
-                adapted=adapted, scan=scan, mask=mask, detection=detection,
-            )
-        )
+            adapted = adapt_ranges(state, scan.ranges, valid, self._gate_params, self.rng)
+        if adapted is not None and adapted.flags.writeable:
+            adapted.flags.writeable = False  # ours (a copy), or the scan's own read-only one
+        if problem and cross_reason:
+            reason = problem + "; " + cross_reason
+        else:
+            reason = problem or cross_reason
+        out.append(_verdict({
+            "stamp_ns": stamp, "r_geo": geo.r_geo, "r_cross": r_cross, "r": r,
+            "validity": geo.validity, "variance": geo.variance, "n_beams": geo.n_beams,
+            "n_valid": geo.n_valid, "n_compare": n_compare, "n_agree": n_agree, "gate": state,
+            "reason": reason, "kind": _SCAN, "adapted": adapted, "scan": scan, "mask": mask,
+            "detection": detection,
+        }))
         c.scans += 1
-        c.gate[state.value] += 1
+        _count(c.gate, state)
         self.watchdog.on_scan(scan)
         return out
 
@@ -330,6 +355,7 @@ class Engine:
             if d.masks and res.flags is not None:
                 mask |= res.flags
         mask &= valid
+        mask.flags.writeable = False  # the verdict's, read-only
         return mask, MappingProxyType(results)
 
     def _map_check(self, scan: Scan, valid: np.ndarray, limits: tuple[float, float],
@@ -404,5 +430,5 @@ class Engine:
         state = self.gate.step(0.0)
         c = self.counters
         c.watchdog_ticks += 1
-        c.gate[state.value] += 1
+        _count(c.gate, state)
         return timeout_verdict(stamp_ns, state)
