@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from sentinel_slam.core import score_geometric
+from sentinel_slam.core import kernels, score_geometric
 from sentinel_slam.core.geometric import geometric_rows
 from sentinel_slam.params import GeometricParams, Params
 
-from .conftest import make_scan
+from .conftest import _numba_missing, make_scan
 from .reference import geometric_loop
 
 # every test here runs on the compiled kernels and on the numpy path
@@ -189,6 +189,7 @@ def _scans_for_scorer():
         yield replace(base, **{field: bad})
 
 
+@pytest.mark.skipif(_numba_missing(), reason="numba is not installed")
 @pytest.mark.parametrize("override", [False, True])
 @pytest.mark.parametrize("limit", [None, 0.5, 3.0])
 def test_scorer_equals_score_geometric(override, limit):
@@ -198,12 +199,14 @@ def test_scorer_equals_score_geometric(override, limit):
                               "geometric.r_min": 0.5, "geometric.r_max": 10.0}).geometric
     scorer = GeometricScorer(p)
     for scan in _scans_for_scorer():
-        fast, fv = scorer.score(scan, limit)
-        slow, sv = score_geometric(scan, p, limit)
-        assert fast == slow  # every field, bit for bit
+        # the compiled path's quick checks hand every scan they do not take to the full
+        # checks; on the numpy path every scan gets the full checks
+        (fast, fv), (slow, sv) = kernels.on_both(lambda s=scan: scorer.score(s, limit))
+        assert fast == slow  # every field, bit for bit (the reason of a malformed scan too)
         assert type(fast) is type(slow)
         assert np.array_equal(fv, sv)
         assert fv.dtype == np.bool_
+        assert score_geometric(scan, p, limit)[0] == fast
 
 
 def test_scorer_follows_the_scan_length():

@@ -275,6 +275,12 @@ class CrossModalScorer:
         self.extrinsic = extrinsic
         self.problem = camera_problem(camera, extrinsic)
         self._cache: dict[tuple[int, float, float, float, float], tuple[np.ndarray, ...]] = {}
+        # the per-frame fast path (:meth:`_fast_args`): the last frame layout that passed
+        # depth_problem, and the last geometry with its kernel arguments
+        self._frame_ok: tuple[str, tuple[int, ...], np.dtype] | None = None
+        self._last_key: tuple[int, float, float, float, float] | None = None
+        self._last_args: tuple[object, ...] = ()
+        self._tail: tuple[object, ...] = ()
         if not self.problem:
             t = extrinsic.translation
             self._tz = float(t[2])
@@ -390,6 +396,47 @@ class CrossModalScorer:
                 int(p.depth_window), depth.encoding == "16UC1", float(p.agree_threshold))
         return kern, args
 
+    def _fast_args(
+        self, scan: Scan, valid: np.ndarray, depth: DepthFrame, d_range: tuple[float, float]
+    ) -> tuple[object, tuple[object, ...]] | None:
+        """:meth:`_kernel_args` for the common case with the checks of :meth:`_check` done by
+        comparison with the last frame and geometry that passed them (a stream's frames
+        share one layout and its scans one geometry), else None (then the full checks run).
+        """
+        if self.problem:
+            return None
+        kern = compiled()
+        if kern is None:
+            return None
+        img = depth.image
+        ranges = scan.ranges
+        am, ai = scan.angle_min, scan.angle_increment
+        ok = self._frame_ok
+        if (ok is None or depth.encoding != ok[0] or img.shape != ok[1] or img.dtype is not ok[2]
+                or ranges.ndim != 1 or ranges.dtype not in _KERNEL_RANGES
+                or valid.dtype.kind != "b" or type(am) is not float or type(ai) is not float):
+            return None
+        n = ranges.shape[0]
+        key = self._last_key
+        if (key is None or n != key[0] or am != key[1] or ai != key[2] or valid.shape != (n,)
+                or d_range[0] != key[3] or d_range[1] != key[4]):
+            return None
+        return kern, (ranges, valid, *self._last_args, img, *self._tail)
+
+    def _remember(self, scan: Scan, depth: DepthFrame, d_range: tuple[float, float],
+                  args: tuple[object, ...]) -> None:
+        """After a frame passed every check: what :meth:`_fast_args` compares the next with."""
+        img = depth.image
+        if img.ndim != 2 or type(scan.angle_min) is not float:
+            return
+        if type(scan.angle_increment) is not float:
+            return
+        self._frame_ok = (depth.encoding, img.shape, img.dtype)
+        self._last_key = (scan.ranges.shape[0], scan.angle_min, scan.angle_increment,
+                          float(d_range[0]), float(d_range[1]))
+        self._last_args = args[2:14]
+        self._tail = args[15:]  # window, mm (the encoding is the remembered one), threshold
+
     def _check(self, scan: Scan, valid: np.ndarray, depth: DepthFrame) -> str:
         if self.problem:
             return self.problem
@@ -421,10 +468,14 @@ class CrossModalScorer:
         `d_range` = (r_min, r_max) of the valid beams (the geometric limits) lets the geometry
         cache drop beams that can never reach the image; any superset is correct.
         """
-        problem = self._check(scan, valid, depth)
-        if problem:
-            return problem
-        kern = self._kernel_args(scan, valid, depth, d_range)
+        kern = self._fast_args(scan, valid, depth, d_range)
+        if kern is None:
+            problem = self._check(scan, valid, depth)
+            if problem:
+                return problem
+            kern = self._kernel_args(scan, valid, depth, d_range)
+            if kern is not None:
+                self._remember(scan, depth, d_range, kern[1])
         if kern is not None:
             fn, args = kern
             beam, row, col, z, d_cam, agree = fn.cross_detail(*args)
@@ -446,12 +497,17 @@ class CrossModalScorer:
     ) -> CrossResult:
         """R_cross of `depth` against `scan` (whose geometric valid mask is `valid`; `d_range`
         as in :meth:`compare`)."""
+        fast = self._fast_args(scan, valid, depth, d_range)
+        if fast is not None:
+            n_compare, n_agree = fast[0].cross_counts(*fast[1])
+            return _result(n_compare, n_agree, self.params.n_min)
         problem = self._check(scan, valid, depth)
         if problem:
             return CrossResult(0.0, 0, 0, problem)
         kern = self._kernel_args(scan, valid, depth, d_range)
         if kern is not None:
             fn, args = kern
+            self._remember(scan, depth, d_range, args)
             n_compare, n_agree = fn.cross_counts(*args)
             return _result(n_compare, n_agree, self.params.n_min)
         _, row, col, z = self._project(scan, valid, d_range)

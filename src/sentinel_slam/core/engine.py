@@ -242,11 +242,13 @@ class Engine:
         """Offer a depth frame; it may update the held R_cross (see :mod:`.fusion`)."""
         c = self.counters
         c.depth_frames += 1
-        if self.lidar_only:
+        if self._scorer is None or not self._cross_enabled:
             c.depth_ignored += 1
             return
         stamp = int(frame.stamp_ns)
-        if not self.rate.ready(stamp):
+        # RateLimiter.ready inlined: most frames (25 of 30 a second) stop here
+        last = self.rate.last_ns
+        if last is not None and 0 <= stamp - last < self.rate.min_gap_ns:
             c.depth_rate_limited += 1
             return
         paired = self.buffer.nearest(stamp)

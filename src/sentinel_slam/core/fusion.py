@@ -75,13 +75,14 @@ class RateLimiter:
 
     def __init__(self, rate_hz: float) -> None:
         self.period_ns = round(1e9 / rate_hz)
+        self.min_gap_ns = self.period_ns - _RATE_SLACK_NS  # what `ready` needs since the last
         self.last_ns: int | None = None
 
     def ready(self, stamp_ns: int) -> bool:
         if self.last_ns is None:
             return True
         elapsed = stamp_ns - self.last_ns
-        return elapsed < 0 or elapsed >= self.period_ns - _RATE_SLACK_NS
+        return elapsed < 0 or elapsed >= self.min_gap_ns
 
     def mark(self, stamp_ns: int) -> None:
         self.last_ns = stamp_ns

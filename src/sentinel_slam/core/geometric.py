@@ -46,6 +46,8 @@ __all__ = [
 # native-endian floats go to the compiled kernel (same arithmetic); anything else to numpy
 _KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
 _F32, _F64 = _KERNEL_DTYPES
+_BOOL = np.dtype(np.bool_)
+_empty = np.empty
 _INF = math.inf
 
 REASON_EMPTY = "empty scan"
@@ -192,8 +194,20 @@ def score_geometric(
     `limit` overrides the variance model's configured limit (var_max for the paper's absolute
     model), as the online baseline of :mod:`.scale` does; None = configured.
     """
-    if params is None:
-        params = GeometricParams()
+    scorer = _SCORERS.get(id(params))
+    if scorer is None or (scorer.params is not params and params is not None):
+        # one scorer per parameter object (it holds the object, so the id stays unique)
+        if len(_SCORERS) >= 16:
+            _SCORERS.clear()
+        scorer = _SCORERS[id(params)] = GeometricScorer(params)
+    return scorer.score(scan, limit)
+
+
+def _score_any(
+    scan: Scan, params: GeometricParams, limit: float | None
+) -> tuple[GeoResult, np.ndarray]:
+    """:func:`score_geometric` for every scan and configuration (the checks in full, the
+    variance models, the numpy path)."""
     problem = scan_problem(scan, params)
     if problem:
         n = int(scan.ranges.shape[0]) if scan.ranges.ndim == 1 else int(scan.ranges.size)
@@ -208,8 +222,9 @@ def score_geometric(
             and params.validity_floor == 1.0 and ranges.dtype in _KERNEL_DTYPES):
         lim = float(params.var_max) if limit is None else float(limit)
         n = ranges.shape[0]
-        r_geo, v, var, n_valid, valid = kern.geo_row(ranges, lo, hi, float(params.alpha), lim,
-                                                     kern.pairwise_plan(n))
+        valid = np.empty(n, dtype=np.bool_)
+        r_geo, v, var, n_valid = kern.geo_row(ranges, lo, hi, float(params.alpha), lim,
+                                              kern.pairwise_plan(n), valid)
         return _new_result(GeoResult, (r_geo, v, var, n_valid, n, "", var)), valid
     lim = model_limit(params) if limit is None else float(limit)
     x = ranges.astype(np.float64)
@@ -235,13 +250,13 @@ _new_result = tuple.__new__  # GeoResult without its Python-level __new__ (the h
 
 
 class GeometricScorer:
-    """:func:`score_geometric` for one parameter set, its constants resolved once: the
-    streaming engine's per-scan path.
+    """:func:`score_geometric` for one parameter set, its constants resolved once (the
+    streaming engine holds one; the function keeps one per parameter object).
 
     On the compiled kernels, a scan whose fields are plain floats and whose ranges are a 1-D
     native float array is checked with a few comparisons here and scored by one kernel call;
-    every other scan (and the numpy path) goes through :func:`score_geometric`, which finds
-    the reason a malformed scan cannot be interpreted. Both give the same result.
+    every other scan (and the numpy path) goes through the full checks, which also find the
+    reason a malformed scan cannot be interpreted. Both give the same result.
     """
 
     __slots__ = ("_alpha", "_hi", "_lo", "_n", "_override", "_plain", "_plan", "_var_max",
@@ -281,7 +296,11 @@ class GeometricScorer:
                     if n != self._n:
                         self._plan, self._n = kern.pairwise_plan(n), n
                     lim = self._var_max if limit is None else float(limit)
-                    r_geo, v, var, n_valid, valid = kern.geo_row(ranges, lo, hi, self._alpha,
-                                                                 lim, self._plan)
+                    valid = _empty(n, _BOOL)
+                    r_geo, v, var, n_valid = kern.geo_row(ranges, lo, hi, self._alpha, lim,
+                                                          self._plan, valid)
                     return _new_result(GeoResult, (r_geo, v, var, n_valid, n, "", var)), valid
-        return score_geometric(scan, self.params, limit)
+        return _score_any(scan, self.params, limit)
+
+
+_SCORERS: dict[int, GeometricScorer] = {}

@@ -137,14 +137,15 @@ def _pairwise(a, plan, vals, depths):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def geo_row(x, r_min, r_max, alpha, var_max, plan):
-    """R_geo of one scan (absolute variance, validity floor 1) and its valid mask.
+def geo_row(x, r_min, r_max, alpha, var_max, plan, valid):
+    """R_geo of one scan (absolute variance, validity floor 1); writes its valid mask into
+    `valid` ((N,) bool, the caller's: returning a new array from numba costs a Python-level
+    call per scan to box it).
 
-    Returns (r_geo, v, var, n_valid, valid); `x` float32 or float64 ranges, N >= 1, `plan`
-    its summation tree (``pairwise_plan(N)``).
+    Returns (r_geo, v, var, n_valid); `x` float32 or float64 ranges, N >= 1, `plan` its
+    summation tree (``pairwise_plan(N)``).
     """
     n = x.shape[0]
-    valid = np.empty(n, dtype=np.bool_)
     # the masked terms, 0 where not valid (numpy's where), then the pairwise walk's scratch
     t = np.empty(n, dtype=np.float64)
     vals = np.empty(64, dtype=np.float64)  # tree depth < 64 for any n < 2^63
@@ -171,7 +172,7 @@ def geo_row(x, r_min, r_max, alpha, var_max, plan):
         var = math.inf  # only reachable by float64 overflow
     v = n_valid / n
     s = max(0.0, 1.0 - var / var_max) if n_valid >= 2 else 0.0
-    return min(alpha * v + (1.0 - alpha) * s, 1.0), v, var, n_valid, valid
+    return min(alpha * v + (1.0 - alpha) * s, 1.0), v, var, n_valid
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
