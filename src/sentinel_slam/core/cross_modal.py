@@ -280,7 +280,7 @@ class CrossModalScorer:
         self._frame_ok: tuple[str, tuple[int, ...], np.dtype] | None = None
         self._last_key: tuple[int, float, float, float, float] | None = None
         self._last_args: tuple[object, ...] = ()
-        self._tail: tuple[object, ...] = ()
+        self._consts = np.zeros(0)
         if not self.problem:
             t = extrinsic.translation
             self._tz = float(t[2])
@@ -290,6 +290,12 @@ class CrossModalScorer:
             self._bv = camera.fy * float(t[1])
             self._cu = camera.cx + 0.5
             self._cv = camera.cy + 0.5
+            p = self.params
+            # the kernels' scalar arguments in one array (see kernels_numba.cross_counts)
+            self._consts = np.array([
+                self._tz, self._bu, self._bv, self._cu, self._cv, float(p.min_z),
+                int(camera.width), int(camera.height), int(p.depth_window),
+                float(p.agree_threshold)], dtype=np.float64)
 
     def _geometry(
         self, n: int, angle_min: float, angle_increment: float, d_lo: float, d_hi: float
@@ -314,7 +320,10 @@ class CrossModalScorer:
             dz = rot[2, 0] * c + rot[2, 1] * s
             au, av = cam.fx * dx, cam.fy * dy
             cand = self._reachable(dz, au, av, max(d_lo, 0.0), min(d_hi, 1e6))
-            geo = (cand, dz[cand], au[cand], av[cand])
+            # the kernels take the three coefficient rows as one block (fewer arguments to
+            # type on every call)
+            coef = np.stack([dz[cand], au[cand], av[cand]])
+            geo = (cand, coef[0], coef[1], coef[2], coef)
             if len(self._cache) >= _CACHE_SIZE:
                 self._cache.clear()
             self._cache[key] = geo
@@ -348,7 +357,7 @@ class CrossModalScorer:
         self, scan: Scan, valid: np.ndarray, d_range: tuple[float, float]
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(beam, row, col, z) of the valid beams that land in the image in front of it."""
-        cand, dz, au, av = self._geometry(
+        cand, dz, au, av, _ = self._geometry(
             scan.ranges.shape[0], float(scan.angle_min), float(scan.angle_increment),
             float(d_range[0]), float(d_range[1]))
         cam = self.camera
@@ -387,14 +396,10 @@ class CrossModalScorer:
             return None
         if valid.dtype != np.bool_:
             return None
-        cand, dz, au, av = self._geometry(
+        cand, _, _, _, coef = self._geometry(
             ranges.shape[0], float(scan.angle_min), float(scan.angle_increment),
             float(d_range[0]), float(d_range[1]))
-        cam, p = self.camera, self.params
-        args = (ranges, valid, cand, dz, au, av, self._tz, self._bu, self._bv, self._cu,
-                self._cv, float(p.min_z), int(cam.width), int(cam.height), img,
-                int(p.depth_window), depth.encoding == "16UC1", float(p.agree_threshold))
-        return kern, args
+        return kern, (ranges, valid, cand, coef, img, self._consts, depth.encoding == "16UC1")
 
     def _fast_args(
         self, scan: Scan, valid: np.ndarray, depth: DepthFrame, d_range: tuple[float, float]
@@ -421,7 +426,8 @@ class CrossModalScorer:
         if (key is None or n != key[0] or am != key[1] or ai != key[2] or valid.shape != (n,)
                 or d_range[0] != key[3] or d_range[1] != key[4]):
             return None
-        return kern, (ranges, valid, *self._last_args, img, *self._tail)
+        cand, coef, consts, mm = self._last_args
+        return kern, (ranges, valid, cand, coef, img, consts, mm)
 
     def _remember(self, scan: Scan, depth: DepthFrame, d_range: tuple[float, float],
                   args: tuple[object, ...]) -> None:
@@ -434,8 +440,7 @@ class CrossModalScorer:
         self._frame_ok = (depth.encoding, img.shape, img.dtype)
         self._last_key = (scan.ranges.shape[0], scan.angle_min, scan.angle_increment,
                           float(d_range[0]), float(d_range[1]))
-        self._last_args = args[2:14]
-        self._tail = args[15:]  # window, mm (the encoding is the remembered one), threshold
+        self._last_args = (args[2], args[3], args[5], args[6])  # cand, coef, consts, mm
 
     def _check(self, scan: Scan, valid: np.ndarray, depth: DepthFrame) -> str:
         if self.problem:

@@ -276,8 +276,10 @@ def _window_medians(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width, height,
-              image, mm):
-    """`_window_medians` for the 3x3 window, one beam at a time.
+              image, mm, threshold, detail):
+    """(n_compare, n_agree, k, row, col, z, d_cam): `_window_medians` for the 3x3 window, one
+    beam at a time, with the agreement counts; the arrays stay empty unless `detail` (R_cross
+    needs only the counts).
 
     The numpy path's arithmetic: invalid pixels as 0, all nine sorted, the two middle ones
     of the c valid values at 9 - c + (c - 1) // 2 and 9 - c + c // 2, averaged in float64
@@ -289,10 +291,12 @@ def _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width,
     """
     z, u, v = _project(ranges, cand, dz, au, av, tz, bu, bv, cu, cv)
     m = cand.shape[0]
-    keep = np.empty(m, dtype=np.intp)
-    rows = np.empty(m, dtype=np.intp)
-    cols = np.empty(m, dtype=np.intp)
-    d_cam = np.empty(m, dtype=np.float64)
+    size = m if detail else 0
+    keep = np.empty(size, dtype=np.intp)
+    rows = np.empty(size, dtype=np.intp)
+    cols = np.empty(size, dtype=np.intp)
+    d_cam = np.empty(size, dtype=np.float64)
+    n_agree = 0
     buf = np.zeros(9, dtype=image.dtype)
     zero = buf[0] * 0  # 0 as int64 (16UC1) or float64 (32FC1): every pixel value exactly
     out = 0
@@ -377,26 +381,44 @@ def _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width,
             buf[5], buf[6], buf[7], buf[8] = p5, p6, p7, p8
             a = np.float64(buf[9 - n + (n - 1) // 2])
             a += np.float64(buf[9 - n + n // 2])
-        keep[out] = k
-        rows[out] = row
-        cols[out] = col
-        d_cam[out] = a / 2000.0 if mm else a / 2.0
+        d = a / 2000.0 if mm else a / 2.0
+        if abs(z[k] - d) < threshold:
+            n_agree += 1
+        if detail:
+            keep[out] = k
+            rows[out] = row
+            cols[out] = col
+            d_cam[out] = d
         out += 1
+    if not detail:
+        return out, n_agree, keep, rows, cols, d_cam, d_cam
     ks = keep[:out]
-    return ks, rows[:out], cols[:out], z[ks], d_cam[:out]
+    return out, n_agree, ks, rows[:out], cols[:out], z[ks], d_cam[:out]
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _unpack(coef, consts):
+    """The arguments of `cross_counts` / `cross_detail` in one block: `coef` rows dz, au, av
+    of the candidate beams; `consts` tz, bu, bv, cu, cv, min_z, width, height, window,
+    agree threshold (the integers exact in float64)."""
+    return (coef[0], coef[1], coef[2], consts[0], consts[1], consts[2], consts[3], consts[4],
+            consts[5], int(consts[6]), int(consts[7]), int(consts[8]), consts[9])
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def cross_detail(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width, height,
-                 image, window, mm, threshold):
+def cross_detail(ranges, valid, cand, coef, image, consts, mm):
     """Per-beam comparison of the comparable beams: (beam, row, col, z, d_cam, agree).
 
     A beam is comparable when it is valid, z > min_z, its rounded pixel is inside the image
-    and the window around it holds a valid pixel.
+    and the window around it holds a valid pixel. `coef` and `consts` as in `_unpack`; `mm`
+    True for 16UC1.
     """
+    dz, au, av, tz, bu, bv, cu, cv, min_z, width, height, window, threshold = _unpack(coef,
+                                                                                     consts)
     if window == 3:
-        ks, rows, cols, z, d_cam = _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv, cu,
-                                             cv, min_z, width, height, image, mm)
+        _, _, ks, rows, cols, z, d_cam = _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv,
+                                                   cu, cv, min_z, width, height, image, mm,
+                                                   threshold, True)
     else:
         ks, rows, cols, z, d_cam = _window_medians(ranges, valid, cand, dz, au, av, tz, bu,
                                                    bv, cu, cv, min_z, width, height, image,
@@ -408,15 +430,18 @@ def cross_detail(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, wid
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def cross_counts(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width, height,
-                 image, window, mm, threshold):
-    """(n_compare, n_agree) of R_cross over the candidate beams `cand` (as `cross_detail`)."""
+def cross_counts(ranges, valid, cand, coef, image, consts, mm):
+    """(n_compare, n_agree) of R_cross over the candidate beams `cand` (arguments as
+    `cross_detail`)."""
+    dz, au, av, tz, bu, bv, cu, cv, min_z, width, height, window, threshold = _unpack(coef,
+                                                                                     consts)
     if window == 3:
-        ks, _, _, z, d_cam = _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv,
-                                       min_z, width, height, image, mm)
-    else:
-        ks, _, _, z, d_cam = _window_medians(ranges, valid, cand, dz, au, av, tz, bu, bv, cu,
-                                             cv, min_z, width, height, image, window, mm)
+        n_compare, n_agree, _, _, _, _, _ = _medians3(ranges, valid, cand, dz, au, av, tz, bu,
+                                                      bv, cu, cv, min_z, width, height, image,
+                                                      mm, threshold, False)
+        return n_compare, n_agree
+    ks, _, _, z, d_cam = _window_medians(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv,
+                                         min_z, width, height, image, window, mm)
     n_agree = 0
     for j in range(ks.shape[0]):
         if abs(z[j] - d_cam[j]) < threshold:
