@@ -157,6 +157,7 @@ def main(argv=None):
     global _clock  # noqa: PLW0603 (a benchmark script's one setting)
     _clock = CLOCK[args.clock]
     reps = 3 if args.quick else 7
+    load_before = os.getloadavg()
     ref = _load_reference()
     rng = np.random.default_rng(0)
     scene = make_scene(12, rng)
@@ -245,10 +246,12 @@ def main(argv=None):
         ("full engine (10 Hz scan + 30 Hz depth, R_cross at 5 Hz)", "engine"),
         ("score_batch, LiDAR-only (per scan)", "batch"),
     ]
+    load_after = os.getloadavg()
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs "
           f"visible, Python {sys.version.split()[0]}, numpy {np.__version__}, kernels "
-          f"{kernels.backend()}, load average {os.getloadavg()[0]:.1f}, {reps} repeats, "
-          f"clock {args.clock}")
+          f"{kernels.backend()}, {reps} repeats, clock {args.clock}")
+    print("load average (1, 5, 15 min) before: {:.2f} {:.2f} {:.2f}, after: {:.2f} {:.2f} "
+          "{:.2f}".format(*load_before, *load_after))
     print(f"engine run: {n_scans} scans, {counters['depth_frames']} depth frames, "
           f"{counters['depth_used']} used for R_cross ({used_per_scan:.2f} per scan)")
     print(f"targets: R_geo <= {TARGETS['r_geo'] * 1e6:.0f} us, engine <= "

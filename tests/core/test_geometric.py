@@ -11,7 +11,7 @@ from sentinel_slam.core import kernels, score_geometric
 from sentinel_slam.core.geometric import geometric_rows
 from sentinel_slam.params import GeometricParams, Params
 
-from .conftest import _numba_missing, make_scan
+from .conftest import make_scan, numba_missing
 from .reference import geometric_loop
 
 # every test here runs on the compiled kernels and on the numpy path
@@ -189,7 +189,7 @@ def _scans_for_scorer():
         yield replace(base, **{field: bad})
 
 
-@pytest.mark.skipif(_numba_missing(), reason="numba is not installed")
+@pytest.mark.skipif(numba_missing(), reason="numba is not installed")
 @pytest.mark.parametrize("override", [False, True])
 @pytest.mark.parametrize("limit", [None, 0.5, 3.0])
 def test_scorer_equals_score_geometric(override, limit):
