@@ -286,8 +286,8 @@ class MapConsistencyParams:
                                 "slam_toolbox localisation: 1-3 cm)", lo=0.0, lo_open=True,
                                 doc="pose-estimate uncertainty: prior of the refinement")
     pose_sigma_yaw_rad: float = _p(0.0175, "rad", "estimate: 1 deg, as above", lo=0.0, lo_open=True)
-    map_sigma_m: float = _p(0.01, "m", "estimate: wall placement error of a 5 cm-cell map plus "
-                            "what the pose refinement leaves", lo=0.0,
+    map_sigma_m: float = _p(0.01, "m", "estimate: what the pose refinement leaves (an "
+                            "occupancy grid's half-cell placement is added on top)", lo=0.0,
                             doc="added to the range noise in the residual tolerance")
     refine: bool = _p(True, source="localisers leave cm-level pose error",
                       doc="refine the pose on the map (robust point-to-line Gauss-Newton, "
@@ -299,6 +299,12 @@ class MapConsistencyParams:
                                             "within this many beams")
     pose_stale_s: float = _p(0.5, "s", "5 scan periods at 10 Hz", lo=0.0, lo_open=True,
                              doc="no map scores when the latest pose is older than this")
+    beam_divergence_rad: float = _p(0.015, "rad", "SICK LMS1xx / NAV245 manuals: spot "
+                                    "diameter = range x 0.015 rad + 8 mm (the widest beam of "
+                                    "the scanners measured; a narrower one only loosens the "
+                                    "test)", lo=0.0,
+                                    doc="full beam width: a return may come from anywhere in "
+                                        "its footprint, half of it either side of the beam")
 
 
 @dataclass(frozen=True)

@@ -66,6 +66,7 @@ _STEP_DONE_M = 1e-3       # Gauss-Newton converged: translation step below 1 mm 
 _STEP_DONE_RAD = 5e-4     # ... and rotation step below 0.03 deg (tolerances are centimetres)
 _EPS_T = 1e-6
 _EDGE_BEAMS_MAX = 32      # widest occlusion-edge window of a grid map (beams)
+_LATERAL_CHUNK = 256      # rays per brute-force cast of the lateral test (bounds its memory)
 
 
 @dataclass(frozen=True, eq=False)
@@ -350,6 +351,12 @@ class MapConsistency:
         # rows nx, ny, c, known; the extra last column answers index -1 (outside the grid)
         self._table = np.vstack([np.append(self._nx, 0.0), np.append(self._ny, 0.0),
                                  np.append(self._c, 0.0), np.append(np.ones(seg.shape[0]), 0.0)])
+        # an occupancy grid places a wall anywhere within its cells: half a cell either side of
+        # the line through their centres (0 for a floor plan's exact walls)
+        self._place_m = float(getattr(ref_map, "edge_tolerance_m", 0.0))
+        grid = getattr(ref_map, "grid", None)
+        self._grid = grid
+        self._free_dist = None if grid is None else _free_space_distance(grid)
 
     def reset(self) -> None:
         self.correction = np.zeros(3)
@@ -430,34 +437,117 @@ class MapConsistency:
                 self.correction_stamp_ns = int(stamp_ns)
         cast = self._cast(pose, beams, r, valid)
         t, sid, den, e, hit, usable = cast.t, cast.sid, cast.den, cast.e, cast.hit, cast.usable
-        tol = np.maximum(p.n_sigma * np.sqrt(noise2), p.min_error_m)
+        tol = self._tolerance(r, valid, den, noise2)
         with np.errstate(divide="ignore", invalid="ignore"):
             # along-beam error r - t = e / den; its projection on the wall normal, capped
             resid = np.abs(e) * np.maximum(1.0, _COS_CAP / np.abs(den))
         off = usable & (resid > tol)
         behind = off & (e * den > 0.0)          # r > t
         inconsistent = off | (valid & ~hit)
-        unknown_at = getattr(self.map, "unknown_at", None)
-        if unknown_at is not None:
-            # an occupancy grid also knows where it has not looked: a return short of its
-            # expected wall (or with none expected) that lands in an unobserved cell
-            # contradicts nothing; a return behind a known wall still does
+        if self._free_dist is not None:
+            # a return short of its expected wall (or with none expected) contradicts the map
+            # only where the map knows the space is free: not within the tolerance of a cell
+            # that is occupied or unobserved (or outside the grid); a return behind a known
+            # wall still does, wherever it lands
             cand = np.flatnonzero(inconsistent & ~behind)
             if cand.size:
-                c, s = math.cos(pose[2]), math.sin(pose[2])
-                qx = r[cand] * cb[cand] + (ox[cand] if isinstance(ox, np.ndarray) else ox)
-                qy = r[cand] * sb[cand] + (oy[cand] if isinstance(oy, np.ndarray) else oy)
-                u = unknown_at(pose[0] + c * qx - s * qy, pose[1] + s * qx + c * qy)
-                inconsistent[cand[u]] = False
+                inconsistent[cand[self._near_unfree(cand, pose, r, cb, sb, ox, oy, tol)]] = False
         w = mp.neighbourhood_beams
         if w > 0 and off.any():
-            ok = self._edge_fit(off, sid, r, cb, sb, ox, oy, cast.seg, tol, w, n,
+            ok = self._edge_fit(off, sid, t, r, cb, sb, ox, oy, cast.seg, tol, w, n,
                                 self._edge_windows(sid, t, inc_eff, w))
+            inconsistent &= ~ok
+            behind &= ~ok
+        if inconsistent.any():
+            ok = self._lateral_fit(inconsistent, pose, t, r, cb, sb, ox, oy, cast.seg, tol)
             inconsistent &= ~ok
             behind &= ~ok
         lo, hi = limits
         missing = ~valid & hit & (t > lo) & (t < hi)
         return MapResult(inconsistent, behind, missing, t, pose, n_in, reason)
+
+    def _tolerance(self, r: np.ndarray, valid: np.ndarray, den: np.ndarray,
+                   noise2: np.ndarray) -> np.ndarray:
+        """(N,) distance a return may lie from its wall (m, along the wall's normal): the
+        range noise and the refinement's residual at n_sigma, plus where the map's wall can
+        be (half a cell of a grid), plus the part of the beam's footprint across the wall
+        (half its width, r x beam_divergence_rad / 2, times the sine of the incidence); at
+        least min_error_m."""
+        p = self.params
+        half_fp = 0.5 * p.map.beam_divergence_rad * np.where(valid, r, 0.0)
+        sin_i = np.sqrt(np.maximum(0.0, 1.0 - den * den))
+        return np.maximum(p.n_sigma * np.sqrt(noise2) + self._place_m + half_fp * sin_i,
+                          p.min_error_m)
+
+    def _near_unfree(self, cand: np.ndarray, pose: tuple[float, float, float],
+                     r: np.ndarray, cb: np.ndarray, sb: np.ndarray, ox: np.ndarray | float,
+                     oy: np.ndarray | float, tol: np.ndarray) -> np.ndarray:
+        """(K,) bool: the returns of beams `cand` lie within their tolerance (and the half
+        cell of their own cell) of a cell the map does not know to be free (occupied,
+        unobserved, or outside the grid). False for every beam of a map without a grid."""
+        if self._free_dist is None:
+            return np.zeros(cand.size, dtype=bool)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        qx = r[cand] * cb[cand] + (ox[cand] if isinstance(ox, np.ndarray) else ox)
+        qy = r[cand] * sb[cand] + (oy[cand] if isinstance(oy, np.ndarray) else oy)
+        g = self._grid
+        col, row = g.to_grid(pose[0] + c * qx - s * qy, pose[1] + s * qx + c * qy)
+        col, row = np.floor(col), np.floor(row)
+        inside = (col >= 0) & (col < g.width) & (row >= 0) & (row < g.height)
+        flat = np.where(inside, row * g.width + col, 0).astype(np.intp)
+        d = np.where(inside, self._free_dist.reshape(-1)[flat], 0.0)
+        return d <= tol[cand] + self._place_m
+
+    def _lateral_fit(self, flagged: np.ndarray, pose: tuple[float, float, float],
+                     t: np.ndarray, r: np.ndarray, cb: np.ndarray, sb: np.ndarray,
+                     ox: np.ndarray | float, oy: np.ndarray | float, seg: np.ndarray,
+                     tol: np.ndarray) -> np.ndarray:
+        """(N,) bool: flagged beams whose return is consistent with what a beam beside them
+        sees.
+
+        Where the beam meets the map is known only laterally to the map's placement (half a
+        cell of a grid) and half the beam's footprint. Two rays either side, through the
+        points that far from where the beam meets its expected wall (at its return for a
+        beam that meets none), show what the beam may have met instead: an object a grid
+        knows only to a cell that the beam passes beside (a one-cell speck, the end of a wall,
+        a corner). The return passes if it fits the wall either ray meets (tested as on the
+        beam's own wall, its foot on that wall), or if it lies in front of that wall (or the
+        ray meets none) and lands where the map does not know the space is free, the rule
+        of a short return.
+        """
+        ok = np.zeros(r.shape[0], dtype=bool)
+        cand = np.flatnonzero(flagged)
+        if cand.size == 0 or seg.shape[0] == 0:
+            return ok
+        p = self.params
+        at = np.where(np.isfinite(t[cand]), np.minimum(t[cand], r[cand]), r[cand])
+        alpha = np.arctan2(self._place_m, np.maximum(at, _EPS_T)) \
+            + 0.5 * p.map.beam_divergence_rad
+        o_x = ox[cand] if isinstance(ox, np.ndarray) else np.full(cand.size, float(ox))
+        o_y = oy[cand] if isinstance(oy, np.ndarray) else np.full(cand.size, float(oy))
+        c0, s0 = cb[cand], sb[cand]
+        ca, sa = np.cos(alpha), np.sin(alpha)
+        ray_c = np.concatenate([c0 * ca - s0 * sa, c0 * ca + s0 * sa])   # +alpha, -alpha
+        ray_s = np.concatenate([s0 * ca + c0 * sa, s0 * ca - c0 * sa])
+        side_t = np.empty(ray_c.size)
+        side_id = np.empty(ray_c.size, dtype=np.intp)
+        r_x, r_y = np.tile(o_x, 2), np.tile(o_y, 2)
+        for k in range(0, ray_c.size, _LATERAL_CHUNK):
+            sl = slice(k, k + _LATERAL_CHUNK)
+            side_t[sl], side_id[sl] = cast_rays(ray_c[sl], ray_s[sl], seg, r_x[sl], r_y[sl])
+        side_t, side_id = side_t.reshape(2, cand.size).T, side_id.reshape(2, cand.size).T
+        tc = tol[cand]
+        fits = _fits_walls(side_id, r[cand] * c0 + o_x, r[cand] * s0 + o_y, c0, s0, seg, tc)
+        # in front of the side's wall beyond the tolerance (its along-beam bound: 1 / cap)
+        short = np.any(r[cand][:, None] < side_t - tc[:, None] / _COS_CAP, axis=1)
+        # a footprint across an occlusion edge (the rays either side meet walls at different
+        # ranges) returns anywhere between the near and the far surface (a mixed pixel)
+        fits |= _between(r[cand], np.column_stack([t[cand], side_t]), tc)
+        left = np.flatnonzero(~fits & short)
+        if left.size:
+            fits[left] = self._near_unfree(cand[left], pose, r, cb, sb, ox, oy, tol)
+        ok[cand[fits]] = True
+        return ok
 
     def _cast(self, pose: tuple[float, float, float], beams: tuple, r: np.ndarray,
               valid: np.ndarray) -> _Cast:
@@ -563,14 +653,16 @@ class MapConsistency:
         return edge, wins
 
     def _edge_fit(
-        self, off: np.ndarray, sid: np.ndarray, r: np.ndarray, cb: np.ndarray, sb: np.ndarray,
+        self, off: np.ndarray, sid: np.ndarray, t: np.ndarray, r: np.ndarray, cb: np.ndarray,
+        sb: np.ndarray,
         ox: np.ndarray | float, oy: np.ndarray | float, seg: np.ndarray, tol: np.ndarray,
         w: int, n: int, edges: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         """(N,) bool: flagged beams within an edge's window (`w` beams unless `edges` gives
         (edge beams, windows)) of an occlusion edge (where the hit segment changes) that fit
-        the wall a neighbour within that window sees. `seg`: the segments in the laser frame
-        of the pose of the cast."""
+        the wall a neighbour within that window sees, or lie between the walls the window's
+        beams see (a mixed pixel). `t`: the expected ranges; `seg`: the segments in the laser
+        frame of the pose of the cast."""
         ok = np.zeros(n, dtype=bool)
         if edges is None:
             edge = np.flatnonzero(sid[1:] != sid[:-1]) + 1      # beam k differs from k - 1
@@ -586,26 +678,55 @@ class MapConsistency:
         if cand.size == 0:
             return ok
         wmax = int(wins.max())
-        ax, ay = seg[:, 0], seg[:, 1]
-        ex, ey = seg[:, 2] - ax, seg[:, 3] - ay
-        length = np.hypot(ex, ey)
-        snx, sny = -ey / length, ex / length
-        sc = snx * ax + sny * ay
         nb = np.clip(cand[:, None] + np.arange(-wmax, wmax + 1)[None, :], 0, n - 1)
-        s_nb = sid[nb]                                          # (M, 2 wmax + 1)
-        has = s_nb >= 0
-        s_nb = np.where(has, s_nb, 0)
         qx = r[cand] * cb[cand] + (ox[cand] if isinstance(ox, np.ndarray) else ox)
         qy = r[cand] * sb[cand] + (oy[cand] if isinstance(oy, np.ndarray) else oy)
-        d_line = np.abs(snx[s_nb] * qx[:, None] + sny[s_nb] * qy[:, None] - sc[s_nb])
-        den = np.abs(snx[s_nb] * cb[cand][:, None] + sny[s_nb] * sb[cand][:, None])
-        # the foot of the return on the wall must lie on the wall, not on its extension (a
-        # ghost behind one face of a box sits near the extended line of the next face)
-        u = ((qx[:, None] - ax[s_nb]) * ex[s_nb] + (qy[:, None] - ay[s_nb]) * ey[s_nb]) \
-            / (length[s_nb] * length[s_nb])
-        slack = tol[cand][:, None] / length[s_nb]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            resid = d_line * np.maximum(1.0, _COS_CAP / den)
-        fits = has & (resid <= tol[cand][:, None]) & (u >= -slack) & (u <= 1.0 + slack)
-        ok[cand[fits.any(axis=1)]] = True
+        fits = _fits_walls(sid[nb], qx, qy, cb[cand], sb[cand], seg, tol[cand])
+        fits |= _between(r[cand], t[nb], tol[cand])
+        ok[cand[fits]] = True
         return ok
+
+
+def _free_space_distance(grid) -> np.ndarray:
+    """(height, width) distance (m) from every cell's centre to the nearest cell's centre that
+    is not known free (occupied or unknown; beyond the grid's border counts as unknown)."""
+    from scipy.ndimage import distance_transform_edt
+
+    free = np.pad((grid.data >= 0) & ~grid.occupied(), 1)  # the border: unknown
+    return distance_transform_edt(free)[1:-1, 1:-1] * grid.resolution_m
+
+
+def _between(r: np.ndarray, t_nb: np.ndarray, tol: np.ndarray) -> np.ndarray:
+    """(M,) bool: returns `r` within `tol` of the span of the expected ranges `t_nb` (M, K)
+    of the beams around them, where that span is an occlusion edge (at least two walls, their
+    ranges more than `tol` apart): a footprint across the edge returns a range anywhere between
+    the near and the far surface (a mixed pixel)."""
+    fin = np.isfinite(t_nb)
+    near = np.where(fin, t_nb, np.inf).min(axis=1)
+    far = np.where(fin, t_nb, -np.inf).max(axis=1)
+    return (fin.sum(axis=1) >= 2) & (far - near > tol) & (r >= near - tol) & (r <= far + tol)
+
+
+def _fits_walls(s_nb: np.ndarray, qx: np.ndarray, qy: np.ndarray, cb: np.ndarray,
+                sb: np.ndarray, seg: np.ndarray, tol: np.ndarray) -> np.ndarray:
+    """(M,) bool: return points (qx, qy) of beams (cb, sb) that fit any of the segments
+    `s_nb` (M, K; -1 none): within `tol` of the segment's line (the along-beam residual
+    projected on its normal, capped as on the beam's own wall) with the foot on the segment,
+    not on its extension (a ghost behind one face of a box sits near the extended line of the
+    next face)."""
+    has = s_nb >= 0
+    s_nb = np.where(has, s_nb, 0)
+    ax, ay = seg[:, 0], seg[:, 1]
+    ex, ey = seg[:, 2] - ax, seg[:, 3] - ay
+    length = np.hypot(ex, ey)
+    snx, sny = -ey / length, ex / length
+    sc = snx * ax + sny * ay
+    d_line = np.abs(snx[s_nb] * qx[:, None] + sny[s_nb] * qy[:, None] - sc[s_nb])
+    den = np.abs(snx[s_nb] * cb[:, None] + sny[s_nb] * sb[:, None])
+    u = ((qx[:, None] - ax[s_nb]) * ex[s_nb] + (qy[:, None] - ay[s_nb]) * ey[s_nb]) \
+        / (length[s_nb] * length[s_nb])
+    slack = tol[:, None] / length[s_nb]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        resid = d_line * np.maximum(1.0, _COS_CAP / den)
+    fits = has & (resid <= tol[:, None]) & (u >= -slack) & (u <= 1.0 + slack)
+    return fits.any(axis=1)
