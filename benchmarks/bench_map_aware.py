@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_map_aware.py [--trials 1] [--duration-s 60]
         [--conditions clean,glass,mirror,shining] [--pose-error] [--real DIR ...]
+        [--downstream glass,clean] [--downstream-s 60]
 
 1. Simulated bags (the paper arena): each run is written as a bag (with /map, map -> odom and
    odom -> base_link in /tf, as a localised robot records them) and scored by `score_bag` with
@@ -15,7 +16,13 @@
    and 0, 1, 2, 3 deg of yaw), to find how much pose error the pose refinement tolerates.
 3. `--real DIR`: for each real recording (a bag with /scan and /tf map -> odom -> base_link ->
    laser), a map from the first half (`sentinel map --until`), the second half scored with it:
-   the share of valid beams masked and of scans not passed.
+   the share of valid beams masked and of scans not passed, and what the masked beams are
+   (see `_classify`).
+4. `--downstream CONDS`: the downstream evaluation (`sentinel evaluate`'s localisation and
+   mapping) of three streams per run: `raw` /scan, `mask` (the in-memory mask stream: the
+   floor plan's exact walls and the localiser-like poses) and `mask_bag`, fed from the bag
+   path: the run written as a bag, scored by `score_bag(..., map_spec="/map")` with
+   ``gate.mode: mask``, its /scan_adapted ranges per scan. Phantom cells and APE per stream.
 
 Prints one table per part and the machine's load.
 """
@@ -142,8 +149,132 @@ def _real(dirs, params, work: Path) -> list[tuple]:
 
         score_bag(d, None, params, csv_path=work / f"{d.name}.csv", force=True, on_verdict=on,
                   map_spec=yaml_path)
+        stats["classes"] = _classify(d, yaml_path, params, half)
         rows.append((d.name, stats))
     return rows
+
+
+_CLASSES = ("unmapped object", "object gone", "through a wall", "occlusion edge", "other")
+
+
+def _classify(bag_dir: Path, yaml_path: Path, params, half_ns: int) -> dict[str, int]:
+    """What the map detector's flagged beams of the second half are, from the map and the
+    scan (the refined pose of the map test):
+
+    - unmapped object: a return short of its expected wall in space the map knows is free,
+      more than 10 cm from any cell that is not (a person, a chair moved in, an opened door's
+      leaf);
+    - object gone: a return behind its expected wall where the first occupied cell the beam
+      crosses belongs to a small blob (< 30 cells, 0.075 m^2: a person or a chair during
+      mapping, not a wall);
+    - through a wall: behind, the crossed cell belongs to a larger structure (an opened door,
+      a wall end the grid extends, or a pose error);
+    - occlusion edge: within two beams of a jump of the expected range (the edge's position
+      and the pose's yaw are known to a beam);
+    - other: the rest (short returns near non-free cells that fit no wall, returns without an
+      expected wall in known free space).
+    """
+    from scipy.ndimage import distance_transform_edt, label
+
+    from sentinel_slam.apps.mapping import scans_with_poses
+    from sentinel_slam.core.map_consistency import LaserMotion, MapConsistency
+    from sentinel_slam.ros.bag import BagReader
+    from sentinel_slam.ros.maps import load_map_file
+
+    g = load_map_file(yaml_path)
+    occ = g.occupied()
+    known_free = (g.data >= 0) & ~occ
+    d_unfree = distance_transform_edt(np.pad(known_free, 1))[1:-1, 1:-1] * g.resolution_m
+    blobs, _ = label(occ, structure=np.ones((3, 3)))
+    size = np.bincount(blobs.ravel())
+    mc = MapConsistency(params.detection, g.to_segment_map())
+    out = dict.fromkeys(_CLASSES, 0)
+
+    def cell(x, y):
+        c, r = g.to_grid(np.atleast_1d(x), np.atleast_1d(y))
+        c, r = np.floor(c).astype(int), np.floor(r).astype(int)
+        ok = (c >= 0) & (c < g.width) & (r >= 0) & (r < g.height)
+        return np.clip(c, 0, g.width - 1), np.clip(r, 0, g.height - 1), ok
+
+    with BagReader(bag_dir) as bag:
+        for scan, pose in scans_with_poses(bag, params):
+            if pose is None or scan.stamp_ns < half_ns:
+                continue
+            r = np.asarray(scan.ranges, dtype=np.float64)
+            valid = np.isfinite(r) & (r > scan.range_min) & (r < scan.range_max)
+            res = mc.check(r, valid, scan.angle_min, scan.angle_increment, 0.0,
+                           (scan.range_min, scan.range_max), LaserMotion(*pose), scan.stamp_ns)
+            if res.reason:
+                continue
+            x, y, yaw = res.pose
+            th = yaw + scan.angle_min + np.arange(r.size) * scan.angle_increment
+            t = np.where(np.isfinite(res.expected), res.expected, 1e3)
+            jump = np.flatnonzero(np.abs(np.diff(t)) > 0.1 * np.minimum(t[1:], t[:-1]) + 0.05)
+            for i in np.flatnonzero(res.inconsistent):
+                if jump.size and np.min(np.abs(jump + 0.5 - i)) <= 2.5:
+                    out["occlusion edge"] += 1
+                    continue
+                if res.behind[i]:
+                    s = np.arange(0.0, r[i], 0.25 * g.resolution_m)
+                    c, rr, ok = cell(x + s * np.cos(th[i]), y + s * np.sin(th[i]))
+                    hit = np.flatnonzero(ok & occ[rr, c])
+                    big = hit.size and size[blobs[rr[hit[0]], c[hit[0]]]] >= 30
+                    out["through a wall" if big else "object gone"] += 1
+                    continue
+                c, rr, ok = cell(x + r[i] * np.cos(th[i]), y + r[i] * np.sin(th[i]))
+                far = bool(ok[0]) and d_unfree[rr[0], c[0]] > 0.10
+                out["unmapped object" if far else "other"] += 1
+    return out
+
+
+def _mask_bag_stream(work: Path):
+    """The `mask_bag` stream: each run through the bag path (see the module docstring)."""
+    from sentinel_slam.paper.evaluation.streams import Stream
+
+    def build(ctx) -> list:
+        p = ctx.params.with_values({"detection.enabled": True, "gate.mode": "mask"})
+        path = work / f"downstream_{ctx.run.condition}_{ctx.run.trial}_{os.getpid()}"
+        simbag.write_bag(ctx.run, path, force=True)
+        out: list = []
+
+        def on(v) -> None:
+            if v.kind is VerdictKind.SCAN:
+                out.append(None if v.adapted is None else np.array(v.adapted))
+
+        score_bag(path, None, p, force=True, on_verdict=on, map_spec="/map")
+        shutil.rmtree(path, ignore_errors=True)
+        if len(out) != len(ctx.run.scans):
+            raise RuntimeError(f"{len(out)} scored scans for {len(ctx.run.scans)} simulated")
+        return out
+
+    return Stream("mask_bag", "SENTINEL beam mask through the bag path", "observed",
+                  "simulate -> bag -> score --map /map with gate.mode mask: /scan_adapted",
+                  build)
+
+
+def _downstream(conditions: list[str], duration_s: float, trials: int, work: Path) -> None:
+    from sentinel_slam.paper.evaluation.run import EvaluationConfig, run_evaluation
+    from sentinel_slam.paper.evaluation.streams import STREAMS, register_stream
+    from sentinel_slam.paper.evaluation.summary import summarise
+
+    if "mask_bag" not in STREAMS:
+        register_stream(_mask_bag_stream(work))
+    names = ("raw", "mask", "mask_bag")
+    cfg = EvaluationConfig(conditions=tuple(conditions), trials=trials, duration_s=duration_s,
+                           streams=names)
+    res = run_evaluation(cfg, get_profile("paper"), jobs=1)
+    doc = summarise(res)
+    print(f"\ndownstream (evaluate, {trials} trials; mean per run)  stream  APE RMSE  "
+          "phantom cells  lost cells")
+    for c in conditions:
+        st = doc["conditions"][c]["streams"]
+        raw_ph = st["raw"]["map"]["phantom_cells"]
+        for n in names:
+            b = st[n]
+            ph = b["map"]["phantom_cells"]
+            red = f" ({100 * (ph - raw_ph) / raw_ph:+.0f} %)" if raw_ph and n != "raw" else ""
+            print(f"{c:9s}  {n:9s}  {100 * b['ape_trans_m']['rmse']:6.2f} cm  {ph:8.0f}{red}  "
+                  f"{b['map']['lost_cells']:6.0f}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -154,6 +285,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", default="deployment")
     ap.add_argument("--pose-error", action="store_true")
     ap.add_argument("--real", nargs="*", default=[])
+    ap.add_argument("--downstream", default="",
+                    help="conditions for the downstream evaluation (e.g. glass,clean)")
+    ap.add_argument("--downstream-s", type=float, default=60.0)
+    ap.add_argument("--downstream-trials", type=int, default=1)
     a = ap.parse_args(argv)
     params = get_profile(a.profile).with_values({"detection.enabled": True})
     print(f"load before: {os.getloadavg()}")
@@ -182,6 +317,11 @@ def main(argv: list[str] | None = None) -> int:
                 n = max(s["scans"], 1)
                 print(f"{name:10s}  {s['scans']:5d}  {100 * s['not_pass'] / n:8.1f}%  "
                       f"{100 * s['masked'] / max(s['valid'], 1):8.2f}%  {s['no_pose']}")
+                print("    flagged by the map test: " + ", ".join(
+                    f"{k} {v}" for k, v in s["classes"].items()))
+        if a.downstream:
+            _downstream([c for c in a.downstream.split(",") if c], a.downstream_s,
+                        a.downstream_trials, work)
     print(f"\nwall {time.perf_counter() - t0:.0f} s; load after: {os.getloadavg()}")
     return 0
 

@@ -93,11 +93,12 @@ sentinel:
         mask: true  # a known building; the beams inconsistent with the map join the mask
         pose_sigma_xy_m: 0.02  # [m]; estimate: localisation in a mapped room (AMCL / slam_toolbox localisation: 1-3 cm); pose-estimate uncertainty: prior of the refinement
         pose_sigma_yaw_rad: 0.0175  # [rad]; estimate: 1 deg, as above
-        map_sigma_m: 0.01  # [m]; estimate: wall placement error of a 5 cm-cell map plus what the pose refinement leaves; added to the range noise in the residual tolerance
+        map_sigma_m: 0.01  # [m]; estimate: what the pose refinement leaves (an occupancy grid's half-cell placement is added on top); added to the range noise in the residual tolerance
         refine: true  # localisers leave cm-level pose error; refine the pose on the map (robust point-to-line Gauss-Newton, warm-started from the previous scan's correction)
         max_iterations: 3  # [-]; converges in 2-3 steps from a close pose; Gauss-Newton steps per scan (stops early when converged)
         neighbourhood_beams: 2  # [beams]; residual yaw and occlusion edges; a beam may match the map surface of a neighbour within this many beams
         pose_stale_s: 0.5  # [s]; 5 scan periods at 10 Hz; no map scores when the latest pose is older than this
+        beam_divergence_rad: 0.015  # [rad]; SICK LMS1xx / NAV245 manuals: spot diameter = range x 0.015 rad + 8 mm (the widest beam of the scanners measured; a narrower one only loosens the test); full beam width: a return may come from anywhere in its footprint, half of it either side of the beam
       ghost:
         enabled: true  # mirror ghosts lie behind the mirror; needs a reference map (its walls are known)
         mask: true  # no return lies behind a wall; the returns behind a known wall join the mask

@@ -115,7 +115,9 @@ def test_ghosts_short_returns_and_holes(det_params, room):
     mc = MapConsistency(det_params.detection, room)
     scan, _t = room_scan(1.0, 1.2, 0.4, noise=0.01, rng=np.random.default_rng(10))
     r = scan.ranges.copy()
-    ghosts = np.arange(300, 330)
+    # beam 300 is an occlusion edge (the box's corner, 1.5 m before 3.0 m): a return between
+    # the two within two beams of it would be a mixed pixel, so the ghosts start past it
+    ghosts = np.arange(302, 332)
     short = np.arange(500, 510)
     holes = np.arange(100, 120)
     r[ghosts] += 0.6                      # folded path: behind the wall
@@ -183,3 +185,212 @@ def test_unusable_inputs_give_a_reason_not_an_exception(det_params, room):
     # far outside the map: nothing matches, every return is a phantom, no exception
     res = _check(mc, scan, LaserMotion(50.0, 50.0, 0.0))
     assert res.reason == "few map matches"
+
+
+# ------------------------------------------------------------------ the grid-aware tolerance
+
+GRID_RES = 0.05
+
+
+def _grid_room(speck=(1.0, 2.2), unknown=((3.2, 3.7), (2.2, 2.7))):
+    """The room rasterised at 5 cm, with a one-cell speck (a chair leg) and a patch of
+    unknown cells in the free space."""
+    from sentinel_slam.core.grid_map import GridMap
+
+    g = GridMap.from_segments(ROOM, GRID_RES)
+    data = np.array(g.data)
+    c, r = g.to_grid(np.array([speck[0]]), np.array([speck[1]]))
+    data[int(r[0]), int(c[0])] = 100
+    (x0, x1), (y0, y1) = unknown
+    cc, rr = g.to_grid(np.array([x0, x1]), np.array([y0, y1]))
+    data[int(rr[0]):int(rr[1]), int(cc[0]):int(cc[1])] = -1
+    return GridMap(data, GRID_RES, g.origin)
+
+
+def _ray_loop(x, y, ang, seg):
+    """Plain loop: first segment along the ray from (x, y) at `ang`: (t, index, |cos|)."""
+    best, k = math.inf, -1
+    d = (math.cos(ang), math.sin(ang))
+    for j, (x0, y0, x1, y1) in enumerate(seg):
+        ex, ey = x1 - x0, y1 - y0
+        den = d[0] * ey - d[1] * ex
+        if den == 0.0:
+            continue
+        ax, ay = x0 - x, y0 - y
+        t = (ax * ey - ay * ex) / den
+        u = (ax * d[1] - ay * d[0]) / den
+        if t > 1e-6 and 0.0 <= u <= 1.0 and t < best:
+            best, k = t, j
+    if k < 0:
+        return math.inf, -1, 0.0
+    x0, y0, x1, y1 = seg[k]
+    length = math.hypot(x1 - x0, y1 - y0)
+    return best, k, abs((-(y1 - y0) * d[0] + (x1 - x0) * d[1]) / length)
+
+
+def _fits_loop(qx, qy, ang, k, seg, tol):
+    """Plain loop: the point fits segment k (within tol of its line, the along-beam residual
+    projected on the normal with the 1/3 cap, its foot on the segment)."""
+    if k < 0:
+        return False
+    x0, y0, x1, y1 = seg[k]
+    ex, ey = x1 - x0, y1 - y0
+    length = math.hypot(ex, ey)
+    nx, ny = -ey / length, ex / length
+    d_line = abs(nx * (qx - x0) + ny * (qy - y0))
+    den = abs(nx * math.cos(ang) + ny * math.sin(ang))
+    resid = d_line * max(1.0, (1 / 3) / den) if den > 0 else math.inf
+    u = ((qx - x0) * ex + (qy - y0) * ey) / (length * length)
+    return resid <= tol and -tol / length <= u <= 1 + tol / length
+
+
+def grid_rule_loop(p, grid, ranges, angles, pose):
+    """Plain-loop reference of the map test on an occupancy grid at a fixed pose (no
+    refinement, no edge windows): per beam, flagged when its return is off its expected wall
+    by more than the grid-aware tolerance, and no rule of the grid's uncertainty explains it.
+    """
+    d, mp = p.detection, p.detection.map
+    seg = grid.to_segment_map().segments
+    h = 0.5 * grid.resolution_m
+    x, y, yaw = pose
+    occ = grid.occupied()
+    unfree = [(r, c) for r in range(grid.height) for c in range(grid.width)
+              if grid.data[r, c] < 0 or occ[r, c]]
+
+    def near_unfree(qx, qy, tol):
+        col, row = grid.to_grid(np.array([qx]), np.array([qy]))
+        col, row = math.floor(col[0]), math.floor(row[0])
+        if not (0 <= col < grid.width and 0 <= row < grid.height):
+            return True
+        best = min(math.hypot(row - r, col - c) for r, c in unfree) * grid.resolution_m
+        return best <= tol + h
+
+    flags = np.zeros(len(ranges), dtype=bool)
+    for i, (r, a) in enumerate(zip(ranges, angles, strict=True)):
+        if not (0.05 < r < 12.0):
+            continue
+        ang = yaw + a
+        t, k, cos_i = _ray_loop(x, y, ang, seg)
+        sig = max(d.range_sigma_m, d.range_sigma_rel * r)
+        sin_i = math.sqrt(max(0.0, 1.0 - cos_i * cos_i))
+        tol = max(d.n_sigma * math.sqrt(sig * sig + mp.map_sigma_m ** 2) + h
+                  + 0.5 * mp.beam_divergence_rad * r * sin_i, d.min_error_m)
+        qx, qy = x + r * math.cos(ang), y + r * math.sin(ang)
+        if k >= 0 and abs(r - t) * max(cos_i, 1 / 3) <= tol:
+            continue                                   # on its wall
+        behind = k >= 0 and r > t
+        if not behind and near_unfree(qx, qy, tol):
+            continue                                   # short, where the map is not known free
+        at = min(t, r) if math.isfinite(t) else r
+        alpha = math.atan2(h, at) + 0.5 * mp.beam_divergence_rad
+        sides = [_ray_loop(x, y, ang + sgn * alpha, seg) for sgn in (1, -1)]
+        if any(_fits_loop(qx, qy, ang, ks, seg, tol) for _, ks, _ in sides):
+            continue                                   # fits the wall beside the beam
+        seen = [v for v in (t, sides[0][0], sides[1][0]) if math.isfinite(v)]
+        if len(seen) >= 2 and max(seen) - min(seen) > tol \
+                and min(seen) - tol <= r <= max(seen) + tol:
+            continue                                   # a mixed pixel across an edge
+        if any(r < ts - tol * 3 for ts, _, _ in sides) and near_unfree(qx, qy, tol):
+            continue                                   # beside the occluder, short, not free
+        flags[i] = True
+    return flags
+
+
+def _grid_scan(grid, pose, n=360, seed=0):
+    """True ranges of the grid's walls (the floor plan plus the speck) from `pose`, noise,
+    and faults: ghosts behind walls, short returns, mixed pixels at the box's edges."""
+    x, y, yaw = pose
+    rng = np.random.default_rng(seed)
+    inc = 2 * math.pi / n
+    th = -math.pi + np.arange(n) * inc
+    sm = grid.to_segment_map()
+    t = np.array([_ray_loop(x, y, yaw + a, sm.segments)[0] for a in th])
+    r = t + rng.normal(0.0, 0.01, n)
+    faulty = rng.choice(n, 60, replace=False)
+    r[faulty[:20]] += rng.uniform(0.3, 1.5, 20)          # behind the wall
+    r[faulty[20:40]] *= rng.uniform(0.2, 0.9, 20)        # in front of it
+    r[faulty[40:]] += rng.uniform(-0.1, 0.1, 20)         # near the tolerance
+    return np.where(np.isfinite(r), r, np.inf), th
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_grid_rule_matches_a_plain_loop(det_params, seed):
+    grid = _grid_room()
+    p = det_params.with_values({"detection.map.refine": False,
+                                "detection.map.neighbourhood_beams": 0})
+    rng = np.random.default_rng(100 + seed)
+    pose = (float(rng.uniform(0.6, 2.0)), float(rng.uniform(0.5, 2.5)),
+            float(rng.uniform(-math.pi, math.pi)))
+    r, th = _grid_scan(grid, pose, seed=seed)
+    mc = MapConsistency(p.detection, grid.to_segment_map())
+    valid = (r > 0.05) & (r < 12.0)
+    res = mc.check(r.astype(np.float32).astype(np.float64), valid, -math.pi, th[1] - th[0], 0.0,
+                   (0.05, 12.0), LaserMotion(*pose), 0)
+    ref = grid_rule_loop(p, grid, r.astype(np.float32).astype(np.float64), th, pose)
+    assert res.inconsistent.sum() >= 15          # the ghosts and most short returns
+    np.testing.assert_array_equal(res.inconsistent, ref)
+
+
+def test_a_beam_past_a_one_cell_speck_is_not_a_see_through(det_params):
+    """A grid cell is occupied when something in it returned: a beam crossing a one-cell
+    speck may pass beside the object. Its return from the wall behind fits the wall a beam
+    half a cell aside sees; the same return behind a long wall stays flagged."""
+    grid = _grid_room(speck=(2.0, 2.0))
+    p = det_params.with_values({"detection.map.refine": False})
+    mc = MapConsistency(p.detection, grid.to_segment_map())
+    x, y = 1.0, 2.0
+    r = np.array([3.0, 3.0])
+    # bearing 0: the beams cross the speck at 1 m and return from the east wall (3 m)
+    past = mc.check(r, np.ones(2, bool), 0.0, 1e-3, 0.0, (0.05, 12.0),
+                    LaserMotion(x, y, 0.0), 0)
+    assert np.isclose(past.expected[0], 0.975, atol=0.03)   # the speck's cell
+    assert not past.inconsistent.any()
+    # bearing 90 deg: 40 cm behind the north wall (expected 1 m)
+    res = mc.check(np.array([1.4, 1.4]), np.ones(2, bool), math.pi / 2, 1e-3, 0.0,
+                   (0.05, 12.0), LaserMotion(x, y, 0.0), 0)
+    assert res.inconsistent.all()
+    assert res.behind.all()
+
+
+def test_a_mixed_pixel_at_an_occlusion_edge_passes(det_params):
+    """A return between the near and the far surface on a beam whose footprint straddles an
+    occlusion edge (the box's corner) is a mixed pixel; between two walls away from any edge
+    it is flagged."""
+    grid = _grid_room()
+    p = det_params.with_values({"detection.map.refine": False})
+    mc = MapConsistency(p.detection, grid.to_segment_map())
+    x, y = 1.0, 1.0
+    # the box's west face x = 2.5, y in [1.0, 1.5], seen from (1.0, 1.0): its south-west
+    # corner is at bearing 0; the east wall is 3 m away past it
+    inc = math.radians(0.5)
+    n = 41
+    a0 = -20 * inc
+    th = a0 + np.arange(n) * inc
+    sm = grid.to_segment_map()
+    t = np.array([_ray_loop(x, y, a, sm.segments)[0] for a in th])
+    edge = int(np.flatnonzero(np.abs(np.diff(t)) > 0.5)[0])
+    r = t.copy()
+    mixed = edge if t[edge] < t[edge + 1] else edge + 1      # the near side of the edge
+    r[mixed] = 0.5 * (t[edge] + t[edge + 1])
+    far_from_edge = edge - 12 if t[edge] < t[edge + 1] else edge + 13
+    r[far_from_edge] = t[far_from_edge] + 0.6               # behind the box's face
+    res = mc.check(r, np.isfinite(r), a0, inc, 0.0, (0.05, 12.0), LaserMotion(x, y, 0.0), 0)
+    assert not res.inconsistent[mixed]
+    assert res.inconsistent[far_from_edge]
+
+
+def test_short_returns_count_only_in_known_free_space(det_params):
+    """A return in front of its wall is flagged where the map knows the space is free, not
+    within the tolerance of an unknown or occupied cell."""
+    grid = _grid_room(unknown=((3.2, 3.7), (2.2, 2.7)))
+    p = det_params.with_values({"detection.map.refine": False})
+    mc = MapConsistency(p.detection, grid.to_segment_map())
+    x, y = 1.0, 2.45
+    # east: wall at x = 4 (3 m), unknown patch at 3.2-3.7 on the way; bearing pi: wall x = 0
+    th = np.array([0.0, math.pi])
+    r = np.array([2.4, 0.5])        # lands in the unknown patch / in known free space
+    res = mc.check(r, np.ones(2, bool), 0.0, math.pi, 0.0, (0.05, 12.0),
+                   LaserMotion(x, y, 0.0), 0)
+    del th
+    assert not res.inconsistent[0]
+    assert res.inconsistent[1]

@@ -21,18 +21,35 @@ Per scan (all lengths in metres, angles in radians):
    see-through returns lie far outside the gate and do not pull the pose; noise on foil is
    symmetric and averages out. This is what a localiser does; here it makes the test robust to
    a pose estimate a few centimetres and a degree off.
-4. Tests, at the refined pose, with the tolerance tol_i = max(n_sigma sqrt(sigma_r(r_i)^2 +
-   map_sigma_m^2), min_error_m) (statistically significant and at least one map cell) on the
-   distance of the return from its surface, |r_i - t_i| max(|den_i|, 1/3)
-   (the along-beam error projected on the wall's normal; at grazing incidence, where range
-   noise grows as 1 / cos, the projection stops at 1/3 as the noise growth does):
+4. Tests, at the refined pose, on the distance of the return from its surface,
+   |r_i - t_i| max(|den_i|, 1/3) (the along-beam error projected on the wall's normal; at
+   grazing incidence, where range noise grows as 1 / cos, the projection stops at 1/3 as the
+   noise growth does), against the tolerance
+   tol_i = max(n_sigma sqrt(sigma_r(r_i)^2 + map_sigma_m^2) + h + (r_i beam_divergence_rad / 2)
+   sin(incidence_i), min_error_m): the range noise and the refinement's residual at n_sigma,
+   where the map's wall can be (h: half a cell of an occupancy grid, whose wall lies anywhere
+   within its cells; 0 for a floor plan's exact walls), and the part of the beam's footprint
+   across the wall (a return comes from anywhere in it):
    - inconsistent: a valid return beyond tol_i from its expected wall, or a return where the
      map has no wall within range (a phantom);
    - behind: a valid return more than tol_i *behind* its expected wall (used by the ghost score);
    - missing: no valid return although the map expects a wall inside the validity limits.
-   Near an occlusion edge (the hit segment changes within ``neighbourhood_beams``) a beam is
-   also tested against the neighbours' walls and passes if it fits any of them: a residual yaw
-   of a fraction of a degree moves an edge by a beam or two.
+5. What the map cannot tell apart is not flagged (each rule only clears beams):
+   - short returns (in front of the expected wall, or with none expected) contradict the map
+     only in space it knows is free: not within tol_i + h of a cell that is occupied or
+     unobserved (or outside the grid). A return behind a known wall counts wherever it lands.
+   - Near an occlusion edge (the hit segment changes within ``neighbourhood_beams``, or within
+     h at the edge's range for a grid) a beam passes if it fits a neighbour's wall (a residual
+     yaw of a fraction of a degree moves an edge by a beam or two) or lies between the walls
+     the neighbours see (a mixed pixel: a footprint across the edge returns a range anywhere
+     between the near and the far surface).
+   - Laterally the beam meets the map only to h and half its footprint: two rays that far
+     either side (at the expected wall's range) show what it may have met instead. It passes
+     if it fits their wall, lies between their walls and its own (a mixed pixel), or lies in
+     front of their wall and lands where the map does not know the space is free. A grid cell
+     is occupied when something in it returned: a beam crossing a one-cell speck (a chair leg)
+     or a wall's last cell may have passed beside the object; across a long wall both rays
+     meet the wall too and a see-through return stays flagged.
 
 Nothing here raises on data: a map without segments, a pose with non-finite values or a scan
 that cannot be interpreted yield no flags and a reason.
