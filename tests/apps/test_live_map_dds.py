@@ -3,13 +3,15 @@
 - `--map /map`: a participant here publishes an OccupancyGrid latched (reliable, transient
   local, keep last 1, as map_server does) *before* the node starts, then /tf and a scan stream;
   the node's /sentinel/beams masks the beams of a cabinet the map lacks; the map republished
-  with the cabinet (as slam_toolbox republishes) unmasks them.
+  with the cabinet (as slam_toolbox republishes) unmasks them; a malformed map after it is
+  dropped and the good map stays in use.
 - `sentinel replay` of a bag with /map (the simulator's layout) feeds `sentinel live --map
   /map`, even when the replay starts after the map's recording time.
 - Without a map, the switched-on map-less detectors get the odom pose from /tf live: their
   scores in /diagnostics are numbers, not "could not run".
 
-Every process is started here with bounded timeouts and killed in teardown.
+Every process is started here with bounded timeouts and killed in teardown. The first waits
+allow for a node that compiles its kernels (a machine's first run, or kernels changed since).
 """
 
 from __future__ import annotations
@@ -117,7 +119,7 @@ def test_latched_map_before_the_node_masks_and_a_republished_map_replaces_it(tmp
                         tmp_path / "live.log")
             procs.append(live)
             size = f"{room.width}x{room.height}"
-            assert live.wait_for(f"map {size} in use", 40), live.output()
+            assert live.wait_for(f"map {size} in use", 120), live.output()
             assert until(lambda: robot.scan.matched and robot.tf.matched
                           and c.readers["beams"].matched, 20), live.output()
             first = robot.drive(20)
@@ -126,6 +128,12 @@ def test_latched_map_before_the_node_masks_and_a_republished_map_replaces_it(tmp
             assert live.wait_for("replacing the previous one", 30), live.output()
             second = robot.drive(20)
             assert until(lambda: sum(s in _beams_by_stamp(c) for s in second) >= 15, 10)
+            bad = grid_to_msg(room, time.time_ns())
+            bad.info.width += 1                          # header and cells disagree
+            map_w.publish(bad)
+            assert live.wait_for("dropped malformed map on /map", 20), live.output()
+            third = robot.drive(10)
+            assert until(lambda: sum(s in _beams_by_stamp(c) for s in third) >= 7, 10)
             assert live.terminate(10) == 0, live.output()
     finally:
         c.stop()
@@ -140,6 +148,8 @@ def test_latched_map_before_the_node_masks_and_a_republished_map_replaces_it(tmp
     assert np.all(before[:, cab] == 0.0)            # the cabinet is not in the first map
     assert np.mean(before[:, ~cab] == 1.0) > 0.98
     assert np.mean(after[:, cab] == 1.0) > 0.9      # the republished map has it
+    kept = np.array([beams[s] for s in third if s in beams])
+    assert np.mean(kept[:, cab] == 1.0) > 0.9       # a bad map is dropped: the good one stays
     assert "mask " in live.output()                 # the status line's mask totals
 
 
@@ -180,7 +190,7 @@ def test_replayed_bag_map_reaches_the_node_even_after_start_at(tmp_path):
                          _params(tmp_path), "--map", "/map", "--duration", "60"],
                         tmp_path / "live.log")
             procs.append(live)
-            assert live.wait_for("subscribed to", 30), live.output()
+            assert live.wait_for("subscribed to", 120), live.output()
             assert until(lambda: c.readers["beams"].matched, 20), live.output()
             replay = Proc(["replay", str(bag), "--loopback", "--domain-id", str(domain),
                            "--wait", "20", "--start-at", "1.0", "--quiet"],
@@ -228,7 +238,7 @@ def test_mapless_detectors_get_the_odom_pose_from_live_tf(tmp_path):
                          _params(tmp_path, MAPLESS), "--duration", "60"],
                         tmp_path / "live.log")
             procs.append(live)
-            assert live.wait_for("subscribed to", 30), live.output()
+            assert live.wait_for("subscribed to", 120), live.output()
             assert "subscribed to /scan, /tf_static, /tf " in live.output()
             assert until(lambda: robot.scan.matched and robot.tf.matched
                           and c.readers["diag"].matched, 20), live.output()
@@ -285,7 +295,7 @@ def test_simulated_run_through_replay_masks_as_score_with_the_bag_map(tmp_path):
                          _params(tmp_path), "--map", "/map", "--duration", "90"],
                         tmp_path / "live.log")
             procs.append(live)
-            assert live.wait_for("subscribed to", 30), live.output()
+            assert live.wait_for("subscribed to", 120), live.output()
             assert until(lambda: c.readers["beams"].matched, 20), live.output()
             replay = Proc(["replay", str(bag), "--loopback", "--domain-id", str(domain),
                            "--start-at", str(lo), "--stop-at", str(hi), "--wait", "20",
