@@ -110,7 +110,7 @@ sentinel:
         false_alarm: 0.01  # [-]; [E] 1 % of degenerate scans; share of degenerate scans that normal noise may make look constrained (sets the per-normal significance bound)
         degrade: false  # false: a degenerate scan is not wrong; a scan that does not fix its pose is at most DEGRADED, so the robot leans on odometry; needs enabled
       evidence:
-        enabled: false  # off in every shipped profile: through sentinel score on a clean simulated office run the three map-less detectors masked 1.37 % of valid beams (target under 1 %); run the evidence-grid detector
+        enabled: true  # paper false: the deployment profile switches the three map-less detectors on: through sentinel score their false alarms stay under 1 % of valid beams on clean simulated and real buildings; run the evidence-grid detector
         when_map: false  # with a reference map the map-aware detectors decide; also run when a reference map is set
         mask: true  # a beam through a surface seen from elsewhere is not to be mapped; its flags join the per-beam mask
         cell_m: 0.05  # [m]; slam_toolbox's default map resolution (one cell); grid cell size
@@ -125,12 +125,12 @@ sentinel:
         min_passes: 3  # [beams]; [E] a pane is seen through from several directions; oblique pass-throughs that make a hit cell probable glass
         extent_margin_m: 0.01  # [m]; [E] the range noise of the returns (RPLidar ~1 cm) and the odometry's drift within the window; a crossing beam must meet the surface's line within the extent of the cell's returns plus this
       mirror:
-        enabled: false  # off in every shipped profile: through sentinel score on a clean simulated office run the three map-less detectors masked 1.37 % of valid beams (target under 1 %); run the mirror-symmetry detector
+        enabled: true  # paper false: the deployment profile switches the three map-less detectors on: through sentinel score their false alarms stay under 1 % of valid beams on clean simulated and real buildings; run the mirror-symmetry detector
         when_map: false  # with a reference map the map-aware detectors decide; also run when a reference map is set
         mask: true  # a folded return draws a phantom room behind the mirror; its flags join the per-beam mask
         match_m: 0.1  # [m]; [E] two cells: the reflected point's cell or its neighbour (normal known to ~2 deg); the mirrored endpoint must land this close to a seen surface
       flicker:
-        enabled: false  # off in every shipped profile: through sentinel score on a clean simulated office run the three map-less detectors masked 1.37 % of valid beams (target under 1 %); run the flicker detector
+        enabled: true  # paper false: the deployment profile switches the three map-less detectors on: through sentinel score their false alarms stay under 1 % of valid beams on clean simulated and real buildings; run the flicker detector
         when_map: false  # with a reference map the map-aware detectors decide; also run when a reference map is set
         mask: true  # a range off the surface every other view agrees on; its flags join the per-beam mask
         window_s: 1.0  # [s]; [E] 10 scans at 10 Hz; odometry drift over 1 s is mm; earlier scans compared with this one

@@ -220,7 +220,9 @@ def test_rclpy_node_takes_the_map_from_a_ros_parameter(fake_rclpy, tmp_path):
     assert sorted(node.node.subs) == ["/scan", "/tf", "/tf_static"]
     assert node.core.odom is not None
     assert "/sentinel/beams" in node.node.pubs       # the map-less masks, per beam
-    fake_rclpy.overrides = {"topics.depth": "", "detection.enabled": False}
+    fake_rclpy.overrides = {"topics.depth": "", "detection.enabled": False,
+                            **{f"detection.{k}.enabled": False
+                               for k in ("evidence", "mirror", "flicker")}}
     node = SentinelRclpyNode()                       # no detector: neither /tf nor beams
     assert sorted(node.node.subs) == ["/scan", "/tf_static"]
     assert "/sentinel/beams" not in node.node.pubs

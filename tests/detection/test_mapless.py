@@ -103,12 +103,12 @@ def _params(**kv) -> Params:
 # ---------------------------------------------------------------------------- registry
 
 
-def test_detectors_are_registered_and_off_in_every_shipped_profile():
+def test_detectors_are_registered_off_in_the_paper_and_on_in_deployment():
     for name in ("evidence", "mirror", "flicker"):
         assert name in REGISTRY
     mapless = {"evidence", "mirror", "flicker"}
     assert not mapless & {d.name for d in build_detectors(get_profile("paper"))}
-    assert not mapless & {d.name for d in build_detectors(get_profile("deployment"))}
+    assert mapless <= {d.name for d in build_detectors(get_profile("deployment"))}
     assert mapless <= {d.name for d in build_detectors(_params())}
 
 
@@ -536,7 +536,7 @@ def test_evaluate_takes_the_office_world_and_rejects_an_unknown_one(tmp_path, ca
 def test_score_without_a_map_runs_them_on_the_bags_odometry(tmp_path):
     """`sentinel score` with the map-less detectors switched on: they get the odom pose from
     the bag's /tf and flag beams on the glass-walled corridor; the same bag with the detectors
-    off (the shipping default) gives identical paper scores."""
+    off gives identical paper scores (they flag, they do not change R)."""
     from sentinel_slam.apps.scoring import score_bag
     from sentinel_slam.sim import simulate_run, write_bag
     from sentinel_slam.sim.world import builtin_world
@@ -545,15 +545,15 @@ def test_score_without_a_map_runs_them_on_the_bags_odometry(tmp_path):
                        .with_duration(6.0), 0, 0)
     bag = write_bag(run, tmp_path / "office")
     got: list = []
-    on = get_profile("deployment").with_values(
-        {f"detection.{k}.enabled": True for k in ("evidence", "mirror", "flicker")})
+    on = get_profile("deployment")                          # the shipping default: on
     score_bag(bag, None, on, on_verdict=got.append, progress=False)
     scans = [v for v in got if v.scan is not None]
     assert len(scans) == len(run.scans)
     ev = [v.detection["evidence"] for v in scans]
     assert all(r.reason == "" for r in ev[1:])             # an odom pose for every scan
     assert sum(r.n_flagged for r in ev) > 0
-    off = get_profile("deployment")
+    off = get_profile("deployment").with_values(
+        {f"detection.{k}.enabled": False for k in ("evidence", "mirror", "flicker")})
     ref: list = []
     score_bag(bag, None, off, on_verdict=ref.append, progress=False)
     assert [v.r for v in ref] == [v.r for v in got]
