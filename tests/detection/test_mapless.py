@@ -557,3 +557,15 @@ def test_score_without_a_map_runs_them_on_the_bags_odometry(tmp_path):
     ref: list = []
     score_bag(bag, None, off, on_verdict=ref.append, progress=False)
     assert [v.r for v in ref] == [v.r for v in got]
+
+
+def test_warm_loads_the_compiled_grid_kernels():
+    kern = pytest.importorskip("sentinel_slam.core.kernels_numba")
+    from sentinel_slam.core.odom_grid import warm
+
+    with kernels.use("numba"):
+        warm()
+    assert kern.odom_apply.signatures
+    assert kern.odom_crossings.signatures
+    with kernels.use("numpy"):
+        warm()                                   # the numpy path runs it too, no kernels

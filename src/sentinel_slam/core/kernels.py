@@ -155,4 +155,7 @@ def warm() -> str:
 
     warm_localizability()
     warm_map()
+    from .odom_grid import warm as warm_odom_grid
+
+    warm_odom_grid()
     return "numba"

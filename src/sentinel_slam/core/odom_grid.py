@@ -518,3 +518,23 @@ class OdomEvidence:
             entry, p = self._pending
             self._pending = None
             self.grid.add_passes(entry, p.gx, p.gy, p.bin)
+
+
+def warm() -> None:
+    """Load the compiled grid kernels (update and sampling) on a tiny synthetic stream, so a
+    long-lived process's first scan with an odom pose does not wait for them."""
+    from types import SimpleNamespace
+
+    from ..types import Scan
+    from .map_consistency import LaserMotion
+
+    ev = OdomEvidence(0.05, 2.0, 8, 1.0, 0.3, 0.1, 8.0, 2, 0.01)
+    ev.want(1)
+    ranges = np.full(16, 0.8, dtype=np.float32)
+    for k in range(3):
+        scan = Scan(ranges=ranges, angle_min=-math.pi, angle_increment=2 * math.pi / 16,
+                    range_min=0.05, range_max=10.0, stamp_ns=k * 100_000_000)
+        ev.observe(SimpleNamespace(scan=scan, valid=np.ones(16, dtype=bool),
+                                   laser_in_odom=LaserMotion(0.01 * k, 0.0, 0.0, 0.0, 0.0,
+                                                             0.0), stamp_ns=scan.stamp_ns))
+    ev.reset()
