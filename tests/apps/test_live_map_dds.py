@@ -107,6 +107,7 @@ def test_latched_map_before_the_node_masks_and_a_republished_map_replaces_it(tmp
     sub = DdsGraph(domain, loopback=True)
     c = Collector(sub)
     c.add("beams", "/sentinel/beams", SCAN, Q.DEFAULT)
+    c.add("diag", "/diagnostics", m.MSGTYPES["diagnostics"], Q.DEFAULT)
     c.start()
     try:
         # map_server's publisher, before any node exists: only transient local brings it over
@@ -140,7 +141,10 @@ def test_latched_map_before_the_node_masks_and_a_republished_map_replaces_it(tmp
         sub.close()
         pub.close()
     beams = _beams_by_stamp(c)
-    before = np.array([beams[s] for s in first if s in beams])
+    # a scan that overtakes its own /tf on a loaded machine is scored without the map pose
+    # (its reason says so): the masks are checked on the scans scored with the map
+    posed = {s for s, vals in _scan_diags(c).items() if "no map" not in vals["reason"]}
+    before = np.array([beams[s] for s in first if s in beams and s in posed])
     after = np.array([beams[s] for s in second if s in beams])
     assert before.shape[1] == N
     assert len(before) >= 15
@@ -179,7 +183,7 @@ def test_replayed_bag_map_reaches_the_node_even_after_start_at(tmp_path):
     domain = domain_for(22)
     t0 = 1_700_000_000_000_000_000
     bag = tmp_path / "mapped"
-    _write_bag(bag, t0, seconds=4.0)
+    _write_bag(bag, t0, seconds=7.0)
     sub = DdsGraph(domain, loopback=True)
     c = Collector(sub)
     c.add("beams", "/sentinel/beams", SCAN, Q.DEFAULT)
@@ -198,7 +202,7 @@ def test_replayed_bag_map_reaches_the_node_even_after_start_at(tmp_path):
             procs.append(replay)
             assert replay.wait(60) == 0, replay.output()
             assert "skipping /map" not in replay.output()
-            assert until(lambda: len(c.decoded("beams")) >= 20, 10), live.output()
+            assert until(lambda: len(c.decoded("beams")) >= 40, 10), live.output()
             assert live.terminate(10) == 0, live.output()
     finally:
         c.stop()
@@ -208,7 +212,8 @@ def test_replayed_bag_map_reaches_the_node_even_after_start_at(tmp_path):
     cab = cabinet_beams()
     # the scans before the map was installed carry no mask; the rest mask the cabinet
     masked = rel[np.all(rel[:, cab] == 0.0, axis=1)]
-    assert len(masked) >= 15, f"{len(masked)} of {len(rel)} scans masked the cabinet"
+    # 60 scans after --start-at; the first wait for the map's preparation (well under 3 s)
+    assert len(masked) >= 30, f"{len(masked)} of {len(rel)} scans masked the cabinet"
     assert np.mean(masked[:, ~cab] == 1.0) > 0.98
 
 
@@ -269,10 +274,43 @@ def _scan_diags(c: Collector) -> dict[int, dict[str, str]]:
     return out
 
 
+def _window(src, dst, lo_s: float, hi_s: float) -> bytes:
+    """Copy the messages of `src` between `lo_s` and `hi_s` (s from its start) to `dst`, with
+    its /map and /tf_static first (at the window's start, content unchanged): what `sentinel
+    replay --start-at lo_s --stop-at hi_s` publishes. Returns the first /map payload."""
+    from rosbags.highlevel import AnyReader
+
+    latched, first_map = ("/map", "/tf_static"), None
+    with AnyReader([src], default_typestore=m.TYPESTORE) as r, \
+            Writer(dst, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        lo, hi = r.start_time + round(lo_s * 1e9), r.start_time + round(hi_s * 1e9)
+        conns = {}
+
+        def put(c, t, raw):
+            if c.id not in conns:
+                conns[c.id] = w.add_connection(c.topic, c.msgtype, typestore=m.TYPESTORE)
+            w.write(conns[c.id], t, raw)
+
+        for c, t, raw in r.messages():
+            if c.topic in latched and t < lo:
+                put(c, lo - 1_000_000, raw)
+                if c.topic == "/map" and first_map is None:
+                    first_map = bytes(raw)
+            elif lo <= t <= hi:
+                put(c, t, raw)
+    assert first_map is not None
+    return first_map
+
+
 def test_simulated_run_through_replay_masks_as_score_with_the_bag_map(tmp_path):
     """`sentinel simulate` -> `sentinel replay` -> `sentinel live --map /map`: the simulator's
-    latched /map and its /tf reach the node, and every scan scored with the map masks the same
-    beams as `sentinel score BAG --map /map` does offline."""
+    latched /map and its /tf reach the node, and every scan masks the same beams as `sentinel
+    score --map /map` of the same messages offline.
+
+    The map test carries its pose correction from scan to scan, so both sides start from the
+    same scan: the window is cut into a bag of its own for the offline side, and the node gets
+    the simulator's map (published latched here, as map_server would) before the window plays,
+    so its first scan is scored with the map, as offline."""
     sim = pytest.importorskip("sentinel_slam.sim")
     from sentinel_slam.apps.scoring import score_bag
     from sentinel_slam.params import get_profile
@@ -282,43 +320,51 @@ def test_simulated_run_through_replay_masks_as_score_with_the_bag_map(tmp_path):
     run = sim.simulate_run(sim.builtin_world("arena", condition="glass"), trial=0, seed=0)
     bag = tmp_path / "glass_00"
     sim.write_bag(run, bag, storage="mcap")
-    lo, hi = 18.0, 24.0
+    lo, hi = 16.0, 26.0
+    window = tmp_path / "window"
+    map_payload = _window(bag, window, lo, hi)
     domain = domain_for(24)
+    pub = DdsGraph(domain, loopback=True)
     sub = DdsGraph(domain, loopback=True)
     c = Collector(sub)
     c.add("beams", "/sentinel/beams", SCAN, Q.DEFAULT)
     c.add("diag", "/diagnostics", m.MSGTYPES["diagnostics"], Q.DEFAULT)
     c.start()
     try:
+        pub.writer("/map", OCCUPANCY_GRID, Q.MAP).write(map_payload)
         with processes() as procs:
             live = Proc(["live", "--loopback", "--domain-id", str(domain), "--params",
-                         _params(tmp_path), "--map", "/map", "--duration", "90"],
+                         _params(tmp_path), "--map", "/map", "--duration", "120"],
                         tmp_path / "live.log")
             procs.append(live)
-            assert live.wait_for("subscribed to", 120), live.output()
+            assert live.wait_for(" in use", 120), live.output()
             assert until(lambda: c.readers["beams"].matched, 20), live.output()
-            replay = Proc(["replay", str(bag), "--loopback", "--domain-id", str(domain),
-                           "--start-at", str(lo), "--stop-at", str(hi), "--wait", "20",
-                           "--quiet"], tmp_path / "replay.log")
+            replay = Proc(["replay", str(window), "--loopback", "--domain-id", str(domain),
+                           "--wait", "20", "--quiet"], tmp_path / "replay.log")
             procs.append(replay)
             assert replay.wait(60) == 0, replay.output()
+            assert "skipping /map" not in replay.output()
             time.sleep(0.5)
             assert live.terminate(10) == 0, live.output()
     finally:
         c.stop()
         sub.close()
+        pub.close()
     params = get_profile("paper").with_values({"topics.depth": ""})
     offline = []
-    score_bag(bag, None, params, lidar_only=True, map_spec="/map", on_verdict=offline.append)
+    score_bag(window, None, params, lidar_only=True, map_spec="/map", on_verdict=offline.append)
     ref = {v.stamp_ns: v for v in offline if v.kind is VerdictKind.SCAN}
-    with_map = {s for s, vals in _scan_diags(c).items() if "no map" not in vals["reason"]}
     beams = {m.stamp_ns(b.header.stamp): np.asarray(b.intensities)
              for b in c.decoded("beams")}
-    compared = sorted(with_map & set(beams))
-    assert len(compared) >= 0.8 * (hi - lo) * 10, live.output()
-    masked = 0
-    for s in compared:
-        expected = beam_reliability(ref[s], params)
-        assert np.array_equal(beams[s], expected), s
+    assert len(beams) >= 0.9 * len(ref), f"{len(beams)} of {len(ref)} scans"
+    diags = _scan_diags(c)
+    masked = with_map = 0
+    for s, rel in beams.items():
+        assert np.array_equal(rel, beam_reliability(ref[s], params)), s
+        # a scan before the window's first /tf has no map pose, here as offline
+        if s in diags:
+            assert ("no map" in diags[s]["reason"]) == ("no map" in ref[s].reason), s
         masked += int(ref[s].n_masked)
+        with_map += "no map" not in ref[s].reason
+    assert with_map >= 0.9 * len(beams)
     assert masked > 0                                    # the glass is in view
