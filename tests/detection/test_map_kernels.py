@@ -34,14 +34,12 @@ POSE_TOL = 1e-9   # m and rad: the refinement's bound between the two summation 
 
 
 def _to_laser(points, x, y, yaw):
-    """(K, 2m) map-frame x, y pairs in the laser frame at (x, y, yaw), as the map test
-    computes them."""
+    """(K, 2m) map-frame x, y pairs in the laser frame at (x, y, yaw): the rotation the map
+    test applies (the same products and sums, so the same bits)."""
     c, s = math.cos(yaw), math.sin(yaw)
-    px, py = points[:, 0::2] - x, points[:, 1::2] - y
-    out = np.empty_like(points)
-    out[:, 0::2] = c * px + s * py
-    out[:, 1::2] = -s * px + c * py
-    return out
+    p = points.reshape(-1, 2) - np.array([x, y])
+    rotated = np.column_stack([c * p[:, 0] + s * p[:, 1], -s * p[:, 0] + c * p[:, 1]])
+    return rotated.reshape(points.shape)
 
 
 def numpy_cast(m: SegmentMap, pose, a0, inc, cb, sb, step=(0.0, 0.0)):
