@@ -223,6 +223,8 @@ def cost(reps: int, real: list[Path]) -> tuple[list, dict]:
          n_scans),
         ("engine + every detector (sector, per-beam cross, map, ghost, mask)",
          engine(det, True), 1, n_scans),
+        ("the same + localizability (off in every shipped profile)",
+         engine(det.with_values({"detection.localizability.enabled": True}), True), 1, n_scans),
         ("  sector score (score_sectors)", sector, 500, 1),
         ("  map consistency + ghosts (MapConsistency.check, refinement included), box room's "
          "4 walls", map_checker(d, room, stamped, motions), 200, 1),
