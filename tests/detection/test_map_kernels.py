@@ -316,8 +316,9 @@ def test_the_simulators_map_on_both_paths(det_params):
 
 @pytest.mark.parametrize(("extra", "expected"), [([], "numpy"), (["--map", "/map"], "numba")])
 def test_score_keeps_the_compiled_map_test(monkeypatch, tmp_path, extra, expected):
-    """`sentinel score` runs the numpy path (bag I/O dominates) unless a reference map is set:
-    the map test against a building's map is the one part of bag scoring numba pays for."""
+    """`sentinel score` with the paper profile (no map-less detectors, which choose numba
+    themselves) runs the numpy path (bag I/O dominates) unless a reference map is set: the
+    map test against a building's map is a part of bag scoring numba pays for."""
     if expected == "numba" and _numba_missing():
         pytest.skip("numba is not installed")
     from sentinel_slam.apps import scoring
@@ -337,7 +338,7 @@ def test_score_keeps_the_compiled_map_test(monkeypatch, tmp_path, extra, expecte
     try:
         with pytest.raises(_Stop):
             main(["score", str(tmp_path / "in.mcap"), "--csv", str(tmp_path / "out.csv"),
-                  "--quiet", *extra])
+                  "--quiet", "--profile", "paper", *extra])
     finally:
         kernels.set_default("auto")
     assert seen["backend"] == expected
