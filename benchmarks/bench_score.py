@@ -43,7 +43,12 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "src"))
 
-from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
+from rosbags.rosbag2 import (  # noqa: E402
+    CompressionFormat,
+    CompressionMode,
+    StoragePlugin,
+    Writer,
+)
 
 from sentinel_slam.ros import messages as m  # noqa: E402
 from sentinel_slam.types import CameraModel, DepthFrame, Scan, Transform  # noqa: E402
@@ -108,7 +113,7 @@ def _scene(rng: np.random.Generator):
     return scans, depths, cam
 
 
-def build_bag(path: Path, minutes: float, storage: str) -> dict[str, int]:
+def build_bag(path: Path, minutes: float, storage: str, zstd: bool = False) -> dict[str, int]:
     rng = np.random.default_rng(0)
     scans, depths, cam = _scene(rng)
     laser = Transform.from_rpy((0.0, 0.0, 0.2), (0, 0, 0), "base_link", "laser")
@@ -118,7 +123,10 @@ def build_bag(path: Path, minutes: float, storage: str) -> dict[str, int]:
     n_scans = round(minutes * 60 * SCAN_HZ)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     counts = {"scans": 0, "depth": 0}
-    with Writer(path, version=8, storage_plugin=plugin) as w:
+    w = Writer(path, version=8, storage_plugin=plugin)
+    if zstd:  # MCAP chunks compressed, as a recorder's zstd storage preset writes them
+        w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    with w:
         c_tf = w.add_connection("/tf_static", m.MSGTYPES["tf"], typestore=m.TYPESTORE,
                                 offered_qos_profiles=[m.qos_transient_local()])
         c_scan = w.add_connection("/scan", m.MSGTYPES["scan"], typestore=m.TYPESTORE,
@@ -212,6 +220,9 @@ def main() -> int:
     ap.add_argument("--minutes", type=float, nargs="+", default=[1.0, 10.0])
     ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     ap.add_argument("--repeat", type=int, default=3, help="runs of each; best is reported")
+    ap.add_argument("--zstd", action="store_true",
+                    help="MCAP input with zstd-compressed chunks (the copy writes them "
+                         "uncompressed, as rosbags does by default)")
     ap.add_argument("--workdir", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None, help="also write the results here")
     args = ap.parse_args()
@@ -222,13 +233,14 @@ def main() -> int:
         for minutes in args.minutes:
             bag = work / f"bag_{minutes:g}min"
             t0 = time.perf_counter()
-            counts = build_bag(bag, minutes, args.storage)
+            counts = build_bag(bag, minutes, args.storage, args.zstd)
             os.sync()
             size = sum(f.stat().st_size for f in bag.iterdir()) / 2**20
             print(f"built {bag.name}: {counts['scans']} scans, {counts['depth']} depth frames, "
                   f"{size:.0f} MiB in {time.perf_counter() - t0:.1f} s", flush=True)
             r = bench(bag, args.storage, args.repeat, work)
-            r.update(minutes=minutes, storage=args.storage, bag_mib=size, **counts)
+            r.update(minutes=minutes, storage=args.storage + (" zstd" if args.zstd else ""),
+                     bag_mib=size, **counts)
             r["ratio"] = r["score_s"] / r["copy_s"]
             r["realtime_x"] = minutes * 60 / r["score_s"]
             r["csvonly_realtime_x"] = minutes * 60 / r["csvonly_s"]
