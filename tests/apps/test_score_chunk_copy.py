@@ -362,3 +362,22 @@ def test_channel_ids_with_gaps_and_topics_without_messages(monkeypatch, tmp_path
     assert listed != list(range(1, len(listed) + 1))  # the gaps are there
     _check_against_old_path(monkeypatch, tmp_path, d)
     assert ("/quiet", m.MSGTYPES["odometry"]) in _topics_meta(tmp_path / "new")
+
+
+def test_a_corrupt_compressed_chunk_is_a_bag_error(tmp_path):
+    """Compressed chunks are read ahead on a thread: what goes wrong there (here a CRC
+    mismatch) still ends the run with one BagError naming the bag, and nothing is written."""
+    pytest.importorskip("mcap.writer")
+    from mcap.reader import make_reader
+
+    src = _foxglove_bag(tmp_path / "in.mcap", _entries(30))
+    with open(src, "rb") as f:
+        idx = make_reader(f).get_summary().chunk_indexes[-1]
+    data = bytearray(src.read_bytes())
+    at = idx.chunk_start_offset + idx.chunk_length // 2
+    data[at] ^= 0xFF
+    src.write_bytes(bytes(data))
+    with pytest.raises(BagError, match=f"cannot read bag {src}"):
+        score_bag(src, tmp_path / "out", csv_path=tmp_path / "s.csv")
+    assert not (tmp_path / "out").exists()
+    assert not (tmp_path / "s.csv").exists()
