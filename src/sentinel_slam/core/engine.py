@@ -314,6 +314,8 @@ class Engine:
             adapted = None  # not a 1-D numeric array: nothing sensible to publish
         elif self._mask_mode and state is not _REJECT:
             adapted = masked_ranges(scan.ranges, mask)
+        elif state is _PASS:
+            adapted = scan.ranges  # adapt_ranges' PASS: the input itself
         else:
             adapted = adapt_ranges(state, scan.ranges, valid, self._gate_params, self.rng)
         if adapted is not None and adapted.flags.writeable:

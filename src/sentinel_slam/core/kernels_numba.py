@@ -276,30 +276,28 @@ def _window_medians(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width, height,
-              image, mm, threshold, detail):
-    """(n_compare, n_agree, k, row, col, z, d_cam): `_window_medians` for the 3x3 window, one
-    beam at a time, with the agreement counts; the arrays stay empty unless `detail` (R_cross
-    needs only the counts).
+              image, mm):
+    """(k, row, col, z, d_cam, n): `_window_medians` for the 3x3 window; the first n entries
+    are the beams that land in the image, k their index in `cand`, d_cam NaN where the
+    window holds no valid pixel.
 
     The numpy path's arithmetic: invalid pixels as 0, all nine sorted, the two middle ones
     of the c valid values at 9 - c + (c - 1) // 2 and 9 - c + c // 2, averaged in float64
-    (16UC1 in millimetres, / 2000). The sort is a 25-comparator network of min / max on
-    local values (it sorts every 0-1 input, hence every input; the tests compare it with
-    numpy's sort on windows of every valid count): no data-dependent branches and no memory
-    traffic, where an insertion sort mispredicts on nearly every pixel. (Kept in one
-    function: numba's inlining of it as a helper made the loop 1.6x slower.)
+    (16UC1 in millimetres, / 2000). Two passes: the first gathers each beam's nine pixels
+    into nine rows (one per window position); the second sorts every column with a fixed
+    25-comparator network of min / max (it sorts every 0-1 input, hence every input; the
+    tests compare it with numpy's sort on windows of every valid count), which has no
+    data-dependent branch, so LLVM runs it on 8 or 16 beams per vector instruction. An
+    insertion sort per window mispredicts on nearly every pixel.
     """
     z, u, v = _project(ranges, cand, dz, au, av, tz, bu, bv, cu, cv)
     m = cand.shape[0]
-    size = m if detail else 0
-    keep = np.empty(size, dtype=np.intp)
-    rows = np.empty(size, dtype=np.intp)
-    cols = np.empty(size, dtype=np.intp)
-    d_cam = np.empty(size, dtype=np.float64)
-    n_agree = 0
-    buf = np.zeros(9, dtype=image.dtype)
-    zero = buf[0] * 0  # 0 as int64 (16UC1) or float64 (32FC1): every pixel value exactly
-    out = 0
+    keep = np.empty(m, dtype=np.intp)
+    rows = np.empty(m, dtype=np.intp)
+    cols = np.empty(m, dtype=np.intp)
+    zk = np.empty(m, dtype=np.float64)
+    keys = np.zeros((9, m), dtype=image.dtype)  # 0 = invalid, sorts before every valid one
+    n = 0
     for k in range(m):
         uk, vk = u[k], v[k]
         if not (valid[cand[k]] and z[k] > min_z and uk >= 0.0 and uk < width and vk >= 0.0
@@ -307,47 +305,30 @@ def _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width,
             continue
         row = int(vk)  # truncation of a non-negative value: floor
         col = int(uk)
-        r0 = row - 1
-        c0 = col - 1
-        if r0 >= 0 and c0 >= 0 and r0 + 3 <= height and c0 + 3 <= width:
-            p0 = image[r0, c0]
-            p1 = image[r0, c0 + 1]
-            p2 = image[r0, c0 + 2]
-            p3 = image[r0 + 1, c0]
-            p4 = image[r0 + 1, c0 + 1]
-            p5 = image[r0 + 1, c0 + 2]
-            p6 = image[r0 + 2, c0]
-            p7 = image[r0 + 2, c0 + 1]
-            p8 = image[r0 + 2, c0 + 2]
-        else:
-            t = 0
-            for dr in range(3):
-                for dc in range(3):
-                    r = r0 + dr
-                    c = c0 + dc
-                    if r >= 0 and r < height and c >= 0 and c < width:
-                        buf[t] = image[r, c]
-                    else:
-                        buf[t] = zero  # outside the image: invalid
-                    t += 1
-            p0, p1, p2, p3, p4 = buf[0], buf[1], buf[2], buf[3], buf[4]
-            p5, p6, p7, p8 = buf[5], buf[6], buf[7], buf[8]
-        if not mm:
-            # invalid pixels become 0, which sorts before every valid one (16UC1: 0 is the
-            # invalid value already; 32FC1: valid = finite and > 0, so no NaN is compared)
-            p0 = p0 if (p0 > 0) & (p0 < np.inf) else zero
-            p1 = p1 if (p1 > 0) & (p1 < np.inf) else zero
-            p2 = p2 if (p2 > 0) & (p2 < np.inf) else zero
-            p3 = p3 if (p3 > 0) & (p3 < np.inf) else zero
-            p4 = p4 if (p4 > 0) & (p4 < np.inf) else zero
-            p5 = p5 if (p5 > 0) & (p5 < np.inf) else zero
-            p6 = p6 if (p6 > 0) & (p6 < np.inf) else zero
-            p7 = p7 if (p7 > 0) & (p7 < np.inf) else zero
-            p8 = p8 if (p8 > 0) & (p8 < np.inf) else zero
-        n = ((p0 != zero) + (p1 != zero) + (p2 != zero) + (p3 != zero) + (p4 != zero)
-             + (p5 != zero) + (p6 != zero) + (p7 != zero) + (p8 != zero))
-        if n == 0:
-            continue
+        inside = row >= 1 and col >= 1 and row + 2 <= height and col + 2 <= width
+        t = 0
+        for r in range(row - 1, row + 2):
+            for c in range(col - 1, col + 2):
+                if inside or (r >= 0 and r < height and c >= 0 and c < width):
+                    q = image[r, c]
+                    # valid: 16UC1 non-zero; 32FC1 finite and > 0 (no NaN reaches the sort)
+                    if (q > 0) & (q < np.inf):
+                        keys[t, n] = q
+                t += 1
+        keep[n] = k
+        rows[n] = row
+        cols[n] = col
+        zk[n] = z[k]
+        n += 1
+    d_cam = np.empty(n, dtype=np.float64)
+    k0, k1, k2, k3, k4 = keys[0], keys[1], keys[2], keys[3], keys[4]
+    k5, k6, k7, k8 = keys[5], keys[6], keys[7], keys[8]
+    for j in range(n):
+        p0, p1, p2, p3, p4 = k0[j], k1[j], k2[j], k3[j], k4[j]
+        p5, p6, p7, p8 = k5[j], k6[j], k7[j], k8[j]
+        c = (np.int32(p0 != 0) + np.int32(p1 != 0) + np.int32(p2 != 0) + np.int32(p3 != 0)
+             + np.int32(p4 != 0) + np.int32(p5 != 0) + np.int32(p6 != 0) + np.int32(p7 != 0)
+             + np.int32(p8 != 0))
         p0, p3 = min(p0, p3), max(p0, p3)
         p1, p7 = min(p1, p7), max(p1, p7)
         p2, p5 = min(p2, p5), max(p2, p5)
@@ -373,27 +354,13 @@ def _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv, min_z, width,
         p1, p2 = min(p1, p2), max(p1, p2)
         p3, p4 = min(p3, p4), max(p3, p4)
         p5, p6 = min(p5, p6), max(p5, p6)
-        if n == 9:
-            a = np.float64(p4)
-            a += np.float64(p4)
-        else:
-            buf[0], buf[1], buf[2], buf[3], buf[4] = p0, p1, p2, p3, p4
-            buf[5], buf[6], buf[7], buf[8] = p5, p6, p7, p8
-            a = np.float64(buf[9 - n + (n - 1) // 2])
-            a += np.float64(buf[9 - n + n // 2])
-        d = a / 2000.0 if mm else a / 2.0
-        if abs(z[k] - d) < threshold:
-            n_agree += 1
-        if detail:
-            keep[out] = k
-            rows[out] = row
-            cols[out] = col
-            d_cam[out] = d
-        out += 1
-    if not detail:
-        return out, n_agree, keep, rows, cols, d_cam, d_cam
-    ks = keep[:out]
-    return out, n_agree, ks, rows[:out], cols[:out], z[ks], d_cam[:out]
+        # the middle two of the c valid values (sorted to the end, after the invalid 0s)
+        lo = p4 if c >= 8 else (p5 if c >= 6 else (p6 if c >= 4 else (p7 if c >= 2 else p8)))
+        hi = p4 if c >= 9 else (p5 if c >= 7 else (p6 if c >= 5 else (p7 if c >= 3 else p8)))
+        a = np.float64(lo) + np.float64(hi)
+        a = a / 2000.0 if mm else a / 2.0
+        d_cam[j] = a if c > 0 else math.nan
+    return keep, rows, cols, zk, d_cam, n
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -416,9 +383,10 @@ def cross_detail(ranges, valid, cand, coef, image, consts, mm):
     dz, au, av, tz, bu, bv, cu, cv, min_z, width, height, window, threshold = _unpack(coef,
                                                                                      consts)
     if window == 3:
-        _, _, ks, rows, cols, z, d_cam = _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv,
-                                                   cu, cv, min_z, width, height, image, mm,
-                                                   threshold, True)
+        keep, rows, cols, zk, d3, _ = _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv, cu,
+                                                cv, min_z, width, height, image, mm)
+        has = np.flatnonzero(~np.isnan(d3))
+        ks, rows, cols, z, d_cam = keep[has], rows[has], cols[has], zk[has], d3[has]
     else:
         ks, rows, cols, z, d_cam = _window_medians(ranges, valid, cand, dz, au, av, tz, bu,
                                                    bv, cu, cv, min_z, width, height, image,
@@ -436,9 +404,15 @@ def cross_counts(ranges, valid, cand, coef, image, consts, mm):
     dz, au, av, tz, bu, bv, cu, cv, min_z, width, height, window, threshold = _unpack(coef,
                                                                                      consts)
     if window == 3:
-        n_compare, n_agree, _, _, _, _, _ = _medians3(ranges, valid, cand, dz, au, av, tz, bu,
-                                                      bv, cu, cv, min_z, width, height, image,
-                                                      mm, threshold, False)
+        _, _, _, zk, d3, n = _medians3(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv,
+                                       min_z, width, height, image, mm)
+        n_compare = 0
+        n_agree = 0
+        for j in range(n):
+            d = d3[j]
+            ok = not math.isnan(d)
+            n_compare += np.int64(ok)
+            n_agree += np.int64(ok & (abs(zk[j] - d) < threshold))
         return n_compare, n_agree
     ks, _, _, z, d_cam = _window_medians(ranges, valid, cand, dz, au, av, tz, bu, bv, cu, cv,
                                          min_z, width, height, image, window, mm)

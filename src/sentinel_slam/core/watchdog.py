@@ -62,6 +62,7 @@ class Watchdog:
         self._scan_time_ns = 0
         self._nominal_ns = 0  # cache of nominal_period_ns(): 0 = stale, -1 = unknown
         self._stamps: deque[int] = deque(maxlen=_HISTORY)
+        self._scan_time_raw: object = None  # the last scan_time, as received
 
     @property
     def armed(self) -> bool:
@@ -142,10 +143,16 @@ class Watchdog:
         self._stamps.append(stamp)
         self._last_scan_ns = stamp
         st = scan.scan_time
-        try:
-            st = float(st)
-        except (TypeError, ValueError):
-            st = 0.0
-        self._scan_time_ns = _ns(st) if math.isfinite(st) and st > 0 else 0
+        # a sensor's scan_time rarely changes: convert it only when it does
+        if type(st) is not float or st != self._scan_time_raw:
+            self._scan_time_raw = st if type(st) is float else None
+            try:
+                st = float(st)  # type: ignore[arg-type]
+            except (TypeError, ValueError):
+                st = 0.0
+            self._scan_time_ns = _ns(st) if math.isfinite(st) and st > 0 else 0
         self._nominal_ns = 0
-        self._next_tick_ns = stamp + self.effective_timeout_ns()
+        if self.timeout_periods <= 0.0:
+            self._next_tick_ns = stamp + self.timeout_ns
+        else:
+            self._next_tick_ns = stamp + self.effective_timeout_ns()
