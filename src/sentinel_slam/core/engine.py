@@ -95,6 +95,7 @@ class EngineCounters:
 
 
 _verdict = Verdict.from_fields
+_held = tuple.__new__
 _PASS, _DEGRADED, _REJECT = GateState.PASS, GateState.DEGRADED, GateState.REJECT
 _SCAN = VerdictKind.SCAN
 
@@ -270,11 +271,11 @@ class Engine:
             d_range = effective_limits(scan, self.params.geometric)
             result = self._scorer.score(scan, valid, frame, d_range)
         c.depth_used += 1
-        if result.reason and result.n_compare == 0 and result.reason != REASON_FEW:
+        r_cross, n_compare, n_agree, reason = result
+        if reason and n_compare == 0 and reason != REASON_FEW:
             c.depth_unusable += 1
-        self.hold.update(
-            HeldCross(result.r_cross, result.n_compare, result.n_agree, stamp, result.reason)
-        )
+        # HeldCross without its Python-level __new__ (the same tuple)
+        self.hold.update(_held(HeldCross, (r_cross, n_compare, n_agree, stamp, reason)))
 
     def feed_scan(self, scan: Scan) -> list[Verdict]:
         """Score `scan`: the watchdog verdicts due strictly before its stamp, then its own."""
