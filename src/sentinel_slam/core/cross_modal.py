@@ -526,9 +526,13 @@ class CrossModalScorer:
 
 def _result(n_compare: int, n_agree: int, n_min: int) -> CrossResult:
     """R_cross from the counts: n_agree / n_compare, or 0 with "few comparable" below n_min."""
+    # tuple.__new__: CrossResult without its Python-level __new__ (once per depth frame)
     if n_compare == 0 or n_compare < n_min:
-        return CrossResult(0.0, n_compare, n_agree, REASON_FEW)
-    return CrossResult(n_agree / n_compare, n_compare, n_agree)
+        return _new_result(CrossResult, (0.0, n_compare, n_agree, REASON_FEW))
+    return _new_result(CrossResult, (n_agree / n_compare, n_compare, n_agree, ""))
+
+
+_new_result = tuple.__new__
 
 
 def comparison_result(comp: Comparison | str, params: CrossModalParams) -> CrossResult:
