@@ -101,21 +101,17 @@ def _room_case(rng, encoding, invalid=0.1, size=(160, 120)):
     return scan, cam, ext, img
 
 
-@needs_numba
-@pytest.mark.parametrize("encoding", ["16UC1", "32FC1"])
-@pytest.mark.parametrize("window", [1, 3, 5])
-@pytest.mark.parametrize("seed", range(4))
-def test_cross_bit_identical(seed, window, encoding):
-    rng = np.random.default_rng(50 + seed)
-    scan, cam, ext, img = _room_case(rng, encoding)
+def _cross_on_both(scan, cam, ext, img, encoding, window, d_range):
+    """R_cross and the per-beam comparison on both paths and in the loop reference, checked
+    equal; returns the comparison count."""
     params = CrossModalParams(depth_window=window)
     valid = score_geometric(scan)[1]
     frame = depth_frame(img, encoding=encoding)
 
     def run():
         scorer = CrossModalScorer(params, cam, ext)
-        return scorer.score(scan, valid, frame, (0.25, 12.0)), scorer.compare(
-            scan, valid, frame, (0.25, 12.0))
+        return scorer.score(scan, valid, frame, d_range), scorer.compare(
+            scan, valid, frame, d_range)
 
     (res_f, comp_f), (res_s, comp_s) = kernels.on_both(run)
     assert res_f == res_s
@@ -126,6 +122,17 @@ def test_cross_bit_identical(seed, window, encoding):
         cam.height, ext.matrix.tolist(), img, encoding, window=window)
     assert comp_f.beam.tolist() == compared
     assert (res_f.n_compare, res_f.n_agree, res_f.r_cross) == (nc, na, r)
+    return nc
+
+
+@needs_numba
+@pytest.mark.parametrize("encoding", ["16UC1", "32FC1"])
+@pytest.mark.parametrize("window", [1, 3, 5])
+@pytest.mark.parametrize("seed", range(4))
+def test_cross_bit_identical(seed, window, encoding):
+    rng = np.random.default_rng(50 + seed)
+    scan, cam, ext, img = _room_case(rng, encoding)
+    nc = _cross_on_both(scan, cam, ext, img, encoding, window, (0.25, 12.0))
     assert nc > 50  # the case really compares beams
 
 
@@ -137,22 +144,7 @@ def test_cross_window_counts_and_borders(invalid, size, encoding):
     # every count of valid pixels in a 3x3 window (0..9) and windows clipped at the border
     rng = np.random.default_rng(int(invalid * 10) + size[0])
     scan, cam, ext, img = _room_case(rng, encoding, invalid=invalid, size=size)
-    valid = score_geometric(scan)[1]
-    frame = depth_frame(img, encoding=encoding)
-
-    def run():
-        scorer = CrossModalScorer(None, cam, ext)
-        return scorer.score(scan, valid, frame), scorer.compare(scan, valid, frame)
-
-    (res_f, comp_f), (res_s, comp_s) = kernels.on_both(run)
-    assert res_f == res_s
-    for name in ("beam", "row", "col", "z", "d_cam", "agree"):
-        assert np.array_equal(getattr(comp_f, name), getattr(comp_s, name)), name
-    r, nc, na, compared = cross_loop(
-        scan.ranges, scan.angle_min, scan.angle_increment, valid, cam.k.tolist(), cam.width,
-        cam.height, ext.matrix.tolist(), img, encoding, window=3)
-    assert comp_f.beam.tolist() == compared
-    assert (res_f.n_compare, res_f.n_agree, res_f.r_cross) == (nc, na, r)
+    nc = _cross_on_both(scan, cam, ext, img, encoding, 3, (0.0, math.inf))
     assert nc > 0 or size == (2, 2)  # four pixels may all be invalid
 
 
