@@ -154,25 +154,26 @@ def _real(dirs, params, work: Path) -> list[tuple]:
     return rows
 
 
-_CLASSES = ("unmapped object", "object gone", "through a wall", "occlusion edge", "other")
+_CLASSES = ("unmapped object", "occlusion edge", "object gone", "through a wall", "other")
 
 
 def _classify(bag_dir: Path, yaml_path: Path, params, half_ns: int) -> dict[str, int]:
     """What the map detector's flagged beams of the second half are, from the map and the
     scan (the refined pose of the map test):
 
-    - unmapped object: a return short of its expected wall in space the map knows is free,
-      more than 10 cm from any cell that is not (a person, a chair moved in, an opened door's
-      leaf);
-    - object gone: a return behind its expected wall where the first occupied cell the beam
-      crosses belongs to a small blob (< 30 cells, 0.075 m^2: a person or a chair during
-      mapping, not a wall);
+    - unmapped object: a return short of its expected wall (or with none expected) in space
+      the map knows is free, more than 10 cm from any cell that is not (a person, a chair
+      moved in, an opened door's leaf);
+    - occlusion edge: behind its expected wall within two beams of a jump of the expected
+      range, beyond the walls on both sides (the edge's position and the pose's yaw are known
+      to a beam or two);
+    - object gone: behind its expected wall, where the first occupied cell the beam crosses
+      belongs to a small blob (< 30 cells, 0.075 m^2: a person or a chair during mapping, not
+      a wall);
     - through a wall: behind, the crossed cell belongs to a larger structure (an opened door,
       a wall end the grid extends, or a pose error);
-    - occlusion edge: within two beams of a jump of the expected range (the edge's position
-      and the pose's yaw are known to a beam);
-    - other: the rest (short returns near non-free cells that fit no wall, returns without an
-      expected wall in known free space).
+    - other: the rest (short returns near cells that are not known free but fit no wall).
+    Checked in this order; the map test is re-run here with the bag's TF pose.
     """
     from scipy.ndimage import distance_transform_edt, label
 
@@ -211,19 +212,18 @@ def _classify(bag_dir: Path, yaml_path: Path, params, half_ns: int) -> dict[str,
             t = np.where(np.isfinite(res.expected), res.expected, 1e3)
             jump = np.flatnonzero(np.abs(np.diff(t)) > 0.1 * np.minimum(t[1:], t[:-1]) + 0.05)
             for i in np.flatnonzero(res.inconsistent):
-                if jump.size and np.min(np.abs(jump + 0.5 - i)) <= 2.5:
+                if not res.behind[i]:
+                    c, rr, ok = cell(x + r[i] * np.cos(th[i]), y + r[i] * np.sin(th[i]))
+                    far = bool(ok[0]) and d_unfree[rr[0], c[0]] > 0.10
+                    out["unmapped object" if far else "other"] += 1
+                elif jump.size and np.min(np.abs(jump + 0.5 - i)) <= 2.5:
                     out["occlusion edge"] += 1
-                    continue
-                if res.behind[i]:
+                else:
                     s = np.arange(0.0, r[i], 0.25 * g.resolution_m)
                     c, rr, ok = cell(x + s * np.cos(th[i]), y + s * np.sin(th[i]))
                     hit = np.flatnonzero(ok & occ[rr, c])
                     big = hit.size and size[blobs[rr[hit[0]], c[hit[0]]]] >= 30
                     out["through a wall" if big else "object gone"] += 1
-                    continue
-                c, rr, ok = cell(x + r[i] * np.cos(th[i]), y + r[i] * np.sin(th[i]))
-                far = bool(ok[0]) and d_unfree[rr[0], c[0]] > 0.10
-                out["unmapped object" if far else "other"] += 1
     return out
 
 
