@@ -394,3 +394,21 @@ def test_short_returns_count_only_in_known_free_space(det_params):
     del th
     assert not res.inconsistent[0]
     assert res.inconsistent[1]
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_pruned_ray_cast_equals_the_brute_force_cast(seed):
+    """The lateral test's cast (rays grouped by bearing against the segments their bearings
+    can reach) finds what the brute-force cast finds, also from origins a sweep moves."""
+    from sentinel_slam.core.map_consistency import cast_rays_pruned
+
+    rng = np.random.default_rng(200 + seed)
+    seg = rng.uniform(-6, 6, (400, 4))
+    seg[:40, 2:] = seg[:40, :2] + rng.uniform(-0.05, 0.05, (40, 2))   # specks
+    n = 300
+    ang = rng.uniform(-math.pi, math.pi, n)
+    ox, oy = rng.uniform(-0.03, 0.03, n) * (seed % 2), rng.uniform(-0.03, 0.03, n) * (seed % 2)
+    t, sid = cast_rays_pruned(np.cos(ang), np.sin(ang), seg, ox, oy)
+    t_ref, sid_ref = cast_rays(np.cos(ang), np.sin(ang), seg, ox, oy)
+    np.testing.assert_array_equal(sid, sid_ref)
+    np.testing.assert_array_equal(t, t_ref)

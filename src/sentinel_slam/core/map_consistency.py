@@ -83,7 +83,7 @@ _STEP_DONE_M = 1e-3       # Gauss-Newton converged: translation step below 1 mm 
 _STEP_DONE_RAD = 5e-4     # ... and rotation step below 0.03 deg (tolerances are centimetres)
 _EPS_T = 1e-6
 _EDGE_BEAMS_MAX = 32      # widest occlusion-edge window of a grid map (beams)
-_LATERAL_CHUNK = 256      # rays per brute-force cast of the lateral test (bounds its memory)
+_RAY_CHUNK = 32           # rays per brute-force cast of a pruned cast (by bearing)
 
 
 @dataclass(frozen=True, eq=False)
@@ -240,6 +240,51 @@ def cast_rays(cos_r: np.ndarray, sin_r: np.ndarray, seg: np.ndarray,
     idx = np.argmin(t, axis=1)
     tmin = t[np.arange(t.shape[0]), idx]
     return tmin, np.where(np.isfinite(tmin), idx, -1)
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped to [-pi, pi)."""
+    return np.mod(a + math.pi, 2.0 * math.pi) - math.pi
+
+
+def cast_rays_pruned(cos_r: np.ndarray, sin_r: np.ndarray, seg: np.ndarray, ox: np.ndarray,
+                     oy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`cast_rays` for scattered rays from origins (ox, oy) near the frame's origin (the
+    sweep's centimetres), the same result at a fraction of the cost on a large map: the rays,
+    sorted by bearing, are cast in groups of _RAY_CHUNK against only the segments whose
+    bearing span (seen from the frame's origin, widened by what the rays' origins can shift
+    it) overlaps the group's."""
+    n = cos_r.shape[0]
+    t_out, id_out = np.full(n, np.inf), np.full(n, -1, dtype=np.intp)
+    if n == 0 or seg.shape[0] == 0:
+        return t_out, id_out
+    o_max = float(np.max(np.hypot(ox, oy)))
+    b0 = np.arctan2(seg[:, 1], seg[:, 0])
+    span = _wrap(np.arctan2(seg[:, 3], seg[:, 2]) - b0)    # the shorter arc: < pi off origin
+    mid, half = _wrap(b0 + 0.5 * span), 0.5 * np.abs(span)
+    # the nearest point of each segment to the frame's origin bounds how far a ray's origin
+    # offset can turn the segment's bearing
+    e = seg[:, 2:] - seg[:, :2]
+    u = np.clip(-(seg[:, 0] * e[:, 0] + seg[:, 1] * e[:, 1])
+                / np.maximum((e * e).sum(axis=1), 1e-18), 0.0, 1.0)
+    d_min = np.hypot(seg[:, 0] + u * e[:, 0], seg[:, 1] + u * e[:, 1])
+    near = d_min <= 2.0 * o_max + 1e-9
+    margin = np.where(near, np.pi, np.arcsin(np.minimum(1.0, o_max / np.maximum(d_min, 1e-12))))
+    margin = margin + 1e-9
+    bearing = np.arctan2(sin_r, cos_r)
+    order = np.argsort(bearing, kind="stable")
+    for k in range(0, n, _RAY_CHUNK):
+        idx = order[k:k + _RAY_CHUNK]
+        lo, hi = float(bearing[idx[0]]), float(bearing[idx[-1]])
+        c_mid, c_half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        gap = np.abs(_wrap(mid - c_mid))
+        keep = np.flatnonzero(near | (gap <= half + c_half + margin))
+        if keep.size == 0:
+            continue
+        t, sid = cast_rays(cos_r[idx], sin_r[idx], seg[keep], ox[idx], oy[idx])
+        t_out[idx] = t
+        id_out[idx] = np.where(sid >= 0, keep[np.maximum(sid, 0)], -1)
+    return t_out, id_out
 
 
 def cast_segments(
@@ -546,12 +591,7 @@ class MapConsistency:
         ca, sa = np.cos(alpha), np.sin(alpha)
         ray_c = np.concatenate([c0 * ca - s0 * sa, c0 * ca + s0 * sa])   # +alpha, -alpha
         ray_s = np.concatenate([s0 * ca + c0 * sa, s0 * ca - c0 * sa])
-        side_t = np.empty(ray_c.size)
-        side_id = np.empty(ray_c.size, dtype=np.intp)
-        r_x, r_y = np.tile(o_x, 2), np.tile(o_y, 2)
-        for k in range(0, ray_c.size, _LATERAL_CHUNK):
-            sl = slice(k, k + _LATERAL_CHUNK)
-            side_t[sl], side_id[sl] = cast_rays(ray_c[sl], ray_s[sl], seg, r_x[sl], r_y[sl])
+        side_t, side_id = cast_rays_pruned(ray_c, ray_s, seg, np.tile(o_x, 2), np.tile(o_y, 2))
         side_t, side_id = side_t.reshape(2, cand.size).T, side_id.reshape(2, cand.size).T
         tc = tol[cand]
         fits = _fits_walls(side_id, r[cand] * c0 + o_x, r[cand] * s0 + o_y, c0, s0, seg, tc)
