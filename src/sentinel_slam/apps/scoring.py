@@ -273,6 +273,23 @@ class ScoreSetup:
     map: tuple[Any, str | None, str | None] = (None, None, None)
 
 
+def choose_kernels(params: Params, map_given: bool) -> str:
+    """`sentinel score`'s kernel policy (also `sentinel batch`'s workers), applied before the
+    first scan and returned ("numba" or "numpy" for "auto").
+
+    Reading and writing the bag dominate the whole-scan scores, so numba's start-up (~0.6 CPU-s
+    and ~120 MB) would not pay back there, and the numpy path gives the same numbers. The
+    map-less detectors' grid work is 3-5x faster compiled and the map test against a
+    building's map ~30x, so with either of them the compiled kernels are kept.
+    ``SENTINEL_KERNELS`` in the environment overrides the choice.
+    """
+    from ..core import kernels
+
+    choice = "auto" if wants_odometry(params) or map_given else "numpy"
+    kernels.set_default(choice)
+    return choice
+
+
 def _first(bag: BagReader, topic: str, msgtype: str) -> tuple[RawMessage, Any] | None:
     """First decodable message on `topic` with type `msgtype`."""
     conns = [c for c in bag.connections_for([topic]) if bag.cdr_msgtype(c) == msgtype]

@@ -48,18 +48,12 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..apps.scoring import score_bag
-    from ..core import kernels
-    from ..ros.odom_feed import wants_odometry
+    from ..apps.scoring import choose_kernels, score_bag
 
     if args.out is None and args.csv is None:
         raise InputError("nothing to write: give --out OUT and/or --csv FILE")
     params = params_from_args(args)
-    # reading and writing the bag dominate; numba's start-up would not pay back (same
-    # numbers), unless the map-less detectors run (their grid work is 3-5x faster compiled)
-    # or a reference map is set (the map test against a building's map: ~30x faster)
-    if not wants_odometry(params) and args.map is None:
-        kernels.set_default("numpy")
+    choose_kernels(params, map_given=args.map is not None)
     if args.pose_topic is not None and args.map is None:
         raise InputError("--pose-topic needs --map MAP (the map the pose is in)")
 

@@ -23,7 +23,7 @@ from sentinel_slam.apps.fleet.jobs import (
     run_job,
 )
 from sentinel_slam.errors import BagError
-from sentinel_slam.params import Params
+from sentinel_slam.params import Params, get_profile
 
 from .conftest import csv_rows, write_csv, write_scan_bag
 
@@ -183,17 +183,24 @@ print(res.status, kernels.backend(), "numba" in sys.modules)
 """
 
 
-@pytest.mark.parametrize("env", [None, "numba"])
-def test_batch_worker_follows_the_score_kernel_policy(job, tmp_path, env):
-    """A batch worker scores on the numpy path (numba is not even imported), as `sentinel
-    score` does; SENTINEL_KERNELS still overrides it."""
-    if env == "numba":
+@pytest.mark.parametrize(("profile", "env", "expected"), [
+    ("paper", None, ["ok", "numpy", "False"]),
+    ("paper", "numba", ["ok", "numba", "True"]),
+    ("deployment", None, ["ok", "numba", "True"]),
+    ("deployment", "numpy", ["ok", "numpy", "False"]),
+])
+def test_batch_worker_follows_the_score_kernel_policy(job, tmp_path, profile, env, expected):
+    """A batch worker picks its kernels as `sentinel score` does: the numpy path (numba not
+    even imported) when only the whole-scan scores run (the paper profile), the compiled path
+    when the map-less detectors run (the deployment profile); SENTINEL_KERNELS overrides both."""
+    if "numba" in expected:
         pytest.importorskip("numba")
+    params = get_profile(profile)
+    job = BagJob(**{**job.__dict__, "params": params, "config_hash": config_hash(params, None)})
     (tmp_path / "job.pkl").write_bytes(pickle.dumps(job))
     environ = {k: v for k, v in os.environ.items() if k != "SENTINEL_KERNELS"}
     if env is not None:
         environ["SENTINEL_KERNELS"] = env
     out = subprocess.run([sys.executable, "-c", _WORKER, str(tmp_path / "job.pkl")],
                          capture_output=True, text=True, check=True, env=environ)
-    assert out.stdout.split() == (["ok", "numpy", "False"] if env is None
-                                  else ["ok", "numba", "True"])
+    assert out.stdout.split() == expected

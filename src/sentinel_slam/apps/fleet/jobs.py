@@ -247,13 +247,9 @@ def _manifest_valid(job: BagJob, manifest: dict[str, Any], fp: dict[str, Any]) -
 
 
 def load_scorer() -> Callable[..., Any]:
-    """The offline scorer (`sentinel score`'s library function), imported on the worker, with
-    `sentinel score`'s kernel policy: the numpy path unless ``SENTINEL_KERNELS`` says otherwise
-    (bag I/O dominates; numba's import and kernel loading would not pay back)."""
-    from ...core import kernels
+    """The offline scorer (`sentinel score`'s library function), imported on the worker; each
+    job applies `sentinel score`'s kernel policy (:func:`..scoring.choose_kernels`) first."""
     from ..scoring import score_bag
-
-    kernels.set_default("numpy")
 
     return score_bag
 
@@ -294,6 +290,9 @@ def run_job(job: BagJob) -> JobResult:
             kwargs["storage"] = job.storage
         if job.lidar_only:
             kwargs["lidar_only"] = True
+        from ..scoring import choose_kernels  # the worker imports the scorer lazily
+
+        choose_kernels(job.params, map_given=kwargs.get("map") is not None)
         t_score = time.perf_counter()
         result = load_scorer()(job.source, adapted_tmp, job.params, csv_path=csv_tmp,
                            progress=False, **kwargs)
