@@ -258,3 +258,32 @@ def test_sensitivity_section(runs):
     assert "## Sensitivity of the hand-set weights and thresholds" in text
     assert "figures/sensitivity.png" in text
     assert (out / "figures" / "sensitivity.png").stat().st_size > 10_000
+
+
+def test_mapless_section_only_when_asked(runs, tmp_path):
+    """`--mapless` adds the map-less detectors' numbers on the detection trials, in the
+    summary and the report; without it neither has them."""
+    default, _ = runs
+    assert "mapless" not in json.loads((default / "summary.json").read_text())
+    assert "Detection without a map" not in (default / "report.md").read_text()
+    out = tmp_path / "ml"
+    assert main(["experiment", "--out", str(out), "--mapless", "--no-sensitivity",
+                 *ARGS]) == 0
+    doc = json.loads((out / "summary.json").read_text())["mapless"]
+    glass = next(v for k, v in doc.items() if k.endswith("/glass"))
+    clean = next(v for k, v in doc.items() if k.endswith("/clean"))
+    union = glass["beam_pr"]["mapless"]
+    # the union flags wrong beams on glass, and no more wrong beams than there are
+    assert union["tp"] > 0
+    assert union["tp"] + union["fn"] <= glass["beams"]["wrong"]
+    # each detector's flags are inside the union's
+    for name in ("evidence", "mirror", "flicker"):
+        pr = glass["beam_pr"][name]
+        assert pr["tp"] + pr["fp"] <= union["tp"] + union["fp"], name
+    # the shipping rule for these detectors: under 1 % of valid beams on a clean run
+    assert clean["flagged_share_of_valid"]["mapless"] < 0.01
+    report = (out / "report.md").read_text()
+    assert "## Detection without a map" in report
+    row = next(line for line in report.splitlines()
+               if line.startswith("| ") and "/glass | mapless |" in line)
+    assert f"{union['precision']:.3f} | {union['recall']:.3f}" in row

@@ -55,6 +55,10 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--detection-trials", type=int, default=3, metavar="N",
                    help="evaluate the in-scan detectors on the first N trials of each condition "
                         "(default 3; 0 = all trials)")
+    p.add_argument("--mapless", action="store_true",
+                   help="also evaluate the map-less detectors (evidence grid, mirror symmetry, "
+                        "flicker) on the detection trials, beside the map-aware mask (3-5 ms "
+                        "per scan, so off by default)")
     p.add_argument("--no-detection", action="store_true",
                    help="skip the in-scan detection scores (they add a second engine "
                    "per arena run)")
@@ -91,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
         depth_model=args.depth_model,
         compare_profiles=() if compare == ("none",) else compare,
         detection=not args.no_detection,
+        mapless=args.mapless,
         detection_trials=args.detection_trials or None,
         sensitivity=not args.no_sensitivity,
         real_data=args.real_data or os.environ.get("SENTINEL_REAL_DATA") or None,

@@ -74,6 +74,10 @@ class ExperimentConfig:
     # so by default they are evaluated on the first 3 trials of each condition (1,800 scans per
     # condition), which keeps the full experiment inside its one-minute budget. None = all.
     detection_trials: int | None = 3
+    # The map-less detectors (evidence grid, mirror symmetry, flicker) on the same detection
+    # trials, against the same labels, beside the map-aware mask. Off by default: at 3-5 ms per
+    # 1800-beam scan they would take the experiment past its one-minute budget.
+    mapless: bool = False
     # Sensitivity of the results to alpha, the variance limit, beta and the gate thresholds:
     # one vectorised pass over the verdicts (about a second), plus real building recordings
     # (a folder of bags, LiDAR-only) for the false-alarm share when given.
@@ -93,6 +97,7 @@ class ExperimentConfig:
             "compare_profiles": list(self.compare_profiles),
             "detection": self.detection,
             "detection_trials": self.detection_trials,
+            "mapless": self.mapless,
             "sensitivity": self.sensitivity,
             "real_data": None if self.real_data is None else Path(self.real_data).name,
         }
@@ -114,6 +119,7 @@ class RunTask:
     depth_model: str | None = None
     compare: tuple[Params, ...] = ()  # other profiles: R_geo of the same scans (arena runs)
     detection: bool = False  # also run the in-scan detectors (analysis.detection)
+    mapless: bool = False  # also run the map-less detectors (analysis.mapless)
     sweep: tuple[Params, ...] = ()  # families of the sensitivity sweep (their per-row inputs)
 
     @property
@@ -184,14 +190,13 @@ def plan(config: ExperimentConfig, params: Params, bag_dir: Path | None = None) 
     for cond in config.conditions:
         for trial in range(config.trials):
             bag = None if bag_dir is None else str(bag_dir / f"{ARENA}_{cond}_{trial:02d}")
+            detect = config.detection_trials is None or trial < config.detection_trials
             tasks.append(RunTask(ARENA, cond, trial, config.seed, config.duration_s, params,
                                  want_view=trial == 0, bag_path=bag,
                                  depth_preset=config.depth_preset,
                                  depth_model=config.depth_model, compare=compare,
-                                 detection=config.detection and (
-                                     config.detection_trials is None
-                                     or trial < config.detection_trials),
-                                 sweep=sweep))
+                                 detection=config.detection and detect,
+                                 mapless=config.mapless and detect, sweep=sweep))
     for trial in range(config.corridor_trials):
         bag = None if bag_dir is None else str(bag_dir / f"{CORRIDOR}_{trial:02d}")
         tasks.append(RunTask(CORRIDOR, CORRIDOR, trial, config.seed, config.duration_s, params,
@@ -373,6 +378,10 @@ def run_one(task: RunTask) -> RunOutput:
         from .analysis.detection import detect_run
 
         info["detection"] = detect_run(run, params, seed=task.seed)
+    if task.mapless:  # the map-less detectors on the odometry alone, against the same labels
+        from .analysis.mapless import score_run as mapless_run
+
+        info["mapless"] = mapless_run(run, params)
     if task.sweep:
         from .analysis.sensitivity import sim_columns
 
@@ -488,6 +497,11 @@ def analyse(outputs: Sequence[RunOutput], config: ExperimentConfig, params: Para
         from .analysis.detection import summarise as detection_summary
 
         summary["detection"] = detection_summary(det)
+    mapless = [o.info["mapless"] for o in arena if "mapless" in o.info]
+    if mapless:
+        from .analysis.mapless import summarise_mapless
+
+        summary["mapless"] = summarise_mapless(mapless)
     from .analysis.localizability import summarise as localizability_summary
 
     summary["localizability"] = localizability_summary(

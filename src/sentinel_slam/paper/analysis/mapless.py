@@ -39,6 +39,8 @@ __all__ = [
     "MaplessRun",
     "laser_motion",
     "mapless_params",
+    "pr_table",
+    "report_lines",
     "run_contexts",
     "run_detectors",
     "score_run",
@@ -290,6 +292,38 @@ def pr_table(doc: Mapping[str, Any]) -> list[str]:
             rows.append(f"| {key} | {name} | {f(pr['precision'])} | {f(pr['recall'])} | "
                         f"{f(d['flagged_share'][name])} |")
     return rows
+
+
+def report_lines(doc: Mapping[str, Any] | None) -> list[str]:
+    """The experiment report's section on the map-less detectors (markdown lines) from
+    :func:`summarise_mapless`'s document; nothing when they were not run."""
+    if not doc:
+        return []
+
+    def f(x, nd=3):
+        return "–" if x is None else f"{x:.{nd}f}"
+
+    lines = [
+        "## Detection without a map: the robot's own evidence", "",
+        "The evidence-grid, mirror-symmetry and flicker detectors on the same runs and labels "
+        "as the section above, fed only the scans and the EKF's odometry (no map, no ground "
+        "truth). `mapless` is their union, the mask they would publish; compare it with the "
+        "map-aware `mask` rows above. Per-beam precision / recall against the wrong returned "
+        "beams:", "",
+        *pr_table(doc), "",
+        "| run set | scans | scan AUROC | onsets detected | first detection median (s) | "
+        "cost p50 (ms / scan) |", "|---|---|---|---|---|---|",
+    ]
+    for key, d in doc.items():
+        fd = d["first_detection_s"]
+        lines.append(f"| {key} | {d['scans']} | {f(d['scan_auroc'])} | "
+                     f"{fd['detected']} of {fd['onsets']} | {f(fd['median'], 2)} | "
+                     f"{f(d['cost_ms']['p50'], 2)} |")
+    lines += ["", "A scan AUROC needs scans with and without a failure surface in view; in the "
+              "arena the obstacle is always in view, so it is not meaningful there (it is in a "
+              "world where failure surfaces come into view for part of the path only, such "
+              "as the built-in office).", ""]
+    return lines
 
 
 def _planar(m: np.ndarray) -> tuple[float, float, float]:

@@ -15,6 +15,7 @@ from .aggregate import PAPER_CORRIDOR, PAPER_SEPARATION, PASS_ABOVE, REJECT_BELO
 from .claims import DROP_SHARE, GATE_SHARE, check_claims, claim_counts
 from .detection import report_lines as detection_report_lines
 from .localizability import report_lines as localizability_report_lines
+from .mapless import report_lines as mapless_report_lines
 from .reachability import DEFAULT_SECTORS
 from .sensitivity import report_lines as sensitivity_report_lines
 
@@ -225,6 +226,7 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
     lines += _corridor_section(summary.get("corridor"))
     lines += render_side_by_side(summary.get("profiles"))
     lines += detection_report_lines(summary.get("detection"), figures)
+    lines += mapless_report_lines(summary.get("mapless"))
     lines += localizability_report_lines(summary.get("localizability"))
     if summary.get("sensitivity"):
         lines += sensitivity_report_lines(
