@@ -1,4 +1,4 @@
-"""Detection power and cost of the in-scan detectors (issue 9).
+"""Detection power and cost of the in-scan detectors.
 
 Two parts, each printed as a markdown table for benchmarks/README.md:
 

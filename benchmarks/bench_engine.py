@@ -1,6 +1,6 @@
 """Throughput of the SENTINEL core on an RPLidar A2M12 + RealSense D435i configuration.
 
-Sensors (see ../shared/notes/sensors.md):
+Sensors (values from the drivers' sources and the datasheets):
 - RPLidar A2M12 through sllidar_ros2 with angle compensation: 1800 beams, angle_min -pi,
   angle_increment 2 pi / 1800, range 0.15-12 m (rplidar_ros's range_min; sllidar_ros2 publishes
   0.05, which changes nothing in the cost), 10 Hz, no return = +inf.

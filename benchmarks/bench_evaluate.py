@@ -1,4 +1,4 @@
-"""Cost of the downstream evaluation of one 60 s arena run (issue 7), stage by stage.
+"""Cost of the downstream evaluation of one 60 s arena run, stage by stage.
 
 Stages: reference map (one clean run at ground truth, once per evaluation), simulate, engine
 (gate verdicts), localise one stream (600 small_gicp registrations), map one stream (Karto

@@ -27,7 +27,7 @@ with every scan; the result adds the masked beams and the time the node took to 
 map off the scan path, and (in this process) what handing the node a 100 m floor's map while
 it scores costs the scans.
 
-Targets (issue 6): node-internal p99 < 2 ms, end-to-end p99 < 10 ms, no scan dropped by the node.
+Targets: node-internal p99 < 2 ms, end-to-end p99 < 10 ms, no scan dropped by the node.
 With the map detector on: node p50 < 2 ms per 1800-beam scan, no scan dropped. With the
 map-less detectors on (``--mapless``: the node reads their odom pose from /tf): node p50 < 3 ms.
 """

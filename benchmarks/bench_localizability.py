@@ -13,7 +13,7 @@ With no part named, all three run. Every number is measured here, nothing is rep
   degenerate direction lies within 10 deg of the corridor's axis (ground-truth heading), the
   share flagged in heading, and for corridor_doors the flagged share by how many beams hit a
   door jamb (the simulator's per-beam first surface). Figure: the score along the corridors.
-- ``--real``: the two recordings in ``../shared/data/real`` (``$SENTINEL_REAL_DATA``,
+- ``--real``: the two real recordings (``$SENTINEL_REAL_DATA``,
   ``--data``): flagged share, a figure of where in the building the flags fall, and the second
   opinion: point-to-line ICP of each scan against the previous one, started from the wheel
   odometry's motion, compared with the motion of the corrected poses in the bag's TF; for the

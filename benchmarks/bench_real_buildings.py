@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_real_buildings.py [--data DIR] [--false-alarm 0.05]
 
-Reads the two clean recordings in ``../shared/data/real`` (or ``$SENTINEL_REAL_DATA``, or
+Reads the two clean real recordings (the folder ``$SENTINEL_REAL_DATA`` names, or
 ``--data``): Intel Research Lab (910 scans) and UT Austin ACES (440 scans), LiDAR-only. Every
 number is measured by running the bag through the engine (``score_bag``), never by a replay.
 

@@ -1,4 +1,4 @@
-"""Benchmark `sentinel score` against a plain rosbags copy of the same bag (issue 4).
+"""Benchmark `sentinel score` against a plain rosbags copy of the same bag.
 
 Builds synthetic bags like a real recording — LaserScan 1800 beams at 10 Hz, 848x480 16UC1
 depth + CameraInfo at 5 Hz, /tf_static once — of a 1-minute and a 10-minute length, then for
@@ -19,8 +19,8 @@ Usage::
     .venv/bin/python benchmarks/bench_score.py              # 1 and 10 minutes, mcap
     .venv/bin/python benchmarks/bench_score.py --minutes 1 --storage sqlite3
 
-Targets (issue 4): score <= 1.5x copy, >= 100x real time, peak RSS independent of length;
-(issue 18, 10-minute bag): score <= 1.2x copy and >= 150x real time, whole processes. An MCAP
+Targets: score <= 1.5x copy, >= 100x real time, peak RSS independent of length;
+(10-minute bag): score <= 1.2x copy and >= 150x real time, whole processes. An MCAP
 input is copied chunk by chunk into the output (ros/mcap_copy.py); ``--storage sqlite3``
 measures the message-by-message path.
 """

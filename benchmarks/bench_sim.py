@@ -1,4 +1,4 @@
-"""Cost of one simulated run of the paper's arena (issue 3): in memory, and written as a bag.
+"""Cost of one simulated run of the paper's arena: in memory, and written as a bag.
 
 One 60 s run = 600 RPLidar A2M12 scans (1800 beams each, traced through the materials with up to
 4 bounces and motion distortion) + depth frames at 5 Hz (2.5D rendering, D435i preset) +
