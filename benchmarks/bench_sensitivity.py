@@ -8,7 +8,8 @@ times the three parts the sweep adds:
 - per run, in the workers: the dispersion and gate-count columns (`sim_columns`);
 - once: the grid sweep over the verdicts (`sweep`), for these 5 runs (3,000 scans) and for the
   rows repeated `--repeat` times (the full experiment's 50 runs = 30,000 scans);
-- once: reading and scoring the real recordings (``$SENTINEL_REAL_DATA`` or ``--data``) with both families' profiles (`rows_from_bag`).
+- once: reading and scoring the real recordings (``$SENTINEL_REAL_DATA`` or ``--data``) with
+  both families' profiles (`rows_from_bag`).
 
 Prints the times and the resulting estimate for the default experiment (10 trials).
 """

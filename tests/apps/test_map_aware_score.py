@@ -187,3 +187,19 @@ def test_batch_with_the_bags_map_reports_mask_totals(glass, tmp_path, capsys):
     assert "valid beams masked" in err
     single = score_bag(path, None, get_profile(DEFAULT_PROFILE), map_spec="/map")
     assert f"{single.beams_masked} of {single.beams_valid} valid beams masked" in err
+
+
+def test_summary_says_where_masked_beams_go_in_each_gate_mode(glass):
+    """In the default gate mode the masked beams are flags (beams topic, CSV) and
+    /scan_adapted keeps them; the summary says so, and says nothing of it in mask mode."""
+    _, path = glass
+    p = get_profile(DEFAULT_PROFILE)
+    flags = score_bag(path, None, p, map_spec="/map")
+    removed = score_bag(path, None, p.with_values({"gate.mode": "mask", "detection.enabled": True}),
+                        map_spec="/map")
+    assert flags.beams_masked > 0
+    assert removed.beams_masked > 0
+    line = next(x for x in flags.summary().splitlines() if x.startswith("mask "))
+    assert "/scan_adapted keeps them" in line
+    line = next(x for x in removed.summary().splitlines() if x.startswith("mask "))
+    assert "/scan_adapted" not in line

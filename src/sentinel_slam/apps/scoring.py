@@ -150,6 +150,7 @@ class ScoreResult:
     beams: int = 0
     beams_valid: int = 0
     beams_masked: int = 0
+    gate_mode: str = "scan"  # gate.mode: "mask" removes the masked beams from /scan_adapted
     map_source: str | None = None
     map_counts: dict[str, int] = field(default_factory=dict)
     # scans the localizability detector scored, and those that do not fix the pose
@@ -219,7 +220,10 @@ class ScoreResult:
             lines.append(f"map      {self.map_source}: {mc.get('scans_with_map', 0)} scans "
                          f"tested against it, {mc.get('scans_without_pose', 0)} without a pose, "
                          f"{mc.get('scans_without_map', 0)} before the map")
-        lines.append(f"mask     {masked} masked")
+        lines.append(f"mask     {masked} masked" + (
+            "" if self.gate_mode == "mask" or not self.beams_masked else
+            " (in /sentinel/beams and the CSV; /scan_adapted keeps them: gate.mode mask "
+            "removes them)"))
         if self.loc_scans:
             lines.append(f"pose     {self.loc_degenerate} of {self.loc_scans} scans do not fix "
                          f"the pose ({100.0 * self.loc_degenerate / self.loc_scans:.1f}%, "
@@ -649,6 +653,7 @@ def score_bag(
             scan_topic=setup.scan_topic, depth_topic=setup.depth_topic,
             extrinsic_source=setup.extrinsic_source, camera=setup.camera,
             extrinsic=setup.extrinsic, bag_duration_s=bag.duration_s, map_source=map_source,
+            gate_mode=params.gate.mode,
         )
         for note in setup.notes:
             res.notes.append(note)
