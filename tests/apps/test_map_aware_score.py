@@ -121,6 +121,8 @@ class m_reader:  # a tiny context manager over a bag's decoded messages
     (["--map", "/nomap"], "map topic /nomap not found"),
     (["--map", "/scan"], "has type sensor_msgs/msg/LaserScan"),
     (["--map", "missing.yaml"], "cannot read map file"),
+    # an absolute path to a missing file is a missing file, not a topic (as in sentinel live)
+    (["--map", "/no/such/map.yaml"], "cannot read map file /no/such/map.yaml"),
     (["--map", "/map", "--pose-topic", "/nope"], "pose topic /nope not found"),
     (["--pose-topic", "/amcl_pose"], "--pose-topic needs --map"),
 ])

@@ -15,7 +15,6 @@ not prepared again.
 
 from __future__ import annotations
 
-import re
 import threading
 from collections.abc import Callable
 
@@ -27,19 +26,15 @@ from ..ros.maps import is_map_topic, load_map_file
 
 __all__ = ["MapInbox", "resolve_map", "same_grid"]
 
-_ROS_NAME = re.compile(r"^/[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
-
-
 def resolve_map(spec: str | None) -> tuple[GridMap | None, str | None]:
     """A `--map` value -> (the map file's grid, None) or (None, the OccupancyGrid topic);
     (None, None) without one. A bad map file raises MapError (one line, exit 2)."""
     if not spec:
         return None, None
-    if is_map_topic(spec) and _ROS_NAME.match(spec):
+    if is_map_topic(spec):
         return None, spec
     if spec.strip() in ("", "/"):
         raise InputError(f"--map {spec!r}: neither a map file nor a topic name")
-    # a missing /path/to/map.yaml is a missing file (a ROS name has no '.' or '-'), not a topic
     return load_map_file(spec), None
 
 

@@ -21,6 +21,7 @@ not match width x height) raises :class:`~sentinel_slam.errors.MapError` naming 
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -50,9 +51,15 @@ MAP_MODES = ("trinary", "scale", "raw")
 _T = TYPESTORE.types
 
 
+# An absolute ROS graph name: no '.', '-' or other file-name characters, so a missing
+# /path/to/map.yaml reads as a missing file, not as a topic that is not there.
+_ROS_NAME = re.compile(r"^/[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
+
+
 def is_map_topic(spec: str) -> bool:
-    """True when a `--map` value names a topic: it starts with '/' and is no existing file."""
-    return spec.startswith("/") and not Path(spec).exists()
+    """True when a `--map` value names a topic: an absolute ROS name that is no existing
+    file (the rule of every command that takes `--map`)."""
+    return bool(_ROS_NAME.match(spec)) and not Path(spec).exists()
 
 
 # --------------------------------------------------------------------------- images
