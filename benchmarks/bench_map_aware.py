@@ -162,8 +162,10 @@ def _classify(bag_dir: Path, yaml_path: Path, params, half_ns: int) -> dict[str,
     scan (the refined pose of the map test):
 
     - unmapped object: a return short of its expected wall (or with none expected) in space
-      the map knows is free, more than 10 cm from any cell that is not (a person, a chair
-      moved in, an opened door's leaf);
+      the map knows is free, more than 10 cm from any cell that is not, and not one of
+      ``object_min_beams`` such returns on one surface (those are objects the map lacks and
+      are never flagged; counted apart as "objects, not masked"): a person or a chair far
+      enough to span fewer beams, a stray return;
     - occlusion edge: behind its expected wall within two beams of a jump of the expected
       range, beyond the walls on both sides (the edge's position and the pose's yaw are known
       to a beam or two);
@@ -189,7 +191,9 @@ def _classify(bag_dir: Path, yaml_path: Path, params, half_ns: int) -> dict[str,
     blobs, _ = label(occ, structure=np.ones((3, 3)))
     size = np.bincount(blobs.ravel())
     mc = MapConsistency(params.detection, g.to_segment_map())
-    out = dict.fromkeys(_CLASSES, 0)
+    every_short = MapConsistency(
+        params.with_values({"detection.map.object_min_beams": 0}).detection, g.to_segment_map())
+    out = dict.fromkeys((*_CLASSES, "objects, not masked"), 0)
 
     def cell(x, y):
         c, r = g.to_grid(np.atleast_1d(x), np.atleast_1d(y))
@@ -207,6 +211,10 @@ def _classify(bag_dir: Path, yaml_path: Path, params, half_ns: int) -> dict[str,
                            (scan.range_min, scan.range_max), LaserMotion(*pose), scan.stamp_ns)
             if res.reason:
                 continue
+            res0 = every_short.check(r, valid, scan.angle_min, scan.angle_increment, 0.0,
+                                     (scan.range_min, scan.range_max), LaserMotion(*pose),
+                                     scan.stamp_ns)
+            out["objects, not masked"] += int((res0.inconsistent & ~res.inconsistent).sum())
             x, y, yaw = res.pose
             th = yaw + scan.angle_min + np.arange(r.size) * scan.angle_increment
             t = np.where(np.isfinite(res.expected), res.expected, 1e3)

@@ -31,7 +31,7 @@ def _ranges(phantom: slice | None = None) -> np.ndarray:
     t, _ = cast_rays(np.cos(a), np.sin(a), ROOM - np.array([x, y, x, y]))
     r = t.astype(np.float32)
     if phantom is not None:
-        r[phantom] = (r[phantom] * 0.5).astype(np.float32)   # a person 50 % nearer
+        r[phantom] = (r[phantom] * 1.5).astype(np.float32)   # a mirror ghost 50 % farther
     return r
 
 
@@ -120,7 +120,10 @@ def test_live_node_without_a_pose_says_so_and_without_a_map_ignores_tf():
 
 # --------------------------------------------------------------------------- the map topic
 
-CABINET = np.array([[3.5, 0.8, 3.5, 1.6]])  # in front of the x = 4 wall, in view of the laser
+# A cabinet in front of the x = 4 wall, in view of the laser, in a map made before it was
+# moved out: the laser now sees the wall behind it, returns behind a wall the map knows (as a
+# mirror's ghosts are). A cabinet the map lacks would be an object the map test never masks.
+CABINET = np.array([[3.5, 0.8, 3.5, 1.6]])
 
 
 def room_ranges(segments: np.ndarray) -> np.ndarray:
@@ -133,6 +136,8 @@ def room_ranges(segments: np.ndarray) -> np.ndarray:
 
 
 WORLD_WITH_CABINET = room_ranges(np.vstack([ROOM, CABINET]))
+WORLD_CABINET_GONE = room_ranges(ROOM)
+STALE_MAP_SEGMENTS = np.vstack([ROOM, CABINET])   # the map still has the cabinet
 
 
 def scan_messages(i0: int, n: int, ranges: np.ndarray):
@@ -164,16 +169,22 @@ def _beams(out):
 
 
 def cabinet_beams() -> np.ndarray:
-    """The beams the cabinet shortens (vs the bare room)."""
-    return room_ranges(np.vstack([ROOM, CABINET])) < room_ranges(ROOM) - 0.05
+    """The beams the cabinet shortens (vs the bare room), less two at either end: those a
+    stale map masks (where a wall ends is known only to half a cell: a beam beside the end
+    may have passed it)."""
+    cab = room_ranges(np.vstack([ROOM, CABINET])) < room_ranges(ROOM) - 0.05
+    idx = np.flatnonzero(cab)
+    cab[idx[:2]] = cab[idx[-2:]] = False
+    return cab
 
 
 def test_map_topic_masks_and_a_newer_map_replaces_it():
-    """The world has a cabinet the first map lacks: its beams are masked; the map republished
-    with the cabinet (as slam_toolbox would) unmasks them; the same map again changes nothing."""
-    room = GridMap.from_segments(ROOM, 0.05)
-    furnished = GridMap.from_segments(np.vstack([ROOM, CABINET]), 0.05)
-    world = room_ranges(np.vstack([ROOM, CABINET]))
+    """The first map has a cabinet the world no longer has: the beams to the wall behind it
+    are masked; the map republished without it (as slam_toolbox would) unmasks them; the same
+    map again changes nothing."""
+    room = GridMap.from_segments(STALE_MAP_SEGMENTS, 0.05)       # the stale map first
+    furnished = GridMap.from_segments(ROOM, 0.05)                 # then the updated one
+    world = WORLD_CABINET_GONE
     cab = cabinet_beams()
     assert 20 < cab.sum() < 200
     out, logs = [], []
@@ -197,7 +208,7 @@ def test_map_topic_masks_and_a_newer_map_replaces_it():
         core.handle(key, payload)
     rel = _beams(out)
     assert rel.shape == (5, N)
-    assert np.all(rel[:, cab] == 0.0)               # the cabinet is not in this map
+    assert np.all(rel[:, cab] == 0.0)               # this map still has the cabinet
     assert np.mean(rel[:, ~cab] == 1.0) > 0.98
 
     core.handle("map", map_payload(furnished))
@@ -206,7 +217,7 @@ def test_map_topic_masks_and_a_newer_map_replaces_it():
     for key, payload in scan_messages(8, 5, world):
         core.handle(key, payload)
     rel = _beams(out)
-    assert np.mean(rel[:, cab] == 1.0) > 0.9        # now it is
+    assert np.mean(rel[:, cab] == 1.0) > 0.9        # now it is gone from the map too
     assert np.mean(rel == 1.0) > 0.98
 
     n_logs = len(logs)
@@ -219,8 +230,8 @@ def test_map_topic_masks_and_a_newer_map_replaces_it():
 
 def test_live_map_topic_equals_map_aware_with_the_same_grid():
     """The topic path and the file path give the same masks for the same grid."""
-    grid = GridMap.from_segments(ROOM, 0.05)
-    world = room_ranges(np.vstack([ROOM, CABINET]))
+    grid = GridMap.from_segments(STALE_MAP_SEGMENTS, 0.05)
+    world = WORLD_CABINET_GONE
     params = get_profile("paper").with_values({"topics.depth": ""})
     results = []
     for kw in ({"ref_map": grid}, {"map_topic": "/map", "background_maps": False}):
@@ -298,8 +309,8 @@ def test_map_inbox_prepares_off_the_caller_and_keeps_only_the_newest():
 
 
 def test_background_map_reaches_the_node_without_blocking_handle():
-    grid = GridMap.from_segments(ROOM, 0.05)
-    world = room_ranges(np.vstack([ROOM, CABINET]))
+    grid = GridMap.from_segments(STALE_MAP_SEGMENTS, 0.05)
+    world = WORLD_CABINET_GONE
     out = []
     params = get_profile("paper").with_values({"topics.depth": ""})
     core = NodeCore(params, lambda k, p: out.append((k, bytes(p))), log=lambda _: None,

@@ -34,21 +34,21 @@ from sentinel_slam.transport.dds import DdsGraph
 
 from .live_support import Collector, Proc, diag_values, domain_for, processes, until
 from .test_live_map import (
-    CABINET,
     INC,
     MAP_ODOM,
     ODOM_BASE,
     ROOM,
+    STALE_MAP_SEGMENTS,
+    WORLD_CABINET_GONE,
     N,
     cabinet_beams,
-    room_ranges,
     tf_edge,
 )
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 
 SCAN, TF = m.MSGTYPES["scan"], m.MSGTYPES["tf"]
-WORLD = room_ranges(np.vstack([ROOM, CABINET]))
+WORLD = WORLD_CABINET_GONE      # the stale map's cabinet was moved out
 
 
 
@@ -100,8 +100,8 @@ def _beams_by_stamp(c: Collector) -> dict[int, np.ndarray]:
 
 def test_latched_map_before_the_node_masks_and_a_republished_map_replaces_it(tmp_path):
     domain = domain_for(21)
-    room = GridMap.from_segments(ROOM, 0.05)
-    furnished = GridMap.from_segments(np.vstack([ROOM, CABINET]), 0.05)
+    room = GridMap.from_segments(STALE_MAP_SEGMENTS, 0.05)      # the stale map first
+    furnished = GridMap.from_segments(ROOM, 0.05)                # then the updated one
     cab = cabinet_beams()
     pub = DdsGraph(domain, loopback=True)
     sub = DdsGraph(domain, loopback=True)
@@ -149,16 +149,16 @@ def test_latched_map_before_the_node_masks_and_a_republished_map_replaces_it(tmp
     assert before.shape[1] == N
     assert len(before) >= 15
     assert len(after) >= 15
-    assert np.all(before[:, cab] == 0.0)            # the cabinet is not in the first map
+    assert np.all(before[:, cab] == 0.0)            # the first map still has the cabinet
     assert np.mean(before[:, ~cab] == 1.0) > 0.98
-    assert np.mean(after[:, cab] == 1.0) > 0.9      # the republished map has it
+    assert np.mean(after[:, cab] == 1.0) > 0.9      # the republished map does not
     kept = np.array([beams[s] for s in third if s in beams])
     assert np.mean(kept[:, cab] == 1.0) > 0.9       # a bad map is dropped: the good one stays
     assert "mask " in live.output()                 # the status line's mask totals
 
 
 def _write_bag(path, t0: int, seconds: float) -> None:
-    room = GridMap.from_segments(ROOM, 0.05)
+    room = GridMap.from_segments(STALE_MAP_SEGMENTS, 0.05)
     with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as w:
         conns = {
             "/map": w.add_connection("/map", OCCUPANCY_GRID, typestore=m.TYPESTORE,

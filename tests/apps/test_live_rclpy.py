@@ -178,7 +178,13 @@ def test_rclpy_node_subscribes_the_map_latched_and_publishes_beams(fake_rclpy):
     from sentinel_slam.core.grid_map import GridMap
     from sentinel_slam.ros import messages as m
 
-    from .test_live_map import ROOM, cabinet_beams, map_payload, scan_messages, static_tf
+    from .test_live_map import (
+        STALE_MAP_SEGMENTS,
+        cabinet_beams,
+        map_payload,
+        scan_messages,
+        static_tf,
+    )
 
     params = get_profile("paper").with_values({"topics.depth": ""})
     node = SentinelRclpyNode(params, map_topic="/map")
@@ -193,14 +199,14 @@ def test_rclpy_node_subscribes_the_map_latched_and_publishes_beams(fake_rclpy):
     assert "/sentinel/beams" in node.node.pubs
 
     subs["/tf_static"].callback(static_tf()[1])
-    subs["/map"].callback(map_payload(GridMap.from_segments(ROOM, 0.05)))
+    subs["/map"].callback(map_payload(GridMap.from_segments(STALE_MAP_SEGMENTS, 0.05)))
     assert node.core.maps.wait_idle(30)
     tick = next(cb for period, cb in node.node.timers if period == 0.05)
     tick()                                                   # the timer installs the map
     assert any("in use" in x for x in node.node.lines)
-    from .test_live_map import WORLD_WITH_CABINET
+    from .test_live_map import WORLD_CABINET_GONE
 
-    for key, payload in scan_messages(0, 3, WORLD_WITH_CABINET):
+    for key, payload in scan_messages(0, 3, WORLD_CABINET_GONE):
         subs["/" + key].callback(payload)
     beams = [m.deserialize(b, m.MSGTYPES["scan"]) for b in node.node.pubs["/sentinel/beams"].sent]
     assert len(beams) == 3

@@ -16,6 +16,8 @@ from sentinel_slam.core.map_consistency import (
     SegmentMap,
     cast_rays,
     cast_segments,
+    surface_gaps,
+    surface_runs,
 )
 
 from .conftest import N_BEAMS, ROOM, room_scan, valid_of
@@ -118,7 +120,7 @@ def test_ghosts_short_returns_and_holes(det_params, room):
     # beam 300 is an occlusion edge (the box's corner, 1.5 m before 3.0 m): a return between
     # the two within two beams of it would be a mixed pixel, so the ghosts start past it
     ghosts = np.arange(302, 332)
-    short = np.arange(500, 510)
+    short = np.arange(500, 520, 2)        # spurious ranges: independent, beam by beam
     holes = np.arange(100, 120)
     r[ghosts] += 0.6                      # folded path: behind the wall
     r[short] -= 0.3                       # multipath in front
@@ -130,6 +132,88 @@ def test_ghosts_short_returns_and_holes(det_params, room):
     assert set(np.flatnonzero(res.behind)) == set(ghosts)
     assert set(np.flatnonzero(res.missing)) == set(holes)
     assert ghost_score(ghost_flags(res)) == pytest.approx(1 - ghosts.size / N_BEAMS)
+
+
+def _with_ranges(scan, r):
+    return type(scan)(ranges=r, angle_min=scan.angle_min, angle_increment=scan.angle_increment,
+                      range_min=scan.range_min, range_max=scan.range_max, stamp_ns=0)
+
+
+def test_an_unmapped_object_is_not_masked(det_params, room):
+    """A person 0.5 m in front of the wall returns one surface over a dozen beams: a true
+    return of an object the map lacks, which a mask would hide from the costmap. The same
+    ranges scattered over every other beam (foil's spurious ranges) are flagged, and
+    ``object_min_beams: 0`` flags the object too."""
+    scan, _t = room_scan(1.0, 1.2, 0.4, noise=0.01, rng=np.random.default_rng(11))
+    person = np.arange(500, 512)
+    r = scan.ranges.copy()
+    r[person] -= 0.5
+    res = _check(MapConsistency(det_params.detection, room), _with_ranges(scan, r),
+                 LaserMotion(1.0, 1.2, 0.4))
+    assert not res.inconsistent[person].any()
+    assert not res.inconsistent.any()
+    off = det_params.with_values({"detection.map.object_min_beams": 0}).detection
+    res = _check(MapConsistency(off, room), _with_ranges(scan, r), LaserMotion(1.0, 1.2, 0.4))
+    assert set(np.flatnonzero(res.inconsistent)) == set(person)
+    # two beams on the surface are not yet an object (three are)
+    r2 = scan.ranges.copy()
+    r2[[500, 501, 510, 511, 512]] -= 0.5
+    res = _check(MapConsistency(det_params.detection, room), _with_ranges(scan, r2),
+                 LaserMotion(1.0, 1.2, 0.4))
+    assert set(np.flatnonzero(res.inconsistent)) == {500, 501}
+
+
+def _surface_runs_loop(short, qx, qy, gap, k, circular):
+    """Plain loop: grow each run of consecutive linked short beams, wrapping if circular."""
+    n = len(short)
+    out = np.zeros(n, dtype=bool)
+
+    def linked(i):                  # beam i continues the surface of beam i - 1
+        j = (i - 1) % n
+        return bool(short[i] and short[j]
+                    and math.hypot(qx[i] - qx[j], qy[i] - qy[j]) <= gap[i])
+
+    for i in range(n):
+        if not short[i]:
+            continue
+        members = {i}
+        j = i
+        while (j + 1 < n or circular) and len(members) < n and linked((j + 1) % n):
+            j = (j + 1) % n
+            members.add(j)
+        j = i
+        while (j > 0 or circular) and len(members) < n and linked(j):
+            j = (j - 1) % n
+            members.add(j)
+        out[i] = len(members) >= k
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_surface_runs_match_a_plain_loop(seed):
+    rng = np.random.default_rng(seed)
+    n = 120
+    inc = 2 * math.pi / n
+    th = np.arange(n) * inc
+    r = np.where(rng.random(n) < 0.5, 2.0, rng.uniform(0.5, 3.0, n))
+    short = rng.random(n) < 0.7
+    short[:3] = short[-3:] = seed % 2 == 0      # runs across the seam in half the cases
+    qx, qy = r * np.cos(th), r * np.sin(th)
+    gap = surface_gaps(r, np.full(n, 0.01), inc, 3.0, math.radians(10.0))
+    for k in (1, 2, 3, 5):
+        for circ in (False, True):
+            got = surface_runs(short, qx, qy, gap, k, circ)
+            np.testing.assert_array_equal(got, _surface_runs_loop(short, qx, qy, gap, k, circ))
+    assert surface_runs(short, qx, qy, gap, 3, True).any()
+
+
+def test_surface_gap_is_the_breakpoint_distance():
+    """At 2 m, 1 deg apart, a 10 deg grazing surface leaves 2 sin 1 / sin 9 = 0.223 m."""
+    g = surface_gaps(np.array([2.0, 2.0]), np.array([0.01, 0.01]), math.radians(1.0), 3.0,
+                     math.radians(10.0))
+    assert g[1] == pytest.approx(2 * math.sin(math.radians(1)) / math.sin(math.radians(9))
+                                 + 0.03, rel=1e-12)
+    assert np.isinf(surface_gaps(np.ones(2), np.zeros(2), 0.2, 3.0, 0.1)).all()
 
 
 @pytest.mark.parametrize("err", [(0.03, -0.02, math.radians(1.5)), (-0.04, 0.03, -0.02)])
@@ -167,7 +251,10 @@ def test_a_rotating_sweep_is_deskewed(det_params, room):
     scan = type(room_scan(0, 0, 0)[0])(ranges=t.astype(np.float32), angle_min=-math.pi,
                                         angle_increment=inc, range_min=0.05, range_max=12.0,
                                         stamp_ns=0, time_increment=dt)
-    p = det_params.with_values({"detection.map.refine": False})
+    # every beam of a smeared sweep is off by a smooth amount: the short half would pass as
+    # an unmapped surface, so that rule is off here to see all of the smear
+    p = det_params.with_values({"detection.map.refine": False,
+                                "detection.map.object_min_beams": 0})
     ok = _check(MapConsistency(p.detection, room), scan, LaserMotion(x, y, yaw, w=w))
     skewed = _check(MapConsistency(p.detection, room), scan, LaserMotion(x, y, yaw))
     assert ok.inconsistent.sum() <= 2
@@ -266,7 +353,14 @@ def grid_rule_loop(p, grid, ranges, angles, pose):
         return best <= tol + h
 
     flags = np.zeros(len(ranges), dtype=bool)
+    n = len(ranges)
+    short, qxs, qys, gaps = np.zeros(n, dtype=bool), np.zeros(n), np.zeros(n), np.zeros(n)
+    inc = angles[1] - angles[0]
+    lam = mp.object_break_angle_rad
     for i, (r, a) in enumerate(zip(ranges, angles, strict=True)):
+        r_prev = ranges[i - 1]
+        gaps[i] = r_prev * math.sin(inc) / math.sin(lam - inc) \
+            + d.n_sigma * max(d.range_sigma_m, d.range_sigma_rel * r)
         if not (0.05 < r < 12.0):
             continue
         ang = yaw + a
@@ -276,8 +370,10 @@ def grid_rule_loop(p, grid, ranges, angles, pose):
         tol = max(d.n_sigma * math.sqrt(sig * sig + mp.map_sigma_m ** 2) + h
                   + 0.5 * mp.beam_divergence_rad * r * sin_i, d.min_error_m)
         qx, qy = x + r * math.cos(ang), y + r * math.sin(ang)
+        qxs[i], qys[i] = qx, qy
         if k >= 0 and abs(r - t) * max(cos_i, 1 / 3) <= tol:
             continue                                   # on its wall
+        short[i] = k < 0 or r <= t
         behind = k >= 0 and r > t
         if not behind and near_unfree(qx, qy, tol):
             continue                                   # short, where the map is not known free
@@ -293,7 +389,10 @@ def grid_rule_loop(p, grid, ranges, angles, pose):
         if any(r < ts - tol * 3 for ts, _, _ in sides) and near_unfree(qx, qy, tol):
             continue                                   # beside the occluder, short, not free
         flags[i] = True
-    return flags
+    # short returns on one surface with their neighbours: an object the map lacks
+    obj = _surface_runs_loop(short, qxs, qys, gaps, mp.object_min_beams, True) \
+        if mp.object_min_beams > 0 else np.zeros(n, dtype=bool)
+    return flags & ~obj
 
 
 def _grid_scan(grid, pose, n=360, seed=0):

@@ -4,9 +4,22 @@ Every scan up to `until` is projected with the laser's pose in the map at its st
 chain map -> ... -> the scan's frame, as :class:`~.map_aware.MapAware` finds it). Per cell, as
 Karto / slam_toolbox count it: a *hit* where a valid return ends, a *pass* for every cell a
 beam crosses before its return (beams without a return mark nothing). A cell is occupied when
-it was seen at least ``min_seen`` times and hits / (hits + passes) exceeds ``occupied_ratio``
-(slam_toolbox's ``occupancy_threshold`` 0.1), free when seen that often otherwise, unknown when
-never or rarely seen. Two passes over the bag (extent, then counts) keep memory to the grid.
+it was seen at least ``min_seen`` times (Karto's ``min_pass_through`` 2), hits / (hits +
+passes) exceeds ``occupied_ratio`` (slam_toolbox's ``occupancy_threshold`` 0.1) and at least
+``min_hit_scans`` scans returned from it; free when seen that often otherwise, unknown when
+never or rarely seen.
+
+``min_hit_scans`` is 2, where Karto has no such rule: a cell only one scan of a whole mapping
+run returned from is not evidence of structure. It is as likely a person walking past (one
+scan every few seconds sees them once), a mixed pixel at a wall's end or a grazing hit
+bloating a corner, and each such cell becomes a wall the map detector then expects and flags
+every later beam through (on two real buildings, a map of the first half and the second half
+scored with it, it more than halves the valid beams masked). A wall returns in every scan
+that sees it. It counts scans, not returns: one dense scan returns many beams from a person
+close by. On a robot mapping at 10 Hz a person walking past is in many scans; the passes of
+the beams through the cells they left make those cells free.
+
+Two passes over the bag (extent, then counts) keep memory to the grid.
 """
 
 from __future__ import annotations
@@ -102,7 +115,7 @@ def _beam_points(scan: Scan, pose: tuple[float, float, float], params: Params
 def build_map(
     bag_path: str | Path, out_dir: str | Path, *, until_ns: int | None = None,
     resolution_m: float = 0.05, occupied_ratio: float = 0.1, min_seen: int = 2,
-    min_hits: int = 1,
+    min_hit_scans: int = 2,
     max_range_m: float = 30.0, params: Params | None = None, force: bool = False,
 ) -> tuple[Path, MapBuild]:
     """Write ``map.yaml`` + ``map.pgm`` in `out_dir` from the bag's scans up to `until_ns`
@@ -111,6 +124,8 @@ def build_map(
     params = params if params is not None else get_profile("paper")
     if resolution_m <= 0.0:
         raise InputError(f"resolution must be positive, got {resolution_m:g}")
+    if min_hit_scans < 1:
+        raise InputError(f"min hit scans must be at least 1, got {min_hit_scans}")
     res = float(resolution_m)
     info = MapBuild()
     with BagReader(bag_path) as bag:
@@ -135,6 +150,7 @@ def build_map(
         origin = np.floor(lo / res) * res - 5 * res
         nx, ny = (int(v) for v in np.ceil((hi - origin) / res) + 5)
         hits = np.zeros(nx * ny, np.int64)
+        hit_scans = np.zeros(nx * ny, np.int64)
         seen = np.zeros(nx * ny, np.int64)
         # pass 2: hits and passes
         for scan, pose in scans_with_poses(bag, params, until_ns):
@@ -151,6 +167,7 @@ def build_map(
             hit_cell = hy * nx + hx
             np.add.at(hits, hit_cell, 1)
             np.add.at(seen, hit_cell, 1)
+            hit_scans[np.unique(hit_cell)] += 1
             # passes: samples every half cell up to half a cell short of the return, each cell
             # counted once per beam
             k = np.floor((r - 0.5 * res) / (0.5 * res)).astype(np.int64)
@@ -169,7 +186,7 @@ def build_map(
     ratio = np.divide(hits, seen, out=np.zeros(seen.shape), where=seen > 0)
     data = np.full(nx * ny, -1, np.int8)
     known = seen >= min_seen
-    occ = known & (ratio > occupied_ratio) & (hits >= min_hits)
+    occ = known & (ratio > occupied_ratio) & (hit_scans >= min_hit_scans)
     data[known] = 0
     data[occ] = 100
     grid = GridMap(data.reshape(ny, nx), res, (float(origin[0]), float(origin[1]), 0.0))

@@ -27,6 +27,10 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="use the scans up to T seconds after the first scan (default: all)")
     p.add_argument("--resolution", metavar="M", type=float, default=0.05,
                    help="cell size in metres (default 0.05)")
+    p.add_argument("--min-hit-scans", metavar="N", type=int, default=2,
+                   help="scans that must return from a cell for it to be a wall (default 2: "
+                        "what one scan of a whole run saw is as likely a passer-by or a "
+                        "grazing edge as structure)")
     p.add_argument("--params", metavar="FILE",
                    help="parameter file (its topics: scan, tf, tf_static)")
     p.add_argument("--force", action="store_true", help="replace an existing map in DIR")
@@ -42,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--until must be positive seconds, got {args.until:g}")
     if not args.resolution > 0.0:
         raise InputError(f"--resolution must be positive, got {args.resolution:g}")
+    if args.min_hit_scans < 1:
+        raise InputError(f"--min-hit-scans must be at least 1, got {args.min_hit_scans}")
     params = load_params(args.params)
     until_ns = None
     if args.until is not None:
@@ -49,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
             first = _first_scan_stamp(bag, params.topics.scan)
         until_ns = first + round(args.until * 1e9)
     path, info = build_map(args.bag, args.out, until_ns=until_ns, resolution_m=args.resolution,
-                           params=params, force=args.force)
+                           min_hit_scans=args.min_hit_scans, params=params, force=args.force)
     if not args.quiet:
         print(f"map      {path} ({info.width}x{info.height} cells at {args.resolution:g} m, "
               f"{info.occupied} occupied, {info.free} free)\n"

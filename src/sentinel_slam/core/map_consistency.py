@@ -50,6 +50,13 @@ Per scan (all lengths in metres, angles in radians):
      is occupied when something in it returned: a beam crossing a one-cell speck (a chair leg)
      or a wall's last cell may have passed beside the object; across a long wall both rays
      meet the wall too and a see-through return stays flagged.
+   - A short return that lies on one surface with its neighbours (at least
+     ``object_min_beams`` consecutive short returns, each within the adaptive breakpoint
+     distance of the next) is an object the map lacks: a person, a chair, an opened door's
+     leaf, a pane the map missed. It is a true return, and masking it would hide an obstacle
+     from whatever reads the adapted scan. None of the failures this test is for makes one:
+     glass and mirrors return behind the wall, and foil's spurious ranges are independent
+     per beam.
 
 Nothing here raises on data: a map without segments, a pose with non-finite values or a scan
 that cannot be interpreted yield no flags and a reason.
@@ -71,6 +78,8 @@ __all__ = [
     "MapResult",
     "SegmentMap",
     "cast_segments",
+    "surface_gaps",
+    "surface_runs",
 ]
 
 REASON_NO_MAP = "empty map"
@@ -524,6 +533,18 @@ class MapConsistency:
             ok = self._lateral_fit(inconsistent, pose, t, r, cb, sb, ox, oy, cast.seg, tol)
             inconsistent &= ~ok
             behind &= ~ok
+        if mp.object_min_beams > 0 and inconsistent.any():
+            # a short return is an object the map lacks when it lies on one surface with its
+            # neighbours (what a person, a chair or a door leaf returns); no failure the test
+            # is for puts consecutive returns on one surface in free space: glass and mirrors
+            # return behind the wall, foil's spurious ranges are independent per beam
+            short = valid & ((off & (e * den <= 0.0)) | ~hit)
+            with np.errstate(invalid="ignore"):      # inf x 0 on beams without a return
+                qx = r * cb + ox
+                qy = r * sb + oy
+            gap = surface_gaps(r, sig_r, abs(inc_eff), p.n_sigma, mp.object_break_angle_rad)
+            inconsistent &= ~surface_runs(short, qx, qy, gap, mp.object_min_beams,
+                                          _full_circle(n, inc_eff))
         lo, hi = limits
         missing = ~valid & hit & (t > lo) & (t < hi)
         return MapResult(inconsistent, behind, missing, t, pose, n_in, reason)
@@ -742,6 +763,54 @@ class MapConsistency:
         fits |= _between(r[cand], t[nb], tol[cand])
         ok[cand[fits]] = True
         return ok
+
+
+def _full_circle(n: int, inc: float) -> bool:
+    """The scan's last beam is the first one's neighbour (a 360 deg scanner)."""
+    return n > 2 and n * abs(inc) >= 2.0 * math.pi - 0.5 * abs(inc)
+
+
+def surface_gaps(r: np.ndarray, sigma_r: np.ndarray, inc: float, n_sigma: float,
+                 break_angle_rad: float) -> np.ndarray:
+    """(N,) the largest distance (m) between the return of beam i - 1 and that of beam i for
+    both to lie on one surface (the adaptive breakpoint detector of Borges and Aldon, 2004):
+    the gap a surface leaves between two beams `inc` apart when seen at the grazing angle
+    `break_angle_rad` from beam i - 1's range, plus n_sigma range noise. Entry 0 compares with
+    the last beam (a full circle)."""
+    prev = np.roll(r, 1)
+    room = math.sin(break_angle_rad - inc)
+    if room <= 0.0:
+        return np.full(r.shape[0], np.inf)
+    with np.errstate(invalid="ignore"):
+        return prev * (math.sin(inc) / room) + n_sigma * sigma_r
+
+
+def surface_runs(short: np.ndarray, qx: np.ndarray, qy: np.ndarray, gap_m: np.ndarray,
+                 min_beams: int, circular: bool = False) -> np.ndarray:
+    """(N,) bool: the `short` beams that are one of at least `min_beams` consecutive short
+    beams whose return points (qx, qy) are each within `gap_m` of the previous one (entry i
+    bounds the step from beam i - 1); `circular`: the last beam precedes the first."""
+    n = short.shape[0]
+    if n == 0 or not short.any():
+        return np.zeros(n, dtype=bool)
+    start = 0
+    if circular:
+        if short.all():
+            circular = False
+        else:
+            start = int(np.argmin(short))       # a run never wraps across a beam that is not short
+    idx = np.roll(np.arange(n), -start)
+    sh, x, y = short[idx], qx[idx], qy[idx]
+    g = gap_m[idx]
+    with np.errstate(invalid="ignore"):
+        link = sh[1:] & sh[:-1] & (np.hypot(np.diff(x), np.diff(y)) <= g[1:])
+    new = np.ones(n, dtype=bool)
+    new[1:] = ~link
+    run = np.cumsum(new) - 1
+    length = np.bincount(run)
+    out = np.zeros(n, dtype=bool)
+    out[idx] = sh & (length[run] >= min_beams)
+    return out
 
 
 def _free_space_distance(grid) -> np.ndarray:

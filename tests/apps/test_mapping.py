@@ -1,0 +1,75 @@
+"""`build_map`: a return seen once in a whole mapping run is not a wall (a person walking
+past), walls are; bad arguments are bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sentinel_slam.apps.mapping import build_map, scans_with_poses
+from sentinel_slam.errors import InputError
+from sentinel_slam.params import get_profile
+from sentinel_slam.ros.bag import BagReader
+from sentinel_slam.ros.maps import load_map_file
+from sentinel_slam.sim import builtin_world, simulate_run, write_bag
+
+PARAMS = get_profile("deployment")
+
+
+@pytest.fixture(scope="module")
+def passer_by(tmp_path_factory):
+    """A clean run whose first scan also sees a person 0.4 m in front of the wall over 15
+    beams; the bag and the person's return points (map frame)."""
+    run = simulate_run(builtin_world("arena", "clean").with_duration(1.0), trial=0, seed=3)
+    base = tmp_path_factory.mktemp("mapping")
+    write_bag(run, base / "plain")
+    with BagReader(base / "plain") as bag:
+        j, (scan, pose) = next((k, sp) for k, sp in enumerate(scans_with_poses(bag, PARAMS))
+                               if sp[1] is not None)
+    r = np.array(scan.ranges, dtype=np.float64)
+    valid = np.isfinite(r)
+    i0 = int(np.flatnonzero(valid & (r > 0.9))[0])
+    person = np.arange(i0, i0 + 15)
+    assert valid[person].all()
+    r[person] -= 0.4
+    scans = list(run.scans)
+    scans[j] = dataclasses.replace(scans[j], ranges=r.astype(scans[j].ranges.dtype))
+    path = base / "bag"
+    write_bag(dataclasses.replace(run, scans=scans), path)
+    ang = pose[2] + scan.angle_min + person * scan.angle_increment
+    pts = np.column_stack([pose[0] + r[person] * np.cos(ang), pose[1] + r[person] * np.sin(ang)])
+    return path, pts, run.scans[j + 3].stamp_ns, j + 4
+
+
+def _occupied_at(grid, pts):
+    c, r = grid.to_grid(pts[:, 0], pts[:, 1])
+    return grid.occupied()[np.floor(r).astype(int), np.floor(c).astype(int)]
+
+
+def test_a_passer_by_seen_once_is_not_a_wall(passer_by, tmp_path):
+    path, person, until, n_scans = passer_by
+    maps = {}
+    for k in (1, 2):
+        yaml_path, info = build_map(path, tmp_path / f"hits{k}", until_ns=until, min_hit_scans=k,
+                                    params=PARAMS)
+        maps[k] = load_map_file(yaml_path)
+        assert info.scans == n_scans
+        assert info.scans_without_pose == n_scans - 4
+    # with one scan enough, the person is in the map; with two, not
+    assert _occupied_at(maps[1], person).sum() >= 5
+    assert not _occupied_at(maps[2], person).any()
+    # the walls are in both: every scan returns from them
+    occ1, occ2 = maps[1].occupied(), maps[2].occupied()
+    assert occ2.sum() >= 0.8 * (occ1.sum() - _occupied_at(maps[1], person).sum())
+    assert not (occ2 & ~occ1).any()
+
+
+@pytest.mark.parametrize(("kw", "words"), [({"min_hit_scans": 0}, "min hit scans"),
+                                           ({"resolution_m": 0.0}, "resolution")])
+def test_bad_arguments_are_bad_input(passer_by, tmp_path, kw, words):
+    path = passer_by[0]
+    with pytest.raises(InputError, match=words):
+        build_map(path, tmp_path / "m", params=PARAMS, **kw)
+    assert not (tmp_path / "m").exists()
