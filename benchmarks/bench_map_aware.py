@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_map_aware.py [--trials 1] [--duration-s 60]
         [--conditions clean,glass,mirror,shining] [--pose-error] [--real DIR ...]
-        [--downstream glass,clean] [--downstream-s 60]
+        [--downstream glass,clean] [--downstream-s 60] [--downstream-trials 1]
 
 1. Simulated bags (the paper arena): each run is written as a bag (with /map, map -> odom and
    odom -> base_link in /tf, as a localised robot records them) and scored by `score_bag` with
@@ -22,7 +22,9 @@
    mapping) of three streams per run: `raw` /scan, `mask` (the in-memory mask stream: the
    floor plan's exact walls and the localiser-like poses) and `mask_bag`, fed from the bag
    path: the run written as a bag, scored by `score_bag(..., map_spec="/map")` with
-   ``gate.mode: mask``, its /scan_adapted ranges per scan. Phantom cells and APE per stream.
+   ``gate.mode: mask``, its /scan_adapted ranges per scan. Phantom cells and APE per stream,
+   then per trial, with each stream's paired difference to raw on the same simulated run
+   (mean +- standard deviation over trials).
 
 Prints one table per part and the machine's load.
 """
@@ -264,6 +266,11 @@ def _downstream(conditions: list[str], duration_s: float, trials: int, work: Pat
     from sentinel_slam.paper.evaluation.run import EvaluationConfig, run_evaluation
     from sentinel_slam.paper.evaluation.streams import STREAMS, register_stream
     from sentinel_slam.paper.evaluation.summary import summarise
+    from sentinel_slam.paper.evaluation.trajectory import error_stats
+
+    def mean_sd(d: np.ndarray, fmt: str) -> str:
+        sd = f"{d.std(ddof=1):{fmt[1:]}}" if d.size > 1 else "n/a"
+        return f"{d.mean():{fmt}} +- {sd}"
 
     if "mask_bag" not in STREAMS:
         register_stream(_mask_bag_stream(work))
@@ -283,6 +290,26 @@ def _downstream(conditions: list[str], duration_s: float, trials: int, work: Pat
             red = f" ({100 * (ph - raw_ph) / raw_ph:+.0f} %)" if raw_ph and n != "raw" else ""
             print(f"{c:9s}  {n:9s}  {100 * b['ape_trans_m']['rmse']:6.2f} cm  {ph:8.0f}{red}  "
                   f"{b['map']['lost_cells']:6.0f}")
+    # Every stream of a trial is fed the same simulated run, so stream minus raw per trial is
+    # a paired difference: the run-to-run spread (path noise, sensor noise) cancels in it, and
+    # its spread over trials says whether a mean difference is more than chance.
+    print("\nper trial (same simulated run for every stream): APE RMSE cm / phantom cells;"
+          " paired = stream - raw, mean +- std over trials (ddof 1), trials with stream > raw")
+    for c in conditions:
+        runs = sorted((r for r in res.runs if r.task.condition == c), key=lambda r: r.task.trial)
+        ape = {n: np.array([100 * error_stats(r.streams[n].errors.ape_trans_m)["rmse"]
+                            for r in runs]) for n in names}
+        ph = {n: np.array([r.streams[n].quality.phantom_cells for r in runs], dtype=float)
+              for n in names}
+        for n in names:
+            print(f"{c:9s}  {n:9s}  APE " + " ".join(f"{x:5.3f}" for x in ape[n])
+                  + f"  (mean {ape[n].mean():5.3f})   phantom "
+                  + " ".join(f"{x:4.0f}" for x in ph[n]) + f"  (mean {ph[n].mean():5.1f})")
+        for n in names[1:]:
+            da, dp = ape[n] - ape["raw"], ph[n] - ph["raw"]
+            print(f"{c:9s}  {n} - raw  APE {mean_sd(da, '+6.3f')} cm "
+                  f"({int((da > 0).sum())}/{da.size} > 0)   phantom {mean_sd(dp, '+6.1f')} "
+                  f"({int((dp > 0).sum())}/{dp.size} > 0)")
 
 
 def main(argv: list[str] | None = None) -> int:
