@@ -32,6 +32,7 @@ Prints one table per part and the machine's load.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import shutil
@@ -63,16 +64,25 @@ def _masks(bag: Path, params, **kw) -> tuple[list, object]:
     return masks, res
 
 
-def _sim_counts(run, masks) -> dict[str, int]:
+def _sim_counts(run, masks, first: int = 0) -> dict[str, int]:
+    """Per-beam counts over the scans from index `first` on."""
     lab = beam_labels(run)
     m = np.vstack([np.zeros(lab.wrong.shape[1], bool) if x is None else x for x in masks])
+    m[:first] = False
+    returned = lab.returned.copy()
+    returned[:first] = False
+    lab = dataclasses.replace(lab, returned=returned)
     f = m & lab.returned
     return {"tp": int((f & lab.wrong).sum()), "fp": int((f & ~lab.wrong).sum()),
             "fn": int((~f & lab.wrong & lab.returned).sum()),
             "valid": int(lab.returned.sum()), "masked": int(f.sum())}
 
 
-def _simulated(conditions, trials, duration, params, work: Path, offset=(0.0, 0.0)) -> dict:
+def _simulated(conditions, trials, duration, params, work: Path, offset=(0.0, 0.0),
+               built: bool = False) -> dict:
+    """Counts per condition; `built`: the map made by `build_map` from the run's first half
+    (what `sentinel map --until` makes from the robot's own scans) instead of the bag's /map,
+    the second half's scans counted."""
     out: dict[str, dict[str, int]] = {}
     for cond in conditions:
         tot = {"tp": 0, "fp": 0, "fn": 0, "valid": 0, "masked": 0}
@@ -83,8 +93,16 @@ def _simulated(conditions, trials, duration, params, work: Path, offset=(0.0, 0.
                 _write_with_offset(run, path, offset)
             else:
                 simbag.write_bag(run, path, force=True)
-            masks, _ = _masks(path, params, map_spec="/map")
-            for k, v in _sim_counts(run, masks).items():
+            spec, first = "/map", 0
+            if built:
+                from sentinel_slam.apps.mapping import build_map
+
+                half = (run.start_ns + run.end_ns) // 2
+                spec, _ = build_map(path, work / f"map_{cond}_{trial}", until_ns=half,
+                                    params=params, force=True)
+                first = sum(sc.stamp_ns < half for sc in run.scans)
+            masks, _ = _masks(path, params, map_spec=spec)
+            for k, v in _sim_counts(run, masks, first).items():
                 tot[k] += v
             shutil.rmtree(path, ignore_errors=True)
         out[cond] = tot
@@ -194,7 +212,7 @@ def _classify(bag_dir: Path, yaml_path: Path, params, half_ns: int) -> dict[str,
     size = np.bincount(blobs.ravel())
     mc = MapConsistency(params.detection, g.to_segment_map())
     every_short = MapConsistency(
-        params.with_values({"detection.map.object_min_beams": 0}).detection, g.to_segment_map())
+        params.with_values({"detection.object_min_beams": 0}).detection, g.to_segment_map())
     out = dict.fromkeys((*_CLASSES, "objects, not masked"), 0)
 
     def cell(x, y):
@@ -319,6 +337,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--conditions", default="clean,glass,mirror,shining")
     ap.add_argument("--profile", default="deployment")
     ap.add_argument("--pose-error", action="store_true")
+    ap.add_argument("--built-map", action="store_true",
+                    help="also score each simulated run's second half with a map built from "
+                         "its first half (sentinel map), not the bag's /map")
     ap.add_argument("--real", nargs="*", default=[])
     ap.add_argument("--downstream", default="",
                     help="conditions for the downstream evaluation (e.g. glass,clean)")
@@ -336,6 +357,14 @@ def main(argv: list[str] | None = None) -> int:
         for c, v in res.items():
             p, r, s = _pr(v)
             print(f"{c:9s}  {p:9.3f}  {r:6.3f}  {100 * s:10.3f}%  ({v['tp']} {v['fp']} {v['fn']})")
+        if a.built_map:
+            res = _simulated(conds, a.trials, a.duration_s, params, work, built=True)
+            print("\nmap built from the first half (sentinel map), second half scored\n"
+                  "condition  precision  recall  masked/valid  (tp fp fn)")
+            for c, v in res.items():
+                p, r, s = _pr(v)
+                print(f"{c:9s}  {p:9.3f}  {r:6.3f}  {100 * s:10.3f}%  "
+                      f"({v['tp']} {v['fp']} {v['fn']})")
         if a.pose_error:
             print("\nextra pose error (sigma)  condition  precision  recall  masked/valid")
             for dx, ddeg in ((0.02, 0.0), (0.05, 0.0), (0.10, 0.0), (0.0, 1.0),

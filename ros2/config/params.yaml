@@ -78,6 +78,8 @@ sentinel:
       range_sigma_rel: 0.01  # [-]; RPLidar datasheets: < 1 % of range; range noise = max(floor, rel x range)
       n_sigma: 3.0  # [-]; 3 sigma; a residual beyond n_sigma x its noise is a detection
       min_error_m: 0.05  # [m]; slam_toolbox's default map resolution (one cell); a beam is flagged only when its error also exceeds this: a smaller one moves no return out of its cell
+      object_min_beams: 3  # [beams]; a person spans 2-3 beams of a 1 deg scanner at 10 m and 20 or more of a 0.2 deg one; foil's spurious ranges are independent per beam, three on one surface are rare; a return short of what the map or the earlier views expect that is one of at least this many consecutive short returns on one surface is an object they lack (a person, a chair, a door leaf, a pane the map missed), not a sensor failure: never flagged by the map or flicker tests; 0 flags every short return
+      object_break_angle_rad: 0.1745  # [rad]; adaptive breakpoint detector (Borges and Aldon 2004): 10 deg; consecutive returns lie on one surface when the gap between them is below what a surface seen at this grazing angle leaves, plus n_sigma range noise
       sector:
         enabled: true  # where in the scan the failure is
         mask: false  # noisy surfaces make whole neighbourhoods disagree; the beams off their local median join the mask
@@ -99,8 +101,6 @@ sentinel:
         neighbourhood_beams: 2  # [beams]; residual yaw and occlusion edges; a beam may match the map surface of a neighbour within this many beams
         pose_stale_s: 0.5  # [s]; 5 scan periods at 10 Hz; no map scores when the latest pose is older than this
         beam_divergence_rad: 0.015  # [rad]; SICK LMS1xx / NAV245 manuals: spot diameter = range x 0.015 rad + 8 mm (the widest beam of the scanners measured; a narrower one only loosens the test); full beam width: a return may come from anywhere in its footprint, half of it either side of the beam
-        object_min_beams: 3  # [beams]; a person spans 2-3 beams of a 1 deg scanner at 10 m and 20 or more of a 0.2 deg one; foil's spurious ranges are independent per beam, three on one surface are rare; a short return in known-free space that is one of at least this many consecutive short returns on one surface is an object the map lacks (a person, a chair, a door leaf, a pane the map missed), not a sensor failure: never masked; 0 masks every short return
-        object_break_angle_rad: 0.1745  # [rad]; adaptive breakpoint detector (Borges and Aldon 2004): 10 deg; consecutive returns lie on one surface when the gap between them is below what a surface seen at this grazing angle leaves, plus n_sigma range noise
       ghost:
         enabled: true  # mirror ghosts lie behind the mirror; needs a reference map (its walls are known)
         mask: true  # no return lies behind a wall; the returns behind a known wall join the mask

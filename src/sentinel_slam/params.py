@@ -305,21 +305,6 @@ class MapConsistencyParams:
                                     "test)", lo=0.0,
                                     doc="full beam width: a return may come from anywhere in "
                                         "its footprint, half of it either side of the beam")
-    object_min_beams: int = _p(3, "beams", "a person spans 2-3 beams of a 1 deg scanner at "
-                               "10 m and 20 or more of a 0.2 deg one; foil's spurious ranges are "
-                               "independent per beam, three on one surface are rare", lo=0,
-                               doc="a short return in known-free space that is one of at least "
-                                   "this many consecutive short returns on one surface is an "
-                                   "object the map lacks (a person, a chair, a door leaf, a "
-                                   "pane the map missed), not a sensor failure: never masked; "
-                                   "0 masks every short return")
-    object_break_angle_rad: float = _p(0.1745, "rad", "adaptive breakpoint detector (Borges "
-                                       "and Aldon 2004): 10 deg", lo=0.0, lo_open=True,
-                                       hi=1.5,
-                                       doc="consecutive returns lie on one surface when the "
-                                           "gap between them is below what a surface seen "
-                                           "at this grazing angle leaves, plus n_sigma range "
-                                           "noise")
 
 
 @dataclass(frozen=True)
@@ -461,6 +446,22 @@ class DetectionParams:
     min_error_m: float = _p(0.05, "m", "slam_toolbox's default map resolution (one cell)",
                             lo=0.0, doc="a beam is flagged only when its error also exceeds "
                                         "this: a smaller one moves no return out of its cell")
+    object_min_beams: int = _p(3, "beams", "a person spans 2-3 beams of a 1 deg scanner at "
+                               "10 m and 20 or more of a 0.2 deg one; foil's spurious ranges are "
+                               "independent per beam, three on one surface are rare", lo=0,
+                               doc="a return short of what the map or the earlier views expect "
+                                   "that is one of at least this many consecutive short "
+                                   "returns on one surface is an object they lack (a person, a "
+                                   "chair, a door leaf, a pane the map missed), not a sensor "
+                                   "failure: never flagged by the map or flicker tests; 0 "
+                                   "flags every short return")
+    object_break_angle_rad: float = _p(0.1745, "rad", "adaptive breakpoint detector (Borges "
+                                       "and Aldon 2004): 10 deg", lo=0.0, lo_open=True,
+                                       hi=1.5,
+                                       doc="consecutive returns lie on one surface when the "
+                                           "gap between them is below what a surface seen "
+                                           "at this grazing angle leaves, plus n_sigma range "
+                                           "noise")
     sector: SectorParams = field(default_factory=SectorParams)
     beam_cross: BeamCrossParams = field(default_factory=BeamCrossParams)
     map: MapConsistencyParams = field(default_factory=MapConsistencyParams)

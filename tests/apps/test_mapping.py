@@ -73,3 +73,27 @@ def test_bad_arguments_are_bad_input(passer_by, tmp_path, kw, words):
     with pytest.raises(InputError, match=words):
         build_map(path, tmp_path / "m", params=PARAMS, **kw)
     assert not (tmp_path / "m").exists()
+
+
+def test_a_turning_robots_sweeps_are_deskewed(tmp_path):
+    """The simulated robot drives and turns while each 0.1 s sweep is taken: projected from
+    the stamp's pose alone a sweep is drawn turned by its own rotation and the walls come out
+    thick (22 % of the occupied cells more than a cell from a true wall, measured); each beam
+    projected from where the laser was when it fired, they stay within a cell (3 %)."""
+    from scipy.ndimage import distance_transform_edt
+
+    from sentinel_slam.sim.localisation import rasterised_map
+
+    run = simulate_run(builtin_world("arena", "clean").with_duration(10.0), trial=0, seed=0)
+    assert run.scans[0].time_increment > 0.0
+    write_bag(run, tmp_path / "bag")
+    yaml_path, _ = build_map(tmp_path / "bag", tmp_path / "m", params=PARAMS)
+    g, truth = load_map_file(yaml_path), rasterised_map(run.world)
+    dist = distance_transform_edt(~truth.occupied()) * truth.resolution_m
+    rows, cols = np.nonzero(g.occupied())
+    c, r = truth.to_grid(*g.to_map(cols + 0.5, rows + 0.5))
+    c = np.clip(np.floor(c).astype(int), 0, truth.width - 1)
+    r = np.clip(np.floor(r).astype(int), 0, truth.height - 1)
+    off = dist[r, c] > 1.01 * truth.resolution_m
+    assert rows.size >= truth.occupied().sum()
+    assert off.mean() <= 0.08

@@ -186,3 +186,33 @@ def test_compiled_cast_agrees_with_a_plain_cell_march(seed, kernel_backend):
     assert np.all(d > -RES / math.sqrt(2) / np.maximum(np.abs(np.cos(a)), np.abs(np.sin(a))))
     near = np.abs(d) < RES / np.maximum(np.abs(np.cos(a)), np.abs(np.sin(a))) + 1e-6
     assert near.mean() >= 0.85
+
+
+@pytest.mark.parametrize("yaw", [0.3, -2.0, math.pi / 2])
+def test_a_rotated_grid_gets_the_same_nearest_walls_as_its_unrotated_twin(yaw):
+    """A map saved with a yaw in its origin: its nearest-wall lookup is the distance field
+    (not the brute-force grid over all segments), and a point names a wall as near as the
+    unrotated twin's answer for the same point in grid coordinates (within a cell)."""
+    g0 = GridMap.from_segments(BOX, RES)
+    g = GridMap(g0.data, RES, (0.7, -0.4, yaw))
+    sm, sm0 = g.to_segment_map(), g0.to_segment_map()
+    assert sm.nearest is not None
+    rng = np.random.default_rng(5)
+    col = rng.uniform(-10, g0.width + 10, 300)
+    row = rng.uniform(-10, g0.height + 10, 300)
+    x, y = g.to_map(col, row)
+    x0, y0 = g0.to_map(col, row)
+
+    def dist(segmap, px, py, ids):
+        s = segmap.segments[ids]
+        e = s[:, 2:] - s[:, :2]
+        u = np.clip(((px - s[:, 0]) * e[:, 0] + (py - s[:, 1]) * e[:, 1])
+                    / (e * e).sum(axis=1), 0, 1)
+        return np.hypot(px - (s[:, 0] + u * e[:, 0]), py - (s[:, 1] + u * e[:, 1]))
+
+    ids = sm.nearest_grid().lookup(x, y)
+    ids0 = sm0.nearest_grid().lookup(x0, y0)
+    assert np.all(ids >= 0)
+    assert np.all(ids0 >= 0)
+    d, d0 = dist(sm, x, y, ids), dist(sm0, x0, y0, ids0)
+    assert np.all(np.abs(d - d0) <= 1.5 * RES)

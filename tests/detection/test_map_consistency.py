@@ -16,11 +16,10 @@ from sentinel_slam.core.map_consistency import (
     SegmentMap,
     cast_rays,
     cast_segments,
-    surface_gaps,
-    surface_runs,
 )
 
 from .conftest import N_BEAMS, ROOM, room_scan, valid_of
+from .test_surfaces import surface_runs_loop
 
 
 def _check(mc, scan, motion):
@@ -152,7 +151,7 @@ def test_an_unmapped_object_is_not_masked(det_params, room):
                  LaserMotion(1.0, 1.2, 0.4))
     assert not res.inconsistent[person].any()
     assert not res.inconsistent.any()
-    off = det_params.with_values({"detection.map.object_min_beams": 0}).detection
+    off = det_params.with_values({"detection.object_min_beams": 0}).detection
     res = _check(MapConsistency(off, room), _with_ranges(scan, r), LaserMotion(1.0, 1.2, 0.4))
     assert set(np.flatnonzero(res.inconsistent)) == set(person)
     # two beams on the surface are not yet an object (three are)
@@ -161,59 +160,6 @@ def test_an_unmapped_object_is_not_masked(det_params, room):
     res = _check(MapConsistency(det_params.detection, room), _with_ranges(scan, r2),
                  LaserMotion(1.0, 1.2, 0.4))
     assert set(np.flatnonzero(res.inconsistent)) == {500, 501}
-
-
-def _surface_runs_loop(short, qx, qy, gap, k, circular):
-    """Plain loop: grow each run of consecutive linked short beams, wrapping if circular."""
-    n = len(short)
-    out = np.zeros(n, dtype=bool)
-
-    def linked(i):                  # beam i continues the surface of beam i - 1
-        j = (i - 1) % n
-        return bool(short[i] and short[j]
-                    and math.hypot(qx[i] - qx[j], qy[i] - qy[j]) <= gap[i])
-
-    for i in range(n):
-        if not short[i]:
-            continue
-        members = {i}
-        j = i
-        while (j + 1 < n or circular) and len(members) < n and linked((j + 1) % n):
-            j = (j + 1) % n
-            members.add(j)
-        j = i
-        while (j > 0 or circular) and len(members) < n and linked(j):
-            j = (j - 1) % n
-            members.add(j)
-        out[i] = len(members) >= k
-    return out
-
-
-@pytest.mark.parametrize("seed", range(6))
-def test_surface_runs_match_a_plain_loop(seed):
-    rng = np.random.default_rng(seed)
-    n = 120
-    inc = 2 * math.pi / n
-    th = np.arange(n) * inc
-    r = np.where(rng.random(n) < 0.5, 2.0, rng.uniform(0.5, 3.0, n))
-    short = rng.random(n) < 0.7
-    short[:3] = short[-3:] = seed % 2 == 0      # runs across the seam in half the cases
-    qx, qy = r * np.cos(th), r * np.sin(th)
-    gap = surface_gaps(r, np.full(n, 0.01), inc, 3.0, math.radians(10.0))
-    for k in (1, 2, 3, 5):
-        for circ in (False, True):
-            got = surface_runs(short, qx, qy, gap, k, circ)
-            np.testing.assert_array_equal(got, _surface_runs_loop(short, qx, qy, gap, k, circ))
-    assert surface_runs(short, qx, qy, gap, 3, True).any()
-
-
-def test_surface_gap_is_the_breakpoint_distance():
-    """At 2 m, 1 deg apart, a 10 deg grazing surface leaves 2 sin 1 / sin 9 = 0.223 m."""
-    g = surface_gaps(np.array([2.0, 2.0]), np.array([0.01, 0.01]), math.radians(1.0), 3.0,
-                     math.radians(10.0))
-    assert g[1] == pytest.approx(2 * math.sin(math.radians(1)) / math.sin(math.radians(9))
-                                 + 0.03, rel=1e-12)
-    assert np.isinf(surface_gaps(np.ones(2), np.zeros(2), 0.2, 3.0, 0.1)).all()
 
 
 @pytest.mark.parametrize("err", [(0.03, -0.02, math.radians(1.5)), (-0.04, 0.03, -0.02)])
@@ -254,7 +200,7 @@ def test_a_rotating_sweep_is_deskewed(det_params, room):
     # every beam of a smeared sweep is off by a smooth amount: the short half would pass as
     # an unmapped surface, so that rule is off here to see all of the smear
     p = det_params.with_values({"detection.map.refine": False,
-                                "detection.map.object_min_beams": 0})
+                                "detection.object_min_beams": 0})
     ok = _check(MapConsistency(p.detection, room), scan, LaserMotion(x, y, yaw, w=w))
     skewed = _check(MapConsistency(p.detection, room), scan, LaserMotion(x, y, yaw))
     assert ok.inconsistent.sum() <= 2
@@ -352,11 +298,24 @@ def grid_rule_loop(p, grid, ranges, angles, pose):
         best = min(math.hypot(row - r, col - c) for r, c in unfree) * grid.resolution_m
         return best <= tol + h
 
+    def occupied_at(px, py):
+        col, row = grid.to_grid(np.array([px]), np.array([py]))
+        col, row = math.floor(col[0]), math.floor(row[0])
+        return 0 <= col < grid.width and 0 <= row < grid.height and bool(occ[row, col])
+
+    def inside_band(t, r, ang):
+        step = 0.5 * grid.resolution_m
+        k = math.ceil((r - t) / step)
+        if not 1 <= k <= 40:
+            return False
+        ds = [t + (j + 0.5) * step for j in range(k)] + [r]
+        return all(occupied_at(x + dd * math.cos(ang), y + dd * math.sin(ang)) for dd in ds)
+
     flags = np.zeros(len(ranges), dtype=bool)
     n = len(ranges)
     short, qxs, qys, gaps = np.zeros(n, dtype=bool), np.zeros(n), np.zeros(n), np.zeros(n)
     inc = angles[1] - angles[0]
-    lam = mp.object_break_angle_rad
+    lam = d.object_break_angle_rad
     for i, (r, a) in enumerate(zip(ranges, angles, strict=True)):
         r_prev = ranges[i - 1]
         gaps[i] = r_prev * math.sin(inc) / math.sin(lam - inc) \
@@ -388,10 +347,12 @@ def grid_rule_loop(p, grid, ranges, angles, pose):
             continue                                   # a mixed pixel across an edge
         if any(r < ts - tol * 3 for ts, _, _ in sides) and near_unfree(qx, qy, tol):
             continue                                   # beside the occluder, short, not free
+        if behind and inside_band(t, r, ang):
+            continue                                   # inside its wall's occupied cells
         flags[i] = True
     # short returns on one surface with their neighbours: an object the map lacks
-    obj = _surface_runs_loop(short, qxs, qys, gaps, mp.object_min_beams, True) \
-        if mp.object_min_beams > 0 else np.zeros(n, dtype=bool)
+    obj = surface_runs_loop(short, qxs, qys, gaps, d.object_min_beams, True) \
+        if d.object_min_beams > 0 else np.zeros(n, dtype=bool)
     return flags & ~obj
 
 
@@ -511,3 +472,65 @@ def test_pruned_ray_cast_equals_the_brute_force_cast(seed):
     t_ref, sid_ref = cast_rays(np.cos(ang), np.sin(ang), seg, ox, oy)
     np.testing.assert_array_equal(sid, sid_ref)
     np.testing.assert_array_equal(t, t_ref)
+
+
+def test_a_map_saved_with_a_yaw_gives_the_same_flags(det_params):
+    """The same grid with its origin turned (a map_server map whose origin has a yaw) and the
+    pose turned with it: the same beams are flagged, with the pose refined on the rotated
+    grid's nearest-wall field."""
+    from sentinel_slam.core.grid_map import GridMap
+
+    g0 = _grid_room()
+    yaw_o, tx, ty = 0.6, 2.0, -1.0
+    c, s = math.cos(yaw_o), math.sin(yaw_o)
+    ox0, oy0, _ = g0.origin
+    g = GridMap(g0.data, g0.resolution_m, (tx + c * ox0 - s * oy0, ty + s * ox0 + c * oy0, yaw_o))
+    pose0 = (1.3, 1.1, 0.4)
+    pose = (tx + c * pose0[0] - s * pose0[1], ty + s * pose0[0] + c * pose0[1], pose0[2] + yaw_o)
+    r, th = _grid_scan(g0, pose0, seed=7)
+    valid = (r > 0.05) & (r < 12.0)
+    out = []
+    for grid, ps in ((g0, pose0), (g, pose)):
+        sm = grid.to_segment_map()
+        assert sm.nearest is not None
+        mc = MapConsistency(det_params.detection, sm)
+        out.append(mc.check(r, valid, -math.pi, th[1] - th[0], 0.0, (0.05, 12.0),
+                            LaserMotion(*ps), 0))
+    assert out[0].inconsistent.sum() >= 15
+    np.testing.assert_array_equal(out[0].inconsistent, out[1].inconsistent)
+
+
+def test_a_return_inside_its_walls_occupied_cells_passes(det_params):
+    """A wall the grid draws three cells deep (mapped from passes a centimetre apart, or a
+    recess): a return from its back lies where the map itself recorded returns and passes; a
+    return beyond the band (a see-through) stays flagged."""
+    from sentinel_slam.core.grid_map import GridMap
+
+    g0 = GridMap.from_segments(ROOM, GRID_RES)
+    data = np.array(g0.data)
+    c, _ = g0.to_grid(np.array([4.0]), np.array([0.0]))
+    c = int(c[0])
+    data[:, c - 3:c + 1][(data[:, c:c + 1] == 100).repeat(4, axis=1)] = 100   # 4 cells deep
+    g = GridMap(data, GRID_RES, g0.origin)
+    pose = (2.0, 1.5, 0.0)
+    n = 360
+    th = -math.pi + np.arange(n) * (2 * math.pi / n)
+    r, _ = cast_rays(np.cos(th), np.sin(th), ROOM - np.array([2.0, 1.5, 2.0, 1.5]))
+    # the beams that meet the x = 4 wall (not the box), away from its corners
+    face = np.flatnonzero((np.abs(r * np.cos(th) - 2.0) < 1e-9) & (np.abs(th) < 0.6))
+    assert face.size >= 20
+    r = r.copy()
+    back, beyond = face[::2], face[1::2]
+    # the band spans x 3.825-4.025 m (its front cells' centres at 3.85)
+    r[back] = (1.85 + 0.1) / np.cos(th[back])                  # inside the band
+    r[beyond] = (2.0 + 0.5) / np.cos(th[beyond])               # 0.5 m behind the wall
+    p = det_params.with_values({"detection.map.refine": False,
+                                "detection.map.neighbourhood_beams": 0})
+    res = MapConsistency(p.detection, g.to_segment_map()).check(
+        r, np.isfinite(r), -math.pi, th[1] - th[0], 0.0, (0.05, 12.0), LaserMotion(*pose), 0)
+    assert not res.inconsistent[back].any()
+    assert res.inconsistent[beyond].all()
+    np.testing.assert_array_equal(res.inconsistent, grid_rule_loop(p, g, r, th, pose))
+    # the returns inside lie past the tolerance behind the band's front (9.2 cm at 2 m
+    # would flag them): only the band rule lets them pass
+    assert np.all((r[back] - res.expected[back]) * np.cos(th[back]) > 0.095)

@@ -56,28 +56,51 @@ class MapBuild:
 
 
 class _PoseOnly:
-    """The engine face MapAware feeds: keeps the last map-frame pose of the laser."""
+    """The engine face MapAware feeds: keeps the last map-frame pose of the base, its twist
+    and the laser's mount."""
 
     def __init__(self) -> None:
         self.mount = np.eye(4)
-        self.pose: tuple[float, float, float] | None = None
+        self.base: tuple[float, float, float, float, float] | None = None  # x, y, yaw, v, w
 
     def set_map(self, ref_map, laser_in_base) -> None:
         self.mount = laser_in_base.matrix
 
     def feed_pose(self, pose, v_mps: float = 0.0, w_rps: float = 0.0) -> None:
         if not math.isfinite(pose.x):
-            self.pose = None
+            self.base = None
             return
+        v = float(v_mps) if math.isfinite(v_mps) else 0.0
+        w = float(w_rps) if math.isfinite(w_rps) else 0.0
+        self.base = (pose.x, pose.y, pose.yaw, v, w)
+
+
+@dataclass(frozen=True)
+class _Motion:
+    """The base's map pose and twist at a scan's stamp and the laser's mount."""
+
+    x: float
+    y: float
+    yaw: float
+    v: float
+    w: float
+    mount: np.ndarray
+
+    def laser_at(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The laser's map position (x, y) and yaw `t_s` seconds after the scan's stamp, the
+        base moving with its twist (first order, as the map test deskews a sweep)."""
         mx, my = float(self.mount[0, 3]), float(self.mount[1, 3])
         myaw = math.atan2(self.mount[1, 0], self.mount[0, 0])
-        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-        self.pose = (pose.x + c * mx - s * my, pose.y + s * mx + c * my, pose.yaw + myaw)
+        yb = self.yaw + self.w * t_s
+        mid = self.yaw + 0.5 * self.w * t_s
+        bx = self.x + self.v * t_s * np.cos(mid)
+        by = self.y + self.v * t_s * np.sin(mid)
+        c, s = np.cos(yb), np.sin(yb)
+        return bx + c * mx - s * my, by + s * mx + c * my, yb + myaw
 
 
-def scans_with_poses(bag: BagReader, params: Params, until_ns: int | None = None
-                     ) -> Iterator[tuple[Scan, tuple[float, float, float] | None]]:
-    """Every decodable scan (header stamp <= `until_ns`) with the laser's map pose or None."""
+def _scans_with_motion(bag: BagReader, params: Params, until_ns: int | None = None
+                       ) -> Iterator[tuple[Scan, _Motion | None]]:
     t = params.topics
     sink = _PoseOnly()
     # an empty placeholder grid: MapAware only needs its frame for the lookups
@@ -97,19 +120,38 @@ def scans_with_poses(bag: BagReader, params: Params, until_ns: int | None = None
             if until_ns is not None and scan.stamp_ns > until_ns:
                 continue
             note = aware.before_scan(scan)
-            yield scan, (None if note else sink.pose)
+            if note or sink.base is None:
+                yield scan, None
+            else:
+                yield scan, _Motion(*sink.base, sink.mount.copy())
 
 
-def _beam_points(scan: Scan, pose: tuple[float, float, float], params: Params
+def scans_with_poses(bag: BagReader, params: Params, until_ns: int | None = None
+                     ) -> Iterator[tuple[Scan, tuple[float, float, float] | None]]:
+    """Every decodable scan (header stamp <= `until_ns`) with the laser's map pose at its
+    stamp (x, y, yaw) or None."""
+    for scan, motion in _scans_with_motion(bag, params, until_ns):
+        if motion is None:
+            yield scan, None
+        else:
+            x, y, yaw = motion.laser_at(np.zeros(1))
+            yield scan, (float(x[0]), float(y[0]), float(yaw[0]))
+
+
+def _beam_points(scan: Scan, motion: _Motion, params: Params
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Map-frame laser origin (x, y), valid returns' angles and ranges."""
+    """Map-frame origins (x, y), directions and ranges of the valid returns: beam i leaves
+    from where the laser is i x time_increment after the stamp (a sweep of a turning robot
+    would otherwise draw its walls turned by the sweep's rotation)."""
     r = scan.ranges.astype(np.float64)
-    ang = scan.angle_min + np.arange(r.size) * scan.angle_increment
     lo, hi = ((params.geometric.r_min, params.geometric.r_max)
               if params.geometric.override_range_limits else (scan.range_min, scan.range_max))
     with np.errstate(invalid="ignore"):
         ok = np.isfinite(r) & (r > lo) & (r < hi)
-    return np.array(pose[:2]), pose[2] + ang[ok], r[ok], ok
+    dt = float(scan.time_increment) if math.isfinite(scan.time_increment) else 0.0
+    i = np.flatnonzero(ok)
+    ox, oy, yaw = motion.laser_at(i * max(dt, 0.0))
+    return ox, oy, yaw + scan.angle_min + i * scan.angle_increment, r[ok]
 
 
 def build_map(
@@ -134,16 +176,19 @@ def build_map(
         # pass 1: the extent of the returns
         lo = np.array([np.inf, np.inf])
         hi = -lo
-        for scan, pose in scans_with_poses(bag, params, until_ns):
+        for scan, motion in _scans_with_motion(bag, params, until_ns):
             info.scans += 1
-            if pose is None:
+            if motion is None:
                 info.scans_without_pose += 1
                 continue
-            o, a, r, _ = _beam_points(scan, pose, params)
+            ox, oy, a, r = _beam_points(scan, motion, params)
             keep = r <= max_range_m
-            px, py = o[0] + r[keep] * np.cos(a[keep]), o[1] + r[keep] * np.sin(a[keep])
-            lo = np.minimum(lo, [min(px.min(initial=o[0]), o[0]), min(py.min(initial=o[1]), o[1])])
-            hi = np.maximum(hi, [max(px.max(initial=o[0]), o[0]), max(py.max(initial=o[1]), o[1])])
+            ox, oy, a, r = ox[keep], oy[keep], a[keep], r[keep]
+            lx, ly, _ = motion.laser_at(np.zeros(1))
+            px = np.concatenate([ox + r * np.cos(a), lx])
+            py = np.concatenate([oy + r * np.sin(a), ly])
+            lo = np.minimum(lo, [px.min(), py.min()])
+            hi = np.maximum(hi, [px.max(), py.max()])
         if not np.all(np.isfinite(lo)):
             raise BagError(f"no scan of {bag.path} has a pose in the map frame (needs /tf "
                            f"map -> ... -> the scan's frame)")
@@ -153,17 +198,17 @@ def build_map(
         hit_scans = np.zeros(nx * ny, np.int64)
         seen = np.zeros(nx * ny, np.int64)
         # pass 2: hits and passes
-        for scan, pose in scans_with_poses(bag, params, until_ns):
-            if pose is None:
+        for scan, motion in _scans_with_motion(bag, params, until_ns):
+            if motion is None:
                 continue
-            o, a, r, _ = _beam_points(scan, pose, params)
+            ox, oy, a, r = _beam_points(scan, motion, params)
             keep = r <= max_range_m
-            a, r = a[keep], r[keep]
+            ox, oy, a, r = ox[keep], oy[keep], a[keep], r[keep]
             if r.size == 0:
                 continue
             c, s = np.cos(a), np.sin(a)
-            hx = np.floor((o[0] + r * c - origin[0]) / res).astype(np.intp)
-            hy = np.floor((o[1] + r * s - origin[1]) / res).astype(np.intp)
+            hx = np.floor((ox + r * c - origin[0]) / res).astype(np.intp)
+            hy = np.floor((oy + r * s - origin[1]) / res).astype(np.intp)
             hit_cell = hy * nx + hx
             np.add.at(hits, hit_cell, 1)
             np.add.at(seen, hit_cell, 1)
@@ -176,8 +221,8 @@ def build_map(
             step = np.concatenate([np.arange(n) for n in k.tolist()]) if k.sum() else \
                 np.zeros(0, np.int64)
             d = (step + 0.5) * 0.5 * res
-            px = np.floor((o[0] + d * c[beam] - origin[0]) / res).astype(np.intp)
-            py = np.floor((o[1] + d * s[beam] - origin[1]) / res).astype(np.intp)
+            px = np.floor((ox[beam] + d * c[beam] - origin[0]) / res).astype(np.intp)
+            py = np.floor((oy[beam] + d * s[beam] - origin[1]) / res).astype(np.intp)
             cell = py * nx + px
             uniq = np.unique(beam.astype(np.int64) * (nx * ny) + cell)
             cell = uniq % (nx * ny)

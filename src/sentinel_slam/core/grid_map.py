@@ -275,14 +275,18 @@ def _vectorise(g: GridMap, occupied_min: int) -> GridSegmentMap:
                         np.column_stack([cx, cy - 0.5]), np.column_stack([cx, cy + 0.5])])
     ex, ey = g.to_map(ev[:, 0], ev[:, 1]) if ev.size else (np.zeros(0), np.zeros(0))
     events = np.column_stack([ex, ey])
-    nearest = _distance_field(g, b, cell_seg) if seg.shape[0] and g.origin[2] == 0.0 else None
+    nearest = _distance_field(g, b, cell_seg) if seg.shape[0] else None
     return GridSegmentMap(seg, frame=g.frame, given_events=events, nearest=nearest, grid=g,
                           edge_tolerance_m=0.5 * g.resolution_m)
 
 
-def _distance_field(g: GridMap, b: np.ndarray, cell_seg: np.ndarray) -> NearestGrid:
+def _distance_field(g: GridMap, b: np.ndarray, cell_seg: np.ndarray,
+                    rows_per_chunk: int = 256) -> NearestGrid:
     """Nearest boundary cell of every cell (Euclidean distance transform), as the index of a
-    segment through it, over the grid and a margin (an axis-aligned grid only)."""
+    segment through it, over the grid and a margin. The lookup is axis-aligned in the map
+    frame: a grid whose origin has a yaw has its field sampled at the cell centres of an
+    axis-aligned grid of the same resolution over its extent (distances are the same in both
+    frames; the sampling moves a cell's answer by at most a cell, as near a corner)."""
     from scipy.ndimage import distance_transform_edt
 
     pad = math.ceil(_MARGIN_M / g.resolution_m)
@@ -290,10 +294,27 @@ def _distance_field(g: GridMap, b: np.ndarray, cell_seg: np.ndarray) -> NearestG
     segp = np.pad(cell_seg, pad, constant_values=-1)
     _, (ir, ic) = distance_transform_edt(~bp, return_indices=True)
     ids = segp[ir, ic].astype(np.int32)
-    ids.flags.writeable = False
-    x0, y0, _ = g.origin
+    x0, y0, yaw = g.origin
     res = g.resolution_m
-    return NearestGrid((x0 - pad * res, y0 - pad * res), res, ids)
+    if yaw == 0.0:
+        ids.flags.writeable = False
+        return NearestGrid((x0 - pad * res, y0 - pad * res), res, ids)
+    h, w = ids.shape
+    cx, cy = g.to_map(np.array([0, w, 0, w]) - pad, np.array([0, 0, h, h]) - pad)
+    lo = np.array([cx.min(), cy.min()])
+    nx, ny = (math.ceil(v / res) for v in (np.array([cx.max(), cy.max()]) - lo))
+    out = np.full((ny, nx), -1, dtype=np.int32)
+    xs = lo[0] + (np.arange(nx) + 0.5) * res
+    for r0 in range(0, ny, rows_per_chunk):          # chunks bound the memory on large maps
+        ys = lo[1] + (np.arange(r0, min(ny, r0 + rows_per_chunk)) + 0.5) * res
+        col, row = g.to_grid(xs[None, :], ys[:, None])
+        col = np.floor(col).astype(np.intp) + pad
+        row = np.floor(row).astype(np.intp) + pad
+        inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        out[r0:r0 + ys.size] = np.where(inside, ids[np.clip(row, 0, h - 1),
+                                                    np.clip(col, 0, w - 1)], -1)
+    out.flags.writeable = False
+    return NearestGrid((float(lo[0]), float(lo[1])), res, out)
 
 
 def march_ray(grid: GridMap, x: float, y: float, angle: float, max_range_m: float,

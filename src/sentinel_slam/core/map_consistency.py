@@ -50,8 +50,12 @@ Per scan (all lengths in metres, angles in radians):
      is occupied when something in it returned: a beam crossing a one-cell speck (a chair leg)
      or a wall's last cell may have passed beside the object; across a long wall both rays
      meet the wall too and a see-through return stays flagged.
+   - A return behind its expected wall that lies inside that wall's own occupied cells
+     (every cell from the wall to the return occupied) is where the map itself recorded
+     returns: a grid draws a wall as deep as the returns it was built from landed. A
+     see-through or a ghost lands beyond the pane's cells and stays flagged.
    - A short return that lies on one surface with its neighbours (at least
-     ``object_min_beams`` consecutive short returns, each within the adaptive breakpoint
+     ``detection.object_min_beams`` consecutive short returns, each within the adaptive breakpoint
      distance of the next) is an object the map lacks: a person, a chair, an opened door's
      leaf, a pane the map missed. It is a true return, and masking it would hide an obstacle
      from whatever reads the adapted scan. None of the failures this test is for makes one:
@@ -71,6 +75,7 @@ import numpy as np
 
 from ..params import DetectionParams
 from .map_kernels import cast_compiled, refine_compiled
+from .surfaces import unmapped_objects
 
 __all__ = [
     "LaserMotion",
@@ -78,8 +83,6 @@ __all__ = [
     "MapResult",
     "SegmentMap",
     "cast_segments",
-    "surface_gaps",
-    "surface_runs",
 ]
 
 REASON_NO_MAP = "empty map"
@@ -93,6 +96,7 @@ _STEP_DONE_RAD = 5e-4     # ... and rotation step below 0.03 deg (tolerances are
 _EPS_T = 1e-6
 _EDGE_BEAMS_MAX = 32      # widest occlusion-edge window of a grid map (beams)
 _RAY_CHUNK = 32           # rays per brute-force cast of a pruned cast (by bearing)
+_BAND_MAX_CELLS = 20      # deepest wall band a return may lie inside (1 m at 5 cm)
 
 
 @dataclass(frozen=True, eq=False)
@@ -428,6 +432,7 @@ class MapConsistency:
         grid = getattr(ref_map, "grid", None)
         self._grid = grid
         self._free_dist = None if grid is None else _free_space_distance(grid)
+        self._occupied = None if grid is None else grid.occupied()
 
     def reset(self) -> None:
         self.correction = np.zeros(3)
@@ -533,18 +538,18 @@ class MapConsistency:
             ok = self._lateral_fit(inconsistent, pose, t, r, cb, sb, ox, oy, cast.seg, tol)
             inconsistent &= ~ok
             behind &= ~ok
-        if mp.object_min_beams > 0 and inconsistent.any():
+        if self._grid is not None and (inconsistent & behind).any():
+            ok = self._inside_wall(np.flatnonzero(inconsistent & behind), pose, t, r, cb, sb,
+                                   ox, oy)
+            inconsistent[ok] = False
+            behind[ok] = False
+        if p.object_min_beams > 0 and inconsistent.any():
             # a short return is an object the map lacks when it lies on one surface with its
             # neighbours (what a person, a chair or a door leaf returns); no failure the test
             # is for puts consecutive returns on one surface in free space: glass and mirrors
             # return behind the wall, foil's spurious ranges are independent per beam
             short = valid & ((off & (e * den <= 0.0)) | ~hit)
-            with np.errstate(invalid="ignore"):      # inf x 0 on beams without a return
-                qx = r * cb + ox
-                qy = r * sb + oy
-            gap = surface_gaps(r, sig_r, abs(inc_eff), p.n_sigma, mp.object_break_angle_rad)
-            inconsistent &= ~surface_runs(short, qx, qy, gap, mp.object_min_beams,
-                                          _full_circle(n, inc_eff))
+            inconsistent &= ~unmapped_objects(short, r, cb, sb, ox, oy, sig_r, inc_eff, p)
         lo, hi = limits
         missing = ~valid & hit & (t > lo) & (t < hi)
         return MapResult(inconsistent, behind, missing, t, pose, n_in, reason)
@@ -580,6 +585,42 @@ class MapConsistency:
         flat = np.where(inside, row * g.width + col, 0).astype(np.intp)
         d = np.where(inside, self._free_dist.reshape(-1)[flat], 0.0)
         return d <= tol[cand] + self._place_m
+
+    def _inside_wall(self, cand: np.ndarray, pose: tuple[float, float, float], t: np.ndarray,
+                     r: np.ndarray, cb: np.ndarray, sb: np.ndarray, ox: np.ndarray | float,
+                     oy: np.ndarray | float) -> np.ndarray:
+        """(K,) indices of the beams `cand` (returns behind their expected wall) whose return
+        lies inside that wall's own occupied cells: every cell from the expected wall to the
+        return is occupied. A grid draws a wall as deep as the returns it was built from
+        landed (a wall mapped from passes whose poses differed by a centimetre, a recess, a
+        shelf): a return there is where the map itself recorded returns. A see-through
+        return or a mirror's ghost lands beyond the pane's cells, across free or unknown
+        space, and stays flagged. At most _BAND_MAX_CELLS deep."""
+        g = self._grid
+        res = g.resolution_m
+        depth = r[cand] - t[cand]
+        step = 0.5 * res
+        k = np.ceil(depth / step).astype(np.int64)
+        near = (k >= 1) & (k <= 2 * _BAND_MAX_CELLS)
+        cand, depth, k = cand[near], depth[near], k[near]
+        if cand.size == 0:
+            return cand
+        # samples every half cell from the wall into the band, and the return itself
+        j = np.repeat(np.arange(cand.size), k + 1)
+        first = np.repeat(np.cumsum(k + 1) - (k + 1), k + 1)
+        idx = np.arange(j.size) - first
+        d = np.where(idx < k[j], t[cand][j] + (idx + 0.5) * step, r[cand][j])
+        b = cand[j]
+        qx = d * cb[b] + (ox[b] if isinstance(ox, np.ndarray) else ox)
+        qy = d * sb[b] + (oy[b] if isinstance(oy, np.ndarray) else oy)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        col, row = g.to_grid(pose[0] + c * qx - s * qy, pose[1] + s * qx + c * qy)
+        col, row = np.floor(col), np.floor(row)
+        inside = (col >= 0) & (col < g.width) & (row >= 0) & (row < g.height)
+        flat = np.where(inside, row * g.width + col, 0).astype(np.intp)
+        occ = inside & self._occupied.reshape(-1)[flat]
+        bad = np.bincount(j, weights=~occ, minlength=cand.size)
+        return cand[bad == 0]
 
     def _lateral_fit(self, flagged: np.ndarray, pose: tuple[float, float, float],
                      t: np.ndarray, r: np.ndarray, cb: np.ndarray, sb: np.ndarray,
@@ -763,54 +804,6 @@ class MapConsistency:
         fits |= _between(r[cand], t[nb], tol[cand])
         ok[cand[fits]] = True
         return ok
-
-
-def _full_circle(n: int, inc: float) -> bool:
-    """The scan's last beam is the first one's neighbour (a 360 deg scanner)."""
-    return n > 2 and n * abs(inc) >= 2.0 * math.pi - 0.5 * abs(inc)
-
-
-def surface_gaps(r: np.ndarray, sigma_r: np.ndarray, inc: float, n_sigma: float,
-                 break_angle_rad: float) -> np.ndarray:
-    """(N,) the largest distance (m) between the return of beam i - 1 and that of beam i for
-    both to lie on one surface (the adaptive breakpoint detector of Borges and Aldon, 2004):
-    the gap a surface leaves between two beams `inc` apart when seen at the grazing angle
-    `break_angle_rad` from beam i - 1's range, plus n_sigma range noise. Entry 0 compares with
-    the last beam (a full circle)."""
-    prev = np.roll(r, 1)
-    room = math.sin(break_angle_rad - inc)
-    if room <= 0.0:
-        return np.full(r.shape[0], np.inf)
-    with np.errstate(invalid="ignore"):
-        return prev * (math.sin(inc) / room) + n_sigma * sigma_r
-
-
-def surface_runs(short: np.ndarray, qx: np.ndarray, qy: np.ndarray, gap_m: np.ndarray,
-                 min_beams: int, circular: bool = False) -> np.ndarray:
-    """(N,) bool: the `short` beams that are one of at least `min_beams` consecutive short
-    beams whose return points (qx, qy) are each within `gap_m` of the previous one (entry i
-    bounds the step from beam i - 1); `circular`: the last beam precedes the first."""
-    n = short.shape[0]
-    if n == 0 or not short.any():
-        return np.zeros(n, dtype=bool)
-    start = 0
-    if circular:
-        if short.all():
-            circular = False
-        else:
-            start = int(np.argmin(short))       # a run never wraps across a beam that is not short
-    idx = np.roll(np.arange(n), -start)
-    sh, x, y = short[idx], qx[idx], qy[idx]
-    g = gap_m[idx]
-    with np.errstate(invalid="ignore"):
-        link = sh[1:] & sh[:-1] & (np.hypot(np.diff(x), np.diff(y)) <= g[1:])
-    new = np.ones(n, dtype=bool)
-    new[1:] = ~link
-    run = np.cumsum(new) - 1
-    length = np.bincount(run)
-    out = np.zeros(n, dtype=bool)
-    out[idx] = sh & (length[run] >= min_beams)
-    return out
 
 
 def _free_space_distance(grid) -> np.ndarray:

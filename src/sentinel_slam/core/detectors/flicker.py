@@ -10,7 +10,9 @@ the nearest return per earlier scan and beam, as a z-buffer keeps the visible su
 
 A beam is flagged when at least `min_views` earlier returns fall on its bearing, most of them
 (`agree_share`) agree with their median within the tolerance (a consensus: not an occlusion
-edge or a moving object), and the beam lies off that median by more than the tolerance. The
+edge or a moving object), and the beam lies off that median by more than the tolerance. A beam
+in front of the median that lies on one surface with its short neighbours is something that
+stepped in (a person, a door swinging shut; :mod:`..surfaces`): a true return, not flagged. The
 tolerance is the engine's range-residual rule (n_sigma x the range noise, at least one map cell)
 along the surface normal, so it widens along the beam as 1 / cos(incidence) (capped at 3x, 70
 deg), the incidence taken from how fast the consensus range changes from beam to beam.
@@ -25,6 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..odom_grid import beam_period_s, beam_rays
+from ..surfaces import unmapped_objects
 from .base import DetectorResult, ScanContext, register
 
 if TYPE_CHECKING:
@@ -113,6 +116,8 @@ class Flicker:
         self.sigma_m, self.sigma_rel = d.range_sigma_m, d.range_sigma_rel
         self.n_sigma, self.min_error_m = d.n_sigma, d.min_error_m
         self.masks = bool(self.p.mask)
+        self._detection = d
+        self._dirs: tuple[tuple[int, float, float], np.ndarray, np.ndarray] | None = None
         self._past: deque[tuple[int, np.ndarray, np.ndarray]] = deque()
 
     def reset(self) -> None:
@@ -177,11 +182,25 @@ class Flicker:
             judged = int(np.count_nonzero(sel))
             with np.errstate(invalid="ignore"):
                 flags = sel & (np.abs(r_all - med) > tol_along)
+                short = flags & (r_all < med)
+            if short.any():
+                flags &= ~self._objects(short, r_all, sc)
         self._past.append((st, rays.ex, rays.ey))
         nf = int(np.count_nonzero(flags))
         nv = max(int(rays.index.size), 1)
         return DetectorResult(score=1.0 - nf / nv, flags=flags,
                               values={"n_flicker": float(nf), "flicker_judged": float(judged)})
+
+    def _objects(self, short: np.ndarray, r: np.ndarray, sc) -> np.ndarray:
+        """The `short` beams on one surface with their short neighbours (scan frame)."""
+        key = (r.shape[0], float(sc.angle_min), float(sc.angle_increment))
+        if self._dirs is None or self._dirs[0] != key:
+            th = sc.angle_min + np.arange(r.shape[0]) * sc.angle_increment
+            self._dirs = (key, np.cos(th), np.sin(th))
+        _, cb, sb = self._dirs
+        d = self._detection
+        sig = np.maximum(d.range_sigma_m, d.range_sigma_rel * np.where(np.isfinite(r), r, 0.0))
+        return unmapped_objects(short, r, cb, sb, 0.0, 0.0, sig, float(sc.angle_increment), d)
 
 
 def _cos_incidence(r: np.ndarray, inc: float, full: bool) -> np.ndarray:
