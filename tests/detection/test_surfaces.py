@@ -71,9 +71,8 @@ def test_flicker_leaves_a_person_who_steps_in_unflagged():
     ``detection.object_min_beams: 0``."""
     from sentinel_slam.core.detectors.base import ScanContext
     from sentinel_slam.core.detectors.flicker import Flicker
-    from sentinel_slam.types import Scan
-
     from sentinel_slam.params import Params
+    from sentinel_slam.types import Scan
 
     from .test_mapless import INC, N, drive
 
