@@ -81,7 +81,17 @@ def test_live_node_masks_with_the_map_and_publishes_beams():
     assert core.beams_masked == 10 * 40
     line = core.status_line()
     assert "mask 400 of" in line
+    assert "flags only: /scan_adapted keeps them" in line   # the paper's gate mode: scan
     assert "| profile paper, lidar-only" in line
+    # with gate.mode mask the masked beams leave /scan_adapted: no such note
+    masking = NodeCore(params.with_values({"detection.enabled": True, "gate.mode": "mask"}),
+                       lambda k, p: None, log=lambda _: None, mono_ns=lambda: 0,
+                       wall_ns=lambda: 0, ref_map=grid)
+    for key, payload in _messages():
+        masking.handle(key, payload)
+    assert masking.beams_masked == 10 * 40
+    assert "mask 400 of" in masking.status_line()
+    assert "keeps them" not in masking.status_line()
 
     # offline: the same scans, map and transforms through MapAware and a fresh engine
     eng = Engine(params.with_values({"detection.enabled": True}))

@@ -645,8 +645,12 @@ class NodeCore:
         mask = ""
         if self.publishes_beams:
             share_m = (100.0 * self.beams_masked / self.beams_valid) if self.beams_valid else 0.0
+            # outside gate.mode mask the masked beams are flags (/sentinel/beams, the
+            # diagnostics): say so, a user reading "mask" would think they were dropped
+            kept = ("" if self.params.gate.mode == "mask" or not self.beams_masked else
+                    ", flags only: /scan_adapted keeps them")
             mask = (f" | mask {self.beams_masked} of {self.beams_valid} valid beams "
-                    f"({share_m:.2f}%)")
+                    f"({share_m:.2f}%{kept})")
         if self.aware is not None:
             mask += f", {self.aware.counts.scans_without_pose} scans without a map pose"
             if self.maps is not None:

@@ -106,7 +106,8 @@ def test_mode_profile_and_mask_totals_per_robot_and_fleet(batch):
     assert doc["bags"]["good"]["mode"] == "lidar-only"
     md = (out / "fleet.md").read_text()
     assert "Mode: cross-modal (2 bags), lidar-only (1 bag)." in md
-    assert "Beams masked by the detectors / valid beams: 70 / 3000 (2.33%)." in md
+    assert "Beams masked by the detectors / valid beams: 70 / 3000 (2.33%) (flags in" in md
+    assert "only `gate.mode: mask` also removes them from /scan_adapted" in md
     robots = {line.split(" | ")[0].lstrip("| "): line for line in md.splitlines()
               if line.startswith(("| r1 |", "| r2 |"))}
     assert robots["r1"].endswith(
@@ -131,7 +132,7 @@ def test_mask_totals_absent_from_old_csvs_show_as_a_dash(tmp_path, monkeypatch):
     doc = write_summary(tmp_path / "out", [job], figures=False)
     assert doc["fleet"]["modes"] == {}
     md = (tmp_path / "out" / "fleet.md").read_text()
-    assert "Mode: -. Beams masked by the detectors / valid beams: -." in md
+    assert "Mode: -. Beams masked by the detectors / valid beams: - (flags" in md
 
 
 def test_bag_without_outputs_is_missing(batch):

@@ -216,7 +216,8 @@ def render_markdown(doc: dict[str, Any], figures: Sequence[str] = ()) -> str:
         f"min R {_num(f['r_min'])} over {f['r_over'] if f['scans'] else 'no scans'}.",
         "",
         f"Mode: {_modes(f['modes'])}. Beams masked by the detectors / valid beams: "
-        f"{_masked(f)}.",
+        f"{_masked(f)} (flags in /sentinel/beams and the CSV; only `gate.mode: mask` also "
+        "removes them from /scan_adapted).",
         "",
         f"Profile `{doc.get('profile') or ', '.join(f['profiles']) or '?'}`, "
         f"configuration `{doc.get('config_hash', '?')}`, "
