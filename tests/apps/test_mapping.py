@@ -97,3 +97,20 @@ def test_a_turning_robots_sweeps_are_deskewed(tmp_path):
     off = dist[r, c] > 1.01 * truth.resolution_m
     assert rows.size >= truth.occupied().sum()
     assert off.mean() <= 0.08
+
+
+def test_cli_min_hit_scans_is_checked_and_used(passer_by, tmp_path, capsys):
+    from sentinel_slam.cli import main
+
+    path = passer_by[0]
+    assert main(["map", str(path), "--out", str(tmp_path / "m0"), "--min-hit-scans", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "--min-hit-scans" in err[0]
+    assert not (tmp_path / "m0").exists()
+    for k in (1, 3):
+        assert main(["map", str(path), "--out", str(tmp_path / f"m{k}"), "--min-hit-scans",
+                     str(k), "--quiet"]) == 0
+    occ1 = load_map_file(tmp_path / "m1" / "map.yaml").occupied().sum()
+    occ3 = load_map_file(tmp_path / "m3" / "map.yaml").occupied().sum()
+    assert occ3 < occ1
