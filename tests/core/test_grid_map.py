@@ -216,3 +216,20 @@ def test_a_rotated_grid_gets_the_same_nearest_walls_as_its_unrotated_twin(yaw):
     assert np.all(ids0 >= 0)
     d, d0 = dist(sm, x, y, ids), dist(sm0, x0, y0, ids0)
     assert np.all(np.abs(d - d0) <= 1.5 * RES)
+
+
+def test_the_nearest_wall_lookup_names_only_faces_seen_from_free_space():
+    """A wall mapped three cells deep with unknown space behind it (a building's outer wall):
+    a return that lands inside the band, nearer its back, is matched to the front face, the
+    only one a beam from the free room can have met (the back face never returned a beam)."""
+    res = 0.05
+    data = np.full((40, 40), -1, np.int8)
+    data[:, :20] = 0                      # the free room, x < 1.0 m
+    data[:, 20:23] = 100                  # the wall band, x 1.00-1.15 m; unknown beyond
+    g = GridMap(data, res)
+    sm = g.to_segment_map()
+    ids = sm.nearest_grid().lookup(np.array([1.12, 1.13]), np.array([1.0, 1.0]))
+    s = sm.segments[ids]
+    # the front face runs through the first band column's centres (x = 1.025)
+    assert np.allclose(s[:, 0], 1.025)
+    assert np.allclose(s[:, 2], 1.025)

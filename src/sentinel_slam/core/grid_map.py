@@ -18,7 +18,9 @@ one-cell segments through their centre.
 
 Pose refinement matches each return to its nearest wall; here that lookup is a distance field
 over the grid (the nearest boundary cell of every cell, the likelihood field AMCL uses), built
-once per map at the map's resolution.
+once per map at the map's resolution, over the boundary cells next to a known-free cell only:
+the back of a wall mapped several cells deep, or of an outer wall facing unknown space, never
+returned a beam from where the laser is, and matching a return to it pulls the pose.
 
 Nothing here reads files or messages: :mod:`sentinel_slam.ros.maps` does.
 """
@@ -275,9 +277,22 @@ def _vectorise(g: GridMap, occupied_min: int) -> GridSegmentMap:
                         np.column_stack([cx, cy - 0.5]), np.column_stack([cx, cy + 0.5])])
     ex, ey = g.to_map(ev[:, 0], ev[:, 1]) if ev.size else (np.zeros(0), np.zeros(0))
     events = np.column_stack([ex, ey])
-    nearest = _distance_field(g, b, cell_seg) if seg.shape[0] else None
+    nearest = _distance_field(g, _seen_faces(g, occ, b), cell_seg) if seg.shape[0] else None
     return GridSegmentMap(seg, frame=g.frame, given_events=events, nearest=nearest, grid=g,
                           edge_tolerance_m=0.5 * g.resolution_m)
+
+
+def _seen_faces(g: GridMap, occ: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The boundary cells next to a cell known to be free: the faces a return from free space
+    can have come from. The back of a wall band (facing unknown space, or the inside of a wall
+    mapped several cells deep) never returned a beam from where the laser is. All boundary
+    cells when none is next to free space (a map without free cells)."""
+    free = (g.data >= 0) & ~occ
+    near = np.zeros_like(free)
+    for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        near |= _shift(free, dr, dc)
+    faces = b & near
+    return faces if faces.any() else b
 
 
 def _distance_field(g: GridMap, b: np.ndarray, cell_seg: np.ndarray,
