@@ -303,6 +303,11 @@ def grid_rule_loop(p, grid, ranges, angles, pose):
         col, row = math.floor(col[0]), math.floor(row[0])
         return 0 <= col < grid.width and 0 <= row < grid.height and bool(occ[row, col])
 
+    def unknown_at(px, py):
+        col, row = grid.to_grid(np.array([px]), np.array([py]))
+        col, row = math.floor(col[0]), math.floor(row[0])
+        return not (0 <= col < grid.width and 0 <= row < grid.height) or grid.data[row, col] < 0
+
     def inside_band(t, r, ang):
         step = 0.5 * grid.resolution_m
         k = math.ceil((r - t) / step)
@@ -336,19 +341,25 @@ def grid_rule_loop(p, grid, ranges, angles, pose):
         behind = k >= 0 and r > t
         if not behind and near_unfree(qx, qy, tol):
             continue                                   # short, where the map is not known free
-        at = min(t, r) if math.isfinite(t) else r
-        alpha = math.atan2(h, at) + 0.5 * mp.beam_divergence_rad
-        sides = [_ray_loop(x, y, ang + sgn * alpha, seg) for sgn in (1, -1)]
-        if any(_fits_loop(qx, qy, ang, ks, seg, tol) for _, ks, _ in sides):
-            continue                                   # fits the wall beside the beam
-        seen = [v for v in (t, sides[0][0], sides[1][0]) if math.isfinite(v)]
-        if len(seen) >= 2 and max(seen) - min(seen) > tol \
-                and min(seen) - tol <= r <= max(seen) + tol:
-            continue                                   # a mixed pixel across an edge
-        if any(r < ts - tol * 3 for ts, _, _ in sides) and near_unfree(qx, qy, tol):
-            continue                                   # beside the occluder, short, not free
+        def beside(place, t=t, r=r, ang=ang, qx=qx, qy=qy, tol=tol):
+            at = min(t, r) if math.isfinite(t) else r
+            alpha = math.atan2(place, at) + 0.5 * mp.beam_divergence_rad
+            sides = [_ray_loop(x, y, ang + sgn * alpha, seg) for sgn in (1, -1)]
+            if any(_fits_loop(qx, qy, ang, ks, seg, tol) for _, ks, _ in sides):
+                return True                            # fits the wall beside the beam
+            seen = [v for v in (t, sides[0][0], sides[1][0]) if math.isfinite(v)]
+            if len(seen) >= 2 and max(seen) - min(seen) > tol \
+                    and min(seen) - tol <= r <= max(seen) + tol:
+                return True                            # a mixed pixel across an edge
+            # beside the occluder, short, not free
+            return any(r < ts - tol * 3 for ts, _, _ in sides) and near_unfree(qx, qy, tol)
+
+        if beside(h):
+            continue
         if behind and inside_band(t, r, ang):
             continue                                   # inside its wall's occupied cells
+        if behind and unknown_at(qx, qy) and beside(2 * h):
+            continue                                   # past a wall's end, into the unknown
         flags[i] = True
     # short returns on one surface with their neighbours: an object the map lacks
     obj = surface_runs_loop(short, qxs, qys, gaps, d.object_min_beams, True) \
@@ -534,3 +545,45 @@ def test_a_return_inside_its_walls_occupied_cells_passes(det_params):
     # the returns inside lie past the tolerance behind the band's front (9.2 cm at 2 m
     # would flag them): only the band rule lets them pass
     assert np.all((r[back] - res.expected[back]) * np.cos(th[back]) > 0.095)
+
+
+def _end_of_wall_grid(beyond: int):
+    """A 1 m wall one cell deep (y 2.00-2.05, x 1.0-2.0) with free space in front and the
+    rows behind it `beyond` (-1 unknown, 0 free)."""
+    from sentinel_slam.core.grid_map import GridMap
+
+    data = np.zeros((80, 60), np.int8)
+    data[41:, :] = beyond
+    data[40, 20:40] = 100
+    return GridMap(data, GRID_RES)
+
+
+def _one_beam(det_params, grid, aim_x):
+    """Flag of one beam from (1.5, 1.0) aimed at (aim_x, 2.025) returning from y = 3.0, and
+    whether the plain loop agrees on every beam."""
+    x0, y0 = 1.5, 1.0
+    ang = math.atan2(2.025 - y0, aim_x - x0)
+    r = np.full(8, np.inf)
+    r[0] = (3.0 - y0) / math.sin(ang)
+    th = ang + 1e-3 * np.arange(8)
+    p = det_params.with_values({"detection.map.refine": False,
+                                "detection.map.neighbourhood_beams": 0})
+    res = MapConsistency(p.detection, grid.to_segment_map()).check(
+        r, np.isfinite(r), ang, 1e-3, 0.0, (0.05, 12.0), LaserMotion(x0, y0, 0.0), 0)
+    assert np.isfinite(res.expected[0])
+    assert res.expected[0] < r[0] - 0.5                  # the return is behind its wall
+    ref = grid_rule_loop(p, grid, r, th, (x0, y0, 0.0))
+    return bool(res.inconsistent[0]), bool(np.array_equal(res.inconsistent, ref))
+
+
+def test_a_beam_past_a_walls_end_into_unknown_space_passes(det_params):
+    """A grid extends a wall's free end to its last cell's outer edge (x = 2.0 here) and the
+    real end lies anywhere in that cell: a beam meeting the wall 4 cm before that edge may
+    have passed the real end. Returning from space the map never observed it contradicts
+    nothing and passes; the same return in known-free space, or one through the middle of the
+    wall, stays flagged. The plain loop agrees in each case."""
+    unknown, free = _end_of_wall_grid(-1), _end_of_wall_grid(0)
+    assert _one_beam(det_params, unknown, 1.96) == (False, True)
+    assert _one_beam(det_params, free, 1.96) == (True, True)       # lands in known-free space
+    assert _one_beam(det_params, unknown, 1.5) == (True, True)     # through the wall's middle
+    assert _one_beam(det_params, unknown, 1.99) == (False, True)   # past it by half a cell

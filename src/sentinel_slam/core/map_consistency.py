@@ -49,7 +49,11 @@ Per scan (all lengths in metres, angles in radians):
      front of their wall and lands where the map does not know the space is free. A grid cell
      is occupied when something in it returned: a beam crossing a one-cell speck (a chair leg)
      or a wall's last cell may have passed beside the object; across a long wall both rays
-     meet the wall too and a see-through return stays flagged.
+     meet the wall too and a see-through return stays flagged. A grid extends a wall's
+     free end to its last cell's outer edge, and the real end lies anywhere in that cell: a
+     return behind its wall that lands in space the map never observed is tested again
+     with the rays a whole cell either side (it contradicts nothing the map knows if the
+     beam passed the real end).
    - A return behind its expected wall that lies inside that wall's own occupied cells
      (every cell from the wall to the return occupied) is where the map itself recorded
      returns: a grid draws a wall as deep as the returns it was built from landed. A
@@ -539,6 +543,20 @@ class MapConsistency:
             inconsistent &= ~ok
             behind &= ~ok
         if self._grid is not None and (inconsistent & behind).any():
+            # a grid extends a wall's free end to its last cell's outer edge, and the real end
+            # lies anywhere in that cell: a beam within a whole cell of the end may have passed
+            # it. Only for returns in space the map never observed (they contradict nothing
+            # it knows); one that crosses known-free space beyond a pane stays flagged
+            far = np.flatnonzero(inconsistent & behind)
+            far = far[self._lands_unknown(far, pose, r, cb, sb, ox, oy)]
+            if far.size:
+                sel = np.zeros(n, dtype=bool)
+                sel[far] = True
+                ok = self._lateral_fit(sel, pose, t, r, cb, sb, ox, oy, cast.seg, tol,
+                                       2.0 * self._place_m)
+                inconsistent &= ~ok
+                behind &= ~ok
+        if self._grid is not None and (inconsistent & behind).any():
             ok = self._inside_wall(np.flatnonzero(inconsistent & behind), pose, t, r, cb, sb,
                                    ox, oy)
             inconsistent[ok] = False
@@ -586,6 +604,21 @@ class MapConsistency:
         d = np.where(inside, self._free_dist.reshape(-1)[flat], 0.0)
         return d <= tol[cand] + self._place_m
 
+    def _lands_unknown(self, cand: np.ndarray, pose: tuple[float, float, float],
+                       r: np.ndarray, cb: np.ndarray, sb: np.ndarray, ox: np.ndarray | float,
+                       oy: np.ndarray | float) -> np.ndarray:
+        """(K,) bool: the returns of beams `cand` lie in a cell the map never observed
+        (unknown, or outside the grid)."""
+        g = self._grid
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        qx = r[cand] * cb[cand] + (ox[cand] if isinstance(ox, np.ndarray) else ox)
+        qy = r[cand] * sb[cand] + (oy[cand] if isinstance(oy, np.ndarray) else oy)
+        col, row = g.to_grid(pose[0] + c * qx - s * qy, pose[1] + s * qx + c * qy)
+        col, row = np.floor(col), np.floor(row)
+        inside = (col >= 0) & (col < g.width) & (row >= 0) & (row < g.height)
+        flat = np.where(inside, row * g.width + col, 0).astype(np.intp)
+        return ~inside | (g.data.reshape(-1)[flat] < 0)
+
     def _inside_wall(self, cand: np.ndarray, pose: tuple[float, float, float], t: np.ndarray,
                      r: np.ndarray, cb: np.ndarray, sb: np.ndarray, ox: np.ndarray | float,
                      oy: np.ndarray | float) -> np.ndarray:
@@ -625,9 +658,9 @@ class MapConsistency:
     def _lateral_fit(self, flagged: np.ndarray, pose: tuple[float, float, float],
                      t: np.ndarray, r: np.ndarray, cb: np.ndarray, sb: np.ndarray,
                      ox: np.ndarray | float, oy: np.ndarray | float, seg: np.ndarray,
-                     tol: np.ndarray) -> np.ndarray:
+                     tol: np.ndarray, place_m: float | None = None) -> np.ndarray:
         """(N,) bool: flagged beams whose return is consistent with what a beam beside them
-        sees.
+        sees (the rays `place_m`, default the map's placement, either side).
 
         Where the beam meets the map is known only laterally to the map's placement (half a
         cell of a grid) and half the beam's footprint. Two rays either side, through the
@@ -645,7 +678,8 @@ class MapConsistency:
             return ok
         p = self.params
         at = np.where(np.isfinite(t[cand]), np.minimum(t[cand], r[cand]), r[cand])
-        alpha = np.arctan2(self._place_m, np.maximum(at, _EPS_T)) \
+        place = self._place_m if place_m is None else place_m
+        alpha = np.arctan2(place, np.maximum(at, _EPS_T)) \
             + 0.5 * p.map.beam_divergence_rad
         o_x = ox[cand] if isinstance(ox, np.ndarray) else np.full(cand.size, float(ox))
         o_y = oy[cand] if isinstance(oy, np.ndarray) else np.full(cand.size, float(oy))
