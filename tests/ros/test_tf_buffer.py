@@ -179,3 +179,19 @@ def test_slerp_matches_planar_yaw_interpolation(u):
     got = _yaw(b.lookup("odom", "base_link", round(u * S)).matrix)
     want = -3.0 - u * (2 * math.pi - 6.0)
     assert np.isclose(math.remainder(got - want, 2 * math.pi), 0.0, atol=1e-9)
+
+
+def test_rigid_inverse_equals_the_general_inverse():
+    import math
+
+    import numpy as np
+
+    from sentinel_slam.ros.tf import rigid_inverse
+    from sentinel_slam.types import Transform
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        t = Transform.from_rpy(rng.uniform(-5, 5, 3), rng.uniform(-math.pi, math.pi, 3))
+        np.testing.assert_allclose(rigid_inverse(t.matrix), np.linalg.inv(t.matrix),
+                                   rtol=0, atol=1e-12)
+        np.testing.assert_allclose(rigid_inverse(t.matrix) @ t.matrix, np.eye(4), atol=1e-12)

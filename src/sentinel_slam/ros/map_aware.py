@@ -36,7 +36,7 @@ import numpy as np
 from ..core.driver import MapEvent
 from ..core.grid_map import GridMap
 from ..types import Pose2D, Scan, Transform
-from .tf import TfBuffer
+from .tf import TfBuffer, rigid_inverse
 
 __all__ = ["REASON_NO_MAP", "REASON_NO_POSE", "MapAware", "MapAwareCounts"]
 
@@ -157,7 +157,7 @@ class MapAware:
         b = self.tf.lookup(p[0], base, t_q)
         if a is None or b is None:
             return 0.0, 0.0
-        rel = np.linalg.inv(a.matrix) @ b.matrix
+        rel = rigid_inverse(a.matrix) @ b.matrix
         dt = (t_q - prev) * 1e-9
         return float(rel[0, 3]) / dt, _yaw(rel) / dt
 
@@ -209,6 +209,6 @@ class MapAware:
             v, w = 0.0, 0.0
             return base, mount, t_k, pose_k, v, w
         o_q, t_q = got
-        pose = pose_k @ np.linalg.inv(o_k.matrix) @ o_q.matrix
+        pose = pose_k @ rigid_inverse(o_k.matrix) @ o_q.matrix
         v, w = self._twist(base, t_q)
         return base, mount, t_q, pose, v, w

@@ -15,7 +15,18 @@ import numpy as np
 
 from ..types import Transform
 
-__all__ = ["TfBuffer", "TfTree"]
+__all__ = ["TfBuffer", "TfTree", "rigid_inverse"]
+
+
+def rigid_inverse(m: np.ndarray) -> np.ndarray:
+    """Inverse of a 4x4 rigid transform (rotation transposed, translation turned back): a
+    few microseconds where a general inverse takes tens, on every TF lookup of every scan."""
+    out = np.empty((4, 4))
+    rt = m[:3, :3].T
+    out[:3, :3] = rt
+    out[:3, 3] = -(rt @ m[:3, 3])
+    out[3] = (0.0, 0.0, 0.0, 1.0)
+    return out
 
 
 class TfTree:
@@ -216,12 +227,14 @@ class TfBuffer:
         return None if s is None else s.at(stamp_ns, child)
 
     def _to_ancestor(self, frames: list[str], stamp_ns: int) -> np.ndarray | None:
-        m = np.eye(4)
+        """T_ancestor<-frames[0] (None when an edge is unknown then; None also for a chain of
+        one frame, the ancestor itself: the identity, which callers skip)."""
+        m = None
         for child in frames[:-1]:
             e = self._edge(child, stamp_ns)
             if e is None:
                 return None
-            m = e.matrix @ m
+            m = e.matrix if m is None else e.matrix @ m
         return m
 
     def lookup(self, target: str, source: str, stamp_ns: int) -> Transform | None:
@@ -233,11 +246,16 @@ class TfBuffer:
         e = self._edges(target, source)
         if e is None:
             return None
-        a = self._to_ancestor(e[0], stamp_ns)   # T_anc<-source
-        b = self._to_ancestor(e[1], stamp_ns)   # T_anc<-target
-        if a is None or b is None:
+        up_s, up_t = e
+        a = self._to_ancestor(up_s, stamp_ns) if len(up_s) > 1 else np.eye(4)  # T_anc<-source
+        if a is None:
             return None
-        return Transform(np.linalg.inv(b) @ a, target, source)
+        if len(up_t) == 1:                       # the target is the ancestor (map <- laser)
+            return Transform(a, target, source)
+        b = self._to_ancestor(up_t, stamp_ns)   # T_anc<-target
+        if b is None:
+            return None
+        return Transform(rigid_inverse(b) @ a, target, source)
 
     def latest_ns(self, target: str, source: str) -> int | None:
         """The newest stamp at which the chain target <- source is known (the oldest of its
