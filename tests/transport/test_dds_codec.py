@@ -99,3 +99,29 @@ def test_pad4_no_copy_when_aligned():
     b = bytearray(8)
     assert codec.pad4(b) is b
     assert codec.pad4(b"12345") == b"12345\0\0\0"
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 1800])
+def test_encode_gives_rosbags_bytes_for_the_per_scan_outputs(n):
+    """The live node's LaserScan and DiagnosticArray outputs go through the direct encoders:
+    the payload must be rosbags' own CDR, padded, to the byte."""
+    import numpy as np
+
+    from sentinel_slam.ros import messages as m
+    from sentinel_slam.transport.dds_codec import encode, pad4
+    from sentinel_slam.types import Scan
+
+    rng = np.random.default_rng(n)
+    scan = m.scan_to_msg(Scan(rng.uniform(0.1, 5, n).astype(np.float32), -1.0, 0.01, 0.1, 12.0,
+                              1_700_000_000_123_456_789, "laser" * (n % 3 + 1)))
+    T = m.TYPESTORE.types
+    kv = T["diagnostic_msgs/msg/KeyValue"]
+    st = T["diagnostic_msgs/msg/DiagnosticStatus"](
+        level=1, name="sentinel", message="é" * n, hardware_id="laser",
+        values=[kv(key=f"k{i}", value="v" * i) for i in range(n % 5)])
+    diag = T["diagnostic_msgs/msg/DiagnosticArray"](
+        header=T["std_msgs/msg/Header"](stamp=m.ns_to_time(5), frame_id="x" * n), status=[st])
+    for msg in (scan, diag, m.float32_msg(0.25)):
+        want = pad4(m.TYPESTORE.serialize_cdr(msg, msg.__msgtype__))
+        assert bytes(encode(msg)) == bytes(want)
+        assert bytes(encode(msg, msg.__msgtype__)) == bytes(want)

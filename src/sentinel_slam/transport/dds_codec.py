@@ -20,6 +20,7 @@ import struct
 from typing import Any
 
 from ..errors import InputError
+from ..ros.cdr_out import serialize_fast
 from ..ros.messages import TYPESTORE
 
 __all__ = [
@@ -49,8 +50,12 @@ def pad4(data: bytes | bytearray | memoryview) -> bytes | memoryview:
 
 
 def encode(msg: Any, msgtype: str | None = None) -> bytes | memoryview:
-    """CDR payload (little endian, padded) of a rosbags message object."""
-    return pad4(TYPESTORE.serialize_cdr(msg, msgtype or msg.__msgtype__))
+    """CDR payload (little endian, padded) of a rosbags message object. LaserScan and
+    DiagnosticArray, which the live node publishes for every scan, go through the bag
+    writer's direct encoders (the same bytes, a fraction of rosbags' generic walk)."""
+    if msgtype is None or msgtype == msg.__msgtype__:
+        return pad4(serialize_fast(msg))
+    return pad4(TYPESTORE.serialize_cdr(msg, msgtype))
 
 
 def decode(data: bytes | memoryview, msgtype: str) -> Any:
