@@ -94,6 +94,27 @@ class _Robot:
         return stamps
 
 
+def _start_live(procs, tmp_path, domain: int, duration_s: int, *args: str,
+                extra: str = "") -> Proc:
+    """`sentinel live` on the loopback domain with the test's parameter file (plus `extra`),
+    `args` and a duration, registered with `procs` (killed at the end whatever happens)."""
+    live = Proc(["live", "--loopback", "--domain-id", str(domain), "--params",
+                 _params(tmp_path, extra), *args, "--duration", str(duration_s)],
+                tmp_path / "live.log")
+    procs.append(live)
+    return live
+
+
+def _replay(procs, tmp_path, domain: int, bag, *args: str) -> Proc:
+    """`sentinel replay BAG` to the end; it must succeed and must not skip the bag's /map."""
+    replay = Proc(["replay", str(bag), "--loopback", "--domain-id", str(domain), "--wait", "20",
+                   *args, "--quiet"], tmp_path / "replay.log")
+    procs.append(replay)
+    assert replay.wait(60) == 0, replay.output()
+    assert "skipping /map" not in replay.output()
+    return replay
+
+
 def _beams_by_stamp(c: Collector) -> dict[int, np.ndarray]:
     return {m.stamp_ns(b.header.stamp): np.asarray(b.intensities) for b in c.decoded("beams")}
 
@@ -115,10 +136,7 @@ def test_latched_map_before_the_node_masks_and_a_republished_map_replaces_it(tmp
         map_w.publish(grid_to_msg(room, time.time_ns()))
         robot = _Robot(pub, with_map=True)
         with processes() as procs:
-            live = Proc(["live", "--loopback", "--domain-id", str(domain), "--params",
-                         _params(tmp_path), "--map", "/map", "--duration", "90"],
-                        tmp_path / "live.log")
-            procs.append(live)
+            live = _start_live(procs, tmp_path, domain, 90, "--map", "/map")
             size = f"{room.width}x{room.height}"
             assert live.wait_for(f"map {size} in use", 120), live.output()
             assert until(lambda: robot.scan.matched and robot.tf.matched
@@ -190,18 +208,10 @@ def test_replayed_bag_map_reaches_the_node_even_after_start_at(tmp_path):
     c.start()
     try:
         with processes() as procs:
-            live = Proc(["live", "--loopback", "--domain-id", str(domain), "--params",
-                         _params(tmp_path), "--map", "/map", "--duration", "60"],
-                        tmp_path / "live.log")
-            procs.append(live)
+            live = _start_live(procs, tmp_path, domain, 60, "--map", "/map")
             assert live.wait_for("subscribed to", 120), live.output()
             assert until(lambda: c.readers["beams"].matched, 20), live.output()
-            replay = Proc(["replay", str(bag), "--loopback", "--domain-id", str(domain),
-                           "--wait", "20", "--start-at", "1.0", "--quiet"],
-                          tmp_path / "replay.log")
-            procs.append(replay)
-            assert replay.wait(60) == 0, replay.output()
-            assert "skipping /map" not in replay.output()
+            _replay(procs, tmp_path, domain, bag, "--start-at", "1.0")
             assert until(lambda: len(c.decoded("beams")) >= 40, 10), live.output()
             assert live.terminate(10) == 0, live.output()
     finally:
@@ -239,10 +249,7 @@ def test_mapless_detectors_get_the_odom_pose_from_live_tf(tmp_path):
     try:
         robot = _Robot(pub, with_map=False)
         with processes() as procs:
-            live = Proc(["live", "--loopback", "--domain-id", str(domain), "--params",
-                         _params(tmp_path, MAPLESS), "--duration", "60"],
-                        tmp_path / "live.log")
-            procs.append(live)
+            live = _start_live(procs, tmp_path, domain, 60, extra=MAPLESS)
             assert live.wait_for("subscribed to", 120), live.output()
             assert "subscribed to /scan, /tf_static, /tf " in live.output()
             assert until(lambda: robot.scan.matched and robot.tf.matched
@@ -333,17 +340,10 @@ def test_simulated_run_through_replay_masks_as_score_with_the_bag_map(tmp_path):
     try:
         pub.writer("/map", OCCUPANCY_GRID, Q.MAP).write(map_payload)
         with processes() as procs:
-            live = Proc(["live", "--loopback", "--domain-id", str(domain), "--params",
-                         _params(tmp_path), "--map", "/map", "--duration", "120"],
-                        tmp_path / "live.log")
-            procs.append(live)
+            live = _start_live(procs, tmp_path, domain, 120, "--map", "/map")
             assert live.wait_for(" in use", 120), live.output()
             assert until(lambda: c.readers["beams"].matched, 20), live.output()
-            replay = Proc(["replay", str(window), "--loopback", "--domain-id", str(domain),
-                           "--wait", "20", "--quiet"], tmp_path / "replay.log")
-            procs.append(replay)
-            assert replay.wait(60) == 0, replay.output()
-            assert "skipping /map" not in replay.output()
+            _replay(procs, tmp_path, domain, window)
             time.sleep(0.5)
             assert live.terminate(10) == 0, live.output()
     finally:

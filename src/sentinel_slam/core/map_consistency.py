@@ -593,31 +593,31 @@ class MapConsistency:
         unobserved, or outside the grid). False for every beam of a map without a grid."""
         if self._free_dist is None:
             return np.zeros(cand.size, dtype=bool)
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        qx = r[cand] * cb[cand] + (ox[cand] if isinstance(ox, np.ndarray) else ox)
-        qy = r[cand] * sb[cand] + (oy[cand] if isinstance(oy, np.ndarray) else oy)
+        flat, inside = self._cells_at(pose, cand, r[cand], cb, sb, ox, oy)
+        d = np.where(inside, self._free_dist.reshape(-1)[flat], 0.0)
+        return d <= tol[cand] + self._place_m
+
+    def _cells_at(self, pose: tuple[float, float, float], beams: np.ndarray, d: np.ndarray,
+                  cb: np.ndarray, sb: np.ndarray, ox: np.ndarray | float,
+                  oy: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """Flat grid index (0 outside) and inside-the-grid flag of the points `d` metres along
+        beams `beams` (laser frame, the laser at `pose` in the map)."""
         g = self._grid
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        qx = d * cb[beams] + (ox[beams] if isinstance(ox, np.ndarray) else ox)
+        qy = d * sb[beams] + (oy[beams] if isinstance(oy, np.ndarray) else oy)
         col, row = g.to_grid(pose[0] + c * qx - s * qy, pose[1] + s * qx + c * qy)
         col, row = np.floor(col), np.floor(row)
         inside = (col >= 0) & (col < g.width) & (row >= 0) & (row < g.height)
-        flat = np.where(inside, row * g.width + col, 0).astype(np.intp)
-        d = np.where(inside, self._free_dist.reshape(-1)[flat], 0.0)
-        return d <= tol[cand] + self._place_m
+        return np.where(inside, row * g.width + col, 0).astype(np.intp), inside
 
     def _lands_unknown(self, cand: np.ndarray, pose: tuple[float, float, float],
                        r: np.ndarray, cb: np.ndarray, sb: np.ndarray, ox: np.ndarray | float,
                        oy: np.ndarray | float) -> np.ndarray:
         """(K,) bool: the returns of beams `cand` lie in a cell the map never observed
         (unknown, or outside the grid)."""
-        g = self._grid
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        qx = r[cand] * cb[cand] + (ox[cand] if isinstance(ox, np.ndarray) else ox)
-        qy = r[cand] * sb[cand] + (oy[cand] if isinstance(oy, np.ndarray) else oy)
-        col, row = g.to_grid(pose[0] + c * qx - s * qy, pose[1] + s * qx + c * qy)
-        col, row = np.floor(col), np.floor(row)
-        inside = (col >= 0) & (col < g.width) & (row >= 0) & (row < g.height)
-        flat = np.where(inside, row * g.width + col, 0).astype(np.intp)
-        return ~inside | (g.data.reshape(-1)[flat] < 0)
+        flat, inside = self._cells_at(pose, cand, r[cand], cb, sb, ox, oy)
+        return ~inside | (self._grid.data.reshape(-1)[flat] < 0)
 
     def _inside_wall(self, cand: np.ndarray, pose: tuple[float, float, float], t: np.ndarray,
                      r: np.ndarray, cb: np.ndarray, sb: np.ndarray, ox: np.ndarray | float,
@@ -643,14 +643,7 @@ class MapConsistency:
         first = np.repeat(np.cumsum(k + 1) - (k + 1), k + 1)
         idx = np.arange(j.size) - first
         d = np.where(idx < k[j], t[cand][j] + (idx + 0.5) * step, r[cand][j])
-        b = cand[j]
-        qx = d * cb[b] + (ox[b] if isinstance(ox, np.ndarray) else ox)
-        qy = d * sb[b] + (oy[b] if isinstance(oy, np.ndarray) else oy)
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        col, row = g.to_grid(pose[0] + c * qx - s * qy, pose[1] + s * qx + c * qy)
-        col, row = np.floor(col), np.floor(row)
-        inside = (col >= 0) & (col < g.width) & (row >= 0) & (row < g.height)
-        flat = np.where(inside, row * g.width + col, 0).astype(np.intp)
+        flat, inside = self._cells_at(pose, cand[j], d, cb, sb, ox, oy)
         occ = inside & self._occupied.reshape(-1)[flat]
         bad = np.bincount(j, weights=~occ, minlength=cand.size)
         return cand[bad == 0]

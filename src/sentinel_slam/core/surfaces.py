@@ -53,12 +53,8 @@ def surface_runs(short: np.ndarray, qx: np.ndarray, qy: np.ndarray, gap_m: np.nd
     n = short.shape[0]
     if n == 0 or not short.any():
         return np.zeros(n, dtype=bool)
-    start = 0
-    if circular:
-        if short.all():
-            circular = False
-        else:
-            start = int(np.argmin(short))       # a run never wraps across a beam that is not short
+    # a full circle is cut at a beam that is not short, where no run can cross
+    start = int(np.argmin(short)) if circular and not short.all() else 0
     idx = np.roll(np.arange(n), -start)
     sh, x, y = short[idx], qx[idx], qy[idx]
     g = gap_m[idx]

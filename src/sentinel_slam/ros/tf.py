@@ -227,8 +227,10 @@ class TfBuffer:
         return None if s is None else s.at(stamp_ns, child)
 
     def _to_ancestor(self, frames: list[str], stamp_ns: int) -> np.ndarray | None:
-        """T_ancestor<-frames[0] (None when an edge is unknown then; None also for a chain of
-        one frame, the ancestor itself: the identity, which callers skip)."""
+        """T_ancestor<-frames[0] (frames[-1] is the ancestor), None when an edge is unknown
+        then."""
+        if len(frames) == 1:
+            return np.eye(4)
         m = None
         for child in frames[:-1]:
             e = self._edge(child, stamp_ns)
@@ -247,7 +249,7 @@ class TfBuffer:
         if e is None:
             return None
         up_s, up_t = e
-        a = self._to_ancestor(up_s, stamp_ns) if len(up_s) > 1 else np.eye(4)  # T_anc<-source
+        a = self._to_ancestor(up_s, stamp_ns)   # T_anc<-source
         if a is None:
             return None
         if len(up_t) == 1:                       # the target is the ancestor (map <- laser)
