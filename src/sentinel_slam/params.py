@@ -43,6 +43,7 @@ __all__ = [
     "MirrorParams",
     "Params",
     "SectorParams",
+    "SessionMapParams",
     "TopicParams",
     "WatchdogParams",
     "dump_params",
@@ -473,6 +474,45 @@ class DetectionParams:
 
 
 @dataclass(frozen=True)
+class SessionMapParams:
+    """The session's own reflection-aware map: without a reference map, the evidence of every
+    scan so far (tiles around the robot) becomes the map detector's map once a place has been
+    seen well enough, and ``/sentinel/reflections`` (off in the paper)."""
+
+    enabled: bool = _p(False, source="false = paper", doc="keep the session map; the map "
+                       "detector uses it when no reference map is given")
+    cell_m: float = _p(0.05, "m", "slam_toolbox's default map resolution (one cell)",
+                       lo=0.0, lo_open=True, doc="cell size of the session map")
+    keyframe_m: float = _p(0.2, "m", "a 10 deg viewing-direction bin at 1.2 m: a cell's "
+                           "per-direction evidence changes when the laser moves, not when it "
+                           "turns in place", lo=0.0,
+                           doc="a scan joins the map when the laser moved this far since the "
+                               "last one that did")
+    beam_stride: int = _p(2, "beams", "[E] 0.4 deg of an 1800-beam scan: 2 cm apart at 3 m, "
+                          "under a cell", lo=1, doc="every this-many-th valid beam is added")
+    refresh_s: float = _p(2.0, "s", "[E] a robot at 0.5 m/s covers 1 m: a pane seen from "
+                          "enough directions is drawn before it is passed", lo=0.0,
+                          lo_open=True, doc="re-classify at most this often (and publish "
+                                            "the reflections grid)")
+    radius_m: float = _p(20.0, "m", "[E] beyond an indoor 2D LiDAR's reach (12 m) and a floor's "
+                         "loop: a room is still held when the robot returns", lo=0.0,
+                         lo_open=True, doc="tiles farther than this from the laser are dropped")
+    max_mb: float = _p(64.0, "MB", "[E] a small robot computer's share", lo=1.0,
+                       doc="beyond this memory the farthest tiles are dropped first")
+    max_travel_m: float = _p(200.0, "m", "odometry drift per metre travelled (see the "
+                             "reflections page): evidence this old is no longer where the "
+                             "robot sees the same wall", lo=0.0, lo_open=True,
+                             doc="a tile is forgotten this much travel after it was created")
+    min_seen: int = _p(5, "beams", "[E] a cell crossed or hit by a few beams of more than one "
+                       "scan", lo=1, doc="beams that saw a cell before it is known")
+    min_hit_scans: int = _p(3, "scans", "[E] a passer-by returns from a cell in one or two "
+                            "keyframes", lo=1, doc="keyframes that returned from a wall cell")
+    occupied_ratio: float = _p(0.1, "-", "slam_toolbox's occupancy_threshold (sentinel map)",
+                               lo=0.0, hi=1.0, doc="returns / beams that saw a cell above "
+                                                   "which it is a wall")
+
+
+@dataclass(frozen=True)
 class LiveParams:
     domain_id: int = _p(0, source="ROS_DOMAIN_ID", lo=0, hi=232)
     status_period_s: float = _p(5.0, "s", lo=0.0, lo_open=True,
@@ -515,6 +555,7 @@ class Params:
     gate: GateParams = field(default_factory=GateParams)
     detection: DetectionParams = field(default_factory=DetectionParams)
     live: LiveParams = field(default_factory=LiveParams)
+    session_map: SessionMapParams = field(default_factory=SessionMapParams)
 
     @property
     def profile_label(self) -> str:

@@ -72,9 +72,11 @@ from ..ros.messages import (
     tfmsg_to_transforms,
 )
 from ..ros.odom_feed import OdomFeed, wants_odometry
+from ..ros.reflections_topic import REFLECTIONS_TOPIC, reflections_msg, reflections_qos
 from ..ros.tf import TfTree
 from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
 from .diagnose import Diagnoser
+from .session_layer import SessionLayer, session_params
 
 __all__ = [
     "MODE_CROSS",
@@ -454,7 +456,18 @@ class _Outputs:
                                f"bag?): score the original recording")
             self.localizability = writer.add_topic(t.localizability, MSGTYPES["float32"])
         self.beams = writer.add_topic(BEAMS_TOPIC, MSGTYPES["scan"])
+        self.reflections = None
+        if params.session_map.enabled:
+            if REFLECTIONS_TOPIC in existing:
+                raise BagError(f"{bag.path} already contains {REFLECTIONS_TOPIC} (a scored "
+                               f"bag?): score the original recording")
+            self.reflections = writer.add_topic(REFLECTIONS_TOPIC, OCCUPANCY_GRID,
+                                                reflections_qos())
         self.params = params
+
+    def write_reflections(self, grid: GridMap, bag_ns: int) -> None:
+        if self.writer is not None and self.reflections is not None:
+            self.writer.write(self.reflections, bag_ns, serialize_fast(reflections_msg(grid)))
 
     def write(self, v: Verdict, bag_ns: int) -> None:
         w = self.writer
@@ -638,6 +651,7 @@ def score_bag(
     grid, map_topic, map_source = _resolve_map(map_spec)
     if map_source is not None and not params.detection.enabled:
         params = params.with_values({"detection.enabled": True})
+    params = session_params(params, map_given=map_source is not None)
 
     with BagReader(in_path) as bag:
         setup = prepare(bag, params, lidar_only=lidar_only)
@@ -718,8 +732,10 @@ def _run(
     aware = None
     if grid is not None or map_topic is not None:
         aware = MapAware(engine, grid=grid, map_topic=map_topic, pose_topic=pose_topic)
-    # without a map, the map-less detectors read the odom pose from the bag's TF
-    odom = OdomFeed(engine) if aware is None and wants_odometry(params) else None
+    session = SessionLayer.create(engine, params, map_given=aware is not None)
+    # without a map, the map-less detectors (and the session map) read the odom pose from TF
+    odom = OdomFeed(session or engine) \
+        if aware is None and (wants_odometry(params) or session is not None) else None
     tf_type, tf_topics = MSGTYPES["tf"], {params.topics.tf: False, params.topics.tf_static: True}
     outputs = _Outputs(writer, params, bag)
     stats = _Stats(cross)
@@ -812,6 +828,11 @@ def _run(
                     offset = prev_off
                 emit(verdicts[:-1], None, prev_off)
                 emit(verdicts[-1:], now, prev_off)
+                if session is not None and not reason:
+                    session.after_scan(verdicts[-1])  # scored first: never its own map
+                    grid_out = session.take_reflections()
+                    if grid_out is not None:
+                        outputs.write_reflections(grid_out, now)
             elif cross and topic == depth_topic and bag.cdr_msgtype(raw.connection) == image_type:
                 try:
                     frame = msg_to_depth(bag.deserialize(raw))

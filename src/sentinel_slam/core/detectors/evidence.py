@@ -42,6 +42,7 @@ from ..odom_grid import (
     direction_bin,
     near_bits,
 )
+from ..session_map import is_session_map
 from .base import DetectorResult, ScanContext, register
 
 if TYPE_CHECKING:
@@ -93,7 +94,8 @@ class Evidence:
 
     def score(self, ctx: ScanContext) -> DetectorResult:
         n = ctx.n_beams
-        if ctx.ref_map is not None and not self.p.when_map:
+        if ctx.ref_map is not None and not self.p.when_map \
+                and not is_session_map(ctx.ref_map):
             return DetectorResult(reason="map given")
         seen = self.odom.observe(ctx)
         if seen is None:

@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..odom_grid import beam_period_s, beam_rays
+from ..session_map import is_session_map
 from ..surfaces import unmapped_objects
 from .base import DetectorResult, ScanContext, register
 
@@ -129,7 +130,8 @@ class Flicker:
                           self.min_error_m)
 
     def score(self, ctx: ScanContext) -> DetectorResult:
-        if ctx.ref_map is not None and not self.p.when_map:
+        if ctx.ref_map is not None and not self.p.when_map \
+                and not is_session_map(ctx.ref_map):
             return DetectorResult(reason="map given")
         rays = beam_rays(ctx)
         if rays is None:

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..session_map import is_session_map
 from .base import DetectorResult, ScanContext, register
 from .evidence import shared_evidence
 
@@ -68,7 +69,8 @@ class Mirror:
 
     def score(self, ctx: ScanContext) -> DetectorResult:
         n = ctx.n_beams
-        if ctx.ref_map is not None and not self.p.when_map:
+        if ctx.ref_map is not None and not self.p.when_map \
+                and not is_session_map(ctx.ref_map):
             return DetectorResult(reason="map given")
         obs = self.odom.observe(ctx)
         if obs is None:
