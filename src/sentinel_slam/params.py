@@ -503,6 +503,18 @@ class SessionMapParams:
                              "reflections page): evidence this old is no longer where the "
                              "robot sees the same wall", lo=0.0, lo_open=True,
                              doc="a tile is forgotten this much travel after it was created")
+    track_pose: bool = _p(True, source="odometry drifts a few cm and a fraction of a degree per "
+                          "metre (see the reflections page); the map test's refined pose does "
+                          "not", doc="place keyframes at the map test's refined pose and carry "
+                                     "its correction (no reference map)")
+    min_match_beams: int = _p(100, "beams", "[E] a refinement on a few returns is not a pose",
+                              lo=1, doc="returns the refinement must match for its pose to be "
+                                        "taken")
+    max_step_m: float = _p(0.10, "m", "[E] ten times the drift of one 0.1 s scan at 1 m/s; a "
+                           "larger jump is a wrong match", lo=0.0, lo_open=True,
+                           doc="a refinement moving the pose further is not followed")
+    max_step_rad: float = _p(0.0524, "rad", "3 deg, as above", lo=0.0, lo_open=True,
+                             doc="a refinement turning the pose further is not followed")
     min_seen: int = _p(5, "beams", "[E] a cell crossed or hit by a few beams of more than one "
                        "scan", lo=1, doc="beams that saw a cell before it is known")
     min_hit_scans: int = _p(3, "scans", "[E] a passer-by returns from a cell in one or two "

@@ -46,10 +46,12 @@ from ..ros import messages as M
 from ..ros.beams import BEAMS_TOPIC, beams_msg
 from ..ros.maps import OCCUPANCY_GRID, grid_from_msg
 from ..ros.odom_feed import OdomFeed, wants_odometry
+from ..ros.reflections_topic import REFLECTIONS_TOPIC, reflections_msg
 from ..ros.tf import TfTree
 from ..transport import qos as Q
 from ..transport.dds_codec import DecodeError, decode, encode
 from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
+from .session_layer import SessionLayer, session_params
 
 __all__ = [
     "INPUTS",
@@ -129,6 +131,8 @@ def subscribed_inputs(core: NodeCore) -> list[str]:
 
 
 def output_qos(key: str) -> Q.QosProfile:
+    if key == "reflections":
+        return Q.MAP  # latched like a map: a costmap started later still gets the last one
     return Q.OUTPUT_SCAN if key == "scan_adapted" else Q.DEFAULT
 
 
@@ -252,6 +256,7 @@ class NodeCore:
             raise ConfigError("give the node a map file or a map topic, not both")
         if (ref_map is not None or map_topic) and not params.detection.enabled:
             params = params.with_values({"detection.enabled": True})
+        params = session_params(params, map_given=ref_map is not None or bool(map_topic))
         self.params = params
         self.publish = publish
         self.log = log
@@ -291,9 +296,13 @@ class NodeCore:
                                   driver=self.driver)
             if map_topic:
                 self.maps = MapInbox(_prepare_map, background=background_maps)
-        # without a map, the map-less detectors read the odom pose from the same TF messages
-        self.odom = OdomFeed(self.engine) if self.aware is None and wants_odometry(params) \
+        self.session = SessionLayer.create(self.engine, params, map_given=self.aware is not None)
+        # without a map, the map-less detectors (and the session map) read the odom pose from
+        # the same TF messages
+        self.odom = OdomFeed(self.session or self.engine) \
+            if self.aware is None and (wants_odometry(params) or self.session is not None) \
             else None
+        self.publishes_reflections = self.session is not None
         # per-beam masks exist whenever a detector runs: /sentinel/beams and the mask totals
         self.publishes_beams = self.aware is not None or self.engine.detecting
 
@@ -405,6 +414,17 @@ class NodeCore:
         self._last_stamp_ns = scan.stamp_ns
         self._last_arrival_ns = arrival
         self._emit(verdicts, t0_ns)
+        if self.session is not None and verdicts:
+            self._session_after(verdicts[-1])
+
+    def _session_after(self, v: Verdict) -> None:
+        """The scored scan joins the session map; a changed reflections grid is published."""
+        self.session.after_scan(v)
+        grid = self.session.take_reflections()
+        if grid is not None:
+            self.publish("reflections", encode(reflections_msg(grid), OCCUPANCY_GRID))
+            st = self.stats.published
+            st["reflections"] = st.get("reflections", 0) + 1
 
     def _skip_catch_up(self, scan: Scan, arrival_ns: int) -> None:
         """Drop the watchdog ticks a forward jump of the scan clock would emit at once.
@@ -710,6 +730,9 @@ class LiveNode:
             if self.core.publishes_beams:
                 self.writers["beams"] = self.graph.writer(BEAMS_TOPIC, M.MSGTYPES["scan"],
                                                           output_qos("beams"))
+            if self.core.publishes_reflections:
+                self.writers["reflections"] = self.graph.writer(
+                    REFLECTIONS_TOPIC, OCCUPANCY_GRID, output_qos("reflections"))
             self.readers = {}
             for key in subscribed_inputs(self.core):
                 self.readers[key] = self.graph.reader(self.core.topics[key], INPUTS[key],

@@ -23,7 +23,9 @@ from typing import Any
 from ..errors import ParameterError, TransportError
 from ..params import NODE_NAME, Params, load_params, params_from_dict
 from ..ros.beams import BEAMS_TOPIC
+from ..ros.maps import OCCUPANCY_GRID
 from ..ros.messages import MSGTYPES
+from ..ros.reflections_topic import REFLECTIONS_TOPIC
 from ..transport import qos as Q
 from .live import INPUTS, NodeCore, input_qos, output_qos, outputs_for, subscribed_inputs
 from .live_map import resolve_map
@@ -97,6 +99,8 @@ class SentinelRclpyNode:
         outputs = {k: (getattr(params.topics, k), t) for k, t in outputs_for(params).items()}
         if self.core.publishes_beams:
             outputs["beams"] = (BEAMS_TOPIC, MSGTYPES["scan"])
+        if self.core.publishes_reflections:
+            outputs["reflections"] = (REFLECTIONS_TOPIC, OCCUPANCY_GRID)
         for key, (topic, msgtype) in outputs.items():
             cb = ev.PublisherEventCallbacks(incompatible_qos=self._incompatible(topic, "writer"))
             self.publishers[key] = self.node.create_publisher(

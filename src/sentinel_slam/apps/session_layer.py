@@ -7,16 +7,25 @@
     layer.after_scan(verdict)            # the scored scan joins the map (never before scoring)
     grid = layer.take_reflections()      # a changed reflections grid to publish, or None
 
-Without a reference map the session map is the map detector's map, in the odometry frame:
-the layer forwards each odometry pose to the engine both as the odom pose (the map-less
-detectors) and as the pose in the map's frame (the map's frame is odom), and hands the engine
-every new snapshot. The map test's pose refinement then follows the odometry's drift on the
-robot's own map. With a reference map given the map detector keeps that map; the session map
-is kept in the reference map's frame (the TF pose) only for ``/sentinel/reflections``.
+Without a reference map the session map is the map detector's map. Its frame is the
+odometry frame as the robot's own scans correct it: odometry drifts with the distance travelled
+(a few centimetres and a fraction of a degree per metre), so a room seen again after a loop
+would sit beside its first view. The map test refines every scan's pose on the map (as a
+localiser does); the layer keeps that correction (`correction`, a rigid transform session
+frame <- odom), places each keyframe at the refined pose, and gives the engine the odometry
+pose corrected by it (the map-less detectors keep the raw odom pose). The correction is taken
+only from a scan whose refinement matched at least `session_map.min_match_beams` returns, and
+a scan whose refinement moved the pose by more than `max_step_m` / `max_step_rad` leaves it
+unchanged (a wrong match is not followed). ``/sentinel/reflections`` is published in odom: the
+grid's origin carries the inverse correction. With a reference map given the map detector keeps
+that map; the session map is kept in the reference map's frame (the TF pose, not corrected)
+only for ``/sentinel/reflections``.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass, fields
 from types import SimpleNamespace
 
@@ -45,6 +54,17 @@ def _segment_map(grid: GridMap) -> SessionSegmentMap:
     return SessionSegmentMap(**kw)
 
 
+def _mat(x: float, y: float, yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
+
+
+def _apply(t: np.ndarray, x: float, y: float, yaw: float) -> tuple[float, float, float]:
+    """A 2D pose moved by the rigid transform `t` (3x3)."""
+    m = t @ _mat(x, y, yaw)
+    return float(m[0, 2]), float(m[1, 2]), float(math.atan2(m[1, 0], m[0, 0]))
+
+
 def session_params(params, map_given: bool):
     """`params` with what the session map needs switched on: the map detector is built only
     under the detection master switch, as a reference map does (``score --map``)."""
@@ -68,6 +88,13 @@ class SessionLayer:
         self._to_publish: GridMap | None = None
         self._published: GridMap | None = None
         self.maps_set = 0
+        sp = params.session_map
+        self._track = bool(sp.track_pose) and not self.map_given
+        self._min_match = int(sp.min_match_beams)
+        self._max_step = (float(sp.max_step_m), float(sp.max_step_rad))
+        self.correction = np.eye(3)   # session frame <- odom, the latest accepted
+        self._fed = np.eye(3)         # the correction the engine's map-frame poses carry
+        self.corrections = 0
 
     @classmethod
     def create(cls, engine, params, map_given: bool) -> SessionLayer | None:
@@ -79,7 +106,8 @@ class SessionLayer:
                   frame: str = FRAME_MAP) -> None:
         self.engine.feed_pose(pose, v_mps, w_rps, frame)
         if frame == FRAME_ODOM and not self.map_given:
-            self.engine.feed_pose(pose, v_mps, w_rps, FRAME_MAP)
+            x, y, yaw = _apply(self._fed, pose.x, pose.y, pose.yaw)
+            self.engine.feed_pose(Pose2D(x, y, yaw, pose.stamp_ns), v_mps, w_rps, FRAME_MAP)
 
     def set_mount(self, laser_in_base: Transform | None) -> None:
         self.engine.set_mount(laser_in_base)
@@ -96,6 +124,15 @@ class SessionLayer:
         lm = self.engine.poses.laser_in(self.frame, stamp)
         if lm is None or not lm.is_finite():
             return None
+        if self._track:
+            est = self.engine.poses.laser_in(FRAME_MAP, stamp)  # what the map test started from
+            if est is not None and est.is_finite():
+                self._follow(verdict, est)
+            # the laser where the session map has it: the odom pose, corrected
+            odom = self.engine.poses.laser_in(FRAME_ODOM, stamp)
+            if odom is not None and odom.is_finite():
+                x, y, yaw = _apply(self.correction, odom.x, odom.y, odom.yaw)
+                lm = dataclasses.replace(odom, x=x, y=y, yaw=yaw)
         r = np.asarray(scan.ranges)
         if r.ndim != 1 or r.size == 0:
             return None
@@ -114,12 +151,35 @@ class SessionLayer:
         if not self.map_given:
             self.engine.set_map(_segment_map(snap.occupancy))
             self.maps_set += 1
+            # a new map starts a new matcher (no warm start): its estimates carry the
+            # correction so far
+            self._fed = self.correction.copy()
+        refl = snap.reflections
+        if self._track:
+            # published in odom: the session frame's grid, placed by the inverse correction
+            ox, oy, oyaw = _apply(np.linalg.inv(self.correction), *refl.origin)
+            refl = GridMap(refl.data, refl.resolution_m, (ox, oy, oyaw), FRAME_ODOM,
+                           refl.stamp_ns)
         last = self._published
-        if last is None or last.data.shape != snap.reflections.data.shape \
-                or last.origin != snap.reflections.origin \
-                or not np.array_equal(last.data, snap.reflections.data):
-            self._to_publish = snap.reflections
+        if last is None or last.data.shape != refl.data.shape \
+                or not np.array_equal(last.data, refl.data):
+            self._to_publish = refl
         return snap
+
+    def _follow(self, verdict, estimate) -> None:
+        """Take the map test's refined pose of this scan as the new correction (module
+        docstring for when)."""
+        det = getattr(verdict, "detection", None) or {}
+        res = getattr(det.get("map"), "detail", None)
+        if res is None or getattr(res, "reason", "x") or res.n_inliers < self._min_match:
+            return
+        rx, ry, ryaw = res.pose
+        step = _mat(rx, ry, ryaw) @ np.linalg.inv(_mat(estimate.x, estimate.y, estimate.yaw))
+        if math.hypot(step[0, 2], step[1, 2]) > self._max_step[0] \
+                or abs(math.atan2(step[1, 0], step[0, 0])) > self._max_step[1]:
+            return
+        self.correction = step @ self._fed
+        self.corrections += 1
 
     def take_reflections(self) -> GridMap | None:
         """The reflections grid when it changed since the last one taken (at most one per
@@ -132,5 +192,7 @@ class SessionLayer:
     def reset(self) -> None:
         """Forget the session (a clock jump): the map detector loses the session's map."""
         self.session.reset()
+        self.correction = np.eye(3)
+        self._fed = np.eye(3)
         if not self.map_given and self.maps_set:
             self.engine.set_map(None)
