@@ -4,6 +4,7 @@ node publishes /sentinel/reflections (changed grids only, an OccupancyGrid in od
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -116,5 +117,5 @@ def test_node_publishes_changed_reflections_latched():
     assert set(np.unique(data).tolist()) <= {-1, 0, 100}
     assert (data == 100).sum() > 0
     # consecutive grids differ: an unchanged grid is not published again
-    for a, b in zip(grids, grids[1:]):
+    for a, b in itertools.pairwise(grids):
         assert a.info.width != b.info.width or not np.array_equal(a.data, b.data)

@@ -173,12 +173,14 @@ class SessionLayer:
         res = getattr(det.get("map"), "detail", None)
         if res is None or getattr(res, "reason", "x") or res.n_inliers < self._min_match:
             return
-        rx, ry, ryaw = res.pose
-        step = _mat(rx, ry, ryaw) @ np.linalg.inv(_mat(estimate.x, estimate.y, estimate.yaw))
-        if math.hypot(step[0, 2], step[1, 2]) > self._max_step[0] \
-                or abs(math.atan2(step[1, 0], step[0, 0])) > self._max_step[1]:
+        est, ref = _mat(estimate.x, estimate.y, estimate.yaw), _mat(*res.pose)
+        # how far the refinement moved the laser, in the laser's own frame (a frame-level
+        # rotation far from the origin is not a large move of the robot)
+        move = np.linalg.inv(est) @ ref
+        if math.hypot(move[0, 2], move[1, 2]) > self._max_step[0] \
+                or abs(math.atan2(move[1, 0], move[0, 0])) > self._max_step[1]:
             return
-        self.correction = step @ self._fed
+        self.correction = ref @ np.linalg.inv(est) @ self._fed
         self.corrections += 1
 
     def take_reflections(self) -> GridMap | None:
