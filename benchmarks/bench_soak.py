@@ -13,6 +13,12 @@ of /diagnostics: take of the scan to its /scan_adapted write) p50 / p99; end-to-
 (sent - /scan_adapted received; and sent - received by the node), p99 over the whole run.
 
     .venv/bin/python benchmarks/bench_soak.py --minutes 30 [--warmup-min 2] [--json out.json]
+    .venv/bin/python benchmarks/bench_soak.py --minutes 30 --session-map
+
+`--session-map`: the node keeps the session map (deployment profile, `session_map.enabled`),
+and the stand-in also publishes /tf odom -> base_link of a robot driving straight on at 0.5 m/s
+(900 m in 30 minutes): new tiles all the time, the old ones dropped (radius, memory cap), so
+the node's memory shows whether the session map's bound holds.
 
 Targets: RSS growth < 10 MB after warm-up, 0 dropped scans, node p99 stable over time.
 """
@@ -36,7 +42,7 @@ from bench_live import camera, depth_image, percentiles, static_tf, stop_all
 from sentinel_slam.ros import messages as m
 from sentinel_slam.transport import qos as Q
 from sentinel_slam.transport.dds import DdsGraph
-from sentinel_slam.types import DepthFrame, Scan
+from sentinel_slam.types import DepthFrame, Scan, Transform
 
 N_BEAMS = 720  # an RPLidar A2 at 10 Hz gives ~720-1600
 ROOM_R = 3.0
@@ -84,8 +90,15 @@ def run(args: argparse.Namespace) -> dict:
     domain = args.domain
     tmp = Path(tempfile.mkdtemp(prefix="bench_soak."))
     params = tmp / "params.yaml"
-    params.write_text("sentinel:\n  ros__parameters:\n    profile: paper\n"
-                      "    live:\n      status_period_s: 60.0\n")
+    if args.session_map:
+        from sentinel_slam.params import dump_params, get_profile
+
+        text = dump_params(get_profile("deployment").with_values(
+            {"session_map.enabled": True, "live.status_period_s": 60.0}))
+        params.write_text(text)
+    else:
+        params.write_text("sentinel:\n  ros__parameters:\n    profile: paper\n"
+                          "    live:\n      status_period_s: 60.0\n")
     env = {k: v for k, v in os.environ.items() if k not in ("CYCLONEDDS_URI", "ROS_DOMAIN_ID")}
     node_log = open(tmp / "node.log", "w")  # noqa: SIM115 - closed in finally
     node = subprocess.Popen([sys.executable, "-m", "sentinel_slam", "live", "--loopback",
@@ -108,6 +121,7 @@ def run(args: argparse.Namespace) -> dict:
                            Q.SYSTEM_DEFAULT_IMAGE)
         w_info = g.writer("/camera/depth/camera_info", "sensor_msgs/msg/CameraInfo", Q.DEFAULT)
         w_tf = g.writer("/tf_static", "tf2_msgs/msg/TFMessage", Q.TF_STATIC_PUB)
+        w_odom = g.writer("/tf", "tf2_msgs/msg/TFMessage", Q.TF) if args.session_map else None
         ready.wait(60)
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not (w_scan.matched and w_depth.matched):
@@ -131,6 +145,10 @@ def run(args: argparse.Namespace) -> dict:
             if k % 3 == 0:
                 ranges = (ROOM_R + 0.01 * rng.standard_normal(N_BEAMS)).astype(np.float32)
                 scan = Scan(ranges, -math.pi, inc, 0.15, 12.0, now, "laser", scan_time=0.1)
+                if w_odom is not None:
+                    x = 0.5 * k / 30.0      # straight on at 0.5 m/s
+                    odom = Transform.from_rpy((x, 0.0, 0.0), (0, 0, 0), "odom", "base_link")
+                    w_odom.publish(m.transforms_to_tfmsg([odom], now))
                 w_scan.publish(m.scan_to_msg(scan))
                 minute = (now - t_start_ns) // 60_000_000_000
                 sent[minute] = sent.get(minute, 0) + 1
@@ -220,6 +238,8 @@ def main() -> int:
     ap.add_argument("--warmup-min", type=float, default=2.0)
     ap.add_argument("--domain", type=int, default=173)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--session-map", action="store_true",
+                    help="the node keeps the session map; the robot drives straight on")
     args = ap.parse_args()
     args.load_start = os.getloadavg()
     r = run(args)
