@@ -42,6 +42,7 @@ __all__ = [
     "MapConsistencyParams",
     "MirrorParams",
     "Params",
+    "ReflectionParams",
     "SectorParams",
     "TopicParams",
     "WatchdogParams",
@@ -431,6 +432,91 @@ class FlickerParams:
 
 
 @dataclass(frozen=True)
+class ReflectionParams:
+    """Reflection-aware mapping (`sentinel map`): per cell and viewing direction, the returns and
+    pass-throughs of a whole recording; specular surfaces (glass panes, mirror faces) drawn into
+    the map, a mirror's ghosts left out of it."""
+
+    direction_bins: int = _p(36, "bins", "[E] 10 deg: a triangulation scanner's glass returns "
+                             "(within ~4 deg of normal) fill one or two bins", lo=3, hi=360,
+                             doc="viewing-direction bins per cell")
+    tile_cells: int = _p(64, "cells", "[E] 3.2 m tiles at 5 cm: a session keeps the few around "
+                         "the robot", lo=4, doc="side of the square tiles the grid is kept in")
+    pass_margin_m: float = _p(0.30, "m", "[E] pose error and range noise draw a wall a few "
+                              "cells thick, and beams cross its cells ending within ~0.3 m "
+                              "behind its line at 70 deg; a see-through return or a mirror's "
+                              "ghost lands a room's depth behind", lo=0.0,
+                              doc="a crossing is through a surface when the beam's return lies "
+                                  "this far behind the surface's line")
+    line_radius_cells: int = _p(2, "cells", "[E] 25 cm squares: a pane's or wall's cells around "
+                                "a cell give its line; a few stray returns in front of a wall "
+                                "lie on the wall's", lo=1,
+                                doc="cells either side whose returns fit each cell's surface "
+                                    "line")
+    narrow_resultant: float = _p(0.9, "-", "mean resultant length of directions spread "
+                                 "evenly over +-45 deg: a pane's or mirror's returns, near its "
+                                 "normal, are narrower; a wall's, seen as the robot passes, "
+                                 "wider", lo=0.0, hi=1.0,
+                                 doc="a cell whose returns' directions are this concentrated "
+                                     "lies on its own line (their mean position, across their "
+                                     "mean direction)")
+    band_rad: float = _p(0.6981, "rad", "40 deg: glass returns of a sensitive time-of-flight "
+                         "scanner reach p90 31 deg off normal (labelled real data), a "
+                         "triangulation scanner's a few degrees", lo=0.0, lo_open=True, hi=1.5,
+                         doc="a specular surface may return beams this far off its normal")
+    grazing_rad: float = _p(1.2217, "rad", "70 deg: steeper beams cross a wall's own cells "
+                            "before returning from it (a 5 cm cell, noise)", lo=0.0,
+                            lo_open=True, hi=1.5708,
+                            doc="beams this far off the normal or more are not oblique "
+                                "evidence")
+    min_normal_hits: int = _p(3, "returns", "[E] one or two returns are a passer-by or noise",
+                              lo=1, doc="returns within the band a specular cell needs")
+    peak_return_share: float = _p(0.05, "-", "[E] a mirror returns ~0.5 of beams within 2 deg of "
+                                  "normal and folds the rest: ~0.1-0.15 of a 20 deg window; a "
+                                  "cell a passer-by stood in is crossed from that direction "
+                                  "many more times than it returned", lo=0.0, hi=1.0,
+                                  doc="returns / (returns + passes) of the best 20 deg window")
+    min_oblique_beams: int = _p(20, "beams", "[E] a surface passed by seen from several "
+                                "directions (a pane's cells are crossed hundreds of times)",
+                                lo=1, doc="beams from between band and grazing a specular "
+                                          "cell needs")
+    min_oblique_bins: int = _p(2, "bins", "[E] from at least two directions", lo=1,
+                               doc="direction bins those beams come from")
+    oblique_return_share: float = _p(0.2, "-", "[E] glass returns ~3 % and a mirror none of "
+                                     "its oblique beams, a wall nearly all", lo=0.0, hi=1.0,
+                                     doc="a specular cell returns at most this share of its "
+                                         "oblique beams")
+    normal_agree_rad: float = _p(0.5236, "rad", "30 deg: a pane's cells share one normal; a "
+                                 "box's faces meet at 90 deg", lo=0.0, lo_open=True,
+                                 doc="neighbouring specular cells join one surface when their "
+                                     "normals agree this well")
+    min_surface_cells: int = _p(6, "cells", "[E] 30 cm at 5 cm cells: panes and mirrors are "
+                                "larger; smaller specular groups are noise",
+                                lo=1, doc="cells of the smallest surface drawn")
+    max_surface_spread_m: float = _p(0.05, "m", "one cell: a pane is straight", lo=0.0,
+                                     lo_open=True,
+                                     doc="a surface's cells lie within this of its line")
+    match_m: float = _p(0.10, "m", "two cells: the folded cell or its neighbour (the line's "
+                        "normal known to a few degrees)", lo=0.0, lo_open=True,
+                        doc="a folded return within this of directly seen structure matches")
+    mirror_fold_share: float = _p(0.5, "-", "[E] most of a mirror's behind-returns fold onto "
+                                  "what the robot saw directly", lo=0.0, hi=1.0,
+                                  doc="a surface is a mirror from this share of matches")
+    glass_fold_share: float = _p(0.25, "-", "[E] returns through a pane fold onto real "
+                                 "structure only by chance", lo=0.0, hi=1.0,
+                                 doc="a surface is glass up to this share of matches")
+    min_behind_returns: int = _p(10, "returns", "[E] enough to tell the two apart",
+                                 lo=1, doc="returns behind a surface needed to name its kind")
+    max_rounds: int = _p(3, "rounds", "[E] a mirror's images of walls drop out in the first "
+                         "round; the surfaces are then stable", lo=1,
+                         doc="attribution rounds at most (each reads the recording once)")
+    ghost_via_share: float = _p(0.8, "-", "[E] nearly all of a ghost's returns came through a "
+                                "surface", lo=0.0, hi=1.0,
+                                doc="share of a cell's returns through a surface that can make "
+                                    "it a ghost")
+
+
+@dataclass(frozen=True)
 class DetectionParams:
     """In-scan detection: where in the scan the failure is. Off in the paper."""
 
@@ -470,6 +556,7 @@ class DetectionParams:
     evidence: EvidenceParams = field(default_factory=EvidenceParams)
     mirror: MirrorParams = field(default_factory=MirrorParams)
     flicker: FlickerParams = field(default_factory=FlickerParams)
+    reflections: ReflectionParams = field(default_factory=ReflectionParams)
 
 
 @dataclass(frozen=True)

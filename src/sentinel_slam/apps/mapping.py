@@ -1,4 +1,6 @@
-"""A map_server map from a bag's scans and TF (`sentinel map`): hit / pass occupancy at 5 cm.
+"""A map_server map from a bag's scans and TF (`sentinel map`): hit / pass occupancy at 5 cm,
+reflection-aware by default (glass panes and mirror faces drawn in, a mirror's ghosts left out:
+:mod:`sentinel_slam.core.reflections`), plain on request.
 
 Every scan up to `until` is projected with the laser's pose in the map at its stamp (the TF
 chain map -> ... -> the scan's frame, as :class:`~.map_aware.MapAware` finds it). Per cell, as
@@ -19,7 +21,10 @@ that sees it. It counts scans, not returns: one dense scan returns many beams fr
 close by. On a robot mapping at 10 Hz a person walking past is in many scans; the passes of
 the beams through the cells they left make those cells free.
 
-Two passes over the bag (extent, then counts) keep memory to the grid.
+Two passes over the bag (extent, then counts) keep memory to the grid; the reflection-aware
+map reads it four times (extent, returns, crossings, and which returns came through a specular
+surface once the surfaces are known). Its cells outside the glass, mirrors and ghosts follow the same rule on the
+same counts, so they are the plain map's.
 """
 
 from __future__ import annotations
@@ -32,6 +37,9 @@ from pathlib import Path
 import numpy as np
 
 from ..core.grid_map import GridMap
+from ..core.odom_grid import Rays
+from ..core.reflection_grid import ReflectionGrid, map_rays
+from ..core.reflections import ReflectionMap, classify
 from ..errors import BagError, InputError
 from ..params import Params, get_profile
 from ..ros.bag import BagReader
@@ -40,7 +48,7 @@ from ..ros.maps import write_map_file
 from ..ros.messages import MSGTYPES, msg_to_scan, tfmsg_to_transforms
 from ..types import Scan
 
-__all__ = ["MapBuild", "build_map", "scans_with_poses"]
+__all__ = ["MapBuild", "build_map", "reflection_map", "scans_with_poses"]
 
 
 @dataclass
@@ -53,6 +61,11 @@ class MapBuild:
     height: int = 0
     occupied: int = 0
     free: int = 0
+    surfaces: int = 0      # reflection-aware only: specular surfaces drawn
+    specular: int = 0      # cells classed glass, mirror or other specular
+    ghost: int = 0         # cells classed ghost
+    tiles: int = 0         # evidence tiles allocated and the memory they held
+    tile_bytes: int = 0
 
 
 class _PoseOnly:
@@ -154,46 +167,151 @@ def _beam_points(scan: Scan, motion: _Motion, params: Params
     return ox, oy, yaw + scan.angle_min + i * scan.angle_increment, r[ok]
 
 
+def _extent(bag: BagReader, params: Params, until_ns: int | None, max_range_m: float,
+            res: float, info: MapBuild) -> tuple[np.ndarray, int, int]:
+    """Pass 1: the grid's origin and size from the extent of the returns (and the laser)."""
+    lo = np.array([np.inf, np.inf])
+    hi = -lo
+    for scan, motion in _scans_with_motion(bag, params, until_ns):
+        info.scans += 1
+        if motion is None:
+            info.scans_without_pose += 1
+            continue
+        ox, oy, a, r = _beam_points(scan, motion, params)
+        keep = r <= max_range_m
+        ox, oy, a, r = ox[keep], oy[keep], a[keep], r[keep]
+        lx, ly, _ = motion.laser_at(np.zeros(1))
+        px = np.concatenate([ox + r * np.cos(a), lx])
+        py = np.concatenate([oy + r * np.sin(a), ly])
+        lo = np.minimum(lo, [px.min(), py.min()])
+        hi = np.maximum(hi, [px.max(), py.max()])
+    if not np.all(np.isfinite(lo)):
+        raise BagError(f"no scan of {bag.path} has a pose in the map frame (needs /tf "
+                       f"map -> ... -> the scan's frame)")
+    origin = np.floor(lo / res) * res - 5 * res
+    nx, ny = (int(v) for v in np.ceil((hi - origin) / res) + 5)
+    return origin, nx, ny
+
+
+def _map_rays(bag: BagReader, params: Params, until_ns: int | None, max_range_m: float
+              ) -> Iterator[Rays]:
+    """Every posed scan's valid returns within `max_range_m` as map-frame rays."""
+    for scan, motion in _scans_with_motion(bag, params, until_ns):
+        if motion is None:
+            continue
+        ox, oy, a, r = _beam_points(scan, motion, params)
+        keep = r <= max_range_m
+        yield map_rays(ox[keep], oy[keep], a[keep], r[keep])
+
+
+def _check(resolution_m: float, min_hit_scans: int) -> None:
+    if resolution_m <= 0.0:
+        raise InputError(f"resolution must be positive, got {resolution_m:g}")
+    if min_hit_scans < 1:
+        raise InputError(f"min hit scans must be at least 1, got {min_hit_scans}")
+
+
+def reflection_map(
+    bag_path: str | Path, *, until_ns: int | None = None, resolution_m: float = 0.05,
+    occupied_ratio: float = 0.1, min_seen: int = 2, min_hit_scans: int = 2,
+    max_range_m: float = 30.0, params: Params | None = None,
+) -> tuple[ReflectionMap, tuple[float, float], MapBuild]:
+    """The reflection-aware classification of a bag's scans up to `until_ns` (nothing
+    written): the :class:`~sentinel_slam.core.reflections.ReflectionMap` over the plain map's
+    grid, that grid's origin (x, y) and counts.
+
+    Four passes over the bag: the extent (the plain map's origin, so the two maps share
+    their cells), the returns (:meth:`ReflectionGrid.add_returns`: where each cell's surface
+    lies), the crossings (:meth:`ReflectionGrid.add_passes`, judged against those surfaces),
+    and, once the specular surfaces are known, which returns came through one
+    (:meth:`ReflectionGrid.attribute`)."""
+    params = params if params is not None else get_profile("paper")
+    _check(resolution_m, min_hit_scans)
+    res = float(resolution_m)
+    info = MapBuild()
+    p = params.detection.reflections
+    with BagReader(bag_path) as bag:
+        if params.topics.scan not in bag.topics():
+            raise BagError(f"scan topic {params.topics.scan} not found in {bag.path}")
+        origin, nx, ny = _extent(bag, params, until_ns, max_range_m, res, info)
+        grid = ReflectionGrid.from_params(res, float(origin[0]), float(origin[1]), p)
+        for rays in _map_rays(bag, params, until_ns, max_range_m):
+            grid.add_returns(rays)
+        grid.update_lines(p.line_radius_cells, p.min_normal_hits, p.narrow_resultant)
+        for rays in _map_rays(bag, params, until_ns, max_range_m):
+            grid.add_passes(rays)
+        rule = {"occupied_ratio": occupied_ratio, "min_seen": min_seen,
+                "min_hit_scans": min_hit_scans}
+        window = (0, 0, nx, ny)
+        result = classify(grid, p, window=window, **rule)
+        # rounds: attribute every scan to the surfaces found, classify again on the returns
+        # that reached each cell directly, until the surfaces stay the same
+        for _ in range(p.max_rounds):
+            if not result.surfaces:
+                break
+            grid.clear_via()
+            for rays in _map_rays(bag, params, until_ns, max_range_m):
+                grid.attribute(rays, result.surface_lookup)
+            before = result.surface_id >= 0
+            result = classify(grid, p, window=window, **rule)
+            if np.array_equal(before, result.surface_id >= 0):
+                break
+    occ = result.occupancy
+    info.width, info.height = nx, ny
+    info.occupied = int((occ == 100).sum())
+    info.free = int((occ == 0).sum())
+    info.tiles, info.tile_bytes = len(grid.tiles), grid.nbytes
+    return result, (float(origin[0]), float(origin[1])), info
+
+
 def build_map(
     bag_path: str | Path, out_dir: str | Path, *, until_ns: int | None = None,
     resolution_m: float = 0.05, occupied_ratio: float = 0.1, min_seen: int = 2,
     min_hit_scans: int = 2,
     max_range_m: float = 30.0, params: Params | None = None, force: bool = False,
+    plain: bool = False,
 ) -> tuple[Path, MapBuild]:
-    """Write ``map.yaml`` + ``map.pgm`` in `out_dir` from the bag's scans up to `until_ns`
-    (header stamps); returns the YAML's path and counts. Returns beyond `max_range_m` add
-    neither hits nor passes (a far return's direction error spans many cells)."""
+    """Write the map in `out_dir` from the bag's scans up to `until_ns` (header stamps);
+    returns the map YAML's path and counts. Returns beyond `max_range_m` add neither hits nor
+    passes (a far return's direction error spans many cells).
+
+    Reflection-aware (the default): ``map.yaml`` + ``map.pgm`` with the specular surfaces
+    occupied and the ghosts not, ``reflections.yaml`` + ``reflections.pgm`` (the class per
+    cell) and ``surfaces.yaml`` (see :mod:`sentinel_slam.ros.reflection_files`). `plain`:
+    ``map.yaml`` + ``map.pgm`` only, every return counted as it came."""
     params = params if params is not None else get_profile("paper")
-    if resolution_m <= 0.0:
-        raise InputError(f"resolution must be positive, got {resolution_m:g}")
-    if min_hit_scans < 1:
-        raise InputError(f"min hit scans must be at least 1, got {min_hit_scans}")
+    _check(resolution_m, min_hit_scans)
+    if plain:
+        return _build_plain(bag_path, out_dir, until_ns=until_ns, resolution_m=resolution_m,
+                            occupied_ratio=occupied_ratio, min_seen=min_seen,
+                            min_hit_scans=min_hit_scans, max_range_m=max_range_m,
+                            params=params, force=force)
+    from ..ros.reflection_files import check_outputs, write_reflection_map
+
+    check_outputs(out_dir, force)
+    result, origin, info = reflection_map(
+        bag_path, until_ns=until_ns, resolution_m=resolution_m,
+        occupied_ratio=occupied_ratio, min_seen=min_seen, min_hit_scans=min_hit_scans,
+        max_range_m=max_range_m, params=params)
+    info.surfaces = len(result.surfaces)
+    info.specular = sum(result.count(k) for k in ("glass", "mirror", "other_specular"))
+    info.ghost = result.count("ghost")
+    path = write_reflection_map(result, origin, out_dir, force=force)
+    return path, info
+
+
+def _build_plain(
+    bag_path: str | Path, out_dir: str | Path, *, until_ns: int | None,
+    resolution_m: float, occupied_ratio: float, min_seen: int, min_hit_scans: int,
+    max_range_m: float, params: Params, force: bool,
+) -> tuple[Path, MapBuild]:
+    """The plain map (``--plain``): every return a hit where it ended."""
     res = float(resolution_m)
     info = MapBuild()
     with BagReader(bag_path) as bag:
         if params.topics.scan not in bag.topics():
             raise BagError(f"scan topic {params.topics.scan} not found in {bag.path}")
-        # pass 1: the extent of the returns
-        lo = np.array([np.inf, np.inf])
-        hi = -lo
-        for scan, motion in _scans_with_motion(bag, params, until_ns):
-            info.scans += 1
-            if motion is None:
-                info.scans_without_pose += 1
-                continue
-            ox, oy, a, r = _beam_points(scan, motion, params)
-            keep = r <= max_range_m
-            ox, oy, a, r = ox[keep], oy[keep], a[keep], r[keep]
-            lx, ly, _ = motion.laser_at(np.zeros(1))
-            px = np.concatenate([ox + r * np.cos(a), lx])
-            py = np.concatenate([oy + r * np.sin(a), ly])
-            lo = np.minimum(lo, [px.min(), py.min()])
-            hi = np.maximum(hi, [px.max(), py.max()])
-        if not np.all(np.isfinite(lo)):
-            raise BagError(f"no scan of {bag.path} has a pose in the map frame (needs /tf "
-                           f"map -> ... -> the scan's frame)")
-        origin = np.floor(lo / res) * res - 5 * res
-        nx, ny = (int(v) for v in np.ceil((hi - origin) / res) + 5)
+        origin, nx, ny = _extent(bag, params, until_ns, max_range_m, res, info)
         hits = np.zeros(nx * ny, np.int64)
         hit_scans = np.zeros(nx * ny, np.int64)
         seen = np.zeros(nx * ny, np.int64)

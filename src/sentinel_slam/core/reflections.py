@@ -1,0 +1,430 @@
+"""Reflection-aware mapping: which cells of a recording are glass, a mirror's face, or a ghost.
+
+Reads the evidence a :class:`~.reflection_grid.ReflectionGrid` holds (per cell and viewing
+direction, the returns and the pass-throughs of the whole recording) and classifies every cell:
+
+- **specular surface** (a glass pane, a mirror's face). Such a surface returns a beam only near
+  its normal and lets every other beam through (glass transmits it, a mirror folds it: the
+  sensor reports a point behind the mirror, so in the map the beam crosses the mirror's line).
+  A cell is specular when its returns come from a band of directions around their mean
+  (the normal), `band_rad` either side, and from the directions between `band_rad` and
+  `grazing_rad` off that normal it was crossed far more often than it returned
+  (`oblique_return_share` at most). A wall returns from every direction it is seen from; the
+  passes of a wall's own cells by beams grazing it (steeper than `grazing_rad`) are expected
+  and not counted. The band is wide on purpose: a sensitive time-of-flight scanner sees glass up
+  to ~30 deg off its normal, a triangulation scanner a few degrees; either way the beams beyond
+  the band pass. Connected specular cells whose normals agree become one straight
+  :class:`Surface` (a line fit), dropped when shorter than `min_surface_cells` cells or not
+  straight (`max_surface_spread_m`).
+- **what lies behind a surface.** After an attribution pass
+  (:meth:`~.reflection_grid.ReflectionGrid.attribute`), the returns of beams that crossed a
+  surface before their return are known per cell. Folded about the surface's line, a mirror's
+  ghost lands on structure the robot saw directly (the virtual room is the real one mirrored);
+  a return through glass comes from real structure behind the pane and its fold lands on
+  nothing in particular. Per surface, the share of its behind-returns whose fold lands within
+  `match_m` of directly seen structure decides: at least `mirror_fold_share` (and more than
+  the share that land on direct structure unfolded): **mirror**; at most `glass_fold_share`:
+  **glass**; in between, or fewer than `min_behind_returns`: **other specular**.
+- **ghost**: a cell whose returns arrived (at least `ghost_via_share` of them) through a
+  surface and whose fold about it lands on directly seen structure. Not occupied: free where
+  direct beams saw it, unknown where nothing else did. Cells seen only through a mirror (its
+  virtual room) lose those counts: a mirror shows nothing about what is behind it.
+
+The reflection-aware occupancy is the plain rule of ``sentinel map`` (hits / seen above
+`occupied_ratio`, seen at least `min_seen` times, returned from in at least `min_hit_scans`
+scans) on the counts that remain, with every surface cell occupied and every ghost not.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .reflection_grid import ReflectionGrid
+
+__all__ = ["CLASS_CODES", "ReflectionMap", "Surface", "cell_signature", "classify"]
+
+# class codes of ReflectionMap.classes (the map files give each its own grey value)
+CLASS_CODES = {"none": 0, "glass": 1, "mirror": 2, "ghost": 3, "other_specular": 4}
+_KIND = {1: "glass", 2: "mirror", 4: "other_specular"}
+
+
+@dataclass(frozen=True, eq=False)
+class Surface:
+    """One specular surface: a straight segment in the map frame.
+
+    `kind` glass / mirror / other_specular; `p0`, `p1` its ends (m); `normal_rad` the
+    direction of the returns that came back from it; `cells` (K, 2) the cell indices (ix, iy)
+    it covers; `behind` the returns seen through it, `fold_share` the share of those whose fold
+    about its line lands on directly seen structure, `direct_share` the share that land on it
+    unfolded; `confidence` in [0, 1]: the share that decided its kind (fold_share for a mirror,
+    1 - fold_share for glass; 0 for other specular)."""
+
+    sid: int
+    kind: str
+    p0: tuple[float, float]
+    p1: tuple[float, float]
+    normal_rad: float
+    cells: np.ndarray
+    behind: int = 0
+    fold_share: float = math.nan
+    direct_share: float = math.nan
+    confidence: float = 0.0
+
+    @property
+    def length_m(self) -> float:
+        return math.hypot(self.p1[0] - self.p0[0], self.p1[1] - self.p0[1])
+
+
+@dataclass(frozen=True, eq=False)
+class ReflectionMap:
+    """The classified grid over `window` = (ix0, iy0, nx, ny) cells of the grid's frame
+    (origin `x0, y0`, `cell_m`): arrays (ny, nx), row 0 the lowest y.
+
+    `classes` uint8 :data:`CLASS_CODES`; `occupancy` int8 (-1 unknown, 0 free, 100 occupied)
+    reflection-aware; `plain` the same rule on the raw counts (``sentinel map --plain``);
+    `surface_id` int32 (-1 none) indexing `surfaces` by their `sid`; `attributed` whether the
+    behind-returns were counted (else every surface is other specular and no cell a ghost)."""
+
+    cell_m: float
+    x0: float
+    y0: float
+    window: tuple[int, int, int, int]
+    classes: np.ndarray
+    occupancy: np.ndarray
+    plain: np.ndarray
+    surface_id: np.ndarray
+    surfaces: tuple[Surface, ...]
+    attributed: bool
+
+    def count(self, kind: str) -> int:
+        """Cells of one class."""
+        return int(np.count_nonzero(self.classes == CLASS_CODES[kind]))
+
+    def surface_lookup(self, ix: np.ndarray, iy: np.ndarray, phi: np.ndarray | None = None
+                       ) -> np.ndarray:
+        """Surface id of grid cells (global indices; -1 none or outside the window). With
+        beam directions `phi` (rad), only where the beam meets the surface from its front
+        (the side its returns came from): a mirror shows its images only on that side, and
+        a beam crossing a mirror's image of a wall from behind went through empty space."""
+        ix0, iy0, nx, ny = self.window
+        cx, cy = ix - ix0, iy - iy0
+        ok = (cx >= 0) & (cx < nx) & (cy >= 0) & (cy < ny)
+        out = np.full(np.shape(ix), -1, np.int64)
+        out[ok] = self.surface_id[cy[ok], cx[ok]]
+        if phi is not None and self.surfaces:
+            hit = out >= 0
+            normal = np.array([s.normal_rad for s in self.surfaces])
+            order = np.array([s.sid for s in self.surfaces])
+            nr = np.zeros(out.shape)
+            nr[hit] = normal[np.searchsorted(order, out[hit])]
+            out[hit & (np.cos(np.asarray(phi) - nr) <= 0.0)] = -1
+        return out
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _axial(d: np.ndarray) -> np.ndarray:
+    """Angle to an axis (0..pi/2) of directed angle differences `d`."""
+    a = np.abs(_wrap(d))
+    return np.minimum(a, math.pi - a)
+
+
+def cell_signature(hits_b: np.ndarray, passes_b: np.ndarray, normal: np.ndarray, p
+                   ) -> np.ndarray:
+    """Per cell (rows of the (N, bins) direction counts, `normal` the axis of the cell's
+    surface line, rad): is it specular (see the module docstring)? Bins are judged by the
+    incidence of their centre direction; the best pair of adjacent bins within the band,
+    with the opposite pair, must hold at least `peak_return_share` returns."""
+    H = hits_b.astype(np.int64)
+    P = passes_b.astype(np.int64)
+    n, B = H.shape
+    theta = (np.arange(B) + 0.5) * (2.0 * math.pi / B)
+    inc = _axial(theta[None, :] - normal[:, None])
+    band = inc <= p.band_rad
+    obl = (inc > p.band_rad) & (inc <= p.grazing_rad)
+    # a 20 deg window and the opposite one (beams from the other side, at the same incidence:
+    # a pane returns them too; a mirror's image of a wall is crossed by them)
+    H2 = H + np.roll(H, -1, axis=1)
+    P2 = P + np.roll(P, -1, axis=1)
+    H2 = H2 + np.roll(H2, -(B // 2), axis=1)
+    P2 = P2 + np.roll(P2, -(B // 2), axis=1)
+    pair_in = band & np.roll(band, -1, axis=1)
+    share2 = np.where(pair_in, H2 / np.maximum(H2 + P2, 1), 0.0)
+    peak_share = share2.max(axis=1) if B else np.zeros(n)
+    h_in = (H * band).sum(axis=1)
+    h_ob = (H * obl).sum(axis=1)
+    n_ob = ((H + P) * obl).sum(axis=1)
+    bins_ob = (((H + P) > 0) & obl).sum(axis=1)
+    return ((h_in >= p.min_normal_hits) & (peak_share >= p.peak_return_share)
+            & (n_ob >= p.min_oblique_beams) & (h_ob <= p.oblique_return_share * n_ob)
+            & (bins_ob >= p.min_oblique_bins))
+
+
+def _signatures(grid: ReflectionGrid, p, window) -> tuple[np.ndarray, np.ndarray]:
+    """Dense specular flags and surface-line normals (rad) over `window`, tile by tile."""
+    ix0, iy0, nx, ny = window
+    spec = np.zeros((ny, nx), bool)
+    normal = np.zeros((ny, nx))
+    T = grid.T
+    for (tx, ty), t in grid.tiles.items():
+        # judged on the returns that reached the cell directly: a mirror's image of a wall
+        # is returned from only the few directions its fold works and crossed from every
+        # other, as a pane is, but every one of its returns came through the mirror
+        direct = t.hits - t.via_hits
+        cand = np.flatnonzero((direct >= p.min_normal_hits) & np.isfinite(t.line[:, 2]))
+        if cand.size == 0:
+            continue
+        nrm = np.arctan2(t.line[cand, 3], t.line[cand, 2])
+        hb = t.hits_b[cand].astype(np.int64) - t.via_hits_b[cand]
+        s = cell_signature(np.maximum(hb, 0), t.passes_b[cand], nrm, p)
+        cand, nrm = cand[s], nrm[s]
+        r, c = np.divmod(cand, T)
+        gx, gy = tx * T + c - ix0, ty * T + r - iy0
+        ok = (gx >= 0) & (gx < nx) & (gy >= 0) & (gy < ny)
+        spec[gy[ok], gx[ok]] = True
+        normal[gy[ok], gx[ok]] = nrm[ok]
+    return spec, normal
+
+
+def _groups(spec: np.ndarray, normal: np.ndarray, agree_rad: float) -> tuple[np.ndarray, ...]:
+    """Connected specular cells (8-neighbours) whose normals agree within `agree_rad`
+    (axially): (rows, cols, group label) per specular cell."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    rows, cols = np.nonzero(spec)
+    k = rows.size
+    index = np.full(spec.shape, -1, np.int64)
+    index[rows, cols] = np.arange(k)
+    a_list, b_list = [], []
+    ny, nx = spec.shape
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        r2, c2 = rows + dr, cols + dc
+        ok = (r2 >= 0) & (r2 < ny) & (c2 >= 0) & (c2 < nx)
+        j = np.full(k, -1, np.int64)
+        j[ok] = index[r2[ok], c2[ok]]
+        ok = j >= 0
+        ok[ok] &= _axial(normal[rows[ok], cols[ok]] - normal[rows[j[ok]], cols[j[ok]]]) \
+            <= agree_rad
+        a_list.append(np.flatnonzero(ok))
+        b_list.append(j[ok])
+    a, b = np.concatenate(a_list), np.concatenate(b_list)
+    g = coo_matrix((np.ones(a.size), (a, b)), shape=(k, k))
+    _, label = connected_components(g, directed=False)
+    return rows, cols, label
+
+
+def _runs(s: np.ndarray, gap: float) -> list[np.ndarray]:
+    """Indices of `s` split where sorted neighbours are more than `gap` apart."""
+    order = np.argsort(s, kind="stable")
+    cut = np.flatnonzero(np.diff(s[order]) > gap) + 1
+    return np.split(order, cut)
+
+
+def _lines(x, y, w, axis: float, p, res: float) -> list[np.ndarray]:
+    """Straight runs in one group of cells (positions x, y, weights w, their common normal
+    axis): repeatedly the densest band of offsets along the normal, `max_surface_spread_m`
+    either side, split where its cells leave a gap of more than one cell along it; runs of
+    at least `min_surface_cells` cells. Indices into x."""
+    nx, ny = math.cos(axis), math.sin(axis)
+    off = x * nx + y * ny
+    along = -x * ny + y * nx
+    left = np.arange(x.size)
+    out: list[np.ndarray] = []
+    half = p.max_surface_spread_m
+    while left.size >= p.min_surface_cells:
+        o, ww = off[left], w[left]
+        # the weight within +-half of each cell's offset; the best one's band
+        dens = np.array([ww[np.abs(o - v) <= half].sum() for v in o])
+        centre = o[int(np.argmax(dens))]
+        band = np.abs(o - centre) <= half
+        inl = left[band]
+        if inl.size < p.min_surface_cells:
+            break
+        for run in _runs(along[inl], 1.5 * res):
+            if run.size >= p.min_surface_cells:
+                out.append(inl[run])
+        left = left[~band]
+    return out
+
+
+def _surfaces(grid: ReflectionGrid, p, window, spec, normal) -> list[Surface]:
+    """Straight segments through the specular cells: groups of neighbours whose normals
+    agree, then straight runs within each (:func:`_lines`) and a weighted line fit of the
+    mean return position of the run's cells."""
+    ix0, iy0, _, _ = window
+    if not spec.any():
+        return []
+    rows, cols, label = _groups(spec, normal, p.normal_agree_rad)
+    hits = grid.dense("hits", window)[rows, cols].astype(np.float64)
+    mom = grid.dense("mom", window)[rows, cols]
+    res = grid.cell_m
+    px = grid.x0 + (cols + ix0) * res + mom[:, 2] / np.maximum(hits, 1)
+    py = grid.y0 + (rows + iy0) * res + mom[:, 3] / np.maximum(hits, 1)
+    out: list[Surface] = []
+    for g in np.unique(label):
+        grp = np.flatnonzero(label == g)
+        if grp.size < p.min_surface_cells:
+            continue
+        nr = normal[rows[grp], cols[grp]]
+        axis = 0.5 * math.atan2((hits[grp] * np.sin(2 * nr)).sum(),
+                                (hits[grp] * np.cos(2 * nr)).sum())
+        for run in _lines(px[grp], py[grp], hits[grp], axis, p, res):
+            m = grp[run]
+            w = hits[m]
+            x, y = px[m], py[m]
+            cx, cy = np.average(x, weights=w), np.average(y, weights=w)
+            cov = np.cov(np.vstack([x - cx, y - cy]), aweights=w, bias=True)
+            evals, evecs = np.linalg.eigh(cov)
+            tx, ty = evecs[0, 1], evecs[1, 1]          # principal direction
+            if math.sqrt(max(evals[0], 0.0)) > p.max_surface_spread_m:
+                continue
+            s = (x - cx) * tx + (y - cy) * ty
+            lo, hi = s.min() - 0.5 * res, s.max() + 0.5 * res
+            # the normal: perpendicular to the line, on the side the returns came from
+            nrm = math.atan2(tx, -ty)
+            mean_dir = math.atan2(mom[m, 1].sum(), mom[m, 0].sum())
+            if math.cos(nrm - mean_dir) < 0:
+                nrm += math.pi
+            cells = np.column_stack([cols[m] + ix0, rows[m] + iy0]).astype(np.int64)
+            out.append(Surface(len(out), "other_specular", (cx + lo * tx, cy + lo * ty),
+                               (cx + hi * tx, cy + hi * ty), float(np.mod(nrm, 2 * math.pi)),
+                               cells))
+    return out
+
+
+def _fold(x, y, s: Surface) -> tuple[np.ndarray, np.ndarray]:
+    """Reflect points about a surface's line."""
+    nx, ny = math.cos(s.normal_rad), math.sin(s.normal_rad)
+    cx, cy = 0.5 * (s.p0[0] + s.p1[0]), 0.5 * (s.p0[1] + s.p1[1])
+    dd = (x - cx) * nx + (y - cy) * ny
+    return x - 2.0 * dd * nx, y - 2.0 * dd * ny
+
+
+@dataclass(frozen=True, eq=False)
+class _Behind:
+    """The attributed returns: per via cell (rows `r`, cols `c`, via surface `sid`, its via
+    returns `w`): whether it lies on directly seen structure and whether its fold does."""
+
+    r: np.ndarray
+    c: np.ndarray
+    sid: np.ndarray
+    w: np.ndarray
+    on_direct: np.ndarray
+    folds: np.ndarray          # fold on direct structure, the cell itself not: a reflection
+
+
+def _behind(grid: ReflectionGrid, p, window, surfaces, candidate, counts, rule) -> _Behind:
+    from scipy.ndimage import distance_transform_edt
+
+    ix0, iy0, nx, ny = window
+    hits, seen, hit_scans, via_hits, via_seen, via_sid = counts
+    res = grid.cell_m
+    d_hits = hits - via_hits
+    direct = (_occupancy(d_hits, seen - via_seen, np.minimum(hit_scans, d_hits), **rule)
+              == 100) & ~candidate
+    dist = distance_transform_edt(~direct) * res if direct.any() else np.full((ny, nx), np.inf)
+    near_direct = dist <= p.match_m
+    vr, vc = np.nonzero((via_hits > 0) & (via_sid >= 0))
+    vs = via_sid[vr, vc]
+    cx = grid.x0 + (vc + ix0 + 0.5) * res
+    cy = grid.y0 + (vr + iy0 + 0.5) * res
+    fold_ok = np.zeros(vr.size, bool)
+    for s in surfaces:
+        m = vs == s.sid
+        fx, fy = _fold(cx[m], cy[m], s)
+        c = np.floor((fx - grid.x0) / res).astype(np.int64) - ix0
+        r = np.floor((fy - grid.y0) / res).astype(np.int64) - iy0
+        ok = (c >= 0) & (c < nx) & (r >= 0) & (r < ny)
+        f = np.zeros(m.sum(), bool)
+        f[ok] = near_direct[r[ok], c[ok]]
+        fold_ok[m] = f
+    on_direct = near_direct[vr, vc]
+    return _Behind(vr, vc, vs, via_hits[vr, vc], on_direct, fold_ok & ~on_direct)
+
+
+def _kind(s: Surface, bh: _Behind, p) -> Surface:
+    """Name a surface from its behind-returns (see the module docstring)."""
+    m = bh.sid == s.sid
+    w = bh.w[m]
+    n = int(w.sum())
+    a = float((w * bh.on_direct[m]).sum() / n) if n else math.nan
+    b = float((w * bh.folds[m]).sum() / n) if n else math.nan
+    kind, conf = "other_specular", 0.0
+    if n >= p.min_behind_returns:
+        off = 1.0 - a          # the share not landing on structure seen directly
+        ratio = b / off if off > 0 else 0.0
+        if off >= p.glass_fold_share and ratio >= p.mirror_fold_share:
+            kind, conf = "mirror", ratio
+        elif off < p.glass_fold_share or ratio <= p.glass_fold_share:
+            kind, conf = "glass", 1.0 - ratio
+    return Surface(s.sid, kind, s.p0, s.p1, s.normal_rad, s.cells, n, b, a, conf)
+
+
+def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: int = 2,
+             min_hit_scans: int = 2, window: tuple[int, int, int, int] | None = None
+             ) -> ReflectionMap:
+    """Classify the grid's cells (see the module docstring); `p` is a
+    `detection.reflections` parameter block, the occupancy rule's numbers as ``sentinel
+    map``'s. Over `window` (default: every allocated tile).
+
+    Cells are judged specular on the returns that reached them directly (after an
+    attribution, without the via returns): a mirror's image of a wall looks specular until
+    its returns are known to have come through the mirror. So a map is made by rounds:
+    classify, attribute every scan to the surfaces found, classify again, until the surfaces
+    stay the same (:func:`sentinel_slam.apps.mapping.reflection_map`)."""
+    window = window if window is not None else grid.extent()
+    if window is None:
+        raise ValueError("the grid is empty: add scans first")
+    ix0, iy0, nx, ny = window
+    rule = {"occupied_ratio": occupied_ratio, "min_seen": min_seen,
+            "min_hit_scans": min_hit_scans}
+    spec, normal = _signatures(grid, p, window)
+    surfaces = _surfaces(grid, p, window, spec, normal)
+    candidate = np.zeros((ny, nx), bool)
+    for s in surfaces:
+        candidate[s.cells[:, 1] - iy0, s.cells[:, 0] - ix0] = True
+    counts = tuple(grid.dense(k, window) for k in ("hits", "seen", "hit_scans", "via_hits",
+                                                   "via_seen", "via_sid"))
+    hits, seen, hit_scans, via_hits, via_seen, via_sid = counts
+    plain = _occupancy(hits, seen, hit_scans, **rule)
+    attributed = bool(via_seen.any())
+    ghost = np.zeros((ny, nx), bool)
+    h_t, s_t = hits, seen
+    if attributed and surfaces:
+        bh = _behind(grid, p, window, surfaces, candidate, counts, rule)
+        ghost[bh.r, bh.c] = bh.folds & (bh.w >= p.ghost_via_share * hits[bh.r, bh.c])
+        ghost &= ~candidate
+        surfaces = [_kind(s, bh, p) for s in surfaces]
+        # a mirror shows nothing of what lies behind it: the counts of beams that crossed
+        # one, and every ghost's returns, are not evidence of the cells they reached
+        mirror_ids = np.array([s.sid for s in surfaces if s.kind == "mirror"], np.int64)
+        behind_mirror = np.isin(via_sid, mirror_ids) & ~candidate
+        h_t = np.where(behind_mirror | ghost, hits - via_hits, hits)
+        s_t = np.where(behind_mirror, seen - via_seen, np.where(ghost, seen - via_hits, seen))
+    occ = _occupancy(h_t, s_t, np.minimum(hit_scans, h_t), **rule)
+    classes = np.zeros((ny, nx), np.uint8)
+    sid = np.full((ny, nx), -1, np.int32)
+    for s in surfaces:
+        classes[s.cells[:, 1] - iy0, s.cells[:, 0] - ix0] = CLASS_CODES[s.kind]
+        sid[s.cells[:, 1] - iy0, s.cells[:, 0] - ix0] = s.sid
+    classes[ghost] = CLASS_CODES["ghost"]
+    occ[ghost & (occ == 100)] = 0
+    occ[sid >= 0] = 100
+    return ReflectionMap(grid.cell_m, grid.x0, grid.y0, window, classes, occ, plain, sid,
+                         tuple(surfaces), attributed)
+
+
+def _occupancy(hits, seen, hit_scans, occupied_ratio, min_seen, min_hit_scans) -> np.ndarray:
+    """``sentinel map``'s rule: int8 -1 unknown, 0 free, 100 occupied."""
+    ratio = np.divide(hits, seen, out=np.zeros(seen.shape), where=seen > 0)
+    known = seen >= min_seen
+    data = np.full(seen.shape, -1, np.int8)
+    data[known] = 0
+    data[known & (ratio > occupied_ratio) & (hit_scans >= min_hit_scans)] = 100
+    return data
