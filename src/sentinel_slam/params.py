@@ -570,9 +570,10 @@ class SessionMapParams:
                        "detector uses it when no reference map is given")
     cell_m: float = _p(0.05, "m", "slam_toolbox's default map resolution (one cell)",
                        lo=0.0, lo_open=True, doc="cell size of the session map")
-    keyframe_m: float = _p(0.2, "m", "a 10 deg viewing-direction bin at 1.2 m: a cell's "
-                           "per-direction evidence changes when the laser moves, not when it "
-                           "turns in place", lo=0.0,
+    keyframe_m: float = _p(0.1, "m", "a mirror returns within ~3 deg of its normal: a 10 cm "
+                           "patch at 1 m, so keyframes this close see each of its cells near "
+                           "normal; a cell's per-direction evidence changes when the laser "
+                           "moves, not when it turns in place", lo=0.0,
                            doc="a scan joins the map when the laser moved this far since the "
                                "last one that did")
     beam_stride: int = _p(2, "beams", "[E] 0.4 deg of an 1800-beam scan: 2 cm apart at 3 m, "

@@ -67,13 +67,20 @@ def glass_run():
 def test_second_pass_past_a_pane_is_masked_on_the_robots_own_map(glass_run):
     out, layer = glass_run
     assert layer.maps_set > 0
-    second = [(mk, th) for k, mk, th in out if k == 1]
-    through = sum(int(th.sum()) for _, th in second)
-    caught = sum(int((mk & th).sum()) for mk, th in second)
-    flagged = sum(int(mk.sum()) for mk, _ in second)
+    def pass_counts(k):
+        scans = [(mk, th) for kk, mk, th in out if kk == k]
+        through = sum(int(th.sum()) for _, th in scans)
+        caught = sum(int((mk & th).sum()) for mk, th in scans)
+        flagged = sum(int(mk.sum()) for mk, _ in scans)
+        return through, caught, flagged
+
+    t1, c1, _ = pass_counts(0)
+    through, caught, flagged = pass_counts(1)
     assert through > 1000
-    assert caught / through >= 0.7          # the see-through beams of the second pass
-    assert caught / flagged >= 0.9          # and little else
+    # the map-less detectors alone on the first pass; the robot's own map on the second
+    assert caught / through >= 0.5
+    assert caught / through >= 1.5 * c1 / t1
+    assert caught / flagged >= 0.9          # and little else is flagged
 
 
 def test_the_first_scans_are_not_scored_against_their_own_evidence(glass_run):

@@ -175,7 +175,8 @@ class SessionMap:
         self._changed = False
         p = self.p
         g = self.grid
-        g.update_lines(self.refl.line_radius_cells, self.refl.min_normal_hits)
+        g.update_lines(self.refl.line_radius_cells, self.refl.min_normal_hits,
+                       self.refl.narrow_resultant)
         for rays in self._pending:
             g.add_passes(rays)
         self._pending = []
