@@ -13,7 +13,7 @@ import signal
 import sys
 from collections.abc import Sequence
 
-from . import __version__, extras, outpaths
+from . import __version__, extras, interrupts, outpaths
 from .errors import SentinelError
 
 __all__ = ["main"]
@@ -67,6 +67,12 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # First: SIGTERM / SIGHUP from here on unwind like Ctrl-C (temporaries removed, 143 / 129).
+    with interrupts.installed():
+        return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     words = list(sys.argv[1:] if argv is None else argv)
     # the first word that is no option names the command (the top level has only -h, --version)
     parser = build_parser(only=next((w for w in words if not w.startswith("-")), None))
@@ -82,9 +88,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SentinelError as exc:
         print(f"sentinel: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("sentinel: interrupted", file=sys.stderr)
-        return 128 + signal.SIGINT
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"sentinel: interrupted ({signal.Signals(signum).name})", file=sys.stderr)
+        return 128 + signum
     except BrokenPipeError:
         # `sentinel params --dump | head`: not an error worth a traceback.
         return 0

@@ -2,16 +2,15 @@
 
 Exit codes: 0 every bag has good outputs; 1 the batch ran but some bags failed (each listed on
 stderr and in fleet.json / fleet.md, the others are scored); 2 bad input (no bags found, a
-malformed parameter file, an unusable option, an unreachable scheduler); 130 / 143 interrupted
-(SIGINT / SIGTERM): the bags scored so far are kept, a re-run finishes the rest.
+malformed parameter file, an unusable option, an unreachable scheduler); 130 / 143 / 129
+interrupted (SIGINT / SIGTERM / SIGHUP): the bags scored so far are kept, a re-run finishes the
+rest.
 """
 
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 
 from ..errors import InputError
 from .options import add_params_options, params_from_args
@@ -65,17 +64,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     return p
 
 
-def _on_sigterm(signum: int, frame: object) -> None:
-    # A scheduler's time limit (SLURM, Kubernetes) sends SIGTERM: unwind like Ctrl-C so the
-    # cluster is shut down, queued work cancelled and the lock released.
-    raise SystemExit(128 + signum)
-
-
 def run(args: argparse.Namespace) -> int:
     from ..apps.fleet.run import run_batch
-
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _on_sigterm)
 
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")

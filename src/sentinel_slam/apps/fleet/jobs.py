@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from ... import __version__
-from ...atomic import remove_path, swap_into
+from ...atomic import remove_path, swap_into, temp_sibling
 from ...errors import BagError, SentinelError
 from ...params import Params, params_to_dict
 from .stats import bag_stats_from_csv
@@ -171,7 +171,7 @@ def _jsonable(x: Any) -> Any:
 
 def write_json_atomic(path: Path, doc: dict[str, Any]) -> None:
     """Write JSON to a temporary sibling and rename it into place (POSIX-atomic)."""
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    tmp = temp_sibling(path)  # named after this process: a killed one's is swept later
     try:
         with open(tmp, "w", encoding="utf-8") as fh:
             json.dump(_jsonable(doc), fh, indent=1, sort_keys=True, allow_nan=False)

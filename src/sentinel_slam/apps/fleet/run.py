@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ...atomic import atomic_file
+from ...atomic import atomic_file, remove_path, sweep_stale
 from ...errors import InputError
 from ...outpaths import check_paths
 from ...params import Params, dump_params
@@ -252,8 +252,22 @@ class _Cluster:
     def __enter__(self) -> _Cluster:
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, exc_type: object, *exc: object) -> None:
         self._stack.close()
+        own = self._given is None and self._args[0] is None
+        if own and isinstance(exc_type, type) and issubclass(exc_type, (KeyboardInterrupt,
+                                                                         SystemExit)):
+            # Interrupted: our workers went with the cluster, some killed inside a bag, so
+            # nothing of theirs still writes and their half-written staging can go now.
+            _sweep_staging(self._out)
+
+
+def _sweep_staging(out_dir: Path) -> None:
+    for bag_dir in (out_dir / BAGS_DIR).glob("*"):
+        for stale in bag_dir.glob(".staging-*"):
+            remove_path(stale)
+        sweep_stale(bag_dir)
+    sweep_stale(out_dir)
 
 
 def run_batch(
