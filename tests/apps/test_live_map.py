@@ -426,3 +426,23 @@ def test_subscriptions_follow_what_the_detectors_need():
     assert Q.incompatibilities(Q.MAP, input_qos("map")) == []
     # a volatile map publisher cannot give a late joiner its map: DDS refuses the match
     assert Q.incompatibilities(Q.DEFAULT, input_qos("map")) == ["durability"]
+
+
+def test_when_map_detectors_get_the_odom_pose_beside_a_map():
+    """With a map the map-less detectors stand down unless `when_map`; those that run beside
+    it still get the odom pose from /tf (they used to report "no odom pose" on every scan)."""
+    grid = GridMap.from_segments(ROOM, 0.05)
+    beside = {**MAPLESS, **{f"detection.{k}.when_map": True for k in
+                            ("evidence", "mirror", "flicker")}}
+
+    def core(values):
+        return NodeCore(get_profile("paper").with_values(values), lambda k, p: None,
+                        log=lambda _: None, mono_ns=lambda: 0, wall_ns=lambda: 0, ref_map=grid)
+
+    assert core(MAPLESS).odom is None
+    node = core(beside)
+    assert node.odom is not None
+    world = room_ranges(np.vstack([ROOM, CABINET]))
+    for key, payload in [static_tf(), *scan_messages(0, 12, world)]:
+        node.handle(key, payload)
+    assert node.odom.poses == 12

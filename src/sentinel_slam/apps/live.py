@@ -291,9 +291,10 @@ class NodeCore:
                                   driver=self.driver)
             if map_topic:
                 self.maps = MapInbox(_prepare_map, background=background_maps)
-        # without a map, the map-less detectors read the odom pose from the same TF messages
-        self.odom = OdomFeed(self.engine) if self.aware is None and wants_odometry(params) \
-            else None
+        # the map-less detectors read the odom pose from the same TF messages (with a map
+        # only those that run beside it, `when_map`)
+        self.odom = OdomFeed(self.engine) \
+            if wants_odometry(params, with_map=self.aware is not None) else None
         # per-beam masks exist whenever a detector runs: /sentinel/beams and the mask totals
         self.publishes_beams = self.aware is not None or self.engine.detecting
 

@@ -718,8 +718,9 @@ def _run(
     aware = None
     if grid is not None or map_topic is not None:
         aware = MapAware(engine, grid=grid, map_topic=map_topic, pose_topic=pose_topic)
-    # without a map, the map-less detectors read the odom pose from the bag's TF
-    odom = OdomFeed(engine) if aware is None and wants_odometry(params) else None
+    # the map-less detectors read the odom pose from the bag's TF (with a map only those
+    # that run beside it, `when_map`)
+    odom = OdomFeed(engine) if wants_odometry(params, with_map=aware is not None) else None
     tf_type, tf_topics = MSGTYPES["tf"], {params.topics.tf: False, params.topics.tf_static: True}
     outputs = _Outputs(writer, params, bag)
     stats = _Stats(cross)
@@ -770,15 +771,15 @@ def _run(
             topic = raw.connection.topic
             now = raw.timestamp_ns
             is_scan = topic == scan_topic and bag.cdr_msgtype(raw.connection) == scan_type
-            if aware is not None and not is_scan and _feed_map_input(aware, bag, raw, topic,
-                                                                     tf_topics, tf_type):
-                continue
             if odom is not None and topic in tf_topics \
                     and bag.cdr_msgtype(raw.connection) == tf_type:
                 # a broken TF message is skipped: the scans it would have served say so
                 with contextlib.suppress(Exception):
                     odom.on_tf(tfmsg_to_transforms(bag.deserialize(raw)),
                                static=tf_topics[topic])
+            if aware is not None and not is_scan and _feed_map_input(aware, bag, raw, topic,
+                                                                     tf_topics, tf_type):
+                continue
             if is_scan:
                 reason = ""
                 try:

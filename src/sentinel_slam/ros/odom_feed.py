@@ -33,9 +33,12 @@ MAPLESS_DETECTORS = ("evidence", "mirror", "flicker")
 _TWIST_MAX_DT_NS = 1_000_000_000  # samples further apart give no twist
 
 
-def wants_odometry(params) -> bool:
-    """Whether `params` enables a detector that reads the odom-frame pose."""
-    return any(getattr(params.detection, k).enabled for k in MAPLESS_DETECTORS)
+def wants_odometry(params, with_map: bool = False) -> bool:
+    """Whether `params` enables a detector that reads the odom-frame pose; `with_map`: one
+    that runs beside a reference map too (``when_map``), as the others stand down there."""
+    return any(getattr(params.detection, k).enabled
+               and (not with_map or getattr(params.detection, k).when_map)
+               for k in MAPLESS_DETECTORS)
 
 
 class OdomFeed:
