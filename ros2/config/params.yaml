@@ -147,3 +147,5 @@ sentinel:
       max_beams: 20000  # scans with more beams are dropped; 360-degree 2D LiDARs give 360-3200 beams per revolution (a 32 kHz sensor at 5 Hz: 6400)
       max_image_pixels: 2073600  # depth images with more pixels (width x height) are dropped; a RealSense D435i gives at most 1280x720
       max_transforms: 1000  # /tf_static messages with more transforms are dropped (each costs a Python-level insert); a robot_state_publisher of a large robot sends a few hundred
+      time_jump_s: 3.0  # [s]; above TF post-dating (amcl: 1 s); a stamp this much earlier than the newest on its topic is a clock jump: the TF buffer, the detectors' windows and the watchdog are reset (one log line)
+      use_sim_time: false  # ROS 2 use_sim_time; the watchdog follows /clock (a simulator, `ros2 bag play --clock`) instead of the time elapsed since the last scan; the rclpy node takes its use_sim_time

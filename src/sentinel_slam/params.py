@@ -498,6 +498,19 @@ class LiveParams:
         1000, lo=1,
         doc="/tf_static messages with more transforms are dropped (each costs a Python-level "
             "insert); a robot_state_publisher of a large robot sends a few hundred")
+    # A clock jump: a replayed bag looping (`ros2 bag play -l`), a simulator reset, a robot
+    # whose clock was set. What a stamp may legitimately lag the newest one on its topic: TF
+    # broadcasters post-date their transforms (amcl's transform_tolerance 1 s, slam_toolbox's
+    # transform_timeout 0.2 s) and a topic with several publishers interleaves them; a looping
+    # bag jumps back by its whole length (tens of seconds).
+    time_jump_s: float = _p(
+        3.0, "s", "above TF post-dating (amcl: 1 s)", lo=0.0, lo_open=True,
+        doc="a stamp this much earlier than the newest on its topic is a clock jump: the "
+            "TF buffer, the detectors' windows and the watchdog are reset (one log line)")
+    use_sim_time: bool = _p(
+        False, source="ROS 2 use_sim_time",
+        doc="the watchdog follows /clock (a simulator, `ros2 bag play --clock`) instead of "
+            "the time elapsed since the last scan; the rclpy node takes its use_sim_time")
 
 
 @dataclass(frozen=True)

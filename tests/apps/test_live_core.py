@@ -241,7 +241,7 @@ def test_malformed_payloads_are_counted_not_raised():
     core.handle("scan", b"")
     core.handle("depth", b"\x00\x09\x00\x00" + bytes(20))
     assert core.stats.malformed == {"scan": 2, "depth": 1, "camera_info": 0, "tf_static": 0,
-                                    "tf": 0, "map": 0}
+                                    "tf": 0, "map": 0, "clock": 0}
     assert sum("malformed message on /scan" in x for x in logs) == 1
     assert sink.items == []
     core.handle("scan", _payload(m.scan_to_msg(_scan(0))))

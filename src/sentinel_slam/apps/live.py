@@ -50,6 +50,7 @@ from ..ros.tf import TfTree
 from ..transport import qos as Q
 from ..transport.dds_codec import DecodeError, decode, encode
 from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
+from .live_clock import CLOCK_TOPIC, JumpWatch, message_stamp_ns
 
 __all__ = [
     "INPUTS",
@@ -75,6 +76,8 @@ INPUTS: dict[str, str] = {
     "tf": M.MSGTYPES["tf"],
     # an OccupancyGrid topic (`--map /map`): its name comes from the command line
     "map": OCCUPANCY_GRID,
+    # the simulated clock, subscribed with live.use_sim_time
+    "clock": M.MSGTYPES["clock"],
 }
 OUTPUTS: dict[str, str] = {
     "scan_adapted": M.MSGTYPES["scan"],
@@ -104,6 +107,9 @@ _WARMUP_FULL_GC_S = 3.0
 # A scan stamped this far ahead of the watchdog's wall-clock "now" is a clock jump, not a late
 # scan (transport jitter is milliseconds).
 _JUMP_TOLERANCE_NS = 250_000_000
+# /tf_static messages replayed into the fresh TF buffer after a clock jump (one per broadcaster
+# is what matters; a bound keeps a chatty one from growing the list without end)
+_KEPT_STATIC_MESSAGES = 256
 
 
 def input_qos(key: str) -> Q.QosProfile:
@@ -117,10 +123,13 @@ def input_qos(key: str) -> Q.QosProfile:
 
 def subscribed_inputs(core: NodeCore) -> list[str]:
     """The inputs a node subscribes to (both transports): the camera's only when cross-modal
-    scoring is on, /tf only when a detector needs a pose, the map topic only when given."""
+    scoring is on, /tf only when a detector needs a pose, the map topic only when given,
+    /clock only with live.use_sim_time."""
     out = []
     for key in INPUTS:
         if key in ("depth", "camera_info") and not core.use_camera:
+            continue
+        if key == "clock" and not core.sim_time:
             continue
         if (key == "tf" and not core.wants_tf) or (key == "map" and core.maps is None):
             continue
@@ -160,6 +169,7 @@ class NodeStats:
     published: dict[str, int] = field(default_factory=lambda: dict.fromkeys(OUTPUTS, 0))
     verdicts: int = 0
     timeouts: int = 0
+    clock_jumps: int = 0
     gate: dict[str, int] = field(default_factory=lambda: {s.value: 0 for s in GateState})
     proc_ns: deque[int] = field(default_factory=lambda: deque(maxlen=2000))
 
@@ -257,13 +267,15 @@ class NodeCore:
         self.log = log
         self.mono_ns = mono_ns
         self.wall_ns = wall_ns
-        self.engine = Engine(params)
-        self.tf = TfTree()
-        self.driver = Driver(self.engine, transforms=self.tf, tf_source=params.topics.tf_static,
-                             log=log)
         self.stats = NodeStats()
-        self.topics = {k: getattr(params.topics, k) for k in (*INPUTS, *OUTPUTS) if k != "map"}
+        self.topics = {k: getattr(params.topics, k) for k in (*INPUTS, *OUTPUTS)
+                       if k not in ("map", "clock")}
         self.topics["map"] = map_topic or ""
+        self.topics["clock"] = CLOCK_TOPIC
+        self.sim_time = bool(params.live.use_sim_time)
+        self._sim_now_ns: int | None = None  # the newest /clock (with sim_time)
+        self._jumps = JumpWatch(params.live.time_jump_s)
+        self._static_tf: list[list[tuple[int, Transform]]] = []  # kept across a clock jump
         self.use_camera = bool(params.topics.depth) and params.cross_modal.enabled
         self.profile = params.profile_label  # named in every diagnostic and status line
         self._last_stamp_ns: int | None = None
@@ -277,25 +289,36 @@ class NodeCore:
         self._problems: dict[str, str] = {}
         self._warned_camera = False
         self._transport_ns: int | None = None
-        # map-aware detection (a GridMap): the map and the pose from /tf + /tf_static
-        self.aware = None
         self.maps = None  # the map topic's inbox
         self.beams_valid = self.beams_masked = 0
         self._last_loc = None  # the last scan's localizability result (when enabled)
         self._map_failures = 0
+        if map_topic:
+            from .live_map import MapInbox
+
+            self.maps = MapInbox(_prepare_map, background=background_maps)
+        self._build_engine(ref_map, map_topic)
+        # per-beam masks exist whenever a detector runs: /sentinel/beams and the mask totals
+        self.publishes_beams = self.aware is not None or self.engine.detecting
+
+    def _build_engine(self, ref_map: Any, map_topic: str | None) -> None:
+        """The engine and everything that holds time-ordered state for it: the transform
+        tree, the map-aware pose lookup (the map and the pose from /tf + /tf_static), the odom
+        pose feed. Built at start and again after a clock jump."""
+        params = self.params
+        self.engine = Engine(params)
+        self.tf = TfTree()
+        self.driver = Driver(self.engine, transforms=self.tf, tf_source=params.topics.tf_static,
+                             log=self.log)
+        self.aware = None
         if ref_map is not None or map_topic:
             from ..ros.map_aware import MapAware
-            from .live_map import MapInbox
 
             self.aware = MapAware(self.engine, grid=ref_map, map_topic=map_topic or None,
                                   driver=self.driver)
-            if map_topic:
-                self.maps = MapInbox(_prepare_map, background=background_maps)
         # without a map, the map-less detectors read the odom pose from the same TF messages
         self.odom = OdomFeed(self.engine) if self.aware is None and wants_odometry(params) \
             else None
-        # per-beam masks exist whenever a detector runs: /sentinel/beams and the mask totals
-        self.publishes_beams = self.aware is not None or self.engine.detecting
 
     # ------------------------------------------------------------------ inputs
 
@@ -321,6 +344,7 @@ class NodeCore:
         if problem:
             self._drop(key, *problem)
             return
+        self._watch_clock(key, msg)
         if key == "scan":
             self._transport_ns = None if source_ns is None else self.wall_ns() - source_ns
             self._on_scan(msg, t0)
@@ -334,6 +358,34 @@ class NodeCore:
             self._on_tf(msg)
         elif key == "map":
             self._on_map(msg)
+
+    def _watch_clock(self, key: str, msg: Any) -> None:
+        """Follow /clock (sim time) and reset on a clock jump (see :mod:`.live_clock`)."""
+        stamp = message_stamp_ns(key, msg)
+        back_ns = self._jumps.check(key, stamp)
+        if back_ns:
+            assert stamp is not None
+            self.reset_time(f"{self.topics[key]} jumped back {back_ns * 1e-9:.1f} s")
+            self._jumps.restart(key, stamp)
+        if key == "clock" and stamp is not None:
+            self._sim_now_ns = stamp
+
+    def reset_time(self, why: str) -> None:
+        """Start again in time as tf2 does on a clock jump: a new engine (detector windows,
+        gate, hold), an empty TF buffer but the static transforms, the watchdog unarmed until
+        the next scan. The camera model and the map in use are kept; counters go on."""
+        self.stats.clock_jumps += 1
+        camera = self.driver.camera
+        grid = self.aware.grid if self.aware is not None else None
+        self._build_engine(grid, self.topics["map"] or None)
+        for stamped in self._static_tf:
+            self._feed_static(stamped)
+        if camera is not None:
+            self.driver.feed(CameraEvent(camera))
+        self._last_stamp_ns = self._last_arrival_ns = None
+        self._sim_now_ns = None
+        self.log(f"clock jump: {why}; TF buffer, detector windows and watchdog reset "
+                 f"(a looping replay, a simulator reset or a clock set on the robot)")
 
     @property
     def wants_tf(self) -> bool:
@@ -444,8 +496,13 @@ class NodeCore:
             self.driver.feed(CameraEvent(M.msg_to_camera(msg)))
 
     def _on_tf_static(self, msg: Any) -> None:
-        # a new broadcaster may complete or change the chain; the driver re-resolves
         stamped = M.tfmsg_to_transforms(msg)
+        self._static_tf.append(stamped)
+        del self._static_tf[:-_KEPT_STATIC_MESSAGES]
+        self._feed_static(stamped)
+
+    def _feed_static(self, stamped: list[tuple[int, Transform]]) -> None:
+        # a new broadcaster may complete or change the chain; the driver re-resolves
         transforms = tuple(tr for _stamp, tr in stamped)
         self.driver.feed(TransformEvent(transforms, static=True))
         if self.aware is not None:
@@ -482,9 +539,12 @@ class NodeCore:
     # ------------------------------------------------------------------ clock / events
 
     def engine_now_ns(self, mono_now_ns: int | None = None) -> int | None:
-        """The watchdog's "now" in the scan stamp domain (None before the first scan)."""
+        """The watchdog's "now" in the scan stamp domain (None before the first scan): with
+        sim time the newest /clock, else the last stamp plus the time elapsed since."""
         if self._last_stamp_ns is None or self._last_arrival_ns is None:
             return None
+        if self.sim_time:
+            return self._sim_now_ns
         now = self.mono_ns() if mono_now_ns is None else mono_now_ns
         return self._last_stamp_ns + max(0, now - self._last_arrival_ns)
 
@@ -496,7 +556,7 @@ class NodeCore:
         engine_now = self.engine_now_ns(now)
         if engine_now is not None:
             self._emit(self.driver.feed(ClockEvent(engine_now)), None)
-        elif now >= self._idle_diag_due_ns:
+        elif self._last_stamp_ns is None and now >= self._idle_diag_due_ns:
             self._idle_diag_due_ns = now + 1_000_000_000
             self._publish_idle_diagnostics()
         self._check_no_publisher(now)
@@ -755,10 +815,10 @@ class LiveNode:
         return len(batch)
 
     def run(self, duration_s: float | None = None) -> int:
-        """Run until SIGINT/SIGTERM, `stop_event`, or `duration_s`. Returns the exit code."""
+        """Run until SIGINT/SIGTERM/SIGHUP, `stop_event`, or `duration_s`; the exit code."""
         handlers = {}
         if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
+            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
                 handlers[sig] = signal.signal(sig, lambda *_: self.stop_event.set())
         p = self.params
         topics = ", ".join(self.core.topics[k] for k in self.readers)

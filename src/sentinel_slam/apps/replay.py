@@ -13,10 +13,16 @@ wall clock. The live node's watchdog measures real time since the last scan arri
 offline scoring of the bag, which makes the two directly comparable. ``--restamp`` instead
 shifts every header stamp (and each TF transform's) by one constant so the first message is
 stamped "now", like a live driver; relative timing, hence scan/depth pairing, is unchanged.
+
+``loops`` plays the bag again from ``start_at`` when it ends, as ``ros2 bag play -l`` does: the
+stamps jump back at each new lap (what the live node must survive). ``clock`` publishes /clock
+(rosgraph_msgs/Clock, the bag time each message was recorded at, shifted as the stamps are) as
+``ros2 bag play --clock`` does, for nodes with use_sim_time.
 """
 
 from __future__ import annotations
 
+import struct
 import sys
 import threading
 import time
@@ -76,6 +82,16 @@ class ReplayStats:
         return sum(self.published.values())
 
 
+_CLOCK_PERIOD_S = 0.025  # ros2 bag play --clock's default 40 Hz
+_LAP_GAP_NS = 100_000_000  # between a lap's last message and the next lap's first
+
+
+def _clock_payload(ns: int) -> bytes:
+    sec, nsec = divmod(int(ns), 1_000_000_000)
+    # CDR little endian: encapsulation, then builtin_interfaces/Time (int32 sec, uint32 nsec)
+    return b"\x00\x01\x00\x00" + struct.pack("<iI", sec, nsec)
+
+
 def _open(path: Path) -> Any:
     from rosbags.highlevel import AnyReader
 
@@ -106,6 +122,8 @@ def replay_bag(
     progress: bool | None = None,
     log: Callable[[str], None] = _log_stderr,
     stop_event: threading.Event | None = None,
+    loops: int = 1,
+    clock: bool = False,
 ) -> ReplayStats:
     """Publish `bag` onto DDS domain `domain_id` (see module docstring). `start_at` /
     `stop_at` are seconds from the bag's start; `rate` scales the pace (2 = twice as fast)."""
@@ -117,6 +135,8 @@ def replay_bag(
         raise InputError(f"--rate must be > 0, got {rate}")
     if start_at < 0 or (stop_at is not None and stop_at <= start_at):
         raise InputError("--start-at must be >= 0 and below --stop-at")
+    if loops < 0:
+        raise InputError(f"--loop must be >= 0 (0 = until stopped), got {loops}")
     stop_event = stop_event or threading.Event()
     reader = _open(Path(bag))
     stats = ReplayStats()
@@ -139,6 +159,12 @@ def replay_bag(
             q = topic_qos(topic, msgtype, params, scan_qos, counts[topic])
             writers[topic] = graph.writer(topic, msgtype, q)
             stats.published[topic] = 0
+        clock_w = None
+        if clock:
+            from .live_clock import CLOCK_TOPIC
+
+            clock_w = graph.writer(CLOCK_TOPIC, MSGTYPES["clock"], Q.CLOCK)
+            stats.published[CLOCK_TOPIC] = 0
         conns = [c for c in reader.connections if c.topic in writers]
         scan_w = writers.get(params.topics.scan)
         if wait_subscribers_s > 0 and scan_w is not None:
@@ -172,6 +198,10 @@ def replay_bag(
             else:
                 stats.failed[topic] = stats.failed.get(topic, 0) + 1
 
+        def send_clock(t_bag: int) -> None:
+            if clock_w is not None and clock_w.write(_clock_payload(t_bag + offset_ns)):
+                stats.published[clock_w.topic] += 1
+
         def report_events() -> None:
             for ev in graph.events():
                 if ev.kind == "incompatible_qos":
@@ -203,32 +233,51 @@ def replay_bag(
         shown = 0.0
         others = [c for c in conns if c.topic != tf_static]
         last_events = time.monotonic()
-        for c, t, data in reader.messages(connections=others):
-            if stop_event.is_set():
-                stats.interrupted = True
-                break
-            if t < lo:
-                continue
-            if hi is not None and t > hi:
-                break
-            if first_bag_ns is None:
-                first_bag_ns = t
-                wall0 = time.monotonic_ns()
-            target = wall0 + (t - first_bag_ns) / rate
-            delay = (target - time.monotonic_ns()) * 1e-9
-            if delay > 0:
-                # Sleep in slices so SIGINT / stop_event stay responsive on long gaps.
-                while delay > 0 and not stop_event.is_set():
-                    time.sleep(min(delay, 0.1))
-                    delay = (target - time.monotonic_ns()) * 1e-9
-            send(c.topic, c.msgtype, data)
-            stats.bag_s = (t - (first_bag_ns or t)) * 1e-9
-            if stats.bag_s - shown >= 0.5:
-                bar.update(stats.bag_s - shown)
-                shown = stats.bag_s
-            if time.monotonic() - last_events > 0.2:
-                report_events()
-                last_events = time.monotonic()
+        lap = 0
+        played_ns = 0  # bag time of the laps before this one
+        while not stop_event.is_set() and (loops == 0 or lap < loops):
+            lap += 1
+            if lap > 1:
+                log(f"lap {lap}: playing again from the start (stamps jump back)")
+            last_t = None
+            first_bag_ns = None
+            for c, t, data in reader.messages(connections=others):
+                if stop_event.is_set():
+                    stats.interrupted = True
+                    break
+                if t < lo:
+                    continue
+                if hi is not None and t > hi:
+                    break
+                if first_bag_ns is None:
+                    first_bag_ns = t
+                    if lap == 1:
+                        wall0 = time.monotonic_ns()
+                target = wall0 + (played_ns + t - first_bag_ns) / rate
+                delay = (target - time.monotonic_ns()) * 1e-9
+                if delay > 0:
+                    # Sleep in slices so SIGINT / stop_event stay responsive on long gaps;
+                    # the clock goes on in them (ros2 bag play publishes it at 40 Hz).
+                    while delay > 0 and not stop_event.is_set():
+                        time.sleep(min(delay, _CLOCK_PERIOD_S if clock_w else 0.1))
+                        now = time.monotonic_ns()
+                        delay = (target - now) * 1e-9
+                        if delay > 0:
+                            send_clock(first_bag_ns + round((now - wall0) * rate) - played_ns)
+                send_clock(t)
+                send(c.topic, c.msgtype, data)
+                last_t = t
+                stats.bag_s = (played_ns + t - (first_bag_ns or t)) * 1e-9
+                if stats.bag_s - shown >= 0.5:
+                    bar.update(stats.bag_s - shown)
+                    shown = stats.bag_s
+                if time.monotonic() - last_events > 0.2:
+                    report_events()
+                    last_events = time.monotonic()
+            if last_t is None or first_bag_ns is None:
+                break  # nothing in range: looping would spin
+            # the next lap starts one mean message interval after this one's last message
+            played_ns += last_t - first_bag_ns + _LAP_GAP_NS
         bar.close()
         stats.wall_s = (time.monotonic_ns() - wall0) * 1e-9
         if not stop_event.is_set() and linger_s > 0:

@@ -39,6 +39,12 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    help="stop T seconds after the bag's start")
     p.add_argument("--restamp", action="store_true",
                    help="shift all header stamps so the first message is stamped now")
+    p.add_argument("--loop", nargs="?", type=int, const=0, default=1, metavar="N",
+                   help="play the bag N times (no N: until stopped), as ros2 bag play -l; the "
+                   "stamps jump back at each new lap")
+    p.add_argument("--clock", action="store_true",
+                   help="publish /clock with the bag time, as ros2 bag play --clock (for nodes "
+                   "with use_sim_time)")
     p.add_argument("--wait", type=_nonneg, default=0.0, metavar="S",
                    help="wait up to S seconds for a /scan subscriber before starting")
     # Only the topic names and the domain are read from the parameters.
@@ -57,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
 
     params = params_from_args(args)
     stop = threading.Event()
-    old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, lambda *_: stop.set())
+           for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
         replay_bag(
             args.bag, params,
@@ -66,6 +73,7 @@ def run(args: argparse.Namespace) -> int:
             restamp=args.restamp, wait_subscribers_s=args.wait,
             participant_index=args.participant_index,
             progress=False if args.quiet else None, stop_event=stop,
+            loops=args.loop, clock=args.clock,
         )
     finally:
         for s, h in old.items():

@@ -68,6 +68,7 @@ MSGTYPES = {
     "tf": "tf2_msgs/msg/TFMessage",
     "float32": "std_msgs/msg/Float32",
     "diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "clock": "rosgraph_msgs/msg/Clock",
 }
 
 # Encodings the cross-modal score understands (16UC1 mm, 32FC1 m).

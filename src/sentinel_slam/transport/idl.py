@@ -37,6 +37,7 @@ from cyclonedds.idl.types import (
 __all__ = [
     "IDL_TYPES",
     "CameraInfo",
+    "Clock",
     "DiagnosticArray",
     "DiagnosticStatus",
     "Float32",
@@ -89,6 +90,11 @@ class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
 class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
     stamp: Time = field(default_factory=Time)
     frame_id: str = ""
+
+
+@dataclass
+class Clock(IdlStruct, typename="rosgraph_msgs::msg::dds_::Clock_"):
+    clock: Time = field(default_factory=Time)
 
 
 @dataclass
@@ -281,7 +287,7 @@ class DiagnosticArray(IdlStruct, typename="diagnostic_msgs::msg::dds_::Diagnosti
 # --------------------------------------------------------------------------- registry
 
 _ALL: tuple[type[IdlStruct], ...] = (
-    Time, Header, Float32, LaserScan, Image, RegionOfInterest, CameraInfo, Vector3, Point,
+    Time, Clock, Header, Float32, LaserScan, Image, RegionOfInterest, CameraInfo, Vector3, Point,
     Quaternion, Transform, TransformStamped, TFMessage, Pose, PoseWithCovariance, Twist,
     TwistWithCovariance, Odometry, Imu, KeyValue, DiagnosticStatus, DiagnosticArray,
     MapMetaData, OccupancyGrid,

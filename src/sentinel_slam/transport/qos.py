@@ -131,6 +131,9 @@ TF_STATIC_SUB = QosProfile(RELIABLE, TRANSIENT_LOCAL, 100)
 TF_STATIC_PUB = QosProfile(RELIABLE, TRANSIENT_LOCAL, 1)
 """tf2_ros StaticTransformBroadcaster (one message carrying all static transforms)."""
 
+CLOCK = QosProfile(BEST_EFFORT, VOLATILE, 1)
+"""/clock as rclcpp's ClockQoS publishes it (rosbag2's player, simulators) and rclpy reads it."""
+
 MAP = QosProfile(RELIABLE, TRANSIENT_LOCAL, 1)
 """An OccupancyGrid topic, as nav2_map_server and slam_toolbox publish it and nav2's costmap
 subscribes to it (the last map reaches a late joiner)."""
