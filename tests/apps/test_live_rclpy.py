@@ -229,8 +229,8 @@ def test_rclpy_node_takes_the_map_from_a_ros_parameter(fake_rclpy, tmp_path):
     fake_rclpy.overrides = {"topics.depth": "", "detection.enabled": False,
                             **{f"detection.{k}.enabled": False
                                for k in ("evidence", "mirror", "flicker")}}
-    node = SentinelRclpyNode()                       # no detector: neither /tf nor beams
-    assert sorted(node.node.subs) == ["/scan", "/tf_static"]
+    node = SentinelRclpyNode()               # no camera, no detector: no TF at all, no beams
+    assert sorted(node.node.subs) == ["/scan"]
     assert "/sentinel/beams" not in node.node.pubs
 
 

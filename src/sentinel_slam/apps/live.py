@@ -123,7 +123,8 @@ def input_qos(key: str) -> Q.QosProfile:
 
 def subscribed_inputs(core: NodeCore) -> list[str]:
     """The inputs a node subscribes to (both transports): the camera's only when cross-modal
-    scoring is on, /tf only when a detector needs a pose, the map topic only when given,
+    scoring is on, /tf only when a detector needs a pose, /tf_static only when something reads
+    it (the camera's extrinsic, a pose, a detector's mount), the map topic only when given,
     /clock only with live.use_sim_time."""
     out = []
     for key in INPUTS:
@@ -132,6 +133,8 @@ def subscribed_inputs(core: NodeCore) -> list[str]:
         if key == "clock" and not core.sim_time:
             continue
         if (key == "tf" and not core.wants_tf) or (key == "map" and core.maps is None):
+            continue
+        if key == "tf_static" and not core.wants_tf_static:
             continue
         out.append(key)
     return out
@@ -386,6 +389,12 @@ class NodeCore:
         self._sim_now_ns = None
         self.log(f"clock jump: {why}; TF buffer, detector windows and watchdog reset "
                  f"(a looping replay, a simulator reset or a clock set on the robot)")
+
+    @property
+    def wants_tf_static(self) -> bool:
+        """Whether /tf_static is read: the camera's extrinsic, a pose chain, a detector's
+        mount (a LiDAR-only node without detectors needs no transform at all)."""
+        return self.use_camera or self.wants_tf or self.engine.detecting
 
     @property
     def wants_tf(self) -> bool:

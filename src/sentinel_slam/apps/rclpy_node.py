@@ -9,9 +9,16 @@ The reference map is ``--map`` on the command line, or a ``map`` parameter under
 (a map_server YAML file, or an OccupancyGrid topic subscribed transient local); which inputs
 are subscribed, with which QoS, is decided by the same functions as for the DDS node.
 
-rclpy is not on PyPI: the tests drive this glue against stand-in rclpy modules that record
-every subscription and publication (``tests/apps/test_live_rclpy.py``); the decisions behind
-it are NodeCore's, tested end to end over real DDS.
+Every message package the node needs is loaded before anything starts; a missing one (tf2_msgs
+is not on PyPI, a minimal ROS install may lack another) is one line naming it and how to get
+it. /tf_static and /tf (tf2_msgs) are subscribed only when something reads them.
+
+Time. ``use_sim_time`` (the ROS parameter every node has) sets ``live.use_sim_time``: the
+watchdog follows /clock, and a clock jump resets the node as on the DDS transport.
+
+The tests run this node on real rclpy (ROS 2 Jazzy from PyPI, rmw_fastrtps_cpp) against real
+rclpy publishers and subscribers; stand-in modules cover the glue where rclpy cannot be
+installed.
 """
 
 from __future__ import annotations
@@ -50,8 +57,28 @@ def params_from_ros(flat: dict[str, Any]) -> Params:
 
 
 def _msg_class(msgtype: str) -> Any:
+    """The rclpy message class of `msgtype`, its type support loaded; a missing package is a
+    TransportError naming it (what the CLI prints as one line, exit 2)."""
     pkg, _kind, name = msgtype.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+    try:
+        cls = getattr(importlib.import_module(f"{pkg}.msg"), name)
+        load = getattr(type(cls), "__import_type_support__", None)
+        if load is not None:
+            load()  # raises when the package's libraries are not on the library path
+    except Exception as exc:  # ImportError, rclpy's UnsupportedTypeSupport
+        if isinstance(exc, ImportError) or type(exc).__name__ == "UnsupportedTypeSupport":
+            raise TransportError(_missing_package(pkg, exc)) from None
+        raise
+    return cls
+
+
+def _missing_package(pkg: str, exc: Exception) -> str:
+    why = "not installed" if isinstance(exc, ImportError) else "found without its libraries"
+    deb = pkg.replace("_", "-")
+    return (f"ROS 2 message package {pkg} {why} ({type(exc).__name__}): install it with the "
+            f"ROS 2 it belongs to (apt install ros-$ROS_DISTRO-{deb}, then source "
+            f"/opt/ros/$ROS_DISTRO/setup.bash); PyPI's ROS wheels lack {pkg}, see "
+            f"docs/live.md for building it from the rosidl wheels")
 
 
 def _rclpy_qos(profile: Q.QosProfile) -> Any:
@@ -83,12 +110,14 @@ class SentinelRclpyNode:
 
         self.node = Node(NODE_NAME, automatically_declare_parameters_from_overrides=True)
         log = self.node.get_logger()
+        flat = {n: p.value for n, p in self.node.get_parameters_by_prefix("").items()}
         if params is None:
-            flat = {n: p.value for n, p in self.node.get_parameters_by_prefix("").items()}
             path = flat.get("params_file")
             params = load_params(path) if path else params_from_ros(flat)
             if ref_map is None and map_topic is None:
                 ref_map, map_topic = resolve_map(str(flat.get("map") or ""))
+        if flat.get("use_sim_time"):
+            params = params.with_values({"live.use_sim_time": True})
         self.params = params
         self.core = NodeCore(params, self._publish, log=log.info, ref_map=ref_map,
                              map_topic=map_topic)
@@ -97,12 +126,16 @@ class SentinelRclpyNode:
         outputs = {k: (getattr(params.topics, k), t) for k, t in outputs_for(params).items()}
         if self.core.publishes_beams:
             outputs["beams"] = (BEAMS_TOPIC, MSGTYPES["scan"])
+        inputs = subscribed_inputs(self.core)
+        # every package first: a missing one stops the node before any endpoint exists
+        for msgtype in {*(t for _topic, t in outputs.values()), *(INPUTS[k] for k in inputs)}:
+            _msg_class(msgtype)
         for key, (topic, msgtype) in outputs.items():
             cb = ev.PublisherEventCallbacks(incompatible_qos=self._incompatible(topic, "writer"))
             self.publishers[key] = self.node.create_publisher(
                 _msg_class(msgtype), topic, _rclpy_qos(output_qos(key)), event_callbacks=cb)
         self.subscriptions = {}
-        for key in subscribed_inputs(self.core):
+        for key in inputs:
             topic = self.core.topics[key]
             cb = ev.SubscriptionEventCallbacks(
                 incompatible_qos=self._incompatible(topic, "reader"))
@@ -157,7 +190,12 @@ def run(params: Params | None = None, args: list[str] | None = None, *, ref_map:
             "`sentinel live` (Cyclone DDS, no ROS needed)"
         ) from None
     rclpy.init(args=args)
-    node = SentinelRclpyNode(params, ref_map=ref_map, map_topic=map_topic)
+    try:
+        node = SentinelRclpyNode(params, ref_map=ref_map, map_topic=map_topic)
+    except BaseException:
+        if rclpy.ok():
+            rclpy.shutdown()
+        raise
     try:
         rclpy.spin(node.node)
     except KeyboardInterrupt:
