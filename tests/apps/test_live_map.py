@@ -416,7 +416,10 @@ def test_subscriptions_follow_what_the_detectors_need():
     def core(**kw):
         return NodeCore(params, lambda k, p: None, log=lambda _: None, **kw)
 
-    assert subscribed_inputs(core()) == ["scan", "tf_static"]
+    assert subscribed_inputs(core()) == ["scan"]  # LiDAR-only, no detector: no TF at all
+    with_camera = get_profile("paper")
+    assert subscribed_inputs(NodeCore(with_camera, lambda k, p: None, log=lambda _: None)) == \
+        ["scan", "depth", "camera_info", "tf_static"]
     assert subscribed_inputs(core(ref_map=GridMap.from_segments(ROOM, 0.05))) == \
         ["scan", "tf_static", "tf"]
     assert subscribed_inputs(core(map_topic="/map")) == ["scan", "tf_static", "tf", "map"]

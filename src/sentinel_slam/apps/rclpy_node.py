@@ -189,7 +189,10 @@ def run(params: Params | None = None, args: list[str] | None = None, *, ref_map:
             "rclpy is not importable: source a ROS 2 installation first, or run "
             "`sentinel live` (Cyclone DDS, no ROS needed)"
         ) from None
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # rclpy's RCLError: a malformed --ros-args, an unusable middleware
+        raise TransportError(f"rclpy could not start: {' '.join(str(exc).split())}") from None
     try:
         node = SentinelRclpyNode(params, ref_map=ref_map, map_topic=map_topic)
     except BaseException:

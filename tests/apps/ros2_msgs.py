@@ -21,9 +21,9 @@ import sys
 import sysconfig
 from pathlib import Path
 
-__all__ = ["BUILD_ROOT", "MissingToolchain", "build_tf2_msgs", "ros_python_env", "rclpy_problem"]
+__all__ = ["BUILD_ROOT", "MissingToolchain", "build_tf2_msgs", "rclpy_problem", "ros_python_env"]
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 BUILD_ROOT = REPO / "build" / "ros2-msgs"
 
 _PACKAGE_XML = """<?xml version="1.0"?>
@@ -75,7 +75,7 @@ def rclpy_problem() -> str | None:
         return ("rclpy is not installed (the test extra installs ROS 2 Jazzy from PyPI on "
                 "CPython 3.11/3.12 x86-64 Linux only)")
     probe = subprocess.run([sys.executable, "-c", "import rclpy, rclpy.node, sensor_msgs.msg"],
-                           capture_output=True, text=True, timeout=120)
+                           check=False, capture_output=True, text=True, timeout=120)
     if probe.returncode:
         return "rclpy does not import: " + (probe.stderr.strip().splitlines() or ["?"])[-1]
     return None
@@ -125,7 +125,8 @@ def build_tf2_msgs(root: Path = BUILD_ROOT) -> Path:
         ["cmake", "--install", str(out / "build")],
     ]
     for cmd in steps:
-        run = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+        run = subprocess.run(cmd, check=False, env=env, capture_output=True, text=True,
+                             timeout=600)
         if run.returncode:
             tail = "\n".join((run.stdout + run.stderr).strip().splitlines()[-15:])
             raise MissingToolchain(f"building tf2_msgs failed at `{' '.join(cmd[:2])}`:\n{tail}")

@@ -1,0 +1,182 @@
+"""The node on real ROS 2: rclpy 7 (Jazzy, from PyPI) on rmw_fastrtps_cpp, with real rclpy
+publishers and subscribers around it (`rclpy_peer.py`, a subprocess standing in for the robot's
+drivers, slam_toolbox and a diagnostics aggregator).
+
+- `sentinel live --rclpy --map /map`: /scan best effort, 848x480 depth with CameraInfo,
+  /tf_static and /tf, the map latched before the node starts; the node's outputs read back; a
+  reader whose QoS no volatile writer serves, reported by the node.
+- The node as `ros2 run sentinel_slam_ros sentinel` starts it (the colcon package's console
+  entry, parameters as --ros-args), on a reliable /scan, LiDAR-only and without detectors: it
+  needs no tf2_msgs then, and runs without it.
+- Without tf2_msgs where it is needed: one line naming the package, exit 2.
+- Across middlewares: the same rclpy peer on Fast DDS and `sentinel live` on Cyclone DDS.
+
+tf2_msgs is not on PyPI: it is built with PyPI's rosidl tools (`ros2_msgs.py` beside this
+file); these tests skip, saying why, where rclpy or that toolchain is missing.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from .live_support import domain_for
+from .ros2_msgs import MissingToolchain, build_tf2_msgs, rclpy_problem, ros_python_env
+
+pytestmark = [pytest.mark.slow, pytest.mark.dds]
+
+HERE = Path(__file__).resolve().parent
+ROS2 = HERE.parents[1] / "ros2"
+SCANS = 40
+_TIMEOUT_S = 90
+
+
+@pytest.fixture(scope="module")
+def tf2_install() -> Path:
+    why = rclpy_problem()
+    if why:
+        pytest.skip(why)
+    try:
+        return build_tf2_msgs()
+    except MissingToolchain as exc:
+        pytest.skip(f"tf2_msgs cannot be built here: {exc}")
+
+
+def _peer(tmp: Path, env: dict[str, str], **cfg) -> tuple[subprocess.Popen, Path]:
+    out = tmp / "peer.json"
+    cfg = {"scans": SCANS, "scan_qos": "best_effort", "out": str(out), **cfg}
+    (tmp / "peer_cfg.json").write_text(json.dumps(cfg))
+    proc = subprocess.Popen([sys.executable, str(HERE / "rclpy_peer.py"),
+                             str(tmp / "peer_cfg.json")], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    return proc, out
+
+
+def _run(tmp: Path, node_cmd: list[str], node_env: dict[str, str], peer_env: dict[str, str],
+         **cfg) -> tuple[dict, str]:
+    """Start the peer (its latched topics first), then the node; the peer's record and the
+    node's log once the peer is done."""
+    peer, out = _peer(tmp, peer_env, **cfg)
+    log = tmp / "node.log"
+    with open(log, "w") as fh:
+        node = subprocess.Popen(node_cmd, env=node_env, stdout=fh, stderr=subprocess.STDOUT)
+        try:
+            deadline = time.monotonic() + _TIMEOUT_S
+            while peer.poll() is None and node.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.1)
+            if peer.poll() is None:
+                peer.kill()
+            peer_out = peer.communicate(timeout=20)[0]
+            assert peer.returncode == 0, peer_out + log.read_text()
+        finally:
+            if node.poll() is None:
+                node.terminate()
+            rc = node.wait(20)
+    text = log.read_text()
+    assert rc == 0, text
+    return json.loads(out.read_text()), text
+
+
+def _verdicts(res: dict) -> list[dict[str, str]]:
+    return [s["values"] for d in res["diag"] for s in d
+            if s["name"] == "sentinel" and s["values"].get("kind") == "scan"]
+
+
+def _check_scored(res: dict, cross_modal: bool) -> None:
+    sent = set(res["sent"])
+    adapted = set(res["adapted"])
+    assert adapted <= sent, "every /scan_adapted carries the stamp of a scan sent"
+    assert len(adapted) >= SCANS - 2, f"{len(adapted)} of {SCANS} scans came back"
+    for key in ("r", "r_geo", "r_cross"):
+        assert len(res[key]) >= len(adapted), key
+    verdicts = _verdicts(res)
+    assert len(verdicts) >= len(adapted)
+    assert min(float(v["r_geo"]) for v in verdicts) > 0.9  # the round room, all on the wall
+    r_cross = [float(v["r_cross"]) for v in verdicts[-10:]]
+    if cross_modal:  # the 848x480 depth agrees with the scan once the camera is configured
+        assert all(math.isfinite(x) and x > 0.9 for x in r_cross), r_cross
+    assert {v["gate"] for v in verdicts[-10:]} == {"pass"}
+
+
+def _qos(res: dict, topic: str) -> list[tuple[str, str]]:
+    return [(s["reliability"], s["durability"]) for s in res["subscriptions"][topic]]
+
+
+def test_rclpy_node_end_to_end_with_depth_tf_and_a_latched_map(tf2_install, tmp_path):
+    domain = domain_for(60)
+    env = ros_python_env(tf2_install, domain)
+    cmd = [sys.executable, "-m", "sentinel_slam", "live", "--rclpy", "--map", "/map"]
+    res, log = _run(tmp_path, cmd, env, env, map=True, incompatible=True)
+    assert res["rmw"] == "rmw_fastrtps_cpp"
+    _check_scored(res, cross_modal=True)
+    assert len(res["beams"]) >= SCANS - 2  # the map detector's per-beam masks
+    # the node's subscriptions as the graph reports them
+    assert _qos(res, "/map") == [("reliable", "transient_local")]  # as map_server publishes
+    assert _qos(res, "/tf_static") == [("reliable", "transient_local")]
+    assert _qos(res, "/scan") == [("best_effort", "volatile")]  # matches either driver
+    assert len(_qos(res, "/tf")) == 1  # the map pose needs /tf
+    assert "in use" in log  # the latched map reached a node started after it was sent
+    assert "incompatible QoS on /scan_adapted" in log
+    assert res["latched_adapted"] == []
+    transport = [s for d in res["diag"] for s in d if s["name"] == "sentinel/transport"]
+    assert any("incompatible QoS on /scan_adapted" in s["message"] for s in transport)
+
+
+def test_node_as_ros2_run_starts_it_reliable_lidar_only_without_tf2_msgs(tf2_install, tmp_path):
+    """What `ros2 run sentinel_slam_ros sentinel --ros-args -p ...` executes: the console entry
+    `sentinel = sentinel_slam_ros.node:main` of the colcon package, argv as ros2 run passes it.
+    No camera and no detector: no transform is read, so the node needs no tf2_msgs."""
+    domain = domain_for(61)
+    node_env = ros_python_env(None, domain)  # no tf2_msgs on the path
+    node_env["PYTHONPATH"] = str(ROS2)
+    entry = ("import sys; from sentinel_slam_ros.node import main; "
+             "sys.argv[0] = 'sentinel'; sys.exit(main())")
+    overrides = ["topics.depth:=''", "cross_modal.enabled:=false", "detection.enabled:=false",
+                 *(f"detection.{k}.enabled:=false" for k in ("evidence", "mirror", "flicker"))]
+    cmd = [sys.executable, "-c", entry, "--ros-args",
+           *(a for o in overrides for a in ("-p", o))]
+    res, log = _run(tmp_path, cmd, node_env, ros_python_env(tf2_install, domain),
+                    scan_qos="reliable", depth=False)
+    _check_scored(res, cross_modal=False)
+    assert res["subscriptions"]["/tf_static"] == []
+    assert res["subscriptions"]["/tf"] == []
+    assert _qos(res, "/scan") == [("best_effort", "volatile")]  # a reliable driver matches it
+    assert "tf2_msgs" not in log
+
+
+def test_missing_message_package_is_one_line_exit_2(tf2_install, tmp_path):
+    env = ros_python_env(None, domain_for(62))  # rclpy, but no tf2_msgs
+    run = subprocess.run([sys.executable, "-m", "sentinel_slam", "live", "--rclpy"], check=False,
+                         env=env,
+                         capture_output=True, text=True, timeout=_TIMEOUT_S)
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1, run.stderr
+    assert "tf2_msgs" in lines[0]
+    assert "apt install ros-$ROS_DISTRO-tf2-msgs" in lines[0]
+    assert "Traceback" not in run.stderr
+
+
+def test_rclpy_on_fast_dds_and_sentinel_live_on_cyclone_exchange_everything(tf2_install,
+                                                                             tmp_path):
+    from sentinel_slam.transport.dds_config import write_fastdds_profile
+
+    domain = domain_for(63)
+    peer_env = ros_python_env(tf2_install, domain)
+    peer_env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(
+        write_fastdds_profile(tmp_path / "fastdds.xml"))
+    node_env = ros_python_env(None, domain)
+    cmd = [sys.executable, "-m", "sentinel_slam", "live", "--loopback", "--domain-id",
+           str(domain), "--map", "/map"]
+    res, log = _run(tmp_path, cmd, node_env, peer_env, map=True)
+    assert res["rmw"] == "rmw_fastrtps_cpp"
+    _check_scored(res, cross_modal=True)
+    assert len(res["beams"]) >= SCANS - 2
+    assert "in use" in log  # the map, latched on Fast DDS, reached Cyclone
+    assert _qos(res, "/map") == [("reliable", "transient_local")]
