@@ -41,7 +41,7 @@ from sentinel_slam.core.map_consistency import (
     SegmentMap,
     cast_rays,
 )
-from sentinel_slam.params import Params
+from sentinel_slam.params import BEAM_SUITE, Params
 from sentinel_slam.types import Pose2D
 
 CONDITIONS = ("clean", "glass", "mirror", "shining", "mixed")
@@ -166,7 +166,7 @@ def cost(reps: int, real: list[Path]) -> tuple[list, dict]:
     (x0, x1), (y0, y1) = be.ROOM_X, be.ROOM_Y
     room = SegmentMap([[x0, y0, x1, y0], [x1, y0, x1, y1], [x1, y1, x0, y1], [x0, y1, x0, y0]])
     paper = Params()
-    det = paper.with_values({"detection.enabled": True})
+    det = paper.with_detectors(*BEAM_SUITE)
     events = be.engine_events(scene, 60.0)
     err = np.random.default_rng(1)
     # pose estimates at 50 Hz: the rendered pose of the scan in force, 2 cm / 1 deg off

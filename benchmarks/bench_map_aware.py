@@ -45,7 +45,7 @@ import numpy as np
 
 from sentinel_slam.apps.scoring import score_bag
 from sentinel_slam.paper.analysis.detection import beam_labels
-from sentinel_slam.params import get_profile
+from sentinel_slam.params import BEAM_SUITE, get_profile
 from sentinel_slam.sim import bag as simbag
 from sentinel_slam.sim.run import simulate_run
 from sentinel_slam.sim.world import builtin_world
@@ -260,7 +260,7 @@ def _mask_bag_stream(work: Path):
     from sentinel_slam.paper.evaluation.streams import Stream
 
     def build(ctx) -> list:
-        p = ctx.params.with_values({"detection.enabled": True, "gate.mode": "mask"})
+        p = ctx.params.with_detectors(*BEAM_SUITE).with_values({"gate.mode": "mask"})
         path = work / f"downstream_{ctx.run.condition}_{ctx.run.trial}_{os.getpid()}"
         simbag.write_bag(ctx.run, path, force=True)
         out: list = []
@@ -346,7 +346,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--downstream-s", type=float, default=60.0)
     ap.add_argument("--downstream-trials", type=int, default=1)
     a = ap.parse_args(argv)
-    params = get_profile(a.profile).with_values({"detection.enabled": True})
+    params = get_profile(a.profile).with_detectors(*BEAM_SUITE)
     print(f"load before: {os.getloadavg()}")
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="bench_map_aware.") as tmp:

@@ -7,6 +7,7 @@ import dataclasses
 import pytest
 import yaml
 
+from sentinel_slam import params as params_mod
 from sentinel_slam.cli import main
 from sentinel_slam.errors import ParameterError
 from sentinel_slam.params import (
@@ -235,3 +236,62 @@ def test_cli_usage_error_exits_2(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["params"])  # --dump or --check required
     assert exc.value.code == 2
+
+
+# --------------------------------------------------------------------------- one model
+
+
+def test_each_detector_has_its_own_switch_and_no_master_switch():
+    from sentinel_slam.core.detectors import detector_names
+    from sentinel_slam.params import detector_switches
+
+    assert not hasattr(params_mod.DetectionParams(), "enabled")
+    dep = dict(detector_switches(get_profile("deployment")))
+    assert dep["evidence"] == dep["mirror"] == dep["flicker"] == "without a map, masks"
+    assert dep["map"] == "needs a map, masks"
+    assert dep["sector"] == "with a map, flags only"
+    # what runs is what the blocks say: the registry builds exactly the enabled ones
+    for name in ("paper", "deployment"):
+        p = get_profile(name)
+        on = {n for n, when in detector_switches(p) if when != "off"}
+        assert set(detector_names(p)) == on
+
+
+def test_retired_master_switch_says_what_to_write(tmp_path):
+    f = tmp_path / "old.yaml"
+    f.write_text("sentinel:\n  ros__parameters:\n    detection:\n      enabled: true\n")
+    with pytest.raises(ParameterError) as exc:
+        load_params(f)
+    msg = str(exc.value)
+    assert "'detection.enabled' is retired" in msg
+    assert "detection.sector.without_map: true" in msg
+    assert "\n" not in msg
+
+
+@pytest.mark.parametrize(("values", "suggestion"), [
+    ({"gate": {"pass_abov": 0.7}}, "gate.pass_above"),
+    ({"topic": {"scan": "/x"}}, "topics"),
+    ({"gate": {"alpha": 0.5}}, "geometric.alpha"),
+    ({"detection": {"evidnce": {"enabled": True}}}, "detection.evidence"),
+])
+def test_unknown_key_suggests_the_nearest(values, suggestion):
+    with pytest.raises(ParameterError, match=f"did you mean '{suggestion}'"):
+        params_from_dict(values)
+
+
+def test_dump_says_what_is_on_per_profile():
+    dep = dump_params(get_profile("deployment"))
+    assert "#   evidence        without a map, masks" in dep
+    assert "gate.mode mask removes them" in dep
+    paper = dump_params(get_profile("paper"))
+    assert "#   evidence        off" in paper
+    # the dump still loads as the profile it shows
+    assert params_from_yaml(dep) == get_profile("deployment")
+
+
+def test_mask_gate_works_from_a_file_with_only_the_gate_mode(tmp_path):
+    f = tmp_path / "mask.yaml"
+    f.write_text("sentinel:\n  ros__parameters:\n    gate: {mode: mask}\n")
+    p = load_params(f)
+    assert p.profile == "deployment"
+    assert "gate.mode mask: /scan_adapted drops the beams flagged by" in dump_params(p)

@@ -2,6 +2,16 @@
 # The launch file's default; pass preset:=NAME or params_file:=FILE to use another.
 # SENTINEL parameters (ROS 2 parameter file).
 # Profile 'deployment'. Load with `sentinel ... --params FILE` or a ROS 2 launch file.
+# Detectors (each switched by detection.<name>.enabled):
+#   sector          with a map, flags only
+#   beam_cross      with a map, masks
+#   map             needs a map, masks
+#   ghost           needs a map, masks
+#   localizability  off
+#   evidence        without a map, masks
+#   mirror          without a map, masks
+#   flicker         without a map, masks
+# gate.mode scan: the mask (beam_cross, map, ghost, evidence, mirror, flicker) is reported, /scan_adapted keeps every beam; gate.mode mask removes them
 sentinel:
   ros__parameters:
     profile: "deployment"  # the profile this file was made from
@@ -71,9 +81,8 @@ sentinel:
       noise_sigma: 0.05  # [m]; paper 4.B; std of the Gaussian noise added in DEGRADED
       seed: 0  # [-]; seed of the degradation noise generator
       reject_output: "inf"  # REP 117: +inf = no return; what REJECT publishes
-      mode: "scan"  # paper (scan); mask keeps the good beams; scan = the paper's whole-scan outputs; mask = PASS and DEGRADED publish the scan with only the beams of the detection mask set to +inf (needs detection.enabled); REJECT as in scan
+      mode: "scan"  # paper (scan); mask keeps the good beams; scan = the paper's whole-scan outputs; mask = PASS and DEGRADED publish the scan with only the beams of the detection mask set to +inf (needs a detector with enabled and mask on; the summary names them); REJECT as in scan
     detection:
-      enabled: false  # false = paper (whole-scan score only); master switch of the per-beam detectors (sector, beam_cross, map, ghost; each also has its own enabled) and of the mask
       range_sigma_m: 0.01  # [m]; RPLidar A2 (1 cm, as the mvsim simulator models it); range noise floor of a diffuse surface
       range_sigma_rel: 0.01  # [-]; RPLidar datasheets: < 1 % of range; range noise = max(floor, rel x range)
       n_sigma: 3.0  # [-]; 3 sigma; a residual beyond n_sigma x its noise is a detection
@@ -81,17 +90,19 @@ sentinel:
       object_min_beams: 3  # [beams]; a person spans 2-3 beams of a 1 deg scanner at 10 m and 20 or more of a 0.2 deg one; foil's spurious ranges are independent per beam, three on one surface are rare; a return short of what the map or the earlier views expect that is one of at least this many consecutive short returns on one surface is an object they lack (a person, a chair, a door leaf, a pane the map missed), not a sensor failure: never flagged by the map or flicker tests; 0 flags every short return
       object_break_angle_rad: 0.1745  # [rad]; adaptive breakpoint detector (Borges and Aldon 2004): 10 deg; consecutive returns lie on one surface when the gap between them is below what a surface seen at this grazing angle leaves, plus n_sigma range noise
       sector:
-        enabled: true  # where in the scan the failure is
+        enabled: true  # where in the scan the failure is; run the sector detector
+        without_map: false  # false = paper: without a map, the paper's whole-scan score only; also run without a reference map (false: only when --map gives one)
         mask: false  # noisy surfaces make whole neighbourhoods disagree; the beams off their local median join the mask
         sectors: 36  # [sectors]; 10 deg for a 360 deg scan; equal angular sectors (by beam index)
         statistic: "consistency"  # robust to room size; consistency = share of beams valid and within n_sigma of their local median; geometric = the paper's R_geo formula per sector
         window: 2  # [beams]; smallest robust median (5 beams); half width of the local median (2 = 5 beams)
       beam_cross:
-        enabled: true  # paper eq. 4, kept per beam
+        enabled: true  # paper eq. 4, kept per beam; run the per-beam cross-modal detector (needs a depth camera)
+        without_map: false  # false = paper: without a map, R_cross per scan only; also run without a reference map (false: only when --map gives one)
         mask: true  # the camera sees what the laser misses; the beams the camera contradicts join the mask
         hold_s: 0.25  # [s]; 2.5 scan periods at 10 Hz (depth used at 5 Hz); the last per-beam comparison applies to later scans for this long (shifted by the yaw change when poses are fed)
       map:
-        enabled: true  # a mapped building; used only when a reference map is set
+        enabled: true  # a mapped building; run the map test; it needs a reference map (--map) and a map pose
         mask: true  # a known building; the beams inconsistent with the map join the mask
         pose_sigma_xy_m: 0.02  # [m]; estimate: localisation in a mapped room (AMCL / slam_toolbox localisation: 1-3 cm); pose-estimate uncertainty: prior of the refinement
         pose_sigma_yaw_rad: 0.0175  # [rad]; estimate: 1 deg, as above
@@ -102,7 +113,7 @@ sentinel:
         pose_stale_s: 0.5  # [s]; 5 scan periods at 10 Hz; no map scores when the latest pose is older than this
         beam_divergence_rad: 0.015  # [rad]; SICK LMS1xx / NAV245 manuals: spot diameter = range x 0.015 rad + 8 mm (the widest beam of the scanners measured; a narrower one only loosens the test); full beam width: a return may come from anywhere in its footprint, half of it either side of the beam
       ghost:
-        enabled: true  # mirror ghosts lie behind the mirror; needs a reference map (its walls are known)
+        enabled: true  # mirror ghosts lie behind the mirror; run the ghost test; it needs a reference map (--map), whose walls are known
         mask: true  # no return lies behind a wall; the returns behind a known wall join the mask
       localizability:
         enabled: false  # false = paper; score how well each scan constrains x, y and yaw for scan matching

@@ -12,6 +12,7 @@ A file may be partial: missing keys take the defaults of the profile the file na
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import types
 import typing
@@ -24,6 +25,7 @@ import yaml
 from .errors import ParameterError
 
 __all__ = [
+    "BEAM_SUITE",
     "DEFAULT_PROFILE",
     "PROFILES",
     "AdaptationParams",
@@ -45,9 +47,12 @@ __all__ = [
     "SectorParams",
     "TopicParams",
     "WatchdogParams",
+    "describe_detectors",
+    "detector_switches",
     "dump_params",
     "get_profile",
     "load_params",
+    "masking_detectors",
     "params_from_dict",
     "params_from_yaml",
     "params_to_dict",
@@ -241,14 +246,20 @@ class GateParams:
                    choices=("scan", "mask"),
                    doc="scan = the paper's whole-scan outputs; mask = PASS and DEGRADED publish "
                        "the scan with only the beams of the detection mask set to +inf "
-                       "(needs detection.enabled); REJECT as in scan")
+                       "(needs a detector with enabled and mask on; the summary names them); "
+                       "REJECT as in scan")
 
 
 @dataclass(frozen=True)
 class SectorParams:
     """Sector score: the scan cut into equal angular sectors, scored one by one."""
 
-    enabled: bool = _p(True, source="where in the scan the failure is")
+    enabled: bool = _p(True, source="where in the scan the failure is",
+                       doc="run the sector detector")
+    without_map: bool = _p(False, source="false = paper: without a map, the paper's "
+                           "whole-scan score only",
+                           doc="also run without a reference map (false: only when --map "
+                               "gives one)")
     mask: bool = _p(False, source="noisy surfaces make whole neighbourhoods disagree",
                     doc="the beams off their local median join the mask")
     sectors: int = _p(36, "sectors", "10 deg for a 360 deg scan", lo=1,
@@ -265,7 +276,11 @@ class SectorParams:
 class BeamCrossParams:
     """Per-beam cross-modal agreement: the R_cross comparison kept per beam."""
 
-    enabled: bool = _p(True, source="paper eq. 4, kept per beam")
+    enabled: bool = _p(True, source="paper eq. 4, kept per beam",
+                       doc="run the per-beam cross-modal detector (needs a depth camera)")
+    without_map: bool = _p(False, source="false = paper: without a map, R_cross per scan only",
+                           doc="also run without a reference map (false: only when --map "
+                               "gives one)")
     mask: bool = _p(True, source="the camera sees what the laser misses",
                     doc="the beams the camera contradicts join the mask")
     hold_s: float = _p(0.25, "s", "2.5 scan periods at 10 Hz (depth used at 5 Hz)",
@@ -279,7 +294,7 @@ class MapConsistencyParams:
     """Measured vs expected ranges in a reference map at the pose estimate."""
 
     enabled: bool = _p(True, source="a mapped building",
-                       doc="used only when a reference map is set")
+                       doc="run the map test; it needs a reference map (--map) and a map pose")
     mask: bool = _p(True, source="a known building",
                     doc="the beams inconsistent with the map join the mask")
     pose_sigma_xy_m: float = _p(0.02, "m", "estimate: localisation in a mapped room (AMCL / "
@@ -312,7 +327,8 @@ class GhostParams:
     """Mirror ghosts and see-through returns: a return behind a known wall."""
 
     enabled: bool = _p(True, source="mirror ghosts lie behind the mirror",
-                       doc="needs a reference map (its walls are known)")
+                       doc="run the ghost test; it needs a reference map (--map), whose walls "
+                           "are known")
     mask: bool = _p(True, source="no return lies behind a wall",
                     doc="the returns behind a known wall join the mask")
 
@@ -432,11 +448,9 @@ class FlickerParams:
 
 @dataclass(frozen=True)
 class DetectionParams:
-    """In-scan detection: where in the scan the failure is. Off in the paper."""
+    """In-scan detection: where in the scan the failure is. Every detector below has its own
+    `enabled`; without a map the paper profile runs none, with one the map-aware suite."""
 
-    enabled: bool = _p(False, source="false = paper (whole-scan score only)",
-                       doc="master switch of the per-beam detectors (sector, beam_cross, map, "
-                           "ghost; each also has its own enabled) and of the mask")
     range_sigma_m: float = _p(0.01, "m", "RPLidar A2 (1 cm, as the mvsim simulator models it)",
                               lo=0.0, lo_open=True, doc="range noise floor of a diffuse surface")
     range_sigma_rel: float = _p(0.01, "-", "RPLidar datasheets: < 1 % of range",
@@ -524,15 +538,27 @@ class Params:
     def replace(self, **changes: Any) -> Params:
         return dataclasses.replace(self, **changes)
 
+    def with_detectors(self, *names: str) -> Params:
+        """A copy with the named detectors on, with or without a map (``enabled: true``, and
+        ``without_map: true`` where the block has it), validated."""
+        values: dict[str, Any] = {}
+        for n in names:
+            values[f"detection.{n}.enabled"] = True
+            if hasattr(getattr(self.detection, n, None), "without_map"):
+                values[f"detection.{n}.without_map"] = True
+        return self.with_values(values)
+
     def with_values(self, values: dict[str, Any]) -> Params:
         """Return a copy with dotted keys overridden, e.g. {"gate.pass_above": 0.7}, validated."""
         d = params_to_dict(self)
         for dotted, v in values.items():
             node = d
             parts = dotted.split(".")
-            for part in parts[:-1]:
+            for i, part in enumerate(parts[:-1]):
                 if part not in node or not isinstance(node[part], dict):
-                    raise ParameterError(f"unknown parameter '{dotted}'")
+                    prefix = "".join(x + "." for x in parts[:i])
+                    siblings = [k for k, x in node.items() if isinstance(x, dict)]
+                    raise ParameterError(_unknown(prefix, ".".join(parts[i:]), siblings))
                 node = node[part]
             node[parts[-1]] = v
         return params_from_dict(d, base=self)
@@ -561,6 +587,9 @@ def _deployment() -> Params:
       buildings (0.12 % / 0.22 %), the rule for making them the default. In the default gate
       mode their flags do not change /scan_adapted (CSV, /diagnostics, /sentinel/beams);
       they cost ~3-5 ms CPU per 1800-beam scan compiled.
+    - with a reference map (--map) the map-aware detectors run instead, as in the paper
+      profile: the map test and the ghost test (they need the map), the per-beam cross-modal
+      agreement and the sector score (both only with a map: ``without_map: false``).
     """
     return Params(
         profile="deployment",
@@ -574,6 +603,11 @@ def _deployment() -> Params:
 
 
 PROFILES: dict[str, Params] = {"paper": Params(), "deployment": _deployment()}
+
+# Detectors that only run with a reference map (their test is against it).
+MAP_DETECTORS = ("map", "ghost")
+# The per-beam suite one switch turned on in earlier versions (``detection.enabled``).
+BEAM_SUITE = ("sector", "beam_cross", "map", "ghost")
 DEFAULT_PROFILE = "deployment"
 
 
@@ -662,6 +696,46 @@ def _check_range(key: str, value: Any, meta: Any) -> None:
             raise ParameterError(f"parameter '{key}' must be {op} {hi}, got {value!r}")
 
 
+# Keys of earlier versions: what to write instead (one line, the key named).
+RETIRED: dict[str, str] = {
+    "detection.enabled": "each detector has its own enabled now; for what 'true' did, write "
+                         "detection.sector.without_map: true and "
+                         "detection.beam_cross.without_map: true (the map and ghost tests run "
+                         "whenever a map is given); for 'false' delete the line; sentinel "
+                         "params --dump lists what is on",
+}
+
+
+def _all_keys(cls: type | None = None, prefix: str = "") -> list[str]:
+    cls = Params if cls is None else cls
+    out: list[str] = []
+    for f in dataclasses.fields(cls):
+        hint = _hints(cls)[f.name]
+        if dataclasses.is_dataclass(hint):
+            out.extend(_all_keys(hint, f"{prefix}{f.name}."))
+        else:
+            out.append(prefix + f.name)
+    return out
+
+
+def _unknown(prefix: str, key: str, siblings: list[str]) -> str:
+    """The message for an unknown key: what replaced it if it was retired, else the nearest
+    known key (in its block first, then anywhere)."""
+    dotted = prefix + key
+    if dotted in RETIRED:
+        return f"parameter '{dotted}' is retired: {RETIRED[dotted]}"
+    near = [] if "." in key else difflib.get_close_matches(key, siblings, n=1, cutoff=0.6)
+    if near:
+        return f"unknown parameter '{dotted}'; did you mean '{prefix}{near[0]}'?"
+    keys = _all_keys()
+    near = difflib.get_close_matches(dotted, keys, n=1, cutoff=0.6)
+    if not near:  # the same leaf name in another block (gate.alpha -> geometric.alpha)
+        near = [k for k in keys if k.rsplit(".", 1)[-1] == key][:1]
+    if near:
+        return f"unknown parameter '{dotted}'; did you mean '{near[0]}'?"
+    return f"unknown parameter '{dotted}'"
+
+
 def _build(cls: type, data: Any, base: Any, prefix: str) -> Any:
     if not isinstance(data, dict):
         raise ParameterError(f"parameter '{prefix.rstrip('.')}' must be a mapping, got {data!r}")
@@ -669,7 +743,7 @@ def _build(cls: type, data: Any, base: Any, prefix: str) -> Any:
     names = {f.name: f for f in dataclasses.fields(cls)}
     for k in data:
         if k not in names:
-            raise ParameterError(f"unknown parameter '{prefix}{k}'")
+            raise ParameterError(_unknown(prefix, str(k), list(names)))
     kwargs: dict[str, Any] = {}
     for name, f in names.items():
         key = prefix + name
@@ -690,6 +764,46 @@ def _build(cls: type, data: Any, base: Any, prefix: str) -> Any:
     return cls(**kwargs)
 
 
+def _mask_blocks(p: Params) -> list[str]:
+    """Names of the detection blocks that can mask (they have `enabled` and `mask`)."""
+    return [f.name for f in dataclasses.fields(p.detection)
+            if dataclasses.is_dataclass(getattr(p.detection, f.name))
+            and hasattr(getattr(p.detection, f.name), "enabled")
+            and hasattr(getattr(p.detection, f.name), "mask")]
+
+
+def masking_detectors(p: Params) -> list[str]:
+    """The detectors whose flags make the per-beam mask (enabled and mask on), in field
+    order: what ``gate.mode: mask`` removes from the published scan."""
+    return [n for n in _mask_blocks(p)
+            if getattr(p.detection, n).enabled and getattr(p.detection, n).mask]
+
+
+def detector_switches(p: Params) -> list[tuple[str, str]]:
+    """(detector, when it runs) for every detection block with an `enabled`: "off",
+    "always", "without a map", "with a map" or "needs a map"; field order."""
+    out: list[tuple[str, str]] = []
+    for f in dataclasses.fields(p.detection):
+        b = getattr(p.detection, f.name)
+        if not dataclasses.is_dataclass(b) or not hasattr(b, "enabled"):
+            continue
+        if not b.enabled:
+            when = "off"
+        elif f.name in MAP_DETECTORS:
+            when = "needs a map"
+        elif getattr(b, "when_map", True) is False:
+            when = "without a map"
+        elif getattr(b, "without_map", True) is False:
+            when = "with a map"
+        else:
+            when = "always"
+        masks = getattr(b, "mask", None)
+        if b.enabled and masks is not None:
+            when += ", masks" if masks else ", flags only"
+        out.append((f.name, when))
+    return out
+
+
 def _check_cross(p: Params) -> None:
     if not p.gate.reject_below < p.gate.pass_above:
         raise ParameterError(
@@ -704,8 +818,10 @@ def _check_cross(p: Params) -> None:
     if p.detection.localizability.degrade and not p.detection.localizability.enabled:
         raise ParameterError("parameter 'detection.localizability.degrade' is true but "
                              "'detection.localizability.enabled' is false")
-    if p.gate.mode == "mask" and not p.detection.enabled:
-        raise ParameterError("parameter 'gate.mode' is 'mask' but 'detection.enabled' is false")
+    if p.gate.mode == "mask" and not masking_detectors(p):
+        raise ParameterError("parameter 'gate.mode' is 'mask' but no detector that masks is "
+                             "enabled: set detection.<name>.enabled and .mask true for one of "
+                             + ", ".join(_mask_blocks(p)))
     if p.cross_modal.depth_window % 2 != 1:
         raise ParameterError(
             f"parameter 'cross_modal.depth_window' must be odd, got {p.cross_modal.depth_window}"
@@ -826,7 +942,25 @@ def dump_params(p: Params) -> str:
         "# SENTINEL parameters (ROS 2 parameter file).",
         f"# Profile '{p.profile_label}'. Load with `sentinel ... --params FILE` or a ROS 2 launch "
         "file.",
-        f"{NODE_NAME}:",
-        "  ros__parameters:",
     ]
+    head += [f"# {line}" for line in describe_detectors(p)]
+    head += [f"{NODE_NAME}:", "  ros__parameters:"]
     return "\n".join(head + _dump_lines(p, 4)) + "\n"
+
+
+def describe_detectors(p: Params) -> list[str]:
+    """What `p` switches on, in words: one line per detector, then what the mask gate uses."""
+    switches = detector_switches(p)
+    width = max(len(n) for n, _ in switches)
+    lines = ["Detectors (each switched by detection.<name>.enabled):"]
+    lines += [f"  {n:<{width}}  {when}" for n, when in switches]
+    masking = masking_detectors(p)
+    if p.gate.mode == "mask":
+        lines.append("gate.mode mask: /scan_adapted drops the beams flagged by "
+                     + ", ".join(masking))
+    elif masking:
+        lines.append("gate.mode scan: the mask (" + ", ".join(masking) + ") is reported, "
+                     "/scan_adapted keeps every beam; gate.mode mask removes them")
+    else:
+        lines.append("gate.mode scan: no detector masks; gate.mode mask needs one")
+    return lines

@@ -1,24 +1,32 @@
 """The per-scan table's file form: the one writer and the one reader of the per-scan CSV.
 
-One row per verdict, watchdog verdicts included, in time order. Columns, in this order:
+One row per verdict, watchdog verdicts included, in time order. The same columns in the same
+order in every mode, profile and map setting (:data:`SCHEMA_VERSION`; the table of columns in
+``docs/csv.md`` is generated from :func:`column_docs`):
 
 - the ten of the paper's contract: `stamp,r_geo,r_cross,r,validity,variance,n_compare,n_agree,
   gate,reason` (the experiment prepends `condition,trial,tile`);
 - always `n_beams, n_valid, n_masked` (beams the published scan set to no-return because a
   detector flagged them; 0 without a mask);
-- then, for each detector the parameters enable (registry order), its name (its scan score)
-  and its further columns (:func:`~.core.detectors.detector_columns`); empty on a watchdog
-  verdict, ``nan`` where the detector could not run.
+- then, for every registered detector (registry order, :func:`~.core.detectors.
+  detector_columns`), its name (its scan score) and its further columns. A cell that does not
+  apply is empty: a watchdog verdict, a detector that is off, or one that could not run on the
+  scan; a detector that was on and could not run says why in `reason` (``not run: map, ghost
+  (no pose)``), except for what holds for the whole run (off, no map, a map given), which the
+  schema sidecar (:func:`schema_text`, ``FILE.schema.yaml``) states once.
 
 Floats are written with `repr` so a CSV round-trips exactly; stamps as seconds with nine
 decimals from the integer nanoseconds. Readers go by column name (:func:`read_scan_csv`), so a
-file with more columns (newer detectors) reads as well.
+file of an earlier version (fewer columns, ``nan`` for a value that did not apply) or with more
+columns (newer detectors) reads as well.
 """
 
 from __future__ import annotations
 
 import csv
+import functools
 import io
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -37,7 +45,9 @@ __all__ = [
     "CSV_COLUMNS",
     "EXPERIMENT_COLUMNS",
     "EXPERIMENT_KEYS",
+    "SCHEMA_VERSION",
     "CsvSink",
+    "column_docs",
     "detection_items",
     "format_float",
     "format_stamp",
@@ -45,9 +55,12 @@ __all__ = [
     "read_scan_csv",
     "read_table_csv",
     "scan_columns",
+    "schema_path",
+    "schema_text",
     "table_columns",
     "verdict_row",
     "write_columns",
+    "write_schema",
 ]
 
 CSV_COLUMNS: tuple[str, ...] = (
@@ -67,15 +80,132 @@ EXPERIMENT_KEYS: tuple[str, ...] = ("condition", "trial", "tile")
 EXPERIMENT_COLUMNS: tuple[str, ...] = (*EXPERIMENT_KEYS, *CSV_COLUMNS, *COUNT_COLUMNS)
 
 
-def scan_columns(params: Params | None = None, prefix: Sequence[str] = ()) -> tuple[str, ...]:
-    """The header of a per-scan CSV: `prefix`, the ten, the counts, then the detector columns
-    of the detectors `params` enables (none when None)."""
-    det: list[str] = []
-    if params is not None:
-        from .core.detectors import detector_columns
+SCHEMA_VERSION = 2  # 1: the detector columns depended on the parameters (nan when not run)
 
-        det = detector_columns(params)
-    return (*prefix, *CSV_COLUMNS, *COUNT_COLUMNS, *det)
+# Run-level reasons a detector gives for not running: said once in the sidecar, not per row.
+_RUN_LEVEL = frozenset({"no map", "map given"})
+
+_BASE_DOCS: dict[str, str] = {
+    "condition": "experiment only: the condition of the run (clean, glass, ...)",
+    "trial": "experiment only: the trial number",
+    "tile": "experiment only: the tile holding the robot at the scan (T1..T10)",
+    "stamp": "scan stamp, s (nine decimals, exact nanoseconds)",
+    "r_geo": "geometric score R_geo in [0, 1]",
+    "r_cross": "cross-modal score R_cross in [0, 1] (0 without a camera)",
+    "r": "fused reliability R in [0, 1] (= R_geo LiDAR-only)",
+    "validity": "validity ratio v: valid beams / beams",
+    "variance": "var(valid ranges), m^2",
+    "n_compare": "beams compared with the depth image",
+    "n_agree": "compared beams that agree with it",
+    "gate": "pass, degraded or reject",
+    "reason": "empty for a normal scan; else why ('; '-separated), e.g. timeout for a "
+              "watchdog verdict, 'not run: NAME (why)' for a detector that could not run",
+    "n_beams": "beams of the scan",
+    "n_valid": "valid beams (finite, range_min < b < range_max)",
+    "n_masked": "valid beams a masking detector flagged (0 without a mask)",
+}
+
+
+# Meanings of the built-in detectors' columns (a detector may carry its own `column_docs`).
+_DETECTOR_DOCS: dict[str, str] = {
+    "beam_cross": "1 - share of the beams the depth camera contradicts",
+    "n_cross_compared": "beams compared with the held depth view",
+    "n_cross_disagree": "compared beams the depth view contradicts (flagged)",
+    "evidence": "1 - share of valid beams seen through a surface seen from elsewhere",
+    "n_evidence": "beams flagged as passing through a surface (probable glass)",
+    "n_glass_cells": "probable glass cells of the evidence grid this scan crosses",
+    "flicker": "1 - share of valid beams off the range the recent views agree on",
+    "n_flicker": "beams flagged (foil and other flickering surfaces)",
+    "flicker_judged": "beams that had a consensus of earlier views to be judged by",
+    "map": "1 - share of valid beams inconsistent with the reference map",
+    "n_map_inconsistent": "valid beams far from the map's expected range (flagged)",
+    "n_map_missing": "beams without a return where the map expects a wall",
+    "ghost": "1 - share of beams returning from behind a known wall",
+    "n_ghost": "returns behind a known wall (mirror ghosts, see-through; flagged)",
+    "localizability": "weakest direction's strength (1 = the scan fixes every direction)",
+    "loc_x": "strength along the scan frame's x",
+    "loc_y": "strength along the scan frame's y",
+    "loc_yaw": "strength in heading",
+    "degenerate_dir_deg": "the weak direction in the scan frame, degrees [-90, 90) (empty when "
+                          "constrained or the heading is weak)",
+    "mirror": "1 - share of valid beams matching the scene mirrored about a seen surface",
+    "n_mirror": "beams flagged as mirror ghosts",
+    "sector": "worst sector's share of consistent beams (36 sectors of 10 deg)",
+}
+
+
+@functools.cache
+def _registered(n_registered: int) -> tuple[str, ...]:
+    from .core.detectors import detector_columns
+
+    return tuple(detector_columns(None))
+
+
+def _detector_columns() -> tuple[str, ...]:
+    """Every registered detector's columns (cached per registry size: a detector registered
+    later, outside the package, joins)."""
+    from .core.detectors import REGISTRY
+
+    return _registered(len(REGISTRY))
+
+
+def scan_columns(params: Params | None = None, prefix: Sequence[str] = ()) -> tuple[str, ...]:
+    """The header of a per-scan CSV: `prefix`, the ten, the counts, then every registered
+    detector's columns. The same for every parameter set (`params` is accepted and unused:
+    a detector that is off leaves its cells empty)."""
+    del params
+    return (*prefix, *CSV_COLUMNS, *COUNT_COLUMNS, *_detector_columns())
+
+
+def column_docs(prefix: Sequence[str] = ()) -> list[tuple[str, str, str]]:
+    """(column, written by, meaning) of every per-scan column, in file order."""
+    from .core.detectors import REGISTRY
+
+    out = [(c, "experiment" if c in EXPERIMENT_KEYS else "always", _BASE_DOCS[c])
+           for c in (*prefix, *CSV_COLUMNS, *COUNT_COLUMNS)]
+    for name, e in REGISTRY.items():
+        docs = {**_DETECTOR_DOCS, **(getattr(e.cls, "column_docs", {}) or {})}
+        label = getattr(e.cls, "label", name)
+        out.append((name, f"detector {name}", docs.get(name, f"scan score of {label} in "
+                                                             "[0, 1], 1 = nothing found")))
+        for c in e.cls.columns:  # type: ignore[attr-defined]
+            out.append((c, f"detector {name}", docs.get(c, f"a per-scan value of {label}")))
+    return out
+
+
+def schema_path(csv_path: str | Path) -> Path:
+    """The sidecar describing a per-scan CSV: ``run.csv`` -> ``run.schema.yaml``."""
+    p = Path(csv_path)
+    return p.with_name((p.stem if p.suffix == ".csv" else p.name) + ".schema.yaml")
+
+
+def schema_text(params: Params | None = None, prefix: Sequence[str] = (),
+                map_given: bool | None = None) -> str:
+    """The sidecar's YAML: version, the columns in order, and (with `params`) each detector's
+    state for the run (off, or when it runs), so an empty column says why once."""
+    import yaml
+
+    doc: dict[str, Any] = {"sentinel_scan_csv": SCHEMA_VERSION,
+                           "columns": [c for c, _, _ in column_docs(prefix)]}
+    if params is not None:
+        from .params import detector_switches
+
+        doc["profile"] = params.profile_label
+        if map_given is not None:
+            doc["map"] = bool(map_given)
+        doc["detectors"] = dict(detector_switches(params))
+    return yaml.safe_dump(doc, sort_keys=False)
+
+
+def write_schema(path: str | Path, params: Params | None = None, prefix: Sequence[str] = (),
+                 map_given: bool | None = None) -> Path:
+    """Write the sidecar of the CSV at `path` atomically (replacing an earlier one)."""
+    from .atomic import atomic_file
+
+    side = schema_path(path)
+    with atomic_file(side, True) as fh:
+        fh.write(schema_text(params, prefix, map_given))
+    return side
 
 
 def format_float(x: float) -> str:
@@ -95,27 +225,42 @@ def parse_stamp_ns(text: str) -> int:
 
 
 def _value(x: Any) -> str:
+    """A detector value as text; NaN (does not apply) is empty."""
     if isinstance(x, (bool, np.bool_)):
         return str(int(x))
     if isinstance(x, (int, np.integer)):
         return str(int(x))
-    return format_float(x)
+    return "" if math.isnan(x) else format_float(x)
 
 
 def detection_items(v: Verdict) -> list[tuple[str, str]]:
-    """(column, text) of every detector result a verdict carries: its name -> scan score,
-    then its further values; [] without detection (watchdog verdicts, detection off)."""
+    """(column, text) of every detector result a verdict carries: its name -> scan score
+    (empty when it could not run), then its further values; [] without detection (watchdog
+    verdicts, no detector on)."""
     out: list[tuple[str, str]] = []
     for name, res in (v.detection or {}).items():
-        out.append((name, format_float(res.score)))
+        out.append((name, "" if math.isnan(res.score) else format_float(res.score)))
         out.extend((k, _value(x)) for k, x in res.values.items())
     return out
 
 
+def not_run_note(v: Verdict) -> str:
+    """'not run: map, ghost (no pose)' for the detectors that could not run on this scan for a
+    reason of its own (run-level reasons are the sidecar's); "" when every one ran."""
+    by: dict[str, list[str]] = {}
+    said = set(v.reason.split("; "))  # a scan that cannot be interpreted already says why
+    for name, res in (v.detection or {}).items():
+        if (math.isnan(res.score) and res.reason and res.reason not in _RUN_LEVEL
+                and res.reason not in said):
+            by.setdefault(res.reason, []).append(name)
+    return "; ".join(f"not run: {', '.join(n)} ({why})" for why, n in by.items())
+
+
 def verdict_row(v: Verdict) -> dict[str, Any]:
-    """The row of a verdict (values as strings ready for csv); detector columns included when
-    the verdict carries detector results."""
-    row = {
+    """The row of a verdict (values as strings ready for csv): every column of
+    :func:`scan_columns`, a detector's cells empty when the verdict has no result of it."""
+    row = dict.fromkeys(_detector_columns(), "")
+    row |= {
         "stamp": format_stamp(v.stamp_ns),
         "r_geo": format_float(v.r_geo),
         "r_cross": format_float(v.r_cross),
@@ -131,14 +276,17 @@ def verdict_row(v: Verdict) -> dict[str, Any]:
         "n_masked": str(v.n_masked),
     }
     row.update(detection_items(v))
+    note = not_run_note(v) if v.detection else ""
+    if note:
+        row["reason"] = f"{v.reason}; {note}" if v.reason else note
     return row
 
 
 class CsvSink:
-    """Streams rows to a text stream with a fixed header (see :func:`scan_columns`).
+    """Streams rows to a text stream with the fixed header (see :func:`scan_columns`).
 
-    A column a verdict has no value for (a detector column on a watchdog verdict) is empty;
-    values of columns not in the header are not written."""
+    A column a verdict has no value for (a detector column on a watchdog verdict, a detector
+    that is off) is empty; values of columns not in the header are not written."""
 
     def __init__(self, stream: io.TextIOBase | Any, columns: Sequence[str] | None = None,
                  params: Params | None = None) -> None:
@@ -172,8 +320,9 @@ def write_columns(path: str | Path, columns: Mapping[str, Sequence[str]]) -> Non
 def table_columns(table: VerdictTable, keys: Mapping[str, Sequence[str]] | None = None
                   ) -> dict[str, list[str]]:
     """A verdict table's per-scan CSV columns as text, formatted exactly as :func:`verdict_row`:
-    `keys` (already text, e.g. the experiment's condition, trial, tile) first, then the ten and
-    the counts (:func:`scan_columns`). For :func:`write_columns`."""
+    `keys` (already text, e.g. the experiment's condition, trial, tile) first, then the ten,
+    the counts and the detector columns (:func:`scan_columns`; empty: a table carries no
+    detector results). For :func:`write_columns`."""
     cols: dict[str, list[str]] = {k: list(v) for k, v in (keys or {}).items()}
     cols["stamp"] = [format_stamp(t) for t in table.stamp_ns.tolist()]
     for name in (*CSV_COLUMNS[1:], *COUNT_COLUMNS):
@@ -182,7 +331,8 @@ def table_columns(table: VerdictTable, keys: Mapping[str, Sequence[str]] | None 
         else:  # Python scalars: repr(float) is format_float, str(int) the count
             values = getattr(table, name).tolist()
             cols[name] = [repr(x) if isinstance(x, float) else str(x) for x in values]
-    return {n: cols[n] for n in scan_columns(prefix=tuple(keys or ()))}
+    n = len(cols["stamp"])
+    return {c: cols[c] if c in cols else [""] * n for c in scan_columns(prefix=tuple(keys or ()))}
 
 
 def read_table_csv(path: str | Path, keys: Sequence[str] = ()

@@ -21,7 +21,8 @@ from typing import Any
 
 from .params import DEFAULT_PROFILE, PROFILES, Params, dump_params, get_profile
 
-__all__ = ["GENERATED", "REGENERATE", "main", "parameters_markdown", "ros2_params_yaml",
+__all__ = ["GENERATED", "REGENERATE", "csv_markdown", "main", "parameters_markdown",
+           "ros2_params_yaml",
            "stale_files", "write_files"]
 
 REGENERATE = "python -m sentinel_slam.reference"
@@ -124,8 +125,38 @@ def ros2_params_yaml() -> str:
     return head + dump_params(get_profile(DEFAULT_PROFILE))
 
 
+def csv_markdown() -> str:
+    """docs/csv.md: the per-scan CSV's columns, in file order, with their meaning."""
+    from . import core  # noqa: F401  (registers the detectors: their columns)
+    from .records import EXPERIMENT_KEYS, SCHEMA_VERSION, column_docs
+
+    lines = [
+        "# The per-scan CSV",
+        "",
+        "<!-- Generated from src/sentinel_slam/records.py and the detector registry by `"
+        + REGENERATE + "`; do not edit. -->",
+        "",
+        "`sentinel score --csv FILE` (and `batch`, and the experiment's `scans.csv`) write one "
+        "row per verdict, watchdog verdicts included, in time order. The columns are the same, "
+        "in the same order, in every mode, profile and map setting; a cell that does not apply "
+        "is empty (a watchdog verdict, a detector that is off or could not run; a detector "
+        "that was on and could not run on a scan says why in `reason`). Beside the CSV, "
+        f"`FILE.schema.yaml` names the schema version (`sentinel_scan_csv: {SCHEMA_VERSION}`), "
+        "the columns and, for `score`, the profile, whether a map was given and when each "
+        "detector runs. Readers go by column name: files of version 1 (detector columns only "
+        "for the detectors that were on, `nan` where one did not run) read the same way.",
+        "",
+        "| # | column | written by | meaning |",
+        "|---|---|---|---|",
+    ]
+    for i, (col, who, what) in enumerate(column_docs(EXPERIMENT_KEYS), 1):
+        lines.append(f"| {i} | `{col}` | {_cell(who)} | {_cell(what)} |")
+    return "\n".join(lines) + "\n"
+
+
 GENERATED: dict[str, Callable[[], str]] = {
     "docs/parameters.md": parameters_markdown,
+    "docs/csv.md": csv_markdown,
     "ros2/config/params.yaml": ros2_params_yaml,
 }
 

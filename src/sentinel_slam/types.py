@@ -314,7 +314,7 @@ class Verdict:
     or None when nothing is to be published (watchdog ticks, `reject_output: drop`).
     `reason` is empty for a normal scan; otherwise a short machine-readable phrase
     (e.g. "timeout", "empty scan", "lidar-only", "stale cross", "depth size mismatch").
-    With `detection.enabled`, `mask` flags the beams found unreliable ((N,) bool, the valid
+    With a detector enabled, `mask` flags the beams found unreliable ((N,) bool, the valid
     beams some masking detector flagged; None for a scan that cannot be interpreted) and
     `detection` maps each enabled detector's name to its result (read-only).
     """
@@ -334,7 +334,7 @@ class Verdict:
     kind: VerdictKind = VerdictKind.SCAN
     adapted: np.ndarray | None = None
     scan: Scan | None = None
-    # None unless detection.enabled: per-beam mask (True = unreliable) and detector results
+    # None unless a detector is enabled: per-beam mask (True = unreliable) and detector results
     mask: np.ndarray | None = None
     detection: Mapping[str, DetectorResult] | None = None
 

@@ -10,7 +10,7 @@ import numpy as np
 from sentinel_slam.apps.live import NodeCore
 from sentinel_slam.core import Engine
 from sentinel_slam.core.grid_map import GridMap
-from sentinel_slam.params import get_profile
+from sentinel_slam.params import BEAM_SUITE, get_profile
 from sentinel_slam.ros import messages as m
 from sentinel_slam.ros.map_aware import MapAware
 from sentinel_slam.types import Scan, Transform, VerdictKind
@@ -84,7 +84,7 @@ def test_live_node_masks_with_the_map_and_publishes_beams():
     assert "flags only: /scan_adapted keeps them" in line   # the paper's gate mode: scan
     assert "| profile paper, lidar-only" in line
     # with gate.mode mask the masked beams leave /scan_adapted: no such note
-    masking = NodeCore(params.with_values({"detection.enabled": True, "gate.mode": "mask"}),
+    masking = NodeCore(params.with_detectors(*BEAM_SUITE).with_values({"gate.mode": "mask"}),
                        lambda k, p: None, log=lambda _: None, mono_ns=lambda: 0,
                        wall_ns=lambda: 0, ref_map=grid)
     for key, payload in _messages():
@@ -94,7 +94,7 @@ def test_live_node_masks_with_the_map_and_publishes_beams():
     assert "keeps them" not in masking.status_line()
 
     # offline: the same scans, map and transforms through MapAware and a fresh engine
-    eng = Engine(params.with_values({"detection.enabled": True}))
+    eng = Engine(params.with_detectors(*BEAM_SUITE))
     aware = MapAware(eng, grid=grid)
     masks = []
     for key, payload in _messages():
@@ -202,7 +202,7 @@ def test_map_topic_masks_and_a_newer_map_replaces_it():
     core = NodeCore(params, lambda k, p: out.append((k, bytes(p))), log=logs.append,
                     mono_ns=lambda: 0, wall_ns=lambda: 0, map_topic="/map",
                     background_maps=False)
-    assert core.params.detection.enabled          # the map switches detection on
+    assert core.publishes_beams                   # the map detectors run with the map
     core.handle(*static_tf())
     for key, payload in scan_messages(0, 3, world):
         core.handle(key, payload)
@@ -338,7 +338,8 @@ def test_background_map_reaches_the_node_without_blocking_handle():
 
 # --------------------------------------------------------------------------- map-less poses
 
-MAPLESS = {"topics.depth": "", "detection.enabled": True, "detection.evidence.enabled": True,
+MAPLESS = {"topics.depth": "", "detection.sector.without_map": True,
+           "detection.beam_cross.without_map": True, "detection.evidence.enabled": True,
            "detection.mirror.enabled": True, "detection.flicker.enabled": True}
 
 

@@ -220,13 +220,14 @@ def test_rclpy_node_takes_the_map_from_a_ros_parameter(fake_rclpy, tmp_path):
     node = SentinelRclpyNode()
     assert node.core.topics["map"] == "/floor_map"
     assert "/floor_map" in node.node.subs
-    fake_rclpy.overrides = {"topics.depth": "", "detection.enabled": True,
+    fake_rclpy.overrides = {"topics.depth": "", "detection.sector.without_map": True,
+                            "detection.beam_cross.without_map": True,
                             "detection.evidence.enabled": True}
     node = SentinelRclpyNode()                       # no map: /tf only for the odom pose
     assert sorted(node.node.subs) == ["/scan", "/tf", "/tf_static"]
     assert node.core.odom is not None
     assert "/sentinel/beams" in node.node.pubs       # the map-less masks, per beam
-    fake_rclpy.overrides = {"topics.depth": "", "detection.enabled": False,
+    fake_rclpy.overrides = {"topics.depth": "",
                             **{f"detection.{k}.enabled": False
                                for k in ("evidence", "mirror", "flicker")}}
     node = SentinelRclpyNode()                       # no detector: neither /tf nor beams

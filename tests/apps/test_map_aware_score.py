@@ -11,7 +11,7 @@ import pytest
 from sentinel_slam.apps.scoring import score_bag
 from sentinel_slam.cli import main
 from sentinel_slam.core import Engine
-from sentinel_slam.params import DEFAULT_PROFILE, get_profile
+from sentinel_slam.params import BEAM_SUITE, DEFAULT_PROFILE, get_profile
 from sentinel_slam.ros import messages as m
 from sentinel_slam.ros.map_aware import MapAware
 from sentinel_slam.ros.maps import write_map_file
@@ -19,7 +19,7 @@ from sentinel_slam.sim import builtin_world, simulate_run, write_bag
 from sentinel_slam.sim.localisation import map_to_odom, rasterised_map
 from sentinel_slam.types import CameraModel, DepthFrame, Scan, VerdictKind
 
-PARAMS = get_profile("paper").with_values({"detection.enabled": True})
+PARAMS = get_profile("paper").with_detectors(*BEAM_SUITE)
 
 
 @pytest.fixture(scope="module")
@@ -197,8 +197,7 @@ def test_summary_says_where_masked_beams_go_in_each_gate_mode(glass):
     _, path = glass
     p = get_profile(DEFAULT_PROFILE)
     flags = score_bag(path, None, p, map_spec="/map")
-    removed = score_bag(path, None, p.with_values({"gate.mode": "mask", "detection.enabled": True}),
-                        map_spec="/map")
+    removed = score_bag(path, None, p.with_values({"gate.mode": "mask"}), map_spec="/map")
     assert flags.beams_masked > 0
     assert removed.beams_masked > 0
     line = next(x for x in flags.summary().splitlines() if x.startswith("mask "))

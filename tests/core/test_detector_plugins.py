@@ -20,7 +20,7 @@ from sentinel_slam.core import (
     register,
 )
 from sentinel_slam.core.detectors import REGISTRY
-from sentinel_slam.params import Params
+from sentinel_slam.params import BEAM_SUITE, Params
 from sentinel_slam.records import CsvSink, scan_columns
 from sentinel_slam.ros.messages import diagnostics_msg
 from sentinel_slam.types import Scan, VerdictKind
@@ -41,7 +41,7 @@ def _near_loop(ranges: np.ndarray, valid: np.ndarray) -> np.ndarray:
 def near_detector():
     """Registers a detector flagging valid returns nearer than 1 m, removed afterwards."""
 
-    @register(lambda p: p.detection.enabled)
+    @register(lambda p: p.detection.sector.without_map)
     class Near:
         name = "test_near"
         columns = ("n_near",)
@@ -77,13 +77,13 @@ def _scan(stamp_ns: int) -> Scan:
 def test_registered_detector_is_built_only_when_detection_is_on(near_detector):
     assert "test_near" in detector_names()
     assert not any(isinstance(d, near_detector) for d in build_detectors(Params()))
-    on = Params().with_values({"detection.enabled": True})
+    on = Params().with_detectors(*BEAM_SUITE)
     assert any(isinstance(d, near_detector) for d in build_detectors(on))
     assert detector_columns(on)[-2:] == ["test_near", "n_near"]
 
 
 def test_new_detector_reaches_verdict_mask_csv_and_diagnostics(near_detector):
-    p = Params().with_values({"detection.enabled": True, "detection.map.mask": False,
+    p = Params().with_detectors(*BEAM_SUITE).with_values({"detection.map.mask": False,
                               "detection.ghost.mask": False, "detection.beam_cross.mask": False})
     eng = Engine(p)
     verdicts = eng.feed_scan(_scan(0)) + eng.feed_scan(_scan(100_000_000))
@@ -136,11 +136,18 @@ def test_detection_off_keeps_the_verdict_plain(near_detector):
     assert v.n_masked == 0
     kv = {k.key: k.value for k in diagnostics_msg(v).status[0].values}
     assert "test_near" not in kv
-    assert scan_columns(Params())[-3:] == ("n_beams", "n_valid", "n_masked")
+    # the CSV keeps every registered column, empty for a detector that did not run
+    assert scan_columns(Params()) == scan_columns(Params().with_detectors(*BEAM_SUITE))
+    assert scan_columns(Params())[-2:] == ("test_near", "n_near")
+    buf = io.StringIO()
+    CsvSink(buf, params=Params()).write(v)
+    row = next(csv.DictReader(io.StringIO(buf.getvalue())))
+    assert row["test_near"] == row["n_near"] == row["map"] == ""
+    assert row["reason"] == v.reason
 
 
 def test_per_detector_mask_switches():
-    p = Params().with_values({"detection.enabled": True, "detection.sector.mask": True,
+    p = Params().with_detectors(*BEAM_SUITE).with_values({"detection.sector.mask": True,
                               "detection.beam_cross.mask": False})
     kinds = {d.name: d.masks for d in build_detectors(p)}
     assert kinds == {"beam_cross": False, "map": True, "ghost": True, "sector": True}

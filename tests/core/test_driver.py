@@ -23,7 +23,7 @@ from sentinel_slam.core import (
 )
 from sentinel_slam.core.driver import TICKS_PER_CHUNK
 from sentinel_slam.core.extrinsic import extrinsic_from_params
-from sentinel_slam.params import Params
+from sentinel_slam.params import BEAM_SUITE, Params
 from sentinel_slam.ros.tf import TfTree
 from sentinel_slam.types import CameraModel, DepthFrame, Pose2D, Scan, Transform, VerdictKind
 
@@ -166,7 +166,7 @@ def test_engine_built_with_its_camera_keeps_that_extrinsic():
 def test_pose_map_and_mount_events_reach_the_detectors():
     from sentinel_slam.core.map_consistency import SegmentMap
 
-    p = Params().with_values({"detection.enabled": True})
+    p = Params().with_detectors(*BEAM_SUITE)
     eng = Engine(p)
     tree = TfTree()
     drv = Driver(eng, transforms=tree)
@@ -205,7 +205,7 @@ def test_sim_odom_poses_give_the_detectors_the_laser_in_odom(dropout_run):
 
     seen: list = []
 
-    @register(lambda p: p.detection.enabled)
+    @register(lambda p: p.detection.sector.without_map)
     class Probe:
         name = "test_probe"
         columns: tuple[str, ...] = ()
@@ -223,7 +223,7 @@ def test_sim_odom_poses_give_the_detectors_the_laser_in_odom(dropout_run):
 
     try:
         run = dropout_run
-        p = Params().with_values({"detection.enabled": True})
+        p = Params().with_detectors(*BEAM_SUITE)
         plain = run.drive(Engine(p, run.camera, run.extrinsic))
         with_odom = run.drive(Engine(p, run.camera, run.extrinsic), odom=True)
     finally:

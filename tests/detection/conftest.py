@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sentinel_slam.core.map_consistency import SegmentMap, cast_rays
-from sentinel_slam.params import Params
+from sentinel_slam.params import BEAM_SUITE, Params
 from sentinel_slam.types import Scan
 
 ROOM = np.array([[0.0, 0.0, 4.0, 0.0], [4.0, 0.0, 4.0, 3.0], [4.0, 3.0, 0.0, 3.0],
@@ -21,7 +21,7 @@ N_BEAMS = 720
 
 @pytest.fixture
 def det_params() -> Params:
-    return Params().with_values({"detection.enabled": True})
+    return Params().with_detectors(*BEAM_SUITE)
 
 
 @pytest.fixture

@@ -13,7 +13,7 @@ from sentinel_slam.core.cross_modal import Comparison
 from sentinel_slam.core.detectors.base import ScanContext
 from sentinel_slam.core.detectors.beam_cross import BeamCross, BeamCrossDetector
 from sentinel_slam.core.map_consistency import LaserMotion
-from sentinel_slam.params import Params
+from sentinel_slam.params import BEAM_SUITE, Params
 from sentinel_slam.types import Scan, Transform
 
 needs_numba = pytest.mark.skipif(importlib.util.find_spec("numba") is None,
@@ -74,7 +74,7 @@ def test_compiled_pass_equals_numpy_and_the_loop(seed, dtype):
 @needs_numba
 def test_detector_on_both_paths():
     """The detector's flags, score and counts through a held comparison and a turned laser."""
-    params = Params().with_values({"detection.enabled": True})
+    params = Params().with_detectors(*BEAM_SUITE)
     n, inc = 720, 2 * math.pi / 720
     rng = np.random.default_rng(9)
     ranges = rng.uniform(0.5, 4.0, n).astype(np.float32)

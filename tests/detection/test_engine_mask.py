@@ -15,7 +15,7 @@ from sentinel_slam.core.cross_modal import Comparison, CrossModalScorer, compari
 from sentinel_slam.core.detectors.beam_cross import BeamCrossHold, parallax_zone
 from sentinel_slam.core.gate import masked_ranges
 from sentinel_slam.errors import ParameterError
-from sentinel_slam.params import Params
+from sentinel_slam.params import BEAM_SUITE, Params
 from sentinel_slam.types import GateState, Pose2D, Scan, Transform, VerdictKind
 
 from .conftest import room_scan
@@ -53,7 +53,7 @@ def _feed(engine, run, poses=False):
 
 def test_detection_leaves_every_paper_output_bit_identical(mirror_run):
     paper = _feed(Engine(Params(), mirror_run.camera, mirror_run.extrinsic), mirror_run)
-    det = Params().with_values({"detection.enabled": True})
+    det = Params().with_detectors(*BEAM_SUITE)
     eng = Engine(det, mirror_run.camera, mirror_run.extrinsic)
     from sentinel_slam.paper.analysis.detection import reference_map
 
@@ -102,7 +102,7 @@ def test_comparison_result_is_score(mirror_run):
 
 
 def test_gate_mode_mask_publishes_only_the_masked_beams_as_inf(mirror_run):
-    p = Params().with_values({"detection.enabled": True, "gate.mode": "mask"})
+    p = Params().with_detectors(*BEAM_SUITE).with_values({"gate.mode": "mask"})
     eng = Engine(p, mirror_run.camera, mirror_run.extrinsic)
     from sentinel_slam.paper.analysis.detection import reference_map
 
@@ -122,7 +122,7 @@ def test_gate_mode_mask_publishes_only_the_masked_beams_as_inf(mirror_run):
 
 
 def test_gate_mode_mask_still_rejects_whole_scans():
-    p = Params().with_values({"detection.enabled": True, "gate.mode": "mask"})
+    p = Params().with_detectors(*BEAM_SUITE).with_values({"gate.mode": "mask"})
     eng = Engine(p)
     bad = np.full(360, np.inf, dtype=np.float32)
     vs = []
@@ -207,15 +207,26 @@ def test_detector_reasons_without_map_or_pose(det_params):
 
 
 def test_mask_mode_needs_detection(tmp_path, capsys):
+    none_masks = {"detection.beam_cross.mask": False, "detection.map.mask": False,
+                  "detection.ghost.mask": False}
     with pytest.raises(ParameterError, match=r"gate\.mode"):
-        Params().with_values({"gate.mode": "mask"})
+        Params().with_values({**none_masks, "gate.mode": "mask"})
     f = tmp_path / "p.yaml"
+    # the shipping profile has masking detectors on: the mask gate alone works
     f.write_text(yaml.safe_dump({"sentinel": {"ros__parameters": {"gate": {"mode": "mask"}}}}))
+    assert main(["params", "--check", str(f)]) == 0
+    assert "gate.mode mask: /scan_adapted drops the beams flagged by" in capsys.readouterr().out
+    # no detector that masks: one line naming the key and what to switch on
+    f.write_text(yaml.safe_dump({"sentinel": {"ros__parameters": {
+        "gate": {"mode": "mask"},
+        "detection": {k: {"enabled": False} for k in ("evidence", "mirror", "flicker")}
+        | {k.split(".")[1]: {"mask": False} for k in none_masks}}}}))
     assert main(["params", "--check", str(f)]) == 2
     err = capsys.readouterr().err
     assert "gate.mode" in err
+    assert "detection.<name>.enabled" in err
     assert err.count("\n") == 1
     f.write_text(yaml.safe_dump({"sentinel": {"ros__parameters": {
-        "detection": {"enabled": True, "sector": {"statistic": "median"}}}}}))
+        "detection": {"sector": {"statistic": "median"}}}}}))
     assert main(["params", "--check", str(f)]) == 2
     assert "detection.sector.statistic" in capsys.readouterr().err

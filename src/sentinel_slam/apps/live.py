@@ -250,8 +250,6 @@ class NodeCore:
     ) -> None:
         if ref_map is not None and map_topic is not None:
             raise ConfigError("give the node a map file or a map topic, not both")
-        if (ref_map is not None or map_topic) and not params.detection.enabled:
-            params = params.with_values({"detection.enabled": True})
         self.params = params
         self.publish = publish
         self.log = log
@@ -295,7 +293,8 @@ class NodeCore:
         self.odom = OdomFeed(self.engine) if self.aware is None and wants_odometry(params) \
             else None
         # per-beam masks exist whenever a detector runs: /sentinel/beams and the mask totals
-        self.publishes_beams = self.aware is not None or self.engine.detecting
+        self.publishes_beams = bool(self.engine.detectors) and (
+            self.aware is not None or self.engine.detecting)
 
     # ------------------------------------------------------------------ inputs
 

@@ -53,7 +53,7 @@ from ..core.grid_map import GridMap
 from ..errors import BagError, ConfigError, InputError
 from ..outpaths import check_paths
 from ..params import DEFAULT_PROFILE, Params, get_profile
-from ..records import CsvSink
+from ..records import CsvSink, schema_path, schema_text
 from ..ros.bag import STORAGES, BagReader, BagWriter, RawMessage
 from ..ros.beams import BEAMS_TOPIC, beams_msg
 from ..ros.cdr_out import serialize_fast
@@ -614,8 +614,8 @@ def score_bag(
         on_verdict: called with every verdict in time order (watchdog ticks included).
         log: receives one-line notes (LiDAR-only fallback, unsupported encodings...).
         map_spec: reference map for the map detector: a map_server YAML file, a GridMap, or a
-            topic in the bag carrying nav_msgs/OccupancyGrid ("/map"); None = no map. A map
-            switches ``detection.enabled`` on.
+            topic in the bag carrying nav_msgs/OccupancyGrid ("/map"); None = no map. The
+            detectors `params` enables for a map use it (see ``sentinel params --dump``).
         pose_topic: the scan's pose from this topic (PoseWithCovarianceStamped or Odometry
             in the map frame) instead of the TF chain map -> scan frame.
 
@@ -636,8 +636,6 @@ def score_bag(
     _check_paths(in_path, out, csv, force)
     say: Log = log if log is not None else (lambda _msg: None)
     grid, map_topic, map_source = _resolve_map(map_spec)
-    if map_source is not None and not params.detection.enabled:
-        params = params.with_values({"detection.enabled": True})
 
     with BagReader(in_path) as bag:
         setup = prepare(bag, params, lidar_only=lidar_only)
@@ -675,6 +673,9 @@ def score_bag(
             sink = None
             if csv is not None:
                 sink = CsvSink(stack.enter_context(atomic_file(csv, force)), params=params)
+                # the schema sidecar, renamed into place with the CSV
+                stack.enter_context(atomic_file(schema_path(csv), True)).write(
+                    schema_text(params, map_given=map_source is not None))
             diag = Diagnoser(params)
             _run(bag, params, setup, writer, sink, res, _also(diag.add, on_verdict), say,
                  progress, copy_each)

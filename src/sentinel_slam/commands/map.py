@@ -7,6 +7,7 @@ import sys
 
 from ..errors import InputError
 from ..params import load_params
+from .options import add_override_option, apply_overrides
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -33,6 +34,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "grazing edge as structure)")
     p.add_argument("--params", metavar="FILE",
                    help="parameter file (its topics: scan, tf, tf_static)")
+    add_override_option(p)
     p.add_argument("--force", action="store_true", help="replace an existing map in DIR")
     p.add_argument("--quiet", action="store_true", help="no summary on stderr")
     return p
@@ -48,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--resolution must be positive, got {args.resolution:g}")
     if args.min_hit_scans < 1:
         raise InputError(f"--min-hit-scans must be at least 1, got {args.min_hit_scans}")
-    params = load_params(args.params)
+    params = apply_overrides(load_params(args.params), args.overrides)
     until_ns = None
     if args.until is not None:
         with BagReader(args.bag) as bag:

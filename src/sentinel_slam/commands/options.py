@@ -9,17 +9,26 @@ One place decides how a command gets its parameters, so ``sentinel score``, ``li
 
 The three are mutually exclusive. A profile or preset name given where a file is expected
 (``--params deployment`` with no such file) is answered with the option that was meant.
+
+``-p KEY:=VALUE`` (repeatable, ROS 2 style) then overrides one key: KEY dotted as in the file
+(``topics.scan``, ``gate.mode``), VALUE read as YAML (``/base_scan``, ``0.7``, ``true``,
+``[0, 0, 0.1]``; nothing after ``:=`` is the empty string), validated like the file.
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
+
+import yaml
 
 from ..errors import ParameterError
 from ..params import DEFAULT_PROFILE, PROFILES, Params, get_profile, load_params
 
-__all__ = ["add_params_options", "params_from_args", "resolve_params"]
+__all__ = ["add_override_option", "add_params_options", "apply_overrides", "params_from_args",
+           "parse_override", "resolve_params"]
 
 _DEFAULT_ATTR = "_default_profile"
 
@@ -57,6 +66,52 @@ def add_params_options(
                  "range limits (list them with sentinel params --presets)",
         )
     parser.set_defaults(**{_DEFAULT_ATTR: default_profile})
+    add_override_option(parser)
+
+
+def add_override_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``-p KEY:=VALUE`` (repeatable) to a command that takes parameters."""
+    parser.add_argument(
+        "-p", "--param", dest="overrides", metavar="KEY:=VALUE", action="append", default=[],
+        help="override one parameter, applied after the profile, file or preset and validated "
+             "like them (repeatable; KEY dotted as in the file, VALUE as YAML), e.g. "
+             "-p topics.scan:=/base_scan -p gate.mode:=mask",
+    )
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``KEY:=VALUE`` -> (KEY, VALUE parsed as YAML; empty -> "").
+
+    Raises:
+        ParameterError: no ``:=``, an empty key, or a value that is not YAML.
+    """
+    key, sep, raw = text.partition(":=")
+    key = key.strip()
+    if not sep or not key:
+        raise ParameterError(f"-p {text}: expected KEY:=VALUE, e.g. -p topics.scan:=/base_scan")
+    if key == "profile":
+        raise ParameterError(f"-p {text}: choose the profile with --profile")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        raise ParameterError(f"-p {text}: the value is not valid YAML") from None
+    return key, value
+
+
+def apply_overrides(params: Params, overrides: Sequence[str]) -> Params:
+    """`params` with every ``KEY:=VALUE`` of `overrides` applied in order, validated
+    together (a cross-key rule sees them all)."""
+    values: dict[str, Any] = {}
+    for text in overrides:
+        key, value = parse_override(text)
+        values[key] = value
+    if not values:
+        return params
+    try:
+        return params.with_values(values)
+    except ParameterError as exc:
+        given = " ".join(f"-p {t}" for t in overrides)
+        raise ParameterError(f"{given}: {exc}") from None
 
 
 def resolve_params(
@@ -96,9 +151,11 @@ def resolve_params(
 
 
 def params_from_args(args: argparse.Namespace) -> Params:
-    """The parameters a command parsed with :func:`add_params_options` asks for."""
-    return resolve_params(
+    """The parameters a command parsed with :func:`add_params_options` asks for, with its
+    ``-p`` overrides applied."""
+    base = resolve_params(
         getattr(args, "profile", None), getattr(args, "params", None),
         getattr(args, "preset", None),
         default_profile=getattr(args, _DEFAULT_ATTR, DEFAULT_PROFILE),
     )
+    return apply_overrides(base, getattr(args, "overrides", None) or [])

@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from ..params import DEFAULT_PROFILE, PROFILES, dump_params, get_profile, load_params
+from .options import add_override_option, apply_overrides
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -29,6 +30,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     which.add_argument("--preset", metavar="NAME", default=None,
                        help="robot preset to dump (see --presets)")
+    add_override_option(p)
     return p
 
 
@@ -42,10 +44,17 @@ def run(args: argparse.Namespace) -> int:
             sys.stdout.write(f"{name:<{width}}  {what}\n")
         return 0
     if args.check:
-        sys.stdout.write(dump_params(load_params(args.check)))
+        sys.stdout.write(dump_params(apply_overrides(load_params(args.check), args.overrides)))
         return 0
     if args.preset is not None:
-        sys.stdout.write(render_preset(args.preset))
+        if args.overrides:
+            from ..presets import load_preset
+
+            sys.stdout.write(dump_params(apply_overrides(load_preset(args.preset),
+                                                         args.overrides)))
+        else:
+            sys.stdout.write(render_preset(args.preset))
         return 0
-    sys.stdout.write(dump_params(get_profile(args.profile or DEFAULT_PROFILE)))
+    base = get_profile(args.profile or DEFAULT_PROFILE)
+    sys.stdout.write(dump_params(apply_overrides(base, args.overrides)))
     return 0

@@ -148,10 +148,12 @@ class Engine:
         # Online dispersion baseline; inert unless adaptation.enabled.
         self.baseline = DispersionBaseline(p.adaptation, model_limit(p.geometric))
         self._adaptive = self.baseline.enabled
-        # In-scan detectors (plugins, registry order) and what they look at; inert unless
-        # detection.enabled.
+        # In-scan detectors (plugins, registry order), each switched on by its own block;
+        # none in the paper profile.
         self.detectors = build_detectors(p)
-        self.detecting = bool(p.detection.enabled) or bool(self.detectors)
+        # a detector that runs only with a map (needs_map) waits for set_map
+        self._mapless = any(not getattr(d, "needs_map", False) for d in self.detectors)
+        self.detecting = self._mapless
         # Optional: a scan that does not fix its pose is published at most DEGRADED.
         self._degrade_degenerate = bool(p.detection.localizability.degrade)
         self._comparison_hooks = [d.on_comparison for d in self.detectors  # type: ignore[attr-defined]
@@ -211,6 +213,7 @@ class Engine:
         if laser_in_base is not None:
             self.set_mount(laser_in_base)
         self.ref_map = ref_map
+        self.detecting = self._mapless or (ref_map is not None and bool(self.detectors))
         self._matcher = None
         if isinstance(ref_map, SegmentMap):
             self._matcher = MapConsistency(self.params.detection, ref_map)

@@ -125,7 +125,7 @@ def warm() -> None:
     u = np.linspace(0.0, 1.0, INDEX_MIN_SEGMENTS // 4 + 2)
     pieces = [[x0 + (x1 - x0) * a, y0 + (y1 - y0) * a, x0 + (x1 - x0) * b, y0 + (y1 - y0) * b]
               for x0, y0, x1, y1 in walls for a, b in itertools.pairwise(u)]
-    params = Params().with_values({"detection.enabled": True}).detection
+    params = Params().detection
     ranges = np.full(n, 1.5, dtype=np.float32)
     for segments in (walls, pieces):
         mc = MapConsistency(params, SegmentMap(np.array(segments)))

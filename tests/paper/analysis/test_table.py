@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sentinel_slam.paper.analysis.table import TaggedTable, concat_tables, read_scans_csv
-from sentinel_slam.records import EXPERIMENT_COLUMNS, verdict_row
+from sentinel_slam.records import EXPERIMENT_KEYS, scan_columns, verdict_row
 from sentinel_slam.types import GateState, Verdict, VerdictKind
 
 
@@ -33,7 +33,7 @@ def test_csv_rows_match_verdict_row():
     rows = list(t.csv_rows())
     for v, row, tile in zip(vs, rows, ["T4", "", "T10"], strict=True):
         expected = {"condition": "glass", "trial": "3", "tile": tile, **verdict_row(v)}
-        assert dict(zip(EXPERIMENT_COLUMNS, row, strict=True)) == expected
+        assert dict(zip(scan_columns(prefix=EXPERIMENT_KEYS), row, strict=True)) == expected
     assert t.watchdog.tolist() == [False, True, False]
 
 
@@ -42,7 +42,7 @@ def test_write_read_round_trip(tmp_path):
     path = tmp_path / "scans.csv"
     t.write_csv(path)
     with open(path, newline="") as fh:
-        assert tuple(next(csv.reader(fh))) == EXPERIMENT_COLUMNS
+        assert tuple(next(csv.reader(fh))) == scan_columns(prefix=EXPERIMENT_KEYS)
     back = read_scans_csv(path)
     for name in ("condition", "trial", "tile", "stamp_ns", "r_geo", "r_cross", "r", "validity",
                  "variance", "n_compare", "n_agree", "gate", "reason", "watchdog"):

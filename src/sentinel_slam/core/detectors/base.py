@@ -18,7 +18,9 @@ scan).
         def reset(self) -> None: ...
         def score(self, ctx: ScanContext) -> DetectorResult: ...
 
-Optional hooks a detector may define (the engine calls them when present):
+An optional attribute ``needs_map`` (True: it runs only with a reference map; the engine does
+not detect before one is set unless another detector runs without it) and optional hooks a
+detector may define (the engine calls them when present):
 ``on_comparison(comparison, paired_scan, extrinsic)`` with the engine's per-beam depth
 comparison (see :mod:`..cross_modal`), ``set_map(ref_map)`` when the reference map changes, and
 ``share(shared)``, called once by :func:`build_detectors` with a dict common to the detectors of
@@ -40,6 +42,7 @@ if TYPE_CHECKING:
     from ...types import Pose2D, Scan
 
 __all__ = [
+    "REASON_NO_MAP",
     "REGISTRY",
     "Detector",
     "DetectorResult",
@@ -49,6 +52,10 @@ __all__ = [
     "detector_names",
     "register",
 ]
+
+
+# A detector that runs only with a reference map, for a scan scored without one.
+REASON_NO_MAP = "no map"
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,10 +157,8 @@ def _on(params: Params, e: _Entry) -> bool:
 
 
 def build_detectors(params: Params) -> list[Detector]:
-    """The detectors `params` enables, in registry order (the engine calls them so). The
-    per-beam detection suite (sector, beam_cross, map, ghost) also needs the master switch
-    ``detection.enabled``, which its `enabled` rules include; a detector that flags no beams
-    may be switched on by its own block alone (localizability)."""
+    """The detectors `params` enables (each by its own ``detection.<name>.enabled``), in
+    registry order (the engine calls them so)."""
     dets = [e.cls(params) for e in REGISTRY.values() if _on(params, e)]
     shared: dict[str, Any] = {}
     for d in dets:

@@ -34,7 +34,7 @@ from ...params import Params
 from ...types import Scan, Transform
 from .. import kernels
 from ..cross_modal import Comparison
-from .base import DetectorResult, ScanContext, register
+from .base import REASON_NO_MAP, DetectorResult, ScanContext, register
 
 __all__ = ["BeamCross", "BeamCrossDetector", "BeamCrossHold", "parallax_zone"]
 
@@ -183,7 +183,7 @@ class BeamCrossHold:
 _NO_POSE = (math.nan, math.nan, math.nan)
 
 
-@register(lambda p: p.detection.enabled and p.detection.beam_cross.enabled)
+@register(lambda p: p.detection.beam_cross.enabled)
 class BeamCrossDetector:
     """Per-beam cross-modal agreement as a detector: flags = the valid beams the held depth
     view contradicts; score = 1 - their share of the scan's beams. Needs the engine's depth
@@ -196,6 +196,8 @@ class BeamCrossDetector:
     def __init__(self, params: Params) -> None:
         self.params = params
         self.masks = bool(params.detection.beam_cross.mask)
+        self._without_map = bool(params.detection.beam_cross.without_map)
+        self.needs_map = not self._without_map
         self.hold = BeamCrossHold(params.detection.beam_cross.hold_s)
         # the laser's map pose at recent scans: the comparison arrives for an earlier scan
         self._poses: deque[tuple[int, tuple[float, float, float]]] = deque(maxlen=32)
@@ -220,6 +222,8 @@ class BeamCrossDetector:
         self.hold.update(comp, paired.ranges, int(paired.stamp_ns), yaw, extrinsic, (x, y))
 
     def score(self, ctx: ScanContext) -> DetectorResult:
+        if ctx.ref_map is None and not self._without_map:
+            return DetectorResult(reason=REASON_NO_MAP)
         scan = ctx.scan
         m = ctx.laser_in_map
         xyyaw = (m.x, m.y, m.yaw) if m is not None else _NO_POSE

@@ -36,7 +36,7 @@ def ghost_score(flags: np.ndarray) -> float:
     return 1.0 - float(np.count_nonzero(flags)) / n if n else 1.0
 
 
-@register(lambda p: p.detection.enabled and p.detection.ghost.enabled)
+@register(lambda p: p.detection.ghost.enabled)
 class GhostDetector:
     """Returns behind a known wall as a detector (needs a reference map and a map pose)."""
 
@@ -45,6 +45,7 @@ class GhostDetector:
     columns = ("n_ghost",)
 
     def __init__(self, params: Params) -> None:
+        self.needs_map = True
         self.masks = bool(params.detection.ghost.mask)
 
     def reset(self) -> None:

@@ -13,12 +13,11 @@ import numpy as np
 
 from ...params import Params
 from ..map_consistency import MapResult
-from .base import DetectorResult, ScanContext, register
+from .base import REASON_NO_MAP, DetectorResult, ScanContext, register
 
 __all__ = ["REASON_NO_MAP", "REASON_NO_POSE", "MapDetector", "map_result"]
 
 REASON_NO_POSE = "no pose"
-REASON_NO_MAP = "no map"
 
 
 def map_result(ctx: ScanContext) -> MapResult | str:
@@ -32,7 +31,7 @@ def map_result(ctx: ScanContext) -> MapResult | str:
     return ctx.map_check()
 
 
-@register(lambda p: p.detection.enabled and p.detection.map.enabled)
+@register(lambda p: p.detection.map.enabled)
 class MapDetector:
     """Map consistency as a detector (used only when a reference map is set)."""
 
@@ -41,6 +40,7 @@ class MapDetector:
     columns = ("n_map_inconsistent", "n_map_missing")
 
     def __init__(self, params: Params) -> None:
+        self.needs_map = True
         self.masks = bool(params.detection.map.mask)
 
     def reset(self) -> None:

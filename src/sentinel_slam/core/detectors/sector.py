@@ -37,7 +37,7 @@ import numpy as np
 from ...params import DetectionParams, GeometricParams, Params
 from ..geometric import geometric_rows
 from ..kernels import compiled
-from .base import DetectorResult, ScanContext, register
+from .base import REASON_NO_MAP, DetectorResult, ScanContext, register
 
 __all__ = [
     "SectorDetector",
@@ -190,7 +190,7 @@ def score_sectors(
     return SectorResult(float(sec.min()), sec, bad)
 
 
-@register(lambda p: p.detection.enabled and p.detection.sector.enabled)
+@register(lambda p: p.detection.sector.enabled)
 class SectorDetector:
     """The sector score as a detector: scan score = worst sector, flags = the beams off their
     local median (they join the mask only with ``detection.sector.mask``; noisy surfaces make
@@ -203,11 +203,15 @@ class SectorDetector:
     def __init__(self, params: Params) -> None:
         self.params = params
         self.masks = bool(params.detection.sector.mask)
+        self._without_map = bool(params.detection.sector.without_map)
+        self.needs_map = not self._without_map
 
     def reset(self) -> None:
         pass
 
     def score(self, ctx: ScanContext) -> DetectorResult:
+        if ctx.ref_map is None and not self._without_map:
+            return DetectorResult(reason=REASON_NO_MAP)
         p = self.params
         sec = score_sectors(ctx.scan.ranges, ctx.valid, float(ctx.scan.angle_increment),
                             ctx.limits, p.detection, p.geometric)

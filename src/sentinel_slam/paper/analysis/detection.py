@@ -15,7 +15,7 @@ perfectly opaque world would give, and `beam_surfaces` / `beam_events`, what eac
 - A scan's corrupted share = (wrong + dropped) / beams; the scan is **corrupted** when the share
   is at least ``SCAN_SHARE`` (5 %: a twentieth of the beams wrong already bends a scan match).
 
-Evaluation (all numbers from runs through the real `Engine` with ``detection.enabled``):
+Evaluation (all numbers from runs through the real `Engine` with the per-beam suite on):
 
 - Scan level: ROC and AUROC of every score for "scan is corrupted", per failure condition, on
   the scans of that condition's runs together with the clean runs' scans (every score is
@@ -49,7 +49,7 @@ import numpy as np
 from ...core import Engine, detector_names
 from ...core.detectors import REGISTRY
 from ...core.map_consistency import SegmentMap
-from ...params import Params
+from ...params import BEAM_SUITE, Params
 from ...sim.localisation import POSE_ERROR, PoseError, localised_poses, reference_map
 from ...types import VerdictKind
 
@@ -90,7 +90,7 @@ _COS_CAP = 1.0 / 3.0
 # its parameters enable; these constants name those of the defaults with detection on.
 BASELINES = ("r_geo", "r_cross", "r")
 MASK = "mask"
-_DEFAULT_DETECTORS = tuple(detector_names(Params().with_values({"detection.enabled": True})))
+_DEFAULT_DETECTORS = tuple(detector_names(Params().with_detectors(*BEAM_SUITE)))
 NEW_SCORES = (*_DEFAULT_DETECTORS, MASK)
 SCORES = BASELINES + NEW_SCORES
 DETECTORS = (MASK, *_DEFAULT_DETECTORS)
@@ -187,7 +187,7 @@ def beam_labels(run, tol_m: float = LABEL_TOL_M) -> BeamLabels:
 
 def detection_params(params: Params) -> Params:
     """`params` with the in-scan detectors on (the paper's scores and gate unchanged)."""
-    return params.with_values({"detection.enabled": True})
+    return params.with_detectors(*BEAM_SUITE)
 
 
 # ------------------------------------------------------------------------------ one run
@@ -285,7 +285,7 @@ def mask_stream(run, params: Params, *, with_map: bool = True, pose_error: PoseE
     stream): per scan the published ranges (None: nothing published). With `with_map` the
     engine has the reference map and the localiser-like poses of :func:`detect_run`; without,
     only the camera (and the sector statistic, if the mask uses it) can mask beams."""
-    p = params.with_values({"detection.enabled": True, "gate.mode": "mask"})
+    p = params.with_detectors(*BEAM_SUITE).with_values({"gate.mode": "mask"})
     engine = Engine(p, run.camera, run.extrinsic)
     if with_map:
         engine.set_map(reference_map(run.world), run.tf_static[0] if run.tf_static else None)

@@ -23,7 +23,13 @@ import numpy as np
 
 from ...core.verdict_table import VerdictTable, as_column
 from ...errors import InputError
-from ...records import EXPERIMENT_KEYS, read_table_csv, table_columns, write_columns
+from ...records import (
+    EXPERIMENT_KEYS,
+    read_table_csv,
+    table_columns,
+    write_columns,
+    write_schema,
+)
 from ...types import Verdict
 from .reachability import REACHABILITY_COLUMNS
 
@@ -130,6 +136,7 @@ class TaggedTable:
     def write_csv(self, path: str | Path) -> None:
         """Write `EXPERIMENT_COLUMNS` (header included) to `path`."""
         write_columns(path, self.csv_columns())
+        write_schema(path, prefix=EXPERIMENT_KEYS)
 
 
 def concat_tables(tables: Sequence[TaggedTable]) -> TaggedTable:
