@@ -50,6 +50,7 @@ from ..ros.tf import TfTree
 from ..transport import qos as Q
 from ..transport.dds_codec import DecodeError, decode, encode
 from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
+from .findings import Findings, cause_lines, short_status
 
 __all__ = [
     "INPUTS",
@@ -260,6 +261,7 @@ class NodeCore:
         self.driver = Driver(self.engine, transforms=self.tf, tf_source=params.topics.tf_static,
                              log=log)
         self.stats = NodeStats()
+        self.findings = Findings(params)  # what the detectors found, why scans were not passed
         self.topics = {k: getattr(params.topics, k) for k in (*INPUTS, *OUTPUTS) if k != "map"}
         self.topics["map"] = map_topic or ""
         self.use_camera = bool(params.topics.depth) and params.cross_modal.enabled
@@ -585,6 +587,7 @@ class NodeCore:
             st.verdicts += 1
             st.timeouts += v.kind is VerdictKind.WATCHDOG
             st.gate[v.gate.value] += 1
+            self.findings.add(v)
             self._last_verdict = v
 
     def _diag_array(self, level: int, name: str, message: str, values: list[tuple[str, str]]
@@ -665,8 +668,12 @@ class NodeCore:
             loc = f" | localizability {lr.score:.2f}" + (
                 "" if lr.score >= 1.0 else
                 f" (free along {free:.0f} deg)" if math.isfinite(free) else " (heading free)")
+        found = self.findings.result()
+        why = "; ".join(cause_lines(found)[:2])  # reject and degraded by cause, since start
+        seen = short_status(found)
+        tail = (f" | since start: {why}" if why else "") + (f" | {seen}" if seen else "")
         return (f"{rate}{share} | {last}{loc}{proc}{pubs} | profile {self.profile}, {mode}"
-                f"{mask}{probs}{dropped}")
+                f"{mask}{tail}{probs}{dropped}")
 
     def window_snapshot(self) -> dict[str, int]:
         st = self.stats

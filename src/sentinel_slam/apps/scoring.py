@@ -52,7 +52,7 @@ from ..core.fusion import REASON_NO_DEPTH
 from ..core.grid_map import GridMap
 from ..errors import BagError, ConfigError, InputError
 from ..outpaths import check_paths
-from ..params import DEFAULT_PROFILE, Params, get_profile
+from ..params import DEFAULT_PROFILE, Params, get_profile, masking_detectors
 from ..records import CsvSink, schema_path, schema_text
 from ..ros.bag import STORAGES, BagReader, BagWriter, RawMessage
 from ..ros.beams import BEAMS_TOPIC, beams_msg
@@ -75,6 +75,7 @@ from ..ros.odom_feed import OdomFeed, wants_odometry
 from ..ros.tf import TfTree
 from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
 from .diagnose import Diagnoser
+from .findings import Findings, cause_lines, detector_lines, map_verdict
 
 __all__ = [
     "MODE_CROSS",
@@ -156,6 +157,8 @@ class ScoreResult:
     # scans the localizability detector scored, and those that do not fix the pose
     loc_scans: int = 0
     loc_degenerate: int = 0
+    # what was found, per detector, and why scans were not passed (see .findings)
+    findings: dict[str, Any] = field(default_factory=dict)
 
     @property
     def verdicts(self) -> int:
@@ -212,18 +215,22 @@ class ScoreResult:
             f"{self.r_over or 'scans'}  "
             f"(R_geo mean {num(self.r_geo_mean)}, R_cross mean {num(self.r_cross_mean)})",
         ]
+        lines += [f"why      {x}" for x in cause_lines(self.findings)]
         masked = (f"{self.beams_masked} of {self.beams_valid} valid beams "
                   f"({100.0 * self.beams_masked / self.beams_valid:.2f}%)"
                   if self.beams_valid else "0 beams")
         if self.map_source is not None:
             mc = self.map_counts
+            fit = map_verdict(self.findings)
             lines.append(f"map      {self.map_source}: {mc.get('scans_with_map', 0)} scans "
                          f"tested against it, {mc.get('scans_without_pose', 0)} without a pose, "
-                         f"{mc.get('scans_without_map', 0)} before the map")
+                         f"{mc.get('scans_without_map', 0)} before the map"
+                         + (f"; {fit}" if fit else ""))
         lines.append(f"mask     {masked} masked" + (
             "" if self.gate_mode == "mask" or not self.beams_masked else
-            " (in /sentinel/beams and the CSV; /scan_adapted keeps them: gate.mode mask "
+            " (in /sentinel/beams and the CSV; /scan_adapted keeps them: -p gate.mode:=mask "
             "removes them)"))
+        lines += [f"found    {x}" for x in detector_lines(self.findings)]
         if self.loc_scans:
             lines.append(f"pose     {self.loc_degenerate} of {self.loc_scans} scans do not fix "
                          f"the pose ({100.0 * self.loc_degenerate / self.loc_scans:.1f}%, "
@@ -677,9 +684,11 @@ def score_bag(
                 stack.enter_context(atomic_file(schema_path(csv), True)).write(
                     schema_text(params, map_given=map_source is not None))
             diag = Diagnoser(params)
-            _run(bag, params, setup, writer, sink, res, _also(diag.add, on_verdict), say,
-                 progress, copy_each)
+            found = Findings(params)
+            _run(bag, params, setup, writer, sink, res,
+                 _also(_also(diag.add, found.add), on_verdict), say, progress, copy_each)
             res.diagnosis = diag.result().lines
+            res.findings = found.result(masking_detectors(params))
             if writer is not None:
                 res.messages_out = writer.messages_written
             # Leaving the stack closes the writer, then renames OUT / CSV into place.

@@ -113,6 +113,11 @@ def run(args: argparse.Namespace) -> int:
         f"summary in {args.out}/fleet.md",
         file=sys.stderr,
     )
+    from ..apps.findings import cause_lines, detector_lines
+
+    found = f.get("findings") or {}
+    for line in (*cause_lines(found), *detector_lines(found)):
+        print(f"sentinel batch: {line}", file=sys.stderr)
     for bag in result.summary.get("bags", {}).values():
         if bag.get("diagnosis"):
             print(f"sentinel batch: warning: {bag['name']}: " + "; ".join(bag["diagnosis"]),

@@ -21,6 +21,7 @@ from typing import Any
 
 from ... import __version__
 from ...atomic import atomic_file
+from ..findings import cause_lines, detector_lines, merge
 from .jobs import CSV, ERROR, MANIFEST, BagJob, job_state, read_json, write_json_atomic
 from .stats import GATES, R_OVER_ALL, R_OVER_DEPTH, TOP_STRETCHES, bag_stats_from_csv
 
@@ -53,6 +54,7 @@ def collect(jobs: Sequence[BagJob]) -> list[dict[str, Any]]:
             rec.update(stats)
             score = manifest.get("score") or {}
             rec["diagnosis"] = list(score.get("diagnosis") or ())
+            rec["findings"] = score.get("findings") or {}
             rec["mode"] = score.get("mode")  # None in a manifest that did not record it
             rec["profile"] = manifest.get("profile")
         elif error is not None and error.get("config_hash") == job.config_hash:
@@ -106,6 +108,9 @@ def aggregate(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "modes": dict(sorted(Counter(r["mode"] for r in ok if r.get("mode")).items())),
         "profiles": sorted({r["profile"] for r in ok if r.get("profile")}),
         "worst_stretches": stretches[:TOP_FLEET_STRETCHES],
+        # what the detectors found and why scans were not passed, pooled (bags scored by a
+        # version that did not record it add nothing)
+        "findings": merge(r.get("findings") or {} for r in ok),
     }
 
 
@@ -228,6 +233,13 @@ def render_markdown(doc: dict[str, Any], figures: Sequence[str] = ()) -> str:
         "non-pass verdicts, ticks included.",
         "",
     ]
+    found = f.get("findings") or {}
+    what, why = detector_lines(found), cause_lines(found)
+    if what or why:
+        lines += ["## What was found", ""]
+        lines += [f"- {x}" for x in what] or ["- no detector flagged a beam"]
+        lines += [f"- {x}" for x in why]
+        lines.append("")
     if doc["failed"]:
         lines += ["## Failed bags", "", "| bag | robot | error |", "|---|---|---|"]
         lines += [f"| {x['bag']} | {x['robot']} | {x['error'].replace('|', '/')} |"
