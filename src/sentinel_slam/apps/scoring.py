@@ -34,7 +34,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
-import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -53,6 +52,7 @@ from ..core.grid_map import GridMap
 from ..errors import BagError, ConfigError, InputError
 from ..outpaths import check_paths
 from ..params import DEFAULT_PROFILE, Params, get_profile, masking_detectors
+from ..progress import progress
 from ..records import CsvSink, schema_path, schema_text
 from ..ros.bag import STORAGES, BagReader, BagWriter, RawMessage
 from ..ros.beams import BEAMS_TOPIC, beams_msg
@@ -541,28 +541,10 @@ class _Stats:
         res.r_cross_mean = self.r_cross_sum / self.n if cross else math.nan
 
 
-class _NoProgress:
-    def update(self, n: int) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
 def _progress(total: int, enabled: bool | None) -> Any:
-    """tqdm on stderr: forced on/off, or (None) shown on a terminal once a run passes 2 s."""
-    if enabled is None:
-        show, delay = bool(getattr(sys.stderr, "isatty", lambda: False)()), 2.0
-    else:
-        show, delay = enabled, 0.0
-    if not show:
-        return _NoProgress()  # tqdm builds a multiprocessing lock even when disabled
-    from tqdm import tqdm
-
-    return tqdm(
-        total=total, unit="msg", unit_scale=True, desc="scoring", file=sys.stderr,
-        disable=not show, delay=delay, leave=False, dynamic_ncols=True,
-    )
+    """Progress on stderr (see :mod:`..progress`): forced on/off, or (None) a bar on a
+    terminal once a run passes 2 s, a line every few seconds with the ETA in a log."""
+    return progress(total, "scoring", "msg", enabled, prefix="sentinel score", unit_scale=True)
 
 
 def _check_paths(bag: Path, out: Path | None, csv: Path | None, force: bool) -> None:
@@ -616,7 +598,8 @@ def score_bag(
         csv_path: per-scan CSV, or None.
         storage: ``mcap`` or ``sqlite3`` for OUT; None follows IN (ROS 1 input -> mcap).
         force: replace existing outputs.
-        progress: True / False to force the progress bar on / off; None = on a terminal after 2 s.
+        progress: True / False to force the progress report on / off; None = a bar on a
+            terminal after 2 s, a line every few seconds with the ETA when stderr is a log.
         lidar_only: ignore the depth camera (R = R_geo).
         on_verdict: called with every verdict in time order (watchdog ticks included).
         log: receives one-line notes (LiDAR-only fallback, unsupported encodings...).

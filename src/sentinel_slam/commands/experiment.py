@@ -70,13 +70,13 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                    "the sweep's false-alarm share, scored LiDAR-only (default: "
                    "$SENTINEL_REAL_DATA when set, else none)")
     p.add_argument("--force", action="store_true", help="replace an existing DIR")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress (default: a bar on a terminal, a line every few seconds "
+                        "with the ETA in a log)")
     return p
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from ..atomic import atomic_dir, check_output
     from ..paper.experiment import (
         ExperimentConfig,
@@ -86,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
         run_tasks,
         write_outputs,
     )
+    from ..progress import progress
 
     conditions = tuple(c.strip() for c in args.conditions.split(",") if c.strip())
     compare = tuple(c.strip() for c in args.compare_profiles.split(",") if c.strip())
@@ -112,8 +113,8 @@ def run(args: argparse.Namespace) -> int:
             bag_dir = tmp / "bags"
             bag_dir.mkdir()
         tasks = plan(config, params, bag_dir)
-        with tqdm(total=len(tasks), desc="runs", unit="run", file=sys.stderr,
-                  disable=args.quiet or None, dynamic_ncols=True) as bar:
+        with progress(len(tasks), "runs", "run", False if args.quiet else None,
+                      prefix="sentinel experiment") as bar:
             outputs = run_tasks(tasks, args.jobs, progress=lambda o: bar.update(1))
         t_runs = time.perf_counter() - t0
         result = analyse(outputs, config, params)

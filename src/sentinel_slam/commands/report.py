@@ -58,8 +58,6 @@ def _world(spec: str):
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from ..atomic import atomic_dir, check_output
     from ..paper.analysis.outputs import arena_walls, write_figures
     from ..paper.analysis.recorded import POSE_TOPICS, parse_bag_args, score_recorded
@@ -77,8 +75,10 @@ def run(args: argparse.Namespace) -> int:
     check_output(args.out, args.force)
     tm = TileMap(tuple(t.name for t in world.tiles), tuple(t.polygon for t in world.tiles))
     fz = tuple(world.failure_zone) or ()
-    with tqdm(total=len(specs), desc="bags", unit="bag", file=sys.stderr,
-              disable=args.quiet or None) as bar:
+    from ..progress import progress
+
+    with progress(len(specs), "bags", "bag", False if args.quiet else None,
+                  prefix="sentinel report") as bar:
         res = score_recorded(
             specs, tm, params, failure_zone=fz, pose_topics=tuple(args.pose_topic or POSE_TOPICS),
             origin=origin, world_name=world.name, lidar_only=args.lidar_only,

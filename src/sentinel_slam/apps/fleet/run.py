@@ -24,6 +24,7 @@ from ...atomic import atomic_file
 from ...errors import InputError
 from ...outpaths import check_paths
 from ...params import Params, dump_params
+from ...progress import format_eta
 from .cluster import check_workers, open_client
 from .discover import BagRef, discover_bags
 from .jobs import (
@@ -197,7 +198,10 @@ class _Progress:
 
     def line(self) -> str:
         rate = f", {self._rate():,.0f} scans/s" if self.show_rate else ""
-        return f"{self.done}/{self.total} bags, {self.failed} failed{rate}"
+        elapsed = time.perf_counter() - self.t0
+        eta = (f", ETA {format_eta(elapsed / self.done * (self.total - self.done))}"
+               if 0 < self.done < self.total else "")
+        return f"{self.done}/{self.total} bags, {self.failed} failed{rate}{eta}"
 
     def update(self, res: JobResult) -> None:
         self.done += 1
