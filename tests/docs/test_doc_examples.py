@@ -185,8 +185,8 @@ def test_every_example_of_the_page_runs(page: Path, inputs: Path, tmp_path, monk
     cmds, yamls = _runnable(page)
     for body in yamls:
         doc = yaml.safe_load(body)
-        assert isinstance(doc, dict) and "sentinel" in doc, \
-            f"{page.name}: a YAML block the test does not know how to check"
+        assert isinstance(doc, dict), f"{page.name}: a YAML block that is not a mapping"
+        assert "sentinel" in doc, f"{page.name}: a YAML block the test does not know how to check"
         params_from_yaml(body, origin=page.name)     # raises with the key on a bad example
     if not cmds:
         return
