@@ -50,6 +50,7 @@ from ..ros.tf import TfTree
 from ..transport import qos as Q
 from ..transport.dds_codec import DecodeError, decode, encode
 from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
+from .findings import Findings, cause_lines, short_status
 from .live_clock import CLOCK_TOPIC, JumpWatch, message_stamp_ns
 
 __all__ = [
@@ -263,14 +264,13 @@ class NodeCore:
     ) -> None:
         if ref_map is not None and map_topic is not None:
             raise ConfigError("give the node a map file or a map topic, not both")
-        if (ref_map is not None or map_topic) and not params.detection.enabled:
-            params = params.with_values({"detection.enabled": True})
         self.params = params
         self.publish = publish
         self.log = log
         self.mono_ns = mono_ns
         self.wall_ns = wall_ns
         self.stats = NodeStats()
+        self.findings = Findings(params)  # what the detectors found, why scans were not passed
         self.topics = {k: getattr(params.topics, k) for k in (*INPUTS, *OUTPUTS)
                        if k not in ("map", "clock")}
         self.topics["map"] = map_topic or ""
@@ -302,7 +302,8 @@ class NodeCore:
             self.maps = MapInbox(_prepare_map, background=background_maps)
         self._build_engine(ref_map, map_topic)
         # per-beam masks exist whenever a detector runs: /sentinel/beams and the mask totals
-        self.publishes_beams = self.aware is not None or self.engine.detecting
+        self.publishes_beams = bool(self.engine.detectors) and (
+            self.aware is not None or self.engine.detecting)
 
     def _build_engine(self, ref_map: Any, map_topic: str | None) -> None:
         """The engine and everything that holds time-ordered state for it: the transform
@@ -656,6 +657,7 @@ class NodeCore:
             st.verdicts += 1
             st.timeouts += v.kind is VerdictKind.WATCHDOG
             st.gate[v.gate.value] += 1
+            self.findings.add(v)
             self._last_verdict = v
 
     def _diag_array(self, level: int, name: str, message: str, values: list[tuple[str, str]]
@@ -736,8 +738,12 @@ class NodeCore:
             loc = f" | localizability {lr.score:.2f}" + (
                 "" if lr.score >= 1.0 else
                 f" (free along {free:.0f} deg)" if math.isfinite(free) else " (heading free)")
+        found = self.findings.result()
+        why = "; ".join(cause_lines(found)[:2])  # reject and degraded by cause, since start
+        seen = short_status(found)
+        tail = (f" | since start: {why}" if why else "") + (f" | {seen}" if seen else "")
         return (f"{rate}{share} | {last}{loc}{proc}{pubs} | profile {self.profile}, {mode}"
-                f"{mask}{probs}{dropped}")
+                f"{mask}{tail}{probs}{dropped}")
 
     def window_snapshot(self) -> dict[str, int]:
         st = self.stats
