@@ -211,33 +211,20 @@ def test_when_map_detectors_get_the_odom_pose_through_sentinel_score(glass, tmp_
     reads the odom pose from the bag's TF (it used to say "no odom pose" on every scan)."""
     import csv
 
-    import yaml
-
     _, path = glass
-    doc = yaml.safe_load(_dump_params("paper"))
-    det = doc["sentinel"]["ros__parameters"]["detection"]
-    det["enabled"] = True
+    overrides = []
     for name in ("evidence", "mirror", "flicker"):
-        det[name].update(enabled=True, when_map=True)
-    pfile = tmp_path / "when_map.yaml"
-    pfile.write_text(yaml.safe_dump(doc))
+        overrides += ["-p", f"detection.{name}.enabled:=true",
+                      "-p", f"detection.{name}.when_map:=true"]
     out = tmp_path / "w.csv"
-    assert main(["score", str(path), "--map", "/map", "--params", str(pfile), "--csv", str(out),
-                 "--quiet", "--no-progress"]) == 0
-    rows = [r for r in csv.DictReader(out.open()) if r["reason"] != "timeout"]
-    assert rows
+    assert main(["score", str(path), "--map", "/map", "--profile", "paper", *overrides,
+                 "--csv", str(out), "--quiet", "--no-progress"]) == 0
+    # the scans that had their map pose (the first comes before any TF) had the odom pose too
+    rows = [r for r in csv.DictReader(out.open())
+            if r["reason"] != "timeout" and "no map pose" not in r["reason"]]
+    assert len(rows) > 30
     assert not any("no odom pose" in r["reason"] for r in rows)
     # the detectors ran on the scans after their warm-up: a finite score beside the map test's
     late = rows[len(rows) // 2:]
     for col in ("evidence", "mirror", "flicker", "map"):
         assert all(r[col] not in ("", "nan") for r in late), col
-
-
-def _dump_params(profile: str) -> str:
-    import io
-    from contextlib import redirect_stdout
-
-    buf = io.StringIO()
-    with redirect_stdout(buf):
-        assert main(["params", "--dump", "--profile", profile]) == 0
-    return buf.getvalue()
