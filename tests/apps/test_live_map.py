@@ -10,7 +10,7 @@ import numpy as np
 from sentinel_slam.apps.live import NodeCore
 from sentinel_slam.core import Engine
 from sentinel_slam.core.grid_map import GridMap
-from sentinel_slam.params import get_profile
+from sentinel_slam.params import BEAM_SUITE, get_profile
 from sentinel_slam.ros import messages as m
 from sentinel_slam.ros.map_aware import MapAware
 from sentinel_slam.types import Scan, Transform, VerdictKind
@@ -84,7 +84,7 @@ def test_live_node_masks_with_the_map_and_publishes_beams():
     assert "flags only: /scan_adapted keeps them" in line   # the paper's gate mode: scan
     assert "| profile paper, lidar-only" in line
     # with gate.mode mask the masked beams leave /scan_adapted: no such note
-    masking = NodeCore(params.with_values({"detection.enabled": True, "gate.mode": "mask"}),
+    masking = NodeCore(params.with_detectors(*BEAM_SUITE).with_values({"gate.mode": "mask"}),
                        lambda k, p: None, log=lambda _: None, mono_ns=lambda: 0,
                        wall_ns=lambda: 0, ref_map=grid)
     for key, payload in _messages():
@@ -94,7 +94,7 @@ def test_live_node_masks_with_the_map_and_publishes_beams():
     assert "keeps them" not in masking.status_line()
 
     # offline: the same scans, map and transforms through MapAware and a fresh engine
-    eng = Engine(params.with_values({"detection.enabled": True}))
+    eng = Engine(params.with_detectors(*BEAM_SUITE))
     aware = MapAware(eng, grid=grid)
     masks = []
     for key, payload in _messages():
@@ -202,7 +202,7 @@ def test_map_topic_masks_and_a_newer_map_replaces_it():
     core = NodeCore(params, lambda k, p: out.append((k, bytes(p))), log=logs.append,
                     mono_ns=lambda: 0, wall_ns=lambda: 0, map_topic="/map",
                     background_maps=False)
-    assert core.params.detection.enabled          # the map switches detection on
+    assert core.publishes_beams                   # the map detectors run with the map
     core.handle(*static_tf())
     for key, payload in scan_messages(0, 3, world):
         core.handle(key, payload)
@@ -338,7 +338,8 @@ def test_background_map_reaches_the_node_without_blocking_handle():
 
 # --------------------------------------------------------------------------- map-less poses
 
-MAPLESS = {"topics.depth": "", "detection.enabled": True, "detection.evidence.enabled": True,
+MAPLESS = {"topics.depth": "", "detection.sector.without_map": True,
+           "detection.beam_cross.without_map": True, "detection.evidence.enabled": True,
            "detection.mirror.enabled": True, "detection.flicker.enabled": True}
 
 
@@ -416,7 +417,10 @@ def test_subscriptions_follow_what_the_detectors_need():
     def core(**kw):
         return NodeCore(params, lambda k, p: None, log=lambda _: None, **kw)
 
-    assert subscribed_inputs(core()) == ["scan", "tf_static"]
+    assert subscribed_inputs(core()) == ["scan"]  # LiDAR-only, no detector: no TF at all
+    with_camera = get_profile("paper")
+    assert subscribed_inputs(NodeCore(with_camera, lambda k, p: None, log=lambda _: None)) == \
+        ["scan", "depth", "camera_info", "tf_static"]
     assert subscribed_inputs(core(ref_map=GridMap.from_segments(ROOM, 0.05))) == \
         ["scan", "tf_static", "tf"]
     assert subscribed_inputs(core(map_topic="/map")) == ["scan", "tf_static", "tf", "map"]
@@ -426,3 +430,23 @@ def test_subscriptions_follow_what_the_detectors_need():
     assert Q.incompatibilities(Q.MAP, input_qos("map")) == []
     # a volatile map publisher cannot give a late joiner its map: DDS refuses the match
     assert Q.incompatibilities(Q.DEFAULT, input_qos("map")) == ["durability"]
+
+
+def test_when_map_detectors_get_the_odom_pose_beside_a_map():
+    """With a map the map-less detectors stand down unless `when_map`; those that run beside
+    it still get the odom pose from /tf (they used to report "no odom pose" on every scan)."""
+    grid = GridMap.from_segments(ROOM, 0.05)
+    beside = {**MAPLESS, **{f"detection.{k}.when_map": True for k in
+                            ("evidence", "mirror", "flicker")}}
+
+    def core(values):
+        return NodeCore(get_profile("paper").with_values(values), lambda k, p: None,
+                        log=lambda _: None, mono_ns=lambda: 0, wall_ns=lambda: 0, ref_map=grid)
+
+    assert core(MAPLESS).odom is None
+    node = core(beside)
+    assert node.odom is not None
+    world = room_ranges(np.vstack([ROOM, CABINET]))
+    for key, payload in [static_tf(), *scan_messages(0, 12, world)]:
+        node.handle(key, payload)
+    assert node.odom.poses == 12

@@ -11,7 +11,7 @@ import pytest
 from sentinel_slam.apps.scoring import score_bag
 from sentinel_slam.cli import main
 from sentinel_slam.core import Engine
-from sentinel_slam.params import DEFAULT_PROFILE, get_profile
+from sentinel_slam.params import BEAM_SUITE, DEFAULT_PROFILE, get_profile
 from sentinel_slam.ros import messages as m
 from sentinel_slam.ros.map_aware import MapAware
 from sentinel_slam.ros.maps import write_map_file
@@ -19,7 +19,7 @@ from sentinel_slam.sim import builtin_world, simulate_run, write_bag
 from sentinel_slam.sim.localisation import map_to_odom, rasterised_map
 from sentinel_slam.types import CameraModel, DepthFrame, Scan, VerdictKind
 
-PARAMS = get_profile("paper").with_values({"detection.enabled": True})
+PARAMS = get_profile("paper").with_detectors(*BEAM_SUITE)
 
 
 @pytest.fixture(scope="module")
@@ -197,11 +197,34 @@ def test_summary_says_where_masked_beams_go_in_each_gate_mode(glass):
     _, path = glass
     p = get_profile(DEFAULT_PROFILE)
     flags = score_bag(path, None, p, map_spec="/map")
-    removed = score_bag(path, None, p.with_values({"gate.mode": "mask", "detection.enabled": True}),
-                        map_spec="/map")
+    removed = score_bag(path, None, p.with_values({"gate.mode": "mask"}), map_spec="/map")
     assert flags.beams_masked > 0
     assert removed.beams_masked > 0
     line = next(x for x in flags.summary().splitlines() if x.startswith("mask "))
     assert "/scan_adapted keeps them" in line
     line = next(x for x in removed.summary().splitlines() if x.startswith("mask "))
     assert "/scan_adapted" not in line
+
+
+def test_when_map_detectors_get_the_odom_pose_through_sentinel_score(glass, tmp_path):
+    """`when_map: true` runs a map-less detector beside the map test: with `--map` it still
+    reads the odom pose from the bag's TF (it used to say "no odom pose" on every scan)."""
+    import csv
+
+    _, path = glass
+    overrides = []
+    for name in ("evidence", "mirror", "flicker"):
+        overrides += ["-p", f"detection.{name}.enabled:=true",
+                      "-p", f"detection.{name}.when_map:=true"]
+    out = tmp_path / "w.csv"
+    assert main(["score", str(path), "--map", "/map", "--profile", "paper", *overrides,
+                 "--csv", str(out), "--quiet", "--no-progress"]) == 0
+    # the scans that had their map pose (the first comes before any TF) had the odom pose too
+    rows = [r for r in csv.DictReader(out.open())
+            if r["reason"] != "timeout" and "no map pose" not in r["reason"]]
+    assert len(rows) > 30
+    assert not any("no odom pose" in r["reason"] for r in rows)
+    # the detectors ran on the scans after their warm-up: a finite score beside the map test's
+    late = rows[len(rows) // 2:]
+    for col in ("evidence", "mirror", "flicker", "map"):
+        assert all(r[col] not in ("", "nan") for r in late), col

@@ -12,7 +12,7 @@ import pytest
 
 from core.session_scenes import drive, scan_rays, walls
 from sentinel_slam.apps.live import NodeCore, output_qos
-from sentinel_slam.apps.session_layer import SessionLayer, session_params
+from sentinel_slam.apps.session_layer import SessionLayer
 from sentinel_slam.core import Engine
 from sentinel_slam.core.poses import FRAME_ODOM
 from sentinel_slam.params import get_profile
@@ -28,8 +28,7 @@ STEP_S = 0.1
 
 
 def _params(**kw):
-    p = get_profile("deployment").with_values({"session_map.enabled": True, **kw})
-    return session_params(p, map_given=False)
+    return get_profile("deployment").with_values({"session_map.enabled": True, **kw})
 
 
 def _scan(x: float, y: float, scene, stamp: int) -> tuple[Scan, np.ndarray]:

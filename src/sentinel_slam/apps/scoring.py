@@ -34,7 +34,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
-import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -52,8 +51,9 @@ from ..core.fusion import REASON_NO_DEPTH
 from ..core.grid_map import GridMap
 from ..errors import BagError, ConfigError, InputError
 from ..outpaths import check_paths
-from ..params import DEFAULT_PROFILE, Params, get_profile
-from ..records import CsvSink
+from ..params import DEFAULT_PROFILE, Params, get_profile, masking_detectors
+from ..progress import progress
+from ..records import CsvSink, schema_path, schema_text
 from ..ros.bag import STORAGES, BagReader, BagWriter, RawMessage
 from ..ros.beams import BEAMS_TOPIC, beams_msg
 from ..ros.cdr_out import serialize_fast
@@ -76,7 +76,8 @@ from ..ros.reflections_topic import REFLECTIONS_TOPIC, reflections_msg, reflecti
 from ..ros.tf import TfTree
 from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
 from .diagnose import Diagnoser
-from .session_layer import SessionLayer, session_params
+from .findings import Findings, cause_lines, detector_lines, map_verdict
+from .session_layer import SessionLayer
 
 __all__ = [
     "MODE_CROSS",
@@ -158,6 +159,8 @@ class ScoreResult:
     # scans the localizability detector scored, and those that do not fix the pose
     loc_scans: int = 0
     loc_degenerate: int = 0
+    # what was found, per detector, and why scans were not passed (see .findings)
+    findings: dict[str, Any] = field(default_factory=dict)
 
     @property
     def verdicts(self) -> int:
@@ -214,18 +217,22 @@ class ScoreResult:
             f"{self.r_over or 'scans'}  "
             f"(R_geo mean {num(self.r_geo_mean)}, R_cross mean {num(self.r_cross_mean)})",
         ]
+        lines += [f"why      {x}" for x in cause_lines(self.findings)]
         masked = (f"{self.beams_masked} of {self.beams_valid} valid beams "
                   f"({100.0 * self.beams_masked / self.beams_valid:.2f}%)"
                   if self.beams_valid else "0 beams")
         if self.map_source is not None:
             mc = self.map_counts
+            fit = map_verdict(self.findings)
             lines.append(f"map      {self.map_source}: {mc.get('scans_with_map', 0)} scans "
                          f"tested against it, {mc.get('scans_without_pose', 0)} without a pose, "
-                         f"{mc.get('scans_without_map', 0)} before the map")
+                         f"{mc.get('scans_without_map', 0)} before the map"
+                         + (f"; {fit}" if fit else ""))
         lines.append(f"mask     {masked} masked" + (
             "" if self.gate_mode == "mask" or not self.beams_masked else
-            " (in /sentinel/beams and the CSV; /scan_adapted keeps them: gate.mode mask "
+            " (in /sentinel/beams and the CSV; /scan_adapted keeps them: -p gate.mode:=mask "
             "removes them)"))
+        lines += [f"found    {x}" for x in detector_lines(self.findings)]
         if self.loc_scans:
             lines.append(f"pose     {self.loc_degenerate} of {self.loc_scans} scans do not fix "
                          f"the pose ({100.0 * self.loc_degenerate / self.loc_scans:.1f}%, "
@@ -547,28 +554,10 @@ class _Stats:
         res.r_cross_mean = self.r_cross_sum / self.n if cross else math.nan
 
 
-class _NoProgress:
-    def update(self, n: int) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
 def _progress(total: int, enabled: bool | None) -> Any:
-    """tqdm on stderr: forced on/off, or (None) shown on a terminal once a run passes 2 s."""
-    if enabled is None:
-        show, delay = bool(getattr(sys.stderr, "isatty", lambda: False)()), 2.0
-    else:
-        show, delay = enabled, 0.0
-    if not show:
-        return _NoProgress()  # tqdm builds a multiprocessing lock even when disabled
-    from tqdm import tqdm
-
-    return tqdm(
-        total=total, unit="msg", unit_scale=True, desc="scoring", file=sys.stderr,
-        disable=not show, delay=delay, leave=False, dynamic_ncols=True,
-    )
+    """Progress on stderr (see :mod:`..progress`): forced on/off, or (None) a bar on a
+    terminal once a run passes 2 s, a line every few seconds with the ETA in a log."""
+    return progress(total, "scoring", "msg", enabled, prefix="sentinel score", unit_scale=True)
 
 
 def _check_paths(bag: Path, out: Path | None, csv: Path | None, force: bool) -> None:
@@ -622,13 +611,14 @@ def score_bag(
         csv_path: per-scan CSV, or None.
         storage: ``mcap`` or ``sqlite3`` for OUT; None follows IN (ROS 1 input -> mcap).
         force: replace existing outputs.
-        progress: True / False to force the progress bar on / off; None = on a terminal after 2 s.
+        progress: True / False to force the progress report on / off; None = a bar on a
+            terminal after 2 s, a line every few seconds with the ETA when stderr is a log.
         lidar_only: ignore the depth camera (R = R_geo).
         on_verdict: called with every verdict in time order (watchdog ticks included).
         log: receives one-line notes (LiDAR-only fallback, unsupported encodings...).
         map_spec: reference map for the map detector: a map_server YAML file, a GridMap, or a
-            topic in the bag carrying nav_msgs/OccupancyGrid ("/map"); None = no map. A map
-            switches ``detection.enabled`` on.
+            topic in the bag carrying nav_msgs/OccupancyGrid ("/map"); None = no map. The
+            detectors `params` enables for a map use it (see ``sentinel params --dump``).
         pose_topic: the scan's pose from this topic (PoseWithCovarianceStamped or Odometry
             in the map frame) instead of the TF chain map -> scan frame.
 
@@ -649,9 +639,6 @@ def score_bag(
     _check_paths(in_path, out, csv, force)
     say: Log = log if log is not None else (lambda _msg: None)
     grid, map_topic, map_source = _resolve_map(map_spec)
-    if map_source is not None and not params.detection.enabled:
-        params = params.with_values({"detection.enabled": True})
-    params = session_params(params, map_given=map_source is not None)
 
     with BagReader(in_path) as bag:
         setup = prepare(bag, params, lidar_only=lidar_only)
@@ -689,10 +676,15 @@ def score_bag(
             sink = None
             if csv is not None:
                 sink = CsvSink(stack.enter_context(atomic_file(csv, force)), params=params)
+                # the schema sidecar, renamed into place with the CSV
+                stack.enter_context(atomic_file(schema_path(csv), True)).write(
+                    schema_text(params, map_given=map_source is not None))
             diag = Diagnoser(params)
-            _run(bag, params, setup, writer, sink, res, _also(diag.add, on_verdict), say,
-                 progress, copy_each)
+            found = Findings(params)
+            _run(bag, params, setup, writer, sink, res,
+                 _also(_also(diag.add, found.add), on_verdict), say, progress, copy_each)
             res.diagnosis = diag.result().lines
+            res.findings = found.result(masking_detectors(params))
             if writer is not None:
                 res.messages_out = writer.messages_written
             # Leaving the stack closes the writer, then renames OUT / CSV into place.
@@ -733,9 +725,11 @@ def _run(
     if grid is not None or map_topic is not None:
         aware = MapAware(engine, grid=grid, map_topic=map_topic, pose_topic=pose_topic)
     session = SessionLayer.create(engine, params, map_given=aware is not None)
-    # without a map, the map-less detectors (and the session map) read the odom pose from TF
+    # the map-less detectors read the odom pose from the bag's TF (with a map only those
+    # that run beside it, `when_map`); so does the session map without a map
     odom = OdomFeed(session or engine) \
-        if aware is None and (wants_odometry(params) or session is not None) else None
+        if wants_odometry(params, with_map=aware is not None) \
+        or (session is not None and aware is None) else None
     tf_type, tf_topics = MSGTYPES["tf"], {params.topics.tf: False, params.topics.tf_static: True}
     outputs = _Outputs(writer, params, bag)
     stats = _Stats(cross)
@@ -786,15 +780,15 @@ def _run(
             topic = raw.connection.topic
             now = raw.timestamp_ns
             is_scan = topic == scan_topic and bag.cdr_msgtype(raw.connection) == scan_type
-            if aware is not None and not is_scan and _feed_map_input(aware, bag, raw, topic,
-                                                                     tf_topics, tf_type):
-                continue
             if odom is not None and topic in tf_topics \
                     and bag.cdr_msgtype(raw.connection) == tf_type:
                 # a broken TF message is skipped: the scans it would have served say so
                 with contextlib.suppress(Exception):
                     odom.on_tf(tfmsg_to_transforms(bag.deserialize(raw)),
                                static=tf_topics[topic])
+            if aware is not None and not is_scan and _feed_map_input(aware, bag, raw, topic,
+                                                                     tf_topics, tf_type):
+                continue
             if is_scan:
                 reason = ""
                 try:

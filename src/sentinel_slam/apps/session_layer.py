@@ -37,7 +37,7 @@ from ..core.poses import FRAME_MAP, FRAME_ODOM
 from ..core.session_map import SessionMap, SessionSnapshot
 from ..types import Pose2D, Transform
 
-__all__ = ["SessionLayer", "SessionSegmentMap", "session_params"]
+__all__ = ["SessionLayer", "SessionSegmentMap"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,14 +63,6 @@ def _apply(t: np.ndarray, x: float, y: float, yaw: float) -> tuple[float, float,
     """A 2D pose moved by the rigid transform `t` (3x3)."""
     m = t @ _mat(x, y, yaw)
     return float(m[0, 2]), float(m[1, 2]), float(math.atan2(m[1, 0], m[0, 0]))
-
-
-def session_params(params, map_given: bool):
-    """`params` with what the session map needs switched on: the map detector is built only
-    under the detection master switch, as a reference map does (``score --map``)."""
-    if params.session_map.enabled and not map_given and not params.detection.enabled:
-        return params.with_values({"detection.enabled": True})
-    return params
 
 
 class SessionLayer:
