@@ -195,6 +195,7 @@ sentinel:
       min_match_beams: 100  # [beams]; [E] a refinement on a few returns is not a pose; returns the refinement must match for its pose to be taken
       max_step_m: 0.1  # [m]; [E] ten times the drift of one 0.1 s scan at 1 m/s; a larger jump is a wrong match; a refinement moving the pose further is not followed
       max_step_rad: 0.0524  # [rad]; 3 deg, as above; a refinement turning the pose further is not followed
+      map_sigma_m: 0.05  # [m]; the tracked pose stayed within 16 cm of the truth over the simulated office's loop driven twice (64 m; odometry alone: 2 m): 16 cm at the map test's 3 sigma; where the session map's walls can be (the map test's map_sigma_m for the session map, at least the reference map's)
       min_seen: 5  # [beams]; [E] a cell crossed or hit by a few beams of more than one scan; beams that saw a cell before it is known
       min_hit_scans: 3  # [scans]; [E] a passer-by returns from a cell in one or two keyframes; keyframes that returned from a wall cell
       occupied_ratio: 0.1  # [-]; slam_toolbox's occupancy_threshold (sentinel map); returns / beams that saw a cell above which it is a wall

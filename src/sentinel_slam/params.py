@@ -617,6 +617,11 @@ class SessionMapParams:
                            doc="a refinement moving the pose further is not followed")
     max_step_rad: float = _p(0.0524, "rad", "3 deg, as above", lo=0.0, lo_open=True,
                              doc="a refinement turning the pose further is not followed")
+    map_sigma_m: float = _p(0.05, "m", "the tracked pose stayed within 16 cm of the truth over "
+                            "the simulated office's loop driven twice (64 m; odometry alone: "
+                            "2 m): 16 cm at the map test's 3 sigma", lo=0.0,
+                            doc="where the session map's walls can be (the map test's map_sigma_m "
+                                "for the session map, at least the reference map's)")
     min_seen: int = _p(5, "beams", "[E] a cell crossed or hit by a few beams of more than one "
                        "scan", lo=1, doc="beams that saw a cell before it is known")
     min_hit_scans: int = _p(3, "scans", "[E] a passer-by returns from a cell in one or two "

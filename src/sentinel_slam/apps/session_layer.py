@@ -46,12 +46,24 @@ class SessionSegmentMap(GridSegmentMap):
     beside it: it knows only what the robot has seen)."""
 
     from_session: bool = True
+    # where the session map's walls can be: the tracked pose's drift since they were seen
+    map_sigma_m: float = 0.0
+
+    def matcher(self, detection):
+        """The map test with the session map's own placement uncertainty in its tolerance."""
+        from ..core.map_consistency import MapConsistency
+
+        sigma = max(detection.map.map_sigma_m, self.map_sigma_m)
+        d = dataclasses.replace(detection, map=dataclasses.replace(detection.map,
+                                                                     map_sigma_m=sigma))
+        return MapConsistency(d, self)
 
 
-def _segment_map(grid: GridMap) -> SessionSegmentMap:
+def _segment_map(grid: GridMap, map_sigma_m: float) -> SessionSegmentMap:
     sm = grid.to_segment_map()
-    kw = {f.name: getattr(sm, f.name) for f in fields(sm) if f.init and f.name != "from_session"}
-    return SessionSegmentMap(**kw)
+    kw = {f.name: getattr(sm, f.name) for f in fields(sm)
+          if f.init and f.name not in ("from_session", "map_sigma_m")}
+    return SessionSegmentMap(**kw, map_sigma_m=map_sigma_m)
 
 
 def _mat(x: float, y: float, yaw: float) -> np.ndarray:
@@ -84,6 +96,7 @@ class SessionLayer:
         self._track = bool(sp.track_pose) and not self.map_given
         self._min_match = int(sp.min_match_beams)
         self._max_step = (float(sp.max_step_m), float(sp.max_step_rad))
+        self._map_sigma_m = float(sp.map_sigma_m)
         self.correction = np.eye(3)   # session frame <- odom, the latest accepted
         self._fed = np.eye(3)         # the correction the engine's map-frame poses carry
         self.corrections = 0
@@ -141,7 +154,7 @@ class SessionLayer:
         if snap is None:
             return None
         if not self.map_given:
-            self.engine.set_map(_segment_map(snap.occupancy))
+            self.engine.set_map(_segment_map(snap.occupancy, self._map_sigma_m))
             self.maps_set += 1
             # a new map starts a new matcher (no warm start): its estimates carry the
             # correction so far

@@ -215,11 +215,11 @@ class Engine:
         self.ref_map = ref_map
         self.detecting = self._mapless or (ref_map is not None and bool(self.detectors))
         self._matcher = None
-        if isinstance(ref_map, SegmentMap):
-            self._matcher = MapConsistency(self.params.detection, ref_map)
-        elif ref_map is not None and hasattr(ref_map, "matcher"):
-            # another map type brings its own test with MapConsistency's check() signature
+        if ref_map is not None and hasattr(ref_map, "matcher"):
+            # a map type that brings its own test (MapConsistency's check() signature)
             self._matcher = ref_map.matcher(self.params.detection)
+        elif isinstance(ref_map, SegmentMap):
+            self._matcher = MapConsistency(self.params.detection, ref_map)
         for d in self.detectors:
             hook = getattr(d, "set_map", None)
             if hook is not None:
