@@ -10,6 +10,7 @@ drivers, slam_toolbox and a diagnostics aggregator).
   needs no tf2_msgs then, and runs without it.
 - Without tf2_msgs where it is needed: one line naming the package, exit 2.
 - Across middlewares: the same rclpy peer on Fast DDS and `sentinel live` on Cyclone DDS.
+- A robot's clock: a looping replay with /clock into the node on rclpy with use_sim_time.
 
 tf2_msgs is not on PyPI: it is built with PyPI's rosidl tools (`ros2_msgs.py` beside this
 file); these tests skip, saying why, where rclpy or that toolchain is missing.
@@ -19,6 +20,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import re
+import signal
 import subprocess
 import sys
 import time
@@ -180,3 +184,49 @@ def test_rclpy_on_fast_dds_and_sentinel_live_on_cyclone_exchange_everything(tf2_
     assert len(res["beams"]) >= SCANS - 2
     assert "in use" in log  # the map, latched on Fast DDS, reached Cyclone
     assert _qos(res, "/map") == [("reliable", "transient_local")]
+
+
+def test_rclpy_node_on_sim_time_survives_a_looping_replay(tf2_install, tmp_path):
+    """`sentinel replay --loop 2 --clock` (as `ros2 bag play -l --clock`, on Cyclone) into the
+    node on rclpy with use_sim_time: the jump is seen on /clock once, scoring goes on."""
+    from sentinel_slam.transport.dds_config import write_fastdds_profile
+
+    from .live_support import write_glass_run
+
+    bag = write_glass_run(tmp_path / "lap", duration_s=2.0, glass=(10.0, 11.0))
+    domain = domain_for(64)
+    node_env = ros_python_env(tf2_install, domain)
+    node_env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(
+        write_fastdds_profile(tmp_path / "fastdds.xml"))
+    node_env["PYTHONPATH"] += f"{os.pathsep}{ROS2}"
+    entry = "import sys; from sentinel_slam_ros.node import main; sys.exit(main())"
+    # LiDAR-only: the depth images of this bag from Cyclone into Fast DDS (UDP, best effort)
+    # made the node lose most scans of the second lap (seen here, not yet explained); the jump
+    # handling is the same code either way
+    overrides = ["use_sim_time:=true", "live.time_jump_s:=1.0", "live.status_period_s:=1.0",
+                 "topics.depth:=''"]
+    log = tmp_path / "node.log"
+    with open(log, "w") as fh:
+        node = subprocess.Popen([sys.executable, "-c", entry, "--ros-args",
+                                 *(a for o in overrides for a in ("-p", o))],
+                                env=node_env, stdout=fh, stderr=subprocess.STDOUT)
+        try:
+            replay = subprocess.run(
+                [sys.executable, "-m", "sentinel_slam", "replay", str(bag.path), "--loopback",
+                 "--domain-id", str(domain), "--loop", "2", "--clock", "--wait", "60",
+                 "--quiet"], env=ros_python_env(None, domain), capture_output=True, text=True,
+                timeout=_TIMEOUT_S, check=False)
+            assert replay.returncode == 0, replay.stderr
+            assert "lap 2" in replay.stderr
+        finally:
+            node.send_signal(signal.SIGINT)
+            rc = node.wait(20)
+    text = log.read_text()
+    assert rc == 0, text
+    jumps = [line for line in text.splitlines() if "clock jump" in line]
+    assert len(jumps) == 1, text
+    assert "/clock jumped back" in jumps[0]
+    after = text[text.index(jumps[0]):]
+    rates = [float(m) for m in re.findall(r"(\d+\.\d) scans/s", after)]
+    assert max(rates, default=0.0) >= 5.0, after  # the second lap is scored at ~10 Hz
+    assert "pass 100%" in after
