@@ -9,7 +9,9 @@ precedence over params_file. Without either, config/params.yaml (the shipping de
 
 SENTINEL reads /scan (best effort: works with ydlidar_ros2_driver and sllidar_ros2), the depth
 camera and /tf_static, and publishes /scan_adapted; slam_toolbox is started with its scan topic
-remapped to /scan_adapted, so rejected scans never reach the map. map:= switches the map
+remapped to /scan_adapted, so rejected scans never reach the map. It is started as its own
+launch files start it: a plain node on Humble and Iron, a lifecycle node configured and
+activated by this launch on Jazzy and later (see sentinel_slam_ros/slam.py). map:= switches the map
 detector on: an OccupancyGrid topic (/map from map_server or slam_toolbox, subscribed transient
 local) or a map_server YAML file; the pose then comes from /tf, and /sentinel/beams shows the
 masked beams.
@@ -20,9 +22,12 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration, PythonExpression
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from sentinel_slam_ros.slam import installed_version, is_lifecycle, slam_toolbox_actions
+
+# slam_toolbox reads its scans from the gated topic (both spellings of its scan topic)
+SLAM_REMAPPINGS = [("/scan", "/scan_adapted"), ("scan", "/scan_adapted")]
 
 
 def _sentinel_node(context):
@@ -45,33 +50,19 @@ def _sentinel_node(context):
     )]
 
 
+def _slam_toolbox(context):
+    if LaunchConfiguration("slam").perform(context) != "true":
+        return []
+    params_file = LaunchConfiguration("slam_params_file").perform(context)
+    params = [{"scan_topic": "/scan_adapted",
+               "use_sim_time": LaunchConfiguration("use_sim_time").perform(context) == "true"}]
+    lifecycle = is_lifecycle(installed_version(), os.environ.get("ROS_DISTRO"))
+    return slam_toolbox_actions([params_file, *params] if params_file else params,
+                                SLAM_REMAPPINGS, lifecycle)
+
+
 def generate_launch_description():
     share = get_package_share_directory("sentinel_slam_ros")
-    slam = LaunchConfiguration("slam")
-    slam_params_file = LaunchConfiguration("slam_params_file")
-    use_sim_time = LaunchConfiguration("use_sim_time")
-
-    slam_params = [{"scan_topic": "/scan_adapted", "use_sim_time": use_sim_time}]
-    slam_toolbox = Node(
-        package="slam_toolbox",
-        executable="async_slam_toolbox_node",
-        name="slam_toolbox",
-        output="screen",
-        parameters=[slam_params_file, *slam_params],
-        remappings=[("/scan", "/scan_adapted"), ("scan", "/scan_adapted")],
-        condition=IfCondition(PythonExpression(["'", slam, "' == 'true' and '",
-                                                slam_params_file, "' != ''"])),
-    )
-    slam_toolbox_defaults = Node(
-        package="slam_toolbox",
-        executable="async_slam_toolbox_node",
-        name="slam_toolbox",
-        output="screen",
-        parameters=slam_params,
-        remappings=[("/scan", "/scan_adapted"), ("scan", "/scan_adapted")],
-        condition=IfCondition(PythonExpression(["'", slam, "' == 'true' and '",
-                                                slam_params_file, "' == ''"])),
-    )
     return LaunchDescription([
         DeclareLaunchArgument("preset", default_value="",
                               description="robot preset (sentinel params --presets); "
@@ -88,6 +79,5 @@ def generate_launch_description():
                               description="reference map for the map detector: an "
                               "OccupancyGrid topic (/map) or a map_server YAML file"),
         OpaqueFunction(function=_sentinel_node),
-        slam_toolbox,
-        slam_toolbox_defaults,
+        OpaqueFunction(function=_slam_toolbox),
     ])
