@@ -230,3 +230,14 @@ def test_rclpy_node_on_sim_time_survives_a_looping_replay(tf2_install, tmp_path)
     rates = [float(m) for m in re.findall(r"(\d+\.\d) scans/s", after)]
     assert max(rates, default=0.0) >= 5.0, after  # the second lap is scored at ~10 Hz
     assert "pass 100%" in after
+
+
+def test_built_tf2_msgs_has_ros_type_hash(tf2_install):
+    """The rebuilt TFMessage is ROS's: its RIHS01 type hash (what Jazzy's graph compares)
+    equals the one rosbags computes from ROS's definition."""
+    from sentinel_slam.ros.messages import TYPESTORE
+
+    doc = json.loads((tf2_install / "share" / "tf2_msgs" / "msg" / "TFMessage.json").read_text())
+    ours = next(h["hash_string"] for h in doc["type_hashes"]
+                if h["type_name"] == "tf2_msgs/msg/TFMessage")
+    assert ours == TYPESTORE.hash_rihs01("tf2_msgs/msg/TFMessage")
