@@ -229,7 +229,6 @@ def test_replayed_bag_map_reaches_the_node_even_after_start_at(tmp_path):
 
 MAPLESS = """\
     detection:
-      enabled: true
       evidence:
         enabled: true
       mirror:

@@ -198,6 +198,7 @@ def test_dropout_and_recovery(glass_bag, params_file, tmp_path):
         c.graph.close()
     live_out = live.output()
     assert "publisher on /scan left" in live_out
+    assert "clock jump" not in live_out  # a stream resumed later in the bag jumps ahead only
 
     timed = [(t, d) for t, d in c.timed("diag") if d.status[0].name == "sentinel"
              and diag_values(d).get("gate")]

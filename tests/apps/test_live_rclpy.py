@@ -80,9 +80,11 @@ def test_colcon_package_files_are_consistent():
 
 # --------------------------------------------------------------------------- the rclpy glue
 #
-# rclpy cannot be installed here, so stand-in modules record what SentinelRclpyNode asks of
-# rclpy (publishers, raw subscriptions, QoS, timers) and hand its callbacks serialised bytes,
-# as rclpy does for a raw subscription. The decisions behind the glue are NodeCore's.
+# Where real rclpy cannot be had (no wheels for this Python or machine), stand-in modules record
+# what SentinelRclpyNode asks of rclpy (publishers, raw subscriptions, QoS, timers) and hand its
+# callbacks serialised bytes, as rclpy does for a raw subscription. With real rclpy installed,
+# test_live_rclpy_real.py runs the same paths on it (the stand-in test of what it covers skips);
+# the `map` ROS parameter is covered here only.
 
 
 class _Enum:
@@ -171,6 +173,8 @@ def fake_rclpy(monkeypatch):
     return _FakeNode
 
 
+@pytest.mark.skipif(importlib.util.find_spec("rclpy") is not None,
+                    reason="real rclpy installed: test_live_rclpy_real.py runs this on it")
 def test_rclpy_node_subscribes_the_map_latched_and_publishes_beams(fake_rclpy):
     import numpy as np
 

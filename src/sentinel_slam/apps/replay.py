@@ -215,12 +215,13 @@ def replay_bag(
         if restamp:
             offset_ns = time.time_ns() - lo
         static_conns = [c for c in conns if c.topic == tf_static]
-        for c, _t, data in reader.messages(connections=static_conns):
+        # (rosbags reads every topic for an empty connection list: guard each list)
+        for c, _t, data in reader.messages(connections=static_conns) if static_conns else ():
             send(c.topic, c.msgtype, data)
         # Maps recorded before --start-at too: map_server published its map when it started,
         # and the one-sample latched history keeps the newest (later ones follow in time).
         map_conns = [c for c in conns if c.msgtype == OCCUPANCY_GRID]
-        for c, t, data in reader.messages(connections=map_conns):
+        for c, t, data in reader.messages(connections=map_conns) if map_conns else ():
             if t >= lo:
                 break
             send(c.topic, c.msgtype, data)
@@ -241,7 +242,7 @@ def replay_bag(
                 log(f"lap {lap}: playing again from the start (stamps jump back)")
             last_t = None
             first_bag_ns = None
-            for c, t, data in reader.messages(connections=others):
+            for c, t, data in reader.messages(connections=others) if others else ():
                 if stop_event.is_set():
                     stats.interrupted = True
                     break
