@@ -11,7 +11,7 @@ import pytest
 
 from sentinel_slam.paper.analysis.aggregate import PAPER_TABLE, condition_stats
 from sentinel_slam.paper.analysis.claims import check_claims
-from sentinel_slam.paper.analysis.report import render_report
+from sentinel_slam.paper.analysis.report import render_report, robot_lines
 from sentinel_slam.paper.analysis.summary import (
     PERTILE_COLUMNS,
     build_summary,
@@ -164,7 +164,7 @@ def test_glass_reject_needs_the_gate():
                            glass])
     row = next(r for r in check_claims(summary) if r["short"] == "glass rejects")
     assert row["verdict"] == "not reproduced"
-    assert "gate did not pass 0%" in row["evidence"]
+    assert "the gate passed 100% of the failure-zone scans" in row["evidence"]
 
 
 def test_small_reflective_drop_is_not_noise_band():
@@ -211,3 +211,32 @@ def test_report_opens_with_a_generated_summary():
     summary2["conditions"] = {"clean": summary["conditions"]["clean"]}
     head2 = render_report(summary2)
     assert "separation (clean Min / glass Min) not computable" in head2
+
+
+def test_report_opens_with_what_a_robot_gets():
+    table, _, summary = _paper_as_data()
+    summary["claims"] = check_claims(summary)
+    pr = {"mask/all": {"tp": 90, "fp": 10, "fn": 30}}
+    summary["detection"] = {"conditions": {"clean": {"beam_pr": {"mask/all": {
+        "tp": 0, "fp": 5, "fn": 0}}, "mask_removed_share": 0.004},
+        "glass": {"beam_pr": pr}, "mirror": {"beam_pr": pr}}}
+    text = render_report({k: v for k, v in summary.items() if k != "detection"})
+    assert text.index("## What a robot gets") < text.index("World `arena`")   # first screen
+    assert text.index("## What a robot gets") < text.index("## Summary")
+    head = "\n".join(robot_lines(summary))
+    bullets = [x for x in head.splitlines() if x.startswith("- ")]
+    assert len(bullets) == 5
+    assert "precision 0.90 / recall 0.75 over 240 wrong returned beams (glass, mirror)" in \
+        bullets[0]
+    assert "flags 0.40% of the beams" in bullets[0]
+    assert "not run in this experiment (sentinel experiment --mapless)" in bullets[1]
+    assert "not run in this experiment" in bullets[2]
+    # the gate's pass share of the failure conditions' failure-zone scans, from the table
+    from sentinel_slam.paper.analysis.tiles import FAILURE_ZONE
+
+    fz = np.isin(table.tile, FAILURE_ZONE) & (table.condition != "clean") & ~table.watchdog
+    share = np.mean(table.verdicts.gate[fz] == "pass")
+    assert f"it passes {100 * share:.0f}% of the failure-zone (T4–T8) scans" in bullets[3]
+    assert "did not" not in head
+    n_ok = sum(r["verdict"] == "reproduced" for r in summary["claims"])
+    assert bullets[4].startswith(f"- **The paper's claims**: {n_ok} of ")

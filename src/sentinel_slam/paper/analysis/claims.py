@@ -155,8 +155,8 @@ def check_claims(summary: Mapping[str, Any]) -> list[dict[str, str]]:
     else:
         n_rej = sum(state_of(v) == "reject" for v in fz.values())
         drop, held = _drop(clean, glass), not_passed_share(glass, FAILURE_ZONE)
-        ev = (f"{n_rej} of {len(fz)} reject: {_cells(fz)}; {_drop_text(drop, pd)}; gate did "
-              f"not pass {'n/a' if held is None else f'{held:.0%}'} of the failure-zone scans")
+        ev = (f"{n_rej} of {len(fz)} reject: {_cells(fz)}; {_drop_text(drop, pd)}; the gate "
+              f"passed {'n/a' if held is None else f'{1 - held:.0%}'} of the failure-zone scans")
         ok = (n_rej == len(fz) and drop is not None and pd is not None
               and drop >= DROP_SHARE * pd and held is not None and held >= GATE_SHARE)
         rows.append(_row(claim, crit, ev, ok, short))
@@ -327,8 +327,8 @@ def _corridor_claims(corr: Mapping[str, Any] | None) -> list[dict[str, str]]:
         g, n0 = acr["r_geo"], nor["r_geo"]["mean"]
         drop, held = n0 - g["mean"], _not_passed(acr)
         ev = (f"normal {n0:.3f} -> acrylic {g['mean']:.3f} ({_drop_text(drop, pd)}), acrylic "
-              f"10–90 %: {g['p10']:.2f}–{g['p90']:.2f}; gate did not pass "
-              f"{'n/a' if held is None else f'{held:.0%}'} of the acrylic-phase scans")
+              f"10–90 %: {g['p10']:.2f}–{g['p90']:.2f}; the gate passed "
+              f"{'n/a' if held is None else f'{1 - held:.0%}'} of the acrylic-phase scans")
         ok = (g["mean"] < REJECT_BELOW and drop >= DROP_SHARE * pd and held is not None
               and held >= GATE_SHARE)
         rows.append(_row(claim, crit, ev, ok, short))

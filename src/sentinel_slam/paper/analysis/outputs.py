@@ -78,8 +78,11 @@ def _map_figure(path: Path, stats: Mapping[str, ConditionStats], tilemap: TileMa
     if fz:
         extra.append(Patch(facecolor="none", edgecolor="#222222", ls="--",
                            label=f"failure zone ({fz[0]}–{fz[-1]})"))
-    fig.legend(handles=state_legend_handles() + material_legend_handles(all_walls) + extra,
-               loc="outside lower center", ncol=5, fontsize=7.5, frameon=False)
+    handles = state_legend_handles() + material_legend_handles(all_walls) + extra
+    # as many columns as fit the figure's width (an entry at 7.5 pt takes ~2 in): a wider
+    # legend is cut at the figure's edges
+    fig.legend(handles=handles, loc="outside lower center", fontsize=7.5, frameon=False,
+               ncol=max(1, min(len(handles), int(fig.get_figwidth() / 2.0))))
     save_figure(fig, path)
 
 

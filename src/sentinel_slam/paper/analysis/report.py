@@ -18,8 +18,9 @@ from .localizability import report_lines as localizability_report_lines
 from .mapless import report_lines as mapless_report_lines
 from .reachability import DEFAULT_SECTORS
 from .sensitivity import report_lines as sensitivity_report_lines
+from .tiles import FAILURE_ZONE
 
-__all__ = ["render_report", "summary_lines"]
+__all__ = ["render_report", "robot_lines", "summary_lines"]
 
 _STATE_MARK = {"pass": "P", "noise": "N", "reject": "R", None: "–"}
 
@@ -55,6 +56,84 @@ def _tiles_of(summary: Mapping[str, Any]) -> list[str]:
     for cs in summary["conditions"].values():
         return list(cs["tiles"])
     return []
+
+
+def _pooled_pr(prs: Sequence[Mapping[str, Any]]) -> tuple[float, float, int] | None:
+    """(precision, recall, wrong beams) of summed tp / fp / fn; None without wrong beams."""
+    tp = sum(int(p.get("tp", 0)) for p in prs)
+    fp = sum(int(p.get("fp", 0)) for p in prs)
+    fn = sum(int(p.get("fn", 0)) for p in prs)
+    if tp + fn == 0:
+        return None
+    return (tp / (tp + fp) if tp + fp else 0.0), tp / (tp + fn), tp + fn
+
+
+def _pr_text(pr: tuple[float, float, int] | None, conds: Sequence[str], absent: str) -> str:
+    if pr is None:
+        return absent
+    return (f"precision {pr[0]:.2f} / recall {pr[1]:.2f} over {pr[2]:,} wrong returned beams "
+            f"({', '.join(conds)})")
+
+
+def robot_lines(summary: Mapping[str, Any]) -> list[str]:
+    """The report's first screen, for a robot owner: what each way of running gives, per
+    beam (with a map, without, with the robot's own map), what the paper's whole-scan gate
+    does with the failure zone, then where the paper's claims stand. Five bullets."""
+    det = (summary.get("detection") or {}).get("conditions") or {}
+    failing = [c for c in det if c != "clean"]
+    with_map = _pooled_pr([det[c]["beam_pr"]["mask/all"] for c in failing
+                           if "mask/all" in det[c].get("beam_pr", {})])
+    clean_share = (det.get("clean") or {}).get("mask_removed_share")
+    clean_txt = (f"; on clean runs it flags {100 * clean_share:.2f}% of the beams"
+                 if clean_share is not None else "")
+    ml = summary.get("mapless") or {}
+    ml_conds = [k for k in ml if not k.endswith("/clean")]
+    without = _pooled_pr([ml[k]["beam_pr"]["mapless"] for k in ml_conds
+                          if "mapless" in ml[k].get("beam_pr", {})])
+    own = summary.get("own_map") or {}
+    own_pr = _pooled_pr(list((own.get("beam_pr") or {}).values())) if own else None
+    # the whole-scan gate over the failure conditions' failure-zone scans
+    conds = summary.get("conditions") or {}
+    n_all = n_pass = 0.0
+    for c, cs in conds.items():
+        if c == "clean":
+            continue
+        for name in FAILURE_ZONE:
+            pt = (cs.get("pertile") or {}).get(name) or {}
+            n, share = pt.get("n_scans") or 0, (pt.get("gate") or {}).get("pass")
+            if n and share is not None:
+                n_all, n_pass = n_all + n, n_pass + share * n
+    fz = f"{FAILURE_ZONE[0]}–{FAILURE_ZONE[-1]}"
+    bad = [c for c in conds if c != "clean"]
+    if n_all:
+        gate_txt = (f"it passes {100 * n_pass / n_all:.0f}% of the failure-zone ({fz}) scans "
+                    f"of the failure conditions run ({', '.join(bad)}): a scan is kept or "
+                    "dropped whole, so the wrong beams of a kept scan reach SLAM")
+    elif bad:
+        gate_txt = (f"not measured: the runs of {', '.join(bad)} have no scan in the failure "
+                    f"zone ({fz}; too short to reach it)")
+    else:
+        gate_txt = "not measured: no failure condition was run"
+    claims = summary.get("claims") or check_claims(summary)
+    n = claim_counts(claims)
+    return [
+        "## What a robot gets", "",
+        "- **Per-beam detection with a map** (the map test and ghost test against the building's "
+        "map, the camera's per-beam agreement): "
+        + _pr_text(with_map, failing, "not run (no failure condition, or --no-detection)")
+        + clean_txt + ".",
+        "- **Without a map** (the map-less detectors, from the robot's odometry alone): "
+        + _pr_text(without, [k.split("/")[-1] for k in ml_conds],
+                   "not run in this experiment (sentinel experiment --mapless)") + ".",
+        "- **With the robot's own map** (made by `sentinel map` from its own scans, which "
+        "cannot see the glass): "
+        + _pr_text(own_pr, list(own.get("conditions") or []), "not run in this experiment")
+        + ".",
+        f"- **The paper's whole-scan gate**: {gate_txt}.",
+        f"- **The paper's claims**: {n['reproduced']} of {len(claims)} reproduced, "
+        f"{n['not reproduced']} not, {n['not evaluated']} not evaluated here (below).",
+        "",
+    ]
 
 
 def summary_lines(summary: Mapping[str, Any]) -> list[str]:
@@ -102,7 +181,7 @@ def render_report(summary: Mapping[str, Any], figures: Sequence[str] = ()) -> st
     cfg = summary.get("config", {})
     tiles = _tiles_of(summary)
     paper = summary.get("paper", {})
-    lines: list[str] = ["# SENTINEL experiment report", ""]
+    lines: list[str] = ["# SENTINEL experiment report", "", *robot_lines(summary)]
 
     if cfg.get("recorded_bags") is not None:
         bags = cfg["recorded_bags"]

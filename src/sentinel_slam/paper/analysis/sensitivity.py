@@ -690,44 +690,67 @@ def _pct(x: float | None) -> str:
     return "–" if x is None else f"{100 * x:.1f} %"
 
 
+def _family_panels(fam: Mapping[str, Any]) -> list[tuple[str, Any, str, Any]]:
+    """(title, data or None, colour map, limits) of a family's three panels."""
+    ax_v = fam["axes"]
+    own = fam["own"]
+    ib, ip, ij = (ax_v["beta"].index(own["beta"]), ax_v["pass_above"].index(own["pass_above"]),
+                  ax_v["reject_below"].index(own["reject_below"]))
+    panels: list[tuple[str, Any, str, Any]] = []
+    sep = fam.get("separation")
+    panels.append(("separation clean/glass Min", None if sep is None else _arr(sep),
+                   "viridis", None))
+    aucs = fam.get("auroc") or {}
+    if aucs:
+        worst = np.nanmin(np.stack([_arr(a)[:, :, ib] for a in aucs.values()]), axis=0)
+        panels.append((f"worst AUROC ({', '.join(aucs)}), beta {own['beta']:g}", worst,
+                       "viridis", (0.5, 1.0)))
+    else:
+        panels.append(("AUROC", None, "viridis", (0.5, 1.0)))
+    fa = fam.get("false_alarm") or {}
+    if fa:
+        worst_fa = np.nanmax(np.stack([_arr(d["not_passed"])[:, :, ip, ij]
+                                       for d in fa.values()]), axis=0)
+        panels.append((f"real false alarms, worst of {len(fa)} (gate "
+                       f"{own['pass_above']:g}/{own['reject_below']:g})", worst_fa,
+                       "magma_r", (0.0, 1.0)))
+    else:
+        panels.append(("real false alarms", None, "magma_r", (0.0, 1.0)))
+    return [(t, d if d is not None and np.isfinite(d).any() else None, c, lim)
+            for t, d, c, lim in panels]
+
+
+def _kept_columns(rows: Sequence[Sequence[tuple[str, Any, str, Any]]]) -> list[int]:
+    """The panel columns with data in some family (an empty column is dropped and named in
+    the figure's footnote instead); at least the first."""
+    n = len(rows[0]) if rows else 0
+    keep = [k for k in range(n) if any(r[k][1] is not None for r in rows)]
+    return keep or [0]
+
+
+def sensitivity_columns(doc: Mapping[str, Any]) -> int:
+    """How many panel columns the figure draws (for its width)."""
+    return len(_kept_columns([_family_panels(f) for f in doc["families"].values()]))
+
+
 def sensitivity_figure(fig, doc: Mapping[str, Any]) -> None:
     """Per family (a row): heat maps over alpha x variance limit of the separation, the
     worst-condition AUROC (at the family's beta) and the worst building's false-alarm share
     (at the family's gate thresholds); the family's own point is starred, the other profile's
     ringed when it lies in the same family."""
     fams = list(doc["families"].items())
-    axes = fig.subplots(len(fams), 3, squeeze=False)
-    for row, (name, fam) in zip(axes, fams, strict=True):
+    rows = [_family_panels(fam) for _name, fam in fams]
+    keep = _kept_columns(rows)
+    axes = fig.subplots(len(fams), len(keep), squeeze=False)
+    dropped = sorted({rows[0][k][0].split(",")[0] for k in range(len(rows[0])) if k not in keep})
+    for row, (name, fam), panels in zip(axes, fams, rows, strict=True):
         ax_v = fam["axes"]
         own = fam["own"]
-        ib, ip, ij = (ax_v["beta"].index(own["beta"]), ax_v["pass_above"].index(own["pass_above"]),
-                      ax_v["reject_below"].index(own["reject_below"]))
         a_n, l_n = len(ax_v["alpha"]), len(ax_v["limit"])
-        panels = []
-        sep = fam.get("separation")
-        panels.append(("separation clean/glass Min", None if sep is None else _arr(sep),
-                       "viridis", None))
-        aucs = fam.get("auroc") or {}
-        if aucs:
-            worst = np.nanmin(np.stack([_arr(a)[:, :, ib] for a in aucs.values()]), axis=0)
-            panels.append((f"worst AUROC ({', '.join(aucs)}), beta {own['beta']:g}", worst,
-                           "viridis", (0.5, 1.0)))
-        else:
-            panels.append(("AUROC", None, "viridis", (0.5, 1.0)))
-        fa = fam.get("false_alarm") or {}
-        if fa:
-            worst_fa = np.nanmax(np.stack([_arr(d["not_passed"])[:, :, ip, ij]
-                                           for d in fa.values()]), axis=0)
-            panels.append((f"real false alarms, worst of {len(fa)} (gate "
-                           f"{own['pass_above']:g}/{own['reject_below']:g})", worst_fa,
-                           "magma_r", (0.0, 1.0)))
-        else:
-            panels.append(("real false alarms", None, "magma_r", (0.0, 1.0)))
+        panels = [panels[k] for k in keep]
         for ax, (title, data, cmap, lim) in zip(row, panels, strict=True):
             ax.set_title(f"{name}: {title}", fontsize=8)
-            if data is not None and not np.isfinite(data).any():
-                data = None  # nothing to draw: say why instead of an empty axis
-            if data is None:
+            if data is None:  # this family has none where another has: say why
                 ax.text(0.5, 0.5, _empty_reason(title, doc), ha="center", va="center",
                         fontsize=7, wrap=True, transform=ax.transAxes)
                 ax.set_xticks([])
@@ -747,15 +770,20 @@ def sensitivity_figure(fig, doc: Mapping[str, Any]) -> None:
             ax.set_xlabel(fam["limit_name"] + (" [m²]" if fam["limit_name"] == "var_max"
                                                else ""), fontsize=7)
             ax.set_ylabel("alpha", fontsize=7)
-            # The profile's own cell is outlined (not covered), so its number stays readable.
+            # The profile's own cell is outlined (not covered), so its number stays readable;
+            # the title says so once (a legend per panel would sit on the next row's title).
             jx, iy = ax_v["limit"].index(own["limit"]), ax_v["alpha"].index(own["alpha"])
             ax.add_patch(Rectangle((jx - 0.5, iy - 0.5), 1, 1, fill=False, ec="#e41a1c",
-                                   lw=1.6, label=f"{fam['profile']} profile"))
-            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), fontsize=6,
-                      frameon=False, handlelength=1.0)
+                                   lw=1.6))
             fig.colorbar(im, ax=ax, shrink=0.8).ax.tick_params(labelsize=6)
-    fig.suptitle("Sensitivity over alpha and the variance limit (other parameters at the "
-                 "profile's values); outlined cell: the profile's own point", fontsize=9)
+    fig.suptitle("Sensitivity over alpha and the variance limit\n(other parameters at the "
+                 "profile's values; red outline: the profile's own point)", fontsize=9)
+    if dropped:  # a footnote the constrained layout makes room for
+        import textwrap
+
+        note = "Not drawn: " + "; ".join(f"{t} ({_empty_reason(t, doc)})" for t in dropped)
+        width = max(40, int(fig.get_figwidth() * 16))  # ~16 characters per inch at 7 pt
+        fig.supxlabel("\n".join(textwrap.wrap(note, width)), fontsize=7)
 
 
 def write_figure(doc: Mapping[str, Any], out_dir: str | Path) -> str:
@@ -764,7 +792,7 @@ def write_figure(doc: Mapping[str, Any], out_dir: str | Path) -> str:
 
     out = Path(out_dir) / "figures"
     out.mkdir(parents=True, exist_ok=True)
-    fig = new_figure(11.0, 3.0 * len(doc["families"]) + 0.5)
+    fig = new_figure(3.7 * sensitivity_columns(doc), 3.0 * len(doc["families"]) + 0.8)
     sensitivity_figure(fig, doc)
     save_figure(fig, out / "sensitivity.png")
     return "figures/sensitivity.png"
