@@ -52,10 +52,12 @@ __all__ = [
     "dump_params",
     "get_profile",
     "load_params",
+    "mask_sources",
     "masking_detectors",
     "params_from_dict",
     "params_from_yaml",
     "params_to_dict",
+    "running_maskers",
 ]
 
 NODE_NAME = "sentinel"
@@ -792,6 +794,27 @@ def masking_detectors(p: Params) -> list[str]:
             if getattr(p.detection, n).enabled and getattr(p.detection, n).mask]
 
 
+def mask_sources(p: Params) -> str:
+    """The masking detectors in words, grouped by when they run: 'beam_cross, map, ghost
+    (with a map); evidence, mirror, flicker (without a map)'; "" when none masks."""
+    when = dict(detector_switches(p))
+    groups: dict[str, list[str]] = {}
+    for name in masking_detectors(p):
+        setting = when[name].split(",")[0]
+        key = {"needs a map": "with a map", "with a map": "with a map",
+               "without a map": "without a map"}.get(setting, "always")
+        groups.setdefault(key, []).append(name)
+    return "; ".join(", ".join(ns) + ("" if k == "always" else f" ({k})")
+                     for k, ns in groups.items())
+
+
+def running_maskers(p: Params, with_map: bool) -> list[str]:
+    """The masking detectors that run in this map setting (with a reference map or not)."""
+    when = dict(detector_switches(p))
+    skip = ("without a map",) if with_map else ("needs a map", "with a map")
+    return [n for n in masking_detectors(p) if not when[n].startswith(skip)]
+
+
 def detector_switches(p: Params) -> list[tuple[str, str]]:
     """(detector, when it runs) for every detection block with an `enabled`: "off",
     "always", "without a map", "with a map" or "needs a map"; field order."""
@@ -967,12 +990,11 @@ def describe_detectors(p: Params) -> list[str]:
     width = max(len(n) for n, _ in switches)
     lines = ["Detectors (each switched by detection.<name>.enabled):"]
     lines += [f"  {n:<{width}}  {when}" for n, when in switches]
-    masking = masking_detectors(p)
+    masking = mask_sources(p)
     if p.gate.mode == "mask":
-        lines.append("gate.mode mask: /scan_adapted drops the beams flagged by "
-                     + ", ".join(masking))
+        lines.append("gate.mode mask: /scan_adapted drops the beams flagged by " + masking)
     elif masking:
-        lines.append("gate.mode scan: the mask (" + ", ".join(masking) + ") is reported, "
+        lines.append("gate.mode scan: the mask (" + masking + ") is reported, "
                      "/scan_adapted keeps every beam; gate.mode mask removes them")
     else:
         lines.append("gate.mode scan: no detector masks; gate.mode mask needs one")

@@ -102,3 +102,15 @@ def test_detector_lines_skip_silent_detectors_and_say_flags_only():
     lines = detector_lines(res)
     assert lines == ["contradicted by the depth camera: 12 beams in 3 scans, mostly between 2 "
                      "and 4 s (flags only, not in the mask)"]
+
+
+def test_mask_gate_names_its_detectors_and_says_when_none_runs(office, capsys):
+    res = score_bag(office, None, get_profile("deployment").with_values({"gate.mode": "mask"}))
+    line = next(x for x in res.summary().splitlines() if x.startswith("mask "))
+    assert "masked by evidence, mirror, flicker (gate.mode mask" in line
+    notes = []
+    res = score_bag(office, None, get_profile("paper").with_values({"gate.mode": "mask"}),
+                    log=notes.append)
+    assert res.beams_masked == 0
+    assert any("no masking detector runs without a map" in n for n in notes)
+    assert "(no masking detector ran)" in res.summary()

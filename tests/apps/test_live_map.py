@@ -83,6 +83,9 @@ def test_live_node_masks_with_the_map_and_publishes_beams():
     assert "mask 400 of" in line
     assert "flags only: /scan_adapted keeps them" in line   # the paper's gate mode: scan
     assert "| profile paper, lidar-only" in line
+    assert " by beam_cross, map, ghost" in line               # what makes the mask
+    found = line.split("| found ")[1]                        # what was found, in words
+    assert "off-map 400 b/10 scans" in found
     # with gate.mode mask the masked beams leave /scan_adapted: no such note
     masking = NodeCore(params.with_detectors(*BEAM_SUITE).with_values({"gate.mode": "mask"}),
                        lambda k, p: None, log=lambda _: None, mono_ns=lambda: 0,

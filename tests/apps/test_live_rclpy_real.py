@@ -137,7 +137,7 @@ def test_node_as_ros2_run_starts_it_reliable_lidar_only_without_tf2_msgs(tf2_ins
     node_env["PYTHONPATH"] = str(ROS2)
     entry = ("import sys; from sentinel_slam_ros.node import main; "
              "sys.argv[0] = 'sentinel'; sys.exit(main())")
-    overrides = ["topics.depth:=''", "cross_modal.enabled:=false", "detection.enabled:=false",
+    overrides = ["topics.depth:=''", "cross_modal.enabled:=false",
                  *(f"detection.{k}.enabled:=false" for k in ("evidence", "mirror", "flicker"))]
     cmd = [sys.executable, "-c", entry, "--ros-args",
            *(a for o in overrides for a in ("-p", o))]

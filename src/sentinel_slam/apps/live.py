@@ -41,7 +41,7 @@ import numpy as np
 from ..core import CameraEvent, ClockEvent, DepthEvent, Driver, Engine, ScanEvent, TransformEvent
 from ..core.detectors.localizability import result_of
 from ..errors import ConfigError, MapError, TransportError
-from ..params import Params
+from ..params import Params, running_maskers
 from ..ros import messages as M
 from ..ros.beams import BEAMS_TOPIC, beams_msg
 from ..ros.maps import OCCUPANCY_GRID, grid_from_msg
@@ -721,8 +721,9 @@ class NodeCore:
             # diagnostics): say so, a user reading "mask" would think they were dropped
             kept = ("" if self.params.gate.mode == "mask" or not self.beams_masked else
                     ", flags only: /scan_adapted keeps them")
+            by = running_maskers(self.params, self.aware is not None)
             mask = (f" | mask {self.beams_masked} of {self.beams_valid} valid beams "
-                    f"({share_m:.2f}%{kept})")
+                    f"({share_m:.2f}%{kept})" + (f" by {', '.join(by)}" if by else ""))
         if self.aware is not None:
             mask += f", {self.aware.counts.scans_without_pose} scans without a map pose"
             if self.maps is not None:

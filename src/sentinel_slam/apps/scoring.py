@@ -51,7 +51,14 @@ from ..core.fusion import REASON_NO_DEPTH
 from ..core.grid_map import GridMap
 from ..errors import BagError, ConfigError, InputError
 from ..outpaths import check_paths
-from ..params import DEFAULT_PROFILE, Params, get_profile, masking_detectors
+from ..params import (
+    DEFAULT_PROFILE,
+    Params,
+    get_profile,
+    mask_sources,
+    masking_detectors,
+    running_maskers,
+)
 from ..progress import progress
 from ..records import CsvSink, schema_path, schema_text
 from ..ros.bag import STORAGES, BagReader, BagWriter, RawMessage
@@ -159,6 +166,8 @@ class ScoreResult:
     loc_degenerate: int = 0
     # what was found, per detector, and why scans were not passed (see .findings)
     findings: dict[str, Any] = field(default_factory=dict)
+    # the masking detectors that ran (what gate.mode mask removes)
+    mask_by: list[str] = field(default_factory=list)
 
     @property
     def verdicts(self) -> int:
@@ -226,10 +235,16 @@ class ScoreResult:
                          f"tested against it, {mc.get('scans_without_pose', 0)} without a pose, "
                          f"{mc.get('scans_without_map', 0)} before the map"
                          + (f"; {fit}" if fit else ""))
-        lines.append(f"mask     {masked} masked" + (
-            "" if self.gate_mode == "mask" or not self.beams_masked else
-            " (in /sentinel/beams and the CSV; /scan_adapted keeps them: -p gate.mode:=mask "
-            "removes them)"))
+        by = f" by {', '.join(self.mask_by)}" if self.mask_by else ""
+        if self.gate_mode == "mask":
+            how = f"{by} (gate.mode mask: published as no-return)" if self.mask_by else \
+                " (no masking detector ran)"
+        elif self.beams_masked:
+            how = (f"{by} (in /sentinel/beams and the CSV; /scan_adapted keeps them: "
+                   "-p gate.mode:=mask removes them)")
+        else:
+            how = by
+        lines.append(f"mask     {masked} masked{how}")
         lines += [f"found    {x}" for x in detector_lines(self.findings)]
         if self.loc_scans:
             lines.append(f"pose     {self.loc_degenerate} of {self.loc_scans} scans do not fix "
@@ -643,6 +658,12 @@ def score_bag(
             extrinsic=setup.extrinsic, bag_duration_s=bag.duration_s, map_source=map_source,
             gate_mode=params.gate.mode,
         )
+        res.mask_by = running_maskers(params, map_source is not None)
+        if params.gate.mode == "mask" and not res.mask_by:
+            setup.notes.append(
+                "gate.mode mask: no masking detector runs "
+                + ("with" if map_source is not None else "without") + " a map here ("
+                + mask_sources(params) + "): /scan_adapted keeps every beam")
         for note in setup.notes:
             res.notes.append(note)
             say(note)
