@@ -28,12 +28,14 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..core.grid_map import GridMap
 from ..errors import BagError, InputError
 from ..params import Params, get_profile
+from ..progress import progress as progress_report
 from ..ros.bag import BagReader
 from ..ros.map_aware import MapAware
 from ..ros.maps import write_map_file
@@ -99,8 +101,8 @@ class _Motion:
         return bx + c * mx - s * my, by + s * mx + c * my, yb + myaw
 
 
-def _scans_with_motion(bag: BagReader, params: Params, until_ns: int | None = None
-                       ) -> Iterator[tuple[Scan, _Motion | None]]:
+def _scans_with_motion(bag: BagReader, params: Params, until_ns: int | None = None,
+                       bar: Any = None) -> Iterator[tuple[Scan, _Motion | None]]:
     t = params.topics
     sink = _PoseOnly()
     # an empty placeholder grid: MapAware only needs its frame for the lookups
@@ -116,6 +118,8 @@ def _scans_with_motion(bag: BagReader, params: Params, until_ns: int | None = No
         if kind == MSGTYPES["tf"]:
             aware.on_tf(tfmsg_to_transforms(msg), static=topic == t.tf_static)
         elif topic == t.scan and kind == MSGTYPES["scan"]:
+            if bar is not None:
+                bar.update(1)
             scan = msg_to_scan(msg)
             if until_ns is not None and scan.stamp_ns > until_ns:
                 continue
@@ -159,10 +163,12 @@ def build_map(
     resolution_m: float = 0.05, occupied_ratio: float = 0.1, min_seen: int = 2,
     min_hit_scans: int = 2,
     max_range_m: float = 30.0, params: Params | None = None, force: bool = False,
+    progress: bool | None = False,
 ) -> tuple[Path, MapBuild]:
     """Write ``map.yaml`` + ``map.pgm`` in `out_dir` from the bag's scans up to `until_ns`
     (header stamps); returns the YAML's path and counts. Returns beyond `max_range_m` add
-    neither hits nor passes (a far return's direction error spans many cells)."""
+    neither hits nor passes (a far return's direction error spans many cells). `progress`:
+    see :func:`sentinel_slam.progress.progress` (two passes over the scans)."""
     params = params if params is not None else get_profile("paper")
     if resolution_m <= 0.0:
         raise InputError(f"resolution must be positive, got {resolution_m:g}")
@@ -173,10 +179,13 @@ def build_map(
     with BagReader(bag_path) as bag:
         if params.topics.scan not in bag.topics():
             raise BagError(f"scan topic {params.topics.scan} not found in {bag.path}")
+        n_scans = sum(c.msgcount for c in bag.connections_for([params.topics.scan]))
+        bar = progress_report(2 * n_scans, "scans (2 passes)", "scan", progress,
+                             prefix="sentinel map")
         # pass 1: the extent of the returns
         lo = np.array([np.inf, np.inf])
         hi = -lo
-        for scan, motion in _scans_with_motion(bag, params, until_ns):
+        for scan, motion in _scans_with_motion(bag, params, until_ns, bar):
             info.scans += 1
             if motion is None:
                 info.scans_without_pose += 1
@@ -198,7 +207,7 @@ def build_map(
         hit_scans = np.zeros(nx * ny, np.int64)
         seen = np.zeros(nx * ny, np.int64)
         # pass 2: hits and passes
-        for scan, motion in _scans_with_motion(bag, params, until_ns):
+        for scan, motion in _scans_with_motion(bag, params, until_ns, bar):
             if motion is None:
                 continue
             ox, oy, a, r = _beam_points(scan, motion, params)
@@ -238,5 +247,6 @@ def build_map(
     info.width, info.height = nx, ny
     info.occupied = int(occ.sum())
     info.free = int((known & ~occ).sum())
+    bar.close()
     path = write_map_file(grid, out_dir, force=force)
     return path, info

@@ -57,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
             first = _first_scan_stamp(bag, params.topics.scan)
         until_ns = first + round(args.until * 1e9)
     path, info = build_map(args.bag, args.out, until_ns=until_ns, resolution_m=args.resolution,
-                           min_hit_scans=args.min_hit_scans, params=params, force=args.force)
+                           min_hit_scans=args.min_hit_scans, params=params, force=args.force,
+                           progress=False if args.quiet else None)
     if not args.quiet:
         print(f"map      {path} ({info.width}x{info.height} cells at {args.resolution:g} m, "
               f"{info.occupied} occupied, {info.free} free)\n"
