@@ -216,7 +216,6 @@ def test_when_map_detectors_get_the_odom_pose_through_sentinel_score(glass, tmp_
     _, path = glass
     doc = yaml.safe_load(_dump_params("paper"))
     det = doc["sentinel"]["ros__parameters"]["detection"]
-    det["enabled"] = True
     for name in ("evidence", "mirror", "flicker"):
         det[name].update(enabled=True, when_map=True)
     pfile = tmp_path / "when_map.yaml"
@@ -226,7 +225,10 @@ def test_when_map_detectors_get_the_odom_pose_through_sentinel_score(glass, tmp_
                  "--quiet", "--no-progress"]) == 0
     rows = [r for r in csv.DictReader(out.open()) if r["reason"] != "timeout"]
     assert rows
-    assert not any("no odom pose" in r["reason"] for r in rows)
+    # only a scan before any transform (no map pose either) lacks the odom pose; the CSV's
+    # reason names the detectors that could not run on it
+    assert not any("no odom pose" in r["reason"] for r in rows if "no map pose" not in r["reason"])
+    assert sum("no odom pose" in r["reason"] for r in rows) <= 1
     # the detectors ran on the scans after their warm-up: a finite score beside the map test's
     late = rows[len(rows) // 2:]
     for col in ("evidence", "mirror", "flicker", "map"):

@@ -12,7 +12,7 @@ import pytest
 
 from sentinel_slam.core import CrossModalScorer, Engine, kernels, score_geometric
 from sentinel_slam.core.detectors.sector import local_inconsistency
-from sentinel_slam.params import CrossModalParams, GeometricParams, Params
+from sentinel_slam.params import BEAM_SUITE, CrossModalParams, GeometricParams, Params
 
 from .conftest import (
     depth_frame,
@@ -203,7 +203,7 @@ def test_engine_verdicts_identical(detection):
     cam, ext, events = _engine_stream(3)
     params = Params()
     if detection:
-        params = replace(params, detection=replace(params.detection, enabled=True))
+        params = params.with_detectors(*BEAM_SUITE)
 
     def run():
         eng = Engine(params, cam, ext)
