@@ -77,6 +77,7 @@ CSV_COLUMNS: tuple[str, ...] = (
 )
 COUNT_COLUMNS: tuple[str, ...] = ("n_beams", "n_valid", "n_masked")
 EXPERIMENT_KEYS: tuple[str, ...] = ("condition", "trial", "tile")
+# The experiment's leading columns; the detector columns follow (scan_columns(prefix=...)).
 EXPERIMENT_COLUMNS: tuple[str, ...] = (*EXPERIMENT_KEYS, *CSV_COLUMNS, *COUNT_COLUMNS)
 
 

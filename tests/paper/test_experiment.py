@@ -14,7 +14,7 @@ from sentinel_slam.paper.analysis.aggregate import state_of
 from sentinel_slam.paper.analysis.summary import PERTILE_COLUMNS
 from sentinel_slam.paper.analysis.table import read_scans_csv
 from sentinel_slam.params import get_profile, load_params
-from sentinel_slam.records import EXPERIMENT_COLUMNS
+from sentinel_slam.records import EXPERIMENT_KEYS, scan_columns
 
 ARGS = ["--conditions", "clean,glass", "--trials", "1", "--duration", "8", "--seed", "3",
         "--corridor-trials", "1", "--quiet"]
@@ -43,7 +43,7 @@ def test_files_and_columns(runs):
     with open(out / "pertile.csv", newline="") as fh:
         assert tuple(next(csv.reader(fh))) == PERTILE_COLUMNS
     with open(out / "scans.csv", newline="") as fh:
-        assert tuple(next(csv.reader(fh))) == EXPERIMENT_COLUMNS
+        assert tuple(next(csv.reader(fh))) == scan_columns(prefix=EXPERIMENT_KEYS)
     assert load_params(out / "params.yaml") == get_profile("paper")
 
 

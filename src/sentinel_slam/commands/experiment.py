@@ -117,6 +117,9 @@ def run(args: argparse.Namespace) -> int:
                       prefix="sentinel experiment") as bar:
             outputs = run_tasks(tasks, args.jobs, progress=lambda o: bar.update(1))
         t_runs = time.perf_counter() - t0
+        if not args.quiet:  # the analysis and figures take a while more: not silent
+            print(f"sentinel experiment: {len(tasks)} runs done in {t_runs:.0f} s; analysing "
+                  "(tables, detection, sensitivity, figures)", file=sys.stderr, flush=True)
         result = analyse(outputs, config, params)
         write_outputs(result, tmp, jobs=args.jobs or cpu_count())
         if args.evaluate:

@@ -7,9 +7,9 @@ paper's tags, the condition, trial and tile of each row, and the reachability ex
 bags). The core table's columns read as attributes of the tagged one (``t.r_geo``), so the
 analysis indexes a single object.
 
-Its file form is the experiment's `scans.csv`: the tags then the per-scan CSV's columns, exactly
-`records.EXPERIMENT_COLUMNS`, written and read by :mod:`...records` (the extras are never
-written).
+Its file form is the experiment's `scans.csv`: the tags (`records.EXPERIMENT_KEYS`) then the
+per-scan CSV's columns (`records.scan_columns`), written and read by :mod:`...records` (the
+extras are never written).
 """
 
 from __future__ import annotations
@@ -123,18 +123,18 @@ class TaggedTable:
     # -- CSV ---------------------------------------------------------------------------------
 
     def csv_columns(self) -> dict[str, list[str]]:
-        """`EXPERIMENT_COLUMNS` as text, formatted exactly as `records.verdict_row`."""
+        """The experiment's per-scan columns as text, formatted exactly as `records.verdict_row`."""
         keys = {"condition": self.condition.tolist(), "trial": [str(t) for t in self.trial],
                 "tile": self.tile.tolist()}
         return table_columns(self.verdicts, keys)
 
     def csv_rows(self) -> Iterable[list[str]]:
-        """Rows in `EXPERIMENT_COLUMNS` order (see :meth:`csv_columns`)."""
+        """Rows in column order (see :meth:`csv_columns`)."""
         cols = self.csv_columns()
         return (list(r) for r in zip(*cols.values(), strict=True))
 
     def write_csv(self, path: str | Path) -> None:
-        """Write `EXPERIMENT_COLUMNS` (header included) to `path`."""
+        """Write the columns (header included) to `path`."""
         write_columns(path, self.csv_columns())
         write_schema(path, prefix=EXPERIMENT_KEYS)
 
