@@ -451,6 +451,58 @@ def test_reproject_matches_a_loop_over_beams():
         assert rng_m[k] == pytest.approx(math.hypot(px[k] - ox[i], py[k] - oy[i]), abs=1e-12)
 
 
+def _sweeping(kind, n_scans, beams, span, inc_sign=1.0, seed=0):
+    """Contexts of a robot turning and driving through the box room while each scan sweeps
+    (a deskew per beam), cast over `beams` beams spanning `span` rad (clockwise when
+    inc_sign < 0), with range noise and a few multipath returns in front."""
+    rng = np.random.default_rng(seed)
+    out = []
+    inc = inc_sign * span / beams
+    for k in range(n_scans):
+        x, y, yaw = 1.5 + 0.03 * k, 1.2 + 0.02 * k, 0.3 + 0.04 * k
+        th = -0.5 * inc_sign * span + np.arange(beams) * inc
+        dx, dy = np.cos(th + yaw), np.sin(th + yaw)
+        ox, oy = np.full(beams, x), np.full(beams, y)
+        r = np.minimum(_hit(ox, oy, dx, dy, WALLS).min(axis=1),
+                       _hit(ox, oy, dx, dy, PANE[None, :])[:, 0])
+        r = r + rng.normal(0.0, 0.01, beams)
+        bad = rng.random(beams) < 0.02
+        r[bad] -= rng.uniform(0.1, 0.5, int(bad.sum()))
+        sc = Scan(ranges=r.astype(np.float32), angle_min=float(th[0]), angle_increment=inc,
+                  range_min=0.05, range_max=12.0, stamp_ns=k * 100_000_000,
+                  time_increment=0.1 / beams)
+        valid = np.isfinite(r) & (r > 0.05) & (r < 12.0)
+        lm = LaserMotion(x, y, yaw, 0.3, 0.05, 0.4)
+        out.append(ScanContext(scan=sc, valid=valid, limits=(0.05, 12.0), laser_in_odom=lm))
+    return out
+
+
+@pytest.mark.parametrize(("beams", "span", "inc_sign"), [
+    (720, 2 * math.pi, 1.0),              # a full turn
+    (721, 2 * math.pi - INC, 1.0),        # a full turn one beam short of closing
+    (541, 1.5 * math.pi, 1.0),            # 270 degrees
+    (181, math.pi, 1.0),                  # 180 degrees
+    (360, 2 * math.pi, -1.0),             # clockwise
+])
+def test_flicker_compiled_path_flags_what_the_numpy_path_does(beams, span, inc_sign):
+    """The compiled re-projection and consensus against the numpy path, scan by scan, on a
+    turning, driving, sweeping laser over full and partial fields of view."""
+    pytest.importorskip("numba")
+    ctxs = _sweeping("opaque", 25, beams, span, inc_sign)
+
+    def run():
+        fl = Flicker(_params())
+        res = [fl.score(c) for c in ctxs]
+        return (np.vstack([r.flags for r in res]),
+                [r.values["flicker_judged"] for r in res])
+
+    (f_fast, j_fast), (f_slow, j_slow) = kernels.on_both(run)
+    assert f_slow.sum() > 0
+    assert sum(j_slow) > 0.5 * 24 * beams
+    np.testing.assert_array_equal(f_fast, f_slow)
+    assert j_fast == j_slow
+
+
 def test_consensus_matches_a_loop():
     rng = np.random.default_rng(5)
     v = rng.normal(2.0, 0.03, (50, 9))

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .. import kernels
 from ..odom_grid import beam_period_s, beam_rays
 from ..surfaces import unmapped_objects
 from .base import DetectorResult, ScanContext, register
@@ -33,9 +34,79 @@ from .base import DetectorResult, ScanContext, register
 if TYPE_CHECKING:
     from ...params import Params
 
-__all__ = ["Flicker", "agreement", "consensus", "nan_median_rows", "reproject"]
+__all__ = ["Flicker", "agreement", "compiled_kernel", "consensus", "nan_median_rows",
+           "reproject"]
 
 _COS_CAP = 1.0 / 3.0
+
+
+def compiled_kernel():
+    """The compiled path (:mod:`..kernels_flicker`) when the package's kernel switch allows
+    numba, else None."""
+    if kernels.compiled() is None:
+        return None
+    from .. import kernels_flicker
+
+    return kernels_flicker
+
+
+class _Window:
+    """The returns of the last scans (odom frame) with their beam indices, oldest first, in
+    preallocated rows (one per scan, reused) so that a scan neither copies nor concatenates
+    the window."""
+
+    def __init__(self) -> None:
+        self.x = np.zeros((0, 0))
+        self.y = np.zeros((0, 0))
+        self.index = np.zeros((0, 0), np.int64)
+        self.count = np.zeros(0, np.int64)
+        self.stamps: deque[int] = deque()
+        self._slots: deque[int] = deque()
+
+    def clear(self) -> None:
+        self.stamps.clear()
+        self._slots.clear()
+
+    def forget_before(self, stamp_ns: int) -> None:
+        while self.stamps and self.stamps[0] < stamp_ns:
+            self.stamps.popleft()
+            self._slots.popleft()
+
+    def append(self, stamp_ns: int, x: np.ndarray, y: np.ndarray, index: np.ndarray) -> None:
+        rows, width = self.x.shape
+        m = x.shape[0]
+        if len(self._slots) == rows or m > width:
+            self._grow(max(rows, 2 * len(self._slots) + 2), max(width, m))
+        used = set(self._slots)
+        slot = next(s for s in range(self.x.shape[0]) if s not in used)
+        self.x[slot, :m] = x
+        self.y[slot, :m] = y
+        self.index[slot, :m] = index
+        self.count[slot] = m
+        self.stamps.append(int(stamp_ns))
+        self._slots.append(slot)
+
+    def _grow(self, rows: int, width: int) -> None:
+        old = (self.x, self.y, self.index, self.count)
+        self.x = np.zeros((rows, width))
+        self.y = np.zeros((rows, width))
+        self.index = np.zeros((rows, width), np.int64)
+        self.count = np.zeros(rows, np.int64)
+        r, w = old[0].shape
+        self.x[:r, :w], self.y[:r, :w], self.index[:r, :w] = old[:3]
+        self.count[:r] = old[3]
+
+    def order(self) -> np.ndarray:
+        """Rows of the retained scans, oldest first."""
+        return np.fromiter(self._slots, np.int64, len(self._slots))
+
+    def concatenated(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """All retained returns (x, y) oldest scan first, and each one's scan number."""
+        rows = list(self._slots)
+        px = np.concatenate([self.x[s, :self.count[s]] for s in rows])
+        py = np.concatenate([self.y[s, :self.count[s]] for s in rows])
+        j = np.repeat(np.arange(len(rows)), [self.count[s] for s in rows])
+        return px, py, j
 
 
 def _all_beam_poses(ctx: ScanContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -67,7 +138,8 @@ def reproject(px: np.ndarray, py: np.ndarray, ox: np.ndarray, oy: np.ndarray,
             j = np.mod(j, n)
         ok = (j >= 0) & (j < n)
         i = np.where(ok, j, 0)
-    rng = np.hypot(px - ox[i], py - oy[i])
+    dx, dy = px - ox[i], py - oy[i]
+    rng = np.sqrt(dx * dx + dy * dy)     # not np.hypot: the compiled path's cheap expression
     return np.where(ok, i, -1), rng
 
 
@@ -118,7 +190,7 @@ class Flicker:
         self.masks = bool(self.p.mask)
         self._detection = d
         self._dirs: tuple[tuple[int, float, float], np.ndarray, np.ndarray] | None = None
-        self._past: deque[tuple[int, np.ndarray, np.ndarray]] = deque()
+        self._past = _Window()
 
     def reset(self) -> None:
         self._past.clear()
@@ -137,59 +209,94 @@ class Flicker:
         sc = ctx.scan
         n = sc.ranges.shape[0]
         st = ctx.stamp_ns
-        if self._past and st < self._past[-1][0]:
-            self._past.clear()
-        win = int(self.p.window_s * 1e9)
-        while self._past and self._past[0][0] < st - win:
-            self._past.popleft()
+        past = self._past
+        if past.stamps and st < past.stamps[-1]:
+            past.clear()
+        past.forget_before(st - int(self.p.window_s * 1e9))
         flags = np.zeros(n, dtype=bool)
         judged = 0
-        if self._past:
+        if past.stamps:
             ox, oy, yaw = _all_beam_poses(ctx)
             span = abs(sc.angle_increment) * n
             full = span >= 2.0 * math.pi - 1.5 * abs(sc.angle_increment)
-            k = len(self._past)
             w = int(self.p.neighbour_beams)
-            views = np.full(k * n, np.inf)
-            px = np.concatenate([e[1] for e in self._past])
-            py = np.concatenate([e[2] for e in self._past])
-            j = np.repeat(np.arange(k), [e[1].size for e in self._past])
-            i, rng = reproject(px, py, ox, oy, yaw, sc.angle_min, sc.angle_increment, full)
-            ok = i >= 0
-            # the nearest return per earlier scan and beam: the surface that scan saw there
-            np.minimum.at(views, j[ok] * n + i[ok], rng[ok])
-            views = views.reshape(k, n)
-            views[np.isinf(views)] = np.nan
-            cols = [views]
-            for s in range(1, w + 1):
-                for sh in (s, -s):
-                    v = np.full_like(views, np.nan)
-                    if full:  # beam i takes the views of beam i + sh, around the turn
-                        v = np.concatenate([views[:, sh:], views[:, :sh]], axis=1)
-                    elif sh > 0:
-                        v[:, :-sh] = views[:, sh:]
-                    else:
-                        v[:, -sh:] = views[:, :sh]
-                    cols.append(v)
-            pool = np.concatenate(cols, axis=0).T           # (n, k * (2w + 1))
-            r_all = sc.ranges.astype(np.float64)
-            med, cnt = nan_median_rows(pool)
-            tol = self.tolerance(np.where(np.isfinite(med), med, 0.0))
-            tol_along = tol / np.maximum(_cos_incidence(med, sc.angle_increment, full),
-                                         _COS_CAP)
-            ok = agreement(pool, med, cnt, tol_along, self.p.agree_share, self.p.min_views)
-            sel = ctx.valid & ok
-            judged = int(np.count_nonzero(sel))
-            with np.errstate(invalid="ignore"):
-                flags = sel & (np.abs(r_all - med) > tol_along)
-                short = flags & (r_all < med)
-            if short.any():
-                flags &= ~self._objects(short, r_all, sc)
-        self._past.append((st, rays.ex, rays.ey))
+            kern = compiled_kernel()
+            if kern is not None and 2 * w + 1 <= n:
+                flags, judged = self._compiled(kern, ctx, ox, oy, yaw, full, w)
+            else:
+                flags, judged = self._numpy(ctx, ox, oy, yaw, full, w)
+        past.append(st, rays.ex, rays.ey, rays.index)
         nf = int(np.count_nonzero(flags))
         nv = max(int(rays.index.size), 1)
         return DetectorResult(score=1.0 - nf / nv, flags=flags,
                               values={"n_flicker": float(nf), "flicker_judged": float(judged)})
+
+    def _compiled(self, kern, ctx: ScanContext, ox: np.ndarray, oy: np.ndarray,
+                  yaw: np.ndarray, full: bool, w: int) -> tuple[np.ndarray, int]:
+        """Flags and judged beams on the compiled path (:mod:`..kernels_flicker`)."""
+        sc = ctx.scan
+        n = sc.ranges.shape[0]
+        a0, inc = float(sc.angle_min), float(sc.angle_increment)
+        # edge m of the beams' wedges at (m - 0.5) increments from the first beam's bearing
+        # (even half-steps), beam centres at the odd ones
+        half = yaw[0] + a0 + (np.arange(2 * n + 1) * 0.5 - 0.5) * inc
+        hc, hs = np.cos(half), np.sin(half)
+        dyaw = yaw - yaw[0]
+        p = self.p
+        flags = np.zeros(n, dtype=np.bool_)
+        short = np.zeros(n, dtype=np.bool_)
+        past = self._past
+        judged = kern.flicker_scan(
+            past.x, past.y, past.index, past.count, past.order(), ox, oy, yaw, np.cos(dyaw),
+            np.sin(dyaw), hc[0::2], hs[0::2], hc[1::2], hs[1::2], a0, inc, full, sc.ranges,
+            ctx.valid, w, float(self.n_sigma), float(self.sigma_m), float(self.sigma_rel),
+            float(self.min_error_m), _COS_CAP, float(p.agree_share), int(p.min_views), flags,
+            short)
+        if short.any():
+            r_all = sc.ranges.astype(np.float64)
+            flags &= ~self._objects(short, r_all, sc)
+        return flags, int(judged)
+
+    def _numpy(self, ctx: ScanContext, ox: np.ndarray, oy: np.ndarray, yaw: np.ndarray,
+               full: bool, w: int) -> tuple[np.ndarray, int]:
+        """Flags and judged beams on the numpy path."""
+        sc = ctx.scan
+        n = sc.ranges.shape[0]
+        k = len(self._past.stamps)
+        views = np.full(k * n, np.inf)
+        px, py, j = self._past.concatenated()
+        i, rng = reproject(px, py, ox, oy, yaw, sc.angle_min, sc.angle_increment, full)
+        ok = i >= 0
+        # the nearest return per earlier scan and beam: the surface that scan saw there
+        np.minimum.at(views, j[ok] * n + i[ok], rng[ok])
+        views = views.reshape(k, n)
+        views[np.isinf(views)] = np.nan
+        cols = [views]
+        for s in range(1, w + 1):
+            for sh in (s, -s):
+                v = np.full_like(views, np.nan)
+                if full:  # beam i takes the views of beam i + sh, around the turn
+                    v = np.concatenate([views[:, sh:], views[:, :sh]], axis=1)
+                elif sh > 0:
+                    v[:, :-sh] = views[:, sh:]
+                else:
+                    v[:, -sh:] = views[:, :sh]
+                cols.append(v)
+        pool = np.concatenate(cols, axis=0).T           # (n, k * (2w + 1))
+        r_all = sc.ranges.astype(np.float64)
+        med, cnt = nan_median_rows(pool)
+        tol = self.tolerance(np.where(np.isfinite(med), med, 0.0))
+        tol_along = tol / np.maximum(_cos_incidence(med, sc.angle_increment, full),
+                                     _COS_CAP)
+        ok = agreement(pool, med, cnt, tol_along, self.p.agree_share, self.p.min_views)
+        sel = ctx.valid & ok
+        judged = int(np.count_nonzero(sel))
+        with np.errstate(invalid="ignore"):
+            flags = sel & (np.abs(r_all - med) > tol_along)
+            short = flags & (r_all < med)
+        if short.any():
+            flags &= ~self._objects(short, r_all, sc)
+        return flags, judged
 
     def _objects(self, short: np.ndarray, r: np.ndarray, sc) -> np.ndarray:
         """The `short` beams on one surface with their short neighbours (scan frame)."""

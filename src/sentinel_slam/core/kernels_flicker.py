@@ -1,0 +1,317 @@
+"""The flicker detector's compiled path: re-projection of the window's returns and the pooled
+consensus, in one call per scan (numba, compiled on first use and cached on disk).
+
+Import only through :func:`.detectors.flicker.compiled_kernel`, which follows the package's
+kernel switch (:mod:`.kernels`). What it changes against the numpy path
+(:func:`.detectors.flicker.reproject`, :func:`.detectors.flicker.consensus`), and what not:
+
+- Re-projection. numpy takes two arctan2 per earlier return (the beam the first beam's origin
+  sees it in, then that beam's own origin and yaw). Here the beam is found without arctan2:
+  an earlier scan's returns come in bearing order, so the beam the previous return fell in
+  (advanced by the beam-index step between the two returns) is the first guess, and it is
+  confirmed by which side of the beam's two edges the point lies on (two cross products with
+  the edges' directions, numpy's cos / sin passed in), walking a few beams when it is off. A
+  guess that does not settle within a few beams, lies at a full turn's seam or at the edge of
+  a partial scan's field of view takes the numpy path's arithmetic (libm's atan2, which
+  differs from numpy's SIMD arctan2 in the last bit for a few per cent of arguments). The two
+  can name different beams only for a return within ~1e-15 rad of a beam edge. The range is
+  the same np.hypot of the same differences (numba's hypot is numpy's), so every view is the
+  numpy path's to the bit.
+- Consensus. Each beam's views are sorted once; the pooled median of a beam and its
+  neighbours is read off a merge of the pooled beams' sorted views (the same two order
+  statistics np.sort gives, averaged the same way), and the tolerance, incidence and agreement
+  are the numpy path's expressions in its order: flags and counts are identical.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["flicker_scan"]
+
+_TWO_PI = 2.0 * math.pi
+_MAX_WALK = 4        # beams a guess may be off before the point takes the exact path
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _exact_pass(px, py, i, ox, oy, yaw, a0, inc, full, n):
+    """One pass of flicker.reproject for one point seen from beam i: its beam, or -1."""
+    a = math.atan2(py - oy[i], px - ox[i]) - yaw[i] - a0
+    if full:
+        a = a % _TWO_PI
+    else:
+        a = (a + math.pi) % _TWO_PI - math.pi
+    j = np.int64(np.rint(a / inc))
+    if full:
+        j = j % n
+    if j < 0 or j >= n:
+        return np.int64(-1)
+    return j
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _walk(ux, uy, g, edge_c, edge_s, mid_c, mid_s, lo, hi):
+    """The beam g' (lo <= g' <= hi) whose wedge holds direction (ux, uy), found from guess g,
+    or -1 when it does not settle within _MAX_WALK beams inside [lo, hi]. Beam g spans
+    edges g and g + 1 (at (g -+ 0.5) x increment from the reference bearing, counter-clockwise),
+    and the direction must face the beam (not the opposite wedge)."""
+    if g < lo:
+        g = lo
+    elif g > hi:
+        g = hi
+    for _ in range(_MAX_WALK + 1):
+        if edge_c[g] * uy - edge_s[g] * ux < 0.0:
+            if g == lo:
+                return np.int64(-1)
+            g -= 1
+            continue
+        if edge_c[g + 1] * uy - edge_s[g + 1] * ux >= 0.0:
+            if g == hi:
+                return np.int64(-1)
+            g += 1
+            continue
+        if mid_c[g] * ux + mid_s[g] * uy > 0.0:
+            return g
+        return np.int64(-1)
+    return np.int64(-1)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, mid_c, mid_s,
+           a0, inc, full, views):
+    """views[i, s] = the nearest return of earlier scan order[s] re-projected into beam i
+    (inf where none)."""
+    n = ox.shape[0]
+    # The walk decides the beams whose wedge lies well inside the range numpy's wrap of the
+    # bearing leaves unambiguous: beams 1..n-2 of a full turn (not the seam) and of a partial
+    # scan those within half a turn of its first beam (numpy's [-pi, pi) wrap sends the rest
+    # outside the field of view); a clockwise scan (inc < 0) takes the exact path throughout.
+    lo = np.int64(1 if full else 0)
+    hi = np.int64(-1)
+    turned = np.zeros(n, np.int64)
+    if inc > 0.0:
+        limit = _TWO_PI if full else math.pi
+        hi = min(np.int64(n - 2 if full else n - 1), np.int64(limit / inc - 1.5))
+        # beams the laser has turned by when beam i fires: pass 2's guess
+        for i in range(n):
+            turned[i] = np.int64(np.rint((yaw[i] - yaw[0]) / inc))
+    for s in range(order.shape[0]):
+        slot = order[s]
+        guess = np.int64(0)
+        prev_idx = np.int64(0)
+        for q in range(cnt[slot]):
+            px = bx[slot, q]
+            py = by[slot, q]
+            own = bidx[slot, q]
+            guess += own - prev_idx     # the next return's beam, if nothing moved
+            prev_idx = own
+            # pass 1: from the first beam's origin and yaw
+            ux = px - ox[0]
+            uy = py - oy[0]
+            i1 = np.int64(-1)
+            if hi >= lo:
+                i1 = _walk(ux, uy, guess, edge_c, edge_s, mid_c, mid_s, lo, hi)
+            if i1 < 0:
+                i1 = _exact_pass(px, py, 0, ox, oy, yaw, a0, inc, full, n)
+                if i1 < 0:
+                    continue
+            guess = i1
+            # pass 2: from that beam's own origin and yaw (rotated back to the first beam's)
+            vx = px - ox[i1]
+            vy = py - oy[i1]
+            i2 = np.int64(-1)
+            if hi >= lo:
+                # guess: the beams the laser turned by, and the parallax of its move since
+                # the first beam (the small angle between the two sight lines)
+                g2 = i1 - turned[i1]
+                dot = ux * vx + uy * vy
+                if dot > 0.0:
+                    g2 += np.int64(np.rint((ux * vy - uy * vx) / (dot * inc)))
+                i2 = _walk(rot_c[i1] * vx + rot_s[i1] * vy, rot_c[i1] * vy - rot_s[i1] * vx,
+                           g2, edge_c, edge_s, mid_c, mid_s, lo, hi)
+            if i2 < 0:
+                i2 = _exact_pass(px, py, i1, ox, oy, yaw, a0, inc, full, n)
+                if i2 < 0:
+                    continue
+            if i2 != i1:
+                vx = px - ox[i2]
+                vy = py - oy[i2]
+            r = math.sqrt(vx * vx + vy * vy)
+            views[i2, s] = min(views[i2, s], r)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _wrap(j, n):
+    if j < 0:
+        return j + n
+    if j >= n:
+        return j - n
+    return j
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _pooled(c, i, n, full):
+    """Beam of the c-th pooled column of beam i (0: itself, then +1, -1, +2, -2, ...), -1
+    when it falls off a partial scan."""
+    if c == 0:
+        return i
+    s = (c + 1) >> 1
+    j = i + s if c & 1 else i - s
+    if full:
+        return _wrap(j, n)
+    if j < 0 or j >= n:
+        return np.int64(-1)
+    return j
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _sort_rows(views, cnt):
+    """Each row's finite views sorted to its front, inf after them (a sentinel: the rows have
+    one slot more than there are earlier scans); cnt[i] = row i's finite views."""
+    n, width = views.shape
+    for i in range(n):
+        m = 0
+        for s in range(width - 1):
+            v = views[i, s]
+            if v < math.inf:
+                j = m
+                while j > 0 and views[i, j - 1] > v:
+                    views[i, j] = views[i, j - 1]
+                    j -= 1
+                views[i, j] = v
+                m += 1
+        for s in range(m, width):
+            views[i, s] = math.inf
+        cnt[i] = m
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, min_error_m,
+               cos_cap, agree_share, min_views, flags, short):
+    """flicker.Flicker.score's pooled median, tolerance, agreement and flags from the views
+    (n, earlier scans + 1; inf = none); returns the number of judged beams."""
+    n, k1 = views.shape
+    cnt = np.empty(n, np.int64)
+    _sort_rows(views, cnt)
+    width = 2 * w + 1
+    cols = np.empty(width, np.int64)
+    ptr = np.empty(width, np.int64)
+    merged = np.empty(width * k1)
+    med = np.empty(n)
+    pooled_cnt = np.zeros(n, np.int64)
+    for i in range(n):
+        tot = 0
+        for c in range(width):
+            j = _pooled(c, i, n, full)
+            cols[c] = j
+            if j >= 0:
+                tot += cnt[j]
+        pooled_cnt[i] = tot
+        if tot == 0:
+            med[i] = math.nan
+            continue
+        lo = (tot - 1) >> 1
+        hi = tot >> 1
+        if width == 3 and cols[1] >= 0 and cols[2] >= 0:
+            # beam i and its two neighbours: merge two sorted rows (inf-terminated, without
+            # branches), then take the order statistics from that and the third row
+            j1 = cols[1]
+            j2 = cols[2]
+            m_ab = cnt[i] + cnt[j1]
+            ia = 0
+            ib = 0
+            for t in range(m_ab):
+                va = views[i, ia]
+                vb = views[j1, ib]
+                take = va <= vb
+                merged[t] = va if take else vb
+                ia += take
+                ib += 1 - take
+            merged[m_ab] = math.inf
+            ia = 0
+            ib = 0
+            v_lo = 0.0
+            v = 0.0
+            for t in range(hi + 1):
+                va = merged[ia]
+                vb = views[j2, ib]
+                take = va <= vb
+                v = va if take else vb
+                ia += take
+                ib += 1 - take
+                if t == lo:
+                    v_lo = v
+            med[i] = 0.5 * (v_lo + v)
+            continue
+        for c in range(width):
+            ptr[c] = 0
+        v_lo = 0.0
+        v_hi = 0.0
+        for t in range(hi + 1):
+            best = -1
+            bv = math.inf
+            for c in range(width):
+                j = cols[c]
+                if j >= 0 and ptr[c] < cnt[j]:
+                    v = views[j, ptr[c]]
+                    if best < 0 or v < bv:
+                        best = c
+                        bv = v
+            ptr[best] += 1
+            if t == lo:
+                v_lo = bv
+            if t == hi:
+                v_hi = bv
+        med[i] = 0.5 * (v_lo + v_hi)
+    judged = 0
+    two_inc = 2.0 * abs(inc)
+    for i in range(n):
+        if not valid[i] or pooled_cnt[i] < min_views:
+            continue
+        mi = med[i]
+        # _cos_incidence: the consensus range's change across the neighbouring beams
+        if full:
+            nxt = med[_wrap(i + 1, n)]
+            prv = med[_wrap(i - 1, n)]
+        else:
+            nxt = med[min(i + 1, n - 1)]
+            prv = med[max(i - 1, 0)]
+        tan_i = abs(nxt - prv) / (two_inc * mi)
+        cos_i = 1.0 / math.sqrt(1.0 + tan_i * tan_i)
+        if not math.isfinite(cos_i):
+            cos_i = 1.0
+        tol = max(n_sigma * max(sigma_m, sigma_rel * mi), min_error_m)
+        tol_along = tol / max(cos_i, cos_cap)
+        agree = 0
+        for c in range(width):
+            j = _pooled(c, i, n, full)
+            if j < 0:
+                continue
+            for q in range(cnt[j]):
+                agree += abs(views[j, q] - mi) <= tol_along
+        if agree < agree_share * max(pooled_cnt[i], 1):
+            continue
+        judged += 1
+        r = np.float64(ranges[i])
+        if abs(r - mi) > tol_along:
+            flags[i] = True
+            if r < mi:
+                short[i] = True
+    return judged
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def flicker_scan(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, mid_c,
+                 mid_s, a0, inc, full, ranges, valid, w, n_sigma, sigma_m, sigma_rel,
+                 min_error_m, cos_cap, agree_share, min_views, flags, short):
+    """One scan of the flicker detector against its window (see the module docstring):
+    fills `flags` and `short` (flagged beams in front of the consensus), returns the number
+    of judged beams."""
+    views = np.full((ox.shape[0], order.shape[0] + 1), math.inf)
+    _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, mid_c, mid_s,
+           a0, inc, full, views)
+    return _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel,
+                      min_error_m, cos_cap, agree_share, min_views, flags, short)
