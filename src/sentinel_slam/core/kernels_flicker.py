@@ -304,13 +304,31 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def flicker_scan(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, mid_c,
-                 mid_s, a0, inc, full, ranges, valid, w, n_sigma, sigma_m, sigma_rel,
-                 min_error_m, cos_cap, agree_share, min_views, flags, short):
+def flicker_scan(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, half_c, half_s, a0, inc,
+                 full, ranges, valid, w, n_sigma, sigma_m, sigma_rel, min_error_m, cos_cap,
+                 agree_share, min_views, flags, short):
     """One scan of the flicker detector against its window (see the module docstring):
     fills `flags` and `short` (flagged beams in front of the consensus), returns the number
-    of judged beams."""
-    views = np.full((ox.shape[0], order.shape[0] + 1), math.inf)
+    of judged beams. `half_c, half_s` are cos / sin of the laser-frame bearings
+    a0 + (h / 2 - 1 / 2) inc, h = 0..2n: the beams' edges (even h) and centres (odd h),
+    turned here by the first beam's yaw."""
+    n = ox.shape[0]
+    cy = math.cos(yaw[0])
+    sy = math.sin(yaw[0])
+    edge_c = np.empty(n + 1)
+    edge_s = np.empty(n + 1)
+    mid_c = np.empty(n)
+    mid_s = np.empty(n)
+    for h in range(2 * n + 1):
+        c = cy * half_c[h] - sy * half_s[h]
+        s = sy * half_c[h] + cy * half_s[h]
+        if h & 1:
+            mid_c[h >> 1] = c
+            mid_s[h >> 1] = s
+        else:
+            edge_c[h >> 1] = c
+            edge_s[h >> 1] = s
+    views = np.full((n, order.shape[0] + 1), math.inf)
     _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, mid_c, mid_s,
            a0, inc, full, views)
     return _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel,

@@ -580,6 +580,49 @@ def degrade(ranges, valid, noise):
 # ox + d * cos(phi) with numpy's own cos / sin passed in, cells floor(x * (1 / cell)).
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _cos_sin_small(a):
+    """odom_grid.cos_sin_small for one angle (the same Horner expressions)."""
+    a2 = a * a
+    c = 1.0 + a2 * (-1.0 / 2.0 + a2 * (1.0 / 24.0 + a2 * (-1.0 / 720.0 + a2 * (
+        1.0 / 40320.0 + a2 * (-1.0 / 3628800.0 + a2 * (1.0 / 479001600.0))))))
+    s = a * (1.0 + a2 * (-1.0 / 6.0 + a2 * (1.0 / 120.0 + a2 * (-1.0 / 5040.0 + a2 * (
+        1.0 / 362880.0 + a2 * (-1.0 / 39916800.0 + a2 * (1.0 / 6227020800.0)))))))
+    return c, s
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def odom_sweep(period, x, y, yaw0, vx, vy, w, a0, inc, cy0, sy0, cth, sth, taylor_max, out):
+    """odom_grid._sweep_numpy: every beam's firing pose and direction into out (8, n)."""
+    n = cth.shape[0]
+    big = n > 0 and abs(w * ((n - 1) * period)) > taylor_max
+    for j in range(n):
+        t = j * period
+        turn = w * t
+        half = 0.5 * w * t
+        if big:
+            cd = math.cos(turn)
+            sd = math.sin(turn)
+            ch = math.cos(half)
+            sh = math.sin(half)
+        else:
+            cd, sd = _cos_sin_small(turn)
+            ch, sh = _cos_sin_small(half)
+        cm = cy0 * ch - sy0 * sh
+        sm = sy0 * ch + cy0 * sh
+        out[0, j] = x + t * (cm * vx - sm * vy)
+        out[1, j] = y + t * (sm * vx + cm * vy)
+        yaw = yaw0 + turn
+        out[2, j] = yaw
+        out[3, j] = yaw + a0 + j * inc
+        cyaw = cy0 * cd - sy0 * sd
+        syaw = sy0 * cd + cy0 * sd
+        out[4, j] = cyaw * cth[j] - syaw * sth[j]
+        out[5, j] = syaw * cth[j] + cyaw * sth[j]
+        out[6, j] = cd
+        out[7, j] = sd
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def odom_apply(hits, passes, dir_c, dir_s, any_mask, mom, ox0, oy0, n, gx, gy, bins, c, s,
                m, px, py, pbin, sign):

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .. import kernels
-from ..odom_grid import beam_period_s, beam_rays
+from ..odom_grid import Sweep, beam_rays, sweep
 from ..surfaces import unmapped_objects
 from .base import DetectorResult, ScanContext, register
 
@@ -109,14 +109,20 @@ class _Window:
         return px, py, j
 
 
-def _all_beam_poses(ctx: ScanContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Laser position and yaw at every beam's firing time (odom frame)."""
-    lm = ctx.laser_in_odom
-    t = np.arange(ctx.scan.ranges.shape[0]) * beam_period_s(ctx.scan)
-    mid = lm.yaw + 0.5 * lm.w * t
-    cm, sm = np.cos(mid), np.sin(mid)
-    return (lm.x + t * (cm * lm.vx - sm * lm.vy), lm.y + t * (sm * lm.vx + cm * lm.vy),
-            lm.yaw + lm.w * t)
+_HALF: dict[tuple[int, float, float], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _half_steps(n: int, a0: float, inc: float) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of the laser-frame bearings a0 + (h / 2 - 1 / 2) inc, h = 0..2n (the
+    beams' edges and centres), once per scan geometry."""
+    key = (n, a0, inc)
+    got = _HALF.get(key)
+    if got is None:
+        if len(_HALF) > 16:
+            _HALF.clear()
+        a = a0 + (np.arange(2 * n + 1) * 0.5 - 0.5) * inc
+        got = _HALF[key] = (np.cos(a), np.sin(a))
+    return got
 
 
 def reproject(px: np.ndarray, py: np.ndarray, ox: np.ndarray, oy: np.ndarray,
@@ -206,6 +212,7 @@ class Flicker:
         rays = beam_rays(ctx)
         if rays is None:
             return DetectorResult(reason="no odom pose")
+        sw = sweep(ctx)
         sc = ctx.scan
         n = sc.ranges.shape[0]
         st = ctx.stamp_ns
@@ -216,40 +223,35 @@ class Flicker:
         flags = np.zeros(n, dtype=bool)
         judged = 0
         if past.stamps:
-            ox, oy, yaw = _all_beam_poses(ctx)
             span = abs(sc.angle_increment) * n
             full = span >= 2.0 * math.pi - 1.5 * abs(sc.angle_increment)
             w = int(self.p.neighbour_beams)
             kern = compiled_kernel()
             if kern is not None and 2 * w + 1 <= n:
-                flags, judged = self._compiled(kern, ctx, ox, oy, yaw, full, w)
+                flags, judged = self._compiled(kern, ctx, sw, full, w)
             else:
-                flags, judged = self._numpy(ctx, ox, oy, yaw, full, w)
+                flags, judged = self._numpy(ctx, sw.ox, sw.oy, sw.yaw, full, w)
         past.append(st, rays.ex, rays.ey, rays.index)
         nf = int(np.count_nonzero(flags))
         nv = max(int(rays.index.size), 1)
         return DetectorResult(score=1.0 - nf / nv, flags=flags,
                               values={"n_flicker": float(nf), "flicker_judged": float(judged)})
 
-    def _compiled(self, kern, ctx: ScanContext, ox: np.ndarray, oy: np.ndarray,
-                  yaw: np.ndarray, full: bool, w: int) -> tuple[np.ndarray, int]:
+    def _compiled(self, kern, ctx: ScanContext, sw: Sweep, full: bool, w: int
+                  ) -> tuple[np.ndarray, int]:
         """Flags and judged beams on the compiled path (:mod:`..kernels_flicker`)."""
         sc = ctx.scan
         n = sc.ranges.shape[0]
         a0, inc = float(sc.angle_min), float(sc.angle_increment)
-        # edge m of the beams' wedges at (m - 0.5) increments from the first beam's bearing
-        # (even half-steps), beam centres at the odd ones
-        half = yaw[0] + a0 + (np.arange(2 * n + 1) * 0.5 - 0.5) * inc
-        hc, hs = np.cos(half), np.sin(half)
-        dyaw = yaw - yaw[0]
+        half_c, half_s = _half_steps(n, a0, inc)
         p = self.p
         flags = np.zeros(n, dtype=np.bool_)
         short = np.zeros(n, dtype=np.bool_)
         past = self._past
         judged = kern.flicker_scan(
-            past.x, past.y, past.index, past.count, past.order(), ox, oy, yaw, np.cos(dyaw),
-            np.sin(dyaw), hc[0::2], hs[0::2], hc[1::2], hs[1::2], a0, inc, full, sc.ranges,
-            ctx.valid, w, float(self.n_sigma), float(self.sigma_m), float(self.sigma_rel),
+            past.x, past.y, past.index, past.count, past.order(), sw.ox, sw.oy, sw.yaw,
+            sw.cos_turn, sw.sin_turn, half_c, half_s, a0, inc, full, sc.ranges, ctx.valid, w,
+            float(self.n_sigma), float(self.sigma_m), float(self.sigma_rel),
             float(self.min_error_m), _COS_CAP, float(p.agree_share), int(p.min_views), flags,
             short)
         if short.any():

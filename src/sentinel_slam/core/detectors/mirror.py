@@ -79,9 +79,9 @@ class Mirror:
         sel = np.flatnonzero(cr.flagged)
         if sel.size:
             d = cr.first_d[sel]
-            phi = rays.phi[sel]
-            cx = rays.ox[sel] + d * np.cos(phi)
-            cy = rays.oy[sel] + d * np.sin(phi)
+            nx, ny = rays.cos_phi[sel], rays.sin_phi[sel]
+            cx = rays.ox[sel] + d * nx
+            cy = rays.oy[sel] + d * ny
             fx, fy = fold(rays.ex[sel], rays.ey[sel], cx, cy, g.normal(cr.first_loc[sel]))
             gx, gy = g.cells(fx, fy)
             seen = np.zeros(sel.size, dtype=bool)
@@ -92,7 +92,6 @@ class Mirror:
                     ok = loc >= 0
                     seen[ok] |= g.any_mask[loc[ok]] != 0
             # the folded point must lie in front of the line, on the laser's side
-            nx, ny = np.cos(phi), np.sin(phi)
             front = (fx - cx) * nx + (fy - cy) * ny < 0
             flags[rays.index[sel[seen & front]]] = True
         nf = int(np.count_nonzero(flags))
