@@ -91,18 +91,19 @@ def _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, 
     # outside the field of view); a clockwise scan (inc < 0) takes the exact path throughout.
     lo = np.int64(1 if full else 0)
     hi = np.int64(-1)
-    turned = np.zeros(n, np.int64)
     if inc > 0.0:
         limit = _TWO_PI if full else math.pi
         hi = min(np.int64(n - 2 if full else n - 1), np.int64(limit / inc - 1.5))
-        # beams the laser has turned by when beam i fires: pass 2's guess
-        for i in range(n):
-            turned[i] = np.int64(np.rint((yaw[i] - yaw[0]) / inc))
+    beam = np.empty(bx.shape[1], np.int64)
+    rng = np.empty(bx.shape[1])
     for s in range(order.shape[0]):
         slot = order[s]
         guess = np.int64(0)
         prev_idx = np.int64(0)
+        # each return's beam and range first, into a buffer, the z-buffer after: a store
+        # to a beam known only late would stall the loads of the next returns
         for q in range(cnt[slot]):
+            beam[q] = -1
             px = bx[slot, q]
             py = by[slot, q]
             own = bidx[slot, q]
@@ -113,6 +114,12 @@ def _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, 
             uy = py - oy[0]
             i1 = np.int64(-1)
             if hi >= lo:
+                # corrected by the sight line's angle off the guessed beam's centre, as below
+                guess = min(max(guess, lo), hi)
+                dot = mid_c[guess] * ux + mid_s[guess] * uy
+                if dot > 0.0:
+                    guess += np.int64(np.rint((mid_c[guess] * uy - mid_s[guess] * ux)
+                                              / (dot * inc)))
                 i1 = _walk(ux, uy, guess, edge_c, edge_s, mid_c, mid_s, lo, hi)
             if i1 < 0:
                 i1 = _exact_pass(px, py, 0, ox, oy, yaw, a0, inc, full, n)
@@ -124,14 +131,16 @@ def _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, 
             vy = py - oy[i1]
             i2 = np.int64(-1)
             if hi >= lo:
-                # guess: the beams the laser turned by, and the parallax of its move since
-                # the first beam (the small angle between the two sight lines)
-                g2 = i1 - turned[i1]
-                dot = ux * vx + uy * vy
+                # the sight line from beam i1's origin, turned back by the laser's turn since
+                # the first beam; its angle off beam i1's centre (small: tan ~ angle) guesses
+                # the beam, so that the walk usually confirms it at once
+                u2x = rot_c[i1] * vx + rot_s[i1] * vy
+                u2y = rot_c[i1] * vy - rot_s[i1] * vx
+                g2 = i1
+                dot = mid_c[i1] * u2x + mid_s[i1] * u2y
                 if dot > 0.0:
-                    g2 += np.int64(np.rint((ux * vy - uy * vx) / (dot * inc)))
-                i2 = _walk(rot_c[i1] * vx + rot_s[i1] * vy, rot_c[i1] * vy - rot_s[i1] * vx,
-                           g2, edge_c, edge_s, mid_c, mid_s, lo, hi)
+                    g2 += np.int64(np.rint((mid_c[i1] * u2y - mid_s[i1] * u2x) / (dot * inc)))
+                i2 = _walk(u2x, u2y, g2, edge_c, edge_s, mid_c, mid_s, lo, hi)
             if i2 < 0:
                 i2 = _exact_pass(px, py, i1, ox, oy, yaw, a0, inc, full, n)
                 if i2 < 0:
@@ -139,8 +148,12 @@ def _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, 
             if i2 != i1:
                 vx = px - ox[i2]
                 vy = py - oy[i2]
-            r = math.sqrt(vx * vx + vy * vy)
-            views[i2, s] = min(views[i2, s], r)
+            beam[q] = i2
+            rng[q] = math.sqrt(vx * vx + vy * vy)
+        for q in range(cnt[slot]):
+            i = beam[q]
+            if i >= 0:
+                views[i, s] = min(views[i, s], rng[q])
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -290,7 +303,8 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
             j = _pooled(c, i, n, full)
             if j < 0:
                 continue
-            for q in range(cnt[j]):
+            # every slot, the inf after a row's views never agreeing: a fixed trip count
+            for q in range(k1):
                 agree += abs(views[j, q] - mi) <= tol_along
         if agree < agree_share * max(pooled_cnt[i], 1):
             continue
