@@ -624,7 +624,7 @@ def odom_sweep(period, x, y, yaw0, vx, vy, w, a0, inc, cy0, sy0, cth, sth, taylo
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def odom_apply(hits, passes, dir_c, dir_s, any_mask, mom, ox0, oy0, n, gx, gy, bins, c, s,
+def odom_apply(hits, passes, dir_c, dir_s, any_mask, occ, mom, ox0, oy0, n, gx, gy, bins, c, s,
                m, px, py, pbin, sign):
     """Add (sign +1) or forget (-1) one scan's returns and pass-throughs (global cells)."""
     one = np.uint64(1)
@@ -638,10 +638,13 @@ def odom_apply(hits, passes, dir_c, dir_s, any_mask, mom, ox0, oy0, n, gx, gy, b
         if sign > 0:
             hits[cell, b] += 1
             any_mask[cell] |= one << np.uint64(b)
+            occ[cell] = 1
         else:
             hits[cell, b] -= 1
             if hits[cell, b] == 0:
                 any_mask[cell] &= ~(one << np.uint64(b))
+                if any_mask[cell] == 0:
+                    occ[cell] = 0
         dir_c[cell] += sign * c[i]
         dir_s[cell] += sign * s[i]
         for j in range(6):
@@ -655,6 +658,23 @@ def odom_apply(hits, passes, dir_c, dir_s, any_mask, mom, ox0, oy0, n, gx, gy, b
             passes[ly * n + lx, pbin[i]] += 1
         else:
             passes[ly * n + lx, pbin[i]] -= 1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def odom_any_near(occ, ox0, oy0, n, gx, gy, reach, seen):
+    """OdomGrid.any_near: seen[i] = a cell within `reach` of (gx[i], gy[i]) has a return."""
+    for i in range(gx.shape[0]):
+        for ddy in range(-reach, reach + 1):
+            ly = gy[i] + ddy - oy0
+            if ly < 0 or ly >= n:
+                continue
+            for ddx in range(-reach, reach + 1):
+                lx = gx[i] + ddx - ox0
+                if 0 <= lx < n and occ[ly * n + lx] != 0:
+                    seen[i] = True
+                    break
+            if seen[i]:
+                break
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -698,7 +718,7 @@ def _through_extent(mom, dir_c, dir_s, cell, gx, gy, ox, oy, c, s, cell_m, margi
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def odom_crossings(ox, oy, cphi, sphi, n_s, bins, cell_m, ox0, oy0, n, nb, full, hits, passes,
-                   any_mask, dir_c, dir_s, mom, extent_margin, thr, hit_share, free_cells,
+                   occ, dir_c, dir_s, mom, extent_margin, thr, hit_share, free_cells,
                    flagged, first_loc, first_d, pgx, pgy, pbin):
     """Sample each ray every cell length (n_s[i] samples at (j + 0.5) cell_m); per surface
     threshold thr[t], flag the rays crossing a narrow-band surface cell away from their own
@@ -719,7 +739,7 @@ def odom_crossings(ox, oy, cphi, sphi, n_s, bins, cell_m, ox0, oy0, n, nb, full,
         for j in range(n_s[i]):
             d = (j + 0.5) * cell_m
             gx, gy, cell = _odom_cell(ox[i], oy[i], cphi[i], sphi[i], d, inv, ox0, oy0, n)
-            if cell < 0 or any_mask[cell] == zero:
+            if cell < 0 or occ[cell] == 0:
                 continue
             pgx[m] = gx
             pgy[m] = gy
@@ -734,7 +754,7 @@ def odom_crossings(ox, oy, cphi, sphi, n_s, bins, cell_m, ox0, oy0, n, nb, full,
                     break
                 d2 = (j + k + 0.5) * cell_m
                 _, _, c2 = _odom_cell(ox[i], oy[i], cphi[i], sphi[i], d2, inv, ox0, oy0, n)
-                if c2 < 0 or any_mask[c2] != zero:
+                if c2 < 0 or occ[c2] != 0:
                     out = False
                     break
             if not out:

@@ -177,14 +177,22 @@ def _sweep_numpy(period, x, y, yaw0, vx, vy, w, a0, inc, cy0, sy0, cth, sth, out
 
 def beam_rays(ctx) -> Rays | None:
     """The scan's valid beams in the odom frame (:func:`sweep`), or None without an odom
-    pose."""
+    pose; computed once per scan context (the detectors share it: do not modify it)."""
+    last_ctx, last = _LAST_RAYS[0]
+    if last_ctx is ctx:
+        return last
     sw = sweep(ctx)
     if sw is None:
         return None
     idx = np.flatnonzero(ctx.valid)
     r = ctx.scan.ranges[idx].astype(np.float64)
     ox, oy, c, s = sw.ox[idx], sw.oy[idx], sw.cos_phi[idx], sw.sin_phi[idx]
-    return Rays(idx, ox, oy, sw.phi[idx], r, ox + r * c, oy + r * s, c, s)
+    rays = Rays(idx, ox, oy, sw.phi[idx], r, ox + r * c, oy + r * s, c, s)
+    _LAST_RAYS[0] = (ctx, rays)
+    return rays
+
+
+_LAST_RAYS: list[tuple[Any, Rays | None]] = [(None, None)]
 
 
 def direction_bin(phi: np.ndarray, n_bins: int) -> np.ndarray:
@@ -253,7 +261,8 @@ class OdomGrid:
         """Forget everything. The arrays (tens of MB at the defaults) are allocated on the
         first scan with a pose, so a stream without odometry never pays for them."""
         if getattr(self, "hits", None) is not None and self.hits.size:
-            for a in (self.hits, self.passes, self.dir_c, self.dir_s, self.any_mask, self.mom):
+            for a in (self.hits, self.passes, self.dir_c, self.dir_s, self.any_mask, self.occ,
+                      self.mom):
                 a.fill(0)
         else:
             self._allocate(0)
@@ -267,6 +276,9 @@ class OdomGrid:
         self.dir_c = np.zeros(nn, dtype=np.float32)
         self.dir_s = np.zeros(nn, dtype=np.float32)
         self.any_mask = np.zeros(nn, dtype=np.uint64)    # bins with >= 1 return
+        # any_mask != 0 in a byte per cell: what the sampling tests at every step, in an
+        # array an eighth of any_mask's size (a 24 m window: 230 kB, in a core's L2 cache)
+        self.occ = np.zeros(nn, dtype=np.uint8)
         # the returns' moments in the cell's own coordinates (from its lower-left corner):
         # count, sum u, sum v, sum u^2, sum v^2, sum u v: where in the cell the surface is
         self.mom = np.zeros((nn, 6), dtype=np.float64)
@@ -285,6 +297,24 @@ class OdomGrid:
         ly = gy - self.origin[1]
         inside = (lx >= 0) & (lx < self.n) & (ly >= 0) & (ly < self.n)
         return np.where(inside, ly * self.n + lx, -1)
+
+    def any_near(self, gx: np.ndarray, gy: np.ndarray, reach: int) -> np.ndarray:
+        """Whether any cell within `reach` cells (a square) of global cells (gx, gy) has a
+        return."""
+        seen = np.zeros(np.shape(gx), dtype=bool)
+        if self.origin is None or not seen.size:
+            return seen
+        k = kernels.compiled()
+        if k is not None:
+            k.odom_any_near(self.occ, self.origin[0], self.origin[1], self.n, gx, gy,
+                            int(reach), seen)
+            return seen
+        for ddx in range(-reach, reach + 1):
+            for ddy in range(-reach, reach + 1):
+                loc = self.local(gx + ddx, gy + ddy)
+                ok = loc >= 0
+                seen[ok] |= self.occ[loc[ok]] != 0
+        return seen
 
     # -- window --------------------------------------------------------------------------------
     def advance(self, stamp_ns: int, x: float, y: float) -> None:
@@ -314,15 +344,16 @@ class OdomGrid:
                 self._scans.append(e)
 
     def add_returns(self, stamp_ns: int, x: np.ndarray, y: np.ndarray, phi: np.ndarray,
-                    cos_sin: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, Any]:
-        """Add one scan's returns (endpoints, beam directions, their cos and sin when known);
-        returns its window entry."""
+                    cos_sin: tuple[np.ndarray, np.ndarray] | None = None,
+                    bins: np.ndarray | None = None) -> dict[str, Any]:
+        """Add one scan's returns (endpoints, beam directions; their cos and sin, direction
+        bins when known); returns its window entry."""
         gx, gy = self.cells(x, y)
         u, v = x - gx * self.cell_m, y - gy * self.cell_m
         c, s = (np.cos(phi), np.sin(phi)) if cos_sin is None else cos_sin
         e = {"stamp_ns": int(stamp_ns), "gx": gx, "gy": gy,
              "m": np.column_stack([np.ones_like(u), u, v, u * u, v * v, u * v]),
-             "bin": direction_bin(phi, self.n_bins),
+             "bin": direction_bin(phi, self.n_bins) if bins is None else bins,
              "c": c.astype(np.float32), "s": s.astype(np.float32),
              "px": np.zeros(0, np.int64), "py": np.zeros(0, np.int64),
              "pbin": np.zeros(0, np.int64)}
@@ -343,7 +374,7 @@ class OdomGrid:
     def _apply(self, e: dict[str, Any], sign: int) -> None:
         k = kernels.compiled()
         if k is not None:
-            k.odom_apply(self.hits, self.passes, self.dir_c, self.dir_s, self.any_mask,
+            k.odom_apply(self.hits, self.passes, self.dir_c, self.dir_s, self.any_mask, self.occ,
                          self.mom, self.origin[0], self.origin[1], self.n, e["gx"], e["gy"],
                          e["bin"], e["c"], e["s"], e["m"], e["px"], e["py"], e["pbin"], sign)
             return
@@ -360,10 +391,12 @@ class OdomGrid:
                 np.add.at(self.mom[:, j], cell, mom[:, j])
             if sign > 0:
                 np.bitwise_or.at(self.any_mask, cell, self._bitval[b])
+                self.occ[cell] = 1
             else:
                 cells = np.unique(cell)
                 self.any_mask[cells] = ((self.hits[cells] > 0) * self._bitval).sum(
                     axis=1, dtype=np.uint64)
+                self.occ[cells] = self.any_mask[cells] != 0
         if e["px"].size:
             pl = self.local(e["px"], e["py"])
             pok = pl >= 0
@@ -435,8 +468,8 @@ def _samples_per_ray(grid: OdomGrid, rays: Rays, margin_m: float, max_range_m: f
 
 
 def crossings(grid: OdomGrid, rays: Rays, margin_m: float, max_range_m: float,
-              free_cells: int, min_hits: tuple[int, ...], extent_margin_m: float = math.inf
-              ) -> tuple[list[Crossings], _Passes]:
+              free_cells: int, min_hits: tuple[int, ...], extent_margin_m: float = math.inf,
+              bins: np.ndarray | None = None) -> tuple[list[Crossings], _Passes]:
     """For each surface threshold in `min_hits`: which rays cross, before their endpoint, a
     cell whose surface bins lie in a narrow band away from the ray's own direction and none
     near it (more than one bin apart), and then pass `free_cells` cells without any return:
@@ -453,7 +486,8 @@ def crossings(grid: OdomGrid, rays: Rays, margin_m: float, max_range_m: float,
     n_s = _samples_per_ray(grid, rays, margin_m, max_range_m)
     total = int(n_s.sum())
     thr = np.asarray(min_hits, dtype=np.int64)
-    bins = direction_bin(rays.phi, grid.n_bins)
+    if bins is None:
+        bins = direction_bin(rays.phi, grid.n_bins)
     if total == 0 or grid.origin is None:
         e = np.zeros(0, np.int64)
         return ([Crossings(np.zeros(nr, bool), np.full(nr, -1, np.int64), np.full(nr, np.nan))
@@ -470,7 +504,7 @@ def crossings(grid: OdomGrid, rays: Rays, margin_m: float, max_range_m: float,
         m = k.odom_crossings(rays.ox, rays.oy, cos_phi, sin_phi, n_s, bins, grid.cell_m,
                              grid.origin[0], grid.origin[1], grid.n, grid.n_bins,
                              np.uint64((1 << grid.n_bins) - 1), grid.hits,
-                             grid.passes, grid.any_mask, grid.dir_c, grid.dir_s, grid.mom,
+                             grid.passes, grid.occ, grid.dir_c, grid.dir_s, grid.mom,
                              float(extent_margin_m), thr, grid.hit_share, free_cells,
                              flagged, first_loc, first_d, pgx, pgy, pbin)
         return ([Crossings(flagged[i], first_loc[i], first_d[i]) for i in range(thr.size)],
@@ -608,10 +642,11 @@ class OdomEvidence:
         lm = ctx.laser_in_odom
         g = self.grid
         g.advance(ctx.stamp_ns, lm.x, lm.y)
+        bins = direction_bin(rays.phi, g.n_bins)
         entry = g.add_returns(ctx.stamp_ns, rays.ex, rays.ey, rays.phi,
-                              (rays.cos_phi, rays.sin_phi))
+                              (rays.cos_phi, rays.sin_phi), bins)
         crs, passes = crossings(g, rays, self.margin_m, self.max_range_m, self.free_cells,
-                                self.thresholds, self.extent_margin_m)
+                                self.thresholds, self.extent_margin_m, bins)
         # the pass-throughs join the grid before the next scan, after every detector has
         # read this one's evidence
         self._pending = (entry, passes)

@@ -84,13 +84,7 @@ class Mirror:
             cy = rays.oy[sel] + d * ny
             fx, fy = fold(rays.ex[sel], rays.ey[sel], cx, cy, g.normal(cr.first_loc[sel]))
             gx, gy = g.cells(fx, fy)
-            seen = np.zeros(sel.size, dtype=bool)
-            k = self._reach
-            for ddx in range(-k, k + 1):
-                for ddy in range(-k, k + 1):
-                    loc = g.local(gx + ddx, gy + ddy)
-                    ok = loc >= 0
-                    seen[ok] |= g.any_mask[loc[ok]] != 0
+            seen = g.any_near(gx, gy, self._reach)
             # the folded point must lie in front of the line, on the laser's side
             front = (fx - cx) * nx + (fy - cy) * ny < 0
             flags[rays.index[sel[seen & front]]] = True
