@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from sentinel_slam.core import kernels
+from sentinel_slam.core import kernels, warmup
 from sentinel_slam.sim import builtin_world, simulate_run
 
 PRESET = "d435i_848x480"
@@ -39,7 +39,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     conds = [c for c in args.conditions.split(",") if c]
     with kernels.use("numba"):
-        kernels.warm()
+        warmup.warm()
         simulate_run(builtin_world("arena", "clean").with_duration(1.0)
                      .with_sensors(depth_preset=PRESET), 0, 0)  # load every kernel once
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python "

@@ -190,12 +190,12 @@ def bench_map_swap(floor_m: float, big_floor_m: float = 100.0, scans: int = 30) 
     `big_floor_m` map; the cost of handing it over in the node loop, how long the worker takes,
     and the scans' processing time before and while it prepares it."""
     from sentinel_slam.apps.live import NodeCore
-    from sentinel_slam.core import kernels
+    from sentinel_slam.core import kernels, warmup
     from sentinel_slam.params import get_profile
     from sentinel_slam.ros.maps import grid_to_msg
     from sentinel_slam.transport.dds_codec import encode
 
-    kernels.warm()
+    warmup.warm()
     core = NodeCore(get_profile("paper").with_values({"topics.depth": ""}), lambda k, p: None,
                     log=lambda _: None, map_topic="/map")
     core.handle("tf_static", bytes(encode(static_tf())))

@@ -138,3 +138,25 @@ def test_the_robot_command_line_loads_only_its_command():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=120).stdout
     assert out.strip().splitlines()[-1] == "[]"
+
+
+def test_help_imports_nothing_heavy():
+    # `sentinel --help` and `sentinel score --help` answer at once: no numpy, numba, rosbags
+    # (the package's data types and the paper's experiment load on first use)
+    code = textwrap.dedent("""
+        import sys
+        from sentinel_slam.cli import main
+        for argv in (["--help"], ["score", "--help"]):
+            try:
+                main(argv)
+            except SystemExit:
+                pass
+        heavy = ("numpy", "numba", "llvmlite", "rosbags", "matplotlib", "scipy")
+        print(sorted({m.split(".")[0] for m in sys.modules} & set(heavy)))
+        import sentinel_slam
+        print(sentinel_slam.Scan.__name__, "numpy" in sys.modules)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120).stdout.strip().splitlines()
+    assert out[-2:] == ["[]", "Scan True"]
+

@@ -61,6 +61,12 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         if importlib.util.find_spec(modname) is None:
             continue  # command not built yet
         mod = importlib.import_module(modname)
+        summary = getattr(mod, "HELP", None)
+        if only not in COMMANDS and summary is not None:
+            # no command named: nothing parses a subcommand's arguments, the listing needs
+            # its one line only (registering some imports the paper's experiment, numpy)
+            sub.add_parser(name, help=summary)
+            continue
         p = mod.register(sub)
         p.set_defaults(_run=mod.run)
     return parser

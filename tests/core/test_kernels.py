@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+import textwrap
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from sentinel_slam.core import CrossModalScorer, Engine, kernels, score_geometric
+from sentinel_slam.core import CrossModalScorer, Engine, kernels, score_geometric, warmup
 from sentinel_slam.core.detectors.sector import local_inconsistency
 from sentinel_slam.params import CrossModalParams, GeometricParams, Params
 
@@ -268,10 +269,10 @@ def test_environment_forces_numpy(tmp_path):
 
 def test_warm_loads_the_scoring_kernels():
     with kernels.use("numpy"):
-        assert kernels.warm() == "numpy"
+        assert warmup.warm() == "numpy"
     if not numba_missing():
         with kernels.use("numba"):
-            assert kernels.warm() == "numba"
+            assert warmup.warm() == "numba"
             mod = kernels.compiled()
             # every kernel the scoring path calls has a signature ready
             for name in ("geo_row", "cross_counts", "cross_detail", "median5_inconsistent",
@@ -294,6 +295,41 @@ def test_set_default_and_environment(tmp_path):
         assert out.stdout.strip() == "numba"
     with pytest.raises(ValueError, match="unknown kernel backend"):
         kernels.set_default("gpu")
+
+
+@needs_numba
+def test_kernels_load_in_the_background_while_numpy_scores(tmp_path):
+    """A live process's start-up: the numpy path scores the scans that arrive while a thread
+    loads the compiled kernels, then the kernels take over with the same verdicts."""
+    code = textwrap.dedent("""
+        import numpy as np
+        from sentinel_slam.core import Engine, kernels
+        from sentinel_slam.core.warmup import warm_in_background
+        from sentinel_slam.types import Scan
+
+        def verdict(engine, k):
+            r = (2.0 + 0.01 * np.sin(np.arange(360) * 0.1 + k)).astype(np.float32)
+            scan = Scan(ranges=r, angle_min=-np.pi, angle_increment=2 * np.pi / 360,
+                        range_min=0.1, range_max=10.0, stamp_ns=k * 100_000_000)
+            return engine.feed_scan(scan)[-1].r_geo
+
+        thread = warm_in_background()
+        during = kernels.compiled()
+        engine = Engine()
+        first = [verdict(engine, k) for k in range(3)]
+        thread.join()
+        mod = kernels.compiled()
+        again = [verdict(Engine(), k) for k in range(1)] + [verdict(engine, k) for k in (3,)]
+        ref = Engine()
+        with kernels.use("numpy"):
+            ref_v = [verdict(ref, k) for k in range(4)]
+        print(during is None, kernels.loading(), mod.__name__, mod.geo_row.signatures != [],
+              first + again[1:] == ref_v, again[0] == ref_v[0])
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=tmp_path, timeout=600)
+    assert out.stdout.split() == ["True", "False", "sentinel_slam.core.kernels_numba", "True",
+                                  "True", "True"]
 
 
 @needs_numba

@@ -14,13 +14,17 @@ from .options import add_params_options, params_from_args
 EVALUATE_PROFILE = "paper"
 
 
+# the line `sentinel --help` lists (without registering the command: see cli)
+HELP = "localise and map the simulated runs from raw, gated and odometry-only input"
+
+
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     from ..paper.evaluation.run import CONDITIONS
     from ..paper.evaluation.streams import DEFAULT_STREAMS, STREAMS
 
     p = sub.add_parser(
         "evaluate",
-        help="localise and map the simulated runs from raw, gated and odometry-only input",
+        help=HELP,
         description="Runs each simulated arena run through scan-to-map localisation "
         "(small_gicp, on a clean reference map, /odometry/filtered as prior) and occupancy "
         "mapping, once per input stream, and measures pose error (evo APE/RPE) and map damage "

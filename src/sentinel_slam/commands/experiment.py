@@ -15,12 +15,16 @@ from .options import add_params_options, params_from_args
 EXPERIMENT_PROFILE = "paper"
 
 
+# the line `sentinel --help` lists (without registering the command: see cli)
+HELP = "run the paper's experiment on the simulated arena and write the report"
+
+
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     from ..paper.experiment import CONDITIONS
 
     p = sub.add_parser(
         "experiment",
-        help="run the paper's experiment on the simulated arena and write the report",
+        help=HELP,
         description="Five conditions x N trials on the built-in arena (the paper's setup), scored "
         "with SENTINEL; writes summary.json, pertile.csv, scans.csv, report.md, figures/ and "
         "params.yaml into --out.",

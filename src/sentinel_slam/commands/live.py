@@ -94,9 +94,11 @@ def run(args: argparse.Namespace) -> int:
     from ..apps.live_map import resolve_map
 
     ref_map, map_topic = resolve_map(args.map)
-    from ..core import kernels
+    from ..core.warmup import warm_in_background
 
-    kernels.warm()  # load the compiled kernels now, not on the first scan
+    # the compiled kernels load (or compile, on a machine's first run) beside the first scans,
+    # which the numpy path scores meanwhile with the same results
+    warm_in_background()
     if args.rclpy:
         from ..apps.rclpy_node import run as run_rclpy
 

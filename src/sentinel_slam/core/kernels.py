@@ -9,20 +9,25 @@ numbers.
 
 numba is imported on the first scan, never at package import, so ``sentinel --help`` does not
 pay for it; each kernel is compiled once per machine and cached on disk (numba's
-``cache=True``: next to the package when writable, else in the user's cache directory). Loading
+``cache=True``: next to the package when writable, else in the user's cache directory), and
+loaded from there on its first call, so a run loads only the kernels it uses. Loading numba and
 the cached kernels still costs ~0.6 CPU-s and ~120 MB once per process, so commands whose
-per-scan work is small next to their I/O keep the numpy path (:func:`set_default`).
+per-scan work is small next to their I/O keep the numpy path (:func:`set_default`). A
+long-lived process that must answer its first scan at once loads them in a background thread
+(:func:`load_in_background`, which :mod:`.warmup` drives): the numpy path serves until then.
 """
 
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import ModuleType
 from typing import TypeVar
 
-__all__ = ["BACKENDS", "backend", "compiled", "on_both", "set_default", "use", "warm"]
+__all__ = ["BACKENDS", "backend", "compiled", "load_in_background", "loading", "on_both",
+           "set_default", "use"]
 
 T = TypeVar("T")
 
@@ -30,7 +35,10 @@ BACKENDS = ("auto", "numba", "numpy")
 _ENV = "SENTINEL_KERNELS"
 
 _UNSET = object()
-_module: object = _UNSET  # the kernels module, None (numpy path) or _UNSET (not decided yet)
+_PENDING = object()       # loading in a background thread: the numpy path serves meanwhile
+_module: object = _UNSET  # the kernels module, None (numpy path), _UNSET (undecided), _PENDING
+_loaded: ModuleType | None = None   # what the background loader finished with
+_this_thread = threading.local()    # the background loader sees the module while it warms
 _forced: str | None = None  # set by use()
 _default = "auto"  # what "auto" means in this process (set_default)
 
@@ -61,7 +69,58 @@ def compiled() -> ModuleType | None:
     module = _module
     if module is _UNSET:
         module = _load()
+    elif module is _PENDING:
+        return _pending()
     return module  # type: ignore[return-value]
+
+
+def _pending() -> ModuleType | None:
+    global _module  # noqa: PLW0603 (the module-level cache above)
+    mine = getattr(_this_thread, "module", None)
+    if mine is not None:
+        return mine
+    if _loaded is None:
+        return None
+    _module = _loaded
+    return _loaded
+
+
+def loading() -> bool:
+    """True while the background loader has not finished (the numpy path serves)."""
+    return _module is _PENDING and _loaded is None
+
+
+def load_in_background(warm: Callable[[], object] | None = None) -> threading.Thread | None:
+    """Import the compiled kernels and run `warm` (loading the kernels it calls from the disk
+    cache, compiling them on a machine's first run) in a daemon thread; until it is done,
+    :func:`compiled` answers None everywhere else and the numpy path, which gives the same
+    results, serves. Returns the thread, or None when the numpy path was chosen or the
+    kernels are already decided. For long-lived processes (the live node): a short command
+    would end while the thread still works."""
+    global _module  # noqa: PLW0603
+    if _module is not _UNSET or _choice() == "numpy":
+        return None
+    _module = _PENDING
+
+    def run() -> None:
+        global _loaded, _module  # noqa: PLW0603
+        try:
+            from . import kernels_numba as module
+        except ImportError:
+            if _module is _PENDING:
+                _module = None
+            return
+        _this_thread.module = module
+        try:
+            if warm is not None:
+                warm()
+        finally:
+            _this_thread.module = None
+            _loaded = module
+
+    thread = threading.Thread(target=run, name="sentinel-kernels", daemon=True)
+    thread.start()
+    return thread
 
 
 def _load() -> ModuleType | None:
@@ -107,55 +166,3 @@ def on_both(fn: Callable[[], T]) -> tuple[T, T]:
     with use("numpy"):
         slow = fn()
     return fast, slow
-
-
-def warm() -> str:
-    """Load the compiled kernels the scoring path uses (from the on-disk cache, compiling them
-    on a machine's first run), so that the first real scan does not wait for it. A long-lived
-    process (the live node) calls this at start-up; returns the backend in use.
-
-    Covers the signatures real inputs have: float32 ranges and 16UC1 / 32FC1 depth images,
-    both writable and read-only (messages deserialised from a buffer are read-only).
-    """
-    k = compiled()
-    if k is None:
-        return "numpy"
-    import numpy as np
-
-    from ..params import GateParams
-    from ..types import CameraModel, DepthFrame, GateState, Scan, Transform
-    from .cross_modal import CrossModalScorer
-    from .detectors.sector import local_inconsistency
-    from .gate import adapt_ranges
-    from .geometric import score_geometric
-
-    cam = CameraModel(k=np.array([[4.0, 0, 3.5], [0, 4.0, 2.5], [0, 0, 1]]), width=8, height=6)
-    opt = np.eye(4)
-    opt[:3, :3] = [[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]]
-    scorer = CrossModalScorer(None, cam, Transform(opt, "camera", "laser"))
-    for readonly in (False, True):
-        ranges = np.full(16, 2.0, dtype=np.float32)
-        images = (np.full((6, 8), 2000, np.uint16), np.full((6, 8), 2.0, np.float32))
-        if readonly:
-            for a in (ranges, *images):
-                a.flags.writeable = False
-        scan = Scan(ranges=ranges, angle_min=-0.4, angle_increment=0.05, range_min=0.1,
-                    range_max=10.0, stamp_ns=0)
-        valid = score_geometric(scan)[1]
-        local_inconsistency(ranges, valid, 0.05, 2, 3.0, 0.01, 0.01, 0.03)
-        adapt_ranges(GateState.DEGRADED, ranges, valid, GateParams(), np.random.default_rng(0))
-        k.beam_disagree(ranges, valid, np.full(16, 1.0), np.full(16, 0.5), 0.3, 0.1, 0.0, 0.0,
-                        -0.4, 0.05)
-        for image, encoding in zip(images, ("16UC1", "32FC1"), strict=True):
-            frame = DepthFrame(image=image, encoding=encoding, stamp_ns=0)
-            scorer.score(scan, valid, frame)
-            scorer.compare(scan, valid, frame)
-    from .detectors.localizability import warm as warm_localizability
-    from .map_kernels import warm as warm_map
-
-    warm_localizability()
-    warm_map()
-    from .odom_grid import warm as warm_odom_grid
-
-    warm_odom_grid()
-    return "numba"

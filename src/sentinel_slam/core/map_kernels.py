@@ -25,7 +25,6 @@ the compiled path changes, and what it does not:
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
@@ -109,31 +108,6 @@ def _cell_index(ref_map, k) -> tuple:
         out = (start, items, ox, oy, h, nx, ny)
     object.__setattr__(ref_map, "_cell_index", out)
     return out
-
-
-def warm() -> None:
-    """Load the map kernels (compiling them on a machine's first run): one check of a small
-    room and of a room with enough walls for the cell index, with the argument types a real
-    scan gives (float32 ranges widened to float64, a writable or read-only validity mask)."""
-    from ..params import Params
-    from .map_consistency import LaserMotion, MapConsistency, SegmentMap
-
-    n = 64
-    inc = 2.0 * math.pi / n
-    walls = [[0.0, 0.0, 4.0, 0.0], [4.0, 0.0, 4.0, 3.0], [4.0, 3.0, 0.0, 3.0], [0.0, 3.0, 0.0, 0.0]]
-    # the same room with each wall cut into pieces: over INDEX_MIN_SEGMENTS walls
-    u = np.linspace(0.0, 1.0, INDEX_MIN_SEGMENTS // 4 + 2)
-    pieces = [[x0 + (x1 - x0) * a, y0 + (y1 - y0) * a, x0 + (x1 - x0) * b, y0 + (y1 - y0) * b]
-              for x0, y0, x1, y1 in walls for a, b in itertools.pairwise(u)]
-    params = Params().with_values({"detection.enabled": True}).detection
-    ranges = np.full(n, 1.5, dtype=np.float32)
-    for segments in (walls, pieces):
-        mc = MapConsistency(params, SegmentMap(np.array(segments)))
-        for readonly in (False, True):
-            valid = np.ones(n, dtype=bool)
-            valid.flags.writeable = not readonly
-            for motion in (LaserMotion(2.0, 1.5, 0.1), LaserMotion(2.0, 1.5, 0.1, 0.2, 0.0, 0.3)):
-                mc.check(ranges, valid, -math.pi, inc, 1e-4, (0.1, 10.0), motion, 0)
 
 
 # --------------------------------------------------------------------------- ahead of use

@@ -324,3 +324,24 @@ def _cos_incidence(r: np.ndarray, inc: float, full: bool) -> np.ndarray:
         tan_i = np.abs(nxt - prv) / (2.0 * np.abs(inc) * r)
         c = 1.0 / np.sqrt(1.0 + tan_i * tan_i)
     return np.where(np.isfinite(c), c, 1.0)
+
+
+def warm() -> None:
+    """Load the compiled path (from the disk cache, compiling it on a machine's first run) on
+    a tiny synthetic stream, with the argument types real scans give (float32 ranges,
+    writable or read-only)."""
+    if compiled_kernel() is None:
+        return
+    from ...params import Params
+    from ...types import Scan
+    from ..map_consistency import LaserMotion
+
+    n = 16
+    fl = Flicker(Params())
+    for k in range(4):
+        ranges = np.full(n, 1.0 + 0.01 * k, dtype=np.float32)
+        ranges.flags.writeable = k % 2 == 0
+        scan = Scan(ranges=ranges, angle_min=-math.pi, angle_increment=2 * math.pi / n,
+                    range_min=0.05, range_max=10.0, stamp_ns=k * 100_000_000)
+        fl.score(ScanContext(scan=scan, valid=np.ones(n, dtype=bool), limits=(0.05, 10.0),
+                             laser_in_odom=LaserMotion(0.01 * k, 0.0, 0.0, 0.1, 0.0, 0.2)))

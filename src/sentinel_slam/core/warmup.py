@@ -1,0 +1,96 @@
+"""Loading the compiled kernels ahead of the first scan: every hot path run once on tiny inputs
+with the argument types real scans have.
+
+Kept out of :mod:`.kernels`, which every scoring module imports: this module imports those
+modules (to run them), so the dependency points one way.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import threading
+
+import numpy as np
+
+from ..params import GateParams, Params
+from ..types import CameraModel, DepthFrame, GateState, Scan, Transform
+from . import kernels
+from .cross_modal import CrossModalScorer
+from .detectors.flicker import warm as warm_flicker
+from .detectors.localizability import warm as warm_localizability
+from .detectors.sector import local_inconsistency
+from .gate import adapt_ranges
+from .geometric import score_geometric
+from .map_consistency import LaserMotion, MapConsistency, SegmentMap
+from .map_kernels import INDEX_MIN_SEGMENTS
+from .odom_grid import warm as warm_odom_grid
+
+__all__ = ["warm", "warm_in_background"]
+
+
+def warm() -> str:
+    """Load the compiled kernels the scoring path uses (from the on-disk cache, compiling them
+    on a machine's first run), so that the first real scan does not wait for it; returns the
+    backend in use. :func:`warm_in_background` does it without blocking.
+
+    Covers the signatures real inputs have: float32 ranges and 16UC1 / 32FC1 depth images,
+    both writable and read-only (messages deserialised from a buffer are read-only).
+    """
+    k = kernels.compiled()
+    if k is None:
+        return "numpy"
+    cam = CameraModel(k=np.array([[4.0, 0, 3.5], [0, 4.0, 2.5], [0, 0, 1]]), width=8, height=6)
+    opt = np.eye(4)
+    opt[:3, :3] = [[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]]
+    scorer = CrossModalScorer(None, cam, Transform(opt, "camera", "laser"))
+    for readonly in (False, True):
+        ranges = np.full(16, 2.0, dtype=np.float32)
+        images = (np.full((6, 8), 2000, np.uint16), np.full((6, 8), 2.0, np.float32))
+        if readonly:
+            for a in (ranges, *images):
+                a.flags.writeable = False
+        scan = Scan(ranges=ranges, angle_min=-0.4, angle_increment=0.05, range_min=0.1,
+                    range_max=10.0, stamp_ns=0)
+        valid = score_geometric(scan)[1]
+        local_inconsistency(ranges, valid, 0.05, 2, 3.0, 0.01, 0.01, 0.03)
+        adapt_ranges(GateState.DEGRADED, ranges, valid, GateParams(), np.random.default_rng(0))
+        k.beam_disagree(ranges, valid, np.full(16, 1.0), np.full(16, 0.5), 0.3, 0.1, 0.0, 0.0,
+                        -0.4, 0.05)
+        for image, encoding in zip(images, ("16UC1", "32FC1"), strict=True):
+            frame = DepthFrame(image=image, encoding=encoding, stamp_ns=0)
+            scorer.score(scan, valid, frame)
+            scorer.compare(scan, valid, frame)
+    warm_localizability()
+    _warm_map()
+    warm_odom_grid()
+    warm_flicker()
+    return "numba"
+
+
+def _warm_map() -> None:
+    """Load the map kernels (compiling them on a machine's first run): one check of a small
+    room and of a room with enough walls for the cell index, with the argument types a real
+    scan gives (float32 ranges widened to float64, a writable or read-only validity mask)."""
+    n = 64
+    inc = 2.0 * math.pi / n
+    walls = [[0.0, 0.0, 4.0, 0.0], [4.0, 0.0, 4.0, 3.0], [4.0, 3.0, 0.0, 3.0], [0.0, 3.0, 0.0, 0.0]]
+    # the same room with each wall cut into pieces: over INDEX_MIN_SEGMENTS walls
+    u = np.linspace(0.0, 1.0, INDEX_MIN_SEGMENTS // 4 + 2)
+    pieces = [[x0 + (x1 - x0) * a, y0 + (y1 - y0) * a, x0 + (x1 - x0) * b, y0 + (y1 - y0) * b]
+              for x0, y0, x1, y1 in walls for a, b in itertools.pairwise(u)]
+    params = Params().with_values({"detection.enabled": True}).detection
+    ranges = np.full(n, 1.5, dtype=np.float32)
+    for segments in (walls, pieces):
+        mc = MapConsistency(params, SegmentMap(np.array(segments)))
+        for readonly in (False, True):
+            valid = np.ones(n, dtype=bool)
+            valid.flags.writeable = not readonly
+            for motion in (LaserMotion(2.0, 1.5, 0.1), LaserMotion(2.0, 1.5, 0.1, 0.2, 0.0, 0.3)):
+                mc.check(ranges, valid, -math.pi, inc, 1e-4, (0.1, 10.0), motion, 0)
+
+
+def warm_in_background() -> threading.Thread | None:
+    """:func:`warm` in a background thread (:func:`.kernels.load_in_background`): the numpy
+    path scores the scans that arrive meanwhile. Returns the thread (None: nothing to load)."""
+    return kernels.load_in_background(warm)
