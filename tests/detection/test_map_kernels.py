@@ -16,9 +16,10 @@ from sentinel_slam.core.map_consistency import (
     LaserMotion,
     MapConsistency,
     SegmentMap,
+    cast_rays,
     cast_segments,
 )
-from sentinel_slam.core.map_kernels import INDEX_MIN_SEGMENTS, cast_compiled
+from sentinel_slam.core.map_kernels import INDEX_MIN_SEGMENTS, cast_compiled, cast_rays_compiled
 
 from .conftest import ROOM, room_scan, valid_of
 from .test_map_consistency import cast_loop
@@ -231,6 +232,33 @@ def test_map_check_failure_reasons_on_both_paths(det_params):
                                                  motions))
     assert fast[0].reason == slow[0].reason == "few map matches"
     assert_same_results(fast, slow)
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", range(4))
+def test_scattered_rays_by_cell_march_equal_brute_force(seed):
+    """The lateral rays of the map test (scattered bearings, origins a few cm off the laser)
+    cast by the cell march equal testing every wall (cast_rays), to the bit; on an indexed
+    grid map and on a few walls (no index)."""
+    rng = np.random.default_rng(500 + seed)
+    grid = random_grid(rng)
+    for m in (grid.to_segment_map(), random_walls(rng, 6)):
+        free_r, free_c = np.nonzero(grid.data == 0)
+        j = rng.integers(0, free_r.size)
+        x, y = grid.to_map(np.array([free_c[j] + 0.5]), np.array([free_r[j] + 0.5]))
+        pose = (float(x[0]), float(y[0]), rng.uniform(-3, 3))
+        seg = _to_laser(m.segments, *pose)
+        a = rng.uniform(-math.pi, math.pi, 400)
+        c, s = np.cos(a), np.sin(a)
+        ox, oy = rng.normal(0.0, 0.03, 400), rng.normal(0.0, 0.03, 400)
+        with kernels.use("numba"):
+            t, sid = cast_rays_compiled(m, pose, seg, c, s, ox, oy, EPS_T)
+        t0, sid0 = cast_rays(c, s, seg, ox, oy)
+        assert np.isfinite(t0).mean() > 0.05   # the rays meet walls
+        np.testing.assert_array_equal(sid, sid0)
+        np.testing.assert_array_equal(t, t0)
+        with kernels.use("numpy"):
+            assert cast_rays_compiled(m, pose, seg, c, s, ox, oy, EPS_T) is None
 
 
 def random_grid(rng) -> GridMap:

@@ -789,7 +789,7 @@ def odom_crossings(ox, oy, cphi, sphi, n_s, bins, cell_m, ox0, oy0, n, nb, full,
 # --- map consistency: the ray cast against the map's walls and the pose refinement ----------
 # (map_kernels.py calls these; the numpy path is map_consistency.cast_segments / _refine)
 
-__all__ += ["map_cast", "map_refine", "segment_cells"]
+__all__ += ["map_cast", "map_rays", "map_refine", "segment_cells"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -950,6 +950,31 @@ def _first_dda(seg, ox, oy, cb, sb, eps_t, wx, wy, wdx, wdy, start, items, gx0, 
             ty += dty
             if r < 0 or r >= ny:
                 return best_j
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def map_rays(seg, x, y, yaw, cr, sr, ox, oy, eps_t, start, items, gx0, gy0, h, nx, ny,
+             margin_m, t, sid):
+    """map_consistency.cast_rays for scattered rays (laser frame at pose (x, y, yaw): origins
+    ox, oy, directions cr, sr; `seg` the walls in that frame): the first wall each meets by
+    the cell march (every wall when `items` is empty) and its ray parameter, as brute force
+    computes them."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    indexed = items.shape[0] > 0
+    for i in range(cr.shape[0]):
+        if indexed:
+            j = _first_dda(seg, ox[i], oy[i], cr[i], sr[i], eps_t,
+                           x + c * ox[i] - s * oy[i], y + s * ox[i] + c * oy[i],
+                           c * cr[i] - s * sr[i], s * cr[i] + c * sr[i],
+                           start, items, gx0, gy0, h, nx, ny, margin_m)
+        else:
+            j = _first_brute(seg, ox[i], oy[i], cr[i], sr[i], eps_t)
+        if j >= 0:
+            t[i] = _ray_seg(seg, j, ox[i], oy[i], cr[i], sr[i], eps_t)
+            sid[i] = j
+        else:
+            t[i] = np.inf
+            sid[i] = -1
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

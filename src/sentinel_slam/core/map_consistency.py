@@ -78,7 +78,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..params import DetectionParams
-from .map_kernels import cast_compiled, refine_compiled
+from .map_kernels import cast_compiled, cast_rays_compiled, refine_compiled
 from .surfaces import unmapped_objects
 
 __all__ = [
@@ -680,7 +680,11 @@ class MapConsistency:
         ca, sa = np.cos(alpha), np.sin(alpha)
         ray_c = np.concatenate([c0 * ca - s0 * sa, c0 * ca + s0 * sa])   # +alpha, -alpha
         ray_s = np.concatenate([s0 * ca + c0 * sa, s0 * ca - c0 * sa])
-        side_t, side_id = cast_rays_pruned(ray_c, ray_s, seg, np.tile(o_x, 2), np.tile(o_y, 2))
+        side = cast_rays_compiled(self.map, pose, seg, ray_c, ray_s, np.tile(o_x, 2),
+                                  np.tile(o_y, 2), _EPS_T)
+        if side is None:
+            side = cast_rays_pruned(ray_c, ray_s, seg, np.tile(o_x, 2), np.tile(o_y, 2))
+        side_t, side_id = side
         side_t, side_id = side_t.reshape(2, cand.size).T, side_id.reshape(2, cand.size).T
         tc = tol[cand]
         fits = _fits_walls(side_id, r[cand] * c0 + o_x, r[cand] * s0 + o_y, c0, s0, seg, tc)
@@ -861,17 +865,18 @@ def _fits_walls(s_nb: np.ndarray, qx: np.ndarray, qy: np.ndarray, cb: np.ndarray
     not on its extension (a ghost behind one face of a box sits near the extended line of the
     next face)."""
     has = s_nb >= 0
-    s_nb = np.where(has, s_nb, 0)
-    ax, ay = seg[:, 0], seg[:, 1]
-    ex, ey = seg[:, 2] - ax, seg[:, 3] - ay
+    # the walls' lines for the (M, K) walls asked about only, not for the whole map: the same
+    # element-wise operations on the same values, whatever the map's size
+    g = seg[np.where(has, s_nb, 0)]
+    ax, ay = g[..., 0], g[..., 1]
+    ex, ey = g[..., 2] - ax, g[..., 3] - ay
     length = np.hypot(ex, ey)
     snx, sny = -ey / length, ex / length
     sc = snx * ax + sny * ay
-    d_line = np.abs(snx[s_nb] * qx[:, None] + sny[s_nb] * qy[:, None] - sc[s_nb])
-    den = np.abs(snx[s_nb] * cb[:, None] + sny[s_nb] * sb[:, None])
-    u = ((qx[:, None] - ax[s_nb]) * ex[s_nb] + (qy[:, None] - ay[s_nb]) * ey[s_nb]) \
-        / (length[s_nb] * length[s_nb])
-    slack = tol[:, None] / length[s_nb]
+    d_line = np.abs(snx * qx[:, None] + sny * qy[:, None] - sc)
+    den = np.abs(snx * cb[:, None] + sny * sb[:, None])
+    u = ((qx[:, None] - ax) * ex + (qy[:, None] - ay) * ey) / (length * length)
+    slack = tol[:, None] / length
     with np.errstate(divide="ignore", invalid="ignore"):
         resid = d_line * np.maximum(1.0, _COS_CAP / den)
     fits = has & (resid <= tol[:, None]) & (u >= -slack) & (u <= 1.0 + slack)

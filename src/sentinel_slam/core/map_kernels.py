@@ -31,7 +31,8 @@ import numpy as np
 
 from . import kernels
 
-__all__ = ["INDEX_MIN_SEGMENTS", "cast_compiled", "index_map", "refine_compiled"]
+__all__ = ["INDEX_MIN_SEGMENTS", "cast_compiled", "cast_rays_compiled", "index_map",
+           "refine_compiled"]
 
 INDEX_MIN_SEGMENTS = 48   # below this many walls a ray tests them all (cheaper than a march)
 _EPS_M = 1e-6             # index cells widened by this; the march's stopping margin
@@ -52,6 +53,24 @@ def cast_compiled(ref_map, pose: tuple[float, float, float], a0: float, inc: flo
     return k.map_cast(seg, ref_map.events, float(pose[0]), float(pose[1]), float(pose[2]),
                       float(a0), float(inc), cos_b, sin_b, float(step[0]), float(step[1]),
                       eps_t, start, items, ox, oy, h, nx, ny, _EPS_M)
+
+
+def cast_rays_compiled(ref_map, pose: tuple[float, float, float], seg_laser: np.ndarray,
+                       cos_r: np.ndarray, sin_r: np.ndarray, ox: np.ndarray, oy: np.ndarray,
+                       eps_t: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """(t, wall index) as ``cast_rays`` gives them for scattered rays (laser frame: origins
+    `ox, oy`, directions `cos_r, sin_r`; `seg_laser` the map's walls in the laser frame at
+    `pose`), each one by the cell march the scan's own cast uses (only the walls listed in the
+    cells it crosses), or None: run the numpy path."""
+    k = kernels.compiled()
+    if k is None or seg_laser.shape[0] == 0 or cos_r.shape[0] == 0:
+        return None
+    start, items, gx0, gy0, h, nx, ny = _cell_index(ref_map, k)
+    t = np.empty(cos_r.shape[0])
+    sid = np.empty(cos_r.shape[0], dtype=np.intp)
+    k.map_rays(seg_laser, float(pose[0]), float(pose[1]), float(pose[2]), cos_r, sin_r, ox, oy,
+               eps_t, start, items, gx0, gy0, h, nx, ny, _EPS_M, t, sid)
+    return t, sid
 
 
 def refine_compiled(
