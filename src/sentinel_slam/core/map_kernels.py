@@ -25,14 +25,14 @@ the compiled path changes, and what it does not:
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
 
 from . import kernels
 
-__all__ = ["INDEX_MIN_SEGMENTS", "cast_compiled", "index_map", "refine_compiled"]
+__all__ = ["INDEX_MIN_SEGMENTS", "cast_compiled", "cast_rays_compiled", "index_map",
+           "refine_compiled"]
 
 INDEX_MIN_SEGMENTS = 48   # below this many walls a ray tests them all (cheaper than a march)
 _EPS_M = 1e-6             # index cells widened by this; the march's stopping margin
@@ -53,6 +53,24 @@ def cast_compiled(ref_map, pose: tuple[float, float, float], a0: float, inc: flo
     return k.map_cast(seg, ref_map.events, float(pose[0]), float(pose[1]), float(pose[2]),
                       float(a0), float(inc), cos_b, sin_b, float(step[0]), float(step[1]),
                       eps_t, start, items, ox, oy, h, nx, ny, _EPS_M)
+
+
+def cast_rays_compiled(ref_map, pose: tuple[float, float, float], seg_laser: np.ndarray,
+                       cos_r: np.ndarray, sin_r: np.ndarray, ox: np.ndarray, oy: np.ndarray,
+                       eps_t: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """(t, wall index) as ``cast_rays`` gives them for scattered rays (laser frame: origins
+    `ox, oy`, directions `cos_r, sin_r`; `seg_laser` the map's walls in the laser frame at
+    `pose`), each one by the cell march the scan's own cast uses (only the walls listed in the
+    cells it crosses), or None: run the numpy path."""
+    k = kernels.compiled()
+    if k is None or seg_laser.shape[0] == 0 or cos_r.shape[0] == 0:
+        return None
+    start, items, gx0, gy0, h, nx, ny = _cell_index(ref_map, k)
+    t = np.empty(cos_r.shape[0])
+    sid = np.empty(cos_r.shape[0], dtype=np.intp)
+    k.map_rays(seg_laser, float(pose[0]), float(pose[1]), float(pose[2]), cos_r, sin_r, ox, oy,
+               eps_t, start, items, gx0, gy0, h, nx, ny, _EPS_M, t, sid)
+    return t, sid
 
 
 def refine_compiled(
@@ -109,31 +127,6 @@ def _cell_index(ref_map, k) -> tuple:
         out = (start, items, ox, oy, h, nx, ny)
     object.__setattr__(ref_map, "_cell_index", out)
     return out
-
-
-def warm() -> None:
-    """Load the map kernels (compiling them on a machine's first run): one check of a small
-    room and of a room with enough walls for the cell index, with the argument types a real
-    scan gives (float32 ranges widened to float64, a writable or read-only validity mask)."""
-    from ..params import Params
-    from .map_consistency import LaserMotion, MapConsistency, SegmentMap
-
-    n = 64
-    inc = 2.0 * math.pi / n
-    walls = [[0.0, 0.0, 4.0, 0.0], [4.0, 0.0, 4.0, 3.0], [4.0, 3.0, 0.0, 3.0], [0.0, 3.0, 0.0, 0.0]]
-    # the same room with each wall cut into pieces: over INDEX_MIN_SEGMENTS walls
-    u = np.linspace(0.0, 1.0, INDEX_MIN_SEGMENTS // 4 + 2)
-    pieces = [[x0 + (x1 - x0) * a, y0 + (y1 - y0) * a, x0 + (x1 - x0) * b, y0 + (y1 - y0) * b]
-              for x0, y0, x1, y1 in walls for a, b in itertools.pairwise(u)]
-    params = Params().detection
-    ranges = np.full(n, 1.5, dtype=np.float32)
-    for segments in (walls, pieces):
-        mc = MapConsistency(params, SegmentMap(np.array(segments)))
-        for readonly in (False, True):
-            valid = np.ones(n, dtype=bool)
-            valid.flags.writeable = not readonly
-            for motion in (LaserMotion(2.0, 1.5, 0.1), LaserMotion(2.0, 1.5, 0.1, 0.2, 0.0, 0.3)):
-                mc.check(ranges, valid, -math.pi, inc, 1e-4, (0.1, 10.0), motion, 0)
 
 
 # --------------------------------------------------------------------------- ahead of use

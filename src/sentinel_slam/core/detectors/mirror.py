@@ -79,20 +79,13 @@ class Mirror:
         sel = np.flatnonzero(cr.flagged)
         if sel.size:
             d = cr.first_d[sel]
-            phi = rays.phi[sel]
-            cx = rays.ox[sel] + d * np.cos(phi)
-            cy = rays.oy[sel] + d * np.sin(phi)
+            nx, ny = rays.cos_phi[sel], rays.sin_phi[sel]
+            cx = rays.ox[sel] + d * nx
+            cy = rays.oy[sel] + d * ny
             fx, fy = fold(rays.ex[sel], rays.ey[sel], cx, cy, g.normal(cr.first_loc[sel]))
             gx, gy = g.cells(fx, fy)
-            seen = np.zeros(sel.size, dtype=bool)
-            k = self._reach
-            for ddx in range(-k, k + 1):
-                for ddy in range(-k, k + 1):
-                    loc = g.local(gx + ddx, gy + ddy)
-                    ok = loc >= 0
-                    seen[ok] |= g.any_mask[loc[ok]] != 0
+            seen = g.any_near(gx, gy, self._reach)
             # the folded point must lie in front of the line, on the laser's side
-            nx, ny = np.cos(phi), np.sin(phi)
             front = (fx - cx) * nx + (fy - cy) * ny < 0
             flags[rays.index[sel[seen & front]]] = True
         nf = int(np.count_nonzero(flags))
