@@ -59,8 +59,10 @@ class Surface:
     direction of the returns that came back from it; `cells` (K, 2) the cell indices (ix, iy)
     it covers; `behind` the returns seen through it, `fold_share` the share of those whose fold
     about its line lands on directly seen structure, `direct_share` the share that land on it
-    unfolded; `confidence` in [0, 1]: the share that decided its kind (fold_share for a mirror,
-    1 - fold_share for glass; 0 for other specular)."""
+    unfolded; `confidence` in [0, 1]: the share that decided its kind (for a mirror, of the
+    behind-returns not on directly seen structure the share that fold onto it; for glass
+    the share on directly seen structure, or where few are, one minus the mirror's share;
+    0 for other specular)."""
 
     sid: int
     kind: str
@@ -85,7 +87,8 @@ class ReflectionMap:
 
     `classes` uint8 :data:`CLASS_CODES`; `occupancy` int8 (-1 unknown, 0 free, 100 occupied)
     reflection-aware; `plain` the same rule on the raw counts (``sentinel map --plain``);
-    `surface_id` int32 (-1 none) indexing `surfaces` by their `sid`; `attributed` whether the
+    `surface_id` int32 (-1 none) indexing `surfaces` by their `sid`, `surface_id2` a cell's
+    second surface (the other side's, -1 none); `attributed` whether the
     behind-returns were counted (else every surface is other specular and no cell a ghost)."""
 
     cell_m: float
@@ -98,6 +101,7 @@ class ReflectionMap:
     surface_id: np.ndarray
     surfaces: tuple[Surface, ...]
     attributed: bool
+    surface_id2: np.ndarray | None = None
 
     def count(self, kind: str) -> int:
         """Cells of one class."""
@@ -114,14 +118,19 @@ class ReflectionMap:
         ok = (cx >= 0) & (cx < nx) & (cy >= 0) & (cy < ny)
         out = np.full(np.shape(ix), -1, np.int64)
         out[ok] = self.surface_id[cy[ok], cx[ok]]
-        if phi is not None and self.surfaces:
-            hit = out >= 0
-            normal = np.array([s.normal_rad for s in self.surfaces])
-            order = np.array([s.sid for s in self.surfaces])
-            nr = np.zeros(out.shape)
-            nr[hit] = normal[np.searchsorted(order, out[hit])]
-            out[hit & (np.cos(np.asarray(phi) - nr) <= 0.0)] = -1
-        return out
+        if phi is None or not self.surfaces:
+            return out
+        second = np.full(np.shape(ix), -1, np.int64)
+        if self.surface_id2 is not None:
+            second[ok] = self.surface_id2[cy[ok], cx[ok]]
+        normal = np.array([s.normal_rad for s in self.surfaces])
+        phi = np.asarray(phi, dtype=np.float64)
+        for ids in (out, second):
+            hit = ids >= 0
+            nr = np.zeros(ids.shape)
+            nr[hit] = normal[ids[hit]]
+            ids[hit & (np.cos(phi - nr) <= 0.0)] = -1
+        return np.where(out >= 0, out, second)
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -135,40 +144,47 @@ def _axial(d: np.ndarray) -> np.ndarray:
 
 
 def cell_signature(hits_b: np.ndarray, passes_b: np.ndarray, normal: np.ndarray, p
-                   ) -> np.ndarray:
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """Per cell (rows of the (N, bins) direction counts, `normal` the axis of the cell's
-    surface line, rad): is it specular (see the module docstring)? Bins are judged by the
-    incidence of their centre direction; the best pair of adjacent bins within the band,
-    with the opposite pair, must hold at least `peak_return_share` returns."""
+    surface line, rad): is it specular to beams travelling along +normal, and to beams
+    travelling along -normal (see the module docstring)? Each side is judged on its own
+    beams: a mirror's image of a wall can lie where a real face is, seen from the other
+    side. Bins are judged by the incidence of their centre direction; the best pair of
+    adjacent bins within the band, with the opposite pair (a pane returns beams from its other
+    side too; a mirror's image of a wall is crossed by them), must hold at least
+    `peak_return_share` returns."""
     H = hits_b.astype(np.int64)
     P = passes_b.astype(np.int64)
     n, B = H.shape
     theta = (np.arange(B) + 0.5) * (2.0 * math.pi / B)
-    inc = _axial(theta[None, :] - normal[:, None])
+    d = theta[None, :] - normal[:, None]
+    inc = _axial(d)
     band = inc <= p.band_rad
     obl = (inc > p.band_rad) & (inc <= p.grazing_rad)
-    # a 20 deg window and the opposite one (beams from the other side, at the same incidence:
-    # a pane returns them too; a mirror's image of a wall is crossed by them)
     H2 = H + np.roll(H, -1, axis=1)
     P2 = P + np.roll(P, -1, axis=1)
     H2 = H2 + np.roll(H2, -(B // 2), axis=1)
     P2 = P2 + np.roll(P2, -(B // 2), axis=1)
     pair_in = band & np.roll(band, -1, axis=1)
     share2 = np.where(pair_in, H2 / np.maximum(H2 + P2, 1), 0.0)
-    peak_share = share2.max(axis=1) if B else np.zeros(n)
-    h_in = (H * band).sum(axis=1)
-    h_ob = (H * obl).sum(axis=1)
-    n_ob = ((H + P) * obl).sum(axis=1)
-    bins_ob = (((H + P) > 0) & obl).sum(axis=1)
-    return ((h_in >= p.min_normal_hits) & (peak_share >= p.peak_return_share)
-            & (n_ob >= p.min_oblique_beams) & (h_ob <= p.oblique_return_share * n_ob)
-            & (bins_ob >= p.min_oblique_bins))
+    peak_ok = share2.max(axis=1) >= p.peak_return_share
+    out = []
+    for forward in (np.cos(d) > 0.0, np.cos(d) < 0.0):
+        h_in = (H * (band & forward)).sum(axis=1)
+        o = obl & forward
+        h_ob = (H * o).sum(axis=1)
+        n_ob = ((H + P) * o).sum(axis=1)
+        bins_ob = (((H + P) > 0) & o).sum(axis=1)
+        out.append((h_in >= p.min_normal_hits) & peak_ok & (n_ob >= p.min_oblique_beams)
+                   & (h_ob <= p.oblique_return_share * n_ob) & (bins_ob >= p.min_oblique_bins))
+    return out[0], out[1]
 
 
-def _signatures(grid: ReflectionGrid, p, window) -> tuple[np.ndarray, np.ndarray]:
-    """Dense specular flags and surface-line normals (rad) over `window`, tile by tile."""
+def _signatures(grid: ReflectionGrid, p, window) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Dense specular flags per side (beams along +normal, along -normal) and the cells'
+    surface-line normals (rad) over `window`, tile by tile."""
     ix0, iy0, nx, ny = window
-    spec = np.zeros((ny, nx), bool)
+    spec = np.zeros((2, ny, nx), bool)
     normal = np.zeros((ny, nx))
     T = grid.T
     for (tx, ty), t in grid.tiles.items():
@@ -181,14 +197,14 @@ def _signatures(grid: ReflectionGrid, p, window) -> tuple[np.ndarray, np.ndarray
             continue
         nrm = np.arctan2(t.line[cand, 3], t.line[cand, 2])
         hb = t.hits_b[cand].astype(np.int64) - t.via_hits_b[cand]
-        s = cell_signature(np.maximum(hb, 0), t.passes_b[cand], nrm, p)
-        cand, nrm = cand[s], nrm[s]
+        sides = cell_signature(np.maximum(hb, 0), t.passes_b[cand], nrm, p)
         r, c = np.divmod(cand, T)
         gx, gy = tx * T + c - ix0, ty * T + r - iy0
         ok = (gx >= 0) & (gx < nx) & (gy >= 0) & (gy < ny)
-        spec[gy[ok], gx[ok]] = True
+        for k, sd in enumerate(sides):
+            spec[k, gy[ok & sd], gx[ok & sd]] = True
         normal[gy[ok], gx[ok]] = nrm[ok]
-    return spec, normal
+    return spec[0], spec[1], normal
 
 
 def _groups(spec: np.ndarray, normal: np.ndarray, agree_rad: float) -> tuple[np.ndarray, ...]:
@@ -253,48 +269,52 @@ def _lines(x, y, w, axis: float, p, res: float) -> list[np.ndarray]:
     return out
 
 
-def _surfaces(grid: ReflectionGrid, p, window, spec, normal) -> list[Surface]:
-    """Straight segments through the specular cells: groups of neighbours whose normals
-    agree, then straight runs within each (:func:`_lines`) and a weighted line fit of the
-    mean return position of the run's cells."""
+def _surfaces(grid: ReflectionGrid, p, window, spec_pos, spec_neg, normal) -> list[Surface]:
+    """Straight one-sided segments through the specular cells, each side on its own: groups
+    of neighbours whose normals agree, then straight runs within each (:func:`_lines`) and a
+    weighted line fit of the mean return position of the run's cells. A surface's
+    `normal_rad` is the direction of the beams it returned."""
     ix0, iy0, _, _ = window
-    if not spec.any():
-        return []
-    rows, cols, label = _groups(spec, normal, p.normal_agree_rad)
-    hits = grid.dense("hits", window)[rows, cols].astype(np.float64)
-    mom = grid.dense("mom", window)[rows, cols]
-    res = grid.cell_m
-    px = grid.x0 + (cols + ix0) * res + mom[:, 2] / np.maximum(hits, 1)
-    py = grid.y0 + (rows + iy0) * res + mom[:, 3] / np.maximum(hits, 1)
     out: list[Surface] = []
-    for g in np.unique(label):
-        grp = np.flatnonzero(label == g)
-        if grp.size < p.min_surface_cells:
+    hits_all = grid.dense("hits", window)
+    mom_all = grid.dense("mom", window)
+    res = grid.cell_m
+    for spec, flip in ((spec_pos, 0.0), (spec_neg, math.pi)):
+        if not spec.any():
             continue
-        nr = normal[rows[grp], cols[grp]]
-        axis = 0.5 * math.atan2((hits[grp] * np.sin(2 * nr)).sum(),
-                                (hits[grp] * np.cos(2 * nr)).sum())
-        for run in _lines(px[grp], py[grp], hits[grp], axis, p, res):
-            m = grp[run]
-            w = hits[m]
-            x, y = px[m], py[m]
-            cx, cy = np.average(x, weights=w), np.average(y, weights=w)
-            cov = np.cov(np.vstack([x - cx, y - cy]), aweights=w, bias=True)
-            evals, evecs = np.linalg.eigh(cov)
-            tx, ty = evecs[0, 1], evecs[1, 1]          # principal direction
-            if math.sqrt(max(evals[0], 0.0)) > p.max_surface_spread_m:
+        rows, cols, label = _groups(spec, normal, p.normal_agree_rad)
+        hits = hits_all[rows, cols].astype(np.float64)
+        mom = mom_all[rows, cols]
+        px = grid.x0 + (cols + ix0) * res + mom[:, 2] / np.maximum(hits, 1)
+        py = grid.y0 + (rows + iy0) * res + mom[:, 3] / np.maximum(hits, 1)
+        side = normal[rows, cols] + flip
+        for g in np.unique(label):
+            grp = np.flatnonzero(label == g)
+            if grp.size < p.min_surface_cells:
                 continue
-            s = (x - cx) * tx + (y - cy) * ty
-            lo, hi = s.min() - 0.5 * res, s.max() + 0.5 * res
-            # the normal: perpendicular to the line, on the side the returns came from
-            nrm = math.atan2(tx, -ty)
-            mean_dir = math.atan2(mom[m, 1].sum(), mom[m, 0].sum())
-            if math.cos(nrm - mean_dir) < 0:
-                nrm += math.pi
-            cells = np.column_stack([cols[m] + ix0, rows[m] + iy0]).astype(np.int64)
-            out.append(Surface(len(out), "other_specular", (cx + lo * tx, cy + lo * ty),
-                               (cx + hi * tx, cy + hi * ty), float(np.mod(nrm, 2 * math.pi)),
-                               cells))
+            nr = normal[rows[grp], cols[grp]]
+            axis = 0.5 * math.atan2((hits[grp] * np.sin(2 * nr)).sum(),
+                                    (hits[grp] * np.cos(2 * nr)).sum())
+            for run in _lines(px[grp], py[grp], hits[grp], axis, p, res):
+                m = grp[run]
+                w = hits[m]
+                x, y = px[m], py[m]
+                cx, cy = np.average(x, weights=w), np.average(y, weights=w)
+                cov = np.cov(np.vstack([x - cx, y - cy]), aweights=w, bias=True)
+                evals, evecs = np.linalg.eigh(cov)
+                tx, ty = evecs[0, 1], evecs[1, 1]          # principal direction
+                if math.sqrt(max(evals[0], 0.0)) > p.max_surface_spread_m:
+                    continue
+                s = (x - cx) * tx + (y - cy) * ty
+                lo, hi = s.min() - 0.5 * res, s.max() + 0.5 * res
+                # across the line, towards where the side's beams travel
+                nrm = math.atan2(tx, -ty)
+                if math.cos(nrm - math.atan2(np.sin(side[m]).sum(), np.cos(side[m]).sum())) < 0:
+                    nrm += math.pi
+                cells = np.column_stack([cols[m] + ix0, rows[m] + iy0]).astype(np.int64)
+                out.append(Surface(len(out), "other_specular", (cx + lo * tx, cy + lo * ty),
+                                   (cx + hi * tx, cy + hi * ty),
+                                   float(np.mod(nrm, 2 * math.pi)), cells))
     return out
 
 
@@ -361,7 +381,9 @@ def _kind(s: Surface, bh: _Behind, p) -> Surface:
         ratio = b / off if off > 0 else 0.0
         if off >= p.glass_fold_share and ratio >= p.mirror_fold_share:
             kind, conf = "mirror", ratio
-        elif off < p.glass_fold_share or ratio <= p.glass_fold_share:
+        elif off < p.glass_fold_share:
+            kind, conf = "glass", a          # real structure behind it, seen directly too
+        elif ratio <= p.glass_fold_share:
             kind, conf = "glass", 1.0 - ratio
     return Surface(s.sid, kind, s.p0, s.p1, s.normal_rad, s.cells, n, b, a, conf)
 
@@ -384,8 +406,8 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
     ix0, iy0, nx, ny = window
     rule = {"occupied_ratio": occupied_ratio, "min_seen": min_seen,
             "min_hit_scans": min_hit_scans}
-    spec, normal = _signatures(grid, p, window)
-    surfaces = _surfaces(grid, p, window, spec, normal)
+    spec_pos, spec_neg, normal = _signatures(grid, p, window)
+    surfaces = _surfaces(grid, p, window, spec_pos, spec_neg, normal)
     candidate = np.zeros((ny, nx), bool)
     for s in surfaces:
         candidate[s.cells[:, 1] - iy0, s.cells[:, 0] - ix0] = True
@@ -409,15 +431,20 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
         s_t = np.where(behind_mirror, seen - via_seen, np.where(ghost, seen - via_hits, seen))
     occ = _occupancy(h_t, s_t, np.minimum(hit_scans, h_t), **rule)
     classes = np.zeros((ny, nx), np.uint8)
-    sid = np.full((ny, nx), -1, np.int32)
+    sid = np.full((2, ny, nx), -1, np.int32)
     for s in surfaces:
-        classes[s.cells[:, 1] - iy0, s.cells[:, 0] - ix0] = CLASS_CODES[s.kind]
-        sid[s.cells[:, 1] - iy0, s.cells[:, 0] - ix0] = s.sid
+        rr, cc = s.cells[:, 1] - iy0, s.cells[:, 0] - ix0
+        # a cell can be on two surfaces, one per side: the second id goes second
+        k = (sid[0, rr, cc] >= 0).astype(np.intp)
+        sid[k, rr, cc] = s.sid
+        named = classes[rr, cc]
+        classes[rr, cc] = np.where((named == 0) | (named == CLASS_CODES["other_specular"]),
+                                   CLASS_CODES[s.kind], named)
     classes[ghost] = CLASS_CODES["ghost"]
     occ[ghost & (occ == 100)] = 0
-    occ[sid >= 0] = 100
-    return ReflectionMap(grid.cell_m, grid.x0, grid.y0, window, classes, occ, plain, sid,
-                         tuple(surfaces), attributed)
+    occ[sid[0] >= 0] = 100
+    return ReflectionMap(grid.cell_m, grid.x0, grid.y0, window, classes, occ, plain, sid[0],
+                         tuple(surfaces), attributed, sid[1])
 
 
 def _occupancy(hits, seen, hit_scans, occupied_ratio, min_seen, min_hit_scans) -> np.ndarray:

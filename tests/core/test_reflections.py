@@ -1,0 +1,194 @@
+"""Reflection-aware mapping on small synthetic scenes: a pane seen from a moving robot, a
+mirror with its ghost room, a clean room; and the accumulation against a plain loop.
+
+The scenes are ray-cast here from segments (a wall returns every beam; a pane returns beams
+within a few degrees of its normal and transmits the rest; a mirror returns beams within a few
+degrees and folds the rest, the sensor reporting the folded path length along the beam)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sentinel_slam.core.reflection_grid import ReflectionGrid, map_rays
+from sentinel_slam.core.reflections import CLASS_CODES, classify
+from sentinel_slam.params import get_profile
+
+P = get_profile("deployment").detection.reflections
+RES = 0.05
+
+
+def _hit(ox, oy, c, s, seg):
+    """Distance along the ray to segment seg = (x0, y0, x1, y1), inf if missed."""
+    x0, y0, x1, y1 = seg
+    ex, ey = x1 - x0, y1 - y0
+    den = c * ey - s * ex
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = ((x0 - ox) * ey - (y0 - oy) * ex) / den
+        u = ((x0 - ox) * s - (y0 - oy) * c) / den
+    ok = (np.abs(den) > 1e-12) & (t > 1e-9) & (u >= 0) & (u <= 1)
+    return np.where(ok, t, np.inf)
+
+
+def _cast(ox, oy, phi, walls, special, kind, cone_rad):
+    """Reported ranges of beams from (ox, oy) at angles phi: walls return; the `special`
+    segment (kind 'glass' or 'mirror') returns within cone_rad of its normal, else transmits
+    (glass) or folds (mirror: the folded path's length, reported along the original beam)."""
+    c, s = np.cos(phi), np.sin(phi)
+    d_wall = np.min([_hit(ox, oy, c, s, w) for w in walls], axis=0)
+    if special is None:
+        return d_wall
+    d_sp = _hit(ox, oy, c, s, special)
+    x0, y0, x1, y1 = special
+    tx, ty = (x1 - x0), (y1 - y0)
+    n = math.hypot(tx, ty)
+    nx, ny = -ty / n, tx / n
+    inc = np.arccos(np.clip(np.abs(c * nx + s * ny), 0, 1))
+    first = d_sp < d_wall
+    out = d_wall.copy()
+    out[first & (inc <= cone_rad)] = d_sp[first & (inc <= cone_rad)]
+    if kind == "mirror":
+        fold = first & (inc > cone_rad)
+        px, py = ox + d_sp * c, oy + d_sp * s
+        dot = c * nx + s * ny
+        rc, rs = c - 2 * dot * nx, s - 2 * dot * ny
+        rest = np.min([_hit(px, py, rc, rs, w) for w in walls], axis=0)
+        out[fold] = d_sp[fold] + rest[fold]
+    return out
+
+
+ROOM = [(-3.0, -1.0, 3.0, -1.0), (3.0, -1.0, 3.0, 4.0), (3.0, 4.0, -3.0, 4.0),
+        (-3.0, 4.0, -3.0, -1.0)]
+
+
+def _scene(kind: str | None, cone_deg: float = 4.0, seed: int = 0):
+    """Rays of a robot driving along y = 0 from x = -2 to 2 in a 6 x 5 m room, a 2 m
+    special segment at y = 1.2 (x -1..1) when `kind` is given; a 0.5 deg scanner."""
+    rng = np.random.default_rng(seed)
+    special = (-1.0, 1.2, 1.0, 1.2) if kind else None
+    walls = list(ROOM)
+    if kind == "glass":
+        walls.append((-1.0, 3.0, 1.0, 3.0))      # a table seen through the pane
+    phi = np.radians(np.arange(-180.0, 180.0, 0.5))
+    scans = []
+    for x in np.arange(-2.0, 2.0001, 0.04):
+        oy = rng.normal(0.0, 0.005)
+        r = _cast(np.full(phi.size, x), np.full(phi.size, oy), phi, walls, special, kind,
+                  math.radians(cone_deg))
+        r = r + rng.normal(0.0, 0.005, r.size)
+        ok = np.isfinite(r) & (r < 12.0)
+        scans.append(map_rays(np.full(ok.sum(), x), np.full(ok.sum(), oy), phi[ok], r[ok]))
+    return scans
+
+
+def _build(scans, p=P):
+    g = ReflectionGrid.from_params(RES, -3.5, -1.5, p)
+    for rays in scans:
+        g.add_returns(rays)
+    g.update_lines(p.line_radius_cells, p.min_normal_hits, p.narrow_resultant)
+    for rays in scans:
+        g.add_passes(rays)
+    res = classify(g, p)
+    for _ in range(p.max_rounds):
+        if not res.surfaces:
+            break
+        g.clear_via()
+        for rays in scans:
+            g.attribute(rays, res.surface_lookup)
+        before = res.surface_id >= 0
+        res = classify(g, p)
+        if np.array_equal(before, res.surface_id >= 0):
+            break
+    return g, res
+
+
+def _cells_near(res, x0, y0, x1, y1, tol_cells=1):
+    """Mask of the result's cells within `tol_cells` cells of segment (x0,y0)-(x1,y1)."""
+    ix0, iy0, nx, ny = res.window
+    xs = res.x0 + (np.arange(nx) + ix0 + 0.5) * res.cell_m
+    ys = res.y0 + (np.arange(ny) + iy0 + 0.5) * res.cell_m
+    X, Y = np.meshgrid(xs, ys)
+    tx, ty = x1 - x0, y1 - y0
+    t = np.clip(((X - x0) * tx + (Y - y0) * ty) / max(tx * tx + ty * ty, 1e-12), 0, 1)
+    d = np.hypot(X - (x0 + t * tx), Y - (y0 + t * ty))
+    return d <= (tol_cells + 0.5) * res.cell_m
+
+
+def _length_drawn(res, seg, codes):
+    """Share of the segment's length (per cell-length step) with a cell of `codes` within
+    one cell."""
+    x0, y0, x1, y1 = seg
+    cls = np.isin(res.classes, codes)
+    n = int(math.hypot(x1 - x0, y1 - y0) / res.cell_m)
+    ok = 0
+    for k in range(n):
+        f = (k + 0.5) / n
+        near = _cells_near(res, x0 + f * (x1 - x0), y0 + f * (y1 - y0),
+                           x0 + f * (x1 - x0), y0 + f * (y1 - y0))
+        ok += bool((cls & near).any())
+    return ok / n
+
+
+SPECULAR = [CLASS_CODES[k] for k in ("glass", "mirror", "other_specular")]
+
+
+def test_a_pane_seen_from_a_moving_robot_is_drawn_as_glass():
+    _, res = _scene_result("glass")
+    pane = (-1.0, 1.2, 1.0, 1.2)
+    assert _length_drawn(res, pane, [CLASS_CODES["glass"]]) >= 0.9
+    # nothing else is specular: the walls and the table behind the pane are not
+    near = _cells_near(res, *pane)
+    assert not np.isin(res.classes[~near], SPECULAR).any()
+    # the pane is occupied in the map; the plain map lacks most of it
+    assert (res.occupancy[near & (res.classes == CLASS_CODES["glass"])] == 100).all()
+    assert (res.plain[near] == 100).sum() < 0.5 * (res.occupancy[near] == 100).sum()
+    # the table behind the pane is real: kept, not a ghost
+    table = _cells_near(res, -0.8, 3.0, 0.8, 3.0)
+    assert (res.occupancy[table] == 100).sum() >= 0.8 * (res.plain[table] == 100).sum() > 0
+    assert not (res.classes[table] == CLASS_CODES["ghost"]).any()
+    kinds = {s.kind for s in res.surfaces}
+    assert kinds == {"glass"}
+
+
+def test_a_mirror_is_drawn_and_its_ghost_room_left_out():
+    _, res = _scene_result("mirror")
+    mirror = (-1.0, 1.2, 1.0, 1.2)
+    assert _length_drawn(res, mirror, [CLASS_CODES["mirror"]]) >= 0.9
+    # the folded beams draw the room in front behind the mirror (the wall behind the robot
+    # mirrored to y = 3.4): the plain map
+    # has those ghost walls, the reflection-aware one keeps none of them
+    ys = res.y0 + (np.arange(res.window[3]) + res.window[1] + 0.5) * res.cell_m
+    xs = res.x0 + (np.arange(res.window[2]) + res.window[0] + 0.5) * res.cell_m
+    behind = ((ys > 1.2 + 2 * RES) & (ys < 4.0 - 2 * RES))[:, None] \
+        & (np.abs(xs) < 3.0 - 2 * RES)[None, :]        # not the side walls
+    plain_ghost = (res.plain == 100) & behind
+    assert plain_ghost.sum() > 20
+    assert ((res.occupancy == 100) & plain_ghost).sum() <= 0.05 * plain_ghost.sum()
+    assert (res.classes[plain_ghost] == CLASS_CODES["ghost"]).mean() >= 0.9
+    assert {s.kind for s in res.surfaces} == {"mirror"}
+
+
+def test_a_clean_room_has_nothing_specular_and_the_plain_map():
+    _, res = _scene_result(None)
+    assert not np.isin(res.classes, SPECULAR + [CLASS_CODES["ghost"]]).any()
+    assert res.surfaces == ()
+    assert np.array_equal(res.occupancy, res.plain)
+
+
+_CACHE: dict = {}
+
+
+def _scene_result(kind):
+    if kind not in _CACHE:
+        _CACHE[kind] = _build(_scene(kind))
+    return _CACHE[kind]
+
+
+@pytest.mark.parametrize("cone_deg", [2.0, 30.0])
+def test_the_band_covers_narrow_and_wide_returning_panes(cone_deg):
+    """A triangulation scanner sees a pane within a few degrees, a sensitive time-of-flight
+    one to ~30 deg: both are glass with the one band."""
+    _, res = _build(_scene("glass", cone_deg=cone_deg, seed=1))
+    assert _length_drawn(res, (-1.0, 1.2, 1.0, 1.2), [CLASS_CODES["glass"]]) >= 0.9
