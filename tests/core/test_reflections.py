@@ -172,7 +172,7 @@ def test_a_mirror_is_drawn_and_its_ghost_room_left_out():
 
 def test_a_clean_room_has_nothing_specular_and_the_plain_map():
     _, res = _scene_result(None)
-    assert not np.isin(res.classes, SPECULAR + [CLASS_CODES["ghost"]]).any()
+    assert not np.isin(res.classes, [*SPECULAR, CLASS_CODES["ghost"]]).any()
     assert res.surfaces == ()
     assert np.array_equal(res.occupancy, res.plain)
 

@@ -22,9 +22,10 @@ close by. On a robot mapping at 10 Hz a person walking past is in many scans; th
 the beams through the cells they left make those cells free.
 
 Two passes over the bag (extent, then counts) keep memory to the grid; the reflection-aware
-map reads it four times (extent, returns, crossings, and which returns came through a specular
-surface once the surfaces are known). Its cells outside the glass, mirrors and ghosts follow the same rule on the
-same counts, so they are the plain map's.
+map reads it four to seven times (extent, returns, crossings, then a round or more of which
+returns came through a specular surface once the surfaces are known). Its cells outside the
+glass, mirrors, ghosts and what lies behind a mirror follow the same rule on the same counts,
+so they are the plain map's.
 """
 
 from __future__ import annotations

@@ -363,10 +363,10 @@ class ReflectionGrid:
         """Count one scan's beams that crossed a specular surface before their return.
 
         `surface_id(ix, iy, phi)` gives each cell's surface id for a beam of direction `phi`
-        (-1: none, or not one this beam can have come through). A beam that went
-        through a surface cell (as :meth:`add_passes` counts a crossing) is *via* that surface: its return and every cell it crosses
-        beyond the surface count in the via counts, with the surface's id. Returns the
-        surface id per beam (-1 for a direct beam)."""
+        (-1: none, or not one this beam can have come through). A beam that went through a
+        surface cell (as :meth:`add_passes` counts a crossing) is *via* that surface: its
+        return and every cell it crosses beyond the surface count in the via counts, with the
+        surface's id. Returns the surface id per beam (-1 for a direct beam)."""
         out = np.full(rays.r.size, -1, np.int64)
         if rays.r.size == 0:
             return out

@@ -155,7 +155,7 @@ def cell_signature(hits_b: np.ndarray, passes_b: np.ndarray, normal: np.ndarray,
     `peak_return_share` returns."""
     H = hits_b.astype(np.int64)
     P = passes_b.astype(np.int64)
-    n, B = H.shape
+    _n, B = H.shape
     theta = (np.arange(B) + 0.5) * (2.0 * math.pi / B)
     d = theta[None, :] - normal[:, None]
     inc = _axial(d)
