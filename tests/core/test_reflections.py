@@ -192,3 +192,111 @@ def test_the_band_covers_narrow_and_wide_returning_panes(cone_deg):
     one to ~30 deg: both are glass with the one band."""
     _, res = _build(_scene("glass", cone_deg=cone_deg, seed=1))
     assert _length_drawn(res, (-1.0, 1.2, 1.0, 1.2), [CLASS_CODES["glass"]]) >= 0.9
+
+
+def _reference_counts(g: ReflectionGrid, scans):
+    """The grid's counts by a plain loop over scans, beams and half-cell samples: hits, seen,
+    hit scans, direction counts of returns and of through-crossings (the crossing rule on the
+    grid's own surface lines)."""
+    ix0, iy0, nx, ny = g.extent()
+    B = g.bins
+    hits = np.zeros((ny, nx), np.int64)
+    seen = np.zeros((ny, nx), np.int64)
+    hit_scans = np.zeros((ny, nx), np.int64)
+    hits_b = np.zeros((ny, nx, B), np.int64)
+    passes_b = np.zeros((ny, nx, B), np.int64)
+    line = g.dense("line")
+    res = g.cell_m
+
+    def cell(x, y):
+        return (math.floor((x - g.x0) / res) - ix0, math.floor((y - g.y0) / res) - iy0)
+
+    def bin_of(phi):
+        # the expression direction_bin uses (beams on a bin edge fall on the same side)
+        return min(math.floor((phi % (2 * math.pi)) * (B / (2 * math.pi))), B - 1)
+
+    for rays in scans:
+        hit_cells = set()
+        for i in range(rays.r.size):
+            c, r = cell(rays.ex[i], rays.ey[i])
+            hits[r, c] += 1
+            seen[r, c] += 1
+            hits_b[r, c, bin_of(rays.phi[i])] += 1
+            hit_cells.add((c, r))
+        for c, r in hit_cells:
+            hit_scans[r, c] += 1
+        for i in range(rays.r.size):
+            crossed = set()
+            k = max(math.floor((rays.r[i] - 0.5 * res) / (0.5 * res)), 0)
+            for j in range(k):
+                d = (j + 0.5) * 0.5 * res
+                cc = cell(rays.ox[i] + d * math.cos(rays.phi[i]),
+                          rays.oy[i] + d * math.sin(rays.phi[i]))
+                if cc in crossed or cc in hit_cells:
+                    continue
+                crossed.add(cc)
+                c, r = cc
+                seen[r, c] += 1
+                lx, ly, nxl, nyl = line[r, c]
+                if not math.isfinite(lx):
+                    continue
+                s_o = (rays.ox[i] - lx) * nxl + (rays.oy[i] - ly) * nyl
+                s_e = (rays.ex[i] - lx) * nxl + (rays.ey[i] - ly) * nyl
+                dc, ds = math.cos(rays.phi[i]), math.sin(rays.phi[i])
+                t = -s_o / (dc * nxl + ds * nyl)
+                qx = rays.ox[i] + t * dc - (g.x0 + (c + ix0 + 0.5) * res)
+                qy = rays.oy[i] + t * ds - (g.y0 + (r + iy0 + 0.5) * res)
+                if s_o * s_e < 0 and abs(s_e) > g.pass_margin_m and qx * qx + qy * qy <= res * res:
+                    passes_b[r, c, bin_of(rays.phi[i])] += 1
+    return hits, seen, hit_scans, hits_b, passes_b
+
+
+def test_accumulation_matches_a_plain_loop():
+    scans = _scene("glass", seed=3)[::10]
+    g = ReflectionGrid.from_params(RES, -3.5, -1.5, P)
+    for rays in scans:
+        g.add_returns(rays)
+    g.update_lines(P.line_radius_cells, P.min_normal_hits, P.narrow_resultant)
+    for rays in scans:
+        g.add_passes(rays)
+    ref = _reference_counts(g, scans)
+    for name, want in zip(("hits", "seen", "hit_scans", "hits_b", "passes_b"), ref,
+                          strict=True):
+        assert np.array_equal(g.dense(name).astype(np.int64), want), name
+    assert ref[4].sum() > 100          # the pane was crossed: the rule was exercised
+
+
+def test_tiles_are_allocated_where_beams_go_and_can_be_dropped():
+    scans = _scene(None)[:3]
+    g = ReflectionGrid(RES, -3.5, -1.5, direction_bins=P.direction_bins, tile_cells=16,
+                       pass_margin_m=P.pass_margin_m)
+    for rays in scans:
+        g.add(rays)
+    n = len(g.tiles)
+    assert 35 <= n <= 9 * 7     # 0.8 m tiles over a 6 x 5 m room (its walls on tile edges)
+    before = g.nbytes
+    dropped = g.drop_tiles_outside(-2.0, 0.0, 1.5)
+    assert dropped > 0
+    assert len(g.tiles) == n - dropped
+    assert g.nbytes < before
+    assert g.nbytes == sum(t.nbytes for t in g.tiles.values())
+
+
+def test_attribution_marks_the_beams_through_a_surface():
+    g, res = _scene_result("glass")
+    scans = _scene("glass")
+    rays = scans[len(scans) // 2]            # the robot at x = 0
+    via = g.attribute(rays, res.surface_lookup)
+    # a beam is via the pane exactly when it crosses the pane's line within its extent,
+    # upward, and returns well behind it (the pane's own returns are not)
+    c, s = np.cos(rays.phi), np.sin(rays.phi)
+    t = (1.2 - rays.oy) / np.where(np.abs(s) > 1e-9, s, np.nan)
+    x_at = rays.ox + t * c
+    crosses = (s > 0) & (np.abs(x_at) < 1.0) & (rays.ey > 1.2 + P.pass_margin_m + RES)
+    assert crosses.sum() > 50
+    # judged away from the pane's ends (its cells reach half a cell beyond them) and from
+    # the scene's 4 deg edge between returning and transmitting (one or two cells there
+    # may miss the surface's run)
+    inc = np.degrees(np.abs(np.arctan2(c, s)))
+    clear = (np.abs(np.abs(x_at) - 1.0) > 0.06) & ((inc < 3.0) | (inc > 6.0))
+    assert np.array_equal((via >= 0)[clear], crosses[clear])
