@@ -1,5 +1,6 @@
 """`build_map`: a return seen once in a whole mapping run is not a wall (a person walking
-past), walls are; bad arguments are bad input."""
+past), walls are; bad arguments are bad input; the reflection-aware map's files (the default)
+and the plain map (`--plain`)."""
 
 from __future__ import annotations
 
@@ -87,7 +88,7 @@ def test_a_turning_robots_sweeps_are_deskewed(tmp_path):
     run = simulate_run(builtin_world("arena", "clean").with_duration(10.0), trial=0, seed=0)
     assert run.scans[0].time_increment > 0.0
     write_bag(run, tmp_path / "bag")
-    yaml_path, _ = build_map(tmp_path / "bag", tmp_path / "m", params=PARAMS)
+    yaml_path, _ = build_map(tmp_path / "bag", tmp_path / "m", params=PARAMS, plain=True)
     g, truth = load_map_file(yaml_path), rasterised_map(run.world)
     dist = distance_transform_edt(~truth.occupied()) * truth.resolution_m
     rows, cols = np.nonzero(g.occupied())
@@ -114,3 +115,113 @@ def test_cli_min_hit_scans_is_checked_and_used(passer_by, tmp_path, capsys):
     occ1 = load_map_file(tmp_path / "m1" / "map.yaml").occupied().sum()
     occ3 = load_map_file(tmp_path / "m3" / "map.yaml").occupied().sum()
     assert occ3 < occ1
+
+
+@pytest.fixture(scope="module")
+def glass_bag(tmp_path_factory):
+    """30 s of the arena with the glass box: the robot drives round its south and east faces."""
+    run = simulate_run(builtin_world("arena", "glass").with_duration(30.0), trial=0, seed=11)
+    path = tmp_path_factory.mktemp("glass") / "bag"
+    write_bag(run, path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def glass_maps(glass_bag, tmp_path_factory):
+    """`sentinel map` of the glass bag, reflection-aware and --plain."""
+    from sentinel_slam.cli import main
+
+    base = tmp_path_factory.mktemp("glass_maps")
+    assert main(["map", str(glass_bag), "--out", str(base / "refl"), "--quiet"]) == 0
+    assert main(["map", str(glass_bag), "--out", str(base / "plain"), "--plain", "--quiet"]) == 0
+    return base / "refl", base / "plain"
+
+
+def test_cli_writes_the_map_its_class_layer_and_surfaces(glass_maps):
+    import yaml
+
+    from sentinel_slam.core.reflections import CLASS_CODES
+    from sentinel_slam.ros.reflection_files import CLASS_VALUES, FILES, load_reflections
+
+    refl, plain = glass_maps
+    assert sorted(p.name for p in refl.iterdir()) == sorted(FILES)
+    assert sorted(p.name for p in plain.iterdir()) == ["map.pgm", "map.yaml"]
+    doc = yaml.safe_load((refl / "reflections.yaml").read_text())
+    assert doc["classes"] == CLASS_VALUES
+    assert set(doc["classes"]) == set(CLASS_CODES)
+    g = load_map_file(refl / "map.yaml")
+    layer, classes = load_reflections(refl / "reflections.yaml")
+    assert classes.shape == g.data.shape
+    assert (layer.resolution_m, layer.origin) == (g.resolution_m, g.origin)
+    # the layer loads as a map too: its occupied cells are exactly the specular ones
+    as_map = load_map_file(refl / "reflections.yaml")
+    spec = np.isin(classes, [CLASS_CODES[k] for k in ("glass", "mirror", "other_specular")])
+    assert np.array_equal(as_map.occupied(), spec)
+    # the glass box's faces are drawn and occupied in map.pgm
+    surfaces = yaml.safe_load((refl / "surfaces.yaml").read_text())["surfaces"]
+    glass = [s for s in surfaces if s["class"] == "glass"]
+    assert sum(s["length_m"] for s in glass) >= 0.6
+    for s in glass:
+        for x, y in (s["p0"], s["p1"]):     # the box: x 0.62-1.23, y 0.92-1.53, +- 0.1 m
+            assert 0.52 <= x <= 1.33
+            assert 0.82 <= y <= 1.63
+        cells = np.array(s["cells"])
+        assert g.occupied()[cells[:, 1], cells[:, 0]].all()
+        assert (classes[cells[:, 1], cells[:, 0]] == CLASS_CODES["glass"]).all()
+    assert spec.sum() == doc["cells"]["glass"] + doc["cells"]["mirror"] \
+        + doc["cells"]["other_specular"]
+
+
+def test_plain_is_the_old_map_and_the_rest_of_the_reflection_aware_map(glass_maps, glass_bag):
+    from sentinel_slam.apps.mapping import reflection_map
+    from sentinel_slam.core.reflections import CLASS_CODES
+    from sentinel_slam.ros.reflection_files import load_reflections
+
+    refl, plain = glass_maps
+    p = load_map_file(plain / "map.yaml")
+    r = load_map_file(refl / "map.yaml")
+    assert (p.width, p.height, p.origin) == (r.width, r.height, r.origin)
+    result, _, _ = reflection_map(glass_bag, params=PARAMS)
+    # the plain rule on the reflection grid's counts is the plain map, cell for cell
+    assert np.array_equal(np.where(result.plain == 100, 100, np.where(result.plain == 0, 0, -1)),
+                          p.data.astype(np.int64))
+    _, classes = load_reflections(refl / "reflections.yaml")
+    # outside the classes (and what lies behind a mirror: none here) the maps agree
+    same = classes == CLASS_CODES["none"]
+    assert np.array_equal(p.data[same], r.data[same])
+    # the panes are walls only in the reflection-aware map
+    glass = classes == CLASS_CODES["glass"]
+    assert r.occupied()[glass].all()
+    assert p.occupied()[glass].mean() < 0.5
+
+
+def test_score_takes_the_reflection_aware_map(glass_maps, glass_bag, tmp_path, capsys):
+    from sentinel_slam.cli import main
+
+    refl, _ = glass_maps
+    assert main(["score", str(glass_bag), "--out", str(tmp_path / "scored"),
+                 "--map", str(refl / "map.yaml")]) == 0
+    err = capsys.readouterr().err
+    assert "map.yaml" in err
+    assert (tmp_path / "scored").exists()
+
+
+def test_cli_bad_input_is_one_line_and_nothing_replaced(glass_maps, tmp_path, capsys):
+    from sentinel_slam.cli import main
+
+    refl, _ = glass_maps
+    before = {p.name: p.read_bytes() for p in refl.iterdir()}
+    assert main(["map", str(tmp_path / "no_such_bag"), "--out", str(tmp_path / "m")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "no_such_bag" in err[0]
+    assert not (tmp_path / "m").exists()
+    # an existing map is refused before any work, and left as it was
+    bag = tmp_path / "bag"
+    run = simulate_run(builtin_world("arena", "clean").with_duration(1.0), trial=0, seed=3)
+    write_bag(run, bag)
+    assert main(["map", str(bag), "--out", str(refl)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "exists" in err[0]
+    assert {p.name: p.read_bytes() for p in refl.iterdir()} == before
