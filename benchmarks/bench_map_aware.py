@@ -80,9 +80,9 @@ def _sim_counts(run, masks, first: int = 0) -> dict[str, int]:
 
 def _simulated(conditions, trials, duration, params, work: Path, offset=(0.0, 0.0),
                built: bool = False) -> dict:
-    """Counts per condition; `built`: the map made by `build_map` from the run's first half
-    (what `sentinel map --until` makes from the robot's own scans) instead of the bag's /map,
-    the second half's scans counted."""
+    """Counts per condition; `built`: the plain map made by `build_map` from the run's first
+    half (what `sentinel map --plain --until` makes from the robot's own scans) instead of the
+    bag's /map, the second half's scans counted."""
     out: dict[str, dict[str, int]] = {}
     for cond in conditions:
         tot = {"tp": 0, "fp": 0, "fn": 0, "valid": 0, "masked": 0}
@@ -99,7 +99,7 @@ def _simulated(conditions, trials, duration, params, work: Path, offset=(0.0, 0.
 
                 half = (run.start_ns + run.end_ns) // 2
                 spec, _ = build_map(path, work / f"map_{cond}_{trial}", until_ns=half,
-                                    params=params, force=True)
+                                    params=params, force=True, plain=True)
                 first = sum(sc.stamp_ns < half for sc in run.scans)
             masks, _ = _masks(path, params, map_spec=spec)
             for k, v in _sim_counts(run, masks, first).items():
@@ -144,7 +144,9 @@ def _pr(c: dict[str, int]) -> tuple[float, float, float]:
     return p, r, share
 
 
-def _real(dirs, params, work: Path) -> list[tuple]:
+def _real(dirs, params, work: Path, plain: bool = True) -> list[tuple]:
+    """Per real recording: the first half's map (`plain`: ``sentinel map --plain``, else the
+    reflection-aware one), the second half scored with it."""
     from sentinel_slam.apps.mapping import build_map
     from sentinel_slam.ros.bag import BagReader
 
@@ -154,8 +156,8 @@ def _real(dirs, params, work: Path) -> list[tuple]:
         with BagReader(d) as b:
             start, end = b.start_ns, b.end_ns
         half = (start + end) // 2
-        mdir = work / f"map_{d.name}"
-        yaml_path, _ = build_map(d, mdir, until_ns=half, params=params, force=True)
+        mdir = work / f"map_{d.name}_{'plain' if plain else 'refl'}"
+        yaml_path, _ = build_map(d, mdir, until_ns=half, params=params, force=True, plain=plain)
         stats = {"scans": 0, "not_pass": 0, "valid": 0, "masked": 0, "no_pose": 0}
 
         def on(v, half=half, stats=stats) -> None:
