@@ -1,7 +1,7 @@
 """The reflection-aware map (`sentinel map`) against the simulated world and on real buildings.
 
     .venv/bin/python benchmarks/bench_reflection_map.py [--world arena]
-        [--conditions glass,mirror,clean]
+        [--conditions glass,mirror,clean] [--figure docs/figures/reflection_map_office.png]
         [--map-trial 0] [--score-trial 4] [--seed 11] [--duration-s S] [--real DIR ...]
 
 Simulated (`--world arena` or `office`): per condition the map is built by `build_map` (the
@@ -111,7 +111,48 @@ def map_quality(world, map_dir: Path, plain_dir: Path) -> dict:
     return out
 
 
-def _simulated(world_name, cond, map_trial, score_trial, seed, duration, params, work):
+_COLOURS = {"glass": (0.0, 0.55, 1.0), "mirror": (0.9, 0.0, 0.9),
+            "other_specular": (0.0, 0.7, 0.0), "ghost": (1.0, 0.6, 0.0)}
+
+
+def figure(world, map_dir: Path, out: Path, title: str) -> None:
+    """The built map (black occupied, white free, grey unknown) with each cell's class
+    coloured, and the world's glass and mirror walls as thin lines beside it (matplotlib
+    Agg)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    g = load_map_file(map_dir / "map.yaml")
+    _, classes = load_reflections(map_dir / "reflections.yaml")
+    shade = np.where(g.occupied(), 0.0, np.where(g.data == 0, 1.0, 0.75))
+    rgb = np.dstack([shade] * 3)
+    for name, col in _COLOURS.items():
+        rgb[classes == CLASS_CODES[name]] = col
+    x0, y0 = g.origin[0], g.origin[1]
+    ext = [x0, x0 + g.width * g.resolution_m, y0, y0 + g.height * g.resolution_m]
+    fig, ax = plt.subplots(figsize=(11, 6.5))
+    ax.imshow(rgb, origin="lower", extent=ext, interpolation="nearest")
+    for w in world.walls:
+        if w.material in ("glass", "mirror"):
+            ax.plot([w.p0[0], w.p1[0]], [w.p0[1], w.p1[1]], color=_COLOURS[w.material],
+                    lw=0.8, ls=":", alpha=0.9)
+    ax.legend(handles=[Patch(color=c, label=n.replace("_", " ")) for n, c in _COLOURS.items()],
+              loc="upper right", fontsize=8)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title, fontsize=10)
+    ax.set_aspect("equal")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+
+
+def _simulated(world_name, cond, map_trial, score_trial, seed, duration, params, work,
+               figure_path: Path | None = None):
     world = builtin_world(world_name, cond)
     if duration:
         world = world.with_duration(duration)
@@ -125,6 +166,10 @@ def _simulated(world_name, cond, map_trial, score_trial, seed, duration, params,
     plain_dir = work / f"plain_{world_name}_{cond}"
     build_map(bag, plain_dir, params=params, force=True, plain=True)
     q = map_quality(world, map_dir, plain_dir)
+    if figure_path is not None:
+        figure(world, map_dir, figure_path, f"sentinel map of the simulated {world_name} "
+               f"({cond}, trial {map_trial}): the robot's own reflection-aware map; dotted: "
+               "the world's glass and mirror walls")
     q["build_s"], q["tiles"], q["tile_mb"] = t_map, info.tiles, info.tile_bytes / 1e6
     scored = {}
     if score_trial is not None:
@@ -148,6 +193,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration-s", type=float, default=0.0, help="0: the world's")
     ap.add_argument("--profile", default="deployment")
     ap.add_argument("--real", nargs="*", default=[])
+    ap.add_argument("--figure", type=Path, default=None,
+                    help="draw the first condition's built map into this PNG")
     a = ap.parse_args(argv)
     params = get_profile(a.profile).with_values({"detection.enabled": True})
     conds = [c for c in a.conditions.split(",") if c] or (
@@ -157,10 +204,10 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench_reflection_map.") as tmp:
         work = Path(tmp)
         if not a.real or a.conditions:
-            for cond in conds:
+            for k, cond in enumerate(conds):
                 q, scored = _simulated(a.world, cond, a.map_trial,
                                        None if a.no_score else a.score_trial, a.seed,
-                                       a.duration_s, params, work)
+                                       a.duration_s, params, work, a.figure if k == 0 else None)
                 print(f"\n{a.world} {cond}: map from trial {a.map_trial} (seed {a.seed}), "
                       f"built in {q['build_s']:.0f} s, {q['tiles']} tiles {q['tile_mb']:.1f} MB")
                 for name, kind, drawn, own in q["walls"]:

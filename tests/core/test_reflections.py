@@ -87,7 +87,8 @@ def _build(scans, p=P):
     g = ReflectionGrid.from_params(RES, -3.5, -1.5, p)
     for rays in scans:
         g.add_returns(rays)
-    g.update_lines(p.line_radius_cells, p.min_normal_hits, p.narrow_resultant)
+    g.update_lines(p.line_radius_cells, p.min_normal_hits, p.narrow_resultant,
+                          p.normal_agree_rad)
     for rays in scans:
         g.add_passes(rays)
     res = classify(g, p)
@@ -256,7 +257,7 @@ def test_accumulation_matches_a_plain_loop():
     g = ReflectionGrid.from_params(RES, -3.5, -1.5, P)
     for rays in scans:
         g.add_returns(rays)
-    g.update_lines(P.line_radius_cells, P.min_normal_hits, P.narrow_resultant)
+    g.update_lines(P.line_radius_cells, P.min_normal_hits, P.narrow_resultant, P.normal_agree_rad)
     for rays in scans:
         g.add_passes(rays)
     ref = _reference_counts(g, scans)

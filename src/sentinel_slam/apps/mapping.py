@@ -238,7 +238,8 @@ def reflection_map(
         grid = ReflectionGrid.from_params(res, float(origin[0]), float(origin[1]), p)
         for rays in _map_rays(bag, params, until_ns, max_range_m):
             grid.add_returns(rays)
-        grid.update_lines(p.line_radius_cells, p.min_normal_hits, p.narrow_resultant)
+        grid.update_lines(p.line_radius_cells, p.min_normal_hits, p.narrow_resultant,
+                          p.normal_agree_rad)
         for rays in _map_rays(bag, params, until_ns, max_range_m):
             grid.add_passes(rays)
         rule = {"occupied_ratio": occupied_ratio, "min_seen": min_seen,

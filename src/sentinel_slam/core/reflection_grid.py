@@ -306,11 +306,13 @@ class ReflectionGrid:
             return (s_o * s_e < 0.0) & (np.abs(s_e) > self.pass_margin_m) & near
 
     def update_lines(self, radius_cells: int = 2, min_hits: int = 3,
-                     narrow_resultant: float = 0.9) -> None:
+                     narrow_resultant: float = 0.9, agree_rad: float = 0.5236) -> None:
         """Fit each cell's surface line. A cell whose returns came from a narrow spread of
         directions (the mean resultant length of their directions at least
-        `narrow_resultant`, and at least `min_hits` of them: a pane or a mirror seen near its
-        normal) lies on the line through their mean position across their mean direction.
+        `narrow_resultant`, and at least `min_hits` of them, their mean direction within
+        `agree_rad` of the normal of the line the cells around draw: a pane or a mirror seen
+        near its normal) lies on the line through their mean position across their mean
+        direction.
         Any other cell with returns lies on the line through the returns of the cells within
         `radius_cells` (a square), across their principal direction, where those hold at
         least `min_hits`: a few stray returns in front of a wall (pose error, noise) then lie
@@ -338,7 +340,11 @@ class ReflectionGrid:
             along = 0.5 * np.arctan2(2.0 * vxy, vxx - vyy)
             lx, ly = -np.sin(along), np.cos(along)
             rlen = np.hypot(m[..., 0], m[..., 1])
-            narrow = (h >= min_hits) & (rlen >= narrow_resultant * h)
+            # narrow, and about the normal of the line the cells around it draw: a wall seen
+            # from one side only, obliquely, returns a narrow spread too, but off its normal
+            agree = np.abs(m[..., 0] * lx + m[..., 1] * ly) >= np.cos(agree_rad) * rlen
+            narrow = (h >= min_hits) & (rlen >= narrow_resultant * h) \
+                & (agree | ~(n >= min_hits))
             mx = np.where(narrow, cx + su / h, mx)
             my = np.where(narrow, cy + sv / h, my)
             lx = np.where(narrow, m[..., 0] / rlen, lx)
