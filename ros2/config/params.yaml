@@ -139,6 +139,28 @@ sentinel:
         min_views: 4  # [scans]; [E] a median needs a few views to outvote one flicker; earlier returns along the bearing needed to judge a beam
         agree_share: 0.6  # [-]; [E] most views agree: not an occlusion edge; share of views within tolerance of their median needed for a consensus
         neighbour_beams: 1  # [beams]; [E] one beam either side: sweep and pose jitter; views are pooled over this many beams either side
+      reflections:
+        direction_bins: 36  # [bins]; [E] 10 deg: a triangulation scanner's glass returns (within ~4 deg of normal) fill one or two bins; viewing-direction bins per cell
+        tile_cells: 64  # [cells]; [E] 3.2 m tiles at 5 cm: a session keeps the few around the robot; side of the square tiles the grid is kept in
+        pass_margin_m: 0.3  # [m]; [E] pose error and range noise draw a wall a few cells thick, and beams cross its cells ending within ~0.3 m behind its line at 70 deg; a see-through return or a mirror's ghost lands a room's depth behind; a crossing is through a surface when the beam's return lies this far behind the surface's line
+        line_radius_cells: 2  # [cells]; [E] 25 cm squares: a pane's or wall's cells around a cell give its line; a few stray returns in front of a wall lie on the wall's; cells either side whose returns fit each cell's surface line
+        narrow_resultant: 0.9  # [-]; mean resultant length of directions spread evenly over +-45 deg: a pane's or mirror's returns, near its normal, are narrower; a wall's, seen as the robot passes, wider; a cell whose returns' directions are this concentrated lies on its own line (their mean position, across their mean direction)
+        band_rad: 0.6981  # [rad]; 40 deg: glass returns of a sensitive time-of-flight scanner reach p90 31 deg off normal (labelled real data), a triangulation scanner's a few degrees; a specular surface may return beams this far off its normal
+        grazing_rad: 1.2217  # [rad]; 70 deg: steeper beams cross a wall's own cells before returning from it (a 5 cm cell, noise); beams this far off the normal or more are not oblique evidence
+        min_normal_hits: 3  # [returns]; [E] one or two returns are a passer-by or noise; returns within the band a specular cell needs
+        peak_return_share: 0.05  # [-]; [E] a mirror returns ~0.5 of beams within 2 deg of normal and folds the rest: ~0.1-0.15 of a 20 deg window; a cell a passer-by stood in is crossed from that direction many more times than it returned; returns / (returns + passes) of the best 20 deg window
+        min_oblique_beams: 20  # [beams]; [E] a surface passed by seen from several directions (a pane's cells are crossed hundreds of times); beams from between band and grazing a specular cell needs
+        min_oblique_bins: 2  # [bins]; [E] from at least two directions; direction bins those beams come from
+        oblique_return_share: 0.2  # [-]; [E] glass returns ~3 % and a mirror none of its oblique beams, a wall nearly all; a specular cell returns at most this share of its oblique beams
+        normal_agree_rad: 0.5236  # [rad]; 30 deg: a pane's cells share one normal; a box's faces meet at 90 deg; neighbouring specular cells join one surface when their normals agree this well
+        min_surface_cells: 6  # [cells]; [E] 30 cm at 5 cm cells: panes and mirrors are larger; smaller specular groups are noise; cells of the smallest surface drawn
+        max_surface_spread_m: 0.05  # [m]; one cell: a pane is straight; a surface's cells lie within this of its line
+        match_m: 0.1  # [m]; two cells: the folded cell or its neighbour (the line's normal known to a few degrees); a folded return within this of directly seen structure matches
+        mirror_fold_share: 0.5  # [-]; [E] most of a mirror's behind-returns fold onto what the robot saw directly; a surface is a mirror from this share of matches
+        glass_fold_share: 0.25  # [-]; [E] returns through a pane fold onto real structure only by chance; a surface is glass up to this share of matches
+        min_behind_returns: 10  # [returns]; [E] enough to tell the two apart; returns behind a surface needed to name its kind
+        max_rounds: 3  # [rounds]; [E] a mirror's images of walls drop out in the first round; the surfaces are then stable; attribution rounds at most (each reads the recording once)
+        ghost_via_share: 0.8  # [-]; [E] nearly all of a ghost's returns came through a surface; share of a cell's returns through a surface that can make it a ghost
     live:
       domain_id: 0  # ROS_DOMAIN_ID
       status_period_s: 5.0  # [s]; period of the one-line status on stderr
