@@ -46,7 +46,8 @@ def map_rays(ox: np.ndarray, oy: np.ndarray, phi: np.ndarray, r: np.ndarray) -> 
     """A scan's valid beams in the map frame (origins, directions rad, ranges m) as
     :class:`~.odom_grid.Rays` (endpoints computed as ``sentinel map`` computes them)."""
     ox, oy, phi, r = (np.asarray(v, dtype=np.float64) for v in (ox, oy, phi, r))
-    return Rays(np.arange(r.size), ox, oy, phi, r, ox + r * np.cos(phi), oy + r * np.sin(phi))
+    c, s = np.cos(phi), np.sin(phi)
+    return Rays(np.arange(r.size), ox, oy, phi, r, ox + r * c, oy + r * s, c, s)
 
 
 @dataclass(eq=False)
