@@ -44,6 +44,8 @@ __all__ = [
     "MapConsistencyParams",
     "MirrorParams",
     "Params",
+    "ScanGlassParams",
+    "ScanMirrorParams",
     "SectorParams",
     "TopicParams",
     "WatchdogParams",
@@ -449,6 +451,94 @@ class FlickerParams:
 
 
 @dataclass(frozen=True)
+class ScanMirrorParams:
+    """Single-scan mirror ghosts: the returns behind a candidate mirror line that, folded about
+    it, land on surfaces the same scan sees directly (off until enabled; off in the paper)."""
+
+    enabled: bool = _p(False, source="a first visit or a robot standing still: no motion for "
+                       "the evidence grid", doc="run the single-scan mirror-symmetry detector")
+    when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
+                        doc="also run when a reference map is set")
+    mask: bool = _p(True, source="a folded return draws a phantom room behind the mirror",
+                     doc="its flags join the per-beam mask")
+    match_n_sigma: float = _p(3.0, "-", "3 sigma of the two ranges' noise (ghost and direct)",
+                              lo=0.0, lo_open=True,
+                              doc="a folded return matches a direct one within this many "
+                                  "sigma (at least detection.min_error_m)")
+    min_support: int = _p(8, "beams", "[E] a virtual surface, not a coincidence: a wall seen "
+                          "over 8 beams is 3 cm at 1 m with 0.2 deg beams, 14 cm with 1 deg",
+                          lo=1, doc="matched folds a mirror line needs")
+    match_share: float = _p(0.8, "-", "[E] a mirror's folds never land in empty space; noise "
+                            "and beam width leave a few", lo=0.0, hi=1.0,
+                            doc="matched / (matched + contradicted) folds of a mirror line")
+    square_rad: float = _p(0.2618, "rad", "[E] 15 deg: a wall square to the mirror folds "
+                           "onto itself, so matching it proves nothing", lo=0.0, hi=1.5,
+                           doc="a fold landing on a surface within this of the line's normal "
+                               "is no evidence")
+    min_line_m: float = _p(0.3, "m", "[E] a wall end's direction to ~2 deg with 1 cm noise",
+                           lo=0.0, lo_open=True,
+                           doc="length of a surface end fitted as a candidate mirror's wall")
+    straight_n_sigma: float = _p(2.0, "-", "[E] RMS off the line of a flat surface is 1 sigma",
+                                 lo=0.0, lo_open=True,
+                                 doc="returns within this many sigma (RMS) of their line are "
+                                     "straight")
+    cone_rad: float = _p(0.0873, "rad", "[E] 5 deg: a mirror returns within ~2 deg of normal "
+                         "(the beam's own divergence and the noise widen it)", lo=0.0,
+                         lo_open=True, hi=0.8,
+                         doc="largest half-span of a mirror's square-on patch; its normal is "
+                             "searched within it")
+    angle_step_rad: float = _p(0.0087, "rad", "0.5 deg: a fold 1 m from the foot moves 1.7 cm "
+                               "per step, under the match tolerance", lo=0.0,
+                               doc="step of that search (0 = the middle bearing only)")
+    max_extent_m: float = _p(3.0, "m", "[E] a wall mirror or a mirrored wardrobe door",
+                             lo=0.0, lo_open=True,
+                             doc="farthest a mirror is followed along its line from the "
+                                 "candidate's end")
+    frame_m: float = _p(0.1, "m", "[E] two cells of a wall continuing the line; a wall "
+                        "crossing it bunches its returns at one point", lo=0.0, lo_open=True,
+                        doc="span along the line of consecutive returns on it that frame a gap")
+    max_gap_beams: int = _p(2, "beams", "[E] mirrors and glass drop some beams near normal",
+                            lo=0, doc="beams without a return bridged within one surface")
+
+
+@dataclass(frozen=True)
+class ScanGlassParams:
+    """Single-scan glass panes: a square-on patch of returns with see-through returns beyond
+    its line on both sides (off until enabled; off in the paper)."""
+
+    enabled: bool = _p(False, source="a first visit or a robot standing still: no motion for "
+                       "the evidence grid", doc="run the single-scan glass-pane detector")
+    when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
+                        doc="also run when a reference map is set")
+    mask: bool = _p(True, source="a beam through a pane draws what lies behind it",
+                     doc="its flags join the per-beam mask")
+    cone_min_rad: float = _p(0.0436, "rad", "[E] 2.5 deg: a pane returning only within less is "
+                             "a point, not a patch", lo=0.0, hi=1.5,
+                             doc="smallest half-span (incidence where the pane stops "
+                                 "returning) of a pane's square-on patch")
+    cone_max_rad: float = _p(0.5236, "rad", "30 deg: glass returns on sensitive "
+                             "time-of-flight scanners; a few deg on triangulation ones",
+                             lo=0.0, lo_open=True, hi=1.5,
+                             doc="largest half-span of a pane's square-on patch")
+    min_patch_beams: int = _p(3, "beams", "[E] three returns make a line", lo=2,
+                              doc="returns a square-on patch needs")
+    straight_n_sigma: float = _p(2.0, "-", "[E] RMS off the line of a flat surface is 1 sigma",
+                                 lo=0.0, lo_open=True,
+                                 doc="the patch's returns within this many sigma (RMS) of "
+                                     "the line perpendicular to its middle bearing")
+    min_through_beams: int = _p(3, "beams", "[E] more than a stray far return",
+                                lo=1, doc="see-through returns needed beyond each end")
+    max_extent_m: float = _p(3.0, "m", "[E] a glass door or a partition's pane",
+                             lo=0.0, lo_open=True,
+                             doc="farthest a pane is followed along its line from its patch")
+    frame_m: float = _p(0.1, "m", "[E] two cells of a wall continuing the line; a wall "
+                        "crossing it bunches its returns at one point", lo=0.0, lo_open=True,
+                        doc="span along the line of consecutive returns on it that end a pane")
+    max_gap_beams: int = _p(3, "beams", "[E] glass drops ~1 in 5 beams near normal",
+                            lo=0, doc="beams without a return bridged within one surface")
+
+
+@dataclass(frozen=True)
 class DetectionParams:
     """In-scan detection: where in the scan the failure is. Every detector below has its own
     `enabled`; without a map the paper profile runs none, with one the map-aware suite."""
@@ -486,6 +576,8 @@ class DetectionParams:
     evidence: EvidenceParams = field(default_factory=EvidenceParams)
     mirror: MirrorParams = field(default_factory=MirrorParams)
     flicker: FlickerParams = field(default_factory=FlickerParams)
+    scan_mirror: ScanMirrorParams = field(default_factory=ScanMirrorParams)
+    scan_glass: ScanGlassParams = field(default_factory=ScanGlassParams)
 
 
 @dataclass(frozen=True)

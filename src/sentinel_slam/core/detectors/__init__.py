@@ -14,6 +14,8 @@ from . import (  # noqa: F401  (importing registers them, in this order)
     localizability,
     map,
     mirror,
+    scan_glass,
+    scan_mirror,
     sector,
 )
 from .base import (

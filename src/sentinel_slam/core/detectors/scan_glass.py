@@ -1,0 +1,117 @@
+"""A glass pane within one scan: a square-on patch with see-through returns on both sides.
+
+Clear glass returns a LiDAR's beam only near normal incidence and transmits it otherwise: the
+beams through it return from whatever lies behind, farther than the pane along their bearing.
+How far from normal the pane still returns depends on the scanner (a few degrees on
+triangulation scanners, up to ~30 degrees on sensitive time-of-flight ones), so the cone is a
+parameter band, not one value.
+
+In one scan a pane is then (:mod:`.single_scan`): a *patch* of returns square-on to the laser
+(on the line perpendicular to their middle bearing, half of their span within
+[`cone_min_rad`, `cone_max_rad`]: the incidence at which the pane stopped returning), and
+beyond both of its ends, at once, returns farther than its line (`min_through_beams` on each
+side, the first return past each end already among them: a see-through continuation, not an
+opening some way off). A wall next to a doorway has returns beyond its line on one side only,
+and a wall seen square-on keeps returning past any cone; a person or a pillar in front of a
+room matches the shape, which is why the pane must also be *seen again along its line*: a
+return on the line further out, between see-through returns (the pane's dust or a mullion,
+returning now and then at any incidence), or the frame or wall it is set in (returns on the
+line spanning `frame_m` along it where the see-through stops). A surface that merely crosses
+the line (returns on it just before something nearer) does not count.
+
+The see-through returns on each side, from the patch out to the farthest such sighting of the
+pane (at most `max_extent_m` along the line), are flagged.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .base import DetectorResult, ScanContext, register
+from .single_scan import (
+    BEYOND,
+    ScanGeometry,
+    first_step_class,
+    patch_lines,
+    scan_geometry,
+    walk,
+)
+
+if TYPE_CHECKING:
+    from ...params import Params
+
+__all__ = ["ScanGlass"]
+
+
+@register(lambda p: p.detection.scan_glass.enabled)
+class ScanGlass:
+    """The single-scan glass-pane detector (see the module docstring).
+
+    Per scan: `scan_glass` = 1 - flagged share of valid beams, `n_scan_glass` flagged beams,
+    `scan_glass_panes` panes found."""
+
+    name = "scan_glass"
+    columns = ("n_scan_glass", "scan_glass_panes")
+
+    def __init__(self, params: Params) -> None:
+        d = params.detection
+        self.p = d.scan_glass
+        self.d = d
+        self.masks = bool(self.p.mask)
+
+    def reset(self) -> None:
+        pass
+
+    def geometry(self, ctx: ScanContext) -> ScanGeometry:
+        sc, d = ctx.scan, self.d
+        return scan_geometry(sc.ranges, ctx.valid, float(sc.angle_min),
+                             float(sc.angle_increment), d.range_sigma_m, d.range_sigma_rel,
+                             d.n_sigma, d.object_break_angle_rad, self.p.max_gap_beams)
+
+    def score(self, ctx: ScanContext) -> DetectorResult:
+        if ctx.ref_map is not None and not self.p.when_map:
+            return DetectorResult(reason="map given")
+        flags, panes = self.flags(self.geometry(ctx))
+        nf = int(np.count_nonzero(flags))
+        nv = max(int(np.count_nonzero(ctx.valid)), 1)
+        return DetectorResult(score=1.0 - nf / nv, flags=flags,
+                              values={"n_scan_glass": float(nf),
+                                      "scan_glass_panes": float(panes)})
+
+    def flags(self, g: ScanGeometry) -> tuple[np.ndarray, int]:
+        p, d = self.p, self.d
+        out = np.zeros(g.n, dtype=bool)
+        lines, patch = patch_lines(g, p.min_patch_beams, p.straight_n_sigma, p.cone_min_rad,
+                                   p.cone_max_rad)
+        if not lines.size:
+            return out, 0
+        first = first_step_class(g, lines, d.n_sigma, d.min_error_m, d.range_sigma_m,
+                                 d.range_sigma_rel, p.max_gap_beams)
+        # both ends of the patch: see-through right away
+        both = np.zeros(int(patch.max()) + 1, dtype=np.int64)
+        np.add.at(both, patch, (first == BEYOND).astype(np.int64))
+        keep = both[patch] == 2
+        if not keep.any():
+            return out, 0
+        lines, patch = lines.take(keep), patch[keep]
+        w = walk(g, lines, p.max_extent_m, p.frame_m, d.n_sigma, d.min_error_m,
+                 d.range_sigma_m, d.range_sigma_rel)
+        beyond = w.inside & (w.cls == BEYOND)
+        n_steps = w.cls.shape[1]
+        steps = np.arange(n_steps)[None, :]
+        end = np.count_nonzero(w.inside, axis=1)
+        seen = w.sighted
+        last_seen = np.where(seen.any(axis=1), n_steps - np.argmax(seen[:, ::-1], axis=1), 0)
+        # flagged up to the frame, or up to (and including the beams before) the last sighting
+        reach = np.where(w.framed, end, last_seen)
+        side_ok = (np.count_nonzero(beyond, axis=1) >= p.min_through_beams) & (reach > 0)
+        sides = np.zeros(int(patch.max()) + 1, dtype=np.int64)
+        np.add.at(sides, patch, (np.count_nonzero(beyond, axis=1)
+                                 >= p.min_through_beams).astype(np.int64))
+        pane = sides[patch] == 2
+        use = pane & side_ok
+        hit = beyond & (steps < reach[:, None]) & use[:, None]
+        out[w.beam[hit]] = True
+        return out, int(np.unique(patch[use]).size)

@@ -1,0 +1,346 @@
+"""One scan's geometry for the single-scan glass and mirror cues: surfaces, lines, walks.
+
+Evidence over motion needs motion; a robot on its first visit, or standing still, has one scan.
+What one scan shows of a specular surface is where the beams stop being where a surface would
+put them. Three pieces serve both cues, all in the laser frame of the scan (a sweep of 0.1 s at
+0.2 m/s moves the laser 2 cm over the whole turn and ~1 mm over the few degrees one cue looks
+at, well under the range noise, so no deskew):
+
+- *surfaces*: consecutive returns on one surface (the adaptive breakpoint rule of Borges and
+  Aldon, 2004, as :mod:`...surfaces` uses it), bridging up to `max_gap_beams` beams without a
+  return (glass and mirrors drop some near normal incidence);
+- *patches*: a surface that is a short straight piece seen square-on, whose returns lie on the
+  line perpendicular to its middle bearing (what glass and mirrors return: only near normal
+  incidence, so their returns are centred on the foot of the perpendicular from the laser);
+  its half-span is the incidence at which the surface stopped returning;
+- *walks*: from a candidate line's anchor beam outward, beam by beam, each return classed as
+  beyond the line (farther than the line along its bearing), on it, or in front of it. A walk
+  ends at the first return in front (something nearer hides the rest), where
+  consecutive returns lie on the line (the frame or the wall the pane or mirror is set in), at
+  a beam that no longer meets the line ahead, or `max_extent_m` along the line from the anchor.
+
+Ranges are compared along the beam: the tolerance is the detection block's residual rule
+(n_sigma x the range noise, at least `min_error_m`) widened as 1 / cos(incidence on the line),
+capped at 3x (70 deg), as the flicker test does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["BEYOND", "FRONT", "NONE", "ON", "Lines", "ScanGeometry", "Walks", "end_lines",
+           "first_step_class", "line_tolerance", "patch_lines", "range_sigma", "scan_geometry",
+           "walk"]
+
+NONE, BEYOND, ON, FRONT = 0, 1, 2, 3
+_COS_CAP = 1.0 / 3.0
+_COS_MEETS = 0.05          # a beam this far off the line's normal (87 deg) no longer meets it
+
+
+@dataclass(frozen=True, eq=False)
+class ScanGeometry:
+    """The scan's returns and surfaces. `r` has NaN where a beam has no valid return; `vi`
+    are the valid beams' indices, `first` / `last` index into `vi`: each surface's first and
+    last return; `surface` (N,) the surface of each beam (-1: no valid return)."""
+
+    r: np.ndarray
+    valid: np.ndarray
+    th: np.ndarray
+    sigma: np.ndarray
+    inc: float
+    angle_min: float
+    full: bool
+    vi: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    surface: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.r.shape[0])
+
+    def tangent(self, chord_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) unit direction of the surface at each return: the chord between the returns
+        of the beams about `chord_m` / 2 either side (at least one beam; NaN where either has
+        none). A chord of a few cm keeps the range noise's effect on it to a few degrees."""
+        n = self.n
+        x, y = self.r * np.cos(self.th), self.r * np.sin(self.th)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            k = np.rint(0.5 * chord_m / (np.where(np.isfinite(self.r), self.r, 1.0)
+                                         * abs(self.inc)))
+        k = np.clip(np.nan_to_num(k, nan=1.0), 1, max(n // 8, 1)).astype(np.int64)
+        i = np.arange(n)
+        hi, lo = i + k, i - k
+        if self.full:
+            hi, lo = np.mod(hi, n), np.mod(lo, n)
+            ok = np.ones(n, dtype=bool)
+        else:
+            ok = (lo >= 0) & (hi < n)
+            hi, lo = np.where(ok, hi, 0), np.where(ok, lo, 0)
+        dx, dy = np.where(ok, x[hi] - x[lo], np.nan), np.where(ok, y[hi] - y[lo], np.nan)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            h = np.hypot(dx, dy)
+            return dx / h, dy / h
+
+
+def range_sigma(r: np.ndarray, sigma_m: float, sigma_rel: float) -> np.ndarray:
+    return np.maximum(sigma_m, sigma_rel * np.where(np.isfinite(r), r, 0.0))
+
+
+def scan_geometry(ranges: np.ndarray, valid: np.ndarray, angle_min: float, inc: float,
+                  sigma_m: float, sigma_rel: float, n_sigma: float, break_angle_rad: float,
+                  max_gap_beams: int) -> ScanGeometry:
+    """Returns and surfaces of one scan (see the module docstring). A full circle is cut at
+    its first beam: a surface across the seam counts as two."""
+    n = ranges.shape[0]
+    r = np.where(valid, ranges.astype(np.float64), np.nan)
+    th = angle_min + np.arange(n) * inc
+    sig = range_sigma(r, sigma_m, sigma_rel)
+    vi = np.flatnonzero(valid)
+    full = n > 2 and n * abs(inc) >= 2.0 * math.pi - 1.5 * abs(inc)
+    if vi.size == 0:
+        e = np.zeros(0, dtype=np.int64)
+        return ScanGeometry(r, valid, th, sig, inc, angle_min, full, vi, e, e,
+                            np.full(n, -1, dtype=np.int64))
+    rv = r[vi]
+    x, y = rv * np.cos(th[vi]), rv * np.sin(th[vi])
+    gap_beams = np.diff(vi)
+    step = np.hypot(np.diff(x), np.diff(y))
+    span = gap_beams * abs(inc)
+    room = np.sin(break_angle_rad - span)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        allowed = np.where(room > 0, rv[:-1] * np.sin(span) / room, np.inf) \
+            + n_sigma * sig[vi[:-1]]
+    link = (gap_beams <= 1 + max_gap_beams) & (step <= allowed)
+    new = np.ones(vi.size, dtype=bool)
+    new[1:] = ~link
+    first = np.flatnonzero(new)
+    last = np.append(first[1:] - 1, vi.size - 1)
+    surface = np.full(n, -1, dtype=np.int64)
+    surface[vi] = np.cumsum(new) - 1
+    return ScanGeometry(r, valid, th, sig, inc, angle_min, full, vi, first, last, surface)
+
+
+@dataclass(frozen=True, eq=False)
+class Lines:
+    """Candidate lines: normal angle `alpha` (pointing from the laser to the line), distance
+    `d` (m), anchor beam `anchor`, walk direction `step` (+1 / -1 in beam index)."""
+
+    alpha: np.ndarray
+    d: np.ndarray
+    anchor: np.ndarray
+    step: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(self.alpha.shape[0])
+
+    def take(self, sel: np.ndarray) -> Lines:
+        return Lines(self.alpha[sel], self.d[sel], self.anchor[sel], self.step[sel])
+
+    @staticmethod
+    def concat(parts: list[Lines]) -> Lines:
+        return Lines(*(np.concatenate([getattr(p, k) for p in parts])
+                       for k in ("alpha", "d", "anchor", "step")))
+
+
+def patch_lines(g: ScanGeometry, min_beams: int, straight_n_sigma: float,
+                half_span_lo_rad: float, half_span_hi_rad: float
+                ) -> tuple[Lines, np.ndarray]:
+    """Patches (see the module docstring): surfaces of at least `min_beams` returns whose
+    half-span lies in [lo, hi] and whose returns lie within straight_n_sigma x their range
+    noise (RMS) of the line perpendicular to their middle bearing at their mean distance.
+    Returns their lines twice (walking left from the first return, right from the last) and
+    the patch index of each."""
+    cnt = g.last - g.first + 1
+    a, b = g.vi[g.first], g.vi[g.last]
+    half = 0.5 * (b - a) * abs(g.inc)
+    ok = (cnt >= min_beams) & (half >= half_span_lo_rad) & (half <= half_span_hi_rad)
+    sel = np.flatnonzero(ok)
+    if sel.size:
+        alpha = 0.5 * (g.th[a[sel]] + g.th[b[sel]])
+        pos = np.repeat(sel, cnt[sel])
+        k = np.arange(pos.size) - np.repeat(np.cumsum(cnt[sel]) - cnt[sel], cnt[sel])
+        beams = g.vi[g.first[pos] + k]
+        owner = np.repeat(np.arange(sel.size), cnt[sel])
+        proj = g.r[beams] * np.cos(g.th[beams] - alpha[owner])
+        c = cnt[sel].astype(np.float64)
+        d = np.bincount(owner, proj, sel.size) / c
+        res = proj - d[owner]
+        rms = np.sqrt(np.bincount(owner, res * res, sel.size) / c)
+        sig = np.bincount(owner, g.sigma[beams], sel.size) / c
+        keep = rms <= straight_n_sigma * sig
+        sel, alpha, d = sel[keep], alpha[keep], d[keep]
+    lines = Lines(np.concatenate([alpha, alpha]) if sel.size else np.zeros(0),
+                  np.concatenate([d, d]) if sel.size else np.zeros(0),
+                  np.concatenate([a[sel], b[sel]]).astype(np.int64),
+                  np.concatenate([-np.ones(sel.size, np.int64), np.ones(sel.size, np.int64)]))
+    return lines, np.concatenate([sel, sel])
+
+
+def end_lines(g: ScanGeometry, fit_m: float, straight_n_sigma: float) -> Lines:
+    """Lines of the surfaces' ends: a total-least-squares fit to the returns within `fit_m`
+    of each end (along the surface), kept when those span at least 0.9 `fit_m` and lie
+    within straight_n_sigma x their range noise (RMS) of the line; the walk leaves the
+    surface at that end."""
+    if g.vi.size == 0:
+        return Lines(np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64))
+    rv = g.r[g.vi]
+    x, y = rv * np.cos(g.th[g.vi]), rv * np.sin(g.th[g.vi])
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
+    # the surface's own arc length, restarted at each surface
+    lo_pos = np.concatenate([np.searchsorted(arc, arc[g.last] - fit_m, side="left"),
+                             g.first])
+    hi_pos = np.concatenate([g.last,
+                             np.searchsorted(arc, arc[g.first] + fit_m, side="right") - 1])
+    lo_pos = np.maximum(lo_pos, np.concatenate([g.first, g.first]))
+    hi_pos = np.minimum(hi_pos, np.concatenate([g.last, g.last]))
+    anchor_pos = np.concatenate([g.last, g.first])
+    step = np.concatenate([np.ones(g.first.size, np.int64), -np.ones(g.first.size, np.int64)])
+    cx = np.concatenate([[0.0], np.cumsum(x)])
+    cy = np.concatenate([[0.0], np.cumsum(y)])
+    xm = float(np.mean(x))
+    ym = float(np.mean(y))
+    xc, yc = x - xm, y - ym      # centred sums keep the second moments exact enough
+    cxx = np.concatenate([[0.0], np.cumsum(xc * xc)])
+    cyy = np.concatenate([[0.0], np.cumsum(yc * yc)])
+    cxy = np.concatenate([[0.0], np.cumsum(xc * yc)])
+    k = (hi_pos - lo_pos + 1).astype(np.float64)
+    span = np.hypot(x[hi_pos] - x[lo_pos], y[hi_pos] - y[lo_pos])
+    mx = (cx[hi_pos + 1] - cx[lo_pos]) / k
+    my = (cy[hi_pos + 1] - cy[lo_pos]) / k
+    sxx = (cxx[hi_pos + 1] - cxx[lo_pos]) / k - (mx - xm) ** 2
+    syy = (cyy[hi_pos + 1] - cyy[lo_pos]) / k - (my - ym) ** 2
+    sxy = (cxy[hi_pos + 1] - cxy[lo_pos]) / k - (mx - xm) * (my - ym)
+    tr = 0.5 * (sxx + syy)
+    minor = np.maximum(tr - np.sqrt((0.5 * (sxx - syy)) ** 2 + sxy * sxy), 0.0)
+    direction = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    alpha = direction + 0.5 * math.pi
+    d = mx * np.cos(alpha) + my * np.sin(alpha)
+    alpha = np.where(d < 0, alpha + math.pi, alpha)
+    d = np.abs(d)
+    sig = np.maximum(g.sigma[g.vi[lo_pos]], g.sigma[g.vi[hi_pos]])
+    keep = (k >= 3) & (span >= 0.9 * fit_m) & (np.sqrt(minor) <= straight_n_sigma * sig)
+    keep &= d > 0
+    return Lines(alpha[keep], d[keep], g.vi[anchor_pos[keep]].astype(np.int64), step[keep])
+
+
+@dataclass(frozen=True, eq=False)
+class Walks:
+    """Walks of candidate lines, (n_lines, n_steps) each: the beam at each step (-1 = past
+    the scan's edge), its class (NONE / BEYOND / ON / FRONT), its range tolerance `tol`
+    (m), and whether the step is inside the walk (`inside`); `framed` = the walk ended on a
+    frame (consecutive returns on the line spanning `frame_m` along it); `frame_at` the
+    frame's first step (n_steps when not framed); `sighted` = a return on the line inside the
+    walk with the walk going on past it."""
+
+    beam: np.ndarray
+    cls: np.ndarray
+    tol: np.ndarray
+    inside: np.ndarray
+    framed: np.ndarray
+    frame_at: np.ndarray
+    sighted: np.ndarray
+
+
+def line_tolerance(g: ScanGeometry, t_line: np.ndarray, cos_inc: np.ndarray, n_sigma: float,
+                   min_error_m: float, sigma_m: float, sigma_rel: float) -> np.ndarray:
+    """Range tolerance (m) along a beam meeting a line at range `t_line`, incidence cos."""
+    base = np.maximum(n_sigma * np.maximum(sigma_m, sigma_rel * t_line), min_error_m)
+    return base / np.maximum(cos_inc, _COS_CAP)
+
+
+def walk(g: ScanGeometry, lines: Lines, max_extent_m: float, frame_m: float,
+         n_sigma: float, min_error_m: float, sigma_m: float, sigma_rel: float) -> Walks:
+    """Walk each line from its anchor (see the module docstring). The anchor beam itself is
+    not a step; steps go up to where the crossing point is `max_extent_m` along the line
+    from the anchor's, at most half the scan."""
+    m = lines.size
+    n = g.n
+    ainc = abs(g.inc)
+    ca = np.cos(g.th[lines.anchor] - lines.alpha)
+    tau_a = lines.d * np.tan(g.th[lines.anchor] - lines.alpha)
+    # bearing (relative to the normal) of the farthest crossing the walk may reach
+    lim = np.where(lines.step * np.sign(g.inc) > 0,
+                   np.arctan2(tau_a + max_extent_m, lines.d),
+                   np.arctan2(tau_a - max_extent_m, lines.d))
+    rel_a = np.arctan2(np.sin(g.th[lines.anchor] - lines.alpha), ca)
+    want = np.ceil(np.abs(lim - rel_a) / max(ainc, 1e-12)).astype(np.int64) if m else \
+        np.zeros(0, np.int64)
+    k_max = int(min(max(int(want.max()) if m else 0, 1), n // 2))
+    k = np.arange(1, k_max + 1)
+    raw = lines.anchor[:, None] + lines.step[:, None] * k[None, :]
+    if g.full:
+        beam = np.mod(raw, n)
+        in_scan = np.ones(raw.shape, dtype=bool)
+    else:
+        in_scan = (raw >= 0) & (raw < n)
+        beam = np.where(in_scan, raw, 0)
+    rel = g.th[beam] - lines.alpha[:, None]
+    cos_b = np.cos(rel)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_line = lines.d[:, None] / cos_b
+        tau = lines.d[:, None] * np.tan(rel)
+    meets = in_scan & (cos_b > _COS_MEETS) & (k[None, :] <= want[:, None]) \
+        & (np.abs(tau - tau_a[:, None]) <= max_extent_m + 1e-9)
+    tol = line_tolerance(g, np.where(meets, t_line, 0.0), cos_b, n_sigma, min_error_m,
+                         sigma_m, sigma_rel)
+    r = g.r[beam]
+    with np.errstate(invalid="ignore"):
+        dr = r - t_line
+        cls = np.where(~np.isfinite(r), NONE,
+                       np.where(dr > tol, BEYOND, np.where(dr < -tol, FRONT, ON)))
+    cls = np.where(meets, cls, NONE).astype(np.int8)
+    on = cls == ON
+    steps = np.arange(k_max)[None, :]
+    # a frame: consecutive returns on the line reaching frame_m along it (a wall that
+    # continues the line), not a surface crossing it (its returns bunch at one point)
+    with np.errstate(invalid="ignore"):
+        tau_p = np.where(on, r * np.sin(rel), 0.0)
+    starts = on.copy()
+    starts[:, 1:] &= ~on[:, :-1]
+    run0 = np.maximum.accumulate(np.where(starts, steps, -1), axis=1)
+    span = np.abs(tau_p - np.take_along_axis(tau_p, np.maximum(run0, 0), axis=1))
+    hit = on & (span >= frame_m)
+    frame_first = np.where(hit.any(axis=1), np.argmax(hit, axis=1), k_max)
+    frame_at = np.where(frame_first < k_max,
+                        run0[np.arange(m), np.minimum(frame_first, k_max - 1)], k_max)
+    stop = (cls == FRONT) | ~meets
+    stop_at = np.where(stop.any(axis=1), np.argmax(stop, axis=1), k_max)
+    framed = frame_at < stop_at
+    end = np.minimum(frame_at, stop_at)
+    inside = steps < end[:, None]
+    # a return on the line with the walk going on past it (not one just before a nearer
+    # surface: that surface crosses the line there)
+    nxt_off = np.minimum.accumulate(np.where(~on, steps, k_max)[:, ::-1], axis=1)[:, ::-1]
+    sighted = on & inside & (nxt_off < end[:, None])
+    return Walks(np.where(in_scan, beam, -1), cls, tol, inside, framed, frame_at, sighted)
+
+
+def first_step_class(g: ScanGeometry, lines: Lines, n_sigma: float, min_error_m: float,
+                     sigma_m: float, sigma_rel: float, max_gap_beams: int) -> np.ndarray:
+    """(n_lines,) class of the first return within max_gap_beams + 1 beams past each anchor
+    (NONE when there is none or the beam does not meet the line): the cheap test that a line
+    has anything beyond it, before any walk."""
+    n = g.n
+    steps = np.arange(1, max_gap_beams + 2)
+    raw = lines.anchor[:, None] + lines.step[:, None] * steps[None, :]
+    if g.full:
+        beam = np.mod(raw, n)
+        ok = np.ones(raw.shape, dtype=bool)
+    else:
+        ok = (raw >= 0) & (raw < n)
+        beam = np.where(ok, raw, 0)
+    ok &= np.isfinite(g.r[beam])
+    has = ok.any(axis=1)
+    b = beam[np.arange(beam.shape[0]), np.argmax(ok, axis=1)]
+    cos_b = np.cos(g.th[b] - lines.alpha)
+    meets = has & (cos_b > _COS_MEETS)
+    t_line = np.where(meets, lines.d / np.where(meets, cos_b, 1.0), 0.0)
+    tol = line_tolerance(g, t_line, cos_b, n_sigma, min_error_m, sigma_m, sigma_rel)
+    dr = np.where(meets, g.r[b] - t_line, 0.0)
+    cls = np.where(dr > tol, BEYOND, np.where(dr < -tol, FRONT, ON))
+    return np.where(meets, cls, NONE)
