@@ -497,6 +497,10 @@ class ScanMirrorParams:
     frame_m: float = _p(0.1, "m", "[E] two cells of a wall continuing the line; a wall "
                         "crossing it bunches its returns at one point", lo=0.0, lo_open=True,
                         doc="span along the line of consecutive returns on it that frame a gap")
+    min_depth_m: float = _p(0.15, "m", "[E] a ghost lies as far behind the mirror as its surface lies in front of it; 3 sigma of a surface seen at grazing "
+                            "incidence (its noise x3) is ~10 cm", lo=0.0,
+                            doc="the first return past a candidate's end lies at least this far "
+                                "beyond its line")
     max_gap_beams: int = _p(2, "beams", "[E] mirrors and glass drop some beams near normal",
                             lo=0, doc="beams without a return bridged within one surface")
 
@@ -534,6 +538,10 @@ class ScanGlassParams:
     frame_m: float = _p(0.1, "m", "[E] two cells of a wall continuing the line; a wall "
                         "crossing it bunches its returns at one point", lo=0.0, lo_open=True,
                         doc="span along the line of consecutive returns on it that end a pane")
+    min_depth_m: float = _p(0.15, "m", "[E] what is seen through a pane lies some way behind it; 3 sigma of a surface seen at grazing "
+                            "incidence (its noise x3) is ~10 cm", lo=0.0,
+                            doc="the first return past a candidate's end lies at least this far "
+                                "beyond its line")
     max_gap_beams: int = _p(3, "beams", "[E] glass drops ~1 in 5 beams near normal",
                             lo=0, doc="beams without a return bridged within one surface")
 

@@ -32,6 +32,7 @@ import numpy as np
 from .base import DetectorResult, ScanContext, register
 from .single_scan import (
     BEYOND,
+    ON,
     ScanGeometry,
     first_step_class,
     patch_lines,
@@ -88,7 +89,7 @@ class ScanGlass:
         if not lines.size:
             return out, 0
         first = first_step_class(g, lines, d.n_sigma, d.min_error_m, d.range_sigma_m,
-                                 d.range_sigma_rel, p.max_gap_beams)
+                                 d.range_sigma_rel, p.max_gap_beams, p.min_depth_m)
         # both ends of the patch: see-through right away
         both = np.zeros(int(patch.max()) + 1, dtype=np.int64)
         np.add.at(both, patch, (first == BEYOND).astype(np.int64))
@@ -102,7 +103,12 @@ class ScanGlass:
         n_steps = w.cls.shape[1]
         steps = np.arange(n_steps)[None, :]
         end = np.count_nonzero(w.inside, axis=1)
-        seen = w.sighted
+        # a sighting of the pane: a return on its line between two see-through returns
+        # clearly beyond it (dust or a mullion), not a surface crossing the line (its
+        # returns run on to either side, noise flipping them on and off the line)
+        clear = beyond & (w.dr > p.min_depth_m)
+        seen = np.zeros_like(clear)
+        seen[:, 1:-1] = (w.cls[:, 1:-1] == ON) & clear[:, :-2] & clear[:, 2:]
         last_seen = np.where(seen.any(axis=1), n_steps - np.argmax(seen[:, ::-1], axis=1), 0)
         # flagged up to the frame, or up to (and including the beams before) the last sighting
         reach = np.where(w.framed, end, last_seen)

@@ -14,7 +14,8 @@ Candidate lines (:mod:`.single_scan`) are of two kinds:
   straight wall is the same shape, and its returns fold onto the robot's side where nothing
   is;
 - a *square-on patch*: the few returns of the mirror's face itself near normal incidence
-  (half their span at most `cone_rad`), the line perpendicular to their middle bearing; a
+  (half their span at most `cone_rad`, returns clearly beyond its line on both sides: the
+  ghosts), the line perpendicular to their middle bearing; a
   free-standing mirror has no frame, so its walk is open, and the normal is refined by trying
   offsets within `cone_rad` (`angle_step_rad` apart), keeping the one most folds match.
 
@@ -26,9 +27,11 @@ Returns within the tolerance of the line are not judged (a fold that hardly move
 proves nothing), and neither is a fold landing on a surface that runs within `square_rad` of
 the line's normal: a wall square to the line folds onto itself, mirror or not. A line is a
 mirror when at least `min_support` folds match and matches are at least `match_share` of the
-matched and contradicted ones. Then its walk's matched, hidden and square-wall returns are
-flagged; the open walk of a patch only up to the first two contradicted folds in a row and
-its last match (past a free-standing mirror's edge the beams meet real walls).
+matched and contradicted ones. Then its walk's returns are flagged surface by surface (the
+scan's own surfaces): those of a surface at least half of whose judged folds match (a ghost
+surface is a virtual copy of one the scan sees; a real surface met past a free-standing
+mirror's edge folds onto itself or nowhere), on an open walk only up to the first two
+contradicted folds in a row and its last match.
 
 A clean room has no returns beyond its walls. Beyond the end of an opaque wall a beam crosses
 the wall's line outside the wall's extent (else the wall would have stopped it), which is why
@@ -148,12 +151,19 @@ class ScanMirror:
         walk is open and its normal is searched)."""
         p, d = self.p, self.d
         ends = end_lines(g, p.min_line_m, p.straight_n_sigma)
-        patches, _ = patch_lines(g, 2, p.straight_n_sigma, 0.0, p.cone_rad)
+        patches, owner = patch_lines(g, 2, p.straight_n_sigma, 0.0, p.cone_rad)
         lines = Lines.concat([ends, patches])
         is_patch = np.concatenate([np.zeros(ends.size, bool), np.ones(patches.size, bool)])
         first = first_step_class(g, lines, d.n_sigma, d.min_error_m, d.range_sigma_m,
-                                 d.range_sigma_rel, p.max_gap_beams)
+                                 d.range_sigma_rel, p.max_gap_beams, p.min_depth_m)
         keep = first == BEYOND
+        if patches.size:
+            # a patch stands clear of both neighbours (a surface's end piece has its own
+            # surface on one side)
+            pk = keep[ends.size:]
+            both = np.zeros(int(owner.max()) + 1, dtype=np.int64)
+            np.add.at(both, owner, pk.astype(np.int64))
+            keep[ends.size:] = pk & (both[owner] == 2)
         return lines.take(keep), is_patch[keep]
 
     def score(self, ctx: ScanContext) -> DetectorResult:
@@ -231,6 +241,15 @@ class ScanMirror:
         if chosen.size:
             sel = judged[chosen]
             hit = (sel == MATCHED) | (sel == HIDDEN) | (sel == SELF)
+            # a ghost surface is a virtual copy of one the scan sees: most of its folds
+            # match; a real surface met past the mirror's edge folds onto itself or nowhere
+            surf = g.surface[np.where(hit, w.beam[chosen], 0)]
+            ns = max(int(g.surface.max()) + 1, 1)
+            key = np.arange(chosen.size)[:, None] * ns + surf
+            mt = np.bincount(key[hit & (sel == MATCHED)], minlength=chosen.size * ns)
+            jd = np.bincount(key[hit & (sel != HIDDEN)], minlength=chosen.size * ns)
+            ghost = (mt >= 1) & (2 * mt >= jd)
+            hit &= ghost[key]
             flags[w.beam[chosen][hit]] = True
         return flags, int(chosen.size)
 

@@ -152,7 +152,8 @@ def patch_lines(g: ScanGeometry, min_beams: int, straight_n_sigma: float,
                 ) -> tuple[Lines, np.ndarray]:
     """Patches (see the module docstring): surfaces of at least `min_beams` returns whose
     half-span lies in [lo, hi] and whose returns lie within straight_n_sigma x their range
-    noise (RMS) of the line perpendicular to their middle bearing at their mean distance.
+    noise (RMS) of the line perpendicular to their middle bearing at their mean distance, and
+    whose fitted tilt off that line is within the cone up to three standard errors.
     Returns their lines twice (walking left from the first return, right from the last) and
     the patch index of each."""
     cnt = g.last - g.first + 1
@@ -172,7 +173,19 @@ def patch_lines(g: ScanGeometry, min_beams: int, straight_n_sigma: float,
         res = proj - d[owner]
         rms = np.sqrt(np.bincount(owner, res * res, sel.size) / c)
         sig = np.bincount(owner, g.sigma[beams], sel.size) / c
-        keep = rms <= straight_n_sigma * sig
+        # square-on: the least-squares slope of the returns off the line against their place
+        # along it is the surface's tilt; a tilt beyond the cone by more than three of its
+        # standard errors is a surface seen obliquely (a grazing wall broken into pieces)
+        tau = g.r[beams] * np.sin(g.th[beams] - alpha[owner])
+        mt = np.bincount(owner, tau, sel.size) / c
+        dt = tau - mt[owner]
+        vt = np.bincount(owner, dt * dt, sel.size)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            slope = np.bincount(owner, dt * res, sel.size) / vt
+            se = sig / np.sqrt(vt)
+        tilt_ok = ~(np.abs(slope) > np.tan(np.minimum(half_span_hi_rad + 3.0 * np.arctan(se),
+                                                      1.5)))
+        keep = (rms <= straight_n_sigma * sig) & tilt_ok
         sel, alpha, d = sel[keep], alpha[keep], d[keep]
     lines = Lines(np.concatenate([alpha, alpha]) if sel.size else np.zeros(0),
                   np.concatenate([d, d]) if sel.size else np.zeros(0),
@@ -234,8 +247,8 @@ class Walks:
     the scan's edge), its class (NONE / BEYOND / ON / FRONT), its range tolerance `tol`
     (m), and whether the step is inside the walk (`inside`); `framed` = the walk ended on a
     frame (consecutive returns on the line spanning `frame_m` along it); `frame_at` the
-    frame's first step (n_steps when not framed); `sighted` = a return on the line inside the
-    walk with the walk going on past it."""
+    frame's first step (n_steps when not framed); `dr` the return's range minus the line's
+    along the beam (m; NaN without a return)."""
 
     beam: np.ndarray
     cls: np.ndarray
@@ -243,7 +256,7 @@ class Walks:
     inside: np.ndarray
     framed: np.ndarray
     frame_at: np.ndarray
-    sighted: np.ndarray
+    dr: np.ndarray
 
 
 def line_tolerance(g: ScanGeometry, t_line: np.ndarray, cos_inc: np.ndarray, n_sigma: float,
@@ -313,18 +326,18 @@ def walk(g: ScanGeometry, lines: Lines, max_extent_m: float, frame_m: float,
     framed = frame_at < stop_at
     end = np.minimum(frame_at, stop_at)
     inside = steps < end[:, None]
-    # a return on the line with the walk going on past it (not one just before a nearer
-    # surface: that surface crosses the line there)
-    nxt_off = np.minimum.accumulate(np.where(~on, steps, k_max)[:, ::-1], axis=1)[:, ::-1]
-    sighted = on & inside & (nxt_off < end[:, None])
-    return Walks(np.where(in_scan, beam, -1), cls, tol, inside, framed, frame_at, sighted)
+    return Walks(np.where(in_scan, beam, -1), cls, tol, inside, framed, frame_at,
+                 np.where(meets, dr, np.nan))
 
 
 def first_step_class(g: ScanGeometry, lines: Lines, n_sigma: float, min_error_m: float,
-                     sigma_m: float, sigma_rel: float, max_gap_beams: int) -> np.ndarray:
+                     sigma_m: float, sigma_rel: float, max_gap_beams: int,
+                     min_depth_m: float) -> np.ndarray:
     """(n_lines,) class of the first return within max_gap_beams + 1 beams past each anchor
-    (NONE when there is none or the beam does not meet the line): the cheap test that a line
-    has anything beyond it, before any walk."""
+    (NONE when there is none or the beam does not meet the line), BEYOND only when it lies
+    at least `min_depth_m` beyond the line: the cheap test that a line has something clearly
+    behind it, before any walk (a surface seen at grazing incidence breaks into pieces whose
+    noisy neighbours lie a few cm behind each other)."""
     n = g.n
     steps = np.arange(1, max_gap_beams + 2)
     raw = lines.anchor[:, None] + lines.step[:, None] * steps[None, :]
@@ -342,5 +355,6 @@ def first_step_class(g: ScanGeometry, lines: Lines, n_sigma: float, min_error_m:
     t_line = np.where(meets, lines.d / np.where(meets, cos_b, 1.0), 0.0)
     tol = line_tolerance(g, t_line, cos_b, n_sigma, min_error_m, sigma_m, sigma_rel)
     dr = np.where(meets, g.r[b] - t_line, 0.0)
-    cls = np.where(dr > tol, BEYOND, np.where(dr < -tol, FRONT, ON))
+    cls = np.where(dr > np.maximum(tol, min_depth_m), BEYOND,
+                   np.where(dr < -tol, FRONT, ON))
     return np.where(meets, cls, NONE)
