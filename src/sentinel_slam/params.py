@@ -465,9 +465,11 @@ class ScanMirrorParams:
                               lo=0.0, lo_open=True,
                               doc="a folded return matches a direct one within this many "
                                   "sigma (at least detection.min_error_m)")
-    min_support: int = _p(8, "beams", "[E] a virtual surface, not a coincidence: a wall seen "
-                          "over 8 beams is 3 cm at 1 m with 0.2 deg beams, 14 cm with 1 deg",
-                          lo=1, doc="matched folds a mirror line needs")
+    min_support_m: float = _p(0.2, "m", "[E] a virtual wall, not a coincidence: folds bunching "
+                              "at a corner within the tolerance span a few cm", lo=0.0,
+                              lo_open=True,
+                              doc="length of ghost returns whose folds match one after another "
+                                  "that a mirror line needs")
     match_share: float = _p(0.8, "-", "[E] a mirror's folds never land in empty space; noise "
                             "and beam width leave a few", lo=0.0, hi=1.0,
                             doc="matched / (matched + contradicted) folds of a mirror line")
@@ -485,11 +487,18 @@ class ScanMirrorParams:
     cone_rad: float = _p(0.0873, "rad", "[E] 5 deg: a mirror returns within ~2 deg of normal "
                          "(the beam's own divergence and the noise widen it)", lo=0.0,
                          lo_open=True, hi=0.8,
-                         doc="largest half-span of a mirror's square-on patch; its normal is "
-                             "searched within it")
-    angle_step_rad: float = _p(0.0087, "rad", "0.5 deg: a fold 1 m from the foot moves 1.7 cm "
+                         doc="largest half-span of a mirror's square-on patch")
+    angle_search_rad: float = _p(0.0349, "rad", "[E] 2 deg: the middle bearing of a patch "
+                                 "whose ends fall at random within the cone's soft edge",
+                                 lo=0.0, hi=0.8,
+                                 doc="a patch's normal is searched this far either side of its "
+                                     "middle bearing")
+    angle_step_rad: float = _p(0.0175, "rad", "1 deg: a fold 1 m from the foot moves 3.5 cm "
                                "per step, under the match tolerance", lo=0.0,
                                doc="step of that search (0 = the middle bearing only)")
+    chord_m: float = _p(0.15, "m", "[E] 1 cm noise at both ends turns it by ~5 deg, a third "
+                        "of square_rad", lo=0.0, lo_open=True,
+                        doc="the chord a surface's direction is taken over")
     max_extent_m: float = _p(3.0, "m", "[E] a wall mirror or a mirrored wardrobe door",
                              lo=0.0, lo_open=True,
                              doc="farthest a mirror is followed along its line from the "
@@ -497,7 +506,8 @@ class ScanMirrorParams:
     frame_m: float = _p(0.1, "m", "[E] two cells of a wall continuing the line; a wall "
                         "crossing it bunches its returns at one point", lo=0.0, lo_open=True,
                         doc="span along the line of consecutive returns on it that frame a gap")
-    min_depth_m: float = _p(0.15, "m", "[E] a ghost lies as far behind the mirror as its surface lies in front of it; 3 sigma of a surface seen at grazing "
+    min_depth_m: float = _p(0.15, "m", "[E] a ghost lies as far behind the mirror as its "
+                            "surface lies in front of it; 3 sigma of a surface seen at grazing "
                             "incidence (its noise x3) is ~10 cm", lo=0.0,
                             doc="the first return past a candidate's end lies at least this far "
                                 "beyond its line")
@@ -538,8 +548,9 @@ class ScanGlassParams:
     frame_m: float = _p(0.1, "m", "[E] two cells of a wall continuing the line; a wall "
                         "crossing it bunches its returns at one point", lo=0.0, lo_open=True,
                         doc="span along the line of consecutive returns on it that end a pane")
-    min_depth_m: float = _p(0.15, "m", "[E] what is seen through a pane lies some way behind it; 3 sigma of a surface seen at grazing "
-                            "incidence (its noise x3) is ~10 cm", lo=0.0,
+    min_depth_m: float = _p(0.15, "m", "[E] what is seen through a pane lies some way "
+                            "behind it; 3 sigma of a surface seen at grazing incidence (its "
+                            "noise x3) is ~10 cm", lo=0.0,
                             doc="the first return past a candidate's end lies at least this far "
                                 "beyond its line")
     max_gap_beams: int = _p(3, "beams", "[E] glass drops ~1 in 5 beams near normal",

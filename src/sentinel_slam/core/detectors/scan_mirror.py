@@ -17,7 +17,8 @@ Candidate lines (:mod:`.single_scan`) are of two kinds:
   (half their span at most `cone_rad`, returns clearly beyond its line on both sides: the
   ghosts), the line perpendicular to their middle bearing; a
   free-standing mirror has no frame, so its walk is open, and the normal is refined by trying
-  offsets within `cone_rad` (`angle_step_rad` apart), keeping the one most folds match.
+  offsets within `angle_search_rad` (`angle_step_rad` apart), keeping the one most folds
+  match.
 
 A walk's returns beyond the line are folded about it. A fold *matches* when a direct return of
 the scan lies within `match_n_sigma` x the two ranges' noise (at least the detection block's
@@ -25,13 +26,16 @@ the scan lies within `match_n_sigma` x the two ranges' noise (at least the detec
 there see past it (empty space where the reflected scene puts a surface), else is hidden.
 Returns within the tolerance of the line are not judged (a fold that hardly moves a point
 proves nothing), and neither is a fold landing on a surface that runs within `square_rad` of
-the line's normal: a wall square to the line folds onto itself, mirror or not. A line is a
-mirror when at least `min_support` folds match and matches are at least `match_share` of the
-matched and contradicted ones. Then its walk's returns are flagged surface by surface (the
-scan's own surfaces): those of a surface at least half of whose judged folds match (a ghost
-surface is a virtual copy of one the scan sees; a real surface met past a free-standing
-mirror's edge folds onto itself or nowhere), on an open walk only up to the first two
-contradicted folds in a row and its last match.
+the line's normal (a wall square to the line folds onto itself, mirror or not) or on the
+folded return's own surface. A line is a mirror when consecutive folds match over at least
+`min_support_m` of ghost returns (a virtual surface matches fold after fold, coincidences come
+one by one or bunch at a corner; a contradicted or hidden fold breaks the run) and matches are
+at least `match_share` of the matched and contradicted ones (an open walk up to its last
+match). Then its walk's matched, hidden and square-wall returns are flagged: on an open walk
+only up to the end of its last run of matches that long and its first two contradicted folds
+in a row (past a free-standing mirror's edge the real walls fold onto themselves or nowhere),
+and only on the scan's surfaces at least half of whose judged folds match (a ghost surface is
+a virtual copy of one the scan sees).
 
 A clean room has no returns beyond its walls. Beyond the end of an opaque wall a beam crosses
 the wall's line outside the wall's extent (else the wall would have stopped it), which is why
@@ -75,7 +79,8 @@ def fold_match(g: ScanGeometry, alpha: np.ndarray, d: np.ndarray, beam: np.ndarr
     beyond the line by more than the tolerance), MATCHED, HIDDEN, CONTRADICTED (see the
     module docstring) or SELF: matched only where the direct surface runs within `square_rad`
     of the line's normal, its direction taken over `chord_m` (a wall square to the line folds
-    onto itself, mirror or not: consistent, but no evidence)."""
+    onto itself, mirror or not: consistent, but no evidence), or on the folded return's own
+    surface, or where that direction is unknown."""
     cos_square = math.cos(square_rad)
     r = g.r[beam]
     th = g.th[beam]
@@ -114,7 +119,9 @@ def fold_match(g: ScanGeometry, alpha: np.ndarray, d: np.ndarray, beam: np.ndarr
         seen |= fin
     matched = best <= tol
     with np.errstate(invalid="ignore"):
-        square = np.abs(tx[best_j] * nx + ty[best_j] * ny) >= cos_square
+        # no direction known, or the ghost's own surface: no evidence either
+        square = ~(np.abs(tx[best_j] * nx + ty[best_j] * ny) < cos_square) \
+            | (g.surface[best_j] == g.surface[beam])
     judged = np.isfinite(r) & (s > tol) & (rq < range_max)
     out = np.where(matched & ~square, MATCHED, np.where(matched, SELF,
                                             np.where(past & seen, CONTRADICTED, HIDDEN)))
@@ -186,70 +193,88 @@ class ScanMirror:
               ) -> tuple[np.ndarray, int]:
         """Flags of the walks of `lines` that are mirrors, and how many are."""
         p, d = self.p, self.d
-        # a patch's normal is known to within its half-span: try offsets across it
-        offs = np.arange(-p.cone_rad, p.cone_rad + 1e-12, p.angle_step_rad) \
-            if p.angle_step_rad > 0 else np.zeros(1)
-        parts, owner = [lines.take(~is_patch)], [np.flatnonzero(~is_patch)]
-        pi = np.flatnonzero(is_patch)
-        for o in offs:
-            if pi.size:
-                pl = lines.take(pi)
-                parts.append(Lines(pl.alpha + o, pl.d * 1.0, pl.anchor, pl.step))
-                owner.append(pi)
-        cand = Lines.concat(parts)
-        own = np.concatenate(owner)
-        hyp_patch = is_patch[own]
-        w = walk(g, cand, p.max_extent_m, p.frame_m, d.n_sigma, d.min_error_m,
+        w = walk(g, lines, p.max_extent_m, p.frame_m, d.n_sigma, d.min_error_m,
                  d.range_sigma_m, d.range_sigma_rel)
-        use = w.inside & (w.cls == BEYOND)
-        beam = np.where(use, w.beam, 0)
-        judged = fold_match(g, np.broadcast_to(cand.alpha[:, None], beam.shape),
-                            np.broadcast_to(cand.d[:, None], beam.shape), beam,
-                            p.match_n_sigma, d.min_error_m, d.range_sigma_m,
-                            d.range_sigma_rel, range_max, p.square_rad,
-                            p.min_line_m)
-        judged = np.where(use, judged, UNJUDGED)
-        contra = judged == CONTRADICTED
-        # the open walk of a patch ends at the first two contradicted folds in a row
-        two = np.zeros_like(contra)
-        if contra.shape[1] > 1:
-            two[:, :-1] = contra[:, :-1] & contra[:, 1:]
-        cut = np.where(two.any(axis=1), np.argmax(two, axis=1), contra.shape[1])
-        within = np.arange(contra.shape[1])[None, :] < cut[:, None]
-        within = np.where(hyp_patch[:, None], within, True)
-        judged = np.where(within, judged, UNJUDGED)
-        # nor does it reach past its last match: beyond a free-standing mirror's edge the
-        # beams meet real walls whose folds land behind the room's walls (hidden)
-        mt = judged == MATCHED
-        last_m = np.where(mt.any(axis=1), mt.shape[1] - np.argmax(mt[:, ::-1], axis=1), 0)
-        upto = np.arange(mt.shape[1])[None, :] < last_m[:, None]
-        judged = np.where(upto | ~hyp_patch[:, None], judged, UNJUDGED)
-        m = np.count_nonzero(judged == MATCHED, axis=1)
-        c = np.count_nonzero(judged == CONTRADICTED, axis=1)
-        ok = (m >= p.min_support) & (m >= p.match_share * (m + c))
-        ok &= np.where(hyp_patch, True, w.framed)
-        # of a patch's normal offsets, the one with most matches speaks for it
-        best = np.full(lines.size, -1, dtype=np.int64)
-        score = np.where(ok, m, -1)
-        order = np.lexsort((-score, own))
-        firsts = np.ones(order.size, dtype=bool)
-        firsts[1:] = own[order][1:] != own[order][:-1]
-        win = order[firsts]
-        best[own[win]] = np.where(score[win] >= 0, win, -1)
-        chosen = best[best >= 0]
+        ci, _ = np.nonzero(w.inside & (w.cls == BEYOND))      # in walk order per line
+        beam = w.beam[w.inside & (w.cls == BEYOND)]
+        n_l, n_u = lines.size, beam.size
         flags = np.zeros(g.n, dtype=bool)
-        if chosen.size:
-            sel = judged[chosen]
-            hit = (sel == MATCHED) | (sel == HIDDEN) | (sel == SELF)
-            # a ghost surface is a virtual copy of one the scan sees: most of its folds
-            # match; a real surface met past the mirror's edge folds onto itself or nowhere
-            surf = g.surface[np.where(hit, w.beam[chosen], 0)]
-            ns = max(int(g.surface.max()) + 1, 1)
-            key = np.arange(chosen.size)[:, None] * ns + surf
-            mt = np.bincount(key[hit & (sel == MATCHED)], minlength=chosen.size * ns)
-            jd = np.bincount(key[hit & (sel != HIDDEN)], minlength=chosen.size * ns)
-            ghost = (mt >= 1) & (2 * mt >= jd)
-            hit &= ghost[key]
-            flags[w.beam[chosen][hit]] = True
-        return flags, int(chosen.size)
-
+        if n_u == 0:
+            return flags, 0
+        # a patch's normal is known to about its middle bearing: try offsets around it (the
+        # walk's beams barely change with them); a wall end's fit is kept as it is
+        k_off = round(p.angle_search_rad / p.angle_step_rad) if p.angle_step_rad > 0 else 0
+        offs = p.angle_step_rad * np.arange(-k_off, k_off + 1)
+        n_h = offs.size
+        alpha = lines.alpha[ci][None, :] + offs[:, None] * is_patch[ci][None, :]
+        judged = fold_match(g, alpha, np.broadcast_to(lines.d[ci], alpha.shape),
+                            np.broadcast_to(beam, alpha.shape), p.match_n_sigma,
+                            d.min_error_m, d.range_sigma_m, d.range_sigma_rel, range_max,
+                            p.square_rad, p.chord_m)
+        pos = np.arange(n_u)
+        same = np.zeros(n_u, dtype=bool)
+        same[:-1] = ci[:-1] == ci[1:]
+        contra = judged == CONTRADICTED
+        hh = np.repeat(np.arange(n_h), n_u)
+        cc = np.tile(ci, n_h)
+        # an open walk is judged up to its last match (past a free-standing mirror's edge
+        # the folds of real walls land nowhere) and flagged only up to its first two
+        # contradicted folds in a row before that
+        last = np.full((n_h, n_l), -1)
+        np.maximum.at(last, (hh, cc), np.where(judged == MATCHED, pos, -1).ravel())
+        two = contra & np.roll(contra, -1, axis=1) & same[None, :]
+        cut = np.full((n_h, n_l), n_u)
+        np.minimum.at(cut, (hh, cc), np.where(two, pos, n_u).ravel())
+        open_walk = is_patch[ci][None, :]
+        judged = np.where(open_walk & (pos[None, :] > last[:, ci]), UNJUDGED, judged)
+        flaggable = ~open_walk | (pos[None, :] < cut[:, ci])
+        key = hh * n_l + cc
+        m = np.bincount(key, (judged == MATCHED).ravel(), n_h * n_l).reshape(n_h, n_l)
+        c = np.bincount(key, (judged == CONTRADICTED).ravel(), n_h * n_l).reshape(n_h, n_l)
+        # a virtual surface matches fold after fold; coincidences come one by one: the
+        # support is the longest run of matches (a contradicted or hidden fold breaks it)
+        brk = (judged == CONTRADICTED) | (judged == HIDDEN) | ~np.roll(same, 1)[None, :]
+        # (its length along the ghosts, so that it means the same at any beam spacing)
+        run_id = np.cumsum(brk.ravel())
+        mflat = (judged == MATCHED).ravel()
+        n_runs = int(run_id[-1]) + 1
+        fpos = np.tile(pos, n_h)
+        lo = np.full(n_runs, n_u)
+        hi = np.full(n_runs, -1)
+        np.minimum.at(lo, run_id[mflat], fpos[mflat])
+        np.maximum.at(hi, run_id[mflat], fpos[mflat])
+        has = hi >= 0
+        gx, gy = g.r[beam] * np.cos(g.th[beam]), g.r[beam] * np.sin(g.th[beam])
+        lo_c, hi_c = np.where(has, lo, 0), np.where(has, hi, 0)
+        span = np.where(has, np.hypot(gx[hi_c] - gx[lo_c], gy[hi_c] - gy[lo_c]), 0.0)
+        longest = np.zeros(n_h * n_l)
+        np.maximum.at(longest, key[mflat], span[run_id[mflat]])
+        longest = longest.reshape(n_h, n_l)
+        # an open walk is flagged up to the end of its last run that long
+        long_run = span >= p.min_support_m
+        reach = np.full(n_h * n_l, -1)
+        lr = mflat & long_run[run_id]
+        np.maximum.at(reach, key[lr], fpos[lr])
+        reach = reach.reshape(n_h, n_l)
+        ok = (longest >= p.min_support_m) & (m >= p.match_share * (m + c))
+        ok &= (is_patch | w.framed)[None, :]
+        ok[1:, ~is_patch] = False                   # a wall end has one hypothesis
+        score = np.where(ok, m, -1)
+        best_h = np.argmax(score, axis=0)
+        found = score[best_h, np.arange(n_l)] >= 0
+        if not found.any():
+            return flags, 0
+        bh = best_h[ci]
+        sel = judged[bh, pos]
+        use = found[ci] & flaggable[bh, pos]
+        use &= ~is_patch[ci] | (pos <= reach[bh, ci])
+        hit = use & ((sel == MATCHED) | (sel == HIDDEN) | (sel == SELF))
+        # and surface by surface: a ghost surface is a virtual copy of one the scan sees, at
+        # least half of its judged folds match
+        ns = max(int(g.surface.max()) + 1, 1)
+        sk = ci * ns + g.surface[beam]
+        mk = np.bincount(sk[hit & (sel == MATCHED)], minlength=n_l * ns)
+        jk = np.bincount(sk[hit & (sel != HIDDEN)], minlength=n_l * ns)
+        hit &= ((mk >= 1) & (2 * mk >= jk))[sk]
+        flags[beam[hit]] = True
+        return flags, int(np.count_nonzero(found))
