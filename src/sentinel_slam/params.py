@@ -503,8 +503,9 @@ class ScanMirrorParams:
                              lo=0.0, lo_open=True,
                              doc="farthest a mirror is followed along its line from the "
                                  "candidate's end")
-    frame_m: float = _p(0.1, "m", "[E] two cells of a wall continuing the line; a wall "
-                        "crossing it bunches its returns at one point", lo=0.0, lo_open=True,
+    frame_m: float = _p(0.3, "m", "[E] a wall continuing the line; one crossing it at "
+                        "more than ~20 deg keeps its returns within 5 cm of the line over "
+                        "less", lo=0.0, lo_open=True,
                         doc="span along the line of consecutive returns on it that frame a gap")
     min_depth_m: float = _p(0.15, "m", "[E] a ghost lies as far behind the mirror as its "
                             "surface lies in front of it; 3 sigma of a surface seen at grazing "
@@ -545,8 +546,9 @@ class ScanGlassParams:
     max_extent_m: float = _p(3.0, "m", "[E] a glass door or a partition's pane",
                              lo=0.0, lo_open=True,
                              doc="farthest a pane is followed along its line from its patch")
-    frame_m: float = _p(0.1, "m", "[E] two cells of a wall continuing the line; a wall "
-                        "crossing it bunches its returns at one point", lo=0.0, lo_open=True,
+    frame_m: float = _p(0.3, "m", "[E] a wall continuing the line; one crossing it at "
+                        "more than ~20 deg keeps its returns within 5 cm of the line over "
+                        "less", lo=0.0, lo_open=True,
                         doc="span along the line of consecutive returns on it that end a pane")
     min_depth_m: float = _p(0.15, "m", "[E] what is seen through a pane lies some way "
                             "behind it; 3 sigma of a surface seen at grazing incidence (its "

@@ -307,11 +307,13 @@ def walk(g: ScanGeometry, lines: Lines, max_extent_m: float, frame_m: float,
         cls = np.where(~np.isfinite(r), NONE,
                        np.where(dr > tol, BEYOND, np.where(dr < -tol, FRONT, ON)))
     cls = np.where(meets, cls, NONE).astype(np.int8)
-    on = cls == ON
     steps = np.arange(k_max)[None, :]
     # a frame: consecutive returns on the line reaching frame_m along it (a wall that
-    # continues the line), not a surface crossing it (its returns bunch at one point)
+    # continues the line), each within the plain tolerance of the line across it (not
+    # widened along a grazing beam), not a surface crossing it (its returns bunch at one
+    # point)
     with np.errstate(invalid="ignore"):
+        on = (cls == ON) & (np.abs(dr) * cos_b <= tol * np.maximum(cos_b, _COS_CAP))
         tau_p = np.where(on, r * np.sin(rel), 0.0)
     starts = on.copy()
     starts[:, 1:] &= ~on[:, :-1]
