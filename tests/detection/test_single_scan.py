@@ -165,11 +165,11 @@ def test_a_pane_in_a_wall_is_seen_through_and_flagged():
 
 def test_a_free_standing_pane_is_flagged_up_to_its_dust():
     # no frame: the pane is known to go on only as far as it is seen again on its line
-    pane = ROOM + [(2.0, 1.5, 4.0, 1.5, "glass")]
+    pane = [*ROOM, (2.0, 1.5, 4.0, 1.5, "glass")]
     rng = np.random.default_rng(3)
     scenes = [cast(pane, x, 0.7, noise=0.005, rng=rng, dust_every=15)
               for x in (2.7, 3.0, 3.3)]
-    tp, fp, fn = _pr(ScanGlass(_params()), scenes)
+    tp, fp, _fn = _pr(ScanGlass(_params()), scenes)
     assert tp > 0
     assert tp / (tp + fp) >= 0.9
     none = [cast(pane, x, 0.7, noise=0.005, rng=rng) for x in (2.7, 3.0, 3.3)]
@@ -213,7 +213,7 @@ def test_clean_scenes_are_not_flagged(name):
 
 
 def _ref_geometry(r32, valid, p: Params):
-    d, q = p.detection, p.detection.scan_mirror
+    d = p.detection
     n = r32.shape[0]
     r = [float(r32[i]) if valid[i] else math.nan for i in range(n)]
     th = [-math.pi + i * INC for i in range(n)]
@@ -335,7 +335,9 @@ def _ref_first(r, th, line, d, max_gap, min_depth):
     for k in range(1, max_gap + 2):
         b = (a + step * k) % n
         if not math.isnan(r[b]):
-            return _ref_class(r, th, alpha, dd, b, d, min_depth)[0]
+            c = _ref_class(r, th, alpha, dd, b, d, min_depth)[0]
+            # and a clear jump along the beam itself
+            return c if c != BEYOND or r[b] - r[a] > min_depth else ON
     return NONE
 
 
@@ -451,7 +453,7 @@ def ref_mirror(r32, valid, p: Params) -> np.ndarray:
                 jd = [v if e <= last else UNJUDGED for e, v in enumerate(jd)]
             m, c = jd.count(MATCHED), jd.count(CONTRADICTED)
             longest, reach, run = 0.0, -1, []
-            for e, v in enumerate(jd + [HIDDEN]):
+            for e, v in enumerate([*jd, HIDDEN]):
                 if v in (CONTRADICTED, HIDDEN):
                     if run:
                         a, b = beams[run[0]], beams[run[-1]]
@@ -516,7 +518,7 @@ def _scenes_for_reference():
     rng = np.random.default_rng(7)
     out = [cast(mirror_room(), x, y, noise=0.005, rng=rng)[0] for x, y in POSES[:2]]
     out += [cast(glass_room(), x, y, noise=0.005, rng=rng)[0] for x, y in POSES[:2]]
-    out += [cast(ROOM + [(2.0, 1.5, 4.0, 1.5, "glass")], 3.0, 0.7, noise=0.005, rng=rng,
+    out += [cast([*ROOM, (2.0, 1.5, 4.0, 1.5, "glass")], 3.0, 0.7, noise=0.005, rng=rng,
                  dust_every=15)[0]]
     # random scans: rooms of random range steps, with dropped beams and spikes
     for _ in range(4):
@@ -567,7 +569,7 @@ def test_registered_off_in_the_paper_with_their_own_switches():
 
 
 def test_unknown_and_out_of_range_keys_are_rejected():
-    with pytest.raises(ParameterError, match="detection.scan_mirror.nonsense"):
+    with pytest.raises(ParameterError, match=r"detection\.scan_mirror\.nonsense"):
         Params().with_values({"detection.scan_mirror.nonsense": 1})
     with pytest.raises(ParameterError):
         Params().with_values({"detection.scan_glass.cone_max_rad": -0.1})
@@ -581,7 +583,8 @@ def test_with_a_map_they_step_aside_unless_asked():
     mapped = ScanContext(scan=c.scan, valid=c.valid, limits=c.limits, ref_map=object())
     for cls, key in ((ScanMirror, "scan_mirror"), (ScanGlass, "scan_glass")):
         res = cls(_params()).score(mapped)
-        assert res.reason == "map given" and res.flags is None
+        assert res.reason == "map given"
+        assert res.flags is None
         res = cls(_params(**{f"detection.{key}.when_map": True})).score(mapped)
         assert res.flags is not None
 

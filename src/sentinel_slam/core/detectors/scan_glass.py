@@ -35,6 +35,7 @@ from .single_scan import (
     ON,
     ScanGeometry,
     first_step_class,
+    jumps,
     patch_lines,
     scan_geometry,
     walk,
@@ -84,8 +85,9 @@ class ScanGlass:
     def flags(self, g: ScanGeometry) -> tuple[np.ndarray, int]:
         p, d = self.p, self.d
         out = np.zeros(g.n, dtype=bool)
+        left, right = jumps(g, p.max_gap_beams, p.min_depth_m)
         lines, patch = patch_lines(g, p.min_patch_beams, p.straight_n_sigma, p.cone_min_rad,
-                                   p.cone_max_rad)
+                                   p.cone_max_rad, only=left & right)
         if not lines.size:
             return out, 0
         first = first_step_class(g, lines, d.n_sigma, d.min_error_m, d.range_sigma_m,

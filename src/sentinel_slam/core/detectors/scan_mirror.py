@@ -58,6 +58,7 @@ from .single_scan import (
     ScanGeometry,
     end_lines,
     first_step_class,
+    jumps,
     patch_lines,
     scan_geometry,
     walk,
@@ -157,8 +158,10 @@ class ScanMirror:
         """The candidate lines with something beyond them, and whether each is a patch (its
         walk is open and its normal is searched)."""
         p, d = self.p, self.d
-        ends = end_lines(g, p.min_line_m, p.straight_n_sigma)
-        patches, owner = patch_lines(g, 2, p.straight_n_sigma, 0.0, p.cone_rad)
+        left, right = jumps(g, p.max_gap_beams, p.min_depth_m)
+        ends = end_lines(g, p.min_line_m, p.straight_n_sigma, left, right)
+        patches, owner = patch_lines(g, 2, p.straight_n_sigma, 0.0, p.cone_rad,
+                                     only=left & right)
         lines = Lines.concat([ends, patches])
         is_patch = np.concatenate([np.zeros(ends.size, bool), np.ones(patches.size, bool)])
         first = first_step_class(g, lines, d.n_sigma, d.min_error_m, d.range_sigma_m,

@@ -32,8 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["BEYOND", "FRONT", "NONE", "ON", "Lines", "ScanGeometry", "Walks", "end_lines",
-           "first_step_class", "line_tolerance", "patch_lines", "range_sigma", "scan_geometry",
-           "walk"]
+           "first_step_class", "jumps", "line_tolerance", "patch_lines", "range_sigma",
+           "scan_geometry", "walk"]
 
 NONE, BEYOND, ON, FRONT = 0, 1, 2, 3
 _COS_CAP = 1.0 / 3.0
@@ -147,19 +147,51 @@ class Lines:
                        for k in ("alpha", "d", "anchor", "step")))
 
 
+def jumps(g: ScanGeometry, max_gap_beams: int, min_depth_m: float
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """(n_surfaces,) each for the first and the last return of each surface: whether the
+    nearest return outward, within max_gap_beams + 1 beams, lies more than `min_depth_m`
+    farther along its own beam (a clear jump to something behind: the cheap test before any
+    line is fitted). A full circle's first and last surfaces are each other's neighbours."""
+    m = g.vi.size
+    if m == 0:
+        e = np.zeros(0, dtype=bool)
+        return e, e
+    rv = g.r[g.vi]
+    nxt = g.last + 1
+    prv = g.first - 1
+    if g.full:
+        nxt, prv = np.mod(nxt, m), np.mod(prv, m)
+        gap_r = np.mod(g.vi[nxt] - g.vi[g.last], g.n)
+        gap_l = np.mod(g.vi[g.first] - g.vi[prv], g.n)
+        has_r = has_l = np.ones(g.first.size, dtype=bool)
+    else:
+        has_r, has_l = nxt < m, prv >= 0
+        nxt, prv = np.minimum(nxt, m - 1), np.maximum(prv, 0)
+        gap_r = g.vi[nxt] - g.vi[g.last]
+        gap_l = g.vi[g.first] - g.vi[prv]
+    right = has_r & (gap_r >= 1) & (gap_r <= max_gap_beams + 1) \
+        & (rv[nxt] - rv[g.last] > min_depth_m)
+    left = has_l & (gap_l >= 1) & (gap_l <= max_gap_beams + 1) \
+        & (rv[prv] - rv[g.first] > min_depth_m)
+    return left, right
+
+
 def patch_lines(g: ScanGeometry, min_beams: int, straight_n_sigma: float,
-                half_span_lo_rad: float, half_span_hi_rad: float
-                ) -> tuple[Lines, np.ndarray]:
+                half_span_lo_rad: float, half_span_hi_rad: float,
+                only: np.ndarray | None = None) -> tuple[Lines, np.ndarray]:
     """Patches (see the module docstring): surfaces of at least `min_beams` returns whose
     half-span lies in [lo, hi] and whose returns lie within straight_n_sigma x their range
     noise (RMS) of the line perpendicular to their middle bearing at their mean distance, and
     whose fitted tilt off that line is within the cone up to three standard errors.
     Returns their lines twice (walking left from the first return, right from the last) and
-    the patch index of each."""
+    the patch index of each. `only` (n_surfaces,) limits the surfaces looked at."""
     cnt = g.last - g.first + 1
     a, b = g.vi[g.first], g.vi[g.last]
     half = 0.5 * (b - a) * abs(g.inc)
     ok = (cnt >= min_beams) & (half >= half_span_lo_rad) & (half <= half_span_hi_rad)
+    if only is not None:
+        ok &= only
     sel = np.flatnonzero(ok)
     if sel.size:
         alpha = 0.5 * (g.th[a[sel]] + g.th[b[sel]])
@@ -194,25 +226,28 @@ def patch_lines(g: ScanGeometry, min_beams: int, straight_n_sigma: float,
     return lines, np.concatenate([sel, sel])
 
 
-def end_lines(g: ScanGeometry, fit_m: float, straight_n_sigma: float) -> Lines:
+def end_lines(g: ScanGeometry, fit_m: float, straight_n_sigma: float,
+              left: np.ndarray, right: np.ndarray) -> Lines:
     """Lines of the surfaces' ends: a total-least-squares fit to the returns within `fit_m`
     of each end (along the surface), kept when those span at least 0.9 `fit_m` and lie
     within straight_n_sigma x their range noise (RMS) of the line; the walk leaves the
-    surface at that end."""
-    if g.vi.size == 0:
+    surface at that end. Only the ends marked in `left` / `right` (n_surfaces,) are fitted."""
+    if g.vi.size == 0 or not (left.any() or right.any()):
         return Lines(np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64))
     rv = g.r[g.vi]
     x, y = rv * np.cos(g.th[g.vi]), rv * np.sin(g.th[g.vi])
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
-    # the surface's own arc length, restarted at each surface
-    lo_pos = np.concatenate([np.searchsorted(arc, arc[g.last] - fit_m, side="left"),
-                             g.first])
-    hi_pos = np.concatenate([g.last,
-                             np.searchsorted(arc, arc[g.first] + fit_m, side="right") - 1])
-    lo_pos = np.maximum(lo_pos, np.concatenate([g.first, g.first]))
-    hi_pos = np.minimum(hi_pos, np.concatenate([g.last, g.last]))
-    anchor_pos = np.concatenate([g.last, g.first])
-    step = np.concatenate([np.ones(g.first.size, np.int64), -np.ones(g.first.size, np.int64)])
+    # arc length along the returns; each window is clipped to its own surface
+    sr, sl = np.flatnonzero(right), np.flatnonzero(left)
+    fr, lr = g.first[sr], g.last[sr]
+    fl, ll = g.first[sl], g.last[sl]
+    lo_pos = np.maximum(np.concatenate([np.searchsorted(arc, arc[lr] - fit_m, side="left"),
+                                        fl]), np.concatenate([fr, fl]))
+    hi_pos = np.minimum(np.concatenate([lr, np.searchsorted(arc, arc[fl] + fit_m,
+                                                            side="right") - 1]),
+                        np.concatenate([lr, ll]))
+    anchor_pos = np.concatenate([lr, fl])
+    step = np.concatenate([np.ones(sr.size, np.int64), -np.ones(sl.size, np.int64)])
     cx = np.concatenate([[0.0], np.cumsum(x)])
     cy = np.concatenate([[0.0], np.cumsum(y)])
     xm = float(np.mean(x))
