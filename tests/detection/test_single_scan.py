@@ -454,7 +454,7 @@ def ref_mirror(r32, valid, p: Params) -> np.ndarray:
             m, c = jd.count(MATCHED), jd.count(CONTRADICTED)
             longest, reach, run = 0.0, -1, []
             for e, v in enumerate([*jd, HIDDEN]):
-                if v in (CONTRADICTED, HIDDEN):
+                if v in (CONTRADICTED, HIDDEN, SELF):
                     if run:
                         a, b = beams[run[0]], beams[run[-1]]
                         span = math.hypot(r[a] * math.cos(th[a]) - r[b] * math.cos(th[b]),

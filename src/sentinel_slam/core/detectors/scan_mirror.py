@@ -29,7 +29,7 @@ proves nothing), and neither is a fold landing on a surface that runs within `sq
 the line's normal (a wall square to the line folds onto itself, mirror or not) or on the
 folded return's own surface. A line is a mirror when consecutive folds match over at least
 `min_support_m` of ghost returns (a virtual surface matches fold after fold, coincidences come
-one by one or bunch at a corner; a contradicted or hidden fold breaks the run) and matches are
+one by one or bunch at a corner; any judged fold that does not match breaks the run) and matches are
 at least `match_share` of the matched and contradicted ones (an open walk up to its last
 match). Then its walk's matched, hidden and square-wall returns are flagged: on an open walk
 only up to the end of its last run of matches that long and its first two contradicted folds
@@ -235,8 +235,10 @@ class ScanMirror:
         m = np.bincount(key, (judged == MATCHED).ravel(), n_h * n_l).reshape(n_h, n_l)
         c = np.bincount(key, (judged == CONTRADICTED).ravel(), n_h * n_l).reshape(n_h, n_l)
         # a virtual surface matches fold after fold; coincidences come one by one: the
-        # support is the longest run of matches (a contradicted or hidden fold breaks it)
-        brk = (judged == CONTRADICTED) | (judged == HIDDEN) | ~np.roll(same, 1)[None, :]
+        # support is the longest run of matches (any judged fold that does not match breaks
+        # it)
+        brk = (judged == CONTRADICTED) | (judged == HIDDEN) | (judged == SELF) \
+            | ~np.roll(same, 1)[None, :]
         # (its length along the ghosts, so that it means the same at any beam spacing)
         run_id = np.cumsum(brk.ravel())
         mflat = (judged == MATCHED).ravel()
