@@ -275,20 +275,17 @@ def _ref_patches(groups, r, th, sig, min_beams, k_sigma, lo, hi):
 
 def _ref_end_lines(groups, r, th, sig, fit_m, k_sigma):
     out = []
-    vi = [i for grp in groups for i in grp]
-    pts = {i: (r[i] * math.cos(th[i]), r[i] * math.sin(th[i])) for i in vi}
-    arc, acc = {}, 0.0
-    for k, i in enumerate(vi):
-        if k:
-            j = vi[k - 1]
-            acc += math.hypot(pts[i][0] - pts[j][0], pts[i][1] - pts[j][1])
-        arc[i] = acc
+    pts = {i: (r[i] * math.cos(th[i]), r[i] * math.sin(th[i])) for grp in groups for i in grp}
     for grp in groups:
         for side in (1, -1):
-            end = grp[-1] if side == 1 else grp[0]
-            win = [i for i in grp if (arc[i] >= arc[end] - fit_m if side == 1
-                                      else arc[i] <= arc[end] + fit_m)]
-            win = sorted(win)
+            order = grp[::-1] if side == 1 else grp
+            end = order[0]
+            cap = min(len(grp), math.ceil(2.0 * fit_m / (r[end] * INC)))
+            win = []
+            for i in order[:cap]:
+                if math.hypot(pts[i][0] - pts[end][0], pts[i][1] - pts[end][1]) > fit_m:
+                    break
+                win.append(i)
             kx = len(win)
             mx = sum(pts[i][0] for i in win) / kx
             my = sum(pts[i][1] for i in win) / kx
@@ -301,8 +298,9 @@ def _ref_end_lines(groups, r, th, sig, fit_m, k_sigma):
             dd = mx * math.cos(alpha) + my * math.sin(alpha)
             if dd < 0:
                 alpha, dd = alpha + math.pi, -dd
-            span = math.hypot(pts[win[-1]][0] - pts[win[0]][0], pts[win[-1]][1] - pts[win[0]][1])
-            s = max(sig[win[0]], sig[win[-1]])
+            lo, hi = min(win), max(win)
+            span = math.hypot(pts[hi][0] - pts[lo][0], pts[hi][1] - pts[lo][1])
+            s = max(sig[lo], sig[hi])
             if kx >= 3 and span >= 0.9 * fit_m and math.sqrt(minor) <= k_sigma * s and dd > 0:
                 out.append((alpha, dd, end, side, -1))
     return out

@@ -84,8 +84,7 @@ def fold_match(g: ScanGeometry, alpha: np.ndarray, d: np.ndarray, beam: np.ndarr
     surface, or where that direction is unknown."""
     cos_square = math.cos(square_rad)
     r = g.r[beam]
-    th = g.th[beam]
-    gx, gy = r * np.cos(th), r * np.sin(th)
+    gx, gy = g.x[beam], g.y[beam]
     nx, ny = np.cos(alpha), np.sin(alpha)
     s = gx * nx + gy * ny - d
     qx, qy = gx - 2.0 * s * nx, gy - 2.0 * s * ny
@@ -249,7 +248,7 @@ class ScanMirror:
         np.minimum.at(lo, run_id[mflat], fpos[mflat])
         np.maximum.at(hi, run_id[mflat], fpos[mflat])
         has = hi >= 0
-        gx, gy = g.r[beam] * np.cos(g.th[beam]), g.r[beam] * np.sin(g.th[beam])
+        gx, gy = g.x[beam], g.y[beam]
         lo_c, hi_c = np.where(has, lo, 0), np.where(has, hi, 0)
         span = np.where(has, np.hypot(gx[hi_c] - gx[lo_c], gy[hi_c] - gy[lo_c]), 0.0)
         longest = np.zeros(n_h * n_l)

@@ -26,6 +26,7 @@ capped at 3x (70 deg), as the flicker test does.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -44,7 +45,8 @@ _COS_MEETS = 0.05          # a beam this far off the line's normal (87 deg) no l
 class ScanGeometry:
     """The scan's returns and surfaces. `r` has NaN where a beam has no valid return; `vi`
     are the valid beams' indices, `first` / `last` index into `vi`: each surface's first and
-    last return; `surface` (N,) the surface of each beam (-1: no valid return)."""
+    last return; `surface` (N,) the surface of each beam (-1: no valid return); `x`, `y` the
+    returns in the laser frame (NaN without one)."""
 
     r: np.ndarray
     valid: np.ndarray
@@ -57,6 +59,8 @@ class ScanGeometry:
     first: np.ndarray
     last: np.ndarray
     surface: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
 
     @property
     def n(self) -> int:
@@ -67,7 +71,7 @@ class ScanGeometry:
         of the beams about `chord_m` / 2 either side (at least one beam; NaN where either has
         none). A chord of a few cm keeps the range noise's effect on it to a few degrees."""
         n = self.n
-        x, y = self.r * np.cos(self.th), self.r * np.sin(self.th)
+        x, y = self.x, self.y
         with np.errstate(invalid="ignore", divide="ignore"):
             k = np.rint(0.5 * chord_m / (np.where(np.isfinite(self.r), self.r, 1.0)
                                          * abs(self.inc)))
@@ -90,6 +94,16 @@ def range_sigma(r: np.ndarray, sigma_m: float, sigma_rel: float) -> np.ndarray:
     return np.maximum(sigma_m, sigma_rel * np.where(np.isfinite(r), r, 0.0))
 
 
+@functools.lru_cache(maxsize=8)
+def _bearings(n: int, angle_min: float, inc: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bearings of a scan layout and their cosines and sines (read-only, shared)."""
+    th = angle_min + np.arange(n) * inc
+    out = (th, np.cos(th), np.sin(th))
+    for v in out:
+        v.setflags(write=False)
+    return out
+
+
 def scan_geometry(ranges: np.ndarray, valid: np.ndarray, angle_min: float, inc: float,
                   sigma_m: float, sigma_rel: float, n_sigma: float, break_angle_rad: float,
                   max_gap_beams: int) -> ScanGeometry:
@@ -97,31 +111,35 @@ def scan_geometry(ranges: np.ndarray, valid: np.ndarray, angle_min: float, inc: 
     its first beam: a surface across the seam counts as two."""
     n = ranges.shape[0]
     r = np.where(valid, ranges.astype(np.float64), np.nan)
-    th = angle_min + np.arange(n) * inc
+    th, cth, sth = _bearings(n, float(angle_min), float(inc))
     sig = range_sigma(r, sigma_m, sigma_rel)
     vi = np.flatnonzero(valid)
     full = n > 2 and n * abs(inc) >= 2.0 * math.pi - 1.5 * abs(inc)
+    x, y = r * cth, r * sth
     if vi.size == 0:
         e = np.zeros(0, dtype=np.int64)
         return ScanGeometry(r, valid, th, sig, inc, angle_min, full, vi, e, e,
-                            np.full(n, -1, dtype=np.int64))
-    rv = r[vi]
-    x, y = rv * np.cos(th[vi]), rv * np.sin(th[vi])
+                            np.full(n, -1, dtype=np.int64), x, y)
+    rv, xv, yv = r[vi], x[vi], y[vi]
     gap_beams = np.diff(vi)
-    step = np.hypot(np.diff(x), np.diff(y))
-    span = gap_beams * abs(inc)
-    room = np.sin(break_angle_rad - span)
+    step = np.hypot(np.diff(xv), np.diff(yv))
+    # the gap a surface at the break angle leaves across 1 .. max_gap_beams + 1 beams, per m
+    spans = np.arange(max_gap_beams + 2) * abs(inc)
+    room = np.sin(break_angle_rad - spans)
     with np.errstate(divide="ignore", invalid="ignore"):
-        allowed = np.where(room > 0, rv[:-1] * np.sin(span) / room, np.inf) \
-            + n_sigma * sig[vi[:-1]]
-    link = (gap_beams <= 1 + max_gap_beams) & (step <= allowed)
+        per_m = np.where(room > 0, np.sin(spans) / room, np.inf)
+    near = gap_beams <= 1 + max_gap_beams
+    with np.errstate(invalid="ignore"):
+        allowed = rv[:-1] * per_m[np.where(near, gap_beams, 0)] + n_sigma * sig[vi[:-1]]
+    link = near & (step <= allowed)
     new = np.ones(vi.size, dtype=bool)
     new[1:] = ~link
     first = np.flatnonzero(new)
     last = np.append(first[1:] - 1, vi.size - 1)
     surface = np.full(n, -1, dtype=np.int64)
     surface[vi] = np.cumsum(new) - 1
-    return ScanGeometry(r, valid, th, sig, inc, angle_min, full, vi, first, last, surface)
+    return ScanGeometry(r, valid, th, sig, inc, angle_min, full, vi, first, last, surface,
+                        x, y)
 
 
 @dataclass(frozen=True, eq=False)
@@ -228,41 +246,42 @@ def patch_lines(g: ScanGeometry, min_beams: int, straight_n_sigma: float,
 
 def end_lines(g: ScanGeometry, fit_m: float, straight_n_sigma: float,
               left: np.ndarray, right: np.ndarray) -> Lines:
-    """Lines of the surfaces' ends: a total-least-squares fit to the returns within `fit_m`
-    of each end (along the surface), kept when those span at least 0.9 `fit_m` and lie
+    """Lines of the surfaces' ends: a total-least-squares fit to the consecutive returns
+    within `fit_m` of each end (straight distance: a path along noisy returns zigzags and is
+    several times longer), kept when those span at least 0.9 `fit_m` and lie
     within straight_n_sigma x their range noise (RMS) of the line; the walk leaves the
     surface at that end. Only the ends marked in `left` / `right` (n_surfaces,) are fitted."""
     if g.vi.size == 0 or not (left.any() or right.any()):
         return Lines(np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64))
-    rv = g.r[g.vi]
-    x, y = rv * np.cos(g.th[g.vi]), rv * np.sin(g.th[g.vi])
-    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(x), np.diff(y)))])
-    # arc length along the returns; each window is clipped to its own surface
+    x, y = g.x[g.vi], g.y[g.vi]
     sr, sl = np.flatnonzero(right), np.flatnonzero(left)
-    fr, lr = g.first[sr], g.last[sr]
-    fl, ll = g.first[sl], g.last[sl]
-    lo_pos = np.maximum(np.concatenate([np.searchsorted(arc, arc[lr] - fit_m, side="left"),
-                                        fl]), np.concatenate([fr, fl]))
-    hi_pos = np.minimum(np.concatenate([lr, np.searchsorted(arc, arc[fl] + fit_m,
-                                                            side="right") - 1]),
-                        np.concatenate([lr, ll]))
-    anchor_pos = np.concatenate([lr, fl])
+    anchor_pos = np.concatenate([g.last[sr], g.first[sl]])
     step = np.concatenate([np.ones(sr.size, np.int64), -np.ones(sl.size, np.int64)])
-    cx = np.concatenate([[0.0], np.cumsum(x)])
-    cy = np.concatenate([[0.0], np.cumsum(y)])
-    xm = float(np.mean(x))
-    ym = float(np.mean(y))
-    xc, yc = x - xm, y - ym      # centred sums keep the second moments exact enough
-    cxx = np.concatenate([[0.0], np.cumsum(xc * xc)])
-    cyy = np.concatenate([[0.0], np.cumsum(yc * yc)])
-    cxy = np.concatenate([[0.0], np.cumsum(xc * yc)])
-    k = (hi_pos - lo_pos + 1).astype(np.float64)
+    # the returns within fit_m (straight distance) of the end, walking into the surface: no
+    # more than 2 fit_m / (r |inc|) of them (beams spread at least r |inc| apart)
+    room = np.concatenate([g.last[sr] - g.first[sr], g.last[sl] - g.first[sl]]) + 1
+    r_end = g.r[g.vi[anchor_pos]]
+    cap = np.minimum(room, np.ceil(2.0 * fit_m / (r_end * abs(g.inc)))).astype(np.int64)
+    starts = np.cumsum(cap) - cap
+    off = np.arange(int(cap.sum())) - np.repeat(starts, cap)
+    pos = np.repeat(anchor_pos, cap) - np.repeat(step, cap) * off
+    far = np.hypot(x[pos] - np.repeat(x[anchor_pos], cap), y[pos] - np.repeat(y[anchor_pos], cap))
+    beyond_fit = np.where(far > fit_m, off, np.iinfo(np.int64).max)
+    k = np.minimum(np.minimum.reduceat(beyond_fit, starts), cap)
+    inwin = off < np.repeat(k, cap)
+    wx, wy = np.where(inwin, x[pos], 0.0), np.where(inwin, y[pos], 0.0)
+    kf = k.astype(np.float64)
+    # two-pass moments of each window
+    mx = np.add.reduceat(wx, starts) / kf
+    my = np.add.reduceat(wy, starts) / kf
+    dx = np.where(inwin, wx - np.repeat(mx, cap), 0.0)
+    dy = np.where(inwin, wy - np.repeat(my, cap), 0.0)
+    sxx = np.add.reduceat(dx * dx, starts) / kf
+    syy = np.add.reduceat(dy * dy, starts) / kf
+    sxy = np.add.reduceat(dx * dy, starts) / kf
+    far_pos = anchor_pos - step * (k - 1)
+    lo_pos, hi_pos = np.minimum(anchor_pos, far_pos), np.maximum(anchor_pos, far_pos)
     span = np.hypot(x[hi_pos] - x[lo_pos], y[hi_pos] - y[lo_pos])
-    mx = (cx[hi_pos + 1] - cx[lo_pos]) / k
-    my = (cy[hi_pos + 1] - cy[lo_pos]) / k
-    sxx = (cxx[hi_pos + 1] - cxx[lo_pos]) / k - (mx - xm) ** 2
-    syy = (cyy[hi_pos + 1] - cyy[lo_pos]) / k - (my - ym) ** 2
-    sxy = (cxy[hi_pos + 1] - cxy[lo_pos]) / k - (mx - xm) * (my - ym)
     tr = 0.5 * (sxx + syy)
     minor = np.maximum(tr - np.sqrt((0.5 * (sxx - syy)) ** 2 + sxy * sxy), 0.0)
     direction = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
