@@ -56,6 +56,7 @@ from .single_scan import (
     BEYOND,
     Lines,
     ScanGeometry,
+    Walks,
     end_lines,
     first_step_class,
     jumps,
@@ -197,6 +198,12 @@ class ScanMirror:
         p, d = self.p, self.d
         w = walk(g, lines, p.max_extent_m, p.frame_m, d.n_sigma, d.min_error_m,
                  d.range_sigma_m, d.range_sigma_rel)
+        # a wall end counts only across a framed gap: drop the others before any fold
+        keep = is_patch | w.framed
+        if not keep.all():
+            lines, is_patch = lines.take(keep), is_patch[keep]
+            w = Walks(*(getattr(w, f)[keep] for f in ("beam", "cls", "tol", "inside", "framed",
+                                                       "frame_at", "dr")))
         ci, _ = np.nonzero(w.inside & (w.cls == BEYOND))      # in walk order per line
         beam = w.beam[w.inside & (w.cls == BEYOND)]
         n_l, n_u = lines.size, beam.size
