@@ -435,6 +435,7 @@ def ref_mirror(r32, valid, p: Params) -> np.ndarray:
     k_off = round(q.angle_search_rad / q.angle_step_rad)
     offs = [q.angle_step_rad * k for k in range(-k_off, k_off + 1)]
     flags = np.zeros(len(r), dtype=bool)
+    results = []
     for ln, is_patch in cands:
         steps, framed = _ref_walk(r, th, ln, d, q.max_extent_m, q.frame_m)
         beams = [b for b, c, _ in steps if c == BEYOND]
@@ -467,8 +468,11 @@ def ref_mirror(r32, valid, p: Params) -> np.ndarray:
                 and (is_patch or framed)
             if ok and (best is None or m > best[0]):
                 best = (m, jd, cut, reach)
-        if best is None:
-            continue
+        if best is not None:
+            results.append((ln, is_patch, beams, best))
+    for ln, is_patch, beams, best in results:
+        if is_patch and sum(m[1] and m[0][4] == ln[4] for m in results) < 2:
+            continue          # a patch needs its ghosts on both sides
         _, jd, cut, reach = best
         hit = [e for e, v in enumerate(jd) if v in (MATCHED, HIDDEN, SELF)
                and (not is_patch or (e < cut and e <= reach))]

@@ -155,15 +155,15 @@ class ScanMirror:
                              d.n_sigma, d.object_break_angle_rad, self.p.max_gap_beams)
 
     def candidates(self, g: ScanGeometry) -> tuple[Lines, np.ndarray]:
-        """The candidate lines with something beyond them, and whether each is a patch (its
-        walk is open and its normal is searched)."""
+        """The candidate lines with something beyond them, and the patch each belongs to (-1:
+        a wall end; a patch's walk is open and its normal is searched)."""
         p, d = self.p, self.d
         left, right = jumps(g, p.max_gap_beams, p.min_depth_m)
         ends = end_lines(g, p.min_line_m, p.straight_n_sigma, left, right)
         patches, owner = patch_lines(g, 2, p.straight_n_sigma, 0.0, p.cone_rad,
                                      only=left & right)
         lines = Lines.concat([ends, patches])
-        is_patch = np.concatenate([np.zeros(ends.size, bool), np.ones(patches.size, bool)])
+        pid = np.concatenate([np.full(ends.size, -1, np.int64), owner.astype(np.int64)])
         first = first_step_class(g, lines, d.n_sigma, d.min_error_m, d.range_sigma_m,
                                  d.range_sigma_rel, p.max_gap_beams, p.min_depth_m)
         keep = first == BEYOND
@@ -174,7 +174,7 @@ class ScanMirror:
             both = np.zeros(int(owner.max()) + 1, dtype=np.int64)
             np.add.at(both, owner, pk.astype(np.int64))
             keep[ends.size:] = pk & (both[owner] == 2)
-        return lines.take(keep), is_patch[keep]
+        return lines.take(keep), pid[keep]
 
     def score(self, ctx: ScanContext) -> DetectorResult:
         if ctx.ref_map is not None and not self.p.when_map:
@@ -182,26 +182,28 @@ class ScanMirror:
         n = ctx.n_beams
         flags = np.zeros(n, dtype=bool)
         g = self.geometry(ctx)
-        lines, is_patch = self.candidates(g)
+        lines, pid = self.candidates(g)
         found = 0
         if lines.size:
-            flags, found = self.judge(g, lines, is_patch, float(ctx.limits[1]))
+            flags, found = self.judge(g, lines, pid, float(ctx.limits[1]))
         nf = int(np.count_nonzero(flags))
         nv = max(int(np.count_nonzero(ctx.valid)), 1)
         return DetectorResult(score=1.0 - nf / nv, flags=flags,
                               values={"n_scan_mirror": float(nf),
                                       "scan_mirror_lines": float(found)})
 
-    def judge(self, g: ScanGeometry, lines: Lines, is_patch: np.ndarray, range_max: float
+    def judge(self, g: ScanGeometry, lines: Lines, pid: np.ndarray, range_max: float
               ) -> tuple[np.ndarray, int]:
-        """Flags of the walks of `lines` that are mirrors, and how many are."""
+        """Flags of the walks of `lines` (of patches `pid`, -1: a wall end) that are mirrors,
+        and how many are."""
         p, d = self.p, self.d
+        is_patch = pid >= 0
         w = walk(g, lines, p.max_extent_m, p.frame_m, d.n_sigma, d.min_error_m,
                  d.range_sigma_m, d.range_sigma_rel)
         # a wall end counts only across a framed gap: drop the others before any fold
         keep = is_patch | w.framed
         if not keep.all():
-            lines, is_patch = lines.take(keep), is_patch[keep]
+            lines, is_patch, pid = lines.take(keep), is_patch[keep], pid[keep]
             w = Walks(*(getattr(w, f)[keep] for f in ("beam", "cls", "tol", "inside", "framed",
                                                        "frame_at", "dr")))
         ci, _ = np.nonzero(w.inside & (w.cls == BEYOND))      # in walk order per line
@@ -273,6 +275,11 @@ class ScanMirror:
         score = np.where(ok, m, -1)
         best_h = np.argmax(score, axis=0)
         found = score[best_h, np.arange(n_l)] >= 0
+        if is_patch.any():
+            # a patch is a mirror's face only when its ghosts go on to both sides (a corner's
+            # diagonal symmetry folds one wall onto the other on one side only)
+            both = np.bincount(pid[is_patch & found], minlength=int(pid.max()) + 1)
+            found &= ~is_patch | (both[np.maximum(pid, 0)] == 2)
         if not found.any():
             return flags, 0
         bh = best_h[ci]
