@@ -8,40 +8,45 @@ never in space the scan sees to be empty.
 
 Candidate lines (:mod:`.single_scan`) are of two kinds:
 
-- a *framed gap*: a straight surface end (its last `min_line_m`) whose line is met again,
-  after a stretch of returns beyond it, by returns on it spanning `frame_m` (the wall the
-  mirror hangs on, or its frame, on both sides). The mirror spans the gap; a doorway in a
-  straight wall is the same shape, and its returns fold onto the robot's side where nothing
-  is;
-- a *square-on patch*: the few returns of the mirror's face itself near normal incidence
-  (half their span at most `cone_rad`, returns clearly beyond its line on both sides: the
-  ghosts), the line perpendicular to their middle bearing; a
-  free-standing mirror has no frame, so its walk is open, and the normal is refined by trying
-  offsets within `angle_search_rad` (`angle_step_rad` apart), keeping the one most folds
-  match.
+- a *framed gap*: a straight surface end (its last `min_line_m`, a clear jump of at least
+  `min_depth_m` to the next return) whose line is met again, after a stretch of returns
+  beyond it, by returns on it spanning `frame_m` (the wall the mirror hangs on, or its frame,
+  on both sides). The mirror spans the gap; a doorway in a straight wall is the same shape,
+  and its returns fold onto the robot's side, where nothing is;
+- a *square-on patch*: the few returns of the mirror's face itself near normal incidence (half
+  their span at most `cone_rad`), the line perpendicular to their middle bearing, with ghosts
+  beyond it on both sides. A free-standing mirror has no frame, so its walk is open; the
+  normal is refined by trying offsets within `angle_search_rad` (`angle_step_rad` apart) and
+  keeping the one most folds match.
 
 A walk's returns beyond the line are folded about it. A fold *matches* when a direct return of
 the scan lies within `match_n_sigma` x the two ranges' noise (at least the detection block's
 `min_error_m`) of it along its bearing (+-1 beam), is *contradicted* when the scan's beams
-there see past it (empty space where the reflected scene puts a surface), else is hidden.
-Returns within the tolerance of the line are not judged (a fold that hardly moves a point
-proves nothing), and neither is a fold landing on a surface that runs within `square_rad` of
-the line's normal (a wall square to the line folds onto itself, mirror or not) or on the
-folded return's own surface. A line is a mirror when consecutive folds match over at least
-`min_support_m` of ghost returns (a virtual surface matches fold after fold, coincidences come
-one by one or bunch at a corner; any judged fold that does not match breaks the run) and matches are
-at least `match_share` of the matched and contradicted ones (an open walk up to its last
-match). Then its walk's matched, hidden and square-wall returns are flagged: on an open walk
-only up to the end of its last run of matches that long and its first two contradicted folds
-in a row (past a free-standing mirror's edge the real walls fold onto themselves or nowhere),
-and only on the scan's surfaces at least half of whose judged folds match (a ghost surface is
-a virtual copy of one the scan sees).
+there see past it (empty space where the reflected scene puts a surface), else is *hidden*.
+Not judged: returns within the tolerance of the line (a fold that hardly moves a point proves
+nothing); and a match is no evidence on a surface running within `square_rad` of the line's
+normal (a wall square to the line folds onto itself, mirror or not), on the folded return's
+own surface, or where that surface's direction (over `chord_m`) is unknown.
+
+A line is a mirror when consecutive folds match over at least `min_support_m` of ghost returns
+(a virtual surface matches fold after fold; coincidences come one by one or bunch at a corner;
+any judged fold that does not match breaks the run) and matches are at least `match_share` of
+the matched and contradicted folds (on an open walk, up to its last match); a patch, when this
+holds on both of its sides (a corner's diagonal symmetry folds one wall onto the other on one
+side only). Its walk's matched, hidden and square-wall returns are then flagged: on an open
+walk only up to the end of its last run of matches that long and its first two contradicted
+folds in a row (past a free-standing mirror's edge the real walls fold onto themselves or
+nowhere), and only on the scan's surfaces at least half of whose judged folds match (a ghost
+surface is a virtual copy of one the scan sees).
 
 A clean room has no returns beyond its walls. Beyond the end of an opaque wall a beam crosses
 the wall's line outside the wall's extent (else the wall would have stopped it), which is why
 a wall end needs the frame on the far side of the gap: only then did the beam cross the line
 within the candidate's extent. A rectangular room is symmetric about its midlines, but none
-of its returns lies behind a surface its beam crossed.
+of its returns lies behind a surface its beam crossed. What one scan cannot tell apart: a
+doorway into a room that is the mirror image of the robot's own (every fold lands on a wall
+the scan sees), and a mirror's ghosts of walls square to it, which coincide with the real
+walls' continuation.
 """
 
 from __future__ import annotations
