@@ -6,21 +6,24 @@ How far from normal the pane still returns depends on the scanner (a few degrees
 triangulation scanners, up to ~30 degrees on sensitive time-of-flight ones), so the cone is a
 parameter band, not one value.
 
-In one scan a pane is then (:mod:`.single_scan`): a *patch* of returns square-on to the laser
-(on the line perpendicular to their middle bearing, half of their span within
-[`cone_min_rad`, `cone_max_rad`]: the incidence at which the pane stopped returning), and
-beyond both of its ends, at once, returns farther than its line (`min_through_beams` on each
-side, the first return past each end already among them: a see-through continuation, not an
-opening some way off). A wall next to a doorway has returns beyond its line on one side only,
-and a wall seen square-on keeps returning past any cone; a person or a pillar in front of a
-room matches the shape, which is why the pane must also be *seen again along its line*: a
-return on the line further out, between see-through returns (the pane's dust or a mullion,
-returning now and then at any incidence), or the frame or wall it is set in (returns on the
-line spanning `frame_m` along it where the see-through stops). A surface that merely crosses
-the line (returns on it just before something nearer) does not count.
+In one scan a pane is then (:mod:`.single_scan`): a *patch* of at least `min_patch_beams`
+returns square-on to the laser (on the line perpendicular to their middle bearing, half of
+their span within [`cone_min_rad`, `cone_max_rad`]: the incidence at which the pane stopped
+returning), and beyond both of its ends at once returns farther than its line: the first
+return past each end lies at least `min_depth_m` behind it (a see-through continuation, not an
+opening some way off), and `min_through_beams` on each side. A wall next to a doorway has
+returns beyond its line on one side only, and a wall seen square-on keeps returning past any
+cone. A person, a leg or a pillar in front of a room matches that shape, which is why the pane
+must also be *seen again along its line*: a single return on the line further out between two
+see-through returns at least `min_depth_m` beyond it (the pane's dust or a mullion, returning
+now and then at any incidence), or the frame or wall it is set in (returns on the line spanning
+`frame_m` along it where the see-through stops, each within the plain tolerance across the
+line). A surface that merely crosses the line does not count: its returns bunch at one point,
+and run on to either side.
 
-The see-through returns on each side, from the patch out to the farthest such sighting of the
-pane (at most `max_extent_m` along the line), are flagged.
+The see-through returns on each side, from the patch out to the farthest sighting of the pane
+or its frame (at most `max_extent_m` along the line), are flagged. A free-standing pane that
+nothing marks beyond its patch is not flagged at all: in one scan its extent is unknown.
 """
 
 from __future__ import annotations
