@@ -80,7 +80,8 @@ UNJUDGED, MATCHED, HIDDEN, CONTRADICTED, SELF = 0, 1, 2, 3, 4
 
 def fold_match(g: ScanGeometry, alpha: np.ndarray, d: np.ndarray, beam: np.ndarray,
                n_sigma: float, min_error_m: float, sigma_m: float, sigma_rel: float,
-               range_max: float, square_rad: float, chord_m: float) -> np.ndarray:
+               range_max: float, square_rad: float, chord_m: float,
+               tangent: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Fold the returns of `beam` (any shape, each with its line `alpha`, `d` broadcast to
     it) about their lines and judge them against the scan's direct returns: UNJUDGED (not
     beyond the line by more than the tolerance), MATCHED, HIDDEN, CONTRADICTED (see the
@@ -98,7 +99,7 @@ def fold_match(g: ScanGeometry, alpha: np.ndarray, d: np.ndarray, beam: np.ndarr
     sig_g = np.maximum(sigma_m, sigma_rel * r)
     sig_q = np.maximum(sigma_m, sigma_rel * rq)
     tol = np.maximum(n_sigma * np.sqrt(sig_g * sig_g + sig_q * sig_q), min_error_m)
-    tx, ty = g.tangent(chord_m)
+    tx, ty = g.tangent(chord_m) if tangent is None else tangent
     a = (np.arctan2(qy, qx) - g.angle_min) / g.inc
     j0 = np.rint(a).astype(np.int64)
     n = g.n
@@ -222,11 +223,19 @@ class ScanMirror:
         k_off = round(p.angle_search_rad / p.angle_step_rad) if p.angle_step_rad > 0 else 0
         offs = p.angle_step_rad * np.arange(-k_off, k_off + 1)
         n_h = offs.size
-        alpha = lines.alpha[ci][None, :] + offs[:, None] * is_patch[ci][None, :]
-        judged = fold_match(g, alpha, np.broadcast_to(lines.d[ci], alpha.shape),
-                            np.broadcast_to(beam, alpha.shape), p.match_n_sigma,
-                            d.min_error_m, d.range_sigma_m, d.range_sigma_rel, range_max,
-                            p.square_rad, p.chord_m)
+        fold_args = (p.match_n_sigma, d.min_error_m, d.range_sigma_m, d.range_sigma_rel,
+                     range_max, p.square_rad, p.chord_m, g.tangent(p.chord_m))
+        judged = np.empty((n_h, n_u), dtype=np.int8)
+        on_patch = is_patch[ci]
+        e = ~on_patch               # a wall end's folds are the same for every offset
+        if e.any():
+            judged[:, e] = fold_match(g, lines.alpha[ci[e]], lines.d[ci[e]], beam[e],
+                                      *fold_args)[None, :]
+        if on_patch.any():
+            alpha = lines.alpha[ci[on_patch]][None, :] + offs[:, None]
+            judged[:, on_patch] = fold_match(
+                g, alpha, np.broadcast_to(lines.d[ci[on_patch]], alpha.shape),
+                np.broadcast_to(beam[on_patch], alpha.shape), *fold_args)
         pos = np.arange(n_u)
         same = np.zeros(n_u, dtype=bool)
         same[:-1] = ci[:-1] == ci[1:]

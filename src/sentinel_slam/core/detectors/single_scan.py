@@ -321,10 +321,39 @@ def line_tolerance(g: ScanGeometry, t_line: np.ndarray, cos_inc: np.ndarray, n_s
 
 
 def walk(g: ScanGeometry, lines: Lines, max_extent_m: float, frame_m: float,
-         n_sigma: float, min_error_m: float, sigma_m: float, sigma_rel: float) -> Walks:
+         n_sigma: float, min_error_m: float, sigma_m: float, sigma_rel: float,
+         first_steps: int = 48) -> Walks:
     """Walk each line from its anchor (see the module docstring). The anchor beam itself is
     not a step; steps go up to where the crossing point is `max_extent_m` along the line
-    from the anchor's, at most half the scan."""
+    from the anchor's, at most half the scan. Most walks end within a few beams, so all are
+    walked `first_steps` first and only those still going are walked on (the same walks)."""
+    args = (max_extent_m, frame_m, n_sigma, min_error_m, sigma_m, sigma_rel)
+    w, want = _walk(g, lines, *args, first_steps)
+    more = w.inside[:, -1] & (want > w.cls.shape[1]) if lines.size else np.zeros(0, bool)
+    if not more.any():
+        return w
+    w2, _ = _walk(g, lines.take(more), *args, g.n)
+    width = w2.cls.shape[1]
+    fill = {"beam": -1, "cls": NONE, "tol": np.nan, "inside": False, "dr": np.nan}
+    out = {}
+    for f, v in fill.items():
+        a = getattr(w, f)
+        full = np.full((a.shape[0], width), v, dtype=a.dtype)
+        full[:, : a.shape[1]] = a
+        full[more] = getattr(w2, f)
+        out[f] = full
+    framed = w.framed.copy()
+    framed[more] = w2.framed
+    frame_at = np.where(w.framed, w.frame_at, width)
+    frame_at[more] = w2.frame_at
+    return Walks(out["beam"], out["cls"], out["tol"], out["inside"], framed, frame_at,
+                 out["dr"])
+
+
+def _walk(g: ScanGeometry, lines: Lines, max_extent_m: float, frame_m: float,
+          n_sigma: float, min_error_m: float, sigma_m: float, sigma_rel: float,
+          k_cap: int) -> tuple[Walks, np.ndarray]:
+    """The walks up to `k_cap` steps, and how many steps each would take at most."""
     m = lines.size
     n = g.n
     ainc = abs(g.inc)
@@ -337,7 +366,8 @@ def walk(g: ScanGeometry, lines: Lines, max_extent_m: float, frame_m: float,
     rel_a = np.arctan2(np.sin(g.th[lines.anchor] - lines.alpha), ca)
     want = np.ceil(np.abs(lim - rel_a) / max(ainc, 1e-12)).astype(np.int64) if m else \
         np.zeros(0, np.int64)
-    k_max = int(min(max(int(want.max()) if m else 0, 1), n // 2))
+    want = np.minimum(want, n // 2)
+    k_max = int(min(max(int(want.max()) if m else 0, 1), n // 2, k_cap))
     k = np.arange(1, k_max + 1)
     raw = lines.anchor[:, None] + lines.step[:, None] * k[None, :]
     if g.full:
@@ -383,7 +413,7 @@ def walk(g: ScanGeometry, lines: Lines, max_extent_m: float, frame_m: float,
     end = np.minimum(frame_at, stop_at)
     inside = steps < end[:, None]
     return Walks(np.where(in_scan, beam, -1), cls, tol, inside, framed, frame_at,
-                 np.where(meets, dr, np.nan))
+                 np.where(meets, dr, np.nan)), want
 
 
 def first_step_class(g: ScanGeometry, lines: Lines, n_sigma: float, min_error_m: float,
