@@ -11,7 +11,9 @@
 #   evidence        without a map, masks
 #   mirror          without a map, masks
 #   flicker         without a map, masks
-# gate.mode scan: the mask (beam_cross, map, ghost, evidence, mirror, flicker) is reported, /scan_adapted keeps every beam; gate.mode mask removes them
+#   scan_mirror     without a map, masks
+#   scan_glass      without a map, masks
+# gate.mode scan: the mask (beam_cross, map, ghost, evidence, mirror, flicker, scan_mirror, scan_glass) is reported, /scan_adapted keeps every beam; gate.mode mask removes them
 sentinel:
   ros__parameters:
     profile: "deployment"  # the profile this file was made from
@@ -150,6 +152,37 @@ sentinel:
         min_views: 4  # [scans]; [E] a median needs a few views to outvote one flicker; earlier returns along the bearing needed to judge a beam
         agree_share: 0.6  # [-]; [E] most views agree: not an occlusion edge; share of views within tolerance of their median needed for a consensus
         neighbour_beams: 1  # [beams]; [E] one beam either side: sweep and pose jitter; views are pooled over this many beams either side
+      scan_mirror:
+        enabled: true  # paper false: on in the deployment profile: precise on every simulated failure run, rare on real buildings; a first visit or a robot standing still gives the evidence grid no motion; run the single-scan mirror-symmetry detector
+        when_map: false  # with a reference map the map-aware detectors decide; also run when a reference map is set
+        mask: true  # a folded return draws a phantom room behind the mirror; its flags join the per-beam mask
+        match_n_sigma: 3.0  # [-]; 3 sigma of the two ranges' noise (ghost and direct); a folded return matches a direct one within this many sigma (at least detection.min_error_m)
+        min_support_m: 0.2  # [m]; [E] a virtual wall, not a coincidence: folds bunching at a corner within the tolerance span a few cm; length of ghost returns whose folds match one after another that a mirror line needs
+        match_share: 0.8  # [-]; [E] a mirror's folds never land in empty space; noise and beam width leave a few; matched / (matched + contradicted) folds of a mirror line
+        square_rad: 0.2618  # [rad]; [E] 15 deg: a wall square to the mirror folds onto itself, so matching it proves nothing; a fold landing on a surface within this of the line's normal is no evidence
+        min_line_m: 0.3  # [m]; [E] a wall end's direction to ~2 deg with 1 cm noise; length of a surface end fitted as a candidate mirror's wall
+        straight_n_sigma: 2.0  # [-]; [E] RMS off the line of a flat surface is 1 sigma; returns within this many sigma (RMS) of their line are straight
+        cone_rad: 0.0873  # [rad]; [E] 5 deg: a mirror returns within ~2 deg of normal (the beam's own divergence and the noise widen it); largest half-span of a mirror's square-on patch
+        angle_search_rad: 0.0349  # [rad]; [E] 2 deg: the middle bearing of a patch whose ends fall at random within the cone's soft edge; a patch's normal is searched this far either side of its middle bearing
+        angle_step_rad: 0.0175  # [rad]; 1 deg: a fold 1 m from the foot moves 3.5 cm per step, under the match tolerance; step of that search (0 = the middle bearing only)
+        chord_m: 0.15  # [m]; [E] 1 cm noise at both ends turns it by ~5 deg, a third of square_rad; the chord a surface's direction is taken over
+        max_extent_m: 3.0  # [m]; [E] a wall mirror or a mirrored wardrobe door; farthest a mirror is followed along its line from the candidate's end
+        frame_m: 0.3  # [m]; [E] a wall continuing the line; one crossing it at more than ~20 deg keeps its returns within 5 cm of the line over less; span along the line of consecutive returns on it that frame a gap
+        min_depth_m: 0.15  # [m]; [E] a ghost lies as far behind the mirror as its surface lies in front of it; 3 sigma of a surface seen at grazing incidence (its noise x3) is ~10 cm; the first return past a candidate's end lies at least this far beyond its line
+        max_gap_beams: 2  # [beams]; [E] mirrors and glass drop some beams near normal; beams without a return bridged within one surface
+      scan_glass:
+        enabled: true  # paper false: on in the deployment profile: precise on every simulated failure run, rare on real buildings; a first visit or a robot standing still gives the evidence grid no motion; run the single-scan glass-pane detector
+        when_map: false  # with a reference map the map-aware detectors decide; also run when a reference map is set
+        mask: true  # a beam through a pane draws what lies behind it; its flags join the per-beam mask
+        cone_min_rad: 0.0436  # [rad]; [E] 2.5 deg: a pane returning only within less is a point, not a patch; smallest half-span (incidence where the pane stops returning) of a pane's square-on patch
+        cone_max_rad: 0.5236  # [rad]; 30 deg: glass returns on sensitive time-of-flight scanners; a few deg on triangulation ones; largest half-span of a pane's square-on patch
+        min_patch_beams: 3  # [beams]; [E] three returns make a line; returns a square-on patch needs
+        straight_n_sigma: 2.0  # [-]; [E] RMS off the line of a flat surface is 1 sigma; the patch's returns within this many sigma (RMS) of the line perpendicular to its middle bearing
+        min_through_beams: 3  # [beams]; [E] more than a stray far return; see-through returns needed beyond each end
+        max_extent_m: 3.0  # [m]; [E] a glass door or a partition's pane; farthest a pane is followed along its line from its patch
+        frame_m: 0.3  # [m]; [E] a wall continuing the line; one crossing it at more than ~20 deg keeps its returns within 5 cm of the line over less; span along the line of consecutive returns on it that end a pane
+        min_depth_m: 0.15  # [m]; [E] what is seen through a pane lies some way behind it; 3 sigma of a surface seen at grazing incidence (its noise x3) is ~10 cm; the first return past a candidate's end lies at least this far beyond its line
+        max_gap_beams: 3  # [beams]; [E] glass drops ~1 in 5 beams near normal; beams without a return bridged within one surface
     live:
       domain_id: 0  # ROS_DOMAIN_ID
       status_period_s: 5.0  # [s]; period of the one-line status on stderr

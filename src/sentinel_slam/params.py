@@ -453,10 +453,12 @@ class FlickerParams:
 @dataclass(frozen=True)
 class ScanMirrorParams:
     """Single-scan mirror ghosts: the returns behind a candidate mirror line that, folded about
-    it, land on surfaces the same scan sees directly (off until enabled; off in the paper)."""
+    it, land on surfaces the same scan sees directly (on in deployment; off in the paper)."""
 
-    enabled: bool = _p(False, source="a first visit or a robot standing still: no motion for "
-                       "the evidence grid", doc="run the single-scan mirror-symmetry detector")
+    enabled: bool = _p(False, source="on in the deployment profile: precise on every "
+                       "simulated failure run, rare on real buildings; a first visit or a "
+                       "robot standing still gives the evidence grid no motion",
+                       doc="run the single-scan mirror-symmetry detector")
     when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
                         doc="also run when a reference map is set")
     mask: bool = _p(True, source="a folded return draws a phantom room behind the mirror",
@@ -519,10 +521,12 @@ class ScanMirrorParams:
 @dataclass(frozen=True)
 class ScanGlassParams:
     """Single-scan glass panes: a square-on patch of returns with see-through returns beyond
-    its line on both sides (off until enabled; off in the paper)."""
+    its line on both sides (on in deployment; off in the paper)."""
 
-    enabled: bool = _p(False, source="a first visit or a robot standing still: no motion for "
-                       "the evidence grid", doc="run the single-scan glass-pane detector")
+    enabled: bool = _p(False, source="on in the deployment profile: precise on every "
+                       "simulated failure run, rare on real buildings; a first visit or a "
+                       "robot standing still gives the evidence grid no motion",
+                       doc="run the single-scan glass-pane detector")
     when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
                         doc="also run when a reference map is set")
     mask: bool = _p(True, source="a beam through a pane draws what lies behind it",
@@ -715,6 +719,12 @@ def _deployment() -> Params:
       buildings (0.12 % / 0.22 %), the rule for making them the default. In the default gate
       mode their flags do not change /scan_adapted (CSV, /diagnostics, /sentinel/beams);
       they cost ~3-5 ms CPU per 1800-beam scan compiled.
+    - the single-scan cues (a pane's square-on patch with see-through on both sides, a
+      mirror's fold symmetry) are on, by the same rule and one more: precision >= 0.90 on
+      every simulated failure run through `sentinel score` (glass 0.94 arena / 1.00 office,
+      mirror 1.00 / 0.96) and together at most 0.15 % of the real buildings' valid beams
+      (benchmarks/bench_single_scan.py). They need no pose; they cost 0.2-0.5 ms (glass) and
+      0.6-3 ms (mirror) CPU per 1800-beam scan on the loaded development machine.
     - with a reference map (--map) the map-aware detectors run instead, as in the paper
       profile: the map test and the ghost test (they need the map), the per-beam cross-modal
       agreement and the sector score (both only with a map: ``without_map: false``).
@@ -726,7 +736,9 @@ def _deployment() -> Params:
         gate=GateParams(reject_after_s=0.5, restore_after_s=1.0),
         detection=DetectionParams(evidence=EvidenceParams(enabled=True),
                                   mirror=MirrorParams(enabled=True),
-                                  flicker=FlickerParams(enabled=True)),
+                                  flicker=FlickerParams(enabled=True),
+                                  scan_mirror=ScanMirrorParams(enabled=True),
+                                  scan_glass=ScanGlassParams(enabled=True)),
     )
 
 

@@ -28,7 +28,7 @@ nothing marks beyond its patch is not flagged at all: in one scan its extent is 
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -59,6 +59,11 @@ class ScanGlass:
 
     name = "scan_glass"
     columns = ("n_scan_glass", "scan_glass_panes")
+    column_docs: ClassVar[dict[str, str]] = {
+        "scan_glass": "1 - share of valid beams seen through a pane found in this scan",
+        "n_scan_glass": "beams flagged as seen through a square-on pane of this scan",
+        "scan_glass_panes": "panes found in this scan",
+    }
 
     def __init__(self, params: Params) -> None:
         d = params.detection

@@ -52,7 +52,7 @@ walls' continuation.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -144,6 +144,12 @@ class ScanMirror:
 
     name = "scan_mirror"
     columns = ("n_scan_mirror", "scan_mirror_lines")
+    column_docs: ClassVar[dict[str, str]] = {
+        "scan_mirror": "1 - share of valid beams whose fold about a mirror line of this scan "
+                       "lands on what the scan sees",
+        "n_scan_mirror": "beams flagged as mirror ghosts by one scan's reflection symmetry",
+        "scan_mirror_lines": "lines of this scan found to be mirrors",
+    }
 
     def __init__(self, params: Params) -> None:
         d = params.detection
