@@ -36,9 +36,9 @@ from sentinel_slam.core.detectors import build_detectors
 from sentinel_slam.paper.analysis.detection import CAUSES, beam_labels
 from sentinel_slam.paper.analysis.mapless import (
     MAPLESS,
-    _surface_materials,
     bag_contexts,
     run_contexts,
+    surface_materials,
 )
 from sentinel_slam.params import Params, get_profile
 from sentinel_slam.sim import simulate_run, write_bag
@@ -102,7 +102,7 @@ def run_counts(run, per_det: dict[str, np.ndarray]) -> dict:
     """tp / fp over every flagged returned beam, and caught / total wrong beams of each
     failure kind (by cause for the arena, by first-surface material everywhere)."""
     lab = beam_labels(run)
-    mat, names = _surface_materials(run)
+    mat, names = surface_materials(run)
     ret, wrong = lab.returned, lab.wrong
     out = {}
     for name, f in _groups(per_det).items():

@@ -45,6 +45,7 @@ __all__ = [
     "run_detectors",
     "score_run",
     "summarise_mapless",
+    "surface_materials",
 ]
 
 MAPLESS = ("evidence", "mirror", "flicker")
@@ -155,7 +156,7 @@ def _onsets(positive: np.ndarray, quiet: int) -> list[int]:
     return out
 
 
-def _surface_materials(run) -> tuple[np.ndarray, list[str]]:
+def surface_materials(run) -> tuple[np.ndarray, list[str]]:
     """(n_scans, n_beams) index into the returned list of failure materials of each beam's
     first surface (-1: none or not a failure material)."""
     walls = run.world.walls
@@ -186,7 +187,7 @@ def score_run(run, params: Params, *, world: str = "", labels: BeamLabels | None
     for f in flags.values():
         union |= f
     flags = {**flags, "mapless": union}
-    mat, mat_names = _surface_materials(run)
+    mat, mat_names = surface_materials(run)
     wrong, ret = lab.wrong, lab.returned
     counts, materials, causes = {}, {}, {}
     for name, f in flags.items():
