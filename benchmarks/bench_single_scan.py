@@ -11,13 +11,14 @@ Parts, each printed as markdown for benchmarks/README.md:
    the material their first surface is) of each new detector, of the existing map-less union
    (evidence, mirror, flicker) and of all of them together; labels are the simulator's beam
    bookkeeping against its own opaque ray cast (as bench_mapless labels them).
-2. Sensor variants on the arena glass and mirror (`--variants`): RPLidar A1 (360 beams, 1 deg,
+2. Sensor variants on the arena glass and mirror (`--parts variants`): RPLidar A1 (360 beams, 1 deg,
    5.5 Hz) and YDLidar X4 (500 beams, 10 Hz): the same numbers, direct detector calls.
 3. The real recordings through the same path: the share of valid beams each detector flags.
 4. Cost: each new detector alone per scan (wall p50 / p95, mean CPU), on the first 20 s of an
    arena mirror run and an office run (1800 beams) and on the real recordings.
 
-    .venv/bin/python benchmarks/bench_single_scan.py [--trials N] [--variants] [--json F]
+    .venv/bin/python benchmarks/bench_single_scan.py [--trials N] [--parts sim,variants,real,cost]
+        [--json F]
 """
 
 from __future__ import annotations
@@ -290,25 +291,30 @@ def print_cost(doc: dict) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=2)
-    ap.add_argument("--variants", action="store_true", help="also other scanners (arena)")
-    ap.add_argument("--skip-sim", action="store_true", help="real recordings and cost only")
+    ap.add_argument("--parts", default="sim,real,cost",
+                    help="comma-separated parts: sim, variants, real, cost")
     ap.add_argument("--json", help="write the numbers to this JSON file")
     a = ap.parse_args()
+    parts = set(a.parts.split(","))
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min), cores {os.cpu_count()}")
     doc: dict = {}
-    if not a.skip_sim:
+    if "sim" in parts:
         doc["simulated"] = simulated(a.trials)
-    if a.variants:
+    if "variants" in parts:
         doc["variants"] = variants(a.trials)
-    doc["real"] = real()
-    doc["cost"] = cost(20.0)
+    if "real" in parts:
+        doc["real"] = real()
+    if "cost" in parts:
+        doc["cost"] = cost(20.0)
     print(f"load after: {os.getloadavg()[0]:.2f} (1 min)\n")
     if "simulated" in doc:
         print_sim(doc["simulated"])
     if "variants" in doc:
         print_sim(doc["variants"])
-    print_real(doc["real"])
-    print_cost(doc["cost"])
+    if "real" in doc:
+        print_real(doc["real"])
+    if "cost" in doc:
+        print_cost(doc["cost"])
     if a.json:
         Path(a.json).write_text(json.dumps(doc, indent=1))
 
