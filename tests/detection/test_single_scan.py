@@ -6,6 +6,8 @@ clean rectangular room, a corridor, a doorway, a person: not flagged)."""
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -614,3 +616,33 @@ def test_a_partial_scan_and_an_empty_scan_are_handled():
     empty = np.full(N, np.inf, np.float32)
     for cls in (ScanMirror, ScanGlass):
         assert cls(_params()).score(ctx_of(empty)).n_flagged == 0
+
+
+# ---------------------------------------------------------------------------- real recordings
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _real(name: str) -> Path:
+    env = os.environ.get("SENTINEL_REAL_DATA")
+    path = (Path(env) if env else REPO.parent / "shared" / "data" / "real") / name
+    if not path.exists():
+        pytest.skip(f"real recording {path} not present (set SENTINEL_REAL_DATA)")
+    return path
+
+
+@pytest.mark.parametrize("name", ["intel-lab", "aces3"])
+def test_real_buildings_are_rarely_flagged(name):
+    # the default path's budget is 0.5 % of valid beams for everything; the two cues were
+    # measured at 0.02-0.11 % together (benchmarks/bench_single_scan.py)
+    from sentinel_slam.paper.analysis.mapless import bag_contexts
+
+    p = _params()
+    dets = (ScanMirror(p), ScanGlass(p))
+    flagged = valid = 0
+    for c in bag_contexts(_real(name), p):
+        valid += int(c.valid.sum())
+        for d in dets:
+            flagged += int((d.score(c).flags & c.valid).sum())
+    assert valid > 0
+    assert flagged / valid <= 0.0025
