@@ -33,13 +33,15 @@ MEANING: dict[str, str] = {
     "evidence": "probable glass (beams through a surface seen from elsewhere)",
     "mirror": "mirror ghosts (the scene folded about a seen surface)",
     "flicker": "flickering ranges (foil, shiny surfaces)",
+    "scan_glass": "seen through a pane (one scan: a square-on patch, see-through both sides)",
+    "scan_mirror": "mirror ghosts (one scan: they fold onto what the scan sees)",
     "map": "off the map",
     "ghost": "behind a known wall (ghosts, see-through)",
     "beam_cross": "contradicted by the depth camera",
     "sector": "off their local median (sector score; flags only)",
 }
 SHORT: dict[str, str] = {"evidence": "glass", "mirror": "mirror", "flicker": "flicker",
-                         "map": "off-map", "ghost": "ghost", "beam_cross": "camera",
+                         "scan_glass": "pane", "scan_mirror": "fold", "map": "off-map", "ghost": "ghost", "beam_cross": "camera",
                          "sector": "sector"}
 GLASS_CELLS = "n_glass_cells"
 # The flagged beams' time span quoted: from this quantile to its mirror image.
