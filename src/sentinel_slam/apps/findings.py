@@ -41,8 +41,8 @@ MEANING: dict[str, str] = {
     "sector": "off their local median (sector score; flags only)",
 }
 SHORT: dict[str, str] = {"evidence": "glass", "mirror": "mirror", "flicker": "flicker",
-                         "scan_glass": "pane", "scan_mirror": "fold", "map": "off-map", "ghost": "ghost", "beam_cross": "camera",
-                         "sector": "sector"}
+                         "scan_glass": "pane", "scan_mirror": "fold", "map": "off-map",
+                         "ghost": "ghost", "beam_cross": "camera", "sector": "sector"}
 GLASS_CELLS = "n_glass_cells"
 # The flagged beams' time span quoted: from this quantile to its mirror image.
 SPAN_Q = 0.1
