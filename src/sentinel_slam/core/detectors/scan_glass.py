@@ -83,7 +83,9 @@ class ScanGlass:
     def score(self, ctx: ScanContext) -> DetectorResult:
         if ctx.ref_map is not None and not self.p.when_map:
             return DetectorResult(reason="map given")
-        flags, panes = self.flags(self.geometry(ctx))
+        # beams without a return are NaN throughout: one errstate for the whole scan
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            flags, panes = self.flags(self.geometry(ctx))
         nf = int(np.count_nonzero(flags))
         nv = max(int(np.count_nonzero(ctx.valid)), 1)
         return DetectorResult(score=1.0 - nf / nv, flags=flags,

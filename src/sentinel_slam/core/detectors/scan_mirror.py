@@ -117,18 +117,16 @@ def fold_match(g: ScanGeometry, alpha: np.ndarray, d: np.ndarray, beam: np.ndarr
             j = np.where(inside, j, 0)
         rj = g.r[j]
         fin = inside & np.isfinite(rj)
-        with np.errstate(invalid="ignore"):
-            diff = np.where(fin, rj - rq, np.inf)
+        diff = np.where(fin, rj - rq, np.inf)
         closer = np.abs(diff) < best
         best = np.where(closer, np.abs(diff), best)
         best_j = np.where(closer, j, best_j)
         past &= fin & (diff > tol)
         seen |= fin
     matched = best <= tol
-    with np.errstate(invalid="ignore"):
-        # no direction known, or the ghost's own surface: no evidence either
-        square = ~(np.abs(tx[best_j] * nx + ty[best_j] * ny) < cos_square) \
-            | (g.surface[best_j] == g.surface[beam])
+    # no direction known, or the ghost's own surface: no evidence either
+    square = ~(np.abs(tx[best_j] * nx + ty[best_j] * ny) < cos_square) \
+        | (g.surface[best_j] == g.surface[beam])
     judged = np.isfinite(r) & (s > tol) & (rq < range_max)
     out = np.where(matched & ~square, MATCHED, np.where(matched, SELF,
                                             np.where(past & seen, CONTRADICTED, HIDDEN)))
@@ -193,11 +191,13 @@ class ScanMirror:
             return DetectorResult(reason="map given")
         n = ctx.n_beams
         flags = np.zeros(n, dtype=bool)
-        g = self.geometry(ctx)
-        lines, pid = self.candidates(g)
-        found = 0
-        if lines.size:
-            flags, found = self.judge(g, lines, pid, float(ctx.limits[1]))
+        # beams without a return are NaN throughout: one errstate for the whole scan
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            g = self.geometry(ctx)
+            lines, pid = self.candidates(g)
+            found = 0
+            if lines.size:
+                flags, found = self.judge(g, lines, pid, float(ctx.limits[1]))
         nf = int(np.count_nonzero(flags))
         nv = max(int(np.count_nonzero(ctx.valid)), 1)
         return DetectorResult(score=1.0 - nf / nv, flags=flags,

@@ -19,6 +19,9 @@ at, well under the range noise, so no deskew):
   consecutive returns lie on the line (the frame or the wall the pane or mirror is set in), at
   a beam that no longer meets the line ahead, or `max_extent_m` along the line from the anchor.
 
+Beams without a valid return are NaN in every array here, and the functions do not silence
+numpy's invalid / divide warnings themselves: the detectors do, once per scan.
+
 Ranges are compared along the beam: the tolerance is the detection block's residual rule
 (n_sigma x the range noise, at least `min_error_m`) widened as 1 / cos(incidence on the line),
 capped at 3x (70 deg), as the flicker test does.
@@ -72,9 +75,8 @@ class ScanGeometry:
         none). A chord of a few cm keeps the range noise's effect on it to a few degrees."""
         n = self.n
         x, y = self.x, self.y
-        with np.errstate(invalid="ignore", divide="ignore"):
-            k = np.rint(0.5 * chord_m / (np.where(np.isfinite(self.r), self.r, 1.0)
-                                         * abs(self.inc)))
+        k = np.rint(0.5 * chord_m / (np.where(np.isfinite(self.r), self.r, 1.0)
+                                     * abs(self.inc)))
         k = np.clip(np.nan_to_num(k, nan=1.0), 1, max(n // 8, 1)).astype(np.int64)
         i = np.arange(n)
         hi, lo = i + k, i - k
@@ -85,9 +87,8 @@ class ScanGeometry:
             ok = (lo >= 0) & (hi < n)
             hi, lo = np.where(ok, hi, 0), np.where(ok, lo, 0)
         dx, dy = np.where(ok, x[hi] - x[lo], np.nan), np.where(ok, y[hi] - y[lo], np.nan)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            h = np.hypot(dx, dy)
-            return dx / h, dy / h
+        h = np.hypot(dx, dy)
+        return dx / h, dy / h
 
 
 def range_sigma(r: np.ndarray, sigma_m: float, sigma_rel: float) -> np.ndarray:
@@ -126,11 +127,9 @@ def scan_geometry(ranges: np.ndarray, valid: np.ndarray, angle_min: float, inc: 
     # the gap a surface at the break angle leaves across 1 .. max_gap_beams + 1 beams, per m
     spans = np.arange(max_gap_beams + 2) * abs(inc)
     room = np.sin(break_angle_rad - spans)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        per_m = np.where(room > 0, np.sin(spans) / room, np.inf)
+    per_m = np.where(room > 0, np.sin(spans) / room, np.inf)
     near = gap_beams <= 1 + max_gap_beams
-    with np.errstate(invalid="ignore"):
-        allowed = rv[:-1] * per_m[np.where(near, gap_beams, 0)] + n_sigma * sig[vi[:-1]]
+    allowed = rv[:-1] * per_m[np.where(near, gap_beams, 0)] + n_sigma * sig[vi[:-1]]
     link = near & (step <= allowed)
     new = np.ones(vi.size, dtype=bool)
     new[1:] = ~link
@@ -230,9 +229,8 @@ def patch_lines(g: ScanGeometry, min_beams: int, straight_n_sigma: float,
         mt = np.bincount(owner, tau, sel.size) / c
         dt = tau - mt[owner]
         vt = np.bincount(owner, dt * dt, sel.size)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            slope = np.bincount(owner, dt * res, sel.size) / vt
-            se = sig / np.sqrt(vt)
+        slope = np.bincount(owner, dt * res, sel.size) / vt
+        se = sig / np.sqrt(vt)
         tilt_ok = ~(np.abs(slope) > np.tan(np.minimum(half_span_hi_rad + 3.0 * np.arctan(se),
                                                       1.5)))
         keep = (rms <= straight_n_sigma * sig) & tilt_ok
@@ -378,27 +376,24 @@ def _walk(g: ScanGeometry, lines: Lines, max_extent_m: float, frame_m: float,
         beam = np.where(in_scan, raw, 0)
     rel = g.th[beam] - lines.alpha[:, None]
     cos_b = np.cos(rel)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_line = lines.d[:, None] / cos_b
-        tau = lines.d[:, None] * np.tan(rel)
+    t_line = lines.d[:, None] / cos_b
+    tau = lines.d[:, None] * np.tan(rel)
     meets = in_scan & (cos_b > _COS_MEETS) & (k[None, :] <= want[:, None]) \
         & (np.abs(tau - tau_a[:, None]) <= max_extent_m + 1e-9)
     tol = line_tolerance(g, np.where(meets, t_line, 0.0), cos_b, n_sigma, min_error_m,
                          sigma_m, sigma_rel)
     r = g.r[beam]
-    with np.errstate(invalid="ignore"):
-        dr = r - t_line
-        cls = np.where(~np.isfinite(r), NONE,
-                       np.where(dr > tol, BEYOND, np.where(dr < -tol, FRONT, ON)))
+    dr = r - t_line
+    cls = np.where(~np.isfinite(r), NONE,
+                   np.where(dr > tol, BEYOND, np.where(dr < -tol, FRONT, ON)))
     cls = np.where(meets, cls, NONE).astype(np.int8)
     steps = np.arange(k_max)[None, :]
     # a frame: consecutive returns on the line reaching frame_m along it (a wall that
     # continues the line), each within the plain tolerance of the line across it (not
     # widened along a grazing beam), not a surface crossing it (its returns bunch at one
     # point)
-    with np.errstate(invalid="ignore"):
-        on = (cls == ON) & (np.abs(dr) * cos_b <= tol * np.maximum(cos_b, _COS_CAP))
-        tau_p = np.where(on, r * np.sin(rel), 0.0)
+    on = (cls == ON) & (np.abs(dr) * cos_b <= tol * np.maximum(cos_b, _COS_CAP))
+    tau_p = np.where(on, r * np.sin(rel), 0.0)
     starts = on.copy()
     starts[:, 1:] &= ~on[:, :-1]
     run0 = np.maximum.accumulate(np.where(starts, steps, -1), axis=1)
