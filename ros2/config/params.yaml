@@ -158,6 +158,7 @@ sentinel:
         mask: true  # a folded return draws a phantom room behind the mirror; its flags join the per-beam mask
         match_n_sigma: 3.0  # [-]; 3 sigma of the two ranges' noise (ghost and direct); a folded return matches a direct one within this many sigma (at least detection.min_error_m)
         min_support_m: 0.2  # [m]; [E] a virtual wall, not a coincidence: folds bunching at a corner within the tolerance span a few cm; length of ghost returns whose folds match one after another that a mirror line needs
+        min_support_beams: 6  # [beams]; [E] 20 cm at 2 m is 3 beams of a 1 deg scanner: a few coincidences within the +-1 beam match; and how many such consecutive matched folds
         match_share: 0.8  # [-]; [E] a mirror's folds never land in empty space; noise and beam width leave a few; matched / (matched + contradicted) folds of a mirror line
         square_rad: 0.2618  # [rad]; [E] 15 deg: a wall square to the mirror folds onto itself, so matching it proves nothing; a fold landing on a surface within this of the line's normal is no evidence
         min_line_m: 0.3  # [m]; [E] a wall end's direction to ~2 deg with 1 cm noise; length of a surface end fitted as a candidate mirror's wall

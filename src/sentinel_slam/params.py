@@ -472,6 +472,9 @@ class ScanMirrorParams:
                               lo_open=True,
                               doc="length of ghost returns whose folds match one after another "
                                   "that a mirror line needs")
+    min_support_beams: int = _p(6, "beams", "[E] 20 cm at 2 m is 3 beams of a 1 deg scanner: "
+                                "a few coincidences within the +-1 beam match", lo=1,
+                                doc="and how many such consecutive matched folds")
     match_share: float = _p(0.8, "-", "[E] a mirror's folds never land in empty space; noise "
                             "and beam width leave a few", lo=0.0, hi=1.0,
                             doc="matched / (matched + contradicted) folds of a mirror line")

@@ -460,8 +460,8 @@ def ref_mirror(r32, valid, p: Params) -> np.ndarray:
                         a, b = beams[run[0]], beams[run[-1]]
                         span = math.hypot(r[a] * math.cos(th[a]) - r[b] * math.cos(th[b]),
                                           r[a] * math.sin(th[a]) - r[b] * math.sin(th[b]))
-                        longest = max(longest, span)
-                        if span >= q.min_support_m:
+                        if span >= q.min_support_m and len(run) >= q.min_support_beams:
+                            longest = max(longest, span)
                             reach = max(reach, run[-1])
                     run = []
                 elif v == MATCHED:

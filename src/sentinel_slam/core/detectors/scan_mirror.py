@@ -28,12 +28,13 @@ nothing); and a match is no evidence on a surface running within `square_rad` of
 normal (a wall square to the line folds onto itself, mirror or not), on the folded return's
 own surface, or where that surface's direction (over `chord_m`) is unknown.
 
-A line is a mirror when consecutive folds match over at least `min_support_m` of ghost returns
-(a virtual surface matches fold after fold; coincidences come one by one or bunch at a corner;
-any judged fold that does not match breaks the run) and matches are at least `match_share` of
-the matched and contradicted folds (on an open walk, up to its last match); a patch, when this
-holds on both of its sides (a corner's diagonal symmetry folds one wall onto the other on one
-side only). Its walk's matched, hidden and square-wall returns are then flagged: on an open
+A line is a mirror when at least `min_support_beams` consecutive folds match over at least
+`min_support_m` of ghost returns (a virtual surface matches fold after fold; coincidences come
+one by one or bunch at a corner; any judged fold that does not match breaks the run) and
+matches are at least `match_share` of the matched and contradicted folds (on an open walk, up
+to its last match); a patch, when this holds on both of its sides (a corner's diagonal symmetry
+folds one wall onto the other on one side only).
+Its walk's matched, hidden and square-wall returns are then flagged: on an open
 walk only up to the end of its last run of matches that long and its first two contradicted
 folds in a row (past a free-standing mirror's edge the real walls fold onto themselves or
 nowhere), and only on the scan's surfaces at least half of whose judged folds match (a ghost
@@ -280,16 +281,18 @@ class ScanMirror:
         gx, gy = g.x[beam], g.y[beam]
         lo_c, hi_c = np.where(has, lo, 0), np.where(has, hi, 0)
         span = np.where(has, np.hypot(gx[hi_c] - gx[lo_c], gy[hi_c] - gy[lo_c]), 0.0)
-        longest = np.zeros(n_h * n_l)
-        np.maximum.at(longest, key[mflat], span[run_id[mflat]])
-        longest = longest.reshape(n_h, n_l)
+        n_match = np.bincount(run_id[mflat], minlength=n_runs)
+        # long enough: min_support_m of ghosts and min_support_beams matches (a coarse
+        # scanner's few beams span 20 cm far away, where a coincidence is cheap)
+        long_run = (span >= p.min_support_m) & (n_match >= p.min_support_beams)
+        has_long = np.zeros(n_h * n_l, dtype=bool)
+        has_long[key[mflat & long_run[run_id]]] = True
         # an open walk is flagged up to the end of its last run that long
-        long_run = span >= p.min_support_m
         reach = np.full(n_h * n_l, -1)
         lr = mflat & long_run[run_id]
         np.maximum.at(reach, key[lr], fpos[lr])
         reach = reach.reshape(n_h, n_l)
-        ok = (longest >= p.min_support_m) & (m >= p.match_share * (m + c))
+        ok = has_long.reshape(n_h, n_l) & (m >= p.match_share * (m + c))
         ok &= (is_patch | w.framed)[None, :]
         ok[1:, ~is_patch] = False                   # a wall end has one hypothesis
         score = np.where(ok, m, -1)
