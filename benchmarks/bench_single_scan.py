@@ -11,8 +11,8 @@ Parts, each printed as markdown for benchmarks/README.md:
    the material their first surface is) of each new detector, of the existing map-less union
    (evidence, mirror, flicker) and of all of them together; labels are the simulator's beam
    bookkeeping against its own opaque ray cast (as bench_mapless labels them).
-2. Sensor variants on the arena glass and mirror (`--parts variants`): RPLidar A1 (360 beams, 1 deg,
-   5.5 Hz) and YDLidar X4 (500 beams, 10 Hz): the same numbers, direct detector calls.
+2. Sensor variants (`--parts variants`): RPLidar A1 (360 beams, 1 deg, 5.5 Hz) and YDLidar X4
+   (500 beams, 10 Hz) on the same worlds: the same numbers, direct detector calls.
 3. The real recordings through the same path: the share of valid beams each detector flags.
 4. Cost: each new detector alone per scan (wall p50 / p95, mean CPU), on the first 20 s of an
    arena mirror run and an office run (1800 beams) and on the real recordings.
@@ -160,15 +160,15 @@ def simulated(trials: int) -> dict:
 
 
 def variants(trials: int) -> dict:
-    """Other scanners on the arena's glass and mirror: direct detector calls."""
+    """Other scanners on the same worlds: direct detector calls on the simulator's contexts."""
     out: dict = {}
     p = default_path_params()
     for preset in ("rplidar_a1", "ydlidar_x4"):
-        for cond in ("glass", "mirror", "clean"):
+        for world, cond in SETS:
             acc: dict = {}
             for t in range(trials):
-                w = builtin_world("arena", cond).with_sensors(depth_enabled=False,
-                                                              lidar_preset=preset)
+                w = builtin_world(world, cond).with_sensors(depth_enabled=False,
+                                                            lidar_preset=preset)
                 run = simulate_run(w, t, 0)
                 dets = [d for d in build_detectors(p) if d.name in (*NEW, *MAPLESS)]
                 rows: dict[str, list] = {d.name: [] for d in dets}
@@ -178,8 +178,8 @@ def variants(trials: int) -> dict:
                         rows[d.name].append(r.flags if r.flags is not None
                                             else np.zeros(ctx.n_beams, bool))
                 _merge(acc, run_counts(run, {k: np.vstack(v) for k, v in rows.items()}))
-                print(f"  {preset} {cond}/{t}", file=sys.stderr)
-            out[f"{preset} arena/{cond}"] = acc
+                print(f"  {preset} {world}/{cond}/{t}", file=sys.stderr)
+            out[f"{preset} {world}/{cond}"] = acc
     return out
 
 
