@@ -725,9 +725,9 @@ def _deployment() -> Params:
     - the single-scan cues (a pane's square-on patch with see-through on both sides, a
       mirror's fold symmetry) are on, by the same rule and one more: precision >= 0.90 on
       every simulated failure run through `sentinel score` (glass 0.94 arena / 1.00 office,
-      mirror 1.00 / 0.96) and together at most 0.15 % of the real buildings' valid beams
+      mirror 1.00 / 0.97) and together at most 0.15 % of the real buildings' valid beams
       (benchmarks/bench_single_scan.py). They need no pose; they cost 0.2-0.5 ms (glass) and
-      0.6-3 ms (mirror) CPU per 1800-beam scan on the loaded development machine.
+      0.7-2.8 ms (mirror) CPU per 1800-beam scan on the loaded development machine.
     - with a reference map (--map) the map-aware detectors run instead, as in the paper
       profile: the map test and the ghost test (they need the map), the per-beam cross-modal
       agreement and the sector score (both only with a map: ``without_map: false``).
