@@ -444,7 +444,9 @@ def ref_mirror(r32, valid, p: Params) -> np.ndarray:
         if not beams:
             continue
         best = None
-        for off in (offs if is_patch else [0.0]):
+        mid = [_ref_fold(r, th, ln[0], ln[1], b, d, q, tangent, surf) for b in beams]
+        search = is_patch and mid.count(MATCHED) >= q.min_support_beams
+        for off in (offs if search else [0.0]):
             alpha = ln[0] + off
             jd = [_ref_fold(r, th, alpha, ln[1], b, d, q, tangent, surf) for b in beams]
             last = max([e for e, v in enumerate(jd) if v == MATCHED], default=-1)

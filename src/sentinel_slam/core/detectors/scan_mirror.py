@@ -17,7 +17,8 @@ Candidate lines (:mod:`.single_scan`) are of two kinds:
   their span at most `cone_rad`), the line perpendicular to their middle bearing, with ghosts
   beyond it on both sides. A free-standing mirror has no frame, so its walk is open; the
   normal is refined by trying offsets within `angle_search_rad` (`angle_step_rad` apart) and
-  keeping the one most folds match.
+  keeping the one most folds match, when the middle bearing already matches
+  `min_support_beams` folds.
 
 A walk's returns beyond the line are folded about it. A fold *matches* when a direct return of
 the scan lies within `match_n_sigma` x the two ranges' noise (at least the detection block's
@@ -232,17 +233,19 @@ class ScanMirror:
         n_h = offs.size
         fold_args = (p.match_n_sigma, d.min_error_m, d.range_sigma_m, d.range_sigma_rel,
                      range_max, p.square_rad, p.chord_m, g.tangent(p.chord_m))
-        judged = np.empty((n_h, n_u), dtype=np.int8)
-        on_patch = is_patch[ci]
-        e = ~on_patch               # a wall end's folds are the same for every offset
-        if e.any():
-            judged[:, e] = fold_match(g, lines.alpha[ci[e]], lines.d[ci[e]], beam[e],
-                                      *fold_args)[None, :]
-        if on_patch.any():
-            alpha = lines.alpha[ci[on_patch]][None, :] + offs[:, None]
-            judged[:, on_patch] = fold_match(
-                g, alpha, np.broadcast_to(lines.d[ci[on_patch]], alpha.shape),
-                np.broadcast_to(beam[on_patch], alpha.shape), *fold_args)
+        # every line at its own normal first (a wall end's fit; a patch's middle bearing)
+        mid = fold_match(g, lines.alpha[ci], lines.d[ci], beam, *fold_args)
+        judged = np.broadcast_to(mid, (n_h, n_u)).copy()
+        # the other offsets only for a patch whose middle bearing already matches
+        # min_support_beams folds (a pane's see-through returns fold onto nothing)
+        m0 = np.bincount(ci, mid == MATCHED, n_l)
+        search = is_patch & (m0 >= p.min_support_beams)
+        on = search[ci]
+        if on.any() and n_h > 1:
+            alpha = lines.alpha[ci[on]][None, :] + offs[:, None]
+            judged[:, on] = fold_match(
+                g, alpha, np.broadcast_to(lines.d[ci[on]], alpha.shape),
+                np.broadcast_to(beam[on], alpha.shape), *fold_args)
         pos = np.arange(n_u)
         same = np.zeros(n_u, dtype=bool)
         same[:-1] = ci[:-1] == ci[1:]
