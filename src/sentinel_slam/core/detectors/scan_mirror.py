@@ -135,6 +135,23 @@ def fold_match(g: ScanGeometry, alpha: np.ndarray, d: np.ndarray, beam: np.ndarr
     return np.where(judged, out, UNJUDGED).astype(np.int8)
 
 
+def _first_last(keys: np.ndarray, vals: np.ndarray, size: int, fill: int
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The first and the last of `vals` per key (`keys` non-decreasing, `vals` increasing
+    within a key: their minimum and maximum) as (size,) arrays; a key without any gets `fill`
+    as its first and -1 as its last (ufunc.at's result without its per-element cost)."""
+    first = np.full(size, fill, dtype=np.int64)
+    last = np.full(size, -1, dtype=np.int64)
+    if keys.size:
+        new = np.ones(keys.size, dtype=bool)
+        new[1:] = keys[1:] != keys[:-1]
+        starts = np.flatnonzero(new)
+        ends = np.append(starts[1:] - 1, keys.size - 1)
+        first[keys[starts]] = vals[starts]
+        last[keys[starts]] = vals[ends]
+    return first, last
+
+
 @register(lambda p: p.detection.scan_mirror.enabled)
 class ScanMirror:
     """The single-scan mirror-symmetry detector (see the module docstring).
@@ -255,15 +272,17 @@ class ScanMirror:
         # an open walk is judged up to its last match (past a free-standing mirror's edge
         # the folds of real walls land nowhere) and flagged only up to its first two
         # contradicted folds in a row before that
-        last = np.full((n_h, n_l), -1)
-        np.maximum.at(last, (hh, cc), np.where(judged == MATCHED, pos, -1).ravel())
-        two = contra & np.roll(contra, -1, axis=1) & same[None, :]
-        cut = np.full((n_h, n_l), n_u)
-        np.minimum.at(cut, (hh, cc), np.where(two, pos, n_u).ravel())
+        key = hh * n_l + cc                     # non-decreasing along the flat entries
+        fpos = np.tile(pos, n_h)
+        mt = (judged == MATCHED).ravel()
+        _, last = _first_last(key[mt], fpos[mt], n_h * n_l, -1)
+        last = last.reshape(n_h, n_l)
+        two = (contra & np.roll(contra, -1, axis=1) & same[None, :]).ravel()
+        cut, _ = _first_last(key[two], fpos[two], n_h * n_l, n_u)
+        cut = cut.reshape(n_h, n_l)
         open_walk = is_patch[ci][None, :]
         judged = np.where(open_walk & (pos[None, :] > last[:, ci]), UNJUDGED, judged)
         flaggable = ~open_walk | (pos[None, :] < cut[:, ci])
-        key = hh * n_l + cc
         m = np.bincount(key, (judged == MATCHED).ravel(), n_h * n_l).reshape(n_h, n_l)
         c = np.bincount(key, (judged == CONTRADICTED).ravel(), n_h * n_l).reshape(n_h, n_l)
         # a virtual surface matches fold after fold; coincidences come one by one: the
@@ -275,11 +294,7 @@ class ScanMirror:
         run_id = np.cumsum(brk.ravel())
         mflat = (judged == MATCHED).ravel()
         n_runs = int(run_id[-1]) + 1
-        fpos = np.tile(pos, n_h)
-        lo = np.full(n_runs, n_u)
-        hi = np.full(n_runs, -1)
-        np.minimum.at(lo, run_id[mflat], fpos[mflat])
-        np.maximum.at(hi, run_id[mflat], fpos[mflat])
+        lo, hi = _first_last(run_id[mflat], fpos[mflat], n_runs, -1)
         has = hi >= 0
         gx, gy = g.x[beam], g.y[beam]
         lo_c, hi_c = np.where(has, lo, 0), np.where(has, hi, 0)
@@ -291,9 +306,8 @@ class ScanMirror:
         has_long = np.zeros(n_h * n_l, dtype=bool)
         has_long[key[mflat & long_run[run_id]]] = True
         # an open walk is flagged up to the end of its last run that long
-        reach = np.full(n_h * n_l, -1)
         lr = mflat & long_run[run_id]
-        np.maximum.at(reach, key[lr], fpos[lr])
+        _, reach = _first_last(key[lr], fpos[lr], n_h * n_l, -1)
         reach = reach.reshape(n_h, n_l)
         ok = has_long.reshape(n_h, n_l) & (m >= p.match_share * (m + c))
         ok &= (is_patch | w.framed)[None, :]
