@@ -13,7 +13,7 @@
 #   flicker         without a map, masks
 #   scan_mirror     without a map, masks
 #   scan_glass      without a map, masks
-# gate.mode scan: the mask (beam_cross, map, ghost, evidence, mirror, flicker, scan_mirror, scan_glass) is reported, /scan_adapted keeps every beam; gate.mode mask removes them
+# gate.mode scan: the mask (beam_cross, map, ghost (with a map); evidence, mirror, flicker, scan_mirror, scan_glass (without a map)) is reported, /scan_adapted keeps every beam; gate.mode mask removes them
 sentinel:
   ros__parameters:
     profile: "deployment"  # the profile this file was made from
