@@ -107,7 +107,8 @@ def test_detector_lines_skip_silent_detectors_and_say_flags_only():
 def test_mask_gate_names_its_detectors_and_says_when_none_runs(office, capsys):
     res = score_bag(office, None, get_profile("deployment").with_values({"gate.mode": "mask"}))
     line = next(x for x in res.summary().splitlines() if x.startswith("mask "))
-    assert "masked by evidence, mirror, flicker (gate.mode mask" in line
+    assert ("masked by evidence, mirror, flicker, scan_mirror, scan_glass (gate.mode mask"
+            in line)
     notes = []
     res = score_bag(office, None, get_profile("paper").with_values({"gate.mode": "mask"}),
                     log=notes.append)

@@ -233,7 +233,8 @@ def test_rclpy_node_takes_the_map_from_a_ros_parameter(fake_rclpy, tmp_path):
     assert "/sentinel/beams" in node.node.pubs       # the map-less masks, per beam
     fake_rclpy.overrides = {"topics.depth": "",
                             **{f"detection.{k}.enabled": False
-                               for k in ("evidence", "mirror", "flicker")}}
+                               for k in ("evidence", "mirror", "flicker", "scan_mirror",
+                                         "scan_glass")}}
     node = SentinelRclpyNode()               # no camera, no detector: no TF at all, no beams
     assert sorted(node.node.subs) == ["/scan"]
     assert "/sentinel/beams" not in node.node.pubs
