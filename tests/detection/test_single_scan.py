@@ -572,6 +572,10 @@ def test_registered_off_in_the_paper_with_their_own_switches():
     only = Params().with_values({"detection.scan_glass.enabled": True})
     assert "scan_mirror" not in {d.name for d in build_detectors(only)}
     assert get_profile("paper").detection.scan_mirror.enabled is False
+    # on in the shipping profile, with a map stepping aside (the map-aware detectors decide)
+    dep = {d.name for d in build_detectors(get_profile("deployment"))}
+    assert {"scan_mirror", "scan_glass"} <= dep
+    assert get_profile("deployment").detection.scan_glass.when_map is False
 
 
 def test_unknown_and_out_of_range_keys_are_rejected():
