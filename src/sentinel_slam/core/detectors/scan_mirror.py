@@ -82,8 +82,7 @@ UNJUDGED, MATCHED, HIDDEN, CONTRADICTED, SELF = 0, 1, 2, 3, 4
 
 def fold_match(g: ScanGeometry, alpha: np.ndarray, d: np.ndarray, beam: np.ndarray,
                n_sigma: float, min_error_m: float, sigma_m: float, sigma_rel: float,
-               range_max: float, square_rad: float, chord_m: float,
-               tangent: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+               range_max: float, square_rad: float, chord_m: float) -> np.ndarray:
     """Fold the returns of `beam` (any shape, each with its line `alpha`, `d` broadcast to
     it) about their lines and judge them against the scan's direct returns: UNJUDGED (not
     beyond the line by more than the tolerance), MATCHED, HIDDEN, CONTRADICTED (see the
@@ -101,7 +100,6 @@ def fold_match(g: ScanGeometry, alpha: np.ndarray, d: np.ndarray, beam: np.ndarr
     sig_g = np.maximum(sigma_m, sigma_rel * r)
     sig_q = np.maximum(sigma_m, sigma_rel * rq)
     tol = np.maximum(n_sigma * np.sqrt(sig_g * sig_g + sig_q * sig_q), min_error_m)
-    tx, ty = g.tangent(chord_m) if tangent is None else tangent
     a = (np.arctan2(qy, qx) - g.angle_min) / g.inc
     j0 = np.rint(a).astype(np.int64)
     n = g.n
@@ -126,8 +124,9 @@ def fold_match(g: ScanGeometry, alpha: np.ndarray, d: np.ndarray, beam: np.ndarr
         past &= fin & (diff > tol)
         seen |= fin
     matched = best <= tol
+    tx, ty = g.tangent(chord_m, best_j)      # only at each fold's nearest direct return
     # no direction known, or the ghost's own surface: no evidence either
-    square = ~(np.abs(tx[best_j] * nx + ty[best_j] * ny) < cos_square) \
+    square = ~(np.abs(tx * nx + ty * ny) < cos_square) \
         | (g.surface[best_j] == g.surface[beam])
     judged = np.isfinite(r) & (s > tol) & (rq < range_max)
     out = np.where(matched & ~square, MATCHED, np.where(matched, SELF,
@@ -249,7 +248,7 @@ class ScanMirror:
         offs = p.angle_step_rad * np.arange(-k_off, k_off + 1)
         n_h = offs.size
         fold_args = (p.match_n_sigma, d.min_error_m, d.range_sigma_m, d.range_sigma_rel,
-                     range_max, p.square_rad, p.chord_m, g.tangent(p.chord_m))
+                     range_max, p.square_rad, p.chord_m)
         # every line at its own normal first (a wall end's fit; a patch's middle bearing)
         mid = fold_match(g, lines.alpha[ci], lines.d[ci], beam, *fold_args)
         judged = np.broadcast_to(mid, (n_h, n_u)).copy()

@@ -69,20 +69,22 @@ class ScanGeometry:
     def n(self) -> int:
         return int(self.r.shape[0])
 
-    def tangent(self, chord_m: float) -> tuple[np.ndarray, np.ndarray]:
-        """(N,) unit direction of the surface at each return: the chord between the returns
-        of the beams about `chord_m` / 2 either side (at least one beam; NaN where either has
-        none). A chord of a few cm keeps the range noise's effect on it to a few degrees."""
+    def tangent(self, chord_m: float, at: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """Unit direction of the surface at the returns of beams `at` (every beam when None):
+        the chord between the returns of the beams about `chord_m` / 2 either side (at least
+        one beam; NaN where either has none). A chord of a few cm keeps the range noise's
+        effect on it to a few degrees."""
         n = self.n
         x, y = self.x, self.y
-        k = np.rint(0.5 * chord_m / (np.where(np.isfinite(self.r), self.r, 1.0)
-                                     * abs(self.inc)))
+        i = np.arange(n) if at is None else at
+        ri = self.r[i]
+        k = np.rint(0.5 * chord_m / (np.where(np.isfinite(ri), ri, 1.0) * abs(self.inc)))
         k = np.clip(np.nan_to_num(k, nan=1.0), 1, max(n // 8, 1)).astype(np.int64)
-        i = np.arange(n)
         hi, lo = i + k, i - k
         if self.full:
             hi, lo = np.mod(hi, n), np.mod(lo, n)
-            ok = np.ones(n, dtype=bool)
+            ok = np.ones(i.shape, dtype=bool)
         else:
             ok = (lo >= 0) & (hi < n)
             hi, lo = np.where(ok, hi, 0), np.where(ok, lo, 0)
