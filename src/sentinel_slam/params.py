@@ -45,6 +45,8 @@ __all__ = [
     "MirrorParams",
     "Params",
     "ReflectionParams",
+    "ScanGlassParams",
+    "ScanMirrorParams",
     "SectorParams",
     "SessionMapParams",
     "TopicParams",
@@ -54,10 +56,12 @@ __all__ = [
     "dump_params",
     "get_profile",
     "load_params",
+    "mask_sources",
     "masking_detectors",
     "params_from_dict",
     "params_from_yaml",
     "params_to_dict",
+    "running_maskers",
 ]
 
 NODE_NAME = "sentinel"
@@ -534,6 +538,122 @@ class ReflectionParams:
 
 
 @dataclass(frozen=True)
+class ScanMirrorParams:
+    """Single-scan mirror ghosts: the returns behind a candidate mirror line that, folded about
+    it, land on surfaces the same scan sees directly (on in deployment; off in the paper)."""
+
+    enabled: bool = _p(False, source="on in the deployment profile: precise on every "
+                       "simulated failure run, rare on real buildings; a first visit or a "
+                       "robot standing still gives the evidence grid no motion",
+                       doc="run the single-scan mirror-symmetry detector")
+    when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
+                        doc="also run when a reference map is set")
+    mask: bool = _p(True, source="a folded return draws a phantom room behind the mirror",
+                     doc="its flags join the per-beam mask")
+    match_n_sigma: float = _p(3.0, "-", "3 sigma of the two ranges' noise (ghost and direct)",
+                              lo=0.0, lo_open=True,
+                              doc="a folded return matches a direct one within this many "
+                                  "sigma (at least detection.min_error_m)")
+    min_support_m: float = _p(0.2, "m", "[E] a virtual wall, not a coincidence: folds bunching "
+                              "at a corner within the tolerance span a few cm", lo=0.0,
+                              lo_open=True,
+                              doc="length of ghost returns whose folds match one after another "
+                                  "that a mirror line needs")
+    min_support_beams: int = _p(6, "beams", "[E] 20 cm at 2 m is 3 beams of a 1 deg scanner: "
+                                "a few coincidences within the +-1 beam match", lo=1,
+                                doc="and how many such consecutive matched folds")
+    match_share: float = _p(0.8, "-", "[E] a mirror's folds never land in empty space; noise "
+                            "and beam width leave a few", lo=0.0, hi=1.0,
+                            doc="matched / (matched + contradicted) folds of a mirror line")
+    square_rad: float = _p(0.2618, "rad", "[E] 15 deg: a wall square to the mirror folds "
+                           "onto itself, so matching it proves nothing", lo=0.0, hi=1.5,
+                           doc="a fold landing on a surface within this of the line's normal "
+                               "is no evidence")
+    min_line_m: float = _p(0.3, "m", "[E] a wall end's direction to ~2 deg with 1 cm noise",
+                           lo=0.0, lo_open=True,
+                           doc="length of a surface end fitted as a candidate mirror's wall")
+    straight_n_sigma: float = _p(2.0, "-", "[E] RMS off the line of a flat surface is 1 sigma",
+                                 lo=0.0, lo_open=True,
+                                 doc="returns within this many sigma (RMS) of their line are "
+                                     "straight")
+    cone_rad: float = _p(0.0873, "rad", "[E] 5 deg: a mirror returns within ~2 deg of normal "
+                         "(the beam's own divergence and the noise widen it)", lo=0.0,
+                         lo_open=True, hi=0.8,
+                         doc="largest half-span of a mirror's square-on patch")
+    angle_search_rad: float = _p(0.0349, "rad", "[E] 2 deg: the middle bearing of a patch "
+                                 "whose ends fall at random within the cone's soft edge",
+                                 lo=0.0, hi=0.8,
+                                 doc="a patch's normal is searched this far either side of its "
+                                     "middle bearing")
+    angle_step_rad: float = _p(0.0175, "rad", "1 deg: a fold 1 m from the foot moves 3.5 cm "
+                               "per step, under the match tolerance", lo=0.0,
+                               doc="step of that search (0 = the middle bearing only)")
+    chord_m: float = _p(0.15, "m", "[E] 1 cm noise at both ends turns it by ~5 deg, a third "
+                        "of square_rad", lo=0.0, lo_open=True,
+                        doc="the chord a surface's direction is taken over")
+    max_extent_m: float = _p(3.0, "m", "[E] a wall mirror or a mirrored wardrobe door",
+                             lo=0.0, lo_open=True,
+                             doc="farthest a mirror is followed along its line from the "
+                                 "candidate's end")
+    frame_m: float = _p(0.3, "m", "[E] a wall continuing the line; one crossing it at "
+                        "more than ~20 deg keeps its returns within 5 cm of the line over "
+                        "less", lo=0.0, lo_open=True,
+                        doc="span along the line of consecutive returns on it that frame a gap")
+    min_depth_m: float = _p(0.15, "m", "[E] a ghost lies as far behind the mirror as its "
+                            "surface lies in front of it; 3 sigma of a surface seen at grazing "
+                            "incidence (its noise x3) is ~10 cm", lo=0.0,
+                            doc="the first return past a candidate's end lies at least this far "
+                                "beyond its line")
+    max_gap_beams: int = _p(2, "beams", "[E] mirrors and glass drop some beams near normal",
+                            lo=0, doc="beams without a return bridged within one surface")
+
+
+@dataclass(frozen=True)
+class ScanGlassParams:
+    """Single-scan glass panes: a square-on patch of returns with see-through returns beyond
+    its line on both sides (on in deployment; off in the paper)."""
+
+    enabled: bool = _p(False, source="on in the deployment profile: precise on every "
+                       "simulated failure run, rare on real buildings; a first visit or a "
+                       "robot standing still gives the evidence grid no motion",
+                       doc="run the single-scan glass-pane detector")
+    when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
+                        doc="also run when a reference map is set")
+    mask: bool = _p(True, source="a beam through a pane draws what lies behind it",
+                     doc="its flags join the per-beam mask")
+    cone_min_rad: float = _p(0.0436, "rad", "[E] 2.5 deg: a pane returning only within less is "
+                             "a point, not a patch", lo=0.0, hi=1.5,
+                             doc="smallest half-span (incidence where the pane stops "
+                                 "returning) of a pane's square-on patch")
+    cone_max_rad: float = _p(0.5236, "rad", "30 deg: glass returns on sensitive "
+                             "time-of-flight scanners; a few deg on triangulation ones",
+                             lo=0.0, lo_open=True, hi=1.5,
+                             doc="largest half-span of a pane's square-on patch")
+    min_patch_beams: int = _p(3, "beams", "[E] three returns make a line", lo=2,
+                              doc="returns a square-on patch needs")
+    straight_n_sigma: float = _p(2.0, "-", "[E] RMS off the line of a flat surface is 1 sigma",
+                                 lo=0.0, lo_open=True,
+                                 doc="the patch's returns within this many sigma (RMS) of "
+                                     "the line perpendicular to its middle bearing")
+    min_through_beams: int = _p(3, "beams", "[E] more than a stray far return",
+                                lo=1, doc="see-through returns needed beyond each end")
+    max_extent_m: float = _p(3.0, "m", "[E] a glass door or a partition's pane",
+                             lo=0.0, lo_open=True,
+                             doc="farthest a pane is followed along its line from its patch")
+    frame_m: float = _p(0.3, "m", "[E] a wall continuing the line; one crossing it at "
+                        "more than ~20 deg keeps its returns within 5 cm of the line over "
+                        "less", lo=0.0, lo_open=True,
+                        doc="span along the line of consecutive returns on it that end a pane")
+    min_depth_m: float = _p(0.15, "m", "[E] what is seen through a pane lies some way "
+                            "behind it; 3 sigma of a surface seen at grazing incidence (its "
+                            "noise x3) is ~10 cm", lo=0.0,
+                            doc="the first return past a candidate's end lies at least this far "
+                                "beyond its line")
+    max_gap_beams: int = _p(3, "beams", "[E] glass drops ~1 in 5 beams near normal",
+                            lo=0, doc="beams without a return bridged within one surface")
+
+
+@dataclass(frozen=True)
 class DetectionParams:
     """In-scan detection: where in the scan the failure is. Every detector below has its own
     `enabled`; without a map the paper profile runs none, with one the map-aware suite."""
@@ -572,6 +692,8 @@ class DetectionParams:
     mirror: MirrorParams = field(default_factory=MirrorParams)
     flicker: FlickerParams = field(default_factory=FlickerParams)
     reflections: ReflectionParams = field(default_factory=ReflectionParams)
+    scan_mirror: ScanMirrorParams = field(default_factory=ScanMirrorParams)
+    scan_glass: ScanGlassParams = field(default_factory=ScanGlassParams)
 
 
 @dataclass(frozen=True)
@@ -746,6 +868,12 @@ def _deployment() -> Params:
       buildings (0.12 % / 0.22 %), the rule for making them the default. In the default gate
       mode their flags do not change /scan_adapted (CSV, /diagnostics, /sentinel/beams);
       they cost ~3-5 ms CPU per 1800-beam scan compiled.
+    - the single-scan cues (a pane's square-on patch with see-through on both sides, a
+      mirror's fold symmetry) are on, by the same rule and one more: precision >= 0.90 on
+      every simulated failure run through `sentinel score` (glass 0.94 arena / 1.00 office,
+      mirror 1.00 / 0.97) and together at most 0.15 % of the real buildings' valid beams
+      (benchmarks/bench_single_scan.py). They need no pose; they cost 0.2-0.5 ms (glass) and
+      0.7-2.8 ms (mirror) CPU per 1800-beam scan on the loaded development machine.
     - with a reference map (--map) the map-aware detectors run instead, as in the paper
       profile: the map test and the ghost test (they need the map), the per-beam cross-modal
       agreement and the sector score (both only with a map: ``without_map: false``).
@@ -757,7 +885,9 @@ def _deployment() -> Params:
         gate=GateParams(reject_after_s=0.5, restore_after_s=1.0),
         detection=DetectionParams(evidence=EvidenceParams(enabled=True),
                                   mirror=MirrorParams(enabled=True),
-                                  flicker=FlickerParams(enabled=True)),
+                                  flicker=FlickerParams(enabled=True),
+                                  scan_mirror=ScanMirrorParams(enabled=True),
+                                  scan_glass=ScanGlassParams(enabled=True)),
     )
 
 
@@ -938,6 +1068,27 @@ def masking_detectors(p: Params) -> list[str]:
             if getattr(p.detection, n).enabled and getattr(p.detection, n).mask]
 
 
+def mask_sources(p: Params) -> str:
+    """The masking detectors in words, grouped by when they run: 'beam_cross, map, ghost
+    (with a map); evidence, mirror, flicker (without a map)'; "" when none masks."""
+    when = dict(detector_switches(p))
+    groups: dict[str, list[str]] = {}
+    for name in masking_detectors(p):
+        setting = when[name].split(",")[0]
+        key = {"needs a map": "with a map", "with a map": "with a map",
+               "without a map": "without a map"}.get(setting, "always")
+        groups.setdefault(key, []).append(name)
+    return "; ".join(", ".join(ns) + ("" if k == "always" else f" ({k})")
+                     for k, ns in groups.items())
+
+
+def running_maskers(p: Params, with_map: bool) -> list[str]:
+    """The masking detectors that run in this map setting (with a reference map or not)."""
+    when = dict(detector_switches(p))
+    skip = ("without a map",) if with_map else ("needs a map", "with a map")
+    return [n for n in masking_detectors(p) if not when[n].startswith(skip)]
+
+
 def detector_switches(p: Params) -> list[tuple[str, str]]:
     """(detector, when it runs) for every detection block with an `enabled`: "off",
     "always", "without a map", "with a map" or "needs a map"; field order."""
@@ -1113,12 +1264,11 @@ def describe_detectors(p: Params) -> list[str]:
     width = max(len(n) for n, _ in switches)
     lines = ["Detectors (each switched by detection.<name>.enabled):"]
     lines += [f"  {n:<{width}}  {when}" for n, when in switches]
-    masking = masking_detectors(p)
+    masking = mask_sources(p)
     if p.gate.mode == "mask":
-        lines.append("gate.mode mask: /scan_adapted drops the beams flagged by "
-                     + ", ".join(masking))
+        lines.append("gate.mode mask: /scan_adapted drops the beams flagged by " + masking)
     elif masking:
-        lines.append("gate.mode scan: the mask (" + ", ".join(masking) + ") is reported, "
+        lines.append("gate.mode scan: the mask (" + masking + ") is reported, "
                      "/scan_adapted keeps every beam; gate.mode mask removes them")
     else:
         lines.append("gate.mode scan: no detector masks; gate.mode mask needs one")

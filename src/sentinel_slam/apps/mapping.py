@@ -22,9 +22,10 @@ close by. On a robot mapping at 10 Hz a person walking past is in many scans; th
 the beams through the cells they left make those cells free.
 
 Two passes over the bag (extent, then counts) keep memory to the grid; the reflection-aware
-map reads it four times (extent, returns, crossings, and which returns came through a specular
-surface once the surfaces are known). Its cells outside the glass, mirrors and ghosts follow the same rule on the
-same counts, so they are the plain map's.
+map reads it four to seven times (extent, returns, crossings, then a round or more of which
+returns came through a specular surface once the surfaces are known). Its cells outside the
+glass, mirrors, ghosts and what lies behind a mirror follow the same rule on the same counts,
+so they are the plain map's.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +44,7 @@ from ..core.reflection_grid import ReflectionGrid, map_rays
 from ..core.reflections import ReflectionMap, classify
 from ..errors import BagError, InputError
 from ..params import Params, get_profile
+from ..progress import progress as progress_report
 from ..ros.bag import BagReader
 from ..ros.map_aware import MapAware
 from ..ros.maps import write_map_file
@@ -112,8 +115,8 @@ class _Motion:
         return bx + c * mx - s * my, by + s * mx + c * my, yb + myaw
 
 
-def _scans_with_motion(bag: BagReader, params: Params, until_ns: int | None = None
-                       ) -> Iterator[tuple[Scan, _Motion | None]]:
+def _scans_with_motion(bag: BagReader, params: Params, until_ns: int | None = None,
+                       bar: Any = None) -> Iterator[tuple[Scan, _Motion | None]]:
     t = params.topics
     sink = _PoseOnly()
     # an empty placeholder grid: MapAware only needs its frame for the lookups
@@ -129,6 +132,8 @@ def _scans_with_motion(bag: BagReader, params: Params, until_ns: int | None = No
         if kind == MSGTYPES["tf"]:
             aware.on_tf(tfmsg_to_transforms(msg), static=topic == t.tf_static)
         elif topic == t.scan and kind == MSGTYPES["scan"]:
+            if bar is not None:
+                bar.update(1)
             scan = msg_to_scan(msg)
             if until_ns is not None and scan.stamp_ns > until_ns:
                 continue
@@ -168,11 +173,11 @@ def _beam_points(scan: Scan, motion: _Motion, params: Params
 
 
 def _extent(bag: BagReader, params: Params, until_ns: int | None, max_range_m: float,
-            res: float, info: MapBuild) -> tuple[np.ndarray, int, int]:
+            res: float, info: MapBuild, bar: Any = None) -> tuple[np.ndarray, int, int]:
     """Pass 1: the grid's origin and size from the extent of the returns (and the laser)."""
     lo = np.array([np.inf, np.inf])
     hi = -lo
-    for scan, motion in _scans_with_motion(bag, params, until_ns):
+    for scan, motion in _scans_with_motion(bag, params, until_ns, bar):
         info.scans += 1
         if motion is None:
             info.scans_without_pose += 1
@@ -193,10 +198,10 @@ def _extent(bag: BagReader, params: Params, until_ns: int | None, max_range_m: f
     return origin, nx, ny
 
 
-def _map_rays(bag: BagReader, params: Params, until_ns: int | None, max_range_m: float
-              ) -> Iterator[Rays]:
+def _map_rays(bag: BagReader, params: Params, until_ns: int | None, max_range_m: float,
+              bar: Any = None) -> Iterator[Rays]:
     """Every posed scan's valid returns within `max_range_m` as map-frame rays."""
-    for scan, motion in _scans_with_motion(bag, params, until_ns):
+    for scan, motion in _scans_with_motion(bag, params, until_ns, bar):
         if motion is None:
             continue
         ox, oy, a, r = _beam_points(scan, motion, params)
@@ -214,7 +219,7 @@ def _check(resolution_m: float, min_hit_scans: int) -> None:
 def reflection_map(
     bag_path: str | Path, *, until_ns: int | None = None, resolution_m: float = 0.05,
     occupied_ratio: float = 0.1, min_seen: int = 2, min_hit_scans: int = 2,
-    max_range_m: float = 30.0, params: Params | None = None,
+    max_range_m: float = 30.0, params: Params | None = None, progress: bool | None = False,
 ) -> tuple[ReflectionMap, tuple[float, float], MapBuild]:
     """The reflection-aware classification of a bag's scans up to `until_ns` (nothing
     written): the :class:`~sentinel_slam.core.reflections.ReflectionMap` over the plain map's
@@ -224,7 +229,8 @@ def reflection_map(
     their cells), the returns (:meth:`ReflectionGrid.add_returns`: where each cell's surface
     lies), the crossings (:meth:`ReflectionGrid.add_passes`, judged against those surfaces),
     and, once the specular surfaces are known, which returns came through one
-    (:meth:`ReflectionGrid.attribute`)."""
+    (:meth:`ReflectionGrid.attribute`). `progress`: see :func:`sentinel_slam.progress.progress`
+    (the three first passes, then each round of attribution)."""
     params = params if params is not None else get_profile("paper")
     _check(resolution_m, min_hit_scans)
     res = float(resolution_m)
@@ -233,25 +239,33 @@ def reflection_map(
     with BagReader(bag_path) as bag:
         if params.topics.scan not in bag.topics():
             raise BagError(f"scan topic {params.topics.scan} not found in {bag.path}")
-        origin, nx, ny = _extent(bag, params, until_ns, max_range_m, res, info)
+        n_scans = sum(c.msgcount for c in bag.connections_for([params.topics.scan]))
+        bar = progress_report(3 * n_scans, "scans (3 passes)", "scan", progress,
+                              prefix="sentinel map")
+        origin, nx, ny = _extent(bag, params, until_ns, max_range_m, res, info, bar)
         grid = ReflectionGrid.from_params(res, float(origin[0]), float(origin[1]), p)
-        for rays in _map_rays(bag, params, until_ns, max_range_m):
+        for rays in _map_rays(bag, params, until_ns, max_range_m, bar):
             grid.add_returns(rays)
-        grid.update_lines(p.line_radius_cells, p.min_normal_hits, p.narrow_resultant)
-        for rays in _map_rays(bag, params, until_ns, max_range_m):
+        grid.update_lines(p.line_radius_cells, p.min_normal_hits, p.narrow_resultant,
+                          p.normal_agree_rad)
+        for rays in _map_rays(bag, params, until_ns, max_range_m, bar):
             grid.add_passes(rays)
+        bar.close()
         rule = {"occupied_ratio": occupied_ratio, "min_seen": min_seen,
                 "min_hit_scans": min_hit_scans}
         window = (0, 0, nx, ny)
         result = classify(grid, p, window=window, **rule)
         # rounds: attribute every scan to the surfaces found, classify again on the returns
         # that reached each cell directly, until the surfaces stay the same
-        for _ in range(p.max_rounds):
+        for k in range(p.max_rounds):
             if not result.surfaces:
                 break
             grid.clear_via()
-            for rays in _map_rays(bag, params, until_ns, max_range_m):
+            bar = progress_report(n_scans, f"scans (attribution round {k + 1})", "scan",
+                                  progress, prefix="sentinel map")
+            for rays in _map_rays(bag, params, until_ns, max_range_m, bar):
                 grid.attribute(rays, result.surface_lookup)
+            bar.close()
             before = result.surface_id >= 0
             result = classify(grid, p, window=window, **rule)
             if np.array_equal(before, result.surface_id >= 0):
@@ -269,7 +283,7 @@ def build_map(
     resolution_m: float = 0.05, occupied_ratio: float = 0.1, min_seen: int = 2,
     min_hit_scans: int = 2,
     max_range_m: float = 30.0, params: Params | None = None, force: bool = False,
-    plain: bool = False,
+    plain: bool = False, progress: bool | None = False,
 ) -> tuple[Path, MapBuild]:
     """Write the map in `out_dir` from the bag's scans up to `until_ns` (header stamps);
     returns the map YAML's path and counts. Returns beyond `max_range_m` add neither hits nor
@@ -278,21 +292,22 @@ def build_map(
     Reflection-aware (the default): ``map.yaml`` + ``map.pgm`` with the specular surfaces
     occupied and the ghosts not, ``reflections.yaml`` + ``reflections.pgm`` (the class per
     cell) and ``surfaces.yaml`` (see :mod:`sentinel_slam.ros.reflection_files`). `plain`:
-    ``map.yaml`` + ``map.pgm`` only, every return counted as it came."""
+    ``map.yaml`` + ``map.pgm`` only, every return counted as it came. `progress`: see
+    :func:`sentinel_slam.progress.progress`."""
     params = params if params is not None else get_profile("paper")
     _check(resolution_m, min_hit_scans)
     if plain:
         return _build_plain(bag_path, out_dir, until_ns=until_ns, resolution_m=resolution_m,
                             occupied_ratio=occupied_ratio, min_seen=min_seen,
                             min_hit_scans=min_hit_scans, max_range_m=max_range_m,
-                            params=params, force=force)
+                            params=params, force=force, progress=progress)
     from ..ros.reflection_files import check_outputs, write_reflection_map
 
     check_outputs(out_dir, force)
     result, origin, info = reflection_map(
         bag_path, until_ns=until_ns, resolution_m=resolution_m,
         occupied_ratio=occupied_ratio, min_seen=min_seen, min_hit_scans=min_hit_scans,
-        max_range_m=max_range_m, params=params)
+        max_range_m=max_range_m, params=params, progress=progress)
     info.surfaces = len(result.surfaces)
     info.specular = sum(result.count(k) for k in ("glass", "mirror", "other_specular"))
     info.ghost = result.count("ghost")
@@ -303,7 +318,7 @@ def build_map(
 def _build_plain(
     bag_path: str | Path, out_dir: str | Path, *, until_ns: int | None,
     resolution_m: float, occupied_ratio: float, min_seen: int, min_hit_scans: int,
-    max_range_m: float, params: Params, force: bool,
+    max_range_m: float, params: Params, force: bool, progress: bool | None,
 ) -> tuple[Path, MapBuild]:
     """The plain map (``--plain``): every return a hit where it ended."""
     res = float(resolution_m)
@@ -311,12 +326,15 @@ def _build_plain(
     with BagReader(bag_path) as bag:
         if params.topics.scan not in bag.topics():
             raise BagError(f"scan topic {params.topics.scan} not found in {bag.path}")
-        origin, nx, ny = _extent(bag, params, until_ns, max_range_m, res, info)
+        n_scans = sum(c.msgcount for c in bag.connections_for([params.topics.scan]))
+        bar = progress_report(2 * n_scans, "scans (2 passes)", "scan", progress,
+                              prefix="sentinel map")
+        origin, nx, ny = _extent(bag, params, until_ns, max_range_m, res, info, bar)
         hits = np.zeros(nx * ny, np.int64)
         hit_scans = np.zeros(nx * ny, np.int64)
         seen = np.zeros(nx * ny, np.int64)
         # pass 2: hits and passes
-        for scan, motion in _scans_with_motion(bag, params, until_ns):
+        for scan, motion in _scans_with_motion(bag, params, until_ns, bar):
             if motion is None:
                 continue
             ox, oy, a, r = _beam_points(scan, motion, params)
@@ -346,6 +364,7 @@ def _build_plain(
             cell = uniq % (nx * ny)
             cell = cell[~np.isin(cell, hit_cell)]   # a cell this scan hits is not also passed
             np.add.at(seen, cell, 1)
+    bar.close()
     ratio = np.divide(hits, seen, out=np.zeros(seen.shape), where=seen > 0)
     data = np.full(nx * ny, -1, np.int8)
     known = seen >= min_seen

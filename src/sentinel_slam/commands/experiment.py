@@ -15,12 +15,16 @@ from .options import add_params_options, params_from_args
 EXPERIMENT_PROFILE = "paper"
 
 
+# the line `sentinel --help` lists (without registering the command: see cli)
+HELP = "run the paper's experiment on the simulated arena and write the report"
+
+
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     from ..paper.experiment import CONDITIONS
 
     p = sub.add_parser(
         "experiment",
-        help="run the paper's experiment on the simulated arena and write the report",
+        help=HELP,
         description="Five conditions x N trials on the built-in arena (the paper's setup), scored "
         "with SENTINEL; writes summary.json, pertile.csv, scans.csv, report.md, figures/ and "
         "params.yaml into --out.",
@@ -117,6 +121,9 @@ def run(args: argparse.Namespace) -> int:
                       prefix="sentinel experiment") as bar:
             outputs = run_tasks(tasks, args.jobs, progress=lambda o: bar.update(1))
         t_runs = time.perf_counter() - t0
+        if not args.quiet:  # the analysis and figures take a while more: not silent
+            print(f"sentinel experiment: {len(tasks)} runs done in {t_runs:.0f} s; analysing "
+                  "(tables, detection, sensitivity, figures)", file=sys.stderr, flush=True)
         result = analyse(outputs, config, params)
         write_outputs(result, tmp, jobs=args.jobs or cpu_count())
         if args.evaluate:

@@ -580,8 +580,51 @@ def degrade(ranges, valid, noise):
 # ox + d * cos(phi) with numpy's own cos / sin passed in, cells floor(x * (1 / cell)).
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _cos_sin_small(a):
+    """odom_grid.cos_sin_small for one angle (the same Horner expressions)."""
+    a2 = a * a
+    c = 1.0 + a2 * (-1.0 / 2.0 + a2 * (1.0 / 24.0 + a2 * (-1.0 / 720.0 + a2 * (
+        1.0 / 40320.0 + a2 * (-1.0 / 3628800.0 + a2 * (1.0 / 479001600.0))))))
+    s = a * (1.0 + a2 * (-1.0 / 6.0 + a2 * (1.0 / 120.0 + a2 * (-1.0 / 5040.0 + a2 * (
+        1.0 / 362880.0 + a2 * (-1.0 / 39916800.0 + a2 * (1.0 / 6227020800.0)))))))
+    return c, s
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
-def odom_apply(hits, passes, dir_c, dir_s, any_mask, mom, ox0, oy0, n, gx, gy, bins, c, s,
+def odom_sweep(period, x, y, yaw0, vx, vy, w, a0, inc, cy0, sy0, cth, sth, taylor_max, out):
+    """odom_grid._sweep_numpy: every beam's firing pose and direction into out (8, n)."""
+    n = cth.shape[0]
+    big = n > 0 and abs(w * ((n - 1) * period)) > taylor_max
+    for j in range(n):
+        t = j * period
+        turn = w * t
+        half = 0.5 * w * t
+        if big:
+            cd = math.cos(turn)
+            sd = math.sin(turn)
+            ch = math.cos(half)
+            sh = math.sin(half)
+        else:
+            cd, sd = _cos_sin_small(turn)
+            ch, sh = _cos_sin_small(half)
+        cm = cy0 * ch - sy0 * sh
+        sm = sy0 * ch + cy0 * sh
+        out[0, j] = x + t * (cm * vx - sm * vy)
+        out[1, j] = y + t * (sm * vx + cm * vy)
+        yaw = yaw0 + turn
+        out[2, j] = yaw
+        out[3, j] = yaw + a0 + j * inc
+        cyaw = cy0 * cd - sy0 * sd
+        syaw = sy0 * cd + cy0 * sd
+        out[4, j] = cyaw * cth[j] - syaw * sth[j]
+        out[5, j] = syaw * cth[j] + cyaw * sth[j]
+        out[6, j] = cd
+        out[7, j] = sd
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def odom_apply(hits, passes, dir_c, dir_s, any_mask, occ, mom, ox0, oy0, n, gx, gy, bins, c, s,
                m, px, py, pbin, sign):
     """Add (sign +1) or forget (-1) one scan's returns and pass-throughs (global cells)."""
     one = np.uint64(1)
@@ -595,10 +638,13 @@ def odom_apply(hits, passes, dir_c, dir_s, any_mask, mom, ox0, oy0, n, gx, gy, b
         if sign > 0:
             hits[cell, b] += 1
             any_mask[cell] |= one << np.uint64(b)
+            occ[cell] = 1
         else:
             hits[cell, b] -= 1
             if hits[cell, b] == 0:
                 any_mask[cell] &= ~(one << np.uint64(b))
+                if any_mask[cell] == 0:
+                    occ[cell] = 0
         dir_c[cell] += sign * c[i]
         dir_s[cell] += sign * s[i]
         for j in range(6):
@@ -612,6 +658,23 @@ def odom_apply(hits, passes, dir_c, dir_s, any_mask, mom, ox0, oy0, n, gx, gy, b
             passes[ly * n + lx, pbin[i]] += 1
         else:
             passes[ly * n + lx, pbin[i]] -= 1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def odom_any_near(occ, ox0, oy0, n, gx, gy, reach, seen):
+    """OdomGrid.any_near: seen[i] = a cell within `reach` of (gx[i], gy[i]) has a return."""
+    for i in range(gx.shape[0]):
+        for ddy in range(-reach, reach + 1):
+            ly = gy[i] + ddy - oy0
+            if ly < 0 or ly >= n:
+                continue
+            for ddx in range(-reach, reach + 1):
+                lx = gx[i] + ddx - ox0
+                if 0 <= lx < n and occ[ly * n + lx] != 0:
+                    seen[i] = True
+                    break
+            if seen[i]:
+                break
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -655,7 +718,7 @@ def _through_extent(mom, dir_c, dir_s, cell, gx, gy, ox, oy, c, s, cell_m, margi
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def odom_crossings(ox, oy, cphi, sphi, n_s, bins, cell_m, ox0, oy0, n, nb, full, hits, passes,
-                   any_mask, dir_c, dir_s, mom, extent_margin, thr, hit_share, free_cells,
+                   occ, dir_c, dir_s, mom, extent_margin, thr, hit_share, free_cells,
                    flagged, first_loc, first_d, pgx, pgy, pbin):
     """Sample each ray every cell length (n_s[i] samples at (j + 0.5) cell_m); per surface
     threshold thr[t], flag the rays crossing a narrow-band surface cell away from their own
@@ -676,7 +739,7 @@ def odom_crossings(ox, oy, cphi, sphi, n_s, bins, cell_m, ox0, oy0, n, nb, full,
         for j in range(n_s[i]):
             d = (j + 0.5) * cell_m
             gx, gy, cell = _odom_cell(ox[i], oy[i], cphi[i], sphi[i], d, inv, ox0, oy0, n)
-            if cell < 0 or any_mask[cell] == zero:
+            if cell < 0 or occ[cell] == 0:
                 continue
             pgx[m] = gx
             pgy[m] = gy
@@ -691,7 +754,7 @@ def odom_crossings(ox, oy, cphi, sphi, n_s, bins, cell_m, ox0, oy0, n, nb, full,
                     break
                 d2 = (j + k + 0.5) * cell_m
                 _, _, c2 = _odom_cell(ox[i], oy[i], cphi[i], sphi[i], d2, inv, ox0, oy0, n)
-                if c2 < 0 or any_mask[c2] != zero:
+                if c2 < 0 or occ[c2] != 0:
                     out = False
                     break
             if not out:
@@ -726,7 +789,7 @@ def odom_crossings(ox, oy, cphi, sphi, n_s, bins, cell_m, ox0, oy0, n, nb, full,
 # --- map consistency: the ray cast against the map's walls and the pose refinement ----------
 # (map_kernels.py calls these; the numpy path is map_consistency.cast_segments / _refine)
 
-__all__ += ["map_cast", "map_refine", "segment_cells"]
+__all__ += ["map_cast", "map_rays", "map_refine", "segment_cells"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -887,6 +950,31 @@ def _first_dda(seg, ox, oy, cb, sb, eps_t, wx, wy, wdx, wdy, start, items, gx0, 
             ty += dty
             if r < 0 or r >= ny:
                 return best_j
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def map_rays(seg, x, y, yaw, cr, sr, ox, oy, eps_t, start, items, gx0, gy0, h, nx, ny,
+             margin_m, t, sid):
+    """map_consistency.cast_rays for scattered rays (laser frame at pose (x, y, yaw): origins
+    ox, oy, directions cr, sr; `seg` the walls in that frame): the first wall each meets by
+    the cell march (every wall when `items` is empty) and its ray parameter, as brute force
+    computes them."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    indexed = items.shape[0] > 0
+    for i in range(cr.shape[0]):
+        if indexed:
+            j = _first_dda(seg, ox[i], oy[i], cr[i], sr[i], eps_t,
+                           x + c * ox[i] - s * oy[i], y + s * ox[i] + c * oy[i],
+                           c * cr[i] - s * sr[i], s * cr[i] + c * sr[i],
+                           start, items, gx0, gy0, h, nx, ny, margin_m)
+        else:
+            j = _first_brute(seg, ox[i], oy[i], cr[i], sr[i], eps_t)
+        if j >= 0:
+            t[i] = _ray_seg(seg, j, ox[i], oy[i], cr[i], sr[i], eps_t)
+            sid[i] = j
+        else:
+            t[i] = np.inf
+            sid[i] = -1
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

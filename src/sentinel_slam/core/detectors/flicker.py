@@ -26,7 +26,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..odom_grid import beam_period_s, beam_rays
+from .. import kernels
+from ..odom_grid import Sweep, beam_rays, sweep
 from ..session_map import is_session_map
 from ..surfaces import unmapped_objects
 from .base import DetectorResult, ScanContext, register
@@ -34,19 +35,95 @@ from .base import DetectorResult, ScanContext, register
 if TYPE_CHECKING:
     from ...params import Params
 
-__all__ = ["Flicker", "agreement", "consensus", "nan_median_rows", "reproject"]
+__all__ = ["Flicker", "agreement", "compiled_kernel", "consensus", "nan_median_rows",
+           "reproject"]
 
 _COS_CAP = 1.0 / 3.0
 
 
-def _all_beam_poses(ctx: ScanContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Laser position and yaw at every beam's firing time (odom frame)."""
-    lm = ctx.laser_in_odom
-    t = np.arange(ctx.scan.ranges.shape[0]) * beam_period_s(ctx.scan)
-    mid = lm.yaw + 0.5 * lm.w * t
-    cm, sm = np.cos(mid), np.sin(mid)
-    return (lm.x + t * (cm * lm.vx - sm * lm.vy), lm.y + t * (sm * lm.vx + cm * lm.vy),
-            lm.yaw + lm.w * t)
+def compiled_kernel():
+    """The compiled path (:mod:`..kernels_flicker`) when the package's kernel switch allows
+    numba, else None."""
+    if kernels.compiled() is None:
+        return None
+    from .. import kernels_flicker
+
+    return kernels_flicker
+
+
+class _Window:
+    """The returns of the last scans (odom frame) with their beam indices, oldest first, in
+    preallocated rows (one per scan, reused) so that a scan neither copies nor concatenates
+    the window."""
+
+    def __init__(self) -> None:
+        self.x = np.zeros((0, 0))
+        self.y = np.zeros((0, 0))
+        self.index = np.zeros((0, 0), np.int64)
+        self.count = np.zeros(0, np.int64)
+        self.stamps: deque[int] = deque()
+        self._slots: deque[int] = deque()
+
+    def clear(self) -> None:
+        self.stamps.clear()
+        self._slots.clear()
+
+    def forget_before(self, stamp_ns: int) -> None:
+        while self.stamps and self.stamps[0] < stamp_ns:
+            self.stamps.popleft()
+            self._slots.popleft()
+
+    def append(self, stamp_ns: int, x: np.ndarray, y: np.ndarray, index: np.ndarray) -> None:
+        rows, width = self.x.shape
+        m = x.shape[0]
+        if len(self._slots) == rows or m > width:
+            self._grow(max(rows, 2 * len(self._slots) + 2), max(width, m))
+        used = set(self._slots)
+        slot = next(s for s in range(self.x.shape[0]) if s not in used)
+        self.x[slot, :m] = x
+        self.y[slot, :m] = y
+        self.index[slot, :m] = index
+        self.count[slot] = m
+        self.stamps.append(int(stamp_ns))
+        self._slots.append(slot)
+
+    def _grow(self, rows: int, width: int) -> None:
+        old = (self.x, self.y, self.index, self.count)
+        self.x = np.zeros((rows, width))
+        self.y = np.zeros((rows, width))
+        self.index = np.zeros((rows, width), np.int64)
+        self.count = np.zeros(rows, np.int64)
+        r, w = old[0].shape
+        self.x[:r, :w], self.y[:r, :w], self.index[:r, :w] = old[:3]
+        self.count[:r] = old[3]
+
+    def order(self) -> np.ndarray:
+        """Rows of the retained scans, oldest first."""
+        return np.fromiter(self._slots, np.int64, len(self._slots))
+
+    def concatenated(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """All retained returns (x, y) oldest scan first, and each one's scan number."""
+        rows = list(self._slots)
+        px = np.concatenate([self.x[s, :self.count[s]] for s in rows])
+        py = np.concatenate([self.y[s, :self.count[s]] for s in rows])
+        j = np.repeat(np.arange(len(rows)), [self.count[s] for s in rows])
+        return px, py, j
+
+
+_HALF: dict[tuple[int, float, float], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _half_steps(n: int, a0: float, inc: float) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of the laser-frame bearings a0 + (h / 2 - 1 / 2) inc, h = 0..2n (the
+    beams' edges and centres), once per scan geometry."""
+    key = (n, a0, inc)
+    got = _HALF.get(key)
+    if got is None:
+        if len(_HALF) > 16:
+            _HALF.clear()
+        a = a0 + (np.arange(2 * n + 1) * 0.5 - 0.5) * inc
+        got = _HALF[key] = (np.cos(a), np.sin(a))
+    return got
 
 
 def reproject(px: np.ndarray, py: np.ndarray, ox: np.ndarray, oy: np.ndarray,
@@ -68,7 +145,8 @@ def reproject(px: np.ndarray, py: np.ndarray, ox: np.ndarray, oy: np.ndarray,
             j = np.mod(j, n)
         ok = (j >= 0) & (j < n)
         i = np.where(ok, j, 0)
-    rng = np.hypot(px - ox[i], py - oy[i])
+    dx, dy = px - ox[i], py - oy[i]
+    rng = np.sqrt(dx * dx + dy * dy)     # not np.hypot: the compiled path's cheap expression
     return np.where(ok, i, -1), rng
 
 
@@ -119,7 +197,7 @@ class Flicker:
         self.masks = bool(self.p.mask)
         self._detection = d
         self._dirs: tuple[tuple[int, float, float], np.ndarray, np.ndarray] | None = None
-        self._past: deque[tuple[int, np.ndarray, np.ndarray]] = deque()
+        self._past = _Window()
 
     def reset(self) -> None:
         self._past.clear()
@@ -136,62 +214,93 @@ class Flicker:
         rays = beam_rays(ctx)
         if rays is None:
             return DetectorResult(reason="no odom pose")
+        sw = sweep(ctx)
         sc = ctx.scan
         n = sc.ranges.shape[0]
         st = ctx.stamp_ns
-        if self._past and st < self._past[-1][0]:
-            self._past.clear()
-        win = int(self.p.window_s * 1e9)
-        while self._past and self._past[0][0] < st - win:
-            self._past.popleft()
+        past = self._past
+        if past.stamps and st < past.stamps[-1]:
+            past.clear()
+        past.forget_before(st - int(self.p.window_s * 1e9))
         flags = np.zeros(n, dtype=bool)
         judged = 0
-        if self._past:
-            ox, oy, yaw = _all_beam_poses(ctx)
+        if past.stamps:
             span = abs(sc.angle_increment) * n
             full = span >= 2.0 * math.pi - 1.5 * abs(sc.angle_increment)
-            k = len(self._past)
             w = int(self.p.neighbour_beams)
-            views = np.full(k * n, np.inf)
-            px = np.concatenate([e[1] for e in self._past])
-            py = np.concatenate([e[2] for e in self._past])
-            j = np.repeat(np.arange(k), [e[1].size for e in self._past])
-            i, rng = reproject(px, py, ox, oy, yaw, sc.angle_min, sc.angle_increment, full)
-            ok = i >= 0
-            # the nearest return per earlier scan and beam: the surface that scan saw there
-            np.minimum.at(views, j[ok] * n + i[ok], rng[ok])
-            views = views.reshape(k, n)
-            views[np.isinf(views)] = np.nan
-            cols = [views]
-            for s in range(1, w + 1):
-                for sh in (s, -s):
-                    v = np.full_like(views, np.nan)
-                    if full:  # beam i takes the views of beam i + sh, around the turn
-                        v = np.concatenate([views[:, sh:], views[:, :sh]], axis=1)
-                    elif sh > 0:
-                        v[:, :-sh] = views[:, sh:]
-                    else:
-                        v[:, -sh:] = views[:, :sh]
-                    cols.append(v)
-            pool = np.concatenate(cols, axis=0).T           # (n, k * (2w + 1))
-            r_all = sc.ranges.astype(np.float64)
-            med, cnt = nan_median_rows(pool)
-            tol = self.tolerance(np.where(np.isfinite(med), med, 0.0))
-            tol_along = tol / np.maximum(_cos_incidence(med, sc.angle_increment, full),
-                                         _COS_CAP)
-            ok = agreement(pool, med, cnt, tol_along, self.p.agree_share, self.p.min_views)
-            sel = ctx.valid & ok
-            judged = int(np.count_nonzero(sel))
-            with np.errstate(invalid="ignore"):
-                flags = sel & (np.abs(r_all - med) > tol_along)
-                short = flags & (r_all < med)
-            if short.any():
-                flags &= ~self._objects(short, r_all, sc)
-        self._past.append((st, rays.ex, rays.ey))
+            kern = compiled_kernel()
+            if kern is not None and 2 * w + 1 <= n:
+                flags, judged = self._compiled(kern, ctx, sw, full, w)
+            else:
+                flags, judged = self._numpy(ctx, sw.ox, sw.oy, sw.yaw, full, w)
+        past.append(st, rays.ex, rays.ey, rays.index)
         nf = int(np.count_nonzero(flags))
         nv = max(int(rays.index.size), 1)
         return DetectorResult(score=1.0 - nf / nv, flags=flags,
                               values={"n_flicker": float(nf), "flicker_judged": float(judged)})
+
+    def _compiled(self, kern, ctx: ScanContext, sw: Sweep, full: bool, w: int
+                  ) -> tuple[np.ndarray, int]:
+        """Flags and judged beams on the compiled path (:mod:`..kernels_flicker`)."""
+        sc = ctx.scan
+        n = sc.ranges.shape[0]
+        a0, inc = float(sc.angle_min), float(sc.angle_increment)
+        half_c, half_s = _half_steps(n, a0, inc)
+        p = self.p
+        flags = np.zeros(n, dtype=np.bool_)
+        short = np.zeros(n, dtype=np.bool_)
+        past = self._past
+        judged = kern.flicker_scan(
+            past.x, past.y, past.index, past.count, past.order(), sw.ox, sw.oy, sw.yaw,
+            sw.cos_turn, sw.sin_turn, half_c, half_s, a0, inc, full, sc.ranges, ctx.valid, w,
+            float(self.n_sigma), float(self.sigma_m), float(self.sigma_rel),
+            float(self.min_error_m), _COS_CAP, float(p.agree_share), int(p.min_views), flags,
+            short)
+        if short.any():
+            r_all = sc.ranges.astype(np.float64)
+            flags &= ~self._objects(short, r_all, sc)
+        return flags, int(judged)
+
+    def _numpy(self, ctx: ScanContext, ox: np.ndarray, oy: np.ndarray, yaw: np.ndarray,
+               full: bool, w: int) -> tuple[np.ndarray, int]:
+        """Flags and judged beams on the numpy path."""
+        sc = ctx.scan
+        n = sc.ranges.shape[0]
+        k = len(self._past.stamps)
+        views = np.full(k * n, np.inf)
+        px, py, j = self._past.concatenated()
+        i, rng = reproject(px, py, ox, oy, yaw, sc.angle_min, sc.angle_increment, full)
+        ok = i >= 0
+        # the nearest return per earlier scan and beam: the surface that scan saw there
+        np.minimum.at(views, j[ok] * n + i[ok], rng[ok])
+        views = views.reshape(k, n)
+        views[np.isinf(views)] = np.nan
+        cols = [views]
+        for s in range(1, w + 1):
+            for sh in (s, -s):
+                v = np.full_like(views, np.nan)
+                if full:  # beam i takes the views of beam i + sh, around the turn
+                    v = np.concatenate([views[:, sh:], views[:, :sh]], axis=1)
+                elif sh > 0:
+                    v[:, :-sh] = views[:, sh:]
+                else:
+                    v[:, -sh:] = views[:, :sh]
+                cols.append(v)
+        pool = np.concatenate(cols, axis=0).T           # (n, k * (2w + 1))
+        r_all = sc.ranges.astype(np.float64)
+        med, cnt = nan_median_rows(pool)
+        tol = self.tolerance(np.where(np.isfinite(med), med, 0.0))
+        tol_along = tol / np.maximum(_cos_incidence(med, sc.angle_increment, full),
+                                     _COS_CAP)
+        ok = agreement(pool, med, cnt, tol_along, self.p.agree_share, self.p.min_views)
+        sel = ctx.valid & ok
+        judged = int(np.count_nonzero(sel))
+        with np.errstate(invalid="ignore"):
+            flags = sel & (np.abs(r_all - med) > tol_along)
+            short = flags & (r_all < med)
+        if short.any():
+            flags &= ~self._objects(short, r_all, sc)
+        return flags, judged
 
     def _objects(self, short: np.ndarray, r: np.ndarray, sc) -> np.ndarray:
         """The `short` beams on one surface with their short neighbours (scan frame)."""
@@ -217,3 +326,24 @@ def _cos_incidence(r: np.ndarray, inc: float, full: bool) -> np.ndarray:
         tan_i = np.abs(nxt - prv) / (2.0 * np.abs(inc) * r)
         c = 1.0 / np.sqrt(1.0 + tan_i * tan_i)
     return np.where(np.isfinite(c), c, 1.0)
+
+
+def warm() -> None:
+    """Load the compiled path (from the disk cache, compiling it on a machine's first run) on
+    a tiny synthetic stream, with the argument types real scans give (float32 ranges,
+    writable or read-only)."""
+    if compiled_kernel() is None:
+        return
+    from ...params import Params
+    from ...types import Scan
+    from ..map_consistency import LaserMotion
+
+    n = 16
+    fl = Flicker(Params())
+    for k in range(4):
+        ranges = np.full(n, 1.0 + 0.01 * k, dtype=np.float32)
+        ranges.flags.writeable = k % 2 == 0
+        scan = Scan(ranges=ranges, angle_min=-math.pi, angle_increment=2 * math.pi / n,
+                    range_min=0.05, range_max=10.0, stamp_ns=k * 100_000_000)
+        fl.score(ScanContext(scan=scan, valid=np.ones(n, dtype=bool), limits=(0.05, 10.0),
+                             laser_in_odom=LaserMotion(0.01 * k, 0.0, 0.0, 0.1, 0.0, 0.2)))
