@@ -11,9 +11,10 @@ and, beside it, the plain map (`--plain`). Against the world's walls:
 - *drawn*: per glass / mirror wall, the share of its length (one sample per cell length) with a
   cell classed specular (glass, mirror or other specular) within one cell (the cell itself or a
   neighbour, 8-connected); and the share classed as the wall's own kind;
-- *ghost cells kept*: of the plain map's occupied cells more than 1.5 cells from every wall of
-  the world (returns that come from nothing there: a mirror's or a pane's reflections), the
-  share still occupied in the reflection-aware map;
+- *ghost cells kept*: of the plain map's occupied cells more than 0.15 m from every wall of
+  the world (returns that come from nothing there: a mirror's or a pane's reflections; pose
+  error and noise draw a wall up to ~0.1 m thick), the share still occupied in the
+  reflection-aware map;
 - *specular cells* in total (a clean world should have none).
 
 Then another trial is scored through `score_bag(..., map_spec=DIR/map.yaml)` (the
@@ -104,7 +105,7 @@ def map_quality(world, map_dir: Path, plain_dir: Path) -> dict:
         out["walls"].append((w.name, w.material, float(_near(spec, r, c).mean()),
                              float(_near(own, r, c).mean())))
     x, y = _centres(plain)
-    far = _dist_to_walls(x, y, world.walls) > 1.5 * plain.resolution_m
+    far = _dist_to_walls(x, y, world.walls) > 0.15
     ghost = plain.occupied() & far
     out["ghost_plain"] = int(ghost.sum())
     out["ghost_kept"] = int((ghost & g.occupied()).sum())

@@ -66,9 +66,12 @@ class Tile:
     via_hits_b: np.ndarray = field(init=False)
     via_seen: np.ndarray = field(init=False)
     via_sid: np.ndarray = field(init=False)
+    laser: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         nn = self.n * self.n
+        # cells the laser itself passed through: the robot drove there, nothing stands there
+        self.laser = np.zeros(nn, bool)
         self.hits = np.zeros(nn, np.int64)
         self.seen = np.zeros(nn, np.int64)
         self.hit_scans = np.zeros(nn, np.int64)
@@ -93,7 +96,8 @@ class Tile:
     def nbytes(self) -> int:
         return sum(a.nbytes for a in (self.hits, self.seen, self.hit_scans, self.hits_b,
                                       self.passes_b, self.mom, self.line, self.via_hits,
-                                      self.via_hits_b, self.via_seen, self.via_sid))
+                                      self.via_hits_b, self.via_seen, self.via_sid,
+                                      self.laser))
 
 
 def _box_sum(a: np.ndarray, k: int) -> np.ndarray:
@@ -243,10 +247,14 @@ class ReflectionGrid:
         self.add_passes(rays)
 
     def add_returns(self, rays: Rays) -> None:
-        """Add one scan's returns: hits, hit scans, direction and position of the returns."""
+        """Add one scan's returns: hits, hit scans, direction and position of the returns, and
+        the cells the laser was in."""
         self.scans += 1
         if rays.r.size == 0:
             return
+        lx, ly = self.cell_of(rays.ox, rays.oy)
+        for tile, _, loc in self._by_tile(lx, ly):
+            tile.laser[loc] = True
         hx, hy = self.cell_of(rays.ex, rays.ey)
         hbin = direction_bin(rays.phi, self.bins)
         u = rays.ex - (self.x0 + hx * self.cell_m)

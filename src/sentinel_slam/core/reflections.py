@@ -272,10 +272,16 @@ def _lines(x, y, w, axis: float, p, res: float) -> list[np.ndarray]:
 def _surfaces(grid: ReflectionGrid, p, window, spec_pos, spec_neg, normal) -> list[Surface]:
     """Straight one-sided segments through the specular cells, each side on its own: groups
     of neighbours whose normals agree, then straight runs within each (:func:`_lines`) and a
-    weighted line fit of the mean return position of the run's cells. A surface's
-    `normal_rad` is the direction of the beams it returned."""
+    weighted line fit of the mean return position of the run's cells; none whose segment
+    the laser itself crossed (within a cell). A surface's `normal_rad` is the direction of
+    the beams it returned."""
     ix0, iy0, _, _ = window
     out: list[Surface] = []
+    # where the robot drove: a segment whose line it crossed within its extent is no pane
+    # (a mirror's image of a wall lies in the room the robot is in)
+    from scipy.ndimage import binary_dilation
+
+    driven = binary_dilation(grid.dense("laser", window), iterations=1)
     hits_all = grid.dense("hits", window)
     mom_all = grid.dense("mom", window)
     res = grid.cell_m
@@ -311,6 +317,13 @@ def _surfaces(grid: ReflectionGrid, p, window, spec_pos, spec_neg, normal) -> li
                 nrm = math.atan2(tx, -ty)
                 if math.cos(nrm - math.atan2(np.sin(side[m]).sum(), np.cos(side[m]).sum())) < 0:
                     nrm += math.pi
+                k = max(math.ceil((hi - lo) / (0.25 * res)), 1)
+                f = lo + (hi - lo) * (np.arange(k + 1) / k)
+                sx, sy = grid.cell_of(cx + f * tx, cy + f * ty)
+                sx, sy = sx - ix0, sy - iy0
+                ok = (sx >= 0) & (sx < driven.shape[1]) & (sy >= 0) & (sy < driven.shape[0])
+                if driven[sy[ok], sx[ok]].any():
+                    continue
                 cells = np.column_stack([cols[m] + ix0, rows[m] + iy0]).astype(np.int64)
                 out.append(Surface(len(out), "other_specular", (cx + lo * tx, cy + lo * ty),
                                    (cx + hi * tx, cy + hi * ty),
