@@ -56,7 +56,8 @@ def scan_rays(x: float, y: float, scene, n_beams: int = 1800) -> tuple[Rays, np.
     idx = np.flatnonzero(ok)
     ox, oy = np.full(idx.size, x), np.full(idx.size, y)
     rr, pp = r[idx], phi[idx]
-    return Rays(idx, ox, oy, pp, rr, ox + rr * np.cos(pp), oy + rr * np.sin(pp)), through
+    c, s = np.cos(pp), np.sin(pp)
+    return Rays(idx, ox, oy, pp, rr, ox + rr * c, oy + rr * s, c, s), through
 
 
 def drive(passes: int = 2, step_m: float = 0.1, y: float = 1.5):

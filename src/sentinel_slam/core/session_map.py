@@ -35,7 +35,7 @@ What bounds it (each a parameter, see ``session_map`` in the parameter reference
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -126,8 +126,7 @@ class SessionMap:
             return False
         self._key_xy = (x, y)
         s = max(1, int(self.p.beam_stride))
-        sub = Rays(*(a[::s] for a in (rays.index, rays.ox, rays.oy, rays.phi, rays.r, rays.ex,
-                                      rays.ey)))
+        sub = Rays(**{f.name: getattr(rays, f.name)[::s] for f in fields(Rays)})
         before = set(self.grid.tiles)
         # the returns now; the crossings at the next refresh, judged against the surface lines
         # fitted to every return so far (this keyframe's included), as ``sentinel map`` judges
@@ -176,7 +175,7 @@ class SessionMap:
         p = self.p
         g = self.grid
         g.update_lines(self.refl.line_radius_cells, self.refl.min_normal_hits,
-                       self.refl.narrow_resultant)
+                       self.refl.narrow_resultant, self.refl.normal_agree_rad)
         for rays in self._pending:
             g.add_passes(rays)
         self._pending = []
