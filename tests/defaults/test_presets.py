@@ -156,6 +156,7 @@ def _fake_launch_modules(monkeypatch):
 
 def test_launch_file_takes_a_preset(monkeypatch):
     _fake_launch_modules(monkeypatch)
+    monkeypatch.syspath_prepend(str(REPO / "ros2"))  # the launch file's helper package
     code = (REPO / "ros2" / "launch" / "sentinel.launch.py").read_text()
     ns: dict = {}
     exec(compile(code, "sentinel.launch.py", "exec"), ns)
@@ -164,9 +165,11 @@ def test_launch_file_takes_a_preset(monkeypatch):
     declared = {a.args[0]: a.kwargs.get("default_value") for a in actions
                 if type(a).__name__ == "_Rec" and a.args and isinstance(a.args[0], str)}
     assert declared["preset"] == ""
-    (opaque,) = [a for a in actions if "function" in a.kwargs]
+    # the node's opaque function (the other starts slam_toolbox as the distribution needs)
+    (opaque,) = [a for a in actions if "function" in a.kwargs
+                 and a.kwargs["function"].__name__ == "_sentinel_node"]
     ctx = {"preset": "turtlebot4", "params_file": "/share/config/params.yaml",
-           "use_sim_time": "false"}
+           "use_sim_time": "false", "map": ""}
     (node,) = opaque.kwargs["function"](ctx)
     assert node.kwargs["parameters"][0] == preset_path("turtlebot4")
     assert node.kwargs["name"] == "sentinel"

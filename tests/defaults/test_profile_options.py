@@ -25,7 +25,8 @@ WITH_PRESET = {"score", "live", "batch", "report", "calibrate"}
 
 
 def _parse(argv):
-    return build_parser().parse_args(argv)
+    # as the CLI parses: the parser of the command named first
+    return build_parser(only=argv[0]).parse_args(argv)
 
 
 def test_shipping_default_is_deployment():

@@ -219,7 +219,8 @@ def test_mask_mode_needs_detection(tmp_path, capsys):
     # no detector that masks: one line naming the key and what to switch on
     f.write_text(yaml.safe_dump({"sentinel": {"ros__parameters": {
         "gate": {"mode": "mask"},
-        "detection": {k: {"enabled": False} for k in ("evidence", "mirror", "flicker")}
+        "detection": {k: {"enabled": False} for k in ("evidence", "mirror", "flicker",
+                                                             "scan_mirror", "scan_glass")}
         | {k.split(".")[1]: {"mask": False} for k in none_masks}}}}))
     assert main(["params", "--check", str(f)]) == 2
     err = capsys.readouterr().err

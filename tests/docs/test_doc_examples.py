@@ -127,6 +127,7 @@ def inputs(tmp_path_factory) -> Path:
         write_bag(simulate_run(builtin_world("arena", cond).with_duration(3.0), seed=0),
                   base / name)
     shutil.copytree(base / "run", base / "my_run")
+    shutil.copytree(base / "run", base / "my_run2")  # a later run of the same place
     (base / "run1.mcap").write_bytes(next((base / "run1").glob("*.mcap")).read_bytes())
     for d in ("recordings", "sim_runs"):
         (base / d).mkdir()

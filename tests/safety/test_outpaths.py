@@ -19,14 +19,16 @@ from sentinel_slam.params import dump_params, get_profile
 
 from .conftest import BAG_KINDS, make_bag_kind, snapshot
 
-_PARSER = build_parser()
-
 
 def _subparsers() -> dict[str, argparse.ArgumentParser]:
-    for action in _PARSER._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            return dict(action.choices)
-    return {}
+    # each command's whole parser, as the CLI builds it for that command (a bare parser lists
+    # some commands by their help line only)
+    out: dict[str, argparse.ArgumentParser] = {}
+    for name in COMMANDS:
+        for action in build_parser(only=name)._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                out.update(action.choices)
+    return out
 
 
 AVAILABLE = _subparsers()
@@ -170,7 +172,8 @@ def test_batch_output_inside_a_search_directory_is_allowed(tmp_path):
     fleet = tmp_path / "fleet"
     fleet.mkdir()
     make_bag_kind(fleet, "dir", name="one_bag")
-    args = _PARSER.parse_args(["batch", str(fleet), "--out", str(fleet / "results")])
+    args = build_parser(only="batch").parse_args(["batch", str(fleet), "--out",
+                                                  str(fleet / "results")])
     outpaths.check_args("batch", args)  # the search skips it: not an input
 
 
@@ -179,7 +182,8 @@ def test_batch_output_inside_a_search_directory_is_allowed(tmp_path):
 def test_an_output_beside_the_input_passes_the_guard(tmp_path, command, kind):
     # The guard refuses collisions only: a sibling path is fine.
     bag = make_bag_kind(tmp_path, kind)
-    args = _PARSER.parse_args(_argv(command, bag=bag, out=tmp_path / "fresh_output"))
+    argv = _argv(command, bag=bag, out=tmp_path / "fresh_output")
+    args = build_parser(only=command).parse_args(argv)
     outpaths.check_args(command, args)
 
 
