@@ -11,7 +11,7 @@
 #   evidence        without a map, masks
 #   mirror          without a map, masks
 #   flicker         without a map, masks
-# gate.mode scan: the mask (beam_cross, map, ghost, evidence, mirror, flicker) is reported, /scan_adapted keeps every beam; gate.mode mask removes them
+# gate.mode scan: the mask (beam_cross, map, ghost (with a map); evidence, mirror, flicker (without a map)) is reported, /scan_adapted keeps every beam; gate.mode mask removes them
 sentinel:
   ros__parameters:
     profile: "deployment"  # the profile this file was made from
