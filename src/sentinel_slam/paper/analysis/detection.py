@@ -610,9 +610,15 @@ def plot_roc(ax, runs: Sequence[RunDetection], condition: str,
 
 
 def plot_beam_pr(ax, doc: Mapping[str, Any], region: str = "fov"):
-    """Per-beam precision and recall of each detector per condition (grouped bars)."""
-    conds = list(doc["conditions"])
+    """Per-beam precision and recall of each detector per condition (grouped bars). A
+    condition with no wrong beam to find (clean) has neither: its group is left out and the
+    title says so."""
     dets = list(doc["detectors"])
+    nothing = [c for c in doc["conditions"]
+               if all(doc["conditions"][c]["beam_pr"][f"{d}/{region}"]["tp"]
+                      + doc["conditions"][c]["beam_pr"][f"{d}/{region}"]["fn"] == 0
+                      for d in dets)]
+    conds = [c for c in doc["conditions"] if c not in nothing] or list(doc["conditions"])
     width = 0.8 / max(len(dets), 1)
     x = np.arange(len(conds))
     for j, d in enumerate(dets):
@@ -625,17 +631,18 @@ def plot_beam_pr(ax, doc: Mapping[str, Any], region: str = "fov"):
         ax.scatter(x + j * width - 0.4 + width / 2, prec, marker="_", color="k", s=60,
                    label="precision" if j == 0 else None, zorder=3)
     for i, c in enumerate(conds):
-        if all(doc["conditions"][c]["beam_pr"][f"{d}/{region}"]["tp"]
-               + doc["conditions"][c]["beam_pr"][f"{d}/{region}"]["fn"] == 0 for d in dets):
-            # an empty group says why instead of leaving a blank
+        if c in nothing:  # every condition empty: say why instead of a blank
             ax.text(i, 0.5, "no corrupted beam\nto find", ha="center", va="center",
                     fontsize=7, color="#555555")
     ax.axhline(0.9, color="#d9534f", lw=0.8, ls=":", label="0.9 target")
     ax.set_xticks(x, conds)
     ax.set_xlim(-0.5, len(conds) - 0.5)
     ax.set_ylim(0, 1.05)
+    left_out = [c for c in nothing if c not in conds]
     ax.set_title("per-beam recall (bars) and precision (ticks), "
-                 + ("camera FOV" if region == "fov" else "all beams"))
+                 + ("camera FOV" if region == "fov" else "all beams")
+                 + (f"; {', '.join(left_out)}: no corrupted beam to find" if left_out else ""),
+                 fontsize=10)
     ax.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
     return ax
 
