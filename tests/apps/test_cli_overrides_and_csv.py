@@ -155,3 +155,13 @@ def test_make_bag_still_scores_with_the_stable_header(cli, tmp_path):
     code, _, err = cli("score", bag.path, "--csv", tmp_path / "s.csv", "--profile", "paper")
     assert code == 0, err
     assert _header(tmp_path / "s.csv") == list(scan_columns())
+
+
+def test_the_schema_sidecar_never_lands_on_an_input(cli, tmp_path):
+    """The sidecar is replaced on every run; an input where it would go is refused."""
+    bag = make_bag(tmp_path / "x.schema.yaml", n_scans=3)
+    code, _, err = cli("score", bag.path, "--csv", tmp_path / "x.csv")
+    assert code == 2
+    assert "CSV schema" in err
+    assert not (tmp_path / "x.csv").exists()
+    assert (bag.path / "metadata.yaml").is_file()       # the input untouched

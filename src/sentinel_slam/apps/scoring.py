@@ -564,7 +564,8 @@ def _progress(total: int, enabled: bool | None) -> Any:
 
 def _check_paths(bag: Path, out: Path | None, csv: Path | None, force: bool) -> None:
     outs = [(what, p) for p, what in ((out, "output bag"), (csv, "CSV")) if p is not None]
-    check_paths([bag], outs)
+    # the CSV's schema sidecar is written (replaced) beside it: never over an input either
+    check_paths([bag], [*outs, *([("CSV schema", schema_path(csv))] if csv is not None else [])])
     for _what, p in outs:
         check_output(p, force)
     if out is not None and csv is not None and csv.resolve().is_relative_to(out.resolve()):
