@@ -5,7 +5,7 @@ What one scan shows of a specular surface is where the beams stop being where a 
 put them. Three pieces serve both cues, all in the laser frame of the scan (a sweep of 0.1 s at
 0.2 m/s moves the laser 2 cm over the whole turn and ~1 mm over the few degrees one cue looks
 at, well under the range noise, so no deskew; a 1-5 Hz scanner turning fast bends a wall within
-one sweep, and the straightness and fold tests then fail: misses, not false flags):
+one sweep, and the straightness and fold tests then fail: mostly misses, not false flags):
 
 - *surfaces*: consecutive returns on one surface (the adaptive breakpoint rule of Borges and
   Aldon, 2004, as :mod:`...surfaces` uses it), bridging up to `max_gap_beams` beams without a
