@@ -609,6 +609,47 @@ def test_values_and_score_follow_the_flags():
     assert not (res.flags & ~c.valid).any()
 
 
+def test_a_clockwise_scan_flags_the_same_beams():
+    # a scanner turning the other way (negative increment) sees the same returns in reverse
+    r, _ = cast(mirror_room(), 3.0, 1.5)
+    c = ctx_of(r)
+    rev = r[::-1].copy()
+    sc = Scan(ranges=rev, angle_min=math.pi - INC, angle_increment=-INC, range_min=0.05,
+              range_max=12.0, stamp_ns=1)
+    cw = ScanContext(scan=sc, valid=c.valid[::-1].copy(), limits=(0.05, 12.0))
+    for cls in (ScanMirror, ScanGlass):
+        a, b = cls(_params()).score(c).flags, cls(_params()).score(cw).flags
+        assert abs(int(a.sum()) - int(b.sum())) <= 0.02 * max(int(a.sum()), 1)
+        assert np.count_nonzero(a & b[::-1]) >= 0.98 * a.sum()
+    assert ScanMirror(_params()).score(c).n_flagged > 50
+
+
+def test_a_fold_past_the_bearing_seam_is_found_in_a_partial_scan():
+    # a 270 deg scan from bearing 0 to 270 deg: a fold landing at 200 deg (atan2's -160 deg)
+    # must be looked up there, not taken for a bearing outside the scan
+    from sentinel_slam.core.detectors.scan_mirror import fold_match
+    from sentinel_slam.core.detectors.single_scan import scan_geometry
+
+    n = 3 * N // 4
+    r = np.full(n, 2.0, np.float32)            # a round room of 2 m seen directly
+    ib = round(math.radians(20.0) / INC)
+    r[ib] = 3.0                                # a ghost at 20 deg, 3 m
+    g_pt = np.array([3.0 * math.cos(ib * INC), 3.0 * math.sin(ib * INC)])
+    q_pt = 2.0 * np.array([math.cos(math.radians(200.0)), math.sin(math.radians(200.0))])
+    nrm = (g_pt - q_pt) / np.linalg.norm(g_pt - q_pt)  # the mirror: their bisector
+    d = float(nrm @ (g_pt + q_pt) / 2.0)
+    d_par = _params().detection
+    geo = scan_geometry(r, np.ones(n, bool), 0.0, INC, d_par.range_sigma_m,
+                        d_par.range_sigma_rel, d_par.n_sigma, d_par.object_break_angle_rad, 2)
+    q = _params().detection.scan_mirror
+    with np.errstate(invalid="ignore", divide="ignore"):
+        got = fold_match(geo, np.array([math.atan2(nrm[1], nrm[0])]), np.array([d]),
+                         np.array([ib]), q.match_n_sigma, d_par.min_error_m,
+                         d_par.range_sigma_m, d_par.range_sigma_rel, 12.0, q.square_rad,
+                         q.chord_m)
+    assert got[0] in (MATCHED, SELF)
+
+
 def test_a_partial_scan_and_an_empty_scan_are_handled():
     r, _ = cast(mirror_room(), 3.0, 1.5)
     half = r[N // 4: 3 * N // 4].copy()

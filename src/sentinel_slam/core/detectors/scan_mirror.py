@@ -100,7 +100,13 @@ def fold_match(g: ScanGeometry, alpha: np.ndarray, d: np.ndarray, beam: np.ndarr
     sig_g = np.maximum(sigma_m, sigma_rel * r)
     sig_q = np.maximum(sigma_m, sigma_rel * rq)
     tol = np.maximum(n_sigma * np.sqrt(sig_g * sig_g + sig_q * sig_q), min_error_m)
-    a = (np.arctan2(qy, qx) - g.angle_min) / g.inc
+    # the beam index of the folded point's bearing, counted from angle_min the way the scan
+    # turns (either sense), so that bearings past +-pi of a partial scan are found too
+    turn = np.mod((np.arctan2(qy, qx) - g.angle_min) * math.copysign(1.0, g.inc), 2.0 * math.pi)
+    a = turn / abs(g.inc)
+    if not g.full:      # past the scan's end: nearer its last beam or before its first
+        period = 2.0 * math.pi / abs(g.inc)
+        a = np.where(a > 0.5 * (g.n - 1 + period), a - period, a)
     j0 = np.rint(a).astype(np.int64)
     n = g.n
     best = np.full(r.shape, np.inf)
