@@ -138,7 +138,7 @@ def ros_python_env(install: Path | None, domain_id: int, rmw: str = "rmw_fastrtp
                    ) -> dict[str, str]:
     """Environment for a subprocess using real rclpy (tf2_msgs from `install` when given)."""
     env = {k: v for k, v in os.environ.items()
-           if not k.startswith(("ROS_", "RMW_", "FASTRTPS_", "CYCLONEDDS_"))}
+           if not k.startswith(("ROS_", "RMW_", "FASTRTPS_", "FASTDDS_", "CYCLONEDDS_"))}
     env.update(ROS_DOMAIN_ID=str(domain_id), RMW_IMPLEMENTATION=rmw,
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
     if install is not None:

@@ -87,6 +87,15 @@ def _run(tmp: Path, node_cmd: list[str], node_env: dict[str, str], peer_env: dic
     return json.loads(out.read_text()), text
 
 
+def _fastdds_profile(tmp: Path) -> dict[str, str]:
+    """The loopback profile `sentinel live --write-fastdds-profile` writes, under the variable
+    names of Fast DDS 2 (Jazzy: FASTRTPS_...) and 3 (Kilted: FASTDDS_...)."""
+    from sentinel_slam.transport.dds_config import write_fastdds_profile
+
+    path = str(write_fastdds_profile(tmp / "fastdds.xml"))
+    return {"FASTRTPS_DEFAULT_PROFILES_FILE": path, "FASTDDS_DEFAULT_PROFILES_FILE": path}
+
+
 def _verdicts(res: dict) -> list[dict[str, str]]:
     return [s["values"] for d in res["diag"] for s in d
             if s["name"] == "sentinel" and s["values"].get("kind") == "scan"]
@@ -170,12 +179,9 @@ def test_missing_message_package_is_one_line_exit_2(tf2_install, tmp_path):
 
 def test_rclpy_on_fast_dds_and_sentinel_live_on_cyclone_exchange_everything(tf2_install,
                                                                              tmp_path):
-    from sentinel_slam.transport.dds_config import write_fastdds_profile
-
     domain = domain_for(63)
     peer_env = ros_python_env(tf2_install, domain)
-    peer_env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(
-        write_fastdds_profile(tmp_path / "fastdds.xml"))
+    peer_env.update(_fastdds_profile(tmp_path))
     node_env = ros_python_env(None, domain)
     cmd = [sys.executable, "-m", "sentinel_slam", "live", "--loopback", "--domain-id",
            str(domain), "--map", "/map"]
@@ -190,15 +196,12 @@ def test_rclpy_on_fast_dds_and_sentinel_live_on_cyclone_exchange_everything(tf2_
 def test_rclpy_node_on_sim_time_survives_a_looping_replay(tf2_install, tmp_path):
     """`sentinel replay --loop 2 --clock` (as `ros2 bag play -l --clock`, on Cyclone) into the
     node on rclpy with use_sim_time: the jump is seen on /clock once, scoring goes on."""
-    from sentinel_slam.transport.dds_config import write_fastdds_profile
-
     from .live_support import write_glass_run
 
     bag = write_glass_run(tmp_path / "lap", duration_s=2.0, glass=(10.0, 11.0))
     domain = domain_for(64)
     node_env = ros_python_env(tf2_install, domain)
-    node_env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(
-        write_fastdds_profile(tmp_path / "fastdds.xml"))
+    node_env.update(_fastdds_profile(tmp_path))
     node_env["PYTHONPATH"] += f"{os.pathsep}{ROS2}"
     entry = "import sys; from sentinel_slam_ros.node import main; sys.exit(main())"
     # LiDAR-only: the depth images of this bag from Cyclone into Fast DDS (UDP, best effort)
