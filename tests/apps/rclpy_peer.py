@@ -42,7 +42,7 @@ from tf2_msgs.msg import TFMessage
 ROOM_R = 3.0
 N_BEAMS = 720
 W, H = 848, 480
-RATE_HZ = 20.0
+RATE_HZ = 10.0  # an RPLidar's rate
 
 
 def qos(reliable: bool, latched: bool = False, depth: int = 10) -> QoSProfile:

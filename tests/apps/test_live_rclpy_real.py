@@ -37,7 +37,11 @@ pytestmark = [pytest.mark.slow, pytest.mark.dds]
 
 HERE = Path(__file__).resolve().parent
 ROS2 = HERE.parents[1] / "ros2"
-SCANS = 40
+SCANS = 30
+# The node reads /scan best effort (it matches best-effort and reliable drivers alike), so a
+# scan may be lost when the machine is loaded (seen: 34 of 40 at 20 Hz with a load of 11 on two
+# cores); the path is what is tested here, the loss is bounded, not forbidden.
+MIN_BACK = int(0.8 * SCANS)
 _TIMEOUT_S = 90
 
 
@@ -105,7 +109,7 @@ def _check_scored(res: dict, cross_modal: bool) -> None:
     sent = set(res["sent"])
     adapted = set(res["adapted"])
     assert adapted <= sent, "every /scan_adapted carries the stamp of a scan sent"
-    assert len(adapted) >= SCANS - 2, f"{len(adapted)} of {SCANS} scans came back"
+    assert len(adapted) >= MIN_BACK, f"{len(adapted)} of {SCANS} scans came back"
     for key in ("r", "r_geo", "r_cross"):
         assert len(res[key]) >= len(adapted), key
     verdicts = _verdicts(res)
@@ -128,7 +132,7 @@ def test_rclpy_node_end_to_end_with_depth_tf_and_a_latched_map(tf2_install, tmp_
     res, log = _run(tmp_path, cmd, env, env, map=True, incompatible=True)
     assert res["rmw"] == "rmw_fastrtps_cpp"
     _check_scored(res, cross_modal=True)
-    assert len(res["beams"]) >= SCANS - 2  # the map detector's per-beam masks
+    assert len(res["beams"]) >= len(res["adapted"])  # the map detector's per-beam masks
     # the node's subscriptions as the graph reports them
     assert _qos(res, "/map") == [("reliable", "transient_local")]  # as map_server publishes
     assert _qos(res, "/tf_static") == [("reliable", "transient_local")]
@@ -188,7 +192,7 @@ def test_rclpy_on_fast_dds_and_sentinel_live_on_cyclone_exchange_everything(tf2_
     res, log = _run(tmp_path, cmd, node_env, peer_env, map=True)
     assert res["rmw"] == "rmw_fastrtps_cpp"
     _check_scored(res, cross_modal=True)
-    assert len(res["beams"]) >= SCANS - 2
+    assert len(res["beams"]) >= len(res["adapted"])
     assert "in use" in log  # the map, latched on Fast DDS, reached Cyclone
     assert _qos(res, "/map") == [("reliable", "transient_local")]
 
