@@ -88,7 +88,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {path}\nfor every ROS 2 node on this machine (run this node with "
               f"--loopback):\n"
               f"  export RMW_IMPLEMENTATION=rmw_fastrtps_cpp\n"
-              f"  export FASTRTPS_DEFAULT_PROFILES_FILE={path}", file=sys.stderr)
+              f"  export FASTRTPS_DEFAULT_PROFILES_FILE={path}  # Fast DDS 2 (Humble, Jazzy)\n"
+              f"  export FASTDDS_DEFAULT_PROFILES_FILE={path}  # Fast DDS 3 (Kilted)",
+              file=sys.stderr)
         return 0
     params = params_from_args(args)
     from ..apps.live_map import resolve_map

@@ -85,14 +85,20 @@ def fastdds_loopback_profile() -> str:
     participant whose discovery relies on multicast (its default, and a localhost-only
     transport alone) never finds it; with 127.0.0.1 as an initial peer each side announces
     itself by unicast on the well-known ports. Verified with a Fast DDS 2.9 participant
-    publishing /scan and 848x480 depth to the node (the Fast DDS interop test).
+    publishing /scan and 848x480 depth to the node (the Fast DDS interop test), and with rclpy
+    on Jazzy (Fast DDS 2.14) and Kilted (Fast DDS 3.2).
+
+    Type propagation is off: Fast DDS 3 sends XTypes type objects that Cyclone 11 rejects as
+    invalid, after which no topic with a nested type (LaserScan, Image, TFMessage) matches;
+    Fast DDS 2 does not know the property and ignores it.
     """
     return (
         '<?xml version="1.0" encoding="UTF-8" ?>\n'
         "<!-- SENTINEL: Fast DDS profile for ROS 2 nodes on this machine talking to\n"
-        "     `sentinel live --loopback`. Use it for every ROS 2 node on this machine:\n"
+        "     `sentinel live` on loopback. Use it for every ROS 2 node on this machine:\n"
         "       export RMW_IMPLEMENTATION=rmw_fastrtps_cpp\n"
-        "       export FASTRTPS_DEFAULT_PROFILES_FILE=$PWD/THIS_FILE -->\n"
+        "       export FASTRTPS_DEFAULT_PROFILES_FILE=$PWD/THIS_FILE   (Fast DDS 2)\n"
+        "       export FASTDDS_DEFAULT_PROFILES_FILE=$PWD/THIS_FILE    (Fast DDS 3) -->\n"
         '<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">\n'
         "  <transport_descriptors>\n"
         "    <transport_descriptor>\n"
@@ -111,6 +117,10 @@ def fastdds_loopback_profile() -> str:
         "          <locator><udpv4><address>127.0.0.1</address></udpv4></locator>\n"
         "        </initialPeersList>\n"
         "      </builtin>\n"
+        "      <propertiesPolicy><properties>\n"
+        "        <property><name>fastdds.type_propagation</name><value>disabled</value>"
+        "</property>\n"
+        "      </properties></propertiesPolicy>\n"
         "    </rtps>\n"
         "  </participant>\n"
         "</profiles>\n"
