@@ -42,11 +42,13 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"sentinel: error: {message}\n")
 
 
-def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+def build_parser(only: str | None = None, listing: bool = False) -> argparse.ArgumentParser:
     """The `sentinel` parser with every subcommand, or with just `only` when it names one.
 
     Registering a command imports its module, and some import heavy libraries (the paper's
     experiment for its condition names): a robot running `sentinel live` builds only `live`.
+    `listing`: no command is named (`sentinel --help`), so the commands that say their one line
+    (a module-level HELP) are listed with it and not registered.
     """
     parser = _Parser(
         prog="sentinel",
@@ -62,7 +64,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
             continue  # command not built yet
         mod = importlib.import_module(modname)
         summary = getattr(mod, "HELP", None)
-        if only not in COMMANDS and summary is not None:
+        if listing and summary is not None:
             # no command named: nothing parses a subcommand's arguments, the listing needs
             # its one line only (registering some imports the paper's experiment, numpy)
             sub.add_parser(name, help=summary)
@@ -81,7 +83,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _main(argv: Sequence[str] | None) -> int:
     words = list(sys.argv[1:] if argv is None else argv)
     # the first word that is no option names the command (the top level has only -h, --version)
-    parser = build_parser(only=next((w for w in words if not w.startswith("-")), None))
+    named = next((w for w in words if not w.startswith("-")), None)
+    parser = build_parser(only=named, listing=named is None)
     args = parser.parse_args(words)
     if not getattr(args, "_run", None):
         parser.print_help(sys.stderr)
