@@ -38,6 +38,11 @@ INDEX_MIN_SEGMENTS = 48   # below this many walls a ray tests them all (cheaper 
 _EPS_M = 1e-6             # index cells widened by this; the march's stopping margin
 _MAX_CELLS = 4_000_000    # bound on the index's cells (memory), coarser cells beyond
 _ZERO = np.zeros(1)       # the per-beam origins' stand-in when the laser does not move
+# A grid map's index cell spans this many map cells a side: a ray crosses mostly free cells, and
+# visiting one costs about what testing a wall does, so fewer, fuller cells march faster (the
+# ray cast on 5 cm grids: a room 93 -> 78 us per 1800-beam scan, ACES 981 -> 355 us per
+# 180-beam scan, Intel 231 -> 211 us; 2 and 3 in between). The result does not depend on it.
+_INDEX_CELLS = 4
 
 
 def cast_compiled(ref_map, pose: tuple[float, float, float], a0: float, inc: float,
@@ -115,7 +120,7 @@ def _cell_index(ref_map, k) -> tuple:
         span = hi - lo
         grid = getattr(ref_map, "grid", None)
         if grid is not None:
-            h = float(grid.resolution_m)   # one index cell per map cell
+            h = _INDEX_CELLS * float(grid.resolution_m)
         else:
             # about a wall's length per cell: a few walls listed in each
             length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
