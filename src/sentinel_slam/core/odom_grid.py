@@ -41,7 +41,8 @@ class Rays:
 
     `index` are the beam indices; `ox, oy` the laser position when the beam fired, `phi` the
     beam's direction (rad), `r` its range (m), `ex, ey` its endpoint; `cos_phi, sin_phi` the
-    direction's cosine and sine (as the endpoint used them)."""
+    direction's cosine and sine as the endpoint used them (np.cos / np.sin of `phi` when not
+    given)."""
 
     index: np.ndarray
     ox: np.ndarray
@@ -50,8 +51,14 @@ class Rays:
     r: np.ndarray
     ex: np.ndarray
     ey: np.ndarray
-    cos_phi: np.ndarray
-    sin_phi: np.ndarray
+    cos_phi: np.ndarray | None = None
+    sin_phi: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.cos_phi is None:
+            object.__setattr__(self, "cos_phi", np.cos(self.phi))
+        if self.sin_phi is None:
+            object.__setattr__(self, "sin_phi", np.sin(self.phi))
 
 
 @dataclass(frozen=True, eq=False)
