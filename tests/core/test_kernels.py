@@ -276,8 +276,12 @@ def test_warm_loads_the_scoring_kernels():
             mod = kernels.compiled()
             # every kernel the scoring path calls has a signature ready
             for name in ("geo_row", "cross_counts", "cross_detail", "median5_inconsistent",
-                         "degrade"):
+                         "degrade", "map_cast", "map_rays", "map_refine", "odom_sweep",
+                         "odom_apply", "odom_crossings", "odom_any_near"):
                 assert getattr(mod, name).signatures, name
+            from sentinel_slam.core import kernels_flicker
+
+            assert kernels_flicker.flicker_scan.signatures
 
 
 def test_set_default_and_environment(tmp_path):

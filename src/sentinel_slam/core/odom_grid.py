@@ -685,4 +685,6 @@ def warm() -> None:
         ev.observe(SimpleNamespace(scan=scan, valid=np.ones(16, dtype=bool),
                                    laser_in_odom=LaserMotion(0.01 * k, 0.0, 0.0, 0.0, 0.0,
                                                              0.0), stamp_ns=scan.stamp_ns))
+    cells = np.zeros(1, dtype=np.int64)
+    ev.grid.any_near(cells, cells, 1)             # the mirror's neighbourhood test
     ev.reset()

@@ -23,7 +23,7 @@ from .detectors.sector import local_inconsistency
 from .gate import adapt_ranges
 from .geometric import score_geometric
 from .map_consistency import LaserMotion, MapConsistency, SegmentMap
-from .map_kernels import INDEX_MIN_SEGMENTS
+from .map_kernels import INDEX_MIN_SEGMENTS, cast_rays_compiled
 from .odom_grid import warm as warm_odom_grid
 
 __all__ = ["warm", "warm_in_background"]
@@ -88,6 +88,11 @@ def _warm_map() -> None:
             valid.flags.writeable = not readonly
             for motion in (LaserMotion(2.0, 1.5, 0.1), LaserMotion(2.0, 1.5, 0.1, 0.2, 0.0, 0.3)):
                 mc.check(ranges, valid, -math.pi, inc, 1e-4, (0.1, 10.0), motion, 0)
+        # the rays beside a flagged beam (the lateral test; a clean room flags none)
+        seg = np.array(segments, dtype=np.float64) - [2.0, 1.5, 2.0, 1.5]
+        a = np.linspace(-3.0, 3.0, 4)
+        cast_rays_compiled(mc.map, (2.0, 1.5, 0.0), seg, np.cos(a), np.sin(a), np.zeros(4),
+                           np.zeros(4), 1e-6)
 
 
 def warm_in_background() -> threading.Thread | None:
