@@ -148,7 +148,8 @@ def test_rclpy_node_end_to_end_with_depth_tf_and_a_latched_map(tf2_install, tmp_
 def test_node_as_ros2_run_starts_it_reliable_lidar_only_without_tf2_msgs(tf2_install, tmp_path):
     """What `ros2 run sentinel_slam_ros sentinel --ros-args -p ...` executes: the console entry
     `sentinel = sentinel_slam_ros.node:main` of the colcon package, argv as ros2 run passes it.
-    No camera and no detector: no transform is read, so the node needs no tf2_msgs."""
+    No camera and no detector that needs a pose: no transform is read, so the node needs no
+    tf2_msgs."""
     domain = domain_for(61)
     node_env = ros_python_env(None, domain)  # no tf2_msgs on the path
     node_env["PYTHONPATH"] = str(ROS2)

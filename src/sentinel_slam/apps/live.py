@@ -125,7 +125,7 @@ def input_qos(key: str) -> Q.QosProfile:
 def subscribed_inputs(core: NodeCore) -> list[str]:
     """The inputs a node subscribes to (both transports): the camera's only when cross-modal
     scoring is on, /tf only when a detector needs a pose, /tf_static only when something reads
-    it (the camera's extrinsic, a pose, a detector's mount), the map topic only when given,
+    it (the camera's extrinsic, a pose's chain), the map topic only when given,
     /clock only with live.use_sim_time."""
     out = []
     for key in INPUTS:
@@ -394,9 +394,10 @@ class NodeCore:
 
     @property
     def wants_tf_static(self) -> bool:
-        """Whether /tf_static is read: the camera's extrinsic, a pose chain, a detector's
-        mount (a LiDAR-only node without detectors needs no transform at all)."""
-        return self.use_camera or self.wants_tf or self.engine.detecting
+        """Whether /tf_static is read: the camera's extrinsic, or the mount and chain of a pose
+        from /tf (the LiDAR's mount is used only to place such poses). A LiDAR-only node whose
+        detectors need no pose reads no transform at all."""
+        return self.use_camera or self.wants_tf
 
     @property
     def wants_tf(self) -> bool:
