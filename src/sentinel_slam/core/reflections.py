@@ -26,7 +26,8 @@ direction, the returns and the pass-throughs of the whole recording) and classif
   the share that land on direct structure unfolded): **mirror**; at most `glass_fold_share`:
   **glass**; in between, or fewer than `min_behind_returns`: **other specular**.
 - **ghost**: a cell whose returns arrived (at least `ghost_via_share` of them) through a
-  surface and whose fold about it lands on directly seen structure. Not occupied: free where
+  surface and whose fold about it, or about another surface it lies behind (through a pane,
+  then folded by the box's far side), lands on directly seen structure. Not occupied: free where
   direct beams saw it, unknown where nothing else did. Cells seen only through a mirror (its
   virtual room) lose those counts: a mirror shows nothing about what is behind it.
 
@@ -350,6 +351,7 @@ class _Behind:
     w: np.ndarray
     on_direct: np.ndarray
     folds: np.ndarray          # fold on direct structure, the cell itself not: a reflection
+    ghost: np.ndarray          # the same about any surface the cell lies behind
 
 
 def _behind(grid: ReflectionGrid, p, window, surfaces, candidate, counts, rule) -> _Behind:
@@ -377,8 +379,23 @@ def _behind(grid: ReflectionGrid, p, window, surfaces, candidate, counts, rule) 
         f = np.zeros(m.sum(), bool)
         f[ok] = near_direct[r[ok], c[ok]]
         fold_ok[m] = f
+    # a ghost may come from a later surface than the first one its beam crossed (through a
+    # pane, then folded by the far side of the box): fold about every surface it lies behind
+    fold_any = fold_ok.copy()
+    for s in surfaces:
+        nxs, nys = math.cos(s.normal_rad), math.sin(s.normal_rad)
+        mx, my = 0.5 * (s.p0[0] + s.p1[0]), 0.5 * (s.p0[1] + s.p1[1])
+        m = ~fold_any & ((cx - mx) * nxs + (cy - my) * nys > 0.0)
+        fx, fy = _fold(cx[m], cy[m], s)
+        c = np.floor((fx - grid.x0) / res).astype(np.int64) - ix0
+        r = np.floor((fy - grid.y0) / res).astype(np.int64) - iy0
+        ok = (c >= 0) & (c < nx) & (r >= 0) & (r < ny)
+        f = np.zeros(m.sum(), bool)
+        f[ok] = near_direct[r[ok], c[ok]]
+        fold_any[m] = f
     on_direct = near_direct[vr, vc]
-    return _Behind(vr, vc, vs, via_hits[vr, vc], on_direct, fold_ok & ~on_direct)
+    return _Behind(vr, vc, vs, via_hits[vr, vc], on_direct, fold_ok & ~on_direct,
+                   fold_any & ~on_direct)
 
 
 def _kind(s: Surface, bh: _Behind, p) -> Surface:
@@ -433,7 +450,7 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
     h_t, s_t = hits, seen
     if attributed and surfaces:
         bh = _behind(grid, p, window, surfaces, candidate, counts, rule)
-        ghost[bh.r, bh.c] = bh.folds & (bh.w >= p.ghost_via_share * hits[bh.r, bh.c])
+        ghost[bh.r, bh.c] = bh.ghost & (bh.w >= p.ghost_via_share * hits[bh.r, bh.c])
         ghost &= ~candidate
         surfaces = [_kind(s, bh, p) for s in surfaces]
         # a mirror shows nothing of what lies behind it: the counts of beams that crossed
