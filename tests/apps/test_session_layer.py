@@ -125,3 +125,31 @@ def test_node_publishes_changed_reflections_latched():
     # consecutive grids differ: an unchanged grid is not published again
     for a, b in itertools.pairwise(grids):
         assert a.info.width != b.info.width or not np.array_equal(a.data, b.data)
+
+
+def test_reflections_resampled_on_odom_axes_match_a_plain_loop():
+    """The published grid in odom equals, cell by cell, the session grid looked up at each odom
+    cell centre through the correction (a plain loop)."""
+    from sentinel_slam.apps.session_layer import _in_odom
+    from sentinel_slam.core.grid_map import GridMap
+
+    rng = np.random.default_rng(4)
+    data = rng.choice(np.array([-1, 0, 100], np.int8), size=(30, 40))
+    grid = GridMap(data, 0.05, (1.0, -2.0, 0.0), "odom")
+    yaw, tx, ty = math.radians(7.0), 0.3, -0.2
+    corr = np.array([[math.cos(yaw), -math.sin(yaw), tx], [math.sin(yaw), math.cos(yaw), ty],
+                     [0.0, 0.0, 1.0]])
+    out = _in_odom(grid, corr)
+    assert out.origin[2] == 0.0
+    assert out.frame == "odom"
+    for r in range(out.height):
+        for c in range(out.width):
+            x, y = out.to_map(np.array([c + 0.5]), np.array([r + 0.5]))
+            sx = corr[0, 0] * x[0] + corr[0, 1] * y[0] + corr[0, 2]
+            sy = corr[1, 0] * x[0] + corr[1, 1] * y[0] + corr[1, 2]
+            gc, gr = grid.to_grid(np.array([sx]), np.array([sy]))
+            ci, ri = math.floor(gc[0]), math.floor(gr[0])
+            want = grid.data[ri, ci] if 0 <= ci < grid.width and 0 <= ri < grid.height else -1
+            assert out.data[r, c] == want
+    # every session cell appears (the odom grid covers the rotated extent)
+    assert (out.data == 100).sum() >= 0.9 * (data == 100).sum()

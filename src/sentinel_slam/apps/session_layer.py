@@ -17,9 +17,9 @@ pose corrected by it (the map-less detectors keep the raw odom pose). The correc
 only from a scan whose refinement matched at least `session_map.min_match_beams` returns, and
 a scan whose refinement moved the pose by more than `max_step_m` / `max_step_rad` leaves it
 unchanged (a wrong match is not followed). ``/sentinel/reflections`` is published in odom: the
-grid's origin carries the inverse correction. With a reference map given the map detector keeps
-that map; the session map is kept in the reference map's frame (the TF pose, not corrected)
-only for ``/sentinel/reflections``.
+session frame's grid resampled on odom's axes through the inverse correction. With a
+reference map given the map detector keeps that map; the session map is kept in the reference
+map's frame (the TF pose, not corrected) only for ``/sentinel/reflections``.
 """
 
 from __future__ import annotations
@@ -69,6 +69,31 @@ def _segment_map(grid: GridMap, map_sigma_m: float) -> SessionSegmentMap:
 def _mat(x: float, y: float, yaw: float) -> np.ndarray:
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
+
+
+def _in_odom(grid: GridMap, correction: np.ndarray) -> GridMap:
+    """The session frame's grid resampled on odom's axes (nearest cell; -1 where it has no
+    cell): a costmap's static layer places a grid by its origin's position only, so a rotated
+    origin would draw it turned by the session's yaw correction."""
+    inv = np.linalg.inv(correction)
+    h, w, res = grid.height, grid.width, grid.resolution_m
+    cx, cy = grid.to_map(np.array([0.0, w, 0.0, w]), np.array([0.0, 0.0, h, h]))
+    ox = inv[0, 0] * cx + inv[0, 1] * cy + inv[0, 2]
+    oy = inv[1, 0] * cx + inv[1, 1] * cy + inv[1, 2]
+    x0, y0 = float(ox.min()), float(oy.min())
+    nx = max(1, math.ceil((float(ox.max()) - x0) / res))
+    ny = max(1, math.ceil((float(oy.max()) - y0) / res))
+    xs = x0 + (np.arange(nx) + 0.5) * res
+    ys = y0 + (np.arange(ny) + 0.5) * res
+    gx, gy = np.meshgrid(xs, ys)
+    sx = correction[0, 0] * gx + correction[0, 1] * gy + correction[0, 2]
+    sy = correction[1, 0] * gx + correction[1, 1] * gy + correction[1, 2]
+    col, row = grid.to_grid(sx, sy)
+    col, row = np.floor(col).astype(np.intp), np.floor(row).astype(np.intp)
+    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    data = np.full((ny, nx), -1, np.int8)
+    data[inside] = grid.data[row[inside], col[inside]]
+    return GridMap(data, res, (x0, y0, 0.0), FRAME_ODOM, grid.stamp_ns)
 
 
 def _apply(t: np.ndarray, x: float, y: float, yaw: float) -> tuple[float, float, float]:
@@ -161,10 +186,7 @@ class SessionLayer:
             self._fed = self.correction.copy()
         refl = snap.reflections
         if self._track:
-            # published in odom: the session frame's grid, placed by the inverse correction
-            ox, oy, oyaw = _apply(np.linalg.inv(self.correction), *refl.origin)
-            refl = GridMap(refl.data, refl.resolution_m, (ox, oy, oyaw), FRAME_ODOM,
-                           refl.stamp_ns)
+            refl = _in_odom(refl, self.correction)
         last = self._published
         if last is None or last.data.shape != refl.data.shape \
                 or not np.array_equal(last.data, refl.data):
