@@ -130,7 +130,7 @@ def test_node_publishes_changed_reflections_latched():
 def test_reflections_resampled_on_odom_axes_match_a_plain_loop():
     """The published grid in odom equals, cell by cell, the session grid looked up at each odom
     cell centre through the correction (a plain loop)."""
-    from sentinel_slam.apps.session_layer import _in_odom
+    from sentinel_slam.apps.session_layer import reflections_in_odom
     from sentinel_slam.core.grid_map import GridMap
 
     rng = np.random.default_rng(4)
@@ -139,7 +139,7 @@ def test_reflections_resampled_on_odom_axes_match_a_plain_loop():
     yaw, tx, ty = math.radians(7.0), 0.3, -0.2
     corr = np.array([[math.cos(yaw), -math.sin(yaw), tx], [math.sin(yaw), math.cos(yaw), ty],
                      [0.0, 0.0, 1.0]])
-    out = _in_odom(grid, corr)
+    out = reflections_in_odom(grid, corr)
     assert out.origin[2] == 0.0
     assert out.frame == "odom"
     for r in range(out.height):

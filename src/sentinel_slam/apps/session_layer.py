@@ -37,7 +37,7 @@ from ..core.poses import FRAME_MAP, FRAME_ODOM
 from ..core.session_map import SessionMap, SessionSnapshot
 from ..types import Pose2D, Transform
 
-__all__ = ["SessionLayer", "SessionSegmentMap"]
+__all__ = ["SessionLayer", "SessionSegmentMap", "reflections_in_odom"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,7 +71,7 @@ def _mat(x: float, y: float, yaw: float) -> np.ndarray:
     return np.array([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
 
 
-def _in_odom(grid: GridMap, correction: np.ndarray) -> GridMap:
+def reflections_in_odom(grid: GridMap, correction: np.ndarray) -> GridMap:
     """The session frame's grid resampled on odom's axes (nearest cell; -1 where it has no
     cell): a costmap's static layer places a grid by its origin's position only, so a rotated
     origin would draw it turned by the session's yaw correction."""
@@ -186,7 +186,7 @@ class SessionLayer:
             self._fed = self.correction.copy()
         refl = snap.reflections
         if self._track:
-            refl = _in_odom(refl, self.correction)
+            refl = reflections_in_odom(refl, self.correction)
         last = self._published
         if last is None or last.data.shape != refl.data.shape \
                 or not np.array_equal(last.data, refl.data):
