@@ -263,5 +263,11 @@ def until(pred, timeout_s: float) -> bool:
 
 
 def domain_for(test_index: int) -> int:
-    """A DDS domain per test and per pytest process, away from 0 and from other runs."""
-    return 100 + (os.getpid() * 7 + test_index * 13) % 120
+    """A DDS domain per test and per pytest process, away from 0 and from other runs. Test
+    processes running side by side (pytest-xdist workers) each get their own share of the
+    range, so two tests running at once never meet on one domain."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:]
+    workers = max(1, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
+    span = 120 // workers
+    k = int(worker) % workers if worker.isdigit() else 0
+    return 100 + k * span + (os.getpid() * 7 + test_index * 13) % span

@@ -93,7 +93,17 @@ def _site_packages(install: Path) -> Path:
 
 
 def build_tf2_msgs(root: Path = BUILD_ROOT) -> Path:
-    """The install prefix of a tf2_msgs built here (built on first use, then reused)."""
+    """The install prefix of a tf2_msgs built here (built on first use, then reused). One
+    process builds at a time (test processes running side by side wait for it)."""
+    import fcntl
+
+    root.mkdir(parents=True, exist_ok=True)
+    with open(root / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        return _build_tf2_msgs(root)
+
+
+def _build_tf2_msgs(root: Path) -> Path:
     import numpy
 
     prefix = Path(sys.prefix)
