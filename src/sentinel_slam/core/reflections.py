@@ -124,7 +124,8 @@ class ReflectionMap:
         second = np.full(np.shape(ix), -1, np.int64)
         if self.surface_id2 is not None:
             second[ok] = self.surface_id2[cy[ok], cx[ok]]
-        normal = np.array([s.normal_rad for s in self.surfaces])
+        normal = np.zeros(max(s.sid for s in self.surfaces) + 1)
+        normal[[s.sid for s in self.surfaces]] = [s.normal_rad for s in self.surfaces]
         phi = np.asarray(phi, dtype=np.float64)
         for ids in (out, second):
             hit = ids >= 0
@@ -352,6 +353,7 @@ class _Behind:
     on_direct: np.ndarray
     folds: np.ndarray          # fold on direct structure, the cell itself not: a reflection
     ghost: np.ndarray          # the same about any surface the cell lies behind
+    near_direct: np.ndarray    # (ny, nx): within match_m of directly seen structure
 
 
 def _behind(grid: ReflectionGrid, p, window, surfaces, candidate, counts, rule) -> _Behind:
@@ -395,7 +397,38 @@ def _behind(grid: ReflectionGrid, p, window, surfaces, candidate, counts, rule) 
         fold_any[m] = f
     on_direct = near_direct[vr, vc]
     return _Behind(vr, vc, vs, via_hits[vr, vc], on_direct, fold_ok & ~on_direct,
-                   fold_any & ~on_direct)
+                   fold_any & ~on_direct, near_direct)
+
+
+def _images(grid: ReflectionGrid, window, surfaces, near_direct, p) -> set[int]:
+    """Surfaces that are another one's image of a wall: facing the same way (the beams that
+    drew it travelled as the beams into the other did), behind it, and folded about its line
+    lying (most of their length) on directly seen structure. A mirror's image of a wall is
+    crossed from every side but its own and returned from that one: it looks like a surface."""
+    ix0, iy0, nx, ny = window
+    out: set[int] = set()
+    for s in surfaces:
+        k = max(math.ceil(s.length_m / (0.5 * grid.cell_m)), 1)
+        f = (np.arange(k) + 0.5) / k
+        px = s.p0[0] + f * (s.p1[0] - s.p0[0])
+        py = s.p0[1] + f * (s.p1[1] - s.p0[1])
+        for t in surfaces:
+            if t.sid == s.sid or math.cos(s.normal_rad - t.normal_rad) <= 0.0:
+                continue
+            tx, ty = math.cos(t.normal_rad), math.sin(t.normal_rad)
+            mx, my = 0.5 * (t.p0[0] + t.p1[0]), 0.5 * (t.p0[1] + t.p1[1])
+            if np.mean((px - mx) * tx + (py - my) * ty) <= p.match_m:
+                continue
+            fx, fy = _fold(px, py, t)
+            c = np.floor((fx - grid.x0) / grid.cell_m).astype(np.int64) - ix0
+            r = np.floor((fy - grid.y0) / grid.cell_m).astype(np.int64) - iy0
+            ok = (c >= 0) & (c < nx) & (r >= 0) & (r < ny)
+            on = np.zeros(k, bool)
+            on[ok] = near_direct[r[ok], c[ok]]
+            if on.mean() >= p.mirror_fold_share:
+                out.add(s.sid)
+                break
+    return out
 
 
 def _kind(s: Surface, bh: _Behind, p) -> Surface:
@@ -425,6 +458,9 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
     `detection.reflections` parameter block, the occupancy rule's numbers as ``sentinel
     map``'s. Over `window` (default: every allocated tile).
 
+    A surface that is another one's image of a wall (:func:`_images`) is no surface: its
+    cells are ghosts.
+
     Cells are judged specular on the returns that reached them directly (after an
     attribution, without the via returns): a mirror's image of a wall looks specular until
     its returns are known to have come through the mirror. So a map is made by rounds:
@@ -451,8 +487,17 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
     if attributed and surfaces:
         bh = _behind(grid, p, window, surfaces, candidate, counts, rule)
         ghost[bh.r, bh.c] = bh.ghost & (bh.w >= p.ghost_via_share * hits[bh.r, bh.c])
+        images = _images(grid, window, surfaces, bh.near_direct, p)
+        for s in surfaces:
+            if s.sid in images:
+                rr, cc = s.cells[:, 1] - iy0, s.cells[:, 0] - ix0
+                candidate[rr, cc] = False
+                ghost[rr, cc] = True
+        for s in surfaces:           # a cell also on a real surface stays that surface's
+            if s.sid not in images:
+                candidate[s.cells[:, 1] - iy0, s.cells[:, 0] - ix0] = True
         ghost &= ~candidate
-        surfaces = [_kind(s, bh, p) for s in surfaces]
+        surfaces = [_kind(s, bh, p) for s in surfaces if s.sid not in images]
         # a mirror shows nothing of what lies behind it: the counts of beams that crossed
         # one, and every ghost's returns, are not evidence of the cells they reached
         mirror_ids = np.array([s.sid for s in surfaces if s.kind == "mirror"], np.int64)
