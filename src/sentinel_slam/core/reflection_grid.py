@@ -24,6 +24,18 @@ memory to the tiles around it. Cells are addressed by integer indices from a fix
 (``floor((x - x0) / cell_m)``, the arithmetic ``sentinel map`` uses for its grid), so a grid
 whose origin is a plain map's origin counts the same cells.
 
+Offline (``sentinel map``, :func:`sentinel_slam.apps.mapping.reflection_map`): every scan's
+:meth:`ReflectionGrid.add_returns`, one :meth:`ReflectionGrid.update_lines`, every scan's
+:meth:`ReflectionGrid.add_passes`, then rounds of :func:`~.reflections.classify`,
+:meth:`ReflectionGrid.clear_via` and every scan's :meth:`ReflectionGrid.attribute`. Online, one
+scan at a time and in bounded memory: :meth:`ReflectionGrid.add` per scan (its crossings judged
+against the lines of the last :meth:`ReflectionGrid.update_lines`, called every few seconds),
+:func:`~.reflections.classify` over a window around the robot now and then, and
+:meth:`ReflectionGrid.attribute` of each new scan against that classification;
+:meth:`ReflectionGrid.drop_tiles_outside` keeps the tiles near the robot. Every count is a sum
+over scans, so the order of the scans changes nothing but which lines a crossing was judged
+against.
+
 Direction counts are uint16 and saturate at 65535 (a share computed from two saturated counts is
 still bounded by them); the plain counts are int64.
 """

@@ -402,8 +402,9 @@ def _behind(grid: ReflectionGrid, p, window, surfaces, candidate, counts, rule) 
 
 def _images(grid: ReflectionGrid, window, surfaces, near_direct, p) -> set[int]:
     """Surfaces that are another one's image of a wall: facing the same way (the beams that
-    drew it travelled as the beams into the other did), behind it, and folded about its line
-    lying (most of their length) on directly seen structure. A mirror's image of a wall is
+    drew it travelled as the beams into the other did), behind it where beams through it
+    can reach, and folded about its line lying (most of their length) on directly seen
+    structure. A mirror's image of a wall is
     crossed from every side but its own and returned from that one: it looks like a surface."""
     ix0, iy0, nx, ny = window
     out: set[int] = set()
@@ -417,7 +418,13 @@ def _images(grid: ReflectionGrid, window, surfaces, near_direct, p) -> set[int]:
                 continue
             tx, ty = math.cos(t.normal_rad), math.sin(t.normal_rad)
             mx, my = 0.5 * (t.p0[0] + t.p1[0]), 0.5 * (t.p0[1] + t.p1[1])
-            if np.mean((px - mx) * tx + (py - my) * ty) <= p.match_m:
+            depth = np.mean((px - mx) * tx + (py - my) * ty)
+            if depth <= p.match_m:
+                continue
+            # seen through t: a point behind it shows only along beams that crossed t, so
+            # within t's half length plus its depth behind t (the widest view, from the side)
+            along = np.mean((px - mx) * -ty + (py - my) * tx)
+            if abs(along) > 0.5 * t.length_m + depth:
                 continue
             fx, fy = _fold(px, py, t)
             c = np.floor((fx - grid.x0) / grid.cell_m).astype(np.int64) - ix0
