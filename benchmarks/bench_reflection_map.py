@@ -18,7 +18,8 @@ and, beside it, the plain map (`--plain`). Against the world's walls:
 - *specular cells* in total (a clean world should have none).
 
 Then another trial is scored through `score_bag(..., map_spec=DIR/map.yaml)` (the
-`deployment` profile, detection on) and its masks compared with the per-beam labels of the
+`deployment` profile with the beam detectors sector, beam_cross, map and ghost on, as
+`bench_map_aware` runs them) and its masks compared with the per-beam labels of the
 independent ray cast of the simulated world (`bench_map_aware`'s counting): precision and
 recall over all 360 deg, share of valid beams masked.
 
@@ -46,7 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_map_aware import _masks, _pr, _real, _sim_counts
 from sentinel_slam.apps.mapping import build_map
 from sentinel_slam.core.reflections import CLASS_CODES
-from sentinel_slam.params import get_profile
+from sentinel_slam.params import BEAM_SUITE, get_profile
 from sentinel_slam.ros.maps import load_map_file
 from sentinel_slam.ros.reflection_files import load_reflections
 from sentinel_slam.sim import bag as simbag
@@ -197,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--figure", type=Path, default=None,
                     help="draw the first condition's built map into this PNG")
     a = ap.parse_args(argv)
-    params = get_profile(a.profile).with_values({"detection.enabled": True})
+    params = get_profile(a.profile).with_detectors(*BEAM_SUITE)     # as bench_map_aware
     conds = [c for c in a.conditions.split(",") if c] or (
         ["glass", "mirror", "clean"] if a.world == "arena" else ["office", "clean"])
     print(f"load before: {os.getloadavg()}")
