@@ -38,10 +38,10 @@ from .single_scan import (
     BEYOND,
     ON,
     ScanGeometry,
+    context_geometry,
     first_step_class,
     jumps,
     patch_lines,
-    scan_geometry,
     walk,
 )
 
@@ -76,10 +76,7 @@ class ScanGlass:
         pass
 
     def geometry(self, ctx: ScanContext) -> ScanGeometry:
-        sc, d = ctx.scan, self.d
-        return scan_geometry(sc.ranges, ctx.valid, float(sc.angle_min),
-                             float(sc.angle_increment), d.range_sigma_m, d.range_sigma_rel,
-                             d.n_sigma, d.object_break_angle_rad, self.p.max_gap_beams)
+        return context_geometry(ctx, self.d, self.p.max_gap_beams)
 
     def score(self, ctx: ScanContext) -> DetectorResult:
         if ctx.ref_map is not None and not self.p.when_map \

@@ -65,11 +65,11 @@ from .single_scan import (
     Lines,
     ScanGeometry,
     Walks,
+    context_geometry,
     end_lines,
     first_step_class,
     jumps,
     patch_lines,
-    scan_geometry,
     walk,
 )
 
@@ -184,10 +184,7 @@ class ScanMirror:
         pass
 
     def geometry(self, ctx: ScanContext) -> ScanGeometry:
-        sc, d = ctx.scan, self.d
-        return scan_geometry(sc.ranges, ctx.valid, float(sc.angle_min),
-                             float(sc.angle_increment), d.range_sigma_m, d.range_sigma_rel,
-                             d.n_sigma, d.object_break_angle_rad, self.p.max_gap_beams)
+        return context_geometry(ctx, self.d, self.p.max_gap_beams)
 
     def candidates(self, g: ScanGeometry) -> tuple[Lines, np.ndarray]:
         """The candidate lines with something beyond them, and the patch each belongs to (-1:

@@ -36,9 +36,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BEYOND", "FRONT", "NONE", "ON", "Lines", "ScanGeometry", "Walks", "end_lines",
-           "first_step_class", "jumps", "line_tolerance", "patch_lines", "range_sigma",
-           "scan_geometry", "walk"]
+__all__ = [
+    "BEYOND",
+    "FRONT",
+    "NONE",
+    "ON",
+    "Lines",
+    "ScanGeometry",
+    "Walks",
+    "context_geometry",
+    "end_lines",
+    "first_step_class",
+    "jumps",
+    "line_tolerance",
+    "patch_lines",
+    "range_sigma",
+    "scan_geometry",
+    "walk",
+]
 
 NONE, BEYOND, ON, FRONT = 0, 1, 2, 3
 _COS_CAP = 1.0 / 3.0
@@ -165,6 +180,15 @@ class Lines:
     def concat(parts: list[Lines]) -> Lines:
         return Lines(*(np.concatenate([getattr(p, k) for p in parts])
                        for k in ("alpha", "d", "anchor", "step")))
+
+
+def context_geometry(ctx, detection, max_gap_beams: int) -> ScanGeometry:
+    """:func:`scan_geometry` of a detector's scan context, with the range noise and the
+    breakpoint angle the detection block shares (both single-scan cues read the same)."""
+    sc, d = ctx.scan, detection
+    return scan_geometry(sc.ranges, ctx.valid, float(sc.angle_min), float(sc.angle_increment),
+                         d.range_sigma_m, d.range_sigma_rel, d.n_sigma,
+                         d.object_break_angle_rad, max_gap_beams)
 
 
 def jumps(g: ScanGeometry, max_gap_beams: int, min_depth_m: float
