@@ -1,0 +1,1 @@
+"""The corpus of fixed inputs that shows a restructuring moved nothing (see :mod:`.tool`)."""

@@ -1,0 +1,5 @@
+import sys
+
+from .tool import _main
+
+sys.exit(_main())
