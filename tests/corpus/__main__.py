@@ -1,5 +1,5 @@
 import sys
 
-from .tool import _main
+from .tool import main
 
-sys.exit(_main())
+sys.exit(main())

@@ -261,7 +261,7 @@ def write_golden(work: Path) -> None:
         shutil.copyfile(files["csv"], GOLDEN / f"{case.name}.csv")
 
 
-def _main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tests.corpus", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     s = sub.add_parser("snapshot", help="score the corpus into DIR with digests.json")
@@ -288,4 +288,4 @@ def _main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(_main())
+    sys.exit(main())
