@@ -41,6 +41,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = Path(__file__).resolve().parent / "golden"
 REAL = REPO.parent / "shared" / "data" / "real"
+TIMINGS = ("proc_us", "transport_us")  # live diagnostics measured, not computed
 REL_TOL = 1e-9  # relative, on float columns (repr round-trips exactly on one machine)
 ABS_TOL = 1e-12
 
@@ -68,24 +69,26 @@ class Case:
     plain_map: bool = False
     suite: bool = False  # also in the suite's golden comparison
     batch: bool = False  # score through `sentinel batch` too (must equal score's CSV)
+    live: bool = False  # the live node's core fed the bag in order (its published messages)
     tags: tuple[str, ...] = field(default=())
 
 
 CASES: tuple[Case, ...] = (
-    Case("glass_depth", "arena_glass", suite=True, batch=True),
+    Case("glass_depth", "arena_glass", suite=True, batch=True, live=True),
     Case("glass_lidar_only", "arena_glass", ("--lidar-only",)),
     Case("glass_paper", "arena_glass", ("--profile", "paper"), suite=True),
-    Case("glass_own_map", "arena_glass_t4", map_from="arena_glass", suite=True),
+    Case("glass_own_map", "arena_glass_t4", map_from="arena_glass", suite=True, live=True),
     Case("glass_plain_map", "arena_glass_t4", map_from="arena_glass", plain_map=True),
     Case("glass_when_map", "arena_glass_t4", ("-p", "detection.flicker.when_map:=true"),
          map_from="arena_glass"),
     Case("mirror_depth", "arena_mirror"),
-    Case("dropout", "arena_clean_dropout", suite=True),
+    Case("dropout", "arena_clean_dropout", suite=True, live=True),
     Case("mixed_sqlite_nodepth", "arena_mixed_nodepth", batch=True),
-    Case("office", "office", suite=True),
-    Case("office_session", "office", ("-p", "session_map.enabled:=true"), suite=True),
+    Case("office", "office", suite=True, live=True),
+    Case("office_session", "office", ("-p", "session_map.enabled:=true"), suite=True,
+         live=True),
     Case("intel", "real:intel-lab"),
-    Case("intel_map", "real:intel-lab", map_from="real:intel-lab"),
+    Case("intel_map", "real:intel-lab", map_from="real:intel-lab", live=True),
     Case("aces", "real:aces3", ("--lidar-only",), suite=True),
 )
 
@@ -171,6 +174,72 @@ def _bag_digests(path: Path) -> dict[str, str]:
     return {t: f"{counts[t]} {h.hexdigest()}" for t, h in sorted(digests.items())}
 
 
+def _case_params(case: Case):
+    """The parameters `sentinel score` would use for the case's arguments (profile, -p)."""
+    import yaml
+
+    from sentinel_slam.params import get_profile
+
+    words = list(case.score)
+    profile = words[words.index("--profile") + 1] if "--profile" in words else "deployment"
+    values = {}
+    for i, w in enumerate(words):
+        if w == "-p":
+            key, _, text = words[i + 1].partition(":=")
+            values[key] = yaml.safe_load(text)
+    if "--lidar-only" in words:
+        raise ValueError(f"{case.name}: the live corpus path takes no --lidar-only case")
+    params = get_profile(profile)
+    return params.with_values(values) if values else params
+
+
+def live_digests(case: Case, inputs: Inputs) -> dict[str, str]:
+    """Every message the live node's core publishes, fed the bag's input topics in bag order on
+    a clock at bag time (as tests/apps/test_live_vs_score.py does), digested per output key."""
+    from sentinel_slam.apps.live import OUTPUTS, NodeCore
+    from sentinel_slam.ros.bag import BagReader
+    from sentinel_slam.ros.messages import deserialize
+
+    params = _case_params(case)
+    t = params.topics
+    keys = {t.scan: "scan", t.depth: "depth", t.camera_info: "camera_info",
+            t.tf_static: "tf_static", t.tf: "tf"}
+    grid = None
+    if case.map_from is not None:
+        from sentinel_slam.ros.maps import load_map_file
+
+        grid = load_map_file(inputs.map(case.map_from, case.plain_map) / "map.yaml")
+    now = {"ns": 0}
+    digests: dict[str, hashlib._Hash] = {}
+    counts: dict[str, int] = {}
+
+    def publish(key: str, payload) -> None:
+        h = digests.setdefault(key, hashlib.sha256())
+        h.update(now["ns"].to_bytes(8, "little", signed=True))
+        if key == "diagnostics":  # less the processing time, the one value that is no output
+            msg = deserialize(payload, OUTPUTS["diagnostics"])
+            h.update(repr([(s.level, s.name, s.message, s.hardware_id,
+                            [(v.key, v.value) for v in s.values if v.key not in TIMINGS])
+                           for s in msg.status]).encode())
+        else:
+            h.update(bytes(payload))
+        counts[key] = counts.get(key, 0) + 1
+
+    core = NodeCore(params, publish, log=lambda _line: None, mono_ns=lambda: now["ns"],
+                    wall_ns=lambda: now["ns"], ref_map=grid, background_maps=False)
+    with BagReader(inputs.bag(case.bag)) as bag:
+        end_ns = bag.end_ns
+        for raw in bag.messages():
+            now["ns"] = raw.timestamp_ns
+            core.tick()
+            key = keys.get(raw.connection.topic)
+            if key is not None:
+                core.handle(key, raw.data)
+    now["ns"] = end_ns
+    core.tick()
+    return {f"live {k}": f"{counts[k]} {h.hexdigest()}" for k, h in sorted(digests.items())}
+
+
 def _file_digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -191,6 +260,8 @@ def snapshot(root: Path, cases: Iterable[Case] = CASES) -> dict[str, dict[str, s
         if "map" in files:
             for f in sorted(files["map"].iterdir()):
                 entry[f"map {f.name}"] = _file_digest(f)
+        if case.live:
+            entry.update(live_digests(case, inputs))
         result[case.name] = entry
     (root / "digests.json").write_text(json.dumps(result, indent=1, sort_keys=True) + "\n")
     return result
