@@ -61,6 +61,7 @@ from .detectors.localizability import degrades
 from .fusion import REASON_STALE, CrossHold, HeldCross, RateLimiter, ScanBuffer, fuse
 from .gate import Gate, adapt_ranges, masked_ranges
 from .geometric import REASON_RANGES, GeometricScorer, GeoResult, effective_limits
+from .grid_map import GridMap
 from .map_consistency import LaserMotion, MapConsistency, MapResult, SegmentMap
 from .poses import FRAME_MAP, FRAME_ODOM, FedPoses, PoseProvider
 from .scale import DispersionBaseline, may_learn, model_limit
@@ -209,9 +210,12 @@ class Engine:
         """Reference map (map frame) for the map-based detectors from now on; None switches
         them off ("no map"). `laser_in_base`, when given, is the LiDAR's mount
         T_base_link<-laser (see :meth:`set_mount`). Detectors with a ``set_map`` hook are
-        told."""
+        told. A GridMap (an occupancy grid, e.g. a map_server file) is tested through its
+        walls (:meth:`~.grid_map.GridMap.to_segment_map`), as the bag and live paths do."""
         if laser_in_base is not None:
             self.set_mount(laser_in_base)
+        if isinstance(ref_map, GridMap):
+            ref_map = ref_map.to_segment_map()
         self.ref_map = ref_map
         self.detecting = self._mapless or (ref_map is not None and bool(self.detectors))
         self._matcher = None

@@ -280,15 +280,17 @@ def detect_run(run, params: Params, *, ref_map: SegmentMap | None = None,
 
 
 def mask_stream(run, params: Params, *, with_map: bool = True, pose_error: PoseError = POSE_ERROR,
-                seed: int | None = None) -> list[np.ndarray | None]:
+                seed: int | None = None, ref_map=None) -> list[np.ndarray | None]:
     """`/scan_adapted` of `run` with ``gate.mode: mask`` (the downstream evaluation's `mask`
     stream): per scan the published ranges (None: nothing published). With `with_map` the
-    engine has the reference map and the localiser-like poses of :func:`detect_run`; without,
+    engine has the reference map (`ref_map`, e.g. a GridMap the robot built itself, or by
+    default the world's walls) and the localiser-like poses of :func:`detect_run`; without,
     only the camera (and the sector statistic, if the mask uses it) can mask beams."""
     p = params.with_detectors(*BEAM_SUITE).with_values({"gate.mode": "mask"})
     engine = Engine(p, run.camera, run.extrinsic)
     if with_map:
-        engine.set_map(reference_map(run.world), run.tf_static[0] if run.tf_static else None)
+        engine.set_map(reference_map(run.world) if ref_map is None else ref_map,
+                       run.tf_static[0] if run.tf_static else None)
     poses = localised_poses(run, pose_error, run.seed if seed is None else seed)
     return [v.adapted for v in _scan_verdicts(engine, run, poses)]
 

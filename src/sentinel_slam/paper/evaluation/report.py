@@ -205,10 +205,10 @@ def findings(summary: Mapping[str, Any]) -> list[str]:
             f"gate {gate.get('pass', 0)} pass / {gate.get('degraded', 0)} degraded / "
             f"{gate.get('reject', 0)} reject; {st.get('few_points', 0) + st.get('no_scan', 0)}"
             " gated scans left the pose on odometry.")
-    # The four ways to feed SLAM side by side: raw, the paper's gate, the per-beam mask with a
-    # reference map, the per-beam mask from the robot's own evidence (no map).
+    # The ways to feed SLAM side by side: raw, the paper's gate, the per-beam mask with a
+    # reference map, with the robot's own map, from the robot's own evidence (no map).
     side = {"raw": "raw", "gated": "paper gate", "mask": "map-aware mask",
-            "mask_mapless": "map-less mask"}
+            "mask_own_map": "own-map mask", "mask_mapless": "map-less mask"}
     for c, cd in conds.items():
         s = cd["streams"]
         have = [k for k in side if k in s]

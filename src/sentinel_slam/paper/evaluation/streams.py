@@ -191,6 +191,20 @@ register_stream(Stream(
     "gate.mode mask without a reference map: only the camera's per-beam agreement masks",
     _mask_nomap))
 
+def _mask_own_map(ctx: StreamContext) -> Ranges:
+    from ..analysis.detection import mask_stream
+    from .own_map import own_map
+
+    return mask_stream(ctx.run, ctx.params, ref_map=own_map(ctx.run, ctx.params))
+
+
+register_stream(Stream(
+    "mask_own_map", "SENTINEL beam mask, own map", "observed",
+    "gate.mode mask with the robot's own reflection-aware map (sentinel map of another trial "
+    "of the same world: glass drawn, mirror ghosts left out) instead of the world's walls",
+    _mask_own_map))
+
+
 def _mask_mapless(ctx: StreamContext) -> Ranges:
     from ..analysis.mapless import mask_mapless_stream
 
