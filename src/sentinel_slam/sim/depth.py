@@ -25,9 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.kernels import compiled
 from ..types import CameraModel
 from .geometry import cast_all, incidence, reflect
+from .kernels import compiled
 from .trace import trace_rays
 
 __all__ = ["DEPTH_PRESETS", "DepthRenderer", "DepthSpec"]

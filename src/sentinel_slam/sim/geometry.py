@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..core.kernels import compiled
+from .kernels import compiled
 
 __all__ = ["cast_all", "cast_nearest", "incidence", "reflect", "segment_arrays"]
 
