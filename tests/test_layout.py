@@ -84,6 +84,19 @@ def test_the_simulator_never_imports_the_paper():
                            "sentinel_slam.apps")) == []
 
 
+def test_production_never_imports_the_simulator():
+    # The simulator is a source of test data: the robot's paths, the fleet's spatial map and
+    # `sentinel report` read a world file's floor plan through sentinel_slam.site. Only the
+    # simulator itself, the paper's reproduction and `sentinel simulate` import it.
+    production = [p for p in sorted(PKG.rglob("*.py"))
+                  if p.relative_to(PKG).parts[0] not in ("sim", "paper")
+                  and not (p.parent.name == "commands" and p.stem == "simulate")]
+    names = {p.relative_to(PKG).as_posix() for p in production}
+    assert {"apps/fleet/spatial.py", "commands/report.py", "site.py", "ros/bag.py",
+            "transport/dds.py", "cli.py"} <= names
+    assert offenders(production, ("sentinel_slam.sim",)) == []
+
+
 def test_the_engine_imports_no_io_ros_dds_or_plotting():
     io = ("rosbags", "mcap", "mcap_ros2", "cyclonedds", "rclpy", "matplotlib", "yaml", "dask",
           "tqdm", "sentinel_slam.ros", "sentinel_slam.transport", "sentinel_slam.apps",

@@ -48,13 +48,13 @@ def _origin(text: str) -> tuple[float, float, float]:
 
 
 def _world(spec: str):
-    from ..sim.world import BUILTIN_WORLDS, builtin_world, load_world
+    from ..site import BUILTIN_WORLDS, builtin_site, load_site
 
     if not Path(spec).exists() and spec in BUILTIN_WORLDS:
-        return builtin_world(spec)
+        return builtin_site(spec)
     if not Path(spec).is_file():
         raise InputError(f"world file not found: {spec}")
-    return load_world(spec)
+    return load_site(spec)
 
 
 def run(args: argparse.Namespace) -> int:

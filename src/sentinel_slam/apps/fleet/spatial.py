@@ -17,7 +17,7 @@ import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +25,9 @@ from ...errors import BagError, InputError, SentinelError, WorldError
 from ...records import read_scan_csv
 from .jobs import CSV, MANIFEST, BagJob, JobResult, read_json, write_json_atomic
 from .stats import GATES
+
+if TYPE_CHECKING:
+    from ...site import Site
 
 __all__ = [
     "MAX_POSE_GAP_S",
@@ -63,17 +66,17 @@ class SpatialSpec:
     shape: tuple[int, int]  # (nx, ny)
 
 
-def _load_world(world: str) -> Any:
-    from ...sim.world import BUILTIN_WORLDS, builtin_world, load_world
+def _load_world(world: str) -> Site:
+    from ...site import BUILTIN_WORLDS, builtin_site, load_site
 
     if Path(world).is_file():
-        return load_world(world)
+        return load_site(world)
     if world in BUILTIN_WORLDS:
-        return builtin_world(world)
+        return builtin_site(world)
     raise WorldError(f"world file not found: {world}")
 
 
-def _world_bounds(w: Any) -> tuple[float, float, float, float]:
+def _world_bounds(w: Site) -> tuple[float, float, float, float]:
     xs: list[float] = []
     ys: list[float] = []
     for wall in w.walls:
