@@ -1,6 +1,6 @@
-"""Import hygiene of the package, read from the source (AST): no import cycles outside the
-engine, and the robot's command line never loading the paper reproduction (private names across
-modules: tests/test_layout.py)."""
+"""Import hygiene of the package, read from the source (AST): no import cycles at all, and the
+robot's command line never loading the paper reproduction (private names across modules:
+tests/test_layout.py)."""
 
 from __future__ import annotations
 
@@ -109,15 +109,15 @@ def test_the_cycle_finder_finds_a_lazy_cycle():
     assert cycles({"a": {"b"}, "b": set()}) == []
 
 
-def test_no_import_cycles_outside_the_engine():
-    # The engine's own cycles (kernels <-> scores, types <-> the detector protocol) are its
-    # owners' to untangle; everywhere else a cycle means two modules that should be one or a
-    # name in the wrong module (as the world file parser and the path follower once were).
+def test_no_import_cycles():
+    # Every import counts, module-level, lazy (inside a function) and typing-only: a cycle
+    # means two modules that should be one or a name in the wrong module (as the world file
+    # parser and the path follower once were, the compiled kernels' warm-up and the scores it
+    # warms, the value types and the detector protocol).
     graph = import_graph()
-    assert "sentinel_slam.sim.world" in graph
-    engine = ("sentinel_slam.core", "sentinel_slam.types")
-    outside = [c for c in cycles(graph) if not all(m.startswith(engine) for m in c)]
-    assert outside == []
+    assert {"sentinel_slam.sim.world", "sentinel_slam.types", "sentinel_slam.core.warmup",
+            "sentinel_slam.core.detectors.base"} <= set(graph)
+    assert cycles(graph) == []
 
 
 def test_the_robot_command_line_loads_only_its_command():

@@ -11,12 +11,9 @@ import enum
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from .core.detectors.base import DetectorResult
 
 __all__ = [
     "CameraModel",
@@ -334,9 +331,11 @@ class Verdict:
     kind: VerdictKind = VerdictKind.SCAN
     adapted: np.ndarray | None = None
     scan: Scan | None = None
-    # None unless a detector is enabled: per-beam mask (True = unreliable) and detector results
+    # None unless a detector is enabled: per-beam mask (True = unreliable) and each detector's
+    # result by its name (a core.detectors.DetectorResult: typed loosely here, as the value
+    # types sit below the engine and import none of it)
     mask: np.ndarray | None = None
-    detection: Mapping[str, DetectorResult] | None = None
+    detection: Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:
         if self.adapted is not None:
