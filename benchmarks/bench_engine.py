@@ -35,7 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sentinel_slam.core import CrossModalScorer, Engine, kernels, score_batch, score_geometric
+from sentinel_slam.core import Engine, kernels, score_batch, score_geometric
+from sentinel_slam.core.cross_modal import CrossModalScorer
 from sentinel_slam.params import Params
 from sentinel_slam.types import CameraModel, DepthFrame, Scan, Transform
 

@@ -1,4 +1,10 @@
-"""sentinel-slam: SENTINEL per-scan reliability scoring and gating for range-only 2D LiDAR."""
+"""sentinel-slam: SENTINEL per-scan reliability scoring and gating for range-only 2D LiDAR.
+
+The library surface (see docs/api.md): :func:`score_bag` scores a recording as ``sentinel
+score`` does; :class:`Engine` scores scans one by one; :class:`Params` / :func:`load_params`
+are the parameters; :class:`Scan`, :class:`Verdict` and the other data types are what goes in
+and out. Everything else is importable by its module path and may change between versions.
+"""
 
 from __future__ import annotations
 
@@ -16,6 +22,8 @@ from .errors import (
 )
 
 if TYPE_CHECKING:
+    from .apps.scoring import ScoreResult, score_bag
+    from .core.engine import Engine
     from .params import Params, dump_params, get_profile, load_params, params_from_yaml
     from .types import (
         CameraModel,
@@ -30,9 +38,15 @@ if TYPE_CHECKING:
 
 __version__ = "0.1.0"
 
-# The parameter model (yaml) and the data types (numpy) load on first use, not with the package:
-# `sentinel --help` and `sentinel score --help` then import neither.
+# The parameter model (yaml), the data types (numpy), the engine and bag scoring (rosbags) load
+# on first use, not with the package: `import sentinel_slam`, `sentinel --help` and
+# `sentinel score --help` then import none of them.
 _LAZY = {
+    "score_bag": "apps.scoring",
+    "ScoreResult": "apps.scoring",
+    "Engine": "core.engine",
+    # the stream pipeline (one object that turns a recording's or a live stream's messages into
+    # the engine's events) is exported here once it lands
     **dict.fromkeys(("Params", "dump_params", "get_profile", "load_params", "params_from_yaml"),
                     "params"),
     **dict.fromkeys(("CameraModel", "DepthFrame", "GateState", "Pose2D", "Scan", "Transform",
@@ -57,12 +71,14 @@ __all__ = [
     "CameraModel",
     "ConfigError",
     "DepthFrame",
+    "Engine",
     "GateState",
     "InputError",
     "ParameterError",
     "Params",
     "Pose2D",
     "Scan",
+    "ScoreResult",
     "SentinelError",
     "Transform",
     "TransportError",
@@ -74,4 +90,5 @@ __all__ = [
     "get_profile",
     "load_params",
     "params_from_yaml",
+    "score_bag",
 ]

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from sentinel_slam.core import CrossModalScorer, score_cross_modal, score_geometric, window_median
+from sentinel_slam.core import score_cross_modal, score_geometric
+from sentinel_slam.core.cross_modal import CrossModalScorer, window_median
 from sentinel_slam.params import CrossModalParams
 from sentinel_slam.types import CameraModel, Transform
 

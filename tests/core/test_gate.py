@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sentinel_slam.core import Gate, adapt_ranges
+from sentinel_slam.core.gate import Gate, adapt_ranges
 from sentinel_slam.params import GateParams
 from sentinel_slam.types import GateState
 

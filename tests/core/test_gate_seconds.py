@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sentinel_slam.core import Engine, Gate, score_batch
-from sentinel_slam.core.gate import frames_for
+from sentinel_slam.core import Engine, score_batch
+from sentinel_slam.core.gate import Gate, frames_for
 from sentinel_slam.params import GateParams, Params, get_profile
 from sentinel_slam.types import GateState, VerdictKind
 

@@ -11,7 +11,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sentinel_slam.core import CrossModalScorer, Engine, kernels, score_geometric, warmup
+from sentinel_slam.core import Engine, kernels, score_geometric, warmup
+from sentinel_slam.core.cross_modal import CrossModalScorer
 from sentinel_slam.core.detectors.sector import local_inconsistency
 from sentinel_slam.params import BEAM_SUITE, CrossModalParams, GeometricParams, Params
 

@@ -9,7 +9,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from sentinel_slam.core import CrossModalScorer, Engine, score_geometric
+from sentinel_slam.core import Engine, score_geometric
+from sentinel_slam.core.cross_modal import CrossModalScorer
 from sentinel_slam.params import CrossModalParams, Params
 from sentinel_slam.types import GateState, Scan
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sentinel_slam.core import Engine, Watchdog
+from sentinel_slam.core import Engine
+from sentinel_slam.core.watchdog import Watchdog
 from sentinel_slam.params import Params, WatchdogParams
 from sentinel_slam.types import GateState, VerdictKind
 

@@ -1,18 +1,16 @@
 """The pure SENTINEL core: scores, fusion, gate, watchdog, streaming engine and batch scorer.
 
 No ROS, bag, DDS, plotting or file I/O here: plain typed values in, immutable Verdicts out.
+
+What is exported here is the surface a user or a detector plugin needs: the engine and the
+driver that feeds it events, the detector protocol and its registration, and the scores one
+may call on a single scan or a table. Everything else (the gate, the watchdog, the map
+consistency, the kernels...) stays importable by its module path
+(``sentinel_slam.core.gate.Gate``) and may change between versions.
 """
 
 from .batch import score_batch
-from .cross_modal import (
-    Comparison,
-    CrossModalScorer,
-    CrossResult,
-    camera_problem,
-    depth_problem,
-    score_cross_modal,
-    window_median,
-)
+from .cross_modal import score_cross_modal
 from .detectors import (
     Detector,
     DetectorResult,
@@ -22,7 +20,6 @@ from .detectors import (
     detector_names,
     register,
 )
-from .detectors.sector import SectorResult, score_sectors
 from .driver import (
     CameraEvent,
     ClockEvent,
@@ -35,20 +32,12 @@ from .driver import (
     TransformEvent,
 )
 from .engine import Engine, EngineCounters
-from .fusion import fuse
-from .gate import Gate, adapt_ranges, masked_ranges
-from .geometric import GeoResult, scan_problem, score_geometric
-from .map_consistency import LaserMotion, MapConsistency, MapResult, SegmentMap
-from .poses import FedPoses, PoseProvider
+from .geometric import score_geometric
 from .verdict_table import VerdictTable
-from .watchdog import Watchdog
 
 __all__ = [
     "CameraEvent",
     "ClockEvent",
-    "Comparison",
-    "CrossModalScorer",
-    "CrossResult",
     "DepthEvent",
     "Detector",
     "DetectorResult",
@@ -56,35 +45,17 @@ __all__ = [
     "Engine",
     "EngineCounters",
     "Event",
-    "FedPoses",
-    "Gate",
-    "GeoResult",
-    "LaserMotion",
-    "MapConsistency",
     "MapEvent",
-    "MapResult",
     "PoseEvent",
-    "PoseProvider",
     "ScanContext",
     "ScanEvent",
-    "SectorResult",
-    "SegmentMap",
     "TransformEvent",
     "VerdictTable",
-    "Watchdog",
-    "adapt_ranges",
     "build_detectors",
-    "camera_problem",
-    "depth_problem",
     "detector_columns",
     "detector_names",
-    "fuse",
-    "masked_ranges",
     "register",
-    "scan_problem",
     "score_batch",
     "score_cross_modal",
     "score_geometric",
-    "score_sectors",
-    "window_median",
 ]

@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from ..core import CrossModalScorer, Engine, score_batch, score_geometric
+from ..core import Engine, score_batch, score_geometric
+from ..core.cross_modal import CrossModalScorer
 from ..errors import InputError
 from ..params import Params, get_profile, params_to_dict
 from ..types import VerdictKind
