@@ -8,6 +8,7 @@ import dataclasses
 
 import pytest
 
+from real_recordings import real_recording
 from sentinel_slam.apps.findings import Findings, cause_lines, detector_lines, merge
 from sentinel_slam.apps.scoring import score_bag
 from sentinel_slam.params import get_profile
@@ -117,22 +118,10 @@ def test_mask_gate_names_its_detectors_and_says_when_none_runs(office, capsys):
     assert "(no masking detector ran)" in res.summary()
 
 
-def _real(name: str):
-    import os
-    from pathlib import Path
-
-    env = os.environ.get("SENTINEL_REAL_DATA")
-    repo = Path(__file__).resolve().parents[2]
-    path = (Path(env) if env else repo.parent / "shared" / "data" / "real") / name
-    if not path.exists():
-        pytest.skip(f"real recording {path} not present (set SENTINEL_REAL_DATA)")
-    return path
-
-
 def test_aces_rejects_are_the_gate_held_after_its_silences():
     """The ACES recording has silences (the watchdog fires); every REJECT scan passed on its own
     score, and the summary says so instead of leaving 'reject 2.0%' unexplained."""
-    res = score_bag(_real("aces3"), None, get_profile("deployment"))
+    res = score_bag(real_recording("aces3"), None, get_profile("deployment"))
     assert res.gate["reject"] > 0
     causes = res.findings["causes"]["reject"]
     assert causes == {"dropout": res.gate["reject"]}

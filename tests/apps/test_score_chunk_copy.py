@@ -17,6 +17,7 @@ import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2.metadata import dump_qos_v8
 
+from real_recordings import real_data_dir
 from sentinel_slam.apps.scoring import score_bag
 from sentinel_slam.errors import BagError
 from sentinel_slam.ros import mcap_copy
@@ -27,7 +28,7 @@ from sentinel_slam.types import DepthFrame
 from .conftest import QOS, Entry, make_bag, standard_entries, write_entries
 from .test_score_roundtrip import ADDED, read_all
 
-REAL = Path(__file__).resolve().parents[3] / "shared" / "data" / "real"
+REAL = real_data_dir()
 
 
 def _entries(n_scans: int = 60) -> list[Entry]:

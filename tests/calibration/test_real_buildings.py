@@ -1,33 +1,23 @@
-"""The two real clean recordings (Intel Research Lab, UT Austin ACES), read in place from
-``../shared/data/real`` (or ``$SENTINEL_REAL_DATA``); skipped when they are not there."""
+"""The two real clean recordings (Intel Research Lab, UT Austin ACES), read in place
+(tests/real_recordings.py says where); skipped when they are not there."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from real_recordings import real_recording
 from sentinel_slam.apps.calibrate import collect, learn
 from sentinel_slam.apps.scoring import score_bag
 from sentinel_slam.cli import main
 from sentinel_slam.params import get_profile, load_params
 from sentinel_slam.types import GateState, VerdictKind
 
-REPO = Path(__file__).resolve().parents[2]
-
-
-def _real_dir() -> Path:
-    env = os.environ.get("SENTINEL_REAL_DATA")
-    return Path(env) if env else REPO.parent / "shared" / "data" / "real"
-
 
 def _bag(name: str) -> Path:
-    path = _real_dir() / name
-    if not path.exists():
-        pytest.skip(f"real recording {path} not present (set SENTINEL_REAL_DATA to its folder)")
-    return path
+    return real_recording(name)
 
 
 @pytest.fixture(scope="module", params=["intel-lab", "aces3"])

@@ -3,19 +3,17 @@
 from __future__ import annotations
 
 import json
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from real_recordings import real_recording
 from sentinel_slam.apps.diagnose import Diagnoser, diagnose
 from sentinel_slam.apps.scoring import score_bag
 from sentinel_slam.cli import main
 from sentinel_slam.params import get_profile
 from sentinel_slam.types import GateState, Verdict, VerdictKind
 
-REPO = Path(__file__).resolve().parents[2]
 PAPER, DEPLOY = get_profile("paper"), get_profile("deployment")
 
 
@@ -130,29 +128,21 @@ def test_memory_is_bounded():
 # ------------------------------------------------------------------ real recordings
 
 
-def _real(name: str) -> Path:
-    env = os.environ.get("SENTINEL_REAL_DATA")
-    path = (Path(env) if env else REPO.parent / "shared" / "data" / "real") / name
-    if not path.exists():
-        pytest.skip(f"real recording {path} not present (set SENTINEL_REAL_DATA)")
-    return path
-
-
 @pytest.mark.parametrize("name", ["intel-lab", "aces3"])
 def test_real_building_paper_profile_warns_about_var_max(name):
-    res = score_bag(_real(name), None, PAPER, lidar_only=True)
+    res = score_bag(real_recording(name), None, PAPER, lidar_only=True)
     assert res.diagnosis, name
     assert "var_max = 2 m^2 is the cause" in res.diagnosis[1]
     text = res.summary()
     assert "\nwarning  " in text
     assert "--profile deployment" in text
     # the deployment profile passes them: no warning
-    assert score_bag(_real(name), None, DEPLOY, lidar_only=True).diagnosis == ()
+    assert score_bag(real_recording(name), None, DEPLOY, lidar_only=True).diagnosis == ()
 
 
 def test_cli_score_prints_the_warning(capsys, tmp_path):
-    assert main(["score", str(_real("aces3")), "--csv", str(tmp_path / "a.csv"), "--no-progress",
-                 "--profile", "paper"]) == 0
+    assert main(["score", str(real_recording("aces3")), "--csv", str(tmp_path / "a.csv"),
+                 "--no-progress", "--profile", "paper"]) == 0
     err = capsys.readouterr().err
     assert "warning  100.0% of the 440 scans were not passed" in err
     assert "cause    the variance term is at 0" in err

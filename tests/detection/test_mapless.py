@@ -4,12 +4,11 @@ glass / mirror / foil scenes cast here from first principles, and the real recor
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from real_recordings import real_recording
 from sentinel_slam.core import kernels
 from sentinel_slam.core.detectors import REGISTRY, build_detectors
 from sentinel_slam.core.detectors.base import ScanContext
@@ -544,23 +543,13 @@ def test_flicker_flags_a_range_off_the_consensus_and_nothing_on_matte_walls():
 
 # ---------------------------------------------------------------------------- real recordings
 
-REPO = Path(__file__).resolve().parents[2]
-
-
-def _real(name: str) -> Path:
-    env = os.environ.get("SENTINEL_REAL_DATA")
-    path = (Path(env) if env else REPO.parent / "shared" / "data" / "real") / name
-    if not path.exists():
-        pytest.skip(f"real recording {path} not present (set SENTINEL_REAL_DATA)")
-    return path
-
 
 @pytest.mark.parametrize("name", ["intel-lab", "aces3"])
 def test_real_recordings_false_alarms_stay_under_one_percent(name):
     from sentinel_slam.paper.analysis.mapless import bag_contexts, run_detectors
 
     p = _params()
-    ctxs = list(bag_contexts(_real(name), p))
+    ctxs = list(bag_contexts(real_recording(name), p))
     assert all(c.laser_in_odom is not None for c in ctxs)   # odom TF at every scan
     valid = np.vstack([c.valid for c in ctxs])
     flags, scores, _ = run_detectors(ctxs, p)

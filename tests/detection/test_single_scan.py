@@ -6,12 +6,11 @@ clean rectangular room, a corridor, a doorway, a person: not flagged)."""
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from real_recordings import real_recording
 from sentinel_slam.core.detectors import REGISTRY, build_detectors
 from sentinel_slam.core.detectors.base import ScanContext
 from sentinel_slam.core.detectors.scan_glass import ScanGlass
@@ -667,16 +666,6 @@ def test_a_partial_scan_and_an_empty_scan_are_handled():
 
 # ---------------------------------------------------------------------------- real recordings
 
-REPO = Path(__file__).resolve().parents[2]
-
-
-def _real(name: str) -> Path:
-    env = os.environ.get("SENTINEL_REAL_DATA")
-    path = (Path(env) if env else REPO.parent / "shared" / "data" / "real") / name
-    if not path.exists():
-        pytest.skip(f"real recording {path} not present (set SENTINEL_REAL_DATA)")
-    return path
-
 
 @pytest.mark.parametrize("name", ["intel-lab", "aces3"])
 def test_real_buildings_are_rarely_flagged(name):
@@ -687,7 +676,7 @@ def test_real_buildings_are_rarely_flagged(name):
     p = _params()
     dets = (ScanMirror(p), ScanGlass(p))
     flagged = valid = 0
-    for c in bag_contexts(_real(name), p):
+    for c in bag_contexts(real_recording(name), p):
         valid += int(c.valid.sum())
         for d in dets:
             flagged += int((d.score(c).flags & c.valid).sum())

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from real_recordings import real_data_dir
 from sentinel_slam.apps.scoring import score_bag
 from sentinel_slam.core import Engine
 from sentinel_slam.params import get_profile
@@ -20,7 +21,7 @@ from .conftest import EXTRA_TOPICS, PERIOD_NS, START_NS, make_scans, write_scans
 
 MS = 1_000_000
 TIMEOUT_NS = 1_000_000_000  # paper profile's timeout_s
-REAL = Path(__file__).resolve().parents[3] / "shared" / "data" / "real"
+REAL = real_data_dir()
 
 # Gaps (in scan indices) chosen to hit every tie: a scan exactly at last + timeout (prevents the
 # tick), a scan exactly at a later tick's time, an ordinary dropout and a long one.

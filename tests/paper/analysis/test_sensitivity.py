@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from real_recordings import real_data_dir
 from sentinel_slam.core import Engine
 from sentinel_slam.core.gate import Gate
 from sentinel_slam.paper.analysis import sensitivity as sens
@@ -16,7 +16,7 @@ from sentinel_slam.paper.experiment import ARENA, load_sim_world, tilemap_of
 from sentinel_slam.params import GateParams, get_profile
 from sentinel_slam.types import GateState, VerdictKind
 
-REAL = Path(__file__).resolve().parents[4] / "shared" / "data" / "real"
+REAL = real_data_dir()
 _CODE = {GateState.PASS: 0, GateState.DEGRADED: 1, GateState.REJECT: 2}
 
 
