@@ -278,9 +278,9 @@ def part_memory(minutes: float, trial: int, seed: int) -> None:
     loop's scans replayed, each replay shifted 100 m east (new territory every loop)."""
     from types import SimpleNamespace
 
+    from sentinel_slam.core.beam_rays import beam_rays
     from sentinel_slam.core.geometric import effective_limits
     from sentinel_slam.core.map_consistency import LaserMotion
-    from sentinel_slam.core.odom_grid import beam_rays
     from sentinel_slam.core.session_map import SessionMap
 
     p = deployment(True)

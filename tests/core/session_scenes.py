@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from sentinel_slam.core.odom_grid import Rays
+from sentinel_slam.core.beam_rays import Rays
 
 ROOM = ((0.0, 0.0, 8.0, 0.0), (8.0, 0.0, 8.0, 6.0), (8.0, 6.0, 0.0, 6.0), (0.0, 6.0, 0.0, 0.0))
 PANE = (2.0, 3.0, 6.0, 3.0)   # a glass partition across the room

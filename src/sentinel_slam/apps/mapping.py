@@ -38,8 +38,8 @@ from typing import Any
 
 import numpy as np
 
+from ..core.beam_rays import Rays
 from ..core.grid_map import GridMap
-from ..core.odom_grid import Rays
 from ..core.reflection_grid import ReflectionGrid, map_rays
 from ..core.reflections import ReflectionMap, classify
 from ..errors import BagError, InputError

@@ -31,8 +31,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from ..core.beam_rays import beam_rays
 from ..core.grid_map import GridMap, GridSegmentMap
-from ..core.odom_grid import beam_rays
 from ..core.poses import FRAME_MAP, FRAME_ODOM
 from ..core.session_map import SessionMap, SessionSnapshot
 from ..types import Pose2D, Transform

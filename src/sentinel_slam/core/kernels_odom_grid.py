@@ -1,5 +1,5 @@
 """The map-less odom evidence grid's compiled kernels (:mod:`.odom_grid` calls them through
-:func:`.kernels.compiled`).
+:func:`.kernels.compiled`; the beams' sweep, ``odom_sweep``, is :mod:`.beam_rays`').
 
 The grid's update (a scan's returns and pass-throughs added or forgotten) and the sampling of
 every beam every cell length against it. Same operations as the numpy path in odom_grid.py:
@@ -34,7 +34,7 @@ def _cos_sin_small(a):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def odom_sweep(period, x, y, yaw0, vx, vy, w, a0, inc, cy0, sy0, cth, sth, taylor_max, out):
-    """odom_grid._sweep_numpy: every beam's firing pose and direction into out (8, n)."""
+    """beam_rays._sweep_numpy: every beam's firing pose and direction into out (8, n)."""
     n = cth.shape[0]
     big = n > 0 and abs(w * ((n - 1) * period)) > taylor_max
     for j in range(n):

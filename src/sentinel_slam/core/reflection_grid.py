@@ -47,7 +47,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .odom_grid import Rays, direction_bin
+from .beam_rays import Rays
+from .odom_grid import direction_bin
 
 __all__ = ["ReflectionGrid", "Tile", "map_rays"]
 
@@ -56,7 +57,7 @@ _SAT = np.uint16(65535)
 
 def map_rays(ox: np.ndarray, oy: np.ndarray, phi: np.ndarray, r: np.ndarray) -> Rays:
     """A scan's valid beams in the map frame (origins, directions rad, ranges m) as
-    :class:`~.odom_grid.Rays` (endpoints computed as ``sentinel map`` computes them)."""
+    :class:`~.beam_rays.Rays` (endpoints computed as ``sentinel map`` computes them)."""
     ox, oy, phi, r = (np.asarray(v, dtype=np.float64) for v in (ox, oy, phi, r))
     c, s = np.cos(phi), np.sin(phi)
     return Rays(np.arange(r.size), ox, oy, phi, r, ox + r * c, oy + r * s, c, s)

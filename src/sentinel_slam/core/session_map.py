@@ -39,8 +39,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from .beam_rays import Rays
 from .grid_map import GridMap
-from .odom_grid import Rays
 
 __all__ = ["REFLECTION_FREE", "REFLECTION_SPECULAR", "REFLECTION_UNKNOWN", "SessionMap",
            "SessionSnapshot", "is_session_map", "reflections_data"]

@@ -31,17 +31,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..odom_grid import (
-    Crossings,
-    OdomEvidence,
-    OdomGrid,
-    Rays,
-    beam_period_s,
-    beam_rays,
-    crossings,
-    direction_bin,
-    near_bits,
-)
+from ..beam_rays import Rays, beam_period_s, beam_rays
+from ..odom_grid import Crossings, OdomEvidence, OdomGrid, crossings, direction_bin, near_bits
 from ..session_map import is_session_map
 from .base import DetectorResult, ScanContext, register
 

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .. import kernels
-from ..odom_grid import Sweep, beam_rays, sweep
+from ..beam_rays import Sweep, beam_rays, sweep
 from ..session_map import is_session_map
 from ..surfaces import unmapped_objects
 from .base import DetectorResult, ScanContext, register
