@@ -317,6 +317,8 @@ class Verdict:
     With a detector enabled, `mask` flags the beams found unreliable ((N,) bool, the valid
     beams some masking detector flagged; None for a scan that cannot be interpreted) and
     `detection` maps each enabled detector's name to its result (read-only).
+    `dispersion` and `gate_period_ns` are what replaying R and the gate under other constants
+    needs (:mod:`sentinel_slam.core.rescoring`).
     """
 
     stamp_ns: int
@@ -337,6 +339,13 @@ class Verdict:
     # None unless a detector is enabled: per-beam mask (True = unreliable) and detector results
     mask: np.ndarray | None = None
     detection: Mapping[str, DetectorResult] | None = None
+    # What rescoring under other constants needs (not an output column): the variance model's
+    # dispersion q that s compares with its limit (= variance for the paper's absolute model;
+    # 0 for a tick or a scan that could not be interpreted), and the scan period [ns] the
+    # gate's counts given in seconds were set from before this verdict's step (0: counts in
+    # frames, or no period known yet).
+    dispersion: float = 0.0
+    gate_period_ns: int = 0
 
     def __post_init__(self) -> None:
         if self.adapted is not None:

@@ -110,12 +110,12 @@ def _count(gates: dict[str, int], state: GateState) -> None:
         gates["reject"] += 1
 
 
-def timeout_verdict(stamp_ns: int, gate: GateState) -> Verdict:
+def timeout_verdict(stamp_ns: int, gate: GateState, gate_period_ns: int = 0) -> Verdict:
     """The verdict of a watchdog tick: every score and count 0, nothing to publish."""
     return Verdict(
         stamp_ns=stamp_ns, r_geo=0.0, r_cross=0.0, r=0.0, validity=0.0, variance=0.0,
         n_beams=0, n_valid=0, n_compare=0, n_agree=0, gate=gate, reason=REASON_TIMEOUT,
-        kind=VerdictKind.WATCHDOG, adapted=None, scan=None,
+        kind=VerdictKind.WATCHDOG, adapted=None, scan=None, gate_period_ns=gate_period_ns,
     )
 
 
@@ -305,7 +305,10 @@ class Engine:
                 c.stale_scans += 1
             r = fuse(geo.r_geo, r_cross, self._beta)
         if self._timed_gate:
-            self.gate.set_period_ns(self.watchdog.nominal_period_ns())
+            period = self.watchdog.nominal_period_ns() or 0
+            self.gate.set_period_ns(period or None)
+        else:
+            period = 0
         state = self.gate.step(r)
         if self._adaptive:
             self._learn(stamp, geo, state, None if self.lidar_only else r_cross)
@@ -333,7 +336,7 @@ class Engine:
             "validity": geo.validity, "variance": geo.variance, "n_beams": geo.n_beams,
             "n_valid": geo.n_valid, "n_compare": n_compare, "n_agree": n_agree, "gate": state,
             "reason": reason, "kind": _SCAN, "adapted": adapted, "scan": scan, "mask": mask,
-            "detection": detection,
+            "detection": detection, "dispersion": geo.dispersion, "gate_period_ns": period,
         }))
         c.scans += 1
         _count(c.gate, state)
@@ -433,10 +436,12 @@ class Engine:
         return [] if end_ns is None else self.advance(end_ns)
 
     def _tick(self, stamp_ns: int) -> Verdict:
+        period = 0
         if self._timed_gate:
-            self.gate.set_period_ns(self.watchdog.nominal_period_ns())
+            period = self.watchdog.nominal_period_ns() or 0
+            self.gate.set_period_ns(period or None)
         state = self.gate.step(0.0)
         c = self.counters
         c.watchdog_ticks += 1
         _count(c.gate, state)
-        return timeout_verdict(stamp_ns, state)
+        return timeout_verdict(stamp_ns, state, period)
