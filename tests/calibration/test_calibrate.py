@@ -262,3 +262,41 @@ def test_replay_follows_the_engine_with_counts_in_seconds():
     # without the periods the replay falls back to the frame counts: 10 scans held each time
     untimed = replay(dataclasses.replace(st, period_ns=None), p).tolist()
     assert untimed.count(GateState.REJECT.value) > engine_gates.count(GateState.REJECT.value)
+
+
+@pytest.mark.parametrize("profile", ["paper", "deployment"])
+def test_rescored_r_and_gate_are_the_engines_on_every_verdict(profile):
+    """R and the gate recomputed from what the verdicts carry equal the engine's own values,
+    malformed scans, scans with one valid beam and watchdog ticks included."""
+    from sentinel_slam.apps.calibrate import VerdictCollector
+    from sentinel_slam.core import Engine
+    from sentinel_slam.types import Scan
+
+    rng = np.random.default_rng(21)
+    p = get_profile(profile).with_values({"adaptation.enabled": False})
+    eng = Engine(p)
+    col = VerdictCollector(p)
+    verdicts = []
+    t = 0
+    for i in range(300):
+        r = rng.uniform(0.5, 3.0 + 4.0 * (i // 50 % 2), 180).astype(np.float32)
+        r[rng.random(180) < [0.0, 0.5, 0.9][i // 30 % 3]] = np.inf
+        if i % 37 == 3:
+            r[1:] = np.inf  # one valid beam: s = 0, R_geo = alpha v
+        if i % 41 == 7:
+            r = np.zeros(0, np.float32)  # cannot be interpreted: R_geo = 0
+        sc = Scan(ranges=r, angle_min=-math.pi / 2, angle_increment=math.pi / 180,
+                  range_min=0.1, range_max=30.0, stamp_ns=t)
+        for v in eng.feed_scan(sc):
+            col(v)
+            verdicts.append(v)
+        t += 100_000_000 if i % 90 else 2_500_000_000
+    a = list(zip(*col.rows, strict=True))
+    st = BagStats("mixed", np.array(a[0]), np.array(a[1], dtype=float),
+                  np.array(a[2], dtype=float), np.array(a[3]), np.array(a[4]),
+                  np.array(a[5], dtype=float), True, np.full(299, 0.1),
+                  period_ns=np.asarray(col.periods, dtype=np.int64))
+    assert any(v.kind.value == "watchdog" for v in verdicts)
+    assert np.array_equal(scores(st, p), [v.r for v in verdicts])
+    assert replay(st, p).tolist() == [v.gate.value for v in verdicts]
+    assert len({v.gate for v in verdicts}) == 3

@@ -41,22 +41,28 @@ the building it was learned in.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..atomic import atomic_file, check_output
-from ..core.gate import Gate
-from ..core.geometric import score_geometric
 from ..core.scale import model_limit
-from ..core.watchdog import Watchdog
 from ..errors import InputError
 from ..params import Params, dump_params
-from ..types import GateState, Verdict, VerdictKind
+from .calibration_data import (
+    BagStats,
+    Log,
+    VerdictCollector,
+    collect,
+    engine_share,
+    not_passed_share,
+    pooled_share,
+    replay,
+    scores,
+)
 
 __all__ = [
     "BagStats",
@@ -68,6 +74,7 @@ __all__ = [
     "learn",
     "not_passed_share",
     "replay",
+    "scores",
     "upper_bound",
     "write_calibration",
 ]
@@ -75,176 +82,6 @@ __all__ = [
 CONFIDENCE = 0.95
 REJECT_RATIO = 0.5  # the paper's reject_below / pass_above = 0.3 / 0.6
 TIMEOUT_PERIODS = 10.0  # the paper's timeout (1 s) in periods of its 10 Hz LiDAR
-
-Log = Callable[[str], None]
-
-
-@dataclass(frozen=True, eq=False)
-class BagStats:
-    """One clean recording as the calibration sees it: one row per verdict, in time order.
-
-    Scan rows carry the validity v, the base model's dispersion q, the number of valid beams,
-    whether the scan could be scored, and R_cross (NaN in LiDAR-only mode); watchdog rows are
-    marked by `is_tick` (their R is 0 whatever the constants). `period_ns` is the nominal scan
-    period the engine's watchdog knew at each row (0 = not yet known), for gates whose counts
-    are given in seconds.
-    """
-
-    name: str
-    is_tick: np.ndarray
-    validity: np.ndarray
-    dispersion: np.ndarray
-    n_valid: np.ndarray
-    usable: np.ndarray
-    r_cross: np.ndarray
-    lidar_only: bool
-    spacing_s: np.ndarray  # positive spacings of consecutive scan stamps
-    period_ns: np.ndarray | None = None
-
-    @property
-    def scans(self) -> int:
-        return int(np.count_nonzero(~self.is_tick))
-
-    def scan_rows(self) -> np.ndarray:
-        return ~self.is_tick
-
-    def split(self, fraction: float) -> tuple[BagStats, BagStats]:
-        """(first part, rest) at `fraction` of the scans (by time), e.g. to train on one part
-        of a recording and measure on the other."""
-        idx = np.flatnonzero(~self.is_tick)
-        if idx.size < 2:
-            raise InputError(f"{self.name}: too few scans to split")
-        cut = int(idx[max(1, min(idx.size - 1, round(fraction * idx.size)))])
-
-        def part(sl: slice, tag: str) -> BagStats:
-            return dataclasses.replace(
-                self, name=f"{self.name}[{tag}]", is_tick=self.is_tick[sl],
-                validity=self.validity[sl], dispersion=self.dispersion[sl],
-                n_valid=self.n_valid[sl], usable=self.usable[sl], r_cross=self.r_cross[sl],
-                period_ns=None if self.period_ns is None else self.period_ns[sl],
-            )
-
-        return part(slice(0, cut), f":{fraction:g}"), part(slice(cut, None), f"{fraction:g}:")
-
-
-class VerdictCollector:
-    """Collects, per verdict of a LiDAR-only engine run, what the calibration replays: the
-    geometric terms of each scan (validity, dispersion, valid beams), its stamp, and the
-    watchdog period the engine knew at that row (a callable to hand each verdict to)."""
-
-    def __init__(self, params: Params) -> None:
-        self.params = params
-        self.rows: list[tuple[bool, float, float, int, bool, float]] = []
-        self.stamps: list[int] = []
-        self.periods: list[int] = []
-        # The engine's watchdog period rule, replayed on the same scans in the same order.
-        self.watchdog = Watchdog(params.watchdog)
-
-    def __call__(self, v: Verdict) -> None:
-        self.periods.append(self.watchdog.nominal_period_ns() or 0)
-        if v.kind is VerdictKind.WATCHDOG or v.scan is None:
-            self.rows.append((True, 0.0, 0.0, 0, False, math.nan))
-            return
-        geo, _ = score_geometric(v.scan, self.params.geometric)
-        usable = not geo.reason and geo.n_valid >= 2
-        self.rows.append((False, geo.validity, geo.dispersion, geo.n_valid, usable, v.r_cross))
-        self.stamps.append(int(v.stamp_ns))
-        self.watchdog.on_scan(v.scan)
-
-
-def collect(
-    bags: Sequence[str | Path],
-    params: Params,
-    *,
-    lidar_only: bool = False,
-    progress: bool | None = None,
-    log: Log | None = None,
-) -> list[BagStats]:
-    """Score each clean bag once with `params` (online adaptation off, so the statistics are
-    the scans' own) and keep what the calibration needs."""
-    from .scoring import MODE_LIDAR, score_bag  # the bag layer stays out of the core path
-
-    base = params.with_values({"adaptation.enabled": False})
-    out = []
-    for bag in bags:
-        col = VerdictCollector(base)
-        res = score_bag(bag, None, base, lidar_only=lidar_only, progress=progress,
-                        on_verdict=col, log=log)
-        if res.scans == 0:
-            raise InputError(f"{bag}: no scans on {res.scan_topic}")
-        rows = col.rows
-        cross = res.mode != MODE_LIDAR
-        stamps = np.asarray(col.stamps, dtype=np.int64)
-        d = np.diff(stamps) * 1e-9
-        out.append(BagStats(
-            name=Path(bag).name,
-            is_tick=np.array([r[0] for r in rows], dtype=bool),
-            validity=np.array([r[1] for r in rows]),
-            dispersion=np.array([r[2] for r in rows]),
-            n_valid=np.array([r[3] for r in rows], dtype=np.int64),
-            usable=np.array([r[4] for r in rows], dtype=bool),
-            r_cross=np.array([r[5] if cross else math.nan for r in rows]),
-            lidar_only=not cross,
-            spacing_s=d[d > 0],
-            period_ns=np.asarray(col.periods, dtype=np.int64),
-        ))
-    return out
-
-
-# --------------------------------------------------------------------------- scoring replay
-
-
-def scores(stats: BagStats, params: Params) -> np.ndarray:
-    """R per row (0 for ticks and unusable scans) under `params`' constants, from the stored
-    per-scan statistics; the same formulas as the core (online adaptation not modelled)."""
-    g = params.geometric
-    limit = model_limit(g)
-    v = stats.validity
-    vt = v if g.validity_floor == 1.0 else np.minimum(1.0, v / g.validity_floor)
-    with np.errstate(over="ignore", invalid="ignore"):
-        s = np.where(stats.n_valid >= 2, np.maximum(0.0, 1.0 - stats.dispersion / limit), 0.0)
-    r_geo = np.minimum(g.alpha * vt + (1.0 - g.alpha) * s, 1.0)
-    r_geo = np.where(stats.usable, r_geo, 0.0)
-    if stats.lidar_only:
-        r = r_geo
-    else:
-        b = params.fusion.beta
-        r = np.minimum(b * r_geo + (1.0 - b) * np.nan_to_num(stats.r_cross, nan=0.0), 1.0)
-    return np.where(stats.is_tick, 0.0, r)
-
-
-def replay(stats: BagStats, params: Params) -> np.ndarray:
-    """Gate state per row (as GateState values) replaying the gate over the recomputed R
-    (with counts in seconds, at the period the engine knew at each row)."""
-    gate = Gate(params.gate)
-    r = scores(stats, params)
-    if not gate.timed or stats.period_ns is None:
-        return np.array([gate.step(float(x)).value for x in r])
-    out = []
-    for x, period in zip(r.tolist(), stats.period_ns.tolist(), strict=True):
-        gate.set_period_ns(period or None)
-        out.append(gate.step(x).value)
-    return np.array(out)
-
-
-def not_passed_share(stats: BagStats, params: Params) -> dict[str, float]:
-    """Share of clean scans the gate does not pass: `total`, split into `score` (the scan's own
-    R <= pass_above) and `hysteresis` (R passes but the gate is still in REJECT, e.g. after a
-    watchdog dropout)."""
-    r = scores(stats, params)
-    state = replay(stats, params)
-    rows = stats.scan_rows()
-    n = int(np.count_nonzero(rows))
-    if n == 0:
-        return {"total": math.nan, "score": math.nan, "hysteresis": math.nan, "scans": 0}
-    notp = state[rows] != GateState.PASS.value
-    own = r[rows] <= params.gate.pass_above
-    return {
-        "total": float(np.count_nonzero(notp)) / n,
-        "score": float(np.count_nonzero(notp & own)) / n,
-        "hysteresis": float(np.count_nonzero(notp & ~own)) / n,
-        "scans": n,
-    }
 
 
 # --------------------------------------------------------------------------- learning
@@ -446,8 +283,8 @@ def learn(
         pass_bound=info["pass_bound"], dispersion_median=info["q_med"],
         dispersion_q=info["q_hi"], validity_q=info["v_q"], tightened=tighten,
     )
-    cal.training = _pooled_share(stats, learned)
-    cal.base_share = _pooled_share(stats, base)
+    cal.training = pooled_share(stats, learned)
+    cal.base_share = pooled_share(stats, base)
     if len(stats) >= 2:
         for i, held in enumerate(stats):
             rest = [s for j, s in enumerate(stats) if j != i]
@@ -479,15 +316,6 @@ def learn(
     return cal
 
 
-def _pooled_share(stats: Sequence[BagStats], params: Params) -> dict[str, float]:
-    shares = [not_passed_share(s, params) for s in stats]
-    n = sum(int(x["scans"]) for x in shares)
-    out = {k: sum(x[k] * x["scans"] for x in shares) / n for k in ("total", "score",
-                                                                   "hysteresis")}
-    out["scans"] = float(n)
-    return out
-
-
 def calibrate(
     bags: Sequence[str | Path],
     base: Params,
@@ -503,31 +331,8 @@ def calibrate(
         raise InputError(f"--false-alarm must be in (0, 0.5), got {false_alarm}")
     stats = collect(bags, base, lidar_only=lidar_only, progress=progress, log=log)
     cal = learn(stats, base, false_alarm, tighten=tighten)
-    cal.training = _engine_share(bags, cal.params, lidar_only=lidar_only, progress=progress)
+    cal.training = engine_share(bags, cal.params, lidar_only=lidar_only, progress=progress)
     return cal
-
-
-def _engine_share(
-    bags: Sequence[str | Path], params: Params, *, lidar_only: bool, progress: bool | None
-) -> dict[str, float]:
-    """Share of clean scans not passed with `params`, run through the real engine (online
-    adaptation included, when the profile enables it)."""
-    from .scoring import score_bag
-
-    n = notp = own = 0
-    for bag in bags:
-        def on(v: Verdict) -> None:
-            nonlocal n, notp, own
-            if v.kind is VerdictKind.SCAN:
-                n += 1
-                if v.gate is not GateState.PASS:
-                    notp += 1
-                    own += v.r <= params.gate.pass_above
-        score_bag(bag, None, params, lidar_only=lidar_only, progress=progress, on_verdict=on)
-    if n == 0:
-        return {}
-    return {"total": notp / n, "score": own / n, "hysteresis": (notp - own) / n,
-            "scans": float(n)}
 
 
 def write_calibration(cal: Calibration, out: str | Path, force: bool = False) -> Path:
