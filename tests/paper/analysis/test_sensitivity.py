@@ -150,7 +150,7 @@ def test_auroc_and_separation_against_a_direct_count():
     q = rng.uniform(0.0, 3.0, 2 * n)
     rows = sens.SweepRows(
         group=np.repeat([0, 1], n), is_scan=np.ones(2 * n, bool), v=v, q=q,
-        two=np.ones(2 * n, bool), ok=np.ones(2 * n, bool), r_cross=rng.uniform(0, 1, 2 * n),
+        n_valid=np.full(2 * n, 180), ok=np.ones(2 * n, bool), r_cross=rng.uniform(0, 1, 2 * n),
         camera=True, condition=cond, tile=tile, counts=np.tile([5, 10], (2 * n, 1)),
         engine_r_geo=np.full(2 * n, np.nan), engine_r=np.full(2 * n, np.nan),
         engine_gate=np.full(2 * n, -1, np.int8))
