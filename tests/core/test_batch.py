@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sentinel_slam.core import Engine, score_batch
-from sentinel_slam.errors import InputError
+from sentinel_slam.errors import ConfigError, InputError, SentinelError
 from sentinel_slam.params import DEFAULT_PROFILE, Params, get_profile
 from sentinel_slam.types import VerdictKind
 
@@ -124,3 +124,51 @@ def test_large_batch_chunks_consistently():
     ranges = np.tile(np.linspace(0.5, 5.0, 64, dtype=np.float32), (100, 1))
     res = score_batch(ranges, range_min=0.1, range_max=10.0, angle_min=-math.pi)
     assert np.unique(res.r_geo).size == 1
+
+
+def _same_as_engine(res, scans, ref):
+    got = res.verdicts(scans)
+    assert len(got) == len(ref)
+    for a, b in zip(got, ref, strict=True):
+        for f in FIELDS:
+            assert getattr(a, f) == getattr(b, f), f
+        if b.adapted is None:
+            assert a.adapted is None
+        else:
+            assert a.adapted.tobytes() == b.adapted.tobytes()
+
+
+def test_mask_mode_without_a_detector_that_runs_is_the_engines():
+    # the paper's detectors all need a map: in mask mode PASS and DEGRADED publish the scan
+    # itself (nothing is masked, no noise), REJECT as in scan mode
+    params = get_profile("paper").with_values({"gate.mode": "mask"})
+    scans, end = _stream(8, 200)
+    ref = _engine_verdicts(scans, params, end)
+    res = score_batch(scans, params, with_adapted=True, end_ns=end)
+    assert {v.gate.value for v in ref} == {"pass", "degraded", "reject"}
+    _same_as_engine(res, scans, ref)
+    degraded = [v for v in ref if v.gate.value == "degraded" and v.adapted is not None]
+    assert degraded
+    assert all(v.adapted.tobytes() == v.scan.ranges.tobytes() for v in degraded)
+
+
+def test_settings_the_batch_does_not_implement_are_refused_in_one_line():
+    scans, _ = _stream(1, 20)
+    deploy = get_profile("deployment")
+    # deployment runs masking detectors without a map: their masks shape the mask-mode output
+    masked = deploy.with_values({"gate.mode": "mask"})
+    with pytest.raises(ConfigError, match=r"gate\.mode: mask") as err:
+        score_batch(scans, masked, with_adapted=True)
+    assert "\n" not in str(err.value)
+    assert isinstance(err.value, SentinelError)  # the CLI's one line and exit code 2
+    # without the published ranges the masks change nothing the table holds
+    res = score_batch(scans, masked)
+    assert res.gate.tolist() == [v.gate.value for v in _engine_verdicts(scans, masked)]
+    # localizability capping the gate is the detector's decision
+    capped = Params().with_values({"detection.localizability.enabled": True,
+                                   "detection.localizability.degrade": True})
+    with pytest.raises(ConfigError, match=r"localizability\.degrade"):
+        score_batch(scans, capped)
+    # the detector without degrade changes no column
+    p = Params().with_values({"detection.localizability.enabled": True})
+    _same_as_engine(score_batch(scans, p, with_adapted=True), scans, _engine_verdicts(scans, p))

@@ -1,9 +1,19 @@
-"""Offline batch scoring: vectorised R_geo over many scans, then the gate in sequence.
+"""Offline batch scoring: vectorised R_geo over many scans, then the gate over the rows.
 
 LiDAR-only (R = R_geo, reason "lidar-only"), and value-for-value identical to feeding the same
 scans one by one into a LiDAR-only :class:`~.engine.Engine`, watchdog ticks included: R_geo is
-computed by the same (S, N) kernel, and the watchdog, gate and (optional) degradation noise are
-the engine's own classes stepped in the same order.
+computed by the same (S, N) kernel, the rows (scans and the watchdog's ticks) follow the
+engine's own Watchdog, and the gate is replayed over them by :mod:`.rescoring` (the Gate's
+rules) with the counts the engine would have in force. With the online dispersion baseline R_geo
+depends on earlier gate states, so then the engine's Gate and baseline are stepped row by row in
+the engine's order. The degradation noise is the engine's (same seed, same draws).
+
+Scope: whole-scan scores only. The per-beam detectors do not run (no mask, no detector results,
+`n_masked` 0); where they would change a whole-scan column, the settings are refused with a
+:class:`~..errors.ConfigError` instead of being ignored: ``detection.localizability.degrade``
+with the localizability detector on (it caps the gate), and ``gate.mode: mask`` with a masking
+detector that runs without a map when the published ranges are asked for. Score those with the
+Engine (``sentinel score``).
 """
 
 from __future__ import annotations
@@ -13,21 +23,106 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import ConfigError, InputError
 from ..params import DEFAULT_PROFILE, Params, get_profile
 from ..types import GateState, Scan
+from .detectors import build_detectors
 from .engine import REASON_LIDAR_ONLY, REASON_TIMEOUT
 from .gate import Gate, adapt_ranges
 from .geometric import REASON_RANGES, effective_limits, geometric_rows_full, scan_problem
+from .rescoring import GATE_VALUES, gate_codes, gate_counts, replay_gate
 from .scale import DispersionBaseline, may_learn, model_limit, validity_term, variance_score
 from .verdict_table import VerdictTable
 from .watchdog import Watchdog
 
-__all__ = ["score_batch"]
+__all__ = ["score_batch", "unimplemented"]
 
 # Rows per kernel call: the float64 temporaries (~0.5 MB at 1800 beams) stay in cache and are
 # recycled by the allocator; 512-row chunks were 3-4x slower per scan (page faults).
 _CHUNK_ROWS = 32
+_STATES = (GateState.PASS, GateState.DEGRADED, GateState.REJECT)  # by rescoring code
+
+
+def unimplemented(params: Params, with_adapted: bool = False) -> str:
+    """Why `params` cannot be scored by :func:`score_batch` as the Engine would ("" if it
+    can): a detector that runs without a map and would change the gate state or, with
+    `with_adapted`, the published ranges."""
+    degrade = bool(params.detection.localizability.degrade)
+    mask = with_adapted and params.gate.mode == "mask"
+    if not (degrade or mask):
+        return ""
+    running = [d for d in build_detectors(params) if not getattr(d, "needs_map", False)]
+    if degrade and any(d.name == "localizability" for d in running):
+        return ("detection.localizability.degrade caps the gate by the localizability "
+                "detector, which score_batch does not run")
+    masking = [d.name for d in running if d.masks]
+    if mask and masking:
+        return (f"gate.mode: mask publishes the scan less the beams of {', '.join(masking)}, "
+                "detectors score_batch does not run")
+    return ""
+
+
+def _schedule(scans: Sequence[Scan], p: Params, use_watchdog: bool, end_ns: int | None
+              ) -> tuple[list[int], list[int], list[int]]:
+    """The verdict rows in the engine's order: (scan index, -1 for a watchdog tick; stamp;
+    the scan period a gate with counts in seconds is set from before the row, else 0)."""
+    watchdog = Watchdog(p.watchdog)
+    timed = Gate(p.gate).timed
+    index: list[int] = []
+    stamps: list[int] = []
+    periods: list[int] = []
+
+    def row(i: int, t: int) -> None:
+        index.append(i)
+        stamps.append(t)
+        periods.append((watchdog.nominal_period_ns() or 0) if timed else 0)
+
+    for i, sc in enumerate(scans):
+        stamp = int(sc.stamp_ns)
+        if use_watchdog:
+            for t in watchdog.due(stamp, inclusive=False):
+                row(-1, t)
+        row(i, stamp)
+        if use_watchdog or timed:
+            watchdog.on_scan(sc)  # (without stamps only its period is used: no tick is due)
+    if end_ns is not None and use_watchdog:
+        for t in watchdog.due(int(end_ns), inclusive=True):
+            row(-1, t)
+    return index, stamps, periods
+
+
+def _gate_with_baseline(
+    scans: Sequence[Scan], p: Params, index: np.ndarray, periods: list[int],
+    problems: list[str], baseline: DispersionBaseline, r_geo: np.ndarray,
+    validity: np.ndarray, dispersion: np.ndarray, n_valid: np.ndarray,
+) -> np.ndarray:
+    """Gate codes per row with the online baseline: R_geo of each scan is finished with the
+    limit learned so far (in place, with the engine's expressions on 1-element rows, so
+    bit-identical), then the gate steps and the baseline learns, as in the engine."""
+    g = p.geometric
+    gate = Gate(p.gate)
+    timed = gate.timed
+    v_term = validity_term(validity, g.validity_floor)
+    states: list[GateState] = []
+    for i, period in zip(index.tolist(), periods, strict=True):
+        if timed:
+            gate.set_period_ns(period or None)
+        if i < 0:
+            states.append(gate.step(0.0))
+            continue
+        if not problems[i]:
+            sl = slice(i, i + 1)
+            s_i = variance_score(dispersion[sl], baseline.limit(), n_valid[sl])
+            r_geo[sl] = np.minimum(g.alpha * v_term[sl] + (1.0 - g.alpha) * s_i, 1.0)
+        state = gate.step(float(r_geo[i]))
+        learn = may_learn(
+            params=p.adaptation, warming=baseline.warming,
+            usable=not problems[i] and n_valid[i] >= 2, validity=float(validity[i]),
+            gate=state, r_cross=None,
+        )
+        baseline.observe(int(scans[i].stamp_ns), float(dispersion[i]), learn=learn)
+        states.append(state)
+    return gate_codes(states)
 
 
 def _scans_from_array(
@@ -79,9 +174,14 @@ def score_batch(
     `end_ns` adds the watchdog ticks due up to it, like ``Engine.finish(end_ns)``.
     `with_adapted` also computes the /scan_adapted ranges (same seeded noise as the engine).
     Returns one row per verdict (scans and watchdog ticks, in time order); a scan row's
-    :attr:`~.verdict_table.VerdictTable.scan_index` is the index of its input scan.
+    :attr:`~.verdict_table.VerdictTable.scan_index` is the index of its input scan. Raises
+    ConfigError for the detector settings it does not implement (module docstring).
     """
     p = params if params is not None else get_profile(DEFAULT_PROFILE)
+    why = unimplemented(p, with_adapted)
+    if why:
+        raise ConfigError(f"score_batch: {why}; score with the Engine (sentinel score) or "
+                          "switch it off")
     if isinstance(scans_or_ranges, np.ndarray):
         scans = _scans_from_array(scans_or_ranges, stamps_ns, angle_min, angle_increment,
                                   range_min, range_max, scan_time)
@@ -125,64 +225,30 @@ def score_batch(
                 for j, i in enumerate(rows):
                     valid_rows[i] = valid[j]
 
-    gate = Gate(p.gate)
-    watchdog = Watchdog(p.watchdog)
-    # The online baseline (for real buildings) makes s depend on earlier verdicts: R_geo is
-    # then finished scan by scan with the engine's own expressions on 1-element rows
-    # (bit-identical).
-    baseline = DispersionBaseline(p.adaptation, limit)
-    v_term = validity_term(validity, g.validity_floor)
-    rng = np.random.Generator(np.random.PCG64(p.gate.seed))
-    out_stamp: list[int] = []
-    out_index: list[int] = []
-    out_gate: list[GateState] = []
-    adapted: list[np.ndarray | None] = []
-
-    timed = gate.timed  # counts in seconds follow the watchdog's period, as in the engine
-
-    def tick(t: int) -> None:
-        out_stamp.append(t)
-        out_index.append(-1)
-        if timed:
-            gate.set_period_ns(watchdog.nominal_period_ns())
-        out_gate.append(gate.step(0.0))
-        adapted.append(None)
-
     use_watchdog = stamps_ns is not None or not isinstance(scans_or_ranges, np.ndarray)
-    for i, sc in enumerate(scans):
-        stamp = int(sc.stamp_ns)
-        if use_watchdog:
-            for t in watchdog.due(stamp, inclusive=False):
-                tick(t)
-        if baseline.enabled and not problems[i]:
-            sl = slice(i, i + 1)
-            s_i = variance_score(dispersion[sl], baseline.limit(), n_valid[sl])
-            r_geo[sl] = np.minimum(g.alpha * v_term[sl] + (1.0 - g.alpha) * s_i, 1.0)
-        if timed:
-            gate.set_period_ns(watchdog.nominal_period_ns())
-        state = gate.step(float(r_geo[i]))
-        if baseline.enabled:
-            learn = may_learn(
-                params=p.adaptation, warming=baseline.warming,
-                usable=not problems[i] and n_valid[i] >= 2, validity=float(validity[i]),
-                gate=state, r_cross=None,
-            )
-            baseline.observe(stamp, float(dispersion[i]), learn=learn)
-        out_stamp.append(stamp)
-        out_index.append(i)
-        out_gate.append(state)
-        if with_adapted:
-            if problems[i] == REASON_RANGES:
-                adapted.append(None)
-            else:
-                adapted.append(adapt_ranges(state, sc.ranges, valid_rows[i], p.gate, rng))
-        if use_watchdog or timed:
-            watchdog.on_scan(sc)  # (without stamps only its period is used: no tick is due)
-    if end_ns is not None and use_watchdog:
-        for t in watchdog.due(int(end_ns), inclusive=True):
-            tick(t)
-
+    out_index, out_stamp, periods = _schedule(scans, p, use_watchdog, end_ns)
     index = np.asarray(out_index, dtype=np.int64)
+    baseline = DispersionBaseline(p.adaptation, limit)
+    if baseline.enabled:
+        codes = _gate_with_baseline(scans, p, index, periods, problems, baseline, r_geo,
+                                    validity, dispersion, n_valid)
+    else:
+        r_rows = np.where(index >= 0, r_geo[np.maximum(index, 0)], 0.0)
+        counts = gate_counts(p.gate, periods if Gate(p.gate).timed else None, index.size)
+        codes = replay_gate(r_rows, p.gate.pass_above, p.gate.reject_below, counts)
+    adapted: list[np.ndarray | None] = []
+    if with_adapted:
+        rng = np.random.Generator(np.random.PCG64(p.gate.seed))
+        mask_mode = p.gate.mode == "mask"
+        for j, c in zip(out_index, codes.tolist(), strict=True):
+            state = _STATES[c]
+            if j < 0 or problems[j] == REASON_RANGES:
+                adapted.append(None)
+            elif mask_mode and state is not GateState.REJECT:
+                adapted.append(scans[j].ranges)  # no detector runs: nothing is masked
+            else:
+                adapted.append(adapt_ranges(state, scans[j].ranges, valid_rows[j], p.gate, rng))
+
     is_scan = index >= 0
     sel = index[is_scan]
 
@@ -205,7 +271,7 @@ def score_batch(
         variance=column(variance),
         n_beams=column(n_beams),
         n_valid=column(n_valid),
-        gate=np.asarray([g.value for g in out_gate] or np.zeros(0, np.str_)),
+        gate=GATE_VALUES[codes],
         reason=np.asarray(reasons or np.zeros(0, np.str_)),
         watchdog=~is_scan,
         adapted=adapted if with_adapted else None,
