@@ -29,8 +29,9 @@ target FA (the share of clean scans the gate may fail to pass):
    slower recording). Not learned from the gaps: a long silence in a clean recording is still
    a silence, and the report says how many the watchdog saw.
 
-R is recomputed from each scan's (v, dispersion, R_cross), which the constants do not change,
-and the gate is replayed frame by frame with the watchdog ticks where they fell. The reported
+R is recomputed from each scan's (v, dispersion, R_cross), which the constants do not change
+and every verdict carries, and the gate is replayed with the watchdog ticks where they fell
+(:mod:`.calibration_data`, by the engine's formulas and gate rules). The reported
 expected false-alarm rate is the share of clean scans the gate does not pass when the training
 bags are run through the engine with the learned file; with several bags it is also estimated
 leave-one-bag-out (learn on the others, measure on the one left out), which is what a new
