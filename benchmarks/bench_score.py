@@ -6,23 +6,32 @@ each runs, in separate processes and alternating:
 
 * ``copy``:  AnyReader reads every message raw and a rosbags Writer writes it back (the
   raw-copy recipe of notes/rosbags-and-dds.md; no deserialisation) — the I/O floor;
-* ``score``: ``sentinel score IN --out OUT --csv FILE --no-progress``.
+* ``score``: ``sentinel score IN --out OUT --csv FILE --no-progress``;
+* ``score numpy`` (with ``--numpy``): the same with ``SENTINEL_KERNELS=numpy``, i.e. without
+  numba's import and kernel loading (same results);
+* ``score CSV only``: ``--csv`` without an output bag (reading and scoring alone).
 
-Reported: wall time and CPU time (user + system; less sensitive to a busy machine), each the
-best of --repeat, the ratio score/copy, the real-time factor, the scorer's own in-process time
-(without interpreter start-up and CLI imports), and the peak RSS of each process (``os.wait4``
-rusage, so each child is measured on its own). A third variant, ``score --csv`` without an
-output bag, shows the cost of reading and scoring alone.
+Reported per variant: the median and the best wall time and CPU time (user + system, less
+sensitive to a busy machine) of --repeat runs, the ratio score/copy (medians), the real-time
+factor, the scorer's own in-process time (without interpreter start-up and CLI imports), the
+peak RSS of each process (``os.wait4`` rusage, so each child is measured on its own) and the
+load average (``os.getloadavg``) before the first and after the last run.
+
+The children run with Python's bytecode cache on (``PYTHONPYCACHEPREFIX`` in the work
+directory, ``PYTHONDONTWRITEBYTECODE`` removed) and after one untimed run of each command: an
+installed package has its bytecode compiled at install time, and an editable checkout writes it
+on its first run, so compiling the package's source on every run would measure the benchmark's
+environment, not the scorer.
 
 Usage::
 
     .venv/bin/python benchmarks/bench_score.py              # 1 and 10 minutes, mcap
-    .venv/bin/python benchmarks/bench_score.py --minutes 1 --storage sqlite3
+    .venv/bin/python benchmarks/bench_score.py --minutes 1 --storage sqlite3 --numpy
 
-Targets: score <= 1.5x copy, >= 100x real time, peak RSS independent of length;
-(10-minute bag): score <= 1.2x copy and >= 150x real time, whole processes. An MCAP
-input is copied chunk by chunk into the output (ros/mcap_copy.py); ``--storage sqlite3``
-measures the message-by-message path.
+Targets: score with an output bag <= 1.2x copy on the 1-minute bag and <= 0.6x on the
+10-minute bag, >= 250x real time on the 10-minute bag, peak RSS <= 120 MB and independent of
+length, whole processes. An MCAP input is copied chunk by chunk into the output
+(ros/mcap_copy.py); ``--storage sqlite3`` measures the message-by-message path.
 """
 
 from __future__ import annotations
@@ -32,6 +41,7 @@ import json
 import math
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -157,10 +167,10 @@ def build_bag(path: Path, minutes: float, storage: str, zstd: bool = False) -> d
     return counts
 
 
-def run_measured(cmd: list[str]) -> tuple[float, float, float, str]:
+def run_measured(cmd: list[str], env: dict[str, str]) -> tuple[float, float, float, str]:
     """(wall s, CPU s = user + system, peak RSS MiB, output) of one child process."""
     t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
     _, status, ru = os.wait4(p.pid, 0)
     wall = time.perf_counter() - t0
     out, err = p.stdout.read().decode(), p.stderr.read().decode()
@@ -180,46 +190,86 @@ def _inner_wall(summary: str) -> float:
     return math.nan
 
 
-def bench(path: Path, storage: str, repeat: int, work: Path) -> dict[str, float]:
+def child_env(work: Path) -> dict[str, str]:
+    """The environment of every child: bytecode cached as an installed package has it."""
+    env = dict(os.environ)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env["PYTHONPYCACHEPREFIX"] = str(work / "pycache")
+    return env
+
+
+def bench(path: Path, storage: str, repeat: int, work: Path, numpy_too: bool = False
+          ) -> dict[str, object]:
     sentinel = [sys.executable, "-m", "sentinel_slam", "score", str(path), "--no-progress"]
-    keys = ("copy", "score", "score_inner", "csvonly", "csvonly_inner")
-    runs: dict[str, list[float]] = {k: [] for k in keys}
-    rss: dict[str, list[float]] = {k: [] for k in ("copy", "score", "csvonly")}
-    cpu: dict[str, list[float]] = {k: [] for k in ("copy", "score", "csvonly")}
+    variants = ("copy", "score", *(("numpy",) if numpy_too else ()), "csvonly")
+    env = child_env(work)
+    numpy_env = {**env, "SENTINEL_KERNELS": "numpy"}
+    wall: dict[str, list[float]] = {k: [] for k in variants}
+    inner: dict[str, list[float]] = {k: [] for k in variants}
+    rss: dict[str, list[float]] = {k: [] for k in variants}
+    cpu: dict[str, list[float]] = {k: [] for k in variants}
     summary = ""
-    for k in range(repeat):
-        for what in ("copy", "score", "csvonly"):
+    load_start = os.getloadavg()[0]
+    for k in range(repeat + 1):  # run 0 warms the bytecode and kernel caches, untimed
+        for what in variants:
             out, csv = work / f"{what}_{k}", work / f"{what}_{k}.csv"
             if what == "copy":
                 cmd = [sys.executable, "-c", COPY_SCRIPT, str(path), str(out), storage]
-            elif what == "score":
-                cmd = [*sentinel, "--out", str(out), "--csv", str(csv)]
-            else:
+            elif what == "csvonly":
                 cmd = [*sentinel, "--csv", str(csv)]
+            else:
+                cmd = [*sentinel, "--out", str(out), "--csv", str(csv)]
             os.sync()  # start each run with no dirty pages left by the previous one
-            wall, cpu_s, peak, text = run_measured(cmd)
-            runs[what].append(wall)
+            w, cpu_s, peak, text = run_measured(cmd, numpy_env if what == "numpy" else env)
+            shutil.rmtree(out, ignore_errors=True)
+            csv.unlink(missing_ok=True)
+            if k == 0:
+                continue
+            wall[what].append(w)
             rss[what].append(peak)
             cpu[what].append(cpu_s)
             if what != "copy":
-                runs[f"{what}_inner"].append(_inner_wall(text))
+                inner[what].append(_inner_wall(text))
             if what == "score":
                 summary = text
-            shutil.rmtree(out, ignore_errors=True)
-            csv.unlink(missing_ok=True)
-    res: dict[str, object] = {f"{k}_s": min(v) for k, v in runs.items()}
-    res.update({f"{k}_rss_mib": max(v) for k, v in rss.items()})
-    res.update({f"{k}_cpu_s": min(v) for k, v in cpu.items()})
-    res.update({f"{k}_runs": v for k, v in runs.items()})
+    res: dict[str, object] = {"load_start": load_start, "load_end": os.getloadavg()[0]}
+    for what in variants:
+        res[f"{what}_s"] = statistics.median(wall[what])
+        res[f"{what}_best_s"] = min(wall[what])
+        res[f"{what}_cpu_s"] = statistics.median(cpu[what])
+        res[f"{what}_rss_mib"] = max(rss[what])
+        res[f"{what}_runs"] = wall[what]
+        res[f"{what}_cpu_runs"] = cpu[what]
+        if what != "copy":
+            res[f"{what}_inner_s"] = statistics.median(inner[what])
+    res["variants"] = variants
     res["summary"] = summary
     return res
+
+
+_LABELS = {"copy": "copy", "score": "score", "numpy": "score numpy", "csvonly": "CSV only"}
+
+
+def _line(r: dict[str, object], what: str) -> str:
+    minutes = float(r["minutes"])  # type: ignore[arg-type]
+    text = (f"  {_LABELS[what]:12s} {r[f'{what}_s']:7.2f} s (best {r[f'{what}_best_s']:.2f})"
+            f"  CPU {r[f'{what}_cpu_s']:.2f} s  peak RSS {r[f'{what}_rss_mib']:4.0f} MiB")
+    if what != "copy":
+        text += (f"  {r[f'{what}_s'] / r['copy_s']:.2f}x copy (CPU "
+                 f"{r[f'{what}_cpu_s'] / r['copy_cpu_s']:.2f}x), "
+                 f"{minutes * 60 / r[f'{what}_s']:.0f}x real time, in-process "
+                 f"{r[f'{what}_inner_s']:.2f} s")
+    return text
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--minutes", type=float, nargs="+", default=[1.0, 10.0])
     ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
-    ap.add_argument("--repeat", type=int, default=3, help="runs of each; best is reported")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="timed runs of each (after one untimed); the median is reported")
+    ap.add_argument("--numpy", action="store_true",
+                    help="also score with SENTINEL_KERNELS=numpy (no numba start-up)")
     ap.add_argument("--zstd", action="store_true",
                     help="MCAP input with zstd-compressed chunks (the copy writes them "
                          "uncompressed, as rosbags does by default)")
@@ -238,37 +288,32 @@ def main() -> int:
             size = sum(f.stat().st_size for f in bag.iterdir()) / 2**20
             print(f"built {bag.name}: {counts['scans']} scans, {counts['depth']} depth frames, "
                   f"{size:.0f} MiB in {time.perf_counter() - t0:.1f} s", flush=True)
-            r = bench(bag, args.storage, args.repeat, work)
+            r = bench(bag, args.storage, args.repeat, work, args.numpy)
             r.update(minutes=minutes, storage=args.storage + (" zstd" if args.zstd else ""),
                      bag_mib=size, **counts)
             r["ratio"] = r["score_s"] / r["copy_s"]
             r["realtime_x"] = minutes * 60 / r["score_s"]
-            r["csvonly_realtime_x"] = minutes * 60 / r["csvonly_s"]
             r["cpu_ratio"] = r["score_cpu_s"] / r["copy_cpu_s"]
             results.append(r)
-            print(f"  copy          {r['copy_s']:7.2f} s  peak RSS {r['copy_rss_mib']:6.0f} MiB"
-                  f"  CPU {r['copy_cpu_s']:.2f} s")
-            print(f"  score         {r['score_s']:7.2f} s  peak RSS {r['score_rss_mib']:6.0f} MiB"
-                  f"  {r['ratio']:.2f}x copy, {r['realtime_x']:.0f}x real time"
-                  f" (in-process {r['score_inner_s']:.2f} s); CPU {r['score_cpu_s']:.2f} s ="
-                  f" {r['cpu_ratio']:.2f}x copy")
-            print(f"  score CSV only{r['csvonly_s']:7.2f} s  peak RSS "
-                  f"{r['csvonly_rss_mib']:6.0f} MiB  {r['csvonly_realtime_x']:.0f}x real time",
-                  flush=True)
+            print(f"  load {r['load_start']:.1f} -> {r['load_end']:.1f}")
+            for what in r["variants"]:
+                print(_line(r, what), flush=True)
             shutil.rmtree(bag, ignore_errors=True)
         print()
-        print("| bag | storage | MiB | copy s | score s | score/copy | real time | CPU s copy / "
-              "score (ratio) | in-process s | CSV-only s (real time) | RSS MiB copy / score / "
-              "CSV-only |")
-        print("|---|---|---|---|---|---|---|---|---|---|---|")
+        print("| bag | storage | load | variant | wall s, median (best) | CPU s | / copy, wall "
+              "(CPU) | real time | in-process s | peak RSS MiB |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
         for r in results:
-            print(f"| {r['minutes']:g} min | {r['storage']} | {r['bag_mib']:.0f} | "
-                  f"{r['copy_s']:.2f} | {r['score_s']:.2f} | {r['ratio']:.2f}x | "
-                  f"{r['realtime_x']:.0f}x | {r['copy_cpu_s']:.2f} / {r['score_cpu_s']:.2f} "
-                  f"({r['cpu_ratio']:.2f}x) | {r['score_inner_s']:.2f} | "
-                  f"{r['csvonly_s']:.2f} ({r['csvonly_realtime_x']:.0f}x) | "
-                  f"{r['copy_rss_mib']:.0f} / {r['score_rss_mib']:.0f} / "
-                  f"{r['csvonly_rss_mib']:.0f} |")
+            for what in r["variants"]:
+                ratio = "" if what == "copy" else (
+                    f"{r[f'{what}_s'] / r['copy_s']:.2f}x "
+                    f"({r[f'{what}_cpu_s'] / r['copy_cpu_s']:.2f}x)")
+                rt = f"{r['minutes'] * 60 / r[f'{what}_s']:.0f}x"
+                inproc = "" if what == "copy" else f"{r[f'{what}_inner_s']:.2f}"
+                print(f"| {r['minutes']:g} min | {r['storage']} | {r['load_start']:.1f}-"
+                      f"{r['load_end']:.1f} | {_LABELS[what]} | {r[f'{what}_s']:.2f} "
+                      f"({r[f'{what}_best_s']:.2f}) | {r[f'{what}_cpu_s']:.2f} | {ratio} | {rt} | "
+                      f"{inproc} | {r[f'{what}_rss_mib']:.0f} |")
         if results:
             print()
             print(results[-1]["summary"])
