@@ -24,7 +24,6 @@ from rosbags.typesys import Stores, get_typestore
 from ..errors import BagError
 from .mcap_read import zero_copy_mcap
 from .messages import TYPESTORE
-from .sqlite_copy import Positions, track_positions
 
 __all__ = ["STORAGES", "BagReader", "RawMessage", "bag_storage"]
 
@@ -100,8 +99,6 @@ class BagReader:
         self.storage = bag_storage(self._open_path)
         self._reader: AnyReader | None = None
         self._ros1_store: Any | None = None
-        # where an sqlite3 bag's reading is (see sqlite_copy); None for other bags
-        self.positions: Positions | None = None
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -117,7 +114,6 @@ class BagReader:
             reader = AnyReader([self._open_path], default_typestore=TYPESTORE)
             reader.open()
             zero_copy_mcap(reader)
-            self.positions = track_positions(reader)
         except PermissionError as exc:
             raise BagError(f"cannot read bag {self.path}: permission denied ({exc.filename})") \
                 from None

@@ -26,7 +26,6 @@ from ..errors import BagError
 from .bag_reader import STORAGES, BagReader, RawMessage
 from .mcap_write import fast_mcap_writer
 from .messages import TYPESTORE, qos_reliable
-from .sqlite_copy import Positions, RangeCopy, single_sqlite
 
 __all__ = ["BagWriter"]
 
@@ -109,21 +108,12 @@ class BagWriter:
         self._convert: Callable[[RawMessage], bytes | memoryview] | None = None
         self.messages_written = 0
         self.copy_note = ""  # why copy_whole() declined, when it did
-        # an sqlite3 input copied inside SQLite (copy_whole): the rows, and where reading is
-        self._rows: RangeCopy | None = None
-        self._positions: Positions | None = None
 
     def __enter__(self) -> BagWriter:
         self._writer.open()
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, *rest: object) -> None:
-        if exc_type is None and self._rows is not None:
-            try:
-                self._rows.finish()  # the input's rows after the last one scored
-            except BaseException as exc:
-                self._writer.__exit__(type(exc), exc, exc.__traceback__)
-                raise
         self._writer.__exit__(exc_type, *rest)  # close on success, abort on error
 
     # ------------------------------------------------------------------ connections
@@ -148,15 +138,11 @@ class BagWriter:
             self._copied[(id(conn.owner), conn.id)] = out
 
     def copy_whole(self, bag: BagReader) -> bool:
-        """Copy every message of `bag` as stored without handing each one to the caller: chunk
-        by chunk (see `mcap_copy`) when `bag` is one indexed MCAP file and this writer writes
-        MCAP, inside SQLite (see `sqlite_copy`) when both are sqlite3; call it first, before
-        any connection is added. False: nothing was done, copy message by message instead
+        """Copy every message of `bag` as stored, chunk by chunk (see `mcap_copy`), when `bag`
+        is one indexed MCAP file and this writer writes MCAP; call it first, before any
+        connection is added. False: nothing was done, copy message by message instead
         (`copy_connections` and `write_raw`); `copy_note` says why."""
         from . import mcap_copy
-
-        if self.storage == "sqlite3":
-            return self._copy_sqlite(bag)
 
         storage = _single_mcap(bag) if self.storage == "mcap" else None
         w = self._writer
@@ -204,35 +190,6 @@ class BagWriter:
             assert isinstance(conn.ext, ConnectionExtRosbag2)
             if self._find(conn.topic, conn.msgtype, conn.ext) is None:
                 self._add_copy(conn, conn.ext, bag)
-        return True
-
-    def _copy_sqlite(self, bag: BagReader) -> bool:
-        found = single_sqlite(bag.reader) if bag.storage == "sqlite3" else None
-        w = self._writer
-        if found is None or bag.positions is None or w.connections or self.messages_written:
-            self.copy_note = ("not one uncompressed ROS 2 sqlite3 file read in timestamp-index "
-                              "order into an sqlite3 bag")
-            return False
-        storage, bare = found
-        conn = w.storage.conn  # type: ignore[union-attr]  (rosbags' sqlite3 writer)
-        self.copy_connections(bag)
-        topic_ids: dict[int, int] = {}
-        for x in storage.connections:
-            # the reader connection rosbags yields this storage topic's rows as (its rule)
-            y = x if bare else next((
-                y for y in bag.connections
-                if y.topic == x.topic and y.msgtype == x.msgtype and y.ext == x.ext
-                and (not x.digest or not y.digest or y.digest == x.digest)), None)
-            if y is not None:
-                topic_ids[x.id] = self._copied[(id(y.owner), y.id)].id
-        rows = RangeCopy(conn, bag.positions.path, topic_ids)
-        for cid, n in rows.counts.items():
-            w.counts[cid] += n
-        if rows.message_count:
-            w.min_timestamp = min(w.min_timestamp, rows.start_ns)
-            w.max_timestamp = max(w.max_timestamp, rows.end_ns)
-        self.messages_written += rows.message_count
-        self._rows, self._positions = rows, bag.positions
         return True
 
     def _add_copy(self, conn: Connection, ext: ConnectionExtRosbag2, bag: BagReader) -> Connection:
@@ -327,8 +284,6 @@ class BagWriter:
         # rosbags' Writer.write without its search of the connection list on every message
         # (several per scan); this writer never compresses per message.
         w = self._writer
-        if self._rows is not None:  # after the input's rows up to the message being scored
-            self._rows.up_to(self._positions.position)  # type: ignore[union-attr]
         w.storage.write(conn, timestamp_ns, data)  # type: ignore[union-attr]
         w.counts[conn.id] += 1
         w.min_timestamp = min(w.min_timestamp, timestamp_ns)
