@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from sentinel_slam.paper.analysis import detection as D
+from sentinel_slam.paper.analysis import detection_report
 from sentinel_slam.params import Params
 from sentinel_slam.sim.materials import BeamEvent
 
@@ -105,12 +106,12 @@ def test_short_runs_end_to_end(detections):
 
 def test_report_section_and_figures(detections, tmp_path):
     doc = D.summarise(detections)
-    figs = D.write_figures(detections, doc, tmp_path)
+    figs = detection_report.write_figures(detections, doc, tmp_path)
     assert figs == ["figures/detection_roc.png", "figures/detection_beams.png"]
     for f in figs:
         assert (tmp_path / f).stat().st_size > 1000
-    text = "\n".join(D.report_lines(doc, figs))
+    text = "\n".join(detection_report.report_lines(doc, figs))
     assert "AUROC" in text
     assert "mirror" in text
     assert "figures/detection_roc.png" in text
-    assert D.report_lines(None) == []
+    assert detection_report.report_lines(None) == []

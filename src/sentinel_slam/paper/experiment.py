@@ -665,7 +665,7 @@ def write_outputs(result: ExperimentResult, out_dir: Path, jobs: int = 1) -> lis
     )
     det = [o.info["detection"] for o in result.outputs if "detection" in o.info]
     if det and result.summary.get("detection"):
-        from .analysis.detection import write_figures as detection_figures
+        from .analysis.detection_report import write_figures as detection_figures
 
         figures = [*figures, *detection_figures(det, result.summary["detection"], out_dir)]
     if result.summary.get("sensitivity"):

@@ -13,7 +13,7 @@ from typing import Any
 from ..profiles.compare import render_side_by_side
 from .aggregate import PAPER_CORRIDOR, PAPER_SEPARATION, PASS_ABOVE, REJECT_BELOW, state_of
 from .claims import DROP_SHARE, GATE_SHARE, check_claims, claim_counts
-from .detection import report_lines as detection_report_lines
+from .detection_report import report_lines as detection_report_lines
 from .localizability import report_lines as localizability_report_lines
 from .mapless import report_lines as mapless_report_lines
 from .reachability import DEFAULT_SECTORS
