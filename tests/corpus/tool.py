@@ -38,9 +38,14 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+try:  # under pytest the tests folder is on sys.path; as `python -m tests.corpus`, the repository
+    from real_recordings import real_data_dir
+except ImportError:
+    from tests.real_recordings import real_data_dir
+
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = Path(__file__).resolve().parent / "golden"
-REAL = REPO.parent / "shared" / "data" / "real"
+REAL = real_data_dir()
 TIMINGS = ("proc_us", "transport_us")  # live diagnostics measured, not computed
 REL_TOL = 1e-9  # relative, on float columns (repr round-trips exactly on one machine)
 ABS_TOL = 1e-12
