@@ -363,3 +363,27 @@ def test_degraded_output_bit_identical(seed, dtype):
     assert fast.tobytes() == slow.tobytes()  # NaN payloads included
     assert after_f == after_s
     assert not np.array_equal(fast[valid], ranges[valid].astype(np.float32)) or not valid.any()
+
+
+@needs_numba
+def test_the_kernels_namespace_gathers_every_core_kernel():
+    # kernels.compiled() hands out core/kernels_numba.py, which gathers the kernels kept
+    # beside their concepts (core/kernels_<concept>.py): a kernel added to a concept module
+    # must be gathered there too, or its caller would find no attribute
+    import importlib
+    from pathlib import Path
+
+    import sentinel_slam.core as core_pkg
+    from sentinel_slam.core import kernels_numba
+
+    own_loader = {"kernels_flicker"}  # the flicker detector imports its module itself
+    helpers = {"kernels_numpy_ops": {"fmax", "fmin", "pairwise_sum"}}  # used inside kernels
+    concept = sorted(p.stem for p in Path(core_pkg.__file__).parent.glob("kernels_*.py")
+                     if p.stem not in ("kernels_numba", *own_loader))
+    assert {"kernels_geometric", "kernels_cross_modal", "kernels_map", "kernels_odom_grid",
+            "kernels_gate", "kernels_sector", "kernels_beam_cross"} <= set(concept)
+    for stem in concept:
+        module = importlib.import_module(f"sentinel_slam.core.{stem}")
+        for name in set(module.__all__) - helpers.get(stem, set()):
+            assert getattr(kernels_numba, name) is getattr(module, name), f"{stem}.{name}"
+            assert name in kernels_numba.__all__, f"{stem}.{name}"
