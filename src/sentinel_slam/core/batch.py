@@ -30,8 +30,8 @@ from .detectors import build_detectors
 from .engine import REASON_LIDAR_ONLY, REASON_TIMEOUT
 from .gate import Gate, adapt_ranges
 from .geometric import REASON_RANGES, effective_limits, geometric_rows_full, scan_problem
-from .rescoring import GATE_VALUES, gate_codes, gate_counts, replay_gate
-from .scale import DispersionBaseline, may_learn, model_limit, validity_term, variance_score
+from .rescoring import GATE_VALUES, gate_codes, gate_counts, r_geo_rows, replay_gate
+from .scale import DispersionBaseline, may_learn, model_limit
 from .verdict_table import VerdictTable
 from .watchdog import Watchdog
 
@@ -97,12 +97,11 @@ def _gate_with_baseline(
     validity: np.ndarray, dispersion: np.ndarray, n_valid: np.ndarray,
 ) -> np.ndarray:
     """Gate codes per row with the online baseline: R_geo of each scan is finished with the
-    limit learned so far (in place, with the engine's expressions on 1-element rows, so
+    limit learned so far (in place, by the core's expressions on 1-element rows, so
     bit-identical), then the gate steps and the baseline learns, as in the engine."""
     g = p.geometric
     gate = Gate(p.gate)
     timed = gate.timed
-    v_term = validity_term(validity, g.validity_floor)
     states: list[GateState] = []
     for i, period in zip(index.tolist(), periods, strict=True):
         if timed:
@@ -112,8 +111,8 @@ def _gate_with_baseline(
             continue
         if not problems[i]:
             sl = slice(i, i + 1)
-            s_i = variance_score(dispersion[sl], baseline.limit(), n_valid[sl])
-            r_geo[sl] = np.minimum(g.alpha * v_term[sl] + (1.0 - g.alpha) * s_i, 1.0)
+            r_geo[sl] = r_geo_rows(validity[sl], dispersion[sl], n_valid[sl], alpha=g.alpha,
+                                   limit=baseline.limit(), validity_floor=g.validity_floor)
         state = gate.step(float(r_geo[i]))
         learn = may_learn(
             params=p.adaptation, warming=baseline.warming,
