@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from sentinel_slam.core import Engine, Gate
+from sentinel_slam.core import Engine
 from sentinel_slam.core.fusion import fuse
+from sentinel_slam.core.gate import Gate
 from sentinel_slam.core.rescoring import (
     DEGRADED,
     GATE_VALUES,
