@@ -43,13 +43,14 @@ from ..core.detectors.localizability import result_of
 from ..errors import ConfigError, MapError, TransportError
 from ..params import Params, running_maskers
 from ..ros import messages as M
-from ..ros.beams import BEAMS_TOPIC, beams_msg
+from ..ros.beams import BEAMS_TOPIC
 from ..ros.maps import OCCUPANCY_GRID, grid_from_msg
 from ..ros.odom_feed import OdomFeed, wants_odometry
-from ..ros.reflections_topic import REFLECTIONS_TOPIC, reflections_msg
+from ..ros.reflections_topic import REFLECTIONS_TOPIC
 from ..ros.tf import TfTree
+from ..ros.verdict_messages import VerdictMessages, reflections_payload
 from ..transport import qos as Q
-from ..transport.dds_codec import DecodeError, decode, encode
+from ..transport.dds_codec import DecodeError, decode, encode, pad4
 from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
 from .findings import Findings, cause_lines, short_status
 from .live_clock import CLOCK_TOPIC, JumpWatch, message_stamp_ns
@@ -308,6 +309,7 @@ class NodeCore:
         # per-beam masks exist whenever a detector runs: /sentinel/beams and the mask totals
         self.publishes_beams = bool(self.engine.detectors) and (
             self.aware is not None or self.engine.detecting)
+        self.outputs = VerdictMessages(params, beams=self.publishes_beams)
 
     def _build_engine(self, ref_map: Any, map_topic: str | None) -> None:
         """The engine and everything that holds time-ordered state for it: the transform
@@ -485,7 +487,7 @@ class NodeCore:
         self.session.after_scan(v)
         grid = self.session.take_reflections()
         if grid is not None:
-            self.publish("reflections", encode(reflections_msg(grid), OCCUPANCY_GRID))
+            self.publish("reflections", pad4(reflections_payload(grid)))
             st = self.stats.published
             st["reflections"] = st.get("reflections", 0) + 1
 
@@ -631,19 +633,34 @@ class NodeCore:
     def _emit(self, verdicts: list[Verdict], t0_ns: int | None) -> None:
         pub = self.publish
         st = self.stats
+        published = st.published
         for v in verdicts:
-            adapted = M.adapted_scan_msg(v)
-            if adapted is not None:
-                pub("scan_adapted", encode(adapted, OUTPUTS["scan_adapted"]))
-                st.published["scan_adapted"] += 1
+            extra = self._live_values(v, t0_ns)
+            for key, payload in self.outputs.payloads(v, frame=self.laser_frame, extra=extra):
+                pub(key, pad4(payload))
+                published[key] = published.get(key, 0) + 1
+            if self.publishes_beams and v.kind is VerdictKind.SCAN:
+                self.beams_valid += v.n_valid
+                self.beams_masked += v.n_masked
+            loc = result_of(v.detection)
+            if loc is not None:
+                self._last_loc = loc
+            st.verdicts += 1
+            st.timeouts += v.kind is VerdictKind.WATCHDOG
+            st.gate[v.gate.value] += 1
+            self.findings.add(v)
+            self._last_verdict = v
+
+    def _live_values(self, v: Verdict, t0_ns: int | None) -> Callable[[], list[tuple[str, str]]]:
+        """The diagnostics key-values only the node has: its drop accounting and, for a scan,
+        the time from taking it to writing its /scan_adapted (called just after that)."""
+        st = self.stats
+
+        def values() -> list[tuple[str, str]]:
             proc_ns = None
             if t0_ns is not None and v.kind is VerdictKind.SCAN:
                 proc_ns = time.perf_counter_ns() - t0_ns
                 st.proc_ns.append(proc_ns)
-            for key, value in (("r_geo", v.r_geo), ("r_cross", v.r_cross),
-                               ("reliability", v.r)):
-                pub(key, encode(M.float32_msg(value), OUTPUTS[key]))
-                st.published[key] += 1
             extra = [
                 ("kind", v.kind.value),
                 ("n_beams", str(v.n_beams)),
@@ -656,29 +673,9 @@ class NodeCore:
                 extra.append(("proc_us", f"{proc_ns / 1000:.1f}"))
                 if self._transport_ns is not None:
                     extra.append(("transport_us", f"{self._transport_ns / 1000:.1f}"))
-            diag = M.diagnostics_msg(v, hardware_id=self.laser_frame, extra=extra)
-            if v.scan is None:
-                diag.header.frame_id = self.laser_frame
-            pub("diagnostics", encode(diag, OUTPUTS["diagnostics"]))
-            st.published["diagnostics"] += 1
-            if self.publishes_beams and v.kind is VerdictKind.SCAN:
-                self.beams_valid += v.n_valid
-                self.beams_masked += v.n_masked
-                beams = beams_msg(v, self.params)
-                if beams is not None:
-                    pub("beams", encode(beams, M.MSGTYPES["scan"]))
-                    st.published["beams"] = st.published.get("beams", 0) + 1
-            loc = result_of(v.detection)
-            if loc is not None:
-                pub("localizability", encode(M.float32_msg(loc.score),
-                                             OUTPUTS["localizability"]))
-                st.published["localizability"] += 1
-                self._last_loc = loc
-            st.verdicts += 1
-            st.timeouts += v.kind is VerdictKind.WATCHDOG
-            st.gate[v.gate.value] += 1
-            self.findings.add(v)
-            self._last_verdict = v
+            return extra
+
+        return values
 
     def _diag_array(self, level: int, name: str, message: str, values: list[tuple[str, str]]
                     ) -> Any:

@@ -62,16 +62,12 @@ from ..params import (
 from ..progress import progress
 from ..records import CsvSink, schema_path, schema_text
 from ..ros.bag import STORAGES, BagReader, BagWriter, RawMessage
-from ..ros.beams import BEAMS_TOPIC, beams_msg
-from ..ros.cdr_out import serialize_fast
+from ..ros.beams import BEAMS_TOPIC
 from ..ros.map_aware import MapAware
 from ..ros.maps import OCCUPANCY_GRID, grid_from_msg, is_map_topic, load_map_file
 from ..ros.messages import (
     DEPTH_ENCODINGS,
     MSGTYPES,
-    adapted_scan_msg,
-    diagnostics_msg,
-    float32_cdr,
     msg_to_camera,
     msg_to_depth,
     msg_to_scan,
@@ -79,8 +75,14 @@ from ..ros.messages import (
     tfmsg_to_transforms,
 )
 from ..ros.odom_feed import OdomFeed, wants_odometry
-from ..ros.reflections_topic import REFLECTIONS_TOPIC, reflections_msg, reflections_qos
+from ..ros.reflections_topic import REFLECTIONS_TOPIC, reflections_qos
 from ..ros.tf import TfTree
+from ..ros.verdict_messages import (
+    OUTPUT_TYPES,
+    VerdictMessages,
+    output_topic,
+    reflections_payload,
+)
 from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
 from .diagnose import Diagnoser
 from .findings import Findings, cause_lines, detector_lines, map_verdict
@@ -464,51 +466,38 @@ class _Outputs:
                 f"{t.diagnostics} in {bag.path} has type {existing[t.diagnostics]}, "
                 f"not {MSGTYPES['diagnostics']}: set topics.diagnostics"
             )
-        # /diagnostics already in the bag: our statuses join that stream (a separate connection
-        # unless the QoS matches), as on a live robot where many nodes publish there.
-        self.adapted = writer.add_topic(t.scan_adapted, MSGTYPES["scan"])
-        self.r_geo = writer.add_topic(t.r_geo, MSGTYPES["float32"])
-        self.r_cross = writer.add_topic(t.r_cross, MSGTYPES["float32"])
-        self.reliability = writer.add_topic(t.reliability, MSGTYPES["float32"])
-        self.diagnostics = writer.add_topic(t.diagnostics, MSGTYPES["diagnostics"])
-        self.localizability = None
+        keys = ["scan_adapted", "r_geo", "r_cross", "reliability", "diagnostics"]
         if params.detection.localizability.enabled:
             if t.localizability in existing:
                 raise BagError(f"{bag.path} already contains {t.localizability} (a scored "
                                f"bag?): score the original recording")
-            self.localizability = writer.add_topic(t.localizability, MSGTYPES["float32"])
-        self.beams = writer.add_topic(BEAMS_TOPIC, MSGTYPES["scan"])
-        self.reflections = None
+            keys.append("localizability")
+        keys.append("beams")
         if params.session_map.enabled:
             if REFLECTIONS_TOPIC in existing:
                 raise BagError(f"{bag.path} already contains {REFLECTIONS_TOPIC} (a scored "
                                f"bag?): score the original recording")
-            self.reflections = writer.add_topic(REFLECTIONS_TOPIC, OCCUPANCY_GRID,
-                                                reflections_qos())
-        self.params = params
+            keys.append("reflections")
+        # /diagnostics already in the bag: our statuses join that stream (a separate connection
+        # unless the QoS matches), as on a live robot where many nodes publish there.
+        self.conns = {
+            key: writer.add_topic(output_topic(params, key), OUTPUT_TYPES[key],
+                                  *((reflections_qos(),) if key == "reflections" else ()))
+            for key in keys}
+        self.messages = VerdictMessages(params)
 
     def write_reflections(self, grid: GridMap, bag_ns: int) -> None:
-        if self.writer is not None and self.reflections is not None:
-            self.writer.write(self.reflections, bag_ns, serialize_fast(reflections_msg(grid)))
+        conn = self.conns.get("reflections") if self.writer is not None else None
+        if conn is not None:
+            self.writer.write(conn, bag_ns, reflections_payload(grid))  # type: ignore[union-attr]
 
     def write(self, v: Verdict, bag_ns: int) -> None:
         w = self.writer
         if w is None:
             return
-        msg = adapted_scan_msg(v)
-        if msg is not None:
-            w.write(self.adapted, bag_ns, serialize_fast(msg))
-        w.write(self.r_geo, bag_ns, float32_cdr(v.r_geo))
-        w.write(self.r_cross, bag_ns, float32_cdr(v.r_cross))
-        w.write(self.reliability, bag_ns, float32_cdr(v.r))
-        w.write(self.diagnostics, bag_ns,
-                serialize_fast(diagnostics_msg(v, extra=self.extra)))
-        loc = result_of(v.detection) if self.localizability is not None else None
-        if loc is not None:
-            w.write(self.localizability, bag_ns, float32_cdr(loc.score))
-        beams = beams_msg(v, self.params)
-        if beams is not None:
-            w.write(self.beams, bag_ns, serialize_fast(beams))
+        conns = self.conns
+        for key, payload in self.messages.payloads(v, extra=self.extra):
+            w.write(conns[key], bag_ns, payload)
 
 
 R_OVER_DEPTH = "scans after the first depth frame"

@@ -1,0 +1,114 @@
+"""A verdict's output messages, the same for the output bag (`sentinel score`) and the live node.
+
+One verdict gives, in this order:
+
+- ``scan_adapted``: /scan_adapted (LaserScan), for a scan verdict that lets ranges out;
+- ``r_geo``, ``r_cross``, ``reliability``: /sentinel/r_geo, /sentinel/r_cross,
+  /sentinel/reliability (Float32);
+- ``diagnostics``: /diagnostics, one status ``sentinel`` (:func:`diagnostics_msg`);
+- ``localizability``: /sentinel/localizability (Float32), when that detector is enabled and
+  scored the scan;
+- ``beams``: /sentinel/beams (LaserScan, per-beam reliability as intensities), for a scan
+  verdict, when the caller publishes beams.
+
+The session map's /sentinel/reflections grid follows a scan's outputs when it changed
+(:func:`reflections_payload`). Payloads are CDR bytes, little endian, not padded (a bag stores
+them as they are; a DDS writer pads them to a multiple of 4). The keys name the outputs in
+``params.topics`` (:func:`output_topic`), in the order a bag writer adds their topics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+from ..core.detectors.localizability import result_of
+from ..core.grid_map import GridMap
+from ..params import Params
+from ..types import Verdict
+from .beams import BEAMS_TOPIC, beams_msg
+from .cdr_out import serialize_fast
+from .maps import OCCUPANCY_GRID
+from .messages import MSGTYPES, adapted_scan_msg, diagnostics_msg, float32_cdr
+from .reflections_topic import REFLECTIONS_TOPIC, reflections_msg
+
+__all__ = [
+    "OUTPUT_TYPES",
+    "VerdictMessages",
+    "output_topic",
+    "reflections_payload",
+]
+
+# Output key -> message type, in the order the topics are created.
+OUTPUT_TYPES: dict[str, str] = {
+    "scan_adapted": MSGTYPES["scan"],
+    "r_geo": MSGTYPES["float32"],
+    "r_cross": MSGTYPES["float32"],
+    "reliability": MSGTYPES["float32"],
+    "diagnostics": MSGTYPES["diagnostics"],
+    "localizability": MSGTYPES["float32"],
+    "beams": MSGTYPES["scan"],
+    "reflections": OCCUPANCY_GRID,
+}
+# outputs whose names are fixed rather than parameters
+_FIXED_TOPICS = {"beams": BEAMS_TOPIC, "reflections": REFLECTIONS_TOPIC}
+
+DiagnosticValues = Sequence[tuple[str, str]]
+
+
+def output_topic(params: Params, key: str) -> str:
+    """The topic of output `key` (see :data:`OUTPUT_TYPES`)."""
+    fixed = _FIXED_TOPICS.get(key)
+    return fixed if fixed is not None else str(getattr(params.topics, key))
+
+
+def reflections_payload(grid: GridMap) -> bytes:
+    """CDR bytes of the /sentinel/reflections grid."""
+    return serialize_fast(reflections_msg(grid))
+
+
+class VerdictMessages:
+    """Turns verdicts into ``(key, payload)`` pairs (see the module docstring).
+
+    `beams` False leaves /sentinel/beams out (the live node publishes it only when a per-beam
+    detector runs). `extra` of :meth:`payloads` appends key-values to the diagnostics status.
+    """
+
+    def __init__(self, params: Params, *, beams: bool = True) -> None:
+        self.params = params
+        self.beams = beams
+        self.localizability = bool(params.detection.localizability.enabled)
+
+    def diagnostics(self, v: Verdict, frame: str = "", extra: DiagnosticValues = ()) -> Any:
+        """The /diagnostics message of `v`. `frame` (the laser frame, when the caller knows
+        it) is the status' hardware id and names the header frame of a verdict without a scan
+        (a watchdog tick); without it both are the scan's frame."""
+        msg = diagnostics_msg(v, hardware_id=frame, extra=extra)
+        if frame and v.scan is None:
+            msg.header.frame_id = frame
+        return msg
+
+    def payloads(
+        self,
+        v: Verdict,
+        *,
+        frame: str = "",
+        extra: DiagnosticValues | Callable[[], DiagnosticValues] = (),
+    ) -> Iterator[tuple[str, bytes]]:
+        """The outputs of `v` in publication order. A callable `extra` is called once the
+        /scan_adapted payload has been taken, so a latency it measures covers that message."""
+        adapted = adapted_scan_msg(v)
+        if adapted is not None:
+            yield "scan_adapted", serialize_fast(adapted)
+        values = extra() if callable(extra) else extra
+        yield "r_geo", float32_cdr(v.r_geo)
+        yield "r_cross", float32_cdr(v.r_cross)
+        yield "reliability", float32_cdr(v.r)
+        yield "diagnostics", serialize_fast(self.diagnostics(v, frame, values))
+        loc = result_of(v.detection) if self.localizability else None
+        if loc is not None:
+            yield "localizability", float32_cdr(loc.score)
+        if self.beams:
+            beams = beams_msg(v, self.params)
+            if beams is not None:
+                yield "beams", serialize_fast(beams)
