@@ -2,12 +2,17 @@
 
 Two layers, so the Cyclone DDS node and the rclpy node share every decision:
 
-- :class:`NodeCore` is transport-agnostic. It takes CDR payloads (the bytes on the wire) of
-  /scan, the depth image, CameraInfo, /tf_static, /tf and the map topic, drives the
+- :class:`NodeCore` (here) is transport-agnostic. It takes CDR payloads (the bytes on the
+  wire) of /scan, the depth image, CameraInfo, /tf_static, /tf and the map topic, drives the
   :class:`~sentinel_slam.core.Engine` in streaming mode, and hands every output payload
-  (/scan_adapted, the three Float32 scores, /diagnostics) to a ``publish(key, payload)`` sink.
-- :class:`LiveNode` is the Cyclone DDS transport: readers and writers with ROS 2's names and
-  QoS (:mod:`.qos`), one wait loop, graph events, signals, the periodic status line.
+  (/scan_adapted, the three Float32 scores, /diagnostics, /sentinel/beams: the messages
+  `sentinel score` writes, :mod:`sentinel_slam.ros.verdict_messages`) to a
+  ``publish(key, payload)`` sink. Its topics and QoS are in :mod:`.live_endpoints`, its input
+  bounds in :mod:`.live_guard`, its counters, link health and status line in
+  :mod:`.live_status`.
+- :class:`~.live_dds.LiveNode` is the Cyclone DDS transport: readers and writers with ROS 2's
+  names and QoS (:mod:`sentinel_slam.transport.qos`), one wait loop, graph events, signals, the
+  periodic status line. :mod:`.rclpy_node` is the same on rclpy.
 
 Time. The watchdog runs on the wall clock, in the scans' stamp domain: the engine's "now" is
 the stamp of the last scan plus the (monotonic) time elapsed since it arrived. With a driver
@@ -23,90 +28,49 @@ what the offline scorer sees, except for samples a best-effort link drops (count
 from __future__ import annotations
 
 import dataclasses
-import gc
-import math
-import os
-import signal
-import struct
 import sys
-import threading
 import time
-from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
-
-import numpy as np
 
 from ..core import CameraEvent, ClockEvent, DepthEvent, Driver, Engine, ScanEvent, TransformEvent
 from ..core.detectors.localizability import result_of
-from ..errors import ConfigError, MapError, TransportError
-from ..params import Params, running_maskers
+from ..errors import ConfigError, MapError
+from ..params import Params
 from ..ros import messages as M
-from ..ros.beams import BEAMS_TOPIC
-from ..ros.maps import OCCUPANCY_GRID, grid_from_msg
+from ..ros.maps import grid_from_msg
 from ..ros.odom_feed import OdomFeed, wants_odometry
-from ..ros.reflections_topic import REFLECTIONS_TOPIC
 from ..ros.tf import TfTree
 from ..ros.verdict_messages import VerdictMessages, reflections_payload
-from ..transport import qos as Q
-from ..transport.dds_codec import DecodeError, decode, encode, pad4
-from ..types import CameraModel, GateState, Scan, Transform, Verdict, VerdictKind
-from .findings import Findings, cause_lines, short_status
+from ..transport.dds_codec import DecodeError, decode, pad4
+from ..types import CameraModel, Scan, Transform, Verdict, VerdictKind
+from .findings import Findings
 from .live_clock import CLOCK_TOPIC, JumpWatch, message_stamp_ns
+from .live_endpoints import (
+    INPUTS,
+    OUTPUTS,
+    input_qos,
+    output_qos,
+    outputs_for,
+    resolve_domain_id,
+    subscribed_inputs,
+)
+from .live_guard import input_problem, payload_problem
+from .live_status import LinkHealth, NodeStats, status_line, window_snapshot
 from .session_layer import SessionLayer
 
 __all__ = [
     "INPUTS",
     "OUTPUTS",
-    "LiveNode",
     "NodeCore",
     "NodeStats",
     "input_qos",
+    "log_stderr",
     "output_qos",
     "outputs_for",
     "resolve_domain_id",
     "subscribed_inputs",
 ]
-
-# Topic keys (names are in params.topics) -> message type.
-INPUTS: dict[str, str] = {
-    "scan": M.MSGTYPES["scan"],
-    "depth": M.MSGTYPES["image"],
-    "camera_info": M.MSGTYPES["camera_info"],
-    "tf_static": M.MSGTYPES["tf"],
-    # dynamic TF: subscribed when a detector needs a pose (the map detector's map -> ... ->
-    # laser, the map-less detectors' odom -> base_link)
-    "tf": M.MSGTYPES["tf"],
-    # an OccupancyGrid topic (`--map /map`): its name comes from the command line
-    "map": OCCUPANCY_GRID,
-    # the simulated clock, subscribed with live.use_sim_time
-    "clock": M.MSGTYPES["clock"],
-}
-OUTPUTS: dict[str, str] = {
-    "scan_adapted": M.MSGTYPES["scan"],
-    "r_geo": M.MSGTYPES["float32"],
-    "r_cross": M.MSGTYPES["float32"],
-    "reliability": M.MSGTYPES["float32"],
-    "diagnostics": M.MSGTYPES["diagnostics"],
-    "localizability": M.MSGTYPES["float32"],
-}
-# Outputs that exist only when their detector is enabled.
-_OPTIONAL_OUTPUTS = {"localizability": lambda p: p.detection.localizability.enabled}
-
-
-def outputs_for(params: Params) -> dict[str, str]:
-    """The outputs a node with `params` publishes (key -> message type)."""
-    return {k: t for k, t in OUTPUTS.items()
-            if k not in _OPTIONAL_OUTPUTS or _OPTIONAL_OUTPUTS[k](params)}
-
-
-# Full cyclic-GC passes are scheduled by the node loop (LiveNode.run): this gen2 threshold
-# never triggers one on its own; one pass every _FULL_GC_PERIOD_S keeps reference cycles
-# collected, the first after _WARMUP_FULL_GC_S of running.
-_NO_AUTO_FULL_GC = 1_000_000_000
-_FULL_GC_PERIOD_S = 5.0
-_WARMUP_FULL_GC_S = 3.0
 
 # A scan stamped this far ahead of the watchdog's wall-clock "now" is a clock jump, not a late
 # scan (transport jitter is milliseconds).
@@ -116,122 +80,8 @@ _JUMP_TOLERANCE_NS = 250_000_000
 _KEPT_STATIC_MESSAGES = 256
 
 
-def input_qos(key: str) -> Q.QosProfile:
-    """Subscriber QoS per input (see :mod:`.qos` for why)."""
-    if key == "tf_static":
-        return Q.TF_STATIC_SUB
-    if key == "map":
-        return Q.MAP  # transient local: the map published before the node started arrives
-    return Q.SENSOR_DATA  # best effort matches both best-effort and reliable drivers
-
-
-def subscribed_inputs(core: NodeCore) -> list[str]:
-    """The inputs a node subscribes to (both transports): the camera's only when cross-modal
-    scoring is on, /tf only when a detector needs a pose, /tf_static only when something reads
-    it (the camera's extrinsic, a pose's chain), the map topic only when given,
-    /clock only with live.use_sim_time."""
-    out = []
-    for key in INPUTS:
-        if key in ("depth", "camera_info") and not core.use_camera:
-            continue
-        if key == "clock" and not core.sim_time:
-            continue
-        if (key == "tf" and not core.wants_tf) or (key == "map" and core.maps is None):
-            continue
-        if key == "tf_static" and not core.wants_tf_static:
-            continue
-        out.append(key)
-    return out
-
-
-def output_qos(key: str) -> Q.QosProfile:
-    if key == "reflections":
-        return Q.MAP  # latched like a map: a costmap started later still gets the last one
-    return Q.OUTPUT_SCAN if key == "scan_adapted" else Q.DEFAULT
-
-
-def resolve_domain_id(cli_value: int | None, params: Params) -> int:
-    """--domain-id, else ROS_DOMAIN_ID (as ROS nodes use it), else `live.domain_id`."""
-    if cli_value is not None:
-        return int(cli_value)
-    env = os.environ.get("ROS_DOMAIN_ID", "").strip()
-    if env:
-        try:
-            return int(env)
-        except ValueError:
-            raise ConfigError(f"ROS_DOMAIN_ID must be an integer, got {env!r}") from None
-    return int(params.live.domain_id)
-
-
-def _log_stderr(line: str) -> None:
+def log_stderr(line: str) -> None:
     print(f"sentinel live: {line}", file=sys.stderr, flush=True)
-
-
-@dataclass
-class NodeStats:
-    """Counters of one node run (what the status line and the final summary report)."""
-
-    received: dict[str, int] = field(default_factory=lambda: dict.fromkeys(INPUTS, 0))
-    malformed: dict[str, int] = field(default_factory=lambda: dict.fromkeys(INPUTS, 0))
-    # Dropped inputs per kind (malformed CDR, oversized, too many beams, ...), all topics.
-    dropped: dict[str, int] = field(default_factory=dict)
-    published: dict[str, int] = field(default_factory=lambda: dict.fromkeys(OUTPUTS, 0))
-    verdicts: int = 0
-    timeouts: int = 0
-    clock_jumps: int = 0
-    gate: dict[str, int] = field(default_factory=lambda: {s.value: 0 for s in GateState})
-    proc_ns: deque[int] = field(default_factory=lambda: deque(maxlen=2000))
-
-    def proc_percentiles_ms(self) -> tuple[float, float]:
-        if not self.proc_ns:
-            return math.nan, math.nan
-        a = np.fromiter(self.proc_ns, dtype=np.float64) * 1e-6
-        return float(np.percentile(a, 50)), float(np.percentile(a, 99))
-
-
-def _too_many_transforms(n: int, live: Any) -> tuple[str, str]:
-    return ("tf message with too many transforms",
-            f"{n} > live.max_transforms {live.max_transforms}")
-
-
-def _payload_problem(key: str, payload: bytes | memoryview, live: Any) -> tuple[str, str] | None:
-    """Bounds checked on the raw bytes, before decoding: size, and the transform count of a
-    TFMessage (its first field; decoding a sequence of structs costs Python time per element,
-    seconds for 10^5 of them)."""
-    size = len(payload)
-    if size > live.max_message_bytes:
-        return ("oversized message",
-                f"{size} bytes > live.max_message_bytes {live.max_message_bytes}")
-    tf = key in ("tf_static", "tf")
-    if tf and size >= 8 and bytes(payload[:2]) in (b"\x00\x00", b"\x00\x01"):
-        (n,) = struct.unpack_from("<I" if payload[1] == 1 else ">I", payload, 4)
-        if n > live.max_transforms:
-            return _too_many_transforms(n, live)
-    return None
-
-
-def _input_problem(key: str, msg: Any, live: Any) -> tuple[str, str] | None:
-    """(kind, detail) when a decoded message exceeds a bound or contradicts its own header,
-    else None. Checked on the zero-copy views, before anything is allocated for it."""
-    if key == "scan":
-        n = len(msg.ranges)
-        if n > live.max_beams:
-            return "scan with too many beams", f"{n} beams > live.max_beams {live.max_beams}"
-    elif key == "depth":
-        h, w, step = int(msg.height), int(msg.width), int(msg.step)
-        if h * w > live.max_image_pixels:
-            return ("oversized depth image",
-                    f"{w}x{h} > live.max_image_pixels {live.max_image_pixels}")
-        item = {"16UC1": 2, "mono16": 2, "32FC1": 4}.get(str(msg.encoding), 1)
-        if step < w * item or len(msg.data) < h * step:
-            return ("depth image whose data disagrees with its header",
-                    f"{len(msg.data)} bytes for {w}x{h} {msg.encoding} with step {step}")
-    elif key == "camera_info" and int(msg.width) * int(msg.height) > live.max_image_pixels:
-        return ("oversized camera model", f"{msg.width}x{msg.height} > "
-                f"live.max_image_pixels {live.max_image_pixels}")
-    elif key in ("tf_static", "tf") and len(msg.transforms) > live.max_transforms:
-        return _too_many_transforms(len(msg.transforms), live)
-    return None
 
 
 def _prepare_map(grid: Any) -> None:
@@ -260,7 +110,7 @@ class NodeCore:
         self,
         params: Params,
         publish: Callable[[str, bytes | memoryview], Any],
-        log: Callable[[str], None] = _log_stderr,
+        log: Callable[[str], None] = log_stderr,
         mono_ns: Callable[[], int] = time.monotonic_ns,
         wall_ns: Callable[[], int] = time.time_ns,
         ref_map: Any = None,
@@ -288,18 +138,13 @@ class NodeCore:
         self.profile = params.profile_label  # named in every diagnostic and status line
         self._last_stamp_ns: int | None = None
         self._last_arrival_ns: int | None = None
-        self._last_verdict: Verdict | None = None
-        self._started_ns = mono_ns()
-        self._publishers: dict[str, int] = dict.fromkeys(INPUTS, 0)
-        self._no_publisher_since_ns: int | None = self._started_ns
-        self._no_publisher_warned = False
-        self._idle_diag_due_ns = self._started_ns
-        self._problems: dict[str, str] = {}
+        self.last_verdict: Verdict | None = None
+        self.health = LinkHealth(self, mono_ns())
         self._warned_camera = False
         self._transport_ns: int | None = None
         self.maps = None  # the map topic's inbox
         self.beams_valid = self.beams_masked = 0
-        self._last_loc = None  # the last scan's localizability result (when enabled)
+        self.last_loc = None  # the last scan's localizability result (when enabled)
         self._map_failures = 0
         if map_topic:
             from .live_map import MapInbox
@@ -345,7 +190,7 @@ class NodeCore:
         t0 = time.perf_counter_ns()
         self.stats.received[key] += 1
         live = self.params.live
-        problem = _payload_problem(key, payload, live)
+        problem = payload_problem(key, payload, live)
         if problem:
             self._drop(key, *problem)
             return
@@ -355,7 +200,7 @@ class NodeCore:
             self.stats.malformed[key] += 1
             self._drop(key, "malformed message", str(exc))
             return
-        problem = _input_problem(key, msg, live)
+        problem = input_problem(key, msg, live)
         if problem:
             self._drop(key, *problem)
             return
@@ -589,44 +434,20 @@ class NodeCore:
         engine_now = self.engine_now_ns(now)
         if engine_now is not None:
             self._emit(self.driver.feed(ClockEvent(engine_now)), None)
-        elif self._last_stamp_ns is None and now >= self._idle_diag_due_ns:
-            self._idle_diag_due_ns = now + 1_000_000_000
-            self._publish_idle_diagnostics()
-        self._check_no_publisher(now)
+        elif self._last_stamp_ns is None:
+            self.health.idle(now)
+        self.health.check(now)
 
     def on_publishers(self, key: str, count: int) -> None:
         """The number of matched publishers of input `key` changed."""
-        before = self._publishers.get(key, 0)
-        self._publishers[key] = count
-        if key == "scan":
-            if count == 0 and before > 0:
-                self._no_publisher_since_ns = self.mono_ns()
-                self._no_publisher_warned = False
-            elif count > 0:
-                self._no_publisher_since_ns = None
-
-    def _check_no_publisher(self, now: int) -> None:
-        since = self._no_publisher_since_ns
-        if since is None or self._no_publisher_warned:
-            return
-        waited = (now - since) * 1e-9
-        if waited >= self.params.live.no_publisher_after_s:
-            self._no_publisher_warned = True
-            text = f"no publisher on {self.topics['scan']} after {waited:.0f} s"
-            self.log(text)
-            self._problems["no_publisher"] = text
-            self._publish_transport(text, level=2)
+        self.health.on_publishers(key, count)
 
     def on_problem(self, key: str, text: str) -> None:
         """A transport problem (incompatible QoS, lost samples): stderr and /diagnostics."""
-        if self._problems.get(key) == text:
-            return
-        self._problems[key] = text
-        self.log(text)
-        self._publish_transport(text, level=1)
+        self.health.on_problem(key, text)
 
     def clear_problem(self, key: str) -> None:
-        self._problems.pop(key, None)
+        self.health.clear_problem(key)
 
     # ------------------------------------------------------------------ outputs
 
@@ -644,12 +465,12 @@ class NodeCore:
                 self.beams_masked += v.n_masked
             loc = result_of(v.detection)
             if loc is not None:
-                self._last_loc = loc
+                self.last_loc = loc
             st.verdicts += 1
             st.timeouts += v.kind is VerdictKind.WATCHDOG
             st.gate[v.gate.value] += 1
             self.findings.add(v)
-            self._last_verdict = v
+            self.last_verdict = v
 
     def _live_values(self, v: Verdict, t0_ns: int | None) -> Callable[[], list[tuple[str, str]]]:
         """The diagnostics key-values only the node has: its drop accounting and, for a scan,
@@ -677,239 +498,12 @@ class NodeCore:
 
         return values
 
-    def _diag_array(self, level: int, name: str, message: str, values: list[tuple[str, str]]
-                    ) -> Any:
-        T = M.TYPESTORE.types
-        kv = T["diagnostic_msgs/msg/KeyValue"]
-        status = T["diagnostic_msgs/msg/DiagnosticStatus"](
-            level=level, name=name, message=message, hardware_id=self.laser_frame,
-            values=[kv(key=k, value=v) for k, v in values],
-        )
-        header = T["std_msgs/msg/Header"](stamp=M.ns_to_time(self.wall_ns()),
-                                          frame_id=self.laser_frame)
-        return T[OUTPUTS["diagnostics"]](header=header, status=[status])
-
-    def _publish_idle_diagnostics(self) -> None:
-        n = self._publishers.get("scan", 0)
-        topic = self.topics["scan"]
-        message = (f"no publisher on {topic}" if n == 0 else
-                   f"waiting for the first scan on {topic} ({n} publisher{'s' * (n != 1)})")
-        diag = self._diag_array(3, "sentinel", message, [
-            ("gate", ""), ("reason", "no publisher" if n == 0 else "no scan yet"),
-            ("publishers", str(n)), ("profile", self.profile),
-        ])
-        self.publish("diagnostics", encode(diag, OUTPUTS["diagnostics"]))
-        self.stats.published["diagnostics"] += 1
-
-    def _publish_transport(self, text: str, level: int) -> None:
-        diag = self._diag_array(level, "sentinel/transport", text, [
-            (f"publishers {self.topics[k]}", str(n)) for k, n in self._publishers.items()
-        ])
-        self.publish("diagnostics", encode(diag, OUTPUTS["diagnostics"]))
-        self.stats.published["diagnostics"] += 1
-
     # ------------------------------------------------------------------ status
 
     def status_line(self, window: dict[str, int] | None = None, period_s: float = 0.0) -> str:
-        """One line: input rates, gate shares over the window, last R, processing time."""
-        st = self.stats
-        rate = ""
-        if window is not None and period_s > 0:
-            rate = (f"{(st.received['scan'] - window.get('scan', 0)) / period_s:.1f} scans/s, "
-                    f"{(st.received['depth'] - window.get('depth', 0)) / period_s:.1f} depth/s | ")
-        gates = {g: st.gate[g] - (window or {}).get("gate_" + g, 0) for g in st.gate}
-        total = sum(gates.values())
-        share = " ".join(f"{g} {100 * n / total:.0f}%" for g, n in gates.items()) if total \
-            else "no verdicts"
-        v = self._last_verdict
-        last = (f"last R {v.r:.3f} {v.gate.value}{' (timeout)' if v.is_timeout else ''}"
-                if v is not None else "no scan yet")
-        p50, p99 = st.proc_percentiles_ms()
-        proc = f" | proc p50 {p50:.2f} ms p99 {p99:.2f} ms" if st.proc_ns else ""
-        pubs = f" | publishers {self.topics['scan']}: {self._publishers.get('scan', 0)}"
-        probs = f" | {'; '.join(self._problems.values())}" if self._problems else ""
-        dropped = (" | dropped " + ", ".join(f"{n} {k}" for k, n in sorted(st.dropped.items()))
-                   if st.dropped else "")
-        mode = "cross-modal" if self.extrinsic is not None and self.use_camera else "lidar-only"
-        mask = ""
-        if self.publishes_beams:
-            share_m = (100.0 * self.beams_masked / self.beams_valid) if self.beams_valid else 0.0
-            # outside gate.mode mask the masked beams are flags (/sentinel/beams, the
-            # diagnostics): say so, a user reading "mask" would think they were dropped
-            kept = ("" if self.params.gate.mode == "mask" or not self.beams_masked else
-                    ", flags only: /scan_adapted keeps them")
-            by = running_maskers(self.params, self.aware is not None)
-            mask = (f" | mask {self.beams_masked} of {self.beams_valid} valid beams "
-                    f"({share_m:.2f}%{kept})" + (f" by {', '.join(by)}" if by else ""))
-        if self.aware is not None:
-            mask += f", {self.aware.counts.scans_without_pose} scans without a map pose"
-            if self.maps is not None:
-                g, topic = self.aware.grid, self.topics["map"]
-                mask += (f", {self.aware.counts.scans_without_map} scans before a map on "
-                         f"{topic}" if g is None else
-                         f", map {g.width}x{g.height} from {topic} "
-                         f"({self.stats.received['map']} received)")
-        loc = ""
-        if self._last_loc is not None:
-            lr = self._last_loc
-            free = lr.values.get("degenerate_dir_deg", math.nan)
-            loc = f" | localizability {lr.score:.2f}" + (
-                "" if lr.score >= 1.0 else
-                f" (free along {free:.0f} deg)" if math.isfinite(free) else " (heading free)")
-        found = self.findings.result()
-        why = "; ".join(cause_lines(found)[:2])  # reject and degraded by cause, since start
-        seen = short_status(found)
-        tail = (f" | since start: {why}" if why else "") + (f" | {seen}" if seen else "")
-        return (f"{rate}{share} | {last}{loc}{proc}{pubs} | profile {self.profile}, {mode}"
-                f"{mask}{tail}{probs}{dropped}")
+        """One line: input rates, gate shares over the window, last R, processing time (see
+        :func:`.live_status.status_line`)."""
+        return status_line(self, window, period_s)
 
     def window_snapshot(self) -> dict[str, int]:
-        st = self.stats
-        snap = {"scan": st.received["scan"], "depth": st.received["depth"]}
-        snap.update({"gate_" + g: n for g, n in st.gate.items()})
-        return snap
-
-
-class LiveNode:
-    """`sentinel live` on Cyclone DDS: NodeCore behind ROS 2-compatible endpoints."""
-
-    def __init__(
-        self,
-        params: Params,
-        *,
-        domain_id: int | None = None,
-        loopback: bool = False,
-        participant_index: int | str = "auto",
-        log: Callable[[str], None] = _log_stderr,
-        ref_map: Any = None,
-        map_topic: str | None = None,
-    ) -> None:
-        from ..transport.dds import DdsGraph
-
-        self.params = params
-        self.log = log
-        self.domain_id = resolve_domain_id(domain_id, params)
-        # On loopback Cyclone itself discards samples over the bound (never reassembled here);
-        # otherwise NodeCore drops them before decoding.
-        self.graph = DdsGraph(self.domain_id, loopback=loopback,
-                              participant_index=participant_index,
-                              max_sample_bytes=params.live.max_message_bytes)
-        self.writers = {}
-        try:
-            for key, msgtype in outputs_for(params).items():
-                self.writers[key] = self.graph.writer(getattr(params.topics, key), msgtype,
-                                                      output_qos(key))
-            self.core = NodeCore(params, self._publish, log=log, ref_map=ref_map,
-                                 map_topic=map_topic)
-            if self.core.publishes_beams:
-                self.writers["beams"] = self.graph.writer(BEAMS_TOPIC, M.MSGTYPES["scan"],
-                                                          output_qos("beams"))
-            if self.core.publishes_reflections:
-                self.writers["reflections"] = self.graph.writer(
-                    REFLECTIONS_TOPIC, OCCUPANCY_GRID, output_qos("reflections"))
-            self.readers = {}
-            for key in subscribed_inputs(self.core):
-                self.readers[key] = self.graph.reader(self.core.topics[key], INPUTS[key],
-                                                      input_qos(key))
-        except Exception:
-            self.graph.close()
-            raise
-        self._by_topic = {self.core.topics[k]: k for k in self.readers}
-        self._write_failures = 0
-        self.stop_event = threading.Event()
-
-    def _publish(self, key: str, payload: bytes | memoryview) -> None:
-        w = self.writers[key]
-        if not w.write(payload) and w.failed in (1, 10, 100, 1000):
-            self.log(f"{w.last_error} ({w.failed} so far)")
-
-    def _drain_events(self) -> None:
-        for ev in self.graph.events():
-            key = self._by_topic.get(ev.topic)
-            if ev.role == "reader" and key is not None and ev.kind in ("matched", "unmatched"):
-                self.core.on_publishers(key, ev.count)
-                self.log(ev.describe())
-            elif ev.kind == "incompatible_qos":
-                self.core.on_problem(f"qos {ev.role} {ev.topic}", ev.describe())
-            elif ev.kind == "sample_lost":
-                self.core.on_problem(f"lost {ev.topic}", ev.describe())
-            elif ev.kind in ("matched", "unmatched"):
-                self.log(ev.describe())
-
-    def step(self, timeout_s: float = 0.05) -> int:
-        """One wake-up: wait, take everything, feed it in publication order, tick."""
-        self.graph.wait(timeout_s)
-        batch = []
-        for key, reader in self.readers.items():
-            for s in reader.take():
-                batch.append((s.source_ns, key, s.data))
-        if len(batch) > 1:
-            batch.sort(key=lambda x: x[0])
-        for src, key, data in batch:
-            self.core.handle(key, data, src)
-        self._drain_events()
-        self.core.tick()
-        return len(batch)
-
-    def run(self, duration_s: float | None = None) -> int:
-        """Run until SIGINT/SIGTERM/SIGHUP, `stop_event`, or `duration_s`; the exit code."""
-        handlers = {}
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-                handlers[sig] = signal.signal(sig, lambda *_: self.stop_event.set())
-        p = self.params
-        topics = ", ".join(self.core.topics[k] for k in self.readers)
-        self.log(f"domain {self.domain_id}, profile '{p.profile_label}', subscribed to {topics}"
-                 f"{'' if self.core.use_camera else ' (LiDAR-only)'}")
-        period = p.live.status_period_s
-        # Everything allocated so far (modules, typestore, endpoints) lives for the whole run:
-        # keep it out of the cyclic collector's full passes, which would stall a scan.
-        gc.collect()
-        gc.freeze()
-        # Automatic full (gen2) passes fire whenever the allocator counts say so, which can be
-        # in the middle of a depth frame just ahead of a scan (20-35 ms measured, bench_live).
-        # Young generations stay automatic (sub-ms); full passes run here, just after a
-        # scan's outputs are written, when the next scan is a whole scan period away.
-        thresholds = gc.get_threshold()
-        gc.set_threshold(thresholds[0], thresholds[1], _NO_AUTO_FULL_GC)
-        next_full_gc = time.monotonic() + _WARMUP_FULL_GC_S
-        refreeze = True
-        start = time.monotonic()
-        next_status = start + period
-        window = self.core.window_snapshot()
-        try:
-            while not self.stop_event.is_set():
-                now = time.monotonic()
-                if duration_s is not None and now - start >= duration_s:
-                    break
-                scans = self.core.stats.received["scan"]
-                self.step(0.05)
-                now = time.monotonic()
-                scanned = self.core.stats.received["scan"] != scans
-                if now >= next_full_gc and (scanned or now >= next_full_gc + _FULL_GC_PERIOD_S):
-                    # (without scans, e.g. no driver yet, a pass is due anyway a period later)
-                    gc.collect()
-                    if refreeze:
-                        # what survived the first scans (lazily built codecs, engine state)
-                        # is as long-lived as the start-up objects: freeze it too
-                        gc.freeze()
-                        refreeze = False
-                    now = time.monotonic()
-                    next_full_gc = now + _FULL_GC_PERIOD_S
-                if now >= next_status:
-                    self.log(self.core.status_line(window, period))
-                    window = self.core.window_snapshot()
-                    next_status = now + period
-        except TransportError as exc:
-            self.log(f"transport failure: {exc}")
-            return 1
-        finally:
-            gc.set_threshold(*thresholds)
-            for sig, h in handlers.items():
-                signal.signal(sig, h)
-            self.log("stopping: " + self.core.status_line())
-            self.graph.close()
-        return 0
-
-    def close(self) -> None:
-        self.graph.close()
+        return window_snapshot(self.stats)

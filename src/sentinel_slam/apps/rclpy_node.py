@@ -34,7 +34,8 @@ from ..ros.maps import OCCUPANCY_GRID
 from ..ros.messages import MSGTYPES
 from ..ros.reflections_topic import REFLECTIONS_TOPIC
 from ..transport import qos as Q
-from .live import INPUTS, NodeCore, input_qos, output_qos, outputs_for, subscribed_inputs
+from .live import NodeCore
+from .live_endpoints import INPUTS, input_qos, output_qos, outputs_for, subscribed_inputs
 from .live_map import resolve_map
 
 __all__ = ["SentinelRclpyNode", "main", "params_from_ros", "run"]

@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         from ..apps.rclpy_node import run as run_rclpy
 
         return run_rclpy(params, ref_map=ref_map, map_topic=map_topic)
-    from ..apps.live import LiveNode
+    from ..apps.live_dds import LiveNode
 
     node = LiveNode(params, domain_id=args.domain_id, loopback=args.loopback,
                     participant_index=args.participant_index, ref_map=ref_map,

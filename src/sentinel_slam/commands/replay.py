@@ -58,7 +58,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..apps.live import resolve_domain_id
+    from ..apps.live_endpoints import resolve_domain_id
     from ..apps.replay import replay_bag
 
     params = params_from_args(args)
