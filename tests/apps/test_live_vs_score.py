@@ -30,9 +30,9 @@ def dropout_bag(tmp_path_factory):
     return write_bag(run, tmp_path_factory.mktemp("lvs") / "mirror_dropout")
 
 
-def _live_verdicts(bag_path):
-    """(stamp_ns, kind, r_geo, r_cross, r, gate, reason) of every sentinel diagnostic the live
-    core publishes, fed the bag's input topics in order with its clock at bag time."""
+def _live_diagnostics(bag_path):
+    """Every /diagnostics message the live core publishes, fed the bag's input topics in order
+    with its clock at bag time."""
     t = PARAMS.topics
     keys = {t.scan: "scan", t.depth: "depth", t.camera_info: "camera_info",
             t.tf_static: "tf_static"}
@@ -51,16 +51,27 @@ def _live_verdicts(bag_path):
                 core.handle(key, raw.data)
     now["ns"] = end_ns
     core.tick()
+    return [m.deserialize(payload, OUTPUTS["diagnostics"]) for payload in out]
+
+
+def _verdict_statuses(diagnostics):
+    """(stamp_ns, key-values) of the `sentinel` statuses of verdicts (not the "no publisher
+    yet" ones)."""
     rows = []
-    for payload in out:
-        d = m.deserialize(payload, OUTPUTS["diagnostics"])
+    for d in diagnostics:
         st = d.status[0]
-        if st.name != "sentinel":
-            continue
-        kv = {k.key: k.value for k in st.values}
-        if not kv.get("gate"):
-            continue  # "no publisher yet" statuses
-        stamp = d.header.stamp.sec * 1_000_000_000 + d.header.stamp.nanosec
+        kv = [(k.key, k.value) for k in st.values]
+        if st.name == "sentinel" and dict(kv).get("gate"):
+            rows.append((d.header.stamp.sec * 1_000_000_000 + d.header.stamp.nanosec, kv))
+    return rows
+
+
+def _live_verdicts(bag_path):
+    """(stamp_ns, kind, r_geo, r_cross, r, gate, reason) of every verdict the live core
+    publishes on /diagnostics."""
+    rows = []
+    for stamp, kv in _verdict_statuses(_live_diagnostics(bag_path)):
+        kv = dict(kv)
         rows.append((stamp, kv["kind"], kv["r_geo"], kv["r_cross"], kv["r"], kv["gate"],
                      kv["reason"]))
     return rows
@@ -87,3 +98,27 @@ def test_live_core_gives_the_offline_verdicts(dropout_bag):
     want_scores = [tuple({k.key: k.value for k in d.status[0].values}[x]
                          for x in ("r_geo", "r_cross", "r")) for d in diag]
     assert [r[2:5] for r in got] == want_scores
+
+
+# what only the live node knows: its drop accounting and its latencies
+LIVE_ONLY = ("scans_received", "depth_received", "proc_us", "transport_us")
+
+
+def test_score_and_live_write_the_same_diagnostics(dropout_bag, tmp_path):
+    """One code turns a verdict into its messages: the output bag's /diagnostics statuses have
+    the live node's key-values in the same order, less the node's own, with the same values
+    once both know the camera."""
+    out = tmp_path / "scored"
+    score_bag(dropout_bag, out, PARAMS)
+    with BagReader(out) as bag:
+        conns = bag.connections_for([PARAMS.topics.diagnostics])
+        offline = [kv for _, kv in _verdict_statuses(bag.deserialize(raw)
+                                                     for raw in bag.messages(conns))]
+    live = [[(k, v) for k, v in kv if k not in LIVE_ONLY]
+            for _, kv in _verdict_statuses(_live_diagnostics(dropout_bag))]
+    assert len(live) == len(offline) > 50
+    assert [[k for k, _ in kv] for kv in live] == [[k for k, _ in kv] for kv in offline]
+    assert {k for kv in offline for k, _ in kv} >= {"kind", "n_beams", "n_valid", "profile"}
+    k = next(i for i, kv in enumerate(live) if "lidar-only" not in dict(kv)["reason"])
+    assert 0 < k <= 2
+    assert live[k:] == offline[k:]

@@ -473,8 +473,9 @@ class NodeCore:
             self.last_verdict = v
 
     def _live_values(self, v: Verdict, t0_ns: int | None) -> Callable[[], list[tuple[str, str]]]:
-        """The diagnostics key-values only the node has: its drop accounting and, for a scan,
-        the time from taking it to writing its /scan_adapted (called just after that)."""
+        """The diagnostics key-values only the node has, after those `sentinel score` writes
+        too: its drop accounting and, for a scan, the time from taking it to writing its
+        /scan_adapted (called just after that) and from its publisher to the node."""
         st = self.stats
 
         def values() -> list[tuple[str, str]]:
@@ -483,12 +484,8 @@ class NodeCore:
                 proc_ns = time.perf_counter_ns() - t0_ns
                 st.proc_ns.append(proc_ns)
             extra = [
-                ("kind", v.kind.value),
-                ("n_beams", str(v.n_beams)),
-                ("n_valid", str(v.n_valid)),
                 ("scans_received", str(st.received["scan"])),
                 ("depth_received", str(st.received["depth"])),
-                ("profile", self.profile),
             ]
             if proc_ns is not None:
                 extra.append(("proc_us", f"{proc_ns / 1000:.1f}"))

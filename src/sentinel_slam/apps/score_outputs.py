@@ -21,7 +21,6 @@ class BagOutputs:
 
     def __init__(self, writer: BagWriter | None, params: Params, bag: BagReader) -> None:
         self.writer = writer
-        self.extra = (("profile", params.profile_label),)
         if writer is None:
             return
         t = params.topics
@@ -67,6 +66,6 @@ class BagOutputs:
         if w is None:
             return
         conns = self.conns
-        for key, payload in self.messages.payloads(v, extra=self.extra):
+        for key, payload in self.messages.payloads(v):
             w.write(conns[key], bag_ns, payload)
 

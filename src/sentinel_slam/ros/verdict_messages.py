@@ -5,7 +5,12 @@ One verdict gives, in this order:
 - ``scan_adapted``: /scan_adapted (LaserScan), for a scan verdict that lets ranges out;
 - ``r_geo``, ``r_cross``, ``reliability``: /sentinel/r_geo, /sentinel/r_cross,
   /sentinel/reliability (Float32);
-- ``diagnostics``: /diagnostics, one status ``sentinel`` (:func:`diagnostics_msg`);
+- ``diagnostics``: /diagnostics, one status ``sentinel`` stamped with the scan's stamp, level OK
+  / WARN / ERROR / STALE for PASS / DEGRADED / REJECT / timeout, key-values
+  (:func:`diagnostic_values`): ``r_geo r_cross r validity variance n_compare n_agree gate
+  reason n_masked``, each enabled detector's score under its name and its columns, then
+  ``kind`` (scan or watchdog), ``n_beams``, ``n_valid`` and ``profile``; a caller may add
+  key-values of its own after them (the live node its drop accounting and latencies);
 - ``localizability``: /sentinel/localizability (Float32), when that detector is enabled and
   scored the scan;
 - ``beams``: /sentinel/beams (LaserScan, per-beam reliability as intensities), for a scan
@@ -35,6 +40,7 @@ from .reflections_topic import REFLECTIONS_TOPIC, reflections_msg
 __all__ = [
     "OUTPUT_TYPES",
     "VerdictMessages",
+    "diagnostic_values",
     "output_topic",
     "reflections_payload",
 ]
@@ -56,6 +62,14 @@ _FIXED_TOPICS = {"beams": BEAMS_TOPIC, "reflections": REFLECTIONS_TOPIC}
 DiagnosticValues = Sequence[tuple[str, str]]
 
 
+def diagnostic_values(v: Verdict, profile: str) -> list[tuple[str, str]]:
+    """The key-values every /diagnostics status of a verdict carries after those of
+    :func:`~.messages.diagnostics_msg` (the scores, counts, gate, reason and detectors): what
+    the verdict is, its beam counts (the CSV's), and the parameter profile."""
+    return [("kind", v.kind.value), ("n_beams", str(v.n_beams)), ("n_valid", str(v.n_valid)),
+            ("profile", profile)]
+
+
 def output_topic(params: Params, key: str) -> str:
     """The topic of output `key` (see :data:`OUTPUT_TYPES`)."""
     fixed = _FIXED_TOPICS.get(key)
@@ -71,19 +85,22 @@ class VerdictMessages:
     """Turns verdicts into ``(key, payload)`` pairs (see the module docstring).
 
     `beams` False leaves /sentinel/beams out (the live node publishes it only when a per-beam
-    detector runs). `extra` of :meth:`payloads` appends key-values to the diagnostics status.
+    detector runs). `extra` of :meth:`payloads` appends the caller's own key-values to the
+    diagnostics status, after the shared ones.
     """
 
     def __init__(self, params: Params, *, beams: bool = True) -> None:
         self.params = params
         self.beams = beams
+        self.profile = params.profile_label
         self.localizability = bool(params.detection.localizability.enabled)
 
     def diagnostics(self, v: Verdict, frame: str = "", extra: DiagnosticValues = ()) -> Any:
         """The /diagnostics message of `v`. `frame` (the laser frame, when the caller knows
         it) is the status' hardware id and names the header frame of a verdict without a scan
         (a watchdog tick); without it both are the scan's frame."""
-        msg = diagnostics_msg(v, hardware_id=frame, extra=extra)
+        msg = diagnostics_msg(v, hardware_id=frame,
+                              extra=[*diagnostic_values(v, self.profile), *extra])
         if frame and v.scan is None:
             msg.header.frame_id = frame
         return msg
