@@ -297,3 +297,20 @@ def test_depth_without_extrinsic_is_reported_and_scored_lidar_only():
         clock.advance(0.1)
     assert core.extrinsic_source == "/tf_static"
     assert float(_values(sink.sentinel_diags()[-1])["r_cross"]) == 1.0
+
+
+def test_node_outputs_are_the_verdict_messages_topics():
+    """Both transports create their writers from node_outputs: the verdict messages' topics,
+    /sentinel/beams only when a per-beam detector runs, reflections with the session map."""
+    from sentinel_slam.apps.live_endpoints import node_outputs
+
+    plain = node_outputs(_core(get_profile("paper"))[0])
+    assert list(plain) == ["scan_adapted", "r_geo", "r_cross", "reliability", "diagnostics"]
+    assert plain["scan_adapted"] == ("/scan_adapted", m.MSGTYPES["scan"])
+    deployed = get_profile("deployment").with_values(
+        {"session_map.enabled": True, "detection.localizability.enabled": True})
+    outs = node_outputs(_core(deployed)[0])
+    assert list(outs) == ["scan_adapted", "r_geo", "r_cross", "reliability", "diagnostics",
+                          "localizability", "beams", "reflections"]
+    assert outs["beams"][0] == "/sentinel/beams"
+    assert outs["reflections"] == ("/sentinel/reflections", "nav_msgs/msg/OccupancyGrid")

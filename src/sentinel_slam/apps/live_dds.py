@@ -17,14 +17,12 @@ from typing import Any
 
 from ..errors import TransportError
 from ..params import Params
-from ..ros import messages as M
-from ..ros.beams import BEAMS_TOPIC
-from ..ros.maps import OCCUPANCY_GRID
-from ..ros.reflections_topic import REFLECTIONS_TOPIC
+from ..ros.verdict_messages import output_topic
 from .live import NodeCore, log_stderr
 from .live_endpoints import (
     INPUTS,
     input_qos,
+    node_outputs,
     output_qos,
     outputs_for,
     resolve_domain_id,
@@ -69,16 +67,14 @@ class LiveNode:
         self.writers = {}
         try:
             for key, msgtype in outputs_for(params).items():
-                self.writers[key] = self.graph.writer(getattr(params.topics, key), msgtype,
+                self.writers[key] = self.graph.writer(output_topic(params, key), msgtype,
                                                       output_qos(key))
             self.core = NodeCore(params, self._publish, log=log, ref_map=ref_map,
                                  map_topic=map_topic)
-            if self.core.publishes_beams:
-                self.writers["beams"] = self.graph.writer(BEAMS_TOPIC, M.MSGTYPES["scan"],
-                                                          output_qos("beams"))
-            if self.core.publishes_reflections:
-                self.writers["reflections"] = self.graph.writer(
-                    REFLECTIONS_TOPIC, OCCUPANCY_GRID, output_qos("reflections"))
+            # then those that exist by what the core runs (/sentinel/beams, reflections)
+            for key, (topic, msgtype) in node_outputs(self.core).items():
+                if key not in self.writers:
+                    self.writers[key] = self.graph.writer(topic, msgtype, output_qos(key))
             self.readers = {}
             for key in subscribed_inputs(self.core):
                 self.readers[key] = self.graph.reader(self.core.topics[key], INPUTS[key],

@@ -14,13 +14,14 @@ from ..errors import ConfigError
 from ..params import Params
 from ..ros import messages as M
 from ..ros.maps import OCCUPANCY_GRID
-from ..ros.verdict_messages import OUTPUT_TYPES
+from ..ros.verdict_messages import OUTPUT_TYPES, output_topic
 from ..transport import qos as Q
 
 __all__ = [
     "INPUTS",
     "OUTPUTS",
     "input_qos",
+    "node_outputs",
     "output_qos",
     "outputs_for",
     "resolve_domain_id",
@@ -55,6 +56,16 @@ def outputs_for(params: Params) -> dict[str, str]:
     """The outputs a node with `params` publishes (key -> message type)."""
     return {k: t for k, t in OUTPUTS.items()
             if k not in _OPTIONAL_OUTPUTS or _OPTIONAL_OUTPUTS[k](params)}
+
+
+def node_outputs(core: Any) -> dict[str, tuple[str, str]]:
+    """key -> (topic, message type) of everything node `core` (a NodeCore) publishes: the
+    outputs of :func:`outputs_for`, /sentinel/beams when a per-beam detector runs and
+    /sentinel/reflections with the session map, in the order of
+    :data:`~sentinel_slam.ros.verdict_messages.OUTPUT_TYPES`."""
+    on = {*outputs_for(core.params), *(["beams"] if core.publishes_beams else []),
+          *(["reflections"] if core.publishes_reflections else [])}
+    return {k: (output_topic(core.params, k), t) for k, t in OUTPUT_TYPES.items() if k in on}
 
 
 def input_qos(key: str) -> Q.QosProfile:

@@ -29,13 +29,9 @@ from typing import Any
 
 from ..errors import ParameterError, TransportError
 from ..params import NODE_NAME, Params, load_params, params_from_dict
-from ..ros.beams import BEAMS_TOPIC
-from ..ros.maps import OCCUPANCY_GRID
-from ..ros.messages import MSGTYPES
-from ..ros.reflections_topic import REFLECTIONS_TOPIC
 from ..transport import qos as Q
 from .live import NodeCore
-from .live_endpoints import INPUTS, input_qos, output_qos, outputs_for, subscribed_inputs
+from .live_endpoints import INPUTS, input_qos, node_outputs, output_qos, subscribed_inputs
 from .live_map import resolve_map
 
 __all__ = ["SentinelRclpyNode", "main", "params_from_ros", "run"]
@@ -126,11 +122,7 @@ class SentinelRclpyNode:
                              map_topic=map_topic)
         ev = _event_module()
         self.publishers = {}
-        outputs = {k: (getattr(params.topics, k), t) for k, t in outputs_for(params).items()}
-        if self.core.publishes_beams:
-            outputs["beams"] = (BEAMS_TOPIC, MSGTYPES["scan"])
-        if self.core.publishes_reflections:
-            outputs["reflections"] = (REFLECTIONS_TOPIC, OCCUPANCY_GRID)
+        outputs = node_outputs(self.core)
         inputs = subscribed_inputs(self.core)
         # every package first: a missing one stops the node before any endpoint exists
         for msgtype in {*(t for _topic, t in outputs.values()), *(INPUTS[k] for k in inputs)}:
