@@ -1,14 +1,23 @@
-"""The map-less detectors' false alarms on clean simulated runs at the shipping sensor's rate and
-resolution (RPLidar A2M12: 10 Hz, 1800 beams, 0.2 deg) and at a slower, coarser one (4 Hz, 720
-beams, 0.5 deg, otherwise the A2M12's optics and noise), with the shipping profile.
+"""The map-less detectors' false alarms on clean simulated runs across scan rate, angular
+resolution and odometry quality, with the shipping profile.
 
-The flicker detector's window (1 s) and its pooling of one neighbouring beam either side assume
-the first sensor; this measures what they do on the second, where a second of scans is 4 views
-and a beam covers 2.5x the bearing. The slower sensor is the A2M12 preset with its rate and beam
-count changed, registered for this process only (the simulator's presets are the drivers' real
-configurations; no shipped driver publishes this one).
+Sensors: the shipping one (RPLidar A2M12: 10 Hz, 1800 beams, 0.2 deg) and slower, coarser
+variants of it (4 Hz / 0.5 deg, 2 Hz / 1 deg, 1 Hz / 1 deg: the rates and resolutions of the
+SICK LMS class of scanners in older building recordings), otherwise the A2M12's optics and
+noise. Each variant is the A2M12 preset with its rate and beam count changed, registered for
+this process only (the simulator's presets are the drivers' real configurations; no shipped
+driver publishes these).
+
+Odometry (the laser's pose the detectors get):
+
+- `ekf`: the simulator's EKF (wheels + IMU), as the shipping robot publishes it;
+- `ekf-noisy`: the same filter over a rougher floor and a worse gyro (wheel-speed noise 5 %
+  instead of 1 %, gyro bias 1 deg/s instead of 0.1, 3x the noise density);
+- `wheels`: the raw wheel odometry (no IMU: the skid-steer's 10-30 % yaw slip on turns left
+  in), as the older recordings publish it.
 
     .venv/bin/python benchmarks/bench_flicker_rate.py [--duration-s 30] [--trials 1]
+        [--sensors 10,4,2,1] [--odometry ekf,ekf-noisy,wheels] [--worlds arena,office]
 """
 
 from __future__ import annotations
@@ -16,6 +25,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -30,49 +40,79 @@ from sentinel_slam.params import get_profile
 from sentinel_slam.sim import lidar, simulate_run
 from sentinel_slam.sim.world import builtin_world
 
-SLOW = "a2m12_at_4hz_720"
+# rate (Hz) -> (preset name, beams over the full turn)
+SENSORS = {10: ("rplidar_a2m12", 1800), 4: ("a2m12_4hz_720", 720),
+           2: ("a2m12_2hz_360", 360), 1: ("a2m12_1hz_360", 360)}
+ODOMETRY = ("ekf", "ekf-noisy", "wheels")
 
 
-def _register_slow(n: int = 720, rate_hz: float = 4.0) -> None:
+def _register(name: str, n: int, rate_hz: float) -> None:
+    if name in lidar.LIDAR_PRESETS:
+        return
     base = lidar.LIDAR_PRESETS["rplidar_a2m12"]
     inc = 2 * math.pi / n
-    lidar.LIDAR_PRESETS[SLOW] = replace(
-        base, name=SLOW, n_beams=n, angle_min=-math.pi, angle_max=-math.pi + (n - 1) * inc,
+    lidar.LIDAR_PRESETS[name] = replace(
+        base, name=name, n_beams=n, angle_min=-math.pi, angle_max=-math.pi + (n - 1) * inc,
         angle_increment=inc, rate_hz=rate_hz,
-        source="the A2M12 preset at 4 Hz with 720 beams (0.5 deg): a benchmark's variant")
+        source=f"the A2M12 preset at {rate_hz:g} Hz with {n} beams: a benchmark's variant")
+
+
+def _world(name: str, preset: str, odometry: str, duration_s: float):
+    w = (builtin_world(name, "clean").with_duration(duration_s)
+         .with_sensors(depth_enabled=False, lidar_preset=preset))
+    if odometry == "ekf-noisy":
+        r = w.robot
+        w = replace(w, robot=replace(r, wheel_noise=0.05, imu_bias_sigma_dps=1.0,
+                                     imu_noise_density_dps_rthz=3 * r.imu_noise_density_dps_rthz))
+    return w
+
+
+def _run(world, trial: int, odometry: str):
+    run = simulate_run(world, trial, 0)
+    if odometry == "wheels":
+        run = replace(run, odometry_filtered=run.wheel_odometry)
+    elif odometry == "truth":
+        run = replace(run, odometry_filtered=run.ground_truth)
+    return run
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration-s", type=float, default=30.0)
     ap.add_argument("--trials", type=int, default=1)
+    ap.add_argument("--sensors", default="10,4,2,1", help="scan rates (Hz) of SENSORS")
+    ap.add_argument("--odometry", default=",".join(ODOMETRY))
+    ap.add_argument("--worlds", default="arena,office")
     a = ap.parse_args()
-    _register_slow()
     p = mapless_params(get_profile("deployment"))
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min), cores {os.cpu_count()}\n")
-    print("| sensor | world | scans | " + " | ".join(MAPLESS) + " | union |")
-    print("|---|---|---|" + "---|" * (len(MAPLESS) + 1))
-    for preset in ("rplidar_a2m12", SLOW):
-        for world in ("arena", "office"):
-            shares = []
-            n_scans = 0
-            for t in range(a.trials):
-                w = (builtin_world(world, "clean").with_duration(a.duration_s)
-                     .with_sensors(depth_enabled=False, lidar_preset=preset))
-                ctxs = list(run_contexts(simulate_run(w, t, 0), p))
-                flags, _, _ = run_detectors(ctxs, p)
-                valid = np.vstack([c.valid for c in ctxs])
-                union = np.zeros_like(valid)
-                for f in flags.values():
-                    union |= f
-                nv = int(valid.sum())
-                shares.append([(flags[k] & valid).sum() / nv for k in MAPLESS]
-                              + [(union & valid).sum() / nv])
-                n_scans += len(ctxs)
-            mean = np.mean(shares, axis=0)
-            print(f"| {preset} | {world} clean | {n_scans} | "
-                  + " | ".join(f"{100 * s:.2f} %" for s in mean) + " |")
-    print(f"\nload after: {os.getloadavg()[0]:.2f} (1 min)")
+    print("| sensor | odometry | world | scans | " + " | ".join(MAPLESS) + " | union |")
+    print("|---|---|---|---|" + "---|" * (len(MAPLESS) + 1))
+    t0 = time.perf_counter()
+    for hz in (int(s) for s in a.sensors.split(",")):
+        preset, n = SENSORS[hz]
+        _register(preset, n, float(hz))
+        label = f"{hz} Hz, {360 / n:g} deg"
+        for odo in a.odometry.split(","):
+            for world in a.worlds.split(","):
+                shares = []
+                n_scans = 0
+                for t in range(a.trials):
+                    run = _run(_world(world, preset, odo, a.duration_s), t, odo)
+                    ctxs = list(run_contexts(run, p))
+                    flags, _, _ = run_detectors(ctxs, p)
+                    valid = np.vstack([c.valid for c in ctxs])
+                    union = np.zeros_like(valid)
+                    for f in flags.values():
+                        union |= f
+                    nv = int(valid.sum())
+                    shares.append([(flags[k] & valid).sum() / nv for k in MAPLESS]
+                                  + [(union & valid).sum() / nv])
+                    n_scans += len(ctxs)
+                mean = np.mean(shares, axis=0)
+                print(f"| {label} | {odo} | {world} clean | {n_scans} | "
+                      + " | ".join(f"{100 * s:.2f} %" for s in mean) + " |", flush=True)
+    print(f"\nload after: {os.getloadavg()[0]:.2f} (1 min), {time.perf_counter() - t0:.0f} s")
 
 
 if __name__ == "__main__":

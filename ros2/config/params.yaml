@@ -148,7 +148,8 @@ sentinel:
         enabled: true  # paper false: the deployment profile switches the three map-less detectors on: through sentinel score their false alarms stay under 1 % of valid beams on clean simulated and real buildings; run the flicker detector
         when_map: false  # with a reference map the map-aware detectors decide; also run when a reference map is set
         mask: true  # a range off the surface every other view agrees on; its flags join the per-beam mask
-        window_s: 1.0  # [s]; [E] 10 scans at 10 Hz; odometry drift over 1 s is mm; earlier scans compared with this one
+        window_views: 10  # [scans]; [E] a consensus of 10 views outvotes a few flickers; counted in scans, not seconds, so that a slow scanner (1-5 Hz) has as many views as a fast one; earlier scans compared with this one (the newest)
+        window_s: 3.0  # [s]; [E] the oldest view worth keeping: a person walks 3 m and a door swings shut in that time, and odometry drifts on with it; earlier scans older than this are not compared
         min_views: 4  # [scans]; [E] a median needs a few views to outvote one flicker; earlier returns along the bearing needed to judge a beam
         agree_share: 0.6  # [-]; [E] most views agree: not an occlusion edge; share of views within tolerance of their median needed for a consensus
         neighbour_beams: 1  # [beams]; [E] one beam either side: sweep and pose jitter; views are pooled over this many beams either side

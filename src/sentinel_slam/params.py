@@ -441,8 +441,14 @@ class FlickerParams:
                         doc="also run when a reference map is set")
     mask: bool = _p(True, source="a range off the surface every other view agrees on",
                      doc="its flags join the per-beam mask")
-    window_s: float = _p(1.0, "s", "[E] 10 scans at 10 Hz; odometry drift over 1 s is mm",
-                         lo=0.0, lo_open=True, doc="earlier scans compared with this one")
+    window_views: int = _p(10, "scans", "[E] a consensus of 10 views outvotes a few "
+                           "flickers; counted in scans, not seconds, so that a slow scanner "
+                           "(1-5 Hz) has as many views as a fast one", lo=1,
+                           doc="earlier scans compared with this one (the newest)")
+    window_s: float = _p(3.0, "s", "[E] the oldest view worth keeping: a person walks 3 m "
+                         "and a door swings shut in that time, and odometry drifts on with it",
+                         lo=0.0, lo_open=True, doc="earlier scans older than this are not "
+                                                   "compared")
     min_views: int = _p(4, "scans", "[E] a median needs a few views to outvote one flicker",
                         lo=1, doc="earlier returns along the bearing needed to judge a beam")
     agree_share: float = _p(0.6, "-", "[E] most views agree: not an occlusion edge",

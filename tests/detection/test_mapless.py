@@ -21,7 +21,7 @@ from sentinel_slam.core.detectors.evidence import (
     direction_bin,
     near_bits,
 )
-from sentinel_slam.core.detectors.flicker import Flicker, consensus, reproject
+from sentinel_slam.core.detectors.flicker import MAX_PASSES, Flicker, consensus, reproject
 from sentinel_slam.core.detectors.mirror import Mirror, fold
 from sentinel_slam.core.map_consistency import LaserMotion
 from sentinel_slam.params import Params, get_profile
@@ -443,9 +443,12 @@ def test_reproject_matches_a_loop_over_beams():
     idx, rng_m = reproject(px, py, ox, oy, yaw, -math.pi, inc, True)
     for k in range(px.size):
         i = 0
-        for _ in range(2):
+        for _ in range(MAX_PASSES):     # until the beam whose own pose sees the point
             a = math.atan2(py[k] - oy[i], px[k] - ox[i]) - yaw[i] + math.pi
-            i = round((a % (2 * math.pi)) / inc) % n
+            j = round((a % (2 * math.pi)) / inc) % n
+            if j == i:
+                break
+            i = j
         assert idx[k] == i
         assert rng_m[k] == pytest.approx(math.hypot(px[k] - ox[i], py[k] - oy[i]), abs=1e-12)
 

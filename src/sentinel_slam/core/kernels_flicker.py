@@ -81,7 +81,7 @@ def _walk(ux, uy, g, edge_c, edge_s, mid_c, mid_s, lo, hi):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, mid_c, mid_s,
-           a0, inc, full, views):
+           a0, inc, full, max_passes, views):
     """views[i, s] = the nearest return of earlier scan order[s] re-projected into beam i
     (inf where none)."""
     n = ox.shape[0]
@@ -126,28 +126,37 @@ def _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, 
                 if i1 < 0:
                     continue
             guess = i1
-            # pass 2: from that beam's own origin and yaw (rotated back to the first beam's)
-            vx = px - ox[i1]
-            vy = py - oy[i1]
-            i2 = np.int64(-1)
-            if hi >= lo:
-                # the sight line from beam i1's origin, turned back by the laser's turn since
-                # the first beam; its angle off beam i1's centre (small: tan ~ angle) guesses
-                # the beam, so that the walk usually confirms it at once
-                u2x = rot_c[i1] * vx + rot_s[i1] * vy
-                u2y = rot_c[i1] * vy - rot_s[i1] * vx
-                g2 = i1
-                dot = mid_c[i1] * u2x + mid_s[i1] * u2y
-                if dot > 0.0:
-                    g2 += np.int64(np.rint((mid_c[i1] * u2y - mid_s[i1] * u2x) / (dot * inc)))
-                i2 = _walk(u2x, u2y, g2, edge_c, edge_s, mid_c, mid_s, lo, hi)
-            if i2 < 0:
-                i2 = _exact_pass(px, py, i1, ox, oy, yaw, a0, inc, full, n)
+            # pass 2 and on: from the beam's own origin and yaw (rotated back to the first
+            # beam's), until the beam no longer changes (flicker.reproject)
+            cur = np.int64(0)
+            i2 = i1
+            passes = 1
+            while i2 != cur and passes < max_passes:
+                cur = i2
+                passes += 1
+                vx = px - ox[cur]
+                vy = py - oy[cur]
+                i2 = np.int64(-1)
+                if hi >= lo:
+                    # the sight line from beam cur's origin, turned back by the laser's turn
+                    # since the first beam; its angle off beam cur's centre (small: tan ~
+                    # angle) guesses the beam, so that the walk usually confirms it at once
+                    u2x = rot_c[cur] * vx + rot_s[cur] * vy
+                    u2y = rot_c[cur] * vy - rot_s[cur] * vx
+                    g2 = cur
+                    dot = mid_c[cur] * u2x + mid_s[cur] * u2y
+                    if dot > 0.0:
+                        g2 += np.int64(np.rint((mid_c[cur] * u2y - mid_s[cur] * u2x)
+                                                / (dot * inc)))
+                    i2 = _walk(u2x, u2y, g2, edge_c, edge_s, mid_c, mid_s, lo, hi)
                 if i2 < 0:
-                    continue
-            if i2 != i1:
-                vx = px - ox[i2]
-                vy = py - oy[i2]
+                    i2 = _exact_pass(px, py, cur, ox, oy, yaw, a0, inc, full, n)
+                    if i2 < 0:
+                        break
+            if i2 < 0:
+                continue
+            vx = px - ox[i2]
+            vy = py - oy[i2]
             beam[q] = i2
             rng[q] = math.sqrt(vx * vx + vy * vy)
         for q in range(cnt[slot]):
@@ -207,6 +216,7 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
     """flicker.Flicker.score's pooled median, tolerance, agreement and flags from the views
     (n, earlier scans + 1; inf = none); returns the number of judged beams."""
     n, k1 = views.shape
+    step_share = w + 0.5
     cnt = np.empty(n, np.int64)
     _sort_rows(views, cnt)
     width = 2 * w + 1
@@ -298,6 +308,16 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
             cos_i = 1.0
         tol = max(n_sigma * max(sigma_m, sigma_rel * mi), min_error_m)
         tol_along = tol / max(cos_i, cos_cap)
+        # flicker._consensus_step: the beam spacing's share of the tolerances
+        step = 0.0
+        d_next = abs(nxt - mi)
+        d_prev = abs(mi - prv)
+        if d_next == d_next:
+            step = d_next
+        if d_prev > step:
+            step = d_prev
+        tol_flag = tol_along + step
+        tol_agree = tol_along + step_share * step
         agree = 0
         for c in range(width):
             j = _pooled(c, i, n, full)
@@ -305,12 +325,12 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
                 continue
             # every slot, the inf after a row's views never agreeing: a fixed trip count
             for q in range(k1):
-                agree += abs(views[j, q] - mi) <= tol_along
+                agree += abs(views[j, q] - mi) <= tol_agree
         if agree < agree_share * max(pooled_cnt[i], 1):
             continue
         judged += 1
         r = np.float64(ranges[i])
-        if abs(r - mi) > tol_along:
+        if abs(r - mi) > tol_flag:
             flags[i] = True
             if r < mi:
                 short[i] = True
@@ -320,7 +340,7 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
 @njit(cache=True, nogil=True, error_model="numpy")
 def flicker_scan(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, half_c, half_s, a0, inc,
                  full, ranges, valid, w, n_sigma, sigma_m, sigma_rel, min_error_m, cos_cap,
-                 agree_share, min_views, flags, short):
+                 agree_share, min_views, max_passes, flags, short):
     """One scan of the flicker detector against its window (see the module docstring):
     fills `flags` and `short` (flagged beams in front of the consensus), returns the number
     of judged beams. `half_c, half_s` are cos / sin of the laser-frame bearings
@@ -344,6 +364,6 @@ def flicker_scan(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, half_c, ha
             edge_s[h >> 1] = s
     views = np.full((n, order.shape[0] + 1), math.inf)
     _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, mid_c, mid_s,
-           a0, inc, full, views)
+           a0, inc, full, max_passes, views)
     return _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel,
                       min_error_m, cos_cap, agree_share, min_views, flags, short)

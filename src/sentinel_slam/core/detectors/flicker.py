@@ -39,6 +39,7 @@ __all__ = ["Flicker", "agreement", "compiled_kernel", "consensus", "nan_median_r
            "reproject"]
 
 _COS_CAP = 1.0 / 3.0
+MAX_PASSES = 8      # re-projection passes (a point still moving after this many is at the seam)
 
 
 def compiled_kernel():
@@ -68,8 +69,9 @@ class _Window:
         self.stamps.clear()
         self._slots.clear()
 
-    def forget_before(self, stamp_ns: int) -> None:
-        while self.stamps and self.stamps[0] < stamp_ns:
+    def forget_before(self, stamp_ns: int, keep: int) -> None:
+        """Drop the scans stamped before `stamp_ns` and all but the newest `keep`."""
+        while self.stamps and (self.stamps[0] < stamp_ns or len(self.stamps) > keep):
             self.stamps.popleft()
             self._slots.popleft()
 
@@ -127,27 +129,37 @@ def _half_steps(n: int, a0: float, inc: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def reproject(px: np.ndarray, py: np.ndarray, ox: np.ndarray, oy: np.ndarray,
-              yaw: np.ndarray, angle_min: float, inc: float, full_turn: bool
+              yaw: np.ndarray, angle_min: float, inc: float, full: bool
               ) -> tuple[np.ndarray, np.ndarray]:
     """Beam index and range at which the current scan (beam origins `ox, oy`, yaws `yaw`)
-    sees odom points `px, py`; index -1 outside the scan's field of view. Two passes: the
-    first beam's origin picks a beam, that beam's own origin and yaw refine it."""
+    sees odom points `px, py`; index -1 outside the scan's field of view.
+
+    The beam is the one whose own firing pose has the point in its wedge: the first beam's
+    pose picks a beam, that beam's pose refines it, and so on until the beam no longer
+    changes (at most MAX_PASSES passes). Two passes leave a point up to turn-per-sweep /
+    angular resolution x its beam index off (half a beam at 2 Hz, 1 deg, turning 0.5
+    rad/s), a third and fourth settle it."""
     n = ox.shape[0]
     i = np.zeros(px.shape, dtype=np.int64)
-    for _ in range(2):
+    alive = np.ones(px.shape, dtype=bool)
+    for _ in range(MAX_PASSES):
         a = np.arctan2(py - oy[i], px - ox[i]) - yaw[i] - angle_min
-        if full_turn:
+        if full:
             a = np.mod(a, 2.0 * math.pi)
         else:
             a = np.mod(a + math.pi, 2.0 * math.pi) - math.pi
         j = np.rint(a / inc).astype(np.int64)
-        if full_turn:
+        if full:
             j = np.mod(j, n)
         ok = (j >= 0) & (j < n)
-        i = np.where(ok, j, 0)
+        alive &= ok
+        moved = alive & (j != i)
+        i = np.where(alive, j, 0)
+        if not moved.any():
+            break
     dx, dy = px - ox[i], py - oy[i]
     rng = np.sqrt(dx * dx + dy * dy)     # not np.hypot: the compiled path's cheap expression
-    return np.where(ok, i, -1), rng
+    return np.where(alive, i, -1), rng
 
 
 def nan_median_rows(views: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -207,6 +219,23 @@ class Flicker:
         return np.maximum(self.n_sigma * np.maximum(self.sigma_m, self.sigma_rel * r),
                           self.min_error_m)
 
+    def tolerances(self, med: np.ndarray, inc: float, full: bool, w: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Per beam, how far its own range (flag) and a pooled view (agreement) may lie from
+        the consensus range `med` (NaN = none).
+
+        Both start from the range-residual tolerance along the beam (:meth:`tolerance`
+        widened as 1 / cos(incidence), capped). On top, the beam spacing: an earlier return
+        lands anywhere in a beam's wedge, and the beam's own footprint straddles the next
+        beam's at an edge (a mixed pixel lies between the two surfaces), so its range may lie
+        one consensus step (the larger range change to a neighbouring beam: r x angular
+        resolution x tan(incidence) on a surface, the jump at an occlusion edge) off the
+        median; a pooled view from w beams away up to w + 1/2 steps."""
+        tol = self.tolerance(np.where(np.isfinite(med), med, 0.0))
+        tol_along = tol / np.maximum(_cos_incidence(med, inc, full), _COS_CAP)
+        step = _consensus_step(med, full)
+        return tol_along + step, tol_along + (w + 0.5) * step
+
     def score(self, ctx: ScanContext) -> DetectorResult:
         if ctx.ref_map is not None and not self.p.when_map \
                 and not is_session_map(ctx.ref_map):
@@ -221,7 +250,9 @@ class Flicker:
         past = self._past
         if past.stamps and st < past.stamps[-1]:
             past.clear()
-        past.forget_before(st - int(self.p.window_s * 1e9))
+        # the consensus rests on the last window_views scans whatever the scan rate, none
+        # older than window_s (the scene and the odometry drift on with time)
+        past.forget_before(st - int(self.p.window_s * 1e9), max(int(self.p.window_views) - 1, 0))
         flags = np.zeros(n, dtype=bool)
         judged = 0
         if past.stamps:
@@ -254,8 +285,8 @@ class Flicker:
             past.x, past.y, past.index, past.count, past.order(), sw.ox, sw.oy, sw.yaw,
             sw.cos_turn, sw.sin_turn, half_c, half_s, a0, inc, full, sc.ranges, ctx.valid, w,
             float(self.n_sigma), float(self.sigma_m), float(self.sigma_rel),
-            float(self.min_error_m), _COS_CAP, float(p.agree_share), int(p.min_views), flags,
-            short)
+            float(self.min_error_m), _COS_CAP, float(p.agree_share), int(p.min_views),
+            MAX_PASSES, flags, short)
         if short.any():
             r_all = sc.ranges.astype(np.float64)
             flags &= ~self._objects(short, r_all, sc)
@@ -289,14 +320,12 @@ class Flicker:
         pool = np.concatenate(cols, axis=0).T           # (n, k * (2w + 1))
         r_all = sc.ranges.astype(np.float64)
         med, cnt = nan_median_rows(pool)
-        tol = self.tolerance(np.where(np.isfinite(med), med, 0.0))
-        tol_along = tol / np.maximum(_cos_incidence(med, sc.angle_increment, full),
-                                     _COS_CAP)
-        ok = agreement(pool, med, cnt, tol_along, self.p.agree_share, self.p.min_views)
+        tol_flag, tol_agree = self.tolerances(med, sc.angle_increment, full, w)
+        ok = agreement(pool, med, cnt, tol_agree, self.p.agree_share, self.p.min_views)
         sel = ctx.valid & ok
         judged = int(np.count_nonzero(sel))
         with np.errstate(invalid="ignore"):
-            flags = sel & (np.abs(r_all - med) > tol_along)
+            flags = sel & (np.abs(r_all - med) > tol_flag)
             short = flags & (r_all < med)
         if short.any():
             flags &= ~self._objects(short, r_all, sc)
@@ -326,6 +355,18 @@ def _cos_incidence(r: np.ndarray, inc: float, full: bool) -> np.ndarray:
         tan_i = np.abs(nxt - prv) / (2.0 * np.abs(inc) * r)
         c = 1.0 / np.sqrt(1.0 + tan_i * tan_i)
     return np.where(np.isfinite(c), c, 1.0)
+
+
+def _consensus_step(r: np.ndarray, full: bool) -> np.ndarray:
+    """The larger |range change| from each beam to its two neighbours (0 where neither has
+    a range)."""
+    if full:
+        nxt, prv = np.roll(r, -1), np.roll(r, 1)
+    else:
+        nxt = np.concatenate([r[1:], r[-1:]])
+        prv = np.concatenate([r[:1], r[:-1]])
+    step = np.fmax(np.abs(nxt - r), np.abs(r - prv))
+    return np.where(np.isfinite(step), step, 0.0)
 
 
 def warm() -> None:
