@@ -613,3 +613,43 @@ def test_warm_loads_the_compiled_grid_kernels():
     assert kern.odom_crossings.signatures
     with kernels.use("numpy"):
         warm()                                   # the numpy path runs it too, no kernels
+
+
+def test_flicker_tolerances_match_a_loop():
+    """The flag and agreement tolerances: the range-residual rule along the beam (1 / cos of
+    the incidence from the consensus gradient, capped), plus one consensus step (the larger
+    range change to a neighbouring beam) for the beam's own range and w + 1/2 steps for a
+    pooled view; partial scans clamp at their ends, a full turn wraps."""
+    rng = np.random.default_rng(8)
+    med = rng.uniform(0.5, 6.0, 40)
+    med[[3, 4, 17, 39]] = np.nan
+    med[20:25] = 2.0 + 0.3 * np.arange(5)        # an oblique surface
+    med[30] = 5.5                                # an occlusion edge
+    p = _params()
+    d = p.detection
+    fl = Flicker(p)
+    inc = 0.5 * math.pi / 180
+    for full in (True, False):
+        for w in (0, 1, 2):
+            t_flag, t_agree = fl.tolerances(med, inc, full, w)
+            n = med.size
+            for i in range(n):
+                def at(j, i=i):
+                    if full:
+                        return med[j % n]
+                    return med[min(max(j, 0), n - 1)]
+                m = med[i]
+                m0 = m if math.isfinite(m) else 0.0
+                tol = max(d.n_sigma * max(d.range_sigma_m, d.range_sigma_rel * m0),
+                          d.min_error_m)
+                tan_i = abs(at(i + 1) - at(i - 1)) / (2 * inc * m)
+                cos_i = 1.0 / math.sqrt(1.0 + tan_i * tan_i)
+                if not math.isfinite(cos_i):
+                    cos_i = 1.0
+                along = tol / max(cos_i, 1.0 / 3.0)
+                steps = [abs(at(j) - m) for j in (i + 1, i - 1)]
+                steps = [s for s in steps if math.isfinite(s)]
+                step = max(steps) if steps else 0.0
+                assert t_flag[i] == pytest.approx(along + step, rel=1e-12)
+                assert t_agree[i] == pytest.approx(along + (w + 0.5) * step, rel=1e-12)
+    assert t_flag[30] > 2.0                      # the edge's jump: not judged as flicker

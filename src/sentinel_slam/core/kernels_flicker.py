@@ -309,13 +309,11 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
         tol = max(n_sigma * max(sigma_m, sigma_rel * mi), min_error_m)
         tol_along = tol / max(cos_i, cos_cap)
         # flicker._consensus_step: the beam spacing's share of the tolerances
-        step = 0.0
         d_next = abs(nxt - mi)
         d_prev = abs(mi - prv)
-        if d_next == d_next:
-            step = d_next
-        if d_prev > step:
-            step = d_prev
+        step = 0.0 if math.isnan(d_next) else d_next
+        if not math.isnan(d_prev):
+            step = max(step, d_prev)
         tol_flag = tol_along + step
         tol_agree = tol_along + step_share * step
         agree = 0
