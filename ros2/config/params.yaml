@@ -153,6 +153,8 @@ sentinel:
         min_views: 4  # [scans]; [E] a median needs a few views to outvote one flicker; earlier returns along the bearing needed to judge a beam
         agree_share: 0.6  # [-]; [E] most views agree: not an occlusion edge; share of views within tolerance of their median needed for a consensus
         neighbour_beams: 1  # [beams]; [E] one beam either side: sweep and pose jitter; views are pooled over this many beams either side
+        align_sectors: 8  # [sectors]; [E] 45 deg of a full turn: a deskew's error grows along the sweep, an odometry yaw error moves every bearing alike; stretches of the scan in which each earlier scan's registration is checked (0: not checked)
+        align_share: 0.8  # [-]; [E] a registered view agrees with nearly all of the current returns (3 sigma); this leaves a fifth of a sector (9 deg of a full turn) to flicker, people and edges; an earlier scan's views are dropped from a sector where they agree with fewer than this share of the current returns
       reflections:
         direction_bins: 36  # [bins]; [E] 10 deg: a triangulation scanner's glass returns (within ~4 deg of normal) fill one or two bins; viewing-direction bins per cell
         tile_cells: 64  # [cells]; [E] 3.2 m tiles at 5 cm: a session keeps the few around the robot; side of the square tiles the grid is kept in

@@ -456,6 +456,15 @@ class FlickerParams:
                                                 "median needed for a consensus")
     neighbour_beams: int = _p(1, "beams", "[E] one beam either side: sweep and pose jitter",
                               lo=0, doc="views are pooled over this many beams either side")
+    align_sectors: int = _p(8, "sectors", "[E] 45 deg of a full turn: a deskew's error grows "
+                            "along the sweep, an odometry yaw error moves every bearing alike",
+                            lo=0, doc="stretches of the scan in which each earlier scan's "
+                                      "registration is checked (0: not checked)")
+    align_share: float = _p(0.8, "-", "[E] a registered view agrees with nearly all of the "
+                            "current returns (3 sigma); this leaves a fifth of a sector (9 deg "
+                            "of a full turn) to flicker, people and edges", lo=0.0, hi=1.0,
+                            doc="an earlier scan's views are dropped from a sector where they "
+                                "agree with fewer than this share of the current returns")
 
 
 @dataclass(frozen=True)

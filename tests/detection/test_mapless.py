@@ -634,7 +634,7 @@ def test_flicker_tolerances_match_a_loop():
             t_flag, t_agree = fl.tolerances(med, inc, full, w)
             n = med.size
             for i in range(n):
-                def at(j, i=i):
+                def at(j, full=full, n=n):
                     if full:
                         return med[j % n]
                     return med[min(max(j, 0), n - 1)]
@@ -653,3 +653,60 @@ def test_flicker_tolerances_match_a_loop():
                 assert t_flag[i] == pytest.approx(along + step, rel=1e-12)
                 assert t_agree[i] == pytest.approx(along + (w + 0.5) * step, rel=1e-12)
     assert t_flag[30] > 2.0                      # the edge's jump: not judged as flicker
+
+
+def _jumped(ctxs, at, dyaw):
+    """`ctxs` with the odometry's yaw off by `dyaw` from scan `at` on (a slip or a jump)."""
+    out = []
+    for k, c in enumerate(ctxs):
+        lm = c.laser_in_odom
+        if k >= at:
+            lm = LaserMotion(lm.x, lm.y, lm.yaw + dyaw, lm.vx, lm.vy, lm.w)
+        out.append(ScanContext(scan=c.scan, valid=c.valid, limits=c.limits, laser_in_odom=lm))
+    return out
+
+
+def test_flicker_drops_views_whose_pose_jumped_on_both_paths():
+    """An odometry yaw jump of 3 deg misregisters every earlier view: the compiled path drops
+    the same views as the numpy path, and the jump's false flags fall."""
+    pytest.importorskip("numba")
+    ctxs = _jumped(_sweeping("opaque", 25, 720, 2 * math.pi), 15, math.radians(3.0))
+
+    def run(sectors):
+        fl = Flicker(_params().with_values({"detection.flicker.align_sectors": sectors}))
+        res = [fl.score(c) for c in ctxs]
+        return np.vstack([r.flags for r in res]), [r.values["flicker_judged"] for r in res]
+
+    (f_fast, j_fast), (f_slow, j_slow) = kernels.on_both(lambda: run(8))
+    np.testing.assert_array_equal(f_fast, f_slow)
+    assert j_fast == j_slow
+    f_off, _ = run(0)
+    # the sectors where most returns still agree keep their views: a third fewer flags
+    assert f_slow[15:18].sum() < 0.75 * f_off[15:18].sum()
+
+
+def test_misregistered_matches_a_loop():
+    rng = np.random.default_rng(9)
+    n, k = 100, 6
+    p = _params()
+    fl = Flicker(p)
+    ranges = (2.5 + 0.5 * np.sin(np.arange(n) * 0.07)).astype(np.float32)   # smooth walls
+    ranges[70] = 6.0                             # an occlusion edge
+    valid = rng.random(n) > 0.1
+    views = ranges[None, :] + rng.normal(0.0, 0.01, (k, n))
+    views[1, 30:60] += 0.5                       # scan 1 misregistered over beams 30-59
+    views[rng.random((k, n)) < 0.2] = np.nan
+    inc = 2 * math.pi / n
+    drop = fl._misregistered(views, valid, ranges, inc, True, 1)
+    cur = np.where(valid, ranges.astype(np.float64), np.nan)
+    tol_a, _ = fl.tolerances(cur, inc, True, 1)
+    g = p.detection.flicker.align_sectors
+    for s in range(k):
+        for sec in range(g):
+            beams = range((sec * n) // g, ((sec + 1) * n) // g)
+            common = [i for i in beams if valid[i] and np.isfinite(views[s, i])]
+            agree = sum(abs(views[s, i] - cur[i]) <= tol_a[i] for i in common)
+            want = agree < p.detection.flicker.align_share * len(common)
+            assert all(drop[s, i] == want for i in beams)
+    assert drop[1, 40]
+    assert not drop[0, 40]

@@ -189,6 +189,68 @@ def _pooled(c, i, n, full):
     return j
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _tolerances(med, i, n, full, two_inc, n_sigma, sigma_m, sigma_rel, min_error_m, cos_cap,
+                step_share):
+    """flicker.Flicker.tolerances at beam i (med[i] finite): (flag, agreement)."""
+    mi = med[i]
+    # _cos_incidence: the consensus range's change across the neighbouring beams
+    if full:
+        nxt = med[_wrap(i + 1, n)]
+        prv = med[_wrap(i - 1, n)]
+    else:
+        nxt = med[min(i + 1, n - 1)]
+        prv = med[max(i - 1, 0)]
+    tan_i = abs(nxt - prv) / (two_inc * mi)
+    cos_i = 1.0 / math.sqrt(1.0 + tan_i * tan_i)
+    if not math.isfinite(cos_i):
+        cos_i = 1.0
+    tol = max(n_sigma * max(sigma_m, sigma_rel * mi), min_error_m)
+    tol_along = tol / max(cos_i, cos_cap)
+    # flicker._consensus_step: the beam spacing's share of the tolerances
+    d_next = abs(nxt - mi)
+    d_prev = abs(mi - prv)
+    step = 0.0 if math.isnan(d_next) else d_next
+    if not math.isnan(d_prev):
+        step = max(step, d_prev)
+    return tol_along + step, tol_along + step_share * step
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _drop_misregistered(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel,
+                        min_error_m, cos_cap, sectors, align_share):
+    """flicker.Flicker._misregistered on the views (n, earlier scans + 1; inf = none): the
+    views of an earlier scan in a sector of beams where fewer than align_share of them agree
+    with the current scan's own ranges are set to inf."""
+    n, k1 = views.shape
+    cur = np.empty(n)
+    for i in range(n):
+        cur[i] = np.float64(ranges[i]) if valid[i] else math.nan
+    tol_a = np.zeros(n)
+    two_inc = 2.0 * abs(inc)
+    step_share = w + 0.5
+    for i in range(n):
+        if valid[i]:
+            tol_a[i] = _tolerances(cur, i, n, full, two_inc, n_sigma, sigma_m, sigma_rel,
+                                   min_error_m, cos_cap, step_share)[0]
+    sectors = min(sectors, n)
+    for s in range(k1 - 1):
+        start = 0
+        for g in range(sectors):
+            stop = ((g + 1) * n) // sectors
+            common = 0
+            agree = 0
+            for i in range(start, stop):
+                v = views[i, s]
+                if valid[i] and v < math.inf:
+                    common += 1
+                    agree += abs(v - cur[i]) <= tol_a[i]
+            if agree < align_share * common:
+                for i in range(start, stop):
+                    views[i, s] = math.inf
+            start = stop
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _sort_rows(views, cnt):
     """Each row's finite views sorted to its front, inf after them (a sentinel: the rows have
@@ -295,27 +357,8 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
         if not valid[i] or pooled_cnt[i] < min_views:
             continue
         mi = med[i]
-        # _cos_incidence: the consensus range's change across the neighbouring beams
-        if full:
-            nxt = med[_wrap(i + 1, n)]
-            prv = med[_wrap(i - 1, n)]
-        else:
-            nxt = med[min(i + 1, n - 1)]
-            prv = med[max(i - 1, 0)]
-        tan_i = abs(nxt - prv) / (two_inc * mi)
-        cos_i = 1.0 / math.sqrt(1.0 + tan_i * tan_i)
-        if not math.isfinite(cos_i):
-            cos_i = 1.0
-        tol = max(n_sigma * max(sigma_m, sigma_rel * mi), min_error_m)
-        tol_along = tol / max(cos_i, cos_cap)
-        # flicker._consensus_step: the beam spacing's share of the tolerances
-        d_next = abs(nxt - mi)
-        d_prev = abs(mi - prv)
-        step = 0.0 if math.isnan(d_next) else d_next
-        if not math.isnan(d_prev):
-            step = max(step, d_prev)
-        tol_flag = tol_along + step
-        tol_agree = tol_along + step_share * step
+        tol_flag, tol_agree = _tolerances(med, i, n, full, two_inc, n_sigma, sigma_m,
+                                          sigma_rel, min_error_m, cos_cap, step_share)
         agree = 0
         for c in range(width):
             j = _pooled(c, i, n, full)
@@ -338,7 +381,7 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
 @njit(cache=True, nogil=True, error_model="numpy")
 def flicker_scan(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, half_c, half_s, a0, inc,
                  full, ranges, valid, w, n_sigma, sigma_m, sigma_rel, min_error_m, cos_cap,
-                 agree_share, min_views, max_passes, flags, short):
+                 agree_share, min_views, max_passes, sectors, align_share, flags, short):
     """One scan of the flicker detector against its window (see the module docstring):
     fills `flags` and `short` (flagged beams in front of the consensus), returns the number
     of judged beams. `half_c, half_s` are cos / sin of the laser-frame bearings
@@ -363,5 +406,8 @@ def flicker_scan(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, half_c, ha
     views = np.full((n, order.shape[0] + 1), math.inf)
     _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, mid_c, mid_s,
            a0, inc, full, max_passes, views)
+    if sectors > 0:
+        _drop_misregistered(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel,
+                            min_error_m, cos_cap, sectors, align_share)
     return _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel,
                       min_error_m, cos_cap, agree_share, min_views, flags, short)

@@ -236,6 +236,31 @@ class Flicker:
         step = _consensus_step(med, full)
         return tol_along + step, tol_along + (w + 0.5) * step
 
+    def _misregistered(self, views: np.ndarray, valid: np.ndarray, ranges: np.ndarray,
+                       inc: float, full: bool, w: int) -> np.ndarray:
+        """Which earlier views (k, n; NaN = none) lie where their scan's pose is wrong.
+
+        A pose error moves every return of a stretch of the sweep: odometry that slipped on
+        a turn or jumped, or a deskew that took the first beam's twist for a whole slow sweep
+        while the turn sped up. In each of `align_sectors` stretches of beams, an earlier
+        scan whose views agree (within the flag tolerance, from the current ranges) with
+        fewer than `align_share` of the current scan's returns they share is dropped there:
+        a consensus of misregistered views is no consensus. A flickering surface disagrees on
+        its own beams only, not on a sector's worth."""
+        n = ranges.shape[0]
+        cur = np.where(valid, ranges.astype(np.float64), np.nan)
+        tol_f, _ = self.tolerances(cur, inc, full, w)
+        with np.errstate(invalid="ignore"):
+            common = np.isfinite(views) & valid[None, :]
+            agree = common & (np.abs(views - cur[None, :]) <= tol_f[None, :])
+        g = min(int(self.p.align_sectors), n)       # sectors of one beam at least
+        starts = (np.arange(g) * n) // g
+        c_sec = np.add.reduceat(common, starts, axis=1)
+        a_sec = np.add.reduceat(agree, starts, axis=1)
+        drop = a_sec < self.p.align_share * c_sec
+        sector = np.searchsorted(starts, np.arange(n), side="right") - 1
+        return drop[:, sector]
+
     def score(self, ctx: ScanContext) -> DetectorResult:
         if ctx.ref_map is not None and not self.p.when_map \
                 and not is_session_map(ctx.ref_map):
@@ -286,7 +311,7 @@ class Flicker:
             sw.cos_turn, sw.sin_turn, half_c, half_s, a0, inc, full, sc.ranges, ctx.valid, w,
             float(self.n_sigma), float(self.sigma_m), float(self.sigma_rel),
             float(self.min_error_m), _COS_CAP, float(p.agree_share), int(p.min_views),
-            MAX_PASSES, flags, short)
+            MAX_PASSES, int(p.align_sectors), float(p.align_share), flags, short)
         if short.any():
             r_all = sc.ranges.astype(np.float64)
             flags &= ~self._objects(short, r_all, sc)
@@ -306,6 +331,9 @@ class Flicker:
         np.minimum.at(views, j[ok] * n + i[ok], rng[ok])
         views = views.reshape(k, n)
         views[np.isinf(views)] = np.nan
+        if self.p.align_sectors > 0:
+            views[self._misregistered(views, ctx.valid, sc.ranges, sc.angle_increment, full,
+                                      w)] = np.nan
         cols = [views]
         for s in range(1, w + 1):
             for sh in (s, -s):
