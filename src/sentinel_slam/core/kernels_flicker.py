@@ -5,8 +5,9 @@ Import only through :func:`.detectors.flicker.compiled_kernel`, which follows th
 kernel switch (:mod:`.kernels`). What it changes against the numpy path
 (:func:`.detectors.flicker.reproject`, :func:`.detectors.flicker.consensus`), and what not:
 
-- Re-projection. numpy takes two arctan2 per earlier return (the beam the first beam's origin
-  sees it in, then that beam's own origin and yaw). Here the beam is found without arctan2:
+- Re-projection. numpy takes an arctan2 per earlier return and pass (the beam the first beam's
+  origin sees it in, then that beam's own origin and yaw, until the beam stays). Here the beam
+  is found without arctan2:
   an earlier scan's returns come in bearing order, so the beam the previous return fell in
   (advanced by the beam-index step between the two returns) is the first guess, and it is
   confirmed by which side of the beam's two edges the point lies on (two cross products with
@@ -17,6 +18,8 @@ kernel switch (:mod:`.kernels`). What it changes against the numpy path
   can name different beams only for a return within ~1e-15 rad of a beam edge. The range is
   the same np.hypot of the same differences (numba's hypot is numpy's), so every view is the
   numpy path's to the bit.
+- Registration. An earlier scan's views are dropped from a stretch of beams where they agree
+  with too few current returns (flicker.Flicker._misregistered, the same expressions).
 - Consensus. Each beam's views are sorted once; the pooled median of a beam and its
   neighbours is read off a merge of the pooled beams' sorted views (the same two order
   statistics np.sort gives, averaged the same way), and the tolerance, incidence and agreement

@@ -3,19 +3,26 @@
 Crumpled metallic foil returns a range-only LiDAR's beam noisily, partly mirror-like and with
 multipath ranges in front of it: ranges from the same world point change from scan to scan far
 more than on a matte surface, and by less than a depth camera's 0.3 m agreement threshold. The
-robot's odometry is accurate over a second (millimetres), so the returns of the last
-`window_s` of scans, re-projected into the current scan's beams, say what range each beam
-should have: their median along the beam's bearing (pooled over `neighbour_beams` either side;
-the nearest return per earlier scan and beam, as a z-buffer keeps the visible surface).
+returns of the last `window_views` scans (counted in views, not seconds, so that a slow scanner
+has as many as a fast one; none older than `window_s`), re-projected into the current scan's
+beams, say what range each beam should have: their median along the beam's bearing (pooled
+over `neighbour_beams` either side; the nearest return per earlier scan and beam, as a z-buffer
+keeps the visible surface).
+
+An earlier scan whose pose was wrong (wheel slip, an odometry jump, a slow sweep deskewed with
+one twist) disagrees with the current returns over a whole stretch of the scan: in each of
+`align_sectors` stretches its views are dropped where they agree with fewer than `align_share`
+of the current returns (:meth:`Flicker._misregistered`).
 
 A beam is flagged when at least `min_views` earlier returns fall on its bearing, most of them
-(`agree_share`) agree with their median within the tolerance (a consensus: not an occlusion
-edge or a moving object), and the beam lies off that median by more than the tolerance. A beam
-in front of the median that lies on one surface with its short neighbours is something that
-stepped in (a person, a door swinging shut; :mod:`..surfaces`): a true return, not flagged. The
-tolerance is the engine's range-residual rule (n_sigma x the range noise, at least one map cell)
-along the surface normal, so it widens along the beam as 1 / cos(incidence) (capped at 3x, 70
-deg), the incidence taken from how fast the consensus range changes from beam to beam.
+(`agree_share`) agree with their median (a consensus: not an occlusion edge or a moving
+object), and the beam lies off that median by more than the tolerance. A beam in front of the
+median that lies on one surface with its short neighbours is something that stepped in (a
+person, a door swinging shut; :mod:`..surfaces`): a true return, not flagged. The tolerance is
+the engine's range-residual rule (n_sigma x the range noise, at least one map cell) along the
+surface normal, so it widens along the beam as 1 / cos(incidence) (capped at 3x, 70 deg), the
+incidence taken from how fast the consensus range changes from beam to beam, plus that change
+itself: the beam spacing's footprint (:meth:`Flicker.tolerances`).
 """
 
 from __future__ import annotations
