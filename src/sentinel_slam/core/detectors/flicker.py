@@ -149,8 +149,10 @@ def reproject(px: np.ndarray, py: np.ndarray, ox: np.ndarray, oy: np.ndarray,
     n = ox.shape[0]
     i = np.zeros(px.shape, dtype=np.int64)
     alive = np.ones(px.shape, dtype=bool)
+    todo = np.arange(px.shape[0])          # the points whose beam may still change
     for _ in range(MAX_PASSES):
-        a = np.arctan2(py - oy[i], px - ox[i]) - yaw[i] - angle_min
+        k = i[todo]
+        a = np.arctan2(py[todo] - oy[k], px[todo] - ox[k]) - yaw[k] - angle_min
         if full:
             a = np.mod(a, 2.0 * math.pi)
         else:
@@ -159,10 +161,10 @@ def reproject(px: np.ndarray, py: np.ndarray, ox: np.ndarray, oy: np.ndarray,
         if full:
             j = np.mod(j, n)
         ok = (j >= 0) & (j < n)
-        alive &= ok
-        moved = alive & (j != i)
-        i = np.where(alive, j, 0)
-        if not moved.any():
+        alive[todo[~ok]] = False
+        i[todo] = np.where(ok, j, 0)
+        todo = todo[ok & (j != k)]
+        if todo.size == 0:
             break
     dx, dy = px - ox[i], py - oy[i]
     rng = np.sqrt(dx * dx + dy * dy)     # not np.hypot: the compiled path's cheap expression
