@@ -710,35 +710,3 @@ def test_misregistered_matches_a_loop():
             assert all(drop[s, i] == want for i in beams)
     assert drop[1, 40]
     assert not drop[0, 40]
-
-
-def test_disoccluded_matches_a_loop():
-    """A beam beyond the consensus is parallax, not flicker, when a neighbour in its own scan
-    is nearer by more than the gap one surface leaves between two beams."""
-    p = _params()
-    d = p.detection
-    fl = Flicker(p)
-    n = 90
-    inc = 2 * math.pi / n
-    r = np.full(n, 3.0)
-    r[40:50] = 1.5                               # an object: edges at 39 | 40 and 49 | 50
-    r[70] = np.nan
-    r[0] = 3.4
-    long = np.zeros(n, dtype=bool)
-    long[[0, 20, 39, 50, 51, 71, 89]] = True
-    sc = Scan(ranges=r.astype(np.float32), angle_min=-math.pi, angle_increment=inc,
-              range_min=0.05, range_max=12.0, stamp_ns=0)
-    got = fl._disoccluded(long, r, sc)
-    room = math.sin(d.object_break_angle_rad - inc)
-    for i in range(n):
-        edge = False
-        for j in ((i - 1) % n, (i + 1) % n):
-            if not (math.isfinite(r[i]) and math.isfinite(r[j])):
-                continue
-            sig = max(d.range_sigma_m, d.range_sigma_rel * r[i])
-            edge |= r[i] - r[j] > r[j] * math.sin(inc) / room + d.n_sigma * sig
-        assert got[i] == (long[i] and edge), i
-    assert got[39]
-    assert got[50]
-    assert not got[51]
-    assert not got[20]

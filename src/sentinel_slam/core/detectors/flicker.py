@@ -36,7 +36,7 @@ import numpy as np
 from .. import kernels
 from ..beam_rays import Sweep, beam_rays, sweep
 from ..session_map import is_session_map
-from ..surfaces import full_circle, unmapped_objects
+from ..surfaces import unmapped_objects
 from .base import DetectorResult, ScanContext, register
 
 if TYPE_CHECKING:
@@ -321,10 +321,10 @@ class Flicker:
             float(self.n_sigma), float(self.sigma_m), float(self.sigma_rel),
             float(self.min_error_m), _COS_CAP, float(p.agree_share), int(p.min_views),
             MAX_PASSES, int(p.align_sectors), float(p.align_share), flags, short)
-        r_all = sc.ranges.astype(np.float64)
         if short.any():
+            r_all = sc.ranges.astype(np.float64)
             flags &= ~self._objects(short, r_all, sc)
-        return flags & ~self._disoccluded(flags & ~short, r_all, sc), int(judged)
+        return flags, int(judged)
 
     def _numpy(self, ctx: ScanContext, ox: np.ndarray, oy: np.ndarray, yaw: np.ndarray,
                full: bool, w: int) -> tuple[np.ndarray, int]:
@@ -366,33 +366,7 @@ class Flicker:
             short = flags & (r_all < med)
         if short.any():
             flags &= ~self._objects(short, r_all, sc)
-        return flags & ~self._disoccluded(flags & ~short, r_all, sc), judged
-
-    def _disoccluded(self, long: np.ndarray, r: np.ndarray, sc) -> np.ndarray:
-        """The `long` beams (beyond the consensus) on the far side of an occlusion edge in
-        their own scan: a neighbour's return is nearer by more than the gap one surface
-        leaves between two beams (:func:`..surfaces.surface_gaps`' rule). Seen from a new
-        place, the background beside an edge was hidden from the earlier views, and their
-        returns of the edge's near side fall in this beam's wedge: parallax, not flicker."""
-        if not long.any():
-            return long
-        d = self._detection
-        inc = abs(float(sc.angle_increment))
-        room = math.sin(d.object_break_angle_rad - inc)
-        n = r.shape[0]
-        sig = np.maximum(d.range_sigma_m, d.range_sigma_rel * np.where(np.isfinite(r), r, 0.0))
-        edge = np.zeros(n, dtype=bool)
-        for sh in (1, -1):
-            nb = np.roll(r, sh)
-            if not full_circle(n, sc.angle_increment):
-                if sh == 1:
-                    nb[0] = np.nan
-                else:
-                    nb[-1] = np.nan
-            gap = np.inf if room <= 0.0 else nb * (math.sin(inc) / room) + d.n_sigma * sig
-            with np.errstate(invalid="ignore"):
-                edge |= r - nb > gap
-        return long & edge
+        return flags, judged
 
     def _objects(self, short: np.ndarray, r: np.ndarray, sc) -> np.ndarray:
         """The `short` beams on one surface with their short neighbours (scan frame)."""
