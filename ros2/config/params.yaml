@@ -150,6 +150,7 @@ sentinel:
         mask: true  # a range off the surface every other view agrees on; its flags join the per-beam mask
         window_views: 10  # [scans]; [E] a consensus of 10 views outvotes a few flickers; counted in scans, not seconds, so that a slow scanner (1-5 Hz) has as many views as a fast one; earlier scans compared with this one (the newest)
         window_s: 3.0  # [s]; [E] the oldest view worth keeping: a person walks 3 m and a door swings shut in that time, and odometry drifts on with it; earlier scans older than this are not compared
+        window_m: 0.5  # [m]; [E] the baseline of the views: from 0.5 m away an edge 3 m off is seen 10 deg around (parallax), which a beam's wedge cannot hide; 10 views at 10 Hz span 0.3 m at a walking robot's speed; earlier scans taken further than this from the current one are not compared
         min_views: 4  # [scans]; [E] a median needs a few views to outvote one flicker; earlier returns along the bearing needed to judge a beam
         agree_share: 0.6  # [-]; [E] most views agree: not an occlusion edge; share of views within tolerance of their median needed for a consensus
         neighbour_beams: 1  # [beams]; [E] one beam either side: sweep and pose jitter; views are pooled over this many beams either side

@@ -449,6 +449,11 @@ class FlickerParams:
                          "and a door swings shut in that time, and odometry drifts on with it",
                          lo=0.0, lo_open=True, doc="earlier scans older than this are not "
                                                    "compared")
+    window_m: float = _p(0.5, "m", "[E] the baseline of the views: from 0.5 m away an edge 3 m "
+                         "off is seen 10 deg around (parallax), which a beam's wedge cannot "
+                         "hide; 10 views at 10 Hz span 0.3 m at a walking robot's speed",
+                         lo=0.0, lo_open=True, doc="earlier scans taken further than this "
+                                                   "from the current one are not compared")
     min_views: int = _p(4, "scans", "[E] a median needs a few views to outvote one flicker",
                         lo=1, doc="earlier returns along the bearing needed to judge a beam")
     agree_share: float = _p(0.6, "-", "[E] most views agree: not an occlusion edge",

@@ -70,19 +70,27 @@ class _Window:
         self.index = np.zeros((0, 0), np.int64)
         self.count = np.zeros(0, np.int64)
         self.stamps: deque[int] = deque()
+        self.origins: deque[tuple[float, float]] = deque()
         self._slots: deque[int] = deque()
 
     def clear(self) -> None:
         self.stamps.clear()
+        self.origins.clear()
         self._slots.clear()
 
-    def forget_before(self, stamp_ns: int, keep: int) -> None:
-        """Drop the scans stamped before `stamp_ns` and all but the newest `keep`."""
-        while self.stamps and (self.stamps[0] < stamp_ns or len(self.stamps) > keep):
+    def forget_before(self, stamp_ns: int, keep: int, x: float = 0.0, y: float = 0.0,
+                      within_m: float = math.inf) -> None:
+        """Drop the scans stamped before `stamp_ns`, all but the newest `keep`, and those
+        taken further than `within_m` from (x, y) (the oldest first: the window is a path)."""
+        while self.stamps and (self.stamps[0] < stamp_ns or len(self.stamps) > keep
+                               or math.hypot(self.origins[0][0] - x,
+                                             self.origins[0][1] - y) > within_m):
             self.stamps.popleft()
+            self.origins.popleft()
             self._slots.popleft()
 
-    def append(self, stamp_ns: int, x: np.ndarray, y: np.ndarray, index: np.ndarray) -> None:
+    def append(self, stamp_ns: int, x: np.ndarray, y: np.ndarray, index: np.ndarray,
+               origin: tuple[float, float] = (0.0, 0.0)) -> None:
         rows, width = self.x.shape
         m = x.shape[0]
         if len(self._slots) == rows or m > width:
@@ -94,6 +102,7 @@ class _Window:
         self.index[slot, :m] = index
         self.count[slot] = m
         self.stamps.append(int(stamp_ns))
+        self.origins.append(origin)
         self._slots.append(slot)
 
     def _grow(self, rows: int, width: int) -> None:
@@ -285,8 +294,11 @@ class Flicker:
         if past.stamps and st < past.stamps[-1]:
             past.clear()
         # the consensus rests on the last window_views scans whatever the scan rate, none
-        # older than window_s (the scene and the odometry drift on with time)
-        past.forget_before(st - int(self.p.window_s * 1e9), max(int(self.p.window_views) - 1, 0))
+        # older than window_s (the scene and the odometry drift on with time), or from further
+        # than window_m (parallax: a view from there saw around the edges differently)
+        lm = ctx.laser_in_odom
+        past.forget_before(st - int(self.p.window_s * 1e9), max(int(self.p.window_views) - 1, 0),
+                           float(lm.x), float(lm.y), float(self.p.window_m))
         flags = np.zeros(n, dtype=bool)
         judged = 0
         if past.stamps:
@@ -298,7 +310,7 @@ class Flicker:
                 flags, judged = self._compiled(kern, ctx, sw, full, w)
             else:
                 flags, judged = self._numpy(ctx, sw.ox, sw.oy, sw.yaw, full, w)
-        past.append(st, rays.ex, rays.ey, rays.index)
+        past.append(st, rays.ex, rays.ey, rays.index, (float(lm.x), float(lm.y)))
         nf = int(np.count_nonzero(flags))
         nv = max(int(rays.index.size), 1)
         return DetectorResult(score=1.0 - nf / nv, flags=flags,
