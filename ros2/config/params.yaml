@@ -148,10 +148,14 @@ sentinel:
         enabled: true  # paper false: the deployment profile switches the three map-less detectors on: through sentinel score their false alarms stay under 1 % of valid beams on clean simulated and real buildings; run the flicker detector
         when_map: false  # with a reference map the map-aware detectors decide; also run when a reference map is set
         mask: true  # a range off the surface every other view agrees on; its flags join the per-beam mask
-        window_s: 1.0  # [s]; [E] 10 scans at 10 Hz; odometry drift over 1 s is mm; earlier scans compared with this one
+        window_views: 10  # [scans]; [E] a consensus of 10 views outvotes a few flickers; counted in scans, not seconds, so that a slow scanner (1-5 Hz) has as many views as a fast one; earlier scans compared with this one (the newest)
+        window_s: 3.0  # [s]; [E] the oldest view worth keeping: a person walks 3 m and a door swings shut in that time, and odometry drifts on with it; earlier scans older than this are not compared
+        window_m: 0.5  # [m]; [E] the baseline of the views: from 0.5 m away an edge 3 m off is seen 10 deg around (parallax), which a beam's wedge cannot hide; 10 views at 10 Hz span 0.3 m at a walking robot's speed; earlier scans taken further than this from the current one are not compared
         min_views: 4  # [scans]; [E] a median needs a few views to outvote one flicker; earlier returns along the bearing needed to judge a beam
         agree_share: 0.6  # [-]; [E] most views agree: not an occlusion edge; share of views within tolerance of their median needed for a consensus
         neighbour_beams: 1  # [beams]; [E] one beam either side: sweep and pose jitter; views are pooled over this many beams either side
+        align_sectors: 8  # [sectors]; [E] 45 deg of a full turn: a deskew's error grows along the sweep, an odometry yaw error moves every bearing alike; stretches of the scan in which each earlier scan's registration is checked (0: not checked)
+        align_share: 0.8  # [-]; [E] a registered view agrees with nearly all of the current returns (3 sigma); this leaves a fifth of a sector (9 deg of a full turn) to flicker, people and edges; an earlier scan's views are dropped from a sector where they agree with fewer than this share of the current returns
       reflections:
         direction_bins: 36  # [bins]; [E] 10 deg: a triangulation scanner's glass returns (within ~4 deg of normal) fill one or two bins; viewing-direction bins per cell
         tile_cells: 64  # [cells]; [E] 3.2 m tiles at 5 cm: a session keeps the few around the robot; side of the square tiles the grid is kept in

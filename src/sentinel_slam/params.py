@@ -441,8 +441,19 @@ class FlickerParams:
                         doc="also run when a reference map is set")
     mask: bool = _p(True, source="a range off the surface every other view agrees on",
                      doc="its flags join the per-beam mask")
-    window_s: float = _p(1.0, "s", "[E] 10 scans at 10 Hz; odometry drift over 1 s is mm",
-                         lo=0.0, lo_open=True, doc="earlier scans compared with this one")
+    window_views: int = _p(10, "scans", "[E] a consensus of 10 views outvotes a few "
+                           "flickers; counted in scans, not seconds, so that a slow scanner "
+                           "(1-5 Hz) has as many views as a fast one", lo=1,
+                           doc="earlier scans compared with this one (the newest)")
+    window_s: float = _p(3.0, "s", "[E] the oldest view worth keeping: a person walks 3 m "
+                         "and a door swings shut in that time, and odometry drifts on with it",
+                         lo=0.0, lo_open=True, doc="earlier scans older than this are not "
+                                                   "compared")
+    window_m: float = _p(0.5, "m", "[E] the baseline of the views: from 0.5 m away an edge 3 m "
+                         "off is seen 10 deg around (parallax), which a beam's wedge cannot "
+                         "hide; 10 views at 10 Hz span 0.3 m at a walking robot's speed",
+                         lo=0.0, lo_open=True, doc="earlier scans taken further than this "
+                                                   "from the current one are not compared")
     min_views: int = _p(4, "scans", "[E] a median needs a few views to outvote one flicker",
                         lo=1, doc="earlier returns along the bearing needed to judge a beam")
     agree_share: float = _p(0.6, "-", "[E] most views agree: not an occlusion edge",
@@ -450,6 +461,15 @@ class FlickerParams:
                                                 "median needed for a consensus")
     neighbour_beams: int = _p(1, "beams", "[E] one beam either side: sweep and pose jitter",
                               lo=0, doc="views are pooled over this many beams either side")
+    align_sectors: int = _p(8, "sectors", "[E] 45 deg of a full turn: a deskew's error grows "
+                            "along the sweep, an odometry yaw error moves every bearing alike",
+                            lo=0, doc="stretches of the scan in which each earlier scan's "
+                                      "registration is checked (0: not checked)")
+    align_share: float = _p(0.8, "-", "[E] a registered view agrees with nearly all of the "
+                            "current returns (3 sigma); this leaves a fifth of a sector (9 deg "
+                            "of a full turn) to flicker, people and edges", lo=0.0, hi=1.0,
+                            doc="an earlier scan's views are dropped from a sector where they "
+                                "agree with fewer than this share of the current returns")
 
 
 @dataclass(frozen=True)

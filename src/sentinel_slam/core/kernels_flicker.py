@@ -5,8 +5,9 @@ Import only through :func:`.detectors.flicker.compiled_kernel`, which follows th
 kernel switch (:mod:`.kernels`). What it changes against the numpy path
 (:func:`.detectors.flicker.reproject`, :func:`.detectors.flicker.consensus`), and what not:
 
-- Re-projection. numpy takes two arctan2 per earlier return (the beam the first beam's origin
-  sees it in, then that beam's own origin and yaw). Here the beam is found without arctan2:
+- Re-projection. numpy takes an arctan2 per earlier return and pass (the beam the first beam's
+  origin sees it in, then that beam's own origin and yaw, until the beam stays). Here the beam
+  is found without arctan2:
   an earlier scan's returns come in bearing order, so the beam the previous return fell in
   (advanced by the beam-index step between the two returns) is the first guess, and it is
   confirmed by which side of the beam's two edges the point lies on (two cross products with
@@ -17,6 +18,8 @@ kernel switch (:mod:`.kernels`). What it changes against the numpy path
   can name different beams only for a return within ~1e-15 rad of a beam edge. The range is
   the same np.hypot of the same differences (numba's hypot is numpy's), so every view is the
   numpy path's to the bit.
+- Registration. An earlier scan's views are dropped from a stretch of beams where they agree
+  with too few current returns (flicker.Flicker._misregistered, the same expressions).
 - Consensus. Each beam's views are sorted once; the pooled median of a beam and its
   neighbours is read off a merge of the pooled beams' sorted views (the same two order
   statistics np.sort gives, averaged the same way), and the tolerance, incidence and agreement
@@ -81,7 +84,7 @@ def _walk(ux, uy, g, edge_c, edge_s, mid_c, mid_s, lo, hi):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, mid_c, mid_s,
-           a0, inc, full, views):
+           a0, inc, full, max_passes, views):
     """views[i, s] = the nearest return of earlier scan order[s] re-projected into beam i
     (inf where none)."""
     n = ox.shape[0]
@@ -126,28 +129,37 @@ def _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, 
                 if i1 < 0:
                     continue
             guess = i1
-            # pass 2: from that beam's own origin and yaw (rotated back to the first beam's)
-            vx = px - ox[i1]
-            vy = py - oy[i1]
-            i2 = np.int64(-1)
-            if hi >= lo:
-                # the sight line from beam i1's origin, turned back by the laser's turn since
-                # the first beam; its angle off beam i1's centre (small: tan ~ angle) guesses
-                # the beam, so that the walk usually confirms it at once
-                u2x = rot_c[i1] * vx + rot_s[i1] * vy
-                u2y = rot_c[i1] * vy - rot_s[i1] * vx
-                g2 = i1
-                dot = mid_c[i1] * u2x + mid_s[i1] * u2y
-                if dot > 0.0:
-                    g2 += np.int64(np.rint((mid_c[i1] * u2y - mid_s[i1] * u2x) / (dot * inc)))
-                i2 = _walk(u2x, u2y, g2, edge_c, edge_s, mid_c, mid_s, lo, hi)
-            if i2 < 0:
-                i2 = _exact_pass(px, py, i1, ox, oy, yaw, a0, inc, full, n)
+            # pass 2 and on: from the beam's own origin and yaw (rotated back to the first
+            # beam's), until the beam no longer changes (flicker.reproject)
+            cur = np.int64(0)
+            i2 = i1
+            passes = 1
+            while i2 != cur and passes < max_passes:
+                cur = i2
+                passes += 1
+                vx = px - ox[cur]
+                vy = py - oy[cur]
+                i2 = np.int64(-1)
+                if hi >= lo:
+                    # the sight line from beam cur's origin, turned back by the laser's turn
+                    # since the first beam; its angle off beam cur's centre (small: tan ~
+                    # angle) guesses the beam, so that the walk usually confirms it at once
+                    u2x = rot_c[cur] * vx + rot_s[cur] * vy
+                    u2y = rot_c[cur] * vy - rot_s[cur] * vx
+                    g2 = cur
+                    dot = mid_c[cur] * u2x + mid_s[cur] * u2y
+                    if dot > 0.0:
+                        g2 += np.int64(np.rint((mid_c[cur] * u2y - mid_s[cur] * u2x)
+                                                / (dot * inc)))
+                    i2 = _walk(u2x, u2y, g2, edge_c, edge_s, mid_c, mid_s, lo, hi)
                 if i2 < 0:
-                    continue
-            if i2 != i1:
-                vx = px - ox[i2]
-                vy = py - oy[i2]
+                    i2 = _exact_pass(px, py, cur, ox, oy, yaw, a0, inc, full, n)
+                    if i2 < 0:
+                        break
+            if i2 < 0:
+                continue
+            vx = px - ox[i2]
+            vy = py - oy[i2]
             beam[q] = i2
             rng[q] = math.sqrt(vx * vx + vy * vy)
         for q in range(cnt[slot]):
@@ -180,6 +192,68 @@ def _pooled(c, i, n, full):
     return j
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _tolerances(med, i, n, full, two_inc, n_sigma, sigma_m, sigma_rel, min_error_m, cos_cap,
+                step_share):
+    """flicker.Flicker.tolerances at beam i (med[i] finite): (flag, agreement)."""
+    mi = med[i]
+    # _cos_incidence: the consensus range's change across the neighbouring beams
+    if full:
+        nxt = med[_wrap(i + 1, n)]
+        prv = med[_wrap(i - 1, n)]
+    else:
+        nxt = med[min(i + 1, n - 1)]
+        prv = med[max(i - 1, 0)]
+    tan_i = abs(nxt - prv) / (two_inc * mi)
+    cos_i = 1.0 / math.sqrt(1.0 + tan_i * tan_i)
+    if not math.isfinite(cos_i):
+        cos_i = 1.0
+    tol = max(n_sigma * max(sigma_m, sigma_rel * mi), min_error_m)
+    tol_along = tol / max(cos_i, cos_cap)
+    # flicker._consensus_step: the beam spacing's share of the tolerances
+    d_next = abs(nxt - mi)
+    d_prev = abs(mi - prv)
+    step = 0.0 if math.isnan(d_next) else d_next
+    if not math.isnan(d_prev):
+        step = max(step, d_prev)
+    return tol_along + step, tol_along + step_share * step
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _drop_misregistered(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel,
+                        min_error_m, cos_cap, sectors, align_share):
+    """flicker.Flicker._misregistered on the views (n, earlier scans + 1; inf = none): the
+    views of an earlier scan in a sector of beams where fewer than align_share of them agree
+    with the current scan's own ranges are set to inf."""
+    n, k1 = views.shape
+    cur = np.empty(n)
+    for i in range(n):
+        cur[i] = np.float64(ranges[i]) if valid[i] else math.nan
+    tol_a = np.zeros(n)
+    two_inc = 2.0 * abs(inc)
+    step_share = w + 0.5
+    for i in range(n):
+        if valid[i]:
+            tol_a[i] = _tolerances(cur, i, n, full, two_inc, n_sigma, sigma_m, sigma_rel,
+                                   min_error_m, cos_cap, step_share)[0]
+    sectors = min(sectors, n)
+    for s in range(k1 - 1):
+        start = 0
+        for g in range(sectors):
+            stop = ((g + 1) * n) // sectors
+            common = 0
+            agree = 0
+            for i in range(start, stop):
+                v = views[i, s]
+                if valid[i] and v < math.inf:
+                    common += 1
+                    agree += abs(v - cur[i]) <= tol_a[i]
+            if agree < align_share * common:
+                for i in range(start, stop):
+                    views[i, s] = math.inf
+            start = stop
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _sort_rows(views, cnt):
     """Each row's finite views sorted to its front, inf after them (a sentinel: the rows have
@@ -207,6 +281,7 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
     """flicker.Flicker.score's pooled median, tolerance, agreement and flags from the views
     (n, earlier scans + 1; inf = none); returns the number of judged beams."""
     n, k1 = views.shape
+    step_share = w + 0.5
     cnt = np.empty(n, np.int64)
     _sort_rows(views, cnt)
     width = 2 * w + 1
@@ -285,19 +360,8 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
         if not valid[i] or pooled_cnt[i] < min_views:
             continue
         mi = med[i]
-        # _cos_incidence: the consensus range's change across the neighbouring beams
-        if full:
-            nxt = med[_wrap(i + 1, n)]
-            prv = med[_wrap(i - 1, n)]
-        else:
-            nxt = med[min(i + 1, n - 1)]
-            prv = med[max(i - 1, 0)]
-        tan_i = abs(nxt - prv) / (two_inc * mi)
-        cos_i = 1.0 / math.sqrt(1.0 + tan_i * tan_i)
-        if not math.isfinite(cos_i):
-            cos_i = 1.0
-        tol = max(n_sigma * max(sigma_m, sigma_rel * mi), min_error_m)
-        tol_along = tol / max(cos_i, cos_cap)
+        tol_flag, tol_agree = _tolerances(med, i, n, full, two_inc, n_sigma, sigma_m,
+                                          sigma_rel, min_error_m, cos_cap, step_share)
         agree = 0
         for c in range(width):
             j = _pooled(c, i, n, full)
@@ -305,12 +369,12 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
                 continue
             # every slot, the inf after a row's views never agreeing: a fixed trip count
             for q in range(k1):
-                agree += abs(views[j, q] - mi) <= tol_along
+                agree += abs(views[j, q] - mi) <= tol_agree
         if agree < agree_share * max(pooled_cnt[i], 1):
             continue
         judged += 1
         r = np.float64(ranges[i])
-        if abs(r - mi) > tol_along:
+        if abs(r - mi) > tol_flag:
             flags[i] = True
             if r < mi:
                 short[i] = True
@@ -320,7 +384,7 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
 @njit(cache=True, nogil=True, error_model="numpy")
 def flicker_scan(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, half_c, half_s, a0, inc,
                  full, ranges, valid, w, n_sigma, sigma_m, sigma_rel, min_error_m, cos_cap,
-                 agree_share, min_views, flags, short):
+                 agree_share, min_views, max_passes, sectors, align_share, flags, short):
     """One scan of the flicker detector against its window (see the module docstring):
     fills `flags` and `short` (flagged beams in front of the consensus), returns the number
     of judged beams. `half_c, half_s` are cos / sin of the laser-frame bearings
@@ -344,6 +408,9 @@ def flicker_scan(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, half_c, ha
             edge_s[h >> 1] = s
     views = np.full((n, order.shape[0] + 1), math.inf)
     _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, mid_c, mid_s,
-           a0, inc, full, views)
+           a0, inc, full, max_passes, views)
+    if sectors > 0:
+        _drop_misregistered(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel,
+                            min_error_m, cos_cap, sectors, align_share)
     return _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel,
                       min_error_m, cos_cap, agree_share, min_views, flags, short)

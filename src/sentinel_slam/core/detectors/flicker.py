@@ -3,19 +3,26 @@
 Crumpled metallic foil returns a range-only LiDAR's beam noisily, partly mirror-like and with
 multipath ranges in front of it: ranges from the same world point change from scan to scan far
 more than on a matte surface, and by less than a depth camera's 0.3 m agreement threshold. The
-robot's odometry is accurate over a second (millimetres), so the returns of the last
-`window_s` of scans, re-projected into the current scan's beams, say what range each beam
-should have: their median along the beam's bearing (pooled over `neighbour_beams` either side;
-the nearest return per earlier scan and beam, as a z-buffer keeps the visible surface).
+returns of the last `window_views` scans (counted in views, not seconds, so that a slow scanner
+has as many as a fast one; none older than `window_s`), re-projected into the current scan's
+beams, say what range each beam should have: their median along the beam's bearing (pooled
+over `neighbour_beams` either side; the nearest return per earlier scan and beam, as a z-buffer
+keeps the visible surface).
+
+An earlier scan whose pose was wrong (wheel slip, an odometry jump, a slow sweep deskewed with
+one twist) disagrees with the current returns over a whole stretch of the scan: in each of
+`align_sectors` stretches its views are dropped where they agree with fewer than `align_share`
+of the current returns (:meth:`Flicker._misregistered`).
 
 A beam is flagged when at least `min_views` earlier returns fall on its bearing, most of them
-(`agree_share`) agree with their median within the tolerance (a consensus: not an occlusion
-edge or a moving object), and the beam lies off that median by more than the tolerance. A beam
-in front of the median that lies on one surface with its short neighbours is something that
-stepped in (a person, a door swinging shut; :mod:`..surfaces`): a true return, not flagged. The
-tolerance is the engine's range-residual rule (n_sigma x the range noise, at least one map cell)
-along the surface normal, so it widens along the beam as 1 / cos(incidence) (capped at 3x, 70
-deg), the incidence taken from how fast the consensus range changes from beam to beam.
+(`agree_share`) agree with their median (a consensus: not an occlusion edge or a moving
+object), and the beam lies off that median by more than the tolerance. A beam in front of the
+median that lies on one surface with its short neighbours is something that stepped in (a
+person, a door swinging shut; :mod:`..surfaces`): a true return, not flagged. The tolerance is
+the engine's range-residual rule (n_sigma x the range noise, at least one map cell) along the
+surface normal, so it widens along the beam as 1 / cos(incidence) (capped at 3x, 70 deg), the
+incidence taken from how fast the consensus range changes from beam to beam, plus that change
+itself: the beam spacing's footprint (:meth:`Flicker.tolerances`).
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ __all__ = ["Flicker", "agreement", "compiled_kernel", "consensus", "nan_median_r
            "reproject"]
 
 _COS_CAP = 1.0 / 3.0
+MAX_PASSES = 8      # re-projection passes (a point still moving after this many is at the seam)
 
 
 def compiled_kernel():
@@ -62,18 +70,27 @@ class _Window:
         self.index = np.zeros((0, 0), np.int64)
         self.count = np.zeros(0, np.int64)
         self.stamps: deque[int] = deque()
+        self.origins: deque[tuple[float, float]] = deque()
         self._slots: deque[int] = deque()
 
     def clear(self) -> None:
         self.stamps.clear()
+        self.origins.clear()
         self._slots.clear()
 
-    def forget_before(self, stamp_ns: int) -> None:
-        while self.stamps and self.stamps[0] < stamp_ns:
+    def forget_before(self, stamp_ns: int, keep: int, x: float = 0.0, y: float = 0.0,
+                      within_m: float = math.inf) -> None:
+        """Drop the scans stamped before `stamp_ns`, all but the newest `keep`, and those
+        taken further than `within_m` from (x, y) (the oldest first: the window is a path)."""
+        while self.stamps and (self.stamps[0] < stamp_ns or len(self.stamps) > keep
+                               or math.hypot(self.origins[0][0] - x,
+                                             self.origins[0][1] - y) > within_m):
             self.stamps.popleft()
+            self.origins.popleft()
             self._slots.popleft()
 
-    def append(self, stamp_ns: int, x: np.ndarray, y: np.ndarray, index: np.ndarray) -> None:
+    def append(self, stamp_ns: int, x: np.ndarray, y: np.ndarray, index: np.ndarray,
+               origin: tuple[float, float] = (0.0, 0.0)) -> None:
         rows, width = self.x.shape
         m = x.shape[0]
         if len(self._slots) == rows or m > width:
@@ -85,6 +102,7 @@ class _Window:
         self.index[slot, :m] = index
         self.count[slot] = m
         self.stamps.append(int(stamp_ns))
+        self.origins.append(origin)
         self._slots.append(slot)
 
     def _grow(self, rows: int, width: int) -> None:
@@ -127,27 +145,39 @@ def _half_steps(n: int, a0: float, inc: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def reproject(px: np.ndarray, py: np.ndarray, ox: np.ndarray, oy: np.ndarray,
-              yaw: np.ndarray, angle_min: float, inc: float, full_turn: bool
+              yaw: np.ndarray, angle_min: float, inc: float, full: bool
               ) -> tuple[np.ndarray, np.ndarray]:
     """Beam index and range at which the current scan (beam origins `ox, oy`, yaws `yaw`)
-    sees odom points `px, py`; index -1 outside the scan's field of view. Two passes: the
-    first beam's origin picks a beam, that beam's own origin and yaw refine it."""
+    sees odom points `px, py`; index -1 outside the scan's field of view.
+
+    The beam is the one whose own firing pose has the point in its wedge: the first beam's
+    pose picks a beam, that beam's pose refines it, and so on until the beam no longer
+    changes (at most MAX_PASSES passes). Two passes leave a point up to turn-per-sweep /
+    angular resolution x its beam index off (half a beam at 2 Hz, 1 deg, turning 0.5
+    rad/s), a third and fourth settle it."""
     n = ox.shape[0]
     i = np.zeros(px.shape, dtype=np.int64)
-    for _ in range(2):
-        a = np.arctan2(py - oy[i], px - ox[i]) - yaw[i] - angle_min
-        if full_turn:
+    alive = np.ones(px.shape, dtype=bool)
+    todo = np.arange(px.shape[0])          # the points whose beam may still change
+    for _ in range(MAX_PASSES):
+        k = i[todo]
+        a = np.arctan2(py[todo] - oy[k], px[todo] - ox[k]) - yaw[k] - angle_min
+        if full:
             a = np.mod(a, 2.0 * math.pi)
         else:
             a = np.mod(a + math.pi, 2.0 * math.pi) - math.pi
         j = np.rint(a / inc).astype(np.int64)
-        if full_turn:
+        if full:
             j = np.mod(j, n)
         ok = (j >= 0) & (j < n)
-        i = np.where(ok, j, 0)
+        alive[todo[~ok]] = False
+        i[todo] = np.where(ok, j, 0)
+        todo = todo[ok & (j != k)]
+        if todo.size == 0:
+            break
     dx, dy = px - ox[i], py - oy[i]
     rng = np.sqrt(dx * dx + dy * dy)     # not np.hypot: the compiled path's cheap expression
-    return np.where(ok, i, -1), rng
+    return np.where(alive, i, -1), rng
 
 
 def nan_median_rows(views: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -207,6 +237,48 @@ class Flicker:
         return np.maximum(self.n_sigma * np.maximum(self.sigma_m, self.sigma_rel * r),
                           self.min_error_m)
 
+    def tolerances(self, med: np.ndarray, inc: float, full: bool, w: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Per beam, how far its own range (flag) and a pooled view (agreement) may lie from
+        the consensus range `med` (NaN = none).
+
+        Both start from the range-residual tolerance along the beam (:meth:`tolerance`
+        widened as 1 / cos(incidence), capped). On top, the beam spacing: an earlier return
+        lands anywhere in a beam's wedge, and the beam's own footprint straddles the next
+        beam's at an edge (a mixed pixel lies between the two surfaces), so its range may lie
+        one consensus step (the larger range change to a neighbouring beam: r x angular
+        resolution x tan(incidence) on a surface, the jump at an occlusion edge) off the
+        median; a pooled view from w beams away up to w + 1/2 steps."""
+        tol = self.tolerance(np.where(np.isfinite(med), med, 0.0))
+        tol_along = tol / np.maximum(_cos_incidence(med, inc, full), _COS_CAP)
+        step = _consensus_step(med, full)
+        return tol_along + step, tol_along + (w + 0.5) * step
+
+    def _misregistered(self, views: np.ndarray, valid: np.ndarray, ranges: np.ndarray,
+                       inc: float, full: bool, w: int) -> np.ndarray:
+        """Which earlier views (k, n; NaN = none) lie where their scan's pose is wrong.
+
+        A pose error moves every return of a stretch of the sweep: odometry that slipped on
+        a turn or jumped, or a deskew that took the first beam's twist for a whole slow sweep
+        while the turn sped up. In each of `align_sectors` stretches of beams, an earlier
+        scan whose views agree (within the flag tolerance, from the current ranges) with
+        fewer than `align_share` of the current scan's returns they share is dropped there:
+        a consensus of misregistered views is no consensus. A flickering surface disagrees on
+        its own beams only, not on a sector's worth."""
+        n = ranges.shape[0]
+        cur = np.where(valid, ranges.astype(np.float64), np.nan)
+        tol_f, _ = self.tolerances(cur, inc, full, w)
+        with np.errstate(invalid="ignore"):
+            common = np.isfinite(views) & valid[None, :]
+            agree = common & (np.abs(views - cur[None, :]) <= tol_f[None, :])
+        g = min(int(self.p.align_sectors), n)       # sectors of one beam at least
+        starts = (np.arange(g) * n) // g
+        c_sec = np.add.reduceat(common, starts, axis=1)
+        a_sec = np.add.reduceat(agree, starts, axis=1)
+        drop = a_sec < self.p.align_share * c_sec
+        sector = np.searchsorted(starts, np.arange(n), side="right") - 1
+        return drop[:, sector]
+
     def score(self, ctx: ScanContext) -> DetectorResult:
         if ctx.ref_map is not None and not self.p.when_map \
                 and not is_session_map(ctx.ref_map):
@@ -221,7 +293,12 @@ class Flicker:
         past = self._past
         if past.stamps and st < past.stamps[-1]:
             past.clear()
-        past.forget_before(st - int(self.p.window_s * 1e9))
+        # the consensus rests on the last window_views scans whatever the scan rate, none
+        # older than window_s (the scene and the odometry drift on with time), or from further
+        # than window_m (parallax: a view from there saw around the edges differently)
+        lm = ctx.laser_in_odom
+        past.forget_before(st - int(self.p.window_s * 1e9), max(int(self.p.window_views) - 1, 0),
+                           float(lm.x), float(lm.y), float(self.p.window_m))
         flags = np.zeros(n, dtype=bool)
         judged = 0
         if past.stamps:
@@ -233,7 +310,7 @@ class Flicker:
                 flags, judged = self._compiled(kern, ctx, sw, full, w)
             else:
                 flags, judged = self._numpy(ctx, sw.ox, sw.oy, sw.yaw, full, w)
-        past.append(st, rays.ex, rays.ey, rays.index)
+        past.append(st, rays.ex, rays.ey, rays.index, (float(lm.x), float(lm.y)))
         nf = int(np.count_nonzero(flags))
         nv = max(int(rays.index.size), 1)
         return DetectorResult(score=1.0 - nf / nv, flags=flags,
@@ -254,8 +331,8 @@ class Flicker:
             past.x, past.y, past.index, past.count, past.order(), sw.ox, sw.oy, sw.yaw,
             sw.cos_turn, sw.sin_turn, half_c, half_s, a0, inc, full, sc.ranges, ctx.valid, w,
             float(self.n_sigma), float(self.sigma_m), float(self.sigma_rel),
-            float(self.min_error_m), _COS_CAP, float(p.agree_share), int(p.min_views), flags,
-            short)
+            float(self.min_error_m), _COS_CAP, float(p.agree_share), int(p.min_views),
+            MAX_PASSES, int(p.align_sectors), float(p.align_share), flags, short)
         if short.any():
             r_all = sc.ranges.astype(np.float64)
             flags &= ~self._objects(short, r_all, sc)
@@ -275,6 +352,9 @@ class Flicker:
         np.minimum.at(views, j[ok] * n + i[ok], rng[ok])
         views = views.reshape(k, n)
         views[np.isinf(views)] = np.nan
+        if self.p.align_sectors > 0:
+            views[self._misregistered(views, ctx.valid, sc.ranges, sc.angle_increment, full,
+                                      w)] = np.nan
         cols = [views]
         for s in range(1, w + 1):
             for sh in (s, -s):
@@ -289,14 +369,12 @@ class Flicker:
         pool = np.concatenate(cols, axis=0).T           # (n, k * (2w + 1))
         r_all = sc.ranges.astype(np.float64)
         med, cnt = nan_median_rows(pool)
-        tol = self.tolerance(np.where(np.isfinite(med), med, 0.0))
-        tol_along = tol / np.maximum(_cos_incidence(med, sc.angle_increment, full),
-                                     _COS_CAP)
-        ok = agreement(pool, med, cnt, tol_along, self.p.agree_share, self.p.min_views)
+        tol_flag, tol_agree = self.tolerances(med, sc.angle_increment, full, w)
+        ok = agreement(pool, med, cnt, tol_agree, self.p.agree_share, self.p.min_views)
         sel = ctx.valid & ok
         judged = int(np.count_nonzero(sel))
         with np.errstate(invalid="ignore"):
-            flags = sel & (np.abs(r_all - med) > tol_along)
+            flags = sel & (np.abs(r_all - med) > tol_flag)
             short = flags & (r_all < med)
         if short.any():
             flags &= ~self._objects(short, r_all, sc)
@@ -326,6 +404,18 @@ def _cos_incidence(r: np.ndarray, inc: float, full: bool) -> np.ndarray:
         tan_i = np.abs(nxt - prv) / (2.0 * np.abs(inc) * r)
         c = 1.0 / np.sqrt(1.0 + tan_i * tan_i)
     return np.where(np.isfinite(c), c, 1.0)
+
+
+def _consensus_step(r: np.ndarray, full: bool) -> np.ndarray:
+    """The larger |range change| from each beam to its two neighbours (0 where neither has
+    a range)."""
+    if full:
+        nxt, prv = np.roll(r, -1), np.roll(r, 1)
+    else:
+        nxt = np.concatenate([r[1:], r[-1:]])
+        prv = np.concatenate([r[:1], r[:-1]])
+    step = np.fmax(np.abs(nxt - r), np.abs(r - prv))
+    return np.where(np.isfinite(step), step, 0.0)
 
 
 def warm() -> None:
