@@ -95,9 +95,9 @@ def _build(scans, p=P):
     for _ in range(p.max_rounds):
         if not res.surfaces:
             break
-        g.clear_via()
+        g.clear_via(res.surfaces)
         for rays in scans:
-            g.attribute(rays, res.surface_lookup)
+            g.attribute(rays, res.first_crossing)
         before = res.surface_id >= 0
         res = classify(g, p)
         if np.array_equal(before, res.surface_id >= 0):
@@ -287,7 +287,7 @@ def test_attribution_marks_the_beams_through_a_surface():
     g, res = _scene_result("glass")
     scans = _scene("glass")
     rays = scans[len(scans) // 2]            # the robot at x = 0
-    via = g.attribute(rays, res.surface_lookup)
+    via = g.attribute(rays, res.first_crossing)
     # a beam is via the pane exactly when it crosses the pane's line within its extent,
     # upward, and returns well behind it (the pane's own returns are not)
     c, s = np.cos(rays.phi), np.sin(rays.phi)

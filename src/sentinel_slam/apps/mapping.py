@@ -260,11 +260,11 @@ def reflection_map(
         for k in range(p.max_rounds):
             if not result.surfaces:
                 break
-            grid.clear_via()
+            grid.clear_via(result.surfaces)
             bar = progress_report(n_scans, f"scans (attribution round {k + 1})", "scan",
                                   progress, prefix="sentinel map")
             for rays in _map_rays(bag, params, until_ns, max_range_m, bar):
-                grid.attribute(rays, result.surface_lookup)
+                grid.attribute(rays, result.first_crossing)
             bar.close()
             before = result.surface_id >= 0
             result = classify(grid, p, window=window, **rule)

@@ -164,6 +164,7 @@ class ReflectionGrid:
         self.pass_margin_m = float(pass_margin_m)
         self.tiles: dict[tuple[int, int], Tile] = {}
         self.scans = 0
+        self.via_surfaces: tuple = ()
 
     @classmethod
     def from_params(cls, cell_m: float, x0: float, y0: float, p) -> ReflectionGrid:
@@ -382,41 +383,36 @@ class ReflectionGrid:
             cxo, cyo = tx * T - ix0, ty * T - iy0
             t.line[:] = line[cyo:cyo + T, cxo:cxo + T].reshape(T * T, 4)
 
-    def clear_via(self) -> None:
-        """Forget every tile's via counts (before a new attribution pass)."""
+    def clear_via(self, surfaces: tuple = ()) -> None:
+        """Forget every tile's via counts before a new attribution pass against `surfaces`
+        (the :class:`~.reflections.Surface` tuple whose ids the via counts will hold: the next
+        classification renumbers its surfaces, and reads these to know which old surface a
+        via count names)."""
+        self.via_surfaces = tuple(surfaces)
         for t in self.tiles.values():
             t.clear_via()
 
-    def attribute(self, rays: Rays, surface_id) -> np.ndarray:
+    def attribute(self, rays: Rays, first_crossing) -> np.ndarray:
         """Count one scan's beams that crossed a specular surface before their return.
 
-        `surface_id(ix, iy, phi)` gives each cell's surface id for a beam of direction `phi`
-        (-1: none, or not one this beam can have come through). A beam that went through a
-        surface cell (as :meth:`add_passes` counts a crossing) is *via* that surface: its
-        return and every cell it crosses beyond the surface count in the via counts, with the
-        surface's id. Returns the surface id per beam (-1 for a direct beam)."""
+        `first_crossing(rays, margin_m)` gives per beam the surface it went through first and
+        the distance along the beam where it met it (-1 and inf: none;
+        :meth:`~.reflections.ReflectionMap.first_crossing`, called with `pass_margin_m`). A
+        beam through a surface is *via* that surface: its return and every cell it crosses
+        beyond the surface count in the via counts, with the surface's id. Returns the
+        surface id per beam (-1 for a direct beam)."""
         out = np.full(rays.r.size, -1, np.int64)
         if rays.r.size == 0:
             return out
+        sid, d_cross = first_crossing(rays, self.pass_margin_m)
+        out[:] = sid
+        via = out >= 0
+        if not np.any(via):
+            return out
         sm = self._samples(rays)
         if sm.beam.size:
-            sid = surface_id(sm.px, sm.py, rays.phi[sm.beam])
-            cross = np.zeros(sm.beam.size, bool)
-            for tile, pos, loc in self._by_tile(sm.px, sm.py, create=False):
-                cross[pos] = self._through(tile, loc, rays, sm, pos)
-            cross &= sid >= 0
-            if np.any(cross):
-                # the nearest crossing per beam
-                cb, cd, cs = sm.beam[cross], sm.d[cross], sid[cross]
-                order = np.lexsort((cd, cb))
-                cb, cd, cs = cb[order], cd[order], cs[order]
-                first = np.r_[True, cb[1:] != cb[:-1]]
-                out[cb[first]] = cs[first]
-                d_cross = np.full(rays.r.size, np.inf)
-                d_cross[cb[first]] = cd[first]
-                beyond = sm.d > d_cross[sm.beam]
-                self._add_via(sm.px[beyond], sm.py[beyond], out[sm.beam[beyond]], hit=False)
-        via = out >= 0
+            beyond = sm.d > d_cross[sm.beam]
+            self._add_via(sm.px[beyond], sm.py[beyond], out[sm.beam[beyond]], hit=False)
         hx, hy = self.cell_of(rays.ex[via], rays.ey[via])
         self._add_via(hx, hy, out[via], hit=True,
                       bins=direction_bin(rays.phi[via], self.bins))

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .odom_grid import direction_bin
 from .reflection_grid import ReflectionGrid
 
 __all__ = ["CLASS_CODES", "ReflectionMap", "Surface", "cell_signature", "classify"]
@@ -134,6 +135,43 @@ class ReflectionMap:
             ids[hit & (np.cos(phi - nr) <= 0.0)] = -1
         return np.where(out >= 0, out, second)
 
+    def first_crossing(self, rays, margin_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Per beam of `rays` (map frame), the surface it went through first and how far along
+        the beam it met it: (sid, distance m), -1 and inf for a beam that crossed none.
+
+        A beam went through a surface (glass transmits it, a mirror folds it; either way the
+        point drawn lies behind the surface's line) when it meets the surface's segment from
+        its front (the side its returns came from), within the segment's ends and half a cell
+        beyond them (its cells' extent), and its return lies more than `margin_m` behind the
+        line: a beam grazing the surface's own cells (pose error, noise) ends on or near it.
+        Judged on the segment, not cell by cell: a beam crossing a pane's two-cell-thick run
+        between the cells' fitted lines, or at a corner, went through it all the same."""
+        n = rays.r.size
+        sid = np.full(n, -1, np.int64)
+        dist = np.full(n, np.inf)
+        if n == 0 or not self.surfaces:
+            return sid, dist
+        c, s = np.cos(rays.phi)[:, None], np.sin(rays.phi)[:, None]
+        nx = np.cos([f.normal_rad for f in self.surfaces])[None, :]
+        ny = np.sin([f.normal_rad for f in self.surfaces])[None, :]
+        mx = np.array([0.5 * (f.p0[0] + f.p1[0]) for f in self.surfaces])[None, :]
+        my = np.array([0.5 * (f.p0[1] + f.p1[1]) for f in self.surfaces])[None, :]
+        half = np.array([0.5 * f.length_m for f in self.surfaces])[None, :] + 0.5 * self.cell_m
+        den = c * nx + s * ny                      # > 0: travelling into the surface's front
+        s_o = (rays.ox[:, None] - mx) * nx + (rays.oy[:, None] - my) * ny
+        s_e = (rays.ex[:, None] - mx) * nx + (rays.ey[:, None] - my) * ny
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = -s_o / den
+            along = (rays.ox[:, None] + t * c - mx) * -ny + (rays.oy[:, None] + t * s - my) * nx
+        ok = (den > 0.0) & (s_o < 0.0) & (s_e > margin_m) & (np.abs(along) <= half)
+        t = np.where(ok, t, np.inf)
+        k = np.argmin(t, axis=1)
+        best = t[np.arange(n), k]
+        hit = np.isfinite(best)
+        sid[hit] = np.array([f.sid for f in self.surfaces])[k[hit]]
+        dist[hit] = best[hit]
+        return sid, dist
+
 
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
@@ -209,32 +247,41 @@ def _signatures(grid: ReflectionGrid, p, window) -> tuple[np.ndarray, np.ndarray
     return spec[0], spec[1], normal
 
 
-def _groups(spec: np.ndarray, normal: np.ndarray, agree_rad: float) -> tuple[np.ndarray, ...]:
-    """Connected specular cells (8-neighbours) whose normals agree within `agree_rad`
-    (axially): (rows, cols, group label) per specular cell."""
+def _groups(rows: np.ndarray, cols: np.ndarray, side: np.ndarray, shape, agree_rad: float
+            ) -> np.ndarray:
+    """Group label per specular entry (cell `rows, cols`, `side` the direction, rad, of the
+    beams the cell is specular to; a cell holds one entry per side at most): entries of
+    neighbouring cells (8-neighbours) join when their sides agree within `agree_rad`, as
+    directions, not axes (a mirror's face and the image of the opposite wall can lie on one
+    line, one returned by beams travelling one way, the other by beams travelling the other
+    way; a cell's line normal, an axis, may point either way along it)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    rows, cols = np.nonzero(spec)
     k = rows.size
-    index = np.full(spec.shape, -1, np.int64)
-    index[rows, cols] = np.arange(k)
+    ny, nx = shape
+    # two layers: an entry goes in the first free one of its cell
+    index = np.full((2, ny, nx), -1, np.int64)
+    _, pos = np.unique(rows * nx + cols, return_index=True)
+    first = np.zeros(k, bool)
+    first[pos] = True
+    index[0, rows[first], cols[first]] = np.flatnonzero(first)
+    index[1, rows[~first], cols[~first]] = np.flatnonzero(~first)
     a_list, b_list = [], []
-    ny, nx = spec.shape
     for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
         r2, c2 = rows + dr, cols + dc
-        ok = (r2 >= 0) & (r2 < ny) & (c2 >= 0) & (c2 < nx)
-        j = np.full(k, -1, np.int64)
-        j[ok] = index[r2[ok], c2[ok]]
-        ok = j >= 0
-        ok[ok] &= _axial(normal[rows[ok], cols[ok]] - normal[rows[j[ok]], cols[j[ok]]]) \
-            <= agree_rad
-        a_list.append(np.flatnonzero(ok))
-        b_list.append(j[ok])
+        inside = (r2 >= 0) & (r2 < ny) & (c2 >= 0) & (c2 < nx)
+        for layer in (0, 1):
+            j = np.full(k, -1, np.int64)
+            j[inside] = index[layer, r2[inside], c2[inside]]
+            ok = j >= 0
+            ok[ok] &= np.abs(_wrap(side[ok] - side[j[ok]])) <= agree_rad
+            a_list.append(np.flatnonzero(ok))
+            b_list.append(j[ok])
     a, b = np.concatenate(a_list), np.concatenate(b_list)
     g = coo_matrix((np.ones(a.size), (a, b)), shape=(k, k))
     _, label = connected_components(g, directed=False)
-    return rows, cols, label
+    return label
 
 
 def _runs(s: np.ndarray, gap: float) -> list[np.ndarray]:
@@ -287,15 +334,17 @@ def _surfaces(grid: ReflectionGrid, p, window, spec_pos, spec_neg, normal) -> li
     hits_all = grid.dense("hits", window)
     mom_all = grid.dense("mom", window)
     res = grid.cell_m
-    for spec, flip in ((spec_pos, 0.0), (spec_neg, math.pi)):
-        if not spec.any():
-            continue
-        rows, cols, label = _groups(spec, normal, p.normal_agree_rad)
+    # one entry per cell and side it is specular to, the side as the direction of its beams
+    rp, cp = np.nonzero(spec_pos)
+    rn, cn = np.nonzero(spec_neg)
+    rows, cols = np.concatenate([rp, rn]), np.concatenate([cp, cn])
+    side = np.mod(np.concatenate([normal[rp, cp], normal[rn, cn] + math.pi]), 2 * math.pi)
+    if rows.size:
+        label = _groups(rows, cols, side, spec_pos.shape, p.normal_agree_rad)
         hits = hits_all[rows, cols].astype(np.float64)
         mom = mom_all[rows, cols]
         px = grid.x0 + (cols + ix0) * res + mom[:, 2] / np.maximum(hits, 1)
         py = grid.y0 + (rows + iy0) * res + mom[:, 3] / np.maximum(hits, 1)
-        side = normal[rows, cols] + flip
         for g in np.unique(label):
             grp = np.flatnonzero(label == g)
             if grp.size < p.min_surface_cells:
@@ -344,24 +393,58 @@ def _fold(x, y, s: Surface) -> tuple[np.ndarray, np.ndarray]:
 @dataclass(frozen=True, eq=False)
 class _Behind:
     """The attributed returns: per via cell (rows `r`, cols `c`, via surface `sid`, its via
-    returns `w`): whether it lies on directly seen structure and whether its fold does."""
+    returns `w`): the share of them that structure seen directly explains as they were drawn
+    (`on_direct`), and the share only their fold explains (`folds`)."""
 
     r: np.ndarray
     c: np.ndarray
     sid: np.ndarray
     w: np.ndarray
-    on_direct: np.ndarray
-    folds: np.ndarray          # fold on direct structure, the cell itself not: a reflection
-    ghost: np.ndarray          # the same about any surface the cell lies behind
+    on_direct: np.ndarray      # share of w: direct structure there returns that direction
+    folds: np.ndarray          # share of w: only folded (point and direction) is it explained
+    ghost: np.ndarray          # its fold about any surface lands on direct structure
     near_direct: np.ndarray    # (ny, nx): within match_m of directly seen structure
 
 
-def _behind(grid: ReflectionGrid, p, window, surfaces, candidate, counts, rule) -> _Behind:
+def _disk(radius_cells: int) -> np.ndarray:
+    k = int(radius_cells)
+    yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
+    return xx * xx + yy * yy <= k * k
+
+
+def _direct_bins(grid: ReflectionGrid, window, direct: np.ndarray, radius_cells: int
+                 ) -> np.ndarray:
+    """(ny, nx, bins) bool: a cell within `radius_cells` of directly seen structure that
+    returned, directly, beams of this direction bin or a neighbouring one (a wall returns
+    the beams that travel into its face; a box's far face, seen from inside, returns
+    none)."""
+    from scipy.ndimage import binary_dilation
+
+    d = (grid.dense("hits_b", window).astype(np.int32)
+         - grid.dense("via_hits_b", window)) > 0
+    d &= direct[..., None]
+    d = d | np.roll(d, 1, axis=2) | np.roll(d, -1, axis=2)
+    if radius_cells > 0 and d.any():
+        d = binary_dilation(d, structure=_disk(radius_cells)[..., None])
+    return d
+
+
+def _behind(grid: ReflectionGrid, p, window, surfaces, via_surfaces, candidate, counts, rule
+            ) -> _Behind:
+    """Judge the returns behind each surface by where and from which direction they were
+    drawn. A return through a pane comes from real structure and was drawn travelling as it
+    travelled: structure seen directly there returns beams of that direction. A mirror's
+    ghost is the fold of real structure: folded, point and direction, it lands on structure
+    seen directly that returns beams of the folded direction. A box of mirrors as wide as the
+    corridor round it puts the image of the corridor's wall onto its own far face, seen from
+    the other side: where the ghost was drawn lies structure, but it returns only beams
+    travelling the other way."""
     from scipy.ndimage import distance_transform_edt
 
     ix0, iy0, nx, ny = window
     hits, seen, hit_scans, via_hits, via_seen, via_sid = counts
     res = grid.cell_m
+    B = grid.bins
     d_hits = hits - via_hits
     direct = (_occupancy(d_hits, seen - via_seen, np.minimum(hit_scans, d_hits), **rule)
               == 100) & ~candidate
@@ -369,25 +452,32 @@ def _behind(grid: ReflectionGrid, p, window, surfaces, candidate, counts, rule) 
     near_direct = dist <= p.match_m
     vr, vc = np.nonzero((via_hits > 0) & (via_sid >= 0))
     vs = via_sid[vr, vc]
+    w = via_hits[vr, vc]
+    vb = grid.dense("via_hits_b", window)[vr, vc].astype(np.float64)      # (K, B)
+    dirb = _direct_bins(grid, window, direct, round(p.match_m / res))
+    theta = (np.arange(B) + 0.5) * (2.0 * math.pi / B)
     cx = grid.x0 + (vc + ix0 + 0.5) * res
     cy = grid.y0 + (vr + iy0 + 0.5) * res
-    fold_ok = np.zeros(vr.size, bool)
-    for s in surfaces:
+    # as drawn: structure seen directly at the cell returns the via returns' directions
+    as_drawn = (vb * dirb[vr, vc]).sum(axis=1)
+    as_folded = np.zeros(vr.size)
+    for s in via_surfaces:
         m = vs == s.sid
         fx, fy = _fold(cx[m], cy[m], s)
         c = np.floor((fx - grid.x0) / res).astype(np.int64) - ix0
         r = np.floor((fy - grid.y0) / res).astype(np.int64) - iy0
         ok = (c >= 0) & (c < nx) & (r >= 0) & (r < ny)
-        f = np.zeros(m.sum(), bool)
-        f[ok] = near_direct[r[ok], c[ok]]
-        fold_ok[m] = f
+        fb = direction_bin(2.0 * s.normal_rad + math.pi - theta, B)     # folded directions
+        sup = np.zeros(m.sum())
+        sup[ok] = (vb[m][ok] * dirb[r[ok][:, None], c[ok][:, None], fb[None, :]]
+                   * ~dirb[vr[m][ok][:, None], vc[m][ok][:, None], np.arange(B)[None, :]]
+                   ).sum(axis=1)
+        as_folded[m] = sup
     # a ghost may come from a later surface than the first one its beam crossed (through a
-    # pane, then folded by the far side of the box): fold about every surface it lies behind
-    fold_any = fold_ok.copy()
-    for s in surfaces:
-        nxs, nys = math.cos(s.normal_rad), math.sin(s.normal_rad)
-        mx, my = 0.5 * (s.p0[0] + s.p1[0]), 0.5 * (s.p0[1] + s.p1[1])
-        m = ~fold_any & ((cx - mx) * nxs + (cy - my) * nys > 0.0)
+    # pane, then folded by the box's far side from within): fold about every surface
+    fold_any = np.zeros(vr.size, bool)
+    for s in (*via_surfaces, *surfaces):
+        m = ~fold_any
         fx, fy = _fold(cx[m], cy[m], s)
         c = np.floor((fx - grid.x0) / res).astype(np.int64) - ix0
         r = np.floor((fy - grid.y0) / res).astype(np.int64) - iy0
@@ -395,9 +485,12 @@ def _behind(grid: ReflectionGrid, p, window, surfaces, candidate, counts, rule) 
         f = np.zeros(m.sum(), bool)
         f[ok] = near_direct[r[ok], c[ok]]
         fold_any[m] = f
-    on_direct = near_direct[vr, vc]
-    return _Behind(vr, vc, vs, via_hits[vr, vc], on_direct, fold_ok & ~on_direct,
-                   fold_any & ~on_direct, near_direct)
+    wf = np.maximum(vb.sum(axis=1), 1.0)
+    # a ghost is judged on its own cell: structure seen directly is real even where glass
+    # also shows it, but a cell every return of which came through a surface is not made
+    # real by a wall beside it (an image of a room's wall lies just beyond that wall's end)
+    return _Behind(vr, vc, vs, w, np.minimum(as_drawn / wf, 1.0),
+                   np.minimum(as_folded / wf, 1.0), fold_any & ~direct[vr, vc], near_direct)
 
 
 def _images(grid: ReflectionGrid, window, surfaces, near_direct, p) -> set[int]:
@@ -438,9 +531,20 @@ def _images(grid: ReflectionGrid, window, surfaces, near_direct, p) -> set[int]:
     return out
 
 
-def _kind(s: Surface, bh: _Behind, p) -> Surface:
-    """Name a surface from its behind-returns (see the module docstring)."""
-    m = bh.sid == s.sid
+def _same(s: Surface, t: Surface) -> bool:
+    """Whether two surfaces (of two classifications) are one: a cell in common, facing the
+    same way."""
+    if math.cos(s.normal_rad - t.normal_rad) <= 0.0:
+        return False
+    a = s.cells[:, 0] * (1 << 31) + s.cells[:, 1]
+    b = t.cells[:, 0] * (1 << 31) + t.cells[:, 1]
+    return bool(np.isin(a, b).any())
+
+
+def _kind(s: Surface, bh: _Behind, p, via_surfaces) -> Surface:
+    """Name a surface from its behind-returns (see the module docstring): those of the
+    surfaces of the attribution that are it."""
+    m = np.isin(bh.sid, [t.sid for t in via_surfaces if _same(s, t)])
     w = bh.w[m]
     n = int(w.sum())
     a = float((w * bh.on_direct[m]).sum() / n) if n else math.nan
@@ -492,7 +596,9 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
     ghost = np.zeros((ny, nx), bool)
     h_t, s_t = hits, seen
     if attributed and surfaces:
-        bh = _behind(grid, p, window, surfaces, candidate, counts, rule)
+        # the via counts name the surfaces of the attribution pass (renumbered since)
+        via_surfaces = grid.via_surfaces or tuple(surfaces)
+        bh = _behind(grid, p, window, surfaces, via_surfaces, candidate, counts, rule)
         ghost[bh.r, bh.c] = bh.ghost & (bh.w >= p.ghost_via_share * hits[bh.r, bh.c])
         images = _images(grid, window, surfaces, bh.near_direct, p)
         for s in surfaces:
@@ -504,10 +610,12 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
             if s.sid not in images:
                 candidate[s.cells[:, 1] - iy0, s.cells[:, 0] - ix0] = True
         ghost &= ~candidate
-        surfaces = [_kind(s, bh, p) for s in surfaces if s.sid not in images]
+        surfaces = [_kind(s, bh, p, via_surfaces) for s in surfaces if s.sid not in images]
         # a mirror shows nothing of what lies behind it: the counts of beams that crossed
         # one, and every ghost's returns, are not evidence of the cells they reached
-        mirror_ids = np.array([s.sid for s in surfaces if s.kind == "mirror"], np.int64)
+        mirror_ids = np.array([t.sid for t in via_surfaces
+                               if any(s.kind == "mirror" and _same(s, t) for s in surfaces)],
+                              np.int64)
         behind_mirror = np.isin(via_sid, mirror_ids) & ~candidate
         h_t = np.where(behind_mirror | ghost, hits - via_hits, hits)
         s_t = np.where(behind_mirror, seen - via_seen, np.where(ghost, seen - via_hits, seen))
