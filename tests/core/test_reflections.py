@@ -301,3 +301,91 @@ def test_attribution_marks_the_beams_through_a_surface():
     inc = np.degrees(np.abs(np.arctan2(c, s)))
     clear = (np.abs(np.abs(x_at) - 1.0) > 0.06) & ((inc < 3.0) | (inc > 6.0))
     assert np.array_equal((via >= 0)[clear], crosses[clear])
+
+
+def _loop_first_crossing(rays, surfaces, margin, cell_m):
+    """Plain loop: per beam, per surface, the segment crossed from its front, within its
+    ends plus half a cell, the return more than `margin` behind its line; the nearest."""
+    sid, dist = [], []
+    for i in range(rays.r.size):
+        c, s = math.cos(rays.phi[i]), math.sin(rays.phi[i])
+        best, best_t = -1, math.inf
+        for f in surfaces:
+            nx, ny = math.cos(f.normal_rad), math.sin(f.normal_rad)
+            mx, my = 0.5 * (f.p0[0] + f.p1[0]), 0.5 * (f.p0[1] + f.p1[1])
+            den = c * nx + s * ny
+            s_o = (rays.ox[i] - mx) * nx + (rays.oy[i] - my) * ny
+            s_e = (rays.ex[i] - mx) * nx + (rays.ey[i] - my) * ny
+            if den <= 0.0 or s_o >= 0.0 or s_e <= margin:
+                continue
+            t = -s_o / den
+            qx, qy = rays.ox[i] + t * c, rays.oy[i] + t * s
+            along = (qx - mx) * -ny + (qy - my) * nx
+            if abs(along) <= 0.5 * f.length_m + 0.5 * cell_m and t < best_t:
+                best, best_t = f.sid, t
+        sid.append(best)
+        dist.append(best_t)
+    return np.array(sid), np.array(dist)
+
+
+def test_first_crossing_matches_a_plain_loop():
+    from sentinel_slam.core.reflections import ReflectionMap, Surface
+
+    rng = np.random.default_rng(5)
+    surfaces = []
+    for k in range(5):
+        cx, cy = rng.uniform(-2, 2, 2)
+        a = rng.uniform(0, 2 * math.pi)
+        half = rng.uniform(0.2, 1.0)
+        tx, ty = -math.sin(a), math.cos(a)
+        surfaces.append(Surface(k, "glass", (cx - half * tx, cy - half * ty),
+                                (cx + half * tx, cy + half * ty), a, np.zeros((0, 2), int)))
+    n = 3000
+    ox, oy = rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)
+    rays = map_rays(ox, oy, rng.uniform(-math.pi, math.pi, n), rng.uniform(0.1, 6.0, n))
+    z = np.zeros((1, 1))
+    rm = ReflectionMap(RES, 0.0, 0.0, (0, 0, 1, 1), z.astype(np.uint8), z.astype(np.int8),
+                       z.astype(np.int8), z.astype(np.int32), tuple(surfaces), True)
+    sid, dist = rm.first_crossing(rays, P.pass_margin_m)
+    ref_sid, ref_dist = _loop_first_crossing(rays, surfaces, P.pass_margin_m, RES)
+    assert (ref_sid >= 0).sum() > 100            # the test crosses surfaces
+    np.testing.assert_array_equal(sid, ref_sid)
+    np.testing.assert_allclose(dist[sid >= 0], ref_dist[sid >= 0], rtol=0, atol=1e-9)
+    assert np.all(np.isinf(dist[sid < 0]))
+
+
+def test_groups_match_a_plain_loop():
+    """Specular entries (cell, side direction) join when neighbouring and facing within the
+    angle as directions: against a plain union-find over every pair."""
+    from sentinel_slam.core.reflections import _groups
+
+    rng = np.random.default_rng(2)
+    shape = (12, 14)
+    cells = rng.integers(0, 12 * 14, 60)
+    rows, cols = np.divmod(np.unique(cells), shape[1])
+    side = rng.choice([0.1, 0.3, math.pi, 2 * math.pi - 0.1], rows.size)
+    # a second entry (the other side) in some cells
+    two = rng.random(rows.size) < 0.4
+    rows = np.concatenate([rows, rows[two]])
+    cols = np.concatenate([cols, cols[two]])
+    side = np.concatenate([side, np.mod(side[two] + math.pi, 2 * math.pi)])
+    agree = 0.5236
+    label = _groups(rows, cols, side, shape, agree)
+    k = rows.size
+    parent = list(range(k))
+
+    def find(a):
+        while parent[a] != a:
+            a = parent[a]
+        return a
+
+    for a in range(k):
+        for b in range(k):
+            near = max(abs(rows[a] - rows[b]), abs(cols[a] - cols[b])) == 1
+            d = abs((side[a] - side[b] + math.pi) % (2 * math.pi) - math.pi)
+            if near and d <= agree:
+                parent[find(a)] = find(b)
+    ref = np.array([find(a) for a in range(k)])
+    # the same partition
+    for a in range(k):
+        np.testing.assert_array_equal(label == label[a], ref == ref[a])
