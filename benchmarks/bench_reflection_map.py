@@ -23,6 +23,11 @@ Then another trial is scored through `score_bag(..., map_spec=DIR/map.yaml)` (th
 independent ray cast of the simulated world (`bench_map_aware`'s counting): precision and
 recall over all 360 deg, share of valid beams masked.
 
+`--reference`: the scored trial also with the bag's own /map (the floor plan's map, what a
+localised robot is given), for comparison. Where the world has foil, the line adds the foil
+beams that came back more than 10 cm off their surface (the label's off-surface distance: the
+range error projected on the surface's normal) and the share of them masked.
+
 `--real DIR ...`: per recording a map of the first half (reflection-aware, and plain for
 comparison), its specular cells as a share of its occupied cells, and the second half scored
 with each (`bench_map_aware._real`: share of valid beams masked).
@@ -153,8 +158,34 @@ def figure(world, map_dir: Path, out: Path, title: str) -> None:
     plt.close(fig)
 
 
+FOIL_FAR_M = 0.10
+
+
+def _foil_far(run, masks) -> tuple[int, int]:
+    """(foil beams returned more than FOIL_FAR_M off their surface, how many of them masked):
+    the first surface the beam met is foil, the distance as the labels measure it."""
+    from sentinel_slam.paper.analysis.detection import _COS_CAP, _beam_world_angles
+    from sentinel_slam.sim.geometry import segment_arrays
+
+    r = np.vstack([s.ranges for s in run.scans]).astype(np.float64)
+    sc = run.scans[0]
+    returned = np.isfinite(r) & (r > sc.range_min) & (r < sc.range_max)
+    _, normals = segment_arrays(run.world.walls)
+    surf = run.beam_surfaces
+    hit = surf >= 0
+    nrm = normals[np.where(hit, surf, 0)]
+    ang = _beam_world_angles(run)
+    cos_i = np.abs(np.cos(ang) * nrm[..., 0] + np.sin(ang) * nrm[..., 1])
+    with np.errstate(invalid="ignore"):
+        off = np.abs(r - run.true_ranges) * np.maximum(cos_i, _COS_CAP)
+    mat = np.array([w.material for w in run.world.walls])
+    far = returned & hit & (mat[np.where(hit, surf, 0)] == "foil") & (off > FOIL_FAR_M)
+    m = np.vstack([np.zeros(r.shape[1], bool) if x is None else x for x in masks])
+    return int(far.sum()), int((far & m).sum())
+
+
 def _simulated(world_name, cond, map_trial, score_trial, seed, duration, params, work,
-               figure_path: Path | None = None):
+               figure_path: Path | None = None, reference: bool = False):
     world = builtin_world(world_name, cond)
     if duration:
         world = world.with_duration(duration)
@@ -178,9 +209,14 @@ def _simulated(world_name, cond, map_trial, score_trial, seed, duration, params,
         srun = simulate_run(world, score_trial, seed)
         sbag = work / f"{world_name}_{cond}_{score_trial}"
         simbag.write_bag(srun, sbag, force=True)
-        for name, d in (("reflection-aware", map_dir), ("plain", plain_dir)):
-            masks, _ = _masks(sbag, params, map_spec=str(d / "map.yaml"))
+        specs = [("reflection-aware", str(map_dir / "map.yaml")),
+                 ("plain", str(plain_dir / "map.yaml"))]
+        if reference:
+            specs.append(("reference /map", "/map"))
+        for name, spec in specs:
+            masks, _ = _masks(sbag, params, map_spec=spec)
             scored[name] = _sim_counts(srun, masks)
+            scored[name]["foil_far"], scored[name]["foil_far_masked"] = _foil_far(srun, masks)
     return q, scored
 
 
@@ -195,6 +231,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration-s", type=float, default=0.0, help="0: the world's")
     ap.add_argument("--profile", default="deployment")
     ap.add_argument("--real", nargs="*", default=[])
+    ap.add_argument("--reference", action="store_true",
+                    help="score also with the bag's /map (the floor plan's)")
     ap.add_argument("--figure", type=Path, default=None,
                     help="draw the first condition's built map into this PNG")
     a = ap.parse_args(argv)
@@ -209,7 +247,8 @@ def main(argv: list[str] | None = None) -> int:
             for k, cond in enumerate(conds):
                 q, scored = _simulated(a.world, cond, a.map_trial,
                                        None if a.no_score else a.score_trial, a.seed,
-                                       a.duration_s, params, work, a.figure if k == 0 else None)
+                                       a.duration_s, params, work, a.figure if k == 0 else None,
+                                       a.reference)
                 print(f"\n{a.world} {cond}: map from trial {a.map_trial} (seed {a.seed}), "
                       f"built in {q['build_s']:.0f} s, {q['tiles']} tiles {q['tile_mb']:.1f} MB")
                 for name, kind, drawn, own in q["walls"]:
@@ -221,9 +260,14 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"  specular cells {q['specular_cells']} of {q['occupied']} occupied")
                 for name, c in scored.items():
                     p, r, share = _pr(c)
-                    print(f"  score trial {a.score_trial} with the {name} map: precision "
-                          f"{p:.3f} recall {r:.3f} masked {100 * share:.3f} % "
-                          f"(tp {c['tp']} fp {c['fp']} fn {c['fn']})")
+                    line = (f"  score trial {a.score_trial} with the {name} map: precision "
+                            f"{p:.3f} recall {r:.3f} masked {100 * share:.3f} % "
+                            f"(tp {c['tp']} fp {c['fp']} fn {c['fn']})")
+                    if c["foil_far"]:
+                        line += (f"; foil > {100 * FOIL_FAR_M:.0f} cm off: "
+                                 f"{c['foil_far_masked'] / c['foil_far']:.3f} masked "
+                                 f"({c['foil_far_masked']} of {c['foil_far']})")
+                    print(line)
         if a.real:
             for plain in (False, True):
                 for name, s in _real(a.real, params, work, plain=plain):

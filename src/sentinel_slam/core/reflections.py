@@ -631,7 +631,10 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
         classes[rr, cc] = np.where((named == 0) | (named == CLASS_CODES["other_specular"]),
                                    CLASS_CODES[s.kind], named)
     classes[ghost] = CLASS_CODES["ghost"]
-    occ[ghost & (occ == 100)] = 0
+    # a ghost is free where beams that reached it directly saw it often enough, unknown where
+    # only beams through a surface did (behind a wall, nothing seen says the space is free)
+    direct_seen = seen - via_seen
+    occ[ghost] = np.where(direct_seen[ghost] >= min_seen, 0, -1)
     occ[sid[0] >= 0] = 100
     return ReflectionMap(grid.cell_m, grid.x0, grid.y0, window, classes, occ, plain, sid[0],
                          tuple(surfaces), attributed, sid[1])
