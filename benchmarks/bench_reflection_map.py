@@ -163,24 +163,18 @@ FOIL_FAR_M = 0.10
 
 def _foil_far(run, masks) -> tuple[int, int]:
     """(foil beams returned more than FOIL_FAR_M off their surface, how many of them masked):
-    the first surface the beam met is foil, the distance as the labels measure it."""
-    from sentinel_slam.paper.analysis.detection import _COS_CAP, _beam_world_angles
-    from sentinel_slam.sim.geometry import segment_arrays
+    the first surface the beam met is foil, the distance as the labels measure it (their
+    rule with FOIL_FAR_M as the tolerance)."""
+    from sentinel_slam.paper.analysis.detection import beam_labels
 
-    r = np.vstack([s.ranges for s in run.scans]).astype(np.float64)
-    sc = run.scans[0]
-    returned = np.isfinite(r) & (r > sc.range_min) & (r < sc.range_max)
-    _, normals = segment_arrays(run.world.walls)
+    lab = beam_labels(run, tol_m=FOIL_FAR_M)
+    t = run.true_ranges
+    measurable = (t >= run.lidar.physical_min_m) & (t <= run.lidar.range_max)
     surf = run.beam_surfaces
     hit = surf >= 0
-    nrm = normals[np.where(hit, surf, 0)]
-    ang = _beam_world_angles(run)
-    cos_i = np.abs(np.cos(ang) * nrm[..., 0] + np.sin(ang) * nrm[..., 1])
-    with np.errstate(invalid="ignore"):
-        off = np.abs(r - run.true_ranges) * np.maximum(cos_i, _COS_CAP)
     mat = np.array([w.material for w in run.world.walls])
-    far = returned & hit & (mat[np.where(hit, surf, 0)] == "foil") & (off > FOIL_FAR_M)
-    m = np.vstack([np.zeros(r.shape[1], bool) if x is None else x for x in masks])
+    far = lab.wrong & measurable & hit & (mat[np.where(hit, surf, 0)] == "foil")
+    m = np.vstack([np.zeros(far.shape[1], bool) if x is None else x for x in masks])
     return int(far.sum()), int((far & m).sum())
 
 

@@ -357,7 +357,7 @@ def test_first_crossing_matches_a_plain_loop():
 def test_groups_match_a_plain_loop():
     """Specular entries (cell, side direction) join when neighbouring and facing within the
     angle as directions: against a plain union-find over every pair."""
-    from sentinel_slam.core.reflections import _groups
+    from sentinel_slam.core.reflections import specular_groups
 
     rng = np.random.default_rng(2)
     shape = (12, 14)
@@ -370,7 +370,7 @@ def test_groups_match_a_plain_loop():
     cols = np.concatenate([cols, cols[two]])
     side = np.concatenate([side, np.mod(side[two] + math.pi, 2 * math.pi)])
     agree = 0.5236
-    label = _groups(rows, cols, side, shape, agree)
+    label = specular_groups(rows, cols, side, shape, agree)
     k = rows.size
     parent = list(range(k))
 

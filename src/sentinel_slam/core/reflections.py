@@ -46,7 +46,8 @@ import numpy as np
 from .odom_grid import direction_bin
 from .reflection_grid import ReflectionGrid
 
-__all__ = ["CLASS_CODES", "ReflectionMap", "Surface", "cell_signature", "classify"]
+__all__ = ["CLASS_CODES", "ReflectionMap", "Surface", "cell_signature", "classify",
+           "specular_groups"]
 
 # class codes of ReflectionMap.classes (the map files give each its own grey value)
 CLASS_CODES = {"none": 0, "glass": 1, "mirror": 2, "ghost": 3, "other_specular": 4}
@@ -247,7 +248,7 @@ def _signatures(grid: ReflectionGrid, p, window) -> tuple[np.ndarray, np.ndarray
     return spec[0], spec[1], normal
 
 
-def _groups(rows: np.ndarray, cols: np.ndarray, side: np.ndarray, shape, agree_rad: float
+def specular_groups(rows: np.ndarray, cols: np.ndarray, side: np.ndarray, shape, agree_rad: float
             ) -> np.ndarray:
     """Group label per specular entry (cell `rows, cols`, `side` the direction, rad, of the
     beams the cell is specular to; a cell holds one entry per side at most): entries of
@@ -340,7 +341,7 @@ def _surfaces(grid: ReflectionGrid, p, window, spec_pos, spec_neg, normal) -> li
     rows, cols = np.concatenate([rp, rn]), np.concatenate([cp, cn])
     side = np.mod(np.concatenate([normal[rp, cp], normal[rn, cn] + math.pi]), 2 * math.pi)
     if rows.size:
-        label = _groups(rows, cols, side, spec_pos.shape, p.normal_agree_rad)
+        label = specular_groups(rows, cols, side, spec_pos.shape, p.normal_agree_rad)
         hits = hits_all[rows, cols].astype(np.float64)
         mom = mom_all[rows, cols]
         px = grid.x0 + (cols + ix0) * res + mom[:, 2] / np.maximum(hits, 1)
