@@ -18,16 +18,21 @@ direction, the returns and the pass-throughs of the whole recording) and classif
   straight (`max_surface_spread_m`).
 - **what lies behind a surface.** After an attribution pass
   (:meth:`~.reflection_grid.ReflectionGrid.attribute`), the returns of beams that crossed a
-  surface before their return are known per cell. Folded about the surface's line, a mirror's
-  ghost lands on structure the robot saw directly (the virtual room is the real one mirrored);
-  a return through glass comes from real structure behind the pane and its fold lands on
-  nothing in particular. Per surface, the share of its behind-returns whose fold lands within
-  `match_m` of directly seen structure decides: at least `mirror_fold_share` (and more than
-  the share that land on direct structure unfolded): **mirror**; at most `glass_fold_share`:
-  **glass**; in between, or fewer than `min_behind_returns`: **other specular**.
+  surface before their return are known per cell and direction (a beam went through a
+  surface when it meets its segment from the front and returns more than `pass_margin_m`
+  behind its line: :meth:`ReflectionMap.first_crossing`). Folded about the surface's line,
+  point and direction, a mirror's ghost lands on structure the robot saw directly that
+  returns the folded direction (the virtual room is the real one mirrored); a return through
+  glass comes from real structure behind the pane, which returns, directly too, beams of the
+  direction it was drawn with. Per surface, the shares of its behind-returns explained as
+  drawn and only as folded (within `match_m`, a direction bin either side) decide: folded at
+  least `mirror_fold_share` of those not explained as drawn: **mirror**; at most
+  `glass_fold_share`: **glass**; in between, or fewer than `min_behind_returns`: **other
+  specular**.
 - **ghost**: a cell whose returns arrived (at least `ghost_via_share` of them) through a
-  surface and whose fold about it, or about another surface it lies behind (through a pane,
-  then folded by the box's far side), lands on directly seen structure. Not occupied: free where
+  surface, that is not itself directly seen structure, and whose fold about a surface (from
+  either side: through a pane, then folded by the box's far side from within) lands on
+  directly seen structure. Not occupied: free where
   direct beams saw it, unknown where nothing else did. Cells seen only through a mirror (its
   virtual room) lose those counts: a mirror shows nothing about what is behind it.
 
