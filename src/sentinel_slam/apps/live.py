@@ -27,20 +27,21 @@ what the offline scorer sees, except for samples a best-effort link drops (count
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 import time
 from collections.abc import Callable
 from typing import Any
 
-from ..core import CameraEvent, ClockEvent, DepthEvent, Driver, Engine, ScanEvent, TransformEvent
+from ..core import Driver, Engine
 from ..core.detectors.localizability import result_of
 from ..errors import ConfigError, MapError
 from ..params import Params
 from ..ros import messages as M
+from ..ros.map_aware import MapAware
 from ..ros.maps import grid_from_msg
-from ..ros.odom_feed import OdomFeed, wants_odometry
-from ..ros.tf import TfTree
+from ..ros.odom_feed import OdomFeed
+from ..ros.session_layer import SessionLayer
+from ..ros.stream import Stream
 from ..ros.verdict_messages import VerdictMessages, reflections_payload
 from ..transport.dds_codec import DecodeError, decode, pad4
 from ..types import CameraModel, Scan, Transform, Verdict, VerdictKind
@@ -57,7 +58,6 @@ from .live_endpoints import (
 )
 from .live_guard import input_problem, payload_problem
 from .live_status import LinkHealth, NodeStats, status_line, window_snapshot
-from .session_layer import SessionLayer
 
 __all__ = [
     "INPUTS",
@@ -75,9 +75,6 @@ __all__ = [
 # A scan stamped this far ahead of the watchdog's wall-clock "now" is a clock jump, not a late
 # scan (transport jitter is milliseconds).
 _JUMP_TOLERANCE_NS = 250_000_000
-# /tf_static messages replayed into the fresh TF buffer after a clock jump (one per broadcaster
-# is what matters; a bound keeps a chatty one from growing the list without end)
-_KEPT_STATIC_MESSAGES = 256
 
 
 def log_stderr(line: str) -> None:
@@ -102,8 +99,8 @@ class NodeCore:
     The map detector runs with `ref_map` (a GridMap, e.g. from a map_server YAML file) or
     `map_topic` (an OccupancyGrid topic: each map received replaces the one in use once it is
     prepared, see :mod:`.live_map`; `background_maps` False prepares it in :meth:`handle`).
-    The pose comes from /tf and /tf_static; without a map, enabled map-less detectors get the
-    odom pose from the same messages (:class:`~sentinel_slam.ros.odom_feed.OdomFeed`).
+    Everything decoded goes to one :class:`~sentinel_slam.ros.stream.Stream`, which owns the
+    engine, the transform buffer and the pose, map and session feeds, as bag scoring's does.
     """
 
     def __init__(
@@ -133,7 +130,6 @@ class NodeCore:
         self.sim_time = bool(params.live.use_sim_time)
         self._sim_now_ns: int | None = None  # the newest /clock (with sim_time)
         self._jumps = JumpWatch(params.live.time_jump_s)
-        self._static_tf: list[list[tuple[int, Transform]]] = []  # kept across a clock jump
         self.use_camera = bool(params.topics.depth) and params.cross_modal.enabled
         self.profile = params.profile_label  # named in every diagnostic and status line
         self._last_stamp_ns: int | None = None
@@ -150,35 +146,36 @@ class NodeCore:
             from .live_map import MapInbox
 
             self.maps = MapInbox(_prepare_map, background=background_maps)
-        self._build_engine(ref_map, map_topic)
+        # the engine and everything that holds time-ordered state for it: a clock jump
+        # starts it again (reset_time)
+        self.stream = Stream(params, ref_map=ref_map, map_topic=map_topic or None,
+                             tf_configures=True, log=log)
+        self.publishes_reflections = self.stream.publishes_reflections
         # per-beam masks exist whenever a detector runs: /sentinel/beams and the mask totals
         self.publishes_beams = bool(self.engine.detectors) and (
             self.aware is not None or self.engine.detecting)
         self.outputs = VerdictMessages(params, beams=self.publishes_beams)
 
-    def _build_engine(self, ref_map: Any, map_topic: str | None) -> None:
-        """The engine and everything that holds time-ordered state for it: the transform
-        tree, the map-aware pose lookup (the map and the pose from /tf + /tf_static), the odom
-        pose feed. Built at start and again after a clock jump."""
-        params = self.params
-        self.engine = Engine(params)
-        self.tf = TfTree()
-        self.driver = Driver(self.engine, transforms=self.tf, tf_source=params.topics.tf_static,
-                             log=self.log)
-        self.aware = None
-        if ref_map is not None or map_topic:
-            from ..ros.map_aware import MapAware
+    # the stream's parts, read by the status line and the tests
+    @property
+    def engine(self) -> Engine:
+        return self.stream.engine
 
-            self.aware = MapAware(self.engine, grid=ref_map, map_topic=map_topic or None,
-                                  driver=self.driver)
-        # a clock jump rebuilds the session map too: its keyframes' order and poses are lost
-        self.session = SessionLayer.create(self.engine, params, map_given=self.aware is not None)
-        # the map-less detectors read the odom pose from the same TF messages (with a map
-        # only those that run beside it, `when_map`); so does the session map without a map
-        self.odom = OdomFeed(self.session or self.engine) \
-            if wants_odometry(params, with_map=self.aware is not None) \
-            or (self.session is not None and self.aware is None) else None
-        self.publishes_reflections = self.session is not None
+    @property
+    def driver(self) -> Driver:
+        return self.stream.driver
+
+    @property
+    def aware(self) -> MapAware | None:
+        return self.stream.aware
+
+    @property
+    def odom(self) -> OdomFeed | None:
+        return self.stream.odom
+
+    @property
+    def session(self) -> SessionLayer | None:
+        return self.stream.session
 
     # ------------------------------------------------------------------ inputs
 
@@ -235,13 +232,8 @@ class NodeCore:
         gate, hold), an empty TF buffer but the static transforms, the watchdog unarmed until
         the next scan. The camera model and the map in use are kept; counters go on."""
         self.stats.clock_jumps += 1
-        camera = self.driver.camera
-        grid = self.aware.grid if self.aware is not None else None
-        self._build_engine(grid, self.topics["map"] or None)
-        for stamped in self._static_tf:
-            self._feed_static(stamped)
-        if camera is not None:
-            self.driver.feed(CameraEvent(camera))
+        # a clock jump rebuilds the session map too: its keyframes' order and poses are lost
+        self.stream = self.stream.restarted()
         self._last_stamp_ns = self._last_arrival_ns = None
         self._sim_now_ns = None
         self.log(f"clock jump: {why}; TF buffer, detector windows and watchdog reset "
@@ -257,16 +249,11 @@ class NodeCore:
     @property
     def wants_tf(self) -> bool:
         """Whether an enabled detector needs dynamic /tf (the map's or the odom pose)."""
-        return self.aware is not None or self.odom is not None
+        return self.stream.wants_tf
 
     def _on_tf(self, msg: Any) -> None:
-        if not self.wants_tf:
-            return
-        stamped = M.tfmsg_to_transforms(msg)
-        if self.aware is not None:
-            self.aware.on_tf(stamped)
-        if self.odom is not None:
-            self.odom.on_tf(stamped)
+        if self.wants_tf:
+            self.stream.on_tf(M.tfmsg_to_transforms(msg))
 
     def _on_map(self, msg: Any) -> None:
         if self.maps is None:
@@ -295,7 +282,7 @@ class NodeCore:
             return
         assert self.aware is not None
         first = self.aware.grid is None
-        self.aware.on_map(grid)
+        self.stream.on_map(grid)
         self.log(f"map {grid.width}x{grid.height} in use"
                  f"{'' if first else ', replacing the previous one'}")
 
@@ -313,24 +300,11 @@ class NodeCore:
         scan = M.msg_to_scan(msg)
         arrival = self.mono_ns()
         self._skip_catch_up(scan, arrival)
-        note = self.aware.before_scan(scan) if self.aware is not None else ""
-        if self.odom is not None:
-            self.odom.set_laser_frame(scan.frame)  # the mount is base -> the scan's frame
-        verdicts = self.driver.feed(ScanEvent(scan))
-        if note and verdicts:
-            v = verdicts[-1]
-            verdicts[-1] = dataclasses.replace(
-                v, reason="; ".join(r for r in (v.reason, note) if r))
+        verdicts = self.stream.on_scan(scan)  # the map note in its reason, the session fed
         self._last_stamp_ns = scan.stamp_ns
         self._last_arrival_ns = arrival
         self._emit(verdicts, t0_ns)
-        if self.session is not None and verdicts:
-            self._session_after(verdicts[-1])
-
-    def _session_after(self, v: Verdict) -> None:
-        """The scored scan joins the session map; a changed reflections grid is published."""
-        self.session.after_scan(v)
-        grid = self.session.take_reflections()
+        grid = self.stream.take_reflections()
         if grid is not None:
             self.publish("reflections", pad4(reflections_payload(grid)))
             st = self.stats.published
@@ -353,8 +327,8 @@ class NodeCore:
             return
         if stamp - now <= _JUMP_TOLERANCE_NS:
             return  # ordinary lateness: the engine emits the few ticks due before the scan
-        self._emit(self.driver.feed(ClockEvent(now)), None)
-        skipped = self.engine.skip_ticks(scan)
+        self._emit(self.stream.clock(now), None)
+        skipped = self.stream.skip_ticks(scan)
         if skipped:
             self.log(f"scan stamps jumped {(stamp - now) * 1e-9:.1f} s ahead of the time "
                      f"elapsed; {skipped} catch-up timeout verdicts not emitted")
@@ -367,26 +341,15 @@ class NodeCore:
             self._warned_camera = True
             self.log(f"depth frames arrive on {self.topics['depth']} but the camera is not "
                      f"configured yet ({self._camera_missing()}); R = R_geo meanwhile")
-        self.driver.feed(DepthEvent(frame))
+        self.stream.on_depth(frame)
 
     def _on_camera_info(self, msg: Any) -> None:
         if self.use_camera:
-            self.driver.feed(CameraEvent(M.msg_to_camera(msg)))
+            self.stream.on_camera(M.msg_to_camera(msg))
 
     def _on_tf_static(self, msg: Any) -> None:
-        stamped = M.tfmsg_to_transforms(msg)
-        self._static_tf.append(stamped)
-        del self._static_tf[:-_KEPT_STATIC_MESSAGES]
-        self._feed_static(stamped)
-
-    def _feed_static(self, stamped: list[tuple[int, Transform]]) -> None:
-        # a new broadcaster may complete or change the chain; the driver re-resolves
-        transforms = tuple(tr for _stamp, tr in stamped)
-        self.driver.feed(TransformEvent(transforms, static=True))
-        if self.aware is not None:
-            self.aware.on_tf(stamped, static=True)
-        if self.odom is not None:
-            self.odom.on_tf(stamped, static=True)
+        # kept by the stream across a clock jump; the driver re-resolves the chains
+        self.stream.on_tf(M.tfmsg_to_transforms(msg), static=True)
 
     # ------------------------------------------------------------------ camera / extrinsic
 
@@ -433,7 +396,7 @@ class NodeCore:
         now = self.mono_ns()
         engine_now = self.engine_now_ns(now)
         if engine_now is not None:
-            self._emit(self.driver.feed(ClockEvent(engine_now)), None)
+            self._emit(self.stream.clock(engine_now), None)
         elif self._last_stamp_ns is None:
             self.health.idle(now)
         self.health.check(now)

@@ -1,19 +1,20 @@
 """The reference map of a scoring run: the `--map` argument (a map file, a GridMap or a topic in
 the bag), the checks of the map and pose topics, and the routing of /tf, /tf_static, map and
-pose messages to :class:`~sentinel_slam.ros.map_aware.MapAware`."""
+pose messages to the run's :class:`~sentinel_slam.ros.stream.Stream`."""
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 from ..core.grid_map import GridMap
 from ..errors import BagError
 from ..ros.bag import BagReader, RawMessage
-from ..ros.map_aware import MapAware
 from ..ros.maps import OCCUPANCY_GRID, grid_from_msg, is_map_topic, load_map_file
 from ..ros.messages import MSGTYPES, odometry_to_pose, tfmsg_to_transforms
+from ..ros.stream import Stream
 
-__all__ = ["POSE_TYPES", "check_map_topic", "check_pose_topic", "feed_map_input", "resolve_map"]
+__all__ = ["POSE_TYPES", "check_map_topic", "check_pose_topic", "feed_stream_input", "resolve_map"]
 
 POSE_TYPES = ("geometry_msgs/msg/PoseWithCovarianceStamped", MSGTYPES["odometry"])
 
@@ -53,31 +54,26 @@ def check_pose_topic(bag: BagReader, topic: str) -> None:
                        f"{' or '.join(POSE_TYPES)}")
 
 
-def feed_map_input(aware: MapAware, bag: BagReader, raw: RawMessage, topic: str,
-                    tf_topics: dict[str, bool], tf_type: str) -> bool:
-    """Hand a /tf, /tf_static, map or pose message to `aware`; True if it was one (a bad
+def feed_stream_input(stream: Stream, bag: BagReader, raw: RawMessage, topic: str,
+                      tf_topics: dict[str, bool], tf_type: str) -> bool:
+    """Hand a /tf, /tf_static, map or pose message to `stream`; True if it was one (a bad
     message of these is skipped: the scans it would have served say so in their reason)."""
     msgtype = bag.cdr_msgtype(raw.connection)
     if topic in tf_topics and msgtype == tf_type:
-        try:
-            aware.on_tf(tfmsg_to_transforms(bag.deserialize(raw)), static=tf_topics[topic])
-        except Exception:
-            return True
+        with contextlib.suppress(Exception):
+            stream.on_tf(tfmsg_to_transforms(bag.deserialize(raw)), static=tf_topics[topic])
         return True
-    if topic == aware.map_topic and msgtype == OCCUPANCY_GRID:
-        try:
-            aware.on_map(grid_from_msg(bag.deserialize(raw)))
-        except Exception:
-            return True
+    if stream.aware is None:
+        return False
+    if topic == stream.map_topic and msgtype == OCCUPANCY_GRID:
+        with contextlib.suppress(Exception):
+            stream.on_map(grid_from_msg(bag.deserialize(raw)))
         return True
-    if topic == aware.pose_topic and msgtype in POSE_TYPES:
-        try:
+    if topic == stream.pose_topic and msgtype in POSE_TYPES:
+        with contextlib.suppress(Exception):
             msg = bag.deserialize(raw)
             pose = odometry_to_pose(msg)
             child = getattr(msg, "child_frame_id", None)
-            aware.on_pose(pose, str(msg.header.frame_id), str(child) if child else None)
-        except Exception:
-            return True
+            stream.on_pose(pose, str(msg.header.frame_id), str(child) if child else None)
         return True
     return False
-

@@ -33,7 +33,6 @@ is handed to the engine (R_cross 0, reason "unknown encoding") and both are coun
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -42,7 +41,6 @@ from typing import Any
 import numpy as np
 
 from ..atomic import atomic_file, atomic_path, check_output
-from ..core import CameraEvent, ClockEvent, DepthEvent, Driver, Engine, ScanEvent
 from ..core.extrinsic import extrinsic_from_params
 from ..core.grid_map import GridMap
 from ..errors import InputError
@@ -58,24 +56,21 @@ from ..params import (
 from ..progress import progress
 from ..records import CsvSink, schema_path, schema_text
 from ..ros.bag import STORAGES, BagReader, BagWriter, RawMessage
-from ..ros.map_aware import MapAware
 from ..ros.messages import (
     DEPTH_ENCODINGS,
     MSGTYPES,
     msg_to_camera,
     msg_to_depth,
     msg_to_scan,
-    tfmsg_to_transforms,
 )
-from ..ros.odom_feed import OdomFeed, wants_odometry
+from ..ros.stream import Stream
 from ..types import Scan, Verdict, VerdictKind
 from .diagnose import Diagnoser
 from .findings import Findings
-from .score_map_input import check_map_topic, check_pose_topic, feed_map_input, resolve_map
+from .score_map_input import check_map_topic, check_pose_topic, feed_stream_input, resolve_map
 from .score_outputs import BagOutputs
 from .score_result import MODE_CROSS, MODE_LIDAR, ScoreResult, ScoreStats
 from .score_setup import ScoreSetup, choose_kernels, prepare
-from .session_layer import SessionLayer
 
 __all__ = [
     "MODE_CROSS",
@@ -89,7 +84,6 @@ __all__ = [
 ]
 
 REASON_UNDECODABLE = "undecodable scan"
-_EMPTY_SCAN = "empty scan"  # the engine's geometric reason for a scan without beams
 
 Log = Callable[[str], None]
 
@@ -265,18 +259,10 @@ def _run(
     copy_each: bool = False,
 ) -> None:
     cross = setup.mode == MODE_CROSS
-    engine = Engine(params, setup.camera, setup.extrinsic) if cross else Engine(params)
-    driver = Driver(engine)
     grid, map_topic, pose_topic = setup.map
-    aware = None
-    if grid is not None or map_topic is not None:
-        aware = MapAware(engine, grid=grid, map_topic=map_topic, pose_topic=pose_topic)
-    session = SessionLayer.create(engine, params, map_given=aware is not None)
-    # the map-less detectors read the odom pose from the bag's TF (with a map only those
-    # that run beside it, `when_map`); so does the session map without a map
-    odom = OdomFeed(session or engine) \
-        if wants_odometry(params, with_map=aware is not None) \
-        or (session is not None and aware is None) else None
+    stream = Stream(params, camera=setup.camera if cross else None,
+                    extrinsic=setup.extrinsic if cross else None, ref_map=grid,
+                    map_topic=map_topic, pose_topic=pose_topic, tf_configures=False)
     tf_type, tf_topics = MSGTYPES["tf"], {params.topics.tf: False, params.topics.tf_static: True}
     outputs = BagOutputs(writer, params, bag)
     stats = ScoreStats(cross)
@@ -308,10 +294,10 @@ def _run(
         topics = {scan_topic}
         if cross:
             topics |= {depth_topic, info_topic}
-        if aware is not None or odom is not None:
+        if stream.wants_tf:
             topics |= set(tf_topics)
-        if aware is not None:
-            topics |= {aware.map_topic, aware.pose_topic}
+        if stream.aware is not None:
+            topics |= {map_topic, pose_topic}
         wanted = bag.connections_for(topics)
     bar = _progress(bag.message_count if wanted is None else sum(c.msgcount for c in wanted),
                     progress)
@@ -327,13 +313,7 @@ def _run(
             topic = raw.connection.topic
             now = raw.timestamp_ns
             is_scan = topic == scan_topic and bag.cdr_msgtype(raw.connection) == scan_type
-            if odom is not None and topic in tf_topics \
-                    and bag.cdr_msgtype(raw.connection) == tf_type:
-                # a broken TF message is skipped: the scans it would have served say so
-                with contextlib.suppress(Exception):
-                    odom.on_tf(tfmsg_to_transforms(bag.deserialize(raw)),
-                               static=tf_topics[topic])
-            if aware is not None and not is_scan and feed_map_input(aware, bag, raw, topic,
+            if not is_scan and stream.wants_tf and feed_stream_input(stream, bag, raw, topic,
                                                                     tf_topics, tf_type):
                 continue
             if is_scan:
@@ -346,34 +326,21 @@ def _run(
                     reason = REASON_UNDECODABLE
                     undecodable(topic)
                 prev_off = offset if offset is not None else now - scan.stamp_ns
-                # The ticks strictly before the scan in bounded chunks (the driver); a scan
-                # exactly at a tick's time prevents it.
-                map_note = aware.before_scan(scan) if aware is not None and not reason else ""
-                if odom is not None and not reason:
-                    odom.set_laser_frame(scan.frame)  # the mount is base -> the scan's frame
+                # The ticks strictly before the scan in bounded chunks; a scan exactly at a
+                # tick's time prevents it. The scan's own verdict ends the last chunk.
                 verdicts: list[Verdict] = []
-                for chunk in driver.feed_iter(ScanEvent(scan)):  # the scan's comes last
+                for chunk in stream.scan_iter(scan, undecodable=reason):
                     emit(verdicts, None, prev_off)
                     verdicts = chunk
-                if map_note:
-                    v = verdicts[-1]
-                    verdicts[-1] = dataclasses.replace(v, reason="; ".join(
-                        r for r in (v.reason, map_note) if r))
-                if reason:
-                    verdicts[-1] = dataclasses.replace(
-                        verdicts[-1], reason=verdicts[-1].reason.replace(_EMPTY_SCAN, reason, 1)
-                    )
-                else:
+                if not reason:
                     offset, last_scan = now - scan.stamp_ns, scan
                 if offset is None:
                     offset = prev_off
                 emit(verdicts[:-1], None, prev_off)
                 emit(verdicts[-1:], now, prev_off)
-                if session is not None and not reason:
-                    session.after_scan(verdicts[-1])  # scored first: never its own map
-                    grid_out = session.take_reflections()
-                    if grid_out is not None:
-                        outputs.write_reflections(grid_out, now)
+                grid_out = stream.take_reflections()
+                if grid_out is not None:
+                    outputs.write_reflections(grid_out, now)
             elif cross and topic == depth_topic and bag.cdr_msgtype(raw.connection) == image_type:
                 try:
                     frame = msg_to_depth(bag.deserialize(raw))
@@ -388,16 +355,16 @@ def _run(
                                 f"supported (16UC1, 32FC1): scored with R_cross 0")
                         res.notes.append(note)
                         say(note)
-                driver.feed(DepthEvent(frame))
+                stream.on_depth(frame)
             elif cross and topic == info_topic and bag.cdr_msgtype(raw.connection) == info_type:
                 try:
                     camera = msg_to_camera(bag.deserialize(raw))
                 except Exception:
                     undecodable(topic)
                     continue
-                driver.feed(CameraEvent(camera))
+                stream.on_camera(camera)
         if offset is not None:
-            for ticks in driver.feed_iter(ClockEvent(bag.end_ns - offset)):
+            for ticks in stream.clock_iter(bag.end_ns - offset):
                 emit(ticks, None, offset)
         if wanted is not None:
             res.messages_in = bag.message_count  # every message, read or not
@@ -405,7 +372,7 @@ def _run(
         bar.update(pending)
         bar.close()
 
-    c = engine.counters
+    c = stream.engine.counters
     res.scans = c.scans
     res.watchdog = c.watchdog_ticks
     res.malformed = c.malformed_scans
@@ -413,8 +380,8 @@ def _run(
     res.depth_used = c.depth_used
     res.depth_unusable = c.depth_unusable
     stats.fill(res, cross)
-    if aware is not None:
-        res.map_counts = aware.counts.as_dict()
+    if stream.aware is not None:
+        res.map_counts = stream.aware.counts.as_dict()
 
 
 def _counted(it: Iterator[RawMessage], res: ScoreResult) -> Iterator[RawMessage]:

@@ -1,7 +1,8 @@
 """One way to drive the engine: typed events in, verdicts out, for every path.
 
-The simulator analysis, bag scoring, the live node and the fleet all turn what they receive
-into the events below and hand them, in time order, to one :class:`Driver`::
+Every path that scores scans (bag scoring, the live node, the simulator, the paper's analyses)
+hands its decoded messages to one stream (:class:`sentinel_slam.ros.stream.Stream`), and the
+stream turns them into the events below for one :class:`Driver` of its engine::
 
     drv = Driver(engine)                       # or Driver(engine, transforms=tree)
     for event in events:                       # ScanEvent, DepthEvent, CameraEvent, ...
@@ -9,14 +10,17 @@ into the events below and hand them, in time order, to one :class:`Driver`::
             ...
     verdicts = drv.feed(ClockEvent(end_ns))    # end of stream: the ticks due up to then
 
-so a feature added here (the map, the pose) reaches every path at once.
+so a feature added here (the map, the pose) reaches every path at once. The stream owns the
+transform buffer and the pose, map and session feeds; their poses, mounts and maps arrive here
+as events too, so nothing else touches the engine.
 
 Events. ``ScanEvent`` scores a scan (the watchdog verdicts due strictly before it first);
 ``DepthEvent`` offers a depth frame; ``CameraEvent`` sets the depth intrinsics; a
 ``TransformEvent`` carries one TF message's transforms (static or dynamic) into the transform
-tree; ``MapEvent`` replaces the reference map; ``PoseEvent`` feeds a base_link pose estimate
-(map or odom frame) with its twist; ``ClockEvent`` advances the watchdog to `now_ns` (bag end,
-or the live node's wall clock mapped into the scans' stamp domain).
+tree; ``MapEvent`` replaces the reference map; ``MountEvent`` sets the LiDAR's mount on the
+base; ``PoseEvent`` feeds a base_link pose estimate (map or odom frame) with its twist;
+``ClockEvent`` advances the watchdog to `now_ns` (bag end, or the live node's wall clock
+mapped into the scans' stamp domain).
 
 Clock rule. Only scans and clock events move the watchdog: the ticks are decided by the scan
 stamps and the tick schedule, so a depth frame, a transform or any other topic never changes
@@ -51,6 +55,7 @@ __all__ = [
     "Driver",
     "Event",
     "MapEvent",
+    "MountEvent",
     "PoseEvent",
     "ScanEvent",
     "TransformEvent",
@@ -94,6 +99,13 @@ class MapEvent:
 
 
 @dataclass(frozen=True, eq=False)
+class MountEvent:
+    """The LiDAR's mount T_base<-laser, for poses fed as the base's (None: identity)."""
+
+    mount: Transform | None
+
+
+@dataclass(frozen=True, eq=False)
 class PoseEvent:
     """A base_link pose in `frame` ("map": a localiser; "odom": odometry) with its body twist
     (forward speed m/s, yaw rate rad/s)."""
@@ -111,7 +123,8 @@ class ClockEvent:
     now_ns: int
 
 
-Event = ScanEvent | DepthEvent | CameraEvent | TransformEvent | MapEvent | PoseEvent | ClockEvent
+Event = (ScanEvent | DepthEvent | CameraEvent | TransformEvent | MapEvent | MountEvent
+         | PoseEvent | ClockEvent)
 
 
 class TransformStore(Protocol):
@@ -186,6 +199,8 @@ class Driver:
                 self._configure()
         elif isinstance(event, MapEvent):
             eng.set_map(event.map)
+        elif isinstance(event, MountEvent):
+            eng.set_mount(event.mount)
         else:
             raise TypeError(f"not an engine event: {type(event).__name__}")
 

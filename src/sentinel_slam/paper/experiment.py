@@ -23,10 +23,11 @@ from typing import Any
 
 import numpy as np
 
-from ..core import Engine, score_batch, score_geometric
+from ..core import score_batch, score_geometric
 from ..core.cross_modal import CrossModalScorer
 from ..errors import InputError
 from ..params import Params, get_profile, params_to_dict
+from ..ros.stream import Stream
 from ..types import VerdictKind
 from .analysis.aggregate import ConditionStats, condition_stats, phase_summary
 from .analysis.claims import check_claims
@@ -323,8 +324,8 @@ def run_one(task: RunTask) -> RunOutput:
         write_bag(run, task.bag_path)
     t1 = time.perf_counter()
     params = task.params
-    engine = Engine(params, run.camera, run.extrinsic)
-    verdicts = run.drive(engine)
+    stream = Stream(params, camera=run.camera, extrinsic=run.extrinsic)
+    verdicts = run.drive(stream)
     stamps = np.fromiter((v.stamp_ns for v in verdicts), np.int64, len(verdicts))
     is_scan = np.fromiter((v.kind is VerdictKind.SCAN for v in verdicts), bool, len(verdicts))
     scan_rows = np.flatnonzero(is_scan)
@@ -370,7 +371,7 @@ def run_one(task: RunTask) -> RunOutput:
         "score_s": time.perf_counter() - t1 - t_compare,
         "compare_s": t_compare,
         "depth_model": run.depth_model,
-        "counters": engine.counters.as_dict(),
+        "counters": stream.engine.counters.as_dict(),
     }
     from .analysis.localizability import run_columns as localizability_columns
 

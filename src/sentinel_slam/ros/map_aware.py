@@ -22,8 +22,9 @@ Pose of the scan, by one of two sources:
   detector's ``pose_stale_s``.
 
 A newer map (a map topic republished by map_server or slam_toolbox) replaces the old one.
-Given a `driver` (:class:`~sentinel_slam.core.driver.Driver` of the same engine), the map
-reaches the engine as the driver's map event, as every other input of that stream does.
+In a stream (:class:`~.stream.Stream`) `engine` is the stream's event face, so the map, the
+mount and the pose reach the engine as its driver's events, and `tf` is the stream's one
+transform buffer, which the stream fills (:meth:`on_tf` is then not called).
 """
 
 from __future__ import annotations
@@ -33,7 +34,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.driver import MapEvent
 from ..core.grid_map import GridMap
 from ..types import Pose2D, Scan, Transform
 from .tf import TfBuffer, rigid_inverse
@@ -68,15 +68,15 @@ class MapAware:
 
     def __init__(self, engine, *, grid: GridMap | None = None, map_topic: str | None = None,
                  pose_topic: str | None = None, base_frame: str = "base_link",
-                 odom_frame: str = "odom", max_gap_s: float = 0.1, driver=None) -> None:
+                 odom_frame: str = "odom", max_gap_s: float = 0.1,
+                 tf: TfBuffer | None = None) -> None:
         self.engine = engine
-        self.driver = driver
         self.map_topic = map_topic
         self.pose_topic = pose_topic
         self.base_frame = base_frame
         self.odom_frame = odom_frame
         self.max_gap_ns = int(max_gap_s * 1e9)
-        self.tf = TfBuffer()
+        self.tf = TfBuffer() if tf is None else tf
         self.counts = MapAwareCounts()
         self.grid: GridMap | None = None
         self._mount: tuple[str, str, bytes] | None = None   # (base, laser, mount bytes) set
@@ -122,11 +122,7 @@ class MapAware:
         base, mount, t_q, pose, v, w = got
         key = (base, laser, mount.matrix.tobytes())
         if self._mount != key:
-            if self.driver is not None:
-                eng.set_mount(mount)
-                self.driver.feed(MapEvent(self.grid.to_segment_map()))
-            else:
-                eng.set_map(self.grid.to_segment_map(), mount)
+            eng.set_map(self.grid.to_segment_map(), mount)
             self._mount = key
         eng.feed_pose(Pose2D(float(pose[0, 3]), float(pose[1, 3]), _yaw(pose), t_q), v, w)
         self.counts.scans_with_map += 1

@@ -10,6 +10,9 @@ odom-frame pose feed::
     feed.on_tf(transforms, static=...)   # every /tf and /tf_static message, in bag order
     feed.set_laser_frame(scan.frame)     # before each scan (cheap when unchanged)
 
+In a stream (:class:`~.stream.Stream`) `engine` is the stream's event face and `tf` the
+stream's one transform buffer, which the stream fills before calling :meth:`on_tf`.
+
 The mount is the static chain from the odometry's child frame to the scan's frame. Until the
 scan's frame is known it is taken only when the base has a single static child: a base_link
 carrying a laser and a camera must not place the laser where the camera is (that put the
@@ -25,7 +28,7 @@ import math
 
 from ..core.poses import FRAME_ODOM
 from ..types import Pose2D, Transform
-from .tf import TfTree
+from .tf import TfBuffer
 
 __all__ = ["MAPLESS_DETECTORS", "OdomFeed", "wants_odometry"]
 
@@ -44,13 +47,15 @@ def wants_odometry(params, with_map: bool = False) -> bool:
 class OdomFeed:
     """Feeds `engine` the base's pose in the odom frame from TF messages (module docstring)."""
 
-    def __init__(self, engine, odom_frame: str = FRAME_ODOM) -> None:
+    def __init__(self, engine, odom_frame: str = FRAME_ODOM, tf: TfBuffer | None = None) -> None:
         self.engine = engine
         self.odom = odom_frame.lstrip("/")
         self._last: tuple[int, float, float, float] | None = None
         self._base: str | None = None
         self._laser: str | None = None
-        self._static = TfTree()
+        # the mount's static chain; a buffer shared with the stream is filled by the stream
+        self._owns_tf = tf is None
+        self.tf = TfBuffer() if tf is None else tf
         self._children: dict[str, set[str]] = {}
         self._mounted = False
         self.poses = 0
@@ -67,7 +72,8 @@ class OdomFeed:
         for stamp, tr in transforms:
             parent, child = tr.target.lstrip("/"), tr.source.lstrip("/")
             if static:
-                self._static.add(tr, static=True)
+                if self._owns_tf:
+                    self.tf.add(tr, stamp, static=True)
                 self._children.setdefault(parent, set()).add(child)
                 self._mounted = False
                 self._mount()
@@ -101,7 +107,7 @@ class OdomFeed:
             if len(children) != 1:
                 return  # which child is the laser is not known yet
             laser = next(iter(children))
-        tr = self._static.lookup(self._base, laser)
+        tr = self.tf.static_lookup(self._base, laser)
         if tr is not None:
             self.engine.set_mount(tr)
             self._mounted = True

@@ -170,15 +170,23 @@ class TfBuffer:
     arrives asks :meth:`latest_ns` for the newest time the whole chain is known. Memory is
     bounded: a dynamic edge keeps the last `cache_s` seconds (tf2's default 10 s), at most
     `max_samples` samples. Frames are compared without a leading slash.
+
+    The static edges are also kept as a :class:`TfTree` (:meth:`static_lookup`): the camera's
+    extrinsic and the LiDAR's mount are composed as the bag pre-pass composes them, so a
+    stream's live extrinsic equals the offline one bit for bit. One stream keeps one buffer.
     """
 
     def __init__(self, cache_s: float = 10.0, max_samples: int = 10_000) -> None:
         self._static: dict[str, Transform] = {}
+        self._tree = TfTree()  # the static edges only
         self._dynamic: dict[str, _Series] = {}
         self._cache_ns = int(cache_s * 1e9)
         self._max = int(max_samples)
 
-    def add(self, tr: Transform, stamp_ns: int, static: bool = False) -> None:
+    def add(self, tr: Transform, stamp_ns: int = 0, static: bool = False) -> None:
+        """One transform of a /tf (`stamp_ns`: its header stamp) or /tf_static message."""
+        if static:
+            self._tree.add(tr, static=True)
         child, parent = tr.source.lstrip("/"), tr.target.lstrip("/")
         if not child or not parent or child == parent:
             return
@@ -192,6 +200,10 @@ class TfBuffer:
         if s is None or s.parent != parent:
             s = self._dynamic[child] = _Series(parent)
         s.add(int(stamp_ns), tr, self._cache_ns, self._max)
+
+    def static_lookup(self, target: str, source: str) -> Transform | None:
+        """T_target<-source through static edges only (the extrinsic, the mount), or None."""
+        return self._tree.lookup(target, source)
 
     def parent(self, frame: str) -> tuple[str, bool] | None:
         """(parent frame, static?) of `frame`, or None for a root / unknown frame."""

@@ -15,8 +15,18 @@ from typing import Any
 
 import numpy as np
 
-from ..core.driver import ClockEvent, DepthEvent, Driver, Event, PoseEvent, ScanEvent
+from ..core.driver import (
+    ClockEvent,
+    DepthEvent,
+    Event,
+    MapEvent,
+    MountEvent,
+    PoseEvent,
+    ScanEvent,
+)
 from ..core.engine import Engine
+from ..params import Params
+from ..ros.stream import Stream
 from ..types import CameraModel, DepthFrame, Pose2D, Scan, Transform, Verdict
 from .depth import DEPTH_PRESETS, DepthRenderer, DepthSpec
 from .faults import dropout_windows, scans_kept
@@ -213,14 +223,28 @@ class SimRun:
                 k += 1
             yield ev
 
-    def drive(self, engine: Engine, poses: tuple[np.ndarray, ...] | None = None,
-              end: bool = True, odom: bool = False) -> list[Verdict]:
-        """Every verdict of `engine` over this run (:meth:`engine_events` through one
-        :class:`~..core.driver.Driver`), watchdog ticks included, in time order."""
-        drv = Driver(engine)
+    def drive(self, engine: Stream | Engine | Params, poses: tuple[np.ndarray, ...] | None = None,
+              end: bool = True, odom: bool = False, *, ref_map: Any = None,
+              mount: Transform | None = None) -> list[Verdict]:
+        """Every verdict over this run (:meth:`engine_events` through one
+        :class:`~..ros.stream.Stream`, as every path), watchdog ticks included, in time order.
+
+        `engine`: the parameters (a fresh stream with the run's camera and extrinsic), a
+        stream, or an engine to drive. `ref_map`: a reference map (a SegmentMap) for the map
+        detectors from the start, the LiDAR on the base at `mount`."""
+        if isinstance(engine, Stream):
+            stream = engine
+        elif isinstance(engine, Engine):
+            stream = Stream(engine.params, engine=engine)
+        else:
+            stream = Stream(engine, camera=self.camera, extrinsic=self.extrinsic)
+        if mount is not None:
+            stream.feed(MountEvent(mount))
+        if ref_map is not None:
+            stream.feed(MapEvent(ref_map))
         out: list[Verdict] = []
         for ev in self.engine_events(poses, end, odom):
-            out.extend(drv.feed(ev))
+            out.extend(stream.feed(ev))
         return out
 
     def events(self) -> Iterator[tuple[str, int, Any]]:

@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from ...core import Engine, detector_names
+from ...core import detector_names
 from ...core.map_consistency import SegmentMap
 from ...params import BEAM_SUITE, Params
 from ...sim.localisation import POSE_ERROR, PoseError, localised_poses, reference_map
@@ -207,10 +207,13 @@ class RunDetection:
     info: dict[str, Any] = field(default_factory=dict)
 
 
-def _scan_verdicts(engine: Engine, run, poses) -> list:
-    """The scans' verdicts of `run` with the pose estimates `poses` (driven as every path)."""
+def _scan_verdicts(params: Params, run, poses, ref_map: Any = None) -> list:
+    """The scans' verdicts of `run` with the pose estimates `poses` (driven as every path),
+    against `ref_map` (None: without a map) with the LiDAR's mount from the run's TF."""
+    mount = run.tf_static[0] if run.tf_static and ref_map is not None else None
     # the EKF's odom poses too: map-less detectors, when enabled, accumulate in that frame
-    return [v for v in run.drive(engine, poses, end=False, odom=True)
+    return [v for v in run.drive(params, poses, end=False, odom=True, ref_map=ref_map,
+                                 mount=mount)
             if v.kind is VerdictKind.SCAN]
 
 
@@ -222,14 +225,10 @@ def detect_run(run, params: Params, *, ref_map: SegmentMap | None = None,
     `ref_map` None builds :func:`reference_map` of the run's world; pass an empty SegmentMap to
     evaluate without a map."""
     p = detection_params(params)
-    engine = Engine(p, run.camera, run.extrinsic)
     if ref_map is None:
         ref_map = reference_map(run.world)
-    laser_in_base = run.tf_static[0] if run.tf_static else None
-    if ref_map.n_segments:
-        engine.set_map(ref_map, laser_in_base)
     poses = localised_poses(run, pose_error, seed)
-    fed = _scan_verdicts(engine, run, poses)
+    fed = _scan_verdicts(p, run, poses, ref_map if ref_map.n_segments else None)
     lab = labels if labels is not None else beam_labels(run)
     n_s, n_b = lab.wrong.shape
     names = detector_names(p)
@@ -281,12 +280,9 @@ def mask_stream(run, params: Params, *, with_map: bool = True, pose_error: PoseE
     default the world's walls) and the localiser-like poses of :func:`detect_run`; without,
     only the camera (and the sector statistic, if the mask uses it) can mask beams."""
     p = params.with_detectors(*BEAM_SUITE).with_values({"gate.mode": "mask"})
-    engine = Engine(p, run.camera, run.extrinsic)
-    if with_map:
-        engine.set_map(reference_map(run.world) if ref_map is None else ref_map,
-                       run.tf_static[0] if run.tf_static else None)
     poses = localised_poses(run, pose_error, run.seed if seed is None else seed)
-    return [v.adapted for v in _scan_verdicts(engine, run, poses)]
+    given = (reference_map(run.world) if ref_map is None else ref_map) if with_map else None
+    return [v.adapted for v in _scan_verdicts(p, run, poses, given)]
 
 
 # ------------------------------------------------------------------------------ ROC

@@ -51,14 +51,12 @@ ORACLE_TOL_M = 0.05
 
 
 def scan_verdicts(run, params: Params) -> list[Verdict]:
-    """One fresh Engine over the run's scans and depth frames; the scans' verdicts, in order.
+    """One fresh engine (a stream) over the run's scans and depth frames; the scans' verdicts.
 
     Driven as every path is (`SimRun.drive`); the watchdog ticks carry no scan and are
     dropped here.
     """
-    from ...core import Engine
-
-    out = run.drive(Engine(params, run.camera, run.extrinsic))
+    out = run.drive(params)
     scans = [v for v in out if v.kind is VerdictKind.SCAN]
     if len(scans) != len(run.scans):
         raise RuntimeError(f"{len(scans)} scan verdicts for {len(run.scans)} scans")

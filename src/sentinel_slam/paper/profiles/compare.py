@@ -54,7 +54,6 @@ def auc_lower(failure: np.ndarray, clean: np.ndarray) -> float:
 
 def _score_run(args: tuple[str, int, int, float | None, tuple[Params, ...]]) -> dict[str, Any]:
     """Simulate one run and score its events with every profile (worker)."""
-    from ...core import Engine
     from ...sim import builtin_world, simulate_run
 
     condition, trial, seed, duration_s, profiles = args
@@ -65,8 +64,7 @@ def _score_run(args: tuple[str, int, int, float | None, tuple[Params, ...]]) -> 
     tiles = np.array([world.tile_at(p.x, p.y) or "" for p in run.scan_poses])
     out: dict[str, Any] = {"condition": condition, "trial": trial, "tile": tiles, "scores": []}
     for params in profiles:
-        scans = [v for v in run.drive(Engine(params, run.camera, run.extrinsic))
-                 if v.kind is VerdictKind.SCAN]
+        scans = [v for v in run.drive(params) if v.kind is VerdictKind.SCAN]
         r_geo = [v.r_geo for v in scans]
         r = [v.r for v in scans]
         gate = [v.gate is GateState.PASS for v in scans]
