@@ -179,11 +179,13 @@ class Stream:
             else:
                 for _stamp, tr in transforms:
                     self.tf.add(tr, static=True)
-        elif self.wants_tf:
+        elif not self.wants_tf:
+            return
+        elif self.aware is not None:
+            # the map pose reads chains at a time; the odom feed takes its pose from the
+            # message itself, so without a map the dynamic edges are not kept
             for stamp, tr in transforms:
                 self.tf.add(tr, stamp)
-        else:
-            return
         if self.odom is not None:
             self.odom.on_tf(transforms, static=static)
 
