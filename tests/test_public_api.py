@@ -42,6 +42,9 @@ def test_the_top_level_names_are_the_librarys_own():
     assert sentinel_slam.score_bag is score_bag
     assert sentinel_slam.ScoreResult is ScoreResult
     assert sentinel_slam.Engine is Engine is sentinel_slam.core.Engine
+    from sentinel_slam.ros.stream import Stream
+
+    assert sentinel_slam.Stream is Stream
     assert {"score_bag", "Engine", "Params", "load_params", "Scan", "Verdict"} <= set(
         sentinel_slam.__all__)
 
@@ -77,7 +80,7 @@ def test_the_pages_examples_run_and_match_the_command_line(tmp_path, monkeypatch
     from sentinel_slam.sim import builtin_world, simulate_run, write_bag
 
     blocks = _python_blocks()
-    assert len(blocks) == 2
+    assert len(blocks) == 3
     write_bag(simulate_run(builtin_world("arena", "glass").with_duration(3.0), seed=0),
               tmp_path / "run")
     monkeypatch.chdir(tmp_path)
@@ -92,3 +95,6 @@ def test_the_pages_examples_run_and_match_the_command_line(tmp_path, monkeypatch
     rows = capsys.readouterr().out.split("\n")
     assert rows[0].split() == ["0", "1.0", "pass"]  # a steady round room at 2 m: R_geo 1
     assert len([r for r in rows if r]) == 20
+
+    exec(compile(blocks[2], "docs/api.md", "exec"), {})
+    assert capsys.readouterr().out.split("\n") == rows  # the stream gives the engine's verdicts

@@ -1,9 +1,11 @@
 """sentinel-slam: SENTINEL per-scan reliability scoring and gating for range-only 2D LiDAR.
 
 The library surface (see docs/api.md): :func:`score_bag` scores a recording as ``sentinel
-score`` does; :class:`Engine` scores scans one by one; :class:`Params` / :func:`load_params`
-are the parameters; :class:`Scan`, :class:`Verdict` and the other data types are what goes in
-and out. Everything else is importable by its module path and may change between versions.
+score`` does; :class:`Engine` scores scans one by one; :class:`Stream` feeds one engine from a
+stream's decoded messages (TF, map, camera, depth, scans) as every command does;
+:class:`Params` / :func:`load_params` are the parameters; :class:`Scan`, :class:`Verdict` and
+the other data types are what goes in and out. Everything else is importable by its module
+path and may change between versions.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ if TYPE_CHECKING:
     from .apps.scoring import ScoreResult, score_bag
     from .core.engine import Engine
     from .params import Params, dump_params, get_profile, load_params, params_from_yaml
+    from .ros.stream import Stream
     from .types import (
         CameraModel,
         DepthFrame,
@@ -45,8 +48,9 @@ _LAZY = {
     "score_bag": "apps.scoring",
     "ScoreResult": "apps.scoring",
     "Engine": "core.engine",
-    # the stream pipeline (one object that turns a recording's or a live stream's messages into
-    # the engine's events) is exported here once it lands
+    # the stream pipeline: one object that turns a recording's or a live stream's decoded
+    # messages (scans, depth, camera_info, TF, map, poses) into the engine's events
+    "Stream": "ros.stream",
     **dict.fromkeys(("Params", "dump_params", "get_profile", "load_params", "params_from_yaml"),
                     "params"),
     **dict.fromkeys(("CameraModel", "DepthFrame", "GateState", "Pose2D", "Scan", "Transform",
@@ -80,6 +84,7 @@ __all__ = [
     "Scan",
     "ScoreResult",
     "SentinelError",
+    "Stream",
     "Transform",
     "TransportError",
     "Verdict",
