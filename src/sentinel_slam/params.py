@@ -1,7 +1,9 @@
 """SENTINEL parameters: nested frozen dataclasses with the paper's defaults.
 
-Every number of the method lives here, with its unit and where it comes from. One YAML file in
-ROS 2 parameter-file form (``sentinel: {ros__parameters: {...}}``) serves the library, the CLI
+Every number of the method lives here, with its unit and where it comes from; a detector's
+own block lives in the detector's file and joins ``detection`` through the detector registry
+(:func:`detection_class`), so files, overrides, dumps and the reference include it. One YAML
+file in ROS 2 parameter-file form (``sentinel: {ros__parameters: {...}}``) serves the library, the CLI
 and a ROS 2 launch. Loading never clamps or "fixes" a value: an unknown key, a wrong type or an
 out-of-range value raises :class:`~sentinel_slam.errors.ParameterError` naming the key.
 
@@ -16,6 +18,7 @@ import difflib
 import math
 import types
 import typing
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,35 +26,27 @@ from typing import Any
 import yaml
 
 from .errors import ParameterError
+from .paramfields import param
 
 __all__ = [
     "BEAM_SUITE",
     "DEFAULT_PROFILE",
     "PROFILES",
     "AdaptationParams",
-    "BeamCrossParams",
     "CrossModalParams",
     "DetectionParams",
-    "EvidenceParams",
     "ExtrinsicParams",
-    "FlickerParams",
     "FusionParams",
     "GateParams",
     "GeometricParams",
-    "GhostParams",
     "LiveParams",
-    "LocalizabilityParams",
-    "MapConsistencyParams",
-    "MirrorParams",
     "Params",
     "ReflectionParams",
-    "ScanGlassParams",
-    "ScanMirrorParams",
-    "SectorParams",
     "SessionMapParams",
     "TopicParams",
     "WatchdogParams",
     "describe_detectors",
+    "detection_class",
     "detector_switches",
     "dump_params",
     "get_profile",
@@ -67,33 +62,8 @@ __all__ = [
 NODE_NAME = "sentinel"
 
 
-def _p(
-    default: Any,
-    unit: str = "",
-    source: str = "",
-    *,
-    lo: float | None = None,
-    hi: float | None = None,
-    lo_open: bool = False,
-    hi_open: bool = False,
-    choices: tuple[str, ...] | None = None,
-    doc: str = "",
-) -> Any:
-    """A parameter field carrying unit, provenance and its admissible range."""
-    meta = {
-        "unit": unit,
-        "source": source,
-        "lo": lo,
-        "hi": hi,
-        "lo_open": lo_open,
-        "hi_open": hi_open,
-        "choices": choices,
-        "doc": doc,
-    }
-    if isinstance(default, (list, tuple)):
-        value = tuple(default)
-        return field(default=value, metadata=meta)
-    return field(default=default, metadata=meta)
+# The field helper every block uses (detectors' own blocks too).
+_p = param
 
 
 @dataclass(frozen=True)
@@ -256,220 +226,12 @@ class GateParams:
                        "REJECT as in scan")
 
 
-@dataclass(frozen=True)
-class SectorParams:
-    """Sector score: the scan cut into equal angular sectors, scored one by one."""
-
-    enabled: bool = _p(True, source="where in the scan the failure is",
-                       doc="run the sector detector")
-    without_map: bool = _p(False, source="false = paper: without a map, the paper's "
-                           "whole-scan score only",
-                           doc="also run without a reference map (false: only when --map "
-                               "gives one)")
-    mask: bool = _p(False, source="noisy surfaces make whole neighbourhoods disagree",
-                    doc="the beams off their local median join the mask")
-    sectors: int = _p(36, "sectors", "10 deg for a 360 deg scan", lo=1,
-                      doc="equal angular sectors (by beam index)")
-    statistic: str = _p("consistency", source="robust to room size",
-                        choices=("consistency", "geometric"),
-                        doc="consistency = share of beams valid and within n_sigma of their "
-                            "local median; geometric = the paper's R_geo formula per sector")
-    window: int = _p(2, "beams", "smallest robust median (5 beams)", lo=1,
-                     doc="half width of the local median (2 = 5 beams)")
 
 
-@dataclass(frozen=True)
-class BeamCrossParams:
-    """Per-beam cross-modal agreement: the R_cross comparison kept per beam."""
-
-    enabled: bool = _p(True, source="paper eq. 4, kept per beam",
-                       doc="run the per-beam cross-modal detector (needs a depth camera)")
-    without_map: bool = _p(False, source="false = paper: without a map, R_cross per scan only",
-                           doc="also run without a reference map (false: only when --map "
-                               "gives one)")
-    mask: bool = _p(True, source="the camera sees what the laser misses",
-                    doc="the beams the camera contradicts join the mask")
-    hold_s: float = _p(0.25, "s", "2.5 scan periods at 10 Hz (depth used at 5 Hz)",
-                       lo=0.0, lo_open=True,
-                       doc="the last per-beam comparison applies to later scans for this long "
-                           "(shifted by the yaw change when poses are fed)")
 
 
-@dataclass(frozen=True)
-class MapConsistencyParams:
-    """Measured vs expected ranges in a reference map at the pose estimate."""
-
-    enabled: bool = _p(True, source="a mapped building",
-                       doc="run the map test; it needs a reference map (--map) and a map pose")
-    mask: bool = _p(True, source="a known building",
-                    doc="the beams inconsistent with the map join the mask")
-    pose_sigma_xy_m: float = _p(0.02, "m", "estimate: localisation in a mapped room (AMCL / "
-                                "slam_toolbox localisation: 1-3 cm)", lo=0.0, lo_open=True,
-                                doc="pose-estimate uncertainty: prior of the refinement")
-    pose_sigma_yaw_rad: float = _p(0.0175, "rad", "estimate: 1 deg, as above", lo=0.0, lo_open=True)
-    map_sigma_m: float = _p(0.01, "m", "estimate: what the pose refinement leaves (an "
-                            "occupancy grid's half-cell placement is added on top)", lo=0.0,
-                            doc="added to the range noise in the residual tolerance")
-    refine: bool = _p(True, source="localisers leave cm-level pose error",
-                      doc="refine the pose on the map (robust point-to-line Gauss-Newton, "
-                          "warm-started from the previous scan's correction)")
-    max_iterations: int = _p(3, "-", "converges in 2-3 steps from a close pose", lo=1,
-                             doc="Gauss-Newton steps per scan (stops early when converged)")
-    neighbourhood_beams: int = _p(2, "beams", "residual yaw and occlusion edges",
-                                  lo=0, doc="a beam may match the map surface of a neighbour "
-                                            "within this many beams")
-    pose_stale_s: float = _p(0.5, "s", "5 scan periods at 10 Hz", lo=0.0, lo_open=True,
-                             doc="no map scores when the latest pose is older than this")
-    beam_divergence_rad: float = _p(0.015, "rad", "SICK LMS1xx / NAV245 manuals: spot "
-                                    "diameter = range x 0.015 rad + 8 mm (the widest beam of "
-                                    "the scanners measured; a narrower one only loosens the "
-                                    "test)", lo=0.0,
-                                    doc="full beam width: a return may come from anywhere in "
-                                        "its footprint, half of it either side of the beam")
 
 
-@dataclass(frozen=True)
-class GhostParams:
-    """Mirror ghosts and see-through returns: a return behind a known wall."""
-
-    enabled: bool = _p(True, source="mirror ghosts lie behind the mirror",
-                       doc="run the ghost test; it needs a reference map (--map), whose walls "
-                           "are known")
-    mask: bool = _p(True, source="no return lies behind a wall",
-                    doc="the returns behind a known wall join the mask")
-
-
-@dataclass(frozen=True)
-class LocalizabilityParams:
-    """Localizability: whether a valid scan fixes every direction of the 2D pose. Off in the
-    paper; the range noise and n_sigma are the detection block's."""
-
-    enabled: bool = _p(False, source="false = paper",
-                       doc="score how well each scan constrains x, y and yaw for scan matching")
-    tolerance_m: float = _p(0.05, "m", "slam_toolbox's default map resolution (one cell)",
-                            lo=0.0, lo_open=True,
-                            doc="a direction is fixed when the pose std along it implied by the "
-                                "scan and the range noise is at most this (yaw: metres of arc "
-                                "at the scan's RMS range)")
-    normal_span_m: float = _p(0.2, "m", "[E] resolves a 0.25 m door jamb; a 1 cm-noise fit "
-                              "over 0.2 m gives a normal to a few degrees", lo=0.0, lo_open=True,
-                              doc="length of the surface patch each normal is fitted over")
-    min_normal_points: int = _p(4, "beams", "[E] two more than a line's two unknowns", lo=3,
-                                doc="returns a patch needs to give a normal")
-    false_alarm: float = _p(0.01, "-", "[E] 1 % of degenerate scans", lo=0.0, hi=1.0,
-                            lo_open=True, hi_open=True,
-                            doc="share of degenerate scans that normal noise may make look "
-                                "constrained (sets the per-normal significance bound)")
-    degrade: bool = _p(False, source="false: a degenerate scan is not wrong",
-                       doc="a scan that does not fix its pose is at most DEGRADED, so the robot "
-                           "leans on odometry; needs enabled")
-
-
-@dataclass(frozen=True)
-class EvidenceParams:
-    """Map-less glass and see-through detection: an angle-binned hit evidence grid in the odom
-    frame, kept over a rolling time window (off until enabled; off in the paper)."""
-
-    enabled: bool = _p(False, source="the deployment profile switches the three "
-                       "map-less detectors on: through sentinel score their false alarms stay "
-                       "under 1 % of valid beams on clean simulated and real buildings",
-                       doc="run the evidence-grid detector")
-    when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
-                        doc="also run when a reference map is set")
-    mask: bool = _p(True, source="a beam through a surface seen from elsewhere is not to be "
-                     "mapped", doc="its flags join the per-beam mask")
-    cell_m: float = _p(0.05, "m", "slam_toolbox's default map resolution (one cell)",
-                       lo=0.0, lo_open=True, doc="grid cell size")
-    size_m: float = _p(24.0, "m", "[E] twice the RPLidar A2's 12 m range: bounded memory",
-                       lo=1.0, doc="side of the square odom-frame window held in memory")
-    window_s: float = _p(10.0, "s", "[E] EKF drift ~1 cm per 10 s in simulation, well under a "
-                         "cell, so older evidence is dropped before drift matters",
-                         lo=0.0, lo_open=True, doc="evidence older than this is forgotten")
-    direction_bins: int = _p(36, "bins", "[E] 10 deg: glass returns within ~4 deg of normal "
-                             "fill most of one bin, so its returns outweigh its pass-throughs "
-                             "there", lo=3, hi=64, doc="viewing-direction bins per cell")
-    min_hits: int = _p(2, "returns", "[E] one stray return is not a surface",
-                       lo=1, doc="returns from one direction bin that make a cell a surface")
-    hit_share: float = _p(0.3, "-", "[E] a pane measured ~0.5 in the 10 deg bins straddling "
-                          "its normal (returns within ~4 deg, pass-throughs beyond); a phantom "
-                          "from folds seen now and then stays lower", lo=0.0, hi=1.0,
-                          doc="returns / (returns + pass-throughs) of a surface bin")
-    margin_m: float = _p(0.10, "m", "two cells: the endpoint's own cell and noise / drift",
-                         lo=0.0, doc="crossings this close before the endpoint are ignored")
-    max_range_m: float = _p(8.0, "m", "[E] beyond ~8 m a 0.5 deg heading error moves a point "
-                            "more than a cell", lo=0.0, lo_open=True,
-                            doc="crossings beyond this range are not tested")
-    free_cells: int = _p(2, "cells", "[E] 10 cm: a beam grazing the wall it ends on stays "
-                         "in that wall's cells", lo=0,
-                         doc="free cells a flagged beam must pass behind the crossed surface")
-    min_passes: int = _p(3, "beams", "[E] a pane is seen through from several directions",
-                         lo=1, doc="oblique pass-throughs that make a hit cell probable glass")
-    extent_margin_m: float = _p(0.01, "m", "[E] the range noise of the returns (RPLidar ~1 cm) "
-                                "and the odometry's drift within the window", lo=0.0,
-                                doc="a crossing beam must meet the surface's line within the "
-                                "extent of the cell's returns plus this")
-
-
-@dataclass(frozen=True)
-class MirrorParams:
-    """Map-less mirror ghosts: a return behind a surface the robot has seen that matches the
-    scene mirrored about that surface (off until enabled; off in the paper)."""
-
-    enabled: bool = _p(False, source="the deployment profile switches the three "
-                       "map-less detectors on: through sentinel score their false alarms stay "
-                       "under 1 % of valid beams on clean simulated and real buildings",
-                       doc="run the mirror-symmetry detector")
-    when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
-                        doc="also run when a reference map is set")
-    mask: bool = _p(True, source="a folded return draws a phantom room behind the mirror",
-                     doc="its flags join the per-beam mask")
-    match_m: float = _p(0.10, "m", "[E] two cells: the reflected point's cell or its "
-                        "neighbour (normal known to ~2 deg)", lo=0.0, lo_open=True,
-                        doc="the mirrored endpoint must land this close to a seen surface")
-
-
-@dataclass(frozen=True)
-class FlickerParams:
-    """Map-less multi-view range consistency (metallic foil): the beam's range against the
-    ranges recent scans measured along the same bearing (off until enabled; off in the paper)."""
-
-    enabled: bool = _p(False, source="the deployment profile switches the three "
-                       "map-less detectors on: through sentinel score their false alarms stay "
-                       "under 1 % of valid beams on clean simulated and real buildings",
-                       doc="run the flicker detector")
-    when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
-                        doc="also run when a reference map is set")
-    mask: bool = _p(True, source="a range off the surface every other view agrees on",
-                     doc="its flags join the per-beam mask")
-    window_views: int = _p(10, "scans", "[E] a consensus of 10 views outvotes a few "
-                           "flickers; counted in scans, not seconds, so that a slow scanner "
-                           "(1-5 Hz) has as many views as a fast one", lo=1,
-                           doc="earlier scans compared with this one (the newest)")
-    window_s: float = _p(3.0, "s", "[E] the oldest view worth keeping: a person walks 3 m "
-                         "and a door swings shut in that time, and odometry drifts on with it",
-                         lo=0.0, lo_open=True, doc="earlier scans older than this are not "
-                                                   "compared")
-    window_m: float = _p(0.5, "m", "[E] the baseline of the views: from 0.5 m away an edge 3 m "
-                         "off is seen 10 deg around (parallax), which a beam's wedge cannot "
-                         "hide; 10 views at 10 Hz span 0.3 m at a walking robot's speed",
-                         lo=0.0, lo_open=True, doc="earlier scans taken further than this "
-                                                   "from the current one are not compared")
-    min_views: int = _p(4, "scans", "[E] a median needs a few views to outvote one flicker",
-                        lo=1, doc="earlier returns along the bearing needed to judge a beam")
-    agree_share: float = _p(0.6, "-", "[E] most views agree: not an occlusion edge",
-                            lo=0.0, hi=1.0, doc="share of views within tolerance of their "
-                                                "median needed for a consensus")
-    neighbour_beams: int = _p(1, "beams", "[E] one beam either side: sweep and pose jitter",
-                              lo=0, doc="views are pooled over this many beams either side")
-    align_sectors: int = _p(8, "sectors", "[E] 45 deg of a full turn: a deskew's error grows "
-                            "along the sweep, an odometry yaw error moves every bearing alike",
-                            lo=0, doc="stretches of the scan in which each earlier scan's "
-                                      "registration is checked (0: not checked)")
-    align_share: float = _p(0.8, "-", "[E] a registered view agrees with nearly all of the "
-                            "current returns (3 sigma); this leaves a fifth of a sector (9 deg "
-                            "of a full turn) to flicker, people and edges", lo=0.0, hi=1.0,
-                            doc="an earlier scan's views are dropped from a sector where they "
-                                "agree with fewer than this share of the current returns")
 
 
 @dataclass(frozen=True)
@@ -557,126 +319,16 @@ class ReflectionParams:
                                     "it a ghost")
 
 
-@dataclass(frozen=True)
-class ScanMirrorParams:
-    """Single-scan mirror ghosts: the returns behind a candidate mirror line that, folded about
-    it, land on surfaces the same scan sees directly (on in deployment; off in the paper)."""
-
-    enabled: bool = _p(False, source="on in the deployment profile: precise on every "
-                       "simulated failure run, rare on real buildings; a first visit or a "
-                       "robot standing still gives the evidence grid no motion",
-                       doc="run the single-scan mirror-symmetry detector")
-    when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
-                        doc="also run when a reference map is set")
-    mask: bool = _p(True, source="a folded return draws a phantom room behind the mirror",
-                     doc="its flags join the per-beam mask")
-    match_n_sigma: float = _p(3.0, "-", "3 sigma of the two ranges' noise (ghost and direct)",
-                              lo=0.0, lo_open=True,
-                              doc="a folded return matches a direct one within this many "
-                                  "sigma (at least detection.min_error_m)")
-    min_support_m: float = _p(0.2, "m", "[E] a virtual wall, not a coincidence: folds bunching "
-                              "at a corner within the tolerance span a few cm", lo=0.0,
-                              lo_open=True,
-                              doc="length of ghost returns whose folds match one after another "
-                                  "that a mirror line needs")
-    min_support_beams: int = _p(6, "beams", "[E] 20 cm at 2 m is 3 beams of a 1 deg scanner: "
-                                "a few coincidences within the +-1 beam match", lo=1,
-                                doc="and how many such consecutive matched folds")
-    match_share: float = _p(0.8, "-", "[E] a mirror's folds never land in empty space; noise "
-                            "and beam width leave a few", lo=0.0, hi=1.0,
-                            doc="matched / (matched + contradicted) folds of a mirror line")
-    square_rad: float = _p(0.2618, "rad", "[E] 15 deg: a wall square to the mirror folds "
-                           "onto itself, so matching it proves nothing", lo=0.0, hi=1.5,
-                           doc="a fold landing on a surface within this of the line's normal "
-                               "is no evidence")
-    min_line_m: float = _p(0.3, "m", "[E] a wall end's direction to ~2 deg with 1 cm noise",
-                           lo=0.0, lo_open=True,
-                           doc="length of a surface end fitted as a candidate mirror's wall")
-    straight_n_sigma: float = _p(2.0, "-", "[E] RMS off the line of a flat surface is 1 sigma",
-                                 lo=0.0, lo_open=True,
-                                 doc="returns within this many sigma (RMS) of their line are "
-                                     "straight")
-    cone_rad: float = _p(0.0873, "rad", "[E] 5 deg: a mirror returns within ~2 deg of normal "
-                         "(the beam's own divergence and the noise widen it)", lo=0.0,
-                         lo_open=True, hi=0.8,
-                         doc="largest half-span of a mirror's square-on patch")
-    angle_search_rad: float = _p(0.0349, "rad", "[E] 2 deg: the middle bearing of a patch "
-                                 "whose ends fall at random within the cone's soft edge",
-                                 lo=0.0, hi=0.8,
-                                 doc="a patch's normal is searched this far either side of its "
-                                     "middle bearing")
-    angle_step_rad: float = _p(0.0175, "rad", "1 deg: a fold 1 m from the foot moves 3.5 cm "
-                               "per step, under the match tolerance", lo=0.0,
-                               doc="step of that search (0 = the middle bearing only)")
-    chord_m: float = _p(0.15, "m", "[E] 1 cm noise at both ends turns it by ~5 deg, a third "
-                        "of square_rad", lo=0.0, lo_open=True,
-                        doc="the chord a surface's direction is taken over")
-    max_extent_m: float = _p(3.0, "m", "[E] a wall mirror or a mirrored wardrobe door",
-                             lo=0.0, lo_open=True,
-                             doc="farthest a mirror is followed along its line from the "
-                                 "candidate's end")
-    frame_m: float = _p(0.3, "m", "[E] a wall continuing the line; one crossing it at "
-                        "more than ~20 deg keeps its returns within 5 cm of the line over "
-                        "less", lo=0.0, lo_open=True,
-                        doc="span along the line of consecutive returns on it that frame a gap")
-    min_depth_m: float = _p(0.15, "m", "[E] a ghost lies as far behind the mirror as its "
-                            "surface lies in front of it; 3 sigma of a surface seen at grazing "
-                            "incidence (its noise x3) is ~10 cm", lo=0.0,
-                            doc="the first return past a candidate's end lies at least this far "
-                                "beyond its line")
-    max_gap_beams: int = _p(2, "beams", "[E] mirrors and glass drop some beams near normal",
-                            lo=0, doc="beams without a return bridged within one surface")
-
-
-@dataclass(frozen=True)
-class ScanGlassParams:
-    """Single-scan glass panes: a square-on patch of returns with see-through returns beyond
-    its line on both sides (on in deployment; off in the paper)."""
-
-    enabled: bool = _p(False, source="on in the deployment profile: precise on every "
-                       "simulated failure run, rare on real buildings; a first visit or a "
-                       "robot standing still gives the evidence grid no motion",
-                       doc="run the single-scan glass-pane detector")
-    when_map: bool = _p(False, source="with a reference map the map-aware detectors decide",
-                        doc="also run when a reference map is set")
-    mask: bool = _p(True, source="a beam through a pane draws what lies behind it",
-                     doc="its flags join the per-beam mask")
-    cone_min_rad: float = _p(0.0436, "rad", "[E] 2.5 deg: a pane returning only within less is "
-                             "a point, not a patch", lo=0.0, hi=1.5,
-                             doc="smallest half-span (incidence where the pane stops "
-                                 "returning) of a pane's square-on patch")
-    cone_max_rad: float = _p(0.5236, "rad", "30 deg: glass returns on sensitive "
-                             "time-of-flight scanners; a few deg on triangulation ones",
-                             lo=0.0, lo_open=True, hi=1.5,
-                             doc="largest half-span of a pane's square-on patch")
-    min_patch_beams: int = _p(3, "beams", "[E] three returns make a line", lo=2,
-                              doc="returns a square-on patch needs")
-    straight_n_sigma: float = _p(2.0, "-", "[E] RMS off the line of a flat surface is 1 sigma",
-                                 lo=0.0, lo_open=True,
-                                 doc="the patch's returns within this many sigma (RMS) of "
-                                     "the line perpendicular to its middle bearing")
-    min_through_beams: int = _p(3, "beams", "[E] more than a stray far return",
-                                lo=1, doc="see-through returns needed beyond each end")
-    max_extent_m: float = _p(3.0, "m", "[E] a glass door or a partition's pane",
-                             lo=0.0, lo_open=True,
-                             doc="farthest a pane is followed along its line from its patch")
-    frame_m: float = _p(0.3, "m", "[E] a wall continuing the line; one crossing it at "
-                        "more than ~20 deg keeps its returns within 5 cm of the line over "
-                        "less", lo=0.0, lo_open=True,
-                        doc="span along the line of consecutive returns on it that end a pane")
-    min_depth_m: float = _p(0.15, "m", "[E] what is seen through a pane lies some way "
-                            "behind it; 3 sigma of a surface seen at grazing incidence (its "
-                            "noise x3) is ~10 cm", lo=0.0,
-                            doc="the first return past a candidate's end lies at least this far "
-                                "beyond its line")
-    max_gap_beams: int = _p(3, "beams", "[E] glass drops ~1 in 5 beams near normal",
-                            lo=0, doc="beams without a return bridged within one surface")
 
 
 @dataclass(frozen=True)
 class DetectionParams:
     """In-scan detection: where in the scan the failure is. Every detector below has its own
     `enabled`; without a map the paper profile runs none, with one the map-aware suite."""
+
+    # The numbers every detector shares. The `detection` block of a parameter set is a
+    # subclass made from the detector registry (:func:`detection_class`): one block per
+    # registered detector (its own dataclass, in its file) plus `reflections`.
 
     range_sigma_m: float = _p(0.01, "m", "RPLidar A2 (1 cm, as the mvsim simulator models it)",
                               lo=0.0, lo_open=True, doc="range noise floor of a diffuse surface")
@@ -703,17 +355,65 @@ class DetectionParams:
                                            "gap between them is below what a surface seen "
                                            "at this grazing angle leaves, plus n_sigma range "
                                            "noise")
-    sector: SectorParams = field(default_factory=SectorParams)
-    beam_cross: BeamCrossParams = field(default_factory=BeamCrossParams)
-    map: MapConsistencyParams = field(default_factory=MapConsistencyParams)
-    ghost: GhostParams = field(default_factory=GhostParams)
-    localizability: LocalizabilityParams = field(default_factory=LocalizabilityParams)
-    evidence: EvidenceParams = field(default_factory=EvidenceParams)
-    mirror: MirrorParams = field(default_factory=MirrorParams)
-    flicker: FlickerParams = field(default_factory=FlickerParams)
-    reflections: ReflectionParams = field(default_factory=ReflectionParams)
-    scan_mirror: ScanMirrorParams = field(default_factory=ScanMirrorParams)
-    scan_glass: ScanGlassParams = field(default_factory=ScanGlassParams)
+
+
+# The order of the detection blocks in a parameter file, as earlier versions wrote them (kept
+# so that files, the dump and the reference read the same); `reflections` is the mapping's
+# block, not a detector. A detector not named here follows, in registry order.
+_DETECTION_LAYOUT = ("sector", "beam_cross", "map", "ghost", "localizability", "evidence",
+                     "mirror", "flicker", "reflections", "scan_mirror", "scan_glass")
+_DETECTION_FIXED: dict[str, type] = {"reflections": ReflectionParams}
+_detection_classes: dict[tuple[Any, ...], type] = {}
+
+
+def detection_class() -> type:
+    """The `detection` block's class for the detectors registered now: :class:`DetectionParams`
+    plus one field per detector (its ``parameters`` dataclass, named by the detector)."""
+    from .core.detectors.registry import entries, registry_key
+
+    key = registry_key()
+    cls = _detection_classes.get(key)
+    if cls is not None:
+        return cls
+    blocks = {e.name: e.parameters for e in entries()}
+    taken = {f.name for f in dataclasses.fields(DetectionParams)} | set(_DETECTION_FIXED)
+    clash = sorted(taken & set(blocks))
+    if clash:
+        raise ValueError(f"detector {clash[0]!r}: its name is a key of the detection block")
+    every = {**blocks, **_DETECTION_FIXED}
+    order = [n for n in _DETECTION_LAYOUT if n in every] + \
+        [n for n in blocks if n not in _DETECTION_LAYOUT]
+    cls = dataclasses.make_dataclass(
+        "DetectionParams",
+        [(n, every[n], field(default_factory=every[n])) for n in order],
+        bases=(DetectionParams,), frozen=True)
+    cls.__module__ = __name__
+    cls.__doc__ = DetectionParams.__doc__
+    _detection_classes[key] = cls
+    return cls
+
+
+def _default_detection() -> DetectionParams:
+    return detection_class()()
+
+
+def _detection_from_values(values: tuple[tuple[str, Any], ...]) -> DetectionParams:
+    """Unpickling: the block rebuilt in this process's class (the class is made per process
+    from the registry, so pickle cannot name it)."""
+    cls = detection_class()
+    names = {f.name for f in dataclasses.fields(cls)}
+    missing = [k for k, _ in values if k not in names]
+    if missing:
+        raise ValueError(f"detector {missing[0]!r} is not registered in this process")
+    return cls(**dict(values))
+
+
+def _reduce_detection(self: DetectionParams) -> tuple[Any, ...]:
+    return (_detection_from_values,
+            (tuple((f.name, getattr(self, f.name)) for f in dataclasses.fields(self)),))
+
+
+DetectionParams.__reduce__ = _reduce_detection  # type: ignore[method-assign,assignment]
 
 
 @dataclass(frozen=True)
@@ -827,7 +527,7 @@ class Params:
     adaptation: AdaptationParams = field(default_factory=AdaptationParams)
     fusion: FusionParams = field(default_factory=FusionParams)
     gate: GateParams = field(default_factory=GateParams)
-    detection: DetectionParams = field(default_factory=DetectionParams)
+    detection: DetectionParams = field(default_factory=_default_detection)
     live: LiveParams = field(default_factory=LiveParams)
     session_map: SessionMapParams = field(default_factory=SessionMapParams)
 
@@ -898,26 +598,77 @@ def _deployment() -> Params:
       profile: the map test and the ghost test (they need the map), the per-beam cross-modal
       agreement and the sector score (both only with a map: ``without_map: false``).
     """
+    d = _default_detection()
+    on = {n: dataclasses.replace(getattr(d, n), enabled=True)
+          for n in _DEPLOYMENT_DETECTORS if hasattr(d, n)}
     return Params(
         profile="deployment",
         geometric=GeometricParams(variance_model="log", rel_var_max=3.2),
         watchdog=WatchdogParams(timeout_periods=10.0),
         gate=GateParams(reject_after_s=0.5, restore_after_s=1.0),
-        detection=DetectionParams(evidence=EvidenceParams(enabled=True),
-                                  mirror=MirrorParams(enabled=True),
-                                  flicker=FlickerParams(enabled=True),
-                                  scan_mirror=ScanMirrorParams(enabled=True),
-                                  scan_glass=ScanGlassParams(enabled=True)),
+        detection=dataclasses.replace(d, **on),
     )
 
 
-PROFILES: dict[str, Params] = {"paper": Params(), "deployment": _deployment()}
+# The detectors the deployment profile switches on (see :func:`_deployment`).
+_DEPLOYMENT_DETECTORS = ("evidence", "mirror", "flicker", "scan_mirror", "scan_glass")
 
-# Detectors that only run with a reference map (their test is against it).
-MAP_DETECTORS = ("map", "ghost")
+
+class _Profiles(Mapping[str, "Params"]):
+    """The built-in profiles by name, made for the detectors registered now (a detector
+    registered later gets its block, at its defaults, in every profile)."""
+
+    _made: dict[tuple[Any, ...], dict[str, Params]] = {}  # noqa: RUF012 (one cache)
+
+    def _all(self) -> dict[str, Params]:
+        from .core.detectors.registry import registry_key
+
+        key = registry_key()
+        got = self._made.get(key)
+        if got is None:
+            got = {"paper": Params(), "deployment": _deployment()}
+            self._made[key] = got
+        return got
+
+    # the names without making the profiles (a help text lists them: no detector imported)
+    _names = ("paper", "deployment")
+
+    def __getitem__(self, name: str) -> Params:
+        if name not in self._names:
+            raise KeyError(name)
+        return self._all()[name]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._names
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+
+PROFILES: Mapping[str, Params] = _Profiles()
+
 # The per-beam suite one switch turned on in earlier versions (``detection.enabled``).
 BEAM_SUITE = ("sector", "beam_cross", "map", "ghost")
 DEFAULT_PROFILE = "deployment"
+
+
+_MOVED = {"SectorParams", "BeamCrossParams", "MapConsistencyParams", "GhostParams",
+          "LocalizabilityParams", "EvidenceParams", "MirrorParams", "FlickerParams",
+          "ScanMirrorParams", "ScanGlassParams"}
+
+
+def __getattr__(name: str) -> Any:
+    """A detector's parameter block by its class name (they live in the detectors' files)."""
+    if name in _MOVED:
+        from .core.detectors.registry import entries
+
+        for e in entries():
+            if e.parameters.__name__ == name:
+                return e.parameters
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def get_profile(name: str) -> Params:
@@ -948,9 +699,14 @@ _hints_cache: dict[type, dict[str, Any]] = {}
 
 
 def _hints(cls: type) -> dict[str, Any]:
+    """The fields' types; the `detection` block's is the class of the registry now."""
     if cls not in _hints_cache:
         _hints_cache[cls] = typing.get_type_hints(cls)
-    return _hints_cache[cls]
+    hints = _hints_cache[cls]
+    if DetectionParams in hints.values():
+        det = detection_class()
+        hints = {k: det if h is DetectionParams else h for k, h in hints.items()}
+    return hints
 
 
 
@@ -1057,9 +813,14 @@ def _build(cls: type, data: Any, base: Any, prefix: str) -> Any:
     for name, f in names.items():
         key = prefix + name
         hint = hints[name]
-        current = getattr(base, name)
+        block = dataclasses.is_dataclass(hint)
+        current = getattr(base, name, None)
+        if block and current is None:
+            current = hint()  # a block the base lacks: made before its detector was registered
         if name not in data:
-            kwargs[name] = current
+            # a base made for another registry: its values in this registry's block
+            kwargs[name] = current if not block or type(current) is hint else \
+                _build(hint, {}, current, key + ".")
             continue
         value = data[name]
         if dataclasses.is_dataclass(hint):
@@ -1112,6 +873,9 @@ def running_maskers(p: Params, with_map: bool) -> list[str]:
 def detector_switches(p: Params) -> list[tuple[str, str]]:
     """(detector, when it runs) for every detection block with an `enabled`: "off",
     "always", "without a map", "with a map" or "needs a map"; field order."""
+    from .core.detectors.registry import map_only as _map_only
+
+    map_only = _map_only()
     out: list[tuple[str, str]] = []
     for f in dataclasses.fields(p.detection):
         b = getattr(p.detection, f.name)
@@ -1119,7 +883,7 @@ def detector_switches(p: Params) -> list[tuple[str, str]]:
             continue
         if not b.enabled:
             when = "off"
-        elif f.name in MAP_DETECTORS:
+        elif f.name in map_only:
             when = "needs a map"
         elif getattr(b, "when_map", True) is False:
             when = "without a map"
@@ -1145,9 +909,6 @@ def _check_cross(p: Params) -> None:
         raise ParameterError(
             f"parameter 'geometric.r_min' ({g.r_min}) must be below 'geometric.r_max' ({g.r_max})"
         )
-    if p.detection.localizability.degrade and not p.detection.localizability.enabled:
-        raise ParameterError("parameter 'detection.localizability.degrade' is true but "
-                             "'detection.localizability.enabled' is false")
     if p.gate.mode == "mask" and not masking_detectors(p):
         raise ParameterError("parameter 'gate.mode' is 'mask' but no detector that masks is "
                              "enabled: set detection.<name>.enabled and .mask true for one of "

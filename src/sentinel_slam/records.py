@@ -107,47 +107,21 @@ _BASE_DOCS: dict[str, str] = {
 }
 
 
-# Meanings of the built-in detectors' columns (a detector may carry its own `column_docs`).
-_DETECTOR_DOCS: dict[str, str] = {
-    "beam_cross": "1 - share of the beams the depth camera contradicts",
-    "n_cross_compared": "beams compared with the held depth view",
-    "n_cross_disagree": "compared beams the depth view contradicts (flagged)",
-    "evidence": "1 - share of valid beams seen through a surface seen from elsewhere",
-    "n_evidence": "beams flagged as passing through a surface (probable glass)",
-    "n_glass_cells": "probable glass cells of the evidence grid this scan crosses",
-    "flicker": "1 - share of valid beams off the range the recent views agree on",
-    "n_flicker": "beams flagged (foil and other flickering surfaces)",
-    "flicker_judged": "beams that had a consensus of earlier views to be judged by",
-    "map": "1 - share of valid beams inconsistent with the reference map",
-    "n_map_inconsistent": "valid beams far from the map's expected range (flagged)",
-    "n_map_missing": "beams without a return where the map expects a wall",
-    "ghost": "1 - share of beams returning from behind a known wall",
-    "n_ghost": "returns behind a known wall (mirror ghosts, see-through; flagged)",
-    "localizability": "weakest direction's strength (1 = the scan fixes every direction)",
-    "loc_x": "strength along the scan frame's x",
-    "loc_y": "strength along the scan frame's y",
-    "loc_yaw": "strength in heading",
-    "degenerate_dir_deg": "the weak direction in the scan frame, degrees [-90, 90) (empty when "
-                          "constrained or the heading is weak)",
-    "mirror": "1 - share of valid beams matching the scene mirrored about a seen surface",
-    "n_mirror": "beams flagged as mirror ghosts",
-    "sector": "worst sector's share of consistent beams (36 sectors of 10 deg)",
-}
 
 
 @functools.cache
-def _registered(n_registered: int) -> tuple[str, ...]:
+def _registered(registry_key: tuple[Any, ...]) -> tuple[str, ...]:
     from .core.detectors import detector_columns
 
     return tuple(detector_columns(None))
 
 
 def _detector_columns() -> tuple[str, ...]:
-    """Every registered detector's columns (cached per registry size: a detector registered
-    later, outside the package, joins)."""
-    from .core.detectors import REGISTRY
+    """Every registered detector's name and declared columns (cached per registry content:
+    a detector registered later, outside the package, joins)."""
+    from .core.detectors.registry import registry_key
 
-    return _registered(len(REGISTRY))
+    return _registered(registry_key())
 
 
 def scan_columns(params: Params | None = None, prefix: Sequence[str] = ()) -> tuple[str, ...]:
@@ -165,7 +139,7 @@ def column_docs(prefix: Sequence[str] = ()) -> list[tuple[str, str, str]]:
     out = [(c, "experiment" if c in EXPERIMENT_KEYS else "always", _BASE_DOCS[c])
            for c in (*prefix, *CSV_COLUMNS, *COUNT_COLUMNS)]
     for name, e in REGISTRY.items():
-        docs = {**_DETECTOR_DOCS, **(getattr(e.cls, "column_docs", {}) or {})}
+        docs = getattr(e.cls, "column_docs", {}) or {}
         label = getattr(e.cls, "label", name)
         out.append((name, f"detector {name}", docs.get(name, f"scan score of {label} in "
                                                              "[0, 1], 1 = nothing found")))

@@ -6,6 +6,8 @@ from __future__ import annotations
 import csv
 import io
 import math
+import pickle
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -17,9 +19,9 @@ from sentinel_slam.core import (
     build_detectors,
     detector_columns,
     detector_names,
-    register,
 )
-from sentinel_slam.core.detectors import REGISTRY
+from sentinel_slam.core.detectors import REGISTRY, registered
+from sentinel_slam.paramfields import param
 from sentinel_slam.params import BEAM_SUITE, Params
 from sentinel_slam.records import CsvSink, scan_columns
 from sentinel_slam.ros.messages import diagnostics_msg
@@ -37,31 +39,42 @@ def _near_loop(ranges: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return out
 
 
+@dataclass(frozen=True)
+class NearParams:
+    """The test detector's block: detection.test_near."""
+
+    enabled: bool = param(False, doc="run the test detector")
+    mask: bool = param(True, doc="its flags join the mask")
+
+
+class Near:
+    """Flags valid returns nearer than 1 m."""
+
+    name = "test_near"
+    parameters = NearParams
+    columns = ("n_near",)
+
+    def __init__(self, params: Params) -> None:
+        self.masks = params.detection.test_near.mask
+        self.calls = 0
+
+    def reset(self) -> None:
+        self.calls = 0
+
+    def score(self, ctx: ScanContext) -> DetectorResult:
+        self.calls += 1
+        flags = ctx.valid & (ctx.scan.ranges < NEAR_M)
+        n = int(flags.sum())
+        return DetectorResult(score=1.0 - n / ctx.n_beams, flags=flags,
+                              values={"n_near": n})
+
+
 @pytest.fixture
 def near_detector():
-    """Registers a detector flagging valid returns nearer than 1 m, removed afterwards."""
-
-    @register(lambda p: p.detection.sector.without_map)
-    class Near:
-        name = "test_near"
-        columns = ("n_near",)
-
-        def __init__(self, params: Params) -> None:
-            self.masks = True
-            self.calls = 0
-
-        def reset(self) -> None:
-            self.calls = 0
-
-        def score(self, ctx: ScanContext) -> DetectorResult:
-            self.calls += 1
-            flags = ctx.valid & (ctx.scan.ranges < NEAR_M)
-            n = int(flags.sum())
-            return DetectorResult(score=1.0 - n / ctx.n_beams, flags=flags,
-                                  values={"n_near": n})
-
-    yield Near
-    REGISTRY.pop("test_near")
+    """The test detector registered (after the built-in ones), removed afterwards."""
+    with registered(Near):
+        yield Near
+    assert "test_near" not in REGISTRY
 
 
 def _scan(stamp_ns: int) -> Scan:
@@ -77,13 +90,13 @@ def _scan(stamp_ns: int) -> Scan:
 def test_registered_detector_is_built_only_when_detection_is_on(near_detector):
     assert "test_near" in detector_names()
     assert not any(isinstance(d, near_detector) for d in build_detectors(Params()))
-    on = Params().with_detectors(*BEAM_SUITE)
+    on = Params().with_detectors(*BEAM_SUITE, "test_near")
     assert any(isinstance(d, near_detector) for d in build_detectors(on))
     assert detector_columns(on)[-2:] == ["test_near", "n_near"]
 
 
 def test_new_detector_reaches_verdict_mask_csv_and_diagnostics(near_detector):
-    p = Params().with_detectors(*BEAM_SUITE).with_values({"detection.map.mask": False,
+    p = Params().with_detectors(*BEAM_SUITE, "test_near").with_values({"detection.map.mask": False,
                               "detection.ghost.mask": False, "detection.beam_cross.mask": False})
     eng = Engine(p)
     verdicts = eng.feed_scan(_scan(0)) + eng.feed_scan(_scan(100_000_000))
@@ -137,7 +150,8 @@ def test_detection_off_keeps_the_verdict_plain(near_detector):
     kv = {k.key: k.value for k in diagnostics_msg(v).status[0].values}
     assert "test_near" not in kv
     # the CSV keeps every registered column, empty for a detector that did not run
-    assert scan_columns(Params()) == scan_columns(Params().with_detectors(*BEAM_SUITE))
+    assert scan_columns(Params()) == scan_columns(Params().with_detectors(*BEAM_SUITE,
+                                                                          "test_near"))
     assert scan_columns(Params())[-2:] == ("test_near", "n_near")
     buf = io.StringIO()
     CsvSink(buf, params=Params()).write(v)
@@ -154,3 +168,29 @@ def test_per_detector_mask_switches():
     off = p.with_values({"detection.sector.enabled": False})
     assert "sector" not in detector_names(off)
     assert "sector" not in detector_columns(off)
+
+
+def test_parameter_sets_pickle_with_the_registered_blocks(near_detector):
+    # batch and the experiment send parameter sets to worker processes
+    p = Params().with_detectors("test_near")
+    back = pickle.loads(pickle.dumps(p))
+    assert back == p
+    assert back.detection.test_near.enabled
+    assert type(back.detection) is type(p.detection)
+
+
+def test_a_bad_declaration_is_refused_in_one_line():
+    class Nameless:
+        columns = ()
+
+    with pytest.raises(ValueError, match="`name` must be an identifier"), registered(Nameless):
+        pass
+
+    class NoBlock:
+        name = "no_block"
+        columns = ()
+
+    with pytest.raises(ValueError, match="`parameters` must be a dataclass"), \
+            registered(NoBlock):
+        pass
+    assert "no_block" not in REGISTRY

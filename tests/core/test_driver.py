@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -19,10 +20,10 @@ from sentinel_slam.core import (
     ScanContext,
     ScanEvent,
     TransformEvent,
-    register,
 )
 from sentinel_slam.core.driver import TICKS_PER_CHUNK
 from sentinel_slam.core.extrinsic import extrinsic_from_params
+from sentinel_slam.paramfields import param
 from sentinel_slam.params import BEAM_SUITE, Params
 from sentinel_slam.ros.tf import TfTree
 from sentinel_slam.types import CameraModel, DepthFrame, Pose2D, Scan, Transform, VerdictKind
@@ -200,14 +201,18 @@ def test_sim_odom_poses_give_the_detectors_the_laser_in_odom(dropout_run):
     """With `odom`, the simulator's EKF poses reach the engine: every scan's context has the
     laser's odom pose, within a millimetre of the EKF interpolated at the scan (the provider
     extrapolates the latest 50 Hz sample with its twist)."""
-    from sentinel_slam.core.detectors import REGISTRY
+    from sentinel_slam.core.detectors import REGISTRY, registered
     from sentinel_slam.paper.analysis.mapless import run_contexts
 
     seen: list = []
 
-    @register(lambda p: p.detection.sector.without_map)
+    @dataclass(frozen=True)
+    class ProbeParams:
+        enabled: bool = param(False, doc="run the probe")
+
     class Probe:
         name = "test_probe"
+        parameters = ProbeParams
         columns: tuple[str, ...] = ()
         masks = False
 
@@ -221,13 +226,12 @@ def test_sim_odom_poses_give_the_detectors_the_laser_in_odom(dropout_run):
             seen.append(ctx.laser_in_odom)
             return DetectorResult(score=1.0)
 
-    try:
+    with registered(Probe):
         run = dropout_run
-        p = Params().with_detectors(*BEAM_SUITE)
+        p = Params().with_detectors(*BEAM_SUITE, "test_probe")
         plain = run.drive(Engine(p, run.camera, run.extrinsic))
         with_odom = run.drive(Engine(p, run.camera, run.extrinsic), odom=True)
-    finally:
-        REGISTRY.pop("test_probe")
+    assert "test_probe" not in REGISTRY
     n = len(run.scans)
     assert all(m is None for m in seen[:n])                  # no odom poses fed
     ref = list(run_contexts(run, p))

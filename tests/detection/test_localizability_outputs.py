@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from sentinel_slam.apps.live import OUTPUTS, NodeCore, outputs_for
+from sentinel_slam.apps.live import NodeCore, outputs_for
 from sentinel_slam.core import Engine
 from sentinel_slam.params import get_profile
 from sentinel_slam.ros import messages as m
@@ -141,7 +141,7 @@ def test_live_core_publishes_localizability():
     for i, scan in enumerate([noisy_scan(CORRIDOR, 0.0, 0.3, 0.0),
                               noisy_scan(BOX, 1.3, 1.7, 0.2)]):
         core.handle("scan", m.serialize(m.scan_to_msg(stamped(scan, i))))
-    got = [m.deserialize(p, OUTPUTS["localizability"]).data for k, p in items
+    got = [m.deserialize(p, outputs_for(params)["localizability"]).data for k, p in items
            if k == "localizability"]
     assert len(got) == 2
     assert got[0] < 1.0

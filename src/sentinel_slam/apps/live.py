@@ -34,12 +34,13 @@ from collections.abc import Callable
 from typing import Any
 
 from ..core import CameraEvent, ClockEvent, DepthEvent, Driver, Engine, ScanEvent, TransformEvent
+from ..core.detectors import needs_odometry
 from ..core.detectors.localizability import result_of
 from ..errors import ConfigError, MapError
 from ..params import Params
 from ..ros import messages as M
 from ..ros.maps import grid_from_msg
-from ..ros.odom_feed import OdomFeed, wants_odometry
+from ..ros.odom_feed import OdomFeed
 from ..ros.tf import TfTree
 from ..ros.verdict_messages import VerdictMessages, reflections_payload
 from ..transport.dds_codec import DecodeError, decode, pad4
@@ -176,7 +177,7 @@ class NodeCore:
         # the map-less detectors read the odom pose from the same TF messages (with a map
         # only those that run beside it, `when_map`); so does the session map without a map
         self.odom = OdomFeed(self.session or self.engine) \
-            if wants_odometry(params, with_map=self.aware is not None) \
+            if needs_odometry(params, with_map=self.aware is not None) \
             or (self.session is not None and self.aware is None) else None
         self.publishes_reflections = self.session is not None
 

@@ -17,7 +17,6 @@ from ..errors import BagError, ConfigError
 from ..params import Params
 from ..ros.bag import BagReader, RawMessage
 from ..ros.messages import DEPTH_ENCODINGS, MSGTYPES, msg_to_camera, tfmsg_to_transforms
-from ..ros.odom_feed import wants_odometry
 from ..ros.tf import TfTree
 from ..types import CameraModel, Transform
 from .score_result import MODE_CROSS, MODE_LIDAR
@@ -54,8 +53,9 @@ def choose_kernels(params: Params, map_given: bool) -> str:
     ``SENTINEL_KERNELS`` in the environment overrides the choice.
     """
     from ..core import kernels
+    from ..core.detectors import needs_odometry
 
-    choice = "auto" if wants_odometry(params) or map_given else "numpy"
+    choice = "auto" if needs_odometry(params) or map_given else "numpy"
     kernels.set_default(choice)
     return choice
 

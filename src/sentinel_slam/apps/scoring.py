@@ -43,6 +43,7 @@ import numpy as np
 
 from ..atomic import atomic_file, atomic_path, check_output
 from ..core import CameraEvent, ClockEvent, DepthEvent, Driver, Engine, ScanEvent
+from ..core.detectors import needs_odometry
 from ..core.extrinsic import extrinsic_from_params
 from ..core.grid_map import GridMap
 from ..errors import InputError
@@ -67,7 +68,7 @@ from ..ros.messages import (
     msg_to_scan,
     tfmsg_to_transforms,
 )
-from ..ros.odom_feed import OdomFeed, wants_odometry
+from ..ros.odom_feed import OdomFeed
 from ..types import Scan, Verdict, VerdictKind
 from .diagnose import Diagnoser
 from .findings import Findings
@@ -275,7 +276,7 @@ def _run(
     # the map-less detectors read the odom pose from the bag's TF (with a map only those
     # that run beside it, `when_map`); so does the session map without a map
     odom = OdomFeed(session or engine) \
-        if wants_odometry(params, with_map=aware is not None) \
+        if needs_odometry(params, with_map=aware is not None) \
         or (session is not None and aware is None) else None
     tf_type, tf_topics = MSGTYPES["tf"], {params.topics.tf: False, params.topics.tf_static: True}
     outputs = BagOutputs(writer, params, bag)

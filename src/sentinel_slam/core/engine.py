@@ -57,7 +57,6 @@ from .cross_modal import (
     comparison_result,
 )
 from .detectors import DetectorResult, ScanContext, build_detectors
-from .detectors.localizability import degrades
 from .fusion import REASON_STALE, CrossHold, HeldCross, RateLimiter, ScanBuffer, fuse
 from .gate import Gate, adapt_ranges, masked_ranges
 from .geometric import REASON_RANGES, GeometricScorer, GeoResult, effective_limits
@@ -155,8 +154,9 @@ class Engine:
         # a detector that runs only with a map (needs_map) waits for set_map
         self._mapless = any(not getattr(d, "needs_map", False) for d in self.detectors)
         self.detecting = self._mapless
-        # Optional: a scan that does not fix its pose is published at most DEGRADED.
-        self._degrade_degenerate = bool(p.detection.localizability.degrade)
+        # Detectors that may cap the published state at DEGRADED (``caps_gate``; e.g. a scan
+        # that does not fix its pose, with localizability.degrade).
+        self._cappers = [d for d in self.detectors if getattr(d, "caps_gate", False)]
         self._comparison_hooks = [d.on_comparison for d in self.detectors  # type: ignore[attr-defined]
                                   if hasattr(d, "on_comparison")]
         self._fed_poses = FedPoses(p.detection.map.pose_stale_s)
@@ -319,7 +319,7 @@ class Engine:
         mask = detection = None
         if self.detecting:
             mask, detection = self._detect(scan, valid, problem)
-        if self._degrade_degenerate and state is _PASS and degrades(detection):
+        if self._cappers and state is _PASS and detection and self._capped(detection):
             state = _DEGRADED  # what is published; the hysteresis is not changed
         if problem == REASON_RANGES:
             adapted = None  # not a 1-D numeric array: nothing sensible to publish
@@ -346,6 +346,14 @@ class Engine:
         _count(c.gate, state)
         self.watchdog.on_scan(scan)
         return out
+
+    def _capped(self, detection: dict[str, DetectorResult]) -> bool:
+        """Whether a detector that caps the gate caps this scan."""
+        for d in self._cappers:
+            res = detection.get(d.name)
+            if res is not None and d.caps(res):  # type: ignore[attr-defined]
+                return True
+        return False
 
     def _detect(self, scan: Scan, valid: np.ndarray, problem: str
                 ) -> tuple[np.ndarray | None, Mapping[str, DetectorResult]]:

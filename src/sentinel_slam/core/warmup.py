@@ -17,14 +17,12 @@ from ..params import GateParams, Params
 from ..types import CameraModel, DepthFrame, GateState, Scan, Transform
 from . import kernels
 from .cross_modal import CrossModalScorer
-from .detectors.flicker import warm as warm_flicker
-from .detectors.localizability import warm as warm_localizability
+from .detectors.registry import warm_ups
 from .detectors.sector import local_inconsistency
 from .gate import adapt_ranges
 from .geometric import score_geometric
 from .map_consistency import LaserMotion, MapConsistency, SegmentMap
 from .map_kernels import INDEX_MIN_SEGMENTS, cast_rays_compiled
-from .odom_grid import warm as warm_odom_grid
 
 __all__ = ["warm", "warm_in_background"]
 
@@ -61,10 +59,9 @@ def warm() -> str:
             frame = DepthFrame(image=image, encoding=encoding, stamp_ns=0)
             scorer.score(scan, valid, frame)
             scorer.compare(scan, valid, frame)
-    warm_localizability()
     _warm_map()
-    warm_odom_grid()
-    warm_flicker()
+    for warm_up in warm_ups():  # each detector's own compiled kernels
+        warm_up()
     return "numba"
 
 

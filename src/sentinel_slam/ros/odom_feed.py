@@ -6,7 +6,7 @@ odometry publishes on /tf) with the base's twist from its last two samples, and 
 ``base_link -> laser`` mount from /tf_static. This turns those TF messages into the engine's
 odom-frame pose feed::
 
-    feed = OdomFeed(engine)              # only when a map-less detector is enabled
+    feed = OdomFeed(engine)              # when a detector that runs needs the odom pose
     feed.on_tf(transforms, static=...)   # every /tf and /tf_static message, in bag order
     feed.set_laser_frame(scan.frame)     # before each scan (cheap when unchanged)
 
@@ -27,18 +27,9 @@ from ..core.poses import FRAME_ODOM
 from ..types import Pose2D, Transform
 from .tf import TfTree
 
-__all__ = ["MAPLESS_DETECTORS", "OdomFeed", "wants_odometry"]
+__all__ = ["OdomFeed"]
 
-MAPLESS_DETECTORS = ("evidence", "mirror", "flicker")
 _TWIST_MAX_DT_NS = 1_000_000_000  # samples further apart give no twist
-
-
-def wants_odometry(params, with_map: bool = False) -> bool:
-    """Whether `params` enables a detector that reads the odom-frame pose; `with_map`: one
-    that runs beside a reference map too (``when_map``), as the others stand down there."""
-    return any(getattr(params.detection, k).enabled
-               and (not with_map or getattr(params.detection, k).when_map)
-               for k in MAPLESS_DETECTORS)
 
 
 class OdomFeed:

@@ -1,41 +1,37 @@
 """In-scan detectors as plugins of one protocol (see :mod:`.base`).
 
-Importing this package registers the built-in detectors; the registry's order (the engine's
-calling order, the order of the CSV columns) is the order of the imports below. A detector is
-added by its own module here and one import line; a detector defined outside the package
-registers itself when its module is imported (after these).
+The registry (:mod:`.registry`) lists them, one line each, in the engine's calling order (the
+order of the CSV columns); a detector's module is imported when the registry is first read. A
+detector is added by its own module and one line in :data:`.registry.DETECTORS` (or
+:func:`.registry.register` for one defined outside the package).
 """
 
-from . import (  # noqa: F401  (importing registers them, in this order)
-    beam_cross,
-    evidence,
-    flicker,
-    ghost,
-    localizability,
-    map,
-    mirror,
-    scan_glass,
-    scan_mirror,
-    sector,
-)
-from .base import (
+from .base import Detector, DetectorResult, ScanContext
+from .registry import (
+    DETECTORS,
     REGISTRY,
-    Detector,
-    DetectorResult,
-    ScanContext,
+    Output,
     build_detectors,
     detector_columns,
     detector_names,
+    detector_outputs,
+    needs_odometry,
     register,
+    registered,
 )
 
 __all__ = [
+    "DETECTORS",
     "REGISTRY",
     "Detector",
     "DetectorResult",
+    "Output",
     "ScanContext",
     "build_detectors",
     "detector_columns",
     "detector_names",
+    "detector_outputs",
+    "needs_odometry",
     "register",
+    "registered",
 ]

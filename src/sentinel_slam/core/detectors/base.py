@@ -1,31 +1,44 @@
-"""The detector protocol: one file per detector, one small interface, registered by name.
+"""The detector protocol: one file per detector, one small interface, one registry line.
 
 A detector looks at one scan in its context (the scan, its valid beams, the laser's pose in the
 map and odom frames when known, the reference map when set) and returns per-beam flags and a
-scan score. The engine builds the enabled detectors from the registry, calls them in registry
-order, combines the flags of those configured to mask into the per-beam mask, and carries every
-result in ``Verdict.detection`` (a mapping by detector name). The CSV columns, /diagnostics
-key-values, analysis tables and the report read the registry, so adding a detector is one file
-here, its parameter block, and its tests (the laser_filters model: configure once, update per
-scan).
+scan score. The engine builds the enabled detectors from the registry (:mod:`.registry`), calls
+them in registry order, combines the flags of those configured to mask into the per-beam mask,
+and carries every result in ``Verdict.detection`` (a mapping by detector name). The CSV
+columns, /diagnostics key-values, the extra topics, the parameter file, analysis tables and the
+report read the registry, so adding a detector is one file and one line in
+:data:`.registry.DETECTORS` (the laser_filters model: configure once, update per scan)::
 
-    @register(lambda p: p.detection.flicker.enabled)
-    class Flicker:
-        name = "flicker"                      # registry key, CSV column of `score`
-        columns = ("n_flicker",)              # further per-scan columns (keys of `values`)
-        def __init__(self, params: Params) -> None: ...   # reads params.detection.flicker
+    @dataclass(frozen=True)
+    class NearParams:                         # detection.near in the parameter file
+        enabled: bool = param(False, doc="run the near-return detector")
+        mask: bool = param(True, doc="its flags join the per-beam mask")
+        near_m: float = param(0.3, "m", lo=0.0, lo_open=True)
+
+    class Near:
+        name = "near"                         # registry key, CSV column, block key
+        parameters = NearParams               # its parameter block
+        needs = ()                            # of "odom_pose", "map", "camera"
+        columns = ("n_near",)                 # further per-scan values (CSV, /diagnostics)
+        column_docs = {"n_near": "..."}       # their meaning (docs/csv.md)
+        def __init__(self, params: Params) -> None: ...   # reads params.detection.near
         masks: bool                           # True = its flags join the mask
         def reset(self) -> None: ...
         def score(self, ctx: ScanContext) -> DetectorResult: ...
 
-An optional attribute ``needs_map`` (True: it runs only with a reference map; the engine does
-not detect before one is set unless another detector runs without it) and optional hooks a
-detector may define (the engine calls them when present):
+Optional declarations: ``outputs`` (a tuple of :class:`Output`: a std_msgs/Float32 topic per
+scored scan, which ``score`` writes into its output bag and ``live`` publishes), ``caps_gate =
+True`` with a ``caps(result) -> bool`` method (True: the published gate state of this scan is
+at most DEGRADED; the hysteresis is not changed), ``warm_up()`` (a static method loading its
+compiled kernels ahead of the first scan), ``label`` (its name in reports). A detector that
+declares ``map`` in ``needs``, or whose instance sets ``needs_map`` (True: it runs only with a
+reference map; the engine does not detect before one is set unless another detector runs
+without it), waits for the map. Optional hooks the engine calls when present:
 ``on_comparison(comparison, paired_scan, extrinsic)`` with the engine's per-beam depth
 comparison (see :mod:`..cross_modal`), ``set_map(ref_map)`` when the reference map changes, and
-``share(shared)``, called once by :func:`build_detectors` with a dict common to the detectors of
-one stream, so that detectors reading the same evidence keep one copy of it (the map-less
-detectors' odom grid).
+``share(shared)``, called once by :func:`.registry.build_detectors` with a dict common to the
+detectors of one stream, so that detectors reading the same evidence keep one copy of it (the
+map-less detectors' odom grid).
 """
 
 from __future__ import annotations
@@ -38,19 +51,13 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 
 if TYPE_CHECKING:
-    from ...params import Params
     from ...types import Pose2D, Scan
 
 __all__ = [
     "REASON_NO_MAP",
-    "REGISTRY",
     "Detector",
     "DetectorResult",
     "ScanContext",
-    "build_detectors",
-    "detector_columns",
-    "detector_names",
-    "register",
 ]
 
 
@@ -126,60 +133,3 @@ class Detector(Protocol):
 
     def score(self, ctx: ScanContext) -> DetectorResult: ...
 
-
-@dataclass(frozen=True)
-class _Entry:
-    cls: type
-    enabled: Callable[[Params], bool]
-
-
-REGISTRY: dict[str, _Entry] = {}
-
-
-def register(
-    enabled: Callable[[Params], bool],
-) -> Callable[[type], type]:
-    """Class decorator: register a detector under its `name`; `enabled(params)` says whether
-    a parameter set switches it on (normally ``params.detection.<name>.enabled``)."""
-
-    def deco(cls: type) -> type:
-        name = cls.name  # type: ignore[attr-defined]
-        if name in REGISTRY and REGISTRY[name].cls is not cls:
-            raise ValueError(f"detector {name!r} registered twice")
-        REGISTRY[name] = _Entry(cls, enabled)
-        return cls
-
-    return deco
-
-
-def _on(params: Params, e: _Entry) -> bool:
-    return bool(e.enabled(params))
-
-
-def build_detectors(params: Params) -> list[Detector]:
-    """The detectors `params` enables (each by its own ``detection.<name>.enabled``), in
-    registry order (the engine calls them so)."""
-    dets = [e.cls(params) for e in REGISTRY.values() if _on(params, e)]
-    shared: dict[str, Any] = {}
-    for d in dets:
-        hook = getattr(d, "share", None)
-        if hook is not None:
-            hook(shared)
-    return dets
-
-
-def detector_names(params: Params | None = None) -> list[str]:
-    """Names of the detectors `params` enables (every registered one when None), registry
-    order."""
-    return [n for n, e in REGISTRY.items() if params is None or _on(params, e)]
-
-
-def detector_columns(params: Params | None = None) -> list[str]:
-    """Per-scan columns the detectors add (each detector's name, then its `columns`), for the
-    enabled ones of `params`, or every registered one when None; registry order."""
-    out: list[str] = []
-    for name, e in REGISTRY.items():
-        if params is None or _on(params, e):
-            out.append(name)
-            out.extend(e.cls.columns)  # type: ignore[attr-defined]
-    return out

@@ -27,16 +27,37 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from ...params import Params
+from ...paramfields import param
 from ...types import Scan, Transform
 from .. import kernels
 from ..cross_modal import Comparison
-from .base import REASON_NO_MAP, DetectorResult, ScanContext, register
+from .base import REASON_NO_MAP, DetectorResult, ScanContext
 
-__all__ = ["BeamCross", "BeamCrossDetector", "BeamCrossHold", "parallax_zone"]
+if TYPE_CHECKING:
+    from ...params import Params
+
+__all__ = ["BeamCross", "BeamCrossDetector", "BeamCrossHold", "BeamCrossParams", "parallax_zone"]
+
+
+@dataclass(frozen=True)
+class BeamCrossParams:
+    """Per-beam cross-modal agreement: the R_cross comparison kept per beam."""
+
+    enabled: bool = param(True, source="paper eq. 4, kept per beam",
+                          doc="run the per-beam cross-modal detector (needs a depth camera)")
+    without_map: bool = param(False, source="false = paper: without a map, R_cross per scan only",
+                              doc="also run without a reference map (false: only when --map "
+                                  "gives one)")
+    mask: bool = param(True, source="the camera sees what the laser misses",
+                       doc="the beams the camera contradicts join the mask")
+    hold_s: float = param(0.25, "s", "2.5 scan periods at 10 Hz (depth used at 5 Hz)",
+                          lo=0.0, lo_open=True,
+                          doc="the last per-beam comparison applies to later scans for this long "
+                              "(shifted by the yaw change when poses are fed)")
 
 REASON_NO_CROSS = "no per-beam cross"
 
@@ -183,15 +204,21 @@ class BeamCrossHold:
 _NO_POSE = (math.nan, math.nan, math.nan)
 
 
-@register(lambda p: p.detection.beam_cross.enabled)
 class BeamCrossDetector:
     """Per-beam cross-modal agreement as a detector: flags = the valid beams the held depth
     view contradicts; score = 1 - their share of the scan's beams. Needs the engine's depth
     comparison (the `on_comparison` hook); without one held, reason "no per-beam cross"."""
 
     name = "beam_cross"
+    parameters = BeamCrossParams  # detection.beam_cross
+    needs = ('camera',)
     label = "per-beam cross"  # in reports
     columns = ("n_cross_compared", "n_cross_disagree")
+    column_docs: ClassVar[dict[str, str]] = {
+        "beam_cross": '1 - share of the beams the depth camera contradicts',
+        "n_cross_compared": 'beams compared with the held depth view',
+        "n_cross_disagree": 'compared beams the depth view contradicts (flagged)',
+    }
 
     def __init__(self, params: Params) -> None:
         self.params = params

@@ -27,20 +27,68 @@ returns are all near-normal), which the mirror detector uses to fold endpoints b
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from ...paramfields import param
 from ..beam_rays import Rays, beam_period_s, beam_rays
 from ..odom_grid import Crossings, OdomEvidence, OdomGrid, crossings, direction_bin, near_bits
+from ..odom_grid import warm as warm_odom_grid
 from ..session_map import is_session_map
-from .base import DetectorResult, ScanContext, register
+from .base import DetectorResult, ScanContext
 
 if TYPE_CHECKING:
     from ...params import Params
 
-__all__ = ["Crossings", "Evidence", "OdomGrid", "Rays", "beam_period_s", "beam_rays", "crossings",
-           "direction_bin", "near_bits"]
+__all__ = ["Crossings", "Evidence", "EvidenceParams", "OdomGrid", "Rays", "beam_period_s",
+           "beam_rays", "crossings", "direction_bin", "near_bits"]
+
+
+@dataclass(frozen=True)
+class EvidenceParams:
+    """Map-less glass and see-through detection: an angle-binned hit evidence grid in the odom
+    frame, kept over a rolling time window (off until enabled; off in the paper)."""
+
+    enabled: bool = param(False, source="the deployment profile switches the three "
+                          "map-less detectors on: through sentinel score their false alarms stay "
+                          "under 1 % of valid beams on clean simulated and real buildings",
+                          doc="run the evidence-grid detector")
+    when_map: bool = param(False, source="with a reference map the map-aware detectors decide",
+                           doc="also run when a reference map is set")
+    mask: bool = param(True, source="a beam through a surface seen from elsewhere is not to be "
+                        "mapped", doc="its flags join the per-beam mask")
+    cell_m: float = param(0.05, "m", "slam_toolbox's default map resolution (one cell)",
+                          lo=0.0, lo_open=True, doc="grid cell size")
+    size_m: float = param(24.0, "m", "[E] twice the RPLidar A2's 12 m range: bounded memory",
+                          lo=1.0, doc="side of the square odom-frame window held in memory")
+    window_s: float = param(10.0, "s", "[E] EKF drift ~1 cm per 10 s in simulation, well under a "
+                            "cell, so older evidence is dropped before drift matters",
+                            lo=0.0, lo_open=True, doc="evidence older than this is forgotten")
+    direction_bins: int = param(36, "bins", "[E] 10 deg: glass returns within ~4 deg of normal "
+                                "fill most of one bin, so its returns outweigh its pass-throughs "
+                                "there", lo=3, hi=64, doc="viewing-direction bins per cell")
+    min_hits: int = param(2, "returns", "[E] one stray return is not a surface",
+                          lo=1, doc="returns from one direction bin that make a cell a surface")
+    hit_share: float = param(0.3, "-", "[E] a pane measured ~0.5 in the 10 deg bins straddling "
+                             "its normal (returns within ~4 deg, pass-throughs beyond); a phantom "
+                             "from folds seen now and then stays lower", lo=0.0, hi=1.0,
+                             doc="returns / (returns + pass-throughs) of a surface bin")
+    margin_m: float = param(0.10, "m", "two cells: the endpoint's own cell and noise / drift",
+                            lo=0.0, doc="crossings this close before the endpoint are ignored")
+    max_range_m: float = param(8.0, "m", "[E] beyond ~8 m a 0.5 deg heading error moves a point "
+                               "more than a cell", lo=0.0, lo_open=True,
+                               doc="crossings beyond this range are not tested")
+    free_cells: int = param(2, "cells", "[E] 10 cm: a beam grazing the wall it ends on stays "
+                            "in that wall's cells", lo=0,
+                            doc="free cells a flagged beam must pass behind the crossed surface")
+    min_passes: int = param(3, "beams", "[E] a pane is seen through from several directions",
+                            lo=1, doc="oblique pass-throughs that make a hit cell probable glass")
+    extent_margin_m: float = param(0.01, "m", "[E] the range noise of the returns (RPLidar ~1 cm) "
+                                   "and the odometry's drift within the window", lo=0.0,
+                                   doc="a crossing beam must meet the surface's line within the "
+                                   "extent of the cell's returns plus this")
 
 SHARED_KEY = "odom_evidence"
 
@@ -52,7 +100,6 @@ def shared_evidence(params: Params, shared: dict[str, Any] | None) -> OdomEviden
     return shared.setdefault(SHARED_KEY, OdomEvidence.from_params(params.detection.evidence))
 
 
-@register(lambda p: p.detection.evidence.enabled)
 class Evidence:
     """The evidence-grid see-through detector (see the module docstring).
 
@@ -61,7 +108,14 @@ class Evidence:
     crossed by this scan."""
 
     name = "evidence"
+    parameters = EvidenceParams  # detection.evidence
+    needs = ('odom_pose',)
     columns = ("n_evidence", "n_glass_cells")
+    column_docs: ClassVar[dict[str, str]] = {
+        "evidence": '1 - share of valid beams seen through a surface seen from elsewhere',
+        "n_evidence": 'beams flagged as passing through a surface (probable glass)',
+        "n_glass_cells": 'probable glass cells of the evidence grid this scan crosses',
+    }
 
     def __init__(self, params: Params) -> None:
         self.params = params
@@ -82,6 +136,11 @@ class Evidence:
 
     def reset(self) -> None:
         self.odom.reset()
+
+    @staticmethod
+    def warm_up() -> None:
+        """The odom grid's compiled kernels (the mirror detector shares the grid)."""
+        warm_odom_grid()
 
     def score(self, ctx: ScanContext) -> DetectorResult:
         n = ctx.n_beams

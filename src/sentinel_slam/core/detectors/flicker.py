@@ -29,21 +29,68 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from ...paramfields import param
 from .. import kernels
 from ..beam_rays import Sweep, beam_rays, sweep
 from ..session_map import is_session_map
 from ..surfaces import unmapped_objects
-from .base import DetectorResult, ScanContext, register
+from .base import DetectorResult, ScanContext
 
 if TYPE_CHECKING:
     from ...params import Params
 
-__all__ = ["Flicker", "agreement", "compiled_kernel", "consensus", "nan_median_rows",
-           "reproject"]
+__all__ = ["Flicker", "FlickerParams", "agreement", "compiled_kernel", "consensus",
+           "nan_median_rows", "reproject"]
+
+
+@dataclass(frozen=True)
+class FlickerParams:
+    """Map-less multi-view range consistency (metallic foil): the beam's range against the
+    ranges recent scans measured along the same bearing (off until enabled; off in the paper)."""
+
+    enabled: bool = param(False, source="the deployment profile switches the three "
+                          "map-less detectors on: through sentinel score their false alarms stay "
+                          "under 1 % of valid beams on clean simulated and real buildings",
+                          doc="run the flicker detector")
+    when_map: bool = param(False, source="with a reference map the map-aware detectors decide",
+                           doc="also run when a reference map is set")
+    mask: bool = param(True, source="a range off the surface every other view agrees on",
+                        doc="its flags join the per-beam mask")
+    window_views: int = param(10, "scans", "[E] a consensus of 10 views outvotes a few "
+                              "flickers; counted in scans, not seconds, so that a slow scanner "
+                              "(1-5 Hz) has as many views as a fast one", lo=1,
+                              doc="earlier scans compared with this one (the newest)")
+    window_s: float = param(3.0, "s", "[E] the oldest view worth keeping: a person walks 3 m "
+                            "and a door swings shut in that time, and odometry drifts on with it",
+                            lo=0.0, lo_open=True, doc="earlier scans older than this are not "
+                                                      "compared")
+    window_m: float = param(0.5, "m", "[E] the baseline of the views: from 0.5 m away an edge 3 m "
+                            "off is seen 10 deg around (parallax), which a beam's wedge cannot "
+                            "hide; 10 views at 10 Hz span 0.3 m at a walking robot's speed",
+                            lo=0.0, lo_open=True, doc="earlier scans taken further than this "
+                                                      "from the current one are not compared")
+    min_views: int = param(4, "scans", "[E] a median needs a few views to outvote one flicker",
+                           lo=1, doc="earlier returns along the bearing needed to judge a beam")
+    agree_share: float = param(0.6, "-", "[E] most views agree: not an occlusion edge",
+                               lo=0.0, hi=1.0, doc="share of views within tolerance of their "
+                                                   "median needed for a consensus")
+    neighbour_beams: int = param(1, "beams", "[E] one beam either side: sweep and pose jitter",
+                                 lo=0, doc="views are pooled over this many beams either side")
+    align_sectors: int = param(8, "sectors", "[E] 45 deg of a full turn: a deskew's error grows "
+                               "along the sweep, an odometry yaw error moves every bearing alike",
+                               lo=0, doc="stretches of the scan in which each earlier scan's "
+                                         "registration is checked (0: not checked)")
+    align_share: float = param(0.8, "-", "[E] a registered view agrees with nearly all of the "
+                               "current returns (3 sigma); this leaves a fifth of a sector (9 deg "
+                               "of a full turn) to flicker, people and edges", lo=0.0, hi=1.0,
+                               doc="an earlier scan's views are dropped from a sector where they "
+                                   "agree with fewer than this share of the current returns")
+
 
 _COS_CAP = 1.0 / 3.0
 MAX_PASSES = 8      # re-projection passes (a point still moving after this many is at the seam)
@@ -209,7 +256,6 @@ def consensus(views: np.ndarray, tol_m: np.ndarray, agree_share: float, min_view
     return med, agreement(views, med, cnt, tol_m, agree_share, min_views)
 
 
-@register(lambda p: p.detection.flicker.enabled)
 class Flicker:
     """The multi-view range-consistency detector (see the module docstring).
 
@@ -217,7 +263,14 @@ class Flicker:
     `n_flicker` flagged beams, `flicker_judged` beams that had a consensus to be judged by."""
 
     name = "flicker"
+    parameters = FlickerParams  # detection.flicker
+    needs = ('odom_pose',)
     columns = ("n_flicker", "flicker_judged")
+    column_docs: ClassVar[dict[str, str]] = {
+        "flicker": '1 - share of valid beams off the range the recent views agree on',
+        "n_flicker": 'beams flagged (foil and other flickering surfaces)',
+        "flicker_judged": 'beams that had a consensus of earlier views to be judged by',
+    }
 
     def __init__(self, params: Params) -> None:
         self.p = params.detection.flicker
@@ -231,6 +284,11 @@ class Flicker:
 
     def reset(self) -> None:
         self._past.clear()
+
+    @staticmethod
+    def warm_up() -> None:
+        """The compiled path, loaded ahead of the first scan (the module's :func:`warm`)."""
+        warm()
 
     def tolerance(self, r: np.ndarray) -> np.ndarray:
         """Range-residual tolerance along the surface normal (m) at ranges `r`."""

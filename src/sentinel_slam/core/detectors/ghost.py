@@ -15,14 +15,31 @@ detected here: the two tests need the map's walls.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
+
 import numpy as np
 
-from ...params import Params
+from ...paramfields import param
 from ..map_consistency import MapResult
-from .base import DetectorResult, ScanContext, register
+from .base import DetectorResult, ScanContext
 from .map import map_result
 
-__all__ = ["GhostDetector", "ghost_flags", "ghost_score"]
+if TYPE_CHECKING:
+    from ...params import Params
+
+__all__ = ["GhostDetector", "GhostParams", "ghost_flags", "ghost_score"]
+
+
+@dataclass(frozen=True)
+class GhostParams:
+    """Mirror ghosts and see-through returns: a return behind a known wall."""
+
+    enabled: bool = param(True, source="mirror ghosts lie behind the mirror",
+                          doc="run the ghost test; it needs a reference map (--map), whose walls "
+                              "are known")
+    mask: bool = param(True, source="no return lies behind a wall",
+                       doc="the returns behind a known wall join the mask")
 
 
 def ghost_flags(result: MapResult) -> np.ndarray:
@@ -36,13 +53,18 @@ def ghost_score(flags: np.ndarray) -> float:
     return 1.0 - float(np.count_nonzero(flags)) / n if n else 1.0
 
 
-@register(lambda p: p.detection.ghost.enabled)
 class GhostDetector:
     """Returns behind a known wall as a detector (needs a reference map and a map pose)."""
 
     name = "ghost"
+    parameters = GhostParams  # detection.ghost
+    needs = ('map',)
     label = "ghost (behind a wall)"  # in reports
     columns = ("n_ghost",)
+    column_docs: ClassVar[dict[str, str]] = {
+        "ghost": '1 - share of beams returning from behind a known wall',
+        "n_ghost": 'returns behind a known wall (mirror ghosts, see-through; flagged)',
+    }
 
     def __init__(self, params: Params) -> None:
         self.needs_map = True

@@ -50,18 +50,54 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from statistics import NormalDist
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from .base import DetectorResult, ScanContext, register
+from ...errors import ParameterError
+from ...paramfields import param
+from .base import DetectorResult, ScanContext
+from .registry import Output
 
 if TYPE_CHECKING:
     from ...params import Params
 
-__all__ = ["NAME", "Localizability", "LocalizabilityResult", "degrades", "localizability",
-           "result_of", "warm"]
+__all__ = ["NAME", "Localizability", "LocalizabilityParams", "LocalizabilityResult", "degrades",
+           "localizability", "result_of", "warm"]
+
+
+@dataclass(frozen=True)
+class LocalizabilityParams:
+    """Localizability: whether a valid scan fixes every direction of the 2D pose. Off in the
+    paper; the range noise and n_sigma are the detection block's."""
+
+    enabled: bool = param(False, source="false = paper",
+                          doc="score how well each scan constrains x, y and yaw for scan matching")
+    tolerance_m: float = param(0.05, "m", "slam_toolbox's default map resolution (one cell)",
+                               lo=0.0, lo_open=True,
+                               doc="a direction is fixed when the pose std along it implied by the "
+                                   "scan and the range noise is at most this (yaw: metres of arc "
+                                   "at the scan's RMS range)")
+    normal_span_m: float = param(0.2, "m", "[E] resolves a 0.25 m door jamb; a 1 cm-noise fit "
+                                 "over 0.2 m gives a normal to a few degrees", lo=0.0, lo_open=True,
+                                 doc="length of the surface patch each normal is fitted over")
+    min_normal_points: int = param(4, "beams", "[E] two more than a line's two unknowns", lo=3,
+                                   doc="returns a patch needs to give a normal")
+    false_alarm: float = param(0.01, "-", "[E] 1 % of degenerate scans", lo=0.0, hi=1.0,
+                               lo_open=True, hi_open=True,
+                               doc="share of degenerate scans that normal noise may make look "
+                                   "constrained (sets the per-normal significance bound)")
+    degrade: bool = param(False, source="false: a degenerate scan is not wrong",
+                          doc="a scan that does not fix its pose is at most DEGRADED, so the robot "
+                              "leans on odometry; needs enabled")
+
+    def __post_init__(self) -> None:
+        if self.degrade and not self.enabled:
+            raise ParameterError("parameter 'detection.localizability.degrade' is true but "
+                                 "'detection.localizability.enabled' is false")
+
 
 NAME = "localizability"
 REASON_FEW = "too few surfaces"
@@ -290,17 +326,29 @@ def localizability(
                                 float(strength[-1]), deg, yaw_weak and score < 1.0, k)
 
 
-@register(lambda p: p.detection.localizability.enabled)
 class Localizability:
     """Detector plugin: geometric localizability of each scan (flags no beams, never masks)."""
 
     name: ClassVar[str] = NAME
+    parameters = LocalizabilityParams  # detection.localizability
     columns: ClassVar[tuple[str, ...]] = _COLUMNS
+    column_docs: ClassVar[dict[str, str]] = {
+        "localizability": "weakest direction's strength (1 = the scan fixes every direction)",
+        "loc_x": "strength along the scan frame's x",
+        "loc_y": "strength along the scan frame's y",
+        "loc_yaw": "strength in heading",
+        "degenerate_dir_deg": "the weak direction in the scan frame, degrees [-90, 90) (empty "
+                              "when constrained or the heading is weak)",
+    }
+    # /sentinel/localizability: the scan score per scored scan
+    outputs: ClassVar[tuple[Output, ...]] = (Output(NAME, "topics.localizability"),)
+    caps_gate: ClassVar[bool] = True  # with `degrade`: a degenerate scan is at most DEGRADED
     masks = False
 
     def __init__(self, params: Params) -> None:
         d = params.detection
         lp = d.localizability
+        self._degrade = bool(lp.degrade)
         self._kw = {
             "range_sigma_m": d.range_sigma_m, "range_sigma_rel": d.range_sigma_rel,
             "tolerance_m": lp.tolerance_m, "normal_span_m": lp.normal_span_m,
@@ -310,6 +358,15 @@ class Localizability:
 
     def reset(self) -> None:
         """Stateless: every scan is judged on its own."""
+
+    def caps(self, result: DetectorResult) -> bool:
+        """With `degrade`: the scan was scored and does not fix its pose."""
+        return self._degrade and result.score < 1.0
+
+    @staticmethod
+    def warm_up() -> None:
+        """The compiled loops, loaded ahead of the first scan (the module's :func:`warm`)."""
+        warm()
 
     def evaluate(self, ctx: ScanContext) -> LocalizabilityResult:
         s = ctx.scan

@@ -18,18 +18,38 @@ detectors share one odom grid and one sampling pass per scan.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from ...paramfields import param
 from ..session_map import is_session_map
-from .base import DetectorResult, ScanContext, register
+from .base import DetectorResult, ScanContext
 from .evidence import shared_evidence
 
 if TYPE_CHECKING:
     from ...params import Params
 
-__all__ = ["Mirror", "fold"]
+__all__ = ["Mirror", "MirrorParams", "fold"]
+
+
+@dataclass(frozen=True)
+class MirrorParams:
+    """Map-less mirror ghosts: a return behind a surface the robot has seen that matches the
+    scene mirrored about that surface (off until enabled; off in the paper)."""
+
+    enabled: bool = param(False, source="the deployment profile switches the three "
+                          "map-less detectors on: through sentinel score their false alarms stay "
+                          "under 1 % of valid beams on clean simulated and real buildings",
+                          doc="run the mirror-symmetry detector")
+    when_map: bool = param(False, source="with a reference map the map-aware detectors decide",
+                           doc="also run when a reference map is set")
+    mask: bool = param(True, source="a folded return draws a phantom room behind the mirror",
+                        doc="its flags join the per-beam mask")
+    match_m: float = param(0.10, "m", "[E] two cells: the reflected point's cell or its "
+                           "neighbour (normal known to ~2 deg)", lo=0.0, lo_open=True,
+                           doc="the mirrored endpoint must land this close to a seen surface")
 
 
 def fold(ex: np.ndarray, ey: np.ndarray, cx: np.ndarray, cy: np.ndarray, normal: np.ndarray
@@ -40,7 +60,6 @@ def fold(ex: np.ndarray, ey: np.ndarray, cx: np.ndarray, cy: np.ndarray, normal:
     return ex - 2.0 * d * nx, ey - 2.0 * d * ny
 
 
-@register(lambda p: p.detection.mirror.enabled)
 class Mirror:
     """The mirror-symmetry ghost detector (see the module docstring).
 
@@ -48,7 +67,13 @@ class Mirror:
     `n_mirror` flagged beams."""
 
     name = "mirror"
+    parameters = MirrorParams  # detection.mirror
+    needs = ('odom_pose',)
     columns = ("n_mirror",)
+    column_docs: ClassVar[dict[str, str]] = {
+        "mirror": '1 - share of valid beams matching the scene mirrored about a seen surface',
+        "n_mirror": 'beams flagged as mirror ghosts',
+    }
 
     def __init__(self, params: Params) -> None:
         ev = params.detection.evidence

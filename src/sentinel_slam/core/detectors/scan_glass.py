@@ -28,12 +28,14 @@ nothing marks beyond its patch is not flagged at all: in one scan its extent is 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from ...paramfields import param
 from ..session_map import is_session_map
-from .base import DetectorResult, ScanContext, register
+from .base import DetectorResult, ScanContext
 from .single_scan import (
     BEYOND,
     ON,
@@ -48,10 +50,54 @@ from .single_scan import (
 if TYPE_CHECKING:
     from ...params import Params
 
-__all__ = ["ScanGlass"]
+__all__ = ["ScanGlass", "ScanGlassParams"]
 
 
-@register(lambda p: p.detection.scan_glass.enabled)
+@dataclass(frozen=True)
+class ScanGlassParams:
+    """Single-scan glass panes: a square-on patch of returns with see-through returns beyond
+    its line on both sides (on in deployment; off in the paper)."""
+
+    enabled: bool = param(False, source="on in the deployment profile: precise on every "
+                          "simulated failure run, rare on real buildings; a first visit or a "
+                          "robot standing still gives the evidence grid no motion",
+                          doc="run the single-scan glass-pane detector")
+    when_map: bool = param(False, source="with a reference map the map-aware detectors decide",
+                           doc="also run when a reference map is set")
+    mask: bool = param(True, source="a beam through a pane draws what lies behind it",
+                        doc="its flags join the per-beam mask")
+    cone_min_rad: float = param(0.0436, "rad", "[E] 2.5 deg: a pane returning only within less is "
+                                "a point, not a patch", lo=0.0, hi=1.5,
+                                doc="smallest half-span (incidence where the pane stops "
+                                    "returning) of a pane's square-on patch")
+    cone_max_rad: float = param(0.5236, "rad", "30 deg: glass returns on sensitive "
+                                "time-of-flight scanners; a few deg on triangulation ones",
+                                lo=0.0, lo_open=True, hi=1.5,
+                                doc="largest half-span of a pane's square-on patch")
+    min_patch_beams: int = param(3, "beams", "[E] three returns make a line", lo=2,
+                                 doc="returns a square-on patch needs")
+    straight_n_sigma: float = param(2.0, "-", "[E] RMS off the line of a flat surface is 1 sigma",
+                                    lo=0.0, lo_open=True,
+                                    doc="the patch's returns within this many sigma (RMS) of "
+                                        "the line perpendicular to its middle bearing")
+    min_through_beams: int = param(3, "beams", "[E] more than a stray far return",
+                                   lo=1, doc="see-through returns needed beyond each end")
+    max_extent_m: float = param(3.0, "m", "[E] a glass door or a partition's pane",
+                                lo=0.0, lo_open=True,
+                                doc="farthest a pane is followed along its line from its patch")
+    frame_m: float = param(0.3, "m", "[E] a wall continuing the line; one crossing it at "
+                           "more than ~20 deg keeps its returns within 5 cm of the line over "
+                           "less", lo=0.0, lo_open=True,
+                           doc="span along the line of consecutive returns on it that end a pane")
+    min_depth_m: float = param(0.15, "m", "[E] what is seen through a pane lies some way "
+                               "behind it; 3 sigma of a surface seen at grazing incidence (its "
+                               "noise x3) is ~10 cm", lo=0.0,
+                               doc="the first return past a candidate's end lies at least this far "
+                                   "beyond its line")
+    max_gap_beams: int = param(3, "beams", "[E] glass drops ~1 in 5 beams near normal",
+                               lo=0, doc="beams without a return bridged within one surface")
+
+
 class ScanGlass:
     """The single-scan glass-pane detector (see the module docstring).
 
@@ -59,6 +105,7 @@ class ScanGlass:
     `scan_glass_panes` panes found."""
 
     name = "scan_glass"
+    parameters = ScanGlassParams  # detection.scan_glass
     columns = ("n_scan_glass", "scan_glass_panes")
     column_docs: ClassVar[dict[str, str]] = {
         "scan_glass": "1 - share of valid beams seen through a pane found in this scan",

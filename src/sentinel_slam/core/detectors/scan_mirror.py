@@ -54,12 +54,14 @@ walls' continuation.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from ...paramfields import param
 from ..session_map import is_session_map
-from .base import DetectorResult, ScanContext, register
+from .base import DetectorResult, ScanContext
 from .single_scan import (
     BEYOND,
     Lines,
@@ -76,7 +78,78 @@ from .single_scan import (
 if TYPE_CHECKING:
     from ...params import Params
 
-__all__ = ["ScanMirror", "fold_match"]
+__all__ = ["ScanMirror", "ScanMirrorParams", "fold_match"]
+
+
+@dataclass(frozen=True)
+class ScanMirrorParams:
+    """Single-scan mirror ghosts: the returns behind a candidate mirror line that, folded about
+    it, land on surfaces the same scan sees directly (on in deployment; off in the paper)."""
+
+    enabled: bool = param(False, source="on in the deployment profile: precise on every "
+                          "simulated failure run, rare on real buildings; a first visit or a "
+                          "robot standing still gives the evidence grid no motion",
+                          doc="run the single-scan mirror-symmetry detector")
+    when_map: bool = param(False, source="with a reference map the map-aware detectors decide",
+                           doc="also run when a reference map is set")
+    mask: bool = param(True, source="a folded return draws a phantom room behind the mirror",
+                        doc="its flags join the per-beam mask")
+    match_n_sigma: float = param(3.0, "-", "3 sigma of the two ranges' noise (ghost and direct)",
+                                 lo=0.0, lo_open=True,
+                                 doc="a folded return matches a direct one within this many "
+                                     "sigma (at least detection.min_error_m)")
+    min_support_m: float = param(0.2, "m", "[E] a virtual wall, not a coincidence: folds bunching "
+                                 "at a corner within the tolerance span a few cm", lo=0.0,
+                                 lo_open=True,
+                                 doc="length of ghost returns whose folds match one after another "
+                                     "that a mirror line needs")
+    min_support_beams: int = param(6, "beams", "[E] 20 cm at 2 m is 3 beams of a 1 deg scanner: "
+                                   "a few coincidences within the +-1 beam match", lo=1,
+                                   doc="and how many such consecutive matched folds")
+    match_share: float = param(0.8, "-", "[E] a mirror's folds never land in empty space; noise "
+                               "and beam width leave a few", lo=0.0, hi=1.0,
+                               doc="matched / (matched + contradicted) folds of a mirror line")
+    square_rad: float = param(0.2618, "rad", "[E] 15 deg: a wall square to the mirror folds "
+                              "onto itself, so matching it proves nothing", lo=0.0, hi=1.5,
+                              doc="a fold landing on a surface within this of the line's normal "
+                                  "is no evidence")
+    min_line_m: float = param(0.3, "m", "[E] a wall end's direction to ~2 deg with 1 cm noise",
+                              lo=0.0, lo_open=True,
+                              doc="length of a surface end fitted as a candidate mirror's wall")
+    straight_n_sigma: float = param(2.0, "-", "[E] RMS off the line of a flat surface is 1 sigma",
+                                    lo=0.0, lo_open=True,
+                                    doc="returns within this many sigma (RMS) of their line are "
+                                        "straight")
+    cone_rad: float = param(0.0873, "rad", "[E] 5 deg: a mirror returns within ~2 deg of normal "
+                            "(the beam's own divergence and the noise widen it)", lo=0.0,
+                            lo_open=True, hi=0.8,
+                            doc="largest half-span of a mirror's square-on patch")
+    angle_search_rad: float = param(0.0349, "rad", "[E] 2 deg: the middle bearing of a patch "
+                                    "whose ends fall at random within the cone's soft edge",
+                                    lo=0.0, hi=0.8,
+                                    doc="a patch's normal is searched this far either side of its "
+                                        "middle bearing")
+    angle_step_rad: float = param(0.0175, "rad", "1 deg: a fold 1 m from the foot moves 3.5 cm "
+                                  "per step, under the match tolerance", lo=0.0,
+                                  doc="step of that search (0 = the middle bearing only)")
+    chord_m: float = param(0.15, "m", "[E] 1 cm noise at both ends turns it by ~5 deg, a third "
+                           "of square_rad", lo=0.0, lo_open=True,
+                           doc="the chord a surface's direction is taken over")
+    max_extent_m: float = param(3.0, "m", "[E] a wall mirror or a mirrored wardrobe door",
+                                lo=0.0, lo_open=True,
+                                doc="farthest a mirror is followed along its line from the "
+                                    "candidate's end")
+    frame_m: float = param(0.3, "m", "[E] a wall continuing the line; one crossing it at "
+                           "more than ~20 deg keeps its returns within 5 cm of the line over "
+                           "less", lo=0.0, lo_open=True,
+                           doc="span along the line of consecutive returns on it that frame a gap")
+    min_depth_m: float = param(0.15, "m", "[E] a ghost lies as far behind the mirror as its "
+                               "surface lies in front of it; 3 sigma of a surface seen at grazing "
+                               "incidence (its noise x3) is ~10 cm", lo=0.0,
+                               doc="the first return past a candidate's end lies at least this far "
+                                   "beyond its line")
+    max_gap_beams: int = param(2, "beams", "[E] mirrors and glass drop some beams near normal",
+                               lo=0, doc="beams without a return bridged within one surface")
 
 UNJUDGED, MATCHED, HIDDEN, CONTRADICTED, SELF = 0, 1, 2, 3, 4
 
@@ -158,7 +231,6 @@ def _first_last(keys: np.ndarray, vals: np.ndarray, size: int, fill: int
     return first, last
 
 
-@register(lambda p: p.detection.scan_mirror.enabled)
 class ScanMirror:
     """The single-scan mirror-symmetry detector (see the module docstring).
 
@@ -166,6 +238,7 @@ class ScanMirror:
     beams, `scan_mirror_lines` lines found to be mirrors."""
 
     name = "scan_mirror"
+    parameters = ScanMirrorParams  # detection.scan_mirror
     columns = ("n_scan_mirror", "scan_mirror_lines")
     column_docs: ClassVar[dict[str, str]] = {
         "scan_mirror": "1 - share of valid beams whose fold about a mirror line of this scan "

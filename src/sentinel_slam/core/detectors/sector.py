@@ -31,21 +31,42 @@ import itertools
 import math
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from ...params import DetectionParams, GeometricParams, Params
+from ...paramfields import param
 from ..geometric import geometric_rows
 from ..kernels import compiled
-from .base import REASON_NO_MAP, DetectorResult, ScanContext, register
+from .base import REASON_NO_MAP, DetectorResult, ScanContext
 
-__all__ = [
-    "SectorDetector",
-    "SectorResult",
-    "local_inconsistency",
-    "score_sectors",
-    "sector_bounds",
-]
+if TYPE_CHECKING:
+    from ...params import DetectionParams, GeometricParams, Params
+
+__all__ = ["SectorDetector", "SectorParams", "SectorResult", "local_inconsistency",
+           "score_sectors", "sector_bounds"]
+
+
+@dataclass(frozen=True)
+class SectorParams:
+    """Sector score: the scan cut into equal angular sectors, scored one by one."""
+
+    enabled: bool = param(True, source="where in the scan the failure is",
+                          doc="run the sector detector")
+    without_map: bool = param(False, source="false = paper: without a map, the paper's "
+                              "whole-scan score only",
+                              doc="also run without a reference map (false: only when --map "
+                                  "gives one)")
+    mask: bool = param(False, source="noisy surfaces make whole neighbourhoods disagree",
+                       doc="the beams off their local median join the mask")
+    sectors: int = param(36, "sectors", "10 deg for a 360 deg scan", lo=1,
+                         doc="equal angular sectors (by beam index)")
+    statistic: str = param("consistency", source="robust to room size",
+                           choices=("consistency", "geometric"),
+                           doc="consistency = share of beams valid and within n_sigma of their "
+                               "local median; geometric = the paper's R_geo formula per sector")
+    window: int = param(2, "beams", "smallest robust median (5 beams)", lo=1,
+                        doc="half width of the local median (2 = 5 beams)")
 
 _COS_CAP = 1.0 / 3.0  # oblique-incidence noise growth capped at 3x (beyond ~70 deg)
 _KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
@@ -190,15 +211,18 @@ def score_sectors(
     return SectorResult(float(sec.min()), sec, bad)
 
 
-@register(lambda p: p.detection.sector.enabled)
 class SectorDetector:
     """The sector score as a detector: scan score = worst sector, flags = the beams off their
     local median (they join the mask only with ``detection.sector.mask``; noisy surfaces make
     whole neighbourhoods disagree), `detail` = the per-sector scores (angular order)."""
 
     name = "sector"
+    parameters = SectorParams  # detection.sector
     label = "sector (min of sectors)"  # in reports
     columns: tuple[str, ...] = ()
+    column_docs: ClassVar[dict[str, str]] = {
+        "sector": "worst sector's share of consistent beams (36 sectors of 10 deg)",
+    }
 
     def __init__(self, params: Params) -> None:
         self.params = params
