@@ -3,9 +3,9 @@
 Every number of the method lives here, with its unit and where it comes from; a detector's
 own block lives in the detector's file and joins ``detection`` through the detector registry
 (:func:`detection_class`), so files, overrides, dumps and the reference include it. One YAML
-file in ROS 2 parameter-file form (``sentinel: {ros__parameters: {...}}``) serves the library, the CLI
-and a ROS 2 launch. Loading never clamps or "fixes" a value: an unknown key, a wrong type or an
-out-of-range value raises :class:`~sentinel_slam.errors.ParameterError` naming the key.
+file in ROS 2 parameter-file form (``sentinel: {ros__parameters: {...}}``) serves the library,
+the CLI and a ROS 2 launch. Loading never clamps or "fixes" a value: an unknown key, a wrong
+type or an out-of-range value raises :class:`~sentinel_slam.errors.ParameterError` naming the key.
 
 A file may be partial: missing keys take the defaults of the profile the file names
 (the shipping default, ``deployment``, if it names none).
