@@ -30,7 +30,8 @@ Optional declarations: ``outputs`` (a tuple of :class:`Output`: a std_msgs/Float
 scored scan, which ``score`` writes into its output bag and ``live`` publishes), ``caps_gate =
 True`` with a ``caps(result) -> bool`` method (True: the published gate state of this scan is
 at most DEGRADED; the hysteresis is not changed), ``warm_up()`` (a static method loading its
-compiled kernels ahead of the first scan), ``label`` (its name in reports). A detector that
+compiled kernels ahead of the first scan), ``status_text(result)`` (a static method: its part
+of the live node's status line), ``label`` (its name in reports). A detector that
 declares ``map`` in ``needs``, or whose instance sets ``needs_map`` (True: it runs only with a
 reference map; the engine does not detect before one is set unless another detector runs
 without it), waits for the map. Optional hooks the engine calls when present:

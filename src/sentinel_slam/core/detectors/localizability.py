@@ -364,6 +364,14 @@ class Localizability:
         return self._degrade and result.score < 1.0
 
     @staticmethod
+    def status_text(result: DetectorResult) -> str:
+        """Its part of the live node's status line, from the last scan it scored."""
+        free = result.values.get("degenerate_dir_deg", math.nan)
+        return f"localizability {result.score:.2f}" + (
+            "" if result.score >= 1.0 else
+            f" (free along {free:.0f} deg)" if math.isfinite(free) else " (heading free)")
+
+    @staticmethod
     def warm_up() -> None:
         """The compiled loops, loaded ahead of the first scan (the module's :func:`warm`)."""
         warm()

@@ -5,7 +5,8 @@ its ``name``, its parameter block (``parameters``, a frozen dataclass the parame
 at ``detection.<name>``: YAML files, ``-p`` overrides, the parameter dump, presets and the
 generated reference include it), what it ``needs`` (``odom_pose``, ``map``, ``camera``), its
 per-scan ``columns`` (CSV columns and /diagnostics key-values, with ``column_docs``), its extra
-``outputs`` (topics), whether it ``caps_gate``, and its compiled ``warm_up``. Registering it is
+``outputs`` (topics), whether it ``caps_gate``, its compiled ``warm_up`` and the
+``status_text`` of its last result in the live node's status line. Registering it is
 one line in :data:`DETECTORS` (``"package.module:Class"``), as a filter chain lists its filters;
 the list's order is the calling order and the order of the CSV columns, whatever imports what.
 
