@@ -28,21 +28,6 @@ from ..types import GateState, Verdict, VerdictKind
 
 __all__ = ["Findings", "cause_lines", "detector_lines", "map_verdict", "merge", "short_status"]
 
-# What a detector's flags mean, for a reader who does not know the detector names.
-MEANING: dict[str, str] = {
-    "evidence": "probable glass (beams through a surface seen from elsewhere)",
-    "mirror": "mirror ghosts (the scene folded about a seen surface)",
-    "flicker": "flickering ranges (foil, shiny surfaces)",
-    "scan_glass": "seen through a pane (one scan: a square-on patch, see-through both sides)",
-    "scan_mirror": "mirror ghosts (one scan: they fold onto what the scan sees)",
-    "map": "off the map",
-    "ghost": "behind a known wall (ghosts, see-through)",
-    "beam_cross": "contradicted by the depth camera",
-    "sector": "off their local median (sector score; flags only)",
-}
-SHORT: dict[str, str] = {"evidence": "glass", "mirror": "mirror", "flicker": "flicker",
-                         "scan_glass": "pane", "scan_mirror": "fold", "map": "off-map",
-                         "ghost": "ghost", "beam_cross": "camera", "sector": "sector"}
 GLASS_CELLS = "n_glass_cells"
 # The flagged beams' time span quoted: from this quantile to its mirror image.
 SPAN_Q = 0.1
@@ -53,6 +38,16 @@ CAUSES = {
     "held": "gate held after low scores",
     "pose": "scan does not fix its pose",
 }
+
+
+def _declared(name: str, what: str) -> str:
+    """What detector `name` declares its flags mean (`finding`, or `finding_short` in a status
+    line), for a reader who does not know the detector names; the name when it declares
+    nothing or is not registered here (a fleet manifest from elsewhere)."""
+    from ..core.detectors import REGISTRY
+
+    entry = REGISTRY.get(name)
+    return str(getattr(entry.cls, what, name)) if entry is not None else name
 
 
 def _blank_detector() -> dict[str, Any]:
@@ -188,7 +183,7 @@ def detector_lines(result: Mapping[str, Any]) -> list[str]:
     for name, d in (result.get("detectors") or {}).items():
         if not d.get("beams"):
             continue
-        what = MEANING.get(name, name)
+        what = _declared(name, "finding")
         text = f"{what}: {d['beams']:,} beams in {d['scans']:,} scans"
         if "runs_flagged" in d:
             text += f" of {d['runs_flagged']} bags" if d["runs_flagged"] != 1 else " of 1 bag"
@@ -236,6 +231,6 @@ def map_verdict(result: Mapping[str, Any]) -> str:
 
 def short_status(result: Mapping[str, Any]) -> str:
     """For the live status line: 'found glass 1,234 b/56 scans, flicker 12 b/3 scans'."""
-    parts = [f"{SHORT.get(n, n)} {d['beams']:,} b/{d['scans']:,} scans"
+    parts = [f"{_declared(n, 'finding_short')} {d['beams']:,} b/{d['scans']:,} scans"
              for n, d in (result.get("detectors") or {}).items() if d.get("beams")]
     return "found " + ", ".join(parts) if parts else ""

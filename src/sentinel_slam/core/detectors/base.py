@@ -31,7 +31,8 @@ scored scan, which ``score`` writes into its output bag and ``live`` publishes),
 True`` with a ``caps(result) -> bool`` method (True: the published gate state of this scan is
 at most DEGRADED; the hysteresis is not changed), ``warm_up()`` (a static method loading its
 compiled kernels ahead of the first scan), ``status_text(result)`` (a static method: its part
-of the live node's status line), ``label`` (its name in reports). A detector that
+of the live node's status line), ``label`` (its name in reports), ``finding`` and
+``finding_short`` (what its flags mean in summaries, and its word in a status line). A detector that
 declares ``map`` in ``needs``, or whose instance sets ``needs_map`` (True: it runs only with a
 reference map; the engine does not detect before one is set unless another detector runs
 without it), waits for the map. Optional hooks the engine calls when present:

@@ -211,6 +211,8 @@ class BeamCrossDetector:
 
     name = "beam_cross"
     parameters = BeamCrossParams  # detection.beam_cross
+    finding = "contradicted by the depth camera"  # what its flags mean, in summaries
+    finding_short = "camera"
     needs = ('camera',)
     label = "per-beam cross"  # in reports
     columns = ("n_cross_compared", "n_cross_disagree")

@@ -109,6 +109,9 @@ class Evidence:
 
     name = "evidence"
     parameters = EvidenceParams  # detection.evidence
+    # what its flags mean, in summaries
+    finding = "probable glass (beams through a surface seen from elsewhere)"
+    finding_short = "glass"
     needs = ('odom_pose',)
     columns = ("n_evidence", "n_glass_cells")
     column_docs: ClassVar[dict[str, str]] = {

@@ -264,6 +264,8 @@ class Flicker:
 
     name = "flicker"
     parameters = FlickerParams  # detection.flicker
+    finding = "flickering ranges (foil, shiny surfaces)"  # what its flags mean, in summaries
+    finding_short = "flicker"
     needs = ('odom_pose',)
     columns = ("n_flicker", "flicker_judged")
     column_docs: ClassVar[dict[str, str]] = {

@@ -58,6 +58,8 @@ class GhostDetector:
 
     name = "ghost"
     parameters = GhostParams  # detection.ghost
+    finding = "behind a known wall (ghosts, see-through)"  # what its flags mean, in summaries
+    finding_short = "ghost"
     needs = ('map',)
     label = "ghost (behind a wall)"  # in reports
     columns = ("n_ghost",)

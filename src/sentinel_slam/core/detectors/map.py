@@ -76,6 +76,8 @@ class MapDetector:
 
     name = "map"
     parameters = MapConsistencyParams  # detection.map
+    finding = "off the map"  # what its flags mean, in summaries
+    finding_short = "off-map"
     needs = ('map',)
     label = "map consistency"  # in reports
     columns = ("n_map_inconsistent", "n_map_missing")

@@ -68,6 +68,9 @@ class Mirror:
 
     name = "mirror"
     parameters = MirrorParams  # detection.mirror
+    # what its flags mean, in summaries
+    finding = "mirror ghosts (the scene folded about a seen surface)"
+    finding_short = "mirror"
     needs = ('odom_pose',)
     columns = ("n_mirror",)
     column_docs: ClassVar[dict[str, str]] = {

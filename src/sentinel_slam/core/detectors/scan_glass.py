@@ -106,6 +106,9 @@ class ScanGlass:
 
     name = "scan_glass"
     parameters = ScanGlassParams  # detection.scan_glass
+    # what its flags mean, in summaries
+    finding = "seen through a pane (one scan: a square-on patch, see-through both sides)"
+    finding_short = "pane"
     columns = ("n_scan_glass", "scan_glass_panes")
     column_docs: ClassVar[dict[str, str]] = {
         "scan_glass": "1 - share of valid beams seen through a pane found in this scan",

@@ -239,6 +239,9 @@ class ScanMirror:
 
     name = "scan_mirror"
     parameters = ScanMirrorParams  # detection.scan_mirror
+    # what its flags mean, in summaries
+    finding = "mirror ghosts (one scan: they fold onto what the scan sees)"
+    finding_short = "fold"
     columns = ("n_scan_mirror", "scan_mirror_lines")
     column_docs: ClassVar[dict[str, str]] = {
         "scan_mirror": "1 - share of valid beams whose fold about a mirror line of this scan "

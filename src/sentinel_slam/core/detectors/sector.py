@@ -218,6 +218,9 @@ class SectorDetector:
 
     name = "sector"
     parameters = SectorParams  # detection.sector
+    # what its flags mean, in summaries
+    finding = "off their local median (sector score; flags only)"
+    finding_short = "sector"
     label = "sector (min of sectors)"  # in reports
     columns: tuple[str, ...] = ()
     column_docs: ClassVar[dict[str, str]] = {
