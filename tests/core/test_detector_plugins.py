@@ -194,3 +194,22 @@ def test_a_bad_declaration_is_refused_in_one_line():
             registered(NoBlock):
         pass
     assert "no_block" not in REGISTRY
+
+
+def test_what_the_running_detectors_need():
+    from sentinel_slam.core.detectors.registry import needed, needs_odometry
+    from sentinel_slam.params import get_profile
+
+    dep, paper = get_profile("deployment"), get_profile("paper")
+    # deployment: the map-less detectors need the odom pose, and stand down with a map
+    assert needed(dep, with_map=False) == {"odom_pose"}
+    assert needs_odometry(dep)
+    assert not needs_odometry(dep, with_map=True)
+    assert needed(dep, with_map=True) == {"map", "camera"}
+    # with when_map one of them runs beside the map, and needs the odom pose there
+    assert needs_odometry(dep.with_values({"detection.flicker.when_map": True}), with_map=True)
+    # paper: nothing runs without a map
+    assert needed(paper) == frozenset()
+    assert not needs_odometry(paper.with_values({"detection.flicker.enabled": True,
+                                                 "detection.flicker.mask": False}),
+                              with_map=True)

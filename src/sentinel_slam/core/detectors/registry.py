@@ -67,6 +67,8 @@ __all__ = [
     "detector_names",
     "detector_outputs",
     "entries",
+    "map_only",
+    "needed",
     "needs_odometry",
     "register",
     "registered",
@@ -272,10 +274,16 @@ def detector_columns(params: Params | None = None) -> list[str]:
     return out
 
 
+def needed(params: Params, with_map: bool = False) -> frozenset[str]:
+    """What the detectors that run with `params` in this map setting need, together (a
+    subset of :data:`NEEDS`): what the stream must supply."""
+    return frozenset().union(*(e.needs for e in entries() if e.runs(params, with_map)))
+
+
 def needs_odometry(params: Params, with_map: bool = False) -> bool:
     """Whether a detector that runs with `params` in this map setting reads the odom-frame
     pose (declares ``odom_pose``), so the stream must feed odometry from TF."""
-    return any("odom_pose" in e.needs and e.runs(params, with_map) for e in entries())
+    return "odom_pose" in needed(params, with_map)
 
 
 def detector_outputs(params: Params) -> list[tuple[str, Output]]:
