@@ -27,6 +27,26 @@ from typing import TYPE_CHECKING, Any, Protocol
 if TYPE_CHECKING:
     from .base import Detector, DetectorResult
 
+__all__ = [
+    "DETECTORS",
+    "NEEDS",
+    "REGISTRY",
+    "Entry",
+    "Output",
+    "build_detectors",
+    "detector_columns",
+    "detector_names",
+    "detector_outputs",
+    "entries",
+    "map_only",
+    "needed",
+    "needs_odometry",
+    "register",
+    "registered",
+    "registry_key",
+    "warm_ups",
+]
+
 
 class Params(Protocol):
     """What the registry reads of a parameter set: its ``detection`` block (the registry is
@@ -56,25 +76,6 @@ class Output:
             obj = getattr(obj, part)
         return str(obj)
 
-__all__ = [
-    "DETECTORS",
-    "NEEDS",
-    "REGISTRY",
-    "Entry",
-    "Output",
-    "build_detectors",
-    "detector_columns",
-    "detector_names",
-    "detector_outputs",
-    "entries",
-    "map_only",
-    "needed",
-    "needs_odometry",
-    "register",
-    "registered",
-    "registry_key",
-    "warm_ups",
-]
 
 # The built-in detectors, one line each: the engine calls them in this order and the CSV
 # carries their columns in this order.
