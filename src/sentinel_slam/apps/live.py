@@ -34,8 +34,7 @@ from collections.abc import Callable
 from typing import Any
 
 from ..core import CameraEvent, ClockEvent, DepthEvent, Driver, Engine, ScanEvent, TransformEvent
-from ..core.detectors import needs_odometry
-from ..core.detectors.localizability import result_of
+from ..core.detectors import REGISTRY, needs_odometry
 from ..errors import ConfigError, MapError
 from ..params import Params
 from ..ros import messages as M
@@ -145,7 +144,11 @@ class NodeCore:
         self._transport_ns: int | None = None
         self.maps = None  # the map topic's inbox
         self.beams_valid = self.beams_masked = 0
-        self.last_loc = None  # the last scan's localizability result (when enabled)
+        # the last result of each enabled detector that declares a status text (its part
+        # of the status line: localizability's)
+        self.status_texts = {e.name: e.cls.status_text for e in REGISTRY.values()
+                             if hasattr(e.cls, "status_text") and e.enabled(params)}
+        self.last_results: dict[str, Any] = {}
         self._map_failures = 0
         if map_topic:
             from .live_map import MapInbox
@@ -464,9 +467,10 @@ class NodeCore:
             if self.publishes_beams and v.kind is VerdictKind.SCAN:
                 self.beams_valid += v.n_valid
                 self.beams_masked += v.n_masked
-            loc = result_of(v.detection)
-            if loc is not None:
-                self.last_loc = loc
+            for name in self.status_texts:
+                res = v.detection.get(name) if v.detection else None
+                if res is not None:
+                    self.last_results[name] = res
             st.verdicts += 1
             st.timeouts += v.kind is VerdictKind.WATCHDOG
             st.gate[v.gate.value] += 1

@@ -14,7 +14,7 @@ from ..errors import ConfigError
 from ..params import Params
 from ..ros import messages as M
 from ..ros.maps import OCCUPANCY_GRID
-from ..ros.verdict_messages import OUTPUT_TYPES, output_topic
+from ..ros.verdict_messages import OUTPUT_TYPES, output_topic, output_types
 from ..transport import qos as Q
 
 __all__ = [
@@ -45,27 +45,26 @@ INPUTS: dict[str, str] = {
 # The outputs named in params.topics (/sentinel/beams and /sentinel/reflections have fixed
 # names and exist by what runs: NodeCore.publishes_beams, publishes_reflections).
 OUTPUTS: dict[str, str] = {
-    k: OUTPUT_TYPES[k]
-    for k in ("scan_adapted", "r_geo", "r_cross", "reliability", "diagnostics", "localizability")
+    k: OUTPUT_TYPES[k] for k in ("scan_adapted", "r_geo", "r_cross", "reliability", "diagnostics")
 }
-# Outputs that exist only when their detector is enabled.
-_OPTIONAL_OUTPUTS = {"localizability": lambda p: p.detection.localizability.enabled}
 
 
 def outputs_for(params: Params) -> dict[str, str]:
-    """The outputs a node with `params` publishes (key -> message type)."""
-    return {k: t for k, t in OUTPUTS.items()
-            if k not in _OPTIONAL_OUTPUTS or _OPTIONAL_OUTPUTS[k](params)}
+    """The outputs a node with `params` publishes (key -> message type): :data:`OUTPUTS`,
+    then the extra topics its enabled detectors declare (e.g. ``localizability``)."""
+    return {k: t for k, t in output_types(params).items()
+            if k in OUTPUTS or k not in OUTPUT_TYPES}
 
 
 def node_outputs(core: Any) -> dict[str, tuple[str, str]]:
     """key -> (topic, message type) of everything node `core` (a NodeCore) publishes: the
     outputs of :func:`outputs_for`, /sentinel/beams when a per-beam detector runs and
     /sentinel/reflections with the session map, in the order of
-    :data:`~sentinel_slam.ros.verdict_messages.OUTPUT_TYPES`."""
+    :func:`~sentinel_slam.ros.verdict_messages.output_types`."""
     on = {*outputs_for(core.params), *(["beams"] if core.publishes_beams else []),
           *(["reflections"] if core.publishes_reflections else [])}
-    return {k: (output_topic(core.params, k), t) for k, t in OUTPUT_TYPES.items() if k in on}
+    return {k: (output_topic(core.params, k), t) for k, t in output_types(core.params).items()
+            if k in on}
 
 
 def input_qos(key: str) -> Q.QosProfile:

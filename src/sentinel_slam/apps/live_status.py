@@ -189,13 +189,9 @@ def status_line(core: Any, window: dict[str, int] | None = None, period_s: float
                      f"{topic}" if g is None else
                      f", map {g.width}x{g.height} from {topic} "
                      f"({st.received['map']} received)")
-    loc = ""
-    if core.last_loc is not None:
-        lr = core.last_loc
-        free = lr.values.get("degenerate_dir_deg", math.nan)
-        loc = f" | localizability {lr.score:.2f}" + (
-            "" if lr.score >= 1.0 else
-            f" (free along {free:.0f} deg)" if math.isfinite(free) else " (heading free)")
+    # each detector's own part (a declared status_text of its last result: localizability's)
+    loc = "".join(f" | {text(core.last_results[n])}"
+                  for n, text in core.status_texts.items() if n in core.last_results)
     found = core.findings.result()
     why = "; ".join(cause_lines(found)[:2])  # reject and degraded by cause, since start
     seen = short_status(found)

@@ -10,7 +10,13 @@ from ..ros.bag import BagReader, BagWriter
 from ..ros.beams import BEAMS_TOPIC
 from ..ros.messages import MSGTYPES
 from ..ros.reflections_topic import REFLECTIONS_TOPIC, reflections_qos
-from ..ros.verdict_messages import OUTPUT_TYPES, VerdictMessages, output_topic, reflections_payload
+from ..ros.verdict_messages import (
+    OUTPUT_TYPES,
+    VerdictMessages,
+    output_topic,
+    output_types,
+    reflections_payload,
+)
 from ..types import Verdict
 
 __all__ = ["BagOutputs"]
@@ -37,11 +43,14 @@ class BagOutputs:
                 f"not {MSGTYPES['diagnostics']}: set topics.diagnostics"
             )
         keys = ["scan_adapted", "r_geo", "r_cross", "reliability", "diagnostics"]
-        if params.detection.localizability.enabled:
-            if t.localizability in existing:
-                raise BagError(f"{bag.path} already contains {t.localizability} (a scored "
+        types = output_types(params)
+        # the extra topics the enabled detectors declare (/sentinel/localizability)
+        for key in [k for k in types if k not in OUTPUT_TYPES]:
+            topic = output_topic(params, key)
+            if topic in existing:
+                raise BagError(f"{bag.path} already contains {topic} (a scored "
                                f"bag?): score the original recording")
-            keys.append("localizability")
+            keys.append(key)
         keys.append("beams")
         if params.session_map.enabled:
             if REFLECTIONS_TOPIC in existing:
@@ -51,7 +60,7 @@ class BagOutputs:
         # /diagnostics already in the bag: our statuses join that stream (a separate connection
         # unless the QoS matches), as on a live robot where many nodes publish there.
         self.conns = {
-            key: writer.add_topic(output_topic(params, key), OUTPUT_TYPES[key],
+            key: writer.add_topic(output_topic(params, key), types[key],
                                   *((reflections_qos(),) if key == "reflections" else ()))
             for key in keys}
         self.messages = VerdictMessages(params)

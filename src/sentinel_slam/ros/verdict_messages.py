@@ -11,15 +11,16 @@ One verdict gives, in this order:
   reason n_masked``, each enabled detector's score under its name and its columns, then
   ``kind`` (scan or watchdog), ``n_beams``, ``n_valid`` and ``profile``; a caller may add
   key-values of its own after them (the live node its drop accounting and latencies);
-- ``localizability``: /sentinel/localizability (Float32), when that detector is enabled and
-  scored the scan;
+- the extra topics the enabled detectors declare (``outputs``; e.g. ``localizability``:
+  /sentinel/localizability, Float32), for each scan the detector scored;
 - ``beams``: /sentinel/beams (LaserScan, per-beam reliability as intensities), for a scan
   verdict, when the caller publishes beams.
 
 The session map's /sentinel/reflections grid follows a scan's outputs when it changed
 (:func:`reflections_payload`). Payloads are CDR bytes, little endian, not padded (a bag stores
 them as they are; a DDS writer pads them to a multiple of 4). The keys name the outputs in
-``params.topics`` (:func:`output_topic`), in the order a bag writer adds their topics.
+``params.topics`` or the parameter a detector's output names (:func:`output_topic`), in the
+order a bag writer adds their topics (:func:`output_types`).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
-from ..core.detectors.localizability import result_of
+from ..core.detectors import detector_outputs
 from ..core.grid_map import GridMap
 from ..params import Params
 from ..types import Verdict
@@ -42,20 +43,31 @@ __all__ = [
     "VerdictMessages",
     "diagnostic_values",
     "output_topic",
+    "output_types",
     "reflections_payload",
 ]
 
-# Output key -> message type, in the order the topics are created.
+# Output key -> message type, in the order the topics are created; the detectors' declared
+# outputs come after diagnostics (:func:`output_types`).
 OUTPUT_TYPES: dict[str, str] = {
     "scan_adapted": MSGTYPES["scan"],
     "r_geo": MSGTYPES["float32"],
     "r_cross": MSGTYPES["float32"],
     "reliability": MSGTYPES["float32"],
     "diagnostics": MSGTYPES["diagnostics"],
-    "localizability": MSGTYPES["float32"],
     "beams": MSGTYPES["scan"],
     "reflections": OCCUPANCY_GRID,
 }
+_BEFORE_DETECTORS = ("scan_adapted", "r_geo", "r_cross", "reliability", "diagnostics")
+
+
+def output_types(params: Params) -> dict[str, str]:
+    """:data:`OUTPUT_TYPES` with the outputs the enabled detectors of `params` declare
+    (std_msgs/Float32 each) after diagnostics: every output a verdict may have, in order."""
+    head = {k: OUTPUT_TYPES[k] for k in _BEFORE_DETECTORS}
+    tail = {k: t for k, t in OUTPUT_TYPES.items() if k not in head}
+    return {**head, **{o.key: MSGTYPES["float32"] for _, o in detector_outputs(params)},
+            **tail}
 # outputs whose names are fixed rather than parameters
 _FIXED_TOPICS = {"beams": BEAMS_TOPIC, "reflections": REFLECTIONS_TOPIC}
 
@@ -71,9 +83,14 @@ def diagnostic_values(v: Verdict, profile: str) -> list[tuple[str, str]]:
 
 
 def output_topic(params: Params, key: str) -> str:
-    """The topic of output `key` (see :data:`OUTPUT_TYPES`)."""
+    """The topic of output `key` (see :func:`output_types`)."""
     fixed = _FIXED_TOPICS.get(key)
-    return fixed if fixed is not None else str(getattr(params.topics, key))
+    if fixed is not None:
+        return fixed
+    for _, o in detector_outputs(params):
+        if o.key == key:
+            return o.topic(params)
+    return str(getattr(params.topics, key))
 
 
 def reflections_payload(grid: GridMap) -> bytes:
@@ -93,7 +110,7 @@ class VerdictMessages:
         self.params = params
         self.beams = beams
         self.profile = params.profile_label
-        self.localizability = bool(params.detection.localizability.enabled)
+        self.detector_outputs = detector_outputs(params)
 
     def diagnostics(self, v: Verdict, frame: str = "", extra: DiagnosticValues = ()) -> Any:
         """The /diagnostics message of `v`. `frame` (the laser frame, when the caller knows
@@ -122,9 +139,10 @@ class VerdictMessages:
         yield "r_cross", float32_cdr(v.r_cross)
         yield "reliability", float32_cdr(v.r)
         yield "diagnostics", serialize_fast(self.diagnostics(v, frame, values))
-        loc = result_of(v.detection) if self.localizability else None
-        if loc is not None:
-            yield "localizability", float32_cdr(loc.score)
+        for name, out in self.detector_outputs:
+            res = v.detection.get(name) if v.detection else None
+            if res is not None:
+                yield out.key, float32_cdr(out.value(res))
         if self.beams:
             beams = beams_msg(v, self.params)
             if beams is not None:
