@@ -213,13 +213,13 @@ class BeamCrossDetector:
     parameters = BeamCrossParams  # detection.beam_cross
     finding = "contradicted by the depth camera"  # what its flags mean, in summaries
     finding_short = "camera"
-    needs = ('camera',)
+    needs = ("camera",)
     label = "per-beam cross"  # in reports
     columns = ("n_cross_compared", "n_cross_disagree")
     column_docs: ClassVar[dict[str, str]] = {
-        "beam_cross": '1 - share of the beams the depth camera contradicts',
-        "n_cross_compared": 'beams compared with the held depth view',
-        "n_cross_disagree": 'compared beams the depth view contradicts (flagged)',
+        "beam_cross": "1 - share of the beams the depth camera contradicts",
+        "n_cross_compared": "beams compared with the held depth view",
+        "n_cross_disagree": "compared beams the depth view contradicts (flagged)",
     }
 
     def __init__(self, params: Params) -> None:

@@ -112,12 +112,12 @@ class Evidence:
     # what its flags mean, in summaries
     finding = "probable glass (beams through a surface seen from elsewhere)"
     finding_short = "glass"
-    needs = ('odom_pose',)
+    needs = ("odom_pose",)
     columns = ("n_evidence", "n_glass_cells")
     column_docs: ClassVar[dict[str, str]] = {
-        "evidence": '1 - share of valid beams seen through a surface seen from elsewhere',
-        "n_evidence": 'beams flagged as passing through a surface (probable glass)',
-        "n_glass_cells": 'probable glass cells of the evidence grid this scan crosses',
+        "evidence": "1 - share of valid beams seen through a surface seen from elsewhere",
+        "n_evidence": "beams flagged as passing through a surface (probable glass)",
+        "n_glass_cells": "probable glass cells of the evidence grid this scan crosses",
     }
 
     def __init__(self, params: Params) -> None:

@@ -266,12 +266,12 @@ class Flicker:
     parameters = FlickerParams  # detection.flicker
     finding = "flickering ranges (foil, shiny surfaces)"  # what its flags mean, in summaries
     finding_short = "flicker"
-    needs = ('odom_pose',)
+    needs = ("odom_pose",)
     columns = ("n_flicker", "flicker_judged")
     column_docs: ClassVar[dict[str, str]] = {
-        "flicker": '1 - share of valid beams off the range the recent views agree on',
-        "n_flicker": 'beams flagged (foil and other flickering surfaces)',
-        "flicker_judged": 'beams that had a consensus of earlier views to be judged by',
+        "flicker": "1 - share of valid beams off the range the recent views agree on",
+        "n_flicker": "beams flagged (foil and other flickering surfaces)",
+        "flicker_judged": "beams that had a consensus of earlier views to be judged by",
     }
 
     def __init__(self, params: Params) -> None:

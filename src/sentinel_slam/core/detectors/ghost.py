@@ -60,12 +60,12 @@ class GhostDetector:
     parameters = GhostParams  # detection.ghost
     finding = "behind a known wall (ghosts, see-through)"  # what its flags mean, in summaries
     finding_short = "ghost"
-    needs = ('map',)
+    needs = ("map",)
     label = "ghost (behind a wall)"  # in reports
     columns = ("n_ghost",)
     column_docs: ClassVar[dict[str, str]] = {
-        "ghost": '1 - share of beams returning from behind a known wall',
-        "n_ghost": 'returns behind a known wall (mirror ghosts, see-through; flagged)',
+        "ghost": "1 - share of beams returning from behind a known wall",
+        "n_ghost": "returns behind a known wall (mirror ghosts, see-through; flagged)",
     }
 
     def __init__(self, params: Params) -> None:

@@ -78,13 +78,13 @@ class MapDetector:
     parameters = MapConsistencyParams  # detection.map
     finding = "off the map"  # what its flags mean, in summaries
     finding_short = "off-map"
-    needs = ('map',)
+    needs = ("map",)
     label = "map consistency"  # in reports
     columns = ("n_map_inconsistent", "n_map_missing")
     column_docs: ClassVar[dict[str, str]] = {
-        "map": '1 - share of valid beams inconsistent with the reference map',
+        "map": "1 - share of valid beams inconsistent with the reference map",
         "n_map_inconsistent": "valid beams far from the map's expected range (flagged)",
-        "n_map_missing": 'beams without a return where the map expects a wall',
+        "n_map_missing": "beams without a return where the map expects a wall",
     }
 
     def __init__(self, params: Params) -> None:

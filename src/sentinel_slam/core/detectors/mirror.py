@@ -71,11 +71,11 @@ class Mirror:
     # what its flags mean, in summaries
     finding = "mirror ghosts (the scene folded about a seen surface)"
     finding_short = "mirror"
-    needs = ('odom_pose',)
+    needs = ("odom_pose",)
     columns = ("n_mirror",)
     column_docs: ClassVar[dict[str, str]] = {
-        "mirror": '1 - share of valid beams matching the scene mirrored about a seen surface',
-        "n_mirror": 'beams flagged as mirror ghosts',
+        "mirror": "1 - share of valid beams matching the scene mirrored about a seen surface",
+        "n_mirror": "beams flagged as mirror ghosts",
     }
 
     def __init__(self, params: Params) -> None:
