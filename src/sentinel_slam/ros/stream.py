@@ -37,6 +37,7 @@ import dataclasses
 from collections.abc import Callable, Iterator
 from typing import Any
 
+from ..core.detectors import needs_odometry
 from ..core.driver import (
     CameraEvent,
     ClockEvent,
@@ -55,7 +56,7 @@ from ..core.poses import FRAME_MAP
 from ..params import Params
 from ..types import CameraModel, DepthFrame, Pose2D, Scan, Transform, Verdict
 from .map_aware import MapAware
-from .odom_feed import OdomFeed, wants_odometry
+from .odom_feed import OdomFeed
 from .session_layer import SessionLayer
 from .tf import TfBuffer
 
@@ -149,7 +150,7 @@ class Stream:
         # the map-less detectors read the odom pose from TF (beside a map only those that run
         # there, `when_map`); so does the session map without a map, through its layer
         self.odom: OdomFeed | None = None
-        if wants_odometry(params, with_map=with_map) or (self.session is not None
+        if needs_odometry(params, with_map=with_map) or (self.session is not None
                                                          and not with_map):
             self.odom = OdomFeed(self.session or face, tf=self.tf)
         self._poses = self.session or face  # where given poses go (the session corrects them)
