@@ -5,7 +5,7 @@ main process plus the pool workers) every 0.1 s; reports the peak of the tree's 
 the largest single process. Usage:
 
     .venv/bin/python benchmarks/bench_experiment.py [--jobs J] [--trials N] [--duration S]
-        [--conditions LIST] [--corridor-trials N] [--depth-preset NAME] [--keep DIR]
+        [--conditions LIST] [--corridor-trials N] [--depth-preset NAME] [--mapless] [--keep DIR]
 """
 
 from __future__ import annotations
@@ -46,6 +46,8 @@ def main() -> int:
     ap.add_argument("--conditions", default=None)
     ap.add_argument("--corridor-trials", type=int, default=None)
     ap.add_argument("--depth-preset", default=None)
+    ap.add_argument("--mapless", action="store_true",
+                    help="with the experiment's map-less section (sentinel experiment --mapless)")
     ap.add_argument("--keep", default=None, help="write the outputs here instead of a temp dir")
     a = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench_experiment_"))
@@ -57,6 +59,8 @@ def main() -> int:
                       ("--depth-preset", a.depth_preset)):
         if val is not None:
             cmd += [flag, str(val)]
+    if a.mapless:
+        cmd.append("--mapless")
     load0 = os.getloadavg()[0]
     ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()

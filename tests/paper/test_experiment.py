@@ -264,15 +264,18 @@ def test_sensitivity_section(runs):
     assert (out / "figures" / "sensitivity.png").stat().st_size > 10_000
 
 
-def test_mapless_section_only_when_asked(runs, tmp_path):
-    """`--mapless` adds the map-less detectors' numbers on the detection trials, in the
-    summary and the report; without it neither has them."""
+def test_mapless_section_by_default(runs, tmp_path):
+    """The map-less detectors' numbers on the detection trials are in the summary and the
+    report by default; `--no-mapless` leaves them out (and says so in the robot summary)."""
     default, _ = runs
-    assert "mapless" not in json.loads((default / "summary.json").read_text())
-    assert "Detection without a map" not in (default / "report.md").read_text()
-    out = tmp_path / "ml"
-    assert main(["experiment", "--out", str(out), "--mapless", "--no-sensitivity",
+    out = tmp_path / "no_ml"
+    assert main(["experiment", "--out", str(out), "--no-mapless", "--no-sensitivity",
                  *ARGS]) == 0
+    assert "mapless" not in json.loads((out / "summary.json").read_text())
+    text = (out / "report.md").read_text()
+    assert "Detection without a map" not in text
+    assert "not run in this experiment (--no-mapless or --no-detection)" in text
+    out = default
     doc = json.loads((out / "summary.json").read_text())["mapless"]
     glass = next(v for k, v in doc.items() if k.endswith("/glass"))
     clean = next(v for k, v in doc.items() if k.endswith("/clean"))

@@ -59,10 +59,12 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--detection-trials", type=int, default=3, metavar="N",
                    help="evaluate the in-scan detectors on the first N trials of each condition "
                         "(default 3; 0 = all trials)")
-    p.add_argument("--mapless", action="store_true",
-                   help="also evaluate the map-less detectors (evidence grid, mirror symmetry, "
-                        "flicker) on the detection trials, beside the map-aware mask (3-5 ms "
-                        "per scan, so off by default)")
+    p.add_argument("--no-mapless", dest="mapless", action="store_false",
+                   help="skip the map-less detectors (evidence grid, mirror symmetry, flicker), "
+                        "which are otherwise evaluated on the detection trials beside the "
+                        "map-aware mask (about 10 s of the experiment on two cores)")
+    p.add_argument("--mapless", dest="mapless", action="store_true", default=True,
+                   help=argparse.SUPPRESS)  # the earlier switch, now the default
     p.add_argument("--no-detection", action="store_true",
                    help="skip the in-scan detection scores (they add a second engine "
                    "per arena run)")

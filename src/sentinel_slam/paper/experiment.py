@@ -77,9 +77,9 @@ class ExperimentConfig:
     # condition), which keeps the full experiment inside its one-minute budget. None = all.
     detection_trials: int | None = 3
     # The map-less detectors (evidence grid, mirror symmetry, flicker) on the same detection
-    # trials, against the same labels, beside the map-aware mask. Off by default: at 3-5 ms per
-    # 1800-beam scan they would take the experiment past its one-minute budget.
-    mapless: bool = False
+    # trials, against the same labels, beside the map-aware mask. On by default: with their
+    # compiled kernels the whole experiment stays inside its one-minute budget on two cores.
+    mapless: bool = True
     # Sensitivity of the results to alpha, the variance limit, beta and the gate thresholds:
     # one vectorised pass over the verdicts (about a second), plus real building recordings
     # (a folder of bags, LiDAR-only) for the false-alarm share when given.
@@ -503,7 +503,7 @@ def analyse(outputs: Sequence[RunOutput], config: ExperimentConfig, params: Para
     if mapless:
         from .analysis.mapless import summarise_mapless
 
-        summary["mapless"] = summarise_mapless(mapless)
+        summary["mapless"] = summarise_mapless(mapless, with_cost=False)  # same on every run
     from .analysis.localizability import summarise as localizability_summary
 
     summary["localizability"] = localizability_summary(

@@ -229,7 +229,7 @@ def test_report_opens_with_what_a_robot_gets():
     assert "precision 0.90 / recall 0.75 over 240 wrong returned beams (glass, mirror)" in \
         bullets[0]
     assert "flags 0.40% of the beams" in bullets[0]
-    assert "not run in this experiment (sentinel experiment --mapless)" in bullets[1]
+    assert "not run in this experiment (--no-mapless or --no-detection)" in bullets[1]
     assert "not run in this experiment" in bullets[2]
     # the gate's pass share of the failure conditions' failure-zone scans, from the table
     from sentinel_slam.paper.analysis.tiles import FAILURE_ZONE

@@ -226,8 +226,10 @@ def _ratio(a: float, b: float) -> float | None:
     return None if b == 0 else a / b
 
 
-def summarise_mapless(runs: Sequence[MaplessRun]) -> dict[str, Any]:
-    """Pooled numbers per (world, condition): JSON types."""
+def summarise_mapless(runs: Sequence[MaplessRun], with_cost: bool = True) -> dict[str, Any]:
+    """Pooled numbers per (world, condition): JSON types. `with_cost`: the measured wall-clock
+    cost per scan too (``cost_ms``); the experiment leaves it out, as its outputs are the same
+    on every run and machine (the cost is `benchmarks/bench_mapless.py`'s)."""
     groups: dict[str, list[MaplessRun]] = {}
     for r in runs:
         groups.setdefault(f"{r.world}/{r.condition}", []).append(r)
@@ -273,9 +275,10 @@ def summarise_mapless(runs: Sequence[MaplessRun]) -> dict[str, Any]:
             "detected": int(sum(math.isfinite(f) for f in fd)),
             "median": float(np.median(fd)) if fd else None,
             "max_finite": max((f for f in fd if math.isfinite(f)), default=None)}
-        cost = np.concatenate([r.cost_s for r in rs])
-        doc["cost_ms"] = {"p50": float(np.percentile(cost, 50) * 1e3),
-                          "p95": float(np.percentile(cost, 95) * 1e3)}
+        if with_cost:
+            cost = np.concatenate([r.cost_s for r in rs])
+            doc["cost_ms"] = {"p50": float(np.percentile(cost, 50) * 1e3),
+                              "p95": float(np.percentile(cost, 95) * 1e3)}
         out[key] = doc
     return out
 
@@ -304,6 +307,7 @@ def report_lines(doc: Mapping[str, Any] | None) -> list[str]:
     def f(x, nd=3):
         return "–" if x is None else f"{x:.{nd}f}"
 
+    costs = all("cost_ms" in d for d in doc.values())
     lines = [
         "## Detection without a map: the robot's own evidence", "",
         "The evidence-grid, mirror-symmetry and flicker detectors on the same runs and labels "
@@ -312,14 +316,15 @@ def report_lines(doc: Mapping[str, Any] | None) -> list[str]:
         "map-aware `mask` rows above. Per-beam precision / recall against the wrong returned "
         "beams:", "",
         *pr_table(doc), "",
-        "| run set | scans | scan AUROC | onsets detected | first detection median (s) | "
-        "cost p50 (ms / scan) |", "|---|---|---|---|---|---|",
+        "| run set | scans | scan AUROC | onsets detected | first detection median (s) |"
+        + (" cost p50 (ms / scan) |" if costs else ""),
+        "|---|---|---|---|---|" + ("---|" if costs else ""),
     ]
     for key, d in doc.items():
         fd = d["first_detection_s"]
         lines.append(f"| {key} | {d['scans']} | {f(d['scan_auroc'])} | "
-                     f"{fd['detected']} of {fd['onsets']} | {f(fd['median'], 2)} | "
-                     f"{f(d['cost_ms']['p50'], 2)} |")
+                     f"{fd['detected']} of {fd['onsets']} | {f(fd['median'], 2)} |"
+                     + (f" {f(d['cost_ms']['p50'], 2)} |" if costs else ""))
     lines += ["", "A scan AUROC needs scans with and without a failure surface in view; in the "
               "arena the obstacle is always in view, so it is not meaningful there (it is in a "
               "world where failure surfaces come into view for part of the path only, such "

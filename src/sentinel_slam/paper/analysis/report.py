@@ -124,7 +124,7 @@ def robot_lines(summary: Mapping[str, Any]) -> list[str]:
         + clean_txt + ".",
         "- **Without a map** (the map-less detectors, from the robot's odometry alone): "
         + _pr_text(without, [k.split("/")[-1] for k in ml_conds],
-                   "not run in this experiment (sentinel experiment --mapless)") + ".",
+                   "not run in this experiment (--no-mapless or --no-detection)") + ".",
         "- **With the robot's own map** (made by `sentinel map` from its own scans, which "
         "cannot see the glass): "
         + _pr_text(own_pr, list(own.get("conditions") or []), "not run in this experiment")
