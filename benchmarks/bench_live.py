@@ -108,7 +108,7 @@ def map_tf(stamp_ns: int) -> object:
 
 # the map-less detectors (evidence grid, mirror symmetry, flicker) switched on
 MAPLESS_SCORES = ("evidence", "mirror", "flicker")
-MAPLESS = ("    detection:\n      enabled: true\n" + "".join(
+MAPLESS = ("    detection:\n" + "".join(
     f"      {d}:\n        enabled: true\n" for d in MAPLESS_SCORES))
 
 
@@ -284,7 +284,7 @@ def run(args: argparse.Namespace) -> dict:
     domain = args.domain
     tmp = Path(tempfile.mkdtemp(prefix="bench_live."))
     params = tmp / "params.yaml"
-    params.write_text("sentinel:\n  ros__parameters:\n    profile: paper\n"
+    params.write_text(f"sentinel:\n  ros__parameters:\n    profile: {args.profile}\n"
                       "    live:\n      status_period_s: 10.0\n"
                       + (MAPLESS if args.mapless else ""))
     env = {k: v for k, v in os.environ.items() if k not in ("CYCLONEDDS_URI", "ROS_DOMAIN_ID")}
@@ -414,9 +414,15 @@ def main() -> int:
     ap.add_argument("--mapless", action="store_true",
                     help="switch the map-less detectors on (their odom pose from /tf, published "
                     "with every scan)")
+    ap.add_argument("--profile", default="paper",
+                    help="the node's parameter profile (deployment: the shipping default, its "
+                    "map-less detectors and single-scan cues on; they read /tf, published with "
+                    "every scan as with --mapless)")
     ap.add_argument("--floor-m", type=float, default=30.0,
                     help="with --map: side of the square floor around the room (m)")
     args = ap.parse_args()
+    if args.profile == "deployment":
+        args.mapless = True  # its map-less detectors need the odom pose from /tf
     load0 = os.getloadavg()
     codec = bench_codec(args.width, args.height)
     live = run(args)
