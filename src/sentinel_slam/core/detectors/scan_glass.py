@@ -40,7 +40,7 @@ from .single_scan import (
     BEYOND,
     ON,
     ScanGeometry,
-    context_geometry,
+    SingleScanCue,
     first_step_class,
     jumps,
     patch_lines,
@@ -48,7 +48,7 @@ from .single_scan import (
 )
 
 if TYPE_CHECKING:
-    from ...params import Params
+    pass
 
 __all__ = ["ScanGlass", "ScanGlassParams"]
 
@@ -98,7 +98,7 @@ class ScanGlassParams:
                                lo=0, doc="beams without a return bridged within one surface")
 
 
-class ScanGlass:
+class ScanGlass(SingleScanCue):
     """The single-scan glass-pane detector (see the module docstring).
 
     Per scan: `scan_glass` = 1 - flagged share of valid beams, `n_scan_glass` flagged beams,
@@ -116,17 +116,6 @@ class ScanGlass:
         "scan_glass_panes": "panes found in this scan",
     }
 
-    def __init__(self, params: Params) -> None:
-        d = params.detection
-        self.p = d.scan_glass
-        self.d = d
-        self.masks = bool(self.p.mask)
-
-    def reset(self) -> None:
-        pass
-
-    def geometry(self, ctx: ScanContext) -> ScanGeometry:
-        return context_geometry(ctx, self.d, self.p.max_gap_beams)
 
     def score(self, ctx: ScanContext) -> DetectorResult:
         if ctx.ref_map is not None and not self.p.when_map \

@@ -66,8 +66,8 @@ from .single_scan import (
     BEYOND,
     Lines,
     ScanGeometry,
+    SingleScanCue,
     Walks,
-    context_geometry,
     end_lines,
     first_step_class,
     jumps,
@@ -76,7 +76,7 @@ from .single_scan import (
 )
 
 if TYPE_CHECKING:
-    from ...params import Params
+    pass
 
 __all__ = ["ScanMirror", "ScanMirrorParams", "fold_match"]
 
@@ -231,7 +231,7 @@ def _first_last(keys: np.ndarray, vals: np.ndarray, size: int, fill: int
     return first, last
 
 
-class ScanMirror:
+class ScanMirror(SingleScanCue):
     """The single-scan mirror-symmetry detector (see the module docstring).
 
     Per scan: `scan_mirror` = 1 - flagged share of valid beams, `n_scan_mirror` flagged
@@ -250,17 +250,6 @@ class ScanMirror:
         "scan_mirror_lines": "lines of this scan found to be mirrors",
     }
 
-    def __init__(self, params: Params) -> None:
-        d = params.detection
-        self.p = d.scan_mirror
-        self.d = d
-        self.masks = bool(self.p.mask)
-
-    def reset(self) -> None:
-        pass
-
-    def geometry(self, ctx: ScanContext) -> ScanGeometry:
-        return context_geometry(ctx, self.d, self.p.max_gap_beams)
 
     def candidates(self, g: ScanGeometry) -> tuple[Lines, np.ndarray]:
         """The candidate lines with something beyond them, and the patch each belongs to (-1:

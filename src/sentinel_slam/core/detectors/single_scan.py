@@ -43,6 +43,7 @@ __all__ = [
     "ON",
     "Lines",
     "ScanGeometry",
+    "SingleScanCue",
     "Walks",
     "context_geometry",
     "end_lines",
@@ -180,6 +181,25 @@ class Lines:
     def concat(parts: list[Lines]) -> Lines:
         return Lines(*(np.concatenate([getattr(p, k) for p in parts])
                        for k in ("alpha", "d", "anchor", "step")))
+
+
+class SingleScanCue:
+    """What the two single-scan cues share: their parameter block (named by the detector), no
+    state between scans, and their scan's geometry (:func:`context_geometry`)."""
+
+    name: str
+
+    def __init__(self, params) -> None:
+        d = params.detection
+        self.p = getattr(d, self.name)
+        self.d = d
+        self.masks = bool(self.p.mask)
+
+    def reset(self) -> None:
+        pass
+
+    def geometry(self, ctx) -> ScanGeometry:
+        return context_geometry(ctx, self.d, self.p.max_gap_beams)
 
 
 def context_geometry(ctx, detection, max_gap_beams: int) -> ScanGeometry:
