@@ -62,7 +62,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--no-mapless", dest="mapless", action="store_false",
                    help="skip the map-less detectors (evidence grid, mirror symmetry, flicker), "
                         "which are otherwise evaluated on the detection trials beside the "
-                        "map-aware mask (about 10 s of the experiment on two cores)")
+                        "map-aware mask (about 8 s of the experiment on two cores)")
     p.add_argument("--mapless", dest="mapless", action="store_true", default=True,
                    help=argparse.SUPPRESS)  # the earlier switch, now the default
     p.add_argument("--no-detection", action="store_true",
