@@ -201,9 +201,17 @@ def main(cfg: dict) -> dict:
         return ns(t)
 
     # Warm-up, not counted: the node's first scans load its compiled kernels (a stall a
-    # best-effort depth-5 reader drops scans through); go on once one came back scored.
+    # best-effort depth-5 reader drops scans through), and on a loaded machine its depth and
+    # TF subscriptions may be matched, and the first 800 kB frame delivered, seconds after
+    # /scan; go on once a scan came back scored and, where the run is to be cross-modal, with
+    # the camera configured (an R_cross above zero: the node has had a depth frame).
+    def warmed() -> bool:
+        if not got["adapted"]:
+            return False
+        return not cfg.get("await_cross") or any(x > 0.0 for x in got["r_cross"])
+
     deadline = time.monotonic() + cfg.get("wait_s", 60.0)
-    while not got["adapted"] and time.monotonic() < deadline:
+    while not warmed() and time.monotonic() < deadline:
         publish_all()
         end = time.monotonic() + 0.2
         while time.monotonic() < end:
@@ -211,7 +219,8 @@ def main(cfg: dict) -> dict:
     settle = time.monotonic() + 0.3  # within the watchdog's timeout
     while time.monotonic() < settle:
         rclpy.spin_once(node, timeout_sec=0.05)
-    for k in ("adapted", "r", "r_geo", "r_cross", "beams"):  # diagnostics: all of them
+    got["warm_diag"] = got["diag"][:]  # the transport's statuses may come before the scans
+    for k in ("adapted", "r", "r_geo", "r_cross", "beams", "diag"):
         got[k].clear()
     sent = []
     next_t = time.monotonic()

@@ -117,7 +117,8 @@ def _check_scored(res: dict, cross_modal: bool) -> None:
     assert min(float(v["r_geo"]) for v in verdicts) > 0.9  # the round room, all on the wall
     r_cross = [float(v["r_cross"]) for v in verdicts[-10:]]
     if cross_modal:  # the 848x480 depth agrees with the scan once the camera is configured
-        assert all(math.isfinite(x) and x > 0.9 for x in r_cross), r_cross
+        why = [(v["r_cross"], v.get("reason", "")) for v in verdicts[-10:]]
+        assert all(math.isfinite(x) and x > 0.9 for x in r_cross), why
     assert {v["gate"] for v in verdicts[-10:]} == {"pass"}
 
 
@@ -129,7 +130,7 @@ def test_rclpy_node_end_to_end_with_depth_tf_and_a_latched_map(tf2_install, tmp_
     domain = domain_for(60)
     env = ros_python_env(tf2_install, domain)
     cmd = [sys.executable, "-m", "sentinel_slam", "live", "--rclpy", "--map", "/map"]
-    res, log = _run(tmp_path, cmd, env, env, map=True, incompatible=True)
+    res, log = _run(tmp_path, cmd, env, env, map=True, incompatible=True, await_cross=True)
     assert res["rmw"] == "rmw_fastrtps_cpp"
     _check_scored(res, cross_modal=True)
     assert len(res["beams"]) >= len(res["adapted"])  # the map detector's per-beam masks
@@ -141,7 +142,8 @@ def test_rclpy_node_end_to_end_with_depth_tf_and_a_latched_map(tf2_install, tmp_
     assert "in use" in log  # the latched map reached a node started after it was sent
     assert "incompatible QoS on /scan_adapted" in log
     assert res["latched_adapted"] == []
-    transport = [s for d in res["diag"] for s in d if s["name"] == "sentinel/transport"]
+    transport = [s for d in res["warm_diag"] + res["diag"] for s in d
+                 if s["name"] == "sentinel/transport"]
     assert any("incompatible QoS on /scan_adapted" in s["message"] for s in transport)
 
 
@@ -190,7 +192,7 @@ def test_rclpy_on_fast_dds_and_sentinel_live_on_cyclone_exchange_everything(tf2_
     node_env = ros_python_env(None, domain)
     cmd = [sys.executable, "-m", "sentinel_slam", "live", "--loopback", "--domain-id",
            str(domain), "--map", "/map"]
-    res, log = _run(tmp_path, cmd, node_env, peer_env, map=True)
+    res, log = _run(tmp_path, cmd, node_env, peer_env, map=True, await_cross=True)
     assert res["rmw"] == "rmw_fastrtps_cpp"
     _check_scored(res, cross_modal=True)
     assert len(res["beams"]) >= len(res["adapted"])
