@@ -51,7 +51,8 @@ def _cast(ox, oy, phi, walls, special, kind, cone_rad):
     out[first & (inc <= cone_rad)] = d_sp[first & (inc <= cone_rad)]
     if kind == "mirror":
         fold = first & (inc > cone_rad)
-        px, py = ox + d_sp * c, oy + d_sp * s
+        d_at = np.where(np.isfinite(d_sp), d_sp, 0.0)  # a miss (inf) folds nowhere
+        px, py = ox + d_at * c, oy + d_at * s
         dot = c * nx + s * ny
         rc, rs = c - 2 * dot * nx, s - 2 * dot * ny
         rest = np.min([_hit(px, py, rc, rs, w) for w in walls], axis=0)
