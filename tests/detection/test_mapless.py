@@ -544,6 +544,44 @@ def test_flicker_flags_a_range_off_the_consensus_and_nothing_on_matte_walls():
     assert res.values["flicker_judged"] > 0.9 * N
 
 
+
+@pytest.mark.parametrize("min_beams", [3, 0])
+def test_flicker_leaves_a_surface_that_stepped_in_on_both_paths(min_beams):
+    """Short runs on one surface (a person in the middle of the scan, another across the
+    full turn's seam) are true returns, not flicker, unless object_min_beams is 0; an
+    isolated short return is flagged. The compiled path (objects found inside its kernel)
+    and the numpy path (surfaces.unmapped_objects) flag the same beams."""
+    pytest.importorskip("numba")
+    seq = drive("opaque", 22, noise=0.005, seed=4)
+    ctx = seq[20][0]
+    r = np.array(ctx.scan.ranges)
+    middle = np.arange(200, 208)
+    seam = np.r_[N - 2:N, 0:2]       # a run of 4: two beams either side of the seam
+    lone = [400, 410]
+    r[middle] = 0.9
+    r[seam] = 0.7
+    r[lone] -= 0.4
+    sc = Scan(ranges=r, angle_min=ctx.scan.angle_min, angle_increment=INC, range_min=0.05,
+              range_max=12.0, stamp_ns=ctx.stamp_ns)
+    odd = ScanContext(scan=sc, valid=ctx.valid, limits=ctx.limits,
+                      laser_in_odom=ctx.laser_in_odom)
+
+    def run():
+        fl = Flicker(_params(**{"detection.object_min_beams": min_beams}))
+        for c, _ in seq[:20]:
+            fl.score(c)
+        return fl.score(odd).flags
+
+    fast, slow = kernels.on_both(run)
+    np.testing.assert_array_equal(fast, slow)
+    assert set(lone) <= set(np.flatnonzero(slow).tolist())
+    stepped_in = np.r_[middle, seam]
+    if min_beams:
+        assert not slow[stepped_in].any()
+    else:
+        assert slow[stepped_in].all()
+
+
 # ---------------------------------------------------------------------------- real recordings
 
 

@@ -381,15 +381,71 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
     return judged
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _linked(ranges, cb, sb, a, b, n_sigma, sigma_m, sigma_rel, gap_ratio, gap_inf):
+    """surfaces.surface_runs' link from beam a to the next beam b: b's return within the gap
+    a surface leaves after a's (surfaces.surface_gaps, entry b; the same expressions)."""
+    ra = np.float64(ranges[a])
+    rb = np.float64(ranges[b])
+    dx = (rb * cb[b] + 0.0) - (ra * cb[a] + 0.0)
+    dy = (rb * sb[b] + 0.0) - (ra * sb[a] + 0.0)
+    if gap_inf:
+        return math.hypot(dx, dy) <= math.inf
+    return math.hypot(dx, dy) <= ra * gap_ratio + n_sigma * max(sigma_m, sigma_rel * rb)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _keep_objects(flags, short, ranges, cb, sb, n_sigma, sigma_m, sigma_rel, gap_ratio,
+                  gap_inf, min_beams, circular):
+    """flicker.Flicker._objects: the `short` beams in a run of at least `min_beams` on one
+    surface (surfaces.unmapped_objects, laser frame) are unflagged. A full circle is walked
+    from its first beam that is not short, so a run may cross the seam (none can when every
+    beam is short: surfaces.surface_runs cuts it at beam 0 then)."""
+    n = short.shape[0]
+    if min_beams <= 0:
+        return
+    start = -1
+    for i in range(n):
+        if not short[i]:
+            start = i
+            break
+    if start < 0 or not circular:
+        start = 0
+    first = 0           # position (from start) of the current run's first beam
+    length = 0
+    prev = np.int64(-1)
+    for t in range(n + 1):
+        i = np.int64(-1)
+        if t < n:
+            i = start + t
+            if i >= n:
+                i -= n
+        if i >= 0 and short[i] and length > 0 and _linked(
+                ranges, cb, sb, prev, i, n_sigma, sigma_m, sigma_rel, gap_ratio, gap_inf):
+            length += 1
+        else:
+            if length >= min_beams:
+                for u in range(first, first + length):
+                    j = start + u
+                    flags[j - n if j >= n else j] = False
+            length = 0
+            if i >= 0 and short[i]:
+                first = t
+                length = 1
+        prev = i
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def flicker_scan(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, half_c, half_s, a0, inc,
                  full, ranges, valid, w, n_sigma, sigma_m, sigma_rel, min_error_m, cos_cap,
-                 agree_share, min_views, max_passes, sectors, align_share, flags, short):
+                 agree_share, min_views, max_passes, sectors, align_share, cb, sb, gap_ratio,
+                 gap_inf, min_beams, circular, flags, short):
     """One scan of the flicker detector against its window (see the module docstring):
-    fills `flags` and `short` (flagged beams in front of the consensus), returns the number
-    of judged beams. `half_c, half_s` are cos / sin of the laser-frame bearings
+    fills `flags` (the short ones on one surface with their neighbours left out:
+    :func:`_keep_objects`) and `short` (flagged beams in front of the consensus), returns
+    the number of judged beams. `half_c, half_s` are cos / sin of the laser-frame bearings
     a0 + (h / 2 - 1 / 2) inc, h = 0..2n: the beams' edges (even h) and centres (odd h),
-    turned here by the first beam's yaw."""
+    turned here by the first beam's yaw; `cb, sb` those of the beams themselves."""
     n = ox.shape[0]
     cy = math.cos(yaw[0])
     sy = math.sin(yaw[0])
@@ -412,5 +468,8 @@ def flicker_scan(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, half_c, ha
     if sectors > 0:
         _drop_misregistered(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel,
                             min_error_m, cos_cap, sectors, align_share)
-    return _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel,
-                      min_error_m, cos_cap, agree_share, min_views, flags, short)
+    judged = _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel,
+                        min_error_m, cos_cap, agree_share, min_views, flags, short)
+    _keep_objects(flags, short, ranges, cb, sb, n_sigma, sigma_m, sigma_rel, gap_ratio,
+                  gap_inf, min_beams, circular)
+    return judged

@@ -38,7 +38,7 @@ from ...paramfields import param
 from .. import kernels
 from ..beam_rays import Sweep, beam_rays, sweep
 from ..session_map import is_session_map
-from ..surfaces import unmapped_objects
+from ..surfaces import full_circle, unmapped_objects
 from .base import DetectorResult, ScanContext
 
 if TYPE_CHECKING:
@@ -387,15 +387,17 @@ class Flicker:
         flags = np.zeros(n, dtype=np.bool_)
         short = np.zeros(n, dtype=np.bool_)
         past = self._past
+        _, cb, sb = self._directions(sc)
+        d = self._detection
+        room = math.sin(d.object_break_angle_rad - abs(inc))    # surfaces.surface_gaps'
+        gap_ratio = math.sin(abs(inc)) / room if room > 0.0 else math.inf
         judged = kern.flicker_scan(
             past.x, past.y, past.index, past.count, past.order(), sw.ox, sw.oy, sw.yaw,
             sw.cos_turn, sw.sin_turn, half_c, half_s, a0, inc, full, sc.ranges, ctx.valid, w,
             float(self.n_sigma), float(self.sigma_m), float(self.sigma_rel),
             float(self.min_error_m), _COS_CAP, float(p.agree_share), int(p.min_views),
-            MAX_PASSES, int(p.align_sectors), float(p.align_share), flags, short)
-        if short.any():
-            r_all = sc.ranges.astype(np.float64)
-            flags &= ~self._objects(short, r_all, sc)
+            MAX_PASSES, int(p.align_sectors), float(p.align_share), cb, sb, gap_ratio,
+            room <= 0.0, int(d.object_min_beams), full_circle(n, inc), flags, short)
         return flags, int(judged)
 
     def _numpy(self, ctx: ScanContext, ox: np.ndarray, oy: np.ndarray, yaw: np.ndarray,
@@ -440,13 +442,17 @@ class Flicker:
             flags &= ~self._objects(short, r_all, sc)
         return flags, judged
 
+    def _directions(self, sc) -> tuple[tuple[int, float, float], np.ndarray, np.ndarray]:
+        """cos and sin of the beams' laser-frame bearings, once per scan geometry."""
+        key = (sc.ranges.shape[0], float(sc.angle_min), float(sc.angle_increment))
+        if self._dirs is None or self._dirs[0] != key:
+            th = sc.angle_min + np.arange(sc.ranges.shape[0]) * sc.angle_increment
+            self._dirs = (key, np.cos(th), np.sin(th))
+        return self._dirs
+
     def _objects(self, short: np.ndarray, r: np.ndarray, sc) -> np.ndarray:
         """The `short` beams on one surface with their short neighbours (scan frame)."""
-        key = (r.shape[0], float(sc.angle_min), float(sc.angle_increment))
-        if self._dirs is None or self._dirs[0] != key:
-            th = sc.angle_min + np.arange(r.shape[0]) * sc.angle_increment
-            self._dirs = (key, np.cos(th), np.sin(th))
-        _, cb, sb = self._dirs
+        _, cb, sb = self._directions(sc)
         d = self._detection
         sig = np.maximum(d.range_sigma_m, d.range_sigma_rel * np.where(np.isfinite(r), r, 0.0))
         return unmapped_objects(short, r, cb, sb, 0.0, 0.0, sig, float(sc.angle_increment), d)
