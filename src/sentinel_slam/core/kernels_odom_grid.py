@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["odom_any_near", "odom_apply", "odom_crossings", "odom_sweep"]
+__all__ = ["odom_any_near", "odom_apply", "odom_crossings", "odom_scan", "odom_sweep"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -226,3 +226,59 @@ def odom_crossings(ox, oy, cphi, sphi, n_s, bins, cell_m, ox0, oy0, n, nb, full,
                     done += 1
     return m
 
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def odom_scan(hits, passes, dir_c, dir_s, any_mask, occ, mom, ox0, oy0, n, nb, full, cell_m,
+              ox, oy, ex, ey, phi, cphi, sphi, r, bin_scale, margin, max_range, extent_margin,
+              thr, hit_share, free_cells, flagged, first_loc, first_d, pgx, pgy, pbin):
+    """One scan of odom_grid.OdomEvidence.observe in one call: the rays' direction bins
+    (odom_grid.direction_bin), their returns added to the grid (OdomGrid.add_returns and
+    odom_apply), the samples per ray (odom_grid._samples_per_ray) and odom_crossings, the
+    same expressions in the same order. Returns (the returns' global cells gx, gy, moments,
+    float32 cos / sin and bins: the window entry; the pass-throughs written to pgx, pgy,
+    pbin), or, when those buffers hold fewer than the scan's samples, nothing done and
+    -(samples) - 1 in place of their count."""
+    k = ex.shape[0]
+    n_s = np.empty(k, np.int64)
+    total = 0
+    for i in range(k):
+        reach = min(r[i] - margin, max_range)
+        n_s[i] = np.int64(max(math.ceil(reach / cell_m - 0.5), 0.0))
+        total += n_s[i]
+    gx = np.empty(k, np.int64)
+    gy = np.empty(k, np.int64)
+    m = np.empty((k, 6))
+    c32 = np.empty(k, np.float32)
+    s32 = np.empty(k, np.float32)
+    bins = np.empty(k, np.int64)
+    if total > pgx.shape[0]:
+        return gx, gy, m, c32, s32, bins, -total - 1
+    inv = 1.0 / cell_m
+    two_pi = 2.0 * math.pi
+    for i in range(k):
+        b = np.int64(math.floor((phi[i] % two_pi) * bin_scale))
+        bins[i] = min(b, nb - 1)
+        x = ex[i]
+        y = ey[i]
+        gx[i] = np.int64(math.floor(x * inv))
+        gy[i] = np.int64(math.floor(y * inv))
+        u = x - gx[i] * cell_m
+        v = y - gy[i] * cell_m
+        m[i, 0] = 1.0
+        m[i, 1] = u
+        m[i, 2] = v
+        m[i, 3] = u * u
+        m[i, 4] = v * v
+        m[i, 5] = u * v
+        c32[i] = np.float32(cphi[i])
+        s32[i] = np.float32(sphi[i])
+    none = np.zeros(0, np.int64)
+    odom_apply(hits, passes, dir_c, dir_s, any_mask, occ, mom, ox0, oy0, n, gx, gy, bins,
+               c32, s32, m, none, none, none, 1)
+    if total == 0:
+        return gx, gy, m, c32, s32, bins, np.int64(0)
+    count = odom_crossings(ox, oy, cphi, sphi, n_s, bins, cell_m, ox0, oy0, n, nb, full,
+                           hits, passes, occ, dir_c, dir_s, mom, extent_margin, thr,
+                           hit_share, free_cells, flagged, first_loc, first_d, pgx, pgy, pbin)
+    return gx, gy, m, c32, s32, bins, np.int64(count)

@@ -76,6 +76,12 @@ def narrow_bits(m: np.ndarray, n_bins: int) -> np.ndarray:
     return (pc == 1) | ((pc == 2) & ((m & _rotl(m, n_bins)) != 0))
 
 
+# a window entry's empty parts (never written: the kernels and np.add.at only read them)
+_NO_CELLS = np.zeros(0, np.int64)
+_NO_MOMENTS = np.zeros((0, 6))
+_NO_DIRS = np.zeros(0, np.float32)
+
+
 class OdomGrid:
     """Rolling odom-frame evidence counts: per cell and viewing-direction bin, returns and
     pass-throughs, and the returns' mean direction, over the last `window_s` (see the module
@@ -201,13 +207,21 @@ class OdomGrid:
         self._scans.append(e)
         return e
 
+    def record_returns(self, stamp_ns: int, gx: np.ndarray, gy: np.ndarray, m: np.ndarray,
+                       bins: np.ndarray, c: np.ndarray, s: np.ndarray) -> dict[str, Any]:
+        """The window entry of a scan whose returns a kernel has already added (global
+        cells, moments, direction bins, float32 cos / sin: :meth:`add_returns`' arrays)."""
+        e = {"stamp_ns": int(stamp_ns), "gx": gx, "gy": gy, "m": m, "bin": bins, "c": c,
+             "s": s, "px": _NO_CELLS, "py": _NO_CELLS, "pbin": _NO_CELLS}
+        self._scans.append(e)
+        return e
+
     def add_passes(self, entry: dict[str, Any], gx: np.ndarray, gy: np.ndarray,
                    bins: np.ndarray) -> None:
         """Record a scan's pass-throughs of cells with returns (global cells, direction
         bins) with that scan's window entry."""
-        e = {"gx": np.zeros(0, np.int64), "gy": np.zeros(0, np.int64),
-             "m": np.zeros((0, 6)), "bin": np.zeros(0, np.int64), "c": np.zeros(0, np.float32),
-             "s": np.zeros(0, np.float32), "px": gx, "py": gy, "pbin": bins}
+        e = {"gx": _NO_CELLS, "gy": _NO_CELLS, "m": _NO_MOMENTS, "bin": _NO_CELLS,
+             "c": _NO_DIRS, "s": _NO_DIRS, "px": gx, "py": gy, "pbin": bins}
         self._apply(e, +1)
         entry["px"], entry["py"], entry["pbin"] = gx, gy, bins
 
@@ -450,6 +464,11 @@ class OdomEvidence:
         self.max_range_m = float(max_range_m)
         self.free_cells = int(free_cells)
         self.thresholds: tuple[int, ...] = ()
+        self._thr = np.zeros(0, np.int64)
+        # the compiled path's per-sample buffers (global cell x, y and direction bin of the
+        # samples on cells with returns), grown to the largest scan's samples and kept: a
+        # scan's new megabytes would each cost their page faults
+        self._samples: tuple[np.ndarray, ...] = tuple(np.empty(0, np.int64) for _ in range(3))
         self._ctx: Any = None
         self._out: ScanEvidence | None = None
         self._pending: tuple[dict[str, Any], _Passes] | None = None
@@ -463,6 +482,7 @@ class OdomEvidence:
     def want(self, min_hits: int) -> None:
         """Also test crossings with surface bins of at least `min_hits` returns."""
         self.thresholds = tuple(sorted({*self.thresholds, int(min_hits)}))
+        self._thr = np.asarray(self.thresholds, dtype=np.int64)
 
     def reset(self) -> None:
         self.grid.reset()
@@ -482,16 +502,49 @@ class OdomEvidence:
         lm = ctx.laser_in_odom
         g = self.grid
         g.advance(ctx.stamp_ns, lm.x, lm.y)
-        bins = direction_bin(rays.phi, g.n_bins)
-        entry = g.add_returns(ctx.stamp_ns, rays.ex, rays.ey, rays.phi,
-                              (rays.cos_phi, rays.sin_phi), bins)
-        crs, passes = crossings(g, rays, self.margin_m, self.max_range_m, self.free_cells,
-                                self.thresholds, self.extent_margin_m, bins)
+        k = kernels.compiled()
+        if k is not None:
+            entry, crs, passes = self._observe_compiled(k, ctx.stamp_ns, rays)
+        else:
+            bins = direction_bin(rays.phi, g.n_bins)
+            entry = g.add_returns(ctx.stamp_ns, rays.ex, rays.ey, rays.phi,
+                                  (rays.cos_phi, rays.sin_phi), bins)
+            crs, passes = crossings(g, rays, self.margin_m, self.max_range_m,
+                                    self.free_cells, self.thresholds, self.extent_margin_m,
+                                    bins)
         # the pass-throughs join the grid before the next scan, after every detector has
         # read this one's evidence
         self._pending = (entry, passes)
         self._out = ScanEvidence(rays, dict(zip(self.thresholds, crs, strict=True)))
         return self._out
+
+    def _observe_compiled(self, k, stamp_ns: int, rays: Rays
+                          ) -> tuple[dict[str, Any], list[Crossings], _Passes]:
+        """The returns added and the crossings sampled in one kernel call (``odom_scan``:
+        the numpy path's operations in its order), into sample buffers kept across scans."""
+        g = self.grid
+        nr = rays.r.size
+        nt = len(self.thresholds)
+        flagged = np.zeros((nt, nr), dtype=np.bool_)
+        first_loc = np.full((nt, nr), -1, np.int64)
+        first_d = np.full((nt, nr), np.nan)
+        while True:
+            pgx, pgy, pbin = self._samples
+            gx, gy, m, c, s, bins, count = k.odom_scan(
+                g.hits, g.passes, g.dir_c, g.dir_s, g.any_mask, g.occ, g.mom, g.origin[0],
+                g.origin[1], g.n, g.n_bins, np.uint64((1 << g.n_bins) - 1), g.cell_m,
+                rays.ox, rays.oy, rays.ex, rays.ey, rays.phi, rays.cos_phi, rays.sin_phi,
+                rays.r, g.n_bins / (2.0 * math.pi), self.margin_m, self.max_range_m,
+                self.extent_margin_m, self._thr, g.hit_share, self.free_cells, flagged,
+                first_loc, first_d, pgx, pgy, pbin)
+            if count >= 0:
+                break
+            size = max(-count - 1, 3 * pgx.shape[0] // 2)
+            self._samples = tuple(np.empty(size, np.int64) for _ in range(3))
+        entry = g.record_returns(stamp_ns, gx, gy, m, bins, c, s)
+        crs = [Crossings(flagged[i], first_loc[i], first_d[i]) for i in range(nt)]
+        return entry, crs, _Passes(pgx[:count].copy(), pgy[:count].copy(),
+                                   pbin[:count].copy())
 
     def settle(self) -> None:
         """Add the last scan's pass-throughs now (they join the grid before the next scan)."""
