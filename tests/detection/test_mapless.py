@@ -290,6 +290,26 @@ def test_both_backends_give_the_same_grid_and_flags():
         np.testing.assert_array_equal(a, b)
 
 
+
+def test_both_backends_count_the_same_glass_cells_and_mirror_ghosts():
+    """The probable glass cells each scan crosses and the mirror's folded-endpoint test, on
+    the compiled kernels and on numpy, scan by scan."""
+    pytest.importorskip("numba")
+
+    def run(kind):
+        dets = build_detectors(_params())
+        out = []
+        for ctx, _ in drive(kind, 50, noise=0.01):
+            res = {d.name: d.score(ctx) for d in dets}
+            out.append((res["evidence"].values["n_glass_cells"], res["mirror"].n_flagged,
+                        res["evidence"].n_flagged))
+        return np.array(out)
+
+    for kind in ("glass", "mirror"):
+        fast, slow = kernels.on_both(lambda kind=kind: run(kind))
+        np.testing.assert_array_equal(fast, slow)
+        assert slow[:, 0].sum() > 0 and slow[:, 1].sum() > 0
+
 def test_evidence_and_mirror_share_one_grid_sampled_once():
     dets = build_detectors(_params())
     ev = next(d for d in dets if d.name == "evidence")

@@ -308,7 +308,9 @@ def _consensus(views, ranges, valid, w, full, inc, n_sigma, sigma_m, sigma_rel, 
             # branches), then take the order statistics from that and the third row
             j1 = cols[1]
             j2 = cols[2]
-            m_ab = cnt[i] + cnt[j1]
+            # the order statistics need the first hi + 1 of the three rows' values at most:
+            # the merge of the first two stops there (the inf after it is then never read)
+            m_ab = min(cnt[i] + cnt[j1], hi + 1)
             ia = 0
             ib = 0
             for t in range(m_ab):

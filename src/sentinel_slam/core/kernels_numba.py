@@ -30,7 +30,15 @@ from .kernels_gate import degrade
 from .kernels_geometric import geo_row
 from .kernels_map import map_cast, map_rays, map_refine, segment_cells
 from .kernels_numpy_ops import pairwise_plan
-from .kernels_odom_grid import odom_any_near, odom_apply, odom_crossings, odom_scan, odom_sweep
+from .kernels_odom_grid import (
+    odom_any_near,
+    odom_apply,
+    odom_crossings,
+    odom_glass_count,
+    odom_mirror,
+    odom_scan,
+    odom_sweep,
+)
 from .kernels_sector import median5_inconsistent
 
 __all__ = [
@@ -46,6 +54,8 @@ __all__ = [
     "odom_any_near",
     "odom_apply",
     "odom_crossings",
+    "odom_glass_count",
+    "odom_mirror",
     "odom_scan",
     "odom_sweep",
     "pairwise_plan",

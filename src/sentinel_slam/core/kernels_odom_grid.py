@@ -18,7 +18,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["odom_any_near", "odom_apply", "odom_crossings", "odom_scan", "odom_sweep"]
+__all__ = ["odom_any_near", "odom_apply", "odom_crossings", "odom_glass_count", "odom_mirror",
+           "odom_scan", "odom_sweep"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -282,3 +283,86 @@ def odom_scan(hits, passes, dir_c, dir_s, any_mask, occ, mom, ox0, oy0, n, nb, f
                            hits, passes, occ, dir_c, dir_s, mom, extent_margin, thr,
                            hit_share, free_cells, flagged, first_loc, first_d, pgx, pgy, pbin)
     return gx, gy, m, c32, s32, bins, np.int64(count)
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _surface_mask(hits, passes, cell, nb, min_hits, hit_share):
+    """OdomGrid.surface for one cell: bins with at least min_hits returns that are at least
+    hit_share of what the bin saw."""
+    hm = np.uint64(0)
+    for k in range(nb):
+        h = np.int64(hits[cell, k])
+        if h >= min_hits and h >= hit_share * (h + np.int64(passes[cell, k])):
+            hm |= np.uint64(1) << np.uint64(k)
+    return hm
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def odom_glass_count(flagged, first_loc, hits, passes, nb, full, min_hits, hit_share,
+                     min_passes):
+    """Evidence.score's probable glass cells: of the distinct first crossed cells of the
+    flagged rays, those whose surface bins are a narrow band (OdomGrid.narrow) seen through
+    at least min_passes times from bins more than one away (OdomGrid.oblique_passes)."""
+    one = np.uint64(1)
+    nbu = np.uint64(nb)
+    k = 0
+    for i in range(flagged.shape[0]):
+        k += flagged[i]
+    locs = np.empty(k, np.int64)
+    k = 0
+    for i in range(flagged.shape[0]):
+        if flagged[i]:
+            locs[k] = first_loc[i]
+            k += 1
+    locs.sort()
+    count = 0
+    for t in range(k):
+        cell = locs[t]
+        if t > 0 and cell == locs[t - 1]:
+            continue
+        hm = _surface_mask(hits, passes, cell, nb, min_hits, hit_share)
+        pc = 0
+        x = hm
+        while x != 0:
+            x &= x - one
+            pc += 1
+        rotl = ((hm << one) | (hm >> (nbu - one))) & full
+        if not (pc == 1 or (pc == 2 and (hm & rotl) != 0)):
+            continue
+        rotr = ((hm >> one) | (hm << (nbu - one))) & full
+        away = ~(hm | rotl | rotr)
+        oblique = 0
+        for b in range(nb):
+            if (away >> np.uint64(b)) & one:
+                oblique += np.int64(passes[cell, b])
+        count += oblique >= min_passes
+    return count
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def odom_mirror(sel, index, ox, oy, ex, ey, cphi, sphi, first_d, nx, ny, cell_m, occ, ox0, oy0,
+                n, reach, flags):
+    """Mirror.score after the normals: each selected ray's endpoint folded about the line
+    through its first crossing with normal (nx, ny) (mirror.fold), flagged when the folded
+    point lies on the laser's side of that line and within `reach` cells of a return
+    (OdomGrid.any_near), the numpy path's expressions."""
+    inv = 1.0 / cell_m
+    gx = np.empty(1, np.int64)
+    gy = np.empty(1, np.int64)
+    seen = np.zeros(1, np.bool_)
+    for t in range(sel.shape[0]):
+        i = sel[t]
+        d = first_d[i]
+        cx = ox[i] + d * cphi[i]
+        cy = oy[i] + d * sphi[i]
+        dd = (ex[i] - cx) * nx[t] + (ey[i] - cy) * ny[t]
+        fx = ex[i] - 2.0 * dd * nx[t]
+        fy = ey[i] - 2.0 * dd * ny[t]
+        if not (fx - cx) * cphi[i] + (fy - cy) * sphi[i] < 0:
+            continue
+        gx[0] = np.int64(math.floor(fx * inv))
+        gy[0] = np.int64(math.floor(fy * inv))
+        seen[0] = False
+        odom_any_near(occ, ox0, oy0, n, gx, gy, reach, seen)
+        if seen[0]:
+            flags[index[i]] = True

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from ...paramfields import param
+from .. import kernels
 from ..beam_rays import Rays, beam_period_s, beam_rays
 from ..odom_grid import Crossings, OdomEvidence, OdomGrid, crossings, direction_bin, near_bits
 from ..odom_grid import warm as warm_odom_grid
@@ -159,10 +160,17 @@ class Evidence:
         n_glass = 0
         if np.any(cr.flagged):
             g = self.odom.grid
-            loc = np.unique(cr.first_loc[cr.flagged])
-            n_glass = int(np.count_nonzero(
-                g.narrow(loc, self.p.min_hits)
-                & (g.oblique_passes(loc, self.p.min_hits) >= self.p.min_passes)))
+            k = kernels.compiled()
+            if k is not None:
+                n_glass = int(k.odom_glass_count(
+                    cr.flagged, cr.first_loc, g.hits, g.passes, g.n_bins,
+                    np.uint64((1 << g.n_bins) - 1), int(self.p.min_hits), g.hit_share,
+                    int(self.p.min_passes)))
+            else:
+                loc = np.unique(cr.first_loc[cr.flagged])
+                n_glass = int(np.count_nonzero(
+                    g.narrow(loc, self.p.min_hits)
+                    & (g.oblique_passes(loc, self.p.min_hits) >= self.p.min_passes)))
         nf = int(np.count_nonzero(flags))
         nv = max(int(rays.index.size), 1)
         return DetectorResult(score=1.0 - nf / nv, flags=flags,

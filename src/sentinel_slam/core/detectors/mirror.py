@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from ...paramfields import param
+from .. import kernels
 from ..session_map import is_session_map
 from .base import DetectorResult, ScanContext
 from .evidence import shared_evidence
@@ -107,7 +108,13 @@ class Mirror:
         g = self.odom.grid
         flags = np.zeros(n, dtype=bool)
         sel = np.flatnonzero(cr.flagged)
-        if sel.size:
+        k = kernels.compiled()
+        if sel.size and k is not None:
+            normal = g.normal(cr.first_loc[sel])
+            k.odom_mirror(sel, rays.index, rays.ox, rays.oy, rays.ex, rays.ey, rays.cos_phi,
+                          rays.sin_phi, cr.first_d, np.cos(normal), np.sin(normal), g.cell_m,
+                          g.occ, g.origin[0], g.origin[1], g.n, self._reach, flags)
+        elif sel.size:
             d = cr.first_d[sel]
             nx, ny = rays.cos_phi[sel], rays.sin_phi[sel]
             cx = rays.ox[sel] + d * nx
