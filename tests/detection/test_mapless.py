@@ -308,7 +308,8 @@ def test_both_backends_count_the_same_glass_cells_and_mirror_ghosts():
     for kind in ("glass", "mirror"):
         fast, slow = kernels.on_both(lambda kind=kind: run(kind))
         np.testing.assert_array_equal(fast, slow)
-        assert slow[:, 0].sum() > 0 and slow[:, 1].sum() > 0
+        assert slow[:, 0].sum() > 0
+        assert slow[:, 1].sum() > 0
 
 def test_evidence_and_mirror_share_one_grid_sampled_once():
     dets = build_detectors(_params())
@@ -667,8 +668,8 @@ def test_warm_loads_the_compiled_grid_kernels():
 
     with kernels.use("numba"):
         warm()
-    assert kern.odom_apply.signatures
-    assert kern.odom_crossings.signatures
+    for name in ("odom_apply", "odom_scan", "odom_glass_count", "odom_mirror"):
+        assert getattr(kern, name).signatures, name
     with kernels.use("numpy"):
         warm()                                   # the numpy path runs it too, no kernels
 

@@ -16,8 +16,21 @@ kernel switch (:mod:`.kernels`). What it changes against the numpy path
   a partial scan's field of view takes the numpy path's arithmetic (libm's atan2, which
   differs from numpy's SIMD arctan2 in the last bit for a few per cent of arguments). The two
   can name different beams only for a return within ~1e-15 rad of a beam edge. The range is
-  the same np.hypot of the same differences (numba's hypot is numpy's), so every view is the
-  numpy path's to the bit.
+  the same sqrt(dx * dx + dy * dy) of the same differences, so every view is the numpy
+  path's to the bit.
+- The walk's start. The guess corrected by the sight line's angle (a division) is where the
+  walk is judged from, but the walk itself runs from the uncorrected guess (pass 1) or from
+  where the last return's beam moved to (pass 2): with the division off the chain from one
+  return's beam to the next return's guess the re-projection takes ~0.6 of the time. The
+  beam a walk settles on does not depend on where it starts: it is the one beam whose left
+  edge has the direction on its left (or on it) and whose right edge does not, each edge's
+  side test is one fixed expression, and only the one edge nearest the direction can come
+  out on the wrong side by rounding (the next is a beam's width away), so the test changes
+  side once along the beams. A walk from the cheap start that settles is therefore the walk
+  from the corrected one, provided that one would have reached the beam within its steps
+  (checked; else, or when the cheap walk does not settle, the walk from the corrected guess
+  and the exact arithmetic follow as before): the beams, and so the flags, are those of the
+  walk from the corrected guess.
 - Registration. An earlier scan's views are dropped from a stretch of beams where they agree
   with too few current returns (flicker.Flicker._misregistered, the same expressions).
 - Consensus. Each beam's views are sorted once; the pooled median of a beam and its
@@ -82,6 +95,29 @@ def _walk(ux, uy, g, edge_c, edge_s, mid_c, mid_s, lo, hi):
     return np.int64(-1)
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _corrected(base, cross, dot, inc):
+    """A walk's reference start: `base` moved by the sight line's angle off its centre in
+    beams (tan ~ angle: cross / dot), when the point lies in front of it."""
+    if dot > 0.0:
+        return base + np.int64(np.rint(cross / (dot * inc)))
+    return base
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _near_reference(found, base, cross, dot, inc, lo, hi):
+    """Whether beam `found` lies within _MAX_WALK beams of the reference start
+    _corrected(base, ...) clamped to lo..hi, so that a walk from there settles on it too.
+    When the angle is clearly within _MAX_WALK - 1/2 beams of found - base (rounding is
+    ~1e-15 of a beam), rint cannot put the start further than _MAX_WALK away, and clamping
+    only brings it nearer found (inside lo..hi): no division then."""
+    if dot > 0.0:
+        d = dot * inc
+        if abs(cross - (found - base) * d) <= (_MAX_WALK - 0.5) * d:
+            return True
+    return abs(found - min(max(_corrected(base, cross, dot, inc), lo), hi)) <= _MAX_WALK
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, mid_c, mid_s,
            a0, inc, full, max_passes, views):
@@ -103,6 +139,7 @@ def _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, 
         slot = order[s]
         guess = np.int64(0)
         prev_idx = np.int64(0)
+        shift = np.int64(0)     # the last return's beam change from pass 1 to its last pass
         # each return's beam and range first, into a buffer, the z-buffer after: a store
         # to a beam known only late would stall the loads of the next returns
         for q in range(cnt[slot]):
@@ -115,19 +152,25 @@ def _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, 
             # pass 1: from the first beam's origin and yaw
             ux = px - ox[0]
             uy = py - oy[0]
-            i1 = np.int64(-1)
             if hi >= lo:
                 # corrected by the sight line's angle off the guessed beam's centre, as below
                 guess = min(max(guess, lo), hi)
                 dot = mid_c[guess] * ux + mid_s[guess] * uy
-                if dot > 0.0:
-                    guess += np.int64(np.rint((mid_c[guess] * uy - mid_s[guess] * ux)
-                                              / (dot * inc)))
+                cross = mid_c[guess] * uy - mid_s[guess] * ux
+                # the walk runs from the uncorrected guess: no division on the chain from
+                # one return's beam to the next one's guess. What it settles on is what the
+                # walk from the corrected guess would (see the module docstring); when that
+                # walk would not settle, or this one does not, that walk runs
                 i1 = _walk(ux, uy, guess, edge_c, edge_s, mid_c, mid_s, lo, hi)
-            if i1 < 0:
+                if i1 < 0 or not _near_reference(i1, guess, cross, dot, inc, lo, hi):
+                    guess = _corrected(guess, cross, dot, inc)
+                    i1 = _walk(ux, uy, guess, edge_c, edge_s, mid_c, mid_s, lo, hi)
+                    if i1 < 0:
+                        i1 = _exact_pass(px, py, 0, ox, oy, yaw, a0, inc, full, n)
+            else:
                 i1 = _exact_pass(px, py, 0, ox, oy, yaw, a0, inc, full, n)
-                if i1 < 0:
-                    continue
+            if i1 < 0:
+                continue
             guess = i1
             # pass 2 and on: from the beam's own origin and yaw (rotated back to the first
             # beam's), until the beam no longer changes (flicker.reproject)
@@ -139,25 +182,31 @@ def _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, 
                 passes += 1
                 vx = px - ox[cur]
                 vy = py - oy[cur]
-                i2 = np.int64(-1)
                 if hi >= lo:
                     # the sight line from beam cur's origin, turned back by the laser's turn
                     # since the first beam; its angle off beam cur's centre (small: tan ~
                     # angle) guesses the beam, so that the walk usually confirms it at once
                     u2x = rot_c[cur] * vx + rot_s[cur] * vy
                     u2y = rot_c[cur] * vy - rot_s[cur] * vx
-                    g2 = cur
                     dot = mid_c[cur] * u2x + mid_s[cur] * u2y
-                    if dot > 0.0:
-                        g2 += np.int64(np.rint((mid_c[cur] * u2y - mid_s[cur] * u2x)
-                                                / (dot * inc)))
-                    i2 = _walk(u2x, u2y, g2, edge_c, edge_s, mid_c, mid_s, lo, hi)
-                if i2 < 0:
+                    cross = mid_c[cur] * u2y - mid_s[cur] * u2x
+                    # the walk starts where the last return's beam moved to in its second
+                    # pass (the sweep moves neighbouring returns alike) and is checked
+                    # against the corrected start as in pass 1
+                    i2 = _walk(u2x, u2y, cur + shift if passes == 2 else cur, edge_c, edge_s,
+                               mid_c, mid_s, lo, hi)
+                    if i2 < 0 or not _near_reference(i2, cur, cross, dot, inc, lo, hi):
+                        i2 = _walk(u2x, u2y, _corrected(cur, cross, dot, inc), edge_c,
+                                   edge_s, mid_c, mid_s, lo, hi)
+                        if i2 < 0:
+                            i2 = _exact_pass(px, py, cur, ox, oy, yaw, a0, inc, full, n)
+                else:
                     i2 = _exact_pass(px, py, cur, ox, oy, yaw, a0, inc, full, n)
-                    if i2 < 0:
-                        break
+                if i2 < 0:
+                    break
             if i2 < 0:
                 continue
+            shift = i2 - i1
             vx = px - ox[i2]
             vy = py - oy[i2]
             beam[q] = i2

@@ -565,12 +565,26 @@ def warm() -> None:
     ev = OdomEvidence(0.05, 2.0, 8, 1.0, 0.3, 0.1, 8.0, 2, 0.01)
     ev.want(1)
     ranges = np.full(16, 0.8, dtype=np.float32)
+    seen = None
     for k in range(3):
         scan = Scan(ranges=ranges, angle_min=-math.pi, angle_increment=2 * math.pi / 16,
                     range_min=0.05, range_max=10.0, stamp_ns=k * 100_000_000)
-        ev.observe(SimpleNamespace(scan=scan, valid=np.ones(16, dtype=bool),
-                                   laser_in_odom=LaserMotion(0.01 * k, 0.0, 0.0, 0.0, 0.0,
-                                                             0.0), stamp_ns=scan.stamp_ns))
+        seen = ev.observe(SimpleNamespace(scan=scan, valid=np.ones(16, dtype=bool),
+                                          laser_in_odom=LaserMotion(0.01 * k, 0.0, 0.0, 0.0,
+                                                                    0.0, 0.0),
+                                          stamp_ns=scan.stamp_ns))
     cells = np.zeros(1, dtype=np.int64)
-    ev.grid.any_near(cells, cells, 1)             # the mirror's neighbourhood test
+    g = ev.grid
+    g.any_near(cells, cells, 1)             # the mirror's neighbourhood test
+    k = kernels.compiled()
+    if k is not None and seen is not None:
+        # the evidence detector's glass count and the mirror's fold, with the argument types
+        # a scan gives them (they run only on scans with flagged beams)
+        rays, cr = seen.rays, seen.crossings[1]
+        k.odom_glass_count(cr.flagged, cr.first_loc, g.hits, g.passes, g.n_bins,
+                           np.uint64((1 << g.n_bins) - 1), 1, g.hit_share, 1)
+        k.odom_mirror(np.zeros(0, np.int64), rays.index, rays.ox, rays.oy, rays.ex, rays.ey,
+                      rays.cos_phi, rays.sin_phi, cr.first_d, np.zeros(0), np.zeros(0),
+                      g.cell_m, g.occ, g.origin[0], g.origin[1], g.n, 1,
+                      np.zeros(16, dtype=bool))
     ev.reset()
