@@ -14,8 +14,9 @@ Parts, each printed as markdown for benchmarks/README.md:
 3. `--visible`: the arena's glass and clean runs with the depth camera swapped for the passive
    visible-light stereo preset vs the D435i: R_cross, per-beam cross precision / recall on
    glass inside the camera's view (the engine's in-scan detectors, no map).
-4. Cost: each detector alone and the three together per scan (wall p50 / p95 and mean CPU
-   time), on the first 20 s of an arena glass run and an office run, on each kernel backend.
+4. Cost: each detector alone and the three together per scan (wall p50 / p95, mean CPU time
+   over the run and the median scan's thread CPU time), on the first 20 s of an arena glass
+   run and an office run, on each kernel backend.
 5. `--score-path`: the false alarms through `sentinel score` (clean simulated bags, arena and
    office, and the real recordings), the path whose numbers decide the default.
 
@@ -202,18 +203,35 @@ def cost(seconds: float, backends: tuple[str, ...] = ("numba", "numpy")) -> dict
                     doc[f"{backend}/" + "+".join(which)] = {
                         "p50_ms": float(np.percentile(c, 50) * 1e3),
                         "p95_ms": float(np.percentile(c, 95) * 1e3),
-                        "cpu_ms_mean": cpu * 1e3}
+                        "cpu_ms_mean": cpu * 1e3,
+                        "cpu_ms_p50": _scan_cpu_p50(ctxs, p) * 1e3}
         out[f"{world}/{cond}"] = doc
     return out
 
 
+def _scan_cpu_p50(contexts, params) -> float:
+    """Median thread CPU time (s) of one scan through the enabled map-less detectors: the
+    steady state, without the stream's one-off costs the mean carries (the detectors built,
+    the grid's tens of MB allocated and first touched)."""
+    from sentinel_slam.core.detectors import build_detectors
+
+    dets = [d for d in build_detectors(params) if d.name in MAPLESS]
+    cpu = []
+    for ctx in contexts:
+        t0 = time.thread_time()
+        for d in dets:
+            d.score(ctx)
+        cpu.append(time.thread_time() - t0)
+    return float(np.median(cpu))
+
+
 def print_cost(doc: dict) -> None:
-    print("| scene | backend / detectors | wall p50 | wall p95 | CPU mean |")
-    print("|---|---|---|---|---|")
+    print("| scene | backend / detectors | wall p50 | wall p95 | CPU mean | CPU p50 |")
+    print("|---|---|---|---|---|---|")
     for scene, d in doc.items():
         for k, c in d.items():
-            print(f"| {scene} | {k} | {c['p50_ms']:.1f} ms | {c['p95_ms']:.1f} ms | "
-                  f"{c['cpu_ms_mean']:.1f} ms |")
+            print(f"| {scene} | {k} | {c['p50_ms']:.2f} ms | {c['p95_ms']:.2f} ms | "
+                  f"{c['cpu_ms_mean']:.2f} ms | {c['cpu_ms_p50']:.2f} ms |")
     print()
 
 

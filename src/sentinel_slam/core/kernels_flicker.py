@@ -490,13 +490,15 @@ def _keep_objects(flags, short, ranges, cb, sb, n_sigma, sigma_m, sigma_rel, gap
 def flicker_scan(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, half_c, half_s, a0, inc,
                  full, ranges, valid, w, n_sigma, sigma_m, sigma_rel, min_error_m, cos_cap,
                  agree_share, min_views, max_passes, sectors, align_share, cb, sb, gap_ratio,
-                 gap_inf, min_beams, circular, flags, short):
+                 gap_inf, min_beams, circular, work, flags, short):
     """One scan of the flicker detector against its window (see the module docstring):
     fills `flags` (the short ones on one surface with their neighbours left out:
     :func:`_keep_objects`) and `short` (flagged beams in front of the consensus), returns
     the number of judged beams. `half_c, half_s` are cos / sin of the laser-frame bearings
     a0 + (h / 2 - 1 / 2) inc, h = 0..2n: the beams' edges (even h) and centres (odd h),
-    turned here by the first beam's yaw; `cb, sb` those of the beams themselves."""
+    turned here by the first beam's yaw; `cb, sb` those of the beams themselves. `work`
+    holds the views (n x (earlier scans + 1) floats at least), kept by the caller across
+    scans: a new array of that size each scan would be mapped and faulted in afresh."""
     n = ox.shape[0]
     cy = math.cos(yaw[0])
     sy = math.sin(yaw[0])
@@ -513,7 +515,8 @@ def flicker_scan(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, half_c, ha
         else:
             edge_c[h >> 1] = c
             edge_s[h >> 1] = s
-    views = np.full((n, order.shape[0] + 1), math.inf)
+    views = work[:n * (order.shape[0] + 1)].reshape((n, order.shape[0] + 1))
+    views[:] = math.inf
     _views(bx, by, bidx, cnt, order, ox, oy, yaw, rot_c, rot_s, edge_c, edge_s, mid_c, mid_s,
            a0, inc, full, max_passes, views)
     if sectors > 0:

@@ -283,6 +283,7 @@ class Flicker:
         self._detection = d
         self._dirs: tuple[tuple[int, float, float], np.ndarray, np.ndarray] | None = None
         self._past = _Window()
+        self._buffer = np.empty(0)
 
     def reset(self) -> None:
         self._past.clear()
@@ -397,7 +398,8 @@ class Flicker:
             float(self.n_sigma), float(self.sigma_m), float(self.sigma_rel),
             float(self.min_error_m), _COS_CAP, float(p.agree_share), int(p.min_views),
             MAX_PASSES, int(p.align_sectors), float(p.align_share), cb, sb, gap_ratio,
-            room <= 0.0, int(d.object_min_beams), full_circle(n, inc), flags, short)
+            room <= 0.0, int(d.object_min_beams), full_circle(n, inc),
+            self._work(n * (len(past.stamps) + 1)), flags, short)
         return flags, int(judged)
 
     def _numpy(self, ctx: ScanContext, ox: np.ndarray, oy: np.ndarray, yaw: np.ndarray,
@@ -441,6 +443,12 @@ class Flicker:
         if short.any():
             flags &= ~self._objects(short, r_all, sc)
         return flags, judged
+
+    def _work(self, size: int) -> np.ndarray:
+        """The compiled path's views buffer, at least `size` floats (kept across scans)."""
+        if self._buffer.shape[0] < size:
+            self._buffer = np.empty(size)
+        return self._buffer
 
     def _directions(self, sc) -> tuple[tuple[int, float, float], np.ndarray, np.ndarray]:
         """cos and sin of the beams' laser-frame bearings, once per scan geometry."""
