@@ -4,6 +4,8 @@ key-values both carry."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from sentinel_slam.core.detectors.base import DetectorResult
@@ -128,3 +130,23 @@ def test_outputs_are_on_distinct_topics_that_follow_the_parameters():
     assert topics["beams"] == "/sentinel/beams"
     assert topics["reflections"] == "/sentinel/reflections"
     assert len(set(topics.values())) == len(topics)
+
+
+def test_the_diagnostics_payload_is_rosbags_bytes_of_the_diagnostics_message():
+    """The direct encoder (no message objects) against rosbags' serialiser of the message
+    object :meth:`VerdictMessages.diagnostics` builds: scans and ticks, with and without the
+    caller's frame, strings of every length modulo 4 and beyond ASCII."""
+    loc = DetectorResult(score=0.25, values={"degenerate_dir_deg": 12.5})
+    params = get_profile("paper").with_values({"detection.localizability.enabled": True})
+    vm = VerdictMessages(params)
+    cases = [_verdict(), _verdict(VerdictKind.WATCHDOG),
+             _verdict(detection={"localizability": loc})]
+    for reason in ("a", "ab", "abc", "abcd", "bad ranges; stale cross", "glace \u00e0 \u00e9t\u00e9"):
+        v = _verdict()
+        cases.append(dataclasses.replace(v, reason=reason))
+    for v in cases:
+        for frame in ("", "l", "base_laser"):
+            for extra in ((), (("scans_received", "4"),), (("k" * 5, "v" * 7), ("x", ""))):
+                got = vm.diagnostics_payload(v, frame, extra)
+                assert got == m.serialize(vm.diagnostics(v, frame, extra))
+                assert got == dict(vm.payloads(v, frame=frame, extra=extra))["diagnostics"]

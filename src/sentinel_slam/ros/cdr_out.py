@@ -16,7 +16,7 @@ import numpy as np
 
 from .messages import serialize
 
-__all__ = ["serialize_fast"]
+__all__ = ["diagnostics_cdr", "serialize_fast"]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little endian
 _STAMP = struct.Struct("<iI")
@@ -90,6 +90,53 @@ def _diagnostic_array(msg: Any) -> bytes:
             out.string(str(kv.key))
             out.string(str(kv.value))
     return out.bytes()
+
+
+# CDR of a string without its alignment (length, bytes, NUL), by string: the keys and most
+# values of a verdict's diagnostics repeat scan after scan; bounded by clearing
+_STRINGS: dict[str, bytes] = {}
+_STRINGS_MAX = 4096
+
+
+def _cdr_strings(parts: list[bytes], n: int, strings: Any) -> int:
+    """Append the CDR strings `strings` at body offset `n` (each length aligned to 4); the new
+    offset."""
+    cache = _STRINGS
+    for s in strings:
+        enc = cache.get(s)
+        if enc is None:
+            b = str(s).encode()
+            enc = _U32.pack(len(b) + 1) + b + b"\x00"
+            if len(cache) >= _STRINGS_MAX:
+                cache.clear()
+            cache[s] = enc
+        pad = _PAD[n & 3]
+        if pad:
+            parts.append(pad)
+            n += len(pad)
+        parts.append(enc)
+        n += len(enc)
+    return n
+
+
+def diagnostics_cdr(stamp_ns: int, frame: str, level: int, name: str, message: str,
+                    hardware_id: str, values: list[tuple[str, str]]) -> bytes:
+    """The bytes :func:`serialize_fast` makes of a DiagnosticArray with one status, from the
+    fields themselves (:func:`.messages.diagnostic_fields`): the live node and the bag writer
+    publish one per scan, and building ~40 KeyValue objects to walk them again costs several
+    times the encoding."""
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    parts = [_ENCAPSULATION, _STAMP.pack(sec, nsec)]
+    n = _cdr_strings(parts, 8, (str(frame),))
+    pad = _PAD[n & 3]
+    parts.append(pad + _U32.pack(1) + bytes((int(level) & 0xFF,)))
+    n += len(pad) + 5
+    n = _cdr_strings(parts, n, (str(name), str(message), str(hardware_id)))
+    pad = _PAD[n & 3]
+    parts.append(pad + _U32.pack(len(values)))
+    n += len(pad) + 4
+    _cdr_strings(parts, n, [str(x) for kv in values for x in kv])
+    return b"".join(parts)
 
 
 _ENCODERS = {

@@ -34,6 +34,7 @@ __all__ = [
     "camera_to_msg",
     "depth_to_msg",
     "deserialize",
+    "diagnostic_fields",
     "diagnostic_level",
     "diagnostics_msg",
     "float32_cdr",
@@ -423,18 +424,16 @@ def _g(x: float) -> str:
     return repr(float(x))
 
 
-def diagnostics_msg(
+def diagnostic_fields(
     verdict: Verdict,
     name: str = "sentinel",
     hardware_id: str = "",
     extra: Sequence[tuple[str, str]] = (),
     message: str | None = None,
-) -> Any:
-    """DiagnosticArray with one status `sentinel` for a verdict, stamped with the scan's stamp.
-
-    Key-values: the scores and counts, `gate`, `reason`, `n_masked`, each detector's score
-    (its name) and columns when the verdict carries them, then `extra`."""
-    kv = _T["diagnostic_msgs/msg/KeyValue"]
+) -> tuple[int, str, str, str, list[tuple[str, str]]]:
+    """(level, name, message, hardware id, key-values) of the status of
+    :func:`diagnostics_msg`: what both its message object and the live node's direct CDR
+    encoder (:func:`.cdr_out.diagnostics_cdr`) are made of."""
     values = [
         ("r_geo", _g(verdict.r_geo)),
         ("r_cross", _g(verdict.r_cross)),
@@ -453,11 +452,29 @@ def diagnostics_msg(
         message = "timeout: no scan" if verdict.is_timeout else verdict.gate.value
         if verdict.reason and not verdict.is_timeout:
             message += f" ({verdict.reason})"
+    hardware_id = hardware_id or (verdict.scan.frame if verdict.scan is not None else "")
+    return diagnostic_level(verdict), name, message, hardware_id, values
+
+
+def diagnostics_msg(
+    verdict: Verdict,
+    name: str = "sentinel",
+    hardware_id: str = "",
+    extra: Sequence[tuple[str, str]] = (),
+    message: str | None = None,
+) -> Any:
+    """DiagnosticArray with one status `sentinel` for a verdict, stamped with the scan's stamp.
+
+    Key-values: the scores and counts, `gate`, `reason`, `n_masked`, each detector's score
+    (its name) and columns when the verdict carries them, then `extra`."""
+    kv = _T["diagnostic_msgs/msg/KeyValue"]
+    level, name, message, hardware_id, values = diagnostic_fields(
+        verdict, name, hardware_id, extra, message)
     status = _T["diagnostic_msgs/msg/DiagnosticStatus"](
-        level=diagnostic_level(verdict),
+        level=level,
         name=name,
         message=message,
-        hardware_id=hardware_id or (verdict.scan.frame if verdict.scan is not None else ""),
+        hardware_id=hardware_id,
         values=[kv(key=k, value=v) for k, v in values],
     )
     frame = verdict.scan.frame if verdict.scan is not None else ""

@@ -33,9 +33,9 @@ from ..core.grid_map import GridMap
 from ..params import Params
 from ..types import Verdict
 from .beams import BEAMS_TOPIC, beams_msg
-from .cdr_out import serialize_fast
+from .cdr_out import diagnostics_cdr, serialize_fast
 from .maps import OCCUPANCY_GRID
-from .messages import MSGTYPES, adapted_scan_msg, diagnostics_msg, float32_cdr
+from .messages import MSGTYPES, adapted_scan_msg, diagnostic_fields, diagnostics_msg, float32_cdr
 from .reflections_topic import REFLECTIONS_TOPIC, reflections_msg
 
 __all__ = [
@@ -122,6 +122,16 @@ class VerdictMessages:
             msg.header.frame_id = frame
         return msg
 
+    def diagnostics_payload(self, v: Verdict, frame: str = "", extra: DiagnosticValues = ()
+                            ) -> bytes:
+        """The CDR bytes of :meth:`diagnostics` (the same), encoded from its fields."""
+        level, name, message, hardware_id, values = diagnostic_fields(
+            v, hardware_id=frame, extra=[*diagnostic_values(v, self.profile), *extra])
+        header_frame = frame if frame and v.scan is None else (
+            v.scan.frame if v.scan is not None else "")
+        return diagnostics_cdr(v.stamp_ns, header_frame, level, name, message, hardware_id,
+                               values)
+
     def payloads(
         self,
         v: Verdict,
@@ -138,7 +148,7 @@ class VerdictMessages:
         yield "r_geo", float32_cdr(v.r_geo)
         yield "r_cross", float32_cdr(v.r_cross)
         yield "reliability", float32_cdr(v.r)
-        yield "diagnostics", serialize_fast(self.diagnostics(v, frame, values))
+        yield "diagnostics", self.diagnostics_payload(v, frame, values)
         for name, out in self.detector_outputs:
             res = v.detection.get(name) if v.detection else None
             if res is not None:
