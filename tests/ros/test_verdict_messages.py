@@ -141,7 +141,8 @@ def test_the_diagnostics_payload_is_rosbags_bytes_of_the_diagnostics_message():
     vm = VerdictMessages(params)
     cases = [_verdict(), _verdict(VerdictKind.WATCHDOG),
              _verdict(detection={"localizability": loc})]
-    for reason in ("a", "ab", "abc", "abcd", "bad ranges; stale cross", "glace \u00e0 \u00e9t\u00e9"):
+    for reason in ("a", "ab", "abc", "abcd", "bad ranges; stale cross",
+                   "glace \u00e0 \u00e9t\u00e9"):
         v = _verdict()
         cases.append(dataclasses.replace(v, reason=reason))
     for v in cases:
