@@ -68,6 +68,32 @@ def test_geometric_bit_identical(seed, dtype):
 
 
 @needs_numba
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("seed", range(12))
+def test_geometric_log_model_bit_identical(seed, dtype):
+    # the deployment profile's log variance model: its kernels around numpy's log against the
+    # numpy path, every size class of the pairwise sums, a given limit too; then a loop
+    rng = np.random.default_rng(100 + seed)
+    n = [1, 2, 3, 8, 9, 128, 129, 257, 1081, 1800, 4000, int(rng.integers(1, 5000))][seed]
+    ranges = _random_ranges(rng, n, dtype)
+    ranges[rng.random(n) < 0.05] = 0.0  # valid beams at 0 with range_min < 0: no logarithm
+    scan = replace(make_scan(np.ones(n)), ranges=ranges, range_min=-0.5)
+    params = GeometricParams(variance_model="log")
+    for limit in (None, 0.05, 7.0):
+        (fast, fv), (slow, sv) = kernels.on_both(
+            lambda lim=limit: score_geometric(scan, params, lim))
+        assert fast == slow  # every field, bit for bit
+        assert np.array_equal(fv, sv)
+    pos = [math.log(float(b)) for b in ranges if -0.5 < b < scan.range_max and b > 0]
+    if len(pos) >= 2:
+        mean = sum(pos) / len(pos)
+        q = sum((y - mean) ** 2 for y in pos) / len(pos)
+        assert fast.dispersion == pytest.approx(q, rel=1e-9, abs=1e-15)
+    else:
+        assert fast.dispersion == math.inf
+
+
+@needs_numba
 def test_geometric_float64_overflow_is_infinite_variance():
     scan = replace(make_scan([1.0, 2.0, 3.0]), ranges=np.array([1e200, -1e200, 3e200]),
                    range_min=-1e308, range_max=1e308)
@@ -276,8 +302,9 @@ def test_warm_loads_the_scoring_kernels():
             assert warmup.warm() == "numba"
             mod = kernels.compiled()
             # every kernel the scoring path calls has a signature ready
-            for name in ("geo_row", "cross_counts", "cross_detail", "median5_inconsistent",
-                         "degrade", "map_cast", "map_rays", "map_refine", "odom_sweep",
+            for name in ("geo_row", "geo_log_prepare", "geo_log_score", "cross_counts",
+                         "cross_detail", "median5_inconsistent", "degrade", "map_cast",
+                         "map_rays", "map_refine", "odom_sweep",
                          "odom_apply", "odom_crossings", "odom_any_near"):
                 assert getattr(mod, name).signatures, name
             from sentinel_slam.core import kernels_flicker

@@ -259,13 +259,17 @@ class GeometricScorer:
     reason a malformed scan cannot be interpreted. Both give the same result.
     """
 
-    __slots__ = ("_alpha", "_hi", "_lo", "_n", "_override", "_plain", "_plan", "_var_max",
-                 "params")
+    __slots__ = ("_alpha", "_hi", "_lo", "_log", "_log_w", "_n", "_override", "_plain", "_plan",
+                 "_rel_var_max", "_var_max", "params")
 
     def __init__(self, params: GeometricParams | None = None) -> None:
         p = params if params is not None else GeometricParams()
         self.params = p
         self._plain = p.variance_model == "absolute" and p.validity_floor == 1.0
+        # the log model (the deployment profile's) has kernels of its own around numpy's log
+        self._log = p.variance_model == "log" and p.validity_floor == 1.0
+        self._rel_var_max = float(model_limit(p))
+        self._log_w: np.ndarray | None = None
         self._override = bool(p.override_range_limits)
         self._lo, self._hi = float(p.r_min), float(p.r_max)
         self._alpha = float(p.alpha)
@@ -275,7 +279,7 @@ class GeometricScorer:
 
     def score(self, scan: Scan, limit: float | None = None) -> tuple[GeoResult, np.ndarray]:
         """As ``score_geometric(scan, params, limit)``."""
-        kern = compiled() if self._plain else None
+        kern = compiled() if self._plain or self._log else None
         if kern is not None:
             ranges = scan.ranges
             dt = ranges.dtype
@@ -295,12 +299,27 @@ class GeometricScorer:
                 if n and m in (0, n):
                     if n != self._n:
                         self._plan, self._n = kern.pairwise_plan(n), n
-                    lim = self._var_max if limit is None else float(limit)
+                        self._log_w = _empty(n, np.float64)
                     valid = _empty(n, _BOOL)
+                    if self._log:
+                        return self._score_log(kern, ranges, lo, hi, limit, valid), valid
+                    lim = self._var_max if limit is None else float(limit)
                     r_geo, v, var, n_valid = kern.geo_row(ranges, lo, hi, self._alpha, lim,
                                                           self._plan, valid)
                     return _new_result(GeoResult, (r_geo, v, var, n_valid, n, "", var)), valid
         return _score_any(scan, self.params, limit)
+
+    def _score_log(self, kern, ranges: np.ndarray, lo: float, hi: float, limit: float | None,
+                   valid: np.ndarray) -> GeoResult:
+        """The log model's R_geo on the kernels: the same operations as
+        :func:`geometric_rows_full` (its logarithm taken by numpy, as there)."""
+        w = self._log_w
+        n_valid, var, n_pos = kern.geo_log_prepare(ranges, lo, hi, self._plan, valid, w)
+        y = np.log(w)
+        lim = self._rel_var_max if limit is None else float(limit)
+        r_geo, v, q = kern.geo_log_score(ranges, lo, hi, y, n_valid, n_pos, self._alpha, lim,
+                                         self._plan)
+        return _new_result(GeoResult, (r_geo, v, var, n_valid, ranges.shape[0], "", q))
 
 
 _SCORERS: dict[int, GeometricScorer] = {}

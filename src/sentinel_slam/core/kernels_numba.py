@@ -27,7 +27,7 @@ from __future__ import annotations
 from .kernels_beam_cross import beam_disagree
 from .kernels_cross_modal import cross_counts, cross_detail
 from .kernels_gate import degrade
-from .kernels_geometric import geo_row
+from .kernels_geometric import geo_log_prepare, geo_log_score, geo_row
 from .kernels_map import map_cast, map_rays, map_refine, segment_cells
 from .kernels_numpy_ops import pairwise_plan
 from .kernels_odom_grid import odom_any_near, odom_apply, odom_crossings, odom_sweep
@@ -38,6 +38,8 @@ __all__ = [
     "cross_counts",
     "cross_detail",
     "degrade",
+    "geo_log_prepare",
+    "geo_log_score",
     "geo_row",
     "map_cast",
     "map_rays",

@@ -13,7 +13,7 @@ import threading
 
 import numpy as np
 
-from ..params import GateParams, Params
+from ..params import GateParams, GeometricParams, Params
 from ..types import CameraModel, DepthFrame, GateState, Scan, Transform
 from . import kernels
 from .cross_modal import CrossModalScorer
@@ -25,6 +25,8 @@ from .map_consistency import LaserMotion, MapConsistency, SegmentMap
 from .map_kernels import INDEX_MIN_SEGMENTS, cast_rays_compiled
 
 __all__ = ["warm", "warm_in_background"]
+
+_LOG_MODEL = GeometricParams(variance_model="log")
 
 
 def warm() -> str:
@@ -51,6 +53,7 @@ def warm() -> str:
         scan = Scan(ranges=ranges, angle_min=-0.4, angle_increment=0.05, range_min=0.1,
                     range_max=10.0, stamp_ns=0)
         valid = score_geometric(scan)[1]
+        score_geometric(scan, _LOG_MODEL)  # the deployment profile's variance model
         local_inconsistency(ranges, valid, 0.05, 2, 3.0, 0.01, 0.01, 0.03)
         adapt_ranges(GateState.DEGRADED, ranges, valid, GateParams(), np.random.default_rng(0))
         k.beam_disagree(ranges, valid, np.full(16, 1.0), np.full(16, 0.5), 0.3, 0.1, 0.0, 0.0,
