@@ -5,12 +5,14 @@ clean rectangular room, a corridor, a doorway, a person: not flagged)."""
 
 from __future__ import annotations
 
+import importlib.util
 import math
 
 import numpy as np
 import pytest
 
 from real_recordings import real_recording
+from sentinel_slam.core import kernels
 from sentinel_slam.core.detectors import REGISTRY, build_detectors
 from sentinel_slam.core.detectors.base import ScanContext
 from sentinel_slam.core.detectors.scan_glass import ScanGlass
@@ -558,6 +560,38 @@ def test_glass_matches_its_plain_loop_reference():
         np.testing.assert_array_equal(got, ref_glass(r, c.valid, p))
         total += int(got.sum())
     assert total > 100
+
+
+@pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="numba is not installed")
+def test_the_geometry_kernels_match_the_numpy_path_bit_for_bit():
+    # the returns and surfaces both cues take on every scan: compiled against numpy, on the
+    # reference scenes, partial and clockwise scans, float64 ranges, every gap rule, a scan
+    # without returns; then both cues' flags on both paths (each checked by its loop above)
+    from sentinel_slam.core.detectors.single_scan import scan_geometry
+
+    d = _params().detection
+    scans = [(r, 0.0, INC) for r in _scenes_for_reference()]
+    r0 = scans[0][0]
+    scans += [(r0[: N // 2], -1.0, INC), (r0[::-1].copy(), math.pi, -INC),
+              (r0.astype(np.float64), 0.0, INC), (np.full(N, np.inf, np.float32), 0.0, INC)]
+    fields = ("r", "sigma", "vi", "first", "last", "surface", "x", "y", "th")
+    for r, a0, inc in scans:
+        valid = np.isfinite(r) & (r > 0.05) & (r < 12.0)
+        for gap in (0, 2, 3, 7):
+            fast, slow = kernels.on_both(lambda r=r, a0=a0, inc=inc, valid=valid, gap=gap:
+                                         scan_geometry(r, valid, a0, inc, d.range_sigma_m,
+                                                       d.range_sigma_rel, d.n_sigma,
+                                                       d.object_break_angle_rad, gap))
+            for f in fields:
+                a, b = getattr(fast, f), getattr(slow, f)
+                assert a.dtype == b.dtype, f
+                np.testing.assert_array_equal(a, b, err_msg=f)
+            assert fast.full == slow.full
+    p = _params()
+    for r in _scenes_for_reference()[:5]:
+        for cls in (ScanMirror, ScanGlass):
+            fast, slow = kernels.on_both(lambda r=r, cls=cls: cls(p).score(ctx_of(r)).flags)
+            np.testing.assert_array_equal(fast, slow)
 
 
 # ---------------------------------------------------------------------------- plumbing

@@ -16,7 +16,8 @@ references and against each other):
 Where each kernel lives: R_geo in :mod:`.kernels_geometric`, R_cross in
 :mod:`.kernels_cross_modal`, the gate's output in :mod:`.kernels_gate`, the map-less evidence
 grid in :mod:`.kernels_odom_grid`, the map consistency in :mod:`.kernels_map`, the detectors'
-in :mod:`.kernels_sector` and :mod:`.kernels_beam_cross` (the flicker detector loads its own,
+in :mod:`.kernels_sector`, :mod:`.kernels_beam_cross` and :mod:`.kernels_single_scan` (the
+flicker detector loads its own,
 :mod:`.kernels_flicker`). The simulator's kernels are the simulator's
 (``sentinel_slam.sim.kernels_numba``). Importing a kernel module compiles nothing: each kernel
 is loaded from the disk cache, or compiled, on its first call.
@@ -32,6 +33,7 @@ from .kernels_map import map_cast, map_rays, map_refine, segment_cells
 from .kernels_numpy_ops import pairwise_plan
 from .kernels_odom_grid import odom_any_near, odom_apply, odom_crossings, odom_sweep
 from .kernels_sector import median5_inconsistent
+from .kernels_single_scan import scan_returns, scan_surfaces
 
 __all__ = [
     "beam_disagree",
@@ -50,5 +52,7 @@ __all__ = [
     "odom_crossings",
     "odom_sweep",
     "pairwise_plan",
+    "scan_returns",
+    "scan_surfaces",
     "segment_cells",
 ]

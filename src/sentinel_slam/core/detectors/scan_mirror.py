@@ -261,6 +261,8 @@ class ScanMirror(SingleScanCue):
                                      only=left & right)
         lines = Lines.concat([ends, patches])
         pid = np.concatenate([np.full(ends.size, -1, np.int64), owner.astype(np.int64)])
+        if not lines.size:
+            return lines, pid  # no candidate (most scans): nothing to class
         first = first_step_class(g, lines, d.n_sigma, d.min_error_m, d.range_sigma_m,
                                  d.range_sigma_rel, p.max_gap_beams, p.min_depth_m)
         keep = first == BEYOND

@@ -33,8 +33,13 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+
+from ..kernels import compiled
+
+_KERNEL_RANGES = (np.dtype(np.float32), np.dtype(np.float64))
 
 __all__ = [
     "BEYOND",
@@ -124,29 +129,76 @@ def _bearings(n: int, angle_min: float, inc: float) -> tuple[np.ndarray, np.ndar
     return out
 
 
-def scan_geometry(ranges: np.ndarray, valid: np.ndarray, angle_min: float, inc: float,
-                  sigma_m: float, sigma_rel: float, n_sigma: float, break_angle_rad: float,
-                  max_gap_beams: int) -> ScanGeometry:
-    """Returns and surfaces of one scan (see the module docstring). A full circle is cut at
-    its first beam: a surface across the seam counts as two."""
+@functools.lru_cache(maxsize=16)
+def _gap_per_m(max_gap_beams: int, inc: float, break_angle_rad: float) -> np.ndarray:
+    """The gap a surface at the break angle leaves across 0 .. max_gap_beams + 1 beams, per m
+    of range (read-only, shared)."""
+    spans = np.arange(max_gap_beams + 2) * abs(inc)
+    room = np.sin(break_angle_rad - spans)
+    per_m = np.where(room > 0, np.sin(spans) / room, np.inf)
+    per_m.setflags(write=False)
+    return per_m
+
+
+class _Returns(NamedTuple):
+    """A scan's returns, whatever the surfaces' gap rule: what both cues share per scan."""
+
+    r: np.ndarray
+    th: np.ndarray
+    sig: np.ndarray
+    full: bool
+    vi: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    step: np.ndarray   # (m - 1,) distance between consecutive returns (m >= 1)
+
+
+def _returns(ranges: np.ndarray, valid: np.ndarray, angle_min: float, inc: float,
+             sigma_m: float, sigma_rel: float) -> _Returns:
     n = ranges.shape[0]
-    r = np.where(valid, ranges.astype(np.float64), np.nan)
     th, cth, sth = _bearings(n, float(angle_min), float(inc))
+    full = n > 2 and n * abs(inc) >= 2.0 * math.pi - 1.5 * abs(inc)
+    kern = compiled()
+    if (kern is not None and ranges.ndim == 1 and ranges.dtype in _KERNEL_RANGES
+            and valid.dtype == np.bool_ and valid.shape == (n,)):
+        r, sig, x, y = (np.empty(n) for _ in range(4))
+        vi = np.empty(n, dtype=np.int64)
+        step = np.empty(max(n - 1, 0))
+        m = kern.scan_returns(ranges, valid, cth, sth, float(sigma_m), float(sigma_rel), r,
+                              sig, x, y, vi, step)
+        return _Returns(r, th, sig, full, vi[:m], x, y, step[:max(m - 1, 0)])
+    r = np.where(valid, ranges.astype(np.float64), np.nan)
     sig = range_sigma(r, sigma_m, sigma_rel)
     vi = np.flatnonzero(valid)
-    full = n > 2 and n * abs(inc) >= 2.0 * math.pi - 1.5 * abs(inc)
     x, y = r * cth, r * sth
+    xv, yv = x[vi], y[vi]
+    step = np.hypot(np.diff(xv), np.diff(yv))
+    return _Returns(r, th, sig, full, vi, x, y, step)
+
+
+def scan_geometry(ranges: np.ndarray, valid: np.ndarray, angle_min: float, inc: float,
+                  sigma_m: float, sigma_rel: float, n_sigma: float, break_angle_rad: float,
+                  max_gap_beams: int, returns: _Returns | None = None) -> ScanGeometry:
+    """Returns and surfaces of one scan (see the module docstring). A full circle is cut at
+    its first beam: a surface across the seam counts as two. `returns`: the scan's returns
+    already taken (:func:`context_geometry` shares them between the cues)."""
+    n = ranges.shape[0]
+    ret = returns if returns is not None else _returns(ranges, valid, angle_min, inc, sigma_m,
+                                                       sigma_rel)
+    r, th, sig, full, vi, x, y, step = ret
     if vi.size == 0:
         e = np.zeros(0, dtype=np.int64)
         return ScanGeometry(r, valid, th, sig, inc, angle_min, full, vi, e, e,
                             np.full(n, -1, dtype=np.int64), x, y)
-    rv, xv, yv = r[vi], x[vi], y[vi]
+    per_m = _gap_per_m(int(max_gap_beams), float(inc), float(break_angle_rad))
+    kern = compiled()
+    if kern is not None:
+        first, last, surface = kern.scan_surfaces(vi, r, sig, step, per_m, int(max_gap_beams),
+                                                  float(n_sigma), n)
+        return ScanGeometry(r, valid, th, sig, inc, angle_min, full, vi, first, last, surface,
+                            x, y)
+    rv = r[vi]
     gap_beams = np.diff(vi)
-    step = np.hypot(np.diff(xv), np.diff(yv))
-    # the gap a surface at the break angle leaves across 1 .. max_gap_beams + 1 beams, per m
-    spans = np.arange(max_gap_beams + 2) * abs(inc)
-    room = np.sin(break_angle_rad - spans)
-    per_m = np.where(room > 0, np.sin(spans) / room, np.inf)
     near = gap_beams <= 1 + max_gap_beams
     allowed = rv[:-1] * per_m[np.where(near, gap_beams, 0)] + n_sigma * sig[vi[:-1]]
     link = near & (step <= allowed)
@@ -204,11 +256,23 @@ class SingleScanCue:
 
 def context_geometry(ctx, detection, max_gap_beams: int) -> ScanGeometry:
     """:func:`scan_geometry` of a detector's scan context, with the range noise and the
-    breakpoint angle the detection block shares (both single-scan cues read the same)."""
+    breakpoint angle the detection block shares (both single-scan cues read the same). The
+    returns are taken once per context: the last context's are kept (with the context, so
+    that its identity cannot be reused) for the other cue."""
     sc, d = ctx.scan, detection
+    key = (d.range_sigma_m, d.range_sigma_rel)
+    last_ctx, last_key, ret = _LAST_RETURNS[0]
+    if last_ctx is not ctx or last_key != key:
+        ret = _returns(sc.ranges, ctx.valid, float(sc.angle_min), float(sc.angle_increment),
+                       *key)
+        _LAST_RETURNS[0] = (ctx, key, ret)  # one assignment: a thread reads all or nothing
     return scan_geometry(sc.ranges, ctx.valid, float(sc.angle_min), float(sc.angle_increment),
                          d.range_sigma_m, d.range_sigma_rel, d.n_sigma,
-                         d.object_break_angle_rad, max_gap_beams)
+                         d.object_break_angle_rad, max_gap_beams, returns=ret)
+
+
+# (context, (sigma_m, sigma_rel), its returns) of the last context_geometry call
+_LAST_RETURNS: list[tuple] = [(None, None, None)]
 
 
 def jumps(g: ScanGeometry, max_gap_beams: int, min_depth_m: float
@@ -250,6 +314,10 @@ def patch_lines(g: ScanGeometry, min_beams: int, straight_n_sigma: float,
     whose fitted tilt off that line is within the cone up to three standard errors.
     Returns their lines twice (walking left from the first return, right from the last) and
     the patch index of each. `only` (n_surfaces,) limits the surfaces looked at."""
+    if only is not None and not only.any():
+        # no surface to look at (most scans: no clear jump on both sides of any)
+        e = np.zeros(0, np.int64)
+        return Lines(np.zeros(0), np.zeros(0), e, e.copy()), e.copy()
     cnt = g.last - g.first + 1
     a, b = g.vi[g.first], g.vi[g.last]
     half = 0.5 * (b - a) * abs(g.inc)
