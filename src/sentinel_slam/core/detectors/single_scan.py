@@ -253,6 +253,15 @@ class SingleScanCue:
     def geometry(self, ctx) -> ScanGeometry:
         return context_geometry(ctx, self.d, self.p.max_gap_beams)
 
+    @staticmethod
+    def warm_up() -> None:
+        """The compiled returns and surfaces, loaded ahead of the first scan (float32 ranges
+        as messages carry them, writable or read-only)."""
+        for readonly in (False, True):
+            ranges = np.full(16, 2.0, dtype=np.float32)
+            ranges.flags.writeable = not readonly
+            scan_geometry(ranges, np.ones(16, dtype=bool), -0.4, 0.05, 0.01, 0.01, 3.0, 0.17, 2)
+
 
 def context_geometry(ctx, detection, max_gap_beams: int) -> ScanGeometry:
     """:func:`scan_geometry` of a detector's scan context, with the range noise and the
