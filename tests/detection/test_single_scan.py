@@ -567,7 +567,7 @@ def test_the_geometry_kernels_match_the_numpy_path_bit_for_bit():
     # the returns and surfaces both cues take on every scan: compiled against numpy, on the
     # reference scenes, partial and clockwise scans, float64 ranges, every gap rule, a scan
     # without returns; then both cues' flags on both paths (each checked by its loop above)
-    from sentinel_slam.core.detectors.single_scan import scan_geometry
+    from sentinel_slam.core.detectors.single_scan import jumps, scan_geometry
 
     d = _params().detection
     scans = [(r, 0.0, INC) for r in _scenes_for_reference()]
@@ -587,6 +587,12 @@ def test_the_geometry_kernels_match_the_numpy_path_bit_for_bit():
                 assert a.dtype == b.dtype, f
                 np.testing.assert_array_equal(a, b, err_msg=f)
             assert fast.full == slow.full
+            for depth in (0.0, 0.15):
+                jf, js = kernels.on_both(lambda g=slow, gap=gap, depth=depth:
+                                         jumps(g, gap, depth))
+                for a, b in zip(jf, js, strict=True):
+                    assert a.dtype == b.dtype
+                    np.testing.assert_array_equal(a, b)
     p = _params()
     for r in _scenes_for_reference()[:5]:
         for cls in (ScanMirror, ScanGlass):

@@ -33,7 +33,7 @@ from .kernels_map import map_cast, map_rays, map_refine, segment_cells
 from .kernels_numpy_ops import pairwise_plan
 from .kernels_odom_grid import odom_any_near, odom_apply, odom_crossings, odom_sweep
 from .kernels_sector import median5_inconsistent
-from .kernels_single_scan import scan_returns, scan_surfaces
+from .kernels_single_scan import scan_jumps, scan_returns, scan_surfaces
 
 __all__ = [
     "beam_disagree",
@@ -52,6 +52,7 @@ __all__ = [
     "odom_crossings",
     "odom_sweep",
     "pairwise_plan",
+    "scan_jumps",
     "scan_returns",
     "scan_surfaces",
     "segment_cells",

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["scan_returns", "scan_surfaces"]
+__all__ = ["scan_jumps", "scan_returns", "scan_surfaces"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -78,3 +78,32 @@ def scan_surfaces(vi, r, sig, step, per_m, max_gap_beams, n_sigma, n):
         surface[vi[k]] = s
     last[n_new - 1] = m - 1
     return first, last, surface
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def scan_jumps(vi, r, first, last, n, full, max_gap_beams, min_depth_m):
+    """(left, right) of :func:`.detectors.single_scan.jumps` over m >= 1 returns: whether the
+    next return outward from each surface's first / last one, within max_gap_beams + 1
+    beams, lies more than `min_depth_m` farther along its beam."""
+    m = vi.shape[0]
+    k = first.shape[0]
+    left = np.empty(k, dtype=np.bool_)
+    right = np.empty(k, dtype=np.bool_)
+    for s in range(k):
+        nxt = last[s] + 1
+        prv = first[s] - 1
+        if full:
+            nxt, prv = nxt % m, prv % m
+            gap_r = (vi[nxt] - vi[last[s]]) % n
+            gap_l = (vi[first[s]] - vi[prv]) % n
+            has_r = has_l = True
+        else:
+            has_r, has_l = nxt < m, prv >= 0
+            nxt, prv = min(nxt, m - 1), max(prv, 0)
+            gap_r = vi[nxt] - vi[last[s]]
+            gap_l = vi[first[s]] - vi[prv]
+        right[s] = (has_r and 1 <= gap_r <= max_gap_beams + 1
+                    and r[vi[nxt]] - r[vi[last[s]]] > min_depth_m)
+        left[s] = (has_l and 1 <= gap_l <= max_gap_beams + 1
+                   and r[vi[prv]] - r[vi[first[s]]] > min_depth_m)
+    return left, right

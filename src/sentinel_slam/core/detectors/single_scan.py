@@ -294,6 +294,10 @@ def jumps(g: ScanGeometry, max_gap_beams: int, min_depth_m: float
     if m == 0:
         e = np.zeros(0, dtype=bool)
         return e, e
+    kern = compiled()
+    if kern is not None and g.vi.dtype == np.int64 and g.first.dtype == np.int64:
+        return kern.scan_jumps(g.vi, g.r, g.first, g.last, g.n, g.full, int(max_gap_beams),
+                               float(min_depth_m))
     rv = g.r[g.vi]
     nxt = g.last + 1
     prv = g.first - 1
