@@ -92,30 +92,28 @@ def _diagnostic_array(msg: Any) -> bytes:
     return out.bytes()
 
 
-# CDR of a string without its alignment (length, bytes, NUL), by string: the keys and most
-# values of a verdict's diagnostics repeat scan after scan; bounded by clearing
-_STRINGS: dict[str, bytes] = {}
+# CDR of a string (length, bytes, NUL) after the padding that aligns its length, for each
+# offset modulo 4, by string: the keys and most values of a verdict's diagnostics repeat scan
+# after scan; bounded by clearing
+_STRINGS: dict[str, tuple[bytes, bytes, bytes, bytes]] = {}
 _STRINGS_MAX = 4096
 
 
 def _cdr_strings(parts: list[bytes], n: int, strings: Any) -> int:
-    """Append the CDR strings `strings` at body offset `n` (each length aligned to 4); the new
-    offset."""
+    """Append the CDR strings `strings` (str) at body offset `n`; the new offset."""
     cache = _STRINGS
     for s in strings:
         enc = cache.get(s)
         if enc is None:
-            b = str(s).encode()
-            enc = _U32.pack(len(b) + 1) + b + b"\x00"
+            b = s.encode()
+            body = _U32.pack(len(b) + 1) + b + b"\x00"
+            enc = (body, _PAD[1] + body, _PAD[2] + body, _PAD[3] + body)
             if len(cache) >= _STRINGS_MAX:
                 cache.clear()
             cache[s] = enc
-        pad = _PAD[n & 3]
-        if pad:
-            parts.append(pad)
-            n += len(pad)
-        parts.append(enc)
-        n += len(enc)
+        e = enc[n & 3]
+        parts.append(e)
+        n += len(e)
     return n
 
 
