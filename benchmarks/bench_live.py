@@ -19,6 +19,7 @@ Measured:
     .venv/bin/python benchmarks/bench_live.py [--scans 1000] [--json out.json]
     .venv/bin/python benchmarks/bench_live.py --map [--floor-m 30] [--scans 300]
     .venv/bin/python benchmarks/bench_live.py --mapless [--scans 300]
+    .venv/bin/python benchmarks/bench_live.py --profile deployment --scans 900 --warmup-scans 600
 
 With ``--map`` the node runs the map detector (``sentinel live --map /map``): this process
 publishes an OccupancyGrid of the room (inside a floor of ``--floor-m`` with walls every 5 m)
@@ -339,7 +340,7 @@ def run(args: argparse.Namespace) -> dict:
             map_ready_s = time.monotonic() - t_map
         ranges = np.full(N_BEAMS, ROOM_R, np.float32)
         inc = 2 * math.pi / N_BEAMS
-        n_ticks = args.scans * 3
+        n_ticks = max(args.scans, args.warmup_scans + 1) * 3
         period_ns = round(1e9 / 30)
         t0 = time.monotonic_ns() + 200_000_000
         sent_scans = 0
@@ -369,7 +370,7 @@ def run(args: argparse.Namespace) -> dict:
         stop_all(stop, g, node, node_log, sub, node_wait_s=10)
     lat = res["latency_ms"]
     proc = res["proc_us"]
-    stamps = sorted(lat)[WARMUP_SCANS:]
+    stamps = sorted(lat)[args.warmup_scans:]
     return {
         "scans_sent": sent_scans,
         "depth_sent": 0 if args.no_depth else n_ticks,
@@ -418,6 +419,10 @@ def main() -> int:
                     help="the node's parameter profile (deployment: the shipping default, its "
                     "map-less detectors and single-scan cues on; they read /tf, published with "
                     "every scan as with --mapless)")
+    ap.add_argument("--warmup-scans", type=int, default=WARMUP_SCANS,
+                    help="scans sent first and not counted (of --scans): on a loaded machine the "
+                    "node's background loading of the compiled kernels takes longer than the "
+                    "default's 2 s, and the numpy path scores the scans meanwhile")
     ap.add_argument("--floor-m", type=float, default=30.0,
                     help="with --map: side of the square floor around the room (m)")
     args = ap.parse_args()

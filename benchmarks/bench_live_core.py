@@ -13,9 +13,10 @@ Measured per scan, after `--warmup` scans, on the compiled kernels (loaded befor
 - ``cpu``: the thread CPU time of handling the scan's payload (all its outputs included),
   which waiting for a core on a loaded machine does not inflate;
 - ``depth``, ``tf``: CPU time of handling one depth frame with its CameraInfo, one /tf;
-- with ``--split``, where the scan's CPU time goes (medians per scan): each detector, R_geo, the engine's own
-  remainder, the outputs (`_emit`: the payloads, the findings), and the node's remainder
-  (decoding, bookkeeping). The split wraps those calls in timers (a few us of its own).
+- with ``--split``, where the scan's CPU time goes (medians per scan): each detector, R_geo,
+  the engine's own remainder, the outputs (`_emit`: the payloads, the findings), and the
+  node's remainder (decoding, bookkeeping). The split wraps those calls in timers (a few us
+  of its own).
 
     .venv/bin/python benchmarks/bench_live_core.py [--profile deployment] [--scans 300]
     .venv/bin/python benchmarks/bench_live_core.py --map [--floor-m 30]   # the map detector
@@ -39,17 +40,14 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import bench_live as B  # noqa: E402 (the live benchmark's scene, messages and map)
-
-from sentinel_slam.apps import live as live_mod  # noqa: E402
-from sentinel_slam.core import engine as engine_mod  # noqa: E402
-from sentinel_slam.core import geometric, warmup  # noqa: E402
-from sentinel_slam.params import get_profile  # noqa: E402
-from sentinel_slam.ros import messages as m  # noqa: E402
-from sentinel_slam.transport.dds_codec import encode  # noqa: E402
-from sentinel_slam.types import DepthFrame, Scan  # noqa: E402
+import bench_live as B  # the live benchmark's scene, messages and map
+from sentinel_slam.apps import live as live_mod
+from sentinel_slam.core import engine as engine_mod
+from sentinel_slam.core import geometric, warmup
+from sentinel_slam.params import get_profile
+from sentinel_slam.ros import messages as m
+from sentinel_slam.transport.dds_codec import encode
+from sentinel_slam.types import DepthFrame, Scan
 
 _cpu = time.thread_time_ns
 
