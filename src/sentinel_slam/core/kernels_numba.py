@@ -16,7 +16,8 @@ references and against each other):
 Where each kernel lives: R_geo in :mod:`.kernels_geometric`, R_cross in
 :mod:`.kernels_cross_modal`, the gate's output in :mod:`.kernels_gate`, the map-less evidence
 grid in :mod:`.kernels_odom_grid`, the map consistency in :mod:`.kernels_map`, the detectors'
-in :mod:`.kernels_sector` and :mod:`.kernels_beam_cross` (the flicker detector loads its own,
+in :mod:`.kernels_sector`, :mod:`.kernels_beam_cross` and :mod:`.kernels_single_scan` (the
+flicker detector loads its own,
 :mod:`.kernels_flicker`). The simulator's kernels are the simulator's
 (``sentinel_slam.sim.kernels_numba``). Importing a kernel module compiles nothing: each kernel
 is loaded from the disk cache, or compiled, on its first call.
@@ -27,7 +28,7 @@ from __future__ import annotations
 from .kernels_beam_cross import beam_disagree
 from .kernels_cross_modal import cross_counts, cross_detail
 from .kernels_gate import degrade
-from .kernels_geometric import geo_row
+from .kernels_geometric import geo_log_prepare, geo_log_score, geo_row
 from .kernels_map import map_cast, map_rays, map_refine, segment_cells
 from .kernels_numpy_ops import pairwise_plan
 from .kernels_odom_grid import (
@@ -40,12 +41,15 @@ from .kernels_odom_grid import (
     odom_sweep,
 )
 from .kernels_sector import median5_inconsistent
+from .kernels_single_scan import scan_jumps, scan_returns, scan_surfaces
 
 __all__ = [
     "beam_disagree",
     "cross_counts",
     "cross_detail",
     "degrade",
+    "geo_log_prepare",
+    "geo_log_score",
     "geo_row",
     "map_cast",
     "map_rays",
@@ -59,5 +63,8 @@ __all__ = [
     "odom_scan",
     "odom_sweep",
     "pairwise_plan",
+    "scan_jumps",
+    "scan_returns",
+    "scan_surfaces",
     "segment_cells",
 ]

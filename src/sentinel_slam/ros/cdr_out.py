@@ -16,7 +16,7 @@ import numpy as np
 
 from .messages import serialize
 
-__all__ = ["serialize_fast"]
+__all__ = ["diagnostics_cdr", "serialize_fast"]
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little endian
 _STAMP = struct.Struct("<iI")
@@ -90,6 +90,51 @@ def _diagnostic_array(msg: Any) -> bytes:
             out.string(str(kv.key))
             out.string(str(kv.value))
     return out.bytes()
+
+
+# CDR of a string (length, bytes, NUL) after the padding that aligns its length, for each
+# offset modulo 4, by string: the keys and most values of a verdict's diagnostics repeat scan
+# after scan; bounded by clearing
+_STRINGS: dict[str, tuple[bytes, bytes, bytes, bytes]] = {}
+_STRINGS_MAX = 4096
+
+
+def _cdr_strings(parts: list[bytes], n: int, strings: Any) -> int:
+    """Append the CDR strings `strings` (str) at body offset `n`; the new offset."""
+    cache = _STRINGS
+    for s in strings:
+        enc = cache.get(s)
+        if enc is None:
+            b = s.encode()
+            body = _U32.pack(len(b) + 1) + b + b"\x00"
+            enc = (body, _PAD[1] + body, _PAD[2] + body, _PAD[3] + body)
+            if len(cache) >= _STRINGS_MAX:
+                cache.clear()
+            cache[s] = enc
+        e = enc[n & 3]
+        parts.append(e)
+        n += len(e)
+    return n
+
+
+def diagnostics_cdr(stamp_ns: int, frame: str, level: int, name: str, message: str,
+                    hardware_id: str, values: list[tuple[str, str]]) -> bytes:
+    """The bytes :func:`serialize_fast` makes of a DiagnosticArray with one status, from the
+    fields themselves (:func:`.messages.diagnostic_fields`): the live node and the bag writer
+    publish one per scan, and building ~40 KeyValue objects to walk them again costs several
+    times the encoding."""
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    parts = [_ENCAPSULATION, _STAMP.pack(sec, nsec)]
+    n = _cdr_strings(parts, 8, (str(frame),))
+    pad = _PAD[n & 3]
+    parts.append(pad + _U32.pack(1) + bytes((int(level) & 0xFF,)))
+    n += len(pad) + 5
+    n = _cdr_strings(parts, n, (str(name), str(message), str(hardware_id)))
+    pad = _PAD[n & 3]
+    parts.append(pad + _U32.pack(len(values)))
+    n += len(pad) + 4
+    _cdr_strings(parts, n, [str(x) for kv in values for x in kv])
+    return b"".join(parts)
 
 
 _ENCODERS = {
