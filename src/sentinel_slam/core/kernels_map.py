@@ -15,7 +15,7 @@ from numba import njit
 
 from .kernels_numpy_ops import fmax
 
-__all__ = ["map_cast", "map_rays", "map_refine", "segment_cells"]
+__all__ = ["map_cast", "map_noise", "map_rays", "map_refine", "map_tests", "segment_cells"]
 
 
 _TWO_PI = 2.0 * math.pi
@@ -407,3 +407,84 @@ def map_refine(r, valid, cb, sb, ox, oy, moving, noise2, n_sigma2, pose_xy2, pos
             break
     return 3, x, y, yaw, n_in
 
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def map_tests(r, valid, t, sid, den, noise2, cb, sb, ox, oy, moving, lo, hi, n_sigma, place_m,
+              half_div, min_error_m, cos_cap, x, y, c, s, free_dist, gx0, gy0, gc, gs, res):
+    """map_consistency's per-beam tests after the ray cast (``MapConsistency.check``: the
+    residuals, ``_tolerance``, the inconsistent / behind / missing flags and, on a grid
+    (`free_dist` not empty), ``_near_unfree`` clearing the short returns near space the map
+    does not know to be free), in one pass with the numpy path's operations in its order.
+    `c, s`: cos and sin of the laser's yaw; `gc, gs`: of the grid's. Returns (e, tol, off,
+    behind, inconsistent, missing, n_off, n_inconsistent)."""
+    n = r.shape[0]
+    e = np.empty(n)
+    tol = np.empty(n)
+    off = np.empty(n, dtype=np.bool_)
+    behind = np.empty(n, dtype=np.bool_)
+    inc = np.empty(n, dtype=np.bool_)
+    missing = np.empty(n, dtype=np.bool_)
+    gh, gw = free_dist.shape
+    grid = gw > 0
+    n_off = 0
+    n_inc = 0
+    for i in range(n):
+        hit = sid[i] >= 0
+        v = valid[i]
+        usable = v and hit
+        ri = r[i] if v else 0.0
+        di = den[i]
+        q = 1.0 - di * di
+        sin_i = math.sqrt(q if q > 0.0 else 0.0)     # numpy.maximum(0, q): q is never NaN
+        ti = n_sigma * math.sqrt(noise2[i]) + place_m + (half_div * ri) * sin_i
+        ti = ti if ti >= min_error_m else min_error_m
+        tol[i] = ti
+        ei = 0.0
+        o = False
+        if usable:
+            ei = (r[i] - t[i]) * di
+            # usable: a hit, so den != 0 (its t is finite), cos_cap / |den| is finite
+            a = cos_cap / abs(di)
+            o = abs(ei) * (a if a > 1.0 else 1.0) > ti
+        e[i] = ei
+        b = o and ei * di > 0.0
+        bad = o or (v and not hit)
+        if bad and grid and not b:
+            qx = r[i] * cb[i] + (ox[i] if moving else 0.0)
+            qy = r[i] * sb[i] + (oy[i] if moving else 0.0)
+            dx = x + c * qx - s * qy - gx0
+            dy = y + s * qx + c * qy - gy0
+            col = math.floor((gc * dx + gs * dy) / res)
+            row = math.floor((-gs * dx + gc * dy) / res)
+            d = 0.0
+            if col >= 0 and col < gw and row >= 0 and row < gh:
+                d = free_dist[int(row), int(col)]
+            if d <= ti + place_m:
+                bad = False
+        off[i] = o
+        behind[i] = b
+        inc[i] = bad
+        missing[i] = not v and hit and t[i] > lo and t[i] < hi
+        n_off += o
+        n_inc += bad
+    return e, tol, off, behind, inc, missing, n_off, n_inc
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def map_noise(ranges, valid, sigma_m, sigma_rel, map_sigma2):
+    """map_consistency's ranges in float64 and their noise: sigma_r = max(sigma_m, sigma_rel
+    r) (r counted 0 where not valid) and noise2 = sigma_r^2 + map_sigma2, in one pass with the
+    numpy path's operations. Returns (r, sigma_r, noise2)."""
+    n = ranges.shape[0]
+    r = np.empty(n)
+    sig = np.empty(n)
+    noise2 = np.empty(n)
+    for i in range(n):
+        ri = np.float64(ranges[i])
+        r[i] = ri
+        x = sigma_rel * (ri if valid[i] else 0.0)
+        si = sigma_m if sigma_m >= x else x      # numpy.maximum(sigma_m, x): x is never NaN
+        sig[i] = si
+        noise2[i] = si * si + map_sigma2
+    return r, sig, noise2

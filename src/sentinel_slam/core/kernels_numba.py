@@ -28,7 +28,14 @@ from .kernels_beam_cross import beam_disagree
 from .kernels_cross_modal import cross_counts, cross_detail
 from .kernels_gate import degrade
 from .kernels_geometric import geo_row
-from .kernels_map import map_cast, map_rays, map_refine, segment_cells
+from .kernels_map import (
+    map_cast,
+    map_noise,
+    map_rays,
+    map_refine,
+    map_tests,
+    segment_cells,
+)
 from .kernels_numpy_ops import pairwise_plan
 from .kernels_odom_grid import odom_any_near, odom_apply, odom_crossings, odom_sweep
 from .kernels_sector import median5_inconsistent
@@ -40,8 +47,10 @@ __all__ = [
     "degrade",
     "geo_row",
     "map_cast",
+    "map_noise",
     "map_rays",
     "map_refine",
+    "map_tests",
     "median5_inconsistent",
     "odom_any_near",
     "odom_apply",

@@ -78,7 +78,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..params import DetectionParams
-from .map_kernels import cast_compiled, cast_rays_compiled, refine_compiled
+from .map_kernels import (
+    cast_compiled,
+    cast_rays_compiled,
+    noise_compiled,
+    refine_compiled,
+    tests_compiled,
+)
 from .ray_cast import EPS_T, cast_rays, cast_rays_pruned, cast_segments, segment_crossings
 from .surfaces import unmapped_objects
 
@@ -247,16 +253,12 @@ def _to_laser(points: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class _Cast:
-    """One ray cast at a pose: segments in the laser frame, per-beam t / segment / den and the
-    returns' signed line residuals e = (r - t) den."""
+    """One ray cast at a pose: segments in the laser frame, per-beam t / segment / den."""
 
     seg: np.ndarray
     t: np.ndarray
     sid: np.ndarray
     den: np.ndarray
-    hit: np.ndarray
-    usable: np.ndarray
-    e: np.ndarray
 
 
 class MapConsistency:
@@ -315,13 +317,10 @@ class MapConsistency:
         p = self.params
         mp = p.map
         n = ranges.shape[0]
-        none = np.zeros(n, dtype=bool)
-        if self.map.n_segments == 0:
+        if self.map.n_segments == 0 or not motion.is_finite():
+            none = np.zeros(n, dtype=bool)
             return MapResult(none, none, none, np.full(n, np.inf), (math.nan,) * 3, 0,
-                             REASON_NO_MAP)
-        if not motion.is_finite():
-            return MapResult(none, none, none, np.full(n, np.inf), (math.nan,) * 3, 0,
-                             REASON_BAD_POSE)
+                             REASON_NO_MAP if self.map.n_segments == 0 else REASON_BAD_POSE)
         if (self.correction_stamp_ns is not None
                 and abs(stamp_ns - self.correction_stamp_ns) > mp.pose_stale_s * 1e9):
             self.reset()
@@ -343,13 +342,17 @@ class MapConsistency:
             ox, oy = step[0] * np.arange(n), step[1] * np.arange(n)
         else:
             ox = oy = 0.0
-        r = ranges.astype(np.float64)
         beams = (float(angle_min), inc_eff, cb, sb, step, ox, oy)
         # pose at the first beam: the estimate with the held correction (map frame)
         cx, cy, cyaw = self.correction
         pose = (motion.x + cx, motion.y + cy, motion.yaw + cyaw)
-        sig_r = np.maximum(p.range_sigma_m, p.range_sigma_rel * np.where(valid, r, 0.0))
-        noise2 = sig_r * sig_r + mp.map_sigma_m ** 2
+        fast = noise_compiled(ranges, valid, p)
+        if fast is not None:
+            r, sig_r, noise2 = fast
+        else:
+            r = ranges.astype(np.float64)
+            sig_r = np.maximum(p.range_sigma_m, p.range_sigma_rel * np.where(valid, r, 0.0))
+            noise2 = sig_r * sig_r + mp.map_sigma_m ** 2
         n_in = 0
         reason = ""
         if mp.refine:
@@ -361,34 +364,49 @@ class MapConsistency:
                 self.correction = np.array([pose[0] - motion.x, pose[1] - motion.y,
                                             pose[2] - motion.yaw])
                 self.correction_stamp_ns = int(stamp_ns)
-        cast = self._cast(pose, beams, r, valid)
-        t, sid, den, e, hit, usable = cast.t, cast.sid, cast.den, cast.e, cast.hit, cast.usable
-        tol = self._tolerance(r, valid, den, noise2)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            # along-beam error r - t = e / den; its projection on the wall normal, capped
-            resid = np.abs(e) * np.maximum(1.0, _COS_CAP / np.abs(den))
-        off = usable & (resid > tol)
-        behind = off & (e * den > 0.0)          # r > t
-        inconsistent = off | (valid & ~hit)
-        if self._free_dist is not None:
-            # a return short of its expected wall (or with none expected) contradicts the map
-            # only where the map knows the space is free: not within the tolerance of a cell
-            # that is occupied or unobserved (or outside the grid); a return behind a known
-            # wall still does, wherever it lands
-            cand = np.flatnonzero(inconsistent & ~behind)
-            if cand.size:
-                inconsistent[cand[self._near_unfree(cand, pose, r, cb, sb, ox, oy, tol)]] = False
+        cast = self._cast(pose, beams)
+        t, sid, den = cast.t, cast.sid, cast.den
+        lo, hi = limits
+        fast = tests_compiled(r, valid, t, sid, den, noise2, cb, sb, ox, oy, limits, p,
+                              self._place_m, _COS_CAP, pose, self._grid, self._free_dist)
+        if fast is not None:
+            e, tol, off, behind, inconsistent, missing, any_off, flagged = fast
+        else:
+            hit = sid >= 0
+            usable = valid & hit
+            with np.errstate(invalid="ignore"):
+                e = np.where(usable, (r - t) * den, 0.0)   # signed distance to the wall line
+            tol = self._tolerance(r, valid, den, noise2)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                # along-beam error r - t = e / den; its projection on the wall normal, capped
+                resid = np.abs(e) * np.maximum(1.0, _COS_CAP / np.abs(den))
+            off = usable & (resid > tol)
+            behind = off & (e * den > 0.0)          # r > t
+            inconsistent = off | (valid & ~hit)
+            if self._free_dist is not None:
+                # a return short of its expected wall (or with none expected) contradicts the
+                # map only where the map knows the space is free: not within the tolerance of a
+                # cell that is occupied or unobserved (or outside the grid); a return behind a
+                # known wall still does, wherever it lands
+                cand = np.flatnonzero(inconsistent & ~behind)
+                if cand.size:
+                    near = self._near_unfree(cand, pose, r, cb, sb, ox, oy, tol)
+                    inconsistent[cand[near]] = False
+            missing = ~valid & hit & (t > lo) & (t < hi)
+            any_off, flagged = bool(off.any()), bool(inconsistent.any())
         w = mp.neighbourhood_beams
-        if w > 0 and off.any():
+        if w > 0 and any_off:
             ok = self._edge_fit(off, sid, t, r, cb, sb, ox, oy, cast.seg, tol, w, n,
                                 self._edge_windows(sid, t, inc_eff, w))
             inconsistent &= ~ok
             behind &= ~ok
-        if inconsistent.any():
+            flagged = bool(inconsistent.any())
+        if flagged:
             ok = self._lateral_fit(inconsistent, pose, t, r, cb, sb, ox, oy, cast.seg, tol)
             inconsistent &= ~ok
             behind &= ~ok
-        if self._grid is not None and (inconsistent & behind).any():
+            flagged = bool(inconsistent.any())
+        if flagged and self._grid is not None and (inconsistent & behind).any():
             # a grid extends a wall's free end to its last cell's outer edge, and the real end
             # lies anywhere in that cell: a beam within a whole cell of the end may have passed
             # it. Only for returns in space the map never observed (they contradict nothing
@@ -402,20 +420,20 @@ class MapConsistency:
                                        2.0 * self._place_m)
                 inconsistent &= ~ok
                 behind &= ~ok
-        if self._grid is not None and (inconsistent & behind).any():
+                flagged = bool(inconsistent.any())
+        if flagged and self._grid is not None and (inconsistent & behind).any():
             ok = self._inside_wall(np.flatnonzero(inconsistent & behind), pose, t, r, cb, sb,
                                    ox, oy)
             inconsistent[ok] = False
             behind[ok] = False
-        if p.object_min_beams > 0 and inconsistent.any():
+            flagged = bool(inconsistent.any())
+        if p.object_min_beams > 0 and flagged:
             # a short return is an object the map lacks when it lies on one surface with its
             # neighbours (what a person, a chair or a door leaf returns); no failure the test
             # is for puts consecutive returns on one surface in free space: glass and mirrors
             # return behind the wall, foil's spurious ranges are independent per beam
-            short = valid & ((off & (e * den <= 0.0)) | ~hit)
+            short = valid & ((off & (e * den <= 0.0)) | (sid < 0))
             inconsistent &= ~unmapped_objects(short, r, cb, sb, ox, oy, sig_r, inc_eff, p)
-        lo, hi = limits
-        missing = ~valid & hit & (t > lo) & (t < hi)
         return MapResult(inconsistent, behind, missing, t, pose, n_in, reason)
 
     def _tolerance(self, r: np.ndarray, valid: np.ndarray, den: np.ndarray,
@@ -545,9 +563,8 @@ class MapConsistency:
         ok[cand[fits]] = True
         return ok
 
-    def _cast(self, pose: tuple[float, float, float], beams: tuple, r: np.ndarray,
-              valid: np.ndarray) -> _Cast:
-        """Expected ranges and residuals of the returns with the laser at `pose`."""
+    def _cast(self, pose: tuple[float, float, float], beams: tuple) -> _Cast:
+        """Expected ranges with the laser at `pose`."""
         a0, inc_eff, cb, sb, step, _, _ = beams
         fast = cast_compiled(self.map, pose, a0, inc_eff, cb, sb, step, EPS_T)
         if fast is not None:
@@ -556,11 +573,7 @@ class MapConsistency:
             seg = _to_laser(self.map.segments, *pose)
             events = _to_laser(self.map.events, *pose)
             t, sid, den = cast_segments(a0, inc_eff, cb, sb, seg, events, step)
-        hit = sid >= 0
-        usable = valid & hit
-        with np.errstate(invalid="ignore"):
-            e = np.where(usable, (r - t) * den, 0.0)   # signed distance to the expected line
-        return _Cast(seg, t, sid, den, hit, usable, e)
+        return _Cast(seg, t, sid, den)
 
     def _refine(
         self, pose: tuple[float, float, float], r: np.ndarray, valid: np.ndarray,

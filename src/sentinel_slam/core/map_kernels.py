@@ -33,7 +33,7 @@ from . import kernels
 
 __all__ = ["INDEX_MIN_SEGMENTS", "NO_CLEARANCE", "cast_compiled", "cast_rays_compiled",
            "clearance_field", "index_map",
-           "refine_compiled"]
+           "noise_compiled", "refine_compiled", "tests_compiled"]
 
 INDEX_MIN_SEGMENTS = 48   # below this many walls a ray tests them all (cheaper than a march)
 _EPS_M = 1e-6             # index cells widened by this; the march's stopping margin
@@ -109,6 +109,48 @@ def refine_compiled(
         float(yaw - correction[2]), inv_xy, inv_xy, inv_yaw, int(mp.max_iterations),
         min_inliers, done_m, done_rad)
     return ((x, y, yaw) if status == 3 else None), int(n_in)
+
+
+def noise_compiled(ranges: np.ndarray, valid: np.ndarray, params
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(ranges in float64, sigma_r, noise2) as ``MapConsistency.check``'s numpy lines give
+    them, bit for bit, or None: run the numpy path. `params`: the DetectionParams."""
+    k = kernels.compiled()
+    if k is None:
+        return None
+    return k.map_noise(ranges, valid, float(params.range_sigma_m),
+                       float(params.range_sigma_rel), float(params.map.map_sigma_m ** 2))
+
+
+_NO_GRID = np.zeros((0, 0))   # free-space distances' stand-in for a map without a grid
+
+
+def tests_compiled(r: np.ndarray, valid: np.ndarray, t: np.ndarray, sid: np.ndarray,
+                   den: np.ndarray, noise2: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray,
+                   ox: np.ndarray | float, oy: np.ndarray | float, limits: tuple[float, float],
+                   params, place_m: float, cos_cap: float, pose: tuple[float, float, float],
+                   grid, free_dist: np.ndarray | None) -> tuple | None:
+    """The per-beam tests after the ray cast (residuals, tolerances, the inconsistent /
+    behind / missing flags, a grid's free-space rule) as ``MapConsistency.check``'s numpy
+    lines give them, bit for bit: (e, tol, off, behind, inconsistent, missing, any off, any
+    inconsistent), or None: run the numpy path. `params`: the DetectionParams."""
+    k = kernels.compiled()
+    if k is None:
+        return None
+    moving = isinstance(ox, np.ndarray)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    if grid is None or free_dist is None:
+        fd, gx0, gy0, gc, gs, res = _NO_GRID, 0.0, 0.0, 1.0, 0.0, 1.0
+    else:
+        gx0, gy0, gyaw = grid.origin
+        fd, gc, gs, res = free_dist, math.cos(gyaw), math.sin(gyaw), float(grid.resolution_m)
+    e, tol, off, behind, inc, missing, n_off, n_inc = k.map_tests(
+        r, valid, t, sid, den, noise2, cos_b, sin_b, ox if moving else _ZERO,
+        oy if moving else _ZERO, moving, float(limits[0]), float(limits[1]),
+        float(params.n_sigma), float(place_m), 0.5 * params.map.beam_divergence_rad,
+        float(params.min_error_m), cos_cap, float(pose[0]), float(pose[1]), c, s, fd,
+        float(gx0), float(gy0), gc, gs, res)
+    return e, tol, off, behind, inc, missing, n_off > 0, n_inc > 0
 
 
 def _cell_index(ref_map, k) -> tuple:
