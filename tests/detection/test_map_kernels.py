@@ -408,3 +408,46 @@ def test_partial_sweeps_skip_only_events_outside_them(fov_deg):
             fast = cast_compiled(m, pose, a0, inc, cb, sb, (0.0, 0.0), EPS_T)
         assert_same_cast(fast, numpy_cast(m, pose, a0, inc, cb, sb),
                          near_cut_beams(m, pose, a0, inc, n))
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_edge_fit_equals_the_numpy_path(det_params, seed):
+    """The occlusion-edge test (windows widened on a grid, neighbours' walls, the span
+    between their ranges) compiled against ``_edge_windows`` + ``_edge_fit``, on a grid's
+    hundreds of walls (edges every few beams) with many beams flagged, standing and with
+    per-beam origins: the same beams cleared."""
+    from sentinel_slam.core.map_kernels import edge_fit_compiled
+
+    rng = np.random.default_rng(700 + seed)
+    grid = random_grid(rng)
+    sm = grid.to_segment_map()
+    mc = MapConsistency(det_params.detection, sm)
+    n = 1800
+    inc = 2 * math.pi / n
+    th = -math.pi + np.arange(n) * inc
+    cb, sb = np.cos(th), np.sin(th)
+    scans, motions = grid_scans(rng, sm, grid, 2, n)
+    for moving, (scan, mo) in zip((False, True), zip(scans, motions, strict=True),
+                                  strict=True):
+        pose = (mo.x, mo.y, mo.yaw)
+        seg = _to_laser(sm.segments, *pose)
+        t, sid, _ = numpy_cast(sm, pose, -math.pi, inc, cb, sb)
+        r = scan.ranges.astype(np.float64) + rng.normal(0.0, 0.05, n)
+        ox = oy = 0.0
+        if moving:
+            ox, oy = 1e-5 * np.arange(n), -2e-5 * np.arange(n)
+        tol = rng.uniform(0.02, 0.08, n)
+        off = (rng.random(n) < 0.5) & np.isfinite(r)   # flagged: valid returns
+        inconsistent = off | (rng.random(n) < 0.1)
+        behind = off & (rng.random(n) < 0.5)
+        ok = mc._edge_fit(off, sid, t, r, cb, sb, ox, oy, seg, tol, 2, n,
+                          mc._edge_windows(sid, t, inc, 2))
+        assert 0 < ok.sum() < off.sum()   # some beams pass, not all
+        inc_f, beh_f = inconsistent.copy(), behind.copy()
+        with kernels.use("numba"):
+            left = edge_fit_compiled(off, sid, t, r, cb, sb, ox, oy, seg, tol, 2,
+                                     mc._place_m, inc, 32, 1.0 / 3.0, inc_f, beh_f)
+        np.testing.assert_array_equal(inc_f, inconsistent & ~ok)
+        np.testing.assert_array_equal(beh_f, behind & ~ok)
+        assert left == np.count_nonzero(inconsistent & ~ok)

@@ -15,7 +15,8 @@ from numba import njit
 
 from .kernels_numpy_ops import fmax
 
-__all__ = ["map_cast", "map_noise", "map_rays", "map_refine", "map_tests", "segment_cells"]
+__all__ = ["map_cast", "map_edge_fit", "map_noise", "map_rays", "map_refine", "map_tests",
+           "segment_cells"]
 
 
 _TWO_PI = 2.0 * math.pi
@@ -488,3 +489,83 @@ def map_noise(ranges, valid, sigma_m, sigma_rel, map_sigma2):
         sig[i] = si
         noise2[i] = si * si + map_sigma2
     return r, sig, noise2
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _fits_wall(seg, j, qx, qy, cb, sb, tol, cos_cap):
+    """map_consistency._fits_walls for one return point (qx, qy) of a beam (cb, sb) and one
+    wall j (laser frame), its operations in its order."""
+    ax, ay = seg[j, 0], seg[j, 1]
+    ex, ey = seg[j, 2] - ax, seg[j, 3] - ay
+    length = math.hypot(ex, ey)
+    snx, sny = -ey / length, ex / length
+    sc = snx * ax + sny * ay
+    d_line = abs(snx * qx + sny * qy - sc)
+    den = abs(snx * cb + sny * sb)
+    u = ((qx - ax) * ex + (qy - ay) * ey) / (length * length)
+    slack = tol / length
+    a = cos_cap / den
+    resid = d_line * (a if a > 1.0 or math.isnan(a) else 1.0)   # numpy.maximum(1, a)
+    return resid <= tol and u >= -slack and u <= 1.0 + slack
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def map_edge_fit(off, sid, t, r, cb, sb, ox, oy, moving, seg, tol, w, place_m, inc,
+                 edge_beams_max, cos_cap, inconsistent, behind):
+    """map_consistency's occlusion-edge test (``_edge_windows`` + ``_edge_fit``) in one call,
+    its operations in its order: the edges (beam k's wall differs from beam k - 1's), each
+    one's window (`w` beams, or for a grid (`place_m` > 0) the beams within `place_m` at the
+    nearer side's range, at most `edge_beams_max`), and each flagged (`off`) beam inside a
+    window that fits a wall its neighbours within the widest window see or lies between
+    their expected ranges is cleared from `inconsistent` and `behind` (in place). Returns
+    the number of beams still inconsistent."""
+    n = sid.shape[0]
+    cover = np.zeros(n + 1, dtype=np.int64)
+    wmax = -1
+    grid = place_m > 0.0 and inc != 0.0
+    for e in range(1, n):
+        if sid[e] == sid[e - 1]:
+            continue
+        win = w
+        if grid:
+            near = min(t[e - 1], t[e])      # one of the two is a wall: never NaN
+            kf = np.ceil(place_m / (near * abs(inc)))
+            kw = w
+            if np.isfinite(kf):
+                kw = int(min(kf, edge_beams_max))
+            win = max(win, kw)
+        wmax = max(wmax, win)
+        cover[min(max(e - win, 0), n)] += 1
+        cover[min(max(e + win, 0), n)] -= 1
+    if wmax >= 0:
+        inside = 0
+        for i in range(n):
+            inside += cover[i]
+            if not (off[i] and inside > 0):
+                continue
+            qx = r[i] * cb[i] + (ox[i] if moving else 0.0)
+            qy = r[i] * sb[i] + (oy[i] if moving else 0.0)
+            ti = tol[i]
+            ok = False
+            n_fin = 0
+            near, far = np.inf, -np.inf
+            for q in range(i - wmax, i + wmax + 1):
+                k = min(max(q, 0), n - 1)
+                j = sid[k]
+                if not ok and j >= 0 and _fits_wall(seg, j, qx, qy, cb[i], sb[i], ti, cos_cap):
+                    ok = True
+                tk = t[k]
+                if np.isfinite(tk):
+                    n_fin += 1
+                    near = min(near, tk)
+                    far = max(far, tk)
+            if not ok:
+                ok = (n_fin >= 2 and far - near > ti and r[i] >= near - ti
+                      and r[i] <= far + ti)
+            if ok:
+                inconsistent[i] = False
+                behind[i] = False
+    n_inc = 0
+    for i in range(n):
+        n_inc += inconsistent[i]
+    return n_inc

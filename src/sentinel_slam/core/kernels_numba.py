@@ -30,6 +30,7 @@ from .kernels_gate import degrade
 from .kernels_geometric import geo_row
 from .kernels_map import (
     map_cast,
+    map_edge_fit,
     map_noise,
     map_rays,
     map_refine,
@@ -47,6 +48,7 @@ __all__ = [
     "degrade",
     "geo_row",
     "map_cast",
+    "map_edge_fit",
     "map_noise",
     "map_rays",
     "map_refine",

@@ -81,6 +81,7 @@ from ..params import DetectionParams
 from .map_kernels import (
     cast_compiled,
     cast_rays_compiled,
+    edge_fit_compiled,
     noise_compiled,
     refine_compiled,
     tests_compiled,
@@ -396,11 +397,16 @@ class MapConsistency:
             any_off, flagged = bool(off.any()), bool(inconsistent.any())
         w = mp.neighbourhood_beams
         if w > 0 and any_off:
-            ok = self._edge_fit(off, sid, t, r, cb, sb, ox, oy, cast.seg, tol, w, n,
-                                self._edge_windows(sid, t, inc_eff, w))
-            inconsistent &= ~ok
-            behind &= ~ok
-            flagged = bool(inconsistent.any())
+            left = edge_fit_compiled(off, sid, t, r, cb, sb, ox, oy, cast.seg, tol, w,
+                                     self._place_m, inc_eff, _EDGE_BEAMS_MAX, _COS_CAP,
+                                     inconsistent, behind)
+            if left is None:
+                ok = self._edge_fit(off, sid, t, r, cb, sb, ox, oy, cast.seg, tol, w, n,
+                                    self._edge_windows(sid, t, inc_eff, w))
+                inconsistent &= ~ok
+                behind &= ~ok
+                left = int(np.count_nonzero(inconsistent))
+            flagged = left > 0
         if flagged:
             ok = self._lateral_fit(inconsistent, pose, t, r, cb, sb, ox, oy, cast.seg, tol)
             inconsistent &= ~ok

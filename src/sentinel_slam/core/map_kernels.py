@@ -32,8 +32,8 @@ import numpy as np
 from . import kernels
 
 __all__ = ["INDEX_MIN_SEGMENTS", "NO_CLEARANCE", "cast_compiled", "cast_rays_compiled",
-           "clearance_field", "index_map",
-           "noise_compiled", "refine_compiled", "tests_compiled"]
+           "clearance_field", "edge_fit_compiled",
+           "index_map", "noise_compiled", "refine_compiled", "tests_compiled"]
 
 INDEX_MIN_SEGMENTS = 48   # below this many walls a ray tests them all (cheaper than a march)
 _EPS_M = 1e-6             # index cells widened by this; the march's stopping margin
@@ -120,6 +120,25 @@ def noise_compiled(ranges: np.ndarray, valid: np.ndarray, params
         return None
     return k.map_noise(ranges, valid, float(params.range_sigma_m),
                        float(params.range_sigma_rel), float(params.map.map_sigma_m ** 2))
+
+
+def edge_fit_compiled(off: np.ndarray, sid: np.ndarray, t: np.ndarray, r: np.ndarray,
+                      cos_b: np.ndarray, sin_b: np.ndarray, ox: np.ndarray | float,
+                      oy: np.ndarray | float, seg_laser: np.ndarray, tol: np.ndarray, w: int,
+                      place_m: float, inc: float, edge_beams_max: int, cos_cap: float,
+                      inconsistent: np.ndarray, behind: np.ndarray) -> int | None:
+    """``MapConsistency``'s occlusion-edge test (``_edge_windows`` and ``_edge_fit``, then
+    the beams that pass cleared from `inconsistent` and `behind`, in place) as the numpy path
+    gives it, bit for bit: the number of beams still inconsistent, or None (nothing
+    changed): run the numpy path."""
+    k = kernels.compiled()
+    if k is None or seg_laser.shape[0] == 0:
+        return None
+    moving = isinstance(ox, np.ndarray)
+    return int(k.map_edge_fit(off, sid, t, r, cos_b, sin_b, ox if moving else _ZERO,
+                              oy if moving else _ZERO, moving, seg_laser, tol, int(w),
+                              float(place_m), float(inc), int(edge_beams_max), cos_cap,
+                              inconsistent, behind))
 
 
 _NO_GRID = np.zeros((0, 0))   # free-space distances' stand-in for a map without a grid
