@@ -19,13 +19,7 @@ from sentinel_slam.core.map_consistency import (
     cast_rays,
     cast_segments,
 )
-from sentinel_slam.core.map_kernels import (
-    INDEX_MIN_SEGMENTS,
-    NO_CLEARANCE,
-    cast_compiled,
-    cast_rays_compiled,
-    clearance_field,
-)
+from sentinel_slam.core.map_kernels import INDEX_MIN_SEGMENTS, cast_compiled, cast_rays_compiled
 
 from .conftest import ROOM, room_scan, valid_of
 from .test_map_consistency import cast_loop
@@ -137,22 +131,12 @@ def test_cell_march_finds_what_testing_every_wall_finds(seed):
             for pose in ((2.0, 2.0, 0.3), (-3.0, 1.0, 0.0), (1.0, 1.0, 0.0), (2.25, 2.25, 0.0)):
                 args = (seg, m.events, *pose, -math.pi, 2 * math.pi / n, np.cos(th),
                         np.sin(th), 0.0, 0.0, EPS_T)
-                marched = k.map_cast(*args, start, items, ox, oy, h, nx, ny, 1e-6,
-                                     NO_CLEARANCE, 1.0, 1.0)
+                marched = k.map_cast(*args, start, items, ox, oy, h, nx, ny, 1e-6)
                 brute = k.map_cast(*args, np.zeros(1, np.int64), np.zeros(0, np.int32), 0.0,
-                                   0.0, 1.0, 0, 0, 1e-6, NO_CLEARANCE, 1.0, 1.0)
+                                   0.0, 1.0, 0, 0, 1e-6)
                 assert np.isfinite(brute[1]).mean() > 0.1  # rays hit walls, also from outside
                 for a, b in zip(marched, brute, strict=True):
                     np.testing.assert_array_equal(a, b)
-                for sub in (1, 4):   # the march from where the clearance field lets it start
-                    q = h / sub
-                    clear = clearance_field(seg, ox, oy, q, nx * sub, ny * sub, k)
-                    assert sub == 1 or (clear >= 1e-3).any()   # open space to skip
-                    for skip_min in (q, 1e-3):
-                        skipped = k.map_cast(*args, start, items, ox, oy, h, nx, ny, 1e-6,
-                                             clear, q, skip_min)
-                        for a, b in zip(skipped, brute, strict=True):
-                            np.testing.assert_array_equal(a, b)
 
 
 @needs_numba

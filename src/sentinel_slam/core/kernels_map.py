@@ -118,42 +118,17 @@ def _first_brute(seg, ox, oy, cb, sb, eps_t):
     return best_j
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _clear_run(wx, wy, wdx, wdy, clear, gx0, gy0, cell_m, skip_min):
-    """How far along the ray (map frame: origin (wx, wy), unit direction (wdx, wdy)) no wall
-    can lie: steps, each as long as the clearance of the cell the ray has reached (`clear`,
-    (fny, fnx) cells of `cell_m` metres from the corner (gx0, gy0): a lower bound of the distance
-    from any point of the cell to any wall), while that is at least `skip_min`, and never
-    from outside the field (0 for an empty field). Open space costs a lookup per step instead
-    of a visit per cell."""
-    s = 0.0
-    fny, fnx = clear.shape
-    if fnx == 0:
-        return s
-    while True:
-        fc = math.floor((wx + s * wdx - gx0) / cell_m)
-        fr = math.floor((wy + s * wdy - gy0) / cell_m)
-        if fc < 0 or fc >= fnx or fr < 0 or fr >= fny:
-            return s
-        d = clear[fr, fc]
-        if d < skip_min:
-            return s
-        s += d
-
-
 @njit(cache=True, nogil=True, error_model="numpy")
 def _first_dda(seg, ox, oy, cb, sb, eps_t, wx, wy, wdx, wdy, start, items, gx0, gy0, h, nx,
-               ny, margin_m, clear, clear_cell_m, skip_min):
+               ny, margin_m):
     """The segment brute force would find (lowest index among equal first hits), testing only
     the segments listed in the cells the ray crosses, in order (Amanatides-Woo cell march in
     the map frame: origin (wx, wy), unit direction (wdx, wdy)); the ray parameters themselves
     are computed as brute force computes them (laser frame). Stops once the best hit lies
     `margin_m` before the current cell's exit: every cell a nearer hit could lie in has been
-    seen. The march starts where the clearance field (:func:`_clear_run`) stops vouching that
-    no wall lies before it: the cells skipped hold no wall the ray could meet."""
+    seen."""
     # enter the grid's box [gx0, gx0 + nx h] x [gy0, gy0 + ny h] (slab test)
-    t_in = _clear_run(wx, wy, wdx, wdy, clear, gx0, gy0, clear_cell_m, skip_min)
-    t_out = np.inf
+    t_in, t_out = 0.0, np.inf
     for o, d, lo, n in ((wx, wdx, gx0, nx), (wy, wdy, gy0, ny)):
         hi = lo + n * h
         if d == 0.0:
@@ -185,8 +160,8 @@ def _first_dda(seg, ox, oy, cb, sb, eps_t, wx, wy, wdx, wdy, start, items, gx0, 
     best, best_j = np.inf, -1
     while True:
         k = r * nx + c
-        for it in range(start[k], start[k + 1]):
-            j = items[it]
+        for q in range(start[k], start[k + 1]):
+            j = items[q]
             t = _ray_seg(seg, j, ox, oy, cb, sb, eps_t)
             if t < best or (t == best and j < best_j):
                 best, best_j = t, j
@@ -207,7 +182,7 @@ def _first_dda(seg, ox, oy, cb, sb, eps_t, wx, wy, wdx, wdy, start, items, gx0, 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def map_rays(seg, x, y, yaw, cr, sr, ox, oy, eps_t, start, items, gx0, gy0, h, nx, ny,
-             margin_m, clear, clear_cell_m, skip_min, t, sid):
+             margin_m, t, sid):
     """map_consistency.cast_rays for scattered rays (laser frame at pose (x, y, yaw): origins
     ox, oy, directions cr, sr; `seg` the walls in that frame): the first wall each meets by
     the cell march (every wall when `items` is empty) and its ray parameter, as brute force
@@ -219,8 +194,7 @@ def map_rays(seg, x, y, yaw, cr, sr, ox, oy, eps_t, start, items, gx0, gy0, h, n
             j = _first_dda(seg, ox[i], oy[i], cr[i], sr[i], eps_t,
                            x + c * ox[i] - s * oy[i], y + s * ox[i] + c * oy[i],
                            c * cr[i] - s * sr[i], s * cr[i] + c * sr[i],
-                           start, items, gx0, gy0, h, nx, ny, margin_m, clear, clear_cell_m,
-                           skip_min)
+                           start, items, gx0, gy0, h, nx, ny, margin_m)
         else:
             j = _first_brute(seg, ox[i], oy[i], cr[i], sr[i], eps_t)
         if j >= 0:
@@ -233,7 +207,7 @@ def map_rays(seg, x, y, yaw, cr, sr, ox, oy, eps_t, start, items, gx0, gy0, h, n
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def map_cast(seg_map, ev_map, x, y, yaw, a0, inc, cb, sb, sx, sy, eps_t, start, items, gx0,
-             gy0, h, nx, ny, margin_m, clear, clear_cell_m, skip_min):
+             gy0, h, nx, ny, margin_m):
     """map_consistency's ray cast at laser pose (x, y, yaw) for a counter-clockwise sweep
     (inc > 0): the walls and events to the laser frame (``_to_laser``), the angular sweep's run
     boundaries, one first-hit search per run (by cell march when `start` / `items` index the
@@ -304,8 +278,7 @@ def map_cast(seg_map, ev_map, x, y, yaw, a0, inc, cb, sb, sx, sy, eps_t, start, 
             vis = _first_dda(seg, ox, oy, cb[mid], sb[mid], eps_t,
                              x + c * ox - s * oy, y + s * ox + c * oy,
                              c * cb[mid] - s * sb[mid], s * cb[mid] + c * sb[mid],
-                             start, items, gx0, gy0, h, nx, ny, margin_m, clear, clear_cell_m,
-                             skip_min)
+                             start, items, gx0, gy0, h, nx, ny, margin_m)
         else:
             vis = _first_brute(seg, ox, oy, cb[mid], sb[mid], eps_t)
         j = vis if vis >= 0 else 0

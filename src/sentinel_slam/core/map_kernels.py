@@ -31,8 +31,7 @@ import numpy as np
 
 from . import kernels
 
-__all__ = ["INDEX_MIN_SEGMENTS", "NO_CLEARANCE", "cast_compiled", "cast_rays_compiled",
-           "clearance_field", "edge_fit_compiled",
+__all__ = ["INDEX_MIN_SEGMENTS", "cast_compiled", "cast_rays_compiled", "edge_fit_compiled",
            "index_map", "noise_compiled", "refine_compiled", "tests_compiled"]
 
 INDEX_MIN_SEGMENTS = 48   # below this many walls a ray tests them all (cheaper than a march)
@@ -44,11 +43,6 @@ _ZERO = np.zeros(1)       # the per-beam origins' stand-in when the laser does n
 # ray cast on 5 cm grids: a room 93 -> 78 us per 1800-beam scan, ACES 981 -> 355 us per
 # 180-beam scan, Intel 231 -> 211 us; 2 and 3 in between). The result does not depend on it.
 _INDEX_CELLS = 4
-# The clearance field's cells: this many a side per index cell (a grid map's own cells). A ray
-# from a room's middle crosses metres of open floor before the walls; the field lets it jump
-# there in a few lookups and march only the last cells (see clearance_field).
-_CLEAR_CELLS = 4
-NO_CLEARANCE = np.zeros((0, 0), np.float32)   # no field: the march starts at the ray's origin
 
 
 def cast_compiled(ref_map, pose: tuple[float, float, float], a0: float, inc: float,
@@ -60,10 +54,10 @@ def cast_compiled(ref_map, pose: tuple[float, float, float], a0: float, inc: flo
     seg = ref_map.segments
     if k is None or not inc > 0.0 or seg.shape[0] == 0 or cos_b.shape[0] == 0:
         return None
-    start, items, ox, oy, h, nx, ny, clear, q = _cell_index(ref_map, k)
+    start, items, ox, oy, h, nx, ny = _cell_index(ref_map, k)
     return k.map_cast(seg, ref_map.events, float(pose[0]), float(pose[1]), float(pose[2]),
                       float(a0), float(inc), cos_b, sin_b, float(step[0]), float(step[1]),
-                      eps_t, start, items, ox, oy, h, nx, ny, _EPS_M, clear, q, q)
+                      eps_t, start, items, ox, oy, h, nx, ny, _EPS_M)
 
 
 def cast_rays_compiled(ref_map, pose: tuple[float, float, float], seg_laser: np.ndarray,
@@ -76,11 +70,11 @@ def cast_rays_compiled(ref_map, pose: tuple[float, float, float], seg_laser: np.
     k = kernels.compiled()
     if k is None or seg_laser.shape[0] == 0 or cos_r.shape[0] == 0:
         return None
-    start, items, gx0, gy0, h, nx, ny, clear, q = _cell_index(ref_map, k)
+    start, items, gx0, gy0, h, nx, ny = _cell_index(ref_map, k)
     t = np.empty(cos_r.shape[0])
     sid = np.empty(cos_r.shape[0], dtype=np.intp)
     k.map_rays(seg_laser, float(pose[0]), float(pose[1]), float(pose[2]), cos_r, sin_r, ox, oy,
-               eps_t, start, items, gx0, gy0, h, nx, ny, _EPS_M, clear, q, q, t, sid)
+               eps_t, start, items, gx0, gy0, h, nx, ny, _EPS_M, t, sid)
     return t, sid
 
 
@@ -180,8 +174,7 @@ def _cell_index(ref_map, k) -> tuple:
         return cached
     seg = ref_map.segments
     if seg.shape[0] < INDEX_MIN_SEGMENTS:
-        out = (np.zeros(1, np.int64), np.zeros(0, np.int32), 0.0, 0.0, 1.0, 0, 0,
-               NO_CLEARANCE, 1.0)
+        out = (np.zeros(1, np.int64), np.zeros(0, np.int32), 0.0, 0.0, 1.0, 0, 0)
     else:
         lo = np.minimum(seg[:, :2], seg[:, 2:]).min(axis=0)
         hi = np.maximum(seg[:, :2], seg[:, 2:]).max(axis=0)
@@ -197,30 +190,8 @@ def _cell_index(ref_map, k) -> tuple:
         ox, oy = float(lo[0] - h), float(lo[1] - h)
         nx, ny = (math.ceil(v / h) + 2 for v in span)
         start, items = k.segment_cells(seg, ox, oy, h, nx, ny, _EPS_M)
-        sub = max(1, min(_CLEAR_CELLS, math.isqrt(_MAX_CELLS // (nx * ny))))
-        clear = clearance_field(seg, ox, oy, h / sub, nx * sub, ny * sub, k)
-        out = (start, items, ox, oy, h, nx, ny, clear, h / sub)
+        out = (start, items, ox, oy, h, nx, ny)
     object.__setattr__(ref_map, "_cell_index", out)
-    return out
-
-
-def clearance_field(seg: np.ndarray, ox: float, oy: float, q: float, nx: int, ny: int,
-                    k) -> np.ndarray:
-    """(ny, nx) float32: for each `q`-metre cell of the grid whose corner is (ox, oy), a lower
-    bound of the distance (m) from any point in the cell to any wall of `seg` (<= 0 next to a
-    wall). A wall point lies in a cell the wall meets (listed by ``segment_cells``); the
-    distance between two points of cells whose centres are D apart is at least D - sqrt(2) q;
-    D is the exact Euclidean distance transform's. _EPS_M more is taken off for the rounding
-    of the map-frame ray against the laser-frame hits, and the float32 value is rounded
-    down, so the bound holds to the bit: a ray may skip it without missing a wall."""
-    from scipy.ndimage import distance_transform_edt
-
-    start, _ = k.segment_cells(seg, ox, oy, q, nx, ny, _EPS_M)
-    walled = (np.diff(start) > 0).reshape(ny, nx)
-    d = distance_transform_edt(~walled) * q - (math.sqrt(2.0) * q + _EPS_M)
-    out = d.astype(np.float32)
-    up = out > d
-    out[up] = np.nextafter(out[up], np.float32(-np.inf))
     return out
 
 
