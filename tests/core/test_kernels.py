@@ -277,8 +277,9 @@ def test_warm_loads_the_scoring_kernels():
             mod = kernels.compiled()
             # every kernel the scoring path calls has a signature ready
             for name in ("geo_row", "cross_counts", "cross_detail", "median5_inconsistent",
-                         "degrade", "map_cast", "map_rays", "map_refine", "odom_sweep",
-                         "odom_apply", "odom_crossings", "odom_any_near"):
+                         "degrade", "map_cast", "map_rays", "map_refine", "map_noise",
+                         "map_tests", "map_edge_fit", "odom_sweep", "odom_apply",
+                         "odom_crossings", "odom_any_near"):
                 assert getattr(mod, name).signatures, name
             from sentinel_slam.core import kernels_flicker
 

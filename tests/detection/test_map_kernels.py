@@ -435,3 +435,43 @@ def test_compiled_edge_fit_equals_the_numpy_path(det_params, seed):
         np.testing.assert_array_equal(inc_f, inconsistent & ~ok)
         np.testing.assert_array_equal(beh_f, behind & ~ok)
         assert left == np.count_nonzero(inconsistent & ~ok)
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", range(3))
+def test_compiled_noise_and_tolerance_equal_the_numpy_lines(det_params, seed):
+    """The compiled noise and per-beam tests against the numpy path's expressions, bit for
+    bit: sigma_r, noise2, the tolerance (``_tolerance``) and the signed residual e, on a
+    grid's cast with holes, ghosts and short returns."""
+    from sentinel_slam.core.map_kernels import noise_compiled, tests_compiled
+
+    rng = np.random.default_rng(900 + seed)
+    grid = random_grid(rng)
+    sm = grid.to_segment_map()
+    mc = MapConsistency(det_params.detection, sm)
+    p = det_params.detection
+    scans, motions = grid_scans(rng, sm, grid, 1)
+    scan, mo = scans[0], motions[0]
+    n = scan.ranges.size
+    th = scan.angle_min + np.arange(n) * scan.angle_increment
+    cb, sb = np.cos(th), np.sin(th)
+    pose = (mo.x, mo.y, mo.yaw)
+    t, sid, den = numpy_cast(sm, pose, scan.angle_min, scan.angle_increment, cb, sb)
+    r = scan.ranges.astype(np.float64)
+    valid = valid_of(scan)
+    with kernels.use("numba"):
+        sig_r, noise2 = noise_compiled(r, valid, p)
+        e, tol, off, _, inc, missing, any_off, flagged = tests_compiled(
+            r, valid, t, sid, den, noise2, cb, sb, 0.0, 0.0, (0.05, 12.0), p, mc._place_m,
+            1.0 / 3.0, pose, mc._grid, mc._free_dist)
+    sig0 = np.maximum(p.range_sigma_m, p.range_sigma_rel * np.where(valid, r, 0.0))
+    np.testing.assert_array_equal(sig_r, sig0)
+    np.testing.assert_array_equal(noise2, sig0 * sig0 + p.map.map_sigma_m ** 2)
+    np.testing.assert_array_equal(tol, mc._tolerance(r, valid, den, noise2))
+    usable = valid & (sid >= 0)
+    with np.errstate(invalid="ignore"):   # inf - inf where neither a return nor a wall
+        np.testing.assert_array_equal(e, np.where(usable, (r - t) * den, 0.0))
+    assert any_off == off.any()
+    assert flagged == inc.any()
+    assert off.any()   # the test flags beams
+    np.testing.assert_array_equal(missing, ~valid & (sid >= 0) & (t > 0.05) & (t < 12.0))

@@ -446,22 +446,19 @@ def map_tests(r, valid, t, sid, den, noise2, cb, sb, ox, oy, moving, lo, hi, n_s
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def map_noise(ranges, valid, sigma_m, sigma_rel, map_sigma2):
-    """map_consistency's ranges in float64 and their noise: sigma_r = max(sigma_m, sigma_rel
-    r) (r counted 0 where not valid) and noise2 = sigma_r^2 + map_sigma2, in one pass with the
-    numpy path's operations. Returns (r, sigma_r, noise2)."""
-    n = ranges.shape[0]
-    r = np.empty(n)
+def map_noise(r, valid, sigma_m, sigma_rel, map_sigma2):
+    """map_consistency's range noise: sigma_r = max(sigma_m, sigma_rel r) (r counted 0 where
+    not valid) and noise2 = sigma_r^2 + map_sigma2, in one pass with the numpy path's
+    operations. Returns (sigma_r, noise2)."""
+    n = r.shape[0]
     sig = np.empty(n)
     noise2 = np.empty(n)
     for i in range(n):
-        ri = np.float64(ranges[i])
-        r[i] = ri
-        x = sigma_rel * (ri if valid[i] else 0.0)
+        x = sigma_rel * (r[i] if valid[i] else 0.0)
         si = sigma_m if sigma_m >= x else x      # numpy.maximum(sigma_m, x): x is never NaN
         sig[i] = si
         noise2[i] = si * si + map_sigma2
-    return r, sig, noise2
+    return sig, noise2
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")

@@ -347,11 +347,11 @@ class MapConsistency:
         # pose at the first beam: the estimate with the held correction (map frame)
         cx, cy, cyaw = self.correction
         pose = (motion.x + cx, motion.y + cy, motion.yaw + cyaw)
-        fast = noise_compiled(ranges, valid, p)
+        r = ranges.astype(np.float64)
+        fast = noise_compiled(r, valid, p)
         if fast is not None:
-            r, sig_r, noise2 = fast
+            sig_r, noise2 = fast
         else:
-            r = ranges.astype(np.float64)
             sig_r = np.maximum(p.range_sigma_m, p.range_sigma_rel * np.where(valid, r, 0.0))
             noise2 = sig_r * sig_r + mp.map_sigma_m ** 2
         n_in = 0

@@ -105,15 +105,16 @@ def refine_compiled(
     return ((x, y, yaw) if status == 3 else None), int(n_in)
 
 
-def noise_compiled(ranges: np.ndarray, valid: np.ndarray, params
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """(ranges in float64, sigma_r, noise2) as ``MapConsistency.check``'s numpy lines give
-    them, bit for bit, or None: run the numpy path. `params`: the DetectionParams."""
+def noise_compiled(r: np.ndarray, valid: np.ndarray, params
+                   ) -> tuple[np.ndarray, np.ndarray] | None:
+    """(sigma_r, noise2) of the ranges `r` (float64) as ``MapConsistency.check``'s numpy
+    lines give them, bit for bit, or None: run the numpy path. `params`: the
+    DetectionParams."""
     k = kernels.compiled()
     if k is None:
         return None
-    return k.map_noise(ranges, valid, float(params.range_sigma_m),
-                       float(params.range_sigma_rel), float(params.map.map_sigma_m ** 2))
+    return k.map_noise(r, valid, float(params.range_sigma_m), float(params.range_sigma_rel),
+                       float(params.map.map_sigma_m ** 2))
 
 
 def edge_fit_compiled(off: np.ndarray, sid: np.ndarray, t: np.ndarray, r: np.ndarray,
