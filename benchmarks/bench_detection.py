@@ -321,6 +321,10 @@ def main(argv=None):
     target = rows[2][1][0]
     print(f"\ntarget: every detector including the map <= {TARGET_S * 1e6:.0f} us per scan: "
           + ("met" if target <= TARGET_S else f"NO ({target * 1e6:,.0f} us)"))
+    grid = next(row[1][0] for row in rows if "5 cm occupancy grid" in row[0])
+    print(f"target: every map-aware detector (map, ghost: one map test) <= "
+          f"{TARGET_S * 1e6:.0f} us per scan on a 5 cm building grid (the round room's): "
+          + ("met" if grid <= TARGET_S else f"NO ({grid * 1e6:,.0f} us)"))
     if args.no_power:
         return 0
     trials = 1 if args.quick else args.trials
