@@ -15,7 +15,8 @@ from numba import njit
 
 from .kernels_numpy_ops import fmax
 
-__all__ = ["map_cast", "map_rays", "map_refine", "segment_cells"]
+__all__ = ["map_cast", "map_edge_fit", "map_noise", "map_rays", "map_refine", "map_tests",
+           "segment_cells"]
 
 
 _TWO_PI = 2.0 * math.pi
@@ -380,3 +381,161 @@ def map_refine(r, valid, cb, sb, ox, oy, moving, noise2, n_sigma2, pose_xy2, pos
             break
     return 3, x, y, yaw, n_in
 
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def map_tests(r, valid, t, sid, den, noise2, cb, sb, ox, oy, moving, lo, hi, n_sigma, place_m,
+              half_div, min_error_m, cos_cap, x, y, c, s, free_dist, gx0, gy0, gc, gs, res):
+    """map_consistency's per-beam tests after the ray cast (``MapConsistency.check``: the
+    residuals, ``_tolerance``, the inconsistent / behind / missing flags and, on a grid
+    (`free_dist` not empty), ``_near_unfree`` clearing the short returns near space the map
+    does not know to be free), in one pass with the numpy path's operations in its order.
+    `c, s`: cos and sin of the laser's yaw; `gc, gs`: of the grid's. Returns (e, tol, off,
+    behind, inconsistent, missing, n_off, n_inconsistent)."""
+    n = r.shape[0]
+    e = np.empty(n)
+    tol = np.empty(n)
+    off = np.empty(n, dtype=np.bool_)
+    behind = np.empty(n, dtype=np.bool_)
+    inc = np.empty(n, dtype=np.bool_)
+    missing = np.empty(n, dtype=np.bool_)
+    gh, gw = free_dist.shape
+    grid = gw > 0
+    n_off = 0
+    n_inc = 0
+    for i in range(n):
+        hit = sid[i] >= 0
+        v = valid[i]
+        usable = v and hit
+        ri = r[i] if v else 0.0
+        di = den[i]
+        q = 1.0 - di * di
+        sin_i = math.sqrt(q if q > 0.0 else 0.0)     # numpy.maximum(0, q): q is never NaN
+        ti = n_sigma * math.sqrt(noise2[i]) + place_m + (half_div * ri) * sin_i
+        ti = ti if ti >= min_error_m else min_error_m
+        tol[i] = ti
+        ei = 0.0
+        o = False
+        if usable:
+            ei = (r[i] - t[i]) * di
+            # usable: a hit, so den != 0 (its t is finite), cos_cap / |den| is finite
+            a = cos_cap / abs(di)
+            o = abs(ei) * (a if a > 1.0 else 1.0) > ti
+        e[i] = ei
+        b = o and ei * di > 0.0
+        bad = o or (v and not hit)
+        if bad and grid and not b:
+            qx = r[i] * cb[i] + (ox[i] if moving else 0.0)
+            qy = r[i] * sb[i] + (oy[i] if moving else 0.0)
+            dx = x + c * qx - s * qy - gx0
+            dy = y + s * qx + c * qy - gy0
+            col = math.floor((gc * dx + gs * dy) / res)
+            row = math.floor((-gs * dx + gc * dy) / res)
+            d = 0.0
+            if col >= 0 and col < gw and row >= 0 and row < gh:
+                d = free_dist[int(row), int(col)]
+            if d <= ti + place_m:
+                bad = False
+        off[i] = o
+        behind[i] = b
+        inc[i] = bad
+        missing[i] = not v and hit and t[i] > lo and t[i] < hi
+        n_off += o
+        n_inc += bad
+    return e, tol, off, behind, inc, missing, n_off, n_inc
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def map_noise(r, valid, sigma_m, sigma_rel, map_sigma2):
+    """map_consistency's range noise: sigma_r = max(sigma_m, sigma_rel r) (r counted 0 where
+    not valid) and noise2 = sigma_r^2 + map_sigma2, in one pass with the numpy path's
+    operations. Returns (sigma_r, noise2)."""
+    n = r.shape[0]
+    sig = np.empty(n)
+    noise2 = np.empty(n)
+    for i in range(n):
+        x = sigma_rel * (r[i] if valid[i] else 0.0)
+        si = sigma_m if sigma_m >= x else x      # numpy.maximum(sigma_m, x): x is never NaN
+        sig[i] = si
+        noise2[i] = si * si + map_sigma2
+    return sig, noise2
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _fits_wall(seg, j, qx, qy, cb, sb, tol, cos_cap):
+    """map_consistency._fits_walls for one return point (qx, qy) of a beam (cb, sb) and one
+    wall j (laser frame), its operations in its order."""
+    ax, ay = seg[j, 0], seg[j, 1]
+    ex, ey = seg[j, 2] - ax, seg[j, 3] - ay
+    length = math.hypot(ex, ey)
+    snx, sny = -ey / length, ex / length
+    sc = snx * ax + sny * ay
+    d_line = abs(snx * qx + sny * qy - sc)
+    den = abs(snx * cb + sny * sb)
+    u = ((qx - ax) * ex + (qy - ay) * ey) / (length * length)
+    slack = tol / length
+    a = cos_cap / den
+    resid = d_line * (a if a > 1.0 or math.isnan(a) else 1.0)   # numpy.maximum(1, a)
+    return resid <= tol and u >= -slack and u <= 1.0 + slack
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def map_edge_fit(off, sid, t, r, cb, sb, ox, oy, moving, seg, tol, w, place_m, inc,
+                 edge_beams_max, cos_cap, inconsistent, behind):
+    """map_consistency's occlusion-edge test (``_edge_windows`` + ``_edge_fit``) in one call,
+    its operations in its order: the edges (beam k's wall differs from beam k - 1's), each
+    one's window (`w` beams, or for a grid (`place_m` > 0) the beams within `place_m` at the
+    nearer side's range, at most `edge_beams_max`), and each flagged (`off`) beam inside a
+    window that fits a wall its neighbours within the widest window see or lies between
+    their expected ranges is cleared from `inconsistent` and `behind` (in place). Returns
+    the number of beams still inconsistent."""
+    n = sid.shape[0]
+    cover = np.zeros(n + 1, dtype=np.int64)
+    wmax = -1
+    grid = place_m > 0.0 and inc != 0.0
+    for e in range(1, n):
+        if sid[e] == sid[e - 1]:
+            continue
+        win = w
+        if grid:
+            near = min(t[e - 1], t[e])      # one of the two is a wall: never NaN
+            kf = np.ceil(place_m / (near * abs(inc)))
+            kw = w
+            if np.isfinite(kf):
+                kw = int(min(kf, edge_beams_max))
+            win = max(win, kw)
+        wmax = max(wmax, win)
+        cover[min(max(e - win, 0), n)] += 1
+        cover[min(max(e + win, 0), n)] -= 1
+    if wmax >= 0:
+        inside = 0
+        for i in range(n):
+            inside += cover[i]
+            if not (off[i] and inside > 0):
+                continue
+            qx = r[i] * cb[i] + (ox[i] if moving else 0.0)
+            qy = r[i] * sb[i] + (oy[i] if moving else 0.0)
+            ti = tol[i]
+            ok = False
+            n_fin = 0
+            near, far = np.inf, -np.inf
+            for q in range(i - wmax, i + wmax + 1):
+                k = min(max(q, 0), n - 1)
+                j = sid[k]
+                if not ok and j >= 0 and _fits_wall(seg, j, qx, qy, cb[i], sb[i], ti, cos_cap):
+                    ok = True
+                tk = t[k]
+                if np.isfinite(tk):
+                    n_fin += 1
+                    near = min(near, tk)
+                    far = max(far, tk)
+            if not ok:
+                ok = (n_fin >= 2 and far - near > ti and r[i] >= near - ti
+                      and r[i] <= far + ti)
+            if ok:
+                inconsistent[i] = False
+                behind[i] = False
+    n_inc = 0
+    for i in range(n):
+        n_inc += inconsistent[i]
+    return n_inc

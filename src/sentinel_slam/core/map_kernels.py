@@ -31,8 +31,8 @@ import numpy as np
 
 from . import kernels
 
-__all__ = ["INDEX_MIN_SEGMENTS", "cast_compiled", "cast_rays_compiled", "index_map",
-           "refine_compiled"]
+__all__ = ["INDEX_MIN_SEGMENTS", "cast_compiled", "cast_rays_compiled", "edge_fit_compiled",
+           "index_map", "noise_compiled", "refine_compiled", "tests_compiled"]
 
 INDEX_MIN_SEGMENTS = 48   # below this many walls a ray tests them all (cheaper than a march)
 _EPS_M = 1e-6             # index cells widened by this; the march's stopping margin
@@ -103,6 +103,68 @@ def refine_compiled(
         float(yaw - correction[2]), inv_xy, inv_xy, inv_yaw, int(mp.max_iterations),
         min_inliers, done_m, done_rad)
     return ((x, y, yaw) if status == 3 else None), int(n_in)
+
+
+def noise_compiled(r: np.ndarray, valid: np.ndarray, params
+                   ) -> tuple[np.ndarray, np.ndarray] | None:
+    """(sigma_r, noise2) of the ranges `r` (float64) as ``MapConsistency.check``'s numpy
+    lines give them, bit for bit, or None: run the numpy path. `params`: the
+    DetectionParams."""
+    k = kernels.compiled()
+    if k is None:
+        return None
+    return k.map_noise(r, valid, float(params.range_sigma_m), float(params.range_sigma_rel),
+                       float(params.map.map_sigma_m ** 2))
+
+
+def edge_fit_compiled(off: np.ndarray, sid: np.ndarray, t: np.ndarray, r: np.ndarray,
+                      cos_b: np.ndarray, sin_b: np.ndarray, ox: np.ndarray | float,
+                      oy: np.ndarray | float, seg_laser: np.ndarray, tol: np.ndarray, w: int,
+                      place_m: float, inc: float, edge_beams_max: int, cos_cap: float,
+                      inconsistent: np.ndarray, behind: np.ndarray) -> int | None:
+    """``MapConsistency``'s occlusion-edge test (``_edge_windows`` and ``_edge_fit``, then
+    the beams that pass cleared from `inconsistent` and `behind`, in place) as the numpy path
+    gives it, bit for bit: the number of beams still inconsistent, or None (nothing
+    changed): run the numpy path."""
+    k = kernels.compiled()
+    if k is None or seg_laser.shape[0] == 0:
+        return None
+    moving = isinstance(ox, np.ndarray)
+    return int(k.map_edge_fit(off, sid, t, r, cos_b, sin_b, ox if moving else _ZERO,
+                              oy if moving else _ZERO, moving, seg_laser, tol, int(w),
+                              float(place_m), float(inc), int(edge_beams_max), cos_cap,
+                              inconsistent, behind))
+
+
+_NO_GRID = np.zeros((0, 0))   # free-space distances' stand-in for a map without a grid
+
+
+def tests_compiled(r: np.ndarray, valid: np.ndarray, t: np.ndarray, sid: np.ndarray,
+                   den: np.ndarray, noise2: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray,
+                   ox: np.ndarray | float, oy: np.ndarray | float, limits: tuple[float, float],
+                   params, place_m: float, cos_cap: float, pose: tuple[float, float, float],
+                   grid, free_dist: np.ndarray | None) -> tuple | None:
+    """The per-beam tests after the ray cast (residuals, tolerances, the inconsistent /
+    behind / missing flags, a grid's free-space rule) as ``MapConsistency.check``'s numpy
+    lines give them, bit for bit: (e, tol, off, behind, inconsistent, missing, any off, any
+    inconsistent), or None: run the numpy path. `params`: the DetectionParams."""
+    k = kernels.compiled()
+    if k is None:
+        return None
+    moving = isinstance(ox, np.ndarray)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    if grid is None or free_dist is None:
+        fd, gx0, gy0, gc, gs, res = _NO_GRID, 0.0, 0.0, 1.0, 0.0, 1.0
+    else:
+        gx0, gy0, gyaw = grid.origin
+        fd, gc, gs, res = free_dist, math.cos(gyaw), math.sin(gyaw), float(grid.resolution_m)
+    e, tol, off, behind, inc, missing, n_off, n_inc = k.map_tests(
+        r, valid, t, sid, den, noise2, cos_b, sin_b, ox if moving else _ZERO,
+        oy if moving else _ZERO, moving, float(limits[0]), float(limits[1]),
+        float(params.n_sigma), float(place_m), 0.5 * params.map.beam_divergence_rad,
+        float(params.min_error_m), cos_cap, float(pose[0]), float(pose[1]), c, s, fd,
+        float(gx0), float(gy0), gc, gs, res)
+    return e, tol, off, behind, inc, missing, n_off > 0, n_inc > 0
 
 
 def _cell_index(ref_map, k) -> tuple:
