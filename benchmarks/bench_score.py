@@ -123,7 +123,10 @@ def _scene(rng: np.random.Generator):
     return scans, depths, cam
 
 
-def build_bag(path: Path, minutes: float, storage: str, zstd: bool = False) -> dict[str, int]:
+def build_bag(path: Path, minutes: float, storage: str, zstd: bool = False,
+              odom: bool = False) -> dict[str, int]:
+    """The synthetic recording; with `odom`, also the robot's odometry on /tf (odom ->
+    base_link with every scan, standing still), so the map-less detectors score every scan."""
     rng = np.random.default_rng(0)
     scans, depths, cam = _scene(rng)
     laser = Transform.from_rpy((0.0, 0.0, 0.2), (0, 0, 0), "base_link", "laser")
@@ -146,12 +149,17 @@ def build_bag(path: Path, minutes: float, storage: str, zstd: bool = False) -> d
         c_info = w.add_connection("/camera/depth/camera_info", m.MSGTYPES["camera_info"],
                                   typestore=m.TYPESTORE,
                                   offered_qos_profiles=[m.qos_sensor_data()])
+        c_odom = w.add_connection("/tf", m.MSGTYPES["tf"], typestore=m.TYPESTORE) if odom \
+            else None
         w.write(c_tf, T0, m.serialize(m.transforms_to_tfmsg([laser, camlink, opt], T0)))
         period = 1_000_000_000 // SCAN_HZ
         every = SCAN_HZ // DEPTH_HZ
         depth_msgs = [None] * len(depths)
         for i in range(n_scans):
             t = T0 + 1_000_000 + i * period
+            if c_odom is not None:
+                base = Transform.from_rpy((1.0, 2.0, 0.0), (0, 0, 0), "odom", "base_link")
+                w.write(c_odom, t + 1_000_000, m.serialize(m.transforms_to_tfmsg([base], t)))
             scan = Scan(scans[i % len(scans)], -math.pi, 2 * math.pi / N_BEAMS, 0.15, 12.0,
                         stamp_ns=t, scan_time=0.1)
             w.write(c_scan, t + 2_000_000, m.serialize(m.scan_to_msg(scan)))

@@ -342,13 +342,13 @@ def test_the_simulators_map_on_both_paths(det_params):
     assert sum(f.inconsistent.sum() for f in fast) > 0
 
 
-@pytest.mark.parametrize(("extra", "expected"), [([], "numpy"), (["--map", "/map"], "numba")])
+@pytest.mark.parametrize(("extra", "expected"), [([], "numpy"), (["--map", "/map"],
+                                                                   "background")])
 def test_score_keeps_the_compiled_map_test(monkeypatch, tmp_path, extra, expected):
-    """`sentinel score` with the paper profile (no map-less detectors, which choose numba
-    themselves) runs the numpy path (bag I/O dominates) unless a reference map is set: the
-    map test against a building's map is a part of bag scoring numba pays for."""
-    if expected == "numba" and _numba_missing():
-        pytest.skip("numba is not installed")
+    """`sentinel score` with the paper profile (no map-less detectors) runs the numpy path
+    (bag I/O dominates) unless a reference map is set: the map test against a building's map
+    is a part of bag scoring numba pays for, so its kernels load (beside the numpy path,
+    which scores the first scans)."""
     from sentinel_slam.apps import scoring
     from sentinel_slam.cli import main
 
@@ -357,8 +357,15 @@ def test_score_keeps_the_compiled_map_test(monkeypatch, tmp_path, extra, expecte
     class _Stop(Exception):
         pass
 
+    class _Bag:  # what the policy reads of an open bag: its metadata
+        @staticmethod
+        def message_counts():
+            return {"/scan": 10}
+
     def fake_score_bag(*args, **kwargs):
-        seen["backend"] = kernels.backend()
+        assert kwargs["kernel_policy"] is True
+        seen["choice"] = scoring.kernels_for_bag(args[2], _Bag(),
+                                                 map_given=kwargs["map_spec"] is not None)
         raise _Stop
 
     monkeypatch.delenv("SENTINEL_KERNELS", raising=False)
@@ -369,7 +376,7 @@ def test_score_keeps_the_compiled_map_test(monkeypatch, tmp_path, extra, expecte
                   "--quiet", "--profile", "paper", *extra])
     finally:
         kernels.set_default("auto")
-    assert seen["backend"] == expected
+    assert seen["choice"] == expected
 
 
 @needs_numba

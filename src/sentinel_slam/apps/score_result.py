@@ -68,6 +68,8 @@ class ScoreResult:
     r_cross_mean: float = math.nan
     bag_duration_s: float = 0.0
     wall_s: float = 0.0
+    # what the hot paths ran on, where the scorer chose (`sentinel score`); "" otherwise
+    kernels: str = ""
     notes: list[str] = field(default_factory=list)
     # Why most scans were not passed, when they were not (see sentinel_slam.apps.diagnose).
     diagnosis: tuple[str, ...] = ()
@@ -191,6 +193,7 @@ class ScoreResult:
         lines.append(
             f"time     {self.wall_s:.2f} s wall"
             + (f", {rt:.0f}x real time" if math.isfinite(rt) else "")
+            + (f"; kernels: {self.kernels}" if self.kernels else "")
         )
         return "\n".join(lines)
 

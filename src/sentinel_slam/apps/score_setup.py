@@ -3,11 +3,14 @@
 :func:`prepare` reads what the run needs before the first scan: the first CameraInfo
 (intrinsics), every ``/tf_static`` message (extrinsic T_cam<-laser through the TF chain), the
 first depth image (its encoding) and the first scan (its frame), and chooses the mode
-(cross-modal or LiDAR-only). :func:`choose_kernels` is the scorer's kernel policy.
+(cross-modal or LiDAR-only). :func:`kernels_for_bag` is `sentinel score`'s kernel policy
+(numpy from the first scan; numba loading beside it only where the bag is long enough for it
+to pay back), :func:`choose_kernels` the batch workers'.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,7 +24,8 @@ from ..ros.tf import TfTree
 from ..types import CameraModel, Transform
 from .score_result import MODE_CROSS, MODE_LIDAR
 
-__all__ = ["ScoreSetup", "choose_kernels", "prepare"]
+__all__ = ["COMPILED_SAVES_PER_POSED_SCAN_S", "NUMBA_LOAD_CPU_S", "ScoreSetup", "choose_kernels",
+           "compiled_gain_s", "kernels_for_bag", "prepare"]
 
 
 @dataclass
@@ -42,15 +46,25 @@ class ScoreSetup:
     map: tuple[Any, str | None, str | None] = (None, None, None)
 
 
-def choose_kernels(params: Params, map_given: bool) -> str:
-    """`sentinel score`'s kernel policy (also `sentinel batch`'s workers), applied before the
-    first scan and returned ("numba" or "numpy" for "auto").
+# What `sentinel score`'s kernel policy weighs (warm kernel cache, one core; measured in
+# benchmarks/README.md, "Near the hardware"): loading numba and its first kernel costs about a
+# CPU-second and ~120 MiB once per process; the compiled kernels save ~3 ms on each scan the
+# map-less detectors score (all three ~4.5-5.7 ms on the numpy path, ~1.5 ms compiled) and
+# little elsewhere (the whole-scan scores and single-scan cues: within noise over 10 minutes).
+NUMBA_LOAD_CPU_S = 1.2
+COMPILED_SAVES_PER_POSED_SCAN_S = 3e-3
 
-    Reading and writing the bag dominate the whole-scan scores, so numba's start-up (~0.6 CPU-s
-    and ~120 MB) would not pay back there, and the numpy path gives the same numbers. The
-    map-less detectors' grid work is 3-5x faster compiled and the map test against a
-    building's map ~30x, so with either of them the compiled kernels are kept.
-    ``SENTINEL_KERNELS`` in the environment overrides the choice.
+
+def choose_kernels(params: Params, map_given: bool) -> str:
+    """The kernel policy of a scorer that does not look at the bag first (`sentinel batch`'s
+    workers), applied before the first scan and returned ("numba" or "numpy" for "auto").
+
+    Reading and writing the bag dominate the whole-scan scores, so numba's start-up would
+    not pay back there, and the numpy path gives the same numbers. The map-less detectors'
+    grid work is 3-5x faster compiled and the map test against a building's map ~30x, so
+    with either of them the compiled kernels are kept. ``SENTINEL_KERNELS`` in the
+    environment overrides the choice. `sentinel score` weighs the bag itself instead
+    (:func:`kernels_for_bag`).
     """
     from ..core import kernels
     from ..core.detectors import needs_odometry
@@ -58,6 +72,52 @@ def choose_kernels(params: Params, map_given: bool) -> str:
     choice = "auto" if needs_odometry(params) or map_given else "numpy"
     kernels.set_default(choice)
     return choice
+
+
+def compiled_gain_s(params: Params, bag: BagReader, map_given: bool) -> float:
+    """CPU seconds the compiled kernels would save over the whole of `bag` (inf with a
+    reference map: the map test against a building's map is ~30x faster compiled).
+
+    From the bag's metadata alone: the map-less detectors score a scan only once the odom
+    pose reaches it through the dynamic TF topic, so without messages there they never run
+    and the compiled kernels save next to nothing; with them, every scan on the scan topic
+    counts."""
+    from ..core.detectors import needs_odometry
+
+    if map_given:
+        return math.inf
+    counts = bag.message_counts()
+    if not needs_odometry(params) or not counts.get(params.topics.tf, 0):
+        return 0.0
+    return counts.get(params.topics.scan, 0) * COMPILED_SAVES_PER_POSED_SCAN_S
+
+
+def kernels_for_bag(params: Params, bag: BagReader, map_given: bool) -> str:
+    """`sentinel score`'s kernel policy, applied once the bag is open and before its first
+    scan; returns "numpy", "numba" (asked for by the environment), or "background" (the
+    compiled kernels are loading beside the numpy path, where numba is installed).
+
+    The numpy path scores from the first scan in every case (the same results, tested), so
+    the first verdict never waits for numba. numba is loaded, in a background thread that
+    hands over to the compiled kernels once they are ready, only when the bag is long enough
+    for them to pay back their loading (:func:`compiled_gain_s` against
+    ``NUMBA_LOAD_CPU_S``); a shorter run, or one whose detectors would not use them, never
+    imports numba (~120 MiB less). ``SENTINEL_KERNELS=numba|numpy`` in the environment
+    decides instead (numba then loads on its first use, as everywhere)."""
+    from ..core import kernels
+
+    asked = kernels.requested()
+    if asked != "auto":
+        return asked
+    if compiled_gain_s(params, bag, map_given) <= NUMBA_LOAD_CPU_S:
+        kernels.set_default("numpy")
+        return "numpy"
+    from ..core.warmup import warm_in_background
+
+    kernels.set_default("auto")
+    # only what this run uses; where numba is not installed, the numpy path simply stays
+    warm_in_background(params, with_map=map_given)
+    return "background"
 
 
 def _first(bag: BagReader, topic: str, msgtype: str) -> tuple[RawMessage, Any] | None:

@@ -70,7 +70,7 @@ from .findings import Findings
 from .score_map_input import check_map_topic, check_pose_topic, feed_stream_input, resolve_map
 from .score_outputs import BagOutputs
 from .score_result import MODE_CROSS, MODE_LIDAR, ScoreResult, ScoreStats
-from .score_setup import ScoreSetup, choose_kernels, prepare
+from .score_setup import ScoreSetup, choose_kernels, kernels_for_bag, prepare
 
 __all__ = [
     "MODE_CROSS",
@@ -79,6 +79,7 @@ __all__ = [
     "ScoreSetup",
     "choose_kernels",
     "extrinsic_from_params",
+    "kernels_for_bag",
     "prepare",
     "score_bag",
 ]
@@ -135,6 +136,7 @@ def score_bag(
     log: Log | None = None,
     map_spec: str | Path | GridMap | None = None,
     pose_topic: str | None = None,
+    kernel_policy: bool = False,
 ) -> ScoreResult:
     """Score the bag at `in_path`.
 
@@ -156,6 +158,9 @@ def score_bag(
             detectors `params` enables for a map use it (see ``sentinel params --dump``).
         pose_topic: the scan's pose from this topic (PoseWithCovarianceStamped or Odometry
             in the map frame) instead of the TF chain map -> scan frame.
+        kernel_policy: choose the process's kernels for this bag before its first scan
+            (`sentinel score`: :func:`.score_setup.kernels_for_bag`); False leaves them as
+            the process has them.
 
     Returns:
         ScoreResult with counts and R statistics.
@@ -182,6 +187,8 @@ def score_bag(
         if pose_topic is not None:
             check_pose_topic(bag, pose_topic)
         setup.map = (grid, map_topic, pose_topic)
+        kernels_chosen = kernels_for_bag(params, bag, map_source is not None) \
+            if kernel_policy else ""
         out_storage = storage or (bag.storage if bag.storage in STORAGES else "mcap")
         res = ScoreResult(
             bag=in_path, out=out, csv=csv, storage=out_storage if out else None,
@@ -230,7 +237,19 @@ def score_bag(
                 res.messages_out = writer.messages_written
             # Leaving the stack closes the writer, then renames OUT / CSV into place.
     res.wall_s = time.perf_counter() - t0
+    if kernels_chosen:
+        res.kernels = _handed_over() if kernels_chosen == "background" else \
+            {"numpy": "numpy path"}.get(kernels_chosen, kernels_chosen)
     return res
+
+
+def _handed_over() -> str:
+    """How a run that started numba in the background ended."""
+    from ..core import kernels
+
+    if kernels.loading():
+        return "numpy path (numba was still loading at the end)"
+    return "numpy path, then numba" if kernels.backend() == "numba" else "numpy path"
 
 
 def _also(

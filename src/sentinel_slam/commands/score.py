@@ -48,12 +48,11 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..apps.scoring import choose_kernels, score_bag
+    from ..apps.scoring import score_bag
 
     if args.out is None and args.csv is None:
         raise InputError("nothing to write: give --out OUT and/or --csv FILE")
     params = params_from_args(args)
-    choose_kernels(params, map_given=args.map is not None)
     if args.pose_topic is not None and args.map is None:
         raise InputError("--pose-topic needs --map MAP (the map the pose is in)")
 
@@ -72,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
         log=log,
         map_spec=args.map,
         pose_topic=args.pose_topic,
+        kernel_policy=True,
     )
     if not args.quiet:
         print(result.summary(), file=sys.stderr)

@@ -27,7 +27,7 @@ from types import ModuleType
 from typing import TypeVar
 
 __all__ = ["BACKENDS", "backend", "compiled", "load_in_background", "loading", "on_both",
-           "set_default", "use"]
+           "requested", "set_default", "use"]
 
 T = TypeVar("T")
 
@@ -44,11 +44,17 @@ _default = "auto"  # what "auto" means in this process (set_default)
 
 
 def _choice() -> str:
+    choice = requested()
+    return _default if choice == "auto" else choice
+
+
+def requested() -> str:
+    """What the process was asked for: "numba" or "numpy" by ``SENTINEL_KERNELS`` (or
+    :func:`use`), else "auto" (a command's policy decides, :func:`set_default`)."""
     if _forced is not None:
         return _forced
     choice = os.environ.get(_ENV, "auto").strip().lower() or "auto"
-    choice = choice if choice in BACKENDS else "auto"
-    return _default if choice == "auto" else choice
+    return choice if choice in BACKENDS else "auto"
 
 
 def set_default(choice: str) -> None:

@@ -17,7 +17,7 @@ from ..params import GateParams, Params
 from ..types import CameraModel, DepthFrame, GateState, Scan, Transform
 from . import kernels
 from .cross_modal import CrossModalScorer
-from .detectors.registry import warm_ups
+from .detectors.registry import entries, warm_ups
 from .detectors.sector import local_inconsistency
 from .gate import adapt_ranges
 from .geometric import score_geometric
@@ -27,10 +27,14 @@ from .map_kernels import INDEX_MIN_SEGMENTS, cast_rays_compiled
 __all__ = ["warm", "warm_in_background"]
 
 
-def warm() -> str:
+def warm(params: Params | None = None, with_map: bool = True) -> str:
     """Load the compiled kernels the scoring path uses (from the on-disk cache, compiling them
     on a machine's first run), so that the first real scan does not wait for it; returns the
     backend in use. :func:`warm_in_background` does it without blocking.
+
+    With `params`, only the kernels of the detectors that run with them (and the map test's
+    only with a map, given or the session's own): a run that knows its configuration loads no
+    more than it uses. Without, every kernel (a live node can be given a map later).
 
     Covers the signatures real inputs have: float32 ranges and 16UC1 / 32FC1 depth images,
     both writable and read-only (messages deserialised from a buffer are read-only).
@@ -59,8 +63,12 @@ def warm() -> str:
             frame = DepthFrame(image=image, encoding=encoding, stamp_ns=0)
             scorer.score(scan, valid, frame)
             scorer.compare(scan, valid, frame)
-    _warm_map()
-    for warm_up in warm_ups():  # each detector's own compiled kernels
+    if params is None or with_map or params.session_map.enabled:  # the session's map too
+        _warm_map()
+    ups = warm_ups() if params is None else [
+        w for e in entries() if e.runs(params, with_map)
+        and (w := getattr(e.cls, "warm_up", None)) is not None]
+    for warm_up in ups:  # each detector's own compiled kernels
         warm_up()
     return "numba"
 
@@ -92,7 +100,8 @@ def _warm_map() -> None:
                            np.zeros(4), 1e-6)
 
 
-def warm_in_background() -> threading.Thread | None:
+def warm_in_background(params: Params | None = None, with_map: bool = True
+                       ) -> threading.Thread | None:
     """:func:`warm` in a background thread (:func:`.kernels.load_in_background`): the numpy
     path scores the scans that arrive meanwhile. Returns the thread (None: nothing to load)."""
-    return kernels.load_in_background(warm)
+    return kernels.load_in_background(lambda: warm(params, with_map))
