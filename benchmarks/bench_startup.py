@@ -14,8 +14,14 @@ Every number is a whole fresh process, timed from just before the parent starts 
    Each with the kernel cache warm (the package's own) and empty (``NUMBA_CACHE_DIR`` set to a
    new directory: what a fresh install's first run does). Reported: the first verdict, the
    tenth, and (live) when the kernels had loaded, in seconds since the process started.
+3. `sentinel score IN --out OUT --csv FILE` itself (the CLI in a fresh process, its verdicts
+   seen through `score_bag`'s ``on_verdict``), on two 1-minute bags of `bench_score.py`
+   (1800 beams at 10 Hz, 848x480 depth at 5 Hz): without odometry (the map-less detectors
+   never score a scan, so the scorer stays on the numpy path and never imports numba) and
+   with odometry on /tf (they score every scan: numba loads beside the numpy path). Reported:
+   the first and tenth verdict, the whole process, and the kernels the summary names.
 
-    .venv/bin/python benchmarks/bench_startup.py [--repeats N] [--no-cold]
+    .venv/bin/python benchmarks/bench_startup.py [--repeats N] [--no-cold] [--no-score]
 """
 
 from __future__ import annotations
@@ -70,17 +76,49 @@ if thread is not None:
 """
 
 
-def _timed(argv: list[str], env: dict[str, str] | None = None) -> tuple[list[tuple[float, str]],
-                                                                         float]:
-    """Run a process; each stdout line with its arrival time since the start, and the total."""
+SCORE_CHILD = r"""
+import sys
+from sentinel_slam.apps import scoring
+
+score_bag = scoring.score_bag
+seen = [0]
+
+
+def verdict(v):
+    seen[0] += 1
+    if seen[0] in (1, 10):
+        print("verdict", seen[0], flush=True)
+
+
+def with_verdicts(*args, **kwargs):
+    return score_bag(*args, **kwargs, on_verdict=verdict)
+
+
+scoring.score_bag = with_verdicts  # the CLI imports it from here when it runs
+from sentinel_slam.cli import main
+
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def _timed(argv: list[str], env: dict[str, str] | None = None, stderr: list[str] | None = None
+           ) -> tuple[list[tuple[float, str]], float]:
+    """Run a process; each stdout line with its arrival time since the start, and the total
+    (stderr's lines into `stderr` when given)."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-                            env=env)
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE if stderr is not None else subprocess.DEVNULL,
+                            text=True, env=env)
     lines = []
     assert proc.stdout is not None
     for line in proc.stdout:
         lines.append((time.perf_counter() - t0, line.rstrip("\n")))
+    if stderr is not None:
+        assert proc.stderr is not None
+        stderr.extend(proc.stderr.read().splitlines())
     proc.wait()
+    if proc.returncode:
+        raise RuntimeError(f"{argv[:4]} failed ({proc.returncode}): {stderr}")
     return lines, time.perf_counter() - t0
 
 
@@ -114,15 +152,65 @@ def first_scans(mode: str, cold: bool) -> dict:
             "kernels_loaded_s": loaded if mode == "live" else None, "total_s": total}
 
 
+def score_env(work: Path) -> dict[str, str]:
+    """bench_score's child environment: bytecode cached, as an installed package has it."""
+    env = dict(os.environ)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env.pop("SENTINEL_KERNELS", None)
+    env["PYTHONPYCACHEPREFIX"] = str(work / "pycache")
+    return env
+
+
+def score_first(bag: Path, work: Path, cold: bool) -> dict:
+    env = score_env(work)
+    out, csv = work / "out", work / "out.csv"
+    err: list[str] = []
+    with tempfile.TemporaryDirectory() as cache:
+        if cold:
+            env["NUMBA_CACHE_DIR"] = cache
+        lines, total = _timed([sys.executable, "-c", SCORE_CHILD, "score", str(bag), "--out",
+                               str(out), "--csv", str(csv), "--no-progress", "--force"], env, err)
+    verdicts = [t for t, text in lines if text.startswith("verdict")]
+    kernels = next((line.split("kernels: ", 1)[1] for line in err if "kernels: " in line), "?")
+    return {"first_s": verdicts[0], "tenth_s": verdicts[1], "total_s": total,
+            "kernels": kernels}
+
+
+def score_rows(repeats: int, no_cold: bool) -> list[tuple[str, bool, list[dict]]]:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import shutil
+
+    from bench_score import build_bag
+
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench_startup_") as tmp:
+        work = Path(tmp)
+        for odom in (False, True):
+            bag = work / ("odom" if odom else "plain")
+            build_bag(bag, 1.0, "mcap", odom=odom)
+            score_first(bag, work, False)  # untimed: bytecode and kernel caches filled
+            for cold in ((False,) if no_cold else (False, True)):
+                runs = [score_first(bag, work, cold) for _ in range(1 if cold else repeats)]
+                rows.append(("odometry on /tf" if odom else "no odometry", cold, runs))
+                print(f"  score, {rows[-1][0]}, {'cold' if cold else 'warm'}: first verdict "
+                      f"{min(r['first_s'] for r in runs):.2f} s", file=sys.stderr)
+            shutil.rmtree(bag)
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--no-cold", action="store_true", help="skip the empty-cache runs")
+    ap.add_argument("--no-score", action="store_true",
+                    help="skip `sentinel score` on the 1-minute bags")
+    ap.add_argument("--only-score", action="store_true",
+                    help="only `sentinel score` on the 1-minute bags")
     a = ap.parse_args()
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min), cores {os.cpu_count()}")
-    helps = help_times(a.repeats)
+    helps = {} if a.only_score else help_times(a.repeats)
     rows = []
-    for cold in ((False,) if a.no_cold else (False, True)):
+    for cold in () if a.only_score else ((False,) if a.no_cold else (False, True)):
         for mode in ("live", "lazy"):
             runs = [first_scans(mode, cold) for _ in range(1 if cold else a.repeats)]
             rows.append((mode, cold, runs))
@@ -146,6 +234,20 @@ def main() -> None:
               f"{statistics.median(tenth):.2f} s | "
               + (f"{statistics.median(loaded):.2f} s" if loaded else "–")
               + f" | {runs[0]['backend_first']} / {runs[0]['backend_last']} |")
+    print()
+    if a.no_score:
+        return
+    score = score_rows(a.repeats, a.no_cold)
+    print(f"load after `sentinel score`: {os.getloadavg()[0]:.2f} (1 min)\n")
+    print("| `sentinel score`, 1-minute bag | kernel cache | runs | first verdict (min / median) "
+          "| tenth verdict | whole process (median) | kernels |")
+    print("|---|---|---|---|---|---|---|")
+    for what, cold, runs in score:
+        first = [r["first_s"] for r in runs]
+        print(f"| {what} | {'empty' if cold else 'warm'} | {len(runs)} | {min(first):.2f} / "
+              f"{statistics.median(first):.2f} s | "
+              f"{statistics.median(r['tenth_s'] for r in runs):.2f} s | "
+              f"{statistics.median(r['total_s'] for r in runs):.2f} s | {runs[0]['kernels']} |")
     print()
 
 

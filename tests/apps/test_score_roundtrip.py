@@ -213,6 +213,44 @@ def test_fast_mcap_writer_is_byte_identical_to_rosbags(tmp_path):
     assert read_all(tmp_path / "fast" / "bag") == read_all(tmp_path / "stock" / "bag")
 
 
+def test_sqlite_writer_writes_the_rows_rosbags_writes(tmp_path):
+    """BagWriter's sqlite3 path (no journal on disk, no fsync) leaves the database rosbags'
+    stock writer leaves: the same tables, rows, ids and metadata.yaml."""
+    import sqlite3
+
+    from sentinel_slam.ros.bag import BagWriter
+
+    from .conftest import QOS
+
+    entries = standard_entries(40, odometry_hz=30)
+    (tmp_path / "stock").mkdir()
+    (tmp_path / "fast").mkdir()
+    write_entries(tmp_path / "stock" / "bag", entries, "sqlite3")
+    with BagWriter(tmp_path / "fast" / "bag", "sqlite3") as w:
+        conns = {}
+        for e in entries:
+            key = (e.topic, e.msgtype)
+            if key not in conns:
+                conns[key] = w.add_topic(e.topic, e.msgtype, QOS.get(e.topic, m.qos_reliable()))
+            w.write(conns[key], e.bag_ns, bytes(m.TYPESTORE.serialize_cdr(e.msg, e.msgtype)))
+
+    def rows(bag):
+        db = sqlite3.connect(bag / "bag.db3")
+        try:
+            tables = [r[0] for r in db.execute(
+                "SELECT name FROM sqlite_master WHERE type = 'table' ORDER BY name")]
+            return {t: db.execute(f"SELECT * FROM {t} ORDER BY 1").fetchall() for t in tables}
+        finally:
+            db.close()
+
+    stock, fast = rows(tmp_path / "stock" / "bag"), rows(tmp_path / "fast" / "bag")
+    assert len(stock["messages"]) == len(entries)
+    assert fast == stock
+    assert (tmp_path / "fast" / "bag" / "metadata.yaml").read_text() == \
+        (tmp_path / "stock" / "bag" / "metadata.yaml").read_text()
+    assert read_all(tmp_path / "fast" / "bag") == read_all(tmp_path / "stock" / "bag")
+
+
 @pytest.mark.parametrize("compression", ["none", "zstd"])
 def test_zero_copy_mcap_reader_yields_what_rosbags_yields(tmp_path, compression):
     """BagReader's MCAP path (messages as slices of their chunk) against rosbags' own reader:

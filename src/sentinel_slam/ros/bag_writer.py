@@ -3,7 +3,8 @@
 Writing copies every input connection unchanged (topic, type, serialisation format, offered QoS
 profiles, and the message definition / RIHS01 hash when the input has them), so raw message bytes
 can be written back as they were read; see ``notes/rosbags-and-dds.md`` for the recipe. An
-indexed MCAP input into an MCAP output is copied chunk by chunk (:mod:`.mcap_copy`).
+indexed MCAP input into an MCAP output is copied chunk by chunk (:mod:`.mcap_copy`); a
+sqlite3 output is written without waiting for the disk (:mod:`.sqlite_write`).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from ..errors import BagError
 from .bag_reader import STORAGES, BagReader, RawMessage
 from .mcap_write import fast_mcap_writer
 from .messages import TYPESTORE, qos_reliable
+from .sqlite_write import fast_sqlite_writer
 
 __all__ = ["BagWriter"]
 
@@ -100,10 +102,12 @@ class BagWriter:
             version=_BAG_VERSION,
             storage_plugin=StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3,
         )
+        plugins = dict(Writer.STORAGE_PLUGINS)
         if storage == "mcap":
-            plugins = dict(Writer.STORAGE_PLUGINS)
             plugins[StoragePlugin.MCAP] = fast_mcap_writer()
-            self._writer.STORAGE_PLUGINS = plugins  # this instance only
+        else:
+            plugins[StoragePlugin.SQLITE3] = fast_sqlite_writer()
+        self._writer.STORAGE_PLUGINS = plugins  # this instance only
         self._copied: dict[tuple[int, int], Connection] = {}
         self._convert: Callable[[RawMessage], bytes | memoryview] | None = None
         self.messages_written = 0
