@@ -9,7 +9,10 @@ each runs, in separate processes and alternating:
 * ``score``: ``sentinel score IN --out OUT --csv FILE --no-progress``;
 * ``score numpy`` (with ``--numpy``): the same with ``SENTINEL_KERNELS=numpy``, i.e. without
   numba's import and kernel loading (same results);
-* ``score CSV only``: ``--csv`` without an output bag (reading and scoring alone).
+* ``score CSV only``: ``--csv`` without an output bag (reading and scoring alone);
+* ``score before`` (with ``--before SRC``): ``score`` with another source tree of the package
+  first on ``PYTHONPATH`` (e.g. a ``git archive`` of the commit before a change), so before and
+  after alternate in one run.
 
 Reported per variant: the median and the best wall time and CPU time (user + system, less
 sensitive to a busy machine) of --repeat runs, the ratio score/copy (medians), the real-time
@@ -27,6 +30,7 @@ Usage::
 
     .venv/bin/python benchmarks/bench_score.py              # 1 and 10 minutes, mcap
     .venv/bin/python benchmarks/bench_score.py --minutes 1 --storage sqlite3 --numpy
+    .venv/bin/python benchmarks/bench_score.py --minutes 1 --odom --before /tmp/old/src
 
 Targets: score with an output bag <= 1.2x copy on the 1-minute bag and <= 0.6x on the
 10-minute bag, >= 250x real time on the 10-minute bag, peak RSS <= 120 MB and independent of
@@ -206,12 +210,17 @@ def child_env(work: Path) -> dict[str, str]:
     return env
 
 
-def bench(path: Path, storage: str, repeat: int, work: Path, numpy_too: bool = False
-          ) -> dict[str, object]:
+def bench(path: Path, storage: str, repeat: int, work: Path, numpy_too: bool = False,
+          before: Path | None = None) -> dict[str, object]:
     sentinel = [sys.executable, "-m", "sentinel_slam", "score", str(path), "--no-progress"]
-    variants = ("copy", "score", *(("numpy",) if numpy_too else ()), "csvonly")
+    variants = ("copy", *(("before",) if before else ()), "score",
+                *(("numpy",) if numpy_too else ()), "csvonly")
     env = child_env(work)
-    numpy_env = {**env, "SENTINEL_KERNELS": "numpy"}
+    env.pop("SENTINEL_KERNELS", None)
+    envs = {"numpy": {**env, "SENTINEL_KERNELS": "numpy"}}
+    if before is not None:
+        envs["before"] = {**env, "PYTHONPATH": os.pathsep.join(
+            [str(before), *filter(None, [env.get("PYTHONPATH")])])}
     wall: dict[str, list[float]] = {k: [] for k in variants}
     inner: dict[str, list[float]] = {k: [] for k in variants}
     rss: dict[str, list[float]] = {k: [] for k in variants}
@@ -228,7 +237,7 @@ def bench(path: Path, storage: str, repeat: int, work: Path, numpy_too: bool = F
             else:
                 cmd = [*sentinel, "--out", str(out), "--csv", str(csv)]
             os.sync()  # start each run with no dirty pages left by the previous one
-            w, cpu_s, peak, text = run_measured(cmd, numpy_env if what == "numpy" else env)
+            w, cpu_s, peak, text = run_measured(cmd, envs.get(what, env))
             shutil.rmtree(out, ignore_errors=True)
             csv.unlink(missing_ok=True)
             if k == 0:
@@ -255,7 +264,8 @@ def bench(path: Path, storage: str, repeat: int, work: Path, numpy_too: bool = F
     return res
 
 
-_LABELS = {"copy": "copy", "score": "score", "numpy": "score numpy", "csvonly": "CSV only"}
+_LABELS = {"copy": "copy", "before": "score before", "score": "score", "numpy": "score numpy",
+           "csvonly": "CSV only"}
 
 
 def _line(r: dict[str, object], what: str) -> str:
@@ -281,6 +291,10 @@ def main() -> int:
     ap.add_argument("--zstd", action="store_true",
                     help="MCAP input with zstd-compressed chunks (the copy writes them "
                          "uncompressed, as rosbags does by default)")
+    ap.add_argument("--odom", action="store_true",
+                    help="odometry on /tf with every scan: the map-less detectors score them")
+    ap.add_argument("--before", type=Path, default=None, metavar="SRC",
+                    help="also score with this source tree first on PYTHONPATH (before/after)")
     ap.add_argument("--workdir", type=Path, default=None)
     ap.add_argument("--json", type=Path, default=None, help="also write the results here")
     args = ap.parse_args()
@@ -291,13 +305,14 @@ def main() -> int:
         for minutes in args.minutes:
             bag = work / f"bag_{minutes:g}min"
             t0 = time.perf_counter()
-            counts = build_bag(bag, minutes, args.storage, args.zstd)
+            counts = build_bag(bag, minutes, args.storage, args.zstd, args.odom)
             os.sync()
             size = sum(f.stat().st_size for f in bag.iterdir()) / 2**20
             print(f"built {bag.name}: {counts['scans']} scans, {counts['depth']} depth frames, "
                   f"{size:.0f} MiB in {time.perf_counter() - t0:.1f} s", flush=True)
-            r = bench(bag, args.storage, args.repeat, work, args.numpy)
-            r.update(minutes=minutes, storage=args.storage + (" zstd" if args.zstd else ""),
+            r = bench(bag, args.storage, args.repeat, work, args.numpy, args.before)
+            r.update(minutes=minutes, storage=args.storage + (" zstd" if args.zstd else "")
+                     + (" odom" if args.odom else ""),
                      bag_mib=size, **counts)
             r["ratio"] = r["score_s"] / r["copy_s"]
             r["realtime_x"] = minutes * 60 / r["score_s"]
