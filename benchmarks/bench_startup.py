@@ -9,8 +9,9 @@ Every number is a whole fresh process, timed from just before the parent starts 
    detectors on) fed 1800-beam scans of a box room with an odom pose, in two start-ups:
    - `live`: as the live node starts, the kernels load in a background thread
      (``warmup.warm_in_background``) and the numpy path scores the first scans meanwhile;
-   - `lazy`: as `sentinel score` starts with the map-less detectors on: each compiled kernel
-     loads (or compiles) on its first call, so the first scans wait for them.
+   - `lazy`: as a process with ``SENTINEL_KERNELS=numba`` starts (and `sentinel score` did
+     with the map-less detectors on before it chose its kernels by the bag): each compiled
+     kernel loads (or compiles) on its first call, so the first scans wait for them.
    Each with the kernel cache warm (the package's own) and empty (``NUMBA_CACHE_DIR`` set to a
    new directory: what a fresh install's first run does). Reported: the first verdict, the
    tenth, and (live) when the kernels had loaded, in seconds since the process started.

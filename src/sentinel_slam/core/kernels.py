@@ -11,10 +11,11 @@ numba is imported on the first scan, never at package import, so ``sentinel --he
 pay for it; each kernel is compiled once per machine and cached on disk (numba's
 ``cache=True``: next to the package when writable, else in the user's cache directory), and
 loaded from there on its first call, so a run loads only the kernels it uses. Loading numba and
-the cached kernels still costs ~0.6 CPU-s and ~120 MB once per process, so commands whose
-per-scan work is small next to their I/O keep the numpy path (:func:`set_default`). A
-long-lived process that must answer its first scan at once loads them in a background thread
-(:func:`load_in_background`, which :mod:`.warmup` drives): the numpy path serves until then.
+the cached kernels still costs ~1 CPU-s and ~120 MB once per process, so commands whose
+per-scan work is small next to their I/O keep the numpy path (:func:`set_default`). A process
+that must answer its first scan at once loads them in a background thread
+(:func:`load_in_background`, which :mod:`.warmup` drives): the numpy path serves until then
+(the live node always; `sentinel score` where the bag is long enough for them to pay back).
 """
 
 from __future__ import annotations
@@ -60,8 +61,9 @@ def requested() -> str:
 def set_default(choice: str) -> None:
     """What "auto" (no ``SENTINEL_KERNELS`` in the environment) means from now on; call it
     before the first scan. A command whose per-scan work is small next to its I/O (bag
-    scoring: ~0.2 CPU-s per minute of bag saved against ~0.6 CPU-s and ~120 MB of numba
-    start-up) sets "numpy"; the environment variable still overrides it."""
+    scoring without the map-less detectors: ~0.2 CPU-s per minute of bag saved against ~1
+    CPU-s and ~120 MB of numba start-up) sets "numpy"; the environment variable still
+    overrides it (:func:`requested`)."""
     global _default, _module  # noqa: PLW0603 (process-wide policy, like the cache above)
     if choice not in BACKENDS:
         raise ValueError(f"unknown kernel backend {choice!r}; expected one of {BACKENDS}")
