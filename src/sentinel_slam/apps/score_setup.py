@@ -112,11 +112,15 @@ def kernels_for_bag(params: Params, bag: BagReader, map_given: bool) -> str:
     if compiled_gain_s(params, bag, map_given) <= NUMBA_LOAD_CPU_S:
         kernels.set_default("numpy")
         return "numpy"
-    from ..core.warmup import warm_in_background
+    from ..core.warmup import start_compiler
 
     kernels.set_default("auto")
-    # only what this run uses; where numba is not installed, the numpy path simply stays
-    warm_in_background(params, with_map=map_given)
+    # numba's import and code generator in the background; the kernels this run uses then
+    # load on their first call (10-40 ms each from the disk cache): loading every signature
+    # beforehand took ~0.4 CPU-s more on a 1-minute bag, and compiling them all on an empty
+    # cache starved the scoring thread of the interpreter lock. Where numba is not
+    # installed, the numpy path simply stays.
+    kernels.load_in_background(start_compiler)
     return "background"
 
 

@@ -24,7 +24,7 @@ from .geometric import score_geometric
 from .map_consistency import LaserMotion, MapConsistency, SegmentMap
 from .map_kernels import INDEX_MIN_SEGMENTS, cast_rays_compiled
 
-__all__ = ["warm", "warm_in_background"]
+__all__ = ["start_compiler", "warm", "warm_in_background"]
 
 
 def warm(params: Params | None = None, with_map: bool = True) -> str:
@@ -98,6 +98,19 @@ def _warm_map() -> None:
         a = np.linspace(-3.0, 3.0, 4)
         cast_rays_compiled(mc.map, (2.0, 1.5, 0.0), seg, np.cos(a), np.sin(a), np.zeros(4),
                            np.zeros(4), 1e-6)
+
+
+def start_compiler() -> str:
+    """numba's first kernel call, whatever the kernel, starts its code generator (~1 CPU-s on
+    a warm cache): done here with R_geo's kernel, which every scan calls. The other kernels
+    then load on their first call, 10-40 ms each from the disk cache (compiled there on a
+    machine's first run), and only those a run uses; returns the backend in use."""
+    if kernels.compiled() is None:
+        return "numpy"
+    ranges = np.full(16, 2.0, dtype=np.float32)
+    score_geometric(Scan(ranges=ranges, angle_min=-0.4, angle_increment=0.05, range_min=0.1,
+                         range_max=10.0, stamp_ns=0))
+    return "numba"
 
 
 def warm_in_background(params: Params | None = None, with_map: bool = True
