@@ -20,7 +20,8 @@ Every number is a whole fresh process, timed from just before the parent starts 
    (1800 beams at 10 Hz, 848x480 depth at 5 Hz): without odometry (the map-less detectors
    never score a scan, so the scorer stays on the numpy path and never imports numba) and
    with odometry on /tf (they score every scan: numba loads beside the numpy path). Reported:
-   the first and tenth verdict, the whole process, and the kernels the summary names.
+   the first and tenth verdict (and the process's CPU time at the first: what an idle core
+   would take), the whole process, and the kernels the summary names.
 
     .venv/bin/python benchmarks/bench_startup.py [--repeats N] [--no-cold] [--no-score]
 """
@@ -79,6 +80,7 @@ if thread is not None:
 
 SCORE_CHILD = r"""
 import sys
+import time
 from sentinel_slam.apps import scoring
 
 score_bag = scoring.score_bag
@@ -87,8 +89,8 @@ seen = [0]
 
 def verdict(v):
     seen[0] += 1
-    if seen[0] in (1, 10):
-        print("verdict", seen[0], flush=True)
+    if seen[0] in (1, 10):  # with the process's CPU time so far (interpreter start included)
+        print("verdict", seen[0], time.process_time(), flush=True)
 
 
 def with_verdicts(*args, **kwargs):
@@ -171,10 +173,10 @@ def score_first(bag: Path, work: Path, cold: bool) -> dict:
             env["NUMBA_CACHE_DIR"] = cache
         lines, total = _timed([sys.executable, "-c", SCORE_CHILD, "score", str(bag), "--out",
                                str(out), "--csv", str(csv), "--no-progress", "--force"], env, err)
-    verdicts = [t for t, text in lines if text.startswith("verdict")]
+    verdicts = [(t, float(text.split()[2])) for t, text in lines if text.startswith("verdict")]
     kernels = next((line.split("kernels: ", 1)[1] for line in err if "kernels: " in line), "?")
-    return {"first_s": verdicts[0], "tenth_s": verdicts[1], "total_s": total,
-            "kernels": kernels}
+    return {"first_s": verdicts[0][0], "first_cpu_s": verdicts[0][1], "tenth_s": verdicts[1][0],
+            "total_s": total, "kernels": kernels}
 
 
 def score_rows(repeats: int, no_cold: bool) -> list[tuple[str, bool, list[dict]]]:
@@ -241,12 +243,13 @@ def main() -> None:
     score = score_rows(a.repeats, a.no_cold)
     print(f"load after `sentinel score`: {os.getloadavg()[0]:.2f} (1 min)\n")
     print("| `sentinel score`, 1-minute bag | kernel cache | runs | first verdict (min / median) "
-          "| tenth verdict | whole process (median) | kernels |")
-    print("|---|---|---|---|---|---|---|")
+          "| its CPU time (median) | tenth verdict | whole process (median) | kernels |")
+    print("|---|---|---|---|---|---|---|---|")
     for what, cold, runs in score:
         first = [r["first_s"] for r in runs]
         print(f"| {what} | {'empty' if cold else 'warm'} | {len(runs)} | {min(first):.2f} / "
               f"{statistics.median(first):.2f} s | "
+              f"{statistics.median(r['first_cpu_s'] for r in runs):.2f} s | "
               f"{statistics.median(r['tenth_s'] for r in runs):.2f} s | "
               f"{statistics.median(r['total_s'] for r in runs):.2f} s | {runs[0]['kernels']} |")
     print()
