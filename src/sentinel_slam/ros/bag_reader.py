@@ -24,6 +24,7 @@ from rosbags.typesys import Stores, get_typestore
 from ..errors import BagError
 from .mcap_read import zero_copy_mcap
 from .messages import TYPESTORE
+from .qos_yaml import memoize_qos_yaml
 
 __all__ = ["STORAGES", "BagReader", "RawMessage", "bag_storage"]
 
@@ -110,6 +111,7 @@ class BagReader:
         self.close()
 
     def open(self) -> None:
+        memoize_qos_yaml()  # each distinct QoS string parsed once (most of the open's time)
         try:
             reader = AnyReader([self._open_path], default_typestore=TYPESTORE)
             reader.open()

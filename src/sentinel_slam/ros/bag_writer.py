@@ -27,6 +27,7 @@ from ..errors import BagError
 from .bag_reader import STORAGES, BagReader, RawMessage
 from .mcap_write import fast_mcap_writer
 from .messages import TYPESTORE, qos_reliable
+from .qos_yaml import memoize_qos_yaml
 from .sqlite_write import fast_sqlite_writer
 
 __all__ = ["BagWriter"]
@@ -97,6 +98,7 @@ class BagWriter:
             raise BagError(f"unknown output storage '{storage}' (use one of {', '.join(STORAGES)})")
         self.path = Path(path)
         self.storage = storage
+        memoize_qos_yaml()  # each distinct QoS profile list dumped once
         self._writer = Writer(
             self.path,
             version=_BAG_VERSION,
