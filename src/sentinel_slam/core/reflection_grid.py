@@ -47,6 +47,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernels
 from .beam_rays import Rays
 from .odom_grid import direction_bin
 
@@ -292,6 +293,10 @@ class ReflectionGrid:
         the surfaces' lines are then those of the whole recording, whatever the order."""
         if rays.r.size == 0:
             return
+        k = kernels.compiled()
+        if k is not None:
+            self._add_passes_compiled(k, rays)
+            return
         sm = self._samples(rays)
         if not sm.beam.size:
             return
@@ -300,6 +305,26 @@ class ReflectionGrid:
             np.add.at(tile.seen, loc, 1)
             f = self._through(tile, loc, rays, sm, pos)
             _saturating_add(tile.passes_b, loc[f] * self.bins + pbin[pos[f]])
+
+    def _add_passes_compiled(self, k, rays: Rays) -> None:
+        """:meth:`add_passes` in the compiled kernels (:mod:`.kernels_reflection_grid`): the
+        same crossings, judged by the same expressions."""
+        res = self.cell_m
+        hx, hy = self.cell_of(rays.ex, rays.ey)
+        c, s = np.cos(rays.phi), np.sin(rays.phi)
+        n_max = int(np.maximum(np.floor((rays.r - 0.5 * res) / (0.5 * res)), 0).sum())
+        beam, px, py, ptx, pty = (np.empty(n_max, np.int64) for _ in range(5))
+        n = k.refl_crossings(rays.ox, rays.oy, rays.r, c, s, self.x0, self.y0, res, self.T,
+                             hx, hy, beam, px, py, ptx, pty)
+        if n == 0:
+            return
+        order, tx, ty, starts = k.refl_bucket(ptx, pty, n)
+        pbin = direction_bin(rays.phi, self.bins)
+        for m in range(tx.size):
+            tile = self._tile((int(tx[m]), int(ty[m])))
+            k.refl_apply(tile.seen, tile.passes_b, tile.line, self.T, tx[m], ty[m], order,
+                         starts[m], starts[m + 1], beam, px, py, rays.ox, rays.oy, rays.ex,
+                         rays.ey, c, s, pbin, self.x0, self.y0, res, self.pass_margin_m)
 
     def _through(self, tile: Tile, loc: np.ndarray, rays: Rays, sm: _Samples,
                  pos: np.ndarray) -> np.ndarray:
