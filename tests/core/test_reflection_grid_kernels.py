@@ -8,6 +8,7 @@ import pytest
 
 from sentinel_slam.core import kernels
 from sentinel_slam.core.reflection_grid import ReflectionGrid
+from sentinel_slam.core.tile_lines import refit_lines, tiles_to_refit
 
 from .conftest import numba_missing
 from .test_reflections import RES, P, _reference_counts, _scene
@@ -65,3 +66,94 @@ def test_direction_counts_saturate_on_the_compiled_path():
     top = np.concatenate([t.passes_b.ravel() for t in g.tiles.values()])
     assert top.max() == 65535
     assert top.min() == 65534
+
+
+def _returns_only(scans, tile_cells: int) -> ReflectionGrid:
+    g = ReflectionGrid(RES, -3.5, -1.5, direction_bins=P.direction_bins, tile_cells=tile_cells,
+                       pass_margin_m=P.pass_margin_m)
+    for rays in scans:
+        g.add_returns(rays)
+    return g
+
+
+def _lines(g) -> dict:
+    return {k: t.line.copy() for k, t in g.tiles.items()}
+
+
+@pytest.mark.parametrize("kind", ["glass", "mirror", None])
+def test_tile_lines_follow_the_whole_grid_rule(kind):
+    """Refitting every tile gives update_lines' lines: the same cells have one, and the
+    lines agree to rounding (positions from each cell's corner, not the window's)."""
+    g = _returns_only(_scene(kind, seed=3)[::5], tile_cells=16)
+    args = (P.line_radius_cells, P.min_normal_hits, P.narrow_resultant, P.normal_agree_rad)
+    g.update_lines(*args)
+    whole = _lines(g)
+    refit_lines(g, sorted(g.tiles), *args)
+    tiled = _lines(g)
+    assert sum(np.isfinite(v[:, 0]).sum() for v in whole.values()) > 500
+    for k, v in whole.items():
+        assert np.array_equal(np.isfinite(v), np.isfinite(tiled[k])), k
+        np.testing.assert_allclose(tiled[k], v, rtol=0, atol=1e-8, err_msg=str(k))
+
+
+@needs_numba
+def test_tile_lines_are_the_same_on_either_path():
+    g = _returns_only(_scene("glass", seed=4)[::6], tile_cells=16)
+    args = (P.line_radius_cells, P.min_normal_hits, P.narrow_resultant, P.normal_agree_rad)
+
+    def run():
+        refit_lines(g, sorted(g.tiles), *args)
+        return _lines(g)
+
+    fast, slow = kernels.on_both(run)
+    for k, v in fast.items():
+        assert v.tobytes() == slow[k].tobytes(), k
+
+
+def test_tile_lines_of_a_tile_do_not_depend_on_the_tiles_far_from_it():
+    """A tile's lines depend on itself and its neighbours' borders only: fitting it alone
+    gives the lines fitting all gives, to the bit."""
+    g = _returns_only(_scene("mirror", seed=2)[::5], tile_cells=16)
+    args = (P.line_radius_cells, P.min_normal_hits, P.narrow_resultant, P.normal_agree_rad)
+    refit_lines(g, sorted(g.tiles), *args)
+    want = _lines(g)
+    for t in g.tiles.values():
+        t.line[:] = 0.0
+    for key in sorted(g.tiles)[::3]:
+        refit_lines(g, [key], *args)
+        assert want[key].tobytes() == g.tiles[key].line.tobytes(), key
+    assert tiles_to_refit([(0, 0)], {(0, 0): 1, (1, 1): 1, (2, 0): 1}) == [(0, 0), (1, 1)]
+
+
+def test_the_session_refits_exactly_the_tiles_whose_lines_changed():
+    """Over a drive with tiles dropped behind the robot, the session's lines after each
+    refresh (only the tiles its keyframes or drops touched refitted) are those of refitting
+    every held tile."""
+    import dataclasses
+
+    from sentinel_slam.core.session_map import SessionMap
+    from sentinel_slam.params import get_profile
+
+    from .session_scenes import scan_rays, walls
+
+    prof = get_profile("deployment")
+    sp = dataclasses.replace(prof.session_map, enabled=True, radius_m=5.0, keyframe_m=0.3)
+    refl = dataclasses.replace(prof.detection.reflections, tile_cells=16)
+    sm = SessionMap(sp, refl)
+    scene = walls(True)
+    args = (refl.line_radius_cells, refl.min_normal_hits, refl.narrow_resultant,
+            refl.normal_agree_rad)
+    refits = 0
+    for k in range(40):
+        x = 1.0 + 0.15 * k
+        rays, _ = scan_rays(x, 1.5, scene, n_beams=720)
+        sm.observe(rays, x, 1.5)
+        if k % 5 == 4:
+            sm.refresh(k, force=True)
+            held = _lines(sm.grid)
+            refit_lines(sm.grid, sorted(sm.grid.tiles), *args)
+            for key, v in _lines(sm.grid).items():
+                assert v.tobytes() == held[key].tobytes(), (k, key)
+            refits += 1
+    assert sm.dropped_tiles > 0
+    assert refits == 8

@@ -32,7 +32,7 @@ from .kernels_geometric import geo_row
 from .kernels_map import map_cast, map_rays, map_refine, segment_cells
 from .kernels_numpy_ops import pairwise_plan
 from .kernels_odom_grid import odom_any_near, odom_apply, odom_crossings, odom_sweep
-from .kernels_reflection_grid import refl_apply, refl_bucket, refl_crossings
+from .kernels_reflection_grid import refl_apply, refl_bucket, refl_crossings, refl_line_sums
 from .kernels_sector import median5_inconsistent
 
 __all__ = [
@@ -53,5 +53,6 @@ __all__ = [
     "refl_apply",
     "refl_bucket",
     "refl_crossings",
+    "refl_line_sums",
     "segment_cells",
 ]

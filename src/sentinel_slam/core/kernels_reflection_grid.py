@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["refl_apply", "refl_bucket", "refl_crossings"]
+__all__ = ["refl_apply", "refl_bucket", "refl_crossings", "refl_line_sums"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -146,3 +146,40 @@ def refl_apply(seen, passes_b, line, T, tx, ty, order, a, b, beam, px, py, ox, o
             bb = pbin[j]
             if passes_b[loc, bb] < sat:
                 passes_b[loc, bb] += np.uint16(1)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def refl_line_sums(hpad, mpad, rows, cols, k, cell_m, out):
+    """tile_lines._sums_numpy: per cell (`rows, cols` in a tile padded by `k` cells), the
+    returns' count and their first and second moments over the (2k+1)^2 cells around it,
+    positions from the cell's corner; every term added in the same order."""
+    for q in range(rows.shape[0]):
+        r0 = rows[q]
+        c0 = cols[q]
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        s3 = 0.0
+        s4 = 0.0
+        s5 = 0.0
+        for dj in range(-k, k + 1):
+            dy = dj * cell_m
+            for di in range(-k, k + 1):
+                dx = di * cell_m
+                r = r0 + k + dj
+                c = c0 + k + di
+                h = hpad[r, c]
+                su = mpad[r, c, 2]
+                sv = mpad[r, c, 3]
+                s0 = s0 + h
+                s1 = s1 + (h * dx + su)
+                s2 = s2 + (h * dy + sv)
+                s3 = s3 + (h * dx * dx + 2.0 * dx * su + mpad[r, c, 4])
+                s4 = s4 + (h * dy * dy + 2.0 * dy * sv + mpad[r, c, 5])
+                s5 = s5 + (h * dx * dy + dx * sv + dy * su + mpad[r, c, 6])
+        out[q, 0] = s0
+        out[q, 1] = s1
+        out[q, 2] = s2
+        out[q, 3] = s3
+        out[q, 4] = s4
+        out[q, 5] = s5

@@ -41,6 +41,7 @@ import numpy as np
 
 from .beam_rays import Rays
 from .grid_map import GridMap
+from .tile_lines import refit_lines, tiles_to_refit
 
 __all__ = ["REFLECTION_FREE", "REFLECTION_SPECULAR", "REFLECTION_UNKNOWN", "SessionMap",
            "SessionSnapshot", "is_session_map", "reflections_data"]
@@ -106,6 +107,8 @@ class SessionMap:
         self._key_xy: tuple[float, float] | None = None
         self._changed = False
         self._pending: list[Rays] = []
+        # tiles whose returns changed (or that were dropped) since their lines were fitted
+        self._lines_stale: set[tuple[int, int]] = set()
         self._last_refresh_ns: int | None = None
         self.keyframes = 0
         self.dropped_tiles = 0
@@ -116,6 +119,14 @@ class SessionMap:
     def observe(self, rays: Rays, x: float, y: float) -> bool:
         """A scored scan's valid beams (the session's frame) with the laser at (x, y) m;
         True when it was added as a keyframe."""
+        if not self.advance(x, y):
+            return False
+        self.add_keyframe(rays, x, y)
+        return True
+
+    def advance(self, x: float, y: float) -> bool:
+        """The laser of a scored scan at (x, y) m: whether the scan is a keyframe (then pass
+        its beams to :meth:`add_keyframe`; a caller can skip computing them otherwise)."""
         if not (math.isfinite(x) and math.isfinite(y)):
             return False
         if self._last_xy is not None:
@@ -125,6 +136,10 @@ class SessionMap:
                 math.hypot(x - self._key_xy[0], y - self._key_xy[1]) < self.p.keyframe_m:
             return False
         self._key_xy = (x, y)
+        return True
+
+    def add_keyframe(self, rays: Rays, x: float, y: float) -> None:
+        """Add a keyframe's beams (after :meth:`advance` said it is one)."""
         s = max(1, int(self.p.beam_stride))
         sub = Rays(**{f.name: getattr(rays, f.name)[::s] for f in fields(Rays)})
         before = set(self.grid.tiles)
@@ -133,15 +148,19 @@ class SessionMap:
         # a recording's crossings against the lines of all its returns
         self.grid.add_returns(sub)
         self._pending.append(sub)
+        if sub.r.size:
+            hx, hy = self.grid.cell_of(sub.ex, sub.ey)
+            T = self.grid.T
+            self._lines_stale.update(zip((hx // T).tolist(), (hy // T).tolist(), strict=True))
         for k in self.grid.tiles.keys() - before:
             self._born[k] = self.odometer_m
         self.keyframes += 1
         self._changed = True
         self._bound(x, y)
-        return True
 
     def _bound(self, x: float, y: float) -> None:
         g = self.grid
+        held = set(g.tiles)
         old = [k for k, b in self._born.items() if self.odometer_m - b > self.p.max_travel_m]
         for k in old:
             g.tiles.pop(k, None)
@@ -159,6 +178,8 @@ class SessionMap:
         for k in [k for k in self._born if k not in g.tiles]:
             del self._born[k]
         self.dropped_tiles += n
+        # a dropped tile's neighbours lose the returns their border cells' lines were fitted to
+        self._lines_stale.update(held - g.tiles.keys())
 
     # ------------------------------------------------------------------ reading
 
@@ -174,8 +195,12 @@ class SessionMap:
         self._changed = False
         p = self.p
         g = self.grid
-        g.update_lines(self.refl.line_radius_cells, self.refl.min_normal_hits,
-                       self.refl.narrow_resultant, self.refl.normal_agree_rad)
+        # the lines of the tiles whose returns changed: what fitting every tile would give
+        # (update_lines' rule, tile_lines)
+        refit_lines(g, tiles_to_refit(self._lines_stale, g.tiles), self.refl.line_radius_cells,
+                    self.refl.min_normal_hits, self.refl.narrow_resultant,
+                    self.refl.normal_agree_rad)
+        self._lines_stale = set()
         for rays in self._pending:
             g.add_passes(rays)
         self._pending = []

@@ -167,15 +167,8 @@ class SessionLayer:
         r = np.asarray(scan.ranges)
         if r.ndim != 1 or r.size == 0:
             return None
-        lo, hi = (float(scan.range_min), float(scan.range_max)) \
-            if not self._limits.override_range_limits else \
-            (float(self._limits.r_min), float(self._limits.r_max))
-        with np.errstate(invalid="ignore"):
-            valid = np.isfinite(r) & (r > lo) & (r < hi)
-        rays = beam_rays(SimpleNamespace(scan=scan, valid=valid, laser_in_odom=lm))
-        if rays is None:
-            return None
-        self.session.observe(rays, lm.x, lm.y)
+        if self.session.advance(lm.x, lm.y):
+            self.session.add_keyframe(self._rays(scan, r, lm), lm.x, lm.y)
         snap = self.session.refresh(stamp)
         if snap is None:
             return None
@@ -193,6 +186,15 @@ class SessionLayer:
                 or not np.array_equal(last.data, refl.data):
             self._to_publish = refl
         return snap
+
+    def _rays(self, scan, r: np.ndarray, lm):
+        """A keyframe's valid beams in the session's frame (`lm` the laser there)."""
+        lo, hi = (float(scan.range_min), float(scan.range_max)) \
+            if not self._limits.override_range_limits else \
+            (float(self._limits.r_min), float(self._limits.r_max))
+        with np.errstate(invalid="ignore"):
+            valid = np.isfinite(r) & (r > lo) & (r < hi)
+        return beam_rays(SimpleNamespace(scan=scan, valid=valid, laser_in_odom=lm))
 
     def _follow(self, verdict, estimate) -> None:
         """Take the map test's refined pose of this scan as the new correction (module
