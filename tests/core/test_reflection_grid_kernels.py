@@ -44,14 +44,17 @@ def test_crossings_match_the_plain_loop_on_either_path(backend):
 
 
 @needs_numba
-def test_compiled_crossings_equal_the_numpy_path_tile_for_tile():
+def test_compiled_returns_and_crossings_equal_the_numpy_path_tile_for_tile():
     scans = _scene("glass", seed=2)[::4]
     fast, slow = kernels.on_both(lambda: _grid(scans, tile_cells=20))
-    assert sorted(fast.tiles) == sorted(slow.tiles)
+    # the same tiles, created in the same order (the memory cap drops by distance, ties in
+    # that order)
+    assert list(fast.tiles) == list(slow.tiles)
     for key, t in fast.tiles.items():
         u = slow.tiles[key]
-        assert np.array_equal(t.seen, u.seen), key
-        assert np.array_equal(t.passes_b, u.passes_b), key
+        for name in ("hits", "seen", "hit_scans", "hits_b", "passes_b", "laser", "mom",
+                     "line"):
+            assert getattr(t, name).tobytes() == getattr(u, name).tobytes(), (key, name)
 
 
 @needs_numba

@@ -16,7 +16,7 @@ references and against each other):
 Where each kernel lives: R_geo in :mod:`.kernels_geometric`, R_cross in
 :mod:`.kernels_cross_modal`, the gate's output in :mod:`.kernels_gate`, the map-less evidence
 grid in :mod:`.kernels_odom_grid`, the map consistency in :mod:`.kernels_map`, the reflection
-grid's crossings in :mod:`.kernels_reflection_grid`, the detectors'
+grid's returns, crossings and line sums in :mod:`.kernels_reflection_grid`, the detectors'
 in :mod:`.kernels_sector` and :mod:`.kernels_beam_cross` (the flicker detector loads its own,
 :mod:`.kernels_flicker`). The simulator's kernels are the simulator's
 (``sentinel_slam.sim.kernels_numba``). Importing a kernel module compiles nothing: each kernel
@@ -32,7 +32,13 @@ from .kernels_geometric import geo_row
 from .kernels_map import map_cast, map_rays, map_refine, segment_cells
 from .kernels_numpy_ops import pairwise_plan
 from .kernels_odom_grid import odom_any_near, odom_apply, odom_crossings, odom_sweep
-from .kernels_reflection_grid import refl_apply, refl_bucket, refl_crossings, refl_line_sums
+from .kernels_reflection_grid import (
+    refl_apply,
+    refl_bucket,
+    refl_crossings,
+    refl_line_sums,
+    refl_returns,
+)
 from .kernels_sector import median5_inconsistent
 
 __all__ = [
@@ -54,5 +60,6 @@ __all__ = [
     "refl_bucket",
     "refl_crossings",
     "refl_line_sums",
+    "refl_returns",
     "segment_cells",
 ]

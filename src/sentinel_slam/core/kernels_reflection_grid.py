@@ -1,5 +1,7 @@
-"""The reflection grid's compiled kernels: one scan's crossings (:meth:`.reflection_grid.
-ReflectionGrid.add_passes` calls them through :func:`.kernels.compiled`).
+"""The reflection grid's compiled kernels: one scan's returns and crossings
+(:meth:`.reflection_grid.ReflectionGrid.add_returns` and ``add_passes`` call them through
+:func:`.kernels.compiled`), and the sums a tile's surface lines are fitted to
+(:mod:`.tile_lines`).
 
 The numpy path samples every beam every half cell, keeps the first sample of each (beam, cell)
 pair, drops the cells the scan returned from, groups the crossings by tile and judges each
@@ -19,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["refl_apply", "refl_bucket", "refl_crossings", "refl_line_sums"]
+__all__ = ["refl_apply", "refl_bucket", "refl_crossings", "refl_line_sums", "refl_returns"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -76,8 +78,9 @@ def refl_crossings(ox, oy, r, c, s, x0, y0, cell_m, T, hx, hy, out_beam, out_px,
 @njit(cache=True, nogil=True, error_model="numpy")
 def refl_bucket(tx, ty, n):
     """The crossings grouped by tile (their tiles `tx, ty`): (order, tile x, tile y, starts)
-    with `order[starts[k]:starts[k + 1]]` the crossings of tile (tile x[k], tile y[k]), tiles
-    in row-major order of their indices, crossings in their original order within a tile."""
+    with `order[starts[k]:starts[k + 1]]` the crossings of tile (tile x[k], tile y[k]); tiles
+    by tile x, then tile y (the order ReflectionGrid._by_tile visits and creates them),
+    crossings in their original order within a tile."""
     if n == 0:
         e = np.zeros(0, np.int64)
         return e, e, e, np.zeros(1, np.int64)
@@ -90,11 +93,11 @@ def refl_bucket(tx, ty, n):
         tx1 = max(tx1, tx[i])
         ty0 = min(ty0, ty[i])
         ty1 = max(ty1, ty[i])
-    w = tx1 - tx0 + 1
-    slots = w * (ty1 - ty0 + 1)
+    w = ty1 - ty0 + 1
+    slots = w * (tx1 - tx0 + 1)
     count = np.zeros(slots + 1, np.int64)
     for i in range(n):
-        count[(ty[i] - ty0) * w + (tx[i] - tx0) + 1] += 1
+        count[(tx[i] - tx0) * w + (ty[i] - ty0) + 1] += 1
     used = 0
     for k in range(slots):
         if count[k + 1] > 0:
@@ -103,7 +106,7 @@ def refl_bucket(tx, ty, n):
     fill = count[:slots].copy()
     order = np.empty(n, np.int64)
     for i in range(n):
-        k = (ty[i] - ty0) * w + (tx[i] - tx0)
+        k = (tx[i] - tx0) * w + (ty[i] - ty0)
         order[fill[k]] = i
         fill[k] += 1
     out_tx = np.empty(used, np.int64)
@@ -112,8 +115,8 @@ def refl_bucket(tx, ty, n):
     m = 0
     for k in range(slots):
         if count[k + 1] > count[k]:
-            out_tx[m] = tx0 + k % w
-            out_ty[m] = ty0 + k // w
+            out_tx[m] = tx0 + k // w
+            out_ty[m] = ty0 + k % w
             starts[m] = count[k]
             m += 1
     starts[used] = n
@@ -183,3 +186,24 @@ def refl_line_sums(hpad, mpad, rows, cols, k, cell_m, out):
         out[q, 3] = s3
         out[q, 4] = s4
         out[q, 5] = s5
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def refl_returns(hits, seen, hit_scans, hits_b, mom, T, tx, ty, order, a, b, hx, hy, hbin, w):
+    """One tile's returns `order[a:b]` (ReflectionGrid.add_returns' numpy path): hits and
+    seen per return, hit scans once per cell, the direction count saturating at 65535, and
+    the moments `w` (7, n) added return by return in the scan's order (np.add.at's)."""
+    sat = np.uint16(65535)
+    marked = np.zeros(T * T, np.bool_)
+    for q in range(a, b):
+        i = order[q]
+        loc = (hy[i] - ty * T) * T + (hx[i] - tx * T)
+        hits[loc] += 1
+        seen[loc] += 1
+        if not marked[loc]:
+            marked[loc] = True
+            hit_scans[loc] += 1
+        if hits_b[loc, hbin[i]] < sat:
+            hits_b[loc, hbin[i]] += np.uint16(1)
+        for j in range(7):
+            mom[loc, j] += w[j, i]

@@ -276,6 +276,15 @@ class ReflectionGrid:
         u = rays.ex - (self.x0 + hx * self.cell_m)
         v = rays.ey - (self.y0 + hy * self.cell_m)
         cphi, sphi = np.cos(rays.phi), np.sin(rays.phi)
+        k = kernels.compiled()
+        if k is not None:
+            w = np.vstack([cphi, sphi, u, v, u * u, v * v, u * v])
+            order, tx, ty, starts = k.refl_bucket(hx // self.T, hy // self.T, hx.size)
+            for m in range(tx.size):
+                t = self._tile((int(tx[m]), int(ty[m])))
+                k.refl_returns(t.hits, t.seen, t.hit_scans, t.hits_b, t.mom, self.T, tx[m],
+                               ty[m], order, starts[m], starts[m + 1], hx, hy, hbin, w)
+            return
         for tile, pos, loc in self._by_tile(hx, hy):
             np.add.at(tile.hits, loc, 1)
             np.add.at(tile.seen, loc, 1)
@@ -313,7 +322,12 @@ class ReflectionGrid:
         hx, hy = self.cell_of(rays.ex, rays.ey)
         c, s = np.cos(rays.phi), np.sin(rays.phi)
         n_max = int(np.maximum(np.floor((rays.r - 0.5 * res) / (0.5 * res)), 0).sum())
-        beam, px, py, ptx, pty = (np.empty(n_max, np.int64) for _ in range(5))
+        buf = self.__dict__.get("_crossing_buf")
+        if buf is None or buf.shape[1] < n_max:
+            # kept between scans: a scan's samples are ~100k, allocating them is a third of
+            # the work
+            buf = self._crossing_buf = np.empty((5, max(n_max, 1 << 16)), np.int64)
+        beam, px, py, ptx, pty = buf
         n = k.refl_crossings(rays.ox, rays.oy, rays.r, c, s, self.x0, self.y0, res, self.T,
                              hx, hy, beam, px, py, ptx, pty)
         if n == 0:
