@@ -278,7 +278,8 @@ def test_warm_loads_the_scoring_kernels():
             # every kernel the scoring path calls has a signature ready
             for name in ("geo_row", "cross_counts", "cross_detail", "median5_inconsistent",
                          "degrade", "map_cast", "map_rays", "map_refine", "odom_sweep",
-                         "odom_apply", "odom_crossings", "odom_any_near"):
+                         "odom_apply", "odom_crossings", "odom_any_near", "refl_returns",
+                         "refl_crossings", "refl_bucket", "refl_apply", "refl_line_sums"):
                 assert getattr(mod, name).signatures, name
             from sentinel_slam.core import kernels_flicker
 

@@ -60,6 +60,7 @@ def warm() -> str:
             scorer.score(scan, valid, frame)
             scorer.compare(scan, valid, frame)
     _warm_map()
+    _warm_reflection_grid()
     for warm_up in warm_ups():  # each detector's own compiled kernels
         warm_up()
     return "numba"
@@ -90,6 +91,20 @@ def _warm_map() -> None:
         a = np.linspace(-3.0, 3.0, 4)
         cast_rays_compiled(mc.map, (2.0, 1.5, 0.0), seg, np.cos(a), np.sin(a), np.zeros(4),
                            np.zeros(4), 1e-6)
+
+
+def _warm_reflection_grid() -> None:
+    """Load the session map's evidence kernels (returns, crossings, line sums): a few beams
+    into a small reflection grid."""
+    from .reflection_grid import ReflectionGrid, map_rays
+    from .tile_lines import refit_lines
+
+    g = ReflectionGrid(0.05, 0.0, 0.0, tile_cells=8)
+    phi = np.linspace(-math.pi, math.pi, 16, endpoint=False)
+    rays = map_rays(np.full(16, 0.2), np.full(16, 0.3), phi, np.full(16, 1.0))
+    g.add_returns(rays)
+    refit_lines(g, sorted(g.tiles))
+    g.add_passes(rays)
 
 
 def warm_in_background() -> threading.Thread | None:
