@@ -234,15 +234,49 @@ def part_drift(trial: int, seed: int) -> None:
               f"{dxy / travel:.3f} | {dyaw:.1f} | {dyaw / travel:.3f} |")
 
 
+def _phase_timers(acc: dict) -> list:
+    """Wrap the session map's phases so each adds its CPU time to `acc` (name -> s); the
+    (owner, name, original) triples to restore."""
+    from sentinel_slam.core import reflection_grid, reflections, session_map
+    from sentinel_slam.ros import session_layer as rsl
+
+    spots = [(reflection_grid.ReflectionGrid, "add_returns", "keyframe returns"),
+             (reflection_grid.ReflectionGrid, "add_passes", "keyframe crossings (at refresh)"),
+             (session_map, "refit_lines", "surface lines (at refresh)"),
+             (reflection_grid.ReflectionGrid, "update_lines", "surface lines (at refresh)"),
+             (reflections, "classify", "classify (at refresh)"),
+             (rsl, "_segment_map", "segment map for the map test (at refresh)"),
+             (rsl, "reflections_in_odom", "reflections grid in odom (at refresh)")]
+    saved = []
+    for owner, name, label in spots:
+        if not hasattr(owner, name):
+            continue
+        f = getattr(owner, name)
+
+        def timed(*a, _f=f, _label=label, **k):
+            t0 = time.process_time()
+            try:
+                return _f(*a, **k)
+            finally:
+                acc[_label] = acc.get(_label, 0.0) + time.process_time() - t0
+
+        saved.append((owner, name, f))
+        setattr(owner, name, timed)
+    return saved
+
+
 def part_cost(trial: int, seed: int, work: Path) -> None:
     """The session layer's own time per scan (keyframes, refresh, the map handed to the
-    engine) and the whole score with and without it."""
+    engine), its phases, and the whole score with and without it. The session-map run is
+    made twice and the second timed: the first loads (on a machine's first run, compiles)
+    the compiled kernels."""
     from sentinel_slam.apps import session_layer as sl
 
     run = simulate_run(twice_world(), trial, seed)
     bag = work / "cost_twice"
     simbag.write_bag(run, bag, force=True)
     times: list[float] = []
+    phases: dict[str, float] = {}
     orig = sl.SessionLayer.after_scan
 
     def timed(self, v):
@@ -252,13 +286,18 @@ def part_cost(trial: int, seed: int, work: Path) -> None:
         return out
 
     walls = {}
-    for session in (False, True):
+    for session in (False, True, True):
+        times.clear()
+        phases.clear()
         sl.SessionLayer.after_scan = timed
+        saved = _phase_timers(phases)
         t0 = time.process_time()
         try:
             score_bag(bag, None, deployment(session))
         finally:
             sl.SessionLayer.after_scan = orig
+            for owner, name, f in saved:
+                setattr(owner, name, f)
         walls[session] = time.process_time() - t0
     t = np.array(times) * 1e3
     n = len(run.scans)
@@ -268,6 +307,8 @@ def part_cost(trial: int, seed: int, work: Path) -> None:
     print("|---|---|---|---|---|")
     print(f"| session layer (keyframes, refresh, map to the engine) | {t.mean():.2f} | "
           f"{np.percentile(t, 50):.2f} | {np.percentile(t, 99):.1f} | {t.max():.1f} |")
+    for label, sec in sorted(phases.items(), key=lambda kv: -kv[1]):
+        print(f"| - {label} | {1e3 * sec / n:.3f} | | | |")
     print(f"| whole score, session map off | {1e3 * walls[False] / n:.2f} | | | |")
     print(f"| whole score, session map on (adds the map test) | {1e3 * walls[True] / n:.2f} |"
           f" | | |")
