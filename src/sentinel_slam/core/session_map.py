@@ -119,12 +119,12 @@ class SessionMap:
     def observe(self, rays: Rays, x: float, y: float) -> bool:
         """A scored scan's valid beams (the session's frame) with the laser at (x, y) m;
         True when it was added as a keyframe."""
-        if not self.advance(x, y):
+        if not self.travel_to(x, y):
             return False
         self.add_keyframe(rays, x, y)
         return True
 
-    def advance(self, x: float, y: float) -> bool:
+    def travel_to(self, x: float, y: float) -> bool:
         """The laser of a scored scan at (x, y) m: whether the scan is a keyframe (then pass
         its beams to :meth:`add_keyframe`; a caller can skip computing them otherwise)."""
         if not (math.isfinite(x) and math.isfinite(y)):
@@ -139,7 +139,7 @@ class SessionMap:
         return True
 
     def add_keyframe(self, rays: Rays, x: float, y: float) -> None:
-        """Add a keyframe's beams (after :meth:`advance` said it is one)."""
+        """Add a keyframe's beams (after :meth:`travel_to` said it is one)."""
         s = max(1, int(self.p.beam_stride))
         sub = Rays(**{f.name: getattr(rays, f.name)[::s] for f in fields(Rays)})
         before = set(self.grid.tiles)

@@ -167,7 +167,7 @@ class SessionLayer:
         r = np.asarray(scan.ranges)
         if r.ndim != 1 or r.size == 0:
             return None
-        if self.session.advance(lm.x, lm.y):
+        if self.session.travel_to(lm.x, lm.y):
             self.session.add_keyframe(self._rays(scan, r, lm), lm.x, lm.y)
         snap = self.session.refresh(stamp)
         if snap is None:
