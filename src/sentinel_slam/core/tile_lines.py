@@ -14,8 +14,9 @@ The sums over the cells around each cell are taken from the cell's own corner, t
 in a fixed order (the compiled kernel, ``refl_line_sums``, adds the same terms in the same
 order as the numpy path here), not from a prefix sum over the whole grid: the result of a tile
 then does not depend on which other tiles are held, so refitting a few tiles gives what
-refitting all would. ``update_lines`` measures positions from the grid's window corner, so the
-two agree to rounding (a few 1e-16 m), not to the bit (tested).
+refitting all would. ``update_lines`` measures positions from the grid's window corner (metres
+away: its variances lose digits to cancellation), so the two agree to rounding, not to the bit:
+the same cells get a line, and the lines agree within 1e-8 (tested; 2e-9 on the test scenes).
 """
 
 from __future__ import annotations
