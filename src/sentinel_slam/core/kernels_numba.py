@@ -15,7 +15,8 @@ references and against each other):
 
 Where each kernel lives: R_geo in :mod:`.kernels_geometric`, R_cross in
 :mod:`.kernels_cross_modal`, the gate's output in :mod:`.kernels_gate`, the map-less evidence
-grid in :mod:`.kernels_odom_grid`, the map consistency in :mod:`.kernels_map`, the detectors'
+grid in :mod:`.kernels_odom_grid`, the map consistency in :mod:`.kernels_map`, the reflection
+grid's returns, crossings and line sums in :mod:`.kernels_reflection_grid`, the detectors'
 in :mod:`.kernels_sector`, :mod:`.kernels_beam_cross` and :mod:`.kernels_single_scan` (the
 flicker detector loads its own,
 :mod:`.kernels_flicker`). The simulator's kernels are the simulator's
@@ -48,6 +49,13 @@ from .kernels_odom_grid import (
     odom_scan,
     odom_sweep,
 )
+from .kernels_reflection_grid import (
+    refl_apply,
+    refl_bucket,
+    refl_crossings,
+    refl_line_sums,
+    refl_returns,
+)
 from .kernels_sector import median5_inconsistent
 from .kernels_single_scan import scan_jumps, scan_returns, scan_surfaces
 
@@ -74,6 +82,11 @@ __all__ = [
     "odom_scan",
     "odom_sweep",
     "pairwise_plan",
+    "refl_apply",
+    "refl_bucket",
+    "refl_crossings",
+    "refl_line_sums",
+    "refl_returns",
     "scan_jumps",
     "scan_returns",
     "scan_surfaces",

@@ -68,6 +68,8 @@ def warm(params: Params | None = None, with_map: bool = True) -> str:
             scorer.compare(scan, valid, frame)
     if params is None or with_map or params.session_map.enabled:  # the session's map too
         _warm_map()
+    if params is None or params.session_map.enabled:
+        _warm_reflection_grid()
     ups = warm_ups() if params is None else [
         w for e in entries() if e.runs(params, with_map)
         and (w := getattr(e.cls, "warm_up", None)) is not None]
@@ -101,6 +103,20 @@ def _warm_map() -> None:
         a = np.linspace(-3.0, 3.0, 4)
         cast_rays_compiled(mc.map, (2.0, 1.5, 0.0), seg, np.cos(a), np.sin(a), np.zeros(4),
                            np.zeros(4), 1e-6)
+
+
+def _warm_reflection_grid() -> None:
+    """Load the session map's evidence kernels (returns, crossings, line sums): a few beams
+    into a small reflection grid."""
+    from .reflection_grid import ReflectionGrid, map_rays
+    from .tile_lines import refit_lines
+
+    g = ReflectionGrid(0.05, 0.0, 0.0, tile_cells=8)
+    phi = np.linspace(-math.pi, math.pi, 16, endpoint=False)
+    rays = map_rays(np.full(16, 0.2), np.full(16, 0.3), phi, np.full(16, 1.0))
+    g.add_returns(rays)
+    refit_lines(g, sorted(g.tiles))
+    g.add_passes(rays)
 
 
 def start_compiler() -> str:
