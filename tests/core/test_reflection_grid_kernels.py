@@ -11,7 +11,7 @@ from sentinel_slam.core.reflection_grid import ReflectionGrid
 from sentinel_slam.core.tile_lines import refit_lines, tiles_to_refit
 
 from .conftest import numba_missing
-from .test_reflections import RES, P, _reference_counts, _scene
+from .test_reflections import RES, P, reference_counts, scene
 
 needs_numba = pytest.mark.skipif(numba_missing(), reason="numba is not installed")
 
@@ -34,10 +34,10 @@ def _grid(scans, tile_cells: int = 64) -> ReflectionGrid:
 def test_crossings_match_the_plain_loop_on_either_path(backend):
     if backend == "numba" and numba_missing():
         pytest.skip("numba is not installed")
-    scans = _scene("mirror", seed=5)[::9]
+    scans = scene("mirror", seed=5)[::9]
     with kernels.use(backend):
         g = _grid(scans, tile_cells=16)       # small tiles: beams cross many tile edges
-    ref = _reference_counts(g, scans)
+    ref = reference_counts(g, scans)
     for name, want in zip(NAMES, ref, strict=True):
         assert np.array_equal(g.dense(name).astype(np.int64), want), name
     assert ref[4].sum() > 100          # the mirror was crossed: the through rule was exercised
@@ -45,7 +45,7 @@ def test_crossings_match_the_plain_loop_on_either_path(backend):
 
 @needs_numba
 def test_compiled_returns_and_crossings_equal_the_numpy_path_tile_for_tile():
-    scans = _scene("glass", seed=2)[::4]
+    scans = scene("glass", seed=2)[::4]
     fast, slow = kernels.on_both(lambda: _grid(scans, tile_cells=20))
     # the same tiles, created in the same order (the memory cap drops by distance, ties in
     # that order)
@@ -59,7 +59,7 @@ def test_compiled_returns_and_crossings_equal_the_numpy_path_tile_for_tile():
 
 @needs_numba
 def test_direction_counts_saturate_on_the_compiled_path():
-    scans = _scene("glass", seed=1)[::20]
+    scans = scene("glass", seed=1)[::20]
     with kernels.use("numba"):
         g = _grid(scans)
         for t in g.tiles.values():
@@ -87,7 +87,7 @@ def _lines(g) -> dict:
 def test_tile_lines_follow_the_whole_grid_rule(kind):
     """Refitting every tile gives update_lines' lines: the same cells have one, and the
     lines agree to rounding (positions from each cell's corner, not the window's)."""
-    g = _returns_only(_scene(kind, seed=3)[::5], tile_cells=16)
+    g = _returns_only(scene(kind, seed=3)[::5], tile_cells=16)
     args = (P.line_radius_cells, P.min_normal_hits, P.narrow_resultant, P.normal_agree_rad)
     g.update_lines(*args)
     whole = _lines(g)
@@ -101,7 +101,7 @@ def test_tile_lines_follow_the_whole_grid_rule(kind):
 
 @needs_numba
 def test_tile_lines_are_the_same_on_either_path():
-    g = _returns_only(_scene("glass", seed=4)[::6], tile_cells=16)
+    g = _returns_only(scene("glass", seed=4)[::6], tile_cells=16)
     args = (P.line_radius_cells, P.min_normal_hits, P.narrow_resultant, P.normal_agree_rad)
 
     def run():
@@ -116,7 +116,7 @@ def test_tile_lines_are_the_same_on_either_path():
 def test_tile_lines_of_a_tile_do_not_depend_on_the_tiles_far_from_it():
     """A tile's lines depend on itself and its neighbours' borders only: fitting it alone
     gives the lines fitting all gives, to the bit."""
-    g = _returns_only(_scene("mirror", seed=2)[::5], tile_cells=16)
+    g = _returns_only(scene("mirror", seed=2)[::5], tile_cells=16)
     args = (P.line_radius_cells, P.min_normal_hits, P.narrow_resultant, P.normal_agree_rad)
     refit_lines(g, sorted(g.tiles), *args)
     want = _lines(g)

@@ -64,7 +64,7 @@ ROOM = [(-3.0, -1.0, 3.0, -1.0), (3.0, -1.0, 3.0, 4.0), (3.0, 4.0, -3.0, 4.0),
         (-3.0, 4.0, -3.0, -1.0)]
 
 
-def _scene(kind: str | None, cone_deg: float = 4.0, seed: int = 0):
+def scene(kind: str | None, cone_deg: float = 4.0, seed: int = 0):
     """Rays of a robot driving along y = 0 from x = -2 to 2 in a 6 x 5 m room, a 2 m
     special segment at y = 1.2 (x -1..1) when `kind` is given; a 0.5 deg scanner."""
     rng = np.random.default_rng(seed)
@@ -184,7 +184,7 @@ _CACHE: dict = {}
 
 def _scene_result(kind):
     if kind not in _CACHE:
-        _CACHE[kind] = _build(_scene(kind))
+        _CACHE[kind] = _build(scene(kind))
     return _CACHE[kind]
 
 
@@ -192,11 +192,11 @@ def _scene_result(kind):
 def test_the_band_covers_narrow_and_wide_returning_panes(cone_deg):
     """A triangulation scanner sees a pane within a few degrees, a sensitive time-of-flight
     one to ~30 deg: both are glass with the one band."""
-    _, res = _build(_scene("glass", cone_deg=cone_deg, seed=1))
+    _, res = _build(scene("glass", cone_deg=cone_deg, seed=1))
     assert _length_drawn(res, (-1.0, 1.2, 1.0, 1.2), [CLASS_CODES["glass"]]) >= 0.9
 
 
-def _reference_counts(g: ReflectionGrid, scans):
+def reference_counts(g: ReflectionGrid, scans):
     """The grid's counts by a plain loop over scans, beams and half-cell samples: hits, seen,
     hit scans, direction counts of returns and of through-crossings (the crossing rule on the
     grid's own surface lines)."""
@@ -254,14 +254,14 @@ def _reference_counts(g: ReflectionGrid, scans):
 
 
 def test_accumulation_matches_a_plain_loop():
-    scans = _scene("glass", seed=3)[::10]
+    scans = scene("glass", seed=3)[::10]
     g = ReflectionGrid.from_params(RES, -3.5, -1.5, P)
     for rays in scans:
         g.add_returns(rays)
     g.update_lines(P.line_radius_cells, P.min_normal_hits, P.narrow_resultant, P.normal_agree_rad)
     for rays in scans:
         g.add_passes(rays)
-    ref = _reference_counts(g, scans)
+    ref = reference_counts(g, scans)
     for name, want in zip(("hits", "seen", "hit_scans", "hits_b", "passes_b"), ref,
                           strict=True):
         assert np.array_equal(g.dense(name).astype(np.int64), want), name
@@ -269,7 +269,7 @@ def test_accumulation_matches_a_plain_loop():
 
 
 def test_tiles_are_allocated_where_beams_go_and_can_be_dropped():
-    scans = _scene(None)[:3]
+    scans = scene(None)[:3]
     g = ReflectionGrid(RES, -3.5, -1.5, direction_bins=P.direction_bins, tile_cells=16,
                        pass_margin_m=P.pass_margin_m)
     for rays in scans:
@@ -286,7 +286,7 @@ def test_tiles_are_allocated_where_beams_go_and_can_be_dropped():
 
 def test_attribution_marks_the_beams_through_a_surface():
     g, res = _scene_result("glass")
-    scans = _scene("glass")
+    scans = scene("glass")
     rays = scans[len(scans) // 2]            # the robot at x = 0
     via = g.attribute(rays, res.first_crossing)
     # a beam is via the pane exactly when it crosses the pane's line within its extent,
