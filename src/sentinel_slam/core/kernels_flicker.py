@@ -21,22 +21,25 @@ kernel switch (:mod:`.kernels`). What it changes against the numpy path
 - The walk's start. The guess corrected by the sight line's angle (a division) is where the
   walk is judged from, but the walk itself runs from the uncorrected guess (pass 1) or from
   where the last return's beam moved to (pass 2): with the division off the chain from one
-  return's beam to the next return's guess the re-projection takes ~0.6 of the time. The
-  beam a walk settles on does not depend on where it starts: it is the one beam whose left
-  edge has the direction on its left (or on it) and whose right edge does not, each edge's
-  side test is one fixed expression, and only the one edge nearest the direction can come
-  out on the wrong side by rounding (the next is a beam's width away), so the test changes
-  side once along the beams. A walk from the cheap start that settles is therefore the walk
-  from the corrected one, provided that one would have reached the beam within its steps
-  (checked; else, or when the cheap walk does not settle, the walk from the corrected guess
-  and the exact arithmetic follow as before): the beams, and so the flags, are those of the
-  walk from the corrected guess.
+  return's beam to the next return's guess the re-projection takes half to two thirds of
+  the time. The beam a walk settles on does not depend on where it starts: it is the one
+  beam whose left edge has the direction on its left (or on it) and whose right edge does
+  not, each edge's side test is one fixed expression, and only the one edge nearest the
+  direction can come out on the wrong side by rounding (the next is a beam's width away),
+  so the test changes side once along the beams. A walk from the cheap start that settles
+  is therefore the walk from the corrected one, provided that one would have reached the
+  beam within its steps (checked; else, or when the cheap walk does not settle, the walk from
+  the corrected guess and the exact arithmetic follow as before): the beams, and so the
+  flags, are those of the walk from the corrected guess.
 - Registration. An earlier scan's views are dropped from a stretch of beams where they agree
   with too few current returns (flicker.Flicker._misregistered, the same expressions).
 - Consensus. Each beam's views are sorted once; the pooled median of a beam and its
   neighbours is read off a merge of the pooled beams' sorted views (the same two order
   statistics np.sort gives, averaged the same way), and the tolerance, incidence and agreement
   are the numpy path's expressions in its order: flags and counts are identical.
+- Objects. The short flagged beams on one surface with their short neighbours are unflagged
+  inside the kernel (flicker.Flicker._objects through surfaces.unmapped_objects on the numpy
+  path: the same expressions; numba's math.hypot and np.hypot are both libm's hypot).
 """
 
 from __future__ import annotations
