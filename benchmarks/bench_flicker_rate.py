@@ -16,8 +16,17 @@ Odometry (the laser's pose the detectors get):
 - `wheels`: the raw wheel odometry (no IMU: the skid-steer's 10-30 % yaw slip on turns left
   in), as the older recordings publish it.
 
+Path: `--path contexts` (the default, as before) scores scan contexts built from the
+odometry interpolated at each scan's first beam with the EKF's own twist; `--path stream` plays
+the run's messages (/tf, /tf_static, /scan in time order) through the stream every scoring path
+uses (the odom pose from TF, the wait for the odometry after each sweep, each beam's pose
+interpolated over the sweep), once with `deskew.max_wait_s` 0 (no wait: the first beam's pose
+and twist for the whole sweep, the behaviour before the wait existed) and once with the
+profile's value, side by side; it also counts how many sweeps were interpolated.
+
     .venv/bin/python benchmarks/bench_flicker_rate.py [--duration-s 30] [--trials 1]
         [--sensors 10,4,2,1] [--odometry ekf,ekf-noisy,wheels] [--worlds arena,office]
+        [--path contexts|stream]
 """
 
 from __future__ import annotations
@@ -30,6 +39,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from sentinel_slam.core.geometric import effective_limits
 from sentinel_slam.paper.analysis.mapless import (
     MAPLESS,
     mapless_params,
@@ -37,8 +47,10 @@ from sentinel_slam.paper.analysis.mapless import (
     run_detectors,
 )
 from sentinel_slam.params import get_profile
+from sentinel_slam.ros.stream import Stream
 from sentinel_slam.sim import lidar, simulate_run
 from sentinel_slam.sim.world import builtin_world
+from sentinel_slam.types import Scan, VerdictKind
 
 # rate (Hz) -> (preset name, beams over the full turn)
 SENSORS = {10: ("rplidar_a2m12", 1800), 4: ("a2m12_4hz_720", 720),
@@ -76,6 +88,49 @@ def _run(world, trial: int, odometry: str):
     return run
 
 
+def _valid(scan, params) -> np.ndarray:
+    lo, hi = effective_limits(scan, params.geometric)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(scan.ranges) & (scan.ranges > lo) & (scan.ranges < hi)
+
+
+def _context_shares(run, params) -> tuple[list[float], int]:
+    ctxs = list(run_contexts(run, params))
+    flags, _, _ = run_detectors(ctxs, params)
+    valid = np.vstack([c.valid for c in ctxs])
+    return _shares(flags, valid), len(ctxs)
+
+
+def _shares(flags: dict[str, np.ndarray], valid: np.ndarray) -> list[float]:
+    union = np.zeros_like(valid)
+    for f in flags.values():
+        union |= f
+    nv = int(valid.sum())
+    return [(flags[k] & valid).sum() / nv for k in MAPLESS] + [(union & valid).sum() / nv]
+
+
+def _stream_shares(run, params) -> tuple[list[float], int, int]:
+    """The run's /tf_static, /tf and /scan messages through one Stream, in time order (as a
+    bag scorer hands them); the shares flagged, the scans, and how many of their sweeps were
+    interpolated between odometry poses."""
+    stream = Stream(params)
+    verdicts = []
+    for topic, stamp, value in run.events():
+        if topic in ("/tf", "/tf_static"):
+            stream.on_tf([(stamp, t) for t in value], static=topic == "/tf_static")
+            verdicts += stream.take_released()
+        elif isinstance(value, Scan):
+            verdicts += stream.on_scan(value)
+    verdicts += stream.flush()
+    scans = [v for v in verdicts if v.kind is VerdictKind.SCAN]
+    assert len(scans) == len(run.scans), (len(scans), len(run.scans))
+    n = run.scans[0].n_beams
+    flags = {k: np.vstack([v.detection[k].flags if v.detection[k].flags is not None
+                           else np.zeros(n, bool) for v in scans]) for k in MAPLESS}
+    valid = np.vstack([_valid(v.scan, params) for v in scans])
+    return _shares(flags, valid), len(scans), stream.held - stream.waited_out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration-s", type=float, default=30.0)
@@ -83,11 +138,18 @@ def main() -> None:
     ap.add_argument("--sensors", default="10,4,2,1", help="scan rates (Hz) of SENSORS")
     ap.add_argument("--odometry", default=",".join(ODOMETRY))
     ap.add_argument("--worlds", default="arena,office")
+    ap.add_argument("--path", choices=("contexts", "stream"), default="contexts")
     a = ap.parse_args()
     p = mapless_params(get_profile("deployment"))
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min), cores {os.cpu_count()}\n")
-    print("| sensor | odometry | world | scans | " + " | ".join(MAPLESS) + " | union |")
-    print("|---|---|---|---|" + "---|" * (len(MAPLESS) + 1))
+    if a.path == "stream":
+        cols = " | ".join(f"{k} no wait | {k} interpolated" for k in (*MAPLESS, "union"))
+        print(f"| sensor | odometry | world | scans | sweeps that waited and got it | {cols} |")
+        print("|---|---|---|---|---|" + "---|---|" * (len(MAPLESS) + 1))
+    else:
+        print("| sensor | odometry | world | scans | " + " | ".join(MAPLESS) + " | union |")
+        print("|---|---|---|---|" + "---|" * (len(MAPLESS) + 1))
+    no_wait = p.with_values({"deskew.max_wait_s": 0.0})
     t0 = time.perf_counter()
     for hz in (int(s) for s in a.sensors.split(",")):
         preset, n = SENSORS[hz]
@@ -95,23 +157,28 @@ def main() -> None:
         label = f"{hz} Hz, {360 / n:g} deg"
         for odo in a.odometry.split(","):
             for world in a.worlds.split(","):
-                shares = []
-                n_scans = 0
+                shares, before = [], []
+                n_scans = n_interp = 0
                 for t in range(a.trials):
                     run = _run(_world(world, preset, odo, a.duration_s), t, odo)
-                    ctxs = list(run_contexts(run, p))
-                    flags, _, _ = run_detectors(ctxs, p)
-                    valid = np.vstack([c.valid for c in ctxs])
-                    union = np.zeros_like(valid)
-                    for f in flags.values():
-                        union |= f
-                    nv = int(valid.sum())
-                    shares.append([(flags[k] & valid).sum() / nv for k in MAPLESS]
-                                  + [(union & valid).sum() / nv])
-                    n_scans += len(ctxs)
+                    if a.path == "stream":
+                        got, k, m = _stream_shares(run, p)
+                        before.append(_stream_shares(run, no_wait)[0])
+                        n_interp += m
+                    else:
+                        got, k = _context_shares(run, p)
+                    shares.append(got)
+                    n_scans += k
                 mean = np.mean(shares, axis=0)
-                print(f"| {label} | {odo} | {world} clean | {n_scans} | "
-                      + " | ".join(f"{100 * s:.2f} %" for s in mean) + " |", flush=True)
+                if a.path == "stream":
+                    old = np.mean(before, axis=0)
+                    cells = " | ".join(f"{100 * b:.2f} % | {100 * s:.2f} %"
+                                       for b, s in zip(old, mean, strict=True))
+                    print(f"| {label} | {odo} | {world} clean | {n_scans} | {n_interp} | "
+                          f"{cells} |", flush=True)
+                else:
+                    print(f"| {label} | {odo} | {world} clean | {n_scans} | "
+                          + " | ".join(f"{100 * s:.2f} %" for s in mean) + " |", flush=True)
     print(f"\nload after: {os.getloadavg()[0]:.2f} (1 min), {time.perf_counter() - t0:.0f} s")
 
 

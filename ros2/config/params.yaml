@@ -210,6 +210,9 @@ sentinel:
         frame_m: 0.3  # [m]; [E] a wall continuing the line; one crossing it at more than ~20 deg keeps its returns within 5 cm of the line over less; span along the line of consecutive returns on it that end a pane
         min_depth_m: 0.15  # [m]; [E] what is seen through a pane lies some way behind it; 3 sigma of a surface seen at grazing incidence (its noise x3) is ~10 cm; the first return past a candidate's end lies at least this far beyond its line
         max_gap_beams: 3  # [beams]; [E] glass drops ~1 in 5 beams near normal; beams without a return bridged within one surface
+    deskew:
+      max_wait_s: 0.1  # [s]; one period of a 10 Hz odometry: the sample after a sweep's end comes within it from any odometry at 10 Hz or faster; a scan waits at most this long in stamp time after its last beam for an odometry pose at or after it, then is scored with what there is; 0 = never wait
+      max_gap_s: 1.0  # [s]; the odometry feed's own limit: samples further apart give no twist; odometry poses further apart than this are not interpolated across
     live:
       domain_id: 0  # ROS_DOMAIN_ID
       status_period_s: 5.0  # [s]; period of the one-line status on stderr

@@ -14,6 +14,7 @@ from .paramfields import param
 __all__ = [
     "AdaptationParams",
     "CrossModalParams",
+    "DeskewParams",
     "ExtrinsicParams",
     "FusionParams",
     "GateParams",
@@ -337,6 +338,22 @@ class SessionMapParams:
     occupied_ratio: float = _p(0.1, "-", "slam_toolbox's occupancy_threshold (sentinel map)",
                                lo=0.0, hi=1.0, doc="returns / beams that saw a cell above "
                                                    "which it is a wall")
+
+
+@dataclass(frozen=True)
+class DeskewParams:
+    """Each beam's pose over a sweep (the map-less detectors' odom pose): interpolated between
+    the odometry poses that bracket the sweep, for which a scan waits a bounded time in stamp
+    time; without them, the first beam's pose and twist extrapolated over the sweep."""
+
+    max_wait_s: float = _p(
+        0.1, "s", "one period of a 10 Hz odometry: the sample after a sweep's end comes within "
+        "it from any odometry at 10 Hz or faster", lo=0.0,
+        doc="a scan waits at most this long in stamp time after its last beam for an odometry "
+            "pose at or after it, then is scored with what there is; 0 = never wait")
+    max_gap_s: float = _p(
+        1.0, "s", "the odometry feed's own limit: samples further apart give no twist", lo=0.0,
+        lo_open=True, doc="odometry poses further apart than this are not interpolated across")
 
 
 @dataclass(frozen=True)

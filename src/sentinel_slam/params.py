@@ -29,6 +29,7 @@ from .errors import ParameterError
 from .param_blocks import (
     AdaptationParams,
     CrossModalParams,
+    DeskewParams,
     ExtrinsicParams,
     FusionParams,
     GateParams,
@@ -47,6 +48,7 @@ __all__ = [
     "PROFILES",
     "AdaptationParams",
     "CrossModalParams",
+    "DeskewParams",
     "DetectionParams",
     "ExtrinsicParams",
     "FusionParams",
@@ -188,6 +190,7 @@ class Params:
     fusion: FusionParams = field(default_factory=FusionParams)
     gate: GateParams = field(default_factory=GateParams)
     detection: DetectionParams = field(default_factory=_default_detection)
+    deskew: DeskewParams = field(default_factory=DeskewParams)
     live: LiveParams = field(default_factory=LiveParams)
     session_map: SessionMapParams = field(default_factory=SessionMapParams)
 

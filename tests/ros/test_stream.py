@@ -79,7 +79,8 @@ def _params(when_map: bool = False, session: bool = False):
 
 
 def _play(stream: Stream, run, localiser, tf: bool = True) -> list:
-    """The run's messages into `stream` as a bag scorer hands them; the scan verdicts."""
+    """The run's messages into `stream` as a bag scorer hands them; the scan verdicts (those
+    a TF message released too, and at the end those still waiting)."""
     out = []
     for topic, stamp, value in run.events():
         if topic == "/tf_static" and tf:
@@ -87,13 +88,14 @@ def _play(stream: Stream, run, localiser, tf: bool = True) -> list:
         elif topic == "/tf" and tf:
             extra = [localiser[stamp]] if stamp in localiser else []
             stream.on_tf([(stamp, t) for t in [*extra, *value]])
+            out += [v for v in stream.take_released() if v.kind is VerdictKind.SCAN]
         elif isinstance(value, CameraModel):
             stream.on_camera(value)
         elif isinstance(value, DepthFrame):
             stream.on_depth(value)
         elif isinstance(value, Scan):
             out += [v for v in stream.on_scan(value) if v.kind is VerdictKind.SCAN]
-    return out
+    return out + [v for v in stream.flush() if v.kind is VerdictKind.SCAN]
 
 
 def test_the_feeds_follow_the_parameters_and_what_is_given(arena):
@@ -237,3 +239,153 @@ def test_the_documented_stream_loop_runs(arena):
     late = scans[len(scans) // 2:]
     assert not any("no odom pose" in v.reason for v in late)
     assert scope["stream"].odom.poses > 0
+
+
+# ---------------------------------------------------------------- the wait for the odometry
+
+T0 = 1_700_000_000_000_000_000
+SWEEP_NS = 500_000_000   # a 2 Hz scanner: its sweep lasts half a second
+
+
+def _waiting_stream(**values) -> Stream:
+    p = get_profile("deployment")
+    s = Stream(p.with_values(values) if values else p)
+    s.on_tf([(T0 - 10**9, Transform.identity("base_link", "laser"))], static=True)
+    return s
+
+
+def _odom(s: Stream, t_ns: int) -> None:
+    """One odometry TF: the base turning at 1 rad/s in place."""
+    yaw = (t_ns - T0) * 1e-9
+    s.on_tf([(t_ns, Transform.from_rpy((0.0, 0.0, 0.0), (0.0, 0.0, yaw), target="odom",
+                                       source="base_link"))])
+
+
+def _sweep_scan(t_ns: int, n: int = 360) -> Scan:
+    return Scan(np.full(n, 3.0, np.float32), -np.pi, 2 * np.pi / n, 0.1, 20.0, t_ns, "laser",
+                time_increment=SWEEP_NS * 1e-9 / (n - 1), scan_time=SWEEP_NS * 1e-9)
+
+
+def _spy_deskew(s: Stream) -> list[str]:
+    """How each scan's odom pose was found (the ScanContext's deskew), as the engine asks."""
+    seen: list[str] = []
+    ask = s.engine.poses.laser_in
+
+    def laser_in(frame, stamp_ns, end_ns=None):
+        got = ask(frame, stamp_ns, end_ns)
+        if frame == "odom" and end_ns is not None:
+            seen.append(got.deskew if got is not None else "none")
+        return got
+
+    s.engine.poses.laser_in = laser_in
+    return seen
+
+
+def _scans(verdicts) -> list:
+    return [v for v in verdicts if v.kind is VerdictKind.SCAN]
+
+
+def test_a_scan_waits_for_the_odometry_after_its_sweep_and_is_interpolated():
+    s = _waiting_stream()
+    seen = _spy_deskew(s)
+    for k in range(-5, 1):
+        _odom(s, T0 + k * 20_000_000)
+    scan = _sweep_scan(T0)
+    assert s.on_scan(scan) == []                 # its last beam is newer than the odometry
+    assert s.held == 1
+    _odom(s, T0 + SWEEP_NS // 2)
+    assert s.take_released() == []               # mid-sweep: still waiting
+    _odom(s, T0 + SWEEP_NS)                      # at its last beam: scored now
+    got = _scans(s.take_released())
+    assert [v.scan for v in got] == [scan]
+    assert seen == ["interpolated"]
+    assert s.waited_out == 0
+
+
+def test_a_stalled_odometry_delays_a_verdict_by_at_most_max_wait_in_stamp_time():
+    s = _waiting_stream()
+    seen = _spy_deskew(s)
+    _odom(s, T0 - 20_000_000)
+    _odom(s, T0)
+    scan = _sweep_scan(T0)
+    assert s.on_scan(scan) == []
+    wait_ns = round(s.params.deskew.max_wait_s * 1e9)
+    assert s.clock(T0 + SWEEP_NS + wait_ns - 1) == []           # still within its wait
+    got = _scans(s.clock(T0 + SWEEP_NS + wait_ns))
+    assert [v.scan for v in got] == [scan]
+    assert seen == ["extrapolated"]                              # the first beam's twist
+    assert (s.held, s.waited_out) == (1, 1)
+    # a later scan's stamp ends the wait too (a bag whose odometry stopped)
+    nxt = _sweep_scan(T0 + 2 * SWEEP_NS)
+    assert s.on_scan(nxt) == []
+    later = _sweep_scan(T0 + 4 * SWEEP_NS)
+    assert [v.scan for v in _scans(s.on_scan(later))] == [nxt]
+    assert [v.scan for v in _scans(s.flush())] == [later]        # the end: nothing waits
+
+
+def test_no_timeout_verdict_passes_a_scan_that_waits():
+    # the paper's 1 s timeout; a wait longer than it, so the clock can pass the moment a
+    # timeout would be due if the waiting scan had not arrived
+    s = _waiting_stream(**{"watchdog.timeout_periods": 0.0, "deskew.max_wait_s": 2.0})
+    _odom(s, T0 - SWEEP_NS - 20_000_000)
+    first = _sweep_scan(T0 - SWEEP_NS)
+    s.on_scan(first)
+    _odom(s, T0)                                  # covers the first scan's sweep
+    assert [v.scan for v in _scans(s.take_released())] == [first]
+    held = _sweep_scan(T0)
+    assert s.on_scan(held) == []
+    # without `held`, a timeout would be due at first + 1 s = T0 + 0.5 s
+    assert s.clock(T0 + 900_000_000) == []
+    _odom(s, T0 + SWEEP_NS)
+    assert [v.scan for v in _scans(s.take_released())] == [held]
+    assert s.clock(T0 + 900_000_000) == []        # the watchdog re-armed at the held scan
+    ticks = s.clock(T0 + 1_200_000_000)
+    assert ticks
+    assert all(v.kind is VerdictKind.WATCHDOG and v.stamp_ns >= T0 + 10**9 for v in ticks)
+
+
+def test_what_arrives_behind_a_waiting_scan_is_fed_after_it_in_order():
+    s = _waiting_stream()
+    order: list[str] = []
+    feed_iter = s.driver.feed_iter
+
+    def recording(event):
+        order.append(type(event).__name__)
+        yield from feed_iter(event)
+
+    s.driver.feed_iter = recording
+    _odom(s, T0)
+    first, second = _sweep_scan(T0), _sweep_scan(T0 + SWEEP_NS)
+    s.on_scan(first)
+    frame = DepthFrame(np.zeros((2, 2), np.float32), "32FC1", T0 + 100_000_000, "camera")
+    s.on_depth(frame)
+    s.on_scan(second)
+    assert "DepthEvent" not in order
+    assert "ScanEvent" not in order
+    _odom(s, T0 + 2 * SWEEP_NS)                   # covers both sweeps
+    got = _scans(s.take_released())
+    assert [v.scan for v in got] == [first, second]
+    fed = [e for e in order if e in ("ScanEvent", "DepthEvent")]
+    assert fed == ["ScanEvent", "DepthEvent", "ScanEvent"]
+
+
+def test_no_wait_without_the_odom_pose_or_with_max_wait_zero():
+    scan = _sweep_scan(T0)
+    plain = Stream(get_profile("paper"))                  # no map-less detector: no odom pose
+    assert _scans(plain.on_scan(scan))[-1].scan is scan
+    off = _waiting_stream(**{"deskew.max_wait_s": 0.0})
+    _odom(off, T0)
+    assert _scans(off.on_scan(scan))[-1].scan is scan
+    assert off.held == 0
+    fresh = _waiting_stream()                              # no odometry seen yet
+    assert _scans(fresh.on_scan(scan))[-1].scan is scan
+
+
+def test_a_scan_stamped_before_a_waiting_one_releases_it_first():
+    s = _waiting_stream()
+    _odom(s, T0)
+    held = _sweep_scan(T0)
+    s.on_scan(held)
+    back = _sweep_scan(T0 - 10 * SWEEP_NS)      # the clock jumped back
+    got = _scans(s.on_scan(back))
+    assert [v.scan for v in got] == [held, back]

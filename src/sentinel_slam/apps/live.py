@@ -236,6 +236,7 @@ class NodeCore:
         gate, hold), an empty TF buffer but the static transforms, the watchdog unarmed until
         the next scan. The camera model and the map in use are kept; counters go on."""
         self.stats.clock_jumps += 1
+        self._emit(self.stream.flush(), None)  # the scans waiting for odometry, in old time
         # a clock jump rebuilds the session map too: its keyframes' order and poses are lost
         self.stream = self.stream.restarted()
         self._last_stamp_ns = self._last_arrival_ns = None
@@ -258,6 +259,9 @@ class NodeCore:
     def _on_tf(self, msg: Any) -> None:
         if self.wants_tf:
             self.stream.on_tf(M.tfmsg_to_transforms(msg))
+            released = self.stream.take_released()  # scans that waited for this odometry
+            if released:
+                self._emit(released, None)
 
     def _on_map(self, msg: Any) -> None:
         if self.maps is None:
@@ -307,7 +311,12 @@ class NodeCore:
         verdicts = self.stream.on_scan(scan)  # the map note in its reason, the session fed
         self._last_stamp_ns = scan.stamp_ns
         self._last_arrival_ns = arrival
-        self._emit(verdicts, t0_ns)
+        # the scan's own verdict ends the list unless it waits for the odometry after its
+        # sweep; the time taken is measured for its own verdict only
+        own = bool(verdicts) and verdicts[-1].scan is scan
+        self._emit(verdicts[:-1] if own else verdicts, None)
+        if own:
+            self._emit(verdicts[-1:], t0_ns)
         grid = self.stream.take_reflections()
         if grid is not None:
             self.publish("reflections", pad4(reflections_payload(grid)))

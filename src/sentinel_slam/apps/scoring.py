@@ -293,9 +293,15 @@ def _run(
     last_scan: Scan | None = None
     seen_bad_enc: set[str] = set()
 
-    def emit(verdicts: list[Verdict], bag_ns: int | None, off: int) -> None:
+    # a scan's verdict is written at the scan's own bag time, also when it waited for the
+    # odometry after its sweep and comes out with a later message (see Stream)
+    bag_time: dict[int, int] = {}
+
+    def emit(verdicts: list[Verdict], off: int) -> None:
         for v in verdicts:
-            at = bag_ns if bag_ns is not None and v.kind is VerdictKind.SCAN else v.stamp_ns + off
+            at = bag_time.pop(id(v.scan), None) if v.kind is VerdictKind.SCAN else None
+            if at is None:
+                at = v.stamp_ns + off
             outputs.write(v, at)
             if sink is not None:
                 sink.write(v)
@@ -334,6 +340,9 @@ def _run(
             is_scan = topic == scan_topic and bag.cdr_msgtype(raw.connection) == scan_type
             if not is_scan and stream.wants_tf and feed_stream_input(stream, bag, raw, topic,
                                                                     tf_topics, tf_type):
+                released = stream.take_released()
+                if released:
+                    emit(released, offset or 0)
                 continue
             if is_scan:
                 reason = ""
@@ -346,17 +355,15 @@ def _run(
                     undecodable(topic)
                 prev_off = offset if offset is not None else now - scan.stamp_ns
                 # The ticks strictly before the scan in bounded chunks; a scan exactly at a
-                # tick's time prevents it. The scan's own verdict ends the last chunk.
-                verdicts: list[Verdict] = []
+                # tick's time prevents it. The scan's own verdict ends the last chunk, unless
+                # it waits for the odometry after its sweep.
+                bag_time[id(scan)] = now
                 for chunk in stream.scan_iter(scan, undecodable=reason):
-                    emit(verdicts, None, prev_off)
-                    verdicts = chunk
+                    emit(chunk, prev_off)
                 if not reason:
                     offset, last_scan = now - scan.stamp_ns, scan
                 if offset is None:
                     offset = prev_off
-                emit(verdicts[:-1], None, prev_off)
-                emit(verdicts[-1:], now, prev_off)
                 grid_out = stream.take_reflections()
                 if grid_out is not None:
                     outputs.write_reflections(grid_out, now)
@@ -382,9 +389,10 @@ def _run(
                     undecodable(topic)
                     continue
                 stream.on_camera(camera)
+        emit(stream.flush(), offset or 0)  # the scans still waiting at the bag's end
         if offset is not None:
             for ticks in stream.clock_iter(bag.end_ns - offset):
-                emit(ticks, None, offset)
+                emit(ticks, offset)
         if wanted is not None:
             res.messages_in = bag.message_count  # every message, read or not
     finally:

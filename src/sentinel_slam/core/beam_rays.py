@@ -8,7 +8,10 @@ endpoints; both are computed once per scan context however many detectors ask (t
 evidence grid, :mod:`.odom_grid`, the flicker detector and the session map read them).
 
 The sweep runs in a compiled kernel when numba is available (see :mod:`.kernels`); the numpy
-path gives the same numbers.
+path gives the same numbers. When the pose provider had the poses bracketing the sweep
+(`laser_in_odom.knots`, see :mod:`.poses`), each beam's pose is interpolated from them at its
+firing time instead (numpy: a turn that starts or stops within a 1-4 Hz sweep is followed, not
+extrapolated from the first beam's twist).
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import numpy as np
 from . import kernels
 
 __all__ = ["TAYLOR_MAX_RAD", "Rays", "Sweep", "beam_period_s", "beam_rays", "cos_sin_small",
-           "scan_directions", "sweep"]
+           "scan_directions", "sweep", "sweep_end_ns", "sweep_knot_poses"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,6 +80,13 @@ def beam_period_s(scan) -> float:
     if scan.scan_time > 0 and n > 1:
         return float(scan.scan_time) / (n - 1)
     return 0.0
+
+
+def sweep_end_ns(scan) -> int:
+    """The stamp of the scan's last beam: its stamp plus the beam period times the beams after
+    the first (the stamp itself without a beam period)."""
+    n = scan.ranges.shape[0]
+    return int(scan.stamp_ns) + round(beam_period_s(scan) * max(n - 1, 0) * 1e9)
 
 
 # Beyond this turn within one sweep (rad) the turn's cosine and sine come from libm, below it
@@ -137,7 +147,9 @@ def sweep(ctx) -> Sweep | None:
     cy0, sy0 = math.cos(yaw0), math.sin(yaw0)
     k = kernels.compiled()
     out = np.empty((8, n))
-    if k is not None:
+    if lm.knots is not None:
+        _sweep_knots(period, lm.knots, yaw0, a0, inc, cy0, sy0, cth, sth, out)
+    elif k is not None:
         k.odom_sweep(period, float(lm.x), float(lm.y), yaw0, float(lm.vx), float(lm.vy), w,
                      a0, inc, cy0, sy0, cth, sth, TAYLOR_MAX_RAD, out)
     else:
@@ -165,6 +177,37 @@ def _sweep_numpy(period, x, y, yaw0, vx, vy, w, a0, inc, cy0, sy0, cth, sth, out
     out[1] = y + t * (sm * vx + cm * vy)
     out[2] = yaw = yaw0 + turn
     out[3] = yaw + a0 + j * inc
+    cyaw, syaw = cy0 * cd - sy0 * sd, sy0 * cd + cy0 * sd
+    out[4] = cyaw * cth - syaw * sth
+    out[5] = syaw * cth + cyaw * sth
+    out[6] = cd
+    out[7] = sd
+
+
+def sweep_knot_poses(period: float, n: int, knots) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The laser's x, y, yaw at each of `n` beams fired `period` s apart: the base
+    interpolated linearly in time between the `knots` (:class:`~.map_consistency.SweepKnots`),
+    then its mount."""
+    t = np.arange(n) * period
+    bx, by = np.interp(t, knots.t_s, knots.x), np.interp(t, knots.t_s, knots.y)
+    byaw = np.interp(t, knots.t_s, knots.yaw)
+    mx, my, myaw = knots.mount
+    cb, sb = np.cos(byaw), np.sin(byaw)
+    return bx + cb * mx - sb * my, by + sb * mx + cb * my, byaw + myaw
+
+
+def _sweep_knots(period, knots, yaw0, a0, inc, cy0, sy0, cth, sth, out) -> None:
+    """The sweep with each beam's pose interpolated between the knots (no compiled kernel:
+    the interpolation dominates, and it is numpy's)."""
+    n = cth.shape[0]
+    out[0], out[1], yaw = sweep_knot_poses(period, n, knots)
+    turn = yaw - yaw0
+    if np.max(np.abs(turn), initial=0.0) <= TAYLOR_MAX_RAD:
+        cd, sd = cos_sin_small(turn)
+    else:
+        cd, sd = np.cos(turn), np.sin(turn)
+    out[2] = yaw
+    out[3] = yaw + a0 + np.arange(n) * inc
     cyaw, syaw = cy0 * cd - sy0 * sd, sy0 * cd + cy0 * sd
     out[4] = cyaw * cth - syaw * sth
     out[5] = syaw * cth + cyaw * sth

@@ -49,6 +49,7 @@ from ..types import (
     Verdict,
     VerdictKind,
 )
+from .beam_rays import sweep_end_ns
 from .cross_modal import (
     REASON_FEW,
     REASON_SCAN,
@@ -159,7 +160,7 @@ class Engine:
         self._cappers = [d for d in self.detectors if getattr(d, "caps_gate", False)]
         self._comparison_hooks = [d.on_comparison for d in self.detectors  # type: ignore[attr-defined]
                                   if hasattr(d, "on_comparison")]
-        self._fed_poses = FedPoses(p.detection.map.pose_stale_s)
+        self._fed_poses = FedPoses(p.detection.map.pose_stale_s, p.deskew.max_gap_s)
         self.poses: PoseProvider = self._fed_poses
         self.ref_map: Any = None
         self._matcher: MapConsistency | None = None
@@ -365,8 +366,11 @@ class Engine:
                 {d.name: DetectorResult(reason=problem) for d in self.detectors})
         stamp = int(scan.stamp_ns)
         limits = effective_limits(scan, self.params.geometric)
-        in_map = self.poses.laser_in(FRAME_MAP, stamp)
-        in_odom = self.poses.laser_in(FRAME_ODOM, stamp)
+        # over the whole sweep (its last beam's stamp): a provider holding the poses that
+        # bracket it deskews each beam at its own time
+        end = sweep_end_ns(scan)
+        in_map = self.poses.laser_in(FRAME_MAP, stamp, end)
+        in_odom = self.poses.laser_in(FRAME_ODOM, stamp, end)
         ctx = ScanContext(scan=scan, valid=valid, limits=limits, laser_in_map=in_map,
                           laser_in_odom=in_odom, ref_map=self.ref_map,
                           map_check=self._map_check(scan, valid, limits, in_map))

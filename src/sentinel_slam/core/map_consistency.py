@@ -90,16 +90,22 @@ from .ray_cast import EPS_T, cast_rays, cast_rays_pruned, cast_segments, segment
 from .surfaces import unmapped_objects
 
 __all__ = [
+    "DESKEW_EXTRAPOLATED",
+    "DESKEW_INTERPOLATED",
     "LaserMotion",
     "MapConsistency",
     "MapResult",
     "SegmentMap",
+    "SweepKnots",
     "cast_rays",
     "cast_rays_pruned",
     "cast_segments",
 ]
 
 REASON_NO_MAP = "empty map"
+# how a LaserMotion's sweep was found: poses bracketing it, or the first beam's twist
+DESKEW_INTERPOLATED = "interpolated"
+DESKEW_EXTRAPOLATED = "extrapolated"
 REASON_BAD_POSE = "bad pose"
 REASON_FEW_MATCHES = "few map matches"
 
@@ -197,10 +203,30 @@ class NearestGrid:
         return np.where(inside, self.ids.reshape(-1)[flat], -1)
 
 
+@dataclass(frozen=True, eq=False)
+class SweepKnots:
+    """The base's poses over one sweep: `t_s` after the first beam (0 first, the last beam's
+    time last), `x, y` (m) and unwrapped `yaw` (rad) in the pose's frame, and the laser's
+    `mount` (x m, y m, yaw rad) on the base. A beam's pose: the base interpolated linearly in
+    time between the knots around it, then the mount (as TF chains an interpolated odometry
+    edge with the static mount)."""
+
+    t_s: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    mount: tuple[float, float, float]
+
+
 @dataclass(frozen=True)
 class LaserMotion:
     """The laser's pose in the map frame at the scan's first beam (x, y m; yaw rad) and its
-    velocity during the sweep: vx, vy (m/s) in the laser frame, w (rad/s)."""
+    velocity during the sweep: vx, vy (m/s) in the laser frame, w (rad/s).
+
+    `knots`, when the pose provider had poses bracketing the sweep: the base's poses along
+    it (:class:`SweepKnots`), which each beam's pose is interpolated from; the velocity is
+    then the chord's from the first beam to the last. `deskew` says which it was
+    (:data:`DESKEW_INTERPOLATED`, :data:`DESKEW_EXTRAPOLATED`; "" when not said)."""
 
     x: float
     y: float
@@ -208,6 +234,8 @@ class LaserMotion:
     vx: float = 0.0
     vy: float = 0.0
     w: float = 0.0
+    knots: SweepKnots | None = field(default=None, compare=False, repr=False)
+    deskew: str = ""
 
     def is_finite(self) -> bool:
         return all(math.isfinite(v) for v in (self.x, self.y, self.yaw, self.vx, self.vy, self.w))

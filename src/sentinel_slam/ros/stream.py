@@ -29,14 +29,31 @@ What the stream holds follows from the parameters and what it is given, decided 
 
 Every pose, mount and map reaches the engine as one of the driver's events: the feeds above
 write to the stream's event face, never to the engine.
+
+A scan waits for the odometry after its sweep (``deskew.max_wait_s``). Each beam's odom pose is
+interpolated between the odometry poses that bracket the sweep (:mod:`..core.poses`), and in
+message order the pose after a sweep's last beam comes after the scan. When the map-less
+detectors read the odom pose, a scan whose last beam is newer than the newest odometry pose is
+held until an odometry pose at or after its last beam arrives, or until a scan or the clock
+says ``max_wait_s`` of stamp time has passed since that beam (then it is scored with the first
+beam's twist, as without the wait); the scans, depth frames and camera models after it wait
+behind it, in order. Stamp time, not wall time: live, the clock (:meth:`clock`, the watchdog's
+now) releases it, so a stalled odometry delays a verdict by at most ``max_wait_s``. The
+watchdog's ticks stop short of a held scan's stamp until it is scored (it did arrive: no
+timeout may be emitted for the time it waited). Verdicts a TF or pose message completes are
+kept for the next call that returns verdicts, or :meth:`take_released`; :meth:`flush` scores
+what still waits (the end of a bag). ``held`` counts the scans that waited, ``waited_out``
+those whose odometry did not come in time.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections import deque
 from collections.abc import Callable, Iterator
 from typing import Any
 
+from ..core.beam_rays import sweep_end_ns
 from ..core.detectors import needs_odometry
 from ..core.driver import (
     CameraEvent,
@@ -52,7 +69,7 @@ from ..core.driver import (
 )
 from ..core.engine import Engine
 from ..core.grid_map import GridMap
-from ..core.poses import FRAME_MAP
+from ..core.poses import FRAME_MAP, FRAME_ODOM
 from ..params import Params
 from ..types import CameraModel, DepthFrame, Pose2D, Scan, Transform, Verdict
 from .map_aware import MapAware
@@ -106,6 +123,19 @@ class _StaticChains:
         return self._tf.static_lookup(target, source)
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Held:
+    """A scan waiting for the odometry after its sweep: scored once an odometry pose at or
+    after `end_ns` is fed, or once stamp time reaches `deadline_ns` (`waits` False: it only
+    keeps its place behind one that waits)."""
+
+    scan: Scan
+    undecodable: str
+    waits: bool
+    end_ns: int
+    deadline_ns: int
+
+
 class Stream:
     """One scan stream's engine and the feeds around it (module docstring).
 
@@ -155,6 +185,15 @@ class Stream:
             self.odom = OdomFeed(self.session or face, tf=self.tf)
         self._poses = self.session or face  # where given poses go (the session corrects them)
         self._kept_static: list[Stamped] = []
+        # the wait for the odometry after a sweep (module docstring): only where the odom
+        # pose is read and the pose provider can say how new its odometry is
+        self._wait_ns = round(params.deskew.max_wait_s * 1e9)
+        self._holds = self.odom is not None and self._wait_ns > 0
+        self._queue: deque[_Held | Event] = deque()   # held scans and the events behind them
+        self._released: list[Verdict] = []            # completed by a TF or pose message
+        self._now_ns: int | None = None               # the latest scan's or clock's stamp
+        self.held = 0
+        self.waited_out = 0
 
     # ------------------------------------------------------------------ what it reads
 
@@ -189,6 +228,8 @@ class Stream:
                 self.tf.add(tr, stamp)
         if self.odom is not None:
             self.odom.on_tf(transforms, static=static)
+            if self._queue and not static:
+                self._released.extend(v for chunk in self._release() for v in chunk)
 
     def on_map(self, grid: GridMap) -> None:
         """A map from the map topic (used from the next scan)."""
@@ -201,40 +242,74 @@ class Stream:
             self.aware.on_pose(pose, frame, child)
 
     def on_camera(self, camera: CameraModel) -> None:
-        self.driver.feed(CameraEvent(camera))
+        self._in_order(CameraEvent(camera))
 
     def on_depth(self, frame: DepthFrame) -> None:
-        self.driver.feed(DepthEvent(frame))
+        self._in_order(DepthEvent(frame))
+
+    def _in_order(self, event: Event) -> None:
+        """Feed `event` now, or behind the scans that wait (a depth frame pairs with the
+        scans before it)."""
+        if self._queue:
+            self._queue.append(event)
+        else:
+            self.driver.feed(event)
 
     def feed(self, event: Event) -> list[Verdict]:
         """A driver event built by the caller (the simulator's poses, maps and mounts); a
-        scan goes through :meth:`on_scan`, a pose through the session layer when it runs."""
+        scan goes through :meth:`on_scan`, a pose through the session layer when it runs,
+        the clock through :meth:`clock`."""
         if isinstance(event, ScanEvent):
             return self.on_scan(event.scan)
         if isinstance(event, PoseEvent):
             self._poses.feed_pose(event.pose, event.v_mps, event.w_rps, event.frame)
-            return []
+            if self._queue:
+                self._released.extend(v for chunk in self._release() for v in chunk)
+            return self.take_released()
         if isinstance(event, TransformEvent):
             self.on_tf([(event.stamp_ns, tr) for tr in event.transforms], event.static)
-            return []
-        return self.driver.feed(event)
+            return self.take_released()
+        if isinstance(event, ClockEvent):
+            return self.clock(event.now_ns)
+        if isinstance(event, (DepthEvent, CameraEvent)) and self._queue:
+            self._queue.append(event)
+            return self.take_released()
+        return self.take_released() + self.driver.feed(event)
 
     # ------------------------------------------------------------------ scans and time
 
     def on_scan(self, scan: Scan) -> list[Verdict]:
-        """The verdicts `scan` completes: the ticks due before it, then its own (the session
-        map has taken it)."""
-        note = self._before_scan(scan)
-        verdicts = self.driver.feed(ScanEvent(scan))
-        return self._after_scan(verdicts, note)
+        """The verdicts `scan` completes: those released before it, the ticks due before it,
+        then its own (the session map has taken it), unless it waits for the odometry after
+        its sweep (module docstring)."""
+        return [v for chunk in self.scan_iter(scan) for v in chunk]
 
     def scan_iter(self, scan: Scan, undecodable: str = "") -> Iterator[list[Verdict]]:
         """As :meth:`on_scan`, in chunks of at most ~TICKS_PER_CHUNK verdicts; the scan's
-        own verdict ends the last chunk.
+        own verdict, when it is scored now, ends the last chunk.
 
         `undecodable`: why the message could not be decoded (`scan` then stands in for it,
         without beams): the reason replaces the engine's "empty scan", and no map, pose or
         session serves it."""
+        if self._released:
+            yield self.take_released()
+        stamp = int(scan.stamp_ns)
+        head = self._first_held()
+        if head is not None and stamp < int(head.scan.stamp_ns):
+            yield from self._release(everything=True)  # time went back: nothing waits for it
+        self._now_ns = stamp
+        if self._queue:
+            yield from self._release()
+        end = self._waits_for(scan, undecodable)
+        if end is None and not self._queue:
+            yield from self._score(scan, undecodable)
+            return
+        last = stamp if end is None else end
+        self._queue.append(_Held(scan, undecodable, end is not None, last,
+                                 last + self._wait_ns))
+        self.held += end is not None
+
+    def _score(self, scan: Scan, undecodable: str) -> Iterator[list[Verdict]]:
         note = "" if undecodable else self._before_scan(scan)
         verdicts: list[Verdict] = []
         for chunk in self.driver.feed_iter(ScanEvent(scan)):
@@ -242,6 +317,64 @@ class Stream:
                 yield verdicts
             verdicts = chunk
         yield self._after_scan(verdicts, note, undecodable)
+
+    def _odom_newest_ns(self) -> int | None:
+        newest = getattr(self.engine.poses, "newest_ns", None)
+        return newest(FRAME_ODOM) if newest is not None else None
+
+    def _waits_for(self, scan: Scan, undecodable: str) -> int | None:
+        """The stamp of `scan`'s last beam when it should wait for the odometry after it;
+        None when it need not (no wait configured, no odometry yet, already covered, an
+        undecodable or beamless scan)."""
+        if not self._holds or undecodable:
+            return None
+        newest = self._odom_newest_ns()
+        if newest is None:
+            return None
+        try:
+            end = sweep_end_ns(scan)
+        except (AttributeError, TypeError, ValueError, IndexError):
+            return None  # not a scan the engine can read: scored now, with its reason
+        if end <= int(scan.stamp_ns) or newest >= end:
+            return None
+        return end
+
+    def _first_held(self) -> _Held | None:
+        for item in self._queue:
+            if isinstance(item, _Held):
+                return item
+        return None
+
+    def _release(self, everything: bool = False) -> Iterator[list[Verdict]]:
+        """Score the queue's head while it may go: its odometry came, its wait is over, it
+        did not wait (it kept its place), or `everything`."""
+        while self._queue:
+            item = self._queue[0]
+            if not isinstance(item, _Held):
+                self._queue.popleft()
+                self.driver.feed(item)
+                continue
+            if not (everything or not item.waits):
+                newest = self._odom_newest_ns()
+                if newest is None or newest < item.end_ns:
+                    if self._now_ns is None or self._now_ns < item.deadline_ns:
+                        return
+                    self.waited_out += 1
+            self._queue.popleft()
+            yield from self._score(item.scan, item.undecodable)
+
+    def take_released(self) -> list[Verdict]:
+        """The verdicts TF or pose messages completed (held scans scored) since the last
+        call, in time order."""
+        out, self._released = self._released, []
+        return out
+
+    def flush(self) -> list[Verdict]:
+        """Score every scan still waiting (the end of a recording): the released verdicts,
+        then theirs, with the odometry there is."""
+        out = self.take_released()
+        out.extend(v for chunk in self._release(everything=True) for v in chunk)
+        return out
 
     def _before_scan(self, scan: Scan) -> str:
         """The map and the poses for `scan`; the map's note when it has none."""
@@ -267,12 +400,23 @@ class Stream:
         return self.session.take_reflections() if self.session is not None else None
 
     def clock(self, now_ns: int) -> list[Verdict]:
-        """The watchdog's verdicts due up to `now_ns` (the scans' clock)."""
-        return self.driver.feed(ClockEvent(int(now_ns)))
+        """The watchdog's verdicts due up to `now_ns` (the scans' clock), after the scans
+        whose wait it ends; short of a scan still waiting."""
+        return [v for chunk in self.clock_iter(now_ns) for v in chunk]
 
     def clock_iter(self, now_ns: int) -> Iterator[list[Verdict]]:
         """As :meth:`clock`, in bounded chunks."""
-        return self.driver.feed_iter(ClockEvent(int(now_ns)))
+        now = int(now_ns)
+        if self._released:
+            yield self.take_released()
+        if self._queue:
+            self._now_ns = now
+            yield from self._release()
+            head = self._first_held()
+            if head is not None:
+                # the ticks strictly before the waiting scan: it arrived, so none after it
+                now = min(now, int(head.scan.stamp_ns) - 1)
+        yield from self.driver.feed_iter(ClockEvent(now))
 
     def skip_ticks(self, scan: Scan) -> int:
         """Re-arm the watchdog at `scan` without the ticks before it (a forward clock jump

@@ -243,8 +243,14 @@ class SimRun:
         if ref_map is not None:
             stream.feed(MapEvent(ref_map))
         out: list[Verdict] = []
+        flushed = False
         for ev in self.engine_events(poses, end, odom):
+            if isinstance(ev, ClockEvent):  # the run's end: what still waits is scored first
+                out.extend(stream.flush())
+                flushed = True
             out.extend(stream.feed(ev))
+        if not flushed:
+            out.extend(stream.flush())  # the scans still waiting for the odometry after them
         return out
 
     def events(self) -> Iterator[tuple[str, int, Any]]:
