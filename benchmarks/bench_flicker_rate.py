@@ -24,9 +24,17 @@ interpolated over the sweep), once with `deskew.max_wait_s` 0 (no wait: the firs
 and twist for the whole sweep, the behaviour before the wait existed) and once with the
 profile's value, side by side; it also counts how many sweeps were interpolated.
 
+`--sweep-error` (stream path) measures the deskew itself on the clean arena: for every scan,
+the largest error over its beams of the turn since the first beam (the sweep's yaw from the
+pose the stream gave the detectors, against the simulator's ground truth), no wait vs wait.
+
+`--detection glass,mirror,shining` (stream path) scores those arena conditions instead of the
+clean worlds: per-beam precision / recall of the union of the three against the simulator's
+labels (wrong returned beams whose first surface is the condition's material), no wait vs wait.
+
     .venv/bin/python benchmarks/bench_flicker_rate.py [--duration-s 30] [--trials 1]
         [--sensors 10,4,2,1] [--odometry ekf,ekf-noisy,wheels] [--worlds arena,office]
-        [--path contexts|stream]
+        [--path contexts|stream] [--detection glass,mirror,shining] [--sweep-error]
 """
 
 from __future__ import annotations
@@ -39,12 +47,16 @@ from dataclasses import replace
 
 import numpy as np
 
+from sentinel_slam.core.beam_rays import beam_period_s, sweep
+from sentinel_slam.core.detectors import ScanContext
 from sentinel_slam.core.geometric import effective_limits
+from sentinel_slam.paper.analysis.detection import beam_labels
 from sentinel_slam.paper.analysis.mapless import (
     MAPLESS,
     mapless_params,
     run_contexts,
     run_detectors,
+    surface_materials,
 )
 from sentinel_slam.params import get_profile
 from sentinel_slam.ros.stream import Stream
@@ -69,8 +81,8 @@ def _register(name: str, n: int, rate_hz: float) -> None:
         source=f"the A2M12 preset at {rate_hz:g} Hz with {n} beams: a benchmark's variant")
 
 
-def _world(name: str, preset: str, odometry: str, duration_s: float):
-    w = (builtin_world(name, "clean").with_duration(duration_s)
+def _world(name: str, preset: str, odometry: str, duration_s: float, condition: str = "clean"):
+    w = (builtin_world(name, condition).with_duration(duration_s)
          .with_sensors(depth_enabled=False, lidar_preset=preset))
     if odometry == "ekf-noisy":
         r = w.robot
@@ -111,8 +123,13 @@ def _shares(flags: dict[str, np.ndarray], valid: np.ndarray) -> list[float]:
 
 def _stream_shares(run, params) -> tuple[list[float], int, int]:
     """The run's /tf_static, /tf and /scan messages through one Stream, in time order (as a
-    bag scorer hands them); the shares flagged, the scans, and how many of their sweeps were
-    interpolated between odometry poses."""
+    bag scorer hands them); the shares flagged, the scans, and how many of their sweeps
+    waited for the odometry after them and got it."""
+    flags, valid, n_scans, got = _stream_flags(run, params)
+    return _shares(flags, valid), n_scans, got
+
+
+def _stream_flags(run, params):
     stream = Stream(params)
     verdicts = []
     for topic, stamp, value in run.events():
@@ -128,7 +145,98 @@ def _stream_shares(run, params) -> tuple[list[float], int, int]:
     flags = {k: np.vstack([v.detection[k].flags if v.detection[k].flags is not None
                            else np.zeros(n, bool) for v in scans]) for k in MAPLESS}
     valid = np.vstack([_valid(v.scan, params) for v in scans])
-    return _shares(flags, valid), len(scans), stream.held - stream.waited_out
+    return flags, valid, len(scans), stream.held - stream.waited_out
+
+
+def _sweep_turn_errors(run, params) -> np.ndarray:
+    """Per scan, the largest error (rad) over its beams of the laser's turn since the first
+    beam as the detectors got it (the stream's odom pose, its sweep) against the ground
+    truth's; NaN for a scan without an odom pose."""
+    stream = Stream(params)
+    asked: dict[int, object] = {}
+    ask = stream.engine.poses.laser_in
+
+    def laser_in(frame, stamp_ns, end_ns=None):
+        got = ask(frame, stamp_ns, end_ns)
+        if frame == "odom" and end_ns is not None:
+            asked[int(stamp_ns)] = got
+        return got
+
+    stream.engine.poses.laser_in = laser_in
+    for topic, stamp, value in run.events():
+        if topic in ("/tf", "/tf_static"):
+            stream.on_tf([(stamp, t) for t in value], static=topic == "/tf_static")
+            stream.take_released()
+        elif isinstance(value, Scan):
+            stream.on_scan(value)
+    stream.flush()
+    gt = run.ground_truth
+    gts, gyaw = gt.stamp_ns.astype(np.float64), np.unwrap(gt.yaw)
+    out = np.full(len(run.scans), np.nan)
+    for i, sc in enumerate(run.scans):
+        lm = asked.get(int(sc.stamp_ns))
+        if lm is None:
+            continue
+        ctx = ScanContext(scan=sc, valid=_valid(sc, params), limits=(0.0, np.inf),
+                          laser_in_odom=lm)
+        yaw = sweep(ctx).yaw
+        t = sc.stamp_ns + np.arange(sc.n_beams) * beam_period_s(sc) * 1e9
+        true_turn = np.interp(t, gts, gyaw) - np.interp(t[0], gts, gyaw)
+        out[i] = float(np.max(np.abs((yaw - yaw[0]) - true_turn)))
+    return out
+
+
+def _sweep_table(a, p, no_wait) -> None:
+    print("| sensor | odometry | scans | turn error p50 no wait | p50 wait | p99 no wait "
+          "| p99 wait | max no wait | max wait |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for hz in (int(s) for s in a.sensors.split(",")):
+        preset, n = SENSORS[hz]
+        _register(preset, n, float(hz))
+        for odo in a.odometry.split(","):
+            run = _run(_world("arena", preset, odo, a.duration_s), 0, odo)
+            b, w = _sweep_turn_errors(run, no_wait), _sweep_turn_errors(run, p)
+            cells = " | ".join(f"{np.degrees(np.nanpercentile(x, q)):.3f} deg"
+                               for q in (50, 99, 100) for x in (b, w))
+            print(f"| {hz} Hz, {360 / n:g} deg | {odo} | {len(run.scans)} | {cells} |",
+                  flush=True)
+
+
+def _detection(run, params, condition: str) -> tuple[float, float, float, int]:
+    """Precision and recall of the union over the wrong returned beams on the condition's
+    material, the share of valid beams flagged, and the flagged beams."""
+    flags, valid, _, _ = _stream_flags(run, params)
+    union = np.zeros_like(valid)
+    for f in flags.values():
+        union |= f
+    lab = beam_labels(run)
+    mat, names = surface_materials(run)
+    material = {"glass": "glass", "mirror": "mirror", "shining": "foil"}[condition]
+    mats = [i for i, m in enumerate(names) if material in m]
+    on = lab.returned & np.isin(mat, mats)
+    f = union & lab.returned
+    tp = int(np.count_nonzero(f & lab.wrong & on))
+    fp = int(np.count_nonzero(f & ~lab.wrong))
+    fn = int(np.count_nonzero(~f & lab.wrong & on))
+    return (tp / max(tp + fp, 1), tp / max(tp + fn, 1),
+            float((union & valid).sum() / max(valid.sum(), 1)), int(f.sum()))
+
+
+def _detection_table(a, p, no_wait) -> None:
+    print("| sensor | odometry | condition | precision no wait | precision wait | recall no wait "
+          "| recall wait | flagged no wait | flagged wait |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for hz in (int(s) for s in a.sensors.split(",")):
+        preset, n = SENSORS[hz]
+        _register(preset, n, float(hz))
+        for odo in a.odometry.split(","):
+            for cond in a.detection.split(","):
+                run = _run(_world("arena", preset, odo, a.duration_s, cond), 0, odo)
+                b = _detection(run, no_wait, cond)
+                w = _detection(run, p, cond)
+                print(f"| {hz} Hz, {360 / n:g} deg | {odo} | arena {cond} | {b[0]:.3f} | "
+                      f"{w[0]:.3f} | {b[1]:.3f} | {w[1]:.3f} | {100 * b[2]:.2f} % | "
+                      f"{100 * w[2]:.2f} % |", flush=True)
 
 
 def main() -> None:
@@ -139,9 +247,21 @@ def main() -> None:
     ap.add_argument("--odometry", default=",".join(ODOMETRY))
     ap.add_argument("--worlds", default="arena,office")
     ap.add_argument("--path", choices=("contexts", "stream"), default="contexts")
+    ap.add_argument("--detection", default="", help="arena failure conditions (stream path)")
+    ap.add_argument("--sweep-error", action="store_true", help="the deskew's turn error")
     a = ap.parse_args()
     p = mapless_params(get_profile("deployment"))
     print(f"load before: {os.getloadavg()[0]:.2f} (1 min), cores {os.cpu_count()}\n")
+    if a.sweep_error:
+        t0 = time.perf_counter()
+        _sweep_table(a, p, p.with_values({"deskew.max_wait_s": 0.0}))
+        print(f"\nload after: {os.getloadavg()[0]:.2f} (1 min), {time.perf_counter() - t0:.0f} s")
+        return
+    if a.detection:
+        t0 = time.perf_counter()
+        _detection_table(a, p, p.with_values({"deskew.max_wait_s": 0.0}))
+        print(f"\nload after: {os.getloadavg()[0]:.2f} (1 min), {time.perf_counter() - t0:.0f} s")
+        return
     if a.path == "stream":
         cols = " | ".join(f"{k} no wait | {k} interpolated" for k in (*MAPLESS, "union"))
         print(f"| sensor | odometry | world | scans | sweeps that waited and got it | {cols} |")

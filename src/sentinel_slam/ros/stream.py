@@ -11,8 +11,10 @@ always through its :class:`~..core.driver.Driver`::
     stream.on_pose(pose, frame, child)          # with pose_topic: every pose message
     stream.on_camera(camera); stream.on_depth(frame)
     verdicts = stream.on_scan(scan)             # the ticks due before it, then its verdict
+    verdicts = stream.take_released()           # after on_tf: scans that waited for it
     grid = stream.take_reflections()            # the session map's grid when it changed
     verdicts = stream.clock(now_ns)             # the watchdog's ticks due by then
+    verdicts = stream.flush()                   # the end: the scans still waiting
 
 What the stream holds follows from the parameters and what it is given, decided here only:
 
