@@ -132,7 +132,7 @@ def test_without_a_pose_after_the_sweep_it_extrapolates_as_before():
     lm = fp.laser_in(FRAME_ODOM, T0, end)
     assert lm.deskew == DESKEW_EXTRAPOLATED
     assert lm.knots is None
-    # the latest pose at or before the first beam, with its own twist
+    # the pose nearest the first beam (the one at it), with its own twist
     assert lm == fp.laser_in(FRAME_ODOM, T0)
     x, y, yaw = _truth(0.0)
     assert (lm.x, lm.y) == pytest.approx(
@@ -161,3 +161,12 @@ def test_a_pose_stamped_before_the_latest_starts_the_history_again():
     assert fp.newest_ns(FRAME_ODOM) == T0
     assert fp.laser_in(FRAME_ODOM, T0).x == 2.0
     assert fp.laser_in(FRAME_ODOM, T0 + 5_000_000_000) is None   # the old time is gone
+
+
+def test_the_extrapolation_starts_from_the_pose_nearest_the_stamp():
+    fp = FedPoses(stale_s=0.5)
+    fp.feed(Pose2D(0.0, 0.0, 0.0, T0 - 400_000_000), 1.0, 0.0, FRAME_ODOM)
+    fp.feed(Pose2D(5.0, 0.0, 0.0, T0 + 10_000_000), 1.0, 0.0, FRAME_ODOM)
+    # without the sweep's end: from the sample 10 ms after, not the one 0.4 s before
+    assert fp.laser_in(FRAME_ODOM, T0).x == pytest.approx(5.0 - 0.01)
+    assert fp.laser_in(FRAME_ODOM, T0 - 300_000_000).x == pytest.approx(0.1)

@@ -25,7 +25,7 @@ import numpy as np
 from . import kernels
 
 __all__ = ["TAYLOR_MAX_RAD", "Rays", "Sweep", "beam_period_s", "beam_rays", "cos_sin_small",
-           "scan_directions", "sweep", "sweep_end_ns", "sweep_knot_poses"]
+           "scan_directions", "sweep", "sweep_end_ns"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -184,29 +184,26 @@ def _sweep_numpy(period, x, y, yaw0, vx, vy, w, a0, inc, cy0, sy0, cth, sth, out
     out[7] = sd
 
 
-def sweep_knot_poses(period: float, n: int, knots) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The laser's x, y, yaw at each of `n` beams fired `period` s apart: the base
-    interpolated linearly in time between the `knots` (:class:`~.map_consistency.SweepKnots`),
-    then its mount."""
-    t = np.arange(n) * period
-    bx, by = np.interp(t, knots.t_s, knots.x), np.interp(t, knots.t_s, knots.y)
-    byaw = np.interp(t, knots.t_s, knots.yaw)
-    mx, my, myaw = knots.mount
-    cb, sb = np.cos(byaw), np.sin(byaw)
-    return bx + cb * mx - sb * my, by + sb * mx + cb * my, byaw + myaw
-
-
 def _sweep_knots(period, knots, yaw0, a0, inc, cy0, sy0, cth, sth, out) -> None:
-    """The sweep with each beam's pose interpolated between the knots (no compiled kernel:
-    the interpolation dominates, and it is numpy's)."""
+    """The sweep with each beam's pose interpolated between the knots
+    (:class:`~.map_consistency.SweepKnots`): the base linearly in time, then its mount. The
+    turn since the first beam gives every rotation (one cosine and sine per beam, by its
+    Taylor series while small); no compiled kernel: numpy's interpolation dominates."""
     n = cth.shape[0]
-    out[0], out[1], yaw = sweep_knot_poses(period, n, knots)
-    turn = yaw - yaw0
+    t = np.arange(n) * period
+    kt = knots.t_s
+    bx, by = np.interp(t, kt, knots.x), np.interp(t, kt, knots.y)
+    turn = np.interp(t, kt, knots.yaw - knots.yaw[0])
     if np.max(np.abs(turn), initial=0.0) <= TAYLOR_MAX_RAD:
         cd, sd = cos_sin_small(turn)
     else:
         cd, sd = np.cos(turn), np.sin(turn)
-    out[2] = yaw
+    mx, my, _ = knots.mount
+    cb0, sb0 = math.cos(float(knots.yaw[0])), math.sin(float(knots.yaw[0]))
+    cb, sb = cb0 * cd - sb0 * sd, sb0 * cd + cb0 * sd
+    out[0] = bx + cb * mx - sb * my
+    out[1] = by + sb * mx + cb * my
+    out[2] = yaw = yaw0 + turn
     out[3] = yaw + a0 + np.arange(n) * inc
     cyaw, syaw = cy0 * cd - sy0 * sd, sy0 * cd + cy0 * sd
     out[4] = cyaw * cth - syaw * sth

@@ -68,9 +68,9 @@ class FedPoses:
 
     `laser_in(frame, stamp, end)` interpolates the poses that bracket the sweep [stamp, end]
     when every gap between them is at most `max_gap_s` (module docstring), else extrapolates
-    the latest pose at or before `stamp` (the earliest if none) to `stamp` with its twist. A
-    pose further than `stale_s` from the asked stamp gives None (the map detectors then say
-    "no pose"). `set_mount(T_base_link<-laser)`
+    the pose nearest `stamp` (the latest fed, unless the scan waited for later ones) to `stamp`
+    with its twist. A pose further than `stale_s` from the asked stamp gives None (the map
+    detectors then say "no pose"). `set_mount(T_base_link<-laser)`
     places the LiDAR on the base (identity until then).
     """
 
@@ -114,7 +114,7 @@ class FedPoses:
             got = self._over_sweep(h, int(stamp_ns), int(end_ns))
             if got is not None:
                 return got
-        t0, x, y, yaw, v, w = self._latest_at(h, int(stamp_ns))
+        t0, x, y, yaw, v, w = self._nearest(h, int(stamp_ns))
         dt = (int(stamp_ns) - t0) * 1e-9
         if abs(dt) > self.stale_s:
             return None
@@ -132,12 +132,17 @@ class FedPoses:
                            deskew=DESKEW_EXTRAPOLATED)
 
     @staticmethod
-    def _latest_at(h: deque[_Sample], stamp_ns: int) -> _Sample:
-        """The latest sample at or before `stamp_ns`, else the earliest: the latest of all
-        unless a held scan is scored after later poses arrived."""
+    def _nearest(h: deque[_Sample], stamp_ns: int) -> _Sample:
+        """The sample nearest `stamp_ns` of the latest at or before it and the first after it
+        (the earlier on a tie): the latest of all unless later poses arrived before the scan
+        was scored (it waited for them)."""
+        after = None
         for smp in reversed(h):
             if smp[0] <= stamp_ns:
+                if after is not None and after[0] - stamp_ns < stamp_ns - smp[0]:
+                    return after
                 return smp
+            after = smp
         return h[0]
 
     def _over_sweep(self, h: deque[_Sample], t0: int, t1: int) -> LaserMotion | None:
