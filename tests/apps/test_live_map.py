@@ -361,8 +361,9 @@ def test_mapless_detectors_get_the_odom_pose_live_as_offline():
     params = get_profile("paper").with_values(MAPLESS)
     world = room_ranges(np.vstack([ROOM, CABINET]))
     msgs = [static_tf(), *scan_messages(0, 12, world)]
-    core = NodeCore(params, lambda k, p: None, log=lambda _: None, mono_ns=lambda: 0,
-                    wall_ns=lambda: 0)
+    clock = [0]
+    core = NodeCore(params, lambda k, p: None, log=lambda _: None, mono_ns=lambda: clock[0],
+                    wall_ns=lambda: clock[0])
     assert core.wants_tf
     assert core.aware is None
     assert core.publishes_beams                      # the map-less masks go to /sentinel/beams
@@ -372,6 +373,10 @@ def test_mapless_detectors_get_the_odom_pose_live_as_offline():
     for key, payload in msgs:
         core.handle(key, payload)
     assert core.odom.poses == 12
+    # the last scans wait for the odometry after their sweep until the clock ends the wait
+    assert len([v for v in live if v.kind is VerdictKind.SCAN]) < 12
+    clock[0] = round(params.deskew.max_wait_s * 1e9) + 200_000_000
+    core.tick()
     live_scans = [v for v in live if v.kind is VerdictKind.SCAN]
     assert len(live_scans) == 12
     for res in live_scans[-1].detection.values():

@@ -262,6 +262,7 @@ class NodeCore:
             released = self.stream.take_released()  # scans that waited for this odometry
             if released:
                 self._emit(released, None)
+                self._publish_reflections()
 
     def _on_map(self, msg: Any) -> None:
         if self.maps is None:
@@ -317,6 +318,10 @@ class NodeCore:
         self._emit(verdicts[:-1] if own else verdicts, None)
         if own:
             self._emit(verdicts[-1:], t0_ns)
+        self._publish_reflections()
+
+    def _publish_reflections(self) -> None:
+        """The session map's grid, when the scans just scored changed it."""
         grid = self.stream.take_reflections()
         if grid is not None:
             self.publish("reflections", pad4(reflections_payload(grid)))

@@ -298,16 +298,25 @@ def _run(
     bag_time: dict[int, int] = {}
 
     def emit(verdicts: list[Verdict], off: int) -> None:
+        scan_at = None
         for v in verdicts:
             at = bag_time.pop(id(v.scan), None) if v.kind is VerdictKind.SCAN else None
             if at is None:
                 at = v.stamp_ns + off
+            if v.kind is VerdictKind.SCAN:
+                scan_at = at
             outputs.write(v, at)
             if sink is not None:
                 sink.write(v)
             stats.add(v)
             if on_verdict is not None:
                 on_verdict(v)
+        if scan_at is not None:
+            # the session map's grid those scans made, at the bag time of the last of them
+            grid_out = stream.take_reflections()
+            if grid_out is not None:
+                outputs.write_reflections(grid_out, scan_at)
+
 
     def undecodable(topic: str) -> None:
         res.undecodable[topic] = res.undecodable.get(topic, 0) + 1
@@ -364,9 +373,6 @@ def _run(
                     offset, last_scan = now - scan.stamp_ns, scan
                 if offset is None:
                     offset = prev_off
-                grid_out = stream.take_reflections()
-                if grid_out is not None:
-                    outputs.write_reflections(grid_out, now)
             elif cross and topic == depth_topic and bag.cdr_msgtype(raw.connection) == image_type:
                 try:
                     frame = msg_to_depth(bag.deserialize(raw))

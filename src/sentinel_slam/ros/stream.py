@@ -284,7 +284,7 @@ class Stream:
         """The verdicts `scan` completes: those released before it, the ticks due before it,
         then its own (the session map has taken it), unless it waits for the odometry after
         its sweep (module docstring)."""
-        return [v for chunk in self.scan_iter(scan) for v in chunk]
+        return [v for chunk in self._scan_iter(scan, "", chunked=False) for v in chunk]
 
     def scan_iter(self, scan: Scan, undecodable: str = "") -> Iterator[list[Verdict]]:
         """As :meth:`on_scan`, in chunks of at most ~TICKS_PER_CHUNK verdicts; the scan's
@@ -293,26 +293,36 @@ class Stream:
         `undecodable`: why the message could not be decoded (`scan` then stands in for it,
         without beams): the reason replaces the engine's "empty scan", and no map, pose or
         session serves it."""
+        return self._scan_iter(scan, undecodable, chunked=True)
+
+    def _scan_iter(self, scan: Scan, undecodable: str, chunked: bool
+                   ) -> Iterator[list[Verdict]]:
         if self._released:
             yield self.take_released()
         stamp = int(scan.stamp_ns)
         head = self._first_held()
         if head is not None and stamp < int(head.scan.stamp_ns):
-            yield from self._release(everything=True)  # time went back: nothing waits for it
+            # time went back: nothing waits for it
+            yield from self._release(everything=True, chunked=chunked)
         self._now_ns = stamp
         if self._queue:
-            yield from self._release()
+            yield from self._release(chunked=chunked)
         end = self._waits_for(scan, undecodable)
         if end is None and not self._queue:
-            yield from self._score(scan, undecodable)
+            yield from self._score(scan, undecodable, chunked)
             return
         last = stamp if end is None else end
         self._queue.append(_Held(scan, undecodable, end is not None, last,
                                  last + self._wait_ns))
         self.held += end is not None
 
-    def _score(self, scan: Scan, undecodable: str) -> Iterator[list[Verdict]]:
+    def _score(self, scan: Scan, undecodable: str, chunked: bool = False
+               ) -> Iterator[list[Verdict]]:
+        """Score `scan` now: its verdicts, in bounded chunks when `chunked`."""
         note = "" if undecodable else self._before_scan(scan)
+        if not chunked:
+            yield self._after_scan(self.driver.feed(ScanEvent(scan)), note, undecodable)
+            return
         verdicts: list[Verdict] = []
         for chunk in self.driver.feed_iter(ScanEvent(scan)):
             if verdicts:
@@ -347,7 +357,8 @@ class Stream:
                 return item
         return None
 
-    def _release(self, everything: bool = False) -> Iterator[list[Verdict]]:
+    def _release(self, everything: bool = False, chunked: bool = False
+                 ) -> Iterator[list[Verdict]]:
         """Score the queue's head while it may go: its odometry came, its wait is over, it
         did not wait (it kept its place), or `everything`."""
         while self._queue:
@@ -363,7 +374,7 @@ class Stream:
                         return
                     self.waited_out += 1
             self._queue.popleft()
-            yield from self._score(item.scan, item.undecodable)
+            yield from self._score(item.scan, item.undecodable, chunked)
 
     def take_released(self) -> list[Verdict]:
         """The verdicts TF or pose messages completed (held scans scored) since the last
@@ -404,21 +415,27 @@ class Stream:
     def clock(self, now_ns: int) -> list[Verdict]:
         """The watchdog's verdicts due up to `now_ns` (the scans' clock), after the scans
         whose wait it ends; short of a scan still waiting."""
-        return [v for chunk in self.clock_iter(now_ns) for v in chunk]
+        return [v for chunk in self._clock(now_ns, chunked=False) for v in chunk]
 
     def clock_iter(self, now_ns: int) -> Iterator[list[Verdict]]:
         """As :meth:`clock`, in bounded chunks."""
+        return self._clock(now_ns, chunked=True)
+
+    def _clock(self, now_ns: int, chunked: bool) -> Iterator[list[Verdict]]:
         now = int(now_ns)
         if self._released:
             yield self.take_released()
         if self._queue:
             self._now_ns = now
-            yield from self._release()
+            yield from self._release(chunked=chunked)
             head = self._first_held()
             if head is not None:
                 # the ticks strictly before the waiting scan: it arrived, so none after it
                 now = min(now, int(head.scan.stamp_ns) - 1)
-        yield from self.driver.feed_iter(ClockEvent(now))
+        if chunked:
+            yield from self.driver.feed_iter(ClockEvent(now))
+        else:
+            yield self.driver.feed(ClockEvent(now))
 
     def skip_ticks(self, scan: Scan) -> int:
         """Re-arm the watchdog at `scan` without the ticks before it (a forward clock jump
