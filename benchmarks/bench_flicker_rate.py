@@ -26,7 +26,8 @@ profile's value, side by side; it also counts how many sweeps were interpolated.
 
 `--sweep-error` (stream path) measures the deskew itself on the clean arena: for every scan,
 the largest error over its beams of the turn since the first beam (the sweep's yaw from the
-pose the stream gave the detectors, against the simulator's ground truth), no wait vs wait.
+pose the stream gave the detectors, against the simulator's ground truth), no wait vs wait,
+over the scans whose sweep the wait interpolated (all but a run's last).
 
 `--detection glass,mirror,shining` (stream path) scores those arena conditions instead of the
 clean worlds: per-beam precision / recall of the union of the three against the simulator's
@@ -50,6 +51,7 @@ import numpy as np
 from sentinel_slam.core.beam_rays import beam_period_s, sweep
 from sentinel_slam.core.detectors import ScanContext
 from sentinel_slam.core.geometric import effective_limits
+from sentinel_slam.core.map_consistency import DESKEW_INTERPOLATED
 from sentinel_slam.paper.analysis.detection import beam_labels
 from sentinel_slam.paper.analysis.mapless import (
     MAPLESS,
@@ -148,10 +150,10 @@ def _stream_flags(run, params):
     return flags, valid, len(scans), stream.held - stream.waited_out
 
 
-def _sweep_turn_errors(run, params) -> np.ndarray:
+def _sweep_turn_errors(run, params) -> tuple[np.ndarray, np.ndarray]:
     """Per scan, the largest error (rad) over its beams of the laser's turn since the first
     beam as the detectors got it (the stream's odom pose, its sweep) against the ground
-    truth's; NaN for a scan without an odom pose."""
+    truth's (NaN for a scan without an odom pose), and whether its sweep was interpolated."""
     stream = Stream(params)
     asked: dict[int, object] = {}
     ask = stream.engine.poses.laser_in
@@ -173,33 +175,36 @@ def _sweep_turn_errors(run, params) -> np.ndarray:
     gt = run.ground_truth
     gts, gyaw = gt.stamp_ns.astype(np.float64), np.unwrap(gt.yaw)
     out = np.full(len(run.scans), np.nan)
+    interpolated = np.zeros(len(run.scans), bool)
     for i, sc in enumerate(run.scans):
         lm = asked.get(int(sc.stamp_ns))
         if lm is None:
             continue
+        interpolated[i] = lm.deskew == DESKEW_INTERPOLATED
         ctx = ScanContext(scan=sc, valid=_valid(sc, params), limits=(0.0, np.inf),
                           laser_in_odom=lm)
         yaw = sweep(ctx).yaw
         t = sc.stamp_ns + np.arange(sc.n_beams) * beam_period_s(sc) * 1e9
         true_turn = np.interp(t, gts, gyaw) - np.interp(t[0], gts, gyaw)
         out[i] = float(np.max(np.abs((yaw - yaw[0]) - true_turn)))
-    return out
+    return out, interpolated
 
 
 def _sweep_table(a, p, no_wait) -> None:
-    print("| sensor | odometry | scans | turn error p50 no wait | p50 wait | p99 no wait "
-          "| p99 wait | max no wait | max wait |")
+    print("| sensor | odometry | scans (interpolated) | turn error p50 no wait | p50 wait "
+          "| p99 no wait | p99 wait | max no wait | max wait |")
     print("|---|---|---|---|---|---|---|---|---|")
     for hz in (int(s) for s in a.sensors.split(",")):
         preset, n = SENSORS[hz]
         _register(preset, n, float(hz))
         for odo in a.odometry.split(","):
             run = _run(_world("arena", preset, odo, a.duration_s), 0, odo)
-            b, w = _sweep_turn_errors(run, no_wait), _sweep_turn_errors(run, p)
-            cells = " | ".join(f"{np.degrees(np.nanpercentile(x, q)):.3f} deg"
+            (b, _), (w, inter) = _sweep_turn_errors(run, no_wait), _sweep_turn_errors(run, p)
+            # over the scans the wait got the later pose for (the run's last scan has none)
+            cells = " | ".join(f"{np.degrees(np.nanpercentile(x[inter], q)):.3f} deg"
                                for q in (50, 99, 100) for x in (b, w))
-            print(f"| {hz} Hz, {360 / n:g} deg | {odo} | {len(run.scans)} | {cells} |",
-                  flush=True)
+            print(f"| {hz} Hz, {360 / n:g} deg | {odo} | {len(run.scans)} ({inter.sum()}) | "
+                  f"{cells} |", flush=True)
 
 
 def _detection(run, params, condition: str) -> tuple[float, float, float, int]:
