@@ -345,6 +345,8 @@ class NodeCore:
             return
         if stamp - now <= _JUMP_TOLERANCE_NS:
             return  # ordinary lateness: the engine emits the few ticks due before the scan
+        # the scans waiting for odometry are from before the jump: scored now, not after it
+        self._emit(self.stream.flush(), None)
         self._emit(self.stream.clock(now), None)
         skipped = self.stream.skip_ticks(scan)
         if skipped:
