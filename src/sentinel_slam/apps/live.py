@@ -75,6 +75,7 @@ __all__ = [
 # A scan stamped this far ahead of the watchdog's wall-clock "now" is a clock jump, not a late
 # scan (transport jitter is milliseconds).
 _JUMP_TOLERANCE_NS = 250_000_000
+_TAKEN_MAX = 1024  # scans taken and not yet scored (each waits at most deskew.max_wait_s)
 
 
 def log_stderr(line: str) -> None:
@@ -133,6 +134,7 @@ class NodeCore:
         self.use_camera = bool(params.topics.depth) and params.cross_modal.enabled
         self.profile = params.profile_label  # named in every diagnostic and status line
         self._last_stamp_ns: int | None = None
+        self._taken_ns: dict[int, int] = {}  # scan id -> when it was taken (perf_counter ns)
         self._last_arrival_ns: int | None = None
         self.last_verdict: Verdict | None = None
         self.health = LinkHealth(self, mono_ns())
@@ -309,15 +311,15 @@ class NodeCore:
         scan = M.msg_to_scan(msg)
         arrival = self.mono_ns()
         self._skip_catch_up(scan, arrival)
+        # the time taken is measured from the scan's take to its /scan_adapted, also when it
+        # waits for the odometry after its sweep and comes out with a later message
+        if len(self._taken_ns) > _TAKEN_MAX:
+            self._taken_ns.clear()  # only scans never scored could fill it
+        self._taken_ns[id(scan)] = t0_ns
         verdicts = self.stream.on_scan(scan)  # the map note in its reason, the session fed
         self._last_stamp_ns = scan.stamp_ns
         self._last_arrival_ns = arrival
-        # the scan's own verdict ends the list unless it waits for the odometry after its
-        # sweep; the time taken is measured for its own verdict only
-        own = bool(verdicts) and verdicts[-1].scan is scan
-        self._emit(verdicts[:-1] if own else verdicts, None)
-        if own:
-            self._emit(verdicts[-1:], t0_ns)
+        self._emit(verdicts, None)
         self._publish_reflections()
 
     def _publish_reflections(self) -> None:
@@ -439,7 +441,10 @@ class NodeCore:
         st = self.stats
         published = st.published
         for v in verdicts:
-            extra = self._live_values(v, t0_ns)
+            t0 = t0_ns
+            if v.kind is VerdictKind.SCAN and t0 is None:
+                t0 = self._taken_ns.pop(id(v.scan), None)
+            extra = self._live_values(v, t0)
             for key, payload in self.outputs.payloads(v, frame=self.laser_frame, extra=extra):
                 pub(key, pad4(payload))
                 published[key] = published.get(key, 0) + 1
