@@ -75,6 +75,7 @@ __all__ = [
 # A scan stamped this far ahead of the watchdog's wall-clock "now" is a clock jump, not a late
 # scan (transport jitter is milliseconds).
 _JUMP_TOLERANCE_NS = 250_000_000
+_TAKEN_MAX = 1024  # scans taken and not yet scored (each waits at most deskew.max_wait_s)
 
 
 def log_stderr(line: str) -> None:
@@ -133,6 +134,7 @@ class NodeCore:
         self.use_camera = bool(params.topics.depth) and params.cross_modal.enabled
         self.profile = params.profile_label  # named in every diagnostic and status line
         self._last_stamp_ns: int | None = None
+        self._taken_ns: dict[int, int] = {}  # scan id -> when it was taken (perf_counter ns)
         self._last_arrival_ns: int | None = None
         self.last_verdict: Verdict | None = None
         self.health = LinkHealth(self, mono_ns())
@@ -236,6 +238,7 @@ class NodeCore:
         gate, hold), an empty TF buffer but the static transforms, the watchdog unarmed until
         the next scan. The camera model and the map in use are kept; counters go on."""
         self.stats.clock_jumps += 1
+        self._emit(self.stream.flush(), None)  # the scans waiting for odometry, in old time
         # a clock jump rebuilds the session map too: its keyframes' order and poses are lost
         self.stream = self.stream.restarted()
         self._last_stamp_ns = self._last_arrival_ns = None
@@ -258,6 +261,10 @@ class NodeCore:
     def _on_tf(self, msg: Any) -> None:
         if self.wants_tf:
             self.stream.on_tf(M.tfmsg_to_transforms(msg))
+            released = self.stream.take_released()  # scans that waited for this odometry
+            if released:
+                self._emit(released, None)
+                self._publish_reflections()
 
     def _on_map(self, msg: Any) -> None:
         if self.maps is None:
@@ -304,10 +311,19 @@ class NodeCore:
         scan = M.msg_to_scan(msg)
         arrival = self.mono_ns()
         self._skip_catch_up(scan, arrival)
+        # the time taken is measured from the scan's take to its /scan_adapted, also when it
+        # waits for the odometry after its sweep and comes out with a later message
+        if len(self._taken_ns) > _TAKEN_MAX:
+            self._taken_ns.clear()  # only scans never scored could fill it
+        self._taken_ns[id(scan)] = t0_ns
         verdicts = self.stream.on_scan(scan)  # the map note in its reason, the session fed
         self._last_stamp_ns = scan.stamp_ns
         self._last_arrival_ns = arrival
-        self._emit(verdicts, t0_ns)
+        self._emit(verdicts, None)
+        self._publish_reflections()
+
+    def _publish_reflections(self) -> None:
+        """The session map's grid, when the scans just scored changed it."""
         grid = self.stream.take_reflections()
         if grid is not None:
             self.publish("reflections", pad4(reflections_payload(grid)))
@@ -331,6 +347,8 @@ class NodeCore:
             return
         if stamp - now <= _JUMP_TOLERANCE_NS:
             return  # ordinary lateness: the engine emits the few ticks due before the scan
+        # the scans waiting for odometry are from before the jump: scored now, not after it
+        self._emit(self.stream.flush(), None)
         self._emit(self.stream.clock(now), None)
         skipped = self.stream.skip_ticks(scan)
         if skipped:
@@ -423,7 +441,10 @@ class NodeCore:
         st = self.stats
         published = st.published
         for v in verdicts:
-            extra = self._live_values(v, t0_ns)
+            t0 = t0_ns
+            if v.kind is VerdictKind.SCAN and t0 is None:
+                t0 = self._taken_ns.pop(id(v.scan), None)
+            extra = self._live_values(v, t0)
             for key, payload in self.outputs.payloads(v, frame=self.laser_frame, extra=extra):
                 pub(key, pad4(payload))
                 published[key] = published.get(key, 0) + 1
