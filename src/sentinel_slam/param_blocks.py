@@ -344,7 +344,8 @@ class SessionMapParams:
 class DeskewParams:
     """Each beam's pose over a sweep (the map-less detectors' odom pose): interpolated between
     the odometry poses that bracket the sweep, for which a scan waits a bounded time in stamp
-    time; without them, the first beam's pose and twist extrapolated over the sweep."""
+    time; without the pose after it, the poses inside the sweep interpolated and the rest
+    extrapolated with the latest one's twist (none inside: the first beam's over the sweep)."""
 
     max_wait_s: float = _p(
         0.1, "s", "one period of a 10 Hz odometry: the sample after a sweep's end comes within "

@@ -11,7 +11,11 @@ import pytest
 
 from sentinel_slam.core.beam_rays import sweep, sweep_end_ns
 from sentinel_slam.core.detectors import ScanContext
-from sentinel_slam.core.map_consistency import DESKEW_EXTRAPOLATED, DESKEW_INTERPOLATED
+from sentinel_slam.core.map_consistency import (
+    DESKEW_EXTRAPOLATED,
+    DESKEW_INTERPOLATED,
+    DESKEW_PARTIAL,
+)
 from sentinel_slam.core.poses import FRAME_ODOM, FedPoses
 from sentinel_slam.types import Pose2D, Scan, Transform
 
@@ -125,10 +129,41 @@ def test_the_interpolated_sweep_follows_a_turn_the_first_beams_twist_misses():
     assert err_extra > 0.7
 
 
-def test_without_a_pose_after_the_sweep_it_extrapolates_as_before():
+def test_without_a_pose_after_the_sweep_it_interpolates_what_it_has_and_extrapolates_the_rest():
     scan = _scan()
     end = sweep_end_ns(scan)
-    fp = _poses(until_s=0.5)                  # the odometry stops mid-sweep
+    fp = _poses(until_s=0.7)                  # the odometry stops mid-sweep, in the turn
+    lm = fp.laser_in(FRAME_ODOM, T0, end)
+    assert lm.deskew == DESKEW_PARTIAL
+    assert lm.knots is not None
+    # the same as poses fed up to the sweep's end, the last one the latest carried there
+    # with its own twist (a plain constant-twist step)
+    t, x, y, yaw = 0.7, *_truth(0.7)
+    prev = _truth(0.7 - SAMPLE_NS * 1e-9)
+    v = math.hypot(x - prev[0], y - prev[1]) / (SAMPLE_NS * 1e-9)
+    w = (yaw - prev[2]) / (SAMPLE_NS * 1e-9)
+    dt = (end - T0) * 1e-9 - t
+    ref = _poses(until_s=0.7)
+    ref.feed(Pose2D(x + v * math.cos(yaw) * dt, y + v * math.sin(yaw) * dt, yaw + w * dt, end),
+             v, w, FRAME_ODOM)
+    want = ref.laser_in(FRAME_ODOM, T0, end)
+    assert want.deskew == DESKEW_INTERPOLATED
+    assert (lm.x, lm.y, lm.yaw, lm.vx, lm.vy, lm.w) == pytest.approx(
+        (want.x, want.y, want.yaw, want.vx, want.vy, want.w), abs=1e-12)
+    np.testing.assert_allclose(lm.knots.yaw, want.knots.yaw, atol=1e-12)
+    # it follows the turn the first beam's twist misses: within what the last 0.3 s add
+    got = sweep(_ctx(scan, lm))
+    extra = sweep(_ctx(scan, fp.laser_in(FRAME_ODOM, T0)))
+    true_yaw = np.array([_truth(s)[2] for s in np.arange(scan.n_beams) * scan.time_increment])
+    true_yaw += MOUNT[2]
+    assert np.max(np.abs(got.yaw - true_yaw)) < 1e-3   # the turn is steady: its twist holds
+    assert np.max(np.abs(extra.yaw - true_yaw)) > 0.7
+
+
+def test_without_a_pose_inside_the_sweep_it_extrapolates_as_before():
+    scan = _scan()
+    end = sweep_end_ns(scan)
+    fp = _poses(until_s=0.0)                  # the latest pose is the first beam's
     lm = fp.laser_in(FRAME_ODOM, T0, end)
     assert lm.deskew == DESKEW_EXTRAPOLATED
     assert lm.knots is None

@@ -92,6 +92,7 @@ from .surfaces import unmapped_objects
 __all__ = [
     "DESKEW_EXTRAPOLATED",
     "DESKEW_INTERPOLATED",
+    "DESKEW_PARTIAL",
     "LaserMotion",
     "MapConsistency",
     "MapResult",
@@ -106,6 +107,7 @@ REASON_NO_MAP = "empty map"
 # how a LaserMotion's sweep was found: poses bracketing it, or the first beam's twist
 DESKEW_INTERPOLATED = "interpolated"
 DESKEW_EXTRAPOLATED = "extrapolated"
+DESKEW_PARTIAL = "interpolated, its tail extrapolated"
 REASON_BAD_POSE = "bad pose"
 REASON_FEW_MATCHES = "few map matches"
 
@@ -226,7 +228,8 @@ class LaserMotion:
     `knots`, when the pose provider had poses bracketing the sweep: the base's poses along
     it (:class:`SweepKnots`), which each beam's pose is interpolated from; the velocity is
     then the chord's from the first beam to the last. `deskew` says which it was
-    (:data:`DESKEW_INTERPOLATED`, :data:`DESKEW_EXTRAPOLATED`; "" when not said)."""
+    (:data:`DESKEW_INTERPOLATED`, :data:`DESKEW_PARTIAL`, :data:`DESKEW_EXTRAPOLATED`; "" when
+    not said)."""
 
     x: float
     y: float

@@ -18,13 +18,18 @@ not (a turn that starts mid-sweep at 1 Hz: degrees off). Asked with the sweep's 
 bracket the sweep when it holds them: the pose at the first beam, the chord's constant twist
 from it to the pose at the last beam, and the poses in between as knots each beam's pose is
 interpolated from (:attr:`LaserMotion.knots`, ``deskew == "interpolated"``). Without a fed pose
-at or after the sweep's end (live before it arrives, a stalled odometry, samples further apart
-than `max_gap_s`) it extrapolates the latest pose with its own twist, as before
+at or after the sweep's end (live before it arrives, a stalled odometry) but with one inside
+the sweep, it interpolates up to the latest pose and extrapolates only the rest of the sweep
+with that pose's twist (:data:`DESKEW_PARTIAL`): a live node that does not wait for the next
+odometry message still follows a turn that started mid-sweep, off by what the robot does in
+less than one odometry period. With no pose inside the sweep, or samples further apart than
+`max_gap_s`, it extrapolates the latest pose with its own twist, as before
 (``deskew == "extrapolated"``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from collections import deque
@@ -33,7 +38,13 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ..types import Pose2D, Transform
-from .map_consistency import DESKEW_EXTRAPOLATED, DESKEW_INTERPOLATED, LaserMotion, SweepKnots
+from .map_consistency import (
+    DESKEW_EXTRAPOLATED,
+    DESKEW_INTERPOLATED,
+    DESKEW_PARTIAL,
+    LaserMotion,
+    SweepKnots,
+)
 
 __all__ = ["FRAME_MAP", "FRAME_ODOM", "HISTORY_SAMPLES", "FedPoses", "PoseProvider", "mount_of"]
 
@@ -110,8 +121,15 @@ class FedPoses:
         h = self._history.get(frame)
         if not h:
             return None
-        if end_ns is not None and int(end_ns) > int(stamp_ns) and h[-1][0] >= int(end_ns):
-            got = self._over_sweep(h, int(stamp_ns), int(end_ns))
+        if end_ns is not None and int(end_ns) > int(stamp_ns):
+            t0, t1, newest = int(stamp_ns), int(end_ns), h[-1]
+            got = None
+            if newest[0] >= t1:
+                got = self._over_sweep(h, t0, t1)
+            elif newest[0] > t0 and t1 - newest[0] <= self.max_gap_ns:
+                got = self._over_sweep([*h, _extrapolate(newest, t1)], t0, t1)
+                if got is not None:
+                    got = dataclasses.replace(got, deskew=DESKEW_PARTIAL)
             if got is not None:
                 return got
         t0, x, y, yaw, v, w = self._nearest(h, int(stamp_ns))
@@ -194,3 +212,11 @@ class FedPoses:
         return LaserMotion(float(lx[0]), float(ly[0]), float(lyaw[0]),
                            (ch * dx + sh * dy) / span_s, (-sh * dx + ch * dy) / span_s,
                            dyaw / span_s, knots=knots, deskew=DESKEW_INTERPOLATED)
+
+
+def _extrapolate(smp: _Sample, t_ns: int) -> _Sample:
+    """`smp` carried to `t_ns` with its own twist (constant, as the extrapolation to a first
+    beam): the stand-in for the pose not yet fed at a sweep's end."""
+    t, x, y, yaw, v, w = smp
+    dt = (t_ns - t) * 1e-9
+    return (t_ns, x + v * math.cos(yaw) * dt, y + v * math.sin(yaw) * dt, yaw + w * dt, v, w)
