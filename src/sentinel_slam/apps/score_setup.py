@@ -49,7 +49,7 @@ class ScoreSetup:
 # What `sentinel score`'s kernel policy weighs (warm kernel cache, one core; measured in
 # benchmarks/README.md, "Near the hardware"): loading numba and its first kernel costs about a
 # CPU-second and ~120 MiB once per process; the compiled kernels save ~3 ms on each scan the
-# map-less detectors score (all three ~4.5-5.7 ms on the numpy path, ~1.5 ms compiled) and
+# map-less detectors score (all three ~4.5-5.7 ms on the numpy path, ~1.1-1.6 ms compiled) and
 # little elsewhere (the whole-scan scores and single-scan cues: within noise over 10 minutes).
 NUMBA_LOAD_CPU_S = 1.2
 COMPILED_SAVES_PER_POSED_SCAN_S = 3e-3
@@ -76,7 +76,7 @@ def choose_kernels(params: Params, map_given: bool) -> str:
 
 def compiled_gain_s(params: Params, bag: BagReader, map_given: bool) -> float:
     """CPU seconds the compiled kernels would save over the whole of `bag` (inf with a
-    reference map: the map test against a building's map is ~30x faster compiled).
+    reference map: a recording scored against a building's map takes ~8x less CPU compiled).
 
     From the bag's metadata alone: the map-less detectors score a scan only once the odom
     pose reaches it through the dynamic TF topic, so without messages there they never run
