@@ -92,12 +92,16 @@ def both(fn, calls, repeats):
 
 def map_checker(det, ref_map, scans, motions):
     """fn(calls): MapConsistency.check on the scans in turn, a fresh matcher per backend (the
-    held pose correction belongs to one stream)."""
+    held pose correction belongs to one stream), made once: its set-up (a grid map's
+    free-space distances) is the map's, not the scans' (it used to be made, and thrown away,
+    on every call: ~0.25 ms per scan of ACES's 200)."""
     matchers = {}
     valids = [score_geometric(s)[1] for s in scans]
 
     def run(calls):
-        mc = matchers.setdefault(kernels.backend(), MapConsistency(det, ref_map))
+        mc = matchers.get(kernels.backend())
+        if mc is None:
+            mc = matchers[kernels.backend()] = MapConsistency(det, ref_map)
         for i in range(calls):
             j = i % len(scans)
             s = scans[j]

@@ -482,3 +482,47 @@ def test_compiled_noise_and_tolerance_equal_the_numpy_lines(det_params, seed):
     assert flagged == inc.any()
     assert off.any()   # the test flags beams
     np.testing.assert_array_equal(missing, ~valid & (sid >= 0) & (t > 0.05) & (t < 12.0))
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_lateral_test_equals_the_numpy_path(det_params, seed):
+    """The lateral test (the rays either side of a flagged beam, the walls they meet, the span
+    between, short returns near space the map does not know to be free) compiled against
+    ``_lateral_fit``, at the map's placement and at twice it, standing and with per-beam
+    origins: the same beams cleared."""
+    from sentinel_slam.core.map_kernels import lateral_compiled
+
+    rng = np.random.default_rng(800 + seed)
+    grid = random_grid(rng)
+    sm = grid.to_segment_map()
+    mc = MapConsistency(det_params.detection, sm)
+    n = 1800
+    inc = 2 * math.pi / n
+    th = -math.pi + np.arange(n) * inc
+    cb, sb = np.cos(th), np.sin(th)
+    scans, motions = grid_scans(rng, sm, grid, 2, n)
+    for moving, (scan, mo) in zip((False, True), zip(scans, motions, strict=True),
+                                  strict=True):
+        pose = (mo.x, mo.y, mo.yaw)
+        seg = _to_laser(sm.segments, *pose)
+        t, _, _ = numpy_cast(sm, pose, -math.pi, inc, cb, sb)
+        r = scan.ranges.astype(np.float64) + rng.normal(0.0, 0.05, n)
+        ox = oy = 0.0
+        if moving:
+            ox, oy = 1e-5 * np.arange(n), -2e-5 * np.arange(n)
+        tol = rng.uniform(0.02, 0.08, n)
+        flagged = (rng.random(n) < 0.3) & np.isfinite(r)   # flagged: valid returns
+        behind = flagged & (rng.random(n) < 0.5)
+        for place in (None, 2.0 * mc._place_m):
+            ok = mc._lateral_fit(flagged, pose, t, r, cb, sb, ox, oy, seg, tol, place)
+            assert 0 < ok.sum() < flagged.sum()   # some beams pass, not all
+            cand = np.flatnonzero(flagged)
+            alpha = mc._lateral_angles(cand, t, r, place)
+            inc_f, beh_f = flagged.copy(), behind.copy()
+            with kernels.use("numba"):
+                left = lateral_compiled(mc, cand, np.cos(alpha), np.sin(alpha), pose, t, r, cb,
+                                        sb, ox, oy, seg, tol, EPS_T, 1.0 / 3.0, inc_f, beh_f)
+            np.testing.assert_array_equal(inc_f, flagged & ~ok)
+            np.testing.assert_array_equal(beh_f, behind & ~ok)
+            assert left == np.count_nonzero(flagged & ~ok)

@@ -15,8 +15,8 @@ from numba import njit
 
 from .kernels_numpy_ops import fmax
 
-__all__ = ["map_cast", "map_edge_fit", "map_noise", "map_rays", "map_refine", "map_tests",
-           "segment_cells"]
+__all__ = ["map_cast", "map_edge_fit", "map_lateral", "map_noise", "map_rays", "map_refine",
+           "map_tests", "segment_cells"]
 
 
 _TWO_PI = 2.0 * math.pi
@@ -383,6 +383,25 @@ def map_refine(r, valid, cb, sb, ox, oy, moving, noise2, n_sigma2, pose_xy2, pos
 
 
 
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _near_unfree_one(d, cb, sb, ox, oy, x, y, c, s, free_dist, gx0, gy0, gc, gs, res, within):
+    """map_consistency._near_unfree (via ``_cells_at`` and the grid's ``to_grid``) for one
+    return `d` metres along a beam (laser frame; the laser at x, y with cos / sin c, s of its
+    yaw; the grid's corner gx0, gy0 and cos / sin gc, gs of its yaw): the free-space distance
+    of its cell (0 outside the grid) is at most `within`."""
+    gh, gw = free_dist.shape
+    qx = d * cb + ox
+    qy = d * sb + oy
+    dx = x + c * qx - s * qy - gx0
+    dy = y + s * qx + c * qy - gy0
+    col = math.floor((gc * dx + gs * dy) / res)
+    row = math.floor((-gs * dx + gc * dy) / res)
+    dist = 0.0
+    if col >= 0 and col < gw and row >= 0 and row < gh:
+        dist = free_dist[int(row), int(col)]
+    return dist <= within
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def map_tests(r, valid, t, sid, den, noise2, cb, sb, ox, oy, moving, lo, hi, n_sigma, place_m,
               half_div, min_error_m, cos_cap, x, y, c, s, free_dist, gx0, gy0, gc, gs, res):
@@ -399,8 +418,7 @@ def map_tests(r, valid, t, sid, den, noise2, cb, sb, ox, oy, moving, lo, hi, n_s
     behind = np.empty(n, dtype=np.bool_)
     inc = np.empty(n, dtype=np.bool_)
     missing = np.empty(n, dtype=np.bool_)
-    gh, gw = free_dist.shape
-    grid = gw > 0
+    grid = free_dist.shape[1] > 0
     n_off = 0
     n_inc = 0
     for i in range(n):
@@ -424,18 +442,10 @@ def map_tests(r, valid, t, sid, den, noise2, cb, sb, ox, oy, moving, lo, hi, n_s
         e[i] = ei
         b = o and ei * di > 0.0
         bad = o or (v and not hit)
-        if bad and grid and not b:
-            qx = r[i] * cb[i] + (ox[i] if moving else 0.0)
-            qy = r[i] * sb[i] + (oy[i] if moving else 0.0)
-            dx = x + c * qx - s * qy - gx0
-            dy = y + s * qx + c * qy - gy0
-            col = math.floor((gc * dx + gs * dy) / res)
-            row = math.floor((-gs * dx + gc * dy) / res)
-            d = 0.0
-            if col >= 0 and col < gw and row >= 0 and row < gh:
-                d = free_dist[int(row), int(col)]
-            if d <= ti + place_m:
-                bad = False
+        if bad and grid and not b and _near_unfree_one(
+                r[i], cb[i], sb[i], ox[i] if moving else 0.0, oy[i] if moving else 0.0, x, y,
+                c, s, free_dist, gx0, gy0, gc, gs, res, ti + place_m):
+            bad = False
         off[i] = o
         behind[i] = b
         inc[i] = bad
@@ -537,5 +547,69 @@ def map_edge_fit(off, sid, t, r, cb, sb, ox, oy, moving, seg, tol, w, place_m, i
                 behind[i] = False
     n_inc = 0
     for i in range(n):
+        n_inc += inconsistent[i]
+    return n_inc
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def map_lateral(cand, ca, sa, t, r, cb, sb, ox, oy, moving, seg, tol, x, y, yaw, c, s, eps_t,
+                start, items, gx0, gy0, h, nx, ny, margin_m, cos_cap, place_m, free_dist, fgx0,
+                fgy0, gc, gs, res, inconsistent, behind):
+    """map_consistency's lateral test (``_lateral_fit``) of the beams `cand` in one call, its
+    operations in its order: the two rays at +-alpha beside each (`ca`, `sa`: cos and sin of
+    alpha, numpy's), cast as :func:`map_rays` casts them; the return passes if it fits the
+    wall either ray meets, lies between their walls and its own (a mixed pixel), or lies in
+    front of a side wall and near space the map does not know to be free (``_near_unfree``,
+    `free_dist` empty: never). The beams that pass are cleared from `inconsistent` and
+    `behind` in place. Returns the number of beams still inconsistent."""
+    m = cand.shape[0]
+    cr = np.empty(2 * m)
+    sr = np.empty(2 * m)
+    o_x = np.empty(2 * m)
+    o_y = np.empty(2 * m)
+    for q in range(m):
+        i = cand[q]
+        c0, s0 = cb[i], sb[i]
+        cr[q] = c0 * ca[q] - s0 * sa[q]
+        cr[m + q] = c0 * ca[q] + s0 * sa[q]
+        sr[q] = s0 * ca[q] + c0 * sa[q]
+        sr[m + q] = s0 * ca[q] - c0 * sa[q]
+        o_x[q] = o_x[m + q] = ox[i] if moving else 0.0
+        o_y[q] = o_y[m + q] = oy[i] if moving else 0.0
+    side_t = np.empty(2 * m)
+    side_id = np.empty(2 * m, dtype=np.intp)
+    map_rays(seg, x, y, yaw, cr, sr, o_x, o_y, eps_t, start, items, gx0, gy0, h, nx, ny,
+             margin_m, side_t, side_id)
+    for q in range(m):
+        i = cand[q]
+        ri, ti = r[i], tol[i]
+        qx = ri * cb[i] + o_x[q]
+        qy = ri * sb[i] + o_y[q]
+        ok = False
+        for k in (q, m + q):
+            j = side_id[k]
+            if j >= 0 and _fits_wall(seg, j, qx, qy, cb[i], sb[i], ti, cos_cap):
+                ok = True
+        if not ok:
+            n_fin = 0
+            near, far = np.inf, -np.inf
+            for tk in (t[i], side_t[q], side_t[m + q]):
+                if np.isfinite(tk):
+                    n_fin += 1
+                    near = min(near, tk)
+                    far = max(far, tk)
+            ok = n_fin >= 2 and far - near > ti and ri >= near - ti and ri <= far + ti
+        if not ok:
+            bound = ti / cos_cap
+            short = ri < side_t[q] - bound or ri < side_t[m + q] - bound
+            if short and free_dist.shape[1] > 0:
+                ok = _near_unfree_one(ri, cb[i], sb[i], ox[i] if moving else 0.0,
+                                      oy[i] if moving else 0.0, x, y, c, s, free_dist, fgx0,
+                                      fgy0, gc, gs, res, ti + place_m)
+        if ok:
+            inconsistent[i] = False
+            behind[i] = False
+    n_inc = 0
+    for i in range(inconsistent.shape[0]):
         n_inc += inconsistent[i]
     return n_inc

@@ -33,6 +33,7 @@ from .kernels_geometric import geo_log_prepare, geo_log_score, geo_row
 from .kernels_map import (
     map_cast,
     map_edge_fit,
+    map_lateral,
     map_noise,
     map_rays,
     map_refine,
@@ -69,6 +70,7 @@ __all__ = [
     "geo_row",
     "map_cast",
     "map_edge_fit",
+    "map_lateral",
     "map_noise",
     "map_rays",
     "map_refine",

@@ -82,6 +82,7 @@ from .map_kernels import (
     cast_compiled,
     cast_rays_compiled,
     edge_fit_compiled,
+    lateral_compiled,
     noise_compiled,
     refine_compiled,
     tests_compiled,
@@ -408,10 +409,8 @@ class MapConsistency:
                 left = int(np.count_nonzero(inconsistent))
             flagged = left > 0
         if flagged:
-            ok = self._lateral_fit(inconsistent, pose, t, r, cb, sb, ox, oy, cast.seg, tol)
-            inconsistent &= ~ok
-            behind &= ~ok
-            flagged = bool(inconsistent.any())
+            flagged = self._lateral_clear(inconsistent, pose, t, r, cb, sb, ox, oy,
+                                          cast.seg, tol, inconsistent, behind)
         if flagged and self._grid is not None and (inconsistent & behind).any():
             # a grid extends a wall's free end to its last cell's outer edge, and the real end
             # lies anywhere in that cell: a beam within a whole cell of the end may have passed
@@ -422,11 +421,8 @@ class MapConsistency:
             if far.size:
                 sel = np.zeros(n, dtype=bool)
                 sel[far] = True
-                ok = self._lateral_fit(sel, pose, t, r, cb, sb, ox, oy, cast.seg, tol,
-                                       2.0 * self._place_m)
-                inconsistent &= ~ok
-                behind &= ~ok
-                flagged = bool(inconsistent.any())
+                flagged = self._lateral_clear(sel, pose, t, r, cb, sb, ox, oy, cast.seg, tol,
+                                              inconsistent, behind, 2.0 * self._place_m)
         if flagged and self._grid is not None and (inconsistent & behind).any():
             ok = self._inside_wall(np.flatnonzero(inconsistent & behind), pose, t, r, cb, sb,
                                    ox, oy)
@@ -518,6 +514,37 @@ class MapConsistency:
         bad = np.bincount(j, weights=~occ, minlength=cand.size)
         return cand[bad == 0]
 
+    def _lateral_angles(self, cand: np.ndarray, t: np.ndarray, r: np.ndarray,
+                        place_m: float | None) -> np.ndarray:
+        """(K,) half-angle (rad) between each of the beams `cand` and its two lateral rays:
+        `place_m` (default the map's placement) at the range where the beam meets its wall
+        (its return where it meets none), plus half the beam's width."""
+        at = np.where(np.isfinite(t[cand]), np.minimum(t[cand], r[cand]), r[cand])
+        place = self._place_m if place_m is None else place_m
+        return np.arctan2(place, np.maximum(at, EPS_T)) \
+            + 0.5 * self.params.map.beam_divergence_rad
+
+    def _lateral_clear(self, flagged: np.ndarray, pose: tuple[float, float, float],
+                       t: np.ndarray, r: np.ndarray, cb: np.ndarray, sb: np.ndarray,
+                       ox: np.ndarray | float, oy: np.ndarray | float, seg: np.ndarray,
+                       tol: np.ndarray, inconsistent: np.ndarray, behind: np.ndarray,
+                       place_m: float | None = None) -> bool:
+        """:meth:`_lateral_fit` of the `flagged` beams, the beams that pass cleared from
+        `inconsistent` and `behind` (in place; compiled where it can be); whether any beam is
+        still inconsistent."""
+        cand = np.flatnonzero(flagged)
+        if cand.size and seg.shape[0]:
+            alpha = self._lateral_angles(cand, t, r, place_m)
+            left = lateral_compiled(self, cand, np.cos(alpha), np.sin(alpha), pose, t, r, cb,
+                                    sb, ox, oy, seg, tol, EPS_T, _COS_CAP, inconsistent,
+                                    behind)
+            if left is not None:
+                return left > 0
+        ok = self._lateral_fit(flagged, pose, t, r, cb, sb, ox, oy, seg, tol, place_m)
+        inconsistent &= ~ok
+        behind &= ~ok
+        return bool(inconsistent.any())
+
     def _lateral_fit(self, flagged: np.ndarray, pose: tuple[float, float, float],
                      t: np.ndarray, r: np.ndarray, cb: np.ndarray, sb: np.ndarray,
                      ox: np.ndarray | float, oy: np.ndarray | float, seg: np.ndarray,
@@ -539,11 +566,7 @@ class MapConsistency:
         cand = np.flatnonzero(flagged)
         if cand.size == 0 or seg.shape[0] == 0:
             return ok
-        p = self.params
-        at = np.where(np.isfinite(t[cand]), np.minimum(t[cand], r[cand]), r[cand])
-        place = self._place_m if place_m is None else place_m
-        alpha = np.arctan2(place, np.maximum(at, EPS_T)) \
-            + 0.5 * p.map.beam_divergence_rad
+        alpha = self._lateral_angles(cand, t, r, place_m)
         o_x = ox[cand] if isinstance(ox, np.ndarray) else np.full(cand.size, float(ox))
         o_y = oy[cand] if isinstance(oy, np.ndarray) else np.full(cand.size, float(oy))
         c0, s0 = cb[cand], sb[cand]

@@ -32,7 +32,8 @@ import numpy as np
 from . import kernels
 
 __all__ = ["INDEX_MIN_SEGMENTS", "cast_compiled", "cast_rays_compiled", "edge_fit_compiled",
-           "index_map", "noise_compiled", "refine_compiled", "tests_compiled"]
+           "index_map", "lateral_compiled", "noise_compiled", "refine_compiled",
+           "tests_compiled"]
 
 INDEX_MIN_SEGMENTS = 48   # below this many walls a ray tests them all (cheaper than a march)
 _EPS_M = 1e-6             # index cells widened by this; the march's stopping margin
@@ -139,6 +140,40 @@ def edge_fit_compiled(off: np.ndarray, sid: np.ndarray, t: np.ndarray, r: np.nda
 _NO_GRID = np.zeros((0, 0))   # free-space distances' stand-in for a map without a grid
 
 
+def lateral_compiled(mc, cand: np.ndarray, cos_alpha: np.ndarray, sin_alpha: np.ndarray,
+                     pose: tuple[float, float, float], t: np.ndarray, r: np.ndarray,
+                     cos_b: np.ndarray, sin_b: np.ndarray, ox: np.ndarray | float,
+                     oy: np.ndarray | float, seg_laser: np.ndarray, tol: np.ndarray,
+                     eps_t: float, cos_cap: float, inconsistent: np.ndarray,
+                     behind: np.ndarray) -> int | None:
+    """``MapConsistency._lateral_fit`` of the beams `cand` (the rays' half-angles given by
+    their cos and sin, numpy's), the beams that pass cleared from `inconsistent` and `behind`
+    in place, as the numpy path gives it, bit for bit: the number of beams still
+    inconsistent, or None (nothing changed): run the numpy path. `mc`: the MapConsistency."""
+    k = kernels.compiled()
+    if k is None or seg_laser.shape[0] == 0 or cand.shape[0] == 0:
+        return None
+    moving = isinstance(ox, np.ndarray)
+    start, items, gx0, gy0, h, nx, ny = _cell_index(mc.map, k)
+    fd, fgx0, fgy0, gc, gs, res = _grid_args(mc._grid, mc._free_dist)
+    x, y, yaw = (float(v) for v in pose)
+    return int(k.map_lateral(
+        cand, cos_alpha, sin_alpha, t, r, cos_b, sin_b, ox if moving else _ZERO,
+        oy if moving else _ZERO, moving, seg_laser, tol, x, y, yaw, math.cos(pose[2]),
+        math.sin(pose[2]), eps_t, start, items, gx0, gy0, h, nx, ny, _EPS_M, cos_cap,
+        float(mc._place_m), fd, fgx0, fgy0, gc, gs, res, inconsistent, behind))
+
+
+def _grid_args(grid, free_dist: np.ndarray | None) -> tuple:
+    """The free-space distances and the grid's corner, cos / sin of its yaw and resolution
+    for the kernels (an empty field for a map without a grid)."""
+    if grid is None or free_dist is None:
+        return _NO_GRID, 0.0, 0.0, 1.0, 0.0, 1.0
+    gx0, gy0, gyaw = grid.origin
+    return (free_dist, float(gx0), float(gy0), math.cos(gyaw), math.sin(gyaw),
+            float(grid.resolution_m))
+
+
 def tests_compiled(r: np.ndarray, valid: np.ndarray, t: np.ndarray, sid: np.ndarray,
                    den: np.ndarray, noise2: np.ndarray, cos_b: np.ndarray, sin_b: np.ndarray,
                    ox: np.ndarray | float, oy: np.ndarray | float, limits: tuple[float, float],
@@ -153,17 +188,13 @@ def tests_compiled(r: np.ndarray, valid: np.ndarray, t: np.ndarray, sid: np.ndar
         return None
     moving = isinstance(ox, np.ndarray)
     c, s = math.cos(pose[2]), math.sin(pose[2])
-    if grid is None or free_dist is None:
-        fd, gx0, gy0, gc, gs, res = _NO_GRID, 0.0, 0.0, 1.0, 0.0, 1.0
-    else:
-        gx0, gy0, gyaw = grid.origin
-        fd, gc, gs, res = free_dist, math.cos(gyaw), math.sin(gyaw), float(grid.resolution_m)
+    fd, gx0, gy0, gc, gs, res = _grid_args(grid, free_dist)
     e, tol, off, behind, inc, missing, n_off, n_inc = k.map_tests(
         r, valid, t, sid, den, noise2, cos_b, sin_b, ox if moving else _ZERO,
         oy if moving else _ZERO, moving, float(limits[0]), float(limits[1]),
         float(params.n_sigma), float(place_m), 0.5 * params.map.beam_divergence_rad,
-        float(params.min_error_m), cos_cap, float(pose[0]), float(pose[1]), c, s, fd,
-        float(gx0), float(gy0), gc, gs, res)
+        float(params.min_error_m), cos_cap, float(pose[0]), float(pose[1]), c, s, fd, gx0, gy0,
+        gc, gs, res)
     return e, tol, off, behind, inc, missing, n_off > 0, n_inc > 0
 
 
