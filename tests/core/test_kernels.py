@@ -305,7 +305,7 @@ def test_warm_loads_the_scoring_kernels():
             for name in ("geo_row", "geo_log_prepare", "geo_log_score", "cross_counts",
                          "cross_detail", "median5_inconsistent", "degrade", "map_cast",
                          "map_rays", "map_refine", "map_noise", "map_tests", "map_edge_fit",
-                         "odom_sweep", "odom_apply", "odom_scan", "odom_any_near",
+                         "map_lateral", "odom_sweep", "odom_apply", "odom_scan", "odom_any_near",
                          "odom_glass_count", "odom_mirror", "refl_returns", "refl_crossings",
                          "refl_bucket", "refl_apply", "refl_line_sums"):
                 assert getattr(mod, name).signatures, name
