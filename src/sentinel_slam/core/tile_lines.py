@@ -16,7 +16,10 @@ order as the numpy path here), not from a prefix sum over the whole grid: the re
 then does not depend on which other tiles are held, so refitting a few tiles gives what
 refitting all would. ``update_lines`` measures positions from the grid's window corner (metres
 away: its variances lose digits to cancellation), so the two agree to rounding, not to the bit:
-the same cells get a line, and the lines agree within 1e-8 (tested; 2e-9 on the test scenes).
+the same cells get a line, and the lines agree within 1e-8 (tested; 2e-9 on the test scenes),
+their normals up to the sign where the cells around lie along a grid axis (there the sign of a
+rounding-level covariance picks it, in either fit; a normal is an axis to the crossing rule and
+to the surfaces' grouping, which take both sides).
 """
 
 from __future__ import annotations
