@@ -249,6 +249,14 @@ class ReflectionParams:
                                           "cell needs")
     min_oblique_bins: int = _p(2, "bins", "[E] from at least two directions", lo=1,
                                doc="direction bins those beams come from")
+    oblique_side_share: float = _p(0.1, "-", "[E] a pane or mirror beside the path is crossed "
+                                   "obliquely both ahead of and behind the robot (0.34-0.44 "
+                                   "of the arena's panes' oblique beams on the smaller side); "
+                                   "a wall's end or face drawn off by pose error is passed "
+                                   "only by the beams going round it, on one side (0 on a "
+                                   "clean office floor)", lo=0.0, hi=0.5,
+                                   doc="each side of a surface's normal holds at least this "
+                                       "share of the oblique beams of its cells")
     oblique_return_share: float = _p(0.2, "-", "[E] glass returns ~3 % and a mirror none of "
                                      "its oblique beams, a wall nearly all", lo=0.0, hi=1.0,
                                      doc="a specular cell returns at most this share of its "

@@ -390,3 +390,68 @@ def test_groups_match_a_plain_loop():
     # the same partition
     for a in range(k):
         np.testing.assert_array_equal(label == label[a], ref == ref[a])
+
+
+def test_two_sided_matches_a_plain_loop():
+    """A run is two-sided when each side of its normal holds the share of its oblique beams:
+    against a loop over the bins and their incidence."""
+    from sentinel_slam.core.specular_surfaces import two_sided
+
+    rng = np.random.default_rng(5)
+    B = P.direction_bins
+    for _ in range(200):
+        beams = rng.integers(0, 50, B) * (rng.random(B) < 0.3)
+        normal = rng.uniform(0.0, 2 * math.pi)
+        left = right = 0
+        for b in range(B):
+            theta = (b + 0.5) * 2 * math.pi / B
+            d = (theta - normal + math.pi) % (2 * math.pi) - math.pi
+            if P.band_rad < abs(d) <= P.grazing_rad:
+                if d > 0:
+                    left += beams[b]
+                else:
+                    right += beams[b]
+        ref = left + right > 0 and min(left, right) >= P.oblique_side_share * (left + right)
+        assert two_sided(beams, normal, P) == ref
+
+
+def test_a_face_crossed_obliquely_from_one_side_only_is_no_pane():
+    """The cells a wall's end was drawn into beyond the real one (pose error) are crossed only
+    by the beams going round that end, turned one way from the normal; a pane beside the path
+    is crossed ahead of the robot and behind it."""
+    from sentinel_slam.core.specular_surfaces import two_sided
+
+    B = P.direction_bins
+    normal = math.pi / 2                   # beams travelling +y returned
+    theta = (np.arange(B) + 0.5) * 2 * math.pi / B
+    d = (theta - normal + math.pi) % (2 * math.pi) - math.pi
+    oblique = (np.abs(d) > P.band_rad) & (np.abs(d) <= P.grazing_rad)
+    one_side = np.where(oblique & (d > 0), 40, 0)
+    both = np.where(oblique, 40, 0)
+    assert not two_sided(one_side, normal, P)
+    assert two_sided(both, normal, P)
+    # a few stray beams on the other side do not make it a pane
+    assert not two_sided(one_side + np.where(oblique & (d < 0), 1, 0), normal, P)
+
+
+def test_a_pane_is_drawn_one_cell_thick_along_its_segment():
+    """The map draws a surface as the cells its segment crosses: the scatter of its returns
+    either side (noise, pose error) is not glass, and a pane drawn two cells thick would stop
+    the beams that pass just outside its ends."""
+    from sentinel_slam.core.specular_surfaces import segment_cells
+
+    _, res = _scene_result("glass")
+    (s,) = [t for t in res.surfaces if t.kind == "glass"][:1]
+    drawn = segment_cells(s, res.x0, res.y0, res.cell_m, res.window)
+    ix0, iy0, _, _ = res.window
+    occ = res.occupancy == 100
+    on = np.zeros_like(occ)
+    on[drawn[:, 1] - iy0, drawn[:, 0] - ix0] = True
+    assert occ[on].all()
+    # every specular cell is on a segment; the pane's columns hold one occupied cell (two
+    # where the line steps from one row to the next)
+    assert not (np.isin(res.classes, SPECULAR) & ~on).any()
+    near = _cells_near(res, -0.9, 1.2, 0.9, 1.2)
+    per_column = (occ & near).sum(axis=0)
+    assert per_column[per_column > 0].max() <= 2
+    assert np.median(per_column[per_column > 0]) == 1

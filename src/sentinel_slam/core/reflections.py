@@ -50,7 +50,14 @@ import numpy as np
 
 from .odom_grid import direction_bin
 from .reflection_grid import ReflectionGrid
-from .specular_surfaces import Surface, cell_signature, find_surfaces, signatures, specular_groups
+from .specular_surfaces import (
+    Surface,
+    cell_signature,
+    find_surfaces,
+    segment_cells,
+    signatures,
+    specular_groups,
+)
 
 __all__ = ["CLASS_CODES", "ReflectionMap", "Surface", "cell_signature", "classify",
            "specular_groups"]
@@ -391,8 +398,18 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
     occ = _occupancy(h_t, s_t, np.minimum(hit_scans, h_t), **rule)
     classes = np.zeros((ny, nx), np.uint8)
     sid = np.full((2, ny, nx), -1, np.int32)
+    # a surface is drawn as its segment: the cells its line crosses. Its specular cells beside
+    # the line hold the scatter of its returns (range noise, pose error), not glass: drawn
+    # occupied, a pane two cells thick would reach a cell past its corner and stop the beams
+    # that pass just outside it. They are free where seen (beams cross them).
+    off_line = np.zeros((ny, nx), bool)
     for s in surfaces:
-        rr, cc = s.cells[:, 1] - iy0, s.cells[:, 0] - ix0
+        off_line[s.cells[:, 1] - iy0, s.cells[:, 0] - ix0] = True
+    drawn = [segment_cells(s, grid.x0, grid.y0, grid.cell_m, window) for s in surfaces]
+    for cells in drawn:
+        off_line[cells[:, 1] - iy0, cells[:, 0] - ix0] = False
+    for s, cells in zip(surfaces, drawn, strict=True):
+        rr, cc = cells[:, 1] - iy0, cells[:, 0] - ix0
         # a cell can be on two surfaces, one per side: the second id goes second
         k = (sid[0, rr, cc] >= 0).astype(np.intp)
         sid[k, rr, cc] = s.sid
@@ -404,6 +421,7 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
     # only beams through a surface did (behind a wall, nothing seen says the space is free)
     direct_seen = seen - via_seen
     occ[ghost] = np.where(direct_seen[ghost] >= min_seen, 0, -1)
+    occ[off_line] = np.where(seen[off_line] >= min_seen, 0, -1)
     occ[sid[0] >= 0] = 100
     return ReflectionMap(grid.cell_m, grid.x0, grid.y0, window, classes, occ, plain, sid[0],
                          tuple(surfaces), attributed, sid[1])

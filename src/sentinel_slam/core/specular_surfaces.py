@@ -19,7 +19,8 @@ import numpy as np
 
 from .reflection_grid import ReflectionGrid
 
-__all__ = ["Surface", "cell_signature", "find_surfaces", "signatures", "specular_groups"]
+__all__ = ["Surface", "cell_signature", "find_surfaces", "segment_cells", "signatures",
+           "specular_groups", "two_sided"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +50,48 @@ class Surface:
     @property
     def length_m(self) -> float:
         return math.hypot(self.p1[0] - self.p0[0], self.p1[1] - self.p0[1])
+
+
+def segment_cells(s: Surface, x0: float, y0: float, cell_m: float,
+                  window: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    """(K, 2) the cells (ix, iy, unique) a surface's segment crosses (a grid origin `x0, y0`,
+    cells of `cell_m`), sampled every quarter cell; within `window` when given. The segment's
+    ends lie half a cell beyond the returns of its outermost cells (the surface ends anywhere
+    in them): it is drawn up to those returns, so its last cell is the one they fell in, not
+    the next one past a corner."""
+    length = s.length_m
+    trim = min(0.5 * cell_m, 0.5 * length) / max(length, 1e-12)
+    k = max(math.ceil(length / (0.25 * cell_m)), 1)
+    f = trim + (1.0 - 2.0 * trim) * (np.arange(k + 1) / k)
+    px = s.p0[0] + f * (s.p1[0] - s.p0[0])
+    py = s.p0[1] + f * (s.p1[1] - s.p0[1])
+    c = np.unique(np.column_stack([np.floor((px - x0) / cell_m),
+                                   np.floor((py - y0) / cell_m)]).astype(np.int64), axis=0)
+    if window is not None:
+        ix0, iy0, nx, ny = window
+        ok = (c[:, 0] >= ix0) & (c[:, 0] < ix0 + nx) & (c[:, 1] >= iy0) & (c[:, 1] < iy0 + ny)
+        c = c[ok]
+    return c
+
+
+def two_sided(beams_b: np.ndarray, normal_rad: float, p) -> bool:
+    """Whether a run of specular cells (`beams_b` (bins,): the returns and through-crossings
+    of its cells summed per direction bin) was crossed obliquely from both sides of its normal
+    (`normal_rad`, the direction of the beams it returned): the smaller side holds at least
+    `oblique_side_share` of its oblique beams. A robot passing a pane or a mirror sees it
+    obliquely ahead and behind; the cells a wall's end or face was drawn into beside the real
+    one (pose error) are crossed only by the beams going round it, all turned one way from
+    the normal. Judged on the whole run: a pane's last cells, where the path ends beside it,
+    are seen from one side only."""
+    B = beams_b.shape[0]
+    theta = (np.arange(B) + 0.5) * (2.0 * math.pi / B)
+    d = _wrap(theta - normal_rad)
+    a = np.abs(d)
+    o = (a > p.band_rad) & (a <= p.grazing_rad)
+    n_left = float(beams_b[o & (d > 0.0)].sum())
+    n_right = float(beams_b[o & (d < 0.0)].sum())
+    total = n_left + n_right
+    return total > 0.0 and min(n_left, n_right) >= p.oblique_side_share * total
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -211,6 +254,9 @@ def find_surfaces(grid: ReflectionGrid, p, window, spec_pos, spec_neg, normal) -
     driven = binary_dilation(grid.dense("laser", window), iterations=1)
     hits_all = grid.dense("hits", window)
     mom_all = grid.dense("mom", window)
+    # per cell and direction, the direct returns and the through-crossings (two_sided)
+    beams_all = (grid.dense("hits_b", window).astype(np.int64)
+                 - grid.dense("via_hits_b", window) + grid.dense("passes_b", window))
     res = grid.cell_m
     # one entry per cell and side it is specular to, the side as the direction of its beams
     rp, cp = np.nonzero(spec_pos)
@@ -246,6 +292,8 @@ def find_surfaces(grid: ReflectionGrid, p, window, spec_pos, spec_neg, normal) -
                 nrm = math.atan2(tx, -ty)
                 if math.cos(nrm - math.atan2(np.sin(side[m]).sum(), np.cos(side[m]).sum())) < 0:
                     nrm += math.pi
+                if not two_sided(beams_all[rows[m], cols[m]].sum(axis=0), nrm, p):
+                    continue
                 k = max(math.ceil((hi - lo) / (0.25 * res)), 1)
                 f = lo + (hi - lo) * (np.arange(k + 1) / k)
                 sx, sy = grid.cell_of(cx + f * tx, cy + f * ty)

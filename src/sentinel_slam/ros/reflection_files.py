@@ -10,7 +10,8 @@ A directory holds
   cell free (a layer nav2's costmap can take as a second static layer). Its ``classes`` key
   names the grey value of each class; editing the layer is painting pixels with those values;
 - ``surfaces.yaml``: each specular surface as a segment in the map frame (class, ends,
-  normal, confidence, the cells it covers as [column, row] of the PGM's grid, row 0 the lowest).
+  normal, confidence, the cells it is drawn in, those its segment crosses, as [column, row] of
+  the PGM's grid, row 0 the lowest).
 
 Each file is written atomically (a temporary sibling renamed into place); an existing file is
 refused unless forced, and all five are checked before any is written.
@@ -28,6 +29,7 @@ import yaml
 from ..atomic import atomic_file, check_output
 from ..core.grid_map import GridMap
 from ..core.reflections import CLASS_CODES, ReflectionMap
+from ..core.specular_surfaces import segment_cells
 from ..errors import MapError
 from .maps import read_pgm, write_map_file, write_pgm
 
@@ -85,7 +87,8 @@ def _surface_doc(result: ReflectionMap, s) -> dict[str, Any]:
         "behind_returns": int(s.behind),
         "fold_share": fin(s.fold_share),
         "direct_share": fin(s.direct_share),
-        "cells": [[int(c - ix0), int(r - iy0)] for c, r in s.cells.tolist()],
+        "cells": [[int(c - ix0), int(r - iy0)] for c, r in
+                  segment_cells(s, result.x0, result.y0, result.cell_m, result.window).tolist()],
     }
 
 
