@@ -256,7 +256,8 @@ class ReflectionParams:
                                    "only by the beams going round it, on one side (0 on a "
                                    "clean office floor)", lo=0.0, hi=0.5,
                                    doc="each side of a surface's normal holds at least this "
-                                       "share of the oblique beams of its cells")
+                                       "share of the oblique beams of its cells (sentinel "
+                                       "map)")
     oblique_return_share: float = _p(0.2, "-", "[E] glass returns ~3 % and a mirror none of "
                                      "its oblique beams, a wall nearly all", lo=0.0, hi=1.0,
                                      doc="a specular cell returns at most this share of its "

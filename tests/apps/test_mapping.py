@@ -186,9 +186,13 @@ def test_plain_is_the_old_map_and_the_rest_of_the_reflection_aware_map(glass_map
     assert np.array_equal(np.where(result.plain == 100, 100, np.where(result.plain == 0, 0, -1)),
                           p.data.astype(np.int64))
     _, classes = load_reflections(refl / "reflections.yaml")
-    # outside the classes (and what lies behind a mirror: none here) the maps agree
-    same = classes == CLASS_CODES["none"]
+    # outside the classes (and what lies behind a mirror: none here) the maps agree, but for
+    # the cells judged without the beams that went through a wall first, or a pane's scatter
+    # beside its line: those lose evidence and are never walls the plain map lacks
+    none = classes == CLASS_CODES["none"]
+    same = none & ~result.discounted
     assert np.array_equal(p.data[same], r.data[same])
+    assert not (r.occupied() & ~p.occupied() & result.discounted).any()
     # the panes are walls only in the reflection-aware map
     glass = classes == CLASS_CODES["glass"]
     assert r.occupied()[glass].all()

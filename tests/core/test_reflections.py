@@ -92,15 +92,15 @@ def _build(scans, p=P):
                           p.normal_agree_rad)
     for rays in scans:
         g.add_passes(rays)
-    res = classify(g, p)
+    res = classify(g, p, both_sides=True)
     for _ in range(p.max_rounds):
         if not res.surfaces:
             break
-        g.clear_via(res.surfaces)
+        g.clear_via(res.surfaces, min_hits=p.min_normal_hits)
         for rays in scans:
             g.attribute(rays, res.first_crossing)
         before = res.surface_id >= 0
-        res = classify(g, p)
+        res = classify(g, p, both_sides=True)
         if np.array_equal(before, res.surface_id >= 0):
             break
     return g, res
@@ -455,3 +455,29 @@ def test_a_pane_is_drawn_one_cell_thick_along_its_segment():
     per_column = (occ & near).sum(axis=0)
     assert per_column[per_column > 0].max() <= 2
     assert np.median(per_column[per_column > 0]) == 1
+
+
+def test_returns_from_behind_a_wall_are_a_reflections_not_structure():
+    """A beam the room's wall stops cannot return from behind it: a return drawn there (a
+    pane's grazing image of the room, multipath) came by a fold. The plain map draws such
+    returns as a wall outside the room; the reflection-aware map classes them ghost and keeps
+    the room's wall."""
+    scans = []
+    targets = [(x, -1.6) for x in np.arange(-0.5, 0.51, 0.1)]      # 0.6 m behind y = -1
+    for rays in _scene("glass"):
+        ox, oy = float(rays.ox[0]), float(rays.oy[0])
+        r = rays.r.copy()
+        for gx, gy in targets:
+            a = math.atan2(gy - oy, gx - ox)
+            j = int(np.argmin(np.abs(np.angle(np.exp(1j * (rays.phi - a))))))
+            r[j] = math.hypot(gx - ox, gy - oy)
+        scans.append(map_rays(rays.ox, rays.oy, rays.phi, r))
+    _, res = _build(scans)
+    behind = _cells_near(res, -0.5, -1.6, 0.5, -1.6)
+    wall = _cells_near(res, -2.5, -1.0, 2.5, -1.0, tol_cells=0)
+    assert (res.plain[behind] == 100).sum() >= 10
+    assert not (res.occupancy[behind] == 100).any()
+    assert (res.classes[behind & (res.plain == 100)] == CLASS_CODES["ghost"]).all()
+    assert (res.occupancy[wall] == 100).sum() >= 0.95 * (res.plain[wall] == 100).sum()
+    # the pane is drawn as before
+    assert _length_drawn(res, (-1.0, 1.2, 1.0, 1.2), [CLASS_CODES["glass"]]) >= 0.9

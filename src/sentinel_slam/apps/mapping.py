@@ -251,8 +251,10 @@ def reflection_map(
         for rays in _map_rays(bag, params, until_ns, max_range_m, bar):
             grid.add_passes(rays)
         bar.close()
+        # every crossing was judged against the lines of all the returns: a run's two sides
+        # can be judged (specular_surfaces.two_sided)
         rule = {"occupied_ratio": occupied_ratio, "min_seen": min_seen,
-                "min_hit_scans": min_hit_scans}
+                "min_hit_scans": min_hit_scans, "both_sides": True}
         window = (0, 0, nx, ny)
         result = classify(grid, p, window=window, **rule)
         # rounds: attribute every scan to the surfaces found, classify again on the returns
@@ -260,7 +262,7 @@ def reflection_map(
         for k in range(p.max_rounds):
             if not result.surfaces:
                 break
-            grid.clear_via(result.surfaces)
+            grid.clear_via(result.surfaces, min_hits=p.min_normal_hits)
             bar = progress_report(n_scans, f"scans (attribution round {k + 1})", "scan",
                                   progress, prefix="sentinel map")
             for rays in _map_rays(bag, params, until_ns, max_range_m, bar):

@@ -81,6 +81,9 @@ class Tile:
     via_hits_b: np.ndarray = field(init=False)
     via_seen: np.ndarray = field(init=False)
     via_sid: np.ndarray = field(init=False)
+    blocked_hits: np.ndarray = field(init=False)
+    blocked_seen: np.ndarray = field(init=False)
+    blocked_hits_b: np.ndarray | None = field(init=False)
     laser: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
@@ -106,13 +109,27 @@ class Tile:
         self.via_hits_b = np.zeros((nn, self.bins), np.uint16)
         self.via_seen = np.zeros(nn, np.int64)
         self.via_sid = np.full(nn, -1, np.int32)
+        # returns and crossings (seen, a return included, as via_seen) of direct beams that
+        # went through opaque structure first (ReflectionGrid.attribute): a reflection's, not
+        # evidence of the cell
+        self.blocked_hits = np.zeros(nn, np.int32)
+        self.blocked_seen = np.zeros(nn, np.int32)
+        # per direction: allocated by the first blocked return (an online session has none)
+        self.blocked_hits_b = None
+
+    def blocked_b(self) -> np.ndarray:
+        """The per-direction blocked returns, allocated on first use."""
+        if self.blocked_hits_b is None:
+            self.blocked_hits_b = np.zeros((self.n * self.n, self.bins), np.uint16)
+        return self.blocked_hits_b
 
     @property
     def nbytes(self) -> int:
         return sum(a.nbytes for a in (self.hits, self.seen, self.hit_scans, self.hits_b,
                                       self.passes_b, self.mom, self.line, self.via_hits,
                                       self.via_hits_b, self.via_seen, self.via_sid,
-                                      self.laser))
+                                      self.blocked_hits, self.blocked_seen,
+                                      self.blocked_hits_b, self.laser) if a is not None)
 
 
 def _box_sum(a: np.ndarray, k: int) -> np.ndarray:
@@ -166,6 +183,8 @@ class ReflectionGrid:
         self.tiles: dict[tuple[int, int], Tile] = {}
         self.scans = 0
         self.via_surfaces: tuple = ()
+        # per tile, (cells, bins) bool: opaque to beams of that direction (clear_via)
+        self._opaque: dict[tuple[int, int], np.ndarray] = {}
 
     @classmethod
     def from_params(cls, cell_m: float, x0: float, y0: float, p) -> ReflectionGrid:
@@ -229,10 +248,10 @@ class ReflectionGrid:
         return len(drop)
 
     # -- accumulation --------------------------------------------------------------------------
-    def _samples(self, rays: Rays) -> _Samples:
+    def _samples(self, rays: Rays, keep_hit_cells: bool = False) -> _Samples:
         """The returns' cells and the unique (beam, cell) crossings of one scan, sampled every
         half cell up to half a cell short of each return as ``sentinel map`` samples them,
-        without the cells this scan returned from."""
+        without the cells this scan returned from (with them: `keep_hit_cells`)."""
         res = self.cell_m
         hx, hy = self.cell_of(rays.ex, rays.ey)
         r = rays.r
@@ -251,9 +270,10 @@ class ReflectionGrid:
             key = beam.astype(np.int64) * (span_x * span_y) + cell
             _, first = np.unique(key, return_index=True)
             beam, px, py, d = beam[first], px[first], py[first], d[first]
-            hit_key = np.unique(hy * (1 << 31) + hx)
-            keep = ~np.isin(py * (1 << 31) + px, hit_key)
-            beam, px, py, d = beam[keep], px[keep], py[keep], d[keep]
+            if not keep_hit_cells:
+                hit_key = np.unique(hy * (1 << 31) + hx)
+                keep = ~np.isin(py * (1 << 31) + px, hit_key)
+                beam, px, py, d = beam[keep], px[keep], py[keep], d[keep]
         return _Samples(hx, hy, beam, px, py, d)
 
     def add(self, rays: Rays) -> None:
@@ -422,12 +442,31 @@ class ReflectionGrid:
             cxo, cyo = tx * T - ix0, ty * T - iy0
             t.line[:] = line[cyo:cyo + T, cxo:cxo + T].reshape(T * T, 4)
 
-    def clear_via(self, surfaces: tuple = ()) -> None:
+    def clear_via(self, surfaces: tuple = (), min_hits: int = 0) -> None:
         """Forget every tile's via counts before a new attribution pass against `surfaces`
         (the :class:`~.reflections.Surface` tuple whose ids the via counts will hold: the next
         classification renumbers its surfaces, and reads these to know which old surface a
-        via count names)."""
+        via count names).
+
+        With `min_hits` > 0, also note where structure is opaque, per cell and direction bin,
+        for the attribution to come: a cell not on a surface whose direct returns of that
+        direction number at least `min_hits` and at least its crossings through its line of
+        that direction (a wall returns the beams that travel into it)."""
         self.via_surfaces = tuple(surfaces)
+        self._opaque = {}
+        if min_hits > 0:
+            on_surface: set[tuple[int, int]] = set()
+            for s in surfaces:
+                on_surface.update(map(tuple, np.asarray(s.cells).tolist()))
+            T = self.T
+            for (tx, ty), t in self.tiles.items():
+                direct = t.hits_b.astype(np.int64) - t.via_hits_b
+                op = (direct >= min_hits) & (direct >= t.passes_b)
+                for ix, iy in on_surface:
+                    if ix // T == tx and iy // T == ty:
+                        op[(iy - ty * T) * T + (ix - tx * T)] = False
+                if op.any():
+                    self._opaque[(tx, ty)] = op
         for t in self.tiles.values():
             t.clear_via()
 
@@ -446,6 +485,12 @@ class ReflectionGrid:
         sid, d_cross = first_crossing(rays, self.pass_margin_m)
         out[:] = sid
         via = out >= 0
+        if not np.any(via) and not self._opaque:
+            return out
+        if self._opaque:
+            # a wall this scan returned from stops its other beams all the same
+            self._add_blocked(rays, self._samples(rays, keep_hit_cells=True),
+                              np.where(via, d_cross, 0.0))
         if not np.any(via):
             return out
         sm = self._samples(rays)
@@ -456,6 +501,49 @@ class ReflectionGrid:
         self._add_via(hx, hy, out[via], hit=True,
                       bins=direction_bin(rays.phi[via], self.bins))
         return out
+
+    def _add_blocked(self, rays: Rays, sm: _Samples, after_m: np.ndarray) -> None:
+        """Count the beams that went through opaque structure (:meth:`clear_via`) more than
+        `after_m` along them (per beam: 0, or where it went through a surface) and before
+        their return: through a cell's line, from one side to the other, their return more
+        than `pass_margin_m` behind it (:meth:`_through`), where the cell returns beams of
+        their direction. Glass and mirrors aside, nothing returns from behind a wall along a
+        beam the wall stops, and a beam through a pane is stopped by the wall behind it as
+        any other: such a return is a reflection's (a pane's grazing image drawn beyond the
+        room's wall, multipath). Their returns and the cells they crossed beyond the wall go
+        to the blocked counts."""
+        n = rays.r.size
+        if sm.beam.size == 0:
+            return
+        d_block = np.full(n, np.inf)
+        pbin = direction_bin(rays.phi, self.bins)[sm.beam]
+        for key, op in self._opaque.items():
+            tx, ty = key
+            ix0, iy0 = tx * self.T, ty * self.T
+            inside = ((sm.px >= ix0) & (sm.px < ix0 + self.T) & (sm.py >= iy0)
+                      & (sm.py < iy0 + self.T))
+            pos = np.flatnonzero(inside & (sm.d > after_m[sm.beam]))
+            if pos.size == 0:
+                continue
+            loc = (sm.py[pos] - iy0) * self.T + (sm.px[pos] - ix0)
+            hit = op[loc, pbin[pos]]
+            pos, loc = pos[hit], loc[hit]
+            if pos.size == 0:
+                continue
+            f = self._through(self.tiles[key], loc, rays, sm, pos)
+            np.minimum.at(d_block, sm.beam[pos[f]], sm.d[pos[f]])
+        blocked = np.isfinite(d_block)
+        if not blocked.any():
+            return
+        beyond = blocked[sm.beam] & (sm.d > d_block[sm.beam])
+        for tile, _, loc in self._by_tile(sm.px[beyond], sm.py[beyond], create=False):
+            np.add.at(tile.blocked_seen, loc, 1)
+        hx, hy = self.cell_of(rays.ex[blocked], rays.ey[blocked])
+        hbin = direction_bin(rays.phi[blocked], self.bins)
+        for tile, pos, loc in self._by_tile(hx, hy, create=False):
+            np.add.at(tile.blocked_hits, loc, 1)
+            np.add.at(tile.blocked_seen, loc, 1)
+            _saturating_add(tile.blocked_b(), loc * self.bins + hbin[pos])
 
     def _add_via(self, ix: np.ndarray, iy: np.ndarray, sid: np.ndarray, hit: bool,
                  bins: np.ndarray | None = None) -> None:
@@ -474,7 +562,8 @@ class ReflectionGrid:
         if window is None:
             raise ValueError("the grid is empty")
         ix0, iy0, nx, ny = window
-        proto = getattr(Tile(4, self.bins), name)
+        proto = Tile(4, self.bins).blocked_b() if name == "blocked_hits_b" \
+            else getattr(Tile(4, self.bins), name)
         shape = (ny, nx, *proto.shape[1:])
         out = np.full(shape, -1 if name == "via_sid" else 0, dtype=proto.dtype)
         T = self.T
@@ -484,6 +573,9 @@ class ReflectionGrid:
             y_a, y_b = max(cy, 0), min(cy + T, ny)
             if x_a >= x_b or y_a >= y_b:
                 continue
-            a = getattr(t, name).reshape((T, T, *proto.shape[1:]))
+            a = getattr(t, name)
+            if a is None:               # not allocated: zero
+                continue
+            a = a.reshape((T, T, *proto.shape[1:]))
             out[y_a:y_b, x_a:x_b] = a[y_a - cy:y_b - cy, x_a - cx:x_b - cx]
         return out

@@ -76,7 +76,10 @@ class ReflectionMap:
     reflection-aware; `plain` the same rule on the raw counts (``sentinel map --plain``);
     `surface_id` int32 (-1 none) indexing `surfaces` by their `sid`, `surface_id2` a cell's
     second surface (the other side's, -1 none); `attributed` whether the
-    behind-returns were counted (else every surface is other specular and no cell a ghost)."""
+    behind-returns were counted (else every surface is other specular and no cell a ghost);
+    `discounted` bool: cells judged without some of their counts, not classed (beams that
+    went through opaque structure before reaching them, or a surface's scatter beside its
+    line, free)."""
 
     cell_m: float
     x0: float
@@ -89,6 +92,7 @@ class ReflectionMap:
     surfaces: tuple[Surface, ...]
     attributed: bool
     surface_id2: np.ndarray | None = None
+    discounted: np.ndarray | None = None
 
     def count(self, kind: str) -> int:
         """Cells of one class."""
@@ -196,8 +200,8 @@ def _direct_bins(grid: ReflectionGrid, window, direct: np.ndarray, radius_cells:
     none)."""
     from scipy.ndimage import binary_dilation
 
-    d = (grid.dense("hits_b", window).astype(np.int32)
-         - grid.dense("via_hits_b", window)) > 0
+    d = (grid.dense("hits_b", window).astype(np.int32) - grid.dense("via_hits_b", window)
+         - grid.dense("blocked_hits_b", window)) > 0
     d &= direct[..., None]
     d = d | np.roll(d, 1, axis=2) | np.roll(d, -1, axis=2)
     if radius_cells > 0 and d.any():
@@ -339,8 +343,8 @@ def _kind(s: Surface, bh: _Behind, p, via_surfaces) -> Surface:
 
 
 def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: int = 2,
-             min_hit_scans: int = 2, window: tuple[int, int, int, int] | None = None
-             ) -> ReflectionMap:
+             min_hit_scans: int = 2, window: tuple[int, int, int, int] | None = None,
+             both_sides: bool = False) -> ReflectionMap:
     """Classify the grid's cells (see the module docstring); `p` is a
     `detection.reflections` parameter block, the occupancy rule's numbers as ``sentinel
     map``'s. Over `window` (default: every allocated tile).
@@ -352,7 +356,11 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
     attribution, without the via returns): a mirror's image of a wall looks specular until
     its returns are known to have come through the mirror. So a map is made by rounds:
     classify, attribute every scan to the surfaces found, classify again, until the surfaces
-    stay the same (:func:`sentinel_slam.apps.mapping.reflection_map`)."""
+    stay the same (:func:`sentinel_slam.apps.mapping.reflection_map`).
+
+    `both_sides`: a surface must have been crossed obliquely from both sides of its normal
+    (see :func:`~.specular_surfaces.find_surfaces`; for a grid whose crossings were all judged
+    against the lines of all its returns)."""
     window = window if window is not None else grid.extent()
     if window is None:
         raise ValueError("the grid is empty: add scans first")
@@ -360,7 +368,8 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
     rule = {"occupied_ratio": occupied_ratio, "min_seen": min_seen,
             "min_hit_scans": min_hit_scans}
     spec_pos, spec_neg, normal = signatures(grid, p, window)
-    surfaces = find_surfaces(grid, p, window, spec_pos, spec_neg, normal)
+    surfaces = find_surfaces(grid, p, window, spec_pos, spec_neg, normal,
+                             both_sides=both_sides)
     candidate = np.zeros((ny, nx), bool)
     for s in surfaces:
         candidate[s.cells[:, 1] - iy0, s.cells[:, 0] - ix0] = True
@@ -369,13 +378,20 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
     hits, seen, hit_scans, via_hits, via_seen, via_sid = counts
     plain = _occupancy(hits, seen, hit_scans, **rule)
     attributed = bool(via_seen.any())
-    ghost = np.zeros((ny, nx), bool)
+    # the returns of beams that went through opaque structure before them (a reflection's)
+    # are evidence of nothing: the cells are judged without them, and a cell nearly all of
+    # whose returns came so is a ghost
+    blocked_h = grid.dense("blocked_hits", window).astype(np.int64)
+    blocked_s = grid.dense("blocked_seen", window).astype(np.int64)
+    ghost = (blocked_h > 0) & (blocked_h >= p.ghost_via_share * hits) & (plain == 100)
+    hits, seen = hits - blocked_h, seen - blocked_s
+    counts = (hits, seen, hit_scans, via_hits, via_seen, via_sid)
     h_t, s_t = hits, seen
     if attributed and surfaces:
         # the via counts name the surfaces of the attribution pass (renumbered since)
         via_surfaces = grid.via_surfaces or tuple(surfaces)
         bh = _behind(grid, p, window, surfaces, via_surfaces, candidate, counts, rule)
-        ghost[bh.r, bh.c] = bh.ghost & (bh.w >= p.ghost_via_share * hits[bh.r, bh.c])
+        ghost[bh.r, bh.c] |= bh.ghost & (bh.w >= p.ghost_via_share * hits[bh.r, bh.c])
         images = _images(grid, window, surfaces, bh.near_direct, p)
         for s in surfaces:
             if s.sid in images:
@@ -393,9 +409,16 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
                                if any(s.kind == "mirror" and _same(s, t) for s in surfaces)],
                               np.int64)
         behind_mirror = np.isin(via_sid, mirror_ids) & ~candidate
-        h_t = np.where(behind_mirror | ghost, hits - via_hits, hits)
-        s_t = np.where(behind_mirror, seen - via_seen, np.where(ghost, seen - via_hits, seen))
+        # (a beam through a surface and then through a wall is in both counts: clipped)
+        h_t = np.maximum(np.where(behind_mirror | ghost, hits - via_hits, hits), 0)
+        s_t = np.maximum(np.where(behind_mirror, seen - via_seen,
+                                  np.where(ghost, seen - via_hits, seen)), 0)
+    ghost &= ~candidate
     occ = _occupancy(h_t, s_t, np.minimum(hit_scans, h_t), **rule)
+    # judged without the beams that went through a wall first, a cell loses evidence: it does
+    # not become a wall the plain rule did not draw (its few returns left are as likely a
+    # reflection's that no wall was found to stop), it becomes unknown
+    occ[(blocked_s > 0) & (occ == 100) & (plain != 100)] = -1
     classes = np.zeros((ny, nx), np.uint8)
     sid = np.full((2, ny, nx), -1, np.int32)
     # a surface is drawn as its segment: the cells its line crosses. Its specular cells beside
@@ -423,8 +446,9 @@ def classify(grid: ReflectionGrid, p, *, occupied_ratio: float = 0.1, min_seen: 
     occ[ghost] = np.where(direct_seen[ghost] >= min_seen, 0, -1)
     occ[off_line] = np.where(seen[off_line] >= min_seen, 0, -1)
     occ[sid[0] >= 0] = 100
+    discounted = ((blocked_s > 0) | off_line) & (classes == 0)
     return ReflectionMap(grid.cell_m, grid.x0, grid.y0, window, classes, occ, plain, sid[0],
-                         tuple(surfaces), attributed, sid[1])
+                         tuple(surfaces), attributed, sid[1], discounted)
 
 
 def _occupancy(hits, seen, hit_scans, occupied_ratio, min_seen, min_hit_scans) -> np.ndarray:

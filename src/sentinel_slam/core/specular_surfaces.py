@@ -152,12 +152,17 @@ def signatures(grid: ReflectionGrid, p, window) -> tuple[np.ndarray, np.ndarray,
         # judged on the returns that reached the cell directly: a mirror's image of a wall
         # is returned from only the few directions its fold works and crossed from every
         # other, as a pane is, but every one of its returns came through the mirror
-        direct = t.hits - t.via_hits
+        # ... and without the returns of beams that went through opaque structure before
+        # them (ReflectionGrid.attribute): foil's or a pane's image of a wall, drawn beyond
+        # the surface that folded it, is returned and crossed as a pane is
+        direct = t.hits - t.via_hits - t.blocked_hits
         cand = np.flatnonzero((direct >= p.min_normal_hits) & np.isfinite(t.line[:, 2]))
         if cand.size == 0:
             continue
         nrm = np.arctan2(t.line[cand, 3], t.line[cand, 2])
         hb = t.hits_b[cand].astype(np.int64) - t.via_hits_b[cand]
+        if t.blocked_hits_b is not None:
+            hb -= t.blocked_hits_b[cand]
         sides = cell_signature(np.maximum(hb, 0), t.passes_b[cand], nrm, p)
         r, c = np.divmod(cand, T)
         gx, gy = tx * T + c - ix0, ty * T + r - iy0
@@ -239,12 +244,16 @@ def _lines(x, y, w, axis: float, p, res: float) -> list[np.ndarray]:
     return out
 
 
-def find_surfaces(grid: ReflectionGrid, p, window, spec_pos, spec_neg, normal) -> list[Surface]:
+def find_surfaces(grid: ReflectionGrid, p, window, spec_pos, spec_neg, normal, *,
+                  both_sides: bool = False) -> list[Surface]:
     """Straight one-sided segments through the specular cells, each side on its own: groups
     of neighbours whose normals agree, then straight runs within each (:func:`_lines`) and a
     weighted line fit of the mean return position of the run's cells; none whose segment
     the laser itself crossed (within a cell). A surface's `normal_rad` is the direction of
-    the beams it returned."""
+    the beams it returned. `both_sides`: only runs crossed obliquely from both sides of their
+    normal (:func:`two_sided`); that needs every crossing judged against the lines of all the
+    returns, as ``sentinel map`` judges a recording's (online, a pane passed once is crossed,
+    against the lines known at the time, only by the beams behind the robot)."""
     ix0, iy0, _, _ = window
     out: list[Surface] = []
     # where the robot drove: a segment whose line it crossed within its extent is no pane
@@ -256,7 +265,8 @@ def find_surfaces(grid: ReflectionGrid, p, window, spec_pos, spec_neg, normal) -
     mom_all = grid.dense("mom", window)
     # per cell and direction, the direct returns and the through-crossings (two_sided)
     beams_all = (grid.dense("hits_b", window).astype(np.int64)
-                 - grid.dense("via_hits_b", window) + grid.dense("passes_b", window))
+                 - grid.dense("via_hits_b", window) + grid.dense("passes_b", window)
+                 ) if both_sides else None
     res = grid.cell_m
     # one entry per cell and side it is specular to, the side as the direction of its beams
     rp, cp = np.nonzero(spec_pos)
@@ -292,7 +302,8 @@ def find_surfaces(grid: ReflectionGrid, p, window, spec_pos, spec_neg, normal) -
                 nrm = math.atan2(tx, -ty)
                 if math.cos(nrm - math.atan2(np.sin(side[m]).sum(), np.cos(side[m]).sum())) < 0:
                     nrm += math.pi
-                if not two_sided(beams_all[rows[m], cols[m]].sum(axis=0), nrm, p):
+                if both_sides and not two_sided(beams_all[rows[m], cols[m]].sum(axis=0),
+                                                nrm, p):
                     continue
                 k = max(math.ceil((hi - lo) / (0.25 * res)), 1)
                 f = lo + (hi - lo) * (np.arange(k + 1) / k)
