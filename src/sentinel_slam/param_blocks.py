@@ -258,6 +258,16 @@ class ReflectionParams:
                                    doc="each side of a surface's normal holds at least this "
                                        "share of the oblique beams of its cells (sentinel "
                                        "map)")
+    line_return_share: float = _p(0.25, "-", "[E] a pane's returns lie on its line (the "
+                                  "arena's panes and mirror faces 0.52-1.0 of them within a "
+                                  "cell), nothing returns within a few decimetres either side; "
+                                  "foil's multipath puts spurious ranges anywhere short of its "
+                                  "face, a haze tens of centimetres deep whose far layer is "
+                                  "returned near normal and crossed by the beams that reach "
+                                  "the face (0.05)", lo=0.0, hi=1.0,
+                                  doc="a surface holds at least this share of the direct "
+                                      "returns within pass_margin_m either side of its line "
+                                      "(within a cell of it; sentinel map)")
     oblique_return_share: float = _p(0.2, "-", "[E] glass returns ~3 % and a mirror none of "
                                      "its oblique beams, a wall nearly all", lo=0.0, hi=1.0,
                                      doc="a specular cell returns at most this share of its "

@@ -481,3 +481,47 @@ def test_returns_from_behind_a_wall_are_a_reflections_not_structure():
     assert (res.occupancy[wall] == 100).sum() >= 0.95 * (res.plain[wall] == 100).sum()
     # the pane is drawn as before
     assert _length_drawn(res, (-1.0, 1.2, 1.0, 1.2), [CLASS_CODES["glass"]]) >= 0.9
+
+
+def test_line_share_matches_a_plain_loop():
+    """The share of the direct returns within a cell of a run, of those within the reach
+    along its normal: against a loop over the run's cells and the offsets."""
+    from sentinel_slam.core.specular_surfaces import line_share
+
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        hits = rng.integers(0, 20, (30, 30))
+        n = int(rng.integers(3, 10))
+        rows = np.full(n, int(rng.integers(5, 25)))
+        cols = np.arange(n) + int(rng.integers(0, 20))
+        normal = float(rng.uniform(0, 2 * math.pi))
+        reach = int(rng.integers(1, 7))
+        near: dict = {}
+        for r0, c0 in zip(rows, cols, strict=True):
+            for j in range(-reach, reach + 1):
+                c = math.floor(c0 + 0.5 + j * math.cos(normal))
+                r = math.floor(r0 + 0.5 + j * math.sin(normal))
+                if 0 <= r < 30 and 0 <= c < 30:
+                    near[(r, c)] = min(near.get((r, c), abs(j)), abs(j))
+        total = sum(hits[k] for k in near)
+        on = sum(hits[k] for k, j in near.items() if j <= 1)
+        ref = on / total if total else 0.0
+        assert line_share(hits, rows, cols, normal, reach) == pytest.approx(ref, rel=1e-12)
+
+
+def test_a_haze_in_front_of_a_face_is_no_pane_a_line_is():
+    """Foil's multipath puts spurious ranges anywhere short of its face: a haze of returns tens
+    of centimetres deep in front of it, with the face's own returns behind. A pane's returns
+    lie on its line."""
+    from sentinel_slam.core.specular_surfaces import line_share
+
+    hits = np.zeros((40, 40), np.int64)
+    rows, cols = np.full(10, 20), np.arange(15, 25)
+    pane = hits.copy()
+    pane[20, 15:25] = 30                   # on the line
+    pane[21, 15:25] = 5                    # scatter into the next row
+    assert line_share(pane, rows, cols, math.pi / 2, 6) > 0.9
+    haze = hits.copy()
+    haze[14:21, 15:25] = 4                 # 0.3 m of spurious returns up to the run
+    haze[26, 15:25] = 60                   # the face itself, 0.3 m beyond
+    assert line_share(haze, rows, cols, -math.pi / 2, 6) < P.line_return_share

@@ -449,24 +449,32 @@ class ReflectionGrid:
         via count names).
 
         With `min_hits` > 0, also note where structure is opaque, per cell and direction bin,
-        for the attribution to come: a cell not on a surface whose direct returns of that
-        direction number at least `min_hits` and at least its crossings through its line of
-        that direction (a wall returns the beams that travel into it)."""
+        for the attribution to come: a cell whose direct returns of that direction number at
+        least `min_hits` and at least its crossings through its line of that direction (a
+        wall returns the beams that travel into it), but for a surface's cells the directions
+        that travel into its front (a pane returns up to most of its near-normal beams and
+        lets the rest through; from its back a face can be as opaque as any wall: a foil box's
+        far face, imaged onto its near one from inside, is no pane seen through the near
+        one)."""
         self.via_surfaces = tuple(surfaces)
         self._opaque = {}
         if min_hits > 0:
-            on_surface: set[tuple[int, int]] = set()
-            for s in surfaces:
-                on_surface.update(map(tuple, np.asarray(s.cells).tolist()))
             T = self.T
-            for (tx, ty), t in self.tiles.items():
+            theta = (np.arange(self.bins) + 0.5) * (2.0 * math.pi / self.bins)
+            front: dict[tuple[int, int], list[tuple[int, np.ndarray]]] = {}
+            for s in surfaces:
+                into = np.cos(theta - s.normal_rad) > 0.0
+                for ix, iy in np.asarray(s.cells).tolist():
+                    key = (ix // T, iy // T)
+                    front.setdefault(key, []).append(((iy - key[1] * T) * T
+                                                      + (ix - key[0] * T), into))
+            for key, t in self.tiles.items():
                 direct = t.hits_b.astype(np.int64) - t.via_hits_b
                 op = (direct >= min_hits) & (direct >= t.passes_b)
-                for ix, iy in on_surface:
-                    if ix // T == tx and iy // T == ty:
-                        op[(iy - ty * T) * T + (ix - tx * T)] = False
+                for loc, into in front.get(key, ()):
+                    op[loc, into] = False
                 if op.any():
-                    self._opaque[(tx, ty)] = op
+                    self._opaque[key] = op
         for t in self.tiles.values():
             t.clear_via()
 

@@ -19,8 +19,8 @@ import numpy as np
 
 from .reflection_grid import ReflectionGrid
 
-__all__ = ["Surface", "cell_signature", "find_surfaces", "segment_cells", "signatures",
-           "specular_groups", "two_sided"]
+__all__ = ["Surface", "cell_signature", "find_surfaces", "line_share", "segment_cells",
+           "signatures", "specular_groups", "two_sided"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,6 +92,31 @@ def two_sided(beams_b: np.ndarray, normal_rad: float, p) -> bool:
     n_right = float(beams_b[o & (d < 0.0)].sum())
     total = n_left + n_right
     return total > 0.0 and min(n_left, n_right) >= p.oblique_side_share * total
+
+
+def line_share(direct_hits: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+               normal_rad: float, reach_cells: int) -> float:
+    """Of the direct returns (`direct_hits`, a dense (ny, nx) array) in the cells within
+    `reach_cells` of a run's cells (`rows`, `cols`) along its normal, the share within one
+    cell: how thin the run's returns are. A pane or a mirror's face is a line; foil's
+    multipath haze in front of its face is tens of centimetres deep, and the face itself
+    returns just behind it."""
+    ny, nx = direct_hits.shape
+    ux, uy = math.cos(normal_rad), math.sin(normal_rad)
+    cells = {}
+    for j in range(-int(reach_cells), int(reach_cells) + 1):
+        c = np.floor(cols + 0.5 + j * ux).astype(np.int64)
+        r = np.floor(rows + 0.5 + j * uy).astype(np.int64)
+        ok = (c >= 0) & (c < nx) & (r >= 0) & (r < ny)
+        for rr, cc in zip(r[ok].tolist(), c[ok].tolist(), strict=True):
+            cells[(rr, cc)] = min(cells.get((rr, cc), abs(j)), abs(j))
+    if not cells:
+        return 0.0
+    rc = np.array(list(cells.keys()), np.int64)
+    dist = np.array(list(cells.values()))
+    h = np.maximum(direct_hits[rc[:, 0], rc[:, 1]], 0).astype(np.float64)
+    total = h.sum()
+    return float(h[dist <= 1].sum() / total) if total > 0 else 0.0
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -267,6 +292,9 @@ def find_surfaces(grid: ReflectionGrid, p, window, spec_pos, spec_neg, normal, *
     beams_all = (grid.dense("hits_b", window).astype(np.int64)
                  - grid.dense("via_hits_b", window) + grid.dense("passes_b", window)
                  ) if both_sides else None
+    direct_all = (hits_all - grid.dense("via_hits", window)
+                  - grid.dense("blocked_hits", window)) if both_sides else None
+    reach = max(round(grid.pass_margin_m / grid.cell_m), 1)
     res = grid.cell_m
     # one entry per cell and side it is specular to, the side as the direction of its beams
     rp, cp = np.nonzero(spec_pos)
@@ -304,6 +332,9 @@ def find_surfaces(grid: ReflectionGrid, p, window, spec_pos, spec_neg, normal, *
                     nrm += math.pi
                 if both_sides and not two_sided(beams_all[rows[m], cols[m]].sum(axis=0),
                                                 nrm, p):
+                    continue
+                if both_sides and line_share(direct_all, rows[m], cols[m], nrm,
+                                             reach) < p.line_return_share:
                     continue
                 k = max(math.ceil((hi - lo) / (0.25 * res)), 1)
                 f = lo + (hi - lo) * (np.arange(k + 1) / k)
