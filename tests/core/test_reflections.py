@@ -462,17 +462,7 @@ def test_returns_from_behind_a_wall_are_a_reflections_not_structure():
     pane's grazing image of the room, multipath) came by a fold. The plain map draws such
     returns as a wall outside the room; the reflection-aware map classes them ghost and keeps
     the room's wall."""
-    scans = []
-    targets = [(x, -1.6) for x in np.arange(-0.5, 0.51, 0.1)]      # 0.6 m behind y = -1
-    for rays in _scene("glass"):
-        ox, oy = float(rays.ox[0]), float(rays.oy[0])
-        r = rays.r.copy()
-        for gx, gy in targets:
-            a = math.atan2(gy - oy, gx - ox)
-            j = int(np.argmin(np.abs(np.angle(np.exp(1j * (rays.phi - a))))))
-            r[j] = math.hypot(gx - ox, gy - oy)
-        scans.append(map_rays(rays.ox, rays.oy, rays.phi, r))
-    _, res = _build(scans)
+    _, res = _build(_behind_wall_scans())
     behind = _cells_near(res, -0.5, -1.6, 0.5, -1.6)
     wall = _cells_near(res, -2.5, -1.0, 2.5, -1.0, tol_cells=0)
     assert (res.plain[behind] == 100).sum() >= 10
@@ -525,3 +515,90 @@ def test_a_haze_in_front_of_a_face_is_no_pane_a_line_is():
     haze[14:21, 15:25] = 4                 # 0.3 m of spurious returns up to the run
     haze[26, 15:25] = 60                   # the face itself, 0.3 m beyond
     assert line_share(haze, rows, cols, -math.pi / 2, 6) < P.line_return_share
+
+
+def _behind_wall_scans(every: int = 1):
+    """The glass scene with returns drawn 0.6 m behind the room's south wall (y = -1)."""
+    scans = []
+    targets = [(x, -1.6) for x in np.arange(-0.5, 0.51, 0.1)]
+    for k, rays in enumerate(_scene("glass")):
+        r = rays.r.copy()
+        if k % every == 0:
+            ox, oy = float(rays.ox[0]), float(rays.oy[0])
+            for gx, gy in targets:
+                a = math.atan2(gy - oy, gx - ox)
+                j = int(np.argmin(np.abs(np.angle(np.exp(1j * (rays.phi - a))))))
+                r[j] = math.hypot(gx - ox, gy - oy)
+        scans.append(map_rays(rays.ox, rays.oy, rays.phi, r))
+    return scans
+
+
+def test_blocked_counts_match_a_plain_loop():
+    """The beams through opaque structure (a cell returning at least min_hits and at least
+    its crossings of a direction, a surface's cells not to the beams into its front) before
+    their return, after any surface they went through: against a loop over beams and
+    half-cell samples with the crossing rule written out."""
+    scans = _behind_wall_scans(every=3)
+    g, res = _build(scans)
+    B, res_m = g.bins, g.cell_m
+    window = g.extent()
+    ix0, iy0, nx, ny = window
+    direct_b = g.dense("hits_b").astype(np.int64) - g.dense("via_hits_b")
+    opaque = (direct_b >= P.min_normal_hits) & (direct_b >= g.dense("passes_b"))
+    theta = (np.arange(B) + 0.5) * (2 * math.pi / B)
+    for s in res.surfaces:
+        into = np.cos(theta - s.normal_rad) > 0.0
+        for cx, cy in s.cells.tolist():
+            opaque[cy - iy0, cx - ix0, into] = False
+    line = g.dense("line")
+    g.clear_via(res.surfaces, min_hits=P.min_normal_hits)
+    want_h = np.zeros((ny, nx), np.int64)
+    want_s = np.zeros((ny, nx), np.int64)
+    want_b = np.zeros((ny, nx, B), np.int64)
+
+    def cell(x, y):
+        return (math.floor((x - g.x0) / res_m) - ix0, math.floor((y - g.y0) / res_m) - iy0)
+
+    def bin_of(phi):
+        return min(math.floor((phi % (2 * math.pi)) * (B / (2 * math.pi))), B - 1)
+
+    for rays in scans[::4]:
+        g.attribute(rays, res.first_crossing)
+        sid, d_cross = res.first_crossing(rays, g.pass_margin_m)
+        for i in range(rays.r.size):
+            after = d_cross[i] if sid[i] >= 0 else 0.0
+            b = bin_of(rays.phi[i])
+            dc, ds = math.cos(rays.phi[i]), math.sin(rays.phi[i])
+            first: dict = {}
+            k = max(math.floor((rays.r[i] - 0.5 * res_m) / (0.5 * res_m)), 0)
+            for j in range(k):
+                d = (j + 0.5) * 0.5 * res_m
+                first.setdefault(cell(rays.ox[i] + d * dc, rays.oy[i] + d * ds), d)
+            d_block = math.inf
+            for (c, r), d in first.items():
+                if d <= after or not (0 <= r < ny and 0 <= c < nx) or not opaque[r, c, b]:
+                    continue
+                lx, ly, nxl, nyl = line[r, c]
+                if not math.isfinite(lx):
+                    continue
+                s_o = (rays.ox[i] - lx) * nxl + (rays.oy[i] - ly) * nyl
+                s_e = (rays.ex[i] - lx) * nxl + (rays.ey[i] - ly) * nyl
+                t = -s_o / (dc * nxl + ds * nyl)
+                qx = rays.ox[i] + t * dc - (g.x0 + (c + ix0 + 0.5) * res_m)
+                qy = rays.oy[i] + t * ds - (g.y0 + (r + iy0 + 0.5) * res_m)
+                if s_o * s_e < 0 and abs(s_e) > g.pass_margin_m \
+                        and qx * qx + qy * qy <= res_m * res_m:
+                    d_block = min(d_block, d)
+            if not math.isfinite(d_block):
+                continue
+            for (c, r), d in first.items():
+                if d > d_block:
+                    want_s[r, c] += 1
+            c, r = cell(rays.ex[i], rays.ey[i])
+            want_h[r, c] += 1
+            want_s[r, c] += 1
+            want_b[r, c, b] += 1
+    assert want_h.sum() > 20                # the rule was exercised
+    assert np.array_equal(g.dense("blocked_hits").astype(np.int64), want_h)
+    assert np.array_equal(g.dense("blocked_seen").astype(np.int64), want_s)
+    assert np.array_equal(g.dense("blocked_hits_b").astype(np.int64), want_b)
