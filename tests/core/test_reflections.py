@@ -521,7 +521,7 @@ def _behind_wall_scans(every: int = 1):
     """The glass scene with returns drawn 0.6 m behind the room's south wall (y = -1)."""
     scans = []
     targets = [(x, -1.6) for x in np.arange(-0.5, 0.51, 0.1)]
-    for k, rays in enumerate(_scene("glass")):
+    for k, rays in enumerate(scene("glass")):
         r = rays.r.copy()
         if k % every == 0:
             ox, oy = float(rays.ox[0]), float(rays.oy[0])
