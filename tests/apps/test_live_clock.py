@@ -30,6 +30,9 @@ pytestmark = [pytest.mark.dds, pytest.mark.slow]
 
 LAP_S = 2.0
 SCANS_PER_LAP = 20  # 10 Hz
+# /scan is best effort: on a loaded machine (seen: 17 of 20 at a load of 20 on two cores,
+# while the node's first scans ran on the numpy path) a few are lost; a lap is not
+MIN_PER_LAP = int(0.75 * SCANS_PER_LAP)
 
 
 @pytest.fixture(scope="module")
@@ -93,8 +96,8 @@ def test_looping_replay_resets_once_per_lap_and_keeps_scoring(short_bag, tmp_pat
     assert len(back) == 1, "the adapted scans follow the input stamps back, once"
     lap1, lap2 = stamps[:back[0]], stamps[back[0]:]
     # best effort on loopback: a scan may be lost, a lap not
-    assert len(lap1) >= SCANS_PER_LAP - 2
-    assert len(lap2) >= SCANS_PER_LAP - 2
+    assert len(lap1) >= MIN_PER_LAP
+    assert len(lap2) >= MIN_PER_LAP
     assert lap2[0] <= short_bag.scan_stamps[1]  # the second lap starts from the bag's start
     last_scan = max(i for i, v in enumerate(verdicts) if v["kind"] == "scan")
     played, after = verdicts[:last_scan + 1], verdicts[last_scan + 1:]

@@ -416,3 +416,33 @@ def test_the_kernels_namespace_gathers_every_core_kernel():
         for name in set(module.__all__) - helpers.get(stem, set()):
             assert getattr(kernels_numba, name) is getattr(module, name), f"{stem}.{name}"
             assert name in kernels_numba.__all__, f"{stem}.{name}"
+
+
+def test_finish_background_stops_the_loader_at_its_next_step(tmp_path):
+    """A live node stopped while its kernels still load waits for the step under way and
+    loads no more (a process ending while numba compiles in a daemon thread aborts in LLVM)."""
+    code = textwrap.dedent("""
+        import time
+        from sentinel_slam.core import kernels
+        steps = []
+        def warm():
+            for i in range(200):
+                if kernels.stopping():
+                    break
+                steps.append(i)
+                time.sleep(0.02)
+        thread = kernels.load_in_background(warm)
+        deadline = time.monotonic() + 30.0
+        while not steps and time.monotonic() < deadline:  # numba imported, warming begun
+            time.sleep(0.01)
+        t0 = time.monotonic()
+        done = kernels.finish_background(5.0)
+        print(thread is not None, done, thread.is_alive(), 0 < len(steps) < 200,
+              time.monotonic() - t0 < 2.0)
+    """)
+    env = {"PATH": "", "SENTINEL_KERNELS": "numba"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=tmp_path, env=env)
+    if numba_missing():
+        return
+    assert out.stdout.split() == ["True", "True", "False", "True", "True"], out.stdout

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from ..errors import InputError
@@ -101,13 +102,32 @@ def run(args: argparse.Namespace) -> int:
     # the compiled kernels load (or compile, on a machine's first run) beside the first scans,
     # which the numpy path scores meanwhile with the same results
     warm_in_background()
-    if args.rclpy:
-        from ..apps.rclpy_node import run as run_rclpy
+    rc = 1
+    try:
+        if args.rclpy:
+            from ..apps.rclpy_node import run as run_rclpy
 
-        return run_rclpy(params, ref_map=ref_map, map_topic=map_topic)
-    from ..apps.live_dds import LiveNode
+            rc = run_rclpy(params, ref_map=ref_map, map_topic=map_topic)
+            return rc
+        from ..apps.live_dds import LiveNode
 
-    node = LiveNode(params, domain_id=args.domain_id, loopback=args.loopback,
-                    participant_index=args.participant_index, ref_map=ref_map,
-                    map_topic=map_topic)
-    return node.run(duration_s=args.duration)
+        node = LiveNode(params, domain_id=args.domain_id, loopback=args.loopback,
+                        participant_index=args.participant_index, ref_map=ref_map,
+                        map_topic=map_topic)
+        rc = node.run(duration_s=args.duration)
+        return rc
+    finally:
+        _end_kernel_loading(rc)
+
+
+def _end_kernel_loading(rc: int) -> None:
+    """A node stopped in its first seconds (Ctrl-C, a launch file's shutdown) while the
+    kernels still compile: wait for the one being compiled, load no more. Should it outlast
+    the wait (a stalled compiler), leave without the interpreter's teardown, which would abort
+    inside LLVM: the node's outputs are closed by now."""
+    from ..core import kernels
+
+    if not kernels.finish_background(timeout_s=30.0):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)

@@ -126,9 +126,32 @@ def load_in_background(warm: Callable[[], object] | None = None) -> threading.Th
             _this_thread.module = None
             _loaded = module
 
-    thread = threading.Thread(target=run, name="sentinel-kernels", daemon=True)
+    global _thread  # noqa: PLW0603
+    _stop.clear()
+    thread = _thread = threading.Thread(target=run, name="sentinel-kernels", daemon=True)
     thread.start()
     return thread
+
+
+_stop = threading.Event()
+_thread: threading.Thread | None = None
+
+
+def stopping() -> bool:
+    """True once :func:`finish_background` was called: a warm-up returns at its next step."""
+    return _stop.is_set()
+
+
+def finish_background(timeout_s: float = 30.0) -> bool:
+    """Stop the background loader at its next step and wait for it (at most `timeout_s`):
+    a process that exits while numba's compiler runs in a daemon thread is aborted inside LLVM
+    (SIGABRT, not its exit code). True when no loader is left running."""
+    _stop.set()
+    thread = _thread
+    if thread is None or not thread.is_alive():
+        return True
+    thread.join(timeout_s)
+    return not thread.is_alive()
 
 
 def _load() -> ModuleType | None:

@@ -49,6 +49,8 @@ def warm(params: Params | None = None, with_map: bool = True) -> str:
     opt[:3, :3] = [[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]]
     scorer = CrossModalScorer(None, cam, Transform(opt, "camera", "laser"))
     for readonly in (False, True):
+        if kernels.stopping():  # the process is ending: no new compilation
+            return "numba"
         ranges = np.full(16, 2.0, dtype=np.float32)
         images = (np.full((6, 8), 2000, np.uint16), np.full((6, 8), 2.0, np.float32))
         if readonly:
@@ -66,15 +68,18 @@ def warm(params: Params | None = None, with_map: bool = True) -> str:
             frame = DepthFrame(image=image, encoding=encoding, stamp_ns=0)
             scorer.score(scan, valid, frame)
             scorer.compare(scan, valid, frame)
+    steps = []
     if params is None or with_map or params.session_map.enabled:  # the session's map too
-        _warm_map()
+        steps.append(_warm_map)
     if params is None or params.session_map.enabled:
-        _warm_reflection_grid()
-    ups = warm_ups() if params is None else [
+        steps.append(_warm_reflection_grid)
+    steps += warm_ups() if params is None else [  # each detector's own compiled kernels
         w for e in entries() if e.runs(params, with_map)
         and (w := getattr(e.cls, "warm_up", None)) is not None]
-    for warm_up in ups:  # each detector's own compiled kernels
-        warm_up()
+    for step in steps:
+        if kernels.stopping():
+            break
+        step()
     return "numba"
 
 
