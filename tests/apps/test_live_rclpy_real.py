@@ -25,6 +25,7 @@ import re
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -87,7 +88,7 @@ def _run(tmp: Path, node_cmd: list[str], node_env: dict[str, str], peer_env: dic
                 node.terminate()
             rc = node.wait(20)
     text = log.read_text()
-    assert rc == 0, text
+    assert rc == 0, f"exit code {rc}\n{text}"
     return json.loads(out.read_text()), text
 
 
@@ -171,6 +172,36 @@ def test_node_as_ros2_run_starts_it_reliable_lidar_only_without_tf2_msgs(tf2_ins
     assert "tf2_msgs" not in log
 
 
+def test_a_callback_that_finds_the_context_shut_down_ends_the_node_with_exit_0(tmp_path):
+    """rclpy shuts its context down on SIGTERM; a callback the executor had already taken
+    (the node's graph poll) then finds it invalid and raises rclpy's RCLError. That is the
+    node stopping, not a crash: exit 0, no traceback (seen on Kilted in CI)."""
+    why = rclpy_problem()
+    if why:
+        pytest.skip(why)
+    code = textwrap.dedent("""
+        import sys
+        import rclpy
+        from sentinel_slam.apps import rclpy_node
+        from sentinel_slam.params import get_profile
+
+        def tick(self):  # SIGTERM lands between the executor taking the timer and running it
+            rclpy.shutdown()
+            self.node.count_publishers("/scan")
+
+        rclpy_node.SentinelRclpyNode._tick = tick
+        p = get_profile("deployment").with_values({
+            "topics.depth": "", "cross_modal.enabled": False,
+            **{f"detection.{k}.enabled": False for k in ("evidence", "mirror", "flicker")}})
+        sys.exit(rclpy_node.run(p))
+    """)
+    run = subprocess.run([sys.executable, "-c", code], env=ros_python_env(None, domain_for(64)),
+                         capture_output=True, text=True, timeout=_TIMEOUT_S, check=False)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "Traceback" not in run.stderr
+    assert "stopping" in run.stdout + run.stderr
+
+
 def test_missing_message_package_is_one_line_exit_2(tf2_install, tmp_path):
     env = ros_python_env(None, domain_for(62))  # rclpy, but no tf2_msgs
     run = subprocess.run([sys.executable, "-m", "sentinel_slam", "live", "--rclpy"], check=False,
@@ -233,7 +264,7 @@ def test_rclpy_node_on_sim_time_survives_a_looping_replay(tf2_install, tmp_path)
             node.send_signal(signal.SIGINT)
             rc = node.wait(20)
     text = log.read_text()
-    assert rc == 0, text
+    assert rc == 0, f"exit code {rc}\n{text}"
     jumps = [line for line in text.splitlines() if "clock jump" in line]
     assert len(jumps) == 1, text
     assert "/clock jumped back" in jumps[0]

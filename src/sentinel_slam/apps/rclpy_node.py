@@ -201,7 +201,9 @@ def run(params: Params | None = None, args: list[str] | None = None, *, ref_map:
     except KeyboardInterrupt:
         pass
     except Exception as exc:
-        if type(exc).__name__ != "ExternalShutdownException":  # rclpy's SIGTERM path
+        # rclpy's SIGTERM path; or, as rclpy shuts its context down on SIGTERM, a callback
+        # the executor had already taken (the graph poll) finding the context invalid
+        if type(exc).__name__ != "ExternalShutdownException" and node.node.context.ok():
             raise
     finally:
         node.core.log("stopping: " + node.core.status_line())
