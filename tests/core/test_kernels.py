@@ -307,7 +307,8 @@ def test_warm_loads_the_scoring_kernels():
                          "map_rays", "map_refine", "map_noise", "map_tests", "map_edge_fit",
                          "map_lateral", "odom_sweep", "odom_apply", "odom_scan", "odom_any_near",
                          "odom_glass_count", "odom_mirror", "refl_returns", "refl_crossings",
-                         "refl_bucket", "refl_apply", "refl_line_sums"):
+                         "refl_bucket", "refl_apply", "refl_line_sums", "mirror_fold",
+                         "mirror_judge"):
                 assert getattr(mod, name).signatures, name
             from sentinel_slam.core import kernels_flicker
 

@@ -58,7 +58,13 @@ from .kernels_reflection_grid import (
     refl_returns,
 )
 from .kernels_sector import median5_inconsistent
-from .kernels_single_scan import scan_jumps, scan_returns, scan_surfaces
+from .kernels_single_scan import (
+    mirror_fold,
+    mirror_judge,
+    scan_jumps,
+    scan_returns,
+    scan_surfaces,
+)
 
 __all__ = [
     "beam_disagree",
@@ -76,6 +82,8 @@ __all__ = [
     "map_refine",
     "map_tests",
     "median5_inconsistent",
+    "mirror_fold",
+    "mirror_judge",
     "odom_any_near",
     "odom_apply",
     "odom_crossings",

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["scan_jumps", "scan_returns", "scan_surfaces"]
+__all__ = ["mirror_fold", "mirror_judge", "scan_jumps", "scan_returns", "scan_surfaces"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -107,3 +107,195 @@ def scan_jumps(vi, r, first, last, n, full, max_gap_beams, min_depth_m):
         left[s] = (has_l and 1 <= gap_l <= max_gap_beams + 1
                    and r[vi[prv]] - r[vi[first[s]]] > min_depth_m)
     return left, right
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def mirror_fold(j0, rq, tol, s, r_g, nx, ny, surf_g, r, x, y, surface, full, inc,
+                chord_m, cos_square, range_max, out):
+    """The judging half of :func:`.detectors.scan_mirror.fold_match` (flat arrays, the
+    folds' nearest beam index `j0` and their folded range `rq`, tolerance `tol` and signed
+    distance `s` beyond the line already taken by numpy): the direct returns within +-1 beam,
+    the surface's direction at the nearest one, the class of each fold into `out` (int8)."""
+    n = r.shape[0]
+    ainc = abs(inc)
+    k_cap = max(n // 8, 1)
+    for e in range(j0.shape[0]):
+        best = np.inf
+        best_j = 0
+        past = True
+        seen = False
+        for dj in range(-1, 2):
+            j = j0[e] + dj
+            if full:
+                j = j % n
+                inside = True
+            else:
+                inside = 0 <= j < n
+                if not inside:
+                    j = 0
+            rj = r[j]
+            fin = inside and math.isfinite(rj)
+            diff = rj - rq[e] if fin else np.inf
+            ad = abs(diff)
+            if ad < best:
+                best = ad
+                best_j = j
+            past = past and fin and diff > tol[e]
+            seen = seen or fin
+        matched = best <= tol[e]
+        # the surface's direction at the nearest direct return (ScanGeometry.tangent)
+        rb = r[best_j]
+        kf = np.rint(0.5 * chord_m / ((rb if math.isfinite(rb) else 1.0) * ainc))
+        if math.isnan(kf):
+            kf = 1.0
+        kf = min(max(kf, 1.0), float(k_cap))    # numpy's nan_to_num, then clip
+        k = np.int64(kf)
+        hi, lo = best_j + k, best_j - k
+        if full:
+            ok = True
+            hi, lo = hi % n, lo % n
+        else:
+            ok = lo >= 0 and hi < n
+            if not ok:
+                hi, lo = 0, 0
+        if ok:
+            dx, dy = x[hi] - x[lo], y[hi] - y[lo]
+        else:
+            dx, dy = np.nan, np.nan
+        h = math.hypot(dx, dy)
+        tx, ty = dx / h, dy / h
+        square = (not abs(tx * nx[e] + ty * ny[e]) < cos_square) \
+            or surface[best_j] == surf_g[e]
+        judged = math.isfinite(r_g[e]) and s[e] > tol[e] and rq[e] < range_max
+        if not judged:
+            out[e] = 0
+        elif matched and not square:
+            out[e] = 1
+        elif matched:
+            out[e] = 4
+        elif past and seen:
+            out[e] = 3
+        else:
+            out[e] = 2
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def mirror_judge(judged, ci, beam, n_l, is_patch, framed, pid, x, y, surface, n_surf,
+                 min_support_m, min_support_beams, match_share, flags):
+    """What :meth:`.detectors.scan_mirror.ScanMirror.judge` decides from the folds'
+    classes `judged` (n_h, n_u) of the walks' beyond returns `beam` (n_u,) of lines `ci`
+    (non-decreasing): which lines are mirrors (their count returned) and their flags, set
+    in `flags` (see the module docstring of :mod:`.detectors.scan_mirror`)."""
+    n_h, n_u = judged.shape
+    start = np.zeros(n_l + 1, dtype=np.int64)
+    for u in range(n_u):
+        start[ci[u] + 1] += 1
+    for li in range(n_l):
+        start[li + 1] += start[li]
+    score = np.full((n_h, n_l), -1, dtype=np.int64)
+    cut = np.empty((n_h, n_l), dtype=np.int64)
+    last = np.empty((n_h, n_l), dtype=np.int64)
+    reach = np.empty((n_h, n_l), dtype=np.int64)
+    for h in range(n_h):
+        for li in range(n_l):
+            a, b = start[li], start[li + 1]
+            openw = is_patch[li]
+            lm = -1
+            ct = n_u
+            for u in range(a, b):
+                if judged[h, u] == 1:
+                    lm = u
+                if ct == n_u and u + 1 < b and judged[h, u] == 3 and judged[h, u + 1] == 3:
+                    ct = u
+            last[h, li], cut[h, li] = lm, ct
+            m = 0
+            c = 0
+            v = 0
+            has_long = False
+            rc = -1
+            # runs of matches: any judged fold that does not match breaks one
+            lo = -1
+            hi = -1
+            nm = 0
+            for u in range(a, b + 1):
+                if u < b:
+                    v = judged[h, u]
+                    if openw and u > lm:
+                        v = 0
+                    if v == 1:
+                        m += 1
+                    elif v == 3:
+                        c += 1
+                brk = u == b or v >= 2   # hidden, contradicted or self
+                if brk or u == a:
+                    if nm > 0:
+                        span = math.hypot(x[beam[hi]] - x[beam[lo]], y[beam[hi]] - y[beam[lo]])
+                        if span >= min_support_m and nm >= min_support_beams:
+                            has_long = True
+                            rc = hi
+                    lo, hi, nm = -1, -1, 0
+                if u < b and v == 1:
+                    if nm == 0:
+                        lo = u
+                    hi = u
+                    nm += 1
+            reach[h, li] = rc
+            ok = has_long and m >= match_share * (m + c) and (openw or framed[li])
+            if h > 0 and not openw:
+                ok = False
+            if ok:
+                score[h, li] = m
+    best_h = np.zeros(n_l, dtype=np.int64)
+    found = np.zeros(n_l, dtype=np.bool_)
+    n_pid = 0
+    for li in range(n_l):
+        for h in range(1, n_h):
+            if score[h, li] > score[best_h[li], li]:
+                best_h[li] = h
+        found[li] = score[best_h[li], li] >= 0
+        n_pid = max(n_pid, pid[li] + 1)
+    # a patch is a mirror's face only when its ghosts go on to both sides
+    both = np.zeros(max(n_pid, 1), dtype=np.int64)
+    for li in range(n_l):
+        if is_patch[li] and found[li]:
+            both[pid[li]] += 1
+    n_found = 0
+    for li in range(n_l):
+        if is_patch[li] and both[pid[li]] != 2:
+            found[li] = False
+        if found[li]:
+            n_found += 1
+    if n_found == 0:
+        return 0
+    mk = np.zeros(max(n_surf, 1), dtype=np.int64)
+    jk = np.zeros(max(n_surf, 1), dtype=np.int64)
+    hit = np.zeros(n_u, dtype=np.bool_)
+    for li in range(n_l):
+        if not found[li]:
+            continue
+        a, b = start[li], start[li + 1]
+        h = best_h[li]
+        openw = is_patch[li]
+        for u in range(a, b):
+            v = judged[h, u]
+            if openw and u > last[h, li]:
+                v = 0
+            use = (not openw or u < cut[h, li]) and (not openw or u <= reach[h, li])
+            hit[u] = use and v > 0 and v != 3   # matched, hidden or self
+            if hit[u]:
+                sf = surface[beam[u]]
+                if v == 1:
+                    mk[sf] += 1
+                if v != 2:
+                    jk[sf] += 1
+        # surface by surface: at least half of its judged folds match
+        for u in range(a, b):
+            if hit[u]:
+                sf = surface[beam[u]]
+                if mk[sf] >= 1 and 2 * mk[sf] >= jk[sf]:
+                    flags[beam[u]] = True
+        for u in range(a, b):
+            sf = surface[beam[u]]
+            mk[sf] = 0
+            jk[sf] = 0
+    return n_found

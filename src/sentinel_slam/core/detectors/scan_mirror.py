@@ -60,6 +60,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from ...paramfields import param
+from ..kernels import compiled
 from ..session_map import is_session_map
 from .base import DetectorResult, ScanContext
 from .single_scan import (
@@ -182,6 +183,16 @@ def fold_match(g: ScanGeometry, alpha: np.ndarray, d: np.ndarray, beam: np.ndarr
         period = 2.0 * math.pi / abs(g.inc)
         a = np.where(a > 0.5 * (g.n - 1 + period), a - period, a)
     j0 = np.rint(a).astype(np.int64)
+    kern = compiled()
+    if kern is not None:
+        # the rest in one pass per fold (the same operations; numpy's trigonometry above)
+        shape = j0.shape
+        flat = [np.ascontiguousarray(np.broadcast_to(v, shape)).ravel()
+                for v in (j0, rq, tol, s, r, nx, ny, g.surface[beam])]
+        out = np.empty(flat[0].shape, dtype=np.int8)
+        kern.mirror_fold(*flat, g.r, g.x, g.y, g.surface, g.full, float(g.inc),
+                         float(chord_m), cos_square, float(range_max), out)
+        return out.reshape(shape)
     n = g.n
     best = np.full(r.shape, np.inf)
     best_j = np.zeros(r.shape, dtype=np.int64)
@@ -250,6 +261,21 @@ class ScanMirror(SingleScanCue):
         "scan_mirror_lines": "lines of this scan found to be mirrors",
     }
 
+
+    @staticmethod
+    def warm_up() -> None:
+        """The geometry kernels, and this cue's fold and judging kernels (loaded only where
+        a scan has a candidate line, which may be long after the first scan)."""
+        SingleScanCue.warm_up()
+        kern = compiled()
+        if kern is None:
+            return
+        f, i = np.zeros(1), np.zeros(1, dtype=np.int64)
+        kern.mirror_fold(i, f, f, f, f, f, f, i, f, f, f, i, True, 0.01, 0.15, 0.9, 10.0,
+                         np.zeros(1, dtype=np.int8))
+        kern.mirror_judge(np.zeros((1, 1), dtype=np.int8), i, i, 1, np.ones(1, dtype=bool),
+                          np.ones(1, dtype=bool), i, f, f, i, 1, 0.2, 6, 0.8,
+                          np.zeros(1, dtype=bool))
 
     def candidates(self, g: ScanGeometry) -> tuple[Lines, np.ndarray]:
         """The candidate lines with something beyond them, and the patch each belongs to (-1:
@@ -334,6 +360,13 @@ class ScanMirror(SingleScanCue):
             judged[:, on] = fold_match(
                 g, alpha, np.broadcast_to(lines.d[ci[on]], alpha.shape),
                 np.broadcast_to(beam[on], alpha.shape), *fold_args)
+        kern = compiled()
+        if kern is not None:
+            ns = max(int(g.surface.max()) + 1, 1)
+            found = kern.mirror_judge(judged, ci, beam, n_l, is_patch, np.asarray(w.framed),
+                                      pid, g.x, g.y, g.surface, ns, float(p.min_support_m),
+                                      int(p.min_support_beams), float(p.match_share), flags)
+            return flags, int(found)
         pos = np.arange(n_u)
         same = np.zeros(n_u, dtype=bool)
         same[:-1] = ci[:-1] == ci[1:]
