@@ -600,6 +600,30 @@ def test_the_geometry_kernels_match_the_numpy_path_bit_for_bit():
             np.testing.assert_array_equal(fast, slow)
 
 
+@pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="numba is not installed")
+@pytest.mark.parametrize(("world", "condition"), [("arena", "mirror"), ("office", "office")])
+def test_the_mirror_kernels_match_the_numpy_path_on_simulated_runs(world, condition):
+    # the folds and the lines' judging compiled against numpy, on every scan of the first 2 s
+    # of a simulated run (the office's scans all have candidate lines; both runs flag ghosts)
+    from sentinel_slam.paper.analysis.mapless import run_contexts
+    from sentinel_slam.sim import simulate_run
+    from sentinel_slam.sim.world import builtin_world
+
+    p = get_profile("deployment").with_values({"detection.scan_mirror.enabled": True})
+    w = builtin_world(world, condition).with_sensors(depth_enabled=False).with_duration(2.0)
+    det = ScanMirror(p)
+    flagged = lines = 0
+    for c in run_contexts(simulate_run(w, 0, 0), p):
+        fast, slow = kernels.on_both(lambda c=c: det.score(c))
+        np.testing.assert_array_equal(fast.flags, slow.flags)
+        assert fast.values == slow.values
+        assert fast.score == slow.score
+        flagged += int(fast.flags.sum())
+        lines += int(fast.values["scan_mirror_lines"])
+    assert flagged > 20
+    assert lines >= 1
+
+
 # ---------------------------------------------------------------------------- plumbing
 
 
