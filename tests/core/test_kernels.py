@@ -308,7 +308,7 @@ def test_warm_loads_the_scoring_kernels():
                          "map_lateral", "odom_sweep", "odom_apply", "odom_scan", "odom_any_near",
                          "odom_glass_count", "odom_mirror", "refl_returns", "refl_crossings",
                          "refl_bucket", "refl_apply", "refl_line_sums", "mirror_fold",
-                         "mirror_judge"):
+                         "mirror_judge", "scan_walk"):
                 assert getattr(mod, name).signatures, name
             from sentinel_slam.core import kernels_flicker
 

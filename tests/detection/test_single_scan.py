@@ -567,7 +567,7 @@ def test_the_geometry_kernels_match_the_numpy_path_bit_for_bit():
     # the returns and surfaces both cues take on every scan: compiled against numpy, on the
     # reference scenes, partial and clockwise scans, float64 ranges, every gap rule, a scan
     # without returns; then both cues' flags on both paths (each checked by its loop above)
-    from sentinel_slam.core.detectors.single_scan import jumps, scan_geometry
+    from sentinel_slam.core.detectors.single_scan import jumps, scan_geometry, walk
 
     d = _params().detection
     scans = [(r, 0.0, INC) for r in _scenes_for_reference()]
@@ -594,6 +594,24 @@ def test_the_geometry_kernels_match_the_numpy_path_bit_for_bit():
                     assert a.dtype == b.dtype
                     np.testing.assert_array_equal(a, b)
     p = _params()
+    det = ScanMirror(p)
+    n_walks = 0
+    for r in _scenes_for_reference():
+        valid = np.isfinite(r) & (r > 0.05) & (r < 12.0)
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            g = scan_geometry(r, valid, 0.0, INC, d.range_sigma_m, d.range_sigma_rel, d.n_sigma,
+                              d.object_break_angle_rad, 2)
+            lines, _ = det.candidates(g)
+            for first_steps in (2, 48):    # walked on past their first steps, or not
+                wf, ws = kernels.on_both(lambda g=g, lines=lines, k=first_steps: walk(
+                    g, lines, 3.0, 0.3, d.n_sigma, d.min_error_m, d.range_sigma_m,
+                    d.range_sigma_rel, first_steps=k))
+                for f in ("beam", "cls", "tol", "inside", "framed", "frame_at", "dr"):
+                    a, b = getattr(wf, f), getattr(ws, f)
+                    assert a.dtype == b.dtype, f
+                    np.testing.assert_array_equal(a, b, err_msg=f)
+        n_walks += lines.size
+    assert n_walks > 10
     for r in _scenes_for_reference()[:5]:
         for cls in (ScanMirror, ScanGlass):
             fast, slow = kernels.on_both(lambda r=r, cls=cls: cls(p).score(ctx_of(r)).flags)
@@ -603,17 +621,20 @@ def test_the_geometry_kernels_match_the_numpy_path_bit_for_bit():
 @pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="numba is not installed")
 @pytest.mark.parametrize(("world", "condition"), [("arena", "mirror"), ("office", "office")])
 def test_the_mirror_kernels_match_the_numpy_path_on_simulated_runs(world, condition):
-    # the folds and the lines' judging compiled against numpy, on every scan of the first 2 s
-    # of a simulated run (the office's scans all have candidate lines; both runs flag ghosts)
+    # the walks, the folds and the lines' judging compiled against numpy, on every scan of
+    # the first 2 s of a simulated run (the office's scans all have candidate lines; both
+    # runs flag ghosts)
     from sentinel_slam.paper.analysis.mapless import run_contexts
     from sentinel_slam.sim import simulate_run
     from sentinel_slam.sim.world import builtin_world
 
     p = get_profile("deployment").with_values({"detection.scan_mirror.enabled": True})
     w = builtin_world(world, condition).with_sensors(depth_enabled=False).with_duration(2.0)
-    det = ScanMirror(p)
+    det, glass = ScanMirror(p), ScanGlass(p)
     flagged = lines = 0
     for c in run_contexts(simulate_run(w, 0, 0), p):
+        gf, gs = kernels.on_both(lambda c=c: glass.score(c).flags)  # its walks are compiled too
+        np.testing.assert_array_equal(gf, gs)
         fast, slow = kernels.on_both(lambda c=c: det.score(c))
         np.testing.assert_array_equal(fast.flags, slow.flags)
         assert fast.values == slow.values

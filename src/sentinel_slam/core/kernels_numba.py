@@ -64,6 +64,7 @@ from .kernels_single_scan import (
     scan_jumps,
     scan_returns,
     scan_surfaces,
+    scan_walk,
 )
 
 __all__ = [
@@ -100,5 +101,6 @@ __all__ = [
     "scan_jumps",
     "scan_returns",
     "scan_surfaces",
+    "scan_walk",
     "segment_cells",
 ]

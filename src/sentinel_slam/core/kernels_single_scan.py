@@ -13,7 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["mirror_fold", "mirror_judge", "scan_jumps", "scan_returns", "scan_surfaces"]
+__all__ = ["mirror_fold", "mirror_judge", "scan_jumps", "scan_returns", "scan_surfaces",
+           "scan_walk"]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -299,3 +300,66 @@ def mirror_judge(judged, ci, beam, n_l, is_patch, framed, pid, x, y, surface, n_
             mk[sf] = 0
             jk[sf] = 0
     return n_found
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def scan_walk(beam, in_scan, cos_b, tan_b, sin_b, d, tau_a, want, r, n_sigma, min_error_m,
+              sigma_m, sigma_rel, max_extent_m, frame_m, cos_cap, cos_meets, cls, tol, dr,
+              inside, framed, frame_at):
+    """The walks of :func:`.detectors.single_scan.walk` over (m, k) steps whose beams
+    `beam` (in the scan where `in_scan`) and the cosine, tangent and sine of their bearings
+    off each line's normal are taken by numpy: fill `cls`, `tol`, `dr` (NaN where the beam
+    does not meet the line), `inside` (m, k) and `framed`, `frame_at` (m,)."""
+    m, k_max = beam.shape
+    reach = max_extent_m + 1e-9
+    for li in range(m):
+        stop_at = k_max
+        frame_first = k_max
+        run0 = -1
+        tau0 = 0.0
+        prev_on = False
+        fa = k_max
+        for k in range(k_max):
+            c = cos_b[li, k]
+            t_line = d[li] / c
+            tau = d[li] * tan_b[li, k]
+            meets = in_scan[li, k] and c > cos_meets and k + 1 <= want[li] \
+                and abs(tau - tau_a[li]) <= reach
+            t = t_line if meets else 0.0
+            # numpy's maximum (no NaN reaches here: the bearings and ranges are finite)
+            t_sig = sigma_rel * t
+            t_sig = sigma_m if sigma_m >= t_sig else t_sig
+            base = n_sigma * t_sig
+            base = base if base >= min_error_m else min_error_m
+            tl = base / (c if c >= cos_cap else cos_cap)
+            tol[li, k] = tl
+            rk = r[beam[li, k]]
+            drk = rk - t_line
+            if not meets or not math.isfinite(rk):
+                ck = 0
+            elif drk > tl:
+                ck = 1
+            elif drk < -tl:
+                ck = 3
+            else:
+                ck = 2
+            cls[li, k] = ck
+            dr[li, k] = drk if meets else np.nan
+            if stop_at == k_max and (ck == 3 or not meets):
+                stop_at = k
+            # a frame: consecutive returns on the line reaching frame_m along it
+            on = ck == 2 and abs(drk) * c <= tl * (c if c >= cos_cap else cos_cap)
+            if on:
+                tau_p = rk * sin_b[li, k]
+                if not prev_on:
+                    run0 = k
+                    tau0 = tau_p
+                if frame_first == k_max and abs(tau_p - tau0) >= frame_m:
+                    frame_first = k
+                    fa = run0
+            prev_on = on
+        framed[li] = fa < stop_at
+        frame_at[li] = fa
+        end = min(fa, stop_at)
+        for k in range(k_max):
+            inside[li, k] = k < end

@@ -255,12 +255,20 @@ class SingleScanCue:
 
     @staticmethod
     def warm_up() -> None:
-        """The compiled returns and surfaces, loaded ahead of the first scan (float32 ranges
-        as messages carry them, writable or read-only)."""
+        """The compiled returns, surfaces and walks, loaded ahead of the first scan (float32
+        ranges as messages carry them, writable or read-only)."""
         for readonly in (False, True):
             ranges = np.full(16, 2.0, dtype=np.float32)
             ranges.flags.writeable = not readonly
             scan_geometry(ranges, np.ones(16, dtype=bool), -0.4, 0.05, 0.01, 0.01, 3.0, 0.17, 2)
+        kern = compiled()
+        if kern is not None:   # the walks, loaded only once a scan has a candidate line
+            f, i = np.zeros((1, 1)), np.zeros((1, 1), dtype=np.int64)
+            b, v = np.zeros((1, 1), dtype=bool), np.zeros(1)
+            kern.scan_walk(i, b, f, f, f, v, v, np.zeros(1, dtype=np.int64), v, 3.0, 0.03,
+                           0.01, 0.01, 3.0, 0.3, _COS_CAP, _COS_MEETS,
+                           np.zeros((1, 1), dtype=np.int8), f.copy(), f.copy(), b.copy(),
+                           np.zeros(1, dtype=bool), np.zeros(1, dtype=np.int64))
 
 
 def context_geometry(ctx, detection, max_gap_beams: int) -> ScanGeometry:
@@ -504,6 +512,22 @@ def _walk(g: ScanGeometry, lines: Lines, max_extent_m: float, frame_m: float,
         beam = np.where(in_scan, raw, 0)
     rel = g.th[beam] - lines.alpha[:, None]
     cos_b = np.cos(rel)
+    kern = compiled()
+    if kern is not None and m:
+        # numpy's trigonometry, the rest in one pass per walk (the same operations)
+        shape = (m, k_max)
+        cls = np.empty(shape, dtype=np.int8)
+        tol, dr = np.empty(shape), np.empty(shape)
+        inside = np.empty(shape, dtype=bool)
+        framed = np.empty(m, dtype=bool)
+        frame_at = np.empty(m, dtype=np.int64)
+        kern.scan_walk(beam, in_scan, cos_b, np.tan(rel), np.sin(rel),
+                       np.ascontiguousarray(lines.d, dtype=np.float64), tau_a, want, g.r,
+                       float(n_sigma), float(min_error_m), float(sigma_m), float(sigma_rel),
+                       float(max_extent_m), float(frame_m), _COS_CAP, _COS_MEETS, cls, tol,
+                       dr, inside, framed, frame_at)
+        return Walks(np.where(in_scan, beam, -1), cls, tol, inside, framed, frame_at,
+                     dr), want
     t_line = lines.d[:, None] / cos_b
     tau = lines.d[:, None] * np.tan(rel)
     meets = in_scan & (cos_b > _COS_MEETS) & (k[None, :] <= want[:, None]) \
