@@ -187,7 +187,7 @@ def fold_match(g: ScanGeometry, alpha: np.ndarray, d: np.ndarray, beam: np.ndarr
     if kern is not None:
         # the rest in one pass per fold (the same operations; numpy's trigonometry above)
         shape = j0.shape
-        flat = [np.ascontiguousarray(np.broadcast_to(v, shape)).ravel()
+        flat = [v.ravel() if v.shape == shape else np.broadcast_to(v, shape).ravel()
                 for v in (j0, rq, tol, s, r, nx, ny, g.surface[beam])]
         out = np.empty(flat[0].shape, dtype=np.int8)
         kern.mirror_fold(*flat, g.r, g.x, g.y, g.surface, g.full, float(g.inc),
