@@ -631,6 +631,11 @@ def test_the_mirror_kernels_match_the_numpy_path_on_simulated_runs(world, condit
     p = get_profile("deployment").with_values({"detection.scan_mirror.enabled": True})
     w = builtin_world(world, condition).with_sensors(depth_enabled=False).with_duration(2.0)
     det, glass = ScanMirror(p), ScanGlass(p)
+    with kernels.use("numba"):      # the warm-up loads the signatures the scans call
+        ScanMirror.warm_up()
+        kern = kernels.compiled()
+    names = ("scan_walk", "mirror_fold", "mirror_judge")
+    warmed = {k: len(getattr(kern, k).signatures) for k in names}
     flagged = lines = 0
     for c in run_contexts(simulate_run(w, 0, 0), p):
         gf, gs = kernels.on_both(lambda c=c: glass.score(c).flags)  # its walks are compiled too
@@ -643,6 +648,7 @@ def test_the_mirror_kernels_match_the_numpy_path_on_simulated_runs(world, condit
         lines += int(fast.values["scan_mirror_lines"])
     assert flagged > 20
     assert lines >= 1
+    assert {k: len(getattr(kern, k).signatures) for k in names} == warmed
 
 
 # ---------------------------------------------------------------------------- plumbing

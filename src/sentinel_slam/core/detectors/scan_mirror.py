@@ -363,9 +363,11 @@ class ScanMirror(SingleScanCue):
         kern = compiled()
         if kern is not None:
             ns = max(int(g.surface.max()) + 1, 1)
-            found = kern.mirror_judge(judged, ci, beam, n_l, is_patch, np.asarray(w.framed),
-                                      pid, g.x, g.y, g.surface, ns, float(p.min_support_m),
-                                      int(p.min_support_beams), float(p.match_share), flags)
+            # (np.nonzero's rows are a strided view: contiguous, the warmed signature)
+            found = kern.mirror_judge(judged, np.ascontiguousarray(ci), beam, n_l, is_patch,
+                                      np.asarray(w.framed), pid, g.x, g.y, g.surface, ns,
+                                      float(p.min_support_m), int(p.min_support_beams),
+                                      float(p.match_share), flags)
             return flags, int(found)
         pos = np.arange(n_u)
         same = np.zeros(n_u, dtype=bool)
