@@ -1,9 +1,14 @@
-"""The single-scan cues' compiled kernels (:mod:`.detectors.single_scan` calls them through
-:func:`.kernels.compiled`; its numpy path is the reference): a scan's returns and its
-surfaces, the part both cues compute on every scan whatever the scan shows.
+"""The single-scan cues' compiled kernels (:mod:`.detectors.single_scan` and
+:mod:`.detectors.scan_mirror` call them through :func:`.kernels.compiled`; their numpy paths
+are the reference): a scan's returns and its surfaces, the part both cues compute on every
+scan whatever the scan shows; the walks beyond candidate lines (both cues); scan_mirror's
+folds and its judging of each line.
 
 The same IEEE-754 operations in the same order as the numpy path (see :mod:`.kernels_numba`):
-products and sums one by one, ``hypot`` from the C library as numpy's, numpy's maximum.
+products and sums one by one, ``hypot`` from the C library as numpy's, numpy's maximum. The
+trigonometry (the walks' bearings off each normal, the folds' normals and bearings) stays
+numpy's, taken before the kernels: numba's libm ``cos`` / ``tan`` / ``atan2`` may differ from
+numpy's SIMD ones in the last bit.
 """
 
 from __future__ import annotations
