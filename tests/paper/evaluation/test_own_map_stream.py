@@ -13,7 +13,10 @@ from sentinel_slam.sim import builtin_world, simulate_run
 
 
 def test_own_map_masks_the_glass_beams_the_reference_map_masks():
-    run = simulate_run(builtin_world("arena", condition="glass").with_duration(12.0), trial=0,
+    # a mapping run that drives past the panes, not only towards them: `sentinel map` draws a
+    # surface crossed obliquely from both sides of its normal (a 12 s run masks a sixth of
+    # what the reference map does, a 30 s one over half)
+    run = simulate_run(builtin_world("arena", condition="glass").with_duration(30.0), trial=0,
                        seed=3)
     params = get_profile("paper")
     grid = own_map(run, params)
