@@ -9,9 +9,12 @@ that a loaded machine adds to `bench_live.py`'s figures.
 Measured per scan, after `--warmup` scans, on the compiled kernels (loaded before the first):
 
 - ``proc``: the node's own processing time (its ``proc_us`` diagnostic: from taking the scan's
-  payload to writing its /scan_adapted), wall clock;
-- ``cpu``: the thread CPU time of handling the scan's payload (all its outputs included),
-  which waiting for a core on a loaded machine does not inflate;
+  payload to writing its /scan_adapted), wall clock; a scan that waits for the odometry after
+  its sweep (``deskew.max_wait_s``) counts the wait, here until the next /tf and the depth
+  frames handled before it;
+- ``cpu``: the thread CPU time of handling the scan's payload and the /tf before it (all its
+  outputs included: a waiting scan is scored when the next /tf is handled), which waiting
+  for a core on a loaded machine does not inflate;
 - ``depth``, ``tf``: CPU time of handling one depth frame with its CameraInfo, one /tf;
 - with ``--split``, where the scan's CPU time goes (medians per scan): each detector, R_geo,
   the engine's own remainder, the outputs (`_emit`: the payloads, the findings), and the
@@ -104,6 +107,8 @@ def run(args: argparse.Namespace, split: Split | None) -> dict:
         core.handle("map", bytes(encode(grid_to_msg(B.floor_map(args.floor_m), 1))))
     else:
         params = get_profile(args.profile)
+        if args.max_wait_s is not None:
+            params = params.with_values({"deskew.max_wait_s": args.max_wait_s})
         core = live_mod.NodeCore(params, lambda k, p: None, log=lambda _: None)
     cam = B.camera(args.width, args.height)
     img = B.depth_image(cam)
@@ -130,7 +135,9 @@ def run(args: argparse.Namespace, split: Split | None) -> dict:
                 split.ns["scan"] = c2 - c1
                 split.close_scan()
             tf.append(c1 - c)
-            cpu.append(c2 - c1)
+            # a scan that waits for the odometry after its sweep is scored when the next /tf
+            # is handled: the pair's CPU time counts the scoring wherever it happened
+            cpu.append(c2 - c)
         d_payload = bytes(encode(m.depth_to_msg(DepthFrame(img, "16UC1", now, cam.frame))))
         i_payload = bytes(encode(m.camera_to_msg(cam, now)))
         c = _cpu()
@@ -175,6 +182,8 @@ def main() -> int:
     ap.add_argument("--width", type=int, default=848)
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--split", action="store_true", help="where the scan's CPU time goes")
+    ap.add_argument("--max-wait-s", type=float, default=None,
+                    help="deskew.max_wait_s for the node (0: score each scan as it comes)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     split = None
