@@ -9,9 +9,9 @@ that a loaded machine adds to `bench_live.py`'s figures.
 Measured per scan, after `--warmup` scans, on the compiled kernels (loaded before the first):
 
 - ``proc``: the node's own processing time (its ``proc_us`` diagnostic: from taking the scan's
-  payload to writing its /scan_adapted), wall clock; a scan that waits for the odometry after
-  its sweep (``deskew.max_wait_s``) counts the wait, here until the next /tf and the depth
-  frames handled before it;
+  payload to writing its /scan_adapted), wall clock; for a scan that waits for the odometry
+  after its sweep (``deskew.max_wait_s``), from taking the /tf that released it, the wait
+  itself in ``wait`` (here until the next /tf, with the depth frames handled before it);
 - ``cpu``: the thread CPU time of handling the scan's payload and the /tf before it (all its
   outputs included: a waiting scan is scored when the next /tf is handled), which waiting
   for a core on a loaded machine does not inflate;
@@ -151,6 +151,7 @@ def run(args: argparse.Namespace, split: Split | None) -> dict:
         "profile": "paper + map" if args.map else args.profile, "backend": backend,
         "scans": args.scans,
         "proc_ms": B.percentiles([x / 1e6 for x in proc]),
+        "wait_ms": B.percentiles([x / 1e6 for x in list(core.stats.wait_ns)[-args.scans:]]),
         "cpu_ms": B.percentiles([x / 1e6 for x in cpu[w:]]),
         "depth_cpu_ms": B.percentiles([x / 1e6 for x in depth[3 * w:]]),
         "tf_cpu_ms": B.percentiles([x / 1e6 for x in tf[w:]]),

@@ -101,7 +101,7 @@ def test_live_core_gives_the_offline_verdicts(dropout_bag):
 
 
 # what only the live node knows: its drop accounting and its latencies
-LIVE_ONLY = ("scans_received", "depth_received", "proc_us", "transport_us")
+LIVE_ONLY = ("scans_received", "depth_received", "proc_us", "wait_us", "transport_us")
 
 
 def test_score_and_live_write_the_same_diagnostics(dropout_bag, tmp_path):

@@ -46,7 +46,7 @@ except ImportError:
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = Path(__file__).resolve().parent / "golden"
 REAL = real_data_dir()
-TIMINGS = ("proc_us", "transport_us")  # live diagnostics measured, not computed
+TIMINGS = ("proc_us", "wait_us", "transport_us")  # live diagnostics measured, not computed
 REL_TOL = 1e-9  # relative, on float columns (repr round-trips exactly on one machine)
 ABS_TOL = 1e-12
 

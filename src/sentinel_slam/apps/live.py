@@ -135,6 +135,7 @@ class NodeCore:
         self.profile = params.profile_label  # named in every diagnostic and status line
         self._last_stamp_ns: int | None = None
         self._taken_ns: dict[int, int] = {}  # scan id -> when it was taken (perf_counter ns)
+        self._handle_ns = 0  # when the payload being handled was taken (perf_counter ns)
         self._last_arrival_ns: int | None = None
         self.last_verdict: Verdict | None = None
         self.health = LinkHealth(self, mono_ns())
@@ -190,7 +191,7 @@ class NodeCore:
         """One received payload for input `key` (see :data:`INPUTS`). `source_ns`, the
         writer's DDS source timestamp (wall clock) when the transport knows it, gives the
         ``transport_us`` diagnostic: how long the scan took to reach the node."""
-        t0 = time.perf_counter_ns()
+        t0 = self._handle_ns = time.perf_counter_ns()
         self.stats.received[key] += 1
         live = self.params.live
         problem = payload_problem(key, payload, live)
@@ -311,8 +312,8 @@ class NodeCore:
         scan = M.msg_to_scan(msg)
         arrival = self.mono_ns()
         self._skip_catch_up(scan, arrival)
-        # the time taken is measured from the scan's take to its /scan_adapted, also when it
-        # waits for the odometry after its sweep and comes out with a later message
+        # a scan that waits for the odometry after its sweep comes out with a later message:
+        # its processing is timed from that message's take, the wait from its own take
         if len(self._taken_ns) > _TAKEN_MAX:
             self._taken_ns.clear()  # only scans never scored could fill it
         self._taken_ns[id(scan)] = t0_ns
@@ -468,16 +469,20 @@ class NodeCore:
         st = self.stats
 
         def values() -> list[tuple[str, str]]:
-            proc_ns = None
+            proc_ns = wait_ns = None
             if t0_ns is not None and v.kind is VerdictKind.SCAN:
-                proc_ns = time.perf_counter_ns() - t0_ns
+                start = max(t0_ns, self._handle_ns)
+                proc_ns = time.perf_counter_ns() - start
+                wait_ns = start - t0_ns
                 st.proc_ns.append(proc_ns)
+                st.wait_ns.append(wait_ns)
             extra = [
                 ("scans_received", str(st.received["scan"])),
                 ("depth_received", str(st.received["depth"])),
             ]
             if proc_ns is not None:
                 extra.append(("proc_us", f"{proc_ns / 1000:.1f}"))
+                extra.append(("wait_us", f"{wait_ns / 1000:.1f}"))
                 if self._transport_ns is not None:
                     extra.append(("transport_us", f"{self._transport_ns / 1000:.1f}"))
             return extra

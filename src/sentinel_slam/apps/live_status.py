@@ -45,12 +45,21 @@ class NodeStats:
     clock_jumps: int = 0
     gate: dict[str, int] = field(default_factory=lambda: {s.value: 0 for s in GateState})
     proc_ns: deque[int] = field(default_factory=lambda: deque(maxlen=2000))
+    # how long scored scans waited for the odometry after their sweep (deskew.max_wait_s)
+    wait_ns: deque[int] = field(default_factory=lambda: deque(maxlen=2000))
 
     def proc_percentiles_ms(self) -> tuple[float, float]:
-        if not self.proc_ns:
-            return math.nan, math.nan
-        a = np.fromiter(self.proc_ns, dtype=np.float64) * 1e-6
-        return float(np.percentile(a, 50)), float(np.percentile(a, 99))
+        return _percentiles_ms(self.proc_ns)
+
+    def wait_percentiles_ms(self) -> tuple[float, float]:
+        return _percentiles_ms(self.wait_ns)
+
+
+def _percentiles_ms(ns: deque[int]) -> tuple[float, float]:
+    if not ns:
+        return math.nan, math.nan
+    a = np.fromiter(ns, dtype=np.float64) * 1e-6
+    return float(np.percentile(a, 50)), float(np.percentile(a, 99))
 
 
 class LinkHealth:
@@ -163,6 +172,9 @@ def status_line(core: Any, window: dict[str, int] | None = None, period_s: float
             if v is not None else "no scan yet")
     p50, p99 = st.proc_percentiles_ms()
     proc = f" | proc p50 {p50:.2f} ms p99 {p99:.2f} ms" if st.proc_ns else ""
+    if any(st.wait_ns):
+        w50, w99 = st.wait_percentiles_ms()
+        proc += f", odometry wait p50 {w50:.1f} ms p99 {w99:.1f} ms"
     health = core.health
     pubs = f" | publishers {core.topics['scan']}: {health.publishers.get('scan', 0)}"
     probs = f" | {'; '.join(health.problems.values())}" if health.problems else ""

@@ -122,12 +122,13 @@ def run(args: argparse.Namespace) -> int:
 
 def _end_kernel_loading(rc: int) -> None:
     """A node stopped in its first seconds (Ctrl-C, a launch file's shutdown) while the
-    kernels still compile: wait for the one being compiled, load no more. Should it outlast
-    the wait (a stalled compiler), leave without the interpreter's teardown, which would abort
-    inside LLVM: the node's outputs are closed by now."""
+    kernels still compile (on a machine's first run, for tens of seconds): the loader stops at
+    its next step; if that does not come at once, the process leaves without the interpreter's
+    teardown, which would abort inside LLVM under the compiling thread. The node's outputs are
+    closed by now, and a stop must not wait for a compiler (launch escalates to SIGKILL)."""
     from ..core import kernels
 
-    if not kernels.finish_background(timeout_s=30.0):
+    if not kernels.finish_background(timeout_s=0.5):
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(rc)
