@@ -144,6 +144,7 @@ class Proc:
         full_env.pop("CYCLONEDDS_URI", None)
         full_env.pop("ROS_DOMAIN_ID", None)
         full_env["PYTHONUNBUFFERED"] = "1"
+        full_env["PYTHONFAULTHANDLER"] = "1"  # a hung process's threads, on SIGABRT (terminate)
         if env:
             full_env.update(env)
         self.p = subprocess.Popen(sentinel_cmd(*args), stdout=self._fh, stderr=subprocess.STDOUT,
@@ -172,9 +173,12 @@ class Proc:
         if self.p.poll() is None:
             self.p.send_signal(signal.SIGTERM)
         rc = self.wait(timeout_s)
-        if rc is None:
-            self.p.kill()
-            rc = self.wait(5.0)
+        if rc is None:  # hung: every thread's stack into the log (faulthandler), then kill
+            self.p.send_signal(signal.SIGABRT)
+            rc = self.wait(3.0)
+            if rc is None:
+                self.p.kill()
+                rc = self.wait(5.0)
         return rc
 
     def stop(self) -> None:
