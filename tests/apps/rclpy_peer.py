@@ -208,7 +208,11 @@ def main(cfg: dict) -> dict:
     def warmed() -> bool:
         if not got["adapted"]:
             return False
-        return not cfg.get("await_cross") or any(x > 0.0 for x in got["r_cross"])
+        if not cfg.get("await_cross"):
+            return True
+        return any(x > 0.0 for x in got["r_cross"]) or any(  # the topic, or /diagnostics
+            float(st["values"].get("r_cross", "0") or 0) > 0.0
+            for d in got["diag"] for st in d if st["name"] == "sentinel")
 
     deadline = time.monotonic() + cfg.get("wait_s", 60.0)
     while not warmed() and time.monotonic() < deadline:

@@ -223,7 +223,7 @@ def test_rclpy_on_fast_dds_and_sentinel_live_on_cyclone_exchange_everything(tf2_
     node_env = ros_python_env(None, domain)
     cmd = [sys.executable, "-m", "sentinel_slam", "live", "--loopback", "--domain-id",
            str(domain), "--map", "/map"]
-    res, log = _run(tmp_path, cmd, node_env, peer_env, map=True, await_cross=True)
+    res, log = _run(tmp_path, cmd, node_env, peer_env, map=True)
     assert res["rmw"] == "rmw_fastrtps_cpp"
     _check_scored(res, cross_modal=True)
     assert len(res["beams"]) >= len(res["adapted"])
