@@ -74,7 +74,18 @@ def build_parser(only: str | None = None, listing: bool = False) -> argparse.Arg
     return parser
 
 
+_PROCESS = False
+
+
+def is_process() -> bool:
+    """True when the command is this process (the console script, ``python -m``), not a
+    call of :func:`main` from Python code that goes on after it."""
+    return _PROCESS
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    global _PROCESS  # noqa: PLW0603
+    _PROCESS = argv is None
     # First: SIGTERM / SIGHUP from here on unwind like Ctrl-C (temporaries removed, 143 / 129).
     with interrupts.installed():
         return _main(argv)

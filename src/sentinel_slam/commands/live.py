@@ -115,6 +115,16 @@ def run(args: argparse.Namespace) -> int:
                         participant_index=args.participant_index, ref_map=ref_map,
                         map_topic=map_topic)
         rc = node.run(duration_s=args.duration)
+        _end_kernel_loading(rc)
+        from ..cli import is_process
+
+        if is_process():
+            # The node has closed its DDS entities; what cyclonedds' finalizers would delete
+            # again at interpreter teardown can block there (seen in CI: the main thread stuck
+            # in an entity's __del__ after "stopping", killed). Nothing is left to write.
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(rc)
         return rc
     finally:
         _end_kernel_loading(rc)
